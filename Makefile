@@ -1,0 +1,51 @@
+# ecnp — the two commands a user needs are `make reproduce` and `make test`; both set up first.
+SHELL := /bin/bash
+.DEFAULT_GOAL := help
+
+TORCH_VERSION  := 2.13.0
+MUJOCO_VERSION := 3.17.0
+PRESET ?= quick
+OUT    ?= runs/$(PRESET)
+
+# What the Rust build needs: torch-sys asks the venv's python where libtorch lives; mujoco-rs links
+# the libmujoco that setup unpacked. Build scripts add both to the binaries' rpath.
+export LIBTORCH_USE_PYTORCH := 1
+export VIRTUAL_ENV := $(CURDIR)/.venv
+export PATH := $(CURDIR)/.venv/bin:$(PATH)
+export MUJOCO_DYNAMIC_LINK_DIR := $(CURDIR)/.deps/mujoco-$(MUJOCO_VERSION)/lib
+export TORCH_VERSION MUJOCO_VERSION
+
+# Tests and CI may use the read-only copies beside the project; the product itself never does.
+SHARED := $(abspath $(CURDIR)/../shared)
+ifeq ($(ECNP_DATA_DIR),)
+  ifneq ($(wildcard $(SHARED)/data/cifar-10-batches-bin/test_batch.bin),)
+    TEST_DATA_DIR := $(SHARED)/data/cifar-10-batches-bin
+  endif
+else
+  TEST_DATA_DIR := $(ECNP_DATA_DIR)
+endif
+
+CARGO := cargo
+BIN   := target/release/ecnp
+
+.PHONY: help setup build test reproduce bench clean-deps
+
+help:
+	@echo "make reproduce   set up, then run the main job (PRESET=$(PRESET), OUT=$(OUT))"
+	@echo "make test        set up, then run the whole test suite"
+	@echo "make bench       training/eval throughput, ecnp vs PyTorch on this machine"
+
+setup:
+	@scripts/setup.sh
+
+build: setup
+	$(CARGO) build --release --workspace
+
+test: setup
+	ECNP_DATA_DIR="$(TEST_DATA_DIR)" $(CARGO) test --release --workspace
+
+reproduce: build
+	$(BIN) data check
+
+clean-deps:
+	rm -rf .deps .venv

@@ -1,0 +1,60 @@
+//! The error type of the core crate.
+
+use thiserror::Error;
+
+/// Everything that can go wrong in the core: always a caller's bad argument, named with its value.
+#[derive(Debug, Error, PartialEq)]
+pub enum CoreError {
+    /// A batch slice whose length is not a whole number of samples.
+    #[error("batch of {len} values is not a whole number of samples of length {sample_len}")]
+    RaggedBatch {
+        /// Length of the slice that was passed.
+        len: usize,
+        /// The per-sample length it was supposed to be a multiple of.
+        sample_len: usize,
+    },
+    /// A sample length of zero.
+    #[error("sample length must be at least 1")]
+    EmptySample,
+    /// An energy budget or density that is not a finite positive number.
+    #[error("energy budget must be finite and > 0, got {0}")]
+    BadBudget(f64),
+    /// A noise level outside its valid range.
+    #[error("noise level σ = {sigma} is invalid for {kind}: {why}")]
+    BadSigma {
+        /// The noise kind's name.
+        kind: &'static str,
+        /// The rejected level.
+        sigma: f64,
+        /// What the valid range is.
+        why: &'static str,
+    },
+    /// A noise kind that only makes sense for some sample length (depth drift needs 3-D points).
+    #[error("{kind} noise needs samples of length {needed}, got {got}")]
+    WrongSampleLen {
+        /// The noise kind's name.
+        kind: &'static str,
+        /// The length it needs.
+        needed: usize,
+        /// The length it was given.
+        got: usize,
+    },
+    /// Two inputs that must have the same length do not.
+    #[error("length mismatch: {left} vs {right}")]
+    LengthMismatch {
+        /// Length of the first input.
+        left: usize,
+        /// Length of the second input.
+        right: usize,
+    },
+    /// A statistic that needs more data than it was given.
+    #[error("{what} needs at least {needed} values, got {got}")]
+    TooFewValues {
+        /// The statistic.
+        what: &'static str,
+        /// How many it needs.
+        needed: usize,
+        /// How many it got.
+        got: usize,
+    },
+}

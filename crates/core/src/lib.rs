@@ -1,0 +1,21 @@
+//! # ecnp-core
+//!
+//! The pure-Rust heart of *Energy-Conserved Neural Pipelines*: the energy operators of the paper's §2
+//! on plain slices, the noise models of §3.3 (and the robot's position noise of §4.5), seeded random
+//! number helpers, and the statistics the experiments report.
+//!
+//! Nothing here touches libtorch or MuJoCo; the vision and robot crates build on these definitions so
+//! that every number in the project comes from one implementation of each operator.
+
+#![warn(missing_docs)]
+
+pub mod energy;
+pub mod error;
+pub mod noise;
+pub mod position;
+pub mod rng;
+pub mod stats;
+
+pub use energy::{ENERGY_FLOOR, Scalar};
+pub use error::CoreError;
+pub use noise::{Noise, NoiseKind};

@@ -1,0 +1,302 @@
+//! The boundary noise models of the paper's §3.3, applied to a row-major `[n, d]` batch.
+//!
+//! | kind | ε | energy |
+//! |---|---|---|
+//! | `gaussian` | independent `N(0, σ²)` per element and sample | additive |
+//! | `systematic_bias` | one `b ~ N(0, σ²I)` drawn per call, added to every sample | additive |
+//! | `adversarial` | `σ·‖x‖·x̂ = σ·x` (along the activation) | additive, deterministic |
+//! | `dropout` | each element zeroed with probability σ, no rescaling | removing |
+//! | `depth_drift` | one `N(0, σ²)` offset on the third (z) component of each 3-D sample | either |
+//!
+//! "Per call" is the evaluation: the caller draws one bias per (model, noise, σ) by seeding the
+//! generator from those and applying the noise once per batch with a generator it keeps for the whole
+//! evaluation — see [`Noise::apply_with_bias`] to hold the bias fixed across batches.
+
+use rand::Rng;
+use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
+
+use crate::energy::{Scalar, batch_len};
+use crate::error::CoreError;
+
+/// Which noise model.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NoiseKind {
+    /// `ε ~ N(0, σ²I)` per sample.
+    Gaussian,
+    /// One `b ~ N(0, σ²I)` for all samples.
+    SystematicBias,
+    /// `ε = σ·x`.
+    Adversarial,
+    /// Zero each element with probability σ.
+    Dropout,
+    /// One `N(0, σ²)` offset on z of each 3-D point.
+    DepthDrift,
+}
+
+impl NoiseKind {
+    /// All kinds, in the paper's order.
+    pub const ALL: [NoiseKind; 5] = [
+        NoiseKind::Gaussian,
+        NoiseKind::SystematicBias,
+        NoiseKind::Adversarial,
+        NoiseKind::Dropout,
+        NoiseKind::DepthDrift,
+    ];
+
+    /// The snake-case name used in configs and result files.
+    pub fn name(self) -> &'static str {
+        match self {
+            NoiseKind::Gaussian => "gaussian",
+            NoiseKind::SystematicBias => "systematic_bias",
+            NoiseKind::Adversarial => "adversarial",
+            NoiseKind::Dropout => "dropout",
+            NoiseKind::DepthDrift => "depth_drift",
+        }
+    }
+
+    /// The paper's label for tables.
+    pub fn label(self) -> &'static str {
+        match self {
+            NoiseKind::Gaussian => "Gaussian",
+            NoiseKind::SystematicBias => "Systematic Bias",
+            NoiseKind::Adversarial => "Adversarial",
+            NoiseKind::Dropout => "Dropout",
+            NoiseKind::DepthDrift => "Depth drift",
+        }
+    }
+}
+
+impl std::fmt::Display for NoiseKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for NoiseKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        NoiseKind::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| {
+                let names: Vec<_> = NoiseKind::ALL.iter().map(|k| k.name()).collect();
+                format!("unknown noise kind '{s}' (expected one of {})", names.join(", "))
+            })
+    }
+}
+
+/// A noise model at one level σ.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Noise {
+    /// Which model.
+    pub kind: NoiseKind,
+    /// Its level: a standard deviation, a relative magnitude (adversarial) or a probability (dropout).
+    pub sigma: f64,
+}
+
+impl Noise {
+    /// A checked noise model: σ finite and ≥ 0, and ≤ 1 for dropout.
+    pub fn new(kind: NoiseKind, sigma: f64) -> Result<Self, CoreError> {
+        if !sigma.is_finite() || sigma < 0.0 {
+            return Err(CoreError::BadSigma { kind: kind.name(), sigma, why: "must be finite and >= 0" });
+        }
+        if kind == NoiseKind::Dropout && sigma > 1.0 {
+            return Err(CoreError::BadSigma { kind: kind.name(), sigma, why: "is a probability in [0, 1]" });
+        }
+        Ok(Noise { kind, sigma })
+    }
+
+    /// Draw the systematic bias vector `b ~ N(0, σ²I)` of length `d` (used by
+    /// [`Noise::apply_with_bias`]).
+    pub fn draw_bias<R: Rng>(&self, d: usize, rng: &mut R) -> Vec<f64> {
+        (0..d).map(|_| self.sigma * rng.sample::<f64, _>(StandardNormal)).collect()
+    }
+
+    /// Apply the noise in place to the batch `x` of samples of length `d`. A systematic bias is drawn
+    /// afresh on each call (one per call, shared by the call's samples).
+    pub fn apply<T: Scalar, R: Rng>(&self, x: &mut [T], d: usize, rng: &mut R) -> Result<(), CoreError> {
+        let bias = match self.kind {
+            NoiseKind::SystematicBias => Some(self.draw_bias(d, rng)),
+            _ => None,
+        };
+        self.apply_with_bias(x, d, bias.as_deref(), rng)
+    }
+
+    /// As [`Noise::apply`], but a systematic bias uses the given vector (drawn once per evaluation by
+    /// [`Noise::draw_bias`]), so that every batch of an evaluation sees the same offset.
+    pub fn apply_with_bias<T: Scalar, R: Rng>(
+        &self,
+        x: &mut [T],
+        d: usize,
+        bias: Option<&[f64]>,
+        rng: &mut R,
+    ) -> Result<(), CoreError> {
+        batch_len(x.len(), d)?;
+        let s = self.sigma;
+        match self.kind {
+            NoiseKind::Gaussian => {
+                for v in x.iter_mut() {
+                    let e: f64 = rng.sample(StandardNormal);
+                    *v = T::from_f64(v.to_f64() + s * e);
+                }
+            }
+            NoiseKind::SystematicBias => {
+                let drawn;
+                let b = match bias {
+                    Some(b) => {
+                        if b.len() != d {
+                            return Err(CoreError::LengthMismatch { left: b.len(), right: d });
+                        }
+                        b
+                    }
+                    None => {
+                        drawn = self.draw_bias(d, rng);
+                        &drawn
+                    }
+                };
+                for row in x.chunks_exact_mut(d) {
+                    for (v, bi) in row.iter_mut().zip(b) {
+                        *v = T::from_f64(v.to_f64() + bi);
+                    }
+                }
+            }
+            NoiseKind::Adversarial => {
+                for v in x.iter_mut() {
+                    *v = T::from_f64(v.to_f64() * (1.0 + s));
+                }
+            }
+            NoiseKind::Dropout => {
+                for v in x.iter_mut() {
+                    if rng.random::<f64>() < s {
+                        *v = T::from_f64(0.0);
+                    }
+                }
+            }
+            NoiseKind::DepthDrift => {
+                if d != 3 {
+                    return Err(CoreError::WrongSampleLen { kind: self.kind.name(), needed: 3, got: d });
+                }
+                for row in x.chunks_exact_mut(3) {
+                    let e: f64 = rng.sample(StandardNormal);
+                    row[2] = T::from_f64(row[2].to_f64() + s * e);
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::seeded;
+
+    fn ramp(n: usize) -> Vec<f64> {
+        (0..n).map(|i| (i as f64 * 0.37).sin()).collect()
+    }
+
+    fn noise(kind: NoiseKind, sigma: f64) -> Noise {
+        Noise::new(kind, sigma).unwrap()
+    }
+
+    #[test]
+    fn gaussian_has_the_right_variance() {
+        let x = ramp(200 * 64);
+        let mut y = x.clone();
+        noise(NoiseKind::Gaussian, 0.5).apply(&mut y, 64, &mut seeded(1)).unwrap();
+        let diffs: Vec<f64> = y.iter().zip(&x).map(|(a, b)| a - b).collect();
+        let mean = diffs.iter().sum::<f64>() / diffs.len() as f64;
+        let var = diffs.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / (diffs.len() - 1) as f64;
+        // 12,800 draws: the sample variance is within ±4% of 0.25 with overwhelming probability.
+        assert!((var - 0.25).abs() < 0.01, "variance {var}");
+        assert!(mean.abs() < 0.02, "mean {mean}");
+    }
+
+    #[test]
+    fn systematic_bias_is_identical_across_samples() {
+        let x = ramp(50 * 16);
+        let mut y = x.clone();
+        noise(NoiseKind::SystematicBias, 0.3).apply(&mut y, 16, &mut seeded(2)).unwrap();
+        let offsets: Vec<Vec<f64>> = y
+            .chunks(16)
+            .zip(x.chunks(16))
+            .map(|(a, b)| a.iter().zip(b).map(|(u, v)| u - v).collect())
+            .collect();
+        for o in &offsets[1..] {
+            for (a, b) in o.iter().zip(&offsets[0]) {
+                assert!((a - b).abs() < 1e-12);
+            }
+        }
+        assert!(offsets[0].iter().any(|v| v.abs() > 1e-3));
+        // A fixed bias passed in is used exactly.
+        let mut z = vec![0.0f32; 6];
+        noise(NoiseKind::SystematicBias, 1.0)
+            .apply_with_bias(&mut z, 3, Some(&[1.0, 2.0, 3.0]), &mut seeded(0))
+            .unwrap();
+        assert_eq!(z, vec![1.0, 2.0, 3.0, 1.0, 2.0, 3.0]);
+    }
+
+    #[test]
+    fn adversarial_scales_exactly() {
+        let mut y = vec![1.0f32, -2.0, 0.5];
+        noise(NoiseKind::Adversarial, 0.2).apply(&mut y, 3, &mut seeded(0)).unwrap();
+        assert_eq!(y, vec![1.2, -2.4, 0.6]);
+    }
+
+    #[test]
+    fn dropout_zero_fraction_and_no_rescaling() {
+        let x = vec![1.0f64; 20_000];
+        let mut y = x.clone();
+        noise(NoiseKind::Dropout, 0.3).apply(&mut y, 100, &mut seeded(3)).unwrap();
+        let zeros = y.iter().filter(|v| **v == 0.0).count() as f64 / y.len() as f64;
+        assert!((zeros - 0.3).abs() < 0.015, "zero fraction {zeros}");
+        assert!(y.iter().all(|v| *v == 0.0 || *v == 1.0));
+    }
+
+    #[test]
+    fn depth_drift_moves_only_z() {
+        let x = ramp(3 * 2000);
+        let mut y = x.clone();
+        noise(NoiseKind::DepthDrift, 0.04).apply(&mut y, 3, &mut seeded(4)).unwrap();
+        let mut dz = vec![];
+        for (a, b) in y.chunks(3).zip(x.chunks(3)) {
+            assert_eq!(a[0], b[0]);
+            assert_eq!(a[1], b[1]);
+            dz.push(a[2] - b[2]);
+        }
+        let var = dz.iter().map(|d| d * d).sum::<f64>() / dz.len() as f64;
+        assert!((var.sqrt() - 0.04).abs() < 0.003, "std {}", var.sqrt());
+        let err = noise(NoiseKind::DepthDrift, 0.1).apply(&mut vec![0.0f32; 8], 4, &mut seeded(0));
+        assert_eq!(err, Err(CoreError::WrongSampleLen { kind: "depth_drift", needed: 3, got: 4 }));
+    }
+
+    #[test]
+    fn sigma_zero_is_the_identity() {
+        for kind in NoiseKind::ALL {
+            let x = ramp(12);
+            let mut y = x.clone();
+            noise(kind, 0.0).apply(&mut y, 3, &mut seeded(5)).unwrap();
+            assert_eq!(x, y, "{kind}");
+        }
+    }
+
+    #[test]
+    fn same_seed_same_noise() {
+        let mut a = ramp(64);
+        let mut b = ramp(64);
+        noise(NoiseKind::Gaussian, 0.1).apply(&mut a, 8, &mut seeded(9)).unwrap();
+        noise(NoiseKind::Gaussian, 0.1).apply(&mut b, 8, &mut seeded(9)).unwrap();
+        assert_eq!(a, b);
+    }
+
+    #[test]
+    fn bad_levels_are_rejected() {
+        assert!(Noise::new(NoiseKind::Dropout, 1.5).is_err());
+        assert!(Noise::new(NoiseKind::Gaussian, -0.1).is_err());
+        assert!(Noise::new(NoiseKind::Gaussian, f64::NAN).is_err());
+        assert_eq!("dropout".parse::<NoiseKind>(), Ok(NoiseKind::Dropout));
+        assert!("salt".parse::<NoiseKind>().unwrap_err().contains("gaussian"));
+    }
+}

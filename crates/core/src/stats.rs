@@ -1,0 +1,136 @@
+//! The statistics the experiments report: mean, sample standard deviation, Welch's t-test, t-based
+//! 95% intervals for means and Wilson intervals for success counts. Distributions come from `statrs`.
+
+use statrs::distribution::{ContinuousCDF, Normal, StudentsT};
+
+use crate::error::CoreError;
+
+/// Arithmetic mean. Errors on an empty slice.
+pub fn mean(xs: &[f64]) -> Result<f64, CoreError> {
+    if xs.is_empty() {
+        return Err(CoreError::TooFewValues { what: "mean", needed: 1, got: 0 });
+    }
+    Ok(xs.iter().sum::<f64>() / xs.len() as f64)
+}
+
+/// Sample standard deviation (denominator n − 1). A single value has std 0 (reported as "± 0.0",
+/// as the paper does for its one-seed tables).
+pub fn sample_std(xs: &[f64]) -> Result<f64, CoreError> {
+    let m = mean(xs)?;
+    if xs.len() == 1 {
+        return Ok(0.0);
+    }
+    let ss: f64 = xs.iter().map(|x| (x - m).powi(2)).sum();
+    Ok((ss / (xs.len() - 1) as f64).sqrt())
+}
+
+/// The result of Welch's unequal-variance t-test.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Welch {
+    /// The t statistic (mean(a) − mean(b)) / SE.
+    pub t: f64,
+    /// Welch–Satterthwaite degrees of freedom.
+    pub df: f64,
+    /// Two-sided p-value.
+    pub p: f64,
+}
+
+/// Welch's t-test of `a` against `b`, two-sided. Needs two values on each side. When both samples
+/// have zero variance the test is degenerate: p = 1 for equal means, 0 otherwise (t = ±∞).
+pub fn welch_t_test(a: &[f64], b: &[f64]) -> Result<Welch, CoreError> {
+    for s in [a, b] {
+        if s.len() < 2 {
+            return Err(CoreError::TooFewValues { what: "Welch's t-test", needed: 2, got: s.len() });
+        }
+    }
+    let (ma, mb) = (mean(a)?, mean(b)?);
+    let (va, vb) = (sample_std(a)?.powi(2), sample_std(b)?.powi(2));
+    let (na, nb) = (a.len() as f64, b.len() as f64);
+    let se2 = va / na + vb / nb;
+    if se2 == 0.0 {
+        let equal = ma == mb;
+        let t = if equal { 0.0 } else { (ma - mb).signum() * f64::INFINITY };
+        return Ok(Welch { t, df: na + nb - 2.0, p: if equal { 1.0 } else { 0.0 } });
+    }
+    let t = (ma - mb) / se2.sqrt();
+    let df = se2 * se2 / ((va / na).powi(2) / (na - 1.0) + (vb / nb).powi(2) / (nb - 1.0));
+    let dist = StudentsT::new(0.0, 1.0, df).expect("df > 0");
+    let p = 2.0 * (1.0 - dist.cdf(t.abs()));
+    Ok(Welch { t, df, p: p.clamp(0.0, 1.0) })
+}
+
+/// A t-based 95% interval for the mean: `mean ± t_{0.975, n−1}·s/√n`. A single value gives a
+/// zero-width interval at that value.
+pub fn mean_ci95(xs: &[f64]) -> Result<(f64, f64), CoreError> {
+    let m = mean(xs)?;
+    if xs.len() == 1 {
+        return Ok((m, m));
+    }
+    let n = xs.len() as f64;
+    let t = StudentsT::new(0.0, 1.0, n - 1.0).expect("n > 1").inverse_cdf(0.975);
+    let half = t * sample_std(xs)? / n.sqrt();
+    Ok((m - half, m + half))
+}
+
+/// The Wilson score 95% interval for `successes` out of `n` trials, as proportions in [0, 1].
+pub fn wilson_ci95(successes: u64, n: u64) -> Result<(f64, f64), CoreError> {
+    if n == 0 {
+        return Err(CoreError::TooFewValues { what: "Wilson interval", needed: 1, got: 0 });
+    }
+    let z = Normal::new(0.0, 1.0).expect("standard normal").inverse_cdf(0.975);
+    let n = n as f64;
+    let p = successes.min(n as u64) as f64 / n;
+    let z2 = z * z;
+    let centre = (p + z2 / (2.0 * n)) / (1.0 + z2 / n);
+    let half = z * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt() / (1.0 + z2 / n);
+    Ok(((centre - half).max(0.0), (centre + half).min(1.0)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mean_and_std_golden() {
+        let xs = [2.0, 4.0, 4.0, 4.0, 5.0, 5.0, 7.0, 9.0];
+        assert_eq!(mean(&xs).unwrap(), 5.0);
+        // Sum of squares 32, n − 1 = 7.
+        assert!((sample_std(&xs).unwrap() - (32.0f64 / 7.0).sqrt()).abs() < 1e-12);
+        assert_eq!(sample_std(&[3.0]).unwrap(), 0.0);
+        assert!(mean(&[]).is_err());
+    }
+
+    #[test]
+    fn welch_golden() {
+        // Reference: scipy.stats.ttest_ind([1,2,3,4,5], [2,4,6,8,10], equal_var=False)
+        // → t = -1.8973665961010275, df = 5.882352941176471, p = 0.10753119493062728
+        let w = welch_t_test(&[1.0, 2.0, 3.0, 4.0, 5.0], &[2.0, 4.0, 6.0, 8.0, 10.0]).unwrap();
+        assert!((w.t + 1.897_366_596_101_027_5).abs() < 1e-12);
+        assert!((w.df - 5.882_352_941_176_471).abs() < 1e-9);
+        assert!((w.p - 0.107_531_194_930_627_28).abs() < 1e-9, "p = {}", w.p);
+        let same = welch_t_test(&[1.0, 1.0], &[1.0, 1.0]).unwrap();
+        assert_eq!(same.p, 1.0);
+        assert!(welch_t_test(&[1.0], &[1.0, 2.0]).is_err());
+    }
+
+    #[test]
+    fn mean_ci_golden() {
+        // Reference: scipy.stats.t.ppf(0.975, 4) = 2.7764451051977934; s = sqrt(2.5), n = 5.
+        let (lo, hi) = mean_ci95(&[1.0, 2.0, 3.0, 4.0, 5.0]).unwrap();
+        let half = 2.776_445_105_197_793_4 * 2.5f64.sqrt() / 5f64.sqrt();
+        assert!((lo - (3.0 - half)).abs() < 1e-9 && (hi - (3.0 + half)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn wilson_golden() {
+        // Reference: statsmodels proportion_confint(82, 90, method='wilson')
+        // → (0.8342945337394592, 0.9542695074632055); (0, 10) → (0.0, 0.27753279986288926)
+        let (lo, hi) = wilson_ci95(82, 90).unwrap();
+        assert!((lo - 0.834_294_533_739_459_2).abs() < 1e-9, "{lo}");
+        assert!((hi - 0.954_269_507_463_205_5).abs() < 1e-9, "{hi}");
+        let (lo0, hi0) = wilson_ci95(0, 10).unwrap();
+        assert!(lo0.abs() < 1e-12, "{lo0}");
+        assert!((hi0 - 0.277_532_799_862_889_26).abs() < 1e-9, "{hi0}");
+        assert!(wilson_ci95(1, 0).is_err());
+    }
+}

@@ -1,0 +1,70 @@
+//! CIFAR-10: where it lives, loading it ([`cifar`]), augmenting it ([`augment`]) and fetching the
+//! official archive ([`fetch`]).
+//!
+//! The location comes from, in order: the `--data-dir` flag, the `ECNP_DATA_DIR` environment
+//! variable, then the user cache (`$ECNP_CACHE`, else the platform cache dir + `/ecnp`), where
+//! `ecnp data fetch` installs it.
+
+pub mod augment;
+pub mod cifar;
+pub mod fetch;
+pub mod synthetic;
+
+use std::path::{Path, PathBuf};
+
+pub use cifar::{Cifar10, Normalization, Source, Split};
+
+/// The environment variable naming the data location.
+pub const DATA_DIR_ENV: &str = "ECNP_DATA_DIR";
+/// The environment variable overriding the user cache root.
+pub const CACHE_ENV: &str = "ECNP_CACHE";
+
+/// A resolved data location and where it came from.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct DataLocation {
+    /// The path to search.
+    pub path: PathBuf,
+    /// `--data-dir`, `ECNP_DATA_DIR` or `user cache`.
+    pub origin: &'static str,
+}
+
+/// The project's user cache root: `$ECNP_CACHE`, else `<platform cache dir>/ecnp`.
+pub fn cache_root() -> PathBuf {
+    match std::env::var_os(CACHE_ENV) {
+        Some(v) if !v.is_empty() => PathBuf::from(v),
+        _ => dirs::cache_dir().unwrap_or_else(|| PathBuf::from(".cache")).join("ecnp"),
+    }
+}
+
+/// Resolve the data location: flag, then environment, then user cache.
+pub fn resolve(flag: Option<&Path>) -> DataLocation {
+    if let Some(p) = flag {
+        return DataLocation { path: p.to_path_buf(), origin: "--data-dir" };
+    }
+    match std::env::var_os(DATA_DIR_ENV) {
+        Some(v) if !v.is_empty() => DataLocation { path: PathBuf::from(v), origin: DATA_DIR_ENV },
+        _ => DataLocation { path: cache_root().join(cifar::ARCHIVE_DIR), origin: "user cache" },
+    }
+}
+
+/// Resolve, find and load CIFAR-10 in one step.
+pub fn load(flag: Option<&Path>) -> Result<(Source, Cifar10), crate::VisionError> {
+    let loc = resolve(flag);
+    let source = Source::find(&loc.path, loc.origin)?;
+    let data = source.load()?;
+    Ok((source, data))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn flag_wins_and_missing_location_is_named() {
+        let loc = resolve(Some(Path::new("/nowhere/cifar")));
+        assert_eq!(loc.origin, "--data-dir");
+        let err = Source::find(&loc.path, loc.origin).unwrap_err().to_string();
+        assert!(err.starts_with("no CIFAR-10 found at /nowhere/cifar (--data-dir)"), "{err}");
+        assert!(err.contains("ecnp data fetch"));
+    }
+}

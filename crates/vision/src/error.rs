@@ -1,0 +1,100 @@
+//! Errors of the vision crate.
+
+use std::path::PathBuf;
+
+use thiserror::Error;
+
+/// What can go wrong loading data or running a pipeline. Data errors name the file, what was
+/// expected and what was found.
+#[derive(Debug, Error)]
+pub enum VisionError {
+    /// No CIFAR-10 at the resolved location.
+    #[error(
+        "no CIFAR-10 found at {path} ({source_of_path}): expected data_batch_1.bin … data_batch_5.bin \
+         and test_batch.bin, or cifar-10-binary.tar.gz; run `ecnp data fetch` or pass --data-dir"
+    )]
+    NotFound {
+        /// The location that was searched.
+        path: PathBuf,
+        /// Where that location came from (flag, environment, cache).
+        source_of_path: String,
+    },
+    /// A batch file is missing from an otherwise valid location.
+    #[error("{file}: missing; expected it beside the other CIFAR-10 batch files (re-fetch with `ecnp data fetch`)")]
+    MissingFile {
+        /// The file that should be there.
+        file: PathBuf,
+    },
+    /// A batch file whose size is not 10,000 records of 3,073 bytes.
+    #[error("{file}: expected {expected} bytes (10,000 records of 3,073 bytes), found {found}; the file is truncated or not CIFAR-10 binary")]
+    BadSize {
+        /// The offending file.
+        file: PathBuf,
+        /// The size it must have.
+        expected: u64,
+        /// The size it has.
+        found: u64,
+    },
+    /// A label byte outside 0..=9.
+    #[error("{file}: record {record} has label {label}, expected 0..=9; the file is corrupt")]
+    BadLabel {
+        /// The offending file.
+        file: PathBuf,
+        /// Index of the record within the file.
+        record: usize,
+        /// The label byte found.
+        label: u8,
+    },
+    /// A `.tar.gz` that cannot be read to the end.
+    #[error("{file}: cannot read the archive ({why}); it is truncated or corrupt, delete it and fetch again")]
+    Archive {
+        /// The archive.
+        file: PathBuf,
+        /// The underlying reason.
+        why: String,
+    },
+    /// A download whose checksum does not match.
+    #[error("{file}: MD5 {found} does not match the official {expected}; the download is corrupt, nothing was installed")]
+    Checksum {
+        /// The downloaded file.
+        file: PathBuf,
+        /// The official checksum.
+        expected: String,
+        /// The checksum of what arrived.
+        found: String,
+    },
+    /// A download that failed.
+    #[error("downloading {url} failed: {why}")]
+    Download {
+        /// The address.
+        url: String,
+        /// The reason.
+        why: String,
+    },
+    /// An I/O error on a named path.
+    #[error("{path}: {source}")]
+    Io {
+        /// The path being read or written.
+        path: PathBuf,
+        /// The error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// An error from libtorch.
+    #[error("libtorch: {0}")]
+    Torch(#[from] tch::TchError),
+    /// An error from the core operators or noise.
+    #[error(transparent)]
+    Core(#[from] ecnp_core::CoreError),
+    /// A bad setting.
+    #[error("{0}")]
+    Config(String),
+}
+
+impl VisionError {
+    /// Wrap an I/O error with the path it concerns.
+    pub fn io(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> VisionError {
+        let path = path.into();
+        move |source| VisionError::Io { path, source }
+    }
+}

@@ -1,0 +1,13 @@
+//! # ecnp-vision
+//!
+//! The vision side of *Energy-Conserved Neural Pipelines* on libtorch (tch): the energy operators on
+//! batched tensors ([`ops`]), boundary noise on tensors ([`noise`]) and CIFAR-10 ([`data`]).
+
+#![warn(missing_docs)]
+
+pub mod data;
+pub mod error;
+pub mod noise;
+pub mod ops;
+
+pub use error::VisionError;
