@@ -28,7 +28,7 @@ endif
 CARGO := cargo
 BIN   := target/release/ecnp
 
-.PHONY: help setup build test reproduce bench clean-deps
+.PHONY: help setup build test reproduce bench tables clean-deps
 
 help:
 	@echo "make reproduce   set up, then run the main job (PRESET=$(PRESET), OUT=$(OUT))"
@@ -45,7 +45,18 @@ test: setup
 	ECNP_DATA_DIR="$(TEST_DATA_DIR)" $(CARGO) test --release --workspace
 
 reproduce: build
-	$(BIN) data check
+	$(BIN) reproduce all --preset $(PRESET) --out $(OUT)
+
+# Regenerate docs/results-<preset>.md from a finished run's result files.
+tables: build
+	$(BIN) tables --results $(OUT) --markdown docs/results-$(PRESET).md --heading "Results, $(PRESET) preset"
+
+# Throughput of ecnp beside PyTorch on this machine (same model, step, threads).
+bench: build
+	@mkdir -p runs
+	$(BIN) bench --json > runs/bench-ecnp.json
+	.venv/bin/python bench/reference_pytorch.py > runs/bench-pytorch.json
+	@.venv/bin/python bench/compare.py runs/bench-ecnp.json runs/bench-pytorch.json
 
 clean-deps:
 	rm -rf .deps .venv

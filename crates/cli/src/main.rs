@@ -20,6 +20,16 @@ enum Command {
     /// CIFAR-10: check a copy or fetch the official archive.
     #[command(subcommand)]
     Data(cmd::data::DataCommand),
+    /// Train one model into a run folder (or report the one already there).
+    Train(cmd::train::TrainArgs),
+    /// Evaluate one trained model under a noise sweep.
+    Eval(cmd::eval::EvalArgs),
+    /// Run experiments (train what is missing, evaluate, write results) and print the tables.
+    Reproduce(cmd::reproduce::ReproduceArgs),
+    /// Training and evaluation throughput of the depth-2 pipeline.
+    Bench(cmd::bench::BenchArgs),
+    /// Print the tables of finished results, optionally as Markdown.
+    Tables(cmd::tables::TablesArgs),
 }
 
 fn main() -> ExitCode {
@@ -30,6 +40,11 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Data(c) => cmd::data::run(c),
+        Command::Train(a) => cmd::train::run(a),
+        Command::Eval(a) => cmd::eval::run(a),
+        Command::Reproduce(a) => cmd::reproduce::run(a),
+        Command::Bench(a) => cmd::bench::run(a),
+        Command::Tables(a) => cmd::tables::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

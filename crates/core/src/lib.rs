@@ -13,6 +13,7 @@ pub mod energy;
 pub mod error;
 pub mod noise;
 pub mod position;
+pub mod results;
 pub mod rng;
 pub mod stats;
 

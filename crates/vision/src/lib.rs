@@ -9,5 +9,12 @@ pub mod data;
 pub mod error;
 pub mod noise;
 pub mod ops;
+pub mod train;
+pub mod checkpoint;
+pub mod eval;
+pub mod experiment;
+pub mod reproduce;
 
 pub use error::VisionError;
+
+pub mod model;

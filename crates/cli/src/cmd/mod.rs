@@ -1,3 +1,9 @@
 //! The subcommands, one module each.
 
+pub mod bench;
+pub mod common;
 pub mod data;
+pub mod eval;
+pub mod train;
+pub mod reproduce;
+pub mod tables;

@@ -1,0 +1,79 @@
+"""The depth-2 pipeline and its training step in PyTorch, timed like `ecnp bench`.
+
+Same model (module A, one block, head; d = 64), same step (cross-entropy, Adam lr 1e-3, batch 256),
+same evaluation (batch 1000, no grad), same thread settings (intra-op = all cores unless --threads,
+inter-op 1), random CIFAR-shaped data. Prints one JSON object.
+"""
+import argparse
+import json
+import os
+import time
+
+import torch
+from torch import nn
+
+
+class Pipeline(nn.Module):
+    def __init__(self, d=64, depth=2):
+        super().__init__()
+        self.module_a = nn.Sequential(
+            nn.Conv2d(3, 32, 3, padding=1), nn.BatchNorm2d(32), nn.ReLU(), nn.MaxPool2d(2),
+            nn.Conv2d(32, 64, 3, padding=1), nn.BatchNorm2d(64), nn.ReLU(), nn.MaxPool2d(2),
+            nn.Conv2d(64, d, 3, padding=1), nn.BatchNorm2d(d), nn.ReLU(),
+            nn.AdaptiveAvgPool2d(1), nn.Flatten(),
+        )
+        self.blocks = nn.ModuleList(
+            nn.Sequential(nn.Linear(d, d), nn.BatchNorm1d(d), nn.ReLU()) for _ in range(depth - 1)
+        )
+        self.head = nn.Linear(d, 10)
+
+    def forward(self, x):
+        x = self.module_a(x)
+        for b in self.blocks:
+            x = b(x)
+        return self.head(x)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--threads", type=int, default=os.cpu_count())
+    ap.add_argument("--train-steps", type=int, default=30)
+    ap.add_argument("--eval-batches", type=int, default=10)
+    a = ap.parse_args()
+    torch.set_num_threads(a.threads)
+    torch.set_num_interop_threads(1)
+    torch.manual_seed(0)
+    net = Pipeline()
+    assert sum(p.numel() for p in net.parameters()) == 61_578
+    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
+    x = torch.randn(256, 3, 32, 32)
+    y = torch.randint(0, 10, (256,))
+
+    def step():
+        loss = nn.functional.cross_entropy(net(x), y)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+
+    net.train()
+    for _ in range(5):
+        step()
+    t0 = time.perf_counter()
+    for _ in range(a.train_steps):
+        step()
+    train_ips = a.train_steps * 256 / (time.perf_counter() - t0)
+
+    net.eval()
+    xe = torch.randn(1000, 3, 32, 32)
+    with torch.no_grad():
+        net(xe).sum().item()
+        t0 = time.perf_counter()
+        for _ in range(a.eval_batches):
+            net(xe).sum().item()
+        eval_ips = a.eval_batches * 1000 / (time.perf_counter() - t0)
+    print(json.dumps({"impl": f"pytorch {torch.__version__}", "threads": a.threads,
+                      "train_img_per_s": round(train_ips, 1), "eval_img_per_s": round(eval_ips, 1)}))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,144 @@
+//! `ecnp reproduce all --preset smoke` end to end: result files, table shapes, R(0) = 100, the
+//! checkpoints PyTorch can open, and a run killed mid-way that resumes without redoing finished work
+//! and ends with exactly the numbers of an uninterrupted run.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant, SystemTime};
+
+use ecnp_core::results::ExperimentResult;
+
+/// The data folder: the real copy when configured, else a synthetic one in the official layout.
+fn data_dir(tmp: &Path) -> PathBuf {
+    match std::env::var_os("ECNP_DATA_DIR").filter(|d| !d.is_empty()) {
+        Some(d) => PathBuf::from(d),
+        None => {
+            let d = tmp.join("synthetic-cifar");
+            ecnp_vision::data::synthetic::write_dir(&d, 3).unwrap();
+            d
+        }
+    }
+}
+
+fn reproduce(data: &Path, out: &Path) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_ecnp"));
+    c.args(["reproduce", "all", "--preset", "smoke", "--threads", "2", "--device", "cpu", "--out"])
+        .arg(out)
+        .arg("--data-dir")
+        .arg(data)
+        // The shipped experiment files, whatever the test's working directory.
+        .arg("--experiments-dir")
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../experiments"));
+    c
+}
+
+fn result(out: &Path, exp: &str) -> ExperimentResult {
+    let bytes = std::fs::read(out.join("results").join(format!("{exp}.json"))).unwrap();
+    serde_json::from_slice(&bytes).unwrap()
+}
+
+fn finished_models(out: &Path) -> Vec<PathBuf> {
+    let Ok(rd) = std::fs::read_dir(out.join("models")) else { return vec![] };
+    let mut v: Vec<PathBuf> = rd
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.join("meta.json").is_file())
+        .collect();
+    v.sort();
+    v
+}
+
+fn mtime(p: &Path) -> SystemTime {
+    std::fs::metadata(p).unwrap().modified().unwrap()
+}
+
+#[test]
+fn smoke_reproduce_then_kill_and_resume() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = data_dir(tmp.path());
+
+    // 1. An uninterrupted run.
+    let full = tmp.path().join("full");
+    let out = reproduce(&data, &full).output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    for (exp, rows, sigmas) in [("exp1", 15 * 6, 6), ("exp2", 8 * 5, 5), ("exp3", 2 * 20, 5)] {
+        let r = result(&full, exp);
+        assert_eq!(r.rows.len(), rows, "{exp}");
+        assert_eq!(r.preset, "smoke");
+        assert!(r.preset_changes.iter().any(|c| c == "epochs 30 → 1"), "{:?}", r.preset_changes);
+        let distinct: std::collections::BTreeSet<String> = r.rows.iter().map(|x| x.sigma.to_string()).collect();
+        assert_eq!(distinct.len(), sigmas);
+        for row in r.rows.iter().filter(|x| x.sigma == 0.0) {
+            assert_eq!(row.retained, 100.0, "R(0) must be exactly 100: {row:?}");
+            assert_eq!(row.accuracy, row.clean_accuracy);
+        }
+        let csv = std::fs::read_to_string(full.join("results").join(format!("{exp}.csv"))).unwrap();
+        assert_eq!(csv.lines().count(), rows + 1);
+    }
+    // Exp 3 reuses Exp 2's depth-3 models: 15 + 6 new = 21 models in all.
+    assert_eq!(finished_models(&full).len(), 21);
+    assert!(stdout.contains("[exp3 1/2] reuse"), "{stdout}");
+    // Table 2: 6 σ rows; its header has both conditions' ours/paper columns and Welch's p.
+    assert!(stdout.contains("│ σ   │ baseline (ours) │ baseline (paper) │ penalty (ours)"), "{stdout}");
+    assert!(stdout.contains("Welch p"));
+    assert!(stdout.contains("│ 0.2 │"));
+    assert!(stdout.contains("σ=0.1 conservation: ours (paper)"));
+    assert!(stdout.contains("│ systematic_bias │"));
+
+    // 2. The checkpoints open in PyTorch's safetensors, with BN running statistics included.
+    if let Some(venv) = std::env::var_os("VIRTUAL_ENV") {
+        let python = Path::new(&venv).join("bin/python");
+        if python.exists() {
+            let weights = finished_models(&full)[0].join("model.safetensors");
+            let out = Command::new(python)
+                .args(["-c", "import sys; from safetensors.torch import load_file; d = load_file(sys.argv[1]); print(sorted(d)[0], len(d), tuple(d['module_a.conv1.weight'].shape))"])
+                .arg(&weights)
+                .output()
+                .unwrap();
+            let s = String::from_utf8_lossy(&out.stdout);
+            assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+            assert!(s.contains("(32, 3, 3, 3)"), "{s}");
+        }
+    }
+
+    // 3. Kill a run after its second model is saved, then resume it.
+    let resumed = tmp.path().join("resumed");
+    let mut child = reproduce(&data, &resumed).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+    let t0 = Instant::now();
+    while finished_models(&resumed).len() < 2 {
+        assert!(t0.elapsed() < Duration::from_secs(300), "no model finished in time");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let before: Vec<(PathBuf, SystemTime)> = finished_models(&resumed)
+        .into_iter()
+        .map(|p| {
+            let m = mtime(&p.join("meta.json"));
+            (p, m)
+        })
+        .collect();
+    assert!(before.len() >= 2 && before.len() < 21, "killed too late: {}", before.len());
+    let out = reproduce(&data, &resumed).output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}");
+    for (p, m) in &before {
+        assert_eq!(mtime(&p.join("meta.json")), *m, "{} was retrained", p.display());
+        let key = p.file_name().unwrap().to_string_lossy();
+        let line = stdout.lines().find(|l| l.contains(&format!("(model {key})"))).unwrap();
+        assert!(line.contains("] reuse "), "{line}");
+    }
+    assert_eq!(stdout.matches(" train pipeline").count(), 21 - before.len(), "{stdout}");
+    // Same build, same threads, same seeds: the resumed run's numbers equal the uninterrupted run's.
+    for exp in ["exp1", "exp2", "exp3"] {
+        let (a, b) = (result(&full, exp), result(&resumed, exp));
+        assert_eq!(a.rows, b.rows, "{exp}");
+    }
+    // No temporary folders are left behind.
+    let leftovers: Vec<_> = std::fs::read_dir(resumed.join("models"))
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(".tmp."))
+        .collect();
+    assert!(leftovers.is_empty(), "stray temporaries: {leftovers:?}");
+}

@@ -1,0 +1,175 @@
+//! The result files every experiment writes and the report reads: plain data, no tensors.
+//!
+//! `results/<exp>.json` is one [`ExperimentResult`]; the CSV beside it has one line per
+//! [`ResultRow`]. The paper's reported values travel with the result as [`PaperPoint`]s so that a
+//! table can put them beside ours without knowing the paper.
+
+use serde::{Deserialize, Serialize};
+
+/// One measured cell: a trained model evaluated under one noise setting.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ResultRow {
+    /// Key of the trained model.
+    pub model_key: String,
+    /// Architecture name (`pipeline`, `resnet18`).
+    pub arch: String,
+    /// Pipeline depth, where it applies.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth: Option<usize>,
+    /// ResNet normalisation (`bn` / `none`), where it applies.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub norm: Option<String>,
+    /// Condition name.
+    pub condition: String,
+    /// Energy budget of the condition where it has one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub e0: Option<f64>,
+    /// Training seed.
+    pub seed: u64,
+    /// Noise kind name.
+    pub noise: String,
+    /// Noise level.
+    pub sigma: f64,
+    /// `first` or `every`.
+    pub boundaries: String,
+    /// Whether σ was scaled per condition to a matched SNR.
+    #[serde(default)]
+    pub snr_matched: bool,
+    /// Accuracy under this noise (%).
+    pub accuracy: f64,
+    /// Clean accuracy of the same model through the same path (%).
+    pub clean_accuracy: f64,
+    /// `accuracy / clean_accuracy · 100`.
+    pub retained: f64,
+}
+
+/// A value the paper reports, identified by the same fields as a [`ResultRow`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PaperPoint {
+    /// Condition name.
+    pub condition: String,
+    /// Depth, where it applies.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth: Option<usize>,
+    /// ResNet normalisation, where it applies.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub norm: Option<String>,
+    /// Noise kind name.
+    pub noise: String,
+    /// Noise level.
+    pub sigma: f64,
+    /// Retained accuracy (%), or the robot's success count where `successes` applies.
+    pub retained: f64,
+    /// Its standard deviation where the paper gives one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub std: Option<f64>,
+}
+
+/// Everything one experiment measured, with the settings that produced it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ExperimentResult {
+    /// Experiment id (`exp1`, …).
+    pub experiment: String,
+    /// Human title.
+    pub title: String,
+    /// Which table layout presents it.
+    pub table: String,
+    /// Preset name.
+    pub preset: String,
+    /// What the preset changed relative to the paper's protocol, one line each (empty for `paper`).
+    pub preset_changes: Vec<String>,
+    /// Seeds trained.
+    pub seeds: Vec<u64>,
+    /// Training epochs actually run.
+    pub epochs: usize,
+    /// Training images per model.
+    pub train_images: usize,
+    /// Test images each cell is evaluated on.
+    pub test_images: usize,
+    /// Input normalisation (channel means, stds).
+    pub normalization: ([f32; 3], [f32; 3]),
+    /// Device and threads.
+    pub device: String,
+    /// Intra-op threads.
+    pub threads: i32,
+    /// The measured cells.
+    pub rows: Vec<ResultRow>,
+    /// The paper's values for the same cells.
+    pub paper: Vec<PaperPoint>,
+}
+
+impl ExperimentResult {
+    /// The CSV of the rows (header + one line each).
+    pub fn to_csv(&self) -> String {
+        let mut s = String::from(
+            "experiment,preset,model_key,arch,depth,norm,condition,e0,seed,noise,sigma,boundaries,snr_matched,accuracy,clean_accuracy,retained\n",
+        );
+        for r in &self.rows {
+            let opt = |v: Option<String>| v.unwrap_or_default();
+            s.push_str(&format!(
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.4}\n",
+                self.experiment,
+                self.preset,
+                r.model_key,
+                r.arch,
+                opt(r.depth.map(|d| d.to_string())),
+                opt(r.norm.clone()),
+                r.condition,
+                opt(r.e0.map(|e| e.to_string())),
+                r.seed,
+                r.noise,
+                r.sigma,
+                r.boundaries,
+                r.snr_matched,
+                r.accuracy,
+                r.clean_accuracy,
+                r.retained
+            ));
+        }
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn csv_has_one_line_per_row() {
+        let row = ResultRow {
+            model_key: "k".into(),
+            arch: "pipeline".into(),
+            depth: Some(2),
+            norm: None,
+            condition: "baseline".into(),
+            e0: None,
+            seed: 42,
+            noise: "gaussian".into(),
+            sigma: 0.1,
+            boundaries: "first".into(),
+            snr_matched: false,
+            accuracy: 50.0,
+            clean_accuracy: 80.0,
+            retained: 62.5,
+        };
+        let r = ExperimentResult {
+            experiment: "exp1".into(),
+            title: "t".into(),
+            table: "seeds".into(),
+            preset: "smoke".into(),
+            preset_changes: vec![],
+            seeds: vec![42],
+            epochs: 1,
+            train_images: 10,
+            test_images: 10,
+            normalization: ([0.5; 3], [0.25; 3]),
+            device: "cpu".into(),
+            threads: 2,
+            rows: vec![row.clone(), row],
+            paper: vec![],
+        };
+        let csv = r.to_csv();
+        assert_eq!(csv.lines().count(), 3);
+        assert!(csv.lines().nth(1).unwrap().ends_with("first,false,50.0000,80.0000,62.5000"));
+    }
+}

@@ -1,0 +1,71 @@
+//! A plain table (title, notes, header, rows) rendered as terminal text or Markdown via `tabled`.
+
+use tabled::builder::Builder;
+use tabled::settings::Style;
+
+/// A table ready to print.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Table {
+    /// Title line.
+    pub title: String,
+    /// Lines printed under the title: preset, seeds, data sizes, what the preset changed.
+    pub notes: Vec<String>,
+    /// Column names.
+    pub header: Vec<String>,
+    /// Cells, row by row.
+    pub rows: Vec<Vec<String>>,
+}
+
+impl Table {
+    fn grid(&self) -> Builder {
+        let mut b = Builder::default();
+        b.push_record(self.header.clone());
+        for r in &self.rows {
+            b.push_record(r.clone());
+        }
+        b
+    }
+
+    /// Terminal text.
+    pub fn to_text(&self) -> String {
+        let mut s = format!("{}\n", self.title);
+        for n in &self.notes {
+            s.push_str(&format!("  {n}\n"));
+        }
+        s.push_str(&self.grid().build().with(Style::sharp()).to_string());
+        s.push('\n');
+        s
+    }
+
+    /// Markdown (a `###` heading, the notes as a list, a pipe table).
+    pub fn to_markdown(&self) -> String {
+        let mut s = format!("### {}\n\n", self.title);
+        for n in &self.notes {
+            s.push_str(&format!("- {n}\n"));
+        }
+        if !self.notes.is_empty() {
+            s.push('\n');
+        }
+        s.push_str(&self.grid().build().with(Style::markdown()).to_string());
+        s.push_str("\n\n");
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn renders_both_ways() {
+        let t = Table {
+            title: "T".into(),
+            notes: vec!["n".into()],
+            header: vec!["a".into(), "b".into()],
+            rows: vec![vec!["1".into(), "2".into()]],
+        };
+        let md = t.to_markdown();
+        assert!(md.starts_with("### T\n\n- n\n\n| a | b |"), "{md}");
+        assert!(t.to_text().contains("│ 1 │ 2 │"), "{}", t.to_text());
+    }
+}

@@ -1,0 +1,327 @@
+//! The paper's tables from result files, ours beside the paper's.
+//!
+//! * `seeds` (Table 2): retained % per σ and condition, mean ± std over seeds, Welch's p for
+//!   conservation vs baseline;
+//! * `depth` (Table 3): retained % by depth at σ = 0.1 and 0.2, plus the whole depth × σ grid;
+//! * `noise` (Table 4): retained % by noise type at σ = 0.2 with the advantage, plus the whole grid.
+
+use std::collections::BTreeMap;
+
+use ecnp_core::results::{ExperimentResult, PaperPoint, ResultRow};
+use ecnp_core::stats::{mean, sample_std, welch_t_test};
+
+use crate::table::Table;
+
+/// Identifies a cell across seeds: condition, depth, norm, noise, σ (as text, so it can be a key).
+#[derive(Clone, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct CellKey {
+    /// Condition name.
+    pub condition: String,
+    /// Depth if any.
+    pub depth: Option<usize>,
+    /// Norm if any.
+    pub norm: Option<String>,
+    /// Noise name.
+    pub noise: String,
+    /// σ, formatted.
+    pub sigma: String,
+}
+
+/// σ as a key: the shortest text that round-trips.
+pub fn sigma_key(s: f64) -> String {
+    format!("{s}")
+}
+
+fn key_of(r: &ResultRow) -> CellKey {
+    CellKey {
+        condition: r.condition.clone(),
+        depth: r.depth,
+        norm: r.norm.clone(),
+        noise: r.noise.clone(),
+        sigma: sigma_key(r.sigma),
+    }
+}
+
+/// Retained values over seeds, per cell.
+pub fn by_cell(result: &ExperimentResult) -> BTreeMap<CellKey, Vec<f64>> {
+    let mut m: BTreeMap<CellKey, Vec<f64>> = BTreeMap::new();
+    for r in &result.rows {
+        m.entry(key_of(r)).or_default().push(r.retained);
+    }
+    m
+}
+
+/// The paper's value for a cell.
+pub fn paper_for<'a>(result: &'a ExperimentResult, k: &CellKey) -> Option<&'a PaperPoint> {
+    result.paper.iter().find(|p| {
+        p.condition == k.condition
+            && p.depth == k.depth
+            && p.norm == k.norm
+            && p.noise == k.noise
+            && sigma_key(p.sigma) == k.sigma
+    })
+}
+
+/// The header notes every table carries: preset, what it changed, seeds, sizes.
+pub fn notes(result: &ExperimentResult) -> Vec<String> {
+    let mut n = vec![format!(
+        "preset: {} · n = {} seed{} ({}) · {} epochs · {} training images · {} test images · {} threads on {}",
+        result.preset,
+        result.seeds.len(),
+        if result.seeds.len() == 1 { "" } else { "s" },
+        result.seeds.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", "),
+        result.epochs,
+        result.train_images,
+        result.test_images,
+        result.threads,
+        result.device
+    )];
+    if result.preset_changes.is_empty() {
+        n.push("the paper's protocol, unchanged".into());
+    } else {
+        n.push(format!("preset changes vs the paper: {}", result.preset_changes.join("; ")));
+    }
+    n
+}
+
+fn mean_std(v: &[f64]) -> String {
+    let m = mean(v).unwrap_or(f64::NAN);
+    if v.len() > 1 {
+        format!("{m:.1} ± {:.1}", sample_std(v).unwrap_or(f64::NAN))
+    } else {
+        format!("{m:.1}")
+    }
+}
+
+fn paper_text(p: Option<&PaperPoint>) -> String {
+    match p {
+        Some(p) => match p.std {
+            Some(s) => format!("{:.1} ± {s:.1}", p.retained),
+            None => format!("{:.1}", p.retained),
+        },
+        None => "–".into(),
+    }
+}
+
+fn sigmas(result: &ExperimentResult) -> Vec<String> {
+    let mut seen: Vec<(f64, String)> = vec![];
+    for r in &result.rows {
+        if !seen.iter().any(|(_, s)| *s == sigma_key(r.sigma)) {
+            seen.push((r.sigma, sigma_key(r.sigma)));
+        }
+    }
+    seen.sort_by(|a, b| a.0.total_cmp(&b.0));
+    seen.into_iter().map(|(_, s)| s).collect()
+}
+
+fn distinct<T: Clone + PartialEq>(rows: &[ResultRow], f: impl Fn(&ResultRow) -> T) -> Vec<T> {
+    let mut v: Vec<T> = vec![];
+    for r in rows {
+        let x = f(r);
+        if !v.contains(&x) {
+            v.push(x);
+        }
+    }
+    v
+}
+
+/// Table 2's layout: σ × condition, mean ± std over seeds, the paper beside, Welch's p.
+pub fn seeds_table(result: &ExperimentResult) -> Table {
+    let cells = by_cell(result);
+    let conditions = distinct(&result.rows, |r| r.condition.clone());
+    let noise = result.rows.first().map(|r| r.noise.clone()).unwrap_or_default();
+    let depth = result.rows.first().and_then(|r| r.depth);
+    let mut header = vec!["σ".to_string()];
+    for c in &conditions {
+        header.push(format!("{c} (ours)"));
+        header.push(format!("{c} (paper)"));
+    }
+    let has_pair = conditions.iter().any(|c| c == "conservation") && conditions.iter().any(|c| c == "baseline");
+    if has_pair {
+        header.push("cons − base (pp)".into());
+        header.push("Welch p".into());
+    }
+    let mut rows = vec![];
+    for s in sigmas(result) {
+        let key = |c: &str| CellKey { condition: c.into(), depth, norm: None, noise: noise.clone(), sigma: s.clone() };
+        let mut row = vec![s.clone()];
+        for c in &conditions {
+            let k = key(c);
+            row.push(cells.get(&k).map(|v| mean_std(v)).unwrap_or("–".into()));
+            row.push(paper_text(paper_for(result, &k)));
+        }
+        if has_pair {
+            let (a, b) = (cells.get(&key("conservation")), cells.get(&key("baseline")));
+            match (a, b) {
+                (Some(a), Some(b)) => {
+                    row.push(format!("{:+.1}", mean(a).unwrap_or(0.0) - mean(b).unwrap_or(0.0)));
+                    row.push(match welch_t_test(a, b) {
+                        Ok(w) if w.p < 1e-3 => format!("{:.1e}", w.p),
+                        Ok(w) => format!("{:.3}", w.p),
+                        Err(_) => "n/a (1 seed)".into(),
+                    });
+                }
+                _ => row.extend(["–".to_string(), "–".to_string()]),
+            }
+        }
+        rows.push(row);
+    }
+    Table { title: format!("{} — retained % ({noise} noise)", result.title), notes: notes(result), header, rows }
+}
+
+/// Table 3's layout: depth rows, (σ, condition) columns at the paper's two σ, ours (paper).
+pub fn depth_table(result: &ExperimentResult, focus: &[f64]) -> Table {
+    let cells = by_cell(result);
+    let conditions = distinct(&result.rows, |r| r.condition.clone());
+    let depths = distinct(&result.rows, |r| r.depth);
+    let noise = result.rows.first().map(|r| r.noise.clone()).unwrap_or_default();
+    let mut header = vec!["depth".to_string()];
+    for s in focus {
+        for c in &conditions {
+            header.push(format!("σ={s} {c}: ours (paper)"));
+        }
+    }
+    let mut rows = vec![];
+    for d in &depths {
+        let mut row = vec![d.map(|d| d.to_string()).unwrap_or_default()];
+        for s in focus {
+            for c in &conditions {
+                let k = CellKey { condition: c.clone(), depth: *d, norm: None, noise: noise.clone(), sigma: sigma_key(*s) };
+                let ours = cells.get(&k).map(|v| mean_std(v)).unwrap_or("–".into());
+                row.push(format!("{ours} ({})", paper_text(paper_for(result, &k))));
+            }
+        }
+        rows.push(row);
+    }
+    Table { title: format!("{} — retained %", result.title), notes: notes(result), header, rows }
+}
+
+/// The whole grid: one row per (condition, depth/norm, noise), one column per σ.
+pub fn grid_table(result: &ExperimentResult) -> Table {
+    let cells = by_cell(result);
+    let ss = sigmas(result);
+    let mut header = vec!["condition".to_string(), "model".into(), "noise".into()];
+    header.extend(ss.iter().map(|s| format!("σ={s}")));
+    let mut rows = vec![];
+    let groups = distinct(&result.rows, |r| (r.condition.clone(), r.depth, r.norm.clone(), r.noise.clone()));
+    for (c, d, n, noise) in groups {
+        let model = match (&d, &n) {
+            (Some(d), _) => format!("depth {d}"),
+            (None, Some(n)) => format!("norm {n}"),
+            _ => String::new(),
+        };
+        let mut row = vec![c.clone(), model, noise.clone()];
+        for s in &ss {
+            let k = CellKey { condition: c.clone(), depth: d, norm: n.clone(), noise: noise.clone(), sigma: s.clone() };
+            row.push(cells.get(&k).map(|v| mean_std(v)).unwrap_or("–".into()));
+        }
+        rows.push(row);
+    }
+    Table { title: format!("{} — full grid, retained %", result.title), notes: vec![], header, rows }
+}
+
+/// Table 4's layout: noise types at one σ, baseline vs conservation, the advantage, the paper beside.
+pub fn noise_table(result: &ExperimentResult, sigma: f64) -> Table {
+    let cells = by_cell(result);
+    let noises = distinct(&result.rows, |r| r.noise.clone());
+    let depth = result.rows.first().and_then(|r| r.depth);
+    let header = ["noise", "baseline (ours)", "conservation (ours)", "advantage (ours)", "baseline (paper)", "conservation (paper)", "advantage (paper)"]
+        .map(String::from)
+        .to_vec();
+    let mut rows = vec![];
+    for n in noises {
+        let k = |c: &str| CellKey { condition: c.into(), depth, norm: None, noise: n.clone(), sigma: sigma_key(sigma) };
+        let get = |c: &str| cells.get(&k(c)).and_then(|v| mean(v).ok());
+        let pget = |c: &str| paper_for(result, &k(c)).map(|p| p.retained);
+        let fmt = |v: Option<f64>| v.map(|v| format!("{v:.1}")).unwrap_or("–".into());
+        let adv = |a: Option<f64>, b: Option<f64>| match (a, b) {
+            (Some(a), Some(b)) => format!("{:+.1}", a - b),
+            _ => "–".into(),
+        };
+        let (b, c, pb, pc) = (get("baseline"), get("conservation"), pget("baseline"), pget("conservation"));
+        rows.push(vec![n.clone(), fmt(b), fmt(c), adv(c, b), fmt(pb), fmt(pc), adv(pc, pb)]);
+    }
+    Table { title: format!("{} — retained % at σ = {sigma}", result.title), notes: notes(result), header, rows }
+}
+
+/// The tables of a result, by its layout: the paper's table first, then the full grid.
+pub fn tables_for(result: &ExperimentResult) -> Vec<Table> {
+    let main = match result.table.as_str() {
+        "seeds" => seeds_table(result),
+        "depth" => depth_table(result, &[0.1, 0.2]),
+        "noise" => noise_table(result, 0.2),
+        _ => grid_table(result),
+    };
+    vec![main, grid_table(result)]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(cond: &str, seed: u64, sigma: f64, retained: f64) -> ResultRow {
+        ResultRow {
+            model_key: format!("{cond}{seed}"),
+            arch: "pipeline".into(),
+            depth: Some(2),
+            norm: None,
+            condition: cond.into(),
+            e0: None,
+            seed,
+            noise: "gaussian".into(),
+            sigma,
+            boundaries: "first".into(),
+            snr_matched: false,
+            accuracy: retained * 0.8,
+            clean_accuracy: 80.0,
+            retained,
+        }
+    }
+
+    fn result(rows: Vec<ResultRow>) -> ExperimentResult {
+        ExperimentResult {
+            experiment: "exp1".into(),
+            title: "E1".into(),
+            table: "seeds".into(),
+            preset: "smoke".into(),
+            preset_changes: vec!["epochs 30 → 1".into()],
+            seeds: vec![1, 2, 3],
+            epochs: 1,
+            train_images: 200,
+            test_images: 200,
+            normalization: ([0.5; 3], [0.2; 3]),
+            device: "Cpu".into(),
+            threads: 2,
+            rows,
+            paper: vec![PaperPoint {
+                condition: "baseline".into(),
+                depth: Some(2),
+                norm: None,
+                noise: "gaussian".into(),
+                sigma: 0.1,
+                retained: 58.3,
+                std: Some(1.1),
+            }],
+        }
+    }
+
+    #[test]
+    fn seeds_table_aggregates_and_tests() {
+        let mut rows = vec![];
+        for (seed, b, c) in [(1, 50.0, 90.0), (2, 52.0, 91.0), (3, 54.0, 92.0)] {
+            rows.extend([row("baseline", seed, 0.0, 100.0), row("conservation", seed, 0.0, 100.0)]);
+            rows.extend([row("baseline", seed, 0.1, b), row("conservation", seed, 0.1, c)]);
+        }
+        let t = seeds_table(&result(rows));
+        assert_eq!(t.header.len(), 1 + 2 * 2 + 2);
+        assert_eq!(t.rows.len(), 2);
+        assert_eq!(t.rows[0][1], "100.0 ± 0.0");
+        // σ = 0.1: baseline 52 ± 2, paper 58.3 ± 1.1; conservation 91 ± 1; gap +39.
+        assert_eq!(&t.rows[1][..5], ["0.1", "52.0 ± 2.0", "58.3 ± 1.1", "91.0 ± 1.0", "–"]);
+        assert_eq!(t.rows[1][5], "+39.0");
+        // Welch: t = 39/sqrt(4/3 + 1/3) → p ≈ 1.3e-4 on ≈ 2.9 df; just check it is small.
+        let p: f64 = t.rows[1][6].parse().unwrap();
+        assert!(p < 1e-3, "{p}");
+        assert!(t.notes[0].starts_with("preset: smoke · n = 3 seeds (1, 2, 3)"));
+    }
+}

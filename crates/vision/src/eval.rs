@@ -1,0 +1,210 @@
+//! Evaluation under noise: accuracy and accuracy retained `R(σ) = Acc(σ)/Acc(0)·100`.
+//!
+//! The front of the network ([`BoundaryNet::features`]) does not depend on the noise, so it is
+//! computed once per model ([`front`]) and every (noise, σ) cell runs through the tail only. The
+//! noise of a cell is drawn from a generator seeded by (model, noise type, σ, boundaries); a
+//! systematic bias is drawn once per boundary for the whole evaluation.
+
+use ecnp_core::rng::{SeededRng, derive_seed, seeded};
+use ecnp_core::{Noise, NoiseKind};
+use serde::{Deserialize, Serialize};
+use tch::{Kind, Tensor};
+
+use crate::error::VisionError;
+use crate::model::{BoundaryNet, Condition};
+use crate::noise;
+use crate::ops;
+
+/// Where noise is injected.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Boundaries {
+    /// Boundary 0 only (after module A / the first stage boundary): Experiments 1 and 3.
+    First,
+    /// Every boundary (Experiments 2 and 4).
+    Every,
+}
+
+impl Boundaries {
+    /// The config name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Boundaries::First => "first",
+            Boundaries::Every => "every",
+        }
+    }
+}
+
+/// One evaluation setting.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Cell {
+    /// Noise kind.
+    pub noise: NoiseKind,
+    /// Noise level.
+    pub sigma: f64,
+    /// Where it enters.
+    pub boundaries: Boundaries,
+    /// Scale σ at each boundary by the condition's clean per-dimension RMS there (the SNR-matched
+    /// control); `None` = raw σ.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub snr_scale: Option<Vec<f64>>,
+}
+
+impl Cell {
+    /// The label that seeds this cell's noise.
+    pub fn label(&self, model_key: &str) -> String {
+        format!("{model_key}/{}/{}/{}", self.noise.name(), self.sigma, self.boundaries.name())
+    }
+}
+
+/// The noise-independent front of every test batch, computed once.
+pub struct Front {
+    /// Front activations, one tensor per batch.
+    pub features: Vec<Tensor>,
+    /// Labels, one tensor per batch.
+    pub labels: Vec<Tensor>,
+}
+
+/// Compute the front of `images` in batches of `batch` (evaluation mode, no gradients).
+pub fn front(net: &dyn BoundaryNet, images: &Tensor, labels: &Tensor, batch: i64) -> Front {
+    let _g = tch::no_grad_guard();
+    let n = images.size()[0];
+    let (mut features, mut ls) = (vec![], vec![]);
+    let mut start = 0;
+    while start < n {
+        let len = batch.min(n - start);
+        features.push(net.features(&images.narrow(0, start, len), false));
+        ls.push(labels.narrow(0, start, len));
+        start += len;
+    }
+    Front { features, labels: ls }
+}
+
+/// Noise state for one evaluation: the generator and the per-boundary bias vectors.
+struct Injector {
+    noise: Noise,
+    boundaries: Boundaries,
+    scale: Option<Vec<f64>>,
+    rng: SeededRng,
+    bias: Vec<Option<Vec<f64>>>,
+}
+
+impl Injector {
+    fn new(cell: &Cell, seed: u64) -> Result<Injector, VisionError> {
+        Ok(Injector {
+            noise: Noise::new(cell.noise, cell.sigma)?,
+            boundaries: cell.boundaries,
+            scale: cell.snr_scale.clone(),
+            rng: seeded(seed),
+            bias: vec![],
+        })
+    }
+
+    fn inject(&mut self, k: usize, x: &Tensor) -> Result<Option<Tensor>, VisionError> {
+        if self.noise.sigma == 0.0 || (self.boundaries == Boundaries::First && k > 0) {
+            return Ok(None);
+        }
+        let mut noise = self.noise;
+        if let Some(s) = &self.scale {
+            noise.sigma *= s.get(k).copied().unwrap_or(1.0);
+        }
+        let bias = if noise.kind == NoiseKind::SystematicBias {
+            if self.bias.len() <= k {
+                self.bias.resize(k + 1, None);
+            }
+            let d = ops::slots(x) as usize;
+            let rng = &mut self.rng;
+            Some(self.bias[k].get_or_insert_with(|| noise.draw_bias(d, rng)).clone())
+        } else {
+            None
+        };
+        Ok(Some(noise::apply(x, &noise, bias.as_deref(), &mut self.rng)?))
+    }
+}
+
+fn correct(logits: &Tensor, labels: &Tensor) -> i64 {
+    logits.argmax(-1, false).eq_tensor(labels).sum(Kind::Int64).int64_value(&[])
+}
+
+/// Accuracy (%) of one cell, sweeping the noise through the tail of the precomputed front.
+pub fn accuracy(net: &dyn BoundaryNet, condition: &Condition, front: &Front, cell: &Cell, seed: u64) -> Result<f64, VisionError> {
+    let _g = tch::no_grad_guard();
+    let mut inj = Injector::new(cell, seed)?;
+    let (mut hits, mut n) = (0i64, 0i64);
+    for (f, l) in front.features.iter().zip(&front.labels) {
+        let out = net.tail(f, condition, false, &mut |k, x| inj.inject(k, x))?;
+        hits += correct(&out.logits, l);
+        n += l.size()[0];
+    }
+    Ok(100.0 * hits as f64 / n as f64)
+}
+
+/// The same accuracy by the naive route: the full forward pass on the images, batch by batch.
+/// Used to prove that [`accuracy`] on a cached front gives exactly the same numbers.
+pub fn accuracy_naive(net: &dyn BoundaryNet, condition: &Condition, images: &Tensor, labels: &Tensor, batch: i64, cell: &Cell, seed: u64) -> Result<f64, VisionError> {
+    let _g = tch::no_grad_guard();
+    let mut inj = Injector::new(cell, seed)?;
+    let n = images.size()[0];
+    let (mut hits, mut start) = (0i64, 0i64);
+    while start < n {
+        let len = batch.min(n - start);
+        let a = net.features(&images.narrow(0, start, len), false);
+        let out = net.tail(&a, condition, false, &mut |k, x| inj.inject(k, x))?;
+        hits += correct(&out.logits, &labels.narrow(0, start, len));
+        start += len;
+    }
+    Ok(100.0 * hits as f64 / n as f64)
+}
+
+/// The clean per-dimension RMS of the activation at each boundary, averaged over the front
+/// (for the SNR-matched control).
+pub fn boundary_rms(net: &dyn BoundaryNet, condition: &Condition, front: &Front) -> Result<Vec<f64>, VisionError> {
+    let _g = tch::no_grad_guard();
+    let mut sums = vec![0.0; net.boundaries()];
+    let mut n = 0i64;
+    for f in &front.features {
+        let out = net.tail(f, condition, false, &mut |_, _| Ok(None))?;
+        for (s, b) in sums.iter_mut().zip(&out.boundaries) {
+            let rms = (ops::energy(b) / ops::slots(b) as f64).sqrt();
+            *s += rms.sum(Kind::Double).double_value(&[]);
+        }
+        n += f.size()[0];
+    }
+    Ok(sums.into_iter().map(|s| s / n as f64).collect())
+}
+
+/// Seed of a cell's noise for a model.
+pub fn cell_seed(model_seed: u64, model_key: &str, cell: &Cell) -> u64 {
+    derive_seed(model_seed, &cell.label(model_key))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{Arch, PipelineConfig};
+    use tch::{Device, nn};
+
+    #[test]
+    fn cached_front_equals_naive_forward_exactly() {
+        tch::manual_seed(1);
+        let vs = nn::VarStore::new(Device::Cpu);
+        let net = Arch::Pipeline(PipelineConfig { depth: 3, d: 16 }).init(&vs.root());
+        let images = Tensor::randn([50, 3, 32, 32], (Kind::Float, Device::Cpu));
+        let labels = Tensor::randint(10, [50], (Kind::Int64, Device::Cpu));
+        let f = front(net.as_ref(), &images, &labels, 20);
+        for cond in [Condition::Baseline, Condition::Conservation { e0: 16.0 }] {
+            for kind in [NoiseKind::Gaussian, NoiseKind::SystematicBias, NoiseKind::Dropout, NoiseKind::Adversarial] {
+                for b in [Boundaries::First, Boundaries::Every] {
+                    let cell = Cell { noise: kind, sigma: 0.5, boundaries: b, snr_scale: None };
+                    let fast = accuracy(net.as_ref(), &cond, &f, &cell, 7).unwrap();
+                    let slow = accuracy_naive(net.as_ref(), &cond, &images, &labels, 20, &cell, 7).unwrap();
+                    assert_eq!(fast, slow, "{cond:?} {kind} {b:?}");
+                }
+            }
+        }
+        // σ = 0 is the clean accuracy.
+        let clean = crate::train::accuracy(net.as_ref(), &Condition::Baseline, &images, &labels, 20).unwrap();
+        let cell = Cell { noise: NoiseKind::Gaussian, sigma: 0.0, boundaries: Boundaries::Every, snr_scale: None };
+        assert_eq!(accuracy(net.as_ref(), &Condition::Baseline, &f, &cell, 3).unwrap(), clean);
+    }
+}

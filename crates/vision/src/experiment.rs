@@ -1,0 +1,339 @@
+//! Experiments as data: a TOML file names the model grid, the training protocol, the evaluation grid,
+//! the presets and the paper's reported values. [`ExperimentSpec::resolve`] turns it, under a preset,
+//! into the exact list of models to train and cells to evaluate.
+//!
+//! A preset scales a grid without changing its shape: it may shorten training, train on a per-class
+//! subset, evaluate on a test subset or narrow a ResNet, never drop a condition, seed, depth or σ.
+//! What it changed is spelled out in every result ([`Resolved::changes`]).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use ecnp_core::NoiseKind;
+use ecnp_core::results::PaperPoint;
+use serde::{Deserialize, Serialize};
+
+use crate::error::VisionError;
+use crate::eval::{Boundaries, Cell};
+use crate::model::{Arch, Condition, PipelineConfig};
+use crate::train::{Schedule, TrainConfig};
+
+/// The model grid.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelGrid {
+    /// `pipeline`.
+    pub arch: String,
+    /// Pipeline depths.
+    #[serde(default)]
+    pub depths: Vec<usize>,
+    /// Feature dimension d.
+    #[serde(default = "default_d")]
+    pub d: i64,
+}
+
+fn default_d() -> i64 {
+    64
+}
+
+/// The training protocol and the condition × seed grid.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainGrid {
+    /// Condition names.
+    pub conditions: Vec<String>,
+    /// Seeds.
+    pub seeds: Vec<u64>,
+    /// Epochs (paper protocol).
+    pub epochs: usize,
+    /// Minibatch size.
+    pub batch_size: usize,
+    /// Adam learning rate.
+    pub lr: f64,
+    /// Learning-rate schedule.
+    pub schedule: Schedule,
+    /// Energy budgets to sweep (one model per value for conditions that use E0).
+    pub e0: Vec<f64>,
+    /// Penalty weight λ.
+    pub lambda: f64,
+    /// Augmentation.
+    #[serde(default)]
+    pub augment: bool,
+    /// Gradient-norm clipping.
+    #[serde(default)]
+    pub grad_clip: Option<f64>,
+}
+
+/// The evaluation grid.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvalGrid {
+    /// Noise kinds.
+    pub noise: Vec<NoiseKind>,
+    /// Noise levels (0 first: it is the clean reference).
+    pub sigmas: Vec<f64>,
+    /// Where noise enters.
+    pub boundaries: Boundaries,
+    /// Evaluation batch size.
+    #[serde(default = "default_eval_batch")]
+    pub batch: i64,
+}
+
+fn default_eval_batch() -> i64 {
+    1000
+}
+
+/// What a preset may change.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PresetSpec {
+    /// Epochs instead of the protocol's.
+    pub epochs: Option<usize>,
+    /// Train on the first n images of each class.
+    pub train_per_class: Option<usize>,
+    /// Evaluate on the first n test images of each class.
+    pub test_per_class: Option<usize>,
+}
+
+/// One experiment file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentSpec {
+    /// Id (`exp1`, …).
+    pub name: String,
+    /// Human title.
+    pub title: String,
+    /// Table layout: `seeds` (Table 2), `depth` (Table 3), `noise` (Table 4).
+    pub table: String,
+    /// Models.
+    pub model: ModelGrid,
+    /// Training.
+    pub train: TrainGrid,
+    /// Evaluation.
+    pub eval: EvalGrid,
+    /// Presets by name; `paper` is always the protocol unchanged.
+    #[serde(default)]
+    pub presets: BTreeMap<String, PresetSpec>,
+    /// The paper's reported values.
+    #[serde(default)]
+    pub paper: Vec<PaperPoint>,
+}
+
+/// One model to train, with the grid coordinates it came from.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ModelJob {
+    /// Its resolved training config.
+    pub config: TrainConfig,
+    /// Depth (pipelines).
+    pub depth: Option<usize>,
+}
+
+/// An experiment under a preset: exactly what will run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Resolved {
+    /// The spec.
+    pub spec: ExperimentSpec,
+    /// Preset name.
+    pub preset: String,
+    /// What the preset changed, one human line each.
+    pub changes: Vec<String>,
+    /// Models to train (or reuse).
+    pub models: Vec<ModelJob>,
+    /// Cells to evaluate on every model.
+    pub cells: Vec<Cell>,
+    /// Test images per class (None = all 1,000).
+    pub test_per_class: Option<usize>,
+}
+
+impl ExperimentSpec {
+    /// Parse a spec from TOML text; `origin` names it in errors.
+    pub fn from_toml(text: &str, origin: &str) -> Result<ExperimentSpec, VisionError> {
+        let spec: ExperimentSpec = toml::from_str(text)
+            .map_err(|e| VisionError::Config(format!("{origin}: {e}")))?;
+        spec.check(origin)?;
+        Ok(spec)
+    }
+
+    /// Read and parse a spec file.
+    pub fn from_file(path: &Path) -> Result<ExperimentSpec, VisionError> {
+        let text = std::fs::read_to_string(path).map_err(VisionError::io(path))?;
+        ExperimentSpec::from_toml(&text, &path.display().to_string())
+    }
+
+    fn check(&self, origin: &str) -> Result<(), VisionError> {
+        let bad = |m: String| Err(VisionError::Config(format!("{origin}: {m}")));
+        if self.model.arch != "pipeline" {
+            return bad(format!("model.arch '{}' is not supported (expected 'pipeline')", self.model.arch));
+        }
+        if self.model.depths.is_empty() || self.model.depths.iter().any(|d| *d < 1) {
+            return bad("model.depths must list depths ≥ 1".into());
+        }
+        for c in &self.train.conditions {
+            Condition::from_name(c, 1.0, 0.0).map_err(|e| VisionError::Config(format!("{origin}: train.conditions: {e}")))?;
+        }
+        if self.train.seeds.is_empty() || self.train.conditions.is_empty() || self.train.e0.is_empty() {
+            return bad("train.seeds, train.conditions and train.e0 must not be empty".into());
+        }
+        if self.train.e0.iter().any(|e| !(e.is_finite() && *e > 0.0)) {
+            return bad(format!("train.e0 values must be finite and > 0, got {:?}", self.train.e0));
+        }
+        if self.eval.sigmas.first() != Some(&0.0) {
+            return bad("eval.sigmas must start with 0 (the clean reference of R(σ))".into());
+        }
+        for k in &self.eval.noise {
+            for s in &self.eval.sigmas {
+                ecnp_core::Noise::new(*k, *s).map_err(|e| VisionError::Config(format!("{origin}: eval: {e}")))?;
+            }
+        }
+        if !["seeds", "depth", "noise"].contains(&self.table.as_str()) {
+            return bad(format!("table '{}' is not one of seeds, depth, noise", self.table));
+        }
+        if let Some((name, _)) = self.presets.iter().find(|(n, _)| !["quick", "smoke"].contains(&n.as_str())) {
+            return bad(format!("preset '{name}' is not one of quick, smoke (paper is the protocol itself)"));
+        }
+        Ok(())
+    }
+
+    /// The spec under `preset` (`paper`, `quick`, `smoke`), for data with `data_fingerprint`.
+    pub fn resolve(&self, preset: &str, data_fingerprint: &str) -> Result<Resolved, VisionError> {
+        let p = match preset {
+            "paper" => PresetSpec::default(),
+            "quick" | "smoke" => self.presets.get(preset).cloned().ok_or_else(|| {
+                VisionError::Config(format!("experiment {} defines no '{preset}' preset", self.name))
+            })?,
+            other => {
+                return Err(VisionError::Config(format!(
+                    "unknown preset '{other}' (expected smoke, quick or paper)"
+                )));
+            }
+        };
+        let t = &self.train;
+        let epochs = p.epochs.unwrap_or(t.epochs);
+        let mut changes = vec![];
+        if epochs != t.epochs {
+            changes.push(format!("epochs {} → {epochs}", t.epochs));
+        }
+        if let Some(n) = p.train_per_class {
+            changes.push(format!("training images 50,000 → {} (first {n} per class)", n * 10));
+        }
+        if let Some(n) = p.test_per_class {
+            changes.push(format!("test images 10,000 → {} (first {n} per class)", n * 10));
+        }
+        let mut models = vec![];
+        for &depth in &self.model.depths {
+            for cname in &t.conditions {
+                // Conditions without E0 are trained once, not once per swept E0.
+                let uses_e0 = matches!(cname.as_str(), "conservation" | "l2fixed");
+                let e0s: Vec<f64> = if uses_e0 { t.e0.clone() } else { vec![t.e0[0]] };
+                for e0 in e0s {
+                    for &seed in &t.seeds {
+                        let condition = Condition::from_name(cname, e0, t.lambda).map_err(VisionError::Config)?;
+                        let config = TrainConfig {
+                            arch: Arch::Pipeline(PipelineConfig { depth, d: self.model.d }),
+                            condition,
+                            seed,
+                            epochs,
+                            batch_size: t.batch_size,
+                            lr: t.lr,
+                            schedule: t.schedule,
+                            grad_clip: t.grad_clip,
+                            augment: t.augment,
+                            train_per_class: p.train_per_class,
+                            data_fingerprint: data_fingerprint.to_string(),
+                        };
+                        config.validate()?;
+                        models.push(ModelJob { config, depth: Some(depth) });
+                    }
+                }
+            }
+        }
+        let mut cells = vec![];
+        for &noise in &self.eval.noise {
+            for &sigma in &self.eval.sigmas {
+                cells.push(Cell { noise, sigma, boundaries: self.eval.boundaries, snr_scale: None });
+            }
+        }
+        Ok(Resolved {
+            spec: self.clone(),
+            preset: preset.to_string(),
+            changes,
+            models,
+            cells,
+            test_per_class: p.test_per_class,
+        })
+    }
+}
+
+/// The experiment files shipped with the project, embedded so the binary runs anywhere; a file of
+/// the same name under `experiments/` in the working directory takes precedence.
+pub const BUILTIN: [(&str, &str); 3] = [
+    ("exp1", include_str!("../../../experiments/exp1.toml")),
+    ("exp2", include_str!("../../../experiments/exp2.toml")),
+    ("exp3", include_str!("../../../experiments/exp3.toml")),
+];
+
+/// Load experiment `name`: `experiments/<name>.toml` if present, else the built-in copy.
+pub fn load(name: &str, dir: Option<&Path>) -> Result<ExperimentSpec, VisionError> {
+    let dir = dir.unwrap_or(Path::new("experiments"));
+    let path = dir.join(format!("{name}.toml"));
+    if path.is_file() {
+        return ExperimentSpec::from_file(&path);
+    }
+    let (_, text) = BUILTIN.iter().find(|(n, _)| *n == name).ok_or_else(|| {
+        let names: Vec<_> = BUILTIN.iter().map(|(n, _)| *n).collect();
+        VisionError::Config(format!("unknown experiment '{name}' (expected one of {})", names.join(", ")))
+    })?;
+    ExperimentSpec::from_toml(text, &format!("built-in {name}.toml"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shipped_grids_are_the_papers() {
+        let e1 = load("exp1", None).unwrap().resolve("paper", "fp").unwrap();
+        assert_eq!(e1.models.len(), 15); // 3 conditions × 5 seeds at depth 2
+        assert_eq!(e1.cells.len(), 6);
+        assert!(e1.changes.is_empty());
+        assert!(e1.models.iter().all(|m| m.config.epochs == 30 && m.config.train_per_class.is_none()));
+        let e2 = load("exp2", None).unwrap().resolve("paper", "fp").unwrap();
+        assert_eq!(e2.models.len(), 8); // 2 conditions × depths 2–5
+        assert!(e2.cells.iter().all(|c| c.boundaries == Boundaries::Every));
+        let e3 = load("exp3", None).unwrap().resolve("paper", "fp").unwrap();
+        assert_eq!(e3.models.len(), 2);
+        assert_eq!(e3.cells.len(), 20); // 4 noise types × 5 σ
+        // Exp 3's models are Exp 2's depth-3 models: same keys, trained once.
+        for m in &e3.models {
+            assert!(e2.models.iter().any(|n| n.config.key() == m.config.key()));
+        }
+    }
+
+    #[test]
+    fn presets_keep_the_shape_and_say_what_changed() {
+        let spec = load("exp1", None).unwrap();
+        let paper = spec.resolve("paper", "fp").unwrap();
+        for preset in ["quick", "smoke"] {
+            let r = spec.resolve(preset, "fp").unwrap();
+            assert_eq!(r.models.len(), paper.models.len());
+            assert_eq!(r.cells, paper.cells);
+            assert!(!r.changes.is_empty());
+            assert!(r.changes.iter().any(|c| c.starts_with("epochs 30 → ")), "{:?}", r.changes);
+        }
+        let err = spec.resolve("huge", "fp").unwrap_err().to_string();
+        assert!(err.contains("unknown preset 'huge'"));
+    }
+
+    #[test]
+    fn bad_specs_are_named() {
+        let text = BUILTIN[0].1.replace("sigmas = [0.0,", "sigmas = [0.3,");
+        let err = ExperimentSpec::from_toml(&text, "x.toml").unwrap_err().to_string();
+        assert!(err.starts_with("x.toml: eval.sigmas must start with 0"), "{err}");
+        let text = BUILTIN[0].1.replace("\"penalty\"", "\"magic\"");
+        let err = ExperimentSpec::from_toml(&text, "x.toml").unwrap_err().to_string();
+        assert!(err.contains("unknown condition 'magic'"), "{err}");
+        let text = BUILTIN[0].1.replace("batch_size = 256", "batch_size = 256\nbogus = 1");
+        let err = ExperimentSpec::from_toml(&text, "x.toml").unwrap_err().to_string();
+        assert!(err.contains("unknown field `bogus`"), "{err}");
+    }
+}

@@ -1,0 +1,175 @@
+//! The experimental conditions: how activations are treated at a module boundary.
+//!
+//! Every condition is described by three hooks, applied by the pipeline's forward pass:
+//! * `entry` — once, on module A's output (conservation: `B(x, E0)`);
+//! * `after_block` — on each processing block's raw output `y`, given its input `x_prev`
+//!   (conservation: `C(x_prev, y)`);
+//! * `after_noise` — after a noise injection, given the pre-noise activation (conservation: `B` back to
+//!   the pre-noise energy, i.e. `C(x_clean, x_noisy)`).
+//!
+//! The paper's three conditions are `baseline`, `penalty` and `conservation`; `rmsnorm`, `layernorm`
+//! and `l2fixed` are the controls the paper lacks (same hooks, other normalisers).
+
+use serde::{Deserialize, Serialize};
+use tch::Tensor;
+
+use crate::ops;
+
+/// A training/evaluation condition.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "name", rename_all = "snake_case")]
+pub enum Condition {
+    /// Unconstrained forward pass.
+    Baseline,
+    /// Unconstrained forward pass; training adds `λ·Σ_k E(x_k)` (batch mean) over every boundary.
+    Penalty {
+        /// The penalty weight λ.
+        lambda: f64,
+    },
+    /// Algorithm 1: `B(x, E0)` after module A, `C(x_prev, f_k(x))` after every block, `B` back to the
+    /// pre-noise energy after every injection.
+    Conservation {
+        /// The energy budget `E0`.
+        e0: f64,
+    },
+    /// Control: `x / RMS(x)` (no gain) at entry, after every block and after noise.
+    Rmsnorm,
+    /// Control: per-sample layer normalisation without affine parameters at the same places.
+    Layernorm,
+    /// Control: rescale to radius `sqrt(E0)` (energy `E0`) at the same places.
+    L2fixed {
+        /// The fixed energy `E0`.
+        e0: f64,
+    },
+}
+
+/// The eps of the normalising controls (PyTorch's LayerNorm default).
+const NORM_EPS: f64 = 1e-5;
+
+fn rms_normalise(x: &Tensor) -> Tensor {
+    let d = ops::slots(x) as f64;
+    ops::budget(x, d) // x / RMS(x) has energy d
+}
+
+fn layer_normalise(x: &Tensor) -> Tensor {
+    let flat = x.flatten(1, -1);
+    let mean = flat.mean_dim([1i64].as_slice(), true, flat.kind());
+    let var = flat.var_dim([1i64].as_slice(), false, true);
+    ((flat - mean) / (var + NORM_EPS).sqrt()).view(x.size().as_slice())
+}
+
+impl Condition {
+    /// The short name used in configs, tables and file names.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Condition::Baseline => "baseline",
+            Condition::Penalty { .. } => "penalty",
+            Condition::Conservation { .. } => "conservation",
+            Condition::Rmsnorm => "rmsnorm",
+            Condition::Layernorm => "layernorm",
+            Condition::L2fixed { .. } => "l2fixed",
+        }
+    }
+
+    /// The paper's label.
+    pub fn label(&self) -> &'static str {
+        match self {
+            Condition::Baseline => "Baseline",
+            Condition::Penalty { .. } => "Energy Penalty",
+            Condition::Conservation { .. } => "Conservation",
+            Condition::Rmsnorm => "RMSNorm",
+            Condition::Layernorm => "LayerNorm",
+            Condition::L2fixed { .. } => "L2-fixed",
+        }
+    }
+
+    /// Build a condition from its name and the run's `E0` and `λ`.
+    pub fn from_name(name: &str, e0: f64, lambda: f64) -> Result<Condition, String> {
+        Ok(match name {
+            "baseline" => Condition::Baseline,
+            "penalty" => Condition::Penalty { lambda },
+            "conservation" => Condition::Conservation { e0 },
+            "rmsnorm" => Condition::Rmsnorm,
+            "layernorm" => Condition::Layernorm,
+            "l2fixed" => Condition::L2fixed { e0 },
+            other => {
+                return Err(format!(
+                    "unknown condition '{other}' (expected baseline, penalty, conservation, rmsnorm, layernorm or l2fixed)"
+                ));
+            }
+        })
+    }
+
+    /// The penalty weight, if this condition trains with one.
+    pub fn penalty(&self) -> Option<f64> {
+        match self {
+            Condition::Penalty { lambda } => Some(*lambda),
+            _ => None,
+        }
+    }
+
+    /// Applied once to module A's output.
+    pub fn entry(&self, x: &Tensor) -> Tensor {
+        match self {
+            Condition::Baseline | Condition::Penalty { .. } => x.shallow_clone(),
+            Condition::Conservation { e0 } | Condition::L2fixed { e0 } => ops::budget(x, *e0),
+            Condition::Rmsnorm => rms_normalise(x),
+            Condition::Layernorm => layer_normalise(x),
+        }
+    }
+
+    /// Applied to a block's raw output `y` given the block's input `x_prev`.
+    pub fn after_block(&self, x_prev: &Tensor, y: &Tensor) -> Tensor {
+        match self {
+            Condition::Baseline | Condition::Penalty { .. } => y.shallow_clone(),
+            Condition::Conservation { .. } => ops::conserve(x_prev, y),
+            Condition::L2fixed { e0 } => ops::budget(y, *e0),
+            Condition::Rmsnorm => rms_normalise(y),
+            Condition::Layernorm => layer_normalise(y),
+        }
+    }
+
+    /// Applied after a noise injection, given the activation before the noise.
+    pub fn after_noise(&self, clean: &Tensor, noisy: &Tensor) -> Tensor {
+        match self {
+            Condition::Baseline | Condition::Penalty { .. } => noisy.shallow_clone(),
+            Condition::Conservation { .. } => ops::conserve(clean, noisy),
+            Condition::L2fixed { e0 } => ops::budget(noisy, *e0),
+            Condition::Rmsnorm => rms_normalise(noisy),
+            Condition::Layernorm => layer_normalise(noisy),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ops::{energy, to_vec_f32};
+    use tch::{Device, Kind};
+
+    #[test]
+    fn hooks_do_what_they_say() {
+        tch::manual_seed(0);
+        let x = Tensor::randn([4, 16], (Kind::Float, Device::Cpu)) * 3.0;
+        let y = Tensor::randn([4, 16], (Kind::Float, Device::Cpu));
+        let c = Condition::Conservation { e0: 64.0 };
+        for e in to_vec_f32(&energy(&c.entry(&x))) {
+            assert!((e - 64.0).abs() < 1e-3);
+        }
+        let (ex, ec) = (to_vec_f32(&energy(&x)), to_vec_f32(&energy(&c.after_block(&x, &y))));
+        for (a, b) in ex.iter().zip(&ec) {
+            assert!((a - b).abs() / a < 1e-5);
+        }
+        assert!(Condition::Baseline.after_block(&x, &y).equal(&y));
+        // RMSNorm: per-sample RMS 1, i.e. energy d = 16; LayerNorm: mean 0, var 1 per sample.
+        for e in to_vec_f32(&energy(&Condition::Rmsnorm.entry(&y))) {
+            assert!((e - 16.0).abs() < 1e-3);
+        }
+        let ln = Condition::Layernorm.entry(&y);
+        for m in to_vec_f32(&ln.mean_dim([1i64].as_slice(), false, Kind::Float)) {
+            assert!(m.abs() < 1e-5);
+        }
+        assert_eq!(Condition::from_name("penalty", 64.0, 1e-3), Ok(Condition::Penalty { lambda: 1e-3 }));
+        assert!(Condition::from_name("magic", 1.0, 1.0).unwrap_err().contains("unknown condition"));
+    }
+}

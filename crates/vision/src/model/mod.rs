@@ -1,0 +1,93 @@
+//! Models: forward passes only. Losses, optimisers and steps live in [`crate::train`].
+//!
+//! Every model is a [`BoundaryNet`]: a front part whose output does not depend on the noise
+//! ([`BoundaryNet::features`]) and a tail with numbered module boundaries where noise can enter and
+//! where the condition's hooks act ([`BoundaryNet::tail`]).
+
+pub mod condition;
+pub mod pipeline;
+
+use serde::{Deserialize, Serialize};
+use tch::{Tensor, nn};
+
+pub use condition::Condition;
+pub use pipeline::{Pipeline, PipelineConfig};
+
+use crate::error::VisionError;
+
+/// The noise hook: called with the boundary index and the activation about to cross it; returns the
+/// noisy activation, or `None` to leave it unchanged.
+pub type Inject<'a> = &'a mut dyn FnMut(usize, &Tensor) -> Result<Option<Tensor>, VisionError>;
+
+/// What a tail forward pass returns.
+pub struct TailOutput {
+    /// Class logits `[N, 10]`.
+    pub logits: Tensor,
+    /// The activation at each boundary, as passed on (after the condition's hooks and any noise):
+    /// what the energy penalty sums over.
+    pub boundaries: Vec<Tensor>,
+}
+
+/// A network with module boundaries.
+pub trait BoundaryNet {
+    /// Number of module boundaries in the tail.
+    fn boundaries(&self) -> usize;
+
+    /// The noise-independent front: images to the activation that reaches boundary 0.
+    ///
+    /// # Shapes
+    /// `images`: `[N, 3, 32, 32]` → `[N, …]`
+    fn features(&self, images: &Tensor, train: bool) -> Tensor;
+
+    /// Everything after [`BoundaryNet::features`], under `condition`, with `inject` at each boundary.
+    fn tail(
+        &self,
+        features: &Tensor,
+        condition: &Condition,
+        train: bool,
+        inject: Inject<'_>,
+    ) -> Result<TailOutput, VisionError>;
+
+    /// The clean forward pass.
+    fn forward(&self, images: &Tensor, condition: &Condition, train: bool) -> Result<TailOutput, VisionError> {
+        let a = self.features(images, train);
+        self.tail(&a, condition, train, &mut |_, _| Ok(None))
+    }
+}
+
+/// Cross boundary `k`: inject noise and, if anything changed, apply the condition's `after_noise`.
+pub(crate) fn cross(
+    k: usize,
+    x: Tensor,
+    condition: &Condition,
+    inject: Inject<'_>,
+) -> Result<Tensor, VisionError> {
+    Ok(match inject(k, &x)? {
+        Some(noisy) => condition.after_noise(&x, &noisy),
+        None => x,
+    })
+}
+
+/// Which architecture.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "arch", rename_all = "snake_case")]
+pub enum Arch {
+    /// The CNN+FC pipeline of Experiments 1–3.
+    Pipeline(PipelineConfig),
+}
+
+impl Arch {
+    /// Build the network's parameters under `vs`.
+    pub fn init(&self, vs: &nn::Path) -> Box<dyn BoundaryNet> {
+        match self {
+            Arch::Pipeline(c) => Box::new(c.init(vs)),
+        }
+    }
+
+    /// A short description for logs and tables.
+    pub fn describe(&self) -> String {
+        match self {
+            Arch::Pipeline(c) => format!("pipeline depth {} d {}", c.depth, c.d),
+        }
+    }
+}

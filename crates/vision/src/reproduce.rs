@@ -1,0 +1,258 @@
+//! Running a resolved experiment: train what is missing, evaluate what is missing, write the result.
+//!
+//! Everything finished is on disk before the next step starts, and every write is atomic:
+//! * a trained model is `models/<key>/` (see [`crate::checkpoint`]), reused by any experiment whose
+//!   grid contains the same resolved training config;
+//! * evaluated cells are `evals/<key>.json`, a map from cell label to accuracy, rewritten after each
+//!   model's cells are done;
+//! * the experiment's rows are `results/<exp>.json` and `results/<exp>.csv`.
+//!
+//! So a run killed at any moment and started again retrains no finished model and re-evaluates no
+//! finished cell.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use ecnp_core::results::{ExperimentResult, ResultRow};
+use indicatif::{ProgressBar, ProgressStyle};
+use tch::{Device, Tensor};
+
+use crate::checkpoint::{self, ModelMeta, write_atomic};
+use crate::data::{Cifar10, Normalization, Split};
+use crate::error::VisionError;
+use crate::eval::{self, Cell};
+use crate::experiment::{ModelJob, Resolved};
+use crate::model::{Arch, BoundaryNet, Condition};
+use crate::train::{self, EPOCH_HEADER, TrainData};
+
+/// What every experiment of a run shares.
+pub struct Context<'a> {
+    /// The output folder (`models/`, `evals/`, `results/` live under it).
+    pub out: PathBuf,
+    /// CIFAR-10, loaded once.
+    pub data: &'a Cifar10,
+    /// Its normalisation (from the full training split).
+    pub norm: Normalization,
+    /// Its fingerprint (part of every model key).
+    pub fingerprint: String,
+    /// Where tensors live.
+    pub device: Device,
+    /// Intra-op threads.
+    pub threads: i32,
+    /// Where progress lines go.
+    pub log: &'a mut dyn FnMut(&str),
+}
+
+/// A short fingerprint of a data set: a stable hash of all labels and a sample of the pixels.
+pub fn fingerprint(data: &Cifar10) -> String {
+    let mut bytes = Vec::with_capacity(200_000);
+    for s in [&data.train, &data.test] {
+        bytes.extend_from_slice(&s.labels);
+        bytes.extend(s.pixels.iter().step_by(997));
+    }
+    format!("{:016x}", ecnp_core::rng::stable_hash(&bytes))
+}
+
+fn subset(split: &Split, per_class: Option<usize>) -> Split {
+    match per_class {
+        Some(n) => split.first_per_class(n),
+        None => split.clone(),
+    }
+}
+
+impl Context<'_> {
+    fn say(&mut self, line: &str) {
+        (self.log)(line);
+    }
+
+    fn tensors(&self, split: &Split) -> (Tensor, Tensor) {
+        split.to_tensors(&self.norm, self.device)
+    }
+}
+
+/// The trained model `job` under `ctx.out`, training it first if it is not there.
+pub fn ensure_model(
+    ctx: &mut Context<'_>,
+    job: &ModelJob,
+    preset: &str,
+    test: (&Tensor, &Tensor),
+    tag: &str,
+) -> Result<(ModelMeta, Box<dyn BoundaryNet>), VisionError> {
+    let key = job.config.key();
+    if checkpoint::exists(&ctx.out, &key) {
+        // The net's layers hold their own references to the loaded variables.
+        let (meta, _vs, net) = checkpoint::load(&ctx.out, &key, ctx.device)?;
+        ctx.say(&format!("{tag} reuse {} · {} · seed {} (model {key})", job.config.arch.describe(), job.config.condition.name(), job.config.seed));
+        return Ok((meta, net));
+    }
+    ctx.say(&format!(
+        "{tag} train {} · {} · seed {} (model {key}, {} epochs)",
+        job.config.arch.describe(),
+        job.config.condition.name(),
+        job.config.seed,
+        job.config.epochs
+    ));
+    let train_split = subset(&ctx.data.train, job.config.train_per_class);
+    let (xi, yi) = ctx.tensors(&train_split);
+    let monitor_split = ctx.data.test.first_per_class(100);
+    let (mx, my) = ctx.tensors(&monitor_split);
+    let t0 = Instant::now();
+    ctx.say(&format!("    {EPOCH_HEADER}"));
+    let bar = ProgressBar::new(0);
+    bar.set_style(ProgressStyle::with_template("    {bar:30} {pos}/{len} steps {elapsed}").expect("template"));
+    let mut lines = vec![];
+    let trained = train::train(
+        &job.config,
+        &TrainData { images: &xi, labels: &yi },
+        &TrainData { images: &mx, labels: &my },
+        ctx.device,
+        &mut |step, steps| {
+            bar.set_length(steps as u64);
+            bar.set_position(step as u64);
+        },
+        &mut |rec| {
+            bar.suspend(|| println!("    {}", rec.line()));
+            lines.push(rec.line());
+        },
+    )?;
+    bar.finish_and_clear();
+    let train_seconds = t0.elapsed().as_secs_f64();
+    let clean = train::accuracy(trained.net.as_ref(), &job.config.condition, test.0, test.1, 1000)?;
+    let meta = ModelMeta {
+        key: key.clone(),
+        config: job.config.clone(),
+        normalization: ctx.norm,
+        epochs: trained.epochs,
+        clean_test_acc: clean,
+        test_images: test.0.size()[0] as usize,
+        threads: ctx.threads,
+        device: format!("{:?}", ctx.device),
+        train_seconds,
+        preset: preset.to_string(),
+    };
+    checkpoint::save(&ctx.out, &trained.vs, &meta)?;
+    ctx.say(&format!("    clean test accuracy {clean:.2}% on {} images, {train_seconds:.0} s", meta.test_images));
+    Ok((meta, trained.net))
+}
+
+fn evals_path(out: &Path, key: &str) -> PathBuf {
+    out.join("evals").join(format!("{key}.json"))
+}
+
+fn read_evals(out: &Path, key: &str) -> BTreeMap<String, f64> {
+    std::fs::read(evals_path(out, key))
+        .ok()
+        .and_then(|b| serde_json::from_slice(&b).ok())
+        .unwrap_or_default()
+}
+
+/// Remove temporaries (`.<name>.tmp.<pid>`) that a killed run left in `dir`: those whose process is
+/// gone. A live process's temporaries are left alone.
+pub fn remove_stale_temporaries(dir: &Path) {
+    let Ok(rd) = std::fs::read_dir(dir) else { return };
+    for e in rd.filter_map(|e| e.ok()) {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let Some((_, pid)) = name.rsplit_once(".tmp.") else { continue };
+        let Ok(pid) = pid.parse::<u32>() else { continue };
+        if name.starts_with('.') && pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists() {
+            let p = e.path();
+            let _ = if p.is_dir() { std::fs::remove_dir_all(&p) } else { std::fs::remove_file(&p) };
+        }
+    }
+}
+
+/// Run a resolved experiment and write its result files; returns the result.
+pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, VisionError> {
+    for sub in ["models", "evals", "results"] {
+        remove_stale_temporaries(&ctx.out.join(sub));
+    }
+    let test_split = subset(&ctx.data.test, r.test_per_class);
+    let (tx, ty) = ctx.tensors(&test_split);
+    let test_tag = match r.test_per_class {
+        Some(n) => format!("test{n}pc"),
+        None => "testall".into(),
+    };
+    let mut rows = vec![];
+    let total = r.models.len();
+    for (i, job) in r.models.iter().enumerate() {
+        let tag = format!("[{} {}/{}]", r.spec.name, i + 1, total);
+        let (meta, net) = ensure_model(ctx, job, &r.preset, (&tx, &ty), &tag)?;
+        let mut done = read_evals(&ctx.out, &meta.key);
+        let label = |c: &Cell| format!("{}/{test_tag}", c.label(&meta.key));
+        let missing: Vec<&Cell> = r.cells.iter().filter(|c| !done.contains_key(&label(c))).collect();
+        if !missing.is_empty() {
+            let t0 = Instant::now();
+            let front = eval::front(net.as_ref(), &tx, &ty, r.spec.eval.batch);
+            for c in &missing {
+                let seed = eval::cell_seed(job.config.seed, &meta.key, c);
+                let acc = eval::accuracy(net.as_ref(), &job.config.condition, &front, c, seed)?;
+                done.insert(label(c), acc);
+            }
+            let json = serde_json::to_vec_pretty(&done).expect("evals serialise");
+            write_atomic(&evals_path(&ctx.out, &meta.key), &json)?;
+            ctx.say(&format!("    evaluated {} cells in {:.1} s", missing.len(), t0.elapsed().as_secs_f64()));
+        }
+        for c in &r.cells {
+            let clean_cell = Cell { sigma: 0.0, ..(*c).clone() };
+            let clean = done[&label(&clean_cell)];
+            let acc = done[&label(c)];
+            rows.push(row(job, &meta, c, acc, clean));
+        }
+    }
+    let first = r.models.first().map(|m| &m.config);
+    let result = ExperimentResult {
+        experiment: r.spec.name.clone(),
+        title: r.spec.title.clone(),
+        table: r.spec.table.clone(),
+        preset: r.preset.clone(),
+        preset_changes: r.changes.clone(),
+        seeds: r.spec.train.seeds.clone(),
+        epochs: first.map(|c| c.epochs).unwrap_or(0),
+        train_images: first
+            .map(|c| c.train_per_class.map(|n| n * 10).unwrap_or(ctx.data.train.len()))
+            .unwrap_or(0),
+        test_images: test_split.len(),
+        normalization: (ctx.norm.mean, ctx.norm.std),
+        device: format!("{:?}", ctx.device),
+        threads: ctx.threads,
+        rows,
+        paper: r.spec.paper.clone(),
+    };
+    write_result(&ctx.out, &result)?;
+    Ok(result)
+}
+
+fn row(job: &ModelJob, meta: &ModelMeta, c: &Cell, acc: f64, clean: f64) -> ResultRow {
+    let e0 = match job.config.condition {
+        Condition::Conservation { e0 } | Condition::L2fixed { e0 } => Some(e0),
+        _ => None,
+    };
+    let arch = match job.config.arch {
+        Arch::Pipeline(_) => "pipeline",
+    };
+    ResultRow {
+        model_key: meta.key.clone(),
+        arch: arch.into(),
+        depth: job.depth,
+        norm: None,
+        condition: job.config.condition.name().into(),
+        e0,
+        seed: job.config.seed,
+        noise: c.noise.name().into(),
+        sigma: c.sigma,
+        boundaries: c.boundaries.name().into(),
+        snr_matched: c.snr_scale.is_some(),
+        accuracy: acc,
+        clean_accuracy: clean,
+        retained: if clean > 0.0 { 100.0 * acc / clean } else { 0.0 },
+    }
+}
+
+/// Write `results/<exp>.json` and `.csv` atomically.
+pub fn write_result(out: &Path, result: &ExperimentResult) -> Result<(), VisionError> {
+    let dir = out.join("results");
+    let json = serde_json::to_vec_pretty(result).expect("result serialises");
+    write_atomic(&dir.join(format!("{}.json", result.experiment)), &json)?;
+    write_atomic(&dir.join(format!("{}.csv", result.experiment)), result.to_csv().as_bytes())
+}

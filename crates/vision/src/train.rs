@@ -1,0 +1,343 @@
+//! Training: the resolved run configuration, the loss of each condition, and the loop.
+//!
+//! Adam, a cosine learning-rate schedule (per epoch by default, as PyTorch's `CosineAnnealingLR`
+//! stepped once per epoch with `T_max = epochs`), batches reshuffled every epoch from the run's seed.
+//! Training is always clean: noise enters only at evaluation.
+
+use std::time::Instant;
+
+use ecnp_core::rng::{derive_seed, seeded};
+use rand::seq::SliceRandom;
+use serde::{Deserialize, Serialize};
+use tch::{Device, Kind, Tensor, nn, nn::OptimizerConfig};
+
+use crate::data::augment::augment;
+use crate::error::VisionError;
+use crate::model::{Arch, BoundaryNet, Condition};
+use crate::ops;
+
+/// How the learning rate moves over the run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Schedule {
+    /// `lr·½(1 + cos(π·e/E))` for epoch e of E, constant within an epoch.
+    CosinePerEpoch,
+    /// `lr·½(1 + cos(π·t/T))` for step t of T.
+    CosinePerStep,
+    /// No schedule.
+    Constant,
+}
+
+impl Schedule {
+    /// The learning rate at `epoch` (of `epochs`) and step `step` of `steps_per_epoch`.
+    pub fn lr(&self, base: f64, epoch: usize, epochs: usize, step: usize, steps_per_epoch: usize) -> f64 {
+        let cosine = |t: f64| base * 0.5 * (1.0 + (std::f64::consts::PI * t).cos());
+        match self {
+            Schedule::CosinePerEpoch => cosine(epoch as f64 / epochs as f64),
+            Schedule::CosinePerStep => {
+                let total = (epochs * steps_per_epoch) as f64;
+                cosine((epoch * steps_per_epoch + step) as f64 / total)
+            }
+            Schedule::Constant => base,
+        }
+    }
+}
+
+/// Everything that determines a trained model. Its canonical TOML is hashed to key the model, so
+/// two experiments that need the same model train it once.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainConfig {
+    /// Architecture.
+    pub arch: Arch,
+    /// Condition trained under.
+    pub condition: Condition,
+    /// Seed of the initialisation, shuffling and augmentation.
+    pub seed: u64,
+    /// Epochs.
+    pub epochs: usize,
+    /// Minibatch size.
+    pub batch_size: usize,
+    /// Adam's base learning rate.
+    pub lr: f64,
+    /// Learning-rate schedule.
+    pub schedule: Schedule,
+    /// Gradient-norm clipping (None = off).
+    pub grad_clip: Option<f64>,
+    /// Random crop + flip augmentation.
+    pub augment: bool,
+    /// Train on the first n images of each class only (None = all 50,000).
+    pub train_per_class: Option<usize>,
+    /// A fingerprint of the training data, so a different copy retrains.
+    pub data_fingerprint: String,
+}
+
+impl TrainConfig {
+    /// The canonical TOML of this configuration.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a TrainConfig serialises")
+    }
+
+    /// The key of the model this configuration trains: 16 hex digits of a stable hash of its TOML.
+    pub fn key(&self) -> String {
+        format!("{:016x}", ecnp_core::rng::stable_hash(self.to_toml().as_bytes()))
+    }
+
+    /// Check the settings a run cannot proceed without.
+    pub fn validate(&self) -> Result<(), VisionError> {
+        let bad = |m: String| Err(VisionError::Config(m));
+        if self.epochs == 0 {
+            return bad("epochs must be at least 1".into());
+        }
+        if self.batch_size < 2 {
+            return bad(format!("batch_size must be at least 2 (BatchNorm), got {}", self.batch_size));
+        }
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return bad(format!("lr must be finite and > 0, got {}", self.lr));
+        }
+        match self.arch {
+            Arch::Pipeline(p) => {
+                if p.depth < 1 || p.d < 1 {
+                    return bad(format!("pipeline depth and d must be ≥ 1, got depth {} d {}", p.depth, p.d));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One row of the per-epoch table.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpochRecord {
+    /// 1-based epoch.
+    pub epoch: usize,
+    /// Learning rate used.
+    pub lr: f64,
+    /// Mean training loss (cross-entropy plus any penalty).
+    pub loss: f64,
+    /// Training accuracy over the epoch (%).
+    pub train_acc: f64,
+    /// Clean accuracy on the monitoring test subset (%).
+    pub test_acc: f64,
+    /// Wall-clock seconds of the epoch's training steps.
+    pub seconds: f64,
+}
+
+/// The header of the per-epoch table (fixed columns).
+pub const EPOCH_HEADER: &str = "epoch      lr      loss  train_acc  test_acc   seconds";
+
+impl EpochRecord {
+    /// The row in [`EPOCH_HEADER`]'s columns.
+    pub fn line(&self) -> String {
+        format!(
+            "{:>5}  {:.1e}  {:>8.4}  {:>8.2}%  {:>7.2}%  {:>8.1}",
+            self.epoch, self.lr, self.loss, self.train_acc, self.test_acc, self.seconds
+        )
+    }
+}
+
+/// Training data on the device: normalised images and labels.
+pub struct TrainData<'a> {
+    /// `[N, 3, 32, 32]`
+    pub images: &'a Tensor,
+    /// `[N]`
+    pub labels: &'a Tensor,
+}
+
+/// A trained network with its variables.
+pub struct Trained {
+    /// The variables (parameters and BN running statistics).
+    pub vs: nn::VarStore,
+    /// The network.
+    pub net: Box<dyn BoundaryNet>,
+    /// The per-epoch table.
+    pub epochs: Vec<EpochRecord>,
+}
+
+/// Build an untrained network for `config` on `device`, initialised from the run's seed.
+pub fn init(config: &TrainConfig, device: Device) -> (nn::VarStore, Box<dyn BoundaryNet>) {
+    tch::manual_seed(derive_seed(config.seed, "init") as i64 & i64::MAX);
+    let vs = nn::VarStore::new(device);
+    let net = config.arch.init(&vs.root());
+    (vs, net)
+}
+
+/// The training loss of a batch: cross-entropy plus, for the penalty condition, `λ·Σ_k E(x_k)`
+/// (per-sample energies averaged over the batch, summed over boundaries).
+pub fn loss(net: &dyn BoundaryNet, condition: &Condition, images: &Tensor, labels: &Tensor) -> Result<(Tensor, Tensor), VisionError> {
+    let out = net.forward(images, condition, true)?;
+    let mut loss = out.logits.cross_entropy_for_logits(labels);
+    if let Some(lambda) = condition.penalty() {
+        for b in &out.boundaries {
+            loss = loss + ops::energy(b).mean(Kind::Float) * lambda;
+        }
+    }
+    Ok((loss, out.logits))
+}
+
+/// Clean accuracy (%) of `net` on `images`, in evaluation mode, in batches of `batch`.
+pub fn accuracy(net: &dyn BoundaryNet, condition: &Condition, images: &Tensor, labels: &Tensor, batch: i64) -> Result<f64, VisionError> {
+    let _guard = tch::no_grad_guard();
+    let n = images.size()[0];
+    let mut correct = 0i64;
+    let mut start = 0;
+    while start < n {
+        let len = batch.min(n - start);
+        let out = net.forward(&images.narrow(0, start, len), condition, false)?;
+        correct += out.logits.argmax(-1, false).eq_tensor(&labels.narrow(0, start, len)).sum(Kind::Int64).int64_value(&[]);
+        start += len;
+    }
+    Ok(100.0 * correct as f64 / n as f64)
+}
+
+/// Train `config` on `train`, reporting each epoch's row to `on_epoch` (after checking the monitor
+/// subset). A non-finite loss stops the run with an error naming the epoch and step.
+pub fn train(
+    config: &TrainConfig,
+    train: &TrainData<'_>,
+    monitor: &TrainData<'_>,
+    device: Device,
+    on_step: &mut dyn FnMut(usize, usize),
+    on_epoch: &mut dyn FnMut(&EpochRecord),
+) -> Result<Trained, VisionError> {
+    config.validate()?;
+    let (vs, net) = init(config, device);
+    let mut opt = nn::Adam::default().build(&vs, config.lr)?;
+    let n = train.images.size()[0] as usize;
+    let bs = config.batch_size;
+    // A last batch of one sample would break BatchNorm's training statistics: it is dropped.
+    let steps = if n % bs == 1 { n / bs } else { n.div_ceil(bs) };
+    let mut aug_rng = seeded(derive_seed(config.seed, "augment"));
+    let mut records = vec![];
+    for epoch in 0..config.epochs {
+        let t0 = Instant::now();
+        let mut order: Vec<i64> = (0..n as i64).collect();
+        order.shuffle(&mut seeded(derive_seed(config.seed, &format!("shuffle/{epoch}"))));
+        let order = Tensor::from_slice(&order).to_device(device);
+        let (mut loss_sum, mut correct, mut seen) = (0.0, 0i64, 0i64);
+        let mut lr = config.lr;
+        for step in 0..steps {
+            lr = config.schedule.lr(config.lr, epoch, config.epochs, step, steps);
+            opt.set_lr(lr);
+            let len = bs.min(n - step * bs) as i64;
+            let idx = order.narrow(0, (step * bs) as i64, len);
+            let mut x = train.images.index_select(0, &idx);
+            if config.augment {
+                x = augment(&x, &mut aug_rng);
+            }
+            let y = train.labels.index_select(0, &idx);
+            let (l, logits) = loss(net.as_ref(), &config.condition, &x, &y)?;
+            let lv = l.double_value(&[]);
+            if !lv.is_finite() {
+                return Err(VisionError::Config(format!(
+                    "training loss became {lv} at epoch {} step {} ({}, {}); lower the learning rate or \
+                     enable gradient clipping",
+                    epoch + 1,
+                    step + 1,
+                    config.arch.describe(),
+                    config.condition.name()
+                )));
+            }
+            opt.zero_grad();
+            l.backward();
+            if let Some(c) = config.grad_clip {
+                opt.clip_grad_norm(c);
+            }
+            opt.step();
+            loss_sum += lv * len as f64;
+            correct += tch::no_grad(|| logits.argmax(-1, false).eq_tensor(&y).sum(Kind::Int64).int64_value(&[]));
+            seen += len;
+            on_step(step + 1, steps);
+        }
+        let seconds = t0.elapsed().as_secs_f64();
+        let test_acc = accuracy(net.as_ref(), &config.condition, monitor.images, monitor.labels, 1000)?;
+        let rec = EpochRecord {
+            epoch: epoch + 1,
+            lr,
+            loss: loss_sum / seen as f64,
+            train_acc: 100.0 * correct as f64 / seen as f64,
+            test_acc,
+            seconds,
+        };
+        on_epoch(&rec);
+        records.push(rec);
+    }
+    Ok(Trained { vs, net, epochs: records })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::synthetic::batch_bytes;
+    use crate::data::{Split, cifar::parse_batch};
+    use crate::model::PipelineConfig;
+
+    fn tiny() -> (Tensor, Tensor) {
+        let mut s = Split { labels: vec![], pixels: vec![] };
+        parse_batch(std::path::Path::new("synthetic"), &batch_bytes(1), &mut s).unwrap();
+        let s = s.first_per_class(12);
+        let norm = s.channel_stats();
+        s.to_tensors(&norm, Device::Cpu)
+    }
+
+    fn config(condition: Condition) -> TrainConfig {
+        TrainConfig {
+            arch: Arch::Pipeline(PipelineConfig { depth: 3, d: 16 }),
+            condition,
+            seed: 5,
+            epochs: 2,
+            batch_size: 32,
+            lr: 1e-3,
+            schedule: Schedule::CosinePerEpoch,
+            grad_clip: Some(1.0),
+            augment: true,
+            train_per_class: Some(12),
+            data_fingerprint: "test".into(),
+        }
+    }
+
+    #[test]
+    fn same_seed_same_threads_same_model() {
+        let (x, y) = tiny();
+        let data = TrainData { images: &x, labels: &y };
+        for cond in [Condition::Penalty { lambda: 1e-3 }, Condition::Conservation { e0: 16.0 }] {
+            let run = || {
+                let t = train(&config(cond), &data, &data, Device::Cpu, &mut |_, _| {}, &mut |_| {}).unwrap();
+                let acc = accuracy(t.net.as_ref(), &cond, &x, &y, 50).unwrap();
+                let w = t.vs.variables()["head.weight"].copy();
+                (acc, w, t.epochs)
+            };
+            let (a1, w1, e1) = run();
+            let (a2, w2, e2) = run();
+            assert_eq!(a1, a2);
+            assert!(w1.equal(&w2), "weights differ between identical runs");
+            let numbers = |e: &[EpochRecord]| -> Vec<(f64, f64, f64)> {
+                e.iter().map(|r| (r.loss, r.train_acc, r.test_acc)).collect()
+            };
+            assert_eq!(numbers(&e1), numbers(&e2));
+            assert_eq!(e1.len(), 2);
+        }
+    }
+
+    #[test]
+    fn keys_follow_the_config() {
+        let a = config(Condition::Baseline);
+        let mut b = a.clone();
+        assert_eq!(a.key(), b.key());
+        b.seed = 6;
+        assert_ne!(a.key(), b.key());
+        assert_eq!(a.key().len(), 16);
+        let mut bad = a.clone();
+        bad.batch_size = 1;
+        assert!(bad.validate().unwrap_err().to_string().contains("batch_size must be at least 2"));
+    }
+
+    #[test]
+    fn cosine_schedules() {
+        let s = Schedule::CosinePerEpoch;
+        assert_eq!(s.lr(1e-3, 0, 30, 5, 10), 1e-3);
+        assert!((s.lr(1e-3, 15, 30, 0, 10) - 5e-4).abs() < 1e-15);
+        let p = Schedule::CosinePerStep;
+        assert!((p.lr(1.0, 1, 2, 0, 10) - 0.5).abs() < 1e-12);
+        assert_eq!(Schedule::Constant.lr(0.1, 3, 4, 1, 2), 0.1);
+    }
+}
