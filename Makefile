@@ -41,8 +41,16 @@ setup:
 build: setup
 	$(CARGO) build --release --workspace
 
+ifeq ($(ECNP_MENAGERIE_DIR),)
+  ifneq ($(wildcard $(SHARED)/models/franka_emika_panda/panda.xml),)
+    TEST_MODEL_DIR := $(SHARED)/models/franka_emika_panda
+  endif
+else
+  TEST_MODEL_DIR := $(ECNP_MENAGERIE_DIR)
+endif
+
 test: setup
-	ECNP_DATA_DIR="$(TEST_DATA_DIR)" $(CARGO) test --release --workspace
+	ECNP_DATA_DIR="$(TEST_DATA_DIR)" ECNP_MENAGERIE_DIR="$(TEST_MODEL_DIR)" $(CARGO) test --release --workspace
 
 reproduce: build
 	$(BIN) reproduce all --preset $(PRESET) --out $(OUT)

@@ -28,6 +28,13 @@ enum Command {
     Reproduce(cmd::reproduce::ReproduceArgs),
     /// Training and evaluation throughput of the depth-2 pipeline.
     Bench(cmd::bench::BenchArgs),
+    /// Experiment 5's robot pipeline: `demo`, `reproduce`, `verify-model` (run `ecnp robot --help`).
+    #[command(disable_help_flag = true)]
+    Robot {
+        /// Arguments for the robot binary.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
     /// Print the tables of finished results, optionally as Markdown.
     Tables(cmd::tables::TablesArgs),
 }
@@ -44,6 +51,7 @@ fn main() -> ExitCode {
         Command::Eval(a) => cmd::eval::run(a),
         Command::Reproduce(a) => cmd::reproduce::run(a),
         Command::Bench(a) => cmd::bench::run(a),
+        Command::Robot { args } => cmd::robot::delegate(&args),
         Command::Tables(a) => cmd::tables::run(a),
     };
     match result {

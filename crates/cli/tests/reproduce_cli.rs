@@ -21,8 +21,12 @@ fn data_dir(tmp: &Path) -> PathBuf {
 }
 
 fn reproduce(data: &Path, out: &Path) -> Command {
+    reproduce_exp("exp1,exp2,exp3", data, out)
+}
+
+fn reproduce_exp(which: &str, data: &Path, out: &Path) -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_ecnp"));
-    c.args(["reproduce", "all", "--preset", "smoke", "--threads", "2", "--device", "cpu", "--out"])
+    c.args(["reproduce", which, "--preset", "smoke", "--threads", "2", "--device", "cpu", "--out"])
         .arg(out)
         .arg("--data-dir")
         .arg(data)

@@ -11,6 +11,7 @@
 
 pub mod energy;
 pub mod error;
+pub mod io;
 pub mod noise;
 pub mod position;
 pub mod results;

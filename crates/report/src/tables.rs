@@ -325,3 +325,96 @@ mod tests {
         assert!(t.notes[0].starts_with("preset: smoke · n = 3 seeds (1, 2, 3)"));
     }
 }
+
+/// Table 7's layout: successes per noise kind and σ, off vs conservation, the gap, Wilson 95%
+/// intervals, the paper's counts beside ours.
+pub fn robot_table(r: &ecnp_core::results::RobotResult) -> Table {
+    let header = [
+        "noise", "σ (m)", "off (ours)", "conservation (ours)", "gap pp (ours)", "off (paper)", "conservation (paper)", "gap pp (paper)",
+    ]
+    .map(String::from)
+    .to_vec();
+    let find = |noise: &str, sigma: f64, seam: &str| {
+        r.cells.iter().find(|c| c.noise == noise && sigma_key(c.sigma) == sigma_key(sigma) && c.seam == seam)
+    };
+    let pfind = |noise: &str, sigma: f64, seam: &str| {
+        r.paper.iter().find(|c| c.noise == noise && sigma_key(c.sigma) == sigma_key(sigma) && c.seam == seam)
+    };
+    let rate = |s: u64, n: u64| if n == 0 { 0.0 } else { 100.0 * s as f64 / n as f64 };
+    let mut rows = vec![];
+    let groups = {
+        let mut g: Vec<(String, f64)> = vec![];
+        for c in &r.cells {
+            if !g.iter().any(|(n, s)| *n == c.noise && sigma_key(*s) == sigma_key(c.sigma)) {
+                g.push((c.noise.clone(), c.sigma));
+            }
+        }
+        g
+    };
+    for (noise, sigma) in groups {
+        let (off, con) = (find(&noise, sigma, "off"), find(&noise, sigma, "conservation"));
+        let ours = |c: Option<&ecnp_core::results::RobotCell>| match c {
+            Some(c) => format!("{}/{} [{:.0}–{:.0}%]", c.successes, c.trials, 100.0 * c.wilson_lo, 100.0 * c.wilson_hi),
+            None => "–".into(),
+        };
+        let gap = match (off, con) {
+            (Some(a), Some(b)) => format!("{:+.1}", rate(b.successes, b.trials) - rate(a.successes, a.trials)),
+            _ => "–".into(),
+        };
+        let (po, pc) = (pfind(&noise, sigma, "off"), pfind(&noise, sigma, "conservation"));
+        let paper = |c: Option<&ecnp_core::results::RobotPaperPoint>| c.map(|c| format!("{}/{}", c.successes, c.trials)).unwrap_or("–".into());
+        let pgap = match (po, pc) {
+            (Some(a), Some(b)) => format!("{:+.1}", rate(b.successes, b.trials) - rate(a.successes, a.trials)),
+            _ => "–".into(),
+        };
+        rows.push(vec![noise.clone(), sigma_key(sigma), ours(off), ours(con), gap, paper(po), paper(pc), pgap]);
+    }
+    let notes = vec![
+        format!(
+            "preset: {} · n = {} runs (seeds {}) × {} trials per cell · E0 = {:.4} m² from p_clean = ({:.3}, {:.3}, {:.3}) · up to {} grasp attempts per trial",
+            r.preset,
+            r.seeds.len(),
+            r.seeds.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", "),
+            r.trials_per_run,
+            r.e0,
+            r.p_clean[0],
+            r.p_clean[1],
+            r.p_clean[2],
+            r.max_attempts
+        ),
+        if r.preset_changes.is_empty() {
+            "the paper's protocol, unchanged".into()
+        } else {
+            format!("preset changes vs the paper: {}", r.preset_changes.join("; "))
+        },
+        "success = the sequencer's verified grasp (test-lift and post-lift checks); [..] = Wilson 95% interval".into(),
+    ];
+    Table { title: r.title.clone(), notes, header, rows }
+}
+
+/// A result file of either kind.
+#[derive(Clone, Debug, PartialEq)]
+pub enum AnyResult {
+    /// Experiments 1–4 and the controls.
+    Vision(ExperimentResult),
+    /// Experiment 5.
+    Robot(ecnp_core::results::RobotResult),
+}
+
+impl AnyResult {
+    /// Parse a result file's JSON.
+    pub fn from_json(bytes: &[u8]) -> Result<AnyResult, serde_json::Error> {
+        match serde_json::from_slice::<ExperimentResult>(bytes) {
+            Ok(v) => Ok(AnyResult::Vision(v)),
+            Err(e) => serde_json::from_slice(bytes).map(AnyResult::Robot).map_err(|_| e),
+        }
+    }
+
+    /// Its tables.
+    pub fn tables(&self) -> Vec<Table> {
+        match self {
+            AnyResult::Vision(v) => tables_for(v),
+            AnyResult::Robot(r) => vec![robot_table(r)],
+        }
+    }
+}

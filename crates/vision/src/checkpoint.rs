@@ -57,17 +57,9 @@ pub fn exists(root: &Path, key: &str) -> bool {
     model_dir(root, key).join(META).is_file()
 }
 
-/// Write `bytes` to `path` atomically (temporary file beside it, then rename).
+/// Write `bytes` to `path` atomically ([`ecnp_core::io::write_atomic`]), naming the path on error.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), VisionError> {
-    let parent = path.parent().unwrap_or(Path::new("."));
-    std::fs::create_dir_all(parent).map_err(VisionError::io(parent))?;
-    let tmp = parent.join(format!(
-        ".{}.tmp.{}",
-        path.file_name().unwrap_or_default().to_string_lossy(),
-        std::process::id()
-    ));
-    std::fs::write(&tmp, bytes).map_err(VisionError::io(&tmp))?;
-    std::fs::rename(&tmp, path).map_err(VisionError::io(path))
+    ecnp_core::io::write_atomic(path, bytes).map_err(VisionError::io(path))
 }
 
 /// Save a trained model under `root`; returns its folder.

@@ -6,4 +6,5 @@ pub mod data;
 pub mod eval;
 pub mod train;
 pub mod reproduce;
+pub mod robot;
 pub mod tables;

@@ -7,16 +7,21 @@ use clap::Args;
 use ecnp_vision::experiment;
 use ecnp_vision::reproduce::{self, Context};
 
+use ecnp_report::tables::AnyResult;
+
 use super::common::RunArgs;
 use super::tables::print_tables;
 
 /// The experiments `all` runs, in order.
-pub const ALL: [&str; 3] = ["exp1", "exp2", "exp3"];
+pub const ALL: [&str; 4] = ["exp1", "exp2", "exp3", "exp5"];
+
+/// The experiments run by the robot binary rather than on libtorch.
+const ROBOT: [&str; 1] = ["exp5"];
 
 /// Flags of `reproduce`.
 #[derive(Args)]
 pub struct ReproduceArgs {
-    /// Experiment: exp1, exp2, exp3 or all.
+    /// Experiment: exp1, exp2, exp3, exp5, a comma-separated list of them, or all.
     pub experiment: String,
     /// smoke (tests), quick (a laptop), paper (the exact protocol).
     #[arg(long, default_value = "quick")]
@@ -27,13 +32,48 @@ pub struct ReproduceArgs {
     /// Folder of experiment TOML files (default: ./experiments, else the built-in copies).
     #[arg(long)]
     pub experiments_dir: Option<PathBuf>,
+    /// Menagerie franka_emika_panda folder for Experiment 5 (default: $ECNP_MENAGERIE_DIR).
+    #[arg(long)]
+    pub model_dir: Option<PathBuf>,
     #[command(flatten)]
     pub run: RunArgs,
 }
 
 /// Run `reproduce`.
 pub fn run(a: ReproduceArgs) -> Result<()> {
-    let names: Vec<&str> = if a.experiment == "all" { ALL.to_vec() } else { vec![a.experiment.as_str()] };
+    let names: Vec<&str> = if a.experiment == "all" { ALL.to_vec() } else { a.experiment.split(',').map(str::trim).collect() };
+    let (robot, vision): (Vec<&str>, Vec<&str>) = names.iter().partition(|n| ROBOT.contains(n));
+    if !robot.is_empty() {
+        // Fail early on a missing libmujoco, before hours of training.
+        super::robot::check_libmujoco()?;
+    }
+    let mut results = vec![];
+    if !vision.is_empty() {
+        results = run_vision(&a, &vision)?;
+    }
+    if !robot.is_empty() {
+        let mut args: Vec<String> = ["reproduce", "--preset", &a.preset, "--out"].iter().map(|s| s.to_string()).collect();
+        args.push(a.out.display().to_string());
+        if let Some(d) = &a.model_dir {
+            args.extend(["--model-dir".into(), d.display().to_string()]);
+        }
+        if let Some(d) = &a.experiments_dir {
+            args.extend(["--experiments-dir".into(), d.display().to_string()]);
+        }
+        if let Some(t) = a.run.threads {
+            args.extend(["--threads".into(), t.to_string()]);
+        }
+        super::robot::delegate(&args)?;
+        let bytes = std::fs::read(a.out.join("results/exp5.json"))?;
+        results.push(AnyResult::from_json(&bytes)?);
+    }
+    println!();
+    print_tables(&results);
+    println!("results written to {}", a.out.join("results").display());
+    Ok(())
+}
+
+fn run_vision(a: &ReproduceArgs, names: &[&str]) -> Result<Vec<AnyResult>> {
     // Parse and resolve everything first, so a bad file or preset fails before any training.
     let specs = names
         .iter()
@@ -61,10 +101,7 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
         if !r.changes.is_empty() {
             (ctx.log)(&format!("{}: preset {} changes: {}", r.spec.name, r.preset, r.changes.join("; ")));
         }
-        results.push(reproduce::run(&mut ctx, r)?);
+        results.push(AnyResult::Vision(reproduce::run(&mut ctx, r)?));
     }
-    println!();
-    print_tables(&results);
-    println!("results written to {}", a.out.join("results").display());
-    Ok(())
+    Ok(results)
 }

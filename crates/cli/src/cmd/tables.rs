@@ -4,8 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context as _, Result, bail};
 use clap::Args;
-use ecnp_core::results::ExperimentResult;
-use ecnp_report::tables::tables_for;
+use ecnp_report::tables::AnyResult;
 
 /// Flags of `tables`.
 #[derive(Args)]
@@ -22,7 +21,7 @@ pub struct TablesArgs {
 }
 
 /// Read every `results/*.json` under `dir`, in name order.
-pub fn read_results(dir: &std::path::Path) -> Result<Vec<ExperimentResult>> {
+pub fn read_results(dir: &std::path::Path) -> Result<Vec<AnyResult>> {
     let rdir = dir.join("results");
     let mut paths: Vec<PathBuf> = std::fs::read_dir(&rdir)
         .with_context(|| format!("{}: cannot read the results folder (run `ecnp reproduce` first)", rdir.display()))?
@@ -33,8 +32,7 @@ pub fn read_results(dir: &std::path::Path) -> Result<Vec<ExperimentResult>> {
     let mut out = vec![];
     for p in paths {
         let bytes = std::fs::read(&p).with_context(|| format!("{}: unreadable", p.display()))?;
-        let r: ExperimentResult = serde_json::from_slice(&bytes)
-            .with_context(|| format!("{}: not an ecnp result file", p.display()))?;
+        let r = AnyResult::from_json(&bytes).with_context(|| format!("{}: not an ecnp result file", p.display()))?;
         out.push(r);
     }
     if out.is_empty() {
@@ -44,9 +42,9 @@ pub fn read_results(dir: &std::path::Path) -> Result<Vec<ExperimentResult>> {
 }
 
 /// Print every table of `results`.
-pub fn print_tables(results: &[ExperimentResult]) {
+pub fn print_tables(results: &[AnyResult]) {
     for r in results {
-        for t in tables_for(r) {
+        for t in r.tables() {
             println!("{}", t.to_text());
         }
     }
@@ -63,7 +61,7 @@ pub fn run(a: TablesArgs) -> Result<()> {
             a.results.display()
         );
         for r in &results {
-            for t in tables_for(r) {
+            for t in r.tables() {
                 s.push_str(&t.to_markdown());
             }
         }

@@ -1,0 +1,166 @@
+//! `ecnp-robot`: the robot experiment's own binary (the only one linked against libmujoco). Users
+//! reach it through `ecnp robot …` and `ecnp reproduce exp5`.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use ecnp_core::position::PositionNoiseKind;
+use ecnp_report::tables::robot_table;
+use ecnp_robot::experiment::{self, Exp5Spec, TrialJob};
+use ecnp_robot::robot::Robot;
+use ecnp_robot::scene;
+
+/// Experiment 5: the MuJoCo Franka Panda pick-and-place pipeline.
+#[derive(Parser)]
+#[command(name = "ecnp robot", version)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run one trial and print its phase log with timings.
+    Demo {
+        /// Menagerie franka_emika_panda folder (default: $ECNP_MENAGERIE_DIR).
+        #[arg(long)]
+        model_dir: Option<PathBuf>,
+        /// Perception noise: none, gaussian, systematic_bias, depth_drift.
+        #[arg(long, default_value = "depth_drift")]
+        noise: String,
+        /// σ, m.
+        #[arg(long, default_value_t = 0.04)]
+        sigma: f64,
+        /// Seam: off or conservation.
+        #[arg(long, default_value = "conservation")]
+        seam: String,
+        /// Run seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Trial index.
+        #[arg(long, default_value_t = 0)]
+        trial: u64,
+        /// Write the TCP, cube and finger trajectories to this CSV file.
+        #[arg(long)]
+        record: Option<PathBuf>,
+    },
+    /// Run Experiment 5 (resumable) and print Table 7.
+    Reproduce {
+        /// smoke, quick or paper.
+        #[arg(long, default_value = "quick")]
+        preset: String,
+        /// Output folder.
+        #[arg(long, default_value = "runs/quick")]
+        out: PathBuf,
+        /// Menagerie franka_emika_panda folder (default: $ECNP_MENAGERIE_DIR).
+        #[arg(long)]
+        model_dir: Option<PathBuf>,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Folder of experiment TOML files (default: ./experiments, else the built-in copy).
+        #[arg(long)]
+        experiments_dir: Option<PathBuf>,
+    },
+    /// Check a Menagerie folder against the SHA-256 list shipped with ecnp.
+    VerifyModel {
+        /// The folder.
+        #[arg(long)]
+        model_dir: Option<PathBuf>,
+    },
+}
+
+fn parse_noise(s: &str) -> Result<Option<PositionNoiseKind>> {
+    if s == "none" {
+        return Ok(None);
+    }
+    PositionNoiseKind::ALL
+        .into_iter()
+        .find(|k| k.name() == s)
+        .map(Some)
+        .with_context(|| format!("--noise '{s}' is not one of none, gaussian, systematic_bias, depth_drift"))
+}
+
+fn demo(model_dir: Option<PathBuf>, noise: String, sigma: f64, seam: String, seed: u64, trial: u64, record: Option<PathBuf>) -> Result<()> {
+    anyhow::ensure!(seam == "off" || seam == "conservation", "--seam must be off or conservation, got '{seam}'");
+    let kind = parse_noise(&noise)?;
+    let dir = scene::resolve_model_dir(model_dir.as_deref())?;
+    let robot = Robot::load(&dir, Default::default())?;
+    let (p_clean, cons) = experiment::calibrate(&robot)?;
+    let job = TrialJob { noise: kind, sigma: if kind.is_none() { 0.0 } else { sigma }, seam: seam.clone(), seed, trial };
+    let t0 = std::time::Instant::now();
+    let (outcome, sim) = experiment::run_trial(&robot, &Default::default(), &job, cons, record.is_some());
+    println!("ecnp robot demo · noise {noise} σ = {} m · seam {seam} · seed {seed} trial {trial}", job.sigma);
+    println!("p_clean = ({:.4}, {:.4}, {:.4}), {cons:?}", p_clean[0], p_clean[1], p_clean[2]);
+    for (i, t) in outcome.targets.iter().enumerate() {
+        println!("attempt {}: the controller received ({:.4}, {:.4}, {:.4})", i + 1, t[0], t[1], t[2]);
+    }
+    println!("{:>3} {:<10} {:>7} {:>7} {:>8}  {:<4} note", "try", "phase", "t0 (s)", "t1 (s)", "wall ms", "ok");
+    for r in &outcome.log {
+        println!("{:>3} {:<10} {:>7.3} {:>7.3} {:>8.1}  {:<4} {}", r.attempt, r.phase.name(), r.t_start, r.t_end, r.wall_ms, if r.ok { "yes" } else { "no" }, r.note);
+    }
+    println!(
+        "success (verified grasp): {} · placed: {} · attempts: {} · {:.2} s simulated in {:.2} s",
+        outcome.success,
+        outcome.placed,
+        outcome.attempts,
+        sim.time(),
+        t0.elapsed().as_secs_f64()
+    );
+    if let (Some(path), Some(samples)) = (record, &sim.record) {
+        let mut s = String::from("t,tcp_x,tcp_y,tcp_z,cube_x,cube_y,cube_z,finger_1,finger_2\n");
+        for x in samples {
+            s.push_str(&format!(
+                "{:.3},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5}\n",
+                x.t, x.tcp[0], x.tcp[1], x.tcp[2], x.cube[0], x.cube[1], x.cube[2], x.fingers[0], x.fingers[1]
+            ));
+        }
+        ecnp_core::io::write_atomic(&path, s.as_bytes()).with_context(|| format!("{}: cannot write", path.display()))?;
+        println!("recorded {} samples to {}", samples.len(), path.display());
+    }
+    Ok(())
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Demo { model_dir, noise, sigma, seam, seed, trial, record } => demo(model_dir, noise, sigma, seam, seed, trial, record),
+        Command::Reproduce { preset, out, model_dir, threads, experiments_dir } => {
+            let spec = Exp5Spec::load(experiments_dir.as_deref())?;
+            spec.resolve(&preset)?;
+            let dir = scene::resolve_model_dir(model_dir.as_deref())?;
+            let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+            let mut log = |l: &str| {
+                println!("{l}");
+                let _ = std::io::stdout().flush();
+            };
+            let t0 = std::time::Instant::now();
+            let result = experiment::run(&spec, &preset, &dir, &out, threads, &mut log)?;
+            experiment::write_result(&out, &result)?;
+            println!("exp5 finished in {:.0} s\n", t0.elapsed().as_secs_f64());
+            println!("{}", robot_table(&result).to_text());
+            Ok(())
+        }
+        Command::VerifyModel { model_dir } => {
+            let dir = scene::resolve_model_dir(model_dir.as_deref())?;
+            let n = ecnp_robot::model_files::verify(&dir)?;
+            println!("{}: all {n} files match menagerie.sha256", dir.display());
+            Ok(())
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            for c in e.chain().skip(1) {
+                eprintln!("  caused by: {c}");
+            }
+            ExitCode::FAILURE
+        }
+    }
+}

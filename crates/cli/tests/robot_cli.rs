@@ -1,0 +1,114 @@
+//! `ecnp robot …` and `ecnp reproduce exp5` end to end: the demo's phase log and recording, Table 7's
+//! shape, a killed run resuming without redoing finished trials, and the missing-library and
+//! missing-model errors.
+
+use std::path::{Path, PathBuf};
+use std::os::unix::process::CommandExt;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn model_dir() -> Option<PathBuf> {
+    let d = std::env::var_os("ECNP_MENAGERIE_DIR").filter(|v| !v.is_empty()).map(PathBuf::from);
+    if d.is_none() {
+        eprintln!("ECNP_MENAGERIE_DIR not set: robot CLI tests need the Menagerie model (CI sets it)");
+    }
+    d
+}
+
+fn ecnp() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_ecnp"))
+}
+
+fn lines(p: &Path) -> usize {
+    std::fs::read_to_string(p).map(|s| s.lines().count()).unwrap_or(0)
+}
+
+#[test]
+fn demo_prints_the_phase_log_and_records() {
+    let Some(dir) = model_dir() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let csv = tmp.path().join("traj.csv");
+    let out = ecnp()
+        .args(["robot", "demo", "--noise", "none", "--seam", "off", "--model-dir"])
+        .arg(&dir)
+        .arg("--record")
+        .arg(&csv)
+        .output()
+        .unwrap();
+    let s = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{s}{}", String::from_utf8_lossy(&out.stderr));
+    let order = ["home", "pre_grasp", "descend", "close", "test_lift", "lift", "transport", "place", "retreat"];
+    let logged: Vec<&str> = s.lines().filter_map(|l| l.split_whitespace().nth(1)).filter(|w| order.contains(w)).collect();
+    assert_eq!(logged, order);
+    assert!(s.contains("success (verified grasp): true · placed: true · attempts: 1"), "{s}");
+    let rec = std::fs::read_to_string(&csv).unwrap();
+    assert!(rec.starts_with("t,tcp_x,tcp_y,tcp_z,cube_x,cube_y,cube_z,finger_1,finger_2\n"));
+    assert!(rec.lines().count() > 300, "{} samples", rec.lines().count());
+}
+
+#[test]
+fn exp5_smoke_table_and_resume_after_kill() {
+    let Some(dir) = model_dir() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let cmd = |threads: &str| {
+        let mut c = ecnp();
+        c.args(["reproduce", "exp5", "--preset", "smoke", "--threads", threads, "--model-dir"])
+            .arg(&dir)
+            .arg("--out")
+            .arg(&out)
+            .arg("--experiments-dir")
+            .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../experiments"));
+        c
+    };
+    let trials = out.join("robot/exp5-trials.jsonl");
+    // Its own process group, killed whole as Ctrl-C would (ecnp runs the robot binary as a child).
+    let mut child = cmd("1").stdout(Stdio::null()).stderr(Stdio::null()).process_group(0).spawn().unwrap();
+    let t0 = Instant::now();
+    while lines(&trials) < 8 {
+        assert!(t0.elapsed() < Duration::from_secs(120), "no trials finished");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let group = format!("-{}", child.id());
+    assert!(Command::new("kill").args(["-9", "--", &group]).status().unwrap().success());
+    child.wait().unwrap();
+    std::thread::sleep(Duration::from_millis(200));
+    let before = lines(&trials);
+    assert!(before < 60, "killed too late");
+    let o = cmd("2").output().unwrap();
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{s}{}", String::from_utf8_lossy(&o.stderr));
+    // The resumed run skipped what was done (a half-written last line is redone).
+    let skipped: usize = s
+        .lines()
+        .find(|l| l.contains("already done"))
+        .and_then(|l| l.split(", ").nth(1))
+        .and_then(|w| w.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap();
+    assert!(skipped + 1 >= before && skipped <= before, "skipped {skipped} of {before}");
+    assert_eq!(lines(&trials), 60, "one line per trial, none twice");
+    // Table 7: the clean control plus 3 kinds × 3 σ, each with our counts and the paper's.
+    for row in ["│ none            │ 0     │", "│ depth_drift     │ 0.04  │", "│ gaussian        │ 0.06  │"] {
+        assert!(s.contains(row), "{row}\n{s}");
+    }
+    assert!(s.contains("41/90"), "the paper's depth-drift baseline at 0.04 m");
+    let r: ecnp_core::results::RobotResult = serde_json::from_slice(&std::fs::read(out.join("results/exp5.json")).unwrap()).unwrap();
+    assert_eq!(r.cells.len(), 20);
+    assert!(r.cells.iter().all(|c| c.trials == 3 && c.per_run.len() == 3));
+    let clean: Vec<_> = r.cells.iter().filter(|c| c.noise == "none").collect();
+    assert!(clean.iter().all(|c| c.successes == 3), "the clean control must succeed: {clean:?}");
+    assert!((r.e0 - 0.4264).abs() < 0.002);
+}
+
+#[test]
+fn missing_libmujoco_and_model_are_named() {
+    let out = ecnp().args(["robot", "demo"]).env("ECNP_MUJOCO_DIR", "/no/mujoco").output().unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.starts_with("error: libmujoco.so.3.17.0 not found (looked in: /no/mujoco); run `make setup`"), "{err}");
+    let out = ecnp().args(["robot", "demo", "--model-dir", "/no/panda"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("error: no Franka Panda model at /no/panda (--model-dir)"), "{err}");
+}

@@ -1,0 +1,84 @@
+//! Errors of the robot crate: each names what is missing or wrong and how to get it right.
+
+use std::path::PathBuf;
+
+use thiserror::Error;
+
+/// What can go wrong building the scene or running a trial.
+#[derive(Debug, Error)]
+pub enum RobotError {
+    /// The Menagerie model folder is missing or incomplete.
+    #[error(
+        "no Franka Panda model at {path} ({origin}): expected panda.xml and assets/ from MuJoCo \
+         Menagerie's franka_emika_panda folder; pass --model-dir or set ECNP_MENAGERIE_DIR \
+         (see README, 'Robot model')"
+    )]
+    ModelNotFound {
+        /// Where it was looked for.
+        path: PathBuf,
+        /// Where that location came from.
+        origin: String,
+    },
+    /// MuJoCo rejected the XML or the scene built on it.
+    #[error("{path}: MuJoCo could not load the model: {why}")]
+    BadModel {
+        /// The file.
+        path: PathBuf,
+        /// MuJoCo's message.
+        why: String,
+    },
+    /// A name the controller needs is not in the model.
+    #[error("the model has no {kind} named '{name}'; is this Menagerie's franka_emika_panda?")]
+    MissingElement {
+        /// Body, site, joint, actuator…
+        kind: &'static str,
+        /// The name looked for.
+        name: String,
+    },
+    /// A model file whose checksum does not match the list shipped with ecnp.
+    #[error("{file}: SHA-256 {found} does not match the expected {expected}; re-fetch the model")]
+    Checksum {
+        /// The file.
+        file: PathBuf,
+        /// Expected digest.
+        expected: String,
+        /// Digest found.
+        found: String,
+    },
+    /// Inverse kinematics found no solution within tolerance.
+    #[error("target {target:?} is unreachable: IK stopped {residual:.4} m / {angle:.3} rad from it after {iterations} iterations")]
+    Unreachable {
+        /// The TCP target.
+        target: [f64; 3],
+        /// Remaining position error (m).
+        residual: f64,
+        /// Remaining orientation error (rad).
+        angle: f64,
+        /// Iterations used.
+        iterations: usize,
+    },
+    /// A planned segment would collide with the scene.
+    #[error("segment '{segment}' collides with the scene at {at:?} ({a} ↔ {b})")]
+    Collision {
+        /// The segment's name.
+        segment: String,
+        /// The TCP waypoint where it happens.
+        at: [f64; 3],
+        /// First geom.
+        a: String,
+        /// Second geom.
+        b: String,
+    },
+    /// A bad setting.
+    #[error("{0}")]
+    Config(String),
+    /// I/O on a named path.
+    #[error("{path}: {source}")]
+    Io {
+        /// The path.
+        path: PathBuf,
+        /// The error.
+        #[source]
+        source: std::io::Error,
+    },
+}

@@ -1,0 +1,384 @@
+//! Experiment 5 as data (`experiments/exp5.toml`) and its runner.
+//!
+//! The grid: noise kinds × σ × seams (`off`, `conservation`) × trials × runs (seeds), plus a clean
+//! σ = 0 control cell per seam. A trial's noise stream is seeded by (run seed, noise, σ, trial) and is
+//! the same for both seams, so every conservation trial has a baseline twin that saw the same
+//! perception error (a paired design).
+//!
+//! Trials run in parallel, one simulation per core. Each finished trial is appended as one JSON line
+//! to `robot/exp5-trials.jsonl` under the output folder; a run started again skips every trial
+//! already there (a half-written last line from a kill is ignored and redone).
+
+use std::collections::{BTreeMap, HashMap};
+use std::io::{BufRead, Write};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::mpsc;
+use std::time::Instant;
+
+use ecnp_core::position::{PositionNoiseKind, Seam};
+use ecnp_core::results::{RobotCell, RobotPaperPoint, RobotResult};
+use ecnp_core::rng::{derive_seed, seeded};
+use ecnp_core::stats::wilson_ci95;
+use serde::{Deserialize, Serialize};
+
+use crate::error::RobotError;
+use crate::perception::{Perception, PerceptionNoise};
+use crate::robot::Robot;
+use crate::scene::SceneConfig;
+use crate::sequencer::{self, Outcome, SequencerConfig};
+
+/// What a preset may change.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Exp5Preset {
+    /// Trials per cell per run.
+    pub trials: Option<u64>,
+}
+
+/// The experiment file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Exp5Spec {
+    /// `exp5`.
+    pub name: String,
+    /// Title.
+    pub title: String,
+    /// Noise kinds.
+    pub noise: Vec<PositionNoiseKind>,
+    /// σ levels, m.
+    pub sigmas: Vec<f64>,
+    /// Seams: `off`, `conservation`.
+    pub seams: Vec<String>,
+    /// Trials per cell per run.
+    pub trials: u64,
+    /// One seed per run.
+    pub seeds: Vec<u64>,
+    /// Run the clean σ = 0 control cell.
+    pub clean_control: bool,
+    /// Sequencer settings (attempts, planner, control, verification).
+    #[serde(default)]
+    pub sequencer: SequencerConfig,
+    /// Scene settings.
+    #[serde(default)]
+    pub scene: SceneConfig,
+    /// Presets.
+    #[serde(default)]
+    pub presets: BTreeMap<String, Exp5Preset>,
+    /// The paper's Table 7.
+    #[serde(default)]
+    pub paper: Vec<RobotPaperPoint>,
+}
+
+/// The shipped experiment file.
+pub const BUILTIN: &str = include_str!("../../../experiments/exp5.toml");
+
+impl Exp5Spec {
+    /// Parse and check a spec; `origin` names it in errors.
+    pub fn from_toml(text: &str, origin: &str) -> Result<Exp5Spec, RobotError> {
+        let s: Exp5Spec = toml::from_str(text).map_err(|e| RobotError::Config(format!("{origin}: {e}")))?;
+        let bad = |m: String| Err(RobotError::Config(format!("{origin}: {m}")));
+        if let Some(x) = s.seams.iter().find(|x| !["off", "conservation"].contains(&x.as_str())) {
+            return bad(format!("seam '{x}' is not one of off, conservation"));
+        }
+        if s.sigmas.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
+            return bad("sigmas must be finite and > 0 (the clean cell is clean_control)".into());
+        }
+        if s.trials == 0 || s.seeds.is_empty() || s.sequencer.max_attempts == 0 {
+            return bad("trials, seeds and sequencer.max_attempts must be at least 1".into());
+        }
+        if let Some(p) = s.presets.keys().find(|p| !["quick", "smoke"].contains(&p.as_str())) {
+            return bad(format!("preset '{p}' is not one of quick, smoke"));
+        }
+        Ok(s)
+    }
+
+    /// Load `dir/exp5.toml` if present, else the built-in copy.
+    pub fn load(dir: Option<&Path>) -> Result<Exp5Spec, RobotError> {
+        let path = dir.unwrap_or(Path::new("experiments")).join("exp5.toml");
+        if path.is_file() {
+            let text = std::fs::read_to_string(&path).map_err(|source| RobotError::Io { path: path.clone(), source })?;
+            return Exp5Spec::from_toml(&text, &path.display().to_string());
+        }
+        Exp5Spec::from_toml(BUILTIN, "built-in exp5.toml")
+    }
+
+    /// Trials per cell per run under `preset`, and what that changes.
+    pub fn resolve(&self, preset: &str) -> Result<(u64, Vec<String>), RobotError> {
+        let p = match preset {
+            "paper" => Exp5Preset::default(),
+            "quick" | "smoke" => self.presets.get(preset).cloned().unwrap_or_default(),
+            other => return Err(RobotError::Config(format!("unknown preset '{other}' (expected smoke, quick or paper)"))),
+        };
+        let trials = p.trials.unwrap_or(self.trials);
+        let changes = if trials != self.trials {
+            vec![format!("trials per cell per run {} → {trials} ({} → {} per cell)", self.trials, self.trials * self.seeds.len() as u64, trials * self.seeds.len() as u64)]
+        } else {
+            vec![]
+        };
+        Ok((trials, changes))
+    }
+}
+
+/// One trial to run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrialJob {
+    /// Noise kind (None = clean).
+    pub noise: Option<PositionNoiseKind>,
+    /// σ, m.
+    pub sigma: f64,
+    /// `off` or `conservation`.
+    pub seam: String,
+    /// Run seed.
+    pub seed: u64,
+    /// Trial index within the cell and run.
+    pub trial: u64,
+}
+
+impl TrialJob {
+    fn noise_name(&self) -> &'static str {
+        self.noise.map(|k| k.name()).unwrap_or("none")
+    }
+
+    /// The trial's key in the JSONL file.
+    pub fn key(&self) -> String {
+        format!("{}/{}/{}/{}/{}", self.noise_name(), self.sigma, self.seam, self.seed, self.trial)
+    }
+
+    /// The seed of the trial's perception noise: the same for both seams.
+    pub fn noise_seed(&self) -> u64 {
+        derive_seed(self.seed, &format!("exp5/{}/{}/{}", self.noise_name(), self.sigma, self.trial))
+    }
+}
+
+/// One finished trial, as stored.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrialRecord {
+    /// Its key.
+    pub key: String,
+    /// The job.
+    pub job: TrialJob,
+    /// Verified grasp.
+    pub success: bool,
+    /// Placed.
+    pub placed: bool,
+    /// Attempts used.
+    pub attempts: usize,
+    /// Targets the controller received.
+    pub targets: Vec<[f64; 3]>,
+    /// Wall-clock seconds.
+    pub seconds: f64,
+}
+
+/// Calibrate the conservation seam once: let the clean scene settle and read the cube's resting
+/// position through the noise-free oracle; `E0 = ‖p_clean‖²`.
+pub fn calibrate(robot: &Robot) -> Result<([f64; 3], Seam), RobotError> {
+    let mut sim = crate::control::Sim::new(robot, Default::default(), false);
+    sim.hold(0.5);
+    let p = Perception::new(PerceptionNoise { kind: None, sigma: 0.0 }, seeded(0)).perceive(sim.cube());
+    let seam = Seam::calibrate(p).map_err(|e| RobotError::Config(e.to_string()))?;
+    Ok((p, seam))
+}
+
+/// Run one trial: perception (with the job's noise) → seam → sequencer.
+pub fn run_trial<'r>(robot: &'r Robot, cfg: &SequencerConfig, job: &TrialJob, conservation: Seam, record: bool) -> (Outcome, crate::control::Sim<'r>) {
+    let seam = if job.seam == "conservation" { conservation } else { Seam::Off };
+    let mut perception = Perception::new(PerceptionNoise { kind: job.noise, sigma: job.sigma }, seeded(job.noise_seed()));
+    let mut upstream = |truth: [f64; 3]| seam.pass(perception.perceive(truth));
+    sequencer::run(robot, cfg, &mut upstream, record)
+}
+
+/// The jobs of the grid for `trials` per cell and run.
+pub fn jobs(spec: &Exp5Spec, trials: u64) -> Vec<TrialJob> {
+    let mut v = vec![];
+    let mut cells: Vec<(Option<PositionNoiseKind>, f64)> = vec![];
+    if spec.clean_control {
+        cells.push((None, 0.0));
+    }
+    for &k in &spec.noise {
+        for &s in &spec.sigmas {
+            cells.push((Some(k), s));
+        }
+    }
+    for &seed in &spec.seeds {
+        for &(noise, sigma) in &cells {
+            for seam in &spec.seams {
+                for trial in 0..trials {
+                    v.push(TrialJob { noise, sigma, seam: seam.clone(), seed, trial });
+                }
+            }
+        }
+    }
+    v
+}
+
+fn read_done(path: &Path) -> HashMap<String, TrialRecord> {
+    let Ok(f) = std::fs::File::open(path) else { return HashMap::new() };
+    std::io::BufReader::new(f)
+        .lines()
+        .map_while(Result::ok)
+        .filter_map(|l| serde_json::from_str::<TrialRecord>(&l).ok())
+        .map(|r| (r.key.clone(), r))
+        .collect()
+}
+
+/// Run (or finish) Experiment 5 under `out`, on `threads` threads, printing progress to `log`.
+pub fn run(
+    spec: &Exp5Spec,
+    preset: &str,
+    model_dir: &Path,
+    out: &Path,
+    threads: usize,
+    log: &mut dyn FnMut(&str),
+) -> Result<RobotResult, RobotError> {
+    let (trials, changes) = spec.resolve(preset)?;
+    let robot = Robot::load(model_dir, spec.scene.clone())?;
+    let (p_clean, seam) = calibrate(&robot)?;
+    let Seam::Conservation { e0 } = seam else { unreachable!("calibrate returns a conservation seam") };
+    log(&format!("exp5: calibrated E0 = ‖p_clean‖² = {e0:.4} m² from p_clean = ({:.4}, {:.4}, {:.4})", p_clean[0], p_clean[1], p_clean[2]));
+    let all = jobs(spec, trials);
+    let dir = out.join("robot");
+    std::fs::create_dir_all(&dir).map_err(|source| RobotError::Io { path: dir.clone(), source })?;
+    let trials_path: PathBuf = dir.join("exp5-trials.jsonl");
+    let mut done = read_done(&trials_path);
+    let todo: Vec<TrialJob> = all.iter().filter(|j| !done.contains_key(&j.key())).cloned().collect();
+    log(&format!("exp5: {} trials in the grid, {} already done, {} to run on {threads} threads", all.len(), all.len() - todo.len(), todo.len()));
+    if !todo.is_empty() {
+        // Rewrite the file from the parsed records first, dropping any half-written line.
+        let mut text = String::new();
+        for j in &all {
+            if let Some(r) = done.get(&j.key()) {
+                text.push_str(&serde_json::to_string(r).expect("record serialises"));
+                text.push('\n');
+            }
+        }
+        ecnp_core::io::write_atomic(&trials_path, text.as_bytes()).map_err(|source| RobotError::Io { path: trials_path.clone(), source })?;
+        let mut file = std::fs::OpenOptions::new()
+            .append(true)
+            .open(&trials_path)
+            .map_err(|source| RobotError::Io { path: trials_path.clone(), source })?;
+        let next = AtomicUsize::new(0);
+        let (tx, rx) = mpsc::channel::<Result<TrialRecord, RobotError>>();
+        let t0 = Instant::now();
+        let cfg = spec.sequencer;
+        std::thread::scope(|scope| -> Result<(), RobotError> {
+            for _ in 0..threads.max(1) {
+                let (tx, next, todo) = (tx.clone(), &next, &todo);
+                scope.spawn(move || {
+                    let robot = match Robot::load(model_dir, spec.scene.clone()) {
+                        Ok(r) => r,
+                        Err(e) => {
+                            let _ = tx.send(Err(e));
+                            return;
+                        }
+                    };
+                    loop {
+                        let i = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(job) = todo.get(i) else { break };
+                        let w = Instant::now();
+                        let (o, _) = run_trial(&robot, &cfg, job, seam, false);
+                        let rec = TrialRecord {
+                            key: job.key(),
+                            job: job.clone(),
+                            success: o.success,
+                            placed: o.placed,
+                            attempts: o.attempts,
+                            targets: o.targets,
+                            seconds: w.elapsed().as_secs_f64(),
+                        };
+                        if tx.send(Ok(rec)).is_err() {
+                            break;
+                        }
+                    }
+                });
+            }
+            drop(tx);
+            let mut n = 0;
+            for r in rx {
+                let r = r?;
+                let line = serde_json::to_string(&r).expect("record serialises") + "\n";
+                file.write_all(line.as_bytes()).map_err(|source| RobotError::Io { path: trials_path.clone(), source })?;
+                done.insert(r.key.clone(), r);
+                n += 1;
+                if n % 100 == 0 || n == todo.len() {
+                    log(&format!("exp5: {n}/{} trials, {:.0} s", todo.len(), t0.elapsed().as_secs_f64()));
+                }
+            }
+            Ok(())
+        })?;
+    }
+    Ok(summarise(spec, preset, changes, trials, e0, p_clean, &all, &done))
+}
+
+#[allow(clippy::too_many_arguments)]
+fn summarise(
+    spec: &Exp5Spec,
+    preset: &str,
+    changes: Vec<String>,
+    trials: u64,
+    e0: f64,
+    p_clean: [f64; 3],
+    all: &[TrialJob],
+    done: &HashMap<String, TrialRecord>,
+) -> RobotResult {
+    let mut cells: Vec<RobotCell> = vec![];
+    for j in all.iter().filter(|j| j.seed == spec.seeds[0] && j.trial == 0) {
+        let members: Vec<&TrialRecord> = all
+            .iter()
+            .filter(|k| k.noise == j.noise && k.sigma == j.sigma && k.seam == j.seam)
+            .filter_map(|k| done.get(&k.key()))
+            .collect();
+        let successes = members.iter().filter(|r| r.success).count() as u64;
+        let n = members.len() as u64;
+        let per_run = spec
+            .seeds
+            .iter()
+            .map(|s| members.iter().filter(|r| r.job.seed == *s && r.success).count() as u64)
+            .collect();
+        let (lo, hi) = wilson_ci95(successes, n.max(1)).unwrap_or((0.0, 1.0));
+        cells.push(RobotCell {
+            noise: j.noise_name().to_string(),
+            sigma: j.sigma,
+            seam: j.seam.clone(),
+            successes,
+            trials: n,
+            per_run,
+            placed: members.iter().filter(|r| r.placed).count() as u64,
+            mean_attempts: members.iter().map(|r| r.attempts as f64).sum::<f64>() / n.max(1) as f64,
+            wilson_lo: lo,
+            wilson_hi: hi,
+        });
+    }
+    RobotResult {
+        experiment: spec.name.clone(),
+        title: spec.title.clone(),
+        preset: preset.into(),
+        preset_changes: changes,
+        seeds: spec.seeds.clone(),
+        trials_per_run: trials,
+        e0,
+        p_clean,
+        max_attempts: spec.sequencer.max_attempts,
+        cells,
+        paper: spec.paper.clone(),
+    }
+}
+
+/// Write `results/exp5.json` and `.csv` atomically.
+pub fn write_result(out: &Path, r: &RobotResult) -> Result<(), RobotError> {
+    let dir = out.join("results");
+    let io = |path: PathBuf| move |source| RobotError::Io { path, source };
+    let json = serde_json::to_vec_pretty(r).expect("result serialises");
+    let p = dir.join("exp5.json");
+    ecnp_core::io::write_atomic(&p, &json).map_err(io(p.clone()))?;
+    let mut csv = String::from("experiment,preset,noise,sigma,seam,successes,trials,per_run,placed,mean_attempts,wilson_lo,wilson_hi\n");
+    for c in &r.cells {
+        let runs: Vec<String> = c.per_run.iter().map(|x| x.to_string()).collect();
+        csv.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{},{:.3},{:.4},{:.4}\n",
+            r.experiment, r.preset, c.noise, c.sigma, c.seam, c.successes, c.trials, runs.join("|"), c.placed, c.mean_attempts, c.wilson_lo, c.wilson_hi
+        ));
+    }
+    let p = dir.join("exp5.csv");
+    ecnp_core::io::write_atomic(&p, csv.as_bytes()).map_err(io(p.clone()))
+}

@@ -1,0 +1,22 @@
+//! # ecnp-robot
+//!
+//! Experiment 5 of *Energy-Conserved Neural Pipelines*: a modular perception → control pipeline on a
+//! MuJoCo Franka Panda. An oracle perception module reports the cube's position with noise; the seam
+//! (off, or conservation with a calibrated E0) passes it on; a controller that knows nothing of
+//! either picks the cube up and places it.
+
+#![warn(missing_docs)]
+
+pub mod control;
+pub mod error;
+pub mod experiment;
+pub mod gripper;
+pub mod model_files;
+pub mod ik;
+pub mod perception;
+pub mod planner;
+pub mod robot;
+pub mod scene;
+pub mod sequencer;
+
+pub use error::RobotError;

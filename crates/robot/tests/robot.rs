@@ -1,0 +1,131 @@
+//! The controller on the real Menagerie Panda: IK, the phase order, grasp verification, the retry
+//! bound, the seam at the boundary and the errors for a missing or broken model. The model folder
+//! comes from ECNP_MENAGERIE_DIR (the Makefile and CI point it at the shared copy).
+
+use std::path::PathBuf;
+
+use ecnp_core::energy::energy;
+use ecnp_core::position::{PositionNoiseKind, Seam};
+use ecnp_robot::RobotError;
+use ecnp_robot::experiment::{self, TrialJob};
+use ecnp_robot::planner::Planner;
+use ecnp_robot::robot::Robot;
+use ecnp_robot::scene;
+use ecnp_robot::sequencer::{self, Phase, SequencerConfig};
+
+fn model_dir() -> Option<PathBuf> {
+    let d = std::env::var_os(scene::MODEL_DIR_ENV).filter(|v| !v.is_empty()).map(PathBuf::from);
+    if d.is_none() {
+        eprintln!("{} not set: robot tests need the Menagerie model (CI sets it)", scene::MODEL_DIR_ENV);
+    }
+    d
+}
+
+fn robot() -> Option<Robot> {
+    Some(Robot::load(&model_dir()?, Default::default()).expect("the scene builds"))
+}
+
+#[test]
+fn gripper_geometry_is_measured_from_the_model() {
+    let Some(r) = robot() else { return };
+    // Menagerie's hand: 4 cm travel per finger, pad box of half extents 8.5 × 4 × 8.5 mm centred
+    // 0.0584 + 0.0445 m along the hand axis.
+    assert_eq!(r.gripper.travel, 0.04);
+    assert_eq!(r.gripper.pad_half, [0.0085, 0.004, 0.0085]);
+    assert!((r.gripper.tcp_offset - 0.1029).abs() < 1e-9);
+    assert!(r.gripper.max_opening() > 2.0 * r.scene.cube_size);
+    assert_eq!(r.model.opt().timestep, 0.002);
+}
+
+#[test]
+fn ik_converges_on_reachable_targets_and_fails_clearly_on_unreachable_ones() {
+    let Some(r) = robot() else { return };
+    let mut p = Planner::new(&r, Default::default());
+    let home: [f64; 7] = std::array::from_fn(|i| r.home.qpos[i]);
+    for target in [[0.5, 0.0, 0.45], [0.4, 0.2, 0.55], [0.6, -0.15, 0.5], [0.35, 0.0, 0.7]] {
+        let q = p.ik(&home, target).expect("reachable");
+        let pose = p.fk(&q);
+        let err = ((0..3).map(|i| (pose.pos[i] - target[i]).powi(2)).sum::<f64>()).sqrt();
+        assert!(err < 1e-3, "{target:?}: {err}");
+        for (i, qi) in q.iter().enumerate() {
+            assert!(*qi >= r.arm_range[i][0] && *qi <= r.arm_range[i][1], "joint {i} out of range");
+        }
+    }
+    let err = p.ik(&home, [1.5, 0.0, 0.5]).unwrap_err();
+    assert!(matches!(err, RobotError::Unreachable { .. }));
+    assert!(err.to_string().starts_with("target [1.5, 0.0, 0.5] is unreachable: IK stopped"), "{err}");
+}
+
+#[test]
+fn clean_trial_runs_the_nine_phases_in_order_and_succeeds() {
+    let Some(r) = robot() else { return };
+    let (o, _) = sequencer::run(&r, &SequencerConfig::default(), &mut |p| p, false);
+    let phases: Vec<Phase> = o.log.iter().map(|x| x.phase).collect();
+    assert_eq!(phases, Phase::ORDER.to_vec());
+    assert!(o.log.iter().all(|x| x.ok));
+    assert!(o.success && o.placed);
+    assert_eq!(o.attempts, 1);
+    // Phases follow each other in simulated time.
+    for w in o.log.windows(2) {
+        assert!(w[1].t_start >= w[0].t_end - 1e-9);
+    }
+}
+
+#[test]
+fn verification_fails_when_the_cube_is_not_held_and_retries_are_bounded() {
+    let Some(r) = robot() else { return };
+    // 4 cm beside the cube across the jaw: the fingers close on air.
+    for attempts in [1usize, 3] {
+        let cfg = SequencerConfig::with_attempts(attempts);
+        let (o, sim) = sequencer::run(&r, &cfg, &mut |p| [p[0], p[1] + 0.04, p[2]], false);
+        assert!(!o.success);
+        assert_eq!(o.attempts, attempts);
+        assert_eq!(o.targets.len(), attempts);
+        let tests: Vec<bool> = o.log.iter().filter(|x| x.phase == Phase::TestLift).map(|x| x.ok).collect();
+        assert_eq!(tests, vec![false; attempts], "every test lift must fail: {:?}", o.log);
+        assert!(!o.log.iter().any(|x| x.phase == Phase::Lift));
+        // The cube stayed on the table.
+        assert!((sim.cube()[2] - 0.42).abs() < 0.005);
+    }
+}
+
+#[test]
+fn the_seam_rescales_what_the_controller_receives() {
+    let Some(r) = robot() else { return };
+    let (p_clean, seam) = experiment::calibrate(&r).unwrap();
+    let Seam::Conservation { e0 } = seam else { panic!() };
+    assert!((e0 - energy(&p_clean)).abs() < 1e-15);
+    assert!((e0 - 0.4264).abs() < 0.002, "E0 = {e0}");
+    let job = |seam: &str| TrialJob { noise: Some(PositionNoiseKind::DepthDrift), sigma: 0.04, seam: seam.into(), seed: 7, trial: 3 };
+    let (off, _) = experiment::run_trial(&r, &SequencerConfig::with_attempts(1), &job("off"), seam, false);
+    let (con, _) = experiment::run_trial(&r, &SequencerConfig::with_attempts(1), &job("conservation"), seam, false);
+    // Same perception draw for both seams; only conservation puts it on the calibrated sphere.
+    let (a, b) = (off.targets[0], con.targets[0]);
+    // Depth drift moves z only (the cube rests where calibration saw it, to a micrometre).
+    assert!((a[0] - p_clean[0]).abs() < 1e-6 && (a[1] - p_clean[1]).abs() < 1e-6, "{a:?} vs {p_clean:?}");
+    assert_ne!(a[2], p_clean[2]);
+    assert!((energy(&b) - e0).abs() < 1e-12);
+    let k = (e0 / energy(&a)).sqrt();
+    for i in 0..3 {
+        assert!((b[i] - a[i] * k).abs() < 1e-12);
+    }
+}
+
+#[test]
+fn missing_and_broken_models_are_named() {
+    let err = scene::resolve_model_dir(Some(std::path::Path::new("/no/panda"))).unwrap_err().to_string();
+    assert!(err.starts_with("no Franka Panda model at /no/panda (--model-dir)"), "{err}");
+    assert!(err.contains("ECNP_MENAGERIE_DIR"));
+    let tmp = tempfile::tempdir().unwrap();
+    std::fs::create_dir(tmp.path().join("assets")).unwrap();
+    std::fs::write(tmp.path().join("panda.xml"), "<mujoco><worldbody><body name='x'></worldbody></mujoco>").unwrap();
+    let dir = scene::resolve_model_dir(Some(tmp.path())).unwrap();
+    let err = Robot::load(&dir, Default::default()).err().unwrap().to_string();
+    assert!(err.starts_with(&format!("{}: MuJoCo could not load the model", tmp.path().join("panda.xml").display())), "{err}");
+}
+
+#[test]
+fn shipped_model_checksums_match_the_shared_copy() {
+    let Some(d) = model_dir() else { return };
+    assert_eq!(ecnp_robot::model_files::verify(&d).unwrap(), 73);
+}
