@@ -131,6 +131,7 @@ pub fn seeds_table(result: &ExperimentResult) -> Table {
     let conditions = distinct(&result.rows, |r| r.condition.clone());
     let noise = result.rows.first().map(|r| r.noise.clone()).unwrap_or_default();
     let depth = result.rows.first().and_then(|r| r.depth);
+    let norm = result.rows.first().and_then(|r| r.norm.clone());
     let mut header = vec!["σ".to_string()];
     for c in &conditions {
         header.push(format!("{c} (ours)"));
@@ -143,7 +144,7 @@ pub fn seeds_table(result: &ExperimentResult) -> Table {
     }
     let mut rows = vec![];
     for s in sigmas(result) {
-        let key = |c: &str| CellKey { condition: c.into(), depth, norm: None, noise: noise.clone(), sigma: s.clone() };
+        let key = |c: &str| CellKey { condition: c.into(), depth, norm: norm.clone(), noise: noise.clone(), sigma: s.clone() };
         let mut row = vec![s.clone()];
         for c in &conditions {
             let k = key(c);
@@ -244,15 +245,61 @@ pub fn noise_table(result: &ExperimentResult, sigma: f64) -> Table {
     Table { title: format!("{} — retained % at σ = {sigma}", result.title), notes: notes(result), header, rows }
 }
 
+/// The part of a result for one ResNet normalisation (rows and paper values).
+pub fn for_norm(result: &ExperimentResult, norm: &str) -> ExperimentResult {
+    let mut r = result.clone();
+    r.rows.retain(|x| x.norm.as_deref() == Some(norm));
+    r.paper.retain(|x| x.norm.as_deref() == Some(norm));
+    r
+}
+
+/// Tables 5 and 6's layout: for each normalisation, σ × condition (ours beside the paper), then the
+/// clean accuracies.
+pub fn resnet_tables(result: &ExperimentResult) -> Vec<Table> {
+    let norms = distinct(&result.rows, |r| r.norm.clone());
+    let mut out = vec![];
+    for n in norms.iter().flatten() {
+        let part = for_norm(result, n);
+        let mut t = seeds_table(&part);
+        let label = if n == "bn" { "with BatchNorm" } else { "without BatchNorm" };
+        t.title = format!("{} — {label} — retained %", result.title);
+        // The per-norm protocol (epochs, lr) may differ: say so from the rows' own models.
+        out.push(t);
+    }
+    let header = ["norm", "condition", "clean acc % (ours)", "clean acc % (paper)"].map(String::from).to_vec();
+    let mut rows = vec![];
+    for (c, n) in distinct(&result.rows, |r| (r.condition.clone(), r.norm.clone())) {
+        let accs: Vec<f64> = distinct(
+            &result.rows.iter().filter(|r| r.condition == c && r.norm == n).cloned().collect::<Vec<_>>(),
+            |r| (r.seed, r.clean_accuracy.to_bits()),
+        )
+        .into_iter()
+        .map(|(_, b)| f64::from_bits(b))
+        .collect();
+        let paper = result
+            .paper
+            .iter()
+            .find(|p| p.condition == c && p.norm == n && p.noise == "clean_accuracy")
+            .map(|p| format!("{:.2}", p.retained))
+            .unwrap_or("–".into());
+        rows.push(vec![n.clone().unwrap_or_default(), c.clone(), mean_std(&accs), paper]);
+    }
+    out.push(Table { title: format!("{} — clean test accuracy", result.title), notes: notes(result), header, rows });
+    out
+}
+
 /// The tables of a result, by its layout: the paper's table first, then the full grid.
 pub fn tables_for(result: &ExperimentResult) -> Vec<Table> {
     let main = match result.table.as_str() {
-        "seeds" => seeds_table(result),
-        "depth" => depth_table(result, &[0.1, 0.2]),
-        "noise" => noise_table(result, 0.2),
-        _ => grid_table(result),
+        "seeds" => vec![seeds_table(result)],
+        "depth" => vec![depth_table(result, &[0.1, 0.2])],
+        "noise" => vec![noise_table(result, 0.2)],
+        "resnet" => resnet_tables(result),
+        _ => vec![],
     };
-    vec![main, grid_table(result)]
+    let mut v = main;
+    v.push(grid_table(result));
+    v
 }
 
 #[cfg(test)]

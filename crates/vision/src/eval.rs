@@ -66,14 +66,14 @@ pub struct Front {
 }
 
 /// Compute the front of `images` in batches of `batch` (evaluation mode, no gradients).
-pub fn front(net: &dyn BoundaryNet, images: &Tensor, labels: &Tensor, batch: i64) -> Front {
+pub fn front(net: &dyn BoundaryNet, condition: &Condition, images: &Tensor, labels: &Tensor, batch: i64) -> Front {
     let _g = tch::no_grad_guard();
     let n = images.size()[0];
     let (mut features, mut ls) = (vec![], vec![]);
     let mut start = 0;
     while start < n {
         let len = batch.min(n - start);
-        features.push(net.features(&images.narrow(0, start, len), false));
+        features.push(net.features(&images.narrow(0, start, len), condition, false));
         ls.push(labels.narrow(0, start, len));
         start += len;
     }
@@ -148,7 +148,7 @@ pub fn accuracy_naive(net: &dyn BoundaryNet, condition: &Condition, images: &Ten
     let (mut hits, mut start) = (0i64, 0i64);
     while start < n {
         let len = batch.min(n - start);
-        let a = net.features(&images.narrow(0, start, len), false);
+        let a = net.features(&images.narrow(0, start, len), condition, false);
         let out = net.tail(&a, condition, false, &mut |k, x| inj.inject(k, x))?;
         hits += correct(&out.logits, &labels.narrow(0, start, len));
         start += len;
@@ -191,8 +191,8 @@ mod tests {
         let net = Arch::Pipeline(PipelineConfig { depth: 3, d: 16 }).init(&vs.root());
         let images = Tensor::randn([50, 3, 32, 32], (Kind::Float, Device::Cpu));
         let labels = Tensor::randint(10, [50], (Kind::Int64, Device::Cpu));
-        let f = front(net.as_ref(), &images, &labels, 20);
         for cond in [Condition::Baseline, Condition::Conservation { e0: 16.0 }] {
+            let f = front(net.as_ref(), &cond, &images, &labels, 20);
             for kind in [NoiseKind::Gaussian, NoiseKind::SystematicBias, NoiseKind::Dropout, NoiseKind::Adversarial] {
                 for b in [Boundaries::First, Boundaries::Every] {
                     let cell = Cell { noise: kind, sigma: 0.5, boundaries: b, snr_scale: None };
@@ -205,6 +205,7 @@ mod tests {
         // σ = 0 is the clean accuracy.
         let clean = crate::train::accuracy(net.as_ref(), &Condition::Baseline, &images, &labels, 20).unwrap();
         let cell = Cell { noise: NoiseKind::Gaussian, sigma: 0.0, boundaries: Boundaries::Every, snr_scale: None };
+        let f = front(net.as_ref(), &Condition::Baseline, &images, &labels, 20);
         assert_eq!(accuracy(net.as_ref(), &Condition::Baseline, &f, &cell, 3).unwrap(), clean);
     }
 }

@@ -15,25 +15,48 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::VisionError;
 use crate::eval::{Boundaries, Cell};
-use crate::model::{Arch, Condition, PipelineConfig};
+use crate::model::{Arch, Condition, Norm, PipelineConfig, ResnetConfig};
 use crate::train::{Schedule, TrainConfig};
 
 /// The model grid.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelGrid {
-    /// `pipeline`.
+    /// `pipeline` or `resnet18`.
     pub arch: String,
     /// Pipeline depths.
     #[serde(default)]
     pub depths: Vec<usize>,
-    /// Feature dimension d.
+    /// Feature dimension d (pipeline).
     #[serde(default = "default_d")]
     pub d: i64,
+    /// ResNet normalisations (`bn`, `none`).
+    #[serde(default)]
+    pub norms: Vec<Norm>,
+    /// ResNet channel multiplier.
+    #[serde(default = "default_width")]
+    pub width: f64,
 }
 
 fn default_d() -> i64 {
     64
+}
+
+fn default_width() -> f64 {
+    1.0
+}
+
+/// Training settings that differ for one ResNet normalisation (the paper trains the no-BN models
+/// longer, slower and with clipping).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainOverride {
+    /// Epochs.
+    pub epochs: Option<usize>,
+    /// Learning rate.
+    pub lr: Option<f64>,
+    /// Gradient-norm clipping.
+    pub grad_clip: Option<f64>,
 }
 
 /// The training protocol and the condition × seed grid.
@@ -62,6 +85,9 @@ pub struct TrainGrid {
     /// Gradient-norm clipping.
     #[serde(default)]
     pub grad_clip: Option<f64>,
+    /// Per-normalisation overrides (ResNet), keyed `bn` / `none`.
+    #[serde(default)]
+    pub by_norm: BTreeMap<String, TrainOverride>,
 }
 
 /// The evaluation grid.
@@ -93,6 +119,11 @@ pub struct PresetSpec {
     pub train_per_class: Option<usize>,
     /// Evaluate on the first n test images of each class.
     pub test_per_class: Option<usize>,
+    /// ResNet channel multiplier instead of the protocol's.
+    pub width: Option<f64>,
+    /// Epochs per normalisation (ResNet), instead of the protocol's.
+    #[serde(default)]
+    pub epochs_by_norm: BTreeMap<String, usize>,
 }
 
 /// One experiment file.
@@ -103,7 +134,7 @@ pub struct ExperimentSpec {
     pub name: String,
     /// Human title.
     pub title: String,
-    /// Table layout: `seeds` (Table 2), `depth` (Table 3), `noise` (Table 4).
+    /// Table layout: `seeds` (Table 2), `depth` (Table 3), `noise` (Table 4), `resnet` (Tables 5–6).
     pub table: String,
     /// Models.
     pub model: ModelGrid,
@@ -126,6 +157,13 @@ pub struct ModelJob {
     pub config: TrainConfig,
     /// Depth (pipelines).
     pub depth: Option<usize>,
+}
+
+/// One point of the model grid: a pipeline depth or a ResNet normalisation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum GridPoint {
+    Depth(usize),
+    Norm(Norm),
 }
 
 /// An experiment under a preset: exactly what will run.
@@ -162,11 +200,21 @@ impl ExperimentSpec {
 
     fn check(&self, origin: &str) -> Result<(), VisionError> {
         let bad = |m: String| Err(VisionError::Config(format!("{origin}: {m}")));
-        if self.model.arch != "pipeline" {
-            return bad(format!("model.arch '{}' is not supported (expected 'pipeline')", self.model.arch));
+        match self.model.arch.as_str() {
+            "pipeline" => {
+                if self.model.depths.is_empty() || self.model.depths.iter().any(|d| *d < 1) {
+                    return bad("model.depths must list depths ≥ 1".into());
+                }
+            }
+            "resnet18" => {
+                if self.model.norms.is_empty() {
+                    return bad("model.norms must list bn and/or none".into());
+                }
+            }
+            other => return bad(format!("model.arch '{other}' is not supported (expected pipeline or resnet18)")),
         }
-        if self.model.depths.is_empty() || self.model.depths.iter().any(|d| *d < 1) {
-            return bad("model.depths must list depths ≥ 1".into());
+        if let Some(k) = self.train.by_norm.keys().find(|k| !["bn", "none"].contains(&k.as_str())) {
+            return bad(format!("train.by_norm.{k}: expected bn or none"));
         }
         for c in &self.train.conditions {
             Condition::from_name(c, 1.0, 0.0).map_err(|e| VisionError::Config(format!("{origin}: train.conditions: {e}")))?;
@@ -185,8 +233,8 @@ impl ExperimentSpec {
                 ecnp_core::Noise::new(*k, *s).map_err(|e| VisionError::Config(format!("{origin}: eval: {e}")))?;
             }
         }
-        if !["seeds", "depth", "noise"].contains(&self.table.as_str()) {
-            return bad(format!("table '{}' is not one of seeds, depth, noise", self.table));
+        if !["seeds", "depth", "noise", "resnet"].contains(&self.table.as_str()) {
+            return bad(format!("table '{}' is not one of seeds, depth, noise, resnet", self.table));
         }
         if let Some((name, _)) = self.presets.iter().find(|(n, _)| !["quick", "smoke"].contains(&n.as_str())) {
             return bad(format!("preset '{name}' is not one of quick, smoke (paper is the protocol itself)"));
@@ -208,19 +256,39 @@ impl ExperimentSpec {
             }
         };
         let t = &self.train;
-        let epochs = p.epochs.unwrap_or(t.epochs);
         let mut changes = vec![];
-        if epochs != t.epochs {
-            changes.push(format!("epochs {} → {epochs}", t.epochs));
-        }
-        if let Some(n) = p.train_per_class {
-            changes.push(format!("training images 50,000 → {} (first {n} per class)", n * 10));
-        }
-        if let Some(n) = p.test_per_class {
-            changes.push(format!("test images 10,000 → {} (first {n} per class)", n * 10));
+        let points: Vec<GridPoint> = if self.model.arch == "resnet18" {
+            self.model.norms.iter().map(|n| GridPoint::Norm(*n)).collect()
+        } else {
+            self.model.depths.iter().map(|d| GridPoint::Depth(*d)).collect()
+        };
+        let width = p.width.unwrap_or(self.model.width);
+        if width != self.model.width {
+            changes.push(format!("ResNet width ×{} → ×{width} (channels {:?})", self.model.width, ResnetConfig { norm: Norm::Bn, width }.widths()));
         }
         let mut models = vec![];
-        for &depth in &self.model.depths {
+        for &point in &points {
+            let norm_key = match point {
+                GridPoint::Norm(n) => Some(n.name()),
+                GridPoint::Depth(_) => None,
+            };
+            let over = norm_key.and_then(|k| t.by_norm.get(k)).cloned().unwrap_or_default();
+            let proto_epochs = over.epochs.unwrap_or(t.epochs);
+            let epochs = norm_key
+                .and_then(|k| p.epochs_by_norm.get(k).copied())
+                .or(p.epochs)
+                .unwrap_or(proto_epochs);
+            if epochs != proto_epochs {
+                let what = norm_key.map(|k| format!(" ({k})")).unwrap_or_default();
+                let line = format!("epochs{what} {proto_epochs} → {epochs}");
+                if !changes.contains(&line) {
+                    changes.push(line);
+                }
+            }
+            let (arch, depth) = match point {
+                GridPoint::Depth(depth) => (Arch::Pipeline(PipelineConfig { depth, d: self.model.d }), Some(depth)),
+                GridPoint::Norm(norm) => (Arch::Resnet18(ResnetConfig { norm, width }), None),
+            };
             for cname in &t.conditions {
                 // Conditions without E0 are trained once, not once per swept E0.
                 let uses_e0 = matches!(cname.as_str(), "conservation" | "l2fixed");
@@ -229,23 +297,29 @@ impl ExperimentSpec {
                     for &seed in &t.seeds {
                         let condition = Condition::from_name(cname, e0, t.lambda).map_err(VisionError::Config)?;
                         let config = TrainConfig {
-                            arch: Arch::Pipeline(PipelineConfig { depth, d: self.model.d }),
+                            arch,
                             condition,
                             seed,
                             epochs,
                             batch_size: t.batch_size,
-                            lr: t.lr,
+                            lr: over.lr.unwrap_or(t.lr),
                             schedule: t.schedule,
-                            grad_clip: t.grad_clip,
+                            grad_clip: over.grad_clip.or(t.grad_clip),
                             augment: t.augment,
                             train_per_class: p.train_per_class,
                             data_fingerprint: data_fingerprint.to_string(),
                         };
                         config.validate()?;
-                        models.push(ModelJob { config, depth: Some(depth) });
+                        models.push(ModelJob { config, depth });
                     }
                 }
             }
+        }
+        if let Some(n) = p.train_per_class {
+            changes.push(format!("training images 50,000 → {} (first {n} per class)", n * 10));
+        }
+        if let Some(n) = p.test_per_class {
+            changes.push(format!("test images 10,000 → {} (first {n} per class)", n * 10));
         }
         let mut cells = vec![];
         for &noise in &self.eval.noise {
@@ -266,10 +340,11 @@ impl ExperimentSpec {
 
 /// The experiment files shipped with the project, embedded so the binary runs anywhere; a file of
 /// the same name under `experiments/` in the working directory takes precedence.
-pub const BUILTIN: [(&str, &str); 3] = [
+pub const BUILTIN: [(&str, &str); 4] = [
     ("exp1", include_str!("../../../experiments/exp1.toml")),
     ("exp2", include_str!("../../../experiments/exp2.toml")),
     ("exp3", include_str!("../../../experiments/exp3.toml")),
+    ("exp4", include_str!("../../../experiments/exp4.toml")),
 ];
 
 /// Load experiment `name`: `experiments/<name>.toml` if present, else the built-in copy.
@@ -307,6 +382,25 @@ mod tests {
         for m in &e3.models {
             assert!(e2.models.iter().any(|n| n.config.key() == m.config.key()));
         }
+    }
+
+    #[test]
+    fn exp4_grid_and_per_norm_protocols() {
+        let e4 = load("exp4", None).unwrap().resolve("paper", "fp").unwrap();
+        assert_eq!(e4.models.len(), 6); // 2 norms × 3 conditions
+        assert_eq!(e4.cells.len(), 6);
+        for m in &e4.models {
+            let Arch::Resnet18(r) = m.config.arch else { panic!() };
+            assert_eq!(r.width, 1.0);
+            assert!(m.config.augment);
+            match r.norm {
+                Norm::Bn => assert!(m.config.epochs == 30 && m.config.lr == 1e-3 && m.config.grad_clip.is_none()),
+                Norm::None => assert!(m.config.epochs == 40 && m.config.lr == 3e-4 && m.config.grad_clip == Some(1.0)),
+            }
+        }
+        let q = load("exp4", None).unwrap().resolve("quick", "fp").unwrap();
+        assert_eq!(q.models.len(), 6);
+        assert!(q.changes.iter().any(|c| c.starts_with("ResNet width ×1 → ×")), "{:?}", q.changes);
     }
 
     #[test]

@@ -183,7 +183,7 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
         let missing: Vec<&Cell> = r.cells.iter().filter(|c| !done.contains_key(&label(c))).collect();
         if !missing.is_empty() {
             let t0 = Instant::now();
-            let front = eval::front(net.as_ref(), &tx, &ty, r.spec.eval.batch);
+            let front = eval::front(net.as_ref(), &job.config.condition, &tx, &ty, r.spec.eval.batch);
             for c in &missing {
                 let seed = eval::cell_seed(job.config.seed, &meta.key, c);
                 let acc = eval::accuracy(net.as_ref(), &job.config.condition, &front, c, seed)?;
@@ -228,14 +228,15 @@ fn row(job: &ModelJob, meta: &ModelMeta, c: &Cell, acc: f64, clean: f64) -> Resu
         Condition::Conservation { e0 } | Condition::L2fixed { e0 } => Some(e0),
         _ => None,
     };
-    let arch = match job.config.arch {
-        Arch::Pipeline(_) => "pipeline",
+    let (arch, norm) = match job.config.arch {
+        Arch::Pipeline(_) => ("pipeline", None),
+        Arch::Resnet18(r) => ("resnet18", Some(r.norm.name().to_string())),
     };
     ResultRow {
         model_key: meta.key.clone(),
         arch: arch.into(),
         depth: job.depth,
-        norm: None,
+        norm,
         condition: job.config.condition.name().into(),
         e0,
         seed: job.config.seed,

@@ -100,6 +100,11 @@ impl TrainConfig {
                     return bad(format!("pipeline depth and d must be ≥ 1, got depth {} d {}", p.depth, p.d));
                 }
             }
+            Arch::Resnet18(r) => {
+                if !(r.width.is_finite() && r.width > 0.0 && r.width <= 4.0) {
+                    return bad(format!("resnet width must be in (0, 4], got {}", r.width));
+                }
+            }
         }
         Ok(())
     }

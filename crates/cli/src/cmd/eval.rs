@@ -51,7 +51,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
     };
     // The model's own normalisation, not the data's: it is what the model was trained with.
     let (tx, ty) = test.to_tensors(&meta.normalization, device);
-    let front = eval::front(net.as_ref(), &tx, &ty, 1000);
+    let front = eval::front(net.as_ref(), &meta.config.condition, &tx, &ty, 1000);
     let mut sigmas = vec![0.0];
     sigmas.extend(a.sigmas.iter().copied().filter(|s| *s != 0.0));
     println!("model {} ({} · {}), {} noise at {} boundary, {} test images", meta.key, meta.config.arch.describe(), meta.config.condition.name(), a.noise, boundaries.name(), test.len());

@@ -13,7 +13,7 @@ use super::common::RunArgs;
 use super::tables::print_tables;
 
 /// The experiments `all` runs, in order.
-pub const ALL: [&str; 4] = ["exp1", "exp2", "exp3", "exp5"];
+pub const ALL: [&str; 5] = ["exp1", "exp2", "exp3", "exp4", "exp5"];
 
 /// The experiments run by the robot binary rather than on libtorch.
 const ROBOT: [&str; 1] = ["exp5"];
@@ -21,7 +21,7 @@ const ROBOT: [&str; 1] = ["exp5"];
 /// Flags of `reproduce`.
 #[derive(Args)]
 pub struct ReproduceArgs {
-    /// Experiment: exp1, exp2, exp3, exp5, a comma-separated list of them, or all.
+    /// Experiment: exp1 … exp5, a comma-separated list of them, or all.
     pub experiment: String,
     /// smoke (tests), quick (a laptop), paper (the exact protocol).
     #[arg(long, default_value = "quick")]
@@ -32,6 +32,10 @@ pub struct ReproduceArgs {
     /// Folder of experiment TOML files (default: ./experiments, else the built-in copies).
     #[arg(long)]
     pub experiments_dir: Option<PathBuf>,
+    /// Train these seeds instead of each vision experiment's own (e.g. `--seeds 42,123,456` for the
+    /// multi-seed Experiment 4 the paper lacks); results say so.
+    #[arg(long, value_delimiter = ',')]
+    pub seeds: Option<Vec<u64>>,
     /// Menagerie franka_emika_panda folder for Experiment 5 (default: $ECNP_MENAGERIE_DIR).
     #[arg(long)]
     pub model_dir: Option<PathBuf>,
@@ -75,17 +79,28 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
 
 fn run_vision(a: &ReproduceArgs, names: &[&str]) -> Result<Vec<AnyResult>> {
     // Parse and resolve everything first, so a bad file or preset fails before any training.
-    let specs = names
+    let mut specs = names
         .iter()
         .map(|n| experiment::load(n, a.experiments_dir.as_deref()))
         .collect::<Result<Vec<_>, _>>()?;
+    if let Some(seeds) = &a.seeds {
+        anyhow::ensure!(!seeds.is_empty(), "--seeds needs at least one seed");
+        for s in &mut specs {
+            s.train.seeds = seeds.clone();
+        }
+    }
     let (device, threads) = a.run.setup()?;
     let (source, cifar, norm) = a.run.load_data()?;
     let fingerprint = reproduce::fingerprint(&cifar);
-    let resolved = specs
+    let mut resolved = specs
         .iter()
         .map(|s| s.resolve(&a.preset, &fingerprint))
         .collect::<Result<Vec<_>, _>>()?;
+    if let Some(seeds) = &a.seeds {
+        for r in &mut resolved {
+            r.changes.push(format!("seeds set by --seeds to {seeds:?}"));
+        }
+    }
     println!(
         "ecnp reproduce {} · preset {} · data {} · {:?} · {threads} threads · out {}",
         a.experiment,

@@ -141,6 +141,36 @@ impl Condition {
     }
 }
 
+/// The density forms (§2.6), for architectures whose boundaries change dimension (ResNet-18):
+/// conservation's `E0` is read as the per-slot density ρ0 (the paper's `E0 = d` is ρ0 = 1).
+impl Condition {
+    /// Once, on the front's first activation: `B_ρ(x, ρ0)` under conservation.
+    pub fn density_entry(&self, x: &Tensor) -> Tensor {
+        match self {
+            Condition::Conservation { e0 } | Condition::L2fixed { e0 } => ops::budget_density(x, *e0),
+            _ => self.entry(x),
+        }
+    }
+
+    /// After a stage: `C_ρ(x_in, y)` under conservation.
+    pub fn density_after_block(&self, x_in: &Tensor, y: &Tensor) -> Tensor {
+        match self {
+            Condition::Conservation { .. } => ops::conserve_density(x_in, y),
+            Condition::L2fixed { e0 } => ops::budget_density(y, *e0),
+            _ => self.after_block(x_in, y),
+        }
+    }
+
+    /// After a noise injection: `B_ρ` back to the pre-noise density under conservation.
+    pub fn density_after_noise(&self, clean: &Tensor, noisy: &Tensor) -> Tensor {
+        match self {
+            Condition::Conservation { .. } => ops::conserve_density(clean, noisy),
+            Condition::L2fixed { e0 } => ops::budget_density(noisy, *e0),
+            _ => self.after_noise(clean, noisy),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

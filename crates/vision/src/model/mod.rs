@@ -6,12 +6,14 @@
 
 pub mod condition;
 pub mod pipeline;
+pub mod resnet;
 
 use serde::{Deserialize, Serialize};
 use tch::{Tensor, nn};
 
 pub use condition::Condition;
 pub use pipeline::{Pipeline, PipelineConfig};
+pub use resnet::{Norm, ResnetConfig};
 
 use crate::error::VisionError;
 
@@ -33,11 +35,12 @@ pub trait BoundaryNet {
     /// Number of module boundaries in the tail.
     fn boundaries(&self) -> usize;
 
-    /// The noise-independent front: images to the activation that reaches boundary 0.
+    /// The noise-independent front: images to the activation that reaches boundary 0 (for
+    /// architectures whose front carries the condition's operators, under `condition`).
     ///
     /// # Shapes
     /// `images`: `[N, 3, 32, 32]` → `[N, …]`
-    fn features(&self, images: &Tensor, train: bool) -> Tensor;
+    fn features(&self, images: &Tensor, condition: &Condition, train: bool) -> Tensor;
 
     /// Everything after [`BoundaryNet::features`], under `condition`, with `inject` at each boundary.
     fn tail(
@@ -50,7 +53,7 @@ pub trait BoundaryNet {
 
     /// The clean forward pass.
     fn forward(&self, images: &Tensor, condition: &Condition, train: bool) -> Result<TailOutput, VisionError> {
-        let a = self.features(images, train);
+        let a = self.features(images, condition, train);
         self.tail(&a, condition, train, &mut |_, _| Ok(None))
     }
 }
@@ -74,6 +77,8 @@ pub(crate) fn cross(
 pub enum Arch {
     /// The CNN+FC pipeline of Experiments 1–3.
     Pipeline(PipelineConfig),
+    /// CIFAR-ResNet-18 of Experiment 4.
+    Resnet18(ResnetConfig),
 }
 
 impl Arch {
@@ -81,6 +86,7 @@ impl Arch {
     pub fn init(&self, vs: &nn::Path) -> Box<dyn BoundaryNet> {
         match self {
             Arch::Pipeline(c) => Box::new(c.init(vs)),
+            Arch::Resnet18(c) => Box::new(c.init(vs)),
         }
     }
 
@@ -88,6 +94,7 @@ impl Arch {
     pub fn describe(&self) -> String {
         match self {
             Arch::Pipeline(c) => format!("pipeline depth {} d {}", c.depth, c.d),
+            Arch::Resnet18(c) => format!("resnet18 norm {} width ×{}", c.norm.name(), c.width),
         }
     }
 }

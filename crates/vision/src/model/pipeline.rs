@@ -140,7 +140,7 @@ impl BoundaryNet for Pipeline {
     fn boundaries(&self) -> usize {
         Pipeline::boundaries(self)
     }
-    fn features(&self, images: &Tensor, train: bool) -> Tensor {
+    fn features(&self, images: &Tensor, _condition: &Condition, train: bool) -> Tensor {
         Pipeline::features(self, images, train)
     }
     fn tail(

@@ -1,0 +1,198 @@
+//! CIFAR-ResNet-18 (paper §4.4): a 3×3 stem conv 3→64 + BN + ReLU; four stages of two BasicBlocks of
+//! widths 64, 128, 256, 512, stride 2 in the first block of stages 2–4 with 1×1 projection shortcuts;
+//! global average pool; Linear 512→10. `norm = none` replaces every BN by the identity and gives the
+//! convolutions biases. `width` scales every channel count (reduced presets).
+//!
+//! The three inter-stage transitions (stage 1→2, 2→3, 3→4) are the module boundaries 0, 1, 2.
+//! Under conservation (density form, §2.6): `B_ρ(stem, ρ0)` sets every slot to density ρ0; each of
+//! stages 1–3 is followed by `C_ρ(stage input, stage output)`, so every activation that crosses a
+//! boundary carries the density ρ0; after a noise injection `B_ρ` restores the pre-noise density.
+//! Stage 4 feeds the pooled head unconstrained, as the pipeline's head is.
+//! [`BoundaryNet::features`] is the stem and stage 1 (with their conservation operators), which the
+//! noise never reaches.
+
+use serde::{Deserialize, Serialize};
+use tch::nn::{self, Module};
+use tch::Tensor;
+
+use crate::error::VisionError;
+use crate::model::condition::Condition;
+use crate::model::{BoundaryNet, Inject, TailOutput};
+
+/// Normalisation inside the blocks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Norm {
+    /// BatchNorm after every convolution.
+    Bn,
+    /// No normalisation; convolutions have biases.
+    None,
+}
+
+impl Norm {
+    /// The config name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Norm::Bn => "bn",
+            Norm::None => "none",
+        }
+    }
+}
+
+/// Architecture settings.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ResnetConfig {
+    /// BN or none.
+    pub norm: Norm,
+    /// Channel multiplier (1 = the paper's 64…512).
+    pub width: f64,
+}
+
+/// A convolution followed by BN (or nothing).
+#[derive(Debug)]
+struct ConvNorm {
+    conv: nn::Conv2D,
+    bn: Option<nn::BatchNorm>,
+}
+
+impl ConvNorm {
+    fn new(p: nn::Path, i: i64, o: i64, k: i64, stride: i64, norm: Norm) -> ConvNorm {
+        let cfg = nn::ConvConfig { stride, padding: k / 2, bias: norm == Norm::None, ..Default::default() };
+        let conv = nn::conv2d(&p / "conv", i, o, k, cfg);
+        let bn = (norm == Norm::Bn).then(|| nn::batch_norm2d(&p / "bn", o, Default::default()));
+        ConvNorm { conv, bn }
+    }
+
+    fn forward(&self, x: &Tensor, train: bool) -> Tensor {
+        let y = x.apply(&self.conv);
+        match &self.bn {
+            Some(bn) => y.apply_t(bn, train),
+            None => y,
+        }
+    }
+}
+
+#[derive(Debug)]
+struct BasicBlock {
+    a: ConvNorm,
+    b: ConvNorm,
+    shortcut: Option<ConvNorm>,
+}
+
+impl BasicBlock {
+    fn new(p: nn::Path, i: i64, o: i64, stride: i64, norm: Norm) -> BasicBlock {
+        let shortcut = (stride != 1 || i != o).then(|| ConvNorm::new(&p / "shortcut", i, o, 1, stride, norm));
+        BasicBlock { a: ConvNorm::new(&p / "a", i, o, 3, stride, norm), b: ConvNorm::new(&p / "b", o, o, 3, 1, norm), shortcut }
+    }
+
+    fn forward(&self, x: &Tensor, train: bool) -> Tensor {
+        let y = self.b.forward(&self.a.forward(x, train).relu(), train);
+        let s = match &self.shortcut {
+            Some(c) => c.forward(x, train),
+            None => x.shallow_clone(),
+        };
+        (y + s).relu()
+    }
+}
+
+/// The network.
+#[derive(Debug)]
+pub struct Resnet18 {
+    /// Its settings.
+    pub config: ResnetConfig,
+    stem: ConvNorm,
+    stages: Vec<[BasicBlock; 2]>,
+    head: nn::Linear,
+}
+
+impl ResnetConfig {
+    /// Channel counts of the four stages.
+    pub fn widths(&self) -> [i64; 4] {
+        [64, 128, 256, 512].map(|w| ((w as f64 * self.width).round() as i64).max(1))
+    }
+
+    /// Build the parameters under `vs`.
+    pub fn init(&self, vs: &nn::Path) -> Resnet18 {
+        let w = self.widths();
+        let stem = ConvNorm::new(vs / "stem", 3, w[0], 3, 1, self.norm);
+        let mut stages = vec![];
+        let mut inp = w[0];
+        for (s, &o) in w.iter().enumerate() {
+            let stride = if s == 0 { 1 } else { 2 };
+            let p = vs / format!("stage{}", s + 1);
+            stages.push([BasicBlock::new(&p / "block1", inp, o, stride, self.norm), BasicBlock::new(&p / "block2", o, o, 1, self.norm)]);
+            inp = o;
+        }
+        let head = nn::linear(vs / "head", w[3], 10, Default::default());
+        Resnet18 { config: *self, stem, stages, head }
+    }
+}
+
+impl Resnet18 {
+    fn stage(&self, s: usize, x: &Tensor, train: bool) -> Tensor {
+        let [b1, b2] = &self.stages[s];
+        b2.forward(&b1.forward(x, train), train)
+    }
+}
+
+impl BoundaryNet for Resnet18 {
+    fn boundaries(&self) -> usize {
+        3
+    }
+
+    fn features(&self, images: &Tensor, condition: &Condition, train: bool) -> Tensor {
+        let stem = condition.density_entry(&self.stem.forward(images, train).relu());
+        condition.density_after_block(&stem, &self.stage(0, &stem, train))
+    }
+
+    fn tail(&self, features: &Tensor, condition: &Condition, train: bool, inject: Inject<'_>) -> Result<TailOutput, VisionError> {
+        let mut x = features.shallow_clone();
+        let mut boundaries = vec![];
+        for s in 1..4 {
+            // Boundary s − 1: stage s's output crosses into stage s + 1.
+            if let Some(noisy) = inject(s - 1, &x)? {
+                x = condition.density_after_noise(&x, &noisy);
+            }
+            boundaries.push(x.shallow_clone());
+            let y = self.stage(s, &x, train);
+            x = if s < 3 { condition.density_after_block(&x, &y) } else { y };
+        }
+        let pooled = x.adaptive_avg_pool2d([1, 1]).flatten(1, -1);
+        Ok(TailOutput { logits: self.head.forward(&pooled), boundaries })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::pipeline::trainable_parameters;
+    use crate::ops;
+    use tch::{Device, Kind};
+
+    #[test]
+    fn parameter_count_matches_the_reference() {
+        // The standard CIFAR ResNet-18 with BN: 11,173,962 trainable parameters.
+        let vs = nn::VarStore::new(Device::Cpu);
+        let _ = ResnetConfig { norm: Norm::Bn, width: 1.0 }.init(&vs.root());
+        assert_eq!(trainable_parameters(&vs), 11_173_962);
+    }
+
+    #[test]
+    fn density_is_one_at_every_boundary_under_conservation() {
+        let vs = nn::VarStore::new(Device::Cpu);
+        let net = ResnetConfig { norm: Norm::None, width: 0.125 }.init(&vs.root());
+        let x = Tensor::randn([3, 3, 32, 32], (Kind::Float, Device::Cpu));
+        let c = Condition::Conservation { e0: 1.0 };
+        let out = net.forward(&x, &c, false).unwrap();
+        assert_eq!(out.logits.size(), vec![3, 10]);
+        assert_eq!(out.boundaries.len(), 3);
+        for b in &out.boundaries {
+            let d = ops::slots(b) as f32;
+            for e in ops::to_vec_f32(&ops::energy(b)) {
+                assert!((e / d - 1.0).abs() < 1e-4, "density {}", e / d);
+            }
+        }
+        assert_eq!(out.boundaries[0].size(), vec![3, 8, 32, 32]);
+        assert_eq!(out.boundaries[2].size(), vec![3, 32, 8, 8]);
+    }
+}
