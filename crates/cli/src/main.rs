@@ -35,6 +35,8 @@ enum Command {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
     },
+    /// Build the HTML report (figures, tables, claims) from a run folder's results.
+    Report(cmd::report::ReportArgs),
     /// Print the tables of finished results, optionally as Markdown.
     Tables(cmd::tables::TablesArgs),
 }
@@ -52,6 +54,7 @@ fn main() -> ExitCode {
         Command::Reproduce(a) => cmd::reproduce::run(a),
         Command::Bench(a) => cmd::bench::run(a),
         Command::Robot { args } => cmd::robot::delegate(&args),
+        Command::Report(a) => cmd::report::run(a),
         Command::Tables(a) => cmd::tables::run(a),
     };
     match result {

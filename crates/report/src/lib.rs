@@ -1,10 +1,16 @@
 //! # ecnp-report
 //!
 //! Everything a reader sees, built from result files only (no tensors, no simulator): the paper's
-//! tables with the paper's values beside ours ([`tables`]).
+//! tables with the paper's values beside ours ([`tables`]), the figures as PNG and SVG
+//! ([`figures`], drawn by [`plot`]), the claims table with verdicts ([`claims`]) and one
+//! self-contained HTML page ([`html`]).
 
 #![warn(missing_docs)]
 
+pub mod claims;
+pub mod figures;
+pub mod html;
+pub mod plot;
 pub mod table;
 pub mod tables;
 

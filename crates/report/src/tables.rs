@@ -25,6 +25,10 @@ pub struct CellKey {
     pub noise: String,
     /// σ, formatted.
     pub sigma: String,
+    /// The condition's E0 where it has one, formatted.
+    pub e0: Option<String>,
+    /// SNR-matched σ.
+    pub snr: bool,
 }
 
 /// σ as a key: the shortest text that round-trips.
@@ -39,6 +43,8 @@ fn key_of(r: &ResultRow) -> CellKey {
         norm: r.norm.clone(),
         noise: r.noise.clone(),
         sigma: sigma_key(r.sigma),
+        e0: r.e0.map(sigma_key),
+        snr: r.snr_matched,
     }
 }
 
@@ -51,8 +57,12 @@ pub fn by_cell(result: &ExperimentResult) -> BTreeMap<CellKey, Vec<f64>> {
     m
 }
 
-/// The paper's value for a cell.
+/// The paper's value for a cell: only raw σ, and only the paper's own budget where a cell has one
+/// (E0 = 64 for the pipelines, ρ0 = 1 for ResNet-18).
 pub fn paper_for<'a>(result: &'a ExperimentResult, k: &CellKey) -> Option<&'a PaperPoint> {
+    if k.snr || k.e0.as_deref().is_some_and(|e| e != "64" && e != "1") {
+        return None;
+    }
     result.paper.iter().find(|p| {
         p.condition == k.condition
             && p.depth == k.depth
@@ -125,34 +135,51 @@ fn distinct<T: Clone + PartialEq>(rows: &[ResultRow], f: impl Fn(&ResultRow) -> 
     v
 }
 
-/// Table 2's layout: σ × condition, mean ± std over seeds, the paper beside, Welch's p.
+/// Table 2's layout: σ × condition, mean ± std over seeds, the paper beside, Welch's p. Where a
+/// condition was trained at several E0, each E0 is its own column.
 pub fn seeds_table(result: &ExperimentResult) -> Table {
     let cells = by_cell(result);
-    let conditions = distinct(&result.rows, |r| r.condition.clone());
+    let variants = distinct(&result.rows, |r| (r.condition.clone(), r.e0.map(sigma_key)));
+    let several = |c: &str| variants.iter().filter(|(v, _)| v == c).count() > 1;
+    let label = |(c, e): &(String, Option<String>)| match e {
+        Some(e) if several(c) => format!("{c} E0={e}"),
+        _ => c.clone(),
+    };
     let noise = result.rows.first().map(|r| r.noise.clone()).unwrap_or_default();
     let depth = result.rows.first().and_then(|r| r.depth);
     let norm = result.rows.first().and_then(|r| r.norm.clone());
+    let snr = result.rows.first().is_some_and(|r| r.snr_matched);
     let mut header = vec!["σ".to_string()];
-    for c in &conditions {
-        header.push(format!("{c} (ours)"));
-        header.push(format!("{c} (paper)"));
+    for v in &variants {
+        header.push(format!("{} (ours)", label(v)));
+        header.push(format!("{} (paper)", label(v)));
     }
-    let has_pair = conditions.iter().any(|c| c == "conservation") && conditions.iter().any(|c| c == "baseline");
+    let cons = variants.iter().find(|(c, e)| c == "conservation" && (e.as_deref() == Some("64") || e.as_deref() == Some("1") || !several(c))).cloned();
+    let base = variants.iter().find(|(c, _)| c == "baseline").cloned();
+    let has_pair = cons.is_some() && base.is_some();
     if has_pair {
         header.push("cons − base (pp)".into());
         header.push("Welch p".into());
     }
     let mut rows = vec![];
     for s in sigmas(result) {
-        let key = |c: &str| CellKey { condition: c.into(), depth, norm: norm.clone(), noise: noise.clone(), sigma: s.clone() };
+        let key = |(c, e): &(String, Option<String>)| CellKey {
+            condition: c.clone(),
+            depth,
+            norm: norm.clone(),
+            noise: noise.clone(),
+            sigma: s.clone(),
+            e0: e.clone(),
+            snr,
+        };
         let mut row = vec![s.clone()];
-        for c in &conditions {
-            let k = key(c);
+        for v in &variants {
+            let k = key(v);
             row.push(cells.get(&k).map(|v| mean_std(v)).unwrap_or("–".into()));
             row.push(paper_text(paper_for(result, &k)));
         }
-        if has_pair {
-            let (a, b) = (cells.get(&key("conservation")), cells.get(&key("baseline")));
+        if let (Some(cv), Some(bv)) = (&cons, &base) {
+            let (a, b) = (cells.get(&key(cv)), cells.get(&key(bv)));
             match (a, b) {
                 (Some(a), Some(b)) => {
                     row.push(format!("{:+.1}", mean(a).unwrap_or(0.0) - mean(b).unwrap_or(0.0)));
@@ -167,7 +194,8 @@ pub fn seeds_table(result: &ExperimentResult) -> Table {
         }
         rows.push(row);
     }
-    Table { title: format!("{} — retained % ({noise} noise)", result.title), notes: notes(result), header, rows }
+    let which = if snr { "SNR-matched σ" } else { "raw σ" };
+    Table { title: format!("{} — retained % ({noise} noise, {which})", result.title), notes: notes(result), header, rows }
 }
 
 /// Table 3's layout: depth rows, (σ, condition) columns at the paper's two σ, ours (paper).
@@ -187,7 +215,8 @@ pub fn depth_table(result: &ExperimentResult, focus: &[f64]) -> Table {
         let mut row = vec![d.map(|d| d.to_string()).unwrap_or_default()];
         for s in focus {
             for c in &conditions {
-                let k = CellKey { condition: c.clone(), depth: *d, norm: None, noise: noise.clone(), sigma: sigma_key(*s) };
+                let e0 = result.rows.iter().find(|r| r.condition == *c).and_then(|r| r.e0.map(sigma_key));
+                let k = CellKey { condition: c.clone(), depth: *d, norm: None, noise: noise.clone(), sigma: sigma_key(*s), e0, snr: false };
                 let ours = cells.get(&k).map(|v| mean_std(v)).unwrap_or("–".into());
                 row.push(format!("{ours} ({})", paper_text(paper_for(result, &k))));
             }
@@ -204,16 +233,20 @@ pub fn grid_table(result: &ExperimentResult) -> Table {
     let mut header = vec!["condition".to_string(), "model".into(), "noise".into()];
     header.extend(ss.iter().map(|s| format!("σ={s}")));
     let mut rows = vec![];
-    let groups = distinct(&result.rows, |r| (r.condition.clone(), r.depth, r.norm.clone(), r.noise.clone()));
-    for (c, d, n, noise) in groups {
-        let model = match (&d, &n) {
+    let groups = distinct(&result.rows, |r| (r.condition.clone(), r.e0.map(sigma_key), r.depth, r.norm.clone(), r.noise.clone(), r.snr_matched));
+    for (c, e0, d, n, noise, snr) in groups {
+        let mut model = match (&d, &n) {
             (Some(d), _) => format!("depth {d}"),
             (None, Some(n)) => format!("norm {n}"),
             _ => String::new(),
         };
-        let mut row = vec![c.clone(), model, noise.clone()];
+        if let Some(e) = &e0 {
+            model.push_str(&format!(" E0={e}"));
+        }
+        let noise_label = if snr { format!("{noise} (SNR-matched)") } else { noise.clone() };
+        let mut row = vec![c.clone(), model, noise_label];
         for s in &ss {
-            let k = CellKey { condition: c.clone(), depth: d, norm: n.clone(), noise: noise.clone(), sigma: s.clone() };
+            let k = CellKey { condition: c.clone(), depth: d, norm: n.clone(), noise: noise.clone(), sigma: s.clone(), e0: e0.clone(), snr };
             row.push(cells.get(&k).map(|v| mean_std(v)).unwrap_or("–".into()));
         }
         rows.push(row);
@@ -231,7 +264,8 @@ pub fn noise_table(result: &ExperimentResult, sigma: f64) -> Table {
         .to_vec();
     let mut rows = vec![];
     for n in noises {
-        let k = |c: &str| CellKey { condition: c.into(), depth, norm: None, noise: n.clone(), sigma: sigma_key(sigma) };
+        let e0 = |c: &str| result.rows.iter().find(|r| r.condition == c).and_then(|r| r.e0.map(sigma_key));
+        let k = |c: &str| CellKey { condition: c.into(), depth, norm: None, noise: n.clone(), sigma: sigma_key(sigma), e0: e0(c), snr: false };
         let get = |c: &str| cells.get(&k(c)).and_then(|v| mean(v).ok());
         let pget = |c: &str| paper_for(result, &k(c)).map(|p| p.retained);
         let fmt = |v: Option<f64>| v.map(|v| format!("{v:.1}")).unwrap_or("–".into());
@@ -291,7 +325,16 @@ pub fn resnet_tables(result: &ExperimentResult) -> Vec<Table> {
 /// The tables of a result, by its layout: the paper's table first, then the full grid.
 pub fn tables_for(result: &ExperimentResult) -> Vec<Table> {
     let main = match result.table.as_str() {
-        "seeds" => vec![seeds_table(result)],
+        "seeds" | "e0" => {
+            // One table per σ mode (raw, SNR-matched).
+            let mut v = vec![];
+            for snr in distinct(&result.rows, |r| r.snr_matched) {
+                let mut part = result.clone();
+                part.rows.retain(|r| r.snr_matched == snr);
+                v.push(seeds_table(&part));
+            }
+            v
+        }
         "depth" => vec![depth_table(result, &[0.1, 0.2])],
         "noise" => vec![noise_table(result, 0.2)],
         "resnet" => resnet_tables(result),

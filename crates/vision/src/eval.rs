@@ -51,9 +51,10 @@ pub struct Cell {
 }
 
 impl Cell {
-    /// The label that seeds this cell's noise.
+    /// The label that seeds this cell's noise (and keys its cached result).
     pub fn label(&self, model_key: &str) -> String {
-        format!("{model_key}/{}/{}/{}", self.noise.name(), self.sigma, self.boundaries.name())
+        let snr = if self.snr_scale.is_some() { "/snr" } else { "" };
+        format!("{model_key}/{}/{}/{}{snr}", self.noise.name(), self.sigma, self.boundaries.name())
     }
 }
 

@@ -103,6 +103,14 @@ pub struct EvalGrid {
     /// Evaluation batch size.
     #[serde(default = "default_eval_batch")]
     pub batch: i64,
+    /// Also (or only) evaluate with σ scaled at each boundary by the condition's clean
+    /// per-dimension RMS there, so every condition faces the same signal-to-noise ratio.
+    #[serde(default = "default_snr")]
+    pub snr_matched: Vec<bool>,
+}
+
+fn default_snr() -> Vec<bool> {
+    vec![false]
 }
 
 fn default_eval_batch() -> i64 {
@@ -233,8 +241,8 @@ impl ExperimentSpec {
                 ecnp_core::Noise::new(*k, *s).map_err(|e| VisionError::Config(format!("{origin}: eval: {e}")))?;
             }
         }
-        if !["seeds", "depth", "noise", "resnet"].contains(&self.table.as_str()) {
-            return bad(format!("table '{}' is not one of seeds, depth, noise, resnet", self.table));
+        if !["seeds", "depth", "noise", "resnet", "e0"].contains(&self.table.as_str()) {
+            return bad(format!("table {:?} is not one of seeds, depth, noise, resnet, e0", self.table));
         }
         if let Some((name, _)) = self.presets.iter().find(|(n, _)| !["quick", "smoke"].contains(&n.as_str())) {
             return bad(format!("preset '{name}' is not one of quick, smoke (paper is the protocol itself)"));
@@ -322,9 +330,13 @@ impl ExperimentSpec {
             changes.push(format!("test images 10,000 → {} (first {n} per class)", n * 10));
         }
         let mut cells = vec![];
-        for &noise in &self.eval.noise {
-            for &sigma in &self.eval.sigmas {
-                cells.push(Cell { noise, sigma, boundaries: self.eval.boundaries, snr_scale: None });
+        for &snr in &self.eval.snr_matched {
+            for &noise in &self.eval.noise {
+                for &sigma in &self.eval.sigmas {
+                    // The scale itself is per model; an empty vector marks the cell until it is known.
+                    let snr_scale = snr.then(Vec::new);
+                    cells.push(Cell { noise, sigma, boundaries: self.eval.boundaries, snr_scale });
+                }
             }
         }
         Ok(Resolved {
@@ -340,11 +352,13 @@ impl ExperimentSpec {
 
 /// The experiment files shipped with the project, embedded so the binary runs anywhere; a file of
 /// the same name under `experiments/` in the working directory takes precedence.
-pub const BUILTIN: [(&str, &str); 4] = [
+pub const BUILTIN: [(&str, &str); 6] = [
     ("exp1", include_str!("../../../experiments/exp1.toml")),
     ("exp2", include_str!("../../../experiments/exp2.toml")),
     ("exp3", include_str!("../../../experiments/exp3.toml")),
     ("exp4", include_str!("../../../experiments/exp4.toml")),
+    ("controls", include_str!("../../../experiments/controls.toml")),
+    ("e0", include_str!("../../../experiments/e0.toml")),
 ];
 
 /// Load experiment `name`: `experiments/<name>.toml` if present, else the built-in copy.

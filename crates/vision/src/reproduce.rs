@@ -184,9 +184,19 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
         if !missing.is_empty() {
             let t0 = Instant::now();
             let front = eval::front(net.as_ref(), &job.config.condition, &tx, &ty, r.spec.eval.batch);
+            // SNR-matched cells: σ at each boundary times this model's clean per-dimension RMS there.
+            let rms = if missing.iter().any(|c| c.snr_scale.is_some()) {
+                Some(eval::boundary_rms(net.as_ref(), &job.config.condition, &front)?)
+            } else {
+                None
+            };
             for c in &missing {
+                let mut cell = (*c).clone();
+                if cell.snr_scale.is_some() {
+                    cell.snr_scale = rms.clone();
+                }
                 let seed = eval::cell_seed(job.config.seed, &meta.key, c);
-                let acc = eval::accuracy(net.as_ref(), &job.config.condition, &front, c, seed)?;
+                let acc = eval::accuracy(net.as_ref(), &job.config.condition, &front, &cell, seed)?;
                 done.insert(label(c), acc);
             }
             let json = serde_json::to_vec_pretty(&done).expect("evals serialise");

@@ -5,6 +5,7 @@ pub mod common;
 pub mod data;
 pub mod eval;
 pub mod train;
+pub mod report;
 pub mod reproduce;
 pub mod robot;
 pub mod tables;

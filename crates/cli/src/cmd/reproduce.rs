@@ -13,7 +13,7 @@ use super::common::RunArgs;
 use super::tables::print_tables;
 
 /// The experiments `all` runs, in order.
-pub const ALL: [&str; 5] = ["exp1", "exp2", "exp3", "exp4", "exp5"];
+pub const ALL: [&str; 7] = ["exp1", "exp2", "exp3", "exp4", "exp5", "controls", "e0"];
 
 /// The experiments run by the robot binary rather than on libtorch.
 const ROBOT: [&str; 1] = ["exp5"];
@@ -21,7 +21,8 @@ const ROBOT: [&str; 1] = ["exp5"];
 /// Flags of `reproduce`.
 #[derive(Args)]
 pub struct ReproduceArgs {
-    /// Experiment: exp1 … exp5, a comma-separated list of them, or all.
+    /// Experiment: exp1 … exp5, controls, e0, a comma-separated list of them, or all (everything, then
+    /// the report).
     pub experiment: String,
     /// smoke (tests), quick (a laptop), paper (the exact protocol).
     #[arg(long, default_value = "quick")]
@@ -74,6 +75,10 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
     println!();
     print_tables(&results);
     println!("results written to {}", a.out.join("results").display());
+    if a.experiment == "all" {
+        let page = ecnp_report::html::build(&a.out, &a.out.join("report")).map_err(|e| anyhow::anyhow!("{e}"))?;
+        println!("report written to {}", page.display());
+    }
     Ok(())
 }
 

@@ -178,6 +178,27 @@ mod tests {
     use tch::{Device, Kind};
 
     #[test]
+    fn conservation_equals_l2fixed_when_b_fixes_e0_at_entry() {
+        // With B(x, E0) at entry, every C(x_prev, y) has E(x_prev) = E0, so it is B(y, E0): the
+        // paper's conservation and the l2fixed control compute the same function, noise included.
+        use crate::model::{Arch, BoundaryNet, PipelineConfig};
+        tch::manual_seed(3);
+        let vs = tch::nn::VarStore::new(Device::Cpu);
+        let net = Arch::Pipeline(PipelineConfig { depth: 4, d: 16 }).init(&vs.root());
+        let x = Tensor::randn([6, 3, 32, 32], (Kind::Float, Device::Cpu));
+        let (c, l) = (Condition::Conservation { e0: 16.0 }, Condition::L2fixed { e0: 16.0 });
+        let noise = Tensor::randn([6, 16], (Kind::Float, Device::Cpu)) * 0.5;
+        let run = |cond: &Condition| {
+            let f = net.features(&x, cond, false);
+            let out = net.tail(&f, cond, false, &mut |_, a| Ok(Some(a + &noise))).unwrap();
+            to_vec_f32(&out.logits)
+        };
+        for (a, b) in run(&c).iter().zip(run(&l)) {
+            assert!((a - b).abs() < 1e-4, "{a} vs {b}");
+        }
+    }
+
+    #[test]
     fn hooks_do_what_they_say() {
         tch::manual_seed(0);
         let x = Tensor::randn([4, 16], (Kind::Float, Device::Cpu)) * 3.0;

@@ -1,0 +1,128 @@
+//! `ecnp report` end to end: figures as PNG and SVG, a self-contained page with the claims table, and
+//! the page rendered by headless Chromium (Debian's `chromium`, which CI installs).
+
+use std::path::Path;
+use std::process::Command;
+
+use ecnp_core::results::{ExperimentResult, ResultRow, RobotCell, RobotResult};
+
+fn row(cond: &str, seed: u64, sigma: f64, retained: f64) -> ResultRow {
+    ResultRow {
+        model_key: format!("{cond}{seed}"),
+        arch: "pipeline".into(),
+        depth: Some(2),
+        norm: None,
+        condition: cond.into(),
+        e0: (cond == "conservation").then_some(64.0),
+        seed,
+        noise: "gaussian".into(),
+        sigma,
+        boundaries: "first".into(),
+        snr_matched: false,
+        accuracy: 0.6 * retained,
+        clean_accuracy: 60.0,
+        retained,
+    }
+}
+
+fn write_results(dir: &Path) {
+    let mut rows = vec![];
+    for seed in [1, 2, 3] {
+        for (s, b, c) in [(0.0, 100.0, 100.0), (0.2, 40.0 + seed as f64, 85.0 - seed as f64)] {
+            rows.push(row("baseline", seed, s, b));
+            rows.push(row("conservation", seed, s, c));
+        }
+    }
+    let e1 = ExperimentResult {
+        experiment: "exp1".into(),
+        title: "Experiment 1".into(),
+        table: "seeds".into(),
+        preset: "smoke".into(),
+        preset_changes: vec!["epochs 30 → 1".into()],
+        seeds: vec![1, 2, 3],
+        epochs: 1,
+        train_images: 200,
+        test_images: 200,
+        normalization: ([0.5; 3], [0.25; 3]),
+        device: "Cpu".into(),
+        threads: 2,
+        rows,
+        paper: vec![],
+    };
+    let cell = |noise: &str, sigma: f64, seam: &str, s: u64| RobotCell {
+        noise: noise.into(),
+        sigma,
+        seam: seam.into(),
+        successes: s,
+        trials: 90,
+        per_run: vec![s / 3; 3],
+        placed: s,
+        mean_attempts: 1.2,
+        wilson_lo: 0.3,
+        wilson_hi: 0.7,
+    };
+    let e5 = RobotResult {
+        experiment: "exp5".into(),
+        title: "Experiment 5".into(),
+        preset: "quick".into(),
+        preset_changes: vec![],
+        seeds: vec![1, 2, 3],
+        trials_per_run: 30,
+        e0: 0.4261,
+        p_clean: [0.5, 0.0, 0.4197],
+        max_attempts: 2,
+        cells: vec![cell("depth_drift", 0.04, "off", 40), cell("depth_drift", 0.04, "conservation", 60)],
+        paper: vec![],
+    };
+    let r = dir.join("results");
+    std::fs::create_dir_all(&r).unwrap();
+    std::fs::write(r.join("exp1.json"), serde_json::to_vec(&e1).unwrap()).unwrap();
+    std::fs::write(r.join("exp5.json"), serde_json::to_vec(&e5).unwrap()).unwrap();
+}
+
+#[test]
+fn report_builds_and_renders_in_chromium() {
+    let tmp = tempfile::tempdir().unwrap();
+    write_results(tmp.path());
+    let out = Command::new(env!("CARGO_BIN_EXE_ecnp")).args(["report", "--results"]).arg(tmp.path()).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let rep = tmp.path().join("report");
+    for f in ["figure1.png", "figure1.svg", "figure3.png", "figure3.svg", "index.html"] {
+        assert!(rep.join(f).is_file(), "{f}");
+    }
+    let svg = std::fs::read_to_string(rep.join("figure1.svg")).unwrap();
+    assert!(svg.starts_with("<svg") && svg.contains("Exp 1: retained vs σ"), "{}", &svg[..200.min(svg.len())]);
+    let png = std::fs::read(rep.join("figure1.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    let html = std::fs::read_to_string(rep.join("index.html")).unwrap();
+    assert!(html.contains("data:image/png;base64,"), "figures are inline");
+    assert!(!html.contains("src=\"figure"), "no external images");
+    // Exp 1's gap here is 83 − 42 = +41 pp against the paper's +42.3: holds; Exp 4 has no result.
+    assert!(html.contains("<td>+41.0 pp</td><td>smoke</td><td class=\"holds\">holds</td>"), "claims row");
+    assert!(html.contains(">not run</td>"));
+
+    let chromium = ["chromium", "chromium-browser"].into_iter().find(|c| Command::new(c).arg("--version").output().is_ok());
+    let Some(chromium) = chromium else {
+        panic!("Debian's chromium is needed for this test: apt-get install chromium (CI installs it)");
+    };
+    let profile = tmp.path().join("profile");
+    let shot = tmp.path().join("shot.png");
+    let url = format!("file://{}", rep.join("index.html").display());
+    let flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync"];
+    let dom = Command::new(chromium).args(flags).arg(format!("--user-data-dir={}", profile.display())).arg("--dump-dom").arg(&url).output().unwrap();
+    assert!(dom.status.success(), "{}", String::from_utf8_lossy(&dom.stderr));
+    let dom = String::from_utf8_lossy(&dom.stdout);
+    assert!(dom.contains("<h2 id=\"claims\">Claims</h2>") && dom.matches("<img").count() >= 2, "rendered DOM lacks the page");
+    let s = Command::new(chromium)
+        .args(flags)
+        .arg(format!("--user-data-dir={}", profile.display()))
+        .arg(format!("--screenshot={}", shot.display()))
+        .arg("--window-size=1280,1600")
+        .arg(&url)
+        .output()
+        .unwrap();
+    assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
+    // Not blank: a blank white 1280×1600 PNG compresses to a few kB; the page with figures does not.
+    let size = std::fs::metadata(&shot).unwrap().len();
+    assert!(size > 60_000, "screenshot of {size} bytes looks blank");
+}

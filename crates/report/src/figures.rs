@@ -1,0 +1,245 @@
+//! The report's figures, built from result files.
+//!
+//! * Figure 1 (Experiments 1–3): retained vs σ with 95% bands over seeds; bars at σ = 0.2; depth
+//!   invariance; advantage by depth; retained vs σ per noise type; advantage by noise type.
+//! * Figure 2 (Experiment 4): ResNet-18 with and without BN, retained vs σ, three conditions.
+//! * Figure 3 (Experiment 5): verified grasps per noise type and σ, off vs conservation, Wilson 95%.
+//! * Controls and the E0 sweep: retained vs σ per condition (raw and SNR-matched σ).
+
+use std::path::Path;
+
+use ecnp_core::results::{ExperimentResult, RobotResult};
+use ecnp_core::stats::{mean, mean_ci95};
+
+use crate::plot::{BarPanel, Figure, Line, LinePanel, Panel, condition_colour, palette, write_figure, write_figure_sized};
+use crate::tables::sigma_key;
+
+type R<T> = Result<T, Box<dyn std::error::Error>>;
+
+/// Retained values over seeds for the rows matching `pred`, at σ.
+fn values(r: &ExperimentResult, sigma: f64, pred: &dyn Fn(&ecnp_core::results::ResultRow) -> bool) -> Vec<f64> {
+    r.rows.iter().filter(|x| pred(x) && sigma_key(x.sigma) == sigma_key(sigma)).map(|x| x.retained).collect()
+}
+
+fn sigmas(r: &ExperimentResult) -> Vec<f64> {
+    let mut s: Vec<f64> = vec![];
+    for x in &r.rows {
+        if !s.iter().any(|v| sigma_key(*v) == sigma_key(x.sigma)) {
+            s.push(x.sigma);
+        }
+    }
+    s.sort_by(f64::total_cmp);
+    s
+}
+
+/// (mean, CI low, CI high) of a sample; a single value has a zero-width band.
+fn summary(v: &[f64]) -> Option<(f64, f64, f64)> {
+    let m = mean(v).ok()?;
+    let (lo, hi) = mean_ci95(v).ok()?;
+    Some((m, lo, hi))
+}
+
+/// Retained vs σ, one line per variant selected by `key` (label, colour, dashed, predicate).
+fn sigma_lines(r: &ExperimentResult, variants: Vec<(String, plotters::style::RGBColor, bool, Box<dyn Fn(&ecnp_core::results::ResultRow) -> bool>)>) -> Vec<Line> {
+    let ss = sigmas(r);
+    variants
+        .into_iter()
+        .map(|(label, colour, dashed, pred)| Line {
+            label,
+            colour,
+            dashed,
+            points: ss.iter().filter_map(|s| summary(&values(r, *s, &*pred)).map(|(m, lo, hi)| (*s, m, lo, hi))).collect(),
+        })
+        .filter(|l| !l.points.is_empty())
+        .collect()
+}
+
+fn distinct<T: PartialEq + Clone>(it: impl Iterator<Item = T>) -> Vec<T> {
+    let mut v = vec![];
+    for x in it {
+        if !v.contains(&x) {
+            v.push(x);
+        }
+    }
+    v
+}
+
+fn condition_lines(r: &ExperimentResult, extra: impl Fn(&ecnp_core::results::ResultRow) -> bool + Copy + 'static) -> Vec<Line> {
+    let conds = distinct(r.rows.iter().map(|x| (x.condition.clone(), x.e0.map(sigma_key))));
+    let several = |c: &str| conds.iter().filter(|(d, _)| d == c).count() > 1;
+    let variants = conds
+        .iter()
+        .enumerate()
+        .map(|(i, (c, e))| {
+            let (c2, e2) = (c.clone(), e.clone());
+            let label = match e {
+                Some(e) if several(c) => format!("{c} E0={e}"),
+                _ => c.clone(),
+            };
+            let colour = if several(c) { palette(i) } else { condition_colour(c) };
+            let pred: Box<dyn Fn(&ecnp_core::results::ResultRow) -> bool> =
+                Box::new(move |x| x.condition == c2 && x.e0.map(sigma_key) == e2 && extra(x));
+            (label, colour, c == "baseline", pred)
+        })
+        .collect();
+    sigma_lines(r, variants)
+}
+
+/// Figure 1 from Experiments 1, 2 and 3 (any may be missing; its panels are then left out).
+pub fn figure1(dir: &Path, e1: Option<&ExperimentResult>, e2: Option<&ExperimentResult>, e3: Option<&ExperimentResult>) -> R<Option<Figure>> {
+    let mut panels = vec![];
+    if let Some(r) = e1 {
+        panels.push(Panel::Lines(LinePanel {
+            title: format!("Exp 1: retained vs σ (n = {} seeds, 95% CI)", r.seeds.len()),
+            x_label: "Gaussian noise σ at the first boundary".into(),
+            y_label: "accuracy retained (%)".into(),
+            y_range: (0.0, 105.0),
+            lines: condition_lines(r, |_| true),
+        }));
+        let conds = distinct(r.rows.iter().map(|x| x.condition.clone()));
+        let vals: Vec<(f64, f64, f64)> = conds
+            .iter()
+            .filter_map(|c| summary(&values(r, 0.2, &|x| x.condition == *c)))
+            .collect();
+        panels.push(Panel::Bars(BarPanel {
+            title: "Exp 1: retained at σ = 0.2 (95% CI)".into(),
+            y_label: "accuracy retained (%)".into(),
+            groups: vec!["σ = 0.2".into()],
+            series: conds.iter().map(|c| (c.clone(), condition_colour(c))).collect(),
+            values: vec![vals],
+        }));
+    }
+    if let Some(r) = e2 {
+        let depths = distinct(r.rows.iter().filter_map(|x| x.depth));
+        let mut lines = vec![];
+        for (si, s) in [0.1, 0.2].iter().enumerate() {
+            for c in ["baseline", "conservation"] {
+                let points = depths
+                    .iter()
+                    .filter_map(|d| summary(&values(r, *s, &|x| x.condition == c && x.depth == Some(*d))).map(|(m, lo, hi)| (*d as f64, m, lo, hi)))
+                    .collect();
+                lines.push(Line { label: format!("{c}, σ = {s}"), colour: condition_colour(c), dashed: si == 1, points });
+            }
+        }
+        panels.push(Panel::Lines(LinePanel {
+            title: "Exp 2: noise at every boundary".into(),
+            x_label: "pipeline depth K (K injections)".into(),
+            y_label: "accuracy retained (%)".into(),
+            y_range: (0.0, 105.0),
+            lines,
+        }));
+        let adv = |d: usize, s: f64| {
+            let c = mean(&values(r, s, &|x| x.condition == "conservation" && x.depth == Some(d))).ok()?;
+            let b = mean(&values(r, s, &|x| x.condition == "baseline" && x.depth == Some(d))).ok()?;
+            Some((c - b, c - b, c - b))
+        };
+        panels.push(Panel::Bars(BarPanel {
+            title: "Exp 2: conservation advantage by depth".into(),
+            y_label: "conservation − baseline (pp)".into(),
+            groups: depths.iter().map(|d| format!("K = {d}")).collect(),
+            series: vec![("σ = 0.1".into(), palette(0)), ("σ = 0.2".into(), palette(1))],
+            values: depths.iter().map(|d| [0.1, 0.2].iter().filter_map(|s| adv(*d, *s)).collect()).collect(),
+        }));
+    }
+    if let Some(r) = e3 {
+        let noises = distinct(r.rows.iter().map(|x| x.noise.clone()));
+        let mut variants: Vec<(String, plotters::style::RGBColor, bool, Box<dyn Fn(&ecnp_core::results::ResultRow) -> bool>)> = vec![];
+        for (i, n) in noises.iter().enumerate() {
+            for c in ["conservation", "baseline"] {
+                let (n2, c2) = (n.clone(), c.to_string());
+                variants.push((format!("{n} · {c}"), palette(i), c == "baseline", Box::new(move |x| x.noise == n2 && x.condition == c2)));
+            }
+        }
+        panels.push(Panel::Lines(LinePanel {
+            title: "Exp 3: by noise type (dashed = baseline)".into(),
+            x_label: "noise level σ at the first boundary".into(),
+            y_label: "accuracy retained (%)".into(),
+            y_range: (0.0, 105.0),
+            lines: sigma_lines(r, variants),
+        }));
+        let adv: Vec<Vec<(f64, f64, f64)>> = noises
+            .iter()
+            .map(|n| {
+                let c = mean(&values(r, 0.2, &|x| x.noise == *n && x.condition == "conservation")).unwrap_or(0.0);
+                let b = mean(&values(r, 0.2, &|x| x.noise == *n && x.condition == "baseline")).unwrap_or(0.0);
+                vec![(c - b, c - b, c - b)]
+            })
+            .collect();
+        panels.push(Panel::Bars(BarPanel {
+            title: "Exp 3: advantage at σ = 0.2 by noise type".into(),
+            y_label: "conservation − baseline (pp)".into(),
+            groups: noises.clone(),
+            series: vec![("advantage".into(), condition_colour("conservation"))],
+            values: adv,
+        }));
+    }
+    if panels.is_empty() {
+        return Ok(None);
+    }
+    Ok(Some(write_figure(dir, "figure1", "Figure 1 — Experiments 1–3 (ours)", 2, &panels)?))
+}
+
+/// Figure 2 from Experiment 4.
+pub fn figure2(dir: &Path, e4: &ExperimentResult) -> R<Figure> {
+    let mut panels = vec![];
+    for (norm, label) in [("bn", "with BatchNorm"), ("none", "without BatchNorm")] {
+        let lines = condition_lines(e4, move |x| x.norm.as_deref() == Some(norm));
+        if !lines.is_empty() {
+            panels.push(Panel::Lines(LinePanel {
+                title: format!("ResNet-18 {label}"),
+                x_label: "Gaussian σ at the three stage boundaries".into(),
+                y_label: "accuracy retained (%)".into(),
+                y_range: (0.0, 105.0),
+                lines,
+            }));
+        }
+    }
+    write_figure(dir, "figure2", "Figure 2 — Experiment 4, ResNet-18 (ours)", 2, &panels)
+}
+
+/// Figure 3 from Experiment 5.
+pub fn figure3(dir: &Path, e5: &RobotResult) -> R<Figure> {
+    let groups = distinct(e5.cells.iter().map(|c| (c.noise.clone(), sigma_key(c.sigma))));
+    let rate = |noise: &str, sigma: &str, seam: &str| {
+        e5.cells.iter().find(|c| c.noise == noise && sigma_key(c.sigma) == sigma && c.seam == seam).map(|c| {
+            let r = 100.0 * c.successes as f64 / c.trials.max(1) as f64;
+            (r, 100.0 * c.wilson_lo, 100.0 * c.wilson_hi)
+        })
+    };
+    let panel = BarPanel {
+        title: format!("Exp 5: verified grasps (n = {} per cell, Wilson 95%)", e5.trials_per_run * e5.seeds.len() as u64),
+        y_label: "success rate (%)".into(),
+        groups: groups.iter().map(|(n, s)| format!("{} {s}", short(n))).collect(),
+        series: vec![("off".into(), condition_colour("off")), ("conservation".into(), condition_colour("conservation"))],
+        values: groups
+            .iter()
+            .map(|(n, s)| ["off", "conservation"].iter().filter_map(|seam| rate(n, s, seam)).collect())
+            .collect(),
+    };
+    write_figure_sized(dir, "figure3", "Figure 3 — Experiment 5, perception → control seam (ours)", 1, 1300, &[Panel::Bars(panel)])
+}
+
+fn short(noise: &str) -> &str {
+    match noise {
+        "gaussian" => "gauss",
+        "systematic_bias" => "bias",
+        "depth_drift" => "depth",
+        "none" => "clean",
+        other => other,
+    }
+}
+
+/// A figure for the controls or the E0 sweep: retained vs σ per condition, raw and SNR-matched σ.
+pub fn condition_figure(dir: &Path, name: &str, title: &str, r: &ExperimentResult) -> R<Figure> {
+    let mut panels = vec![];
+    for snr in distinct(r.rows.iter().map(|x| x.snr_matched)) {
+        panels.push(Panel::Lines(LinePanel {
+            title: if snr { "SNR-matched σ".into() } else { "raw σ".into() },
+            x_label: "Gaussian σ at the first boundary".into(),
+            y_label: "accuracy retained (%)".into(),
+            y_range: (0.0, 105.0),
+            lines: condition_lines(r, move |x| x.snr_matched == snr),
+        }));
+    }
+    write_figure(dir, name, title, panels.len().max(1), &panels)
+}

@@ -1,0 +1,264 @@
+//! Two chart kinds, drawn with plotters on any backend and written as PNG and SVG: lines with
+//! shaded bands (retained vs σ or depth) and grouped bars with error bars. Text uses DejaVu Sans,
+//! embedded in the binary (no system font look-up).
+
+use std::path::{Path, PathBuf};
+use std::sync::Once;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+/// The embedded font.
+const FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+/// The family name every text style uses.
+pub const FAMILY: &str = "sans-serif";
+
+static REGISTER: Once = Once::new();
+
+/// Register the embedded font once per process.
+pub fn register_font() {
+    REGISTER.call_once(|| {
+        plotters::style::register_font(FAMILY, FontStyle::Normal, FONT)
+            .map_err(|_| "invalid font")
+            .expect("the embedded DejaVu Sans is a valid TTF");
+    });
+}
+
+/// Colours by condition, as the paper's figures use them (conservation green, baseline red,
+/// penalty orange) plus the controls.
+pub fn condition_colour(name: &str) -> RGBColor {
+    match name {
+        "conservation" | "on" => RGBColor(0x27, 0xAE, 0x60),
+        "baseline" | "off" => RGBColor(0xC0, 0x39, 0x2B),
+        "penalty" => RGBColor(0xD3, 0x54, 0x00),
+        "rmsnorm" => RGBColor(0x29, 0x80, 0xB9),
+        "layernorm" => RGBColor(0x8E, 0x44, 0xAD),
+        "l2fixed" => RGBColor(0x2C, 0x3E, 0x50),
+        _ => RGBColor(0x7F, 0x8C, 0x8D),
+    }
+}
+
+/// A palette for other series (noise types, E0 values).
+pub fn palette(i: usize) -> RGBColor {
+    const P: [RGBColor; 6] = [
+        RGBColor(0x1F, 0x77, 0xB4),
+        RGBColor(0xFF, 0x7F, 0x0E),
+        RGBColor(0x2C, 0xA0, 0x2C),
+        RGBColor(0xD6, 0x27, 0x28),
+        RGBColor(0x94, 0x67, 0xBD),
+        RGBColor(0x8C, 0x56, 0x4B),
+    ];
+    P[i % P.len()]
+}
+
+/// One line: (x, value, band low, band high) points.
+#[derive(Clone, Debug)]
+pub struct Line {
+    /// Legend text.
+    pub label: String,
+    /// Colour.
+    pub colour: RGBColor,
+    /// Dashed (e.g. the baseline of a pair).
+    pub dashed: bool,
+    /// Points in x order.
+    pub points: Vec<(f64, f64, f64, f64)>,
+}
+
+/// A panel of lines.
+#[derive(Clone, Debug)]
+pub struct LinePanel {
+    /// Title.
+    pub title: String,
+    /// x-axis label.
+    pub x_label: String,
+    /// y-axis label.
+    pub y_label: String,
+    /// y range.
+    pub y_range: (f64, f64),
+    /// The lines.
+    pub lines: Vec<Line>,
+}
+
+/// Grouped bars: `values[g][s] = (value, low, high)` for group g and series s.
+#[derive(Clone, Debug)]
+pub struct BarPanel {
+    /// Title.
+    pub title: String,
+    /// y-axis label.
+    pub y_label: String,
+    /// Group labels (x axis).
+    pub groups: Vec<String>,
+    /// Series labels and colours.
+    pub series: Vec<(String, RGBColor)>,
+    /// Values with error bars.
+    pub values: Vec<Vec<(f64, f64, f64)>>,
+}
+
+/// A panel of either kind.
+#[derive(Clone, Debug)]
+pub enum Panel {
+    /// Lines with bands.
+    Lines(LinePanel),
+    /// Grouped bars.
+    Bars(BarPanel),
+}
+
+type R<T> = Result<T, Box<dyn std::error::Error>>;
+
+fn draw_lines<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &LinePanel) -> R<()>
+where
+    DB::ErrorType: 'static,
+{
+    let xs: Vec<f64> = p.lines.iter().flat_map(|l| l.points.iter().map(|q| q.0)).collect();
+    let (x0, x1) = xs.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(*x), b.max(*x)));
+    let (x0, x1) = if x0.is_finite() && x1 > x0 { (x0, x1) } else { (0.0, 1.0) };
+    let pad = 0.03 * (x1 - x0);
+    let mut chart = ChartBuilder::on(area)
+        .caption(&p.title, (FAMILY, 20))
+        .margin(12)
+        .x_label_area_size(42)
+        .y_label_area_size(56)
+        .build_cartesian_2d((x0 - pad)..(x1 + pad), p.y_range.0..p.y_range.1)?;
+    chart
+        .configure_mesh()
+        .x_desc(&p.x_label)
+        .y_desc(&p.y_label)
+        .label_style((FAMILY, 14))
+        .axis_desc_style((FAMILY, 15))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()?;
+    for l in &p.lines {
+        let c = l.colour;
+        let band: Vec<(f64, f64)> = l.points.iter().map(|q| (q.0, q.3)).chain(l.points.iter().rev().map(|q| (q.0, q.2))).collect();
+        chart.draw_series(std::iter::once(Polygon::new(band, c.mix(0.18).filled())))?;
+        let pts: Vec<(f64, f64)> = l.points.iter().map(|q| (q.0, q.1)).collect();
+        let style = c.stroke_width(3);
+        if l.dashed {
+            chart.draw_series(DashedLineSeries::new(pts.clone(), 8, 5, style))?
+        } else {
+            chart.draw_series(LineSeries::new(pts.clone(), style))?
+        }
+        .label(&l.label)
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(3)));
+        chart.draw_series(pts.iter().map(|p| Circle::new(*p, 4, c.filled())))?;
+    }
+    chart
+        .configure_series_labels()
+        .label_font((FAMILY, 14))
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(200, 200, 200))
+        .position(SeriesLabelPosition::LowerLeft)
+        .draw()?;
+    Ok(())
+}
+
+fn draw_bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &BarPanel) -> R<()>
+where
+    DB::ErrorType: 'static,
+{
+    let n = p.groups.len().max(1) as f64;
+    let k = p.series.len().max(1) as f64;
+    let all: Vec<f64> = p.values.iter().flatten().flat_map(|v| [v.0, v.1, v.2]).collect();
+    let lo = all.iter().copied().fold(0.0f64, f64::min);
+    let hi = all.iter().copied().fold(0.0f64, f64::max);
+    let span = (hi - lo).max(1.0);
+    // Head-room above the bars for the legend.
+    let (y0, y1) = (if lo < 0.0 { lo - 0.08 * span } else { 0.0 }, hi + 0.35 * span);
+    let mut chart = ChartBuilder::on(area)
+        .caption(&p.title, (FAMILY, 20))
+        .margin(12)
+        .x_label_area_size(42)
+        .y_label_area_size(56)
+        .build_cartesian_2d(0.0..n, y0..y1)?;
+    let groups = p.groups.clone();
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .x_labels(p.groups.len() * 2 + 1)
+        .x_label_formatter(&|x| {
+            let i = x.floor() as usize;
+            if (x - i as f64 - 0.5).abs() < 0.26 { groups.get(i).cloned().unwrap_or_default() } else { String::new() }
+        })
+        .y_desc(&p.y_label)
+        .label_style((FAMILY, 14))
+        .axis_desc_style((FAMILY, 15))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()?;
+    let width = 0.8 / k;
+    for (s, (label, colour)) in p.series.iter().enumerate() {
+        let c = *colour;
+        let rects = p.values.iter().enumerate().filter_map(|(g, vals)| {
+            let v = vals.get(s)?;
+            let x = g as f64 + 0.1 + s as f64 * width;
+            Some(Rectangle::new([(x, 0.0f64.max(y0).min(v.0)), (x + width * 0.92, v.0.max(0.0f64.max(y0)))], c.filled()))
+        });
+        chart.draw_series(rects)?.label(label).legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 14, y + 6)], c.filled()));
+        let bars = p.values.iter().enumerate().filter_map(|(g, vals)| {
+            let v = vals.get(s)?;
+            let x = g as f64 + 0.1 + s as f64 * width + width * 0.46;
+            Some(ErrorBar::new_vertical(x, v.1, v.0, v.2, BLACK.stroke_width(2), 8))
+        });
+        chart.draw_series(bars)?;
+    }
+    if y0 < 0.0 {
+        chart.draw_series(std::iter::once(PathElement::new(vec![(0.0, 0.0), (n, 0.0)], BLACK.stroke_width(1))))?;
+    }
+    chart
+        .configure_series_labels()
+        .label_font((FAMILY, 14))
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(200, 200, 200))
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()?;
+    Ok(())
+}
+
+fn draw_all<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, title: &str, cols: usize, panels: &[Panel]) -> R<()>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE)?;
+    let root = root.titled(title, (FAMILY, 26))?;
+    let rows = panels.len().div_ceil(cols);
+    let areas = root.split_evenly((rows, cols));
+    for (a, p) in areas.iter().zip(panels) {
+        match p {
+            Panel::Lines(l) => draw_lines(a, l)?,
+            Panel::Bars(b) => draw_bars(a, b)?,
+        }
+    }
+    root.present()?;
+    Ok(())
+}
+
+/// A written figure.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Figure {
+    /// The PNG.
+    pub png: PathBuf,
+    /// The SVG.
+    pub svg: PathBuf,
+}
+
+/// Draw `panels` in a grid of `cols` columns and write `<dir>/<name>.png` and `.svg` (through
+/// temporary files renamed into place).
+pub fn write_figure(dir: &Path, name: &str, title: &str, cols: usize, panels: &[Panel]) -> R<Figure> {
+    write_figure_sized(dir, name, title, cols, 560, panels)
+}
+
+/// [`write_figure`] with panels `panel_width` pixels wide.
+pub fn write_figure_sized(dir: &Path, name: &str, title: &str, cols: usize, panel_width: u32, panels: &[Panel]) -> R<Figure> {
+    register_font();
+    std::fs::create_dir_all(dir)?;
+    let rows = panels.len().div_ceil(cols) as u32;
+    let size = (panel_width * cols as u32, 420 * rows + 50);
+    let png = dir.join(format!("{name}.png"));
+    let svg = dir.join(format!("{name}.svg"));
+    let tmp_png = dir.join(format!(".{name}.tmp.{}.png", std::process::id()));
+    draw_all(BitMapBackend::new(&tmp_png, size).into_drawing_area(), title, cols, panels)?;
+    std::fs::rename(&tmp_png, &png)?;
+    let mut text = String::new();
+    draw_all(SVGBackend::with_string(&mut text, size).into_drawing_area(), title, cols, panels)?;
+    ecnp_core::io::write_atomic(&svg, text.as_bytes())?;
+    Ok(Figure { png, svg })
+}
