@@ -25,6 +25,11 @@ else
   TEST_DATA_DIR := $(ECNP_DATA_DIR)
 endif
 
+# The Menagerie Panda for Experiment 5 (else ECNP_MENAGERIE_DIR, else ../shared when present).
+MODEL_DIR ?= $(if $(ECNP_MENAGERIE_DIR),,$(wildcard $(SHARED)/models/franka_emika_panda))
+# CIFAR-10 likewise: ECNP_DATA_DIR or the user cache first, ../shared only as a fallback.
+DATA_DIR ?= $(if $(ECNP_DATA_DIR),,$(wildcard $(SHARED)/data/cifar-10-batches-bin))
+
 CARGO := cargo
 BIN   := target/release/ecnp
 
@@ -53,11 +58,13 @@ test: setup
 	ECNP_DATA_DIR="$(TEST_DATA_DIR)" ECNP_MENAGERIE_DIR="$(TEST_MODEL_DIR)" $(CARGO) test --release --workspace
 
 reproduce: build
-	$(BIN) reproduce all --preset $(PRESET) --out $(OUT)
+	$(BIN) reproduce all --preset $(PRESET) --out $(OUT) $(if $(MODEL_DIR),--model-dir $(MODEL_DIR)) $(if $(DATA_DIR),--data-dir $(DATA_DIR))
 
-# Regenerate docs/results-<preset>.md from a finished run's result files.
+# Regenerate the result documents from a finished run's result files.
 tables: build
-	$(BIN) tables --results $(OUT) --markdown docs/results-$(PRESET).md --heading "Results, $(PRESET) preset"
+	$(BIN) tables --results $(OUT) --only exp1,exp2,exp3 --markdown docs/results-$(PRESET).md --heading "Experiments 1–3, $(PRESET) preset"
+	$(BIN) tables --results $(OUT) --only exp4 --markdown docs/results-exp4.md --heading "Experiment 4, $(PRESET) preset"
+	$(BIN) tables --results $(OUT) --only exp5 --markdown docs/results-exp5.md --heading "Experiment 5, $(PRESET) preset"
 
 # Throughput of ecnp beside PyTorch on this machine (same model, step, threads).
 bench: build

@@ -500,6 +500,14 @@ impl AnyResult {
         }
     }
 
+    /// The experiment id.
+    pub fn id(&self) -> &str {
+        match self {
+            AnyResult::Vision(v) => &v.experiment,
+            AnyResult::Robot(r) => &r.experiment,
+        }
+    }
+
     /// Its tables.
     pub fn tables(&self) -> Vec<Table> {
         match self {
