@@ -138,6 +138,17 @@ fn smoke_reproduce_then_kill_and_resume() {
         let (a, b) = (result(&full, exp), result(&resumed, exp));
         assert_eq!(a.rows, b.rows, "{exp}");
     }
+    // Experiment 4 (ResNet-18 with and without BN) at the smoke preset: 6 models × 6 σ.
+    let out = reproduce_exp("exp4", &data, &full).output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    let r4 = result(&full, "exp4");
+    assert_eq!(r4.rows.len(), 36);
+    assert!(r4.rows.iter().filter(|x| x.sigma == 0.0).all(|x| x.retained == 100.0));
+    assert_eq!(r4.rows.iter().filter(|x| x.norm.as_deref() == Some("none")).count(), 18);
+    assert!(stdout.contains("without BatchNorm — retained %") && stdout.contains("clean acc % (paper)"), "{stdout}");
+    assert!(r4.preset_changes.iter().any(|c| c.starts_with("ResNet width ×1 → ×0.125")), "{:?}", r4.preset_changes);
+
     // No temporary folders are left behind.
     let leftovers: Vec<_> = std::fs::read_dir(resumed.join("models"))
         .unwrap()
