@@ -181,7 +181,7 @@ mod tests {
     fn conservation_equals_l2fixed_when_b_fixes_e0_at_entry() {
         // With B(x, E0) at entry, every C(x_prev, y) has E(x_prev) = E0, so it is B(y, E0): the
         // paper's conservation and the l2fixed control compute the same function, noise included.
-        use crate::model::{Arch, BoundaryNet, PipelineConfig};
+        use crate::model::{Arch, PipelineConfig};
         tch::manual_seed(3);
         let vs = tch::nn::VarStore::new(Device::Cpu);
         let net = Arch::Pipeline(PipelineConfig { depth: 4, d: 16 }).init(&vs.root());

@@ -83,17 +83,17 @@ pub struct Pipeline {
     head: nn::Linear,
 }
 
-impl Pipeline {
-    /// Number of module boundaries (= depth K).
-    pub fn boundaries(&self) -> usize {
+impl BoundaryNet for Pipeline {
+    /// K boundaries: after module A and after each of the K − 1 blocks.
+    fn boundaries(&self) -> usize {
         self.blocks.len() + 1
     }
 
-    /// Module A: images to features.
+    /// Module A: images to features (it does not depend on the condition).
     ///
     /// # Shapes
     /// `images`: `[N, 3, 32, 32]` → `[N, d]`
-    pub fn features(&self, images: &Tensor, train: bool) -> Tensor {
+    fn features(&self, images: &Tensor, _condition: &Condition, train: bool) -> Tensor {
         let m = &self.module_a;
         images
             .apply(&m.conv1)
@@ -117,7 +117,7 @@ impl Pipeline {
     ///
     /// # Shapes
     /// `features`: `[N, d]` → logits `[N, 10]`
-    pub fn tail(
+    fn tail(
         &self,
         features: &Tensor,
         condition: &Condition,
@@ -133,24 +133,6 @@ impl Pipeline {
             boundaries.push(x.shallow_clone());
         }
         Ok(TailOutput { logits: self.head.forward(&x), boundaries })
-    }
-}
-
-impl BoundaryNet for Pipeline {
-    fn boundaries(&self) -> usize {
-        Pipeline::boundaries(self)
-    }
-    fn features(&self, images: &Tensor, _condition: &Condition, train: bool) -> Tensor {
-        Pipeline::features(self, images, train)
-    }
-    fn tail(
-        &self,
-        features: &Tensor,
-        condition: &Condition,
-        train: bool,
-        inject: Inject<'_>,
-    ) -> Result<TailOutput, VisionError> {
-        Pipeline::tail(self, features, condition, train, inject)
     }
 }
 
