@@ -65,6 +65,7 @@ tables: build
 	$(BIN) tables --results $(OUT) --only exp1,exp2,exp3 --markdown docs/results-$(PRESET).md --heading "Experiments 1–3, $(PRESET) preset"
 	$(BIN) tables --results $(OUT) --only exp4 --markdown docs/results-exp4.md --heading "Experiment 4, $(PRESET) preset"
 	$(BIN) tables --results $(OUT) --only exp5 --markdown docs/results-exp5.md --heading "Experiment 5, $(PRESET) preset"
+	$(BIN) tables --results $(OUT) --only controls,e0 --markdown docs/results-controls.md --heading "Controls and the E0 sweep, $(PRESET) preset"
 
 # Throughput of ecnp beside PyTorch on this machine (same model, step, threads).
 bench: build

@@ -19,6 +19,7 @@ fn row(cond: &str, seed: u64, sigma: f64, retained: f64) -> ResultRow {
         sigma,
         boundaries: "first".into(),
         snr_matched: false,
+        snr_scale: None,
         accuracy: 0.6 * retained,
         clean_accuracy: 60.0,
         retained,

@@ -1,6 +1,7 @@
 //! `ecnp reproduce all --preset smoke` end to end: result files, table shapes, R(0) = 100, the
-//! checkpoints PyTorch can open, and a run killed mid-way that resumes without redoing finished work
-//! and ends with exactly the numbers of an uninterrupted run.
+//! checkpoints PyTorch can open, a run killed mid-way that resumes without redoing finished work
+//! and ends with exactly the numbers of an uninterrupted run, Experiment 4, and the controls
+//! (SNR scales, and a conservation model evaluated as l2fixed).
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -148,6 +149,52 @@ fn smoke_reproduce_then_kill_and_resume() {
     assert_eq!(r4.rows.iter().filter(|x| x.norm.as_deref() == Some("none")).count(), 18);
     assert!(stdout.contains("without BatchNorm — retained %") && stdout.contains("clean acc % (paper)"), "{stdout}");
     assert!(r4.preset_changes.iter().any(|c| c.starts_with("ResNet width ×1 → ×0.125")), "{:?}", r4.preset_changes);
+
+    // The controls on Exp 1's grid: 25 models (10 shared with Exp 1) × 6 σ × raw/SNR-matched.
+    let out = reproduce_exp("controls", &data, &full).output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(stdout.matches("] reuse pipeline").count(), 10, "{stdout}");
+    let rc = result(&full, "controls");
+    assert_eq!(rc.rows.len(), 25 * 6 * 2);
+    for row in &rc.rows {
+        assert_eq!(row.snr_matched, row.snr_scale.is_some(), "{row:?}");
+        if let Some(scale) = &row.snr_scale {
+            // Depth 2 has two boundaries. Conservation and l2fixed (E0 = 64 = d) and rmsnorm put
+            // every sample at per-dimension RMS 1 there, so their SNR-matched σ is the raw σ.
+            assert_eq!(scale.len(), 2, "{row:?}");
+            for s in scale {
+                if ["conservation", "l2fixed", "rmsnorm"].contains(&row.condition.as_str()) {
+                    assert!((s - 1.0).abs() < 1e-4, "{row:?}");
+                } else {
+                    assert!(*s > 0.0 && s.is_finite(), "{row:?}");
+                }
+            }
+        }
+    }
+    assert!(stdout.contains("│ l2fixed (ours)") && stdout.contains("gaussian (SNR-matched)"), "{stdout}");
+
+    // `ecnp eval --condition`: a conservation model run as l2fixed (and as rmsnorm, E0 = d) computes
+    // the same function, so every accuracy agrees with its own condition's, noise draws included.
+    let cons = rc.rows.iter().find(|x| x.condition == "conservation").unwrap().model_key.clone();
+    let eval = |extra: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_ecnp"))
+            .args(["eval", "--threads", "2", "--device", "cpu", "--sigmas", "0.2,1", "--test-per-class", "20", "--model", &cons, "--out"])
+            .arg(&full)
+            .arg("--data-dir")
+            .arg(&data)
+            .args(extra)
+            .output()
+            .unwrap();
+        let s = String::from_utf8_lossy(&out.stdout).into_owned();
+        assert!(out.status.success(), "{s}\n{}", String::from_utf8_lossy(&out.stderr));
+        // Drop the header line, which names the condition.
+        s.lines().skip(1).collect::<Vec<_>>().join("\n")
+    };
+    let own = eval(&[]);
+    assert_eq!(own.lines().count(), 4, "{own}");
+    assert_eq!(eval(&["--condition", "l2fixed"]), own);
+    assert_eq!(eval(&["--condition", "rmsnorm"]), own);
 
     // No temporary folders are left behind.
     let leftovers: Vec<_> = std::fs::read_dir(resumed.join("models"))

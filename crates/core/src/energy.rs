@@ -137,7 +137,7 @@ pub fn batch_len(len: usize, sample_len: usize) -> Result<usize, CoreError> {
     if sample_len == 0 {
         return Err(CoreError::EmptySample);
     }
-    if len % sample_len != 0 {
+    if !len.is_multiple_of(sample_len) {
         return Err(CoreError::RaggedBatch { len, sample_len });
     }
     Ok(len / sample_len)

@@ -268,7 +268,7 @@ mod tests {
         }
         let var = dz.iter().map(|d| d * d).sum::<f64>() / dz.len() as f64;
         assert!((var.sqrt() - 0.04).abs() < 0.003, "std {}", var.sqrt());
-        let err = noise(NoiseKind::DepthDrift, 0.1).apply(&mut vec![0.0f32; 8], 4, &mut seeded(0));
+        let err = noise(NoiseKind::DepthDrift, 0.1).apply(&mut [0.0f32; 8], 4, &mut seeded(0));
         assert_eq!(err, Err(CoreError::WrongSampleLen { kind: "depth_drift", needed: 3, got: 4 }));
     }
 

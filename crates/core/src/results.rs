@@ -35,6 +35,10 @@ pub struct ResultRow {
     /// Whether σ was scaled per condition to a matched SNR.
     #[serde(default)]
     pub snr_matched: bool,
+    /// For SNR-matched cells, what σ was multiplied by at each boundary: the model's clean
+    /// per-dimension RMS there (mean over the test images).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub snr_scale: Option<Vec<f64>>,
     /// Accuracy under this noise (%).
     pub accuracy: f64,
     /// Clean accuracy of the same model through the same path (%).
@@ -102,12 +106,12 @@ impl ExperimentResult {
     /// The CSV of the rows (header + one line each).
     pub fn to_csv(&self) -> String {
         let mut s = String::from(
-            "experiment,preset,model_key,arch,depth,norm,condition,e0,seed,noise,sigma,boundaries,snr_matched,accuracy,clean_accuracy,retained\n",
+            "experiment,preset,model_key,arch,depth,norm,condition,e0,seed,noise,sigma,boundaries,snr_matched,snr_scale,accuracy,clean_accuracy,retained\n",
         );
         for r in &self.rows {
             let opt = |v: Option<String>| v.unwrap_or_default();
             s.push_str(&format!(
-                "{},{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.4}\n",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.4}\n",
                 self.experiment,
                 self.preset,
                 r.model_key,
@@ -121,6 +125,8 @@ impl ExperimentResult {
                 r.sigma,
                 r.boundaries,
                 r.snr_matched,
+                // One value per boundary, `;`-separated so the column stays one field.
+                opt(r.snr_scale.as_ref().map(|v| v.iter().map(|x| format!("{x:.6}")).collect::<Vec<_>>().join(";"))),
                 r.accuracy,
                 r.clean_accuracy,
                 r.retained
@@ -148,6 +154,7 @@ mod tests {
             sigma: 0.1,
             boundaries: "first".into(),
             snr_matched: false,
+            snr_scale: None,
             accuracy: 50.0,
             clean_accuracy: 80.0,
             retained: 62.5,
@@ -170,7 +177,13 @@ mod tests {
         };
         let csv = r.to_csv();
         assert_eq!(csv.lines().count(), 3);
-        assert!(csv.lines().nth(1).unwrap().ends_with("first,false,50.0000,80.0000,62.5000"));
+        assert!(csv.lines().nth(1).unwrap().ends_with("first,false,,50.0000,80.0000,62.5000"));
+        let mut snr = r.clone();
+        snr.rows[0].snr_matched = true;
+        snr.rows[0].snr_scale = Some(vec![0.5, 1.25]);
+        let line = snr.to_csv().lines().nth(1).unwrap().to_string();
+        assert!(line.ends_with("first,true,0.500000;1.250000,50.0000,80.0000,62.5000"), "{line}");
+        assert_eq!(line.split(',').count(), snr.to_csv().lines().next().unwrap().split(',').count());
     }
 }
 

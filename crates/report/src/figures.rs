@@ -8,16 +8,20 @@
 
 use std::path::Path;
 
-use ecnp_core::results::{ExperimentResult, RobotResult};
+use ecnp_core::results::{ExperimentResult, ResultRow, RobotResult};
+use plotters::style::RGBColor;
 use ecnp_core::stats::{mean, mean_ci95};
 
-use crate::plot::{BarPanel, Figure, Line, LinePanel, Panel, condition_colour, palette, write_figure, write_figure_sized};
+use crate::plot::{BarPanel, Figure, Line, LinePanel, Panel, condition_colour, ordered, palette, write_figure, write_figure_sized};
 use crate::tables::sigma_key;
 
 type R<T> = Result<T, Box<dyn std::error::Error>>;
 
+/// One line to draw: legend label, colour, dashed, and which rows it averages.
+type Variant = (String, RGBColor, bool, Box<dyn Fn(&ResultRow) -> bool>);
+
 /// Retained values over seeds for the rows matching `pred`, at σ.
-fn values(r: &ExperimentResult, sigma: f64, pred: &dyn Fn(&ecnp_core::results::ResultRow) -> bool) -> Vec<f64> {
+fn values(r: &ExperimentResult, sigma: f64, pred: &dyn Fn(&ResultRow) -> bool) -> Vec<f64> {
     r.rows.iter().filter(|x| pred(x) && sigma_key(x.sigma) == sigma_key(sigma)).map(|x| x.retained).collect()
 }
 
@@ -40,7 +44,7 @@ fn summary(v: &[f64]) -> Option<(f64, f64, f64)> {
 }
 
 /// Retained vs σ, one line per variant selected by `key` (label, colour, dashed, predicate).
-fn sigma_lines(r: &ExperimentResult, variants: Vec<(String, plotters::style::RGBColor, bool, Box<dyn Fn(&ecnp_core::results::ResultRow) -> bool>)>) -> Vec<Line> {
+fn sigma_lines(r: &ExperimentResult, variants: Vec<Variant>) -> Vec<Line> {
     let ss = sigmas(r);
     variants
         .into_iter()
@@ -54,6 +58,20 @@ fn sigma_lines(r: &ExperimentResult, variants: Vec<(String, plotters::style::RGB
         .collect()
 }
 
+/// Conservation − baseline over seeds, paired by seed, for the rows matching `pred` at σ: (mean,
+/// 95% CI). With one seed the interval has zero width and the bar is drawn without one.
+fn advantage(r: &ExperimentResult, sigma: f64, pred: &dyn Fn(&ResultRow) -> bool) -> Option<(f64, f64, f64)> {
+    let diffs: Vec<f64> = r
+        .seeds
+        .iter()
+        .filter_map(|seed| {
+            let at = |c: &str| mean(&values(r, sigma, &|x| pred(x) && x.seed == *seed && x.condition == c)).ok();
+            Some(at("conservation")? - at("baseline")?)
+        })
+        .collect();
+    summary(&diffs)
+}
+
 fn distinct<T: PartialEq + Clone>(it: impl Iterator<Item = T>) -> Vec<T> {
     let mut v = vec![];
     for x in it {
@@ -64,22 +82,34 @@ fn distinct<T: PartialEq + Clone>(it: impl Iterator<Item = T>) -> Vec<T> {
     v
 }
 
-fn condition_lines(r: &ExperimentResult, extra: impl Fn(&ecnp_core::results::ResultRow) -> bool + Copy + 'static) -> Vec<Line> {
+fn condition_lines(r: &ExperimentResult, extra: impl Fn(&ResultRow) -> bool + Copy + 'static) -> Vec<Line> {
     let conds = distinct(r.rows.iter().map(|x| (x.condition.clone(), x.e0.map(sigma_key))));
     let several = |c: &str| conds.iter().filter(|(d, _)| d == c).count() > 1;
+    // A condition with several budgets gets ordered colours (by E0), the others their own.
+    let rank = |c: &str, e: &Option<String>| {
+        let mut es: Vec<f64> = conds.iter().filter(|(d, _)| d == c).filter_map(|(_, e)| e.as_ref()?.parse().ok()).collect();
+        es.sort_by(f64::total_cmp);
+        let mine: Option<f64> = e.as_ref().and_then(|e| e.parse().ok());
+        (es.iter().position(|x| Some(*x) == mine).unwrap_or(0), es.len())
+    };
     let variants = conds
         .iter()
-        .enumerate()
-        .map(|(i, (c, e))| {
+        .map(|(c, e)| {
             let (c2, e2) = (c.clone(), e.clone());
             let label = match e {
                 Some(e) if several(c) => format!("{c} E0={e}"),
                 _ => c.clone(),
             };
-            let colour = if several(c) { palette(i) } else { condition_colour(c) };
-            let pred: Box<dyn Fn(&ecnp_core::results::ResultRow) -> bool> =
+            let colour = if several(c) {
+                let (i, n) = rank(c, e);
+                ordered(i, n)
+            } else {
+                condition_colour(c)
+            };
+            let pred: Box<dyn Fn(&ResultRow) -> bool> =
                 Box::new(move |x| x.condition == c2 && x.e0.map(sigma_key) == e2 && extra(x));
-            (label, colour, c == "baseline", pred)
+            // l2fixed computes conservation's function: dashed, so the line it covers shows through.
+            (label, colour, c == "baseline" || c == "l2fixed", pred)
         })
         .collect();
     sigma_lines(r, variants)
@@ -94,6 +124,7 @@ pub fn figure1(dir: &Path, e1: Option<&ExperimentResult>, e2: Option<&Experiment
             x_label: "Gaussian noise σ at the first boundary".into(),
             y_label: "accuracy retained (%)".into(),
             y_range: (0.0, 105.0),
+            integer_x: false,
             lines: condition_lines(r, |_| true),
         }));
         let conds = distinct(r.rows.iter().map(|x| x.condition.clone()));
@@ -103,6 +134,7 @@ pub fn figure1(dir: &Path, e1: Option<&ExperimentResult>, e2: Option<&Experiment
             .collect();
         panels.push(Panel::Bars(BarPanel {
             title: "Exp 1: retained at σ = 0.2 (95% CI)".into(),
+            x_label: String::new(),
             y_label: "accuracy retained (%)".into(),
             groups: vec!["σ = 0.2".into()],
             series: conds.iter().map(|c| (c.clone(), condition_colour(c))).collect(),
@@ -126,15 +158,13 @@ pub fn figure1(dir: &Path, e1: Option<&ExperimentResult>, e2: Option<&Experiment
             x_label: "pipeline depth K (K injections)".into(),
             y_label: "accuracy retained (%)".into(),
             y_range: (0.0, 105.0),
+            integer_x: true,
             lines,
         }));
-        let adv = |d: usize, s: f64| {
-            let c = mean(&values(r, s, &|x| x.condition == "conservation" && x.depth == Some(d))).ok()?;
-            let b = mean(&values(r, s, &|x| x.condition == "baseline" && x.depth == Some(d))).ok()?;
-            Some((c - b, c - b, c - b))
-        };
+        let adv = |d: usize, s: f64| advantage(r, s, &|x| x.depth == Some(d));
         panels.push(Panel::Bars(BarPanel {
-            title: "Exp 2: conservation advantage by depth".into(),
+            title: format!("Exp 2: conservation advantage by depth ({})", seeds_note(r)),
+            x_label: String::new(),
             y_label: "conservation − baseline (pp)".into(),
             groups: depths.iter().map(|d| format!("K = {d}")).collect(),
             series: vec![("σ = 0.1".into(), palette(0)), ("σ = 0.2".into(), palette(1))],
@@ -143,30 +173,27 @@ pub fn figure1(dir: &Path, e1: Option<&ExperimentResult>, e2: Option<&Experiment
     }
     if let Some(r) = e3 {
         let noises = distinct(r.rows.iter().map(|x| x.noise.clone()));
-        let mut variants: Vec<(String, plotters::style::RGBColor, bool, Box<dyn Fn(&ecnp_core::results::ResultRow) -> bool>)> = vec![];
+        let mut variants: Vec<Variant> = vec![];
         for (i, n) in noises.iter().enumerate() {
             for c in ["conservation", "baseline"] {
                 let (n2, c2) = (n.clone(), c.to_string());
-                variants.push((format!("{n} · {c}"), palette(i), c == "baseline", Box::new(move |x| x.noise == n2 && x.condition == c2)));
+                // One legend entry per noise type; the title says which style is which condition.
+                let label = if c == "baseline" { String::new() } else { n.clone() };
+                variants.push((label, palette(i), c == "baseline", Box::new(move |x| x.noise == n2 && x.condition == c2)));
             }
         }
         panels.push(Panel::Lines(LinePanel {
-            title: "Exp 3: by noise type (dashed = baseline)".into(),
+            title: "Exp 3: solid conservation, dashed baseline".into(),
             x_label: "noise level σ at the first boundary".into(),
             y_label: "accuracy retained (%)".into(),
             y_range: (0.0, 105.0),
+            integer_x: false,
             lines: sigma_lines(r, variants),
         }));
-        let adv: Vec<Vec<(f64, f64, f64)>> = noises
-            .iter()
-            .map(|n| {
-                let c = mean(&values(r, 0.2, &|x| x.noise == *n && x.condition == "conservation")).unwrap_or(0.0);
-                let b = mean(&values(r, 0.2, &|x| x.noise == *n && x.condition == "baseline")).unwrap_or(0.0);
-                vec![(c - b, c - b, c - b)]
-            })
-            .collect();
+        let adv: Vec<Vec<(f64, f64, f64)>> = noises.iter().map(|n| advantage(r, 0.2, &|x| x.noise == *n).into_iter().collect()).collect();
         panels.push(Panel::Bars(BarPanel {
-            title: "Exp 3: advantage at σ = 0.2 by noise type".into(),
+            title: format!("Exp 3: advantage at σ = 0.2 by noise type ({})", seeds_note(r)),
+            x_label: String::new(),
             y_label: "conservation − baseline (pp)".into(),
             groups: noises.clone(),
             series: vec![("advantage".into(), condition_colour("conservation"))],
@@ -190,6 +217,7 @@ pub fn figure2(dir: &Path, e4: &ExperimentResult) -> R<Figure> {
                 x_label: "Gaussian σ at the three stage boundaries".into(),
                 y_label: "accuracy retained (%)".into(),
                 y_range: (0.0, 105.0),
+            integer_x: false,
                 lines,
             }));
         }
@@ -208,6 +236,7 @@ pub fn figure3(dir: &Path, e5: &RobotResult) -> R<Figure> {
     };
     let panel = BarPanel {
         title: format!("Exp 5: verified grasps (n = {} per cell, Wilson 95%)", e5.trials_per_run * e5.seeds.len() as u64),
+        x_label: "noise at the seam and its σ (m)".into(),
         y_label: "success rate (%)".into(),
         groups: groups.iter().map(|(n, s)| format!("{} {s}", short(n))).collect(),
         series: vec![("off".into(), condition_colour("off")), ("conservation".into(), condition_colour("conservation"))],
@@ -217,6 +246,14 @@ pub fn figure3(dir: &Path, e5: &RobotResult) -> R<Figure> {
             .collect(),
     };
     write_figure_sized(dir, "figure3", "Figure 3 — Experiment 5, perception → control seam (ours)", 1, 1300, &[Panel::Bars(panel)])
+}
+
+/// "1 seed" or "n = 5 seeds, 95% CI": what the bars' error bars are, if any.
+fn seeds_note(r: &ExperimentResult) -> String {
+    match r.seeds.len() {
+        1 => "1 seed".into(),
+        n => format!("n = {n} seeds, 95% CI"),
+    }
 }
 
 fn short(noise: &str) -> &str {
@@ -238,8 +275,86 @@ pub fn condition_figure(dir: &Path, name: &str, title: &str, r: &ExperimentResul
             x_label: "Gaussian σ at the first boundary".into(),
             y_label: "accuracy retained (%)".into(),
             y_range: (0.0, 105.0),
+            integer_x: false,
             lines: condition_lines(r, move |x| x.snr_matched == snr),
         }));
     }
     write_figure(dir, name, title, panels.len().max(1), &panels)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(condition: &str, e0: Option<f64>, seed: u64, sigma: f64, retained: f64) -> ResultRow {
+        ResultRow {
+            model_key: format!("{condition}{e0:?}{seed}"),
+            arch: "pipeline".into(),
+            depth: Some(2),
+            norm: None,
+            condition: condition.into(),
+            e0,
+            seed,
+            noise: "gaussian".into(),
+            sigma,
+            boundaries: "first".into(),
+            snr_matched: false,
+            snr_scale: None,
+            accuracy: retained / 2.0,
+            clean_accuracy: 50.0,
+            retained,
+        }
+    }
+
+    fn result(rows: Vec<ResultRow>) -> ExperimentResult {
+        ExperimentResult {
+            experiment: "e0".into(),
+            title: "E0".into(),
+            table: "e0".into(),
+            preset: "smoke".into(),
+            preset_changes: vec![],
+            seeds: vec![1, 2],
+            epochs: 1,
+            train_images: 10,
+            test_images: 10,
+            normalization: ([0.5; 3], [0.25; 3]),
+            device: "cpu".into(),
+            threads: 1,
+            rows,
+            paper: vec![],
+        }
+    }
+
+    #[test]
+    fn budgets_get_ordered_colours_and_the_baseline_its_own() {
+        let mut rows = vec![];
+        for seed in [1, 2] {
+            for (c, e, r) in [("baseline", None, 50.0), ("conservation", Some(512.0), 90.0), ("conservation", Some(1.0), 40.0)] {
+                rows.extend([row(c, e, seed, 0.0, 100.0), row(c, e, seed, 0.2, r + seed as f64)]);
+            }
+        }
+        let lines = condition_lines(&result(rows), |_| true);
+        let by = |l: &str| lines.iter().find(|x| x.label == l).unwrap().clone();
+        assert_eq!(by("baseline").colour, condition_colour("baseline"));
+        assert!(by("baseline").dashed);
+        // E0 = 1 ranks first whatever the row order.
+        assert_eq!(by("conservation E0=1").colour, ordered(0, 2));
+        assert_eq!(by("conservation E0=512").colour, ordered(1, 2));
+        // Mean over the two seeds at σ = 0.2, with a 95% band around it.
+        let p = by("conservation E0=512").points[1];
+        assert_eq!((p.0, p.1), (0.2, 91.5));
+        assert!(p.2 < 91.5 && p.3 > 91.5);
+    }
+
+    #[test]
+    fn advantage_pairs_by_seed() {
+        let mut rows = vec![];
+        for (seed, b, c) in [(1, 40.0, 90.0), (2, 50.0, 96.0)] {
+            rows.extend([row("baseline", None, seed, 0.2, b), row("conservation", Some(64.0), seed, 0.2, c)]);
+        }
+        let (m, lo, hi) = advantage(&result(rows), 0.2, &|_| true).unwrap();
+        // Per-seed gaps 50 and 46: mean 48; t(0.975, 1) · sd/√2 = 12.706 · 2.828/1.414 = 25.4.
+        assert_eq!(m, 48.0);
+        assert!((hi - m - 25.41).abs() < 0.01 && (m - lo - 25.41).abs() < 0.01, "{lo} {hi}");
+    }
 }

@@ -1,6 +1,7 @@
 //! Two chart kinds, drawn with plotters on any backend and written as PNG and SVG: lines with
 //! shaded bands (retained vs σ or depth) and grouped bars with error bars. Text uses DejaVu Sans,
-//! embedded in the binary (no system font look-up).
+//! embedded in the binary (no system font look-up) and, as an `@font-face` data URL, in every SVG,
+//! so a viewer draws the same glyphs as the PNG.
 
 use std::path::{Path, PathBuf};
 use std::sync::Once;
@@ -10,8 +11,8 @@ use plotters::prelude::*;
 
 /// The embedded font.
 const FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
-/// The family name every text style uses.
-pub const FAMILY: &str = "sans-serif";
+/// The family name every text style uses; the SVGs carry the font under this name.
+pub const FAMILY: &str = "DejaVu Sans";
 
 static REGISTER: Once = Once::new();
 
@@ -24,15 +25,15 @@ pub fn register_font() {
     });
 }
 
-/// Colours by condition, as the paper's figures use them (conservation green, baseline red,
-/// penalty orange) plus the controls.
+/// Colours by condition: conservation green and baseline red as in the paper's figures; the
+/// penalty purple rather than the paper's orange, which beside red is hard to tell apart.
 pub fn condition_colour(name: &str) -> RGBColor {
     match name {
         "conservation" | "on" => RGBColor(0x27, 0xAE, 0x60),
         "baseline" | "off" => RGBColor(0xC0, 0x39, 0x2B),
-        "penalty" => RGBColor(0xD3, 0x54, 0x00),
+        "penalty" => RGBColor(0x8E, 0x44, 0xAD),
         "rmsnorm" => RGBColor(0x29, 0x80, 0xB9),
-        "layernorm" => RGBColor(0x8E, 0x44, 0xAD),
+        "layernorm" => RGBColor(0xD4, 0xAC, 0x0D),
         "l2fixed" => RGBColor(0x2C, 0x3E, 0x50),
         _ => RGBColor(0x7F, 0x8C, 0x8D),
     }
@@ -51,10 +52,23 @@ pub fn palette(i: usize) -> RGBColor {
     P[i % P.len()]
 }
 
+/// Colour `i` of `n` ordered values (e.g. increasing E0): evenly spaced along viridis from dark
+/// purple to green, stopping short of its yellow end, which is unreadable on white.
+pub fn ordered(i: usize, n: usize) -> RGBColor {
+    const STOPS: [(f64, f64, f64); 5] = [(68.0, 1.0, 84.0), (59.0, 82.0, 139.0), (33.0, 145.0, 140.0), (94.0, 201.0, 98.0), (170.0, 200.0, 40.0)];
+    let t = if n < 2 { 0.0 } else { i.min(n - 1) as f64 / (n - 1) as f64 } * (STOPS.len() - 1) as f64 * 0.85;
+    let k = (t.floor() as usize).min(STOPS.len() - 2);
+    let f = t - k as f64;
+    let mix = |a: f64, b: f64| (a + (b - a) * f).round() as u8;
+    let (a, b) = (STOPS[k], STOPS[k + 1]);
+    RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
+}
+
 /// One line: (x, value, band low, band high) points.
 #[derive(Clone, Debug)]
 pub struct Line {
-    /// Legend text.
+    /// Legend text; empty leaves the line out of the legend (e.g. the dashed partner of a pair
+    /// whose style the title explains).
     pub label: String,
     /// Colour.
     pub colour: RGBColor,
@@ -75,6 +89,8 @@ pub struct LinePanel {
     pub y_label: String,
     /// y range.
     pub y_range: (f64, f64),
+    /// Label only whole-number x values (the x axis counts something, e.g. pipeline depth).
+    pub integer_x: bool,
     /// The lines.
     pub lines: Vec<Line>,
 }
@@ -84,6 +100,8 @@ pub struct LinePanel {
 pub struct BarPanel {
     /// Title.
     pub title: String,
+    /// x-axis label (empty: none; the group labels say it all).
+    pub x_label: String,
     /// y-axis label.
     pub y_label: String,
     /// Group labels (x axis).
@@ -119,9 +137,12 @@ where
         .x_label_area_size(42)
         .y_label_area_size(56)
         .build_cartesian_2d((x0 - pad)..(x1 + pad), p.y_range.0..p.y_range.1)?;
-    chart
-        .configure_mesh()
-        .x_desc(&p.x_label)
+    let mut mesh = chart.configure_mesh();
+    let whole = |x: &f64| if (x - x.round()).abs() < 1e-9 { format!("{}", x.round()) } else { String::new() };
+    if p.integer_x {
+        mesh.x_labels((x1 - x0).round() as usize + 1).x_label_formatter(&whole);
+    }
+    mesh.x_desc(&p.x_label)
         .y_desc(&p.y_label)
         .label_style((FAMILY, 14))
         .axis_desc_style((FAMILY, 15))
@@ -133,13 +154,20 @@ where
         chart.draw_series(std::iter::once(Polygon::new(band, c.mix(0.18).filled())))?;
         let pts: Vec<(f64, f64)> = l.points.iter().map(|q| (q.0, q.1)).collect();
         let style = c.stroke_width(3);
-        if l.dashed {
+        let series = if l.dashed {
             chart.draw_series(DashedLineSeries::new(pts.clone(), 8, 5, style))?
         } else {
             chart.draw_series(LineSeries::new(pts.clone(), style))?
+        };
+        if !l.label.is_empty() {
+            // The legend's sample shows the line's style: three dashes, or one unbroken stroke.
+            // Both samples span 18 px, the room plotters leaves before the text.
+            let (dash, step) = if l.dashed { (4, 7) } else { (6, 6) };
+            series.label(&l.label).legend(move |(x, y)| {
+                let seg = |i: i32| PathElement::new(vec![(i * step, 0), (i * step + dash, 0)], c.stroke_width(3));
+                EmptyElement::at((x, y)) + seg(0) + seg(1) + seg(2)
+            });
         }
-        .label(&l.label)
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(3)));
         chart.draw_series(pts.iter().map(|p| Circle::new(*p, 4, c.filled())))?;
     }
     chart
@@ -179,6 +207,7 @@ where
             let i = x.floor() as usize;
             if (x - i as f64 - 0.5).abs() < 0.26 { groups.get(i).cloned().unwrap_or_default() } else { String::new() }
         })
+        .x_desc(&p.x_label)
         .y_desc(&p.y_label)
         .label_style((FAMILY, 14))
         .axis_desc_style((FAMILY, 15))
@@ -194,7 +223,8 @@ where
         });
         chart.draw_series(rects)?.label(label).legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 14, y + 6)], c.filled()));
         let bars = p.values.iter().enumerate().filter_map(|(g, vals)| {
-            let v = vals.get(s)?;
+            // A zero-width interval (one seed) would draw a misleading whisker: leave it out.
+            let v = vals.get(s).filter(|v| v.2 - v.1 > 1e-9)?;
             let x = g as f64 + 0.1 + s as f64 * width + width * 0.46;
             Some(ErrorBar::new_vertical(x, v.1, v.0, v.2, BLACK.stroke_width(2), 8))
         });
@@ -231,6 +261,15 @@ where
     Ok(())
 }
 
+/// Put the embedded font into an SVG as an `@font-face` rule right after its opening tag.
+fn embed_font(svg: String) -> String {
+    use base64::Engine;
+    let Some(end) = svg.find('>') else { return svg };
+    let b64 = base64::engine::general_purpose::STANDARD.encode(FONT);
+    let style = format!("<defs><style>@font-face{{font-family:'{FAMILY}';src:url(data:font/ttf;base64,{b64}) format('truetype');}}</style></defs>");
+    format!("{}{style}{}", &svg[..=end], &svg[end + 1..])
+}
+
 /// A written figure.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Figure {
@@ -259,6 +298,69 @@ pub fn write_figure_sized(dir: &Path, name: &str, title: &str, cols: usize, pane
     std::fs::rename(&tmp_png, &png)?;
     let mut text = String::new();
     draw_all(SVGBackend::with_string(&mut text, size).into_drawing_area(), title, cols, panels)?;
-    ecnp_core::io::write_atomic(&svg, text.as_bytes())?;
+    ecnp_core::io::write_atomic(&svg, embed_font(text).as_bytes())?;
     Ok(Figure { png, svg })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ordered_colours_run_from_dark_purple_and_differ() {
+        assert_eq!(ordered(0, 4), RGBColor(68, 1, 84));
+        let all: Vec<RGBColor> = (0..4).map(|i| ordered(i, 4)).collect();
+        for (i, a) in all.iter().enumerate() {
+            for b in &all[i + 1..] {
+                assert_ne!(a, b);
+            }
+        }
+        // The last stays off viridis' yellow end: its blue channel is not near zero with red high.
+        let RGBColor(r, _, b) = ordered(3, 4);
+        assert!(!(r > 200 && b < 60), "{:?}", ordered(3, 4));
+        assert_eq!(ordered(0, 1), ordered(5, 1));
+    }
+
+    #[test]
+    fn writes_png_and_svg_with_text_in_the_embedded_font() {
+        let dir = tempfile::tempdir().unwrap();
+        let line = |label: &str, dashed| Line { label: label.into(), colour: palette(0), dashed, points: vec![(2.0, 90.0, 88.0, 92.0), (5.0, 80.0, 79.0, 81.0)] };
+        let panels = [
+            Panel::Lines(LinePanel {
+                title: "depth".into(),
+                x_label: "K".into(),
+                y_label: "retained (%)".into(),
+                y_range: (0.0, 105.0),
+                integer_x: true,
+                lines: vec![line("solid", false), line("", true)],
+            }),
+            Panel::Bars(BarPanel {
+                title: "bars".into(),
+                x_label: String::new(),
+                y_label: "pp".into(),
+                groups: vec!["a".into(), "b".into()],
+                series: vec![("s".into(), palette(1))],
+                values: vec![vec![(3.0, 2.0, 4.0)], vec![(-1.0, -1.0, -1.0)]],
+            }),
+        ];
+        let f = write_figure(dir.path(), "t", "Title", 2, &panels).unwrap();
+        let png = std::fs::read(&f.png).unwrap();
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+        // 2 panels × 560 px wide, one row of 420 px plus the title band.
+        assert_eq!(u32::from_be_bytes(png[16..20].try_into().unwrap()), 1120);
+        assert_eq!(u32::from_be_bytes(png[20..24].try_into().unwrap()), 470);
+        let svg = std::fs::read_to_string(&f.svg).unwrap();
+        assert!(svg.starts_with("<svg"));
+        assert!(svg.contains("@font-face{font-family:'DejaVu Sans';src:url(data:font/ttf;base64,AAEAAA"), "font embedded");
+        assert!(svg.contains("font-family=\"DejaVu Sans\""));
+        let texts: Vec<&str> = svg.split('>').filter_map(|t| t.split('<').next()).map(str::trim).filter(|t| !t.is_empty()).collect();
+        assert!(texts.contains(&"Title") && texts.contains(&"retained (%)"), "{texts:?}");
+        // Whole-number ticks only on the integer axis: "2" … "5" but never "2.5".
+        assert!(texts.contains(&"3") && !texts.contains(&"2.5"), "{texts:?}");
+        // The unlabelled dashed line adds no legend entry.
+        assert_eq!(texts.iter().filter(|t| **t == "solid").count(), 1);
+        // No temporaries remain.
+        let names: Vec<String> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        assert_eq!(names.len(), 2, "{names:?}");
+    }
 }

@@ -154,11 +154,12 @@ pub fn seeds_table(result: &ExperimentResult) -> Table {
         header.push(format!("{} (ours)", label(v)));
         header.push(format!("{} (paper)", label(v)));
     }
-    let cons = variants.iter().find(|(c, e)| c == "conservation" && (e.as_deref() == Some("64") || e.as_deref() == Some("1") || !several(c))).cloned();
+    // The gap column compares the paper's own E0 = 64 where several budgets are in the grid.
+    let cons = variants.iter().filter(|(c, _)| c == "conservation").min_by_key(|(_, e)| e.as_deref() != Some("64")).cloned();
     let base = variants.iter().find(|(c, _)| c == "baseline").cloned();
-    let has_pair = cons.is_some() && base.is_some();
-    if has_pair {
-        header.push("cons − base (pp)".into());
+    if let (Some(cv), Some(_)) = (&cons, &base) {
+        let which = if several("conservation") { label(cv).replacen("conservation", "cons", 1) } else { "cons".into() };
+        header.push(format!("{which} − base (pp)"));
         header.push("Welch p".into());
     }
     let mut rows = vec![];
@@ -322,7 +323,96 @@ pub fn resnet_tables(result: &ExperimentResult) -> Vec<Table> {
     out
 }
 
-/// The tables of a result, by its layout: the paper's table first, then the full grid.
+/// Every condition at one σ, at raw and at SNR-matched σ, beside the reference conservation
+/// (E0 = 64 where several budgets are in the grid): the controls' result in one small table.
+/// `None` unless the result has both σ modes and a conservation condition.
+pub fn snr_focus_table(result: &ExperimentResult, sigma: f64) -> Option<Table> {
+    if !(result.rows.iter().any(|r| r.snr_matched) && result.rows.iter().any(|r| !r.snr_matched)) {
+        return None;
+    }
+    let cells = by_cell(result);
+    let variants = distinct(&result.rows, |r| (r.condition.clone(), r.e0.map(sigma_key)));
+    let several = variants.iter().filter(|(c, _)| c == "conservation").count() > 1;
+    let reference = variants.iter().filter(|(c, _)| c == "conservation").min_by_key(|(_, e)| e.as_deref() != Some("64"))?.clone();
+    let first = result.rows.first()?;
+    let key = |(c, e): &(String, Option<String>), snr: bool| CellKey {
+        condition: c.clone(),
+        depth: first.depth,
+        norm: first.norm.clone(),
+        noise: first.noise.clone(),
+        sigma: sigma_key(sigma),
+        e0: e.clone(),
+        snr,
+    };
+    let label = |(c, e): &(String, Option<String>)| match e {
+        Some(e) if several && c == "conservation" => format!("{c} E0={e}"),
+        _ => c.clone(),
+    };
+    let gap = |v: &(String, Option<String>), snr: bool| match (cells.get(&key(v, snr)), cells.get(&key(&reference, snr))) {
+        (Some(a), Some(b)) if v != &reference => format!("{:+.1}", mean(a).unwrap_or(f64::NAN) - mean(b).unwrap_or(f64::NAN)),
+        (Some(_), Some(_)) => "·".into(),
+        _ => "–".into(),
+    };
+    let cell = |v: &(String, Option<String>), snr: bool| cells.get(&key(v, snr)).map(|x| mean_std(x)).unwrap_or("–".into());
+    let r = label(&reference);
+    let header = vec![
+        "condition".to_string(),
+        "raw σ: retained %".into(),
+        format!("raw σ: − {r} (pp)"),
+        "SNR-matched σ: retained %".into(),
+        format!("SNR-matched σ: − {r} (pp)"),
+    ];
+    let rows = variants.iter().map(|v| vec![label(v), cell(v, false), gap(v, false), cell(v, true), gap(v, true)]).collect();
+    Some(Table { title: format!("{} — at σ = {sigma}, raw and SNR-matched", result.title), notes: notes(result), header, rows })
+}
+
+/// What SNR-matched σ was multiplied by, per condition and boundary: each model's clean
+/// per-dimension RMS there, mean ± sd over seeds. `None` when no row is SNR-matched (or the result
+/// predates recorded scales).
+pub fn snr_scale_table(result: &ExperimentResult) -> Option<Table> {
+    let scaled: Vec<&ResultRow> = result.rows.iter().filter(|r| r.snr_scale.is_some()).collect();
+    let width = scaled.iter().filter_map(|r| r.snr_scale.as_ref().map(Vec::len)).max()?;
+    let header = ["condition", "model"].into_iter().map(String::from).chain((1..=width).map(|b| format!("boundary {b}"))).collect();
+    let mut rows = vec![];
+    let owned: Vec<ResultRow> = scaled.iter().map(|r| (*r).clone()).collect();
+    for (c, e0, d, n) in distinct(&owned, |r| (r.condition.clone(), r.e0.map(sigma_key), r.depth, r.norm.clone())) {
+        // One scale per model (every SNR-matched cell of a model carries the same one).
+        let per_model: Vec<&Vec<f64>> = distinct(
+            &owned.iter().filter(|r| r.condition == c && r.e0.map(sigma_key) == e0 && r.depth == d && r.norm == n).cloned().collect::<Vec<_>>(),
+            |r| r.model_key.clone(),
+        )
+        .iter()
+        .filter_map(|k| owned.iter().find(|r| &r.model_key == k).and_then(|r| r.snr_scale.as_ref()))
+        .collect();
+        let model = match (d, &n, &e0) {
+            (Some(d), _, Some(e)) => format!("depth {d} E0={e}"),
+            (Some(d), _, None) => format!("depth {d}"),
+            (None, Some(n), _) => format!("norm {n}"),
+            _ => String::new(),
+        };
+        let mut row = vec![c.clone(), model];
+        for b in 0..width {
+            let v: Vec<f64> = per_model.iter().filter_map(|s| s.get(b).copied()).collect();
+            row.push(if v.is_empty() { "–".into() } else { scale_text(&v) });
+        }
+        rows.push(row);
+    }
+    let mut notes = notes(result);
+    notes.push("SNR-matched σ = σ × this scale: the model's clean per-dimension RMS at the boundary (mean over test images; mean ± sd over seeds)".into());
+    Some(Table { title: format!("{} — σ multiplier of the SNR-matched cells", result.title), notes, header, rows })
+}
+
+fn scale_text(v: &[f64]) -> String {
+    let m = v.iter().sum::<f64>() / v.len() as f64;
+    if v.len() < 2 {
+        return format!("{m:.4}");
+    }
+    let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt();
+    format!("{m:.4} ± {sd:.4}")
+}
+
+/// The tables of a result, by its layout: the paper's table first, then the full grid (and, for
+/// SNR-matched cells, the σ multipliers they used).
 pub fn tables_for(result: &ExperimentResult) -> Vec<Table> {
     let main = match result.table.as_str() {
         "seeds" | "e0" => {
@@ -340,8 +430,10 @@ pub fn tables_for(result: &ExperimentResult) -> Vec<Table> {
         "resnet" => resnet_tables(result),
         _ => vec![],
     };
-    let mut v = main;
+    let mut v: Vec<Table> = snr_focus_table(result, 0.2).into_iter().collect();
+    v.extend(main);
     v.push(grid_table(result));
+    v.extend(snr_scale_table(result));
     v
 }
 
@@ -362,6 +454,7 @@ mod tests {
             sigma,
             boundaries: "first".into(),
             snr_matched: false,
+            snr_scale: None,
             accuracy: retained * 0.8,
             clean_accuracy: 80.0,
             retained,
@@ -413,6 +506,53 @@ mod tests {
         let p: f64 = t.rows[1][6].parse().unwrap();
         assert!(p < 1e-3, "{p}");
         assert!(t.notes[0].starts_with("preset: smoke · n = 3 seeds (1, 2, 3)"));
+    }
+
+    #[test]
+    fn snr_scale_table_has_one_value_per_model() {
+        let mut rows = vec![];
+        for (seed, scale) in [(1, 0.30), (2, 0.32), (3, 0.34)] {
+            for sigma in [0.0, 0.1] {
+                rows.push(row("baseline", seed, sigma, 90.0));
+                let mut snr = row("baseline", seed, sigma, 95.0);
+                snr.snr_matched = true;
+                snr.snr_scale = Some(vec![scale]);
+                rows.push(snr);
+            }
+        }
+        let r = result(rows);
+        let t = snr_scale_table(&r).unwrap();
+        assert_eq!(t.header, ["condition", "model", "boundary 1"]);
+        // Mean of 0.30, 0.32, 0.34 and its sample sd 0.02: the two σ rows per model count once.
+        assert_eq!(t.rows, [["baseline", "depth 2", "0.3200 ± 0.0200"]]);
+        assert!(tables_for(&r).iter().any(|x| x.title.ends_with("σ multiplier of the SNR-matched cells")));
+        let mut raw = r.clone();
+        raw.rows.retain(|x| !x.snr_matched);
+        assert!(snr_scale_table(&raw).is_none());
+        // Without a conservation condition there is no focus table.
+        assert!(snr_focus_table(&r, 0.1).is_none());
+    }
+
+    #[test]
+    fn snr_focus_table_compares_with_conservation_in_both_modes() {
+        let mut rows = vec![];
+        for seed in [1, 2] {
+            for (c, raw, snr) in [("baseline", 45.0, 90.0), ("conservation", 88.0, 88.0), ("l2fixed", 87.0, 87.5)] {
+                let mut a = row(c, seed, 0.2, raw + seed as f64);
+                let mut b = row(c, seed, 0.2, snr + seed as f64);
+                b.snr_matched = true;
+                if c != "baseline" {
+                    a.e0 = Some(64.0);
+                    b.e0 = Some(64.0);
+                }
+                rows.extend([a, b]);
+            }
+        }
+        let t = snr_focus_table(&result(rows), 0.2).unwrap();
+        assert_eq!(t.header[2], "raw σ: − conservation (pp)");
+        assert_eq!(t.rows[0], ["baseline", "46.5 ± 0.7", "-43.0", "91.5 ± 0.7", "+2.0"]);
+        assert_eq!(t.rows[1][2], "·");
+        assert_eq!(t.rows[2][2..], ["-1.0", "89.0 ± 0.7", "-0.5"]);
     }
 }
 

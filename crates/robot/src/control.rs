@@ -97,9 +97,12 @@ impl<'r> Sim<'r> {
         self.data.step();
         if self.record.is_some() {
             let n = (self.data.time() / self.robot.model.opt().timestep).round() as u64;
-            if n % 10 == 0 {
+            if n.is_multiple_of(10) {
                 let s = Sample { t: self.data.time(), tcp: self.tcp(), cube: self.cube(), fingers: self.fingers() };
-                self.record.as_mut().expect("checked").push(s);
+                // The sample reads `self` first; only then borrow the record mutably.
+                if let Some(record) = self.record.as_mut() {
+                    record.push(s);
+                }
             }
         }
     }

@@ -59,8 +59,8 @@ pub fn rotation_error(target: &[f64; 9], current: &[f64; 9]) -> [f64; 3] {
 
 /// Forward kinematics: set the arm to `q` in `kin` and return the TCP pose.
 pub fn tcp_pose(robot: &Robot, kin: &mut MjData<&MjModel>, q: &[f64; ARM]) -> Pose {
-    for i in 0..ARM {
-        kin.qpos_mut()[robot.arm_qpos[i]] = q[i];
+    for (&adr, &qi) in robot.arm_qpos.iter().zip(q) {
+        kin.qpos_mut()[adr] = qi;
     }
     kin.kinematics();
     kin.com_pos();

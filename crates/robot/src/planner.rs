@@ -101,8 +101,8 @@ impl<'r> Planner<'r> {
 
     /// Check arm joints `q` (fingers at `finger_q`) against the static scene.
     pub fn check(&mut self, q: &[f64; ARM], finger_q: f64, segment: &str) -> Result<(), RobotError> {
-        for i in 0..ARM {
-            self.kin.qpos_mut()[self.robot.arm_qpos[i]] = q[i];
+        for (&adr, &qi) in self.robot.arm_qpos.iter().zip(q) {
+            self.kin.qpos_mut()[adr] = qi;
         }
         for a in self.robot.finger_qpos {
             self.kin.qpos_mut()[a] = finger_q;

@@ -3,8 +3,9 @@
 //! Everything finished is on disk before the next step starts, and every write is atomic:
 //! * a trained model is `models/<key>/` (see [`crate::checkpoint`]), reused by any experiment whose
 //!   grid contains the same resolved training config;
-//! * evaluated cells are `evals/<key>.json`, a map from cell label to accuracy, rewritten after each
-//!   model's cells are done;
+//! * evaluated cells are `evals/<key>.json`, a map from cell label to accuracy (plus, for
+//!   SNR-matched cells, `boundary_rms/<i>/<test set>` → the clean per-dimension RMS at boundary i),
+//!   rewritten after each model's cells are done;
 //! * the experiment's rows are `results/<exp>.json` and `results/<exp>.csv`.
 //!
 //! So a run killed at any moment and started again retrains no finished model and re-evaluates no
@@ -181,15 +182,23 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
         let mut done = read_evals(&ctx.out, &meta.key);
         let label = |c: &Cell| format!("{}/{test_tag}", c.label(&meta.key));
         let missing: Vec<&Cell> = r.cells.iter().filter(|c| !done.contains_key(&label(c))).collect();
-        if !missing.is_empty() {
+        // SNR-matched cells: σ at each boundary times this model's clean per-dimension RMS there,
+        // measured once and kept in the evals file beside the accuracies (so results can show it).
+        let rms_key = |i: usize| format!("boundary_rms/{i}/{test_tag}");
+        let stored_rms = |done: &BTreeMap<String, f64>| {
+            let v: Vec<f64> = (0..).map_while(|i| done.get(&rms_key(i)).copied()).collect();
+            (!v.is_empty()).then_some(v)
+        };
+        let need_rms = r.cells.iter().any(|c| c.snr_scale.is_some()) && stored_rms(&done).is_none();
+        if !missing.is_empty() || need_rms {
             let t0 = Instant::now();
             let front = eval::front(net.as_ref(), &job.config.condition, &tx, &ty, r.spec.eval.batch);
-            // SNR-matched cells: σ at each boundary times this model's clean per-dimension RMS there.
-            let rms = if missing.iter().any(|c| c.snr_scale.is_some()) {
-                Some(eval::boundary_rms(net.as_ref(), &job.config.condition, &front)?)
-            } else {
-                None
-            };
+            if need_rms {
+                for (i, v) in eval::boundary_rms(net.as_ref(), &job.config.condition, &front)?.into_iter().enumerate() {
+                    done.insert(rms_key(i), v);
+                }
+            }
+            let rms = stored_rms(&done);
             for c in &missing {
                 let mut cell = (*c).clone();
                 if cell.snr_scale.is_some() {
@@ -201,13 +210,16 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
             }
             let json = serde_json::to_vec_pretty(&done).expect("evals serialise");
             write_atomic(&evals_path(&ctx.out, &meta.key), &json)?;
-            ctx.say(&format!("    evaluated {} cells in {:.1} s", missing.len(), t0.elapsed().as_secs_f64()));
+            let extra = if need_rms { " (and the clean boundary RMS)" } else { "" };
+            ctx.say(&format!("    evaluated {} cells{extra} in {:.1} s", missing.len(), t0.elapsed().as_secs_f64()));
         }
+        let rms = stored_rms(&done);
         for c in &r.cells {
             let clean_cell = Cell { sigma: 0.0, ..(*c).clone() };
             let clean = done[&label(&clean_cell)];
             let acc = done[&label(c)];
-            rows.push(row(job, &meta, c, acc, clean));
+            let scale = if c.snr_scale.is_some() { rms.clone() } else { None };
+            rows.push(row(job, &meta, c, acc, clean, scale));
         }
     }
     let first = r.models.first().map(|m| &m.config);
@@ -233,7 +245,7 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
     Ok(result)
 }
 
-fn row(job: &ModelJob, meta: &ModelMeta, c: &Cell, acc: f64, clean: f64) -> ResultRow {
+fn row(job: &ModelJob, meta: &ModelMeta, c: &Cell, acc: f64, clean: f64, snr_scale: Option<Vec<f64>>) -> ResultRow {
     let e0 = match job.config.condition {
         Condition::Conservation { e0 } | Condition::L2fixed { e0 } => Some(e0),
         _ => None,
@@ -254,6 +266,7 @@ fn row(job: &ModelJob, meta: &ModelMeta, c: &Cell, acc: f64, clean: f64) -> Resu
         sigma: c.sigma,
         boundaries: c.boundaries.name().into(),
         snr_matched: c.snr_scale.is_some(),
+        snr_scale,
         accuracy: acc,
         clean_accuracy: clean,
         retained: if clean > 0.0 { 100.0 * acc / clean } else { 0.0 },

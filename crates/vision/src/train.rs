@@ -173,7 +173,7 @@ pub fn loss(net: &dyn BoundaryNet, condition: &Condition, images: &Tensor, label
     let mut loss = out.logits.cross_entropy_for_logits(labels);
     if let Some(lambda) = condition.penalty() {
         for b in &out.boundaries {
-            loss = loss + ops::energy(b).mean(Kind::Float) * lambda;
+            loss += ops::energy(b).mean(Kind::Float) * lambda;
         }
     }
     Ok((loss, out.logits))

@@ -7,6 +7,7 @@ use clap::Args;
 use ecnp_core::NoiseKind;
 use ecnp_vision::checkpoint;
 use ecnp_vision::eval::{self, Boundaries, Cell};
+use ecnp_vision::model::Condition;
 
 use super::common::RunArgs;
 
@@ -31,6 +32,13 @@ pub struct EvalArgs {
     /// Evaluate on the first n test images per class only.
     #[arg(long)]
     pub test_per_class: Option<usize>,
+    /// Run the trained weights under another boundary condition (e.g. a conservation model as
+    /// `l2fixed`, to check that the two compute the same function). Default: the model's own.
+    #[arg(long)]
+    pub condition: Option<String>,
+    /// E0 for `--condition conservation|l2fixed` (default: the model's own E0, else 64).
+    #[arg(long)]
+    pub e0: Option<f64>,
     #[command(flatten)]
     pub run: RunArgs,
 }
@@ -44,6 +52,17 @@ pub fn run(a: EvalArgs) -> Result<()> {
     };
     let (device, _) = a.run.setup()?;
     let (meta, _vs, net) = checkpoint::load(&a.out, &a.model, device)?;
+    let condition = match &a.condition {
+        None => meta.config.condition,
+        Some(name) => {
+            let own_e0 = match meta.config.condition {
+                Condition::Conservation { e0 } | Condition::L2fixed { e0 } => Some(e0),
+                _ => None,
+            };
+            let lambda = meta.config.condition.penalty().unwrap_or(0.0);
+            Condition::from_name(name, a.e0.or(own_e0).unwrap_or(64.0), lambda).map_err(|e| anyhow::anyhow!("--condition: {e}"))?
+        }
+    };
     let (_, cifar, _) = a.run.load_data()?;
     let test = match a.test_per_class {
         Some(n) => cifar.test.first_per_class(n),
@@ -51,15 +70,30 @@ pub fn run(a: EvalArgs) -> Result<()> {
     };
     // The model's own normalisation, not the data's: it is what the model was trained with.
     let (tx, ty) = test.to_tensors(&meta.normalization, device);
-    let front = eval::front(net.as_ref(), &meta.config.condition, &tx, &ty, 1000);
+    let front = eval::front(net.as_ref(), &condition, &tx, &ty, 1000);
     let mut sigmas = vec![0.0];
     sigmas.extend(a.sigmas.iter().copied().filter(|s| *s != 0.0));
-    println!("model {} ({} · {}), {} noise at {} boundary, {} test images", meta.key, meta.config.arch.describe(), meta.config.condition.name(), a.noise, boundaries.name(), test.len());
+    let run_as = match (&a.condition, condition) {
+        (None, _) => String::new(),
+        (Some(_), Condition::Conservation { e0 } | Condition::L2fixed { e0 }) => format!(", run as {} E0={e0}", condition.name()),
+        (Some(_), _) => format!(", run as {}", condition.name()),
+    };
+    println!(
+        "model {} ({} · {}{run_as}), {} noise at {} boundary, {} test images",
+        meta.key,
+        meta.config.arch.describe(),
+        meta.config.condition.name(),
+        a.noise,
+        boundaries.name(),
+        test.len()
+    );
     println!("{:>8} {:>10} {:>10}", "sigma", "accuracy", "retained");
     let mut clean = 0.0;
     for s in sigmas {
         let cell = Cell { noise: a.noise, sigma: s, boundaries, snr_scale: None };
-        let acc = eval::accuracy(net.as_ref(), &meta.config.condition, &front, &cell, eval::cell_seed(meta.config.seed, &meta.key, &cell))?;
+        // The noise seed depends on the model and the cell only, so runs under different
+        // conditions see the same draws.
+        let acc = eval::accuracy(net.as_ref(), &condition, &front, &cell, eval::cell_seed(meta.config.seed, &meta.key, &cell))?;
         if s == 0.0 {
             clean = acc;
         }

@@ -37,10 +37,10 @@ pub fn robot_binary() -> Result<PathBuf> {
 pub fn check_libmujoco() -> Result<()> {
     let mut looked = vec![];
     let mut dirs: Vec<PathBuf> = mujoco_dir().into_iter().collect();
-    if std::env::var_os(MUJOCO_DIR_ENV).is_none() {
-        if let Some(p) = std::env::var_os("LD_LIBRARY_PATH") {
-            dirs.extend(std::env::split_paths(&p));
-        }
+    if std::env::var_os(MUJOCO_DIR_ENV).is_none()
+        && let Some(p) = std::env::var_os("LD_LIBRARY_PATH")
+    {
+        dirs.extend(std::env::split_paths(&p));
     }
     for d in dirs {
         if d.join(LIBMUJOCO).is_file() {
