@@ -285,44 +285,10 @@ pub fn condition_figure(dir: &Path, name: &str, title: &str, r: &ExperimentResul
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::fixtures::result;
 
     fn row(condition: &str, e0: Option<f64>, seed: u64, sigma: f64, retained: f64) -> ResultRow {
-        ResultRow {
-            model_key: format!("{condition}{e0:?}{seed}"),
-            arch: "pipeline".into(),
-            depth: Some(2),
-            norm: None,
-            condition: condition.into(),
-            e0,
-            seed,
-            noise: "gaussian".into(),
-            sigma,
-            boundaries: "first".into(),
-            snr_matched: false,
-            snr_scale: None,
-            accuracy: retained / 2.0,
-            clean_accuracy: 50.0,
-            retained,
-        }
-    }
-
-    fn result(rows: Vec<ResultRow>) -> ExperimentResult {
-        ExperimentResult {
-            experiment: "e0".into(),
-            title: "E0".into(),
-            table: "e0".into(),
-            preset: "smoke".into(),
-            preset_changes: vec![],
-            seeds: vec![1, 2],
-            epochs: 1,
-            train_images: 10,
-            test_images: 10,
-            normalization: ([0.5; 3], [0.25; 3]),
-            device: "cpu".into(),
-            threads: 1,
-            rows,
-            paper: vec![],
-        }
+        ResultRow { e0, ..crate::fixtures::row(condition, seed, sigma, retained) }
     }
 
     #[test]

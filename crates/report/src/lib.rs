@@ -9,6 +9,8 @@
 
 pub mod claims;
 pub mod figures;
+#[cfg(test)]
+mod fixtures;
 pub mod html;
 pub mod plot;
 pub mod table;

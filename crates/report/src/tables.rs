@@ -440,53 +440,7 @@ pub fn tables_for(result: &ExperimentResult) -> Vec<Table> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn row(cond: &str, seed: u64, sigma: f64, retained: f64) -> ResultRow {
-        ResultRow {
-            model_key: format!("{cond}{seed}"),
-            arch: "pipeline".into(),
-            depth: Some(2),
-            norm: None,
-            condition: cond.into(),
-            e0: None,
-            seed,
-            noise: "gaussian".into(),
-            sigma,
-            boundaries: "first".into(),
-            snr_matched: false,
-            snr_scale: None,
-            accuracy: retained * 0.8,
-            clean_accuracy: 80.0,
-            retained,
-        }
-    }
-
-    fn result(rows: Vec<ResultRow>) -> ExperimentResult {
-        ExperimentResult {
-            experiment: "exp1".into(),
-            title: "E1".into(),
-            table: "seeds".into(),
-            preset: "smoke".into(),
-            preset_changes: vec!["epochs 30 → 1".into()],
-            seeds: vec![1, 2, 3],
-            epochs: 1,
-            train_images: 200,
-            test_images: 200,
-            normalization: ([0.5; 3], [0.2; 3]),
-            device: "Cpu".into(),
-            threads: 2,
-            rows,
-            paper: vec![PaperPoint {
-                condition: "baseline".into(),
-                depth: Some(2),
-                norm: None,
-                noise: "gaussian".into(),
-                sigma: 0.1,
-                retained: 58.3,
-                std: Some(1.1),
-            }],
-        }
-    }
+    use crate::fixtures::{result, row};
 
     #[test]
     fn seeds_table_aggregates_and_tests() {

@@ -1,0 +1,56 @@
+//! Result rows and results for the unit tests of this crate (one depth-2 pipeline grid).
+
+use ecnp_core::results::{ExperimentResult, PaperPoint, ResultRow};
+
+/// A raw-σ Gaussian row at the first boundary of a depth-2 pipeline (clean accuracy 80%).
+pub fn row(cond: &str, seed: u64, sigma: f64, retained: f64) -> ResultRow {
+    ResultRow {
+        model_key: format!("{cond}{seed}"),
+        arch: "pipeline".into(),
+        depth: Some(2),
+        norm: None,
+        condition: cond.into(),
+        e0: None,
+        seed,
+        noise: "gaussian".into(),
+        sigma,
+        boundaries: "first".into(),
+        snr_matched: false,
+        snr_scale: None,
+        accuracy: retained * 0.8,
+        clean_accuracy: 80.0,
+        retained,
+    }
+}
+
+/// A smoke-preset result of `rows`, its seeds taken from them, with one paper value: the
+/// baseline's 58.3 ± 1.1 at σ = 0.1.
+pub fn result(rows: Vec<ResultRow>) -> ExperimentResult {
+    let mut seeds: Vec<u64> = rows.iter().map(|r| r.seed).collect();
+    seeds.sort();
+    seeds.dedup();
+    ExperimentResult {
+        experiment: "exp1".into(),
+        title: "E1".into(),
+        table: "seeds".into(),
+        preset: "smoke".into(),
+        preset_changes: vec!["epochs 30 → 1".into()],
+        seeds,
+        epochs: 1,
+        train_images: 200,
+        test_images: 200,
+        normalization: ([0.5; 3], [0.2; 3]),
+        device: "Cpu".into(),
+        threads: 2,
+        rows,
+        paper: vec![PaperPoint {
+            condition: "baseline".into(),
+            depth: Some(2),
+            norm: None,
+            noise: "gaussian".into(),
+            sigma: 0.1,
+            retained: 58.3,
+            std: Some(1.1),
+        }],
+    }
+}
