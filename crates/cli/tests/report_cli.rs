@@ -101,6 +101,12 @@ fn report_builds_and_renders_in_chromium() {
     // Exp 1's gap here is 83 − 42 = +41 pp against the paper's +42.3: holds; Exp 4 has no result.
     assert!(html.contains("<td>+41.0 pp</td><td>smoke</td><td class=\"holds\">holds</td>"), "claims row");
     assert!(html.contains(">not run</td>"));
+    // Every link of the page's contents line lands on a section, run or not.
+    let nav = &html[html.find("<nav>").unwrap()..html.find("</nav>").unwrap()];
+    for target in nav.split("href=\"#").skip(1).map(|t| &t[..t.find('"').unwrap()]) {
+        assert!(html.contains(&format!("id=\"{target}\"")), "no section #{target}");
+    }
+    assert_eq!(nav.matches("href=").count(), 6);
 
     let chromium = ["chromium", "chromium-browser"].into_iter().find(|c| Command::new(c).arg("--version").output().is_ok());
     let Some(chromium) = chromium else {
