@@ -9,11 +9,11 @@
 use std::path::Path;
 
 use ecnp_core::results::{ExperimentResult, ResultRow, RobotResult};
-use plotters::style::RGBColor;
 use ecnp_core::stats::{mean, mean_ci95};
+use plotters::style::RGBColor;
 
 use crate::plot::{BarPanel, Figure, Line, LinePanel, Panel, condition_colour, ordered, palette, write_figure, write_figure_sized};
-use crate::tables::sigma_key;
+use crate::tables::{distinct_values, several_budgets, sigma_key, variant_label, variants_of};
 
 type R<T> = Result<T, Box<dyn std::error::Error>>;
 
@@ -72,19 +72,9 @@ fn advantage(r: &ExperimentResult, sigma: f64, pred: &dyn Fn(&ResultRow) -> bool
     summary(&diffs)
 }
 
-fn distinct<T: PartialEq + Clone>(it: impl Iterator<Item = T>) -> Vec<T> {
-    let mut v = vec![];
-    for x in it {
-        if !v.contains(&x) {
-            v.push(x);
-        }
-    }
-    v
-}
-
 fn condition_lines(r: &ExperimentResult, extra: impl Fn(&ResultRow) -> bool + Copy + 'static) -> Vec<Line> {
-    let conds = distinct(r.rows.iter().map(|x| (x.condition.clone(), x.e0.map(sigma_key))));
-    let several = |c: &str| conds.iter().filter(|(d, _)| d == c).count() > 1;
+    let conds = variants_of(r);
+    let several = |c: &str| several_budgets(&conds, c);
     // A condition with several budgets gets ordered colours (by E0), the others their own.
     let rank = |c: &str, e: &Option<String>| {
         let mut es: Vec<f64> = conds.iter().filter(|(d, _)| d == c).filter_map(|(_, e)| e.as_ref()?.parse().ok()).collect();
@@ -96,10 +86,7 @@ fn condition_lines(r: &ExperimentResult, extra: impl Fn(&ResultRow) -> bool + Co
         .iter()
         .map(|(c, e)| {
             let (c2, e2) = (c.clone(), e.clone());
-            let label = match e {
-                Some(e) if several(c) => format!("{c} E0={e}"),
-                _ => c.clone(),
-            };
+            let label = variant_label(&conds, &(c.clone(), e.clone()));
             let colour = if several(c) {
                 let (i, n) = rank(c, e);
                 ordered(i, n)
@@ -127,7 +114,7 @@ pub fn figure1(dir: &Path, e1: Option<&ExperimentResult>, e2: Option<&Experiment
             integer_x: false,
             lines: condition_lines(r, |_| true),
         }));
-        let conds = distinct(r.rows.iter().map(|x| x.condition.clone()));
+        let conds = distinct_values(r.rows.iter().map(|x| x.condition.clone()));
         let vals: Vec<(f64, f64, f64)> = conds
             .iter()
             .filter_map(|c| summary(&values(r, 0.2, &|x| x.condition == *c)))
@@ -142,7 +129,7 @@ pub fn figure1(dir: &Path, e1: Option<&ExperimentResult>, e2: Option<&Experiment
         }));
     }
     if let Some(r) = e2 {
-        let depths = distinct(r.rows.iter().filter_map(|x| x.depth));
+        let depths = distinct_values(r.rows.iter().filter_map(|x| x.depth));
         let mut lines = vec![];
         for (si, s) in [0.1, 0.2].iter().enumerate() {
             for c in ["baseline", "conservation"] {
@@ -172,7 +159,7 @@ pub fn figure1(dir: &Path, e1: Option<&ExperimentResult>, e2: Option<&Experiment
         }));
     }
     if let Some(r) = e3 {
-        let noises = distinct(r.rows.iter().map(|x| x.noise.clone()));
+        let noises = distinct_values(r.rows.iter().map(|x| x.noise.clone()));
         let mut variants: Vec<Variant> = vec![];
         for (i, n) in noises.iter().enumerate() {
             for c in ["conservation", "baseline"] {
@@ -217,7 +204,7 @@ pub fn figure2(dir: &Path, e4: &ExperimentResult) -> R<Figure> {
                 x_label: "Gaussian σ at the three stage boundaries".into(),
                 y_label: "accuracy retained (%)".into(),
                 y_range: (0.0, 105.0),
-            integer_x: false,
+                integer_x: false,
                 lines,
             }));
         }
@@ -227,7 +214,7 @@ pub fn figure2(dir: &Path, e4: &ExperimentResult) -> R<Figure> {
 
 /// Figure 3 from Experiment 5.
 pub fn figure3(dir: &Path, e5: &RobotResult) -> R<Figure> {
-    let groups = distinct(e5.cells.iter().map(|c| (c.noise.clone(), sigma_key(c.sigma))));
+    let groups = distinct_values(e5.cells.iter().map(|c| (c.noise.clone(), sigma_key(c.sigma))));
     let rate = |noise: &str, sigma: &str, seam: &str| {
         e5.cells.iter().find(|c| c.noise == noise && sigma_key(c.sigma) == sigma && c.seam == seam).map(|c| {
             let r = 100.0 * c.successes as f64 / c.trials.max(1) as f64;
@@ -269,7 +256,7 @@ fn short(noise: &str) -> &str {
 /// A figure for the controls or the E0 sweep: retained vs σ per condition, raw and SNR-matched σ.
 pub fn condition_figure(dir: &Path, name: &str, title: &str, r: &ExperimentResult) -> R<Figure> {
     let mut panels = vec![];
-    for snr in distinct(r.rows.iter().map(|x| x.snr_matched)) {
+    for snr in distinct_values(r.rows.iter().map(|x| x.snr_matched)) {
         panels.push(Panel::Lines(LinePanel {
             title: if snr { "SNR-matched σ".into() } else { "raw σ".into() },
             x_label: "Gaussian σ at the first boundary".into(),

@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Once;
 
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 /// The embedded font.
@@ -123,6 +124,31 @@ pub enum Panel {
 
 type R<T> = Result<T, Box<dyn std::error::Error>>;
 
+type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// A panel's titled chart area; both panel kinds share its margins and label room.
+fn panel_chart<'a, DB: DrawingBackend>(area: &'a DrawingArea<DB, Shift>, title: &str, x: std::ops::Range<f64>, y: std::ops::Range<f64>) -> R<Chart<'a, DB>>
+where
+    DB::ErrorType: 'static,
+{
+    Ok(ChartBuilder::on(area).caption(title, (FAMILY, 20)).margin(12).x_label_area_size(42).y_label_area_size(56).build_cartesian_2d(x, y)?)
+}
+
+/// The series' legend box at `at`, in the panels' one style.
+fn draw_legend<'a, DB: DrawingBackend + 'a>(chart: &mut Chart<'a, DB>, at: SeriesLabelPosition) -> R<()>
+where
+    DB::ErrorType: 'static,
+{
+    chart
+        .configure_series_labels()
+        .label_font((FAMILY, 14))
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(200, 200, 200))
+        .position(at)
+        .draw()?;
+    Ok(())
+}
+
 fn draw_lines<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &LinePanel) -> R<()>
 where
     DB::ErrorType: 'static,
@@ -131,12 +157,7 @@ where
     let (x0, x1) = xs.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(*x), b.max(*x)));
     let (x0, x1) = if x0.is_finite() && x1 > x0 { (x0, x1) } else { (0.0, 1.0) };
     let pad = 0.03 * (x1 - x0);
-    let mut chart = ChartBuilder::on(area)
-        .caption(&p.title, (FAMILY, 20))
-        .margin(12)
-        .x_label_area_size(42)
-        .y_label_area_size(56)
-        .build_cartesian_2d((x0 - pad)..(x1 + pad), p.y_range.0..p.y_range.1)?;
+    let mut chart = panel_chart(area, &p.title, (x0 - pad)..(x1 + pad), p.y_range.0..p.y_range.1)?;
     let mut mesh = chart.configure_mesh();
     let whole = |x: &f64| if (x - x.round()).abs() < 1e-9 { format!("{}", x.round()) } else { String::new() };
     if p.integer_x {
@@ -170,14 +191,7 @@ where
         }
         chart.draw_series(pts.iter().map(|p| Circle::new(*p, 4, c.filled())))?;
     }
-    chart
-        .configure_series_labels()
-        .label_font((FAMILY, 14))
-        .background_style(WHITE.mix(0.85))
-        .border_style(RGBColor(200, 200, 200))
-        .position(SeriesLabelPosition::LowerLeft)
-        .draw()?;
-    Ok(())
+    draw_legend(&mut chart, SeriesLabelPosition::LowerLeft)
 }
 
 fn draw_bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &BarPanel) -> R<()>
@@ -192,12 +206,7 @@ where
     let span = (hi - lo).max(1.0);
     // Head-room above the bars for the legend.
     let (y0, y1) = (if lo < 0.0 { lo - 0.08 * span } else { 0.0 }, hi + 0.35 * span);
-    let mut chart = ChartBuilder::on(area)
-        .caption(&p.title, (FAMILY, 20))
-        .margin(12)
-        .x_label_area_size(42)
-        .y_label_area_size(56)
-        .build_cartesian_2d(0.0..n, y0..y1)?;
+    let mut chart = panel_chart(area, &p.title, 0.0..n, y0..y1)?;
     let groups = p.groups.clone();
     chart
         .configure_mesh()
@@ -233,14 +242,7 @@ where
     if y0 < 0.0 {
         chart.draw_series(std::iter::once(PathElement::new(vec![(0.0, 0.0), (n, 0.0)], BLACK.stroke_width(1))))?;
     }
-    chart
-        .configure_series_labels()
-        .label_font((FAMILY, 14))
-        .background_style(WHITE.mix(0.85))
-        .border_style(RGBColor(200, 200, 200))
-        .position(SeriesLabelPosition::UpperRight)
-        .draw()?;
-    Ok(())
+    draw_legend(&mut chart, SeriesLabelPosition::UpperRight)
 }
 
 fn draw_all<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, title: &str, cols: usize, panels: &[Panel]) -> R<()>

@@ -124,10 +124,10 @@ fn sigmas(result: &ExperimentResult) -> Vec<String> {
     seen.into_iter().map(|(_, s)| s).collect()
 }
 
-fn distinct<T: Clone + PartialEq>(rows: &[ResultRow], f: impl Fn(&ResultRow) -> T) -> Vec<T> {
+/// The distinct values of `it`, in first-seen order.
+pub(crate) fn distinct_values<T: PartialEq>(it: impl IntoIterator<Item = T>) -> Vec<T> {
     let mut v: Vec<T> = vec![];
-    for r in rows {
-        let x = f(r);
+    for x in it {
         if !v.contains(&x) {
             v.push(x);
         }
@@ -135,16 +135,45 @@ fn distinct<T: Clone + PartialEq>(rows: &[ResultRow], f: impl Fn(&ResultRow) -> 
     v
 }
 
+/// The distinct values of `f` over `rows`, in row order.
+fn distinct<T: PartialEq>(rows: &[ResultRow], f: impl Fn(&ResultRow) -> T) -> Vec<T> {
+    distinct_values(rows.iter().map(f))
+}
+
+/// A condition and its budget as cell keys write it (`None` for a condition without one).
+pub(crate) type Variant = (String, Option<String>);
+
+/// The result's (condition, E0) pairs in row order.
+pub(crate) fn variants_of(result: &ExperimentResult) -> Vec<Variant> {
+    distinct(&result.rows, |r| (r.condition.clone(), r.e0.map(sigma_key)))
+}
+
+/// Whether `condition` comes at several budgets among `variants`.
+pub(crate) fn several_budgets(variants: &[Variant], condition: &str) -> bool {
+    variants.iter().filter(|(c, _)| c == condition).count() > 1
+}
+
+/// A variant's name in headers and legends: the budget is named only where its condition comes
+/// at several.
+pub(crate) fn variant_label(variants: &[Variant], (c, e): &Variant) -> String {
+    match e {
+        Some(e) if several_budgets(variants, c) => format!("{c} E0={e}"),
+        _ => c.clone(),
+    }
+}
+
+/// The conservation variant that gaps are measured from: the paper's own E0 = 64 where several
+/// budgets are in the grid, else the only one.
+fn reference_conservation(variants: &[Variant]) -> Option<Variant> {
+    variants.iter().filter(|(c, _)| c == "conservation").min_by_key(|(_, e)| e.as_deref() != Some("64")).cloned()
+}
+
 /// Table 2's layout: σ × condition, mean ± std over seeds, the paper beside, Welch's p. Where a
 /// condition was trained at several E0, each E0 is its own column.
 pub fn seeds_table(result: &ExperimentResult) -> Table {
     let cells = by_cell(result);
-    let variants = distinct(&result.rows, |r| (r.condition.clone(), r.e0.map(sigma_key)));
-    let several = |c: &str| variants.iter().filter(|(v, _)| v == c).count() > 1;
-    let label = |(c, e): &(String, Option<String>)| match e {
-        Some(e) if several(c) => format!("{c} E0={e}"),
-        _ => c.clone(),
-    };
+    let variants = variants_of(result);
+    let label = |v: &Variant| variant_label(&variants, v);
     let noise = result.rows.first().map(|r| r.noise.clone()).unwrap_or_default();
     let depth = result.rows.first().and_then(|r| r.depth);
     let norm = result.rows.first().and_then(|r| r.norm.clone());
@@ -154,11 +183,10 @@ pub fn seeds_table(result: &ExperimentResult) -> Table {
         header.push(format!("{} (ours)", label(v)));
         header.push(format!("{} (paper)", label(v)));
     }
-    // The gap column compares the paper's own E0 = 64 where several budgets are in the grid.
-    let cons = variants.iter().filter(|(c, _)| c == "conservation").min_by_key(|(_, e)| e.as_deref() != Some("64")).cloned();
+    let cons = reference_conservation(&variants);
     let base = variants.iter().find(|(c, _)| c == "baseline").cloned();
     if let (Some(cv), Some(_)) = (&cons, &base) {
-        let which = if several("conservation") { label(cv).replacen("conservation", "cons", 1) } else { "cons".into() };
+        let which = if several_budgets(&variants, "conservation") { label(cv).replacen("conservation", "cons", 1) } else { "cons".into() };
         header.push(format!("{which} − base (pp)"));
         header.push("Welch p".into());
     }
@@ -331,11 +359,10 @@ pub fn snr_focus_table(result: &ExperimentResult, sigma: f64) -> Option<Table> {
         return None;
     }
     let cells = by_cell(result);
-    let variants = distinct(&result.rows, |r| (r.condition.clone(), r.e0.map(sigma_key)));
-    let several = variants.iter().filter(|(c, _)| c == "conservation").count() > 1;
-    let reference = variants.iter().filter(|(c, _)| c == "conservation").min_by_key(|(_, e)| e.as_deref() != Some("64"))?.clone();
+    let variants = variants_of(result);
+    let reference = reference_conservation(&variants)?;
     let first = result.rows.first()?;
-    let key = |(c, e): &(String, Option<String>), snr: bool| CellKey {
+    let key = |(c, e): &Variant, snr: bool| CellKey {
         condition: c.clone(),
         depth: first.depth,
         norm: first.norm.clone(),
@@ -344,16 +371,13 @@ pub fn snr_focus_table(result: &ExperimentResult, sigma: f64) -> Option<Table> {
         e0: e.clone(),
         snr,
     };
-    let label = |(c, e): &(String, Option<String>)| match e {
-        Some(e) if several && c == "conservation" => format!("{c} E0={e}"),
-        _ => c.clone(),
-    };
-    let gap = |v: &(String, Option<String>), snr: bool| match (cells.get(&key(v, snr)), cells.get(&key(&reference, snr))) {
+    let label = |v: &Variant| variant_label(&variants, v);
+    let gap = |v: &Variant, snr: bool| match (cells.get(&key(v, snr)), cells.get(&key(&reference, snr))) {
         (Some(a), Some(b)) if v != &reference => format!("{:+.1}", mean(a).unwrap_or(f64::NAN) - mean(b).unwrap_or(f64::NAN)),
         (Some(_), Some(_)) => "·".into(),
         _ => "–".into(),
     };
-    let cell = |v: &(String, Option<String>), snr: bool| cells.get(&key(v, snr)).map(|x| mean_std(x)).unwrap_or("–".into());
+    let cell = |v: &Variant, snr: bool| cells.get(&key(v, snr)).map(|x| mean_std(x)).unwrap_or("–".into());
     let r = label(&reference);
     let header = vec![
         "condition".to_string(),
@@ -377,13 +401,8 @@ pub fn snr_scale_table(result: &ExperimentResult) -> Option<Table> {
     let owned: Vec<ResultRow> = scaled.iter().map(|r| (*r).clone()).collect();
     for (c, e0, d, n) in distinct(&owned, |r| (r.condition.clone(), r.e0.map(sigma_key), r.depth, r.norm.clone())) {
         // One scale per model (every SNR-matched cell of a model carries the same one).
-        let per_model: Vec<&Vec<f64>> = distinct(
-            &owned.iter().filter(|r| r.condition == c && r.e0.map(sigma_key) == e0 && r.depth == d && r.norm == n).cloned().collect::<Vec<_>>(),
-            |r| r.model_key.clone(),
-        )
-        .iter()
-        .filter_map(|k| owned.iter().find(|r| &r.model_key == k).and_then(|r| r.snr_scale.as_ref()))
-        .collect();
+        let group: Vec<ResultRow> = owned.iter().filter(|r| r.condition == c && r.e0.map(sigma_key) == e0 && r.depth == d && r.norm == n).cloned().collect();
+        let per_model: Vec<Vec<f64>> = distinct(&group, |r| (r.model_key.clone(), r.snr_scale.clone().unwrap_or_default())).into_iter().map(|(_, s)| s).collect();
         let model = match (d, &n, &e0) {
             (Some(d), _, Some(e)) => format!("depth {d} E0={e}"),
             (Some(d), _, None) => format!("depth {d}"),
@@ -402,13 +421,13 @@ pub fn snr_scale_table(result: &ExperimentResult) -> Option<Table> {
     Some(Table { title: format!("{} — σ multiplier of the SNR-matched cells", result.title), notes, header, rows })
 }
 
+/// [`mean_std`] at the 4 decimals a scale needs.
 fn scale_text(v: &[f64]) -> String {
-    let m = v.iter().sum::<f64>() / v.len() as f64;
-    if v.len() < 2 {
-        return format!("{m:.4}");
+    let m = mean(v).unwrap_or(f64::NAN);
+    match sample_std(v) {
+        Ok(sd) if v.len() > 1 => format!("{m:.4} ± {sd:.4}"),
+        _ => format!("{m:.4}"),
     }
-    let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt();
-    format!("{m:.4} ± {sd:.4}")
 }
 
 /// The tables of a result, by its layout: the paper's table first, then the full grid (and, for

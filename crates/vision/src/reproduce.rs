@@ -24,7 +24,7 @@ use crate::data::{Cifar10, Normalization, Split};
 use crate::error::VisionError;
 use crate::eval::{self, Cell};
 use crate::experiment::{ModelJob, Resolved};
-use crate::model::{Arch, BoundaryNet, Condition};
+use crate::model::{Arch, BoundaryNet};
 use crate::train::{self, EPOCH_HEADER, TrainData};
 
 /// What every experiment of a run shares.
@@ -246,10 +246,6 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
 }
 
 fn row(job: &ModelJob, meta: &ModelMeta, c: &Cell, acc: f64, clean: f64, snr_scale: Option<Vec<f64>>) -> ResultRow {
-    let e0 = match job.config.condition {
-        Condition::Conservation { e0 } | Condition::L2fixed { e0 } => Some(e0),
-        _ => None,
-    };
     let (arch, norm) = match job.config.arch {
         Arch::Pipeline(_) => ("pipeline", None),
         Arch::Resnet18(r) => ("resnet18", Some(r.norm.name().to_string())),
@@ -260,7 +256,7 @@ fn row(job: &ModelJob, meta: &ModelMeta, c: &Cell, acc: f64, clean: f64, snr_sca
         depth: job.depth,
         norm,
         condition: job.config.condition.name().into(),
-        e0,
+        e0: job.config.condition.e0(),
         seed: job.config.seed,
         noise: c.noise.name().into(),
         sigma: c.sigma,

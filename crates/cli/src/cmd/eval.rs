@@ -55,12 +55,9 @@ pub fn run(a: EvalArgs) -> Result<()> {
     let condition = match &a.condition {
         None => meta.config.condition,
         Some(name) => {
-            let own_e0 = match meta.config.condition {
-                Condition::Conservation { e0 } | Condition::L2fixed { e0 } => Some(e0),
-                _ => None,
-            };
+            let e0 = a.e0.or(meta.config.condition.e0()).unwrap_or(64.0);
             let lambda = meta.config.condition.penalty().unwrap_or(0.0);
-            Condition::from_name(name, a.e0.or(own_e0).unwrap_or(64.0), lambda).map_err(|e| anyhow::anyhow!("--condition: {e}"))?
+            Condition::from_name(name, e0, lambda).map_err(|e| anyhow::anyhow!("--condition: {e}"))?
         }
     };
     let (_, cifar, _) = a.run.load_data()?;
@@ -73,10 +70,10 @@ pub fn run(a: EvalArgs) -> Result<()> {
     let front = eval::front(net.as_ref(), &condition, &tx, &ty, 1000);
     let mut sigmas = vec![0.0];
     sigmas.extend(a.sigmas.iter().copied().filter(|s| *s != 0.0));
-    let run_as = match (&a.condition, condition) {
+    let run_as = match (&a.condition, condition.e0()) {
         (None, _) => String::new(),
-        (Some(_), Condition::Conservation { e0 } | Condition::L2fixed { e0 }) => format!(", run as {} E0={e0}", condition.name()),
-        (Some(_), _) => format!(", run as {}", condition.name()),
+        (Some(_), Some(e0)) => format!(", run as {} E0={e0}", condition.name()),
+        (Some(_), None) => format!(", run as {}", condition.name()),
     };
     println!(
         "model {} ({} · {}{run_as}), {} noise at {} boundary, {} test images",

@@ -108,6 +108,14 @@ impl Condition {
         }
     }
 
+    /// The energy budget E0, if this condition has one.
+    pub fn e0(&self) -> Option<f64> {
+        match self {
+            Condition::Conservation { e0 } | Condition::L2fixed { e0 } => Some(*e0),
+            _ => None,
+        }
+    }
+
     /// Applied once to module A's output.
     pub fn entry(&self, x: &Tensor) -> Tensor {
         match self {
@@ -176,6 +184,15 @@ mod tests {
     use super::*;
     use crate::ops::{energy, to_vec_f32};
     use tch::{Device, Kind};
+
+    #[test]
+    fn only_budgeted_conditions_have_an_e0() {
+        assert_eq!(Condition::Conservation { e0: 8.0 }.e0(), Some(8.0));
+        assert_eq!(Condition::L2fixed { e0: 512.0 }.e0(), Some(512.0));
+        for c in [Condition::Baseline, Condition::Penalty { lambda: 1e-3 }, Condition::Rmsnorm, Condition::Layernorm] {
+            assert_eq!(c.e0(), None, "{c:?}");
+        }
+    }
 
     #[test]
     fn conservation_equals_l2fixed_when_b_fixes_e0_at_entry() {
