@@ -276,3 +276,25 @@ pub fn write_result(out: &Path, result: &ExperimentResult) -> Result<(), VisionE
     write_atomic(&dir.join(format!("{}.json", result.experiment)), &json)?;
     write_atomic(&dir.join(format!("{}.csv", result.experiment)), result.to_csv().as_bytes())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn evals_read_back_bit_for_bit() {
+        // A resumed run takes its accuracies and boundary RMS from this file, so every f64 must come
+        // back exactly as written. serde_json's default float parser can miss by one ULP: this
+        // value came back as 0.12499999895691873 before `float_roundtrip` was enabled.
+        let dir = tempfile::tempdir().unwrap();
+        let mut m = BTreeMap::new();
+        m.insert("boundary_rms/0/testall".to_string(), 0.12499999895691871_f64);
+        m.insert("acc".to_string(), 52.28_f64);
+        m.insert("third".to_string(), 1.0_f64 / 3.0);
+        write_atomic(&evals_path(dir.path(), "k"), &serde_json::to_vec_pretty(&m).unwrap()).unwrap();
+        let back = read_evals(dir.path(), "k");
+        for (k, v) in &m {
+            assert_eq!(back[k].to_bits(), v.to_bits(), "{k}: {} vs {v}", back[k]);
+        }
+    }
+}
