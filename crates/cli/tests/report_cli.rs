@@ -14,6 +14,7 @@ fn row(cond: &str, seed: u64, sigma: f64, retained: f64) -> ResultRow {
         norm: None,
         condition: cond.into(),
         e0: (cond == "conservation").then_some(64.0),
+        penalty_reduction: None,
         seed,
         noise: "gaussian".into(),
         sigma,
@@ -38,6 +39,7 @@ fn write_results(dir: &Path) {
         experiment: "exp1".into(),
         title: "Experiment 1".into(),
         table: "seeds".into(),
+        init: "pytorch".into(),
         preset: "smoke".into(),
         preset_changes: vec!["epochs 30 → 1".into()],
         seeds: vec![1, 2, 3],
@@ -49,6 +51,7 @@ fn write_results(dir: &Path) {
         threads: 2,
         rows,
         paper: vec![],
+        boundary_rms: Default::default(),
     };
     let cell = |noise: &str, sigma: f64, seam: &str, s: u64| RobotCell {
         noise: noise.into(),

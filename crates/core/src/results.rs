@@ -6,6 +6,10 @@
 
 use serde::{Deserialize, Serialize};
 
+/// The condition name of result rows whose penalty was reduced by the batch sum (the batch-mean
+/// penalty, the default, is `penalty`): a variant of its own in every table and figure.
+pub const PENALTY_SUM: &str = "penalty_sum";
+
 /// One measured cell: a trained model evaluated under one noise setting.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ResultRow {
@@ -24,6 +28,10 @@ pub struct ResultRow {
     /// Energy budget of the condition where it has one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub e0: Option<f64>,
+    /// The penalty's batch reduction (`batch_mean` / `batch_sum`) for penalty rows; absent in
+    /// files written before it was a setting, which all used the batch mean.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub penalty_reduction: Option<String>,
     /// Training seed.
     pub seed: u64,
     /// Noise kind name.
@@ -78,6 +86,9 @@ pub struct ExperimentResult {
     pub title: String,
     /// Which table layout presents it.
     pub table: String,
+    /// The layer initialisation every model of it started from (`pytorch`, `torchvision`, `tch`).
+    #[serde(default = "legacy_init")]
+    pub init: String,
     /// Preset name.
     pub preset: String,
     /// What the preset changed relative to the paper's protocol, one line each (empty for `paper`).
@@ -100,26 +111,37 @@ pub struct ExperimentResult {
     pub rows: Vec<ResultRow>,
     /// The paper's values for the same cells.
     pub paper: Vec<PaperPoint>,
+    /// Each model's clean per-dimension RMS at each boundary (mean over the test images), by model
+    /// key: the feature scale that a fixed σ is measured against.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub boundary_rms: std::collections::BTreeMap<String, Vec<f64>>,
+}
+
+/// Result files written before the initialisation was a setting all came from tch's layer defaults.
+fn legacy_init() -> String {
+    "tch".into()
 }
 
 impl ExperimentResult {
     /// The CSV of the rows (header + one line each).
     pub fn to_csv(&self) -> String {
         let mut s = String::from(
-            "experiment,preset,model_key,arch,depth,norm,condition,e0,seed,noise,sigma,boundaries,snr_matched,snr_scale,accuracy,clean_accuracy,retained\n",
+            "experiment,preset,init,model_key,arch,depth,norm,condition,e0,penalty_reduction,seed,noise,sigma,boundaries,snr_matched,snr_scale,accuracy,clean_accuracy,retained\n",
         );
         for r in &self.rows {
             let opt = |v: Option<String>| v.unwrap_or_default();
             s.push_str(&format!(
-                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.4}\n",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.4}\n",
                 self.experiment,
                 self.preset,
+                self.init,
                 r.model_key,
                 r.arch,
                 opt(r.depth.map(|d| d.to_string())),
                 opt(r.norm.clone()),
                 r.condition,
                 opt(r.e0.map(|e| e.to_string())),
+                opt(r.penalty_reduction.clone()),
                 r.seed,
                 r.noise,
                 r.sigma,
@@ -149,6 +171,7 @@ mod tests {
             norm: None,
             condition: "baseline".into(),
             e0: None,
+            penalty_reduction: None,
             seed: 42,
             noise: "gaussian".into(),
             sigma: 0.1,
@@ -163,6 +186,7 @@ mod tests {
             experiment: "exp1".into(),
             title: "t".into(),
             table: "seeds".into(),
+            init: "pytorch".into(),
             preset: "smoke".into(),
             preset_changes: vec![],
             seeds: vec![42],
@@ -174,6 +198,7 @@ mod tests {
             threads: 2,
             rows: vec![row.clone(), row],
             paper: vec![],
+            boundary_rms: Default::default(),
         };
         let csv = r.to_csv();
         assert_eq!(csv.lines().count(), 3);
@@ -184,6 +209,33 @@ mod tests {
         let line = snr.to_csv().lines().nth(1).unwrap().to_string();
         assert!(line.ends_with("first,true,0.500000;1.250000,50.0000,80.0000,62.5000"), "{line}");
         assert_eq!(line.split(',').count(), snr.to_csv().lines().next().unwrap().split(',').count());
+        assert!(line.starts_with("exp1,smoke,pytorch,k,"), "{line}");
+    }
+
+    #[test]
+    fn files_from_before_the_init_setting_read_as_tch() {
+        let mut v = serde_json::to_value(ExperimentResult {
+            experiment: "exp1".into(),
+            title: "t".into(),
+            table: "seeds".into(),
+            init: "pytorch".into(),
+            preset: "quick".into(),
+            preset_changes: vec![],
+            seeds: vec![],
+            epochs: 3,
+            train_images: 0,
+            test_images: 0,
+            normalization: ([0.0; 3], [1.0; 3]),
+            device: "Cpu".into(),
+            threads: 2,
+            rows: vec![],
+            paper: vec![],
+            boundary_rms: Default::default(),
+        })
+        .unwrap();
+        v.as_object_mut().unwrap().remove("init");
+        let old: ExperimentResult = serde_json::from_value(v).unwrap();
+        assert_eq!(old.init, "tch");
     }
 }
 

@@ -11,6 +11,7 @@ pub fn row(cond: &str, seed: u64, sigma: f64, retained: f64) -> ResultRow {
         norm: None,
         condition: cond.into(),
         e0: None,
+        penalty_reduction: None,
         seed,
         noise: "gaussian".into(),
         sigma,
@@ -33,6 +34,7 @@ pub fn result(rows: Vec<ResultRow>) -> ExperimentResult {
         experiment: "exp1".into(),
         title: "E1".into(),
         table: "seeds".into(),
+        init: "pytorch".into(),
         preset: "smoke".into(),
         preset_changes: vec!["epochs 30 → 1".into()],
         seeds,
@@ -52,5 +54,6 @@ pub fn result(rows: Vec<ResultRow>) -> ExperimentResult {
             retained: 58.3,
             std: Some(1.1),
         }],
+        boundary_rms: Default::default(),
     }
 }

@@ -33,6 +33,7 @@ pub fn condition_colour(name: &str) -> RGBColor {
         "conservation" | "on" => RGBColor(0x27, 0xAE, 0x60),
         "baseline" | "off" => RGBColor(0xC0, 0x39, 0x2B),
         "penalty" => RGBColor(0x8E, 0x44, 0xAD),
+        ecnp_core::results::PENALTY_SUM => RGBColor(0xD3, 0x54, 0x00),
         "rmsnorm" => RGBColor(0x29, 0x80, 0xB9),
         "layernorm" => RGBColor(0xD4, 0xAC, 0x0D),
         "l2fixed" => RGBColor(0x2C, 0x3E, 0x50),

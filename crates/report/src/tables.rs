@@ -7,7 +7,7 @@
 
 use std::collections::BTreeMap;
 
-use ecnp_core::results::{ExperimentResult, PaperPoint, ResultRow};
+use ecnp_core::results::{ExperimentResult, PENALTY_SUM, PaperPoint, ResultRow};
 use ecnp_core::stats::{mean, sample_std, welch_t_test};
 
 use crate::table::Table;
@@ -63,8 +63,10 @@ pub fn paper_for<'a>(result: &'a ExperimentResult, k: &CellKey) -> Option<&'a Pa
     if k.snr || k.e0.as_deref().is_some_and(|e| e != "64" && e != "1") {
         return None;
     }
+    // The paper has one penalty; its values stand beside both batch reductions.
+    let condition = if k.condition == PENALTY_SUM { "penalty" } else { k.condition.as_str() };
     result.paper.iter().find(|p| {
-        p.condition == k.condition
+        p.condition == condition
             && p.depth == k.depth
             && p.norm == k.norm
             && p.noise == k.noise
@@ -75,8 +77,9 @@ pub fn paper_for<'a>(result: &'a ExperimentResult, k: &CellKey) -> Option<&'a Pa
 /// The header notes every table carries: preset, what it changed, seeds, sizes.
 pub fn notes(result: &ExperimentResult) -> Vec<String> {
     let mut n = vec![format!(
-        "preset: {} · n = {} seed{} ({}) · {} epochs · {} training images · {} test images · {} threads on {}",
+        "preset: {} · init: {} · n = {} seed{} ({}) · {} epochs · {} training images · {} test images · {} threads on {}",
         result.preset,
+        result.init,
         result.seeds.len(),
         if result.seeds.len() == 1 { "" } else { "s" },
         result.seeds.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", "),
@@ -456,10 +459,122 @@ pub fn tables_for(result: &ExperimentResult) -> Vec<Table> {
     v
 }
 
+/// Two results of the same grid measured under different settings (the fidelity studies), side by
+/// side: for each condition and σ, R(σ) under `before` and `after` (mean ± std over the seeds both
+/// have), their difference, and the clean accuracy and boundary-0 RMS of the models. Only raw-σ rows
+/// at the paper's own budget are compared; `seeds` restricts both sides (e.g. to seed 42).
+pub fn compare_table(title: &str, before: (&str, &ExperimentResult), after: (&str, &ExperimentResult), sigmas: &[f64], seeds: Option<&[u64]>) -> Table {
+    let (bl, b) = before;
+    let (al, a) = after;
+    let keep = |r: &&ResultRow| !r.snr_matched && r.e0.is_none_or(|e| e == 64.0 || e == 1.0) && seeds.is_none_or(|s| s.contains(&r.seed));
+    let rows_of = |x: &ExperimentResult| -> Vec<ResultRow> { x.rows.iter().filter(keep).cloned().collect() };
+    let (rb, ra) = (rows_of(b), rows_of(a));
+    let rms0 = |x: &ExperimentResult, rows: &[ResultRow], c: &str, n: &Option<String>| -> Vec<f64> {
+        let keys = distinct_values(rows.iter().filter(|r| r.condition == c && &r.norm == n).map(|r| r.model_key.clone()));
+        keys.iter().filter_map(|k| x.boundary_rms.get(k).and_then(|v| v.first().copied())).collect()
+    };
+    let clean = |rows: &[ResultRow], c: &str, n: &Option<String>| -> Vec<f64> {
+        rows.iter().filter(|r| r.condition == c && &r.norm == n && r.sigma == 0.0).map(|r| r.clean_accuracy).collect()
+    };
+    let at = |rows: &[ResultRow], c: &str, n: &Option<String>, sigma: f64| -> Vec<f64> {
+        rows.iter().filter(|r| r.condition == c && &r.norm == n && r.sigma == sigma).map(|r| r.retained).collect()
+    };
+    let text = |v: &[f64], digits: usize| -> String {
+        match (mean(v), v.len()) {
+            (Ok(m), 1) => format!("{m:.digits$}"),
+            (Ok(m), _) => format!("{m:.digits$} ± {:.digits$}", sample_std(v).unwrap_or(f64::NAN)),
+            _ => "—".into(),
+        }
+    };
+    let mut header = vec!["condition".to_string()];
+    if rb.iter().chain(&ra).any(|r| r.norm.is_some()) {
+        header.push("norm".into());
+    }
+    let with_norm = header.len() == 2;
+    for s in sigmas {
+        header.extend([format!("R({s}) {bl}"), format!("R({s}) {al}"), "Δ pp".into()]);
+    }
+    header.extend([format!("clean % {bl}"), format!("clean % {al}"), format!("boundary RMS {bl}"), format!("boundary RMS {al}")]);
+    let mut rows = vec![];
+    for (c, n) in distinct_values(rb.iter().chain(&ra).map(|r| (r.condition.clone(), r.norm.clone()))) {
+        let mut line = vec![c.clone()];
+        if with_norm {
+            line.push(n.clone().unwrap_or_default());
+        }
+        for &s in sigmas {
+            let (vb, va) = (at(&rb, &c, &n, s), at(&ra, &c, &n, s));
+            line.push(text(&vb, 1));
+            line.push(text(&va, 1));
+            line.push(match (mean(&vb), mean(&va)) {
+                (Ok(x), Ok(y)) => format!("{:+.1}", y - x),
+                _ => "—".into(),
+            });
+        }
+        line.push(text(&clean(&rb, &c, &n), 1));
+        line.push(text(&clean(&ra, &c, &n), 1));
+        line.push(text(&rms0(b, &rb, &c, &n), 4));
+        line.push(text(&rms0(a, &ra, &c, &n), 4));
+        rows.push(line);
+    }
+    let seeds_used = distinct_values(rb.iter().chain(&ra).map(|r| r.seed));
+    let mut notes = vec![format!(
+        "{bl}: {} (init {}) · {al}: {} (init {}) · seeds {:?} · retained % mean ± std over seeds; Δ = {al} − {bl}",
+        b.experiment, b.init, a.experiment, a.init, seeds_used
+    )];
+    notes.extend(crate::tables::notes(a).into_iter().skip(1));
+    notes.push("boundary RMS: the clean per-dimension RMS at the first boundary (the scale a fixed σ meets), mean over test images, then over seeds".into());
+    Table { title: title.into(), notes, header, rows }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::fixtures::{result, row};
+
+    #[test]
+    fn robot_runs_table_counts_positive_runs() {
+        use ecnp_core::results::{RobotCell, RobotResult};
+        let cell = |seam: &str, per_run: Vec<u64>| RobotCell {
+            noise: "depth_drift".into(),
+            sigma: 0.04,
+            seam: seam.into(),
+            successes: per_run.iter().sum(),
+            trials: 30,
+            per_run,
+            placed: 0,
+            mean_attempts: 1.0,
+            wilson_lo: 0.0,
+            wilson_hi: 1.0,
+        };
+        let r = RobotResult {
+            experiment: "exp5".into(),
+            title: "t".into(),
+            preset: "quick".into(),
+            preset_changes: vec![],
+            seeds: vec![1, 2, 3],
+            trials_per_run: 10,
+            e0: 0.4264,
+            p_clean: [0.5, 0.0, 0.42],
+            max_attempts: 2,
+            cells: vec![cell("off", vec![5, 6, 7]), cell("conservation", vec![7, 6, 9])],
+            paper: vec![],
+        };
+        let t = robot_runs_table(&r);
+        assert_eq!(t.rows, vec![vec!["depth_drift", "0.04", "5 / 7 (+20.0)", "6 / 6 (+0.0)", "7 / 9 (+20.0)", "2/3"]]);
+    }
+
+    #[test]
+    fn compare_table_puts_two_settings_side_by_side() {
+        let before = result(vec![row("baseline", 1, 0.0, 100.0), row("baseline", 1, 0.2, 40.0), row("baseline", 2, 0.2, 50.0)]);
+        let mut after = result(vec![row("baseline", 1, 0.0, 100.0), row("baseline", 1, 0.2, 60.0), row("baseline", 2, 0.2, 70.0)]);
+        after.boundary_rms.insert("baseline1".into(), vec![0.5, 0.25]);
+        after.init = "pytorch".into();
+        let t = compare_table("cmp", ("tch", &before), ("pytorch", &after), &[0.2], None);
+        assert_eq!(t.header[1..4], ["R(0.2) tch".to_string(), "R(0.2) pytorch".into(), "Δ pp".into()]);
+        assert_eq!(t.rows, vec![vec!["baseline", "45.0 ± 7.1", "65.0 ± 7.1", "+20.0", "80.0", "80.0", "—", "0.5000"]]);
+        let one = compare_table("cmp", ("a", &before), ("b", &after), &[0.2], Some(&[2]));
+        assert_eq!(one.rows[0][1..4], ["50.0".to_string(), "70.0".into(), "+20.0".into()]);
+    }
 
     #[test]
     fn seeds_table_aggregates_and_tests() {
@@ -478,7 +593,7 @@ mod tests {
         // Welch: t = 39/sqrt(4/3 + 1/3) → p ≈ 1.3e-4 on ≈ 2.9 df; just check it is small.
         let p: f64 = t.rows[1][6].parse().unwrap();
         assert!(p < 1e-3, "{p}");
-        assert!(t.notes[0].starts_with("preset: smoke · n = 3 seeds (1, 2, 3)"));
+        assert!(t.notes[0].starts_with("preset: smoke · init: pytorch · n = 3 seeds (1, 2, 3)"), "{}", t.notes[0]);
     }
 
     #[test]
@@ -595,6 +710,69 @@ pub fn robot_table(r: &ecnp_core::results::RobotResult) -> Table {
     Table { title: r.title.clone(), notes, header, rows }
 }
 
+/// Experiment 5 run by run: for each noise and σ, the gap (conservation − off, pp) in every run
+/// (seed) and how many runs are positive, the evidence behind the paper's "all three cells
+/// positive in all three runs" for depth drift.
+pub fn robot_runs_table(r: &ecnp_core::results::RobotResult) -> Table {
+    let mut header = vec!["noise".to_string(), "σ (m)".into()];
+    for s in &r.seeds {
+        header.push(format!("run {s}: off / cons (gap pp)"));
+    }
+    header.push("runs with gap > 0".into());
+    let mut rows = vec![];
+    for off in r.cells.iter().filter(|c| c.seam == "off") {
+        let Some(con) = r.cells.iter().find(|c| c.seam == "conservation" && c.noise == off.noise && sigma_key(c.sigma) == sigma_key(off.sigma)) else {
+            continue;
+        };
+        let mut line = vec![off.noise.clone(), sigma_key(off.sigma)];
+        let mut positive = 0;
+        for (a, b) in off.per_run.iter().zip(&con.per_run) {
+            let gap = 100.0 * (*b as f64 - *a as f64) / r.trials_per_run as f64;
+            positive += usize::from(gap > 0.0);
+            line.push(format!("{a} / {b} ({gap:+.1})"));
+        }
+        line.push(format!("{positive}/{}", off.per_run.len().min(con.per_run.len())));
+        rows.push(line);
+    }
+    let notes = vec![format!(
+        "preset: {} · {} trials per cell per run · successes per run, off / conservation",
+        r.preset, r.trials_per_run
+    )];
+    Table { title: "Experiment 5 per run: the conservation gap in each run".into(), notes, header, rows }
+}
+
+/// The tables that compare two results (the fidelity studies), for those whose results are both
+/// among `results`: Experiment 1 under tch's init vs PyTorch's, and its seed-42 models with the
+/// cosine schedule stepped per epoch vs per step.
+pub fn comparison_tables(results: &[AnyResult]) -> Vec<Table> {
+    let find = |id: &str| {
+        results.iter().find_map(|r| match r {
+            AnyResult::Vision(v) if v.experiment == id => Some(v),
+            _ => None,
+        })
+    };
+    let mut v = vec![];
+    if let (Some(before), Some(after)) = (find("init_tch"), find("exp1")) {
+        v.push(compare_table(
+            "Initialisation before/after: Experiment 1 under tch's layer defaults vs PyTorch's reset_parameters",
+            ("tch init", before),
+            ("PyTorch init", after),
+            &[0.1, 0.2, 0.5],
+            None,
+        ));
+    }
+    if let (Some(epoch), Some(step)) = (find("exp1"), find("schedule")) {
+        v.push(compare_table(
+            "Schedule sensitivity: cosine per epoch (Experiment 1's models) vs per step, seed 42",
+            ("per epoch", epoch),
+            ("per step", step),
+            &[0.1, 0.2, 0.5],
+            Some(&[42]),
+        ));
+    }
+    v
+}
+
 /// A result file of either kind.
 #[derive(Clone, Debug, PartialEq)]
 pub enum AnyResult {
@@ -625,7 +803,7 @@ impl AnyResult {
     pub fn tables(&self) -> Vec<Table> {
         match self {
             AnyResult::Vision(v) => tables_for(v),
-            AnyResult::Robot(r) => vec![robot_table(r)],
+            AnyResult::Robot(r) => vec![robot_table(r), robot_runs_table(r)],
         }
     }
 }

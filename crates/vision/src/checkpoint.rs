@@ -96,7 +96,7 @@ pub fn load_meta(root: &Path, key: &str) -> Result<ModelMeta, VisionError> {
 pub fn load(root: &Path, key: &str, device: Device) -> Result<(ModelMeta, nn::VarStore, Box<dyn BoundaryNet>), VisionError> {
     let meta = load_meta(root, key)?;
     let mut vs = nn::VarStore::new(device);
-    let net = meta.config.arch.init(&vs.root());
+    let net = meta.config.arch.init(&vs.root(), meta.config.init);
     vs.load(model_dir(root, key).join(WEIGHTS))?;
     Ok((meta, vs, net))
 }

@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::VisionError;
 use crate::eval::{Boundaries, Cell};
-use crate::model::{Arch, Condition, Norm, PipelineConfig, ResnetConfig};
+use crate::model::{Arch, Condition, InitScheme, Norm, PenaltyReduction, PipelineConfig, ResnetConfig};
 use crate::train::{Schedule, TrainConfig};
 
 /// The model grid.
@@ -36,6 +36,10 @@ pub struct ModelGrid {
     /// ResNet channel multiplier.
     #[serde(default = "default_width")]
     pub width: f64,
+}
+
+fn default_penalty_reduction() -> Vec<PenaltyReduction> {
+    vec![PenaltyReduction::BatchMean]
 }
 
 fn default_d() -> i64 {
@@ -79,6 +83,12 @@ pub struct TrainGrid {
     pub e0: Vec<f64>,
     /// Penalty weight λ.
     pub lambda: f64,
+    /// The penalty's batch reductions to train (one penalty model per value; default batch mean).
+    #[serde(default = "default_penalty_reduction")]
+    pub penalty_reduction: Vec<PenaltyReduction>,
+    /// Layer initialisation (default: PyTorch's `reset_parameters`, as the paper's harness).
+    #[serde(default)]
+    pub init: InitScheme,
     /// Augmentation.
     #[serde(default)]
     pub augment: bool,
@@ -227,8 +237,8 @@ impl ExperimentSpec {
         for c in &self.train.conditions {
             Condition::from_name(c, 1.0, 0.0).map_err(|e| VisionError::Config(format!("{origin}: train.conditions: {e}")))?;
         }
-        if self.train.seeds.is_empty() || self.train.conditions.is_empty() || self.train.e0.is_empty() {
-            return bad("train.seeds, train.conditions and train.e0 must not be empty".into());
+        if self.train.seeds.is_empty() || self.train.conditions.is_empty() || self.train.e0.is_empty() || self.train.penalty_reduction.is_empty() {
+            return bad("train.seeds, train.conditions, train.e0 and train.penalty_reduction must not be empty".into());
         }
         if self.train.e0.iter().any(|e| !(e.is_finite() && *e > 0.0)) {
             return bad(format!("train.e0 values must be finite and > 0, got {:?}", self.train.e0));
@@ -298,27 +308,34 @@ impl ExperimentSpec {
                 GridPoint::Norm(norm) => (Arch::Resnet18(ResnetConfig { norm, width }), None),
             };
             for cname in &t.conditions {
-                // Conditions without E0 are trained once, not once per swept E0.
+                // Conditions without E0 are trained once, not once per swept E0; likewise only the
+                // penalty is trained once per batch reduction.
                 let uses_e0 = matches!(cname.as_str(), "conservation" | "l2fixed");
                 let e0s: Vec<f64> = if uses_e0 { t.e0.clone() } else { vec![t.e0[0]] };
+                let reductions = if cname == "penalty" { t.penalty_reduction.clone() } else { vec![PenaltyReduction::default()] };
                 for e0 in e0s {
-                    for &seed in &t.seeds {
-                        let condition = Condition::from_name(cname, e0, t.lambda).map_err(VisionError::Config)?;
-                        let config = TrainConfig {
-                            arch,
-                            condition,
-                            seed,
-                            epochs,
-                            batch_size: t.batch_size,
-                            lr: over.lr.unwrap_or(t.lr),
-                            schedule: t.schedule,
-                            grad_clip: over.grad_clip.or(t.grad_clip),
-                            augment: t.augment,
-                            train_per_class: p.train_per_class,
-                            data_fingerprint: data_fingerprint.to_string(),
-                        };
-                        config.validate()?;
-                        models.push(ModelJob { config, depth });
+                    for &reduction in &reductions {
+                        for &seed in &t.seeds {
+                            let condition = Condition::from_name(cname, e0, t.lambda)
+                                .map_err(VisionError::Config)?
+                                .with_penalty_reduction(reduction);
+                            let config = TrainConfig {
+                                arch,
+                                init: t.init,
+                                condition,
+                                seed,
+                                epochs,
+                                batch_size: t.batch_size,
+                                lr: over.lr.unwrap_or(t.lr),
+                                schedule: t.schedule,
+                                grad_clip: over.grad_clip.or(t.grad_clip),
+                                augment: t.augment,
+                                train_per_class: p.train_per_class,
+                                data_fingerprint: data_fingerprint.to_string(),
+                            };
+                            config.validate().map_err(|e| VisionError::Config(format!("experiment {}: {e}", self.name)))?;
+                            models.push(ModelJob { config, depth });
+                        }
                     }
                 }
             }
@@ -352,13 +369,17 @@ impl ExperimentSpec {
 
 /// The experiment files shipped with the project, embedded so the binary runs anywhere; a file of
 /// the same name under `experiments/` in the working directory takes precedence.
-pub const BUILTIN: [(&str, &str); 6] = [
+pub const BUILTIN: [(&str, &str); 10] = [
     ("exp1", include_str!("../../../experiments/exp1.toml")),
     ("exp2", include_str!("../../../experiments/exp2.toml")),
     ("exp3", include_str!("../../../experiments/exp3.toml")),
     ("exp4", include_str!("../../../experiments/exp4.toml")),
     ("controls", include_str!("../../../experiments/controls.toml")),
     ("e0", include_str!("../../../experiments/e0.toml")),
+    ("init_tch", include_str!("../../../experiments/init_tch.toml")),
+    ("penalty", include_str!("../../../experiments/penalty.toml")),
+    ("penalty_resnet", include_str!("../../../experiments/penalty_resnet.toml")),
+    ("schedule", include_str!("../../../experiments/schedule.toml")),
 ];
 
 /// Load experiment `name`: `experiments/<name>.toml` if present, else the built-in copy.
@@ -415,6 +436,24 @@ mod tests {
         let q = load("exp4", None).unwrap().resolve("quick", "fp").unwrap();
         assert_eq!(q.models.len(), 6);
         assert!(q.changes.iter().any(|c| c.starts_with("ResNet width ×1 → ×")), "{:?}", q.changes);
+    }
+
+    #[test]
+    fn fidelity_studies_share_their_reference_models() {
+        // Each fidelity study adds only the models that differ from the experiment it varies.
+        let keys = |name: &str| -> Vec<String> {
+            load(name, None).unwrap().resolve("quick", "fp").unwrap().models.iter().map(|m| m.config.key()).collect()
+        };
+        let (e1, e4) = (keys("exp1"), keys("exp4"));
+        let new = |study: &str, reference: &[String]| keys(study).iter().filter(|k| !reference.contains(k)).count();
+        assert_eq!(new("penalty", &e1), 5, "five batch-sum penalty models");
+        assert_eq!(new("penalty_resnet", &e4), 2, "one batch-sum penalty per norm");
+        assert_eq!(new("schedule", &e1), 3, "three per-step models at seed 42");
+        assert_eq!(new("init_tch", &e1), 15, "every model again under tch's init");
+        let tch = load("init_tch", None).unwrap().resolve("paper", "fp").unwrap();
+        assert!(tch.models.iter().all(|m| m.config.init == InitScheme::Tch));
+        let e1 = load("exp1", None).unwrap().resolve("paper", "fp").unwrap();
+        assert!(e1.models.iter().all(|m| m.config.init == InitScheme::Pytorch), "PyTorch's init is the default");
     }
 
     #[test]

@@ -175,6 +175,7 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
         None => "testall".into(),
     };
     let mut rows = vec![];
+    let mut boundary_rms = BTreeMap::new();
     let total = r.models.len();
     for (i, job) in r.models.iter().enumerate() {
         let tag = format!("[{} {}/{}]", r.spec.name, i + 1, total);
@@ -189,7 +190,8 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
             let v: Vec<f64> = (0..).map_while(|i| done.get(&rms_key(i)).copied()).collect();
             (!v.is_empty()).then_some(v)
         };
-        let need_rms = r.cells.iter().any(|c| c.snr_scale.is_some()) && stored_rms(&done).is_none();
+        // Every model's boundary RMS is recorded (in the result too), SNR-matched cells or not.
+        let need_rms = stored_rms(&done).is_none();
         if !missing.is_empty() || need_rms {
             let t0 = Instant::now();
             let front = eval::front(net.as_ref(), &job.config.condition, &tx, &ty, r.spec.eval.batch);
@@ -214,6 +216,9 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
             ctx.say(&format!("    evaluated {} cells{extra} in {:.1} s", missing.len(), t0.elapsed().as_secs_f64()));
         }
         let rms = stored_rms(&done);
+        if let Some(v) = &rms {
+            boundary_rms.insert(meta.key.clone(), v.clone());
+        }
         for c in &r.cells {
             let clean_cell = Cell { sigma: 0.0, ..(*c).clone() };
             let clean = done[&label(&clean_cell)];
@@ -227,6 +232,7 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
         experiment: r.spec.name.clone(),
         title: r.spec.title.clone(),
         table: r.spec.table.clone(),
+        init: r.spec.train.init.name().into(),
         preset: r.preset.clone(),
         preset_changes: r.changes.clone(),
         seeds: r.spec.train.seeds.clone(),
@@ -240,6 +246,7 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
         threads: ctx.threads,
         rows,
         paper: r.spec.paper.clone(),
+        boundary_rms,
     };
     write_result(&ctx.out, &result)?;
     Ok(result)
@@ -255,8 +262,9 @@ fn row(job: &ModelJob, meta: &ModelMeta, c: &Cell, acc: f64, clean: f64, snr_sca
         arch: arch.into(),
         depth: job.depth,
         norm,
-        condition: job.config.condition.name().into(),
+        condition: job.config.condition.result_name().into(),
         e0: job.config.condition.e0(),
+        penalty_reduction: job.config.condition.penalty().map(|(_, r)| r.name().to_string()),
         seed: job.config.seed,
         noise: c.noise.name().into(),
         sigma: c.sigma,

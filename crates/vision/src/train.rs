@@ -13,7 +13,7 @@ use tch::{Device, Kind, Tensor, nn, nn::OptimizerConfig};
 
 use crate::data::augment::augment;
 use crate::error::VisionError;
-use crate::model::{Arch, BoundaryNet, Condition};
+use crate::model::{Arch, BoundaryNet, Condition, InitScheme, PenaltyReduction};
 use crate::ops;
 
 /// How the learning rate moves over the run.
@@ -49,6 +49,8 @@ impl Schedule {
 pub struct TrainConfig {
     /// Architecture.
     pub arch: Arch,
+    /// How the layers start (PyTorch's `reset_parameters` unless said otherwise).
+    pub init: InitScheme,
     /// Condition trained under.
     pub condition: Condition,
     /// Seed of the initialisation, shuffling and augmentation.
@@ -106,6 +108,12 @@ impl TrainConfig {
                 }
             }
         }
+        if self.init == InitScheme::Torchvision && !matches!(self.arch, Arch::Resnet18(_)) {
+            return bad(format!(
+                "init = \"torchvision\" is torchvision's ResNet initialisation; {} takes pytorch or tch",
+                self.arch.describe()
+            ));
+        }
         Ok(())
     }
 }
@@ -162,18 +170,24 @@ pub struct Trained {
 pub fn init(config: &TrainConfig, device: Device) -> (nn::VarStore, Box<dyn BoundaryNet>) {
     tch::manual_seed(derive_seed(config.seed, "init") as i64 & i64::MAX);
     let vs = nn::VarStore::new(device);
-    let net = config.arch.init(&vs.root());
+    let net = config.arch.init(&vs.root(), config.init);
     (vs, net)
 }
 
-/// The training loss of a batch: cross-entropy plus, for the penalty condition, `λ·Σ_k E(x_k)`
-/// (per-sample energies averaged over the batch, summed over boundaries).
+/// The training loss of a batch: cross-entropy (batch mean) plus, for the penalty condition,
+/// `λ·Σ_k E(x_k)`: per-sample energies reduced over the batch by the condition's
+/// [`PenaltyReduction`], summed over boundaries.
 pub fn loss(net: &dyn BoundaryNet, condition: &Condition, images: &Tensor, labels: &Tensor) -> Result<(Tensor, Tensor), VisionError> {
     let out = net.forward(images, condition, true)?;
     let mut loss = out.logits.cross_entropy_for_logits(labels);
-    if let Some(lambda) = condition.penalty() {
+    if let Some((lambda, reduction)) = condition.penalty() {
         for b in &out.boundaries {
-            loss += ops::energy(b).mean(Kind::Float) * lambda;
+            let e = ops::energy(b);
+            let reduced = match reduction {
+                PenaltyReduction::BatchMean => e.mean(Kind::Float),
+                PenaltyReduction::BatchSum => e.sum(Kind::Float),
+            };
+            loss += reduced * lambda;
         }
     }
     Ok((loss, out.logits))
@@ -287,6 +301,7 @@ mod tests {
     fn config(condition: Condition) -> TrainConfig {
         TrainConfig {
             arch: Arch::Pipeline(PipelineConfig { depth: 3, d: 16 }),
+            init: InitScheme::Pytorch,
             condition,
             seed: 5,
             epochs: 2,
@@ -304,7 +319,7 @@ mod tests {
     fn same_seed_same_threads_same_model() {
         let (x, y) = tiny();
         let data = TrainData { images: &x, labels: &y };
-        for cond in [Condition::Penalty { lambda: 1e-3 }, Condition::Conservation { e0: 16.0 }] {
+        for cond in [Condition::Penalty { lambda: 1e-3, reduction: PenaltyReduction::BatchSum }, Condition::Conservation { e0: 16.0 }] {
             let run = || {
                 let t = train(&config(cond), &data, &data, Device::Cpu, &mut |_, _| {}, &mut |_| {}).unwrap();
                 let acc = accuracy(t.net.as_ref(), &cond, &x, &y, 50).unwrap();
@@ -331,9 +346,15 @@ mod tests {
         b.seed = 6;
         assert_ne!(a.key(), b.key());
         assert_eq!(a.key().len(), 16);
+        let mut tch_init = a.clone();
+        tch_init.init = InitScheme::Tch;
+        assert_ne!(a.key(), tch_init.key(), "the init is part of the model key");
         let mut bad = a.clone();
         bad.batch_size = 1;
         assert!(bad.validate().unwrap_err().to_string().contains("batch_size must be at least 2"));
+        bad = a.clone();
+        bad.init = InitScheme::Torchvision;
+        assert!(bad.validate().unwrap_err().to_string().contains("takes pytorch or tch"));
     }
 
     #[test]

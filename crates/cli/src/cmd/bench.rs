@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use anyhow::Result;
 use clap::Args;
-use ecnp_vision::model::{Arch, Condition, PipelineConfig};
+use ecnp_vision::model::{Arch, Condition, InitScheme, PipelineConfig};
 use ecnp_vision::train;
 use tch::nn::OptimizerConfig;
 use tch::{Kind, Tensor, nn};
@@ -35,7 +35,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
     let (device, threads) = a.run.setup()?;
     tch::manual_seed(0);
     let vs = nn::VarStore::new(device);
-    let net = Arch::Pipeline(PipelineConfig { depth: 2, d: 64 }).init(&vs.root());
+    let net = Arch::Pipeline(PipelineConfig { depth: 2, d: 64 }).init(&vs.root(), InitScheme::Pytorch);
     let mut opt = nn::Adam::default().build(&vs, 1e-3)?;
     let cond = Condition::Baseline;
     let x = Tensor::randn([256, 3, 32, 32], (Kind::Float, device));

@@ -56,7 +56,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
         None => meta.config.condition,
         Some(name) => {
             let e0 = a.e0.or(meta.config.condition.e0()).unwrap_or(64.0);
-            let lambda = meta.config.condition.penalty().unwrap_or(0.0);
+            let lambda = meta.config.condition.penalty().map_or(0.0, |(l, _)| l);
             Condition::from_name(name, e0, lambda).map_err(|e| anyhow::anyhow!("--condition: {e}"))?
         }
     };

@@ -12,8 +12,10 @@ use ecnp_report::tables::AnyResult;
 use super::common::RunArgs;
 use super::tables::print_tables;
 
-/// The experiments `all` runs, in order.
-pub const ALL: [&str; 7] = ["exp1", "exp2", "exp3", "exp4", "exp5", "controls", "e0"];
+/// The experiments `all` runs, in order: the paper's five, the controls and the E0 sweep, then the
+/// fidelity studies (the init before/after, the penalty's reduction, the schedule).
+pub const ALL: [&str; 11] =
+    ["exp1", "exp2", "exp3", "exp4", "exp5", "controls", "e0", "init_tch", "penalty", "penalty_resnet", "schedule"];
 
 /// The experiments run by the robot binary rather than on libtorch.
 const ROBOT: [&str; 1] = ["exp5"];
@@ -21,8 +23,8 @@ const ROBOT: [&str; 1] = ["exp5"];
 /// Flags of `reproduce`.
 #[derive(Args)]
 pub struct ReproduceArgs {
-    /// Experiment: exp1 … exp5, controls, e0, a comma-separated list of them, or all (everything, then
-    /// the report).
+    /// Experiment: exp1 … exp5, controls, e0, init_tch, penalty, penalty_resnet, schedule, a
+    /// comma-separated list of them, or all (everything, then the report).
     pub experiment: String,
     /// smoke (tests), quick (a laptop), paper (the exact protocol).
     #[arg(long, default_value = "quick")]

@@ -44,12 +44,17 @@ pub fn read_results(dir: &std::path::Path) -> Result<Vec<AnyResult>> {
     Ok(out)
 }
 
+/// Every table of `results`: each result's own, then the comparisons between them.
+fn all_tables(results: &[AnyResult]) -> Vec<ecnp_report::table::Table> {
+    let mut v: Vec<_> = results.iter().flat_map(|r| r.tables()).collect();
+    v.extend(ecnp_report::tables::comparison_tables(results));
+    v
+}
+
 /// Print every table of `results`.
 pub fn print_tables(results: &[AnyResult]) {
-    for r in results {
-        for t in r.tables() {
-            println!("{}", t.to_text());
-        }
+    for t in all_tables(results) {
+        println!("{}", t.to_text());
     }
 }
 
@@ -68,10 +73,8 @@ pub fn run(a: TablesArgs) -> Result<()> {
             a.heading,
             a.results.display()
         );
-        for r in &results {
-            for t in r.tables() {
-                s.push_str(&t.to_markdown());
-            }
+        for t in all_tables(&results) {
+            s.push_str(&t.to_markdown());
         }
         ecnp_vision::checkpoint::write_atomic(&md, s.as_bytes())?;
         println!("wrote {}", md.display());

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::Args;
 use ecnp_vision::experiment::ModelJob;
-use ecnp_vision::model::{Arch, Condition, PipelineConfig};
+use ecnp_vision::model::{Arch, Condition, InitScheme, PenaltyReduction, PipelineConfig};
 use ecnp_vision::reproduce::{self, Context, ensure_model};
 use ecnp_vision::train::{Schedule, TrainConfig};
 
@@ -41,6 +41,12 @@ pub struct TrainArgs {
     /// Penalty weight λ.
     #[arg(long, default_value_t = 1e-3)]
     pub lambda: f64,
+    /// The penalty's reduction over the batch: batch_mean or batch_sum.
+    #[arg(long, default_value = "batch_mean")]
+    pub penalty_reduction: PenaltyReduction,
+    /// Layer initialisation: pytorch (PyTorch's reset_parameters) or tch (tch's defaults).
+    #[arg(long, default_value = "pytorch")]
+    pub init: InitScheme,
     /// Train on the first n images per class only.
     #[arg(long)]
     pub train_per_class: Option<usize>,
@@ -56,12 +62,15 @@ pub struct TrainArgs {
 
 /// Run `train`.
 pub fn run(a: TrainArgs) -> Result<()> {
-    let condition = Condition::from_name(&a.condition, a.e0, a.lambda).map_err(anyhow::Error::msg)?;
+    let condition = Condition::from_name(&a.condition, a.e0, a.lambda)
+        .map_err(anyhow::Error::msg)?
+        .with_penalty_reduction(a.penalty_reduction);
     let (device, threads) = a.run.setup()?;
     let (_, cifar, norm) = a.run.load_data()?;
     let fingerprint = reproduce::fingerprint(&cifar);
     let config = TrainConfig {
         arch: Arch::Pipeline(PipelineConfig { depth: a.depth, d: a.d }),
+        init: a.init,
         condition,
         seed: a.seed,
         epochs: a.epochs,

@@ -15,16 +15,53 @@ use tch::Tensor;
 
 use crate::ops;
 
+/// How the penalty's per-sample energies are reduced over a minibatch. The paper writes
+/// `λ·Σ_k E(x_k)` and does not say; the two differ by the batch size (256×).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PenaltyReduction {
+    /// `λ·Σ_k mean_n E(x_{k,n})`: what PyTorch's reductions default to.
+    #[default]
+    BatchMean,
+    /// `λ·Σ_k Σ_n E(x_{k,n})`: the formula read literally over the batch.
+    BatchSum,
+}
+
+impl PenaltyReduction {
+    /// The config name.
+    pub fn name(self) -> &'static str {
+        match self {
+            PenaltyReduction::BatchMean => "batch_mean",
+            PenaltyReduction::BatchSum => "batch_sum",
+        }
+    }
+}
+
+impl std::str::FromStr for PenaltyReduction {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<PenaltyReduction, String> {
+        [PenaltyReduction::BatchMean, PenaltyReduction::BatchSum]
+            .into_iter()
+            .find(|r| r.name() == s)
+            .ok_or_else(|| format!("unknown penalty reduction '{s}' (expected batch_mean or batch_sum)"))
+    }
+}
+
 /// A training/evaluation condition.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "name", rename_all = "snake_case")]
 pub enum Condition {
     /// Unconstrained forward pass.
     Baseline,
-    /// Unconstrained forward pass; training adds `λ·Σ_k E(x_k)` (batch mean) over every boundary.
+    /// Unconstrained forward pass; training adds `λ·Σ_k E(x_k)` over every boundary, reduced over
+    /// the batch by `reduction`.
     Penalty {
         /// The penalty weight λ.
         lambda: f64,
+        /// Batch mean or batch sum of the per-sample energies.
+        #[serde(default)]
+        reduction: PenaltyReduction,
     },
     /// Algorithm 1: `B(x, E0)` after module A, `C(x_prev, f_k(x))` after every block, `B` back to the
     /// pre-noise energy after every injection.
@@ -71,6 +108,16 @@ impl Condition {
         }
     }
 
+    /// The condition's name in result rows: [`Condition::name`], except that the penalty with the
+    /// batch-sum reduction is `penalty_sum`, so that tables and figures keep it apart from the
+    /// batch-mean penalty that the paper's rows and every default use.
+    pub fn result_name(&self) -> &'static str {
+        match self {
+            Condition::Penalty { reduction: PenaltyReduction::BatchSum, .. } => ecnp_core::results::PENALTY_SUM,
+            other => other.name(),
+        }
+    }
+
     /// The paper's label.
     pub fn label(&self) -> &'static str {
         match self {
@@ -87,7 +134,7 @@ impl Condition {
     pub fn from_name(name: &str, e0: f64, lambda: f64) -> Result<Condition, String> {
         Ok(match name {
             "baseline" => Condition::Baseline,
-            "penalty" => Condition::Penalty { lambda },
+            "penalty" => Condition::Penalty { lambda, reduction: PenaltyReduction::default() },
             "conservation" => Condition::Conservation { e0 },
             "rmsnorm" => Condition::Rmsnorm,
             "layernorm" => Condition::Layernorm,
@@ -100,11 +147,19 @@ impl Condition {
         })
     }
 
-    /// The penalty weight, if this condition trains with one.
-    pub fn penalty(&self) -> Option<f64> {
+    /// The penalty weight and its batch reduction, if this condition trains with one.
+    pub fn penalty(&self) -> Option<(f64, PenaltyReduction)> {
         match self {
-            Condition::Penalty { lambda } => Some(*lambda),
+            Condition::Penalty { lambda, reduction } => Some((*lambda, *reduction)),
             _ => None,
+        }
+    }
+
+    /// This condition with the penalty reduced by `reduction` (other conditions unchanged).
+    pub fn with_penalty_reduction(self, reduction: PenaltyReduction) -> Condition {
+        match self {
+            Condition::Penalty { lambda, .. } => Condition::Penalty { lambda, reduction },
+            other => other,
         }
     }
 
@@ -189,7 +244,7 @@ mod tests {
     fn only_budgeted_conditions_have_an_e0() {
         assert_eq!(Condition::Conservation { e0: 8.0 }.e0(), Some(8.0));
         assert_eq!(Condition::L2fixed { e0: 512.0 }.e0(), Some(512.0));
-        for c in [Condition::Baseline, Condition::Penalty { lambda: 1e-3 }, Condition::Rmsnorm, Condition::Layernorm] {
+        for c in [Condition::Baseline, Condition::Penalty { lambda: 1e-3, reduction: PenaltyReduction::BatchSum }, Condition::Rmsnorm, Condition::Layernorm] {
             assert_eq!(c.e0(), None, "{c:?}");
         }
     }
@@ -201,7 +256,7 @@ mod tests {
         use crate::model::{Arch, PipelineConfig};
         tch::manual_seed(3);
         let vs = tch::nn::VarStore::new(Device::Cpu);
-        let net = Arch::Pipeline(PipelineConfig { depth: 4, d: 16 }).init(&vs.root());
+        let net = Arch::Pipeline(PipelineConfig { depth: 4, d: 16 }).init(&vs.root(), crate::model::InitScheme::Pytorch);
         let x = Tensor::randn([6, 3, 32, 32], (Kind::Float, Device::Cpu));
         let (c, l) = (Condition::Conservation { e0: 16.0 }, Condition::L2fixed { e0: 16.0 });
         let noise = Tensor::randn([6, 16], (Kind::Float, Device::Cpu)) * 0.5;
@@ -237,7 +292,10 @@ mod tests {
         for m in to_vec_f32(&ln.mean_dim([1i64].as_slice(), false, Kind::Float)) {
             assert!(m.abs() < 1e-5);
         }
-        assert_eq!(Condition::from_name("penalty", 64.0, 1e-3), Ok(Condition::Penalty { lambda: 1e-3 }));
+        let p = Condition::from_name("penalty", 64.0, 1e-3).unwrap();
+        assert_eq!(p, Condition::Penalty { lambda: 1e-3, reduction: PenaltyReduction::BatchMean });
+        assert_eq!(p.with_penalty_reduction(PenaltyReduction::BatchSum).penalty(), Some((1e-3, PenaltyReduction::BatchSum)));
+        assert_eq!(Condition::Baseline.with_penalty_reduction(PenaltyReduction::BatchSum), Condition::Baseline);
         assert!(Condition::from_name("magic", 1.0, 1.0).unwrap_err().contains("unknown condition"));
     }
 }

@@ -5,13 +5,15 @@
 //! where the condition's hooks act ([`BoundaryNet::tail`]).
 
 pub mod condition;
+pub mod init;
 pub mod pipeline;
 pub mod resnet;
 
 use serde::{Deserialize, Serialize};
 use tch::{Tensor, nn};
 
-pub use condition::Condition;
+pub use condition::{Condition, PenaltyReduction};
+pub use init::InitScheme;
 pub use pipeline::{Pipeline, PipelineConfig};
 pub use resnet::{Norm, ResnetConfig};
 
@@ -82,11 +84,11 @@ pub enum Arch {
 }
 
 impl Arch {
-    /// Build the network's parameters under `vs`.
-    pub fn init(&self, vs: &nn::Path) -> Box<dyn BoundaryNet> {
+    /// Build the network's parameters under `vs`, initialised by `scheme`.
+    pub fn init(&self, vs: &nn::Path, scheme: InitScheme) -> Box<dyn BoundaryNet> {
         match self {
-            Arch::Pipeline(c) => Box::new(c.init(vs)),
-            Arch::Resnet18(c) => Box::new(c.init(vs)),
+            Arch::Pipeline(c) => Box::new(c.init(vs, scheme)),
+            Arch::Resnet18(c) => Box::new(c.init(vs, scheme)),
         }
     }
 

@@ -17,6 +17,7 @@ use tch::Tensor;
 
 use crate::error::VisionError;
 use crate::model::condition::Condition;
+use crate::model::init::{self, InitScheme};
 use crate::model::{BoundaryNet, Inject, TailOutput, cross};
 
 /// Architecture settings.
@@ -29,30 +30,27 @@ pub struct PipelineConfig {
 }
 
 impl PipelineConfig {
-    /// Build the pipeline's parameters under `vs`.
-    pub fn init(&self, vs: &nn::Path) -> Pipeline {
-        let conv = |p: nn::Path, i, o| {
-            nn::conv2d(p, i, o, 3, nn::ConvConfig { padding: 1, ..Default::default() })
-        };
+    /// Build the pipeline's parameters under `vs`, initialised by `scheme`.
+    pub fn init(&self, vs: &nn::Path, scheme: InitScheme) -> Pipeline {
+        // The paper's convolutions keep their biases although BN follows (PyTorch's default layer),
+        // which is what makes Table 1's counts.
+        let conv = |p: nn::Path, i, o| init::conv2d(p, i, o, 3, 1, true, scheme);
         let a = vs / "module_a";
         let module_a = ModuleA {
             conv1: conv(&a / "conv1", 3, 32),
-            bn1: nn::batch_norm2d(&a / "bn1", 32, Default::default()),
+            bn1: init::batch_norm2d(&a / "bn1", 32, scheme),
             conv2: conv(&a / "conv2", 32, 64),
-            bn2: nn::batch_norm2d(&a / "bn2", 64, Default::default()),
+            bn2: init::batch_norm2d(&a / "bn2", 64, scheme),
             conv3: conv(&a / "conv3", 64, self.d),
-            bn3: nn::batch_norm2d(&a / "bn3", self.d, Default::default()),
+            bn3: init::batch_norm2d(&a / "bn3", self.d, scheme),
         };
         let blocks = (1..self.depth)
             .map(|k| {
                 let p = vs / format!("block{k}");
-                Block {
-                    linear: nn::linear(&p / "linear", self.d, self.d, Default::default()),
-                    bn: nn::batch_norm1d(&p / "bn", self.d, Default::default()),
-                }
+                Block { linear: init::linear(&p / "linear", self.d, self.d, scheme), bn: init::batch_norm1d(&p / "bn", self.d, scheme) }
             })
             .collect();
-        let head = nn::linear(vs / "head", self.d, 10, Default::default());
+        let head = init::linear(vs / "head", self.d, 10, scheme);
         Pipeline { config: *self, module_a, blocks, head }
     }
 }
@@ -151,7 +149,7 @@ mod tests {
         // Paper, Table 1: 61,578 at depth 2 and 74,442 at depth 5 for d = 64.
         for (depth, want) in [(2, 61_578), (5, 74_442)] {
             let vs = nn::VarStore::new(Device::Cpu);
-            let _p = PipelineConfig { depth, d: 64 }.init(&vs.root());
+            let _p = PipelineConfig { depth, d: 64 }.init(&vs.root(), InitScheme::Pytorch);
             assert_eq!(trainable_parameters(&vs), want, "depth {depth}");
         }
     }
@@ -159,7 +157,7 @@ mod tests {
     #[test]
     fn shapes_and_boundaries() {
         let vs = nn::VarStore::new(Device::Cpu);
-        let p = PipelineConfig { depth: 4, d: 16 }.init(&vs.root());
+        let p = PipelineConfig { depth: 4, d: 16 }.init(&vs.root(), InitScheme::Pytorch);
         let x = Tensor::randn([5, 3, 32, 32], (Kind::Float, Device::Cpu));
         let out = p.forward(&x, &Condition::Conservation { e0: 16.0 }, false).unwrap();
         assert_eq!(out.logits.size(), vec![5, 10]);

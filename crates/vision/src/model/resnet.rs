@@ -17,6 +17,7 @@ use tch::Tensor;
 
 use crate::error::VisionError;
 use crate::model::condition::Condition;
+use crate::model::init::{self, InitScheme};
 use crate::model::{BoundaryNet, Inject, TailOutput};
 
 /// Normalisation inside the blocks.
@@ -56,10 +57,11 @@ struct ConvNorm {
 }
 
 impl ConvNorm {
-    fn new(p: nn::Path, i: i64, o: i64, k: i64, stride: i64, norm: Norm) -> ConvNorm {
-        let cfg = nn::ConvConfig { stride, padding: k / 2, bias: norm == Norm::None, ..Default::default() };
-        let conv = nn::conv2d(&p / "conv", i, o, k, cfg);
-        let bn = (norm == Norm::Bn).then(|| nn::batch_norm2d(&p / "bn", o, Default::default()));
+    fn new(p: nn::Path, i: i64, o: i64, k: i64, stride: i64, norm: Norm, scheme: InitScheme) -> ConvNorm {
+        // With BN a bias before it is redundant (torchvision's ResNet has none); without BN the
+        // paper adds biases to compensate.
+        let conv = init::conv2d(&p / "conv", i, o, k, stride, norm == Norm::None, scheme);
+        let bn = (norm == Norm::Bn).then(|| init::batch_norm2d(&p / "bn", o, scheme));
         ConvNorm { conv, bn }
     }
 
@@ -80,9 +82,13 @@ struct BasicBlock {
 }
 
 impl BasicBlock {
-    fn new(p: nn::Path, i: i64, o: i64, stride: i64, norm: Norm) -> BasicBlock {
-        let shortcut = (stride != 1 || i != o).then(|| ConvNorm::new(&p / "shortcut", i, o, 1, stride, norm));
-        BasicBlock { a: ConvNorm::new(&p / "a", i, o, 3, stride, norm), b: ConvNorm::new(&p / "b", o, o, 3, 1, norm), shortcut }
+    fn new(p: nn::Path, i: i64, o: i64, stride: i64, norm: Norm, scheme: InitScheme) -> BasicBlock {
+        let shortcut = (stride != 1 || i != o).then(|| ConvNorm::new(&p / "shortcut", i, o, 1, stride, norm, scheme));
+        BasicBlock {
+            a: ConvNorm::new(&p / "a", i, o, 3, stride, norm, scheme),
+            b: ConvNorm::new(&p / "b", o, o, 3, 1, norm, scheme),
+            shortcut,
+        }
     }
 
     fn forward(&self, x: &Tensor, train: bool) -> Tensor {
@@ -111,19 +117,22 @@ impl ResnetConfig {
         [64, 128, 256, 512].map(|w| ((w as f64 * self.width).round() as i64).max(1))
     }
 
-    /// Build the parameters under `vs`.
-    pub fn init(&self, vs: &nn::Path) -> Resnet18 {
+    /// Build the parameters under `vs`, initialised by `scheme`.
+    pub fn init(&self, vs: &nn::Path, scheme: InitScheme) -> Resnet18 {
         let w = self.widths();
-        let stem = ConvNorm::new(vs / "stem", 3, w[0], 3, 1, self.norm);
+        let stem = ConvNorm::new(vs / "stem", 3, w[0], 3, 1, self.norm, scheme);
         let mut stages = vec![];
         let mut inp = w[0];
         for (s, &o) in w.iter().enumerate() {
             let stride = if s == 0 { 1 } else { 2 };
             let p = vs / format!("stage{}", s + 1);
-            stages.push([BasicBlock::new(&p / "block1", inp, o, stride, self.norm), BasicBlock::new(&p / "block2", o, o, 1, self.norm)]);
+            stages.push([
+                BasicBlock::new(&p / "block1", inp, o, stride, self.norm, scheme),
+                BasicBlock::new(&p / "block2", o, o, 1, self.norm, scheme),
+            ]);
             inp = o;
         }
-        let head = nn::linear(vs / "head", w[3], 10, Default::default());
+        let head = init::linear(vs / "head", w[3], 10, scheme);
         Resnet18 { config: *self, stem, stages, head }
     }
 }
@@ -173,14 +182,14 @@ mod tests {
     fn parameter_count_matches_the_reference() {
         // The standard CIFAR ResNet-18 with BN: 11,173,962 trainable parameters.
         let vs = nn::VarStore::new(Device::Cpu);
-        let _ = ResnetConfig { norm: Norm::Bn, width: 1.0 }.init(&vs.root());
+        let _ = ResnetConfig { norm: Norm::Bn, width: 1.0 }.init(&vs.root(), InitScheme::Pytorch);
         assert_eq!(trainable_parameters(&vs), 11_173_962);
     }
 
     #[test]
     fn density_is_one_at_every_boundary_under_conservation() {
         let vs = nn::VarStore::new(Device::Cpu);
-        let net = ResnetConfig { norm: Norm::None, width: 0.125 }.init(&vs.root());
+        let net = ResnetConfig { norm: Norm::None, width: 0.125 }.init(&vs.root(), InitScheme::Pytorch);
         let x = Tensor::randn([3, 3, 32, 32], (Kind::Float, Device::Cpu));
         let c = Condition::Conservation { e0: 1.0 };
         let out = net.forward(&x, &c, false).unwrap();

@@ -1,0 +1,162 @@
+//! How a model's layers start: the setting `init`.
+//!
+//! The paper's harness is PyTorch, so its models start from PyTorch's `reset_parameters`; tch's own
+//! layer defaults differ (Kaiming-uniform with the ReLU gain, conv bias 0, BatchNorm weight U(0, 1)),
+//! and the initial scale of the features shapes the scale they learn, which sets every raw-σ number.
+//! Every layer of every model is therefore built here, under an explicit [`InitScheme`]:
+//!
+//! | layer | [`InitScheme::Pytorch`] (default) | [`InitScheme::Torchvision`] (ResNet only) | [`InitScheme::Tch`] |
+//! |---|---|---|---|
+//! | Conv2d weight | U(±1/√fan_in) | N(0, 2/fan_out) | U(±√6/√fan_in) |
+//! | Conv2d bias | U(±1/√fan_in) | U(±1/√fan_in) | 0 |
+//! | Linear weight | U(±1/√fan_in) | U(±1/√fan_in) | U(±√6/√fan_in) |
+//! | Linear bias | U(±1/√fan_in) | U(±1/√fan_in) | U(±1/√fan_in) |
+//! | BatchNorm weight, bias | 1, 0 | 1, 0 | U(0, 1), 0 |
+//!
+//! PyTorch's weight bound is `kaiming_uniform_(a = √5)`: gain √(2/(1+5)) = 1/√3, bound
+//! √3·gain/√fan_in = 1/√fan_in. Torchvision's ResNet re-initialises only the convolution weights
+//! (`kaiming_normal_(mode = "fan_out", nonlinearity = "relu")`), so a conv bias keeps PyTorch's.
+//! fan_in = in_channels·k² (conv) or in_features (linear); fan_out = out_channels·k².
+//! BatchNorm everywhere: running mean 0, running var 1, momentum 0.1, eps 1e-5 (PyTorch's).
+
+use serde::{Deserialize, Serialize};
+use tch::nn;
+
+/// The initialisation of every layer (see the module table).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InitScheme {
+    /// PyTorch 2.x `reset_parameters` of Conv2d, Linear and BatchNorm: what the paper's models
+    /// started from.
+    #[default]
+    Pytorch,
+    /// torchvision's ResNet: convolution weights Kaiming-normal (fan_out, ReLU), the rest as PyTorch.
+    Torchvision,
+    /// tch 0.26's layer defaults (what this project used before it matched PyTorch).
+    Tch,
+}
+
+impl InitScheme {
+    /// The config name.
+    pub fn name(self) -> &'static str {
+        match self {
+            InitScheme::Pytorch => "pytorch",
+            InitScheme::Torchvision => "torchvision",
+            InitScheme::Tch => "tch",
+        }
+    }
+}
+
+impl std::str::FromStr for InitScheme {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<InitScheme, String> {
+        [InitScheme::Pytorch, InitScheme::Torchvision, InitScheme::Tch]
+            .into_iter()
+            .find(|i| i.name() == s)
+            .ok_or_else(|| format!("unknown init '{s}' (expected pytorch, torchvision or tch)"))
+    }
+}
+
+/// The bound `1/√fan_in` of PyTorch's uniform weight and bias initialisation.
+pub fn pytorch_bound(fan_in: i64) -> f64 {
+    1.0 / (fan_in as f64).sqrt()
+}
+
+fn uniform(bound: f64) -> nn::Init {
+    nn::Init::Uniform { lo: -bound, up: bound }
+}
+
+/// A 2-D convolution `in → out`, `k×k`, with `stride` and padding `k/2`.
+pub fn conv2d(p: nn::Path, i: i64, o: i64, k: i64, stride: i64, bias: bool, scheme: InitScheme) -> nn::Conv2D {
+    let fan_in = i * k * k;
+    let (ws_init, bs_init) = match scheme {
+        InitScheme::Pytorch => (uniform(pytorch_bound(fan_in)), uniform(pytorch_bound(fan_in))),
+        InitScheme::Torchvision => {
+            let std = (2.0 / (o * k * k) as f64).sqrt();
+            (nn::Init::Randn { mean: 0.0, stdev: std }, uniform(pytorch_bound(fan_in)))
+        }
+        InitScheme::Tch => (nn::init::DEFAULT_KAIMING_UNIFORM, nn::Init::Const(0.0)),
+    };
+    let cfg = nn::ConvConfig { stride, padding: k / 2, bias, ws_init, bs_init, ..Default::default() };
+    nn::conv2d(p, i, o, k, cfg)
+}
+
+/// A linear layer `in → out` with bias.
+pub fn linear(p: nn::Path, i: i64, o: i64, scheme: InitScheme) -> nn::Linear {
+    let ws_init = match scheme {
+        InitScheme::Pytorch | InitScheme::Torchvision => uniform(pytorch_bound(i)),
+        InitScheme::Tch => nn::init::DEFAULT_KAIMING_UNIFORM,
+    };
+    // Every scheme's bias is U(±1/√fan_in) (tch's default agrees with PyTorch here).
+    let cfg = nn::LinearConfig { ws_init, bs_init: Some(uniform(pytorch_bound(i))), bias: true };
+    nn::linear(p, i, o, cfg)
+}
+
+fn batch_norm_config(scheme: InitScheme) -> nn::BatchNormConfig {
+    let ws_init = match scheme {
+        InitScheme::Pytorch | InitScheme::Torchvision => nn::Init::Const(1.0),
+        InitScheme::Tch => nn::Init::Uniform { lo: 0.0, up: 1.0 },
+    };
+    nn::BatchNormConfig { eps: 1e-5, momentum: 0.1, affine: true, ws_init, bs_init: nn::Init::Const(0.0), ..Default::default() }
+}
+
+/// BatchNorm over `[N, C]` features.
+pub fn batch_norm1d(p: nn::Path, c: i64, scheme: InitScheme) -> nn::BatchNorm {
+    nn::batch_norm1d(p, c, batch_norm_config(scheme))
+}
+
+/// BatchNorm over `[N, C, H, W]` feature maps.
+pub fn batch_norm2d(p: nn::Path, c: i64, scheme: InitScheme) -> nn::BatchNorm {
+    nn::batch_norm2d(p, c, batch_norm_config(scheme))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tch::{Device, Kind, Tensor};
+
+    fn stats(t: &Tensor) -> (f64, f64, f64) {
+        let t = t.detach().to_kind(Kind::Double);
+        (t.abs().max().double_value(&[]), t.std(true).double_value(&[]), t.mean(Kind::Double).double_value(&[]))
+    }
+
+    #[test]
+    fn pytorch_scheme_follows_reset_parameters() {
+        tch::manual_seed(1);
+        let vs = nn::VarStore::new(Device::Cpu);
+        let conv = conv2d(&vs.root() / "c", 64, 128, 3, 1, true, InitScheme::Pytorch);
+        let lin = linear(&vs.root() / "l", 512, 256, InitScheme::Pytorch);
+        let bn = batch_norm2d(&vs.root() / "b", 32, InitScheme::Pytorch);
+        for (w, fan_in) in [(&conv.ws, 576), (conv.bs.as_ref().unwrap(), 576), (&lin.ws, 512), (lin.bs.as_ref().unwrap(), 512)] {
+            let bound = pytorch_bound(fan_in);
+            let (max, std, _) = stats(w);
+            assert!(max <= bound, "max {max} > bound {bound}");
+            let want = bound / 3f64.sqrt();
+            // The 128- and 256-element biases are small samples: 10% there, 2% on the weights.
+            let tol = if w.numel() < 1000 { 0.10 } else { 0.02 };
+            assert!((std / want - 1.0).abs() < tol, "std {std} vs {want} ({} values)", w.numel());
+        }
+        assert!(bn.ws.as_ref().unwrap().equal(&Tensor::ones([32], (Kind::Float, Device::Cpu))));
+        assert!(bn.bs.as_ref().unwrap().equal(&Tensor::zeros([32], (Kind::Float, Device::Cpu))));
+        assert!(bn.running_var.equal(&Tensor::ones([32], (Kind::Float, Device::Cpu))));
+    }
+
+    #[test]
+    fn torchvision_and_tch_schemes_differ_where_documented() {
+        tch::manual_seed(2);
+        let vs = nn::VarStore::new(Device::Cpu);
+        let tv = conv2d(&vs.root() / "tv", 64, 128, 3, 1, false, InitScheme::Torchvision);
+        let (_, std, mean) = stats(&tv.ws);
+        let want = (2.0f64 / (128.0 * 9.0)).sqrt();
+        assert!((std / want - 1.0).abs() < 0.02 && mean.abs() < 0.05 * want, "std {std} vs {want}, mean {mean}");
+        let t = conv2d(&vs.root() / "t", 64, 128, 3, 1, true, InitScheme::Tch);
+        let (max, _, _) = stats(&t.ws);
+        assert!(max > pytorch_bound(576) * 2.0, "tch's bound is √6 times PyTorch's, got max {max}");
+        assert_eq!(stats(t.bs.as_ref().unwrap()).0, 0.0);
+        let bn = batch_norm1d(&vs.root() / "bn", 64, InitScheme::Tch);
+        assert!(!bn.ws.as_ref().unwrap().equal(&Tensor::ones([64], (Kind::Float, Device::Cpu))));
+        assert_eq!("tch".parse::<InitScheme>(), Ok(InitScheme::Tch));
+        assert!("kaiming".parse::<InitScheme>().unwrap_err().contains("expected pytorch, torchvision or tch"));
+    }
+}

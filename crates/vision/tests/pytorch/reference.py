@@ -1,0 +1,209 @@
+"""The paper's models in PyTorch itself, as the reference for `tests/pytorch_parity.rs`.
+
+For each case (architecture x condition) this writes `<out>/<case>.safetensors` holding:
+  init.<name>    every parameter and BatchNorm buffer as PyTorch's reset_parameters made them,
+                 under the parameter names of ecnp's VarStore;
+  input.x/y      a fixed batch;
+  expect.eval    logits in eval mode from the initial weights;
+  expect.train   logits in train mode (batch statistics), same weights;
+  expect.loss    the training loss of that forward (cross-entropy, plus the penalty);
+  after.<name>   every parameter and buffer after one Adam step (lr 1e-3) on that loss.
+The Rust test loads init.*, runs the same sequence with ecnp's models, losses and tch's Adam, and
+compares. The operators below are written out from the paper's definitions, independently of ecnp.
+
+Usage: python reference.py OUT_DIR
+"""
+
+import sys
+from pathlib import Path
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+from safetensors.torch import save_file
+
+FLOOR = 1e-8  # the paper's clamp on E(y)
+
+
+def energy(x):
+    return x.flatten(1).square().sum(1)
+
+
+def per_sample(s, like):
+    return s.view(-1, *([1] * (like.dim() - 1)))
+
+
+def budget(x, e0):
+    return x * per_sample(torch.sqrt(e0 / energy(x).clamp_min(FLOOR)), x)
+
+
+def rescale_to(y, target):
+    return y * per_sample(torch.sqrt(target / energy(y).clamp_min(FLOOR)), y)
+
+
+def conserve(x_in, y):
+    return rescale_to(y, energy(x_in))
+
+
+def slots(x):
+    return x[0].numel()
+
+
+def budget_density(x, rho0):
+    return budget(x, rho0 * slots(x))
+
+
+def conserve_density(x_in, y):
+    return rescale_to(y, energy(x_in) * (slots(y) / slots(x_in)))
+
+
+class ModuleA(nn.Module):
+    def __init__(self, d):
+        super().__init__()
+        self.conv1, self.bn1 = nn.Conv2d(3, 32, 3, padding=1), nn.BatchNorm2d(32)
+        self.conv2, self.bn2 = nn.Conv2d(32, 64, 3, padding=1), nn.BatchNorm2d(64)
+        self.conv3, self.bn3 = nn.Conv2d(64, d, 3, padding=1), nn.BatchNorm2d(d)
+
+    def forward(self, x):
+        x = F.max_pool2d(F.relu(self.bn1(self.conv1(x))), 2)
+        x = F.max_pool2d(F.relu(self.bn2(self.conv2(x))), 2)
+        return F.adaptive_avg_pool2d(F.relu(self.bn3(self.conv3(x))), 1).flatten(1)
+
+
+class Block(nn.Module):
+    def __init__(self, d):
+        super().__init__()
+        self.linear, self.bn = nn.Linear(d, d), nn.BatchNorm1d(d)
+
+    def forward(self, x):
+        return F.relu(self.bn(self.linear(x)))
+
+
+class Pipeline(nn.Module):
+    """Paper section 3.1 with Algorithm 1 (no noise): returns logits and the boundary activations."""
+
+    def __init__(self, depth, d, condition, e0):
+        super().__init__()
+        self.module_a = ModuleA(d)
+        for k in range(1, depth):
+            self.add_module(f"block{k}", Block(d))
+        self.depth, self.head = depth, nn.Linear(d, 10)
+        self.condition, self.e0 = condition, e0
+
+    def forward(self, images):
+        x = self.module_a(images)
+        if self.condition == "conservation":
+            x = budget(x, self.e0)
+        boundaries = [x]
+        for k in range(1, self.depth):
+            y = getattr(self, f"block{k}")(x)
+            x = conserve(x, y) if self.condition == "conservation" else y
+            boundaries.append(x)
+        return self.head(x), boundaries
+
+
+class ConvNorm(nn.Module):
+    def __init__(self, i, o, k, stride, bn):
+        super().__init__()
+        self.conv = nn.Conv2d(i, o, k, stride=stride, padding=k // 2, bias=not bn)
+        self.bn = nn.BatchNorm2d(o) if bn else None
+
+    def forward(self, x):
+        y = self.conv(x)
+        return self.bn(y) if self.bn is not None else y
+
+
+class BasicBlock(nn.Module):
+    def __init__(self, i, o, stride, bn):
+        super().__init__()
+        self.a, self.b = ConvNorm(i, o, 3, stride, bn), ConvNorm(o, o, 3, 1, bn)
+        self.shortcut = ConvNorm(i, o, 1, stride, bn) if stride != 1 or i != o else None
+
+    def forward(self, x):
+        s = self.shortcut(x) if self.shortcut is not None else x
+        return F.relu(self.b(F.relu(self.a(x))) + s)
+
+
+class Stage(nn.Module):
+    def __init__(self, i, o, stride, bn):
+        super().__init__()
+        self.block1, self.block2 = BasicBlock(i, o, stride, bn), BasicBlock(o, o, 1, bn)
+
+    def forward(self, x):
+        return self.block2(self.block1(x))
+
+
+class Resnet18(nn.Module):
+    """CIFAR-ResNet-18 from plain layers; density conservation at the three stage boundaries."""
+
+    def __init__(self, bn, width, condition, rho0):
+        super().__init__()
+        w = [max(1, round(c * width)) for c in (64, 128, 256, 512)]
+        self.stem = ConvNorm(3, w[0], 3, 1, bn)
+        inp = w[0]
+        for s, o in enumerate(w):
+            self.add_module(f"stage{s + 1}", Stage(inp, o, 1 if s == 0 else 2, bn))
+            inp = o
+        self.head = nn.Linear(w[3], 10)
+        self.condition, self.rho0 = condition, rho0
+
+    def forward(self, images):
+        cons = self.condition == "conservation"
+        x = F.relu(self.stem(images))
+        if cons:
+            x = budget_density(x, self.rho0)
+        y = self.stage1(x)
+        x = conserve_density(x, y) if cons else y
+        boundaries = []
+        for s in (2, 3, 4):
+            boundaries.append(x)
+            y = getattr(self, f"stage{s}")(x)
+            x = conserve_density(x, y) if cons and s < 4 else y
+        return self.head(F.adaptive_avg_pool2d(x, 1).flatten(1)), boundaries
+
+
+def state(model):
+    return {k: v.detach().clone().contiguous() for k, v in model.state_dict().items() if not k.endswith("num_batches_tracked")}
+
+
+def case(name, model, lam, reduction, out, batch):
+    torch.manual_seed(1234)
+    x = torch.randn(batch, 3, 32, 32)
+    y = torch.arange(batch) % 10
+    tensors = {f"init.{k}": v for k, v in state(model).items()}
+    model.eval()
+    with torch.no_grad():
+        eval_logits, _ = model(x)
+    model.train()
+    opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+    logits, boundaries = model(x)
+    loss = F.cross_entropy(logits, y)
+    for b in boundaries if lam else []:
+        e = energy(b)
+        loss = loss + lam * (e.mean() if reduction == "batch_mean" else e.sum())
+    opt.zero_grad()
+    loss.backward()
+    opt.step()
+    tensors.update({f"after.{k}": v for k, v in state(model).items()})
+    tensors.update({"input.x": x, "input.y": y, "expect.eval": eval_logits, "expect.train": logits.detach(), "expect.loss": loss.detach().reshape(1)})
+    save_file(tensors, str(out / f"{name}.safetensors"))
+
+
+def main():
+    out = Path(sys.argv[1])
+    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(1)
+    for cond, lam, red in [("baseline", 0.0, ""), ("penalty", 1e-3, "batch_mean"), ("penalty", 1e-3, "batch_sum"), ("conservation", 0.0, "")]:
+        torch.manual_seed(7)
+        name = f"pipeline-{cond}{'-' + red if red else ''}"
+        case(name, Pipeline(3, 64, cond, 64.0), lam, red, out, 16)
+    for bn in (True, False):
+        for cond, lam, red in [("baseline", 0.0, ""), ("penalty", 1e-5, "batch_mean"), ("conservation", 0.0, "")]:
+            torch.manual_seed(8)
+            name = f"resnet18-{'bn' if bn else 'none'}-{cond}{'-' + red if red else ''}"
+            case(name, Resnet18(bn, 0.25, cond, 1.0), lam, red, out, 8)
+    print(f"wrote {len(list(out.glob('*.safetensors')))} cases to {out}")
+
+
+if __name__ == "__main__":
+    main()
