@@ -64,6 +64,10 @@ enum Command {
         /// Folder of experiment TOML files (default: ./experiments, else the built-in copy).
         #[arg(long)]
         experiments_dir: Option<PathBuf>,
+        /// Grasp attempts per trial instead of exp5.toml's: a sensitivity run, written as
+        /// `exp5_attempts<N>` beside the main one.
+        #[arg(long)]
+        max_attempts: Option<usize>,
     },
     /// Check a Menagerie folder against the SHA-256 list shipped with ecnp.
     VerifyModel {
@@ -127,8 +131,11 @@ fn demo(model_dir: Option<PathBuf>, noise: String, sigma: f64, seam: String, see
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Demo { model_dir, noise, sigma, seam, seed, trial, record } => demo(model_dir, noise, sigma, seam, seed, trial, record),
-        Command::Reproduce { preset, out, model_dir, threads, experiments_dir } => {
-            let spec = Exp5Spec::load(experiments_dir.as_deref())?;
+        Command::Reproduce { preset, out, model_dir, threads, experiments_dir, max_attempts } => {
+            let mut spec = Exp5Spec::load(experiments_dir.as_deref())?;
+            if let Some(n) = max_attempts {
+                spec = spec.with_max_attempts(n)?;
+            }
             spec.resolve(&preset)?;
             let dir = scene::resolve_model_dir(model_dir.as_deref())?;
             let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
@@ -139,7 +146,7 @@ fn run(cli: Cli) -> Result<()> {
             let t0 = std::time::Instant::now();
             let result = experiment::run(&spec, &preset, &dir, &out, threads, &mut log)?;
             experiment::write_result(&out, &result)?;
-            println!("exp5 finished in {:.0} s\n", t0.elapsed().as_secs_f64());
+            println!("{} finished in {:.0} s\n", result.experiment, t0.elapsed().as_secs_f64());
             println!("{}", robot_table(&result).to_text());
             Ok(())
         }

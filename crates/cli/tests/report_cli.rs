@@ -52,6 +52,7 @@ fn write_results(dir: &Path) {
         rows,
         paper: vec![],
         boundary_rms: Default::default(),
+        parameters: Default::default(),
     };
     let cell = |noise: &str, sigma: f64, seam: &str, s: u64| RobotCell {
         noise: noise.into(),
@@ -109,7 +110,7 @@ fn report_builds_and_renders_in_chromium() {
     for target in nav.split("href=\"#").skip(1).map(|t| &t[..t.find('"').unwrap()]) {
         assert!(html.contains(&format!("id=\"{target}\"")), "no section #{target}");
     }
-    assert_eq!(nav.matches("href=").count(), 6);
+    assert_eq!(nav.matches("href=").count(), 8);
 
     let chromium = ["chromium", "chromium-browser"].into_iter().find(|c| Command::new(c).arg("--version").output().is_ok());
     let Some(chromium) = chromium else {

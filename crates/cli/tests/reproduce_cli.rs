@@ -139,6 +139,26 @@ fn smoke_reproduce_then_kill_and_resume() {
         let (a, b) = (result(&full, exp), result(&resumed, exp));
         assert_eq!(a.rows, b.rows, "{exp}");
     }
+    // The theory on what is trained (Exp 1 and 2; the E0 sweep is not run here, so its other
+    // budgets are left out): Eq. 1 must bound every sample of every baseline. The budget's
+    // attenuation is strict only where E(x + ε) > E0, i.e. 2⟨x, ε⟩ > −E(ε): at d = E0 = 64 that
+    // fails for about a third of the samples at σ = 0.1 (⟨x, ε⟩ has sd 8σ against E(ε) = 64σ²),
+    // and for about 2% at σ = 0.5; on average the noise is always reduced.
+    let out = reproduce_exp("theory", &data, &full).output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("model(s) of e0 not trained") && !stdout.contains(" train pipeline"), "{stdout}");
+    let t: ecnp_core::results::TheoryResult = serde_json::from_slice(&std::fs::read(full.join("results/theory.json")).unwrap()).unwrap();
+    // Conservation: Exp 1's 5 models and Exp 2's depths 3–5, × 5 σ; baselines: Exp 1's 5 at
+    // depth 2 (2 boundaries) and Exp 2's depths 3–5 (3 + 4 + 5 boundaries), × 5 σ.
+    assert_eq!(t.attenuation.len(), (5 + 3) * 5);
+    assert_eq!(t.compounding.len(), (5 * 2 + 3 + 4 + 5) * 5);
+    assert!(t.compounding.iter().all(|r| r.share_within == 1.0), "Eq. 1 is a bound");
+    assert!(t.attenuation.iter().all(|r| r.conserved_energy < r.noise_energy), "{:?}", t.attenuation);
+    assert!(t.attenuation.iter().filter(|r| r.sigma >= 0.5).all(|r| r.share_attenuated > 0.9), "{:?}", t.attenuation);
+    assert!(t.attenuation.iter().filter(|r| r.sigma == 0.1).all(|r| r.share_attenuated < 0.9), "{:?}", t.attenuation);
+    assert!(stdout.contains("Theorem 2.1 on trained models"), "{stdout}");
+
     // Experiment 4 (ResNet-18 with and without BN) at the smoke preset: 6 models × 6 σ.
     let out = reproduce_exp("exp4", &data, &full).output().unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);

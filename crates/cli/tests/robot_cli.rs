@@ -99,6 +99,26 @@ fn exp5_smoke_table_and_resume_after_kill() {
     let clean: Vec<_> = r.cells.iter().filter(|c| c.noise == "none").collect();
     assert!(clean.iter().all(|c| c.successes == 3), "the clean control must succeed: {clean:?}");
     assert!((r.e0 - 0.4264).abs() < 0.002);
+
+    // The max_attempts sensitivity runs: files of their own, the main run's trials untouched, and
+    // a success under one attempt is a success under three (retries only follow a failure).
+    let main_trials = std::fs::read(&trials).unwrap();
+    let mut c = ecnp();
+    c.args(["reproduce", "exp5_attempts", "--preset", "smoke", "--threads", "2", "--model-dir"]).arg(&dir).arg("--out").arg(&out);
+    let o = c.output().unwrap();
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{s}{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::read(&trials).unwrap(), main_trials);
+    let read = |n: usize| -> ecnp_core::results::RobotResult {
+        serde_json::from_slice(&std::fs::read(out.join(format!("results/exp5_attempts{n}.json"))).unwrap()).unwrap()
+    };
+    let (one, three) = (read(1), read(3));
+    assert_eq!((one.max_attempts, three.max_attempts, one.experiment.as_str()), (1, 3, "exp5_attempts1"));
+    assert_eq!(lines(&out.join("robot/exp5_attempts1-trials.jsonl")), 60);
+    for ((a, b), c) in one.cells.iter().zip(&r.cells).zip(&three.cells) {
+        assert!(a.successes <= b.successes && b.successes <= c.successes, "{a:?} {b:?} {c:?}");
+    }
+    assert!(s.contains("success vs grasp attempts allowed per trial"), "{s}");
 }
 
 #[test]

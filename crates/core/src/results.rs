@@ -115,6 +115,10 @@ pub struct ExperimentResult {
     /// key: the feature scale that a fixed σ is measured against.
     #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
     pub boundary_rms: std::collections::BTreeMap<String, Vec<f64>>,
+    /// Each model's trainable parameter count (BatchNorm's weight and bias counted, its running
+    /// statistics not), by model key: the paper's Table 1.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub parameters: std::collections::BTreeMap<String, i64>,
 }
 
 /// Result files written before the initialisation was a setting all came from tch's layer defaults.
@@ -199,6 +203,7 @@ mod tests {
             rows: vec![row.clone(), row],
             paper: vec![],
             boundary_rms: Default::default(),
+            parameters: Default::default(),
         };
         let csv = r.to_csv();
         assert_eq!(csv.lines().count(), 3);
@@ -231,6 +236,7 @@ mod tests {
             rows: vec![],
             paper: vec![],
             boundary_rms: Default::default(),
+            parameters: Default::default(),
         })
         .unwrap();
         v.as_object_mut().unwrap().remove("init");
@@ -304,4 +310,82 @@ pub struct RobotResult {
     pub cells: Vec<RobotCell>,
     /// The paper's Table 7.
     pub paper: Vec<RobotPaperPoint>,
+}
+
+/// Theorem 2.1 measured on one trained conservation pipeline at one σ (Gaussian noise at
+/// boundary 0): means over the test images.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct AttenuationRow {
+    /// The model.
+    pub model_key: String,
+    /// Its condition (`conservation`, …).
+    pub condition: String,
+    /// Its energy budget E0.
+    pub e0: f64,
+    /// Its seed.
+    pub seed: u64,
+    /// Noise level.
+    pub sigma: f64,
+    /// Mean `E(ε)`.
+    pub noise_energy: f64,
+    /// Mean `E(s·ε)`, the noise left after the budget.
+    pub conserved_energy: f64,
+    /// Mean of the theorem's `E0·E(ε)/(E0 + E(ε))`.
+    pub theorem_energy: f64,
+    /// Mean per-sample ratio `E(s·ε)` / theorem.
+    pub mean_ratio: f64,
+    /// Share of samples with `E(s·ε)` at or below the theorem's value.
+    pub share_within: f64,
+    /// Share of samples strictly attenuated, `E(s·ε) < E(ε)`.
+    pub share_attenuated: f64,
+    /// Mean energy of the actual error after the budget, `E(B(x + ε) − x)`.
+    pub error_energy: f64,
+    /// Test images measured.
+    pub samples: usize,
+}
+
+/// Eq. 1 measured on one trained baseline pipeline: Gaussian noise at boundary 0, its energy at
+/// boundary `boundary` (after that many blocks) against the product of the blocks' squared
+/// spectral norms (BatchNorm folded, evaluation mode).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct CompoundingRow {
+    /// The model.
+    pub model_key: String,
+    /// Its condition.
+    pub condition: String,
+    /// Pipeline depth.
+    pub depth: usize,
+    /// Its seed.
+    pub seed: u64,
+    /// Noise level at boundary 0.
+    pub sigma: f64,
+    /// Boundary index (0 = where the noise enters).
+    pub boundary: usize,
+    /// Mean noise energy `E(x̃_k − x_k)` there.
+    pub noise_energy: f64,
+    /// That mean over the mean `E(ε_0)`.
+    pub measured_gain: f64,
+    /// Eq. 1's factor `Π_{j ≤ k} σ_max(W_j)²`.
+    pub bound_gain: f64,
+    /// Share of samples whose noise energy is within Eq. 1's bound.
+    pub share_within: f64,
+}
+
+/// The theory measured on a run's trained models (`results/theory.json`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TheoryResult {
+    /// `theory`.
+    pub experiment: String,
+    /// Preset of the models.
+    pub preset: String,
+    /// Their initialisation.
+    pub init: String,
+    /// What the preset changed (from the source experiments).
+    pub preset_changes: Vec<String>,
+    /// Test images per measurement.
+    pub test_images: usize,
+    /// Theorem 2.1 rows.
+    pub attenuation: Vec<AttenuationRow>,
+    /// Eq. 1 rows.
+    pub compounding: Vec<CompoundingRow>,
 }

@@ -55,5 +55,6 @@ pub fn result(rows: Vec<ResultRow>) -> ExperimentResult {
             std: Some(1.1),
         }],
         boundary_rms: Default::default(),
+        parameters: Default::default(),
     }
 }

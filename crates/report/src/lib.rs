@@ -3,7 +3,7 @@
 //! Everything a reader sees, built from result files only (no tensors, no simulator): the paper's
 //! tables with the paper's values beside ours ([`tables`]), the figures as PNG and SVG
 //! ([`figures`], drawn by [`plot`]), the claims table with verdicts ([`claims`]) and one
-//! self-contained HTML page ([`html`]).
+//! self-contained HTML page ([`html`]); the theory measured on trained models ([`theory`]).
 
 #![warn(missing_docs)]
 
@@ -15,5 +15,6 @@ pub mod html;
 pub mod plot;
 pub mod table;
 pub mod tables;
+pub mod theory;
 
 pub use table::Table;

@@ -34,6 +34,8 @@ pub fn condition_colour(name: &str) -> RGBColor {
         "baseline" | "off" => RGBColor(0xC0, 0x39, 0x2B),
         "penalty" => RGBColor(0x8E, 0x44, 0xAD),
         ecnp_core::results::PENALTY_SUM => RGBColor(0xD3, 0x54, 0x00),
+        "conservation_v2" => RGBColor(0x16, 0xA0, 0x85),
+        "bigger_baseline" => RGBColor(0xE7, 0x4C, 0x3C),
         "rmsnorm" => RGBColor(0x29, 0x80, 0xB9),
         "layernorm" => RGBColor(0xD4, 0xAC, 0x0D),
         "l2fixed" => RGBColor(0x2C, 0x3E, 0x50),

@@ -561,6 +561,25 @@ mod tests {
         };
         let t = robot_runs_table(&r);
         assert_eq!(t.rows, vec![vec!["depth_drift", "0.04", "5 / 7 (+20.0)", "6 / 6 (+0.0)", "7 / 9 (+20.0)", "2/3"]]);
+        let mut one = r.clone();
+        one.max_attempts = 1;
+        one.cells[1].successes = 15;
+        let t = robot_attempts_table(&[&r, &one]);
+        assert_eq!(t.header[2], "max_attempts 1: off / cons (gap pp)");
+        assert_eq!(t.rows, vec![vec!["depth_drift", "0.04", "18/30 / 15/30 (-10.0)", "18/30 / 22/30 (+13.3)"]]);
+    }
+
+    #[test]
+    fn parameters_table_puts_our_counts_beside_the_papers() {
+        let mut r = result(vec![row("baseline", 1, 0.0, 100.0), row("baseline", 2, 0.0, 100.0), row("conservation", 1, 0.0, 100.0)]);
+        r.parameters.insert("baseline1".into(), 61_578);
+        r.parameters.insert("baseline2".into(), 61_578);
+        r.parameters.insert("conservation1".into(), 61_000);
+        r.paper.push(PaperPoint { condition: "baseline".into(), depth: Some(2), norm: None, noise: "parameters".into(), sigma: 0.0, retained: 61_578.0, std: None });
+        let t = parameters_table(&[&r]).unwrap();
+        assert_eq!(t.header, ["condition", "depth 2 (ours)", "depth 2 (paper)"]);
+        assert_eq!(t.rows, vec![vec!["baseline", "61,578", "61,578"], vec!["conservation", "61,000", "–"]]);
+        assert!(parameters_table(&[&result(vec![])]).is_none());
     }
 
     #[test]
@@ -741,9 +760,112 @@ pub fn robot_runs_table(r: &ecnp_core::results::RobotResult) -> Table {
     Table { title: "Experiment 5 per run: the conservation gap in each run".into(), notes, header, rows }
 }
 
-/// The tables that compare two results (the fidelity studies), for those whose results are both
-/// among `results`: Experiment 1 under tch's init vs PyTorch's, and its seed-42 models with the
-/// cosine schedule stepped per epoch vs per step.
+/// Experiment 5's sensitivity to the grasp attempts allowed per trial: for each noise and σ,
+/// off / conservation successes and the gap under every `max_attempts` among `runs` (the main run
+/// and its `exp5_attempts<n>` runs), in attempt order.
+pub fn robot_attempts_table(runs: &[&ecnp_core::results::RobotResult]) -> Table {
+    let mut runs: Vec<_> = runs.to_vec();
+    runs.sort_by_key(|r| r.max_attempts);
+    let mut header = vec!["noise".to_string(), "σ (m)".into()];
+    for r in &runs {
+        header.push(format!("max_attempts {}: off / cons (gap pp)", r.max_attempts));
+    }
+    let cells = |r: &ecnp_core::results::RobotResult, noise: &str, sigma: f64| {
+        let f = |seam: &str| r.cells.iter().find(|c| c.noise == noise && sigma_key(c.sigma) == sigma_key(sigma) && c.seam == seam);
+        match (f("off"), f("conservation")) {
+            (Some(a), Some(b)) => {
+                let rate = |c: &ecnp_core::results::RobotCell| 100.0 * c.successes as f64 / c.trials.max(1) as f64;
+                format!("{}/{} / {}/{} ({:+.1})", a.successes, a.trials, b.successes, b.trials, rate(b) - rate(a))
+            }
+            _ => "–".into(),
+        }
+    };
+    let groups = runs.first().map(|r| distinct_values(r.cells.iter().map(|c| (c.noise.clone(), c.sigma.to_bits())))).unwrap_or_default();
+    let rows = groups
+        .iter()
+        .map(|(n, s)| {
+            let mut line = vec![n.clone(), sigma_key(f64::from_bits(*s))];
+            line.extend(runs.iter().map(|r| cells(r, n, f64::from_bits(*s))));
+            line
+        })
+        .collect();
+    let notes = vec![format!(
+        "preset: {} · the same trials (seeds, noise draws) under each max_attempts; the protocol's value is exp5.toml's, the others are a sensitivity table, not a tuning",
+        runs.first().map(|r| r.preset.as_str()).unwrap_or("")
+    )];
+    Table { title: "Experiment 5: success vs grasp attempts allowed per trial".into(), notes, header, rows }
+}
+
+/// The paper's Table 1 from our models: trainable parameters by condition and pipeline depth over
+/// every pipeline result among `results`, the paper's counts beside (its `parameters` points).
+pub fn parameters_table(results: &[&ExperimentResult]) -> Option<Table> {
+    let mut ours: BTreeMap<(String, usize), Vec<i64>> = BTreeMap::new();
+    let mut paper: BTreeMap<(String, usize), f64> = BTreeMap::new();
+    let mut order: Vec<String> = vec![];
+    for r in results {
+        for row in r.rows.iter().filter(|x| x.arch == "pipeline") {
+            let (Some(d), Some(n)) = (row.depth, r.parameters.get(&row.model_key)) else { continue };
+            let v = ours.entry((row.condition.clone(), d)).or_default();
+            if !v.contains(n) {
+                v.push(*n);
+            }
+            if !order.contains(&row.condition) {
+                order.push(row.condition.clone());
+            }
+        }
+        for p in r.paper.iter().filter(|p| p.noise == "parameters") {
+            if let Some(d) = p.depth {
+                paper.insert((p.condition.clone(), d), p.retained);
+                if !order.contains(&p.condition) {
+                    order.push(p.condition.clone());
+                }
+            }
+        }
+    }
+    if ours.is_empty() {
+        return None;
+    }
+    let mut depths: Vec<usize> = ours.keys().chain(paper.keys()).map(|(_, d)| *d).collect();
+    depths.sort();
+    depths.dedup();
+    let mut header = vec!["condition".to_string()];
+    for d in &depths {
+        header.push(format!("depth {d} (ours)"));
+        header.push(format!("depth {d} (paper)"));
+    }
+    let count = |n: i64| {
+        let s = n.to_string();
+        let mut out = String::new();
+        for (i, ch) in s.chars().enumerate() {
+            if i > 0 && (s.len() - i) % 3 == 0 {
+                out.push(',');
+            }
+            out.push(ch);
+        }
+        out
+    };
+    let rows = order
+        .iter()
+        .map(|c| {
+            let mut line = vec![c.clone()];
+            for d in &depths {
+                line.push(match ours.get(&(c.clone(), *d)).map(Vec::as_slice) {
+                    Some([n]) => count(*n),
+                    Some(v) if !v.is_empty() => format!("varies: {}", v.iter().map(|n| count(*n)).collect::<Vec<_>>().join(", ")),
+                    _ => "–".into(),
+                });
+                line.push(paper.get(&(c.clone(), *d)).map(|p| count(*p as i64)).unwrap_or("–".into()));
+            }
+            line
+        })
+        .collect();
+    let notes = vec!["trainable parameters of the models trained here (BatchNorm's weight and bias counted, running statistics not); – : not trained / not reported".into()];
+    Some(Table { title: "Table 1: parameters by condition and depth".into(), notes, header, rows })
+}
+
+/// The tables built from several results: the paper's Table 1, then the fidelity comparisons of
+/// two results where both are among `results` (Experiment 1 under tch's init vs PyTorch's, and its
+/// seed-42 models with the cosine schedule stepped per epoch vs per step).
 pub fn comparison_tables(results: &[AnyResult]) -> Vec<Table> {
     let find = |id: &str| {
         results.iter().find_map(|r| match r {
@@ -751,7 +873,21 @@ pub fn comparison_tables(results: &[AnyResult]) -> Vec<Table> {
             _ => None,
         })
     };
-    let mut v = vec![];
+    let vision: Vec<&ExperimentResult> = results.iter().filter_map(|r| match r {
+        AnyResult::Vision(v) => Some(v),
+        _ => None,
+    }).collect();
+    let mut v: Vec<Table> = parameters_table(&vision).into_iter().collect();
+    let robots: Vec<&ecnp_core::results::RobotResult> = results
+        .iter()
+        .filter_map(|r| match r {
+            AnyResult::Robot(x) if x.experiment == "exp5" || x.experiment.starts_with("exp5_attempts") => Some(x),
+            _ => None,
+        })
+        .collect();
+    if robots.len() > 1 {
+        v.push(robot_attempts_table(&robots));
+    }
     if let (Some(before), Some(after)) = (find("init_tch"), find("exp1")) {
         v.push(compare_table(
             "Initialisation before/after: Experiment 1 under tch's layer defaults vs PyTorch's reset_parameters",
@@ -780,6 +916,8 @@ pub enum AnyResult {
     Vision(ExperimentResult),
     /// Experiment 5.
     Robot(ecnp_core::results::RobotResult),
+    /// The theory measured on trained models.
+    Theory(ecnp_core::results::TheoryResult),
 }
 
 impl AnyResult {
@@ -787,7 +925,10 @@ impl AnyResult {
     pub fn from_json(bytes: &[u8]) -> Result<AnyResult, serde_json::Error> {
         match serde_json::from_slice::<ExperimentResult>(bytes) {
             Ok(v) => Ok(AnyResult::Vision(v)),
-            Err(e) => serde_json::from_slice(bytes).map(AnyResult::Robot).map_err(|_| e),
+            Err(e) => serde_json::from_slice(bytes)
+                .map(AnyResult::Robot)
+                .or_else(|_| serde_json::from_slice(bytes).map(AnyResult::Theory))
+                .map_err(|_| e),
         }
     }
 
@@ -796,6 +937,7 @@ impl AnyResult {
         match self {
             AnyResult::Vision(v) => &v.experiment,
             AnyResult::Robot(r) => &r.experiment,
+            AnyResult::Theory(t) => &t.experiment,
         }
     }
 
@@ -804,6 +946,7 @@ impl AnyResult {
         match self {
             AnyResult::Vision(v) => tables_for(v),
             AnyResult::Robot(r) => vec![robot_table(r), robot_runs_table(r)],
+            AnyResult::Theory(t) => crate::theory::tables(t),
         }
     }
 }

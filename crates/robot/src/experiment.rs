@@ -6,7 +6,7 @@
 //! perception error (a paired design).
 //!
 //! Trials run in parallel, one simulation per core. Each finished trial is appended as one JSON line
-//! to `robot/exp5-trials.jsonl` under the output folder; a run started again skips every trial
+//! to `robot/<name>-trials.jsonl` (`exp5-trials.jsonl`) under the output folder; a run started again skips every trial
 //! already there (a half-written last line from a kill is ignored and redone).
 
 use std::collections::{BTreeMap, HashMap};
@@ -101,6 +101,22 @@ impl Exp5Spec {
             return Exp5Spec::from_toml(&text, &path.display().to_string());
         }
         Exp5Spec::from_toml(BUILTIN, "built-in exp5.toml")
+    }
+
+    /// The same experiment with up to `max_attempts` grasp attempts per trial: for a value other
+    /// than the file's, a sensitivity run of its own, named `<name>_attempts<n>` (its trials and
+    /// result files carry that name, so they never mix with the main run's).
+    pub fn with_max_attempts(&self, max_attempts: usize) -> Result<Exp5Spec, RobotError> {
+        if max_attempts == 0 {
+            return Err(RobotError::Config("--max-attempts must be at least 1".into()));
+        }
+        let mut s = self.clone();
+        if max_attempts != self.sequencer.max_attempts {
+            s.sequencer.max_attempts = max_attempts;
+            s.name = format!("{}_attempts{max_attempts}", self.name);
+            s.title = format!("{} — up to {max_attempts} grasp attempt{} (sensitivity)", self.title, if max_attempts == 1 { "" } else { "s" });
+        }
+        Ok(s)
     }
 
     /// Trials per cell per run under `preset`, and what that changes.
@@ -239,7 +255,7 @@ pub fn run(
     let all = jobs(spec, trials);
     let dir = out.join("robot");
     std::fs::create_dir_all(&dir).map_err(|source| RobotError::Io { path: dir.clone(), source })?;
-    let trials_path: PathBuf = dir.join("exp5-trials.jsonl");
+    let trials_path: PathBuf = dir.join(format!("{}-trials.jsonl", spec.name));
     let mut done = read_done(&trials_path);
     let todo: Vec<TrialJob> = all.iter().filter(|j| !done.contains_key(&j.key())).cloned().collect();
     log(&format!("exp5: {} trials in the grid, {} already done, {} to run on {threads} threads", all.len(), all.len() - todo.len(), todo.len()));
@@ -364,12 +380,12 @@ fn summarise(
     }
 }
 
-/// Write `results/exp5.json` and `.csv` atomically.
+/// Write `results/<experiment>.json` and `.csv` atomically (`exp5`, or a sensitivity run's name).
 pub fn write_result(out: &Path, r: &RobotResult) -> Result<(), RobotError> {
     let dir = out.join("results");
     let io = |path: PathBuf| move |source| RobotError::Io { path, source };
     let json = serde_json::to_vec_pretty(r).expect("result serialises");
-    let p = dir.join("exp5.json");
+    let p = dir.join(format!("{}.json", r.experiment));
     ecnp_core::io::write_atomic(&p, &json).map_err(io(p.clone()))?;
     let mut csv = String::from("experiment,preset,noise,sigma,seam,successes,trials,per_run,placed,mean_attempts,wilson_lo,wilson_hi\n");
     for c in &r.cells {
@@ -379,6 +395,6 @@ pub fn write_result(out: &Path, r: &RobotResult) -> Result<(), RobotError> {
             r.experiment, r.preset, c.noise, c.sigma, c.seam, c.successes, c.trials, runs.join("|"), c.placed, c.mean_attempts, c.wilson_lo, c.wilson_hi
         ));
     }
-    let p = dir.join("exp5.csv");
+    let p = dir.join(format!("{}.csv", r.experiment));
     ecnp_core::io::write_atomic(&p, csv.as_bytes()).map_err(io(p.clone()))
 }

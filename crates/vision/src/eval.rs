@@ -189,7 +189,7 @@ mod tests {
     fn cached_front_equals_naive_forward_exactly() {
         tch::manual_seed(1);
         let vs = nn::VarStore::new(Device::Cpu);
-        let net = Arch::Pipeline(PipelineConfig { depth: 3, d: 16 }).init(&vs.root(), crate::model::InitScheme::Pytorch);
+        let net = Arch::Pipeline(PipelineConfig { depth: 3, d: 16, gate_hidden: None }).init(&vs.root(), crate::model::InitScheme::Pytorch);
         let images = Tensor::randn([50, 3, 32, 32], (Kind::Float, Device::Cpu));
         let labels = Tensor::randint(10, [50], (Kind::Int64, Device::Cpu));
         for cond in [Condition::Baseline, Condition::Conservation { e0: 16.0 }] {

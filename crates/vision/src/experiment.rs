@@ -36,6 +36,10 @@ pub struct ModelGrid {
     /// ResNet channel multiplier.
     #[serde(default = "default_width")]
     pub width: f64,
+    /// Hidden width of the blocks' learned gates, for the gated conditions (`conservation_v2`,
+    /// `bigger_baseline`); the other conditions of the grid keep the plain pipeline.
+    #[serde(default)]
+    pub gate_hidden: Option<i64>,
 }
 
 fn default_penalty_reduction() -> Vec<PenaltyReduction> {
@@ -304,13 +308,13 @@ impl ExperimentSpec {
                 }
             }
             let (arch, depth) = match point {
-                GridPoint::Depth(depth) => (Arch::Pipeline(PipelineConfig { depth, d: self.model.d }), Some(depth)),
+                GridPoint::Depth(depth) => (Arch::Pipeline(PipelineConfig { depth, d: self.model.d, gate_hidden: None }), Some(depth)),
                 GridPoint::Norm(norm) => (Arch::Resnet18(ResnetConfig { norm, width }), None),
             };
             for cname in &t.conditions {
                 // Conditions without E0 are trained once, not once per swept E0; likewise only the
                 // penalty is trained once per batch reduction.
-                let uses_e0 = matches!(cname.as_str(), "conservation" | "l2fixed");
+                let uses_e0 = matches!(cname.as_str(), "conservation" | "conservation_v2" | "l2fixed");
                 let e0s: Vec<f64> = if uses_e0 { t.e0.clone() } else { vec![t.e0[0]] };
                 let reductions = if cname == "penalty" { t.penalty_reduction.clone() } else { vec![PenaltyReduction::default()] };
                 for e0 in e0s {
@@ -319,6 +323,10 @@ impl ExperimentSpec {
                             let condition = Condition::from_name(cname, e0, t.lambda)
                                 .map_err(VisionError::Config)?
                                 .with_penalty_reduction(reduction);
+                            let arch = match arch {
+                                Arch::Pipeline(p) if condition.gated() => Arch::Pipeline(PipelineConfig { gate_hidden: self.model.gate_hidden, ..p }),
+                                other => other,
+                            };
                             let config = TrainConfig {
                                 arch,
                                 init: t.init,
@@ -369,7 +377,7 @@ impl ExperimentSpec {
 
 /// The experiment files shipped with the project, embedded so the binary runs anywhere; a file of
 /// the same name under `experiments/` in the working directory takes precedence.
-pub const BUILTIN: [(&str, &str); 10] = [
+pub const BUILTIN: [(&str, &str); 11] = [
     ("exp1", include_str!("../../../experiments/exp1.toml")),
     ("exp2", include_str!("../../../experiments/exp2.toml")),
     ("exp3", include_str!("../../../experiments/exp3.toml")),
@@ -380,6 +388,7 @@ pub const BUILTIN: [(&str, &str); 10] = [
     ("penalty", include_str!("../../../experiments/penalty.toml")),
     ("penalty_resnet", include_str!("../../../experiments/penalty_resnet.toml")),
     ("schedule", include_str!("../../../experiments/schedule.toml")),
+    ("v2", include_str!("../../../experiments/v2.toml")),
 ];
 
 /// Load experiment `name`: `experiments/<name>.toml` if present, else the built-in copy.
@@ -450,6 +459,15 @@ mod tests {
         assert_eq!(new("penalty_resnet", &e4), 2, "one batch-sum penalty per norm");
         assert_eq!(new("schedule", &e1), 3, "three per-step models at seed 42");
         assert_eq!(new("init_tch", &e1), 15, "every model again under tch's init");
+        assert_eq!(new("v2", &e1), 10, "V2 and BiggerBaseline × 5 seeds");
+        let v2 = load("v2", None).unwrap().resolve("paper", "fp").unwrap();
+        for m in &v2.models {
+            let Arch::Pipeline(p) = m.config.arch else { panic!() };
+            assert_eq!(p.gate_hidden.is_some(), m.config.condition.gated(), "{:?}", m.config.condition);
+            if p.gate_hidden.is_some() {
+                assert_eq!(m.config.arch.parameters(), 98_698);
+            }
+        }
         let tch = load("init_tch", None).unwrap().resolve("paper", "fp").unwrap();
         assert!(tch.models.iter().all(|m| m.config.init == InitScheme::Tch));
         let e1 = load("exp1", None).unwrap().resolve("paper", "fp").unwrap();

@@ -14,6 +14,7 @@ pub mod checkpoint;
 pub mod eval;
 pub mod experiment;
 pub mod reproduce;
+pub mod theory;
 
 pub use error::VisionError;
 

@@ -15,7 +15,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use ecnp_core::results::{ExperimentResult, ResultRow};
+use ecnp_core::results::{AttenuationRow, CompoundingRow, ExperimentResult, ResultRow, TheoryResult};
 use indicatif::{ProgressBar, ProgressStyle};
 use tch::{Device, Tensor};
 
@@ -24,7 +24,8 @@ use crate::data::{Cifar10, Normalization, Split};
 use crate::error::VisionError;
 use crate::eval::{self, Cell};
 use crate::experiment::{ModelJob, Resolved};
-use crate::model::{Arch, BoundaryNet};
+use crate::model::{Arch, BoundaryNet, Condition};
+use crate::theory;
 use crate::train::{self, EPOCH_HEADER, TrainData};
 
 /// What every experiment of a run shares.
@@ -176,10 +177,12 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
     };
     let mut rows = vec![];
     let mut boundary_rms = BTreeMap::new();
+    let mut parameters = BTreeMap::new();
     let total = r.models.len();
     for (i, job) in r.models.iter().enumerate() {
         let tag = format!("[{} {}/{}]", r.spec.name, i + 1, total);
         let (meta, net) = ensure_model(ctx, job, &r.preset, (&tx, &ty), &tag)?;
+        parameters.insert(meta.key.clone(), job.config.arch.parameters());
         let mut done = read_evals(&ctx.out, &meta.key);
         let label = |c: &Cell| format!("{}/{test_tag}", c.label(&meta.key));
         let missing: Vec<&Cell> = r.cells.iter().filter(|c| !done.contains_key(&label(c))).collect();
@@ -247,6 +250,7 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
         rows,
         paper: r.spec.paper.clone(),
         boundary_rms,
+        parameters,
     };
     write_result(&ctx.out, &result)?;
     Ok(result)
@@ -275,6 +279,81 @@ fn row(job: &ModelJob, meta: &ModelMeta, c: &Cell, acc: f64, clean: f64, snr_sca
         clean_accuracy: clean,
         retained: if clean > 0.0 { 100.0 * acc / clean } else { 0.0 },
     }
+}
+
+/// The noise levels the theory is measured at.
+pub const THEORY_SIGMAS: [f64; 5] = [0.1, 0.2, 0.5, 1.0, 2.0];
+
+/// Measure the theory (`crate::theory`) on the trained pipeline models of `sources`: Theorem 2.1 on
+/// every conservation model, Eq. 1 on every baseline. Trains nothing: models of a source not yet
+/// trained under `ctx.out` are left out, and the log says which experiment to run to include them.
+/// Writes `results/theory.json`.
+pub fn run_theory(ctx: &mut Context<'_>, sources: &[Resolved]) -> Result<TheoryResult, VisionError> {
+    let first = sources.first().ok_or_else(|| VisionError::Config("the theory needs at least one source experiment".into()))?;
+    let test_split = subset(&ctx.data.test, first.test_per_class);
+    let (tx, ty) = ctx.tensors(&test_split);
+    let mut seen = std::collections::BTreeSet::new();
+    let (mut attenuation, mut compounding) = (vec![], vec![]);
+    let mut changes = vec![];
+    for r in sources {
+        let mut missing = vec![];
+        for c in &r.changes {
+            if !changes.contains(c) {
+                changes.push(c.clone());
+            }
+        }
+        for job in &r.models {
+            let key = job.config.key();
+            let cond = job.config.condition;
+            let kind = match (job.config.arch, cond) {
+                (Arch::Pipeline(_), Condition::Conservation { .. }) => "attenuation",
+                (Arch::Pipeline(_), Condition::Baseline) => "compounding",
+                _ => continue,
+            };
+            if !seen.insert(key.clone()) {
+                continue;
+            }
+            if !checkpoint::exists(&ctx.out, &key) {
+                missing.push(key);
+                continue;
+            }
+            let (_meta, _vs, net) = checkpoint::load(&ctx.out, &key, ctx.device)?;
+            let front = eval::front(net.as_ref(), &cond, &tx, &ty, 1000);
+            for sigma in THEORY_SIGMAS {
+                let seed = theory::seed(job.config.seed, &key, kind, sigma);
+                if kind == "attenuation" {
+                    let row = AttenuationRow { model_key: key.clone(), condition: cond.name().into(), e0: cond.e0().unwrap_or(0.0), seed: job.config.seed, ..Default::default() };
+                    attenuation.push(theory::attenuation(net.as_ref(), &cond, &front, sigma, seed, row)?);
+                } else {
+                    let gains = net.block_gains().expect("a plain pipeline has block gains");
+                    let row = CompoundingRow { model_key: key.clone(), condition: cond.name().into(), depth: job.depth.unwrap_or(0), seed: job.config.seed, ..Default::default() };
+                    compounding.extend(theory::compounding(net.as_ref(), &cond, &front, sigma, seed, &gains, &row)?);
+                }
+            }
+            ctx.say(&format!("theory: {kind} measured on model {key} ({}, {})", job.config.arch.describe(), cond.name()));
+        }
+        if !missing.is_empty() {
+            ctx.say(&format!(
+                "theory: {} model(s) of {} not trained under {} yet, left out (run `ecnp reproduce {}` to include them)",
+                missing.len(),
+                r.spec.name,
+                ctx.out.display(),
+                r.spec.name
+            ));
+        }
+    }
+    let result = TheoryResult {
+        experiment: "theory".into(),
+        preset: first.preset.clone(),
+        init: first.spec.train.init.name().into(),
+        preset_changes: changes,
+        test_images: test_split.len(),
+        attenuation,
+        compounding,
+    };
+    let json = serde_json::to_vec_pretty(&result).expect("theory serialises");
+    write_atomic(&ctx.out.join("results").join("theory.json"), &json)?;
+    Ok(result)
 }
 
 /// Write `results/<exp>.json` and `.csv` atomically.

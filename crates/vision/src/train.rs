@@ -13,7 +13,7 @@ use tch::{Device, Kind, Tensor, nn, nn::OptimizerConfig};
 
 use crate::data::augment::augment;
 use crate::error::VisionError;
-use crate::model::{Arch, BoundaryNet, Condition, InitScheme, PenaltyReduction};
+use crate::model::{Arch, BoundaryNet, Condition, InitScheme, PenaltyReduction, PipelineConfig};
 use crate::ops;
 
 /// How the learning rate moves over the run.
@@ -107,6 +107,15 @@ impl TrainConfig {
                     return bad(format!("resnet width must be in (0, 4], got {}", r.width));
                 }
             }
+        }
+        let gated = matches!(self.arch, Arch::Pipeline(PipelineConfig { gate_hidden: Some(h), .. }) if h > 0);
+        if self.condition.gated() != gated {
+            return bad(format!(
+                "condition {} {} a gated pipeline (model.gate_hidden); got {}",
+                self.condition.name(),
+                if self.condition.gated() { "needs" } else { "does not run on" },
+                self.arch.describe()
+            ));
         }
         if self.init == InitScheme::Torchvision && !matches!(self.arch, Arch::Resnet18(_)) {
             return bad(format!(
@@ -300,7 +309,7 @@ mod tests {
 
     fn config(condition: Condition) -> TrainConfig {
         TrainConfig {
-            arch: Arch::Pipeline(PipelineConfig { depth: 3, d: 16 }),
+            arch: Arch::Pipeline(PipelineConfig { depth: 3, d: 16, gate_hidden: None }),
             init: InitScheme::Pytorch,
             condition,
             seed: 5,

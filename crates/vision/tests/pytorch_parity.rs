@@ -109,7 +109,7 @@ fn check_case(case: &str, arch: Arch, condition: Condition) {
 
 #[test]
 fn pipeline_matches_pytorch_in_every_condition() {
-    let arch = Arch::Pipeline(PipelineConfig { depth: 3, d: 64 });
+    let arch = Arch::Pipeline(PipelineConfig { depth: 3, d: 64, gate_hidden: None });
     let penalty = |reduction| Condition::Penalty { lambda: 1e-3, reduction };
     for (case, cond) in [
         ("pipeline-baseline", Condition::Baseline),
@@ -143,7 +143,7 @@ fn fan_in(shape: &[i64]) -> i64 {
 #[test]
 fn pytorch_scheme_follows_pytorch_formulas_layer_by_layer() {
     let archs = [
-        Arch::Pipeline(PipelineConfig { depth: 5, d: 64 }),
+        Arch::Pipeline(PipelineConfig { depth: 5, d: 64, gate_hidden: Some(192) }),
         Arch::Resnet18(ResnetConfig { norm: Norm::Bn, width: 1.0 }),
         Arch::Resnet18(ResnetConfig { norm: Norm::None, width: 0.5 }),
     ];

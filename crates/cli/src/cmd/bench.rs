@@ -35,7 +35,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
     let (device, threads) = a.run.setup()?;
     tch::manual_seed(0);
     let vs = nn::VarStore::new(device);
-    let net = Arch::Pipeline(PipelineConfig { depth: 2, d: 64 }).init(&vs.root(), InitScheme::Pytorch);
+    let net = Arch::Pipeline(PipelineConfig { depth: 2, d: 64, gate_hidden: None }).init(&vs.root(), InitScheme::Pytorch);
     let mut opt = nn::Adam::default().build(&vs, 1e-3)?;
     let cond = Condition::Baseline;
     let x = Tensor::randn([256, 3, 32, 32], (Kind::Float, device));

@@ -18,7 +18,8 @@ pub struct TablesArgs {
     /// A heading line for the Markdown file.
     #[arg(long, default_value = "Results")]
     pub heading: String,
-    /// Only these experiments (comma-separated ids, e.g. `exp1,exp2,exp3`).
+    /// Only these experiments (comma-separated ids, e.g. `exp1,exp2,exp3`); `comparisons` adds the
+    /// tables built across results (Table 1, the fidelity comparisons), from every result.
     #[arg(long, value_delimiter = ',')]
     pub only: Option<Vec<String>>,
 }
@@ -44,28 +45,37 @@ pub fn read_results(dir: &std::path::Path) -> Result<Vec<AnyResult>> {
     Ok(out)
 }
 
-/// Every table of `results`: each result's own, then the comparisons between them.
-fn all_tables(results: &[AnyResult]) -> Vec<ecnp_report::table::Table> {
-    let mut v: Vec<_> = results.iter().flat_map(|r| r.tables()).collect();
-    v.extend(ecnp_report::tables::comparison_tables(results));
+/// The name `--only` takes for the tables built across results.
+const COMPARISONS: &str = "comparisons";
+
+/// The tables of `results` that `only` selects (all when None): each result's own, then the
+/// comparisons across every result.
+fn selected_tables(results: &[AnyResult], only: Option<&[String]>) -> Vec<ecnp_report::table::Table> {
+    let wants = |id: &str| only.is_none_or(|o| o.iter().any(|x| x == id));
+    let mut v: Vec<_> = results.iter().filter(|r| wants(r.id())).flat_map(|r| r.tables()).collect();
+    if wants(COMPARISONS) {
+        v.extend(ecnp_report::tables::comparison_tables(results));
+    }
     v
 }
 
 /// Print every table of `results`.
 pub fn print_tables(results: &[AnyResult]) {
-    for t in all_tables(results) {
+    for t in selected_tables(results, None) {
         println!("{}", t.to_text());
     }
 }
 
 /// Run `tables`.
 pub fn run(a: TablesArgs) -> Result<()> {
-    let mut results = read_results(&a.results)?;
+    let results = read_results(&a.results)?;
+    let tables = selected_tables(&results, a.only.as_deref());
     if let Some(only) = &a.only {
-        results.retain(|r| only.contains(&r.id().to_string()));
-        anyhow::ensure!(!results.is_empty(), "--only {}: no such results under {}", only.join(","), a.results.display());
+        anyhow::ensure!(!tables.is_empty(), "--only {}: no such results under {}", only.join(","), a.results.display());
     }
-    print_tables(&results);
+    for t in &tables {
+        println!("{}", t.to_text());
+    }
     if let Some(md) = a.markdown {
         let only = a.only.as_ref().map(|o| format!(" --only {}", o.join(","))).unwrap_or_default();
         let mut s = format!(
@@ -73,7 +83,7 @@ pub fn run(a: TablesArgs) -> Result<()> {
             a.heading,
             a.results.display()
         );
-        for t in all_tables(&results) {
+        for t in &tables {
             s.push_str(&t.to_markdown());
         }
         ecnp_vision::checkpoint::write_atomic(&md, s.as_bytes())?;

@@ -69,7 +69,7 @@ pub fn run(a: TrainArgs) -> Result<()> {
     let (_, cifar, norm) = a.run.load_data()?;
     let fingerprint = reproduce::fingerprint(&cifar);
     let config = TrainConfig {
-        arch: Arch::Pipeline(PipelineConfig { depth: a.depth, d: a.d }),
+        arch: Arch::Pipeline(PipelineConfig { depth: a.depth, d: a.d, gate_hidden: None }),
         init: a.init,
         condition,
         seed: a.seed,

@@ -69,6 +69,15 @@ pub enum Condition {
         /// The energy budget `E0`.
         e0: f64,
     },
+    /// §5.2's Conservation V2: conservation as Algorithm 1, on a pipeline whose blocks carry a
+    /// learned gate (`gate_hidden`), which redistributes each block's energy non-uniformly before
+    /// `C` restores the total.
+    ConservationV2 {
+        /// The energy budget `E0`.
+        e0: f64,
+    },
+    /// §5.2's BiggerBaseline: the gated pipeline of V2 (same parameters) without any operator.
+    BiggerBaseline,
     /// Control: `x / RMS(x)` (no gain) at entry, after every block and after noise.
     Rmsnorm,
     /// Control: per-sample layer normalisation without affine parameters at the same places.
@@ -102,6 +111,8 @@ impl Condition {
             Condition::Baseline => "baseline",
             Condition::Penalty { .. } => "penalty",
             Condition::Conservation { .. } => "conservation",
+            Condition::ConservationV2 { .. } => "conservation_v2",
+            Condition::BiggerBaseline => "bigger_baseline",
             Condition::Rmsnorm => "rmsnorm",
             Condition::Layernorm => "layernorm",
             Condition::L2fixed { .. } => "l2fixed",
@@ -124,6 +135,8 @@ impl Condition {
             Condition::Baseline => "Baseline",
             Condition::Penalty { .. } => "Energy Penalty",
             Condition::Conservation { .. } => "Conservation",
+            Condition::ConservationV2 { .. } => "Conservation V2",
+            Condition::BiggerBaseline => "BiggerBaseline",
             Condition::Rmsnorm => "RMSNorm",
             Condition::Layernorm => "LayerNorm",
             Condition::L2fixed { .. } => "L2-fixed",
@@ -136,12 +149,15 @@ impl Condition {
             "baseline" => Condition::Baseline,
             "penalty" => Condition::Penalty { lambda, reduction: PenaltyReduction::default() },
             "conservation" => Condition::Conservation { e0 },
+            "conservation_v2" => Condition::ConservationV2 { e0 },
+            "bigger_baseline" => Condition::BiggerBaseline,
             "rmsnorm" => Condition::Rmsnorm,
             "layernorm" => Condition::Layernorm,
             "l2fixed" => Condition::L2fixed { e0 },
             other => {
                 return Err(format!(
-                    "unknown condition '{other}' (expected baseline, penalty, conservation, rmsnorm, layernorm or l2fixed)"
+                    "unknown condition '{other}' (expected baseline, penalty, conservation, conservation_v2, \
+                     bigger_baseline, rmsnorm, layernorm or l2fixed)"
                 ));
             }
         })
@@ -166,16 +182,21 @@ impl Condition {
     /// The energy budget E0, if this condition has one.
     pub fn e0(&self) -> Option<f64> {
         match self {
-            Condition::Conservation { e0 } | Condition::L2fixed { e0 } => Some(*e0),
+            Condition::Conservation { e0 } | Condition::ConservationV2 { e0 } | Condition::L2fixed { e0 } => Some(*e0),
             _ => None,
         }
+    }
+
+    /// Whether this condition runs on the gated pipeline (§5.2's V2 and BiggerBaseline).
+    pub fn gated(&self) -> bool {
+        matches!(self, Condition::ConservationV2 { .. } | Condition::BiggerBaseline)
     }
 
     /// Applied once to module A's output.
     pub fn entry(&self, x: &Tensor) -> Tensor {
         match self {
-            Condition::Baseline | Condition::Penalty { .. } => x.shallow_clone(),
-            Condition::Conservation { e0 } | Condition::L2fixed { e0 } => ops::budget(x, *e0),
+            Condition::Baseline | Condition::Penalty { .. } | Condition::BiggerBaseline => x.shallow_clone(),
+            Condition::Conservation { e0 } | Condition::ConservationV2 { e0 } | Condition::L2fixed { e0 } => ops::budget(x, *e0),
             Condition::Rmsnorm => rms_normalise(x),
             Condition::Layernorm => layer_normalise(x),
         }
@@ -184,8 +205,8 @@ impl Condition {
     /// Applied to a block's raw output `y` given the block's input `x_prev`.
     pub fn after_block(&self, x_prev: &Tensor, y: &Tensor) -> Tensor {
         match self {
-            Condition::Baseline | Condition::Penalty { .. } => y.shallow_clone(),
-            Condition::Conservation { .. } => ops::conserve(x_prev, y),
+            Condition::Baseline | Condition::Penalty { .. } | Condition::BiggerBaseline => y.shallow_clone(),
+            Condition::Conservation { .. } | Condition::ConservationV2 { .. } => ops::conserve(x_prev, y),
             Condition::L2fixed { e0 } => ops::budget(y, *e0),
             Condition::Rmsnorm => rms_normalise(y),
             Condition::Layernorm => layer_normalise(y),
@@ -195,8 +216,8 @@ impl Condition {
     /// Applied after a noise injection, given the activation before the noise.
     pub fn after_noise(&self, clean: &Tensor, noisy: &Tensor) -> Tensor {
         match self {
-            Condition::Baseline | Condition::Penalty { .. } => noisy.shallow_clone(),
-            Condition::Conservation { .. } => ops::conserve(clean, noisy),
+            Condition::Baseline | Condition::Penalty { .. } | Condition::BiggerBaseline => noisy.shallow_clone(),
+            Condition::Conservation { .. } | Condition::ConservationV2 { .. } => ops::conserve(clean, noisy),
             Condition::L2fixed { e0 } => ops::budget(noisy, *e0),
             Condition::Rmsnorm => rms_normalise(noisy),
             Condition::Layernorm => layer_normalise(noisy),
@@ -256,7 +277,7 @@ mod tests {
         use crate::model::{Arch, PipelineConfig};
         tch::manual_seed(3);
         let vs = tch::nn::VarStore::new(Device::Cpu);
-        let net = Arch::Pipeline(PipelineConfig { depth: 4, d: 16 }).init(&vs.root(), crate::model::InitScheme::Pytorch);
+        let net = Arch::Pipeline(PipelineConfig { depth: 4, d: 16, gate_hidden: None }).init(&vs.root(), crate::model::InitScheme::Pytorch);
         let x = Tensor::randn([6, 3, 32, 32], (Kind::Float, Device::Cpu));
         let (c, l) = (Condition::Conservation { e0: 16.0 }, Condition::L2fixed { e0: 16.0 });
         let noise = Tensor::randn([6, 16], (Kind::Float, Device::Cpu)) * 0.5;

@@ -93,12 +93,15 @@ pub fn linear(p: nn::Path, i: i64, o: i64, scheme: InitScheme) -> nn::Linear {
     nn::linear(p, i, o, cfg)
 }
 
+/// BatchNorm's eps (PyTorch's default).
+pub const BN_EPS: f64 = 1e-5;
+
 fn batch_norm_config(scheme: InitScheme) -> nn::BatchNormConfig {
     let ws_init = match scheme {
         InitScheme::Pytorch | InitScheme::Torchvision => nn::Init::Const(1.0),
         InitScheme::Tch => nn::Init::Uniform { lo: 0.0, up: 1.0 },
     };
-    nn::BatchNormConfig { eps: 1e-5, momentum: 0.1, affine: true, ws_init, bs_init: nn::Init::Const(0.0), ..Default::default() }
+    nn::BatchNormConfig { eps: BN_EPS, momentum: 0.1, affine: true, ws_init, bs_init: nn::Init::Const(0.0), ..Default::default() }
 }
 
 /// BatchNorm over `[N, C]` features.

@@ -53,6 +53,12 @@ pub trait BoundaryNet {
         inject: Inject<'_>,
     ) -> Result<TailOutput, VisionError>;
 
+    /// Eq. 1's factor of each processing block: `σ_max(W)²` of its linear map with BatchNorm
+    /// folded in evaluation mode (`diag(γ/√(var + eps))·W`), where the net has such blocks.
+    fn block_gains(&self) -> Option<Vec<f64>> {
+        None
+    }
+
     /// The clean forward pass.
     fn forward(&self, images: &Tensor, condition: &Condition, train: bool) -> Result<TailOutput, VisionError> {
         let a = self.features(images, condition, train);
@@ -92,10 +98,20 @@ impl Arch {
         }
     }
 
+    /// Its trainable parameter count (BatchNorm's weight and bias counted, running statistics not).
+    pub fn parameters(&self) -> i64 {
+        let vs = nn::VarStore::new(tch::Device::Cpu);
+        let _net = self.init(&vs.root(), InitScheme::Pytorch);
+        pipeline::trainable_parameters(&vs)
+    }
+
     /// A short description for logs and tables.
     pub fn describe(&self) -> String {
         match self {
-            Arch::Pipeline(c) => format!("pipeline depth {} d {}", c.depth, c.d),
+            Arch::Pipeline(c) => match c.gate_hidden {
+                Some(h) => format!("pipeline depth {} d {} gate {h}", c.depth, c.d),
+                None => format!("pipeline depth {} d {}", c.depth, c.d),
+            },
             Arch::Resnet18(c) => format!("resnet18 norm {} width ×{}", c.norm.name(), c.width),
         }
     }

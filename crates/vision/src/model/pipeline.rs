@@ -5,6 +5,11 @@
 //! * **K − 1 processing blocks** `f_k(x) = ReLU(BN(W_k x + b_k))`, `W_k ∈ R^{d×d}`.
 //! * **Head** Linear(d → 10), never conserved.
 //!
+//! * **Gate** (only with `gate_hidden`, for §5.2's Conservation V2 and its parameter-matched
+//!   BiggerBaseline): each block's raw output is multiplied by a learned per-dimension gate
+//!   `g = sigmoid(W₂·ReLU(W₁·[x_prev; y] + b₁) + b₂) ∈ (0, 1)^d` before the condition's hook, so
+//!   under conservation the block's energy is redistributed non-uniformly across neurons.
+//!
 //! A depth-K pipeline has K module boundaries: after module A and after each block. Boundary 0 is
 //! where Experiments 1 and 3 inject noise; Experiment 2 injects at all K.
 //!
@@ -13,7 +18,7 @@
 
 use serde::{Deserialize, Serialize};
 use tch::nn::{self, Module};
-use tch::Tensor;
+use tch::{Kind, Tensor};
 
 use crate::error::VisionError;
 use crate::model::condition::Condition;
@@ -27,6 +32,10 @@ pub struct PipelineConfig {
     pub depth: usize,
     /// Feature dimension d.
     pub d: i64,
+    /// Hidden width of each block's learned gate (None: no gate, the paper's pipeline). Absent
+    /// from the serialised config when None, so gate-less model keys do not depend on it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gate_hidden: Option<i64>,
 }
 
 impl PipelineConfig {
@@ -47,7 +56,11 @@ impl PipelineConfig {
         let blocks = (1..self.depth)
             .map(|k| {
                 let p = vs / format!("block{k}");
-                Block { linear: init::linear(&p / "linear", self.d, self.d, scheme), bn: init::batch_norm1d(&p / "bn", self.d, scheme) }
+                let gate = self.gate_hidden.map(|h| Gate {
+                    hidden: init::linear(&p / "gate" / "hidden", 2 * self.d, h, scheme),
+                    out: init::linear(&p / "gate" / "out", h, self.d, scheme),
+                });
+                Block { linear: init::linear(&p / "linear", self.d, self.d, scheme), bn: init::batch_norm1d(&p / "bn", self.d, scheme), gate }
             })
             .collect();
         let head = init::linear(vs / "head", self.d, 10, scheme);
@@ -69,6 +82,22 @@ struct ModuleA {
 struct Block {
     linear: nn::Linear,
     bn: nn::BatchNorm,
+    gate: Option<Gate>,
+}
+
+/// A block's learned gate: `[x_prev; y]` (2d) → hidden → d, sigmoid.
+#[derive(Debug)]
+struct Gate {
+    hidden: nn::Linear,
+    out: nn::Linear,
+}
+
+impl Gate {
+    /// # Shapes
+    /// `x_prev`, `y`: `[N, d]` → `[N, d]` in (0, 1)
+    fn forward(&self, x_prev: &Tensor, y: &Tensor) -> Tensor {
+        Tensor::cat(&[x_prev, y], 1).apply(&self.hidden).relu().apply(&self.out).sigmoid()
+    }
 }
 
 /// The pipeline's layers.
@@ -126,11 +155,34 @@ impl BoundaryNet for Pipeline {
         let mut boundaries = vec![x.shallow_clone()];
         for (k, block) in self.blocks.iter().enumerate() {
             let y = x.apply(&block.linear).apply_t(&block.bn, train).relu();
+            let y = match &block.gate {
+                Some(g) => g.forward(&x, &y) * y,
+                None => y,
+            };
             let y = condition.after_block(&x, &y);
             x = cross(k + 1, y, condition, inject)?;
             boundaries.push(x.shallow_clone());
         }
         Ok(TailOutput { logits: self.head.forward(&x), boundaries })
+    }
+
+    /// The squared spectral norm of each block's BN-folded linear map; None for gated blocks (the
+    /// gate makes the block's map depend on its input).
+    fn block_gains(&self) -> Option<Vec<f64>> {
+        let _g = tch::no_grad_guard();
+        self.blocks
+            .iter()
+            .map(|b| {
+                if b.gate.is_some() {
+                    return None;
+                }
+                let gamma = b.bn.ws.as_ref().map(|w| w.to_kind(Kind::Double)).unwrap_or_else(|| b.bn.running_var.ones_like().to_kind(Kind::Double));
+                let scale = gamma / (b.bn.running_var.to_kind(Kind::Double) + init::BN_EPS).sqrt();
+                let w = b.linear.ws.to_kind(Kind::Double) * scale.unsqueeze(1);
+                // σ_max(W)² is the largest eigenvalue of Wᵀ·W.
+                Some(w.tr().matmul(&w).linalg_eigvalsh("L").max().double_value(&[]))
+            })
+            .collect()
     }
 }
 
@@ -149,15 +201,57 @@ mod tests {
         // Paper, Table 1: 61,578 at depth 2 and 74,442 at depth 5 for d = 64.
         for (depth, want) in [(2, 61_578), (5, 74_442)] {
             let vs = nn::VarStore::new(Device::Cpu);
-            let _p = PipelineConfig { depth, d: 64 }.init(&vs.root(), InitScheme::Pytorch);
+            let _p = PipelineConfig { depth, d: 64, gate_hidden: None }.init(&vs.root(), InitScheme::Pytorch);
             assert_eq!(trainable_parameters(&vs), want, "depth {depth}");
         }
     }
 
     #[test]
+    fn the_gated_pipeline_has_the_papers_v2_parameter_count() {
+        // §5.2: Conservation V2 (and BiggerBaseline, parameter-matched) has 98,698 parameters at
+        // depth 2; a gate of hidden width 3d = 192 gives exactly that.
+        let vs = nn::VarStore::new(Device::Cpu);
+        let _p = PipelineConfig { depth: 2, d: 64, gate_hidden: Some(192) }.init(&vs.root(), InitScheme::Pytorch);
+        assert_eq!(trainable_parameters(&vs), 98_698);
+    }
+
+    #[test]
+    fn gated_conservation_still_conserves() {
+        let vs = nn::VarStore::new(Device::Cpu);
+        let p = PipelineConfig { depth: 3, d: 16, gate_hidden: Some(48) }.init(&vs.root(), InitScheme::Pytorch);
+        let x = Tensor::randn([5, 3, 32, 32], (Kind::Float, Device::Cpu));
+        let out = p.forward(&x, &Condition::ConservationV2 { e0: 16.0 }, false).unwrap();
+        for b in &out.boundaries {
+            for e in crate::ops::to_vec_f32(&crate::ops::energy(b)) {
+                assert!((e - 16.0).abs() < 1e-3, "{e}");
+            }
+        }
+        // BiggerBaseline is the same network without the operators: same weights, other logits,
+        // and its boundary energies are whatever the layers make.
+        let big = p.forward(&x, &Condition::BiggerBaseline, false).unwrap();
+        assert!(!big.logits.allclose(&out.logits, 1e-4, 1e-4, false));
+        assert!(crate::ops::to_vec_f32(&crate::ops::energy(&big.boundaries[1])).iter().any(|e| (e - 16.0).abs() > 0.1));
+    }
+
+    #[test]
+    fn block_gains_are_the_folded_spectral_norms() {
+        // At init (BN weight 1, var 1) the folded map is W/√(1 + eps): its σ_max² is that of W.
+        let vs = nn::VarStore::new(Device::Cpu);
+        let p = PipelineConfig { depth: 3, d: 16, gate_hidden: None }.init(&vs.root(), InitScheme::Pytorch);
+        let g = p.block_gains().unwrap();
+        assert_eq!(g.len(), 2);
+        let w = vs.variables()["block1.linear.weight"].to_kind(Kind::Double);
+        let (_, s, _) = w.svd(true, false);
+        let want = s.max().double_value(&[]).powi(2) / (1.0 + init::BN_EPS);
+        assert!((g[0] / want - 1.0).abs() < 1e-9, "{} vs {want}", g[0]);
+        let gated = PipelineConfig { depth: 2, d: 16, gate_hidden: Some(8) }.init(&(&vs.root() / "g"), InitScheme::Pytorch);
+        assert!(gated.block_gains().is_none());
+    }
+
+    #[test]
     fn shapes_and_boundaries() {
         let vs = nn::VarStore::new(Device::Cpu);
-        let p = PipelineConfig { depth: 4, d: 16 }.init(&vs.root(), InitScheme::Pytorch);
+        let p = PipelineConfig { depth: 4, d: 16, gate_hidden: None }.init(&vs.root(), InitScheme::Pytorch);
         let x = Tensor::randn([5, 3, 32, 32], (Kind::Float, Device::Cpu));
         let out = p.forward(&x, &Condition::Conservation { e0: 16.0 }, false).unwrap();
         assert_eq!(out.logits.size(), vec![5, 10]);
