@@ -22,15 +22,18 @@ use crate::model::{BoundaryNet, Condition};
 use crate::noise;
 use crate::ops;
 
-/// Gaussian noise of level `sigma` at boundary 0 of every front batch; calls `each` with the clean
-/// boundary-0 activation, the noise, and the clean and noisy tail outputs' boundaries.
+/// What [`with_noise_at_first`] hands each front batch: the clean boundary-0 activation, the noise,
+/// and the clean and noisy tail outputs' boundaries.
+type Visit<'a> = &'a mut dyn FnMut(&Tensor, &Tensor, &[Tensor], &[Tensor]);
+
+/// Gaussian noise of level `sigma` at boundary 0 of every front batch, each batch handed to `each`.
 fn with_noise_at_first(
     net: &dyn BoundaryNet,
     condition: &Condition,
     front: &Front,
     sigma: f64,
     seed: u64,
-    each: &mut dyn FnMut(&Tensor, &Tensor, &[Tensor], &[Tensor]),
+    each: Visit<'_>,
 ) -> Result<(), VisionError> {
     let _g = tch::no_grad_guard();
     let noise = Noise::new(NoiseKind::Gaussian, sigma)?;
