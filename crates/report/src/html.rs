@@ -80,17 +80,11 @@ pub fn read_results(run: &Path) -> R<BTreeMap<String, AnyResult>> {
 }
 
 fn vision<'a>(m: &'a BTreeMap<String, AnyResult>, id: &str) -> Option<&'a ExperimentResult> {
-    match m.get(id) {
-        Some(AnyResult::Vision(v)) => Some(v),
-        _ => None,
-    }
+    m.get(id).and_then(AnyResult::as_vision)
 }
 
 fn robot<'a>(m: &'a BTreeMap<String, AnyResult>, id: &str) -> Option<&'a RobotResult> {
-    match m.get(id) {
-        Some(AnyResult::Robot(v)) => Some(v),
-        _ => None,
-    }
+    m.get(id).and_then(AnyResult::as_robot)
 }
 
 const STYLE: &str = "body{font-family:'DejaVu Sans',sans-serif;max-width:1180px;margin:2em auto;padding:0 1em;color:#222}\
@@ -186,8 +180,7 @@ pub fn build(run: &Path, out: &Path) -> R<PathBuf> {
         _ => body.push_str("<p>Not run.</p>\n"),
     }
     body.push_str("<h2 id=\"fidelity\">Fidelity studies: initialisation, the penalty's reduction, the schedule</h2>\n<p>Where the paper leaves a setting of its PyTorch harness unsaid, or where our library's defaults differ from PyTorch's, the alternatives are measured here. Every model of this page starts from PyTorch's <code>reset_parameters</code> unless a table says otherwise.</p>\n");
-    let all: Vec<AnyResult> = res.values().cloned().collect();
-    let comparisons = crate::tables::comparison_tables(&all);
+    let comparisons = crate::tables::comparison_tables(res.values());
     for t in &comparisons {
         body.push_str(&table_html(t));
     }

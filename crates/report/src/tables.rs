@@ -866,24 +866,15 @@ pub fn parameters_table(results: &[&ExperimentResult]) -> Option<Table> {
 /// The tables built from several results: the paper's Table 1, then the fidelity comparisons of
 /// two results where both are among `results` (Experiment 1 under tch's init vs PyTorch's, and its
 /// seed-42 models with the cosine schedule stepped per epoch vs per step).
-pub fn comparison_tables(results: &[AnyResult]) -> Vec<Table> {
-    let find = |id: &str| {
-        results.iter().find_map(|r| match r {
-            AnyResult::Vision(v) if v.experiment == id => Some(v),
-            _ => None,
-        })
-    };
-    let vision: Vec<&ExperimentResult> = results.iter().filter_map(|r| match r {
-        AnyResult::Vision(v) => Some(v),
-        _ => None,
-    }).collect();
+pub fn comparison_tables<'a>(results: impl IntoIterator<Item = &'a AnyResult>) -> Vec<Table> {
+    let results: Vec<&AnyResult> = results.into_iter().collect();
+    let vision: Vec<&ExperimentResult> = results.iter().filter_map(|r| r.as_vision()).collect();
+    let find = |id: &str| vision.iter().copied().find(|v| v.experiment == id);
     let mut v: Vec<Table> = parameters_table(&vision).into_iter().collect();
     let robots: Vec<&ecnp_core::results::RobotResult> = results
         .iter()
-        .filter_map(|r| match r {
-            AnyResult::Robot(x) if x.experiment == "exp5" || x.experiment.starts_with("exp5_attempts") => Some(x),
-            _ => None,
-        })
+        .filter_map(|r| r.as_robot())
+        .filter(|x| x.experiment == "exp5" || x.experiment.starts_with("exp5_attempts"))
         .collect();
     if robots.len() > 1 {
         v.push(robot_attempts_table(&robots));
@@ -929,6 +920,22 @@ impl AnyResult {
                 .map(AnyResult::Robot)
                 .or_else(|_| serde_json::from_slice(bytes).map(AnyResult::Theory))
                 .map_err(|_| e),
+        }
+    }
+
+    /// The vision result, if it is one.
+    pub fn as_vision(&self) -> Option<&ExperimentResult> {
+        match self {
+            AnyResult::Vision(v) => Some(v),
+            _ => None,
+        }
+    }
+
+    /// The robot result, if it is one.
+    pub fn as_robot(&self) -> Option<&ecnp_core::results::RobotResult> {
+        match self {
+            AnyResult::Robot(r) => Some(r),
+            _ => None,
         }
     }
 

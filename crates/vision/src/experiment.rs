@@ -314,9 +314,10 @@ impl ExperimentSpec {
             for cname in &t.conditions {
                 // Conditions without E0 are trained once, not once per swept E0; likewise only the
                 // penalty is trained once per batch reduction.
-                let uses_e0 = matches!(cname.as_str(), "conservation" | "conservation_v2" | "l2fixed");
-                let e0s: Vec<f64> = if uses_e0 { t.e0.clone() } else { vec![t.e0[0]] };
-                let reductions = if cname == "penalty" { t.penalty_reduction.clone() } else { vec![PenaltyReduction::default()] };
+                // The condition itself says which settings it has (no list of names to keep in step).
+                let kind = Condition::from_name(cname, t.e0[0], t.lambda).map_err(VisionError::Config)?;
+                let e0s: Vec<f64> = if kind.e0().is_some() { t.e0.clone() } else { vec![t.e0[0]] };
+                let reductions = if kind.penalty().is_some() { t.penalty_reduction.clone() } else { vec![PenaltyReduction::default()] };
                 for e0 in e0s {
                     for &reduction in &reductions {
                         for &seed in &t.seeds {

@@ -305,9 +305,10 @@ pub fn run_theory(ctx: &mut Context<'_>, sources: &[Resolved]) -> Result<TheoryR
         for job in &r.models {
             let key = job.config.key();
             let cond = job.config.condition;
-            let kind = match (job.config.arch, cond) {
-                (Arch::Pipeline(_), Condition::Conservation { .. }) => "attenuation",
-                (Arch::Pipeline(_), Condition::Baseline) => "compounding",
+            // Theorem 2.1 on conservation pipelines, Eq. 1 (with the blocks' gains) on baselines.
+            let eq1 = match (job.config.arch, cond) {
+                (Arch::Pipeline(_), Condition::Conservation { .. }) => false,
+                (Arch::Pipeline(_), Condition::Baseline) => true,
                 _ => continue,
             };
             if !seen.insert(key.clone()) {
@@ -319,15 +320,20 @@ pub fn run_theory(ctx: &mut Context<'_>, sources: &[Resolved]) -> Result<TheoryR
             }
             let (_meta, _vs, net) = checkpoint::load(&ctx.out, &key, ctx.device)?;
             let front = eval::front(net.as_ref(), &cond, &tx, &ty, 1000);
+            // The spectral gains depend on the weights only: once per model, not once per σ.
+            let gains = eq1.then(|| net.block_gains().expect("a plain pipeline has block gains"));
+            let kind = if eq1 { "compounding" } else { "attenuation" };
             for sigma in THEORY_SIGMAS {
                 let seed = theory::seed(job.config.seed, &key, kind, sigma);
-                if kind == "attenuation" {
-                    let row = AttenuationRow { model_key: key.clone(), condition: cond.name().into(), e0: cond.e0().unwrap_or(0.0), seed: job.config.seed, ..Default::default() };
-                    attenuation.push(theory::attenuation(net.as_ref(), &cond, &front, sigma, seed, row)?);
-                } else {
-                    let gains = net.block_gains().expect("a plain pipeline has block gains");
-                    let row = CompoundingRow { model_key: key.clone(), condition: cond.name().into(), depth: job.depth.unwrap_or(0), seed: job.config.seed, ..Default::default() };
-                    compounding.extend(theory::compounding(net.as_ref(), &cond, &front, sigma, seed, &gains, &row)?);
+                match &gains {
+                    Some(gains) => {
+                        let row = CompoundingRow { model_key: key.clone(), condition: cond.name().into(), depth: job.depth.unwrap_or(0), seed: job.config.seed, ..Default::default() };
+                        compounding.extend(theory::compounding(net.as_ref(), &cond, &front, sigma, seed, gains, &row)?);
+                    }
+                    None => {
+                        let row = AttenuationRow { model_key: key.clone(), condition: cond.name().into(), e0: cond.e0().unwrap_or(0.0), seed: job.config.seed, ..Default::default() };
+                        attenuation.push(theory::attenuation(net.as_ref(), &cond, &front, sigma, seed, row)?);
+                    }
                 }
             }
             ctx.say(&format!("theory: {kind} measured on model {key} ({}, {})", job.config.arch.describe(), cond.name()));
