@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use ecnp_vision::model::{Arch, Condition, InitScheme, Norm, PenaltyReduction, PipelineConfig, ResnetConfig};
-use ecnp_vision::train;
+use ecnp_vision::train::{self, Schedule};
 use tch::nn::{self, OptimizerConfig};
 use tch::{Device, Kind, Tensor};
 
@@ -132,6 +132,27 @@ fn resnet18_matches_pytorch_with_and_without_bn() {
         ] {
             check_case(&format!("resnet18-{tag}-{cond}"), arch, c);
         }
+    }
+}
+
+#[test]
+fn cosine_schedules_match_pytorchs_cosine_annealing_lr() {
+    // 30 epochs of 196 steps (50,000 images at batch 256), lr 1e-3, as Experiment 1.
+    let t = read("schedule");
+    let (epochs, steps, base) = (30, 196, 1e-3);
+    let per_epoch = Vec::<f64>::try_from(&t["per_epoch"]).unwrap();
+    let per_step = Vec::<f64>::try_from(&t["per_step"]).unwrap();
+    assert_eq!((per_epoch.len(), per_step.len()), (epochs, epochs * steps));
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * base;
+    for (e, want) in per_epoch.iter().enumerate() {
+        for s in [0, steps - 1] {
+            let got = Schedule::CosinePerEpoch.lr(base, e, epochs, s, steps);
+            assert!(close(got, *want), "epoch {e} step {s}: {got} vs PyTorch's {want}");
+        }
+    }
+    for (i, want) in per_step.iter().enumerate() {
+        let got = Schedule::CosinePerStep.lr(base, i / steps, epochs, i % steps, steps);
+        assert!(close(got, *want), "step {i}: {got} vs PyTorch's {want}");
     }
 }
 

@@ -7,7 +7,8 @@ For each case (architecture x condition) this writes `<out>/<case>.safetensors` 
   expect.eval    logits in eval mode from the initial weights;
   expect.train   logits in train mode (batch statistics), same weights;
   expect.loss    the training loss of that forward (cross-entropy, plus the penalty);
-  after.<name>   every parameter and buffer after one Adam step (lr 1e-3) on that loss.
+  after.<name>   every parameter and buffer after one Adam step (lr 1e-3) on that loss;
+and `<out>/schedule.safetensors`: CosineAnnealingLR's learning rate per epoch and per step.
 The Rust test loads init.*, runs the same sequence with ecnp's models, losses and tch's Adam, and
 compares. The operators below are written out from the paper's definitions, independently of ecnp.
 
@@ -189,10 +190,28 @@ def case(name, model, lam, reduction, out, batch):
     save_file(tensors, str(out / f"{name}.safetensors"))
 
 
+def schedules(out, epochs=30, steps=196, lr=1e-3):
+    """The learning rate CosineAnnealingLR gives, stepped once per epoch (T_max = epochs) and once per
+    step (T_max = epochs * steps): what each epoch / step trains with."""
+    def run(t_max, n):
+        p = torch.nn.Parameter(torch.zeros(1))
+        opt = torch.optim.Adam([p], lr=lr)
+        sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=t_max)
+        lrs = []
+        for _ in range(n):
+            lrs.append(opt.param_groups[0]["lr"])
+            opt.step()
+            sched.step()
+        return torch.tensor(lrs, dtype=torch.float64)
+
+    save_file({"per_epoch": run(epochs, epochs), "per_step": run(epochs * steps, epochs * steps)}, str(out / "schedule.safetensors"))
+
+
 def main():
     out = Path(sys.argv[1])
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)
+    schedules(out)
     for cond, lam, red in [("baseline", 0.0, ""), ("penalty", 1e-3, "batch_mean"), ("penalty", 1e-3, "batch_sum"), ("conservation", 0.0, "")]:
         torch.manual_seed(7)
         name = f"pipeline-{cond}{'-' + red if red else ''}"
