@@ -33,11 +33,11 @@ DATA_DIR ?= $(if $(ECNP_DATA_DIR),,$(wildcard $(SHARED)/data/cifar-10-batches-bi
 CARGO := cargo
 BIN   := target/release/ecnp
 
-.PHONY: help setup build test reproduce bench tables clean-deps
+.PHONY: help setup build lint test reproduce bench tables clean-deps
 
 help:
 	@echo "make reproduce   set up, then run the main job (PRESET=$(PRESET), OUT=$(OUT))"
-	@echo "make test        set up, then run the whole test suite"
+	@echo "make test        set up, check formatting and clippy, then run the whole test suite"
 	@echo "make bench       training/eval throughput, ecnp vs PyTorch on this machine"
 
 setup:
@@ -54,7 +54,12 @@ else
   TEST_MODEL_DIR := $(ECNP_MENAGERIE_DIR)
 endif
 
-test: setup
+# Formatting and every clippy warning fail the build (rustfmt.toml holds the settings).
+lint: setup
+	$(CARGO) fmt --all --check
+	$(CARGO) clippy --release --workspace --all-targets -- -D warnings
+
+test: lint
 	ECNP_DATA_DIR="$(TEST_DATA_DIR)" ECNP_MENAGERIE_DIR="$(TEST_MODEL_DIR)" $(CARGO) test --release --workspace
 
 reproduce: build

@@ -7,16 +7,8 @@ use std::process::Command;
 use ecnp_vision::data::synthetic;
 
 fn ecnp(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_ecnp"))
-        .args(args)
-        .env_remove("ECNP_DATA_DIR")
-        .output()
-        .expect("run ecnp");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    let out = Command::new(env!("CARGO_BIN_EXE_ecnp")).args(args).env_remove("ECNP_DATA_DIR").output().expect("run ecnp");
+    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
 }
 
 #[test]

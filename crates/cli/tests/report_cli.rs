@@ -38,7 +38,7 @@ fn write_results(dir: &Path) {
     let e1 = ExperimentResult {
         experiment: "exp1".into(),
         title: "Experiment 1".into(),
-        table: "seeds".into(),
+        table: ecnp_core::results::TableKind::Seeds,
         init: "pytorch".into(),
         preset: "smoke".into(),
         preset_changes: vec!["epochs 30 → 1".into()],
@@ -119,7 +119,16 @@ fn report_builds_and_renders_in_chromium() {
     let profile = tmp.path().join("profile");
     let shot = tmp.path().join("shot.png");
     let url = format!("file://{}", rep.join("index.html").display());
-    let flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync"];
+    let flags = [
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+    ];
     let dom = Command::new(chromium).args(flags).arg(format!("--user-data-dir={}", profile.display())).arg("--dump-dom").arg(&url).output().unwrap();
     assert!(dom.status.success(), "{}", String::from_utf8_lossy(&dom.stderr));
     let dom = String::from_utf8_lossy(&dom.stdout);

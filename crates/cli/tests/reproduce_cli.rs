@@ -44,10 +44,7 @@ fn result(out: &Path, exp: &str) -> ExperimentResult {
 
 fn finished_models(out: &Path) -> Vec<PathBuf> {
     let Ok(rd) = std::fs::read_dir(out.join("models")) else { return vec![] };
-    let mut v: Vec<PathBuf> = rd
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.join("meta.json").is_file())
-        .collect();
+    let mut v: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.join("meta.json").is_file()).collect();
     v.sort();
     v
 }
@@ -217,10 +214,7 @@ fn smoke_reproduce_then_kill_and_resume() {
     assert_eq!(eval(&["--condition", "rmsnorm"]), own);
 
     // No temporary folders are left behind.
-    let leftovers: Vec<_> = std::fs::read_dir(resumed.join("models"))
-        .unwrap()
-        .filter_map(|e| e.ok())
-        .filter(|e| e.file_name().to_string_lossy().contains(".tmp."))
-        .collect();
+    let leftovers: Vec<_> =
+        std::fs::read_dir(resumed.join("models")).unwrap().filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().contains(".tmp.")).collect();
     assert!(leftovers.is_empty(), "stray temporaries: {leftovers:?}");
 }

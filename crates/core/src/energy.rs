@@ -48,10 +48,12 @@ impl Scalar for f64 {
 
 /// Activation energy `E(x) = ‖x‖²`, accumulated in `f64`.
 pub fn energy<T: Scalar>(x: &[T]) -> f64 {
-    x.iter().map(|v| {
-        let v = v.to_f64();
-        v * v
-    }).sum()
+    x.iter()
+        .map(|v| {
+            let v = v.to_f64();
+            v * v
+        })
+        .sum()
 }
 
 /// Per-slot energy density `E(x)/d`. An empty slice has density 0.
@@ -163,11 +165,7 @@ pub fn budget_batch_in_place<T: Scalar>(x: &mut [T], d: usize, e0: f64) -> Resul
 }
 
 /// [`budget_density_in_place`] for every sample of a row-major `[n, d]` batch.
-pub fn budget_density_batch_in_place<T: Scalar>(
-    x: &mut [T],
-    d: usize,
-    rho0: f64,
-) -> Result<(), CoreError> {
+pub fn budget_density_batch_in_place<T: Scalar>(x: &mut [T], d: usize, rho0: f64) -> Result<(), CoreError> {
     batch_len(x.len(), d)?;
     check_budget(rho0)?;
     for row in x.chunks_exact_mut(d) {
@@ -177,12 +175,7 @@ pub fn budget_density_batch_in_place<T: Scalar>(
 }
 
 /// [`conserve_in_place`] sample by sample: `x_in` is `[n, d1]`, `y` is `[n, d2]`.
-pub fn conserve_batch_in_place<T: Scalar>(
-    x_in: &[T],
-    d1: usize,
-    y: &mut [T],
-    d2: usize,
-) -> Result<(), CoreError> {
+pub fn conserve_batch_in_place<T: Scalar>(x_in: &[T], d1: usize, y: &mut [T], d2: usize) -> Result<(), CoreError> {
     paired_rows(x_in, d1, y, d2)?;
     for (xr, yr) in x_in.chunks_exact(d1).zip(y.chunks_exact_mut(d2)) {
         conserve_in_place(xr, yr);
@@ -191,12 +184,7 @@ pub fn conserve_batch_in_place<T: Scalar>(
 }
 
 /// [`conserve_density_in_place`] sample by sample: `x_in` is `[n, d1]`, `y` is `[n, d2]`.
-pub fn conserve_density_batch_in_place<T: Scalar>(
-    x_in: &[T],
-    d1: usize,
-    y: &mut [T],
-    d2: usize,
-) -> Result<(), CoreError> {
+pub fn conserve_density_batch_in_place<T: Scalar>(x_in: &[T], d1: usize, y: &mut [T], d2: usize) -> Result<(), CoreError> {
     paired_rows(x_in, d1, y, d2)?;
     for (xr, yr) in x_in.chunks_exact(d1).zip(y.chunks_exact_mut(d2)) {
         conserve_density_in_place(xr, yr);
@@ -296,20 +284,14 @@ mod tests {
         for e in energy_batch(&x, 3).unwrap() {
             assert!(rel(e, 4.0) < 1e-6, "{e}"); // f32 rounding of the scaled values
         }
-        assert_eq!(
-            budget_batch_in_place(&mut x, 4, 4.0),
-            Err(CoreError::RaggedBatch { len: 6, sample_len: 4 })
-        );
+        assert_eq!(budget_batch_in_place(&mut x, 4, 4.0), Err(CoreError::RaggedBatch { len: 6, sample_len: 4 }));
         let xin = vec![1.0f64, 1.0, 2.0, 2.0]; // rows: E = 2, 8
         let mut y = vec![3.0f64, 0.0, 0.0, 0.0, 0.0, 1.0]; // [2, 3]
         conserve_batch_in_place(&xin, 2, &mut y, 3).unwrap();
         let e = energy_batch(&y, 3).unwrap();
         assert!(rel(e[0], 2.0) < 1e-12 && rel(e[1], 8.0) < 1e-12);
         let mut y3 = vec![1.0f64; 9];
-        assert_eq!(
-            conserve_batch_in_place(&xin, 2, &mut y3, 3),
-            Err(CoreError::LengthMismatch { left: 2, right: 3 })
-        );
+        assert_eq!(conserve_batch_in_place(&xin, 2, &mut y3, 3), Err(CoreError::LengthMismatch { left: 2, right: 3 }));
     }
 
     #[test]

@@ -57,4 +57,29 @@ pub enum CoreError {
         /// How many it got.
         got: usize,
     },
+    /// A preset name that is not smoke, quick or paper.
+    #[error("unknown preset '{0}' (expected smoke, quick or paper)")]
+    UnknownPreset(String),
+    /// An experiment file without the section of the preset asked for.
+    #[error("experiment {experiment} defines no '{preset}' preset (add [presets.{preset}] to its file, or use another preset)")]
+    MissingPreset {
+        /// The experiment's id.
+        experiment: String,
+        /// The preset asked for.
+        preset: &'static str,
+    },
+    /// An experiment file with a `[presets.paper]` section.
+    #[error("presets.paper: paper is the protocol itself; write it as the file's own settings, not as a preset")]
+    PaperPresetDefined,
+    /// An experiment id that is not in the registry.
+    #[error("unknown experiment '{id}' (expected one of: {known})")]
+    UnknownExperiment {
+        /// The id asked for.
+        id: String,
+        /// The registry's ids, comma-separated.
+        known: String,
+    },
+    /// A condition name that is not one of the closed set.
+    #[error("unknown condition '{0}' (expected baseline, penalty, conservation, conservation_v2, bigger_baseline, rmsnorm, layernorm or l2fixed)")]
+    UnknownCondition(String),
 }

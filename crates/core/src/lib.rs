@@ -9,15 +9,22 @@
 
 #![warn(missing_docs)]
 
+pub mod condition;
 pub mod energy;
 pub mod error;
 pub mod io;
 pub mod noise;
 pub mod position;
+pub mod preset;
+pub mod progress;
+pub mod registry;
 pub mod results;
 pub mod rng;
 pub mod stats;
 
+pub use condition::ConditionKind;
 pub use energy::{ENERGY_FLOOR, Scalar};
 pub use error::CoreError;
 pub use noise::{Noise, NoiseKind};
+pub use preset::Preset;
+pub use progress::Progress;

@@ -37,13 +37,7 @@ pub enum NoiseKind {
 
 impl NoiseKind {
     /// All kinds, in the paper's order.
-    pub const ALL: [NoiseKind; 5] = [
-        NoiseKind::Gaussian,
-        NoiseKind::SystematicBias,
-        NoiseKind::Adversarial,
-        NoiseKind::Dropout,
-        NoiseKind::DepthDrift,
-    ];
+    pub const ALL: [NoiseKind; 5] = [NoiseKind::Gaussian, NoiseKind::SystematicBias, NoiseKind::Adversarial, NoiseKind::Dropout, NoiseKind::DepthDrift];
 
     /// The snake-case name used in configs and result files.
     pub fn name(self) -> &'static str {
@@ -77,13 +71,10 @@ impl std::fmt::Display for NoiseKind {
 impl std::str::FromStr for NoiseKind {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        NoiseKind::ALL
-            .into_iter()
-            .find(|k| k.name() == s)
-            .ok_or_else(|| {
-                let names: Vec<_> = NoiseKind::ALL.iter().map(|k| k.name()).collect();
-                format!("unknown noise kind '{s}' (expected one of {})", names.join(", "))
-            })
+        NoiseKind::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| {
+            let names: Vec<_> = NoiseKind::ALL.iter().map(|k| k.name()).collect();
+            format!("unknown noise kind '{s}' (expected one of {})", names.join(", "))
+        })
     }
 }
 
@@ -126,13 +117,7 @@ impl Noise {
 
     /// As [`Noise::apply`], but a systematic bias uses the given vector (drawn once per evaluation by
     /// [`Noise::draw_bias`]), so that every batch of an evaluation sees the same offset.
-    pub fn apply_with_bias<T: Scalar, R: Rng>(
-        &self,
-        x: &mut [T],
-        d: usize,
-        bias: Option<&[f64]>,
-        rng: &mut R,
-    ) -> Result<(), CoreError> {
+    pub fn apply_with_bias<T: Scalar, R: Rng>(&self, x: &mut [T], d: usize, bias: Option<&[f64]>, rng: &mut R) -> Result<(), CoreError> {
         batch_len(x.len(), d)?;
         let s = self.sigma;
         match self.kind {
@@ -219,11 +204,7 @@ mod tests {
         let x = ramp(50 * 16);
         let mut y = x.clone();
         noise(NoiseKind::SystematicBias, 0.3).apply(&mut y, 16, &mut seeded(2)).unwrap();
-        let offsets: Vec<Vec<f64>> = y
-            .chunks(16)
-            .zip(x.chunks(16))
-            .map(|(a, b)| a.iter().zip(b).map(|(u, v)| u - v).collect())
-            .collect();
+        let offsets: Vec<Vec<f64>> = y.chunks(16).zip(x.chunks(16)).map(|(a, b)| a.iter().zip(b).map(|(u, v)| u - v).collect()).collect();
         for o in &offsets[1..] {
             for (a, b) in o.iter().zip(&offsets[0]) {
                 assert!((a - b).abs() < 1e-12);
@@ -232,9 +213,7 @@ mod tests {
         assert!(offsets[0].iter().any(|v| v.abs() > 1e-3));
         // A fixed bias passed in is used exactly.
         let mut z = vec![0.0f32; 6];
-        noise(NoiseKind::SystematicBias, 1.0)
-            .apply_with_bias(&mut z, 3, Some(&[1.0, 2.0, 3.0]), &mut seeded(0))
-            .unwrap();
+        noise(NoiseKind::SystematicBias, 1.0).apply_with_bias(&mut z, 3, Some(&[1.0, 2.0, 3.0]), &mut seeded(0)).unwrap();
         assert_eq!(z, vec![1.0, 2.0, 3.0, 1.0, 2.0, 3.0]);
     }
 

@@ -27,8 +27,7 @@ pub enum PositionNoiseKind {
 
 impl PositionNoiseKind {
     /// All kinds, in the paper's Table 7 order.
-    pub const ALL: [PositionNoiseKind; 3] =
-        [PositionNoiseKind::Gaussian, PositionNoiseKind::SystematicBias, PositionNoiseKind::DepthDrift];
+    pub const ALL: [PositionNoiseKind; 3] = [PositionNoiseKind::Gaussian, PositionNoiseKind::SystematicBias, PositionNoiseKind::DepthDrift];
 
     /// The snake-case name used in configs and results.
     pub fn name(self) -> &'static str {
@@ -59,6 +58,37 @@ impl PositionNoiseKind {
             }
             PositionNoiseKind::DepthDrift => [0.0, 0.0, n()],
         }
+    }
+}
+
+/// Which seam a trial runs, before calibration: what an experiment file lists.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SeamMode {
+    /// No operator at the seam (the baseline).
+    Off,
+    /// Conservation with the calibrated `E0`.
+    Conservation,
+}
+
+impl SeamMode {
+    /// Both modes, baseline first.
+    pub const ALL: [SeamMode; 2] = [SeamMode::Off, SeamMode::Conservation];
+
+    /// The name in files, flags and results.
+    pub fn name(self) -> &'static str {
+        match self {
+            SeamMode::Off => "off",
+            SeamMode::Conservation => "conservation",
+        }
+    }
+}
+
+impl std::str::FromStr for SeamMode {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<SeamMode, String> {
+        SeamMode::ALL.into_iter().find(|m| m.name() == s).ok_or_else(|| format!("seam '{s}' is not one of off, conservation"))
     }
 }
 
@@ -128,10 +158,7 @@ mod tests {
         let g = PositionNoiseKind::Gaussian.draw(0.02, &mut rng);
         assert!(g[0] != g[1] && g[1] != g[2]);
         let n = 4000;
-        let var = (0..n)
-            .map(|_| PositionNoiseKind::DepthDrift.draw(0.04, &mut rng)[2].powi(2))
-            .sum::<f64>()
-            / n as f64;
+        let var = (0..n).map(|_| PositionNoiseKind::DepthDrift.draw(0.04, &mut rng)[2].powi(2)).sum::<f64>() / n as f64;
         assert!((var.sqrt() - 0.04).abs() < 0.002);
         assert_eq!(PositionNoiseKind::Gaussian.draw(0.0, &mut rng), [0.0; 3]);
     }

@@ -6,9 +6,23 @@
 
 use serde::{Deserialize, Serialize};
 
-/// The condition name of result rows whose penalty was reduced by the batch sum (the batch-mean
-/// penalty, the default, is `penalty`): a variant of its own in every table and figure.
-pub const PENALTY_SUM: &str = "penalty_sum";
+pub use crate::condition::PENALTY_SUM;
+
+/// Which table layout presents an experiment's rows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TableKind {
+    /// Conditions × σ over seeds (Table 2).
+    Seeds,
+    /// Conditions × depth (Table 3).
+    Depth,
+    /// Conditions × noise kind (Table 4).
+    Noise,
+    /// ResNet-18 with and without BatchNorm (Tables 5–6).
+    Resnet,
+    /// Conditions × E0 (the budget sweep).
+    E0,
+}
 
 /// One measured cell: a trained model evaluated under one noise setting.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -85,7 +99,7 @@ pub struct ExperimentResult {
     /// Human title.
     pub title: String,
     /// Which table layout presents it.
-    pub table: String,
+    pub table: TableKind,
     /// The layer initialisation every model of it started from (`pytorch`, `torchvision`, `tch`).
     #[serde(default = "legacy_init")]
     pub init: String,
@@ -189,7 +203,7 @@ mod tests {
         let r = ExperimentResult {
             experiment: "exp1".into(),
             title: "t".into(),
-            table: "seeds".into(),
+            table: TableKind::Seeds,
             init: "pytorch".into(),
             preset: "smoke".into(),
             preset_changes: vec![],
@@ -222,7 +236,7 @@ mod tests {
         let mut v = serde_json::to_value(ExperimentResult {
             experiment: "exp1".into(),
             title: "t".into(),
-            table: "seeds".into(),
+            table: TableKind::Seeds,
             init: "pytorch".into(),
             preset: "quick".into(),
             preset_changes: vec![],

@@ -183,12 +183,16 @@ pub fn claims(ev: &Evidence<'_>) -> Vec<Claim> {
         "+31 … +43 pp".into(),
         p2,
         e2.and_then(|r| {
-            let gaps: Vec<f64> = (2..=5)
-                .flat_map(|d| [0.1, 0.2].map(|s| Some(at_depth(r, "conservation", d, s)? - at_depth(r, "baseline", d, s)?)))
-                .flatten()
-                .collect();
+            let gaps: Vec<f64> =
+                (2..=5).flat_map(|d| [0.1, 0.2].map(|s| Some(at_depth(r, "conservation", d, s)? - at_depth(r, "baseline", d, s)?))).flatten().collect();
             let (lo, hi) = (gaps.iter().copied().fold(f64::INFINITY, f64::min), gaps.iter().copied().fold(f64::NEG_INFINITY, f64::max));
-            let v = if lo >= 31.0 && hi <= 43.0 { Verdict::Holds } else if lo > 0.0 { Verdict::Partly } else { Verdict::DoesNotHold };
+            let v = if lo >= 31.0 && hi <= 43.0 {
+                Verdict::Holds
+            } else if lo > 0.0 {
+                Verdict::Partly
+            } else {
+                Verdict::DoesNotHold
+            };
             (!gaps.is_empty()).then(|| (format!("{lo:+.1} … {hi:+.1} pp"), v))
         }),
     );
@@ -248,7 +252,13 @@ pub fn claims(ev: &Evidence<'_>) -> Vec<Claim> {
             .collect();
         m(&gaps)
     };
-    b.push("abstract (5), conclusion (5)", "Exp 5: average conservation advantage on depth drift (3 σ, 90 trials each)", "+18.9 pp".into(), p5, e5.and_then(|r| eff(gap5(r, "depth_drift"), 18.9)));
+    b.push(
+        "abstract (5), conclusion (5)",
+        "Exp 5: average conservation advantage on depth drift (3 σ, 90 trials each)",
+        "+18.9 pp".into(),
+        p5,
+        e5.and_then(|r| eff(gap5(r, "depth_drift"), 18.9)),
+    );
     b.push(
         "abstract (5)",
         "Exp 5: conservation is neutral on isotropic Gaussian noise (average gap within ±5 pp)",

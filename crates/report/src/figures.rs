@@ -6,6 +6,7 @@
 //! * Figure 3 (Experiment 5): verified grasps per noise type and σ, off vs conservation, Wilson 95%.
 //! * Controls and the E0 sweep: retained vs σ per condition (raw and SNR-matched σ).
 
+use ecnp_core::condition::names::{BASELINE, CONSERVATION, L2FIXED};
 use std::path::Path;
 
 use ecnp_core::results::{ExperimentResult, ResultRow, RobotResult};
@@ -15,7 +16,7 @@ use plotters::style::RGBColor;
 use crate::plot::{BarPanel, Figure, Line, LinePanel, Panel, condition_colour, ordered, palette, write_figure, write_figure_sized};
 use crate::tables::{distinct_values, several_budgets, sigma_key, variant_label, variants_of};
 
-type R<T> = Result<T, Box<dyn std::error::Error>>;
+use crate::error::Result as R;
 
 /// One line to draw: legend label, colour, dashed, and which rows it averages.
 type Variant = (String, RGBColor, bool, Box<dyn Fn(&ResultRow) -> bool>);
@@ -66,7 +67,7 @@ fn advantage(r: &ExperimentResult, sigma: f64, pred: &dyn Fn(&ResultRow) -> bool
         .iter()
         .filter_map(|seed| {
             let at = |c: &str| mean(&values(r, sigma, &|x| pred(x) && x.seed == *seed && x.condition == c)).ok();
-            Some(at("conservation")? - at("baseline")?)
+            Some(at(CONSERVATION)? - at(BASELINE)?)
         })
         .collect();
     summary(&diffs)
@@ -93,10 +94,9 @@ fn condition_lines(r: &ExperimentResult, extra: impl Fn(&ResultRow) -> bool + Co
             } else {
                 condition_colour(c)
             };
-            let pred: Box<dyn Fn(&ResultRow) -> bool> =
-                Box::new(move |x| x.condition == c2 && x.e0.map(sigma_key) == e2 && extra(x));
+            let pred: Box<dyn Fn(&ResultRow) -> bool> = Box::new(move |x| x.condition == c2 && x.e0.map(sigma_key) == e2 && extra(x));
             // l2fixed computes conservation's function: dashed, so the line it covers shows through.
-            (label, colour, c == "baseline" || c == "l2fixed", pred)
+            (label, colour, c == BASELINE || c == L2FIXED, pred)
         })
         .collect();
     sigma_lines(r, variants)
@@ -115,10 +115,7 @@ pub fn figure1(dir: &Path, e1: Option<&ExperimentResult>, e2: Option<&Experiment
             lines: condition_lines(r, |_| true),
         }));
         let conds = distinct_values(r.rows.iter().map(|x| x.condition.clone()));
-        let vals: Vec<(f64, f64, f64)> = conds
-            .iter()
-            .filter_map(|c| summary(&values(r, 0.2, &|x| x.condition == *c)))
-            .collect();
+        let vals: Vec<(f64, f64, f64)> = conds.iter().filter_map(|c| summary(&values(r, 0.2, &|x| x.condition == *c))).collect();
         panels.push(Panel::Bars(BarPanel {
             title: "Exp 1: retained at σ = 0.2 (95% CI)".into(),
             x_label: String::new(),
@@ -132,7 +129,7 @@ pub fn figure1(dir: &Path, e1: Option<&ExperimentResult>, e2: Option<&Experiment
         let depths = distinct_values(r.rows.iter().filter_map(|x| x.depth));
         let mut lines = vec![];
         for (si, s) in [0.1, 0.2].iter().enumerate() {
-            for c in ["baseline", "conservation"] {
+            for c in [BASELINE, CONSERVATION] {
                 let points = depths
                     .iter()
                     .filter_map(|d| summary(&values(r, *s, &|x| x.condition == c && x.depth == Some(*d))).map(|(m, lo, hi)| (*d as f64, m, lo, hi)))
@@ -162,11 +159,11 @@ pub fn figure1(dir: &Path, e1: Option<&ExperimentResult>, e2: Option<&Experiment
         let noises = distinct_values(r.rows.iter().map(|x| x.noise.clone()));
         let mut variants: Vec<Variant> = vec![];
         for (i, n) in noises.iter().enumerate() {
-            for c in ["conservation", "baseline"] {
+            for c in [CONSERVATION, BASELINE] {
                 let (n2, c2) = (n.clone(), c.to_string());
                 // One legend entry per noise type; the title says which style is which condition.
-                let label = if c == "baseline" { String::new() } else { n.clone() };
-                variants.push((label, palette(i), c == "baseline", Box::new(move |x| x.noise == n2 && x.condition == c2)));
+                let label = if c == BASELINE { String::new() } else { n.clone() };
+                variants.push((label, palette(i), c == BASELINE, Box::new(move |x| x.noise == n2 && x.condition == c2)));
             }
         }
         panels.push(Panel::Lines(LinePanel {
@@ -183,7 +180,7 @@ pub fn figure1(dir: &Path, e1: Option<&ExperimentResult>, e2: Option<&Experiment
             x_label: String::new(),
             y_label: "conservation − baseline (pp)".into(),
             groups: noises.clone(),
-            series: vec![("advantage".into(), condition_colour("conservation"))],
+            series: vec![("advantage".into(), condition_colour(CONSERVATION))],
             values: adv,
         }));
     }
@@ -227,10 +224,7 @@ pub fn figure3(dir: &Path, e5: &RobotResult) -> R<Figure> {
         y_label: "success rate (%)".into(),
         groups: groups.iter().map(|(n, s)| format!("{} {s}", short(n))).collect(),
         series: vec![("off".into(), condition_colour("off")), ("conservation".into(), condition_colour("conservation"))],
-        values: groups
-            .iter()
-            .map(|(n, s)| ["off", "conservation"].iter().filter_map(|seam| rate(n, s, seam)).collect())
-            .collect(),
+        values: groups.iter().map(|(n, s)| ["off", "conservation"].iter().filter_map(|seam| rate(n, s, seam)).collect()).collect(),
     };
     write_figure_sized(dir, "figure3", "Figure 3 — Experiment 5, perception → control seam (ours)", 1, 1300, &[Panel::Bars(panel)])
 }

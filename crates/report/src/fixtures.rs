@@ -33,7 +33,7 @@ pub fn result(rows: Vec<ResultRow>) -> ExperimentResult {
     ExperimentResult {
         experiment: "exp1".into(),
         title: "E1".into(),
-        table: "seeds".into(),
+        table: ecnp_core::results::TableKind::Seeds,
         init: "pytorch".into(),
         preset: "smoke".into(),
         preset_changes: vec!["epochs 30 → 1".into()],

@@ -13,7 +13,7 @@ use crate::plot::Figure;
 use crate::table::Table;
 use crate::tables::{AnyResult, robot_table, tables_for};
 
-type R<T> = Result<T, Box<dyn std::error::Error>>;
+use crate::error::{ReportError, Result as R};
 
 /// Escape text for HTML.
 pub fn esc(s: &str) -> String {
@@ -47,7 +47,7 @@ pub fn table_html(t: &Table) -> String {
 }
 
 fn figure_html(f: &Figure, caption: &str) -> R<String> {
-    let png = std::fs::read(&f.png)?;
+    let png = std::fs::read(&f.png).map_err(ReportError::io(&f.png))?;
     let b64 = base64::engine::general_purpose::STANDARD.encode(png);
     let svg = f.svg.file_name().unwrap_or_default().to_string_lossy();
     Ok(format!(
@@ -55,28 +55,6 @@ fn figure_html(f: &Figure, caption: &str) -> R<String> {
         esc(caption),
         esc(caption)
     ))
-}
-
-/// Read every result file of a run folder, keyed by experiment id.
-pub fn read_results(run: &Path) -> R<BTreeMap<String, AnyResult>> {
-    let dir = run.join("results");
-    let mut out = BTreeMap::new();
-    let rd = std::fs::read_dir(&dir).map_err(|e| format!("{}: {e} (run `ecnp reproduce` first)", dir.display()))?;
-    let mut paths: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|x| x == "json")).collect();
-    paths.sort();
-    for p in paths {
-        let r = AnyResult::from_json(&std::fs::read(&p)?).map_err(|e| format!("{}: not an ecnp result ({e})", p.display()))?;
-        let id = match &r {
-            AnyResult::Vision(v) => v.experiment.clone(),
-            AnyResult::Robot(v) => v.experiment.clone(),
-            AnyResult::Theory(v) => v.experiment.clone(),
-        };
-        out.insert(id, r);
-    }
-    if out.is_empty() {
-        return Err(format!("{}: no result files", dir.display()).into());
-    }
-    Ok(out)
 }
 
 fn vision<'a>(m: &'a BTreeMap<String, AnyResult>, id: &str) -> Option<&'a ExperimentResult> {
@@ -95,8 +73,8 @@ h2{border-bottom:2px solid #27ae60;padding-bottom:.2em;margin-top:2em}table.clai
 
 /// Build the report from the run folder `run` into `out`; returns the page's path.
 pub fn build(run: &Path, out: &Path) -> R<PathBuf> {
-    let res = read_results(run)?;
-    std::fs::create_dir_all(out)?;
+    let res: BTreeMap<String, AnyResult> = crate::tables::read_results(run)?.into_iter().map(|r| (r.id().to_string(), r)).collect();
+    std::fs::create_dir_all(out).map_err(ReportError::io(out))?;
     let (e1, e2, e3, e4, e5) = (vision(&res, "exp1"), vision(&res, "exp2"), vision(&res, "exp3"), vision(&res, "exp4"), robot(&res, "exp5"));
     let mut body = String::new();
     body.push_str("<h1>Energy-Conserved Neural Pipelines — our reproduction</h1>\n");
@@ -109,7 +87,9 @@ pub fn build(run: &Path, out: &Path) -> R<PathBuf> {
     let ev = Evidence { e1, e2, e3, e4, e5 };
     let cl = claims::claims(&ev);
     body.push_str("<h2 id=\"claims\">Claims</h2>\n<p class=\"notes\">Verdict rule: a <b>level</b> (a retained percentage) <i>holds</i> when ours is within max(5 pp, 20% of the paper's value) of the paper's, is <i>partly</i> borne out within twice that, and <i>does not hold</i> beyond. An <b>effect</b> (a signed difference in pp) <i>holds</i> within the same tolerance, <i>partly</i> holds when it has the paper's sign but not its size, and <i>does not hold</i> with the opposite sign (for a paper value within ±1 pp of zero: partly within twice the tolerance). A <b>test</b> (significance, invariance, collapse) holds or does not. A claim whose experiment has no result is <i>not run</i>.</p>\n");
-    body.push_str("<table class=\"claims\"><thead><tr><th>source</th><th>claim</th><th>paper</th><th>ours</th><th>preset</th><th>verdict</th></tr></thead><tbody>\n");
+    body.push_str(
+        "<table class=\"claims\"><thead><tr><th>source</th><th>claim</th><th>paper</th><th>ours</th><th>preset</th><th>verdict</th></tr></thead><tbody>\n",
+    );
     for c in &cl {
         let class = c.verdict.label().replace(' ', "-");
         body.push_str(&format!(
@@ -125,7 +105,10 @@ pub fn build(run: &Path, out: &Path) -> R<PathBuf> {
     body.push_str("</tbody></table>\n");
     body.push_str("<h2 id=\"exp1-3\">Experiments 1–3: CNN+FC pipelines</h2>\n");
     if let Some(f) = figures::figure1(out, e1, e2, e3)? {
-        body.push_str(&figure_html(&f, "Figure 1: retained vs σ (95% bands over seeds), bars at σ = 0.2, depth invariance, advantage by depth, noise types, advantage by noise type")?);
+        body.push_str(&figure_html(
+            &f,
+            "Figure 1: retained vs σ (95% bands over seeds), bars at σ = 0.2, depth invariance, advantage by depth, noise types, advantage by noise type",
+        )?);
     }
     for r in [e1, e2, e3].into_iter().flatten() {
         for t in tables_for(r) {
@@ -148,14 +131,21 @@ pub fn build(run: &Path, out: &Path) -> R<PathBuf> {
     body.push_str("<h2 id=\"exp5\">Experiment 5: perception → control seam on a Franka Panda</h2>\n");
     match e5 {
         Some(r) => {
-            body.push_str(&figure_html(&figures::figure3(out, r)?, "Figure 3: verified grasps per noise type and σ, off vs conservation, Wilson 95% intervals")?);
+            body.push_str(&figure_html(
+                &figures::figure3(out, r)?,
+                "Figure 3: verified grasps per noise type and σ, off vs conservation, Wilson 95% intervals",
+            )?);
             body.push_str(&table_html(&robot_table(r)));
             body.push_str(&table_html(&crate::tables::robot_runs_table(r)));
         }
         None => body.push_str("<p>Not run.</p>\n"),
     }
     for (id, title, what) in [
-        ("controls", "Controls the paper lacks: RMSNorm, LayerNorm, l2fixed, SNR-matched σ", "Conservation vs per-sample normalisers at the same boundary, at raw σ and at σ scaled to each condition's clean per-dimension RMS (same SNR for all)."),
+        (
+            "controls",
+            "Controls the paper lacks: RMSNorm, LayerNorm, l2fixed, SNR-matched σ",
+            "Conservation vs per-sample normalisers at the same boundary, at raw σ and at σ scaled to each condition's clean per-dimension RMS (same SNR for all).",
+        ),
         ("e0", "Energy budget sweep: E0 ∈ {1, 8, 64, 512}", "The paper's open question: how the budget E0 changes robustness."),
     ] {
         body.push_str(&format!("<h2 id=\"{id}\">{}</h2>\n<p>{}</p>\n", esc(title), esc(what)));
@@ -193,8 +183,10 @@ pub fn build(run: &Path, out: &Path) -> R<PathBuf> {
     if comparisons.is_empty() && studies.is_empty() {
         body.push_str("<p>Not run.</p>\n");
     }
-    let page = format!("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>ecnp report</title><style>{STYLE}</style></head><body>\n{body}</body></html>\n");
+    let page = format!(
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>ecnp report</title><style>{STYLE}</style></head><body>\n{body}</body></html>\n"
+    );
     let path = out.join("index.html");
-    ecnp_core::io::write_atomic(&path, page.as_bytes())?;
+    ecnp_core::io::write_atomic(&path, page.as_bytes()).map_err(ReportError::io(&path))?;
     Ok(path)
 }

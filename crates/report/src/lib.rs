@@ -8,6 +8,7 @@
 #![warn(missing_docs)]
 
 pub mod claims;
+pub mod error;
 pub mod figures;
 #[cfg(test)]
 mod fixtures;
@@ -17,4 +18,6 @@ pub mod table;
 pub mod tables;
 pub mod theory;
 
+pub use error::ReportError;
 pub use table::Table;
+pub use tables::{AnyResult, read_results};

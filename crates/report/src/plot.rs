@@ -3,12 +3,15 @@
 //! embedded in the binary (no system font look-up) and, as an `@font-face` data URL, in every SVG,
 //! so a viewer draws the same glyphs as the PNG.
 
+use ecnp_core::condition::names::{BASELINE, BIGGER_BASELINE, CONSERVATION, CONSERVATION_V2, L2FIXED, LAYERNORM, PENALTY, RMSNORM};
 use std::path::{Path, PathBuf};
 use std::sync::Once;
 
 use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
+
+use crate::error::ReportError;
 
 /// The embedded font.
 const FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
@@ -20,9 +23,7 @@ static REGISTER: Once = Once::new();
 /// Register the embedded font once per process.
 pub fn register_font() {
     REGISTER.call_once(|| {
-        plotters::style::register_font(FAMILY, FontStyle::Normal, FONT)
-            .map_err(|_| "invalid font")
-            .expect("the embedded DejaVu Sans is a valid TTF");
+        plotters::style::register_font(FAMILY, FontStyle::Normal, FONT).map_err(|_| "invalid font").expect("the embedded DejaVu Sans is a valid TTF");
     });
 }
 
@@ -30,15 +31,15 @@ pub fn register_font() {
 /// penalty purple rather than the paper's orange, which beside red is hard to tell apart.
 pub fn condition_colour(name: &str) -> RGBColor {
     match name {
-        "conservation" | "on" => RGBColor(0x27, 0xAE, 0x60),
-        "baseline" | "off" => RGBColor(0xC0, 0x39, 0x2B),
-        "penalty" => RGBColor(0x8E, 0x44, 0xAD),
+        CONSERVATION | "on" => RGBColor(0x27, 0xAE, 0x60),
+        BASELINE | "off" => RGBColor(0xC0, 0x39, 0x2B),
+        PENALTY => RGBColor(0x8E, 0x44, 0xAD),
         ecnp_core::results::PENALTY_SUM => RGBColor(0xD3, 0x54, 0x00),
-        "conservation_v2" => RGBColor(0x16, 0xA0, 0x85),
-        "bigger_baseline" => RGBColor(0xE7, 0x4C, 0x3C),
-        "rmsnorm" => RGBColor(0x29, 0x80, 0xB9),
-        "layernorm" => RGBColor(0xD4, 0xAC, 0x0D),
-        "l2fixed" => RGBColor(0x2C, 0x3E, 0x50),
+        CONSERVATION_V2 => RGBColor(0x16, 0xA0, 0x85),
+        BIGGER_BASELINE => RGBColor(0xE7, 0x4C, 0x3C),
+        RMSNORM => RGBColor(0x29, 0x80, 0xB9),
+        LAYERNORM => RGBColor(0xD4, 0xAC, 0x0D),
+        L2FIXED => RGBColor(0x2C, 0x3E, 0x50),
         _ => RGBColor(0x7F, 0x8C, 0x8D),
     }
 }
@@ -125,7 +126,9 @@ pub enum Panel {
     Bars(BarPanel),
 }
 
-type R<T> = Result<T, Box<dyn std::error::Error>>;
+/// What the drawing functions return: plotters' own errors, turned into [`ReportError::Draw`] at
+/// [`write_figure_sized`], the one public way in.
+type R<T> = std::result::Result<T, Box<dyn std::error::Error>>;
 
 type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
@@ -142,13 +145,7 @@ fn draw_legend<'a, DB: DrawingBackend + 'a>(chart: &mut Chart<'a, DB>, at: Serie
 where
     DB::ErrorType: 'static,
 {
-    chart
-        .configure_series_labels()
-        .label_font((FAMILY, 14))
-        .background_style(WHITE.mix(0.85))
-        .border_style(RGBColor(200, 200, 200))
-        .position(at)
-        .draw()?;
+    chart.configure_series_labels().label_font((FAMILY, 14)).background_style(WHITE.mix(0.85)).border_style(RGBColor(200, 200, 200)).position(at).draw()?;
     Ok(())
 }
 
@@ -166,12 +163,7 @@ where
     if p.integer_x {
         mesh.x_labels((x1 - x0).round() as usize + 1).x_label_formatter(&whole);
     }
-    mesh.x_desc(&p.x_label)
-        .y_desc(&p.y_label)
-        .label_style((FAMILY, 14))
-        .axis_desc_style((FAMILY, 15))
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()?;
+    mesh.x_desc(&p.x_label).y_desc(&p.y_label).label_style((FAMILY, 14)).axis_desc_style((FAMILY, 15)).light_line_style(RGBColor(235, 235, 235)).draw()?;
     for l in &p.lines {
         let c = l.colour;
         let band: Vec<(f64, f64)> = l.points.iter().map(|q| (q.0, q.3)).chain(l.points.iter().rev().map(|q| (q.0, q.2))).collect();
@@ -286,24 +278,25 @@ pub struct Figure {
 
 /// Draw `panels` in a grid of `cols` columns and write `<dir>/<name>.png` and `.svg` (through
 /// temporary files renamed into place).
-pub fn write_figure(dir: &Path, name: &str, title: &str, cols: usize, panels: &[Panel]) -> R<Figure> {
+pub fn write_figure(dir: &Path, name: &str, title: &str, cols: usize, panels: &[Panel]) -> crate::error::Result<Figure> {
     write_figure_sized(dir, name, title, cols, 560, panels)
 }
 
 /// [`write_figure`] with panels `panel_width` pixels wide.
-pub fn write_figure_sized(dir: &Path, name: &str, title: &str, cols: usize, panel_width: u32, panels: &[Panel]) -> R<Figure> {
+pub fn write_figure_sized(dir: &Path, name: &str, title: &str, cols: usize, panel_width: u32, panels: &[Panel]) -> crate::error::Result<Figure> {
     register_font();
-    std::fs::create_dir_all(dir)?;
+    std::fs::create_dir_all(dir).map_err(ReportError::io(dir))?;
+    let draw = |e: Box<dyn std::error::Error>| ReportError::Draw { figure: name.to_string(), why: e.to_string() };
     let rows = panels.len().div_ceil(cols) as u32;
     let size = (panel_width * cols as u32, 420 * rows + 50);
     let png = dir.join(format!("{name}.png"));
     let svg = dir.join(format!("{name}.svg"));
     let tmp_png = dir.join(format!(".{name}.tmp.{}.png", std::process::id()));
-    draw_all(BitMapBackend::new(&tmp_png, size).into_drawing_area(), title, cols, panels)?;
-    std::fs::rename(&tmp_png, &png)?;
+    draw_all(BitMapBackend::new(&tmp_png, size).into_drawing_area(), title, cols, panels).map_err(draw)?;
+    std::fs::rename(&tmp_png, &png).map_err(ReportError::io(&png))?;
     let mut text = String::new();
-    draw_all(SVGBackend::with_string(&mut text, size).into_drawing_area(), title, cols, panels)?;
-    ecnp_core::io::write_atomic(&svg, embed_font(text).as_bytes())?;
+    draw_all(SVGBackend::with_string(&mut text, size).into_drawing_area(), title, cols, panels).map_err(draw)?;
+    ecnp_core::io::write_atomic(&svg, embed_font(text).as_bytes()).map_err(ReportError::io(&svg))?;
     Ok(Figure { png, svg })
 }
 
@@ -329,7 +322,8 @@ mod tests {
     #[test]
     fn writes_png_and_svg_with_text_in_the_embedded_font() {
         let dir = tempfile::tempdir().unwrap();
-        let line = |label: &str, dashed| Line { label: label.into(), colour: palette(0), dashed, points: vec![(2.0, 90.0, 88.0, 92.0), (5.0, 80.0, 79.0, 81.0)] };
+        let line =
+            |label: &str, dashed| Line { label: label.into(), colour: palette(0), dashed, points: vec![(2.0, 90.0, 88.0, 92.0), (5.0, 80.0, 79.0, 81.0)] };
         let panels = [
             Panel::Lines(LinePanel {
                 title: "depth".into(),

@@ -58,12 +58,7 @@ mod tests {
 
     #[test]
     fn renders_both_ways() {
-        let t = Table {
-            title: "T".into(),
-            notes: vec!["n".into()],
-            header: vec!["a".into(), "b".into()],
-            rows: vec![vec!["1".into(), "2".into()]],
-        };
+        let t = Table { title: "T".into(), notes: vec!["n".into()], header: vec!["a".into(), "b".into()], rows: vec![vec!["1".into(), "2".into()]] };
         let md = t.to_markdown();
         assert!(md.starts_with("### T\n\n- n\n\n| a | b |"), "{md}");
         assert!(t.to_text().contains("│ 1 │ 2 │"), "{}", t.to_text());

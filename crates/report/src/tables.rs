@@ -5,9 +5,10 @@
 //! * `depth` (Table 3): retained % by depth at σ = 0.1 and 0.2, plus the whole depth × σ grid;
 //! * `noise` (Table 4): retained % by noise type at σ = 0.2 with the advantage, plus the whole grid.
 
+use ecnp_core::condition::names::{BASELINE, CONSERVATION, PENALTY};
 use std::collections::BTreeMap;
 
-use ecnp_core::results::{ExperimentResult, PENALTY_SUM, PaperPoint, ResultRow};
+use ecnp_core::results::{ExperimentResult, PENALTY_SUM, PaperPoint, ResultRow, TableKind};
 use ecnp_core::stats::{mean, sample_std, welch_t_test};
 
 use crate::table::Table;
@@ -64,14 +65,8 @@ pub fn paper_for<'a>(result: &'a ExperimentResult, k: &CellKey) -> Option<&'a Pa
         return None;
     }
     // The paper has one penalty; its values stand beside both batch reductions.
-    let condition = if k.condition == PENALTY_SUM { "penalty" } else { k.condition.as_str() };
-    result.paper.iter().find(|p| {
-        p.condition == condition
-            && p.depth == k.depth
-            && p.norm == k.norm
-            && p.noise == k.noise
-            && sigma_key(p.sigma) == k.sigma
-    })
+    let condition = if k.condition == PENALTY_SUM { PENALTY } else { k.condition.as_str() };
+    result.paper.iter().find(|p| p.condition == condition && p.depth == k.depth && p.norm == k.norm && p.noise == k.noise && sigma_key(p.sigma) == k.sigma)
 }
 
 /// The header notes every table carries: preset, what it changed, seeds, sizes.
@@ -99,11 +94,7 @@ pub fn notes(result: &ExperimentResult) -> Vec<String> {
 
 fn mean_std(v: &[f64]) -> String {
     let m = mean(v).unwrap_or(f64::NAN);
-    if v.len() > 1 {
-        format!("{m:.1} ± {:.1}", sample_std(v).unwrap_or(f64::NAN))
-    } else {
-        format!("{m:.1}")
-    }
+    if v.len() > 1 { format!("{m:.1} ± {:.1}", sample_std(v).unwrap_or(f64::NAN)) } else { format!("{m:.1}") }
 }
 
 fn paper_text(p: Option<&PaperPoint>) -> String {
@@ -168,7 +159,7 @@ pub(crate) fn variant_label(variants: &[Variant], (c, e): &Variant) -> String {
 /// The conservation variant that gaps are measured from: the paper's own E0 = 64 where several
 /// budgets are in the grid, else the only one.
 fn reference_conservation(variants: &[Variant]) -> Option<Variant> {
-    variants.iter().filter(|(c, _)| c == "conservation").min_by_key(|(_, e)| e.as_deref() != Some("64")).cloned()
+    variants.iter().filter(|(c, _)| c == CONSERVATION).min_by_key(|(_, e)| e.as_deref() != Some("64")).cloned()
 }
 
 /// Table 2's layout: σ × condition, mean ± std over seeds, the paper beside, Welch's p. Where a
@@ -187,9 +178,9 @@ pub fn seeds_table(result: &ExperimentResult) -> Table {
         header.push(format!("{} (paper)", label(v)));
     }
     let cons = reference_conservation(&variants);
-    let base = variants.iter().find(|(c, _)| c == "baseline").cloned();
+    let base = variants.iter().find(|(c, _)| c == BASELINE).cloned();
     if let (Some(cv), Some(_)) = (&cons, &base) {
-        let which = if several_budgets(&variants, "conservation") { label(cv).replacen("conservation", "cons", 1) } else { "cons".into() };
+        let which = if several_budgets(&variants, CONSERVATION) { label(cv).replacen("conservation", "cons", 1) } else { "cons".into() };
         header.push(format!("{which} − base (pp)"));
         header.push("Welch p".into());
     }
@@ -305,7 +296,7 @@ pub fn noise_table(result: &ExperimentResult, sigma: f64) -> Table {
             (Some(a), Some(b)) => format!("{:+.1}", a - b),
             _ => "–".into(),
         };
-        let (b, c, pb, pc) = (get("baseline"), get("conservation"), pget("baseline"), pget("conservation"));
+        let (b, c, pb, pc) = (get(BASELINE), get(CONSERVATION), pget(BASELINE), pget(CONSERVATION));
         rows.push(vec![n.clone(), fmt(b), fmt(c), adv(c, b), fmt(pb), fmt(pc), adv(pc, pb)]);
     }
     Table { title: format!("{} — retained % at σ = {sigma}", result.title), notes: notes(result), header, rows }
@@ -335,13 +326,11 @@ pub fn resnet_tables(result: &ExperimentResult) -> Vec<Table> {
     let header = ["norm", "condition", "clean acc % (ours)", "clean acc % (paper)"].map(String::from).to_vec();
     let mut rows = vec![];
     for (c, n) in distinct(&result.rows, |r| (r.condition.clone(), r.norm.clone())) {
-        let accs: Vec<f64> = distinct(
-            &result.rows.iter().filter(|r| r.condition == c && r.norm == n).cloned().collect::<Vec<_>>(),
-            |r| (r.seed, r.clean_accuracy.to_bits()),
-        )
-        .into_iter()
-        .map(|(_, b)| f64::from_bits(b))
-        .collect();
+        let accs: Vec<f64> =
+            distinct(&result.rows.iter().filter(|r| r.condition == c && r.norm == n).cloned().collect::<Vec<_>>(), |r| (r.seed, r.clean_accuracy.to_bits()))
+                .into_iter()
+                .map(|(_, b)| f64::from_bits(b))
+                .collect();
         let paper = result
             .paper
             .iter()
@@ -405,7 +394,8 @@ pub fn snr_scale_table(result: &ExperimentResult) -> Option<Table> {
     for (c, e0, d, n) in distinct(&owned, |r| (r.condition.clone(), r.e0.map(sigma_key), r.depth, r.norm.clone())) {
         // One scale per model (every SNR-matched cell of a model carries the same one).
         let group: Vec<ResultRow> = owned.iter().filter(|r| r.condition == c && r.e0.map(sigma_key) == e0 && r.depth == d && r.norm == n).cloned().collect();
-        let per_model: Vec<Vec<f64>> = distinct(&group, |r| (r.model_key.clone(), r.snr_scale.clone().unwrap_or_default())).into_iter().map(|(_, s)| s).collect();
+        let per_model: Vec<Vec<f64>> =
+            distinct(&group, |r| (r.model_key.clone(), r.snr_scale.clone().unwrap_or_default())).into_iter().map(|(_, s)| s).collect();
         let model = match (d, &n, &e0) {
             (Some(d), _, Some(e)) => format!("depth {d} E0={e}"),
             (Some(d), _, None) => format!("depth {d}"),
@@ -436,8 +426,8 @@ fn scale_text(v: &[f64]) -> String {
 /// The tables of a result, by its layout: the paper's table first, then the full grid (and, for
 /// SNR-matched cells, the σ multipliers they used).
 pub fn tables_for(result: &ExperimentResult) -> Vec<Table> {
-    let main = match result.table.as_str() {
-        "seeds" | "e0" => {
+    let main = match result.table {
+        TableKind::Seeds | TableKind::E0 => {
             // One table per σ mode (raw, SNR-matched).
             let mut v = vec![];
             for snr in distinct(&result.rows, |r| r.snr_matched) {
@@ -447,10 +437,9 @@ pub fn tables_for(result: &ExperimentResult) -> Vec<Table> {
             }
             v
         }
-        "depth" => vec![depth_table(result, &[0.1, 0.2])],
-        "noise" => vec![noise_table(result, 0.2)],
-        "resnet" => resnet_tables(result),
-        _ => vec![],
+        TableKind::Depth => vec![depth_table(result, &[0.1, 0.2])],
+        TableKind::Noise => vec![noise_table(result, 0.2)],
+        TableKind::Resnet => resnet_tables(result),
     };
     let mut v: Vec<Table> = snr_focus_table(result, 0.2).into_iter().collect();
     v.extend(main);
@@ -526,10 +515,68 @@ pub fn compare_table(title: &str, before: (&str, &ExperimentResult), after: (&st
     Table { title: title.into(), notes, header, rows }
 }
 
+/// Read every `results/*.json` of the run folder `run`, in file-name order.
+pub fn read_results(run: &std::path::Path) -> crate::error::Result<Vec<AnyResult>> {
+    use crate::error::ReportError;
+    let dir = run.join("results");
+    let rd = std::fs::read_dir(&dir).map_err(|source| ReportError::NoResultsFolder { path: dir.clone(), source })?;
+    let mut paths: Vec<std::path::PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|x| x == "json")).collect();
+    paths.sort();
+    let mut out = vec![];
+    for p in paths {
+        let bytes = std::fs::read(&p).map_err(ReportError::io(&p))?;
+        out.push(AnyResult::from_json(&bytes).map_err(|source| ReportError::NotAResult { path: p.clone(), source })?);
+    }
+    if out.is_empty() {
+        return Err(ReportError::NoResults(dir));
+    }
+    Ok(out)
+}
+
+/// The name `ecnp tables --only` takes for the tables built across results.
+pub const COMPARISONS: &str = "comparisons";
+
+/// The tables of `results` that `only` selects (every one when None): each selected result's own,
+/// then, when `only` is None or names [`COMPARISONS`], the comparisons across every result.
+pub fn selected_tables(results: &[AnyResult], only: Option<&[String]>) -> Vec<Table> {
+    let wants = |id: &str| only.is_none_or(|o| o.iter().any(|x| x == id));
+    let mut v: Vec<_> = results.iter().filter(|r| wants(r.id())).flat_map(|r| r.tables()).collect();
+    if wants(COMPARISONS) {
+        v.extend(comparison_tables(results));
+    }
+    v
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::fixtures::{result, row};
+
+    #[test]
+    fn reading_results_names_what_is_wrong() {
+        use crate::error::ReportError;
+        let tmp = tempfile::tempdir().unwrap();
+        let run = tmp.path();
+        let err = read_results(run).unwrap_err();
+        assert!(
+            matches!(err, ReportError::NoResultsFolder { .. })
+                && err.to_string().ends_with("results: cannot read the results folder (run `ecnp reproduce` first)"),
+            "{err}"
+        );
+        std::fs::create_dir_all(run.join("results")).unwrap();
+        assert!(matches!(read_results(run).unwrap_err(), ReportError::NoResults(_)));
+        let mut r = result(vec![row("baseline", 1, 0.0, 100.0)]);
+        r.experiment = "exp1".into();
+        std::fs::write(run.join("results/exp1.json"), serde_json::to_vec(&r).unwrap()).unwrap();
+        std::fs::write(run.join("results/exp1.csv"), "not read").unwrap();
+        let back = read_results(run).unwrap();
+        assert_eq!(back.len(), 1);
+        assert_eq!(back[0].as_vision(), Some(&r));
+        std::fs::write(run.join("results/broken.json"), "{").unwrap();
+        let err = read_results(run).unwrap_err();
+        assert!(err.to_string().ends_with("results/broken.json: not an ecnp result file"), "{err}");
+        assert!(std::error::Error::source(&err).is_some(), "the parser's message is kept as the cause");
+    }
 
     #[test]
     fn robot_runs_table_counts_positive_runs() {
@@ -575,7 +622,15 @@ mod tests {
         r.parameters.insert("baseline1".into(), 61_578);
         r.parameters.insert("baseline2".into(), 61_578);
         r.parameters.insert("conservation1".into(), 61_000);
-        r.paper.push(PaperPoint { condition: "baseline".into(), depth: Some(2), norm: None, noise: "parameters".into(), sigma: 0.0, retained: 61_578.0, std: None });
+        r.paper.push(PaperPoint {
+            condition: "baseline".into(),
+            depth: Some(2),
+            norm: None,
+            noise: "parameters".into(),
+            sigma: 0.0,
+            retained: 61_578.0,
+            std: None,
+        });
         let t = parameters_table(&[&r]).unwrap();
         assert_eq!(t.header, ["condition", "depth 2 (ours)", "depth 2 (paper)"]);
         assert_eq!(t.rows, vec![vec!["baseline", "61,578", "61,578"], vec!["conservation", "61,000", "–"]]);
@@ -666,17 +721,11 @@ mod tests {
 /// Table 7's layout: successes per noise kind and σ, off vs conservation, the gap, Wilson 95%
 /// intervals, the paper's counts beside ours.
 pub fn robot_table(r: &ecnp_core::results::RobotResult) -> Table {
-    let header = [
-        "noise", "σ (m)", "off (ours)", "conservation (ours)", "gap pp (ours)", "off (paper)", "conservation (paper)", "gap pp (paper)",
-    ]
-    .map(String::from)
-    .to_vec();
-    let find = |noise: &str, sigma: f64, seam: &str| {
-        r.cells.iter().find(|c| c.noise == noise && sigma_key(c.sigma) == sigma_key(sigma) && c.seam == seam)
-    };
-    let pfind = |noise: &str, sigma: f64, seam: &str| {
-        r.paper.iter().find(|c| c.noise == noise && sigma_key(c.sigma) == sigma_key(sigma) && c.seam == seam)
-    };
+    let header = ["noise", "σ (m)", "off (ours)", "conservation (ours)", "gap pp (ours)", "off (paper)", "conservation (paper)", "gap pp (paper)"]
+        .map(String::from)
+        .to_vec();
+    let find = |noise: &str, sigma: f64, seam: &str| r.cells.iter().find(|c| c.noise == noise && sigma_key(c.sigma) == sigma_key(sigma) && c.seam == seam);
+    let pfind = |noise: &str, sigma: f64, seam: &str| r.paper.iter().find(|c| c.noise == noise && sigma_key(c.sigma) == sigma_key(sigma) && c.seam == seam);
     let rate = |s: u64, n: u64| if n == 0 { 0.0 } else { 100.0 * s as f64 / n as f64 };
     let mut rows = vec![];
     let groups = {
@@ -753,10 +802,7 @@ pub fn robot_runs_table(r: &ecnp_core::results::RobotResult) -> Table {
         line.push(format!("{positive}/{}", off.per_run.len().min(con.per_run.len())));
         rows.push(line);
     }
-    let notes = vec![format!(
-        "preset: {} · {} trials per cell per run · successes per run, off / conservation",
-        r.preset, r.trials_per_run
-    )];
+    let notes = vec![format!("preset: {} · {} trials per cell per run · successes per run, off / conservation", r.preset, r.trials_per_run)];
     Table { title: "Experiment 5 per run: the conservation gap in each run".into(), notes, header, rows }
 }
 
@@ -859,7 +905,9 @@ pub fn parameters_table(results: &[&ExperimentResult]) -> Option<Table> {
             line
         })
         .collect();
-    let notes = vec!["trainable parameters of the models trained here (BatchNorm's weight and bias counted, running statistics not); – : not trained / not reported".into()];
+    let notes = vec![
+        "trainable parameters of the models trained here (BatchNorm's weight and bias counted, running statistics not); – : not trained / not reported".into(),
+    ];
     Some(Table { title: "Table 1: parameters by condition and depth".into(), notes, header, rows })
 }
 
@@ -871,11 +919,8 @@ pub fn comparison_tables<'a>(results: impl IntoIterator<Item = &'a AnyResult>) -
     let vision: Vec<&ExperimentResult> = results.iter().filter_map(|r| r.as_vision()).collect();
     let find = |id: &str| vision.iter().copied().find(|v| v.experiment == id);
     let mut v: Vec<Table> = parameters_table(&vision).into_iter().collect();
-    let robots: Vec<&ecnp_core::results::RobotResult> = results
-        .iter()
-        .filter_map(|r| r.as_robot())
-        .filter(|x| x.experiment == "exp5" || x.experiment.starts_with("exp5_attempts"))
-        .collect();
+    let robots: Vec<&ecnp_core::results::RobotResult> =
+        results.iter().filter_map(|r| r.as_robot()).filter(|x| x.experiment == "exp5" || x.experiment.starts_with("exp5_attempts")).collect();
     if robots.len() > 1 {
         v.push(robot_attempts_table(&robots));
     }
@@ -913,13 +958,10 @@ pub enum AnyResult {
 
 impl AnyResult {
     /// Parse a result file's JSON.
-    pub fn from_json(bytes: &[u8]) -> Result<AnyResult, serde_json::Error> {
+    pub fn from_json(bytes: &[u8]) -> std::result::Result<AnyResult, serde_json::Error> {
         match serde_json::from_slice::<ExperimentResult>(bytes) {
             Ok(v) => Ok(AnyResult::Vision(v)),
-            Err(e) => serde_json::from_slice(bytes)
-                .map(AnyResult::Robot)
-                .or_else(|_| serde_json::from_slice(bytes).map(AnyResult::Theory))
-                .map_err(|_| e),
+            Err(e) => serde_json::from_slice(bytes).map(AnyResult::Robot).or_else(|_| serde_json::from_slice(bytes).map(AnyResult::Theory)).map_err(|_| e),
         }
     }
 

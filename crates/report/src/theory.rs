@@ -1,6 +1,7 @@
 //! The theory measured on trained models (`results/theory.json`): Theorem 2.1's attenuation on the
 //! conservation pipelines and Eq. 1's compounding bound on the baselines, as tables and a figure.
 
+use ecnp_core::condition::names::CONSERVATION;
 use std::path::Path;
 
 use ecnp_core::results::{AttenuationRow, CompoundingRow, TheoryResult};
@@ -10,7 +11,7 @@ use crate::plot::{Figure, Line, LinePanel, Panel, condition_colour, ordered, wri
 use crate::table::Table;
 use crate::tables::{distinct_values, sigma_key};
 
-type R<T> = Result<T, Box<dyn std::error::Error>>;
+use crate::error::Result as R;
 
 fn m(v: impl IntoIterator<Item = f64>) -> f64 {
     mean(&v.into_iter().collect::<Vec<_>>()).unwrap_or(f64::NAN)
@@ -28,7 +29,16 @@ fn notes(t: &TheoryResult) -> Vec<String> {
 /// value, means over seeds.
 pub fn attenuation_table(t: &TheoryResult) -> Table {
     let header = [
-        "E0", "σ", "models", "E(ε)", "E(s·ε) measured", "theorem E0·E(ε)/(E0+E(ε))", "measured / theorem", "share ≤ theorem", "share attenuated", "E(B(x+ε) − x)",
+        "E0",
+        "σ",
+        "models",
+        "E(ε)",
+        "E(s·ε) measured",
+        "theorem E0·E(ε)/(E0+E(ε))",
+        "measured / theorem",
+        "share ≤ theorem",
+        "share attenuated",
+        "E(B(x+ε) − x)",
     ]
     .map(String::from)
     .to_vec();
@@ -113,7 +123,7 @@ pub fn figure(dir: &Path, t: &TheoryResult) -> R<Figure> {
                 })
                 .collect()
         };
-        let c = if e0s.len() > 1 { ordered(i, e0s.len()) } else { condition_colour("conservation") };
+        let c = if e0s.len() > 1 { ordered(i, e0s.len()) } else { condition_colour(CONSERVATION) };
         lines.push(Line { label: format!("E0={e0} measured"), colour: c, dashed: false, points: point(&|r| r.conserved_energy / r.noise_energy) });
         lines.push(Line { label: String::new(), colour: c, dashed: true, points: point(&|r| r.theorem_energy / r.noise_energy) });
     }

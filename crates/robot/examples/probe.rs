@@ -7,7 +7,11 @@ fn main() {
             let t = std::time::Instant::now();
             let (o, sim) = sequencer::run(&robot, &SequencerConfig::default(), &mut |p| [p[0] + dx, p[1], p[2] + dz], false);
             println!("dx {dx} dz {dz}: success {} placed {} attempts {} sim {:.2}s wall {:?}", o.success, o.placed, o.attempts, sim.time(), t.elapsed());
-            if dx == 0.0 && dz == 0.0 { for r in &o.log { println!("  {} {:?} {:.2}-{:.2} ok {} {}", r.attempt, r.phase, r.t_start, r.t_end, r.ok, r.note); } }
+            if dx == 0.0 && dz == 0.0 {
+                for r in &o.log {
+                    println!("  {} {:?} {:.2}-{:.2} ok {} {}", r.attempt, r.phase, r.t_start, r.t_end, r.ok, r.note);
+                }
+            }
         }
     }
 }

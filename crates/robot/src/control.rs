@@ -171,7 +171,13 @@ impl<'r> Sim<'r> {
         let left_body = self.robot.model.name_to_id(MjtObjBase::mjOBJ_BODY, "left_finger");
         for c in self.data.contact() {
             let (g1, g2) = (c.geom[0] as usize, c.geom[1] as usize);
-            let other = if g1 == self.robot.cube_geom { g2 } else if g2 == self.robot.cube_geom { g1 } else { continue };
+            let other = if g1 == self.robot.cube_geom {
+                g2
+            } else if g2 == self.robot.cube_geom {
+                g1
+            } else {
+                continue;
+            };
             if self.robot.finger_geom[other] {
                 if Some(self.robot.model.geom_bodyid()[other] as usize) == left_body {
                     left = true;

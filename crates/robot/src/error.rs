@@ -72,6 +72,9 @@ pub enum RobotError {
     /// A bad setting.
     #[error("{0}")]
     Config(String),
+    /// A core rule refused an input (an unknown preset or experiment, a bad budget).
+    #[error(transparent)]
+    Core(#[from] ecnp_core::CoreError),
     /// I/O on a named path.
     #[error("{path}: {source}")]
     Io {

@@ -16,7 +16,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::mpsc;
 use std::time::Instant;
 
-use ecnp_core::position::{PositionNoiseKind, Seam};
+use ecnp_core::Preset;
+use ecnp_core::position::{PositionNoiseKind, Seam, SeamMode};
 use ecnp_core::results::{RobotCell, RobotPaperPoint, RobotResult};
 use ecnp_core::rng::{derive_seed, seeded};
 use ecnp_core::stats::wilson_ci95;
@@ -49,7 +50,7 @@ pub struct Exp5Spec {
     /// σ levels, m.
     pub sigmas: Vec<f64>,
     /// Seams: `off`, `conservation`.
-    pub seams: Vec<String>,
+    pub seams: Vec<SeamMode>,
     /// Trials per cell per run.
     pub trials: u64,
     /// One seed per run.
@@ -62,45 +63,42 @@ pub struct Exp5Spec {
     /// Scene settings.
     #[serde(default)]
     pub scene: SceneConfig,
-    /// Presets.
+    /// Presets (`quick`, `smoke`; `paper` is the file's own settings).
     #[serde(default)]
-    pub presets: BTreeMap<String, Exp5Preset>,
+    pub presets: BTreeMap<Preset, Exp5Preset>,
     /// The paper's Table 7.
     #[serde(default)]
     pub paper: Vec<RobotPaperPoint>,
 }
-
-/// The shipped experiment file.
-pub const BUILTIN: &str = include_str!("../../../experiments/exp5.toml");
 
 impl Exp5Spec {
     /// Parse and check a spec; `origin` names it in errors.
     pub fn from_toml(text: &str, origin: &str) -> Result<Exp5Spec, RobotError> {
         let s: Exp5Spec = toml::from_str(text).map_err(|e| RobotError::Config(format!("{origin}: {e}")))?;
         let bad = |m: String| Err(RobotError::Config(format!("{origin}: {m}")));
-        if let Some(x) = s.seams.iter().find(|x| !["off", "conservation"].contains(&x.as_str())) {
-            return bad(format!("seam '{x}' is not one of off, conservation"));
-        }
         if s.sigmas.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
             return bad("sigmas must be finite and > 0 (the clean cell is clean_control)".into());
         }
         if s.trials == 0 || s.seeds.is_empty() || s.sequencer.max_attempts == 0 {
             return bad("trials, seeds and sequencer.max_attempts must be at least 1".into());
         }
-        if let Some(p) = s.presets.keys().find(|p| !["quick", "smoke"].contains(&p.as_str())) {
-            return bad(format!("preset '{p}' is not one of quick, smoke"));
-        }
+        Preset::check_defined(&s.presets).map_err(|e| RobotError::Config(format!("{origin}: {e}")))?;
         Ok(s)
     }
 
-    /// Load `dir/exp5.toml` if present, else the built-in copy.
-    pub fn load(dir: Option<&Path>) -> Result<Exp5Spec, RobotError> {
-        let path = dir.unwrap_or(Path::new("experiments")).join("exp5.toml");
+    /// Load the registry's robot experiment `id`'s file from `dir` (default `./experiments`) if
+    /// present there, else the built-in copy.
+    pub fn load(id: &str, dir: Option<&Path>) -> Result<Exp5Spec, RobotError> {
+        let entry = ecnp_core::registry::find(id)?;
+        let (Some(file), Some(builtin)) = (entry.file, entry.builtin) else {
+            return Err(RobotError::Config(format!("experiment {id} has no file")));
+        };
+        let path = dir.unwrap_or(Path::new("experiments")).join(file);
         if path.is_file() {
             let text = std::fs::read_to_string(&path).map_err(|source| RobotError::Io { path: path.clone(), source })?;
             return Exp5Spec::from_toml(&text, &path.display().to_string());
         }
-        Exp5Spec::from_toml(BUILTIN, "built-in exp5.toml")
+        Exp5Spec::from_toml(builtin, &format!("built-in {file}"))
     }
 
     /// The same experiment with up to `max_attempts` grasp attempts per trial: for a value other
@@ -113,22 +111,23 @@ impl Exp5Spec {
         let mut s = self.clone();
         if max_attempts != self.sequencer.max_attempts {
             s.sequencer.max_attempts = max_attempts;
-            s.name = format!("{}_attempts{max_attempts}", self.name);
+            s.name = ecnp_core::registry::attempts_run_name(&self.name, max_attempts);
             s.title = format!("{} — up to {max_attempts} grasp attempt{} (sensitivity)", self.title, if max_attempts == 1 { "" } else { "s" });
         }
         Ok(s)
     }
 
     /// Trials per cell per run under `preset`, and what that changes.
-    pub fn resolve(&self, preset: &str) -> Result<(u64, Vec<String>), RobotError> {
-        let p = match preset {
-            "paper" => Exp5Preset::default(),
-            "quick" | "smoke" => self.presets.get(preset).cloned().unwrap_or_default(),
-            other => return Err(RobotError::Config(format!("unknown preset '{other}' (expected smoke, quick or paper)"))),
-        };
+    pub fn resolve(&self, preset: Preset) -> Result<(u64, Vec<String>), RobotError> {
+        let p = preset.pick(&self.presets, &self.name)?;
         let trials = p.trials.unwrap_or(self.trials);
         let changes = if trials != self.trials {
-            vec![format!("trials per cell per run {} → {trials} ({} → {} per cell)", self.trials, self.trials * self.seeds.len() as u64, trials * self.seeds.len() as u64)]
+            vec![format!(
+                "trials per cell per run {} → {trials} ({} → {} per cell)",
+                self.trials,
+                self.trials * self.seeds.len() as u64,
+                trials * self.seeds.len() as u64
+            )]
         } else {
             vec![]
         };
@@ -144,7 +143,7 @@ pub struct TrialJob {
     /// σ, m.
     pub sigma: f64,
     /// `off` or `conservation`.
-    pub seam: String,
+    pub seam: SeamMode,
     /// Run seed.
     pub seed: u64,
     /// Trial index within the cell and run.
@@ -158,7 +157,7 @@ impl TrialJob {
 
     /// The trial's key in the JSONL file.
     pub fn key(&self) -> String {
-        format!("{}/{}/{}/{}/{}", self.noise_name(), self.sigma, self.seam, self.seed, self.trial)
+        format!("{}/{}/{}/{}/{}", self.noise_name(), self.sigma, self.seam.name(), self.seed, self.trial)
     }
 
     /// The seed of the trial's perception noise: the same for both seams.
@@ -198,7 +197,10 @@ pub fn calibrate(robot: &Robot) -> Result<([f64; 3], Seam), RobotError> {
 
 /// Run one trial: perception (with the job's noise) → seam → sequencer.
 pub fn run_trial<'r>(robot: &'r Robot, cfg: &SequencerConfig, job: &TrialJob, conservation: Seam, record: bool) -> (Outcome, crate::control::Sim<'r>) {
-    let seam = if job.seam == "conservation" { conservation } else { Seam::Off };
+    let seam = match job.seam {
+        SeamMode::Conservation => conservation,
+        SeamMode::Off => Seam::Off,
+    };
     let mut perception = Perception::new(PerceptionNoise { kind: job.noise, sigma: job.sigma }, seeded(job.noise_seed()));
     let mut upstream = |truth: [f64; 3]| seam.pass(perception.perceive(truth));
     sequencer::run(robot, cfg, &mut upstream, record)
@@ -218,9 +220,9 @@ pub fn jobs(spec: &Exp5Spec, trials: u64) -> Vec<TrialJob> {
     }
     for &seed in &spec.seeds {
         for &(noise, sigma) in &cells {
-            for seam in &spec.seams {
+            for &seam in &spec.seams {
                 for trial in 0..trials {
-                    v.push(TrialJob { noise, sigma, seam: seam.clone(), seed, trial });
+                    v.push(TrialJob { noise, sigma, seam, seed, trial });
                 }
             }
         }
@@ -230,23 +232,11 @@ pub fn jobs(spec: &Exp5Spec, trials: u64) -> Vec<TrialJob> {
 
 fn read_done(path: &Path) -> HashMap<String, TrialRecord> {
     let Ok(f) = std::fs::File::open(path) else { return HashMap::new() };
-    std::io::BufReader::new(f)
-        .lines()
-        .map_while(Result::ok)
-        .filter_map(|l| serde_json::from_str::<TrialRecord>(&l).ok())
-        .map(|r| (r.key.clone(), r))
-        .collect()
+    std::io::BufReader::new(f).lines().map_while(Result::ok).filter_map(|l| serde_json::from_str::<TrialRecord>(&l).ok()).map(|r| (r.key.clone(), r)).collect()
 }
 
 /// Run (or finish) Experiment 5 under `out`, on `threads` threads, printing progress to `log`.
-pub fn run(
-    spec: &Exp5Spec,
-    preset: &str,
-    model_dir: &Path,
-    out: &Path,
-    threads: usize,
-    log: &mut dyn FnMut(&str),
-) -> Result<RobotResult, RobotError> {
+pub fn run(spec: &Exp5Spec, preset: Preset, model_dir: &Path, out: &Path, threads: usize, log: &mut dyn FnMut(&str)) -> Result<RobotResult, RobotError> {
     let (trials, changes) = spec.resolve(preset)?;
     let robot = Robot::load(model_dir, spec.scene.clone())?;
     let (p_clean, seam) = calibrate(&robot)?;
@@ -269,10 +259,7 @@ pub fn run(
             }
         }
         ecnp_core::io::write_atomic(&trials_path, text.as_bytes()).map_err(|source| RobotError::Io { path: trials_path.clone(), source })?;
-        let mut file = std::fs::OpenOptions::new()
-            .append(true)
-            .open(&trials_path)
-            .map_err(|source| RobotError::Io { path: trials_path.clone(), source })?;
+        let mut file = std::fs::OpenOptions::new().append(true).open(&trials_path).map_err(|source| RobotError::Io { path: trials_path.clone(), source })?;
         let next = AtomicUsize::new(0);
         let (tx, rx) = mpsc::channel::<Result<TrialRecord, RobotError>>();
         let t0 = Instant::now();
@@ -329,7 +316,7 @@ pub fn run(
 #[allow(clippy::too_many_arguments)]
 fn summarise(
     spec: &Exp5Spec,
-    preset: &str,
+    preset: Preset,
     changes: Vec<String>,
     trials: u64,
     e0: f64,
@@ -339,23 +326,16 @@ fn summarise(
 ) -> RobotResult {
     let mut cells: Vec<RobotCell> = vec![];
     for j in all.iter().filter(|j| j.seed == spec.seeds[0] && j.trial == 0) {
-        let members: Vec<&TrialRecord> = all
-            .iter()
-            .filter(|k| k.noise == j.noise && k.sigma == j.sigma && k.seam == j.seam)
-            .filter_map(|k| done.get(&k.key()))
-            .collect();
+        let members: Vec<&TrialRecord> =
+            all.iter().filter(|k| k.noise == j.noise && k.sigma == j.sigma && k.seam == j.seam).filter_map(|k| done.get(&k.key())).collect();
         let successes = members.iter().filter(|r| r.success).count() as u64;
         let n = members.len() as u64;
-        let per_run = spec
-            .seeds
-            .iter()
-            .map(|s| members.iter().filter(|r| r.job.seed == *s && r.success).count() as u64)
-            .collect();
+        let per_run = spec.seeds.iter().map(|s| members.iter().filter(|r| r.job.seed == *s && r.success).count() as u64).collect();
         let (lo, hi) = wilson_ci95(successes, n.max(1)).unwrap_or((0.0, 1.0));
         cells.push(RobotCell {
             noise: j.noise_name().to_string(),
             sigma: j.sigma,
-            seam: j.seam.clone(),
+            seam: j.seam.name().to_string(),
             successes,
             trials: n,
             per_run,
@@ -368,7 +348,7 @@ fn summarise(
     RobotResult {
         experiment: spec.name.clone(),
         title: spec.title.clone(),
-        preset: preset.into(),
+        preset: preset.name().into(),
         preset_changes: changes,
         seeds: spec.seeds.clone(),
         trials_per_run: trials,
@@ -392,9 +372,63 @@ pub fn write_result(out: &Path, r: &RobotResult) -> Result<(), RobotError> {
         let runs: Vec<String> = c.per_run.iter().map(|x| x.to_string()).collect();
         csv.push_str(&format!(
             "{},{},{},{},{},{},{},{},{},{:.3},{:.4},{:.4}\n",
-            r.experiment, r.preset, c.noise, c.sigma, c.seam, c.successes, c.trials, runs.join("|"), c.placed, c.mean_attempts, c.wilson_lo, c.wilson_hi
+            r.experiment,
+            r.preset,
+            c.noise,
+            c.sigma,
+            c.seam,
+            c.successes,
+            c.trials,
+            runs.join("|"),
+            c.placed,
+            c.mean_attempts,
+            c.wilson_lo,
+            c.wilson_hi
         ));
     }
     let p = dir.join(format!("{}.csv", r.experiment));
     ecnp_core::io::write_atomic(&p, csv.as_bytes()).map_err(io(p.clone()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn builtin() -> &'static str {
+        ecnp_core::registry::find("exp5").unwrap().builtin.unwrap()
+    }
+
+    #[test]
+    fn the_shipped_file_resolves_under_every_preset() {
+        let spec = Exp5Spec::from_toml(builtin(), "exp5").unwrap();
+        assert_eq!(spec.seams, [SeamMode::Off, SeamMode::Conservation]);
+        let (paper, none) = spec.resolve(Preset::Paper).unwrap();
+        assert_eq!((paper, none.len()), (spec.trials, 0));
+        // Quick is the protocol (the file says so with an empty section); smoke runs one trial.
+        assert_eq!(spec.resolve(Preset::Quick).unwrap(), (paper, vec![]));
+        let (t, changes) = spec.resolve(Preset::Smoke).unwrap();
+        assert_eq!(t, 1);
+        assert_eq!(changes, ["trials per cell per run 30 → 1 (90 → 3 per cell)"]);
+        // A preset the file lacks is the same clear error as in every engine.
+        let mut s = spec.clone();
+        s.presets.remove(&Preset::Smoke);
+        assert!(s.resolve(Preset::Smoke).unwrap_err().to_string().contains("defines no 'smoke' preset"));
+        // The grid: (clean + kinds × σ) × seams × trials × seeds, each seam twice per noise draw.
+        let jobs = jobs(&spec, 2);
+        let cells = 1 + spec.noise.len() * spec.sigmas.len();
+        assert_eq!(jobs.len(), cells * 2 * 2 * spec.seeds.len());
+        assert_eq!(jobs[0].noise_seed(), jobs[2].noise_seed());
+        assert_ne!(jobs[0].key(), jobs[2].key());
+    }
+
+    #[test]
+    fn bad_files_are_named_errors() {
+        let bad_seam = builtin().replace("seams = [\"off\", \"conservation\"]", "seams = [\"off\", \"magic\"]");
+        assert_ne!(bad_seam, builtin(), "the test must change the file");
+        let err = Exp5Spec::from_toml(&bad_seam, "x.toml").unwrap_err().to_string();
+        assert!(err.starts_with("x.toml: ") && err.contains("unknown variant `magic`"), "{err}");
+        let paper = format!("{}\n[presets.paper]\ntrials = 1\n", builtin());
+        let err = Exp5Spec::from_toml(&paper, "y.toml").unwrap_err().to_string();
+        assert!(err.contains("paper is the protocol itself"), "{err}");
+    }
 }

@@ -35,9 +35,7 @@ impl Gripper {
 
     /// Measure the geometry of Menagerie's Panda hand in `model`.
     pub fn measure(model: &MjModel) -> Result<Gripper, RobotError> {
-        let id = |kind, obj, name: &str| {
-            model.name_to_id(obj, name).ok_or(RobotError::MissingElement { kind, name: name.into() })
-        };
+        let id = |kind, obj, name: &str| model.name_to_id(obj, name).ok_or(RobotError::MissingElement { kind, name: name.into() });
         let joint = id("joint", MjtObjBase::mjOBJ_JOINT, "finger_joint1")?;
         let finger = id("body", MjtObjBase::mjOBJ_BODY, "left_finger")?;
         let travel = model.jnt_range()[joint][1];
@@ -59,12 +57,6 @@ impl Gripper {
         }
         let (pad_half, pad_pos) = pad.ok_or(RobotError::MissingElement { kind: "finger pad (box geom)", name: "left_finger".into() })?;
         let tcp_offset = finger_z + pad_pos[2];
-        Ok(Gripper {
-            travel,
-            pad_half,
-            tcp_offset,
-            tip_below_tcp: finger_z + reach - tcp_offset,
-            pad_inner_at_closed: pad_pos[1] - pad_half[1],
-        })
+        Ok(Gripper { travel, pad_half, tcp_offset, tip_below_tcp: finger_z + reach - tcp_offset, pad_inner_at_closed: pad_pos[1] - pad_half[1] })
     }
 }

@@ -111,16 +111,10 @@ impl<'r> Planner<'r> {
         self.kin.collision();
         for c in self.kin.contact() {
             let (g1, g2) = (c.geom[0] as usize, c.geom[1] as usize);
-            let hit = (self.robot.robot_geom[g1] && self.robot.obstacle_geom[g2])
-                || (self.robot.robot_geom[g2] && self.robot.obstacle_geom[g1]);
+            let hit = (self.robot.robot_geom[g1] && self.robot.obstacle_geom[g2]) || (self.robot.robot_geom[g2] && self.robot.obstacle_geom[g1]);
             if hit && c.dist < 0.0 {
                 let at = self.kin.site_xpos()[self.robot.tcp];
-                return Err(RobotError::Collision {
-                    segment: segment.into(),
-                    at,
-                    a: self.robot.geom_name(g1),
-                    b: self.robot.geom_name(g2),
-                });
+                return Err(RobotError::Collision { segment: segment.into(), at, a: self.robot.geom_name(g1), b: self.robot.geom_name(g2) });
             }
         }
         Ok(())

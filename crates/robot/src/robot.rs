@@ -76,10 +76,7 @@ impl Robot {
         }
         let grip = id(&model, "actuator", MjtObjBase::mjOBJ_ACTUATOR, "actuator8")?;
         let grip_range = model.actuator_ctrlrange()[grip];
-        let robot_bodies: Vec<usize> = ROBOT_BODIES
-            .iter()
-            .map(|n| id(&model, "body", MjtObjBase::mjOBJ_BODY, n))
-            .collect::<Result<_, _>>()?;
+        let robot_bodies: Vec<usize> = ROBOT_BODIES.iter().map(|n| id(&model, "body", MjtObjBase::mjOBJ_BODY, n)).collect::<Result<_, _>>()?;
         let fingers = [robot_bodies[9], robot_bodies[10]];
         let ngeom = model.ffi().ngeom as usize;
         let body_of = |g: usize| model.geom_bodyid()[g] as usize;

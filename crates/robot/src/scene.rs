@@ -59,9 +59,7 @@ impl SceneConfig {
 }
 
 /// Bodies of the Menagerie Panda (all get gravity compensation).
-pub const ROBOT_BODIES: [&str; 11] = [
-    "link0", "link1", "link2", "link3", "link4", "link5", "link6", "link7", "hand", "left_finger", "right_finger",
-];
+pub const ROBOT_BODIES: [&str; 11] = ["link0", "link1", "link2", "link3", "link4", "link5", "link6", "link7", "hand", "left_finger", "right_finger"];
 
 /// Name of the TCP site the program adds to `hand`.
 pub const TCP_SITE: &str = "tcp";
@@ -114,15 +112,13 @@ pub fn build(model_dir: &Path, cfg: &SceneConfig) -> Result<(MjModel, Home, Grip
     };
     spec.option_mut().timestep = cfg.timestep;
     for name in ROBOT_BODIES {
-        spec.body_mut(name)
-            .ok_or(RobotError::MissingElement { kind: "body", name: name.into() })?
-            .set_gravcomp(1.0);
+        spec.body_mut(name).ok_or(RobotError::MissingElement { kind: "body", name: name.into() })?.set_gravcomp(1.0);
     }
-    spec.body_mut("hand")
-        .ok_or(RobotError::MissingElement { kind: "body", name: "hand".into() })?
-        .add_site()
-        .with_name(TCP_SITE)
-        .with_pos([0.0, 0.0, gripper.tcp_offset]);
+    spec.body_mut("hand").ok_or(RobotError::MissingElement { kind: "body", name: "hand".into() })?.add_site().with_name(TCP_SITE).with_pos([
+        0.0,
+        0.0,
+        gripper.tcp_offset,
+    ]);
     for name in ["left_finger", "right_finger"] {
         let body = spec.body_mut(name).ok_or(RobotError::MissingElement { kind: "body", name: name.into() })?;
         // The pads grip the cube: give their boxes the scene's friction.
@@ -134,11 +130,7 @@ pub fn build(model_dir: &Path, cfg: &SceneConfig) -> Result<(MjModel, Home, Grip
     }
     let top = cfg.table_top();
     let world = spec.world_body_mut();
-    world
-        .add_geom()
-        .with_name(FLOOR_GEOM)
-        .with_type(MjtGeomBase::mjGEOM_PLANE)
-        .with_size([2.0, 2.0, 0.05]);
+    world.add_geom().with_name(FLOOR_GEOM).with_type(MjtGeomBase::mjGEOM_PLANE).with_size([2.0, 2.0, 0.05]);
     world
         .add_geom()
         .with_name(TABLE_GEOM)

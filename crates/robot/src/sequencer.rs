@@ -55,17 +55,8 @@ pub enum Phase {
 
 impl Phase {
     /// All phases in execution order.
-    pub const ORDER: [Phase; 9] = [
-        Phase::Home,
-        Phase::PreGrasp,
-        Phase::Descend,
-        Phase::Close,
-        Phase::TestLift,
-        Phase::Lift,
-        Phase::Transport,
-        Phase::Place,
-        Phase::Retreat,
-    ];
+    pub const ORDER: [Phase; 9] =
+        [Phase::Home, Phase::PreGrasp, Phase::Descend, Phase::Close, Phase::TestLift, Phase::Lift, Phase::Transport, Phase::Place, Phase::Retreat];
 
     /// Its name.
     pub fn name(self) -> &'static str {

@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 
 use ecnp_core::energy::energy;
-use ecnp_core::position::{PositionNoiseKind, Seam};
+use ecnp_core::position::{PositionNoiseKind, Seam, SeamMode};
 use ecnp_robot::RobotError;
 use ecnp_robot::experiment::{self, TrialJob};
 use ecnp_robot::planner::Planner;
@@ -96,9 +96,9 @@ fn the_seam_rescales_what_the_controller_receives() {
     let Seam::Conservation { e0 } = seam else { panic!() };
     assert!((e0 - energy(&p_clean)).abs() < 1e-15);
     assert!((e0 - 0.4264).abs() < 0.002, "E0 = {e0}");
-    let job = |seam: &str| TrialJob { noise: Some(PositionNoiseKind::DepthDrift), sigma: 0.04, seam: seam.into(), seed: 7, trial: 3 };
-    let (off, _) = experiment::run_trial(&r, &SequencerConfig::with_attempts(1), &job("off"), seam, false);
-    let (con, _) = experiment::run_trial(&r, &SequencerConfig::with_attempts(1), &job("conservation"), seam, false);
+    let job = |seam: SeamMode| TrialJob { noise: Some(PositionNoiseKind::DepthDrift), sigma: 0.04, seam, seed: 7, trial: 3 };
+    let (off, _) = experiment::run_trial(&r, &SequencerConfig::with_attempts(1), &job(SeamMode::Off), seam, false);
+    let (con, _) = experiment::run_trial(&r, &SequencerConfig::with_attempts(1), &job(SeamMode::Conservation), seam, false);
     // Same perception draw for both seams; only conservation puts it on the calibrated sphere.
     let (a, b) = (off.targets[0], con.targets[0]);
     // Depth drift moves z only (the cube rests where calibration saw it, to a micrometre).

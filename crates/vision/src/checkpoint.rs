@@ -71,11 +71,7 @@ pub fn save(root: &Path, vs: &nn::VarStore, meta: &ModelMeta) -> Result<PathBuf,
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp).map_err(VisionError::io(&tmp))?;
     vs.save(tmp.join(WEIGHTS))?;
-    let header = format!(
-        "# Resolved training config of model {} ({}).\n# Its key is the hash of this text below.\n",
-        meta.key,
-        meta.config.arch.describe()
-    );
+    let header = format!("# Resolved training config of model {} ({}).\n# Its key is the hash of this text below.\n", meta.key, meta.config.arch.describe());
     std::fs::write(tmp.join(CONFIG), header + &meta.config.to_toml()).map_err(VisionError::io(&tmp))?;
     let json = serde_json::to_vec_pretty(meta).expect("meta serialises");
     std::fs::write(tmp.join(META), json).map_err(VisionError::io(&tmp))?;

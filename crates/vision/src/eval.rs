@@ -35,6 +35,14 @@ impl Boundaries {
     }
 }
 
+impl std::str::FromStr for Boundaries {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Boundaries, String> {
+        [Boundaries::First, Boundaries::Every].into_iter().find(|b| b.name() == s).ok_or_else(|| format!("boundaries '{s}' is not one of first, every"))
+    }
+}
+
 /// One evaluation setting.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Cell {
@@ -44,16 +52,16 @@ pub struct Cell {
     pub sigma: f64,
     /// Where it enters.
     pub boundaries: Boundaries,
-    /// Scale σ at each boundary by the condition's clean per-dimension RMS there (the SNR-matched
-    /// control); `None` = raw σ.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub snr_scale: Option<Vec<f64>>,
+    /// Scale σ at each boundary by the model's clean per-dimension RMS there (the SNR-matched
+    /// control), given to [`accuracy`] once measured; false = raw σ.
+    #[serde(default)]
+    pub snr_matched: bool,
 }
 
 impl Cell {
     /// The label that seeds this cell's noise (and keys its cached result).
     pub fn label(&self, model_key: &str) -> String {
-        let snr = if self.snr_scale.is_some() { "/snr" } else { "" };
+        let snr = if self.snr_matched { "/snr" } else { "" };
         format!("{model_key}/{}/{}/{}{snr}", self.noise.name(), self.sigma, self.boundaries.name())
     }
 }
@@ -69,16 +77,21 @@ pub struct Front {
 /// Compute the front of `images` in batches of `batch` (evaluation mode, no gradients).
 pub fn front(net: &dyn BoundaryNet, condition: &Condition, images: &Tensor, labels: &Tensor, batch: i64) -> Front {
     let _g = tch::no_grad_guard();
-    let n = images.size()[0];
     let (mut features, mut ls) = (vec![], vec![]);
-    let mut start = 0;
-    while start < n {
-        let len = batch.min(n - start);
-        features.push(net.features(&images.narrow(0, start, len), condition, false));
-        ls.push(labels.narrow(0, start, len));
-        start += len;
+    for (x, y) in batches(images, labels, batch) {
+        features.push(net.features(&x, condition, false));
+        ls.push(y);
     }
     Front { features, labels: ls }
+}
+
+/// `images` and `labels` in consecutive batches of at most `batch` samples (views, not copies).
+pub fn batches<'a>(images: &'a Tensor, labels: &'a Tensor, batch: i64) -> impl Iterator<Item = (Tensor, Tensor)> + 'a {
+    let n = images.size()[0];
+    (0..n).step_by(batch.max(1) as usize).map(move |start| {
+        let len = batch.min(n - start);
+        (images.narrow(0, start, len), labels.narrow(0, start, len))
+    })
 }
 
 /// Noise state for one evaluation: the generator and the per-boundary bias vectors.
@@ -91,11 +104,14 @@ struct Injector {
 }
 
 impl Injector {
-    fn new(cell: &Cell, seed: u64) -> Result<Injector, VisionError> {
+    fn new(cell: &Cell, scale: Option<&[f64]>, seed: u64) -> Result<Injector, VisionError> {
+        if cell.snr_matched != scale.is_some() {
+            return Err(VisionError::Config(format!("cell {}: an SNR-matched cell needs the boundary RMS, a raw one none", cell.label(""))));
+        }
         Ok(Injector {
             noise: Noise::new(cell.noise, cell.sigma)?,
             boundaries: cell.boundaries,
-            scale: cell.snr_scale.clone(),
+            scale: scale.map(<[f64]>::to_vec),
             rng: seeded(seed),
             bias: vec![],
         })
@@ -123,14 +139,17 @@ impl Injector {
     }
 }
 
-fn correct(logits: &Tensor, labels: &Tensor) -> i64 {
+/// How many of `logits`' argmaxes equal `labels`.
+pub fn correct(logits: &Tensor, labels: &Tensor) -> i64 {
     logits.argmax(-1, false).eq_tensor(labels).sum(Kind::Int64).int64_value(&[])
 }
 
-/// Accuracy (%) of one cell, sweeping the noise through the tail of the precomputed front.
-pub fn accuracy(net: &dyn BoundaryNet, condition: &Condition, front: &Front, cell: &Cell, seed: u64) -> Result<f64, VisionError> {
+/// Accuracy (%) of one cell, sweeping the noise through the tail of the precomputed front. An
+/// SNR-matched cell takes the model's clean per-dimension RMS at each boundary as `snr_scale`
+/// (σ is multiplied by it there); a raw cell takes None.
+pub fn accuracy(net: &dyn BoundaryNet, condition: &Condition, front: &Front, cell: &Cell, snr_scale: Option<&[f64]>, seed: u64) -> Result<f64, VisionError> {
     let _g = tch::no_grad_guard();
-    let mut inj = Injector::new(cell, seed)?;
+    let mut inj = Injector::new(cell, snr_scale, seed)?;
     let (mut hits, mut n) = (0i64, 0i64);
     for (f, l) in front.features.iter().zip(&front.labels) {
         let out = net.tail(f, condition, false, &mut |k, x| inj.inject(k, x))?;
@@ -142,19 +161,24 @@ pub fn accuracy(net: &dyn BoundaryNet, condition: &Condition, front: &Front, cel
 
 /// The same accuracy by the naive route: the full forward pass on the images, batch by batch.
 /// Used to prove that [`accuracy`] on a cached front gives exactly the same numbers.
-pub fn accuracy_naive(net: &dyn BoundaryNet, condition: &Condition, images: &Tensor, labels: &Tensor, batch: i64, cell: &Cell, seed: u64) -> Result<f64, VisionError> {
+pub fn accuracy_naive(
+    net: &dyn BoundaryNet,
+    condition: &Condition,
+    images: &Tensor,
+    labels: &Tensor,
+    batch: i64,
+    cell: &Cell,
+    seed: u64,
+) -> Result<f64, VisionError> {
     let _g = tch::no_grad_guard();
-    let mut inj = Injector::new(cell, seed)?;
-    let n = images.size()[0];
-    let (mut hits, mut start) = (0i64, 0i64);
-    while start < n {
-        let len = batch.min(n - start);
-        let a = net.features(&images.narrow(0, start, len), condition, false);
+    let mut inj = Injector::new(cell, None, seed)?;
+    let mut hits = 0i64;
+    for (x, y) in batches(images, labels, batch) {
+        let a = net.features(&x, condition, false);
         let out = net.tail(&a, condition, false, &mut |k, x| inj.inject(k, x))?;
-        hits += correct(&out.logits, &labels.narrow(0, start, len));
-        start += len;
+        hits += correct(&out.logits, &y);
     }
-    Ok(100.0 * hits as f64 / n as f64)
+    Ok(100.0 * hits as f64 / images.size()[0] as f64)
 }
 
 /// The clean per-dimension RMS of the activation at each boundary, averaged over the front
@@ -196,8 +220,8 @@ mod tests {
             let f = front(net.as_ref(), &cond, &images, &labels, 20);
             for kind in [NoiseKind::Gaussian, NoiseKind::SystematicBias, NoiseKind::Dropout, NoiseKind::Adversarial] {
                 for b in [Boundaries::First, Boundaries::Every] {
-                    let cell = Cell { noise: kind, sigma: 0.5, boundaries: b, snr_scale: None };
-                    let fast = accuracy(net.as_ref(), &cond, &f, &cell, 7).unwrap();
+                    let cell = Cell { noise: kind, sigma: 0.5, boundaries: b, snr_matched: false };
+                    let fast = accuracy(net.as_ref(), &cond, &f, &cell, None, 7).unwrap();
                     let slow = accuracy_naive(net.as_ref(), &cond, &images, &labels, 20, &cell, 7).unwrap();
                     assert_eq!(fast, slow, "{cond:?} {kind} {b:?}");
                 }
@@ -205,8 +229,12 @@ mod tests {
         }
         // σ = 0 is the clean accuracy.
         let clean = crate::train::accuracy(net.as_ref(), &Condition::Baseline, &images, &labels, 20).unwrap();
-        let cell = Cell { noise: NoiseKind::Gaussian, sigma: 0.0, boundaries: Boundaries::Every, snr_scale: None };
+        let cell = Cell { noise: NoiseKind::Gaussian, sigma: 0.0, boundaries: Boundaries::Every, snr_matched: false };
         let f = front(net.as_ref(), &Condition::Baseline, &images, &labels, 20);
-        assert_eq!(accuracy(net.as_ref(), &Condition::Baseline, &f, &cell, 3).unwrap(), clean);
+        assert_eq!(accuracy(net.as_ref(), &Condition::Baseline, &f, &cell, None, 3).unwrap(), clean);
+        // A matched cell without its scale (or a raw one with one) is refused, not run at raw σ.
+        let matched = Cell { snr_matched: true, ..cell.clone() };
+        assert!(accuracy(net.as_ref(), &Condition::Baseline, &f, &matched, None, 3).is_err());
+        assert!(accuracy(net.as_ref(), &Condition::Baseline, &f, &cell, Some(&[1.0]), 3).is_err());
     }
 }

@@ -9,13 +9,13 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use ecnp_core::NoiseKind;
-use ecnp_core::results::PaperPoint;
+use ecnp_core::results::{PaperPoint, TableKind};
+use ecnp_core::{ConditionKind, NoiseKind, Preset};
 use serde::{Deserialize, Serialize};
 
 use crate::error::VisionError;
 use crate::eval::{Boundaries, Cell};
-use crate::model::{Arch, Condition, InitScheme, Norm, PenaltyReduction, PipelineConfig, ResnetConfig};
+use crate::model::{Arch, ArchKind, Condition, InitScheme, Norm, PenaltyReduction, PipelineConfig, ResnetConfig};
 use crate::train::{Schedule, TrainConfig};
 
 /// The model grid.
@@ -23,7 +23,7 @@ use crate::train::{Schedule, TrainConfig};
 #[serde(deny_unknown_fields)]
 pub struct ModelGrid {
     /// `pipeline` or `resnet18`.
-    pub arch: String,
+    pub arch: ArchKind,
     /// Pipeline depths.
     #[serde(default)]
     pub depths: Vec<usize>,
@@ -71,8 +71,8 @@ pub struct TrainOverride {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrainGrid {
-    /// Condition names.
-    pub conditions: Vec<String>,
+    /// Conditions.
+    pub conditions: Vec<ConditionKind>,
     /// Seeds.
     pub seeds: Vec<u64>,
     /// Epochs (paper protocol).
@@ -101,7 +101,7 @@ pub struct TrainGrid {
     pub grad_clip: Option<f64>,
     /// Per-normalisation overrides (ResNet), keyed `bn` / `none`.
     #[serde(default)]
-    pub by_norm: BTreeMap<String, TrainOverride>,
+    pub by_norm: BTreeMap<Norm, TrainOverride>,
 }
 
 /// The evaluation grid.
@@ -145,7 +145,7 @@ pub struct PresetSpec {
     pub width: Option<f64>,
     /// Epochs per normalisation (ResNet), instead of the protocol's.
     #[serde(default)]
-    pub epochs_by_norm: BTreeMap<String, usize>,
+    pub epochs_by_norm: BTreeMap<Norm, usize>,
 }
 
 /// One experiment file.
@@ -156,17 +156,18 @@ pub struct ExperimentSpec {
     pub name: String,
     /// Human title.
     pub title: String,
-    /// Table layout: `seeds` (Table 2), `depth` (Table 3), `noise` (Table 4), `resnet` (Tables 5–6).
-    pub table: String,
+    /// Table layout: `seeds` (Table 2), `depth` (Table 3), `noise` (Table 4), `resnet` (Tables 5–6),
+    /// `e0` (the budget sweep).
+    pub table: TableKind,
     /// Models.
     pub model: ModelGrid,
     /// Training.
     pub train: TrainGrid,
     /// Evaluation.
     pub eval: EvalGrid,
-    /// Presets by name; `paper` is always the protocol unchanged.
+    /// Presets (`quick`, `smoke`); `paper` is always the protocol unchanged.
     #[serde(default)]
-    pub presets: BTreeMap<String, PresetSpec>,
+    pub presets: BTreeMap<Preset, PresetSpec>,
     /// The paper's reported values.
     #[serde(default)]
     pub paper: Vec<PaperPoint>,
@@ -193,8 +194,8 @@ enum GridPoint {
 pub struct Resolved {
     /// The spec.
     pub spec: ExperimentSpec,
-    /// Preset name.
-    pub preset: String,
+    /// The preset.
+    pub preset: Preset,
     /// What the preset changed, one human line each.
     pub changes: Vec<String>,
     /// Models to train (or reuse).
@@ -208,8 +209,7 @@ pub struct Resolved {
 impl ExperimentSpec {
     /// Parse a spec from TOML text; `origin` names it in errors.
     pub fn from_toml(text: &str, origin: &str) -> Result<ExperimentSpec, VisionError> {
-        let spec: ExperimentSpec = toml::from_str(text)
-            .map_err(|e| VisionError::Config(format!("{origin}: {e}")))?;
+        let spec: ExperimentSpec = toml::from_str(text).map_err(|e| VisionError::Config(format!("{origin}: {e}")))?;
         spec.check(origin)?;
         Ok(spec)
     }
@@ -222,24 +222,17 @@ impl ExperimentSpec {
 
     fn check(&self, origin: &str) -> Result<(), VisionError> {
         let bad = |m: String| Err(VisionError::Config(format!("{origin}: {m}")));
-        match self.model.arch.as_str() {
-            "pipeline" => {
+        match self.model.arch {
+            ArchKind::Pipeline => {
                 if self.model.depths.is_empty() || self.model.depths.iter().any(|d| *d < 1) {
                     return bad("model.depths must list depths ≥ 1".into());
                 }
             }
-            "resnet18" => {
+            ArchKind::Resnet18 => {
                 if self.model.norms.is_empty() {
                     return bad("model.norms must list bn and/or none".into());
                 }
             }
-            other => return bad(format!("model.arch '{other}' is not supported (expected pipeline or resnet18)")),
-        }
-        if let Some(k) = self.train.by_norm.keys().find(|k| !["bn", "none"].contains(&k.as_str())) {
-            return bad(format!("train.by_norm.{k}: expected bn or none"));
-        }
-        for c in &self.train.conditions {
-            Condition::from_name(c, 1.0, 0.0).map_err(|e| VisionError::Config(format!("{origin}: train.conditions: {e}")))?;
         }
         if self.train.seeds.is_empty() || self.train.conditions.is_empty() || self.train.e0.is_empty() || self.train.penalty_reduction.is_empty() {
             return bad("train.seeds, train.conditions, train.e0 and train.penalty_reduction must not be empty".into());
@@ -255,34 +248,17 @@ impl ExperimentSpec {
                 ecnp_core::Noise::new(*k, *s).map_err(|e| VisionError::Config(format!("{origin}: eval: {e}")))?;
             }
         }
-        if !["seeds", "depth", "noise", "resnet", "e0"].contains(&self.table.as_str()) {
-            return bad(format!("table {:?} is not one of seeds, depth, noise, resnet, e0", self.table));
-        }
-        if let Some((name, _)) = self.presets.iter().find(|(n, _)| !["quick", "smoke"].contains(&n.as_str())) {
-            return bad(format!("preset '{name}' is not one of quick, smoke (paper is the protocol itself)"));
-        }
-        Ok(())
+        Preset::check_defined(&self.presets).or_else(|e| bad(e.to_string()))
     }
 
-    /// The spec under `preset` (`paper`, `quick`, `smoke`), for data with `data_fingerprint`.
-    pub fn resolve(&self, preset: &str, data_fingerprint: &str) -> Result<Resolved, VisionError> {
-        let p = match preset {
-            "paper" => PresetSpec::default(),
-            "quick" | "smoke" => self.presets.get(preset).cloned().ok_or_else(|| {
-                VisionError::Config(format!("experiment {} defines no '{preset}' preset", self.name))
-            })?,
-            other => {
-                return Err(VisionError::Config(format!(
-                    "unknown preset '{other}' (expected smoke, quick or paper)"
-                )));
-            }
-        };
+    /// The spec under `preset`, for data with `data_fingerprint`.
+    pub fn resolve(&self, preset: Preset, data_fingerprint: &str) -> Result<Resolved, VisionError> {
+        let p = preset.pick(&self.presets, &self.name)?;
         let t = &self.train;
         let mut changes = vec![];
-        let points: Vec<GridPoint> = if self.model.arch == "resnet18" {
-            self.model.norms.iter().map(|n| GridPoint::Norm(*n)).collect()
-        } else {
-            self.model.depths.iter().map(|d| GridPoint::Depth(*d)).collect()
+        let points: Vec<GridPoint> = match self.model.arch {
+            ArchKind::Resnet18 => self.model.norms.iter().map(|n| GridPoint::Norm(*n)).collect(),
+            ArchKind::Pipeline => self.model.depths.iter().map(|d| GridPoint::Depth(*d)).collect(),
         };
         let width = p.width.unwrap_or(self.model.width);
         if width != self.model.width {
@@ -290,18 +266,15 @@ impl ExperimentSpec {
         }
         let mut models = vec![];
         for &point in &points {
-            let norm_key = match point {
-                GridPoint::Norm(n) => Some(n.name()),
+            let norm = match point {
+                GridPoint::Norm(n) => Some(n),
                 GridPoint::Depth(_) => None,
             };
-            let over = norm_key.and_then(|k| t.by_norm.get(k)).cloned().unwrap_or_default();
+            let over = norm.and_then(|k| t.by_norm.get(&k)).cloned().unwrap_or_default();
             let proto_epochs = over.epochs.unwrap_or(t.epochs);
-            let epochs = norm_key
-                .and_then(|k| p.epochs_by_norm.get(k).copied())
-                .or(p.epochs)
-                .unwrap_or(proto_epochs);
+            let epochs = norm.and_then(|k| p.epochs_by_norm.get(&k).copied()).or(p.epochs).unwrap_or(proto_epochs);
             if epochs != proto_epochs {
-                let what = norm_key.map(|k| format!(" ({k})")).unwrap_or_default();
+                let what = norm.map(|k| format!(" ({})", k.name())).unwrap_or_default();
                 let line = format!("epochs{what} {proto_epochs} → {epochs}");
                 if !changes.contains(&line) {
                     changes.push(line);
@@ -311,19 +284,17 @@ impl ExperimentSpec {
                 GridPoint::Depth(depth) => (Arch::Pipeline(PipelineConfig { depth, d: self.model.d, gate_hidden: None }), Some(depth)),
                 GridPoint::Norm(norm) => (Arch::Resnet18(ResnetConfig { norm, width }), None),
             };
-            for cname in &t.conditions {
+            for &kind in &t.conditions {
                 // Conditions without E0 are trained once, not once per swept E0; likewise only the
                 // penalty is trained once per batch reduction.
                 // The condition itself says which settings it has (no list of names to keep in step).
-                let kind = Condition::from_name(cname, t.e0[0], t.lambda).map_err(VisionError::Config)?;
-                let e0s: Vec<f64> = if kind.e0().is_some() { t.e0.clone() } else { vec![t.e0[0]] };
-                let reductions = if kind.penalty().is_some() { t.penalty_reduction.clone() } else { vec![PenaltyReduction::default()] };
+                let example = Condition::new(kind, t.e0[0], t.lambda);
+                let e0s: Vec<f64> = if example.e0().is_some() { t.e0.clone() } else { vec![t.e0[0]] };
+                let reductions = if example.penalty().is_some() { t.penalty_reduction.clone() } else { vec![PenaltyReduction::default()] };
                 for e0 in e0s {
                     for &reduction in &reductions {
                         for &seed in &t.seeds {
-                            let condition = Condition::from_name(cname, e0, t.lambda)
-                                .map_err(VisionError::Config)?
-                                .with_penalty_reduction(reduction);
+                            let condition = Condition::new(kind, e0, t.lambda).with_penalty_reduction(reduction);
                             let arch = match arch {
                                 Arch::Pipeline(p) if condition.gated() => Arch::Pipeline(PipelineConfig { gate_hidden: self.model.gate_hidden, ..p }),
                                 other => other,
@@ -359,51 +330,27 @@ impl ExperimentSpec {
         for &snr in &self.eval.snr_matched {
             for &noise in &self.eval.noise {
                 for &sigma in &self.eval.sigmas {
-                    // The scale itself is per model; an empty vector marks the cell until it is known.
-                    let snr_scale = snr.then(Vec::new);
-                    cells.push(Cell { noise, sigma, boundaries: self.eval.boundaries, snr_scale });
+                    // The scale itself is per model, measured before the model's cells are run.
+                    cells.push(Cell { noise, sigma, boundaries: self.eval.boundaries, snr_matched: snr });
                 }
             }
         }
-        Ok(Resolved {
-            spec: self.clone(),
-            preset: preset.to_string(),
-            changes,
-            models,
-            cells,
-            test_per_class: p.test_per_class,
-        })
+        Ok(Resolved { spec: self.clone(), preset, changes, models, cells, test_per_class: p.test_per_class })
     }
 }
 
-/// The experiment files shipped with the project, embedded so the binary runs anywhere; a file of
-/// the same name under `experiments/` in the working directory takes precedence.
-pub const BUILTIN: [(&str, &str); 11] = [
-    ("exp1", include_str!("../../../experiments/exp1.toml")),
-    ("exp2", include_str!("../../../experiments/exp2.toml")),
-    ("exp3", include_str!("../../../experiments/exp3.toml")),
-    ("exp4", include_str!("../../../experiments/exp4.toml")),
-    ("controls", include_str!("../../../experiments/controls.toml")),
-    ("e0", include_str!("../../../experiments/e0.toml")),
-    ("init_tch", include_str!("../../../experiments/init_tch.toml")),
-    ("penalty", include_str!("../../../experiments/penalty.toml")),
-    ("penalty_resnet", include_str!("../../../experiments/penalty_resnet.toml")),
-    ("schedule", include_str!("../../../experiments/schedule.toml")),
-    ("v2", include_str!("../../../experiments/v2.toml")),
-];
-
-/// Load experiment `name`: `experiments/<name>.toml` if present, else the built-in copy.
-pub fn load(name: &str, dir: Option<&Path>) -> Result<ExperimentSpec, VisionError> {
-    let dir = dir.unwrap_or(Path::new("experiments"));
-    let path = dir.join(format!("{name}.toml"));
+/// Load the registry's vision experiment `id`: its file under `dir` (default `./experiments`) if
+/// present there, else the built-in copy.
+pub fn load(id: &str, dir: Option<&Path>) -> Result<ExperimentSpec, VisionError> {
+    let entry = ecnp_core::registry::find(id)?;
+    let (Some(file), Some(builtin), ecnp_core::registry::Engine::Vision) = (entry.file, entry.builtin, entry.engine) else {
+        return Err(VisionError::Config(format!("experiment {id} is not a vision experiment")));
+    };
+    let path = dir.unwrap_or(Path::new("experiments")).join(file);
     if path.is_file() {
         return ExperimentSpec::from_file(&path);
     }
-    let (_, text) = BUILTIN.iter().find(|(n, _)| *n == name).ok_or_else(|| {
-        let names: Vec<_> = BUILTIN.iter().map(|(n, _)| *n).collect();
-        VisionError::Config(format!("unknown experiment '{name}' (expected one of {})", names.join(", ")))
-    })?;
-    ExperimentSpec::from_toml(text, &format!("built-in {name}.toml"))
+    ExperimentSpec::from_toml(builtin, &format!("built-in {file}"))
 }
 
 #[cfg(test)]
@@ -412,15 +359,15 @@ mod tests {
 
     #[test]
     fn shipped_grids_are_the_papers() {
-        let e1 = load("exp1", None).unwrap().resolve("paper", "fp").unwrap();
+        let e1 = load("exp1", None).unwrap().resolve(Preset::Paper, "fp").unwrap();
         assert_eq!(e1.models.len(), 15); // 3 conditions × 5 seeds at depth 2
         assert_eq!(e1.cells.len(), 6);
         assert!(e1.changes.is_empty());
         assert!(e1.models.iter().all(|m| m.config.epochs == 30 && m.config.train_per_class.is_none()));
-        let e2 = load("exp2", None).unwrap().resolve("paper", "fp").unwrap();
+        let e2 = load("exp2", None).unwrap().resolve(Preset::Paper, "fp").unwrap();
         assert_eq!(e2.models.len(), 8); // 2 conditions × depths 2–5
         assert!(e2.cells.iter().all(|c| c.boundaries == Boundaries::Every));
-        let e3 = load("exp3", None).unwrap().resolve("paper", "fp").unwrap();
+        let e3 = load("exp3", None).unwrap().resolve(Preset::Paper, "fp").unwrap();
         assert_eq!(e3.models.len(), 2);
         assert_eq!(e3.cells.len(), 20); // 4 noise types × 5 σ
         // Exp 3's models are Exp 2's depth-3 models: same keys, trained once.
@@ -431,7 +378,7 @@ mod tests {
 
     #[test]
     fn exp4_grid_and_per_norm_protocols() {
-        let e4 = load("exp4", None).unwrap().resolve("paper", "fp").unwrap();
+        let e4 = load("exp4", None).unwrap().resolve(Preset::Paper, "fp").unwrap();
         assert_eq!(e4.models.len(), 6); // 2 norms × 3 conditions
         assert_eq!(e4.cells.len(), 6);
         for m in &e4.models {
@@ -443,7 +390,7 @@ mod tests {
                 Norm::None => assert!(m.config.epochs == 40 && m.config.lr == 3e-4 && m.config.grad_clip == Some(1.0)),
             }
         }
-        let q = load("exp4", None).unwrap().resolve("quick", "fp").unwrap();
+        let q = load("exp4", None).unwrap().resolve(Preset::Quick, "fp").unwrap();
         assert_eq!(q.models.len(), 6);
         assert!(q.changes.iter().any(|c| c.starts_with("ResNet width ×1 → ×")), "{:?}", q.changes);
     }
@@ -451,9 +398,8 @@ mod tests {
     #[test]
     fn fidelity_studies_share_their_reference_models() {
         // Each fidelity study adds only the models that differ from the experiment it varies.
-        let keys = |name: &str| -> Vec<String> {
-            load(name, None).unwrap().resolve("quick", "fp").unwrap().models.iter().map(|m| m.config.key()).collect()
-        };
+        let keys =
+            |name: &str| -> Vec<String> { load(name, None).unwrap().resolve(Preset::Quick, "fp").unwrap().models.iter().map(|m| m.config.key()).collect() };
         let (e1, e4) = (keys("exp1"), keys("exp4"));
         let new = |study: &str, reference: &[String]| keys(study).iter().filter(|k| !reference.contains(k)).count();
         assert_eq!(new("penalty", &e1), 5, "five batch-sum penalty models");
@@ -461,7 +407,7 @@ mod tests {
         assert_eq!(new("schedule", &e1), 3, "three per-step models at seed 42");
         assert_eq!(new("init_tch", &e1), 15, "every model again under tch's init");
         assert_eq!(new("v2", &e1), 10, "V2 and BiggerBaseline × 5 seeds");
-        let v2 = load("v2", None).unwrap().resolve("paper", "fp").unwrap();
+        let v2 = load("v2", None).unwrap().resolve(Preset::Paper, "fp").unwrap();
         for m in &v2.models {
             let Arch::Pipeline(p) = m.config.arch else { panic!() };
             assert_eq!(p.gate_hidden.is_some(), m.config.condition.gated(), "{:?}", m.config.condition);
@@ -469,36 +415,44 @@ mod tests {
                 assert_eq!(m.config.arch.parameters(), 98_698);
             }
         }
-        let tch = load("init_tch", None).unwrap().resolve("paper", "fp").unwrap();
+        let tch = load("init_tch", None).unwrap().resolve(Preset::Paper, "fp").unwrap();
         assert!(tch.models.iter().all(|m| m.config.init == InitScheme::Tch));
-        let e1 = load("exp1", None).unwrap().resolve("paper", "fp").unwrap();
+        let e1 = load("exp1", None).unwrap().resolve(Preset::Paper, "fp").unwrap();
         assert!(e1.models.iter().all(|m| m.config.init == InitScheme::Pytorch), "PyTorch's init is the default");
     }
 
     #[test]
     fn presets_keep_the_shape_and_say_what_changed() {
         let spec = load("exp1", None).unwrap();
-        let paper = spec.resolve("paper", "fp").unwrap();
-        for preset in ["quick", "smoke"] {
+        let paper = spec.resolve(Preset::Paper, "fp").unwrap();
+        for preset in [Preset::Quick, Preset::Smoke] {
             let r = spec.resolve(preset, "fp").unwrap();
             assert_eq!(r.models.len(), paper.models.len());
             assert_eq!(r.cells, paper.cells);
             assert!(!r.changes.is_empty());
             assert!(r.changes.iter().any(|c| c.starts_with("epochs 30 → ")), "{:?}", r.changes);
         }
-        let err = spec.resolve("huge", "fp").unwrap_err().to_string();
-        assert!(err.contains("unknown preset 'huge'"));
+        let mut lacking = spec.clone();
+        lacking.presets.remove(&Preset::Smoke);
+        let err = lacking.resolve(Preset::Smoke, "fp").unwrap_err().to_string();
+        assert!(err.contains("experiment exp1 defines no 'smoke' preset"), "{err}");
+        assert!(load("exp5", None).unwrap_err().to_string().contains("not a vision experiment"));
+        assert!(load("exp9", None).unwrap_err().to_string().contains("unknown experiment 'exp9'"));
     }
 
     #[test]
     fn bad_specs_are_named() {
-        let text = BUILTIN[0].1.replace("sigmas = [0.0,", "sigmas = [0.3,");
+        let builtin = ecnp_core::registry::find("exp1").unwrap().builtin.unwrap();
+        let text = builtin.replace("sigmas = [0.0,", "sigmas = [0.3,");
         let err = ExperimentSpec::from_toml(&text, "x.toml").unwrap_err().to_string();
         assert!(err.starts_with("x.toml: eval.sigmas must start with 0"), "{err}");
-        let text = BUILTIN[0].1.replace("\"penalty\"", "\"magic\"");
+        let text = builtin.replace("\"penalty\"", "\"magic\"");
         let err = ExperimentSpec::from_toml(&text, "x.toml").unwrap_err().to_string();
-        assert!(err.contains("unknown condition 'magic'"), "{err}");
-        let text = BUILTIN[0].1.replace("batch_size = 256", "batch_size = 256\nbogus = 1");
+        assert!(err.starts_with("x.toml: ") && err.contains("unknown variant `magic`, expected one of `baseline`"), "{err}");
+        let text = builtin.replace("[presets.quick]", "[presets.paper]");
+        let err = ExperimentSpec::from_toml(&text, "x.toml").unwrap_err().to_string();
+        assert!(err.contains("paper is the protocol itself"), "{err}");
+        let text = builtin.replace("batch_size = 256", "batch_size = 256\nbogus = 1");
         let err = ExperimentSpec::from_toml(&text, "x.toml").unwrap_err().to_string();
         assert!(err.contains("unknown field `bogus`"), "{err}");
     }

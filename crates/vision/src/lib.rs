@@ -5,16 +5,17 @@
 
 #![warn(missing_docs)]
 
+pub mod checkpoint;
+pub mod compute;
 pub mod data;
 pub mod error;
-pub mod noise;
-pub mod ops;
-pub mod train;
-pub mod checkpoint;
 pub mod eval;
 pub mod experiment;
+pub mod noise;
+pub mod ops;
 pub mod reproduce;
 pub mod theory;
+pub mod train;
 
 pub use error::VisionError;
 

@@ -14,12 +14,7 @@ use crate::ops::{slots, to_vec_f32};
 ///
 /// # Shapes
 /// `x`: `[N, …]` → same shape, same device, `f32`.
-pub fn apply(
-    x: &Tensor,
-    noise: &Noise,
-    bias: Option<&[f64]>,
-    rng: &mut SeededRng,
-) -> Result<Tensor, VisionError> {
+pub fn apply(x: &Tensor, noise: &Noise, bias: Option<&[f64]>, rng: &mut SeededRng) -> Result<Tensor, VisionError> {
     if noise.sigma == 0.0 {
         return Ok(x.shallow_clone());
     }

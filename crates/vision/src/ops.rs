@@ -157,11 +157,8 @@ mod tests {
                 let _ = e.get(i).fill_(h);
                 let e = e.view([2, 5]);
                 let (tp, tm) = (&base + &e, &base - &e);
-                let (lp, lm) = if std::ptr::eq(t, &x) {
-                    (loss(&tp, &y.detach()), loss(&tm, &y.detach()))
-                } else {
-                    (loss(&x.detach(), &tp), loss(&x.detach(), &tm))
-                };
+                let (lp, lm) =
+                    if std::ptr::eq(t, &x) { (loss(&tp, &y.detach()), loss(&tm, &y.detach())) } else { (loss(&x.detach(), &tp), loss(&x.detach(), &tm)) };
                 let numeric = (lp.double_value(&[]) - lm.double_value(&[])) / (2.0 * h);
                 let analytic = g.flatten(0, -1).double_value(&[i]);
                 assert!((numeric - analytic).abs() < 1e-6, "{numeric} vs {analytic}");

@@ -3,20 +3,21 @@
 //! Everything finished is on disk before the next step starts, and every write is atomic:
 //! * a trained model is `models/<key>/` (see [`crate::checkpoint`]), reused by any experiment whose
 //!   grid contains the same resolved training config;
-//! * evaluated cells are `evals/<key>.json`, a map from cell label to accuracy (plus, for
-//!   SNR-matched cells, `boundary_rms/<i>/<test set>` → the clean per-dimension RMS at boundary i),
-//!   rewritten after each model's cells are done;
+//! * evaluated cells are `evals/<key>.json` ([`EvalCache`]: a map from cell label to accuracy, plus
+//!   `boundary_rms/<i>/<test set>` → the clean per-dimension RMS at boundary i), rewritten after each
+//!   model's cells are done;
 //! * the experiment's rows are `results/<exp>.json` and `results/<exp>.csv`.
 //!
 //! So a run killed at any moment and started again retrains no finished model and re-evaluates no
 //! finished cell.
 
+use std::cell::RefCell;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use ecnp_core::Progress;
 use ecnp_core::results::{AttenuationRow, CompoundingRow, ExperimentResult, ResultRow, TheoryResult};
-use indicatif::{ProgressBar, ProgressStyle};
 use tch::{Device, Tensor};
 
 use crate::checkpoint::{self, ModelMeta, write_atomic};
@@ -42,8 +43,8 @@ pub struct Context<'a> {
     pub device: Device,
     /// Intra-op threads.
     pub threads: i32,
-    /// Where progress lines go.
-    pub log: &'a mut dyn FnMut(&str),
+    /// Where progress lines (and training steps) go.
+    pub progress: &'a mut dyn Progress,
 }
 
 /// A short fingerprint of a data set: a stable hash of all labels and a sample of the pixels.
@@ -65,7 +66,7 @@ fn subset(split: &Split, per_class: Option<usize>) -> Split {
 
 impl Context<'_> {
     fn say(&mut self, line: &str) {
-        (self.log)(line);
+        self.progress.line(line);
     }
 
     fn tensors(&self, split: &Split) -> (Tensor, Tensor) {
@@ -101,24 +102,16 @@ pub fn ensure_model(
     let (mx, my) = ctx.tensors(&monitor_split);
     let t0 = Instant::now();
     ctx.say(&format!("    {EPOCH_HEADER}"));
-    let bar = ProgressBar::new(0);
-    bar.set_style(ProgressStyle::with_template("    {bar:30} {pos}/{len} steps {elapsed}").expect("template"));
-    let mut lines = vec![];
+    // Both callbacks report to the one sink.
+    let progress = RefCell::new(&mut *ctx.progress);
     let trained = train::train(
         &job.config,
         &TrainData { images: &xi, labels: &yi },
         &TrainData { images: &mx, labels: &my },
         ctx.device,
-        &mut |step, steps| {
-            bar.set_length(steps as u64);
-            bar.set_position(step as u64);
-        },
-        &mut |rec| {
-            bar.suspend(|| println!("    {}", rec.line()));
-            lines.push(rec.line());
-        },
+        &mut |step, steps| progress.borrow_mut().step(step, steps),
+        &mut |rec| progress.borrow_mut().line(&format!("    {}", rec.line())),
     )?;
-    bar.finish_and_clear();
     let train_seconds = t0.elapsed().as_secs_f64();
     let clean = train::accuracy(trained.net.as_ref(), &job.config.condition, test.0, test.1, 1000)?;
     let meta = ModelMeta {
@@ -142,11 +135,58 @@ fn evals_path(out: &Path, key: &str) -> PathBuf {
     out.join("evals").join(format!("{key}.json"))
 }
 
-fn read_evals(out: &Path, key: &str) -> BTreeMap<String, f64> {
-    std::fs::read(evals_path(out, key))
-        .ok()
-        .and_then(|b| serde_json::from_slice(&b).ok())
-        .unwrap_or_default()
+/// What is measured of one model so far: `evals/<key>.json`. On disk it is one flat JSON map (cell
+/// labels → accuracy, `boundary_rms/<i>/<test set>` → the RMS at boundary i), read and written
+/// here only, so every file ever written reads back bit for bit.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct EvalCache {
+    /// Accuracy (%) by cell label (`<key>/<noise>/<σ>/<boundaries>[/snr]/<test set>`).
+    pub accuracy: BTreeMap<String, f64>,
+    /// The clean per-dimension RMS at each boundary, by test set (`testall`, `test100pc`, …).
+    pub boundary_rms: BTreeMap<String, Vec<f64>>,
+}
+
+const RMS_PREFIX: &str = "boundary_rms/";
+
+impl EvalCache {
+    /// The cache of model `key` under `out`; empty when there is none yet (or it is unreadable:
+    /// then everything is measured again).
+    pub fn read(out: &Path, key: &str) -> EvalCache {
+        let flat: BTreeMap<String, f64> = std::fs::read(evals_path(out, key)).ok().and_then(|b| serde_json::from_slice(&b).ok()).unwrap_or_default();
+        let mut cache = EvalCache::default();
+        let mut rms: BTreeMap<String, BTreeMap<usize, f64>> = BTreeMap::new();
+        for (k, v) in flat {
+            let boundary = k.strip_prefix(RMS_PREFIX).and_then(|rest| rest.split_once('/')).and_then(|(i, tag)| Some((i.parse::<usize>().ok()?, tag)));
+            match boundary {
+                Some((i, tag)) => {
+                    rms.entry(tag.to_string()).or_default().insert(i, v);
+                }
+                None => {
+                    cache.accuracy.insert(k, v);
+                }
+            }
+        }
+        for (tag, by_boundary) in rms {
+            // Boundaries 0, 1, … without a gap; a partial list is measured again.
+            let v: Vec<f64> = (0..).map_while(|i| by_boundary.get(&i).copied()).collect();
+            if v.len() == by_boundary.len() {
+                cache.boundary_rms.insert(tag, v);
+            }
+        }
+        cache
+    }
+
+    /// Write it atomically.
+    pub fn write(&self, out: &Path, key: &str) -> Result<(), VisionError> {
+        let mut flat = self.accuracy.clone();
+        for (tag, v) in &self.boundary_rms {
+            for (i, x) in v.iter().enumerate() {
+                flat.insert(format!("{RMS_PREFIX}{i}/{tag}"), *x);
+            }
+        }
+        let json = serde_json::to_vec_pretty(&flat).expect("evals serialise");
+        write_atomic(&evals_path(out, key), &json)
+    }
 }
 
 /// Remove temporaries (`.<name>.tmp.<pid>`) that a killed run left in `dir`: those whose process is
@@ -181,52 +221,40 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
     let total = r.models.len();
     for (i, job) in r.models.iter().enumerate() {
         let tag = format!("[{} {}/{}]", r.spec.name, i + 1, total);
-        let (meta, net) = ensure_model(ctx, job, &r.preset, (&tx, &ty), &tag)?;
+        let (meta, net) = ensure_model(ctx, job, r.preset.name(), (&tx, &ty), &tag)?;
         parameters.insert(meta.key.clone(), job.config.arch.parameters());
-        let mut done = read_evals(&ctx.out, &meta.key);
+        let mut done = EvalCache::read(&ctx.out, &meta.key);
         let label = |c: &Cell| format!("{}/{test_tag}", c.label(&meta.key));
-        let missing: Vec<&Cell> = r.cells.iter().filter(|c| !done.contains_key(&label(c))).collect();
-        // SNR-matched cells: σ at each boundary times this model's clean per-dimension RMS there,
-        // measured once and kept in the evals file beside the accuracies (so results can show it).
-        let rms_key = |i: usize| format!("boundary_rms/{i}/{test_tag}");
-        let stored_rms = |done: &BTreeMap<String, f64>| {
-            let v: Vec<f64> = (0..).map_while(|i| done.get(&rms_key(i)).copied()).collect();
-            (!v.is_empty()).then_some(v)
-        };
-        // Every model's boundary RMS is recorded (in the result too), SNR-matched cells or not.
-        let need_rms = stored_rms(&done).is_none();
+        let missing: Vec<&Cell> = r.cells.iter().filter(|c| !done.accuracy.contains_key(&label(c))).collect();
+        // Every model's clean boundary RMS is measured once and kept beside its accuracies: the
+        // result records it, and SNR-matched cells scale σ at each boundary by it.
+        let need_rms = !done.boundary_rms.contains_key(&test_tag);
         if !missing.is_empty() || need_rms {
             let t0 = Instant::now();
             let front = eval::front(net.as_ref(), &job.config.condition, &tx, &ty, r.spec.eval.batch);
             if need_rms {
-                for (i, v) in eval::boundary_rms(net.as_ref(), &job.config.condition, &front)?.into_iter().enumerate() {
-                    done.insert(rms_key(i), v);
-                }
+                let rms = eval::boundary_rms(net.as_ref(), &job.config.condition, &front)?;
+                done.boundary_rms.insert(test_tag.clone(), rms);
             }
-            let rms = stored_rms(&done);
+            let rms = &done.boundary_rms[&test_tag];
+            let mut measured = vec![];
             for c in &missing {
-                let mut cell = (*c).clone();
-                if cell.snr_scale.is_some() {
-                    cell.snr_scale = rms.clone();
-                }
                 let seed = eval::cell_seed(job.config.seed, &meta.key, c);
-                let acc = eval::accuracy(net.as_ref(), &job.config.condition, &front, &cell, seed)?;
-                done.insert(label(c), acc);
+                let scale = c.snr_matched.then_some(rms.as_slice());
+                measured.push((label(c), eval::accuracy(net.as_ref(), &job.config.condition, &front, c, scale, seed)?));
             }
-            let json = serde_json::to_vec_pretty(&done).expect("evals serialise");
-            write_atomic(&evals_path(&ctx.out, &meta.key), &json)?;
+            done.accuracy.extend(measured);
+            done.write(&ctx.out, &meta.key)?;
             let extra = if need_rms { " (and the clean boundary RMS)" } else { "" };
             ctx.say(&format!("    evaluated {} cells{extra} in {:.1} s", missing.len(), t0.elapsed().as_secs_f64()));
         }
-        let rms = stored_rms(&done);
-        if let Some(v) = &rms {
-            boundary_rms.insert(meta.key.clone(), v.clone());
-        }
+        let rms = done.boundary_rms[&test_tag].clone();
+        boundary_rms.insert(meta.key.clone(), rms.clone());
         for c in &r.cells {
             let clean_cell = Cell { sigma: 0.0, ..(*c).clone() };
-            let clean = done[&label(&clean_cell)];
-            let acc = done[&label(c)];
-            let scale = if c.snr_scale.is_some() { rms.clone() } else { None };
+            let clean = done.accuracy[&label(&clean_cell)];
+            let acc = done.accuracy[&label(c)];
+            let scale = c.snr_matched.then(|| rms.clone());
             rows.push(row(job, &meta, c, acc, clean, scale));
         }
     }
@@ -234,15 +262,13 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
     let result = ExperimentResult {
         experiment: r.spec.name.clone(),
         title: r.spec.title.clone(),
-        table: r.spec.table.clone(),
+        table: r.spec.table,
         init: r.spec.train.init.name().into(),
-        preset: r.preset.clone(),
+        preset: r.preset.name().into(),
         preset_changes: r.changes.clone(),
         seeds: r.spec.train.seeds.clone(),
         epochs: first.map(|c| c.epochs).unwrap_or(0),
-        train_images: first
-            .map(|c| c.train_per_class.map(|n| n * 10).unwrap_or(ctx.data.train.len()))
-            .unwrap_or(0),
+        train_images: first.map(|c| c.train_per_class.map(|n| n * 10).unwrap_or(ctx.data.train.len())).unwrap_or(0),
         test_images: test_split.len(),
         normalization: (ctx.norm.mean, ctx.norm.std),
         device: format!("{:?}", ctx.device),
@@ -257,13 +283,13 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
 }
 
 fn row(job: &ModelJob, meta: &ModelMeta, c: &Cell, acc: f64, clean: f64, snr_scale: Option<Vec<f64>>) -> ResultRow {
-    let (arch, norm) = match job.config.arch {
-        Arch::Pipeline(_) => ("pipeline", None),
-        Arch::Resnet18(r) => ("resnet18", Some(r.norm.name().to_string())),
+    let norm = match job.config.arch {
+        Arch::Pipeline(_) => None,
+        Arch::Resnet18(r) => Some(r.norm.name().to_string()),
     };
     ResultRow {
         model_key: meta.key.clone(),
-        arch: arch.into(),
+        arch: job.config.arch.kind().name().into(),
         depth: job.depth,
         norm,
         condition: job.config.condition.result_name().into(),
@@ -273,7 +299,7 @@ fn row(job: &ModelJob, meta: &ModelMeta, c: &Cell, acc: f64, clean: f64, snr_sca
         noise: c.noise.name().into(),
         sigma: c.sigma,
         boundaries: c.boundaries.name().into(),
-        snr_matched: c.snr_scale.is_some(),
+        snr_matched: c.snr_matched,
         snr_scale,
         accuracy: acc,
         clean_accuracy: clean,
@@ -327,11 +353,23 @@ pub fn run_theory(ctx: &mut Context<'_>, sources: &[Resolved]) -> Result<TheoryR
                 let seed = theory::seed(job.config.seed, &key, kind, sigma);
                 match &gains {
                     Some(gains) => {
-                        let row = CompoundingRow { model_key: key.clone(), condition: cond.name().into(), depth: job.depth.unwrap_or(0), seed: job.config.seed, ..Default::default() };
+                        let row = CompoundingRow {
+                            model_key: key.clone(),
+                            condition: cond.name().into(),
+                            depth: job.depth.unwrap_or(0),
+                            seed: job.config.seed,
+                            ..Default::default()
+                        };
                         compounding.extend(theory::compounding(net.as_ref(), &cond, &front, sigma, seed, gains, &row)?);
                     }
                     None => {
-                        let row = AttenuationRow { model_key: key.clone(), condition: cond.name().into(), e0: cond.e0().unwrap_or(0.0), seed: job.config.seed, ..Default::default() };
+                        let row = AttenuationRow {
+                            model_key: key.clone(),
+                            condition: cond.name().into(),
+                            e0: cond.e0().unwrap_or(0.0),
+                            seed: job.config.seed,
+                            ..Default::default()
+                        };
                         attenuation.push(theory::attenuation(net.as_ref(), &cond, &front, sigma, seed, row)?);
                     }
                 }
@@ -350,7 +388,7 @@ pub fn run_theory(ctx: &mut Context<'_>, sources: &[Resolved]) -> Result<TheoryR
     }
     let result = TheoryResult {
         experiment: "theory".into(),
-        preset: first.preset.clone(),
+        preset: first.preset.name().into(),
         init: first.spec.train.init.name().into(),
         preset_changes: changes,
         test_images: test_split.len(),
@@ -380,14 +418,23 @@ mod tests {
         // back exactly as written. serde_json's default float parser can miss by one ULP: this
         // value came back as 0.12499999895691873 before `float_roundtrip` was enabled.
         let dir = tempfile::tempdir().unwrap();
-        let mut m = BTreeMap::new();
-        m.insert("boundary_rms/0/testall".to_string(), 0.12499999895691871_f64);
-        m.insert("acc".to_string(), 52.28_f64);
-        m.insert("third".to_string(), 1.0_f64 / 3.0);
-        write_atomic(&evals_path(dir.path(), "k"), &serde_json::to_vec_pretty(&m).unwrap()).unwrap();
-        let back = read_evals(dir.path(), "k");
-        for (k, v) in &m {
-            assert_eq!(back[k].to_bits(), v.to_bits(), "{k}: {} vs {v}", back[k]);
+        let mut c = EvalCache::default();
+        c.boundary_rms.insert("testall".into(), vec![0.12499999895691871_f64, 1.0 / 3.0]);
+        c.accuracy.insert("k/gaussian/0.1/first/testall".into(), 52.28);
+        c.write(dir.path(), "k").unwrap();
+        let back = EvalCache::read(dir.path(), "k");
+        assert_eq!(back, c);
+        for (a, b) in back.boundary_rms["testall"].iter().zip(&c.boundary_rms["testall"]) {
+            assert_eq!(a.to_bits(), b.to_bits());
         }
+        // The file is the flat map every earlier run wrote, so their caches are reused as they are.
+        let flat: BTreeMap<String, f64> = serde_json::from_slice(&std::fs::read(evals_path(dir.path(), "k")).unwrap()).unwrap();
+        let keys: Vec<&str> = flat.keys().map(String::as_str).collect();
+        assert_eq!(keys, ["boundary_rms/0/testall", "boundary_rms/1/testall", "k/gaussian/0.1/first/testall"]);
+        // A list with a gap (a boundary lost) is not trusted: it is measured again.
+        let gap: BTreeMap<&str, f64> = [("boundary_rms/0/t", 1.0), ("boundary_rms/2/t", 2.0)].into();
+        write_atomic(&evals_path(dir.path(), "g"), &serde_json::to_vec(&gap).unwrap()).unwrap();
+        assert!(EvalCache::read(dir.path(), "g").boundary_rms.is_empty());
+        assert_eq!(EvalCache::read(dir.path(), "missing"), EvalCache::default());
     }
 }

@@ -27,14 +27,7 @@ use crate::ops;
 type Visit<'a> = &'a mut dyn FnMut(&Tensor, &Tensor, &[Tensor], &[Tensor]);
 
 /// Gaussian noise of level `sigma` at boundary 0 of every front batch, each batch handed to `each`.
-fn with_noise_at_first(
-    net: &dyn BoundaryNet,
-    condition: &Condition,
-    front: &Front,
-    sigma: f64,
-    seed: u64,
-    each: Visit<'_>,
-) -> Result<(), VisionError> {
+fn with_noise_at_first(net: &dyn BoundaryNet, condition: &Condition, front: &Front, sigma: f64, seed: u64, each: Visit<'_>) -> Result<(), VisionError> {
     let _g = tch::no_grad_guard();
     let noise = Noise::new(NoiseKind::Gaussian, sigma)?;
     let mut rng = seeded(seed);
@@ -66,7 +59,14 @@ fn mean(v: &[f64]) -> f64 {
 
 /// Theorem 2.1 on a conservation (or l2fixed) pipeline at `sigma`: one row (model fields filled by
 /// the caller's `row`).
-pub fn attenuation(net: &dyn BoundaryNet, condition: &Condition, front: &Front, sigma: f64, seed: u64, row: AttenuationRow) -> Result<AttenuationRow, VisionError> {
+pub fn attenuation(
+    net: &dyn BoundaryNet,
+    condition: &Condition,
+    front: &Front,
+    sigma: f64,
+    seed: u64,
+    row: AttenuationRow,
+) -> Result<AttenuationRow, VisionError> {
     let (mut n_in, mut n_cons, mut bound, mut ratio, mut dev) = (vec![], vec![], vec![], vec![], vec![]);
     with_noise_at_first(net, condition, front, sigma, seed, &mut |x, eps, _clean, noisy| {
         let e0 = ops::energy(x);
@@ -101,7 +101,15 @@ pub fn attenuation(net: &dyn BoundaryNet, condition: &Condition, front: &Front, 
 
 /// Eq. 1 on a pipeline: noise at boundary 0, its energy measured at every boundary, against the
 /// product of the blocks' squared spectral norms `gains` (one per block). One row per boundary.
-pub fn compounding(net: &dyn BoundaryNet, condition: &Condition, front: &Front, sigma: f64, seed: u64, gains: &[f64], row: &CompoundingRow) -> Result<Vec<CompoundingRow>, VisionError> {
+pub fn compounding(
+    net: &dyn BoundaryNet,
+    condition: &Condition,
+    front: &Front,
+    sigma: f64,
+    seed: u64,
+    gains: &[f64],
+    row: &CompoundingRow,
+) -> Result<Vec<CompoundingRow>, VisionError> {
     let k_max = net.boundaries();
     let mut energy = vec![vec![]; k_max];
     let mut within = vec![0usize; k_max];

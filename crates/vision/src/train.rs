@@ -118,10 +118,7 @@ impl TrainConfig {
             ));
         }
         if self.init == InitScheme::Torchvision && !matches!(self.arch, Arch::Resnet18(_)) {
-            return bad(format!(
-                "init = \"torchvision\" is torchvision's ResNet initialisation; {} takes pytorch or tch",
-                self.arch.describe()
-            ));
+            return bad(format!("init = \"torchvision\" is torchvision's ResNet initialisation; {} takes pytorch or tch", self.arch.describe()));
         }
         Ok(())
     }
@@ -150,10 +147,7 @@ pub const EPOCH_HEADER: &str = "epoch      lr      loss  train_acc  test_acc   s
 impl EpochRecord {
     /// The row in [`EPOCH_HEADER`]'s columns.
     pub fn line(&self) -> String {
-        format!(
-            "{:>5}  {:.1e}  {:>8.4}  {:>8.2}%  {:>7.2}%  {:>8.1}",
-            self.epoch, self.lr, self.loss, self.train_acc, self.test_acc, self.seconds
-        )
+        format!("{:>5}  {:.1e}  {:>8.4}  {:>8.2}%  {:>7.2}%  {:>8.1}", self.epoch, self.lr, self.loss, self.train_acc, self.test_acc, self.seconds)
     }
 }
 
@@ -205,16 +199,11 @@ pub fn loss(net: &dyn BoundaryNet, condition: &Condition, images: &Tensor, label
 /// Clean accuracy (%) of `net` on `images`, in evaluation mode, in batches of `batch`.
 pub fn accuracy(net: &dyn BoundaryNet, condition: &Condition, images: &Tensor, labels: &Tensor, batch: i64) -> Result<f64, VisionError> {
     let _guard = tch::no_grad_guard();
-    let n = images.size()[0];
     let mut correct = 0i64;
-    let mut start = 0;
-    while start < n {
-        let len = batch.min(n - start);
-        let out = net.forward(&images.narrow(0, start, len), condition, false)?;
-        correct += out.logits.argmax(-1, false).eq_tensor(&labels.narrow(0, start, len)).sum(Kind::Int64).int64_value(&[]);
-        start += len;
+    for (x, y) in crate::eval::batches(images, labels, batch) {
+        correct += crate::eval::correct(&net.forward(&x, condition, false)?.logits, &y);
     }
-    Ok(100.0 * correct as f64 / n as f64)
+    Ok(100.0 * correct as f64 / images.size()[0] as f64)
 }
 
 /// Train `config` on `train`, reporting each epoch's row to `on_epoch` (after checking the monitor
@@ -272,20 +261,13 @@ pub fn train(
             }
             opt.step();
             loss_sum += lv * len as f64;
-            correct += tch::no_grad(|| logits.argmax(-1, false).eq_tensor(&y).sum(Kind::Int64).int64_value(&[]));
+            correct += tch::no_grad(|| crate::eval::correct(&logits, &y));
             seen += len;
             on_step(step + 1, steps);
         }
         let seconds = t0.elapsed().as_secs_f64();
         let test_acc = accuracy(net.as_ref(), &config.condition, monitor.images, monitor.labels, 1000)?;
-        let rec = EpochRecord {
-            epoch: epoch + 1,
-            lr,
-            loss: loss_sum / seen as f64,
-            train_acc: 100.0 * correct as f64 / seen as f64,
-            test_acc,
-            seconds,
-        };
+        let rec = EpochRecord { epoch: epoch + 1, lr, loss: loss_sum / seen as f64, train_acc: 100.0 * correct as f64 / seen as f64, test_acc, seconds };
         on_epoch(&rec);
         records.push(rec);
     }
@@ -339,9 +321,7 @@ mod tests {
             let (a2, w2, e2) = run();
             assert_eq!(a1, a2);
             assert!(w1.equal(&w2), "weights differ between identical runs");
-            let numbers = |e: &[EpochRecord]| -> Vec<(f64, f64, f64)> {
-                e.iter().map(|r| (r.loss, r.train_acc, r.test_acc)).collect()
-            };
+            let numbers = |e: &[EpochRecord]| -> Vec<(f64, f64, f64)> { e.iter().map(|r| (r.loss, r.train_acc, r.test_acc)).collect() };
             assert_eq!(numbers(&e1), numbers(&e2));
             assert_eq!(e1.len(), 2);
         }

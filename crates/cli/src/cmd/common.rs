@@ -1,22 +1,15 @@
-//! Flags and set-up shared by the subcommands that run models.
+//! Flags and set-up shared by the subcommands that run models, and the console they report to.
 
+use std::io::Write;
 use std::path::PathBuf;
 
-use anyhow::{Result, bail};
-use clap::{Args, ValueEnum};
+use anyhow::Result;
+use clap::Args;
+use ecnp_core::Progress;
+use ecnp_vision::compute::{Compute, DeviceChoice};
 use ecnp_vision::data::{self, Cifar10, Normalization, Source};
+use indicatif::{ProgressBar, ProgressStyle};
 use tch::Device;
-
-/// Where to compute.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum DeviceChoice {
-    /// CUDA when libtorch sees a GPU, else the CPU.
-    Auto,
-    /// The CPU.
-    Cpu,
-    /// The first CUDA GPU (an error if there is none).
-    Cuda,
-}
 
 /// Flags for data, device and threads.
 #[derive(Args, Clone, Debug)]
@@ -24,8 +17,8 @@ pub struct RunArgs {
     /// CIFAR-10 location (default: $ECNP_DATA_DIR, then the user cache).
     #[arg(long)]
     pub data_dir: Option<PathBuf>,
-    /// Device.
-    #[arg(long, value_enum, default_value_t = DeviceChoice::Auto)]
+    /// Device: auto (CUDA when libtorch sees a GPU, else the CPU), cpu, or cuda (an error without a GPU).
+    #[arg(long, default_value = "auto")]
     pub device: DeviceChoice,
     /// Intra-op threads (default: all cores).
     #[arg(long)]
@@ -33,27 +26,14 @@ pub struct RunArgs {
 }
 
 impl RunArgs {
+    /// The compute settings.
+    pub fn compute(&self) -> Compute {
+        Compute { device: self.device, threads: self.threads }
+    }
+
     /// Set libtorch's threads and return (device, threads).
     pub fn setup(&self) -> Result<(Device, i32)> {
-        let threads = self.threads.unwrap_or_else(|| {
-            std::thread::available_parallelism().map(|n| n.get() as i32).unwrap_or(1)
-        });
-        if threads < 1 {
-            bail!("--threads must be at least 1, got {threads}");
-        }
-        tch::set_num_threads(threads);
-        tch::set_num_interop_threads(1);
-        let device = match self.device {
-            DeviceChoice::Cpu => Device::Cpu,
-            DeviceChoice::Auto => Device::cuda_if_available(),
-            DeviceChoice::Cuda => {
-                if !tch::Cuda::is_available() {
-                    bail!("--device cuda: libtorch sees no CUDA GPU on this machine (use --device cpu)");
-                }
-                Device::Cuda(0)
-            }
-        };
-        Ok((device, threads))
+        Ok(self.compute().setup()?)
     }
 
     /// Load CIFAR-10 and its normalisation.
@@ -61,5 +41,46 @@ impl RunArgs {
         let (source, cifar) = data::load(self.data_dir.as_deref())?;
         let norm = cifar.train.channel_stats();
         Ok((source, cifar, norm))
+    }
+}
+
+/// The terminal: every library line on stdout, and a step bar for training on stderr (drawn only
+/// when stderr is a terminal, so logs and pipes get the lines alone).
+#[derive(Default)]
+pub struct Console {
+    bar: Option<ProgressBar>,
+}
+
+impl Console {
+    /// A console without a bar until the first step.
+    pub fn new() -> Console {
+        Console::default()
+    }
+}
+
+impl Progress for Console {
+    fn line(&mut self, line: &str) {
+        let print = || {
+            println!("{line}");
+            let _ = std::io::stdout().flush();
+        };
+        match &self.bar {
+            Some(bar) => bar.suspend(print),
+            None => print(),
+        }
+    }
+
+    fn step(&mut self, done: usize, total: usize) {
+        let bar = self.bar.get_or_insert_with(|| {
+            let bar = ProgressBar::new(total as u64);
+            bar.set_style(ProgressStyle::with_template("    {bar:30} {pos}/{len} steps {elapsed}").expect("template"));
+            bar
+        });
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+        if done >= total {
+            bar.finish_and_clear();
+            self.bar = None;
+        }
     }
 }

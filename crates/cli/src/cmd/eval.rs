@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::Args;
-use ecnp_core::NoiseKind;
+use ecnp_core::{ConditionKind, NoiseKind};
 use ecnp_vision::checkpoint;
 use ecnp_vision::eval::{self, Boundaries, Cell};
 use ecnp_vision::model::Condition;
@@ -28,14 +28,14 @@ pub struct EvalArgs {
     pub sigmas: Vec<f64>,
     /// Where noise enters: first or every.
     #[arg(long, default_value = "first")]
-    pub boundaries: String,
+    pub boundaries: Boundaries,
     /// Evaluate on the first n test images per class only.
     #[arg(long)]
     pub test_per_class: Option<usize>,
     /// Run the trained weights under another boundary condition (e.g. a conservation model as
     /// `l2fixed`, to check that the two compute the same function). Default: the model's own.
     #[arg(long)]
-    pub condition: Option<String>,
+    pub condition: Option<ConditionKind>,
     /// E0 for `--condition conservation|l2fixed` (default: the model's own E0, else 64).
     #[arg(long)]
     pub e0: Option<f64>,
@@ -45,19 +45,15 @@ pub struct EvalArgs {
 
 /// Run `eval`.
 pub fn run(a: EvalArgs) -> Result<()> {
-    let boundaries = match a.boundaries.as_str() {
-        "first" => Boundaries::First,
-        "every" => Boundaries::Every,
-        other => anyhow::bail!("--boundaries must be first or every, got '{other}'"),
-    };
+    let boundaries = a.boundaries;
     let (device, _) = a.run.setup()?;
     let (meta, _vs, net) = checkpoint::load(&a.out, &a.model, device)?;
     let condition = match &a.condition {
         None => meta.config.condition,
-        Some(name) => {
+        Some(kind) => {
             let e0 = a.e0.or(meta.config.condition.e0()).unwrap_or(64.0);
             let lambda = meta.config.condition.penalty().map_or(0.0, |(l, _)| l);
-            Condition::from_name(name, e0, lambda).map_err(|e| anyhow::anyhow!("--condition: {e}"))?
+            Condition::new(*kind, e0, lambda)
         }
     };
     let (_, cifar, _) = a.run.load_data()?;
@@ -87,10 +83,10 @@ pub fn run(a: EvalArgs) -> Result<()> {
     println!("{:>8} {:>10} {:>10}", "sigma", "accuracy", "retained");
     let mut clean = 0.0;
     for s in sigmas {
-        let cell = Cell { noise: a.noise, sigma: s, boundaries, snr_scale: None };
+        let cell = Cell { noise: a.noise, sigma: s, boundaries, snr_matched: false };
         // The noise seed depends on the model and the cell only, so runs under different
         // conditions see the same draws.
-        let acc = eval::accuracy(net.as_ref(), &condition, &front, &cell, eval::cell_seed(meta.config.seed, &meta.key, &cell))?;
+        let acc = eval::accuracy(net.as_ref(), &condition, &front, &cell, None, eval::cell_seed(meta.config.seed, &meta.key, &cell))?;
         if s == 0.0 {
             clean = acc;
         }

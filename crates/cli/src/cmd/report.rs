@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Result, anyhow};
+use anyhow::Result;
 use clap::Args;
 
 /// Flags of `report`.
@@ -19,7 +19,7 @@ pub struct ReportArgs {
 /// Run `report`.
 pub fn run(a: ReportArgs) -> Result<()> {
     let out = a.out.unwrap_or_else(|| a.results.join("report"));
-    let page = ecnp_report::html::build(&a.results, &out).map_err(|e| anyhow!("{e}"))?;
+    let page = ecnp_report::html::build(&a.results, &out)?;
     println!("report written to {}", page.display());
     Ok(())
 }

@@ -4,55 +4,64 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::Args;
-use ecnp_vision::experiment::ModelJob;
-use ecnp_vision::model::{Arch, Condition, InitScheme, PenaltyReduction, PipelineConfig};
+use ecnp_core::ConditionKind;
+use ecnp_vision::experiment::{self, ModelJob};
+use ecnp_vision::model::{Arch, ArchKind, Condition, InitScheme, PenaltyReduction, PipelineConfig};
 use ecnp_vision::reproduce::{self, Context, ensure_model};
-use ecnp_vision::train::{Schedule, TrainConfig};
+use ecnp_vision::train::TrainConfig;
 
-use super::common::RunArgs;
+use super::common::{Console, RunArgs};
 
-/// Flags of `train` (defaults: the paper's protocol for Experiments 1–3).
+/// Flags of `train`. Every unset setting is the protocol of the experiment `--from` names (its
+/// file's first depth and seed), so the defaults live in one place: the experiment files.
 #[derive(Args)]
 pub struct TrainArgs {
-    /// Condition: baseline, penalty, conservation, rmsnorm, layernorm, l2fixed.
+    /// The pipeline experiment whose protocol fills every unset flag.
+    #[arg(long, default_value = "exp1")]
+    pub from: String,
+    /// Folder of experiment TOML files (default: ./experiments, else the built-in copies).
+    #[arg(long)]
+    pub experiments_dir: Option<PathBuf>,
+    /// Condition: baseline, penalty, conservation, conservation_v2, bigger_baseline, rmsnorm,
+    /// layernorm, l2fixed.
     #[arg(long, default_value = "conservation")]
-    pub condition: String,
+    pub condition: ConditionKind,
     /// Pipeline depth K.
-    #[arg(long, default_value_t = 2)]
-    pub depth: usize,
+    #[arg(long)]
+    pub depth: Option<usize>,
     /// Feature dimension d.
-    #[arg(long, default_value_t = 64)]
-    pub d: i64,
+    #[arg(long)]
+    pub d: Option<i64>,
     /// Seed.
-    #[arg(long, default_value_t = 42)]
-    pub seed: u64,
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Epochs.
-    #[arg(long, default_value_t = 30)]
-    pub epochs: usize,
+    #[arg(long)]
+    pub epochs: Option<usize>,
     /// Batch size.
-    #[arg(long, default_value_t = 256)]
-    pub batch_size: usize,
+    #[arg(long)]
+    pub batch_size: Option<usize>,
     /// Adam learning rate.
-    #[arg(long, default_value_t = 1e-3)]
-    pub lr: f64,
+    #[arg(long)]
+    pub lr: Option<f64>,
     /// Energy budget E0.
-    #[arg(long, default_value_t = 64.0)]
-    pub e0: f64,
+    #[arg(long)]
+    pub e0: Option<f64>,
     /// Penalty weight λ.
-    #[arg(long, default_value_t = 1e-3)]
-    pub lambda: f64,
+    #[arg(long)]
+    pub lambda: Option<f64>,
     /// The penalty's reduction over the batch: batch_mean or batch_sum.
-    #[arg(long, default_value = "batch_mean")]
-    pub penalty_reduction: PenaltyReduction,
+    #[arg(long)]
+    pub penalty_reduction: Option<PenaltyReduction>,
     /// Layer initialisation: pytorch (PyTorch's reset_parameters) or tch (tch's defaults).
-    #[arg(long, default_value = "pytorch")]
-    pub init: InitScheme,
+    #[arg(long)]
+    pub init: Option<InitScheme>,
     /// Train on the first n images per class only.
     #[arg(long)]
     pub train_per_class: Option<usize>,
-    /// Random crop + flip augmentation.
+    /// Random crop + flip augmentation (default: the experiment's).
     #[arg(long)]
-    pub augment: bool,
+    pub augment: Option<bool>,
     /// Run folder (the model goes to <out>/models/<key>/).
     #[arg(long, default_value = "runs/manual")]
     pub out: PathBuf,
@@ -62,31 +71,41 @@ pub struct TrainArgs {
 
 /// Run `train`.
 pub fn run(a: TrainArgs) -> Result<()> {
-    let condition = Condition::from_name(&a.condition, a.e0, a.lambda)
-        .map_err(anyhow::Error::msg)?
-        .with_penalty_reduction(a.penalty_reduction);
+    let spec = experiment::load(&a.from, a.experiments_dir.as_deref())?;
+    anyhow::ensure!(
+        spec.model.arch == ArchKind::Pipeline,
+        "--from {}: `ecnp train` trains pipelines; {} is a {} experiment",
+        a.from,
+        a.from,
+        spec.model.arch.name()
+    );
+    let (m, t) = (&spec.model, &spec.train);
+    let depth = a.depth.unwrap_or(m.depths[0]);
+    let condition = Condition::new(a.condition, a.e0.unwrap_or(t.e0[0]), a.lambda.unwrap_or(t.lambda))
+        .with_penalty_reduction(a.penalty_reduction.unwrap_or(t.penalty_reduction[0]));
     let (device, threads) = a.run.setup()?;
     let (_, cifar, norm) = a.run.load_data()?;
     let fingerprint = reproduce::fingerprint(&cifar);
+    let gate_hidden = if condition.gated() { m.gate_hidden } else { None };
     let config = TrainConfig {
-        arch: Arch::Pipeline(PipelineConfig { depth: a.depth, d: a.d, gate_hidden: None }),
-        init: a.init,
+        arch: Arch::Pipeline(PipelineConfig { depth, d: a.d.unwrap_or(m.d), gate_hidden }),
+        init: a.init.unwrap_or(t.init),
         condition,
-        seed: a.seed,
-        epochs: a.epochs,
-        batch_size: a.batch_size,
-        lr: a.lr,
-        schedule: Schedule::CosinePerEpoch,
-        grad_clip: None,
-        augment: a.augment,
+        seed: a.seed.unwrap_or(t.seeds[0]),
+        epochs: a.epochs.unwrap_or(t.epochs),
+        batch_size: a.batch_size.unwrap_or(t.batch_size),
+        lr: a.lr.unwrap_or(t.lr),
+        schedule: t.schedule,
+        grad_clip: t.grad_clip,
+        augment: a.augment.unwrap_or(t.augment),
         train_per_class: a.train_per_class,
         data_fingerprint: fingerprint.clone(),
     };
     config.validate()?;
     let (tx, ty) = cifar.test.to_tensors(&norm, device);
-    let mut log = |l: &str| println!("{l}");
-    let mut ctx = Context { out: a.out.clone(), data: &cifar, norm, fingerprint, device, threads, log: &mut log };
-    let job = ModelJob { config, depth: Some(a.depth) };
+    let mut console = Console::new();
+    let mut ctx = Context { out: a.out.clone(), data: &cifar, norm, fingerprint, device, threads, progress: &mut console };
+    let job = ModelJob { config, depth: Some(depth) };
     let (meta, _) = ensure_model(&mut ctx, &job, "manual", (&tx, &ty), "[train]")?;
     println!("model {} at {}", meta.key, ecnp_vision::checkpoint::model_dir(&a.out, &meta.key).display());
     Ok(())

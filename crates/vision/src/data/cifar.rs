@@ -26,8 +26,7 @@ pub const RECORDS_PER_FILE: usize = 10_000;
 /// Number of classes.
 pub const CLASSES: usize = 10;
 /// The training batch files, in order.
-pub const TRAIN_FILES: [&str; 5] =
-    ["data_batch_1.bin", "data_batch_2.bin", "data_batch_3.bin", "data_batch_4.bin", "data_batch_5.bin"];
+pub const TRAIN_FILES: [&str; 5] = ["data_batch_1.bin", "data_batch_2.bin", "data_batch_3.bin", "data_batch_4.bin", "data_batch_5.bin"];
 /// The test batch file.
 pub const TEST_FILE: &str = "test_batch.bin";
 /// The folder name inside the official archive.
@@ -245,9 +244,7 @@ fn load_archive(file: &Path) -> Result<Cifar10, VisionError> {
         }
     }
     let mut take = |name: &str| -> Result<Vec<u8>, VisionError> {
-        let i = found.iter().position(|(n, _)| n == name).ok_or_else(|| {
-            archive_err(format!("it has no {ARCHIVE_DIR}/{name}"))
-        })?;
+        let i = found.iter().position(|(n, _)| n == name).ok_or_else(|| archive_err(format!("it has no {ARCHIVE_DIR}/{name}")))?;
         Ok(found.swap_remove(i).1)
     };
     let inside = |name: &str| file.join(ARCHIVE_DIR).join(name);

@@ -60,11 +60,7 @@ fn tmp_path(p: &Path) -> PathBuf {
 pub fn install_archive(archive: &Path, root: &Path, expected_md5: &str) -> Result<PathBuf, VisionError> {
     let found = md5_file(archive)?;
     if found != expected_md5 {
-        return Err(VisionError::Checksum {
-            file: archive.to_path_buf(),
-            expected: expected_md5.to_string(),
-            found,
-        });
+        return Err(VisionError::Checksum { file: archive.to_path_buf(), expected: expected_md5.to_string(), found });
     }
     let data = Source::Archive(archive.to_path_buf()).load()?;
     std::fs::create_dir_all(root).map_err(VisionError::io(root))?;
@@ -89,10 +85,7 @@ pub fn install_archive(archive: &Path, root: &Path, expected_md5: &str) -> Resul
         // What was unpacked must load exactly as the archive did.
         let again = Source::Dir(tmp.clone()).load()?;
         if again != data {
-            return Err(VisionError::Archive {
-                file: archive.to_path_buf(),
-                why: "unpacked files differ from the archive".into(),
-            });
+            return Err(VisionError::Archive { file: archive.to_path_buf(), why: "unpacked files differ from the archive".into() });
         }
         Ok(())
     };

@@ -10,6 +10,7 @@
 //! The paper's three conditions are `baseline`, `penalty` and `conservation`; `rmsnorm`, `layernorm`
 //! and `l2fixed` are the controls the paper lacks (same hooks, other normalisers).
 
+use ecnp_core::ConditionKind;
 use serde::{Deserialize, Serialize};
 use tch::Tensor;
 
@@ -105,18 +106,23 @@ fn layer_normalise(x: &Tensor) -> Tensor {
 }
 
 impl Condition {
+    /// The condition without its settings.
+    pub fn kind(&self) -> ConditionKind {
+        match self {
+            Condition::Baseline => ConditionKind::Baseline,
+            Condition::Penalty { .. } => ConditionKind::Penalty,
+            Condition::Conservation { .. } => ConditionKind::Conservation,
+            Condition::ConservationV2 { .. } => ConditionKind::ConservationV2,
+            Condition::BiggerBaseline => ConditionKind::BiggerBaseline,
+            Condition::Rmsnorm => ConditionKind::Rmsnorm,
+            Condition::Layernorm => ConditionKind::Layernorm,
+            Condition::L2fixed { .. } => ConditionKind::L2fixed,
+        }
+    }
+
     /// The short name used in configs, tables and file names.
     pub fn name(&self) -> &'static str {
-        match self {
-            Condition::Baseline => "baseline",
-            Condition::Penalty { .. } => "penalty",
-            Condition::Conservation { .. } => "conservation",
-            Condition::ConservationV2 { .. } => "conservation_v2",
-            Condition::BiggerBaseline => "bigger_baseline",
-            Condition::Rmsnorm => "rmsnorm",
-            Condition::Layernorm => "layernorm",
-            Condition::L2fixed { .. } => "l2fixed",
-        }
+        self.kind().name()
     }
 
     /// The condition's name in result rows: [`Condition::name`], except that the penalty with the
@@ -131,36 +137,22 @@ impl Condition {
 
     /// The paper's label.
     pub fn label(&self) -> &'static str {
-        match self {
-            Condition::Baseline => "Baseline",
-            Condition::Penalty { .. } => "Energy Penalty",
-            Condition::Conservation { .. } => "Conservation",
-            Condition::ConservationV2 { .. } => "Conservation V2",
-            Condition::BiggerBaseline => "BiggerBaseline",
-            Condition::Rmsnorm => "RMSNorm",
-            Condition::Layernorm => "LayerNorm",
-            Condition::L2fixed { .. } => "L2-fixed",
-        }
+        self.kind().label()
     }
 
-    /// Build a condition from its name and the run's `E0` and `λ`.
-    pub fn from_name(name: &str, e0: f64, lambda: f64) -> Result<Condition, String> {
-        Ok(match name {
-            "baseline" => Condition::Baseline,
-            "penalty" => Condition::Penalty { lambda, reduction: PenaltyReduction::default() },
-            "conservation" => Condition::Conservation { e0 },
-            "conservation_v2" => Condition::ConservationV2 { e0 },
-            "bigger_baseline" => Condition::BiggerBaseline,
-            "rmsnorm" => Condition::Rmsnorm,
-            "layernorm" => Condition::Layernorm,
-            "l2fixed" => Condition::L2fixed { e0 },
-            other => {
-                return Err(format!(
-                    "unknown condition '{other}' (expected baseline, penalty, conservation, conservation_v2, \
-                     bigger_baseline, rmsnorm, layernorm or l2fixed)"
-                ));
-            }
-        })
+    /// The condition `kind` with the run's `E0` and `λ` (each used only where the kind has it; the
+    /// penalty is reduced by the batch mean until [`Condition::with_penalty_reduction`] says otherwise).
+    pub fn new(kind: ConditionKind, e0: f64, lambda: f64) -> Condition {
+        match kind {
+            ConditionKind::Baseline => Condition::Baseline,
+            ConditionKind::Penalty => Condition::Penalty { lambda, reduction: PenaltyReduction::default() },
+            ConditionKind::Conservation => Condition::Conservation { e0 },
+            ConditionKind::ConservationV2 => Condition::ConservationV2 { e0 },
+            ConditionKind::BiggerBaseline => Condition::BiggerBaseline,
+            ConditionKind::Rmsnorm => Condition::Rmsnorm,
+            ConditionKind::Layernorm => Condition::Layernorm,
+            ConditionKind::L2fixed => Condition::L2fixed { e0 },
+        }
     }
 
     /// The penalty weight and its batch reduction, if this condition trains with one.
@@ -313,10 +305,13 @@ mod tests {
         for m in to_vec_f32(&ln.mean_dim([1i64].as_slice(), false, Kind::Float)) {
             assert!(m.abs() < 1e-5);
         }
-        let p = Condition::from_name("penalty", 64.0, 1e-3).unwrap();
+        let p = Condition::new(ConditionKind::Penalty, 64.0, 1e-3);
         assert_eq!(p, Condition::Penalty { lambda: 1e-3, reduction: PenaltyReduction::BatchMean });
         assert_eq!(p.with_penalty_reduction(PenaltyReduction::BatchSum).penalty(), Some((1e-3, PenaltyReduction::BatchSum)));
         assert_eq!(Condition::Baseline.with_penalty_reduction(PenaltyReduction::BatchSum), Condition::Baseline);
-        assert!(Condition::from_name("magic", 1.0, 1.0).unwrap_err().contains("unknown condition"));
+        for kind in ConditionKind::ALL {
+            let c = Condition::new(kind, 8.0, 1e-3);
+            assert_eq!((c.kind(), c.e0().is_some()), (kind, kind.has_e0()), "{c:?}");
+        }
     }
 }

@@ -45,13 +45,7 @@ pub trait BoundaryNet {
     fn features(&self, images: &Tensor, condition: &Condition, train: bool) -> Tensor;
 
     /// Everything after [`BoundaryNet::features`], under `condition`, with `inject` at each boundary.
-    fn tail(
-        &self,
-        features: &Tensor,
-        condition: &Condition,
-        train: bool,
-        inject: Inject<'_>,
-    ) -> Result<TailOutput, VisionError>;
+    fn tail(&self, features: &Tensor, condition: &Condition, train: bool, inject: Inject<'_>) -> Result<TailOutput, VisionError>;
 
     /// Eq. 1's factor of each processing block: `σ_max(W)²` of its linear map with BatchNorm
     /// folded in evaluation mode (`diag(γ/√(var + eps))·W`), where the net has such blocks.
@@ -67,19 +61,34 @@ pub trait BoundaryNet {
 }
 
 /// Cross boundary `k`: inject noise and, if anything changed, apply the condition's `after_noise`.
-pub(crate) fn cross(
-    k: usize,
-    x: Tensor,
-    condition: &Condition,
-    inject: Inject<'_>,
-) -> Result<Tensor, VisionError> {
+pub(crate) fn cross(k: usize, x: Tensor, condition: &Condition, inject: Inject<'_>) -> Result<Tensor, VisionError> {
     Ok(match inject(k, &x)? {
         Some(noisy) => condition.after_noise(&x, &noisy),
         None => x,
     })
 }
 
-/// Which architecture.
+/// Which architecture, without its settings: what an experiment file's `model.arch` names.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ArchKind {
+    /// The CNN+FC pipeline of Experiments 1–3 (`pipeline`).
+    Pipeline,
+    /// CIFAR-ResNet-18 of Experiment 4 (`resnet18`).
+    Resnet18,
+}
+
+impl ArchKind {
+    /// The name in files and result rows.
+    pub fn name(self) -> &'static str {
+        match self {
+            ArchKind::Pipeline => "pipeline",
+            ArchKind::Resnet18 => "resnet18",
+        }
+    }
+}
+
+/// Which architecture, with its settings.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "arch", rename_all = "snake_case")]
 pub enum Arch {
@@ -95,6 +104,14 @@ impl Arch {
         match self {
             Arch::Pipeline(c) => Box::new(c.init(vs, scheme)),
             Arch::Resnet18(c) => Box::new(c.init(vs, scheme)),
+        }
+    }
+
+    /// The architecture without its settings.
+    pub fn kind(&self) -> ArchKind {
+        match self {
+            Arch::Pipeline(_) => ArchKind::Pipeline,
+            Arch::Resnet18(_) => ArchKind::Resnet18,
         }
     }
 

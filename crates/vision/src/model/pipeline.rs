@@ -144,13 +144,7 @@ impl BoundaryNet for Pipeline {
     ///
     /// # Shapes
     /// `features`: `[N, d]` → logits `[N, 10]`
-    fn tail(
-        &self,
-        features: &Tensor,
-        condition: &Condition,
-        train: bool,
-        inject: Inject<'_>,
-    ) -> Result<TailOutput, VisionError> {
+    fn tail(&self, features: &Tensor, condition: &Condition, train: bool, inject: Inject<'_>) -> Result<TailOutput, VisionError> {
         let mut x = cross(0, condition.entry(features), condition, inject)?;
         let mut boundaries = vec![x.shallow_clone()];
         for (k, block) in self.blocks.iter().enumerate() {

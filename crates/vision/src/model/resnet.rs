@@ -12,8 +12,8 @@
 //! noise never reaches.
 
 use serde::{Deserialize, Serialize};
-use tch::nn::{self, Module};
 use tch::Tensor;
+use tch::nn::{self, Module};
 
 use crate::error::VisionError;
 use crate::model::condition::Condition;
@@ -21,7 +21,7 @@ use crate::model::init::{self, InitScheme};
 use crate::model::{BoundaryNet, Inject, TailOutput};
 
 /// Normalisation inside the blocks.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Norm {
     /// BatchNorm after every convolution.
@@ -84,11 +84,7 @@ struct BasicBlock {
 impl BasicBlock {
     fn new(p: nn::Path, i: i64, o: i64, stride: i64, norm: Norm, scheme: InitScheme) -> BasicBlock {
         let shortcut = (stride != 1 || i != o).then(|| ConvNorm::new(&p / "shortcut", i, o, 1, stride, norm, scheme));
-        BasicBlock {
-            a: ConvNorm::new(&p / "a", i, o, 3, stride, norm, scheme),
-            b: ConvNorm::new(&p / "b", o, o, 3, 1, norm, scheme),
-            shortcut,
-        }
+        BasicBlock { a: ConvNorm::new(&p / "a", i, o, 3, stride, norm, scheme), b: ConvNorm::new(&p / "b", o, o, 3, 1, norm, scheme), shortcut }
     }
 
     fn forward(&self, x: &Tensor, train: bool) -> Tensor {
@@ -126,10 +122,7 @@ impl ResnetConfig {
         for (s, &o) in w.iter().enumerate() {
             let stride = if s == 0 { 1 } else { 2 };
             let p = vs / format!("stage{}", s + 1);
-            stages.push([
-                BasicBlock::new(&p / "block1", inp, o, stride, self.norm, scheme),
-                BasicBlock::new(&p / "block2", o, o, 1, self.norm, scheme),
-            ]);
+            stages.push([BasicBlock::new(&p / "block1", inp, o, stride, self.norm, scheme), BasicBlock::new(&p / "block2", o, o, 1, self.norm, scheme)]);
             inp = o;
         }
         let head = init::linear(vs / "head", w[3], 10, scheme);

@@ -7,7 +7,8 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
-use ecnp_core::position::PositionNoiseKind;
+use ecnp_core::Preset;
+use ecnp_core::position::{PositionNoiseKind, SeamMode};
 use ecnp_report::tables::robot_table;
 use ecnp_robot::experiment::{self, Exp5Spec, TrialJob};
 use ecnp_robot::robot::Robot;
@@ -36,7 +37,7 @@ enum Command {
         sigma: f64,
         /// Seam: off or conservation.
         #[arg(long, default_value = "conservation")]
-        seam: String,
+        seam: SeamMode,
         /// Run seed.
         #[arg(long, default_value_t = 1)]
         seed: u64,
@@ -51,7 +52,7 @@ enum Command {
     Reproduce {
         /// smoke, quick or paper.
         #[arg(long, default_value = "quick")]
-        preset: String,
+        preset: Preset,
         /// Output folder.
         #[arg(long, default_value = "runs/quick")]
         out: PathBuf,
@@ -88,23 +89,31 @@ fn parse_noise(s: &str) -> Result<Option<PositionNoiseKind>> {
         .with_context(|| format!("--noise '{s}' is not one of none, gaussian, systematic_bias, depth_drift"))
 }
 
-fn demo(model_dir: Option<PathBuf>, noise: String, sigma: f64, seam: String, seed: u64, trial: u64, record: Option<PathBuf>) -> Result<()> {
-    anyhow::ensure!(seam == "off" || seam == "conservation", "--seam must be off or conservation, got '{seam}'");
+fn demo(model_dir: Option<PathBuf>, noise: String, sigma: f64, seam: SeamMode, seed: u64, trial: u64, record: Option<PathBuf>) -> Result<()> {
     let kind = parse_noise(&noise)?;
     let dir = scene::resolve_model_dir(model_dir.as_deref())?;
     let robot = Robot::load(&dir, Default::default())?;
     let (p_clean, cons) = experiment::calibrate(&robot)?;
-    let job = TrialJob { noise: kind, sigma: if kind.is_none() { 0.0 } else { sigma }, seam: seam.clone(), seed, trial };
+    let job = TrialJob { noise: kind, sigma: if kind.is_none() { 0.0 } else { sigma }, seam, seed, trial };
     let t0 = std::time::Instant::now();
     let (outcome, sim) = experiment::run_trial(&robot, &Default::default(), &job, cons, record.is_some());
-    println!("ecnp robot demo · noise {noise} σ = {} m · seam {seam} · seed {seed} trial {trial}", job.sigma);
+    println!("ecnp robot demo · noise {noise} σ = {} m · seam {} · seed {seed} trial {trial}", job.sigma, seam.name());
     println!("p_clean = ({:.4}, {:.4}, {:.4}), {cons:?}", p_clean[0], p_clean[1], p_clean[2]);
     for (i, t) in outcome.targets.iter().enumerate() {
         println!("attempt {}: the controller received ({:.4}, {:.4}, {:.4})", i + 1, t[0], t[1], t[2]);
     }
     println!("{:>3} {:<10} {:>7} {:>7} {:>8}  {:<4} note", "try", "phase", "t0 (s)", "t1 (s)", "wall ms", "ok");
     for r in &outcome.log {
-        println!("{:>3} {:<10} {:>7.3} {:>7.3} {:>8.1}  {:<4} {}", r.attempt, r.phase.name(), r.t_start, r.t_end, r.wall_ms, if r.ok { "yes" } else { "no" }, r.note);
+        println!(
+            "{:>3} {:<10} {:>7.3} {:>7.3} {:>8.1}  {:<4} {}",
+            r.attempt,
+            r.phase.name(),
+            r.t_start,
+            r.t_end,
+            r.wall_ms,
+            if r.ok { "yes" } else { "no" },
+            r.note
+        );
     }
     println!(
         "success (verified grasp): {} · placed: {} · attempts: {} · {:.2} s simulated in {:.2} s",
@@ -132,11 +141,11 @@ fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Demo { model_dir, noise, sigma, seam, seed, trial, record } => demo(model_dir, noise, sigma, seam, seed, trial, record),
         Command::Reproduce { preset, out, model_dir, threads, experiments_dir, max_attempts } => {
-            let mut spec = Exp5Spec::load(experiments_dir.as_deref())?;
+            let mut spec = Exp5Spec::load("exp5", experiments_dir.as_deref())?;
             if let Some(n) = max_attempts {
                 spec = spec.with_max_attempts(n)?;
             }
-            spec.resolve(&preset)?;
+            spec.resolve(preset)?;
             let dir = scene::resolve_model_dir(model_dir.as_deref())?;
             let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
             let mut log = |l: &str| {
@@ -144,7 +153,7 @@ fn run(cli: Cli) -> Result<()> {
                 let _ = std::io::stdout().flush();
             };
             let t0 = std::time::Instant::now();
-            let result = experiment::run(&spec, &preset, &dir, &out, threads, &mut log)?;
+            let result = experiment::run(&spec, preset, &dir, &out, threads, &mut log)?;
             experiment::write_result(&out, &result)?;
             println!("{} finished in {:.0} s\n", result.experiment, t0.elapsed().as_secs_f64());
             println!("{}", robot_table(&result).to_text());

@@ -2,8 +2,8 @@
 //! shape, a killed run resuming without redoing finished trials, and the missing-library and
 //! missing-model errors.
 
-use std::path::{Path, PathBuf};
 use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -15,8 +15,12 @@ fn model_dir() -> Option<PathBuf> {
     d
 }
 
+/// `ecnp`, beside this package's `ecnp-robot` (a workspace build puts both in one folder): these
+/// tests go through `ecnp robot …` and `ecnp reproduce exp5`, as users do.
 fn ecnp() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_ecnp"))
+    let bin = Path::new(env!("CARGO_BIN_EXE_ecnp-robot")).with_file_name("ecnp");
+    assert!(bin.is_file(), "{}: missing; run the tests with `cargo test --workspace` (as `make test` does)", bin.display());
+    Command::new(bin)
 }
 
 fn lines(p: &Path) -> usize {
@@ -28,13 +32,7 @@ fn demo_prints_the_phase_log_and_records() {
     let Some(dir) = model_dir() else { return };
     let tmp = tempfile::tempdir().unwrap();
     let csv = tmp.path().join("traj.csv");
-    let out = ecnp()
-        .args(["robot", "demo", "--noise", "none", "--seam", "off", "--model-dir"])
-        .arg(&dir)
-        .arg("--record")
-        .arg(&csv)
-        .output()
-        .unwrap();
+    let out = ecnp().args(["robot", "demo", "--noise", "none", "--seam", "off", "--model-dir"]).arg(&dir).arg("--record").arg(&csv).output().unwrap();
     let s = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{s}{}", String::from_utf8_lossy(&out.stderr));
     let order = ["home", "pre_grasp", "descend", "close", "test_lift", "lift", "transport", "place", "retreat"];

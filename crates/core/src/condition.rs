@@ -1,0 +1,136 @@
+//! The closed set of conditions an experiment trains, by name: what a file's `train.conditions`
+//! lists, what a result row's `condition` says, and what the report selects rows by. The operators
+//! and settings each condition carries (E0, λ, the penalty's reduction) live with the models.
+
+use std::fmt;
+use std::str::FromStr;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::CoreError;
+
+/// A condition, without its settings.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ConditionKind {
+    /// The unconstrained pipeline.
+    Baseline,
+    /// The energy penalty `λ·Σ_k E(x_k)` added to the loss.
+    Penalty,
+    /// Algorithm 1: `B` after module A, `C` after every block and every noise injection.
+    Conservation,
+    /// §5.2's Conservation V2 (learned gates, then `C`).
+    ConservationV2,
+    /// §5.2's BiggerBaseline (the gated pipeline without operators).
+    BiggerBaseline,
+    /// Control: per-sample RMS normalisation at the same places as conservation.
+    Rmsnorm,
+    /// Control: per-sample layer normalisation without affine parameters.
+    Layernorm,
+    /// Control: a fixed energy `E0` at every boundary.
+    L2fixed,
+}
+
+/// The name result rows give the penalty trained with the batch-sum reduction, kept apart from the
+/// batch-mean penalty (`penalty`) that the paper's rows and every default use.
+pub const PENALTY_SUM: &str = "penalty_sum";
+
+impl ConditionKind {
+    /// Every condition, in the order tables list them.
+    pub const ALL: [ConditionKind; 8] = [
+        ConditionKind::Baseline,
+        ConditionKind::Penalty,
+        ConditionKind::Conservation,
+        ConditionKind::ConservationV2,
+        ConditionKind::BiggerBaseline,
+        ConditionKind::Rmsnorm,
+        ConditionKind::Layernorm,
+        ConditionKind::L2fixed,
+    ];
+
+    /// The name in files, tables and results.
+    pub const fn name(self) -> &'static str {
+        match self {
+            ConditionKind::Baseline => "baseline",
+            ConditionKind::Penalty => "penalty",
+            ConditionKind::Conservation => "conservation",
+            ConditionKind::ConservationV2 => "conservation_v2",
+            ConditionKind::BiggerBaseline => "bigger_baseline",
+            ConditionKind::Rmsnorm => "rmsnorm",
+            ConditionKind::Layernorm => "layernorm",
+            ConditionKind::L2fixed => "l2fixed",
+        }
+    }
+
+    /// The paper's label.
+    pub fn label(self) -> &'static str {
+        match self {
+            ConditionKind::Baseline => "Baseline",
+            ConditionKind::Penalty => "Energy Penalty",
+            ConditionKind::Conservation => "Conservation",
+            ConditionKind::ConservationV2 => "Conservation V2",
+            ConditionKind::BiggerBaseline => "BiggerBaseline",
+            ConditionKind::Rmsnorm => "RMSNorm",
+            ConditionKind::Layernorm => "LayerNorm",
+            ConditionKind::L2fixed => "L2-fixed",
+        }
+    }
+
+    /// Whether this condition's models are trained once per swept E0.
+    pub fn has_e0(self) -> bool {
+        matches!(self, ConditionKind::Conservation | ConditionKind::ConservationV2 | ConditionKind::L2fixed)
+    }
+}
+
+/// The names as constants, for selecting result rows by condition (their `condition` is a string,
+/// so that the batch-sum penalty can be [`PENALTY_SUM`]).
+pub mod names {
+    use super::ConditionKind;
+
+    /// `baseline`.
+    pub const BASELINE: &str = ConditionKind::Baseline.name();
+    /// `penalty`.
+    pub const PENALTY: &str = ConditionKind::Penalty.name();
+    /// `conservation`.
+    pub const CONSERVATION: &str = ConditionKind::Conservation.name();
+    /// `conservation_v2`.
+    pub const CONSERVATION_V2: &str = ConditionKind::ConservationV2.name();
+    /// `bigger_baseline`.
+    pub const BIGGER_BASELINE: &str = ConditionKind::BiggerBaseline.name();
+    /// `rmsnorm`.
+    pub const RMSNORM: &str = ConditionKind::Rmsnorm.name();
+    /// `layernorm`.
+    pub const LAYERNORM: &str = ConditionKind::Layernorm.name();
+    /// `l2fixed`.
+    pub const L2FIXED: &str = ConditionKind::L2fixed.name();
+}
+
+impl fmt::Display for ConditionKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for ConditionKind {
+    type Err = CoreError;
+
+    fn from_str(s: &str) -> Result<ConditionKind, CoreError> {
+        ConditionKind::ALL.into_iter().find(|c| c.name() == s).ok_or_else(|| CoreError::UnknownCondition(s.into()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_parse_serialise_and_fail_clearly() {
+        for c in ConditionKind::ALL {
+            assert_eq!(c.name().parse::<ConditionKind>().unwrap(), c);
+            assert_eq!(serde_json::to_string(&c).unwrap(), format!("\"{}\"", c.name()));
+        }
+        let err = "magic".parse::<ConditionKind>().unwrap_err().to_string();
+        assert!(err.starts_with("unknown condition 'magic' (expected baseline, penalty, conservation,"), "{err}");
+        assert!(ConditionKind::L2fixed.has_e0() && !ConditionKind::Penalty.has_e0());
+    }
+}

@@ -1,0 +1,136 @@
+//! The registry of experiments: one ordered list, the only place an experiment is named. The CLI,
+//! `reproduce all`, the engines' loaders and the report all read it, so adding an experiment is one
+//! TOML file under `experiments/` and one line here.
+//!
+//! The files are embedded (`include_str!`), so a binary runs anywhere; a file of the same name in an
+//! experiments folder given at run time takes precedence.
+
+use crate::error::CoreError;
+
+/// What runs an experiment.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Engine {
+    /// Trained and evaluated on libtorch (`ecnp-vision`).
+    Vision,
+    /// Simulated in MuJoCo by the `ecnp-robot` binary: once with the file's own grasp attempts when
+    /// `max_attempts` is empty, else once per value (a sensitivity run of its own name each).
+    Robot {
+        /// Grasp attempts per trial, one run each; empty for the file's own.
+        max_attempts: &'static [usize],
+    },
+    /// Not trained: Theorem 2.1 and Eq. 1 measured on the models of `sources`, after every vision
+    /// experiment of the run.
+    Theory {
+        /// The experiments whose trained models are measured.
+        sources: &'static [&'static str],
+    },
+}
+
+/// One experiment.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Experiment {
+    /// Its id: the name on the command line and of its result files.
+    pub id: &'static str,
+    /// What runs it.
+    pub engine: Engine,
+    /// Its file under `experiments/` (None: it has no settings of its own).
+    pub file: Option<&'static str>,
+    /// The shipped copy of that file.
+    pub builtin: Option<&'static str>,
+}
+
+macro_rules! experiment {
+    ($id:literal, $engine:expr, $file:literal) => {
+        Experiment { id: $id, engine: $engine, file: Some($file), builtin: Some(include_str!(concat!("../../../experiments/", $file))) }
+    };
+    ($id:literal, $engine:expr) => {
+        Experiment { id: $id, engine: $engine, file: None, builtin: None }
+    };
+}
+
+use Engine::{Robot, Theory, Vision};
+
+/// Every experiment, in the order `reproduce all` runs them: the paper's five, the controls and the
+/// E0 sweep, then the fidelity studies (the init before/after, the penalty's reduction, the
+/// schedule, §5.2's V2, Exp 5's grasp attempts), then the theory on the trained models.
+pub const REGISTRY: [Experiment; 14] = [
+    experiment!("exp1", Vision, "exp1.toml"),
+    experiment!("exp2", Vision, "exp2.toml"),
+    experiment!("exp3", Vision, "exp3.toml"),
+    experiment!("exp4", Vision, "exp4.toml"),
+    experiment!("exp5", Robot { max_attempts: &[] }, "exp5.toml"),
+    experiment!("controls", Vision, "controls.toml"),
+    experiment!("e0", Vision, "e0.toml"),
+    experiment!("init_tch", Vision, "init_tch.toml"),
+    experiment!("penalty", Vision, "penalty.toml"),
+    experiment!("penalty_resnet", Vision, "penalty_resnet.toml"),
+    experiment!("schedule", Vision, "schedule.toml"),
+    experiment!("v2", Vision, "v2.toml"),
+    experiment!("exp5_attempts", Robot { max_attempts: &[1, 3] }, "exp5.toml"),
+    experiment!("theory", Theory { sources: &["exp1", "e0", "exp2"] }),
+];
+
+/// The experiment `id`, or an error listing the known ids.
+pub fn find(id: &str) -> Result<&'static Experiment, CoreError> {
+    REGISTRY.iter().find(|e| e.id == id).ok_or_else(|| CoreError::UnknownExperiment { id: id.into(), known: ids().collect::<Vec<_>>().join(", ") })
+}
+
+/// The name of a robot experiment's sensitivity run with `max_attempts` grasp attempts per trial:
+/// its trials and result files carry it, so they never mix with the main run's.
+pub fn attempts_run_name(experiment: &str, max_attempts: usize) -> String {
+    format!("{experiment}_attempts{max_attempts}")
+}
+
+/// Every id, in registry order.
+pub fn ids() -> impl Iterator<Item = &'static str> {
+    REGISTRY.iter().map(|e| e.id)
+}
+
+/// The experiments a selection names: `all` (the whole registry), or comma-separated ids, each
+/// checked, in the order given, without repeats.
+pub fn select(selection: &str) -> Result<Vec<&'static Experiment>, CoreError> {
+    if selection.trim() == "all" {
+        return Ok(REGISTRY.iter().collect());
+    }
+    let mut out: Vec<&'static Experiment> = vec![];
+    for id in selection.split(',').map(str::trim) {
+        let e = find(id)?;
+        if !out.contains(&e) {
+            out.push(e);
+        }
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ids_are_unique_and_files_embedded() {
+        let mut ids: Vec<_> = ids().collect();
+        ids.sort();
+        ids.dedup();
+        assert_eq!(ids.len(), REGISTRY.len());
+        for e in &REGISTRY {
+            assert_eq!(e.file.is_some(), e.builtin.is_some(), "{}", e.id);
+            if let Some(text) = e.builtin {
+                assert!(text.contains("name = "), "{}: {:?}", e.id, e.file);
+            }
+            if let Engine::Theory { sources } = e.engine {
+                for s in sources {
+                    assert_eq!(find(s).unwrap().engine, Engine::Vision, "{} measures {s}", e.id);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn selections_are_checked() {
+        assert_eq!(select("all").unwrap().len(), REGISTRY.len());
+        let v: Vec<_> = select("exp2, exp1,exp2").unwrap().iter().map(|e| e.id).collect();
+        assert_eq!(v, ["exp2", "exp1"]);
+        let err = select("exp1,exp9").unwrap_err().to_string();
+        assert!(err.starts_with("unknown experiment 'exp9' (expected one of: exp1, exp2,"), "{err}");
+    }
+}

@@ -1,0 +1,19 @@
+//! # ecnp-harness
+//!
+//! The one home of a reproduction run. A [`Request`] names experiments from the registry
+//! ([`ecnp_core::registry`]), a preset and an output folder; [`reproduce`] checks every file and
+//! preset first (so a bad one fails before hours of training), runs the vision experiments on
+//! libtorch in this process, the robot experiments through the `ecnp-robot` binary ([`robot`]), the
+//! theory on the trained models, and finally prints the tables and, for `all`, builds the report.
+//!
+//! This crate never links MuJoCo: the robot engine is a separate binary, started as a child process,
+//! so everything else runs where MuJoCo is not installed.
+
+#![warn(missing_docs)]
+
+pub mod error;
+pub mod robot;
+pub mod run;
+
+pub use error::HarnessError;
+pub use run::{Outcome, Request, reproduce};

@@ -1,0 +1,136 @@
+//! The robot engine: the `ecnp-robot` binary beside the running one, started as a child process
+//! after checking that the libmujoco it needs is where the build put it (a missing library would
+//! otherwise surface as the dynamic loader's terse error).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use ecnp_core::Preset;
+
+use crate::error::HarnessError;
+
+/// The libmujoco file the robot binary was linked against.
+pub const LIBMUJOCO: &str = "libmujoco.so.3.17.0";
+
+/// Overrides where libmujoco is looked for (a relocated install); it is put on the robot binary's
+/// LD_LIBRARY_PATH.
+pub const MUJOCO_DIR_ENV: &str = "ECNP_MUJOCO_DIR";
+
+/// The robot binary's file name.
+pub const ROBOT_BINARY: &str = "ecnp-robot";
+
+/// Where libmujoco should be: `$ECNP_MUJOCO_DIR`, else where the build found it (the robot binary's
+/// rpath).
+fn mujoco_dir() -> Option<PathBuf> {
+    match std::env::var_os(MUJOCO_DIR_ENV).filter(|v| !v.is_empty()) {
+        Some(v) => Some(PathBuf::from(v)),
+        None => option_env!("MUJOCO_DYNAMIC_LINK_DIR").map(PathBuf::from),
+    }
+}
+
+/// The `ecnp-robot` binary beside the running one.
+pub fn robot_binary() -> Result<PathBuf, HarnessError> {
+    let me = std::env::current_exe().map_err(|e| HarnessError::Robot(format!("cannot locate the running binary: {e}")))?;
+    let bin = me.with_file_name(ROBOT_BINARY);
+    if !bin.is_file() {
+        return Err(HarnessError::Robot(format!("{}: not found; build the workspace (`make build`) so that ecnp-robot sits beside ecnp", bin.display())));
+    }
+    Ok(bin)
+}
+
+/// Check libmujoco is loadable: in the build's folder or on LD_LIBRARY_PATH.
+pub fn check_libmujoco() -> Result<(), HarnessError> {
+    let mut looked = vec![];
+    let mut dirs: Vec<PathBuf> = mujoco_dir().into_iter().collect();
+    if std::env::var_os(MUJOCO_DIR_ENV).is_none()
+        && let Some(p) = std::env::var_os("LD_LIBRARY_PATH")
+    {
+        dirs.extend(std::env::split_paths(&p));
+    }
+    for d in dirs {
+        if d.join(LIBMUJOCO).is_file() {
+            return Ok(());
+        }
+        looked.push(d.display().to_string());
+    }
+    Err(HarnessError::Robot(format!(
+        "{LIBMUJOCO} not found (looked in: {}); run `make setup`, which unpacks it from the PyPI wheel \
+         mujoco==3.17.0 into .deps/, or put a folder holding it on LD_LIBRARY_PATH",
+        if looked.is_empty() { "nowhere: the build recorded no MUJOCO_DYNAMIC_LINK_DIR".to_string() } else { looked.join(", ") }
+    )))
+}
+
+/// Run `ecnp-robot` with `args`, its output streaming to this process's; an error if it fails.
+pub fn delegate(args: &[String]) -> Result<(), HarnessError> {
+    check_libmujoco()?;
+    let bin = robot_binary()?;
+    let mut cmd = Command::new(&bin);
+    cmd.args(args);
+    if let Some(d) = std::env::var_os(MUJOCO_DIR_ENV) {
+        let mut paths = vec![PathBuf::from(d)];
+        if let Some(p) = std::env::var_os("LD_LIBRARY_PATH") {
+            paths.extend(std::env::split_paths(&p));
+        }
+        let joined = std::env::join_paths(paths).map_err(|e| HarnessError::Robot(format!("{MUJOCO_DIR_ENV}: {e}")))?;
+        cmd.env("LD_LIBRARY_PATH", joined);
+    }
+    let status = cmd.status().map_err(|e| HarnessError::Robot(format!("cannot start {}: {e}", bin.display())))?;
+    match status.code() {
+        Some(0) => Ok(()),
+        // The loader exits with 127 when a shared library is missing.
+        Some(127) => Err(HarnessError::Robot(format!("{} could not start (exit 127): a shared library is missing; run `make setup`", bin.display()))),
+        Some(c) => Err(HarnessError::Robot(format!("ecnp robot {} failed (exit {c})", args.first().map(String::as_str).unwrap_or("")))),
+        None => Err(HarnessError::Robot("ecnp robot was killed by a signal".into())),
+    }
+}
+
+/// One robot run of a reproduction: what `ecnp-robot reproduce` is asked to do.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RobotRun<'a> {
+    /// The preset.
+    pub preset: Preset,
+    /// The output folder.
+    pub out: &'a Path,
+    /// The Menagerie folder (None: the robot binary's own default).
+    pub model_dir: Option<&'a Path>,
+    /// The experiments folder (None: `./experiments`, else the built-in copy).
+    pub experiments_dir: Option<&'a Path>,
+    /// Worker threads (None: every core).
+    pub threads: Option<i32>,
+    /// Grasp attempts per trial instead of the file's (a sensitivity run).
+    pub max_attempts: Option<usize>,
+}
+
+impl RobotRun<'_> {
+    /// The robot binary's arguments for this run.
+    pub fn args(&self) -> Vec<String> {
+        let mut args: Vec<String> = vec!["reproduce".into(), "--preset".into(), self.preset.name().into(), "--out".into(), self.out.display().to_string()];
+        if let Some(d) = self.model_dir {
+            args.extend(["--model-dir".into(), d.display().to_string()]);
+        }
+        if let Some(d) = self.experiments_dir {
+            args.extend(["--experiments-dir".into(), d.display().to_string()]);
+        }
+        if let Some(t) = self.threads {
+            args.extend(["--threads".into(), t.to_string()]);
+        }
+        if let Some(n) = self.max_attempts {
+            args.extend(["--max-attempts".into(), n.to_string()]);
+        }
+        args
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_run_becomes_the_robot_binarys_flags() {
+        let out = Path::new("runs/q");
+        let run = RobotRun { preset: Preset::Quick, out, model_dir: Some(Path::new("/m")), experiments_dir: None, threads: Some(2), max_attempts: Some(3) };
+        assert_eq!(run.args().join(" "), "reproduce --preset quick --out runs/q --model-dir /m --threads 2 --max-attempts 3");
+        let plain = RobotRun { model_dir: None, threads: None, max_attempts: None, ..run };
+        assert_eq!(plain.args().join(" "), "reproduce --preset quick --out runs/q");
+    }
+}

@@ -1,0 +1,184 @@
+//! A reproduction run, from request to tables: [`reproduce`].
+
+use std::path::{Path, PathBuf};
+
+use ecnp_core::registry::{self, Engine, Experiment};
+use ecnp_core::{Preset, Progress};
+use ecnp_report::AnyResult;
+use ecnp_vision::compute::Compute;
+use ecnp_vision::experiment::{self, Resolved};
+use ecnp_vision::reproduce::{self, Context};
+
+use crate::error::HarnessError;
+use crate::robot::{self, RobotRun};
+
+/// What to reproduce, where, and how.
+#[derive(Clone, Debug)]
+pub struct Request {
+    /// The selection as given (`all`, or comma-separated ids): named in the run's header line, and
+    /// `all` builds the report.
+    pub selection: String,
+    /// The preset.
+    pub preset: Preset,
+    /// The output folder (`models/`, `evals/`, `results/`, `robot/`, `report/`).
+    pub out: PathBuf,
+    /// Folder of experiment files (None: `./experiments`, else the built-in copies).
+    pub experiments_dir: Option<PathBuf>,
+    /// Train these seeds instead of each vision experiment's own; results say so.
+    pub seeds: Option<Vec<u64>>,
+    /// CIFAR-10 (None: `$ECNP_DATA_DIR`, then the user cache).
+    pub data_dir: Option<PathBuf>,
+    /// The Menagerie Panda folder for the robot (None: `$ECNP_MENAGERIE_DIR`).
+    pub model_dir: Option<PathBuf>,
+    /// Device and threads.
+    pub compute: Compute,
+}
+
+/// What a run produced.
+#[derive(Debug)]
+pub struct Outcome {
+    /// Every result, in the order run (vision, theory, robot).
+    pub results: Vec<AnyResult>,
+    /// The report page, when the run built it (`all`).
+    pub report: Option<PathBuf>,
+}
+
+/// The experiments of a selection, split by engine.
+struct Plan {
+    vision: Vec<&'static Experiment>,
+    robot: Vec<&'static Experiment>,
+    theory: Option<&'static Experiment>,
+}
+
+impl Plan {
+    fn new(selection: &str) -> Result<Plan, HarnessError> {
+        let mut plan = Plan { vision: vec![], robot: vec![], theory: None };
+        for e in registry::select(selection)? {
+            match e.engine {
+                Engine::Vision => plan.vision.push(e),
+                Engine::Robot { .. } => plan.robot.push(e),
+                Engine::Theory { .. } => plan.theory = Some(e),
+            }
+        }
+        Ok(plan)
+    }
+}
+
+/// Run `req`: every vision experiment (training what is missing), the theory, every robot
+/// experiment; then print the tables and, for `all`, build the report. Every experiment file and
+/// preset is checked before anything runs. Progress, the tables and the paths written go to
+/// `progress`.
+pub fn reproduce(req: &Request, progress: &mut dyn Progress) -> Result<Outcome, HarnessError> {
+    let plan = Plan::new(&req.selection)?;
+    if !plan.robot.is_empty() {
+        // Fail early on a missing libmujoco, before hours of training.
+        robot::check_libmujoco()?;
+    }
+    let mut results = vec![];
+    if !plan.vision.is_empty() || plan.theory.is_some() {
+        results = run_vision(req, &plan, progress)?;
+    }
+    for e in &plan.robot {
+        results.extend(run_robot(req, e)?);
+    }
+    progress.line("");
+    for t in ecnp_report::tables::selected_tables(&results, None) {
+        progress.line(&t.to_text());
+    }
+    progress.line(&format!("results written to {}", req.out.join("results").display()));
+    let report = if req.selection.trim() == "all" {
+        let page = ecnp_report::html::build(&req.out, &req.out.join("report"))?;
+        progress.line(&format!("report written to {}", page.display()));
+        Some(page)
+    } else {
+        None
+    };
+    Ok(Outcome { results, report })
+}
+
+/// Load and resolve the experiments `ids` (files, presets, `--seeds`), before any training.
+fn resolve(req: &Request, ids: &[&str], fingerprint: &str) -> Result<Vec<Resolved>, HarnessError> {
+    if req.seeds.as_ref().is_some_and(Vec::is_empty) {
+        return Err(HarnessError::Request("--seeds needs at least one seed".into()));
+    }
+    let mut out = vec![];
+    for id in ids {
+        let mut spec = experiment::load(id, req.experiments_dir.as_deref())?;
+        if let Some(seeds) = &req.seeds {
+            spec.train.seeds = seeds.clone();
+        }
+        let mut r = spec.resolve(req.preset, fingerprint)?;
+        if let Some(seeds) = &req.seeds {
+            r.changes.push(format!("seeds set by --seeds to {seeds:?}"));
+        }
+        out.push(r);
+    }
+    Ok(out)
+}
+
+fn run_vision(req: &Request, plan: &Plan, progress: &mut dyn Progress) -> Result<Vec<AnyResult>, HarnessError> {
+    // Parse every file first, so a bad file fails before the data is even loaded.
+    let ids: Vec<&str> = plan.vision.iter().map(|e| e.id).collect();
+    let sources: &[&str] = match plan.theory.map(|e| e.engine) {
+        Some(Engine::Theory { sources }) => sources,
+        _ => &[],
+    };
+    resolve(req, &ids, "")?;
+    resolve(req, sources, "")?;
+    let (device, threads) = req.compute.setup()?;
+    let (source, cifar) = ecnp_vision::data::load(req.data_dir.as_deref())?;
+    let norm = cifar.train.channel_stats();
+    let fingerprint = reproduce::fingerprint(&cifar);
+    let resolved = resolve(req, &ids, &fingerprint)?;
+    let theory_sources = resolve(req, sources, &fingerprint)?;
+    progress.line(&format!(
+        "ecnp reproduce {} · preset {} · data {} · {:?} · {threads} threads · out {}",
+        req.selection,
+        req.preset,
+        source.path().display(),
+        device,
+        req.out.display()
+    ));
+    let mut ctx = Context { out: req.out.clone(), data: &cifar, norm, fingerprint, device, threads, progress };
+    let mut results = vec![];
+    for r in &resolved {
+        if !r.changes.is_empty() {
+            ctx.progress.line(&format!("{}: preset {} changes: {}", r.spec.name, r.preset, r.changes.join("; ")));
+        }
+        results.push(AnyResult::Vision(reproduce::run(&mut ctx, r)?));
+    }
+    if plan.theory.is_some() {
+        results.push(AnyResult::Theory(reproduce::run_theory(&mut ctx, &theory_sources)?));
+    }
+    Ok(results)
+}
+
+/// Run one robot experiment through the robot binary (once per `max_attempts` of a sensitivity
+/// experiment) and read its results back.
+fn run_robot(req: &Request, e: &Experiment) -> Result<Vec<AnyResult>, HarnessError> {
+    let Engine::Robot { max_attempts } = e.engine else { unreachable!("the plan holds robot experiments only") };
+    // A run's results are named after its file's experiment (`exp5`), a sensitivity run's after
+    // that and its attempts.
+    let base = e.file.and_then(|f| f.strip_suffix(".toml")).unwrap_or(e.id);
+    let runs: Vec<Option<usize>> = if max_attempts.is_empty() { vec![None] } else { max_attempts.iter().map(|n| Some(*n)).collect() };
+    let mut results = vec![];
+    for attempts in runs {
+        let run = RobotRun {
+            preset: req.preset,
+            out: &req.out,
+            model_dir: req.model_dir.as_deref(),
+            experiments_dir: req.experiments_dir.as_deref(),
+            threads: req.compute.threads,
+            max_attempts: attempts,
+        };
+        robot::delegate(&run.args())?;
+        let name = attempts.map_or_else(|| base.to_string(), |n| registry::attempts_run_name(base, n));
+        results.push(read_result(&req.out.join("results").join(format!("{name}.json")))?);
+    }
+    Ok(results)
+}
+
+fn read_result(path: &Path) -> Result<AnyResult, HarnessError> {
+    let bytes = std::fs::read(path).map_err(|source| HarnessError::Io { path: path.to_path_buf(), source })?;
+    AnyResult::from_json(&bytes).map_err(|source| ecnp_report::ReportError::NotAResult { path: path.to_path_buf(), source }.into())
+}
