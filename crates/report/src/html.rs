@@ -71,6 +71,12 @@ th{background:#f3f3f3}td:first-child,th:first-child{text-align:left}figure{margi
 .notes{font-size:12px;color:#555}.holds{background:#d5f5e3}.partly{background:#fdebd0}.does-not-hold{background:#f5b7b1}.not-run{background:#eee}\
 h2{border-bottom:2px solid #27ae60;padding-bottom:.2em;margin-top:2em}table.claims td,table.claims th{text-align:left}nav a{margin-right:1em}";
 
+/// The results the page shows in sections of their own (or in the fidelity comparisons).
+fn has_section(id: &str) -> bool {
+    ["exp1", "exp2", "exp3", "exp4", "exp5", "controls", "e0", "theory", "init_tch", "schedule", "penalty", "penalty_resnet"].contains(&id)
+        || id.starts_with("exp5_attempts")
+}
+
 /// Build the report from the run folder `run` into `out`; returns the page's path.
 pub fn build(run: &Path, out: &Path) -> R<PathBuf> {
     let res: BTreeMap<String, AnyResult> = crate::tables::read_results(run)?.into_iter().map(|r| (r.id().to_string(), r)).collect();
@@ -183,10 +189,49 @@ pub fn build(run: &Path, out: &Path) -> R<PathBuf> {
     if comparisons.is_empty() && studies.is_empty() {
         body.push_str("<p>Not run.</p>\n");
     }
+    // Every other result (an experiment added to the registry, §5.2's V2) gets its own tables here,
+    // so that a new experiment is on the page without a section written for it.
+    let others: Vec<&AnyResult> = res.values().filter(|r| !has_section(r.id())).collect();
+    if !others.is_empty() {
+        body.push_str("<h2 id=\"more\">More experiments</h2>\n");
+        for r in others {
+            for t in r.tables() {
+                body.push_str(&table_html(&t));
+            }
+        }
+    }
     let page = format!(
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>ecnp report</title><style>{STYLE}</style></head><body>\n{body}</body></html>\n"
     );
     let path = out.join("index.html");
     ecnp_core::io::write_atomic(&path, page.as_bytes()).map_err(ReportError::io(&path))?;
     Ok(path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fixtures::{result, row};
+
+    #[test]
+    fn an_experiment_without_a_section_still_gets_its_tables() {
+        let tmp = tempfile::tempdir().unwrap();
+        let write = |r: &ExperimentResult| {
+            let p = tmp.path().join("results").join(format!("{}.json", r.experiment));
+            std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+            std::fs::write(p, serde_json::to_vec(r).unwrap()).unwrap();
+        };
+        let rows = vec![row("baseline", 1, 0.0, 100.0), row("baseline", 1, 0.2, 50.0), row("conservation", 1, 0.0, 100.0), row("conservation", 1, 0.2, 90.0)];
+        write(&result(rows.clone()));
+        let page = |dir: &Path| std::fs::read_to_string(build(dir, &dir.join("report")).unwrap()).unwrap();
+        assert!(!page(tmp.path()).contains("More experiments"), "every result so far has a section");
+        let mut new = result(rows);
+        new.experiment = "exp9".into();
+        new.title = "A new experiment".into();
+        write(&new);
+        let html = page(tmp.path());
+        let more = &html[html.find("<h2 id=\"more\">More experiments</h2>").expect("the section")..];
+        assert!(more.contains("A new experiment"), "its tables follow");
+        assert!(has_section("exp5_attempts3") && !has_section("v2"));
+    }
 }
