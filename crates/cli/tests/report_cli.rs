@@ -102,8 +102,13 @@ fn report_builds_and_renders_in_chromium() {
     let html = std::fs::read_to_string(rep.join("index.html")).unwrap();
     assert!(html.contains("data:image/png;base64,"), "figures are inline");
     assert!(!html.contains("src=\"figure"), "no external images");
-    // Exp 1's gap here is 83 − 42 = +41 pp against the paper's +42.3: holds; Exp 4 has no result.
-    assert!(html.contains("<td>+41.0 pp</td><td>smoke</td><td class=\"holds\">holds</td>"), "claims row");
+    // Exp 1's gap here is 83 − 42 = +41 pp, Welch's interval over 3 seeds [38.7, 43.3] holds the
+    // paper's +42.3 and not zero: reproduced; Exp 4 has no result.
+    assert!(
+        html.contains("<td>+41.0 pp [38.7, 43.3]</td><td>Welch over n = 3 and 3 seeds</td><td>smoke</td><td class=\"holds\">reproduced</td>"),
+        "claims row"
+    );
+    assert!(html.contains("<p><b>Verdicts:</b> "), "the counts head the table");
     assert!(html.contains(">not run</td>"));
     // Every link of the page's contents line lands on a section, run or not.
     let nav = &html[html.find("<nav>").unwrap()..html.find("</nav>").unwrap()];

@@ -191,6 +191,16 @@ fn smoke_reproduce_then_kill_and_resume() {
     }
     assert!(stdout.contains("│ l2fixed (ours)") && stdout.contains("gaussian (SNR-matched)"), "{stdout}");
 
+    // The smoke preset's models are near chance: the claims may not call anything reproduced
+    // (Exp 1–4 and the controls are run by now).
+    let results: std::collections::BTreeMap<String, ecnp_report::AnyResult> =
+        ecnp_report::read_results(&full).unwrap().into_iter().map(|r| (r.id().to_string(), r)).collect();
+    let judged = ecnp_report::claims::claims(&ecnp_report::claims::ClaimsFile::builtin(), &results);
+    assert!(judged.iter().filter(|c| c.text.starts_with("Exp 4")).all(|c| c.verdict != ecnp_report::claims::Verdict::NotRun));
+    for c in &judged {
+        assert!(c.verdict != ecnp_report::claims::Verdict::Reproduced, "smoke results reproduce a claim: {c:?}");
+    }
+
     // `ecnp eval --condition`: a conservation model run as l2fixed (and as rmsnorm, E0 = d) computes
     // the same function, so every accuracy agrees with its own condition's, noise draws included.
     let cons = rc.rows.iter().find(|x| x.condition == "conservation").unwrap().model_key.clone();

@@ -86,9 +86,82 @@ pub fn wilson_ci95(successes: u64, n: u64) -> Result<(f64, f64), CoreError> {
     Ok(((centre - half).max(0.0), (centre + half).min(1.0)))
 }
 
+/// The 0.975 quantile of Student's t with `df` degrees of freedom (the normal's for infinite df).
+pub fn t975(df: f64) -> f64 {
+    if df.is_infinite() {
+        return Normal::new(0.0, 1.0).expect("standard normal").inverse_cdf(0.975);
+    }
+    StudentsT::new(0.0, 1.0, df).expect("df > 0").inverse_cdf(0.975)
+}
+
+/// A 95% interval for a difference of means from summary statistics: `diff ± t_{0.975, df}·se`
+/// with `se = sqrt(sa²/na + sb²/nb)`. `df` is Welch–Satterthwaite's from the samples' own sizes,
+/// unless `df_override` gives it (when a standard deviation is a proxy measured elsewhere, its
+/// own degrees of freedom apply).
+pub fn welch_ci95(a: (f64, f64, usize), b: (f64, f64, usize), df_override: Option<f64>) -> Result<(f64, f64), CoreError> {
+    let ((ma, sa, na), (mb, sb, nb)) = (a, b);
+    if na == 0 || nb == 0 {
+        return Err(CoreError::TooFewValues { what: "difference of means", needed: 1, got: na.min(nb) });
+    }
+    let (va, vb) = (sa * sa / na as f64, sb * sb / nb as f64);
+    let se = (va + vb).sqrt();
+    let diff = ma - mb;
+    if se == 0.0 {
+        return Ok((diff, diff));
+    }
+    let df = match df_override {
+        Some(df) => df,
+        None => {
+            if na < 2 || nb < 2 {
+                return Err(CoreError::TooFewValues { what: "Welch's interval", needed: 2, got: na.min(nb) });
+            }
+            (va + vb).powi(2) / (va * va / (na - 1) as f64 + vb * vb / (nb - 1) as f64)
+        }
+    };
+    let half = t975(df) * se;
+    Ok((diff - half, diff + half))
+}
+
+/// Newcombe's hybrid score 95% interval (his method 10) for the difference of two proportions
+/// `s1/n1 − s2/n2`, from the two Wilson intervals.
+pub fn newcombe_ci95(s1: u64, n1: u64, s2: u64, n2: u64) -> Result<(f64, f64), CoreError> {
+    let (l1, u1) = wilson_ci95(s1, n1)?;
+    let (l2, u2) = wilson_ci95(s2, n2)?;
+    let (p1, p2) = (s1 as f64 / n1 as f64, s2 as f64 / n2 as f64);
+    let d = p1 - p2;
+    let lo = d - ((p1 - l1).powi(2) + (u2 - p2).powi(2)).sqrt();
+    let hi = d + ((u1 - p1).powi(2) + (p2 - l2).powi(2)).sqrt();
+    Ok((lo, hi))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn interval_goldens() {
+        // Newcombe (1998), Statistics in Medicine 17:873, Table II, example (a): 56/70 vs 48/80,
+        // method 10: 0.0524 to 0.3339.
+        let (lo, hi) = newcombe_ci95(56, 70, 48, 80).unwrap();
+        assert!((lo - 0.0524).abs() < 5e-5 && (hi - 0.3339).abs() < 5e-5, "{lo} {hi}");
+        // Example (c): 5/56 vs 0/29 → −0.0381 to 0.1926.
+        let (lo, hi) = newcombe_ci95(5, 56, 0, 29).unwrap();
+        assert!((lo + 0.0381).abs() < 5e-5 && (hi - 0.1926).abs() < 5e-5, "{lo} {hi}");
+        // t quantiles: 2.776 at 4 df, 12.706 at 1, 1.960 at infinity.
+        assert!((t975(4.0) - 2.7764).abs() < 1e-4 && (t975(1.0) - 12.7062).abs() < 1e-4 && (t975(f64::INFINITY) - 1.95996).abs() < 1e-4);
+        // Welch's interval agrees with its test: p < 0.05 exactly when the interval excludes 0.
+        let (a, b) = ([1.0, 2.0, 3.0, 4.0], [2.5, 3.5, 4.5, 5.0]);
+        let s = |x: &[f64]| (mean(x).unwrap(), sample_std(x).unwrap(), x.len());
+        let (lo, hi) = welch_ci95(s(&a), s(&b), None).unwrap();
+        let w = welch_t_test(&a, &b).unwrap();
+        assert_eq!(w.p < 0.05, hi < 0.0 || lo > 0.0, "{lo} {hi} p={}", w.p);
+        let half = t975(w.df) * (s(&a).1.powi(2) / 4.0 + s(&b).1.powi(2) / 4.0).sqrt();
+        assert!(((hi - lo) / 2.0 - half).abs() < 1e-12);
+        assert!(welch_ci95((1.0, 0.0, 1), (0.0, 0.0, 1), None).unwrap() == (1.0, 1.0));
+        assert!(welch_ci95((1.0, 2.0, 1), (0.0, 2.0, 1), None).is_err(), "n = 1 needs a proxy's df");
+        let (lo, hi) = welch_ci95((1.0, 2.0, 1), (0.0, 2.0, 1), Some(8.0)).unwrap();
+        assert!((hi - 1.0 - t975(8.0) * 8f64.sqrt()).abs() < 1e-12 && (1.0 - lo - (hi - 1.0)).abs() < 1e-12);
+    }
 
     #[test]
     fn mean_and_std_golden() {

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use base64::Engine;
 use ecnp_core::results::{ExperimentResult, RobotResult};
 
-use crate::claims::{self, Evidence};
+use crate::claims;
 use crate::figures;
 use crate::plot::Figure;
 use crate::table::Table;
@@ -90,21 +90,26 @@ pub fn build(run: &Path, out: &Path) -> R<PathBuf> {
     ));
     body.push_str("<nav><a href=\"#claims\">Claims</a><a href=\"#exp1-3\">Exp 1–3</a><a href=\"#exp4\">Exp 4</a><a href=\"#exp5\">Exp 5</a><a href=\"#controls\">Controls</a><a href=\"#e0\">E0 sweep</a><a href=\"#theory\">Theory</a><a href=\"#fidelity\">Fidelity</a></nav>\n");
     // Claims first: the page's summary.
-    let ev = Evidence { e1, e2, e3, e4, e5 };
-    let cl = claims::claims(&ev);
-    body.push_str("<h2 id=\"claims\">Claims</h2>\n<p class=\"notes\">Verdict rule: a <b>level</b> (a retained percentage) <i>holds</i> when ours is within max(5 pp, 20% of the paper's value) of the paper's, is <i>partly</i> borne out within twice that, and <i>does not hold</i> beyond. An <b>effect</b> (a signed difference in pp) <i>holds</i> within the same tolerance, <i>partly</i> holds when it has the paper's sign but not its size, and <i>does not hold</i> with the opposite sign (for a paper value within ±1 pp of zero: partly within twice the tolerance). A <b>test</b> (significance, invariance, collapse) holds or does not. A claim whose experiment has no result is <i>not run</i>.</p>\n");
+    let cl = claims::claims(&claims::ClaimsFile::builtin(), &res);
+    let summary: Vec<String> = claims::counts(&cl).iter().map(|(v, n)| format!("<span class=\"{}\">{n} {}</span>", v.class(), v.label())).collect();
+    body.push_str(&format!(
+        "<h2 id=\"claims\">Claims</h2>\n<p><b>Verdicts:</b> {}</p>\n<p class=\"notes\">{}</p>\n",
+        summary.join(" · "),
+        esc(claims::RULE_TEXT)
+    ));
     body.push_str(
-        "<table class=\"claims\"><thead><tr><th>source</th><th>claim</th><th>paper</th><th>ours</th><th>preset</th><th>verdict</th></tr></thead><tbody>\n",
+        "<table class=\"claims\"><thead><tr><th>source</th><th>claim</th><th>paper</th><th>ours [95% interval]</th><th>n, interval</th><th>preset</th><th>verdict</th></tr></thead><tbody>\n",
     );
     for c in &cl {
-        let class = c.verdict.label().replace(' ', "-");
         body.push_str(&format!(
-            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td class=\"{class}\">{}</td></tr>\n",
-            esc(c.source),
+            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td class=\"{}\">{}</td></tr>\n",
+            esc(&c.source),
             esc(&c.text),
             esc(&c.paper),
             esc(&c.ours),
+            esc(&c.method),
             esc(&c.preset),
+            c.verdict.class(),
             c.verdict.label()
         ));
     }

@@ -537,15 +537,23 @@ pub fn read_results(run: &std::path::Path) -> crate::error::Result<Vec<AnyResult
 pub const COMPARISONS: &str = "comparisons";
 
 /// The tables of `results` that `only` selects (every one when None): each selected result's own,
-/// then, when `only` is None or names [`COMPARISONS`], the comparisons across every result.
+/// then, when `only` is None or names them, the comparisons across every result ([`COMPARISONS`])
+/// and the claims table ([`CLAIMS`]).
 pub fn selected_tables(results: &[AnyResult], only: Option<&[String]>) -> Vec<Table> {
     let wants = |id: &str| only.is_none_or(|o| o.iter().any(|x| x == id));
     let mut v: Vec<_> = results.iter().filter(|r| wants(r.id())).flat_map(|r| r.tables()).collect();
     if wants(COMPARISONS) {
         v.extend(comparison_tables(results));
     }
+    if wants(CLAIMS) {
+        let by_id: BTreeMap<String, AnyResult> = results.iter().map(|r| (r.id().to_string(), r.clone())).collect();
+        v.push(crate::claims::claims_table(&crate::claims::claims(&crate::claims::ClaimsFile::builtin(), &by_id)));
+    }
     v
 }
+
+/// The name `ecnp tables --only` takes for the claims table (judged on every result).
+pub const CLAIMS: &str = "claims";
 
 #[cfg(test)]
 mod tests {

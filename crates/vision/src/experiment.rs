@@ -171,6 +171,11 @@ pub struct ExperimentSpec {
     /// The paper's reported values.
     #[serde(default)]
     pub paper: Vec<PaperPoint>,
+    /// Also the paper's values of this registry experiment's file, for the conditions this grid
+    /// trains: a study that re-runs another experiment's grid cites its numbers instead of
+    /// copying them.
+    #[serde(default)]
+    pub paper_from: Option<String>,
 }
 
 /// One model to train, with the grid coordinates it came from.
@@ -347,10 +352,16 @@ pub fn load(id: &str, dir: Option<&Path>) -> Result<ExperimentSpec, VisionError>
         return Err(VisionError::Config(format!("experiment {id} is not a vision experiment")));
     };
     let path = dir.unwrap_or(Path::new("experiments")).join(file);
-    if path.is_file() {
-        return ExperimentSpec::from_file(&path);
+    let mut spec = if path.is_file() { ExperimentSpec::from_file(&path)? } else { ExperimentSpec::from_toml(builtin, &format!("built-in {file}"))? };
+    if let Some(from) = spec.paper_from.clone() {
+        if from == id {
+            return Err(VisionError::Config(format!("{file}: paper_from names the experiment itself")));
+        }
+        let cited = load(&from, dir)?;
+        let names: Vec<&str> = spec.train.conditions.iter().map(|c| c.name()).collect();
+        spec.paper.extend(cited.paper.into_iter().filter(|p| names.contains(&p.condition.as_str())));
     }
-    ExperimentSpec::from_toml(builtin, &format!("built-in {file}"))
+    Ok(spec)
 }
 
 #[cfg(test)]
@@ -407,6 +418,11 @@ mod tests {
         assert_eq!(new("schedule", &e1), 3, "three per-step models at seed 42");
         assert_eq!(new("init_tch", &e1), 15, "every model again under tch's init");
         assert_eq!(new("v2", &e1), 10, "V2 and BiggerBaseline × 5 seeds");
+        // The studies cite the paper's values of the experiment they vary, for their conditions.
+        let (penalty, exp1) = (load("penalty", None).unwrap(), load("exp1", None).unwrap());
+        assert_eq!(penalty.paper.len(), 2 * 6 + 2, "Table 2's baseline and penalty rows, Table 1's two counts");
+        assert!(penalty.paper.iter().all(|p| exp1.paper.contains(p) && p.condition != "conservation"));
+        assert_eq!(load("penalty_resnet", None).unwrap().paper.len(), 28);
         let v2 = load("v2", None).unwrap().resolve(Preset::Paper, "fp").unwrap();
         for m in &v2.models {
             let Arch::Pipeline(p) = m.config.arch else { panic!() };
