@@ -53,6 +53,7 @@ fn write_results(dir: &Path) {
         paper: vec![],
         boundary_rms: Default::default(),
         parameters: Default::default(),
+        spec_key: None,
     };
     let cell = |noise: &str, sigma: f64, seam: &str, s: u64| RobotCell {
         noise: noise.into(),

@@ -79,6 +79,14 @@ pub enum CoreError {
         /// The registry's ids, comma-separated.
         known: String,
     },
+    /// A name that becomes part of a path but is not `[a-z0-9_-]+`.
+    #[error("{what} {name:?} must be 1 to 64 characters of a-z, 0-9, _ and - (it names files)")]
+    BadName {
+        /// What the name is of.
+        what: &'static str,
+        /// The name.
+        name: String,
+    },
     /// A condition name that is not one of the closed set.
     #[error("unknown condition '{0}' (expected baseline, penalty, conservation, conservation_v2, bigger_baseline, rmsnorm, layernorm or l2fixed)")]
     UnknownCondition(String),

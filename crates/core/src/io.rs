@@ -5,16 +5,103 @@ use std::path::Path;
 
 /// Write `bytes` to `path` atomically, creating the parent folder if needed.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    use std::io::Write;
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
     let parent = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     std::fs::create_dir_all(parent)?;
-    let tmp = parent.join(format!(".{}.tmp.{}", path.file_name().unwrap_or_default().to_string_lossy(), std::process::id()));
-    std::fs::write(&tmp, bytes)?;
-    std::fs::rename(&tmp, path)
+    // Unique per write (several threads may write at once); `.tmp.<pid>` last, so that a later run
+    // can tell a dead process's leftovers from a live one's.
+    let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let tmp = parent.join(format!(".{}.{n}.tmp.{}", path.file_name().unwrap_or_default().to_string_lossy(), std::process::id()));
+    let written = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        // On disk before the rename makes it visible, and the rename on disk before we return.
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)?;
+        std::fs::File::open(parent)?.sync_all()
+    })();
+    if written.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    written
+}
+
+/// Check a name that becomes part of a file path (an experiment's results, a robot log): 1 to 64
+/// characters of `a-z`, `0-9`, `_` and `-`, so it can name nothing outside its folder.
+pub fn check_name(what: &'static str, name: &str) -> Result<(), crate::CoreError> {
+    let ok = (1..=64).contains(&name.len()) && name.bytes().all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_' || b == b'-');
+    if ok { Ok(()) } else { Err(crate::CoreError::BadName { what, name: name.into() }) }
+}
+
+/// A text field of a CSV file, RFC 4180 and safe to open in a spreadsheet: quoted (inner quotes
+/// doubled) when it holds a comma, quote or line break, and prefixed with `'` when it would start a
+/// formula (`=`, `+`, `-`, `@`, tab, CR). For text only; numbers are written as they are.
+pub fn csv_text(field: &str) -> String {
+    let safe = if field.starts_with(['=', '+', '-', '@', '\t', '\r']) { format!("'{field}") } else { field.to_string() };
+    if safe.contains([',', '"', '\n', '\r']) { format!("\"{}\"", safe.replace('"', "\"\"")) } else { safe }
+}
+
+/// An exclusive lock on a unit of work (a model, a robot log), held until dropped: the one writer
+/// of that unit among every process sharing the output folder. It is an advisory lock on
+/// `<dir>/<name>.lock` (`flock`, which Linux also honours on NFS); the file itself stays, empty.
+#[derive(Debug)]
+pub struct WorkLock {
+    _file: std::fs::File,
+}
+
+impl WorkLock {
+    /// Take the lock `name` under `dir`, calling `waiting` once first if another process holds it.
+    pub fn acquire(dir: &Path, name: &str, waiting: &mut dyn FnMut()) -> std::io::Result<WorkLock> {
+        std::fs::create_dir_all(dir)?;
+        let file = std::fs::OpenOptions::new().create(true).truncate(false).write(true).open(dir.join(format!("{name}.lock")))?;
+        match file.try_lock() {
+            Ok(()) => {}
+            Err(std::fs::TryLockError::WouldBlock) => {
+                waiting();
+                file.lock()?;
+            }
+            Err(std::fs::TryLockError::Error(e)) => return Err(e),
+        }
+        Ok(WorkLock { _file: file })
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn csv_text_is_quoted_and_formula_safe() {
+        assert_eq!(csv_text("exp1"), "exp1");
+        assert_eq!(csv_text("a,b"), "\"a,b\"");
+        assert_eq!(csv_text("say \"hi\""), "\"say \"\"hi\"\"\"");
+        assert_eq!(csv_text("=HYPERLINK(1)"), "'=HYPERLINK(1)");
+        assert_eq!(csv_text("-1,2"), "\"'-1,2\"");
+    }
+
+    #[test]
+    fn a_work_lock_has_one_holder_at_a_time() {
+        let dir = std::env::temp_dir().join(format!("ecnp-lock-{}", std::process::id()));
+        let first = WorkLock::acquire(&dir, "m", &mut || panic!("free")).unwrap();
+        let (tx, rx) = std::sync::mpsc::channel();
+        let d = dir.clone();
+        let waiter = std::thread::spawn(move || {
+            let mut waited = false;
+            let _second = WorkLock::acquire(&d, "m", &mut || waited = true).unwrap();
+            tx.send(waited).unwrap();
+        });
+        std::thread::sleep(std::time::Duration::from_millis(100));
+        assert!(rx.try_recv().is_err(), "the second holder must wait");
+        drop(first);
+        assert!(rx.recv().unwrap(), "and it was told it waited");
+        waiter.join().unwrap();
+        assert!(check_name("name", "exp5_attempts-1").is_ok());
+        for bad in ["../../pwned", "Exp1", "", "a/b", "x.y"] {
+            assert!(check_name("name", bad).unwrap_err().to_string().contains("a-z, 0-9, _ and -"), "{bad}");
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 
     #[test]
     fn replaces_whole_file_and_leaves_no_temporary() {

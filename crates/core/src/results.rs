@@ -133,6 +133,10 @@ pub struct ExperimentResult {
     /// statistics not), by model key: the paper's Table 1.
     #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
     pub parameters: std::collections::BTreeMap<String, i64>,
+    /// A stable hash of the experiment spec that made it (absent in files from before it was
+    /// recorded): a result file is never replaced by one of a different spec.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub spec_key: Option<String>,
 }
 
 /// Result files written before the initialisation was a setting all came from tch's layer defaults.
@@ -148,22 +152,23 @@ impl ExperimentResult {
         );
         for r in &self.rows {
             let opt = |v: Option<String>| v.unwrap_or_default();
+            let t = crate::io::csv_text;
             s.push_str(&format!(
                 "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.4}\n",
-                self.experiment,
-                self.preset,
-                self.init,
-                r.model_key,
-                r.arch,
+                t(&self.experiment),
+                t(&self.preset),
+                t(&self.init),
+                t(&r.model_key),
+                t(&r.arch),
                 opt(r.depth.map(|d| d.to_string())),
-                opt(r.norm.clone()),
-                r.condition,
+                t(&opt(r.norm.clone())),
+                t(&r.condition),
                 opt(r.e0.map(|e| e.to_string())),
-                opt(r.penalty_reduction.clone()),
+                t(&opt(r.penalty_reduction.clone())),
                 r.seed,
-                r.noise,
+                t(&r.noise),
                 r.sigma,
-                r.boundaries,
+                t(&r.boundaries),
                 r.snr_matched,
                 // One value per boundary, `;`-separated so the column stays one field.
                 opt(r.snr_scale.as_ref().map(|v| v.iter().map(|x| format!("{x:.6}")).collect::<Vec<_>>().join(";"))),
@@ -218,6 +223,7 @@ mod tests {
             paper: vec![],
             boundary_rms: Default::default(),
             parameters: Default::default(),
+            spec_key: None,
         };
         let csv = r.to_csv();
         assert_eq!(csv.lines().count(), 3);
@@ -251,6 +257,7 @@ mod tests {
             paper: vec![],
             boundary_rms: Default::default(),
             parameters: Default::default(),
+            spec_key: None,
         })
         .unwrap();
         v.as_object_mut().unwrap().remove("init");

@@ -60,12 +60,36 @@ pub fn check_libmujoco() -> Result<(), HarnessError> {
     )))
 }
 
+/// Make the child die with this process: a kill of `ecnp` (even SIGKILL, which it cannot catch)
+/// must not leave `ecnp-robot` running on, re-parented to init, writing beside a rerun. The child
+/// asks the kernel for SIGKILL when its parent dies (`PR_SET_PDEATHSIG`, checked against a parent
+/// that died before the request took effect) and runs in its own process group.
+fn die_with_parent(cmd: &mut Command) {
+    use std::os::unix::process::CommandExt;
+    let parent = std::process::id() as libc::pid_t;
+    cmd.process_group(0);
+    // SAFETY: the closure runs in the forked child before exec and calls only async-signal-safe
+    // functions (prctl, getppid, _exit).
+    unsafe {
+        cmd.pre_exec(move || {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            if libc::getppid() != parent {
+                libc::_exit(1);
+            }
+            Ok(())
+        });
+    }
+}
+
 /// Run `ecnp-robot` with `args`, its output streaming to this process's; an error if it fails.
 pub fn delegate(args: &[String]) -> Result<(), HarnessError> {
     check_libmujoco()?;
     let bin = robot_binary()?;
     let mut cmd = Command::new(&bin);
     cmd.args(args);
+    die_with_parent(&mut cmd);
     if let Some(d) = std::env::var_os(MUJOCO_DIR_ENV) {
         let mut paths = vec![PathBuf::from(d)];
         if let Some(p) = std::env::var_os("LD_LIBRARY_PATH") {

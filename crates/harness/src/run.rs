@@ -71,8 +71,13 @@ impl Plan {
 pub fn reproduce(req: &Request, progress: &mut dyn Progress) -> Result<Outcome, HarnessError> {
     let plan = Plan::new(&req.selection)?;
     if !plan.robot.is_empty() {
-        // Fail early on a missing libmujoco, before hours of training.
+        // Fail early on a missing libmujoco or robot model, before hours of training.
         robot::check_libmujoco()?;
+        let mut verify = vec!["verify-model".to_string()];
+        if let Some(d) = &req.model_dir {
+            verify.extend(["--model-dir".into(), d.display().to_string()]);
+        }
+        robot::delegate(&verify)?;
     }
     let mut results = vec![];
     if !plan.vision.is_empty() || plan.theory.is_some() {

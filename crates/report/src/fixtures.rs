@@ -56,5 +56,6 @@ pub fn result(rows: Vec<ResultRow>) -> ExperimentResult {
         }],
         boundary_rms: Default::default(),
         parameters: Default::default(),
+        spec_key: None,
     }
 }

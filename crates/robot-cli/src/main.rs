@@ -173,8 +173,14 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e}");
+            // One readable line: a cause is printed only where the message does not already say it.
+            let mut said = e.to_string();
             for c in e.chain().skip(1) {
-                eprintln!("  caused by: {c}");
+                let text = c.to_string();
+                if !said.contains(&text) {
+                    eprintln!("  caused by: {text}");
+                    said.push_str(&text);
+                }
             }
             ExitCode::FAILURE
         }

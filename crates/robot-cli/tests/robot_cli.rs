@@ -85,7 +85,12 @@ fn exp5_smoke_table_and_resume_after_kill() {
         .and_then(|n| n.parse().ok())
         .unwrap();
     assert!(skipped + 1 >= before && skipped <= before, "skipped {skipped} of {before}");
-    assert_eq!(lines(&trials), 60, "one line per trial, none twice");
+    // The log is append-only: the kill's half-written line (if any) stays, unread, beside the 60.
+    let text = std::fs::read_to_string(&trials).unwrap();
+    let keys: std::collections::BTreeSet<String> =
+        text.lines().filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok()).map(|v| v["key"].as_str().unwrap().to_string()).collect();
+    assert_eq!(keys.len(), 60, "one record per trial");
+    assert!(lines(&trials) <= 61, "none twice");
     // Table 7: the clean control plus 3 kinds × 3 σ, each with our counts and the paper's.
     for row in ["│ none            │ 0     │", "│ depth_drift     │ 0.04  │", "│ gaussian        │ 0.06  │"] {
         assert!(s.contains(row), "{row}\n{s}");
@@ -117,6 +122,60 @@ fn exp5_smoke_table_and_resume_after_kill() {
         assert!(a.successes <= b.successes && b.successes <= c.successes, "{a:?} {b:?} {c:?}");
     }
     assert!(s.contains("success vs grasp attempts allowed per trial"), "{s}");
+}
+
+/// The pids of the live processes whose parent is `parent`.
+fn children(parent: u32) -> Vec<u32> {
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .filter_map(|e| e.ok()?.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|pid| {
+            let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+            // `pid (comm) state ppid …`; comm may hold spaces, so split after its closing ')'.
+            let rest = stat.rsplit_once(") ").map(|(_, r)| r).unwrap_or("");
+            let mut f = rest.split_whitespace();
+            let state = f.next().unwrap_or("Z");
+            f.next().and_then(|p| p.parse::<u32>().ok()) == Some(parent) && state != "Z"
+        })
+        .collect()
+}
+
+fn alive(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|s| !s.rsplit_once(") ").is_some_and(|(_, r)| r.starts_with('Z')))
+}
+
+#[test]
+fn the_robot_child_dies_with_its_parent() {
+    let Some(dir) = model_dir() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let mut parent = ecnp()
+        .args(["reproduce", "exp5", "--preset", "smoke", "--threads", "1", "--model-dir"])
+        .arg(&dir)
+        .arg("--out")
+        .arg(tmp.path().join("run"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    let robot = loop {
+        // The first child is the model check (`verify-model`); wait for the run itself.
+        if let Some(c) =
+            children(parent.id()).into_iter().find(|c| std::fs::read_to_string(format!("/proc/{c}/cmdline")).unwrap_or_default().contains("reproduce"))
+        {
+            break c;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(60), "ecnp-robot never started");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    // SIGKILL the parent alone (not its group): the child must not run on.
+    parent.kill().unwrap();
+    parent.wait().unwrap();
+    let t0 = Instant::now();
+    while alive(robot) {
+        assert!(t0.elapsed() < Duration::from_secs(10), "ecnp-robot {robot} outlived ecnp");
+        std::thread::sleep(Duration::from_millis(20));
+    }
 }
 
 #[test]

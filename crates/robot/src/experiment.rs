@@ -6,17 +6,22 @@
 //! perception error (a paired design).
 //!
 //! Trials run in parallel, one simulation per core. Each finished trial is appended as one JSON line
-//! to `robot/<name>-trials.jsonl` (`exp5-trials.jsonl`) under the output folder; a run started again skips every trial
-//! already there (a half-written last line from a kill is ignored and redone).
+//! to `robot/<name>-trials.jsonl` (`exp5-trials.jsonl`) under the output folder. The log is
+//! append-only: a run started again skips every trial already there *under the same settings*
+//! (every record carries [`settings_key`]: the scene, the sequencer and controller settings with
+//! the attempts, the calibrated E0, the model files' digest and the crate version), never deletes
+//! another grid's or another setting's records, and skips (counts, reports and redoes) any line it
+//! cannot read, a half-written last line from a kill included.
 
 use std::collections::{BTreeMap, HashMap};
-use std::io::{BufRead, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::mpsc;
 use std::time::Instant;
 
 use ecnp_core::Preset;
+use ecnp_core::io::csv_text;
 use ecnp_core::position::{PositionNoiseKind, Seam, SeamMode};
 use ecnp_core::results::{RobotCell, RobotPaperPoint, RobotResult};
 use ecnp_core::rng::{derive_seed, seeded};
@@ -76,6 +81,11 @@ impl Exp5Spec {
     pub fn from_toml(text: &str, origin: &str) -> Result<Exp5Spec, RobotError> {
         let s: Exp5Spec = toml::from_str(text).map_err(|e| RobotError::Config(format!("{origin}: {e}")))?;
         let bad = |m: String| Err(RobotError::Config(format!("{origin}: {m}")));
+        ecnp_core::io::check_name("name", &s.name).map_err(|e| RobotError::Config(format!("{origin}: {e}")))?;
+        let positive = |x: f64| x.is_finite() && x > 0.0;
+        if !(positive(s.scene.timestep) && positive(s.scene.cube_size)) {
+            return bad(format!("scene.timestep and scene.cube_size must be finite and > 0, got {} and {}", s.scene.timestep, s.scene.cube_size));
+        }
         if s.sigmas.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
             return bad("sigmas must be finite and > 0 (the clean cell is clean_control)".into());
         }
@@ -94,11 +104,16 @@ impl Exp5Spec {
             return Err(RobotError::Config(format!("experiment {id} has no file")));
         };
         let path = dir.unwrap_or(Path::new("experiments")).join(file);
-        if path.is_file() {
+        let spec = if path.is_file() {
             let text = std::fs::read_to_string(&path).map_err(|source| RobotError::Io { path: path.clone(), source })?;
-            return Exp5Spec::from_toml(&text, &path.display().to_string());
+            Exp5Spec::from_toml(&text, &path.display().to_string())?
+        } else {
+            Exp5Spec::from_toml(builtin, &format!("built-in {file}"))?
+        };
+        if spec.name != id {
+            return Err(RobotError::Config(format!("{}: name = {:?}, but the file is experiment {id}'s (set name = {id:?})", path.display(), spec.name)));
         }
-        Exp5Spec::from_toml(builtin, &format!("built-in {file}"))
+        Ok(spec)
     }
 
     /// The same experiment with up to `max_attempts` grasp attempts per trial: for a value other
@@ -169,7 +184,7 @@ impl TrialJob {
 /// One finished trial, as stored.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrialRecord {
-    /// Its key.
+    /// Its key: `<settings key>/<job key>`.
     pub key: String,
     /// The job.
     pub job: TrialJob,
@@ -230,9 +245,57 @@ pub fn jobs(spec: &Exp5Spec, trials: u64) -> Vec<TrialJob> {
     v
 }
 
-fn read_done(path: &Path) -> HashMap<String, TrialRecord> {
-    let Ok(f) = std::fs::File::open(path) else { return HashMap::new() };
-    std::io::BufReader::new(f).lines().map_while(Result::ok).filter_map(|l| serde_json::from_str::<TrialRecord>(&l).ok()).map(|r| (r.key.clone(), r)).collect()
+/// The key of everything besides the job that shapes a trial's outcome: a stable hash of the
+/// scene and sequencer settings (grasp attempts, planner, controller, verification), the calibrated
+/// E0, the model files' digest and this crate's version.
+pub fn settings_key(spec: &Exp5Spec, e0: f64, model_digest: &str) -> String {
+    let text = serde_json::json!({
+        "scene": spec.scene,
+        "sequencer": spec.sequencer,
+        "e0": e0.to_bits(),
+        "model": model_digest,
+        "version": env!("CARGO_PKG_VERSION"),
+    })
+    .to_string();
+    format!("{:016x}", ecnp_core::rng::stable_hash(text.as_bytes()))
+}
+
+/// The records of a trial log, by key, and how many lines could not be read (not UTF-8, not a
+/// record, or half-written). The first record of a key wins.
+pub fn read_log(path: &Path) -> Result<(HashMap<String, TrialRecord>, usize), RobotError> {
+    let bytes = match std::fs::read(path) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok((HashMap::new(), 0)),
+        Err(source) => return Err(RobotError::Io { path: path.to_path_buf(), source }),
+    };
+    let (mut done, mut bad) = (HashMap::new(), 0);
+    for line in bytes.split(|b| *b == b'\n').filter(|l| !l.is_empty()) {
+        match std::str::from_utf8(line).ok().and_then(|l| serde_json::from_str::<TrialRecord>(l).ok()) {
+            Some(r) => {
+                done.entry(r.key.clone()).or_insert(r);
+            }
+            None => bad += 1,
+        }
+    }
+    Ok((done, bad))
+}
+
+/// Open a trial log for appending, first ending a half-written last line (so that it stays one bad
+/// line instead of spoiling the next record).
+pub fn open_log(path: &Path) -> Result<std::fs::File, RobotError> {
+    use std::io::{Read, Seek, SeekFrom};
+    let io = |source| RobotError::Io { path: path.to_path_buf(), source };
+    let mut f = std::fs::OpenOptions::new().create(true).append(true).read(true).open(path).map_err(io)?;
+    let len = f.metadata().map_err(io)?.len();
+    if len > 0 {
+        let mut last = [0u8; 1];
+        f.seek(SeekFrom::Start(len - 1)).map_err(io)?;
+        f.read_exact(&mut last).map_err(io)?;
+        if last[0] != b'\n' {
+            f.write_all(b"\n").map_err(io)?;
+        }
+    }
+    Ok(f)
 }
 
 /// Run (or finish) Experiment 5 under `out`, on `threads` threads, printing progress to `log`.
@@ -243,23 +306,31 @@ pub fn run(spec: &Exp5Spec, preset: Preset, model_dir: &Path, out: &Path, thread
     let Seam::Conservation { e0 } = seam else { unreachable!("calibrate returns a conservation seam") };
     log(&format!("exp5: calibrated E0 = ‖p_clean‖² = {e0:.4} m² from p_clean = ({:.4}, {:.4}, {:.4})", p_clean[0], p_clean[1], p_clean[2]));
     let all = jobs(spec, trials);
+    let settings = settings_key(spec, e0, &crate::model_files::digest(model_dir)?);
+    let key = |j: &TrialJob| format!("{settings}/{}", j.key());
     let dir = out.join("robot");
     std::fs::create_dir_all(&dir).map_err(|source| RobotError::Io { path: dir.clone(), source })?;
     let trials_path: PathBuf = dir.join(format!("{}-trials.jsonl", spec.name));
-    let mut done = read_done(&trials_path);
+    // One writer per log: a second run on this folder waits, then finds the trials done.
+    let _lock =
+        ecnp_core::io::WorkLock::acquire(&dir, &spec.name, &mut || log(&format!("exp5: waiting for another run on {} to finish {}", out.display(), spec.name)))
+            .map_err(|source| RobotError::Io { path: dir.clone(), source })?;
+    let (logged, bad) = read_log(&trials_path)?;
+    if bad > 0 {
+        log(&format!("exp5: {bad} unreadable line(s) in {} skipped; their trials are run again", trials_path.display()));
+    }
+    // Only this grid's records under these settings count; the others stay in the log untouched.
+    let mut done: HashMap<String, TrialRecord> = all.iter().filter_map(|j| logged.get(&key(j)).map(|r| (j.key(), r.clone()))).collect();
+    let kept = logged.len() - done.len();
     let todo: Vec<TrialJob> = all.iter().filter(|j| !done.contains_key(&j.key())).cloned().collect();
-    log(&format!("exp5: {} trials in the grid, {} already done, {} to run on {threads} threads", all.len(), all.len() - todo.len(), todo.len()));
+    log(&format!(
+        "exp5: {} trials in the grid, {} already done, {} to run on {threads} threads (settings {settings}; {kept} record(s) of other grids or settings kept)",
+        all.len(),
+        all.len() - todo.len(),
+        todo.len()
+    ));
     if !todo.is_empty() {
-        // Rewrite the file from the parsed records first, dropping any half-written line.
-        let mut text = String::new();
-        for j in &all {
-            if let Some(r) = done.get(&j.key()) {
-                text.push_str(&serde_json::to_string(r).expect("record serialises"));
-                text.push('\n');
-            }
-        }
-        ecnp_core::io::write_atomic(&trials_path, text.as_bytes()).map_err(|source| RobotError::Io { path: trials_path.clone(), source })?;
-        let mut file = std::fs::OpenOptions::new().append(true).open(&trials_path).map_err(|source| RobotError::Io { path: trials_path.clone(), source })?;
+        let mut file = open_log(&trials_path)?;
         let next = AtomicUsize::new(0);
         let (tx, rx) = mpsc::channel::<Result<TrialRecord, RobotError>>();
         let t0 = Instant::now();
@@ -281,7 +352,7 @@ pub fn run(spec: &Exp5Spec, preset: Preset, model_dir: &Path, out: &Path, thread
                         let w = Instant::now();
                         let (o, _) = run_trial(&robot, &cfg, job, seam, false);
                         let rec = TrialRecord {
-                            key: job.key(),
+                            key: key(job),
                             job: job.clone(),
                             success: o.success,
                             placed: o.placed,
@@ -301,7 +372,7 @@ pub fn run(spec: &Exp5Spec, preset: Preset, model_dir: &Path, out: &Path, thread
                 let r = r?;
                 let line = serde_json::to_string(&r).expect("record serialises") + "\n";
                 file.write_all(line.as_bytes()).map_err(|source| RobotError::Io { path: trials_path.clone(), source })?;
-                done.insert(r.key.clone(), r);
+                done.insert(r.job.key(), r);
                 n += 1;
                 if n % 100 == 0 || n == todo.len() {
                     log(&format!("exp5: {n}/{} trials, {:.0} s", todo.len(), t0.elapsed().as_secs_f64()));
@@ -372,11 +443,11 @@ pub fn write_result(out: &Path, r: &RobotResult) -> Result<(), RobotError> {
         let runs: Vec<String> = c.per_run.iter().map(|x| x.to_string()).collect();
         csv.push_str(&format!(
             "{},{},{},{},{},{},{},{},{},{:.3},{:.4},{:.4}\n",
-            r.experiment,
-            r.preset,
-            c.noise,
+            csv_text(&r.experiment),
+            csv_text(&r.preset),
+            csv_text(&c.noise),
             c.sigma,
-            c.seam,
+            csv_text(&c.seam),
             c.successes,
             c.trials,
             runs.join("|"),
@@ -419,6 +490,61 @@ mod tests {
         assert_eq!(jobs.len(), cells * 2 * 2 * spec.seeds.len());
         assert_eq!(jobs[0].noise_seed(), jobs[2].noise_seed());
         assert_ne!(jobs[0].key(), jobs[2].key());
+    }
+
+    fn record(spec_key: &str, trial: u64) -> TrialRecord {
+        let job = TrialJob { noise: Some(PositionNoiseKind::DepthDrift), sigma: 0.04, seam: SeamMode::Off, seed: 1, trial };
+        TrialRecord { key: format!("{spec_key}/{}", job.key()), job, success: true, placed: true, attempts: 1, targets: vec![], seconds: 0.1 }
+    }
+
+    #[test]
+    fn the_log_keeps_every_record_and_skips_only_bad_lines() {
+        let tmp = tempfile::tempdir().unwrap();
+        let path = tmp.path().join("exp5-trials.jsonl");
+        // Ten records of one settings key and two of another (a different grid or setting).
+        let mut bytes = vec![];
+        for t in 0..10 {
+            bytes.extend(serde_json::to_vec(&record("aaaa", t)).unwrap());
+            bytes.push(b'\n');
+        }
+        for t in 0..2 {
+            bytes.extend(serde_json::to_vec(&record("bbbb", t)).unwrap());
+            bytes.push(b'\n');
+        }
+        // One non-UTF-8 byte in the 10th line, and a half-written last line.
+        let tenth = bytes.iter().enumerate().filter(|(_, b)| **b == b'\n').nth(8).unwrap().0 + 5;
+        bytes[tenth] = 0xFF;
+        bytes.extend_from_slice(b"{\"key\":\"aaaa/half");
+        std::fs::write(&path, &bytes).unwrap();
+        let (done, bad) = read_log(&path).unwrap();
+        assert_eq!((done.len(), bad), (11, 2), "only the broken line and the half line are lost");
+        assert!(!done.contains_key(&record("aaaa", 9).key) && done.contains_key(&record("bbbb", 1).key));
+        // Appending ends the half line first: the new record reads back, nothing else changes.
+        let mut f = open_log(&path).unwrap();
+        f.write_all(format!("{}\n", serde_json::to_string(&record("aaaa", 9)).unwrap()).as_bytes()).unwrap();
+        drop(f);
+        let (done, bad) = read_log(&path).unwrap();
+        assert_eq!((done.len(), bad), (12, 2));
+        assert!(std::fs::read(&path).unwrap().starts_with(&bytes), "the log is append-only");
+        assert_eq!(read_log(&tmp.path().join("none.jsonl")).unwrap().1, 0);
+    }
+
+    #[test]
+    fn every_setting_that_shapes_a_trial_is_in_its_key() {
+        let spec = Exp5Spec::from_toml(builtin(), "exp5").unwrap();
+        let base = settings_key(&spec, 0.4264, "model");
+        assert_eq!(base, settings_key(&spec.clone(), 0.4264, "model"));
+        let mut moved = spec.clone();
+        moved.scene.cube_pos[0] += 0.01;
+        let variants = [
+            settings_key(&spec.with_max_attempts(3).unwrap(), 0.4264, "model"),
+            settings_key(&moved, 0.4264, "model"),
+            settings_key(&spec, 0.4265, "model"),
+            settings_key(&spec, 0.4264, "other model files"),
+        ];
+        for v in &variants {
+            assert_ne!(v, &base);
+        }
     }
 
     #[test]

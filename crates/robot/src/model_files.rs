@@ -30,6 +30,19 @@ pub fn sha256(path: &Path) -> Result<String, RobotError> {
     Ok(format!("{:x}", h.finalize()))
 }
 
+/// A digest of the model as found under `dir`: SHA-256 over every listed file's own SHA-256 (missing
+/// files count as absent), so that any change to the model files changes it.
+pub fn digest(dir: &Path) -> Result<String, RobotError> {
+    let mut h = Sha256::new();
+    for line in EXPECTED.lines().filter(|l| !l.trim().is_empty()) {
+        let Some((_, name)) = line.split_once("  ") else { continue };
+        let file = dir.join(name.trim_start_matches("./"));
+        let found = if file.is_file() { sha256(&file)? } else { "absent".into() };
+        h.update(format!("{name} {found}\n").as_bytes());
+    }
+    Ok(format!("{:x}", h.finalize()))
+}
+
 /// Verify every listed file under `dir`; returns how many were checked.
 pub fn verify(dir: &Path) -> Result<usize, RobotError> {
     let mut n = 0;

@@ -45,6 +45,22 @@ pub struct ModelMeta {
     pub train_seconds: f64,
     /// The preset whose run trained it (informational; not part of the key).
     pub preset: String,
+    /// SHA-256 of `model.safetensors`, checked on every load (absent in folders saved before it
+    /// was recorded, which load unchecked).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weights_sha256: Option<String>,
+}
+
+/// SHA-256 of a file, lower-case hex.
+fn sha256(path: &Path) -> Result<String, VisionError> {
+    use sha2::{Digest, Sha256};
+    let bytes = std::fs::read(path).map_err(VisionError::io(path))?;
+    Ok(format!("{:x}", Sha256::digest(&bytes)))
+}
+
+/// Flush a file (or folder) to disk.
+fn sync(path: &Path) -> Result<(), VisionError> {
+    std::fs::File::open(path).and_then(|f| f.sync_all()).map_err(VisionError::io(path))
 }
 
 /// The folder of model `key` under `root`.
@@ -69,15 +85,30 @@ pub fn save(root: &Path, vs: &nn::VarStore, meta: &ModelMeta) -> Result<PathBuf,
     std::fs::create_dir_all(parent).map_err(VisionError::io(parent))?;
     let tmp = parent.join(format!(".{}.tmp.{}", meta.key, std::process::id()));
     let _ = std::fs::remove_dir_all(&tmp);
-    std::fs::create_dir_all(&tmp).map_err(VisionError::io(&tmp))?;
-    vs.save(tmp.join(WEIGHTS))?;
-    let header = format!("# Resolved training config of model {} ({}).\n# Its key is the hash of this text below.\n", meta.key, meta.config.arch.describe());
-    std::fs::write(tmp.join(CONFIG), header + &meta.config.to_toml()).map_err(VisionError::io(&tmp))?;
-    let json = serde_json::to_vec_pretty(meta).expect("meta serialises");
-    std::fs::write(tmp.join(META), json).map_err(VisionError::io(&tmp))?;
-    let _ = std::fs::remove_dir_all(&dest);
-    std::fs::rename(&tmp, &dest).map_err(VisionError::io(&dest))?;
-    Ok(dest)
+    let saved = (|| {
+        std::fs::create_dir_all(&tmp).map_err(VisionError::io(&tmp))?;
+        let weights = tmp.join(WEIGHTS);
+        vs.save(&weights)?;
+        let header =
+            format!("# Resolved training config of model {} ({}).\n# Its key is the hash of this text below.\n", meta.key, meta.config.arch.describe());
+        std::fs::write(tmp.join(CONFIG), header + &meta.config.to_toml()).map_err(VisionError::io(tmp.join(CONFIG)))?;
+        let meta = ModelMeta { weights_sha256: Some(sha256(&weights)?), ..meta.clone() };
+        let json = serde_json::to_vec_pretty(&meta).expect("meta serialises");
+        std::fs::write(tmp.join(META), json).map_err(VisionError::io(tmp.join(META)))?;
+        // Every file on disk before the folder appears under its name, and the rename on disk
+        // before the model counts as finished.
+        for f in [WEIGHTS, CONFIG, META] {
+            sync(&tmp.join(f))?;
+        }
+        let _ = std::fs::remove_dir_all(&dest);
+        std::fs::rename(&tmp, &dest).map_err(VisionError::io(&dest))?;
+        sync(parent)
+    })();
+    if saved.is_err() {
+        // A failed save (a full disk) leaves nothing behind.
+        let _ = std::fs::remove_dir_all(&tmp);
+    }
+    saved.map(|()| dest)
 }
 
 /// Read a model's metadata.
@@ -91,8 +122,18 @@ pub fn load_meta(root: &Path, key: &str) -> Result<ModelMeta, VisionError> {
 /// Load a model's weights into a freshly built network.
 pub fn load(root: &Path, key: &str, device: Device) -> Result<(ModelMeta, nn::VarStore, Box<dyn BoundaryNet>), VisionError> {
     let meta = load_meta(root, key)?;
+    let weights = model_dir(root, key).join(WEIGHTS);
+    if let Some(expected) = &meta.weights_sha256 {
+        let found = sha256(&weights)?;
+        if &found != expected {
+            return Err(VisionError::Config(format!(
+                "{}: SHA-256 {found} does not match the {expected} recorded when it was saved; the weights changed on disk, delete the folder to retrain",
+                weights.display()
+            )));
+        }
+    }
     let mut vs = nn::VarStore::new(device);
     let net = meta.config.arch.init(&vs.root(), meta.config.init);
-    vs.load(model_dir(root, key).join(WEIGHTS))?;
+    vs.load(&weights)?;
     Ok((meta, vs, net))
 }

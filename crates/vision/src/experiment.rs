@@ -214,7 +214,11 @@ pub struct Resolved {
 impl ExperimentSpec {
     /// Parse a spec from TOML text; `origin` names it in errors.
     pub fn from_toml(text: &str, origin: &str) -> Result<ExperimentSpec, VisionError> {
-        let spec: ExperimentSpec = toml::from_str(text).map_err(|e| VisionError::Config(format!("{origin}: {e}")))?;
+        let mut spec: ExperimentSpec = toml::from_str(text).map_err(|e| VisionError::Config(format!("{origin}: {e}")))?;
+        // −0.0 is the clean level too (and must key, label and seed exactly as 0).
+        for s in &mut spec.eval.sigmas {
+            *s += 0.0;
+        }
         spec.check(origin)?;
         Ok(spec)
     }
@@ -227,6 +231,38 @@ impl ExperimentSpec {
 
     fn check(&self, origin: &str) -> Result<(), VisionError> {
         let bad = |m: String| Err(VisionError::Config(format!("{origin}: {m}")));
+        ecnp_core::io::check_name("name", &self.name).or_else(|e| bad(e.to_string()))?;
+        let count = |key: &str, v: Option<usize>| match v {
+            Some(0) => bad(format!("{key} must be at least 1, got 0")),
+            _ => Ok(()),
+        };
+        for (name, p) in &self.presets {
+            count(&format!("presets.{name}.epochs"), p.epochs)?;
+            count(&format!("presets.{name}.train_per_class"), p.train_per_class)?;
+            count(&format!("presets.{name}.test_per_class"), p.test_per_class)?;
+            for (norm, e) in &p.epochs_by_norm {
+                count(&format!("presets.{name}.epochs_by_norm.{}", norm.name()), Some(*e))?;
+            }
+            if p.width.is_some_and(|w| !(w.is_finite() && w > 0.0)) {
+                return bad(format!("presets.{name}.width must be finite and > 0, got {:?}", p.width));
+            }
+        }
+        if self.eval.batch < 1 {
+            return bad(format!("eval.batch must be at least 1, got {}", self.eval.batch));
+        }
+        if self.eval.sigmas.iter().any(|s| !(s.is_finite() && *s >= 0.0)) {
+            return bad(format!("eval.sigmas must be finite and ≥ 0, got {:?}", self.eval.sigmas));
+        }
+        if !(self.train.lambda.is_finite() && self.train.lambda >= 0.0) {
+            return bad(format!("train.lambda must be finite and ≥ 0, got {}", self.train.lambda));
+        }
+        for (key, clip) in std::iter::once(("train.grad_clip".to_string(), self.train.grad_clip))
+            .chain(self.train.by_norm.iter().map(|(n, o)| (format!("train.by_norm.{}.grad_clip", n.name()), o.grad_clip)))
+        {
+            if clip.is_some_and(|c| !(c.is_finite() && c > 0.0)) {
+                return bad(format!("{key} must be finite and > 0, got {clip:?}"));
+            }
+        }
         match self.model.arch {
             ArchKind::Pipeline => {
                 if self.model.depths.is_empty() || self.model.depths.iter().any(|d| *d < 1) {
@@ -353,6 +389,14 @@ pub fn load(id: &str, dir: Option<&Path>) -> Result<ExperimentSpec, VisionError>
     };
     let path = dir.unwrap_or(Path::new("experiments")).join(file);
     let mut spec = if path.is_file() { ExperimentSpec::from_file(&path)? } else { ExperimentSpec::from_toml(builtin, &format!("built-in {file}"))? };
+    if spec.name != id {
+        return Err(VisionError::Config(format!(
+            "{}: name = {:?}, but the file is experiment {id}'s; its results would be written as {}'s (set name = {id:?})",
+            path.display(),
+            spec.name,
+            spec.name
+        )));
+    }
     if let Some(from) = spec.paper_from.clone() {
         if from == id {
             return Err(VisionError::Config(format!("{file}: paper_from names the experiment itself")));

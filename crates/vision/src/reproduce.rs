@@ -125,6 +125,7 @@ pub fn ensure_model(
         device: format!("{:?}", ctx.device),
         train_seconds,
         preset: preset.to_string(),
+        weights_sha256: None,
     };
     checkpoint::save(&ctx.out, &trained.vs, &meta)?;
     ctx.say(&format!("    clean test accuracy {clean:.2}% on {} images, {train_seconds:.0} s", meta.test_images));
@@ -204,8 +205,36 @@ pub fn remove_stale_temporaries(dir: &Path) {
     }
 }
 
+/// A stable hash of an experiment spec (everything its file says).
+pub fn spec_key(spec: &crate::experiment::ExperimentSpec) -> String {
+    format!("{:016x}", ecnp_core::rng::stable_hash(serde_json::to_string(spec).expect("spec serialises").as_bytes()))
+}
+
+/// Check that `results/<name>.json` under `out` may take the result of the spec keyed `key`: it is
+/// absent, predates spec keys, or was made by the same spec. Anything else is an error that names
+/// the file, so that one experiment's results never silently replace another's.
+pub fn check_result_slot(out: &Path, name: &str, key: &str) -> Result<(), VisionError> {
+    let path = out.join("results").join(format!("{name}.json"));
+    let bytes = match std::fs::read(&path) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(VisionError::io(&path)(e)),
+    };
+    let old: ExperimentResult = serde_json::from_slice(&bytes)
+        .map_err(|e| VisionError::Config(format!("{}: not a readable result file ({e}); move it away and run again", path.display())))?;
+    match old.spec_key {
+        Some(k) if k != key => Err(VisionError::Config(format!(
+            "{}: made by a different {name} spec (key {k}, this one {key}); move it away or use another --out",
+            path.display()
+        ))),
+        _ => Ok(()),
+    }
+}
+
 /// Run a resolved experiment and write its result files; returns the result.
 pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, VisionError> {
+    let key = spec_key(&r.spec);
+    check_result_slot(&ctx.out, &r.spec.name, &key)?;
     for sub in ["models", "evals", "results"] {
         remove_stale_temporaries(&ctx.out.join(sub));
     }
@@ -221,6 +250,13 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
     let total = r.models.len();
     for (i, job) in r.models.iter().enumerate() {
         let tag = format!("[{} {}/{}]", r.spec.name, i + 1, total);
+        // One writer per model among every run on this folder: a second run waits here, then
+        // reuses what the first trained and evaluated.
+        let key = job.config.key();
+        let _lock = ecnp_core::io::WorkLock::acquire(&ctx.out.join("locks"), &key, &mut || {
+            ctx.progress.line(&format!("{tag} waiting for another run on {} to finish model {key}", ctx.out.display()))
+        })
+        .map_err(VisionError::io(ctx.out.join("locks")))?;
         let (meta, net) = ensure_model(ctx, job, r.preset.name(), (&tx, &ty), &tag)?;
         parameters.insert(meta.key.clone(), job.config.arch.parameters());
         let mut done = EvalCache::read(&ctx.out, &meta.key);
@@ -277,6 +313,7 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
         paper: r.spec.paper.clone(),
         boundary_rms,
         parameters,
+        spec_key: Some(key),
     };
     write_result(&ctx.out, &result)?;
     Ok(result)
@@ -402,6 +439,9 @@ pub fn run_theory(ctx: &mut Context<'_>, sources: &[Resolved]) -> Result<TheoryR
 
 /// Write `results/<exp>.json` and `.csv` atomically.
 pub fn write_result(out: &Path, result: &ExperimentResult) -> Result<(), VisionError> {
+    if let Some(r) = result.rows.iter().find(|r| !(r.accuracy.is_finite() && r.clean_accuracy.is_finite() && r.retained.is_finite())) {
+        return Err(VisionError::Config(format!("{}: a non-finite accuracy in {r:?}; nothing written", result.experiment)));
+    }
     let dir = out.join("results");
     let json = serde_json::to_vec_pretty(result).expect("result serialises");
     write_atomic(&dir.join(format!("{}.json", result.experiment)), &json)?;

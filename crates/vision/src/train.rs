@@ -117,6 +117,24 @@ impl TrainConfig {
                 self.arch.describe()
             ));
         }
+        if let Some(e0) = self.condition.e0()
+            && !(e0.is_finite() && e0 > 0.0)
+        {
+            return bad(format!("E0 must be finite and > 0, got {e0} (the energy budget of {})", self.condition.name()));
+        }
+        if let Some((lambda, _)) = self.condition.penalty()
+            && !(lambda.is_finite() && lambda >= 0.0)
+        {
+            return bad(format!("λ must be finite and ≥ 0, got {lambda}"));
+        }
+        if let Some(c) = self.grad_clip
+            && !(c.is_finite() && c > 0.0)
+        {
+            return bad(format!("grad_clip must be finite and > 0, got {c}"));
+        }
+        if self.train_per_class == Some(0) {
+            return bad("train_per_class must be at least 1, got 0".into());
+        }
         if self.init == InitScheme::Torchvision && !matches!(self.arch, Arch::Resnet18(_)) {
             return bad(format!("init = \"torchvision\" is torchvision's ResNet initialisation; {} takes pytorch or tch", self.arch.describe()));
         }
