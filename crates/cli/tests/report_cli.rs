@@ -37,6 +37,7 @@ fn write_results(dir: &Path) {
     }
     let e1 = ExperimentResult {
         experiment: "exp1".into(),
+        schema: ecnp_core::results::SCHEMA,
         title: "Experiment 1".into(),
         table: ecnp_core::results::TableKind::Seeds,
         init: "pytorch".into(),
@@ -69,6 +70,7 @@ fn write_results(dir: &Path) {
     };
     let e5 = RobotResult {
         experiment: "exp5".into(),
+        schema: ecnp_core::results::SCHEMA,
         title: "Experiment 5".into(),
         preset: "quick".into(),
         preset_changes: vec![],

@@ -34,6 +34,23 @@ pub fn check_name(what: &'static str, name: &str) -> Result<(), crate::CoreError
     if ok { Ok(()) } else { Err(crate::CoreError::BadName { what, name: name.into() }) }
 }
 
+/// Remove the temporaries (`.<name>[.<n>].tmp.<pid>[.<ext>]`, files or folders) that killed
+/// processes left in `dir`: those whose process is gone. A live process's temporaries are left
+/// alone, so two runs on one folder never delete each other's work in progress.
+pub fn remove_stale_temporaries(dir: &Path) {
+    let Ok(rd) = std::fs::read_dir(dir) else { return };
+    for e in rd.filter_map(|e| e.ok()) {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let Some((_, rest)) = name.rsplit_once(".tmp.") else { continue };
+        let digits: String = rest.chars().take_while(char::is_ascii_digit).collect();
+        let Ok(pid) = digits.parse::<u32>() else { continue };
+        if name.starts_with('.') && pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists() {
+            let p = e.path();
+            let _ = if p.is_dir() { std::fs::remove_dir_all(&p) } else { std::fs::remove_file(&p) };
+        }
+    }
+}
+
 /// A text field of a CSV file, RFC 4180 and safe to open in a spreadsheet: quoted (inner quotes
 /// doubled) when it holds a comma, quote or line break, and prefixed with `'` when it would start a
 /// formula (`=`, `+`, `-`, `@`, tab, CR). For text only; numbers are written as they are.
@@ -70,6 +87,22 @@ impl WorkLock {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn stale_temporaries_go_and_live_ones_stay() {
+        let dir = std::env::temp_dir().join(format!("ecnp-stale-{}", std::process::id()));
+        std::fs::create_dir_all(dir.join(".model.tmp.999999999")).unwrap();
+        for f in [".figure1.tmp.999999999.png", ".exp1.json.3.tmp.999999999", "kept.json"] {
+            std::fs::write(dir.join(f), b"x").unwrap();
+        }
+        let mine = format!(".exp2.json.0.tmp.{}", std::process::id());
+        std::fs::write(dir.join(&mine), b"x").unwrap();
+        remove_stale_temporaries(&dir);
+        let mut left: Vec<String> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        left.sort();
+        assert_eq!(left, [mine, "kept.json".to_string()]);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 
     #[test]
     fn csv_text_is_quoted_and_formula_safe() {

@@ -8,6 +8,24 @@ use serde::{Deserialize, Serialize};
 
 pub use crate::condition::PENALTY_SUM;
 
+/// The version of the result files' layout this build writes. Files without one are version 1
+/// (every reader here still reads them); a file of a newer version is refused with a message.
+pub const SCHEMA: u32 = 2;
+
+fn legacy_schema() -> u32 {
+    1
+}
+
+/// Refuse a file written by a newer ecnp, whose fields this build cannot know.
+pub fn check_schema(found: u32, what: &str) -> Result<(), String> {
+    if found > SCHEMA {
+        return Err(format!(
+            "{what} has schema {found}, newer than this ecnp's {SCHEMA}: upgrade ecnp to read it (or rerun it with this one into another folder)"
+        ));
+    }
+    Ok(())
+}
+
 /// Which table layout presents an experiment's rows.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -94,6 +112,9 @@ pub struct PaperPoint {
 /// Everything one experiment measured, with the settings that produced it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ExperimentResult {
+    /// The layout version ([`SCHEMA`]; 1 when absent).
+    #[serde(default = "legacy_schema")]
+    pub schema: u32,
     /// Experiment id (`exp1`, …).
     pub experiment: String,
     /// Human title.
@@ -207,6 +228,7 @@ mod tests {
         };
         let r = ExperimentResult {
             experiment: "exp1".into(),
+            schema: crate::results::SCHEMA,
             title: "t".into(),
             table: TableKind::Seeds,
             init: "pytorch".into(),
@@ -241,6 +263,7 @@ mod tests {
     fn files_from_before_the_init_setting_read_as_tch() {
         let mut v = serde_json::to_value(ExperimentResult {
             experiment: "exp1".into(),
+            schema: crate::results::SCHEMA,
             title: "t".into(),
             table: TableKind::Seeds,
             init: "pytorch".into(),
@@ -261,8 +284,11 @@ mod tests {
         })
         .unwrap();
         v.as_object_mut().unwrap().remove("init");
+        v.as_object_mut().unwrap().remove("schema");
         let old: ExperimentResult = serde_json::from_value(v).unwrap();
-        assert_eq!(old.init, "tch");
+        assert_eq!((old.init.as_str(), old.schema), ("tch", 1), "files without them are tch-init, layout 1");
+        assert!(check_schema(SCHEMA, "f").is_ok() && check_schema(1, "f").is_ok());
+        assert!(check_schema(SCHEMA + 1, "f").unwrap_err().contains("upgrade ecnp"));
     }
 }
 
@@ -309,6 +335,9 @@ pub struct RobotPaperPoint {
 /// Everything Experiment 5 measured.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RobotResult {
+    /// The layout version ([`SCHEMA`]; 1 when absent).
+    #[serde(default = "legacy_schema")]
+    pub schema: u32,
     /// `exp5`.
     pub experiment: String,
     /// Title.
@@ -395,6 +424,9 @@ pub struct CompoundingRow {
 /// The theory measured on a run's trained models (`results/theory.json`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TheoryResult {
+    /// The layout version ([`SCHEMA`]; 1 when absent).
+    #[serde(default = "legacy_schema")]
+    pub schema: u32,
     /// `theory`.
     pub experiment: String,
     /// Preset of the models.

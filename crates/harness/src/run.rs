@@ -70,6 +70,11 @@ impl Plan {
 /// `progress`.
 pub fn reproduce(req: &Request, progress: &mut dyn Progress) -> Result<Outcome, HarnessError> {
     let plan = Plan::new(&req.selection)?;
+    // What killed runs left where the vision engine does not look (it cleans models/, evals/ and
+    // results/ itself).
+    for sub in ["robot", "report"] {
+        ecnp_core::io::remove_stale_temporaries(&req.out.join(sub));
+    }
     if !plan.robot.is_empty() {
         // Fail early on a missing libmujoco or robot model, before hours of training.
         robot::check_libmujoco()?;
@@ -184,6 +189,5 @@ fn run_robot(req: &Request, e: &Experiment) -> Result<Vec<AnyResult>, HarnessErr
 }
 
 fn read_result(path: &Path) -> Result<AnyResult, HarnessError> {
-    let bytes = std::fs::read(path).map_err(|source| HarnessError::Io { path: path.to_path_buf(), source })?;
-    AnyResult::from_json(&bytes).map_err(|source| ecnp_report::ReportError::NotAResult { path: path.to_path_buf(), source }.into())
+    Ok(ecnp_report::tables::read_result(path)?)
 }

@@ -611,6 +611,7 @@ mod tests {
         let paper = |seam: &str, s: u64| RobotPaperPoint { noise: "gaussian".into(), sigma: 0.02, seam: seam.into(), successes: s, trials: 90 };
         let r = RobotResult {
             experiment: "exp5".into(),
+            schema: ecnp_core::results::SCHEMA,
             title: "E5".into(),
             preset: "paper".into(),
             preset_changes: vec![],

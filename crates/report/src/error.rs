@@ -28,6 +28,14 @@ pub enum ReportError {
         #[source]
         source: serde_json::Error,
     },
+    /// A result file written by a newer ecnp.
+    #[error("{path}: {why}")]
+    NewerSchema {
+        /// The file.
+        path: PathBuf,
+        /// What to do.
+        why: String,
+    },
     /// Reading or writing a file.
     #[error("{path}: {source}")]
     Io {

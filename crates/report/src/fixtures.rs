@@ -32,6 +32,7 @@ pub fn result(rows: Vec<ResultRow>) -> ExperimentResult {
     seeds.dedup();
     ExperimentResult {
         experiment: "exp1".into(),
+        schema: ecnp_core::results::SCHEMA,
         title: "E1".into(),
         table: ecnp_core::results::TableKind::Seeds,
         init: "pytorch".into(),

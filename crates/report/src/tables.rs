@@ -515,6 +515,20 @@ pub fn compare_table(title: &str, before: (&str, &ExperimentResult), after: (&st
     Table { title: title.into(), notes, header, rows }
 }
 
+/// Read one result file, refusing one of a newer layout than this build writes.
+pub fn read_result(path: &std::path::Path) -> crate::error::Result<AnyResult> {
+    use crate::error::ReportError;
+    let bytes = std::fs::read(path).map_err(ReportError::io(path))?;
+    let r = AnyResult::from_json(&bytes).map_err(|source| ReportError::NotAResult { path: path.to_path_buf(), source })?;
+    let schema = match &r {
+        AnyResult::Vision(v) => v.schema,
+        AnyResult::Robot(v) => v.schema,
+        AnyResult::Theory(v) => v.schema,
+    };
+    ecnp_core::results::check_schema(schema, "the file").map_err(|why| ReportError::NewerSchema { path: path.to_path_buf(), why })?;
+    Ok(r)
+}
+
 /// Read every `results/*.json` of the run folder `run`, in file-name order.
 pub fn read_results(run: &std::path::Path) -> crate::error::Result<Vec<AnyResult>> {
     use crate::error::ReportError;
@@ -524,8 +538,7 @@ pub fn read_results(run: &std::path::Path) -> crate::error::Result<Vec<AnyResult
     paths.sort();
     let mut out = vec![];
     for p in paths {
-        let bytes = std::fs::read(&p).map_err(ReportError::io(&p))?;
-        out.push(AnyResult::from_json(&bytes).map_err(|source| ReportError::NotAResult { path: p.clone(), source })?);
+        out.push(read_result(&p)?);
     }
     if out.is_empty() {
         return Err(ReportError::NoResults(dir));
@@ -580,6 +593,11 @@ mod tests {
         let back = read_results(run).unwrap();
         assert_eq!(back.len(), 1);
         assert_eq!(back[0].as_vision(), Some(&r));
+        let mut newer = r.clone();
+        newer.schema = ecnp_core::results::SCHEMA + 1;
+        std::fs::write(run.join("results/exp1.json"), serde_json::to_vec(&newer).unwrap()).unwrap();
+        assert!(read_results(run).unwrap_err().to_string().contains("newer than this ecnp's"), "a newer layout is refused");
+        std::fs::write(run.join("results/exp1.json"), serde_json::to_vec(&r).unwrap()).unwrap();
         std::fs::write(run.join("results/broken.json"), "{").unwrap();
         let err = read_results(run).unwrap_err();
         assert!(err.to_string().ends_with("results/broken.json: not an ecnp result file"), "{err}");
@@ -603,6 +621,7 @@ mod tests {
         };
         let r = RobotResult {
             experiment: "exp5".into(),
+            schema: ecnp_core::results::SCHEMA,
             title: "t".into(),
             preset: "quick".into(),
             preset_changes: vec![],

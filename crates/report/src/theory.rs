@@ -205,6 +205,7 @@ mod tests {
         };
         TheoryResult {
             experiment: "theory".into(),
+            schema: ecnp_core::results::SCHEMA,
             preset: "smoke".into(),
             init: "pytorch".into(),
             preset_changes: vec![],

@@ -418,6 +418,7 @@ fn summarise(
     }
     RobotResult {
         experiment: spec.name.clone(),
+        schema: ecnp_core::results::SCHEMA,
         title: spec.title.clone(),
         preset: preset.name().into(),
         preset_changes: changes,

@@ -190,19 +190,9 @@ impl EvalCache {
     }
 }
 
-/// Remove temporaries (`.<name>.tmp.<pid>`) that a killed run left in `dir`: those whose process is
-/// gone. A live process's temporaries are left alone.
+/// Remove temporaries a killed run left in `dir` ([`ecnp_core::io::remove_stale_temporaries`]).
 pub fn remove_stale_temporaries(dir: &Path) {
-    let Ok(rd) = std::fs::read_dir(dir) else { return };
-    for e in rd.filter_map(|e| e.ok()) {
-        let name = e.file_name().to_string_lossy().into_owned();
-        let Some((_, pid)) = name.rsplit_once(".tmp.") else { continue };
-        let Ok(pid) = pid.parse::<u32>() else { continue };
-        if name.starts_with('.') && pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists() {
-            let p = e.path();
-            let _ = if p.is_dir() { std::fs::remove_dir_all(&p) } else { std::fs::remove_file(&p) };
-        }
-    }
+    ecnp_core::io::remove_stale_temporaries(dir);
 }
 
 /// A stable hash of an experiment spec (everything its file says).
@@ -297,6 +287,7 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
     let first = r.models.first().map(|m| &m.config);
     let result = ExperimentResult {
         experiment: r.spec.name.clone(),
+        schema: ecnp_core::results::SCHEMA,
         title: r.spec.title.clone(),
         table: r.spec.table,
         init: r.spec.train.init.name().into(),
@@ -425,6 +416,7 @@ pub fn run_theory(ctx: &mut Context<'_>, sources: &[Resolved]) -> Result<TheoryR
     }
     let result = TheoryResult {
         experiment: "theory".into(),
+        schema: ecnp_core::results::SCHEMA,
         preset: first.preset.name().into(),
         init: first.spec.train.init.name().into(),
         preset_changes: changes,

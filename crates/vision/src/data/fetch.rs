@@ -71,7 +71,9 @@ pub fn install_archive(archive: &Path, root: &Path, expected_md5: &str) -> Resul
     let write = || -> Result<(), VisionError> {
         let f = std::fs::File::open(archive).map_err(VisionError::io(archive))?;
         let mut tar = tar::Archive::new(flate2::read::GzDecoder::new(f));
-        let bad = |e: std::io::Error| VisionError::Archive { file: archive.to_path_buf(), why: e.to_string() };
+        // A corrupt archive's error can quote its bytes: keep the message one readable line.
+        let readable = |why: String| why.chars().map(|c| if c.is_control() || c == '\u{FFFD}' { '?' } else { c }).take(200).collect::<String>();
+        let bad = |e: std::io::Error| VisionError::Archive { file: archive.to_path_buf(), why: readable(e.to_string()) };
         for entry in tar.entries().map_err(bad)? {
             let mut entry = entry.map_err(bad)?;
             let name = entry.path().map_err(bad)?.to_string_lossy().into_owned();
