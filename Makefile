@@ -25,10 +25,11 @@ else
   TEST_DATA_DIR := $(ECNP_DATA_DIR)
 endif
 
-# The Menagerie Panda for Experiment 5 (else ECNP_MENAGERIE_DIR, else ../shared when present).
-MODEL_DIR ?= $(if $(ECNP_MENAGERIE_DIR),,$(wildcard $(SHARED)/models/franka_emika_panda))
-# CIFAR-10 likewise: ECNP_DATA_DIR or the user cache first, ../shared only as a fallback.
-DATA_DIR ?= $(if $(ECNP_DATA_DIR),,$(wildcard $(SHARED)/data/cifar-10-batches-bin))
+# The product never looks beside the project: `make reproduce` finds CIFAR-10 and the Menagerie
+# Panda through DATA_DIR / MODEL_DIR when given, else ECNP_DATA_DIR / ECNP_MENAGERIE_DIR, else the
+# user cache, and fetches what is missing there (ECNP_CIFAR_URL / ECNP_MENAGERIE_URL name mirrors).
+DATA_DIR ?=
+MODEL_DIR ?=
 
 CARGO := cargo
 BIN   := target/release/ecnp

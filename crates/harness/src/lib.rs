@@ -12,6 +12,7 @@
 #![warn(missing_docs)]
 
 pub mod error;
+pub mod menagerie;
 pub mod robot;
 pub mod run;
 

@@ -70,6 +70,7 @@ impl Plan {
 /// `progress`.
 pub fn reproduce(req: &Request, progress: &mut dyn Progress) -> Result<Outcome, HarnessError> {
     let plan = Plan::new(&req.selection)?;
+    let mut model_dir = req.model_dir.clone();
     // What killed runs left where the vision engine does not look (it cleans models/, evals/ and
     // results/ itself).
     for sub in ["robot", "report"] {
@@ -78,18 +79,16 @@ pub fn reproduce(req: &Request, progress: &mut dyn Progress) -> Result<Outcome, 
     if !plan.robot.is_empty() {
         // Fail early on a missing libmujoco or robot model, before hours of training.
         robot::check_libmujoco()?;
-        let mut verify = vec!["verify-model".to_string()];
-        if let Some(d) = &req.model_dir {
-            verify.extend(["--model-dir".into(), d.display().to_string()]);
-        }
-        robot::delegate(&verify)?;
+        let dir = crate::menagerie::ensure(req.model_dir.as_deref(), progress)?;
+        robot::delegate(&["verify-model".to_string(), "--model-dir".into(), dir.display().to_string()])?;
+        model_dir = Some(dir);
     }
     let mut results = vec![];
     if !plan.vision.is_empty() || plan.theory.is_some() {
         results = run_vision(req, &plan, progress)?;
     }
     for e in &plan.robot {
-        results.extend(run_robot(req, e)?);
+        results.extend(run_robot(req, e, model_dir.as_deref())?);
     }
     progress.line("");
     for t in ecnp_report::tables::selected_tables(&results, None) {
@@ -136,6 +135,13 @@ fn run_vision(req: &Request, plan: &Plan, progress: &mut dyn Progress) -> Result
     resolve(req, &ids, "")?;
     resolve(req, sources, "")?;
     let (device, threads) = req.compute.setup()?;
+    // Nothing given and nothing in the user cache: fetch it there (checked, resumable, atomic).
+    let loc = ecnp_vision::data::resolve(req.data_dir.as_deref());
+    if loc.origin == "user cache" && ecnp_vision::data::Source::find(&loc.path, loc.origin).is_err() {
+        let origin = ecnp_vision::data::fetch::CifarOrigin::from_env();
+        progress.line(&format!("CIFAR-10 is not in the user cache: fetching {} into {}", origin.location, ecnp_vision::data::cache_root().display()));
+        ecnp_vision::data::fetch::fetch(&ecnp_vision::data::cache_root(), &origin, progress)?;
+    }
     let (source, cifar) = ecnp_vision::data::load(req.data_dir.as_deref())?;
     let norm = cifar.train.channel_stats();
     let fingerprint = reproduce::fingerprint(&cifar);
@@ -165,7 +171,7 @@ fn run_vision(req: &Request, plan: &Plan, progress: &mut dyn Progress) -> Result
 
 /// Run one robot experiment through the robot binary (once per `max_attempts` of a sensitivity
 /// experiment) and read its results back.
-fn run_robot(req: &Request, e: &Experiment) -> Result<Vec<AnyResult>, HarnessError> {
+fn run_robot(req: &Request, e: &Experiment, model_dir: Option<&Path>) -> Result<Vec<AnyResult>, HarnessError> {
     let Engine::Robot { max_attempts } = e.engine else { unreachable!("the plan holds robot experiments only") };
     // A run's results are named after its file's experiment (`exp5`), a sensitivity run's after
     // that and its attempts.
@@ -176,7 +182,7 @@ fn run_robot(req: &Request, e: &Experiment) -> Result<Vec<AnyResult>, HarnessErr
         let run = RobotRun {
             preset: req.preset,
             out: &req.out,
-            model_dir: req.model_dir.as_deref(),
+            model_dir,
             experiments_dir: req.experiments_dir.as_deref(),
             threads: req.compute.threads,
             max_attempts: attempts,

@@ -54,10 +54,12 @@ pub enum VisionError {
         why: String,
     },
     /// A download whose checksum does not match.
-    #[error("{file}: MD5 {found} does not match the official {expected}; the download is corrupt, nothing was installed")]
+    #[error("{file}: {kind} {found} does not match the pinned {expected}; the download is corrupt, nothing was installed")]
     Checksum {
         /// The downloaded file.
         file: PathBuf,
+        /// Which checksum.
+        kind: &'static str,
         /// The official checksum.
         expected: String,
         /// The checksum of what arrived.

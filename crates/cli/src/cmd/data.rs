@@ -16,22 +16,44 @@ pub enum DataCommand {
         #[arg(long)]
         data_dir: Option<PathBuf>,
     },
-    /// Download the official cifar-10-binary.tar.gz into the user cache, verify its MD5 and unpack it.
+    /// Download cifar-10-binary.tar.gz into the user cache (resuming an interrupted download), verify
+    /// its SHA-256 and MD5 and unpack it. $ECNP_CIFAR_URL names a mirror or a local copy,
+    /// $ECNP_CIFAR_SHA256 / $ECNP_CIFAR_MD5 its checksums (default: the official archive's).
     Fetch,
+    /// Fetch the Menagerie franka_emika_panda folder for Experiment 5 into the user cache, every file
+    /// checked against menagerie.sha256 ($ECNP_MENAGERIE_URL names a mirror or a local folder).
+    FetchRobot,
 }
 
 /// Run a `data` subcommand.
 pub fn run(cmd: DataCommand) -> Result<()> {
     match cmd {
         DataCommand::Check { data_dir } => check(data_dir),
+        DataCommand::FetchRobot => fetch_robot(),
         DataCommand::Fetch => {
             let root = data::cache_root();
-            println!("fetching {} into {}", fetch::OFFICIAL_URL, root.display());
-            let dest = fetch::fetch_official(&root)?;
-            println!("installed CIFAR-10 at {} (MD5 {} verified)", dest.display(), fetch::OFFICIAL_MD5);
+            let origin = fetch::CifarOrigin::from_env();
+            println!("fetching {} into {}", origin.location, root.display());
+            let dest = fetch::fetch(&root, &origin, &mut super::common::Console::new())?;
+            let pinned: Vec<String> =
+                [("SHA-256", &origin.pins.sha256), ("MD5", &origin.pins.md5)].iter().filter_map(|(k, v)| v.as_ref().map(|v| format!("{k} {v}"))).collect();
+            println!("installed CIFAR-10 at {} ({} verified)", dest.display(), if pinned.is_empty() { "no checksum".into() } else { pinned.join(", ") });
             Ok(())
         }
     }
+}
+
+fn fetch_robot() -> Result<()> {
+    use ecnp_harness::menagerie;
+    let dest = menagerie::cache_dir();
+    let base = std::env::var(menagerie::URL_ENV).ok().filter(|v| !v.trim().is_empty()).unwrap_or_else(menagerie::upstream);
+    println!("fetching the Menagerie Panda from {base} into {}", dest.display());
+    if dest.exists() {
+        std::fs::remove_dir_all(&dest)?;
+    }
+    menagerie::fetch(&base, &dest, &mut super::common::Console::new())?;
+    println!("installed the Menagerie Panda at {} (every file's SHA-256 verified)", dest.display());
+    Ok(())
 }
 
 fn check(data_dir: Option<PathBuf>) -> Result<()> {

@@ -1,10 +1,19 @@
-//! `ecnp data fetch`: download the official CIFAR-10 binary archive, check its MD5 and unpack it
-//! atomically into the user cache (a temporary folder, checked by a full load, then renamed).
+//! Fetching CIFAR-10: the official binary archive, downloaded into the user cache by `ecnp data
+//! fetch` and by `ecnp reproduce` when the cache lacks it, resumed after an interruption (HTTP range
+//! requests on `<archive>.partial`), checked against pinned checksums, then unpacked atomically (a
+//! temporary folder, checked by a full load, then renamed). On any failure nothing is installed.
+//!
+//! Where it comes from and what it must hash to are settings ([`CifarOrigin::from_env`]):
+//! `ECNP_CIFAR_URL` (a mirror's address, or a local file's path), `ECNP_CIFAR_SHA256` and
+//! `ECNP_CIFAR_MD5` (the official archive's by default; an empty value skips that check), so that a
+//! mirror of a rebuilt archive, or a test's, can be pinned by its own checksums.
 
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
-use md5::{Digest, Md5};
+use ecnp_core::Progress;
+use md5::Md5;
+use sha2::{Digest, Sha256};
 
 use crate::data::cifar::{ARCHIVE_DIR, ARCHIVE_NAME, Source};
 use crate::error::VisionError;
@@ -13,39 +22,166 @@ use crate::error::VisionError;
 pub const OFFICIAL_URL: &str = "https://www.cs.toronto.edu/~kriz/cifar-10-binary.tar.gz";
 /// Its published MD5.
 pub const OFFICIAL_MD5: &str = "c32a1d4ab5d03f1284b67883e8d87530";
+/// Its SHA-256 (170,052,171 bytes).
+pub const OFFICIAL_SHA256: &str = "c4a38c50a1bc5f3a1c5537f2155ab9d68f9f25eb1ed8d9ddda3db29a59bca1dd";
 
-/// MD5 of a file, as lower-case hex.
-pub fn md5_file(path: &Path) -> Result<String, VisionError> {
+/// The setting naming where the archive comes from (an `http(s)://` address or a local path).
+pub const URL_ENV: &str = "ECNP_CIFAR_URL";
+/// The setting pinning its SHA-256 (empty: not checked).
+pub const SHA256_ENV: &str = "ECNP_CIFAR_SHA256";
+/// The setting pinning its MD5 (empty: not checked).
+pub const MD5_ENV: &str = "ECNP_CIFAR_MD5";
+
+/// The checksums an archive must have (None: that one is not checked).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Pins {
+    /// SHA-256, lower-case hex.
+    pub sha256: Option<String>,
+    /// MD5, lower-case hex.
+    pub md5: Option<String>,
+}
+
+impl Pins {
+    /// The official archive's.
+    pub fn official() -> Pins {
+        Pins { sha256: Some(OFFICIAL_SHA256.into()), md5: Some(OFFICIAL_MD5.into()) }
+    }
+}
+
+/// Where the archive comes from, and its pins.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct CifarOrigin {
+    /// An `http(s)://` address, or a local file.
+    pub location: String,
+    /// The checksums it must have.
+    pub pins: Pins,
+}
+
+impl CifarOrigin {
+    /// The settings from the environment ([`URL_ENV`], [`SHA256_ENV`], [`MD5_ENV`]), else the
+    /// official archive.
+    pub fn from_env() -> CifarOrigin {
+        let var = |k: &str| std::env::var(k).ok();
+        let pin = |k: &str, official: &str| match var(k) {
+            Some(v) if v.trim().is_empty() => None,
+            Some(v) => Some(v.trim().to_lowercase()),
+            None => Some(official.to_string()),
+        };
+        CifarOrigin {
+            location: var(URL_ENV).filter(|v| !v.trim().is_empty()).unwrap_or_else(|| OFFICIAL_URL.into()),
+            pins: Pins { sha256: pin(SHA256_ENV, OFFICIAL_SHA256), md5: pin(MD5_ENV, OFFICIAL_MD5) },
+        }
+    }
+
+    fn is_url(&self) -> bool {
+        self.location.starts_with("http://") || self.location.starts_with("https://")
+    }
+}
+
+/// SHA-256 and MD5 of a file, as lower-case hex.
+pub fn digests(path: &Path) -> Result<(String, String), VisionError> {
     let mut f = std::fs::File::open(path).map_err(VisionError::io(path))?;
-    let mut h = Md5::new();
+    let (mut sha, mut md) = (Sha256::new(), Md5::new());
     let mut buf = vec![0u8; 1 << 20];
     loop {
         let n = f.read(&mut buf).map_err(VisionError::io(path))?;
         if n == 0 {
             break;
         }
-        h.update(&buf[..n]);
+        sha.update(&buf[..n]);
+        md.update(&buf[..n]);
     }
-    Ok(format!("{:x}", h.finalize()))
+    Ok((format!("{:x}", sha.finalize()), format!("{:x}", md.finalize())))
 }
 
-/// Download `url` to `dest` (via a temporary file beside it).
-pub fn download(url: &str, dest: &Path) -> Result<(), VisionError> {
-    let err = |why: String| VisionError::Download { url: url.to_string(), why };
-    let mut resp = ureq::get(url).call().map_err(|e| err(e.to_string()))?;
-    let tmp = tmp_path(dest);
-    let mut out = std::fs::File::create(&tmp).map_err(VisionError::io(&tmp))?;
-    let mut body = resp.body_mut().with_config().limit(512 << 20).reader();
-    let mut buf = vec![0u8; 1 << 20];
-    loop {
-        let n = body.read(&mut buf).map_err(|e| err(e.to_string()))?;
-        if n == 0 {
-            break;
+/// MD5 of a file, as lower-case hex.
+pub fn md5_file(path: &Path) -> Result<String, VisionError> {
+    Ok(digests(path)?.1)
+}
+
+/// Check `path` against `pins`.
+pub fn verify(path: &Path, pins: &Pins) -> Result<(), VisionError> {
+    let (sha, md) = digests(path)?;
+    for (kind, expected, found) in [("SHA-256", &pins.sha256, sha), ("MD5", &pins.md5, md)] {
+        if let Some(expected) = expected
+            && *expected != found
+        {
+            return Err(VisionError::Checksum { file: path.to_path_buf(), kind, expected: expected.clone(), found });
         }
-        out.write_all(&buf[..n]).map_err(VisionError::io(&tmp))?;
     }
-    out.sync_all().map_err(VisionError::io(&tmp))?;
-    std::fs::rename(&tmp, dest).map_err(VisionError::io(dest))
+    Ok(())
+}
+
+/// How many times a dropped download is resumed before giving up.
+const RESUMES: usize = 5;
+
+/// Download `url` to `dest`, resuming `<dest>.partial` with range requests: after a dropped
+/// connection (up to [`RESUMES`] times in one call) and across calls, so an interrupted run goes
+/// on where it stopped. `dest` appears only once the whole body has arrived.
+pub fn download(url: &str, dest: &Path, progress: &mut dyn Progress) -> Result<(), VisionError> {
+    let partial = partial_path(dest);
+    let err = |why: String| VisionError::Download { url: url.to_string(), why };
+    let mut last_error = String::new();
+    for _ in 0..=RESUMES {
+        let have = std::fs::metadata(&partial).map(|m| m.len()).unwrap_or(0);
+        let mut req = ureq::get(url);
+        if have > 0 {
+            req = req.header("Range", &format!("bytes={have}-"));
+        }
+        let mut resp = match req.call() {
+            Ok(r) => r,
+            // A range past the end: the partial file is already whole.
+            Err(ureq::Error::StatusCode(416)) if have > 0 => break,
+            Err(ureq::Error::StatusCode(code)) => return Err(err(format!("the server answered HTTP {code}"))),
+            Err(e) if have == 0 => {
+                return Err(err(format!("{e}; offline? put {ARCHIVE_NAME} at {}, or point {URL_ENV} at a mirror or a local copy", dest.display())));
+            }
+            Err(e) => {
+                last_error = e.to_string();
+                continue;
+            }
+        };
+        let resumed = resp.status().as_u16() == 206;
+        let length: Option<u64> = resp.headers().get("content-length").and_then(|v| v.to_str().ok()?.parse().ok());
+        let total = length.map(|l| if resumed { l + have } else { l });
+        let mut out =
+            std::fs::OpenOptions::new().create(true).append(resumed).write(true).truncate(!resumed).open(&partial).map_err(VisionError::io(&partial))?;
+        let mut got = if resumed { have } else { 0 };
+        let mut body = resp.body_mut().with_config().limit(1 << 32).reader();
+        let mut buf = vec![0u8; 1 << 20];
+        let outcome = loop {
+            match body.read(&mut buf) {
+                Ok(0) => break Ok(()),
+                Ok(n) => {
+                    out.write_all(&buf[..n]).map_err(VisionError::io(&partial))?;
+                    got += n as u64;
+                    if let Some(t) = total {
+                        progress.step(got as usize, t as usize);
+                    }
+                }
+                Err(e) => break Err(e.to_string()),
+            }
+        };
+        out.sync_all().map_err(VisionError::io(&partial))?;
+        match (outcome, total) {
+            (Ok(()), Some(t)) if got < t => last_error = format!("the connection closed after {got} of {t} bytes"),
+            (Ok(()), _) => {
+                last_error.clear();
+                break;
+            }
+            (Err(e), _) => last_error = format!("{e} after {got} bytes"),
+        }
+    }
+    if !last_error.is_empty() {
+        return Err(err(format!("{last_error}; {} is kept: run again to resume", partial.display())));
+    }
+    std::fs::rename(&partial, dest).map_err(VisionError::io(dest))
+}
+
+fn partial_path(p: &Path) -> PathBuf {
+    let mut s = p.as_os_str().to_owned();
+    s.push(".partial");
+    PathBuf::from(s)
 }
 
 fn tmp_path(p: &Path) -> PathBuf {
@@ -54,14 +190,11 @@ fn tmp_path(p: &Path) -> PathBuf {
     PathBuf::from(s)
 }
 
-/// Check `archive` against `expected_md5`, load it fully, then unpack its batch files into
+/// Check `archive` against `pins`, load it fully, then unpack its batch files into
 /// `root/cifar-10-batches-bin` through a temporary folder and a rename. On any failure nothing is
 /// left under `root` but what was there before. Returns the installed folder.
-pub fn install_archive(archive: &Path, root: &Path, expected_md5: &str) -> Result<PathBuf, VisionError> {
-    let found = md5_file(archive)?;
-    if found != expected_md5 {
-        return Err(VisionError::Checksum { file: archive.to_path_buf(), expected: expected_md5.to_string(), found });
-    }
+pub fn install_archive(archive: &Path, root: &Path, pins: &Pins) -> Result<PathBuf, VisionError> {
+    verify(archive, pins)?;
     let data = Source::Archive(archive.to_path_buf()).load()?;
     std::fs::create_dir_all(root).map_err(VisionError::io(root))?;
     let dest = root.join(ARCHIVE_DIR);
@@ -100,17 +233,35 @@ pub fn install_archive(archive: &Path, root: &Path, expected_md5: &str) -> Resul
     Ok(dest)
 }
 
-/// Download the official archive into `root`, verify and install it; the archive is removed after a
-/// successful install. Returns the installed folder.
-pub fn fetch_official(root: &Path) -> Result<PathBuf, VisionError> {
+/// Fetch the archive from `origin` into `root`, verify and install it; the archive is removed after
+/// a successful install (a downloaded one that fails its checksums too, so the next try starts
+/// clean). Returns the installed folder.
+pub fn fetch(root: &Path, origin: &CifarOrigin, progress: &mut dyn Progress) -> Result<PathBuf, VisionError> {
     std::fs::create_dir_all(root).map_err(VisionError::io(root))?;
-    let archive = root.join(ARCHIVE_NAME);
-    if !archive.exists() || md5_file(&archive)? != OFFICIAL_MD5 {
-        download(OFFICIAL_URL, &archive)?;
+    if !origin.is_url() {
+        let local = Path::new(&origin.location);
+        if !local.is_file() {
+            return Err(VisionError::Download {
+                url: origin.location.clone(),
+                why: format!("no such file; {URL_ENV} names a local archive or an http(s) address"),
+            });
+        }
+        return install_archive(local, root, &origin.pins);
     }
-    let dest = install_archive(&archive, root, OFFICIAL_MD5)?;
-    let _ = std::fs::remove_file(&archive);
-    Ok(dest)
+    let archive = root.join(ARCHIVE_NAME);
+    if !archive.exists() {
+        download(&origin.location, &archive, progress)?;
+    }
+    match install_archive(&archive, root, &origin.pins) {
+        Ok(dest) => {
+            let _ = std::fs::remove_file(&archive);
+            Ok(dest)
+        }
+        Err(e) => {
+            let _ = std::fs::remove_file(&archive);
+            Err(e)
+        }
+    }
 }
 
 #[cfg(test)]
@@ -147,12 +298,12 @@ mod tests {
         make_archive(&archive, None);
         let root = tmp.path().join("cache");
 
-        let err = install_archive(&archive, &root, OFFICIAL_MD5).unwrap_err().to_string();
-        assert!(err.contains("does not match the official c32a1d4ab5d03f1284b67883e8d87530"), "{err}");
+        let err = install_archive(&archive, &root, &Pins::official()).unwrap_err().to_string();
+        assert!(err.contains("SHA-256") && err.contains(&format!("does not match the pinned {OFFICIAL_SHA256}")), "{err}");
         assert!(!root.exists(), "nothing installed on a checksum failure");
 
         let md5 = md5_file(&archive).unwrap();
-        let dest = install_archive(&archive, &root, &md5).unwrap();
+        let dest = install_archive(&archive, &root, &Pins { sha256: None, md5: Some(md5) }).unwrap();
         let from_dir = Source::Dir(dest.clone()).load().unwrap();
         let from_archive = Source::Archive(archive.clone()).load().unwrap();
         assert_eq!(from_dir, from_archive);
@@ -171,7 +322,7 @@ mod tests {
         assert!(err.contains("truncated or corrupt") || err.contains("expected 30730000 bytes"), "{err}");
         let md5 = md5_file(&archive).unwrap();
         let root = tmp.path().join("cache");
-        assert!(install_archive(&archive, &root, &md5).is_err());
+        assert!(install_archive(&archive, &root, &Pins { sha256: None, md5: Some(md5) }).is_err());
         assert!(!root.exists(), "nothing installed from a truncated archive");
     }
 }
