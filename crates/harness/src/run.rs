@@ -105,6 +105,15 @@ pub fn reproduce(req: &Request, progress: &mut dyn Progress) -> Result<Outcome, 
     Ok(Outcome { results, report })
 }
 
+/// A duration for people: seconds, minutes or hours.
+fn human(seconds: f64) -> String {
+    match seconds {
+        s if s < 90.0 => format!("{s:.0} s"),
+        s if s < 5400.0 => format!("{:.0} min", s / 60.0),
+        s => format!("{:.1} h", s / 3600.0),
+    }
+}
+
 /// Load and resolve the experiments `ids` (files, presets, `--seeds`), before any training.
 fn resolve(req: &Request, ids: &[&str], fingerprint: &str) -> Result<Vec<Resolved>, HarnessError> {
     if req.seeds.as_ref().is_some_and(Vec::is_empty) {
@@ -156,6 +165,14 @@ fn run_vision(req: &Request, plan: &Plan, progress: &mut dyn Progress) -> Result
         req.out.display()
     ));
     let mut ctx = Context { out: req.out.clone(), data: &cifar, norm, fingerprint, device, threads, progress };
+    let todo = reproduce::plan(&ctx, &resolved)?;
+    ctx.progress.line(&format!(
+        "plan: {} models, {} already trained, {} to train (≈ {}, from a calibration of each architecture's training step here), then the evaluations",
+        todo.models,
+        todo.reused,
+        todo.models - todo.reused,
+        human(todo.train_seconds)
+    ));
     let mut results = vec![];
     for r in &resolved {
         if !r.changes.is_empty() {

@@ -56,6 +56,7 @@ fn a_smoke_run_of_exp1_then_a_run_that_reuses_it() {
     assert!(r.rows.iter().filter(|x| x.sigma == 0.0).all(|x| x.retained == 100.0));
     assert!(lines[0].starts_with("ecnp reproduce exp1 · preset smoke · data "), "{lines:?}");
     assert_eq!(lines.iter().filter(|l| l.contains("] train pipeline")).count(), 6, "{lines:?}");
+    assert!(lines[1].starts_with("plan: 6 models, 0 already trained, 6 to train (≈ "), "{lines:?}");
     assert!(lines.iter().any(|l| l.contains("│ σ   │ baseline (ours)")), "the tables go to the same sink");
     assert_eq!(lines.last().unwrap(), &format!("results written to {}", out.join("results").display()));
     let on_disk = ecnp_report::read_results(&out).unwrap();
@@ -65,6 +66,7 @@ fn a_smoke_run_of_exp1_then_a_run_that_reuses_it() {
     let (second, lines) = run(&req);
     let second = second.unwrap();
     assert_eq!(lines.iter().filter(|l| l.contains("] reuse pipeline")).count(), 6, "{lines:?}");
+    assert!(lines[1].starts_with("plan: 6 models, 6 already trained, 0 to train (≈ 0 s"), "{lines:?}");
     assert!(!lines.iter().any(|l| l.contains("] train ") || l.contains("evaluated")), "{lines:?}");
     let (AnyResult::Vision(a), AnyResult::Vision(b)) = (&first.results[0], &second.results[0]) else { panic!() };
     assert_eq!(a, b);

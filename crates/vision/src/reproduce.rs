@@ -335,6 +335,76 @@ fn row(job: &ModelJob, meta: &ModelMeta, c: &Cell, acc: f64, clean: f64, snr_sca
     }
 }
 
+/// What a run will do, for the plan printed before it starts.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Plan {
+    /// Distinct models in the run's grids.
+    pub models: usize,
+    /// Of those, already trained under the output folder.
+    pub reused: usize,
+    /// Estimated training time of the rest, seconds (from [`step_seconds`] measured here).
+    pub train_seconds: f64,
+}
+
+/// Seconds per training step of `config`'s model on `device`: the median of three timed steps
+/// (after one warm-up) on random data of its batch size. A short calibration, not a benchmark.
+pub fn step_seconds(config: &crate::train::TrainConfig, device: Device) -> Result<f64, VisionError> {
+    use tch::nn::OptimizerConfig;
+    let vs = tch::nn::VarStore::new(device);
+    let net = config.arch.init(&vs.root(), config.init);
+    let mut opt = tch::nn::Adam::default().build(&vs, config.lr)?;
+    let b = config.batch_size as i64;
+    let x = Tensor::randn([b, 3, 32, 32], (tch::Kind::Float, device));
+    let y = Tensor::randint(10, [b], (tch::Kind::Int64, device));
+    let mut times = vec![];
+    for i in 0..4 {
+        let t0 = Instant::now();
+        let (loss, _) = train::loss(net.as_ref(), &config.condition, &x, &y)?;
+        opt.zero_grad();
+        loss.backward();
+        opt.step();
+        if i > 0 {
+            times.push(t0.elapsed().as_secs_f64());
+        }
+    }
+    times.sort_by(f64::total_cmp);
+    Ok(times[1])
+}
+
+/// The plan of running `experiments` under `ctx.out`: how many models there are, how many are
+/// already trained, and how long the rest should take, from one calibration per architecture and
+/// batch size.
+pub fn plan(ctx: &Context<'_>, experiments: &[Resolved]) -> Result<Plan, VisionError> {
+    let mut seen = std::collections::BTreeSet::new();
+    let (mut models, mut reused, mut train_seconds) = (0, 0, 0.0);
+    let mut calibrated: BTreeMap<String, f64> = BTreeMap::new();
+    for r in experiments {
+        for job in &r.models {
+            let key = job.config.key();
+            if !seen.insert(key.clone()) {
+                continue;
+            }
+            models += 1;
+            if checkpoint::exists(&ctx.out, &key) {
+                reused += 1;
+                continue;
+            }
+            let what = format!("{}/{}", job.config.arch.describe(), job.config.batch_size);
+            let per_step = match calibrated.get(&what) {
+                Some(s) => *s,
+                None => {
+                    let s = step_seconds(&job.config, ctx.device)?;
+                    calibrated.insert(what, s);
+                    s
+                }
+            };
+            let images = job.config.train_per_class.map_or(ctx.data.train.len(), |n| n * 10);
+            train_seconds += per_step * (images.div_ceil(job.config.batch_size) * job.config.epochs) as f64;
+        }
+    }
+    Ok(Plan { models, reused, train_seconds })
+}
+
 /// The noise levels the theory is measured at.
 pub const THEORY_SIGMAS: [f64; 5] = [0.1, 0.2, 0.5, 1.0, 2.0];
 
