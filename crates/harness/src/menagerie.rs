@@ -13,7 +13,11 @@ use crate::error::HarnessError;
 /// crate, which checks a model folder against the same list).
 pub const MANIFEST: &str = include_str!("../../robot/menagerie.sha256");
 
-/// The upstream commit the files are fetched from.
+/// The upstream commit the files are fetched from: the one whose `panda.xml` matches the shipped
+/// model's (same length and contact excludes). Not every file of it has been compared with the list
+/// yet; since each fetched file is checked against `menagerie.sha256`, a file that differs fails the
+/// fetch with its name and installs nothing, and `ECNP_MENAGERIE_URL` points at a mirror of a copy
+/// that matches.
 pub const COMMIT: &str = "f2e9fb62b7c9aa03b518be180b25d5b6a67972e2";
 
 /// The setting naming the folder's address (`<base>/<relative path>` per file).
