@@ -56,15 +56,8 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e}");
-            // One readable line: a cause is printed only where the message does not already say it.
-            let mut said = e.to_string();
-            for cause in e.chain().skip(1) {
-                let text = cause.to_string();
-                if !said.contains(&text) {
-                    eprintln!("  caused by: {text}");
-                    said.push_str(&text);
-                }
+            for line in ecnp_core::error::report_lines(e.as_ref()) {
+                eprintln!("{line}");
             }
             ExitCode::FAILURE
         }

@@ -11,14 +11,7 @@ use ecnp_core::results::ExperimentResult;
 
 /// The data folder: the real copy when configured, else a synthetic one in the official layout.
 fn data_dir(tmp: &Path) -> PathBuf {
-    match std::env::var_os("ECNP_DATA_DIR").filter(|d| !d.is_empty()) {
-        Some(d) => PathBuf::from(d),
-        None => {
-            let d = tmp.join("synthetic-cifar");
-            ecnp_vision::data::synthetic::write_dir(&d, 3).unwrap();
-            d
-        }
-    }
+    ecnp_vision::data::synthetic::test_data_dir(tmp)
 }
 
 fn reproduce(data: &Path, out: &Path) -> Command {

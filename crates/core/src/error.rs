@@ -91,3 +91,48 @@ pub enum CoreError {
     #[error("unknown condition '{0}' (expected baseline, penalty, conservation, conservation_v2, bigger_baseline, rmsnorm, layernorm or l2fixed)")]
     UnknownCondition(String),
 }
+
+/// The lines a binary prints for a failed run: the error, then each cause the message does not
+/// already say (error types that quote their source in their own text would otherwise print it
+/// twice).
+pub fn report_lines(e: &(dyn std::error::Error + 'static)) -> Vec<String> {
+    let mut lines = vec![format!("error: {e}")];
+    let mut said = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        let text = c.to_string();
+        if !said.contains(&text) {
+            lines.push(format!("  caused by: {text}"));
+            said.push_str(&text);
+        }
+        cause = c.source();
+    }
+    lines
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Debug)]
+    struct Wrap(&'static str, Option<std::io::Error>);
+
+    impl std::fmt::Display for Wrap {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            f.write_str(self.0)
+        }
+    }
+
+    impl std::error::Error for Wrap {
+        fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+            self.1.as_ref().map(|e| e as _)
+        }
+    }
+
+    #[test]
+    fn a_cause_the_message_already_says_is_not_repeated() {
+        let io = || Some(std::io::Error::other("disk full"));
+        assert_eq!(report_lines(&Wrap("x.json: disk full", io())), ["error: x.json: disk full"]);
+        assert_eq!(report_lines(&Wrap("cannot save", io())), ["error: cannot save", "  caused by: disk full"]);
+    }
+}

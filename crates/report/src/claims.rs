@@ -140,23 +140,21 @@ pub struct Selector {
 }
 
 impl Selector {
+    /// Whether a cell with these coordinates is selected (rows and paper points share them).
+    fn matches(&self, condition: &str, sigma: f64, depth: Option<usize>, norm: Option<&String>, noise: &str) -> bool {
+        condition == self.condition
+            && sigma_key(sigma) == sigma_key(self.sigma)
+            && self.depth.is_none_or(|d| depth == Some(d))
+            && self.norm.as_ref().is_none_or(|n| norm == Some(n))
+            && self.noise.as_ref().is_none_or(|n| noise == n)
+    }
+
     fn row(&self, r: &ResultRow) -> bool {
-        !r.snr_matched
-            && r.condition == self.condition
-            && sigma_key(r.sigma) == sigma_key(self.sigma)
-            && self.depth.is_none_or(|d| r.depth == Some(d))
-            && self.norm.as_ref().is_none_or(|n| r.norm.as_ref() == Some(n))
-            && self.noise.as_ref().is_none_or(|n| &r.noise == n)
+        !r.snr_matched && self.matches(&r.condition, r.sigma, r.depth, r.norm.as_ref(), &r.noise)
     }
 
     fn point<'a>(&self, points: &'a [PaperPoint]) -> Option<&'a PaperPoint> {
-        points.iter().find(|p| {
-            p.condition == self.condition
-                && sigma_key(p.sigma) == sigma_key(self.sigma)
-                && self.depth.is_none_or(|d| p.depth == Some(d))
-                && self.norm.as_ref().is_none_or(|n| p.norm.as_ref() == Some(n))
-                && self.noise.as_ref().is_none_or(|n| &p.noise == n)
-        })
+        points.iter().find(|p| self.matches(&p.condition, p.sigma, p.depth, p.norm.as_ref(), &p.noise))
     }
 }
 
@@ -334,7 +332,9 @@ fn vision_estimate(c: &ClaimSpec, r: &ExperimentResult, e1: Option<&ExperimentRe
     let (vb, cb) = match &c.b {
         Some(b) => {
             let (v, cl) = per_seed(r, b, c.quantity);
-            mean(&v).ok()?;
+            if v.is_empty() {
+                return None;
+            }
             (Some(v), cl)
         }
         None => (None, None),

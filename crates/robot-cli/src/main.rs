@@ -172,15 +172,8 @@ fn main() -> ExitCode {
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e}");
-            // One readable line: a cause is printed only where the message does not already say it.
-            let mut said = e.to_string();
-            for c in e.chain().skip(1) {
-                let text = c.to_string();
-                if !said.contains(&text) {
-                    eprintln!("  caused by: {text}");
-                    said.push_str(&text);
-                }
+            for line in ecnp_core::error::report_lines(e.as_ref()) {
+                eprintln!("{line}");
             }
             ExitCode::FAILURE
         }

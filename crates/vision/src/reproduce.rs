@@ -190,11 +190,6 @@ impl EvalCache {
     }
 }
 
-/// Remove temporaries a killed run left in `dir` ([`ecnp_core::io::remove_stale_temporaries`]).
-pub fn remove_stale_temporaries(dir: &Path) {
-    ecnp_core::io::remove_stale_temporaries(dir);
-}
-
 /// A stable hash of an experiment spec (everything its file says).
 pub fn spec_key(spec: &crate::experiment::ExperimentSpec) -> String {
     format!("{:016x}", ecnp_core::rng::stable_hash(serde_json::to_string(spec).expect("spec serialises").as_bytes()))
@@ -226,7 +221,7 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
     let key = spec_key(&r.spec);
     check_result_slot(&ctx.out, &r.spec.name, &key)?;
     for sub in ["models", "evals", "results"] {
-        remove_stale_temporaries(&ctx.out.join(sub));
+        ecnp_core::io::remove_stale_temporaries(&ctx.out.join(sub));
     }
     let test_split = subset(&ctx.data.test, r.test_per_class);
     let (tx, ty) = ctx.tensors(&test_split);

@@ -31,6 +31,19 @@ pub fn batch_bytes(seed: u64) -> Vec<u8> {
     v
 }
 
+/// The CIFAR-10 folder a test runs on: `$ECNP_DATA_DIR` when set (the real copy, as CI sets it),
+/// else synthetic batch files written under `tmp`.
+pub fn test_data_dir(tmp: &Path) -> std::path::PathBuf {
+    match std::env::var_os(crate::data::DATA_DIR_ENV).filter(|d| !d.is_empty()) {
+        Some(d) => std::path::PathBuf::from(d),
+        None => {
+            let d = tmp.join("synthetic-cifar");
+            write_dir(&d, 3).expect("synthetic CIFAR-10 is written");
+            d
+        }
+    }
+}
+
 /// Write the six batch files into `dir` (created if needed).
 pub fn write_dir(dir: &Path, seed: u64) -> Result<(), VisionError> {
     std::fs::create_dir_all(dir).map_err(VisionError::io(dir))?;
