@@ -1,5 +1,6 @@
 //! Fault injection: a smoke `reproduce` killed at ten seeded moments and resumed each time ends with
-//! exactly the uninterrupted run's result files and no temporary left; two runs on one folder train
+//! exactly the uninterrupted run's result files and no temporary left; a training killed in its
+//! second epoch resumes from its snapshot to the uninterrupted run's weights, bit for bit; two runs on one folder train
 //! each model once; a full disk is a clear error that loses nothing finished; every bad input is one
 //! clear error, a non-zero exit and nothing written.
 
@@ -104,6 +105,60 @@ fn killed_at_ten_points_then_resumed_equals_an_uninterrupted_run() {
     assert!(kills >= 8, "only {kills} of the 10 runs were still running when killed");
     ok(&reproduce(&data, &killed, &shipped()).output().unwrap());
     assert_eq!(outcome(&killed), outcome(&reference), "the resumed results differ from the uninterrupted run's");
+    assert!(temporaries(&killed).is_empty(), "{:?}", temporaries(&killed));
+}
+
+/// `ecnp train` of one 3-epoch pipeline on 100 images per class.
+fn train_three_epochs(data: &Path, out: &Path) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_ecnp"));
+    c.args(["train", "--from", "exp1", "--epochs", "3", "--train-per-class", "100", "--threads", "2", "--device", "cpu", "--out"])
+        .arg(out)
+        .arg("--data-dir")
+        .arg(data);
+    c
+}
+
+/// The epoch snapshots of every model under `out`.
+fn snapshots(out: &Path) -> Vec<PathBuf> {
+    let Ok(rd) = std::fs::read_dir(out.join("models")) else { return vec![] };
+    let partial: Vec<PathBuf> = rd.map(|e| e.unwrap().path()).filter(|p| p.to_string_lossy().ends_with(".partial")).collect();
+    partial
+        .iter()
+        .flat_map(|d| std::fs::read_dir(d).unwrap().map(|e| e.unwrap().path()))
+        .filter(|p| p.file_name().unwrap().to_string_lossy().starts_with("epoch-"))
+        .collect()
+}
+
+#[test]
+fn killed_mid_training_resumes_from_its_epoch_snapshot_bit_for_bit() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = data_dir(tmp.path());
+    let reference = tmp.path().join("reference");
+    ok(&train_three_epochs(&data, &reference).output().unwrap());
+    assert!(snapshots(&reference).is_empty(), "a finished model keeps no snapshot");
+
+    // Killed as soon as epoch 1's snapshot exists, that is, during epoch 2.
+    let killed = tmp.path().join("killed");
+    let mut child = train_three_epochs(&data, &killed).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+    let t0 = Instant::now();
+    while snapshots(&killed).is_empty() {
+        assert!(child.try_wait().unwrap().is_none(), "training ended before its first snapshot was seen");
+        assert!(t0.elapsed() < Duration::from_secs(300), "no snapshot after 300 s");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let kept = snapshots(&killed);
+    assert_eq!(kept.len(), 1, "{kept:?}");
+    assert!(kept[0].ends_with("epoch-0001"), "killed during epoch 2, yet {kept:?}");
+
+    let resumed = ok(&train_three_epochs(&data, &killed).output().unwrap());
+    assert!(resumed.contains("after epoch 1 of 3"), "{resumed}");
+    assert_eq!(resumed.matches("(before the resume)").count(), 1, "{resumed}");
+    let weights = |dir: &Path| files(dir).into_iter().filter(|(p, _)| p.ends_with("model.safetensors")).collect::<Vec<_>>();
+    assert_eq!(weights(&killed).len(), 1);
+    assert_eq!(weights(&killed), weights(&reference), "the resumed model's weights differ from the uninterrupted one's");
+    assert!(snapshots(&killed).is_empty(), "the snapshot goes once the model is saved");
     assert!(temporaries(&killed).is_empty(), "{:?}", temporaries(&killed));
 }
 

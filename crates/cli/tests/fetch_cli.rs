@@ -173,4 +173,18 @@ fn the_menagerie_panda_from_a_mirror_is_checked_file_by_file() {
     assert!(!o.status.success() && err.contains("/LICENSE: SHA-256") && err.contains("nothing was installed"), "{err}");
     let left = Command::new("find").arg(&cache).args(["-type", "f"]).output().unwrap();
     assert!(left.stdout.is_empty(), "nothing half-installed: {}", String::from_utf8_lossy(&left.stdout));
+
+    // No server: the error names the Menagerie folder and where it goes, not CIFAR-10's archive.
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let cache = tmp.path().join("cache-offline");
+    let o = Command::new(env!("CARGO_BIN_EXE_ecnp"))
+        .args(["data", "fetch-robot"])
+        .env("ECNP_CACHE", &cache)
+        .env("ECNP_MENAGERIE_URL", format!("http://127.0.0.1:{port}/franka_emika_panda"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.lines().count() == 1, "{err}");
+    assert!(err.contains("offline? put Menagerie's franka_emika_panda folder") && err.contains("ECNP_MENAGERIE_DIR"), "{err}");
+    assert!(!err.contains("cifar") && !err.contains(".tmp."), "{err}");
 }

@@ -71,7 +71,11 @@ pub fn fetch(base: &str, dest: &Path, progress: &mut dyn Progress) -> Result<(),
             let url = format!("{}/{name}", base.trim_end_matches('/'));
             let local = Path::new(base).join(name);
             if base.starts_with("http://") || base.starts_with("https://") {
-                ecnp_vision::data::fetch::download(&url, &file, &mut |_: &str| {})?;
+                let offline = format!(
+                    "put Menagerie's franka_emika_panda folder (commit {COMMIT}) at {}, or pass --model-dir / set {DIR_ENV} to a copy, or point {URL_ENV} at a mirror",
+                    dest.display()
+                );
+                ecnp_vision::data::fetch::download(&url, &file, &offline, &mut |_: &str| {})?;
             } else {
                 std::fs::copy(&local, &file).map_err(|source| HarnessError::Io { path: local.clone(), source })?;
             }

@@ -4,16 +4,21 @@
 //!
 //! A model folder is written under a temporary name and renamed into place whole, so a folder that
 //! exists is complete and a killed training leaves nothing that looks finished.
+//!
+//! While a model trains, the snapshot after its latest finished epoch lives in
+//! `models/.<key>.partial/epoch-<n>/` (the weights, Adam's state, and `state.json` with the epoch
+//! table, the augmentation stream's position and the two files' SHA-256), written the same way; a
+//! run started again resumes from it bit for bit, and the folder goes once the model is saved.
 
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
-use tch::{Device, nn};
+use tch::{Device, Tensor, nn};
 
 use crate::data::Normalization;
 use crate::error::VisionError;
 use crate::model::BoundaryNet;
-use crate::train::{EpochRecord, TrainConfig};
+use crate::train::{EpochRecord, Snapshot, TrainConfig};
 
 /// File name of the weights.
 pub const WEIGHTS: &str = "model.safetensors";
@@ -49,6 +54,10 @@ pub struct ModelMeta {
     /// was recorded, which load unchecked).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub weights_sha256: Option<String>,
+    /// The optimizer implementation that trained it ([`crate::optim::NAME`]); absent in folders
+    /// saved before ecnp had its own, trained with libtorch's Adam (the same algorithm).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub optimizer: Option<String>,
 }
 
 /// SHA-256 of a file, lower-case hex.
@@ -136,4 +145,148 @@ pub fn load(root: &Path, key: &str, device: Device) -> Result<(ModelMeta, nn::Va
     let net = meta.config.arch.init(&vs.root(), meta.config.init);
     vs.load(&weights)?;
     Ok((meta, vs, net))
+}
+
+/// Schema of a snapshot's `state.json`.
+pub const SNAPSHOT_SCHEMA: u32 = 1;
+const SNAPSHOT_WEIGHTS: &str = "weights.safetensors";
+const SNAPSHOT_ADAM: &str = "adam.safetensors";
+const SNAPSHOT_STATE: &str = "state.json";
+
+/// `state.json` of a snapshot.
+#[derive(Serialize, Deserialize)]
+struct SnapshotState {
+    schema: u32,
+    key: String,
+    /// The config's canonical TOML: a snapshot resumes exactly the run it came from.
+    config: String,
+    epochs: Vec<EpochRecord>,
+    /// ChaCha's word position, as decimal text (JSON numbers stop at 2⁵³).
+    augment_position: String,
+    seconds: f64,
+    threads: i32,
+    weights_sha256: String,
+    adam_sha256: String,
+}
+
+/// The folder of model `key`'s snapshots under `root`.
+pub fn snapshot_dir(root: &Path, key: &str) -> PathBuf {
+    root.join("models").join(format!(".{key}.partial"))
+}
+
+/// Keep `snapshot` of the model `config` trains as its latest, atomically; older ones go.
+pub fn save_snapshot(root: &Path, config: &TrainConfig, snapshot: &Snapshot, threads: i32) -> Result<(), VisionError> {
+    let key = config.key();
+    let dir = snapshot_dir(root, &key);
+    std::fs::create_dir_all(&dir).map_err(VisionError::io(&dir))?;
+    let name = format!("epoch-{:04}", snapshot.epochs.len());
+    let tmp = dir.join(format!(".{name}.tmp.{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    let saved = (|| {
+        std::fs::create_dir_all(&tmp).map_err(VisionError::io(&tmp))?;
+        Tensor::write_safetensors(&snapshot.weights, tmp.join(SNAPSHOT_WEIGHTS))?;
+        Tensor::write_safetensors(&snapshot.adam, tmp.join(SNAPSHOT_ADAM))?;
+        let state = SnapshotState {
+            schema: SNAPSHOT_SCHEMA,
+            key: key.clone(),
+            config: config.to_toml(),
+            epochs: snapshot.epochs.clone(),
+            augment_position: snapshot.augment_position.to_string(),
+            seconds: snapshot.seconds,
+            threads,
+            weights_sha256: sha256(&tmp.join(SNAPSHOT_WEIGHTS))?,
+            adam_sha256: sha256(&tmp.join(SNAPSHOT_ADAM))?,
+        };
+        std::fs::write(tmp.join(SNAPSHOT_STATE), serde_json::to_vec_pretty(&state).expect("state serialises"))
+            .map_err(VisionError::io(tmp.join(SNAPSHOT_STATE)))?;
+        for f in [SNAPSHOT_WEIGHTS, SNAPSHOT_ADAM, SNAPSHOT_STATE] {
+            sync(&tmp.join(f))?;
+        }
+        let dest = dir.join(&name);
+        let _ = std::fs::remove_dir_all(&dest);
+        std::fs::rename(&tmp, &dest).map_err(VisionError::io(&dest))?;
+        sync(&dir)
+    })();
+    if saved.is_err() {
+        let _ = std::fs::remove_dir_all(&tmp);
+        return saved;
+    }
+    // Only now may the older snapshots go.
+    for old in snapshot_names(&dir).into_iter().filter(|n| *n != name) {
+        let _ = std::fs::remove_dir_all(dir.join(old));
+    }
+    Ok(())
+}
+
+/// The `epoch-<n>` folders in `dir`, latest first.
+fn snapshot_names(dir: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| e.file_name().to_str().map(str::to_string))
+        .filter(|n| n.strip_prefix("epoch-").is_some_and(|d| !d.is_empty() && d.bytes().all(|b| b.is_ascii_digit())))
+        .collect();
+    names.sort_by(|a, b| b.cmp(a));
+    names
+}
+
+/// What a model's snapshot folder holds for a run of `config`.
+pub enum Resumable {
+    /// Nothing to resume from.
+    Nothing,
+    /// The latest snapshot, and the intra-op threads it was trained with.
+    From(Snapshot, i32),
+    /// A snapshot that cannot be used (torn, changed on disk, of another run), and why: the model
+    /// trains from the start.
+    Unusable(String),
+}
+
+/// The latest snapshot of the model `config` trains, checked against the config and its checksums.
+pub fn load_snapshot(root: &Path, config: &TrainConfig) -> Resumable {
+    let key = config.key();
+    let dir = snapshot_dir(root, &key);
+    ecnp_core::io::remove_stale_temporaries(&dir);
+    let Some(name) = snapshot_names(&dir).into_iter().next() else { return Resumable::Nothing };
+    let at = dir.join(&name);
+    let read = || -> Result<(Snapshot, i32), String> {
+        let path = at.join(SNAPSHOT_STATE);
+        let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let state: SnapshotState = serde_json::from_slice(&bytes).map_err(|e| format!("{}: unreadable ({e})", path.display()))?;
+        if state.schema != SNAPSHOT_SCHEMA {
+            return Err(format!("{}: schema {}, this ecnp writes {SNAPSHOT_SCHEMA}", path.display(), state.schema));
+        }
+        if state.key != key || state.config != config.to_toml() {
+            return Err(format!("{}: made for another configuration", path.display()));
+        }
+        let tensors = |file: &str, want: &str| -> Result<Vec<(String, Tensor)>, String> {
+            let p = at.join(file);
+            let found = sha256(&p).map_err(|e| e.to_string())?;
+            if found != want {
+                return Err(format!("{}: SHA-256 {found}, {want} when it was written", p.display()));
+            }
+            Tensor::read_safetensors(&p).map_err(|e| format!("{}: {e}", p.display()))
+        };
+        let snapshot = Snapshot {
+            weights: tensors(SNAPSHOT_WEIGHTS, &state.weights_sha256)?,
+            adam: tensors(SNAPSHOT_ADAM, &state.adam_sha256)?,
+            augment_position: state.augment_position.parse().map_err(|e| format!("{}: augment_position: {e}", path.display()))?,
+            seconds: state.seconds,
+            epochs: state.epochs,
+        };
+        Ok((snapshot, state.threads))
+    };
+    match read() {
+        Ok((s, threads)) => Resumable::From(s, threads),
+        Err(why) => Resumable::Unusable(why),
+    }
+}
+
+/// Remove model `key`'s snapshots (once the model itself is saved, or to start it afresh).
+pub fn remove_snapshots(root: &Path, key: &str) -> Result<(), VisionError> {
+    let dir = snapshot_dir(root, key);
+    match std::fs::remove_dir_all(&dir) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(VisionError::io(&dir)(e)),
+        _ => Ok(()),
+    }
 }

@@ -13,6 +13,7 @@ pub mod eval;
 pub mod experiment;
 pub mod noise;
 pub mod ops;
+pub mod optim;
 pub mod reproduce;
 pub mod theory;
 pub mod train;

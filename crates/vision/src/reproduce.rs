@@ -11,7 +11,6 @@
 //! So a run killed at any moment and started again retrains no finished model and re-evaluates no
 //! finished cell.
 
-use std::cell::RefCell;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -89,6 +88,23 @@ pub fn ensure_model(
         ctx.say(&format!("{tag} reuse {} · {} · seed {} (model {key})", job.config.arch.describe(), job.config.condition.name(), job.config.seed));
         return Ok((meta, net));
     }
+    let resume = match checkpoint::load_snapshot(&ctx.out, &job.config) {
+        checkpoint::Resumable::Nothing => None,
+        checkpoint::Resumable::From(s, threads) => {
+            let also = if threads != ctx.threads {
+                format!("; it trained with {threads} threads, this run has {}, so it goes on with other rounding", ctx.threads)
+            } else {
+                String::new()
+            };
+            ctx.say(&format!("{tag} resume model {key} after epoch {} of {}{also}", s.epochs.len(), job.config.epochs));
+            Some(s)
+        }
+        checkpoint::Resumable::Unusable(why) => {
+            ctx.say(&format!("{tag} snapshot of model {key} not used ({why}): training from the start"));
+            checkpoint::remove_snapshots(&ctx.out, &key)?;
+            None
+        }
+    };
     ctx.say(&format!(
         "{tag} train {} · {} · seed {} (model {key}, {} epochs)",
         job.config.arch.describe(),
@@ -102,17 +118,15 @@ pub fn ensure_model(
     let (mx, my) = ctx.tensors(&monitor_split);
     let t0 = Instant::now();
     ctx.say(&format!("    {EPOCH_HEADER}"));
-    // Both callbacks report to the one sink.
-    let progress = RefCell::new(&mut *ctx.progress);
-    let trained = train::train(
-        &job.config,
-        &TrainData { images: &xi, labels: &yi },
-        &TrainData { images: &mx, labels: &my },
-        ctx.device,
-        &mut |step, steps| progress.borrow_mut().step(step, steps),
-        &mut |rec| progress.borrow_mut().line(&format!("    {}", rec.line())),
-    )?;
-    let train_seconds = t0.elapsed().as_secs_f64();
+    let seconds_before = resume.as_ref().map_or(0.0, |s| s.seconds);
+    if let Some(s) = &resume {
+        for rec in &s.epochs {
+            ctx.say(&format!("    {} (before the resume)", rec.line()));
+        }
+    }
+    let mut hooks = Hooks { progress: &mut *ctx.progress, out: &ctx.out, config: &job.config, threads: ctx.threads };
+    let trained = train::train(&job.config, &TrainData { images: &xi, labels: &yi }, &TrainData { images: &mx, labels: &my }, ctx.device, resume, &mut hooks)?;
+    let train_seconds = seconds_before + t0.elapsed().as_secs_f64();
     let clean = train::accuracy(trained.net.as_ref(), &job.config.condition, test.0, test.1, 1000)?;
     let meta = ModelMeta {
         key: key.clone(),
@@ -126,10 +140,34 @@ pub fn ensure_model(
         train_seconds,
         preset: preset.to_string(),
         weights_sha256: None,
+        optimizer: Some(crate::optim::NAME.into()),
     };
     checkpoint::save(&ctx.out, &trained.vs, &meta)?;
+    checkpoint::remove_snapshots(&ctx.out, &key)?;
     ctx.say(&format!("    clean test accuracy {clean:.2}% on {} images, {train_seconds:.0} s", meta.test_images));
     Ok((meta, trained.net))
+}
+
+/// Training's reports: steps and epochs to the run's progress, snapshots to the model's folder.
+struct Hooks<'a, 'b> {
+    progress: &'a mut dyn Progress,
+    out: &'b Path,
+    config: &'b train::TrainConfig,
+    threads: i32,
+}
+
+impl train::TrainHooks for Hooks<'_, '_> {
+    fn step(&mut self, step: usize, steps: usize) {
+        self.progress.step(step, steps);
+    }
+
+    fn epoch(&mut self, record: &train::EpochRecord) {
+        self.progress.line(&format!("    {}", record.line()));
+    }
+
+    fn checkpoint(&mut self, snapshot: &train::Snapshot) -> Result<(), VisionError> {
+        checkpoint::save_snapshot(self.out, self.config, snapshot, self.threads)
+    }
 }
 
 fn evals_path(out: &Path, key: &str) -> PathBuf {

@@ -1,20 +1,26 @@
 //! Training: the resolved run configuration, the loss of each condition, and the loop.
 //!
-//! Adam, a cosine learning-rate schedule (per epoch by default, as PyTorch's `CosineAnnealingLR`
-//! stepped once per epoch with `T_max = epochs`), batches reshuffled every epoch from the run's seed.
-//! Training is always clean: noise enters only at evaluation.
+//! Adam ([`crate::optim`], PyTorch's), a cosine learning-rate schedule (per epoch by default, as
+//! PyTorch's `CosineAnnealingLR` stepped once per epoch with `T_max = epochs`), batches reshuffled
+//! every epoch from the run's seed. Training is always clean: noise enters only at evaluation.
+//!
+//! After every epoch the loop hands a [`Snapshot`] (weights, Adam's state, the augmentation
+//! stream's position, the epoch table) to [`TrainHooks::checkpoint`]; a run started again from one
+//! goes on bit for bit as if it had never stopped (the shuffle of each epoch is derived from the
+//! seed and the epoch alone).
 
 use std::time::Instant;
 
 use ecnp_core::rng::{derive_seed, seeded};
 use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
-use tch::{Device, Kind, Tensor, nn, nn::OptimizerConfig};
+use tch::{Device, Kind, Tensor, nn};
 
 use crate::data::augment::augment;
 use crate::error::VisionError;
 use crate::model::{Arch, BoundaryNet, Condition, InitScheme, PenaltyReduction, PipelineConfig};
 use crate::ops;
+use crate::optim::Adam;
 
 /// How the learning rate moves over the run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -224,26 +230,80 @@ pub fn accuracy(net: &dyn BoundaryNet, condition: &Condition, images: &Tensor, l
     Ok(100.0 * correct as f64 / images.size()[0] as f64)
 }
 
-/// Train `config` on `train`, reporting each epoch's row to `on_epoch` (after checking the monitor
-/// subset). A non-finite loss stops the run with an error naming the epoch and step.
+/// Where a run stands after a finished epoch: everything it needs to go on bit for bit.
+pub struct Snapshot {
+    /// The epoch table so far (its length is the number of epochs done).
+    pub epochs: Vec<EpochRecord>,
+    /// Every variable of the network (parameters and BatchNorm statistics), by name. In a snapshot
+    /// handed to [`TrainHooks::checkpoint`] these (and `adam`) are the live tensors: write or copy
+    /// them before returning.
+    pub weights: Vec<(String, Tensor)>,
+    /// Adam's state ([`Adam::state`]).
+    pub adam: Vec<(String, Tensor)>,
+    /// How far the augmentation stream has gone (ChaCha's word position).
+    pub augment_position: u128,
+    /// Seconds spent training so far.
+    pub seconds: f64,
+}
+
+/// What the loop reports while it runs. Every method has a default that ignores it.
+pub trait TrainHooks {
+    /// A training step finished (`step` of `steps` in the epoch).
+    fn step(&mut self, _step: usize, _steps: usize) {}
+    /// An epoch finished, with its row of the table.
+    fn epoch(&mut self, _record: &EpochRecord) {}
+    /// An epoch before the last finished: keep `snapshot` to resume from. An error stops training.
+    fn checkpoint(&mut self, _snapshot: &Snapshot) -> Result<(), VisionError> {
+        Ok(())
+    }
+}
+
+/// Hooks that ignore everything.
+pub struct Quiet;
+
+impl TrainHooks for Quiet {}
+
+/// Train `config` on `train`, from scratch or from `resume` (a [`Snapshot`] of the same config),
+/// reporting to `hooks` (each epoch's row after checking the `monitor` subset). A non-finite loss
+/// stops the run with an error naming the epoch and step.
 pub fn train(
     config: &TrainConfig,
     train: &TrainData<'_>,
     monitor: &TrainData<'_>,
     device: Device,
-    on_step: &mut dyn FnMut(usize, usize),
-    on_epoch: &mut dyn FnMut(&EpochRecord),
+    resume: Option<Snapshot>,
+    hooks: &mut dyn TrainHooks,
 ) -> Result<Trained, VisionError> {
     config.validate()?;
     let (vs, net) = init(config, device);
-    let mut opt = nn::Adam::default().build(&vs, config.lr)?;
+    let mut opt = Adam::new(&vs, config.lr);
     let n = train.images.size()[0] as usize;
     let bs = config.batch_size;
     // A last batch of one sample would break BatchNorm's training statistics: it is dropped.
     let steps = if n % bs == 1 { n / bs } else { n.div_ceil(bs) };
     let mut aug_rng = seeded(derive_seed(config.seed, "augment"));
     let mut records = vec![];
-    for epoch in 0..config.epochs {
+    let mut seconds_before = 0.0;
+    if let Some(s) = resume {
+        if s.epochs.len() >= config.epochs {
+            return Err(VisionError::Config(format!("a snapshot after {} epochs cannot resume a run of {}", s.epochs.len(), config.epochs)));
+        }
+        load_weights(&vs, s.weights)?;
+        opt.load_state(s.adam)?;
+        if opt.steps() != (s.epochs.len() * steps) as i64 {
+            return Err(VisionError::Config(format!(
+                "the snapshot's optimizer took {} steps, {} epochs of {steps} take {}: it is of another run",
+                opt.steps(),
+                s.epochs.len(),
+                s.epochs.len() * steps
+            )));
+        }
+        aug_rng.set_word_pos(s.augment_position);
+        records = s.epochs;
+        seconds_before = s.seconds;
+    }
+    let t_start = Instant::now();
+    for epoch in records.len()..config.epochs {
         let t0 = Instant::now();
         let mut order: Vec<i64> = (0..n as i64).collect();
         order.shuffle(&mut seeded(derive_seed(config.seed, &format!("shuffle/{epoch}"))));
@@ -281,15 +341,46 @@ pub fn train(
             loss_sum += lv * len as f64;
             correct += tch::no_grad(|| crate::eval::correct(&logits, &y));
             seen += len;
-            on_step(step + 1, steps);
+            hooks.step(step + 1, steps);
         }
         let seconds = t0.elapsed().as_secs_f64();
         let test_acc = accuracy(net.as_ref(), &config.condition, monitor.images, monitor.labels, 1000)?;
         let rec = EpochRecord { epoch: epoch + 1, lr, loss: loss_sum / seen as f64, train_acc: 100.0 * correct as f64 / seen as f64, test_acc, seconds };
-        on_epoch(&rec);
+        hooks.epoch(&rec);
         records.push(rec);
+        if epoch + 1 < config.epochs {
+            let mut weights: Vec<(String, Tensor)> = vs.variables().into_iter().collect();
+            weights.sort_by(|a, b| a.0.cmp(&b.0));
+            hooks.checkpoint(&Snapshot {
+                epochs: records.clone(),
+                weights,
+                adam: opt.state(),
+                augment_position: aug_rng.get_word_pos(),
+                seconds: seconds_before + t_start.elapsed().as_secs_f64(),
+            })?;
+        }
     }
     Ok(Trained { vs, net, epochs: records })
+}
+
+/// Copy `weights` into `vs`: exactly its variables, each of its shape, or an error naming the first
+/// that is not.
+fn load_weights(vs: &nn::VarStore, weights: Vec<(String, Tensor)>) -> Result<(), VisionError> {
+    let vars = vs.variables();
+    let bad = |m: String| Err(VisionError::Config(format!("snapshot weights: {m}")));
+    if weights.len() != vars.len() {
+        return bad(format!("{} tensors for a model of {}", weights.len(), vars.len()));
+    }
+    tch::no_grad(|| {
+        for (name, w) in weights {
+            let Some(v) = vars.get(&name) else { return bad(format!("{name} is not a variable of this model")) };
+            if v.size() != w.size() {
+                return bad(format!("{name} has shape {:?}, the model's {:?}", w.size(), v.size()));
+            }
+            v.shallow_clone().copy_(&w);
+        }
+        Ok(())
+    })
 }
 
 #[cfg(test)]
@@ -330,7 +421,7 @@ mod tests {
         let data = TrainData { images: &x, labels: &y };
         for cond in [Condition::Penalty { lambda: 1e-3, reduction: PenaltyReduction::BatchSum }, Condition::Conservation { e0: 16.0 }] {
             let run = || {
-                let t = train(&config(cond), &data, &data, Device::Cpu, &mut |_, _| {}, &mut |_| {}).unwrap();
+                let t = train(&config(cond), &data, &data, Device::Cpu, None, &mut Quiet).unwrap();
                 let acc = accuracy(t.net.as_ref(), &cond, &x, &y, 50).unwrap();
                 let w = t.vs.variables()["head.weight"].copy();
                 (acc, w, t.epochs)
@@ -343,6 +434,48 @@ mod tests {
             assert_eq!(numbers(&e1), numbers(&e2));
             assert_eq!(e1.len(), 2);
         }
+    }
+
+    /// Keeps a deep copy of the snapshot after epoch `at`.
+    struct KeepAt(usize, Option<Snapshot>);
+
+    impl TrainHooks for KeepAt {
+        fn checkpoint(&mut self, s: &Snapshot) -> Result<(), VisionError> {
+            let copy = |v: &[(String, Tensor)]| v.iter().map(|(n, t)| (n.clone(), t.copy())).collect();
+            if s.epochs.len() == self.0 {
+                self.1 = Some(Snapshot { epochs: s.epochs.clone(), weights: copy(&s.weights), adam: copy(&s.adam), ..*s });
+            }
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_resumed_run_is_bit_identical_to_an_uninterrupted_one() {
+        let (x, y) = tiny();
+        let data = TrainData { images: &x, labels: &y };
+        let cfg = TrainConfig { epochs: 3, ..config(Condition::Conservation { e0: 16.0 }) };
+        let weights = |t: &Trained| {
+            let mut v: Vec<(String, Tensor)> = t.vs.variables().into_iter().collect();
+            v.sort_by(|a, b| a.0.cmp(&b.0));
+            v
+        };
+        let mut keep = KeepAt(1, None);
+        let straight = train(&cfg, &data, &data, Device::Cpu, None, &mut keep).unwrap();
+        let snapshot = keep.1.expect("a snapshot after epoch 1");
+        assert_eq!(snapshot.epochs.len(), 1);
+        let resumed = train(&cfg, &data, &data, Device::Cpu, Some(snapshot), &mut Quiet).unwrap();
+        for ((n, a), (_, b)) in weights(&straight).iter().zip(weights(&resumed).iter()) {
+            assert!(a.equal(b), "{n} differs after resuming");
+        }
+        let numbers = |e: &[EpochRecord]| -> Vec<(f64, f64, f64)> { e.iter().map(|r| (r.loss, r.train_acc, r.test_acc)).collect() };
+        assert_eq!(numbers(&straight.epochs), numbers(&resumed.epochs));
+
+        // A snapshot of another run is refused, naming why.
+        let mut keep = KeepAt(2, None);
+        train(&cfg, &data, &data, Device::Cpu, None, &mut keep).unwrap();
+        let short = TrainConfig { epochs: 2, ..cfg.clone() };
+        let err = train(&short, &data, &data, Device::Cpu, keep.1.take(), &mut Quiet).err().unwrap().to_string();
+        assert!(err.contains("after 2 epochs cannot resume a run of 2"), "{err}");
     }
 
     #[test]

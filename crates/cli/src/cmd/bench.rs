@@ -1,5 +1,5 @@
 //! `ecnp bench`: throughput of the depth-2 pipeline — training img/s at batch 256 (Adam, the
-//! baseline condition) and evaluation img/s at batch 1000 — on random CIFAR-shaped data, so it needs
+//! baseline condition; ecnp's Adam, as training uses) and evaluation img/s at batch 1000 — on random CIFAR-shaped data, so it needs
 //! no data set. `bench/reference_pytorch.py` measures the same model and step in PyTorch; `make bench`
 //! runs both and prints the ratio.
 
@@ -8,8 +8,8 @@ use std::time::Instant;
 use anyhow::Result;
 use clap::Args;
 use ecnp_vision::model::{Arch, Condition, InitScheme, PipelineConfig};
+use ecnp_vision::optim::Adam;
 use ecnp_vision::train;
-use tch::nn::OptimizerConfig;
 use tch::{Kind, Tensor, nn};
 
 use super::common::RunArgs;
@@ -36,11 +36,11 @@ pub fn run(a: BenchArgs) -> Result<()> {
     tch::manual_seed(0);
     let vs = nn::VarStore::new(device);
     let net = Arch::Pipeline(PipelineConfig { depth: 2, d: 64, gate_hidden: None }).init(&vs.root(), InitScheme::Pytorch);
-    let mut opt = nn::Adam::default().build(&vs, 1e-3)?;
+    let mut opt = Adam::new(&vs, 1e-3);
     let cond = Condition::Baseline;
     let x = Tensor::randn([256, 3, 32, 32], (Kind::Float, device));
     let y = Tensor::randint(10, [256], (Kind::Int64, device));
-    let step = |opt: &mut nn::Optimizer| -> Result<()> {
+    let step = |opt: &mut Adam| -> Result<()> {
         let (loss, _) = train::loss(net.as_ref(), &cond, &x, &y)?;
         opt.zero_grad();
         loss.backward();

@@ -117,8 +117,9 @@ const RESUMES: usize = 5;
 
 /// Download `url` to `dest`, resuming `<dest>.partial` with range requests: after a dropped
 /// connection (up to [`RESUMES`] times in one call) and across calls, so an interrupted run goes
-/// on where it stopped. `dest` appears only once the whole body has arrived.
-pub fn download(url: &str, dest: &Path, progress: &mut dyn Progress) -> Result<(), VisionError> {
+/// on where it stopped. `dest` appears only once the whole body has arrived. `offline` says what
+/// to do instead when the server cannot be reached at all (it ends the error).
+pub fn download(url: &str, dest: &Path, offline: &str, progress: &mut dyn Progress) -> Result<(), VisionError> {
     let partial = partial_path(dest);
     let err = |why: String| VisionError::Download { url: url.to_string(), why };
     let mut last_error = String::new();
@@ -134,7 +135,7 @@ pub fn download(url: &str, dest: &Path, progress: &mut dyn Progress) -> Result<(
             Err(ureq::Error::StatusCode(416)) if have > 0 => break,
             Err(ureq::Error::StatusCode(code)) => return Err(err(format!("the server answered HTTP {code}"))),
             Err(e) if have == 0 => {
-                return Err(err(format!("{e}; offline? put {ARCHIVE_NAME} at {}, or point {URL_ENV} at a mirror or a local copy", dest.display())));
+                return Err(err(format!("{e}; offline? {offline}")));
             }
             Err(e) => {
                 last_error = e.to_string();
@@ -250,7 +251,8 @@ pub fn fetch(root: &Path, origin: &CifarOrigin, progress: &mut dyn Progress) -> 
     }
     let archive = root.join(ARCHIVE_NAME);
     if !archive.exists() {
-        download(&origin.location, &archive, progress)?;
+        let offline = format!("put {ARCHIVE_NAME} at {}, or point {URL_ENV} at a mirror or a local copy", archive.display());
+        download(&origin.location, &archive, &offline, progress)?;
     }
     match install_archive(&archive, root, &origin.pins) {
         Ok(dest) => {

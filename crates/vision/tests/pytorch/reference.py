@@ -8,8 +8,11 @@ For each case (architecture x condition) this writes `<out>/<case>.safetensors` 
   expect.train   logits in train mode (batch statistics), same weights;
   expect.loss    the training loss of that forward (cross-entropy, plus the penalty);
   after.<name>   every parameter and buffer after one Adam step (lr 1e-3) on that loss;
-and `<out>/schedule.safetensors`: CosineAnnealingLR's learning rate per epoch and per step.
-The Rust test loads init.*, runs the same sequence with ecnp's models, losses and tch's Adam, and
+and `<out>/schedule.safetensors`: CosineAnnealingLR's learning rate per epoch and per step, and
+`<out>/steps-<case>.safetensors`: several training steps as ecnp's loop takes them (a new batch
+each, a changing learning rate, clip_grad_norm_, Adam), with the batches, the losses, the total
+gradient norms before clipping and every tensor after the last step.
+The Rust test loads init.*, runs the same sequence with ecnp's models, losses and ecnp's Adam, and
 compares. The operators below are written out from the paper's definitions, independently of ecnp.
 
 Usage: python reference.py OUT_DIR
@@ -190,6 +193,34 @@ def case(name, model, lam, reduction, out, batch):
     save_file(tensors, str(out / f"{name}.safetensors"))
 
 
+def steps_case(name, model, lam, reduction, out, batch, lrs=(1e-3, 7.5e-4, 5e-4, 2.5e-4), max_norm=1.0):
+    torch.manual_seed(99)
+    tensors = {f"init.{k}": v for k, v in state(model).items()}
+    model.train()
+    opt = torch.optim.Adam(model.parameters(), lr=lrs[0])
+    losses, norms = [], []
+    for i, lr in enumerate(lrs):
+        x = torch.randn(batch, 3, 32, 32)
+        y = torch.randint(0, 10, (batch,))
+        tensors.update({f"input.x{i}": x, f"input.y{i}": y})
+        for g in opt.param_groups:
+            g["lr"] = lr
+        logits, boundaries = model(x)
+        loss = F.cross_entropy(logits, y)
+        for b in boundaries if lam else []:
+            e = energy(b)
+            loss = loss + lam * (e.mean() if reduction == "batch_mean" else e.sum())
+        opt.zero_grad()
+        loss.backward()
+        norms.append(float(torch.nn.utils.clip_grad_norm_(model.parameters(), max_norm)))
+        opt.step()
+        losses.append(float(loss))
+    tensors.update({f"after.{k}": v for k, v in state(model).items()})
+    tensors.update({"expect.losses": torch.tensor(losses, dtype=torch.float64), "expect.norms": torch.tensor(norms, dtype=torch.float64),
+                    "lrs": torch.tensor(lrs, dtype=torch.float64), "max_norm": torch.tensor([max_norm], dtype=torch.float64)})
+    save_file(tensors, str(out / f"steps-{name}.safetensors"))
+
+
 def schedules(out, epochs=30, steps=196, lr=1e-3):
     """The learning rate CosineAnnealingLR gives, stepped once per epoch (T_max = epochs) and once per
     step (T_max = epochs * steps): what each epoch / step trains with."""
@@ -221,6 +252,11 @@ def main():
             torch.manual_seed(8)
             name = f"resnet18-{'bn' if bn else 'none'}-{cond}{'-' + red if red else ''}"
             case(name, Resnet18(bn, 0.25, cond, 1.0), lam, red, out, 8)
+    for cond, lam, red in [("baseline", 0.0, ""), ("penalty", 1e-3, "batch_sum"), ("conservation", 0.0, "")]:
+        torch.manual_seed(9)
+        steps_case(f"pipeline-{cond}", Pipeline(2, 64, cond, 64.0), lam, red, out, 32)
+    torch.manual_seed(10)
+    steps_case("resnet18-bn-baseline", Resnet18(True, 0.25, "baseline", 1.0), 0.0, "", out, 8)
     print(f"wrote {len(list(out.glob('*.safetensors')))} cases to {out}")
 
 
