@@ -39,6 +39,14 @@ enum Command {
     Report(cmd::report::ReportArgs),
     /// Print the tables of finished results, optionally as Markdown.
     Tables(cmd::tables::TablesArgs),
+    /// One worker of `reproduce --jobs N` (started by it, not by hand).
+    #[command(hide = true)]
+    Worker {
+        /// The request the run wrote.
+        request: std::path::PathBuf,
+        /// This worker's number.
+        index: usize,
+    },
 }
 
 fn main() -> ExitCode {
@@ -52,6 +60,7 @@ fn main() -> ExitCode {
         Command::Robot { args } => cmd::robot::delegate(&args),
         Command::Report(a) => cmd::report::run(a),
         Command::Tables(a) => cmd::tables::run(a),
+        Command::Worker { request, index } => cmd::reproduce::worker(&request, index),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -82,6 +82,17 @@ impl WorkLock {
         }
         Ok(WorkLock { _file: file })
     }
+
+    /// Take the lock `name` under `dir` if no other process holds it; `None` if one does.
+    pub fn try_acquire(dir: &Path, name: &str) -> std::io::Result<Option<WorkLock>> {
+        std::fs::create_dir_all(dir)?;
+        let file = std::fs::OpenOptions::new().create(true).truncate(false).write(true).open(dir.join(format!("{name}.lock")))?;
+        match file.try_lock() {
+            Ok(()) => Ok(Some(WorkLock { _file: file })),
+            Err(std::fs::TryLockError::WouldBlock) => Ok(None),
+            Err(std::fs::TryLockError::Error(e)) => Err(e),
+        }
+    }
 }
 
 #[cfg(test)]

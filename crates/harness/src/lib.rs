@@ -15,6 +15,7 @@ pub mod error;
 pub mod menagerie;
 pub mod robot;
 pub mod run;
+pub mod workers;
 
 pub use error::HarnessError;
 pub use run::{Outcome, Request, reproduce};

@@ -64,7 +64,7 @@ pub fn check_libmujoco() -> Result<(), HarnessError> {
 /// must not leave `ecnp-robot` running on, re-parented to init, writing beside a rerun. The child
 /// asks the kernel for SIGKILL when its parent dies (`PR_SET_PDEATHSIG`, checked against a parent
 /// that died before the request took effect) and runs in its own process group.
-fn die_with_parent(cmd: &mut Command) {
+pub(crate) fn die_with_parent(cmd: &mut Command) {
     use std::os::unix::process::CommandExt;
     let parent = std::process::id() as libc::pid_t;
     cmd.process_group(0);

@@ -13,7 +13,7 @@ use crate::error::HarnessError;
 use crate::robot::{self, RobotRun};
 
 /// What to reproduce, where, and how.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Request {
     /// The selection as given (`all`, or comma-separated ids): named in the run's header line, and
     /// `all` builds the report.
@@ -30,8 +30,14 @@ pub struct Request {
     pub data_dir: Option<PathBuf>,
     /// The Menagerie Panda folder for the robot (None: `$ECNP_MENAGERIE_DIR`).
     pub model_dir: Option<PathBuf>,
-    /// Device and threads.
+    /// Device and threads (per model).
     pub compute: Compute,
+    /// Worker processes that train and evaluate the vision models side by side, each one model at
+    /// a time with `compute`'s threads ([`crate::workers`]); 1 trains in this process.
+    pub jobs: usize,
+    /// The program that runs a worker (`<it> worker <request.json> <index>`): the `ecnp` binary.
+    /// Needed only when `jobs > 1`.
+    pub worker_exe: Option<PathBuf>,
 }
 
 /// What a run produced.
@@ -134,54 +140,104 @@ fn resolve(req: &Request, ids: &[&str], fingerprint: &str) -> Result<Vec<Resolve
     Ok(out)
 }
 
-fn run_vision(req: &Request, plan: &Plan, progress: &mut dyn Progress) -> Result<Vec<AnyResult>, HarnessError> {
-    // Parse every file first, so a bad file fails before the data is even loaded.
-    let ids: Vec<&str> = plan.vision.iter().map(|e| e.id).collect();
-    let sources: &[&str] = match plan.theory.map(|e| e.engine) {
-        Some(Engine::Theory { sources }) => sources,
-        _ => &[],
-    };
-    resolve(req, &ids, "")?;
-    resolve(req, sources, "")?;
-    let (device, threads) = req.compute.setup()?;
-    // Nothing given and nothing in the user cache: fetch it there (checked, resumable, atomic).
-    let loc = ecnp_vision::data::resolve(req.data_dir.as_deref());
-    if loc.origin == "user cache" && ecnp_vision::data::Source::find(&loc.path, loc.origin).is_err() {
-        let origin = ecnp_vision::data::fetch::CifarOrigin::from_env();
-        progress.line(&format!("CIFAR-10 is not in the user cache: fetching {} into {}", origin.location, ecnp_vision::data::cache_root().display()));
-        ecnp_vision::data::fetch::fetch(&ecnp_vision::data::cache_root(), &origin, progress)?;
+/// What the vision engine needs for a request: the experiments resolved against the data, the data,
+/// the device.
+pub(crate) struct VisionSetup {
+    pub(crate) cifar: ecnp_vision::data::Cifar10,
+    pub(crate) norm: ecnp_vision::data::Normalization,
+    pub(crate) fingerprint: String,
+    pub(crate) resolved: Vec<Resolved>,
+    pub(crate) theory_sources: Vec<Resolved>,
+    pub(crate) device: tch::Device,
+    pub(crate) threads: i32,
+    source: PathBuf,
+}
+
+impl VisionSetup {
+    /// Check every file of the request's vision experiments (before the data is even loaded), set
+    /// the device up, find or fetch CIFAR-10, and resolve the experiments against it.
+    pub(crate) fn load(req: &Request, progress: &mut dyn Progress) -> Result<VisionSetup, HarnessError> {
+        let plan = Plan::new(&req.selection)?;
+        let ids: Vec<&str> = plan.vision.iter().map(|e| e.id).collect();
+        let sources: &[&str] = match plan.theory.map(|e| e.engine) {
+            Some(Engine::Theory { sources }) => sources,
+            _ => &[],
+        };
+        resolve(req, &ids, "")?;
+        resolve(req, sources, "")?;
+        let (device, threads) = req.compute.setup()?;
+        // Nothing given and nothing in the user cache: fetch it there (checked, resumable, atomic).
+        let loc = ecnp_vision::data::resolve(req.data_dir.as_deref());
+        if loc.origin == "user cache" && ecnp_vision::data::Source::find(&loc.path, loc.origin).is_err() {
+            let origin = ecnp_vision::data::fetch::CifarOrigin::from_env();
+            progress.line(&format!("CIFAR-10 is not in the user cache: fetching {} into {}", origin.location, ecnp_vision::data::cache_root().display()));
+            ecnp_vision::data::fetch::fetch(&ecnp_vision::data::cache_root(), &origin, progress)?;
+        }
+        let (source, cifar) = ecnp_vision::data::load(req.data_dir.as_deref())?;
+        let norm = cifar.train.channel_stats();
+        let fingerprint = reproduce::fingerprint(&cifar);
+        let resolved = resolve(req, &ids, &fingerprint)?;
+        let theory_sources = resolve(req, sources, &fingerprint)?;
+        Ok(VisionSetup { cifar, norm, fingerprint, resolved, theory_sources, device, threads, source: source.path().to_path_buf() })
     }
-    let (source, cifar) = ecnp_vision::data::load(req.data_dir.as_deref())?;
-    let norm = cifar.train.channel_stats();
-    let fingerprint = reproduce::fingerprint(&cifar);
-    let resolved = resolve(req, &ids, &fingerprint)?;
-    let theory_sources = resolve(req, sources, &fingerprint)?;
+
+    /// The engine's context for this setup.
+    pub(crate) fn context<'a>(&'a self, req: &Request, progress: &'a mut dyn Progress) -> Context<'a> {
+        Context {
+            out: req.out.clone(),
+            data: &self.cifar,
+            norm: self.norm,
+            fingerprint: self.fingerprint.clone(),
+            device: self.device,
+            threads: self.threads,
+            progress,
+        }
+    }
+}
+
+fn run_vision(req: &Request, plan: &Plan, progress: &mut dyn Progress) -> Result<Vec<AnyResult>, HarnessError> {
+    let setup = VisionSetup::load(req, progress)?;
     progress.line(&format!(
-        "ecnp reproduce {} · preset {} · data {} · {:?} · {threads} threads · out {}",
+        "ecnp reproduce {} · preset {} · data {} · {:?} · {} threads per model · {} job{} · out {}",
         req.selection,
         req.preset,
-        source.path().display(),
-        device,
+        setup.source.display(),
+        setup.device,
+        setup.threads,
+        req.jobs,
+        if req.jobs == 1 { "" } else { "s" },
         req.out.display()
     ));
-    let mut ctx = Context { out: req.out.clone(), data: &cifar, norm, fingerprint, device, threads, progress };
-    let todo = reproduce::plan(&ctx, &resolved)?;
-    ctx.progress.line(&format!(
-        "plan: {} models, {} already trained, {} to train (≈ {}, from a calibration of each architecture's training step here), then the evaluations",
+    let todo = {
+        let ctx = setup.context(req, progress);
+        reproduce::plan(&ctx, &setup.resolved)?
+    };
+    let parallel = if req.jobs > 1 { format!(", {} at a time", req.jobs) } else { String::new() };
+    progress.line(&format!(
+        "plan: {} models, {} already trained, {} to train (≈ {} of training one at a time{parallel}, from a calibration of each architecture's training step here), then the evaluations",
         todo.models,
         todo.reused,
         todo.models - todo.reused,
         human(todo.train_seconds)
     ));
+    if req.jobs > 1 && !setup.resolved.is_empty() {
+        // A worker that failed (killed, out of memory) leaves its model to this run's pass below,
+        // which resumes it from its snapshot; an error of the work itself recurs there, in full.
+        if let Err(e) = crate::workers::run_workers(req, progress) {
+            progress.line(&format!("{e}"));
+            progress.line("this run makes what the workers left");
+        }
+    }
+    let mut ctx = setup.context(req, progress);
     let mut results = vec![];
-    for r in &resolved {
+    for r in &setup.resolved {
         if !r.changes.is_empty() {
             ctx.progress.line(&format!("{}: preset {} changes: {}", r.spec.name, r.preset, r.changes.join("; ")));
         }
         results.push(AnyResult::Vision(reproduce::run(&mut ctx, r)?));
     }
     if plan.theory.is_some() {
-        results.push(AnyResult::Theory(reproduce::run_theory(&mut ctx, &theory_sources)?));
+        results.push(AnyResult::Theory(reproduce::run_theory(&mut ctx, &setup.theory_sources)?));
     }
     Ok(results)
 }

@@ -23,6 +23,8 @@ fn request(selection: &str, data: &Path, out: &Path) -> Request {
         data_dir: Some(data.to_path_buf()),
         model_dir: None,
         compute: Compute { device: DeviceChoice::Cpu, threads: Some(2) },
+        jobs: 1,
+        worker_exe: None,
     }
 }
 

@@ -3,12 +3,14 @@
 use std::fmt;
 use std::str::FromStr;
 
+use serde::{Deserialize, Serialize};
 use tch::Device;
 
 use crate::error::VisionError;
 
 /// Which device to compute on.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum DeviceChoice {
     /// CUDA when libtorch sees a GPU, else the CPU.
     #[default]
@@ -48,7 +50,7 @@ impl FromStr for DeviceChoice {
 }
 
 /// The compute settings of a run.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Compute {
     /// The device.
     pub device: DeviceChoice,

@@ -254,6 +254,106 @@ pub fn check_result_slot(out: &Path, name: &str, key: &str) -> Result<(), Vision
     }
 }
 
+/// The test images an experiment evaluates on, and their tag in cell labels.
+struct TestSet {
+    images: Tensor,
+    labels: Tensor,
+    /// `testall`, or `test<n>pc` for the first n images of each class.
+    tag: String,
+}
+
+impl TestSet {
+    fn new(ctx: &Context<'_>, r: &Resolved) -> TestSet {
+        let (images, labels) = ctx.tensors(&subset(&ctx.data.test, r.test_per_class));
+        let tag = match r.test_per_class {
+            Some(n) => format!("test{n}pc"),
+            None => "testall".into(),
+        };
+        TestSet { images, labels, tag }
+    }
+}
+
+/// One model of an experiment, made whole: trained (or reused) and every cell of the experiment
+/// evaluated on it, with its clean boundary RMS, in `evals/<key>.json`. The caller holds the
+/// model's lock.
+fn model_and_cells(ctx: &mut Context<'_>, r: &Resolved, job: &ModelJob, test: &TestSet, tag: &str) -> Result<(ModelMeta, EvalCache), VisionError> {
+    let (meta, net) = ensure_model(ctx, job, r.preset.name(), (&test.images, &test.labels), tag)?;
+    let mut done = EvalCache::read(&ctx.out, &meta.key);
+    let label = |c: &Cell| format!("{}/{}", c.label(&meta.key), test.tag);
+    let missing: Vec<&Cell> = r.cells.iter().filter(|c| !done.accuracy.contains_key(&label(c))).collect();
+    // Every model's clean boundary RMS is measured once and kept beside its accuracies: the
+    // result records it, and SNR-matched cells scale σ at each boundary by it.
+    let need_rms = !done.boundary_rms.contains_key(&test.tag);
+    if !missing.is_empty() || need_rms {
+        let t0 = Instant::now();
+        let front = eval::front(net.as_ref(), &job.config.condition, &test.images, &test.labels, r.spec.eval.batch);
+        if need_rms {
+            let rms = eval::boundary_rms(net.as_ref(), &job.config.condition, &front)?;
+            done.boundary_rms.insert(test.tag.clone(), rms);
+        }
+        let rms = &done.boundary_rms[&test.tag];
+        let mut measured = vec![];
+        for c in &missing {
+            let seed = eval::cell_seed(job.config.seed, &meta.key, c);
+            let scale = c.snr_matched.then_some(rms.as_slice());
+            measured.push((label(c), eval::accuracy(net.as_ref(), &job.config.condition, &front, c, scale, seed)?));
+        }
+        done.accuracy.extend(measured);
+        done.write(&ctx.out, &meta.key)?;
+        let extra = if need_rms { " (and the clean boundary RMS)" } else { "" };
+        ctx.say(&format!("    evaluated {} cells{extra} in {:.1} s", missing.len(), t0.elapsed().as_secs_f64()));
+    }
+    Ok((meta, done))
+}
+
+/// What a worker pass did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct WorkDone {
+    /// Models this pass trained or evaluated.
+    pub made: usize,
+    /// Models already whole (trained, every cell evaluated).
+    pub whole: usize,
+    /// Models another process held (it is making them).
+    pub busy: usize,
+}
+
+/// A worker's pass over experiment `r`: every model not yet whole and not held by another process
+/// is claimed (its lock taken without waiting), trained and evaluated; a model held elsewhere is
+/// left to its holder. A lock dies with its process, so a dead worker's models are claimed by the
+/// next pass. No result file is written: the run that started the workers assembles them.
+pub fn work(ctx: &mut Context<'_>, r: &Resolved) -> Result<WorkDone, VisionError> {
+    for sub in ["models", "evals"] {
+        ecnp_core::io::remove_stale_temporaries(&ctx.out.join(sub));
+    }
+    let test = TestSet::new(ctx, r);
+    let mut done = WorkDone::default();
+    for (i, job) in r.models.iter().enumerate() {
+        let key = job.config.key();
+        if is_whole(ctx, r, job, &test) {
+            done.whole += 1;
+            continue;
+        }
+        let Some(_lock) = ecnp_core::io::WorkLock::try_acquire(&ctx.out.join("locks"), &key).map_err(VisionError::io(ctx.out.join("locks")))? else {
+            done.busy += 1;
+            continue;
+        };
+        let tag = format!("[{} {}/{}]", r.spec.name, i + 1, r.models.len());
+        model_and_cells(ctx, r, job, &test, &tag)?;
+        done.made += 1;
+    }
+    Ok(done)
+}
+
+/// Whether `job`'s model exists with every cell of `r` and its boundary RMS evaluated.
+fn is_whole(ctx: &Context<'_>, r: &Resolved, job: &ModelJob, test: &TestSet) -> bool {
+    let key = job.config.key();
+    if !checkpoint::exists(&ctx.out, &key) {
+        return false;
+    }
+    let done = EvalCache::read(&ctx.out, &key);
+    done.boundary_rms.contains_key(&test.tag) && r.cells.iter().all(|c| done.accuracy.contains_key(&format!("{}/{}", c.label(&key), test.tag)))
+}
+
 /// Run a resolved experiment and write its result files; returns the result.
 pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, VisionError> {
     let key = spec_key(&r.spec);
@@ -261,12 +361,7 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
     for sub in ["models", "evals", "results"] {
         ecnp_core::io::remove_stale_temporaries(&ctx.out.join(sub));
     }
-    let test_split = subset(&ctx.data.test, r.test_per_class);
-    let (tx, ty) = ctx.tensors(&test_split);
-    let test_tag = match r.test_per_class {
-        Some(n) => format!("test{n}pc"),
-        None => "testall".into(),
-    };
+    let test = TestSet::new(ctx, r);
     let mut rows = vec![];
     let mut boundary_rms = BTreeMap::new();
     let mut parameters = BTreeMap::new();
@@ -280,34 +375,10 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
             ctx.progress.line(&format!("{tag} waiting for another run on {} to finish model {key}", ctx.out.display()))
         })
         .map_err(VisionError::io(ctx.out.join("locks")))?;
-        let (meta, net) = ensure_model(ctx, job, r.preset.name(), (&tx, &ty), &tag)?;
+        let (meta, done) = model_and_cells(ctx, r, job, &test, &tag)?;
         parameters.insert(meta.key.clone(), job.config.arch.parameters());
-        let mut done = EvalCache::read(&ctx.out, &meta.key);
-        let label = |c: &Cell| format!("{}/{test_tag}", c.label(&meta.key));
-        let missing: Vec<&Cell> = r.cells.iter().filter(|c| !done.accuracy.contains_key(&label(c))).collect();
-        // Every model's clean boundary RMS is measured once and kept beside its accuracies: the
-        // result records it, and SNR-matched cells scale σ at each boundary by it.
-        let need_rms = !done.boundary_rms.contains_key(&test_tag);
-        if !missing.is_empty() || need_rms {
-            let t0 = Instant::now();
-            let front = eval::front(net.as_ref(), &job.config.condition, &tx, &ty, r.spec.eval.batch);
-            if need_rms {
-                let rms = eval::boundary_rms(net.as_ref(), &job.config.condition, &front)?;
-                done.boundary_rms.insert(test_tag.clone(), rms);
-            }
-            let rms = &done.boundary_rms[&test_tag];
-            let mut measured = vec![];
-            for c in &missing {
-                let seed = eval::cell_seed(job.config.seed, &meta.key, c);
-                let scale = c.snr_matched.then_some(rms.as_slice());
-                measured.push((label(c), eval::accuracy(net.as_ref(), &job.config.condition, &front, c, scale, seed)?));
-            }
-            done.accuracy.extend(measured);
-            done.write(&ctx.out, &meta.key)?;
-            let extra = if need_rms { " (and the clean boundary RMS)" } else { "" };
-            ctx.say(&format!("    evaluated {} cells{extra} in {:.1} s", missing.len(), t0.elapsed().as_secs_f64()));
-        }
-        let rms = done.boundary_rms[&test_tag].clone();
+        let label = |c: &Cell| format!("{}/{}", c.label(&meta.key), test.tag);
+        let rms = done.boundary_rms[&test.tag].clone();
         boundary_rms.insert(meta.key.clone(), rms.clone());
         for c in &r.cells {
             let clean_cell = Cell { sigma: 0.0, ..(*c).clone() };
@@ -329,7 +400,7 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
         seeds: r.spec.train.seeds.clone(),
         epochs: first.map(|c| c.epochs).unwrap_or(0),
         train_images: first.map(|c| c.train_per_class.map(|n| n * 10).unwrap_or(ctx.data.train.len())).unwrap_or(0),
-        test_images: test_split.len(),
+        test_images: test.images.size()[0] as usize,
         normalization: (ctx.norm.mean, ctx.norm.std),
         device: format!("{:?}", ctx.device),
         threads: ctx.threads,

@@ -1,6 +1,6 @@
 //! `ecnp reproduce`: run experiments end to end and print the paper's tables beside ours.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Result;
 use clap::Args;
@@ -32,12 +32,19 @@ pub struct ReproduceArgs {
     /// Menagerie franka_emika_panda folder for Experiment 5 (default: $ECNP_MENAGERIE_DIR).
     #[arg(long)]
     pub model_dir: Option<PathBuf>,
+    /// Worker processes training models side by side, each with --threads (default: the cores
+    /// divided by --threads, on the CPU; 1 with CUDA).
+    #[arg(long)]
+    pub jobs: Option<usize>,
     #[command(flatten)]
     pub run: RunArgs,
 }
 
 /// Run `reproduce`.
 pub fn run(a: ReproduceArgs) -> Result<()> {
+    let compute = a.run.compute();
+    let jobs = a.jobs.unwrap_or_else(|| ecnp_harness::workers::default_jobs(&compute));
+    anyhow::ensure!(jobs >= 1, "--jobs must be at least 1, got 0");
     let request = Request {
         selection: a.experiment,
         preset: a.preset,
@@ -46,8 +53,16 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
         seeds: a.seeds,
         data_dir: a.run.data_dir.clone(),
         model_dir: a.model_dir,
-        compute: a.run.compute(),
+        compute,
+        jobs,
+        worker_exe: Some(std::env::current_exe()?),
     };
     ecnp_harness::reproduce(&request, &mut Console::new())?;
+    Ok(())
+}
+
+/// Run one worker of `reproduce --jobs N`: its lines go to stdout, which the run reads.
+pub fn worker(request: &Path, index: usize) -> Result<()> {
+    ecnp_harness::workers::work(request, index, &mut Console::new())?;
     Ok(())
 }

@@ -1,0 +1,116 @@
+//! Parallel workers on one machine (`reproduce --jobs N`).
+//!
+//! Every sweep is a set of independent models keyed by their config hash. With `jobs > 1`, the run
+//! starts N worker processes (`ecnp worker <request.json> <index>`), each of which walks the
+//! plan's models and claims the next one that is neither whole nor held: its lock taken without
+//! waiting ([`ecnp_core::io::WorkLock::try_acquire`]), it is trained (or resumed from its epoch
+//! snapshot) and evaluated, one model at a time, with the request's threads. A lock dies with its
+//! process, so a killed worker's model goes to whichever worker reaches it next, from its last
+//! snapshot. Once every worker has finished, the run itself goes through the experiments as with
+//! one job: everything is there, so it only assembles the results (and runs the theory and the
+//! robot, which are not split). The workers die with the run (`PR_SET_PDEATHSIG`).
+
+use std::io::BufRead;
+use std::path::Path;
+use std::process::{Command, Stdio};
+
+use ecnp_core::Progress;
+use ecnp_vision::compute::{Compute, DeviceChoice};
+
+use crate::error::HarnessError;
+use crate::run::Request;
+
+/// The subcommand of the worker program that runs [`work`].
+pub const SUBCOMMAND: &str = "worker";
+
+/// The default number of jobs for `compute` on this machine: on the CPU, the cores divided by the
+/// threads per model (at least 1); with CUDA, 1 (several jobs share one GPU only when asked).
+///
+/// Measured on the 2-core development machine: one 2-thread depth-2 model trains at 1,219 img/s,
+/// two 1-thread models side by side at 788 + 770 = 1,558 img/s (1.28×): a model this small does not
+/// scale across threads, so cores are best spent on models.
+pub fn default_jobs(compute: &Compute) -> usize {
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    match compute.device {
+        DeviceChoice::Cuda => 1,
+        _ => match compute.threads {
+            Some(t) if t >= 1 => (cores / t as usize).max(1),
+            _ => 1,
+        },
+    }
+}
+
+/// Start `req.jobs` workers on `req`, stream their lines to `progress` (prefixed `w<i>`), and wait
+/// for all of them. An error names every worker that failed; what the others finished is kept.
+pub fn run_workers(req: &Request, progress: &mut dyn Progress) -> Result<(), HarnessError> {
+    let exe = req.worker_exe.as_deref().ok_or_else(|| HarnessError::Request("--jobs > 1 needs the ecnp binary to start its workers".into()))?;
+    let dir = req.out.join("locks");
+    std::fs::create_dir_all(&dir).map_err(|source| HarnessError::Io { path: dir.clone(), source })?;
+    let path = dir.join(format!("request-{}.json", std::process::id()));
+    let worker_req = Request { jobs: 1, worker_exe: None, ..req.clone() };
+    let json = serde_json::to_vec_pretty(&worker_req).expect("a request serialises");
+    ecnp_core::io::write_atomic(&path, &json).map_err(|source| HarnessError::Io { path: path.clone(), source })?;
+    let result = spawn_and_wait(exe, &path, req.jobs, progress);
+    let _ = std::fs::remove_file(&path);
+    result
+}
+
+fn spawn_and_wait(exe: &Path, request: &Path, jobs: usize, progress: &mut dyn Progress) -> Result<(), HarnessError> {
+    let (tx, rx) = std::sync::mpsc::channel::<(usize, String)>();
+    let mut children = vec![];
+    let mut readers = vec![];
+    for i in 0..jobs {
+        let mut cmd = Command::new(exe);
+        cmd.arg(SUBCOMMAND).arg(request).arg(i.to_string()).stdout(Stdio::piped()).stderr(Stdio::piped());
+        crate::robot::die_with_parent(&mut cmd);
+        let mut child = cmd.spawn().map_err(|e| HarnessError::Request(format!("{}: cannot start worker {i}: {e}", exe.display())))?;
+        for stream in
+            [child.stdout.take().map(|s| Box::new(s) as Box<dyn std::io::Read + Send>), child.stderr.take().map(|s| Box::new(s) as _)].into_iter().flatten()
+        {
+            let tx = tx.clone();
+            readers.push(std::thread::spawn(move || {
+                for line in std::io::BufReader::new(stream).lines().map_while(Result::ok) {
+                    let _ = tx.send((i, line));
+                }
+            }));
+        }
+        children.push(child);
+    }
+    drop(tx);
+    let mut last_error = vec![String::new(); jobs];
+    for (i, line) in rx {
+        if !line.trim().is_empty() {
+            last_error[i] = line.clone();
+        }
+        progress.line(&format!("w{i} {line}"));
+    }
+    for r in readers {
+        let _ = r.join();
+    }
+    let mut failed = vec![];
+    for (i, mut c) in children.into_iter().enumerate() {
+        let status = c.wait().map_err(|e| HarnessError::Request(format!("worker {i}: {e}")))?;
+        if !status.success() {
+            failed.push(format!("worker {i} ({status}): {}", last_error[i]));
+        }
+    }
+    if failed.is_empty() { Ok(()) } else { Err(HarnessError::Request(format!("{}; what the workers finished is kept", failed.join("; ")))) }
+}
+
+/// A worker: read the request at `path` and make every model of its vision experiments that no
+/// other process holds ([`ecnp_vision::reproduce::work`]).
+pub fn work(path: &Path, index: usize, progress: &mut dyn Progress) -> Result<(), HarnessError> {
+    let bytes = std::fs::read(path).map_err(|source| HarnessError::Io { path: path.to_path_buf(), source })?;
+    let req: Request = serde_json::from_slice(&bytes).map_err(|e| HarnessError::Request(format!("{}: not a worker request ({e})", path.display())))?;
+    let setup = crate::run::VisionSetup::load(&req, progress)?;
+    let mut ctx = setup.context(&req, progress);
+    let mut total = ecnp_vision::reproduce::WorkDone::default();
+    for r in &setup.resolved {
+        let d = ecnp_vision::reproduce::work(&mut ctx, r)?;
+        total.made += d.made;
+        total.whole += d.whole;
+        total.busy += d.busy;
+    }
+    ctx.progress.line(&format!("worker {index} done: made {}, found {} whole, left {} to other workers", total.made, total.whole, total.busy));
+    Ok(())
+}
