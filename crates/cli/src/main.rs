@@ -39,6 +39,9 @@ enum Command {
     Report(cmd::report::ReportArgs),
     /// Print the tables of finished results, optionally as Markdown.
     Tables(cmd::tables::TablesArgs),
+    /// Sweeps on a Slurm cluster: `submit` (a job array, one task per model), `status`.
+    #[command(subcommand)]
+    Slurm(cmd::slurm::SlurmCommand),
     /// One worker of `reproduce --jobs N` (started by it, not by hand).
     #[command(hide = true)]
     Worker {
@@ -60,6 +63,7 @@ fn main() -> ExitCode {
         Command::Robot { args } => cmd::robot::delegate(&args),
         Command::Report(a) => cmd::report::run(a),
         Command::Tables(a) => cmd::tables::run(a),
+        Command::Slurm(c) => cmd::slurm::run(c),
         Command::Worker { request, index } => cmd::reproduce::worker(&request, index),
     };
     match result {

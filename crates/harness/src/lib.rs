@@ -15,6 +15,7 @@ pub mod error;
 pub mod menagerie;
 pub mod robot;
 pub mod run;
+pub mod slurm;
 pub mod workers;
 
 pub use error::HarnessError;

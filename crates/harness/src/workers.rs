@@ -99,18 +99,25 @@ fn spawn_and_wait(exe: &Path, request: &Path, jobs: usize, progress: &mut dyn Pr
 
 /// A worker: read the request at `path` and make every model of its vision experiments that no
 /// other process holds ([`ecnp_vision::reproduce::work`]).
-pub fn work(path: &Path, index: usize, progress: &mut dyn Progress) -> Result<(), HarnessError> {
-    let bytes = std::fs::read(path).map_err(|source| HarnessError::Io { path: path.to_path_buf(), source })?;
-    let req: Request = serde_json::from_slice(&bytes).map_err(|e| HarnessError::Request(format!("{}: not a worker request ({e})", path.display())))?;
+///
+/// With `only`, it makes that one model (by key) for every experiment that contains it.
+pub fn work(path: &Path, index: usize, only: Option<&str>, progress: &mut dyn Progress) -> Result<(), HarnessError> {
+    let req = read_request(path)?;
     let setup = crate::run::VisionSetup::load(&req, progress)?;
     let mut ctx = setup.context(&req, progress);
     let mut total = ecnp_vision::reproduce::WorkDone::default();
     for r in &setup.resolved {
-        let d = ecnp_vision::reproduce::work(&mut ctx, r)?;
+        let d = ecnp_vision::reproduce::work(&mut ctx, r, only)?;
         total.made += d.made;
         total.whole += d.whole;
         total.busy += d.busy;
     }
     ctx.progress.line(&format!("worker {index} done: made {}, found {} whole, left {} to other workers", total.made, total.whole, total.busy));
     Ok(())
+}
+
+/// Read a request written by [`run_workers`] or `slurm submit`.
+pub fn read_request(path: &Path) -> Result<Request, HarnessError> {
+    let bytes = std::fs::read(path).map_err(|source| HarnessError::Io { path: path.to_path_buf(), source })?;
+    serde_json::from_slice(&bytes).map_err(|e| HarnessError::Request(format!("{}: not a run request ({e})", path.display())))
 }

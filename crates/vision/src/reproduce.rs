@@ -321,7 +321,9 @@ pub struct WorkDone {
 /// is claimed (its lock taken without waiting), trained and evaluated; a model held elsewhere is
 /// left to its holder. A lock dies with its process, so a dead worker's models are claimed by the
 /// next pass. No result file is written: the run that started the workers assembles them.
-pub fn work(ctx: &mut Context<'_>, r: &Resolved) -> Result<WorkDone, VisionError> {
+///
+/// With `only`, the pass is limited to that model (a Slurm array task's one model).
+pub fn work(ctx: &mut Context<'_>, r: &Resolved, only: Option<&str>) -> Result<WorkDone, VisionError> {
     for sub in ["models", "evals"] {
         ecnp_core::io::remove_stale_temporaries(&ctx.out.join(sub));
     }
@@ -329,6 +331,9 @@ pub fn work(ctx: &mut Context<'_>, r: &Resolved) -> Result<WorkDone, VisionError
     let mut done = WorkDone::default();
     for (i, job) in r.models.iter().enumerate() {
         let key = job.config.key();
+        if only.is_some_and(|k| k != key) {
+            continue;
+        }
         if is_whole(ctx, r, job, &test) {
             done.whole += 1;
             continue;
@@ -448,6 +453,8 @@ pub struct Plan {
     pub reused: usize,
     /// Estimated training time of the rest, seconds (from [`step_seconds`] measured here).
     pub train_seconds: f64,
+    /// The models to train, in the order the run meets them: key and estimated seconds.
+    pub to_train: Vec<(String, f64)>,
 }
 
 /// Seconds per training step of `config`'s model on `device`: the median of three timed steps
@@ -480,7 +487,7 @@ pub fn step_seconds(config: &crate::train::TrainConfig, device: Device) -> Resul
 /// batch size.
 pub fn plan(ctx: &Context<'_>, experiments: &[Resolved]) -> Result<Plan, VisionError> {
     let mut seen = std::collections::BTreeSet::new();
-    let (mut models, mut reused, mut train_seconds) = (0, 0, 0.0);
+    let (mut models, mut reused, mut train_seconds, mut to_train) = (0, 0, 0.0, vec![]);
     let mut calibrated: BTreeMap<String, f64> = BTreeMap::new();
     for r in experiments {
         for job in &r.models {
@@ -503,10 +510,12 @@ pub fn plan(ctx: &Context<'_>, experiments: &[Resolved]) -> Result<Plan, VisionE
                 }
             };
             let images = job.config.train_per_class.map_or(ctx.data.train.len(), |n| n * 10);
-            train_seconds += per_step * (images.div_ceil(job.config.batch_size) * job.config.epochs) as f64;
+            let seconds = per_step * (images.div_ceil(job.config.batch_size) * job.config.epochs) as f64;
+            train_seconds += seconds;
+            to_train.push((key, seconds));
         }
     }
-    Ok(Plan { models, reused, train_seconds })
+    Ok(Plan { models, reused, train_seconds, to_train })
 }
 
 /// The noise levels the theory is measured at.

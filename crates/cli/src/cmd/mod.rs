@@ -7,5 +7,6 @@ pub mod eval;
 pub mod report;
 pub mod reproduce;
 pub mod robot;
+pub mod slurm;
 pub mod tables;
 pub mod train;

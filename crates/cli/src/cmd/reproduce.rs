@@ -63,6 +63,6 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
 
 /// Run one worker of `reproduce --jobs N`: its lines go to stdout, which the run reads.
 pub fn worker(request: &Path, index: usize) -> Result<()> {
-    ecnp_harness::workers::work(request, index, &mut Console::new())?;
+    ecnp_harness::workers::work(request, index, None, &mut Console::new())?;
     Ok(())
 }

@@ -1,0 +1,265 @@
+//! Slurm job arrays: one array task per model to train, then one job that assembles the results.
+//!
+//! `submit` resolves the request here (every file checked, the data found, the keys computed),
+//! calibrates the training step as `reproduce`'s plan does, and writes a submission folder
+//! `<out>/slurm/<id>/`:
+//! * `request.json`: the request with absolute paths, read by every job;
+//! * `models.txt`: the keys of the models to train, one per line: task i trains line i;
+//! * `train.sbatch`: the array (`--cpus-per-task` = threads per model, `--mem`, `--time` from the
+//!   calibration, `--gres=gpu:1` with CUDA); each task writes its exit code to `status/<i>`;
+//! * `finish.sbatch`: `reproduce` of the same request (everything is there, so it evaluates what is
+//!   missing and writes the results, and the report for `all`), submitted with
+//!   `--dependency=afterok:<array>`.
+//!
+//! The tasks share `<out>` through the per-model locks, so a task that Slurm requeues, or that
+//! runs while another run works on the same folder, resumes or reuses instead of duplicating. A
+//! failed task's model is made again by rerunning `submit` (it lists only what is missing).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use ecnp_core::Progress;
+use ecnp_vision::compute::DeviceChoice;
+
+use crate::error::HarnessError;
+use crate::run::{Request, VisionSetup};
+
+/// Settings of a submission beyond the request.
+#[derive(Clone, Debug)]
+pub struct SubmitOptions {
+    /// Memory per task (`--mem`), e.g. `8G`.
+    pub mem: String,
+    /// Time limit per task in minutes (None: twice the calibrated estimate of the slowest model,
+    /// plus 10 minutes).
+    pub task_minutes: Option<u64>,
+    /// Time limit of the finishing job in minutes.
+    pub finish_minutes: u64,
+    /// Further `#SBATCH` options, written as given (`--partition=gpu`, `--account=x`).
+    pub extra: Vec<String>,
+    /// Write the folder and print the commands, submit nothing.
+    pub dry_run: bool,
+    /// The `ecnp` binary the jobs run.
+    pub exe: PathBuf,
+    /// The `sbatch` to call.
+    pub sbatch: PathBuf,
+}
+
+/// What `submit` wrote and submitted.
+#[derive(Clone, Debug)]
+pub struct Submission {
+    /// The submission folder.
+    pub dir: PathBuf,
+    /// Array tasks (models to train).
+    pub tasks: usize,
+    /// The array's job id (None: dry run, or nothing to train).
+    pub train_job: Option<String>,
+    /// The finishing job's id (None: dry run).
+    pub finish_job: Option<String>,
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> HarnessError + '_ {
+    move |source| HarnessError::Io { path: path.to_path_buf(), source }
+}
+
+fn absolute(p: &Path) -> Result<PathBuf, HarnessError> {
+    std::path::absolute(p).map_err(io(p))
+}
+
+/// A shell word: single-quoted, so that no path or option is split or expanded.
+fn quote(s: &str) -> String {
+    format!("'{}'", s.replace('\'', r"'\''"))
+}
+
+/// Write and (unless a dry run) submit the job array and the finishing job for `req`.
+pub fn submit(req: &Request, opts: &SubmitOptions, progress: &mut dyn Progress) -> Result<Submission, HarnessError> {
+    let out = absolute(&req.out)?;
+    let req = Request {
+        out: out.clone(),
+        data_dir: req.data_dir.as_deref().map(absolute).transpose()?,
+        experiments_dir: Some(match &req.experiments_dir {
+            Some(d) => absolute(d)?,
+            // The run's own default (./experiments, else the built-in copies), fixed now.
+            None => absolute(Path::new("experiments"))?,
+        })
+        .filter(|d| d.is_dir()),
+        model_dir: req.model_dir.as_deref().map(absolute).transpose()?,
+        jobs: 1,
+        worker_exe: None,
+        ..req.clone()
+    };
+    let setup = VisionSetup::load(&req, progress)?;
+    let plan = {
+        let ctx = setup.context(&req, progress);
+        ecnp_vision::reproduce::plan(&ctx, &setup.resolved)?
+    };
+    let id = format!("{}-{}", std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0), std::process::id());
+    let dir = out.join("slurm").join(&id);
+    std::fs::create_dir_all(dir.join("logs")).map_err(io(&dir))?;
+    std::fs::create_dir_all(dir.join("status")).map_err(io(&dir))?;
+    let write = |name: &str, text: &str| ecnp_core::io::write_atomic(&dir.join(name), text.as_bytes()).map_err(io(&dir.join(name)));
+    write("request.json", &serde_json::to_string_pretty(&req).expect("a request serialises"))?;
+    let keys: Vec<&str> = plan.to_train.iter().map(|(k, _)| k.as_str()).collect();
+    write("models.txt", &keys.iter().map(|k| format!("{k}\n")).collect::<String>())?;
+    let slowest = plan.to_train.iter().map(|(_, s)| *s).fold(0.0, f64::max);
+    let task_minutes = opts.task_minutes.unwrap_or(((2.0 * slowest) / 60.0).ceil() as u64 + 10);
+    let threads = setup.threads;
+    let exe = quote(&opts.exe.display().to_string());
+    let request = quote(&dir.join("request.json").display().to_string());
+    let header = |name: &str, minutes: u64, log: &str| {
+        let mut h = vec![
+            "#!/bin/bash".to_string(),
+            format!("#SBATCH --job-name=ecnp-{name}"),
+            format!("#SBATCH --cpus-per-task={threads}"),
+            format!("#SBATCH --mem={}", opts.mem),
+            format!("#SBATCH --time={minutes}"),
+            format!("#SBATCH --output={}", dir.join("logs").join(log).display()),
+            format!("#SBATCH --chdir={}", out.display()),
+        ];
+        if req.compute.device == DeviceChoice::Cuda {
+            h.push("#SBATCH --gres=gpu:1".into());
+        }
+        h.extend(opts.extra.iter().map(|o| format!("#SBATCH {o}")));
+        h.join("\n")
+    };
+    if !keys.is_empty() {
+        let status = quote(&dir.join("status").display().to_string());
+        let models = quote(&dir.join("models.txt").display().to_string());
+        write(
+            "train.sbatch",
+            &format!(
+                "{}\n#SBATCH --array=0-{}\n#SBATCH --requeue\n\n# Task i trains and evaluates line i of models.txt; its exit code goes to status/<i>.\n\
+                 {exe} slurm task {request} \"$SLURM_ARRAY_TASK_ID\" --models {models}\nrc=$?\necho $rc > {status}/\"$SLURM_ARRAY_TASK_ID\"\nexit $rc\n",
+                header("train", task_minutes, "train-%a.out"),
+                keys.len() - 1
+            ),
+        )?;
+    }
+    let status = quote(&dir.join("status").join("finish").display().to_string());
+    write(
+        "finish.sbatch",
+        &format!(
+            "{}\n\n# Once every model is trained: evaluate what is missing and write the results (and the report for `all`).\n\
+             {exe} slurm finish {request}\nrc=$?\necho $rc > {status}\nexit $rc\n",
+            header("finish", opts.finish_minutes, "finish.out")
+        ),
+    )?;
+    progress.line(&format!(
+        "slurm: {} models to train as array tasks ({} threads, {} memory, {task_minutes} min each, from a calibrated {:.0} s for the slowest), then one finishing job; folder {}",
+        keys.len(),
+        threads,
+        opts.mem,
+        slowest,
+        dir.display()
+    ));
+    let mut sub = Submission { dir: dir.clone(), tasks: keys.len(), train_job: None, finish_job: None };
+    let sbatch = |args: &[String]| -> Result<String, HarnessError> {
+        let o = Command::new(&opts.sbatch)
+            .arg("--parsable")
+            .args(args)
+            .output()
+            .map_err(|e| HarnessError::Request(format!("{}: {e}; is Slurm installed here?", opts.sbatch.display())))?;
+        if !o.status.success() {
+            return Err(HarnessError::Request(format!("sbatch {} failed: {}", args.join(" "), String::from_utf8_lossy(&o.stderr).trim())));
+        }
+        // `--parsable` prints `<id>` or `<id>;<cluster>`.
+        Ok(String::from_utf8_lossy(&o.stdout).trim().split(';').next().unwrap_or_default().to_string())
+    };
+    let train_script = dir.join("train.sbatch").display().to_string();
+    let finish_script = dir.join("finish.sbatch").display().to_string();
+    if opts.dry_run {
+        if !keys.is_empty() {
+            progress.line(&format!("dry run: sbatch --parsable {train_script}"));
+            progress.line(&format!("dry run: sbatch --parsable --dependency=afterok:<that id> {finish_script}"));
+        } else {
+            progress.line(&format!("dry run: sbatch --parsable {finish_script}"));
+        }
+        return Ok(sub);
+    }
+    let mut finish_args = vec![];
+    if !keys.is_empty() {
+        let id = sbatch(&[train_script])?;
+        finish_args.push(format!("--dependency=afterok:{id}"));
+        sub.train_job = Some(id);
+    }
+    finish_args.push(finish_script);
+    sub.finish_job = Some(sbatch(&finish_args)?);
+    write("submitted.txt", &format!("train {}\nfinish {}\n", sub.train_job.as_deref().unwrap_or("-"), sub.finish_job.as_deref().unwrap_or("-")))?;
+    progress.line(&format!(
+        "submitted: array {} ({} tasks), finishing job {}",
+        sub.train_job.as_deref().unwrap_or("(none)"),
+        keys.len(),
+        sub.finish_job.as_deref().unwrap_or("-")
+    ));
+    Ok(sub)
+}
+
+/// An array task: make model `index` of `models` (a `models.txt`) for the request at `request`.
+pub fn task(request: &Path, index: usize, models: &Path, progress: &mut dyn Progress) -> Result<(), HarnessError> {
+    let text = std::fs::read_to_string(models).map_err(io(models))?;
+    let key = text.lines().nth(index).ok_or_else(|| HarnessError::Request(format!("{}: no line {index}", models.display())))?;
+    crate::workers::work(request, index, Some(key.trim()), progress)
+}
+
+/// The finishing job: `reproduce` of the request at `request`.
+pub fn finish(request: &Path, progress: &mut dyn Progress) -> Result<(), HarnessError> {
+    let req = crate::workers::read_request(request)?;
+    crate::run::reproduce(&req, progress).map(|_| ())
+}
+
+/// Where one task of a submission stands.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum TaskState {
+    /// The model is trained.
+    Done,
+    /// A process holds the model's lock.
+    Running,
+    /// The task ended with this exit code and the model is not there.
+    Failed(i32),
+    /// Not started yet.
+    Pending,
+}
+
+/// Where one submission stands.
+#[derive(Clone, Debug)]
+pub struct SubmissionStatus {
+    /// Its folder.
+    pub dir: PathBuf,
+    /// Each task's model key and state, in task order.
+    pub tasks: Vec<(String, TaskState)>,
+    /// The finishing job's exit code, once it ended.
+    pub finish: Option<i32>,
+}
+
+/// The state of every submission under `out`, oldest first.
+pub fn status(out: &Path) -> Result<Vec<SubmissionStatus>, HarnessError> {
+    let root = out.join("slurm");
+    let mut subs: Vec<PathBuf> = std::fs::read_dir(&root)
+        .map_err(|e| HarnessError::Request(format!("{}: {e}; no Slurm submission under {}", root.display(), out.display())))?
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.join("request.json").is_file())
+        .collect();
+    subs.sort();
+    let exit = |p: PathBuf| std::fs::read_to_string(p).ok().and_then(|s| s.trim().parse::<i32>().ok());
+    let mut all = vec![];
+    for dir in subs {
+        let models = std::fs::read_to_string(dir.join("models.txt")).unwrap_or_default();
+        let mut tasks = vec![];
+        for (i, key) in models.lines().map(str::trim).filter(|k| !k.is_empty()).enumerate() {
+            let state = if ecnp_vision::checkpoint::exists(out, key) {
+                TaskState::Done
+            } else if ecnp_core::io::WorkLock::try_acquire(&out.join("locks"), key).map_err(io(&out.join("locks")))?.is_none() {
+                TaskState::Running
+            } else {
+                match exit(dir.join("status").join(i.to_string())) {
+                    Some(code) => TaskState::Failed(code),
+                    None => TaskState::Pending,
+                }
+            };
+            tasks.push((key.to_string(), state));
+        }
+        let finish = exit(dir.join("status").join("finish"));
+        all.push(SubmissionStatus { dir, tasks, finish });
+    }
+    Ok(all)
+}
