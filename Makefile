@@ -77,10 +77,14 @@ tables: build
 
 # Throughput of ecnp beside PyTorch on this machine (same model, step, threads).
 bench: build
-	@mkdir -p runs
-	$(BIN) bench --json > runs/bench-ecnp.json
-	.venv/bin/python bench/reference_pytorch.py > runs/bench-pytorch.json
-	@.venv/bin/python bench/compare.py runs/bench-ecnp.json runs/bench-pytorch.json
+	@mkdir -p runs/bench
+	@# Five alternating pairs, so that a machine's drift falls on both sides equally.
+	@for i in 1 2 3 4 5; do \
+		$(BIN) bench --json > runs/bench/ecnp-$$i.json && \
+		.venv/bin/python bench/reference_pytorch.py > runs/bench/pytorch-$$i.json || exit 1; \
+	done
+	@.venv/bin/python bench/compare.py runs/bench
+	$(BIN) bench --sweep $(if $(ECNP_DATA_DIR),--data-dir $(ECNP_DATA_DIR),)
 
 clean-deps:
 	rm -rf .deps .venv

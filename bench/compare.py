@@ -1,11 +1,37 @@
-"""Print ecnp's throughput beside PyTorch's and their ratio (reads the two JSON lines `make bench` saved)."""
-import json
-import sys
+"""Print ecnp's throughput beside PyTorch's over the alternating pairs `make bench` saved.
 
-ours, ref = (json.load(open(p)) for p in sys.argv[1:3])
-print(f"{'':24}{'train img/s':>14}{'eval img/s':>14}")
-for r in (ours, ref):
-    print(f"{r['impl']:24}{r['train_img_per_s']:>14.1f}{r['eval_img_per_s']:>14.1f}")
-tr = ours["train_img_per_s"] / ref["train_img_per_s"]
-ev = ours["eval_img_per_s"] / ref["eval_img_per_s"]
-print(f"{'ratio ecnp / pytorch':24}{tr:>14.3f}{ev:>14.3f}   (target: train >= 0.95)")
+Reads <dir>/ecnp-<i>.json and <dir>/pytorch-<i>.json (one JSON object each) and prints, per pair and
+as median [min, max] over the pairs: the training step's ratio ecnp / PyTorch (target >= 1.0), and
+ecnp's epoch throughput (the training loop end to end) as a share of its step's (target >= 95%).
+"""
+import json
+import statistics
+import sys
+from pathlib import Path
+
+d = Path(sys.argv[1])
+pairs = []
+for ours_path in sorted(d.glob("ecnp-*.json")):
+    ref_path = d / ours_path.name.replace("ecnp-", "pytorch-")
+    pairs.append((json.loads(ours_path.read_text()), json.loads(ref_path.read_text())))
+if not pairs:
+    sys.exit(f"{d}: no ecnp-<i>.json files; run `make bench`")
+print(f"{'pair':>4} {'ecnp train':>11} {'torch train':>12} {'ratio':>7} {'ecnp epoch':>11} {'epoch/step':>11} {'ecnp eval':>10} {'torch eval':>11}")
+train, epoch, evals = [], [], []
+for i, (o, r) in enumerate(pairs, 1):
+    t = o["train_img_per_s"] / r["train_img_per_s"]
+    e = o["epoch_img_per_s"] / o["train_img_per_s"]
+    v = o["eval_img_per_s"] / r["eval_img_per_s"]
+    train.append(t), epoch.append(e), evals.append(v)
+    print(f"{i:>4} {o['train_img_per_s']:>11.1f} {r['train_img_per_s']:>12.1f} {t:>7.3f} {o['epoch_img_per_s']:>11.1f} {100 * e:>10.1f}% {o['eval_img_per_s']:>10.1f} {r['eval_img_per_s']:>11.1f}")
+
+
+def summary(xs, pct=False):
+    f = (lambda x: f"{100 * x:.1f}%") if pct else (lambda x: f"{x:.3f}")
+    return f"{f(statistics.median(xs))} [{f(min(xs))}, {f(max(xs))}]"
+
+
+print(f"{len(pairs)} pairs, {pairs[0][0]['threads']} threads, {pairs[0][0]['device']}")
+print(f"train step ecnp / pytorch: median {summary(train)}   (target >= 1.0)")
+print(f"epoch / step (ecnp):       median {summary(epoch, True)}   (target >= 95%)")
+print(f"eval ecnp / pytorch:       median {summary(evals)}")

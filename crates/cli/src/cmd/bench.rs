@@ -1,7 +1,13 @@
 //! `ecnp bench`: throughput of the depth-2 pipeline — training img/s at batch 256 (Adam, the
-//! baseline condition; ecnp's Adam, as training uses) and evaluation img/s at batch 1000 — on random CIFAR-shaped data, so it needs
-//! no data set. `bench/reference_pytorch.py` measures the same model and step in PyTorch; `make bench`
-//! runs both and prints the ratio.
+//! baseline condition; ecnp's Adam, as training uses), the same through a whole epoch of the
+//! training loop (shuffling, batching, the per-epoch monitor included), and evaluation img/s at
+//! batch 1000 — on random CIFAR-shaped data, so it needs no data set.
+//! `bench/reference_pytorch.py` measures the same model and step in PyTorch; `make bench` runs
+//! both, alternating, and prints the ratio.
+//!
+//! `ecnp bench --sweep` measures what `--jobs` is for: models per hour of a small sweep (Exp 1's
+//! three conditions × two seeds, 1 epoch on 5,000 images) run by `reproduce` with one job of all
+//! the cores and with one job per core, each in a fresh folder.
 
 use std::time::Instant;
 
@@ -26,12 +32,18 @@ pub struct BenchArgs {
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
+    /// Instead: models per hour of a small sweep with one job and with one job per core.
+    #[arg(long)]
+    pub sweep: bool,
     #[command(flatten)]
     pub run: RunArgs,
 }
 
 /// Run `bench`.
 pub fn run(a: BenchArgs) -> Result<()> {
+    if a.sweep {
+        return sweep(&a);
+    }
     let (device, threads) = a.run.setup()?;
     tch::manual_seed(0);
     let vs = nn::VarStore::new(device);
@@ -67,14 +79,96 @@ pub fn run(a: BenchArgs) -> Result<()> {
         eval_once()?;
     }
     let eval_ips = (a.eval_batches * 1000) as f64 / t0.elapsed().as_secs_f64();
+    let epoch_ips = epoch_throughput(device, a.train_steps)?;
     if a.json {
         println!(
-            "{{\"impl\": \"ecnp (tch)\", \"threads\": {threads}, \"device\": \"{device:?}\", \"train_img_per_s\": {train_ips:.1}, \"eval_img_per_s\": {eval_ips:.1}}}"
+            "{{\"impl\": \"ecnp (tch)\", \"threads\": {threads}, \"device\": \"{device:?}\", \"train_img_per_s\": {train_ips:.1}, \"epoch_img_per_s\": {epoch_ips:.1}, \"eval_img_per_s\": {eval_ips:.1}}}"
         );
     } else {
         println!("ecnp (tch) depth-2 pipeline on {device:?}, {threads} threads");
         println!("  train  batch 256:  {train_ips:8.1} img/s  ({} steps)", a.train_steps);
+        println!("  epoch  batch 256:  {epoch_ips:8.1} img/s  (the training loop, {} steps; {:.1}% of the step)", a.train_steps, 100.0 * epoch_ips / train_ips);
         println!("  eval   batch 1000: {eval_ips:8.1} img/s  ({} batches)", a.eval_batches);
+    }
+    Ok(())
+}
+
+/// Images per second of one epoch of `train::train` over `steps` batches of 256 random images
+/// (shuffling, batching, loss and Adam, the end-of-epoch monitor on 1,000 images), after a warm-up.
+fn epoch_throughput(device: tch::Device, steps: usize) -> Result<f64> {
+    let n = (steps * 256) as i64;
+    let images = Tensor::randn([n, 3, 32, 32], (Kind::Float, device));
+    let labels = Tensor::randint(10, [n], (Kind::Int64, device));
+    let monitor = (images.narrow(0, 0, 1000.min(n)), labels.narrow(0, 0, 1000.min(n)));
+    let config = train::TrainConfig {
+        arch: Arch::Pipeline(PipelineConfig { depth: 2, d: 64, gate_hidden: None }),
+        init: InitScheme::Pytorch,
+        condition: Condition::Baseline,
+        seed: 0,
+        epochs: 1,
+        batch_size: 256,
+        lr: 1e-3,
+        schedule: train::Schedule::CosinePerEpoch,
+        grad_clip: None,
+        augment: false,
+        train_per_class: None,
+        data_fingerprint: "bench".into(),
+    };
+    let data = train::TrainData { images: &images, labels: &labels };
+    let mon = train::TrainData { images: &monitor.0, labels: &monitor.1 };
+    let mut seconds = 0.0;
+    for _ in 0..2 {
+        // The second run is timed: the first warms the allocator and the kernels.
+        let t = train::train(&config, &data, &mon, device, None, &mut train::Quiet)?;
+        seconds = t.epochs[0].seconds;
+    }
+    Ok(n as f64 / seconds)
+}
+
+/// `--sweep`: models per hour with `--jobs 1 --threads <cores>` and `--jobs <cores> --threads 1`.
+fn sweep(a: &BenchArgs) -> Result<()> {
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let exe = std::env::current_exe()?;
+    let tmp = std::env::temp_dir().join(format!("ecnp-bench-sweep-{}", std::process::id()));
+    let experiments = tmp.join("experiments");
+    std::fs::create_dir_all(&experiments)?;
+    // Exp 1's file with a smoke preset of 1 epoch on 500 images per class.
+    let exp1 = ecnp_core::registry::find("exp1")?.builtin.ok_or_else(|| anyhow::anyhow!("no built-in exp1"))?;
+    let exp1 = exp1.replace("[presets.smoke]\nepochs = 1\ntrain_per_class = 20", "[presets.smoke]\nepochs = 1\ntrain_per_class = 500");
+    anyhow::ensure!(exp1.contains("train_per_class = 500"), "exp1's smoke preset changed: update the sweep bench");
+    std::fs::write(experiments.join("exp1.toml"), exp1)?;
+    let mut rows = vec![];
+    for (jobs, threads) in [(1, cores), (cores, 1)] {
+        let out = tmp.join(format!("jobs{jobs}"));
+        let mut cmd = std::process::Command::new(&exe);
+        cmd.args(["reproduce", "exp1", "--preset", "smoke", "--seeds", "1,2", "--device", "cpu"])
+            .args(["--jobs", &jobs.to_string(), "--threads", &threads.to_string(), "--out"])
+            .arg(&out)
+            .arg("--experiments-dir")
+            .arg(&experiments);
+        if let Some(d) = &a.run.data_dir {
+            cmd.arg("--data-dir").arg(d);
+        }
+        let t0 = Instant::now();
+        let o = cmd.output()?;
+        let seconds = t0.elapsed().as_secs_f64();
+        anyhow::ensure!(o.status.success(), "the sweep with --jobs {jobs} failed:\n{}", String::from_utf8_lossy(&o.stderr));
+        let models = std::fs::read_dir(out.join("models"))?.filter(|e| e.as_ref().is_ok_and(|e| !e.file_name().to_string_lossy().starts_with('.'))).count();
+        rows.push((jobs, threads, models, seconds, models as f64 * 3600.0 / seconds));
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
+    if a.json {
+        let items: Vec<String> = rows
+            .iter()
+            .map(|(j, t, m, s, h)| format!("{{\"jobs\": {j}, \"threads\": {t}, \"models\": {m}, \"seconds\": {s:.1}, \"models_per_hour\": {h:.1}}}"))
+            .collect();
+        println!("{{\"cores\": {cores}, \"sweep\": [{}]}}", items.join(", "));
+    } else {
+        println!("sweep: exp1's 3 conditions × 2 seeds, 1 epoch on 5,000 images, from a fresh folder, {cores} cores");
+        for (j, t, m, s, h) in &rows {
+            println!("  --jobs {j} --threads {t}: {m} models in {s:.1} s = {h:.0} models/h");
+        }
+        println!("  speed-up of one job per core: {:.2}x", rows[1].4 / rows[0].4);
     }
     Ok(())
 }
