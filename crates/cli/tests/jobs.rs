@@ -6,6 +6,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
+mod support;
+use support::outcome;
+
 fn shipped() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../experiments")
 }
@@ -26,24 +29,6 @@ fn ok(o: &Output) -> String {
     let s = String::from_utf8_lossy(&o.stdout).into_owned();
     assert!(o.status.success(), "{s}\n{}", String::from_utf8_lossy(&o.stderr));
     s
-}
-
-/// The results, evaluations and weights under `dir` (relative path → bytes).
-fn outcome(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
-    let mut out = vec![];
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap().map(|e| e.unwrap().path()) {
-            let rel = e.strip_prefix(dir).unwrap().to_path_buf();
-            if e.is_dir() {
-                stack.push(e);
-            } else if rel.starts_with("results") || rel.starts_with("evals") || rel.ends_with("model.safetensors") {
-                out.push((rel, std::fs::read(&e).unwrap()));
-            }
-        }
-    }
-    out.sort();
-    out
 }
 
 #[test]

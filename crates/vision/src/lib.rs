@@ -15,6 +15,7 @@ pub mod noise;
 pub mod ops;
 pub mod optim;
 pub mod reproduce;
+pub mod seam;
 pub mod theory;
 pub mod train;
 

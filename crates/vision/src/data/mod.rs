@@ -1,5 +1,5 @@
-//! CIFAR-10: where it lives, loading it ([`cifar`]), augmenting it ([`augment`]) and fetching the
-//! official archive ([`fetch`]).
+//! CIFAR-10: where it lives, loading it ([`cifar`]), augmenting it ([`augment`]), shifting it for
+//! Experiment 6 ([`shift`]) and fetching the official archive ([`fetch`]).
 //!
 //! The location comes from, in order: the `--data-dir` flag, the `ECNP_DATA_DIR` environment
 //! variable, then the user cache (`$ECNP_CACHE`, else the platform cache dir + `/ecnp`), where
@@ -8,6 +8,7 @@
 pub mod augment;
 pub mod cifar;
 pub mod fetch;
+pub mod shift;
 pub mod synthetic;
 
 use std::path::{Path, PathBuf};

@@ -1,0 +1,199 @@
+//! A seam between two separately trained modules, and what can stand at it.
+//!
+//! The paper's conclusion names the regime where conservation should matter most: modules trained
+//! apart and composed at inference, with no running statistics spanning the seam. This module holds
+//! the pieces Experiment 6 (and anyone's own pipeline) needs there:
+//! * [`Calibration`]: the per-sample energy of clean upstream outputs (mean, spread, count), from
+//!   which a training-free conservation seam takes its budget `E0` (the mean), saved and loaded as
+//!   JSON beside a model;
+//! * [`SeamGuard`]: what stands at the seam — nothing, the budget `B(x, E0)`, RMSNorm, LayerNorm or
+//!   a fixed L2 norm — applied per sample;
+//! * [`drift`]: a gain drift of the upstream output (a miscalibrated sensor), exact.
+//!
+//! # Shapes
+//! Seam tensors are `[N, …]`: `[N, D]` vectors or `[N, C, H, W]` maps; every operation is per
+//! sample and keeps the shape.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+use tch::{Kind, Tensor};
+
+use crate::error::VisionError;
+use crate::ops;
+
+/// The energy of clean upstream outputs, per sample.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Calibration {
+    /// Mean per-sample energy `E(x)`: the budget `E0` of a training-free conservation seam.
+    pub mean_energy: f64,
+    /// Standard deviation of the per-sample energies (population).
+    pub energy_std: f64,
+    /// Samples it was measured on.
+    pub samples: usize,
+}
+
+impl Calibration {
+    /// Measure `outputs` (clean upstream outputs, `[N, …]`, N ≥ 1). An empty or non-finite batch is
+    /// an error naming what was wrong.
+    pub fn measure(outputs: &Tensor) -> Result<Calibration, VisionError> {
+        let n = outputs.size().first().copied().unwrap_or(0);
+        if n < 1 {
+            return Err(VisionError::Config("seam calibration needs at least one upstream output".into()));
+        }
+        let e = tch::no_grad(|| ops::energy(outputs).to_kind(Kind::Double));
+        let mean_energy = e.mean(Kind::Double).double_value(&[]);
+        let energy_std = e.std(false).double_value(&[]);
+        if !(mean_energy.is_finite() && energy_std.is_finite()) || mean_energy <= 0.0 {
+            return Err(VisionError::Config(format!(
+                "seam calibration: the upstream outputs' mean energy is {mean_energy} (std {energy_std}); it must be finite and > 0"
+            )));
+        }
+        Ok(Calibration { mean_energy, energy_std, samples: n as usize })
+    }
+
+    /// Write it as JSON, atomically.
+    pub fn save(&self, path: &Path) -> Result<(), VisionError> {
+        let json = serde_json::to_vec_pretty(self).expect("a calibration serialises");
+        ecnp_core::io::write_atomic(path, &json).map_err(VisionError::io(path))
+    }
+
+    /// Read one written by [`Calibration::save`].
+    pub fn load(path: &Path) -> Result<Calibration, VisionError> {
+        let bytes = std::fs::read(path).map_err(VisionError::io(path))?;
+        let c: Calibration =
+            serde_json::from_slice(&bytes).map_err(|e| VisionError::Config(format!("{}: not a seam calibration ({e}); calibrate again", path.display())))?;
+        if !(c.mean_energy.is_finite() && c.mean_energy > 0.0) {
+            return Err(VisionError::Config(format!("{}: mean_energy {} must be finite and > 0", path.display(), c.mean_energy)));
+        }
+        Ok(c)
+    }
+}
+
+/// What stands at the seam at inference.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum SeamGuard {
+    /// Nothing: the downstream module sees the upstream output as it is.
+    Off,
+    /// The budget `B(x, E0)`: every sample rescaled to energy `e0`.
+    Conservation {
+        /// The budget (a [`Calibration`]'s mean energy for a training-free seam).
+        e0: f64,
+    },
+    /// `x / rms(x)` per sample (no learned gain).
+    Rmsnorm,
+    /// `(x − mean(x)) / std(x)` per sample (no learned affine).
+    Layernorm,
+    /// Every sample rescaled to L2 norm `norm`.
+    L2fixed {
+        /// The norm.
+        norm: f64,
+    },
+}
+
+impl SeamGuard {
+    /// A training-free conservation seam with the budget `calibration` measured.
+    pub fn calibrated(calibration: &Calibration) -> SeamGuard {
+        SeamGuard::Conservation { e0: calibration.mean_energy }
+    }
+
+    /// Its name in results.
+    pub fn name(&self) -> &'static str {
+        match self {
+            SeamGuard::Off => "off",
+            SeamGuard::Conservation { .. } => "conservation",
+            SeamGuard::Rmsnorm => "rmsnorm",
+            SeamGuard::Layernorm => "layernorm",
+            SeamGuard::L2fixed { .. } => "l2fixed",
+        }
+    }
+
+    /// Apply it to a batch of seam tensors.
+    pub fn apply(&self, x: &Tensor) -> Tensor {
+        let per_sample = |x: &Tensor| x.flatten(1, -1);
+        match *self {
+            SeamGuard::Off => x.shallow_clone(),
+            SeamGuard::Conservation { e0 } => ops::budget(x, e0),
+            SeamGuard::L2fixed { norm } => ops::budget(x, norm * norm),
+            SeamGuard::Rmsnorm => {
+                let rms = (per_sample(x).square().mean_dim([1i64].as_slice(), true, x.kind()) + 1e-5).sqrt();
+                (per_sample(x) / rms).view(x.size().as_slice())
+            }
+            SeamGuard::Layernorm => {
+                let flat = per_sample(x);
+                let mean = flat.mean_dim([1i64].as_slice(), true, x.kind());
+                let var = (&flat - &mean).square().mean_dim([1i64].as_slice(), true, x.kind());
+                ((&flat - mean) / (var + 1e-5).sqrt()).view(x.size().as_slice())
+            }
+        }
+    }
+}
+
+/// A gain drift of the upstream output: `g·x`, exactly (a miscalibrated sensor).
+pub fn drift(x: &Tensor, gain: f64) -> Tensor {
+    x * gain
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tch::Device;
+
+    fn batch() -> Tensor {
+        tch::manual_seed(21);
+        Tensor::randn([64, 16], (Kind::Float, Device::Cpu)) * 3.0 + 0.5
+    }
+
+    #[test]
+    fn calibration_is_the_mean_energy_and_round_trips() {
+        let x = batch();
+        let c = Calibration::measure(&x).unwrap();
+        let e = Vec::<f64>::try_from(ops::energy(&x).to_kind(Kind::Double)).unwrap();
+        let mean = e.iter().sum::<f64>() / e.len() as f64;
+        let std = (e.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / e.len() as f64).sqrt();
+        assert!((c.mean_energy - mean).abs() < 1e-9 * mean && (c.energy_std - std).abs() < 1e-9 * std);
+        assert_eq!(c.samples, 64);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("seam.json");
+        c.save(&path).unwrap();
+        assert_eq!(Calibration::load(&path).unwrap(), c);
+        std::fs::write(&path, b"{\"mean_energy\": -1, \"energy_std\": 0, \"samples\": 1}").unwrap();
+        assert!(Calibration::load(&path).unwrap_err().to_string().contains("must be finite and > 0"));
+        std::fs::write(&path, b"nonsense").unwrap();
+        assert!(Calibration::load(&path).unwrap_err().to_string().contains("not a seam calibration"));
+        let empty = Tensor::zeros([0, 16], (Kind::Float, Device::Cpu));
+        assert!(Calibration::measure(&empty).is_err());
+        assert!(Calibration::measure(&Tensor::zeros([4, 16], (Kind::Float, Device::Cpu))).is_err());
+    }
+
+    #[test]
+    fn the_training_free_seam_is_the_budget_with_the_calibrated_e0() {
+        let x = batch();
+        let c = Calibration::measure(&x).unwrap();
+        let seam = SeamGuard::calibrated(&c);
+        assert!(seam.apply(&x).equal(&ops::budget(&x, c.mean_energy)));
+        let e = ops::energy(&seam.apply(&x)).to_kind(Kind::Double);
+        assert!((e - c.mean_energy).abs().max().double_value(&[]) < 1e-4 * c.mean_energy);
+    }
+
+    #[test]
+    fn gain_drift_is_exact_and_the_budget_undoes_it() {
+        let x = batch();
+        for g in [0.25, 0.5, 2.0, 4.0] {
+            let d = drift(&x, g);
+            // Powers of two: the drift is exact in floating point.
+            assert!(d.equal(&(&x * g)));
+            let ratio = (ops::energy(&d) / ops::energy(&x)).to_kind(Kind::Double);
+            assert!((ratio - g * g).abs().max().double_value(&[]) < 1e-5 * g * g);
+            for guard in [SeamGuard::Conservation { e0: 10.0 }, SeamGuard::Rmsnorm, SeamGuard::L2fixed { norm: 2.0 }] {
+                let diff = (guard.apply(&d) - guard.apply(&x)).abs().max().double_value(&[]);
+                assert!(diff < 1e-4, "{} does not undo a gain of {g}: {diff}", guard.name());
+            }
+            // Without a guard the drift reaches the downstream module whole.
+            assert!(SeamGuard::Off.apply(&d).equal(&d));
+        }
+        let ln = SeamGuard::Layernorm.apply(&x).flatten(1, -1);
+        assert!(ln.mean_dim([1i64].as_slice(), false, Kind::Float).abs().max().double_value(&[]) < 1e-5);
+    }
+}
