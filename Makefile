@@ -30,6 +30,9 @@ endif
 # user cache, and fetches what is missing there (ECNP_CIFAR_URL / ECNP_MENAGERIE_URL name mirrors).
 DATA_DIR ?=
 MODEL_DIR ?=
+# Side-by-side training: JOBS workers of THREADS threads each (empty: ecnp's defaults).
+JOBS ?=
+THREADS ?=
 
 CARGO := cargo
 BIN   := target/release/ecnp
@@ -64,7 +67,7 @@ test: lint
 	ECNP_DATA_DIR="$(TEST_DATA_DIR)" ECNP_MENAGERIE_DIR="$(TEST_MODEL_DIR)" $(CARGO) test --release --workspace
 
 reproduce: build
-	$(BIN) reproduce all --preset $(PRESET) --out $(OUT) $(if $(MODEL_DIR),--model-dir $(MODEL_DIR)) $(if $(DATA_DIR),--data-dir $(DATA_DIR))
+	$(BIN) reproduce all --preset $(PRESET) --out $(OUT) $(if $(MODEL_DIR),--model-dir $(MODEL_DIR)) $(if $(DATA_DIR),--data-dir $(DATA_DIR)) $(if $(JOBS),--jobs $(JOBS)) $(if $(THREADS),--threads $(THREADS))
 
 # Regenerate the result documents from a finished run's result files.
 tables: build
