@@ -51,6 +51,21 @@ pub fn remove_stale_temporaries(dir: &Path) {
     }
 }
 
+/// Remove every temporary of the unit `name` in `dir` (`.<name>` + `.tmp.` anywhere after it),
+/// whichever process left it. For the holder of `name`'s [`WorkLock`] only: no other process may be
+/// writing them, on this machine or another sharing the folder, where a process id says nothing.
+pub fn remove_temporaries_of(dir: &Path, name: &str) {
+    let Ok(rd) = std::fs::read_dir(dir) else { return };
+    let prefix = format!(".{name}.");
+    for e in rd.filter_map(|e| e.ok()) {
+        let file = e.file_name().to_string_lossy().into_owned();
+        if file.starts_with(&prefix) && file.contains(".tmp.") {
+            let p = e.path();
+            let _ = if p.is_dir() { std::fs::remove_dir_all(&p) } else { std::fs::remove_file(&p) };
+        }
+    }
+}
+
 /// A text field of a CSV file, RFC 4180 and safe to open in a spreadsheet: quoted (inner quotes
 /// doubled) when it holds a comma, quote or line break, and prefixed with `'` when it would start a
 /// formula (`=`, `+`, `-`, `@`, tab, CR). For text only; numbers are written as they are.
@@ -98,6 +113,24 @@ impl WorkLock {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_units_temporaries_go_with_its_lock_holder_and_nothing_else_does() {
+        let dir = std::env::temp_dir().join(format!("ecnp-unit-temps-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        // Live or not, on this machine or not: every temporary of `abc` goes, nothing else does.
+        let mine = format!(".abc.{}.tmp.{}", 0, std::process::id());
+        for f in [mine.as_str(), ".abc.json.3.tmp.1", ".abcd.tmp.1", ".xyz.tmp.1", "abc.json"] {
+            std::fs::write(dir.join(f), b"x").unwrap();
+        }
+        std::fs::create_dir_all(dir.join(".abc.tmp.7")).unwrap();
+        std::fs::create_dir_all(dir.join(".abc.partial")).unwrap();
+        remove_temporaries_of(&dir, "abc");
+        let mut left: Vec<String> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        left.sort();
+        assert_eq!(left, vec![".abc.partial", ".abcd.tmp.1", ".xyz.tmp.1", "abc.json"]);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn stale_temporaries_go_and_live_ones_stay() {

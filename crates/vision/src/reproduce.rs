@@ -277,6 +277,12 @@ impl TestSet {
 /// evaluated on it, with its clean boundary RMS, in `evals/<key>.json`. The caller holds the
 /// model's lock.
 fn model_and_cells(ctx: &mut Context<'_>, r: &Resolved, job: &ModelJob, test: &TestSet, tag: &str) -> Result<(ModelMeta, EvalCache), VisionError> {
+    // Under the model's lock, what a killed writer of this model left is ours to remove, wherever
+    // it ran (a process id means nothing across the machines of a cluster).
+    let key = job.config.key();
+    for sub in ["models", "evals"] {
+        ecnp_core::io::remove_temporaries_of(&ctx.out.join(sub), &key);
+    }
     let (meta, net) = ensure_model(ctx, job, r.preset.name(), (&test.images, &test.labels), tag)?;
     let mut done = EvalCache::read(&ctx.out, &meta.key);
     let label = |c: &Cell| format!("{}/{}", c.label(&meta.key), test.tag);
@@ -324,9 +330,8 @@ pub struct WorkDone {
 ///
 /// With `only`, the pass is limited to that model (a Slurm array task's one model).
 pub fn work(ctx: &mut Context<'_>, r: &Resolved, only: Option<&str>) -> Result<WorkDone, VisionError> {
-    for sub in ["models", "evals"] {
-        ecnp_core::io::remove_stale_temporaries(&ctx.out.join(sub));
-    }
+    // No folder-wide clean-up here: workers may run on several machines at once, where another's
+    // process ids mean nothing; each model's temporaries go under its lock (`model_and_cells`).
     let test = TestSet::new(ctx, r);
     let mut done = WorkDone::default();
     for (i, job) in r.models.iter().enumerate() {
