@@ -26,7 +26,7 @@ enum Command {
     Eval(cmd::eval::EvalArgs),
     /// Run experiments (train what is missing, evaluate, write results) and print the tables.
     Reproduce(cmd::reproduce::ReproduceArgs),
-    /// Training and evaluation throughput of the depth-2 pipeline.
+    /// Throughput of the depth-2 pipeline: training step, epoch, evaluation (`--sweep`: models per hour by --jobs).
     Bench(cmd::bench::BenchArgs),
     /// Experiment 5's robot pipeline: `demo`, `reproduce`, `verify-model` (run `ecnp robot --help`).
     #[command(disable_help_flag = true)]
