@@ -87,15 +87,38 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), VisionError> {
     ecnp_core::io::write_atomic(path, bytes).map_err(VisionError::io(path))
 }
 
+/// Install the folder `dest` whole: `write` fills a temporary folder beside it (named after
+/// `dest`, `.tmp.<pid>`), every file in `files` is flushed, then the folder is renamed into place
+/// and the rename flushed, so a folder that exists is complete. On any failure (a full disk)
+/// nothing is left behind.
+fn install_folder(dest: &Path, files: &[&str], write: impl FnOnce(&Path) -> Result<(), VisionError>) -> Result<(), VisionError> {
+    let parent = dest.parent().expect("an installed folder has a parent");
+    std::fs::create_dir_all(parent).map_err(VisionError::io(parent))?;
+    let name = dest.file_name().expect("an installed folder has a name").to_string_lossy();
+    let tmp = parent.join(format!(".{name}.tmp.{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    let installed = (|| {
+        std::fs::create_dir_all(&tmp).map_err(VisionError::io(&tmp))?;
+        write(&tmp)?;
+        // Every file on disk before the folder appears under its name, and the rename on disk
+        // before it counts as finished.
+        for f in files {
+            sync(&tmp.join(f))?;
+        }
+        let _ = std::fs::remove_dir_all(dest);
+        std::fs::rename(&tmp, dest).map_err(VisionError::io(dest))?;
+        sync(parent)
+    })();
+    if installed.is_err() {
+        let _ = std::fs::remove_dir_all(&tmp);
+    }
+    installed
+}
+
 /// Save a trained model under `root`; returns its folder.
 pub fn save(root: &Path, vs: &nn::VarStore, meta: &ModelMeta) -> Result<PathBuf, VisionError> {
     let dest = model_dir(root, &meta.key);
-    let parent = dest.parent().expect("models/ has a parent");
-    std::fs::create_dir_all(parent).map_err(VisionError::io(parent))?;
-    let tmp = parent.join(format!(".{}.tmp.{}", meta.key, std::process::id()));
-    let _ = std::fs::remove_dir_all(&tmp);
-    let saved = (|| {
-        std::fs::create_dir_all(&tmp).map_err(VisionError::io(&tmp))?;
+    install_folder(&dest, &[WEIGHTS, CONFIG, META], |tmp| {
         let weights = tmp.join(WEIGHTS);
         vs.save(&weights)?;
         let header =
@@ -103,21 +126,9 @@ pub fn save(root: &Path, vs: &nn::VarStore, meta: &ModelMeta) -> Result<PathBuf,
         std::fs::write(tmp.join(CONFIG), header + &meta.config.to_toml()).map_err(VisionError::io(tmp.join(CONFIG)))?;
         let meta = ModelMeta { weights_sha256: Some(sha256(&weights)?), ..meta.clone() };
         let json = serde_json::to_vec_pretty(&meta).expect("meta serialises");
-        std::fs::write(tmp.join(META), json).map_err(VisionError::io(tmp.join(META)))?;
-        // Every file on disk before the folder appears under its name, and the rename on disk
-        // before the model counts as finished.
-        for f in [WEIGHTS, CONFIG, META] {
-            sync(&tmp.join(f))?;
-        }
-        let _ = std::fs::remove_dir_all(&dest);
-        std::fs::rename(&tmp, &dest).map_err(VisionError::io(&dest))?;
-        sync(parent)
-    })();
-    if saved.is_err() {
-        // A failed save (a full disk) leaves nothing behind.
-        let _ = std::fs::remove_dir_all(&tmp);
-    }
-    saved.map(|()| dest)
+        std::fs::write(tmp.join(META), json).map_err(VisionError::io(tmp.join(META)))
+    })?;
+    Ok(dest)
 }
 
 /// Read a model's metadata.
@@ -178,12 +189,8 @@ pub fn snapshot_dir(root: &Path, key: &str) -> PathBuf {
 pub fn save_snapshot(root: &Path, config: &TrainConfig, snapshot: &Snapshot, threads: i32) -> Result<(), VisionError> {
     let key = config.key();
     let dir = snapshot_dir(root, &key);
-    std::fs::create_dir_all(&dir).map_err(VisionError::io(&dir))?;
     let name = format!("epoch-{:04}", snapshot.epochs.len());
-    let tmp = dir.join(format!(".{name}.tmp.{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&tmp);
-    let saved = (|| {
-        std::fs::create_dir_all(&tmp).map_err(VisionError::io(&tmp))?;
+    install_folder(&dir.join(&name), &[SNAPSHOT_WEIGHTS, SNAPSHOT_ADAM, SNAPSHOT_STATE], |tmp| {
         Tensor::write_safetensors(&snapshot.weights, tmp.join(SNAPSHOT_WEIGHTS))?;
         Tensor::write_safetensors(&snapshot.adam, tmp.join(SNAPSHOT_ADAM))?;
         let state = SnapshotState {
@@ -198,19 +205,8 @@ pub fn save_snapshot(root: &Path, config: &TrainConfig, snapshot: &Snapshot, thr
             adam_sha256: sha256(&tmp.join(SNAPSHOT_ADAM))?,
         };
         std::fs::write(tmp.join(SNAPSHOT_STATE), serde_json::to_vec_pretty(&state).expect("state serialises"))
-            .map_err(VisionError::io(tmp.join(SNAPSHOT_STATE)))?;
-        for f in [SNAPSHOT_WEIGHTS, SNAPSHOT_ADAM, SNAPSHOT_STATE] {
-            sync(&tmp.join(f))?;
-        }
-        let dest = dir.join(&name);
-        let _ = std::fs::remove_dir_all(&dest);
-        std::fs::rename(&tmp, &dest).map_err(VisionError::io(&dest))?;
-        sync(&dir)
-    })();
-    if saved.is_err() {
-        let _ = std::fs::remove_dir_all(&tmp);
-        return saved;
-    }
+            .map_err(VisionError::io(tmp.join(SNAPSHOT_STATE)))
+    })?;
     // Only now may the older snapshots go.
     for old in snapshot_names(&dir).into_iter().filter(|n| *n != name) {
         let _ = std::fs::remove_dir_all(dir.join(old));
