@@ -32,3 +32,11 @@ pub enum HarnessError {
         source: std::io::Error,
     },
 }
+
+impl HarnessError {
+    /// A closure for `map_err` that names `path` beside an I/O error.
+    pub fn io(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> HarnessError {
+        let path = path.into();
+        move |source| HarnessError::Io { path, source }
+    }
+}

@@ -67,7 +67,7 @@ pub fn fetch(base: &str, dest: &Path, progress: &mut dyn Progress) -> Result<(),
         let total = files().count();
         for (i, (sha, name)) in files().enumerate() {
             let file = tmp.join(name);
-            std::fs::create_dir_all(file.parent().expect("a file has a folder")).map_err(|source| HarnessError::Io { path: file.clone(), source })?;
+            std::fs::create_dir_all(file.parent().expect("a file has a folder")).map_err(HarnessError::io(&file))?;
             let url = format!("{}/{name}", base.trim_end_matches('/'));
             let local = Path::new(base).join(name);
             if base.starts_with("http://") || base.starts_with("https://") {
@@ -77,7 +77,7 @@ pub fn fetch(base: &str, dest: &Path, progress: &mut dyn Progress) -> Result<(),
                 );
                 ecnp_vision::data::fetch::download(&url, &file, &offline, &mut |_: &str| {})?;
             } else {
-                std::fs::copy(&local, &file).map_err(|source| HarnessError::Io { path: local.clone(), source })?;
+                std::fs::copy(&local, &file).map_err(HarnessError::io(&local))?;
             }
             let (found, _) = ecnp_vision::data::fetch::digests(&file)?;
             if found != sha {
@@ -87,8 +87,8 @@ pub fn fetch(base: &str, dest: &Path, progress: &mut dyn Progress) -> Result<(),
             }
             progress.step(i + 1, total);
         }
-        std::fs::create_dir_all(parent).map_err(|source| HarnessError::Io { path: parent.to_path_buf(), source })?;
-        std::fs::rename(&tmp, dest).map_err(|source| HarnessError::Io { path: dest.to_path_buf(), source })
+        std::fs::create_dir_all(parent).map_err(HarnessError::io(parent))?;
+        std::fs::rename(&tmp, dest).map_err(HarnessError::io(dest))
     })();
     if fetched.is_err() {
         let _ = std::fs::remove_dir_all(&tmp);

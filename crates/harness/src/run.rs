@@ -50,14 +50,14 @@ pub struct Outcome {
 }
 
 /// The experiments of a selection, split by engine.
-struct Plan {
+pub(crate) struct Plan {
     vision: Vec<&'static Experiment>,
     robot: Vec<&'static Experiment>,
     theory: Option<&'static Experiment>,
 }
 
 impl Plan {
-    fn new(selection: &str) -> Result<Plan, HarnessError> {
+    pub(crate) fn new(selection: &str) -> Result<Plan, HarnessError> {
         let mut plan = Plan { vision: vec![], robot: vec![], theory: None };
         for e in registry::select(selection)? {
             match e.engine {
@@ -156,8 +156,7 @@ pub(crate) struct VisionSetup {
 impl VisionSetup {
     /// Check every file of the request's vision experiments (before the data is even loaded), set
     /// the device up, find or fetch CIFAR-10, and resolve the experiments against it.
-    pub(crate) fn load(req: &Request, progress: &mut dyn Progress) -> Result<VisionSetup, HarnessError> {
-        let plan = Plan::new(&req.selection)?;
+    pub(crate) fn load(req: &Request, plan: &Plan, progress: &mut dyn Progress) -> Result<VisionSetup, HarnessError> {
         let ids: Vec<&str> = plan.vision.iter().map(|e| e.id).collect();
         let sources: &[&str] = match plan.theory.map(|e| e.engine) {
             Some(Engine::Theory { sources }) => sources,
@@ -196,7 +195,7 @@ impl VisionSetup {
 }
 
 fn run_vision(req: &Request, plan: &Plan, progress: &mut dyn Progress) -> Result<Vec<AnyResult>, HarnessError> {
-    let setup = VisionSetup::load(req, progress)?;
+    let setup = VisionSetup::load(req, plan, progress)?;
     progress.line(&format!(
         "ecnp reproduce {} · preset {} · data {} · {:?} · {} threads per model · {} job{} · out {}",
         req.selection,

@@ -57,12 +57,8 @@ pub struct Submission {
     pub finish_job: Option<String>,
 }
 
-fn io(path: &Path) -> impl FnOnce(std::io::Error) -> HarnessError + '_ {
-    move |source| HarnessError::Io { path: path.to_path_buf(), source }
-}
-
 fn absolute(p: &Path) -> Result<PathBuf, HarnessError> {
-    std::path::absolute(p).map_err(io(p))
+    std::path::absolute(p).map_err(HarnessError::io(p))
 }
 
 /// A shell word: single-quoted, so that no path or option is split or expanded.
@@ -87,16 +83,16 @@ pub fn submit(req: &Request, opts: &SubmitOptions, progress: &mut dyn Progress) 
         worker_exe: None,
         ..req.clone()
     };
-    let setup = VisionSetup::load(&req, progress)?;
+    let setup = VisionSetup::load(&req, &crate::run::Plan::new(&req.selection)?, progress)?;
     let plan = {
         let ctx = setup.context(&req, progress);
         ecnp_vision::reproduce::plan(&ctx, &setup.resolved)?
     };
     let id = format!("{}-{}", std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0), std::process::id());
     let dir = out.join("slurm").join(&id);
-    std::fs::create_dir_all(dir.join("logs")).map_err(io(&dir))?;
-    std::fs::create_dir_all(dir.join("status")).map_err(io(&dir))?;
-    let write = |name: &str, text: &str| ecnp_core::io::write_atomic(&dir.join(name), text.as_bytes()).map_err(io(&dir.join(name)));
+    std::fs::create_dir_all(dir.join("logs")).map_err(HarnessError::io(&dir))?;
+    std::fs::create_dir_all(dir.join("status")).map_err(HarnessError::io(&dir))?;
+    let write = |name: &str, text: &str| ecnp_core::io::write_atomic(&dir.join(name), text.as_bytes()).map_err(HarnessError::io(&dir.join(name)));
     write("request.json", &serde_json::to_string_pretty(&req).expect("a request serialises"))?;
     let keys: Vec<&str> = plan.to_train.iter().map(|(k, _)| k.as_str()).collect();
     write("models.txt", &keys.iter().map(|k| format!("{k}\n")).collect::<String>())?;
@@ -195,7 +191,7 @@ pub fn submit(req: &Request, opts: &SubmitOptions, progress: &mut dyn Progress) 
 
 /// An array task: make model `index` of `models` (a `models.txt`) for the request at `request`.
 pub fn task(request: &Path, index: usize, models: &Path, progress: &mut dyn Progress) -> Result<(), HarnessError> {
-    let text = std::fs::read_to_string(models).map_err(io(models))?;
+    let text = std::fs::read_to_string(models).map_err(HarnessError::io(models))?;
     let key = text.lines().nth(index).ok_or_else(|| HarnessError::Request(format!("{}: no line {index}", models.display())))?;
     crate::workers::work(request, index, Some(key.trim()), progress)
 }
@@ -240,6 +236,7 @@ pub fn status(out: &Path) -> Result<Vec<SubmissionStatus>, HarnessError> {
         .filter(|p| p.join("request.json").is_file())
         .collect();
     subs.sort();
+    let locks = ecnp_vision::reproduce::locks_dir(out);
     let exit = |p: PathBuf| std::fs::read_to_string(p).ok().and_then(|s| s.trim().parse::<i32>().ok());
     let mut all = vec![];
     for dir in subs {
@@ -248,7 +245,7 @@ pub fn status(out: &Path) -> Result<Vec<SubmissionStatus>, HarnessError> {
         for (i, key) in models.lines().map(str::trim).filter(|k| !k.is_empty()).enumerate() {
             let state = if ecnp_vision::checkpoint::exists(out, key) {
                 TaskState::Done
-            } else if ecnp_core::io::WorkLock::try_acquire(&out.join("locks"), key).map_err(io(&out.join("locks")))?.is_none() {
+            } else if ecnp_core::io::WorkLock::try_acquire(&locks, key).map_err(HarnessError::io(&locks))?.is_none() {
                 TaskState::Running
             } else {
                 match exit(dir.join("status").join(i.to_string())) {

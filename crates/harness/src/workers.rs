@@ -45,12 +45,12 @@ pub fn default_jobs(compute: &Compute) -> usize {
 /// for all of them. An error names every worker that failed; what the others finished is kept.
 pub fn run_workers(req: &Request, progress: &mut dyn Progress) -> Result<(), HarnessError> {
     let exe = req.worker_exe.as_deref().ok_or_else(|| HarnessError::Request("--jobs > 1 needs the ecnp binary to start its workers".into()))?;
-    let dir = req.out.join("locks");
-    std::fs::create_dir_all(&dir).map_err(|source| HarnessError::Io { path: dir.clone(), source })?;
+    let dir = ecnp_vision::reproduce::locks_dir(&req.out);
+    std::fs::create_dir_all(&dir).map_err(HarnessError::io(&dir))?;
     let path = dir.join(format!("request-{}.json", std::process::id()));
     let worker_req = Request { jobs: 1, worker_exe: None, ..req.clone() };
     let json = serde_json::to_vec_pretty(&worker_req).expect("a request serialises");
-    ecnp_core::io::write_atomic(&path, &json).map_err(|source| HarnessError::Io { path: path.clone(), source })?;
+    ecnp_core::io::write_atomic(&path, &json).map_err(HarnessError::io(&path))?;
     let result = spawn_and_wait(exe, &path, req.jobs, progress);
     let _ = std::fs::remove_file(&path);
     result
@@ -104,7 +104,7 @@ fn spawn_and_wait(exe: &Path, request: &Path, jobs: usize, progress: &mut dyn Pr
 /// With `only`, it makes that one model (by key) for every experiment that contains it.
 pub fn work(path: &Path, index: usize, only: Option<&str>, progress: &mut dyn Progress) -> Result<(), HarnessError> {
     let req = read_request(path)?;
-    let setup = crate::run::VisionSetup::load(&req, progress)?;
+    let setup = crate::run::VisionSetup::load(&req, &crate::run::Plan::new(&req.selection)?, progress)?;
     let mut ctx = setup.context(&req, progress);
     let mut total = ecnp_vision::reproduce::WorkDone::default();
     for r in &setup.resolved {
@@ -119,6 +119,6 @@ pub fn work(path: &Path, index: usize, only: Option<&str>, progress: &mut dyn Pr
 
 /// Read a request written by [`run_workers`] or `slurm submit`.
 pub fn read_request(path: &Path) -> Result<Request, HarnessError> {
-    let bytes = std::fs::read(path).map_err(|source| HarnessError::Io { path: path.to_path_buf(), source })?;
+    let bytes = std::fs::read(path).map_err(HarnessError::io(path))?;
     serde_json::from_slice(&bytes).map_err(|e| HarnessError::Request(format!("{}: not a run request ({e})", path.display())))
 }

@@ -254,6 +254,21 @@ pub fn check_result_slot(out: &Path, name: &str, key: &str) -> Result<(), Vision
     }
 }
 
+/// The folder of the per-model locks under a run folder.
+pub fn locks_dir(out: &Path) -> PathBuf {
+    out.join("locks")
+}
+
+/// Model `key`'s lock: the one writer of that model among every process sharing `ctx.out`. Waits
+/// while another holds it, saying so once.
+pub fn lock_model(ctx: &mut Context<'_>, key: &str, tag: &str) -> Result<ecnp_core::io::WorkLock, VisionError> {
+    let locks = locks_dir(&ctx.out);
+    ecnp_core::io::WorkLock::acquire(&locks, key, &mut || {
+        ctx.progress.line(&format!("{tag} waiting for another run on {} to finish model {key}", ctx.out.display()))
+    })
+    .map_err(VisionError::io(&locks))
+}
+
 /// The test images an experiment evaluates on, and their tag in cell labels.
 struct TestSet {
     images: Tensor,
@@ -343,7 +358,8 @@ pub fn work(ctx: &mut Context<'_>, r: &Resolved, only: Option<&str>) -> Result<W
             done.whole += 1;
             continue;
         }
-        let Some(_lock) = ecnp_core::io::WorkLock::try_acquire(&ctx.out.join("locks"), &key).map_err(VisionError::io(ctx.out.join("locks")))? else {
+        let locks = locks_dir(&ctx.out);
+        let Some(_lock) = ecnp_core::io::WorkLock::try_acquire(&locks, &key).map_err(VisionError::io(&locks))? else {
             done.busy += 1;
             continue;
         };
@@ -380,11 +396,7 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
         let tag = format!("[{} {}/{}]", r.spec.name, i + 1, total);
         // One writer per model among every run on this folder: a second run waits here, then
         // reuses what the first trained and evaluated.
-        let key = job.config.key();
-        let _lock = ecnp_core::io::WorkLock::acquire(&ctx.out.join("locks"), &key, &mut || {
-            ctx.progress.line(&format!("{tag} waiting for another run on {} to finish model {key}", ctx.out.display()))
-        })
-        .map_err(VisionError::io(ctx.out.join("locks")))?;
+        let _lock = lock_model(ctx, &job.config.key(), &tag)?;
         let (meta, done) = model_and_cells(ctx, r, job, &test, &tag)?;
         parameters.insert(meta.key.clone(), job.config.arch.parameters());
         let label = |c: &Cell| format!("{}/{}", c.label(&meta.key), test.tag);

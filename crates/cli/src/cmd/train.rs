@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context as _, Result};
+use anyhow::Result;
 use clap::Args;
 use ecnp_core::ConditionKind;
 use ecnp_vision::experiment::{self, ModelJob};
@@ -107,10 +107,7 @@ pub fn run(a: TrainArgs) -> Result<()> {
     let mut ctx = Context { out: a.out.clone(), data: &cifar, norm, fingerprint, device, threads, progress: &mut console };
     let job = ModelJob { config, depth: Some(depth) };
     // One writer per model, as in `reproduce`.
-    let key = job.config.key();
-    let _lock =
-        ecnp_core::io::WorkLock::acquire(&a.out.join("locks"), &key, &mut || eprintln!("waiting for another run on {} to finish model {key}", a.out.display()))
-            .with_context(|| format!("{}: cannot take the model's lock", a.out.join("locks").display()))?;
+    let _lock = reproduce::lock_model(&mut ctx, &job.config.key(), "[train]")?;
     let (meta, _) = ensure_model(&mut ctx, &job, "manual", (&tx, &ty), "[train]")?;
     println!("model {} at {}", meta.key, ecnp_vision::checkpoint::model_dir(&a.out, &meta.key).display());
     Ok(())
