@@ -170,6 +170,17 @@ def state(model):
     return {k: v.detach().clone().contiguous() for k, v in model.state_dict().items() if not k.endswith("num_batches_tracked")}
 
 
+def training_loss(model, x, y, lam, reduction):
+    """Train-mode logits and the loss: cross-entropy, plus lam times every boundary's per-sample
+    energies reduced over the batch (mean or sum)."""
+    logits, boundaries = model(x)
+    loss = F.cross_entropy(logits, y)
+    for b in boundaries if lam else []:
+        e = energy(b)
+        loss = loss + lam * (e.mean() if reduction == "batch_mean" else e.sum())
+    return logits, loss
+
+
 def case(name, model, lam, reduction, out, batch):
     torch.manual_seed(1234)
     x = torch.randn(batch, 3, 32, 32)
@@ -180,11 +191,7 @@ def case(name, model, lam, reduction, out, batch):
         eval_logits, _ = model(x)
     model.train()
     opt = torch.optim.Adam(model.parameters(), lr=1e-3)
-    logits, boundaries = model(x)
-    loss = F.cross_entropy(logits, y)
-    for b in boundaries if lam else []:
-        e = energy(b)
-        loss = loss + lam * (e.mean() if reduction == "batch_mean" else e.sum())
+    logits, loss = training_loss(model, x, y, lam, reduction)
     opt.zero_grad()
     loss.backward()
     opt.step()
@@ -205,11 +212,7 @@ def steps_case(name, model, lam, reduction, out, batch, lrs=(1e-3, 7.5e-4, 5e-4,
         tensors.update({f"input.x{i}": x, f"input.y{i}": y})
         for g in opt.param_groups:
             g["lr"] = lr
-        logits, boundaries = model(x)
-        loss = F.cross_entropy(logits, y)
-        for b in boundaries if lam else []:
-            e = energy(b)
-            loss = loss + lam * (e.mean() if reduction == "batch_mean" else e.sum())
+        _, loss = training_loss(model, x, y, lam, reduction)
         opt.zero_grad()
         loss.backward()
         norms.append(float(torch.nn.utils.clip_grad_norm_(model.parameters(), max_norm)))
