@@ -6,12 +6,13 @@ use anyhow::Result;
 use clap::Args;
 use ecnp_core::Preset;
 use ecnp_harness::Request;
+use ecnp_vision::compute::Compute;
 
 use super::common::{Console, RunArgs};
 
-/// Flags of `reproduce`.
+/// Which experiments, at which preset, from which files: shared by `reproduce` and `slurm submit`.
 #[derive(Args)]
-pub struct ReproduceArgs {
+pub struct SelectionArgs {
     /// Experiment: an id of the registry (exp1 … exp5, controls, e0, init_tch, penalty,
     /// penalty_resnet, schedule, v2, exp5_attempts, theory), a comma-separated list of them, or all
     /// (everything, then the report).
@@ -19,9 +20,6 @@ pub struct ReproduceArgs {
     /// smoke (tests), quick (a laptop), paper (the exact protocol).
     #[arg(long, default_value = "quick")]
     pub preset: Preset,
-    /// Output folder (models/, evals/, results/).
-    #[arg(long, default_value = "runs/quick")]
-    pub out: PathBuf,
     /// Folder of experiment TOML files (default: ./experiments, else the built-in copies).
     #[arg(long)]
     pub experiments_dir: Option<PathBuf>,
@@ -32,6 +30,34 @@ pub struct ReproduceArgs {
     /// Menagerie franka_emika_panda folder for Experiment 5 (default: $ECNP_MENAGERIE_DIR).
     #[arg(long)]
     pub model_dir: Option<PathBuf>,
+}
+
+impl SelectionArgs {
+    /// The request for this selection, run into `out` with `run`'s data and `compute`.
+    pub fn request(self, out: PathBuf, run: &RunArgs, compute: Compute, jobs: usize, worker_exe: Option<PathBuf>) -> Request {
+        Request {
+            selection: self.experiment,
+            preset: self.preset,
+            out,
+            experiments_dir: self.experiments_dir,
+            seeds: self.seeds,
+            data_dir: run.data_dir.clone(),
+            model_dir: self.model_dir,
+            compute,
+            jobs,
+            worker_exe,
+        }
+    }
+}
+
+/// Flags of `reproduce`.
+#[derive(Args)]
+pub struct ReproduceArgs {
+    #[command(flatten)]
+    pub selection: SelectionArgs,
+    /// Output folder (models/, evals/, results/).
+    #[arg(long, default_value = "runs/quick")]
+    pub out: PathBuf,
     /// Worker processes training models side by side, each with --threads (default: the cores
     /// divided by --threads, on the CPU; 1 with CUDA).
     #[arg(long)]
@@ -45,18 +71,7 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
     let compute = a.run.compute();
     let jobs = a.jobs.unwrap_or_else(|| ecnp_harness::workers::default_jobs(&compute));
     anyhow::ensure!(jobs >= 1, "--jobs must be at least 1, got 0");
-    let request = Request {
-        selection: a.experiment,
-        preset: a.preset,
-        out: a.out,
-        experiments_dir: a.experiments_dir,
-        seeds: a.seeds,
-        data_dir: a.run.data_dir.clone(),
-        model_dir: a.model_dir,
-        compute,
-        jobs,
-        worker_exe: Some(std::env::current_exe()?),
-    };
+    let request = a.selection.request(a.out, &a.run, compute, jobs, Some(std::env::current_exe()?));
     ecnp_harness::reproduce(&request, &mut Console::new())?;
     Ok(())
 }

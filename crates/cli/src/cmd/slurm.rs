@@ -4,11 +4,10 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::{Args, Subcommand};
-use ecnp_core::Preset;
-use ecnp_harness::Request;
 use ecnp_harness::slurm::{self, SubmitOptions, TaskState};
 
 use super::common::{Console, RunArgs};
+use super::reproduce::SelectionArgs;
 
 /// `ecnp slurm …`
 #[derive(Subcommand)]
@@ -42,23 +41,11 @@ pub enum SlurmCommand {
 /// Flags of `slurm submit`.
 #[derive(Args)]
 pub struct SubmitArgs {
-    /// Experiments, as for `reproduce` (ids, a comma-separated list, or all).
-    pub experiment: String,
-    /// smoke, quick or paper.
-    #[arg(long, default_value = "quick")]
-    pub preset: Preset,
+    #[command(flatten)]
+    pub selection: SelectionArgs,
     /// The run folder, on a filesystem every node sees.
     #[arg(long)]
     pub out: PathBuf,
-    /// Folder of experiment TOML files (default: ./experiments, else the built-in copies).
-    #[arg(long)]
-    pub experiments_dir: Option<PathBuf>,
-    /// Train these seeds instead of each vision experiment's own.
-    #[arg(long, value_delimiter = ',')]
-    pub seeds: Option<Vec<u64>>,
-    /// Menagerie franka_emika_panda folder, for Experiment 5 in the finishing job.
-    #[arg(long)]
-    pub model_dir: Option<PathBuf>,
     /// Memory per task (sbatch --mem).
     #[arg(long, default_value = "8G")]
     pub mem: String,
@@ -88,18 +75,7 @@ pub fn run(c: SlurmCommand) -> Result<()> {
             let a = *a;
             // One thread per model unless told: cores are best spent on models (see `--jobs`).
             let compute = ecnp_vision::compute::Compute { threads: Some(a.run.threads.unwrap_or(1)), ..a.run.compute() };
-            let req = Request {
-                selection: a.experiment,
-                preset: a.preset,
-                out: a.out,
-                experiments_dir: a.experiments_dir,
-                seeds: a.seeds,
-                data_dir: a.run.data_dir.clone(),
-                model_dir: a.model_dir,
-                compute,
-                jobs: 1,
-                worker_exe: None,
-            };
+            let req = a.selection.request(a.out, &a.run, compute, 1, None);
             let opts = SubmitOptions {
                 mem: a.mem,
                 task_minutes: a.task_minutes,
