@@ -75,6 +75,7 @@ tables: build
 	$(BIN) tables --results $(OUT) --only exp4 --markdown docs/results-exp4.md --heading "Experiment 4, $(PRESET) preset"
 	$(BIN) tables --results $(OUT) --only exp5 --markdown docs/results-exp5.md --heading "Experiment 5, $(PRESET) preset"
 	$(BIN) tables --results $(OUT) --only controls,e0 --markdown docs/results-controls.md --heading "Controls and the E0 sweep, $(PRESET) preset"
+	$(BIN) tables --results $(OUT) --only exp6 --markdown docs/results-exp6.md --heading "Experiment 6 (beyond the paper), $(PRESET) preset"
 	$(BIN) tables --results $(OUT) --only claims --markdown docs/claims-$(PRESET).md --heading "The paper's claims judged, $(PRESET) preset"
 	$(BIN) tables --results $(OUT) --only comparisons,init_tch,penalty,penalty_resnet,schedule,v2,theory --markdown docs/results-fidelity.md --heading "Fidelity studies, §5.2's V2 and the theory, $(PRESET) preset"
 

@@ -90,6 +90,16 @@ pub enum CoreError {
     /// A condition name that is not one of the closed set.
     #[error("unknown condition '{0}' (expected baseline, penalty, conservation, conservation_v2, bigger_baseline, rmsnorm, layernorm or l2fixed)")]
     UnknownCondition(String),
+    /// A name outside one of the closed sets.
+    #[error("unknown {what} '{value}' (expected one of: {expected})")]
+    Parse {
+        /// Which set.
+        what: &'static str,
+        /// The name given.
+        value: String,
+        /// The set's names.
+        expected: String,
+    },
 }
 
 /// The lines a binary prints for a failed run: the error, then each cause the message does not

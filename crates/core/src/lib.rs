@@ -20,6 +20,7 @@ pub mod progress;
 pub mod registry;
 pub mod results;
 pub mod rng;
+pub mod seam;
 pub mod stats;
 
 pub use condition::ConditionKind;
@@ -28,3 +29,4 @@ pub use error::CoreError;
 pub use noise::{Noise, NoiseKind};
 pub use preset::Preset;
 pub use progress::Progress;
+pub use seam::{SeamChange, SeamCondition};

@@ -18,6 +18,9 @@ pub enum Engine {
         /// Grasp attempts per trial, one run each; empty for the file's own.
         max_attempts: &'static [usize],
     },
+    /// Separately trained modules composed at inference (`ecnp-vision`'s modular engine):
+    /// Experiment 6.
+    Modular,
     /// Not trained: Theorem 2.1 and Eq. 1 measured on the models of `sources`, after every vision
     /// experiment of the run.
     Theory {
@@ -48,12 +51,13 @@ macro_rules! experiment {
     };
 }
 
-use Engine::{Robot, Theory, Vision};
+use Engine::{Modular, Robot, Theory, Vision};
 
 /// Every experiment, in the order `reproduce all` runs them: the paper's five, the controls and the
 /// E0 sweep, then the fidelity studies (the init before/after, the penalty's reduction, the
-/// schedule, §5.2's V2, Exp 5's grasp attempts), then the theory on the trained models.
-pub const REGISTRY: [Experiment; 14] = [
+/// schedule, §5.2's V2, Exp 5's grasp attempts), Experiment 6 (beyond the paper), then the theory
+/// on the trained models.
+pub const REGISTRY: [Experiment; 15] = [
     experiment!("exp1", Vision, "exp1.toml"),
     experiment!("exp2", Vision, "exp2.toml"),
     experiment!("exp3", Vision, "exp3.toml"),
@@ -67,6 +71,7 @@ pub const REGISTRY: [Experiment; 14] = [
     experiment!("schedule", Vision, "schedule.toml"),
     experiment!("v2", Vision, "v2.toml"),
     experiment!("exp5_attempts", Robot { max_attempts: &[1, 3] }, "exp5.toml"),
+    experiment!("exp6", Modular, "exp6.toml"),
     experiment!("theory", Theory { sources: &["exp1", "e0", "exp2"] }),
 ];
 

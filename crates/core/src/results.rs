@@ -40,6 +40,8 @@ pub enum TableKind {
     Resnet,
     /// Conditions × E0 (the budget sweep).
     E0,
+    /// Seam conditions × what changed underneath the downstream module (Experiment 6).
+    Seam,
 }
 
 /// One measured cell: a trained model evaluated under one noise setting.

@@ -7,6 +7,7 @@ use ecnp_core::{Preset, Progress};
 use ecnp_report::AnyResult;
 use ecnp_vision::compute::Compute;
 use ecnp_vision::experiment::{self, Resolved};
+use ecnp_vision::modular::ModularResolved;
 use ecnp_vision::reproduce::{self, Context};
 
 use crate::error::HarnessError;
@@ -52,16 +53,18 @@ pub struct Outcome {
 /// The experiments of a selection, split by engine.
 pub(crate) struct Plan {
     vision: Vec<&'static Experiment>,
+    modular: Vec<&'static Experiment>,
     robot: Vec<&'static Experiment>,
     theory: Option<&'static Experiment>,
 }
 
 impl Plan {
     pub(crate) fn new(selection: &str) -> Result<Plan, HarnessError> {
-        let mut plan = Plan { vision: vec![], robot: vec![], theory: None };
+        let mut plan = Plan { vision: vec![], modular: vec![], robot: vec![], theory: None };
         for e in registry::select(selection)? {
             match e.engine {
                 Engine::Vision => plan.vision.push(e),
+                Engine::Modular => plan.modular.push(e),
                 Engine::Robot { .. } => plan.robot.push(e),
                 Engine::Theory { .. } => plan.theory = Some(e),
             }
@@ -70,8 +73,8 @@ impl Plan {
     }
 }
 
-/// Run `req`: every vision experiment (training what is missing), the theory, every robot
-/// experiment; then print the tables and, for `all`, build the report. Every experiment file and
+/// Run `req`: every vision experiment (training what is missing), the modular ones (Experiment 6),
+/// the theory, every robot experiment; then print the tables and, for `all`, build the report. Every experiment file and
 /// preset is checked before anything runs. Progress, the tables and the paths written go to
 /// `progress`.
 pub fn reproduce(req: &Request, progress: &mut dyn Progress) -> Result<Outcome, HarnessError> {
@@ -90,7 +93,7 @@ pub fn reproduce(req: &Request, progress: &mut dyn Progress) -> Result<Outcome, 
         model_dir = Some(dir);
     }
     let mut results = vec![];
-    if !plan.vision.is_empty() || plan.theory.is_some() {
+    if !plan.vision.is_empty() || !plan.modular.is_empty() || plan.theory.is_some() {
         results = run_vision(req, &plan, progress)?;
     }
     for e in &plan.robot {
@@ -140,6 +143,23 @@ fn resolve(req: &Request, ids: &[&str], fingerprint: &str) -> Result<Vec<Resolve
     Ok(out)
 }
 
+/// Load and resolve the modular experiments `ids` (files, presets, `--seeds`), before any training.
+fn resolve_modular(req: &Request, ids: &[&str], fingerprint: &str) -> Result<Vec<ModularResolved>, HarnessError> {
+    let mut out = vec![];
+    for id in ids {
+        let mut spec = ecnp_vision::modular::load(id, req.experiments_dir.as_deref())?;
+        if let Some(seeds) = &req.seeds {
+            spec.upstream.seeds = seeds.clone();
+        }
+        let mut r = spec.resolve(req.preset, fingerprint)?;
+        if let Some(seeds) = &req.seeds {
+            r.changes.push(format!("seeds set by --seeds to {seeds:?}"));
+        }
+        out.push(r);
+    }
+    Ok(out)
+}
+
 /// What the vision engine needs for a request: the experiments resolved against the data, the data,
 /// the device.
 pub(crate) struct VisionSetup {
@@ -148,6 +168,7 @@ pub(crate) struct VisionSetup {
     pub(crate) fingerprint: String,
     pub(crate) resolved: Vec<Resolved>,
     pub(crate) theory_sources: Vec<Resolved>,
+    pub(crate) modular: Vec<ModularResolved>,
     pub(crate) device: tch::Device,
     pub(crate) threads: i32,
     source: PathBuf,
@@ -164,6 +185,8 @@ impl VisionSetup {
         };
         resolve(req, &ids, "")?;
         resolve(req, sources, "")?;
+        let modular_ids: Vec<&str> = plan.modular.iter().map(|e| e.id).collect();
+        resolve_modular(req, &modular_ids, "")?;
         let (device, threads) = req.compute.setup()?;
         // Nothing given and nothing in the user cache: fetch it there (checked, resumable, atomic).
         let loc = ecnp_vision::data::resolve(req.data_dir.as_deref());
@@ -177,7 +200,8 @@ impl VisionSetup {
         let fingerprint = reproduce::fingerprint(&cifar);
         let resolved = resolve(req, &ids, &fingerprint)?;
         let theory_sources = resolve(req, sources, &fingerprint)?;
-        Ok(VisionSetup { cifar, norm, fingerprint, resolved, theory_sources, device, threads, source: source.path().to_path_buf() })
+        let modular = resolve_modular(req, &modular_ids, &fingerprint)?;
+        Ok(VisionSetup { cifar, norm, fingerprint, resolved, theory_sources, modular, device, threads, source: source.path().to_path_buf() })
     }
 
     /// The engine's context for this setup.
@@ -234,6 +258,12 @@ fn run_vision(req: &Request, plan: &Plan, progress: &mut dyn Progress) -> Result
             ctx.progress.line(&format!("{}: preset {} changes: {}", r.spec.name, r.preset, r.changes.join("; ")));
         }
         results.push(AnyResult::Vision(reproduce::run(&mut ctx, r)?));
+    }
+    for r in &setup.modular {
+        if !r.changes.is_empty() {
+            ctx.progress.line(&format!("{}: preset {} changes: {}", r.spec.name, r.preset, r.changes.join("; ")));
+        }
+        results.push(AnyResult::Vision(ecnp_vision::modular::run(&mut ctx, r)?));
     }
     if plan.theory.is_some() {
         results.push(AnyResult::Theory(reproduce::run_theory(&mut ctx, &setup.theory_sources)?));

@@ -28,7 +28,9 @@ otherwise ours is weaker (below) or stronger (above). An effect is reproduced wh
 (so ours is significant with the paper's sign); it is weaker or stronger when the interval excludes both zero and the paper's value on the \
 paper's side of zero; not reproduced when it excludes the paper's value and either has the opposite sign or contains zero (narrow enough to \
 rule the paper's effect out); inconclusive when it contains both the paper's value and zero (too wide to tell). A claim of no effect is \
-reproduced when the whole interval lies within ± the margin, not reproduced when it lies wholly outside, inconclusive otherwise. Any claim \
+reproduced when the whole interval lies within ± the margin, not reproduced when it lies wholly outside, inconclusive otherwise. \
+A claim the paper makes in words only, that a difference is positive, is reproduced when the interval lies above zero, not \
+reproduced when it lies below zero or within ± the margin, inconclusive otherwise. Any claim \
 is inconclusive without an interval (one seed and no proxy) or when its models did not learn (mean clean accuracy below the threshold); \
 not run when its experiment has no result.";
 
@@ -121,6 +123,9 @@ pub enum PaperSays {
     Significant,
     /// No difference (neutral, invariant).
     NoEffect,
+    /// A positive difference, with no value to compare (a claim the paper makes in words only,
+    /// tested beyond the paper).
+    Positive,
 }
 
 /// Which raw-σ rows of a result.
@@ -183,6 +188,10 @@ pub struct ClaimSpec {
     pub b: Option<Selector>,
     /// The robot's noise kind.
     pub noise: Option<String>,
+    /// A claim the paper makes but never tests, tested by an experiment beyond the paper: shown in
+    /// the report's section of its own.
+    #[serde(default)]
+    pub beyond: bool,
 }
 
 /// The claims file.
@@ -202,6 +211,7 @@ impl ClaimsFile {
         for (i, c) in f.claim.iter().enumerate() {
             let ok = match c.measure {
                 Measure::Level => c.a.is_some() && c.b.is_none() && c.paper_says == PaperSays::Level,
+                _ if c.paper_says == PaperSays::Positive && c.paper.is_some() => false,
                 Measure::Difference => c.a.is_some() && c.b.is_some() && c.paper_says != PaperSays::Level,
                 Measure::Robot => c.noise.is_some() && c.a.is_none() && c.b.is_none() && c.paper_says != PaperSays::Level,
             };
@@ -253,6 +263,8 @@ pub struct Claim {
     pub preset: String,
     /// The verdict.
     pub verdict: Verdict,
+    /// Tested beyond the paper ([`ClaimSpec::beyond`]).
+    pub beyond: bool,
 }
 
 /// Judge an estimate with interval `[lo, hi]` against the paper's value `paper`.
@@ -277,6 +289,7 @@ pub fn judge(says: PaperSays, value: f64, (lo, hi): (f64, f64), paper: f64, rule
             (false, false) if value.abs() < paper.abs() => Verdict::Weaker,
             (false, false) => Verdict::Stronger,
         },
+        PaperSays::Positive => judge_positive((lo, hi), rule),
         PaperSays::NoEffect => {
             let m = rule.no_effect_margin;
             if -m <= lo && hi <= m {
@@ -287,6 +300,20 @@ pub fn judge(says: PaperSays, value: f64, (lo, hi): (f64, f64), paper: f64, rule
                 Verdict::Inconclusive
             }
         }
+    }
+}
+
+/// A positive difference without a value: reproduced when the interval lies above zero; not
+/// reproduced when it lies below zero, or within ± the no-effect margin (an advantage too small to
+/// matter is ruled in, a meaningful one out); inconclusive otherwise.
+pub fn judge_positive((lo, hi): (f64, f64), rule: &Rule) -> Verdict {
+    let m = rule.no_effect_margin;
+    if lo > 0.0 {
+        Verdict::Reproduced
+    } else if hi < 0.0 || (-m <= lo && hi <= m) {
+        Verdict::NotReproduced
+    } else {
+        Verdict::Inconclusive
     }
 }
 
@@ -447,6 +474,8 @@ pub fn claims(file: &ClaimsFile, results: &BTreeMap<String, AnyResult>) -> Vec<C
             };
             let paper = paper_value(c, &points, &robot_points);
             let paper_text = match paper {
+                _ if c.paper_says == PaperSays::Positive => "> 0 (in words)".into(),
+                None if c.paper_says == PaperSays::NoEffect => "≈ 0 (in words)".into(),
                 Some((v, Some(sd))) => format!("{} ± {sd:.1}", fmt(c, v)),
                 Some((v, None)) => fmt(c, v),
                 None => "–".into(),
@@ -468,6 +497,13 @@ pub fn claims(file: &ClaimsFile, results: &BTreeMap<String, AnyResult>) -> Vec<C
                     format!("{}; models at {:.1}% clean accuracy, below {:.0}%", e.method, e.clean_accuracy.unwrap_or(0.0), file.rule.min_clean_accuracy),
                     Verdict::Inconclusive,
                 ),
+                // A claim in words (a sign, or no difference) is judged without a paper value.
+                (Some(e), None) if matches!(c.paper_says, PaperSays::Positive | PaperSays::NoEffect) => match e.interval {
+                    Some((lo, hi)) => {
+                        (format!("{} [{lo:.1}, {hi:.1}]", fmt(c, e.value)), e.method.clone(), judge(c.paper_says, e.value, (lo, hi), 0.0, &file.rule))
+                    }
+                    None => (fmt(c, e.value), e.method.clone(), Verdict::Inconclusive),
+                },
                 (Some(e), None) => (fmt(c, e.value), format!("{}; no paper value", e.method), Verdict::Inconclusive),
                 (Some(e), Some((p, _))) => match e.interval {
                     Some((lo, hi)) => {
@@ -476,7 +512,7 @@ pub fn claims(file: &ClaimsFile, results: &BTreeMap<String, AnyResult>) -> Vec<C
                     None => (fmt(c, e.value), e.method.clone(), Verdict::Inconclusive),
                 },
             };
-            Claim { source: c.source.clone(), text: c.text.clone(), paper: paper_text, ours, method, preset, verdict }
+            Claim { source: c.source.clone(), text: c.text.clone(), paper: paper_text, ours, method, preset, verdict, beyond: c.beyond }
         })
         .collect()
 }
@@ -539,6 +575,49 @@ mod tests {
         assert_eq!(judge(NoEffect, 0.5, (-2.0, 3.0), -0.3, &RULE), Verdict::Reproduced);
         assert_eq!(judge(NoEffect, 9.0, (6.0, 12.0), -0.3, &RULE), Verdict::NotReproduced);
         assert_eq!(judge(NoEffect, 3.0, (-2.0, 8.0), -0.3, &RULE), Verdict::Inconclusive);
+        // A positive difference in words only: above zero; below it, or too small to matter;
+        // too wide to tell.
+        assert_eq!(judge(Positive, 12.0, (4.0, 20.0), f64::NAN, &RULE), Verdict::Reproduced);
+        assert_eq!(judge(Positive, -6.0, (-9.0, -3.0), f64::NAN, &RULE), Verdict::NotReproduced);
+        assert_eq!(judge(Positive, 0.5, (-1.0, 2.0), f64::NAN, &RULE), Verdict::NotReproduced);
+        assert_eq!(judge(Positive, 4.0, (-3.0, 11.0), f64::NAN, &RULE), Verdict::Inconclusive);
+    }
+
+    #[test]
+    fn experiment_6_claims_are_judged_by_direction_and_can_fail() {
+        // The shipped beyond-the-paper claims, on constructed Exp 6 results: a clear advantage of
+        // the training-free seam (reproduced), none at all (not reproduced: within the margin).
+        let file = ClaimsFile::builtin();
+        let beyond: Vec<ClaimSpec> = file.claim.iter().filter(|c| c.beyond).cloned().collect();
+        assert!(beyond.len() >= 8 && beyond.iter().all(|c| c.experiment == "exp6"));
+        let exp6 = |gap: f64| {
+            let mut rows = vec![];
+            for (i, seed) in [1u64, 2, 3].into_iter().enumerate() {
+                for (cond, base) in [("conservation_inference", 60.0 + gap), ("none", 60.0)] {
+                    let mut x = row(cond, seed, 4.0, base + i as f64);
+                    x.noise = "gain".into();
+                    x.clean_accuracy = 70.0;
+                    rows.push(x);
+                }
+            }
+            let (id, mut r) = exp("exp6", rows);
+            if let AnyResult::Vision(v) = &mut r {
+                v.table = ecnp_core::results::TableKind::Seam;
+            }
+            BTreeMap::from([(id, r)])
+        };
+        let file = ClaimsFile { rule: RULE, claim: beyond };
+        let text = "Exp 6: U's output drifts ×4: the training-free conservation seam − no seam";
+        let clear = claims(&file, &exp6(30.0));
+        assert_eq!(find(&clear, text).verdict, Verdict::Reproduced);
+        assert_eq!(find(&clear, text).paper, "> 0 (in words)");
+        assert!(clear.iter().all(|c| c.beyond));
+        assert_eq!(find(&claims(&file, &exp6(0.0)), text).verdict, Verdict::NotReproduced);
+        // Claims whose cells the result lacks are not judged on nothing.
+        assert_eq!(find(&clear, "Exp 6: contrast shift, severity 5 (U's").verdict, Verdict::Inconclusive);
+        // A direction claim cannot carry a paper value.
+        let bad = BUILTIN.replace("paper_says = \"positive\"\nbeyond = true", "paper_says = \"positive\"\npaper = 3.0\nbeyond = true");
+        assert!(ClaimsFile::from_toml(&bad, "c.toml").is_err());
     }
 
     #[test]
@@ -634,6 +713,7 @@ mod tests {
             a: None,
             b: None,
             noise: Some("gaussian".into()),
+            beyond: false,
         };
         let results: BTreeMap<_, _> = [("exp5".to_string(), AnyResult::Robot(r))].into();
         let judged = |says| claims(&ClaimsFile { rule: RULE, claim: vec![spec(says)] }, &results).remove(0);

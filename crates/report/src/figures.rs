@@ -263,6 +263,75 @@ pub fn condition_figure(dir: &Path, name: &str, title: &str, r: &ExperimentResul
     write_figure(dir, name, title, panels.len().max(1), &panels)
 }
 
+/// Experiment 6's figure: retained after each change to U, per seam condition (bars: the gains,
+/// the fine-tuned U and the shifts at their worst severity; lines: retained vs raw and SNR-matched
+/// σ of noise on U's output), means with 95% intervals over seeds.
+pub fn seam_figure(dir: &Path, r: &ExperimentResult) -> R<Figure> {
+    use ecnp_core::{SeamChange, SeamCondition};
+    let seams = distinct_values(r.rows.iter().map(|x| x.condition.clone()));
+    let label = |c: &str| c.parse::<SeamCondition>().map(|s| s.label().to_string()).unwrap_or_else(|_| c.to_string());
+    let worst = r.rows.iter().filter(|x| x.noise == SeamChange::Contrast.name()).map(|x| x.sigma).fold(f64::NAN, f64::max);
+    let bars: Vec<(String, String)> = distinct_values(
+        r.rows
+            .iter()
+            .filter(|x| {
+                x.noise == SeamChange::Gain.name()
+                    || x.noise == SeamChange::Finetune.name()
+                    || ([SeamChange::Brightness, SeamChange::Contrast, SeamChange::GaussianBlur].iter().any(|c| c.name() == x.noise)
+                        && sigma_key(x.sigma) == sigma_key(worst))
+            })
+            .map(|x| (x.noise.clone(), sigma_key(x.sigma))),
+    );
+    let groups =
+        bars.iter().map(|(n, l)| n.parse::<SeamChange>().map(|c| c.column(l.parse().unwrap_or(f64::NAN))).unwrap_or_else(|_| format!("{n} {l}"))).collect();
+    let values = bars
+        .iter()
+        .map(|(n, l)| {
+            seams
+                .iter()
+                .map(|c| {
+                    let v: Vec<f64> = r.rows.iter().filter(|x| &x.condition == c && &x.noise == n && &sigma_key(x.sigma) == l).map(|x| x.retained).collect();
+                    summary(&v).unwrap_or((f64::NAN, f64::NAN, f64::NAN))
+                })
+                .collect()
+        })
+        .collect();
+    let series = seams.iter().map(|c| (label(c), condition_colour(c))).collect();
+    let mut panels = vec![Panel::Bars(BarPanel {
+        title: "after U changes (shifts at their worst severity)".into(),
+        x_label: String::new(),
+        y_label: "accuracy retained (%)".into(),
+        groups,
+        series,
+        values,
+    })];
+    for snr in [false, true] {
+        let noisy: Vec<ResultRow> = r.rows.iter().filter(|x| x.noise == SeamChange::Gaussian.name() && x.snr_matched == snr).cloned().collect();
+        if noisy.is_empty() {
+            continue;
+        }
+        let part = ExperimentResult { rows: noisy, ..r.clone() };
+        let variants: Vec<Variant> = seams
+            .iter()
+            .enumerate()
+            .map(|(i, c)| {
+                let c2 = c.clone();
+                let pred: Box<dyn Fn(&ResultRow) -> bool> = Box::new(move |x| x.condition == c2);
+                (String::new(), condition_colour(c), i == 0, pred)
+            })
+            .collect();
+        panels.push(Panel::Lines(LinePanel {
+            title: if snr { "noise on U's output, SNR-matched σ".into() } else { "noise on U's output, raw σ".into() },
+            x_label: "Gaussian σ at the seam".into(),
+            y_label: "accuracy retained (%)".into(),
+            y_range: (0.0, 105.0),
+            integer_x: false,
+            lines: sigma_lines(&part, variants),
+        }));
+    }
+    write_figure_sized(dir, "exp6", &r.title, panels.len(), 640, &panels)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -40,6 +40,11 @@ pub fn condition_colour(name: &str) -> RGBColor {
         RMSNORM => RGBColor(0x29, 0x80, 0xB9),
         LAYERNORM => RGBColor(0xD4, 0xAC, 0x0D),
         L2FIXED => RGBColor(0x2C, 0x3E, 0x50),
+        // Experiment 6's seams: no seam as the baseline, the training-free seam a darker green
+        // than the trained one, the seam BatchNorm orange.
+        "none" => RGBColor(0xC0, 0x39, 0x2B),
+        "conservation_inference" => RGBColor(0x0E, 0x6B, 0x34),
+        "seam_batchnorm" => RGBColor(0xE6, 0x7E, 0x22),
         _ => RGBColor(0x7F, 0x8C, 0x8D),
     }
 }
@@ -185,6 +190,10 @@ where
             });
         }
         chart.draw_series(pts.iter().map(|p| Circle::new(*p, 4, c.filled())))?;
+    }
+    // A panel whose lines another panel's legend names draws no empty box of its own.
+    if p.lines.iter().all(|l| l.label.is_empty()) {
+        return Ok(());
     }
     draw_legend(&mut chart, SeriesLabelPosition::LowerLeft)
 }

@@ -423,9 +423,78 @@ fn scale_text(v: &[f64]) -> String {
     }
 }
 
+/// Experiment 6's tables, one per kind of change: for each seam condition, D∘U's clean accuracy and
+/// the accuracy retained after each change (mean ± std over seeds).
+pub fn seam_tables(result: &ExperimentResult) -> Vec<Table> {
+    use ecnp_core::{SeamChange, SeamCondition};
+    let groups: [(&str, &[SeamChange], bool); 4] = [
+        ("U's output drifts in gain, or U is replaced by its fine-tuned update", &[SeamChange::Gain, SeamChange::Finetune], false),
+        ("U's input images shift (severity 1–5)", &[SeamChange::Brightness, SeamChange::Contrast, SeamChange::GaussianBlur], false),
+        ("Gaussian noise on U's output, raw σ", &[SeamChange::Gaussian], false),
+        ("Gaussian noise on U's output, σ × U's clean per-dimension RMS", &[SeamChange::Gaussian], true),
+    ];
+    let mut tables = vec![];
+    for (what, changes, snr) in groups {
+        let names: Vec<&str> = changes.iter().map(|c| c.name()).collect();
+        let rows: Vec<&ResultRow> = result.rows.iter().filter(|r| names.contains(&r.noise.as_str()) && r.snr_matched == snr).collect();
+        if rows.is_empty() {
+            continue;
+        }
+        let columns = distinct_values(rows.iter().map(|r| (r.noise.clone(), sigma_key(r.sigma))));
+        let mut header = vec!["seam".to_string(), "clean D∘U %".to_string()];
+        header.extend(
+            columns.iter().map(|(n, l)| n.parse::<SeamChange>().map(|c| c.column(l.parse().unwrap_or(f64::NAN))).unwrap_or_else(|_| format!("{n} {l}"))),
+        );
+        let mut lines = vec![];
+        for c in distinct_values(rows.iter().map(|r| r.condition.clone())) {
+            let label = c.parse::<SeamCondition>().map(|s| s.label().to_string()).unwrap_or_else(|_| c.clone());
+            let of_c: Vec<&&ResultRow> = rows.iter().filter(|r| r.condition == c).collect();
+            // One clean accuracy per model (every cell of a model carries the same).
+            let clean: Vec<f64> =
+                distinct_values(of_c.iter().map(|r| (r.model_key.clone(), sigma_key(r.clean_accuracy)))).iter().filter_map(|(_, a)| a.parse().ok()).collect();
+            let mut line = vec![label, mean_std(&clean)];
+            for (n, l) in &columns {
+                let v: Vec<f64> = of_c.iter().filter(|r| &r.noise == n && &sigma_key(r.sigma) == l).map(|r| r.retained).collect();
+                line.push(if v.is_empty() { "–".into() } else { mean_std(&v) });
+            }
+            lines.push(line);
+        }
+        let mut notes = notes(result);
+        notes.push("retained % = accuracy of D∘U after the change / before it × 100, the same seam guard in both; mean ± std over seeds".into());
+        tables.push(Table { title: format!("{} — {what}", result.title), notes, header, rows: lines });
+    }
+    // Per seed, the scale of U's outputs: the training-free seam's calibrated budget and the RMS an
+    // SNR-matched σ is multiplied by.
+    let seeds = distinct_values(result.rows.iter().map(|r| r.seed));
+    let calibrated = SeamCondition::ConservationInference.name();
+    let lines: Vec<Vec<String>> = seeds
+        .iter()
+        .map(|seed| {
+            let of = |c: &str| result.rows.iter().find(|r| r.seed == *seed && r.condition == c);
+            let e0 = of(calibrated).and_then(|r| r.e0).map_or("–".into(), |e| format!("{e:.4}"));
+            let rms = result.rows.iter().find(|r| r.seed == *seed && r.snr_scale.is_some()).and_then(|r| r.snr_scale.as_ref()?.first().copied());
+            vec![seed.to_string(), e0, rms.map_or("–".into(), |v| format!("{v:.4}"))]
+        })
+        .collect();
+    if !lines.is_empty() {
+        let mut notes = notes(result);
+        notes.push("E0: the mean energy of U's clean outputs on the training images (the training-free seam's budget); RMS: their per-dimension RMS on the test images (the SNR-matched σ multiplier)".into());
+        tables.push(Table {
+            title: format!("{} — the scale of U's outputs per seed", result.title),
+            notes,
+            header: ["seed", "calibrated E0", "U's per-dimension RMS"].map(String::from).to_vec(),
+            rows: lines,
+        });
+    }
+    tables
+}
+
 /// The tables of a result, by its layout: the paper's table first, then the full grid (and, for
 /// SNR-matched cells, the σ multipliers they used).
 pub fn tables_for(result: &ExperimentResult) -> Vec<Table> {
+    if result.table == TableKind::Seam {
+        return seam_tables(result);
+    }
     let main = match result.table {
         TableKind::Seeds | TableKind::E0 => {
             // One table per σ mode (raw, SNR-matched).
@@ -440,6 +509,7 @@ pub fn tables_for(result: &ExperimentResult) -> Vec<Table> {
         TableKind::Depth => vec![depth_table(result, &[0.1, 0.2])],
         TableKind::Noise => vec![noise_table(result, 0.2)],
         TableKind::Resnet => resnet_tables(result),
+        TableKind::Seam => unreachable!("returned above"),
     };
     let mut v: Vec<Table> = snr_focus_table(result, 0.2).into_iter().collect();
     v.extend(main);

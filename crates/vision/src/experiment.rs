@@ -274,6 +274,9 @@ impl ExperimentSpec {
                     return bad("model.norms must list bn and/or none".into());
                 }
             }
+            ArchKind::Downstream => {
+                return bad("model.arch = \"downstream\" is Experiment 6's module, trained behind an upstream module by a modular experiment file (see exp6.toml), not in a grid".into());
+            }
         }
         if self.train.seeds.is_empty() || self.train.conditions.is_empty() || self.train.e0.is_empty() || self.train.penalty_reduction.is_empty() {
             return bad("train.seeds, train.conditions, train.e0 and train.penalty_reduction must not be empty".into());
@@ -299,6 +302,8 @@ impl ExperimentSpec {
         let mut changes = vec![];
         let points: Vec<GridPoint> = match self.model.arch {
             ArchKind::Resnet18 => self.model.norms.iter().map(|n| GridPoint::Norm(*n)).collect(),
+            // Refused by `check`: no spec of this kind exists.
+            ArchKind::Downstream => vec![],
             ArchKind::Pipeline => self.model.depths.iter().map(|d| GridPoint::Depth(*d)).collect(),
         };
         let width = p.width.unwrap_or(self.model.width);
@@ -353,6 +358,7 @@ impl ExperimentSpec {
                                 augment: t.augment,
                                 train_per_class: p.train_per_class,
                                 data_fingerprint: data_fingerprint.to_string(),
+                                start_from: None,
                             };
                             config.validate().map_err(|e| VisionError::Config(format!("experiment {}: {e}", self.name)))?;
                             models.push(ModelJob { config, depth });

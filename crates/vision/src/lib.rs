@@ -1,7 +1,9 @@
 //! # ecnp-vision
 //!
 //! The vision side of *Energy-Conserved Neural Pipelines* on libtorch (tch): the energy operators on
-//! batched tensors ([`ops`]), boundary noise on tensors ([`noise`]) and CIFAR-10 ([`data`]).
+//! batched tensors ([`ops`]), boundary noise on tensors ([`noise`]) and CIFAR-10 ([`data`]); the
+//! experiments' grids ([`experiment`]), their runs ([`reproduce`]) and Experiment 6's modules
+//! composed at a seam ([`modular`], [`seam`]).
 
 #![warn(missing_docs)]
 
@@ -11,6 +13,7 @@ pub mod data;
 pub mod error;
 pub mod eval;
 pub mod experiment;
+pub mod modular;
 pub mod noise;
 pub mod ops;
 pub mod optim;

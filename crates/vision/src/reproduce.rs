@@ -56,7 +56,7 @@ pub fn fingerprint(data: &Cifar10) -> String {
     format!("{:016x}", ecnp_core::rng::stable_hash(&bytes))
 }
 
-fn subset(split: &Split, per_class: Option<usize>) -> Split {
+pub(crate) fn subset(split: &Split, per_class: Option<usize>) -> Split {
     match per_class {
         Some(n) => split.first_per_class(n),
         None => split.clone(),
@@ -64,22 +64,53 @@ fn subset(split: &Split, per_class: Option<usize>) -> Split {
 }
 
 impl Context<'_> {
-    fn say(&mut self, line: &str) {
+    pub(crate) fn say(&mut self, line: &str) {
         self.progress.line(line);
     }
 
-    fn tensors(&self, split: &Split) -> (Tensor, Tensor) {
+    pub(crate) fn tensors(&self, split: &Split) -> (Tensor, Tensor) {
         split.to_tensors(&self.norm, self.device)
     }
 }
 
-/// The trained model `job` under `ctx.out`, training it first if it is not there.
+/// The tensors a model trains on: its training set and the monitoring subset of each epoch's row.
+pub struct TrainingSet {
+    /// Training inputs (normalised images, or a downstream module's seam signals).
+    pub images: Tensor,
+    /// Their labels.
+    pub labels: Tensor,
+    /// The monitoring inputs (the first 100 test images of each class, or their seam signals).
+    pub monitor_images: Tensor,
+    /// Their labels.
+    pub monitor_labels: Tensor,
+}
+
+/// The trained model `job` under `ctx.out`, training it on CIFAR-10 first if it is not there.
 pub fn ensure_model(
     ctx: &mut Context<'_>,
     job: &ModelJob,
     preset: &str,
     test: (&Tensor, &Tensor),
     tag: &str,
+) -> Result<(ModelMeta, Box<dyn BoundaryNet>), VisionError> {
+    let images = |ctx: &Context<'_>| {
+        let (images, labels) = ctx.tensors(&subset(&ctx.data.train, job.config.train_per_class));
+        let (monitor_images, monitor_labels) = ctx.tensors(&ctx.data.test.first_per_class(100));
+        Ok(TrainingSet { images, labels, monitor_images, monitor_labels })
+    };
+    ensure_model_on(ctx, job, preset, test, tag, &images)
+}
+
+/// The trained model `job` under `ctx.out`, training it first if it is not there on what
+/// `training_set` makes (called only then). A config that starts from another model's weights
+/// ([`train::TrainConfig::start_from`]) needs that model trained under `ctx.out`.
+pub fn ensure_model_on(
+    ctx: &mut Context<'_>,
+    job: &ModelJob,
+    preset: &str,
+    test: (&Tensor, &Tensor),
+    tag: &str,
+    training_set: &dyn Fn(&Context<'_>) -> Result<TrainingSet, VisionError>,
 ) -> Result<(ModelMeta, Box<dyn BoundaryNet>), VisionError> {
     let key = job.config.key();
     if checkpoint::exists(&ctx.out, &key) {
@@ -105,27 +136,49 @@ pub fn ensure_model(
             None
         }
     };
+    let start = match (resume, &job.config.start_from) {
+        (Some(s), _) => train::Start::Resume(s),
+        (None, None) => train::Start::Init,
+        (None, Some(parent)) => {
+            if !checkpoint::exists(&ctx.out, parent) {
+                return Err(VisionError::Config(format!(
+                    "model {key} starts from model {parent}, which is not trained under {}: train it first",
+                    ctx.out.display()
+                )));
+            }
+            let (_meta, vs, _net) = checkpoint::load(&ctx.out, parent, ctx.device)?;
+            train::Start::Weights(vs.variables().into_iter().map(|(k, v)| (k, v.detach().copy())).collect())
+        }
+    };
+    let from = job.config.start_from.as_ref().map(|p| format!(", from model {p}")).unwrap_or_default();
     ctx.say(&format!(
-        "{tag} train {} · {} · seed {} (model {key}, {} epochs)",
+        "{tag} train {} · {} · seed {} (model {key}, {} epochs{from})",
         job.config.arch.describe(),
         job.config.condition.name(),
         job.config.seed,
         job.config.epochs
     ));
-    let train_split = subset(&ctx.data.train, job.config.train_per_class);
-    let (xi, yi) = ctx.tensors(&train_split);
-    let monitor_split = ctx.data.test.first_per_class(100);
-    let (mx, my) = ctx.tensors(&monitor_split);
+    let set = training_set(ctx)?;
     let t0 = Instant::now();
     ctx.say(&format!("    {EPOCH_HEADER}"));
-    let seconds_before = resume.as_ref().map_or(0.0, |s| s.seconds);
-    if let Some(s) = &resume {
-        for rec in &s.epochs {
-            ctx.say(&format!("    {} (before the resume)", rec.line()));
+    let seconds_before = match &start {
+        train::Start::Resume(s) => {
+            for rec in &s.epochs {
+                ctx.say(&format!("    {} (before the resume)", rec.line()));
+            }
+            s.seconds
         }
-    }
+        _ => 0.0,
+    };
     let mut hooks = Hooks { progress: &mut *ctx.progress, out: &ctx.out, config: &job.config, threads: ctx.threads };
-    let trained = train::train(&job.config, &TrainData { images: &xi, labels: &yi }, &TrainData { images: &mx, labels: &my }, ctx.device, resume, &mut hooks)?;
+    let trained = train::train(
+        &job.config,
+        &TrainData { images: &set.images, labels: &set.labels },
+        &TrainData { images: &set.monitor_images, labels: &set.monitor_labels },
+        ctx.device,
+        start,
+        &mut hooks,
+    )?;
     let train_seconds = seconds_before + t0.elapsed().as_secs_f64();
     let clean = train::accuracy(trained.net.as_ref(), &job.config.condition, test.0, test.1, 1000)?;
     let meta = ModelMeta {
@@ -438,8 +491,8 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
 
 fn row(job: &ModelJob, meta: &ModelMeta, c: &Cell, acc: f64, clean: f64, snr_scale: Option<Vec<f64>>) -> ResultRow {
     let norm = match job.config.arch {
-        Arch::Pipeline(_) => None,
         Arch::Resnet18(r) => Some(r.norm.name().to_string()),
+        Arch::Pipeline(_) | Arch::Downstream(_) => None,
     };
     ResultRow {
         model_key: meta.key.clone(),

@@ -75,8 +75,14 @@ pub struct TrainConfig {
     pub augment: bool,
     /// Train on the first n images of each class only (None = all 50,000).
     pub train_per_class: Option<usize>,
-    /// A fingerprint of the training data, so a different copy retrains.
+    /// A fingerprint of the training data, so a different copy retrains (for a downstream module:
+    /// also the key of the upstream module whose outputs it trains on).
     pub data_fingerprint: String,
+    /// The key of the trained model whose weights this run starts from instead of its own
+    /// initialisation (a fine-tuning); absent from the key's TOML when None, so no other model's
+    /// key depends on it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start_from: Option<String>,
 }
 
 impl TrainConfig {
@@ -111,6 +117,14 @@ impl TrainConfig {
             Arch::Resnet18(r) => {
                 if !(r.width.is_finite() && r.width > 0.0 && r.width <= 4.0) {
                     return bad(format!("resnet width must be in (0, 4], got {}", r.width));
+                }
+            }
+            Arch::Downstream(c) => {
+                if c.d < 1 {
+                    return bad(format!("a downstream module's d must be ≥ 1, got {}", c.d));
+                }
+                if self.augment {
+                    return bad("a downstream module trains on seam signals, which have no image to augment (set augment = false)".into());
                 }
             }
         }
@@ -263,19 +277,37 @@ pub struct Quiet;
 
 impl TrainHooks for Quiet {}
 
-/// Train `config` on `train`, from scratch or from `resume` (a [`Snapshot`] of the same config),
-/// reporting to `hooks` (each epoch's row after checking the `monitor` subset). A non-finite loss
-/// stops the run with an error naming the epoch and step.
+/// Where a run starts.
+pub enum Start {
+    /// From the config's own initialisation.
+    Init,
+    /// From a trained model's weights (every variable, by name; [`TrainConfig::start_from`]), with
+    /// a fresh optimizer.
+    Weights(Vec<(String, Tensor)>),
+    /// From a [`Snapshot`] of the same config, as if the run had never stopped.
+    Resume(Snapshot),
+}
+
+/// Train `config` on `train` from `start`, reporting to `hooks` (each epoch's row after checking the
+/// `monitor` subset). A non-finite loss stops the run with an error naming the epoch and step.
 pub fn train(
     config: &TrainConfig,
     train: &TrainData<'_>,
     monitor: &TrainData<'_>,
     device: Device,
-    resume: Option<Snapshot>,
+    start: Start,
     hooks: &mut dyn TrainHooks,
 ) -> Result<Trained, VisionError> {
     config.validate()?;
     let (vs, net) = init(config, device);
+    let resume = match start {
+        Start::Init => None,
+        Start::Weights(w) => {
+            load_weights(&vs, w).map_err(|e| VisionError::Config(format!("starting from model {:?}: {e}", config.start_from.as_deref().unwrap_or("?"))))?;
+            None
+        }
+        Start::Resume(s) => Some(s),
+    };
     let mut opt = Adam::new(&vs, config.lr);
     let n = train.images.size()[0] as usize;
     let bs = config.batch_size;
@@ -367,7 +399,7 @@ pub fn train(
 /// that is not.
 fn load_weights(vs: &nn::VarStore, weights: Vec<(String, Tensor)>) -> Result<(), VisionError> {
     let vars = vs.variables();
-    let bad = |m: String| Err(VisionError::Config(format!("snapshot weights: {m}")));
+    let bad = |m: String| Err(VisionError::Config(format!("weights: {m}")));
     if weights.len() != vars.len() {
         return bad(format!("{} tensors for a model of {}", weights.len(), vars.len()));
     }
@@ -412,6 +444,7 @@ mod tests {
             augment: true,
             train_per_class: Some(12),
             data_fingerprint: "test".into(),
+            start_from: None,
         }
     }
 
@@ -421,7 +454,7 @@ mod tests {
         let data = TrainData { images: &x, labels: &y };
         for cond in [Condition::Penalty { lambda: 1e-3, reduction: PenaltyReduction::BatchSum }, Condition::Conservation { e0: 16.0 }] {
             let run = || {
-                let t = train(&config(cond), &data, &data, Device::Cpu, None, &mut Quiet).unwrap();
+                let t = train(&config(cond), &data, &data, Device::Cpu, Start::Init, &mut Quiet).unwrap();
                 let acc = accuracy(t.net.as_ref(), &cond, &x, &y, 50).unwrap();
                 let w = t.vs.variables()["head.weight"].copy();
                 (acc, w, t.epochs)
@@ -434,6 +467,25 @@ mod tests {
             assert_eq!(numbers(&e1), numbers(&e2));
             assert_eq!(e1.len(), 2);
         }
+    }
+
+    #[test]
+    fn a_fine_tuning_starts_from_the_given_weights() {
+        let (x, y) = tiny();
+        let data = TrainData { images: &x, labels: &y };
+        let parent = train(&config(Condition::Baseline), &data, &data, Device::Cpu, Start::Init, &mut Quiet).unwrap();
+        let weights: Vec<(String, Tensor)> = parent.vs.variables().into_iter().map(|(k, v)| (k, v.copy())).collect();
+        // A learning rate too small to move anything: the run ends where it started, at the parent's
+        // weights, not at its own initialisation.
+        let child = TrainConfig { epochs: 1, lr: 1e-30, augment: false, start_from: Some("parent".into()), ..config(Condition::Baseline) };
+        let t = train(&child, &data, &data, Device::Cpu, Start::Weights(weights), &mut Quiet).unwrap();
+        let (w, own) = (t.vs.variables()["head.weight"].copy(), init(&child, Device::Cpu).0.variables()["head.weight"].copy());
+        let theirs = parent.vs.variables()["head.weight"].copy();
+        assert!(w.allclose(&theirs, 1e-6, 1e-6, false) && !w.allclose(&own, 1e-3, 1e-3, false));
+        // Weights of another architecture are refused by name.
+        let other: Vec<(String, Tensor)> = vec![("head.weight".into(), Tensor::zeros([3, 3], (Kind::Float, Device::Cpu)))];
+        let err = train(&child, &data, &data, Device::Cpu, Start::Weights(other), &mut Quiet).err().unwrap().to_string();
+        assert!(err.contains("starting from model \"parent\""), "{err}");
     }
 
     /// Keeps a deep copy of the snapshot after epoch `at`.
@@ -460,10 +512,10 @@ mod tests {
             v
         };
         let mut keep = KeepAt(1, None);
-        let straight = train(&cfg, &data, &data, Device::Cpu, None, &mut keep).unwrap();
+        let straight = train(&cfg, &data, &data, Device::Cpu, Start::Init, &mut keep).unwrap();
         let snapshot = keep.1.expect("a snapshot after epoch 1");
         assert_eq!(snapshot.epochs.len(), 1);
-        let resumed = train(&cfg, &data, &data, Device::Cpu, Some(snapshot), &mut Quiet).unwrap();
+        let resumed = train(&cfg, &data, &data, Device::Cpu, Start::Resume(snapshot), &mut Quiet).unwrap();
         for ((n, a), (_, b)) in weights(&straight).iter().zip(weights(&resumed).iter()) {
             assert!(a.equal(b), "{n} differs after resuming");
         }
@@ -472,9 +524,9 @@ mod tests {
 
         // A snapshot of another run is refused, naming why.
         let mut keep = KeepAt(2, None);
-        train(&cfg, &data, &data, Device::Cpu, None, &mut keep).unwrap();
+        train(&cfg, &data, &data, Device::Cpu, Start::Init, &mut keep).unwrap();
         let short = TrainConfig { epochs: 2, ..cfg.clone() };
-        let err = train(&short, &data, &data, Device::Cpu, keep.1.take(), &mut Quiet).err().unwrap().to_string();
+        let err = train(&short, &data, &data, Device::Cpu, Start::Resume(keep.1.take().unwrap()), &mut Quiet).err().unwrap().to_string();
         assert!(err.contains("after 2 epochs cannot resume a run of 2"), "{err}");
     }
 

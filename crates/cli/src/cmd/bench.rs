@@ -113,13 +113,14 @@ fn epoch_throughput(device: tch::Device, steps: usize) -> Result<f64> {
         augment: false,
         train_per_class: None,
         data_fingerprint: "bench".into(),
+        start_from: None,
     };
     let data = train::TrainData { images: &images, labels: &labels };
     let mon = train::TrainData { images: &monitor.0, labels: &monitor.1 };
     let mut seconds = 0.0;
     for _ in 0..2 {
         // The second run is timed: the first warms the allocator and the kernels.
-        let t = train::train(&config, &data, &mon, device, None, &mut train::Quiet)?;
+        let t = train::train(&config, &data, &mon, device, train::Start::Init, &mut train::Quiet)?;
         seconds = t.epochs[0].seconds;
     }
     Ok(n as f64 / seconds)

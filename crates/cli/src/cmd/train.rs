@@ -100,6 +100,7 @@ pub fn run(a: TrainArgs) -> Result<()> {
         augment: a.augment.unwrap_or(t.augment),
         train_per_class: a.train_per_class,
         data_fingerprint: fingerprint.clone(),
+        start_from: None,
     };
     config.validate()?;
     let (tx, ty) = cifar.test.to_tensors(&norm, device);

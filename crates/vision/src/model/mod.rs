@@ -5,6 +5,7 @@
 //! where the condition's hooks act ([`BoundaryNet::tail`]).
 
 pub mod condition;
+pub mod downstream;
 pub mod init;
 pub mod pipeline;
 pub mod resnet;
@@ -13,6 +14,7 @@ use serde::{Deserialize, Serialize};
 use tch::{Tensor, nn};
 
 pub use condition::{Condition, PenaltyReduction};
+pub use downstream::{Downstream, DownstreamConfig};
 pub use init::InitScheme;
 pub use pipeline::{Pipeline, PipelineConfig};
 pub use resnet::{Norm, ResnetConfig};
@@ -76,6 +78,8 @@ pub enum ArchKind {
     Pipeline,
     /// CIFAR-ResNet-18 of Experiment 4 (`resnet18`).
     Resnet18,
+    /// Experiment 6's downstream module, trained on an upstream module's outputs (`downstream`).
+    Downstream,
 }
 
 impl ArchKind {
@@ -84,6 +88,7 @@ impl ArchKind {
         match self {
             ArchKind::Pipeline => "pipeline",
             ArchKind::Resnet18 => "resnet18",
+            ArchKind::Downstream => "downstream",
         }
     }
 }
@@ -96,6 +101,8 @@ pub enum Arch {
     Pipeline(PipelineConfig),
     /// CIFAR-ResNet-18 of Experiment 4.
     Resnet18(ResnetConfig),
+    /// Experiment 6's downstream module (its input is the seam signal, not images).
+    Downstream(DownstreamConfig),
 }
 
 impl Arch {
@@ -104,6 +111,7 @@ impl Arch {
         match self {
             Arch::Pipeline(c) => Box::new(c.init(vs, scheme)),
             Arch::Resnet18(c) => Box::new(c.init(vs, scheme)),
+            Arch::Downstream(c) => Box::new(c.init(vs, scheme)),
         }
     }
 
@@ -112,6 +120,7 @@ impl Arch {
         match self {
             Arch::Pipeline(_) => ArchKind::Pipeline,
             Arch::Resnet18(_) => ArchKind::Resnet18,
+            Arch::Downstream(_) => ArchKind::Downstream,
         }
     }
 
@@ -130,6 +139,9 @@ impl Arch {
                 None => format!("pipeline depth {} d {}", c.depth, c.d),
             },
             Arch::Resnet18(c) => format!("resnet18 norm {} width ×{}", c.norm.name(), c.width),
+            Arch::Downstream(c) => {
+                format!("downstream {} block{} d {}{}", c.blocks, if c.blocks == 1 { "" } else { "s" }, c.d, if c.seam_batchnorm { " seam BN" } else { "" })
+            }
         }
     }
 }

@@ -53,18 +53,8 @@ impl PipelineConfig {
             conv3: conv(&a / "conv3", 64, self.d),
             bn3: init::batch_norm2d(&a / "bn3", self.d, scheme),
         };
-        let blocks = (1..self.depth)
-            .map(|k| {
-                let p = vs / format!("block{k}");
-                let gate = self.gate_hidden.map(|h| Gate {
-                    hidden: init::linear(&p / "gate" / "hidden", 2 * self.d, h, scheme),
-                    out: init::linear(&p / "gate" / "out", h, self.d, scheme),
-                });
-                Block { linear: init::linear(&p / "linear", self.d, self.d, scheme), bn: init::batch_norm1d(&p / "bn", self.d, scheme), gate }
-            })
-            .collect();
-        let head = init::linear(vs / "head", self.d, 10, scheme);
-        Pipeline { config: *self, module_a, blocks, head }
+        let tail = Tail::init(vs, self.depth - 1, self.d, self.gate_hidden, scheme);
+        Pipeline { config: *self, module_a, tail }
     }
 }
 
@@ -106,14 +96,84 @@ pub struct Pipeline {
     /// The architecture it was built from.
     pub config: PipelineConfig,
     module_a: ModuleA,
+    tail: Tail,
+}
+
+/// The pipeline after module A: the processing blocks and the head, with the condition's hooks at
+/// every boundary. A pipeline's tail, and on its own Experiment 6's downstream module.
+#[derive(Debug)]
+pub(crate) struct Tail {
     blocks: Vec<Block>,
     head: nn::Linear,
+}
+
+impl Tail {
+    /// `blocks` processing blocks of width `d` (each gated when `gate_hidden` is set) and the head,
+    /// under `vs` as `block<k>` and `head`: the names a whole pipeline's checkpoint uses.
+    pub(crate) fn init(vs: &nn::Path, blocks: usize, d: i64, gate_hidden: Option<i64>, scheme: InitScheme) -> Tail {
+        let blocks = (1..=blocks)
+            .map(|k| {
+                let p = vs / format!("block{k}");
+                let gate = gate_hidden
+                    .map(|h| Gate { hidden: init::linear(&p / "gate" / "hidden", 2 * d, h, scheme), out: init::linear(&p / "gate" / "out", h, d, scheme) });
+                Block { linear: init::linear(&p / "linear", d, d, scheme), bn: init::batch_norm1d(&p / "bn", d, scheme), gate }
+            })
+            .collect();
+        Tail { blocks, head: init::linear(vs / "head", d, 10, scheme) }
+    }
+
+    /// The boundaries it has: its input's and one after each block.
+    pub(crate) fn boundaries(&self) -> usize {
+        self.blocks.len() + 1
+    }
+
+    /// The condition's entry hook on `features`, then every block and the head. `inject(k, x)` is
+    /// called at boundary k (0 = the input, k = after block k) with the activation about to cross
+    /// it, and returns it with noise (or unchanged); after a change the condition's `after_noise`
+    /// hook runs.
+    ///
+    /// # Shapes
+    /// `features`: `[N, d]` → logits `[N, 10]`
+    pub(crate) fn forward(&self, features: &Tensor, condition: &Condition, train: bool, inject: Inject<'_>) -> Result<TailOutput, VisionError> {
+        let mut x = cross(0, condition.entry(features), condition, inject)?;
+        let mut boundaries = vec![x.shallow_clone()];
+        for (k, block) in self.blocks.iter().enumerate() {
+            let y = x.apply(&block.linear).apply_t(&block.bn, train).relu();
+            let y = match &block.gate {
+                Some(g) => g.forward(&x, &y) * y,
+                None => y,
+            };
+            let y = condition.after_block(&x, &y);
+            x = cross(k + 1, y, condition, inject)?;
+            boundaries.push(x.shallow_clone());
+        }
+        Ok(TailOutput { logits: self.head.forward(&x), boundaries })
+    }
+
+    /// The squared spectral norm of each block's BN-folded linear map; None for gated blocks (the
+    /// gate makes the block's map depend on its input).
+    pub(crate) fn block_gains(&self) -> Option<Vec<f64>> {
+        let _g = tch::no_grad_guard();
+        self.blocks
+            .iter()
+            .map(|b| {
+                if b.gate.is_some() {
+                    return None;
+                }
+                let gamma = b.bn.ws.as_ref().map(|w| w.to_kind(Kind::Double)).unwrap_or_else(|| b.bn.running_var.ones_like().to_kind(Kind::Double));
+                let scale = gamma / (b.bn.running_var.to_kind(Kind::Double) + init::BN_EPS).sqrt();
+                let w = b.linear.ws.to_kind(Kind::Double) * scale.unsqueeze(1);
+                // σ_max(W)² is the largest eigenvalue of Wᵀ·W.
+                Some(w.tr().matmul(&w).linalg_eigvalsh("L").max().double_value(&[]))
+            })
+            .collect()
+    }
 }
 
 impl BoundaryNet for Pipeline {
     /// K boundaries: after module A and after each of the K − 1 blocks.
     fn boundaries(&self) -> usize {
-        self.blocks.len() + 1
+        self.tail.boundaries()
     }
 
     /// Module A: images to features (it does not depend on the condition).
@@ -145,38 +205,13 @@ impl BoundaryNet for Pipeline {
     /// # Shapes
     /// `features`: `[N, d]` → logits `[N, 10]`
     fn tail(&self, features: &Tensor, condition: &Condition, train: bool, inject: Inject<'_>) -> Result<TailOutput, VisionError> {
-        let mut x = cross(0, condition.entry(features), condition, inject)?;
-        let mut boundaries = vec![x.shallow_clone()];
-        for (k, block) in self.blocks.iter().enumerate() {
-            let y = x.apply(&block.linear).apply_t(&block.bn, train).relu();
-            let y = match &block.gate {
-                Some(g) => g.forward(&x, &y) * y,
-                None => y,
-            };
-            let y = condition.after_block(&x, &y);
-            x = cross(k + 1, y, condition, inject)?;
-            boundaries.push(x.shallow_clone());
-        }
-        Ok(TailOutput { logits: self.head.forward(&x), boundaries })
+        self.tail.forward(features, condition, train, inject)
     }
 
     /// The squared spectral norm of each block's BN-folded linear map; None for gated blocks (the
     /// gate makes the block's map depend on its input).
     fn block_gains(&self) -> Option<Vec<f64>> {
-        let _g = tch::no_grad_guard();
-        self.blocks
-            .iter()
-            .map(|b| {
-                if b.gate.is_some() {
-                    return None;
-                }
-                let gamma = b.bn.ws.as_ref().map(|w| w.to_kind(Kind::Double)).unwrap_or_else(|| b.bn.running_var.ones_like().to_kind(Kind::Double));
-                let scale = gamma / (b.bn.running_var.to_kind(Kind::Double) + init::BN_EPS).sqrt();
-                let w = b.linear.ws.to_kind(Kind::Double) * scale.unsqueeze(1);
-                // σ_max(W)² is the largest eigenvalue of Wᵀ·W.
-                Some(w.tr().matmul(&w).linalg_eigvalsh("L").max().double_value(&[]))
-            })
-            .collect()
+        self.tail.block_gains()
     }
 }
 

@@ -1,0 +1,170 @@
+//! Experiment 6's closed sets: what stands at the seam between two separately trained modules
+//! ([`SeamCondition`]), and what changes underneath the downstream module ([`SeamChange`]). Result
+//! rows carry their names (`condition`, `noise`), and the report selects and labels rows by them.
+
+use std::fmt;
+use std::str::FromStr;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::CoreError;
+
+/// What stands at the seam, and how the downstream module D was trained behind it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SeamCondition {
+    /// Nothing: D trained on U's raw outputs and sees them as they are.
+    None,
+    /// D trained behind `B(x, E0)` (conservation's entry and `C` after its blocks).
+    Conservation,
+    /// The `None` D with `B(x, E0)` inserted at inference only, `E0` calibrated on U's clean
+    /// outputs: training-free.
+    ConservationInference,
+    /// D trained behind per-sample RMSNorm (no gain).
+    Rmsnorm,
+    /// D trained behind per-sample LayerNorm (no affine).
+    Layernorm,
+    /// D trained behind a fixed energy `E0`.
+    L2fixed,
+    /// D trained with a BatchNorm at its input, whose running statistics come from U's original
+    /// outputs.
+    #[serde(rename = "seam_batchnorm")]
+    Batchnorm,
+}
+
+impl SeamCondition {
+    /// Every seam condition, in the order tables list them.
+    pub const ALL: [SeamCondition; 7] = [
+        SeamCondition::None,
+        SeamCondition::Conservation,
+        SeamCondition::ConservationInference,
+        SeamCondition::Rmsnorm,
+        SeamCondition::Layernorm,
+        SeamCondition::L2fixed,
+        SeamCondition::Batchnorm,
+    ];
+
+    /// The name in files and result rows.
+    pub const fn name(self) -> &'static str {
+        match self {
+            SeamCondition::None => "none",
+            SeamCondition::Conservation => "conservation",
+            SeamCondition::ConservationInference => "conservation_inference",
+            SeamCondition::Rmsnorm => "rmsnorm",
+            SeamCondition::Layernorm => "layernorm",
+            SeamCondition::L2fixed => "l2fixed",
+            SeamCondition::Batchnorm => "seam_batchnorm",
+        }
+    }
+
+    /// The label in tables.
+    pub fn label(self) -> &'static str {
+        match self {
+            SeamCondition::None => "None",
+            SeamCondition::Conservation => "Conservation (trained behind B)",
+            SeamCondition::ConservationInference => "Conservation at inference only",
+            SeamCondition::Rmsnorm => "RMSNorm",
+            SeamCondition::Layernorm => "LayerNorm",
+            SeamCondition::L2fixed => "L2-fixed",
+            SeamCondition::Batchnorm => "BatchNorm (U's statistics)",
+        }
+    }
+}
+
+impl fmt::Display for SeamCondition {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for SeamCondition {
+    type Err = CoreError;
+
+    fn from_str(s: &str) -> Result<SeamCondition, CoreError> {
+        SeamCondition::ALL.into_iter().find(|c| c.name() == s).ok_or_else(|| CoreError::Parse {
+            what: "seam condition",
+            value: s.into(),
+            expected: SeamCondition::ALL.map(SeamCondition::name).join(", "),
+        })
+    }
+}
+
+/// What changes underneath D (a row's `noise`; its level is the row's `sigma`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SeamChange {
+    /// U's output multiplied by a gain g (level: g).
+    Gain,
+    /// U replaced by U fine-tuned on augmented data (level: the fine-tuning epochs).
+    Finetune,
+    /// The input images brightened (level: severity 1–5).
+    Brightness,
+    /// The input images' contrast lowered (level: severity 1–5).
+    Contrast,
+    /// The input images blurred (level: severity 1–5).
+    GaussianBlur,
+    /// Gaussian noise added to U's output (level: σ, raw or SNR-matched).
+    Gaussian,
+}
+
+impl SeamChange {
+    /// Every change, in the order tables list them.
+    pub const ALL: [SeamChange; 6] =
+        [SeamChange::Gain, SeamChange::Finetune, SeamChange::Brightness, SeamChange::Contrast, SeamChange::GaussianBlur, SeamChange::Gaussian];
+
+    /// The name in result rows (the shifts' are those of the image shifts).
+    pub const fn name(self) -> &'static str {
+        match self {
+            SeamChange::Gain => "gain",
+            SeamChange::Finetune => "finetune",
+            SeamChange::Brightness => "brightness",
+            SeamChange::Contrast => "contrast",
+            SeamChange::GaussianBlur => "gaussian_blur",
+            SeamChange::Gaussian => "gaussian",
+        }
+    }
+
+    /// The column label for level `level`.
+    pub fn column(self, level: f64) -> String {
+        match self {
+            SeamChange::Gain => format!("gain ×{level}"),
+            SeamChange::Finetune => format!("fine-tuned {level} ep"),
+            SeamChange::Brightness => format!("bright {level}"),
+            SeamChange::Contrast => format!("contrast {level}"),
+            SeamChange::GaussianBlur => format!("blur {level}"),
+            SeamChange::Gaussian => format!("σ = {level}"),
+        }
+    }
+}
+
+impl FromStr for SeamChange {
+    type Err = CoreError;
+
+    fn from_str(s: &str) -> Result<SeamChange, CoreError> {
+        SeamChange::ALL.into_iter().find(|c| c.name() == s).ok_or_else(|| CoreError::Parse {
+            what: "seam change",
+            value: s.into(),
+            expected: SeamChange::ALL.map(SeamChange::name).join(", "),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip_and_bad_names_are_named() {
+        for c in SeamCondition::ALL {
+            assert_eq!(c.name().parse::<SeamCondition>().unwrap(), c);
+            // Files and rows spell it the same.
+            assert_eq!(serde_json::to_string(&c).unwrap(), format!("\"{}\"", c.name()));
+        }
+        for c in SeamChange::ALL {
+            assert_eq!(c.name().parse::<SeamChange>().unwrap(), c);
+        }
+        let err = "batchnorm".parse::<SeamCondition>().unwrap_err().to_string();
+        assert!(err.contains("batchnorm") && err.contains("seam_batchnorm"), "{err}");
+        assert!("tilt".parse::<SeamChange>().is_err());
+    }
+}
