@@ -39,6 +39,9 @@ enum Command {
     Report(cmd::report::ReportArgs),
     /// Print the tables of finished results, optionally as Markdown.
     Tables(cmd::tables::TablesArgs),
+    /// The seam between your own two modules (TorchScript): `eval` sweeps noise at it under each guard.
+    #[command(subcommand)]
+    Seam(cmd::seam::SeamCommand),
     /// Sweeps on a Slurm cluster: `submit` (a job array, one task per model), `status`.
     #[command(subcommand)]
     Slurm(cmd::slurm::SlurmCommand),
@@ -64,6 +67,7 @@ fn main() -> ExitCode {
         Command::Report(a) => cmd::report::run(a),
         Command::Tables(a) => cmd::tables::run(a),
         Command::Slurm(c) => cmd::slurm::run(c),
+        Command::Seam(c) => cmd::seam::run(c),
         Command::Worker { request, index } => cmd::reproduce::worker(&request, index),
     };
     match result {

@@ -233,7 +233,7 @@ fn run_vision(req: &Request, plan: &Plan, progress: &mut dyn Progress) -> Result
     ));
     let todo = {
         let ctx = setup.context(req, progress);
-        reproduce::plan(&ctx, &setup.resolved)?
+        reproduce::plan(&ctx, setup.resolved.iter().flat_map(|r| &r.models).chain(setup.modular.iter().flat_map(|m| m.image_models())))?
     };
     let parallel = if req.jobs > 1 { format!(", {} at a time", req.jobs) } else { String::new() };
     progress.line(&format!(

@@ -86,7 +86,7 @@ pub fn submit(req: &Request, opts: &SubmitOptions, progress: &mut dyn Progress) 
     let setup = VisionSetup::load(&req, &crate::run::Plan::new(&req.selection)?, progress)?;
     let plan = {
         let ctx = setup.context(&req, progress);
-        ecnp_vision::reproduce::plan(&ctx, &setup.resolved)?
+        ecnp_vision::reproduce::plan(&ctx, setup.resolved.iter().flat_map(|r| &r.models))?
     };
     let id = format!("{}-{}", std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0), std::process::id());
     let dir = out.join("slurm").join(&id);

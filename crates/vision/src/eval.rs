@@ -94,8 +94,10 @@ pub fn batches<'a>(images: &'a Tensor, labels: &'a Tensor, batch: i64) -> impl I
     })
 }
 
-/// Noise state for one evaluation: the generator and the per-boundary bias vectors.
-struct Injector {
+/// Noise state for one evaluation: the generator and the per-boundary bias vectors. Every cell's
+/// noise is drawn through it, batch after batch, so that two routes to the same cell (a cached
+/// front, a full forward pass, two TorchScript modules) see the same draws.
+pub struct Injector {
     noise: Noise,
     boundaries: Boundaries,
     scale: Option<Vec<f64>>,
@@ -104,7 +106,9 @@ struct Injector {
 }
 
 impl Injector {
-    fn new(cell: &Cell, scale: Option<&[f64]>, seed: u64) -> Result<Injector, VisionError> {
+    /// The noise of `cell` from `seed`; an SNR-matched cell takes the clean per-dimension RMS at
+    /// each boundary as `scale`, a raw one None.
+    pub fn new(cell: &Cell, scale: Option<&[f64]>, seed: u64) -> Result<Injector, VisionError> {
         if cell.snr_matched != scale.is_some() {
             return Err(VisionError::Config(format!("cell {}: an SNR-matched cell needs the boundary RMS, a raw one none", cell.label(""))));
         }
@@ -117,7 +121,8 @@ impl Injector {
         })
     }
 
-    fn inject(&mut self, k: usize, x: &Tensor) -> Result<Option<Tensor>, VisionError> {
+    /// The activation `x` at boundary `k` with the cell's noise, or None where the cell puts none.
+    pub fn inject(&mut self, k: usize, x: &Tensor) -> Result<Option<Tensor>, VisionError> {
         if self.noise.sigma == 0.0 || (self.boundaries == Boundaries::First && k > 0) {
             return Ok(None);
         }

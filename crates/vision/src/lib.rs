@@ -3,7 +3,8 @@
 //! The vision side of *Energy-Conserved Neural Pipelines* on libtorch (tch): the energy operators on
 //! batched tensors ([`ops`]), boundary noise on tensors ([`noise`]) and CIFAR-10 ([`data`]); the
 //! experiments' grids ([`experiment`]), their runs ([`reproduce`]) and Experiment 6's modules
-//! composed at a seam ([`modular`], [`seam`]).
+//! composed at a seam ([`modular`], [`seam`]), and the seam between anyone's two TorchScript
+//! modules ([`scripted`]).
 
 #![warn(missing_docs)]
 
@@ -18,6 +19,7 @@ pub mod noise;
 pub mod ops;
 pub mod optim;
 pub mod reproduce;
+pub mod scripted;
 pub mod seam;
 pub mod theory;
 pub mod train;

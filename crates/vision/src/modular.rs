@@ -224,6 +224,14 @@ fn seam_setup(seam: SeamCondition, e0: f64) -> (Condition, bool, bool) {
     }
 }
 
+impl ModularResolved {
+    /// The models trained on images (U and U′ of every seed), for a run's plan; the downstream
+    /// modules train on cached features in seconds.
+    pub fn image_models(&self) -> impl Iterator<Item = &ModelJob> {
+        self.seeds.iter().flat_map(|s| [&s.upstream, &s.finetuned])
+    }
+}
+
 impl ModularSpec {
     /// Parse a spec from TOML text; `origin` names it in errors.
     pub fn from_toml(text: &str, origin: &str) -> Result<ModularSpec, VisionError> {

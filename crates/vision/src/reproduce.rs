@@ -552,38 +552,38 @@ pub fn step_seconds(config: &crate::train::TrainConfig, device: Device) -> Resul
     Ok(times[1])
 }
 
-/// The plan of running `experiments` under `ctx.out`: how many models there are, how many are
-/// already trained, and how long the rest should take, from one calibration per architecture and
-/// batch size.
-pub fn plan(ctx: &Context<'_>, experiments: &[Resolved]) -> Result<Plan, VisionError> {
+/// The plan of training `jobs` (every model of a run's experiments, in the order the run meets
+/// them; repeats counted once) under `ctx.out`: how many models there are, how many are already
+/// trained, and how long the rest should take, from one calibration per architecture and batch
+/// size. Experiment 6's downstream modules, which train on cached features in seconds, are left to
+/// the caller to leave out.
+pub fn plan<'a>(ctx: &Context<'_>, jobs: impl IntoIterator<Item = &'a ModelJob>) -> Result<Plan, VisionError> {
     let mut seen = std::collections::BTreeSet::new();
     let (mut models, mut reused, mut train_seconds, mut to_train) = (0, 0, 0.0, vec![]);
     let mut calibrated: BTreeMap<String, f64> = BTreeMap::new();
-    for r in experiments {
-        for job in &r.models {
-            let key = job.config.key();
-            if !seen.insert(key.clone()) {
-                continue;
-            }
-            models += 1;
-            if checkpoint::exists(&ctx.out, &key) {
-                reused += 1;
-                continue;
-            }
-            let what = format!("{}/{}", job.config.arch.describe(), job.config.batch_size);
-            let per_step = match calibrated.get(&what) {
-                Some(s) => *s,
-                None => {
-                    let s = step_seconds(&job.config, ctx.device)?;
-                    calibrated.insert(what, s);
-                    s
-                }
-            };
-            let images = job.config.train_per_class.map_or(ctx.data.train.len(), |n| n * 10);
-            let seconds = per_step * (images.div_ceil(job.config.batch_size) * job.config.epochs) as f64;
-            train_seconds += seconds;
-            to_train.push((key, seconds));
+    for job in jobs {
+        let key = job.config.key();
+        if !seen.insert(key.clone()) {
+            continue;
         }
+        models += 1;
+        if checkpoint::exists(&ctx.out, &key) {
+            reused += 1;
+            continue;
+        }
+        let what = format!("{}/{}", job.config.arch.describe(), job.config.batch_size);
+        let per_step = match calibrated.get(&what) {
+            Some(s) => *s,
+            None => {
+                let s = step_seconds(&job.config, ctx.device)?;
+                calibrated.insert(what, s);
+                s
+            }
+        };
+        let images = job.config.train_per_class.map_or(ctx.data.train.len(), |n| n * 10);
+        let seconds = per_step * (images.div_ceil(job.config.batch_size) * job.config.epochs) as f64;
+        train_seconds += seconds;
+        to_train.push((key, seconds));
     }
     Ok(Plan { models, reused, train_seconds, to_train })
 }

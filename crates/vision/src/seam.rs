@@ -6,9 +6,21 @@
 //! * [`Calibration`]: the per-sample energy of clean upstream outputs (mean, spread, count), from
 //!   which a training-free conservation seam takes its budget `E0` (the mean), saved and loaded as
 //!   JSON beside a model;
-//! * [`SeamGuard`]: what stands at the seam — nothing, the budget `B(x, E0)`, RMSNorm, LayerNorm or
-//!   a fixed L2 norm — applied per sample;
+//! * [`SeamGuard`]: what stands at the seam — nothing, the budget `B(x, E0)`, the density budget
+//!   `B_ρ(x, ρ0)`, RMSNorm, LayerNorm or a fixed L2 norm — applied per sample;
+//! * [`conserve`] and [`conserve_density`]: `C(x_in, y)` and `C_ρ(x_in, y)`, for a seam that must
+//!   pass its input's energy (or density) on to what the downstream module makes of it;
 //! * [`drift`]: a gain drift of the upstream output (a miscalibrated sensor), exact.
+//!
+//! ```no_run
+//! # use ecnp_vision::seam::{Calibration, SeamGuard};
+//! # fn demo(clean: &tch::Tensor, live: &tch::Tensor) -> Result<(), ecnp_vision::VisionError> {
+//! let c = Calibration::measure(clean)?; // once, on clean upstream outputs
+//! c.save(std::path::Path::new("seam.json"))?; // kept beside the model
+//! let guard = SeamGuard::calibrated(&Calibration::load(std::path::Path::new("seam.json"))?);
+//! let into_downstream = guard.apply(live); // every sample at energy E0, whatever its gain
+//! # Ok(()) }
+//! ```
 //!
 //! # Shapes
 //! Seam tensors are `[N, …]`: `[N, D]` vectors or `[N, C, H, W]` maps; every operation is per
@@ -31,6 +43,9 @@ pub struct Calibration {
     pub energy_std: f64,
     /// Samples it was measured on.
     pub samples: usize,
+    /// Slots (values) per sample, for the density budget; 0 in files written before it was kept.
+    #[serde(default)]
+    pub slots: usize,
 }
 
 impl Calibration {
@@ -49,7 +64,7 @@ impl Calibration {
                 "seam calibration: the upstream outputs' mean energy is {mean_energy} (std {energy_std}); it must be finite and > 0"
             )));
         }
-        Ok(Calibration { mean_energy, energy_std, samples: n as usize })
+        Ok(Calibration { mean_energy, energy_std, samples: n as usize, slots: ops::slots(outputs) as usize })
     }
 
     /// Write it as JSON, atomically.
@@ -81,6 +96,12 @@ pub enum SeamGuard {
         /// The budget (a [`Calibration`]'s mean energy for a training-free seam).
         e0: f64,
     },
+    /// The density budget `B_ρ(x, ρ0)`: every sample rescaled to energy `ρ0` per slot, so that
+    /// seams of different widths share one setting.
+    Density {
+        /// The budget per slot.
+        rho0: f64,
+    },
     /// `x / rms(x)` per sample (no learned gain).
     Rmsnorm,
     /// `(x − mean(x)) / std(x)` per sample (no learned affine).
@@ -98,11 +119,21 @@ impl SeamGuard {
         SeamGuard::Conservation { e0: calibration.mean_energy }
     }
 
+    /// A training-free density seam `B_ρ(x, ρ0)` with ρ0 the calibrated mean energy per slot; an
+    /// error for a calibration that did not keep its slots.
+    pub fn calibrated_density(calibration: &Calibration) -> Result<SeamGuard, VisionError> {
+        if calibration.slots == 0 {
+            return Err(VisionError::Config("this seam calibration predates per-slot densities: calibrate again".into()));
+        }
+        Ok(SeamGuard::Density { rho0: calibration.mean_energy / calibration.slots as f64 })
+    }
+
     /// Its name in results.
     pub fn name(&self) -> &'static str {
         match self {
             SeamGuard::Off => "off",
             SeamGuard::Conservation { .. } => "conservation",
+            SeamGuard::Density { .. } => "density",
             SeamGuard::Rmsnorm => "rmsnorm",
             SeamGuard::Layernorm => "layernorm",
             SeamGuard::L2fixed { .. } => "l2fixed",
@@ -116,6 +147,7 @@ impl SeamGuard {
             SeamGuard::Off => x.shallow_clone(),
             SeamGuard::Conservation { e0 } => ops::budget(x, e0),
             SeamGuard::L2fixed { norm } => ops::budget(x, norm * norm),
+            SeamGuard::Density { rho0 } => ops::budget_density(x, rho0),
             SeamGuard::Rmsnorm => {
                 let rms = (per_sample(x).square().mean_dim([1i64].as_slice(), true, x.kind()) + 1e-5).sqrt();
                 (per_sample(x) / rms).view(x.size().as_slice())
@@ -128,6 +160,18 @@ impl SeamGuard {
             }
         }
     }
+}
+
+/// Conservation `C(x_in, y)`: each sample of `y` rescaled to the energy of the same sample of
+/// `x_in` (the seam's input passes its energy on).
+pub fn conserve(x_in: &Tensor, y: &Tensor) -> Tensor {
+    ops::conserve(x_in, y)
+}
+
+/// Density conservation `C_ρ(x_in, y)`: each sample of `y` rescaled to the per-slot density of the
+/// same sample of `x_in` (for seams whose two sides differ in width).
+pub fn conserve_density(x_in: &Tensor, y: &Tensor) -> Tensor {
+    ops::conserve_density(x_in, y)
 }
 
 /// A gain drift of the upstream output: `g·x`, exactly (a miscalibrated sensor).
@@ -158,6 +202,24 @@ mod tests {
         let path = dir.path().join("seam.json");
         c.save(&path).unwrap();
         assert_eq!(Calibration::load(&path).unwrap(), c);
+        assert_eq!(c.slots, 16);
+        // The density seam: ρ0 = E0 / slots, and every sample leaves at that density.
+        let density = SeamGuard::calibrated_density(&c).unwrap();
+        assert_eq!(density, SeamGuard::Density { rho0: c.mean_energy / 16.0 });
+        assert!(density.apply(&x).allclose(&SeamGuard::calibrated(&c).apply(&x), 1e-5, 1e-5, false));
+        let wide = Tensor::cat(&[&x, &x], 1);
+        let e = ops::energy(&density.apply(&wide)).to_kind(Kind::Double);
+        assert!((e - 2.0 * c.mean_energy).abs().max().double_value(&[]) < 1e-3 * c.mean_energy);
+        // C and C_ρ pass the input's energy (density) on.
+        let y = &x * 3.0 + 1.0;
+        let ratio = (ops::energy(&conserve(&x, &y)) / ops::energy(&x)).to_kind(Kind::Double);
+        assert!((ratio - 1.0).abs().max().double_value(&[]) < 1e-5);
+        let ratio = (ops::energy(&conserve_density(&x, &wide)) / (ops::energy(&x) * 2.0)).to_kind(Kind::Double);
+        assert!((ratio - 1.0).abs().max().double_value(&[]) < 1e-5);
+        // A file from before the slots were kept still loads; its density seam is refused.
+        std::fs::write(&path, b"{\"mean_energy\": 2, \"energy_std\": 0, \"samples\": 1}").unwrap();
+        let old = Calibration::load(&path).unwrap();
+        assert!(SeamGuard::calibrated_density(&old).unwrap_err().to_string().contains("calibrate again"));
         std::fs::write(&path, b"{\"mean_energy\": -1, \"energy_std\": 0, \"samples\": 1}").unwrap();
         assert!(Calibration::load(&path).unwrap_err().to_string().contains("must be finite and > 0"));
         std::fs::write(&path, b"nonsense").unwrap();

@@ -39,6 +39,9 @@ pub struct EvalArgs {
     /// E0 for `--condition conservation|l2fixed` (default: the model's own E0, else 64).
     #[arg(long)]
     pub e0: Option<f64>,
+    /// Print one JSON object per σ (full precision) instead of the table.
+    #[arg(long)]
+    pub json: bool,
     #[command(flatten)]
     pub run: RunArgs,
 }
@@ -71,7 +74,12 @@ pub fn run(a: EvalArgs) -> Result<()> {
         (Some(_), Some(e0)) => format!(", run as {} E0={e0}", condition.name()),
         (Some(_), None) => format!(", run as {}", condition.name()),
     };
-    println!(
+    let say = |line: String| {
+        if !a.json {
+            println!("{line}");
+        }
+    };
+    say(format!(
         "model {} ({} · {}{run_as}), {} noise at {} boundary, {} test images",
         meta.key,
         meta.config.arch.describe(),
@@ -79,8 +87,8 @@ pub fn run(a: EvalArgs) -> Result<()> {
         a.noise,
         boundaries.name(),
         test.len()
-    );
-    println!("{:>8} {:>10} {:>10}", "sigma", "accuracy", "retained");
+    ));
+    say(format!("{:>8} {:>10} {:>10}", "sigma", "accuracy", "retained"));
     let mut clean = 0.0;
     for s in sigmas {
         let cell = Cell { noise: a.noise, sigma: s, boundaries, snr_matched: false };
@@ -90,7 +98,11 @@ pub fn run(a: EvalArgs) -> Result<()> {
         if s == 0.0 {
             clean = acc;
         }
-        println!("{s:>8} {acc:>9.2}% {:>9.1}%", 100.0 * acc / clean);
+        if a.json {
+            println!("{}", serde_json::json!({ "sigma": s, "accuracy": acc, "retained": 100.0 * acc / clean }));
+        } else {
+            println!("{s:>8} {acc:>9.2}% {:>9.1}%", 100.0 * acc / clean);
+        }
     }
     Ok(())
 }

@@ -7,6 +7,7 @@ pub mod eval;
 pub mod report;
 pub mod reproduce;
 pub mod robot;
+pub mod seam;
 pub mod slurm;
 pub mod tables;
 pub mod train;

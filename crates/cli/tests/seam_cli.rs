@@ -1,0 +1,170 @@
+//! `ecnp seam eval` end to end: the project's own smoke depth-2 baseline, exported by PyTorch as two
+//! TorchScript modules (module A; block and head), gives the retained values `ecnp eval` gives for
+//! the model itself, to 1e-6, with the same noise draws; and each bad input gets one clear error.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use ecnp_core::results::ExperimentResult;
+
+fn ecnp(args: &[&str]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_ecnp"));
+    c.args(args);
+    c
+}
+
+fn text(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr)
+}
+
+fn python() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.venv/bin/python")
+}
+
+#[test]
+fn a_model_split_in_two_gives_ecnp_evals_numbers_and_bad_inputs_are_named() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = ecnp_vision::data::synthetic::test_data_dir(tmp.path());
+    let run = tmp.path().join("run");
+    let s = |p: &Path| p.display().to_string();
+    let (data_s, run_s) = (s(&data), s(&run));
+    let experiments = s(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../experiments"));
+    let trained = ecnp(&[
+        "train",
+        "--condition",
+        "baseline",
+        "--depth",
+        "2",
+        "--epochs",
+        "1",
+        "--train-per-class",
+        "20",
+        "--seed",
+        "42",
+        "--threads",
+        "2",
+        "--device",
+        "cpu",
+        "--experiments-dir",
+        &experiments,
+        "--data-dir",
+        &data_s,
+        "--out",
+        &run_s,
+    ])
+    .output()
+    .unwrap();
+    assert!(trained.status.success(), "{}", text(&trained));
+    let log = text(&trained);
+    let key = log.lines().find_map(|l| l.strip_prefix("model ")).and_then(|l| l.split_whitespace().next()).expect("the model's key").to_string();
+
+    let modules = tmp.path().join("modules");
+    let export = Command::new(python())
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/support/export_seam.py"))
+        .arg(run.join("models").join(&key))
+        .arg(&modules)
+        .output()
+        .unwrap();
+    assert!(export.status.success(), "{}", text(&export));
+
+    let sigmas = "0.1,0.2,0.5,1.0";
+    // The first 200 test images of each class, on both sides.
+    let eval = ecnp(&[
+        "eval",
+        "--out",
+        &run_s,
+        "--model",
+        &key,
+        "--sigmas",
+        sigmas,
+        "--json",
+        "--test-per-class",
+        "200",
+        "--threads",
+        "2",
+        "--device",
+        "cpu",
+        "--data-dir",
+        &data_s,
+    ])
+    .output()
+    .unwrap();
+    assert!(eval.status.success(), "{}", text(&eval));
+    let ours: Vec<serde_json::Value> = String::from_utf8_lossy(&eval.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(ours.len(), 5);
+
+    let seam_out = tmp.path().join("seam");
+    let (front, tail) = (s(&modules.join("front.pt")), s(&modules.join("tail.pt")));
+    let seam = |extra: &[&str]| {
+        let mut args = vec![
+            "seam",
+            "eval",
+            "--upstream",
+            &front,
+            "--downstream",
+            &tail,
+            "--data-dir",
+            &data_s,
+            "--test-per-class",
+            "200",
+            "--threads",
+            "2",
+            "--device",
+            "cpu",
+        ];
+        args.extend_from_slice(extra);
+        ecnp(&args).output().unwrap()
+    };
+    let seam_s = s(&seam_out);
+    // The noise draws are seeded by a name and a seed: the model's key and seed give eval's.
+    let swept =
+        seam(&["--out", &seam_s, "--name", &key, "--seed", "42", "--noise", "gaussian", "--sigmas", sigmas, "--guards", "off,conservation,rmsnorm,layernorm"]);
+    assert!(swept.status.success(), "{}", text(&swept));
+    assert!(text(&swept).contains("throughput: sweep"), "{}", text(&swept));
+    let r: ExperimentResult = serde_json::from_slice(&std::fs::read(seam_out.join("results").join(format!("{key}.json"))).unwrap()).unwrap();
+    for want in &ours {
+        let sigma = want["sigma"].as_f64().unwrap();
+        let got = r.rows.iter().find(|x| x.condition == "off" && !x.snr_matched && x.sigma == sigma).unwrap();
+        assert!((got.retained - want["retained"].as_f64().unwrap()).abs() < 1e-6, "σ = {sigma}: {} vs {}", got.retained, want["retained"]);
+        assert!((got.accuracy - want["accuracy"].as_f64().unwrap()).abs() < 1e-6);
+    }
+    // Every guard, raw and SNR-matched, σ = 0 and four levels; the calibration beside the result.
+    assert_eq!(r.rows.len(), 4 * 2 * 5);
+    let calibration = ecnp_vision::seam::Calibration::load(&seam_out.join("seam").join(format!("{key}.calibration.json"))).unwrap();
+    assert!(r.rows.iter().filter(|x| x.condition == "conservation").all(|x| x.e0 == Some(calibration.mean_energy)));
+    let tables = ecnp(&["tables", "--results", &seam_s, "--only", &key]).output().unwrap();
+    assert!(tables.status.success() && text(&tables).contains("conservation"), "{}", text(&tables));
+
+    // Bad inputs: one clear error each, a non-zero exit, nothing written.
+    let bad_out = tmp.path().join("bad");
+    let bad_s = s(&bad_out);
+    let fails = |o: Output, want: &str| {
+        assert!(!o.status.success(), "{}", text(&o));
+        let err = String::from_utf8_lossy(&o.stderr).to_string();
+        assert!(err.contains(want), "expected {want:?} in: {err}");
+        assert!(!bad_out.join("results").exists(), "nothing is written on an error");
+    };
+    let misfit = s(&modules.join("misfit.pt"));
+    fails(
+        ecnp(&["seam", "eval", "--upstream", &front, "--downstream", &misfit, "--data-dir", &data_s, "--out", &bad_s, "--device", "cpu"]).output().unwrap(),
+        "the downstream module does not take the upstream module's outputs of shape [1, 64]",
+    );
+    let junk = tmp.path().join("junk.pt");
+    std::fs::write(&junk, b"not torchscript").unwrap();
+    fails(
+        ecnp(&["seam", "eval", "--upstream", &s(&junk), "--downstream", &tail, "--data-dir", &data_s, "--out", &bad_s, "--device", "cpu"]).output().unwrap(),
+        "the upstream module is not a TorchScript file",
+    );
+    let tensors = |path: &Path, with_labels: Option<tch::Tensor>| {
+        let x = tch::Tensor::zeros([4, 3, 32, 32], (tch::Kind::Float, tch::Device::Cpu));
+        match with_labels {
+            Some(y) => tch::Tensor::write_safetensors(&[("inputs", &x), ("labels", &y)], path).unwrap(),
+            None => tch::Tensor::write_safetensors(&[("inputs", &x)], path).unwrap(),
+        }
+        s(path)
+    };
+    let no_labels = tensors(&tmp.path().join("a.safetensors"), None);
+    fails(seam(&["--inputs", &no_labels, "--out", &bad_s]), "no tensor named \"labels\"");
+    let out_of_range = tensors(&tmp.path().join("b.safetensors"), Some(tch::Tensor::from_slice(&[0i64, 3, 10, 2])));
+    fails(seam(&["--inputs", &out_of_range, "--out", &bad_s]), "labels range over 0..=10, but the downstream module has 10 outputs");
+}

@@ -1,0 +1,502 @@
+//! `ecnp seam eval`: how fragile the seam between anyone's two modules is, and what a seam guard
+//! does for it, on TorchScript modules (`.pt`, e.g. `torch.jit.script(m).save(path)`).
+//!
+//! The upstream module's outputs on the data are computed once ([`ScriptedPair::seam_signals`]);
+//! every cell of the sweep (noise kind × σ × guard × raw or SNR-matched σ) then adds its noise to
+//! those outputs (the channel between the modules), puts the guard in front of the downstream
+//! module, and runs the downstream module only. The noise of a cell is drawn exactly as
+//! [`crate::eval`] draws it for boundary 0 of a trained model (same generator, same seed from a
+//! name and a seed, same batches), so a model split into two modules gives the numbers `ecnp eval`
+//! gives for it.
+//!
+//! Guards ([`SeamGuard`]): `off`, `conservation` (training-free: `B(x, E0)` with E0 the mean energy
+//! of the clean upstream outputs, [`Calibration`]), `rmsnorm`, `layernorm`.
+//!
+//! Metrics: `accuracy` (labels are class indices into the downstream module's outputs; retained =
+//! accuracy / clean accuracy × 100) or `mse` (labels are targets of the outputs' shape; retained =
+//! clean MSE / MSE × 100, so 100 is undisturbed and lower is worse, as for accuracy).
+
+use std::path::Path;
+use std::time::Instant;
+
+use ecnp_core::results::{ExperimentResult, ResultRow, TableKind};
+use ecnp_core::rng::derive_seed;
+use ecnp_core::{Noise, NoiseKind};
+use tch::{CModule, Device, Kind, Tensor};
+
+use crate::error::VisionError;
+use crate::eval::{Boundaries, Cell, Injector};
+use crate::seam::{Calibration, SeamGuard};
+
+/// How the downstream module's outputs are scored.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Metric {
+    /// Top-1 accuracy (%) against class-index labels.
+    Accuracy,
+    /// Mean squared error against targets of the outputs' shape.
+    Mse,
+}
+
+impl Metric {
+    /// Its name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Metric::Accuracy => "accuracy",
+            Metric::Mse => "mse",
+        }
+    }
+}
+
+impl std::str::FromStr for Metric {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Metric, String> {
+        [Metric::Accuracy, Metric::Mse].into_iter().find(|m| m.name() == s).ok_or_else(|| format!("unknown metric '{s}' (expected accuracy or mse)"))
+    }
+}
+
+/// The guards `ecnp seam eval` sweeps, by name.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GuardKind {
+    /// Nothing at the seam.
+    Off,
+    /// The training-free conservation seam `B(x, E0)`, E0 calibrated.
+    Conservation,
+    /// Per-sample RMSNorm.
+    Rmsnorm,
+    /// Per-sample LayerNorm.
+    Layernorm,
+}
+
+impl GuardKind {
+    /// Every guard, in table order.
+    pub const ALL: [GuardKind; 4] = [GuardKind::Off, GuardKind::Conservation, GuardKind::Rmsnorm, GuardKind::Layernorm];
+
+    /// Its name on the command line and in result rows.
+    pub fn name(self) -> &'static str {
+        match self {
+            GuardKind::Off => "off",
+            GuardKind::Conservation => "conservation",
+            GuardKind::Rmsnorm => "rmsnorm",
+            GuardKind::Layernorm => "layernorm",
+        }
+    }
+
+    /// The guard itself, with the budget `calibration` measured.
+    pub fn guard(self, calibration: &Calibration) -> SeamGuard {
+        match self {
+            GuardKind::Off => SeamGuard::Off,
+            GuardKind::Conservation => SeamGuard::calibrated(calibration),
+            GuardKind::Rmsnorm => SeamGuard::Rmsnorm,
+            GuardKind::Layernorm => SeamGuard::Layernorm,
+        }
+    }
+}
+
+impl std::str::FromStr for GuardKind {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<GuardKind, String> {
+        GuardKind::ALL.into_iter().find(|g| g.name() == s).ok_or_else(|| format!("unknown seam guard '{s}' (expected off, conservation, rmsnorm or layernorm)"))
+    }
+}
+
+/// Inputs and labels (or regression targets).
+pub struct SeamData {
+    /// What the upstream module takes, `[N, …]`.
+    pub inputs: Tensor,
+    /// Class indices `[N]` (accuracy) or targets `[N, …]` (MSE).
+    pub labels: Tensor,
+    /// Where they came from, for the result's title.
+    pub origin: String,
+}
+
+impl SeamData {
+    /// Read `inputs` and `labels` from a safetensors file; a missing tensor is named.
+    pub fn from_safetensors(path: &Path) -> Result<SeamData, VisionError> {
+        let tensors = Tensor::read_safetensors(path)
+            .map_err(|e| VisionError::Config(format!("{}: not a readable safetensors file ({e}); write it with safetensors' save_file", path.display())))?;
+        let take = |name: &str| {
+            tensors.iter().find(|(n, _)| n == name).map(|(_, t)| t.shallow_clone()).ok_or_else(|| {
+                let names: Vec<&str> = tensors.iter().map(|(n, _)| n.as_str()).collect();
+                VisionError::Config(format!(
+                    "{}: no tensor named {name:?} (it has {names:?}); save the inputs as \"inputs\" and the labels as \"labels\"",
+                    path.display()
+                ))
+            })
+        };
+        let (inputs, labels) = (take("inputs")?, take("labels")?);
+        if inputs.size().first() != labels.size().first() {
+            return Err(VisionError::Config(format!(
+                "{}: {} inputs but {} labels; they must be one per sample",
+                path.display(),
+                inputs.size().first().unwrap_or(&0),
+                labels.size().first().unwrap_or(&0)
+            )));
+        }
+        Ok(SeamData { inputs: inputs.to_kind(Kind::Float), labels, origin: path.display().to_string() })
+    }
+
+    /// Samples.
+    pub fn len(&self) -> i64 {
+        self.inputs.size()[0]
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// Two TorchScript modules meeting at a seam.
+pub struct ScriptedPair {
+    upstream: CModule,
+    downstream: CModule,
+    /// The two files, for the result.
+    pub names: (String, String),
+}
+
+impl ScriptedPair {
+    /// Load both modules on `device`, in evaluation mode. A file that is not TorchScript is named.
+    pub fn load(upstream: &Path, downstream: &Path, device: Device) -> Result<ScriptedPair, VisionError> {
+        let load = |p: &Path, which: &str| {
+            let mut m = CModule::load_on_device(p, device).map_err(|e| {
+                let first = e.to_string().lines().next().unwrap_or_default().to_string();
+                VisionError::Config(format!(
+                    "{}: the {which} module is not a TorchScript file ({first}); save it with torch.jit.script(module).save(path) or torch.jit.trace",
+                    p.display()
+                ))
+            })?;
+            m.set_eval();
+            Ok::<_, VisionError>(m)
+        };
+        let names = (upstream.display().to_string(), downstream.display().to_string());
+        Ok(ScriptedPair { upstream: load(upstream, "upstream")?, downstream: load(downstream, "downstream")?, names })
+    }
+
+    /// The upstream module on a batch.
+    pub fn upstream(&self, x: &Tensor) -> Result<Tensor, VisionError> {
+        self.upstream.forward_ts(&[x]).map_err(|e| self.misfit("upstream", "the inputs", x, e))
+    }
+
+    /// The downstream module on a batch of seam signals.
+    pub fn downstream(&self, x: &Tensor) -> Result<Tensor, VisionError> {
+        self.downstream.forward_ts(&[x]).map_err(|e| self.misfit("downstream", "the upstream module's outputs", x, e))
+    }
+
+    fn misfit(&self, which: &str, what: &str, x: &Tensor, e: tch::TchError) -> VisionError {
+        let file = if which == "upstream" { &self.names.0 } else { &self.names.1 };
+        let first = e.to_string().lines().find(|l| !l.trim().is_empty()).unwrap_or_default().trim().to_string();
+        VisionError::Config(format!("{file}: the {which} module does not take {what} of shape {:?} ({first})", x.size()))
+    }
+
+    /// The upstream module's outputs on every input, in batches of `batch`, computed once.
+    ///
+    /// # Shapes
+    /// `inputs`: `[N, …]` → `[N, …]` (the upstream module's output shape)
+    pub fn seam_signals(&self, inputs: &Tensor, batch: i64) -> Result<Tensor, VisionError> {
+        let _g = tch::no_grad_guard();
+        let n = inputs.size()[0];
+        let parts = (0..n).step_by(batch as usize).map(|i| self.upstream(&inputs.narrow(0, i, batch.min(n - i)))).collect::<Result<Vec<_>, _>>()?;
+        Ok(Tensor::cat(&parts, 0))
+    }
+}
+
+/// What to sweep.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SweepSpec {
+    /// The result's name (`results/<name>.json`) and the name noise draws are seeded by.
+    pub name: String,
+    /// Noise kinds.
+    pub noise: Vec<NoiseKind>,
+    /// Noise levels (σ = 0, the clean reference, is always measured).
+    pub sigmas: Vec<f64>,
+    /// Guards.
+    pub guards: Vec<GuardKind>,
+    /// Raw σ and/or σ × the clean upstream outputs' per-dimension RMS.
+    pub snr_matched: Vec<bool>,
+    /// The score.
+    pub metric: Metric,
+    /// Evaluation batch.
+    pub batch: i64,
+    /// The seed noise draws derive from (with the name and the cell).
+    pub seed: u64,
+}
+
+/// What a sweep measured.
+pub struct SweepOutcome {
+    /// The result, in the experiments' layout.
+    pub result: ExperimentResult,
+    /// The calibration used by the conservation guard.
+    pub calibration: Calibration,
+    /// Samples per second through the sweep (each cell's noise, guard and downstream pass).
+    pub sweep_samples_per_second: f64,
+    /// Samples per second of one plain forward pass of both modules.
+    pub plain_samples_per_second: f64,
+}
+
+fn score(metric: Metric, outputs: &Tensor, labels: &Tensor) -> f64 {
+    match metric {
+        Metric::Accuracy => crate::eval::correct(outputs, labels) as f64,
+        Metric::Mse => (outputs - labels.to_kind(Kind::Float)).square().sum(Kind::Double).double_value(&[]),
+    }
+}
+
+/// Check that `labels` fit the downstream module's outputs (from one sample) under `metric`.
+fn check_labels(metric: Metric, out: &Tensor, labels: &Tensor, origin: &str) -> Result<(), VisionError> {
+    let bad = |m: String| Err(VisionError::Config(format!("{origin}: {m}")));
+    match metric {
+        Metric::Accuracy => {
+            if !matches!(labels.kind(), Kind::Int64 | Kind::Int | Kind::Int16 | Kind::Int8 | Kind::Uint8) || labels.dim() != 1 {
+                return bad(format!(
+                    "accuracy needs one integer class label per sample, got {:?} of shape {:?} (use --metric mse for targets)",
+                    labels.kind(),
+                    labels.size()
+                ));
+            }
+            let classes = *out.size().last().unwrap_or(&0);
+            let (lo, hi) = (labels.min().int64_value(&[]), labels.max().int64_value(&[]));
+            if lo < 0 || hi >= classes {
+                return bad(format!("labels range over {lo}..={hi}, but the downstream module has {classes} outputs (classes 0..={})", classes - 1));
+            }
+        }
+        Metric::Mse => {
+            if labels.size()[1..] != out.size()[1..] {
+                return bad(format!("mse needs targets of the downstream outputs' shape [N, {:?}], got {:?}", &out.size()[1..], labels.size()));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Sweep `spec` over the seam of `pair` on `data`. The conservation guard's budget comes from
+/// `calibration` when given, else is measured on the clean upstream outputs of `data`.
+pub fn sweep(
+    pair: &ScriptedPair,
+    data: &SeamData,
+    calibration: Option<Calibration>,
+    spec: &SweepSpec,
+    device: Device,
+    threads: i32,
+) -> Result<SweepOutcome, VisionError> {
+    ecnp_core::io::check_name("--name", &spec.name).map_err(|e| VisionError::Config(e.to_string()))?;
+    if data.is_empty() {
+        return Err(VisionError::Config(format!("{}: no samples", data.origin)));
+    }
+    if spec.batch < 1 {
+        return Err(VisionError::Config(format!("--batch must be at least 1, got {}", spec.batch)));
+    }
+    let inputs = data.inputs.to_device(device);
+    let labels = data.labels.to_device(device);
+    // One sample through both modules first: a misfit is named before anything long runs.
+    let probe = tch::no_grad(|| pair.downstream(&pair.upstream(&inputs.narrow(0, 0, 1))?))?;
+    check_labels(spec.metric, &probe, &labels, &data.origin)?;
+
+    let t0 = Instant::now();
+    let signals = pair.seam_signals(&inputs, spec.batch)?;
+    let plain = tch::no_grad(|| -> Result<Tensor, VisionError> {
+        let n = signals.size()[0];
+        let parts =
+            (0..n).step_by(spec.batch as usize).map(|i| pair.downstream(&signals.narrow(0, i, spec.batch.min(n - i)))).collect::<Result<Vec<_>, _>>()?;
+        Ok(Tensor::cat(&parts, 0))
+    })?;
+    let plain_seconds = t0.elapsed().as_secs_f64();
+    let calibration = match calibration {
+        Some(c) => c,
+        None => Calibration::measure(&signals)?,
+    };
+    let rms = crate::modular::signal_rms(&signals);
+    let n = data.len();
+    let batches: Vec<(Tensor, Tensor)> =
+        (0..n).step_by(spec.batch as usize).map(|i| (signals.narrow(0, i, spec.batch.min(n - i)), labels.narrow(0, i, spec.batch.min(n - i)))).collect();
+    let value = |sum: f64| match spec.metric {
+        Metric::Accuracy => 100.0 * sum / n as f64,
+        Metric::Mse => sum / (plain.numel() as f64),
+    };
+
+    let mut sigmas = vec![0.0];
+    sigmas.extend(spec.sigmas.iter().copied().filter(|s| *s != 0.0));
+    let t1 = Instant::now();
+    let mut rows = vec![];
+    let mut passes = 0i64;
+    for &guard_kind in &spec.guards {
+        let guard = guard_kind.guard(&calibration);
+        let mut clean: Option<f64> = None;
+        for &snr in &spec.snr_matched {
+            for &kind in &spec.noise {
+                for &sigma in &sigmas {
+                    Noise::new(kind, sigma)?;
+                    let cell = Cell { noise: kind, sigma, boundaries: Boundaries::First, snr_matched: snr };
+                    let scale = [rms];
+                    let mut inj = Injector::new(&cell, snr.then_some(scale.as_slice()), derive_seed(spec.seed, &cell.label(&spec.name)))?;
+                    let _g = tch::no_grad_guard();
+                    let mut sum = 0.0;
+                    for (x, y) in &batches {
+                        let x = inj.inject(0, x)?.unwrap_or_else(|| x.shallow_clone());
+                        sum += score(spec.metric, &pair.downstream(&guard.apply(&x))?, y);
+                    }
+                    passes += n;
+                    let v = value(sum);
+                    if sigma == 0.0 {
+                        clean.get_or_insert(v);
+                    }
+                    let c = clean.expect("σ = 0 comes first");
+                    let retained = match spec.metric {
+                        Metric::Accuracy if c > 0.0 => 100.0 * v / c,
+                        Metric::Mse if v > 0.0 => 100.0 * c / v,
+                        _ => 0.0,
+                    };
+                    rows.push(ResultRow {
+                        model_key: spec.name.clone(),
+                        arch: "torchscript".into(),
+                        depth: None,
+                        norm: None,
+                        condition: guard_kind.name().into(),
+                        e0: matches!(guard, SeamGuard::Conservation { .. }).then_some(calibration.mean_energy),
+                        penalty_reduction: None,
+                        seed: spec.seed,
+                        noise: kind.name().into(),
+                        sigma,
+                        boundaries: "seam".into(),
+                        snr_matched: snr,
+                        snr_scale: snr.then(|| vec![rms]),
+                        accuracy: v,
+                        clean_accuracy: c,
+                        retained,
+                    });
+                }
+            }
+        }
+    }
+    let sweep_seconds = t1.elapsed().as_secs_f64();
+    let spec_key = format!("{:016x}", ecnp_core::rng::stable_hash(format!("{spec:?}/{:?}/{}/{}", pair.names, calibration.mean_energy, data.origin).as_bytes()));
+    let result = ExperimentResult {
+        schema: ecnp_core::results::SCHEMA,
+        experiment: spec.name.clone(),
+        title: format!("Seam between {} and {} on {} ({})", pair.names.0, pair.names.1, data.origin, spec.metric.name()),
+        table: TableKind::Seeds,
+        init: "torchscript".into(),
+        preset: "seam".into(),
+        preset_changes: vec![format!("ecnp seam eval: {} samples, metric {}, calibrated E0 {:.6}", n, spec.metric.name(), calibration.mean_energy)],
+        seeds: vec![spec.seed],
+        epochs: 0,
+        train_images: 0,
+        test_images: n as usize,
+        normalization: ([0.0; 3], [1.0; 3]),
+        device: format!("{device:?}"),
+        threads,
+        rows,
+        paper: vec![],
+        boundary_rms: [(spec.name.clone(), vec![rms])].into(),
+        parameters: Default::default(),
+        spec_key: Some(spec_key),
+    };
+    Ok(SweepOutcome {
+        result,
+        calibration,
+        sweep_samples_per_second: passes as f64 / sweep_seconds.max(1e-9),
+        plain_samples_per_second: n as f64 / plain_seconds.max(1e-9),
+    })
+}
+
+/// Where `ecnp seam eval` takes its samples from.
+#[derive(Clone, Debug)]
+pub enum DataChoice {
+    /// CIFAR-10's test images (normalised by the training split's channel statistics, as the
+    /// project's own models are), from this folder (None: `$ECNP_DATA_DIR`, then the user cache).
+    Cifar {
+        /// The folder.
+        dir: Option<std::path::PathBuf>,
+        /// The first n test images of each class only.
+        test_per_class: Option<usize>,
+    },
+    /// `inputs` and `labels` tensors of a safetensors file.
+    Safetensors(std::path::PathBuf),
+}
+
+/// One `ecnp seam eval`.
+#[derive(Clone, Debug)]
+pub struct SeamEval {
+    /// The upstream TorchScript file.
+    pub upstream: std::path::PathBuf,
+    /// The downstream TorchScript file.
+    pub downstream: std::path::PathBuf,
+    /// The samples.
+    pub data: DataChoice,
+    /// A calibration to use instead of measuring one (`Calibration::save`'s JSON).
+    pub calibration: Option<std::path::PathBuf>,
+    /// The run folder: `results/<name>.json` and `.csv`, and `seam/<name>.calibration.json`.
+    pub out: std::path::PathBuf,
+    /// What to sweep.
+    pub spec: SweepSpec,
+}
+
+/// Run `req` on `device`: load the modules and the data, calibrate (or load the calibration), sweep,
+/// and write the result files where `ecnp tables` and `ecnp report` read them. Returns the outcome.
+pub fn evaluate(req: &SeamEval, device: Device, threads: i32) -> Result<SweepOutcome, VisionError> {
+    ecnp_core::io::check_name("--name", &req.spec.name).map_err(|e| VisionError::Config(e.to_string()))?;
+    let pair = ScriptedPair::load(&req.upstream, &req.downstream, device)?;
+    let data = match &req.data {
+        DataChoice::Safetensors(p) => SeamData::from_safetensors(p)?,
+        DataChoice::Cifar { dir, test_per_class } => {
+            let (source, cifar) = crate::data::load(dir.as_deref())?;
+            let norm = cifar.train.channel_stats();
+            let test = crate::reproduce::subset(&cifar.test, *test_per_class);
+            let (inputs, labels) = test.to_tensors(&norm, Device::Cpu);
+            SeamData { inputs, labels, origin: format!("CIFAR-10 test ({} images, {})", test.len(), source.path().display()) }
+        }
+    };
+    let calibration = req.calibration.as_deref().map(Calibration::load).transpose()?;
+    let outcome = sweep(&pair, &data, calibration, &req.spec, device, threads)?;
+    crate::reproduce::check_result_slot(&req.out, &req.spec.name, outcome.result.spec_key.as_deref().unwrap_or_default())?;
+    if req.calibration.is_none() {
+        outcome.calibration.save(&req.out.join("seam").join(format!("{}.calibration.json", req.spec.name)))?;
+    }
+    crate::reproduce::write_result(&req.out, &outcome.result)?;
+    Ok(outcome)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_parse_and_bad_names_are_named() {
+        for g in GuardKind::ALL {
+            assert_eq!(g.name().parse::<GuardKind>().unwrap(), g);
+        }
+        assert!("batchnorm".parse::<GuardKind>().unwrap_err().contains("expected off, conservation"));
+        assert_eq!("mse".parse::<Metric>().unwrap(), Metric::Mse);
+        assert!("auc".parse::<Metric>().is_err());
+        let c = Calibration { mean_energy: 5.0, energy_std: 1.0, samples: 3, slots: 16 };
+        assert_eq!(GuardKind::Conservation.guard(&c), SeamGuard::Conservation { e0: 5.0 });
+    }
+
+    #[test]
+    fn labels_are_checked_against_the_outputs() {
+        let out = Tensor::zeros([1, 10], (Kind::Float, Device::Cpu));
+        let ok = Tensor::from_slice(&[0i64, 9, 3]);
+        assert!(check_labels(Metric::Accuracy, &out, &ok, "d").is_ok());
+        let err = check_labels(Metric::Accuracy, &out, &Tensor::from_slice(&[0i64, 10]), "d.safetensors").unwrap_err().to_string();
+        assert!(err.starts_with("d.safetensors: labels range over 0..=10") && err.contains("10 outputs"), "{err}");
+        let float = Tensor::zeros([2, 10], (Kind::Float, Device::Cpu));
+        assert!(check_labels(Metric::Accuracy, &out, &float, "d").unwrap_err().to_string().contains("--metric mse"));
+        assert!(check_labels(Metric::Mse, &out, &float, "d").is_ok());
+        assert!(check_labels(Metric::Mse, &out, &Tensor::zeros([2, 3], (Kind::Float, Device::Cpu)), "d").is_err());
+    }
+
+    #[test]
+    fn safetensors_inputs_name_what_is_missing() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("d.safetensors");
+        let x = Tensor::zeros([4, 3], (Kind::Float, Device::Cpu));
+        Tensor::write_safetensors(&[("inputs", &x)], &path).unwrap();
+        let err = SeamData::from_safetensors(&path).err().unwrap().to_string();
+        assert!(err.contains("no tensor named \"labels\"") && err.contains("[\"inputs\"]"), "{err}");
+        let y = Tensor::from_slice(&[0i64, 1, 2]);
+        Tensor::write_safetensors(&[("inputs", &x), ("labels", &y)], &path).unwrap();
+        assert!(SeamData::from_safetensors(&path).err().unwrap().to_string().contains("4 inputs but 3 labels"));
+        std::fs::write(&path, b"not a tensor file").unwrap();
+        assert!(SeamData::from_safetensors(&path).err().unwrap().to_string().contains("not a readable safetensors file"));
+    }
+}
