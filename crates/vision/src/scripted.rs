@@ -223,6 +223,26 @@ pub struct SweepSpec {
     pub seed: u64,
 }
 
+impl SweepSpec {
+    /// Check everything a sweep needs before anything is loaded: a valid name, a batch, at least
+    /// one noise kind, guard and scale, and every σ valid for every kind.
+    pub fn check(&self) -> Result<(), VisionError> {
+        ecnp_core::io::check_name("--name", &self.name).map_err(|e| VisionError::Config(e.to_string()))?;
+        if self.batch < 1 {
+            return Err(VisionError::Config(format!("--batch must be at least 1, got {}", self.batch)));
+        }
+        if self.noise.is_empty() || self.guards.is_empty() || self.snr_matched.is_empty() {
+            return Err(VisionError::Config("--noise, --guards and --scales each need at least one value".into()));
+        }
+        for kind in &self.noise {
+            for sigma in &self.sigmas {
+                Noise::new(*kind, *sigma).map_err(|e| VisionError::Config(format!("--sigmas: {e}")))?;
+            }
+        }
+        Ok(())
+    }
+}
+
 /// What a sweep measured.
 pub struct SweepOutcome {
     /// The result, in the experiments' layout.
@@ -279,12 +299,9 @@ pub fn sweep(
     device: Device,
     threads: i32,
 ) -> Result<SweepOutcome, VisionError> {
-    ecnp_core::io::check_name("--name", &spec.name).map_err(|e| VisionError::Config(e.to_string()))?;
+    spec.check()?;
     if data.is_empty() {
         return Err(VisionError::Config(format!("{}: no samples", data.origin)));
-    }
-    if spec.batch < 1 {
-        return Err(VisionError::Config(format!("--batch must be at least 1, got {}", spec.batch)));
     }
     let inputs = data.inputs.to_device(device);
     let labels = data.labels.to_device(device);
@@ -325,7 +342,6 @@ pub fn sweep(
         for &snr in &spec.snr_matched {
             for &kind in &spec.noise {
                 for &sigma in &sigmas {
-                    Noise::new(kind, sigma)?;
                     let cell = Cell { noise: kind, sigma, boundaries: Boundaries::First, snr_matched: snr };
                     let scale = [rms];
                     let mut inj = Injector::new(&cell, snr.then_some(scale.as_slice()), derive_seed(spec.seed, &cell.label(&spec.name)))?;
@@ -434,7 +450,7 @@ pub struct SeamEval {
 /// Run `req` on `device`: load the modules and the data, calibrate (or load the calibration), sweep,
 /// and write the result files where `ecnp tables` and `ecnp report` read them. Returns the outcome.
 pub fn evaluate(req: &SeamEval, device: Device, threads: i32) -> Result<SweepOutcome, VisionError> {
-    ecnp_core::io::check_name("--name", &req.spec.name).map_err(|e| VisionError::Config(e.to_string()))?;
+    req.spec.check()?;
     let pair = ScriptedPair::load(&req.upstream, &req.downstream, device)?;
     let data = match &req.data {
         DataChoice::Safetensors(p) => SeamData::from_safetensors(p)?,
@@ -469,6 +485,21 @@ mod tests {
         assert_eq!("mse".parse::<Metric>().unwrap(), Metric::Mse);
         assert!("auc".parse::<Metric>().is_err());
         let c = Calibration { mean_energy: 5.0, energy_std: 1.0, samples: 3, slots: 16 };
+        let spec = SweepSpec {
+            name: "seam".into(),
+            noise: vec![NoiseKind::Gaussian, NoiseKind::Dropout],
+            sigmas: vec![0.1, 2.0],
+            guards: vec![GuardKind::Off],
+            snr_matched: vec![false],
+            metric: Metric::Accuracy,
+            batch: 10,
+            seed: 1,
+        };
+        // Checked before anything loads: σ = 2 is no dropout probability; a bad name; no guard.
+        assert!(spec.check().unwrap_err().to_string().starts_with("--sigmas: noise level σ = 2 is invalid for dropout"));
+        assert!(SweepSpec { sigmas: vec![0.1, 0.5], ..spec.clone() }.check().is_ok());
+        assert!(SweepSpec { sigmas: vec![0.1], name: "Bad Name".into(), ..spec.clone() }.check().is_err());
+        assert!(SweepSpec { sigmas: vec![0.1], guards: vec![], ..spec }.check().is_err());
         assert_eq!(GuardKind::Conservation.guard(&c), SeamGuard::Conservation { e0: 5.0 });
     }
 

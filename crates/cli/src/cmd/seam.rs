@@ -45,8 +45,9 @@ pub struct SeamEvalArgs {
     /// Noise kinds, comma-separated.
     #[arg(long, value_delimiter = ',', default_value = "gaussian,systematic_bias,dropout,adversarial")]
     pub noise: Vec<NoiseKind>,
-    /// Noise levels, comma-separated (0, the clean reference, is always measured).
-    #[arg(long, value_delimiter = ',', default_value = "0.1,0.2,0.5,1.0,2.0")]
+    /// Noise levels, comma-separated (0, the clean reference, is always measured; default Exp 3's,
+    /// valid for every kind: dropout's σ is a probability).
+    #[arg(long, value_delimiter = ',', default_value = "0.05,0.1,0.2,0.5")]
     pub sigmas: Vec<f64>,
     /// Seam guards, comma-separated: off, conservation (training-free, calibrated E0), rmsnorm, layernorm.
     #[arg(long, value_delimiter = ',', default_value = "off,conservation,rmsnorm,layernorm")]
@@ -94,6 +95,16 @@ pub fn run(c: SeamCommand) -> Result<()> {
     for t in ecnp_report::tables::tables_for(&outcome.result) {
         println!("{}", t.to_text());
     }
+    // Retained is relative to each guard's own clean score, which a training-free guard can move:
+    // both belong side by side.
+    let mut clean = vec![];
+    for r in outcome.result.rows.iter().filter(|r| r.sigma == 0.0 && !r.snr_matched) {
+        let line = format!("{} {:.4}", r.condition, r.clean_accuracy);
+        if !clean.contains(&line) {
+            clean.push(line);
+        }
+    }
+    println!("clean {} per guard: {}", req.spec.metric.name(), clean.join(", "));
     let c = &outcome.calibration;
     println!("calibration: E0 = {:.6} (per-sample energy sd {:.6}, {} samples)", c.mean_energy, c.energy_std, c.samples);
     println!(
