@@ -118,7 +118,7 @@ fn report_builds_and_renders_in_chromium() {
     for target in nav.split("href=\"#").skip(1).map(|t| &t[..t.find('"').unwrap()]) {
         assert!(html.contains(&format!("id=\"{target}\"")), "no section #{target}");
     }
-    assert_eq!(nav.matches("href=").count(), 8);
+    assert_eq!(nav.matches("href=").count(), 9, "Claims, Exp 1–3, 4, 5, the controls, E0, the theory, fidelity, beyond the paper");
 
     let chromium = ["chromium", "chromium-browser"].into_iter().find(|c| Command::new(c).arg("--version").output().is_ok());
     let Some(chromium) = chromium else {
