@@ -468,7 +468,10 @@ pub fn run(ctx: &mut Context<'_>, r: &ModularResolved) -> Result<ExperimentResul
     let (mut rows, mut boundary_rms, mut parameters) = (vec![], BTreeMap::new(), BTreeMap::new());
     for (i, s) in r.seeds.iter().enumerate() {
         let tag = format!("[{} seed {}/{}]", r.spec.name, i + 1, r.seeds.len());
-        seed_rows(ctx, r, s, &test, &tag, &mut rows, &mut boundary_rms, &mut parameters)?;
+        let seed = seed_rows(ctx, r, s, &test, &tag)?;
+        rows.extend(seed.rows);
+        boundary_rms.insert(seed.upstream_rms.0, vec![seed.upstream_rms.1]);
+        parameters.extend(seed.parameters);
     }
     let u = &r.seeds[0].upstream.config;
     let result = ExperimentResult {
@@ -496,18 +499,18 @@ pub fn run(ctx: &mut Context<'_>, r: &ModularResolved) -> Result<ExperimentResul
     Ok(result)
 }
 
+/// What one seed adds to the result.
+struct SeedResult {
+    /// Its rows: every seam condition × every change.
+    rows: Vec<ResultRow>,
+    /// U's key and the per-dimension RMS of its clean test outputs.
+    upstream_rms: (String, f64),
+    /// Each D's key and trainable parameters.
+    parameters: Vec<(String, i64)>,
+}
+
 /// One seed: U and U′ trained (or reused), every D trained on U's outputs, every change measured.
-#[allow(clippy::too_many_arguments)]
-fn seed_rows(
-    ctx: &mut Context<'_>,
-    r: &ModularResolved,
-    s: &SeedModels,
-    test: &TestImages,
-    tag: &str,
-    rows: &mut Vec<ResultRow>,
-    boundary_rms: &mut BTreeMap<String, Vec<f64>>,
-    parameters: &mut BTreeMap<String, i64>,
-) -> Result<(), VisionError> {
+fn seed_rows(ctx: &mut Context<'_>, r: &ModularResolved, s: &SeedModels, test: &TestImages, tag: &str) -> Result<SeedResult, VisionError> {
     let preset = r.preset.name();
     let batch = r.spec.changes.batch;
     let made = |ctx: &mut Context<'_>, job: &ModelJob, what: &str| -> Result<Box<dyn BoundaryNet>, VisionError> {
@@ -524,7 +527,7 @@ fn seed_rows(
     let ukey = s.upstream.config.key();
     let clean = seam_signal(upstream.as_ref(), &test.images, batch);
     let rms = signal_rms(&clean);
-    boundary_rms.insert(ukey.clone(), vec![rms]);
+    let mut out = SeedResult { rows: vec![], upstream_rms: (ukey.clone(), rms), parameters: vec![] };
 
     // U's outputs on the training images: D's training data and the calibration's source, made
     // only when something still needs them.
@@ -588,37 +591,7 @@ fn seed_rows(
     let missing = s.downstream.iter().zip(&caches).any(|((seam, _), c)| {
         std::iter::once("clean".to_string()).chain(r.cells.iter().map(SeamCell::label)).any(|l| !c.accuracy.contains_key(&label(*seam, &l)))
     });
-    let mut signals: BTreeMap<String, Tensor> = BTreeMap::new();
-    if missing {
-        let t0 = Instant::now();
-        let tuned = seam_signal(finetuned.as_ref(), &test.images, batch);
-        let mut shifted: BTreeMap<String, Tensor> = BTreeMap::new();
-        for cell in &r.cells {
-            let x = match cell.change {
-                SeamChange::Gain => crate::seam::drift(&clean, cell.level),
-                SeamChange::Finetune => tuned.shallow_clone(),
-                SeamChange::Gaussian => {
-                    let sigma = if cell.snr_matched { cell.level * rms } else { cell.level };
-                    let noise = Noise::new(NoiseKind::Gaussian, sigma).map_err(|e| VisionError::Config(e.to_string()))?;
-                    let mut rng = ecnp_core::rng::seeded(derive_seed(s.seed, &format!("{}/{ukey}/{}", r.spec.name, cell.label())));
-                    crate::noise::apply(&clean, &noise, None, &mut rng)?
-                }
-                kind => {
-                    let shift = Shift { kind: change_shift(kind).expect("the other changes are shifts"), severity: cell.level as u8 };
-                    let key = shift.label();
-                    if !shifted.contains_key(&key) {
-                        let split = shift.apply(&test.split).expect("severities are checked 1–5");
-                        let (images, _) = ctx.tensors(&split);
-                        shifted.insert(key.clone(), seam_signal(upstream.as_ref(), &images, batch));
-                    }
-                    shifted[&key].shallow_clone()
-                }
-            };
-            signals.insert(cell.label(), x);
-        }
-        signals.insert("clean".into(), clean.shallow_clone());
-        ctx.say(&format!("{tag} made {} changed seam signals in {:.1} s", signals.len(), t0.elapsed().as_secs_f64()));
-    }
+    let signals = if missing { changed_signals(ctx, r, s, (upstream.as_ref(), finetuned.as_ref()), &clean, rms, test, tag)? } else { BTreeMap::new() };
 
     for ((seam, job), mut cache) in s.downstream.iter().zip(caches) {
         let key = job.config.key();
@@ -644,7 +617,7 @@ fn seed_rows(
             on_disk.write(&ctx.out, &key)?;
             cache = on_disk;
         }
-        parameters.insert(key.clone(), job.config.arch.parameters());
+        out.parameters.push((key.clone(), job.config.arch.parameters()));
         let clean_acc = cache.accuracy[&label(*seam, "clean")];
         let e0 = match guard {
             SeamGuard::Conservation { e0 } => Some(e0),
@@ -652,7 +625,7 @@ fn seed_rows(
         };
         for cell in &r.cells {
             let acc = cache.accuracy[&label(*seam, &cell.label())];
-            rows.push(ResultRow {
+            out.rows.push(ResultRow {
                 model_key: key.clone(),
                 arch: job.config.arch.kind().name().into(),
                 depth: job.depth,
@@ -677,7 +650,55 @@ fn seed_rows(
             if measured > 0 { format!(" ({measured} cells measured)") } else { String::new() }
         ));
     }
-    Ok(())
+    Ok(out)
+}
+
+/// The seam signal after every change of `r` (by cell label, and the clean one as `clean`), for
+/// every D of the seed: gains of U's clean test outputs, U′'s outputs, U's outputs on the shifted
+/// images, and noise drawn from a seed of U's key and the cell.
+#[allow(clippy::too_many_arguments)]
+fn changed_signals(
+    ctx: &mut Context<'_>,
+    r: &ModularResolved,
+    s: &SeedModels,
+    (upstream, finetuned): (&dyn BoundaryNet, &dyn BoundaryNet),
+    clean: &Tensor,
+    rms: f64,
+    test: &TestImages,
+    tag: &str,
+) -> Result<BTreeMap<String, Tensor>, VisionError> {
+    let batch = r.spec.changes.batch;
+    let ukey = s.upstream.config.key();
+    let t0 = Instant::now();
+    let tuned = seam_signal(finetuned, &test.images, batch);
+    let mut shifted: BTreeMap<String, Tensor> = BTreeMap::new();
+    let mut signals: BTreeMap<String, Tensor> = BTreeMap::new();
+    for cell in &r.cells {
+        let x = match cell.change {
+            SeamChange::Gain => crate::seam::drift(clean, cell.level),
+            SeamChange::Finetune => tuned.shallow_clone(),
+            SeamChange::Gaussian => {
+                let sigma = if cell.snr_matched { cell.level * rms } else { cell.level };
+                let noise = Noise::new(NoiseKind::Gaussian, sigma).map_err(|e| VisionError::Config(e.to_string()))?;
+                let mut rng = ecnp_core::rng::seeded(derive_seed(s.seed, &format!("{}/{ukey}/{}", r.spec.name, cell.label())));
+                crate::noise::apply(clean, &noise, None, &mut rng)?
+            }
+            kind => {
+                let shift = Shift { kind: change_shift(kind).expect("the other changes are shifts"), severity: cell.level as u8 };
+                let key = shift.label();
+                if !shifted.contains_key(&key) {
+                    let split = shift.apply(&test.split).expect("severities are checked 1–5");
+                    let (images, _) = ctx.tensors(&split);
+                    shifted.insert(key.clone(), seam_signal(upstream, &images, batch));
+                }
+                shifted[&key].shallow_clone()
+            }
+        };
+        signals.insert(cell.label(), x);
+    }
+    signals.insert("clean".into(), clean.shallow_clone());
+    ctx.say(&format!("{tag} made {} changed seam signals in {:.1} s", signals.len(), t0.elapsed().as_secs_f64()));
+    Ok(signals)
 }
 
 #[cfg(test)]
