@@ -128,7 +128,7 @@ impl SeamChange {
     pub fn column(self, level: f64) -> String {
         match self {
             SeamChange::Gain => format!("gain ×{level}"),
-            SeamChange::Finetune => format!("fine-tuned {level} ep"),
+            SeamChange::Finetune => format!("U′ {level} ep"),
             SeamChange::Brightness => format!("bright {level}"),
             SeamChange::Contrast => format!("contrast {level}"),
             SeamChange::GaussianBlur => format!("blur {level}"),
