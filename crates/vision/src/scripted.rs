@@ -517,6 +517,43 @@ mod tests {
     }
 
     #[test]
+    fn mse_sweeps_a_regression_seam() {
+        // Two traced identity modules: the seam signal is the input itself, the target the input
+        // + 0.5, so the clean MSE is 0.25 and Gaussian noise of σ adds σ² to it.
+        let dir = tempfile::tempdir().unwrap();
+        let x = Tensor::randn([4, 8], (Kind::Float, Device::Cpu));
+        let save = |name: &str| {
+            let m = CModule::create_by_tracing(name, "forward", &[x.shallow_clone()], &mut |t: &[Tensor]| vec![&t[0] * 1.0]).unwrap();
+            let path = dir.path().join(format!("{name}.pt"));
+            m.save(&path).unwrap();
+            path
+        };
+        let pair = ScriptedPair::load(&save("up"), &save("down"), Device::Cpu).unwrap();
+        tch::manual_seed(4);
+        let inputs = Tensor::randn([2000, 8], (Kind::Float, Device::Cpu));
+        let data = SeamData { labels: &inputs + 0.5, inputs, origin: "regression".into() };
+        let spec = SweepSpec {
+            name: "reg".into(),
+            noise: vec![NoiseKind::Gaussian],
+            sigmas: vec![0.5],
+            guards: vec![GuardKind::Off],
+            snr_matched: vec![false],
+            metric: Metric::Mse,
+            batch: 500,
+            seed: 3,
+        };
+        let out = sweep(&pair, &data, None, &spec, Device::Cpu, 1).unwrap();
+        let (clean, noisy) = (&out.result.rows[0], &out.result.rows[1]);
+        assert!((clean.accuracy - 0.25).abs() < 1e-6 && clean.retained == 100.0, "{clean:?}");
+        // 16,000 squared errors: the mean's sd is ≈ 0.005, so 0.03 is six of them.
+        assert!((noisy.accuracy - 0.5).abs() < 0.03, "{noisy:?}");
+        assert!((noisy.retained - 50.0).abs() < 3.0, "{noisy:?}");
+        // Targets of another shape than the outputs are refused before anything runs.
+        let wrong = SeamData { labels: Tensor::zeros([2000, 3], (Kind::Float, Device::Cpu)), inputs: data.inputs.shallow_clone(), origin: "wrong".into() };
+        assert!(sweep(&pair, &wrong, None, &spec, Device::Cpu, 1).err().unwrap().to_string().contains("mse needs targets of the downstream outputs' shape"));
+    }
+
+    #[test]
     fn safetensors_inputs_name_what_is_missing() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("d.safetensors");
