@@ -94,6 +94,13 @@ pub fn batches<'a>(images: &'a Tensor, labels: &'a Tensor, batch: i64) -> impl I
     })
 }
 
+/// `f` on `x` in batches of `batch` along the first dimension, the outputs concatenated in order.
+pub fn map_batches(x: &Tensor, batch: i64, mut f: impl FnMut(&Tensor) -> Result<Tensor, VisionError>) -> Result<Tensor, VisionError> {
+    let n = x.size()[0];
+    let parts = (0..n).step_by(batch.max(1) as usize).map(|i| f(&x.narrow(0, i, batch.min(n - i)))).collect::<Result<Vec<_>, _>>()?;
+    Ok(Tensor::cat(&parts, 0))
+}
+
 /// Noise state for one evaluation: the generator and the per-boundary bias vectors. Every cell's
 /// noise is drawn through it, batch after batch, so that two routes to the same cell (a cached
 /// front, a full forward pass, two TorchScript modules) see the same draws.

@@ -430,10 +430,7 @@ pub fn spec_key(spec: &ModularSpec) -> String {
 /// `images`: `[N, 3, 32, 32]` → `[N, d]`
 pub fn seam_signal(upstream: &dyn BoundaryNet, images: &Tensor, batch: i64) -> Tensor {
     let _g = tch::no_grad_guard();
-    let n = images.size()[0];
-    let parts: Vec<Tensor> =
-        (0..n).step_by(batch as usize).map(|i| upstream.features(&images.narrow(0, i, batch.min(n - i)), &Condition::Baseline, false)).collect();
-    Tensor::cat(&parts, 0)
+    crate::eval::map_batches(images, batch, |x| Ok(upstream.features(x, &Condition::Baseline, false))).expect("module A's forward pass returns no error")
 }
 
 /// The per-dimension RMS of seam signals, averaged over the samples (what an SNR-matched σ is

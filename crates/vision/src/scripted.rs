@@ -196,9 +196,7 @@ impl ScriptedPair {
     /// `inputs`: `[N, …]` → `[N, …]` (the upstream module's output shape)
     pub fn seam_signals(&self, inputs: &Tensor, batch: i64) -> Result<Tensor, VisionError> {
         let _g = tch::no_grad_guard();
-        let n = inputs.size()[0];
-        let parts = (0..n).step_by(batch as usize).map(|i| self.upstream(&inputs.narrow(0, i, batch.min(n - i)))).collect::<Result<Vec<_>, _>>()?;
-        Ok(Tensor::cat(&parts, 0))
+        crate::eval::map_batches(inputs, batch, |x| self.upstream(x))
     }
 }
 
@@ -311,12 +309,7 @@ pub fn sweep(
 
     let t0 = Instant::now();
     let signals = pair.seam_signals(&inputs, spec.batch)?;
-    let plain = tch::no_grad(|| -> Result<Tensor, VisionError> {
-        let n = signals.size()[0];
-        let parts =
-            (0..n).step_by(spec.batch as usize).map(|i| pair.downstream(&signals.narrow(0, i, spec.batch.min(n - i)))).collect::<Result<Vec<_>, _>>()?;
-        Ok(Tensor::cat(&parts, 0))
-    })?;
+    let plain = tch::no_grad(|| crate::eval::map_batches(&signals, spec.batch, |x| pair.downstream(x)))?;
     let plain_seconds = t0.elapsed().as_secs_f64();
     let calibration = match calibration {
         Some(c) => c,
@@ -324,8 +317,7 @@ pub fn sweep(
     };
     let rms = crate::modular::signal_rms(&signals);
     let n = data.len();
-    let batches: Vec<(Tensor, Tensor)> =
-        (0..n).step_by(spec.batch as usize).map(|i| (signals.narrow(0, i, spec.batch.min(n - i)), labels.narrow(0, i, spec.batch.min(n - i)))).collect();
+    let batches: Vec<(Tensor, Tensor)> = crate::eval::batches(&signals, &labels, spec.batch).collect();
     let value = |sum: f64| match spec.metric {
         Metric::Accuracy => 100.0 * sum / n as f64,
         Metric::Mse => sum / (plain.numel() as f64),
@@ -338,25 +330,25 @@ pub fn sweep(
     let mut passes = 0i64;
     for &guard_kind in &spec.guards {
         let guard = guard_kind.guard(&calibration);
-        let mut clean: Option<f64> = None;
+        let _g = tch::no_grad_guard();
+        let mut measure = |cell: &Cell| -> Result<f64, VisionError> {
+            let scale = [rms];
+            let mut inj = Injector::new(cell, cell.snr_matched.then_some(scale.as_slice()), derive_seed(spec.seed, &cell.label(&spec.name)))?;
+            let mut sum = 0.0;
+            for (x, y) in &batches {
+                let x = inj.inject(0, x)?.unwrap_or_else(|| x.shallow_clone());
+                sum += score(spec.metric, &pair.downstream(&guard.apply(&x))?, y);
+            }
+            passes += n;
+            Ok(value(sum))
+        };
+        // σ = 0 draws no noise: one clean pass per guard serves every kind and scale.
+        let c = measure(&Cell { noise: spec.noise[0], sigma: 0.0, boundaries: Boundaries::First, snr_matched: false })?;
         for &snr in &spec.snr_matched {
             for &kind in &spec.noise {
                 for &sigma in &sigmas {
                     let cell = Cell { noise: kind, sigma, boundaries: Boundaries::First, snr_matched: snr };
-                    let scale = [rms];
-                    let mut inj = Injector::new(&cell, snr.then_some(scale.as_slice()), derive_seed(spec.seed, &cell.label(&spec.name)))?;
-                    let _g = tch::no_grad_guard();
-                    let mut sum = 0.0;
-                    for (x, y) in &batches {
-                        let x = inj.inject(0, x)?.unwrap_or_else(|| x.shallow_clone());
-                        sum += score(spec.metric, &pair.downstream(&guard.apply(&x))?, y);
-                    }
-                    passes += n;
-                    let v = value(sum);
-                    if sigma == 0.0 {
-                        clean.get_or_insert(v);
-                    }
-                    let c = clean.expect("σ = 0 comes first");
+                    let v = if sigma == 0.0 { c } else { measure(&cell)? };
                     let retained = match spec.metric {
                         Metric::Accuracy if c > 0.0 => 100.0 * v / c,
                         Metric::Mse if v > 0.0 => 100.0 * c / v,
