@@ -37,7 +37,7 @@ THREADS ?=
 CARGO := cargo
 BIN   := target/release/ecnp
 
-.PHONY: help setup build lint test reproduce bench tables clean-deps
+.PHONY: help setup build lint test reproduce bench tables report clean-deps
 
 help:
 	@echo "make reproduce   set up, then run the main job (PRESET=$(PRESET), OUT=$(OUT))"
@@ -69,15 +69,33 @@ test: lint
 reproduce: build
 	$(BIN) reproduce all --preset $(PRESET) --out $(OUT) $(if $(MODEL_DIR),--model-dir $(MODEL_DIR)) $(if $(DATA_DIR),--data-dir $(DATA_DIR)) $(if $(JOBS),--jobs $(JOBS)) $(if $(THREADS),--threads $(THREADS))
 
-# Regenerate the result documents from a finished run's result files.
+# The project's own measurements: the run folders behind every published number, kept in git
+# (models, evals, results; see DEVELOPERS.md), so that the documents and the report regenerate
+# without training and a run cut off in one session resumes in the next.
+MEASURED := measured
+FROM ?= $(MEASURED)/$(PRESET)
+
+# Regenerate the result documents from the measured run folders' result files (FROM= another run
+# folder). The paper preset's document holds Experiments 1–3 and the controls; docs/claims.md
+# judges the claims at both presets side by side.
 tables: build
-	$(BIN) tables --results $(OUT) --only exp1,exp2,exp3 --markdown docs/results-$(PRESET).md --heading "Experiments 1–3, $(PRESET) preset"
-	$(BIN) tables --results $(OUT) --only exp4 --markdown docs/results-exp4.md --heading "Experiment 4, $(PRESET) preset"
-	$(BIN) tables --results $(OUT) --only exp5 --markdown docs/results-exp5.md --heading "Experiment 5, $(PRESET) preset"
-	$(BIN) tables --results $(OUT) --only controls,e0 --markdown docs/results-controls.md --heading "Controls and the E0 sweep, $(PRESET) preset"
-	$(BIN) tables --results $(OUT) --only exp6 --markdown docs/results-exp6.md --heading "Experiment 6 (beyond the paper), $(PRESET) preset"
-	$(BIN) tables --results $(OUT) --only claims --markdown docs/claims-$(PRESET).md --heading "The paper's claims judged, $(PRESET) preset"
-	$(BIN) tables --results $(OUT) --only comparisons,init_tch,penalty,penalty_resnet,schedule,v2,theory --markdown docs/results-fidelity.md --heading "Fidelity studies, §5.2's V2 and the theory, $(PRESET) preset"
+ifeq ($(PRESET),paper)
+	$(BIN) tables --results $(FROM) --only exp1,exp2,exp3,controls --markdown docs/results-paper.md --heading "Experiments 1–3 and the controls, paper preset (30 epochs)"
+	$(BIN) tables --results $(FROM) --results $(MEASURED)/quick --only claims --markdown docs/claims.md --heading "The paper's claims judged at the paper and the quick preset"
+else
+	$(BIN) tables --results $(FROM) --only exp1,exp2,exp3 --markdown docs/results-$(PRESET).md --heading "Experiments 1–3, $(PRESET) preset"
+	$(BIN) tables --results $(FROM) --only exp4 --markdown docs/results-exp4.md --heading "Experiment 4, $(PRESET) preset"
+	$(BIN) tables --results $(FROM) --only exp5 --markdown docs/results-exp5.md --heading "Experiment 5, $(PRESET) preset"
+	$(BIN) tables --results $(FROM) --only controls,e0 --markdown docs/results-controls.md --heading "Controls and the E0 sweep, $(PRESET) preset"
+	$(BIN) tables --results $(FROM) --only exp6 --markdown docs/results-exp6.md --heading "Experiment 6 (beyond the paper), $(PRESET) preset"
+	$(BIN) tables --results $(FROM) --only claims --markdown docs/claims-$(PRESET).md --heading "The paper's claims judged, $(PRESET) preset"
+	$(BIN) tables --results $(FROM) --only comparisons,init_tch,penalty,penalty_resnet,schedule,v2,theory --markdown docs/results-fidelity.md --heading "Fidelity studies, §5.2's V2 and the theory, $(PRESET) preset"
+endif
+
+# One page from the measured run folders: each experiment at the most faithful preset measured,
+# the claims at each preset side by side (written to measured/report, not kept in git).
+report: build
+	$(BIN) report $(foreach p,paper quick,$(if $(wildcard $(MEASURED)/$(p)/results/*.json),--results $(MEASURED)/$(p))) --out $(MEASURED)/report
 
 # Throughput of ecnp beside PyTorch on this machine (same model, step, threads).
 bench: build

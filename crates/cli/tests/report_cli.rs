@@ -72,7 +72,8 @@ fn write_results(dir: &Path) {
         experiment: "exp5".into(),
         schema: ecnp_core::results::SCHEMA,
         title: "Experiment 5".into(),
-        preset: "quick".into(),
+        // One preset in the folder: one claims table (several give them side by side).
+        preset: "smoke".into(),
         preset_changes: vec![],
         seeds: vec![1, 2, 3],
         trials_per_run: 30,
@@ -153,4 +154,45 @@ fn report_builds_and_renders_in_chromium() {
     // Not blank: a blank white 1280×1600 PNG compresses to a few kB; the page with figures does not.
     let size = std::fs::metadata(&shot).unwrap().len();
     assert!(size > 60_000, "screenshot of {size} bytes looks blank");
+}
+
+#[test]
+fn two_run_folders_give_one_page_and_one_claims_document() {
+    let (smoke, paper) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    write_results(smoke.path());
+    write_results(paper.path());
+    let e1 = paper.path().join("results/exp1.json");
+    let mut r: ExperimentResult = serde_json::from_slice(&std::fs::read(&e1).unwrap()).unwrap();
+    r.preset = "paper".into();
+    r.preset_changes.clear();
+    std::fs::write(&e1, serde_json::to_vec(&r).unwrap()).unwrap();
+    std::fs::remove_file(paper.path().join("results/exp5.json")).unwrap();
+    let ecnp = || Command::new(env!("CARGO_BIN_EXE_ecnp"));
+    let page = smoke.path().join("page");
+    let out = ecnp().args(["report", "--results"]).arg(smoke.path()).arg("--results").arg(paper.path()).arg("--out").arg(&page).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let html = std::fs::read_to_string(page.join("index.html")).unwrap();
+    assert!(html.contains("<b>Verdicts at the paper preset:</b>") && html.contains("<b>Verdicts at the smoke preset:</b>"));
+    // Exp 1's +41 pp gap is judged at the paper preset (its result is there) and at smoke.
+    assert_eq!(html.matches("<td>+41.0 pp [38.7, 43.3]</td><td class=\"holds\">reproduced</td>").count(), 2, "one verdict per preset");
+    let md = smoke.path().join("claims.md");
+    let out = ecnp()
+        .args(["tables", "--only", "claims", "--heading", "Claims", "--results"])
+        .arg(smoke.path())
+        .arg("--results")
+        .arg(paper.path())
+        .arg("--markdown")
+        .arg(&md)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = std::fs::read_to_string(&md).unwrap();
+    assert!(text.contains(&format!("`ecnp tables --results {} --results {} --only claims`", smoke.path().display(), paper.path().display())), "{text}");
+    assert!(text.contains("Claims side by side") && text.contains("verdict, paper") && text.contains("— smoke preset"));
+    // A folder without results is named, and nothing is written.
+    let missing = smoke.path().join("no-such-run");
+    let md2 = smoke.path().join("claims2.md");
+    let out = ecnp().args(["tables", "--results"]).arg(smoke.path()).arg("--results").arg(&missing).arg("--markdown").arg(&md2).output().unwrap();
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("no-such-run"));
+    assert!(!md2.exists());
 }

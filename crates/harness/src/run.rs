@@ -100,12 +100,12 @@ pub fn reproduce(req: &Request, progress: &mut dyn Progress) -> Result<Outcome, 
         results.extend(run_robot(req, e, model_dir.as_deref())?);
     }
     progress.line("");
-    for t in ecnp_report::tables::selected_tables(&results, None) {
+    for t in ecnp_report::tables::selected_tables(&ecnp_report::Runs::from_results(&req.out, results.clone()), None) {
         progress.line(&t.to_text());
     }
     progress.line(&format!("results written to {}", req.out.join("results").display()));
     let report = if req.selection.trim() == "all" {
-        let page = ecnp_report::html::build(&req.out, &req.out.join("report"))?;
+        let page = ecnp_report::html::build(&ecnp_report::Runs::one(&req.out)?, &req.out.join("report"))?;
         progress.line(&format!("report written to {}", page.display()));
         Some(page)
     } else {

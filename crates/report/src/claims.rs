@@ -536,6 +536,75 @@ pub fn claims_table(claims: &[Claim]) -> crate::table::Table {
     }
 }
 
+/// Every claim of `file` judged at each preset of `runs`, most faithful preset first: one list per
+/// preset, each in the file's order (a claim whose experiment has no result at a preset is "not
+/// run" there). Presets are never mixed within one judgement.
+pub fn claims_by_preset(file: &ClaimsFile, runs: &crate::runs::Runs) -> Vec<(String, Vec<Claim>)> {
+    runs.presets()
+        .into_iter()
+        .map(|p| {
+            let judged = claims(file, &runs.of_preset(&p));
+            (p, judged)
+        })
+        .collect()
+}
+
+/// The claims side by side, one pair of columns (ours with its interval, the verdict) per preset.
+/// `by` is [`claims_by_preset`]'s answer (or a part of each list, the same claims in each).
+pub fn side_by_side_table(by: &[(String, Vec<Claim>)]) -> crate::table::Table {
+    let mut header: Vec<String> = ["source", "claim", "paper"].map(String::from).to_vec();
+    for (p, _) in by {
+        header.push(format!("ours, {p} [95% interval]"));
+        header.push(format!("verdict, {p}"));
+    }
+    let n = by.first().map(|(_, c)| c.len()).unwrap_or(0);
+    let rows = (0..n)
+        .map(|i| {
+            let first = &by[0].1[i];
+            let mut line = vec![first.source.clone(), first.text.clone(), first.paper.clone()];
+            for (_, c) in by {
+                line.push(c[i].ours.clone());
+                line.push(c[i].verdict.label().into());
+            }
+            line
+        })
+        .collect();
+    let mut notes: Vec<String> = by
+        .iter()
+        .map(|(p, c)| {
+            let summary: Vec<String> = counts(c).iter().map(|(v, n)| format!("{n} {}", v.label())).collect();
+            format!("Verdicts at the {p} preset: {}.", summary.join(", "))
+        })
+        .collect();
+    notes.push(format!("Rule: {RULE_TEXT}"));
+    crate::table::Table {
+        title: format!(
+            "Claims side by side: the paper's values against ours at each preset ({})",
+            by.iter().map(|(p, _)| p.as_str()).collect::<Vec<_>>().join(", ")
+        ),
+        notes,
+        header,
+        rows,
+    }
+}
+
+/// The claims tables of `runs`: with one preset, its claims table; with several, the claims side
+/// by side, then each preset's own table (with n and the interval's method).
+pub fn claims_tables(file: &ClaimsFile, runs: &crate::runs::Runs) -> Vec<crate::table::Table> {
+    let by = claims_by_preset(file, runs);
+    match by.as_slice() {
+        [] => vec![claims_table(&claims(file, &BTreeMap::new()))],
+        [(_, one)] => vec![claims_table(one)],
+        _ => std::iter::once(side_by_side_table(&by))
+            .chain(by.iter().map(|(p, c)| {
+                let mut t = claims_table(c);
+                t.title = format!("{} — {p} preset", t.title);
+                t
+            }))
+            .collect(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -618,6 +687,41 @@ mod tests {
         // A direction claim cannot carry a paper value.
         let bad = BUILTIN.replace("paper_says = \"positive\"\nbeyond = true", "paper_says = \"positive\"\npaper = 3.0\nbeyond = true");
         assert!(ClaimsFile::from_toml(&bad, "c.toml").is_err());
+    }
+
+    #[test]
+    fn each_preset_is_judged_on_its_own_results_side_by_side() {
+        // Exp 1's baseline at σ = 0.2: twice the paper's 35.1 at the quick preset (stronger),
+        // the paper's own level at the paper preset (reproduced); Exp 4 at quick only.
+        let e1 = |preset: &str, level: f64| {
+            let rows: Vec<ResultRow> = (1..=5u64).flat_map(|s| [row("baseline", s, 0.0, 100.0), row("baseline", s, 0.2, level + 0.2 * s as f64)]).collect();
+            let (_, mut r) = exp("exp1", rows);
+            if let AnyResult::Vision(v) = &mut r {
+                v.preset = preset.into();
+            }
+            r
+        };
+        let (_, mut e4) = exp("exp4", vec![row("baseline", 42, 0.0, 100.0)]);
+        if let AnyResult::Vision(v) = &mut e4 {
+            v.preset = "quick".into();
+        }
+        let runs = crate::runs::Runs::from_results(std::path::Path::new("r"), vec![e1("quick", 67.0), e4, e1("paper", 34.5)]);
+        let file = ClaimsFile::builtin();
+        let by = claims_by_preset(&file, &runs);
+        assert_eq!(by.iter().map(|(p, _)| p.as_str()).collect::<Vec<_>>(), ["paper", "quick"]);
+        let text = "Exp 1: the baseline retains this much at σ = 0.2";
+        assert_eq!((find(&by[0].1, text).verdict, find(&by[1].1, text).verdict), (Verdict::Reproduced, Verdict::Stronger));
+        assert_eq!(find(&by[0].1, text).preset, "paper");
+        let resnet = "Exp 4: ResNet-18 with BN";
+        assert_eq!(find(&by[0].1, resnet).verdict, Verdict::NotRun, "no Exp 4 at the paper preset: nothing borrowed from quick");
+        assert_ne!(find(&by[1].1, resnet).verdict, Verdict::NotRun);
+        let t = side_by_side_table(&by);
+        assert_eq!(t.header[3..], ["ours, paper [95% interval]", "verdict, paper", "ours, quick [95% interval]", "verdict, quick"]);
+        let line = t.rows.iter().find(|r| r[1] == text).unwrap();
+        assert_eq!((line[4].as_str(), line[6].as_str()), ("reproduced", "stronger"));
+        assert!(line[3].starts_with("35.1% [") && line[5].starts_with("67.6% ["), "{line:?}");
+        assert_eq!(claims_tables(&file, &runs).len(), 3, "side by side, then each preset's own");
+        assert_eq!(claims_tables(&file, &crate::runs::Runs::from_results(std::path::Path::new("r"), vec![e1("quick", 67.0)])).len(), 1);
     }
 
     #[test]

@@ -3,7 +3,9 @@
 //! Everything a reader sees, built from result files only (no tensors, no simulator): the paper's
 //! tables with the paper's values beside ours ([`tables`]), the figures as PNG and SVG
 //! ([`figures`], drawn by [`plot`]), the claims table with verdicts ([`claims`]) and one
-//! self-contained HTML page ([`html`]); the theory measured on trained models ([`theory`]).
+//! self-contained HTML page ([`html`]); the theory measured on trained models ([`theory`]). A
+//! report may stand on several run folders at once ([`runs`]): each experiment at its most
+//! faithful preset, the claims judged at every preset side by side.
 
 #![warn(missing_docs)]
 
@@ -14,10 +16,12 @@ pub mod figures;
 mod fixtures;
 pub mod html;
 pub mod plot;
+pub mod runs;
 pub mod table;
 pub mod tables;
 pub mod theory;
 
 pub use error::ReportError;
+pub use runs::Runs;
 pub use table::Table;
 pub use tables::{AnyResult, read_results};

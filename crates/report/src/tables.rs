@@ -619,18 +619,18 @@ pub fn read_results(run: &std::path::Path) -> crate::error::Result<Vec<AnyResult
 /// The name `ecnp tables --only` takes for the tables built across results.
 pub const COMPARISONS: &str = "comparisons";
 
-/// The tables of `results` that `only` selects (every one when None): each selected result's own,
-/// then, when `only` is None or names them, the comparisons across every result ([`COMPARISONS`])
-/// and the claims table ([`CLAIMS`]).
-pub fn selected_tables(results: &[AnyResult], only: Option<&[String]>) -> Vec<Table> {
+/// The tables of `runs` that `only` selects (every one when None): each selected experiment's own
+/// at its most faithful preset, then, when `only` is None or names them, the comparisons across
+/// results ([`COMPARISONS`]) and the claims ([`CLAIMS`]: one table when the runs hold one preset;
+/// with several, the claims side by side, then each preset's own table).
+pub fn selected_tables(runs: &crate::runs::Runs, only: Option<&[String]>) -> Vec<Table> {
     let wants = |id: &str| only.is_none_or(|o| o.iter().any(|x| x == id));
-    let mut v: Vec<_> = results.iter().filter(|r| wants(r.id())).flat_map(|r| r.tables()).collect();
+    let mut v: Vec<_> = runs.best().values().filter(|r| wants(r.id())).flat_map(|r| r.tables()).collect();
     if wants(COMPARISONS) {
-        v.extend(comparison_tables(results));
+        v.extend(comparison_tables(runs));
     }
     if wants(CLAIMS) {
-        let by_id: BTreeMap<String, AnyResult> = results.iter().map(|r| (r.id().to_string(), r.clone())).collect();
-        v.push(crate::claims::claims_table(&crate::claims::claims(&crate::claims::ClaimsFile::builtin(), &by_id)));
+        v.extend(crate::claims::claims_tables(&crate::claims::ClaimsFile::builtin(), runs));
     }
     v
 }
@@ -1009,19 +1009,30 @@ pub fn parameters_table(results: &[&ExperimentResult]) -> Option<Table> {
 }
 
 /// The tables built from several results: the paper's Table 1, then the fidelity comparisons of
-/// two results where both are among `results` (Experiment 1 under tch's init vs PyTorch's, and its
-/// seed-42 models with the cosine schedule stepped per epoch vs per step).
-pub fn comparison_tables<'a>(results: impl IntoIterator<Item = &'a AnyResult>) -> Vec<Table> {
-    let results: Vec<&AnyResult> = results.into_iter().collect();
-    let vision: Vec<&ExperimentResult> = results.iter().filter_map(|r| r.as_vision()).collect();
-    let find = |id: &str| vision.iter().copied().find(|v| v.experiment == id);
+/// two results where both are among `runs` at one preset (Experiment 1 under tch's init vs
+/// PyTorch's, and its seed-42 models with the cosine schedule stepped per epoch vs per step). Each
+/// comparison uses the most faithful preset that has both sides; two presets are never mixed in
+/// one table.
+pub fn comparison_tables(runs: &crate::runs::Runs) -> Vec<Table> {
+    let best = runs.best();
+    let vision: Vec<&ExperimentResult> = best.values().filter_map(|r| r.as_vision()).collect();
     let mut v: Vec<Table> = parameters_table(&vision).into_iter().collect();
-    let robots: Vec<&ecnp_core::results::RobotResult> =
-        results.iter().filter_map(|r| r.as_robot()).filter(|x| x.experiment == "exp5" || x.experiment.starts_with("exp5_attempts")).collect();
-    if robots.len() > 1 {
-        v.push(robot_attempts_table(&robots));
+    let is_robot = |x: &ecnp_core::results::RobotResult| x.experiment == "exp5" || x.experiment.starts_with("exp5_attempts");
+    if let Some(preset) = best.get("exp5").map(|r| r.preset().to_string()) {
+        let robots: Vec<&ecnp_core::results::RobotResult> =
+            runs.all.iter().filter_map(|r| r.as_robot()).filter(|x| is_robot(x) && x.preset == preset).collect();
+        if robots.len() > 1 {
+            v.push(robot_attempts_table(&robots));
+        }
     }
-    if let (Some(before), Some(after)) = (find("init_tch"), find("exp1")) {
+    let presets = runs.presets();
+    let pair = |a: &str, b: &str| {
+        presets.iter().find_map(|p| {
+            let find = |id: &str| runs.all.iter().filter_map(|r| r.as_vision()).find(|v| v.experiment == id && &v.preset == p);
+            Some((find(a)?, find(b)?))
+        })
+    };
+    if let Some((before, after)) = pair("init_tch", "exp1") {
         v.push(compare_table(
             "Initialisation before/after: Experiment 1 under tch's layer defaults vs PyTorch's reset_parameters",
             ("tch init", before),
@@ -1030,7 +1041,7 @@ pub fn comparison_tables<'a>(results: impl IntoIterator<Item = &'a AnyResult>) -
             None,
         ));
     }
-    if let (Some(epoch), Some(step)) = (find("exp1"), find("schedule")) {
+    if let Some((epoch, step)) = pair("exp1", "schedule") {
         v.push(compare_table(
             "Schedule sensitivity: cosine per epoch (Experiment 1's models) vs per step, seed 42",
             ("per epoch", epoch),
@@ -1075,6 +1086,15 @@ impl AnyResult {
         match self {
             AnyResult::Robot(r) => Some(r),
             _ => None,
+        }
+    }
+
+    /// The preset it was measured at (`paper`, `quick`, `smoke`).
+    pub fn preset(&self) -> &str {
+        match self {
+            AnyResult::Vision(v) => &v.preset,
+            AnyResult::Robot(r) => &r.preset,
+            AnyResult::Theory(t) => &t.preset,
         }
     }
 

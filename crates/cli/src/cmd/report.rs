@@ -8,18 +8,20 @@ use clap::Args;
 /// Flags of `report`.
 #[derive(Args)]
 pub struct ReportArgs {
-    /// The run folder (its results/ is read).
-    #[arg(long)]
-    pub results: PathBuf,
-    /// Where the page and figures go (default: <results>/report).
+    /// The run folder (its results/ is read); repeat it to build one page from several, e.g. the
+    /// paper preset's run and the quick one's: each experiment is shown at the most faithful
+    /// preset among them, and the claims are judged at each preset, side by side.
+    #[arg(long, required = true)]
+    pub results: Vec<PathBuf>,
+    /// Where the page and figures go (default: <first results folder>/report).
     #[arg(long)]
     pub out: Option<PathBuf>,
 }
 
 /// Run `report`.
 pub fn run(a: ReportArgs) -> Result<()> {
-    let out = a.out.unwrap_or_else(|| a.results.join("report"));
-    let page = ecnp_report::html::build(&a.results, &out)?;
+    let out = a.out.unwrap_or_else(|| a.results[0].join("report"));
+    let page = ecnp_report::html::build(&ecnp_report::Runs::read(&a.results)?, &out)?;
     println!("report written to {}", page.display());
     Ok(())
 }
