@@ -243,7 +243,7 @@ fn run_vision(req: &Request, plan: &Plan, progress: &mut dyn Progress) -> Result
         todo.models - todo.reused,
         human(todo.train_seconds)
     ));
-    if req.jobs > 1 && !setup.resolved.is_empty() {
+    if req.jobs > 1 && !(setup.resolved.is_empty() && setup.modular.is_empty()) {
         // A worker that failed (killed, out of memory) leaves its model to this run's pass below,
         // which resumes it from its snapshot; an error of the work itself recurs there, in full.
         if let Err(e) = crate::workers::run_workers(req, progress) {

@@ -6,9 +6,10 @@
 //! waiting ([`ecnp_core::io::WorkLock::try_acquire`]), it is trained (or resumed from its epoch
 //! snapshot) and evaluated, one model at a time, with the request's threads. A lock dies with its
 //! process, so a killed worker's model goes to whichever worker reaches it next, from its last
-//! snapshot. Once every worker has finished, the run itself goes through the experiments as with
-//! one job: everything is there, so it only assembles the results (and runs the theory and the
-//! robot, which are not split). The workers die with the run (`PR_SET_PDEATHSIG`).
+//! snapshot. Experiment 6 is split by seed instead (a seed's U, U′ and Ds depend on each other).
+//! Once every worker has finished, the run itself goes through the experiments as with one job:
+//! everything is there, so it only assembles the results (and runs the theory and the robot, which
+//! are not split). The workers die with the run (`PR_SET_PDEATHSIG`).
 
 use std::io::BufRead;
 use std::path::Path;
@@ -99,7 +100,8 @@ fn spawn_and_wait(exe: &Path, request: &Path, jobs: usize, progress: &mut dyn Pr
 }
 
 /// A worker: read the request at `path` and make every model of its vision experiments that no
-/// other process holds ([`ecnp_vision::reproduce::work`]).
+/// other process holds ([`ecnp_vision::reproduce::work`]), then every seed of its modular ones
+/// ([`ecnp_vision::modular::work`]).
 ///
 /// With `only`, it makes that one model (by key) for every experiment that contains it.
 pub fn work(path: &Path, index: usize, only: Option<&str>, progress: &mut dyn Progress) -> Result<(), HarnessError> {
@@ -107,11 +109,21 @@ pub fn work(path: &Path, index: usize, only: Option<&str>, progress: &mut dyn Pr
     let setup = crate::run::VisionSetup::load(&req, &crate::run::Plan::new(&req.selection)?, progress)?;
     let mut ctx = setup.context(&req, progress);
     let mut total = ecnp_vision::reproduce::WorkDone::default();
-    for r in &setup.resolved {
-        let d = ecnp_vision::reproduce::work(&mut ctx, r, only)?;
+    let mut add = |d: ecnp_vision::reproduce::WorkDone| {
         total.made += d.made;
         total.whole += d.whole;
         total.busy += d.busy;
+    };
+    for r in &setup.resolved {
+        add(ecnp_vision::reproduce::work(&mut ctx, r, only)?);
+    }
+    // A modular experiment is split by seed (U, U′ and the Ds of one seed depend on each other);
+    // a Slurm array task's one model (`only`) is a grid model, so its tasks leave these to the
+    // finishing job.
+    if only.is_none() {
+        for r in &setup.modular {
+            add(ecnp_vision::modular::work(&mut ctx, r)?);
+        }
     }
     ctx.progress.line(&format!("worker {index} done: made {}, found {} whole, left {} to other workers", total.made, total.whole, total.busy));
     Ok(())

@@ -451,6 +451,64 @@ struct TestImages {
     tag: String,
 }
 
+impl TestImages {
+    fn new(ctx: &Context<'_>, r: &ModularResolved) -> TestImages {
+        let split = reproduce::subset(&ctx.data.test, r.test_per_class);
+        let (images, labels) = ctx.tensors(&split);
+        let tag = r.test_per_class.map_or_else(|| "testall".to_string(), |n| format!("test{n}pc"));
+        TestImages { split, images, labels, tag }
+    }
+}
+
+/// The label of a seam condition's cell `what` (a [`SeamCell::label`], or `clean`) in its D's
+/// `evals/<D>.json`.
+fn cell_label(seam: SeamCondition, what: &str, tag: &str) -> String {
+    let guard = if seam_setup(seam, 0.0).2 { "calibrated" } else { "off" };
+    format!("{guard}/{what}/{tag}")
+}
+
+/// Every cell label a seed's D behind `seam` must hold: the clean one, then every change's.
+fn cell_labels(r: &ModularResolved, seam: SeamCondition, tag: &str) -> Vec<String> {
+    std::iter::once("clean".to_string()).chain(r.cells.iter().map(SeamCell::label)).map(|what| cell_label(seam, &what, tag)).collect()
+}
+
+/// Whether seed `s` is whole: U, U′ and every D trained, every cell of every D measured.
+fn seed_is_whole(ctx: &Context<'_>, r: &ModularResolved, s: &SeedModels, tag: &str) -> bool {
+    let trained = |j: &ModelJob| checkpoint::exists(&ctx.out, &j.config.key());
+    trained(&s.upstream)
+        && trained(&s.finetuned)
+        && s.downstream.iter().all(|(seam, j)| {
+            let cache = EvalCache::read(&ctx.out, &j.config.key());
+            trained(j) && cell_labels(r, *seam, tag).iter().all(|l| cache.accuracy.contains_key(l))
+        })
+}
+
+/// A worker's pass over a modular experiment (`reproduce --jobs N`): every seed neither whole nor
+/// held by another process is claimed (a lock of its own, taken without waiting) and made whole —
+/// U, U′, every D and every cell — one seed at a time. A lock dies with its process, so a dead
+/// worker's seed is claimed by the next pass. No result is written: the run that started the
+/// workers assembles it from what they left (every model and cell is on disk).
+pub fn work(ctx: &mut Context<'_>, r: &ModularResolved) -> Result<reproduce::WorkDone, VisionError> {
+    let test = TestImages::new(ctx, r);
+    let mut done = reproduce::WorkDone::default();
+    for (i, s) in r.seeds.iter().enumerate() {
+        if seed_is_whole(ctx, r, s, &test.tag) {
+            done.whole += 1;
+            continue;
+        }
+        let locks = reproduce::locks_dir(&ctx.out);
+        let claim = format!("{}-seed-{}", r.spec.name, s.upstream.config.key());
+        let Some(_lock) = ecnp_core::io::WorkLock::try_acquire(&locks, &claim).map_err(VisionError::io(&locks))? else {
+            done.busy += 1;
+            continue;
+        };
+        let tag = format!("[{} seed {}/{}]", r.spec.name, i + 1, r.seeds.len());
+        seed_rows(ctx, r, s, &test, &tag)?;
+        done.made += 1;
+    }
+    Ok(done)
+}
+
 /// Run a resolved modular experiment and write its result files; returns the result.
 pub fn run(ctx: &mut Context<'_>, r: &ModularResolved) -> Result<ExperimentResult, VisionError> {
     let key = spec_key(&r.spec);
@@ -458,10 +516,7 @@ pub fn run(ctx: &mut Context<'_>, r: &ModularResolved) -> Result<ExperimentResul
     for sub in ["models", "evals", "results"] {
         ecnp_core::io::remove_stale_temporaries(&ctx.out.join(sub));
     }
-    let split = reproduce::subset(&ctx.data.test, r.test_per_class);
-    let (images, labels) = ctx.tensors(&split);
-    let tag = r.test_per_class.map_or_else(|| "testall".to_string(), |n| format!("test{n}pc"));
-    let test = TestImages { split, images, labels, tag };
+    let test = TestImages::new(ctx, r);
     let (mut rows, mut boundary_rms, mut parameters) = (vec![], BTreeMap::new(), BTreeMap::new());
     for (i, s) in r.seeds.iter().enumerate() {
         let tag = format!("[{} seed {}/{}]", r.spec.name, i + 1, r.seeds.len());
@@ -582,12 +637,9 @@ fn seed_rows(ctx: &mut Context<'_>, r: &ModularResolved, s: &SeedModels, test: &
 
     // The changed seam signals, made once per seed for every D, only if a cell is missing.
     let guard_of = |seam: SeamCondition| if seam_setup(seam, 0.0).2 { SeamGuard::calibrated(&calibration) } else { SeamGuard::Off };
-    let guard_label = |seam: SeamCondition| if seam_setup(seam, 0.0).2 { "calibrated" } else { "off" };
-    let label = |seam: SeamCondition, what: &str| format!("{}/{what}/{}", guard_label(seam), test.tag);
+    let label = |seam: SeamCondition, what: &str| cell_label(seam, what, &test.tag);
     let caches: Vec<EvalCache> = s.downstream.iter().map(|(_, j)| EvalCache::read(&ctx.out, &j.config.key())).collect();
-    let missing = s.downstream.iter().zip(&caches).any(|((seam, _), c)| {
-        std::iter::once("clean".to_string()).chain(r.cells.iter().map(SeamCell::label)).any(|l| !c.accuracy.contains_key(&label(*seam, &l)))
-    });
+    let missing = s.downstream.iter().zip(&caches).any(|((seam, _), c)| cell_labels(r, *seam, &test.tag).iter().any(|l| !c.accuracy.contains_key(l)));
     let signals = if missing { changed_signals(ctx, r, s, (upstream.as_ref(), finetuned.as_ref()), &clean, rms, test, tag)? } else { BTreeMap::new() };
 
     for ((seam, job), mut cache) in s.downstream.iter().zip(caches) {
