@@ -172,10 +172,17 @@ pub fn seeds_table(result: &ExperimentResult) -> Table {
     let depth = result.rows.first().and_then(|r| r.depth);
     let norm = result.rows.first().and_then(|r| r.norm.clone());
     let snr = result.rows.first().is_some_and(|r| r.snr_matched);
+    // A result with no paper values at all (`ecnp seam eval` on someone's modules) gets no
+    // "(paper)" columns of dashes.
+    let with_paper = !result.paper.is_empty();
     let mut header = vec!["σ".to_string()];
     for v in &variants {
-        header.push(format!("{} (ours)", label(v)));
-        header.push(format!("{} (paper)", label(v)));
+        if with_paper {
+            header.push(format!("{} (ours)", label(v)));
+            header.push(format!("{} (paper)", label(v)));
+        } else {
+            header.push(label(v));
+        }
     }
     let cons = reference_conservation(&variants);
     let base = variants.iter().find(|(c, _)| c == BASELINE).cloned();
@@ -199,7 +206,9 @@ pub fn seeds_table(result: &ExperimentResult) -> Table {
         for v in &variants {
             let k = key(v);
             row.push(cells.get(&k).map(|v| mean_std(v)).unwrap_or("–".into()));
-            row.push(paper_text(paper_for(result, &k)));
+            if with_paper {
+                row.push(paper_text(paper_for(result, &k)));
+            }
         }
         if let (Some(cv), Some(bv)) = (&cons, &base) {
             let (a, b) = (cells.get(&key(cv)), cells.get(&key(bv)));
@@ -765,6 +774,12 @@ mod tests {
         let p: f64 = t.rows[1][6].parse().unwrap();
         assert!(p < 1e-3, "{p}");
         assert!(t.notes[0].starts_with("preset: smoke · init: pytorch · n = 3 seeds (1, 2, 3)"), "{}", t.notes[0]);
+        // Without a single paper value, no "(paper)" columns.
+        let mut bare = result(t.rows.iter().map(|_| row("baseline", 1, 0.0, 100.0)).collect());
+        bare.paper.clear();
+        let t = seeds_table(&bare);
+        assert_eq!(t.header, ["σ", "baseline"]);
+        assert_eq!(t.rows[0], ["0", "100.0 ± 0.0"]);
     }
 
     #[test]
