@@ -47,6 +47,24 @@ pub fn budget_density(x: &Tensor, rho0: f64) -> Tensor {
     budget(x, rho0 * slots(x) as f64)
 }
 
+/// The eps of the LayerNorm control (PyTorch's LayerNorm default).
+pub const NORM_EPS: f64 = 1e-5;
+
+/// The RMSNorm control without a gain: each sample divided by its RMS over all its slots, i.e.
+/// rescaled to energy d (the number of slots), clamped like [`budget`].
+pub fn rms_normalise(x: &Tensor) -> Tensor {
+    budget(x, slots(x) as f64)
+}
+
+/// The LayerNorm control without an affine: each sample centred and divided by its standard
+/// deviation over all its slots (biased variance, eps [`NORM_EPS`], as PyTorch's `layer_norm`).
+pub fn layer_normalise(x: &Tensor) -> Tensor {
+    let flat = x.flatten(1, -1);
+    let mean = flat.mean_dim([1i64].as_slice(), true, flat.kind());
+    let var = flat.var_dim([1i64].as_slice(), false, true);
+    ((flat - mean) / (var + NORM_EPS).sqrt()).view(x.size().as_slice())
+}
+
 /// Conservation `C(x_in, y)`: each sample of `y` rescaled to the energy of the same sample of `x_in`.
 pub fn conserve(x_in: &Tensor, y: &Tensor) -> Tensor {
     rescale_to(y, &energy(x_in))

@@ -142,22 +142,15 @@ impl SeamGuard {
 
     /// Apply it to a batch of seam tensors.
     pub fn apply(&self, x: &Tensor) -> Tensor {
-        let per_sample = |x: &Tensor| x.flatten(1, -1);
+        // The normalisers are the trained controls' own (`Condition::Rmsnorm` / `Layernorm`), so
+        // that a guard and a trained model of the same name compute the same function.
         match *self {
             SeamGuard::Off => x.shallow_clone(),
             SeamGuard::Conservation { e0 } => ops::budget(x, e0),
             SeamGuard::L2fixed { norm } => ops::budget(x, norm * norm),
             SeamGuard::Density { rho0 } => ops::budget_density(x, rho0),
-            SeamGuard::Rmsnorm => {
-                let rms = (per_sample(x).square().mean_dim([1i64].as_slice(), true, x.kind()) + 1e-5).sqrt();
-                (per_sample(x) / rms).view(x.size().as_slice())
-            }
-            SeamGuard::Layernorm => {
-                let flat = per_sample(x);
-                let mean = flat.mean_dim([1i64].as_slice(), true, x.kind());
-                let var = (&flat - &mean).square().mean_dim([1i64].as_slice(), true, x.kind());
-                ((&flat - mean) / (var + 1e-5).sqrt()).view(x.size().as_slice())
-            }
+            SeamGuard::Rmsnorm => ops::rms_normalise(x),
+            SeamGuard::Layernorm => ops::layer_normalise(x),
         }
     }
 }
@@ -257,5 +250,17 @@ mod tests {
         }
         let ln = SeamGuard::Layernorm.apply(&x).flatten(1, -1);
         assert!(ln.mean_dim([1i64].as_slice(), false, Kind::Float).abs().max().double_value(&[]) < 1e-5);
+        // A guard computes exactly what the trained control of the same name does.
+        use crate::model::Condition;
+        for (guard, trained) in [
+            (SeamGuard::Rmsnorm, Condition::Rmsnorm),
+            (SeamGuard::Layernorm, Condition::Layernorm),
+            (SeamGuard::L2fixed { norm: 8.0 }, Condition::L2fixed { e0: 64.0 }),
+        ] {
+            assert!(guard.apply(&x).equal(&trained.entry(&x)), "{}", guard.name());
+        }
+        // RMSNorm: every sample at RMS 1, i.e. energy d.
+        let e = ops::energy(&SeamGuard::Rmsnorm.apply(&x)).to_kind(Kind::Double);
+        assert!((e - ops::slots(&x) as f64).abs().max().double_value(&[]) < 1e-3);
     }
 }

@@ -90,21 +90,6 @@ pub enum Condition {
     },
 }
 
-/// The eps of the normalising controls (PyTorch's LayerNorm default).
-const NORM_EPS: f64 = 1e-5;
-
-fn rms_normalise(x: &Tensor) -> Tensor {
-    let d = ops::slots(x) as f64;
-    ops::budget(x, d) // x / RMS(x) has energy d
-}
-
-fn layer_normalise(x: &Tensor) -> Tensor {
-    let flat = x.flatten(1, -1);
-    let mean = flat.mean_dim([1i64].as_slice(), true, flat.kind());
-    let var = flat.var_dim([1i64].as_slice(), false, true);
-    ((flat - mean) / (var + NORM_EPS).sqrt()).view(x.size().as_slice())
-}
-
 impl Condition {
     /// The condition without its settings.
     pub fn kind(&self) -> ConditionKind {
@@ -189,8 +174,8 @@ impl Condition {
         match self {
             Condition::Baseline | Condition::Penalty { .. } | Condition::BiggerBaseline => x.shallow_clone(),
             Condition::Conservation { e0 } | Condition::ConservationV2 { e0 } | Condition::L2fixed { e0 } => ops::budget(x, *e0),
-            Condition::Rmsnorm => rms_normalise(x),
-            Condition::Layernorm => layer_normalise(x),
+            Condition::Rmsnorm => ops::rms_normalise(x),
+            Condition::Layernorm => ops::layer_normalise(x),
         }
     }
 
@@ -200,8 +185,8 @@ impl Condition {
             Condition::Baseline | Condition::Penalty { .. } | Condition::BiggerBaseline => y.shallow_clone(),
             Condition::Conservation { .. } | Condition::ConservationV2 { .. } => ops::conserve(x_prev, y),
             Condition::L2fixed { e0 } => ops::budget(y, *e0),
-            Condition::Rmsnorm => rms_normalise(y),
-            Condition::Layernorm => layer_normalise(y),
+            Condition::Rmsnorm => ops::rms_normalise(y),
+            Condition::Layernorm => ops::layer_normalise(y),
         }
     }
 
@@ -211,8 +196,8 @@ impl Condition {
             Condition::Baseline | Condition::Penalty { .. } | Condition::BiggerBaseline => noisy.shallow_clone(),
             Condition::Conservation { .. } | Condition::ConservationV2 { .. } => ops::conserve(clean, noisy),
             Condition::L2fixed { e0 } => ops::budget(noisy, *e0),
-            Condition::Rmsnorm => rms_normalise(noisy),
-            Condition::Layernorm => layer_normalise(noisy),
+            Condition::Rmsnorm => ops::rms_normalise(noisy),
+            Condition::Layernorm => ops::layer_normalise(noisy),
         }
     }
 }
