@@ -208,8 +208,9 @@ where
     let lo = all.iter().copied().fold(0.0f64, f64::min);
     let hi = all.iter().copied().fold(0.0f64, f64::max);
     let span = (hi - lo).max(1.0);
-    // Head-room above the bars for the legend.
-    let (y0, y1) = (if lo < 0.0 { lo - 0.08 * span } else { 0.0 }, hi + 0.35 * span);
+    // Head-room above the bars for the legend, which grows by one line per series (with Exp 6's
+    // seven seams a fixed head-room let the legend cover the tallest bars).
+    let (y0, y1) = (if lo < 0.0 { lo - 0.08 * span } else { 0.0 }, hi + (0.12 + 0.1 * k) * span);
     let mut chart = panel_chart(area, &p.title, 0.0..n, y0..y1)?;
     let groups = p.groups.clone();
     chart
