@@ -235,7 +235,9 @@ fn run_vision(req: &Request, plan: &Plan, progress: &mut dyn Progress) -> Result
         let ctx = setup.context(req, progress);
         reproduce::plan(&ctx, setup.resolved.iter().flat_map(|r| &r.models).chain(setup.modular.iter().flat_map(|m| m.image_models())))?
     };
-    let parallel = if req.jobs > 1 { format!(", {} at a time", req.jobs) } else { String::new() };
+    // The calibration times one model at a time on all the threads asked for; side-by-side jobs
+    // share the cores, so their wall time is not that divided by the jobs.
+    let parallel = if req.jobs > 1 { format!("; {} jobs side by side share the cores", req.jobs) } else { String::new() };
     progress.line(&format!(
         "plan: {} models, {} already trained, {} to train (≈ {} of training one at a time{parallel}, from a calibration of each architecture's training step here), then the evaluations",
         todo.models,
