@@ -182,7 +182,9 @@ fn smoke_reproduce_then_kill_and_resume() {
             }
         }
     }
-    assert!(stdout.contains("│ l2fixed (ours)") && stdout.contains("gaussian (SNR-matched)"), "{stdout}");
+    // The controls have no paper values: their seed tables carry no "(paper)" columns.
+    assert!(stdout.lines().any(|l| l.contains("│ σ ") && l.contains("│ l2fixed ") && !l.contains("(paper)")), "{stdout}");
+    assert!(stdout.contains("gaussian (SNR-matched)"), "{stdout}");
 
     // The smoke preset's models are near chance: the claims may not call anything reproduced
     // (Exp 1–4 and the controls are run by now).
