@@ -37,7 +37,11 @@ fn result(out: &Path, exp: &str) -> ExperimentResult {
 
 fn finished_models(out: &Path) -> Vec<PathBuf> {
     let Ok(rd) = std::fs::read_dir(out.join("models")) else { return vec![] };
-    let mut v: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.join("meta.json").is_file()).collect();
+    // A model being saved is a temporary folder that already holds its meta.json until it is
+    // renamed: a run killed at that moment leaves it for the next run to remove, so it is not a
+    // finished model.
+    let saved = |p: &Path| p.file_name().is_some_and(|n| !n.to_string_lossy().contains(".tmp.") && !n.to_string_lossy().starts_with('.'));
+    let mut v: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| saved(p) && p.join("meta.json").is_file()).collect();
     v.sort();
     v
 }
