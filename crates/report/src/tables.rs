@@ -720,6 +720,15 @@ mod tests {
         let t = robot_attempts_table(&[&r, &one]);
         assert_eq!(t.header[2], "max_attempts 1: off / cons (gap pp)");
         assert_eq!(t.rows, vec![vec!["depth_drift", "0.04", "18/30 / 15/30 (-10.0)", "18/30 / 22/30 (+13.3)"]]);
+        // Among the comparisons: with the main run, and with the sensitivity runs alone (what
+        // `reproduce exp5_attempts` holds); one run alone has nothing to compare.
+        let runs = |v: Vec<RobotResult>| crate::runs::Runs::from_results(std::path::Path::new("r"), v.into_iter().map(AnyResult::Robot).collect());
+        let attempts = |t: &[Table]| t.iter().filter(|t| t.title.contains("grasp attempts allowed")).count();
+        let (mut a1, mut a3) = (one.clone(), r.clone());
+        (a1.experiment, a3.experiment, a3.max_attempts) = ("exp5_attempts1".into(), "exp5_attempts3".into(), 3);
+        assert_eq!(attempts(&comparison_tables(&runs(vec![r.clone(), one.clone()]))), 1);
+        assert_eq!(attempts(&comparison_tables(&runs(vec![a1, a3]))), 1);
+        assert_eq!(attempts(&comparison_tables(&runs(vec![r.clone()]))), 0);
     }
 
     #[test]
@@ -1032,15 +1041,16 @@ pub fn comparison_tables(runs: &crate::runs::Runs) -> Vec<Table> {
     let best = runs.best();
     let vision: Vec<&ExperimentResult> = best.values().filter_map(|r| r.as_vision()).collect();
     let mut v: Vec<Table> = parameters_table(&vision).into_iter().collect();
-    let is_robot = |x: &ecnp_core::results::RobotResult| x.experiment == "exp5" || x.experiment.starts_with("exp5_attempts");
-    if let Some(preset) = best.get("exp5").map(|r| r.preset().to_string()) {
-        let robots: Vec<&ecnp_core::results::RobotResult> =
-            runs.all.iter().filter_map(|r| r.as_robot()).filter(|x| is_robot(x) && x.preset == preset).collect();
-        if robots.len() > 1 {
-            v.push(robot_attempts_table(&robots));
-        }
-    }
     let presets = runs.presets();
+    // Experiment 5's runs under each max_attempts (the main run among them or not: the sensitivity
+    // runs alone are several), at the most faithful preset that has more than one.
+    let is_robot = |x: &ecnp_core::results::RobotResult| x.experiment == "exp5" || x.experiment.starts_with("exp5_attempts");
+    let robots_at = |p: &String| -> Vec<&ecnp_core::results::RobotResult> {
+        runs.all.iter().filter_map(|r| r.as_robot()).filter(|x| is_robot(x) && &x.preset == p).collect()
+    };
+    if let Some(robots) = presets.iter().map(robots_at).find(|r| r.len() > 1) {
+        v.push(robot_attempts_table(&robots));
+    }
     let pair = |a: &str, b: &str| {
         presets.iter().find_map(|p| {
             let find = |id: &str| runs.all.iter().filter_map(|r| r.as_vision()).find(|v| v.experiment == id && &v.preset == p);
