@@ -87,9 +87,10 @@ else
 	$(BIN) tables --results $(FROM) --only exp4 --markdown docs/results-exp4.md --heading "Experiment 4, $(PRESET) preset"
 	$(BIN) tables --results $(FROM) --only exp5 --markdown docs/results-exp5.md --heading "Experiment 5, $(PRESET) preset"
 	$(BIN) tables --results $(FROM) --only controls,e0 --markdown docs/results-controls.md --heading "Controls and the E0 sweep, $(PRESET) preset"
-	$(BIN) tables --results $(FROM) --only exp6 --markdown docs/results-exp6.md --heading "Experiment 6 (beyond the paper), $(PRESET) preset"
 	$(BIN) tables --results $(FROM) --only claims --markdown docs/claims-$(PRESET).md --heading "The paper's claims judged, $(PRESET) preset"
 	$(BIN) tables --results $(FROM) --only comparisons,init_tch,penalty,penalty_resnet,schedule,v2,theory --markdown docs/results-fidelity.md --heading "Fidelity studies, §5.2's V2 and the theory, $(PRESET) preset"
+	@# Last: Exp 6 is the longest run, and the documents above need not wait for it.
+	$(BIN) tables --results $(FROM) --only exp6 --markdown docs/results-exp6.md --heading "Experiment 6 (beyond the paper), $(PRESET) preset"
 endif
 
 # One page from the measured run folders: each experiment at the most faithful preset measured,
