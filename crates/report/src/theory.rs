@@ -25,6 +25,14 @@ fn notes(t: &TheoryResult) -> Vec<String> {
     n
 }
 
+/// The budgets E0 measured, smallest first (results list them in the order their experiments ran,
+/// Exp 1's E0 = 64 before the sweep's).
+fn budgets(t: &TheoryResult) -> Vec<f64> {
+    let mut e0s: Vec<f64> = distinct_values(t.attenuation.iter().map(|r| r.e0.to_bits())).into_iter().map(f64::from_bits).collect();
+    e0s.sort_by(f64::total_cmp);
+    e0s
+}
+
 /// Theorem 2.1: per budget and σ, the noise energy before and after the budget beside the theorem's
 /// value, means over seeds.
 pub fn attenuation_table(t: &TheoryResult) -> Table {
@@ -42,7 +50,13 @@ pub fn attenuation_table(t: &TheoryResult) -> Table {
     ]
     .map(String::from)
     .to_vec();
-    let groups = distinct_values(t.attenuation.iter().map(|r| (sigma_key(r.e0), sigma_key(r.sigma))));
+    let groups: Vec<(String, String)> = budgets(t)
+        .into_iter()
+        .flat_map(|e0| {
+            let sigmas = distinct_values(t.attenuation.iter().filter(|r| r.e0 == e0).map(|r| sigma_key(r.sigma)));
+            sigmas.into_iter().map(move |s| (sigma_key(e0), s))
+        })
+        .collect();
     let rows = groups
         .iter()
         .map(|(e0, s)| {
@@ -110,7 +124,7 @@ pub fn tables(t: &TheoryResult) -> Vec<Table> {
 /// log10 of the noise-energy gain by boundary per depth (measured solid, Eq. 1 dashed) at σ = 0.2.
 pub fn figure(dir: &Path, t: &TheoryResult) -> R<Figure> {
     let mut lines = vec![];
-    let e0s = distinct_values(t.attenuation.iter().map(|r| sigma_key(r.e0)));
+    let e0s: Vec<String> = budgets(t).into_iter().map(sigma_key).collect();
     for (i, e0) in e0s.iter().enumerate() {
         let rows: Vec<&AttenuationRow> = t.attenuation.iter().filter(|r| sigma_key(r.e0) == *e0).collect();
         let sigmas = distinct_values(rows.iter().map(|r| r.sigma.to_bits()));
@@ -219,6 +233,18 @@ mod tests {
     fn attenuation_table_averages_over_seeds() {
         let t = attenuation_table(&sample());
         assert_eq!(t.rows, vec![vec!["64", "0.2", "2", "10.000", "8.000", "8.000", "1.000", "50.0%", "100.0%", "3.000"]]);
+    }
+
+    #[test]
+    fn budgets_are_tabled_smallest_first() {
+        let mut t = sample();
+        let a = t.attenuation[0].clone();
+        t.attenuation.push(AttenuationRow { e0: 8.0, sigma: 0.5, ..a.clone() });
+        t.attenuation.push(AttenuationRow { e0: 8.0, sigma: 0.1, ..a.clone() });
+        t.attenuation.push(AttenuationRow { e0: 512.0, ..a });
+        let cells: Vec<(String, String)> = attenuation_table(&t).rows.iter().map(|r| (r[0].clone(), r[1].clone())).collect();
+        let want = [("8", "0.5"), ("8", "0.1"), ("64", "0.2"), ("512", "0.2")].map(|(a, b)| (a.to_string(), b.to_string()));
+        assert_eq!(cells, want);
     }
 
     #[test]
