@@ -14,7 +14,7 @@ use ecnp_core::stats::{mean, mean_ci95};
 use plotters::style::RGBColor;
 
 use crate::plot::{BarPanel, Figure, Line, LinePanel, Panel, condition_colour, ordered, palette, write_figure, write_figure_sized};
-use crate::tables::{distinct_values, several_budgets, sigma_key, variant_label, variants_of};
+use crate::tables::{distinct_sorted, distinct_values, several_budgets, sigma_key, variant_label, variants_of};
 
 use crate::error::Result as R;
 
@@ -27,14 +27,7 @@ fn values(r: &ExperimentResult, sigma: f64, pred: &dyn Fn(&ResultRow) -> bool) -
 }
 
 fn sigmas(r: &ExperimentResult) -> Vec<f64> {
-    let mut s: Vec<f64> = vec![];
-    for x in &r.rows {
-        if !s.iter().any(|v| sigma_key(*v) == sigma_key(x.sigma)) {
-            s.push(x.sigma);
-        }
-    }
-    s.sort_by(f64::total_cmp);
-    s
+    distinct_sorted(r.rows.iter().map(|x| x.sigma))
 }
 
 /// (mean, CI low, CI high) of a sample; a single value has a zero-width band.

@@ -108,14 +108,7 @@ fn paper_text(p: Option<&PaperPoint>) -> String {
 }
 
 fn sigmas(result: &ExperimentResult) -> Vec<String> {
-    let mut seen: Vec<(f64, String)> = vec![];
-    for r in &result.rows {
-        if !seen.iter().any(|(_, s)| *s == sigma_key(r.sigma)) {
-            seen.push((r.sigma, sigma_key(r.sigma)));
-        }
-    }
-    seen.sort_by(|a, b| a.0.total_cmp(&b.0));
-    seen.into_iter().map(|(_, s)| s).collect()
+    distinct_sorted(result.rows.iter().map(|r| r.sigma)).into_iter().map(sigma_key).collect()
 }
 
 /// The distinct values of `it`, in first-seen order.
@@ -126,6 +119,13 @@ pub(crate) fn distinct_values<T: PartialEq>(it: impl IntoIterator<Item = T>) -> 
             v.push(x);
         }
     }
+    v
+}
+
+/// The distinct numbers of `it` (equal bits are one value), smallest first.
+pub(crate) fn distinct_sorted(it: impl IntoIterator<Item = f64>) -> Vec<f64> {
+    let mut v: Vec<f64> = distinct_values(it.into_iter().map(f64::to_bits)).into_iter().map(f64::from_bits).collect();
+    v.sort_by(f64::total_cmp);
     v
 }
 
@@ -651,6 +651,11 @@ pub const CLAIMS: &str = "claims";
 mod tests {
     use super::*;
     use crate::fixtures::{result, row};
+
+    #[test]
+    fn distinct_sorted_keeps_one_of_each_number_smallest_first() {
+        assert_eq!(distinct_sorted([0.5, 0.1, 0.5, 2.0, 0.0, 0.1]), vec![0.0, 0.1, 0.5, 2.0]);
+    }
 
     #[test]
     fn reading_results_names_what_is_wrong() {

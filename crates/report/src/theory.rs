@@ -9,7 +9,7 @@ use ecnp_core::stats::mean;
 
 use crate::plot::{Figure, Line, LinePanel, Panel, condition_colour, ordered, write_figure};
 use crate::table::Table;
-use crate::tables::{distinct_values, sigma_key};
+use crate::tables::{distinct_sorted, distinct_values, sigma_key};
 
 use crate::error::Result as R;
 
@@ -28,9 +28,7 @@ fn notes(t: &TheoryResult) -> Vec<String> {
 /// The budgets E0 measured, smallest first (results list them in the order their experiments ran,
 /// Exp 1's E0 = 64 before the sweep's).
 fn budgets(t: &TheoryResult) -> Vec<f64> {
-    let mut e0s: Vec<f64> = distinct_values(t.attenuation.iter().map(|r| r.e0.to_bits())).into_iter().map(f64::from_bits).collect();
-    e0s.sort_by(f64::total_cmp);
-    e0s
+    distinct_sorted(t.attenuation.iter().map(|r| r.e0))
 }
 
 /// Theorem 2.1: per budget and σ, the noise energy before and after the budget beside the theorem's
