@@ -195,7 +195,46 @@ where
     if p.lines.iter().all(|l| l.label.is_empty()) {
         return Ok(());
     }
-    draw_legend(&mut chart, SeriesLabelPosition::LowerLeft)
+    let labels: Vec<&str> = p.lines.iter().map(|l| l.label.as_str()).filter(|l| !l.is_empty()).collect();
+    let (w, h) = chart.plotting_area().dim_in_pixel();
+    let longest = labels.iter().map(|l| l.chars().count()).max().unwrap_or(0);
+    // The legend's size as a share of the plot: plotters' box is ~8 px a character plus the 18 px
+    // sample and its margins wide, and one 14 px line plus spacing per entry high.
+    let legend = ((longest as f64 * 8.0 + 40.0) / w.max(1) as f64, (labels.len() as f64 * 20.0 + 12.0) / h.max(1) as f64);
+    let x_range = (x0 - pad, x1 + pad);
+    draw_legend(&mut chart, emptiest_corner(p, x_range, legend))
+}
+
+/// The corner of a line panel whose legend box would cover the fewest drawn points, lower left
+/// first on a tie (where retention curves that fall with σ leave room). A fixed corner let the
+/// theory figure's legend cover the first segment of its rising gain curves.
+///
+/// `legend` is the box's (width, height) as fractions of the plotting area; each line is sampled
+/// at its points and along its segments, since a segment under the box is as hidden as a point.
+fn emptiest_corner(p: &LinePanel, x_range: (f64, f64), legend: (f64, f64)) -> SeriesLabelPosition {
+    let (xs, ys) = (x_range.1 - x_range.0, p.y_range.1 - p.y_range.0);
+    let unit = |x: f64, y: f64| ((x - x_range.0) / xs, (y - p.y_range.0) / ys);
+    let mut samples = vec![];
+    for l in &p.lines {
+        for pair in l.points.windows(2) {
+            for i in 0..10 {
+                let t = i as f64 / 10.0;
+                samples.push(unit(pair[0].0 + t * (pair[1].0 - pair[0].0), pair[0].1 + t * (pair[1].1 - pair[0].1)));
+            }
+        }
+        samples.extend(l.points.last().map(|q| unit(q.0, q.1)));
+    }
+    let (bw, bh) = legend;
+    // (corner, x span, y span) in the plot's unit square, y up.
+    let corners = [
+        (SeriesLabelPosition::LowerLeft, (0.0, bw), (0.0, bh)),
+        (SeriesLabelPosition::UpperLeft, (0.0, bw), (1.0 - bh, 1.0)),
+        (SeriesLabelPosition::LowerRight, (1.0 - bw, 1.0), (0.0, bh)),
+        (SeriesLabelPosition::UpperRight, (1.0 - bw, 1.0), (1.0 - bh, 1.0)),
+    ];
+    let under = |(xa, xb): (f64, f64), (ya, yb): (f64, f64)| samples.iter().filter(|(x, y)| (xa..=xb).contains(x) && (ya..=yb).contains(y)).count();
+    // min_by_key keeps the first of equal counts: the order above is the preference.
+    corners.into_iter().min_by_key(|(_, x, y)| under(*x, *y)).map(|(c, _, _)| c).unwrap_or(SeriesLabelPosition::LowerLeft)
 }
 
 fn draw_bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &BarPanel) -> R<()>
@@ -327,6 +366,32 @@ mod tests {
         let RGBColor(r, _, b) = ordered(3, 4);
         assert!(!(r > 200 && b < 60), "{:?}", ordered(3, 4));
         assert_eq!(ordered(0, 1), ordered(5, 1));
+    }
+
+    fn panel(points: &[(f64, f64)]) -> LinePanel {
+        let points = points.iter().map(|&(x, y)| (x, y, y, y)).collect();
+        LinePanel {
+            title: String::new(),
+            x_label: String::new(),
+            y_label: String::new(),
+            y_range: (0.0, 1.0),
+            integer_x: false,
+            lines: vec![Line { label: "a".into(), colour: palette(0), dashed: false, points }],
+        }
+    }
+
+    #[test]
+    fn the_legend_goes_where_no_line_runs() {
+        let corner = |pts: &[(f64, f64)]| emptiest_corner(&panel(pts), (0.0, 1.0), (0.4, 0.3));
+        use SeriesLabelPosition::*;
+        // Retention falling with σ leaves the lower left free: the default corner.
+        assert_eq!(corner(&[(0.0, 0.95), (0.5, 0.5), (1.0, 0.4)]), LowerLeft);
+        // A gain rising from the origin (the theory figure's right panel) would be covered there.
+        assert_eq!(corner(&[(0.0, 0.0), (0.5, 0.5), (1.0, 1.0)]), UpperLeft);
+        // Only the segments cross the lower left here (no point lies in it): it is still taken as covered.
+        assert_eq!(corner(&[(0.0, 0.5), (0.5, 0.0), (1.0, 0.5)]), UpperLeft);
+        // A line across the whole top and the left edge: the lower right is the one free corner.
+        assert_eq!(corner(&[(0.0, 0.0), (0.0, 1.0), (1.0, 1.0)]), LowerRight);
     }
 
     #[test]
