@@ -238,8 +238,13 @@ fn run_vision(req: &Request, plan: &Plan, progress: &mut dyn Progress) -> Result
     // The calibration times one model at a time on all the threads asked for; side-by-side jobs
     // share the cores, so their wall time is not that divided by the jobs.
     let parallel = if req.jobs > 1 { format!("; {} jobs side by side share the cores", req.jobs) } else { String::new() };
+    let resumed = match todo.resumed() {
+        (0, _) => String::new(),
+        (1, epochs) => format!(", 1 of them resuming from a snapshot of {epochs} epochs"),
+        (n, epochs) => format!(", {n} of them resuming from snapshots of {epochs} epochs in all"),
+    };
     progress.line(&format!(
-        "plan: {} models, {} already trained, {} to train (≈ {} of training one at a time{parallel}, from a calibration of each architecture's training step here), then the evaluations",
+        "plan: {} models, {} already trained, {} to train{resumed} (≈ {} of training one at a time{parallel}, from a calibration of each architecture's training step here), then the evaluations",
         todo.models,
         todo.reused,
         todo.models - todo.reused,

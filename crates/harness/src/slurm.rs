@@ -94,9 +94,10 @@ pub fn submit(req: &Request, opts: &SubmitOptions, progress: &mut dyn Progress) 
     std::fs::create_dir_all(dir.join("status")).map_err(HarnessError::io(&dir))?;
     let write = |name: &str, text: &str| ecnp_core::io::write_atomic(&dir.join(name), text.as_bytes()).map_err(HarnessError::io(&dir.join(name)));
     write("request.json", &serde_json::to_string_pretty(&req).expect("a request serialises"))?;
-    let keys: Vec<&str> = plan.to_train.iter().map(|(k, _)| k.as_str()).collect();
+    let keys: Vec<&str> = plan.to_train.iter().map(|t| t.key.as_str()).collect();
     write("models.txt", &keys.iter().map(|k| format!("{k}\n")).collect::<String>())?;
-    let slowest = plan.to_train.iter().map(|(_, s)| *s).fold(0.0, f64::max);
+    // A task's limit allows for training its model from the start, snapshot or not.
+    let slowest = plan.to_train.iter().map(|t| t.seconds).fold(0.0, f64::max);
     let task_minutes = opts.task_minutes.unwrap_or(((2.0 * slowest) / 60.0).ceil() as u64 + 10);
     let threads = setup.threads;
     let exe = quote(&opts.exe.display().to_string());

@@ -214,6 +214,13 @@ pub fn save_snapshot(root: &Path, config: &TrainConfig, snapshot: &Snapshot, thr
     Ok(())
 }
 
+/// The epochs the latest snapshot of model `key` under `root` holds, from its folder's name (0
+/// when there is none): for a run's plan. Not checked here: a snapshot that the run then finds
+/// unusable ([`Resumable::Unusable`]) trains from the start.
+pub fn snapshot_epochs(root: &Path, key: &str) -> usize {
+    snapshot_names(&snapshot_dir(root, key)).first().and_then(|n| n.strip_prefix("epoch-")?.parse().ok()).unwrap_or(0)
+}
+
 /// The `epoch-<n>` folders in `dir`, latest first.
 fn snapshot_names(dir: &Path) -> Vec<String> {
     let mut names: Vec<String> = std::fs::read_dir(dir)
@@ -284,5 +291,25 @@ pub fn remove_snapshots(root: &Path, key: &str) -> Result<(), VisionError> {
     match std::fs::remove_dir_all(&dir) {
         Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(VisionError::io(&dir)(e)),
         _ => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_plan_reads_the_epochs_of_the_latest_snapshot_from_its_name() {
+        let root = tempfile::tempdir().unwrap();
+        assert_eq!(snapshot_epochs(root.path(), "k"), 0, "no snapshot folder");
+        let dir = snapshot_dir(root.path(), "k");
+        // A torn temporary and a stray name are not snapshots; of two snapshots the latest counts.
+        for name in ["epoch-0003", "epoch-0013", ".epoch-0014.tmp.1", "epoch-", "notes"] {
+            std::fs::create_dir_all(dir.join(name)).unwrap();
+        }
+        assert_eq!(snapshot_epochs(root.path(), "k"), 13);
+        assert_eq!(snapshot_epochs(root.path(), "other"), 0);
+        remove_snapshots(root.path(), "k").unwrap();
+        assert_eq!(snapshot_epochs(root.path(), "k"), 0);
     }
 }

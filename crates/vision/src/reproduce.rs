@@ -521,10 +521,33 @@ pub struct Plan {
     pub models: usize,
     /// Of those, already trained under the output folder.
     pub reused: usize,
-    /// Estimated training time of the rest, seconds (from [`step_seconds`] measured here).
+    /// Estimated training time of the rest, seconds (from [`step_seconds`] measured here), less
+    /// the epochs their snapshots already hold.
     pub train_seconds: f64,
-    /// The models to train, in the order the run meets them: key and estimated seconds.
-    pub to_train: Vec<(String, f64)>,
+    /// The models to train, in the order the run meets them.
+    pub to_train: Vec<ToTrain>,
+}
+
+impl Plan {
+    /// The models to train that resume from a snapshot, and the epochs those snapshots hold.
+    pub fn resumed(&self) -> (usize, usize) {
+        let from: Vec<usize> = self.to_train.iter().map(|t| t.epochs_done).filter(|e| *e > 0).collect();
+        (from.len(), from.iter().sum())
+    }
+}
+
+/// One model a run has to train.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ToTrain {
+    /// The model's key.
+    pub key: String,
+    /// Estimated seconds to train it from the start (what a scheduler's time limit must allow,
+    /// should its snapshot turn out unusable).
+    pub seconds: f64,
+    /// Epochs its latest snapshot holds (0: it starts from scratch).
+    pub epochs_done: usize,
+    /// Estimated seconds of the epochs still to train.
+    pub remaining_seconds: f64,
 }
 
 /// Seconds per training step of `config`'s model on `device`: the median of three timed steps
@@ -554,7 +577,7 @@ pub fn step_seconds(config: &crate::train::TrainConfig, device: Device) -> Resul
 
 /// The plan of training `jobs` (every model of a run's experiments, in the order the run meets
 /// them; repeats counted once) under `ctx.out`: how many models there are, how many are already
-/// trained, and how long the rest should take, from one calibration per architecture and batch
+/// trained, which resume from a snapshot, and how long the rest should take, from one calibration per architecture and batch
 /// size. Experiment 6's downstream modules, which train on cached features in seconds, are left to
 /// the caller to leave out.
 pub fn plan<'a>(ctx: &Context<'_>, jobs: impl IntoIterator<Item = &'a ModelJob>) -> Result<Plan, VisionError> {
@@ -581,9 +604,11 @@ pub fn plan<'a>(ctx: &Context<'_>, jobs: impl IntoIterator<Item = &'a ModelJob>)
             }
         };
         let images = job.config.train_per_class.map_or(ctx.data.train.len(), |n| n * 10);
-        let seconds = per_step * (images.div_ceil(job.config.batch_size) * job.config.epochs) as f64;
-        train_seconds += seconds;
-        to_train.push((key, seconds));
+        let per_epoch = per_step * images.div_ceil(job.config.batch_size) as f64;
+        let epochs_done = checkpoint::snapshot_epochs(&ctx.out, &key).min(job.config.epochs);
+        let remaining_seconds = per_epoch * (job.config.epochs - epochs_done) as f64;
+        train_seconds += remaining_seconds;
+        to_train.push(ToTrain { key, seconds: per_epoch * job.config.epochs as f64, epochs_done, remaining_seconds });
     }
     Ok(Plan { models, reused, train_seconds, to_train })
 }
@@ -696,6 +721,14 @@ pub fn write_result(out: &Path, result: &ExperimentResult) -> Result<(), VisionE
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_plan_counts_the_models_resuming_and_the_epochs_their_snapshots_hold() {
+        let t = |epochs_done| ToTrain { key: "k".into(), seconds: 30.0, epochs_done, remaining_seconds: (30 - epochs_done) as f64 };
+        let plan = Plan { models: 5, reused: 1, train_seconds: 79.0, to_train: vec![t(13), t(0), t(13), t(0)] };
+        assert_eq!(plan.resumed(), (2, 26));
+        assert_eq!(Plan { to_train: vec![t(0)], ..plan }.resumed(), (0, 0));
+    }
 
     #[test]
     fn evals_read_back_bit_for_bit() {
