@@ -14,6 +14,10 @@ export VIRTUAL_ENV := $(CURDIR)/.venv
 export PATH := $(CURDIR)/.venv/bin:$(PATH)
 export MUJOCO_DYNAMIC_LINK_DIR := $(CURDIR)/.deps/mujoco-$(MUJOCO_VERSION)/lib
 export TORCH_VERSION MUJOCO_VERSION
+# libtorch's large CPU allocations on transparent huge pages (PyTorch's own switch; `ecnp` sets it
+# itself, this covers the test binaries and the PyTorch bench): up to 1.6x training throughput on a
+# VM whose page faults are costly, the same values (crates/vision/src/compute.rs).
+export THP_MEM_ALLOC_ENABLE ?= 1
 
 # Tests and CI may use the read-only copies beside the project; the product itself never does.
 SHARED := $(abspath $(CURDIR)/../shared)

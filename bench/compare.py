@@ -19,6 +19,9 @@ if not pairs:
 print(f"{'pair':>4} {'ecnp train':>11} {'torch train':>12} {'ratio':>7} {'ecnp epoch':>11} {'epoch/step':>11} {'ecnp eval':>10} {'torch eval':>11}")
 train, epoch, evals = [], [], []
 for i, (o, r) in enumerate(pairs, 1):
+    # Throughputs under different allocator settings are not comparable (up to 1.6x on one VM).
+    if o.get("huge_pages") != r.get("huge_pages"):
+        sys.exit(f"pair {i}: ecnp ran with huge pages {o.get('huge_pages')}, PyTorch with {r.get('huge_pages')}; rerun `make bench`")
     t = o["train_img_per_s"] / r["train_img_per_s"]
     e = o["epoch_img_per_s"] / o["train_img_per_s"]
     v = o["eval_img_per_s"] / r["eval_img_per_s"]
@@ -31,7 +34,7 @@ def summary(xs, pct=False):
     return f"{f(statistics.median(xs))} [{f(min(xs))}, {f(max(xs))}]"
 
 
-print(f"{len(pairs)} pairs, {pairs[0][0]['threads']} threads, {pairs[0][0]['device']}")
+print(f"{len(pairs)} pairs, {pairs[0][0]['threads']} threads, {pairs[0][0]['device']}, huge pages {pairs[0][0].get('huge_pages')}")
 print(f"train step ecnp / pytorch: median {summary(train)}   (target >= 1.0)")
 print(f"epoch / step (ecnp):       median {summary(epoch, True)}   (target >= 95%)")
 print(f"eval ecnp / pytorch:       median {summary(evals)}")

@@ -2,14 +2,19 @@
 
 Same model (module A, one block, head; d = 64), same step (cross-entropy, Adam lr 1e-3, batch 256),
 same evaluation (batch 1000, no grad), same thread settings (intra-op = all cores unless --threads,
-inter-op 1), random CIFAR-shaped data. Prints one JSON object.
+inter-op 1), the same huge-page setting, random CIFAR-shaped data. Prints one JSON object.
 """
 import argparse
 import json
 import os
 import time
 
-import torch
+# The same allocator setting as `ecnp`, which asks for transparent huge pages unless the
+# environment says otherwise (crates/vision/src/compute.rs); libtorch reads it at its first
+# allocation, so it is set before torch is imported.
+os.environ.setdefault("THP_MEM_ALLOC_ENABLE", "1")
+
+import torch  # noqa: E402
 from torch import nn
 
 
@@ -72,6 +77,7 @@ def main():
             net(xe).sum().item()
         eval_ips = a.eval_batches * 1000 / (time.perf_counter() - t0)
     print(json.dumps({"impl": f"pytorch {torch.__version__}", "threads": a.threads,
+                      "huge_pages": os.environ["THP_MEM_ALLOC_ENABLE"],
                       "train_img_per_s": round(train_ips, 1), "eval_img_per_s": round(eval_ips, 1)}))
 
 

@@ -56,6 +56,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    ecnp_vision::compute::prefer_huge_pages();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Data(c) => cmd::data::run(c),

@@ -85,6 +85,33 @@ impl Compute {
     }
 }
 
+/// PyTorch's own switch for backing its large CPU allocations with transparent huge pages.
+pub const HUGE_PAGES_ENV: &str = "THP_MEM_ALLOC_ENABLE";
+
+/// Ask libtorch's CPU allocator for transparent huge pages (PyTorch's [`HUGE_PAGES_ENV`]) unless
+/// the environment already sets it either way. Call first thing in `main`, before any thread is
+/// started and before libtorch allocates (it reads the switch once); workers inherit it.
+///
+/// Why: a training step allocates and frees activations of tens of MB, beyond glibc's mmap
+/// threshold, so every step maps them afresh and faults them in page by page. On a 2-core VM
+/// measured 2026-12-17 that cost 38 % of the CPU in the kernel: `ecnp bench --threads 1` trained
+/// 423–533 images/s without huge pages and 676–709 with them (2 alternating pairs), and a
+/// 2-epoch model trained either way has the same weights, byte for byte. Only the allocation's
+/// alignment and paging change, never a value.
+pub fn prefer_huge_pages() {
+    if std::env::var_os(HUGE_PAGES_ENV).is_none() {
+        // SAFETY: called at the start of `main`, before any other thread exists, so nothing can
+        // read the environment while it changes.
+        unsafe { std::env::set_var(HUGE_PAGES_ENV, "1") };
+    }
+}
+
+/// The huge-page switch libtorch's allocator sees in this process ("unset" when none), for the
+/// benchmarks' records: a throughput is comparable only under the same setting.
+pub fn huge_pages() -> String {
+    std::env::var(HUGE_PAGES_ENV).unwrap_or_else(|_| "unset".into())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

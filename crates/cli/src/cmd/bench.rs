@@ -80,12 +80,13 @@ pub fn run(a: BenchArgs) -> Result<()> {
     }
     let eval_ips = (a.eval_batches * 1000) as f64 / t0.elapsed().as_secs_f64();
     let epoch_ips = epoch_throughput(device, a.train_steps)?;
+    let huge = ecnp_vision::compute::huge_pages();
     if a.json {
         println!(
-            "{{\"impl\": \"ecnp (tch)\", \"threads\": {threads}, \"device\": \"{device:?}\", \"train_img_per_s\": {train_ips:.1}, \"epoch_img_per_s\": {epoch_ips:.1}, \"eval_img_per_s\": {eval_ips:.1}}}"
+            "{{\"impl\": \"ecnp (tch)\", \"threads\": {threads}, \"device\": \"{device:?}\", \"huge_pages\": \"{huge}\", \"train_img_per_s\": {train_ips:.1}, \"epoch_img_per_s\": {epoch_ips:.1}, \"eval_img_per_s\": {eval_ips:.1}}}"
         );
     } else {
-        println!("ecnp (tch) depth-2 pipeline on {device:?}, {threads} threads");
+        println!("ecnp (tch) depth-2 pipeline on {device:?}, {threads} threads, huge pages {huge}");
         println!("  train  batch 256:  {train_ips:8.1} img/s  ({} steps)", a.train_steps);
         println!("  epoch  batch 256:  {epoch_ips:8.1} img/s  (the training loop, {} steps; {:.1}% of the step)", a.train_steps, 100.0 * epoch_ips / train_ips);
         println!("  eval   batch 1000: {eval_ips:8.1} img/s  ({} batches)", a.eval_batches);
