@@ -142,8 +142,20 @@ fn panel_chart<'a, DB: DrawingBackend>(area: &'a DrawingArea<DB, Shift>, title: 
 where
     DB::ErrorType: 'static,
 {
-    Ok(ChartBuilder::on(area).caption(title, (FAMILY, 20)).margin(12).x_label_area_size(42).y_label_area_size(56).build_cartesian_2d(x, y)?)
+    Ok(ChartBuilder::on(area)
+        .caption(title, (FAMILY, 20))
+        .margin(MARGIN)
+        .x_label_area_size(X_LABEL_AREA)
+        .y_label_area_size(Y_LABEL_AREA)
+        .build_cartesian_2d(x, y)?)
 }
+
+/// A panel's margin on every side and its axis label areas, in pixels (`panel_chart`).
+const MARGIN: u32 = 12;
+const X_LABEL_AREA: u32 = 42;
+const Y_LABEL_AREA: u32 = 56;
+/// The band plotters gives a 20 px caption, near enough for sizing a legend before the chart exists.
+const CAPTION_BAND: u32 = 30;
 
 /// The series' legend box at `at`, in the panels' one style.
 fn draw_legend<'a, DB: DrawingBackend + 'a>(chart: &mut Chart<'a, DB>, at: SeriesLabelPosition) -> R<()>
@@ -162,7 +174,18 @@ where
     let (x0, x1) = xs.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(*x), b.max(*x)));
     let (x0, x1) = if x0.is_finite() && x1 > x0 { (x0, x1) } else { (0.0, 1.0) };
     let pad = 0.03 * (x1 - x0);
-    let mut chart = panel_chart(area, &p.title, (x0 - pad)..(x1 + pad), p.y_range.0..p.y_range.1)?;
+    let x_range = (x0 - pad, x1 + pad);
+    let labels: Vec<&str> = p.lines.iter().map(|l| l.label.as_str()).filter(|l| !l.is_empty()).collect();
+    // The legend's size as a share of the plotting area (the panel less its margins, label areas
+    // and caption, known before the chart is built, since the legend's room decides the y range):
+    // plotters' box is ~8 px a character plus the 18 px sample and its margins wide, and one 14 px
+    // line plus spacing per entry high.
+    let (w, h) = area.dim_in_pixel();
+    let (w, h) = (w.saturating_sub(2 * MARGIN + Y_LABEL_AREA).max(1), h.saturating_sub(2 * MARGIN + X_LABEL_AREA + CAPTION_BAND).max(1));
+    let longest = labels.iter().map(|l| l.chars().count()).max().unwrap_or(0);
+    let legend = ((longest as f64 * 8.0 + 40.0) / w as f64, (labels.len() as f64 * 20.0 + 12.0) / h as f64);
+    let (at, y_top) = legend_room(p, x_range, legend);
+    let mut chart = panel_chart(area, &p.title, x_range.0..x_range.1, p.y_range.0..y_top)?;
     let mut mesh = chart.configure_mesh();
     let whole = |x: &f64| if (x - x.round()).abs() < 1e-9 { format!("{}", x.round()) } else { String::new() };
     if p.integer_x {
@@ -192,26 +215,35 @@ where
         chart.draw_series(pts.iter().map(|p| Circle::new(*p, 4, c.filled())))?;
     }
     // A panel whose lines another panel's legend names draws no empty box of its own.
-    if p.lines.iter().all(|l| l.label.is_empty()) {
+    if labels.is_empty() {
         return Ok(());
     }
-    let labels: Vec<&str> = p.lines.iter().map(|l| l.label.as_str()).filter(|l| !l.is_empty()).collect();
-    let (w, h) = chart.plotting_area().dim_in_pixel();
-    let longest = labels.iter().map(|l| l.chars().count()).max().unwrap_or(0);
-    // The legend's size as a share of the plot: plotters' box is ~8 px a character plus the 18 px
-    // sample and its margins wide, and one 14 px line plus spacing per entry high.
-    let legend = ((longest as f64 * 8.0 + 40.0) / w.max(1) as f64, (labels.len() as f64 * 20.0 + 12.0) / h.max(1) as f64);
-    let x_range = (x0 - pad, x1 + pad);
-    draw_legend(&mut chart, emptiest_corner(p, x_range, legend))
+    draw_legend(&mut chart, at)
 }
 
-/// The corner of a line panel whose legend box would cover the fewest drawn points, lower left
-/// first on a tie (where retention curves that fall with σ leave room). A fixed corner let the
+/// Where a line panel's legend goes and the top of its y axis: the emptiest corner under the
+/// panel's own range when one leaves every line free; else the upper left of an axis whose top is
+/// raised by the legend's height, so that the box sits above every line. (The theory figure's
+/// four budgets cross all four corners of their panel, and any corner covered one of them.)
+/// A panel without a legend keeps its range.
+fn legend_room(p: &LinePanel, x_range: (f64, f64), legend: (f64, f64)) -> (SeriesLabelPosition, f64) {
+    let (corner, covered) = emptiest_corner(p, x_range, legend);
+    let (lo, hi) = p.y_range;
+    if covered == 0 || p.lines.iter().all(|l| l.label.is_empty()) {
+        return (corner, hi);
+    }
+    // The box's share of the raised axis is its height plus a tenth for air, at most half of it.
+    let share = (legend.1 * 1.1).min(0.5);
+    (SeriesLabelPosition::UpperLeft, hi + (hi - lo) * share / (1.0 - share))
+}
+
+/// The corner of a line panel whose legend box would cover the fewest drawn points, and how many
+/// it covers there, lower left first on a tie (where retention curves that fall with σ leave room). A fixed corner let the
 /// theory figure's legend cover the first segment of its rising gain curves.
 ///
 /// `legend` is the box's (width, height) as fractions of the plotting area; each line is sampled
 /// at its points and along its segments, since a segment under the box is as hidden as a point.
-fn emptiest_corner(p: &LinePanel, x_range: (f64, f64), legend: (f64, f64)) -> SeriesLabelPosition {
+fn emptiest_corner(p: &LinePanel, x_range: (f64, f64), legend: (f64, f64)) -> (SeriesLabelPosition, usize) {
     let (xs, ys) = (x_range.1 - x_range.0, p.y_range.1 - p.y_range.0);
     let unit = |x: f64, y: f64| ((x - x_range.0) / xs, (y - p.y_range.0) / ys);
     let mut samples = vec![];
@@ -234,7 +266,7 @@ fn emptiest_corner(p: &LinePanel, x_range: (f64, f64), legend: (f64, f64)) -> Se
     ];
     let under = |(xa, xb): (f64, f64), (ya, yb): (f64, f64)| samples.iter().filter(|(x, y)| (xa..=xb).contains(x) && (ya..=yb).contains(y)).count();
     // min_by_key keeps the first of equal counts: the order above is the preference.
-    corners.into_iter().min_by_key(|(_, x, y)| under(*x, *y)).map(|(c, _, _)| c).unwrap_or(SeriesLabelPosition::LowerLeft)
+    corners.into_iter().map(|(c, x, y)| (c, under(x, y))).min_by_key(|(_, n)| *n).unwrap_or((SeriesLabelPosition::LowerLeft, 0))
 }
 
 fn draw_bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &BarPanel) -> R<()>
@@ -382,7 +414,7 @@ mod tests {
 
     #[test]
     fn the_legend_goes_where_no_line_runs() {
-        let corner = |pts: &[(f64, f64)]| emptiest_corner(&panel(pts), (0.0, 1.0), (0.4, 0.3));
+        let corner = |pts: &[(f64, f64)]| emptiest_corner(&panel(pts), (0.0, 1.0), (0.4, 0.3)).0;
         use SeriesLabelPosition::*;
         // Retention falling with σ leaves the lower left free: the default corner.
         assert_eq!(corner(&[(0.0, 0.95), (0.5, 0.5), (1.0, 0.4)]), LowerLeft);
@@ -392,6 +424,27 @@ mod tests {
         assert_eq!(corner(&[(0.0, 0.5), (0.5, 0.0), (1.0, 0.5)]), UpperLeft);
         // A line across the whole top and the left edge: the lower right is the one free corner.
         assert_eq!(corner(&[(0.0, 0.0), (0.0, 1.0), (1.0, 1.0)]), LowerRight);
+    }
+
+    #[test]
+    fn a_legend_with_no_free_corner_gets_room_above_the_lines() {
+        let legend = (0.4, 0.3);
+        // Lines through all four corners: a cross and both horizontal edges.
+        let mut p = panel(&[(0.0, 0.0), (1.0, 1.0)]);
+        p.lines.push(Line { label: "b".into(), colour: palette(1), dashed: false, points: vec![(0.0, 1.0, 1.0, 1.0), (1.0, 0.0, 0.0, 0.0)] });
+        assert!(emptiest_corner(&p, (0.0, 1.0), legend).1 > 0);
+        let (at, top) = legend_room(&p, (0.0, 1.0), legend);
+        assert_eq!(at, SeriesLabelPosition::UpperLeft);
+        // The box's share of the raised axis is 0.33, so the top goes to 1 / (1 − 0.33).
+        assert!((top - 1.0 / (1.0 - 0.33)).abs() < 1e-12, "{top}");
+        // Under the raised axis the upper left is free of every line.
+        p.y_range.1 = top;
+        assert_eq!(emptiest_corner(&p, (0.0, 1.0), legend), (SeriesLabelPosition::UpperLeft, 0));
+        // A panel with a free corner keeps its range; so does one whose lines name no legend.
+        assert_eq!(legend_room(&panel(&[(0.0, 0.95), (1.0, 0.4)]), (0.0, 1.0), legend), (SeriesLabelPosition::LowerLeft, 1.0));
+        p.y_range.1 = 1.0;
+        p.lines.iter_mut().for_each(|l| l.label.clear());
+        assert_eq!(legend_room(&p, (0.0, 1.0), legend).1, 1.0);
     }
 
     #[test]
