@@ -235,9 +235,22 @@ fn run_vision(req: &Request, plan: &Plan, progress: &mut dyn Progress) -> Result
         let ctx = setup.context(req, progress);
         reproduce::plan(&ctx, setup.resolved.iter().flat_map(|r| &r.models).chain(setup.modular.iter().flat_map(|m| m.image_models())))?
     };
-    // The calibration times one model at a time on all the threads asked for; side-by-side jobs
-    // share the cores, so their wall time is not that divided by the jobs.
-    let parallel = if req.jobs > 1 { format!("; {} jobs side by side share the cores", req.jobs) } else { String::new() };
+    // The calibration times one model on the threads asked for; side-by-side jobs on the CPU
+    // divide the models among them and share the cores only where they ask for more threads than
+    // there are. How jobs share one GPU was never measured here: no estimate for them.
+    let parallel = match req.jobs {
+        1 => String::new(),
+        jobs if setup.device.is_cuda() => format!("; {jobs} jobs side by side share the GPU"),
+        jobs => {
+            let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+            let threads = setup.threads.max(1) as usize;
+            format!(
+                ", ≈ {} with {jobs} jobs of {threads} thread{} side by side on {cores} cores",
+                human(todo.wall_seconds(jobs, threads, cores)),
+                if threads == 1 { "" } else { "s" }
+            )
+        }
+    };
     let resumed = match todo.resumed() {
         (0, _) => String::new(),
         (1, epochs) => format!(", 1 of them resuming from a snapshot of {epochs} epochs"),

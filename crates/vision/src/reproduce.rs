@@ -529,6 +529,23 @@ pub struct Plan {
 }
 
 impl Plan {
+    /// Estimated wall time of the training with `jobs` workers of `threads` threads each on
+    /// `cores` cores: the models dealt in the run's order to whichever worker is free first, as
+    /// the workers take them, each model's time stretched by how far the workers oversubscribe
+    /// the cores (jobs × threads / cores, at least 1). Jobs that fit the cores do not slow each
+    /// other on the CPU: on the 2-core machine two 1-thread paper-preset models side by side took
+    /// 55 s an epoch each, one alone 58 s (`ecnp bench`, 2026-12-17).
+    pub fn wall_seconds(&self, jobs: usize, threads: usize, cores: usize) -> f64 {
+        let jobs = jobs.max(1);
+        let stretch = ((jobs * threads.max(1)) as f64 / cores.max(1) as f64).max(1.0);
+        let mut free_at = vec![0.0f64; jobs];
+        for t in &self.to_train {
+            let first = free_at.iter_mut().min_by(|a, b| a.total_cmp(b)).expect("at least one job");
+            *first += t.remaining_seconds * stretch;
+        }
+        free_at.into_iter().fold(0.0, f64::max)
+    }
+
     /// The models to train that resume from a snapshot, and the epochs those snapshots hold.
     pub fn resumed(&self) -> (usize, usize) {
         let from: Vec<usize> = self.to_train.iter().map(|t| t.epochs_done).filter(|e| *e > 0).collect();
@@ -550,9 +567,14 @@ pub struct ToTrain {
     pub remaining_seconds: f64,
 }
 
-/// Seconds per training step of `config`'s model on `device`: the median of three timed steps
-/// (after one warm-up) on random data of its batch size. A short calibration, not a benchmark.
+/// Seconds per training step of `config`'s model on `device`: the median of five timed steps,
+/// after three warm-up steps, on random data of its batch size. A short calibration, not a
+/// benchmark. The first steps of a process are slow while libtorch's allocator maps its memory:
+/// one warm-up and three timed steps gave 0.40 s a step for the depth-2 pipeline at 1 thread,
+/// 1.35× the 0.296 s of `ecnp bench` and of the paper preset's epochs (2026-12-17).
 pub fn step_seconds(config: &crate::train::TrainConfig, device: Device) -> Result<f64, VisionError> {
+    const WARM_UP: usize = 3;
+    const TIMED: usize = 5;
     use tch::nn::OptimizerConfig;
     let vs = tch::nn::VarStore::new(device);
     let net = config.arch.init(&vs.root(), config.init);
@@ -561,18 +583,18 @@ pub fn step_seconds(config: &crate::train::TrainConfig, device: Device) -> Resul
     let x = Tensor::randn([b, 3, 32, 32], (tch::Kind::Float, device));
     let y = Tensor::randint(10, [b], (tch::Kind::Int64, device));
     let mut times = vec![];
-    for i in 0..4 {
+    for i in 0..WARM_UP + TIMED {
         let t0 = Instant::now();
         let (loss, _) = train::loss(net.as_ref(), &config.condition, &x, &y)?;
         opt.zero_grad();
         loss.backward();
         opt.step();
-        if i > 0 {
+        if i >= WARM_UP {
             times.push(t0.elapsed().as_secs_f64());
         }
     }
     times.sort_by(f64::total_cmp);
-    Ok(times[1])
+    Ok(times[TIMED / 2])
 }
 
 /// The plan of training `jobs` (every model of a run's experiments, in the order the run meets
@@ -728,6 +750,21 @@ mod tests {
         let plan = Plan { models: 5, reused: 1, train_seconds: 79.0, to_train: vec![t(13), t(0), t(13), t(0)] };
         assert_eq!(plan.resumed(), (2, 26));
         assert_eq!(Plan { to_train: vec![t(0)], ..plan }.resumed(), (0, 0));
+    }
+
+    #[test]
+    fn the_wall_time_deals_the_models_to_the_jobs_and_stretches_an_oversubscribed_machine() {
+        let t = |remaining_seconds| ToTrain { key: "k".into(), seconds: 30.0, epochs_done: 0, remaining_seconds };
+        let plan = Plan { models: 4, reused: 0, train_seconds: 80.0, to_train: vec![t(30.0), t(10.0), t(10.0), t(30.0)] };
+        // One job: the sum, whatever the cores.
+        assert_eq!(plan.wall_seconds(1, 1, 2), 80.0);
+        // Two 1-thread jobs on 2 cores: 30 | 10 + 10 | then the last 30 goes to the second job, free at 20.
+        assert_eq!(plan.wall_seconds(2, 1, 2), 50.0);
+        // Two 2-thread jobs on 2 cores share them: every model takes twice as long.
+        assert_eq!(plan.wall_seconds(2, 2, 2), 100.0);
+        // More jobs than models: the longest model.
+        assert_eq!(plan.wall_seconds(8, 1, 8), 30.0);
+        assert_eq!(Plan { to_train: vec![], ..plan }.wall_seconds(2, 1, 2), 0.0);
     }
 
     #[test]
