@@ -59,7 +59,7 @@ impl Cluster {
         };
         sh(format!("chmod 700 {0}/munge && chmod 400 {0}/munge/munge.key", dir.display()));
         let host = sh("hostname -s".into());
-        let cpus = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+        let cpus = ecnp_core::machine::cores();
         let mem_mb = std::fs::read_to_string("/proc/meminfo")
             .unwrap()
             .lines()

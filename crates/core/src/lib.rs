@@ -13,6 +13,7 @@ pub mod condition;
 pub mod energy;
 pub mod error;
 pub mod io;
+pub mod machine;
 pub mod noise;
 pub mod position;
 pub mod preset;

@@ -242,7 +242,7 @@ fn run_vision(req: &Request, plan: &Plan, progress: &mut dyn Progress) -> Result
         1 => String::new(),
         jobs if setup.device.is_cuda() => format!("; {jobs} jobs side by side share the GPU"),
         jobs => {
-            let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+            let cores = ecnp_core::machine::cores();
             let threads = setup.threads.max(1) as usize;
             format!(
                 ", ≈ {} with {jobs} jobs of {threads} thread{} side by side on {cores} cores",

@@ -32,7 +32,7 @@ pub const SUBCOMMAND: &str = "worker";
 /// `ecnp bench --sweep` gave 0.89× for a small sweep (README). With `--threads` left at all cores
 /// this is 1, as before `--jobs` existed.
 pub fn default_jobs(compute: &Compute) -> usize {
-    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let cores = ecnp_core::machine::cores();
     match compute.device {
         DeviceChoice::Cuda => 1,
         _ => match compute.threads {

@@ -147,7 +147,7 @@ fn run(cli: Cli) -> Result<()> {
             }
             spec.resolve(preset)?;
             let dir = scene::resolve_model_dir(model_dir.as_deref())?;
-            let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+            let threads = threads.unwrap_or_else(ecnp_core::machine::cores);
             let mut log = |l: &str| {
                 println!("{l}");
                 let _ = std::io::stdout().flush();

@@ -62,7 +62,7 @@ impl Compute {
     /// Set libtorch's intra-op threads (and, once per process, one inter-op thread) and pick the
     /// device; returns (device, threads).
     pub fn setup(&self) -> Result<(Device, i32), VisionError> {
-        let threads = self.threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get() as i32).unwrap_or(1));
+        let threads = self.threads.unwrap_or_else(|| i32::try_from(ecnp_core::machine::cores()).unwrap_or(i32::MAX));
         if threads < 1 {
             return Err(VisionError::Config(format!("--threads must be at least 1, got {threads}")));
         }

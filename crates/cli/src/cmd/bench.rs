@@ -129,7 +129,7 @@ fn epoch_throughput(device: tch::Device, steps: usize) -> Result<f64> {
 
 /// `--sweep`: models per hour with `--jobs 1 --threads <cores>` and `--jobs <cores> --threads 1`.
 fn sweep(a: &BenchArgs) -> Result<()> {
-    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let cores = ecnp_core::machine::cores();
     let exe = std::env::current_exe()?;
     let tmp = std::env::temp_dir().join(format!("ecnp-bench-sweep-{}", std::process::id()));
     let experiments = tmp.join("experiments");
