@@ -261,7 +261,7 @@ fn run_vision(req: &Request, plan: &Plan, progress: &mut dyn Progress) -> Result
         todo.models,
         todo.reused,
         todo.models - todo.reused,
-        human(todo.train_seconds)
+        human(todo.train_seconds())
     ));
     if req.jobs > 1 && !(setup.resolved.is_empty() && setup.modular.is_empty()) {
         // A worker that failed (killed, out of memory) leaves its model to this run's pass below,

@@ -521,14 +521,17 @@ pub struct Plan {
     pub models: usize,
     /// Of those, already trained under the output folder.
     pub reused: usize,
-    /// Estimated training time of the rest, seconds (from [`step_seconds`] measured here), less
-    /// the epochs their snapshots already hold.
-    pub train_seconds: f64,
     /// The models to train, in the order the run meets them.
     pub to_train: Vec<ToTrain>,
 }
 
 impl Plan {
+    /// Estimated training time of the models left to train, one at a time, seconds (from
+    /// [`step_seconds`] measured here), less the epochs their snapshots already hold.
+    pub fn train_seconds(&self) -> f64 {
+        self.to_train.iter().map(|t| t.remaining_seconds).sum()
+    }
+
     /// Estimated wall time of the training with `jobs` workers of `threads` threads each on
     /// `cores` cores: the models dealt in the run's order to whichever worker is free first, as
     /// the workers take them, each model's time stretched by how far the workers oversubscribe
@@ -604,7 +607,7 @@ pub fn step_seconds(config: &crate::train::TrainConfig, device: Device) -> Resul
 /// the caller to leave out.
 pub fn plan<'a>(ctx: &Context<'_>, jobs: impl IntoIterator<Item = &'a ModelJob>) -> Result<Plan, VisionError> {
     let mut seen = std::collections::BTreeSet::new();
-    let (mut models, mut reused, mut train_seconds, mut to_train) = (0, 0, 0.0, vec![]);
+    let (mut models, mut reused, mut to_train) = (0, 0, vec![]);
     let mut calibrated: BTreeMap<String, f64> = BTreeMap::new();
     for job in jobs {
         let key = job.config.key();
@@ -629,10 +632,9 @@ pub fn plan<'a>(ctx: &Context<'_>, jobs: impl IntoIterator<Item = &'a ModelJob>)
         let per_epoch = per_step * images.div_ceil(job.config.batch_size) as f64;
         let epochs_done = checkpoint::snapshot_epochs(&ctx.out, &key).min(job.config.epochs);
         let remaining_seconds = per_epoch * (job.config.epochs - epochs_done) as f64;
-        train_seconds += remaining_seconds;
         to_train.push(ToTrain { key, seconds: per_epoch * job.config.epochs as f64, epochs_done, remaining_seconds });
     }
-    Ok(Plan { models, reused, train_seconds, to_train })
+    Ok(Plan { models, reused, to_train })
 }
 
 /// The noise levels the theory is measured at.
@@ -747,17 +749,20 @@ mod tests {
     #[test]
     fn a_plan_counts_the_models_resuming_and_the_epochs_their_snapshots_hold() {
         let t = |epochs_done| ToTrain { key: "k".into(), seconds: 30.0, epochs_done, remaining_seconds: (30 - epochs_done) as f64 };
-        let plan = Plan { models: 5, reused: 1, train_seconds: 79.0, to_train: vec![t(13), t(0), t(13), t(0)] };
+        let plan = Plan { models: 5, reused: 1, to_train: vec![t(13), t(0), t(13), t(0)] };
         assert_eq!(plan.resumed(), (2, 26));
+        // The one-at-a-time estimate is what the snapshots leave: 17 + 30 + 17 + 30.
+        assert_eq!(plan.train_seconds(), 94.0);
         assert_eq!(Plan { to_train: vec![t(0)], ..plan }.resumed(), (0, 0));
     }
 
     #[test]
     fn the_wall_time_deals_the_models_to_the_jobs_and_stretches_an_oversubscribed_machine() {
         let t = |remaining_seconds| ToTrain { key: "k".into(), seconds: 30.0, epochs_done: 0, remaining_seconds };
-        let plan = Plan { models: 4, reused: 0, train_seconds: 80.0, to_train: vec![t(30.0), t(10.0), t(10.0), t(30.0)] };
+        let plan = Plan { models: 4, reused: 0, to_train: vec![t(30.0), t(10.0), t(10.0), t(30.0)] };
         // One job: the sum, whatever the cores.
         assert_eq!(plan.wall_seconds(1, 1, 2), 80.0);
+        assert_eq!(plan.train_seconds(), 80.0);
         // Two 1-thread jobs on 2 cores: 30 | 10 + 10 | then the last 30 goes to the second job, free at 20.
         assert_eq!(plan.wall_seconds(2, 1, 2), 50.0);
         // Two 2-thread jobs on 2 cores share them: every model takes twice as long.
