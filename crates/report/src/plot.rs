@@ -183,7 +183,7 @@ where
     let (w, h) = area.dim_in_pixel();
     let (w, h) = (w.saturating_sub(2 * MARGIN + Y_LABEL_AREA).max(1), h.saturating_sub(2 * MARGIN + X_LABEL_AREA + CAPTION_BAND).max(1));
     let longest = labels.iter().map(|l| l.chars().count()).max().unwrap_or(0);
-    let legend = ((longest as f64 * 8.0 + 40.0) / w as f64, (labels.len() as f64 * 20.0 + 12.0) / h as f64);
+    let legend = (!labels.is_empty()).then(|| ((longest as f64 * 8.0 + 40.0) / w as f64, (labels.len() as f64 * 20.0 + 12.0) / h as f64));
     let (at, y_top) = legend_room(p, x_range, legend);
     let mut chart = panel_chart(area, &p.title, x_range.0..x_range.1, p.y_range.0..y_top)?;
     let mut mesh = chart.configure_mesh();
@@ -225,11 +225,15 @@ where
 /// panel's own range when one leaves every line free; else the upper left of an axis whose top is
 /// raised by the legend's height, so that the box sits above every line. (The theory figure's
 /// four budgets cross all four corners of their panel, and any corner covered one of them.)
-/// A panel without a legend keeps its range.
-fn legend_room(p: &LinePanel, x_range: (f64, f64), legend: (f64, f64)) -> (SeriesLabelPosition, f64) {
-    let (corner, covered) = emptiest_corner(p, x_range, legend);
+/// `legend` is the box's (width, height) as fractions of the plotting area, `None` for a panel
+/// without a legend, which keeps its range.
+fn legend_room(p: &LinePanel, x_range: (f64, f64), legend: Option<(f64, f64)>) -> (SeriesLabelPosition, f64) {
     let (lo, hi) = p.y_range;
-    if covered == 0 || p.lines.iter().all(|l| l.label.is_empty()) {
+    let Some(legend) = legend else {
+        return (SeriesLabelPosition::LowerLeft, hi);
+    };
+    let (corner, covered) = emptiest_corner(p, x_range, legend);
+    if covered == 0 {
         return (corner, hi);
     }
     // The box's share of the raised axis is its height plus a tenth for air, at most half of it.
@@ -433,7 +437,7 @@ mod tests {
         let mut p = panel(&[(0.0, 0.0), (1.0, 1.0)]);
         p.lines.push(Line { label: "b".into(), colour: palette(1), dashed: false, points: vec![(0.0, 1.0, 1.0, 1.0), (1.0, 0.0, 0.0, 0.0)] });
         assert!(emptiest_corner(&p, (0.0, 1.0), legend).1 > 0);
-        let (at, top) = legend_room(&p, (0.0, 1.0), legend);
+        let (at, top) = legend_room(&p, (0.0, 1.0), Some(legend));
         assert_eq!(at, SeriesLabelPosition::UpperLeft);
         // The box's share of the raised axis is 0.33, so the top goes to 1 / (1 − 0.33).
         assert!((top - 1.0 / (1.0 - 0.33)).abs() < 1e-12, "{top}");
@@ -441,10 +445,9 @@ mod tests {
         p.y_range.1 = top;
         assert_eq!(emptiest_corner(&p, (0.0, 1.0), legend), (SeriesLabelPosition::UpperLeft, 0));
         // A panel with a free corner keeps its range; so does one whose lines name no legend.
-        assert_eq!(legend_room(&panel(&[(0.0, 0.95), (1.0, 0.4)]), (0.0, 1.0), legend), (SeriesLabelPosition::LowerLeft, 1.0));
+        assert_eq!(legend_room(&panel(&[(0.0, 0.95), (1.0, 0.4)]), (0.0, 1.0), Some(legend)), (SeriesLabelPosition::LowerLeft, 1.0));
         p.y_range.1 = 1.0;
-        p.lines.iter_mut().for_each(|l| l.label.clear());
-        assert_eq!(legend_room(&p, (0.0, 1.0), legend).1, 1.0);
+        assert_eq!(legend_room(&p, (0.0, 1.0), None).1, 1.0);
     }
 
     #[test]
