@@ -180,7 +180,8 @@ pub fn figure1(dir: &Path, e1: Option<&ExperimentResult>, e2: Option<&Experiment
     if panels.is_empty() {
         return Ok(None);
     }
-    Ok(Some(write_figure(dir, "figure1", "Figure 1 — Experiments 1–3 (ours)", 2, &panels)?))
+    let title = format!("Figure 1 — Experiments 1–3 ({})", presets_note(&[(1, e1), (2, e2), (3, e3)]));
+    Ok(Some(write_figure(dir, "figure1", &title, 2, &panels)?))
 }
 
 /// Figure 2 from Experiment 4.
@@ -199,7 +200,7 @@ pub fn figure2(dir: &Path, e4: &ExperimentResult) -> R<Figure> {
             }));
         }
     }
-    write_figure(dir, "figure2", "Figure 2 — Experiment 4, ResNet-18 (ours)", 2, &panels)
+    write_figure(dir, "figure2", &format!("Figure 2 — Experiment 4, ResNet-18 (ours, {} preset)", e4.preset), 2, &panels)
 }
 
 /// Figure 3 from Experiment 5.
@@ -219,7 +220,30 @@ pub fn figure3(dir: &Path, e5: &RobotResult) -> R<Figure> {
         series: vec![("off".into(), condition_colour("off")), ("conservation".into(), condition_colour("conservation"))],
         values: groups.iter().map(|(n, s)| ["off", "conservation"].iter().filter_map(|seam| rate(n, s, seam)).collect()).collect(),
     };
-    write_figure_sized(dir, "figure3", "Figure 3 — Experiment 5, perception → control seam (ours)", 1, 1300, &[Panel::Bars(panel)])
+    let title = format!("Figure 3 — Experiment 5, perception → control seam (ours, {} preset)", e5.preset);
+    write_figure_sized(dir, "figure3", &title, 1, 1300, &[Panel::Bars(panel)])
+}
+
+/// Which preset each experiment of a figure comes from, for its title: "ours, paper preset" when
+/// they share one, else each preset's experiments ("ours; Exp 1: paper preset; Exp 2, 3: quick
+/// preset"). A page built from several run folders shows each experiment at the most faithful
+/// preset measured, so one figure can mix presets, and its panels must not pass for one protocol.
+fn presets_note(experiments: &[(u8, Option<&ExperimentResult>)]) -> String {
+    let mut by_preset: Vec<(&str, Vec<String>)> = vec![];
+    for (n, r) in experiments {
+        let Some(r) = r else { continue };
+        match by_preset.iter_mut().find(|(p, _)| *p == r.preset) {
+            Some((_, ns)) => ns.push(n.to_string()),
+            None => by_preset.push((&r.preset, vec![n.to_string()])),
+        }
+    }
+    match by_preset.as_slice() {
+        [(p, _)] => format!("ours, {p} preset"),
+        groups => {
+            let parts: Vec<String> = groups.iter().map(|(p, ns)| format!("Exp {}: {p} preset", ns.join(", "))).collect();
+            format!("ours; {}", parts.join("; "))
+        }
+    }
 }
 
 /// "1 seed" or "n = 5 seeds, 95% CI": what the bars' error bars are, if any.
@@ -253,7 +277,7 @@ pub fn condition_figure(dir: &Path, name: &str, title: &str, r: &ExperimentResul
             lines: condition_lines(r, move |x| x.snr_matched == snr),
         }));
     }
-    write_figure(dir, name, title, panels.len().max(1), &panels)
+    write_figure(dir, name, &format!("{title} ({} preset)", r.preset), panels.len().max(1), &panels)
 }
 
 /// Experiment 6's figure: retained after each change to U, per seam condition (bars: the gains,
@@ -322,7 +346,7 @@ pub fn seam_figure(dir: &Path, r: &ExperimentResult) -> R<Figure> {
             lines: sigma_lines(&part, variants),
         }));
     }
-    write_figure_sized(dir, "exp6", &r.title, panels.len(), 640, &panels)
+    write_figure_sized(dir, "exp6", &format!("{} ({} preset)", r.title, r.preset), panels.len(), 640, &panels)
 }
 
 #[cfg(test)]
@@ -353,6 +377,17 @@ mod tests {
         let p = by("conservation E0=512").points[1];
         assert_eq!((p.0, p.1), (0.2, 91.5));
         assert!(p.2 < 91.5 && p.3 > 91.5);
+    }
+
+    #[test]
+    fn a_figure_title_names_the_preset_of_each_experiment_it_draws() {
+        let at = |preset: &str| ExperimentResult { preset: preset.into(), ..result(vec![]) };
+        let (paper, quick) = (at("paper"), at("quick"));
+        assert_eq!(presets_note(&[(1, Some(&paper)), (2, Some(&paper)), (3, Some(&paper))]), "ours, paper preset");
+        // The report's usual mix: Exp 1 measured at the paper preset, the rest only at quick.
+        assert_eq!(presets_note(&[(1, Some(&paper)), (2, Some(&quick)), (3, Some(&quick))]), "ours; Exp 1: paper preset; Exp 2, 3: quick preset");
+        assert_eq!(presets_note(&[(1, Some(&quick)), (2, None), (3, Some(&paper))]), "ours; Exp 1: quick preset; Exp 3: paper preset");
+        assert_eq!(presets_note(&[(1, None), (2, Some(&quick)), (3, None)]), "ours, quick preset");
     }
 
     #[test]

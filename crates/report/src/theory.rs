@@ -180,7 +180,7 @@ pub fn figure(dir: &Path, t: &TheoryResult) -> R<Figure> {
         integer_x: true,
         lines,
     });
-    write_figure(dir, "figure_theory", "The theory on trained models: Theorem 2.1 and Eq. 1", 2, &[a, b])
+    write_figure(dir, "figure_theory", &format!("The theory on trained models: Theorem 2.1 and Eq. 1 ({} preset)", t.preset), 2, &[a, b])
 }
 
 #[cfg(test)]
