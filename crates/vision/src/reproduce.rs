@@ -529,7 +529,8 @@ impl Plan {
     /// Estimated training time of the models left to train, one at a time, seconds (from
     /// [`step_seconds`] measured here), less the epochs their snapshots already hold.
     pub fn train_seconds(&self) -> f64 {
-        self.to_train.iter().map(|t| t.remaining_seconds).sum()
+        // A fold from +0, not `sum`: the sum of no f64 is −0, which a plan prints as "≈ -0 s".
+        self.to_train.iter().fold(0.0, |total, t| total + t.remaining_seconds)
     }
 
     /// Estimated wall time of the training with `jobs` workers of `threads` threads each on
@@ -753,7 +754,10 @@ mod tests {
         assert_eq!(plan.resumed(), (2, 26));
         // The one-at-a-time estimate is what the snapshots leave: 17 + 30 + 17 + 30.
         assert_eq!(plan.train_seconds(), 94.0);
-        assert_eq!(Plan { to_train: vec![t(0)], ..plan }.resumed(), (0, 0));
+        assert_eq!(Plan { to_train: vec![t(0)], ..plan.clone() }.resumed(), (0, 0));
+        // Nothing to train is +0 seconds, not −0.
+        let none = Plan { to_train: vec![], ..plan }.train_seconds();
+        assert!(none == 0.0 && none.is_sign_positive(), "{none}");
     }
 
     #[test]
