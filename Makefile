@@ -41,11 +41,12 @@ THREADS ?=
 CARGO := cargo
 BIN   := target/release/ecnp
 
-.PHONY: help setup build lint test reproduce bench tables report clean-deps
+.PHONY: help setup build lint test test-threads reproduce bench tables report clean-deps
 
 help:
 	@echo "make reproduce   set up, then run the main job (PRESET=$(PRESET), OUT=$(OUT))"
 	@echo "make test        set up, check formatting and clippy, then run the whole test suite"
+	@echo "make test-threads the tests that compute at libtorch's default thread count, at 1, 2 and 4 threads"
 	@echo "make bench       training/eval throughput, ecnp vs PyTorch on this machine"
 
 setup:
@@ -67,8 +68,20 @@ lint: setup
 	$(CARGO) fmt --all --check
 	$(CARGO) clippy --release --workspace --all-targets -- -D warnings
 
+# --no-fail-fast: one red test binary does not hide the others' results.
 test: lint
-	ECNP_DATA_DIR="$(TEST_DATA_DIR)" ECNP_MENAGERIE_DIR="$(TEST_MODEL_DIR)" $(CARGO) test --release --workspace
+	ECNP_DATA_DIR="$(TEST_DATA_DIR)" ECNP_MENAGERIE_DIR="$(TEST_MODEL_DIR)" $(CARGO) test --release --workspace --no-fail-fast
+
+# Every tolerance must hold at any thread count: the tests that compute in process at libtorch's
+# default thread count (the libraries' unit tests and the PyTorch parity; the CLI tests fix
+# --threads where they compare bits) at 1, 2 and 4 intra-op threads (4 oversubscribes a 2-core
+# machine, as a busy one does). Run before every submission.
+test-threads: setup
+	@for t in 1 2 4; do \
+		echo "=== OMP_NUM_THREADS=$$t"; \
+		OMP_NUM_THREADS=$$t MKL_NUM_THREADS=$$t ECNP_DATA_DIR="$(TEST_DATA_DIR)" ECNP_MENAGERIE_DIR="$(TEST_MODEL_DIR)" \
+			$(CARGO) test --release --workspace --no-fail-fast --lib --test pytorch_parity || exit 1; \
+	done
 
 reproduce: build
 	$(BIN) reproduce all --preset $(PRESET) --out $(OUT) $(if $(MODEL_DIR),--model-dir $(MODEL_DIR)) $(if $(DATA_DIR),--data-dir $(DATA_DIR)) $(if $(JOBS),--jobs $(JOBS)) $(if $(THREADS),--threads $(THREADS))

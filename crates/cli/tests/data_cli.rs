@@ -13,10 +13,7 @@ fn ecnp(args: &[&str]) -> (i32, String, String) {
 
 #[test]
 fn check_real_copy_when_configured() {
-    let Some(dir) = std::env::var_os("ECNP_DATA_DIR").filter(|d| !d.is_empty()) else {
-        eprintln!("ECNP_DATA_DIR not set: the real-data check is covered by CI");
-        return;
-    };
+    let Some(dir) = ecnp_testkit::env_dir("ECNP_DATA_DIR", "the real CIFAR-10 folder (cifar-10-batches-bin)") else { return };
     let (code, out, err) = ecnp(&["data", "check", "--data-dir", dir.to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");
     assert!(out.contains("train     50000  5000 5000 5000 5000 5000 5000 5000 5000 5000 5000"), "{out}");

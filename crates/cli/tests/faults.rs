@@ -35,6 +35,28 @@ fn ok(o: &Output) -> String {
     s
 }
 
+/// The uninterrupted run every comparison of this binary is against, made once.
+struct Reference {
+    /// Holds `reference/` (the run) and the data.
+    dir: tempfile::TempDir,
+    /// The data it ran on.
+    data: PathBuf,
+    /// How long it took, seconds (beside whatever else the test binary ran, as the runs
+    /// compared with it are).
+    seconds: f64,
+}
+
+fn reference() -> &'static Reference {
+    static REFERENCE: std::sync::OnceLock<Reference> = std::sync::OnceLock::new();
+    REFERENCE.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let data = data_dir(dir.path());
+        let t0 = Instant::now();
+        ok(&reproduce(&data, &dir.path().join("reference"), &shipped()).output().unwrap());
+        Reference { seconds: t0.elapsed().as_secs_f64(), dir, data }
+    })
+}
+
 /// Every file under `dir` (relative path → bytes), leaving out what records wall-clock time.
 fn files(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
     let mut out = vec![];
@@ -72,11 +94,8 @@ fn outcome(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
 #[test]
 fn killed_at_ten_points_then_resumed_equals_an_uninterrupted_run() {
     let tmp = tempfile::tempdir().unwrap();
-    let data = data_dir(tmp.path());
-    let reference = tmp.path().join("reference");
-    let t0 = Instant::now();
-    ok(&reproduce(&data, &reference, &shipped()).output().unwrap());
-    let span = t0.elapsed().as_secs_f64();
+    let Reference { dir, data, seconds: span } = reference();
+    let (reference, span) = (dir.path().join("reference"), *span);
 
     let killed = tmp.path().join("killed");
     // Ten kill moments over the run's length, drawn from a fixed seed (a 64-bit LCG) and sorted:
@@ -92,7 +111,7 @@ fn killed_at_ten_points_then_resumed_equals_an_uninterrupted_run() {
     moments.sort_by(f64::total_cmp);
     let (mut kills, mut last) = (0, 0.0);
     for at in moments {
-        let mut child = reproduce(&data, &killed, &shipped()).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+        let mut child = reproduce(data, &killed, &shipped()).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
         std::thread::sleep(Duration::from_secs_f64(at - last));
         last = at;
         if child.try_wait().unwrap().is_none() {
@@ -103,7 +122,7 @@ fn killed_at_ten_points_then_resumed_equals_an_uninterrupted_run() {
     }
     eprintln!("killed {kills} of 10 runs over a {span:.1} s run");
     assert!(kills >= 8, "only {kills} of the 10 runs were still running when killed");
-    ok(&reproduce(&data, &killed, &shipped()).output().unwrap());
+    ok(&reproduce(data, &killed, &shipped()).output().unwrap());
     assert_eq!(outcome(&killed), outcome(&reference), "the resumed results differ from the uninterrupted run's");
     assert!(temporaries(&killed).is_empty(), "{:?}", temporaries(&killed));
 }
@@ -165,12 +184,11 @@ fn killed_mid_training_resumes_from_its_epoch_snapshot_bit_for_bit() {
 #[test]
 fn two_runs_on_one_folder_train_each_model_once() {
     let tmp = tempfile::tempdir().unwrap();
-    let data = data_dir(tmp.path());
-    let reference = tmp.path().join("reference");
-    ok(&reproduce(&data, &reference, &shipped()).output().unwrap());
+    let Reference { dir, data, .. } = reference();
+    let reference = dir.path().join("reference");
     let shared = tmp.path().join("shared");
-    let a = reproduce(&data, &shared, &shipped()).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
-    let b = reproduce(&data, &shared, &shipped()).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    let a = reproduce(data, &shared, &shipped()).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    let b = reproduce(data, &shared, &shipped()).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
     let (a, b) = (ok(&a.wait_with_output().unwrap()), ok(&b.wait_with_output().unwrap()));
     let trained = a.matches("] train pipeline").count() + b.matches("] train pipeline").count();
     assert_eq!(trained, 6, "six models, each trained by one of the two runs\n{a}\n{b}");
@@ -186,7 +204,7 @@ fn a_full_disk_is_a_clear_error_that_loses_nothing_finished() {
     // A 1 MiB tmpfs holds a few of the six checkpoints (about 250 kB each) and no more.
     let mounted = Command::new("mount").args(["-t", "tmpfs", "-o", "size=1m", "tmpfs"]).arg(&disk).status().is_ok_and(|s| s.success());
     if !mounted {
-        eprintln!("skipped: mounting a tmpfs needs root (CI runs as root)");
+        ecnp_testkit::skip("mounting a 1 MiB tmpfs failed: it needs root (CI runs as root)");
         return;
     }
     let out = reproduce(&data, &disk.join("run"), &shipped()).output().unwrap();

@@ -138,10 +138,7 @@ fn cifar_from_a_mirror_resumes_checks_and_installs_nothing_on_failure() {
 
 #[test]
 fn the_menagerie_panda_from_a_mirror_is_checked_file_by_file() {
-    let Some(model) = std::env::var_os("ECNP_MENAGERIE_DIR").filter(|v| !v.is_empty()).map(PathBuf::from) else {
-        eprintln!("ECNP_MENAGERIE_DIR not set: the Menagerie fetch test needs the model files (CI sets it)");
-        return;
-    };
+    let Some(model) = ecnp_testkit::env_dir("ECNP_MENAGERIE_DIR", "the Menagerie franka_emika_panda folder") else { return };
     let tmp = tempfile::tempdir().unwrap();
     // A mirror of the folder as it is, and one with a file changed.
     let good = tmp.path().join("good");

@@ -55,6 +55,7 @@ fn write_results(dir: &Path) {
         boundary_rms: Default::default(),
         parameters: Default::default(),
         spec_key: None,
+        metric: ecnp_core::results::Metric::Accuracy,
     };
     let cell = |noise: &str, sigma: f64, seam: &str, s: u64| RobotCell {
         noise: noise.into(),

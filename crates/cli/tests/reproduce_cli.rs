@@ -1,11 +1,12 @@
-//! `ecnp reproduce all --preset smoke` end to end: result files, table shapes, R(0) = 100, the
-//! checkpoints PyTorch can open, a run killed mid-way that resumes without redoing finished work
-//! and ends with exactly the numbers of an uninterrupted run, Experiment 4, and the controls
-//! (SNR scales, and a conservation model evaluated as l2fixed).
+//! `ecnp reproduce` of Experiments 1–4, the theory and the controls at the smoke preset, end to
+//! end: result files, table shapes, R(0) = 100, the checkpoints PyTorch can open, a second run that
+//! reuses every model and writes the same bytes, and the controls (SNR scales, and a conservation
+//! model evaluated as l2fixed). Killing and resuming is `faults.rs`'s (ten kill points) and
+//! `jobs.rs`'s (a killed worker).
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant, SystemTime};
+use std::process::Command;
+use std::time::SystemTime;
 
 use ecnp_core::results::ExperimentResult;
 
@@ -51,7 +52,7 @@ fn mtime(p: &Path) -> SystemTime {
 }
 
 #[test]
-fn smoke_reproduce_then_kill_and_resume() {
+fn smoke_reproduce_of_exp1_to_4_the_theory_and_the_controls() {
     let tmp = tempfile::tempdir().unwrap();
     let data = data_dir(tmp.path());
 
@@ -85,54 +86,34 @@ fn smoke_reproduce_then_kill_and_resume() {
     assert!(stdout.contains("│ systematic_bias │"));
 
     // 2. The checkpoints open in PyTorch's safetensors, with BN running statistics included.
-    if let Some(venv) = std::env::var_os("VIRTUAL_ENV") {
-        let python = Path::new(&venv).join("bin/python");
-        if python.exists() {
-            let weights = finished_models(&full)[0].join("model.safetensors");
-            let out = Command::new(python)
-                .args(["-c", "import sys; from safetensors.torch import load_file; d = load_file(sys.argv[1]); print(sorted(d)[0], len(d), tuple(d['module_a.conv1.weight'].shape))"])
-                .arg(&weights)
-                .output()
-                .unwrap();
-            let s = String::from_utf8_lossy(&out.stdout);
-            assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-            assert!(s.contains("(32, 3, 3, 3)"), "{s}");
-        }
-    }
+    let venv = std::env::var_os("VIRTUAL_ENV").map(PathBuf::from).unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.venv"));
+    let python = venv.join("bin/python");
+    assert!(python.is_file(), "{} not found: run `make setup` (it creates the torch venv) or set VIRTUAL_ENV", python.display());
+    let weights = finished_models(&full)[0].join("model.safetensors");
+    let out = Command::new(python)
+        .args(["-c", "import sys; from safetensors.torch import load_file; d = load_file(sys.argv[1]); print(sorted(d)[0], len(d), tuple(d['module_a.conv1.weight'].shape))"])
+        .arg(&weights)
+        .output()
+        .unwrap();
+    let s = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(s.contains("(32, 3, 3, 3)"), "{s}");
 
-    // 3. Kill a run after its second model is saved, then resume it.
-    let resumed = tmp.path().join("resumed");
-    let mut child = reproduce(&data, &resumed).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
-    let t0 = Instant::now();
-    while finished_models(&resumed).len() < 2 {
-        assert!(t0.elapsed() < Duration::from_secs(300), "no model finished in time");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    child.kill().unwrap();
-    child.wait().unwrap();
-    let before: Vec<(PathBuf, SystemTime)> = finished_models(&resumed)
-        .into_iter()
-        .map(|p| {
-            let m = mtime(&p.join("meta.json"));
-            (p, m)
-        })
-        .collect();
-    assert!(before.len() >= 2 && before.len() < 21, "killed too late: {}", before.len());
-    let out = reproduce(&data, &resumed).output().unwrap();
+    // 3. A second run of the same selection reuses all 21 models, trains nothing, and writes the
+    // same result bytes.
+    let results_before: Vec<Vec<u8>> = ["exp1", "exp2", "exp3"].iter().map(|e| std::fs::read(full.join(format!("results/{e}.json"))).unwrap()).collect();
+    let meta_before: Vec<SystemTime> = finished_models(&full).iter().map(|p| mtime(&p.join("meta.json"))).collect();
+    let out = reproduce(&data, &full).output().unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{stdout}");
-    for (p, m) in &before {
-        assert_eq!(mtime(&p.join("meta.json")), *m, "{} was retrained", p.display());
-        let key = p.file_name().unwrap().to_string_lossy();
-        let line = stdout.lines().find(|l| l.contains(&format!("(model {key})"))).unwrap();
-        assert!(line.contains("] reuse "), "{line}");
-    }
-    assert_eq!(stdout.matches(" train pipeline").count(), 21 - before.len(), "{stdout}");
-    // Same build, same threads, same seeds: the resumed run's numbers equal the uninterrupted run's.
-    for exp in ["exp1", "exp2", "exp3"] {
-        let (a, b) = (result(&full, exp), result(&resumed, exp));
-        assert_eq!(a.rows, b.rows, "{exp}");
-    }
+    // One line per job: Exp 1's 15, Exp 2's 8 and Exp 3's 2 (its models are Exp 2's).
+    assert_eq!(stdout.matches("] reuse pipeline").count(), 15 + 8 + 2, "{stdout}");
+    assert_eq!(stdout.matches(" train pipeline").count(), 0, "{stdout}");
+    let meta_after: Vec<SystemTime> = finished_models(&full).iter().map(|p| mtime(&p.join("meta.json"))).collect();
+    assert_eq!(meta_after, meta_before, "a model was saved again");
+    let results_after: Vec<Vec<u8>> = ["exp1", "exp2", "exp3"].iter().map(|e| std::fs::read(full.join(format!("results/{e}.json"))).unwrap()).collect();
+    assert!(results_after == results_before, "a rerun changed a result file");
+
     // The theory on what is trained (Exp 1 and 2; the E0 sweep is not run here, so its other
     // budgets are left out): Eq. 1 must bound every sample of every baseline. The budget's
     // attenuation is strict only where E(x + ε) > E0, i.e. 2⟨x, ε⟩ > −E(ε): at d = E0 = 64 that
@@ -224,6 +205,6 @@ fn smoke_reproduce_then_kill_and_resume() {
 
     // No temporary folders are left behind.
     let leftovers: Vec<_> =
-        std::fs::read_dir(resumed.join("models")).unwrap().filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().contains(".tmp.")).collect();
+        std::fs::read_dir(full.join("models")).unwrap().filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().contains(".tmp.")).collect();
     assert!(leftovers.is_empty(), "stray temporaries: {leftovers:?}");
 }

@@ -126,12 +126,35 @@ fn a_model_split_in_two_gives_ecnp_evals_numbers_and_bad_inputs_are_named() {
     assert!(swept.status.success(), "{}", text(&swept));
     assert!(text(&swept).contains("throughput: sweep"), "{}", text(&swept));
     let r: ExperimentResult = serde_json::from_slice(&std::fs::read(seam_out.join("results").join(format!("{key}.json"))).unwrap()).unwrap();
+    // The two paths compute the same logits in different kernels (tch modules vs TorchScript), a
+    // rounding (~1e-6 relative) apart, so an image whose top two logits lie that close may be
+    // predicted differently; on this near-chance smoke model a few of the images might. Up to
+    // FLIPS predictions of the n images may differ, clean or noisy; a different noise draw changes
+    // far more (checked below with another seed), so the comparison still tells the draws apart.
+    const FLIPS: f64 = 2.0;
+    let n = r.test_images as f64;
+    let acc_tol = 100.0 * FLIPS / n;
+    let clean_eval = ours.iter().find(|w| w["sigma"].as_f64() == Some(0.0)).unwrap()["accuracy"].as_f64().unwrap();
+    // retained = 100·a/c: a and c each within acc_tol, so r within 100·(acc_tol/c + a·acc_tol/c²).
+    let retained_tol = |a: f64| 100.0 * (acc_tol / clean_eval + a * acc_tol / (clean_eval * clean_eval)) * 1.01;
+    let off = |r: &ExperimentResult, sigma: f64| r.rows.iter().find(|x| x.condition == "off" && !x.snr_matched && x.sigma == sigma).unwrap().clone();
     for want in &ours {
         let sigma = want["sigma"].as_f64().unwrap();
-        let got = r.rows.iter().find(|x| x.condition == "off" && !x.snr_matched && x.sigma == sigma).unwrap();
-        assert!((got.retained - want["retained"].as_f64().unwrap()).abs() < 1e-6, "σ = {sigma}: {} vs {}", got.retained, want["retained"]);
-        assert!((got.accuracy - want["accuracy"].as_f64().unwrap()).abs() < 1e-6);
+        let (a, got) = (want["accuracy"].as_f64().unwrap(), off(&r, sigma));
+        assert!((got.accuracy - a).abs() <= acc_tol, "σ = {sigma}: accuracy {} vs ecnp eval's {a} (tolerance {acc_tol})", got.accuracy);
+        let (rt, tol) = (want["retained"].as_f64().unwrap(), retained_tol(a));
+        assert!((got.retained - rt).abs() <= tol, "σ = {sigma}: retained {} vs {rt} (tolerance {tol})", got.retained);
     }
+    // Another seed draws other noise: some noisy cell then differs by more than the tolerance.
+    let other_out = tmp.path().join("seam-other-seed");
+    let other = seam(&["--out", &s(&other_out), "--name", &key, "--seed", "43", "--noise", "gaussian", "--sigmas", sigmas, "--guards", "off"]);
+    assert!(other.status.success(), "{}", text(&other));
+    let r43: ExperimentResult = serde_json::from_slice(&std::fs::read(other_out.join("results").join(format!("{key}.json"))).unwrap()).unwrap();
+    let apart = ours
+        .iter()
+        .filter(|w| w["sigma"].as_f64() != Some(0.0))
+        .any(|w| (off(&r43, w["sigma"].as_f64().unwrap()).accuracy - w["accuracy"].as_f64().unwrap()).abs() > acc_tol);
+    assert!(apart, "another seed's noise should move some cell by more than {acc_tol} pp");
     // Every guard, raw and SNR-matched, σ = 0 and four levels; the calibration beside the result.
     assert_eq!(r.rows.len(), 4 * 2 * 5);
     let calibration = ecnp_vision::seam::Calibration::load(&seam_out.join("seam").join(format!("{key}.calibration.json"))).unwrap();
@@ -151,8 +174,18 @@ fn a_model_split_in_two_gives_ecnp_evals_numbers_and_bad_inputs_are_named() {
     let misfit = s(&modules.join("misfit.pt"));
     fails(
         ecnp(&["seam", "eval", "--upstream", &front, "--downstream", &misfit, "--data-dir", &data_s, "--out", &bad_s, "--device", "cpu"]).output().unwrap(),
-        "the downstream module does not take the upstream module's outputs of shape [1, 64]",
+        "the downstream module does not take the upstream module's outputs of shape [2, 64]",
     );
+    let wide = modules.join("wide.pt");
+    fails(
+        ecnp(&["seam", "eval", "--upstream", &front, "--downstream", &s(&wide), "--data-dir", &data_s, "--out", &bad_s, "--device", "cpu"]).output().unwrap(),
+        &format!(
+            "error: {}: the downstream module returned shape [2, 1, 10] for 2 samples; --metric accuracy needs [2, classes] (one score per class, at least 2 classes)",
+            wide.display()
+        ),
+    );
+    // A σ whose noise would overflow f32 is refused before anything loads, naming the limit.
+    fails(seam(&["--sigmas", "1e300", "--out", &bad_s]), "--sigmas: noise level σ = 1e300 is invalid for gaussian: exceeds 1e15, the largest usable level");
     let junk = tmp.path().join("junk.pt");
     std::fs::write(&junk, b"not torchscript").unwrap();
     fails(

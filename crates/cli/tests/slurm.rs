@@ -151,7 +151,7 @@ fn args(data: &Path, out: &Path) -> Vec<String> {
 #[test]
 fn a_job_array_on_a_real_slurm_equals_a_local_reproduce() {
     if !have_slurm() {
-        eprintln!("skipped: Slurm is not installed and this user cannot install it (CI runs as root and does)");
+        ecnp_testkit::skip("Slurm's daemons and munge are not installed and this user cannot install them (CI runs as root and does)");
         return;
     }
     let tmp = tempfile::tempdir().unwrap();

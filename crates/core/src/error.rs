@@ -20,7 +20,7 @@ pub enum CoreError {
     #[error("energy budget must be finite and > 0, got {0}")]
     BadBudget(f64),
     /// A noise level outside its valid range.
-    #[error("noise level σ = {sigma} is invalid for {kind}: {why}")]
+    #[error("noise level σ = {shown} is invalid for {kind}: {why}", shown = short_number(*.sigma))]
     BadSigma {
         /// The noise kind's name.
         kind: &'static str,
@@ -90,6 +90,21 @@ pub enum CoreError {
     /// A condition name that is not one of the closed set.
     #[error("unknown condition '{0}' (expected baseline, penalty, conservation, conservation_v2, bigger_baseline, rmsnorm, layernorm or l2fixed)")]
     UnknownCondition(String),
+    /// A measured value that cannot be what it claims to be (a non-finite number, an accuracy
+    /// outside [0, 100]): a bug or a misfit input upstream, never written.
+    #[error("{experiment}: {what} = {value} of model {model_key} {why}; nothing written")]
+    BadValue {
+        /// The result's experiment id.
+        experiment: String,
+        /// The row's model key.
+        model_key: String,
+        /// Which value (`accuracy`, `clean accuracy`, `retained`).
+        what: &'static str,
+        /// The value.
+        value: f64,
+        /// What is wrong with it.
+        why: &'static str,
+    },
     /// A name outside one of the closed sets.
     #[error("unknown {what} '{value}' (expected one of: {expected})")]
     Parse {
@@ -100,6 +115,12 @@ pub enum CoreError {
         /// The set's names.
         expected: String,
     },
+}
+
+/// A number as a person writes it: plain where that is short (`0.2`, `2`), else in scientific
+/// notation (`1e300`, not Rust's 301-digit plain form).
+pub fn short_number(x: f64) -> String {
+    if x == 0.0 || !x.is_finite() || (1e-4..1e6).contains(&x.abs()) { format!("{x}") } else { format!("{x:e}") }
 }
 
 /// The lines a binary prints for a failed run: the error, then each cause the message does not
@@ -136,6 +157,13 @@ mod tests {
     impl std::error::Error for Wrap {
         fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
             self.1.as_ref().map(|e| e as _)
+        }
+    }
+
+    #[test]
+    fn numbers_are_shown_short() {
+        for (x, want) in [(0.2, "0.2"), (2.0, "2"), (1e300, "1e300"), (1.5e-7, "1.5e-7"), (123456.0, "123456"), (f64::NAN, "NaN")] {
+            assert_eq!(short_number(x), want);
         }
     }
 

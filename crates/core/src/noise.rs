@@ -87,11 +87,26 @@ pub struct Noise {
     pub sigma: f64,
 }
 
+/// The largest usable noise level. The noise and the energies computed from it are f32 tensors:
+/// a Gaussian draw beyond 8 standard deviations has probability ~1e-15, so a noise element is at
+/// most 8σ, and the energy of a sample of up to 2²⁰ slots (ResNet-18's first boundary at full
+/// width has 65,536) at most 2²⁰·64·σ², finite in f32 (< 3.4e38) while σ < 2.2e15. A larger σ
+/// would turn energies into inf and accuracies into an artefact of the overflow; 1e15 is the
+/// round number below that bound.
+pub const SIGMA_MAX: f64 = 1e15;
+
 impl Noise {
-    /// A checked noise model: σ finite and ≥ 0, and ≤ 1 for dropout.
+    /// A checked noise model: σ finite, in [0, [`SIGMA_MAX`]], and ≤ 1 for dropout.
     pub fn new(kind: NoiseKind, sigma: f64) -> Result<Self, CoreError> {
         if !sigma.is_finite() || sigma < 0.0 {
             return Err(CoreError::BadSigma { kind: kind.name(), sigma, why: "must be finite and >= 0" });
+        }
+        if sigma > SIGMA_MAX {
+            return Err(CoreError::BadSigma {
+                kind: kind.name(),
+                sigma,
+                why: "exceeds 1e15, the largest usable level (beyond it the noise's energy overflows f32)",
+            });
         }
         if kind == NoiseKind::Dropout && sigma > 1.0 {
             return Err(CoreError::BadSigma { kind: kind.name(), sigma, why: "is a probability in [0, 1]" });
@@ -184,6 +199,17 @@ mod tests {
 
     fn noise(kind: NoiseKind, sigma: f64) -> Noise {
         Noise::new(kind, sigma).unwrap()
+    }
+
+    #[test]
+    fn sigma_beyond_what_f32_holds_is_refused_naming_the_limit() {
+        assert!(Noise::new(NoiseKind::Gaussian, SIGMA_MAX).is_ok());
+        let err = Noise::new(NoiseKind::Gaussian, 1e300).unwrap_err().to_string();
+        assert_eq!(err, "noise level σ = 1e300 is invalid for gaussian: exceeds 1e15, the largest usable level (beyond it the noise's energy overflows f32)");
+        assert!(err.contains(&format!("{SIGMA_MAX:e}")), "the message names SIGMA_MAX itself");
+        // The bound's arithmetic: at SIGMA_MAX, 2^20 slots of 8σ each still have a finite energy.
+        assert!(((1u64 << 20) as f64 * 64.0 * SIGMA_MAX * SIGMA_MAX) < f32::MAX as f64);
+        assert!(Noise::new(NoiseKind::Adversarial, f64::INFINITY).is_err());
     }
 
     #[test]

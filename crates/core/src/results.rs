@@ -26,6 +26,70 @@ pub fn check_schema(found: u32, what: &str) -> Result<(), String> {
     Ok(())
 }
 
+/// What a result's rows score: `accuracy` and `clean_accuracy` hold a top-1 accuracy in % (every
+/// experiment of the paper), or a mean squared error (`ecnp seam eval --metric mse`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Metric {
+    /// Top-1 accuracy (%) against class-index labels.
+    #[default]
+    Accuracy,
+    /// Mean squared error against targets of the outputs' shape.
+    Mse,
+}
+
+impl Metric {
+    /// Both, in the order the command line lists them.
+    pub const ALL: [Metric; 2] = [Metric::Accuracy, Metric::Mse];
+
+    /// Its name on the command line and in result files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Metric::Accuracy => "accuracy",
+            Metric::Mse => "mse",
+        }
+    }
+
+    /// Whether it is the default, accuracy (result files leave it out then).
+    pub fn is_accuracy(&self) -> bool {
+        *self == Metric::Accuracy
+    }
+}
+
+impl std::str::FromStr for Metric {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Metric, String> {
+        Metric::ALL.into_iter().find(|m| m.name() == s).ok_or_else(|| format!("unknown metric '{s}' (expected accuracy or mse)"))
+    }
+}
+
+/// Check one measured score before anything writes it: finite, and an accuracy within [0, 100]
+/// (an MSE ≥ 0). `what` names the value in the error.
+pub fn check_score(metric: Metric, what: &'static str, value: f64, experiment: &str, model_key: &str) -> Result<(), crate::CoreError> {
+    let bad = |why| Err(crate::CoreError::BadValue { experiment: experiment.into(), model_key: model_key.into(), what, value, why });
+    if !value.is_finite() {
+        return bad("is not finite");
+    }
+    match metric {
+        Metric::Accuracy if !(0.0..=100.0).contains(&value) => bad("is no accuracy (outside [0, 100] %)"),
+        Metric::Mse if value < 0.0 => bad("is no squared error (negative)"),
+        _ => Ok(()),
+    }
+}
+
+/// Check a retained value `100·score(σ)/score(0)` (or its inverse for MSE): finite and ≥ 0.
+pub fn check_retained(value: f64, experiment: &str, model_key: &str) -> Result<(), crate::CoreError> {
+    let bad = |why| Err(crate::CoreError::BadValue { experiment: experiment.into(), model_key: model_key.into(), what: "retained", value, why });
+    if !value.is_finite() {
+        return bad("is not finite");
+    }
+    if value < 0.0 {
+        return bad("is negative");
+    }
+    Ok(())
+}
+
 /// Which table layout presents an experiment's rows.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -42,6 +106,8 @@ pub enum TableKind {
     E0,
     /// Seam conditions × what changed underneath the downstream module (Experiment 6).
     Seam,
+    /// `ecnp seam eval` on someone's two modules: guards × σ per noise kind, no paper values.
+    SeamEval,
 }
 
 /// One measured cell: a trained model evaluated under one noise setting.
@@ -160,6 +226,9 @@ pub struct ExperimentResult {
     /// recorded): a result file is never replaced by one of a different spec.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub spec_key: Option<String>,
+    /// What the rows' `accuracy` and `clean_accuracy` score (absent: accuracy).
+    #[serde(default, skip_serializing_if = "Metric::is_accuracy")]
+    pub metric: Metric,
 }
 
 /// Result files written before the initialisation was a setting all came from tch's layer defaults.
@@ -168,6 +237,16 @@ fn legacy_init() -> String {
 }
 
 impl ExperimentResult {
+    /// Check every row's scores ([`check_score`], [`check_retained`]) before the result is written.
+    pub fn check_values(&self) -> Result<(), crate::CoreError> {
+        for r in &self.rows {
+            check_score(self.metric, "accuracy", r.accuracy, &self.experiment, &r.model_key)?;
+            check_score(self.metric, "clean accuracy", r.clean_accuracy, &self.experiment, &r.model_key)?;
+            check_retained(r.retained, &self.experiment, &r.model_key)?;
+        }
+        Ok(())
+    }
+
     /// The CSV of the rows (header + one line each).
     pub fn to_csv(&self) -> String {
         let mut s = String::from(
@@ -209,6 +288,22 @@ mod tests {
     use super::*;
 
     #[test]
+    fn scores_are_checked_before_anything_is_written() {
+        assert!(check_score(Metric::Accuracy, "accuracy", 100.0, "e", "k").is_ok());
+        assert!(check_score(Metric::Accuracy, "accuracy", 0.0, "e", "k").is_ok());
+        let err = check_score(Metric::Accuracy, "accuracy", 853.125, "seam", "k").unwrap_err().to_string();
+        assert_eq!(err, "seam: accuracy = 853.125 of model k is no accuracy (outside [0, 100] %); nothing written");
+        assert!(check_score(Metric::Accuracy, "clean accuracy", f64::NAN, "e", "k").unwrap_err().to_string().contains("is not finite"));
+        // An MSE may exceed 100, never be negative.
+        assert!(check_score(Metric::Mse, "accuracy", 853.125, "e", "k").is_ok());
+        assert!(check_score(Metric::Mse, "accuracy", -1.0, "e", "k").is_err());
+        assert!(check_retained(108.8, "e", "k").is_ok());
+        assert!(check_retained(f64::INFINITY, "e", "k").is_err() && check_retained(-0.5, "e", "k").is_err());
+        assert_eq!("mse".parse::<Metric>().unwrap(), Metric::Mse);
+        assert!("auc".parse::<Metric>().unwrap_err().contains("expected accuracy or mse"));
+    }
+
+    #[test]
     fn csv_has_one_line_per_row() {
         let row = ResultRow {
             model_key: "k".into(),
@@ -248,6 +343,7 @@ mod tests {
             boundary_rms: Default::default(),
             parameters: Default::default(),
             spec_key: None,
+            metric: Metric::Accuracy,
         };
         let csv = r.to_csv();
         assert_eq!(csv.lines().count(), 3);
@@ -283,6 +379,7 @@ mod tests {
             boundary_rms: Default::default(),
             parameters: Default::default(),
             spec_key: None,
+            metric: Metric::Accuracy,
         })
         .unwrap();
         v.as_object_mut().unwrap().remove("init");

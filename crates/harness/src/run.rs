@@ -39,6 +39,9 @@ pub struct Request {
     /// The program that runs a worker (`<it> worker <request.json> <index>`): the `ecnp` binary.
     /// Needed only when `jobs > 1`.
     pub worker_exe: Option<PathBuf>,
+    /// Settings changed on top of the preset (`--width`), recorded among its changes.
+    #[serde(default)]
+    pub overrides: ecnp_vision::experiment::Overrides,
 }
 
 /// What a run produced.
@@ -134,7 +137,7 @@ fn resolve(req: &Request, ids: &[&str], fingerprint: &str) -> Result<Vec<Resolve
         if let Some(seeds) = &req.seeds {
             spec.train.seeds = seeds.clone();
         }
-        let mut r = spec.resolve(req.preset, fingerprint)?;
+        let mut r = spec.resolve_with(req.preset, fingerprint, req.overrides)?;
         if let Some(seeds) = &req.seeds {
             r.changes.push(format!("seeds set by --seeds to {seeds:?}"));
         }
@@ -220,6 +223,14 @@ impl VisionSetup {
 
 fn run_vision(req: &Request, plan: &Plan, progress: &mut dyn Progress) -> Result<Vec<AnyResult>, HarnessError> {
     let setup = VisionSetup::load(req, plan, progress)?;
+    // Every result slot is free or holds this very spec's result before anything trains: a folder
+    // holding another spec's result is refused now, not after hours of training.
+    for r in &setup.resolved {
+        reproduce::check_result_slot(&req.out, &r.spec.name, &r.result_key)?;
+    }
+    for r in &setup.modular {
+        reproduce::check_result_slot(&req.out, &r.spec.name, &ecnp_vision::modular::spec_key(&r.spec))?;
+    }
     progress.line(&format!(
         "ecnp reproduce {} · preset {} · data {} · {:?} · {} threads per model · {} job{} · out {}",
         req.selection,

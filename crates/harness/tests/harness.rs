@@ -25,6 +25,7 @@ fn request(selection: &str, data: &Path, out: &Path) -> Request {
         compute: Compute { device: DeviceChoice::Cpu, threads: Some(2) },
         jobs: 1,
         worker_exe: None,
+        overrides: Default::default(),
     }
 }
 
@@ -92,4 +93,18 @@ fn bad_requests_fail_before_anything_is_written() {
     std::fs::write(dir.join("exp2.toml"), format!("{}{}", &exp2[..cut], &exp2[next..])).unwrap();
     let e = err(&Request { experiments_dir: Some(dir), ..request("exp1,exp2", &data, &out) });
     assert!(e.contains("experiment exp2 defines no 'smoke' preset"), "{e}");
+
+    // A folder whose exp2 result came from another spec: refused before exp1 (or anything) trains.
+    let taken = tmp.path().join("taken");
+    std::fs::create_dir_all(taken.join("results")).unwrap();
+    let other = serde_json::json!({
+        "experiment": "exp2", "title": "t", "table": "depth", "preset": "smoke", "preset_changes": [], "seeds": [42], "epochs": 1,
+        "train_images": 1, "test_images": 1, "normalization": [[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]], "device": "Cpu", "threads": 1,
+        "rows": [], "paper": [], "spec_key": "0000000000000000"
+    });
+    std::fs::write(taken.join("results/exp2.json"), serde_json::to_vec(&other).unwrap()).unwrap();
+    let (r, _) = run(&request("exp1,exp2", &data, &taken));
+    let e = r.unwrap_err().to_string();
+    assert!(e.contains("results/exp2.json: made by a different exp2 spec (key 0000000000000000"), "{e}");
+    assert!(!taken.join("models").exists(), "a model was trained before the slot was checked");
 }

@@ -58,5 +58,6 @@ pub fn result(rows: Vec<ResultRow>) -> ExperimentResult {
         boundary_rms: Default::default(),
         parameters: Default::default(),
         spec_key: None,
+        metric: ecnp_core::results::Metric::Accuracy,
     }
 }

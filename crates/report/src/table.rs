@@ -52,9 +52,39 @@ impl Table {
     }
 }
 
+/// `x` to `digits` significant figures, in plain notation where that takes fewer than 16 digits
+/// before the point, else in scientific notation (`significant(0.4264, 6)` = `0.426400`).
+pub fn significant(x: f64, digits: usize) -> String {
+    let digits = digits.max(1);
+    if x == 0.0 || !x.is_finite() {
+        return format!("{x}");
+    }
+    let exponent = x.abs().log10().floor() as i32;
+    if !(-6..16).contains(&exponent) {
+        return format!("{:.*e}", digits - 1, x);
+    }
+    let decimals = digits as i32 - 1 - exponent;
+    if decimals >= 0 {
+        format!("{:.*}", decimals as usize, x)
+    } else {
+        let scale = 10f64.powi(-decimals);
+        format!("{:.0}", (x / scale).round() * scale)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn significant_figures() {
+        for (x, want) in
+            [(0.4264, "0.426400"), (64.0, "64.0000"), (1234567.0, "1234570"), (-0.000123456789, "-0.000123457"), (1.5e20, "1.50000e20"), (0.0, "0")]
+        {
+            assert_eq!(significant(x, 6), want, "{x}");
+        }
+        assert_eq!(significant(2.0f64.sqrt(), 3), "1.41");
+    }
 
     #[test]
     fn renders_both_ways() {

@@ -498,11 +498,62 @@ pub fn seam_tables(result: &ExperimentResult) -> Vec<Table> {
     tables
 }
 
+/// `ecnp seam eval`'s tables, one per noise kind and σ scale: each guard's retained % by σ, its
+/// clean score first. Someone's own modules have no paper values and no preset: the notes say
+/// what ran, and the conservation guard's calibrated budget to 6 significant figures.
+pub fn seam_eval_tables(result: &ExperimentResult) -> Vec<Table> {
+    use crate::table::significant;
+    let metric = result.metric;
+    let guards = distinct(&result.rows, |r| r.condition.clone());
+    let mut notes = vec![format!(
+        "ecnp seam eval · {} samples · metric {} · noise seed {} · {} threads on {}",
+        result.test_images,
+        metric.name(),
+        result.seeds.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", "),
+        result.threads,
+        result.device
+    )];
+    if let Some(e0) = result.rows.iter().find_map(|r| r.e0) {
+        notes.push(format!("conservation's budget E0 = {} (the mean energy of the clean upstream outputs)", significant(e0, 6)));
+    }
+    notes.push(match metric {
+        ecnp_core::results::Metric::Accuracy => "retained = accuracy under noise / clean accuracy × 100, each guard against its own clean accuracy".into(),
+        ecnp_core::results::Metric::Mse => "retained = clean MSE / MSE under noise × 100 (100: undisturbed), each guard against its own clean MSE".into(),
+    });
+    let clean_text = |v: f64| match metric {
+        ecnp_core::results::Metric::Accuracy => format!("{v:.2}"),
+        ecnp_core::results::Metric::Mse => significant(v, 4),
+    };
+    let mut tables = vec![];
+    for snr in distinct(&result.rows, |r| r.snr_matched) {
+        for noise in distinct(&result.rows, |r| r.noise.clone()) {
+            let rows: Vec<&ResultRow> = result.rows.iter().filter(|r| r.snr_matched == snr && r.noise == noise).collect();
+            let cell = |g: &str, s: f64| rows.iter().find(|r| r.condition == g && r.sigma == s).copied();
+            let mut header = vec!["σ".to_string()];
+            header.extend(guards.iter().cloned());
+            let mut lines = vec![];
+            let mut clean = vec![format!("clean {}", metric.name())];
+            clean.extend(guards.iter().map(|g| rows.iter().find(|r| &r.condition == g).map_or("–".into(), |r| clean_text(r.clean_accuracy))));
+            lines.push(clean);
+            for s in distinct_sorted(rows.iter().map(|r| r.sigma)).into_iter().filter(|s| *s != 0.0) {
+                let mut line = vec![sigma_key(s)];
+                line.extend(guards.iter().map(|g| cell(g, s).map_or("–".into(), |r| format!("{:.1}", r.retained))));
+                lines.push(line);
+            }
+            let which = if snr { "σ × the clean upstream outputs' per-dimension RMS" } else { "raw σ" };
+            tables.push(Table { title: format!("{} — retained %, {noise} noise, {which}", result.title), notes: notes.clone(), header, rows: lines });
+        }
+    }
+    tables
+}
+
 /// The tables of a result, by its layout: the paper's table first, then the full grid (and, for
 /// SNR-matched cells, the σ multipliers they used).
 pub fn tables_for(result: &ExperimentResult) -> Vec<Table> {
-    if result.table == TableKind::Seam {
-        return seam_tables(result);
+    match result.table {
+        TableKind::Seam => return seam_tables(result),
+        TableKind::SeamEval => return seam_eval_tables(result),
+        _ => {}
     }
     let main = match result.table {
         TableKind::Seeds | TableKind::E0 => {
@@ -518,7 +569,7 @@ pub fn tables_for(result: &ExperimentResult) -> Vec<Table> {
         TableKind::Depth => vec![depth_table(result, &[0.1, 0.2])],
         TableKind::Noise => vec![noise_table(result, 0.2)],
         TableKind::Resnet => resnet_tables(result),
-        TableKind::Seam => unreachable!("returned above"),
+        TableKind::Seam | TableKind::SeamEval => unreachable!("returned above"),
     };
     let mut v: Vec<Table> = snr_focus_table(result, 0.2).into_iter().collect();
     v.extend(main);

@@ -7,12 +7,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+/// The Menagerie Panda folder; under CI its absence fails the test, elsewhere the test is skipped
+/// by name (`ecnp_testkit`).
 fn model_dir() -> Option<PathBuf> {
-    let d = std::env::var_os("ECNP_MENAGERIE_DIR").filter(|v| !v.is_empty()).map(PathBuf::from);
-    if d.is_none() {
-        eprintln!("ECNP_MENAGERIE_DIR not set: robot CLI tests need the Menagerie model (CI sets it)");
-    }
-    d
+    ecnp_testkit::env_dir("ECNP_MENAGERIE_DIR", "the Menagerie franka_emika_panda folder")
 }
 
 /// `ecnp`, beside this package's `ecnp-robot` (a workspace build puts both in one folder): these

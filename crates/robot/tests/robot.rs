@@ -13,12 +13,10 @@ use ecnp_robot::robot::Robot;
 use ecnp_robot::scene;
 use ecnp_robot::sequencer::{self, Phase, SequencerConfig};
 
+/// The Menagerie Panda folder; under CI its absence fails the test, elsewhere the test is skipped
+/// by name (`ecnp_testkit`).
 fn model_dir() -> Option<PathBuf> {
-    let d = std::env::var_os(scene::MODEL_DIR_ENV).filter(|v| !v.is_empty()).map(PathBuf::from);
-    if d.is_none() {
-        eprintln!("{} not set: robot tests need the Menagerie model (CI sets it)", scene::MODEL_DIR_ENV);
-    }
-    d
+    ecnp_testkit::env_dir(scene::MODEL_DIR_ENV, "the Menagerie franka_emika_panda folder")
 }
 
 fn robot() -> Option<Robot> {

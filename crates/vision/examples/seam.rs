@@ -19,7 +19,7 @@ struct Measured {
 }
 
 fn run() -> anyhow::Result<Measured> {
-    tch::manual_seed(0);
+    let _rng = ecnp_vision::model::init::seed_global_generator(0);
     let vs = nn::VarStore::new(Device::Cpu);
     // Anyone's two modules: an encoder and a head (untrained here; the seam needs no training).
     let upstream = nn::seq().add(nn::linear(vs.root() / "enc1", 32, 64, Default::default())).add_fn(|x| x.relu()).add(nn::linear(

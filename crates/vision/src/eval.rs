@@ -223,7 +223,7 @@ mod tests {
 
     #[test]
     fn cached_front_equals_naive_forward_exactly() {
-        tch::manual_seed(1);
+        let _rng = crate::model::init::seed_global_generator(1);
         let vs = nn::VarStore::new(Device::Cpu);
         let net = Arch::Pipeline(PipelineConfig { depth: 3, d: 16, gate_hidden: None }).init(&vs.root(), crate::model::InitScheme::Pytorch);
         let images = Tensor::randn([50, 3, 32, 32], (Kind::Float, Device::Cpu));

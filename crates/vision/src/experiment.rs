@@ -209,6 +209,19 @@ pub struct Resolved {
     pub cells: Vec<Cell>,
     /// Test images per class (None = all 1,000).
     pub test_per_class: Option<usize>,
+    /// What its result file is keyed by ([`crate::reproduce::spec_key`], with the request's
+    /// overrides where they changed anything): a result slot never takes the result of another
+    /// spec, nor of the same spec run at another width.
+    pub result_key: String,
+}
+
+/// Settings a request changes on top of its preset (`ecnp reproduce --width`), each recorded
+/// among the preset's changes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Overrides {
+    /// The ResNet-18 channel multiplier instead of the preset's (experiments without a ResNet
+    /// ignore it).
+    pub width: Option<f64>,
 }
 
 impl ExperimentSpec {
@@ -297,7 +310,18 @@ impl ExperimentSpec {
 
     /// The spec under `preset`, for data with `data_fingerprint`.
     pub fn resolve(&self, preset: Preset, data_fingerprint: &str) -> Result<Resolved, VisionError> {
-        let p = preset.pick(&self.presets, &self.name)?;
+        self.resolve_with(preset, data_fingerprint, Overrides::default())
+    }
+
+    /// The spec under `preset` with a request's `overrides` on top, for data with
+    /// `data_fingerprint`.
+    pub fn resolve_with(&self, preset: Preset, data_fingerprint: &str, overrides: Overrides) -> Result<Resolved, VisionError> {
+        if overrides.width.is_some_and(|w| !(w.is_finite() && w > 0.0)) {
+            return Err(VisionError::Config(format!("--width must be finite and > 0, got {:?}", overrides.width)));
+        }
+        let picked = preset.pick(&self.presets, &self.name)?;
+        let p = &PresetSpec { width: overrides.width.or(picked.width), ..picked.clone() };
+        let width_overridden = overrides.width.is_some() && self.model.arch == ArchKind::Resnet18;
         let t = &self.train;
         let mut changes = vec![];
         let points: Vec<GridPoint> = match self.model.arch {
@@ -382,7 +406,13 @@ impl ExperimentSpec {
                 }
             }
         }
-        Ok(Resolved { spec: self.clone(), preset, changes, models, cells, test_per_class: p.test_per_class })
+        let key = crate::reproduce::spec_key(self);
+        let result_key = match overrides.width {
+            // The same spec at another width is another result: its key says so.
+            Some(w) if width_overridden => format!("{:016x}", ecnp_core::rng::stable_hash(format!("{key}/width={w}").as_bytes())),
+            _ => key,
+        };
+        Ok(Resolved { spec: self.clone(), preset, changes, models, cells, test_per_class: p.test_per_class, result_key })
     }
 }
 

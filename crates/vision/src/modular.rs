@@ -546,6 +546,7 @@ pub fn run(ctx: &mut Context<'_>, r: &ModularResolved) -> Result<ExperimentResul
         boundary_rms,
         parameters,
         spec_key: Some(key),
+        metric: ecnp_core::results::Metric::Accuracy,
     };
     reproduce::write_result(&ctx.out, &result)?;
     Ok(result)

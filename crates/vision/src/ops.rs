@@ -90,7 +90,7 @@ mod tests {
     use tch::Device;
 
     fn sample_tensor(shape: &[i64], seed: i64, kind: Kind) -> Tensor {
-        tch::manual_seed(seed);
+        let _rng = crate::model::init::seed_global_generator(seed);
         Tensor::randn(shape, (kind, Device::Cpu))
     }
 

@@ -159,7 +159,7 @@ mod tests {
     use tch::Device;
 
     fn store() -> nn::VarStore {
-        tch::manual_seed(4);
+        let _rng = crate::model::init::seed_global_generator(4);
         let vs = nn::VarStore::new(Device::Cpu);
         let _ = vs.root().randn("w", &[3, 2], 0.0, 1.0);
         let _ = vs.root().zeros_no_train("running", &[2]);

@@ -435,7 +435,7 @@ fn is_whole(ctx: &Context<'_>, r: &Resolved, job: &ModelJob, test: &TestSet) -> 
 
 /// Run a resolved experiment and write its result files; returns the result.
 pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, VisionError> {
-    let key = spec_key(&r.spec);
+    let key = r.result_key.clone();
     check_result_slot(&ctx.out, &r.spec.name, &key)?;
     for sub in ["models", "evals", "results"] {
         ecnp_core::io::remove_stale_temporaries(&ctx.out.join(sub));
@@ -484,6 +484,7 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
         boundary_rms,
         parameters,
         spec_key: Some(key),
+        metric: ecnp_core::results::Metric::Accuracy,
     };
     write_result(&ctx.out, &result)?;
     Ok(result)
@@ -580,12 +581,16 @@ pub fn step_seconds(config: &crate::train::TrainConfig, device: Device) -> Resul
     const WARM_UP: usize = 3;
     const TIMED: usize = 5;
     use tch::nn::OptimizerConfig;
+    let b = config.batch_size as i64;
+    // Drawn under the global generator's lock, so that a model initialised beside it in this
+    // process (another thread) keeps the weights its seed gives.
+    let rng = crate::model::init::lock_global_generator();
     let vs = tch::nn::VarStore::new(device);
     let net = config.arch.init(&vs.root(), config.init);
-    let mut opt = tch::nn::Adam::default().build(&vs, config.lr)?;
-    let b = config.batch_size as i64;
     let x = Tensor::randn([b, 3, 32, 32], (tch::Kind::Float, device));
     let y = Tensor::randint(10, [b], (tch::Kind::Int64, device));
+    drop(rng);
+    let mut opt = tch::nn::Adam::default().build(&vs, config.lr)?;
     let mut times = vec![];
     for i in 0..WARM_UP + TIMED {
         let t0 = Instant::now();
@@ -734,9 +739,8 @@ pub fn run_theory(ctx: &mut Context<'_>, sources: &[Resolved]) -> Result<TheoryR
 
 /// Write `results/<exp>.json` and `.csv` atomically.
 pub fn write_result(out: &Path, result: &ExperimentResult) -> Result<(), VisionError> {
-    if let Some(r) = result.rows.iter().find(|r| !(r.accuracy.is_finite() && r.clean_accuracy.is_finite() && r.retained.is_finite())) {
-        return Err(VisionError::Config(format!("{}: a non-finite accuracy in {r:?}; nothing written", result.experiment)));
-    }
+    // A non-finite or out-of-range score is a misfit input or a bug: refused, never written.
+    result.check_values()?;
     let dir = out.join("results");
     let json = serde_json::to_vec_pretty(result).expect("result serialises");
     write_atomic(&dir.join(format!("{}.json", result.experiment)), &json)?;

@@ -28,32 +28,8 @@ use crate::error::VisionError;
 use crate::eval::{Boundaries, Cell, Injector};
 use crate::seam::{Calibration, SeamGuard};
 
-/// How the downstream module's outputs are scored.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Metric {
-    /// Top-1 accuracy (%) against class-index labels.
-    Accuracy,
-    /// Mean squared error against targets of the outputs' shape.
-    Mse,
-}
-
-impl Metric {
-    /// Its name on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            Metric::Accuracy => "accuracy",
-            Metric::Mse => "mse",
-        }
-    }
-}
-
-impl std::str::FromStr for Metric {
-    type Err = String;
-
-    fn from_str(s: &str) -> Result<Metric, String> {
-        [Metric::Accuracy, Metric::Mse].into_iter().find(|m| m.name() == s).ok_or_else(|| format!("unknown metric '{s}' (expected accuracy or mse)"))
-    }
-}
+/// How the downstream module's outputs are scored (the result records it).
+pub use ecnp_core::results::Metric;
 
 /// The guards `ecnp seam eval` sweeps, by name.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -260,8 +236,19 @@ fn score(metric: Metric, outputs: &Tensor, labels: &Tensor) -> f64 {
     }
 }
 
-/// Check that `labels` fit the downstream module's outputs (from one sample) under `metric`.
-fn check_labels(metric: Metric, out: &Tensor, labels: &Tensor, origin: &str) -> Result<(), VisionError> {
+/// Check what the downstream module returned for a probe batch of `n` samples against what
+/// `metric` scores, and that `labels` fit it: accuracy needs `[n, classes]` outputs and one integer
+/// label in `0..classes` per sample, MSE outputs of the targets' shape. A misfit names `module`,
+/// the shape it returned and the shape expected.
+fn check_downstream(metric: Metric, out: &Tensor, n: i64, labels: &Tensor, module: &str, origin: &str) -> Result<(), VisionError> {
+    let shape = out.size();
+    let misfit = |expected: String| {
+        Err(VisionError::Config(format!(
+            "{module}: the downstream module returned shape {shape:?} for {n} sample{}; --metric {} needs {expected}",
+            if n == 1 { "" } else { "s" },
+            metric.name()
+        )))
+    };
     let bad = |m: String| Err(VisionError::Config(format!("{origin}: {m}")));
     match metric {
         Metric::Accuracy => {
@@ -272,15 +259,20 @@ fn check_labels(metric: Metric, out: &Tensor, labels: &Tensor, origin: &str) -> 
                     labels.size()
                 ));
             }
-            let classes = *out.size().last().unwrap_or(&0);
+            if shape.len() != 2 || shape[0] != n || shape[1] < 2 {
+                return misfit(format!("[{n}, classes] (one score per class, at least 2 classes)"));
+            }
+            let classes = shape[1];
             let (lo, hi) = (labels.min().int64_value(&[]), labels.max().int64_value(&[]));
             if lo < 0 || hi >= classes {
                 return bad(format!("labels range over {lo}..={hi}, but the downstream module has {classes} outputs (classes 0..={})", classes - 1));
             }
         }
         Metric::Mse => {
-            if labels.size()[1..] != out.size()[1..] {
-                return bad(format!("mse needs targets of the downstream outputs' shape [N, {:?}], got {:?}", &out.size()[1..], labels.size()));
+            let mut want = labels.size();
+            want[0] = n;
+            if shape != want {
+                return misfit(format!("the targets' shape {want:?} (the targets of {origin} are {:?})", labels.size()));
             }
         }
     }
@@ -303,9 +295,19 @@ pub fn sweep(
     }
     let inputs = data.inputs.to_device(device);
     let labels = data.labels.to_device(device);
-    // One sample through both modules first: a misfit is named before anything long runs.
-    let probe = tch::no_grad(|| pair.downstream(&pair.upstream(&inputs.narrow(0, 0, 1))?))?;
-    check_labels(spec.metric, &probe, &labels, &data.origin)?;
+    // Two samples through both modules first (two, so that a batch dimension cannot hide): a
+    // misfit is named before anything long runs.
+    let n_probe = data.len().min(2);
+    let seam = tch::no_grad(|| pair.upstream(&inputs.narrow(0, 0, n_probe)))?;
+    if seam.dim() < 2 || seam.size()[0] != n_probe {
+        return Err(VisionError::Config(format!(
+            "{}: the upstream module returned shape {:?} for {n_probe} samples; the seam needs [{n_probe}, …] (one signal per sample)",
+            pair.names.0,
+            seam.size()
+        )));
+    }
+    let probe = tch::no_grad(|| pair.downstream(&seam))?;
+    check_downstream(spec.metric, &probe, n_probe, &labels, &pair.names.1, &data.origin)?;
 
     let t0 = Instant::now();
     let signals = pair.seam_signals(&inputs, spec.batch)?;
@@ -382,10 +384,11 @@ pub fn sweep(
         schema: ecnp_core::results::SCHEMA,
         experiment: spec.name.clone(),
         title: format!("Seam between {} and {} on {} ({})", pair.names.0, pair.names.1, data.origin, spec.metric.name()),
-        table: TableKind::Seeds,
+        table: TableKind::SeamEval,
         init: "torchscript".into(),
         preset: "seam".into(),
-        preset_changes: vec![format!("ecnp seam eval: {} samples, metric {}, calibrated E0 {:.6}", n, spec.metric.name(), calibration.mean_energy)],
+        // Someone's own modules: no paper protocol to differ from (the table notes say what ran).
+        preset_changes: vec![],
         seeds: vec![spec.seed],
         epochs: 0,
         train_images: 0,
@@ -398,6 +401,7 @@ pub fn sweep(
         boundary_rms: [(spec.name.clone(), vec![rms])].into(),
         parameters: Default::default(),
         spec_key: Some(spec_key),
+        metric: spec.metric,
     };
     Ok(SweepOutcome {
         result,
@@ -497,21 +501,40 @@ mod tests {
 
     #[test]
     fn labels_are_checked_against_the_outputs() {
-        let out = Tensor::zeros([1, 10], (Kind::Float, Device::Cpu));
+        let zeros = |shape: &[i64]| Tensor::zeros(shape, (Kind::Float, Device::Cpu));
+        let check = |metric, out: &Tensor, labels: &Tensor| check_downstream(metric, out, 2, labels, "down.pt", "d.safetensors").map_err(|e| e.to_string());
+        let out = zeros(&[2, 10]);
         let ok = Tensor::from_slice(&[0i64, 9, 3]);
-        assert!(check_labels(Metric::Accuracy, &out, &ok, "d").is_ok());
-        let err = check_labels(Metric::Accuracy, &out, &Tensor::from_slice(&[0i64, 10]), "d.safetensors").unwrap_err().to_string();
+        assert!(check(Metric::Accuracy, &out, &ok).is_ok());
+        let err = check(Metric::Accuracy, &out, &Tensor::from_slice(&[0i64, 10])).unwrap_err();
         assert!(err.starts_with("d.safetensors: labels range over 0..=10") && err.contains("10 outputs"), "{err}");
-        let float = Tensor::zeros([2, 10], (Kind::Float, Device::Cpu));
-        assert!(check_labels(Metric::Accuracy, &out, &float, "d").unwrap_err().to_string().contains("--metric mse"));
-        assert!(check_labels(Metric::Mse, &out, &float, "d").is_ok());
-        assert!(check_labels(Metric::Mse, &out, &Tensor::zeros([2, 3], (Kind::Float, Device::Cpu)), "d").is_err());
+        let float = zeros(&[2, 10]);
+        assert!(check(Metric::Accuracy, &out, &float).unwrap_err().contains("--metric mse"));
+        assert!(check(Metric::Mse, &out, &float).is_ok());
+        assert!(check(Metric::Mse, &out, &zeros(&[2, 3])).is_err());
+        // Outputs of another shape than [n, classes] are refused by the module's name, whatever
+        // the labels: [n, 1, 8] (which once scored 853 %), a batch dimension lost, one class.
+        for bad in [vec![2, 1, 8], vec![10], vec![1, 10], vec![2, 1]] {
+            let err = check(Metric::Accuracy, &zeros(&bad), &ok).unwrap_err();
+            assert_eq!(
+                err,
+                format!(
+                    "down.pt: the downstream module returned shape {bad:?} for 2 samples; --metric accuracy needs [2, classes] (one score per class, at least 2 classes)"
+                )
+            );
+        }
+        let err = check(Metric::Mse, &zeros(&[2, 4]), &zeros(&[5, 3])).unwrap_err();
+        assert_eq!(
+            err,
+            "down.pt: the downstream module returned shape [2, 4] for 2 samples; --metric mse needs the targets' shape [2, 3] (the targets of d.safetensors are [5, 3])"
+        );
     }
 
     #[test]
     fn mse_sweeps_a_regression_seam() {
         // Two traced identity modules: the seam signal is the input itself, the target the input
         // + 0.5, so the clean MSE is 0.25 and Gaussian noise of σ adds σ² to it.
+        let _rng = crate::model::init::seed_global_generator(4);
         let dir = tempfile::tempdir().unwrap();
         let x = Tensor::randn([4, 8], (Kind::Float, Device::Cpu));
         let save = |name: &str| {
@@ -521,7 +544,6 @@ mod tests {
             path
         };
         let pair = ScriptedPair::load(&save("up"), &save("down"), Device::Cpu).unwrap();
-        tch::manual_seed(4);
         let inputs = Tensor::randn([2000, 8], (Kind::Float, Device::Cpu));
         let data = SeamData { labels: &inputs + 0.5, inputs, origin: "regression".into() };
         let spec = SweepSpec {
@@ -542,7 +564,7 @@ mod tests {
         assert!((noisy.retained - 50.0).abs() < 3.0, "{noisy:?}");
         // Targets of another shape than the outputs are refused before anything runs.
         let wrong = SeamData { labels: Tensor::zeros([2000, 3], (Kind::Float, Device::Cpu)), inputs: data.inputs.shallow_clone(), origin: "wrong".into() };
-        assert!(sweep(&pair, &wrong, None, &spec, Device::Cpu, 1).err().unwrap().to_string().contains("mse needs targets of the downstream outputs' shape"));
+        assert!(sweep(&pair, &wrong, None, &spec, Device::Cpu, 1).err().unwrap().to_string().contains("--metric mse needs the targets' shape [2, 3]"));
     }
 
     #[test]

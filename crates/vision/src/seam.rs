@@ -178,7 +178,7 @@ mod tests {
     use tch::Device;
 
     fn batch() -> Tensor {
-        tch::manual_seed(21);
+        let _rng = crate::model::init::seed_global_generator(21);
         Tensor::randn([64, 16], (Kind::Float, Device::Cpu)) * 3.0 + 0.5
     }
 

@@ -151,7 +151,7 @@ mod tests {
     use tch::{Device, nn};
 
     fn model(depth: usize) -> (nn::VarStore, Box<dyn BoundaryNet>, Tensor, Tensor) {
-        tch::manual_seed(5);
+        let _rng = crate::model::init::seed_global_generator(5);
         let vs = nn::VarStore::new(Device::Cpu);
         let net = Arch::Pipeline(PipelineConfig { depth, d: 64, gate_hidden: None }).init(&vs.root(), InitScheme::Pytorch);
         let x = Tensor::randn([200, 3, 32, 32], (Kind::Float, Device::Cpu));

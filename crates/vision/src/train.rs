@@ -209,7 +209,7 @@ pub struct Trained {
 
 /// Build an untrained network for `config` on `device`, initialised from the run's seed.
 pub fn init(config: &TrainConfig, device: Device) -> (nn::VarStore, Box<dyn BoundaryNet>) {
-    tch::manual_seed(derive_seed(config.seed, "init") as i64 & i64::MAX);
+    let _rng = crate::model::init::seed_global_generator(derive_seed(config.seed, "init") as i64 & i64::MAX);
     let vs = nn::VarStore::new(device);
     let net = config.arch.init(&vs.root(), config.init);
     (vs, net)

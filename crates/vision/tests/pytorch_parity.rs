@@ -1,25 +1,90 @@
 //! ecnp's models against PyTorch itself (the paper's harness).
 //!
 //! `tests/pytorch/reference.py` builds the same architectures in PyTorch (from the paper's text,
-//! not from ecnp), runs a fixed batch through them and one Adam step, and writes everything as
-//! safetensors. Here ecnp's models take PyTorch's initial weights and must give the same logits in
-//! eval and train mode, the same loss and, after ecnp's Adam step, the same weights and BatchNorm
-//! statistics: architecture, BN semantics, pooling, the operators, the penalty's reduction and
-//! their gradients all agree. Several steps of ecnp's training step (new batches, a changing
-//! learning rate, gradient clipping, Adam's moments) follow PyTorch's too. A further test checks that ecnp's own PyTorch-scheme initialisation
-//! follows PyTorch's formulas layer by layer.
+//! not from ecnp), runs fixed batches through them with Adam steps, and writes every tensor as
+//! safetensors. Here ecnp's models take PyTorch's tensors and each stage is compared **from the
+//! same state**, so that every comparison is either the rounding of a reduction or element-wise
+//! arithmetic, never a trajectory that rounding can take apart:
 //!
-//! The reference needs the project's venv (`make test` sets `VIRTUAL_ENV`; else `./.venv`).
+//! - the forward (eval and train-mode logits, the loss, BatchNorm's running statistics) and the
+//!   gradients at PyTorch's weights: architecture, BN semantics, pooling, the operators, the
+//!   penalty's reduction and their gradients agree (tolerances [`FORWARD`], [`GRADIENT`]);
+//! - ecnp's gradient clipping and Adam fed PyTorch's own gradients, step after step, against
+//!   PyTorch's weights after each step (tolerance [`optimizer_tolerance`]), and libtorch's own C++
+//!   Adam fed the same gradients (the trainer's optimizer before its state was ecnp's).
+//!
+//! Why from the same state: at batch 8 through ResNet-18's 20 BatchNorms some gradient elements
+//! are of the order of their own rounding, and Adam's first steps are nearly `lr·sign(g)`; a
+//! trajectory of steps computed from one's own gradients moves such weights by ±lr by chance, and
+//! which way depends on the reduction order of the backward pass, i.e. on the thread count. The
+//! comparisons here hold at any thread count (the reference runs at 1 thread; `make test-threads`
+//! runs this file at 1, 2 and 4).
+//!
+//! A further test checks that ecnp's own PyTorch-scheme initialisation follows PyTorch's formulas
+//! layer by layer. The reference needs the project's venv (`make test` sets `VIRTUAL_ENV`; else
+//! `./.venv`).
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use ecnp_vision::model::{Arch, Condition, InitScheme, Norm, PenaltyReduction, PipelineConfig, ResnetConfig};
+use ecnp_vision::model::{Arch, BoundaryNet, Condition, InitScheme, Norm, PenaltyReduction, PipelineConfig, ResnetConfig};
 use ecnp_vision::optim::Adam;
 use ecnp_vision::train::{self, Schedule};
 use tch::nn;
 use tch::{Device, Kind, Tensor};
+
+type Tensors = HashMap<String, Tensor>;
+
+/// f32's unit roundoff, 2⁻²⁴.
+const U: f64 = f32::EPSILON as f64 / 2.0;
+
+/// Forward values (logits, losses, BatchNorm statistics), element by element:
+/// `|a − b| ≤ FORWARD·(1 + |b|)`. Each value ends a chain of ~20 layers of f32 dot products of up
+/// to 4,608 terms (ResNet's 3×3×512 kernels) and batch reductions; summed in another order (another
+/// thread count, another vector width) each reduction's result moves by ~√n·u ≈ 4e-6 relative,
+/// normally less. Measured worst here (2-core AMD EPYC, 1, 2 and 4 threads, against the 1-thread
+/// reference): 8e-7. 1e-5 leaves a factor 10 for other CPUs; an error in the model (a missing
+/// operator, a wrong BN mode, the wrong pooling) moves these values by 1e-2 or more.
+const FORWARD: f64 = 1e-5;
+
+/// Gradients, tensor by tensor, in norm: `‖g − g_ref‖ ≤ GRADIENT·‖g_ref‖`. A weight's gradient is
+/// a reduction over the batch and every spatial position (8·32·32 = 8,192 terms in ResNet's first
+/// stage) at the end of the backward chain, through BatchNorm's backward, which subtracts means and
+/// so cancels digits. Measured worst here (1, 2 and 4 threads): 1.2e-5 (ResNet-18 with BN, batch
+/// 8). 2e-4 leaves more than a factor 10; a wrong gradient (a detached operator, the penalty's
+/// other reduction) differs by O(1). A bias that feeds a train-mode BatchNorm has an exact
+/// gradient of 0 (BN subtracts the batch mean): both libraries compute rounding noise there, which
+/// is compared on the scale of its layer's weight gradient instead of its own.
+const GRADIENT: f64 = 2e-4;
+
+/// ecnp's clipping and Adam against PyTorch's on identical inputs, element by element, after `k`
+/// steps with learning rates up to `lr`: `|a − b| ≤ k·(4u·|b| + 1e-5·lr)`. Both compute the same
+/// formulas (`m.lerp_`, `v·β₂ + (1 − β₂)g²`, `m / (√v / √(1 − β₂ᵗ) + ε)`) with the operations
+/// grouped a little differently (one rounding more in `addcmul`, the step size folded in before
+/// or after), so each step's update carries a few u of relative error (|update| ≲ lr early in
+/// Adam) and the add to the weight one rounding of |w| (4u covers both roundings of the two
+/// sides). Errors add up step by step. A wrong bias correction or ε moves an update by O(lr).
+fn optimizer_tolerance(k: usize, lr: f64, b: &Tensor) -> Tensor {
+    (b.abs() * (4.0 * U) + 1e-5 * lr) * k as f64
+}
+
+/// `|a − b| ≤ tol·(1 + |b|)` everywhere; returns the worst relative excess for the message.
+fn assert_close(what: &str, a: &Tensor, b: &Tensor, tol: f64) {
+    assert_eq!(a.size(), b.size(), "{what}: shapes");
+    let (a, b) = (a.to_kind(Kind::Double), b.to_kind(Kind::Double));
+    let ratio = ((&a - &b).abs() / (b.abs() + 1.0)).max().double_value(&[]);
+    assert!(ratio <= tol, "{what}: differs from PyTorch by {ratio:e}·(1 + |x|) (tolerance {tol:e})");
+}
+
+/// `|a − b| ≤ tol` element by element, `tol` a tensor of `b`'s shape.
+fn assert_within(what: &str, a: &Tensor, b: &Tensor, tol: &Tensor) {
+    assert_eq!(a.size(), b.size(), "{what}: shapes");
+    let (a, b, tol) = (a.to_kind(Kind::Double), b.to_kind(Kind::Double), tol.to_kind(Kind::Double));
+    let excess = ((&a - &b).abs() - &tol).max().double_value(&[]);
+    let worst = (&a - &b).abs().max().double_value(&[]);
+    assert!(excess <= 0.0, "{what}: differs by up to {worst:e}, beyond its tolerance by {excess:e}");
+}
 
 fn python() -> PathBuf {
     let venv = std::env::var_os("VIRTUAL_ENV").map(PathBuf::from).unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.venv"));
@@ -41,196 +106,194 @@ fn reference() -> &'static Path {
     .path()
 }
 
-fn read(case: &str) -> HashMap<String, Tensor> {
+fn read(case: &str) -> Tensors {
     let path = reference().join(format!("{case}.safetensors"));
     Tensor::read_safetensors(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display())).into_iter().collect()
 }
 
-/// `|a − b| ≤ tol·(1 + |b|)` everywhere; returns the worst excess for the message.
-fn assert_close(what: &str, a: &Tensor, b: &Tensor, tol: f64) {
-    assert_eq!(a.size(), b.size(), "{what}: shapes");
-    let (a, b) = (a.to_kind(Kind::Double), b.to_kind(Kind::Double));
-    let err = ((&a - &b).abs() - (b.abs() + 1.0) * tol).max().double_value(&[]);
-    let worst = (&a - &b).abs().max().double_value(&[]);
-    assert!(err <= 0.0, "{what}: differs from PyTorch by up to {worst:e} (tolerance {tol:e}·(1 + |x|))");
+/// The tensors of `t` under `prefix`, by the rest of their names.
+fn under(t: &Tensors, prefix: &str) -> Tensors {
+    t.iter().filter_map(|(k, v)| k.strip_prefix(prefix).map(|n| (n.to_string(), v.shallow_clone()))).collect()
 }
 
-/// A fresh `arch` holding PyTorch's initial weights from `t`.
-fn from_pytorch(case: &str, t: &HashMap<String, Tensor>, arch: Arch) -> (nn::VarStore, Box<dyn ecnp_vision::model::BoundaryNet>) {
-    let vs = nn::VarStore::new(Device::Cpu);
-    let net = arch.init(&vs.root(), InitScheme::Pytorch);
-    let vars = vs.variables();
-    // Every variable of ours has PyTorch's value, and PyTorch has nothing we lack.
-    let init: Vec<&String> = t.keys().filter(|k| k.starts_with("init.")).collect();
-    assert_eq!(init.len(), vars.len(), "{case}: PyTorch has {} tensors, ecnp {}", init.len(), vars.len());
-    tch::no_grad(|| {
-        for (name, v) in &vars {
-            let src = t.get(&format!("init.{name}")).unwrap_or_else(|| panic!("{case}: PyTorch has no {name}"));
-            let mut v = v.shallow_clone();
-            v.copy_(src);
-        }
-    });
-    (vs, net)
-}
-
-/// A bias that feeds a train-mode BatchNorm has an exact gradient of zero (BN subtracts the batch
-/// mean), so both libraries compute rounding noise there, and Adam's normalised step turns noise
-/// into a move of up to lr in either direction. Those biases are checked for a bounded move only.
+/// A bias that feeds a train-mode BatchNorm (its exact gradient is 0, see [`GRADIENT`]).
 fn feeds_bn(name: &str) -> bool {
     name.ends_with(".bias") && (name.starts_with("module_a.conv") || name.contains(".linear."))
 }
 
-fn check_case(case: &str, arch: Arch, condition: Condition) {
-    let t = read(case);
-    let (vs, net) = from_pytorch(case, &t, arch);
-    let vars = vs.variables();
-    let (x, y) = (&t["input.x"], &t["input.y"].to_kind(Kind::Int64));
-    let eval = tch::no_grad(|| net.forward(x, &condition, false).unwrap().logits);
-    assert_close(&format!("{case}: eval logits"), &eval, &t["expect.eval"], 1e-5);
-
-    let mut opt = Adam::new(&vs, 1e-3);
-    let (loss, logits) = train::loss(net.as_ref(), &condition, x, y).unwrap();
-    assert_close(&format!("{case}: train logits"), &logits, &t["expect.train"], 1e-5);
-    assert_close(&format!("{case}: loss"), &loss.reshape([1]), &t["expect.loss"], 1e-5);
-    opt.zero_grad();
-    loss.backward();
-    // The biases that feed BatchNorm: a vanishing gradient here, and a move of at most lr on both sides.
-    for (name, v) in vars.iter().filter(|(n, _)| feeds_bn(n)) {
-        // Compared with the gradient of the layer's own weight, which is of order 1e-2 here.
-        let g = v.grad().abs().max().double_value(&[]);
-        let w = vars[&name.replace(".bias", ".weight")].grad().abs().max().double_value(&[]);
-        assert!(g < 1e-4 * w, "{case}: {name} feeds BatchNorm, its gradient should vanish, got {g:e} (weight's {w:e})");
-    }
-    opt.step();
-    let lr = 1e-3;
-    for (name, v) in vs.variables() {
-        let want = &t[&format!("after.{name}")];
-        if feeds_bn(&name) {
-            let init = &t[&format!("init.{name}")];
-            for (side, moved) in [("ecnp", &v), ("PyTorch", want)] {
-                let step = (moved - init).abs().max().double_value(&[]);
-                assert!(step <= lr * 1.001, "{case}: {name} moved {step:e} in {side}'s Adam step, more than lr");
-            }
-        } else {
-            assert_close(&format!("{case}: {name} after one Adam step"), &v, want, 1e-4);
-        }
-    }
+/// A fresh `arch` whose every variable holds `state`'s value (PyTorch has nothing ecnp lacks).
+fn model(case: &str, state: &Tensors, arch: Arch) -> (nn::VarStore, Box<dyn BoundaryNet>) {
+    let vs = nn::VarStore::new(Device::Cpu);
+    let net = arch.init(&vs.root(), InitScheme::Pytorch);
+    assert_eq!(state.len(), vs.variables().len(), "{case}: PyTorch has {} tensors, ecnp {}", state.len(), vs.variables().len());
+    load(case, &vs, state);
+    (vs, net)
 }
 
-/// Which optimizer takes the steps in [`run_steps`].
-#[derive(Clone, Copy)]
-enum Stepper {
-    /// ecnp's own (`ecnp_vision::optim::Adam`, the trainer's).
-    Ecnp,
-    /// libtorch's C++ `torch::optim::Adam` through tch (the trainer's before its state was ours).
-    Libtorch,
+/// Overwrite every variable of `vs` with `state`'s tensor of its name.
+fn load(case: &str, vs: &nn::VarStore, state: &Tensors) {
+    tch::no_grad(|| {
+        for (name, v) in vs.variables() {
+            let src = state.get(&name).unwrap_or_else(|| panic!("{case}: PyTorch has no {name}"));
+            v.shallow_clone().copy_(src);
+        }
+    });
+}
+
+/// The trainable variables' gradients (after a backward pass), by name.
+fn grads(vs: &nn::VarStore) -> Tensors {
+    vs.variables().into_iter().filter(|(_, v)| v.requires_grad()).map(|(n, v)| (n, v.grad().copy())).collect()
+}
+
+/// Set every trainable variable's gradient to `g`'s (defining the gradients first, by a backward
+/// pass of zero, where no backward pass has run yet).
+fn set_grads(vs: &nn::VarStore, g: &Tensors) {
+    let vars: Vec<(String, Tensor)> = vs.variables().into_iter().filter(|(_, v)| v.requires_grad()).collect();
+    if !vars[0].1.grad().defined() {
+        let zero = vars.iter().map(|(_, v)| (v * 0.0).sum(Kind::Float)).reduce(|a, b| a + b).unwrap();
+        zero.backward();
+    }
+    tch::no_grad(|| {
+        for (name, v) in &vars {
+            v.grad().copy_(&g[name]);
+        }
+    });
+}
+
+/// What PyTorch computed for one batch from one state.
+struct Expected<'a> {
+    /// Train-mode logits, where the reference kept them.
+    logits: Option<&'a Tensor>,
+    /// The training loss.
+    loss: f64,
+    /// Every parameter's gradient.
+    grads: &'a Tensors,
+    /// The tensors after PyTorch's step: BatchNorm's running statistics after the forward.
+    after: &'a Tensors,
+}
+
+/// The forward and the gradients of `net` (at PyTorch's weights) on `(x, y)` against `want`:
+/// train-mode logits when given, the loss, every gradient, and BatchNorm's running statistics
+/// after the forward. Returns ecnp's gradients.
+fn check_forward_and_gradients(
+    what: &str,
+    (vs, net): (&nn::VarStore, &dyn BoundaryNet),
+    condition: &Condition,
+    (x, y): (&Tensor, &Tensor),
+    want: Expected<'_>,
+) -> Tensors {
+    let (loss, logits) = train::loss(net, condition, x, y).unwrap();
+    if let Some(l) = want.logits {
+        assert_close(&format!("{what}: train logits"), &logits, l, FORWARD);
+    }
+    let l = loss.double_value(&[]);
+    assert!((l - want.loss).abs() <= FORWARD * (1.0 + want.loss.abs()), "{what}: loss {l} vs PyTorch's {}", want.loss);
+    loss.backward();
+    let ours = grads(vs);
+    let (want_grads, after) = (want.grads, want.after);
+    assert_eq!(ours.len(), want_grads.len(), "{what}: gradient counts");
+    let norm = |t: &Tensor| t.to_kind(Kind::Double).norm().double_value(&[]);
+    for (name, g) in &ours {
+        let w = &want_grads[name];
+        // A BN-fed bias: its rounding noise on the scale of its layer's weight gradient.
+        let scale = if feeds_bn(name) { norm(&want_grads[&name.replace(".bias", ".weight")]) } else { norm(w) };
+        let err = norm(&(g.to_kind(Kind::Double) - w.to_kind(Kind::Double)));
+        assert!(err <= GRADIENT * scale, "{what}: {name}'s gradient differs from PyTorch's by {:.2e} of its scale {scale:e}", err / scale);
+    }
+    for (name, v) in vs.variables().iter().filter(|(n, _)| n.contains("running_")) {
+        assert_close(&format!("{what}: {name} after the forward"), v, &after[name], FORWARD);
+    }
+    ours
+}
+
+/// One forward, backward and Adam step from PyTorch's initial weights: eval logits, the train-mode
+/// forward and every gradient, then ecnp's Adam fed PyTorch's gradients against PyTorch's weights
+/// after its step.
+fn check_case(case: &str, arch: Arch, condition: Condition) {
+    let t = read(case);
+    let (vs, net) = model(case, &under(&t, "init."), arch);
+    let (x, y) = (&t["input.x"], &t["input.y"].to_kind(Kind::Int64));
+    let eval = tch::no_grad(|| net.forward(x, &condition, false).unwrap().logits);
+    assert_close(&format!("{case}: eval logits"), &eval, &t["expect.eval"], FORWARD);
+    let after = under(&t, "after.");
+    let loss = t["expect.loss"].double_value(&[0]);
+    let grads = under(&t, "grad.");
+    let want = Expected { logits: Some(&t["expect.train"]), loss, grads: &grads, after: &after };
+    check_forward_and_gradients(case, (&vs, net.as_ref()), &condition, (x, y), want);
+
+    let lr = 1e-3;
+    let mut opt = Adam::new(&vs, lr);
+    set_grads(&vs, &under(&t, "grad."));
+    opt.step();
+    for (name, v) in vs.variables().iter().filter(|(_, v)| v.requires_grad()) {
+        assert_within(&format!("{case}: {name} after one Adam step on PyTorch's gradient"), v, &after[name], &optimizer_tolerance(1, lr, &after[name]));
+    }
 }
 
 /// Several training steps as `train::train` takes them (loss, backward, clip, Adam at the step's
-/// learning rate) on the reference's batches, from PyTorch's initial weights. Returns the
-/// variables after the last step, and each step's loss and gradient norm before clipping.
-fn run_steps(case: &str, t: &HashMap<String, Tensor>, arch: Arch, condition: Condition, stepper: Stepper) -> (HashMap<String, Tensor>, Vec<(f64, f64)>) {
-    let (vs, net) = from_pytorch(case, t, arch);
-    let lrs = Vec::<f64>::try_from(&t["lrs"]).unwrap();
-    let max_norm = t["max_norm"].double_value(&[0]);
-    let mut opt = Adam::new(&vs, lrs[0]);
-    let mut libtorch = nn::OptimizerConfig::build(nn::Adam::default(), &vs, lrs[0]).unwrap();
-    let mut seen = vec![];
-    for (i, lr) in lrs.iter().enumerate() {
-        opt.set_lr(*lr);
-        libtorch.set_lr(*lr);
-        let (x, y) = (&t[&format!("input.x{i}")], &t[&format!("input.y{i}")].to_kind(Kind::Int64));
-        let (loss, _) = train::loss(net.as_ref(), &condition, x, y).unwrap();
-        opt.zero_grad();
-        loss.backward();
-        // ecnp's clipping for both: the optimizers differ only in their step.
-        let norm = opt.clip_grad_norm(max_norm);
-        match stepper {
-            Stepper::Ecnp => opt.step(),
-            Stepper::Libtorch => libtorch.step(),
-        }
-        seen.push((loss.double_value(&[]), norm));
-    }
-    (vs.variables(), seen)
-}
-
-/// The running mean of a BatchNorm behind a noisy bias ([`feeds_bn`]) averages that bias too.
-fn behind_noisy_bias(name: &str) -> bool {
-    name.ends_with(".running_mean") && feeds_bn(&name.replace(".bn", ".conv").replace(".running_mean", ".bias"))
-        || name.ends_with(".bn.running_mean") && feeds_bn(&name.replace(".bn.running_mean", ".linear.bias"))
-}
-
-/// Compare the variables `got` after the steps with `want` (from the same initial weights `init`):
-/// to `tol` where the gradients are well defined (`tol = 0`: each tensor's update within 1% of the
-/// reference's, in norm); the noisy biases by a move of at most Σ lr on
-/// both sides; the running means behind them within 2·Σ lr (the two biases part by at most that,
-/// and a running mean takes a share of it).
-fn compare_after(what: &str, got: &HashMap<String, Tensor>, want: &HashMap<String, Tensor>, init: &HashMap<String, Tensor>, lr_sum: f64, tol: f64) {
-    assert_eq!(got.len(), want.len(), "{what}: variable counts");
-    for (name, v) in got {
-        let w = &want[name];
-        if behind_noisy_bias(name) {
-            let worst = (v - w).abs().max().double_value(&[]);
-            assert!(worst <= 2.0 * lr_sum, "{what}: {name} differs by {worst:e}, more than the noisy bias before it explains");
-        } else if feeds_bn(name) {
-            for moved in [v, w] {
-                let step = (moved - &init[name]).abs().max().double_value(&[]);
-                assert!(step <= lr_sum * 1.001, "{what}: {name} moved {step:e}, more than the sum of the learning rates");
-            }
-        } else if tol > 0.0 {
-            assert_close(&format!("{what}: {name}"), v, w, tol);
-        } else {
-            // The update as a whole: ‖Δ − Δ_ref‖ ≤ 1% of ‖Δ_ref‖, tensor by tensor.
-            let (d, dw) = (v - &init[name], w - &init[name]);
-            let (err, size) = ((&d - &dw).norm().double_value(&[]), dw.norm().double_value(&[]));
-            assert!(err <= 0.01 * size + 1e-12, "{what}: {name}'s update differs by {err:e}, {:.2}% of its norm {size:e}", 100.0 * err / size);
-        }
-    }
-}
-
-/// ecnp's training steps against PyTorch's `clip_grad_norm_` and `torch.optim.Adam` over the
-/// reference's steps, and against libtorch's own Adam.
-fn check_steps(case: &str, arch: Arch, condition: Condition, against_pytorch: Option<f64>) {
+/// learning rate), each stage from PyTorch's state: the forward and gradients at PyTorch's weights
+/// before each step; then ecnp's clipping and Adam (and libtorch's Adam) fed PyTorch's gradients
+/// over all the steps, against PyTorch's weights after each.
+fn check_steps(case: &str, arch: Arch, condition: Condition) {
     let t = read(&format!("steps-{case}"));
     let lrs = Vec::<f64>::try_from(&t["lrs"]).unwrap();
-    let lr_sum: f64 = lrs.iter().sum();
-    let init: HashMap<String, Tensor> = t.iter().filter_map(|(k, v)| k.strip_prefix("init.").map(|n| (n.to_string(), v.shallow_clone()))).collect();
-    let (ours, seen) = run_steps(case, &t, arch, condition, Stepper::Ecnp);
-    // The same gradients through libtorch's Adam: the two optimizers agree to rounding.
-    let (theirs, seen_libtorch) = run_steps(case, &t, arch, condition, Stepper::Libtorch);
-    for (i, ((l, n), (lt, nt))) in seen.iter().zip(&seen_libtorch).enumerate() {
-        assert!((l - lt).abs() <= 1e-6 * (1.0 + lt.abs()) && (n - nt).abs() <= 1e-5 * nt, "{case}: step {i}: ecnp's Adam {l}, {n} vs libtorch's {lt}, {nt}");
-    }
-    compare_after(&format!("{case} (ecnp's Adam vs libtorch's)"), &ours, &theirs, &init, lr_sum, 1e-5);
-    let Some(tol) = against_pytorch else { return };
     let losses = Vec::<f64>::try_from(&t["expect.losses"]).unwrap();
     let norms = Vec::<f64>::try_from(&t["expect.norms"]).unwrap();
     let max_norm = t["max_norm"].double_value(&[0]);
     assert!(norms.iter().any(|n| *n > max_norm), "{case}: the reference should clip at least once");
-    for (i, (l, n)) in seen.iter().enumerate() {
-        assert!((l - losses[i]).abs() <= 1e-4 * (1.0 + losses[i].abs()), "{case}: step {i} loss {l} vs PyTorch's {}", losses[i]);
-        assert!((n - norms[i]).abs() <= 1e-3 * norms[i], "{case}: step {i} gradient norm {n} vs PyTorch's {}", norms[i]);
+    let state = |i: usize| if i < lrs.len() { under(&t, &format!("step{i}.state.")) } else { under(&t, "after.") };
+    assert!(state(0).iter().all(|(k, v)| v.equal(&t[&format!("init.{k}")])), "{case}: step 0 starts from the initial weights");
+
+    // 1. The model at PyTorch's weights before each step: loss, gradients, the norm before clipping.
+    for (i, &loss) in losses.iter().enumerate() {
+        let (vs, net) = model(case, &state(i), arch);
+        let (x, y) = (&t[&format!("input.x{i}")], &t[&format!("input.y{i}")].to_kind(Kind::Int64));
+        let what = format!("{case} step {i}");
+        let (grads, after) = (under(&t, &format!("step{i}.grad.")), state(i + 1));
+        let want = Expected { logits: None, loss, grads: &grads, after: &after };
+        let ours = check_forward_and_gradients(&what, (&vs, net.as_ref()), &condition, (x, y), want);
+        let total = ours.values().map(|g| g.to_kind(Kind::Double).square().sum(Kind::Double).double_value(&[])).sum::<f64>().sqrt();
+        assert!((total - norms[i]).abs() <= GRADIENT * norms[i], "{what}: gradient norm {total} vs PyTorch's {}", norms[i]);
     }
-    let want: HashMap<String, Tensor> = t.iter().filter_map(|(k, v)| k.strip_prefix("after.").map(|n| (n.to_string(), v.shallow_clone()))).collect();
-    compare_after(&format!("{case} (ecnp vs PyTorch after {} steps)", lrs.len()), &ours, &want, &init, lr_sum, tol);
+
+    // 2. Clipping and Adam on PyTorch's gradients, ecnp's and libtorch's side by side.
+    let (ecnp_vs, _ecnp_net) = model(case, &state(0), arch);
+    let (lt_vs, _lt_net) = model(case, &state(0), arch);
+    let mut ecnp = Adam::new(&ecnp_vs, lrs[0]);
+    let mut libtorch = nn::OptimizerConfig::build(nn::Adam::default(), &lt_vs, lrs[0]).unwrap();
+    let lr_max = lrs.iter().copied().fold(0.0, f64::max);
+    for (i, lr) in lrs.iter().enumerate() {
+        let k = i + 1;
+        set_grads(&ecnp_vs, &under(&t, &format!("step{i}.grad.")));
+        let norm = ecnp.clip_grad_norm(max_norm);
+        // The norm of identical gradients: a sum of squares over every element, in another order.
+        assert!((norm - norms[i]).abs() <= 1e-5 * norms[i], "{case} step {i}: clip_grad_norm's norm {norm} vs PyTorch's {}", norms[i]);
+        // The clipped gradients: one scale factor from that norm, so the same relative error.
+        let clipped = under(&t, &format!("step{i}.clipped."));
+        for (name, g) in grads(&ecnp_vs) {
+            assert_within(&format!("{case} step {i}: {name} clipped"), &g, &clipped[&name], &(clipped[&name].abs() * 1e-5));
+        }
+        set_grads(&lt_vs, &grads(&ecnp_vs));
+        ecnp.set_lr(*lr);
+        libtorch.set_lr(*lr);
+        ecnp.step();
+        libtorch.step();
+        let (want, ours, theirs) = (state(k), ecnp_vs.variables(), lt_vs.variables());
+        for (name, v) in ours.iter().filter(|(_, v)| v.requires_grad()) {
+            let tol = optimizer_tolerance(k, lr_max, &want[name]);
+            assert_within(&format!("{case} after step {i}: {name}, ecnp's Adam vs PyTorch's"), v, &want[name], &tol);
+            assert_within(&format!("{case} after step {i}: {name}, ecnp's Adam vs libtorch's"), v, &theirs[name], &tol);
+        }
+    }
 }
 
 #[test]
 fn training_steps_with_clipping_match_pytorchs_adam() {
     let arch = Arch::Pipeline(PipelineConfig { depth: 2, d: 64, gate_hidden: None });
-    check_steps("pipeline-baseline", arch, Condition::Baseline, Some(1e-4));
-    check_steps("pipeline-conservation", arch, Condition::Conservation { e0: 64.0 }, Some(1e-4));
-    // A batch of 8 through ResNet-18's 20 BatchNorms leaves a few weights with gradients near their
-    // rounding, which Adam's sign-like early steps move ±lr by chance (worst element 3.4e-4 after
-    // 4 steps, of moves up to 2.5e-3): here each tensor's update is compared as a whole.
-    let resnet = Arch::Resnet18(ResnetConfig { norm: Norm::Bn, width: 0.25 });
-    check_steps("resnet18-bn-baseline", resnet, Condition::Baseline, Some(0.0));
-    // The batch-summed penalty makes a few weights' gradients so small against their rounding that
-    // Adam's first, sign-like step moves them ±lr by chance; from step 2 on, ecnp and PyTorch part
-    // by ~6e-5 in the loss, and libtorch's own Adam parts from PyTorch identically. Its first step is
-    // checked against PyTorch in `pipeline_matches_pytorch_in_every_condition`; here, against
-    // libtorch's Adam.
-    check_steps("pipeline-penalty", arch, Condition::Penalty { lambda: 1e-3, reduction: PenaltyReduction::BatchSum }, None);
+    check_steps("pipeline-baseline", arch, Condition::Baseline);
+    check_steps("pipeline-conservation", arch, Condition::Conservation { e0: 64.0 });
+    check_steps("pipeline-penalty", arch, Condition::Penalty { lambda: 1e-3, reduction: PenaltyReduction::BatchSum });
+    check_steps("resnet18-bn-baseline", Arch::Resnet18(ResnetConfig { norm: Norm::Bn, width: 0.25 }), Condition::Baseline);
 }
 
 #[test]
@@ -269,6 +332,7 @@ fn cosine_schedules_match_pytorchs_cosine_annealing_lr() {
     let per_epoch = Vec::<f64>::try_from(&t["per_epoch"]).unwrap();
     let per_step = Vec::<f64>::try_from(&t["per_step"]).unwrap();
     assert_eq!((per_epoch.len(), per_step.len()), (epochs, epochs * steps));
+    // Both sides evaluate the same closed form in f64: 1e-9 of the base rate is ~10⁴ f64 ulps.
     let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * base;
     for (e, want) in per_epoch.iter().enumerate() {
         for s in [0, steps - 1] {
@@ -287,41 +351,69 @@ fn fan_in(shape: &[i64]) -> i64 {
     shape[1..].iter().product()
 }
 
+/// How the initialisation test classed a model's variables.
+#[derive(Debug, Default, PartialEq, Eq)]
+struct Classed {
+    /// BatchNorm shifts and running means: exactly 0.
+    zeros: usize,
+    /// BatchNorm scales and running variances: exactly 1.
+    ones: usize,
+    /// Conv/linear weights and biases: within the bound `1/√fan_in`.
+    bounded: usize,
+    /// Of those, the ones large enough (≥ 1,000 values) that their SD is checked too.
+    sd_checked: usize,
+}
+
 #[test]
 fn pytorch_scheme_follows_pytorch_formulas_layer_by_layer() {
+    // What each architecture holds, counted from its definition:
+    // - the depth-5 pipeline with V2's gates: module A's 3 convs (weight, bias) and 3 BNs, 4 blocks
+    //   (linear weight, bias, BN) each with a gate of 2 linears (192 hidden), the head: BN 7 × 2
+    //   zeros and 7 × 2 ones; 3·2 + 4·2 + 4·4 + 2 = 32 bounded, of which ≥ 1,000 values: the conv
+    //   weights 18,432 and 36,864 (not the first, 864), the block weights' 4,096 (4), the gates'
+    //   12,288 (8), not the head's 640: 14;
+    // - ResNet-18 (stem, 8 BasicBlocks, 3 projection shortcuts): 20 convs and 20 BNs, the head;
+    //   with BN (full width), convs without bias: 20 + 2 bounded, of which ≥ 1,000 values every
+    //   conv weight (the stem's 3·64·9 = 1,728 the smallest) and the head's 5,120: 21; without BN
+    //   (half width), every conv has a bias: 20 · 2 + 2 bounded, the stem's 864 below 1,000: 20.
     let archs = [
-        Arch::Pipeline(PipelineConfig { depth: 5, d: 64, gate_hidden: Some(192) }),
-        Arch::Resnet18(ResnetConfig { norm: Norm::Bn, width: 1.0 }),
-        Arch::Resnet18(ResnetConfig { norm: Norm::None, width: 0.5 }),
+        (Arch::Pipeline(PipelineConfig { depth: 5, d: 64, gate_hidden: Some(192) }), Classed { zeros: 14, ones: 14, bounded: 32, sd_checked: 14 }),
+        (Arch::Resnet18(ResnetConfig { norm: Norm::Bn, width: 1.0 }), Classed { zeros: 40, ones: 40, bounded: 22, sd_checked: 21 }),
+        (Arch::Resnet18(ResnetConfig { norm: Norm::None, width: 0.5 }), Classed { zeros: 0, ones: 0, bounded: 42, sd_checked: 20 }),
     ];
-    for arch in archs {
-        tch::manual_seed(11);
+    for (arch, want) in archs {
+        let _rng = ecnp_vision::model::init::seed_global_generator(11);
         let vs = nn::VarStore::new(Device::Cpu);
         let _net = arch.init(&vs.root(), InitScheme::Pytorch);
         let vars = vs.variables();
-        let mut checked = 0;
+        let mut got = Classed::default();
         for (name, v) in &vars {
             let v = v.to_kind(Kind::Double);
             let is_bn = name.split('.').any(|part| part.starts_with("bn"));
             let what = format!("{} {name}", arch.describe());
             if name.ends_with("running_mean") || (is_bn && name.ends_with("bias")) {
                 assert_eq!(v.abs().max().double_value(&[]), 0.0, "{what}: 0");
+                got.zeros += 1;
             } else if name.ends_with("running_var") || (is_bn && name.ends_with("weight")) {
                 assert!(v.eq(1.0).all().int64_value(&[]) == 1, "{what}: exactly 1");
+                got.ones += 1;
             } else {
                 // A conv/linear weight, or its bias (bound from the weight's fan_in).
                 let w = if name.ends_with("bias") { &vars[&name.replace("bias", "weight")] } else { &vars[name] };
                 let bound = 1.0 / (fan_in(&w.size()) as f64).sqrt();
                 let max = v.abs().max().double_value(&[]);
                 assert!(max <= bound, "{what}: max |w| {max} exceeds the bound {bound}");
+                got.bounded += 1;
                 if v.numel() >= 1000 {
+                    // U(−b, b) has SD b/√3; over n ≥ 1,000 values the sample SD's own SD is
+                    // ≈ 0.9/√n of it ≤ 2.8 %: 5 % is ≈ 1.8 of those at the smallest tensor.
                     let std = v.std(true).double_value(&[]);
                     let want = bound / 3f64.sqrt();
                     assert!((std / want - 1.0).abs() < 0.05, "{what}: std {std}, PyTorch's {want}");
+                    got.sd_checked += 1;
                 }
             }
-            checked += 1;
         }
-        assert_eq!(checked, vars.len());
+        assert_eq!(got, want, "{}: the variables classed", arch.describe());
     }
 }

@@ -45,13 +45,17 @@ pub fn run(a: BenchArgs) -> Result<()> {
         return sweep(&a);
     }
     let (device, threads) = a.run.setup()?;
-    tch::manual_seed(0);
+    // Seeded draws, under the global generator's lock only while drawing (the epoch bench below
+    // initialises a model of its own).
+    let rng = ecnp_vision::model::init::seed_global_generator(0);
     let vs = nn::VarStore::new(device);
     let net = Arch::Pipeline(PipelineConfig { depth: 2, d: 64, gate_hidden: None }).init(&vs.root(), InitScheme::Pytorch);
-    let mut opt = Adam::new(&vs, 1e-3);
-    let cond = Condition::Baseline;
     let x = Tensor::randn([256, 3, 32, 32], (Kind::Float, device));
     let y = Tensor::randint(10, [256], (Kind::Int64, device));
+    let xe = Tensor::randn([1000, 3, 32, 32], (Kind::Float, device));
+    drop(rng);
+    let mut opt = Adam::new(&vs, 1e-3);
+    let cond = Condition::Baseline;
     let step = |opt: &mut Adam| -> Result<()> {
         let (loss, _) = train::loss(net.as_ref(), &cond, &x, &y)?;
         opt.zero_grad();
@@ -68,7 +72,6 @@ pub fn run(a: BenchArgs) -> Result<()> {
     }
     let train_ips = (a.train_steps * 256) as f64 / t0.elapsed().as_secs_f64();
 
-    let xe = Tensor::randn([1000, 3, 32, 32], (Kind::Float, device));
     let eval_once = || {
         let _g = tch::no_grad_guard();
         net.forward(&xe, &cond, false).map(|o| o.logits.sum(Kind::Float).double_value(&[]))
@@ -98,8 +101,10 @@ pub fn run(a: BenchArgs) -> Result<()> {
 /// (shuffling, batching, loss and Adam, the end-of-epoch monitor on 1,000 images), after a warm-up.
 fn epoch_throughput(device: tch::Device, steps: usize) -> Result<f64> {
     let n = (steps * 256) as i64;
+    let rng = ecnp_vision::model::init::lock_global_generator();
     let images = Tensor::randn([n, 3, 32, 32], (Kind::Float, device));
     let labels = Tensor::randint(10, [n], (Kind::Int64, device));
+    drop(rng);
     let monitor = (images.narrow(0, 0, 1000.min(n)), labels.narrow(0, 0, 1000.min(n)));
     let config = train::TrainConfig {
         arch: Arch::Pipeline(PipelineConfig { depth: 2, d: 64, gate_hidden: None }),

@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::Args;
+use ecnp_core::results::Metric;
 use ecnp_core::{ConditionKind, NoiseKind};
 use ecnp_vision::checkpoint;
 use ecnp_vision::eval::{self, Boundaries, Cell};
@@ -48,6 +49,10 @@ pub struct EvalArgs {
 
 /// Run `eval`.
 pub fn run(a: EvalArgs) -> Result<()> {
+    // Every σ checked before anything loads or prints (a σ beyond SIGMA_MAX would overflow f32).
+    for s in &a.sigmas {
+        ecnp_core::Noise::new(a.noise, *s).map_err(|e| anyhow::anyhow!("--sigmas: {e}"))?;
+    }
     let boundaries = a.boundaries;
     let (device, _) = a.run.setup()?;
     let (meta, _vs, net) = checkpoint::load(&a.out, &a.model, device)?;
@@ -98,10 +103,13 @@ pub fn run(a: EvalArgs) -> Result<()> {
         if s == 0.0 {
             clean = acc;
         }
+        let retained = 100.0 * acc / clean;
+        ecnp_core::results::check_score(Metric::Accuracy, "accuracy", acc, "eval", &meta.key)?;
+        ecnp_core::results::check_retained(retained, "eval", &meta.key)?;
         if a.json {
-            println!("{}", serde_json::json!({ "sigma": s, "accuracy": acc, "retained": 100.0 * acc / clean }));
+            println!("{}", serde_json::json!({ "sigma": s, "accuracy": acc, "retained": retained }));
         } else {
-            println!("{s:>8} {acc:>9.2}% {:>9.1}%", 100.0 * acc / clean);
+            println!("{s:>8} {acc:>9.2}% {retained:>9.1}%");
         }
     }
     Ok(())

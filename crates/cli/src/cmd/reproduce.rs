@@ -30,6 +30,11 @@ pub struct SelectionArgs {
     /// Menagerie franka_emika_panda folder for Experiment 5 (default: $ECNP_MENAGERIE_DIR).
     #[arg(long)]
     pub model_dir: Option<PathBuf>,
+    /// ResNet-18's channel multiplier instead of the preset's (e.g. `--preset paper --width 0.25`:
+    /// Experiment 4 at the paper's protocol at a quarter of its width); recorded as a preset change
+    /// in every table, and keyed into the result's slot. Experiments without a ResNet ignore it.
+    #[arg(long)]
+    pub width: Option<f64>,
 }
 
 impl SelectionArgs {
@@ -46,6 +51,7 @@ impl SelectionArgs {
             compute,
             jobs,
             worker_exe,
+            overrides: ecnp_vision::experiment::Overrides { width: self.width },
         }
     }
 }

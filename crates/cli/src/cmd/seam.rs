@@ -106,7 +106,8 @@ pub fn run(c: SeamCommand) -> Result<()> {
     }
     println!("clean {} per guard: {}", req.spec.metric.name(), clean.join(", "));
     let c = &outcome.calibration;
-    println!("calibration: E0 = {:.6} (per-sample energy sd {:.6}, {} samples)", c.mean_energy, c.energy_std, c.samples);
+    let sig = |x: f64| ecnp_report::table::significant(x, 6);
+    println!("calibration: E0 = {} (per-sample energy sd {}, {} samples)", sig(c.mean_energy), sig(c.energy_std), c.samples);
     println!(
         "throughput: sweep {:.0} samples/s (noise, guard, downstream per cell, the upstream outputs reused); plain forward of both modules {:.0} samples/s",
         outcome.sweep_samples_per_second, outcome.plain_samples_per_second

@@ -3,6 +3,8 @@
 front.pt  module A: images [N, 3, 32, 32] -> features [N, d] (the seam signal)
 tail.pt   block 1 and the head: features [N, d] -> logits [N, 10]
 misfit.pt a downstream module that takes 7 features, for the shape error
+wide.pt   the tail with its logits returned as [N, 1, 10], for the output-shape error (it once
+          scored an accuracy of 853 %)
 
 The layers are PyTorch's own (the reference of tests/pytorch_parity.rs), the weights ecnp's
 model.safetensors, loaded by name; every tensor of the file must be used.
@@ -19,6 +21,17 @@ from safetensors.torch import load_file
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[3] / "vision" / "tests" / "pytorch"))
 from reference import Block, ModuleA  # noqa: E402
+
+
+class Unflattened(nn.Module):
+    """A module whose scores come as [N, 1, classes]: no accuracy can be read off them."""
+
+    def __init__(self, tail):
+        super().__init__()
+        self.tail = tail
+
+    def forward(self, x):
+        return self.tail(x).unsqueeze(1)
 
 
 class Tail(nn.Module):
@@ -50,6 +63,7 @@ def main():
     torch.jit.script(front).save(str(out / "front.pt"))
     torch.jit.script(tail).save(str(out / "tail.pt"))
     torch.jit.script(nn.Linear(7, 10)).save(str(out / "misfit.pt"))
+    torch.jit.script(Unflattened(tail)).save(str(out / "wide.pt"))
 
 
 if __name__ == "__main__":

@@ -252,7 +252,7 @@ mod tests {
         // With B(x, E0) at entry, every C(x_prev, y) has E(x_prev) = E0, so it is B(y, E0): the
         // paper's conservation and the l2fixed control compute the same function, noise included.
         use crate::model::{Arch, PipelineConfig};
-        tch::manual_seed(3);
+        let _rng = crate::model::init::seed_global_generator(3);
         let vs = tch::nn::VarStore::new(Device::Cpu);
         let net = Arch::Pipeline(PipelineConfig { depth: 4, d: 16, gate_hidden: None }).init(&vs.root(), crate::model::InitScheme::Pytorch);
         let x = Tensor::randn([6, 3, 32, 32], (Kind::Float, Device::Cpu));
@@ -270,7 +270,7 @@ mod tests {
 
     #[test]
     fn hooks_do_what_they_say() {
-        tch::manual_seed(0);
+        let _rng = crate::model::init::seed_global_generator(0);
         let x = Tensor::randn([4, 16], (Kind::Float, Device::Cpu)) * 3.0;
         let y = Tensor::randn([4, 16], (Kind::Float, Device::Cpu));
         let c = Condition::Conservation { e0: 64.0 };

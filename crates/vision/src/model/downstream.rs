@@ -84,7 +84,7 @@ mod tests {
 
     #[test]
     fn a_downstream_module_is_a_pipeline_tail_on_the_seam_signal() {
-        tch::manual_seed(3);
+        let _rng = crate::model::init::seed_global_generator(3);
         let vs = nn::VarStore::new(Device::Cpu);
         let d = DownstreamConfig { blocks: 1, d: 16, seam_batchnorm: false }.init(&vs.root(), InitScheme::Pytorch);
         // The variables a depth-2 pipeline's tail has, under the same names.

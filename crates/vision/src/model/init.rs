@@ -19,8 +19,31 @@
 //! fan_in = in_channels·k² (conv) or in_features (linear); fan_out = out_channels·k².
 //! BatchNorm everywhere: running mean 0, running var 1, momentum 0.1, eps 1e-5 (PyTorch's).
 
+use std::sync::{Mutex, MutexGuard};
+
 use serde::{Deserialize, Serialize};
 use tch::nn;
+
+/// libtorch's global generator, which every layer initialisation (and `Tensor::randn` and its
+/// kin) draws from. A model is reproducible from its seed only if nothing else draws between the
+/// seeding and its last initial weight, so within one process (a test binary runs its tests side
+/// by side; a notebook may train in threads) every draw from the global generator holds this lock:
+/// [`seed_global_generator`] seeds and returns the guard, [`lock_global_generator`] draws unseeded.
+static GLOBAL_GENERATOR: Mutex<()> = Mutex::new(());
+
+/// Hold libtorch's global generator (see [`GLOBAL_GENERATOR`]) until the guard drops.
+pub fn lock_global_generator() -> MutexGuard<'static, ()> {
+    // A panic while held (a failed test) leaves the generator as usable as before.
+    GLOBAL_GENERATOR.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+/// Hold libtorch's global generator and seed it: draws made while the guard lives are
+/// determined by `seed` alone.
+pub fn seed_global_generator(seed: i64) -> MutexGuard<'static, ()> {
+    let guard = lock_global_generator();
+    tch::manual_seed(seed);
+    guard
+}
 
 /// The initialisation of every layer (see the module table).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -126,7 +149,7 @@ mod tests {
 
     #[test]
     fn pytorch_scheme_follows_reset_parameters() {
-        tch::manual_seed(1);
+        let _rng = seed_global_generator(1);
         let vs = nn::VarStore::new(Device::Cpu);
         let conv = conv2d(&vs.root() / "c", 64, 128, 3, 1, true, InitScheme::Pytorch);
         let lin = linear(&vs.root() / "l", 512, 256, InitScheme::Pytorch);
@@ -147,7 +170,7 @@ mod tests {
 
     #[test]
     fn torchvision_and_tch_schemes_differ_where_documented() {
-        tch::manual_seed(2);
+        let _rng = seed_global_generator(2);
         let vs = nn::VarStore::new(Device::Cpu);
         let tv = conv2d(&vs.root() / "tv", 64, 128, 3, 1, false, InitScheme::Torchvision);
         let (_, std, mean) = stats(&tv.ws);

@@ -227,6 +227,7 @@ mod tests {
 
     #[test]
     fn parameter_counts_match_the_paper() {
+        let _rng = crate::model::init::lock_global_generator();
         // Paper, Table 1: 61,578 at depth 2 and 74,442 at depth 5 for d = 64.
         for (depth, want) in [(2, 61_578), (5, 74_442)] {
             let vs = nn::VarStore::new(Device::Cpu);
@@ -237,6 +238,7 @@ mod tests {
 
     #[test]
     fn the_gated_pipeline_has_the_papers_v2_parameter_count() {
+        let _rng = crate::model::init::lock_global_generator();
         // §5.2: Conservation V2 (and BiggerBaseline, parameter-matched) has 98,698 parameters at
         // depth 2; a gate of hidden width 3d = 192 gives exactly that.
         let vs = nn::VarStore::new(Device::Cpu);
@@ -246,6 +248,7 @@ mod tests {
 
     #[test]
     fn gated_conservation_still_conserves() {
+        let _rng = crate::model::init::lock_global_generator();
         let vs = nn::VarStore::new(Device::Cpu);
         let p = PipelineConfig { depth: 3, d: 16, gate_hidden: Some(48) }.init(&vs.root(), InitScheme::Pytorch);
         let x = Tensor::randn([5, 3, 32, 32], (Kind::Float, Device::Cpu));
@@ -264,6 +267,7 @@ mod tests {
 
     #[test]
     fn block_gains_are_the_folded_spectral_norms() {
+        let _rng = crate::model::init::lock_global_generator();
         // At init (BN weight 1, var 1) the folded map is W/√(1 + eps): its σ_max² is that of W.
         let vs = nn::VarStore::new(Device::Cpu);
         let p = PipelineConfig { depth: 3, d: 16, gate_hidden: None }.init(&vs.root(), InitScheme::Pytorch);
@@ -279,6 +283,7 @@ mod tests {
 
     #[test]
     fn shapes_and_boundaries() {
+        let _rng = crate::model::init::lock_global_generator();
         let vs = nn::VarStore::new(Device::Cpu);
         let p = PipelineConfig { depth: 4, d: 16, gate_hidden: None }.init(&vs.root(), InitScheme::Pytorch);
         let x = Tensor::randn([5, 3, 32, 32], (Kind::Float, Device::Cpu));

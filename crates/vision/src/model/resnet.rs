@@ -173,6 +173,7 @@ mod tests {
 
     #[test]
     fn parameter_count_matches_the_reference() {
+        let _rng = crate::model::init::lock_global_generator();
         // The standard CIFAR ResNet-18 with BN: 11,173,962 trainable parameters.
         let vs = nn::VarStore::new(Device::Cpu);
         let _ = ResnetConfig { norm: Norm::Bn, width: 1.0 }.init(&vs.root(), InitScheme::Pytorch);
@@ -181,6 +182,7 @@ mod tests {
 
     #[test]
     fn density_is_one_at_every_boundary_under_conservation() {
+        let _rng = crate::model::init::lock_global_generator();
         let vs = nn::VarStore::new(Device::Cpu);
         let net = ResnetConfig { norm: Norm::None, width: 0.125 }.init(&vs.root(), InitScheme::Pytorch);
         let x = Tensor::randn([3, 3, 32, 32], (Kind::Float, Device::Cpu));

@@ -7,13 +7,18 @@ For each case (architecture x condition) this writes `<out>/<case>.safetensors` 
   expect.eval    logits in eval mode from the initial weights;
   expect.train   logits in train mode (batch statistics), same weights;
   expect.loss    the training loss of that forward (cross-entropy, plus the penalty);
+  grad.<name>    every parameter's gradient of that loss;
   after.<name>   every parameter and buffer after one Adam step (lr 1e-3) on that loss;
 and `<out>/schedule.safetensors`: CosineAnnealingLR's learning rate per epoch and per step, and
 `<out>/steps-<case>.safetensors`: several training steps as ecnp's loop takes them (a new batch
 each, a changing learning rate, clip_grad_norm_, Adam), with the batches, the losses, the total
-gradient norms before clipping and every tensor after the last step.
-The Rust test loads init.*, runs the same sequence with ecnp's models, losses and ecnp's Adam, and
-compares. The operators below are written out from the paper's definitions, independently of ecnp.
+gradient norms before clipping, and per step i the state before it (step<i>.state.<name>), the
+gradients before and after clipping (step<i>.grad.<name>, step<i>.clipped.<name>), and every
+tensor after the last step (after.<name>).
+The Rust test starts ecnp's models from PyTorch's tensors and compares each stage from the same
+state: the forward and the gradients at PyTorch's weights (a reduction's rounding apart), and
+ecnp's clipping and Adam fed PyTorch's own gradients (element-wise arithmetic apart), so that no
+comparison follows a trajectory that rounding can take apart. The operators below are written out from the paper's definitions, independently of ecnp.
 
 Usage: python reference.py OUT_DIR
 """
@@ -194,6 +199,7 @@ def case(name, model, lam, reduction, out, batch):
     logits, loss = training_loss(model, x, y, lam, reduction)
     opt.zero_grad()
     loss.backward()
+    tensors.update({f"grad.{k}": p.grad.detach().clone() for k, p in model.named_parameters()})
     opt.step()
     tensors.update({f"after.{k}": v for k, v in state(model).items()})
     tensors.update({"input.x": x, "input.y": y, "expect.eval": eval_logits, "expect.train": logits.detach(), "expect.loss": loss.detach().reshape(1)})
@@ -212,10 +218,13 @@ def steps_case(name, model, lam, reduction, out, batch, lrs=(1e-3, 7.5e-4, 5e-4,
         tensors.update({f"input.x{i}": x, f"input.y{i}": y})
         for g in opt.param_groups:
             g["lr"] = lr
+        tensors.update({f"step{i}.state.{k}": v for k, v in state(model).items()})
         _, loss = training_loss(model, x, y, lam, reduction)
         opt.zero_grad()
         loss.backward()
+        tensors.update({f"step{i}.grad.{k}": p.grad.detach().clone() for k, p in model.named_parameters()})
         norms.append(float(torch.nn.utils.clip_grad_norm_(model.parameters(), max_norm)))
+        tensors.update({f"step{i}.clipped.{k}": p.grad.detach().clone() for k, p in model.named_parameters()})
         opt.step()
         losses.append(float(loss))
     tensors.update({f"after.{k}": v for k, v in state(model).items()})
