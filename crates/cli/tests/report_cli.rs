@@ -24,6 +24,7 @@ fn row(cond: &str, seed: u64, sigma: f64, retained: f64) -> ResultRow {
         accuracy: 0.6 * retained,
         clean_accuracy: 60.0,
         retained,
+        draws: None,
     }
 }
 
@@ -107,12 +108,17 @@ fn report_builds_and_renders_in_chromium() {
     let html = std::fs::read_to_string(rep.join("index.html")).unwrap();
     assert!(html.contains("data:image/png;base64,"), "figures are inline");
     assert!(!html.contains("src=\"figure"), "no external images");
-    // Exp 1's gap here is 83 − 42 = +41 pp, Welch's interval over 3 seeds [38.7, 43.3] holds the
-    // paper's +42.3 and not zero: reproduced; Exp 4 has no result.
+    // Exp 1's gap here is 83 − 42 = +41 pp, Welch's interval over 3 seeds [38.7, 43.3] excludes
+    // zero, and ours − the paper's +42.3 ± 1.5 (5 seeds each side of its difference) is −1.3 pp
+    // [−3.7, 1.1], which holds zero: reproduced; Exp 4 has no result.
     assert!(
-        html.contains("<td>+41.0 pp [38.7, 43.3]</td><td>Welch over n = 3 and 3 seeds</td><td>smoke</td><td class=\"holds\">reproduced</td>"),
+        html.contains(
+            "<td>+41.0 pp [38.7, 43.3]</td><td>-1.3 pp [-3.7, 1.1]</td><td>±2.3 pp</td><td>ours: Welch over n = 3 and 3 seeds; paper: ±1.0 over 5 seeds (sample SD), ±1.1 over 5 seeds (sample SD)</td><td>smoke</td><td class=\"holds\">reproduced</td>"
+        ),
         "claims row"
     );
+    // The reproduction summary heads the page, computed from the results.
+    assert!(html.contains("<h2 id=\"summary\">Reproduction summary</h2>\n<dl class=\"summary\">\n<dt>Scope</dt>"), "summary");
     assert!(html.contains("<p><b>Verdicts:</b> "), "the counts head the table");
     assert!(html.contains(">not run</td>"));
     // Every link of the page's contents line lands on a section, run or not.
@@ -120,7 +126,7 @@ fn report_builds_and_renders_in_chromium() {
     for target in nav.split("href=\"#").skip(1).map(|t| &t[..t.find('"').unwrap()]) {
         assert!(html.contains(&format!("id=\"{target}\"")), "no section #{target}");
     }
-    assert_eq!(nav.matches("href=").count(), 9, "Claims, Exp 1–3, 4, 5, the controls, E0, the theory, fidelity, beyond the paper");
+    assert_eq!(nav.matches("href=").count(), 10, "Summary, Claims, Exp 1–3, 4, 5, the controls, E0, the theory, fidelity, beyond the paper");
 
     let chromium = ["chromium", "chromium-browser"].into_iter().find(|c| Command::new(c).arg("--version").output().is_ok());
     let Some(chromium) = chromium else {

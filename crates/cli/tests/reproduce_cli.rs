@@ -75,6 +75,19 @@ fn smoke_reproduce_of_exp1_to_4_the_theory_and_the_controls() {
         let csv = std::fs::read_to_string(full.join("results").join(format!("{exp}.csv"))).unwrap();
         assert_eq!(csv.lines().count(), rows + 1);
     }
+    // Exp 3's systematic-bias cells (σ > 0) are measured over 30 bias vectors each: draw 0 is the
+    // row's own value and one of the 30, so (Samuelson's inequality) it lies within
+    // sd·(n − 1)/√n of their mean.
+    let e3 = result(&full, "exp3");
+    let drawn: Vec<&ecnp_core::results::ResultRow> = e3.rows.iter().filter(|r| r.draws.is_some()).collect();
+    assert_eq!(drawn.len(), 2 * 4, "2 models × 4 σ > 0");
+    for r in &drawn {
+        let d = r.draws.unwrap();
+        assert!(r.noise == "systematic_bias" && r.sigma > 0.0 && d.count == 30, "{r:?}");
+        let bound = d.sd * (d.count - 1) as f64 / (d.count as f64).sqrt();
+        assert!(d.sd >= 0.0 && (r.retained - d.mean).abs() <= bound + 1e-9, "{r:?}");
+    }
+    assert!(e3.rows.iter().filter(|r| r.noise != "systematic_bias" || r.sigma == 0.0).all(|r| r.draws.is_none()));
     // Exp 3 reuses Exp 2's depth-3 models: 15 + 6 new = 21 models in all.
     assert_eq!(finished_models(&full).len(), 21);
     assert!(stdout.contains("[exp3 1/2] reuse"), "{stdout}");

@@ -153,6 +153,22 @@ pub struct ResultRow {
     pub clean_accuracy: f64,
     /// `accuracy / clean_accuracy · 100`.
     pub retained: f64,
+    /// A cell whose noise rests on one random draw for the whole evaluation (the systematic
+    /// bias vector), measured over several independent draws on the same model: the retained %
+    /// over them (the row's own `retained` is draw 0, the paper's definition). Absent elsewhere.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub draws: Option<Draws>,
+}
+
+/// Retained % of one cell over independent draws of its evaluation's random quantity.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Draws {
+    /// How many draws (draw 0, the row's own, among them).
+    pub count: usize,
+    /// Their mean.
+    pub mean: f64,
+    /// Their sample standard deviation.
+    pub sd: f64,
 }
 
 /// A value the paper reports, identified by the same fields as a [`ResultRow`].
@@ -322,6 +338,7 @@ mod tests {
             accuracy: 50.0,
             clean_accuracy: 80.0,
             retained: 62.5,
+            draws: None,
         };
         let r = ExperimentResult {
             experiment: "exp1".into(),

@@ -122,6 +122,68 @@ pub fn welch_ci95(a: (f64, f64, usize), b: (f64, f64, usize), df_override: Optio
     Ok((diff - half, diff + half))
 }
 
+/// One side's part in the standard error of a comparison: the variance of its estimate (the
+/// square of its standard error) and the degrees of freedom that variance was measured with
+/// (`f64::INFINITY` for one known exactly, or taken from a normal approximation).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Component {
+    /// The estimate's variance.
+    pub variance: f64,
+    /// Its degrees of freedom.
+    pub df: f64,
+}
+
+/// A 95% interval from components of variance, each measured with its own degrees of freedom.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Interval {
+    /// Lower end.
+    pub lo: f64,
+    /// Upper end.
+    pub hi: f64,
+    /// Welch–Satterthwaite's degrees of freedom of the summed variance.
+    pub df: f64,
+}
+
+impl Interval {
+    /// Half its width: the smallest difference from the estimate it can tell apart.
+    pub fn half_width(&self) -> f64 {
+        (self.hi - self.lo) / 2.0
+    }
+
+    /// Whether `x` lies inside it (ends included).
+    pub fn contains(&self, x: f64) -> bool {
+        self.lo <= x && x <= self.hi
+    }
+}
+
+/// `estimate ± t_{0.975, df}·√(Σ vᵢ)` with Welch–Satterthwaite's `df = (Σ vᵢ)² / Σ (vᵢ² / dfᵢ)`:
+/// the interval of a difference whose sides each carry their own sampling variance (ours over
+/// seeds, the paper's from its reported SD, a proxy's with the df it was measured with). With
+/// two components of `s²/n` and `n − 1` df each this is Welch's interval. A total variance of 0
+/// gives the point itself (df ∞).
+pub fn satterthwaite_ci95(estimate: f64, components: &[Component]) -> Result<Interval, CoreError> {
+    if components.is_empty() {
+        return Err(CoreError::TooFewValues { what: "an interval's variance components", needed: 1, got: 0 });
+    }
+    if let Some(c) = components.iter().find(|c| !(c.variance.is_finite() && c.variance >= 0.0 && c.df > 0.0)) {
+        return Err(CoreError::BadValue {
+            experiment: "statistics".into(),
+            model_key: "-".into(),
+            what: "variance component",
+            value: c.variance,
+            why: "must be a finite variance >= 0 with df > 0",
+        });
+    }
+    let v: f64 = components.iter().map(|c| c.variance).sum();
+    if v == 0.0 {
+        return Ok(Interval { lo: estimate, hi: estimate, df: f64::INFINITY });
+    }
+    let denominator: f64 = components.iter().filter(|c| c.df.is_finite()).map(|c| c.variance * c.variance / c.df).sum();
+    let df = if denominator == 0.0 { f64::INFINITY } else { v * v / denominator };
+    let half = t975(df) * v.sqrt();
+    Ok(Interval { lo: estimate - half, hi: estimate + half, df })
+}
+
 /// Newcombe's hybrid score 95% interval (his method 10) for the difference of two proportions
 /// `s1/n1 − s2/n2`, from the two Wilson intervals.
 pub fn newcombe_ci95(s1: u64, n1: u64, s2: u64, n2: u64) -> Result<(f64, f64), CoreError> {
@@ -161,6 +223,32 @@ mod tests {
         assert!(welch_ci95((1.0, 2.0, 1), (0.0, 2.0, 1), None).is_err(), "n = 1 needs a proxy's df");
         let (lo, hi) = welch_ci95((1.0, 2.0, 1), (0.0, 2.0, 1), Some(8.0)).unwrap();
         assert!((hi - 1.0 - t975(8.0) * 8f64.sqrt()).abs() < 1e-12 && (1.0 - lo - (hi - 1.0)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn satterthwaite_goldens() {
+        // From tests/golden/welch_components.py (Student's t by the incomplete beta function,
+        // the quantile by bisection; no scipy): three cases, to 1e-9.
+        let c = |variance: f64, df: f64| Component { variance, df };
+        let cases = [
+            // Exp 1's conservation level: ours 5 seeds at sd 0.28 against the paper's 77.4 ± 1.0, n = 5.
+            (-0.94, vec![c(0.28f64.powi(2) / 5.0, 4.0), c(1.0 / 5.0, 4.0)], (-2.163665682978057, 0.2836656829780573, 4.6233684285518)),
+            // One seed on each side: our proxy sd 0.47 (8 df), the paper's Table 2 sd 1.1 (4 df).
+            (2.5, vec![c(0.47f64.powi(2), 8.0), c(1.1f64.powi(2), 4.0)], (-0.4924192365929132, 5.492419236592913, 5.502121609596217)),
+            // A component known exactly adds variance but no degrees of freedom.
+            (1.0, vec![c(0.5, 3.0), c(0.25, 10.0), c(0.1, f64::INFINITY)], (-1.1230466362122735, 3.1230466362122735, 8.065116279069766)),
+        ];
+        for (estimate, comps, (lo, hi, df)) in cases {
+            let i = satterthwaite_ci95(estimate, &comps).unwrap();
+            assert!((i.lo - lo).abs() < 1e-9 && (i.hi - hi).abs() < 1e-9 && (i.df - df).abs() < 1e-9, "{i:?} vs {lo} {hi} {df}");
+        }
+        // Two components of s²/n with n − 1 df: exactly Welch's interval.
+        let (a, b) = ((3.0, 1.2, 5), (1.0, 0.4, 4));
+        let w = welch_ci95(a, b, None).unwrap();
+        let s = satterthwaite_ci95(2.0, &[c(1.44 / 5.0, 4.0), c(0.16 / 4.0, 3.0)]).unwrap();
+        assert!((s.lo - w.0).abs() < 1e-12 && (s.hi - w.1).abs() < 1e-12);
+        assert_eq!(satterthwaite_ci95(1.0, &[c(0.0, 4.0)]).unwrap(), Interval { lo: 1.0, hi: 1.0, df: f64::INFINITY });
+        assert!(satterthwaite_ci95(1.0, &[]).is_err() && satterthwaite_ci95(1.0, &[c(f64::NAN, 4.0)]).is_err());
     }
 
     #[test]

@@ -14,7 +14,7 @@
 use std::collections::BTreeMap;
 
 use ecnp_core::results::{ExperimentResult, PaperPoint, ResultRow, RobotPaperPoint, RobotResult};
-use ecnp_core::stats::{mean, newcombe_ci95, sample_std, t975, welch_ci95};
+use ecnp_core::stats::{Component, Interval, mean, newcombe_ci95, sample_std, satterthwaite_ci95};
 use serde::Deserialize;
 
 use crate::tables::{AnyResult, sigma_key};
@@ -23,16 +23,19 @@ use crate::tables::{AnyResult, sigma_key};
 pub const BUILTIN: &str = include_str!("../../../experiments/claims.toml");
 
 /// The verdict rule, as printed beside the table.
-pub const RULE_TEXT: &str = "Each claim is judged on our estimate's 95% interval. A level is reproduced when the paper's value lies inside it, \
-otherwise ours is weaker (below) or stronger (above). An effect is reproduced when the interval contains the paper's value and excludes zero \
-(so ours is significant with the paper's sign); it is weaker or stronger when the interval excludes both zero and the paper's value on the \
-paper's side of zero; not reproduced when it excludes the paper's value and either has the opposite sign or contains zero (narrow enough to \
-rule the paper's effect out); inconclusive when it contains both the paper's value and zero (too wide to tell). A claim of no effect is \
-reproduced when the whole interval lies within ± the margin, not reproduced when it lies wholly outside, inconclusive otherwise. \
-A claim the paper makes in words only, that a difference is positive, is reproduced when the interval lies above zero, not \
-reproduced when it lies below zero or within ± the margin, inconclusive otherwise. Any claim \
-is inconclusive without an interval (one seed and no proxy) or when its models did not learn (mean clean accuracy below the threshold); \
-not run when its experiment has no result.";
+pub const RULE_TEXT: &str = "Each side carries its spread: ours from our seeds (one seed: Exp 1's pooled seed SD at the same σ as a proxy), \
+the paper's from its Table 2 ± over 5 seeds read as a sample SD (a number it reports from one seed: Table 2's SD at the same σ and condition \
+as a proxy); a cell that rests on one random bias vector is measured over 30 draws and judged on their mean, and the paper's one draw carries \
+our draws' SD. The difference ours − paper gets a 95% interval with Welch–Satterthwaite's degrees of freedom over both sides. \
+A level is reproduced when that interval holds zero, else weaker (ours below) or stronger (above). An effect is reproduced when our own \
+interval excludes zero with the paper's sign and the difference's interval holds zero; weaker or stronger when the difference's interval \
+lies wholly short of or beyond zero on the paper's side; not reproduced when ours is significant with the opposite sign, or holds zero \
+while the difference's interval excludes zero; underpowered when our interval holds both zero and the paper's value (our design cannot tell \
+them apart). A claim of no effect, or of a positive difference in words, has its own margin: no effect is reproduced when our interval lies \
+within ± the margin, not reproduced when it lies wholly outside; a positive difference is reproduced when our interval lies above zero, not \
+reproduced when it lies below zero or within ± the margin; either is underpowered when our interval is wider than the margin on each side. \
+Any claim is inconclusive without an interval or when its models did not learn (mean clean accuracy below the threshold); not run when its \
+experiment has no result. The power column is our interval's half-width: the smallest difference our design can tell apart.";
 
 /// The verdict of one claim.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -45,7 +48,12 @@ pub enum Verdict {
     Stronger,
     /// Our interval rules the paper's claim out.
     NotReproduced,
-    /// Our interval is too wide (or missing, or the models did not learn) to tell.
+    /// Our design cannot tell the paper's value from zero (for a claim of no effect: from the
+    /// margin): our interval holds both, and more seeds or trials would be needed. A named kind of
+    /// inconclusive.
+    Underpowered,
+    /// Our interval is missing, the models did not learn, or the paper's own spread leaves both
+    /// readings open.
     Inconclusive,
     /// No result to judge.
     NotRun,
@@ -53,7 +61,8 @@ pub enum Verdict {
 
 impl Verdict {
     /// Every verdict, in the order the counts are printed.
-    pub const ALL: [Verdict; 6] = [Verdict::Reproduced, Verdict::Weaker, Verdict::Stronger, Verdict::NotReproduced, Verdict::Inconclusive, Verdict::NotRun];
+    pub const ALL: [Verdict; 7] =
+        [Verdict::Reproduced, Verdict::Weaker, Verdict::Stronger, Verdict::NotReproduced, Verdict::Underpowered, Verdict::Inconclusive, Verdict::NotRun];
 
     /// The text shown.
     pub fn label(self) -> &'static str {
@@ -62,6 +71,7 @@ impl Verdict {
             Verdict::Weaker => "weaker",
             Verdict::Stronger => "stronger",
             Verdict::NotReproduced => "not reproduced",
+            Verdict::Underpowered => "underpowered",
             Verdict::Inconclusive => "inconclusive",
             Verdict::NotRun => "not run",
         }
@@ -73,7 +83,7 @@ impl Verdict {
             Verdict::Reproduced => "holds",
             Verdict::Weaker | Verdict::Stronger => "partly",
             Verdict::NotReproduced => "does-not-hold",
-            Verdict::Inconclusive | Verdict::NotRun => "not-run",
+            Verdict::Underpowered | Verdict::Inconclusive | Verdict::NotRun => "not-run",
         }
     }
 }
@@ -84,8 +94,6 @@ impl Verdict {
 pub struct Rule {
     /// Below this mean clean accuracy (%) of its models, a vision claim is inconclusive.
     pub min_clean_accuracy: f64,
-    /// A no-effect claim's equivalence margin, pp.
-    pub no_effect_margin: f64,
 }
 
 /// What is computed.
@@ -192,6 +200,11 @@ pub struct ClaimSpec {
     /// the report's section of its own.
     #[serde(default)]
     pub beyond: bool,
+    /// The equivalence margin (pp) of a claim of no effect, or of a positive difference in words:
+    /// a difference within ± it is too small to count (required for those, refused for others).
+    pub margin: Option<f64>,
+    /// Why the margin is what it is, one line (required with `margin`).
+    pub margin_reason: Option<String>,
 }
 
 /// The claims file.
@@ -215,6 +228,15 @@ impl ClaimsFile {
                 Measure::Difference => c.a.is_some() && c.b.is_some() && c.paper_says != PaperSays::Level,
                 Measure::Robot => c.noise.is_some() && c.a.is_none() && c.b.is_none() && c.paper_says != PaperSays::Level,
             };
+            let in_words = matches!(c.paper_says, PaperSays::NoEffect | PaperSays::Positive);
+            if in_words != c.margin.is_some() || c.margin.is_some() != c.margin_reason.is_some() || c.margin.is_some_and(|m| !(m.is_finite() && m > 0.0)) {
+                return Err(format!(
+                    "{origin}: claim {} ({}): a claim of no effect or of a positive difference needs `margin` (pp, > 0) and a one-line \
+                     `margin_reason`; other claims take neither",
+                    i + 1,
+                    c.text
+                ));
+            }
             if !ok || (c.quantity == Quantity::Accuracy && c.paper.is_none()) {
                 return Err(format!(
                     "{origin}: claim {} ({}): a level needs `a` and paper_says = \"level\", a difference `a`, `b` and an effect, \
@@ -233,15 +255,37 @@ impl ClaimsFile {
     }
 }
 
+/// One side of a claim's comparison (ours, or the paper's): an estimate and the components of
+/// its sampling variance, each with the degrees of freedom it was measured with.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Side {
+    /// The estimate (%, or pp).
+    pub value: f64,
+    /// Its variance's parts (none: taken as exact).
+    pub components: Vec<Component>,
+    /// How the spread was obtained, for the table's "interval" column.
+    pub how: String,
+    /// The SD the paper prints beside its value (its Table 2 ±), where it prints one.
+    pub reported_sd: Option<f64>,
+}
+
+impl Side {
+    /// Its own 95% interval (the point itself where it is taken as exact).
+    pub fn interval(&self) -> Option<Interval> {
+        if self.components.is_empty() {
+            return Some(Interval { lo: self.value, hi: self.value, df: f64::INFINITY });
+        }
+        satterthwaite_ci95(self.value, &self.components).ok()
+    }
+}
+
 /// Our estimate of a claim.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Estimate {
-    /// The value (%, or pp).
-    pub value: f64,
-    /// Its 95% interval, where there is one.
-    pub interval: Option<(f64, f64)>,
-    /// n and how the interval was made.
-    pub method: String,
+    /// Ours, with its spread.
+    pub ours: Side,
+    /// Our own 95% interval, where there is one (a robot claim's is Newcombe's, not symmetric).
+    pub interval: Option<Interval>,
     /// The mean clean accuracy of the models it rests on (vision).
     pub clean_accuracy: Option<f64>,
 }
@@ -257,7 +301,12 @@ pub struct Claim {
     pub paper: String,
     /// Ours with its interval, as shown.
     pub ours: String,
-    /// n and the interval method.
+    /// Ours − the paper's with the 95% interval from both sides' spreads, as shown.
+    pub versus: String,
+    /// The smallest difference from ours our interval can tell apart (its half-width), as shown
+    /// beside the paper's effect.
+    pub power: String,
+    /// n and how each side's spread was obtained.
     pub method: String,
     /// The preset ours came from.
     pub preset: String,
@@ -267,35 +316,80 @@ pub struct Claim {
     pub beyond: bool,
 }
 
-/// Judge an estimate with interval `[lo, hi]` against the paper's value `paper`.
-pub fn judge(says: PaperSays, value: f64, (lo, hi): (f64, f64), paper: f64, rule: &Rule) -> Verdict {
-    let has_paper = lo <= paper && paper <= hi;
-    let has_zero = lo <= 0.0 && 0.0 <= hi;
-    match says {
-        PaperSays::Level => {
-            if has_paper {
-                Verdict::Reproduced
-            } else if paper > hi {
-                Verdict::Weaker
+/// What the rule needs of a claim: what the paper says, its value and spread, ours and ours'
+/// interval, and (for a claim in words) its equivalence margin.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Judgement {
+    /// What the paper asserts.
+    pub says: PaperSays,
+    /// Our estimate.
+    pub ours: f64,
+    /// Our own 95% interval.
+    pub ours_interval: Interval,
+    /// The paper's value (None for a claim in words).
+    pub paper: Option<f64>,
+    /// The 95% interval of ours − the paper's, both sides' spreads counted (None in words).
+    pub difference: Option<Interval>,
+    /// The claim's equivalence margin, pp (claims of no effect, and of a positive difference in
+    /// words).
+    pub margin: Option<f64>,
+}
+
+/// The verdict rule ([`RULE_TEXT`]).
+pub fn judge(j: &Judgement) -> Verdict {
+    let o = j.ours_interval;
+    let has_zero = o.contains(0.0);
+    match j.says {
+        PaperSays::Level => match j.difference {
+            Some(d) if d.contains(0.0) => Verdict::Reproduced,
+            Some(d) if d.hi < 0.0 => Verdict::Weaker,
+            Some(_) => Verdict::Stronger,
+            None => Verdict::Inconclusive,
+        },
+        PaperSays::Effect | PaperSays::Significant => {
+            let (Some(p), Some(d)) = (j.paper, j.difference) else { return Verdict::Inconclusive };
+            let sign = if p < 0.0 { -1.0 } else { 1.0 };
+            if !has_zero {
+                if j.ours.signum() != sign {
+                    Verdict::NotReproduced
+                } else if d.contains(0.0) {
+                    Verdict::Reproduced
+                } else if (sign > 0.0 && d.hi < 0.0) || (sign < 0.0 && d.lo > 0.0) {
+                    // Ours lies short of the paper's on the paper's side of zero.
+                    Verdict::Weaker
+                } else {
+                    Verdict::Stronger
+                }
+            } else if o.contains(p) {
+                // Our interval holds both zero and the paper's value: our design cannot tell them apart.
+                Verdict::Underpowered
+            } else if !d.contains(0.0) {
+                Verdict::NotReproduced
             } else {
-                Verdict::Stronger
+                // Ours rules the paper's value out, but the paper's own spread keeps it possible.
+                Verdict::Inconclusive
             }
         }
-        PaperSays::Effect | PaperSays::Significant => match (has_paper, has_zero) {
-            (true, true) => Verdict::Inconclusive,
-            (true, false) => Verdict::Reproduced,
-            (false, true) => Verdict::NotReproduced,
-            (false, false) if value.signum() != paper.signum() => Verdict::NotReproduced,
-            (false, false) if value.abs() < paper.abs() => Verdict::Weaker,
-            (false, false) => Verdict::Stronger,
-        },
-        PaperSays::Positive => judge_positive((lo, hi), rule),
         PaperSays::NoEffect => {
-            let m = rule.no_effect_margin;
-            if -m <= lo && hi <= m {
+            let m = j.margin.unwrap_or(0.0);
+            if -m <= o.lo && o.hi <= m {
                 Verdict::Reproduced
-            } else if lo > m || hi < -m {
+            } else if o.lo > m || o.hi < -m {
                 Verdict::NotReproduced
+            } else if o.half_width() > m {
+                Verdict::Underpowered
+            } else {
+                Verdict::Inconclusive
+            }
+        }
+        PaperSays::Positive => {
+            let m = j.margin.unwrap_or(0.0);
+            if o.lo > 0.0 {
+                Verdict::Reproduced
+            } else if o.hi < 0.0 || (-m <= o.lo && o.hi <= m) {
+                Verdict::NotReproduced
+            } else if o.half_width() > m {
+                Verdict::Underpowered
             } else {
                 Verdict::Inconclusive
             }
@@ -303,37 +397,37 @@ pub fn judge(says: PaperSays, value: f64, (lo, hi): (f64, f64), paper: f64, rule
     }
 }
 
-/// A positive difference without a value: reproduced when the interval lies above zero; not
-/// reproduced when it lies below zero, or within ± the no-effect margin (an advantage too small to
-/// matter is ruled in, a meaningful one out); inconclusive otherwise.
-pub fn judge_positive((lo, hi): (f64, f64), rule: &Rule) -> Verdict {
-    let m = rule.no_effect_margin;
-    if lo > 0.0 {
-        Verdict::Reproduced
-    } else if hi < 0.0 || (-m <= lo && hi <= m) {
-        Verdict::NotReproduced
-    } else {
-        Verdict::Inconclusive
-    }
-}
-
 fn quantity(q: Quantity, r: &ResultRow) -> f64 {
-    match q {
-        Quantity::Retained => r.retained,
-        Quantity::Accuracy => r.accuracy,
+    match (q, r.draws) {
+        // A cell measured over several draws is judged on their mean (draw 0 alone is one draw).
+        (Quantity::Retained, Some(d)) => d.mean,
+        (Quantity::Retained, None) => r.retained,
+        (Quantity::Accuracy, _) => r.accuracy,
     }
 }
 
-/// The mean per seed of the rows `sel` selects (several rows per seed only where a grid repeats a
-/// cell), and the mean clean accuracy of those rows.
-fn per_seed(r: &ExperimentResult, sel: &Selector, q: Quantity) -> (Vec<f64>, Option<f64>) {
+/// What the rows `sel` selects hold: the mean per seed (several rows per seed only where a grid
+/// repeats a cell), their mean clean accuracy, and, for cells measured over several draws, the
+/// draws' mean SD and count.
+struct Selected {
+    per_seed: Vec<f64>,
+    clean: Option<f64>,
+    draws: Option<(f64, usize)>,
+}
+
+fn select(r: &ExperimentResult, sel: &Selector, q: Quantity) -> Selected {
     let mut by_seed: BTreeMap<u64, Vec<f64>> = BTreeMap::new();
-    let mut clean = vec![];
+    let (mut clean, mut draw_sd, mut draw_n) = (vec![], vec![], usize::MAX);
     for row in r.rows.iter().filter(|x| sel.row(x)) {
         by_seed.entry(row.seed).or_default().push(quantity(q, row));
         clean.push(row.clean_accuracy);
+        if let Some(d) = row.draws {
+            draw_sd.push(d.sd);
+            draw_n = draw_n.min(d.count);
+        }
     }
-    (by_seed.values().map(|v| v.iter().sum::<f64>() / v.len() as f64).collect(), mean(&clean).ok())
+    let draws = mean(&draw_sd).ok().map(|sd| (sd, draw_n));
+    Selected { per_seed: by_seed.values().map(|v| v.iter().sum::<f64>() / v.len() as f64).collect(), clean: mean(&clean).ok(), draws }
 }
 
 /// Exp 1's seed standard deviation at σ, pooled over its conditions, and its degrees of freedom.
@@ -343,7 +437,7 @@ fn seed_proxy(e1: Option<&ExperimentResult>, sigma: f64, q: Quantity) -> Option<
     let (mut ss, mut df) = (0.0, 0.0);
     for c in conditions {
         let sel = Selector { condition: c.into(), sigma, depth: None, norm: None, noise: None };
-        let (v, _) = per_seed(e1, &sel, q);
+        let v = select(e1, &sel, q).per_seed;
         if v.len() >= 2 {
             ss += sample_std(&v).ok()?.powi(2) * (v.len() - 1) as f64;
             df += (v.len() - 1) as f64;
@@ -352,56 +446,64 @@ fn seed_proxy(e1: Option<&ExperimentResult>, sigma: f64, q: Quantity) -> Option<
     (df > 0.0).then(|| ((ss / df).sqrt(), df))
 }
 
+/// Our side of a vision claim: a level over seeds or a difference of two conditions, its variance
+/// from the seeds (Exp 1's pooled seed SD at the same σ where a side has one seed), plus, for cells
+/// measured over several bias draws with one seed, the draws' own spread of their mean.
 fn vision_estimate(c: &ClaimSpec, r: &ExperimentResult, e1: Option<&ExperimentResult>) -> Option<Estimate> {
     let a = c.a.as_ref()?;
-    let (va, ca) = per_seed(r, a, c.quantity);
-    let ma = mean(&va).ok()?;
-    let (vb, cb) = match &c.b {
+    let sa = select(r, a, c.quantity);
+    let ma = mean(&sa.per_seed).ok()?;
+    let sb = match &c.b {
         Some(b) => {
-            let (v, cl) = per_seed(r, b, c.quantity);
-            if v.is_empty() {
+            let s = select(r, b, c.quantity);
+            if s.per_seed.is_empty() {
                 return None;
             }
-            (Some(v), cl)
+            Some(s)
         }
-        None => (None, None),
+        None => None,
     };
-    let clean_accuracy = match (ca, cb) {
+    let clean_accuracy = match (sa.clean, sb.as_ref().and_then(|s| s.clean)) {
         (Some(x), Some(y)) => Some((x + y) / 2.0),
         (x, y) => x.or(y),
     };
-    let n = va.len().min(vb.as_ref().map_or(usize::MAX, Vec::len));
-    let proxy = if n < 2 { seed_proxy(e1, a.sigma, c.quantity) } else { None };
-    let proxy_note = |sd: f64, df: f64| format!("n = 1 seed; Exp 1's seed sd at σ = {} ({sd:.2}, {df} df) as proxy", a.sigma);
-    let (value, interval, method) = match &vb {
-        None => {
-            let value = ma;
-            if n >= 2 {
-                let half = t975((n - 1) as f64) * sample_std(&va).ok()? / (n as f64).sqrt();
-                (value, Some((value - half, value + half)), format!("t over n = {n} seeds"))
-            } else if let Some((sd, df)) = proxy {
-                let half = t975(df) * sd;
-                (value, Some((value - half, value + half)), format!("t, {}", proxy_note(sd, df)))
-            } else {
-                (value, None, "n = 1 seed, no proxy (Exp 1 not run)".into())
-            }
-        }
-        Some(vb) => {
-            let mb = mean(vb).ok()?;
-            let value = ma - mb;
-            if n >= 2 {
-                let (sa, sb) = (sample_std(&va).ok()?, sample_std(vb).ok()?);
-                let ci = welch_ci95((ma, sa, va.len()), (mb, sb, vb.len()), None).ok()?;
-                (value, Some(ci), format!("Welch over n = {} and {} seeds", va.len(), vb.len()))
-            } else if let Some((sd, df)) = proxy {
-                let ci = welch_ci95((ma, sd, 1), (mb, sd, 1), Some(df)).ok()?;
-                (value, Some(ci), format!("Welch, {}", proxy_note(sd, df)))
-            } else {
-                (value, None, "n = 1 seed, no proxy (Exp 1 not run)".into())
-            }
-        }
+    let n = sa.per_seed.len().min(sb.as_ref().map_or(usize::MAX, |s| s.per_seed.len()));
+    let mut components = vec![];
+    let mut how = vec![];
+    let value = match &sb {
+        None => ma,
+        Some(s) => ma - mean(&s.per_seed).ok()?,
     };
-    Some(Estimate { value, interval, method, clean_accuracy })
+    if n >= 2 {
+        let mut add = |v: &[f64]| components.push(Component { variance: sample_std(v).unwrap_or(0.0).powi(2) / v.len() as f64, df: (v.len() - 1) as f64 });
+        add(&sa.per_seed);
+        if let Some(s) = &sb {
+            add(&s.per_seed);
+        }
+        how.push(match &sb {
+            None => format!("t over n = {n} seeds"),
+            Some(s) => format!("Welch over n = {} and {} seeds", sa.per_seed.len(), s.per_seed.len()),
+        });
+    } else {
+        let Some((sd, df)) = seed_proxy(e1, a.sigma, c.quantity) else {
+            let ours = Side { value, components: vec![], how: "n = 1 seed, no proxy (Exp 1 not run)".into(), reported_sd: None };
+            return Some(Estimate { ours, interval: None, clean_accuracy });
+        };
+        // A difference of two one-seed cells carries the seed variance twice, measured once.
+        let sides = if sb.is_some() { 2.0 } else { 1.0 };
+        components.push(Component { variance: sides * sd * sd, df });
+        how.push(format!("n = 1 seed; Exp 1's seed sd at σ = {} ({sd:.2}, {df} df) as proxy", a.sigma));
+        for s in std::iter::once(&sa).chain(sb.as_ref()) {
+            if let Some((dsd, k)) = s.draws {
+                components.push(Component { variance: dsd * dsd / k as f64, df: (k - 1) as f64 });
+            }
+        }
+        if let Some((dsd, k)) = sa.draws {
+            how.push(format!("the mean over {k} bias draws (their sd {dsd:.1})"));
+        }
+    }
+    let ours = Side { value, components, how: how.join("; "), reported_sd: None };
+    Some(Estimate { interval: ours.interval(), ours, clean_accuracy })
 }
 
 /// Conservation and off successes and trials of a noise kind, pooled over its σ levels.
@@ -415,32 +517,90 @@ fn robot_counts<'a>(cells: impl Iterator<Item = (&'a str, &'a str, u64, u64)>, n
     (con.1 > 0 && off.1 > 0).then_some((con, off))
 }
 
+/// The binomial variance (pp²) of a difference of two success rates, normal approximation.
+fn rate_difference_variance((sc, nc): (u64, u64), (so, no): (u64, u64)) -> f64 {
+    let v = |s: u64, n: u64| {
+        let p = s as f64 / n as f64;
+        p * (1.0 - p) / n as f64
+    };
+    1e4 * (v(sc, nc) + v(so, no))
+}
+
 fn robot_estimate(c: &ClaimSpec, r: &RobotResult) -> Option<Estimate> {
     let noise = c.noise.as_deref()?;
     let ((sc, nc), (so, no)) = robot_counts(r.cells.iter().map(|x| (x.noise.as_str(), x.seam.as_str(), x.successes, x.trials)), noise)?;
     let value = 100.0 * (sc as f64 / nc as f64 - so as f64 / no as f64);
     let (lo, hi) = newcombe_ci95(sc, nc, so, no).ok()?;
-    let method = format!("Newcombe, {sc}/{nc} vs {so}/{no} trials over the σ levels");
-    Some(Estimate { value, interval: Some((100.0 * lo, 100.0 * hi)), method, clean_accuracy: None })
+    let ours = Side {
+        value,
+        components: vec![Component { variance: rate_difference_variance((sc, nc), (so, no)), df: f64::INFINITY }],
+        how: format!("Newcombe, {sc}/{nc} vs {so}/{no} trials over the σ levels"),
+        reported_sd: None,
+    };
+    Some(Estimate { ours, interval: Some(Interval { lo: 100.0 * lo, hi: 100.0 * hi, df: f64::INFINITY }), clean_accuracy: None })
 }
 
-/// The paper's value of a claim and its reported std, from the points of its experiment.
-fn paper_value(c: &ClaimSpec, points: &[PaperPoint], robot: &[RobotPaperPoint]) -> Option<(f64, Option<f64>)> {
-    if let Some(p) = c.paper {
-        return Some((p, None));
-    }
-    match c.measure {
-        Measure::Level => c.a.as_ref()?.point(points).map(|p| (p.retained, p.std)),
+/// Table 2's SD (the paper's own seed spread over 5 seeds) at a selector's σ and condition, the
+/// stand-in for the spread of a number the paper reports from one seed.
+fn table2_sd(sel: &Selector, exp1_points: &[PaperPoint]) -> Option<f64> {
+    exp1_points.iter().find(|p| p.condition == sel.condition && sigma_key(p.sigma) == sigma_key(sel.sigma)).and_then(|p| p.std)
+}
+
+/// The paper's side of a claim: its value from its experiment's points (or the claim's stated
+/// value), and its spread: Table 2's ± over 5 seeds read as a sample SD where the paper reports
+/// one (Exp 1); where it reports one seed, Table 2's SD at the same σ and condition as the seed
+/// spread of that one number; for a cell our draws measured, our draw SD as the spread of the
+/// paper's one draw; otherwise taken as exact.
+fn paper_side(c: &ClaimSpec, points: &[PaperPoint], robot: &[RobotPaperPoint], drawn: Option<(f64, usize)>) -> Option<Side> {
+    let exp1 = registry_points("exp1").0;
+    let mut components = vec![];
+    let mut how = vec![];
+    let mut reported = vec![];
+    let mut spread = |sel: &Selector, point: Option<&PaperPoint>| match point.and_then(|p| p.std) {
+        Some(sd) => {
+            reported.push(sd);
+            components.push(Component { variance: sd * sd / 5.0, df: 4.0 });
+            how.push(format!("±{sd:.1} over 5 seeds (sample SD)"));
+        }
+        None => match table2_sd(sel, &exp1) {
+            Some(sd) if c.quantity == Quantity::Retained => {
+                components.push(Component { variance: sd * sd, df: 4.0 });
+                how.push(format!("one seed; Table 2's sd at σ = {} for {} ({sd:.1}) as proxy", sel.sigma, sel.condition));
+            }
+            _ => how.push("taken as exact (no spread to be had)".into()),
+        },
+    };
+    let value = match c.measure {
+        Measure::Level => {
+            let a = c.a.as_ref()?;
+            let p = a.point(points);
+            let value = c.paper.or(p.map(|p| p.retained))?;
+            spread(a, if c.paper.is_some() { None } else { p });
+            value
+        }
         Measure::Difference => {
-            let (pa, pb) = (c.a.as_ref()?.point(points)?, c.b.as_ref()?.point(points)?);
-            let std = pa.std.zip(pb.std).map(|(x, y)| (x * x + y * y).sqrt());
-            Some((pa.retained - pb.retained, std))
+            let (a, b) = (c.a.as_ref()?, c.b.as_ref()?);
+            let (pa, pb) = (a.point(points), b.point(points));
+            let value = c.paper.or(pa.zip(pb).map(|(x, y)| x.retained - y.retained))?;
+            spread(a, pa);
+            spread(b, pb);
+            value
         }
         Measure::Robot => {
-            let ((sc, nc), (so, no)) = robot_counts(robot.iter().map(|x| (x.noise.as_str(), x.seam.as_str(), x.successes, x.trials)), c.noise.as_deref()?)?;
-            Some((100.0 * (sc as f64 / nc as f64 - so as f64 / no as f64), None))
+            let (con, off) = robot_counts(robot.iter().map(|x| (x.noise.as_str(), x.seam.as_str(), x.successes, x.trials)), c.noise.as_deref()?)?;
+            components.push(Component { variance: rate_difference_variance(con, off), df: f64::INFINITY });
+            how.push(format!("binomial, {}/{} vs {}/{} trials", con.0, con.1, off.0, off.1));
+            c.paper.unwrap_or(100.0 * (con.0 as f64 / con.1 as f64 - off.0 as f64 / off.1 as f64))
         }
+    };
+    if let Some((sd, k)) = drawn {
+        let sides = if c.measure == Measure::Difference { 2.0 } else { 1.0 };
+        components.push(Component { variance: sides * sd * sd, df: (k - 1) as f64 });
+        how.push(format!("one bias draw: our {k} draws' sd ({sd:.1}) as its spread"));
     }
+    // A difference's printed ± is the root of its two sides' squared SDs (independent seeds).
+    let reported_sd = (!reported.is_empty()).then(|| reported.iter().map(|s| s * s).sum::<f64>().sqrt());
+    Some(Side { value, components, how: how.join(", "), reported_sd })
 }
 
 /// The paper's points of a registry experiment, read from its shipped file (for claims whose
@@ -472,12 +632,19 @@ pub fn claims(file: &ClaimsFile, results: &BTreeMap<String, AnyResult>) -> Vec<C
                 Some(AnyResult::Robot(r)) if !r.paper.is_empty() => (vec![], r.paper.clone()),
                 _ => registry_points(&c.experiment),
             };
-            let paper = paper_value(c, &points, &robot_points);
-            let paper_text = match paper {
+            // A cell our draws measured is one draw on the paper's side too.
+            let drawn = match result {
+                Some(AnyResult::Vision(r)) => c.a.as_ref().and_then(|a| select(r, a, c.quantity).draws),
+                _ => None,
+            };
+            let paper = if c.paper_says == PaperSays::Positive { None } else { paper_side(c, &points, &robot_points, drawn) };
+            let paper_text = match &paper {
                 _ if c.paper_says == PaperSays::Positive => "> 0 (in words)".into(),
                 None if c.paper_says == PaperSays::NoEffect => "≈ 0 (in words)".into(),
-                Some((v, Some(sd))) => format!("{} ± {sd:.1}", fmt(c, v)),
-                Some((v, None)) => fmt(c, v),
+                Some(p) => match p.reported_sd {
+                    Some(sd) => format!("{} ± {sd:.1}", fmt(c, p.value)),
+                    None => fmt(c, p.value),
+                },
                 None => "–".into(),
             };
             let estimate = match result {
@@ -490,29 +657,58 @@ pub fn claims(file: &ClaimsFile, results: &BTreeMap<String, AnyResult>) -> Vec<C
                 Some(AnyResult::Robot(r)) => r.preset.clone(),
                 _ => "–".into(),
             };
-            let (ours, method, verdict) = match (&estimate, paper) {
-                (None, _) => ("–".into(), "–".into(), if result.is_some() { Verdict::Inconclusive } else { Verdict::NotRun }),
-                (Some(e), _) if e.clean_accuracy.is_some_and(|a| a < file.rule.min_clean_accuracy) => (
-                    fmt(c, e.value),
-                    format!("{}; models at {:.1}% clean accuracy, below {:.0}%", e.method, e.clean_accuracy.unwrap_or(0.0), file.rule.min_clean_accuracy),
-                    Verdict::Inconclusive,
-                ),
-                // A claim in words (a sign, or no difference) is judged without a paper value.
-                (Some(e), None) if matches!(c.paper_says, PaperSays::Positive | PaperSays::NoEffect) => match e.interval {
-                    Some((lo, hi)) => {
-                        (format!("{} [{lo:.1}, {hi:.1}]", fmt(c, e.value)), e.method.clone(), judge(c.paper_says, e.value, (lo, hi), 0.0, &file.rule))
+            let none = || ("–".to_string(), "–".to_string(), "–".to_string());
+            let (ours, versus, power, method, verdict) = match (&estimate, result) {
+                (None, _) => {
+                    let (o, v, p) = none();
+                    let why = if result.is_some() { "no interval: one seed and no proxy (Exp 1 not run), or no such cells" } else { "–" };
+                    (o, v, p, why.to_string(), if result.is_some() { Verdict::Inconclusive } else { Verdict::NotRun })
+                }
+                (Some(e), _) if e.interval.is_none() => (fmt(c, e.ours.value), "–".into(), "–".into(), format!("ours: {}", e.ours.how), Verdict::Inconclusive),
+                (Some(e), _) => {
+                    let interval = e.interval.expect("checked above");
+                    let ours = format!("{} [{:.1}, {:.1}]", fmt(c, e.ours.value), interval.lo, interval.hi);
+                    let power = format!("±{:.1} pp", interval.half_width());
+                    let difference = paper.as_ref().and_then(|p| {
+                        let comps: Vec<Component> = e.ours.components.iter().chain(&p.components).copied().collect();
+                        if comps.is_empty() {
+                            Some(Interval { lo: e.ours.value - p.value, hi: e.ours.value - p.value, df: f64::INFINITY })
+                        } else {
+                            satterthwaite_ci95(e.ours.value - p.value, &comps).ok()
+                        }
+                    });
+                    let versus = match difference {
+                        Some(d) => format!("{:+.1} pp [{:.1}, {:.1}]", e.ours.value - paper.as_ref().map_or(0.0, |p| p.value), d.lo, d.hi),
+                        None => "–".into(),
+                    };
+                    let method = match &paper {
+                        Some(p) => format!("ours: {}; paper: {}", e.ours.how, p.how),
+                        None => format!("ours: {}", e.ours.how),
+                    };
+                    if e.clean_accuracy.is_some_and(|a| a < file.rule.min_clean_accuracy) {
+                        let why =
+                            format!("{method}; models at {:.1}% clean accuracy, below {:.0}%", e.clean_accuracy.unwrap_or(0.0), file.rule.min_clean_accuracy);
+                        (fmt(c, e.ours.value), versus, power, why, Verdict::Inconclusive)
+                    } else if paper.is_none() && !matches!(c.paper_says, PaperSays::Positive | PaperSays::NoEffect) {
+                        (ours, versus, power, format!("{method}; no paper value"), Verdict::Inconclusive)
+                    } else {
+                        let j = Judgement {
+                            says: c.paper_says,
+                            ours: e.ours.value,
+                            ours_interval: interval,
+                            paper: paper.as_ref().map(|p| p.value),
+                            difference,
+                            margin: c.margin,
+                        };
+                        let method = match c.margin {
+                            Some(m) => format!("{method}; margin ±{m} pp"),
+                            None => method,
+                        };
+                        (ours, versus, power, method, judge(&j))
                     }
-                    None => (fmt(c, e.value), e.method.clone(), Verdict::Inconclusive),
-                },
-                (Some(e), None) => (fmt(c, e.value), format!("{}; no paper value", e.method), Verdict::Inconclusive),
-                (Some(e), Some((p, _))) => match e.interval {
-                    Some((lo, hi)) => {
-                        (format!("{} [{lo:.1}, {hi:.1}]", fmt(c, e.value)), e.method.clone(), judge(c.paper_says, e.value, (lo, hi), p, &file.rule))
-                    }
-                    None => (fmt(c, e.value), e.method.clone(), Verdict::Inconclusive),
-                },
+                }
             };
-            Claim { source: c.source.clone(), text: c.text.clone(), paper: paper_text, ours, method, preset, verdict, beyond: c.beyond }
+            Claim { source: c.source.clone(), text: c.text.clone(), paper: paper_text, ours, versus, power, method, preset, verdict, beyond: c.beyond }
         })
         .collect()
 }
@@ -528,10 +724,24 @@ pub fn claims_table(claims: &[Claim]) -> crate::table::Table {
     crate::table::Table {
         title: "Claims: the paper's values against ours, with 95% intervals".into(),
         notes: vec![format!("Verdicts: {}.", summary.join(", ")), format!("Rule: {RULE_TEXT}")],
-        header: ["source", "claim", "paper", "ours [95% interval]", "n, interval", "preset", "verdict"].map(String::from).to_vec(),
+        header: ["source", "claim", "paper", "ours [95% interval]", "ours − paper [95%]", "power (±)", "how each side's spread was had", "preset", "verdict"]
+            .map(String::from)
+            .to_vec(),
         rows: claims
             .iter()
-            .map(|c| vec![c.source.clone(), c.text.clone(), c.paper.clone(), c.ours.clone(), c.method.clone(), c.preset.clone(), c.verdict.label().into()])
+            .map(|c| {
+                vec![
+                    c.source.clone(),
+                    c.text.clone(),
+                    c.paper.clone(),
+                    c.ours.clone(),
+                    c.versus.clone(),
+                    c.power.clone(),
+                    c.method.clone(),
+                    c.preset.clone(),
+                    c.verdict.label().into(),
+                ]
+            })
             .collect(),
     }
 }
@@ -611,7 +821,7 @@ mod tests {
     use crate::fixtures::{result, row};
     use ecnp_core::results::RobotCell;
 
-    const RULE: Rule = Rule { min_clean_accuracy: 20.0, no_effect_margin: 5.0 };
+    const RULE: Rule = Rule { min_clean_accuracy: 20.0 };
 
     fn find<'a>(claims: &'a [Claim], text: &str) -> &'a Claim {
         claims.iter().find(|c| c.text.starts_with(text)).unwrap_or_else(|| panic!("no claim {text}"))
@@ -624,32 +834,122 @@ mod tests {
         (id.into(), AnyResult::Vision(r))
     }
 
+    /// An interval `[lo, hi]` (its df does not enter the rule).
+    fn iv(lo: f64, hi: f64) -> Interval {
+        Interval { lo, hi, df: 8.0 }
+    }
+
+    fn judged(says: PaperSays, ours: f64, o: (f64, f64), paper: Option<f64>, d: Option<(f64, f64)>, margin: Option<f64>) -> Verdict {
+        judge(&Judgement { says, ours, ours_interval: iv(o.0, o.1), paper, difference: d.map(|d| iv(d.0, d.1)), margin })
+    }
+
     #[test]
     fn the_rule_on_constructed_intervals() {
         use PaperSays::*;
-        // An effect of −0.4 ± 2.0 against the paper's −4.2: zero inside, the paper's value ruled out.
-        assert_eq!(judge(Effect, -0.4, (-2.4, 1.6), -4.2, &RULE), Verdict::NotReproduced);
-        // The paper's value inside, zero outside: reproduced; both inside: too wide to tell.
-        assert_eq!(judge(Significant, 40.0, (30.0, 50.0), 42.3, &RULE), Verdict::Reproduced);
-        assert_eq!(judge(Effect, 2.0, (-3.0, 7.0), 4.8, &RULE), Verdict::Inconclusive);
-        // Same sign, the paper's value outside on either side; the opposite sign.
-        assert_eq!(judge(Effect, 20.0, (15.0, 25.0), 42.3, &RULE), Verdict::Weaker);
-        assert_eq!(judge(Effect, 60.0, (55.0, 65.0), 42.3, &RULE), Verdict::Stronger);
-        assert_eq!(judge(Effect, -9.0, (-12.0, -6.0), 4.8, &RULE), Verdict::NotReproduced);
-        // A level inside and outside its interval.
-        assert_eq!(judge(Level, 76.0, (74.0, 78.0), 77.4, &RULE), Verdict::Reproduced);
-        assert_eq!(judge(Level, 91.4, (90.2, 92.6), 77.4, &RULE), Verdict::Stronger);
-        assert_eq!(judge(Level, 60.0, (58.0, 62.0), 77.4, &RULE), Verdict::Weaker);
-        // No effect: inside ± 5 pp, wholly outside, straddling.
-        assert_eq!(judge(NoEffect, 0.5, (-2.0, 3.0), -0.3, &RULE), Verdict::Reproduced);
-        assert_eq!(judge(NoEffect, 9.0, (6.0, 12.0), -0.3, &RULE), Verdict::NotReproduced);
-        assert_eq!(judge(NoEffect, 3.0, (-2.0, 8.0), -0.3, &RULE), Verdict::Inconclusive);
-        // A positive difference in words only: above zero; below it, or too small to matter;
-        // too wide to tell.
-        assert_eq!(judge(Positive, 12.0, (4.0, 20.0), f64::NAN, &RULE), Verdict::Reproduced);
-        assert_eq!(judge(Positive, -6.0, (-9.0, -3.0), f64::NAN, &RULE), Verdict::NotReproduced);
-        assert_eq!(judge(Positive, 0.5, (-1.0, 2.0), f64::NAN, &RULE), Verdict::NotReproduced);
-        assert_eq!(judge(Positive, 4.0, (-3.0, 11.0), f64::NAN, &RULE), Verdict::Inconclusive);
+        // A level: the difference's interval (both sides' spread) holds zero, lies below, above.
+        assert_eq!(judged(Level, 76.5, (76.1, 76.8), Some(77.4), Some((-2.16, 0.28)), None), Verdict::Reproduced);
+        assert_eq!(judged(Level, 60.0, (58.0, 62.0), Some(77.4), Some((-19.6, -15.2)), None), Verdict::Weaker);
+        assert_eq!(judged(Level, 91.4, (90.2, 92.6), Some(77.4), Some((12.5, 15.5)), None), Verdict::Stronger);
+        // An effect of the paper's sign, significant: the difference holds zero, lies short, beyond.
+        assert_eq!(judged(Significant, 41.9, (41.2, 42.7), Some(42.3), Some((-2.0, 1.2)), None), Verdict::Reproduced);
+        assert_eq!(judged(Effect, 20.0, (15.0, 25.0), Some(42.3), Some((-28.0, -16.6)), None), Verdict::Weaker);
+        assert_eq!(judged(Effect, 60.0, (55.0, 65.0), Some(42.3), Some((11.0, 24.4)), None), Verdict::Stronger);
+        // A negative effect: "weaker" is nearer zero, i.e. ours − paper above zero.
+        assert_eq!(judged(Effect, -1.5, (-2.5, -0.5), Some(-4.2), Some((1.0, 4.4)), None), Verdict::Weaker);
+        assert_eq!(judged(Effect, -4.1, (-4.9, -3.3), Some(-4.2), Some((-1.7, 1.9)), None), Verdict::Reproduced);
+        // The answer no: significant with the opposite sign; consistent with zero and not with
+        // the paper's value once both spreads count.
+        assert_eq!(judged(Effect, -9.0, (-12.0, -6.0), Some(4.8), Some((-17.0, -10.6)), None), Verdict::NotReproduced);
+        assert_eq!(judged(Effect, -0.4, (-2.4, 1.6), Some(-4.2), Some((1.2, 6.4)), None), Verdict::NotReproduced);
+        // Too few seeds: our interval holds zero and the paper's value.
+        assert_eq!(judged(Effect, 2.0, (-3.0, 7.0), Some(4.8), Some((-8.0, 2.4)), None), Verdict::Underpowered);
+        // Ours rules the paper's value out, but the paper's own spread keeps it possible.
+        assert_eq!(judged(Effect, 0.5, (-1.0, 2.0), Some(4.8), Some((-9.0, -0.4)), None), Verdict::NotReproduced);
+        assert_eq!(judged(Effect, 0.5, (-1.0, 2.0), Some(4.8), Some((-9.0, 1.0)), None), Verdict::Inconclusive);
+        // No effect, margin 2.4: inside, wholly outside, wider than the margin, straddling it.
+        assert_eq!(judged(NoEffect, 0.5, (-1.0, 2.0), None, None, Some(2.4)), Verdict::Reproduced);
+        assert_eq!(judged(NoEffect, 9.0, (6.0, 12.0), None, None, Some(2.4)), Verdict::NotReproduced);
+        assert_eq!(judged(NoEffect, 0.0, (-3.0, 3.0), None, None, Some(2.4)), Verdict::Underpowered);
+        assert_eq!(judged(NoEffect, 1.5, (0.0, 3.0), None, None, Some(2.4)), Verdict::Inconclusive);
+        // The margin is the claim's own: the same interval within a 5 pp margin is reproduced.
+        assert_eq!(judged(NoEffect, 0.0, (-3.0, 3.0), None, None, Some(5.0)), Verdict::Reproduced);
+        // A positive difference in words, margin 2: above zero; below it, or too small to matter;
+        // too wide to tell; straddling.
+        assert_eq!(judged(Positive, 12.0, (4.0, 20.0), None, None, Some(2.0)), Verdict::Reproduced);
+        assert_eq!(judged(Positive, -6.0, (-9.0, -3.0), None, None, Some(2.0)), Verdict::NotReproduced);
+        assert_eq!(judged(Positive, 0.5, (-1.0, 1.5), None, None, Some(2.0)), Verdict::NotReproduced);
+        assert_eq!(judged(Positive, 4.0, (-3.0, 11.0), None, None, Some(2.0)), Verdict::Underpowered);
+        assert_eq!(judged(Positive, 1.0, (-0.5, 2.5), None, None, Some(2.0)), Verdict::Inconclusive);
+    }
+
+    /// Exp 1 rows at σ = 0.2 (and clean): `values` per seed for `condition`.
+    fn exp1_rows(condition: &str, values: &[f64]) -> Vec<ResultRow> {
+        values.iter().enumerate().flat_map(|(i, v)| [row(condition, i as u64 + 1, 0.0, 100.0), row(condition, i as u64 + 1, 0.2, *v)]).collect()
+    }
+
+    #[test]
+    fn a_level_is_judged_against_the_papers_spread_too() {
+        // Five seeds of mean 76.46, sd 0.28 (ours at the paper preset) against the paper's
+        // 77.4 ± 1.0 over 5 seeds: the old rule (the paper's value as an exact number) called it
+        // weaker; with both spreads, Welch gives −0.94 [−2.16, +0.28] (tests/golden in core):
+        // reproduced.
+        // [−2, −1, 0, 1, 2]·step has sample sd step·√2.5.
+        let step = 0.28 / 2.5f64.sqrt();
+        let values: Vec<f64> = [-2.0, -1.0, 0.0, 1.0, 2.0].iter().map(|k| 76.46 + k * step).collect();
+        assert!((sample_std(&values).unwrap() - 0.28).abs() < 1e-9);
+        let results: BTreeMap<_, _> = [exp("exp1", exp1_rows("conservation", &values))].into();
+        let c = find(&claims(&ClaimsFile::builtin(), &results), "Exp 1: conservation retains").clone();
+        assert_eq!((c.verdict, c.versus.as_str()), (Verdict::Reproduced, "-0.9 pp [-2.2, 0.3]"));
+        assert!(c.method.contains("ours: t over n = 5 seeds; paper: ±1.0 over 5 seeds (sample SD)"), "{}", c.method);
+        assert_eq!(c.power, "±0.3 pp");
+        // The same mean 3 pp lower is weaker: the rule can still say no.
+        let low: Vec<f64> = values.iter().map(|v| v - 3.0).collect();
+        let results: BTreeMap<_, _> = [exp("exp1", exp1_rows("conservation", &low))].into();
+        assert_eq!(find(&claims(&ClaimsFile::builtin(), &results), "Exp 1: conservation retains").verdict, Verdict::Weaker);
+    }
+
+    #[test]
+    fn a_one_seed_paper_value_carries_table_2s_spread_and_a_drawn_cell_the_draws() {
+        // Exp 3, one seed each side, systematic bias at σ = 0.2, measured over 30 draws: ours the
+        // mean over draws; the paper's one draw carries our draws' sd, and its one seed Table 2's
+        // sd for each condition at σ = 0.2 (conservation 1.0, baseline 1.1).
+        let sel = |c: &str, v: f64, draws: Option<(f64, f64)>| ResultRow {
+            noise: "systematic_bias".into(),
+            depth: Some(3),
+            draws: draws.map(|(mean, sd)| ecnp_core::results::Draws { count: 30, mean, sd }),
+            ..row(c, 42, 0.2, v)
+        };
+        let e3 = exp("exp3", vec![sel("conservation", 70.0, Some((75.0, 4.0))), sel("baseline", 40.0, Some((38.0, 8.0)))]);
+        let e1 = exp("exp1", [exp1_rows("baseline", &[34.0, 35.0, 36.0, 34.5, 35.5]), exp1_rows("conservation", &[76.0, 77.0, 78.0, 76.5, 77.5])].concat());
+        let results: BTreeMap<_, _> = [e3, e1].into();
+        let c = find(&claims(&ClaimsFile::builtin(), &results), "Exp 3: conservation − baseline on systematic").clone();
+        // Ours: the draws' means, 75 − 38 = +37.0 (draw 0 alone would say +30.0).
+        assert!(c.ours.starts_with("+37.0 pp ["), "{}", c.ours);
+        assert!(c.method.contains("the mean over 30 bias draws"), "{}", c.method);
+        assert!(
+            c.method.contains("Table 2's sd at σ = 0.2 for conservation (1.0) as proxy") && c.method.contains("one bias draw: our 30 draws' sd"),
+            "{}",
+            c.method
+        );
+        // ours − paper = 37.0 − 45.1 = −8.1, within the spread of one seed and one draw on the
+        // paper's side: not weaker, as one exact paper number would have made it.
+        assert!(c.versus.starts_with("-8.1 pp ["), "{}", c.versus);
+        assert_eq!(c.verdict, Verdict::Reproduced, "{c:?}");
+    }
+
+    #[test]
+    fn every_claim_in_words_has_its_own_margin_and_reason() {
+        let file = ClaimsFile::builtin();
+        for c in &file.claim {
+            let in_words = matches!(c.paper_says, PaperSays::NoEffect | PaperSays::Positive);
+            assert_eq!(c.margin.is_some(), in_words, "{}", c.text);
+            assert!(c.margin_reason.as_ref().is_none_or(|r| r.len() > 20), "{}", c.text);
+        }
+        // The no-effect margins are below the smallest effect the paper calls real (+4.8 pp).
+        assert!(file.claim.iter().filter(|c| c.paper_says == PaperSays::NoEffect && !c.text.starts_with("Exp 5")).all(|c| c.margin.unwrap() < 4.8));
+        // A margin without its reason, or on a level, is refused by the file's check.
+        let no_reason = BUILTIN.replacen("margin_reason = \"half the smallest", "# margin_reason = \"half the smallest", 1);
+        assert!(ClaimsFile::from_toml(&no_reason, "c.toml").unwrap_err().contains("needs `margin` (pp, > 0) and a one-line"));
     }
 
     #[test]
@@ -663,7 +963,8 @@ mod tests {
             let mut rows = vec![];
             for (i, seed) in [1u64, 2, 3].into_iter().enumerate() {
                 for (cond, base) in [("conservation_inference", 60.0 + gap), ("none", 60.0)] {
-                    let mut x = row(cond, seed, 4.0, base + i as f64);
+                    // Seed-to-seed spread 0.1 pp: narrow enough to rule in or out a 2 pp margin.
+                    let mut x = row(cond, seed, 4.0, base + 0.1 * i as f64);
                     x.noise = "gain".into();
                     x.clean_accuracy = 70.0;
                     rows.push(x);
@@ -685,7 +986,8 @@ mod tests {
         // Claims whose cells the result lacks are not judged on nothing.
         assert_eq!(find(&clear, "Exp 6: contrast shift, severity 5 (U's").verdict, Verdict::Inconclusive);
         // A direction claim cannot carry a paper value.
-        let bad = BUILTIN.replace("paper_says = \"positive\"\nbeyond = true", "paper_says = \"positive\"\npaper = 3.0\nbeyond = true");
+        let bad = BUILTIN.replacen("paper_says = \"positive\"\n", "paper_says = \"positive\"\npaper = 3.0\n", 1);
+        assert_ne!(bad, BUILTIN);
         assert!(ClaimsFile::from_toml(&bad, "c.toml").is_err());
     }
 
@@ -767,13 +1069,13 @@ mod tests {
         let both: BTreeMap<_, _> = [e3, exp("exp1", rows)].into();
         let all = claims(&file, &both);
         let c = find(&all, "Exp 3: conservation − baseline on adversarial");
-        assert_eq!(c.verdict, Verdict::Inconclusive);
-        assert!(c.method.starts_with("Welch, n = 1 seed; Exp 1's seed sd at σ = 0.2 (") && c.method.contains("12 df"), "{}", c.method);
+        assert_eq!(c.verdict, Verdict::Underpowered, "the interval holds zero and the paper's +4.8: {c:?}");
+        assert!(c.method.starts_with("ours: n = 1 seed; Exp 1's seed sd at σ = 0.2 (") && c.method.contains("12 df"), "{}", c.method);
         // Exp 1 itself: 5 seeds each, a t interval and Welch's.
         assert_eq!(find(&all, "Exp 1: conservation retains").verdict, Verdict::Reproduced);
         assert_eq!(find(&all, "Exp 1: conservation − baseline").verdict, Verdict::Reproduced);
         assert_eq!(find(&all, "Exp 1: the energy penalty retains less").verdict, Verdict::Reproduced);
-        assert!(find(&all, "Exp 1: the baseline retains").method.starts_with("t over n = 5 seeds"));
+        assert!(find(&all, "Exp 1: the baseline retains").method.starts_with("ours: t over n = 5 seeds"));
     }
 
     #[test]
@@ -818,17 +1120,22 @@ mod tests {
             b: None,
             noise: Some("gaussian".into()),
             beyond: false,
+            margin: (says == PaperSays::NoEffect).then_some(5.0),
+            margin_reason: (says == PaperSays::NoEffect).then(|| "test".into()),
         };
         let results: BTreeMap<_, _> = [("exp5".to_string(), AnyResult::Robot(r))].into();
         let judged = |says| claims(&ClaimsFile { rule: RULE, claim: vec![spec(says)] }, &results).remove(0);
         let effect = judged(PaperSays::Effect);
-        // Newcombe's interval is [−0.1, +18.2] pp: it holds zero but rules out the paper's −4.4,
-        // so the paper's (small, negative) effect is not reproduced. (The old rule said "does not
-        // hold" from the sign alone, with no interval.)
+        // Newcombe's interval is [−0.1, +18.2] pp: it holds zero and rules out the paper's −4.4
+        // taken as exact; but the paper's −4.4 is itself 73 vs 77 successes of 90, and with that
+        // spread counted ours − paper = +13.3 pp [−0.6, 27.2] (normal, both binomial) holds zero: the paper's effect can
+        // be neither ruled in nor out. (The rule before verdicts v2 said "not reproduced".)
         assert_eq!(effect.ours, "+8.9 pp [-0.1, 18.2]");
-        assert_eq!((effect.paper.as_str(), effect.verdict), ("-4.4 pp", Verdict::NotReproduced));
-        // Read as the paper's claim of neutrality (±5 pp), the same interval cannot tell.
-        assert_eq!(judged(PaperSays::NoEffect).verdict, Verdict::Inconclusive);
+        assert_eq!(effect.versus, "+13.3 pp [-0.6, 27.2]");
+        assert_eq!((effect.paper.as_str(), effect.verdict), ("-4.4 pp", Verdict::Inconclusive));
+        // Read as the paper's claim of neutrality (±5 pp), the same interval, 18 pp wide, cannot
+        // fit within the margin whatever its centre: underpowered.
+        assert_eq!(judged(PaperSays::NoEffect).verdict, Verdict::Underpowered);
     }
 
     #[test]

@@ -21,6 +21,7 @@ pub fn row(cond: &str, seed: u64, sigma: f64, retained: f64) -> ResultRow {
         accuracy: retained * 0.8,
         clean_accuracy: 80.0,
         retained,
+        draws: None,
     }
 }
 

@@ -69,7 +69,7 @@ const STYLE: &str = "body{font-family:'DejaVu Sans',sans-serif;max-width:1180px;
 table{border-collapse:collapse;margin:.5em 0 1.5em;font-size:13px}th,td{border:1px solid #ccc;padding:3px 8px;text-align:right}\
 th{background:#f3f3f3}td:first-child,th:first-child{text-align:left}figure{margin:1em 0}img{max-width:100%;border:1px solid #ddd}\
 .notes{font-size:12px;color:#555}.holds{background:#d5f5e3}.partly{background:#fdebd0}.does-not-hold{background:#f5b7b1}.not-run{background:#eee}\
-h2{border-bottom:2px solid #27ae60;padding-bottom:.2em;margin-top:2em}table.claims td,table.claims th{text-align:left}nav a{margin-right:1em}";
+h2{border-bottom:2px solid #27ae60;padding-bottom:.2em;margin-top:2em}dl.summary dt{font-weight:bold;margin-top:.6em}dl.summary dd{margin-left:1.5em}table.claims td,table.claims th{text-align:left}nav a{margin-right:1em}";
 
 /// The results the page shows in sections of their own (or in the fidelity comparisons).
 fn has_section(id: &str) -> bool {
@@ -91,7 +91,7 @@ pub fn build(runs: &crate::runs::Runs, out: &Path) -> R<PathBuf> {
         esc(&runs.describe()),
         if runs.presets().len() > 1 { "; each experiment is shown at the most faithful preset measured (paper before quick before smoke), and the claims are judged at each preset side by side" } else { "" }
     ));
-    body.push_str("<nav><a href=\"#claims\">Claims</a><a href=\"#exp1-3\">Exp 1–3</a><a href=\"#exp4\">Exp 4</a><a href=\"#exp5\">Exp 5</a><a href=\"#controls\">Controls</a><a href=\"#e0\">E0 sweep</a><a href=\"#theory\">Theory</a><a href=\"#fidelity\">Fidelity</a><a href=\"#beyond\">Beyond the paper</a></nav>\n");
+    body.push_str("<nav><a href=\"#summary\">Summary</a><a href=\"#claims\">Claims</a><a href=\"#exp1-3\">Exp 1–3</a><a href=\"#exp4\">Exp 4</a><a href=\"#exp5\">Exp 5</a><a href=\"#controls\">Controls</a><a href=\"#e0\">E0 sweep</a><a href=\"#theory\">Theory</a><a href=\"#fidelity\">Fidelity</a><a href=\"#beyond\">Beyond the paper</a></nav>\n");
     // Claims first: the page's summary, judged at each preset on that preset's results alone.
     let file = claims::ClaimsFile::builtin();
     let by = claims::claims_by_preset(&file, runs);
@@ -99,6 +99,8 @@ pub fn build(runs: &crate::runs::Runs, out: &Path) -> R<PathBuf> {
         by.iter().map(|(p, c)| (p.clone(), c.iter().filter(|x| x.beyond == beyond).cloned().collect())).collect()
     };
     let (cl, beyond) = (part(false), part(true));
+    body.push_str("<h2 id=\"summary\">Reproduction summary</h2>\n");
+    body.push_str(&crate::summary::html(&file, runs, esc));
     body.push_str("<h2 id=\"claims\">Claims</h2>\n");
     body.push_str(&claims_section(&cl));
     body.push_str("<h2 id=\"exp1-3\">Experiments 1–3: CNN+FC pipelines</h2>\n");
@@ -265,15 +267,17 @@ fn claims_section(by: &[(String, Vec<claims::Claim>)]) -> String {
 /// A claims table.
 fn claims_html(claims: &[claims::Claim]) -> String {
     let mut html = String::from(
-        "<table class=\"claims\"><thead><tr><th>source</th><th>claim</th><th>paper</th><th>ours [95% interval]</th><th>n, interval</th><th>preset</th><th>verdict</th></tr></thead><tbody>\n",
+        "<table class=\"claims\"><thead><tr><th>source</th><th>claim</th><th>paper</th><th>ours [95% interval]</th><th>ours − paper [95%]</th><th>power (±)</th><th>how each side's spread was had</th><th>preset</th><th>verdict</th></tr></thead><tbody>\n",
     );
     for c in claims {
         html.push_str(&format!(
-            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td class=\"{}\">{}</td></tr>\n",
+            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td class=\"{}\">{}</td></tr>\n",
             esc(&c.source),
             esc(&c.text),
             esc(&c.paper),
             esc(&c.ours),
+            esc(&c.versus),
+            esc(&c.power),
             esc(&c.method),
             esc(&c.preset),
             c.verdict.class(),

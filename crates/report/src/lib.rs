@@ -17,6 +17,7 @@ mod fixtures;
 pub mod html;
 pub mod plot;
 pub mod runs;
+pub mod summary;
 pub mod table;
 pub mod tables;
 pub mod theory;

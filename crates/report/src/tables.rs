@@ -311,6 +311,47 @@ pub fn noise_table(result: &ExperimentResult, sigma: f64) -> Table {
     Table { title: format!("{} — retained % at σ = {sigma}", result.title), notes: notes(result), header, rows }
 }
 
+/// The systematic-bias cells measured over several bias draws, beside the same model's Gaussian
+/// cell at the same σ: the draw the paper's definition makes (draw 0), the mean and SD over the
+/// draws, and whether the mean differs from the Gaussian cell (a t interval over the draws; the
+/// Gaussian cell is itself an average over every test image's own draw). None without draws.
+pub fn draws_table(result: &ExperimentResult) -> Option<Table> {
+    let drawn: Vec<&ResultRow> = result.rows.iter().filter(|r| r.draws.is_some() && !r.snr_matched).collect();
+    let k = drawn.first()?.draws?.count;
+    let header = ["condition", "model", "σ", "Gaussian", "bias, draw 0 (the paper's one)", &format!("bias, mean ± sd over {k} draws"), "mean − Gaussian [95%]"]
+        .map(String::from)
+        .to_vec();
+    let mut rows = vec![];
+    for r in drawn {
+        let d = r.draws?;
+        let gauss = result.rows.iter().find(|g| g.model_key == r.model_key && g.noise == "gaussian" && g.sigma == r.sigma && !g.snr_matched);
+        let (gauss_text, diff) = match gauss {
+            Some(g) => {
+                let half = ecnp_core::stats::t975((d.count - 1) as f64) * d.sd / (d.count as f64).sqrt();
+                let gap = d.mean - g.retained;
+                (format!("{:.1}", g.retained), format!("{gap:+.1} [{:.1}, {:.1}]", gap - half, gap + half))
+            }
+            None => ("–".into(), "–".into()),
+        };
+        let short_key: String = r.model_key.chars().take(8).collect();
+        rows.push(vec![
+            r.condition.clone(),
+            short_key,
+            sigma_key(r.sigma),
+            gauss_text,
+            format!("{:.1}", r.retained),
+            format!("{:.1} ± {:.1}", d.mean, d.sd),
+            diff,
+        ]);
+    }
+    Some(Table {
+        title: format!("{} — systematic bias over {k} independent bias vectors per cell, beside the Gaussian cell, retained %", result.title),
+        notes: notes(result),
+        header,
+        rows,
+    })
+}
+
 /// The part of a result for one ResNet normalisation (rows and paper values).
 pub fn for_norm(result: &ExperimentResult, norm: &str) -> ExperimentResult {
     let mut r = result.clone();
@@ -574,6 +615,7 @@ pub fn tables_for(result: &ExperimentResult) -> Vec<Table> {
     let mut v: Vec<Table> = snr_focus_table(result, 0.2).into_iter().collect();
     v.extend(main);
     v.push(grid_table(result));
+    v.extend(draws_table(result));
     v.extend(snr_scale_table(result));
     v
 }
@@ -690,7 +732,10 @@ pub fn selected_tables(runs: &crate::runs::Runs, only: Option<&[String]>) -> Vec
         v.extend(comparison_tables(runs));
     }
     if wants(CLAIMS) {
-        v.extend(crate::claims::claims_tables(&crate::claims::ClaimsFile::builtin(), runs));
+        let file = crate::claims::ClaimsFile::builtin();
+        // The reproduction summary heads the claims.
+        v.push(crate::summary::table(&file, runs));
+        v.extend(crate::claims::claims_tables(&file, runs));
     }
     v
 }

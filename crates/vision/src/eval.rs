@@ -64,6 +64,16 @@ impl Cell {
         let snr = if self.snr_matched { "/snr" } else { "" };
         format!("{model_key}/{}/{}/{}{snr}", self.noise.name(), self.sigma, self.boundaries.name())
     }
+
+    /// The label of the cell's `k`-th draw of its random quantity (a systematic bias vector):
+    /// draw 0 is the cell itself, [`Cell::label`]; draw k ≥ 1 adds `/draw<k>`, which seeds an
+    /// independent draw and keys its cached result.
+    pub fn draw_label(&self, model_key: &str, k: usize) -> String {
+        match k {
+            0 => self.label(model_key),
+            k => format!("{}/draw{k}", self.label(model_key)),
+        }
+    }
 }
 
 /// The noise-independent front of every test batch, computed once.
@@ -212,7 +222,12 @@ pub fn boundary_rms(net: &dyn BoundaryNet, condition: &Condition, front: &Front)
 
 /// Seed of a cell's noise for a model.
 pub fn cell_seed(model_seed: u64, model_key: &str, cell: &Cell) -> u64 {
-    derive_seed(model_seed, &cell.label(model_key))
+    draw_seed(model_seed, model_key, cell, 0)
+}
+
+/// Seed of a cell's `k`-th draw for a model ([`Cell::draw_label`]; draw 0 is [`cell_seed`]).
+pub fn draw_seed(model_seed: u64, model_key: &str, cell: &Cell, k: usize) -> u64 {
+    derive_seed(model_seed, &cell.draw_label(model_key, k))
 }
 
 #[cfg(test)]

@@ -121,6 +121,12 @@ pub struct EvalGrid {
     /// per-dimension RMS there, so every condition faces the same signal-to-noise ratio.
     #[serde(default = "default_snr")]
     pub snr_matched: Vec<bool>,
+    /// The systematic bias is one vector drawn per evaluation, so a cell of it is one random
+    /// draw: with this set, every systematic-bias cell (σ > 0) is evaluated with this many
+    /// independent vectors on the same model (draw 0 is the cell's own, the paper's definition),
+    /// and its row reports their mean and spread. Absent: the one draw.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bias_draws: Option<usize>,
 }
 
 fn default_snr() -> Vec<bool> {
@@ -146,6 +152,17 @@ pub struct PresetSpec {
     /// Epochs per normalisation (ResNet), instead of the protocol's.
     #[serde(default)]
     pub epochs_by_norm: BTreeMap<Norm, usize>,
+}
+
+impl EvalGrid {
+    /// How many draws `cell` is evaluated with: [`EvalGrid::bias_draws`] for a systematic-bias
+    /// cell with noise, else 1.
+    pub fn draws_of(&self, cell: &Cell) -> usize {
+        match self.bias_draws {
+            Some(k) if cell.noise == NoiseKind::SystematicBias && cell.sigma > 0.0 => k,
+            _ => 1,
+        }
+    }
 }
 
 /// One experiment file.
@@ -249,6 +266,14 @@ impl ExperimentSpec {
             Some(0) => bad(format!("{key} must be at least 1, got 0")),
             _ => Ok(()),
         };
+        if let Some(k) = self.eval.bias_draws {
+            if k < 2 {
+                return bad(format!("eval.bias_draws must be at least 2 (draw 0 is the cell's own), got {k}"));
+            }
+            if !self.eval.noise.contains(&NoiseKind::SystematicBias) {
+                return bad("eval.bias_draws is set, but eval.noise has no systematic_bias cell to draw again".into());
+            }
+        }
         for (name, p) in &self.presets {
             count(&format!("presets.{name}.epochs"), p.epochs)?;
             count(&format!("presets.{name}.train_per_class"), p.train_per_class)?;
@@ -551,5 +576,28 @@ mod tests {
         let text = builtin.replace("batch_size = 256", "batch_size = 256\nbogus = 1");
         let err = ExperimentSpec::from_toml(&text, "x.toml").unwrap_err().to_string();
         assert!(err.contains("unknown field `bogus`"), "{err}");
+        // Bias draws need a systematic-bias cell and at least two draws.
+        let text = builtin.replace("boundaries = \"first\"", "boundaries = \"first\"\nbias_draws = 30");
+        let err = ExperimentSpec::from_toml(&text, "x.toml").unwrap_err().to_string();
+        assert!(err.contains("eval.bias_draws is set, but eval.noise has no systematic_bias cell"), "{err}");
+        let exp3 = ecnp_core::registry::find("exp3").unwrap().builtin.unwrap();
+        let err = ExperimentSpec::from_toml(&exp3.replace("bias_draws = 30", "bias_draws = 1"), "x.toml").unwrap_err().to_string();
+        assert!(err.contains("eval.bias_draws must be at least 2"), "{err}");
+    }
+
+    #[test]
+    fn only_systematic_bias_cells_are_drawn_again() {
+        let spec = ExperimentSpec::from_toml(ecnp_core::registry::find("exp3").unwrap().builtin.unwrap(), "exp3").unwrap();
+        let cell = |noise, sigma| Cell { noise, sigma, boundaries: Boundaries::First, snr_matched: false };
+        assert_eq!(spec.eval.draws_of(&cell(NoiseKind::SystematicBias, 0.2)), 30);
+        assert_eq!(spec.eval.draws_of(&cell(NoiseKind::SystematicBias, 0.0)), 1, "σ = 0 draws nothing");
+        assert_eq!(spec.eval.draws_of(&cell(NoiseKind::Gaussian, 0.2)), 1);
+        // Draw 0 is the cell itself (its label and seed unchanged); the others are new labels.
+        let c = cell(NoiseKind::SystematicBias, 0.2);
+        assert_eq!(c.draw_label("k", 0), c.label("k"));
+        assert_eq!(c.draw_label("k", 7), format!("{}/draw7", c.label("k")));
+        assert_eq!(crate::eval::draw_seed(42, "k", &c, 0), crate::eval::cell_seed(42, "k", &c));
+        let seeds: std::collections::BTreeSet<u64> = (0..30).map(|k| crate::eval::draw_seed(42, "k", &c, k)).collect();
+        assert_eq!(seeds.len(), 30);
     }
 }

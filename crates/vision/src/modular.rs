@@ -692,6 +692,7 @@ fn seed_rows(ctx: &mut Context<'_>, r: &ModularResolved, s: &SeedModels, test: &
                 accuracy: acc,
                 clean_accuracy: clean_acc,
                 retained: if clean_acc > 0.0 { 100.0 * acc / clean_acc } else { 0.0 },
+                draws: None,
             });
         }
         ctx.say(&format!(

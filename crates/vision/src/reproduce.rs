@@ -353,8 +353,10 @@ fn model_and_cells(ctx: &mut Context<'_>, r: &Resolved, job: &ModelJob, test: &T
     }
     let (meta, net) = ensure_model(ctx, job, r.preset.name(), (&test.images, &test.labels), tag)?;
     let mut done = EvalCache::read(&ctx.out, &meta.key);
-    let label = |c: &Cell| format!("{}/{}", c.label(&meta.key), test.tag);
-    let missing: Vec<&Cell> = r.cells.iter().filter(|c| !done.accuracy.contains_key(&label(c))).collect();
+    // Every draw of every cell (one per cell, several for a systematic bias with bias_draws).
+    let label = |c: &Cell, k: usize| format!("{}/{}", c.draw_label(&meta.key, k), test.tag);
+    let missing: Vec<(&Cell, usize)> =
+        r.cells.iter().flat_map(|c| (0..r.spec.eval.draws_of(c)).map(move |k| (c, k))).filter(|(c, k)| !done.accuracy.contains_key(&label(c, *k))).collect();
     // Every model's clean boundary RMS is measured once and kept beside its accuracies: the
     // result records it, and SNR-matched cells scale σ at each boundary by it.
     let need_rms = !done.boundary_rms.contains_key(&test.tag);
@@ -367,10 +369,10 @@ fn model_and_cells(ctx: &mut Context<'_>, r: &Resolved, job: &ModelJob, test: &T
         }
         let rms = &done.boundary_rms[&test.tag];
         let mut measured = vec![];
-        for c in &missing {
-            let seed = eval::cell_seed(job.config.seed, &meta.key, c);
+        for (c, k) in &missing {
+            let seed = eval::draw_seed(job.config.seed, &meta.key, c, *k);
             let scale = c.snr_matched.then_some(rms.as_slice());
-            measured.push((label(c), eval::accuracy(net.as_ref(), &job.config.condition, &front, c, scale, seed)?));
+            measured.push((label(c, *k), eval::accuracy(net.as_ref(), &job.config.condition, &front, c, scale, seed)?));
         }
         done.accuracy.extend(measured);
         done.write(&ctx.out, &meta.key)?;
@@ -430,7 +432,8 @@ fn is_whole(ctx: &Context<'_>, r: &Resolved, job: &ModelJob, test: &TestSet) -> 
         return false;
     }
     let done = EvalCache::read(&ctx.out, &key);
-    done.boundary_rms.contains_key(&test.tag) && r.cells.iter().all(|c| done.accuracy.contains_key(&format!("{}/{}", c.label(&key), test.tag)))
+    done.boundary_rms.contains_key(&test.tag)
+        && r.cells.iter().all(|c| (0..r.spec.eval.draws_of(c)).all(|k| done.accuracy.contains_key(&format!("{}/{}", c.draw_label(&key, k), test.tag))))
 }
 
 /// Run a resolved experiment and write its result files; returns the result.
@@ -452,15 +455,22 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
         let _lock = lock_model(ctx, &job.config.key(), &tag)?;
         let (meta, done) = model_and_cells(ctx, r, job, &test, &tag)?;
         parameters.insert(meta.key.clone(), job.config.arch.parameters());
-        let label = |c: &Cell| format!("{}/{}", c.label(&meta.key), test.tag);
+        let label = |c: &Cell, k: usize| format!("{}/{}", c.draw_label(&meta.key, k), test.tag);
         let rms = done.boundary_rms[&test.tag].clone();
         boundary_rms.insert(meta.key.clone(), rms.clone());
         for c in &r.cells {
             let clean_cell = Cell { sigma: 0.0, ..(*c).clone() };
-            let clean = done.accuracy[&label(&clean_cell)];
-            let acc = done.accuracy[&label(c)];
+            let clean = done.accuracy[&label(&clean_cell, 0)];
+            let acc = done.accuracy[&label(c, 0)];
             let scale = c.snr_matched.then(|| rms.clone());
-            rows.push(row(job, &meta, c, acc, clean, scale));
+            let mut row = row(job, &meta, c, acc, clean, scale);
+            let k = r.spec.eval.draws_of(c);
+            if k > 1 {
+                let retained: Vec<f64> = (0..k).map(|i| if clean > 0.0 { 100.0 * done.accuracy[&label(c, i)] / clean } else { 0.0 }).collect();
+                row.draws =
+                    Some(ecnp_core::results::Draws { count: k, mean: ecnp_core::stats::mean(&retained)?, sd: ecnp_core::stats::sample_std(&retained)? });
+            }
+            rows.push(row);
         }
     }
     let first = r.models.first().map(|m| &m.config);
@@ -512,6 +522,7 @@ fn row(job: &ModelJob, meta: &ModelMeta, c: &Cell, acc: f64, clean: f64, snr_sca
         accuracy: acc,
         clean_accuracy: clean,
         retained: if clean > 0.0 { 100.0 * acc / clean } else { 0.0 },
+        draws: None,
     }
 }
 

@@ -373,6 +373,7 @@ pub fn sweep(
                         accuracy: v,
                         clean_accuracy: c,
                         retained,
+                        draws: None,
                     });
                 }
             }
