@@ -141,7 +141,7 @@ pub fn lines(file: &ClaimsFile, runs: &Runs) -> Vec<Line> {
             if changed.is_empty() {
                 String::new()
             } else {
-                format!("; the paper's protocol changed where this machine could not afford it: {}", changed.join("; "))
+                format!("; paper-preset results that change its protocol: {}", changed.join("; "))
             },
             if underpowered.is_empty() {
                 String::new()
@@ -153,13 +153,13 @@ pub fn lines(file: &ClaimsFile, runs: &Runs) -> Vec<Line> {
     out
 }
 
-/// The summary as a two-column table, to head the claims documents.
+/// The summary as a table of notes (one per line, no columns), to head the claims documents.
 pub fn table(file: &ClaimsFile, runs: &Runs) -> Table {
     Table {
         title: "Reproduction summary (computed from the results; in the form of the ML Reproducibility Challenge)".into(),
-        notes: vec![],
-        header: vec!["".into(), "".into()],
-        rows: lines(file, runs).into_iter().map(|(h, t)| vec![h, t]).collect(),
+        notes: lines(file, runs).into_iter().map(|(h, t)| format!("**{h}**: {t}")).collect(),
+        header: vec![],
+        rows: vec![],
     }
 }
 
@@ -200,7 +200,8 @@ mod tests {
         // Only the quick preset measured: the paper's is missing for every experiment, and says so.
         assert_eq!(l["What could not be run here, and why"], "no result at the paper preset for: any experiment (only the quick preset was measured)");
         let t = table(&file, &runs);
-        assert_eq!(t.rows.len(), l.len());
+        assert_eq!(t.notes.len(), l.len());
+        assert!(t.notes[0].starts_with("**Scope**: ") && !t.to_markdown().contains('|'), "a list, not a table");
         assert!(html(&file, &runs, |s| s.to_string()).starts_with("<dl class=\"summary\">\n<dt>Scope</dt>"));
     }
 }

@@ -26,14 +26,21 @@ impl Table {
         b
     }
 
+    /// Whether it has columns (a table of notes only, such as a summary, has none).
+    fn has_grid(&self) -> bool {
+        !self.header.is_empty() || !self.rows.is_empty()
+    }
+
     /// Terminal text.
     pub fn to_text(&self) -> String {
         let mut s = format!("{}\n", self.title);
         for n in &self.notes {
             s.push_str(&format!("  {n}\n"));
         }
-        s.push_str(&self.grid().build().with(Style::sharp()).to_string());
-        s.push('\n');
+        if self.has_grid() {
+            s.push_str(&self.grid().build().with(Style::sharp()).to_string());
+            s.push('\n');
+        }
         s
     }
 
@@ -46,8 +53,10 @@ impl Table {
         if !self.notes.is_empty() {
             s.push('\n');
         }
-        s.push_str(&self.grid().build().with(Style::markdown()).to_string());
-        s.push_str("\n\n");
+        if self.has_grid() {
+            s.push_str(&self.grid().build().with(Style::markdown()).to_string());
+            s.push_str("\n\n");
+        }
         s
     }
 }
