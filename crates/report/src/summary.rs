@@ -138,11 +138,7 @@ pub fn lines(file: &ClaimsFile, runs: &Runs) -> Vec<Line> {
         "What could not be run here, and why".into(),
         format!(
             "no result at the paper preset for: {not_at_paper}{}{}",
-            if changed.is_empty() {
-                String::new()
-            } else {
-                format!("; paper-preset results that change its protocol: {}", changed.join("; "))
-            },
+            if changed.is_empty() { String::new() } else { format!("; paper-preset results that change its protocol: {}", changed.join("; ")) },
             if underpowered.is_empty() {
                 String::new()
             } else {
