@@ -12,6 +12,7 @@ fn row(cond: &str, seed: u64, sigma: f64, retained: f64) -> ResultRow {
         arch: "pipeline".into(),
         depth: Some(2),
         norm: None,
+        width: None,
         condition: cond.into(),
         e0: (cond == "conservation").then_some(64.0),
         penalty_reduction: None,

@@ -54,10 +54,10 @@ macro_rules! experiment {
 use Engine::{Modular, Robot, Theory, Vision};
 
 /// Every experiment, in the order `reproduce all` runs them: the paper's five, the controls and the
-/// E0 sweep, then the fidelity studies (the init before/after, the penalty's reduction, the
-/// schedule, §5.2's V2, Exp 5's grasp attempts), Experiment 6 (beyond the paper), then the theory
-/// on the trained models.
-pub const REGISTRY: [Experiment; 15] = [
+/// E0 sweep, then the fidelity studies (the init before/after, the penalty's reduction, Exp 4 by
+/// width, the schedule, §5.2's V2, Exp 5's grasp attempts), Experiment 6 (beyond the paper), then
+/// the theory on the trained models.
+pub const REGISTRY: [Experiment; 16] = [
     experiment!("exp1", Vision, "exp1.toml"),
     experiment!("exp2", Vision, "exp2.toml"),
     experiment!("exp3", Vision, "exp3.toml"),
@@ -68,6 +68,7 @@ pub const REGISTRY: [Experiment; 15] = [
     experiment!("init_tch", Vision, "init_tch.toml"),
     experiment!("penalty", Vision, "penalty.toml"),
     experiment!("penalty_resnet", Vision, "penalty_resnet.toml"),
+    experiment!("exp4_width", Vision, "exp4_width.toml"),
     experiment!("schedule", Vision, "schedule.toml"),
     experiment!("v2", Vision, "v2.toml"),
     experiment!("exp5_attempts", Robot { max_attempts: &[1, 3] }, "exp5.toml"),

@@ -108,6 +108,8 @@ pub enum TableKind {
     Seam,
     /// `ecnp seam eval` on someone's two modules: guards × σ per noise kind, no paper values.
     SeamEval,
+    /// ResNet-18 at several widths: the conservation − baseline gap by width, per normalisation.
+    Width,
 }
 
 /// One measured cell: a trained model evaluated under one noise setting.
@@ -123,6 +125,10 @@ pub struct ResultRow {
     /// ResNet normalisation (`bn` / `none`), where it applies.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub norm: Option<String>,
+    /// ResNet-18's channel multiplier, in a width study's rows (absent elsewhere: the result's
+    /// preset changes say the one width).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub width: Option<f64>,
     /// Condition name.
     pub condition: String,
     /// Energy budget of the condition where it has one.
@@ -326,6 +332,7 @@ mod tests {
             arch: "pipeline".into(),
             depth: Some(2),
             norm: None,
+            width: None,
             condition: "baseline".into(),
             e0: None,
             penalty_reduction: None,

@@ -9,6 +9,7 @@ pub fn row(cond: &str, seed: u64, sigma: f64, retained: f64) -> ResultRow {
         arch: "pipeline".into(),
         depth: Some(2),
         norm: None,
+        width: None,
         condition: cond.into(),
         e0: None,
         penalty_reduction: None,

@@ -352,6 +352,53 @@ pub fn draws_table(result: &ExperimentResult) -> Option<Table> {
     })
 }
 
+/// A width study's layout: per normalisation, one row per width with each condition's clean
+/// accuracy and retained % at each σ of `sigmas`, and the conservation − baseline gap there (the
+/// paper's gap, at its full width, in the title's notes). One seed: no intervals.
+pub fn width_tables(result: &ExperimentResult, sigmas: &[f64]) -> Vec<Table> {
+    let mut out = vec![];
+    for norm in distinct(&result.rows, |r| r.norm.clone()).into_iter().flatten() {
+        let rows: Vec<&ResultRow> = result.rows.iter().filter(|r| r.norm.as_deref() == Some(norm.as_str()) && !r.snr_matched).collect();
+        let widths = distinct_sorted(rows.iter().filter_map(|r| r.width));
+        let conditions = distinct_values(rows.iter().map(|r| r.condition.clone()));
+        let at = |w: f64, c: &str, s: f64| -> Option<&ResultRow> { rows.iter().copied().find(|r| r.width == Some(w) && r.condition == c && r.sigma == s) };
+        let mut header = vec!["width".to_string()];
+        header.extend(conditions.iter().map(|c| format!("clean acc % {c}")));
+        for s in sigmas {
+            header.extend(conditions.iter().map(|c| format!("σ={s} {c}")));
+            header.push(format!("σ={s} cons − base (pp)"));
+        }
+        let mut lines = vec![];
+        for w in widths {
+            let mut line = vec![format!("×{w}")];
+            line.extend(conditions.iter().map(|c| at(w, c, 0.0).map_or("–".into(), |r| format!("{:.2}", r.clean_accuracy))));
+            for s in sigmas {
+                line.extend(conditions.iter().map(|c| at(w, c, *s).map_or("–".into(), |r| format!("{:.1}", r.retained))));
+                line.push(match (at(w, CONSERVATION, *s), at(w, BASELINE, *s)) {
+                    (Some(c), Some(b)) => format!("{:+.1}", c.retained - b.retained),
+                    _ => "–".into(),
+                });
+            }
+            lines.push(line);
+        }
+        let paper: Vec<String> = sigmas
+            .iter()
+            .filter_map(|s| {
+                let p =
+                    |c: &str| result.paper.iter().find(|p| p.condition == c && p.norm.as_deref() == Some(norm.as_str()) && p.sigma == *s).map(|p| p.retained);
+                p(CONSERVATION).zip(p(BASELINE)).map(|(c, b)| format!("{:+.1} pp at σ = {s}", c - b))
+            })
+            .collect();
+        let mut notes = notes(result);
+        if !paper.is_empty() {
+            notes.push(format!("the paper's conservation − baseline at full width: {}", paper.join(", ")));
+        }
+        let label = if norm == "bn" { "with BatchNorm" } else { "without BatchNorm" };
+        out.push(Table { title: format!("{} — {label} — retained % by width", result.title), notes, header, rows: lines });
+    }
+    out
+}
+
 /// The part of a result for one ResNet normalisation (rows and paper values).
 pub fn for_norm(result: &ExperimentResult, norm: &str) -> ExperimentResult {
     let mut r = result.clone();
@@ -610,6 +657,7 @@ pub fn tables_for(result: &ExperimentResult) -> Vec<Table> {
         TableKind::Depth => vec![depth_table(result, &[0.1, 0.2])],
         TableKind::Noise => vec![noise_table(result, 0.2)],
         TableKind::Resnet => resnet_tables(result),
+        TableKind::Width => width_tables(result, &[0.2, 0.5]),
         TableKind::Seam | TableKind::SeamEval => unreachable!("returned above"),
     };
     let mut v: Vec<Table> = snr_focus_table(result, 0.2).into_iter().collect();
@@ -747,6 +795,24 @@ pub const CLAIMS: &str = "claims";
 mod tests {
     use super::*;
     use crate::fixtures::{result, row};
+
+    #[test]
+    fn the_width_table_gives_the_gap_by_width() {
+        let mut rows = vec![];
+        for (w, base, cons) in [(0.5, 80.0, 95.0), (0.125, 60.0, 70.0)] {
+            for (c, v) in [("baseline", base), ("conservation", cons)] {
+                for (sigma, r) in [(0.0, 100.0), (0.2, v)] {
+                    rows.push(ResultRow { norm: Some("none".into()), width: Some(w), clean_accuracy: 50.0, ..row(c, 42, sigma, r) });
+                }
+            }
+        }
+        let t = &width_tables(&result(rows), &[0.2])[0];
+        assert_eq!(t.header, ["width", "clean acc % baseline", "clean acc % conservation", "σ=0.2 baseline", "σ=0.2 conservation", "σ=0.2 cons − base (pp)"]);
+        // Smallest width first, the gap conservation − baseline.
+        assert_eq!(t.rows[0], ["×0.125", "50.00", "50.00", "60.0", "70.0", "+10.0"]);
+        assert_eq!(t.rows[1][5], "+15.0");
+        assert!(t.title.ends_with("without BatchNorm — retained % by width"));
+    }
 
     #[test]
     fn distinct_sorted_keeps_one_of_each_number_smallest_first() {

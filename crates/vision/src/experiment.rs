@@ -36,6 +36,10 @@ pub struct ModelGrid {
     /// ResNet channel multiplier.
     #[serde(default = "default_width")]
     pub width: f64,
+    /// Several ResNet channel multipliers, a full grid at each (a width study; its rows carry
+    /// their width). Empty: `width` alone. A preset or `--width` cannot change them.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub widths: Vec<f64>,
     /// Hidden width of the blocks' learned gates, for the gated conditions (`conservation_v2`,
     /// `bigger_baseline`); the other conditions of the grid keep the plain pipeline.
     #[serde(default)]
@@ -208,7 +212,8 @@ pub struct ModelJob {
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum GridPoint {
     Depth(usize),
-    Norm(Norm),
+    /// A ResNet normalisation at a width.
+    Norm(Norm, f64),
 }
 
 /// An experiment under a preset: exactly what will run.
@@ -266,6 +271,14 @@ impl ExperimentSpec {
             Some(0) => bad(format!("{key} must be at least 1, got 0")),
             _ => Ok(()),
         };
+        if !self.model.widths.is_empty() {
+            if self.model.arch != ArchKind::Resnet18 || self.model.widths.iter().any(|w| !(w.is_finite() && *w > 0.0)) {
+                return bad("model.widths: a ResNet-18 grid's channel multipliers, each finite and > 0".into());
+            }
+            if self.presets.values().any(|p| p.width.is_some()) {
+                return bad("model.widths sets the widths: a preset may not set width too".into());
+            }
+        }
         if let Some(k) = self.eval.bias_draws {
             if k < 2 {
                 return bad(format!("eval.bias_draws must be at least 2 (draw 0 is the cell's own), got {k}"));
@@ -346,23 +359,27 @@ impl ExperimentSpec {
         }
         let picked = preset.pick(&self.presets, &self.name)?;
         let p = &PresetSpec { width: overrides.width.or(picked.width), ..picked.clone() };
+        if overrides.width.is_some() && !self.model.widths.is_empty() {
+            return Err(VisionError::Config(format!("--width: experiment {} is a width study (model.widths sets its widths)", self.name)));
+        }
         let width_overridden = overrides.width.is_some() && self.model.arch == ArchKind::Resnet18;
         let t = &self.train;
         let mut changes = vec![];
-        let points: Vec<GridPoint> = match self.model.arch {
-            ArchKind::Resnet18 => self.model.norms.iter().map(|n| GridPoint::Norm(*n)).collect(),
-            // Refused by `check`: no spec of this kind exists.
-            ArchKind::Downstream => vec![],
-            ArchKind::Pipeline => self.model.depths.iter().map(|d| GridPoint::Depth(*d)).collect(),
-        };
         let width = p.width.unwrap_or(self.model.width);
         if width != self.model.width {
             changes.push(format!("ResNet width ×{} → ×{width} (channels {:?})", self.model.width, ResnetConfig { norm: Norm::Bn, width }.widths()));
         }
+        let widths = if self.model.widths.is_empty() { vec![width] } else { self.model.widths.clone() };
+        let points: Vec<GridPoint> = match self.model.arch {
+            ArchKind::Resnet18 => self.model.norms.iter().flat_map(|n| widths.iter().map(move |w| GridPoint::Norm(*n, *w))).collect(),
+            // Refused by `check`: no spec of this kind exists.
+            ArchKind::Downstream => vec![],
+            ArchKind::Pipeline => self.model.depths.iter().map(|d| GridPoint::Depth(*d)).collect(),
+        };
         let mut models = vec![];
         for &point in &points {
             let norm = match point {
-                GridPoint::Norm(n) => Some(n),
+                GridPoint::Norm(n, _) => Some(n),
                 GridPoint::Depth(_) => None,
             };
             let over = norm.and_then(|k| t.by_norm.get(&k)).cloned().unwrap_or_default();
@@ -377,7 +394,7 @@ impl ExperimentSpec {
             }
             let (arch, depth) = match point {
                 GridPoint::Depth(depth) => (Arch::Pipeline(PipelineConfig { depth, d: self.model.d, gate_hidden: None }), Some(depth)),
-                GridPoint::Norm(norm) => (Arch::Resnet18(ResnetConfig { norm, width }), None),
+                GridPoint::Norm(norm, width) => (Arch::Resnet18(ResnetConfig { norm, width }), None),
             };
             for &kind in &t.conditions {
                 // Conditions without E0 are trained once, not once per swept E0; likewise only the
@@ -512,6 +529,34 @@ mod tests {
     }
 
     #[test]
+    fn the_width_study_is_a_grid_of_widths_that_nothing_else_changes() {
+        let spec = load("exp4_width", None).unwrap();
+        let q = spec.resolve(Preset::Quick, "fp").unwrap();
+        let widths: Vec<f64> = q
+            .models
+            .iter()
+            .map(|m| match m.config.arch {
+                Arch::Resnet18(r) => r.width,
+                _ => unreachable!(),
+            })
+            .collect();
+        assert_eq!(q.models.len(), 2 * 3 * 2, "two norms × three widths × baseline and conservation");
+        assert_eq!(widths.iter().filter(|w| **w == 0.5).count(), 4);
+        assert!(!q.changes.iter().any(|c| c.starts_with("ResNet width")), "its widths are its own, not a preset's change: {:?}", q.changes);
+        let err = spec.resolve_with(Preset::Quick, "fp", Overrides { width: Some(0.25) }).unwrap_err().to_string();
+        assert_eq!(err, "--width: experiment exp4_width is a width study (model.widths sets its widths)");
+        let text = ecnp_core::registry::find("exp4_width").unwrap().builtin.unwrap().replace("[presets.quick]", "[presets.quick]\nwidth = 0.5");
+        let err = ExperimentSpec::from_toml(&text, "w.toml").unwrap_err().to_string();
+        assert!(err.contains("model.widths sets the widths: a preset may not set width too"), "{err}");
+        // --width on Exp 4 itself is a preset change, and keys the result apart from Exp 4's own.
+        let e4 = load("exp4", None).unwrap();
+        let (plain, wide) = (e4.resolve(Preset::Paper, "fp").unwrap(), e4.resolve_with(Preset::Paper, "fp", Overrides { width: Some(0.25) }).unwrap());
+        assert!(wide.changes.iter().any(|c| c.starts_with("ResNet width ×1 → ×0.25")), "{:?}", wide.changes);
+        assert_ne!(plain.result_key, wide.result_key);
+        assert_eq!(plain.result_key, crate::reproduce::spec_key(&e4), "without an override the key is the spec's, as before");
+    }
+
+    #[test]
     fn fidelity_studies_share_their_reference_models() {
         // Each fidelity study adds only the models that differ from the experiment it varies.
         let keys =
@@ -523,6 +568,7 @@ mod tests {
         assert_eq!(new("schedule", &e1), 3, "three per-step models at seed 42");
         assert_eq!(new("init_tch", &e1), 15, "every model again under tch's init");
         assert_eq!(new("v2", &e1), 10, "V2 and BiggerBaseline × 5 seeds");
+        assert_eq!(new("exp4_width", &e4), 8, "the two pairs at widths 0.125 and 0.5; at 0.25 they are Exp 4's");
         // The studies cite the paper's values of the experiment they vary, for their conditions.
         let (penalty, exp1) = (load("penalty", None).unwrap(), load("exp1", None).unwrap());
         assert_eq!(penalty.paper.len(), 2 * 6 + 2, "Table 2's baseline and penalty rows, Table 1's two counts");

@@ -680,6 +680,7 @@ fn seed_rows(ctx: &mut Context<'_>, r: &ModularResolved, s: &SeedModels, test: &
                 arch: job.config.arch.kind().name().into(),
                 depth: job.depth,
                 norm: None,
+                width: None,
                 condition: seam.name().into(),
                 e0,
                 penalty_reduction: None,

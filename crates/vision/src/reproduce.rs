@@ -464,6 +464,10 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
             let acc = done.accuracy[&label(c, 0)];
             let scale = c.snr_matched.then(|| rms.clone());
             let mut row = row(job, &meta, c, acc, clean, scale);
+            // A width study's rows say their width (its grid has several).
+            if let (false, Arch::Resnet18(resnet)) = (r.spec.model.widths.is_empty(), job.config.arch) {
+                row.width = Some(resnet.width);
+            }
             let k = r.spec.eval.draws_of(c);
             if k > 1 {
                 let retained: Vec<f64> = (0..k).map(|i| if clean > 0.0 { 100.0 * done.accuracy[&label(c, i)] / clean } else { 0.0 }).collect();
@@ -510,6 +514,7 @@ fn row(job: &ModelJob, meta: &ModelMeta, c: &Cell, acc: f64, clean: f64, snr_sca
         arch: job.config.arch.kind().name().into(),
         depth: job.depth,
         norm,
+        width: None,
         condition: job.config.condition.result_name().into(),
         e0: job.config.condition.e0(),
         penalty_reduction: job.config.condition.penalty().map(|(_, r)| r.name().to_string()),

@@ -361,6 +361,7 @@ pub fn sweep(
                         arch: "torchscript".into(),
                         depth: None,
                         norm: None,
+                        width: None,
                         condition: guard_kind.name().into(),
                         e0: matches!(guard, SeamGuard::Conservation { .. }).then_some(calibration.mean_energy),
                         penalty_reduction: None,

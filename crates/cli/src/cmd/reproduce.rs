@@ -14,7 +14,7 @@ use super::common::{Console, RunArgs};
 #[derive(Args)]
 pub struct SelectionArgs {
     /// Experiment: an id of the registry (exp1 … exp5, controls, e0, init_tch, penalty,
-    /// penalty_resnet, schedule, v2, exp5_attempts, exp6, theory), a comma-separated list of them, or all
+    /// penalty_resnet, exp4_width, schedule, v2, exp5_attempts, exp6, theory), a comma-separated list of them, or all
     /// (everything, then the report).
     pub experiment: String,
     /// smoke (tests), quick (a laptop), paper (the exact protocol).
