@@ -23,6 +23,7 @@ pub mod results;
 pub mod rng;
 pub mod seam;
 pub mod stats;
+pub mod tolerance;
 
 pub use condition::ConditionKind;
 pub use energy::{ENERGY_FLOOR, Scalar};

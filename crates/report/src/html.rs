@@ -75,6 +75,7 @@ h2{border-bottom:2px solid #27ae60;padding-bottom:.2em;margin-top:2em}dl.summary
 fn has_section(id: &str) -> bool {
     ["exp1", "exp2", "exp3", "exp4", "exp5", "controls", "e0", "theory", "init_tch", "schedule", "penalty", "penalty_resnet", "exp6"].contains(&id)
         || id.starts_with("exp5_attempts")
+        || id == ecnp_core::tolerance::EXPERIMENT
 }
 
 /// Build the report from the run folders of `runs` into `out`; returns the page's path. Each
@@ -139,6 +140,12 @@ pub fn build(runs: &crate::runs::Runs, out: &Path) -> R<PathBuf> {
             body.push_str(&table_html(&crate::tables::robot_runs_table(r)));
         }
         None => body.push_str("<p>Not run.</p>\n"),
+    }
+    if let Some(AnyResult::Tolerance(t)) = res.get(ecnp_core::tolerance::EXPERIMENT) {
+        body.push_str(&format!("<p>{}</p>\n", esc(&crate::tolerance::finding(t))));
+        for table in crate::tolerance::tables(t) {
+            body.push_str(&table_html(&table));
+        }
     }
     for (id, title, what) in [
         (

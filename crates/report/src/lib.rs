@@ -21,6 +21,7 @@ pub mod summary;
 pub mod table;
 pub mod tables;
 pub mod theory;
+pub mod tolerance;
 
 pub use error::ReportError;
 pub use runs::Runs;

@@ -60,6 +60,7 @@ fn how_run(r: &AnyResult, folders: &[std::path::PathBuf]) -> String {
         }
         AnyResult::Robot(x) => format!("{} ({} runs × {} trials per cell, bit-identical on every machine)", x.experiment, x.seeds.len(), x.trials_per_run),
         AnyResult::Theory(t) => format!("{} (Theorem 2.1 and Eq. 1 measured on the trained models, {} test images)", r.id(), t.test_images),
+        AnyResult::Tolerance(t) => format!("{} ({} fixed-offset trials of Exp 5's controller, one each: deterministic)", r.id(), t.points.len()),
     }
 }
 

@@ -744,6 +744,7 @@ pub fn read_result(path: &std::path::Path) -> crate::error::Result<AnyResult> {
         AnyResult::Vision(v) => v.schema,
         AnyResult::Robot(v) => v.schema,
         AnyResult::Theory(v) => v.schema,
+        AnyResult::Tolerance(v) => v.schema,
     };
     ecnp_core::results::check_schema(schema, "the file").map_err(|why| ReportError::NewerSchema { path: path.to_path_buf(), why })?;
     Ok(r)
@@ -1254,6 +1255,8 @@ pub enum AnyResult {
     Robot(ecnp_core::results::RobotResult),
     /// The theory measured on trained models.
     Theory(ecnp_core::results::TheoryResult),
+    /// Experiment 5's controller tolerance map and its predictions.
+    Tolerance(ecnp_core::tolerance::ToleranceResult),
 }
 
 impl AnyResult {
@@ -1261,7 +1264,11 @@ impl AnyResult {
     pub fn from_json(bytes: &[u8]) -> std::result::Result<AnyResult, serde_json::Error> {
         match serde_json::from_slice::<ExperimentResult>(bytes) {
             Ok(v) => Ok(AnyResult::Vision(v)),
-            Err(e) => serde_json::from_slice(bytes).map(AnyResult::Robot).or_else(|_| serde_json::from_slice(bytes).map(AnyResult::Theory)).map_err(|_| e),
+            Err(e) => serde_json::from_slice(bytes)
+                .map(AnyResult::Robot)
+                .or_else(|_| serde_json::from_slice(bytes).map(AnyResult::Theory))
+                .or_else(|_| serde_json::from_slice(bytes).map(AnyResult::Tolerance))
+                .map_err(|_| e),
         }
     }
 
@@ -1287,6 +1294,7 @@ impl AnyResult {
             AnyResult::Vision(v) => &v.preset,
             AnyResult::Robot(r) => &r.preset,
             AnyResult::Theory(t) => &t.preset,
+            AnyResult::Tolerance(t) => &t.preset,
         }
     }
 
@@ -1296,6 +1304,7 @@ impl AnyResult {
             AnyResult::Vision(v) => &v.experiment,
             AnyResult::Robot(r) => &r.experiment,
             AnyResult::Theory(t) => &t.experiment,
+            AnyResult::Tolerance(t) => &t.experiment,
         }
     }
 
@@ -1305,6 +1314,7 @@ impl AnyResult {
             AnyResult::Vision(v) => tables_for(v),
             AnyResult::Robot(r) => vec![robot_table(r), robot_runs_table(r)],
             AnyResult::Theory(t) => crate::theory::tables(t),
+            AnyResult::Tolerance(t) => crate::tolerance::tables(t),
         }
     }
 }

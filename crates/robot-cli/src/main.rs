@@ -70,6 +70,36 @@ enum Command {
         #[arg(long)]
         max_attempts: Option<usize>,
     },
+    /// The controller's tolerance map (fixed perception offsets along x, y, z and radially, both
+    /// seams), the Exp 5 cells it predicts, and those beside the measured ones of `--out`.
+    Tolerance {
+        /// Output folder: writes results/exp5_tolerance.json; reads results/exp5.json and
+        /// robot/exp5-trials.jsonl if there.
+        #[arg(long, default_value = "runs/quick")]
+        out: PathBuf,
+        /// The preset of the output folder's runs, recorded in the result (the map has no
+        /// reduced form).
+        #[arg(long, default_value = "quick")]
+        preset: Preset,
+        /// Menagerie franka_emika_panda folder (default: $ECNP_MENAGERIE_DIR).
+        #[arg(long)]
+        model_dir: Option<PathBuf>,
+        /// Folder of experiment TOML files (default: ./experiments, else the built-in copy).
+        #[arg(long)]
+        experiments_dir: Option<PathBuf>,
+        /// The largest offset, mm.
+        #[arg(long, default_value_t = 60.0)]
+        max_mm: f64,
+        /// The step between offsets, mm.
+        #[arg(long, default_value_t = 5.0)]
+        step_mm: f64,
+        /// Monte Carlo draws per predicted cell.
+        #[arg(long, default_value_t = 20_000)]
+        draws: usize,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
     /// Check a Menagerie folder against the SHA-256 list shipped with ecnp.
     VerifyModel {
         /// The folder.
@@ -157,6 +187,23 @@ fn run(cli: Cli) -> Result<()> {
             experiment::write_result(&out, &result)?;
             println!("{} finished in {:.0} s\n", result.experiment, t0.elapsed().as_secs_f64());
             println!("{}", robot_table(&result).to_text());
+            Ok(())
+        }
+        Command::Tolerance { out, preset, model_dir, experiments_dir, max_mm, step_mm, draws, threads } => {
+            anyhow::ensure!(max_mm > 0.0 && step_mm > 0.0 && step_mm <= max_mm, "--max-mm and --step-mm must be > 0, the step at most the maximum");
+            let spec = Exp5Spec::load("exp5", experiments_dir.as_deref())?;
+            let dir = scene::resolve_model_dir(model_dir.as_deref())?;
+            let robot = Robot::load(&dir, spec.scene.clone())?;
+            let threads = threads.unwrap_or_else(ecnp_core::machine::cores);
+            let (measured, trials) = ecnp_robot::tolerance::measured_exp5(&out);
+            let t0 = std::time::Instant::now();
+            let result =
+                ecnp_robot::tolerance::run(&robot, (&spec, preset), (max_mm / 1000.0, step_mm / 1000.0), draws, threads, (measured.as_ref(), &trials))?;
+            let path = ecnp_robot::tolerance::write_result(&out, &result)?;
+            for t in ecnp_report::tolerance::tables(&result) {
+                println!("{}", t.to_text());
+            }
+            println!("{} trials in {:.0} s; written to {}", result.points.len(), t0.elapsed().as_secs_f64(), path.display());
             Ok(())
         }
         Command::VerifyModel { model_dir } => {

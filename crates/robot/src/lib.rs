@@ -18,5 +18,6 @@ pub mod planner;
 pub mod robot;
 pub mod scene;
 pub mod sequencer;
+pub mod tolerance;
 
 pub use error::RobotError;

@@ -127,3 +127,21 @@ fn shipped_model_checksums_match_the_shared_copy() {
     let Some(d) = model_dir() else { return };
     assert_eq!(ecnp_robot::model_files::verify(&d).unwrap(), 73);
 }
+
+#[test]
+fn a_fixed_offset_is_deterministic_and_the_tolerance_has_its_measured_shape() {
+    use ecnp_robot::tolerance::{Axis, trial};
+    let Some(r) = robot() else { return };
+    let (p_clean, cons) = experiment::calibrate(&r).unwrap();
+    let cfg = SequencerConfig::default();
+    let run = |seam, axis, offset| trial(&r, &cfg, seam, p_clean, axis, offset);
+    // The map (ecnp robot tolerance, 2026-12-18): too low is safe (the grasp height is clamped to
+    // the table), 2 cm too high is not; sideways (y) it tolerates ±1.5 cm only.
+    assert!(run(Seam::Off, Axis::Z, -0.03).success);
+    assert!(!run(Seam::Off, Axis::Z, 0.02).success);
+    assert!(run(Seam::Off, Axis::Y, 0.01).success && !run(Seam::Off, Axis::Y, 0.03).success);
+    // Conservation puts a radial error back on the clean sphere: +3 cm fails without it, not with it.
+    assert!(!run(Seam::Off, Axis::Radial, 0.03).success && run(cons, Axis::Radial, 0.03).success);
+    // One trial per point suffices: the same offset twice gives the same trial, target included.
+    assert_eq!(run(Seam::Off, Axis::X, 0.045), run(Seam::Off, Axis::X, 0.045));
+}
