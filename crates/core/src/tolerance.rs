@@ -218,6 +218,24 @@ pub struct ToleranceResult {
     pub predictions: Vec<Prediction>,
 }
 
+impl ToleranceResult {
+    /// A result with no points and no predictions yet, for the clean position `p_clean`, the
+    /// seam's budget `e0` and Exp 5's `max_attempts`, in a run folder of `preset`.
+    pub fn new(preset: &str, p_clean: [f64; 3], e0: f64, max_attempts: usize) -> ToleranceResult {
+        ToleranceResult {
+            schema: crate::results::SCHEMA,
+            experiment: EXPERIMENT.into(),
+            preset: preset.into(),
+            p_clean,
+            e0,
+            max_attempts,
+            points: vec![],
+            draws: 0,
+            predictions: vec![],
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -155,7 +155,7 @@ pub fn tables(r: &ToleranceResult) -> Vec<Table> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ecnp_core::tolerance::{EXPERIMENT, MapPoint, Prediction};
+    use ecnp_core::tolerance::{MapPoint, Prediction};
 
     #[test]
     fn the_map_and_the_predictions_as_tables() {
@@ -167,12 +167,6 @@ mod tests {
             }
         }
         let r = ToleranceResult {
-            schema: ecnp_core::results::SCHEMA,
-            experiment: EXPERIMENT.into(),
-            preset: "quick".into(),
-            p_clean: [0.5, 0.0, 0.42],
-            e0: 0.4264,
-            max_attempts: 1,
             points,
             draws: 100,
             predictions: vec![Prediction {
@@ -185,6 +179,7 @@ mod tests {
                 measured_first: Some((40, 90)),
                 paper: Some((66, 90)),
             }],
+            ..ToleranceResult::new("quick", [0.5, 0.0, 0.42], 0.4264, 1)
         };
         assert_eq!(tolerated(&r, Axis::Y, SeamMode::Off), Some(((-0.01, true), (0.0, false))));
         assert!(finding(&r).contains("along y only from beyond -1.0 to +0.0 cm"), "{}", finding(&r));

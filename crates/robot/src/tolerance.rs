@@ -122,17 +122,7 @@ pub fn run(
         Seam::Conservation { e0 } => e0,
         Seam::Off => 0.0,
     };
-    Ok(ToleranceResult {
-        schema: ecnp_core::results::SCHEMA,
-        experiment: EXPERIMENT.into(),
-        preset: preset.name().into(),
-        p_clean,
-        e0,
-        max_attempts: attempts,
-        points,
-        draws,
-        predictions,
-    })
+    Ok(ToleranceResult { points, draws, predictions, ..ToleranceResult::new(preset.name(), p_clean, e0, attempts) })
 }
 
 /// Exp 5's result in run folder `out` (`results/exp5.json`) and its trials (`robot/exp5-trials.jsonl`),
@@ -158,17 +148,7 @@ mod tests {
     #[test]
     fn the_result_round_trips_through_its_file() {
         let dir = tempfile::tempdir().unwrap();
-        let r = ToleranceResult {
-            schema: ecnp_core::results::SCHEMA,
-            experiment: EXPERIMENT.into(),
-            preset: "quick".into(),
-            p_clean: [0.5, 0.0, 0.42],
-            e0: 0.4264,
-            max_attempts: 2,
-            points: vec![],
-            draws: 1,
-            predictions: vec![],
-        };
+        let r = ToleranceResult::new("quick", [0.5, 0.0, 0.42], 0.4264, 2);
         let path = write_result(dir.path(), &r).unwrap();
         assert!(path.ends_with("results/exp5_tolerance.json"));
         let back: ToleranceResult = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
