@@ -213,7 +213,7 @@ fn a_full_disk_is_a_clear_error_that_loses_nothing_finished() {
         std::fs::read_dir(disk.join("run/models")).unwrap().map(|e| e.unwrap().path()).filter(|p| p.join("meta.json").is_file()).collect();
     let loads: Vec<bool> = finished
         .iter()
-        .map(|p| ecnp_vision::checkpoint::load(&disk.join("run"), &p.file_name().unwrap().to_string_lossy(), tch::Device::Cpu).is_ok())
+        .map(|p| ecnp_vision::checkpoint::load(&ecnp_core::RunDir::new(disk.join("run")), &p.file_name().unwrap().to_string_lossy(), tch::Device::Cpu).is_ok())
         .collect();
     let left = temporaries(&disk.join("run"));
     let _ = Command::new("umount").arg(&disk).status();

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use ecnp_core::registry::{self, Engine, Experiment};
-use ecnp_core::{Preset, Progress};
+use ecnp_core::{Preset, Progress, RunDir};
 use ecnp_report::AnyResult;
 use ecnp_vision::compute::Compute;
 use ecnp_vision::experiment::{self, Resolved};
@@ -42,6 +42,13 @@ pub struct Request {
     /// Settings changed on top of the preset (`--width`), recorded among its changes.
     #[serde(default)]
     pub overrides: ecnp_vision::experiment::Overrides,
+}
+
+impl Request {
+    /// The run folder `out`, whose layout [`RunDir`] owns.
+    pub fn run_dir(&self) -> RunDir {
+        RunDir::new(&self.out)
+    }
 }
 
 /// What a run produced.
@@ -85,8 +92,8 @@ pub fn reproduce(req: &Request, progress: &mut dyn Progress) -> Result<Outcome, 
     let mut model_dir = req.model_dir.clone();
     // What killed runs left where the vision engine does not look (it cleans models/, evals/ and
     // results/ itself).
-    for sub in ["robot", "report"] {
-        ecnp_core::io::remove_stale_temporaries(&req.out.join(sub));
+    for dir in [req.run_dir().robot(), req.run_dir().report()] {
+        ecnp_core::io::remove_stale_temporaries(&dir);
     }
     if !plan.robot.is_empty() {
         // Fail early on a missing libmujoco or robot model, before hours of training.
@@ -103,12 +110,12 @@ pub fn reproduce(req: &Request, progress: &mut dyn Progress) -> Result<Outcome, 
         results.extend(run_robot(req, e, model_dir.as_deref())?);
     }
     progress.line("");
-    for t in ecnp_report::tables::selected_tables(&ecnp_report::Runs::from_results(&req.out, results.clone()), None) {
+    for t in ecnp_report::catalogue::selected_tables(&ecnp_report::Runs::from_results(&req.out, results.clone()), None) {
         progress.line(&t.to_text());
     }
-    progress.line(&format!("results written to {}", req.out.join("results").display()));
+    progress.line(&format!("results written to {}", req.run_dir().results().display()));
     let report = if req.selection.trim() == "all" {
-        let page = ecnp_report::html::build(&ecnp_report::Runs::one(&req.out)?, &req.out.join("report"))?;
+        let page = ecnp_report::html::build(&ecnp_report::Runs::one(&req.out)?, &req.run_dir().report())?;
         progress.line(&format!("report written to {}", page.display()));
         Some(page)
     } else {
@@ -210,7 +217,7 @@ impl VisionSetup {
     /// The engine's context for this setup.
     pub(crate) fn context<'a>(&'a self, req: &Request, progress: &'a mut dyn Progress) -> Context<'a> {
         Context {
-            out: req.out.clone(),
+            out: req.run_dir(),
             data: &self.cifar,
             norm: self.norm,
             fingerprint: self.fingerprint.clone(),
@@ -226,10 +233,10 @@ fn run_vision(req: &Request, plan: &Plan, progress: &mut dyn Progress) -> Result
     // Every result slot is free or holds this very spec's result before anything trains: a folder
     // holding another spec's result is refused now, not after hours of training.
     for r in &setup.resolved {
-        reproduce::check_result_slot(&req.out, &r.spec.name, &r.result_key)?;
+        reproduce::check_result_slot(&req.run_dir(), &r.spec.name, &r.result_key)?;
     }
     for r in &setup.modular {
-        reproduce::check_result_slot(&req.out, &r.spec.name, &ecnp_vision::modular::spec_key(&r.spec))?;
+        reproduce::check_result_slot(&req.run_dir(), &r.spec.name, &ecnp_vision::modular::spec_key(&r.spec))?;
     }
     progress.line(&format!(
         "ecnp reproduce {} · preset {} · data {} · {:?} · {} threads per model · {} job{} · out {}",
@@ -322,11 +329,11 @@ fn run_robot(req: &Request, e: &Experiment, model_dir: Option<&Path>) -> Result<
         };
         robot::delegate(&run.args())?;
         let name = attempts.map_or_else(|| base.to_string(), |n| registry::attempts_run_name(base, n));
-        results.push(read_result(&req.out.join("results").join(format!("{name}.json")))?);
+        results.push(read_result(&req.run_dir().result_json(&name))?);
     }
     Ok(results)
 }
 
 fn read_result(path: &Path) -> Result<AnyResult, HarnessError> {
-    Ok(ecnp_report::tables::read_result(path)?)
+    Ok(ecnp_report::read_result(path)?)
 }

@@ -89,7 +89,7 @@ pub fn submit(req: &Request, opts: &SubmitOptions, progress: &mut dyn Progress) 
         ecnp_vision::reproduce::plan(&ctx, setup.resolved.iter().flat_map(|r| &r.models))?
     };
     let id = format!("{}-{}", std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0), std::process::id());
-    let dir = out.join("slurm").join(&id);
+    let dir = ecnp_core::RunDir::new(&out).slurm().join(&id);
     std::fs::create_dir_all(dir.join("logs")).map_err(HarnessError::io(&dir))?;
     std::fs::create_dir_all(dir.join("status")).map_err(HarnessError::io(&dir))?;
     let write = |name: &str, text: &str| ecnp_core::io::write_atomic(&dir.join(name), text.as_bytes()).map_err(HarnessError::io(&dir.join(name)));
@@ -229,7 +229,7 @@ pub struct SubmissionStatus {
 
 /// The state of every submission under `out`, oldest first.
 pub fn status(out: &Path) -> Result<Vec<SubmissionStatus>, HarnessError> {
-    let root = out.join("slurm");
+    let root = ecnp_core::RunDir::new(out).slurm();
     let mut subs: Vec<PathBuf> = std::fs::read_dir(&root)
         .map_err(|e| HarnessError::Request(format!("{}: {e}; no Slurm submission under {}", root.display(), out.display())))?
         .flatten()
@@ -237,16 +237,16 @@ pub fn status(out: &Path) -> Result<Vec<SubmissionStatus>, HarnessError> {
         .filter(|p| p.join("request.json").is_file())
         .collect();
     subs.sort();
-    let locks = ecnp_vision::reproduce::locks_dir(out);
+    let run = ecnp_core::RunDir::new(out);
     let exit = |p: PathBuf| std::fs::read_to_string(p).ok().and_then(|s| s.trim().parse::<i32>().ok());
     let mut all = vec![];
     for dir in subs {
         let models = std::fs::read_to_string(dir.join("models.txt")).unwrap_or_default();
         let mut tasks = vec![];
         for (i, key) in models.lines().map(str::trim).filter(|k| !k.is_empty()).enumerate() {
-            let state = if ecnp_vision::checkpoint::exists(out, key) {
+            let state = if ecnp_vision::checkpoint::exists(&run, key) {
                 TaskState::Done
-            } else if ecnp_core::io::WorkLock::try_acquire(&locks, key).map_err(HarnessError::io(&locks))?.is_none() {
+            } else if run.try_lock_model(key).map_err(HarnessError::io(run.locks()))?.is_none() {
                 TaskState::Running
             } else {
                 match exit(dir.join("status").join(i.to_string())) {

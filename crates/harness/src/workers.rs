@@ -46,7 +46,7 @@ pub fn default_jobs(compute: &Compute) -> usize {
 /// for all of them. An error names every worker that failed; what the others finished is kept.
 pub fn run_workers(req: &Request, progress: &mut dyn Progress) -> Result<(), HarnessError> {
     let exe = req.worker_exe.as_deref().ok_or_else(|| HarnessError::Request("--jobs > 1 needs the ecnp binary to start its workers".into()))?;
-    let dir = ecnp_vision::reproduce::locks_dir(&req.out);
+    let dir = req.run_dir().locks();
     std::fs::create_dir_all(&dir).map_err(HarnessError::io(&dir))?;
     let path = dir.join(format!("request-{}.json", std::process::id()));
     let worker_req = Request { jobs: 1, worker_exe: None, ..req.clone() };

@@ -17,7 +17,8 @@ use ecnp_core::results::{ExperimentResult, PaperPoint, ResultRow, RobotPaperPoin
 use ecnp_core::stats::{Component, Interval, mean, newcombe_ci95, sample_std, satterthwaite_ci95};
 use serde::Deserialize;
 
-use crate::tables::{AnyResult, sigma_key};
+use crate::tables::sigma_key;
+use ecnp_core::results::AnyResult;
 
 /// The shipped claims file.
 pub const BUILTIN: &str = include_str!("../../../experiments/claims.toml");

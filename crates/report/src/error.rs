@@ -24,9 +24,9 @@ pub enum ReportError {
     NotAResult {
         /// The file.
         path: PathBuf,
-        /// What the parser said.
+        /// Why: not JSON, no kind's marker, or what the kind's schema said.
         #[source]
-        source: serde_json::Error,
+        source: ecnp_core::results::NotAResult,
     },
     /// A result file written by a newer ecnp.
     #[error("{path}: {why}")]

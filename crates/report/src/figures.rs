@@ -14,7 +14,7 @@ use ecnp_core::stats::{mean, mean_ci95};
 use plotters::style::RGBColor;
 
 use crate::plot::{BarPanel, Figure, Line, LinePanel, Panel, condition_colour, ordered, palette, write_figure, write_figure_sized};
-use crate::tables::{distinct_sorted, distinct_values, several_budgets, sigma_key, variant_label, variants_of};
+use crate::tables::cells::{distinct_sorted, distinct_values, several_budgets, sigma_key, variant_label, variants_of};
 
 use crate::error::Result as R;
 

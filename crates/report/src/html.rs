@@ -11,7 +11,8 @@ use crate::claims;
 use crate::figures;
 use crate::plot::Figure;
 use crate::table::Table;
-use crate::tables::{AnyResult, robot_table, tables_for};
+use crate::tables::{robot_table, tables_for, tables_of};
+use ecnp_core::results::AnyResult;
 
 use crate::error::{ReportError, Result as R};
 
@@ -210,7 +211,7 @@ pub fn build(runs: &crate::runs::Runs, out: &Path) -> R<PathBuf> {
     if !others.is_empty() {
         body.push_str("<h2 id=\"more\">More experiments</h2>\n");
         for r in others {
-            for t in r.tables() {
+            for t in tables_of(r) {
                 body.push_str(&table_html(&t));
             }
         }

@@ -9,6 +9,7 @@
 
 #![warn(missing_docs)]
 
+pub mod catalogue;
 pub mod claims;
 pub mod error;
 pub mod figures;
@@ -16,6 +17,7 @@ pub mod figures;
 mod fixtures;
 pub mod html;
 pub mod plot;
+pub mod read;
 pub mod runs;
 pub mod summary;
 pub mod table;
@@ -23,7 +25,8 @@ pub mod tables;
 pub mod theory;
 pub mod tolerance;
 
+pub use ecnp_core::results::AnyResult;
 pub use error::ReportError;
+pub use read::{read_result, read_results};
 pub use runs::Runs;
 pub use table::Table;
-pub use tables::{AnyResult, read_results};

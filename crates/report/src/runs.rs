@@ -8,7 +8,8 @@ use std::path::{Path, PathBuf};
 use ecnp_core::preset::Preset;
 
 use crate::error::Result;
-use crate::tables::{AnyResult, read_results};
+use crate::read::read_results;
+use ecnp_core::results::AnyResult;
 
 /// The results of one or more run folders.
 #[derive(Clone, Debug, PartialEq)]

@@ -8,7 +8,7 @@ use std::collections::BTreeSet;
 use crate::claims::{Claim, ClaimsFile, Verdict, claims_by_preset, counts};
 use crate::runs::Runs;
 use crate::table::Table;
-use crate::tables::AnyResult;
+use ecnp_core::results::AnyResult;
 
 /// One line of the summary: its heading and its text.
 pub type Line = (String, String);
@@ -18,7 +18,7 @@ pub type Line = (String, String);
 fn training_seconds(folders: &[std::path::PathBuf], keys: &BTreeSet<String>) -> (f64, usize) {
     let (mut seconds, mut found) = (0.0, 0);
     for key in keys {
-        let meta = folders.iter().map(|f| f.join("models").join(key).join("meta.json")).find(|p| p.is_file());
+        let meta = folders.iter().map(|f| ecnp_core::RunDir::new(f).model(key).join("meta.json")).find(|p| p.is_file());
         let s = meta
             .and_then(|p| std::fs::read(p).ok())
             .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())

@@ -20,12 +20,12 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::mpsc;
 use std::time::Instant;
 
-use ecnp_core::Preset;
 use ecnp_core::io::csv_text;
 use ecnp_core::position::{PositionNoiseKind, Seam, SeamMode};
 use ecnp_core::results::{RobotCell, RobotPaperPoint, RobotResult};
 use ecnp_core::rng::{derive_seed, seeded};
 use ecnp_core::stats::wilson_ci95;
+use ecnp_core::{Preset, RunDir};
 use serde::{Deserialize, Serialize};
 
 use crate::error::RobotError;
@@ -308,7 +308,7 @@ pub fn run(spec: &Exp5Spec, preset: Preset, model_dir: &Path, out: &Path, thread
     let all = jobs(spec, trials);
     let settings = settings_key(spec, e0, &crate::model_files::digest(model_dir)?);
     let key = |j: &TrialJob| format!("{settings}/{}", j.key());
-    let dir = out.join("robot");
+    let dir = RunDir::new(out).robot();
     std::fs::create_dir_all(&dir).map_err(|source| RobotError::Io { path: dir.clone(), source })?;
     let trials_path: PathBuf = dir.join(format!("{}-trials.jsonl", spec.name));
     // One writer per log: a second run on this folder waits, then finds the trials done.
@@ -434,11 +434,7 @@ fn summarise(
 
 /// Write `results/<experiment>.json` and `.csv` atomically (`exp5`, or a sensitivity run's name).
 pub fn write_result(out: &Path, r: &RobotResult) -> Result<(), RobotError> {
-    let dir = out.join("results");
-    let io = |path: PathBuf| move |source| RobotError::Io { path, source };
     let json = serde_json::to_vec_pretty(r).expect("result serialises");
-    let p = dir.join(format!("{}.json", r.experiment));
-    ecnp_core::io::write_atomic(&p, &json).map_err(io(p.clone()))?;
     let mut csv = String::from("experiment,preset,noise,sigma,seam,successes,trials,per_run,placed,mean_attempts,wilson_lo,wilson_hi\n");
     for c in &r.cells {
         let runs: Vec<String> = c.per_run.iter().map(|x| x.to_string()).collect();
@@ -458,8 +454,7 @@ pub fn write_result(out: &Path, r: &RobotResult) -> Result<(), RobotError> {
             c.wilson_hi
         ));
     }
-    let p = dir.join(format!("{}.csv", r.experiment));
-    ecnp_core::io::write_atomic(&p, csv.as_bytes()).map_err(io(p.clone()))
+    RunDir::new(out).write_result(&r.experiment, &json, csv.as_bytes()).map_err(|(path, source)| RobotError::Io { path, source })
 }
 
 #[cfg(test)]

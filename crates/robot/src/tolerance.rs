@@ -128,14 +128,15 @@ pub fn run(
 /// Exp 5's result in run folder `out` (`results/exp5.json`) and its trials (`robot/exp5-trials.jsonl`),
 /// where there are readable ones.
 pub fn measured_exp5(out: &std::path::Path) -> (Option<ecnp_core::results::RobotResult>, Vec<crate::experiment::TrialRecord>) {
-    let result = std::fs::read(out.join("results/exp5.json")).ok().and_then(|b| serde_json::from_slice(&b).ok());
-    let trials = crate::experiment::read_log(&out.join("robot/exp5-trials.jsonl")).map(|(m, _)| m.into_values().collect()).unwrap_or_default();
+    let run = ecnp_core::RunDir::new(out);
+    let result = std::fs::read(run.result_json("exp5")).ok().and_then(|b| serde_json::from_slice(&b).ok());
+    let trials = crate::experiment::read_log(&run.robot().join("exp5-trials.jsonl")).map(|(m, _)| m.into_values().collect()).unwrap_or_default();
     (result, trials)
 }
 
 /// Write `r` as `results/exp5_tolerance.json` under `out`; returns the path.
 pub fn write_result(out: &std::path::Path, r: &ToleranceResult) -> Result<std::path::PathBuf, crate::RobotError> {
-    let path = out.join("results/exp5_tolerance.json");
+    let path = ecnp_core::RunDir::new(out).result_json("exp5_tolerance");
     let json = serde_json::to_vec_pretty(r).expect("the result serialises");
     ecnp_core::io::write_atomic(&path, &json).map_err(|source| crate::RobotError::Io { path: path.clone(), source })?;
     Ok(path)

@@ -12,6 +12,7 @@
 
 use std::path::{Path, PathBuf};
 
+use ecnp_core::RunDir;
 use serde::{Deserialize, Serialize};
 use tch::{Device, Tensor, nn};
 
@@ -72,14 +73,9 @@ fn sync(path: &Path) -> Result<(), VisionError> {
     std::fs::File::open(path).and_then(|f| f.sync_all()).map_err(VisionError::io(path))
 }
 
-/// The folder of model `key` under `root`.
-pub fn model_dir(root: &Path, key: &str) -> PathBuf {
-    root.join("models").join(key)
-}
-
-/// Whether a finished model `key` exists under `root`.
-pub fn exists(root: &Path, key: &str) -> bool {
-    model_dir(root, key).join(META).is_file()
+/// Whether a finished model `key` exists under `run`.
+pub fn exists(run: &RunDir, key: &str) -> bool {
+    run.model(key).join(META).is_file()
 }
 
 /// Write `bytes` to `path` atomically ([`ecnp_core::io::write_atomic`]), naming the path on error.
@@ -115,9 +111,9 @@ fn install_folder(dest: &Path, files: &[&str], write: impl FnOnce(&Path) -> Resu
     installed
 }
 
-/// Save a trained model under `root`; returns its folder.
-pub fn save(root: &Path, vs: &nn::VarStore, meta: &ModelMeta) -> Result<PathBuf, VisionError> {
-    let dest = model_dir(root, &meta.key);
+/// Save a trained model under `run`; returns its folder.
+pub fn save(run: &RunDir, vs: &nn::VarStore, meta: &ModelMeta) -> Result<PathBuf, VisionError> {
+    let dest = run.model(&meta.key);
     install_folder(&dest, &[WEIGHTS, CONFIG, META], |tmp| {
         let weights = tmp.join(WEIGHTS);
         vs.save(&weights)?;
@@ -132,17 +128,17 @@ pub fn save(root: &Path, vs: &nn::VarStore, meta: &ModelMeta) -> Result<PathBuf,
 }
 
 /// Read a model's metadata.
-pub fn load_meta(root: &Path, key: &str) -> Result<ModelMeta, VisionError> {
-    let path = model_dir(root, key).join(META);
+pub fn load_meta(run: &RunDir, key: &str) -> Result<ModelMeta, VisionError> {
+    let path = run.model(key).join(META);
     let bytes = std::fs::read(&path).map_err(VisionError::io(&path))?;
     serde_json::from_slice(&bytes)
         .map_err(|e| VisionError::Config(format!("{}: unreadable model metadata ({e}); delete the folder to retrain", path.display())))
 }
 
 /// Load a model's weights into a freshly built network.
-pub fn load(root: &Path, key: &str, device: Device) -> Result<(ModelMeta, nn::VarStore, Box<dyn BoundaryNet>), VisionError> {
-    let meta = load_meta(root, key)?;
-    let weights = model_dir(root, key).join(WEIGHTS);
+pub fn load(run: &RunDir, key: &str, device: Device) -> Result<(ModelMeta, nn::VarStore, Box<dyn BoundaryNet>), VisionError> {
+    let meta = load_meta(run, key)?;
+    let weights = run.model(key).join(WEIGHTS);
     if let Some(expected) = &meta.weights_sha256 {
         let found = sha256(&weights)?;
         if &found != expected {
@@ -180,15 +176,10 @@ struct SnapshotState {
     adam_sha256: String,
 }
 
-/// The folder of model `key`'s snapshots under `root`.
-pub fn snapshot_dir(root: &Path, key: &str) -> PathBuf {
-    root.join("models").join(format!(".{key}.partial"))
-}
-
 /// Keep `snapshot` of the model `config` trains as its latest, atomically; older ones go.
-pub fn save_snapshot(root: &Path, config: &TrainConfig, snapshot: &Snapshot, threads: i32) -> Result<(), VisionError> {
+pub fn save_snapshot(run: &RunDir, config: &TrainConfig, snapshot: &Snapshot, threads: i32) -> Result<(), VisionError> {
     let key = config.key();
-    let dir = snapshot_dir(root, &key);
+    let dir = run.snapshots(&key);
     let name = format!("epoch-{:04}", snapshot.epochs.len());
     install_folder(&dir.join(&name), &[SNAPSHOT_WEIGHTS, SNAPSHOT_ADAM, SNAPSHOT_STATE], |tmp| {
         Tensor::write_safetensors(&snapshot.weights, tmp.join(SNAPSHOT_WEIGHTS))?;
@@ -214,11 +205,11 @@ pub fn save_snapshot(root: &Path, config: &TrainConfig, snapshot: &Snapshot, thr
     Ok(())
 }
 
-/// The epochs the latest snapshot of model `key` under `root` holds, from its folder's name (0
+/// The epochs the latest snapshot of model `key` under `run` holds, from its folder's name (0
 /// when there is none): for a run's plan. Not checked here: a snapshot that the run then finds
 /// unusable ([`Resumable::Unusable`]) trains from the start.
-pub fn snapshot_epochs(root: &Path, key: &str) -> usize {
-    snapshot_names(&snapshot_dir(root, key)).first().and_then(|n| n.strip_prefix("epoch-")?.parse().ok()).unwrap_or(0)
+pub fn snapshot_epochs(run: &RunDir, key: &str) -> usize {
+    snapshot_names(&run.snapshots(key)).first().and_then(|n| n.strip_prefix("epoch-")?.parse().ok()).unwrap_or(0)
 }
 
 /// The `epoch-<n>` folders in `dir`, latest first.
@@ -246,9 +237,9 @@ pub enum Resumable {
 }
 
 /// The latest snapshot of the model `config` trains, checked against the config and its checksums.
-pub fn load_snapshot(root: &Path, config: &TrainConfig) -> Resumable {
+pub fn load_snapshot(run: &RunDir, config: &TrainConfig) -> Resumable {
     let key = config.key();
-    let dir = snapshot_dir(root, &key);
+    let dir = run.snapshots(&key);
     ecnp_core::io::remove_stale_temporaries(&dir);
     let Some(name) = snapshot_names(&dir).into_iter().next() else { return Resumable::Nothing };
     let at = dir.join(&name);
@@ -286,8 +277,8 @@ pub fn load_snapshot(root: &Path, config: &TrainConfig) -> Resumable {
 }
 
 /// Remove model `key`'s snapshots (once the model itself is saved, or to start it afresh).
-pub fn remove_snapshots(root: &Path, key: &str) -> Result<(), VisionError> {
-    let dir = snapshot_dir(root, key);
+pub fn remove_snapshots(run: &RunDir, key: &str) -> Result<(), VisionError> {
+    let dir = run.snapshots(key);
     match std::fs::remove_dir_all(&dir) {
         Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(VisionError::io(&dir)(e)),
         _ => Ok(()),
@@ -300,16 +291,17 @@ mod tests {
 
     #[test]
     fn a_plan_reads_the_epochs_of_the_latest_snapshot_from_its_name() {
-        let root = tempfile::tempdir().unwrap();
-        assert_eq!(snapshot_epochs(root.path(), "k"), 0, "no snapshot folder");
-        let dir = snapshot_dir(root.path(), "k");
+        let tmp = tempfile::tempdir().unwrap();
+        let root = RunDir::new(tmp.path());
+        assert_eq!(snapshot_epochs(&root, "k"), 0, "no snapshot folder");
+        let dir = root.snapshots("k");
         // A torn temporary and a stray name are not snapshots; of two snapshots the latest counts.
         for name in ["epoch-0003", "epoch-0013", ".epoch-0014.tmp.1", "epoch-", "notes"] {
             std::fs::create_dir_all(dir.join(name)).unwrap();
         }
-        assert_eq!(snapshot_epochs(root.path(), "k"), 13);
-        assert_eq!(snapshot_epochs(root.path(), "other"), 0);
-        remove_snapshots(root.path(), "k").unwrap();
-        assert_eq!(snapshot_epochs(root.path(), "k"), 0);
+        assert_eq!(snapshot_epochs(&root, "k"), 13);
+        assert_eq!(snapshot_epochs(&root, "other"), 0);
+        remove_snapshots(&root, "k").unwrap();
+        assert_eq!(snapshot_epochs(&root, "k"), 0);
     }
 }

@@ -439,10 +439,6 @@ pub fn signal_rms(x: &Tensor) -> f64 {
     (crate::ops::energy(x) / crate::ops::slots(x) as f64).sqrt().mean(Kind::Double).double_value(&[])
 }
 
-fn calibration_path(out: &Path, upstream_key: &str) -> std::path::PathBuf {
-    out.join("evals").join(format!("{upstream_key}.seam-calibration.json"))
-}
-
 /// The test images and their tag in evaluation labels.
 struct TestImages {
     split: Split,
@@ -496,9 +492,8 @@ pub fn work(ctx: &mut Context<'_>, r: &ModularResolved) -> Result<reproduce::Wor
             done.whole += 1;
             continue;
         }
-        let locks = reproduce::locks_dir(&ctx.out);
         let claim = format!("{}-seed-{}", r.spec.name, s.upstream.config.key());
-        let Some(_lock) = ecnp_core::io::WorkLock::try_acquire(&locks, &claim).map_err(VisionError::io(&locks))? else {
+        let Some(_lock) = ctx.out.try_lock_model(&claim).map_err(VisionError::io(ctx.out.locks()))? else {
             done.busy += 1;
             continue;
         };
@@ -513,9 +508,7 @@ pub fn work(ctx: &mut Context<'_>, r: &ModularResolved) -> Result<reproduce::Wor
 pub fn run(ctx: &mut Context<'_>, r: &ModularResolved) -> Result<ExperimentResult, VisionError> {
     let key = spec_key(&r.spec);
     reproduce::check_result_slot(&ctx.out, &r.spec.name, &key)?;
-    for sub in ["models", "evals", "results"] {
-        ecnp_core::io::remove_stale_temporaries(&ctx.out.join(sub));
-    }
+    ctx.out.remove_stale_temporaries();
     let test = TestImages::new(ctx, r);
     let (mut rows, mut boundary_rms, mut parameters) = (vec![], BTreeMap::new(), BTreeMap::new());
     for (i, s) in r.seeds.iter().enumerate() {
@@ -569,9 +562,7 @@ fn seed_rows(ctx: &mut Context<'_>, r: &ModularResolved, s: &SeedModels, test: &
     let made = |ctx: &mut Context<'_>, job: &ModelJob, what: &str| -> Result<Box<dyn BoundaryNet>, VisionError> {
         let key = job.config.key();
         let _lock = reproduce::lock_model(ctx, &key, tag)?;
-        for sub in ["models", "evals"] {
-            ecnp_core::io::remove_temporaries_of(&ctx.out.join(sub), &key);
-        }
+        ctx.out.remove_temporaries_of(&key);
         ctx.say(&format!("{tag} {what}"));
         Ok(reproduce::ensure_model(ctx, job, preset, (&test.images, &test.labels), tag)?.1)
     };
@@ -584,7 +575,7 @@ fn seed_rows(ctx: &mut Context<'_>, r: &ModularResolved, s: &SeedModels, test: &
 
     // U's outputs on the training images: D's training data and the calibration's source, made
     // only when something still needs them.
-    let cal_path = calibration_path(&ctx.out, &ukey);
+    let cal_path = ctx.out.seam_calibration(&ukey);
     let untrained = s.downstream.iter().any(|(_, j)| !checkpoint::exists(&ctx.out, &j.config.key()));
     let calibration_file = Calibration::load(&cal_path).ok();
     let training = if untrained || calibration_file.is_none() {
@@ -621,7 +612,7 @@ fn seed_rows(ctx: &mut Context<'_>, r: &ModularResolved, s: &SeedModels, test: &
             continue;
         }
         let _lock = reproduce::lock_model(ctx, &key, tag)?;
-        ecnp_core::io::remove_temporaries_of(&ctx.out.join("models"), &key);
+        ecnp_core::io::remove_temporaries_of(&ctx.out.models(), &key);
         let set = |_: &Context<'_>| {
             let t = training.as_ref().expect("made when a D is untrained");
             Ok(TrainingSet {

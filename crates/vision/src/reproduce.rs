@@ -12,11 +12,10 @@
 //! finished cell.
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use ecnp_core::Progress;
 use ecnp_core::results::{AttenuationRow, CompoundingRow, ExperimentResult, ResultRow, TheoryResult};
+use ecnp_core::{Progress, RunDir};
 use tch::{Device, Tensor};
 
 use crate::checkpoint::{self, ModelMeta, write_atomic};
@@ -30,8 +29,8 @@ use crate::train::{self, EPOCH_HEADER, TrainData};
 
 /// What every experiment of a run shares.
 pub struct Context<'a> {
-    /// The output folder (`models/`, `evals/`, `results/` live under it).
-    pub out: PathBuf,
+    /// The run folder (`models/`, `evals/`, `results/` live under it).
+    pub out: RunDir,
     /// CIFAR-10, loaded once.
     pub data: &'a Cifar10,
     /// Its normalisation (from the full training split).
@@ -143,7 +142,7 @@ pub fn ensure_model_on(
             if !checkpoint::exists(&ctx.out, parent) {
                 return Err(VisionError::Config(format!(
                     "model {key} starts from model {parent}, which is not trained under {}: train it first",
-                    ctx.out.display()
+                    ctx.out.root().display()
                 )));
             }
             let (_meta, vs, _net) = checkpoint::load(&ctx.out, parent, ctx.device)?;
@@ -204,7 +203,7 @@ pub fn ensure_model_on(
 /// Training's reports: steps and epochs to the run's progress, snapshots to the model's folder.
 struct Hooks<'a, 'b> {
     progress: &'a mut dyn Progress,
-    out: &'b Path,
+    out: &'b RunDir,
     config: &'b train::TrainConfig,
     threads: i32,
 }
@@ -223,10 +222,6 @@ impl train::TrainHooks for Hooks<'_, '_> {
     }
 }
 
-fn evals_path(out: &Path, key: &str) -> PathBuf {
-    out.join("evals").join(format!("{key}.json"))
-}
-
 /// What is measured of one model so far: `evals/<key>.json`. On disk it is one flat JSON map (cell
 /// labels → accuracy, `boundary_rms/<i>/<test set>` → the RMS at boundary i), read and written
 /// here only, so every file ever written reads back bit for bit.
@@ -243,8 +238,8 @@ const RMS_PREFIX: &str = "boundary_rms/";
 impl EvalCache {
     /// The cache of model `key` under `out`; empty when there is none yet (or it is unreadable:
     /// then everything is measured again).
-    pub fn read(out: &Path, key: &str) -> EvalCache {
-        let flat: BTreeMap<String, f64> = std::fs::read(evals_path(out, key)).ok().and_then(|b| serde_json::from_slice(&b).ok()).unwrap_or_default();
+    pub fn read(out: &RunDir, key: &str) -> EvalCache {
+        let flat: BTreeMap<String, f64> = std::fs::read(out.evals(key)).ok().and_then(|b| serde_json::from_slice(&b).ok()).unwrap_or_default();
         let mut cache = EvalCache::default();
         let mut rms: BTreeMap<String, BTreeMap<usize, f64>> = BTreeMap::new();
         for (k, v) in flat {
@@ -269,7 +264,7 @@ impl EvalCache {
     }
 
     /// Write it atomically.
-    pub fn write(&self, out: &Path, key: &str) -> Result<(), VisionError> {
+    pub fn write(&self, out: &RunDir, key: &str) -> Result<(), VisionError> {
         let mut flat = self.accuracy.clone();
         for (tag, v) in &self.boundary_rms {
             for (i, x) in v.iter().enumerate() {
@@ -277,7 +272,7 @@ impl EvalCache {
             }
         }
         let json = serde_json::to_vec_pretty(&flat).expect("evals serialise");
-        write_atomic(&evals_path(out, key), &json)
+        write_atomic(&out.evals(key), &json)
     }
 }
 
@@ -289,8 +284,8 @@ pub fn spec_key(spec: &crate::experiment::ExperimentSpec) -> String {
 /// Check that `results/<name>.json` under `out` may take the result of the spec keyed `key`: it is
 /// absent, predates spec keys, or was made by the same spec. Anything else is an error that names
 /// the file, so that one experiment's results never silently replace another's.
-pub fn check_result_slot(out: &Path, name: &str, key: &str) -> Result<(), VisionError> {
-    let path = out.join("results").join(format!("{name}.json"));
+pub fn check_result_slot(out: &RunDir, name: &str, key: &str) -> Result<(), VisionError> {
+    let path = out.result_json(name);
     let bytes = match std::fs::read(&path) {
         Ok(b) => b,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
@@ -307,19 +302,12 @@ pub fn check_result_slot(out: &Path, name: &str, key: &str) -> Result<(), Vision
     }
 }
 
-/// The folder of the per-model locks under a run folder.
-pub fn locks_dir(out: &Path) -> PathBuf {
-    out.join("locks")
-}
-
 /// Model `key`'s lock: the one writer of that model among every process sharing `ctx.out`. Waits
 /// while another holds it, saying so once.
 pub fn lock_model(ctx: &mut Context<'_>, key: &str, tag: &str) -> Result<ecnp_core::io::WorkLock, VisionError> {
-    let locks = locks_dir(&ctx.out);
-    ecnp_core::io::WorkLock::acquire(&locks, key, &mut || {
-        ctx.progress.line(&format!("{tag} waiting for another run on {} to finish model {key}", ctx.out.display()))
-    })
-    .map_err(VisionError::io(&locks))
+    let out = ctx.out.clone();
+    out.lock_model(key, &mut || ctx.progress.line(&format!("{tag} waiting for another run on {} to finish model {key}", out.root().display())))
+        .map_err(VisionError::io(out.locks()))
 }
 
 /// The test images an experiment evaluates on, and their tag in cell labels.
@@ -348,9 +336,7 @@ fn model_and_cells(ctx: &mut Context<'_>, r: &Resolved, job: &ModelJob, test: &T
     // Under the model's lock, what a killed writer of this model left is ours to remove, wherever
     // it ran (a process id means nothing across the machines of a cluster).
     let key = job.config.key();
-    for sub in ["models", "evals"] {
-        ecnp_core::io::remove_temporaries_of(&ctx.out.join(sub), &key);
-    }
+    ctx.out.remove_temporaries_of(&key);
     let (meta, net) = ensure_model(ctx, job, r.preset.name(), (&test.images, &test.labels), tag)?;
     let mut done = EvalCache::read(&ctx.out, &meta.key);
     // Every draw of every cell (one per cell, several for a systematic bias with bias_draws).
@@ -413,8 +399,7 @@ pub fn work(ctx: &mut Context<'_>, r: &Resolved, only: Option<&str>) -> Result<W
             done.whole += 1;
             continue;
         }
-        let locks = locks_dir(&ctx.out);
-        let Some(_lock) = ecnp_core::io::WorkLock::try_acquire(&locks, &key).map_err(VisionError::io(&locks))? else {
+        let Some(_lock) = ctx.out.try_lock_model(&key).map_err(VisionError::io(ctx.out.locks()))? else {
             done.busy += 1;
             continue;
         };
@@ -440,9 +425,7 @@ fn is_whole(ctx: &Context<'_>, r: &Resolved, job: &ModelJob, test: &TestSet) -> 
 pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, VisionError> {
     let key = r.result_key.clone();
     check_result_slot(&ctx.out, &r.spec.name, &key)?;
-    for sub in ["models", "evals", "results"] {
-        ecnp_core::io::remove_stale_temporaries(&ctx.out.join(sub));
-    }
+    ctx.out.remove_stale_temporaries();
     let test = TestSet::new(ctx, r);
     let mut rows = vec![];
     let mut boundary_rms = BTreeMap::new();
@@ -733,7 +716,7 @@ pub fn run_theory(ctx: &mut Context<'_>, sources: &[Resolved]) -> Result<TheoryR
                 "theory: {} model(s) of {} not trained under {} yet, left out (run `ecnp reproduce {}` to include them)",
                 missing.len(),
                 r.spec.name,
-                ctx.out.display(),
+                ctx.out.root().display(),
                 r.spec.name
             ));
         }
@@ -749,18 +732,16 @@ pub fn run_theory(ctx: &mut Context<'_>, sources: &[Resolved]) -> Result<TheoryR
         compounding,
     };
     let json = serde_json::to_vec_pretty(&result).expect("theory serialises");
-    write_atomic(&ctx.out.join("results").join("theory.json"), &json)?;
+    write_atomic(&ctx.out.result_json("theory"), &json)?;
     Ok(result)
 }
 
 /// Write `results/<exp>.json` and `.csv` atomically.
-pub fn write_result(out: &Path, result: &ExperimentResult) -> Result<(), VisionError> {
+pub fn write_result(out: &RunDir, result: &ExperimentResult) -> Result<(), VisionError> {
     // A non-finite or out-of-range score is a misfit input or a bug: refused, never written.
     result.check_values()?;
-    let dir = out.join("results");
     let json = serde_json::to_vec_pretty(result).expect("result serialises");
-    write_atomic(&dir.join(format!("{}.json", result.experiment)), &json)?;
-    write_atomic(&dir.join(format!("{}.csv", result.experiment)), result.to_csv().as_bytes())
+    out.write_result(&result.experiment, &json, result.to_csv().as_bytes()).map_err(|(path, e)| VisionError::io(path)(e))
 }
 
 #[cfg(test)]
@@ -802,23 +783,24 @@ mod tests {
         // back exactly as written. serde_json's default float parser can miss by one ULP: this
         // value came back as 0.12499999895691873 before `float_roundtrip` was enabled.
         let dir = tempfile::tempdir().unwrap();
+        let run = RunDir::new(dir.path());
         let mut c = EvalCache::default();
         c.boundary_rms.insert("testall".into(), vec![0.12499999895691871_f64, 1.0 / 3.0]);
         c.accuracy.insert("k/gaussian/0.1/first/testall".into(), 52.28);
-        c.write(dir.path(), "k").unwrap();
-        let back = EvalCache::read(dir.path(), "k");
+        c.write(&run, "k").unwrap();
+        let back = EvalCache::read(&run, "k");
         assert_eq!(back, c);
         for (a, b) in back.boundary_rms["testall"].iter().zip(&c.boundary_rms["testall"]) {
             assert_eq!(a.to_bits(), b.to_bits());
         }
         // The file is the flat map every earlier run wrote, so their caches are reused as they are.
-        let flat: BTreeMap<String, f64> = serde_json::from_slice(&std::fs::read(evals_path(dir.path(), "k")).unwrap()).unwrap();
+        let flat: BTreeMap<String, f64> = serde_json::from_slice(&std::fs::read(run.evals("k")).unwrap()).unwrap();
         let keys: Vec<&str> = flat.keys().map(String::as_str).collect();
         assert_eq!(keys, ["boundary_rms/0/testall", "boundary_rms/1/testall", "k/gaussian/0.1/first/testall"]);
         // A list with a gap (a boundary lost) is not trusted: it is measured again.
         let gap: BTreeMap<&str, f64> = [("boundary_rms/0/t", 1.0), ("boundary_rms/2/t", 2.0)].into();
-        write_atomic(&evals_path(dir.path(), "g"), &serde_json::to_vec(&gap).unwrap()).unwrap();
-        assert!(EvalCache::read(dir.path(), "g").boundary_rms.is_empty());
-        assert_eq!(EvalCache::read(dir.path(), "missing"), EvalCache::default());
+        write_atomic(&run.evals("g"), &serde_json::to_vec(&gap).unwrap()).unwrap();
+        assert!(EvalCache::read(&run, "g").boundary_rms.is_empty());
+        assert_eq!(EvalCache::read(&run, "missing"), EvalCache::default());
     }
 }

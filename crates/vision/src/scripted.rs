@@ -462,11 +462,12 @@ pub fn evaluate(req: &SeamEval, device: Device, threads: i32) -> Result<SweepOut
     };
     let calibration = req.calibration.as_deref().map(Calibration::load).transpose()?;
     let outcome = sweep(&pair, &data, calibration, &req.spec, device, threads)?;
-    crate::reproduce::check_result_slot(&req.out, &req.spec.name, outcome.result.spec_key.as_deref().unwrap_or_default())?;
+    let run = ecnp_core::RunDir::new(&req.out);
+    crate::reproduce::check_result_slot(&run, &req.spec.name, outcome.result.spec_key.as_deref().unwrap_or_default())?;
     if req.calibration.is_none() {
-        outcome.calibration.save(&req.out.join("seam").join(format!("{}.calibration.json", req.spec.name)))?;
+        outcome.calibration.save(&run.calibration(&req.spec.name))?;
     }
-    crate::reproduce::write_result(&req.out, &outcome.result)?;
+    crate::reproduce::write_result(&run, &outcome.result)?;
     Ok(outcome)
 }
 

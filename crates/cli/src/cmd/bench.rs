@@ -160,7 +160,9 @@ fn sweep(a: &BenchArgs) -> Result<()> {
         let o = cmd.output()?;
         let seconds = t0.elapsed().as_secs_f64();
         anyhow::ensure!(o.status.success(), "the sweep with --jobs {jobs} failed:\n{}", String::from_utf8_lossy(&o.stderr));
-        let models = std::fs::read_dir(out.join("models"))?.filter(|e| e.as_ref().is_ok_and(|e| !e.file_name().to_string_lossy().starts_with('.'))).count();
+        let models = std::fs::read_dir(ecnp_core::RunDir::new(&out).models())?
+            .filter(|e| e.as_ref().is_ok_and(|e| !e.file_name().to_string_lossy().starts_with('.')))
+            .count();
         rows.push((jobs, threads, models, seconds, models as f64 * 3600.0 / seconds));
     }
     let _ = std::fs::remove_dir_all(&tmp);

@@ -55,7 +55,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
     }
     let boundaries = a.boundaries;
     let (device, _) = a.run.setup()?;
-    let (meta, _vs, net) = checkpoint::load(&a.out, &a.model, device)?;
+    let (meta, _vs, net) = checkpoint::load(&ecnp_core::RunDir::new(&a.out), &a.model, device)?;
     let condition = match &a.condition {
         None => meta.config.condition,
         Some(kind) => {

@@ -20,7 +20,7 @@ pub struct ReportArgs {
 
 /// Run `report`.
 pub fn run(a: ReportArgs) -> Result<()> {
-    let out = a.out.unwrap_or_else(|| a.results[0].join("report"));
+    let out = a.out.unwrap_or_else(|| ecnp_core::RunDir::new(&a.results[0]).report());
     let page = ecnp_report::html::build(&ecnp_report::Runs::read(&a.results)?, &out)?;
     println!("report written to {}", page.display());
     Ok(())

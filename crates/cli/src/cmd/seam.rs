@@ -112,6 +112,6 @@ pub fn run(c: SeamCommand) -> Result<()> {
         "throughput: sweep {:.0} samples/s (noise, guard, downstream per cell, the upstream outputs reused); plain forward of both modules {:.0} samples/s",
         outcome.sweep_samples_per_second, outcome.plain_samples_per_second
     );
-    println!("results written to {}", req.out.join("results").display());
+    println!("results written to {}", ecnp_core::RunDir::new(&req.out).results().display());
     Ok(())
 }

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::Args;
-use ecnp_report::tables::selected_tables;
+use ecnp_report::catalogue::selected_tables;
 
 /// Flags of `tables`.
 #[derive(Args)]

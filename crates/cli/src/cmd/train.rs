@@ -105,11 +105,11 @@ pub fn run(a: TrainArgs) -> Result<()> {
     config.validate()?;
     let (tx, ty) = cifar.test.to_tensors(&norm, device);
     let mut console = Console::new();
-    let mut ctx = Context { out: a.out.clone(), data: &cifar, norm, fingerprint, device, threads, progress: &mut console };
+    let mut ctx = Context { out: ecnp_core::RunDir::new(&a.out), data: &cifar, norm, fingerprint, device, threads, progress: &mut console };
     let job = ModelJob { config, depth: Some(depth) };
     // One writer per model, as in `reproduce`.
     let _lock = reproduce::lock_model(&mut ctx, &job.config.key(), "[train]")?;
     let (meta, _) = ensure_model(&mut ctx, &job, "manual", (&tx, &ty), "[train]")?;
-    println!("model {} at {}", meta.key, ecnp_vision::checkpoint::model_dir(&a.out, &meta.key).display());
+    println!("model {} at {}", meta.key, ctx.out.model(&meta.key).display());
     Ok(())
 }

@@ -1,0 +1,75 @@
+//! Experiment 5's result: success counts per robot cell, the paper's counts beside them.
+
+use serde::{Deserialize, Serialize};
+
+use super::legacy_schema;
+
+/// One robot cell (noise kind, σ, seam): successes pooled over runs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RobotCell {
+    /// Noise kind name (`none` for the clean control).
+    pub noise: String,
+    /// σ, m.
+    pub sigma: f64,
+    /// `off` or `conservation`.
+    pub seam: String,
+    /// Verified grasps.
+    pub successes: u64,
+    /// Trials.
+    pub trials: u64,
+    /// Successes per run (seed), in run order.
+    pub per_run: Vec<u64>,
+    /// Cubes placed (reported, not the success criterion).
+    pub placed: u64,
+    /// Mean grasp attempts per trial.
+    pub mean_attempts: f64,
+    /// Wilson 95% interval of the success rate, lower end.
+    pub wilson_lo: f64,
+    /// Upper end.
+    pub wilson_hi: f64,
+}
+
+/// A paper value for a robot cell: successes out of trials.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RobotPaperPoint {
+    /// Noise kind name.
+    pub noise: String,
+    /// σ, m.
+    pub sigma: f64,
+    /// Seam.
+    pub seam: String,
+    /// Successes.
+    pub successes: u64,
+    /// Trials.
+    pub trials: u64,
+}
+
+/// Everything Experiment 5 measured.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RobotResult {
+    /// The layout version ([`SCHEMA`]; 1 when absent).
+    #[serde(default = "legacy_schema")]
+    pub schema: u32,
+    /// `exp5`.
+    pub experiment: String,
+    /// Title.
+    pub title: String,
+    /// Preset.
+    pub preset: String,
+    /// What the preset changed.
+    pub preset_changes: Vec<String>,
+    /// Run seeds.
+    pub seeds: Vec<u64>,
+    /// Trials per cell per run.
+    pub trials_per_run: u64,
+    /// The calibrated E0 (m²).
+    pub e0: f64,
+    /// The clean cube position the calibration used.
+    pub p_clean: [f64; 3],
+    /// Grasp attempts allowed per trial.
+    pub max_attempts: usize,
+    /// Cells.
+    pub cells: Vec<RobotCell>,
+    /// The paper's Table 7.
+    pub paper: Vec<RobotPaperPoint>,
+}

@@ -1,0 +1,70 @@
+//! The paper's tables from result files, ours beside the paper's.
+//!
+//! * `seeds` (Table 2): retained % per σ and condition, mean ± std over seeds, Welch's p for
+//!   conservation vs baseline;
+//! * `depth` (Table 3): retained % by depth at σ = 0.1 and 0.2, plus the whole depth × σ grid;
+//! * `noise` (Table 4): retained % by noise type at σ = 0.2 with the advantage, plus the whole grid.
+//!
+//! One file per family: [`cells`] (rows grouped into cells, shared helpers), [`vision`] (the grid
+//! experiments), [`seam`] (Experiment 6, `ecnp seam eval`), [`robot`] (Experiment 5), [`compare`]
+//! (tables across results). This module picks the tables of one result.
+
+pub mod cells;
+pub mod compare;
+pub mod robot;
+pub mod seam;
+pub mod vision;
+
+use ecnp_core::results::{AnyResult, ExperimentResult, TableKind};
+
+pub use cells::{CellKey, by_cell, notes, paper_for, sigma_key};
+pub(crate) use cells::{distinct, distinct_sorted, distinct_values};
+pub use compare::{compare_table, comparison_tables, parameters_table};
+pub use robot::{robot_attempts_table, robot_runs_table, robot_table};
+pub use seam::{seam_eval_tables, seam_tables};
+pub use vision::*;
+
+use crate::table::Table;
+
+/// The tables of a result, by its layout: the paper's table first, then the full grid (and, for
+/// SNR-matched cells, the σ multipliers they used).
+pub fn tables_for(result: &ExperimentResult) -> Vec<Table> {
+    match result.table {
+        TableKind::Seam => return seam_tables(result),
+        TableKind::SeamEval => return seam_eval_tables(result),
+        _ => {}
+    }
+    let main = match result.table {
+        TableKind::Seeds | TableKind::E0 => {
+            // One table per σ mode (raw, SNR-matched).
+            let mut v = vec![];
+            for snr in distinct(&result.rows, |r| r.snr_matched) {
+                let mut part = result.clone();
+                part.rows.retain(|r| r.snr_matched == snr);
+                v.push(seeds_table(&part));
+            }
+            v
+        }
+        TableKind::Depth => vec![depth_table(result, &[0.1, 0.2])],
+        TableKind::Noise => vec![noise_table(result, 0.2)],
+        TableKind::Resnet => resnet_tables(result),
+        TableKind::Width => width_tables(result, &[0.2, 0.5]),
+        TableKind::Seam | TableKind::SeamEval => unreachable!("returned above"),
+    };
+    let mut v: Vec<Table> = snr_focus_table(result, 0.2).into_iter().collect();
+    v.extend(main);
+    v.push(grid_table(result));
+    v.extend(draws_table(result));
+    v.extend(snr_scale_table(result));
+    v
+}
+
+/// The tables of a result of any kind.
+pub fn tables_of(r: &AnyResult) -> Vec<Table> {
+    match r {
+        AnyResult::Vision(v) => tables_for(v),
+        AnyResult::Robot(r) => vec![robot_table(r), robot_runs_table(r)],
+        AnyResult::Theory(t) => crate::theory::tables(t),
+        AnyResult::Tolerance(t) => crate::tolerance::tables(t),
+    }
+}

@@ -1,0 +1,183 @@
+//! Experiment 5's tables: successes per cell with the paper's counts, per run, per attempt budget.
+
+use super::cells::{distinct_values, sigma_key};
+use crate::table::Table;
+
+/// Table 7's layout: successes per noise kind and σ, off vs conservation, the gap, Wilson 95%
+/// intervals, the paper's counts beside ours.
+pub fn robot_table(r: &ecnp_core::results::RobotResult) -> Table {
+    let header = ["noise", "σ (m)", "off (ours)", "conservation (ours)", "gap pp (ours)", "off (paper)", "conservation (paper)", "gap pp (paper)"]
+        .map(String::from)
+        .to_vec();
+    let find = |noise: &str, sigma: f64, seam: &str| r.cells.iter().find(|c| c.noise == noise && sigma_key(c.sigma) == sigma_key(sigma) && c.seam == seam);
+    let pfind = |noise: &str, sigma: f64, seam: &str| r.paper.iter().find(|c| c.noise == noise && sigma_key(c.sigma) == sigma_key(sigma) && c.seam == seam);
+    let rate = |s: u64, n: u64| if n == 0 { 0.0 } else { 100.0 * s as f64 / n as f64 };
+    let mut rows = vec![];
+    let groups = {
+        let mut g: Vec<(String, f64)> = vec![];
+        for c in &r.cells {
+            if !g.iter().any(|(n, s)| *n == c.noise && sigma_key(*s) == sigma_key(c.sigma)) {
+                g.push((c.noise.clone(), c.sigma));
+            }
+        }
+        g
+    };
+    for (noise, sigma) in groups {
+        let (off, con) = (find(&noise, sigma, "off"), find(&noise, sigma, "conservation"));
+        let ours = |c: Option<&ecnp_core::results::RobotCell>| match c {
+            Some(c) => format!("{}/{} [{:.0}–{:.0}%]", c.successes, c.trials, 100.0 * c.wilson_lo, 100.0 * c.wilson_hi),
+            None => "–".into(),
+        };
+        let gap = match (off, con) {
+            (Some(a), Some(b)) => format!("{:+.1}", rate(b.successes, b.trials) - rate(a.successes, a.trials)),
+            _ => "–".into(),
+        };
+        let (po, pc) = (pfind(&noise, sigma, "off"), pfind(&noise, sigma, "conservation"));
+        let paper = |c: Option<&ecnp_core::results::RobotPaperPoint>| c.map(|c| format!("{}/{}", c.successes, c.trials)).unwrap_or("–".into());
+        let pgap = match (po, pc) {
+            (Some(a), Some(b)) => format!("{:+.1}", rate(b.successes, b.trials) - rate(a.successes, a.trials)),
+            _ => "–".into(),
+        };
+        rows.push(vec![noise.clone(), sigma_key(sigma), ours(off), ours(con), gap, paper(po), paper(pc), pgap]);
+    }
+    let notes = vec![
+        format!(
+            "preset: {} · n = {} runs (seeds {}) × {} trials per cell · E0 = {:.4} m² from p_clean = ({:.3}, {:.3}, {:.3}) · up to {} grasp attempts per trial",
+            r.preset,
+            r.seeds.len(),
+            r.seeds.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", "),
+            r.trials_per_run,
+            r.e0,
+            r.p_clean[0],
+            r.p_clean[1],
+            r.p_clean[2],
+            r.max_attempts
+        ),
+        if r.preset_changes.is_empty() {
+            "the paper's protocol, unchanged".into()
+        } else {
+            format!("preset changes vs the paper: {}", r.preset_changes.join("; "))
+        },
+        "success = the sequencer's verified grasp (test-lift and post-lift checks); [..] = Wilson 95% interval".into(),
+    ];
+    Table { title: r.title.clone(), notes, header, rows }
+}
+
+/// Experiment 5 run by run: for each noise and σ, the gap (conservation − off, pp) in every run
+/// (seed) and how many runs are positive, the evidence behind the paper's "all three cells
+/// positive in all three runs" for depth drift.
+pub fn robot_runs_table(r: &ecnp_core::results::RobotResult) -> Table {
+    let mut header = vec!["noise".to_string(), "σ (m)".into()];
+    for s in &r.seeds {
+        header.push(format!("run {s}: off / cons (gap pp)"));
+    }
+    header.push("runs with gap > 0".into());
+    let mut rows = vec![];
+    for off in r.cells.iter().filter(|c| c.seam == "off") {
+        let Some(con) = r.cells.iter().find(|c| c.seam == "conservation" && c.noise == off.noise && sigma_key(c.sigma) == sigma_key(off.sigma)) else {
+            continue;
+        };
+        let mut line = vec![off.noise.clone(), sigma_key(off.sigma)];
+        let mut positive = 0;
+        for (a, b) in off.per_run.iter().zip(&con.per_run) {
+            let gap = 100.0 * (*b as f64 - *a as f64) / r.trials_per_run as f64;
+            positive += usize::from(gap > 0.0);
+            line.push(format!("{a} / {b} ({gap:+.1})"));
+        }
+        line.push(format!("{positive}/{}", off.per_run.len().min(con.per_run.len())));
+        rows.push(line);
+    }
+    let notes = vec![format!("preset: {} · {} trials per cell per run · successes per run, off / conservation", r.preset, r.trials_per_run)];
+    Table { title: "Experiment 5 per run: the conservation gap in each run".into(), notes, header, rows }
+}
+
+/// Experiment 5's sensitivity to the grasp attempts allowed per trial: for each noise and σ,
+/// off / conservation successes and the gap under every `max_attempts` among `runs` (the main run
+/// and its `exp5_attempts<n>` runs), in attempt order.
+pub fn robot_attempts_table(runs: &[&ecnp_core::results::RobotResult]) -> Table {
+    let mut runs: Vec<_> = runs.to_vec();
+    runs.sort_by_key(|r| r.max_attempts);
+    let mut header = vec!["noise".to_string(), "σ (m)".into()];
+    for r in &runs {
+        header.push(format!("max_attempts {}: off / cons (gap pp)", r.max_attempts));
+    }
+    let cells = |r: &ecnp_core::results::RobotResult, noise: &str, sigma: f64| {
+        let f = |seam: &str| r.cells.iter().find(|c| c.noise == noise && sigma_key(c.sigma) == sigma_key(sigma) && c.seam == seam);
+        match (f("off"), f("conservation")) {
+            (Some(a), Some(b)) => {
+                let rate = |c: &ecnp_core::results::RobotCell| 100.0 * c.successes as f64 / c.trials.max(1) as f64;
+                format!("{}/{} / {}/{} ({:+.1})", a.successes, a.trials, b.successes, b.trials, rate(b) - rate(a))
+            }
+            _ => "–".into(),
+        }
+    };
+    let groups = runs.first().map(|r| distinct_values(r.cells.iter().map(|c| (c.noise.clone(), c.sigma.to_bits())))).unwrap_or_default();
+    let rows = groups
+        .iter()
+        .map(|(n, s)| {
+            let mut line = vec![n.clone(), sigma_key(f64::from_bits(*s))];
+            line.extend(runs.iter().map(|r| cells(r, n, f64::from_bits(*s))));
+            line
+        })
+        .collect();
+    let notes = vec![format!(
+        "preset: {} · the same trials (seeds, noise draws) under each max_attempts; the protocol's value is exp5.toml's, the others are a sensitivity table, not a tuning",
+        runs.first().map(|r| r.preset.as_str()).unwrap_or("")
+    )];
+    Table { title: "Experiment 5: success vs grasp attempts allowed per trial".into(), notes, header, rows }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tables::comparison_tables;
+    use ecnp_core::results::AnyResult;
+
+    #[test]
+    fn robot_runs_table_counts_positive_runs() {
+        use ecnp_core::results::{RobotCell, RobotResult};
+        let cell = |seam: &str, per_run: Vec<u64>| RobotCell {
+            noise: "depth_drift".into(),
+            sigma: 0.04,
+            seam: seam.into(),
+            successes: per_run.iter().sum(),
+            trials: 30,
+            per_run,
+            placed: 0,
+            mean_attempts: 1.0,
+            wilson_lo: 0.0,
+            wilson_hi: 1.0,
+        };
+        let r = RobotResult {
+            experiment: "exp5".into(),
+            schema: ecnp_core::results::SCHEMA,
+            title: "t".into(),
+            preset: "quick".into(),
+            preset_changes: vec![],
+            seeds: vec![1, 2, 3],
+            trials_per_run: 10,
+            e0: 0.4264,
+            p_clean: [0.5, 0.0, 0.42],
+            max_attempts: 2,
+            cells: vec![cell("off", vec![5, 6, 7]), cell("conservation", vec![7, 6, 9])],
+            paper: vec![],
+        };
+        let t = robot_runs_table(&r);
+        assert_eq!(t.rows, vec![vec!["depth_drift", "0.04", "5 / 7 (+20.0)", "6 / 6 (+0.0)", "7 / 9 (+20.0)", "2/3"]]);
+        let mut one = r.clone();
+        one.max_attempts = 1;
+        one.cells[1].successes = 15;
+        let t = robot_attempts_table(&[&r, &one]);
+        assert_eq!(t.header[2], "max_attempts 1: off / cons (gap pp)");
+        assert_eq!(t.rows, vec![vec!["depth_drift", "0.04", "18/30 / 15/30 (-10.0)", "18/30 / 22/30 (+13.3)"]]);
+        // Among the comparisons: with the main run, and with the sensitivity runs alone (what
+        // `reproduce exp5_attempts` holds); one run alone has nothing to compare.
+        let runs = |v: Vec<RobotResult>| crate::runs::Runs::from_results(std::path::Path::new("r"), v.into_iter().map(AnyResult::Robot).collect());
+        let attempts = |t: &[Table]| t.iter().filter(|t| t.title.contains("grasp attempts allowed")).count();
+        let (mut a1, mut a3) = (one.clone(), r.clone());
+        (a1.experiment, a3.experiment, a3.max_attempts) = ("exp5_attempts1".into(), "exp5_attempts3".into(), 3);
+        assert_eq!(attempts(&comparison_tables(&runs(vec![r.clone(), one.clone()]))), 1);
+        assert_eq!(attempts(&comparison_tables(&runs(vec![a1, a3]))), 1);
+        assert_eq!(attempts(&comparison_tables(&runs(vec![r.clone()]))), 0);
+    }
+}

@@ -1,0 +1,122 @@
+//! Experiment 6's tables (the modular regime: D∘U by seam condition and seam change) and those of
+//! `ecnp seam eval`.
+
+use ecnp_core::results::{ExperimentResult, ResultRow};
+
+use super::cells::*;
+use crate::table::Table;
+
+/// Experiment 6's tables, one per kind of change: for each seam condition, D∘U's clean accuracy and
+/// the accuracy retained after each change (mean ± std over seeds).
+pub fn seam_tables(result: &ExperimentResult) -> Vec<Table> {
+    use ecnp_core::{SeamChange, SeamCondition};
+    let groups: [(&str, &[SeamChange], bool); 4] = [
+        ("U's output drifts in gain, or U is replaced by its fine-tuned update", &[SeamChange::Gain, SeamChange::Finetune], false),
+        ("U's input images shift (severity 1–5)", &[SeamChange::Brightness, SeamChange::Contrast, SeamChange::GaussianBlur], false),
+        ("Gaussian noise on U's output, raw σ", &[SeamChange::Gaussian], false),
+        ("Gaussian noise on U's output, σ × U's clean per-dimension RMS", &[SeamChange::Gaussian], true),
+    ];
+    let mut tables = vec![];
+    for (what, changes, snr) in groups {
+        let names: Vec<&str> = changes.iter().map(|c| c.name()).collect();
+        let rows: Vec<&ResultRow> = result.rows.iter().filter(|r| names.contains(&r.noise.as_str()) && r.snr_matched == snr).collect();
+        if rows.is_empty() {
+            continue;
+        }
+        let columns = distinct_values(rows.iter().map(|r| (r.noise.clone(), sigma_key(r.sigma))));
+        let mut header = vec!["seam".to_string(), "clean D∘U %".to_string()];
+        header.extend(
+            columns.iter().map(|(n, l)| n.parse::<SeamChange>().map(|c| c.column(l.parse().unwrap_or(f64::NAN))).unwrap_or_else(|_| format!("{n} {l}"))),
+        );
+        let mut lines = vec![];
+        for c in distinct_values(rows.iter().map(|r| r.condition.clone())) {
+            let label = c.parse::<SeamCondition>().map(|s| s.label().to_string()).unwrap_or_else(|_| c.clone());
+            let of_c: Vec<&&ResultRow> = rows.iter().filter(|r| r.condition == c).collect();
+            // One clean accuracy per model (every cell of a model carries the same).
+            let clean: Vec<f64> =
+                distinct_values(of_c.iter().map(|r| (r.model_key.clone(), sigma_key(r.clean_accuracy)))).iter().filter_map(|(_, a)| a.parse().ok()).collect();
+            let mut line = vec![label, mean_std(&clean)];
+            for (n, l) in &columns {
+                let v: Vec<f64> = of_c.iter().filter(|r| &r.noise == n && &sigma_key(r.sigma) == l).map(|r| r.retained).collect();
+                line.push(if v.is_empty() { "–".into() } else { mean_std(&v) });
+            }
+            lines.push(line);
+        }
+        let mut notes = notes(result);
+        notes.push("retained % = accuracy of D∘U after the change / before it × 100, the same seam guard in both; mean ± std over seeds".into());
+        tables.push(Table { title: format!("{} — {what}", result.title), notes, header, rows: lines });
+    }
+    // Per seed, the scale of U's outputs: the training-free seam's calibrated budget and the RMS an
+    // SNR-matched σ is multiplied by.
+    let seeds = distinct_values(result.rows.iter().map(|r| r.seed));
+    let calibrated = SeamCondition::ConservationInference.name();
+    let lines: Vec<Vec<String>> = seeds
+        .iter()
+        .map(|seed| {
+            let of = |c: &str| result.rows.iter().find(|r| r.seed == *seed && r.condition == c);
+            let e0 = of(calibrated).and_then(|r| r.e0).map_or("–".into(), |e| format!("{e:.4}"));
+            let rms = result.rows.iter().find(|r| r.seed == *seed && r.snr_scale.is_some()).and_then(|r| r.snr_scale.as_ref()?.first().copied());
+            vec![seed.to_string(), e0, rms.map_or("–".into(), |v| format!("{v:.4}"))]
+        })
+        .collect();
+    if !lines.is_empty() {
+        let mut notes = notes(result);
+        notes.push("E0: the mean energy of U's clean outputs on the training images (the training-free seam's budget); RMS: their per-dimension RMS on the test images (the SNR-matched σ multiplier)".into());
+        tables.push(Table {
+            title: format!("{} — the scale of U's outputs per seed", result.title),
+            notes,
+            header: ["seed", "calibrated E0", "U's per-dimension RMS"].map(String::from).to_vec(),
+            rows: lines,
+        });
+    }
+    tables
+}
+
+/// `ecnp seam eval`'s tables, one per noise kind and σ scale: each guard's retained % by σ, its
+/// clean score first. Someone's own modules have no paper values and no preset: the notes say
+/// what ran, and the conservation guard's calibrated budget to 6 significant figures.
+pub fn seam_eval_tables(result: &ExperimentResult) -> Vec<Table> {
+    use crate::table::significant;
+    let metric = result.metric;
+    let guards = distinct(&result.rows, |r| r.condition.clone());
+    let mut notes = vec![format!(
+        "ecnp seam eval · {} samples · metric {} · noise seed {} · {} threads on {}",
+        result.test_images,
+        metric.name(),
+        result.seeds.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", "),
+        result.threads,
+        result.device
+    )];
+    if let Some(e0) = result.rows.iter().find_map(|r| r.e0) {
+        notes.push(format!("conservation's budget E0 = {} (the mean energy of the clean upstream outputs)", significant(e0, 6)));
+    }
+    notes.push(match metric {
+        ecnp_core::results::Metric::Accuracy => "retained = accuracy under noise / clean accuracy × 100, each guard against its own clean accuracy".into(),
+        ecnp_core::results::Metric::Mse => "retained = clean MSE / MSE under noise × 100 (100: undisturbed), each guard against its own clean MSE".into(),
+    });
+    let clean_text = |v: f64| match metric {
+        ecnp_core::results::Metric::Accuracy => format!("{v:.2}"),
+        ecnp_core::results::Metric::Mse => significant(v, 4),
+    };
+    let mut tables = vec![];
+    for snr in distinct(&result.rows, |r| r.snr_matched) {
+        for noise in distinct(&result.rows, |r| r.noise.clone()) {
+            let rows: Vec<&ResultRow> = result.rows.iter().filter(|r| r.snr_matched == snr && r.noise == noise).collect();
+            let cell = |g: &str, s: f64| rows.iter().find(|r| r.condition == g && r.sigma == s).copied();
+            let mut header = vec!["σ".to_string()];
+            header.extend(guards.iter().cloned());
+            let mut lines = vec![];
+            let mut clean = vec![format!("clean {}", metric.name())];
+            clean.extend(guards.iter().map(|g| rows.iter().find(|r| &r.condition == g).map_or("–".into(), |r| clean_text(r.clean_accuracy))));
+            lines.push(clean);
+            for s in distinct_sorted(rows.iter().map(|r| r.sigma)).into_iter().filter(|s| *s != 0.0) {
+                let mut line = vec![sigma_key(s)];
+                line.extend(guards.iter().map(|g| cell(g, s).map_or("–".into(), |r| format!("{:.1}", r.retained))));
+                lines.push(line);
+            }
+            let which = if snr { "σ × the clean upstream outputs' per-dimension RMS" } else { "raw σ" };
+            tables.push(Table { title: format!("{} — retained %, {noise} noise, {which}", result.title), notes: notes.clone(), header, rows: lines });
+        }
+    }
+    tables
+}
