@@ -18,5 +18,5 @@ pub mod run;
 pub mod slurm;
 pub mod workers;
 
-pub use error::HarnessError;
+pub use error::{HarnessError, RobotLaunchError, SlurmError, WorkerFailed};
 pub use run::{Outcome, Request, reproduce};

@@ -81,9 +81,7 @@ pub fn fetch(base: &str, dest: &Path, progress: &mut dyn Progress) -> Result<(),
             }
             let (found, _) = ecnp_vision::data::fetch::digests(&file)?;
             if found != sha {
-                return Err(HarnessError::Request(format!(
-                    "{url}: SHA-256 {found} does not match the {sha} that menagerie.sha256 lists; nothing was installed (is {URL_ENV} the franka_emika_panda folder at commit {COMMIT}?)"
-                )));
+                return Err(HarnessError::ModelChecksum { url: url.to_string(), found, expected: sha.to_string(), env: URL_ENV, commit: COMMIT });
             }
             progress.step(i + 1, total);
         }

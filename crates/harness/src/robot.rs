@@ -7,7 +7,7 @@ use std::process::Command;
 
 use ecnp_core::Preset;
 
-use crate::error::HarnessError;
+use crate::error::{HarnessError, RobotLaunchError};
 
 /// The libmujoco file the robot binary was linked against.
 pub const LIBMUJOCO: &str = "libmujoco.so.3.17.0";
@@ -30,10 +30,10 @@ fn mujoco_dir() -> Option<PathBuf> {
 
 /// The `ecnp-robot` binary beside the running one.
 pub fn robot_binary() -> Result<PathBuf, HarnessError> {
-    let me = std::env::current_exe().map_err(|e| HarnessError::Robot(format!("cannot locate the running binary: {e}")))?;
+    let me = std::env::current_exe().map_err(RobotLaunchError::CurrentExe)?;
     let bin = me.with_file_name(ROBOT_BINARY);
     if !bin.is_file() {
-        return Err(HarnessError::Robot(format!("{}: not found; build the workspace (`make build`) so that ecnp-robot sits beside ecnp", bin.display())));
+        return Err(RobotLaunchError::BinaryMissing(bin).into());
     }
     Ok(bin)
 }
@@ -53,11 +53,8 @@ pub fn check_libmujoco() -> Result<(), HarnessError> {
         }
         looked.push(d.display().to_string());
     }
-    Err(HarnessError::Robot(format!(
-        "{LIBMUJOCO} not found (looked in: {}); run `make setup`, which unpacks it from the PyPI wheel \
-         mujoco==3.17.0 into .deps/, or put a folder holding it on LD_LIBRARY_PATH",
-        if looked.is_empty() { "nowhere: the build recorded no MUJOCO_DYNAMIC_LINK_DIR".to_string() } else { looked.join(", ") }
-    )))
+    let looked = if looked.is_empty() { "nowhere: the build recorded no MUJOCO_DYNAMIC_LINK_DIR".to_string() } else { looked.join(", ") };
+    Err(RobotLaunchError::LibraryMissing { library: LIBMUJOCO, looked }.into())
 }
 
 /// Make the child die with this process: a kill of `ecnp` (even SIGKILL, which it cannot catch)
@@ -95,16 +92,16 @@ pub fn delegate(args: &[String]) -> Result<(), HarnessError> {
         if let Some(p) = std::env::var_os("LD_LIBRARY_PATH") {
             paths.extend(std::env::split_paths(&p));
         }
-        let joined = std::env::join_paths(paths).map_err(|e| HarnessError::Robot(format!("{MUJOCO_DIR_ENV}: {e}")))?;
+        let joined = std::env::join_paths(paths).map_err(|source| RobotLaunchError::LibraryPath { var: MUJOCO_DIR_ENV, source })?;
         cmd.env("LD_LIBRARY_PATH", joined);
     }
-    let status = cmd.status().map_err(|e| HarnessError::Robot(format!("cannot start {}: {e}", bin.display())))?;
+    let status = cmd.status().map_err(|source| RobotLaunchError::Start { bin: bin.clone(), source })?;
     match status.code() {
         Some(0) => Ok(()),
         // The loader exits with 127 when a shared library is missing.
-        Some(127) => Err(HarnessError::Robot(format!("{} could not start (exit 127): a shared library is missing; run `make setup`", bin.display()))),
-        Some(c) => Err(HarnessError::Robot(format!("ecnp robot {} failed (exit {c})", args.first().map(String::as_str).unwrap_or("")))),
-        None => Err(HarnessError::Robot("ecnp robot was killed by a signal".into())),
+        Some(127) => Err(RobotLaunchError::SharedLibrary(bin).into()),
+        Some(code) => Err(RobotLaunchError::Failed { command: args.first().cloned().unwrap_or_default(), code }.into()),
+        None => Err(RobotLaunchError::Killed.into()),
     }
 }
 

@@ -136,7 +136,7 @@ fn human(seconds: f64) -> String {
 /// Load and resolve the experiments `ids` (files, presets, `--seeds`), before any training.
 fn resolve(req: &Request, ids: &[&str], fingerprint: &str) -> Result<Vec<Resolved>, HarnessError> {
     if req.seeds.as_ref().is_some_and(Vec::is_empty) {
-        return Err(HarnessError::Request("--seeds needs at least one seed".into()));
+        return Err(HarnessError::NoSeeds);
     }
     let mut out = vec![];
     for id in ids {

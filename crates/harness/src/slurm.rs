@@ -21,7 +21,7 @@ use std::process::Command;
 use ecnp_core::Progress;
 use ecnp_vision::compute::DeviceChoice;
 
-use crate::error::HarnessError;
+use crate::error::{HarnessError, SlurmError};
 use crate::run::{Request, VisionSetup};
 
 /// Settings of a submission beyond the request.
@@ -150,13 +150,10 @@ pub fn submit(req: &Request, opts: &SubmitOptions, progress: &mut dyn Progress) 
     ));
     let mut sub = Submission { dir: dir.clone(), tasks: keys.len(), train_job: None, finish_job: None };
     let sbatch = |args: &[String]| -> Result<String, HarnessError> {
-        let o = Command::new(&opts.sbatch)
-            .arg("--parsable")
-            .args(args)
-            .output()
-            .map_err(|e| HarnessError::Request(format!("{}: {e}; is Slurm installed here?", opts.sbatch.display())))?;
+        let o =
+            Command::new(&opts.sbatch).arg("--parsable").args(args).output().map_err(|source| SlurmError::NoSbatch { sbatch: opts.sbatch.clone(), source })?;
         if !o.status.success() {
-            return Err(HarnessError::Request(format!("sbatch {} failed: {}", args.join(" "), String::from_utf8_lossy(&o.stderr).trim())));
+            return Err(SlurmError::Refused { args: args.join(" "), stderr: String::from_utf8_lossy(&o.stderr).trim().to_string() }.into());
         }
         // `--parsable` prints `<id>` or `<id>;<cluster>`.
         Ok(String::from_utf8_lossy(&o.stdout).trim().split(';').next().unwrap_or_default().to_string())
@@ -193,7 +190,7 @@ pub fn submit(req: &Request, opts: &SubmitOptions, progress: &mut dyn Progress) 
 /// An array task: make model `index` of `models` (a `models.txt`) for the request at `request`.
 pub fn task(request: &Path, index: usize, models: &Path, progress: &mut dyn Progress) -> Result<(), HarnessError> {
     let text = std::fs::read_to_string(models).map_err(HarnessError::io(models))?;
-    let key = text.lines().nth(index).ok_or_else(|| HarnessError::Request(format!("{}: no line {index}", models.display())))?;
+    let key = text.lines().nth(index).ok_or_else(|| SlurmError::NoTask { models: models.to_path_buf(), index })?;
     crate::workers::work(request, index, Some(key.trim()), progress)
 }
 
@@ -231,7 +228,7 @@ pub struct SubmissionStatus {
 pub fn status(out: &Path) -> Result<Vec<SubmissionStatus>, HarnessError> {
     let root = ecnp_core::RunDir::new(out).slurm();
     let mut subs: Vec<PathBuf> = std::fs::read_dir(&root)
-        .map_err(|e| HarnessError::Request(format!("{}: {e}; no Slurm submission under {}", root.display(), out.display())))?
+        .map_err(|source| SlurmError::NoSubmission { root: root.clone(), out: out.to_path_buf(), source })?
         .flatten()
         .map(|e| e.path())
         .filter(|p| p.join("request.json").is_file())

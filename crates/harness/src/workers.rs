@@ -18,7 +18,7 @@ use std::process::{Command, Stdio};
 use ecnp_core::Progress;
 use ecnp_vision::compute::{Compute, DeviceChoice};
 
-use crate::error::HarnessError;
+use crate::error::{HarnessError, WorkerFailed};
 use crate::run::Request;
 
 /// The subcommand of the worker program that runs [`work`].
@@ -45,7 +45,7 @@ pub fn default_jobs(compute: &Compute) -> usize {
 /// Start `req.jobs` workers on `req`, stream their lines to `progress` (prefixed `w<i>`), and wait
 /// for all of them. An error names every worker that failed; what the others finished is kept.
 pub fn run_workers(req: &Request, progress: &mut dyn Progress) -> Result<(), HarnessError> {
-    let exe = req.worker_exe.as_deref().ok_or_else(|| HarnessError::Request("--jobs > 1 needs the ecnp binary to start its workers".into()))?;
+    let exe = req.worker_exe.as_deref().ok_or(HarnessError::NoWorkerExe)?;
     let dir = req.run_dir().locks();
     std::fs::create_dir_all(&dir).map_err(HarnessError::io(&dir))?;
     let path = dir.join(format!("request-{}.json", std::process::id()));
@@ -65,7 +65,7 @@ fn spawn_and_wait(exe: &Path, request: &Path, jobs: usize, progress: &mut dyn Pr
         let mut cmd = Command::new(exe);
         cmd.arg(SUBCOMMAND).arg(request).arg(i.to_string()).stdout(Stdio::piped()).stderr(Stdio::piped());
         crate::robot::die_with_parent(&mut cmd);
-        let mut child = cmd.spawn().map_err(|e| HarnessError::Request(format!("{}: cannot start worker {i}: {e}", exe.display())))?;
+        let mut child = cmd.spawn().map_err(|source| HarnessError::WorkerStart { exe: exe.to_path_buf(), index: i, source })?;
         for stream in
             [child.stdout.take().map(|s| Box::new(s) as Box<dyn std::io::Read + Send>), child.stderr.take().map(|s| Box::new(s) as _)].into_iter().flatten()
         {
@@ -91,12 +91,12 @@ fn spawn_and_wait(exe: &Path, request: &Path, jobs: usize, progress: &mut dyn Pr
     }
     let mut failed = vec![];
     for (i, mut c) in children.into_iter().enumerate() {
-        let status = c.wait().map_err(|e| HarnessError::Request(format!("worker {i}: {e}")))?;
+        let status = c.wait().map_err(|source| HarnessError::WorkerWait { index: i, source })?;
         if !status.success() {
-            failed.push(format!("worker {i} ({status}): {}", last_error[i]));
+            failed.push(WorkerFailed { index: i, status: status.to_string(), last_line: std::mem::take(&mut last_error[i]) });
         }
     }
-    if failed.is_empty() { Ok(()) } else { Err(HarnessError::Request(format!("{}; what the workers finished is kept", failed.join("; ")))) }
+    if failed.is_empty() { Ok(()) } else { Err(HarnessError::WorkersFailed { failed }) }
 }
 
 /// A worker: read the request at `path` and make every model of its vision experiments that no
@@ -132,5 +132,5 @@ pub fn work(path: &Path, index: usize, only: Option<&str>, progress: &mut dyn Pr
 /// Read a request written by [`run_workers`] or `slurm submit`.
 pub fn read_request(path: &Path) -> Result<Request, HarnessError> {
     let bytes = std::fs::read(path).map_err(HarnessError::io(path))?;
-    serde_json::from_slice(&bytes).map_err(|e| HarnessError::Request(format!("{}: not a run request ({e})", path.display())))
+    serde_json::from_slice(&bytes).map_err(|source| HarnessError::NotARequest { path: path.to_path_buf(), source })
 }

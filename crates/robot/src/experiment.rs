@@ -381,17 +381,15 @@ pub fn run(spec: &Exp5Spec, preset: Preset, model_dir: &Path, out: &Path, thread
             Ok(())
         })?;
     }
-    Ok(summarise(spec, preset, changes, trials, e0, p_clean, &all, &done))
+    Ok(summarise(spec, (preset, changes, trials), (p_clean, e0), &all, &done))
 }
 
-#[allow(clippy::too_many_arguments)]
+/// The result of `spec` at `preset` (its changes, its trials per run) with the calibration
+/// (`p_clean`, E0), from the records `done` of the trials `all`.
 fn summarise(
     spec: &Exp5Spec,
-    preset: Preset,
-    changes: Vec<String>,
-    trials: u64,
-    e0: f64,
-    p_clean: [f64; 3],
+    (preset, changes, trials): (Preset, Vec<String>, u64),
+    (p_clean, e0): ([f64; 3], f64),
     all: &[TrialJob],
     done: &HashMap<String, TrialRecord>,
 ) -> RobotResult {

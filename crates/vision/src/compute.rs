@@ -64,7 +64,7 @@ impl Compute {
     pub fn setup(&self) -> Result<(Device, i32), VisionError> {
         let threads = self.threads.unwrap_or_else(|| i32::try_from(ecnp_core::machine::cores()).unwrap_or(i32::MAX));
         if threads < 1 {
-            return Err(VisionError::Config(format!("--threads must be at least 1, got {threads}")));
+            return Err(VisionError::Flag { flag: "--threads", why: format!("must be at least 1, got {threads}") });
         }
         tch::set_num_threads(threads);
         // libtorch accepts the inter-op pool's size once per process, before any parallel work; a
@@ -76,7 +76,7 @@ impl Compute {
             DeviceChoice::Auto => Device::cuda_if_available(),
             DeviceChoice::Cuda => {
                 if !tch::Cuda::is_available() {
-                    return Err(VisionError::Config("--device cuda: libtorch sees no CUDA GPU on this machine (use --device cpu)".into()));
+                    return Err(VisionError::Flag { flag: "--device cuda", why: "libtorch sees no CUDA GPU on this machine (use --device cpu)".into() });
                 }
                 Device::Cuda(0)
             }
@@ -123,6 +123,6 @@ mod tests {
         }
         assert_eq!("tpu".parse::<DeviceChoice>().unwrap_err(), "unknown device 'tpu' (expected auto, cpu or cuda)");
         let err = Compute { device: DeviceChoice::Cpu, threads: Some(0) }.setup().unwrap_err().to_string();
-        assert_eq!(err, "--threads must be at least 1, got 0");
+        assert_eq!(err, "--threads: must be at least 1, got 0");
     }
 }

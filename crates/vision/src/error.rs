@@ -88,6 +88,30 @@ pub enum VisionError {
     /// An error from the core operators or noise.
     #[error(transparent)]
     Core(#[from] ecnp_core::CoreError),
+    /// An experiment file (or the built-in copy named by `origin`) with a bad setting.
+    #[error("{origin}: {why}")]
+    ExperimentFile {
+        /// The file, or `built-in <id>.toml`.
+        origin: String,
+        /// The setting and what is wrong with it.
+        why: String,
+    },
+    /// A command-line flag with a bad value.
+    #[error("{flag}: {why}")]
+    Flag {
+        /// The flag, as typed (`--threads`).
+        flag: &'static str,
+        /// What is wrong, and what to do.
+        why: String,
+    },
+    /// A result file already in the slot this run would write, which it must not replace.
+    #[error("{}: {why}", path.display())]
+    ResultSlot {
+        /// The file.
+        path: std::path::PathBuf,
+        /// Why it stays, and what to do.
+        why: String,
+    },
     /// A bad setting.
     #[error("{0}")]
     Config(String),

@@ -249,7 +249,7 @@ pub struct Overrides {
 impl ExperimentSpec {
     /// Parse a spec from TOML text; `origin` names it in errors.
     pub fn from_toml(text: &str, origin: &str) -> Result<ExperimentSpec, VisionError> {
-        let mut spec: ExperimentSpec = toml::from_str(text).map_err(|e| VisionError::Config(format!("{origin}: {e}")))?;
+        let mut spec: ExperimentSpec = toml::from_str(text).map_err(|e| VisionError::ExperimentFile { origin: origin.to_string(), why: e.to_string() })?;
         // −0.0 is the clean level too (and must key, label and seed exactly as 0).
         for s in &mut spec.eval.sigmas {
             *s += 0.0;
@@ -265,7 +265,7 @@ impl ExperimentSpec {
     }
 
     fn check(&self, origin: &str) -> Result<(), VisionError> {
-        let bad = |m: String| Err(VisionError::Config(format!("{origin}: {m}")));
+        let bad = |why: String| Err(VisionError::ExperimentFile { origin: origin.to_string(), why });
         ecnp_core::io::check_name("name", &self.name).or_else(|e| bad(e.to_string()))?;
         let count = |key: &str, v: Option<usize>| match v {
             Some(0) => bad(format!("{key} must be at least 1, got 0")),
@@ -340,7 +340,7 @@ impl ExperimentSpec {
         }
         for k in &self.eval.noise {
             for s in &self.eval.sigmas {
-                ecnp_core::Noise::new(*k, *s).map_err(|e| VisionError::Config(format!("{origin}: eval: {e}")))?;
+                ecnp_core::Noise::new(*k, *s).map_err(|e| VisionError::ExperimentFile { origin: origin.to_string(), why: format!("eval: {e}") })?;
             }
         }
         Preset::check_defined(&self.presets).or_else(|e| bad(e.to_string()))
@@ -355,12 +355,12 @@ impl ExperimentSpec {
     /// `data_fingerprint`.
     pub fn resolve_with(&self, preset: Preset, data_fingerprint: &str, overrides: Overrides) -> Result<Resolved, VisionError> {
         if overrides.width.is_some_and(|w| !(w.is_finite() && w > 0.0)) {
-            return Err(VisionError::Config(format!("--width must be finite and > 0, got {:?}", overrides.width)));
+            return Err(VisionError::Flag { flag: "--width", why: format!("must be finite and > 0, got {:?}", overrides.width) });
         }
         let picked = preset.pick(&self.presets, &self.name)?;
         let p = &PresetSpec { width: overrides.width.or(picked.width), ..picked.clone() };
         if overrides.width.is_some() && !self.model.widths.is_empty() {
-            return Err(VisionError::Config(format!("--width: experiment {} is a width study (model.widths sets its widths)", self.name)));
+            return Err(VisionError::Flag { flag: "--width", why: format!("experiment {} is a width study (model.widths sets its widths)", self.name) });
         }
         let width_overridden = overrides.width.is_some() && self.model.arch == ArchKind::Resnet18;
         let t = &self.train;

@@ -203,14 +203,14 @@ impl SweepSpec {
     pub fn check(&self) -> Result<(), VisionError> {
         ecnp_core::io::check_name("--name", &self.name).map_err(|e| VisionError::Config(e.to_string()))?;
         if self.batch < 1 {
-            return Err(VisionError::Config(format!("--batch must be at least 1, got {}", self.batch)));
+            return Err(VisionError::Flag { flag: "--batch", why: format!("must be at least 1, got {}", self.batch) });
         }
         if self.noise.is_empty() || self.guards.is_empty() || self.snr_matched.is_empty() {
             return Err(VisionError::Config("--noise, --guards and --scales each need at least one value".into()));
         }
         for kind in &self.noise {
             for sigma in &self.sigmas {
-                Noise::new(*kind, *sigma).map_err(|e| VisionError::Config(format!("--sigmas: {e}")))?;
+                Noise::new(*kind, *sigma).map_err(|e| VisionError::Flag { flag: "--sigmas", why: e.to_string() })?;
             }
         }
         Ok(())
@@ -249,7 +249,7 @@ fn check_downstream(metric: Metric, out: &Tensor, n: i64, labels: &Tensor, modul
             metric.name()
         )))
     };
-    let bad = |m: String| Err(VisionError::Config(format!("{origin}: {m}")));
+    let bad = |why: String| Err(VisionError::ExperimentFile { origin: origin.to_string(), why });
     match metric {
         Metric::Accuracy => {
             if !matches!(labels.kind(), Kind::Int64 | Kind::Int | Kind::Int16 | Kind::Int8 | Kind::Uint8) || labels.dim() != 1 {

@@ -1,0 +1,176 @@
+//! The claims file (`experiments/claims.toml`) as data: each claim's text, what it measures, how
+//! the paper states it, which cells it selects, its margin and the reason for that margin.
+
+use serde::Deserialize;
+
+use ecnp_core::results::{PaperPoint, ResultRow};
+
+use super::BUILTIN;
+use crate::tables::sigma_key;
+
+/// What the claims file says of a whole run.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Rule {
+    /// Below this mean clean accuracy (%) of its models, a vision claim is inconclusive.
+    pub min_clean_accuracy: f64,
+}
+
+/// What is computed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Measure {
+    /// The mean of `a` over seeds.
+    Level,
+    /// The mean of `a` minus the mean of `b`.
+    Difference,
+    /// The robot's conservation − off success rate over a noise kind's σ levels.
+    Robot,
+}
+
+/// Which number of a row.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Quantity {
+    /// Accuracy retained, %.
+    #[default]
+    Retained,
+    /// Accuracy, %.
+    Accuracy,
+}
+
+/// What the paper asserts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PaperSays {
+    /// A value.
+    Level,
+    /// A difference with the paper's sign.
+    Effect,
+    /// A difference the paper tests as significant.
+    Significant,
+    /// No difference (neutral, invariant).
+    NoEffect,
+    /// A positive difference, with no value to compare (a claim the paper makes in words only,
+    /// tested beyond the paper).
+    Positive,
+}
+
+/// Which raw-σ rows of a result.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Selector {
+    /// Condition name.
+    pub condition: String,
+    /// σ.
+    pub sigma: f64,
+    /// Pipeline depth.
+    pub depth: Option<usize>,
+    /// ResNet normalisation.
+    pub norm: Option<String>,
+    /// Noise kind.
+    pub noise: Option<String>,
+}
+
+impl Selector {
+    /// Whether a cell with these coordinates is selected (rows and paper points share them).
+    fn matches(&self, condition: &str, sigma: f64, depth: Option<usize>, norm: Option<&String>, noise: &str) -> bool {
+        condition == self.condition
+            && sigma_key(sigma) == sigma_key(self.sigma)
+            && self.depth.is_none_or(|d| depth == Some(d))
+            && self.norm.as_ref().is_none_or(|n| norm == Some(n))
+            && self.noise.as_ref().is_none_or(|n| noise == n)
+    }
+
+    pub(crate) fn row(&self, r: &ResultRow) -> bool {
+        !r.snr_matched && self.matches(&r.condition, r.sigma, r.depth, r.norm.as_ref(), &r.noise)
+    }
+
+    pub(crate) fn point<'a>(&self, points: &'a [PaperPoint]) -> Option<&'a PaperPoint> {
+        points.iter().find(|p| self.matches(&p.condition, p.sigma, p.depth, p.norm.as_ref(), &p.noise))
+    }
+}
+
+/// One claim of the file.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClaimSpec {
+    /// Where in the paper.
+    pub source: String,
+    /// The claim, in our words.
+    pub text: String,
+    /// The experiment whose result judges it.
+    pub experiment: String,
+    /// What is computed.
+    pub measure: Measure,
+    /// Retained or accuracy.
+    #[serde(default)]
+    pub quantity: Quantity,
+    /// What the paper asserts.
+    pub paper_says: PaperSays,
+    /// The paper's value where no `[[paper]]` point holds it (the text only).
+    pub paper: Option<f64>,
+    /// The rows measured (level), or the minuend (difference).
+    pub a: Option<Selector>,
+    /// The subtrahend of a difference.
+    pub b: Option<Selector>,
+    /// The robot's noise kind.
+    pub noise: Option<String>,
+    /// A claim the paper makes but never tests, tested by an experiment beyond the paper: shown in
+    /// the report's section of its own.
+    #[serde(default)]
+    pub beyond: bool,
+    /// The equivalence margin (pp) of a claim of no effect, or of a positive difference in words:
+    /// a difference within ± it is too small to count (required for those, refused for others).
+    pub margin: Option<f64>,
+    /// Why the margin is what it is, one line (required with `margin`).
+    pub margin_reason: Option<String>,
+}
+
+/// The claims file.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClaimsFile {
+    /// The rule's settings.
+    pub rule: Rule,
+    /// The claims, in the order shown.
+    pub claim: Vec<ClaimSpec>,
+}
+
+impl ClaimsFile {
+    /// Parse and check a claims file; `origin` names it in errors.
+    pub fn from_toml(text: &str, origin: &str) -> Result<ClaimsFile, String> {
+        let f: ClaimsFile = toml::from_str(text).map_err(|e| format!("{origin}: {e}"))?;
+        for (i, c) in f.claim.iter().enumerate() {
+            let ok = match c.measure {
+                Measure::Level => c.a.is_some() && c.b.is_none() && c.paper_says == PaperSays::Level,
+                _ if c.paper_says == PaperSays::Positive && c.paper.is_some() => false,
+                Measure::Difference => c.a.is_some() && c.b.is_some() && c.paper_says != PaperSays::Level,
+                Measure::Robot => c.noise.is_some() && c.a.is_none() && c.b.is_none() && c.paper_says != PaperSays::Level,
+            };
+            let in_words = matches!(c.paper_says, PaperSays::NoEffect | PaperSays::Positive);
+            if in_words != c.margin.is_some() || c.margin.is_some() != c.margin_reason.is_some() || c.margin.is_some_and(|m| !(m.is_finite() && m > 0.0)) {
+                return Err(format!(
+                    "{origin}: claim {} ({}): a claim of no effect or of a positive difference needs `margin` (pp, > 0) and a one-line \
+                     `margin_reason`; other claims take neither",
+                    i + 1,
+                    c.text
+                ));
+            }
+            if !ok || (c.quantity == Quantity::Accuracy && c.paper.is_none()) {
+                return Err(format!(
+                    "{origin}: claim {} ({}): a level needs `a` and paper_says = \"level\", a difference `a`, `b` and an effect, \
+                     a robot claim `noise`; an accuracy claim states its `paper` value",
+                    i + 1,
+                    c.text
+                ));
+            }
+        }
+        Ok(f)
+    }
+
+    /// The shipped file.
+    pub fn builtin() -> ClaimsFile {
+        ClaimsFile::from_toml(BUILTIN, "built-in claims.toml").expect("the shipped claims file parses")
+    }
+}

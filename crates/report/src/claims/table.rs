@@ -1,0 +1,105 @@
+//! The claims as tables: one preset's, and several presets side by side.
+
+use super::*;
+
+/// How many claims got each verdict, in [`Verdict::ALL`]'s order (zero counts left out).
+pub fn counts(claims: &[Claim]) -> Vec<(Verdict, usize)> {
+    Verdict::ALL.into_iter().map(|v| (v, claims.iter().filter(|c| c.verdict == v).count())).filter(|(_, n)| *n > 0).collect()
+}
+
+/// The claims as a table (for `ecnp tables` and the Markdown documents).
+pub fn claims_table(claims: &[Claim]) -> crate::table::Table {
+    let summary: Vec<String> = counts(claims).iter().map(|(v, n)| format!("{n} {}", v.label())).collect();
+    crate::table::Table {
+        title: "Claims: the paper's values against ours, with 95% intervals".into(),
+        notes: vec![format!("Verdicts: {}.", summary.join(", ")), format!("Rule: {RULE_TEXT}")],
+        header: ["source", "claim", "paper", "ours [95% interval]", "ours − paper [95%]", "power (±)", "how each side's spread was had", "preset", "verdict"]
+            .map(String::from)
+            .to_vec(),
+        rows: claims
+            .iter()
+            .map(|c| {
+                vec![
+                    c.source.clone(),
+                    c.text.clone(),
+                    c.paper.clone(),
+                    c.ours.clone(),
+                    c.versus.clone(),
+                    c.power.clone(),
+                    c.method.clone(),
+                    c.preset.clone(),
+                    c.verdict.label().into(),
+                ]
+            })
+            .collect(),
+    }
+}
+
+/// Every claim of `file` judged at each preset of `runs`, most faithful preset first: one list per
+/// preset, each in the file's order (a claim whose experiment has no result at a preset is "not
+/// run" there). Presets are never mixed within one judgement.
+pub fn claims_by_preset(file: &ClaimsFile, runs: &crate::runs::Runs) -> Vec<(String, Vec<Claim>)> {
+    runs.presets()
+        .into_iter()
+        .map(|p| {
+            let judged = claims(file, &runs.of_preset(&p));
+            (p, judged)
+        })
+        .collect()
+}
+
+/// The claims side by side, one pair of columns (ours with its interval, the verdict) per preset.
+/// `by` is [`claims_by_preset`]'s answer (or a part of each list, the same claims in each).
+pub fn side_by_side_table(by: &[(String, Vec<Claim>)]) -> crate::table::Table {
+    let mut header: Vec<String> = ["source", "claim", "paper"].map(String::from).to_vec();
+    for (p, _) in by {
+        header.push(format!("ours, {p} [95% interval]"));
+        header.push(format!("verdict, {p}"));
+    }
+    let n = by.first().map(|(_, c)| c.len()).unwrap_or(0);
+    let rows = (0..n)
+        .map(|i| {
+            let first = &by[0].1[i];
+            let mut line = vec![first.source.clone(), first.text.clone(), first.paper.clone()];
+            for (_, c) in by {
+                line.push(c[i].ours.clone());
+                line.push(c[i].verdict.label().into());
+            }
+            line
+        })
+        .collect();
+    let mut notes: Vec<String> = by
+        .iter()
+        .map(|(p, c)| {
+            let summary: Vec<String> = counts(c).iter().map(|(v, n)| format!("{n} {}", v.label())).collect();
+            format!("Verdicts at the {p} preset: {}.", summary.join(", "))
+        })
+        .collect();
+    notes.push(format!("Rule: {RULE_TEXT}"));
+    crate::table::Table {
+        title: format!(
+            "Claims side by side: the paper's values against ours at each preset ({})",
+            by.iter().map(|(p, _)| p.as_str()).collect::<Vec<_>>().join(", ")
+        ),
+        notes,
+        header,
+        rows,
+    }
+}
+
+/// The claims tables of `runs`: with one preset, its claims table; with several, the claims side
+/// by side, then each preset's own table (with n and the interval's method).
+pub fn claims_tables(file: &ClaimsFile, runs: &crate::runs::Runs) -> Vec<crate::table::Table> {
+    let by = claims_by_preset(file, runs);
+    match by.as_slice() {
+        [] => vec![claims_table(&claims(file, &BTreeMap::new()))],
+        [(_, one)] => vec![claims_table(one)],
+        _ => std::iter::once(side_by_side_table(&by))
+            .chain(by.iter().map(|(p, c)| {
+                let mut t = claims_table(c);
+                t.title = format!("{} — {p} preset", t.title);
+                t
+            }))
+            .collect(),
+    }
+}

@@ -1,0 +1,247 @@
+//! Measuring one seed of Experiment 6: the seam signal of U (and U′, and U on shifted images), each
+//! change applied to it, every downstream D behind its seam guard, and the rows of the seed.
+
+use super::*;
+use crate::checkpoint;
+use crate::data::shift::Shift;
+use crate::error::VisionError;
+use crate::experiment::ModelJob;
+use crate::model::{BoundaryNet, Condition};
+use crate::reproduce::{self, Context, EvalCache, TrainingSet};
+use crate::seam::{Calibration, SeamGuard};
+use ecnp_core::results::ResultRow;
+use ecnp_core::rng::derive_seed;
+use ecnp_core::{Noise, NoiseKind, SeamChange, SeamCondition};
+use std::collections::BTreeMap;
+use std::time::Instant;
+use tch::{Kind, Tensor};
+
+/// U's output (module A's features, evaluation mode) for `images`, in batches.
+///
+/// # Shapes
+/// `images`: `[N, 3, 32, 32]` → `[N, d]`
+pub fn seam_signal(upstream: &dyn BoundaryNet, images: &Tensor, batch: i64) -> Tensor {
+    let _g = tch::no_grad_guard();
+    crate::eval::map_batches(images, batch, |x| Ok(upstream.features(x, &Condition::Baseline, false))).expect("module A's forward pass returns no error")
+}
+
+/// The per-dimension RMS of seam signals, averaged over the samples (what an SNR-matched σ is
+/// scaled by).
+pub fn signal_rms(x: &Tensor) -> f64 {
+    (crate::ops::energy(x) / crate::ops::slots(x) as f64).sqrt().mean(Kind::Double).double_value(&[])
+}
+
+/// What one seed adds to the result.
+pub(crate) struct SeedResult {
+    /// Its rows: every seam condition × every change.
+    pub(crate) rows: Vec<ResultRow>,
+    /// U's key and the per-dimension RMS of its clean test outputs.
+    pub(crate) upstream_rms: (String, f64),
+    /// Each D's key and trainable parameters.
+    pub(crate) parameters: Vec<(String, i64)>,
+}
+
+/// One seed: U and U′ trained (or reused), every D trained on U's outputs, every change measured.
+pub(crate) fn seed_rows(ctx: &mut Context<'_>, r: &ModularResolved, s: &SeedModels, test: &TestImages, tag: &str) -> Result<SeedResult, VisionError> {
+    let preset = r.preset.name();
+    let batch = r.spec.changes.batch;
+    let made = |ctx: &mut Context<'_>, job: &ModelJob, what: &str| -> Result<Box<dyn BoundaryNet>, VisionError> {
+        let key = job.config.key();
+        let _lock = reproduce::lock_model(ctx, &key, tag)?;
+        ctx.out.remove_temporaries_of(&key);
+        ctx.say(&format!("{tag} {what}"));
+        Ok(reproduce::ensure_model(ctx, job, preset, (&test.images, &test.labels), tag)?.1)
+    };
+    let upstream = made(ctx, &s.upstream, "U: module A with its own head")?;
+    let finetuned = made(ctx, &s.finetuned, "U′: U fine-tuned on augmented data")?;
+    let ukey = s.upstream.config.key();
+    let clean = seam_signal(upstream.as_ref(), &test.images, batch);
+    let rms = signal_rms(&clean);
+    let mut out = SeedResult { rows: vec![], upstream_rms: (ukey.clone(), rms), parameters: vec![] };
+
+    // U's outputs on the training images: D's training data and the calibration's source, made
+    // only when something still needs them.
+    let cal_path = ctx.out.seam_calibration(&ukey);
+    let untrained = s.downstream.iter().any(|(_, j)| !checkpoint::exists(&ctx.out, &j.config.key()));
+    let calibration_file = Calibration::load(&cal_path).ok();
+    let training = if untrained || calibration_file.is_none() {
+        let (xi, yi) = ctx.tensors(&reproduce::subset(&ctx.data.train, s.upstream.config.train_per_class));
+        let (mx, my) = ctx.tensors(&ctx.data.test.first_per_class(100));
+        Some(TrainingSet {
+            images: seam_signal(upstream.as_ref(), &xi, batch),
+            labels: yi,
+            monitor_images: seam_signal(upstream.as_ref(), &mx, batch),
+            monitor_labels: my,
+        })
+    } else {
+        None
+    };
+    let calibration = match (calibration_file, &training) {
+        (Some(c), _) => c,
+        (None, Some(t)) => {
+            let c = Calibration::measure(&t.images)?;
+            c.save(&cal_path)?;
+            c
+        }
+        (None, None) => unreachable!("the training signals are made when the calibration is missing"),
+    };
+    ctx.say(&format!(
+        "{tag} seam: U's clean outputs have mean energy {:.3} (sd {:.3}, {} training images), per-dimension RMS {rms:.4} on the test images",
+        calibration.mean_energy, calibration.energy_std, calibration.samples
+    ));
+
+    // Every D, trained on U's clean outputs (the training-free seam reuses the `none` D).
+    let mut nets: BTreeMap<String, Box<dyn BoundaryNet>> = BTreeMap::new();
+    for (seam, job) in &s.downstream {
+        let key = job.config.key();
+        if nets.contains_key(&key) {
+            continue;
+        }
+        let _lock = reproduce::lock_model(ctx, &key, tag)?;
+        ecnp_core::io::remove_temporaries_of(&ctx.out.models(), &key);
+        let set = |_: &Context<'_>| {
+            let t = training.as_ref().expect("made when a D is untrained");
+            Ok(TrainingSet {
+                images: t.images.shallow_clone(),
+                labels: t.labels.shallow_clone(),
+                monitor_images: t.monitor_images.shallow_clone(),
+                monitor_labels: t.monitor_labels.shallow_clone(),
+            })
+        };
+        ctx.say(&format!("{tag} D behind seam {}", seam.name()));
+        let (_, net) = reproduce::ensure_model_on(ctx, job, preset, (&clean, &test.labels), tag, &set)?;
+        nets.insert(key, net);
+    }
+
+    // The changed seam signals, made once per seed for every D, only if a cell is missing.
+    let guard_of = |seam: SeamCondition| if seam_setup(seam, 0.0).2 { SeamGuard::calibrated(&calibration) } else { SeamGuard::Off };
+    let label = |seam: SeamCondition, what: &str| cell_label(seam, what, &test.tag);
+    let caches: Vec<EvalCache> = s.downstream.iter().map(|(_, j)| EvalCache::read(&ctx.out, &j.config.key())).collect();
+    let missing = s.downstream.iter().zip(&caches).any(|((seam, _), c)| cell_labels(r, *seam, &test.tag).iter().any(|l| !c.accuracy.contains_key(l)));
+    let signals = if missing {
+        changed_signals(ctx, r, s, &Upstream { net: upstream.as_ref(), finetuned: finetuned.as_ref(), clean: &clean, rms }, test, tag)?
+    } else {
+        BTreeMap::new()
+    };
+
+    for ((seam, job), mut cache) in s.downstream.iter().zip(caches) {
+        let key = job.config.key();
+        let net = &nets[&key];
+        let guard = guard_of(*seam);
+        let condition = job.config.condition;
+        let mut measured = 0;
+        for what in std::iter::once("clean".to_string()).chain(r.cells.iter().map(SeamCell::label)) {
+            let l = label(*seam, &what);
+            if cache.accuracy.contains_key(&l) {
+                continue;
+            }
+            let x = guard.apply(&signals[&what]);
+            let acc = crate::train::accuracy(net.as_ref(), &condition, &x, &test.labels, batch)?;
+            cache.accuracy.insert(l, acc);
+            measured += 1;
+        }
+        if measured > 0 {
+            let _lock = reproduce::lock_model(ctx, &key, tag)?;
+            // Another process may have measured cells meanwhile: keep theirs too.
+            let mut on_disk = EvalCache::read(&ctx.out, &key);
+            on_disk.accuracy.extend(cache.accuracy.clone());
+            on_disk.write(&ctx.out, &key)?;
+            cache = on_disk;
+        }
+        out.parameters.push((key.clone(), job.config.arch.parameters()));
+        let clean_acc = cache.accuracy[&label(*seam, "clean")];
+        let e0 = match guard {
+            SeamGuard::Conservation { e0 } => Some(e0),
+            _ => condition.e0(),
+        };
+        for cell in &r.cells {
+            let acc = cache.accuracy[&label(*seam, &cell.label())];
+            out.rows.push(ResultRow {
+                model_key: key.clone(),
+                arch: job.config.arch.kind().name().into(),
+                depth: job.depth,
+                norm: None,
+                width: None,
+                condition: seam.name().into(),
+                e0,
+                penalty_reduction: None,
+                seed: s.seed,
+                noise: cell.change.name().into(),
+                sigma: cell.level,
+                boundaries: "seam".into(),
+                snr_matched: cell.snr_matched,
+                snr_scale: cell.snr_matched.then(|| vec![rms]),
+                accuracy: acc,
+                clean_accuracy: clean_acc,
+                retained: if clean_acc > 0.0 { 100.0 * acc / clean_acc } else { 0.0 },
+                draws: None,
+            });
+        }
+        ctx.say(&format!(
+            "{tag} seam {:<22} clean D∘U {clean_acc:.2}%{}",
+            seam.name(),
+            if measured > 0 { format!(" ({measured} cells measured)") } else { String::new() }
+        ));
+    }
+    Ok(out)
+}
+
+/// A seed's upstream module as the changes need it: U, U′, U's clean test outputs and their
+/// per-dimension RMS (what an SNR-matched σ is scaled by).
+#[derive(Clone, Copy)]
+pub(crate) struct Upstream<'a> {
+    /// U.
+    pub(crate) net: &'a dyn BoundaryNet,
+    /// U′, U fine-tuned.
+    pub(crate) finetuned: &'a dyn BoundaryNet,
+    /// U's outputs on the clean test images.
+    pub(crate) clean: &'a Tensor,
+    /// Their per-dimension RMS.
+    pub(crate) rms: f64,
+}
+
+/// The seam signal after every change of `r` (by cell label, and the clean one as `clean`), for
+/// every D of the seed: gains of U's clean test outputs, U′'s outputs, U's outputs on the shifted
+/// images, and noise drawn from a seed of U's key and the cell.
+pub(crate) fn changed_signals(
+    ctx: &mut Context<'_>,
+    r: &ModularResolved,
+    s: &SeedModels,
+    up: &Upstream<'_>,
+    test: &TestImages,
+    tag: &str,
+) -> Result<BTreeMap<String, Tensor>, VisionError> {
+    let Upstream { net: upstream, finetuned, clean, rms } = *up;
+    let batch = r.spec.changes.batch;
+    let ukey = s.upstream.config.key();
+    let t0 = Instant::now();
+    let tuned = seam_signal(finetuned, &test.images, batch);
+    let mut shifted: BTreeMap<String, Tensor> = BTreeMap::new();
+    let mut signals: BTreeMap<String, Tensor> = BTreeMap::new();
+    for cell in &r.cells {
+        let x = match cell.change {
+            SeamChange::Gain => crate::seam::drift(clean, cell.level),
+            SeamChange::Finetune => tuned.shallow_clone(),
+            SeamChange::Gaussian => {
+                let sigma = if cell.snr_matched { cell.level * rms } else { cell.level };
+                let noise = Noise::new(NoiseKind::Gaussian, sigma).map_err(|e| VisionError::Config(e.to_string()))?;
+                let mut rng = ecnp_core::rng::seeded(derive_seed(s.seed, &format!("{}/{ukey}/{}", r.spec.name, cell.label())));
+                crate::noise::apply(clean, &noise, None, &mut rng)?
+            }
+            kind => {
+                let shift = Shift { kind: change_shift(kind).expect("the other changes are shifts"), severity: cell.level as u8 };
+                let key = shift.label();
+                if !shifted.contains_key(&key) {
+                    let split = shift.apply(&test.split).expect("severities are checked 1–5");
+                    let (images, _) = ctx.tensors(&split);
+                    shifted.insert(key.clone(), seam_signal(upstream, &images, batch));
+                }
+                shifted[&key].shallow_clone()
+            }
+        };
+        signals.insert(cell.label(), x);
+    }
+    signals.insert("clean".into(), clean.shallow_clone());
+    ctx.say(&format!("{tag} made {} changed seam signals in {:.1} s", signals.len(), t0.elapsed().as_secs_f64()));
+    Ok(signals)
+}

@@ -1,0 +1,451 @@
+//! Experiment 6's file as data: the upstream, fine-tune, downstream and change sections, its
+//! presets, and its resolution into seeds of models and seam cells.
+
+use crate::data::shift::ShiftKind;
+use crate::error::VisionError;
+use crate::experiment::ModelJob;
+use crate::model::{Arch, Condition, DownstreamConfig, InitScheme, PenaltyReduction, PipelineConfig};
+use crate::train::{Schedule, TrainConfig};
+use ecnp_core::results::TableKind;
+use ecnp_core::{Noise, NoiseKind, Preset, SeamChange, SeamCondition};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// The upstream module's training.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UpstreamSpec {
+    /// Width of module A's output, the seam: d.
+    pub d: i64,
+    /// Seeds (one U, U′ and set of D per seed).
+    pub seeds: Vec<u64>,
+    /// Epochs.
+    pub epochs: usize,
+    /// Minibatch size.
+    pub batch_size: usize,
+    /// Adam's learning rate.
+    pub lr: f64,
+    /// Learning-rate schedule.
+    pub schedule: Schedule,
+    /// Augmentation.
+    #[serde(default)]
+    pub augment: bool,
+    /// Layer initialisation (U's and D's).
+    #[serde(default)]
+    pub init: InitScheme,
+}
+
+/// U's update: more epochs from U's weights.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FinetuneSpec {
+    /// Epochs.
+    pub epochs: usize,
+    /// Adam's learning rate (a fresh optimizer).
+    pub lr: f64,
+    /// Learning-rate schedule over the fine-tuning epochs.
+    pub schedule: Schedule,
+    /// Augmentation (random crop and flip).
+    pub augment: bool,
+}
+
+/// The downstream modules' training.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DownstreamSpec {
+    /// Processing blocks.
+    pub blocks: usize,
+    /// Epochs.
+    pub epochs: usize,
+    /// Minibatch size.
+    pub batch_size: usize,
+    /// Adam's learning rate.
+    pub lr: f64,
+    /// Learning-rate schedule.
+    pub schedule: Schedule,
+    /// The budget E0 of the D trained behind conservation (and of l2fixed).
+    pub e0: f64,
+    /// The seam conditions, in table order.
+    pub seams: Vec<SeamCondition>,
+}
+
+/// What changes underneath D.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChangesSpec {
+    /// Gains g of U's output.
+    pub gains: Vec<f64>,
+    /// Image shifts.
+    pub shifts: Vec<ShiftKind>,
+    /// Their severities (1–5).
+    pub severities: Vec<u8>,
+    /// Gaussian noise levels on U's output.
+    pub sigmas: Vec<f64>,
+    /// Raw σ and/or σ scaled by U's clean per-dimension RMS.
+    pub snr_matched: Vec<bool>,
+    /// Evaluation batch size.
+    #[serde(default = "default_eval_batch")]
+    pub batch: i64,
+}
+
+pub(crate) fn default_eval_batch() -> i64 {
+    1000
+}
+
+/// What a preset may change.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModularPreset {
+    /// Epochs of U and of every D.
+    pub epochs: Option<usize>,
+    /// Fine-tuning epochs.
+    pub finetune_epochs: Option<usize>,
+    /// Train on the first n images of each class.
+    pub train_per_class: Option<usize>,
+    /// Evaluate on the first n test images of each class.
+    pub test_per_class: Option<usize>,
+}
+
+/// A modular experiment file (`experiments/exp6.toml`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModularSpec {
+    /// Id.
+    pub name: String,
+    /// Human title.
+    pub title: String,
+    /// Table layout (`seam`).
+    pub table: TableKind,
+    /// U.
+    pub upstream: UpstreamSpec,
+    /// U′.
+    pub finetune: FinetuneSpec,
+    /// D.
+    pub downstream: DownstreamSpec,
+    /// The changes.
+    pub changes: ChangesSpec,
+    /// Presets (`quick`, `smoke`).
+    #[serde(default)]
+    pub presets: BTreeMap<Preset, ModularPreset>,
+}
+
+/// One measured change: what, how much, raw or SNR-matched.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SeamCell {
+    /// What changes.
+    pub change: SeamChange,
+    /// How much (gain, epochs, severity or σ).
+    pub level: f64,
+    /// For noise: σ scaled by U's clean per-dimension RMS.
+    pub snr_matched: bool,
+}
+
+impl SeamCell {
+    /// Its label in a D's evaluations (and the seed label of its noise).
+    pub fn label(&self) -> String {
+        let snr = if self.snr_matched { "/snr" } else { "" };
+        format!("{}/{}{snr}", self.change.name(), self.level)
+    }
+}
+
+/// One seed's models.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SeedModels {
+    /// The seed.
+    pub seed: u64,
+    /// U.
+    pub upstream: ModelJob,
+    /// U′ (starts from U's weights).
+    pub finetuned: ModelJob,
+    /// D behind each seam condition, in the spec's order (the training-free seam's D is the `none` one).
+    pub downstream: Vec<(SeamCondition, ModelJob)>,
+}
+
+/// A modular experiment under a preset: exactly what will run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ModularResolved {
+    /// The spec.
+    pub spec: ModularSpec,
+    /// The preset.
+    pub preset: Preset,
+    /// What the preset changed, one line each.
+    pub changes: Vec<String>,
+    /// Per seed, its models.
+    pub seeds: Vec<SeedModels>,
+    /// The changes measured on every D.
+    pub cells: Vec<SeamCell>,
+    /// Test images per class (None: all).
+    pub test_per_class: Option<usize>,
+}
+
+/// How D is trained behind a seam condition, and what stands in front of it at inference.
+pub(crate) fn seam_setup(seam: SeamCondition, e0: f64) -> (Condition, bool, bool) {
+    // (D's condition, a seam BatchNorm, the calibrated budget put in front at inference)
+    match seam {
+        SeamCondition::None => (Condition::Baseline, false, false),
+        SeamCondition::Conservation => (Condition::Conservation { e0 }, false, false),
+        SeamCondition::ConservationInference => (Condition::Baseline, false, true),
+        SeamCondition::Rmsnorm => (Condition::Rmsnorm, false, false),
+        SeamCondition::Layernorm => (Condition::Layernorm, false, false),
+        SeamCondition::L2fixed => (Condition::L2fixed { e0 }, false, false),
+        SeamCondition::Batchnorm => (Condition::Baseline, true, false),
+    }
+}
+
+impl ModularResolved {
+    /// The models trained on images (U and U′ of every seed), for a run's plan; the downstream
+    /// modules train on cached features in seconds.
+    pub fn image_models(&self) -> impl Iterator<Item = &ModelJob> {
+        self.seeds.iter().flat_map(|s| [&s.upstream, &s.finetuned])
+    }
+}
+
+impl ModularSpec {
+    /// Parse a spec from TOML text; `origin` names it in errors.
+    pub fn from_toml(text: &str, origin: &str) -> Result<ModularSpec, VisionError> {
+        let mut spec: ModularSpec = toml::from_str(text).map_err(|e| VisionError::ExperimentFile { origin: origin.to_string(), why: e.to_string() })?;
+        for s in &mut spec.changes.sigmas {
+            *s += 0.0; // −0.0 keys and seeds as 0
+        }
+        spec.check(origin)?;
+        Ok(spec)
+    }
+
+    fn check(&self, origin: &str) -> Result<(), VisionError> {
+        let bad = |why: String| Err(VisionError::ExperimentFile { origin: origin.to_string(), why });
+        ecnp_core::io::check_name("name", &self.name).or_else(|e| bad(e.to_string()))?;
+        if self.table != TableKind::Seam {
+            return bad("table must be \"seam\" for a modular experiment".into());
+        }
+        let (u, d, c) = (&self.upstream, &self.downstream, &self.changes);
+        if u.seeds.is_empty() || d.seams.is_empty() {
+            return bad("upstream.seeds and downstream.seams must not be empty".into());
+        }
+        for (key, n) in [("upstream.epochs", u.epochs), ("finetune.epochs", self.finetune.epochs), ("downstream.epochs", d.epochs)] {
+            if n == 0 {
+                return bad(format!("{key} must be at least 1, got 0"));
+            }
+        }
+        if d.blocks < 1 {
+            return bad("downstream.blocks must be at least 1".into());
+        }
+        let mut seen = d.seams.clone();
+        seen.sort();
+        seen.dedup();
+        if seen.len() != d.seams.len() {
+            return bad(format!("downstream.seams lists a condition twice: {:?}", d.seams.iter().map(|s| s.name()).collect::<Vec<_>>()));
+        }
+        if c.gains.iter().any(|g| !(g.is_finite() && *g > 0.0)) {
+            return bad(format!("changes.gains must be finite and > 0, got {:?}", c.gains));
+        }
+        if let Some(s) = c.severities.iter().find(|s| !(1..=5).contains(*s)) {
+            return bad(format!("changes.severities must be 1 to 5, got {s}"));
+        }
+        for s in &c.sigmas {
+            Noise::new(NoiseKind::Gaussian, *s).map_err(|e| VisionError::ExperimentFile { origin: origin.to_string(), why: format!("changes.sigmas: {e}") })?;
+        }
+        if c.batch < 1 {
+            return bad(format!("changes.batch must be at least 1, got {}", c.batch));
+        }
+        for (name, p) in &self.presets {
+            for (key, v) in
+                [("epochs", p.epochs), ("finetune_epochs", p.finetune_epochs), ("train_per_class", p.train_per_class), ("test_per_class", p.test_per_class)]
+            {
+                if v == Some(0) {
+                    return bad(format!("presets.{name}.{key} must be at least 1, got 0"));
+                }
+            }
+        }
+        Preset::check_defined(&self.presets).or_else(|e| bad(e.to_string()))
+    }
+
+    /// The spec under `preset`, for data with `data_fingerprint`.
+    pub fn resolve(&self, preset: Preset, data_fingerprint: &str) -> Result<ModularResolved, VisionError> {
+        let p = preset.pick(&self.presets, &self.name)?;
+        let (u, f, d) = (&self.upstream, &self.finetune, &self.downstream);
+        let mut changes = vec![];
+        let epochs = p.epochs.unwrap_or(u.epochs);
+        if epochs != u.epochs {
+            changes.push(format!("epochs of U {} → {epochs}", u.epochs));
+        }
+        let d_epochs = p.epochs.unwrap_or(d.epochs);
+        if d_epochs != d.epochs {
+            changes.push(format!("epochs of D {} → {d_epochs}", d.epochs));
+        }
+        let f_epochs = p.finetune_epochs.unwrap_or(f.epochs);
+        if f_epochs != f.epochs {
+            changes.push(format!("fine-tuning epochs {} → {f_epochs}", f.epochs));
+        }
+        if let Some(n) = p.train_per_class {
+            changes.push(format!("training images 50,000 → {} (first {n} per class)", n * 10));
+        }
+        if let Some(n) = p.test_per_class {
+            changes.push(format!("test images 10,000 → {} (first {n} per class)", n * 10));
+        }
+        let mut seeds = vec![];
+        for &seed in &u.seeds {
+            let upstream = TrainConfig {
+                arch: Arch::Pipeline(PipelineConfig { depth: 1, d: u.d, gate_hidden: None }),
+                init: u.init,
+                condition: Condition::Baseline,
+                seed,
+                epochs,
+                batch_size: u.batch_size,
+                lr: u.lr,
+                schedule: u.schedule,
+                grad_clip: None,
+                augment: u.augment,
+                train_per_class: p.train_per_class,
+                data_fingerprint: data_fingerprint.to_string(),
+                start_from: None,
+            };
+            let finetuned =
+                TrainConfig { epochs: f_epochs, lr: f.lr, schedule: f.schedule, augment: f.augment, start_from: Some(upstream.key()), ..upstream.clone() };
+            let mut downstream = vec![];
+            for &seam in &d.seams {
+                let (condition, seam_batchnorm, _) = seam_setup(seam, d.e0);
+                let config = TrainConfig {
+                    arch: Arch::Downstream(DownstreamConfig { blocks: d.blocks, d: u.d, seam_batchnorm }),
+                    init: u.init,
+                    condition: condition.with_penalty_reduction(PenaltyReduction::default()),
+                    seed,
+                    epochs: d_epochs,
+                    batch_size: d.batch_size,
+                    lr: d.lr,
+                    schedule: d.schedule,
+                    grad_clip: None,
+                    augment: false,
+                    train_per_class: p.train_per_class,
+                    // D's training data is U's outputs: U's key is part of it.
+                    data_fingerprint: format!("{data_fingerprint}/upstream/{}", upstream.key()),
+                    start_from: None,
+                };
+                downstream.push((seam, config));
+            }
+            for c in std::iter::once(&upstream).chain(std::iter::once(&finetuned)).chain(downstream.iter().map(|(_, c)| c)) {
+                c.validate().map_err(|e| VisionError::Config(format!("experiment {}: {e}", self.name)))?;
+            }
+            let job = |config: TrainConfig, depth| ModelJob { config, depth: Some(depth) };
+            seeds.push(SeedModels {
+                seed,
+                upstream: job(upstream, 1),
+                finetuned: job(finetuned, 1),
+                downstream: downstream.into_iter().map(|(s, c)| (s, job(c, d.blocks + 1))).collect(),
+            });
+        }
+        let c = &self.changes;
+        let mut cells: Vec<SeamCell> = c.gains.iter().map(|g| SeamCell { change: SeamChange::Gain, level: *g, snr_matched: false }).collect();
+        cells.push(SeamCell { change: SeamChange::Finetune, level: f_epochs as f64, snr_matched: false });
+        for kind in &c.shifts {
+            for s in &c.severities {
+                cells.push(SeamCell { change: shift_change(*kind), level: f64::from(*s), snr_matched: false });
+            }
+        }
+        for &snr in &c.snr_matched {
+            for &sigma in &c.sigmas {
+                cells.push(SeamCell { change: SeamChange::Gaussian, level: sigma, snr_matched: snr });
+            }
+        }
+        Ok(ModularResolved { spec: self.clone(), preset, changes, seeds, cells, test_per_class: p.test_per_class })
+    }
+}
+
+pub(crate) fn shift_change(kind: ShiftKind) -> SeamChange {
+    match kind {
+        ShiftKind::Brightness => SeamChange::Brightness,
+        ShiftKind::Contrast => SeamChange::Contrast,
+        ShiftKind::GaussianBlur => SeamChange::GaussianBlur,
+    }
+}
+
+pub(crate) fn change_shift(change: SeamChange) -> Option<ShiftKind> {
+    match change {
+        SeamChange::Brightness => Some(ShiftKind::Brightness),
+        SeamChange::Contrast => Some(ShiftKind::Contrast),
+        SeamChange::GaussianBlur => Some(ShiftKind::GaussianBlur),
+        _ => None,
+    }
+}
+
+/// Load the registry's modular experiment `id`: its file under `dir` (default `./experiments`) if
+/// present there, else the built-in copy.
+pub fn load(id: &str, dir: Option<&Path>) -> Result<ModularSpec, VisionError> {
+    let entry = ecnp_core::registry::find(id)?;
+    let (Some(file), Some(builtin), ecnp_core::registry::Engine::Modular) = (entry.file, entry.builtin, entry.engine) else {
+        return Err(VisionError::Config(format!("experiment {id} is not a modular experiment")));
+    };
+    let path = dir.unwrap_or(Path::new("experiments")).join(file);
+    let spec = if path.is_file() {
+        let text = std::fs::read_to_string(&path).map_err(VisionError::io(&path))?;
+        ModularSpec::from_toml(&text, &path.display().to_string())?
+    } else {
+        ModularSpec::from_toml(builtin, &format!("built-in {file}"))?
+    };
+    if spec.name != id {
+        return Err(VisionError::Config(format!("{}: name = {:?}, but the file is experiment {id}'s (set name = {id:?})", path.display(), spec.name)));
+    }
+    Ok(spec)
+}
+
+/// A stable hash of a modular spec.
+pub fn spec_key(spec: &ModularSpec) -> String {
+    format!("{:016x}", ecnp_core::rng::stable_hash(serde_json::to_string(spec).expect("spec serialises").as_bytes()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shipped_grid_and_its_presets() {
+        let spec = load("exp6", None).unwrap();
+        let paper = spec.resolve(Preset::Paper, "fp").unwrap();
+        assert!(paper.changes.is_empty());
+        assert_eq!(paper.seeds.len(), 5);
+        let quick = spec.resolve(Preset::Quick, "fp").unwrap();
+        assert_eq!(quick.cells.len(), paper.cells.len());
+        assert!(quick.changes.iter().any(|c| c.starts_with("epochs of U 30 → 3")), "{:?}", quick.changes);
+        for s in &quick.seeds {
+            let u = &s.upstream.config;
+            assert_eq!(u.arch, Arch::Pipeline(PipelineConfig { depth: 1, d: 64, gate_hidden: None }));
+            assert_eq!(s.finetuned.config.start_from.as_deref(), Some(u.key().as_str()));
+            assert!(s.finetuned.config.augment && !u.augment);
+            // Every D's key carries its U's (its training data is U's outputs), and the
+            // training-free seam reuses the `none` D.
+            for (_, d) in &s.downstream {
+                assert!(d.config.data_fingerprint.ends_with(&u.key()));
+            }
+            let key = |c: SeamCondition| s.downstream.iter().find(|(x, _)| *x == c).unwrap().1.config.key();
+            assert_eq!(key(SeamCondition::None), key(SeamCondition::ConservationInference));
+            assert_ne!(key(SeamCondition::None), key(SeamCondition::Batchnorm));
+        }
+        // Another seed, another U, other D.
+        assert_ne!(quick.seeds[0].upstream.config.key(), quick.seeds[1].upstream.config.key());
+    }
+
+    #[test]
+    fn bad_files_are_named() {
+        let text = ecnp_core::registry::find("exp6").unwrap().builtin.unwrap();
+        for (from, to, want) in [
+            ("severities = [1, 2, 3, 4, 5]", "severities = [0, 2]", "changes.severities must be 1 to 5, got 0"),
+            ("gains = [0.25, 0.5, 2.0, 4.0]", "gains = [0.0]", "changes.gains must be finite and > 0"),
+            ("\"none\", \"conservation\",", "\"none\", \"none\",", "lists a condition twice"),
+            ("table = \"seam\"", "table = \"seeds\"", "table must be \"seam\""),
+        ] {
+            assert!(text.contains(from), "{from}");
+            let err = ModularSpec::from_toml(&text.replace(from, to), "x.toml").unwrap_err().to_string();
+            assert!(err.starts_with("x.toml: ") && err.contains(want), "{err}");
+        }
+        assert!(load("exp1", None).unwrap_err().to_string().contains("not a modular experiment"));
+    }
+
+    #[test]
+    fn noise_cells_are_seeded_by_upstream_and_level_alone() {
+        let a = SeamCell { change: SeamChange::Gaussian, level: 0.2, snr_matched: false };
+        let b = SeamCell { snr_matched: true, ..a };
+        assert_eq!(a.label(), "gaussian/0.2");
+        assert_eq!(b.label(), "gaussian/0.2/snr");
+        assert_eq!(SeamCell { change: SeamChange::Gain, level: 4.0, snr_matched: false }.label(), "gain/4");
+    }
+}

@@ -1,0 +1,64 @@
+//! What every experiment of a run shares: the run folder, CIFAR-10 loaded once with its
+//! normalisation and fingerprint, the device, the threads and where progress goes.
+
+use ecnp_core::{Progress, RunDir};
+use tch::{Device, Tensor};
+
+use crate::data::{Cifar10, Normalization, Split};
+
+/// What every experiment of a run shares.
+pub struct Context<'a> {
+    /// The run folder (`models/`, `evals/`, `results/` live under it).
+    pub out: RunDir,
+    /// CIFAR-10, loaded once.
+    pub data: &'a Cifar10,
+    /// Its normalisation (from the full training split).
+    pub norm: Normalization,
+    /// Its fingerprint (part of every model key).
+    pub fingerprint: String,
+    /// Where tensors live.
+    pub device: Device,
+    /// Intra-op threads.
+    pub threads: i32,
+    /// Where progress lines (and training steps) go.
+    pub progress: &'a mut dyn Progress,
+}
+
+/// A short fingerprint of a data set: a stable hash of all labels and a sample of the pixels.
+pub fn fingerprint(data: &Cifar10) -> String {
+    let mut bytes = Vec::with_capacity(200_000);
+    for s in [&data.train, &data.test] {
+        bytes.extend_from_slice(&s.labels);
+        bytes.extend(s.pixels.iter().step_by(997));
+    }
+    format!("{:016x}", ecnp_core::rng::stable_hash(&bytes))
+}
+
+pub(crate) fn subset(split: &Split, per_class: Option<usize>) -> Split {
+    match per_class {
+        Some(n) => split.first_per_class(n),
+        None => split.clone(),
+    }
+}
+
+impl Context<'_> {
+    pub(crate) fn say(&mut self, line: &str) {
+        self.progress.line(line);
+    }
+
+    pub(crate) fn tensors(&self, split: &Split) -> (Tensor, Tensor) {
+        split.to_tensors(&self.norm, self.device)
+    }
+}
+
+/// The tensors a model trains on: its training set and the monitoring subset of each epoch's row.
+pub struct TrainingSet {
+    /// Training inputs (normalised images, or a downstream module's seam signals).
+    pub images: Tensor,
+    /// Their labels.
+    pub labels: Tensor,
+    /// The monitoring inputs (the first 100 test images of each class, or their seam signals).
+    pub monitor_images: Tensor,
+    /// Their labels.
+    pub monitor_labels: Tensor,
+}

@@ -1,0 +1,139 @@
+//! What a run folder keeps between runs, beside the models: each model's evaluations
+//! ([`EvalCache`]), the result slots (one experiment's results never replace another's), the
+//! model locks and the result writer.
+
+use std::collections::BTreeMap;
+
+use ecnp_core::RunDir;
+use ecnp_core::results::ExperimentResult;
+
+use super::Context;
+use crate::checkpoint::write_atomic;
+use crate::error::VisionError;
+
+/// What is measured of one model so far: `evals/<key>.json`. On disk it is one flat JSON map (cell
+/// labels → accuracy, `boundary_rms/<i>/<test set>` → the RMS at boundary i), read and written
+/// here only, so every file ever written reads back bit for bit.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct EvalCache {
+    /// Accuracy (%) by cell label (`<key>/<noise>/<σ>/<boundaries>[/snr]/<test set>`).
+    pub accuracy: BTreeMap<String, f64>,
+    /// The clean per-dimension RMS at each boundary, by test set (`testall`, `test100pc`, …).
+    pub boundary_rms: BTreeMap<String, Vec<f64>>,
+}
+
+const RMS_PREFIX: &str = "boundary_rms/";
+
+impl EvalCache {
+    /// The cache of model `key` under `out`; empty when there is none yet (or it is unreadable:
+    /// then everything is measured again).
+    pub fn read(out: &RunDir, key: &str) -> EvalCache {
+        let flat: BTreeMap<String, f64> = std::fs::read(out.evals(key)).ok().and_then(|b| serde_json::from_slice(&b).ok()).unwrap_or_default();
+        let mut cache = EvalCache::default();
+        let mut rms: BTreeMap<String, BTreeMap<usize, f64>> = BTreeMap::new();
+        for (k, v) in flat {
+            let boundary = k.strip_prefix(RMS_PREFIX).and_then(|rest| rest.split_once('/')).and_then(|(i, tag)| Some((i.parse::<usize>().ok()?, tag)));
+            match boundary {
+                Some((i, tag)) => {
+                    rms.entry(tag.to_string()).or_default().insert(i, v);
+                }
+                None => {
+                    cache.accuracy.insert(k, v);
+                }
+            }
+        }
+        for (tag, by_boundary) in rms {
+            // Boundaries 0, 1, … without a gap; a partial list is measured again.
+            let v: Vec<f64> = (0..).map_while(|i| by_boundary.get(&i).copied()).collect();
+            if v.len() == by_boundary.len() {
+                cache.boundary_rms.insert(tag, v);
+            }
+        }
+        cache
+    }
+
+    /// Write it atomically.
+    pub fn write(&self, out: &RunDir, key: &str) -> Result<(), VisionError> {
+        let mut flat = self.accuracy.clone();
+        for (tag, v) in &self.boundary_rms {
+            for (i, x) in v.iter().enumerate() {
+                flat.insert(format!("{RMS_PREFIX}{i}/{tag}"), *x);
+            }
+        }
+        let json = serde_json::to_vec_pretty(&flat).expect("evals serialise");
+        write_atomic(&out.evals(key), &json)
+    }
+}
+
+/// A stable hash of an experiment spec (everything its file says).
+pub fn spec_key(spec: &crate::experiment::ExperimentSpec) -> String {
+    format!("{:016x}", ecnp_core::rng::stable_hash(serde_json::to_string(spec).expect("spec serialises").as_bytes()))
+}
+
+/// Check that `results/<name>.json` under `out` may take the result of the spec keyed `key`: it is
+/// absent, predates spec keys, or was made by the same spec. Anything else is an error that names
+/// the file, so that one experiment's results never silently replace another's.
+pub fn check_result_slot(out: &RunDir, name: &str, key: &str) -> Result<(), VisionError> {
+    let path = out.result_json(name);
+    let bytes = match std::fs::read(&path) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(VisionError::io(&path)(e)),
+    };
+    let old: ExperimentResult = serde_json::from_slice(&bytes)
+        .map_err(|e| VisionError::ResultSlot { path: path.clone(), why: format!("not a readable result file ({e}); move it away and run again") })?;
+    match old.spec_key {
+        Some(k) if k != key => {
+            Err(VisionError::ResultSlot { path, why: format!("made by a different {name} spec (key {k}, this one {key}); move it away or use another --out") })
+        }
+        _ => Ok(()),
+    }
+}
+
+/// Model `key`'s lock: the one writer of that model among every process sharing `ctx.out`. Waits
+/// while another holds it, saying so once.
+pub fn lock_model(ctx: &mut Context<'_>, key: &str, tag: &str) -> Result<ecnp_core::io::WorkLock, VisionError> {
+    let out = ctx.out.clone();
+    out.lock_model(key, &mut || ctx.progress.line(&format!("{tag} waiting for another run on {} to finish model {key}", out.root().display())))
+        .map_err(VisionError::io(out.locks()))
+}
+
+/// Write `results/<exp>.json` and `.csv` atomically.
+pub fn write_result(out: &RunDir, result: &ExperimentResult) -> Result<(), VisionError> {
+    // A non-finite or out-of-range score is a misfit input or a bug: refused, never written.
+    result.check_values()?;
+    let json = serde_json::to_vec_pretty(result).expect("result serialises");
+    out.write_result(&result.experiment, &json, result.to_csv().as_bytes()).map_err(|(path, e)| VisionError::io(path)(e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn evals_read_back_bit_for_bit() {
+        // A resumed run takes its accuracies and boundary RMS from this file, so every f64 must come
+        // back exactly as written. serde_json's default float parser can miss by one ULP: this
+        // value came back as 0.12499999895691873 before `float_roundtrip` was enabled.
+        let dir = tempfile::tempdir().unwrap();
+        let run = RunDir::new(dir.path());
+        let mut c = EvalCache::default();
+        c.boundary_rms.insert("testall".into(), vec![0.12499999895691871_f64, 1.0 / 3.0]);
+        c.accuracy.insert("k/gaussian/0.1/first/testall".into(), 52.28);
+        c.write(&run, "k").unwrap();
+        let back = EvalCache::read(&run, "k");
+        assert_eq!(back, c);
+        for (a, b) in back.boundary_rms["testall"].iter().zip(&c.boundary_rms["testall"]) {
+            assert_eq!(a.to_bits(), b.to_bits());
+        }
+        // The file is the flat map every earlier run wrote, so their caches are reused as they are.
+        let flat: BTreeMap<String, f64> = serde_json::from_slice(&std::fs::read(run.evals("k")).unwrap()).unwrap();
+        let keys: Vec<&str> = flat.keys().map(String::as_str).collect();
+        assert_eq!(keys, ["boundary_rms/0/testall", "boundary_rms/1/testall", "k/gaussian/0.1/first/testall"]);
+        // A list with a gap (a boundary lost) is not trusted: it is measured again.
+        let gap: BTreeMap<&str, f64> = [("boundary_rms/0/t", 1.0), ("boundary_rms/2/t", 2.0)].into();
+        write_atomic(&run.evals("g"), &serde_json::to_vec(&gap).unwrap()).unwrap();
+        assert!(EvalCache::read(&run, "g").boundary_rms.is_empty());
+        assert_eq!(EvalCache::read(&run, "missing"), EvalCache::default());
+    }
+}
