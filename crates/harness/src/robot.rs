@@ -120,12 +120,22 @@ pub struct RobotRun<'a> {
     pub threads: Option<i32>,
     /// Grasp attempts per trial instead of the file's (a sensitivity run).
     pub max_attempts: Option<usize>,
+    /// The experiment file's id (`exp5`, `exp5_noclamp`).
+    pub experiment: &'a str,
 }
 
 impl RobotRun<'_> {
     /// The robot binary's arguments for this run.
     pub fn args(&self) -> Vec<String> {
-        let mut args: Vec<String> = vec!["reproduce".into(), "--preset".into(), self.preset.name().into(), "--out".into(), self.out.display().to_string()];
+        let mut args: Vec<String> = vec![
+            "reproduce".into(),
+            "--experiment".into(),
+            self.experiment.into(),
+            "--preset".into(),
+            self.preset.name().into(),
+            "--out".into(),
+            self.out.display().to_string(),
+        ];
         if let Some(d) = self.model_dir {
             args.extend(["--model-dir".into(), d.display().to_string()]);
         }
@@ -149,9 +159,17 @@ mod tests {
     #[test]
     fn a_run_becomes_the_robot_binarys_flags() {
         let out = Path::new("runs/q");
-        let run = RobotRun { preset: Preset::Quick, out, model_dir: Some(Path::new("/m")), experiments_dir: None, threads: Some(2), max_attempts: Some(3) };
-        assert_eq!(run.args().join(" "), "reproduce --preset quick --out runs/q --model-dir /m --threads 2 --max-attempts 3");
-        let plain = RobotRun { model_dir: None, threads: None, max_attempts: None, ..run };
-        assert_eq!(plain.args().join(" "), "reproduce --preset quick --out runs/q");
+        let run = RobotRun {
+            preset: Preset::Quick,
+            out,
+            model_dir: Some(Path::new("/m")),
+            experiments_dir: None,
+            threads: Some(2),
+            max_attempts: Some(3),
+            experiment: "exp5",
+        };
+        assert_eq!(run.args().join(" "), "reproduce --experiment exp5 --preset quick --out runs/q --model-dir /m --threads 2 --max-attempts 3");
+        let plain = RobotRun { model_dir: None, threads: None, max_attempts: None, experiment: "exp5_noclamp", ..run };
+        assert_eq!(plain.args().join(" "), "reproduce --experiment exp5_noclamp --preset quick --out runs/q");
     }
 }

@@ -326,6 +326,7 @@ fn run_robot(req: &Request, e: &Experiment, model_dir: Option<&Path>) -> Result<
             experiments_dir: req.experiments_dir.as_deref(),
             threads: req.compute.threads,
             max_attempts: attempts,
+            experiment: base,
         };
         robot::delegate(&run.args())?;
         let name = attempts.map_or_else(|| base.to_string(), |n| registry::attempts_run_name(base, n));

@@ -5,7 +5,7 @@
 
 use std::collections::BTreeSet;
 
-use crate::claims::{Claim, ClaimsFile, Verdict, claims_by_preset, counts};
+use crate::claims::{Claim, ClaimSpec, ClaimsFile, Verdict, claims_by_preset, counts};
 use crate::runs::Runs;
 use crate::table::Table;
 use ecnp_core::results::AnyResult;
@@ -79,12 +79,14 @@ fn experiments_of<'a>(claims: impl Iterator<Item = &'a Claim>) -> Vec<String> {
 /// The summary of `runs` judged by `file`.
 pub fn lines(file: &ClaimsFile, runs: &Runs) -> Vec<Line> {
     let by = claims_by_preset(file, runs);
-    let (paper_claims, beyond) = (file.claim.iter().filter(|c| !c.beyond).count(), file.claim.iter().filter(|c| c.beyond).count());
+    let count = |f: fn(&ClaimSpec) -> bool| file.claim.iter().filter(|c| f(c)).count();
+    let (paper_claims, beyond, variants) = (count(|c| !c.beyond && !c.variant), count(|c| c.beyond), count(|c| c.variant));
+    let variants = if variants == 0 { String::new() } else { format!("; {variants} of its claims are judged again on a variant of its protocol (a setting it leaves open, read another way)") };
     let mut out: Vec<Line> = vec![(
         "Scope".into(),
         format!(
             "{paper_claims} quantitative claims of the paper (its abstract, tables and text; Experiments 1–5) and {beyond} it states in words and never tests \
-             (Experiment 6, beyond the paper), each judged at every preset measured, on the result files kept in the run folders"
+             (Experiment 6, beyond the paper){variants}, each judged at every preset measured, on the result files kept in the run folders"
         ),
     )];
     for (preset, _) in &by {
@@ -189,7 +191,12 @@ mod tests {
         let runs = Runs::from_results(dir.path(), vec![AnyResult::Vision(r)]);
         let file = ClaimsFile::builtin();
         let l: std::collections::BTreeMap<String, String> = lines(&file, &runs).into_iter().collect();
-        assert!(l["Scope"].starts_with(&format!("{} quantitative claims of the paper", file.claim.iter().filter(|c| !c.beyond).count())), "{}", l["Scope"]);
+        assert!(
+            l["Scope"].starts_with(&format!("{} quantitative claims of the paper", file.claim.iter().filter(|c| !c.beyond && !c.variant).count())),
+            "{}",
+            l["Scope"]
+        );
+        assert!(l["Scope"].contains("; 2 of its claims are judged again on a variant of its protocol (a setting it leaves open, read another way),"), "{}", l["Scope"]);
         let run = &l["What was run, quick preset"];
         assert!(run.starts_with("exp1 (") && run.contains("n = 2 seeds") && run.contains("changed: epochs 30 → 3"), "{run}");
         assert!(run.contains("0.5 h of training for 1 of its"), "{run}");

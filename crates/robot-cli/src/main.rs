@@ -69,6 +69,9 @@ enum Command {
         /// `exp5_attempts<N>` beside the main one.
         #[arg(long)]
         max_attempts: Option<usize>,
+        /// Which robot experiment file: `exp5`, or a variant of it such as `exp5_noclamp`.
+        #[arg(long, default_value = "exp5")]
+        experiment: String,
     },
     /// The controller's tolerance map (fixed perception offsets along x, y, z and radially, both
     /// seams), the Exp 5 cells it predicts, and those beside the measured ones of `--out`.
@@ -170,8 +173,8 @@ fn demo(model_dir: Option<PathBuf>, noise: String, sigma: f64, seam: SeamMode, s
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Demo { model_dir, noise, sigma, seam, seed, trial, record } => demo(model_dir, noise, sigma, seam, seed, trial, record),
-        Command::Reproduce { preset, out, model_dir, threads, experiments_dir, max_attempts } => {
-            let mut spec = Exp5Spec::load("exp5", experiments_dir.as_deref())?;
+        Command::Reproduce { preset, out, model_dir, threads, experiments_dir, max_attempts, experiment: id } => {
+            let mut spec = Exp5Spec::load(&id, experiments_dir.as_deref())?;
             if let Some(n) = max_attempts {
                 spec = spec.with_max_attempts(n)?;
             }

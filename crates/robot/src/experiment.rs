@@ -100,6 +100,9 @@ impl Exp5Spec {
     /// present there, else the built-in copy.
     pub fn load(id: &str, dir: Option<&Path>) -> Result<Exp5Spec, RobotError> {
         let entry = ecnp_core::registry::find(id)?;
+        if !matches!(entry.engine, ecnp_core::registry::Engine::Robot { .. }) {
+            return Err(RobotError::Config(format!("experiment {id} is not a robot experiment (expected exp5 or a variant of it, such as exp5_noclamp)")));
+        }
         let (Some(file), Some(builtin)) = (entry.file, entry.builtin) else {
             return Err(RobotError::Config(format!("experiment {id} has no file")));
         };
@@ -484,6 +487,24 @@ mod tests {
         assert_eq!(jobs.len(), cells * 2 * 2 * spec.seeds.len());
         assert_eq!(jobs[0].noise_seed(), jobs[2].noise_seed());
         assert_ne!(jobs[0].key(), jobs[2].key());
+    }
+
+    #[test]
+    fn the_literal_variant_differs_in_the_clamp_alone_and_exp5s_settings_key_stays() {
+        let exp5 = Exp5Spec::load("exp5", Some(Path::new("/nonexistent"))).unwrap();
+        let literal = Exp5Spec::load("exp5_noclamp", Some(Path::new("/nonexistent"))).unwrap();
+        assert!(exp5.sequencer.planner.clamp_grasp_height && !literal.sequencer.planner.clamp_grasp_height);
+        let mut same = literal.clone();
+        same.sequencer.planner.clamp_grasp_height = true;
+        (same.name, same.title) = (exp5.name.clone(), exp5.title.clone());
+        assert_eq!(serde_json::to_value(&same).unwrap(), serde_json::to_value(&exp5).unwrap(), "one setting apart");
+        // The new settings are left out at their defaults, so every key made before them stays
+        // (the golden key of the kept run is checked on the real model in tests/robot.rs).
+        let text = serde_json::to_string(&exp5.sequencer).unwrap();
+        assert!(!text.contains("clamp_grasp_height") && !text.contains("retry"), "{text}");
+        assert!(serde_json::to_string(&literal.sequencer).unwrap().contains("\"clamp_grasp_height\":false"));
+        let err = Exp5Spec::load("exp1", None).unwrap_err().to_string();
+        assert!(err.contains("experiment exp1 is not a robot experiment"), "{err}");
     }
 
     fn record(spec_key: &str, trial: u64) -> TrialRecord {

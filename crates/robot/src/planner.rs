@@ -12,12 +12,21 @@ use crate::error::RobotError;
 use crate::ik::{self, IkConfig, Pose};
 use crate::robot::{ARM, Robot};
 
-/// Planning settings.
+/// Planning settings. Each one sets part of the controller's tolerance of a perception error
+/// (`docs/protocol.md`, "Experiment 5: the controller's settings", says which the paper fixes).
+/// A file may set any of them; the others keep these defaults.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct PlannerConfig {
     /// Height of the pre-grasp pose above the grasp, m.
     pub approach: f64,
+    /// Raise a grasp perceived below the table to the lowest one the fingertips allow (true, the
+    /// default), or grasp at the perceived height, so that a grasp below the table top is a plan
+    /// that collides with it (false: the paper's "geometry-based grasp" read literally).
+    /// Left out of the settings' serialisation at its default, so that the settings key of every
+    /// run made before it was a setting stays.
+    #[serde(skip_serializing_if = "is_true")]
+    pub clamp_grasp_height: bool,
     /// Smallest gap kept between the fingertips and the table top, m.
     pub table_clearance: f64,
     /// Spacing of waypoints along a Cartesian segment, m.
@@ -38,6 +47,7 @@ impl Default for PlannerConfig {
     fn default() -> Self {
         PlannerConfig {
             approach: 0.10,
+            clamp_grasp_height: true,
             table_clearance: 0.002,
             waypoint_spacing: 0.005,
             test_lift: 0.02,
@@ -60,11 +70,17 @@ pub struct Grasp {
     pub open_q: f64,
 }
 
-/// Grasp for a perceived cube centre `p`: the TCP (pad centre) at the cube's centre, but never so low
-/// that the fingertips come closer than the clearance to the table top.
+fn is_true(b: &bool) -> bool {
+    *b
+}
+
+/// Grasp for a perceived cube centre `p`: the TCP (pad centre) at the cube's centre, but (with
+/// `clamp_grasp_height`) never so low that the fingertips come closer than the clearance to the
+/// table top.
 pub fn grasp_for(robot: &Robot, cfg: &PlannerConfig, p: [f64; 3]) -> Grasp {
     let lowest = robot.scene.table_top() + robot.gripper.tip_below_tcp + cfg.table_clearance;
-    let tcp = [p[0], p[1], p[2].max(lowest)];
+    let z = if cfg.clamp_grasp_height { p[2].max(lowest) } else { p[2] };
+    let tcp = [p[0], p[1], z];
     Grasp { tcp, pre: [tcp[0], tcp[1], tcp[2] + cfg.approach], open_q: robot.gripper.travel }
 }
 

@@ -108,6 +108,28 @@ pub struct SequencerConfig {
     /// Verification.
     #[serde(default)]
     pub verify: VerifyConfig,
+    /// What a retry acts on: a fresh perception (the default) or the first attempt's target.
+    /// Left out of the settings' serialisation at its default (the settings key stays).
+    #[serde(default, skip_serializing_if = "RetryTarget::is_default")]
+    pub retry: RetryTarget,
+}
+
+/// What a retry after a failed grasp acts on.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RetryTarget {
+    /// Ask upstream again: the perception of the cube where it now lies, with a fresh draw of
+    /// the perception's noise (what "automatic retry" in a perception → control stack does).
+    #[default]
+    Fresh,
+    /// Act on the first attempt's target again (a controller that does not re-perceive).
+    First,
+}
+
+impl RetryTarget {
+    fn is_default(&self) -> bool {
+        *self == RetryTarget::Fresh
+    }
 }
 
 fn default_attempts() -> usize {
@@ -121,6 +143,7 @@ impl Default for SequencerConfig {
             planner: PlannerConfig::default(),
             control: ControlConfig::default(),
             verify: VerifyConfig::default(),
+            retry: RetryTarget::default(),
         }
     }
 }
@@ -229,7 +252,10 @@ pub fn run<'r>(robot: &'r Robot, cfg: &SequencerConfig, upstream: &mut dyn FnMut
     });
     for attempt in 1..=cfg.max_attempts.max(1) {
         run.attempt = attempt;
-        let target = upstream(run.sim.cube());
+        let target = match (cfg.retry, targets.first()) {
+            (RetryTarget::First, Some(&first)) => first,
+            _ => upstream(run.sim.cube()),
+        };
         targets.push(target);
         let g = grasp_for(robot, &pc, target);
         grasp_tcp = g.tcp;

@@ -88,6 +88,58 @@ fn verification_fails_when_the_cube_is_not_held_and_retries_are_bounded() {
 }
 
 #[test]
+fn the_clamp_raises_a_grasp_perceived_below_the_table_and_without_it_the_plan_collides() {
+    use ecnp_robot::planner::{PlannerConfig, grasp_for};
+    use ecnp_robot::sequencer::RetryTarget;
+    let Some(r) = robot() else { return };
+    let lowest = r.scene.table_top() + r.gripper.tip_below_tcp + PlannerConfig::default().table_clearance;
+    let below = |p: [f64; 3]| [p[0], p[1], p[2] - 0.04];
+    let p = below(r.scene.cube_pos);
+    assert!(p[2] < lowest, "4 cm below the cube's centre is below the lowest grasp");
+    let clamped = PlannerConfig::default();
+    let literal = PlannerConfig { clamp_grasp_height: false, ..clamped };
+    assert_eq!(grasp_for(&r, &clamped, p).tcp[2], lowest);
+    assert_eq!(grasp_for(&r, &literal, p).tcp[2], p[2]);
+    // With the clamp the same error is a grasp at the lowest height, which holds the cube; without
+    // it the descent is a plan into the table, refused every attempt.
+    let (o, _) = sequencer::run(&r, &SequencerConfig::default(), &mut |x| below(x), false);
+    assert!(o.success, "{:?}", o.log);
+    let cfg = SequencerConfig { planner: literal, ..SequencerConfig::with_attempts(2) };
+    let (o, _) = sequencer::run(&r, &cfg, &mut |x| below(x), false);
+    assert!(!o.success && o.attempts == 2);
+    let descents: Vec<&sequencer::PhaseRecord> = o.log.iter().filter(|x| x.phase == Phase::Descend).collect();
+    assert_eq!(descents.len(), 2);
+    assert!(descents.iter().all(|d| !d.ok && d.note.contains("collid")), "{descents:?}");
+    // A retry that does not re-perceive acts on the first target again: upstream is asked once.
+    let mut asked = 0;
+    let cfg = SequencerConfig { retry: RetryTarget::First, ..SequencerConfig::with_attempts(3) };
+    let (o, _) = sequencer::run(
+        &r,
+        &cfg,
+        &mut |p| {
+            asked += 1;
+            [p[0], p[1] + 0.04, p[2]]
+        },
+        false,
+    );
+    assert_eq!((asked, o.attempts, o.targets.len()), (1, 3, 3));
+    assert!(o.targets.windows(2).all(|w| w[0] == w[1]));
+}
+
+#[test]
+fn the_settings_key_of_the_kept_exp5_run_is_unchanged() {
+    // measured/quick/robot/exp5-trials.jsonl: all 1800 records carry this key. A new setting at
+    // its default must not change it, or every kept trial would be run again.
+    let Some(dir) = model_dir() else { return };
+    let r = Robot::load(&dir, Default::default()).unwrap();
+    let spec = experiment::Exp5Spec::load("exp5", None).unwrap();
+    let (_, seam) = experiment::calibrate(&r).unwrap();
+    let Seam::Conservation { e0 } = seam else { panic!("{seam:?}") };
+    let digest = ecnp_robot::model_files::digest(&dir).unwrap();
+    assert_eq!(experiment::settings_key(&spec, e0, &digest), "d231db1eee7ba371");
+}
+
+#[test]
 fn the_seam_rescales_what_the_controller_receives() {
     let Some(r) = robot() else { return };
     let (p_clean, seam) = experiment::calibrate(&r).unwrap();

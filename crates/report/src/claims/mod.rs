@@ -449,6 +449,7 @@ mod tests {
             b: None,
             noise: Some("gaussian".into()),
             beyond: false,
+            variant: false,
             margin: (says == PaperSays::NoEffect).then_some(5.0),
             margin_reason: (says == PaperSays::NoEffect).then(|| "test".into()),
         };

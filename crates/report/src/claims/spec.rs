@@ -120,6 +120,11 @@ pub struct ClaimSpec {
     /// the report's section of its own.
     #[serde(default)]
     pub beyond: bool,
+    /// A claim of the paper judged again on a variant of its protocol (a setting the paper leaves
+    /// open, read another way, such as Exp 5 without the grasp-height clamp): not counted among
+    /// the paper's claims.
+    #[serde(default)]
+    pub variant: bool,
     /// The equivalence margin (pp) of a claim of no effect, or of a positive difference in words:
     /// a difference within ± it is too small to count (required for those, refused for others).
     pub margin: Option<f64>,
