@@ -13,10 +13,13 @@
 
 pub mod error;
 pub mod menagerie;
+pub mod request;
 pub mod robot;
 pub mod run;
+pub(crate) mod setup;
 pub mod slurm;
 pub mod workers;
 
 pub use error::{HarnessError, RobotLaunchError, SlurmError, WorkerFailed};
-pub use run::{Outcome, Request, reproduce};
+pub use request::Request;
+pub use run::{Outcome, reproduce};

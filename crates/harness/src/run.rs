@@ -1,55 +1,14 @@
 //! A reproduction run, from request to tables: [`reproduce`].
 
-use std::path::{Path, PathBuf};
-
-use ecnp_core::registry::{self, Engine, Experiment};
-use ecnp_core::{Preset, Progress, RunDir};
-use ecnp_report::AnyResult;
-use ecnp_vision::compute::Compute;
-use ecnp_vision::experiment::{self, Resolved};
-use ecnp_vision::modular::ModularResolved;
-use ecnp_vision::reproduce::{self, Context};
-
 use crate::error::HarnessError;
+pub use crate::request::Request;
 use crate::robot::{self, RobotRun};
-
-/// What to reproduce, where, and how.
-#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
-pub struct Request {
-    /// The selection as given (`all`, or comma-separated ids): named in the run's header line, and
-    /// `all` builds the report.
-    pub selection: String,
-    /// The preset.
-    pub preset: Preset,
-    /// The output folder (`models/`, `evals/`, `results/`, `robot/`, `report/`).
-    pub out: PathBuf,
-    /// Folder of experiment files (None: `./experiments`, else the built-in copies).
-    pub experiments_dir: Option<PathBuf>,
-    /// Train these seeds instead of each vision experiment's own; results say so.
-    pub seeds: Option<Vec<u64>>,
-    /// CIFAR-10 (None: `$ECNP_DATA_DIR`, then the user cache).
-    pub data_dir: Option<PathBuf>,
-    /// The Menagerie Panda folder for the robot (None: `$ECNP_MENAGERIE_DIR`).
-    pub model_dir: Option<PathBuf>,
-    /// Device and threads (per model).
-    pub compute: Compute,
-    /// Worker processes that train and evaluate the vision models side by side, each one model at
-    /// a time with `compute`'s threads ([`crate::workers`]); 1 trains in this process.
-    pub jobs: usize,
-    /// The program that runs a worker (`<it> worker <request.json> <index>`): the `ecnp` binary.
-    /// Needed only when `jobs > 1`.
-    pub worker_exe: Option<PathBuf>,
-    /// Settings changed on top of the preset (`--width`), recorded among its changes.
-    #[serde(default)]
-    pub overrides: ecnp_vision::experiment::Overrides,
-}
-
-impl Request {
-    /// The run folder `out`, whose layout [`RunDir`] owns.
-    pub fn run_dir(&self) -> RunDir {
-        RunDir::new(&self.out)
-    }
-}
+use crate::setup::{Plan, VisionSetup};
+use ecnp_core::Progress;
+use ecnp_core::registry::{self, Engine, Experiment};
+use ecnp_report::AnyResult;
+use ecnp_vision::reproduce;
+use std::path::{Path, PathBuf};
 
 /// What a run produced.
 #[derive(Debug)]
@@ -58,29 +17,6 @@ pub struct Outcome {
     pub results: Vec<AnyResult>,
     /// The report page, when the run built it (`all`).
     pub report: Option<PathBuf>,
-}
-
-/// The experiments of a selection, split by engine.
-pub(crate) struct Plan {
-    vision: Vec<&'static Experiment>,
-    modular: Vec<&'static Experiment>,
-    robot: Vec<&'static Experiment>,
-    theory: Option<&'static Experiment>,
-}
-
-impl Plan {
-    pub(crate) fn new(selection: &str) -> Result<Plan, HarnessError> {
-        let mut plan = Plan { vision: vec![], modular: vec![], robot: vec![], theory: None };
-        for e in registry::select(selection)? {
-            match e.engine {
-                Engine::Vision => plan.vision.push(e),
-                Engine::Modular => plan.modular.push(e),
-                Engine::Robot { .. } => plan.robot.push(e),
-                Engine::Theory { .. } => plan.theory = Some(e),
-            }
-        }
-        Ok(plan)
-    }
 }
 
 /// Run `req`: every vision experiment (training what is missing), the modular ones (Experiment 6),
@@ -130,101 +66,6 @@ fn human(seconds: f64) -> String {
         s if s < 90.0 => format!("{s:.0} s"),
         s if s < 5400.0 => format!("{:.0} min", s / 60.0),
         s => format!("{:.1} h", s / 3600.0),
-    }
-}
-
-/// Load and resolve the experiments `ids` (files, presets, `--seeds`), before any training.
-fn resolve(req: &Request, ids: &[&str], fingerprint: &str) -> Result<Vec<Resolved>, HarnessError> {
-    if req.seeds.as_ref().is_some_and(Vec::is_empty) {
-        return Err(HarnessError::NoSeeds);
-    }
-    let mut out = vec![];
-    for id in ids {
-        let mut spec = experiment::load(id, req.experiments_dir.as_deref())?;
-        if let Some(seeds) = &req.seeds {
-            spec.train.seeds = seeds.clone();
-        }
-        let mut r = spec.resolve_with(req.preset, fingerprint, req.overrides)?;
-        if let Some(seeds) = &req.seeds {
-            r.changes.push(format!("seeds set by --seeds to {seeds:?}"));
-        }
-        out.push(r);
-    }
-    Ok(out)
-}
-
-/// Load and resolve the modular experiments `ids` (files, presets, `--seeds`), before any training.
-fn resolve_modular(req: &Request, ids: &[&str], fingerprint: &str) -> Result<Vec<ModularResolved>, HarnessError> {
-    let mut out = vec![];
-    for id in ids {
-        let mut spec = ecnp_vision::modular::load(id, req.experiments_dir.as_deref())?;
-        if let Some(seeds) = &req.seeds {
-            spec.upstream.seeds = seeds.clone();
-        }
-        let mut r = spec.resolve(req.preset, fingerprint)?;
-        if let Some(seeds) = &req.seeds {
-            r.changes.push(format!("seeds set by --seeds to {seeds:?}"));
-        }
-        out.push(r);
-    }
-    Ok(out)
-}
-
-/// What the vision engine needs for a request: the experiments resolved against the data, the data,
-/// the device.
-pub(crate) struct VisionSetup {
-    pub(crate) cifar: ecnp_vision::data::Cifar10,
-    pub(crate) norm: ecnp_vision::data::Normalization,
-    pub(crate) fingerprint: String,
-    pub(crate) resolved: Vec<Resolved>,
-    pub(crate) theory_sources: Vec<Resolved>,
-    pub(crate) modular: Vec<ModularResolved>,
-    pub(crate) device: tch::Device,
-    pub(crate) threads: i32,
-    source: PathBuf,
-}
-
-impl VisionSetup {
-    /// Check every file of the request's vision experiments (before the data is even loaded), set
-    /// the device up, find or fetch CIFAR-10, and resolve the experiments against it.
-    pub(crate) fn load(req: &Request, plan: &Plan, progress: &mut dyn Progress) -> Result<VisionSetup, HarnessError> {
-        let ids: Vec<&str> = plan.vision.iter().map(|e| e.id).collect();
-        let sources: &[&str] = match plan.theory.map(|e| e.engine) {
-            Some(Engine::Theory { sources }) => sources,
-            _ => &[],
-        };
-        resolve(req, &ids, "")?;
-        resolve(req, sources, "")?;
-        let modular_ids: Vec<&str> = plan.modular.iter().map(|e| e.id).collect();
-        resolve_modular(req, &modular_ids, "")?;
-        let (device, threads) = req.compute.setup()?;
-        // Nothing given and nothing in the user cache: fetch it there (checked, resumable, atomic).
-        let loc = ecnp_vision::data::resolve(req.data_dir.as_deref());
-        if loc.origin == "user cache" && ecnp_vision::data::Source::find(&loc.path, loc.origin).is_err() {
-            let origin = ecnp_vision::data::fetch::CifarOrigin::from_env();
-            progress.line(&format!("CIFAR-10 is not in the user cache: fetching {} into {}", origin.location, ecnp_vision::data::cache_root().display()));
-            ecnp_vision::data::fetch::fetch(&ecnp_vision::data::cache_root(), &origin, progress)?;
-        }
-        let (source, cifar) = ecnp_vision::data::load(req.data_dir.as_deref())?;
-        let norm = cifar.train.channel_stats();
-        let fingerprint = reproduce::fingerprint(&cifar);
-        let resolved = resolve(req, &ids, &fingerprint)?;
-        let theory_sources = resolve(req, sources, &fingerprint)?;
-        let modular = resolve_modular(req, &modular_ids, &fingerprint)?;
-        Ok(VisionSetup { cifar, norm, fingerprint, resolved, theory_sources, modular, device, threads, source: source.path().to_path_buf() })
-    }
-
-    /// The engine's context for this setup.
-    pub(crate) fn context<'a>(&'a self, req: &Request, progress: &'a mut dyn Progress) -> Context<'a> {
-        Context {
-            out: req.run_dir(),
-            data: &self.cifar,
-            norm: self.norm,
-            fingerprint: self.fingerprint.clone(),
-            device: self.device,
-            threads: self.threads,
-            progress,
-        }
     }
 }
 

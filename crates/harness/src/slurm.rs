@@ -22,7 +22,8 @@ use ecnp_core::Progress;
 use ecnp_vision::compute::DeviceChoice;
 
 use crate::error::{HarnessError, SlurmError};
-use crate::run::{Request, VisionSetup};
+use crate::request::Request;
+use crate::setup::VisionSetup;
 
 /// Settings of a submission beyond the request.
 #[derive(Clone, Debug)]
@@ -83,7 +84,7 @@ pub fn submit(req: &Request, opts: &SubmitOptions, progress: &mut dyn Progress) 
         worker_exe: None,
         ..req.clone()
     };
-    let setup = VisionSetup::load(&req, &crate::run::Plan::new(&req.selection)?, progress)?;
+    let setup = VisionSetup::load(&req, &crate::setup::Plan::new(&req.selection)?, progress)?;
     let plan = {
         let ctx = setup.context(&req, progress);
         ecnp_vision::reproduce::plan(&ctx, setup.resolved.iter().flat_map(|r| &r.models))?

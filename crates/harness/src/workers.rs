@@ -19,7 +19,7 @@ use ecnp_core::Progress;
 use ecnp_vision::compute::{Compute, DeviceChoice};
 
 use crate::error::{HarnessError, WorkerFailed};
-use crate::run::Request;
+use crate::request::Request;
 
 /// The subcommand of the worker program that runs [`work`].
 pub const SUBCOMMAND: &str = "worker";
@@ -106,7 +106,7 @@ fn spawn_and_wait(exe: &Path, request: &Path, jobs: usize, progress: &mut dyn Pr
 /// With `only`, it makes that one model (by key) for every experiment that contains it.
 pub fn work(path: &Path, index: usize, only: Option<&str>, progress: &mut dyn Progress) -> Result<(), HarnessError> {
     let req = read_request(path)?;
-    let setup = crate::run::VisionSetup::load(&req, &crate::run::Plan::new(&req.selection)?, progress)?;
+    let setup = crate::setup::VisionSetup::load(&req, &crate::setup::Plan::new(&req.selection)?, progress)?;
     let mut ctx = setup.context(&req, progress);
     let mut total = ecnp_vision::reproduce::WorkDone::default();
     let mut add = |d: ecnp_vision::reproduce::WorkDone| {

@@ -81,7 +81,11 @@ pub fn lines(file: &ClaimsFile, runs: &Runs) -> Vec<Line> {
     let by = claims_by_preset(file, runs);
     let count = |f: fn(&ClaimSpec) -> bool| file.claim.iter().filter(|c| f(c)).count();
     let (paper_claims, beyond, variants) = (count(|c| !c.beyond && !c.variant), count(|c| c.beyond), count(|c| c.variant));
-    let variants = if variants == 0 { String::new() } else { format!("; {variants} of its claims are judged again on a variant of its protocol (a setting it leaves open, read another way)") };
+    let variants = if variants == 0 {
+        String::new()
+    } else {
+        format!("; {variants} of its claims are judged again on a variant of its protocol (a setting it leaves open, read another way)")
+    };
     let mut out: Vec<Line> = vec![(
         "Scope".into(),
         format!(
@@ -196,7 +200,11 @@ mod tests {
             "{}",
             l["Scope"]
         );
-        assert!(l["Scope"].contains("; 2 of its claims are judged again on a variant of its protocol (a setting it leaves open, read another way),"), "{}", l["Scope"]);
+        assert!(
+            l["Scope"].contains("; 2 of its claims are judged again on a variant of its protocol (a setting it leaves open, read another way),"),
+            "{}",
+            l["Scope"]
+        );
         let run = &l["What was run, quick preset"];
         assert!(run.starts_with("exp1 (") && run.contains("n = 2 seeds") && run.contains("changed: epochs 30 → 3"), "{run}");
         assert!(run.contains("0.5 h of training for 1 of its"), "{run}");
