@@ -79,6 +79,34 @@ pub enum CoreError {
         /// The registry's ids, comma-separated.
         known: String,
     },
+    /// An experiment asked of an engine that does not run it.
+    #[error("experiment {id} is not a {engine} experiment{hint}")]
+    WrongEngine {
+        /// The id asked for.
+        id: String,
+        /// The engine that asked (`vision`, `modular`, `robot`).
+        engine: &'static str,
+        /// What to ask instead, if anything (starts with its own separator).
+        hint: &'static str,
+    },
+    /// An experiment file that exists but cannot be read.
+    #[error("{path}: {why}")]
+    SpecUnreadable {
+        /// The file.
+        path: String,
+        /// What the system said.
+        why: String,
+    },
+    /// An experiment file whose `name` is another experiment's.
+    #[error("{path}: name = {name:?}, but the file is experiment {id}'s; its results would be written as {name}'s (set name = {id:?})")]
+    SpecMisnamed {
+        /// The file.
+        path: String,
+        /// The name it gives.
+        name: String,
+        /// The experiment it is the file of.
+        id: String,
+    },
     /// A name that becomes part of a path but is not `[a-z0-9_-]+`.
     #[error("{what} {name:?} must be 1 to 64 characters of a-z, 0-9, _ and - (it names files)")]
     BadName {

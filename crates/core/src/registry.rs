@@ -82,6 +82,39 @@ pub fn find(id: &str) -> Result<&'static Experiment, CoreError> {
     REGISTRY.iter().find(|e| e.id == id).ok_or_else(|| CoreError::UnknownExperiment { id: id.into(), known: ids().collect::<Vec<_>>().join(", ") })
 }
 
+/// An experiment's file as text: `<dir>/<file>` (default `./experiments`) when it exists there,
+/// else the shipped copy; with the origin its errors name (the path, or `built-in <file>`).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct SpecText {
+    /// The TOML.
+    pub text: std::borrow::Cow<'static, str>,
+    /// What errors in it name.
+    pub origin: String,
+}
+
+/// The file of experiment `id` for the engine `engine` (named in the error as `what`), read by
+/// the one rule every engine follows ([`SpecText`]). `hint` follows the error of an experiment of
+/// another engine.
+pub fn spec_text(id: &str, dir: Option<&std::path::Path>, engine: fn(&Engine) -> bool, what: &'static str, hint: &'static str) -> Result<SpecText, CoreError> {
+    let entry = find(id)?;
+    let (Some(file), Some(builtin), true) = (entry.file, entry.builtin, engine(&entry.engine)) else {
+        return Err(CoreError::WrongEngine { id: id.into(), engine: what, hint });
+    };
+    let path = dir.unwrap_or(std::path::Path::new("experiments")).join(file);
+    if path.is_file() {
+        let text = std::fs::read_to_string(&path).map_err(|e| CoreError::SpecUnreadable { path: path.display().to_string(), why: e.to_string() })?;
+        Ok(SpecText { text: text.into(), origin: path.display().to_string() })
+    } else {
+        Ok(SpecText { text: builtin.into(), origin: format!("built-in {file}") })
+    }
+}
+
+/// Refuse a file of experiment `id` whose `name` is `name` (its results would be written under
+/// another experiment's name).
+pub fn check_spec_name(id: &str, name: &str, origin: &str) -> Result<(), CoreError> {
+    if name == id { Ok(()) } else { Err(CoreError::SpecMisnamed { path: origin.into(), name: name.into(), id: id.into() }) }
+}
+
 /// The name of a robot experiment's sensitivity run with `max_attempts` grasp attempts per trial:
 /// its trials and result files carry it, so they never mix with the main run's.
 pub fn attempts_run_name(experiment: &str, max_attempts: usize) -> String {
@@ -112,6 +145,25 @@ pub fn select(selection: &str) -> Result<Vec<&'static Experiment>, CoreError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_engine_reads_its_file_by_one_rule() {
+        let vision = |e: &Engine| matches!(e, Engine::Vision);
+        // No folder: the shipped copy, named as such.
+        let t = spec_text("exp1", Some(std::path::Path::new("/nonexistent")), vision, "vision", "").unwrap();
+        assert_eq!((t.origin.as_str(), t.text.as_ref()), ("built-in exp1.toml", find("exp1").unwrap().builtin.unwrap()));
+        // A file in the folder wins, and errors name its path.
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("exp1.toml"), "name = \"exp1\"").unwrap();
+        let t = spec_text("exp1", Some(dir.path()), vision, "vision", "").unwrap();
+        assert_eq!((t.origin, t.text.as_ref()), (dir.path().join("exp1.toml").display().to_string(), "name = \"exp1\""));
+        // Another engine's experiment, and a file named for another experiment.
+        let err = spec_text("exp5", None, vision, "vision", " (try ecnp robot)").unwrap_err();
+        assert_eq!(err.to_string(), "experiment exp5 is not a vision experiment (try ecnp robot)");
+        assert!(check_spec_name("exp1", "exp1", "f").is_ok());
+        let err = check_spec_name("exp1", "exp2", "f.toml").unwrap_err().to_string();
+        assert_eq!(err, "f.toml: name = \"exp2\", but the file is experiment exp1's; its results would be written as exp2's (set name = \"exp1\")");
+    }
 
     #[test]
     fn ids_are_unique_and_files_embedded() {

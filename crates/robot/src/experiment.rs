@@ -99,23 +99,11 @@ impl Exp5Spec {
     /// Load the registry's robot experiment `id`'s file from `dir` (default `./experiments`) if
     /// present there, else the built-in copy.
     pub fn load(id: &str, dir: Option<&Path>) -> Result<Exp5Spec, RobotError> {
-        let entry = ecnp_core::registry::find(id)?;
-        if !matches!(entry.engine, ecnp_core::registry::Engine::Robot { .. }) {
-            return Err(RobotError::Config(format!("experiment {id} is not a robot experiment (expected exp5 or a variant of it, such as exp5_noclamp)")));
-        }
-        let (Some(file), Some(builtin)) = (entry.file, entry.builtin) else {
-            return Err(RobotError::Config(format!("experiment {id} has no file")));
-        };
-        let path = dir.unwrap_or(Path::new("experiments")).join(file);
-        let spec = if path.is_file() {
-            let text = std::fs::read_to_string(&path).map_err(|source| RobotError::Io { path: path.clone(), source })?;
-            Exp5Spec::from_toml(&text, &path.display().to_string())?
-        } else {
-            Exp5Spec::from_toml(builtin, &format!("built-in {file}"))?
-        };
-        if spec.name != id {
-            return Err(RobotError::Config(format!("{}: name = {:?}, but the file is experiment {id}'s (set name = {id:?})", path.display(), spec.name)));
-        }
+        use ecnp_core::registry::{self, Engine};
+        let hint = " (expected exp5 or a variant of it, such as exp5_noclamp)";
+        let file = registry::spec_text(id, dir, |e| matches!(e, Engine::Robot { .. }), "robot", hint)?;
+        let spec = Exp5Spec::from_toml(&file.text, &file.origin)?;
+        registry::check_spec_name(id, &spec.name, &file.origin)?;
         Ok(spec)
     }
 

@@ -461,23 +461,13 @@ impl ExperimentSpec {
 /// Load the registry's vision experiment `id`: its file under `dir` (default `./experiments`) if
 /// present there, else the built-in copy.
 pub fn load(id: &str, dir: Option<&Path>) -> Result<ExperimentSpec, VisionError> {
-    let entry = ecnp_core::registry::find(id)?;
-    let (Some(file), Some(builtin), ecnp_core::registry::Engine::Vision) = (entry.file, entry.builtin, entry.engine) else {
-        return Err(VisionError::Config(format!("experiment {id} is not a vision experiment")));
-    };
-    let path = dir.unwrap_or(Path::new("experiments")).join(file);
-    let mut spec = if path.is_file() { ExperimentSpec::from_file(&path)? } else { ExperimentSpec::from_toml(builtin, &format!("built-in {file}"))? };
-    if spec.name != id {
-        return Err(VisionError::Config(format!(
-            "{}: name = {:?}, but the file is experiment {id}'s; its results would be written as {}'s (set name = {id:?})",
-            path.display(),
-            spec.name,
-            spec.name
-        )));
-    }
+    use ecnp_core::registry::{self, Engine};
+    let file = registry::spec_text(id, dir, |e| matches!(e, Engine::Vision), "vision", "")?;
+    let mut spec = ExperimentSpec::from_toml(&file.text, &file.origin)?;
+    registry::check_spec_name(id, &spec.name, &file.origin)?;
     if let Some(from) = spec.paper_from.clone() {
         if from == id {
-            return Err(VisionError::Config(format!("{file}: paper_from names the experiment itself")));
+            return Err(VisionError::ExperimentFile { origin: file.origin, why: "paper_from names the experiment itself".into() });
         }
         let cited = load(&from, dir)?;
         let names: Vec<&str> = spec.train.conditions.iter().map(|c| c.name()).collect();

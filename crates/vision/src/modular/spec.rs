@@ -371,20 +371,10 @@ pub(crate) fn change_shift(change: SeamChange) -> Option<ShiftKind> {
 /// Load the registry's modular experiment `id`: its file under `dir` (default `./experiments`) if
 /// present there, else the built-in copy.
 pub fn load(id: &str, dir: Option<&Path>) -> Result<ModularSpec, VisionError> {
-    let entry = ecnp_core::registry::find(id)?;
-    let (Some(file), Some(builtin), ecnp_core::registry::Engine::Modular) = (entry.file, entry.builtin, entry.engine) else {
-        return Err(VisionError::Config(format!("experiment {id} is not a modular experiment")));
-    };
-    let path = dir.unwrap_or(Path::new("experiments")).join(file);
-    let spec = if path.is_file() {
-        let text = std::fs::read_to_string(&path).map_err(VisionError::io(&path))?;
-        ModularSpec::from_toml(&text, &path.display().to_string())?
-    } else {
-        ModularSpec::from_toml(builtin, &format!("built-in {file}"))?
-    };
-    if spec.name != id {
-        return Err(VisionError::Config(format!("{}: name = {:?}, but the file is experiment {id}'s (set name = {id:?})", path.display(), spec.name)));
-    }
+    use ecnp_core::registry::{self, Engine};
+    let file = registry::spec_text(id, dir, |e| matches!(e, Engine::Modular), "modular", "")?;
+    let spec = ModularSpec::from_toml(&file.text, &file.origin)?;
+    registry::check_spec_name(id, &spec.name, &file.origin)?;
     Ok(spec)
 }
 
