@@ -13,183 +13,29 @@
 //! another grid's or another setting's records, and skips (counts, reports and redoes) any line it
 //! cannot read, a half-written last line from a kill included.
 
-use std::collections::{BTreeMap, HashMap};
+mod spec;
+mod trials;
+
+pub use spec::{Exp5Preset, Exp5Spec};
+use trials::open_log;
+pub use trials::{TrialJob, TrialRecord, jobs, read_log, settings_key};
+
+use crate::error::RobotError;
+use crate::perception::{Perception, PerceptionNoise};
+use crate::robot::Robot;
+use crate::sequencer::{self, Outcome, SequencerConfig};
+use ecnp_core::io::csv_text;
+use ecnp_core::position::{Seam, SeamMode};
+use ecnp_core::results::{RobotCell, RobotResult};
+use ecnp_core::rng::seeded;
+use ecnp_core::stats::wilson_ci95;
+use ecnp_core::{Preset, RunDir};
+use std::collections::HashMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::mpsc;
 use std::time::Instant;
-
-use ecnp_core::io::csv_text;
-use ecnp_core::position::{PositionNoiseKind, Seam, SeamMode};
-use ecnp_core::results::{RobotCell, RobotPaperPoint, RobotResult};
-use ecnp_core::rng::{derive_seed, seeded};
-use ecnp_core::stats::wilson_ci95;
-use ecnp_core::{Preset, RunDir};
-use serde::{Deserialize, Serialize};
-
-use crate::error::RobotError;
-use crate::perception::{Perception, PerceptionNoise};
-use crate::robot::Robot;
-use crate::scene::SceneConfig;
-use crate::sequencer::{self, Outcome, SequencerConfig};
-
-/// What a preset may change.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Exp5Preset {
-    /// Trials per cell per run.
-    pub trials: Option<u64>,
-}
-
-/// The experiment file.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Exp5Spec {
-    /// `exp5`.
-    pub name: String,
-    /// Title.
-    pub title: String,
-    /// Noise kinds.
-    pub noise: Vec<PositionNoiseKind>,
-    /// σ levels, m.
-    pub sigmas: Vec<f64>,
-    /// Seams: `off`, `conservation`.
-    pub seams: Vec<SeamMode>,
-    /// Trials per cell per run.
-    pub trials: u64,
-    /// One seed per run.
-    pub seeds: Vec<u64>,
-    /// Run the clean σ = 0 control cell.
-    pub clean_control: bool,
-    /// Sequencer settings (attempts, planner, control, verification).
-    #[serde(default)]
-    pub sequencer: SequencerConfig,
-    /// Scene settings.
-    #[serde(default)]
-    pub scene: SceneConfig,
-    /// Presets (`quick`, `smoke`; `paper` is the file's own settings).
-    #[serde(default)]
-    pub presets: BTreeMap<Preset, Exp5Preset>,
-    /// The paper's Table 7.
-    #[serde(default)]
-    pub paper: Vec<RobotPaperPoint>,
-}
-
-impl Exp5Spec {
-    /// Parse and check a spec; `origin` names it in errors.
-    pub fn from_toml(text: &str, origin: &str) -> Result<Exp5Spec, RobotError> {
-        let s: Exp5Spec = toml::from_str(text).map_err(|e| RobotError::Config(format!("{origin}: {e}")))?;
-        let bad = |m: String| Err(RobotError::Config(format!("{origin}: {m}")));
-        ecnp_core::io::check_name("name", &s.name).map_err(|e| RobotError::Config(format!("{origin}: {e}")))?;
-        let positive = |x: f64| x.is_finite() && x > 0.0;
-        if !(positive(s.scene.timestep) && positive(s.scene.cube_size)) {
-            return bad(format!("scene.timestep and scene.cube_size must be finite and > 0, got {} and {}", s.scene.timestep, s.scene.cube_size));
-        }
-        if s.sigmas.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
-            return bad("sigmas must be finite and > 0 (the clean cell is clean_control)".into());
-        }
-        if s.trials == 0 || s.seeds.is_empty() || s.sequencer.max_attempts == 0 {
-            return bad("trials, seeds and sequencer.max_attempts must be at least 1".into());
-        }
-        Preset::check_defined(&s.presets).map_err(|e| RobotError::Config(format!("{origin}: {e}")))?;
-        Ok(s)
-    }
-
-    /// Load the registry's robot experiment `id`'s file from `dir` (default `./experiments`) if
-    /// present there, else the built-in copy.
-    pub fn load(id: &str, dir: Option<&Path>) -> Result<Exp5Spec, RobotError> {
-        use ecnp_core::registry::{self, Engine};
-        let hint = " (expected exp5 or a variant of it, such as exp5_noclamp)";
-        let file = registry::spec_text(id, dir, |e| matches!(e, Engine::Robot { .. }), "robot", hint)?;
-        let spec = Exp5Spec::from_toml(&file.text, &file.origin)?;
-        registry::check_spec_name(id, &spec.name, &file.origin)?;
-        Ok(spec)
-    }
-
-    /// The same experiment with up to `max_attempts` grasp attempts per trial: for a value other
-    /// than the file's, a sensitivity run of its own, named `<name>_attempts<n>` (its trials and
-    /// result files carry that name, so they never mix with the main run's).
-    pub fn with_max_attempts(&self, max_attempts: usize) -> Result<Exp5Spec, RobotError> {
-        if max_attempts == 0 {
-            return Err(RobotError::Config("--max-attempts must be at least 1".into()));
-        }
-        let mut s = self.clone();
-        if max_attempts != self.sequencer.max_attempts {
-            s.sequencer.max_attempts = max_attempts;
-            s.name = ecnp_core::registry::attempts_run_name(&self.name, max_attempts);
-            s.title = format!("{} — up to {max_attempts} grasp attempt{} (sensitivity)", self.title, if max_attempts == 1 { "" } else { "s" });
-        }
-        Ok(s)
-    }
-
-    /// Trials per cell per run under `preset`, and what that changes.
-    pub fn resolve(&self, preset: Preset) -> Result<(u64, Vec<String>), RobotError> {
-        let p = preset.pick(&self.presets, &self.name)?;
-        let trials = p.trials.unwrap_or(self.trials);
-        let changes = if trials != self.trials {
-            vec![format!(
-                "trials per cell per run {} → {trials} ({} → {} per cell)",
-                self.trials,
-                self.trials * self.seeds.len() as u64,
-                trials * self.seeds.len() as u64
-            )]
-        } else {
-            vec![]
-        };
-        Ok((trials, changes))
-    }
-}
-
-/// One trial to run.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct TrialJob {
-    /// Noise kind (None = clean).
-    pub noise: Option<PositionNoiseKind>,
-    /// σ, m.
-    pub sigma: f64,
-    /// `off` or `conservation`.
-    pub seam: SeamMode,
-    /// Run seed.
-    pub seed: u64,
-    /// Trial index within the cell and run.
-    pub trial: u64,
-}
-
-impl TrialJob {
-    fn noise_name(&self) -> &'static str {
-        self.noise.map(|k| k.name()).unwrap_or("none")
-    }
-
-    /// The trial's key in the JSONL file.
-    pub fn key(&self) -> String {
-        format!("{}/{}/{}/{}/{}", self.noise_name(), self.sigma, self.seam.name(), self.seed, self.trial)
-    }
-
-    /// The seed of the trial's perception noise: the same for both seams.
-    pub fn noise_seed(&self) -> u64 {
-        derive_seed(self.seed, &format!("exp5/{}/{}/{}", self.noise_name(), self.sigma, self.trial))
-    }
-}
-
-/// One finished trial, as stored.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct TrialRecord {
-    /// Its key: `<settings key>/<job key>`.
-    pub key: String,
-    /// The job.
-    pub job: TrialJob,
-    /// Verified grasp.
-    pub success: bool,
-    /// Placed.
-    pub placed: bool,
-    /// Attempts used.
-    pub attempts: usize,
-    /// Targets the controller received.
-    pub targets: Vec<[f64; 3]>,
-    /// Wall-clock seconds.
-    pub seconds: f64,
-}
 
 /// Calibrate the conservation seam once: let the clean scene settle and read the cube's resting
 /// position through the noise-free oracle; `E0 = ‖p_clean‖²`.
@@ -210,83 +56,6 @@ pub fn run_trial<'r>(robot: &'r Robot, cfg: &SequencerConfig, job: &TrialJob, co
     let mut perception = Perception::new(PerceptionNoise { kind: job.noise, sigma: job.sigma }, seeded(job.noise_seed()));
     let mut upstream = |truth: [f64; 3]| seam.pass(perception.perceive(truth));
     sequencer::run(robot, cfg, &mut upstream, record)
-}
-
-/// The jobs of the grid for `trials` per cell and run.
-pub fn jobs(spec: &Exp5Spec, trials: u64) -> Vec<TrialJob> {
-    let mut v = vec![];
-    let mut cells: Vec<(Option<PositionNoiseKind>, f64)> = vec![];
-    if spec.clean_control {
-        cells.push((None, 0.0));
-    }
-    for &k in &spec.noise {
-        for &s in &spec.sigmas {
-            cells.push((Some(k), s));
-        }
-    }
-    for &seed in &spec.seeds {
-        for &(noise, sigma) in &cells {
-            for &seam in &spec.seams {
-                for trial in 0..trials {
-                    v.push(TrialJob { noise, sigma, seam, seed, trial });
-                }
-            }
-        }
-    }
-    v
-}
-
-/// The key of everything besides the job that shapes a trial's outcome: a stable hash of the
-/// scene and sequencer settings (grasp attempts, planner, controller, verification), the calibrated
-/// E0, the model files' digest and this crate's version.
-pub fn settings_key(spec: &Exp5Spec, e0: f64, model_digest: &str) -> String {
-    let text = serde_json::json!({
-        "scene": spec.scene,
-        "sequencer": spec.sequencer,
-        "e0": e0.to_bits(),
-        "model": model_digest,
-        "version": env!("CARGO_PKG_VERSION"),
-    })
-    .to_string();
-    format!("{:016x}", ecnp_core::rng::stable_hash(text.as_bytes()))
-}
-
-/// The records of a trial log, by key, and how many lines could not be read (not UTF-8, not a
-/// record, or half-written). The first record of a key wins.
-pub fn read_log(path: &Path) -> Result<(HashMap<String, TrialRecord>, usize), RobotError> {
-    let bytes = match std::fs::read(path) {
-        Ok(b) => b,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok((HashMap::new(), 0)),
-        Err(source) => return Err(RobotError::Io { path: path.to_path_buf(), source }),
-    };
-    let (mut done, mut bad) = (HashMap::new(), 0);
-    for line in bytes.split(|b| *b == b'\n').filter(|l| !l.is_empty()) {
-        match std::str::from_utf8(line).ok().and_then(|l| serde_json::from_str::<TrialRecord>(l).ok()) {
-            Some(r) => {
-                done.entry(r.key.clone()).or_insert(r);
-            }
-            None => bad += 1,
-        }
-    }
-    Ok((done, bad))
-}
-
-/// Open a trial log for appending, first ending a half-written last line (so that it stays one bad
-/// line instead of spoiling the next record).
-pub fn open_log(path: &Path) -> Result<std::fs::File, RobotError> {
-    use std::io::{Read, Seek, SeekFrom};
-    let io = |source| RobotError::Io { path: path.to_path_buf(), source };
-    let mut f = std::fs::OpenOptions::new().create(true).append(true).read(true).open(path).map_err(io)?;
-    let len = f.metadata().map_err(io)?.len();
-    if len > 0 {
-        let mut last = [0u8; 1];
-        f.seek(SeekFrom::Start(len - 1)).map_err(io)?;
-        f.read_exact(&mut last).map_err(io)?;
-        if last[0] != b'\n' {
-            f.write_all(b"\n").map_err(io)?;
-        }
-    }
-    Ok(f)
 }
 
 /// Run (or finish) Experiment 5 under `out`, on `threads` threads, printing progress to `log`.
@@ -449,6 +218,7 @@ pub fn write_result(out: &Path, r: &RobotResult) -> Result<(), RobotError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ecnp_core::position::PositionNoiseKind;
 
     fn builtin() -> &'static str {
         ecnp_core::registry::find("exp5").unwrap().builtin.unwrap()

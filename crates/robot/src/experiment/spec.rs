@@ -1,0 +1,119 @@
+//! Experiment 5's file as data: the grid (noise kinds, σ, seams, trials, seeds), the scene, the
+//! sequencer's settings, the presets and the paper's counts.
+
+use crate::error::RobotError;
+use crate::scene::SceneConfig;
+use crate::sequencer::SequencerConfig;
+use ecnp_core::Preset;
+use ecnp_core::position::{PositionNoiseKind, SeamMode};
+use ecnp_core::results::RobotPaperPoint;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// What a preset may change.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Exp5Preset {
+    /// Trials per cell per run.
+    pub trials: Option<u64>,
+}
+
+/// The experiment file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Exp5Spec {
+    /// `exp5`.
+    pub name: String,
+    /// Title.
+    pub title: String,
+    /// Noise kinds.
+    pub noise: Vec<PositionNoiseKind>,
+    /// σ levels, m.
+    pub sigmas: Vec<f64>,
+    /// Seams: `off`, `conservation`.
+    pub seams: Vec<SeamMode>,
+    /// Trials per cell per run.
+    pub trials: u64,
+    /// One seed per run.
+    pub seeds: Vec<u64>,
+    /// Run the clean σ = 0 control cell.
+    pub clean_control: bool,
+    /// Sequencer settings (attempts, planner, control, verification).
+    #[serde(default)]
+    pub sequencer: SequencerConfig,
+    /// Scene settings.
+    #[serde(default)]
+    pub scene: SceneConfig,
+    /// Presets (`quick`, `smoke`; `paper` is the file's own settings).
+    #[serde(default)]
+    pub presets: BTreeMap<Preset, Exp5Preset>,
+    /// The paper's Table 7.
+    #[serde(default)]
+    pub paper: Vec<RobotPaperPoint>,
+}
+
+impl Exp5Spec {
+    /// Parse and check a spec; `origin` names it in errors.
+    pub fn from_toml(text: &str, origin: &str) -> Result<Exp5Spec, RobotError> {
+        let s: Exp5Spec = toml::from_str(text).map_err(|e| RobotError::Config(format!("{origin}: {e}")))?;
+        let bad = |m: String| Err(RobotError::Config(format!("{origin}: {m}")));
+        ecnp_core::io::check_name("name", &s.name).map_err(|e| RobotError::Config(format!("{origin}: {e}")))?;
+        let positive = |x: f64| x.is_finite() && x > 0.0;
+        if !(positive(s.scene.timestep) && positive(s.scene.cube_size)) {
+            return bad(format!("scene.timestep and scene.cube_size must be finite and > 0, got {} and {}", s.scene.timestep, s.scene.cube_size));
+        }
+        if s.sigmas.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
+            return bad("sigmas must be finite and > 0 (the clean cell is clean_control)".into());
+        }
+        if s.trials == 0 || s.seeds.is_empty() || s.sequencer.max_attempts == 0 {
+            return bad("trials, seeds and sequencer.max_attempts must be at least 1".into());
+        }
+        Preset::check_defined(&s.presets).map_err(|e| RobotError::Config(format!("{origin}: {e}")))?;
+        Ok(s)
+    }
+
+    /// Load the registry's robot experiment `id`'s file from `dir` (default `./experiments`) if
+    /// present there, else the built-in copy.
+    pub fn load(id: &str, dir: Option<&Path>) -> Result<Exp5Spec, RobotError> {
+        use ecnp_core::registry::{self, Engine};
+        let hint = " (expected exp5 or a variant of it, such as exp5_noclamp)";
+        let file = registry::spec_text(id, dir, |e| matches!(e, Engine::Robot { .. }), "robot", hint)?;
+        let spec = Exp5Spec::from_toml(&file.text, &file.origin)?;
+        registry::check_spec_name(id, &spec.name, &file.origin)?;
+        Ok(spec)
+    }
+
+    /// The same experiment with up to `max_attempts` grasp attempts per trial: for a value other
+    /// than the file's, a sensitivity run of its own, named `<name>_attempts<n>` (its trials and
+    /// result files carry that name, so they never mix with the main run's).
+    pub fn with_max_attempts(&self, max_attempts: usize) -> Result<Exp5Spec, RobotError> {
+        if max_attempts == 0 {
+            return Err(RobotError::Config("--max-attempts must be at least 1".into()));
+        }
+        let mut s = self.clone();
+        if max_attempts != self.sequencer.max_attempts {
+            s.sequencer.max_attempts = max_attempts;
+            s.name = ecnp_core::registry::attempts_run_name(&self.name, max_attempts);
+            s.title = format!("{} — up to {max_attempts} grasp attempt{} (sensitivity)", self.title, if max_attempts == 1 { "" } else { "s" });
+        }
+        Ok(s)
+    }
+
+    /// Trials per cell per run under `preset`, and what that changes.
+    pub fn resolve(&self, preset: Preset) -> Result<(u64, Vec<String>), RobotError> {
+        let p = preset.pick(&self.presets, &self.name)?;
+        let trials = p.trials.unwrap_or(self.trials);
+        let changes = if trials != self.trials {
+            vec![format!(
+                "trials per cell per run {} → {trials} ({} → {} per cell)",
+                self.trials,
+                self.trials * self.seeds.len() as u64,
+                trials * self.seeds.len() as u64
+            )]
+        } else {
+            vec![]
+        };
+        Ok((trials, changes))
+    }
+}

@@ -1,0 +1,138 @@
+//! The trials of Experiment 5: one job per (run seed, noise, σ, seam, trial), the settings key
+//! every record carries, and the append-only trial log a resumed run reads back.
+
+use super::Exp5Spec;
+use crate::error::RobotError;
+use ecnp_core::position::{PositionNoiseKind, SeamMode};
+use ecnp_core::rng::derive_seed;
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+use std::io::Write;
+use std::path::Path;
+
+/// One trial to run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrialJob {
+    /// Noise kind (None = clean).
+    pub noise: Option<PositionNoiseKind>,
+    /// σ, m.
+    pub sigma: f64,
+    /// `off` or `conservation`.
+    pub seam: SeamMode,
+    /// Run seed.
+    pub seed: u64,
+    /// Trial index within the cell and run.
+    pub trial: u64,
+}
+
+impl TrialJob {
+    pub(crate) fn noise_name(&self) -> &'static str {
+        self.noise.map(|k| k.name()).unwrap_or("none")
+    }
+
+    /// The trial's key in the JSONL file.
+    pub fn key(&self) -> String {
+        format!("{}/{}/{}/{}/{}", self.noise_name(), self.sigma, self.seam.name(), self.seed, self.trial)
+    }
+
+    /// The seed of the trial's perception noise: the same for both seams.
+    pub fn noise_seed(&self) -> u64 {
+        derive_seed(self.seed, &format!("exp5/{}/{}/{}", self.noise_name(), self.sigma, self.trial))
+    }
+}
+
+/// One finished trial, as stored.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrialRecord {
+    /// Its key: `<settings key>/<job key>`.
+    pub key: String,
+    /// The job.
+    pub job: TrialJob,
+    /// Verified grasp.
+    pub success: bool,
+    /// Placed.
+    pub placed: bool,
+    /// Attempts used.
+    pub attempts: usize,
+    /// Targets the controller received.
+    pub targets: Vec<[f64; 3]>,
+    /// Wall-clock seconds.
+    pub seconds: f64,
+}
+
+/// The jobs of the grid for `trials` per cell and run.
+pub fn jobs(spec: &Exp5Spec, trials: u64) -> Vec<TrialJob> {
+    let mut v = vec![];
+    let mut cells: Vec<(Option<PositionNoiseKind>, f64)> = vec![];
+    if spec.clean_control {
+        cells.push((None, 0.0));
+    }
+    for &k in &spec.noise {
+        for &s in &spec.sigmas {
+            cells.push((Some(k), s));
+        }
+    }
+    for &seed in &spec.seeds {
+        for &(noise, sigma) in &cells {
+            for &seam in &spec.seams {
+                for trial in 0..trials {
+                    v.push(TrialJob { noise, sigma, seam, seed, trial });
+                }
+            }
+        }
+    }
+    v
+}
+
+/// The key of everything besides the job that shapes a trial's outcome: a stable hash of the
+/// scene and sequencer settings (grasp attempts, planner, controller, verification), the calibrated
+/// E0, the model files' digest and this crate's version.
+pub fn settings_key(spec: &Exp5Spec, e0: f64, model_digest: &str) -> String {
+    let text = serde_json::json!({
+        "scene": spec.scene,
+        "sequencer": spec.sequencer,
+        "e0": e0.to_bits(),
+        "model": model_digest,
+        "version": env!("CARGO_PKG_VERSION"),
+    })
+    .to_string();
+    format!("{:016x}", ecnp_core::rng::stable_hash(text.as_bytes()))
+}
+
+/// The records of a trial log, by key, and how many lines could not be read (not UTF-8, not a
+/// record, or half-written). The first record of a key wins.
+pub fn read_log(path: &Path) -> Result<(HashMap<String, TrialRecord>, usize), RobotError> {
+    let bytes = match std::fs::read(path) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok((HashMap::new(), 0)),
+        Err(source) => return Err(RobotError::Io { path: path.to_path_buf(), source }),
+    };
+    let (mut done, mut bad) = (HashMap::new(), 0);
+    for line in bytes.split(|b| *b == b'\n').filter(|l| !l.is_empty()) {
+        match std::str::from_utf8(line).ok().and_then(|l| serde_json::from_str::<TrialRecord>(l).ok()) {
+            Some(r) => {
+                done.entry(r.key.clone()).or_insert(r);
+            }
+            None => bad += 1,
+        }
+    }
+    Ok((done, bad))
+}
+
+/// Open a trial log for appending, first ending a half-written last line (so that it stays one bad
+/// line instead of spoiling the next record).
+pub fn open_log(path: &Path) -> Result<std::fs::File, RobotError> {
+    use std::io::{Read, Seek, SeekFrom};
+    let io = |source| RobotError::Io { path: path.to_path_buf(), source };
+    let mut f = std::fs::OpenOptions::new().create(true).append(true).read(true).open(path).map_err(io)?;
+    let len = f.metadata().map_err(io)?.len();
+    if len > 0 {
+        let mut last = [0u8; 1];
+        f.seek(SeekFrom::Start(len - 1)).map_err(io)?;
+        f.read_exact(&mut last).map_err(io)?;
+        if last[0] != b'\n' {
+            f.write_all(b"\n").map_err(io)?;
+        }
+    }
+    Ok(f)
+}
