@@ -16,206 +16,22 @@
 //! accuracy / clean accuracy × 100) or `mse` (labels are targets of the outputs' shape; retained =
 //! clean MSE / MSE × 100, so 100 is undisturbed and lower is worse, as for accuracy).
 
-use std::path::Path;
-use std::time::Instant;
+mod pair;
+mod spec;
 
-use ecnp_core::results::{ExperimentResult, ResultRow, TableKind};
-use ecnp_core::rng::derive_seed;
-use ecnp_core::{Noise, NoiseKind};
-use tch::{CModule, Device, Kind, Tensor};
+use pair::check_downstream;
+pub use pair::{ScriptedPair, SeamData};
+pub use spec::{DataChoice, GuardKind, SeamEval, SweepSpec};
 
 use crate::error::VisionError;
 use crate::eval::{Boundaries, Cell, Injector};
 use crate::seam::{Calibration, SeamGuard};
-
 /// How the downstream module's outputs are scored (the result records it).
 pub use ecnp_core::results::Metric;
-
-/// The guards `ecnp seam eval` sweeps, by name.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum GuardKind {
-    /// Nothing at the seam.
-    Off,
-    /// The training-free conservation seam `B(x, E0)`, E0 calibrated.
-    Conservation,
-    /// Per-sample RMSNorm.
-    Rmsnorm,
-    /// Per-sample LayerNorm.
-    Layernorm,
-}
-
-impl GuardKind {
-    /// Every guard, in table order.
-    pub const ALL: [GuardKind; 4] = [GuardKind::Off, GuardKind::Conservation, GuardKind::Rmsnorm, GuardKind::Layernorm];
-
-    /// Its name on the command line and in result rows.
-    pub fn name(self) -> &'static str {
-        match self {
-            GuardKind::Off => "off",
-            GuardKind::Conservation => "conservation",
-            GuardKind::Rmsnorm => "rmsnorm",
-            GuardKind::Layernorm => "layernorm",
-        }
-    }
-
-    /// The guard itself, with the budget `calibration` measured.
-    pub fn guard(self, calibration: &Calibration) -> SeamGuard {
-        match self {
-            GuardKind::Off => SeamGuard::Off,
-            GuardKind::Conservation => SeamGuard::calibrated(calibration),
-            GuardKind::Rmsnorm => SeamGuard::Rmsnorm,
-            GuardKind::Layernorm => SeamGuard::Layernorm,
-        }
-    }
-}
-
-impl std::str::FromStr for GuardKind {
-    type Err = String;
-
-    fn from_str(s: &str) -> Result<GuardKind, String> {
-        GuardKind::ALL.into_iter().find(|g| g.name() == s).ok_or_else(|| format!("unknown seam guard '{s}' (expected off, conservation, rmsnorm or layernorm)"))
-    }
-}
-
-/// Inputs and labels (or regression targets).
-pub struct SeamData {
-    /// What the upstream module takes, `[N, …]`.
-    pub inputs: Tensor,
-    /// Class indices `[N]` (accuracy) or targets `[N, …]` (MSE).
-    pub labels: Tensor,
-    /// Where they came from, for the result's title.
-    pub origin: String,
-}
-
-impl SeamData {
-    /// Read `inputs` and `labels` from a safetensors file; a missing tensor is named.
-    pub fn from_safetensors(path: &Path) -> Result<SeamData, VisionError> {
-        let tensors = Tensor::read_safetensors(path)
-            .map_err(|e| VisionError::Config(format!("{}: not a readable safetensors file ({e}); write it with safetensors' save_file", path.display())))?;
-        let take = |name: &str| {
-            tensors.iter().find(|(n, _)| n == name).map(|(_, t)| t.shallow_clone()).ok_or_else(|| {
-                let names: Vec<&str> = tensors.iter().map(|(n, _)| n.as_str()).collect();
-                VisionError::Config(format!(
-                    "{}: no tensor named {name:?} (it has {names:?}); save the inputs as \"inputs\" and the labels as \"labels\"",
-                    path.display()
-                ))
-            })
-        };
-        let (inputs, labels) = (take("inputs")?, take("labels")?);
-        if inputs.size().first() != labels.size().first() {
-            return Err(VisionError::Config(format!(
-                "{}: {} inputs but {} labels; they must be one per sample",
-                path.display(),
-                inputs.size().first().unwrap_or(&0),
-                labels.size().first().unwrap_or(&0)
-            )));
-        }
-        Ok(SeamData { inputs: inputs.to_kind(Kind::Float), labels, origin: path.display().to_string() })
-    }
-
-    /// Samples.
-    pub fn len(&self) -> i64 {
-        self.inputs.size()[0]
-    }
-
-    /// Whether there are none.
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-}
-
-/// Two TorchScript modules meeting at a seam.
-pub struct ScriptedPair {
-    upstream: CModule,
-    downstream: CModule,
-    /// The two files, for the result.
-    pub names: (String, String),
-}
-
-impl ScriptedPair {
-    /// Load both modules on `device`, in evaluation mode. A file that is not TorchScript is named.
-    pub fn load(upstream: &Path, downstream: &Path, device: Device) -> Result<ScriptedPair, VisionError> {
-        let load = |p: &Path, which: &str| {
-            let mut m = CModule::load_on_device(p, device).map_err(|e| {
-                let first = e.to_string().lines().next().unwrap_or_default().to_string();
-                VisionError::Config(format!(
-                    "{}: the {which} module is not a TorchScript file ({first}); save it with torch.jit.script(module).save(path) or torch.jit.trace",
-                    p.display()
-                ))
-            })?;
-            m.set_eval();
-            Ok::<_, VisionError>(m)
-        };
-        let names = (upstream.display().to_string(), downstream.display().to_string());
-        Ok(ScriptedPair { upstream: load(upstream, "upstream")?, downstream: load(downstream, "downstream")?, names })
-    }
-
-    /// The upstream module on a batch.
-    pub fn upstream(&self, x: &Tensor) -> Result<Tensor, VisionError> {
-        self.upstream.forward_ts(&[x]).map_err(|e| self.misfit("upstream", "the inputs", x, e))
-    }
-
-    /// The downstream module on a batch of seam signals.
-    pub fn downstream(&self, x: &Tensor) -> Result<Tensor, VisionError> {
-        self.downstream.forward_ts(&[x]).map_err(|e| self.misfit("downstream", "the upstream module's outputs", x, e))
-    }
-
-    fn misfit(&self, which: &str, what: &str, x: &Tensor, e: tch::TchError) -> VisionError {
-        let file = if which == "upstream" { &self.names.0 } else { &self.names.1 };
-        let first = e.to_string().lines().find(|l| !l.trim().is_empty()).unwrap_or_default().trim().to_string();
-        VisionError::Config(format!("{file}: the {which} module does not take {what} of shape {:?} ({first})", x.size()))
-    }
-
-    /// The upstream module's outputs on every input, in batches of `batch`, computed once.
-    ///
-    /// # Shapes
-    /// `inputs`: `[N, …]` → `[N, …]` (the upstream module's output shape)
-    pub fn seam_signals(&self, inputs: &Tensor, batch: i64) -> Result<Tensor, VisionError> {
-        let _g = tch::no_grad_guard();
-        crate::eval::map_batches(inputs, batch, |x| self.upstream(x))
-    }
-}
-
-/// What to sweep.
-#[derive(Clone, Debug, PartialEq)]
-pub struct SweepSpec {
-    /// The result's name (`results/<name>.json`) and the name noise draws are seeded by.
-    pub name: String,
-    /// Noise kinds.
-    pub noise: Vec<NoiseKind>,
-    /// Noise levels (σ = 0, the clean reference, is always measured).
-    pub sigmas: Vec<f64>,
-    /// Guards.
-    pub guards: Vec<GuardKind>,
-    /// Raw σ and/or σ × the clean upstream outputs' per-dimension RMS.
-    pub snr_matched: Vec<bool>,
-    /// The score.
-    pub metric: Metric,
-    /// Evaluation batch.
-    pub batch: i64,
-    /// The seed noise draws derive from (with the name and the cell).
-    pub seed: u64,
-}
-
-impl SweepSpec {
-    /// Check everything a sweep needs before anything is loaded: a valid name, a batch, at least
-    /// one noise kind, guard and scale, and every σ valid for every kind.
-    pub fn check(&self) -> Result<(), VisionError> {
-        ecnp_core::io::check_name("--name", &self.name).map_err(|e| VisionError::Config(e.to_string()))?;
-        if self.batch < 1 {
-            return Err(VisionError::Flag { flag: "--batch", why: format!("must be at least 1, got {}", self.batch) });
-        }
-        if self.noise.is_empty() || self.guards.is_empty() || self.snr_matched.is_empty() {
-            return Err(VisionError::Config("--noise, --guards and --scales each need at least one value".into()));
-        }
-        for kind in &self.noise {
-            for sigma in &self.sigmas {
-                Noise::new(*kind, *sigma).map_err(|e| VisionError::Flag { flag: "--sigmas", why: e.to_string() })?;
-            }
-        }
-        Ok(())
-    }
-}
+use ecnp_core::results::{ExperimentResult, ResultRow, TableKind};
+use ecnp_core::rng::derive_seed;
+use std::time::Instant;
+use tch::{Device, Kind, Tensor};
 
 /// What a sweep measured.
 pub struct SweepOutcome {
@@ -234,49 +50,6 @@ fn score(metric: Metric, outputs: &Tensor, labels: &Tensor) -> f64 {
         Metric::Accuracy => crate::eval::correct(outputs, labels) as f64,
         Metric::Mse => (outputs - labels.to_kind(Kind::Float)).square().sum(Kind::Double).double_value(&[]),
     }
-}
-
-/// Check what the downstream module returned for a probe batch of `n` samples against what
-/// `metric` scores, and that `labels` fit it: accuracy needs `[n, classes]` outputs and one integer
-/// label in `0..classes` per sample, MSE outputs of the targets' shape. A misfit names `module`,
-/// the shape it returned and the shape expected.
-fn check_downstream(metric: Metric, out: &Tensor, n: i64, labels: &Tensor, module: &str, origin: &str) -> Result<(), VisionError> {
-    let shape = out.size();
-    let misfit = |expected: String| {
-        Err(VisionError::Config(format!(
-            "{module}: the downstream module returned shape {shape:?} for {n} sample{}; --metric {} needs {expected}",
-            if n == 1 { "" } else { "s" },
-            metric.name()
-        )))
-    };
-    let bad = |why: String| Err(VisionError::ExperimentFile { origin: origin.to_string(), why });
-    match metric {
-        Metric::Accuracy => {
-            if !matches!(labels.kind(), Kind::Int64 | Kind::Int | Kind::Int16 | Kind::Int8 | Kind::Uint8) || labels.dim() != 1 {
-                return bad(format!(
-                    "accuracy needs one integer class label per sample, got {:?} of shape {:?} (use --metric mse for targets)",
-                    labels.kind(),
-                    labels.size()
-                ));
-            }
-            if shape.len() != 2 || shape[0] != n || shape[1] < 2 {
-                return misfit(format!("[{n}, classes] (one score per class, at least 2 classes)"));
-            }
-            let classes = shape[1];
-            let (lo, hi) = (labels.min().int64_value(&[]), labels.max().int64_value(&[]));
-            if lo < 0 || hi >= classes {
-                return bad(format!("labels range over {lo}..={hi}, but the downstream module has {classes} outputs (classes 0..={})", classes - 1));
-            }
-        }
-        Metric::Mse => {
-            let mut want = labels.size();
-            want[0] = n;
-            if shape != want {
-                return misfit(format!("the targets' shape {want:?} (the targets of {origin} are {:?})", labels.size()));
-            }
-        }
-    }
-    Ok(())
 }
 
 /// Sweep `spec` over the seam of `pair` on `data`. The conservation guard's budget comes from
@@ -413,38 +186,6 @@ pub fn sweep(
     })
 }
 
-/// Where `ecnp seam eval` takes its samples from.
-#[derive(Clone, Debug)]
-pub enum DataChoice {
-    /// CIFAR-10's test images (normalised by the training split's channel statistics, as the
-    /// project's own models are), from this folder (None: `$ECNP_DATA_DIR`, then the user cache).
-    Cifar {
-        /// The folder.
-        dir: Option<std::path::PathBuf>,
-        /// The first n test images of each class only.
-        test_per_class: Option<usize>,
-    },
-    /// `inputs` and `labels` tensors of a safetensors file.
-    Safetensors(std::path::PathBuf),
-}
-
-/// One `ecnp seam eval`.
-#[derive(Clone, Debug)]
-pub struct SeamEval {
-    /// The upstream TorchScript file.
-    pub upstream: std::path::PathBuf,
-    /// The downstream TorchScript file.
-    pub downstream: std::path::PathBuf,
-    /// The samples.
-    pub data: DataChoice,
-    /// A calibration to use instead of measuring one (`Calibration::save`'s JSON).
-    pub calibration: Option<std::path::PathBuf>,
-    /// The run folder: `results/<name>.json` and `.csv`, and `seam/<name>.calibration.json`.
-    pub out: std::path::PathBuf,
-    /// What to sweep.
-    pub spec: SweepSpec,
-}
-
 /// Run `req` on `device`: load the modules and the data, calibrate (or load the calibration), sweep,
 /// and write the result files where `ecnp tables` and `ecnp report` read them. Returns the outcome.
 pub fn evaluate(req: &SeamEval, device: Device, threads: i32) -> Result<SweepOutcome, VisionError> {
@@ -474,6 +215,8 @@ pub fn evaluate(req: &SeamEval, device: Device, threads: i32) -> Result<SweepOut
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ecnp_core::NoiseKind;
+    use tch::CModule;
 
     #[test]
     fn names_parse_and_bad_names_are_named() {

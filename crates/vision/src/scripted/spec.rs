@@ -1,0 +1,127 @@
+//! What `ecnp seam eval` is asked: the guards, the sweep (noise kinds, σ, scales) and the data,
+//! each checked before anything is loaded.
+
+use crate::error::VisionError;
+use crate::seam::{Calibration, SeamGuard};
+/// How the downstream module's outputs are scored (the result records it).
+pub use ecnp_core::results::Metric;
+use ecnp_core::{Noise, NoiseKind};
+
+/// The guards `ecnp seam eval` sweeps, by name.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GuardKind {
+    /// Nothing at the seam.
+    Off,
+    /// The training-free conservation seam `B(x, E0)`, E0 calibrated.
+    Conservation,
+    /// Per-sample RMSNorm.
+    Rmsnorm,
+    /// Per-sample LayerNorm.
+    Layernorm,
+}
+
+impl GuardKind {
+    /// Every guard, in table order.
+    pub const ALL: [GuardKind; 4] = [GuardKind::Off, GuardKind::Conservation, GuardKind::Rmsnorm, GuardKind::Layernorm];
+
+    /// Its name on the command line and in result rows.
+    pub fn name(self) -> &'static str {
+        match self {
+            GuardKind::Off => "off",
+            GuardKind::Conservation => "conservation",
+            GuardKind::Rmsnorm => "rmsnorm",
+            GuardKind::Layernorm => "layernorm",
+        }
+    }
+
+    /// The guard itself, with the budget `calibration` measured.
+    pub fn guard(self, calibration: &Calibration) -> SeamGuard {
+        match self {
+            GuardKind::Off => SeamGuard::Off,
+            GuardKind::Conservation => SeamGuard::calibrated(calibration),
+            GuardKind::Rmsnorm => SeamGuard::Rmsnorm,
+            GuardKind::Layernorm => SeamGuard::Layernorm,
+        }
+    }
+}
+
+impl std::str::FromStr for GuardKind {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<GuardKind, String> {
+        GuardKind::ALL.into_iter().find(|g| g.name() == s).ok_or_else(|| format!("unknown seam guard '{s}' (expected off, conservation, rmsnorm or layernorm)"))
+    }
+}
+
+/// What to sweep.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SweepSpec {
+    /// The result's name (`results/<name>.json`) and the name noise draws are seeded by.
+    pub name: String,
+    /// Noise kinds.
+    pub noise: Vec<NoiseKind>,
+    /// Noise levels (σ = 0, the clean reference, is always measured).
+    pub sigmas: Vec<f64>,
+    /// Guards.
+    pub guards: Vec<GuardKind>,
+    /// Raw σ and/or σ × the clean upstream outputs' per-dimension RMS.
+    pub snr_matched: Vec<bool>,
+    /// The score.
+    pub metric: Metric,
+    /// Evaluation batch.
+    pub batch: i64,
+    /// The seed noise draws derive from (with the name and the cell).
+    pub seed: u64,
+}
+
+impl SweepSpec {
+    /// Check everything a sweep needs before anything is loaded: a valid name, a batch, at least
+    /// one noise kind, guard and scale, and every σ valid for every kind.
+    pub fn check(&self) -> Result<(), VisionError> {
+        ecnp_core::io::check_name("--name", &self.name).map_err(|e| VisionError::Config(e.to_string()))?;
+        if self.batch < 1 {
+            return Err(VisionError::Flag { flag: "--batch", why: format!("must be at least 1, got {}", self.batch) });
+        }
+        if self.noise.is_empty() || self.guards.is_empty() || self.snr_matched.is_empty() {
+            return Err(VisionError::Config("--noise, --guards and --scales each need at least one value".into()));
+        }
+        for kind in &self.noise {
+            for sigma in &self.sigmas {
+                Noise::new(*kind, *sigma).map_err(|e| VisionError::Flag { flag: "--sigmas", why: e.to_string() })?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Where `ecnp seam eval` takes its samples from.
+#[derive(Clone, Debug)]
+pub enum DataChoice {
+    /// CIFAR-10's test images (normalised by the training split's channel statistics, as the
+    /// project's own models are), from this folder (None: `$ECNP_DATA_DIR`, then the user cache).
+    Cifar {
+        /// The folder.
+        dir: Option<std::path::PathBuf>,
+        /// The first n test images of each class only.
+        test_per_class: Option<usize>,
+    },
+    /// `inputs` and `labels` tensors of a safetensors file.
+    Safetensors(std::path::PathBuf),
+}
+
+/// One `ecnp seam eval`.
+#[derive(Clone, Debug)]
+pub struct SeamEval {
+    /// The upstream TorchScript file.
+    pub upstream: std::path::PathBuf,
+    /// The downstream TorchScript file.
+    pub downstream: std::path::PathBuf,
+    /// The samples.
+    pub data: DataChoice,
+    /// A calibration to use instead of measuring one (`Calibration::save`'s JSON).
+    pub calibration: Option<std::path::PathBuf>,
+    /// The run folder: `results/<name>.json` and `.csv`, and `seam/<name>.calibration.json`.
+    pub out: std::path::PathBuf,
+    /// What to sweep.
+    pub spec: SweepSpec,
+}
