@@ -8,6 +8,7 @@
 
 #![warn(missing_docs)]
 
+pub mod attack;
 pub mod checkpoint;
 pub mod compute;
 pub mod data;
