@@ -79,6 +79,12 @@ pub enum CoreError {
         /// The registry's ids, comma-separated.
         known: String,
     },
+    /// An attack asked to be drawn like noise.
+    #[error("{kind} is an attack computed through the model (ecnp-vision's attack), not a noise draw")]
+    NeedsModel {
+        /// The attack's name.
+        kind: &'static str,
+    },
     /// An experiment asked of an engine that does not run it.
     #[error("experiment {id} is not a {engine} experiment{hint}")]
     WrongEngine {

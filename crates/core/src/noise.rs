@@ -7,6 +7,11 @@
 //! | `adversarial` | `σ·‖x‖·x̂ = σ·x` (along the activation) | additive, deterministic |
 //! | `dropout` | each element zeroed with probability σ, no rescaling | removing |
 //! | `depth_drift` | one `N(0, σ²)` offset on the third (z) component of each 3-D sample | either |
+//! | `gaussian_energy` | a Gaussian direction of norm `σ·‖x‖` per sample (the attacks' energy) | additive |
+//! | `pgd`, `pgd_margin`, `pgd_direction` | attacks of norm ≤ `σ·‖x‖`, computed through the model (Experiment 7) | chosen |
+//!
+//! The attacks are not draws: they need the model's gradient, so `ecnp-vision`'s `attack` computes
+//! them and [`Noise::apply`] refuses them.
 //!
 //! "Per call" is the evaluation: the caller draws one bias per (model, noise, σ) by seeding the
 //! generator from those and applying the noise once per batch with a generator it keeps for the whole
@@ -33,11 +38,34 @@ pub enum NoiseKind {
     Dropout,
     /// One `N(0, σ²)` offset on z of each 3-D point.
     DepthDrift,
+    /// `ε = σ·‖x‖·g/‖g‖`, `g ~ N(0, I)`: random noise of exactly the attacks' energy.
+    GaussianEnergy,
+    /// L2 PGD on the cross-entropy, `‖ε‖ ≤ σ‖x‖`, through the model and its guard.
+    Pgd,
+    /// L2 PGD on Carlini–Wagner's margin, the same budget.
+    PgdMargin,
+    /// L2 PGD on the cross-entropy restricted to `‖x + ε‖ = ‖x‖`, the same chord budget.
+    PgdDirection,
 }
 
 impl NoiseKind {
     /// All kinds, in the paper's order.
-    pub const ALL: [NoiseKind; 5] = [NoiseKind::Gaussian, NoiseKind::SystematicBias, NoiseKind::Adversarial, NoiseKind::Dropout, NoiseKind::DepthDrift];
+    pub const ALL: [NoiseKind; 9] = [
+        NoiseKind::Gaussian,
+        NoiseKind::SystematicBias,
+        NoiseKind::Adversarial,
+        NoiseKind::Dropout,
+        NoiseKind::DepthDrift,
+        NoiseKind::GaussianEnergy,
+        NoiseKind::Pgd,
+        NoiseKind::PgdMargin,
+        NoiseKind::PgdDirection,
+    ];
+
+    /// Whether it is an attack, computed through the model rather than drawn.
+    pub fn is_attack(self) -> bool {
+        matches!(self, NoiseKind::Pgd | NoiseKind::PgdMargin | NoiseKind::PgdDirection)
+    }
 
     /// The snake-case name used in configs and result files.
     pub fn name(self) -> &'static str {
@@ -47,6 +75,10 @@ impl NoiseKind {
             NoiseKind::Adversarial => "adversarial",
             NoiseKind::Dropout => "dropout",
             NoiseKind::DepthDrift => "depth_drift",
+            NoiseKind::GaussianEnergy => "gaussian_energy",
+            NoiseKind::Pgd => "pgd",
+            NoiseKind::PgdMargin => "pgd_margin",
+            NoiseKind::PgdDirection => "pgd_direction",
         }
     }
 
@@ -58,6 +90,10 @@ impl NoiseKind {
             NoiseKind::Adversarial => "Adversarial",
             NoiseKind::Dropout => "Dropout",
             NoiseKind::DepthDrift => "Depth drift",
+            NoiseKind::GaussianEnergy => "Gaussian, the attacks' energy",
+            NoiseKind::Pgd => "PGD (cross-entropy)",
+            NoiseKind::PgdMargin => "PGD (margin)",
+            NoiseKind::PgdDirection => "PGD, direction only",
         }
     }
 }
@@ -183,6 +219,19 @@ impl Noise {
                     row[2] = T::from_f64(row[2].to_f64() + s * e);
                 }
             }
+            NoiseKind::GaussianEnergy => {
+                for row in x.chunks_exact_mut(d) {
+                    let g: Vec<f64> = (0..d).map(|_| rng.sample(StandardNormal)).collect();
+                    let (gn, xn) = (g.iter().map(|v| v * v).sum::<f64>().sqrt(), row.iter().map(|v| v.to_f64().powi(2)).sum::<f64>().sqrt());
+                    let scale = if gn > 0.0 { s * xn / gn } else { 0.0 };
+                    for (v, gi) in row.iter_mut().zip(&g) {
+                        *v = T::from_f64(v.to_f64() + scale * gi);
+                    }
+                }
+            }
+            // At σ = 0 an attack has no budget: the identity, like every other kind.
+            NoiseKind::Pgd | NoiseKind::PgdMargin | NoiseKind::PgdDirection if s != 0.0 => return Err(CoreError::NeedsModel { kind: self.kind.name() }),
+            NoiseKind::Pgd | NoiseKind::PgdMargin | NoiseKind::PgdDirection => {}
         }
         Ok(())
     }
@@ -275,6 +324,24 @@ mod tests {
         assert!((var.sqrt() - 0.04).abs() < 0.003, "std {}", var.sqrt());
         let err = noise(NoiseKind::DepthDrift, 0.1).apply(&mut [0.0f32; 8], 4, &mut seeded(0));
         assert_eq!(err, Err(CoreError::WrongSampleLen { kind: "depth_drift", needed: 3, got: 4 }));
+    }
+
+    #[test]
+    fn the_equal_energy_gaussian_has_norm_sigma_x_and_the_attacks_are_refused_as_draws() {
+        let x = ramp(40);
+        let mut y = x.clone();
+        noise(NoiseKind::GaussianEnergy, 0.2).apply(&mut y, 8, &mut seeded(3)).unwrap();
+        for (a, b) in x.chunks(8).zip(y.chunks(8)) {
+            let n = |v: &[f64]| v.iter().map(|t| t * t).sum::<f64>().sqrt();
+            let e: Vec<f64> = a.iter().zip(b).map(|(p, q)| q - p).collect();
+            // f64 arithmetic throughout: a few ulps.
+            assert!((n(&e) - 0.2 * n(a)).abs() < 1e-12, "{} vs {}", n(&e), 0.2 * n(a));
+        }
+        for kind in [NoiseKind::Pgd, NoiseKind::PgdMargin, NoiseKind::PgdDirection] {
+            assert!(kind.is_attack());
+            assert_eq!(noise(kind, 0.2).apply(&mut ramp(8), 8, &mut seeded(0)), Err(CoreError::NeedsModel { kind: kind.name() }));
+        }
+        assert_eq!("pgd_direction".parse::<NoiseKind>(), Ok(NoiseKind::PgdDirection));
     }
 
     #[test]

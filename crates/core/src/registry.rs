@@ -55,9 +55,9 @@ use Engine::{Modular, Robot, Theory, Vision};
 
 /// Every experiment, in the order `reproduce all` runs them: the paper's five, the controls and the
 /// E0 sweep, then the fidelity studies (the init before/after, the penalty's reduction, Exp 4 by
-/// width, the schedule, §5.2's V2, Exp 5's grasp attempts and Exp 5 without its grasp-height clamp), Experiment 6 (beyond the paper), then
+/// width, the schedule, §5.2's V2, Exp 5's grasp attempts and Exp 5 without its grasp-height clamp), Experiments 6 and 7 (beyond the paper), then
 /// the theory on the trained models.
-pub const REGISTRY: [Experiment; 17] = [
+pub const REGISTRY: [Experiment; 18] = [
     experiment!("exp1", Vision, "exp1.toml"),
     experiment!("exp2", Vision, "exp2.toml"),
     experiment!("exp3", Vision, "exp3.toml"),
@@ -74,6 +74,7 @@ pub const REGISTRY: [Experiment; 17] = [
     experiment!("exp5_attempts", Robot { max_attempts: &[1, 3] }, "exp5.toml"),
     experiment!("exp5_noclamp", Robot { max_attempts: &[] }, "exp5_noclamp.toml"),
     experiment!("exp6", Modular, "exp6.toml"),
+    experiment!("exp7", Vision, "exp7.toml"),
     experiment!("theory", Theory { sources: &["exp1", "e0", "exp2"] }),
 ];
 

@@ -74,7 +74,7 @@ h2{border-bottom:2px solid #27ae60;padding-bottom:.2em;margin-top:2em}dl.summary
 
 /// The results the page shows in sections of their own (or in the fidelity comparisons).
 fn has_section(id: &str) -> bool {
-    ["exp1", "exp2", "exp3", "exp4", "exp5", "controls", "e0", "theory", "init_tch", "schedule", "penalty", "penalty_resnet", "exp6"].contains(&id)
+    ["exp1", "exp2", "exp3", "exp4", "exp5", "controls", "e0", "theory", "init_tch", "schedule", "penalty", "penalty_resnet", "exp6", "exp7"].contains(&id)
         || id.starts_with("exp5_attempts")
         || id == ecnp_core::tolerance::EXPERIMENT
 }
@@ -97,10 +97,10 @@ pub fn build(runs: &crate::runs::Runs, out: &Path) -> R<PathBuf> {
     // Claims first: the page's summary, judged at each preset on that preset's results alone.
     let file = claims::ClaimsFile::builtin();
     let by = claims::claims_by_preset(&file, runs);
-    let part = |beyond: bool| -> Vec<(String, Vec<claims::Claim>)> {
-        by.iter().map(|(p, c)| (p.clone(), c.iter().filter(|x| x.beyond == beyond).cloned().collect())).collect()
+    let part = |keep: &dyn Fn(&claims::Claim) -> bool| -> Vec<(String, Vec<claims::Claim>)> {
+        by.iter().map(|(p, c)| (p.clone(), c.iter().filter(|x| keep(x)).cloned().collect())).collect()
     };
-    let (cl, beyond) = (part(false), part(true));
+    let (cl, beyond, adversary) = (part(&|x| !x.beyond), part(&|x| x.beyond && x.experiment != "exp7"), part(&|x| x.beyond && x.experiment == "exp7"));
     body.push_str("<h2 id=\"summary\">Reproduction summary</h2>\n");
     body.push_str(&crate::summary::html(&file, runs, esc));
     body.push_str("<h2 id=\"claims\">Claims</h2>\n");
@@ -204,6 +204,18 @@ pub fn build(runs: &crate::runs::Runs, out: &Path) -> R<PathBuf> {
             }
         }
         None => body.push_str("<p>Not run.</p>\n"),
+    }
+    {
+        body.push_str("<h2 id=\"exp7\">Beyond the paper: an adversary who knows the seam (Experiment 7)</h2>\n<p>The paper's \"adversarial\" noise scales each activation along itself, which conservation undoes by construction. Here an attacker chooses the perturbation: L2 PGD at boundary 0 with the budget ‖ε‖ ≤ σ‖x‖ (the norm of the paper's adversarial noise at the same σ), its gradient taken through everything downstream, the guard included; beside it, random noise of exactly that norm. Evaluation only, on Experiment 1's models.</p>\n");
+        body.push_str(&claims_section(&adversary));
+        match vision(&res, "exp7") {
+            Some(r) => {
+                for t in tables_for(r) {
+                    body.push_str(&table_html(&t));
+                }
+            }
+            None => body.push_str("<p>Not run.</p>\n"),
+        }
     }
     // Every other result (an experiment added to the registry, §5.2's V2) gets its own tables here,
     // so that a new experiment is on the page without a section written for it.

@@ -90,7 +90,7 @@ pub fn lines(file: &ClaimsFile, runs: &Runs) -> Vec<Line> {
         "Scope".into(),
         format!(
             "{paper_claims} quantitative claims of the paper (its abstract, tables and text; Experiments 1–5) and {beyond} it states in words and never tests \
-             (Experiment 6, beyond the paper){variants}, each judged at every preset measured, on the result files kept in the run folders"
+             (Experiments 6 and 7, beyond the paper){variants}, each judged at every preset measured, on the result files kept in the run folders"
         ),
     )];
     for (preset, _) in &by {

@@ -170,11 +170,45 @@ pub fn correct(logits: &Tensor, labels: &Tensor) -> i64 {
 /// SNR-matched cell takes the model's clean per-dimension RMS at each boundary as `snr_scale`
 /// (σ is multiplied by it there); a raw cell takes None.
 pub fn accuracy(net: &dyn BoundaryNet, condition: &Condition, front: &Front, cell: &Cell, snr_scale: Option<&[f64]>, seed: u64) -> Result<f64, VisionError> {
+    if cell.noise.is_attack() && cell.sigma > 0.0 {
+        return attacked_accuracy(net, condition, front, cell, snr_scale, seed);
+    }
     let _g = tch::no_grad_guard();
     let mut inj = Injector::new(cell, snr_scale, seed)?;
     let (mut hits, mut n) = (0i64, 0i64);
     for (f, l) in front.features.iter().zip(&front.labels) {
         let out = net.tail(f, condition, false, &mut |k, x| inj.inject(k, x))?;
+        hits += correct(&out.logits, l);
+        n += l.size()[0];
+    }
+    Ok(100.0 * hits as f64 / n as f64)
+}
+
+/// Top-1 accuracy (%) of `net` under `condition` with the attack of `cell` at boundary 0
+/// ([`crate::attack::pgd`], 20 steps, one random start seeded per batch from `seed`).
+fn attacked_accuracy(
+    net: &dyn BoundaryNet,
+    condition: &Condition,
+    front: &Front,
+    cell: &Cell,
+    snr_scale: Option<&[f64]>,
+    seed: u64,
+) -> Result<f64, VisionError> {
+    use crate::attack::{AttackLoss, Constraint, PgdConfig};
+    if cell.boundaries != Boundaries::First || cell.snr_matched || snr_scale.is_some() {
+        return Err(VisionError::Config(format!("cell {}: an attack acts at boundary 0 at raw σ only", cell.label(""))));
+    }
+    let (loss, constraint) = match cell.noise {
+        NoiseKind::PgdMargin => (AttackLoss::Margin, Constraint::Ball),
+        NoiseKind::PgdDirection => (AttackLoss::CrossEntropy, Constraint::Direction),
+        _ => (AttackLoss::CrossEntropy, Constraint::Ball),
+    };
+    let (mut hits, mut n) = (0i64, 0i64);
+    for (i, (f, l)) in front.features.iter().zip(&front.labels).enumerate() {
+        let cfg = PgdConfig { loss, constraint, seed: derive_seed(seed, &format!("batch {i}")), ..Default::default() };
+        let adv = crate::attack::pgd(net, condition, f, l, cell.sigma, &cfg)?;
+        let _g = tch::no_grad_guard();
+        let out = net.tail(f, condition, false, &mut |k, _| Ok((k == 0).then(|| adv.shallow_clone())))?;
         hits += correct(&out.logits, l);
         n += l.size()[0];
     }
@@ -235,6 +269,27 @@ mod tests {
     use super::*;
     use crate::model::{Arch, PipelineConfig};
     use tch::{Device, nn};
+
+    #[test]
+    fn an_attack_cell_is_computed_through_the_model_and_only_at_boundary_0() {
+        let _rng = crate::model::init::seed_global_generator(2);
+        let vs = nn::VarStore::new(Device::Cpu);
+        let net = Arch::Pipeline(PipelineConfig { depth: 2, d: 16, gate_hidden: None }).init(&vs.root(), crate::model::InitScheme::Pytorch);
+        let images = Tensor::randn([60, 3, 32, 32], (Kind::Float, Device::Cpu));
+        // Labels are the clean predictions, so the clean accuracy is 100 %.
+        let labels = tch::no_grad(|| net.forward(&images, &Condition::Baseline, false).unwrap().logits.argmax(1, false));
+        for cond in [Condition::Baseline, Condition::Conservation { e0: 16.0 }] {
+            let f = front(net.as_ref(), &cond, &images, &labels, 25);
+            let at = |noise, sigma, boundaries| accuracy(net.as_ref(), &cond, &f, &Cell { noise, sigma, boundaries, snr_matched: false }, None, 4);
+            assert_eq!(at(NoiseKind::Pgd, 0.0, Boundaries::First).unwrap(), at(NoiseKind::Gaussian, 0.0, Boundaries::First).unwrap());
+            let random = at(NoiseKind::GaussianEnergy, 0.3, Boundaries::First).unwrap();
+            for k in [NoiseKind::Pgd, NoiseKind::PgdMargin, NoiseKind::PgdDirection] {
+                let attacked = at(k, 0.3, Boundaries::First).unwrap();
+                assert!(attacked <= random, "{cond:?} {k}: {attacked} vs random noise of the same energy {random}");
+            }
+            assert!(at(NoiseKind::Pgd, 0.3, Boundaries::Every).unwrap_err().to_string().contains("an attack acts at boundary 0 at raw σ only"));
+        }
+    }
 
     #[test]
     fn cached_front_equals_naive_forward_exactly() {

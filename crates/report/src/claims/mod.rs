@@ -138,7 +138,19 @@ pub fn claims(file: &ClaimsFile, results: &BTreeMap<String, AnyResult>) -> Vec<C
                     }
                 }
             };
-            Claim { source: c.source.clone(), text: c.text.clone(), paper: paper_text, ours, versus, power, method, preset, verdict, beyond: c.beyond }
+            Claim {
+                source: c.source.clone(),
+                text: c.text.clone(),
+                paper: paper_text,
+                ours,
+                versus,
+                power,
+                method,
+                preset,
+                verdict,
+                beyond: c.beyond,
+                experiment: c.experiment.clone(),
+            }
         })
         .collect()
 }
@@ -286,8 +298,9 @@ mod tests {
         // The shipped beyond-the-paper claims, on constructed Exp 6 results: a clear advantage of
         // the training-free seam (reproduced), none at all (not reproduced: within the margin).
         let file = ClaimsFile::builtin();
-        let beyond: Vec<ClaimSpec> = file.claim.iter().filter(|c| c.beyond).cloned().collect();
-        assert!(beyond.len() >= 8 && beyond.iter().all(|c| c.experiment == "exp6"));
+        assert!(file.claim.iter().filter(|c| c.beyond).all(|c| c.experiment == "exp6" || c.experiment == "exp7"));
+        let beyond: Vec<ClaimSpec> = file.claim.iter().filter(|c| c.beyond && c.experiment == "exp6").cloned().collect();
+        assert!(beyond.len() >= 8);
         let exp6 = |gap: f64| {
             let mut rows = vec![];
             for (i, seed) in [1u64, 2, 3].into_iter().enumerate() {

@@ -115,6 +115,8 @@ pub struct Claim {
     pub verdict: Verdict,
     /// Tested beyond the paper ([`ClaimSpec::beyond`]).
     pub beyond: bool,
+    /// The experiment that measures it (its section of the report).
+    pub experiment: String,
 }
 
 /// What the rule needs of a claim: what the paper says, its value and spread, ours and ours'

@@ -11,7 +11,7 @@ mod grid;
 pub use grid::{EvalGrid, ModelGrid, PresetSpec, TrainGrid, TrainOverride};
 
 use crate::error::VisionError;
-use crate::eval::Cell;
+use crate::eval::{Boundaries, Cell};
 use crate::model::{Arch, ArchKind, Condition, Norm, PenaltyReduction, PipelineConfig, ResnetConfig};
 use crate::train::TrainConfig;
 use ecnp_core::results::{PaperPoint, TableKind};
@@ -129,6 +129,11 @@ impl ExperimentSpec {
             if self.presets.values().any(|p| p.width.is_some()) {
                 return bad("model.widths sets the widths: a preset may not set width too".into());
             }
+        }
+        if let Some(k) = self.eval.noise.iter().find(|k| k.is_attack())
+            && (self.eval.boundaries != Boundaries::First || self.eval.snr_matched.contains(&true))
+        {
+            return bad(format!("eval.noise {k} is an attack at boundary 0 at raw σ: set eval.boundaries = \"first\" and leave eval.snr_matched out"));
         }
         if let Some(k) = self.eval.bias_draws {
             if k < 2 {
@@ -330,7 +335,6 @@ pub fn load(id: &str, dir: Option<&Path>) -> Result<ExperimentSpec, VisionError>
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::eval::Boundaries;
     use crate::model::InitScheme;
 
     #[test]
@@ -448,6 +452,23 @@ mod tests {
         assert!(err.contains("experiment exp1 defines no 'smoke' preset"), "{err}");
         assert!(load("exp5", None).unwrap_err().to_string().contains("not a vision experiment"));
         assert!(load("exp9", None).unwrap_err().to_string().contains("unknown experiment 'exp9'"));
+    }
+
+    #[test]
+    fn experiment_7_attacks_experiment_1s_own_models_at_boundary_0_only() {
+        let spec = |id: &str| ExperimentSpec::from_toml(ecnp_core::registry::find(id).unwrap().builtin.unwrap(), id).unwrap();
+        for preset in [Preset::Smoke, Preset::Quick, Preset::Paper] {
+            let keys = |id: &str| spec(id).resolve(preset, "fp").unwrap().models.iter().map(|m| m.config.key()).collect::<Vec<_>>();
+            assert_eq!(keys("exp7"), keys("exp1"), "exp7 trains nothing at {preset:?}: its models are exp1's");
+        }
+        let exp7 = ecnp_core::registry::find("exp7").unwrap().builtin.unwrap();
+        for (what, text) in [
+            ("every boundary", exp7.replace("boundaries = \"first\"", "boundaries = \"every\"")),
+            ("SNR matching", exp7.replace("boundaries = \"first\"", "boundaries = \"first\"\nsnr_matched = [false, true]")),
+        ] {
+            let err = ExperimentSpec::from_toml(&text, "x.toml").unwrap_err().to_string();
+            assert!(err.starts_with("x.toml: eval.noise pgd is an attack at boundary 0 at raw σ"), "{what}: {err}");
+        }
     }
 
     #[test]
