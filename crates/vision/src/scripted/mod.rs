@@ -241,7 +241,9 @@ mod tests {
         assert!(spec.check().unwrap_err().to_string().starts_with("--sigmas: noise level σ = 2 is invalid for dropout"));
         assert!(SweepSpec { sigmas: vec![0.1, 0.5], ..spec.clone() }.check().is_ok());
         assert!(SweepSpec { sigmas: vec![0.1], name: "Bad Name".into(), ..spec.clone() }.check().is_err());
-        assert!(SweepSpec { sigmas: vec![0.1], guards: vec![], ..spec }.check().is_err());
+        assert!(SweepSpec { sigmas: vec![0.1], guards: vec![], ..spec.clone() }.check().is_err());
+        let attack = SweepSpec { sigmas: vec![0.1], noise: vec![NoiseKind::Gaussian, NoiseKind::Pgd], ..spec }.check().unwrap_err().to_string();
+        assert!(attack.starts_with("--noise: pgd is an attack: seam eval does not run attacks"), "{attack}");
         assert_eq!(GuardKind::Conservation.guard(&c), SeamGuard::Conservation { e0: 5.0 });
     }
 

@@ -85,6 +85,14 @@ impl SweepSpec {
         if self.noise.is_empty() || self.guards.is_empty() || self.snr_matched.is_empty() {
             return Err(VisionError::Config("--noise, --guards and --scales each need at least one value".into()));
         }
+        if let Some(k) = self.noise.iter().find(|k| k.is_attack()) {
+            return Err(VisionError::Flag {
+                flag: "--noise",
+                why: format!(
+                    "{k} is an attack: seam eval does not run attacks through TorchScript modules yet (`ecnp reproduce exp7` runs them on this project's models)"
+                ),
+            });
+        }
         for kind in &self.noise {
             for sigma in &self.sigmas {
                 Noise::new(*kind, *sigma).map_err(|e| VisionError::Flag { flag: "--sigmas", why: e.to_string() })?;
