@@ -1,6 +1,6 @@
 //! Result rows and results for the unit tests of this crate (one depth-2 pipeline grid).
 
-use ecnp_core::results::{ExperimentResult, PaperPoint, ResultRow};
+use ecnp_core::results::{ExperimentResult, PaperPoint, ResultRow, RobotCell, RobotPaperPoint, RobotResult};
 
 /// A raw-σ Gaussian row at the first boundary of a depth-2 pipeline (clean accuracy 80%).
 pub fn row(cond: &str, seed: u64, sigma: f64, retained: f64) -> ResultRow {
@@ -61,5 +61,24 @@ pub fn result(rows: Vec<ResultRow>) -> ExperimentResult {
         parameters: Default::default(),
         spec_key: None,
         metric: ecnp_core::results::Metric::Accuracy,
+    }
+}
+
+/// An Experiment 5 result at `preset`: seeds 1, 2, 3 of `trials_per_run` trials, two grasp attempts,
+/// the paper's E0, these cells and the paper's counts.
+pub fn robot_result(preset: &str, trials_per_run: u64, cells: Vec<RobotCell>, paper: Vec<RobotPaperPoint>) -> RobotResult {
+    RobotResult {
+        experiment: "exp5".into(),
+        schema: ecnp_core::results::SCHEMA,
+        title: "Experiment 5".into(),
+        preset: preset.into(),
+        preset_changes: vec![],
+        seeds: vec![1, 2, 3],
+        trials_per_run,
+        e0: 0.4264,
+        p_clean: [0.5, 0.0, 0.42],
+        max_attempts: 2,
+        cells,
+        paper,
     }
 }

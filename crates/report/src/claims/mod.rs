@@ -159,7 +159,7 @@ pub fn claims(file: &ClaimsFile, results: &BTreeMap<String, AnyResult>) -> Vec<C
 mod tests {
     use super::*;
     use crate::fixtures::{result, row};
-    use ecnp_core::results::{ResultRow, RobotCell, RobotPaperPoint, RobotResult};
+    use ecnp_core::results::{ResultRow, RobotCell, RobotPaperPoint};
     use ecnp_core::stats::sample_std;
 
     const RULE: Rule = Rule { min_clean_accuracy: 20.0 };
@@ -436,20 +436,7 @@ mod tests {
             wilson_hi: 1.0,
         };
         let paper = |seam: &str, s: u64| RobotPaperPoint { noise: "gaussian".into(), sigma: 0.02, seam: seam.into(), successes: s, trials: 90 };
-        let r = RobotResult {
-            experiment: "exp5".into(),
-            schema: ecnp_core::results::SCHEMA,
-            title: "E5".into(),
-            preset: "paper".into(),
-            preset_changes: vec![],
-            seeds: vec![1, 2, 3],
-            trials_per_run: 30,
-            e0: 0.4264,
-            p_clean: [0.5, 0.0, 0.42],
-            max_attempts: 2,
-            cells: vec![cell("off", 77), cell("conservation", 85)],
-            paper: vec![paper("off", 77), paper("conservation", 73)],
-        };
+        let r = crate::fixtures::robot_result("paper", 30, vec![cell("off", 77), cell("conservation", 85)], vec![paper("off", 77), paper("conservation", 73)]);
         let spec = |says: PaperSays| ClaimSpec {
             source: "t".into(),
             text: "gap".into(),

@@ -148,20 +148,7 @@ mod tests {
             wilson_lo: 0.0,
             wilson_hi: 1.0,
         };
-        let r = RobotResult {
-            experiment: "exp5".into(),
-            schema: ecnp_core::results::SCHEMA,
-            title: "t".into(),
-            preset: "quick".into(),
-            preset_changes: vec![],
-            seeds: vec![1, 2, 3],
-            trials_per_run: 10,
-            e0: 0.4264,
-            p_clean: [0.5, 0.0, 0.42],
-            max_attempts: 2,
-            cells: vec![cell("off", vec![5, 6, 7]), cell("conservation", vec![7, 6, 9])],
-            paper: vec![],
-        };
+        let r = crate::fixtures::robot_result("quick", 10, vec![cell("off", vec![5, 6, 7]), cell("conservation", vec![7, 6, 9])], vec![]);
         let t = robot_runs_table(&r);
         assert_eq!(t.rows, vec![vec!["depth_drift", "0.04", "5 / 7 (+20.0)", "6 / 6 (+0.0)", "7 / 9 (+20.0)", "2/3"]]);
         let mut one = r.clone();
