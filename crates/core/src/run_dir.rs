@@ -68,13 +68,18 @@ impl RunDir {
 
     /// `evals/<key>.json`: what is measured of model `key` so far.
     pub fn evals(&self, key: &str) -> PathBuf {
-        self.root.join("evals").join(format!("{key}.json"))
+        self.evals_dir().join(format!("{key}.json"))
     }
 
     /// `evals/<key>.seam-calibration.json`: the seam's E0 calibrated on upstream model `key`
     /// (Experiment 6), kept beside its evaluations.
     pub fn seam_calibration(&self, key: &str) -> PathBuf {
-        self.root.join("evals").join(format!("{key}.seam-calibration.json"))
+        self.evals_dir().join(format!("{key}.seam-calibration.json"))
+    }
+
+    /// `evals/`: what is measured of each model.
+    fn evals_dir(&self) -> PathBuf {
+        self.root.join("evals")
     }
 
     /// `locks/`: the per-model locks.
@@ -116,7 +121,7 @@ impl RunDir {
     /// Remove what killed processes left half-written in `models/`, `evals/` and `results/` (their
     /// temporaries whose process is gone; a live process's are left alone).
     pub fn remove_stale_temporaries(&self) {
-        for dir in [self.models(), self.root.join("evals"), self.results()] {
+        for dir in [self.models(), self.evals_dir(), self.results()] {
             crate::io::remove_stale_temporaries(&dir);
         }
     }
@@ -124,7 +129,7 @@ impl RunDir {
     /// Remove every temporary of model `key` in `models/` and `evals/`, whichever process (on
     /// whichever machine) left it: only for the holder of the model's lock.
     pub fn remove_temporaries_of(&self, key: &str) {
-        for dir in [self.models(), self.root.join("evals")] {
+        for dir in [self.models(), self.evals_dir()] {
             crate::io::remove_temporaries_of(&dir, key);
         }
     }

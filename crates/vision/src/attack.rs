@@ -132,7 +132,7 @@ pub fn boundary_signal(net: &dyn BoundaryNet, condition: &Condition, features: &
 
 /// The logits with `x_adv` crossing boundary 0 in place of the clean signal (the condition's
 /// `after_noise` guard applied to it, as to any noise).
-fn logits_with(net: &dyn BoundaryNet, condition: &Condition, features: &Tensor, x_adv: &Tensor) -> Result<Tensor, VisionError> {
+pub(crate) fn logits_with(net: &dyn BoundaryNet, condition: &Condition, features: &Tensor, x_adv: &Tensor) -> Result<Tensor, VisionError> {
     let out = net.tail(features, condition, false, &mut |k, _| Ok((k == 0).then(|| x_adv.shallow_clone())))?;
     Ok(out.logits)
 }

@@ -208,8 +208,7 @@ fn attacked_accuracy(
         let cfg = PgdConfig { loss, constraint, seed: derive_seed(seed, &format!("batch {i}")), ..Default::default() };
         let adv = crate::attack::pgd(net, condition, f, l, cell.sigma, &cfg)?;
         let _g = tch::no_grad_guard();
-        let out = net.tail(f, condition, false, &mut |k, _| Ok((k == 0).then(|| adv.shallow_clone())))?;
-        hits += correct(&out.logits, l);
+        hits += correct(&crate::attack::logits_with(net, condition, f, &adv)?, l);
         n += l.size()[0];
     }
     Ok(100.0 * hits as f64 / n as f64)
