@@ -98,7 +98,7 @@ FROM ?= $(MEASURED)/$(PRESET)
 tables: build
 ifeq ($(PRESET),paper)
 	$(BIN) tables --results $(FROM) --only exp1,exp2,exp3,controls --markdown docs/results-paper.md --heading "Experiments 1–3 and the controls, paper preset (30 epochs)"
-	$(BIN) tables --results $(FROM) --only exp7 --markdown docs/results-exp7.md --heading "Experiment 7 (beyond the paper): an adversary who knows the seam, paper preset (Experiment 1's models)"
+	$(BIN) tables --results $(FROM) --only exp7,exp7_controls --markdown docs/results-exp7.md --heading "Experiment 7 (beyond the paper): an adversary who knows the seam, paper preset (Experiment 1's models and the controls' seed-42 models)"
 	$(BIN) tables --results $(FROM) --results $(MEASURED)/quick --only claims --markdown docs/claims.md --heading "The paper's claims judged at the paper and the quick preset"
 else
 	$(BIN) tables --results $(FROM) --only exp1,exp2,exp3 --markdown docs/results-$(PRESET).md --heading "Experiments 1–3, $(PRESET) preset"

@@ -162,6 +162,37 @@ fn a_model_split_in_two_gives_ecnp_evals_numbers_and_bad_inputs_are_named() {
     let tables = ecnp(&["tables", "--results", &seam_s, "--only", &key]).output().unwrap();
     assert!(tables.status.success() && text(&tables).contains("conservation"), "{}", text(&tables));
 
+    // The attack through TorchScript: within its budget it does at least what random noise of the
+    // same energy does, under either guard, and the transfer (crafted without the guard) is no
+    // stronger than the white-box attack through conservation's guard beyond a few flips.
+    let attack_out = tmp.path().join("seam-attack");
+    let attacked = seam(&[
+        "--out",
+        &s(&attack_out),
+        "--name",
+        "attack",
+        "--noise",
+        "gaussian_energy,pgd,pgd_transfer",
+        "--sigmas",
+        "0.2",
+        "--scales",
+        "raw",
+        "--guards",
+        "off,conservation",
+    ]);
+    assert!(attacked.status.success(), "{}", text(&attacked));
+    let ra: ExperimentResult = serde_json::from_slice(&std::fs::read(attack_out.join("results").join("attack.json")).unwrap()).unwrap();
+    let at = |guard: &str, noise: &str| ra.rows.iter().find(|x| x.condition == guard && x.noise == noise && x.sigma == 0.2).unwrap().accuracy;
+    for guard in ["off", "conservation"] {
+        assert!(at(guard, "pgd") <= at(guard, "gaussian_energy"), "{guard}: PGD {} vs random {}", at(guard, "pgd"), at(guard, "gaussian_energy"));
+    }
+    assert!(
+        at("conservation", "pgd") <= at("conservation", "pgd_transfer") + acc_tol,
+        "{} vs {}",
+        at("conservation", "pgd"),
+        at("conservation", "pgd_transfer")
+    );
+
     // Bad inputs: one clear error each, a non-zero exit, nothing written.
     let bad_out = tmp.path().join("bad");
     let bad_s = s(&bad_out);
@@ -183,6 +214,11 @@ fn a_model_split_in_two_gives_ecnp_evals_numbers_and_bad_inputs_are_named() {
             "error: {}: the downstream module returned shape [2, 1, 10] for 2 samples; --metric accuracy needs [2, classes] (one score per class, at least 2 classes)",
             wide.display()
         ),
+    );
+    // An attack at the default scales (raw and SNR-matched) is refused by flag, with the fix.
+    fails(
+        seam(&["--noise", "pgd", "--out", &bad_s]),
+        "--scales: pgd is an attack of budget σ·‖x‖ per sample, already relative to the signal: use --scales raw",
     );
     // A σ whose noise would overflow f32 is refused before anything loads, naming the limit.
     fails(seam(&["--sigmas", "1e300", "--out", &bad_s]), "--sigmas: noise level σ = 1e300 is invalid for gaussian: exceeds 1e15, the largest usable level");

@@ -9,6 +9,7 @@
 //! | `depth_drift` | one `N(0, σ²)` offset on the third (z) component of each 3-D sample | either |
 //! | `gaussian_energy` | a Gaussian direction of norm `σ·‖x‖` per sample (the attacks' energy) | additive |
 //! | `pgd`, `pgd_margin`, `pgd_direction` | attacks of norm ≤ `σ·‖x‖`, computed through the model (Experiment 7) | chosen |
+//! | `pgd_transfer` | `pgd` crafted on the same weights run as the baseline (no guard), applied to the model as it is | chosen |
 //!
 //! The attacks are not draws: they need the model's gradient, so `ecnp-vision`'s `attack` computes
 //! them and [`Noise::apply`] refuses them.
@@ -46,11 +47,14 @@ pub enum NoiseKind {
     PgdMargin,
     /// L2 PGD on the cross-entropy restricted to `‖x + ε‖ = ‖x‖`, the same chord budget.
     PgdDirection,
+    /// `Pgd` crafted on a surrogate (the same weights without the condition's operators, the
+    /// baseline's computation) and applied to the model with them: a check for masked gradients.
+    PgdTransfer,
 }
 
 impl NoiseKind {
     /// All kinds, in the paper's order.
-    pub const ALL: [NoiseKind; 9] = [
+    pub const ALL: [NoiseKind; 10] = [
         NoiseKind::Gaussian,
         NoiseKind::SystematicBias,
         NoiseKind::Adversarial,
@@ -60,11 +64,12 @@ impl NoiseKind {
         NoiseKind::Pgd,
         NoiseKind::PgdMargin,
         NoiseKind::PgdDirection,
+        NoiseKind::PgdTransfer,
     ];
 
     /// Whether it is an attack, computed through the model rather than drawn.
     pub fn is_attack(self) -> bool {
-        matches!(self, NoiseKind::Pgd | NoiseKind::PgdMargin | NoiseKind::PgdDirection)
+        matches!(self, NoiseKind::Pgd | NoiseKind::PgdMargin | NoiseKind::PgdDirection | NoiseKind::PgdTransfer)
     }
 
     /// The snake-case name used in configs and result files.
@@ -79,6 +84,7 @@ impl NoiseKind {
             NoiseKind::Pgd => "pgd",
             NoiseKind::PgdMargin => "pgd_margin",
             NoiseKind::PgdDirection => "pgd_direction",
+            NoiseKind::PgdTransfer => "pgd_transfer",
         }
     }
 
@@ -94,6 +100,7 @@ impl NoiseKind {
             NoiseKind::Pgd => "PGD (cross-entropy)",
             NoiseKind::PgdMargin => "PGD (margin)",
             NoiseKind::PgdDirection => "PGD, direction only",
+            NoiseKind::PgdTransfer => "PGD, transferred from the unguarded computation",
         }
     }
 }
@@ -230,8 +237,10 @@ impl Noise {
                 }
             }
             // At σ = 0 an attack has no budget: the identity, like every other kind.
-            NoiseKind::Pgd | NoiseKind::PgdMargin | NoiseKind::PgdDirection if s != 0.0 => return Err(CoreError::NeedsModel { kind: self.kind.name() }),
-            NoiseKind::Pgd | NoiseKind::PgdMargin | NoiseKind::PgdDirection => {}
+            NoiseKind::Pgd | NoiseKind::PgdMargin | NoiseKind::PgdDirection | NoiseKind::PgdTransfer if s != 0.0 => {
+                return Err(CoreError::NeedsModel { kind: self.kind.name() });
+            }
+            NoiseKind::Pgd | NoiseKind::PgdMargin | NoiseKind::PgdDirection | NoiseKind::PgdTransfer => {}
         }
         Ok(())
     }
@@ -337,7 +346,7 @@ mod tests {
             // f64 arithmetic throughout: a few ulps.
             assert!((n(&e) - 0.2 * n(a)).abs() < 1e-12, "{} vs {}", n(&e), 0.2 * n(a));
         }
-        for kind in [NoiseKind::Pgd, NoiseKind::PgdMargin, NoiseKind::PgdDirection] {
+        for kind in [NoiseKind::Pgd, NoiseKind::PgdMargin, NoiseKind::PgdDirection, NoiseKind::PgdTransfer] {
             assert!(kind.is_attack());
             assert_eq!(noise(kind, 0.2).apply(&mut ramp(8), 8, &mut seeded(0)), Err(CoreError::NeedsModel { kind: kind.name() }));
         }

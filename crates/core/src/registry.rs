@@ -57,7 +57,7 @@ use Engine::{Modular, Robot, Theory, Vision};
 /// E0 sweep, then the fidelity studies (the init before/after, the penalty's reduction, Exp 4 by
 /// width, the schedule, §5.2's V2, Exp 5's grasp attempts and Exp 5 without its grasp-height clamp), Experiments 6 and 7 (beyond the paper), then
 /// the theory on the trained models.
-pub const REGISTRY: [Experiment; 18] = [
+pub const REGISTRY: [Experiment; 19] = [
     experiment!("exp1", Vision, "exp1.toml"),
     experiment!("exp2", Vision, "exp2.toml"),
     experiment!("exp3", Vision, "exp3.toml"),
@@ -75,6 +75,7 @@ pub const REGISTRY: [Experiment; 18] = [
     experiment!("exp5_noclamp", Robot { max_attempts: &[] }, "exp5_noclamp.toml"),
     experiment!("exp6", Modular, "exp6.toml"),
     experiment!("exp7", Vision, "exp7.toml"),
+    experiment!("exp7_controls", Vision, "exp7_controls.toml"),
     experiment!("theory", Theory { sources: &["exp1", "e0", "exp2"] }),
 ];
 

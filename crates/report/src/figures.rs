@@ -5,6 +5,8 @@
 //! * Figure 2 (Experiment 4): ResNet-18 with and without BN, retained vs σ, three conditions.
 //! * Figure 3 (Experiment 5): verified grasps per noise type and σ, off vs conservation, Wilson 95%.
 //! * Controls and the E0 sweep: retained vs σ per condition (raw and SNR-matched σ).
+//! * Experiment 7: retained vs the budget σ per attack and per condition, random noise of the
+//!   same energy beside them.
 
 use ecnp_core::condition::names::{BASELINE, CONSERVATION, L2FIXED};
 use std::path::Path;
@@ -349,6 +351,41 @@ pub fn seam_figure(dir: &Path, r: &ExperimentResult) -> R<Figure> {
     write_figure_sized(dir, "exp6", &format!("{} ({} preset)", r.title, r.preset), panels.len(), 640, &panels)
 }
 
+/// `exp7`'s rows and those of the conditions `controls` adds (its baseline and conservation are
+/// exp7's own models at one seed: drawn once, from exp7).
+fn with_controls(exp7: &ExperimentResult, controls: Option<&ExperimentResult>) -> ExperimentResult {
+    let mine: std::collections::BTreeSet<&str> = exp7.rows.iter().map(|x| x.condition.as_str()).collect();
+    let extra = controls.into_iter().flat_map(|c| c.rows.iter().filter(|x| !mine.contains(x.condition.as_str())).cloned());
+    ExperimentResult { rows: exp7.rows.iter().cloned().chain(extra).collect(), ..exp7.clone() }
+}
+
+/// Experiment 7's figure: retained vs the budget σ (‖ε‖ ≤ σ‖x‖) per condition, one panel per
+/// attack and one for random noise of the same energy, from `exp7` (five seeds, 95% bands) and,
+/// where given, the controls' conditions of `controls` (one seed: no band). The attacks' panels
+/// stop at σ = 0.1, past which every model of ours is at 0 %; the random panel spans the grid.
+pub fn attack_figure(dir: &Path, exp7: &ExperimentResult, controls: Option<&ExperimentResult>) -> R<Figure> {
+    use ecnp_core::NoiseKind;
+    let all = with_controls(exp7, controls);
+    let kinds = [NoiseKind::GaussianEnergy, NoiseKind::Pgd, NoiseKind::PgdMargin, NoiseKind::PgdDirection, NoiseKind::PgdTransfer];
+    let panels: Vec<Panel> = kinds
+        .iter()
+        .filter(|k| all.rows.iter().any(|x| x.noise == k.name()))
+        .map(|k| {
+            let (name, attack) = (k.name(), k.is_attack());
+            Panel::Lines(LinePanel {
+                title: if attack { format!("{} (σ ≤ 0.1)", k.label()) } else { k.label().into() },
+                x_label: "budget σ: ‖ε‖ ≤ σ‖x‖ at boundary 0".into(),
+                y_label: "accuracy retained (%)".into(),
+                y_range: (0.0, 105.0),
+                integer_x: false,
+                lines: condition_lines(&all, move |x| x.noise == name && (!attack || x.sigma <= 0.1 + 1e-9)),
+            })
+        })
+        .collect();
+    let note = if controls.is_some() { "; the controls at seed 42, no band" } else { "" };
+    write_figure(dir, "exp7", &format!("{} ({} preset, {}{note})", exp7.title, exp7.preset, seeds_note(exp7)), 3, &panels)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -388,6 +425,40 @@ mod tests {
         assert_eq!(presets_note(&[(1, Some(&paper)), (2, Some(&quick)), (3, Some(&quick))]), "ours; Exp 1: paper preset; Exp 2, 3: quick preset");
         assert_eq!(presets_note(&[(1, Some(&quick)), (2, None), (3, Some(&paper))]), "ours; Exp 1: quick preset; Exp 3: paper preset");
         assert_eq!(presets_note(&[(1, None), (2, Some(&quick)), (3, None)]), "ours, quick preset");
+    }
+
+    #[test]
+    fn the_attack_figure_draws_a_panel_per_kind_stops_the_attacks_at_0_1_and_adds_the_controls() {
+        let noisy = |condition: &str, seed: u64, noise: &str, sigma: f64, retained: f64| ResultRow {
+            noise: noise.into(),
+            ..row(condition, None, seed, sigma, retained)
+        };
+        let mut rows = vec![];
+        for seed in [1, 2] {
+            for c in ["baseline", "conservation"] {
+                for (noise, sigma, v) in
+                    [("pgd", 0.0, 100.0), ("pgd", 0.05, 10.0), ("pgd", 0.2, 0.0), ("gaussian_energy", 0.0, 100.0), ("gaussian_energy", 0.2, 76.0)]
+                {
+                    rows.push(noisy(c, seed, noise, sigma, v));
+                }
+            }
+        }
+        let exp7 = result(rows);
+        let controls =
+            result(vec![noisy("layernorm", 42, "pgd", 0.0, 100.0), noisy("layernorm", 42, "pgd", 0.05, 12.0), noisy("baseline", 42, "pgd", 0.05, 99.0)]);
+        let dir = tempfile::tempdir().unwrap();
+        let fig = attack_figure(dir.path(), &exp7, Some(&controls)).unwrap();
+        let svg = std::fs::read_to_string(&fig.svg).unwrap();
+        assert!(fig.png.is_file() && svg.contains("n = 2 seeds, 95% CI; the controls at seed 42, no band"));
+        assert!(svg.contains("PGD (cross-entropy) (σ ≤ 0.1)") && svg.contains("Gaussian, the attacks"), "{}", &svg[..svg.len().min(3000)]);
+        // The controls' baseline is exp7's own model at one seed: drawn once, from exp7; the
+        // control exp7 lacks is added. The attack's lines stop at 0.1.
+        let all = with_controls(&exp7, Some(&controls));
+        assert_eq!(all.rows.len(), exp7.rows.len() + 2);
+        let lines = condition_lines(&all, |x| x.noise == "pgd" && x.sigma <= 0.1 + 1e-9);
+        assert_eq!(lines.iter().map(|l| l.label.as_str()).collect::<Vec<_>>(), ["baseline", "conservation", "layernorm"]);
+        assert!(lines.iter().all(|l| l.points.iter().all(|p| p.0 <= 0.1)));
+        assert_eq!(lines[2].points[1], (0.05, 12.0, 12.0, 12.0), "one seed: no band");
     }
 
     #[test]

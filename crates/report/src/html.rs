@@ -74,7 +74,8 @@ h2{border-bottom:2px solid #27ae60;padding-bottom:.2em;margin-top:2em}dl.summary
 
 /// The results the page shows in sections of their own (or in the fidelity comparisons).
 fn has_section(id: &str) -> bool {
-    ["exp1", "exp2", "exp3", "exp4", "exp5", "controls", "e0", "theory", "init_tch", "schedule", "penalty", "penalty_resnet", "exp6", "exp7"].contains(&id)
+    ["exp1", "exp2", "exp3", "exp4", "exp5", "controls", "e0", "theory", "init_tch", "schedule", "penalty", "penalty_resnet", "exp6", "exp7", "exp7_controls"]
+        .contains(&id)
         || id.starts_with("exp5_attempts")
         || id == ecnp_core::tolerance::EXPERIMENT
 }
@@ -100,7 +101,8 @@ pub fn build(runs: &crate::runs::Runs, out: &Path) -> R<PathBuf> {
     let part = |keep: &dyn Fn(&claims::Claim) -> bool| -> Vec<(String, Vec<claims::Claim>)> {
         by.iter().map(|(p, c)| (p.clone(), c.iter().filter(|x| keep(x)).cloned().collect())).collect()
     };
-    let (cl, beyond, adversary) = (part(&|x| !x.beyond), part(&|x| x.beyond && x.experiment != "exp7"), part(&|x| x.beyond && x.experiment == "exp7"));
+    let (cl, beyond, adversary) =
+        (part(&|x| !x.beyond), part(&|x| x.beyond && !x.experiment.starts_with("exp7")), part(&|x| x.beyond && x.experiment.starts_with("exp7")));
     body.push_str("<h2 id=\"summary\">Reproduction summary</h2>\n");
     body.push_str(&crate::summary::html(&file, runs, esc));
     body.push_str("<h2 id=\"claims\">Claims</h2>\n");
@@ -206,12 +208,19 @@ pub fn build(runs: &crate::runs::Runs, out: &Path) -> R<PathBuf> {
         None => body.push_str("<p>Not run.</p>\n"),
     }
     {
-        body.push_str("<h2 id=\"exp7\">Beyond the paper: an adversary who knows the seam (Experiment 7)</h2>\n<p>The paper's \"adversarial\" noise scales each activation along itself, which conservation undoes by construction. Here an attacker chooses the perturbation: L2 PGD at boundary 0 with the budget ‖ε‖ ≤ σ‖x‖ (the norm of the paper's adversarial noise at the same σ), its gradient taken through everything downstream, the guard included; beside it, random noise of exactly that norm. Evaluation only, on Experiment 1's models.</p>\n");
+        body.push_str("<h2 id=\"exp7\">Beyond the paper: an adversary who knows the seam (Experiment 7)</h2>\n<p>The paper's \"adversarial\" noise scales each activation along itself, which conservation undoes by construction. Here an attacker chooses the perturbation: L2 PGD at boundary 0 with the budget ‖ε‖ ≤ σ‖x‖ (the norm of the paper's adversarial noise at the same σ), its gradient taken through everything downstream, the guard included; beside it, random noise of exactly that norm, and the same attack crafted on the model's weights run without its guard (a transfer attack: it would beat the white-box one if the guard masked its gradient). Evaluation only, on Experiment 1's models and the controls' seed-42 models.</p>\n");
         body.push_str(&claims_section(&adversary));
         match vision(&res, "exp7") {
             Some(r) => {
-                for t in tables_for(r) {
-                    body.push_str(&table_html(&t));
+                let controls = vision(&res, "exp7_controls");
+                body.push_str(&figure_html(
+                    &figures::attack_figure(out, r, controls)?,
+                    "Figure 6: accuracy retained under each attack and under random noise of the same energy, by budget σ and condition (95% bands over seeds)",
+                )?);
+                for r in std::iter::once(r).chain(controls) {
+                    for t in tables_for(r) {
+                        body.push_str(&table_html(&t));
+                    }
                 }
             }
             None => body.push_str("<p>Not run.</p>\n"),

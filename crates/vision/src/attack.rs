@@ -54,6 +54,20 @@ pub struct PgdConfig {
     pub seed: u64,
 }
 
+impl PgdConfig {
+    /// The loss and constraint an attack kind names, with the default steps and restarts (a
+    /// transfer attack is the cross-entropy on the ball; the surrogate is its caller's choice).
+    pub fn for_kind(kind: ecnp_core::NoiseKind) -> PgdConfig {
+        use ecnp_core::NoiseKind;
+        let (loss, constraint) = match kind {
+            NoiseKind::PgdMargin => (AttackLoss::Margin, Constraint::Ball),
+            NoiseKind::PgdDirection => (AttackLoss::CrossEntropy, Constraint::Direction),
+            _ => (AttackLoss::CrossEntropy, Constraint::Ball),
+        };
+        PgdConfig { loss, constraint, ..Default::default() }
+    }
+}
+
 impl Default for PgdConfig {
     /// 20 steps, 1 restart, cross-entropy, the ball.
     fn default() -> Self {
@@ -161,10 +175,46 @@ fn random_start(x: &Tensor, eps: &Tensor, rng: &mut SeededRng) -> Tensor {
 /// `features`: `[N, …]`, `labels`: `[N]` → `[N, d]`
 pub fn pgd(net: &dyn BoundaryNet, condition: &Condition, features: &Tensor, labels: &Tensor, sigma: f64, cfg: &PgdConfig) -> Result<Tensor, VisionError> {
     let x = boundary_signal(net, condition, features)?;
+    pgd_on(&x, labels, sigma, cfg, &mut |y| logits_with(net, condition, features, y))
+}
+
+/// [`pgd`] crafted on a surrogate: the same weights run as the baseline (no entry operator, no
+/// guard, no per-block operator), from the model's own boundary-0 signal. Scored on the model as
+/// it is ([`logits_with`] under `condition`), it is the transfer attack that shows whether the
+/// guard's gradient, not the guard, stops the white-box attack.
+///
+/// # Shapes
+/// `features`: `[N, …]`, `labels`: `[N]` → `[N, d]`
+pub fn pgd_transfer(
+    net: &dyn BoundaryNet,
+    condition: &Condition,
+    features: &Tensor,
+    labels: &Tensor,
+    sigma: f64,
+    cfg: &PgdConfig,
+) -> Result<Tensor, VisionError> {
+    let x = boundary_signal(net, condition, features)?;
+    pgd_on(&x, labels, sigma, cfg, &mut |y| logits_with(net, &Condition::Baseline, features, y))
+}
+
+/// L2 PGD around the clean signal `x` against `logits`, the map from a signal at the seam to the
+/// scores (everything downstream, the guard included): per sample the worst signal within
+/// `‖x′ − x‖ ≤ σ‖x‖` over the restarts, by the attack's own loss. The map is any differentiable
+/// function, so a trained model's tail and a user's TorchScript module are attacked alike.
+///
+/// # Shapes
+/// `x`: `[N, d]`, `labels`: `[N]`, `logits(x′)`: `[N, d]` → `[N, C]`; returns `[N, d]`
+pub fn pgd_on(
+    x: &Tensor,
+    labels: &Tensor,
+    sigma: f64,
+    cfg: &PgdConfig,
+    logits: &mut dyn FnMut(&Tensor) -> Result<Tensor, VisionError>,
+) -> Result<Tensor, VisionError> {
     if sigma == 0.0 || cfg.steps == 0 {
-        return Ok(x);
+        return Ok(x.shallow_clone());
     }
-    let eps = norms(&x) * sigma;
+    let eps = norms(x) * sigma;
     let alpha = &eps * (2.5 / cfg.steps as f64);
     let mut rng = seeded(cfg.seed);
     // Per sample: the worst signal so far, whether it fools the model, and its loss.
@@ -172,19 +222,19 @@ pub fn pgd(net: &dyn BoundaryNet, condition: &Condition, features: &Tensor, labe
     let mut best_loss = Tensor::full([x.size()[0]], f64::NEG_INFINITY, (Kind::Float, x.device()));
     let mut best_fooled = Tensor::zeros([x.size()[0]], (Kind::Bool, x.device()));
     for _ in 0..cfg.restarts.max(1) {
-        let mut y = project(&x, &random_start(&x, &eps, &mut rng), &eps, cfg.constraint);
+        let mut y = project(x, &random_start(x, &eps, &mut rng), &eps, cfg.constraint);
         for _ in 0..cfg.steps {
             let leaf = y.detach().set_requires_grad(true);
-            let loss = loss_per_sample(&logits_with(net, condition, features, &leaf)?, labels, cfg.loss).sum(Kind::Float);
+            let loss = loss_per_sample(&logits(&leaf)?, labels, cfg.loss).sum(Kind::Float);
             let grad = Tensor::run_backward(&[loss], &[&leaf], false, false).remove(0);
             let _g = tch::no_grad_guard();
             let step = &grad / norms(&grad).clamp_min(1e-12) * &alpha;
-            y = project(&x, &(leaf.detach() + step), &eps, cfg.constraint);
+            y = project(x, &(leaf.detach() + step), &eps, cfg.constraint);
         }
         let _g = tch::no_grad_guard();
-        let logits = logits_with(net, condition, features, &y)?;
-        let loss = loss_per_sample(&logits, labels, cfg.loss);
-        let fooled = logits.argmax(1, false).ne_tensor(labels);
+        let scores = logits(&y)?;
+        let loss = loss_per_sample(&scores, labels, cfg.loss);
+        let fooled = scores.argmax(1, false).ne_tensor(labels);
         // A fooled sample beats an unfooled one; between equals, the higher loss.
         let better = fooled.logical_and(&best_fooled.logical_not()).logical_or(&fooled.eq_tensor(&best_fooled).logical_and(&loss.gt_tensor(&best_loss)));
         best = y.where_self(&better.unsqueeze(1), &best);

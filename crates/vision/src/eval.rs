@@ -185,7 +185,8 @@ pub fn accuracy(net: &dyn BoundaryNet, condition: &Condition, front: &Front, cel
 }
 
 /// Top-1 accuracy (%) of `net` under `condition` with the attack of `cell` at boundary 0
-/// ([`crate::attack::pgd`], 20 steps, one random start seeded per batch from `seed`).
+/// ([`crate::attack::pgd`], 20 steps, one random start seeded per batch from `seed`; the transfer
+/// kind crafts it on the unguarded computation, [`crate::attack::pgd_transfer`]).
 fn attacked_accuracy(
     net: &dyn BoundaryNet,
     condition: &Condition,
@@ -194,19 +195,15 @@ fn attacked_accuracy(
     snr_scale: Option<&[f64]>,
     seed: u64,
 ) -> Result<f64, VisionError> {
-    use crate::attack::{AttackLoss, Constraint, PgdConfig};
+    use crate::attack::{PgdConfig, pgd, pgd_transfer};
     if cell.boundaries != Boundaries::First || cell.snr_matched || snr_scale.is_some() {
         return Err(VisionError::Config(format!("cell {}: an attack acts at boundary 0 at raw σ only", cell.label(""))));
     }
-    let (loss, constraint) = match cell.noise {
-        NoiseKind::PgdMargin => (AttackLoss::Margin, Constraint::Ball),
-        NoiseKind::PgdDirection => (AttackLoss::CrossEntropy, Constraint::Direction),
-        _ => (AttackLoss::CrossEntropy, Constraint::Ball),
-    };
+    let craft = if cell.noise == NoiseKind::PgdTransfer { pgd_transfer } else { pgd };
     let (mut hits, mut n) = (0i64, 0i64);
     for (i, (f, l)) in front.features.iter().zip(&front.labels).enumerate() {
-        let cfg = PgdConfig { loss, constraint, seed: derive_seed(seed, &format!("batch {i}")), ..Default::default() };
-        let adv = crate::attack::pgd(net, condition, f, l, cell.sigma, &cfg)?;
+        let cfg = PgdConfig { seed: derive_seed(seed, &format!("batch {i}")), ..PgdConfig::for_kind(cell.noise) };
+        let adv = craft(net, condition, f, l, cell.sigma, &cfg)?;
         let _g = tch::no_grad_guard();
         hits += correct(&crate::attack::logits_with(net, condition, f, &adv)?, l);
         n += l.size()[0];
@@ -282,7 +279,7 @@ mod tests {
             let at = |noise, sigma, boundaries| accuracy(net.as_ref(), &cond, &f, &Cell { noise, sigma, boundaries, snr_matched: false }, None, 4);
             assert_eq!(at(NoiseKind::Pgd, 0.0, Boundaries::First).unwrap(), at(NoiseKind::Gaussian, 0.0, Boundaries::First).unwrap());
             let random = at(NoiseKind::GaussianEnergy, 0.3, Boundaries::First).unwrap();
-            for k in [NoiseKind::Pgd, NoiseKind::PgdMargin, NoiseKind::PgdDirection] {
+            for k in [NoiseKind::Pgd, NoiseKind::PgdMargin, NoiseKind::PgdDirection, NoiseKind::PgdTransfer] {
                 let attacked = at(k, 0.3, Boundaries::First).unwrap();
                 assert!(attacked <= random, "{cond:?} {k}: {attacked} vs random noise of the same energy {random}");
             }

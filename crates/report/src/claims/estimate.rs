@@ -45,13 +45,14 @@ pub(crate) fn select(r: &ExperimentResult, sel: &Selector, q: Quantity) -> Selec
     Selected { per_seed: by_seed.values().map(|v| v.iter().sum::<f64>() / v.len() as f64).collect(), clean: mean(&clean).ok(), draws }
 }
 
-/// Exp 1's seed standard deviation at σ, pooled over its conditions, and its degrees of freedom.
-pub(crate) fn seed_proxy(e1: Option<&ExperimentResult>, sigma: f64, q: Quantity) -> Option<(f64, f64)> {
+/// A proxy experiment's seed standard deviation at σ (and `noise`, where given), pooled over its
+/// conditions, and its degrees of freedom (Exp 1's unless a claim names another).
+pub(crate) fn seed_proxy(e1: Option<&ExperimentResult>, sigma: f64, noise: Option<&String>, q: Quantity) -> Option<(f64, f64)> {
     let e1 = e1?;
     let conditions: std::collections::BTreeSet<&str> = e1.rows.iter().map(|r| r.condition.as_str()).collect();
     let (mut ss, mut df) = (0.0, 0.0);
     for c in conditions {
-        let sel = Selector { condition: c.into(), sigma, depth: None, norm: None, noise: None };
+        let sel = Selector { condition: c.into(), sigma, depth: None, norm: None, noise: noise.cloned() };
         let v = select(e1, &sel, q).per_seed;
         if v.len() >= 2 {
             ss += sample_std(&v).ok()?.powi(2) * (v.len() - 1) as f64;
@@ -100,14 +101,21 @@ pub(crate) fn vision_estimate(c: &ClaimSpec, r: &ExperimentResult, e1: Option<&E
             Some(s) => format!("Welch over n = {} and {} seeds", sa.per_seed.len(), s.per_seed.len()),
         });
     } else {
-        let Some((sd, df)) = seed_proxy(e1, a.sigma, c.quantity) else {
+        // Exp 1 holds one noise kind, so its proxy ignores the claim's; another proxy is taken
+        // at the claim's own noise.
+        let noise = c.proxy.as_ref().and(a.noise.as_ref());
+        let Some((sd, df)) = seed_proxy(e1, a.sigma, noise, c.quantity) else {
             let ours = Side { value, components: vec![], how: "n = 1 seed, no proxy (Exp 1 not run)".into(), reported_sd: None };
             return Some(Estimate { ours, interval: None, clean_accuracy });
         };
         // A difference of two one-seed cells carries the seed variance twice, measured once.
         let sides = if sb.is_some() { 2.0 } else { 1.0 };
         components.push(Component { variance: sides * sd * sd, df });
-        how.push(format!("n = 1 seed; Exp 1's seed sd at σ = {} ({sd:.2}, {df} df) as proxy", a.sigma));
+        how.push(match (&c.proxy, noise) {
+            (Some(p), Some(k)) => format!("n = 1 seed; {p}'s seed sd at σ = {} for {k} ({sd:.2}, {df} df) as proxy", a.sigma),
+            (Some(p), None) => format!("n = 1 seed; {p}'s seed sd at σ = {} ({sd:.2}, {df} df) as proxy", a.sigma),
+            _ => format!("n = 1 seed; Exp 1's seed sd at σ = {} ({sd:.2}, {df} df) as proxy", a.sigma),
+        });
         for s in std::iter::once(&sa).chain(sb.as_ref()) {
             if let Some((dsd, k)) = s.draws {
                 components.push(Component { variance: dsd * dsd / k as f64, df: (k - 1) as f64 });

@@ -78,7 +78,7 @@ pub fn claims(file: &ClaimsFile, results: &BTreeMap<String, AnyResult>) -> Vec<C
                 None => "–".into(),
             };
             let estimate = match result {
-                Some(AnyResult::Vision(r)) => vision_estimate(c, r, e1),
+                Some(AnyResult::Vision(r)) => vision_estimate(c, r, c.proxy.as_ref().map_or(e1, |p| results.get(p).and_then(AnyResult::as_vision))),
                 Some(AnyResult::Robot(r)) => robot_estimate(c, r),
                 _ => None,
             };
@@ -298,7 +298,7 @@ mod tests {
         // The shipped beyond-the-paper claims, on constructed Exp 6 results: a clear advantage of
         // the training-free seam (reproduced), none at all (not reproduced: within the margin).
         let file = ClaimsFile::builtin();
-        assert!(file.claim.iter().filter(|c| c.beyond).all(|c| c.experiment == "exp6" || c.experiment == "exp7"));
+        assert!(file.claim.iter().filter(|c| c.beyond).all(|c| c.experiment == "exp6" || c.experiment.starts_with("exp7")));
         let beyond: Vec<ClaimSpec> = file.claim.iter().filter(|c| c.beyond && c.experiment == "exp6").cloned().collect();
         assert!(beyond.len() >= 8);
         let exp6 = |gap: f64| {
@@ -421,6 +421,27 @@ mod tests {
     }
 
     #[test]
+    fn a_one_seed_attack_claim_takes_the_five_seed_attacks_spread_as_its_proxy() {
+        // exp7_controls at seed 42: conservation 10.0 vs LayerNorm 14.0 under PGD at σ = 0.05.
+        let pgd = |c: &str, seed: u64, v: f64| ResultRow { noise: "pgd".into(), ..row(c, seed, 0.05, v) };
+        let gauss = |c: &str, seed: u64, v: f64| ResultRow { noise: "gaussian".into(), ..row(c, seed, 0.05, v) };
+        let controls = exp("exp7_controls", vec![pgd("conservation", 42, 10.0), pgd("layernorm", 42, 14.0)]);
+        // exp7: PGD's seed sd is 1.00 for each condition (offsets ±1.2649, ±0.6325, 0: squares sum
+        // to 4 over 4 df); the Gaussian cells' spread (sd 10) must not enter.
+        let mut rows = vec![];
+        for (seed, d) in [(1, -1.2649), (2, -0.6325), (3, 0.0), (4, 0.6325), (5, 1.2649)] {
+            for c in ["baseline", "conservation"] {
+                rows.extend([pgd(c, seed, 10.0 + d), gauss(c, seed, 80.0 + 10.0 * d)]);
+            }
+        }
+        let results: BTreeMap<_, _> = [controls, exp("exp7", rows)].into();
+        let c = find(&claims(&ClaimsFile::builtin(), &results), "Exp 7 on the controls: L2 PGD at the seam, ε = 0.05‖x‖").clone();
+        assert!(c.method.starts_with("ours: n = 1 seed; exp7's seed sd at σ = 0.05 for pgd (1.00, 8 df) as proxy"), "{}", c.method);
+        // −4.0 ± t(0.975, 8)·√2·1.00 = −4.0 ± 3.26: below zero, so the positive claim is not reproduced.
+        assert_eq!((c.ours.as_str(), c.verdict), ("-4.0 pp [-7.3, -0.7]", Verdict::NotReproduced), "{c:?}");
+    }
+
+    #[test]
     fn a_robot_gap_with_90_trials_per_cell() {
         // +8.9 pp (85 vs 77 of 90) against the paper's −4.4 (73 vs 77 of 90) on Gaussian noise.
         let cell = |seam: &str, s: u64| RobotCell {
@@ -452,6 +473,7 @@ mod tests {
             variant: false,
             margin: (says == PaperSays::NoEffect).then_some(5.0),
             margin_reason: (says == PaperSays::NoEffect).then(|| "test".into()),
+            proxy: None,
         };
         let results: BTreeMap<_, _> = [("exp5".to_string(), AnyResult::Robot(r))].into();
         let judged = |says| claims(&ClaimsFile { rule: RULE, claim: vec![spec(says)] }, &results).remove(0);

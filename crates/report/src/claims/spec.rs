@@ -130,6 +130,10 @@ pub struct ClaimSpec {
     pub margin: Option<f64>,
     /// Why the margin is what it is, one line (required with `margin`).
     pub margin_reason: Option<String>,
+    /// The experiment whose pooled seed SD at the claim's σ (and noise, where `a` names one)
+    /// stands in where a side has one seed; Exp 1 unless said (a one-seed attack claim takes the
+    /// five-seed attack's spread, not Gaussian noise's).
+    pub proxy: Option<String>,
 }
 
 /// The claims file.

@@ -460,6 +460,10 @@ mod tests {
         for preset in [Preset::Smoke, Preset::Quick, Preset::Paper] {
             let keys = |id: &str| spec(id).resolve(preset, "fp").unwrap().models.iter().map(|m| m.config.key()).collect::<Vec<_>>();
             assert_eq!(keys("exp7"), keys("exp1"), "exp7 trains nothing at {preset:?}: its models are exp1's");
+            // The controls' seed-42 models, in the controls' order (seed-major there, one seed here).
+            let controls: Vec<_> =
+                spec("controls").resolve(preset, "fp").unwrap().models.iter().filter(|m| m.config.seed == 42).map(|m| m.config.key()).collect();
+            assert_eq!(keys("exp7_controls"), controls, "exp7_controls trains nothing at {preset:?}: its models are the controls' seed-42 ones");
         }
         let exp7 = ecnp_core::registry::find("exp7").unwrap().builtin.unwrap();
         for (what, text) in [

@@ -52,6 +52,22 @@ fn score(metric: Metric, outputs: &Tensor, labels: &Tensor) -> f64 {
     }
 }
 
+/// The attack of `cell` on one batch of seam signals `x` with labels `y`: L2 PGD
+/// ([`crate::attack::pgd_on`], the budget `σ·‖x‖` per sample over the flattened signal) through
+/// `guard` and the downstream module, or for `pgd_transfer` through the downstream module alone
+/// (crafted without the guard, then scored with it).
+///
+/// # Shapes
+/// `x`: `[N, …]`, `y`: `[N]` → `[N, …]`
+fn attack(pair: &ScriptedPair, guard: SeamGuard, cell: &Cell, x: &Tensor, y: &Tensor, seed: u64) -> Result<Tensor, VisionError> {
+    let shape = x.size();
+    let surrogate = if cell.noise == ecnp_core::NoiseKind::PgdTransfer { SeamGuard::Off } else { guard };
+    let cfg = crate::attack::PgdConfig { seed, ..crate::attack::PgdConfig::for_kind(cell.noise) };
+    let flat = x.flatten(1, -1);
+    let adv = tch::with_grad(|| crate::attack::pgd_on(&flat, y, cell.sigma, &cfg, &mut |s| pair.downstream(&surrogate.apply(&s.view(shape.as_slice())))))?;
+    Ok(adv.view(shape.as_slice()))
+}
+
 /// Sweep `spec` over the seam of `pair` on `data`. The conservation guard's budget comes from
 /// `calibration` when given, else is measured on the clean upstream outputs of `data`.
 pub fn sweep(
@@ -108,7 +124,17 @@ pub fn sweep(
         let _g = tch::no_grad_guard();
         let mut measure = |cell: &Cell| -> Result<f64, VisionError> {
             let scale = [rms];
-            let mut inj = Injector::new(cell, cell.snr_matched.then_some(scale.as_slice()), derive_seed(spec.seed, &cell.label(&spec.name)))?;
+            let cell_seed = derive_seed(spec.seed, &cell.label(&spec.name));
+            if cell.noise.is_attack() && cell.sigma > 0.0 {
+                let mut sum = 0.0;
+                for (i, (x, y)) in batches.iter().enumerate() {
+                    let adv = attack(pair, guard, cell, x, y, derive_seed(cell_seed, &format!("batch {i}")))?;
+                    sum += score(spec.metric, &pair.downstream(&guard.apply(&adv))?, y);
+                }
+                passes += n;
+                return Ok(value(sum));
+            }
+            let mut inj = Injector::new(cell, cell.snr_matched.then_some(scale.as_slice()), cell_seed)?;
             let mut sum = 0.0;
             for (x, y) in &batches {
                 let x = inj.inject(0, x)?.unwrap_or_else(|| x.shallow_clone());
@@ -242,8 +268,13 @@ mod tests {
         assert!(SweepSpec { sigmas: vec![0.1, 0.5], ..spec.clone() }.check().is_ok());
         assert!(SweepSpec { sigmas: vec![0.1], name: "Bad Name".into(), ..spec.clone() }.check().is_err());
         assert!(SweepSpec { sigmas: vec![0.1], guards: vec![], ..spec.clone() }.check().is_err());
-        let attack = SweepSpec { sigmas: vec![0.1], noise: vec![NoiseKind::Gaussian, NoiseKind::Pgd], ..spec }.check().unwrap_err().to_string();
-        assert!(attack.starts_with("--noise: pgd is an attack: seam eval does not run attacks"), "{attack}");
+        // Attacks run at raw σ on a classifier; the other two asks are refused by flag.
+        let attack = SweepSpec { sigmas: vec![0.1], noise: vec![NoiseKind::Gaussian, NoiseKind::Pgd], ..spec.clone() };
+        assert!(attack.check().is_ok());
+        let snr = SweepSpec { snr_matched: vec![false, true], ..attack.clone() }.check().unwrap_err().to_string();
+        assert!(snr.starts_with("--scales: pgd is an attack of budget σ·‖x‖ per sample"), "{snr}");
+        let mse = SweepSpec { metric: Metric::Mse, ..attack }.check().unwrap_err().to_string();
+        assert!(mse.starts_with("--noise: pgd is an attack on a classifier's loss: it needs --metric accuracy"), "{mse}");
         assert_eq!(GuardKind::Conservation.guard(&c), SeamGuard::Conservation { e0: 5.0 });
     }
 
@@ -313,6 +344,95 @@ mod tests {
         // Targets of another shape than the outputs are refused before anything runs.
         let wrong = SeamData { labels: Tensor::zeros([2000, 3], (Kind::Float, Device::Cpu)), inputs: data.inputs.shallow_clone(), origin: "wrong".into() };
         assert!(sweep(&pair, &wrong, None, &spec, Device::Cpu, 1).err().unwrap().to_string().contains("--metric mse needs the targets' shape [2, 3]"));
+    }
+
+    /// A traced identity upstream and a traced linear downstream `x·Wᵀ + b`, in a folder.
+    fn linear_pair(w: &Tensor, b: &Tensor) -> (tempfile::TempDir, ScriptedPair) {
+        let dir = tempfile::tempdir().unwrap();
+        let probe = Tensor::zeros([2, w.size()[1]], (Kind::Float, Device::Cpu));
+        let up = CModule::create_by_tracing("up", "forward", &[probe.shallow_clone()], &mut |t: &[Tensor]| vec![&t[0] * 1.0]).unwrap();
+        let (w, b) = (w.shallow_clone(), b.shallow_clone());
+        let down = CModule::create_by_tracing("down", "forward", &[probe], &mut |t: &[Tensor]| vec![t[0].matmul(&w.tr()) + &b]).unwrap();
+        let (pu, pd) = (dir.path().join("up.pt"), dir.path().join("down.pt"));
+        up.save(&pu).unwrap();
+        down.save(&pd).unwrap();
+        let pair = ScriptedPair::load(&pu, &pd, Device::Cpu).unwrap();
+        (dir, pair)
+    }
+
+    fn attack_spec(noise: Vec<NoiseKind>, sigmas: Vec<f64>, guards: Vec<GuardKind>) -> SweepSpec {
+        SweepSpec { name: "attack".into(), noise, sigmas, guards, snr_matched: vec![false], metric: Metric::Accuracy, batch: 250, seed: 5 }
+    }
+
+    #[test]
+    fn pgd_through_a_linear_downstream_finds_the_analytic_optimum() {
+        // Two classes and a linear downstream: the smallest perturbation that flips sample i is
+        // |z_y − z_o| / ‖w_y − w_o‖ along w_o − w_y, so a budget σ‖x_i‖ fools exactly the samples
+        // closer than that. The labels are the clean predictions (clean accuracy 100 %).
+        let _rng = crate::model::init::seed_global_generator(21);
+        let (w, b) = (Tensor::randn([2, 8], (Kind::Float, Device::Cpu)), Tensor::randn([2], (Kind::Float, Device::Cpu)));
+        let (_dir, pair) = linear_pair(&w, &b);
+        let inputs = Tensor::randn([1000, 8], (Kind::Float, Device::Cpu));
+        let z = inputs.matmul(&w.tr()) + &b;
+        let labels = z.argmax(1, false);
+        let distance: Vec<f64> = Vec::try_from((z.select(1, 0) - z.select(1, 1)).abs() / (w.get(0) - w.get(1)).norm()).unwrap();
+        let norm: Vec<f64> = Vec::try_from(inputs.square().sum_dim_intlist([1i64].as_slice(), false, Kind::Float).sqrt()).unwrap();
+        let data = SeamData { inputs, labels, origin: "linear".into() };
+        let sigmas = vec![0.05, 0.2, 0.5];
+        let spec = attack_spec(vec![NoiseKind::Pgd, NoiseKind::PgdMargin, NoiseKind::PgdTransfer], sigmas.clone(), vec![GuardKind::Off]);
+        let out = sweep(&pair, &data, None, &spec, Device::Cpu, 1).unwrap();
+        // Correct samples if the attack reached a fraction `reach` of every optimal perturbation.
+        let correct_at = |sigma: f64, reach: f64| distance.iter().zip(&norm).filter(|(d, n)| **d > reach * sigma * **n).count() as f64;
+        for &sigma in &sigmas {
+            // No perturbation within the budget can flip a sample farther away than it, so the
+            // optimum is a hard floor. Madry's step (2.5·ε/steps along the normalised gradient)
+            // turns the iterate towards the optimal direction by a fixed total angle once it is on
+            // the sphere (tan(θ/2) shrinks by e^(−2.5) over the run: from 90°, cos θ = 0.987), so
+            // 20 steps reach at least 95 % of the optimum on every sample.
+            for row in out.result.rows.iter().filter(|r| r.sigma == sigma) {
+                let hits = row.accuracy * 10.0;
+                let (floor, ceiling) = (correct_at(sigma, 1.0), correct_at(sigma, 0.95));
+                assert!(hits >= floor && hits <= ceiling, "σ {sigma} {}: {hits} correct; the optimum leaves {floor}, 95 % of it {ceiling}", row.noise);
+            }
+        }
+        assert!(out.result.rows.iter().any(|r| r.sigma == 0.5 && r.accuracy < 60.0), "a budget of half the norm flips many samples");
+    }
+
+    #[test]
+    fn pgd_through_the_guard_is_no_weaker_than_random_noise_of_its_energy_and_stays_in_budget() {
+        // Three classes, so the optimum is no longer one direction; whatever the guard, no attack
+        // can fool a sample farther than its budget from every other class (a lower bound on the
+        // accuracy), and the attack must do at least as well as a random draw of the same norm.
+        let _rng = crate::model::init::seed_global_generator(22);
+        let (w, b) = (Tensor::randn([3, 8], (Kind::Float, Device::Cpu)), Tensor::randn([3], (Kind::Float, Device::Cpu)) * 0.1);
+        let (_dir, pair) = linear_pair(&w, &b);
+        let inputs = Tensor::randn([1000, 8], (Kind::Float, Device::Cpu));
+        let z = inputs.matmul(&w.tr()) + &b;
+        let labels = z.argmax(1, false);
+        // Per sample, the distance to the nearest other class's half-space, against its budget.
+        let zy = z.gather(1, &labels.unsqueeze(1), false);
+        let gaps = (&zy - &z) / (w.unsqueeze(0) - w.index_select(0, &labels).unsqueeze(1)).norm_scalaropt_dim(2, [2i64].as_slice(), false).clamp_min(1e-12);
+        let nearest = gaps.scatter_value(1, &labels.unsqueeze(1), f64::INFINITY).amin([1i64].as_slice(), false);
+        let budget = inputs.square().sum_dim_intlist([1i64].as_slice(), false, Kind::Float).sqrt() * 0.3;
+        let out_of_reach = |reach: f64| 100.0 * nearest.gt_tensor(&(&budget * reach)).to_kind(Kind::Double).mean(Kind::Double).double_value(&[]);
+        let data = SeamData { inputs, labels, origin: "linear".into() };
+        let kinds = vec![NoiseKind::GaussianEnergy, NoiseKind::Pgd, NoiseKind::PgdDirection, NoiseKind::PgdTransfer];
+        let spec = attack_spec(kinds, vec![0.3], vec![GuardKind::Off, GuardKind::Conservation, GuardKind::Layernorm]);
+        let out = sweep(&pair, &data, None, &spec, Device::Cpu, 1).unwrap();
+        let at = |guard: &str, noise: &str| out.result.rows.iter().find(|r| r.condition == guard && r.noise == noise && r.sigma == 0.3).unwrap().accuracy;
+        for guard in ["off", "conservation", "layernorm"] {
+            let random = at(guard, "gaussian_energy");
+            for noise in ["pgd", "pgd_direction"] {
+                assert!(at(guard, noise) <= random, "{guard} {noise}: {} vs random {random}", at(guard, noise));
+            }
+        }
+        // The optimum is a floor; with several classes PGD may also settle towards a farther one,
+        // so the ceiling is looser than with two (90 % of the optimal reach).
+        let (pgd, floor, ceiling) = (at("off", "pgd"), out_of_reach(1.0), out_of_reach(0.9));
+        assert!(pgd >= floor && pgd <= ceiling, "off: {pgd} correct; the optimum leaves {floor}, 90 % of it {ceiling}");
+        // Without a guard the transfer attack is the white-box one but for its random starts (each
+        // cell seeds its own): they differ only on samples near the edge of their reach.
+        assert!((at("off", "pgd_transfer") - pgd).abs() <= 1.0, "off: transfer {} vs white-box {pgd}", at("off", "pgd_transfer"));
     }
 
     #[test]

@@ -86,12 +86,17 @@ impl SweepSpec {
             return Err(VisionError::Config("--noise, --guards and --scales each need at least one value".into()));
         }
         if let Some(k) = self.noise.iter().find(|k| k.is_attack()) {
-            return Err(VisionError::Flag {
-                flag: "--noise",
-                why: format!(
-                    "{k} is an attack: seam eval does not run attacks through TorchScript modules yet (`ecnp reproduce exp7` runs them on this project's models)"
-                ),
-            });
+            // An attack's budget is already relative to each sample's norm, and it ascends a
+            // classifier's loss: there is no second scale and no regression loss to attack.
+            if self.snr_matched.contains(&true) {
+                return Err(VisionError::Flag {
+                    flag: "--scales",
+                    why: format!("{k} is an attack of budget σ·‖x‖ per sample, already relative to the signal: use --scales raw"),
+                });
+            }
+            if self.metric != Metric::Accuracy {
+                return Err(VisionError::Flag { flag: "--noise", why: format!("{k} is an attack on a classifier's loss: it needs --metric accuracy") });
+            }
         }
         for kind in &self.noise {
             for sigma in &self.sigmas {
