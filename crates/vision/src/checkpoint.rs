@@ -131,8 +131,7 @@ pub fn save(run: &RunDir, vs: &nn::VarStore, meta: &ModelMeta) -> Result<PathBuf
 pub fn load_meta(run: &RunDir, key: &str) -> Result<ModelMeta, VisionError> {
     let path = run.model(key).join(META);
     let bytes = std::fs::read(&path).map_err(VisionError::io(&path))?;
-    serde_json::from_slice(&bytes)
-        .map_err(|e| VisionError::Config(format!("{}: unreadable model metadata ({e}); delete the folder to retrain", path.display())))
+    serde_json::from_slice(&bytes).map_err(|e| VisionError::ModelFile { why: format!("unreadable model metadata ({e}); delete the folder to retrain"), path })
 }
 
 /// Load a model's weights into a freshly built network.
@@ -142,10 +141,9 @@ pub fn load(run: &RunDir, key: &str, device: Device) -> Result<(ModelMeta, nn::V
     if let Some(expected) = &meta.weights_sha256 {
         let found = sha256(&weights)?;
         if &found != expected {
-            return Err(VisionError::Config(format!(
-                "{}: SHA-256 {found} does not match the {expected} recorded when it was saved; the weights changed on disk, delete the folder to retrain",
-                weights.display()
-            )));
+            let why =
+                format!("SHA-256 {found} does not match the {expected} recorded when it was saved; the weights changed on disk, delete the folder to retrain");
+            return Err(VisionError::ModelFile { path: weights, why });
         }
     }
     let mut vs = nn::VarStore::new(device);

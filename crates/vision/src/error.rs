@@ -112,9 +112,84 @@ pub enum VisionError {
         /// Why it stays, and what to do.
         why: String,
     },
-    /// A bad setting.
-    #[error("{0}")]
-    Config(String),
+    /// A training configuration a run cannot proceed with (`why` names the setting).
+    #[error("{why}")]
+    TrainSetting {
+        /// The setting and what is wrong with it.
+        why: String,
+    },
+    /// The training loss stopped being finite.
+    #[error("training loss became {loss} at epoch {epoch} step {step} ({arch}, {condition}); lower the learning rate or enable gradient clipping")]
+    Diverged {
+        /// The loss.
+        loss: f64,
+        /// The epoch, from 1.
+        epoch: usize,
+        /// The step within it, from 1.
+        step: usize,
+        /// The architecture, described.
+        arch: String,
+        /// The condition's name.
+        condition: String,
+    },
+    /// A snapshot, its weights or its optimizer state that does not fit the run resuming from it.
+    #[error("{part}: {why}")]
+    Snapshot {
+        /// Which part: `snapshot`, `weights` or `optimizer state`.
+        part: &'static str,
+        /// What does not fit.
+        why: String,
+    },
+    /// The weights of the model a run starts from do not fit it.
+    #[error("starting from model {parent:?}: {source}")]
+    StartFrom {
+        /// The model started from.
+        parent: String,
+        /// What does not fit.
+        #[source]
+        source: Box<VisionError>,
+    },
+    /// A model starts from one that is not trained in the run folder.
+    #[error("model {key} starts from model {parent}, which is not trained under {}: train it first", out.display())]
+    ParentMissing {
+        /// The model to train.
+        key: String,
+        /// The model it starts from.
+        parent: String,
+        /// The run folder.
+        out: PathBuf,
+    },
+    /// A file of a model folder that is unreadable or changed since it was written.
+    #[error("{}: {why}", path.display())]
+    ModelFile {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong, and what to do.
+        why: String,
+    },
+    /// A user's input to `seam eval` (a TorchScript module, a safetensors file, a calibration, or
+    /// the data) that does not fit.
+    #[error("{file}: {why}")]
+    SeamInput {
+        /// The file or data named.
+        file: String,
+        /// What does not fit, and what to do.
+        why: String,
+    },
+    /// A seam calibration that cannot be measured or used.
+    #[error("seam calibration {why}")]
+    Calibration {
+        /// What is wrong.
+        why: String,
+    },
+    /// An evaluation cell that cannot be computed as asked.
+    #[error("cell {cell}: {why}")]
+    Cell {
+        /// The cell's label.
+        cell: String,
+        /// Why not.
+        why: String,
+    },
 }
 
 impl VisionError {

@@ -127,7 +127,7 @@ impl Injector {
     /// each boundary as `scale`, a raw one None.
     pub fn new(cell: &Cell, scale: Option<&[f64]>, seed: u64) -> Result<Injector, VisionError> {
         if cell.snr_matched != scale.is_some() {
-            return Err(VisionError::Config(format!("cell {}: an SNR-matched cell needs the boundary RMS, a raw one none", cell.label(""))));
+            return Err(VisionError::Cell { cell: cell.label(""), why: "an SNR-matched cell needs the boundary RMS, a raw one none".into() });
         }
         Ok(Injector {
             noise: Noise::new(cell.noise, cell.sigma)?,
@@ -197,7 +197,7 @@ fn attacked_accuracy(
 ) -> Result<f64, VisionError> {
     use crate::attack::{PgdConfig, pgd, pgd_transfer};
     if cell.boundaries != Boundaries::First || cell.snr_matched || snr_scale.is_some() {
-        return Err(VisionError::Config(format!("cell {}: an attack acts at boundary 0 at raw σ only", cell.label(""))));
+        return Err(VisionError::Cell { cell: cell.label(""), why: "an attack acts at boundary 0 at raw σ only".into() });
     }
     let craft = if cell.noise == NoiseKind::PgdTransfer { pgd_transfer } else { pgd };
     let (mut hits, mut n) = (0i64, 0i64);

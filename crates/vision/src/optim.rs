@@ -124,7 +124,7 @@ impl Adam {
     /// extra or of another shape is an error naming it.
     pub fn load_state(&mut self, state: Vec<(String, Tensor)>) -> Result<(), VisionError> {
         let mut state: BTreeMap<String, Tensor> = state.into_iter().collect();
-        let bad = |m: String| Err(VisionError::Config(format!("optimizer state: {m}")));
+        let bad = |why: String| Err(VisionError::Snapshot { part: "optimizer state", why });
         let Some(step) = state.remove(STEP) else { return bad(format!("no {STEP}")) };
         if step.size() != [1] || step.kind() != Kind::Int64 {
             return bad(format!("{STEP} is not one integer"));

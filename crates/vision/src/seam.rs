@@ -54,15 +54,15 @@ impl Calibration {
     pub fn measure(outputs: &Tensor) -> Result<Calibration, VisionError> {
         let n = outputs.size().first().copied().unwrap_or(0);
         if n < 1 {
-            return Err(VisionError::Config("seam calibration needs at least one upstream output".into()));
+            return Err(VisionError::Calibration { why: "needs at least one upstream output".into() });
         }
         let e = tch::no_grad(|| ops::energy(outputs).to_kind(Kind::Double));
         let mean_energy = e.mean(Kind::Double).double_value(&[]);
         let energy_std = e.std(false).double_value(&[]);
         if !(mean_energy.is_finite() && energy_std.is_finite()) || mean_energy <= 0.0 {
-            return Err(VisionError::Config(format!(
-                "seam calibration: the upstream outputs' mean energy is {mean_energy} (std {energy_std}); it must be finite and > 0"
-            )));
+            return Err(VisionError::Calibration {
+                why: format!("needs the upstream outputs' mean energy finite and > 0, got {mean_energy} (std {energy_std})"),
+            });
         }
         Ok(Calibration { mean_energy, energy_std, samples: n as usize, slots: ops::slots(outputs) as usize })
     }
@@ -76,10 +76,10 @@ impl Calibration {
     /// Read one written by [`Calibration::save`].
     pub fn load(path: &Path) -> Result<Calibration, VisionError> {
         let bytes = std::fs::read(path).map_err(VisionError::io(path))?;
-        let c: Calibration =
-            serde_json::from_slice(&bytes).map_err(|e| VisionError::Config(format!("{}: not a seam calibration ({e}); calibrate again", path.display())))?;
+        let c: Calibration = serde_json::from_slice(&bytes)
+            .map_err(|e| VisionError::SeamInput { file: path.display().to_string(), why: format!("not a seam calibration ({e}); calibrate again") })?;
         if !(c.mean_energy.is_finite() && c.mean_energy > 0.0) {
-            return Err(VisionError::Config(format!("{}: mean_energy {} must be finite and > 0", path.display(), c.mean_energy)));
+            return Err(VisionError::SeamInput { file: path.display().to_string(), why: format!("mean_energy {} must be finite and > 0", c.mean_energy) });
         }
         Ok(c)
     }
@@ -123,7 +123,7 @@ impl SeamGuard {
     /// error for a calibration that did not keep its slots.
     pub fn calibrated_density(calibration: &Calibration) -> Result<SeamGuard, VisionError> {
         if calibration.slots == 0 {
-            return Err(VisionError::Config("this seam calibration predates per-slot densities: calibrate again".into()));
+            return Err(VisionError::Calibration { why: "predates per-slot densities: calibrate again".into() });
         }
         Ok(SeamGuard::Density { rho0: calibration.mean_energy / calibration.slots as f64 })
     }

@@ -282,7 +282,7 @@ impl ExperimentSpec {
                                 data_fingerprint: data_fingerprint.to_string(),
                                 start_from: None,
                             };
-                            config.validate().map_err(|e| VisionError::Config(format!("experiment {}: {e}", self.name)))?;
+                            config.validate().map_err(|e| VisionError::ExperimentFile { origin: format!("experiment {}", self.name), why: e.to_string() })?;
                             models.push(ModelJob { config, depth });
                         }
                     }

@@ -224,7 +224,7 @@ pub(crate) fn changed_signals(
             SeamChange::Finetune => tuned.shallow_clone(),
             SeamChange::Gaussian => {
                 let sigma = if cell.snr_matched { cell.level * rms } else { cell.level };
-                let noise = Noise::new(NoiseKind::Gaussian, sigma).map_err(|e| VisionError::Config(e.to_string()))?;
+                let noise = Noise::new(NoiseKind::Gaussian, sigma)?;
                 let mut rng = ecnp_core::rng::seeded(derive_seed(s.seed, &format!("{}/{ukey}/{}", r.spec.name, cell.label())));
                 crate::noise::apply(clean, &noise, None, &mut rng)?
             }

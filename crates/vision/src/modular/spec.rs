@@ -324,7 +324,7 @@ impl ModularSpec {
                 downstream.push((seam, config));
             }
             for c in std::iter::once(&upstream).chain(std::iter::once(&finetuned)).chain(downstream.iter().map(|(_, c)| c)) {
-                c.validate().map_err(|e| VisionError::Config(format!("experiment {}: {e}", self.name)))?;
+                c.validate().map_err(|e| VisionError::ExperimentFile { origin: format!("experiment {}", self.name), why: e.to_string() })?;
             }
             let job = |config: TrainConfig, depth| ModelJob { config, depth: Some(depth) };
             seeds.push(SeedModels {

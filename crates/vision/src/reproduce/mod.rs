@@ -96,10 +96,7 @@ pub fn ensure_model_on(
         (None, None) => train::Start::Init,
         (None, Some(parent)) => {
             if !checkpoint::exists(&ctx.out, parent) {
-                return Err(VisionError::Config(format!(
-                    "model {key} starts from model {parent}, which is not trained under {}: train it first",
-                    ctx.out.root().display()
-                )));
+                return Err(VisionError::ParentMissing { key: key.to_string(), parent: parent.clone(), out: ctx.out.root().to_path_buf() });
             }
             let (_meta, vs, _net) = checkpoint::load(&ctx.out, parent, ctx.device)?;
             train::Start::Weights(vs.variables().into_iter().map(|(k, v)| (k, v.detach().copy())).collect())

@@ -19,7 +19,9 @@ pub const THEORY_SIGMAS: [f64; 5] = [0.1, 0.2, 0.5, 1.0, 2.0];
 /// trained under `ctx.out` are left out, and the log says which experiment to run to include them.
 /// Writes `results/theory.json`.
 pub fn run_theory(ctx: &mut Context<'_>, sources: &[Resolved]) -> Result<TheoryResult, VisionError> {
-    let first = sources.first().ok_or_else(|| VisionError::Config("the theory needs at least one source experiment".into()))?;
+    let first = sources
+        .first()
+        .ok_or_else(|| VisionError::ExperimentFile { origin: "experiment theory".into(), why: "needs at least one source experiment".into() })?;
     let test_split = subset(&ctx.data.test, first.test_per_class);
     let (tx, ty) = ctx.tensors(&test_split);
     let mut seen = std::collections::BTreeSet::new();

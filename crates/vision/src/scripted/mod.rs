@@ -80,7 +80,7 @@ pub fn sweep(
 ) -> Result<SweepOutcome, VisionError> {
     spec.check()?;
     if data.is_empty() {
-        return Err(VisionError::Config(format!("{}: no samples", data.origin)));
+        return Err(VisionError::SeamInput { file: data.origin.clone(), why: "no samples".into() });
     }
     let inputs = data.inputs.to_device(device);
     let labels = data.labels.to_device(device);
@@ -89,11 +89,10 @@ pub fn sweep(
     let n_probe = data.len().min(2);
     let seam = tch::no_grad(|| pair.upstream(&inputs.narrow(0, 0, n_probe)))?;
     if seam.dim() < 2 || seam.size()[0] != n_probe {
-        return Err(VisionError::Config(format!(
-            "{}: the upstream module returned shape {:?} for {n_probe} samples; the seam needs [{n_probe}, …] (one signal per sample)",
-            pair.names.0,
-            seam.size()
-        )));
+        return Err(VisionError::SeamInput {
+            file: pair.names.0.clone(),
+            why: format!("the upstream module returned shape {:?} for {n_probe} samples; the seam needs [{n_probe}, …] (one signal per sample)", seam.size()),
+        });
     }
     let probe = tch::no_grad(|| pair.downstream(&seam))?;
     check_downstream(spec.metric, &probe, n_probe, &labels, &pair.names.1, &data.origin)?;

@@ -20,25 +20,25 @@ pub struct SeamData {
 impl SeamData {
     /// Read `inputs` and `labels` from a safetensors file; a missing tensor is named.
     pub fn from_safetensors(path: &Path) -> Result<SeamData, VisionError> {
-        let tensors = Tensor::read_safetensors(path)
-            .map_err(|e| VisionError::Config(format!("{}: not a readable safetensors file ({e}); write it with safetensors' save_file", path.display())))?;
+        let tensors = Tensor::read_safetensors(path).map_err(|e| VisionError::SeamInput {
+            file: path.display().to_string(),
+            why: format!("not a readable safetensors file ({e}); write it with safetensors' save_file"),
+        })?;
         let take = |name: &str| {
             tensors.iter().find(|(n, _)| n == name).map(|(_, t)| t.shallow_clone()).ok_or_else(|| {
                 let names: Vec<&str> = tensors.iter().map(|(n, _)| n.as_str()).collect();
-                VisionError::Config(format!(
-                    "{}: no tensor named {name:?} (it has {names:?}); save the inputs as \"inputs\" and the labels as \"labels\"",
-                    path.display()
-                ))
+                VisionError::SeamInput {
+                    file: path.display().to_string(),
+                    why: format!("no tensor named {name:?} (it has {names:?}); save the inputs as \"inputs\" and the labels as \"labels\""),
+                }
             })
         };
         let (inputs, labels) = (take("inputs")?, take("labels")?);
         if inputs.size().first() != labels.size().first() {
-            return Err(VisionError::Config(format!(
-                "{}: {} inputs but {} labels; they must be one per sample",
-                path.display(),
-                inputs.size().first().unwrap_or(&0),
-                labels.size().first().unwrap_or(&0)
-            )));
+            return Err(VisionError::SeamInput {
+                file: path.display().to_string(),
+                why: format!("{} inputs but {} labels; they must be one per sample", inputs.size().first().unwrap_or(&0), labels.size().first().unwrap_or(&0)),
+            });
         }
         Ok(SeamData { inputs: inputs.to_kind(Kind::Float), labels, origin: path.display().to_string() })
     }
@@ -68,10 +68,10 @@ impl ScriptedPair {
         let load = |p: &Path, which: &str| {
             let mut m = CModule::load_on_device(p, device).map_err(|e| {
                 let first = e.to_string().lines().next().unwrap_or_default().to_string();
-                VisionError::Config(format!(
-                    "{}: the {which} module is not a TorchScript file ({first}); save it with torch.jit.script(module).save(path) or torch.jit.trace",
-                    p.display()
-                ))
+                VisionError::SeamInput {
+                    file: p.display().to_string(),
+                    why: format!("the {which} module is not a TorchScript file ({first}); save it with torch.jit.script(module).save(path) or torch.jit.trace"),
+                }
             })?;
             m.set_eval();
             Ok::<_, VisionError>(m)
@@ -93,7 +93,7 @@ impl ScriptedPair {
     fn misfit(&self, which: &str, what: &str, x: &Tensor, e: tch::TchError) -> VisionError {
         let file = if which == "upstream" { &self.names.0 } else { &self.names.1 };
         let first = e.to_string().lines().find(|l| !l.trim().is_empty()).unwrap_or_default().trim().to_string();
-        VisionError::Config(format!("{file}: the {which} module does not take {what} of shape {:?} ({first})", x.size()))
+        VisionError::SeamInput { file: file.clone(), why: format!("the {which} module does not take {what} of shape {:?} ({first})", x.size()) }
     }
 
     /// The upstream module's outputs on every input, in batches of `batch`, computed once.
@@ -113,11 +113,14 @@ impl ScriptedPair {
 pub(crate) fn check_downstream(metric: Metric, out: &Tensor, n: i64, labels: &Tensor, module: &str, origin: &str) -> Result<(), VisionError> {
     let shape = out.size();
     let misfit = |expected: String| {
-        Err(VisionError::Config(format!(
-            "{module}: the downstream module returned shape {shape:?} for {n} sample{}; --metric {} needs {expected}",
-            if n == 1 { "" } else { "s" },
-            metric.name()
-        )))
+        Err(VisionError::SeamInput {
+            file: module.to_string(),
+            why: format!(
+                "the downstream module returned shape {shape:?} for {n} sample{}; --metric {} needs {expected}",
+                if n == 1 { "" } else { "s" },
+                metric.name()
+            ),
+        })
     };
     let bad = |why: String| Err(VisionError::ExperimentFile { origin: origin.to_string(), why });
     match metric {

@@ -78,12 +78,12 @@ impl SweepSpec {
     /// Check everything a sweep needs before anything is loaded: a valid name, a batch, at least
     /// one noise kind, guard and scale, and every σ valid for every kind.
     pub fn check(&self) -> Result<(), VisionError> {
-        ecnp_core::io::check_name("--name", &self.name).map_err(|e| VisionError::Config(e.to_string()))?;
+        ecnp_core::io::check_name("--name", &self.name)?;
         if self.batch < 1 {
             return Err(VisionError::Flag { flag: "--batch", why: format!("must be at least 1, got {}", self.batch) });
         }
         if self.noise.is_empty() || self.guards.is_empty() || self.snr_matched.is_empty() {
-            return Err(VisionError::Config("--noise, --guards and --scales each need at least one value".into()));
+            return Err(VisionError::Flag { flag: "--noise, --guards, --scales", why: "each needs at least one value".into() });
         }
         if let Some(k) = self.noise.iter().find(|k| k.is_attack()) {
             // An attack's budget is already relative to each sample's norm, and it ascends a

@@ -81,7 +81,7 @@ impl TrainConfig {
 
     /// Check the settings a run cannot proceed without.
     pub fn validate(&self) -> Result<(), VisionError> {
-        let bad = |m: String| Err(VisionError::Config(m));
+        let bad = |why: String| Err(VisionError::TrainSetting { why });
         if self.epochs == 0 {
             return bad("epochs must be at least 1".into());
         }

@@ -165,7 +165,8 @@ pub fn train(
     let resume = match start {
         Start::Init => None,
         Start::Weights(w) => {
-            load_weights(&vs, w).map_err(|e| VisionError::Config(format!("starting from model {:?}: {e}", config.start_from.as_deref().unwrap_or("?"))))?;
+            load_weights(&vs, w)
+                .map_err(|e| VisionError::StartFrom { parent: config.start_from.clone().unwrap_or_else(|| "?".into()), source: Box::new(e) })?;
             None
         }
         Start::Resume(s) => Some(s),
@@ -180,17 +181,15 @@ pub fn train(
     let mut seconds_before = 0.0;
     if let Some(s) = resume {
         if s.epochs.len() >= config.epochs {
-            return Err(VisionError::Config(format!("a snapshot after {} epochs cannot resume a run of {}", s.epochs.len(), config.epochs)));
+            let why = format!("after {} epochs it cannot resume a run of {}", s.epochs.len(), config.epochs);
+            return Err(VisionError::Snapshot { part: "snapshot", why });
         }
         load_weights(&vs, s.weights)?;
         opt.load_state(s.adam)?;
         if opt.steps() != (s.epochs.len() * steps) as i64 {
-            return Err(VisionError::Config(format!(
-                "the snapshot's optimizer took {} steps, {} epochs of {steps} take {}: it is of another run",
-                opt.steps(),
-                s.epochs.len(),
-                s.epochs.len() * steps
-            )));
+            let why =
+                format!("its optimizer took {} steps, {} epochs of {steps} take {}: it is of another run", opt.steps(), s.epochs.len(), s.epochs.len() * steps);
+            return Err(VisionError::Snapshot { part: "snapshot", why });
         }
         aug_rng.set_word_pos(s.augment_position);
         records = s.epochs;
@@ -217,14 +216,13 @@ pub fn train(
             let (l, logits) = loss(net.as_ref(), &config.condition, &x, &y)?;
             let lv = l.double_value(&[]);
             if !lv.is_finite() {
-                return Err(VisionError::Config(format!(
-                    "training loss became {lv} at epoch {} step {} ({}, {}); lower the learning rate or \
-                     enable gradient clipping",
-                    epoch + 1,
-                    step + 1,
-                    config.arch.describe(),
-                    config.condition.name()
-                )));
+                return Err(VisionError::Diverged {
+                    loss: lv,
+                    epoch: epoch + 1,
+                    step: step + 1,
+                    arch: config.arch.describe(),
+                    condition: config.condition.name().into(),
+                });
             }
             opt.zero_grad();
             l.backward();
@@ -261,7 +259,7 @@ pub fn train(
 /// that is not.
 fn load_weights(vs: &nn::VarStore, weights: Vec<(String, Tensor)>) -> Result<(), VisionError> {
     let vars = vs.variables();
-    let bad = |m: String| Err(VisionError::Config(format!("weights: {m}")));
+    let bad = |why: String| Err(VisionError::Snapshot { part: "weights", why });
     if weights.len() != vars.len() {
         return bad(format!("{} tensors for a model of {}", weights.len(), vars.len()));
     }
@@ -390,7 +388,7 @@ mod tests {
         train(&cfg, &data, &data, Device::Cpu, Start::Init, &mut keep).unwrap();
         let short = TrainConfig { epochs: 2, ..cfg.clone() };
         let err = train(&short, &data, &data, Device::Cpu, Start::Resume(keep.1.take().unwrap()), &mut Quiet).err().unwrap().to_string();
-        assert!(err.contains("after 2 epochs cannot resume a run of 2"), "{err}");
+        assert_eq!(err, "snapshot: after 2 epochs it cannot resume a run of 2");
     }
 
     #[test]
