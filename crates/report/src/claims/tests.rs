@@ -1,0 +1,355 @@
+//! The claims' tests: the rule on inputs whose answer is known, the shipped file, the proxies (kept apart so that mod.rs reads top to bottom).
+
+use super::*;
+use crate::fixtures::{result, row};
+use ecnp_core::results::{ResultRow, RobotCell, RobotPaperPoint};
+use ecnp_core::stats::sample_std;
+
+const RULE: Rule = Rule { min_clean_accuracy: 20.0 };
+
+fn find<'a>(claims: &'a [Claim], text: &str) -> &'a Claim {
+    claims.iter().find(|c| c.text.starts_with(text)).unwrap_or_else(|| panic!("no claim {text}"))
+}
+
+fn exp(id: &str, rows: Vec<ResultRow>) -> (String, AnyResult) {
+    let mut r = result(rows);
+    r.experiment = id.into();
+    r.paper = registry_points(id).0;
+    (id.into(), AnyResult::Vision(r))
+}
+
+/// An interval `[lo, hi]` (its df does not enter the rule).
+fn iv(lo: f64, hi: f64) -> Interval {
+    Interval { lo, hi, df: 8.0 }
+}
+
+fn judged(says: PaperSays, ours: f64, o: (f64, f64), paper: Option<f64>, d: Option<(f64, f64)>, margin: Option<f64>) -> Verdict {
+    judge(&Judgement { says, ours, ours_interval: iv(o.0, o.1), paper, difference: d.map(|d| iv(d.0, d.1)), margin })
+}
+
+#[test]
+fn the_rule_on_constructed_intervals() {
+    use PaperSays::*;
+    // A level: the difference's interval (both sides' spread) holds zero, lies below, above.
+    assert_eq!(judged(Level, 76.5, (76.1, 76.8), Some(77.4), Some((-2.16, 0.28)), None), Verdict::Reproduced);
+    assert_eq!(judged(Level, 60.0, (58.0, 62.0), Some(77.4), Some((-19.6, -15.2)), None), Verdict::Weaker);
+    assert_eq!(judged(Level, 91.4, (90.2, 92.6), Some(77.4), Some((12.5, 15.5)), None), Verdict::Stronger);
+    // An effect of the paper's sign, significant: the difference holds zero, lies short, beyond.
+    assert_eq!(judged(Significant, 41.9, (41.2, 42.7), Some(42.3), Some((-2.0, 1.2)), None), Verdict::Reproduced);
+    assert_eq!(judged(Effect, 20.0, (15.0, 25.0), Some(42.3), Some((-28.0, -16.6)), None), Verdict::Weaker);
+    assert_eq!(judged(Effect, 60.0, (55.0, 65.0), Some(42.3), Some((11.0, 24.4)), None), Verdict::Stronger);
+    // A negative effect: "weaker" is nearer zero, i.e. ours − paper above zero.
+    assert_eq!(judged(Effect, -1.5, (-2.5, -0.5), Some(-4.2), Some((1.0, 4.4)), None), Verdict::Weaker);
+    assert_eq!(judged(Effect, -4.1, (-4.9, -3.3), Some(-4.2), Some((-1.7, 1.9)), None), Verdict::Reproduced);
+    // The answer no: significant with the opposite sign; consistent with zero and not with
+    // the paper's value once both spreads count.
+    assert_eq!(judged(Effect, -9.0, (-12.0, -6.0), Some(4.8), Some((-17.0, -10.6)), None), Verdict::NotReproduced);
+    assert_eq!(judged(Effect, -0.4, (-2.4, 1.6), Some(-4.2), Some((1.2, 6.4)), None), Verdict::NotReproduced);
+    // Too few seeds: our interval holds zero and the paper's value.
+    assert_eq!(judged(Effect, 2.0, (-3.0, 7.0), Some(4.8), Some((-8.0, 2.4)), None), Verdict::Underpowered);
+    // Ours rules the paper's value out, but the paper's own spread keeps it possible.
+    assert_eq!(judged(Effect, 0.5, (-1.0, 2.0), Some(4.8), Some((-9.0, -0.4)), None), Verdict::NotReproduced);
+    assert_eq!(judged(Effect, 0.5, (-1.0, 2.0), Some(4.8), Some((-9.0, 1.0)), None), Verdict::Inconclusive);
+    // No effect, margin 2.4: inside, wholly outside, wider than the margin, straddling it.
+    assert_eq!(judged(NoEffect, 0.5, (-1.0, 2.0), None, None, Some(2.4)), Verdict::Reproduced);
+    assert_eq!(judged(NoEffect, 9.0, (6.0, 12.0), None, None, Some(2.4)), Verdict::NotReproduced);
+    assert_eq!(judged(NoEffect, 0.0, (-3.0, 3.0), None, None, Some(2.4)), Verdict::Underpowered);
+    assert_eq!(judged(NoEffect, 1.5, (0.0, 3.0), None, None, Some(2.4)), Verdict::Inconclusive);
+    // The margin is the claim's own: the same interval within a 5 pp margin is reproduced.
+    assert_eq!(judged(NoEffect, 0.0, (-3.0, 3.0), None, None, Some(5.0)), Verdict::Reproduced);
+    // A positive difference in words, margin 2: above zero; below it, or too small to matter;
+    // too wide to tell; straddling.
+    assert_eq!(judged(Positive, 12.0, (4.0, 20.0), None, None, Some(2.0)), Verdict::Reproduced);
+    assert_eq!(judged(Positive, -6.0, (-9.0, -3.0), None, None, Some(2.0)), Verdict::NotReproduced);
+    assert_eq!(judged(Positive, 0.5, (-1.0, 1.5), None, None, Some(2.0)), Verdict::NotReproduced);
+    assert_eq!(judged(Positive, 4.0, (-3.0, 11.0), None, None, Some(2.0)), Verdict::Underpowered);
+    assert_eq!(judged(Positive, 1.0, (-0.5, 2.5), None, None, Some(2.0)), Verdict::Inconclusive);
+}
+
+/// Exp 1 rows at σ = 0.2 (and clean): `values` per seed for `condition`.
+fn exp1_rows(condition: &str, values: &[f64]) -> Vec<ResultRow> {
+    values.iter().enumerate().flat_map(|(i, v)| [row(condition, i as u64 + 1, 0.0, 100.0), row(condition, i as u64 + 1, 0.2, *v)]).collect()
+}
+
+#[test]
+fn a_level_is_judged_against_the_papers_spread_too() {
+    // Five seeds of mean 76.46, sd 0.28 (ours at the paper preset) against the paper's
+    // 77.4 ± 1.0 over 5 seeds: the old rule (the paper's value as an exact number) called it
+    // weaker; with both spreads, Welch gives −0.94 [−2.16, +0.28] (tests/golden in core):
+    // reproduced.
+    // [−2, −1, 0, 1, 2]·step has sample sd step·√2.5.
+    let step = 0.28 / 2.5f64.sqrt();
+    let values: Vec<f64> = [-2.0, -1.0, 0.0, 1.0, 2.0].iter().map(|k| 76.46 + k * step).collect();
+    assert!((sample_std(&values).unwrap() - 0.28).abs() < 1e-9);
+    let results: BTreeMap<_, _> = [exp("exp1", exp1_rows("conservation", &values))].into();
+    let c = find(&claims(&ClaimsFile::builtin(), &results), "Exp 1: conservation retains").clone();
+    assert_eq!((c.verdict, c.versus.as_str()), (Verdict::Reproduced, "-0.9 pp [-2.2, 0.3]"));
+    assert!(c.method.contains("ours: t over n = 5 seeds; paper: ±1.0 over 5 seeds (sample SD)"), "{}", c.method);
+    assert_eq!(c.power, "±0.3 pp");
+    // The same mean 3 pp lower is weaker: the rule can still say no.
+    let low: Vec<f64> = values.iter().map(|v| v - 3.0).collect();
+    let results: BTreeMap<_, _> = [exp("exp1", exp1_rows("conservation", &low))].into();
+    assert_eq!(find(&claims(&ClaimsFile::builtin(), &results), "Exp 1: conservation retains").verdict, Verdict::Weaker);
+}
+
+#[test]
+fn a_one_seed_paper_value_carries_table_2s_spread_and_a_drawn_cell_the_draws() {
+    // Exp 3, one seed each side, systematic bias at σ = 0.2, measured over 30 draws: ours the
+    // mean over draws; the paper's one draw carries our draws' sd, and its one seed Table 2's
+    // sd for each condition at σ = 0.2 (conservation 1.0, baseline 1.1).
+    let sel = |c: &str, v: f64, draws: Option<(f64, f64)>| ResultRow {
+        noise: "systematic_bias".into(),
+        depth: Some(3),
+        draws: draws.map(|(mean, sd)| ecnp_core::results::Draws { count: 30, mean, sd }),
+        ..row(c, 42, 0.2, v)
+    };
+    let e3 = exp("exp3", vec![sel("conservation", 70.0, Some((75.0, 4.0))), sel("baseline", 40.0, Some((38.0, 8.0)))]);
+    let e1 = exp("exp1", [exp1_rows("baseline", &[34.0, 35.0, 36.0, 34.5, 35.5]), exp1_rows("conservation", &[76.0, 77.0, 78.0, 76.5, 77.5])].concat());
+    let results: BTreeMap<_, _> = [e3, e1].into();
+    let c = find(&claims(&ClaimsFile::builtin(), &results), "Exp 3: conservation − baseline on systematic").clone();
+    // Ours: the draws' means, 75 − 38 = +37.0 (draw 0 alone would say +30.0).
+    assert!(c.ours.starts_with("+37.0 pp ["), "{}", c.ours);
+    assert!(c.method.contains("the mean over 30 bias draws"), "{}", c.method);
+    assert!(
+        c.method.contains("Table 2's sd at σ = 0.2 for conservation (1.0) as proxy") && c.method.contains("one bias draw: our 30 draws' sd"),
+        "{}",
+        c.method
+    );
+    // ours − paper = 37.0 − 45.1 = −8.1, within the spread of one seed and one draw on the
+    // paper's side: not weaker, as one exact paper number would have made it.
+    assert!(c.versus.starts_with("-8.1 pp ["), "{}", c.versus);
+    assert_eq!(c.verdict, Verdict::Reproduced, "{c:?}");
+}
+
+#[test]
+fn every_claim_in_words_has_its_own_margin_and_reason() {
+    let file = ClaimsFile::builtin();
+    for c in &file.claim {
+        let in_words = matches!(c.paper_says, PaperSays::NoEffect | PaperSays::Positive);
+        assert_eq!(c.margin.is_some(), in_words, "{}", c.text);
+        assert!(c.margin_reason.as_ref().is_none_or(|r| r.len() > 20), "{}", c.text);
+    }
+    // The no-effect margins are below the smallest effect the paper calls real (+4.8 pp).
+    assert!(file.claim.iter().filter(|c| c.paper_says == PaperSays::NoEffect && !c.text.starts_with("Exp 5")).all(|c| c.margin.unwrap() < 4.8));
+    // A margin without its reason, or on a level, is refused by the file's check.
+    let no_reason = BUILTIN.replacen("margin_reason = \"half the smallest", "# margin_reason = \"half the smallest", 1);
+    assert!(ClaimsFile::from_toml(&no_reason, "c.toml").unwrap_err().contains("needs `margin` (pp, > 0) and a one-line"));
+}
+
+#[test]
+fn experiment_6_claims_are_judged_by_direction_and_can_fail() {
+    // The shipped beyond-the-paper claims, on constructed Exp 6 results: a clear advantage of
+    // the training-free seam (reproduced), none at all (not reproduced: within the margin).
+    let file = ClaimsFile::builtin();
+    assert!(file.claim.iter().filter(|c| c.beyond).all(|c| c.experiment == "exp6" || c.experiment.starts_with("exp7")));
+    let beyond: Vec<ClaimSpec> = file.claim.iter().filter(|c| c.beyond && c.experiment == "exp6").cloned().collect();
+    assert!(beyond.len() >= 8);
+    let exp6 = |gap: f64| {
+        let mut rows = vec![];
+        for (i, seed) in [1u64, 2, 3].into_iter().enumerate() {
+            for (cond, base) in [("conservation_inference", 60.0 + gap), ("none", 60.0)] {
+                // Seed-to-seed spread 0.1 pp: narrow enough to rule in or out a 2 pp margin.
+                let mut x = row(cond, seed, 4.0, base + 0.1 * i as f64);
+                x.noise = "gain".into();
+                x.clean_accuracy = 70.0;
+                rows.push(x);
+            }
+        }
+        let (id, mut r) = exp("exp6", rows);
+        if let AnyResult::Vision(v) = &mut r {
+            v.table = ecnp_core::results::TableKind::Seam;
+        }
+        BTreeMap::from([(id, r)])
+    };
+    let file = ClaimsFile { rule: RULE, claim: beyond };
+    let text = "Exp 6: U's output drifts ×4: the training-free conservation seam − no seam";
+    let clear = claims(&file, &exp6(30.0));
+    assert_eq!(find(&clear, text).verdict, Verdict::Reproduced);
+    assert_eq!(find(&clear, text).paper, "> 0 (in words)");
+    assert!(clear.iter().all(|c| c.beyond));
+    assert_eq!(find(&claims(&file, &exp6(0.0)), text).verdict, Verdict::NotReproduced);
+    // Claims whose cells the result lacks are not judged on nothing.
+    assert_eq!(find(&clear, "Exp 6: contrast shift, severity 5 (U's").verdict, Verdict::Inconclusive);
+    // A direction claim cannot carry a paper value.
+    let bad = BUILTIN.replacen("paper_says = \"positive\"\n", "paper_says = \"positive\"\npaper = 3.0\n", 1);
+    assert_ne!(bad, BUILTIN);
+    assert!(ClaimsFile::from_toml(&bad, "c.toml").is_err());
+}
+
+#[test]
+fn each_preset_is_judged_on_its_own_results_side_by_side() {
+    // Exp 1's baseline at σ = 0.2: twice the paper's 35.1 at the quick preset (stronger),
+    // the paper's own level at the paper preset (reproduced); Exp 4 at quick only.
+    let e1 = |preset: &str, level: f64| {
+        let rows: Vec<ResultRow> = (1..=5u64).flat_map(|s| [row("baseline", s, 0.0, 100.0), row("baseline", s, 0.2, level + 0.2 * s as f64)]).collect();
+        let (_, mut r) = exp("exp1", rows);
+        if let AnyResult::Vision(v) = &mut r {
+            v.preset = preset.into();
+        }
+        r
+    };
+    let (_, mut e4) = exp("exp4", vec![row("baseline", 42, 0.0, 100.0)]);
+    if let AnyResult::Vision(v) = &mut e4 {
+        v.preset = "quick".into();
+    }
+    let runs = crate::runs::Runs::from_results(std::path::Path::new("r"), vec![e1("quick", 67.0), e4, e1("paper", 34.5)]);
+    let file = ClaimsFile::builtin();
+    let by = claims_by_preset(&file, &runs);
+    assert_eq!(by.iter().map(|(p, _)| p.as_str()).collect::<Vec<_>>(), ["paper", "quick"]);
+    let text = "Exp 1: the baseline retains this much at σ = 0.2";
+    assert_eq!((find(&by[0].1, text).verdict, find(&by[1].1, text).verdict), (Verdict::Reproduced, Verdict::Stronger));
+    assert_eq!(find(&by[0].1, text).preset, "paper");
+    let resnet = "Exp 4: ResNet-18 with BN";
+    assert_eq!(find(&by[0].1, resnet).verdict, Verdict::NotRun, "no Exp 4 at the paper preset: nothing borrowed from quick");
+    assert_ne!(find(&by[1].1, resnet).verdict, Verdict::NotRun);
+    let t = side_by_side_table(&by);
+    assert_eq!(t.header[3..], ["ours, paper [95% interval]", "verdict, paper", "ours, quick [95% interval]", "verdict, quick"]);
+    let line = t.rows.iter().find(|r| r[1] == text).unwrap();
+    assert_eq!((line[4].as_str(), line[6].as_str()), ("reproduced", "stronger"));
+    assert!(line[3].starts_with("35.1% [") && line[5].starts_with("67.6% ["), "{line:?}");
+    assert_eq!(claims_tables(&file, &runs).len(), 3, "side by side, then each preset's own");
+    assert_eq!(claims_tables(&file, &crate::runs::Runs::from_results(std::path::Path::new("r"), vec![e1("quick", 67.0)])).len(), 1);
+}
+
+#[test]
+fn the_shipped_claims_have_paper_values_from_the_experiment_files() {
+    let file = ClaimsFile::builtin();
+    let none = claims(&file, &BTreeMap::new());
+    assert_eq!(none.len(), file.claim.len());
+    assert!(none.iter().all(|c| c.verdict == Verdict::NotRun && c.paper != "–"), "{none:#?}");
+    assert_eq!(find(&none, "Exp 1: conservation retains").paper, "77.4% ± 1.0");
+    assert_eq!(find(&none, "Exp 1: conservation − baseline").paper, "+42.3 pp ± 1.5");
+    assert_eq!(find(&none, "Exp 1: the energy penalty retains less").paper, "−4.2 pp ± 1.4".replace('−', "-"));
+    // Table 4 prints +45.1 beside its rounded 77.0 − 32.0: the stated value wins.
+    assert_eq!(find(&none, "Exp 3: conservation − baseline on systematic").paper, "+45.1 pp");
+    assert_eq!(find(&none, "Exp 3: conservation − baseline on Gaussian").paper, "+40.4 pp");
+    assert_eq!(find(&none, "Exp 3: no conservation advantage on dropout").paper, "-0.3 pp");
+    assert_eq!(find(&none, "Exp 4: ResNet-18 with BN").paper, "+0.3 pp");
+    assert_eq!(find(&none, "Exp 4: ResNet-18 without BN, conservation − baseline at σ = 0.2").paper, "+26.2 pp");
+    assert_eq!(find(&none, "Exp 4: ResNet-18 without BN, conservation − baseline at σ = 0.5").paper, "+58.0 pp");
+    assert_eq!(find(&none, "Exp 5: conservation is neutral").paper, "+1.9 pp");
+    assert_eq!(find(&none, "Exp 2: conservation is depth-invariant").paper, "+0.0 pp");
+    assert_eq!(find(&none, "Exp 5: conservation − off on depth drift").paper, "+18.9 pp");
+    assert_eq!(find(&none, "Exp 4: with BN, the penalty collapses").paper, "11.0%");
+    let bad = BUILTIN.replacen("measure = \"difference\"", "measure = \"level\"", 1);
+    assert!(ClaimsFile::from_toml(&bad, "c.toml").unwrap_err().starts_with("c.toml: claim 4 "));
+}
+
+#[test]
+fn one_seed_is_inconclusive_without_a_proxy_and_judged_with_one() {
+    // Exp 3 at n = 1: +2.6 pp on adversarial noise against the paper's +4.8.
+    let sel = |c: &str, v: f64| ResultRow { noise: "adversarial".into(), depth: Some(3), ..row(c, 42, 0.2, v) };
+    let e3 = exp("exp3", vec![sel("conservation", 97.8), sel("baseline", 95.2)]);
+    let file = ClaimsFile::builtin();
+    let alone: BTreeMap<_, _> = [e3.clone()].into();
+    let c = find(&claims(&file, &alone), "Exp 3: conservation − baseline on adversarial").clone();
+    assert_eq!((c.verdict, c.ours.as_str()), (Verdict::Inconclusive, "+2.6 pp"));
+    assert!(c.method.contains("no proxy"), "{}", c.method);
+    // With Exp 1 (5 seeds, sd ≈ 1.6 at σ = 0.2) as the stated proxy the interval is about ±6 pp:
+    // it holds both +4.8 and 0, so still too wide to tell.
+    let mut rows = vec![];
+    for (seed, b, p, k) in [(1, 33.0, 30.0, 77.0), (2, 35.0, 31.0, 76.0), (3, 36.0, 32.0, 79.0), (4, 34.0, 30.0, 78.0), (5, 37.0, 31.5, 77.5)] {
+        rows.extend([row("baseline", seed, 0.2, b), row("penalty", seed, 0.2, p), row("conservation", seed, 0.2, k)]);
+    }
+    let both: BTreeMap<_, _> = [e3, exp("exp1", rows)].into();
+    let all = claims(&file, &both);
+    let c = find(&all, "Exp 3: conservation − baseline on adversarial");
+    assert_eq!(c.verdict, Verdict::Underpowered, "the interval holds zero and the paper's +4.8: {c:?}");
+    assert!(c.method.starts_with("ours: n = 1 seed; Exp 1's seed sd at σ = 0.2 (") && c.method.contains("12 df"), "{}", c.method);
+    // Exp 1 itself: 5 seeds each, a t interval and Welch's.
+    assert_eq!(find(&all, "Exp 1: conservation retains").verdict, Verdict::Reproduced);
+    assert_eq!(find(&all, "Exp 1: conservation − baseline").verdict, Verdict::Reproduced);
+    assert_eq!(find(&all, "Exp 1: the energy penalty retains less").verdict, Verdict::Reproduced);
+    assert!(find(&all, "Exp 1: the baseline retains").method.starts_with("ours: t over n = 5 seeds"));
+}
+
+#[test]
+fn a_one_seed_attack_claim_takes_the_five_seed_attacks_spread_as_its_proxy() {
+    // exp7_controls at seed 42: conservation 10.0 vs LayerNorm 14.0 under PGD at σ = 0.05.
+    let pgd = |c: &str, seed: u64, v: f64| ResultRow { noise: "pgd".into(), ..row(c, seed, 0.05, v) };
+    let gauss = |c: &str, seed: u64, v: f64| ResultRow { noise: "gaussian".into(), ..row(c, seed, 0.05, v) };
+    let controls = exp("exp7_controls", vec![pgd("conservation", 42, 10.0), pgd("layernorm", 42, 14.0)]);
+    // exp7: PGD's seed sd is 1.00 for each condition (offsets ±1.2649, ±0.6325, 0: squares sum
+    // to 4 over 4 df); the Gaussian cells' spread (sd 10) must not enter.
+    let mut rows = vec![];
+    for (seed, d) in [(1, -1.2649), (2, -0.6325), (3, 0.0), (4, 0.6325), (5, 1.2649)] {
+        for c in ["baseline", "conservation"] {
+            rows.extend([pgd(c, seed, 10.0 + d), gauss(c, seed, 80.0 + 10.0 * d)]);
+        }
+    }
+    let results: BTreeMap<_, _> = [controls, exp("exp7", rows)].into();
+    let c = find(&claims(&ClaimsFile::builtin(), &results), "Exp 7 on the controls: L2 PGD at the seam, ε = 0.05‖x‖").clone();
+    assert!(c.method.starts_with("ours: n = 1 seed; exp7's seed sd at σ = 0.05 for pgd (1.00, 8 df) as proxy"), "{}", c.method);
+    // −4.0 ± t(0.975, 8)·√2·1.00 = −4.0 ± 3.26: below zero, so the positive claim is not reproduced.
+    assert_eq!((c.ours.as_str(), c.verdict), ("-4.0 pp [-7.3, -0.7]", Verdict::NotReproduced), "{c:?}");
+}
+
+#[test]
+fn a_robot_gap_with_90_trials_per_cell() {
+    // +8.9 pp (85 vs 77 of 90) against the paper's −4.4 (73 vs 77 of 90) on Gaussian noise.
+    let cell = |seam: &str, s: u64| RobotCell {
+        noise: "gaussian".into(),
+        sigma: 0.02,
+        seam: seam.into(),
+        successes: s,
+        trials: 90,
+        per_run: vec![],
+        placed: s,
+        mean_attempts: 1.0,
+        wilson_lo: 0.0,
+        wilson_hi: 1.0,
+    };
+    let paper = |seam: &str, s: u64| RobotPaperPoint { noise: "gaussian".into(), sigma: 0.02, seam: seam.into(), successes: s, trials: 90 };
+    let r = crate::fixtures::robot_result("paper", 30, vec![cell("off", 77), cell("conservation", 85)], vec![paper("off", 77), paper("conservation", 73)]);
+    let spec = |says: PaperSays| ClaimSpec {
+        source: "t".into(),
+        text: "gap".into(),
+        experiment: "exp5".into(),
+        measure: Measure::Robot,
+        quantity: Quantity::Retained,
+        paper_says: says,
+        paper: None,
+        a: None,
+        b: None,
+        noise: Some("gaussian".into()),
+        beyond: false,
+        variant: false,
+        margin: (says == PaperSays::NoEffect).then_some(5.0),
+        margin_reason: (says == PaperSays::NoEffect).then(|| "test".into()),
+        proxy: None,
+    };
+    let results: BTreeMap<_, _> = [("exp5".to_string(), AnyResult::Robot(r))].into();
+    let judged = |says| claims(&ClaimsFile { rule: RULE, claim: vec![spec(says)] }, &results).remove(0);
+    let effect = judged(PaperSays::Effect);
+    // Newcombe's interval is [−0.1, +18.2] pp: it holds zero and rules out the paper's −4.4
+    // taken as exact; but the paper's −4.4 is itself 73 vs 77 successes of 90, and with that
+    // spread counted ours − paper = +13.3 pp [−0.6, 27.2] (normal, both binomial) holds zero: the paper's effect can
+    // be neither ruled in nor out. (The rule before verdicts v2 said "not reproduced".)
+    assert_eq!(effect.ours, "+8.9 pp [-0.1, 18.2]");
+    assert_eq!(effect.versus, "+13.3 pp [-0.6, 27.2]");
+    assert_eq!((effect.paper.as_str(), effect.verdict), ("-4.4 pp", Verdict::Inconclusive));
+    // Read as the paper's claim of neutrality (±5 pp), the same interval, 18 pp wide, cannot
+    // fit within the margin whatever its centre: underpowered.
+    assert_eq!(judged(PaperSays::NoEffect).verdict, Verdict::Underpowered);
+}
+
+#[test]
+fn models_that_did_not_learn_give_no_verdict() {
+    // The smoke preset's models sit near chance (clean accuracy 12%): retained % is noise.
+    let mut rows = vec![];
+    for seed in 1..=5 {
+        for (c, v) in [("baseline", 35.0), ("penalty", 31.0), ("conservation", 77.4)] {
+            rows.push(ResultRow { clean_accuracy: 12.0, accuracy: 0.12 * v, ..row(c, seed, 0.2, v + seed as f64 * 0.1) });
+        }
+    }
+    let results: BTreeMap<_, _> = [exp("exp1", rows)].into();
+    let all = claims(&ClaimsFile::builtin(), &results);
+    let judged: Vec<&Claim> = all.iter().filter(|c| c.verdict != Verdict::NotRun).collect();
+    assert_eq!(judged.len(), 5);
+    for c in judged {
+        assert_eq!(c.verdict, Verdict::Inconclusive, "{c:?}");
+        assert!(c.method.ends_with("models at 12.0% clean accuracy, below 20%"), "{}", c.method);
+    }
+    let t = claims_table(&all);
+    assert_eq!(t.notes[0], format!("Verdicts: 5 inconclusive, {} not run.", all.len() - 5));
+}

@@ -1,0 +1,180 @@
+//! The experiment files' tests: resolution at each preset, shared model keys, and every bad setting named (kept apart so that mod.rs reads top to bottom).
+
+use super::*;
+use crate::model::InitScheme;
+
+#[test]
+fn shipped_grids_are_the_papers() {
+    let e1 = load("exp1", None).unwrap().resolve(Preset::Paper, "fp").unwrap();
+    assert_eq!(e1.models.len(), 15); // 3 conditions × 5 seeds at depth 2
+    assert_eq!(e1.cells.len(), 6);
+    assert!(e1.changes.is_empty());
+    assert!(e1.models.iter().all(|m| m.config.epochs == 30 && m.config.train_per_class.is_none()));
+    let e2 = load("exp2", None).unwrap().resolve(Preset::Paper, "fp").unwrap();
+    assert_eq!(e2.models.len(), 8); // 2 conditions × depths 2–5
+    assert!(e2.cells.iter().all(|c| c.boundaries == Boundaries::Every));
+    let e3 = load("exp3", None).unwrap().resolve(Preset::Paper, "fp").unwrap();
+    assert_eq!(e3.models.len(), 2);
+    assert_eq!(e3.cells.len(), 20); // 4 noise types × 5 σ
+    // Exp 3's models are Exp 2's depth-3 models: same keys, trained once.
+    for m in &e3.models {
+        assert!(e2.models.iter().any(|n| n.config.key() == m.config.key()));
+    }
+}
+
+#[test]
+fn exp4_grid_and_per_norm_protocols() {
+    let e4 = load("exp4", None).unwrap().resolve(Preset::Paper, "fp").unwrap();
+    assert_eq!(e4.models.len(), 6); // 2 norms × 3 conditions
+    assert_eq!(e4.cells.len(), 6);
+    for m in &e4.models {
+        let Arch::Resnet18(r) = m.config.arch else { panic!() };
+        assert_eq!(r.width, 1.0);
+        assert!(m.config.augment);
+        match r.norm {
+            Norm::Bn => assert!(m.config.epochs == 30 && m.config.lr == 1e-3 && m.config.grad_clip.is_none()),
+            Norm::None => assert!(m.config.epochs == 40 && m.config.lr == 3e-4 && m.config.grad_clip == Some(1.0)),
+        }
+    }
+    let q = load("exp4", None).unwrap().resolve(Preset::Quick, "fp").unwrap();
+    assert_eq!(q.models.len(), 6);
+    assert!(q.changes.iter().any(|c| c.starts_with("ResNet width ×1 → ×")), "{:?}", q.changes);
+}
+
+#[test]
+fn the_width_study_is_a_grid_of_widths_that_nothing_else_changes() {
+    let spec = load("exp4_width", None).unwrap();
+    let q = spec.resolve(Preset::Quick, "fp").unwrap();
+    let widths: Vec<f64> = q
+        .models
+        .iter()
+        .map(|m| match m.config.arch {
+            Arch::Resnet18(r) => r.width,
+            _ => unreachable!(),
+        })
+        .collect();
+    assert_eq!(q.models.len(), 2 * 3 * 2, "two norms × three widths × baseline and conservation");
+    assert_eq!(widths.iter().filter(|w| **w == 0.5).count(), 4);
+    assert!(!q.changes.iter().any(|c| c.starts_with("ResNet width")), "its widths are its own, not a preset's change: {:?}", q.changes);
+    let err = spec.resolve_with(Preset::Quick, "fp", Overrides { width: Some(0.25) }).unwrap_err().to_string();
+    assert_eq!(err, "--width: experiment exp4_width is a width study (model.widths sets its widths)");
+    let text = ecnp_core::registry::find("exp4_width").unwrap().builtin.unwrap().replace("[presets.quick]", "[presets.quick]\nwidth = 0.5");
+    let err = ExperimentSpec::from_toml(&text, "w.toml").unwrap_err().to_string();
+    assert!(err.contains("model.widths sets the widths: a preset may not set width too"), "{err}");
+    // --width on Exp 4 itself is a preset change, and keys the result apart from Exp 4's own.
+    let e4 = load("exp4", None).unwrap();
+    let (plain, wide) = (e4.resolve(Preset::Paper, "fp").unwrap(), e4.resolve_with(Preset::Paper, "fp", Overrides { width: Some(0.25) }).unwrap());
+    assert!(wide.changes.iter().any(|c| c.starts_with("ResNet width ×1 → ×0.25")), "{:?}", wide.changes);
+    assert_ne!(plain.result_key, wide.result_key);
+    assert_eq!(plain.result_key, crate::reproduce::spec_key(&e4), "without an override the key is the spec's, as before");
+}
+
+#[test]
+fn fidelity_studies_share_their_reference_models() {
+    // Each fidelity study adds only the models that differ from the experiment it varies.
+    let keys = |name: &str| -> Vec<String> { load(name, None).unwrap().resolve(Preset::Quick, "fp").unwrap().models.iter().map(|m| m.config.key()).collect() };
+    let (e1, e4) = (keys("exp1"), keys("exp4"));
+    let new = |study: &str, reference: &[String]| keys(study).iter().filter(|k| !reference.contains(k)).count();
+    assert_eq!(new("penalty", &e1), 5, "five batch-sum penalty models");
+    assert_eq!(new("penalty_resnet", &e4), 2, "one batch-sum penalty per norm");
+    assert_eq!(new("schedule", &e1), 3, "three per-step models at seed 42");
+    assert_eq!(new("init_tch", &e1), 15, "every model again under tch's init");
+    assert_eq!(new("v2", &e1), 10, "V2 and BiggerBaseline × 5 seeds");
+    assert_eq!(new("exp4_width", &e4), 8, "the two pairs at widths 0.125 and 0.5; at 0.25 they are Exp 4's");
+    // The studies cite the paper's values of the experiment they vary, for their conditions.
+    let (penalty, exp1) = (load("penalty", None).unwrap(), load("exp1", None).unwrap());
+    assert_eq!(penalty.paper.len(), 2 * 6 + 2, "Table 2's baseline and penalty rows, Table 1's two counts");
+    assert!(penalty.paper.iter().all(|p| exp1.paper.contains(p) && p.condition != "conservation"));
+    assert_eq!(load("penalty_resnet", None).unwrap().paper.len(), 28);
+    let v2 = load("v2", None).unwrap().resolve(Preset::Paper, "fp").unwrap();
+    for m in &v2.models {
+        let Arch::Pipeline(p) = m.config.arch else { panic!() };
+        assert_eq!(p.gate_hidden.is_some(), m.config.condition.gated(), "{:?}", m.config.condition);
+        if p.gate_hidden.is_some() {
+            assert_eq!(m.config.arch.parameters(), 98_698);
+        }
+    }
+    let tch = load("init_tch", None).unwrap().resolve(Preset::Paper, "fp").unwrap();
+    assert!(tch.models.iter().all(|m| m.config.init == InitScheme::Tch));
+    let e1 = load("exp1", None).unwrap().resolve(Preset::Paper, "fp").unwrap();
+    assert!(e1.models.iter().all(|m| m.config.init == InitScheme::Pytorch), "PyTorch's init is the default");
+}
+
+#[test]
+fn presets_keep_the_shape_and_say_what_changed() {
+    let spec = load("exp1", None).unwrap();
+    let paper = spec.resolve(Preset::Paper, "fp").unwrap();
+    for preset in [Preset::Quick, Preset::Smoke] {
+        let r = spec.resolve(preset, "fp").unwrap();
+        assert_eq!(r.models.len(), paper.models.len());
+        assert_eq!(r.cells, paper.cells);
+        assert!(!r.changes.is_empty());
+        assert!(r.changes.iter().any(|c| c.starts_with("epochs 30 → ")), "{:?}", r.changes);
+    }
+    let mut lacking = spec.clone();
+    lacking.presets.remove(&Preset::Smoke);
+    let err = lacking.resolve(Preset::Smoke, "fp").unwrap_err().to_string();
+    assert!(err.contains("experiment exp1 defines no 'smoke' preset"), "{err}");
+    assert!(load("exp5", None).unwrap_err().to_string().contains("not a vision experiment"));
+    assert!(load("exp9", None).unwrap_err().to_string().contains("unknown experiment 'exp9'"));
+}
+
+#[test]
+fn experiment_7_attacks_experiment_1s_own_models_at_boundary_0_only() {
+    let spec = |id: &str| ExperimentSpec::from_toml(ecnp_core::registry::find(id).unwrap().builtin.unwrap(), id).unwrap();
+    for preset in [Preset::Smoke, Preset::Quick, Preset::Paper] {
+        let keys = |id: &str| spec(id).resolve(preset, "fp").unwrap().models.iter().map(|m| m.config.key()).collect::<Vec<_>>();
+        assert_eq!(keys("exp7"), keys("exp1"), "exp7 trains nothing at {preset:?}: its models are exp1's");
+        // The controls' seed-42 models, in the controls' order (seed-major there, one seed here).
+        let controls: Vec<_> = spec("controls").resolve(preset, "fp").unwrap().models.iter().filter(|m| m.config.seed == 42).map(|m| m.config.key()).collect();
+        assert_eq!(keys("exp7_controls"), controls, "exp7_controls trains nothing at {preset:?}: its models are the controls' seed-42 ones");
+    }
+    let exp7 = ecnp_core::registry::find("exp7").unwrap().builtin.unwrap();
+    for (what, text) in [
+        ("every boundary", exp7.replace("boundaries = \"first\"", "boundaries = \"every\"")),
+        ("SNR matching", exp7.replace("boundaries = \"first\"", "boundaries = \"first\"\nsnr_matched = [false, true]")),
+    ] {
+        let err = ExperimentSpec::from_toml(&text, "x.toml").unwrap_err().to_string();
+        assert!(err.starts_with("x.toml: eval.noise pgd is an attack at boundary 0 at raw σ"), "{what}: {err}");
+    }
+}
+
+#[test]
+fn bad_specs_are_named() {
+    let builtin = ecnp_core::registry::find("exp1").unwrap().builtin.unwrap();
+    let text = builtin.replace("sigmas = [0.0,", "sigmas = [0.3,");
+    let err = ExperimentSpec::from_toml(&text, "x.toml").unwrap_err().to_string();
+    assert!(err.starts_with("x.toml: eval.sigmas must start with 0"), "{err}");
+    let text = builtin.replace("\"penalty\"", "\"magic\"");
+    let err = ExperimentSpec::from_toml(&text, "x.toml").unwrap_err().to_string();
+    assert!(err.starts_with("x.toml: ") && err.contains("unknown variant `magic`, expected one of `baseline`"), "{err}");
+    let text = builtin.replace("[presets.quick]", "[presets.paper]");
+    let err = ExperimentSpec::from_toml(&text, "x.toml").unwrap_err().to_string();
+    assert!(err.contains("paper is the protocol itself"), "{err}");
+    let text = builtin.replace("batch_size = 256", "batch_size = 256\nbogus = 1");
+    let err = ExperimentSpec::from_toml(&text, "x.toml").unwrap_err().to_string();
+    assert!(err.contains("unknown field `bogus`"), "{err}");
+    // Bias draws need a systematic-bias cell and at least two draws.
+    let text = builtin.replace("boundaries = \"first\"", "boundaries = \"first\"\nbias_draws = 30");
+    let err = ExperimentSpec::from_toml(&text, "x.toml").unwrap_err().to_string();
+    assert!(err.contains("eval.bias_draws is set, but eval.noise has no systematic_bias cell"), "{err}");
+    let exp3 = ecnp_core::registry::find("exp3").unwrap().builtin.unwrap();
+    let err = ExperimentSpec::from_toml(&exp3.replace("bias_draws = 30", "bias_draws = 1"), "x.toml").unwrap_err().to_string();
+    assert!(err.contains("eval.bias_draws must be at least 2"), "{err}");
+}
+
+#[test]
+fn only_systematic_bias_cells_are_drawn_again() {
+    let spec = ExperimentSpec::from_toml(ecnp_core::registry::find("exp3").unwrap().builtin.unwrap(), "exp3").unwrap();
+    let cell = |noise, sigma| Cell { noise, sigma, boundaries: Boundaries::First, snr_matched: false };
+    assert_eq!(spec.eval.draws_of(&cell(NoiseKind::SystematicBias, 0.2)), 30);
+    assert_eq!(spec.eval.draws_of(&cell(NoiseKind::SystematicBias, 0.0)), 1, "σ = 0 draws nothing");
+    assert_eq!(spec.eval.draws_of(&cell(NoiseKind::Gaussian, 0.2)), 1);
+    // Draw 0 is the cell itself (its label and seed unchanged); the others are new labels.
+    let c = cell(NoiseKind::SystematicBias, 0.2);
+    assert_eq!(c.draw_label("k", 0), c.label("k"));
+    assert_eq!(c.draw_label("k", 7), format!("{}/draw7", c.label("k")));
+    assert_eq!(crate::eval::draw_seed(42, "k", &c, 0), crate::eval::cell_seed(42, "k", &c));
+    let seeds: std::collections::BTreeSet<u64> = (0..30).map(|k| crate::eval::draw_seed(42, "k", &c, k)).collect();
+    assert_eq!(seeds.len(), 30);
+}
