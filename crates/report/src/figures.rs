@@ -383,7 +383,7 @@ pub fn attack_figure(dir: &Path, exp7: &ExperimentResult, controls: Option<&Expe
         })
         .collect();
     let note = if controls.is_some() { "; the controls at seed 42, no band" } else { "" };
-    write_figure(dir, "exp7", &format!("{} ({} preset, {}{note})", exp7.title, exp7.preset, seeds_note(exp7)), 3, &panels)
+    write_figure(dir, "exp7", &format!("Experiment 7 ({} preset): accuracy retained by budget, {}{note}", exp7.preset, seeds_note(exp7)), 3, &panels)
 }
 
 #[cfg(test)]

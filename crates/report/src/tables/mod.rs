@@ -6,9 +6,11 @@
 //! * `noise` (Table 4): retained % by noise type at σ = 0.2 with the advantage, plus the whole grid.
 //!
 //! One file per family: [`cells`] (rows grouped into cells, shared helpers), [`vision`] (the grid
-//! experiments), [`seam`] (Experiment 6, `ecnp seam eval`), [`robot`] (Experiment 5), [`compare`]
-//! (tables across results). This module picks the tables of one result.
+//! experiments), [`attack`] (Experiment 7's sanity checks), [`seam`] (Experiment 6, `ecnp seam
+//! eval`), [`robot`] (Experiment 5), [`compare`] (tables across results). This module picks the
+//! tables of one result.
 
+pub mod attack;
 pub mod cells;
 pub mod compare;
 pub mod robot;
@@ -54,6 +56,7 @@ pub fn tables_for(result: &ExperimentResult) -> Vec<Table> {
     let mut v: Vec<Table> = snr_focus_table(result, 0.2).into_iter().collect();
     v.extend(main);
     v.push(grid_table(result));
+    v.extend(attack::attack_checks_table(result));
     v.extend(draws_table(result));
     v.extend(snr_scale_table(result));
     v
