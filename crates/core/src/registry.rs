@@ -131,17 +131,70 @@ pub fn ids() -> impl Iterator<Item = &'static str> {
 /// The experiments a selection names: `all` (the whole registry), or comma-separated ids, each
 /// checked, in the order given, without repeats.
 pub fn select(selection: &str) -> Result<Vec<&'static Experiment>, CoreError> {
-    if selection.trim() == "all" {
-        return Ok(REGISTRY.iter().collect());
-    }
-    let mut out: Vec<&'static Experiment> = vec![];
-    for id in selection.split(',').map(str::trim) {
-        let e = find(id)?;
-        if !out.contains(&e) {
-            out.push(e);
+    Ok(selection.parse::<Selection>()?.experiments())
+}
+
+/// Which experiments a run is asked for, parsed once where the request is made: the whole
+/// registry (which also builds the report), or some of its ids, each checked, in the order
+/// given, without repeats. Written and read back as its text (`all`, or `exp1,exp2`).
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub enum Selection {
+    /// `all`: every experiment, in registry order, then the report.
+    All,
+    /// These ids.
+    Ids(Vec<&'static str>),
+}
+
+impl Selection {
+    /// The experiments, in order.
+    pub fn experiments(&self) -> Vec<&'static Experiment> {
+        match self {
+            Selection::All => REGISTRY.iter().collect(),
+            Selection::Ids(ids) => ids.iter().filter_map(|id| find(id).ok()).collect(),
         }
     }
-    Ok(out)
+}
+
+impl std::str::FromStr for Selection {
+    type Err = CoreError;
+
+    fn from_str(s: &str) -> Result<Selection, CoreError> {
+        if s.trim() == "all" {
+            return Ok(Selection::All);
+        }
+        let mut ids: Vec<&'static str> = vec![];
+        for id in s.split(',').map(str::trim) {
+            let e = find(id)?;
+            if !ids.contains(&e.id) {
+                ids.push(e.id);
+            }
+        }
+        Ok(Selection::Ids(ids))
+    }
+}
+
+impl std::fmt::Display for Selection {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Selection::All => f.write_str("all"),
+            Selection::Ids(ids) => f.write_str(&ids.join(",")),
+        }
+    }
+}
+
+impl TryFrom<String> for Selection {
+    type Error = CoreError;
+
+    fn try_from(s: String) -> Result<Selection, CoreError> {
+        s.parse()
+    }
+}
+
+impl From<Selection> for String {
+    fn from(s: Selection) -> String {
+        s.to_string()
+    }
 }
 
 #[cfg(test)]
@@ -191,6 +244,11 @@ mod tests {
         assert_eq!(select("all").unwrap().len(), REGISTRY.len());
         let v: Vec<_> = select("exp2, exp1,exp2").unwrap().iter().map(|e| e.id).collect();
         assert_eq!(v, ["exp2", "exp1"]);
+        // Parsed once, written and read back as its text.
+        let s: Selection = "exp2, exp1,exp2".parse().unwrap();
+        assert_eq!((s.to_string(), serde_json::to_string(&s).unwrap()), ("exp2,exp1".to_string(), "\"exp2,exp1\"".to_string()));
+        assert_eq!(serde_json::from_str::<Selection>("\" all \"").unwrap(), Selection::All);
+        assert!(serde_json::from_str::<Selection>("\"exp9\"").is_err());
         let err = select("exp1,exp9").unwrap_err().to_string();
         assert!(err.starts_with("unknown experiment 'exp9' (expected one of: exp1, exp2,"), "{err}");
     }

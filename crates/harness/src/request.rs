@@ -8,9 +8,8 @@ use std::path::PathBuf;
 /// What to reproduce, where, and how.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Request {
-    /// The selection as given (`all`, or comma-separated ids): named in the run's header line, and
-    /// `all` builds the report.
-    pub selection: String,
+    /// The experiments (`all`, or ids): named in the run's header line; `all` builds the report.
+    pub selection: ecnp_core::registry::Selection,
     /// The preset.
     pub preset: Preset,
     /// The output folder (`models/`, `evals/`, `results/`, `robot/`, `report/`).

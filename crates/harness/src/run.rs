@@ -50,7 +50,7 @@ pub fn reproduce(req: &Request, progress: &mut dyn Progress) -> Result<Outcome, 
         progress.line(&t.to_text());
     }
     progress.line(&format!("results written to {}", req.run_dir().results().display()));
-    let report = if req.selection.trim() == "all" {
+    let report = if req.selection == ecnp_core::registry::Selection::All {
         let page = ecnp_report::html::build(&ecnp_report::Runs::one(&req.out)?, &req.run_dir().report())?;
         progress.line(&format!("report written to {}", page.display()));
         Some(page)

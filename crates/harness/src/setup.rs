@@ -20,9 +20,9 @@ pub(crate) struct Plan {
 }
 
 impl Plan {
-    pub(crate) fn new(selection: &str) -> Result<Plan, HarnessError> {
+    pub(crate) fn new(selection: &registry::Selection) -> Result<Plan, HarnessError> {
         let mut plan = Plan { vision: vec![], modular: vec![], robot: vec![], theory: None };
-        for e in registry::select(selection)? {
+        for e in selection.experiments() {
             match e.engine {
                 Engine::Vision => plan.vision.push(e),
                 Engine::Modular => plan.modular.push(e),
@@ -101,7 +101,7 @@ impl VisionSetup {
         let (device, threads) = req.compute.setup()?;
         // Nothing given and nothing in the user cache: fetch it there (checked, resumable, atomic).
         let loc = ecnp_vision::data::resolve(req.data_dir.as_deref());
-        if loc.origin == "user cache" && ecnp_vision::data::Source::find(&loc.path, loc.origin).is_err() {
+        if loc.origin == ecnp_vision::data::DataOrigin::UserCache && ecnp_vision::data::Source::find(&loc.path, loc.origin.name()).is_err() {
             let origin = ecnp_vision::data::fetch::CifarOrigin::from_env();
             progress.line(&format!("CIFAR-10 is not in the user cache: fetching {} into {}", origin.location, ecnp_vision::data::cache_root().display()));
             ecnp_vision::data::fetch::fetch(&ecnp_vision::data::cache_root(), &origin, progress)?;

@@ -15,7 +15,7 @@ fn data_dir(tmp: &Path) -> PathBuf {
 
 fn request(selection: &str, data: &Path, out: &Path) -> Request {
     Request {
-        selection: selection.into(),
+        selection: selection.parse().unwrap(),
         preset: Preset::Smoke,
         out: out.to_path_buf(),
         experiments_dir: Some(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../experiments")),
@@ -79,7 +79,8 @@ fn bad_requests_fail_before_anything_is_written() {
         assert!(!out.exists(), "{} was created", out.display());
         r.unwrap_err().to_string()
     };
-    let e = err(&request("exp1,exp9", &data, &out));
+    // An unknown id cannot make a request: the selection is parsed where the request is made.
+    let e = "exp1,exp9".parse::<ecnp_core::registry::Selection>().unwrap_err().to_string();
     assert!(e.starts_with("unknown experiment 'exp9' (expected one of: exp1, exp2,"), "{e}");
     let e = err(&Request { seeds: Some(vec![]), ..request("exp1", &data, &out) });
     assert_eq!(e, "--seeds needs at least one seed");

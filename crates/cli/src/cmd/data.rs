@@ -58,7 +58,7 @@ fn fetch_robot() -> Result<()> {
 
 fn check(data_dir: Option<PathBuf>) -> Result<()> {
     let loc = data::resolve(data_dir.as_deref());
-    let source = Source::find(&loc.path, loc.origin)?;
+    let source = Source::find(&loc.path, loc.origin.name())?;
     let cifar = source.load()?;
     let kind = match source {
         Source::Dir(_) => "folder",

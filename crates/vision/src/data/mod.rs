@@ -20,13 +20,41 @@ pub const DATA_DIR_ENV: &str = "ECNP_DATA_DIR";
 /// The environment variable overriding the user cache root.
 pub const CACHE_ENV: &str = "ECNP_CACHE";
 
+/// Where a data location came from, in the order they are tried.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DataOrigin {
+    /// The `--data-dir` flag.
+    Flag,
+    /// The `ECNP_DATA_DIR` environment variable.
+    Env,
+    /// The user cache, where `ecnp data fetch` installs it.
+    UserCache,
+}
+
+impl DataOrigin {
+    /// How messages name it: `--data-dir`, `ECNP_DATA_DIR` or `user cache`.
+    pub fn name(self) -> &'static str {
+        match self {
+            DataOrigin::Flag => "--data-dir",
+            DataOrigin::Env => DATA_DIR_ENV,
+            DataOrigin::UserCache => "user cache",
+        }
+    }
+}
+
+impl std::fmt::Display for DataOrigin {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// A resolved data location and where it came from.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct DataLocation {
     /// The path to search.
     pub path: PathBuf,
-    /// `--data-dir`, `ECNP_DATA_DIR` or `user cache`.
-    pub origin: &'static str,
+    /// Where the path came from.
+    pub origin: DataOrigin,
 }
 
 /// The project's user cache root: `$ECNP_CACHE`, else `<platform cache dir>/ecnp`.
@@ -40,18 +68,18 @@ pub fn cache_root() -> PathBuf {
 /// Resolve the data location: flag, then environment, then user cache.
 pub fn resolve(flag: Option<&Path>) -> DataLocation {
     if let Some(p) = flag {
-        return DataLocation { path: p.to_path_buf(), origin: "--data-dir" };
+        return DataLocation { path: p.to_path_buf(), origin: DataOrigin::Flag };
     }
     match std::env::var_os(DATA_DIR_ENV) {
-        Some(v) if !v.is_empty() => DataLocation { path: PathBuf::from(v), origin: DATA_DIR_ENV },
-        _ => DataLocation { path: cache_root().join(cifar::ARCHIVE_DIR), origin: "user cache" },
+        Some(v) if !v.is_empty() => DataLocation { path: PathBuf::from(v), origin: DataOrigin::Env },
+        _ => DataLocation { path: cache_root().join(cifar::ARCHIVE_DIR), origin: DataOrigin::UserCache },
     }
 }
 
 /// Resolve, find and load CIFAR-10 in one step.
 pub fn load(flag: Option<&Path>) -> Result<(Source, Cifar10), crate::VisionError> {
     let loc = resolve(flag);
-    let source = Source::find(&loc.path, loc.origin)?;
+    let source = Source::find(&loc.path, loc.origin.name())?;
     let data = source.load()?;
     Ok((source, data))
 }
@@ -63,8 +91,8 @@ mod tests {
     #[test]
     fn flag_wins_and_missing_location_is_named() {
         let loc = resolve(Some(Path::new("/nowhere/cifar")));
-        assert_eq!(loc.origin, "--data-dir");
-        let err = Source::find(&loc.path, loc.origin).unwrap_err().to_string();
+        assert_eq!(loc.origin, DataOrigin::Flag);
+        let err = Source::find(&loc.path, loc.origin.name()).unwrap_err().to_string();
         assert!(err.starts_with("no CIFAR-10 found at /nowhere/cifar (--data-dir)"), "{err}");
         assert!(err.contains("ecnp data fetch"));
     }
