@@ -42,6 +42,23 @@ pub fn default_jobs(compute: &Compute) -> usize {
     }
 }
 
+/// `compute` with its threads per model filled in for `jobs` workers side by side: on the CPU,
+/// with `--threads` not given and several jobs, the cores divided by the jobs (at least 1), so
+/// that `--jobs 2` on 2 cores runs two 1-thread models instead of two 2-thread models fighting
+/// over the cores (and its models match a `--threads 1` run's). Given threads, one job, or CUDA:
+/// unchanged.
+pub fn threads_per_job(compute: Compute, jobs: usize) -> Compute {
+    threads_for(compute, jobs, ecnp_core::machine::cores())
+}
+
+fn threads_for(compute: Compute, jobs: usize, cores: usize) -> Compute {
+    match (compute.device, compute.threads) {
+        (DeviceChoice::Cuda, _) | (_, Some(_)) => compute,
+        _ if jobs <= 1 => compute,
+        _ => Compute { threads: Some(i32::try_from((cores / jobs).max(1)).unwrap_or(i32::MAX)), ..compute },
+    }
+}
+
 /// Start `req.jobs` workers on `req`, stream their lines to `progress` (prefixed `w<i>`), and wait
 /// for all of them. An error names every worker that failed; what the others finished is kept.
 pub fn run_workers(req: &Request, progress: &mut dyn Progress) -> Result<(), HarnessError> {
@@ -133,4 +150,24 @@ pub fn work(path: &Path, index: usize, only: Option<&str>, progress: &mut dyn Pr
 pub fn read_request(path: &Path) -> Result<Request, HarnessError> {
     let bytes = std::fs::read(path).map_err(HarnessError::io(path))?;
     serde_json::from_slice(&bytes).map_err(|source| HarnessError::NotARequest { path: path.to_path_buf(), source })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn jobs_share_the_cores_unless_threads_are_given() {
+        let cpu = |threads| Compute { device: DeviceChoice::Cpu, threads };
+        // 2 cores, 2 jobs: one thread each (the header once read "2 threads per model · 2 jobs").
+        assert_eq!(threads_for(cpu(None), 2, 2).threads, Some(1));
+        assert_eq!(threads_for(cpu(None), 3, 16).threads, Some(5));
+        // More jobs than cores: still one thread each.
+        assert_eq!(threads_for(cpu(None), 4, 2).threads, Some(1));
+        // One job keeps every core (None: libtorch's setup takes them all); given threads win.
+        assert_eq!(threads_for(cpu(None), 1, 2).threads, None);
+        assert_eq!(threads_for(cpu(Some(2)), 2, 2).threads, Some(2));
+        let cuda = Compute { device: DeviceChoice::Cuda, threads: None };
+        assert_eq!(threads_for(cuda, 2, 2), cuda);
+    }
 }

@@ -20,7 +20,7 @@ pub struct RunArgs {
     /// Device: auto (CUDA when libtorch sees a GPU, else the CPU), cpu, or cuda (an error without a GPU).
     #[arg(long, default_value = "auto")]
     pub device: DeviceChoice,
-    /// Intra-op threads (default: all cores).
+    /// Intra-op threads per model (default: all cores; with `reproduce --jobs N`, the cores divided by N).
     #[arg(long)]
     pub threads: Option<i32>,
 }

@@ -77,6 +77,7 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
     let compute = a.run.compute();
     let jobs = a.jobs.unwrap_or_else(|| ecnp_harness::workers::default_jobs(&compute));
     anyhow::ensure!(jobs >= 1, "--jobs must be at least 1, got 0");
+    let compute = ecnp_harness::workers::threads_per_job(compute, jobs);
     let request = a.selection.request(a.out, &a.run, compute, jobs, Some(std::env::current_exe()?));
     ecnp_harness::reproduce(&request, &mut Console::new())?;
     Ok(())
