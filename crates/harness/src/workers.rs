@@ -26,11 +26,8 @@ pub const SUBCOMMAND: &str = "worker";
 
 /// The default number of jobs for `compute` on this machine: on the CPU, the cores divided by the
 /// threads per model (at least 1); with CUDA, 1 (several jobs share one GPU only when asked).
-///
-/// Measured on the 2-core development machine: one 2-thread depth-2 model trained at 1,219 img/s,
-/// two 1-thread models side by side at 788 + 770 = 1,558 img/s (1.28×); on another day,
-/// `ecnp bench --sweep` gave 0.89× for a small sweep (README). With `--threads` left at all cores
-/// this is 1, as before `--jobs` existed.
+/// With `--threads` left at all cores this is 1, as before `--jobs` existed. Why jobs of one
+/// thread rather than one job of all of them: the measurements in `docs/timings.md`.
 pub fn default_jobs(compute: &Compute) -> usize {
     let cores = ecnp_core::machine::cores();
     match compute.device {

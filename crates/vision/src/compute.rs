@@ -93,11 +93,9 @@ pub const HUGE_PAGES_ENV: &str = "THP_MEM_ALLOC_ENABLE";
 /// started and before libtorch allocates (it reads the switch once); workers inherit it.
 ///
 /// Why: a training step allocates and frees activations of tens of MB, beyond glibc's mmap
-/// threshold, so every step maps them afresh and faults them in page by page. On a 2-core VM
-/// measured 2026-12-17 that cost 38 % of the CPU in the kernel: `ecnp bench --threads 1` trained
-/// 423–533 images/s without huge pages and 676–709 with them (2 alternating pairs), and a
-/// 2-epoch model trained either way has the same weights, byte for byte. Only the allocation's
-/// alignment and paging change, never a value.
+/// threshold, so every step maps them afresh and faults them in page by page (what that cost,
+/// measured: `docs/timings.md`). Only the allocation's alignment and paging change, never a
+/// value: a model trained either way has the same weights, byte for byte.
 pub fn prefer_huge_pages() {
     if std::env::var_os(HUGE_PAGES_ENV).is_none() {
         // SAFETY: called at the start of `main`, before any other thread exists, so nothing can
