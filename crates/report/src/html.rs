@@ -11,7 +11,7 @@ use crate::claims;
 use crate::figures;
 use crate::plot::Figure;
 use crate::table::Table;
-use crate::tables::{robot_table, tables_for, tables_of};
+use crate::tables::tables_of;
 use ecnp_core::results::AnyResult;
 
 use crate::error::{ReportError, Result as R};
@@ -72,21 +72,118 @@ th{background:#f3f3f3}td:first-child,th:first-child{text-align:left}figure{margi
 .notes{font-size:12px;color:#555}.holds{background:#d5f5e3}.partly{background:#fdebd0}.does-not-hold{background:#f5b7b1}.not-run{background:#eee}\
 h2{border-bottom:2px solid #27ae60;padding-bottom:.2em;margin-top:2em}dl.summary dt{font-weight:bold;margin-top:.6em}dl.summary dd{margin-left:1.5em}table.claims td,table.claims th{text-align:left}nav a{margin-right:1em}";
 
-/// The results the page shows in sections of their own (or in the fidelity comparisons).
+/// Whether the page shows the result of experiment `id` in a section of its own (or in the
+/// fidelity comparisons): [`crate::page`].
 fn has_section(id: &str) -> bool {
-    ["exp1", "exp2", "exp3", "exp4", "exp5", "controls", "e0", "theory", "init_tch", "schedule", "penalty", "penalty_resnet", "exp6", "exp7", "exp7_controls"]
-        .contains(&id)
-        || id.starts_with("exp5_attempts")
-        || id == ecnp_core::tolerance::EXPERIMENT
+    crate::page::has_section(id)
+}
+
+/// The claims of each preset, split by the sections that show them.
+struct ClaimParts {
+    paper: Vec<(String, Vec<claims::Claim>)>,
+    beyond: Vec<(String, Vec<claims::Claim>)>,
+    adversary: Vec<(String, Vec<claims::Claim>)>,
+}
+
+impl ClaimParts {
+    fn new(by: &[(String, Vec<claims::Claim>)]) -> ClaimParts {
+        let part = |keep: &dyn Fn(&claims::Claim) -> bool| -> Vec<(String, Vec<claims::Claim>)> {
+            by.iter().map(|(p, c)| (p.clone(), c.iter().filter(|x| keep(x)).cloned().collect())).collect()
+        };
+        let adversary = |x: &claims::Claim| x.beyond && x.experiment.starts_with("exp7");
+        ClaimParts { paper: part(&|x| !x.beyond), beyond: part(&|x| x.beyond && !adversary(x)), adversary: part(&adversary) }
+    }
+}
+
+/// What a section draws from: the results, the claims, where the figures go.
+struct Page<'a> {
+    runs: &'a crate::runs::Runs,
+    res: &'a BTreeMap<String, AnyResult>,
+    file: &'a claims::ClaimsFile,
+    claims: ClaimParts,
+    out: &'a Path,
+}
+
+impl Page<'_> {
+    /// The section's figure, when the results it needs are there.
+    fn figure(&self, s: &crate::page::Section) -> R<Option<Figure>> {
+        use crate::page::FigureKind as F;
+        let (res, out) = (self.res, self.out);
+        let first = s.ids.first().map(String::as_str).unwrap_or_default();
+        Ok(match s.figure {
+            None => None,
+            Some(F::Pipelines) => figures::figure1(out, vision(res, "exp1"), vision(res, "exp2"), vision(res, "exp3"))?,
+            Some(F::Resnet) => vision(res, first).map(|r| figures::figure2(out, r)).transpose()?,
+            Some(F::Robot) => robot(res, first).map(|r| figures::figure3(out, r)).transpose()?,
+            Some(F::Conditions) => vision(res, first).map(|r| figures::condition_figure(out, first, &s.heading, r)).transpose()?,
+            Some(F::Theory) => match res.get(first) {
+                Some(AnyResult::Theory(t)) => Some(crate::theory::figure(out, t)?),
+                _ => None,
+            },
+            Some(F::Seam) => vision(res, first).map(|r| figures::seam_figure(out, r)).transpose()?,
+            Some(F::Attacks) => vision(res, first).map(|r| figures::attack_figure(out, r, s.ids.get(1).and_then(|id| vision(res, id)))).transpose()?,
+        })
+    }
+
+    /// One section: heading, prose, then its pieces in order; "Not run." after the results
+    /// pieces when none of them had anything to show.
+    fn section(&self, s: &crate::page::Section) -> R<String> {
+        use crate::page::Piece;
+        let mut body = format!("<h2 id=\"{}\">{}</h2>\n", s.anchor, esc(&s.heading));
+        if let Some(intro) = &s.intro {
+            body.push_str(&format!("<p>{intro}</p>\n"));
+        }
+        let mut shown = false;
+        for piece in &s.shows {
+            match piece {
+                Piece::Summary => body.push_str(&crate::summary::html(self.file, self.runs, esc)),
+                Piece::ClaimsPaper => body.push_str(&claims_section(&self.claims.paper)),
+                Piece::ClaimsBeyond => body.push_str(&claims_section(&self.claims.beyond)),
+                Piece::ClaimsAdversary => body.push_str(&claims_section(&self.claims.adversary)),
+                Piece::Figure => {
+                    if let Some(f) = self.figure(s)? {
+                        body.push_str(&figure_html(&f, s.caption.as_deref().unwrap_or(&s.heading))?);
+                        shown = true;
+                    }
+                }
+                Piece::Comparisons => {
+                    for t in crate::tables::comparison_tables(self.runs) {
+                        body.push_str(&table_html(&t));
+                        shown = true;
+                    }
+                }
+                Piece::Tables => {
+                    for r in s.ids.iter().filter_map(|id| self.res.get(id)) {
+                        for t in tables_of(r) {
+                            body.push_str(&table_html(&t));
+                        }
+                        shown = true;
+                    }
+                    if !shown {
+                        body.push_str("<p>Not run.</p>\n");
+                    }
+                }
+                Piece::Tolerance => {
+                    if let Some(AnyResult::Tolerance(t)) = self.res.get(ecnp_core::tolerance::EXPERIMENT) {
+                        body.push_str(&format!("<p>{}</p>\n", esc(&crate::tolerance::finding(t))));
+                        for table in crate::tolerance::tables(t) {
+                            body.push_str(&table_html(&table));
+                        }
+                    }
+                }
+            }
+        }
+        Ok(body)
+    }
 }
 
 /// Build the report from the run folders of `runs` into `out`; returns the page's path. Each
 /// section shows its experiment at the most faithful preset the folders hold; the claims are
-/// judged at every preset, side by side when there are several.
+/// judged at every preset, side by side when there are several. The sections are `page.toml`'s.
 pub fn build(runs: &crate::runs::Runs, out: &Path) -> R<PathBuf> {
     let res: BTreeMap<String, AnyResult> = runs.best();
     std::fs::create_dir_all(out).map_err(ReportError::io(out))?;
-    let (e1, e2, e3, e4, e5) = (vision(&res, "exp1"), vision(&res, "exp2"), vision(&res, "exp3"), vision(&res, "exp4"), robot(&res, "exp5"));
+    let sections = crate::page::sections();
     let mut body = String::new();
     body.push_str("<h1>Energy-Conserved Neural Pipelines — our reproduction</h1>\n");
     body.push_str(&format!(
@@ -94,137 +191,13 @@ pub fn build(runs: &crate::runs::Runs, out: &Path) -> R<PathBuf> {
         esc(&runs.describe()),
         if runs.presets().len() > 1 { "; each experiment is shown at the most faithful preset measured (paper before quick before smoke), and the claims are judged at each preset side by side" } else { "" }
     ));
-    body.push_str("<nav><a href=\"#summary\">Summary</a><a href=\"#claims\">Claims</a><a href=\"#exp1-3\">Exp 1–3</a><a href=\"#exp4\">Exp 4</a><a href=\"#exp5\">Exp 5</a><a href=\"#controls\">Controls</a><a href=\"#e0\">E0 sweep</a><a href=\"#theory\">Theory</a><a href=\"#fidelity\">Fidelity</a><a href=\"#beyond\">Beyond the paper</a></nav>\n");
+    let nav: String = sections.iter().filter_map(|s| Some(format!("<a href=\"#{}\">{}</a>", s.anchor, esc(s.nav.as_ref()?)))).collect();
+    body.push_str(&format!("<nav>{nav}</nav>\n"));
     // Claims first: the page's summary, judged at each preset on that preset's results alone.
     let file = claims::ClaimsFile::builtin();
-    let by = claims::claims_by_preset(&file, runs);
-    let part = |keep: &dyn Fn(&claims::Claim) -> bool| -> Vec<(String, Vec<claims::Claim>)> {
-        by.iter().map(|(p, c)| (p.clone(), c.iter().filter(|x| keep(x)).cloned().collect())).collect()
-    };
-    let (cl, beyond, adversary) =
-        (part(&|x| !x.beyond), part(&|x| x.beyond && !x.experiment.starts_with("exp7")), part(&|x| x.beyond && x.experiment.starts_with("exp7")));
-    body.push_str("<h2 id=\"summary\">Reproduction summary</h2>\n");
-    body.push_str(&crate::summary::html(&file, runs, esc));
-    body.push_str("<h2 id=\"claims\">Claims</h2>\n");
-    body.push_str(&claims_section(&cl));
-    body.push_str("<h2 id=\"exp1-3\">Experiments 1–3: CNN+FC pipelines</h2>\n");
-    if let Some(f) = figures::figure1(out, e1, e2, e3)? {
-        body.push_str(&figure_html(
-            &f,
-            "Figure 1: retained vs σ (95% bands over seeds), bars at σ = 0.2, depth invariance, advantage by depth, noise types, advantage by noise type",
-        )?);
-    }
-    for r in [e1, e2, e3].into_iter().flatten() {
-        for t in tables_for(r) {
-            body.push_str(&table_html(&t));
-        }
-    }
-    if e1.is_none() && e2.is_none() && e3.is_none() {
-        body.push_str("<p>Not run.</p>\n");
-    }
-    body.push_str("<h2 id=\"exp4\">Experiment 4: ResNet-18 with and without BatchNorm</h2>\n");
-    match e4 {
-        Some(r) => {
-            body.push_str(&figure_html(&figures::figure2(out, r)?, "Figure 2: ResNet-18, retained vs σ, with BN (left) and without (right)")?);
-            for t in tables_for(r) {
-                body.push_str(&table_html(&t));
-            }
-        }
-        None => body.push_str("<p>Not run.</p>\n"),
-    }
-    body.push_str("<h2 id=\"exp5\">Experiment 5: perception → control seam on a Franka Panda</h2>\n");
-    match e5 {
-        Some(r) => {
-            body.push_str(&figure_html(
-                &figures::figure3(out, r)?,
-                "Figure 3: verified grasps per noise type and σ, off vs conservation, Wilson 95% intervals",
-            )?);
-            body.push_str(&table_html(&robot_table(r)));
-            body.push_str(&table_html(&crate::tables::robot_runs_table(r)));
-        }
-        None => body.push_str("<p>Not run.</p>\n"),
-    }
-    if let Some(AnyResult::Tolerance(t)) = res.get(ecnp_core::tolerance::EXPERIMENT) {
-        body.push_str(&format!("<p>{}</p>\n", esc(&crate::tolerance::finding(t))));
-        for table in crate::tolerance::tables(t) {
-            body.push_str(&table_html(&table));
-        }
-    }
-    for (id, title, what) in [
-        (
-            "controls",
-            "Controls the paper lacks: RMSNorm, LayerNorm, l2fixed, SNR-matched σ",
-            "Conservation vs per-sample normalisers at the same boundary, at raw σ and at σ scaled to each condition's clean per-dimension RMS (same SNR for all).",
-        ),
-        ("e0", "Energy budget sweep: E0 ∈ {1, 8, 64, 512}", "The paper's open question: how the budget E0 changes robustness."),
-    ] {
-        body.push_str(&format!("<h2 id=\"{id}\">{}</h2>\n<p>{}</p>\n", esc(title), esc(what)));
-        match vision(&res, id) {
-            Some(r) => {
-                body.push_str(&figure_html(&figures::condition_figure(out, id, title, r)?, title)?);
-                for t in tables_for(r) {
-                    body.push_str(&table_html(&t));
-                }
-            }
-            None => body.push_str("<p>Not run.</p>\n"),
-        }
-    }
-    body.push_str("<h2 id=\"theory\">The theory on trained models: Theorem 2.1 and Eq. 1</h2>\n");
-    match res.get("theory") {
-        Some(AnyResult::Theory(t)) => {
-            body.push_str(&figure_html(&crate::theory::figure(out, t)?, "Figure 4: left, the noise energy the budget keeps, E(s·ε)/E(ε), per E0 against Theorem 2.1 (dashed); right, the noise-energy gain across the baselines' blocks against Eq. 1's product of squared spectral norms (dashed)")?);
-            for t in crate::theory::tables(t) {
-                body.push_str(&table_html(&t));
-            }
-        }
-        _ => body.push_str("<p>Not run.</p>\n"),
-    }
-    body.push_str("<h2 id=\"fidelity\">Fidelity studies: initialisation, the penalty's reduction, the schedule</h2>\n<p>Where the paper leaves a setting of its PyTorch harness unsaid, or where our library's defaults differ from PyTorch's, the alternatives are measured here. Every model of this page starts from PyTorch's <code>reset_parameters</code> unless a table says otherwise.</p>\n");
-    let comparisons = crate::tables::comparison_tables(runs);
-    for t in &comparisons {
-        body.push_str(&table_html(t));
-    }
-    let studies: Vec<&ExperimentResult> = ["penalty", "penalty_resnet"].iter().filter_map(|id| vision(&res, id)).collect();
-    for r in &studies {
-        for t in tables_for(r) {
-            body.push_str(&table_html(&t));
-        }
-    }
-    if comparisons.is_empty() && studies.is_empty() {
-        body.push_str("<p>Not run.</p>\n");
-    }
-    body.push_str("<h2 id=\"beyond\">Beyond the paper: modules trained apart, composed at inference (Experiment 6)</h2>\n<p>The paper's conclusion names, and never tests, the regime where conservation should matter most: separately trained modules composed at inference, with no running statistics spanning the seam. Here U (module A with its own head) is trained and frozen, D (the blocks and head) is trained on U's outputs behind each seam condition, and then U changes underneath D. The claims below are the paper's words, judged by the same rule as its numbers.</p>\n");
-    body.push_str(&claims_section(&beyond));
-    match vision(&res, "exp6") {
-        Some(r) => {
-            body.push_str(&figure_html(
-                &figures::seam_figure(out, r)?,
-                "Figure 5: accuracy of D∘U retained after U changes, per seam condition (95% intervals over seeds): gain drifts, the fine-tuned U, shifted images at their worst severity; noise on U's output at raw and SNR-matched σ",
-            )?);
-            for t in tables_for(r) {
-                body.push_str(&table_html(&t));
-            }
-        }
-        None => body.push_str("<p>Not run.</p>\n"),
-    }
-    {
-        body.push_str("<h2 id=\"exp7\">Beyond the paper: an adversary who knows the seam (Experiment 7)</h2>\n<p>The paper's \"adversarial\" noise scales each activation along itself, which conservation undoes by construction. Here an attacker chooses the perturbation: L2 PGD at boundary 0 with the budget ‖ε‖ ≤ σ‖x‖ (the norm of the paper's adversarial noise at the same σ), its gradient taken through everything downstream, the guard included; beside it, random noise of exactly that norm, and the same attack crafted on the model's weights run without its guard (a transfer attack: it would beat the white-box one if the guard masked its gradient). Evaluation only, on Experiment 1's models and the controls' seed-42 models.</p>\n");
-        body.push_str(&claims_section(&adversary));
-        match vision(&res, "exp7") {
-            Some(r) => {
-                let controls = vision(&res, "exp7_controls");
-                body.push_str(&figure_html(
-                    &figures::attack_figure(out, r, controls)?,
-                    "Figure 6: accuracy retained under each attack and under random noise of the same energy, by budget σ and condition (95% bands over seeds)",
-                )?);
-                for r in std::iter::once(r).chain(controls) {
-                    for t in tables_for(r) {
-                        body.push_str(&table_html(&t));
-                    }
-                }
-            }
-            None => body.push_str("<p>Not run.</p>\n"),
-        }
+    let page = Page { runs, res: &res, file: &file, claims: ClaimParts::new(&claims::claims_by_preset(&file, runs)), out };
+    for s in &sections {
+        body.push_str(&page.section(s)?);
     }
     // Every other result (an experiment added to the registry, §5.2's V2) gets its own tables here,
     // so that a new experiment is on the page without a section written for it.

@@ -1,0 +1,124 @@
+//! The report page's sections as data (`page.toml`): their order, anchors, navigation, headings,
+//! prose and what each shows. [`crate::html`] draws them; an experiment no section names still
+//! gets its tables at the end.
+
+use serde::Deserialize;
+
+/// The shipped page.
+const PAGE: &str = include_str!("page.toml");
+
+/// What a section shows, in the order it lists them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Piece {
+    /// The reproduction summary.
+    Summary,
+    /// The paper's claims.
+    ClaimsPaper,
+    /// The claims beyond the paper, but Experiment 7's.
+    ClaimsBeyond,
+    /// Experiment 7's claims.
+    ClaimsAdversary,
+    /// The section's figure.
+    Figure,
+    /// The tables of each of the section's experiments that has a result.
+    Tables,
+    /// The tables across results (the fidelity studies).
+    Comparisons,
+    /// Experiment 5's tolerance map: its finding and tables.
+    Tolerance,
+}
+
+/// The figure a section draws.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FigureKind {
+    /// Figure 1, from Experiments 1–3.
+    Pipelines,
+    /// Figure 2, Experiment 4.
+    Resnet,
+    /// Figure 3, Experiment 5.
+    Robot,
+    /// Retained vs σ per condition, raw and SNR-matched (the controls, the E0 sweep).
+    Conditions,
+    /// Figure 4, the theory.
+    Theory,
+    /// Figure 5, Experiment 6.
+    Seam,
+    /// Figure 6, Experiment 7 beside the controls'.
+    Attacks,
+}
+
+/// One section of the page.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Section {
+    /// The heading's id (`#anchor`).
+    pub anchor: String,
+    /// Its link in the navigation bar, if any.
+    pub nav: Option<String>,
+    /// The heading.
+    pub heading: String,
+    /// A paragraph under the heading (HTML).
+    pub intro: Option<String>,
+    /// The experiments whose results it shows.
+    #[serde(default)]
+    pub ids: Vec<String>,
+    /// Experiments it shows another way (a comparison, a finding); `x*` covers every id starting
+    /// with `x`. Named here so that they are not shown again at the end.
+    #[serde(default)]
+    pub covers: Vec<String>,
+    /// Its figure.
+    pub figure: Option<FigureKind>,
+    /// The figure's caption (the heading when not given).
+    pub caption: Option<String>,
+    /// What it shows, in order.
+    pub shows: Vec<Piece>,
+}
+
+impl Section {
+    /// Whether it shows the result of experiment `id`.
+    pub fn has(&self, id: &str) -> bool {
+        self.ids.iter().any(|x| x == id) || self.covers.iter().any(|c| c.strip_suffix('*').map_or(c == id, |p| id.starts_with(p)))
+    }
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PageFile {
+    section: Vec<Section>,
+}
+
+/// The shipped page's sections, in order (their consistency is checked by a test).
+pub fn sections() -> Vec<Section> {
+    let file: PageFile = toml::from_str(PAGE).expect("page.toml parses (a test checks it)");
+    file.section
+}
+
+/// Whether some section of the page shows the result of experiment `id`.
+pub fn has_section(id: &str) -> bool {
+    sections().iter().any(|s| s.has(id))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_page_is_consistent_and_places_the_registrys_experiments() {
+        let s = sections();
+        let mut anchors: Vec<&str> = s.iter().map(|x| x.anchor.as_str()).collect();
+        anchors.sort();
+        anchors.dedup();
+        assert_eq!(anchors.len(), s.len(), "unique anchors");
+        for x in &s {
+            assert_eq!(x.figure.is_some(), x.shows.contains(&Piece::Figure), "{}: a figure exactly where one is shown", x.anchor);
+            assert_eq!(!x.ids.is_empty(), x.shows.contains(&Piece::Tables), "{}: tables exactly where there are ids", x.anchor);
+        }
+        // Every experiment of the registry has a place on the page but these, whose tables come at
+        // the end under "More experiments": Exp 4 by width, §5.2's V2, Exp 5 without its clamp (registry order).
+        let missing: Vec<&str> = ecnp_core::registry::ids().filter(|id| !has_section(id)).collect();
+        assert_eq!(missing, ["exp4_width", "v2", "exp5_noclamp"]);
+        assert!(has_section("exp5_attempts3") && has_section(ecnp_core::tolerance::EXPERIMENT) && !has_section("exp9"));
+    }
+}
