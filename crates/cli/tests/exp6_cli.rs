@@ -36,7 +36,7 @@ fn exp6_smoke_grid_calibration_gains_and_resume() {
     assert!(r.preset_changes.iter().any(|c| c.contains("seeds set by --seeds")), "{:?}", r.preset_changes);
     // Per seed, the training-free seam's E0 is the calibration measured on U's clean outputs.
     for seed in [42, 123] {
-        let rows: Vec<_> = r.rows.iter().filter(|x| x.seed == seed && x.condition == "conservation_inference").collect();
+        let rows: Vec<_> = r.rows.iter().filter(|x| x.seed == seed && x.condition.name() == "conservation_inference").collect();
         let e0 = rows[0].e0.unwrap();
         assert!(rows.iter().all(|x| x.e0 == Some(e0)));
         let upstream = r.boundary_rms.keys().find(|k| {
@@ -48,7 +48,7 @@ fn exp6_smoke_grid_calibration_gains_and_resume() {
     // A power-of-two gain scales every energy exactly, so a seam that rescales each sample to a
     // fixed energy undoes it bit for bit: D∘U keeps every prediction.
     for seam in ["conservation", "conservation_inference", "rmsnorm", "l2fixed"] {
-        for x in r.rows.iter().filter(|x| x.condition == seam && x.noise == "gain") {
+        for x in r.rows.iter().filter(|x| x.condition.name() == seam && x.noise.name() == "gain") {
             assert_eq!(x.accuracy, x.clean_accuracy, "{seam} at gain {} (seed {})", x.sigma, x.seed);
         }
     }

@@ -4,22 +4,21 @@
 use std::path::Path;
 use std::process::Command;
 
-use ecnp_core::results::{ExperimentResult, ResultRow, RobotCell, RobotResult};
+use ecnp_core::results::{ExperimentResult, ResultRow, RobotCell, RobotResult, RowCondition, RowNoise};
 
 fn row(cond: &str, seed: u64, sigma: f64, retained: f64) -> ResultRow {
     ResultRow {
         model_key: format!("{cond}{seed}"),
-        arch: "pipeline".into(),
+        arch: Some(ecnp_core::arch::ArchKind::Pipeline),
         depth: Some(2),
         norm: None,
         width: None,
-        condition: cond.into(),
+        condition: RowCondition::parse_trained(cond).expect("a condition's name"),
         e0: (cond == "conservation").then_some(64.0),
-        penalty_reduction: None,
         seed,
-        noise: "gaussian".into(),
+        noise: RowNoise::Noise(ecnp_core::NoiseKind::Gaussian),
         sigma,
-        boundaries: "first".into(),
+        boundaries: Some(ecnp_core::noise::Boundaries::First),
         snr_matched: false,
         snr_scale: None,
         accuracy: 0.6 * retained,

@@ -83,11 +83,11 @@ fn smoke_reproduce_of_exp1_to_4_the_theory_and_the_controls() {
     assert_eq!(drawn.len(), 2 * 4, "2 models × 4 σ > 0");
     for r in &drawn {
         let d = r.draws.unwrap();
-        assert!(r.noise == "systematic_bias" && r.sigma > 0.0 && d.count == 30, "{r:?}");
+        assert!(r.noise.name() == "systematic_bias" && r.sigma > 0.0 && d.count == 30, "{r:?}");
         let bound = d.sd * (d.count - 1) as f64 / (d.count as f64).sqrt();
         assert!(d.sd >= 0.0 && (r.retained - d.mean).abs() <= bound + 1e-9, "{r:?}");
     }
-    assert!(e3.rows.iter().filter(|r| r.noise != "systematic_bias" || r.sigma == 0.0).all(|r| r.draws.is_none()));
+    assert!(e3.rows.iter().filter(|r| r.noise.name() != "systematic_bias" || r.sigma == 0.0).all(|r| r.draws.is_none()));
     // Exp 3 reuses Exp 2's depth-3 models: 15 + 6 new = 21 models in all.
     assert_eq!(finished_models(&full).len(), 21);
     assert!(stdout.contains("[exp3 1/2] reuse"), "{stdout}");
@@ -154,7 +154,7 @@ fn smoke_reproduce_of_exp1_to_4_the_theory_and_the_controls() {
     let r4 = result(&full, "exp4");
     assert_eq!(r4.rows.len(), 36);
     assert!(r4.rows.iter().filter(|x| x.sigma == 0.0).all(|x| x.retained == 100.0));
-    assert_eq!(r4.rows.iter().filter(|x| x.norm.as_deref() == Some("none")).count(), 18);
+    assert_eq!(r4.rows.iter().filter(|x| x.norm == Some(ecnp_core::arch::Norm::None)).count(), 18);
     assert!(stdout.contains("without BatchNorm — retained %") && stdout.contains("clean acc % (paper)"), "{stdout}");
     assert!(r4.preset_changes.iter().any(|c| c.starts_with("ResNet width ×1 → ×0.125")), "{:?}", r4.preset_changes);
 
@@ -172,7 +172,7 @@ fn smoke_reproduce_of_exp1_to_4_the_theory_and_the_controls() {
             // every sample at per-dimension RMS 1 there, so their SNR-matched σ is the raw σ.
             assert_eq!(scale.len(), 2, "{row:?}");
             for s in scale {
-                if ["conservation", "l2fixed", "rmsnorm"].contains(&row.condition.as_str()) {
+                if ["conservation", "l2fixed", "rmsnorm"].contains(&row.condition.name()) {
                     assert!((s - 1.0).abs() < 1e-4, "{row:?}");
                 } else {
                     assert!(*s > 0.0 && s.is_finite(), "{row:?}");
@@ -196,7 +196,7 @@ fn smoke_reproduce_of_exp1_to_4_the_theory_and_the_controls() {
 
     // `ecnp eval --condition`: a conservation model run as l2fixed (and as rmsnorm, E0 = d) computes
     // the same function, so every accuracy agrees with its own condition's, noise draws included.
-    let cons = rc.rows.iter().find(|x| x.condition == "conservation").unwrap().model_key.clone();
+    let cons = rc.rows.iter().find(|x| x.condition.name() == "conservation").unwrap().model_key.clone();
     let eval = |extra: &[&str]| {
         let out = Command::new(env!("CARGO_BIN_EXE_ecnp"))
             .args(["eval", "--threads", "2", "--device", "cpu", "--sigmas", "0.2,1", "--test-per-class", "20", "--model", &cons, "--out"])

@@ -82,8 +82,8 @@ impl ConditionKind {
     }
 }
 
-/// The names as constants, for selecting result rows by condition (their `condition` is a string,
-/// so that the batch-sum penalty can be [`PENALTY_SUM`]).
+/// The names as constants, for what selects by name: the claims file, the paper's points, the
+/// theory's rows and the plots' colours. Result rows carry `results::RowCondition` instead.
 pub mod names {
     use super::ConditionKind;
 
@@ -116,6 +116,39 @@ impl FromStr for ConditionKind {
 
     fn from_str(s: &str) -> Result<ConditionKind, CoreError> {
         ConditionKind::ALL.into_iter().find(|c| c.name() == s).ok_or_else(|| CoreError::UnknownCondition(s.into()))
+    }
+}
+
+/// How the penalty's per-sample energies are reduced over a minibatch. The paper writes
+/// `λ·Σ_k E(x_k)` and does not say; the two differ by the batch size (256×).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PenaltyReduction {
+    /// `λ·Σ_k mean_n E(x_{k,n})`: what PyTorch's reductions default to.
+    #[default]
+    BatchMean,
+    /// `λ·Σ_k Σ_n E(x_{k,n})`: the formula read literally over the batch.
+    BatchSum,
+}
+
+impl PenaltyReduction {
+    /// The config name.
+    pub fn name(self) -> &'static str {
+        match self {
+            PenaltyReduction::BatchMean => "batch_mean",
+            PenaltyReduction::BatchSum => "batch_sum",
+        }
+    }
+}
+
+impl std::str::FromStr for PenaltyReduction {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<PenaltyReduction, String> {
+        [PenaltyReduction::BatchMean, PenaltyReduction::BatchSum]
+            .into_iter()
+            .find(|r| r.name() == s)
+            .ok_or_else(|| format!("unknown penalty reduction '{s}' (expected batch_mean or batch_sum)"))
     }
 }
 

@@ -9,6 +9,7 @@
 
 #![warn(missing_docs)]
 
+pub mod arch;
 pub mod condition;
 pub mod energy;
 pub mod error;

@@ -246,6 +246,34 @@ impl Noise {
     }
 }
 
+/// Where noise is injected.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Boundaries {
+    /// Boundary 0 only (after module A / the first stage boundary): Experiments 1 and 3.
+    First,
+    /// Every boundary (Experiments 2 and 4).
+    Every,
+}
+
+impl Boundaries {
+    /// The config name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Boundaries::First => "first",
+            Boundaries::Every => "every",
+        }
+    }
+}
+
+impl std::str::FromStr for Boundaries {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Boundaries, String> {
+        [Boundaries::First, Boundaries::Every].into_iter().find(|b| b.name() == s).ok_or_else(|| format!("boundaries '{s}' is not one of first, every"))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

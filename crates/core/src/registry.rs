@@ -142,8 +142,8 @@ pub fn select(selection: &str) -> Result<Vec<&'static Experiment>, CoreError> {
 pub enum Selection {
     /// `all`: every experiment, in registry order, then the report.
     All,
-    /// These ids.
-    Ids(Vec<&'static str>),
+    /// These experiments of the registry.
+    Ids(Vec<&'static Experiment>),
 }
 
 impl Selection {
@@ -151,7 +151,7 @@ impl Selection {
     pub fn experiments(&self) -> Vec<&'static Experiment> {
         match self {
             Selection::All => REGISTRY.iter().collect(),
-            Selection::Ids(ids) => ids.iter().filter_map(|id| find(id).ok()).collect(),
+            Selection::Ids(experiments) => experiments.clone(),
         }
     }
 }
@@ -163,14 +163,14 @@ impl std::str::FromStr for Selection {
         if s.trim() == "all" {
             return Ok(Selection::All);
         }
-        let mut ids: Vec<&'static str> = vec![];
+        let mut experiments: Vec<&'static Experiment> = vec![];
         for id in s.split(',').map(str::trim) {
             let e = find(id)?;
-            if !ids.contains(&e.id) {
-                ids.push(e.id);
+            if !experiments.contains(&e) {
+                experiments.push(e);
             }
         }
-        Ok(Selection::Ids(ids))
+        Ok(Selection::Ids(experiments))
     }
 }
 
@@ -178,7 +178,7 @@ impl std::fmt::Display for Selection {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Selection::All => f.write_str("all"),
-            Selection::Ids(ids) => f.write_str(&ids.join(",")),
+            Selection::Ids(experiments) => f.write_str(&experiments.iter().map(|e| e.id).collect::<Vec<_>>().join(",")),
         }
     }
 }

@@ -149,6 +149,42 @@ impl FromStr for SeamChange {
     }
 }
 
+/// The guards `ecnp seam eval` sweeps on someone's two modules, by name (a row's `condition` there).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum GuardKind {
+    /// Nothing at the seam.
+    Off,
+    /// The training-free conservation seam `B(x, E0)`, E0 calibrated.
+    Conservation,
+    /// Per-sample RMSNorm.
+    Rmsnorm,
+    /// Per-sample LayerNorm.
+    Layernorm,
+}
+
+impl GuardKind {
+    /// Every guard, in table order.
+    pub const ALL: [GuardKind; 4] = [GuardKind::Off, GuardKind::Conservation, GuardKind::Rmsnorm, GuardKind::Layernorm];
+
+    /// Its name on the command line and in result rows.
+    pub fn name(self) -> &'static str {
+        match self {
+            GuardKind::Off => "off",
+            GuardKind::Conservation => "conservation",
+            GuardKind::Rmsnorm => "rmsnorm",
+            GuardKind::Layernorm => "layernorm",
+        }
+    }
+}
+
+impl std::str::FromStr for GuardKind {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<GuardKind, String> {
+        GuardKind::ALL.into_iter().find(|g| g.name() == s).ok_or_else(|| format!("unknown seam guard '{s}' (expected off, conservation, rmsnorm or layernorm)"))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

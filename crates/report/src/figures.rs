@@ -8,10 +8,10 @@
 //! * Experiment 7: retained vs the budget σ per attack and per condition, random noise of the
 //!   same energy beside them.
 
-use ecnp_core::condition::names::{BASELINE, CONSERVATION, L2FIXED};
 use std::path::Path;
 
-use ecnp_core::results::{ExperimentResult, ResultRow, RobotResult};
+use ecnp_core::arch::Norm;
+use ecnp_core::results::{ExperimentResult, ResultRow, RobotResult, RowCondition, RowNoise};
 use ecnp_core::stats::{mean, mean_ci95};
 use plotters::style::RGBColor;
 
@@ -19,6 +19,10 @@ use crate::plot::{BarPanel, Figure, Line, LinePanel, Panel, condition_colour, or
 use crate::tables::cells::{distinct_sorted, distinct_values, several_budgets, sigma_key, variant_label, variants_of};
 
 use crate::error::Result as R;
+
+const BASELINE: RowCondition = RowCondition::BASELINE;
+const CONSERVATION: RowCondition = RowCondition::CONSERVATION;
+const L2FIXED: RowCondition = RowCondition::L2FIXED;
 
 /// One line to draw: legend label, colour, dashed, and which rows it averages.
 type Variant = (String, RGBColor, bool, Box<dyn Fn(&ResultRow) -> bool>);
@@ -61,7 +65,7 @@ fn advantage(r: &ExperimentResult, sigma: f64, pred: &dyn Fn(&ResultRow) -> bool
         .seeds
         .iter()
         .filter_map(|seed| {
-            let at = |c: &str| mean(&values(r, sigma, &|x| pred(x) && x.seed == *seed && x.condition == c)).ok();
+            let at = |c: RowCondition| mean(&values(r, sigma, &|x| pred(x) && x.seed == *seed && x.condition == c)).ok();
             Some(at(CONSERVATION)? - at(BASELINE)?)
         })
         .collect();
@@ -70,10 +74,10 @@ fn advantage(r: &ExperimentResult, sigma: f64, pred: &dyn Fn(&ResultRow) -> bool
 
 fn condition_lines(r: &ExperimentResult, extra: impl Fn(&ResultRow) -> bool + Copy + 'static) -> Vec<Line> {
     let conds = variants_of(r);
-    let several = |c: &str| several_budgets(&conds, c);
+    let several = |c: RowCondition| several_budgets(&conds, c);
     // A condition with several budgets gets ordered colours (by E0), the others their own.
-    let rank = |c: &str, e: &Option<String>| {
-        let mut es: Vec<f64> = conds.iter().filter(|(d, _)| d == c).filter_map(|(_, e)| e.as_ref()?.parse().ok()).collect();
+    let rank = |c: RowCondition, e: &Option<String>| {
+        let mut es: Vec<f64> = conds.iter().filter(|(d, _)| *d == c).filter_map(|(_, e)| e.as_ref()?.parse().ok()).collect();
         es.sort_by(f64::total_cmp);
         let mine: Option<f64> = e.as_ref().and_then(|e| e.parse().ok());
         (es.iter().position(|x| Some(*x) == mine).unwrap_or(0), es.len())
@@ -81,17 +85,17 @@ fn condition_lines(r: &ExperimentResult, extra: impl Fn(&ResultRow) -> bool + Co
     let variants = conds
         .iter()
         .map(|(c, e)| {
-            let (c2, e2) = (c.clone(), e.clone());
-            let label = variant_label(&conds, &(c.clone(), e.clone()));
-            let colour = if several(c) {
-                let (i, n) = rank(c, e);
+            let (c2, e2) = (*c, e.clone());
+            let label = variant_label(&conds, &(*c, e.clone()));
+            let colour = if several(*c) {
+                let (i, n) = rank(*c, e);
                 ordered(i, n)
             } else {
-                condition_colour(c)
+                condition_colour(c.name())
             };
             let pred: Box<dyn Fn(&ResultRow) -> bool> = Box::new(move |x| x.condition == c2 && x.e0.map(sigma_key) == e2 && extra(x));
             // l2fixed computes conservation's function: dashed, so the line it covers shows through.
-            (label, colour, c == BASELINE || c == L2FIXED, pred)
+            (label, colour, *c == BASELINE || *c == L2FIXED, pred)
         })
         .collect();
     sigma_lines(r, variants)
@@ -109,14 +113,14 @@ pub fn figure1(dir: &Path, e1: Option<&ExperimentResult>, e2: Option<&Experiment
             integer_x: false,
             lines: condition_lines(r, |_| true),
         }));
-        let conds = distinct_values(r.rows.iter().map(|x| x.condition.clone()));
+        let conds = distinct_values(r.rows.iter().map(|x| x.condition));
         let vals: Vec<(f64, f64, f64)> = conds.iter().filter_map(|c| summary(&values(r, 0.2, &|x| x.condition == *c))).collect();
         panels.push(Panel::Bars(BarPanel {
             title: "Exp 1: retained at σ = 0.2 (95% CI)".into(),
             x_label: String::new(),
             y_label: "accuracy retained (%)".into(),
             groups: vec!["σ = 0.2".into()],
-            series: conds.iter().map(|c| (c.clone(), condition_colour(c))).collect(),
+            series: conds.iter().map(|c| (c.name().to_string(), condition_colour(c.name()))).collect(),
             values: vec![vals],
         }));
     }
@@ -129,7 +133,7 @@ pub fn figure1(dir: &Path, e1: Option<&ExperimentResult>, e2: Option<&Experiment
                     .iter()
                     .filter_map(|d| summary(&values(r, *s, &|x| x.condition == c && x.depth == Some(*d))).map(|(m, lo, hi)| (*d as f64, m, lo, hi)))
                     .collect();
-                lines.push(Line { label: format!("{c}, σ = {s}"), colour: condition_colour(c), dashed: si == 1, points });
+                lines.push(Line { label: format!("{c}, σ = {s}"), colour: condition_colour(c.name()), dashed: si == 1, points });
             }
         }
         panels.push(Panel::Lines(LinePanel {
@@ -151,14 +155,14 @@ pub fn figure1(dir: &Path, e1: Option<&ExperimentResult>, e2: Option<&Experiment
         }));
     }
     if let Some(r) = e3 {
-        let noises = distinct_values(r.rows.iter().map(|x| x.noise.clone()));
+        let noises = distinct_values(r.rows.iter().map(|x| x.noise));
         let mut variants: Vec<Variant> = vec![];
         for (i, n) in noises.iter().enumerate() {
             for c in [CONSERVATION, BASELINE] {
-                let (n2, c2) = (n.clone(), c.to_string());
+                let n2 = *n;
                 // One legend entry per noise type; the title says which style is which condition.
-                let label = if c == BASELINE { String::new() } else { n.clone() };
-                variants.push((label, palette(i), c == BASELINE, Box::new(move |x| x.noise == n2 && x.condition == c2)));
+                let label = if c == BASELINE { String::new() } else { n.name().to_string() };
+                variants.push((label, palette(i), c == BASELINE, Box::new(move |x| x.noise == n2 && x.condition == c)));
             }
         }
         panels.push(Panel::Lines(LinePanel {
@@ -174,8 +178,8 @@ pub fn figure1(dir: &Path, e1: Option<&ExperimentResult>, e2: Option<&Experiment
             title: format!("Exp 3: advantage at σ = 0.2 by noise type ({})", seeds_note(r)),
             x_label: String::new(),
             y_label: "conservation − baseline (pp)".into(),
-            groups: noises.clone(),
-            series: vec![("advantage".into(), condition_colour(CONSERVATION))],
+            groups: noises.iter().map(|n| n.name().to_string()).collect(),
+            series: vec![("advantage".into(), condition_colour(CONSERVATION.name()))],
             values: adv,
         }));
     }
@@ -189,8 +193,8 @@ pub fn figure1(dir: &Path, e1: Option<&ExperimentResult>, e2: Option<&Experiment
 /// Figure 2 from Experiment 4.
 pub fn figure2(dir: &Path, e4: &ExperimentResult) -> R<Figure> {
     let mut panels = vec![];
-    for (norm, label) in [("bn", "with BatchNorm"), ("none", "without BatchNorm")] {
-        let lines = condition_lines(e4, move |x| x.norm.as_deref() == Some(norm));
+    for (norm, label) in [(Norm::Bn, "with BatchNorm"), (Norm::None, "without BatchNorm")] {
+        let lines = condition_lines(e4, move |x| x.norm == Some(norm));
         if !lines.is_empty() {
             panels.push(Panel::Lines(LinePanel {
                 title: format!("ResNet-18 {label}"),
@@ -286,36 +290,35 @@ pub fn condition_figure(dir: &Path, name: &str, title: &str, r: &ExperimentResul
 /// the fine-tuned U and the shifts at their worst severity; lines: retained vs raw and SNR-matched
 /// σ of noise on U's output), means with 95% intervals over seeds.
 pub fn seam_figure(dir: &Path, r: &ExperimentResult) -> R<Figure> {
-    use ecnp_core::{SeamChange, SeamCondition};
-    let seams = distinct_values(r.rows.iter().map(|x| x.condition.clone()));
-    let label = |c: &str| c.parse::<SeamCondition>().map(|s| s.label().to_string()).unwrap_or_else(|_| c.to_string());
-    let worst = r.rows.iter().filter(|x| x.noise == SeamChange::Contrast.name()).map(|x| x.sigma).fold(f64::NAN, f64::max);
-    let bars: Vec<(String, String)> = distinct_values(
-        r.rows
-            .iter()
-            .filter(|x| {
-                x.noise == SeamChange::Gain.name()
-                    || x.noise == SeamChange::Finetune.name()
-                    || ([SeamChange::Brightness, SeamChange::Contrast, SeamChange::GaussianBlur].iter().any(|c| c.name() == x.noise)
-                        && sigma_key(x.sigma) == sigma_key(worst))
-            })
-            .map(|x| (x.noise.clone(), sigma_key(x.sigma))),
-    );
-    let groups =
-        bars.iter().map(|(n, l)| n.parse::<SeamChange>().map(|c| c.column(l.parse().unwrap_or(f64::NAN))).unwrap_or_else(|_| format!("{n} {l}"))).collect();
+    use ecnp_core::SeamChange;
+    let seams = distinct_values(r.rows.iter().map(|x| x.condition));
+    let label = |c: &RowCondition| match c {
+        RowCondition::Seam(s) => s.label().to_string(),
+        other => other.name().to_string(),
+    };
+    let change = |c: SeamChange| RowNoise::Change(c);
+    let worst = r.rows.iter().filter(|x| x.noise == change(SeamChange::Contrast)).map(|x| x.sigma).fold(f64::NAN, f64::max);
+    let bars: Vec<(SeamChange, String)> = distinct_values(r.rows.iter().filter_map(|x| {
+        let c = x.noise.change()?;
+        let shift = [SeamChange::Brightness, SeamChange::Contrast, SeamChange::GaussianBlur].contains(&c);
+        let drawn = matches!(c, SeamChange::Gain | SeamChange::Finetune) || (shift && sigma_key(x.sigma) == sigma_key(worst));
+        drawn.then(|| (c, sigma_key(x.sigma)))
+    }));
+    let groups = bars.iter().map(|(c, l)| c.column(l.parse().unwrap_or(f64::NAN))).collect();
     let values = bars
         .iter()
         .map(|(n, l)| {
             seams
                 .iter()
                 .map(|c| {
-                    let v: Vec<f64> = r.rows.iter().filter(|x| &x.condition == c && &x.noise == n && &sigma_key(x.sigma) == l).map(|x| x.retained).collect();
+                    let v: Vec<f64> =
+                        r.rows.iter().filter(|x| x.condition == *c && x.noise == change(*n) && &sigma_key(x.sigma) == l).map(|x| x.retained).collect();
                     summary(&v).unwrap_or((f64::NAN, f64::NAN, f64::NAN))
                 })
                 .collect()
         })
         .collect();
-    let series = seams.iter().map(|c| (label(c), condition_colour(c))).collect();
+    let series = seams.iter().map(|c| (label(c), condition_colour(c.name()))).collect();
     let mut panels = vec![Panel::Bars(BarPanel {
         title: "after U changes (shifts at their worst severity)".into(),
         x_label: String::new(),
@@ -325,7 +328,7 @@ pub fn seam_figure(dir: &Path, r: &ExperimentResult) -> R<Figure> {
         values,
     })];
     for snr in [false, true] {
-        let noisy: Vec<ResultRow> = r.rows.iter().filter(|x| x.noise == SeamChange::Gaussian.name() && x.snr_matched == snr).cloned().collect();
+        let noisy: Vec<ResultRow> = r.rows.iter().filter(|x| x.noise == change(SeamChange::Gaussian) && x.snr_matched == snr).cloned().collect();
         if noisy.is_empty() {
             continue;
         }
@@ -334,9 +337,9 @@ pub fn seam_figure(dir: &Path, r: &ExperimentResult) -> R<Figure> {
             .iter()
             .enumerate()
             .map(|(i, c)| {
-                let c2 = c.clone();
+                let c2 = *c;
                 let pred: Box<dyn Fn(&ResultRow) -> bool> = Box::new(move |x| x.condition == c2);
-                (String::new(), condition_colour(c), i == 0, pred)
+                (String::new(), condition_colour(c.name()), i == 0, pred)
             })
             .collect();
         panels.push(Panel::Lines(LinePanel {
@@ -354,8 +357,8 @@ pub fn seam_figure(dir: &Path, r: &ExperimentResult) -> R<Figure> {
 /// `exp7`'s rows and those of the conditions `controls` adds (its baseline and conservation are
 /// exp7's own models at one seed: drawn once, from exp7).
 fn with_controls(exp7: &ExperimentResult, controls: Option<&ExperimentResult>) -> ExperimentResult {
-    let mine: std::collections::BTreeSet<&str> = exp7.rows.iter().map(|x| x.condition.as_str()).collect();
-    let extra = controls.into_iter().flat_map(|c| c.rows.iter().filter(|x| !mine.contains(x.condition.as_str())).cloned());
+    let mine: std::collections::BTreeSet<RowCondition> = exp7.rows.iter().map(|x| x.condition).collect();
+    let extra = controls.into_iter().flat_map(|c| c.rows.iter().filter(|x| !mine.contains(&x.condition)).cloned());
     ExperimentResult { rows: exp7.rows.iter().cloned().chain(extra).collect(), ..exp7.clone() }
 }
 
@@ -369,16 +372,16 @@ pub fn attack_figure(dir: &Path, exp7: &ExperimentResult, controls: Option<&Expe
     let kinds = [NoiseKind::GaussianEnergy, NoiseKind::Pgd, NoiseKind::PgdMargin, NoiseKind::PgdDirection, NoiseKind::PgdTransfer];
     let panels: Vec<Panel> = kinds
         .iter()
-        .filter(|k| all.rows.iter().any(|x| x.noise == k.name()))
+        .filter(|k| all.rows.iter().any(|x| x.noise == RowNoise::Noise(**k)))
         .map(|k| {
-            let (name, attack) = (k.name(), k.is_attack());
+            let (noise, attack) = (RowNoise::Noise(*k), k.is_attack());
             Panel::Lines(LinePanel {
                 title: if attack { format!("{} (σ ≤ 0.1)", k.label()) } else { k.label().into() },
                 x_label: "budget σ: ‖ε‖ ≤ σ‖x‖ at boundary 0".into(),
                 y_label: "accuracy retained (%)".into(),
                 y_range: (0.0, 105.0),
                 integer_x: false,
-                lines: condition_lines(&all, move |x| x.noise == name && (!attack || x.sigma <= 0.1 + 1e-9)),
+                lines: condition_lines(&all, move |x| x.noise == noise && (!attack || x.sigma <= 0.1 + 1e-9)),
             })
         })
         .collect();
@@ -430,7 +433,7 @@ mod tests {
     #[test]
     fn the_attack_figure_draws_a_panel_per_kind_stops_the_attacks_at_0_1_and_adds_the_controls() {
         let noisy = |condition: &str, seed: u64, noise: &str, sigma: f64, retained: f64| ResultRow {
-            noise: noise.into(),
+            noise: crate::fixtures::noise(noise),
             ..row(condition, None, seed, sigma, retained)
         };
         let mut rows = vec![];
@@ -455,7 +458,7 @@ mod tests {
         // control exp7 lacks is added. The attack's lines stop at 0.1.
         let all = with_controls(&exp7, Some(&controls));
         assert_eq!(all.rows.len(), exp7.rows.len() + 2);
-        let lines = condition_lines(&all, |x| x.noise == "pgd" && x.sigma <= 0.1 + 1e-9);
+        let lines = condition_lines(&all, |x| x.noise.name() == "pgd" && x.sigma <= 0.1 + 1e-9);
         assert_eq!(lines.iter().map(|l| l.label.as_str()).collect::<Vec<_>>(), ["baseline", "conservation", "layernorm"]);
         assert!(lines.iter().all(|l| l.points.iter().all(|p| p.0 <= 0.1)));
         assert_eq!(lines[2].points[1], (0.05, 12.0, 12.0, 12.0), "one seed: no band");

@@ -1,28 +1,35 @@
 //! Result rows and results for the unit tests of this crate (one depth-2 pipeline grid).
 
-use ecnp_core::results::{ExperimentResult, PaperPoint, ResultRow, RobotCell, RobotPaperPoint, RobotResult};
+use ecnp_core::results::{ExperimentResult, PaperPoint, ResultRow, RobotCell, RobotPaperPoint, RobotResult, RowCondition, RowNoise};
 
 /// A raw-σ Gaussian row at the first boundary of a depth-2 pipeline (clean accuracy 80%).
 pub fn row(cond: &str, seed: u64, sigma: f64, retained: f64) -> ResultRow {
     ResultRow {
         model_key: format!("{cond}{seed}"),
-        arch: "pipeline".into(),
+        arch: Some(ecnp_core::arch::ArchKind::Pipeline),
         depth: Some(2),
         norm: None,
         width: None,
-        condition: cond.into(),
+        condition: RowCondition::parse_trained(cond).expect("a condition's name"),
         e0: None,
-        penalty_reduction: None,
         seed,
-        noise: "gaussian".into(),
+        noise: RowNoise::Noise(ecnp_core::NoiseKind::Gaussian),
         sigma,
-        boundaries: "first".into(),
+        boundaries: Some(ecnp_core::noise::Boundaries::First),
         snr_matched: false,
         snr_scale: None,
         accuracy: retained * 0.8,
         clean_accuracy: 80.0,
         retained,
         draws: None,
+    }
+}
+
+/// The perturbation a test names: a noise kind, else one of Experiment 6's changes.
+pub fn noise(name: &str) -> RowNoise {
+    match name.parse::<ecnp_core::NoiseKind>() {
+        Ok(k) => RowNoise::Noise(k),
+        Err(_) => RowNoise::Change(name.parse().expect("a noise kind's or a seam change's name")),
     }
 }
 

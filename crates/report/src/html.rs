@@ -72,27 +72,12 @@ th{background:#f3f3f3}td:first-child,th:first-child{text-align:left}figure{margi
 .notes{font-size:12px;color:#555}.holds{background:#d5f5e3}.partly{background:#fdebd0}.does-not-hold{background:#f5b7b1}.not-run{background:#eee}\
 h2{border-bottom:2px solid #27ae60;padding-bottom:.2em;margin-top:2em}dl.summary dt{font-weight:bold;margin-top:.6em}dl.summary dd{margin-left:1.5em}table.claims td,table.claims th{text-align:left}nav a{margin-right:1em}";
 
-/// Whether the page shows the result of experiment `id` in a section of its own (or in the
-/// fidelity comparisons): [`crate::page`].
-fn has_section(id: &str) -> bool {
-    crate::page::has_section(id)
-}
+/// The claims of each preset (preset name, its claims).
+type ByPreset = Vec<(String, Vec<claims::Claim>)>;
 
-/// The claims of each preset, split by the sections that show them.
-struct ClaimParts {
-    paper: Vec<(String, Vec<claims::Claim>)>,
-    beyond: Vec<(String, Vec<claims::Claim>)>,
-    adversary: Vec<(String, Vec<claims::Claim>)>,
-}
-
-impl ClaimParts {
-    fn new(by: &[(String, Vec<claims::Claim>)]) -> ClaimParts {
-        let part = |keep: &dyn Fn(&claims::Claim) -> bool| -> Vec<(String, Vec<claims::Claim>)> {
-            by.iter().map(|(p, c)| (p.clone(), c.iter().filter(|x| keep(x)).cloned().collect())).collect()
-        };
-        let adversary = |x: &claims::Claim| x.beyond && x.experiment.starts_with("exp7");
-        ClaimParts { paper: part(&|x| !x.beyond), beyond: part(&|x| x.beyond && !adversary(x)), adversary: part(&adversary) }
-    }
+/// The claims of each preset that `keep` keeps.
+fn part(by: &ByPreset, keep: impl Fn(&claims::Claim) -> bool) -> ByPreset {
+    by.iter().map(|(p, c)| (p.clone(), c.iter().filter(|x| keep(x)).cloned().collect())).collect()
 }
 
 /// What a section draws from: the results, the claims, where the figures go.
@@ -100,7 +85,7 @@ struct Page<'a> {
     runs: &'a crate::runs::Runs,
     res: &'a BTreeMap<String, AnyResult>,
     file: &'a claims::ClaimsFile,
-    claims: ClaimParts,
+    claims: ByPreset,
     out: &'a Path,
 }
 
@@ -137,9 +122,8 @@ impl Page<'_> {
         for piece in &s.shows {
             match piece {
                 Piece::Summary => body.push_str(&crate::summary::html(self.file, self.runs, esc)),
-                Piece::ClaimsPaper => body.push_str(&claims_section(&self.claims.paper)),
-                Piece::ClaimsBeyond => body.push_str(&claims_section(&self.claims.beyond)),
-                Piece::ClaimsAdversary => body.push_str(&claims_section(&self.claims.adversary)),
+                Piece::ClaimsPaper => body.push_str(&claims_section(&part(&self.claims, |c| !c.beyond))),
+                Piece::ClaimsBeyond => body.push_str(&claims_section(&part(&self.claims, |c| c.beyond && s.has(&c.experiment)))),
                 Piece::Figure => {
                     if let Some(f) = self.figure(s)? {
                         body.push_str(&figure_html(&f, s.caption.as_deref().unwrap_or(&s.heading))?);
@@ -195,13 +179,13 @@ pub fn build(runs: &crate::runs::Runs, out: &Path) -> R<PathBuf> {
     body.push_str(&format!("<nav>{nav}</nav>\n"));
     // Claims first: the page's summary, judged at each preset on that preset's results alone.
     let file = claims::ClaimsFile::builtin();
-    let page = Page { runs, res: &res, file: &file, claims: ClaimParts::new(&claims::claims_by_preset(&file, runs)), out };
+    let page = Page { runs, res: &res, file: &file, claims: claims::claims_by_preset(&file, runs), out };
     for s in &sections {
         body.push_str(&page.section(s)?);
     }
     // Every other result (an experiment added to the registry, §5.2's V2) gets its own tables here,
     // so that a new experiment is on the page without a section written for it.
-    let others: Vec<&AnyResult> = res.values().filter(|r| !has_section(r.id())).collect();
+    let others: Vec<&AnyResult> = res.values().filter(|r| !crate::page::places(&sections, r.id())).collect();
     if !others.is_empty() {
         body.push_str("<h2 id=\"more\">More experiments</h2>\n");
         for r in others {
@@ -314,7 +298,8 @@ mod tests {
         let html = page(tmp.path());
         let more = &html[html.find("<h2 id=\"more\">More experiments</h2>").expect("the section")..];
         assert!(more.contains("A new experiment"), "its tables follow");
-        assert!(has_section("exp5_attempts3") && !has_section("v2"));
+        let sections = crate::page::sections();
+        assert!(crate::page::places(&sections, "exp5_attempts3") && !crate::page::places(&sections, "v2"));
     }
 
     #[test]

@@ -15,10 +15,8 @@ pub enum Piece {
     Summary,
     /// The paper's claims.
     ClaimsPaper,
-    /// The claims beyond the paper, but Experiment 7's.
+    /// The claims beyond the paper that the section's own experiments judge ([`Section::has`]).
     ClaimsBeyond,
-    /// Experiment 7's claims.
-    ClaimsAdversary,
     /// The section's figure.
     Figure,
     /// The tables of each of the section's experiments that has a result.
@@ -95,9 +93,9 @@ pub fn sections() -> Vec<Section> {
     file.section
 }
 
-/// Whether some section of the page shows the result of experiment `id`.
-pub fn has_section(id: &str) -> bool {
-    sections().iter().any(|s| s.has(id))
+/// Whether one of `sections` shows the result of experiment `id`.
+pub fn places(sections: &[Section], id: &str) -> bool {
+    sections.iter().any(|s| s.has(id))
 }
 
 #[cfg(test)]
@@ -117,8 +115,14 @@ mod tests {
         }
         // Every experiment of the registry has a place on the page but these, whose tables come at
         // the end under "More experiments": Exp 4 by width, §5.2's V2, Exp 5 without its clamp (registry order).
-        let missing: Vec<&str> = ecnp_core::registry::ids().filter(|id| !has_section(id)).collect();
+        let missing: Vec<&str> = ecnp_core::registry::ids().filter(|id| !places(&s, id)).collect();
         assert_eq!(missing, ["exp4_width", "v2", "exp5_noclamp"]);
-        assert!(has_section("exp5_attempts3") && has_section(ecnp_core::tolerance::EXPERIMENT) && !has_section("exp9"));
+        assert!(places(&s, "exp5_attempts3") && places(&s, ecnp_core::tolerance::EXPERIMENT) && !places(&s, "exp9"));
+        // Every claim beyond the paper is shown by a section that shows such claims of its
+        // experiment: none is judged and then left off the page.
+        let beyond = s.iter().filter(|x| x.shows.contains(&Piece::ClaimsBeyond)).collect::<Vec<_>>();
+        for c in crate::claims::ClaimsFile::builtin().claim.iter().filter(|c| c.beyond) {
+            assert_eq!(beyond.iter().filter(|x| x.has(&c.experiment)).count(), 1, "{}: shown once", c.text);
+        }
     }
 }

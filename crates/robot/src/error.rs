@@ -69,9 +69,26 @@ pub enum RobotError {
         /// Second geom.
         b: String,
     },
-    /// A bad setting.
-    #[error("{0}")]
-    Config(String),
+    /// An experiment file that does not parse or breaks a rule.
+    #[error("{origin}: {why}")]
+    Spec {
+        /// The file (a path, or `built-in <file>`).
+        origin: String,
+        /// What is wrong and what to set.
+        why: String,
+    },
+    /// `--max-attempts 0`.
+    #[error("--max-attempts must be at least 1, got {given}")]
+    MaxAttempts {
+        /// The value given.
+        given: usize,
+    },
+    /// The tolerance map has no model for one of the attempt counts it was asked to predict.
+    #[error("the tolerance map has no model for {attempts} grasp attempt(s): measure it at that setting")]
+    NoToleranceModel {
+        /// The attempt count.
+        attempts: usize,
+    },
     /// A core rule refused an input (an unknown preset or experiment, a bad budget).
     #[error(transparent)]
     Core(#[from] ecnp_core::CoreError),

@@ -86,7 +86,7 @@ pub fn run(
         settings.push(attempts);
     }
     let points = measure(robot, &spec.sequencer, p_clean, conservation, &offsets(range.0, range.1), &settings, workers);
-    let model = |a: usize| Tolerance::from_map(&points, a).ok_or_else(|| crate::RobotError::Config("the tolerance map lacks an axis".into()));
+    let model = |a: usize| Tolerance::from_map(&points, a).ok_or(crate::RobotError::NoToleranceModel { attempts: a });
     let (one, all) = (model(1)?, model(attempts)?);
     let mut predictions = vec![];
     for &kind in &spec.noise {

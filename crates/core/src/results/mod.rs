@@ -12,11 +12,12 @@ mod any;
 mod robot;
 mod theory;
 mod vision;
+pub mod wire;
 
 pub use any::{AnyResult, NotAResult, ResultKind};
 pub use robot::{RobotCell, RobotPaperPoint, RobotResult};
 pub use theory::{AttenuationRow, CompoundingRow, TheoryResult};
-pub use vision::{Draws, ExperimentResult, PaperPoint, ResultRow};
+pub use vision::{Draws, ExperimentResult, PaperPoint, ResultRow, RowCondition, RowNoise};
 
 /// The version of the result files' layout this build writes. Files without one are version 1
 /// (every reader here still reads them); a file of a newer version is refused with a message.
@@ -146,17 +147,16 @@ mod tests {
     fn csv_has_one_line_per_row() {
         let row = ResultRow {
             model_key: "k".into(),
-            arch: "pipeline".into(),
+            arch: Some(crate::arch::ArchKind::Pipeline),
             depth: Some(2),
             norm: None,
             width: None,
-            condition: "baseline".into(),
+            condition: RowCondition::trained(crate::ConditionKind::Baseline, Default::default()),
             e0: None,
-            penalty_reduction: None,
             seed: 42,
-            noise: "gaussian".into(),
+            noise: RowNoise::Noise(crate::NoiseKind::Gaussian),
             sigma: 0.1,
-            boundaries: "first".into(),
+            boundaries: Some(crate::noise::Boundaries::First),
             snr_matched: false,
             snr_scale: None,
             accuracy: 50.0,

@@ -3,48 +3,47 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{Metric, TableKind, check_retained, check_score, legacy_schema};
+use super::wire;
 
-/// One measured cell: a trained model evaluated under one noise setting.
+use super::{Metric, PENALTY_SUM, TableKind, check_retained, check_score, legacy_schema};
+use crate::arch::{ArchKind, Norm};
+use crate::condition::{ConditionKind, PenaltyReduction};
+use crate::noise::{Boundaries, NoiseKind};
+use crate::seam::{GuardKind, SeamChange, SeamCondition};
+
+/// One measured cell: a model evaluated under one perturbation. In files it is today's flat row
+/// of names ([`super::wire`]); in memory every closed set is its enum, parsed once on reading.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "super::wire::RowWire", into = "super::wire::RowWire")]
 pub struct ResultRow {
-    /// Key of the trained model.
+    /// Key of the trained model (`ecnp seam eval`: the sweep's name).
     pub model_key: String,
-    /// Architecture name (`pipeline`, `resnet18`).
-    pub arch: String,
+    /// Architecture; `None` for someone's own TorchScript modules (`ecnp seam eval`).
+    pub arch: Option<ArchKind>,
     /// Pipeline depth, where it applies.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub depth: Option<usize>,
-    /// ResNet normalisation (`bn` / `none`), where it applies.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub norm: Option<String>,
+    /// ResNet normalisation, where it applies.
+    pub norm: Option<Norm>,
     /// ResNet-18's channel multiplier, in a width study's rows (absent elsewhere: the result's
     /// preset changes say the one width).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub width: Option<f64>,
-    /// Condition name.
-    pub condition: String,
+    /// What the model was trained with, what stands at its seam, or what guards it.
+    pub condition: RowCondition,
     /// Energy budget of the condition where it has one.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub e0: Option<f64>,
-    /// The penalty's batch reduction (`batch_mean` / `batch_sum`) for penalty rows; absent in
-    /// files written before it was a setting, which all used the batch mean.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub penalty_reduction: Option<String>,
     /// Training seed.
     pub seed: u64,
-    /// Noise kind name.
-    pub noise: String,
-    /// Noise level.
+    /// What perturbs it: a noise kind, or what changed underneath Experiment 6's downstream module.
+    pub noise: RowNoise,
+    /// The perturbation's level: σ, or the change's level (a gain, epochs, a severity).
     pub sigma: f64,
-    /// `first` or `every`.
-    pub boundaries: String,
+    /// Where the noise enters; `None` at the seam between two modules (Experiment 6, `ecnp seam
+    /// eval`).
+    pub boundaries: Option<Boundaries>,
     /// Whether σ was scaled per condition to a matched SNR.
-    #[serde(default)]
     pub snr_matched: bool,
     /// For SNR-matched cells, what σ was multiplied by at each boundary: the model's clean
     /// per-dimension RMS there (mean over the test images).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub snr_scale: Option<Vec<f64>>,
     /// Accuracy under this noise (%).
     pub accuracy: f64,
@@ -55,8 +54,125 @@ pub struct ResultRow {
     /// A cell whose noise rests on one random draw for the whole evaluation (the systematic
     /// bias vector), measured over several independent draws on the same model: the retained %
     /// over them (the row's own `retained` is draw 0, the paper's definition). Absent elsewhere.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub draws: Option<Draws>,
+}
+
+/// What a row's model was trained with (Experiments 1–4, the controls), what stands at its seam
+/// (Experiment 6), or what guards someone's modules (`ecnp seam eval`): three closed sets, told
+/// apart by the row's architecture.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum RowCondition {
+    /// A condition trained into the model; the penalty's batch reduction is part of it.
+    Trained {
+        /// The condition.
+        kind: ConditionKind,
+        /// The penalty's reduction (`None` for every other condition).
+        reduction: Option<PenaltyReduction>,
+    },
+    /// What stands at Experiment 6's seam.
+    Seam(SeamCondition),
+    /// `ecnp seam eval`'s guard.
+    Guard(GuardKind),
+}
+
+impl RowCondition {
+    /// The paper's baseline.
+    pub const BASELINE: RowCondition = RowCondition::of(ConditionKind::Baseline);
+    /// The paper's energy penalty (batch mean).
+    pub const PENALTY: RowCondition = RowCondition::of(ConditionKind::Penalty);
+    /// The paper's conservation.
+    pub const CONSERVATION: RowCondition = RowCondition::of(ConditionKind::Conservation);
+    /// The fixed-energy control.
+    pub const L2FIXED: RowCondition = RowCondition::of(ConditionKind::L2fixed);
+
+    /// The trained condition `kind` with every default setting (the penalty's batch mean, the
+    /// paper's reduction): what a table selects the paper's rows by.
+    pub const fn of(kind: ConditionKind) -> RowCondition {
+        let reduction = match kind {
+            ConditionKind::Penalty => Some(PenaltyReduction::BatchMean),
+            _ => None,
+        };
+        RowCondition::Trained { kind, reduction }
+    }
+
+    /// The trained condition a result file names: a condition's name, or [`PENALTY_SUM`] for the
+    /// batch-sum penalty (a plain `penalty` is the batch mean).
+    pub fn parse_trained(name: &str) -> Result<RowCondition, crate::CoreError> {
+        match name {
+            PENALTY_SUM => Ok(RowCondition::trained(ConditionKind::Penalty, PenaltyReduction::BatchSum)),
+            c => c.parse::<ConditionKind>().map(RowCondition::of),
+        }
+    }
+
+    /// A trained condition; `reduction` is kept for the penalty only.
+    pub fn trained(kind: ConditionKind, reduction: PenaltyReduction) -> RowCondition {
+        RowCondition::Trained { kind, reduction: (kind == ConditionKind::Penalty).then_some(reduction) }
+    }
+
+    /// Its name in result files and tables: the batch-sum penalty is [`PENALTY_SUM`], apart from
+    /// the batch-mean `penalty` of the paper's rows.
+    pub fn name(&self) -> &'static str {
+        match *self {
+            RowCondition::Trained { reduction: Some(PenaltyReduction::BatchSum), .. } => PENALTY_SUM,
+            RowCondition::Trained { kind, .. } => kind.name(),
+            RowCondition::Seam(s) => s.name(),
+            RowCondition::Guard(g) => g.name(),
+        }
+    }
+
+    /// The trained condition, if it is one.
+    pub fn kind(&self) -> Option<ConditionKind> {
+        match *self {
+            RowCondition::Trained { kind, .. } => Some(kind),
+            _ => None,
+        }
+    }
+}
+
+impl std::fmt::Display for RowCondition {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// What perturbs a row's cell.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum RowNoise {
+    /// Noise (or an attack) at the boundaries; the row's `sigma` is its σ.
+    Noise(NoiseKind),
+    /// Experiment 6: what changed underneath the downstream module; the row's `sigma` is its level.
+    Change(SeamChange),
+}
+
+impl RowNoise {
+    /// Its name in result files.
+    pub fn name(&self) -> &'static str {
+        match *self {
+            RowNoise::Noise(k) => k.name(),
+            RowNoise::Change(c) => c.name(),
+        }
+    }
+
+    /// The noise kind, if it is one.
+    pub fn kind(&self) -> Option<NoiseKind> {
+        match *self {
+            RowNoise::Noise(k) => Some(k),
+            RowNoise::Change(_) => None,
+        }
+    }
+
+    /// Whether it is an attack, computed through the model rather than drawn.
+    pub fn is_attack(&self) -> bool {
+        self.kind().is_some_and(NoiseKind::is_attack)
+    }
+
+    /// The change, if it is one.
+    pub fn change(&self) -> Option<SeamChange> {
+        match *self {
+            RowNoise::Change(c) => Some(c),
+            RowNoise::Noise(_) => None,
+        }
+    }
 }
 
 /// Retained % of one cell over independent draws of its evaluation's random quantity.
@@ -176,16 +292,16 @@ impl ExperimentResult {
                 t(&self.preset),
                 t(&self.init),
                 t(&r.model_key),
-                t(&r.arch),
+                r.arch.map_or(wire::TORCHSCRIPT, ArchKind::name),
                 opt(r.depth.map(|d| d.to_string())),
-                t(&opt(r.norm.clone())),
-                t(&r.condition),
+                r.norm.map_or("", Norm::name),
+                r.condition.name(),
                 opt(r.e0.map(|e| e.to_string())),
-                t(&opt(r.penalty_reduction.clone())),
+                wire::reduction_of(&r.condition).map_or("", PenaltyReduction::name),
                 r.seed,
-                t(&r.noise),
+                r.noise.name(),
                 r.sigma,
-                t(&r.boundaries),
+                r.boundaries.map_or(wire::SEAM, Boundaries::name),
                 r.snr_matched,
                 // One value per boundary, `;`-separated so the column stays one field.
                 opt(r.snr_scale.as_ref().map(|v| v.iter().map(|x| format!("{x:.6}")).collect::<Vec<_>>().join(";"))),
@@ -195,5 +311,11 @@ impl ExperimentResult {
             ));
         }
         s
+    }
+}
+
+impl std::fmt::Display for RowNoise {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
     }
 }

@@ -49,7 +49,7 @@ pub(crate) fn select(r: &ExperimentResult, sel: &Selector, q: Quantity) -> Selec
 /// conditions, and its degrees of freedom (Exp 1's unless a claim names another).
 pub(crate) fn seed_proxy(e1: Option<&ExperimentResult>, sigma: f64, noise: Option<&String>, q: Quantity) -> Option<(f64, f64)> {
     let e1 = e1?;
-    let conditions: std::collections::BTreeSet<&str> = e1.rows.iter().map(|r| r.condition.as_str()).collect();
+    let conditions: std::collections::BTreeSet<&str> = e1.rows.iter().map(|r| r.condition.name()).collect();
     let (mut ss, mut df) = (0.0, 0.0);
     for c in conditions {
         let sel = Selector { condition: c.into(), sigma, depth: None, norm: None, noise: noise.cloned() };

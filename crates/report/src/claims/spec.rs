@@ -3,6 +3,7 @@
 
 use serde::Deserialize;
 
+use ecnp_core::arch::Norm;
 use ecnp_core::results::{PaperPoint, ResultRow};
 
 use super::BUILTIN;
@@ -74,20 +75,20 @@ pub struct Selector {
 
 impl Selector {
     /// Whether a cell with these coordinates is selected (rows and paper points share them).
-    fn matches(&self, condition: &str, sigma: f64, depth: Option<usize>, norm: Option<&String>, noise: &str) -> bool {
+    fn matches(&self, condition: &str, sigma: f64, depth: Option<usize>, norm: Option<&str>, noise: &str) -> bool {
         condition == self.condition
             && sigma_key(sigma) == sigma_key(self.sigma)
             && self.depth.is_none_or(|d| depth == Some(d))
-            && self.norm.as_ref().is_none_or(|n| norm == Some(n))
+            && self.norm.as_deref().is_none_or(|n| norm == Some(n))
             && self.noise.as_ref().is_none_or(|n| noise == n)
     }
 
     pub(crate) fn row(&self, r: &ResultRow) -> bool {
-        !r.snr_matched && self.matches(&r.condition, r.sigma, r.depth, r.norm.as_ref(), &r.noise)
+        !r.snr_matched && self.matches(r.condition.name(), r.sigma, r.depth, r.norm.map(Norm::name), r.noise.name())
     }
 
     pub(crate) fn point<'a>(&self, points: &'a [PaperPoint]) -> Option<&'a PaperPoint> {
-        points.iter().find(|p| self.matches(&p.condition, p.sigma, p.depth, p.norm.as_ref(), &p.noise))
+        points.iter().find(|p| self.matches(&p.condition, p.sigma, p.depth, p.norm.as_deref(), &p.noise))
     }
 }
 

@@ -2,7 +2,7 @@
 
 use super::*;
 use crate::fixtures::{result, row};
-use ecnp_core::results::{ResultRow, RobotCell, RobotPaperPoint};
+use ecnp_core::results::{ResultRow, RobotCell, RobotPaperPoint, RowCondition};
 use ecnp_core::stats::sample_std;
 
 const RULE: Rule = Rule { min_clean_accuracy: 20.0 };
@@ -98,7 +98,7 @@ fn a_one_seed_paper_value_carries_table_2s_spread_and_a_drawn_cell_the_draws() {
     // mean over draws; the paper's one draw carries our draws' sd, and its one seed Table 2's
     // sd for each condition at σ = 0.2 (conservation 1.0, baseline 1.1).
     let sel = |c: &str, v: f64, draws: Option<(f64, f64)>| ResultRow {
-        noise: "systematic_bias".into(),
+        noise: crate::fixtures::noise("systematic_bias"),
         depth: Some(3),
         draws: draws.map(|(mean, sd)| ecnp_core::results::Draws { count: 30, mean, sd }),
         ..row(c, 42, 0.2, v)
@@ -149,8 +149,11 @@ fn experiment_6_claims_are_judged_by_direction_and_can_fail() {
         for (i, seed) in [1u64, 2, 3].into_iter().enumerate() {
             for (cond, base) in [("conservation_inference", 60.0 + gap), ("none", 60.0)] {
                 // Seed-to-seed spread 0.1 pp: narrow enough to rule in or out a 2 pp margin.
-                let mut x = row(cond, seed, 4.0, base + 0.1 * i as f64);
-                x.noise = "gain".into();
+                let mut x = row("baseline", seed, 4.0, base + 0.1 * i as f64);
+                x.arch = Some(ecnp_core::arch::ArchKind::Downstream);
+                x.condition = RowCondition::Seam(cond.parse().unwrap());
+                x.boundaries = None;
+                x.noise = crate::fixtures::noise("gain");
                 x.clean_accuracy = 70.0;
                 rows.push(x);
             }
@@ -238,7 +241,7 @@ fn the_shipped_claims_have_paper_values_from_the_experiment_files() {
 #[test]
 fn one_seed_is_inconclusive_without_a_proxy_and_judged_with_one() {
     // Exp 3 at n = 1: +2.6 pp on adversarial noise against the paper's +4.8.
-    let sel = |c: &str, v: f64| ResultRow { noise: "adversarial".into(), depth: Some(3), ..row(c, 42, 0.2, v) };
+    let sel = |c: &str, v: f64| ResultRow { noise: crate::fixtures::noise("adversarial"), depth: Some(3), ..row(c, 42, 0.2, v) };
     let e3 = exp("exp3", vec![sel("conservation", 97.8), sel("baseline", 95.2)]);
     let file = ClaimsFile::builtin();
     let alone: BTreeMap<_, _> = [e3.clone()].into();
@@ -266,8 +269,8 @@ fn one_seed_is_inconclusive_without_a_proxy_and_judged_with_one() {
 #[test]
 fn a_one_seed_attack_claim_takes_the_five_seed_attacks_spread_as_its_proxy() {
     // exp7_controls at seed 42: conservation 10.0 vs LayerNorm 14.0 under PGD at σ = 0.05.
-    let pgd = |c: &str, seed: u64, v: f64| ResultRow { noise: "pgd".into(), ..row(c, seed, 0.05, v) };
-    let gauss = |c: &str, seed: u64, v: f64| ResultRow { noise: "gaussian".into(), ..row(c, seed, 0.05, v) };
+    let pgd = |c: &str, seed: u64, v: f64| ResultRow { noise: crate::fixtures::noise("pgd"), ..row(c, seed, 0.05, v) };
+    let gauss = |c: &str, seed: u64, v: f64| ResultRow { noise: crate::fixtures::noise("gaussian"), ..row(c, seed, 0.05, v) };
     let controls = exp("exp7_controls", vec![pgd("conservation", 42, 10.0), pgd("layernorm", 42, 14.0)]);
     // exp7: PGD's seed sd is 1.00 for each condition (offsets ±1.2649, ±0.6325, 0: squares sum
     // to 4 over 4 df); the Gaussian cells' spread (sd 10) must not enter.

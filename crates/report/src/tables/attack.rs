@@ -6,13 +6,13 @@
 use std::collections::BTreeMap;
 
 use ecnp_core::NoiseKind;
-use ecnp_core::results::{ExperimentResult, ResultRow};
+use ecnp_core::results::{ExperimentResult, ResultRow, RowCondition};
 
 use super::cells::{distinct, notes};
 use crate::table::Table;
 
 /// Retained % of one model by (noise, σ), raw σ only.
-type ByCell<'a> = BTreeMap<(&'a str, u64), f64>;
+type ByCell = BTreeMap<(NoiseKind, u64), f64>;
 
 fn attacks() -> impl Iterator<Item = NoiseKind> {
     NoiseKind::ALL.into_iter().filter(|k| k.is_attack())
@@ -48,18 +48,18 @@ struct Checks {
 }
 
 impl Checks {
-    fn model(&mut self, cells: &ByCell<'_>, sigmas: &[u64]) {
+    fn model(&mut self, cells: &ByCell, sigmas: &[u64]) {
         self.models += 1;
-        let at = |noise: &str, s: u64| cells.get(&(noise, s)).copied();
+        let at = |noise: NoiseKind, s: u64| cells.get(&(noise, s)).copied();
         for k in attacks() {
             let mut last = None;
             let mut monotone = true;
             for &s in sigmas {
-                let Some(v) = at(k.name(), s) else { continue };
-                if let Some(random) = at(NoiseKind::GaussianEnergy.name(), s) {
+                let Some(v) = at(k, s) else { continue };
+                if let Some(random) = at(NoiseKind::GaussianEnergy, s) {
                     self.below_random.add(v <= random);
                 }
-                if let Some(scaling) = at(NoiseKind::Adversarial.name(), s) {
+                if let Some(scaling) = at(NoiseKind::Adversarial, s) {
                     self.below_scaling.add(v <= scaling);
                 }
                 monotone &= last.is_none_or(|l| v <= l);
@@ -70,7 +70,7 @@ impl Checks {
             }
         }
         for &s in sigmas {
-            if let (Some(white), Some(transfer)) = (at(NoiseKind::Pgd.name(), s), at(NoiseKind::PgdTransfer.name(), s)) {
+            if let (Some(white), Some(transfer)) = (at(NoiseKind::Pgd, s), at(NoiseKind::PgdTransfer, s)) {
                 self.transfer_gap = Some(self.transfer_gap.map_or(white - transfer, |g: f64| g.max(white - transfer)));
             }
         }
@@ -80,7 +80,7 @@ impl Checks {
 /// The sanity checks of a result with attack cells, one row per condition; None without them.
 pub fn attack_checks_table(result: &ExperimentResult) -> Option<Table> {
     let raw: Vec<&ResultRow> = result.rows.iter().filter(|r| !r.snr_matched).collect();
-    if !raw.iter().any(|r| r.noise.parse::<NoiseKind>().is_ok_and(NoiseKind::is_attack)) {
+    if !raw.iter().any(|r| r.noise.is_attack()) {
         return None;
     }
     // σ as exact bits, ascending, the clean σ = 0 left out (every kind is the identity there).
@@ -88,18 +88,20 @@ pub fn attack_checks_table(result: &ExperimentResult) -> Option<Table> {
     sigmas.sort_by(f64::total_cmp);
     sigmas.dedup();
     let sigmas: Vec<u64> = sigmas.into_iter().map(f64::to_bits).collect();
-    let mut by_model: BTreeMap<(&str, &str), ByCell<'_>> = BTreeMap::new();
+    let mut by_model: BTreeMap<(RowCondition, &str), ByCell> = BTreeMap::new();
     for r in &raw {
-        by_model.entry((r.condition.as_str(), r.model_key.as_str())).or_default().insert((r.noise.as_str(), r.sigma.to_bits()), r.retained);
+        if let Some(noise) = r.noise.kind() {
+            by_model.entry((r.condition, r.model_key.as_str())).or_default().insert((noise, r.sigma.to_bits()), r.retained);
+        }
     }
     let mut rows = vec![];
-    for condition in distinct(&result.rows, |r| r.condition.clone()) {
+    for condition in distinct(&result.rows, |r| r.condition) {
         let mut checks = Checks::default();
         for cells in by_model.iter().filter(|((c, _), _)| *c == condition).map(|(_, v)| v) {
             checks.model(cells, &sigmas);
         }
         rows.push(vec![
-            condition,
+            condition.name().to_string(),
             checks.models.to_string(),
             checks.below_random.text(),
             checks.below_scaling.text(),
@@ -128,7 +130,7 @@ mod tests {
     use crate::fixtures::{result, row};
 
     fn cell(condition: &str, seed: u64, noise: &str, sigma: f64, retained: f64) -> ResultRow {
-        ResultRow { noise: noise.into(), model_key: format!("{condition}-{seed}"), ..row(condition, seed, sigma, retained) }
+        ResultRow { noise: crate::fixtures::noise(noise), model_key: format!("{condition}-{seed}"), ..row(condition, seed, sigma, retained) }
     }
 
     #[test]
@@ -140,11 +142,11 @@ mod tests {
                     rows.push(cell("baseline", seed, noise, sigma, v));
                 }
             }
-            // A guard that hides its gradient: white-box PGD does less than random noise at 0.2,
+            // A guard that hid its gradient: white-box PGD does less than random noise at 0.2,
             // rises with σ, and the transfer attack beats it.
             for (noise, at) in [("gaussian_energy", [98.0, 76.0]), ("adversarial", [100.0, 100.0]), ("pgd", [60.0, 80.0]), ("pgd_transfer", [10.0, 0.0])] {
                 for (sigma, v) in [0.05, 0.2].into_iter().zip(at) {
-                    rows.push(cell("masked", seed, noise, sigma, v));
+                    rows.push(cell("conservation", seed, noise, sigma, v));
                 }
             }
         }
@@ -152,7 +154,7 @@ mod tests {
         let get = |c: &str| t.rows.iter().find(|r| r[0] == c).unwrap().clone();
         // Per model: 2 attacks × 2 σ against each reference; 2 attacks' σ sequences.
         assert_eq!(get("baseline"), ["baseline", "2", "8 of 8", "8 of 8", "4 of 4", "+0.0"]);
-        assert_eq!(get("masked"), ["masked", "2", "6 of 8", "8 of 8", "2 of 4", "+80.0"]);
+        assert_eq!(get("conservation"), ["conservation", "2", "6 of 8", "8 of 8", "2 of 4", "+80.0"]);
         assert!(attack_checks_table(&result(vec![cell("baseline", 1, "gaussian", 0.2, 50.0)])).is_none(), "no attack, no table");
     }
 }

@@ -4,21 +4,22 @@
 
 use std::collections::BTreeMap;
 
-use ecnp_core::condition::names::{CONSERVATION, PENALTY};
-use ecnp_core::results::{ExperimentResult, PENALTY_SUM, PaperPoint, ResultRow};
+use ecnp_core::ConditionKind;
+use ecnp_core::arch::Norm;
+use ecnp_core::results::{ExperimentResult, PaperPoint, ResultRow, RowCondition, RowNoise};
 use ecnp_core::stats::{mean, sample_std};
 
 /// Identifies a cell across seeds: condition, depth, norm, noise, σ (as text, so it can be a key).
 #[derive(Clone, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub struct CellKey {
-    /// Condition name.
-    pub condition: String,
+    /// Condition.
+    pub condition: RowCondition,
     /// Depth if any.
     pub depth: Option<usize>,
     /// Norm if any.
-    pub norm: Option<String>,
-    /// Noise name.
-    pub noise: String,
+    pub norm: Option<Norm>,
+    /// Noise.
+    pub noise: RowNoise,
     /// σ, formatted.
     pub sigma: String,
     /// The condition's E0 where it has one, formatted.
@@ -33,15 +34,7 @@ pub fn sigma_key(s: f64) -> String {
 }
 
 pub(crate) fn key_of(r: &ResultRow) -> CellKey {
-    CellKey {
-        condition: r.condition.clone(),
-        depth: r.depth,
-        norm: r.norm.clone(),
-        noise: r.noise.clone(),
-        sigma: sigma_key(r.sigma),
-        e0: r.e0.map(sigma_key),
-        snr: r.snr_matched,
-    }
+    CellKey { condition: r.condition, depth: r.depth, norm: r.norm, noise: r.noise, sigma: sigma_key(r.sigma), e0: r.e0.map(sigma_key), snr: r.snr_matched }
 }
 
 /// Retained values over seeds, per cell.
@@ -60,8 +53,12 @@ pub fn paper_for<'a>(result: &'a ExperimentResult, k: &CellKey) -> Option<&'a Pa
         return None;
     }
     // The paper has one penalty; its values stand beside both batch reductions.
-    let condition = if k.condition == PENALTY_SUM { PENALTY } else { k.condition.as_str() };
-    result.paper.iter().find(|p| p.condition == condition && p.depth == k.depth && p.norm == k.norm && p.noise == k.noise && sigma_key(p.sigma) == k.sigma)
+    let condition = k.condition.kind().map_or(k.condition.name(), ConditionKind::name);
+    let norm = k.norm.map(Norm::name);
+    result
+        .paper
+        .iter()
+        .find(|p| p.condition == condition && p.depth == k.depth && p.norm.as_deref() == norm && p.noise == k.noise.name() && sigma_key(p.sigma) == k.sigma)
 }
 
 /// The header notes every table carries: preset, what it changed, seeds, sizes.
@@ -130,31 +127,31 @@ pub(crate) fn distinct<T: PartialEq>(rows: &[ResultRow], f: impl Fn(&ResultRow) 
 }
 
 /// A condition and its budget as cell keys write it (`None` for a condition without one).
-pub(crate) type Variant = (String, Option<String>);
+pub(crate) type Variant = (RowCondition, Option<String>);
 
 /// The result's (condition, E0) pairs in row order.
 pub(crate) fn variants_of(result: &ExperimentResult) -> Vec<Variant> {
-    distinct(&result.rows, |r| (r.condition.clone(), r.e0.map(sigma_key)))
+    distinct(&result.rows, |r| (r.condition, r.e0.map(sigma_key)))
 }
 
 /// Whether `condition` comes at several budgets among `variants`.
-pub(crate) fn several_budgets(variants: &[Variant], condition: &str) -> bool {
-    variants.iter().filter(|(c, _)| c == condition).count() > 1
+pub(crate) fn several_budgets(variants: &[Variant], condition: RowCondition) -> bool {
+    variants.iter().filter(|(c, _)| *c == condition).count() > 1
 }
 
 /// A variant's name in headers and legends: the budget is named only where its condition comes
 /// at several.
 pub(crate) fn variant_label(variants: &[Variant], (c, e): &Variant) -> String {
     match e {
-        Some(e) if several_budgets(variants, c) => format!("{c} E0={e}"),
-        _ => c.clone(),
+        Some(e) if several_budgets(variants, *c) => format!("{c} E0={e}"),
+        _ => c.name().into(),
     }
 }
 
 /// The conservation variant that gaps are measured from: the paper's own E0 = 64 where several
 /// budgets are in the grid, else the only one.
 pub(crate) fn reference_conservation(variants: &[Variant]) -> Option<Variant> {
-    variants.iter().filter(|(c, _)| c == CONSERVATION).min_by_key(|(_, e)| e.as_deref() != Some("64")).cloned()
+    variants.iter().filter(|(c, _)| *c == RowCondition::CONSERVATION).min_by_key(|(_, e)| e.as_deref() != Some("64")).cloned()
 }
 
 #[cfg(test)]

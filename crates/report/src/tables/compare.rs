@@ -3,7 +3,8 @@
 
 use std::collections::BTreeMap;
 
-use ecnp_core::results::{ExperimentResult, ResultRow};
+use ecnp_core::arch::{ArchKind, Norm};
+use ecnp_core::results::{ExperimentResult, ResultRow, RowCondition};
 use ecnp_core::stats::{mean, sample_std};
 
 use super::cells::*;
@@ -20,15 +21,15 @@ pub fn compare_table(title: &str, before: (&str, &ExperimentResult), after: (&st
     let keep = |r: &&ResultRow| !r.snr_matched && r.e0.is_none_or(|e| e == 64.0 || e == 1.0) && seeds.is_none_or(|s| s.contains(&r.seed));
     let rows_of = |x: &ExperimentResult| -> Vec<ResultRow> { x.rows.iter().filter(keep).cloned().collect() };
     let (rb, ra) = (rows_of(b), rows_of(a));
-    let rms0 = |x: &ExperimentResult, rows: &[ResultRow], c: &str, n: &Option<String>| -> Vec<f64> {
-        let keys = distinct_values(rows.iter().filter(|r| r.condition == c && &r.norm == n).map(|r| r.model_key.clone()));
+    let rms0 = |x: &ExperimentResult, rows: &[ResultRow], c: RowCondition, n: Option<Norm>| -> Vec<f64> {
+        let keys = distinct_values(rows.iter().filter(|r| r.condition == c && r.norm == n).map(|r| r.model_key.clone()));
         keys.iter().filter_map(|k| x.boundary_rms.get(k).and_then(|v| v.first().copied())).collect()
     };
-    let clean = |rows: &[ResultRow], c: &str, n: &Option<String>| -> Vec<f64> {
-        rows.iter().filter(|r| r.condition == c && &r.norm == n && r.sigma == 0.0).map(|r| r.clean_accuracy).collect()
+    let clean = |rows: &[ResultRow], c: RowCondition, n: Option<Norm>| -> Vec<f64> {
+        rows.iter().filter(|r| r.condition == c && r.norm == n && r.sigma == 0.0).map(|r| r.clean_accuracy).collect()
     };
-    let at = |rows: &[ResultRow], c: &str, n: &Option<String>, sigma: f64| -> Vec<f64> {
-        rows.iter().filter(|r| r.condition == c && &r.norm == n && r.sigma == sigma).map(|r| r.retained).collect()
+    let at = |rows: &[ResultRow], c: RowCondition, n: Option<Norm>, sigma: f64| -> Vec<f64> {
+        rows.iter().filter(|r| r.condition == c && r.norm == n && r.sigma == sigma).map(|r| r.retained).collect()
     };
     let text = |v: &[f64], digits: usize| -> String {
         match (mean(v), v.len()) {
@@ -47,13 +48,13 @@ pub fn compare_table(title: &str, before: (&str, &ExperimentResult), after: (&st
     }
     header.extend([format!("clean % {bl}"), format!("clean % {al}"), format!("boundary RMS {bl}"), format!("boundary RMS {al}")]);
     let mut rows = vec![];
-    for (c, n) in distinct_values(rb.iter().chain(&ra).map(|r| (r.condition.clone(), r.norm.clone()))) {
-        let mut line = vec![c.clone()];
+    for (c, n) in distinct_values(rb.iter().chain(&ra).map(|r| (r.condition, r.norm))) {
+        let mut line = vec![c.name().to_string()];
         if with_norm {
-            line.push(n.clone().unwrap_or_default());
+            line.push(n.map_or("", Norm::name).into());
         }
         for &s in sigmas {
-            let (vb, va) = (at(&rb, &c, &n, s), at(&ra, &c, &n, s));
+            let (vb, va) = (at(&rb, c, n, s), at(&ra, c, n, s));
             line.push(text(&vb, 1));
             line.push(text(&va, 1));
             line.push(match (mean(&vb), mean(&va)) {
@@ -61,10 +62,10 @@ pub fn compare_table(title: &str, before: (&str, &ExperimentResult), after: (&st
                 _ => "—".into(),
             });
         }
-        line.push(text(&clean(&rb, &c, &n), 1));
-        line.push(text(&clean(&ra, &c, &n), 1));
-        line.push(text(&rms0(b, &rb, &c, &n), 4));
-        line.push(text(&rms0(a, &ra, &c, &n), 4));
+        line.push(text(&clean(&rb, c, n), 1));
+        line.push(text(&clean(&ra, c, n), 1));
+        line.push(text(&rms0(b, &rb, c, n), 4));
+        line.push(text(&rms0(a, &ra, c, n), 4));
         rows.push(line);
     }
     let seeds_used = distinct_values(rb.iter().chain(&ra).map(|r| r.seed));
@@ -84,14 +85,14 @@ pub fn parameters_table(results: &[&ExperimentResult]) -> Option<Table> {
     let mut paper: BTreeMap<(String, usize), f64> = BTreeMap::new();
     let mut order: Vec<String> = vec![];
     for r in results {
-        for row in r.rows.iter().filter(|x| x.arch == "pipeline") {
+        for row in r.rows.iter().filter(|x| x.arch == Some(ArchKind::Pipeline)) {
             let (Some(d), Some(n)) = (row.depth, r.parameters.get(&row.model_key)) else { continue };
-            let v = ours.entry((row.condition.clone(), d)).or_default();
+            let v = ours.entry((row.condition.name().to_string(), d)).or_default();
             if !v.contains(n) {
                 v.push(*n);
             }
-            if !order.contains(&row.condition) {
-                order.push(row.condition.clone());
+            if !order.iter().any(|c| c == row.condition.name()) {
+                order.push(row.condition.name().into());
             }
         }
         for p in r.paper.iter().filter(|p| p.noise == "parameters") {

@@ -1,7 +1,7 @@
 //! Experiment 6's tables (the modular regime: D∘U by seam condition and seam change) and those of
 //! `ecnp seam eval`.
 
-use ecnp_core::results::{ExperimentResult, ResultRow};
+use ecnp_core::results::{ExperimentResult, ResultRow, RowCondition, RowNoise};
 
 use super::cells::*;
 use crate::table::Table;
@@ -18,26 +18,26 @@ pub fn seam_tables(result: &ExperimentResult) -> Vec<Table> {
     ];
     let mut tables = vec![];
     for (what, changes, snr) in groups {
-        let names: Vec<&str> = changes.iter().map(|c| c.name()).collect();
-        let rows: Vec<&ResultRow> = result.rows.iter().filter(|r| names.contains(&r.noise.as_str()) && r.snr_matched == snr).collect();
+        let rows: Vec<&ResultRow> = result.rows.iter().filter(|r| r.noise.change().is_some_and(|c| changes.contains(&c)) && r.snr_matched == snr).collect();
         if rows.is_empty() {
             continue;
         }
-        let columns = distinct_values(rows.iter().map(|r| (r.noise.clone(), sigma_key(r.sigma))));
+        let columns = distinct_values(rows.iter().filter_map(|r| Some((r.noise.change()?, r.sigma.to_bits()))));
         let mut header = vec!["seam".to_string(), "clean D∘U %".to_string()];
-        header.extend(
-            columns.iter().map(|(n, l)| n.parse::<SeamChange>().map(|c| c.column(l.parse().unwrap_or(f64::NAN))).unwrap_or_else(|_| format!("{n} {l}"))),
-        );
+        header.extend(columns.iter().map(|(c, l)| c.column(f64::from_bits(*l))));
         let mut lines = vec![];
-        for c in distinct_values(rows.iter().map(|r| r.condition.clone())) {
-            let label = c.parse::<SeamCondition>().map(|s| s.label().to_string()).unwrap_or_else(|_| c.clone());
+        for c in distinct_values(rows.iter().map(|r| r.condition)) {
+            let label = match c {
+                RowCondition::Seam(s) => s.label().to_string(),
+                other => other.name().to_string(),
+            };
             let of_c: Vec<&&ResultRow> = rows.iter().filter(|r| r.condition == c).collect();
             // One clean accuracy per model (every cell of a model carries the same).
             let clean: Vec<f64> =
                 distinct_values(of_c.iter().map(|r| (r.model_key.clone(), sigma_key(r.clean_accuracy)))).iter().filter_map(|(_, a)| a.parse().ok()).collect();
             let mut line = vec![label, mean_std(&clean)];
             for (n, l) in &columns {
-                let v: Vec<f64> = of_c.iter().filter(|r| &r.noise == n && &sigma_key(r.sigma) == l).map(|r| r.retained).collect();
+                let v: Vec<f64> = of_c.iter().filter(|r| r.noise == RowNoise::Change(*n) && r.sigma.to_bits() == *l).map(|r| r.retained).collect();
                 line.push(if v.is_empty() { "–".into() } else { mean_std(&v) });
             }
             lines.push(line);
@@ -49,11 +49,11 @@ pub fn seam_tables(result: &ExperimentResult) -> Vec<Table> {
     // Per seed, the scale of U's outputs: the training-free seam's calibrated budget and the RMS an
     // SNR-matched σ is multiplied by.
     let seeds = distinct_values(result.rows.iter().map(|r| r.seed));
-    let calibrated = SeamCondition::ConservationInference.name();
+    let calibrated = RowCondition::Seam(SeamCondition::ConservationInference);
     let lines: Vec<Vec<String>> = seeds
         .iter()
         .map(|seed| {
-            let of = |c: &str| result.rows.iter().find(|r| r.seed == *seed && r.condition == c);
+            let of = |c: RowCondition| result.rows.iter().find(|r| r.seed == *seed && r.condition == c);
             let e0 = of(calibrated).and_then(|r| r.e0).map_or("–".into(), |e| format!("{e:.4}"));
             let rms = result.rows.iter().find(|r| r.seed == *seed && r.snr_scale.is_some()).and_then(|r| r.snr_scale.as_ref()?.first().copied());
             vec![seed.to_string(), e0, rms.map_or("–".into(), |v| format!("{v:.4}"))]
@@ -78,7 +78,7 @@ pub fn seam_tables(result: &ExperimentResult) -> Vec<Table> {
 pub fn seam_eval_tables(result: &ExperimentResult) -> Vec<Table> {
     use crate::table::significant;
     let metric = result.metric;
-    let guards = distinct(&result.rows, |r| r.condition.clone());
+    let guards = distinct(&result.rows, |r| r.condition);
     let mut notes = vec![format!(
         "ecnp seam eval · {} samples · metric {} · noise seed {} · {} threads on {}",
         result.test_images,
@@ -100,18 +100,18 @@ pub fn seam_eval_tables(result: &ExperimentResult) -> Vec<Table> {
     };
     let mut tables = vec![];
     for snr in distinct(&result.rows, |r| r.snr_matched) {
-        for noise in distinct(&result.rows, |r| r.noise.clone()) {
+        for noise in distinct(&result.rows, |r| r.noise) {
             let rows: Vec<&ResultRow> = result.rows.iter().filter(|r| r.snr_matched == snr && r.noise == noise).collect();
-            let cell = |g: &str, s: f64| rows.iter().find(|r| r.condition == g && r.sigma == s).copied();
+            let cell = |g: RowCondition, s: f64| rows.iter().find(|r| r.condition == g && r.sigma == s).copied();
             let mut header = vec!["σ".to_string()];
-            header.extend(guards.iter().cloned());
+            header.extend(guards.iter().map(|g| g.name().to_string()));
             let mut lines = vec![];
             let mut clean = vec![format!("clean {}", metric.name())];
-            clean.extend(guards.iter().map(|g| rows.iter().find(|r| &r.condition == g).map_or("–".into(), |r| clean_text(r.clean_accuracy))));
+            clean.extend(guards.iter().map(|g| rows.iter().find(|r| r.condition == *g).map_or("–".into(), |r| clean_text(r.clean_accuracy))));
             lines.push(clean);
             for s in distinct_sorted(rows.iter().map(|r| r.sigma)).into_iter().filter(|s| *s != 0.0) {
                 let mut line = vec![sigma_key(s)];
-                line.extend(guards.iter().map(|g| cell(g, s).map_or("–".into(), |r| format!("{:.1}", r.retained))));
+                line.extend(guards.iter().map(|g| cell(*g, s).map_or("–".into(), |r| format!("{:.1}", r.retained))));
                 lines.push(line);
             }
             let which = if snr { "σ × the clean upstream outputs' per-dimension RMS" } else { "raw σ" };

@@ -1,12 +1,26 @@
 //! The tables of the grid experiments (1–4 and the controls): Table 2 by seed, Table 3 by depth,
 //! Table 4 by noise type, the bias draws, the width study, ResNet-18's Tables 5–6, SNR matching.
 
-use ecnp_core::condition::names::{BASELINE, CONSERVATION};
-use ecnp_core::results::{ExperimentResult, ResultRow};
+use ecnp_core::NoiseKind;
+use ecnp_core::arch::Norm;
+use ecnp_core::results::{ExperimentResult, ResultRow, RowCondition, RowNoise};
 use ecnp_core::stats::{mean, sample_std, welch_t_test};
 
 use super::cells::*;
 use crate::table::Table;
+
+/// A table of a result without rows: its title and notes, nothing measured.
+fn empty_table(result: &ExperimentResult) -> Table {
+    Table { title: format!("{} — no rows", result.title), notes: notes(result), header: vec![], rows: vec![] }
+}
+
+/// How a table names a normalisation.
+fn norm_label(norm: Norm) -> &'static str {
+    match norm {
+        Norm::Bn => "with BatchNorm",
+        Norm::None => "without BatchNorm",
+    }
+}
 
 /// Table 2's layout: σ × condition, mean ± std over seeds, the paper beside, Welch's p. Where a
 /// condition was trained at several E0, each E0 is its own column.
@@ -14,10 +28,8 @@ pub fn seeds_table(result: &ExperimentResult) -> Table {
     let cells = by_cell(result);
     let variants = variants_of(result);
     let label = |v: &Variant| variant_label(&variants, v);
-    let noise = result.rows.first().map(|r| r.noise.clone()).unwrap_or_default();
-    let depth = result.rows.first().and_then(|r| r.depth);
-    let norm = result.rows.first().and_then(|r| r.norm.clone());
-    let snr = result.rows.first().is_some_and(|r| r.snr_matched);
+    let Some(first) = result.rows.first() else { return empty_table(result) };
+    let (noise, depth, norm, snr) = (first.noise, first.depth, first.norm, first.snr_matched);
     // A result with no paper values at all (`ecnp seam eval` on someone's modules) gets no
     // "(paper)" columns of dashes.
     let with_paper = !result.paper.is_empty();
@@ -31,23 +43,15 @@ pub fn seeds_table(result: &ExperimentResult) -> Table {
         }
     }
     let cons = reference_conservation(&variants);
-    let base = variants.iter().find(|(c, _)| c == BASELINE).cloned();
+    let base = variants.iter().find(|(c, _)| *c == RowCondition::BASELINE).cloned();
     if let (Some(cv), Some(_)) = (&cons, &base) {
-        let which = if several_budgets(&variants, CONSERVATION) { label(cv).replacen("conservation", "cons", 1) } else { "cons".into() };
+        let which = if several_budgets(&variants, RowCondition::CONSERVATION) { label(cv).replacen("conservation", "cons", 1) } else { "cons".into() };
         header.push(format!("{which} − base (pp)"));
         header.push("Welch p".into());
     }
     let mut rows = vec![];
     for s in sigmas(result) {
-        let key = |(c, e): &(String, Option<String>)| CellKey {
-            condition: c.clone(),
-            depth,
-            norm: norm.clone(),
-            noise: noise.clone(),
-            sigma: s.clone(),
-            e0: e.clone(),
-            snr,
-        };
+        let key = |(c, e): &Variant| CellKey { condition: *c, depth, norm, noise, sigma: s.clone(), e0: e.clone(), snr };
         let mut row = vec![s.clone()];
         for v in &variants {
             let k = key(v);
@@ -79,9 +83,9 @@ pub fn seeds_table(result: &ExperimentResult) -> Table {
 /// Table 3's layout: depth rows, (σ, condition) columns at the paper's two σ, ours (paper).
 pub fn depth_table(result: &ExperimentResult, focus: &[f64]) -> Table {
     let cells = by_cell(result);
-    let conditions = distinct(&result.rows, |r| r.condition.clone());
+    let conditions = distinct(&result.rows, |r| r.condition);
     let depths = distinct(&result.rows, |r| r.depth);
-    let noise = result.rows.first().map(|r| r.noise.clone()).unwrap_or_default();
+    let Some(noise) = result.rows.first().map(|r| r.noise) else { return empty_table(result) };
     let mut header = vec!["depth".to_string()];
     for s in focus {
         for c in &conditions {
@@ -94,7 +98,7 @@ pub fn depth_table(result: &ExperimentResult, focus: &[f64]) -> Table {
         for s in focus {
             for c in &conditions {
                 let e0 = result.rows.iter().find(|r| r.condition == *c).and_then(|r| r.e0.map(sigma_key));
-                let k = CellKey { condition: c.clone(), depth: *d, norm: None, noise: noise.clone(), sigma: sigma_key(*s), e0, snr: false };
+                let k = CellKey { condition: *c, depth: *d, norm: None, noise, sigma: sigma_key(*s), e0, snr: false };
                 let ours = cells.get(&k).map(|v| mean_std(v)).unwrap_or("–".into());
                 row.push(format!("{ours} ({})", paper_text(paper_for(result, &k))));
             }
@@ -111,20 +115,20 @@ pub fn grid_table(result: &ExperimentResult) -> Table {
     let mut header = vec!["condition".to_string(), "model".into(), "noise".into()];
     header.extend(ss.iter().map(|s| format!("σ={s}")));
     let mut rows = vec![];
-    let groups = distinct(&result.rows, |r| (r.condition.clone(), r.e0.map(sigma_key), r.depth, r.norm.clone(), r.noise.clone(), r.snr_matched));
+    let groups = distinct(&result.rows, |r| (r.condition, r.e0.map(sigma_key), r.depth, r.norm, r.noise, r.snr_matched));
     for (c, e0, d, n, noise, snr) in groups {
         let mut model = match (&d, &n) {
             (Some(d), _) => format!("depth {d}"),
-            (None, Some(n)) => format!("norm {n}"),
+            (None, Some(n)) => format!("norm {}", n.name()),
             _ => String::new(),
         };
         if let Some(e) = &e0 {
             model.push_str(&format!(" E0={e}"));
         }
-        let noise_label = if snr { format!("{noise} (SNR-matched)") } else { noise.clone() };
-        let mut row = vec![c.clone(), model, noise_label];
+        let noise_label = if snr { format!("{noise} (SNR-matched)") } else { noise.name().to_string() };
+        let mut row = vec![c.name().to_string(), model, noise_label];
         for s in &ss {
-            let k = CellKey { condition: c.clone(), depth: d, norm: n.clone(), noise: noise.clone(), sigma: s.clone(), e0: e0.clone(), snr };
+            let k = CellKey { condition: c, depth: d, norm: n, noise, sigma: s.clone(), e0: e0.clone(), snr };
             row.push(cells.get(&k).map(|v| mean_std(v)).unwrap_or("–".into()));
         }
         rows.push(row);
@@ -135,24 +139,25 @@ pub fn grid_table(result: &ExperimentResult) -> Table {
 /// Table 4's layout: noise types at one σ, baseline vs conservation, the advantage, the paper beside.
 pub fn noise_table(result: &ExperimentResult, sigma: f64) -> Table {
     let cells = by_cell(result);
-    let noises = distinct(&result.rows, |r| r.noise.clone());
+    let noises = distinct(&result.rows, |r| r.noise);
     let depth = result.rows.first().and_then(|r| r.depth);
     let header = ["noise", "baseline (ours)", "conservation (ours)", "advantage (ours)", "baseline (paper)", "conservation (paper)", "advantage (paper)"]
         .map(String::from)
         .to_vec();
     let mut rows = vec![];
     for n in noises {
-        let e0 = |c: &str| result.rows.iter().find(|r| r.condition == c).and_then(|r| r.e0.map(sigma_key));
-        let k = |c: &str| CellKey { condition: c.into(), depth, norm: None, noise: n.clone(), sigma: sigma_key(sigma), e0: e0(c), snr: false };
-        let get = |c: &str| cells.get(&k(c)).and_then(|v| mean(v).ok());
-        let pget = |c: &str| paper_for(result, &k(c)).map(|p| p.retained);
+        let e0 = |c: RowCondition| result.rows.iter().find(|r| r.condition == c).and_then(|r| r.e0.map(sigma_key));
+        let k = |c: RowCondition| CellKey { condition: c, depth, norm: None, noise: n, sigma: sigma_key(sigma), e0: e0(c), snr: false };
+        let get = |c: RowCondition| cells.get(&k(c)).and_then(|v| mean(v).ok());
+        let pget = |c: RowCondition| paper_for(result, &k(c)).map(|p| p.retained);
         let fmt = |v: Option<f64>| v.map(|v| format!("{v:.1}")).unwrap_or("–".into());
         let adv = |a: Option<f64>, b: Option<f64>| match (a, b) {
             (Some(a), Some(b)) => format!("{:+.1}", a - b),
             _ => "–".into(),
         };
-        let (b, c, pb, pc) = (get(BASELINE), get(CONSERVATION), pget(BASELINE), pget(CONSERVATION));
-        rows.push(vec![n.clone(), fmt(b), fmt(c), adv(c, b), fmt(pb), fmt(pc), adv(pc, pb)]);
+        let (base, cons) = (RowCondition::BASELINE, RowCondition::CONSERVATION);
+        let (b, c, pb, pc) = (get(base), get(cons), pget(base), pget(cons));
+        rows.push(vec![n.name().to_string(), fmt(b), fmt(c), adv(c, b), fmt(pb), fmt(pc), adv(pc, pb)]);
     }
     Table { title: format!("{} — retained % at σ = {sigma}", result.title), notes: notes(result), header, rows }
 }
@@ -170,7 +175,8 @@ pub fn draws_table(result: &ExperimentResult) -> Option<Table> {
     let mut rows = vec![];
     for r in drawn {
         let d = r.draws?;
-        let gauss = result.rows.iter().find(|g| g.model_key == r.model_key && g.noise == "gaussian" && g.sigma == r.sigma && !g.snr_matched);
+        let gauss =
+            result.rows.iter().find(|g| g.model_key == r.model_key && g.noise == RowNoise::Noise(NoiseKind::Gaussian) && g.sigma == r.sigma && !g.snr_matched);
         let (gauss_text, diff) = match gauss {
             Some(g) => {
                 let half = ecnp_core::stats::t975((d.count - 1) as f64) * d.sd / (d.count as f64).sqrt();
@@ -181,7 +187,7 @@ pub fn draws_table(result: &ExperimentResult) -> Option<Table> {
         };
         let short_key: String = r.model_key.chars().take(8).collect();
         rows.push(vec![
-            r.condition.clone(),
+            r.condition.name().to_string(),
             short_key,
             sigma_key(r.sigma),
             gauss_text,
@@ -203,11 +209,12 @@ pub fn draws_table(result: &ExperimentResult) -> Option<Table> {
 /// paper's gap, at its full width, in the title's notes). One seed: no intervals.
 pub fn width_tables(result: &ExperimentResult, sigmas: &[f64]) -> Vec<Table> {
     let mut out = vec![];
-    for norm in distinct(&result.rows, |r| r.norm.clone()).into_iter().flatten() {
-        let rows: Vec<&ResultRow> = result.rows.iter().filter(|r| r.norm.as_deref() == Some(norm.as_str()) && !r.snr_matched).collect();
+    for norm in distinct(&result.rows, |r| r.norm).into_iter().flatten() {
+        let rows: Vec<&ResultRow> = result.rows.iter().filter(|r| r.norm == Some(norm) && !r.snr_matched).collect();
         let widths = distinct_sorted(rows.iter().filter_map(|r| r.width));
-        let conditions = distinct_values(rows.iter().map(|r| r.condition.clone()));
-        let at = |w: f64, c: &str, s: f64| -> Option<&ResultRow> { rows.iter().copied().find(|r| r.width == Some(w) && r.condition == c && r.sigma == s) };
+        let conditions = distinct_values(rows.iter().map(|r| r.condition));
+        let at =
+            |w: f64, c: RowCondition, s: f64| -> Option<&ResultRow> { rows.iter().copied().find(|r| r.width == Some(w) && r.condition == c && r.sigma == s) };
         let mut header = vec!["width".to_string()];
         header.extend(conditions.iter().map(|c| format!("clean acc % {c}")));
         for s in sigmas {
@@ -217,10 +224,10 @@ pub fn width_tables(result: &ExperimentResult, sigmas: &[f64]) -> Vec<Table> {
         let mut lines = vec![];
         for w in widths {
             let mut line = vec![format!("×{w}")];
-            line.extend(conditions.iter().map(|c| at(w, c, 0.0).map_or("–".into(), |r| format!("{:.2}", r.clean_accuracy))));
+            line.extend(conditions.iter().map(|c| at(w, *c, 0.0).map_or("–".into(), |r| format!("{:.2}", r.clean_accuracy))));
             for s in sigmas {
-                line.extend(conditions.iter().map(|c| at(w, c, *s).map_or("–".into(), |r| format!("{:.1}", r.retained))));
-                line.push(match (at(w, CONSERVATION, *s), at(w, BASELINE, *s)) {
+                line.extend(conditions.iter().map(|c| at(w, *c, *s).map_or("–".into(), |r| format!("{:.1}", r.retained))));
+                line.push(match (at(w, RowCondition::CONSERVATION, *s), at(w, RowCondition::BASELINE, *s)) {
                     (Some(c), Some(b)) => format!("{:+.1}", c.retained - b.retained),
                     _ => "–".into(),
                 });
@@ -230,45 +237,44 @@ pub fn width_tables(result: &ExperimentResult, sigmas: &[f64]) -> Vec<Table> {
         let paper: Vec<String> = sigmas
             .iter()
             .filter_map(|s| {
-                let p =
-                    |c: &str| result.paper.iter().find(|p| p.condition == c && p.norm.as_deref() == Some(norm.as_str()) && p.sigma == *s).map(|p| p.retained);
-                p(CONSERVATION).zip(p(BASELINE)).map(|(c, b)| format!("{:+.1} pp at σ = {s}", c - b))
+                let p = |c: &str| result.paper.iter().find(|p| p.condition == c && p.norm.as_deref() == Some(norm.name()) && p.sigma == *s).map(|p| p.retained);
+                p(RowCondition::CONSERVATION.name()).zip(p(RowCondition::BASELINE.name())).map(|(c, b)| format!("{:+.1} pp at σ = {s}", c - b))
             })
             .collect();
         let mut notes = notes(result);
         if !paper.is_empty() {
             notes.push(format!("the paper's conservation − baseline at full width: {}", paper.join(", ")));
         }
-        let label = if norm == "bn" { "with BatchNorm" } else { "without BatchNorm" };
+        let label = norm_label(norm);
         out.push(Table { title: format!("{} — {label} — retained % by width", result.title), notes, header, rows: lines });
     }
     out
 }
 
 /// The part of a result for one ResNet normalisation (rows and paper values).
-pub fn for_norm(result: &ExperimentResult, norm: &str) -> ExperimentResult {
+pub fn for_norm(result: &ExperimentResult, norm: Norm) -> ExperimentResult {
     let mut r = result.clone();
-    r.rows.retain(|x| x.norm.as_deref() == Some(norm));
-    r.paper.retain(|x| x.norm.as_deref() == Some(norm));
+    r.rows.retain(|x| x.norm == Some(norm));
+    r.paper.retain(|x| x.norm.as_deref() == Some(norm.name()));
     r
 }
 
 /// Tables 5 and 6's layout: for each normalisation, σ × condition (ours beside the paper), then the
 /// clean accuracies.
 pub fn resnet_tables(result: &ExperimentResult) -> Vec<Table> {
-    let norms = distinct(&result.rows, |r| r.norm.clone());
+    let norms = distinct(&result.rows, |r| r.norm);
     let mut out = vec![];
     for n in norms.iter().flatten() {
-        let part = for_norm(result, n);
+        let part = for_norm(result, *n);
         let mut t = seeds_table(&part);
-        let label = if n == "bn" { "with BatchNorm" } else { "without BatchNorm" };
+        let label = norm_label(*n);
         t.title = format!("{} — {label} — retained %", result.title);
         // The per-norm protocol (epochs, lr) may differ: say so from the rows' own models.
         out.push(t);
     }
     let header = ["norm", "condition", "clean acc % (ours)", "clean acc % (paper)"].map(String::from).to_vec();
     let mut rows = vec![];
-    for (c, n) in distinct(&result.rows, |r| (r.condition.clone(), r.norm.clone())) {
+    for (c, n) in distinct(&result.rows, |r| (r.condition, r.norm)) {
         let accs: Vec<f64> =
             distinct(&result.rows.iter().filter(|r| r.condition == c && r.norm == n).cloned().collect::<Vec<_>>(), |r| (r.seed, r.clean_accuracy.to_bits()))
                 .into_iter()
@@ -277,10 +283,10 @@ pub fn resnet_tables(result: &ExperimentResult) -> Vec<Table> {
         let paper = result
             .paper
             .iter()
-            .find(|p| p.condition == c && p.norm == n && p.noise == "clean_accuracy")
+            .find(|p| p.condition == c.name() && p.norm.as_deref() == n.map(Norm::name) && p.noise == "clean_accuracy")
             .map(|p| format!("{:.2}", p.retained))
             .unwrap_or("–".into());
-        rows.push(vec![n.clone().unwrap_or_default(), c.clone(), mean_std(&accs), paper]);
+        rows.push(vec![n.map_or("", Norm::name).to_string(), c.name().to_string(), mean_std(&accs), paper]);
     }
     out.push(Table { title: format!("{} — clean test accuracy", result.title), notes: notes(result), header, rows });
     out
@@ -298,10 +304,10 @@ pub fn snr_focus_table(result: &ExperimentResult, sigma: f64) -> Option<Table> {
     let reference = reference_conservation(&variants)?;
     let first = result.rows.first()?;
     let key = |(c, e): &Variant, snr: bool| CellKey {
-        condition: c.clone(),
+        condition: *c,
         depth: first.depth,
-        norm: first.norm.clone(),
-        noise: first.noise.clone(),
+        norm: first.norm,
+        noise: first.noise,
         sigma: sigma_key(sigma),
         e0: e.clone(),
         snr,
@@ -334,7 +340,7 @@ pub fn snr_scale_table(result: &ExperimentResult) -> Option<Table> {
     let header = ["condition", "model"].into_iter().map(String::from).chain((1..=width).map(|b| format!("boundary {b}"))).collect();
     let mut rows = vec![];
     let owned: Vec<ResultRow> = scaled.iter().map(|r| (*r).clone()).collect();
-    for (c, e0, d, n) in distinct(&owned, |r| (r.condition.clone(), r.e0.map(sigma_key), r.depth, r.norm.clone())) {
+    for (c, e0, d, n) in distinct(&owned, |r| (r.condition, r.e0.map(sigma_key), r.depth, r.norm)) {
         // One scale per model (every SNR-matched cell of a model carries the same one).
         let group: Vec<ResultRow> = owned.iter().filter(|r| r.condition == c && r.e0.map(sigma_key) == e0 && r.depth == d && r.norm == n).cloned().collect();
         let per_model: Vec<Vec<f64>> =
@@ -342,10 +348,10 @@ pub fn snr_scale_table(result: &ExperimentResult) -> Option<Table> {
         let model = match (d, &n, &e0) {
             (Some(d), _, Some(e)) => format!("depth {d} E0={e}"),
             (Some(d), _, None) => format!("depth {d}"),
-            (None, Some(n), _) => format!("norm {n}"),
+            (None, Some(n), _) => format!("norm {}", n.name()),
             _ => String::new(),
         };
-        let mut row = vec![c.clone(), model];
+        let mut row = vec![c.name().to_string(), model];
         for b in 0..width {
             let v: Vec<f64> = per_model.iter().filter_map(|s| s.get(b).copied()).collect();
             row.push(if v.is_empty() { "–".into() } else { scale_text(&v) });
@@ -378,7 +384,7 @@ mod tests {
         for (w, base, cons) in [(0.5, 80.0, 95.0), (0.125, 60.0, 70.0)] {
             for (c, v) in [("baseline", base), ("conservation", cons)] {
                 for (sigma, r) in [(0.0, 100.0), (0.2, v)] {
-                    rows.push(ResultRow { norm: Some("none".into()), width: Some(w), clean_accuracy: 50.0, ..row(c, 42, sigma, r) });
+                    rows.push(ResultRow { norm: Some(ecnp_core::arch::Norm::None), width: Some(w), clean_accuracy: 50.0, ..row(c, 42, sigma, r) });
                 }
             }
         }

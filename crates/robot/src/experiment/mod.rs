@@ -43,7 +43,7 @@ pub fn calibrate(robot: &Robot) -> Result<([f64; 3], Seam), RobotError> {
     let mut sim = crate::control::Sim::new(robot, Default::default(), false);
     sim.hold(0.5);
     let p = Perception::new(PerceptionNoise { kind: None, sigma: 0.0 }, seeded(0)).perceive(sim.cube());
-    let seam = Seam::calibrate(p).map_err(|e| RobotError::Config(e.to_string()))?;
+    let seam = Seam::calibrate(p)?;
     Ok((p, seam))
 }
 

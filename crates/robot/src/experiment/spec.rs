@@ -56,9 +56,10 @@ pub struct Exp5Spec {
 impl Exp5Spec {
     /// Parse and check a spec; `origin` names it in errors.
     pub fn from_toml(text: &str, origin: &str) -> Result<Exp5Spec, RobotError> {
-        let s: Exp5Spec = toml::from_str(text).map_err(|e| RobotError::Config(format!("{origin}: {e}")))?;
-        let bad = |m: String| Err(RobotError::Config(format!("{origin}: {m}")));
-        ecnp_core::io::check_name("name", &s.name).map_err(|e| RobotError::Config(format!("{origin}: {e}")))?;
+        let spec = |why: String| RobotError::Spec { origin: origin.into(), why };
+        let s: Exp5Spec = toml::from_str(text).map_err(|e| spec(e.to_string()))?;
+        let bad = |m: String| Err(spec(m));
+        ecnp_core::io::check_name("name", &s.name).map_err(|e| spec(e.to_string()))?;
         let positive = |x: f64| x.is_finite() && x > 0.0;
         if !(positive(s.scene.timestep) && positive(s.scene.cube_size)) {
             return bad(format!("scene.timestep and scene.cube_size must be finite and > 0, got {} and {}", s.scene.timestep, s.scene.cube_size));
@@ -69,7 +70,7 @@ impl Exp5Spec {
         if s.trials == 0 || s.seeds.is_empty() || s.sequencer.max_attempts == 0 {
             return bad("trials, seeds and sequencer.max_attempts must be at least 1".into());
         }
-        Preset::check_defined(&s.presets).map_err(|e| RobotError::Config(format!("{origin}: {e}")))?;
+        Preset::check_defined(&s.presets).map_err(|e| spec(e.to_string()))?;
         Ok(s)
     }
 
@@ -89,7 +90,7 @@ impl Exp5Spec {
     /// result files carry that name, so they never mix with the main run's).
     pub fn with_max_attempts(&self, max_attempts: usize) -> Result<Exp5Spec, RobotError> {
         if max_attempts == 0 {
-            return Err(RobotError::Config("--max-attempts must be at least 1".into()));
+            return Err(RobotError::MaxAttempts { given: max_attempts });
         }
         let mut s = self.clone();
         if max_attempts != self.sequencer.max_attempts {

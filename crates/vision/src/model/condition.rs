@@ -16,38 +16,8 @@ use tch::Tensor;
 
 use crate::ops;
 
-/// How the penalty's per-sample energies are reduced over a minibatch. The paper writes
-/// `λ·Σ_k E(x_k)` and does not say; the two differ by the batch size (256×).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum PenaltyReduction {
-    /// `λ·Σ_k mean_n E(x_{k,n})`: what PyTorch's reductions default to.
-    #[default]
-    BatchMean,
-    /// `λ·Σ_k Σ_n E(x_{k,n})`: the formula read literally over the batch.
-    BatchSum,
-}
-
-impl PenaltyReduction {
-    /// The config name.
-    pub fn name(self) -> &'static str {
-        match self {
-            PenaltyReduction::BatchMean => "batch_mean",
-            PenaltyReduction::BatchSum => "batch_sum",
-        }
-    }
-}
-
-impl std::str::FromStr for PenaltyReduction {
-    type Err = String;
-
-    fn from_str(s: &str) -> Result<PenaltyReduction, String> {
-        [PenaltyReduction::BatchMean, PenaltyReduction::BatchSum]
-            .into_iter()
-            .find(|r| r.name() == s)
-            .ok_or_else(|| format!("unknown penalty reduction '{s}' (expected batch_mean or batch_sum)"))
-    }
-}
+/// How the penalty's per-sample energies are reduced over a minibatch (core's closed set).
+pub use ecnp_core::condition::PenaltyReduction;
 
 /// A training/evaluation condition.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -110,14 +80,11 @@ impl Condition {
         self.kind().name()
     }
 
-    /// The condition's name in result rows: [`Condition::name`], except that the penalty with the
-    /// batch-sum reduction is `penalty_sum`, so that tables and figures keep it apart from the
-    /// batch-mean penalty that the paper's rows and every default use.
-    pub fn result_name(&self) -> &'static str {
-        match self {
-            Condition::Penalty { reduction: PenaltyReduction::BatchSum, .. } => ecnp_core::results::PENALTY_SUM,
-            other => other.name(),
-        }
+    /// What a result row says of it: its kind, and the penalty's reduction (a row keeps the
+    /// batch-sum penalty apart from the batch-mean one that the paper's rows and every default use).
+    pub fn row_condition(&self) -> ecnp_core::results::RowCondition {
+        let reduction = self.penalty().map_or_else(PenaltyReduction::default, |(_, r)| r);
+        ecnp_core::results::RowCondition::trained(self.kind(), reduction)
     }
 
     /// The paper's label.

@@ -70,28 +70,8 @@ pub(crate) fn cross(k: usize, x: Tensor, condition: &Condition, inject: Inject<'
     })
 }
 
-/// Which architecture, without its settings: what an experiment file's `model.arch` names.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ArchKind {
-    /// The CNN+FC pipeline of Experiments 1–3 (`pipeline`).
-    Pipeline,
-    /// CIFAR-ResNet-18 of Experiment 4 (`resnet18`).
-    Resnet18,
-    /// Experiment 6's downstream module, trained on an upstream module's outputs (`downstream`).
-    Downstream,
-}
-
-impl ArchKind {
-    /// The name in files and result rows.
-    pub fn name(self) -> &'static str {
-        match self {
-            ArchKind::Pipeline => "pipeline",
-            ArchKind::Resnet18 => "resnet18",
-            ArchKind::Downstream => "downstream",
-        }
-    }
-}
+/// Which architecture, without its settings (core's closed set).
+pub use ecnp_core::arch::ArchKind;
 
 /// Which architecture, with its settings.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

@@ -20,25 +20,8 @@ use crate::model::condition::Condition;
 use crate::model::init::{self, InitScheme};
 use crate::model::{BoundaryNet, Inject, TailOutput};
 
-/// Normalisation inside the blocks.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Norm {
-    /// BatchNorm after every convolution.
-    Bn,
-    /// No normalisation; convolutions have biases.
-    None,
-}
-
-impl Norm {
-    /// The config name.
-    pub fn name(self) -> &'static str {
-        match self {
-            Norm::Bn => "bn",
-            Norm::None => "none",
-        }
-    }
-}
+/// Normalisation inside the blocks (core's closed set).
+pub use ecnp_core::arch::Norm;
 
 /// Architecture settings.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

@@ -9,7 +9,7 @@ use crate::experiment::ModelJob;
 use crate::model::{BoundaryNet, Condition};
 use crate::reproduce::{self, Context, EvalCache, TrainingSet};
 use crate::seam::{Calibration, SeamGuard};
-use ecnp_core::results::ResultRow;
+use ecnp_core::results::{ResultRow, RowCondition, RowNoise};
 use ecnp_core::rng::derive_seed;
 use ecnp_core::{Noise, NoiseKind, SeamChange, SeamCondition};
 use std::collections::BTreeMap;
@@ -158,17 +158,16 @@ pub(crate) fn seed_rows(ctx: &mut Context<'_>, r: &ModularResolved, s: &SeedMode
             let acc = cache.accuracy[&label(*seam, &cell.label())];
             out.rows.push(ResultRow {
                 model_key: key.clone(),
-                arch: job.config.arch.kind().name().into(),
+                arch: Some(job.config.arch.kind()),
                 depth: job.depth,
                 norm: None,
                 width: None,
-                condition: seam.name().into(),
+                condition: RowCondition::Seam(*seam),
                 e0,
-                penalty_reduction: None,
                 seed: s.seed,
-                noise: cell.change.name().into(),
+                noise: RowNoise::Change(cell.change),
                 sigma: cell.level,
-                boundaries: "seam".into(),
+                boundaries: None,
                 snr_matched: cell.snr_matched,
                 snr_scale: cell.snr_matched.then(|| vec![rms]),
                 accuracy: acc,

@@ -29,7 +29,7 @@ pub use theory_runner::run_theory;
 use std::collections::BTreeMap;
 use std::time::Instant;
 
-use ecnp_core::results::{ExperimentResult, ResultRow};
+use ecnp_core::results::{ExperimentResult, ResultRow, RowNoise};
 use ecnp_core::{Progress, RunDir};
 use tch::Tensor;
 
@@ -354,22 +354,21 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
 
 fn row(job: &ModelJob, meta: &ModelMeta, c: &Cell, acc: f64, clean: f64, snr_scale: Option<Vec<f64>>) -> ResultRow {
     let norm = match job.config.arch {
-        Arch::Resnet18(r) => Some(r.norm.name().to_string()),
+        Arch::Resnet18(r) => Some(r.norm),
         Arch::Pipeline(_) | Arch::Downstream(_) => None,
     };
     ResultRow {
         model_key: meta.key.clone(),
-        arch: job.config.arch.kind().name().into(),
+        arch: Some(job.config.arch.kind()),
         depth: job.depth,
         norm,
         width: None,
-        condition: job.config.condition.result_name().into(),
+        condition: job.config.condition.row_condition(),
         e0: job.config.condition.e0(),
-        penalty_reduction: job.config.condition.penalty().map(|(_, r)| r.name().to_string()),
         seed: job.config.seed,
-        noise: c.noise.name().into(),
+        noise: RowNoise::Noise(c.noise),
         sigma: c.sigma,
-        boundaries: c.boundaries.name().into(),
+        boundaries: Some(c.boundaries),
         snr_matched: c.snr_matched,
         snr_scale,
         accuracy: acc,

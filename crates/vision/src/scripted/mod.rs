@@ -28,7 +28,7 @@ use crate::eval::{Boundaries, Cell, Injector};
 use crate::seam::{Calibration, SeamGuard};
 /// How the downstream module's outputs are scored (the result records it).
 pub use ecnp_core::results::Metric;
-use ecnp_core::results::{ExperimentResult, ResultRow, TableKind};
+use ecnp_core::results::{ExperimentResult, ResultRow, RowCondition, RowNoise, TableKind};
 use ecnp_core::rng::derive_seed;
 use std::time::Instant;
 use tch::{Device, Kind, Tensor};
@@ -119,7 +119,7 @@ pub fn sweep(
     let mut rows = vec![];
     let mut passes = 0i64;
     for &guard_kind in &spec.guards {
-        let guard = guard_kind.guard(&calibration);
+        let guard = spec::guard(guard_kind, &calibration);
         let _g = tch::no_grad_guard();
         let mut measure = |cell: &Cell| -> Result<f64, VisionError> {
             let scale = [rms];
@@ -156,17 +156,16 @@ pub fn sweep(
                     };
                     rows.push(ResultRow {
                         model_key: spec.name.clone(),
-                        arch: "torchscript".into(),
+                        arch: None,
                         depth: None,
                         norm: None,
                         width: None,
-                        condition: guard_kind.name().into(),
+                        condition: RowCondition::Guard(guard_kind),
                         e0: matches!(guard, SeamGuard::Conservation { .. }).then_some(calibration.mean_energy),
-                        penalty_reduction: None,
                         seed: spec.seed,
-                        noise: kind.name().into(),
+                        noise: RowNoise::Noise(kind),
                         sigma,
-                        boundaries: "seam".into(),
+                        boundaries: None,
                         snr_matched: snr,
                         snr_scale: snr.then(|| vec![rms]),
                         accuracy: v,
@@ -274,7 +273,7 @@ mod tests {
         assert!(snr.starts_with("--scales: pgd is an attack of budget σ·‖x‖ per sample"), "{snr}");
         let mse = SweepSpec { metric: Metric::Mse, ..attack }.check().unwrap_err().to_string();
         assert!(mse.starts_with("--noise: pgd is an attack on a classifier's loss: it needs --metric accuracy"), "{mse}");
-        assert_eq!(GuardKind::Conservation.guard(&c), SeamGuard::Conservation { e0: 5.0 });
+        assert_eq!(spec::guard(GuardKind::Conservation, &c), SeamGuard::Conservation { e0: 5.0 });
     }
 
     #[test]
@@ -418,7 +417,9 @@ mod tests {
         let kinds = vec![NoiseKind::GaussianEnergy, NoiseKind::Pgd, NoiseKind::PgdDirection, NoiseKind::PgdTransfer];
         let spec = attack_spec(kinds, vec![0.3], vec![GuardKind::Off, GuardKind::Conservation, GuardKind::Layernorm]);
         let out = sweep(&pair, &data, None, &spec, Device::Cpu, 1).unwrap();
-        let at = |guard: &str, noise: &str| out.result.rows.iter().find(|r| r.condition == guard && r.noise == noise && r.sigma == 0.3).unwrap().accuracy;
+        let at = |guard: &str, noise: &str| {
+            out.result.rows.iter().find(|r| r.condition.name() == guard && r.noise.name() == noise && r.sigma == 0.3).unwrap().accuracy
+        };
         for guard in ["off", "conservation", "layernorm"] {
             let random = at(guard, "gaussian_energy");
             for noise in ["pgd", "pgd_direction"] {

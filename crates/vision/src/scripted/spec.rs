@@ -7,49 +7,16 @@ use crate::seam::{Calibration, SeamGuard};
 pub use ecnp_core::results::Metric;
 use ecnp_core::{Noise, NoiseKind};
 
-/// The guards `ecnp seam eval` sweeps, by name.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum GuardKind {
-    /// Nothing at the seam.
-    Off,
-    /// The training-free conservation seam `B(x, E0)`, E0 calibrated.
-    Conservation,
-    /// Per-sample RMSNorm.
-    Rmsnorm,
-    /// Per-sample LayerNorm.
-    Layernorm,
-}
+/// The guards `ecnp seam eval` sweeps (core's closed set); [`guard`] builds one.
+pub use ecnp_core::seam::GuardKind;
 
-impl GuardKind {
-    /// Every guard, in table order.
-    pub const ALL: [GuardKind; 4] = [GuardKind::Off, GuardKind::Conservation, GuardKind::Rmsnorm, GuardKind::Layernorm];
-
-    /// Its name on the command line and in result rows.
-    pub fn name(self) -> &'static str {
-        match self {
-            GuardKind::Off => "off",
-            GuardKind::Conservation => "conservation",
-            GuardKind::Rmsnorm => "rmsnorm",
-            GuardKind::Layernorm => "layernorm",
-        }
-    }
-
-    /// The guard itself, with the budget `calibration` measured.
-    pub fn guard(self, calibration: &Calibration) -> SeamGuard {
-        match self {
-            GuardKind::Off => SeamGuard::Off,
-            GuardKind::Conservation => SeamGuard::calibrated(calibration),
-            GuardKind::Rmsnorm => SeamGuard::Rmsnorm,
-            GuardKind::Layernorm => SeamGuard::Layernorm,
-        }
-    }
-}
-
-impl std::str::FromStr for GuardKind {
-    type Err = String;
-
-    fn from_str(s: &str) -> Result<GuardKind, String> {
-        GuardKind::ALL.into_iter().find(|g| g.name() == s).ok_or_else(|| format!("unknown seam guard '{s}' (expected off, conservation, rmsnorm or layernorm)"))
+/// The guard `kind` names, with the budget `calibration` measured.
+pub fn guard(kind: GuardKind, calibration: &Calibration) -> SeamGuard {
+    match kind {
+        GuardKind::Off => SeamGuard::Off,
+        GuardKind::Conservation => SeamGuard::calibrated(calibration),
+        GuardKind::Rmsnorm => SeamGuard::Rmsnorm,
+        GuardKind::Layernorm => SeamGuard::Layernorm,
     }
 }
 
