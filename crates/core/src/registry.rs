@@ -111,6 +111,33 @@ pub fn spec_text(id: &str, dir: Option<&std::path::Path>, engine: fn(&Engine) ->
     }
 }
 
+/// An engine's experiment file, as the registry reads it: which engine's it is, how it parses
+/// and checks, and the name it gives itself. [`load_spec`] is the one loader of every engine.
+pub trait SpecFile: Sized {
+    /// The engine's name in errors (`vision`, `modular`, `robot`).
+    const ENGINE: &'static str;
+    /// What follows the error for an experiment of another engine.
+    const HINT: &'static str = "";
+    /// The error of a file that does not parse or check.
+    type Error: From<CoreError>;
+    /// Whether an experiment of `engine` is read as this kind of file.
+    fn is_mine(engine: &Engine) -> bool;
+    /// Parse and check the file's `text`; errors name `origin`.
+    fn from_toml(text: &str, origin: &str) -> Result<Self, Self::Error>;
+    /// The `name` the file gives itself.
+    fn name(&self) -> &str;
+}
+
+/// Load experiment `id`'s file of kind `S`: from `dir` (default `./experiments`) if it is there,
+/// else the shipped copy ([`spec_text`]), parsed, checked and refused when it names another
+/// experiment ([`check_spec_name`]). Also returns the origin its errors name.
+pub fn load_spec<S: SpecFile>(id: &str, dir: Option<&std::path::Path>) -> Result<(S, String), S::Error> {
+    let file = spec_text(id, dir, S::is_mine, S::ENGINE, S::HINT)?;
+    let spec = S::from_toml(&file.text, &file.origin)?;
+    check_spec_name(id, spec.name(), &file.origin)?;
+    Ok((spec, file.origin))
+}
+
 /// Refuse a file of experiment `id` whose `name` is `name` (its results would be written under
 /// another experiment's name).
 pub fn check_spec_name(id: &str, name: &str, origin: &str) -> Result<(), CoreError> {
@@ -218,6 +245,37 @@ mod tests {
         assert!(check_spec_name("exp1", "exp1", "f").is_ok());
         let err = check_spec_name("exp1", "exp2", "f.toml").unwrap_err().to_string();
         assert_eq!(err, "f.toml: name = \"exp2\", but the file is experiment exp1's; its results would be written as exp2's (set name = \"exp1\")");
+    }
+
+    /// A file kind that is its own name, for the loader's rules alone.
+    struct NameOnly(String);
+
+    impl SpecFile for NameOnly {
+        const ENGINE: &'static str = "vision";
+        type Error = CoreError;
+
+        fn is_mine(engine: &Engine) -> bool {
+            matches!(engine, Engine::Vision)
+        }
+
+        fn from_toml(text: &str, _origin: &str) -> Result<NameOnly, CoreError> {
+            Ok(NameOnly(text.trim().to_string()))
+        }
+
+        fn name(&self) -> &str {
+            &self.0
+        }
+    }
+
+    #[test]
+    fn the_one_loader_reads_checks_and_names_each_file() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("exp1.toml"), "exp1\n").unwrap();
+        let (spec, origin) = load_spec::<NameOnly>("exp1", Some(dir.path())).unwrap();
+        assert_eq!((spec.0.as_str(), origin), ("exp1", dir.path().join("exp1.toml").display().to_string()));
+        std::fs::write(dir.path().join("exp1.toml"), "exp2").unwrap();
+        assert!(matches!(load_spec::<NameOnly>("exp1", Some(dir.path())), Err(CoreError::SpecMisnamed { .. })));
+        assert!(matches!(load_spec::<NameOnly>("exp5", None), Err(CoreError::WrongEngine { engine: "vision", .. })));
     }
 
     #[test]

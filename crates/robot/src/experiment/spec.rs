@@ -77,12 +77,7 @@ impl Exp5Spec {
     /// Load the registry's robot experiment `id`'s file from `dir` (default `./experiments`) if
     /// present there, else the built-in copy.
     pub fn load(id: &str, dir: Option<&Path>) -> Result<Exp5Spec, RobotError> {
-        use ecnp_core::registry::{self, Engine};
-        let hint = " (expected exp5 or a variant of it, such as exp5_noclamp)";
-        let file = registry::spec_text(id, dir, |e| matches!(e, Engine::Robot { .. }), "robot", hint)?;
-        let spec = Exp5Spec::from_toml(&file.text, &file.origin)?;
-        registry::check_spec_name(id, &spec.name, &file.origin)?;
-        Ok(spec)
+        Ok(ecnp_core::registry::load_spec::<Exp5Spec>(id, dir)?.0)
     }
 
     /// The same experiment with up to `max_attempts` grasp attempts per trial: for a value other
@@ -116,5 +111,23 @@ impl Exp5Spec {
             vec![]
         };
         Ok((trials, changes))
+    }
+}
+
+impl ecnp_core::registry::SpecFile for Exp5Spec {
+    const ENGINE: &'static str = "robot";
+    const HINT: &'static str = " (expected exp5 or a variant of it, such as exp5_noclamp)";
+    type Error = RobotError;
+
+    fn is_mine(engine: &ecnp_core::registry::Engine) -> bool {
+        matches!(engine, ecnp_core::registry::Engine::Robot { .. })
+    }
+
+    fn from_toml(text: &str, origin: &str) -> Result<Exp5Spec, RobotError> {
+        Exp5Spec::from_toml(text, origin)
+    }
+
+    fn name(&self) -> &str {
+        &self.name
     }
 }

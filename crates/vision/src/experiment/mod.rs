@@ -317,19 +317,33 @@ impl ExperimentSpec {
 /// Load the registry's vision experiment `id`: its file under `dir` (default `./experiments`) if
 /// present there, else the built-in copy.
 pub fn load(id: &str, dir: Option<&Path>) -> Result<ExperimentSpec, VisionError> {
-    use ecnp_core::registry::{self, Engine};
-    let file = registry::spec_text(id, dir, |e| matches!(e, Engine::Vision), "vision", "")?;
-    let mut spec = ExperimentSpec::from_toml(&file.text, &file.origin)?;
-    registry::check_spec_name(id, &spec.name, &file.origin)?;
+    let (mut spec, origin) = ecnp_core::registry::load_spec::<ExperimentSpec>(id, dir)?;
     if let Some(from) = spec.paper_from.clone() {
         if from == id {
-            return Err(VisionError::ExperimentFile { origin: file.origin, why: "paper_from names the experiment itself".into() });
+            return Err(VisionError::ExperimentFile { origin, why: "paper_from names the experiment itself".into() });
         }
         let cited = load(&from, dir)?;
         let names: Vec<&str> = spec.train.conditions.iter().map(|c| c.name()).collect();
         spec.paper.extend(cited.paper.into_iter().filter(|p| names.contains(&p.condition.as_str())));
     }
     Ok(spec)
+}
+
+impl ecnp_core::registry::SpecFile for ExperimentSpec {
+    const ENGINE: &'static str = "vision";
+    type Error = VisionError;
+
+    fn is_mine(engine: &ecnp_core::registry::Engine) -> bool {
+        matches!(engine, ecnp_core::registry::Engine::Vision)
+    }
+
+    fn from_toml(text: &str, origin: &str) -> Result<ExperimentSpec, VisionError> {
+        ExperimentSpec::from_toml(text, origin)
+    }
+
+    fn name(&self) -> &str {
+        &self.name
+    }
 }
 
 #[cfg(test)]

@@ -371,11 +371,24 @@ pub(crate) fn change_shift(change: SeamChange) -> Option<ShiftKind> {
 /// Load the registry's modular experiment `id`: its file under `dir` (default `./experiments`) if
 /// present there, else the built-in copy.
 pub fn load(id: &str, dir: Option<&Path>) -> Result<ModularSpec, VisionError> {
-    use ecnp_core::registry::{self, Engine};
-    let file = registry::spec_text(id, dir, |e| matches!(e, Engine::Modular), "modular", "")?;
-    let spec = ModularSpec::from_toml(&file.text, &file.origin)?;
-    registry::check_spec_name(id, &spec.name, &file.origin)?;
-    Ok(spec)
+    Ok(ecnp_core::registry::load_spec::<ModularSpec>(id, dir)?.0)
+}
+
+impl ecnp_core::registry::SpecFile for ModularSpec {
+    const ENGINE: &'static str = "modular";
+    type Error = VisionError;
+
+    fn is_mine(engine: &ecnp_core::registry::Engine) -> bool {
+        matches!(engine, ecnp_core::registry::Engine::Modular)
+    }
+
+    fn from_toml(text: &str, origin: &str) -> Result<ModularSpec, VisionError> {
+        ModularSpec::from_toml(text, origin)
+    }
+
+    fn name(&self) -> &str {
+        &self.name
+    }
 }
 
 /// A stable hash of a modular spec.
