@@ -97,7 +97,10 @@ impl Page<'_> {
         let first = s.ids.first().map(String::as_str).unwrap_or_default();
         Ok(match s.figure {
             None => None,
-            Some(F::Pipelines) => figures::figure1(out, vision(res, "exp1"), vision(res, "exp2"), vision(res, "exp3"))?,
+            Some(F::Pipelines) => {
+                let id = |i: usize| s.ids.get(i).and_then(|id| vision(res, id));
+                figures::figure1(out, id(0), id(1), id(2))?
+            }
             Some(F::Resnet) => vision(res, first).map(|r| figures::figure2(out, r)).transpose()?,
             Some(F::Robot) => robot(res, first).map(|r| figures::figure3(out, r)).transpose()?,
             Some(F::Conditions) => vision(res, first).map(|r| figures::condition_figure(out, first, &s.heading, r)).transpose()?,

@@ -31,7 +31,7 @@ pub enum Piece {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum FigureKind {
-    /// Figure 1, from Experiments 1–3.
+    /// Figure 1, from the section's three experiments in order (Experiments 1, 2 and 3).
     Pipelines,
     /// Figure 2, Experiment 4.
     Resnet,

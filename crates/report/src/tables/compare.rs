@@ -147,9 +147,45 @@ pub fn parameters_table(results: &[&ExperimentResult]) -> Option<Table> {
     Some(Table { title: "Table 1: parameters by condition and depth".into(), notes, header, rows })
 }
 
-/// The tables built from several results: the paper's Table 1, then the fidelity comparisons of
-/// two results where both are among `runs` at one preset (Experiment 1 under tch's init vs
-/// PyTorch's, and its seed-42 models with the cosine schedule stepped per epoch vs per step). Each
+/// One side of a [`Comparison`].
+#[derive(Clone, Debug, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Side {
+    /// The experiment whose result it is.
+    pub experiment: String,
+    /// Its name in the table's columns.
+    pub label: String,
+}
+
+/// Two results of the same grid under different settings, side by side (`comparisons.toml`).
+#[derive(Clone, Debug, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Comparison {
+    /// The table's title.
+    pub title: String,
+    /// The setting compared from.
+    pub before: Side,
+    /// The setting compared to.
+    pub after: Side,
+    /// The σ columns.
+    pub sigmas: Vec<f64>,
+    /// The seeds both sides are restricted to (all they share when absent).
+    pub seeds: Option<Vec<u64>>,
+}
+
+/// The shipped comparisons, in order (a test checks they parse and name registry experiments).
+pub fn comparisons() -> Vec<Comparison> {
+    #[derive(serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct File {
+        comparison: Vec<Comparison>,
+    }
+    let file: File = toml::from_str(include_str!("comparisons.toml")).expect("comparisons.toml parses (a test checks it)");
+    file.comparison
+}
+
+/// The tables built from several results: the paper's Table 1, Experiment 5 under each attempt
+/// bound, then each of [`comparisons`] whose two results are among `runs` at one preset. Each
 /// comparison uses the most faithful preset that has both sides; two presets are never mixed in
 /// one table.
 pub fn comparison_tables(runs: &crate::runs::Runs) -> Vec<Table> {
@@ -172,23 +208,11 @@ pub fn comparison_tables(runs: &crate::runs::Runs) -> Vec<Table> {
             Some((find(a)?, find(b)?))
         })
     };
-    if let Some((before, after)) = pair("init_tch", "exp1") {
-        v.push(compare_table(
-            "Initialisation before/after: Experiment 1 under tch's layer defaults vs PyTorch's reset_parameters",
-            ("tch init", before),
-            ("PyTorch init", after),
-            &[0.1, 0.2, 0.5],
-            None,
-        ));
-    }
-    if let Some((epoch, step)) = pair("exp1", "schedule") {
-        v.push(compare_table(
-            "Schedule sensitivity: cosine per epoch (Experiment 1's models) vs per step, seed 42",
-            ("per epoch", epoch),
-            ("per step", step),
-            &[0.1, 0.2, 0.5],
-            Some(&[42]),
-        ));
+    for c in comparisons() {
+        if let Some((before, after)) = pair(&c.before.experiment, &c.after.experiment) {
+            let (b, a) = ((c.before.label.as_str(), before), (c.after.label.as_str(), after));
+            v.push(compare_table(&c.title, b, a, &c.sigmas, c.seeds.as_deref()));
+        }
     }
     v
 }
@@ -218,6 +242,18 @@ mod tests {
         assert_eq!(t.header, ["condition", "depth 2 (ours)", "depth 2 (paper)"]);
         assert_eq!(t.rows, vec![vec!["baseline", "61,578", "61,578"], vec!["conservation", "61,000", "–"]]);
         assert!(parameters_table(&[&result(vec![])]).is_none());
+    }
+
+    #[test]
+    fn the_comparisons_name_experiments_of_the_registry() {
+        let c = comparisons();
+        assert_eq!(c.len(), 2);
+        for x in &c {
+            for side in [&x.before, &x.after] {
+                assert!(ecnp_core::registry::find(&side.experiment).is_ok(), "{}", side.experiment);
+            }
+        }
+        assert_eq!((c[1].after.experiment.as_str(), c[1].seeds.as_deref()), ("schedule", Some(&[42][..])));
     }
 
     #[test]
