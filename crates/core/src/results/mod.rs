@@ -144,6 +144,19 @@ mod tests {
     }
 
     #[test]
+    fn a_row_condition_has_one_name_and_a_reduction_only_on_the_penalty() {
+        use crate::condition::{ConditionKind, PenaltyReduction};
+        assert_eq!(RowCondition::trained(ConditionKind::Penalty, PenaltyReduction::BatchSum).name(), PENALTY_SUM);
+        assert_eq!(RowCondition::trained(ConditionKind::Baseline, PenaltyReduction::BatchSum), RowCondition::BASELINE);
+        assert_eq!(RowCondition::parse_trained("penalty").unwrap(), RowCondition::PENALTY);
+        assert_eq!(RowCondition::parse_trained(PENALTY_SUM).unwrap().kind(), Some(ConditionKind::Penalty));
+        assert!(RowCondition::parse_trained("seam_batchnorm").is_err());
+        assert_eq!(RowCondition::Seam(crate::SeamCondition::Batchnorm).name(), "seam_batchnorm");
+        assert_eq!(RowNoise::Change(crate::SeamChange::Gain).kind(), None);
+        assert!(RowNoise::Noise(crate::NoiseKind::PgdTransfer).is_attack());
+    }
+
+    #[test]
     fn csv_has_one_line_per_row() {
         let row = ResultRow {
             model_key: "k".into(),

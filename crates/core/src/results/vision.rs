@@ -3,9 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::wire;
-
-use super::{Metric, PENALTY_SUM, TableKind, check_retained, check_score, legacy_schema};
+use super::{Metric, PENALTY_SUM, TableKind, check_retained, check_score, legacy_schema, wire};
 use crate::arch::{ArchKind, Norm};
 use crate::condition::{ConditionKind, PenaltyReduction};
 use crate::noise::{Boundaries, NoiseKind};
@@ -113,7 +111,7 @@ impl RowCondition {
     /// the batch-mean `penalty` of the paper's rows.
     pub fn name(&self) -> &'static str {
         match *self {
-            RowCondition::Trained { reduction: Some(PenaltyReduction::BatchSum), .. } => PENALTY_SUM,
+            RowCondition::Trained { kind: ConditionKind::Penalty, reduction: Some(PenaltyReduction::BatchSum) } => PENALTY_SUM,
             RowCondition::Trained { kind, .. } => kind.name(),
             RowCondition::Seam(s) => s.name(),
             RowCondition::Guard(g) => g.name(),
