@@ -292,10 +292,6 @@ pub fn condition_figure(dir: &Path, name: &str, title: &str, r: &ExperimentResul
 pub fn seam_figure(dir: &Path, r: &ExperimentResult) -> R<Figure> {
     use ecnp_core::SeamChange;
     let seams = distinct_values(r.rows.iter().map(|x| x.condition));
-    let label = |c: &RowCondition| match c {
-        RowCondition::Seam(s) => s.label().to_string(),
-        other => other.name().to_string(),
-    };
     let change = |c: SeamChange| RowNoise::Change(c);
     let worst = r.rows.iter().filter(|x| x.noise == change(SeamChange::Contrast)).map(|x| x.sigma).fold(f64::NAN, f64::max);
     let bars: Vec<(SeamChange, String)> = distinct_values(r.rows.iter().filter_map(|x| {
@@ -318,7 +314,7 @@ pub fn seam_figure(dir: &Path, r: &ExperimentResult) -> R<Figure> {
                 .collect()
         })
         .collect();
-    let series = seams.iter().map(|c| (label(c), condition_colour(c.name()))).collect();
+    let series = seams.iter().map(|c| (crate::tables::seam::seam_label(c), condition_colour(c.name()))).collect();
     let mut panels = vec![Panel::Bars(BarPanel {
         title: "after U changes (shifts at their worst severity)".into(),
         x_label: String::new(),

@@ -96,8 +96,10 @@ impl TryFrom<RowWire> for ResultRow {
         let at = |what: &str, e: String| format!("row of model {}: {what}: {e}", w.model_key);
         let family = match w.arch.as_str() {
             TORCHSCRIPT => Family::Guard,
-            "downstream" => Family::Seam,
-            a => Family::Trained(ArchKind::ALL.into_iter().find(|k| k.name() == a).ok_or_else(|| at("arch", format!("unknown architecture '{a}'")))?),
+            a => match ArchKind::ALL.into_iter().find(|k| k.name() == a).ok_or_else(|| at("arch", format!("unknown architecture '{a}'")))? {
+                ArchKind::Downstream => Family::Seam,
+                arch => Family::Trained(arch),
+            },
         };
         let (arch, condition, noise, boundaries) = match family {
             Family::Trained(arch) => {

@@ -6,6 +6,14 @@ use ecnp_core::results::{ExperimentResult, ResultRow, RowCondition, RowNoise};
 use super::cells::*;
 use crate::table::Table;
 
+/// How Experiment 6's tables and figure name a seam condition (any other condition by its name).
+pub(crate) fn seam_label(c: &RowCondition) -> String {
+    match c {
+        RowCondition::Seam(s) => s.label().to_string(),
+        other => other.name().to_string(),
+    }
+}
+
 /// Experiment 6's tables, one per kind of change: for each seam condition, D∘U's clean accuracy and
 /// the accuracy retained after each change (mean ± std over seeds).
 pub fn seam_tables(result: &ExperimentResult) -> Vec<Table> {
@@ -27,10 +35,7 @@ pub fn seam_tables(result: &ExperimentResult) -> Vec<Table> {
         header.extend(columns.iter().map(|(c, l)| c.column(f64::from_bits(*l))));
         let mut lines = vec![];
         for c in distinct_values(rows.iter().map(|r| r.condition)) {
-            let label = match c {
-                RowCondition::Seam(s) => s.label().to_string(),
-                other => other.name().to_string(),
-            };
+            let label = seam_label(&c);
             let of_c: Vec<&&ResultRow> = rows.iter().filter(|r| r.condition == c).collect();
             // One clean accuracy per model (every cell of a model carries the same).
             let clean: Vec<f64> =
