@@ -23,6 +23,7 @@ pub mod registry;
 pub mod results;
 pub mod rng;
 pub mod run_dir;
+pub mod schema;
 pub mod seam;
 pub mod stats;
 pub mod tolerance;

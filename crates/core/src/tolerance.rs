@@ -197,7 +197,7 @@ pub const EXPERIMENT: &str = "exp5_tolerance";
 /// What `ecnp robot tolerance` writes (`results/exp5_tolerance.json`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ToleranceResult {
-    /// The layout version ([`crate::results::SCHEMA`]).
+    /// The layout version ([`crate::schema::SCHEMA`]).
     pub schema: u32,
     /// [`EXPERIMENT`].
     pub experiment: String,
@@ -223,7 +223,7 @@ impl ToleranceResult {
     /// seam's budget `e0` and Exp 5's `max_attempts`, in a run folder of `preset`.
     pub fn new(preset: &str, p_clean: [f64; 3], e0: f64, max_attempts: usize) -> ToleranceResult {
         ToleranceResult {
-            schema: crate::results::SCHEMA,
+            schema: crate::schema::SCHEMA,
             experiment: EXPERIMENT.into(),
             preset: preset.into(),
             p_clean,

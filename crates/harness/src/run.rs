@@ -39,7 +39,7 @@ pub fn reproduce(req: &Request, progress: &mut dyn Progress) -> Result<Outcome, 
         model_dir = Some(dir);
     }
     let mut results = vec![];
-    if !plan.vision.is_empty() || !plan.modular.is_empty() || plan.theory.is_some() {
+    if !plan.vision.is_empty() || plan.theory.is_some() {
         results = run_vision(req, &plan, progress)?;
     }
     for e in &plan.robot {
@@ -73,11 +73,8 @@ fn run_vision(req: &Request, plan: &Plan, progress: &mut dyn Progress) -> Result
     let setup = VisionSetup::load(req, plan, progress)?;
     // Every result slot is free or holds this very spec's result before anything trains: a folder
     // holding another spec's result is refused now, not after hours of training.
-    for r in &setup.resolved {
-        reproduce::check_result_slot(&req.run_dir(), &r.spec.name, &r.result_key)?;
-    }
-    for r in &setup.modular {
-        reproduce::check_result_slot(&req.run_dir(), &r.spec.name, &ecnp_vision::modular::spec_key(&r.spec))?;
+    for e in &setup.experiments {
+        req.run_dir().result_slot(e.name(), &e.result_key()).map_err(ecnp_vision::VisionError::from)?;
     }
     progress.line(&format!(
         "ecnp reproduce {} · preset {} · data {} · {:?} · {} threads per model · {} job{} · out {}",
@@ -92,7 +89,7 @@ fn run_vision(req: &Request, plan: &Plan, progress: &mut dyn Progress) -> Result
     ));
     let todo = {
         let ctx = setup.context(req, progress);
-        reproduce::plan(&ctx, setup.resolved.iter().flat_map(|r| &r.models).chain(setup.modular.iter().flat_map(|m| m.image_models())))?
+        reproduce::plan(&ctx, setup.experiments.iter().flat_map(|e| e.models()))?
     };
     // The calibration times one model on the threads asked for; side-by-side jobs on the CPU
     // divide the models among them and share the cores only where they ask for more threads than
@@ -122,7 +119,7 @@ fn run_vision(req: &Request, plan: &Plan, progress: &mut dyn Progress) -> Result
         todo.models - todo.reused,
         human(todo.train_seconds())
     ));
-    if req.jobs > 1 && !(setup.resolved.is_empty() && setup.modular.is_empty()) {
+    if req.jobs > 1 && !setup.experiments.is_empty() {
         // A worker that failed (killed, out of memory) leaves its model to this run's pass below,
         // which resumes it from its snapshot; an error of the work itself recurs there, in full.
         if let Err(e) = crate::workers::run_workers(req, progress) {
@@ -132,17 +129,11 @@ fn run_vision(req: &Request, plan: &Plan, progress: &mut dyn Progress) -> Result
     }
     let mut ctx = setup.context(req, progress);
     let mut results = vec![];
-    for r in &setup.resolved {
-        if !r.changes.is_empty() {
-            ctx.progress.line(&format!("{}: preset {} changes: {}", r.spec.name, r.preset, r.changes.join("; ")));
+    for e in &setup.experiments {
+        if !e.changes().is_empty() {
+            ctx.progress.line(&format!("{}: preset {} changes: {}", e.name(), e.preset(), e.changes().join("; ")));
         }
-        results.push(AnyResult::Vision(reproduce::run(&mut ctx, r)?));
-    }
-    for r in &setup.modular {
-        if !r.changes.is_empty() {
-            ctx.progress.line(&format!("{}: preset {} changes: {}", r.spec.name, r.preset, r.changes.join("; ")));
-        }
-        results.push(AnyResult::Vision(ecnp_vision::modular::run(&mut ctx, r)?));
+        results.push(AnyResult::Vision(e.run(&mut ctx)?));
     }
     if plan.theory.is_some() {
         results.push(AnyResult::Theory(reproduce::run_theory(&mut ctx, &setup.theory_sources)?));

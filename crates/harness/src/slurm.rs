@@ -69,96 +69,31 @@ fn quote(s: &str) -> String {
 
 /// Write and (unless a dry run) submit the job array and the finishing job for `req`.
 pub fn submit(req: &Request, opts: &SubmitOptions, progress: &mut dyn Progress) -> Result<Submission, HarnessError> {
-    let out = absolute(&req.out)?;
-    let req = Request {
-        out: out.clone(),
-        data_dir: req.data_dir.as_deref().map(absolute).transpose()?,
-        experiments_dir: Some(match &req.experiments_dir {
-            Some(d) => absolute(d)?,
-            // The run's own default (./experiments, else the built-in copies), fixed now.
-            None => absolute(Path::new("experiments"))?,
-        })
-        .filter(|d| d.is_dir()),
-        model_dir: req.model_dir.as_deref().map(absolute).transpose()?,
-        jobs: 1,
-        worker_exe: None,
-        ..req.clone()
-    };
+    let req = pinned(req)?;
     let setup = VisionSetup::load(&req, &crate::setup::Plan::new(&req.selection)?, progress)?;
     let plan = {
         let ctx = setup.context(&req, progress);
-        ecnp_vision::reproduce::plan(&ctx, setup.resolved.iter().flat_map(|r| &r.models))?
+        ecnp_vision::reproduce::plan(&ctx, setup.experiments.iter().filter_map(|e| e.grid()).flat_map(|r| &r.models))?
     };
     let id = format!("{}-{}", std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0), std::process::id());
-    let dir = ecnp_core::RunDir::new(&out).slurm().join(&id);
+    let dir = ecnp_core::RunDir::new(&req.out).slurm().join(&id);
     std::fs::create_dir_all(dir.join("logs")).map_err(HarnessError::io(&dir))?;
     std::fs::create_dir_all(dir.join("status")).map_err(HarnessError::io(&dir))?;
-    let write = |name: &str, text: &str| ecnp_core::io::write_atomic(&dir.join(name), text.as_bytes()).map_err(HarnessError::io(&dir.join(name)));
-    write("request.json", &serde_json::to_string_pretty(&req).expect("a request serialises"))?;
     let keys: Vec<&str> = plan.to_train.iter().map(|t| t.key.as_str()).collect();
-    write("models.txt", &keys.iter().map(|k| format!("{k}\n")).collect::<String>())?;
     // A task's limit allows for training its model from the start, snapshot or not.
     let slowest = plan.to_train.iter().map(|t| t.seconds).fold(0.0, f64::max);
     let task_minutes = opts.task_minutes.unwrap_or(((2.0 * slowest) / 60.0).ceil() as u64 + 10);
-    let threads = setup.threads;
-    let exe = quote(&opts.exe.display().to_string());
-    let request = quote(&dir.join("request.json").display().to_string());
-    let header = |name: &str, minutes: u64, log: &str| {
-        let mut h = vec![
-            "#!/bin/bash".to_string(),
-            format!("#SBATCH --job-name=ecnp-{name}"),
-            format!("#SBATCH --cpus-per-task={threads}"),
-            format!("#SBATCH --mem={}", opts.mem),
-            format!("#SBATCH --time={minutes}"),
-            format!("#SBATCH --output={}", dir.join("logs").join(log).display()),
-            format!("#SBATCH --chdir={}", out.display()),
-        ];
-        if req.compute.device == DeviceChoice::Cuda {
-            h.push("#SBATCH --gres=gpu:1".into());
-        }
-        h.extend(opts.extra.iter().map(|o| format!("#SBATCH {o}")));
-        h.join("\n")
-    };
-    if !keys.is_empty() {
-        let status = quote(&dir.join("status").display().to_string());
-        let models = quote(&dir.join("models.txt").display().to_string());
-        write(
-            "train.sbatch",
-            &format!(
-                "{}\n#SBATCH --array=0-{}\n#SBATCH --requeue\n\n# Task i trains and evaluates line i of models.txt; its exit code goes to status/<i>.\n\
-                 {exe} slurm task {request} \"$SLURM_ARRAY_TASK_ID\" --models {models}\nrc=$?\necho $rc > {status}/\"$SLURM_ARRAY_TASK_ID\"\nexit $rc\n",
-                header("train", task_minutes, "train-%a.out"),
-                keys.len() - 1
-            ),
-        )?;
-    }
-    let status = quote(&dir.join("status").join("finish").display().to_string());
-    write(
-        "finish.sbatch",
-        &format!(
-            "{}\n\n# Once every model is trained: evaluate what is missing and write the results (and the report for `all`).\n\
-             {exe} slurm finish {request}\nrc=$?\necho $rc > {status}\nexit $rc\n",
-            header("finish", opts.finish_minutes, "finish.out")
-        ),
-    )?;
+    let scripts = Scripts { req: &req, opts, dir: &dir, threads: setup.threads };
+    scripts.write(&keys, task_minutes)?;
     progress.line(&format!(
         "slurm: {} models to train as array tasks ({} threads, {} memory, {task_minutes} min each, from a calibrated {:.0} s for the slowest), then one finishing job; folder {}",
         keys.len(),
-        threads,
+        setup.threads,
         opts.mem,
         slowest,
         dir.display()
     ));
     let mut sub = Submission { dir: dir.clone(), tasks: keys.len(), train_job: None, finish_job: None };
-    let sbatch = |args: &[String]| -> Result<String, HarnessError> {
-        let o =
-            Command::new(&opts.sbatch).arg("--parsable").args(args).output().map_err(|source| SlurmError::NoSbatch { sbatch: opts.sbatch.clone(), source })?;
-        if !o.status.success() {
-            return Err(SlurmError::Refused { args: args.join(" "), stderr: String::from_utf8_lossy(&o.stderr).trim().to_string() }.into());
-        }
-        // `--parsable` prints `<id>` or `<id>;<cluster>`.
-        Ok(String::from_utf8_lossy(&o.stdout).trim().split(';').next().unwrap_or_default().to_string())
-    };
     let train_script = dir.join("train.sbatch").display().to_string();
     let finish_script = dir.join("finish.sbatch").display().to_string();
     if opts.dry_run {
@@ -172,13 +107,13 @@ pub fn submit(req: &Request, opts: &SubmitOptions, progress: &mut dyn Progress) 
     }
     let mut finish_args = vec![];
     if !keys.is_empty() {
-        let id = sbatch(&[train_script])?;
+        let id = sbatch(opts, &[train_script])?;
         finish_args.push(format!("--dependency=afterok:{id}"));
         sub.train_job = Some(id);
     }
     finish_args.push(finish_script);
-    sub.finish_job = Some(sbatch(&finish_args)?);
-    write("submitted.txt", &format!("train {}\nfinish {}\n", sub.train_job.as_deref().unwrap_or("-"), sub.finish_job.as_deref().unwrap_or("-")))?;
+    sub.finish_job = Some(sbatch(opts, &finish_args)?);
+    scripts.file("submitted.txt", &format!("train {}\nfinish {}\n", sub.train_job.as_deref().unwrap_or("-"), sub.finish_job.as_deref().unwrap_or("-")))?;
     progress.line(&format!(
         "submitted: array {} ({} tasks), finishing job {}",
         sub.train_job.as_deref().unwrap_or("(none)"),
@@ -186,6 +121,100 @@ pub fn submit(req: &Request, opts: &SubmitOptions, progress: &mut dyn Progress) 
         sub.finish_job.as_deref().unwrap_or("-")
     ));
     Ok(sub)
+}
+
+/// `req` with every path made absolute and the experiments folder fixed now (tasks run in other
+/// folders, on other nodes), as one job in this process.
+fn pinned(req: &Request) -> Result<Request, HarnessError> {
+    Ok(Request {
+        out: absolute(&req.out)?,
+        data_dir: req.data_dir.as_deref().map(absolute).transpose()?,
+        experiments_dir: Some(match &req.experiments_dir {
+            Some(d) => absolute(d)?,
+            // The run's own default (./experiments, else the built-in copies), fixed now.
+            None => absolute(Path::new("experiments"))?,
+        })
+        .filter(|d| d.is_dir()),
+        model_dir: req.model_dir.as_deref().map(absolute).transpose()?,
+        jobs: 1,
+        worker_exe: None,
+        ..req.clone()
+    })
+}
+
+/// `sbatch --parsable <args>`: the job id it prints.
+fn sbatch(opts: &SubmitOptions, args: &[String]) -> Result<String, HarnessError> {
+    let o = Command::new(&opts.sbatch).arg("--parsable").args(args).output().map_err(|source| SlurmError::NoSbatch { sbatch: opts.sbatch.clone(), source })?;
+    if !o.status.success() {
+        return Err(SlurmError::Refused { args: args.join(" "), stderr: String::from_utf8_lossy(&o.stderr).trim().to_string() }.into());
+    }
+    // `--parsable` prints `<id>` or `<id>;<cluster>`.
+    Ok(String::from_utf8_lossy(&o.stdout).trim().split(';').next().unwrap_or_default().to_string())
+}
+
+/// The files of one submission's folder: its request, its models and its two job scripts.
+struct Scripts<'a> {
+    req: &'a Request,
+    opts: &'a SubmitOptions,
+    dir: &'a Path,
+    threads: i32,
+}
+
+impl Scripts<'_> {
+    /// Write `name` in the folder, atomically.
+    fn file(&self, name: &str, text: &str) -> Result<(), HarnessError> {
+        let path = self.dir.join(name);
+        ecnp_core::io::write_atomic(&path, text.as_bytes()).map_err(HarnessError::io(&path))
+    }
+
+    /// The `#SBATCH` header of job `name`.
+    fn header(&self, name: &str, minutes: u64, log: &str) -> String {
+        let mut h = vec![
+            "#!/bin/bash".to_string(),
+            format!("#SBATCH --job-name=ecnp-{name}"),
+            format!("#SBATCH --cpus-per-task={}", self.threads),
+            format!("#SBATCH --mem={}", self.opts.mem),
+            format!("#SBATCH --time={minutes}"),
+            format!("#SBATCH --output={}", self.dir.join("logs").join(log).display()),
+            format!("#SBATCH --chdir={}", self.req.out.display()),
+        ];
+        if self.req.compute.device == DeviceChoice::Cuda {
+            h.push("#SBATCH --gres=gpu:1".into());
+        }
+        h.extend(self.opts.extra.iter().map(|o| format!("#SBATCH {o}")));
+        h.join("\n")
+    }
+
+    /// `request.json`, `models.txt` (the models `keys` to train, one per array task), the array's
+    /// `train.sbatch` (when there is a model to train) and `finish.sbatch`.
+    fn write(&self, keys: &[&str], task_minutes: u64) -> Result<(), HarnessError> {
+        self.file("request.json", &serde_json::to_string_pretty(self.req).expect("a request serialises"))?;
+        self.file("models.txt", &keys.iter().map(|k| format!("{k}\n")).collect::<String>())?;
+        let exe = quote(&self.opts.exe.display().to_string());
+        let request = quote(&self.dir.join("request.json").display().to_string());
+        if !keys.is_empty() {
+            let status = quote(&self.dir.join("status").display().to_string());
+            let models = quote(&self.dir.join("models.txt").display().to_string());
+            self.file(
+                "train.sbatch",
+                &format!(
+                    "{}\n#SBATCH --array=0-{}\n#SBATCH --requeue\n\n# Task i trains and evaluates line i of models.txt; its exit code goes to status/<i>.\n\
+                     {exe} slurm task {request} \"$SLURM_ARRAY_TASK_ID\" --models {models}\nrc=$?\necho $rc > {status}/\"$SLURM_ARRAY_TASK_ID\"\nexit $rc\n",
+                    self.header("train", task_minutes, "train-%a.out"),
+                    keys.len() - 1
+                ),
+            )?;
+        }
+        let status = quote(&self.dir.join("status").join("finish").display().to_string());
+        self.file(
+            "finish.sbatch",
+            &format!(
+                "{}\n\n# Once every model is trained: evaluate what is missing and write the results (and the report for `all`).\n\
+                 {exe} slurm finish {request}\nrc=$?\necho $rc > {status}\nexit $rc\n",
+                self.header("finish", self.opts.finish_minutes, "finish.out")
+            ),
+        )
+    }
 }
 
 /// An array task: make model `index` of `models` (a `models.txt`) for the request at `request`.

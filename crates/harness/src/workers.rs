@@ -113,9 +113,9 @@ fn spawn_and_wait(exe: &Path, request: &Path, jobs: usize, progress: &mut dyn Pr
     if failed.is_empty() { Ok(()) } else { Err(HarnessError::WorkersFailed { failed }) }
 }
 
-/// A worker: read the request at `path` and make every model of its vision experiments that no
-/// other process holds ([`ecnp_vision::reproduce::work`]), then every seed of its modular ones
-/// ([`ecnp_vision::modular::work`]).
+/// A worker: read the request at `path` and make every model of its grid experiments and every
+/// seed of its modular ones that no other process holds
+/// ([`ecnp_vision::engine::VisionExperiment::work`]).
 ///
 /// With `only`, it makes that one model (by key) for every experiment that contains it.
 pub fn work(path: &Path, index: usize, only: Option<&str>, progress: &mut dyn Progress) -> Result<(), HarnessError> {
@@ -128,16 +128,11 @@ pub fn work(path: &Path, index: usize, only: Option<&str>, progress: &mut dyn Pr
         total.whole += d.whole;
         total.busy += d.busy;
     };
-    for r in &setup.resolved {
-        add(ecnp_vision::reproduce::work(&mut ctx, r, only)?);
-    }
     // A modular experiment is split by seed (U, U′ and the Ds of one seed depend on each other);
     // a Slurm array task's one model (`only`) is a grid model, so its tasks leave these to the
     // finishing job.
-    if only.is_none() {
-        for r in &setup.modular {
-            add(ecnp_vision::modular::work(&mut ctx, r)?);
-        }
+    for e in &setup.experiments {
+        add(e.work(&mut ctx, only)?);
     }
     ctx.progress.line(&format!("worker {index} done: made {}, found {} whole, left {} to other workers", total.made, total.whole, total.busy));
     Ok(())

@@ -3,7 +3,8 @@
 //! claims.
 
 use crate::table::Table;
-use crate::tables::{comparison_tables, tables_of};
+use crate::tables::{comparison_tables, robot_runs_table, robot_table, tables_for};
+use ecnp_core::results::AnyResult;
 
 /// The name `ecnp tables --only` takes for the tables built across results.
 pub const COMPARISONS: &str = "comparisons";
@@ -29,3 +30,13 @@ pub fn selected_tables(runs: &crate::runs::Runs, only: Option<&[String]>) -> Vec
 
 /// The name `ecnp tables --only` takes for the claims table (judged on every result).
 pub const CLAIMS: &str = "claims";
+
+/// The tables of a result of any kind.
+pub fn tables_of(r: &AnyResult) -> Vec<Table> {
+    match r {
+        AnyResult::Vision(v) => tables_for(v),
+        AnyResult::Robot(r) => vec![robot_table(r), robot_runs_table(r)],
+        AnyResult::Theory(t) => crate::theory::tables(t),
+        AnyResult::Tolerance(t) => crate::tolerance::tables(t),
+    }
+}

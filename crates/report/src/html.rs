@@ -7,11 +7,11 @@ use std::path::{Path, PathBuf};
 use base64::Engine;
 use ecnp_core::results::{ExperimentResult, RobotResult};
 
+use crate::catalogue::tables_of;
 use crate::claims;
 use crate::figures;
 use crate::plot::Figure;
 use crate::table::Table;
-use crate::tables::tables_of;
 use ecnp_core::results::AnyResult;
 
 use crate::error::{ReportError, Result as R};

@@ -104,14 +104,9 @@ pub enum VisionError {
         /// What is wrong, and what to do.
         why: String,
     },
-    /// A result file already in the slot this run would write, which it must not replace.
-    #[error("{}: {why}", path.display())]
-    ResultSlot {
-        /// The file.
-        path: std::path::PathBuf,
-        /// Why it stays, and what to do.
-        why: String,
-    },
+    /// A result slot that is taken by another spec, or a result it cannot write.
+    #[error(transparent)]
+    Slot(#[from] ecnp_core::results::SlotError),
     /// A training configuration a run cannot proceed with (`why` names the setting).
     #[error("{why}")]
     TrainSetting {

@@ -3,8 +3,8 @@
 //! The vision side of *Energy-Conserved Neural Pipelines* on libtorch (tch): the energy operators on
 //! batched tensors ([`ops`]), boundary noise on tensors ([`noise`]) and CIFAR-10 ([`data`]); the
 //! experiments' grids ([`experiment`]), their runs ([`reproduce`]) and Experiment 6's modules
-//! composed at a seam ([`modular`], [`seam`]), and the seam between anyone's two TorchScript
-//! modules ([`scripted`]).
+//! composed at a seam ([`modular`], [`seam`]), both behind one shape ([`engine`]); and the seam
+//! between anyone's two TorchScript modules ([`scripted`]).
 
 #![warn(missing_docs)]
 
@@ -12,6 +12,7 @@ pub mod attack;
 pub mod checkpoint;
 pub mod compute;
 pub mod data;
+pub mod engine;
 pub mod error;
 pub mod eval;
 pub mod experiment;

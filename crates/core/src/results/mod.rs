@@ -10,32 +10,19 @@ pub use crate::condition::PENALTY_SUM;
 
 mod any;
 mod robot;
+mod slot;
 mod theory;
 mod vision;
 pub mod wire;
 
 pub use any::{AnyResult, NotAResult, ResultKind};
 pub use robot::{RobotCell, RobotPaperPoint, RobotResult};
+pub use slot::{ResultSlot, SlotError};
 pub use theory::{AttenuationRow, CompoundingRow, TheoryResult};
 pub use vision::{Draws, ExperimentResult, PaperPoint, ResultRow, RowCondition, RowNoise};
 
-/// The version of the result files' layout this build writes. Files without one are version 1
-/// (every reader here still reads them); a file of a newer version is refused with a message.
-pub const SCHEMA: u32 = 2;
-
-fn legacy_schema() -> u32 {
-    1
-}
-
-/// Refuse a file written by a newer ecnp, whose fields this build cannot know.
-pub fn check_schema(found: u32, what: &str) -> Result<(), String> {
-    if found > SCHEMA {
-        return Err(format!(
-            "{what} has schema {found}, newer than this ecnp's {SCHEMA}: upgrade ecnp to read it (or rerun it with this one into another folder)"
-        ));
-    }
-    Ok(())
-}
+pub(crate) use crate::schema::legacy_schema;
+pub use crate::schema::{SCHEMA, check_schema};
 
 /// What a result's rows score: `accuracy` and `clean_accuracy` hold a top-1 accuracy in % (every
 /// experiment of the paper), or a mean squared error (`ecnp seam eval --metric mse`).

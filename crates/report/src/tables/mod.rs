@@ -17,7 +17,7 @@ pub mod robot;
 pub mod seam;
 pub mod vision;
 
-use ecnp_core::results::{AnyResult, ExperimentResult, TableKind};
+use ecnp_core::results::{ExperimentResult, TableKind};
 
 pub use cells::{CellKey, by_cell, notes, paper_for, sigma_key};
 pub(crate) use cells::{distinct, distinct_sorted, distinct_values};
@@ -60,14 +60,4 @@ pub fn tables_for(result: &ExperimentResult) -> Vec<Table> {
     v.extend(draws_table(result));
     v.extend(snr_scale_table(result));
     v
-}
-
-/// The tables of a result of any kind.
-pub fn tables_of(r: &AnyResult) -> Vec<Table> {
-    match r {
-        AnyResult::Vision(v) => tables_for(v),
-        AnyResult::Robot(r) => vec![robot_table(r), robot_runs_table(r)],
-        AnyResult::Theory(t) => crate::theory::tables(t),
-        AnyResult::Tolerance(t) => crate::tolerance::tables(t),
-    }
 }

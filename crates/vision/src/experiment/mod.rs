@@ -82,7 +82,7 @@ pub struct Resolved {
     pub cells: Vec<Cell>,
     /// Test images per class (None = all 1,000).
     pub test_per_class: Option<usize>,
-    /// What its result file is keyed by ([`crate::reproduce::spec_key`], with the request's
+    /// What its result file is keyed by ([`spec_key`], with the request's
     /// overrides where they changed anything): a result slot never takes the result of another
     /// spec, nor of the same spec run at another width.
     pub result_key: String,
@@ -202,6 +202,20 @@ impl ExperimentSpec {
         Preset::check_defined(&self.presets).or_else(|e| bad(e.to_string()))
     }
 
+    /// Check a request against the file without resolving it (no data needed): `preset` is
+    /// defined and `overrides` fit the spec. Returns the preset's settings with the overrides on
+    /// top.
+    pub fn check_request(&self, preset: Preset, overrides: Overrides) -> Result<PresetSpec, VisionError> {
+        if overrides.width.is_some_and(|w| !(w.is_finite() && w > 0.0)) {
+            return Err(VisionError::Flag { flag: "--width", why: format!("must be finite and > 0, got {:?}", overrides.width) });
+        }
+        let picked = preset.pick(&self.presets, &self.name)?;
+        if overrides.width.is_some() && !self.model.widths.is_empty() {
+            return Err(VisionError::Flag { flag: "--width", why: format!("experiment {} is a width study (model.widths sets its widths)", self.name) });
+        }
+        Ok(PresetSpec { width: overrides.width.or(picked.width), ..picked })
+    }
+
     /// The spec under `preset`, for data with `data_fingerprint`.
     pub fn resolve(&self, preset: Preset, data_fingerprint: &str) -> Result<Resolved, VisionError> {
         self.resolve_with(preset, data_fingerprint, Overrides::default())
@@ -210,16 +224,8 @@ impl ExperimentSpec {
     /// The spec under `preset` with a request's `overrides` on top, for data with
     /// `data_fingerprint`.
     pub fn resolve_with(&self, preset: Preset, data_fingerprint: &str, overrides: Overrides) -> Result<Resolved, VisionError> {
-        if overrides.width.is_some_and(|w| !(w.is_finite() && w > 0.0)) {
-            return Err(VisionError::Flag { flag: "--width", why: format!("must be finite and > 0, got {:?}", overrides.width) });
-        }
-        let picked = preset.pick(&self.presets, &self.name)?;
-        let p = &PresetSpec { width: overrides.width.or(picked.width), ..picked.clone() };
-        if overrides.width.is_some() && !self.model.widths.is_empty() {
-            return Err(VisionError::Flag { flag: "--width", why: format!("experiment {} is a width study (model.widths sets its widths)", self.name) });
-        }
+        let p = &self.check_request(preset, overrides)?;
         let width_overridden = overrides.width.is_some() && self.model.arch == ArchKind::Resnet18;
-        let t = &self.train;
         let mut changes = vec![];
         let width = p.width.unwrap_or(self.model.width);
         if width != self.model.width {
@@ -234,60 +240,7 @@ impl ExperimentSpec {
         };
         let mut models = vec![];
         for &point in &points {
-            let norm = match point {
-                GridPoint::Norm(n, _) => Some(n),
-                GridPoint::Depth(_) => None,
-            };
-            let over = norm.and_then(|k| t.by_norm.get(&k)).cloned().unwrap_or_default();
-            let proto_epochs = over.epochs.unwrap_or(t.epochs);
-            let epochs = norm.and_then(|k| p.epochs_by_norm.get(&k).copied()).or(p.epochs).unwrap_or(proto_epochs);
-            if epochs != proto_epochs {
-                let what = norm.map(|k| format!(" ({})", k.name())).unwrap_or_default();
-                let line = format!("epochs{what} {proto_epochs} → {epochs}");
-                if !changes.contains(&line) {
-                    changes.push(line);
-                }
-            }
-            let (arch, depth) = match point {
-                GridPoint::Depth(depth) => (Arch::Pipeline(PipelineConfig { depth, d: self.model.d, gate_hidden: None }), Some(depth)),
-                GridPoint::Norm(norm, width) => (Arch::Resnet18(ResnetConfig { norm, width }), None),
-            };
-            for &kind in &t.conditions {
-                // Conditions without E0 are trained once, not once per swept E0; likewise only the
-                // penalty is trained once per batch reduction.
-                // The condition itself says which settings it has (no list of names to keep in step).
-                let example = Condition::new(kind, t.e0[0], t.lambda);
-                let e0s: Vec<f64> = if example.e0().is_some() { t.e0.clone() } else { vec![t.e0[0]] };
-                let reductions = if example.penalty().is_some() { t.penalty_reduction.clone() } else { vec![PenaltyReduction::default()] };
-                for e0 in e0s {
-                    for &reduction in &reductions {
-                        for &seed in &t.seeds {
-                            let condition = Condition::new(kind, e0, t.lambda).with_penalty_reduction(reduction);
-                            let arch = match arch {
-                                Arch::Pipeline(p) if condition.gated() => Arch::Pipeline(PipelineConfig { gate_hidden: self.model.gate_hidden, ..p }),
-                                other => other,
-                            };
-                            let config = TrainConfig {
-                                arch,
-                                init: t.init,
-                                condition,
-                                seed,
-                                epochs,
-                                batch_size: t.batch_size,
-                                lr: over.lr.unwrap_or(t.lr),
-                                schedule: t.schedule,
-                                grad_clip: over.grad_clip.or(t.grad_clip),
-                                augment: t.augment,
-                                train_per_class: p.train_per_class,
-                                data_fingerprint: data_fingerprint.to_string(),
-                                start_from: None,
-                            };
-                            config.validate().map_err(|e| VisionError::ExperimentFile { origin: format!("experiment {}", self.name), why: e.to_string() })?;
-                            models.push(ModelJob { config, depth });
-                        }
-                    }
-                }
-            }
+            models.extend(self.point_models(point, p, data_fingerprint, &mut changes)?);
         }
         if let Some(n) = p.train_per_class {
             changes.push(format!("training images 50,000 → {} (first {n} per class)", n * 10));
@@ -295,6 +248,81 @@ impl ExperimentSpec {
         if let Some(n) = p.test_per_class {
             changes.push(format!("test images 10,000 → {} (first {n} per class)", n * 10));
         }
+        let cells = self.cells();
+        let key = spec_key(self);
+        let result_key = match overrides.width {
+            // The same spec at another width is another result: its key says so.
+            Some(w) if width_overridden => format!("{:016x}", ecnp_core::rng::stable_hash(format!("{key}/width={w}").as_bytes())),
+            _ => key,
+        };
+        Ok(Resolved { spec: self.clone(), preset, changes, models, cells, test_per_class: p.test_per_class, result_key })
+    }
+
+    /// The models of one grid point under preset settings `p`: every condition (once per swept E0
+    /// where it has one, once per batch reduction where it is the penalty) × every seed. A changed
+    /// epoch count joins `changes`.
+    fn point_models(&self, point: GridPoint, p: &PresetSpec, data_fingerprint: &str, changes: &mut Vec<String>) -> Result<Vec<ModelJob>, VisionError> {
+        let t = &self.train;
+        let mut models = vec![];
+        let norm = match point {
+            GridPoint::Norm(n, _) => Some(n),
+            GridPoint::Depth(_) => None,
+        };
+        let over = norm.and_then(|k| t.by_norm.get(&k)).cloned().unwrap_or_default();
+        let proto_epochs = over.epochs.unwrap_or(t.epochs);
+        let epochs = norm.and_then(|k| p.epochs_by_norm.get(&k).copied()).or(p.epochs).unwrap_or(proto_epochs);
+        if epochs != proto_epochs {
+            let what = norm.map(|k| format!(" ({})", k.name())).unwrap_or_default();
+            let line = format!("epochs{what} {proto_epochs} → {epochs}");
+            if !changes.contains(&line) {
+                changes.push(line);
+            }
+        }
+        let (arch, depth) = match point {
+            GridPoint::Depth(depth) => (Arch::Pipeline(PipelineConfig { depth, d: self.model.d, gate_hidden: None }), Some(depth)),
+            GridPoint::Norm(norm, width) => (Arch::Resnet18(ResnetConfig { norm, width }), None),
+        };
+        for &kind in &t.conditions {
+            // Conditions without E0 are trained once, not once per swept E0; likewise only the
+            // penalty is trained once per batch reduction.
+            // The condition itself says which settings it has (no list of names to keep in step).
+            let example = Condition::new(kind, t.e0[0], t.lambda);
+            let e0s: Vec<f64> = if example.e0().is_some() { t.e0.clone() } else { vec![t.e0[0]] };
+            let reductions = if example.penalty().is_some() { t.penalty_reduction.clone() } else { vec![PenaltyReduction::default()] };
+            for e0 in e0s {
+                for &reduction in &reductions {
+                    for &seed in &t.seeds {
+                        let condition = Condition::new(kind, e0, t.lambda).with_penalty_reduction(reduction);
+                        let arch = match arch {
+                            Arch::Pipeline(p) if condition.gated() => Arch::Pipeline(PipelineConfig { gate_hidden: self.model.gate_hidden, ..p }),
+                            other => other,
+                        };
+                        let config = TrainConfig {
+                            arch,
+                            init: t.init,
+                            condition,
+                            seed,
+                            epochs,
+                            batch_size: t.batch_size,
+                            lr: over.lr.unwrap_or(t.lr),
+                            schedule: t.schedule,
+                            grad_clip: over.grad_clip.or(t.grad_clip),
+                            augment: t.augment,
+                            train_per_class: p.train_per_class,
+                            data_fingerprint: data_fingerprint.to_string(),
+                            start_from: None,
+                        };
+                        config.validate().map_err(|e| VisionError::ExperimentFile { origin: format!("experiment {}", self.name), why: e.to_string() })?;
+                        models.push(ModelJob { config, depth });
+                    }
+                }
+            }
+        }
+        Ok(models)
+    }
+
+    /// The cells evaluated on every model: each scale × noise kind × σ.
+    fn cells(&self) -> Vec<Cell> {
         let mut cells = vec![];
         for &snr in &self.eval.snr_matched {
             for &noise in &self.eval.noise {
@@ -304,14 +332,14 @@ impl ExperimentSpec {
                 }
             }
         }
-        let key = crate::reproduce::spec_key(self);
-        let result_key = match overrides.width {
-            // The same spec at another width is another result: its key says so.
-            Some(w) if width_overridden => format!("{:016x}", ecnp_core::rng::stable_hash(format!("{key}/width={w}").as_bytes())),
-            _ => key,
-        };
-        Ok(Resolved { spec: self.clone(), preset, changes, models, cells, test_per_class: p.test_per_class, result_key })
+        cells
     }
+}
+
+/// A stable hash of an experiment spec (everything its file says): what its result slot is keyed
+/// by.
+pub fn spec_key(spec: &ExperimentSpec) -> String {
+    format!("{:016x}", ecnp_core::rng::stable_hash(serde_json::to_string(spec).expect("spec serialises").as_bytes()))
 }
 
 /// Load the registry's vision experiment `id`: its file under `dir` (default `./experiments`) if

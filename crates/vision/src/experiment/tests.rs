@@ -66,7 +66,7 @@ fn the_width_study_is_a_grid_of_widths_that_nothing_else_changes() {
     let (plain, wide) = (e4.resolve(Preset::Paper, "fp").unwrap(), e4.resolve_with(Preset::Paper, "fp", Overrides { width: Some(0.25) }).unwrap());
     assert!(wide.changes.iter().any(|c| c.starts_with("ResNet width ×1 → ×0.25")), "{:?}", wide.changes);
     assert_ne!(plain.result_key, wide.result_key);
-    assert_eq!(plain.result_key, crate::reproduce::spec_key(&e4), "without an override the key is the spec's, as before");
+    assert_eq!(plain.result_key, super::spec_key(&e4), "without an override the key is the spec's, as before");
 }
 
 #[test]

@@ -57,22 +57,50 @@ pub(crate) fn seed_rows(ctx: &mut Context<'_>, r: &ModularResolved, s: &SeedMode
     let ukey = s.upstream.config.key();
     let clean = seam_signal(upstream.as_ref(), &test.images, batch);
     let rms = signal_rms(&clean);
-    let mut out = SeedResult { rows: vec![], upstream_rms: (ukey.clone(), rms), parameters: vec![] };
+    let mut out = SeedResult { rows: vec![], upstream_rms: (ukey, rms), parameters: vec![] };
+    let (training, calibration) = seam_training(ctx, s, upstream.as_ref(), batch)?;
+    ctx.say(&format!(
+        "{tag} seam: U's clean outputs have mean energy {:.3} (sd {:.3}, {} training images), per-dimension RMS {rms:.4} on the test images",
+        calibration.mean_energy, calibration.energy_std, calibration.samples
+    ));
+    let nets = downstream_nets(ctx, s, training.as_ref(), (&clean, &test.labels), preset, tag)?;
 
-    // U's outputs on the training images: D's training data and the calibration's source, made
-    // only when something still needs them.
-    let cal_path = ctx.out.seam_calibration(&ukey);
+    // The changed seam signals, made once per seed for every D, only if a cell is missing.
+    let caches: Vec<EvalCache> = s.downstream.iter().map(|(_, j)| EvalCache::read(&ctx.out, &j.config.key())).collect();
+    let missing = s.downstream.iter().zip(&caches).any(|((seam, _), c)| cell_labels(r, *seam, &test.tag).iter().any(|l| !c.accuracy.contains_key(l)));
+    let signals = if missing {
+        changed_signals(ctx, r, s, &Upstream { net: upstream.as_ref(), finetuned: finetuned.as_ref(), clean: &clean, rms }, test, tag)?
+    } else {
+        BTreeMap::new()
+    };
+    for ((seam, job), cache) in s.downstream.iter().zip(caches) {
+        let key = job.config.key();
+        let guard = if seam_setup(*seam, 0.0).2 { SeamGuard::calibrated(&calibration) } else { SeamGuard::Off };
+        let measured = Measured { seam: *seam, job, guard, test, batch, tag };
+        let (cache, count) = measured.cells(ctx, r, nets[&key].as_ref(), &signals, cache)?;
+        out.parameters.push((key, job.config.arch.parameters()));
+        let clean_acc = cache.accuracy[&cell_label(*seam, "clean", &test.tag)];
+        out.rows.extend(r.cells.iter().map(|cell| measured.row(cell, &cache, s.seed, rms)));
+        ctx.say(&format!(
+            "{tag} seam {:<22} clean D∘U {clean_acc:.2}%{}",
+            seam.name(),
+            if count > 0 { format!(" ({count} cells measured)") } else { String::new() }
+        ));
+    }
+    Ok(out)
+}
+
+/// U's outputs on the training images (D's training data and the calibration's source), made only
+/// when something still needs them, and the seam's calibration (read, or measured on them and
+/// kept).
+fn seam_training(ctx: &mut Context<'_>, s: &SeedModels, upstream: &dyn BoundaryNet, batch: i64) -> Result<(Option<TrainingSet>, Calibration), VisionError> {
+    let cal_path = ctx.out.seam_calibration(&s.upstream.config.key());
     let untrained = s.downstream.iter().any(|(_, j)| !checkpoint::exists(&ctx.out, &j.config.key()));
     let calibration_file = Calibration::load(&cal_path).ok();
     let training = if untrained || calibration_file.is_none() {
         let (xi, yi) = ctx.tensors(&reproduce::subset(&ctx.data.train, s.upstream.config.train_per_class));
         let (mx, my) = ctx.tensors(&ctx.data.test.first_per_class(100));
-        Some(TrainingSet {
-            images: seam_signal(upstream.as_ref(), &xi, batch),
-            labels: yi,
-            monitor_images: seam_signal(upstream.as_ref(), &mx, batch),
-            monitor_labels: my,
-        })
+        Some(TrainingSet { images: seam_signal(upstream, &xi, batch), labels: yi, monitor_images: seam_signal(upstream, &mx, batch), monitor_labels: my })
     } else {
         None
     };
@@ -85,12 +113,20 @@ pub(crate) fn seed_rows(ctx: &mut Context<'_>, r: &ModularResolved, s: &SeedMode
         }
         (None, None) => unreachable!("the training signals are made when the calibration is missing"),
     };
-    ctx.say(&format!(
-        "{tag} seam: U's clean outputs have mean energy {:.3} (sd {:.3}, {} training images), per-dimension RMS {rms:.4} on the test images",
-        calibration.mean_energy, calibration.energy_std, calibration.samples
-    ));
+    Ok((training, calibration))
+}
 
-    // Every D, trained on U's clean outputs (the training-free seam reuses the `none` D).
+/// Every D of the seed by key, trained on U's clean outputs `training` (or reused; the
+/// training-free seam reuses the `none` D), monitored on `test` (U's clean test outputs and
+/// their labels).
+fn downstream_nets(
+    ctx: &mut Context<'_>,
+    s: &SeedModels,
+    training: Option<&TrainingSet>,
+    test: (&Tensor, &Tensor),
+    preset: &str,
+    tag: &str,
+) -> Result<BTreeMap<String, Box<dyn BoundaryNet>>, VisionError> {
     let mut nets: BTreeMap<String, Box<dyn BoundaryNet>> = BTreeMap::new();
     for (seam, job) in &s.downstream {
         let key = job.config.key();
@@ -100,7 +136,7 @@ pub(crate) fn seed_rows(ctx: &mut Context<'_>, r: &ModularResolved, s: &SeedMode
         let _lock = reproduce::lock_model(ctx, &key, tag)?;
         ecnp_core::io::remove_temporaries_of(&ctx.out.models(), &key);
         let set = |_: &Context<'_>| {
-            let t = training.as_ref().expect("made when a D is untrained");
+            let t = training.expect("made when a D is untrained");
             Ok(TrainingSet {
                 images: t.images.shallow_clone(),
                 labels: t.labels.shallow_clone(),
@@ -109,80 +145,84 @@ pub(crate) fn seed_rows(ctx: &mut Context<'_>, r: &ModularResolved, s: &SeedMode
             })
         };
         ctx.say(&format!("{tag} D behind seam {}", seam.name()));
-        let (_, net) = reproduce::ensure_model_on(ctx, job, preset, (&clean, &test.labels), tag, &set)?;
+        let (_, net) = reproduce::ensure_model_on(ctx, job, preset, test, tag, &set)?;
         nets.insert(key, net);
     }
+    Ok(nets)
+}
 
-    // The changed seam signals, made once per seed for every D, only if a cell is missing.
-    let guard_of = |seam: SeamCondition| if seam_setup(seam, 0.0).2 { SeamGuard::calibrated(&calibration) } else { SeamGuard::Off };
-    let label = |seam: SeamCondition, what: &str| cell_label(seam, what, &test.tag);
-    let caches: Vec<EvalCache> = s.downstream.iter().map(|(_, j)| EvalCache::read(&ctx.out, &j.config.key())).collect();
-    let missing = s.downstream.iter().zip(&caches).any(|((seam, _), c)| cell_labels(r, *seam, &test.tag).iter().any(|l| !c.accuracy.contains_key(l)));
-    let signals = if missing {
-        changed_signals(ctx, r, s, &Upstream { net: upstream.as_ref(), finetuned: finetuned.as_ref(), clean: &clean, rms }, test, tag)?
-    } else {
-        BTreeMap::new()
-    };
+/// One D behind its seam guard, as its cells are measured and its rows written.
+struct Measured<'a> {
+    seam: SeamCondition,
+    job: &'a ModelJob,
+    guard: SeamGuard,
+    test: &'a TestImages,
+    batch: i64,
+    tag: &'a str,
+}
 
-    for ((seam, job), mut cache) in s.downstream.iter().zip(caches) {
-        let key = job.config.key();
-        let net = &nets[&key];
-        let guard = guard_of(*seam);
-        let condition = job.config.condition;
+impl Measured<'_> {
+    /// `cache` with every cell of `r` measured on `net` (the changed `signals` behind the guard),
+    /// written back under the model's lock if any was missing; and how many were.
+    fn cells(
+        &self,
+        ctx: &mut Context<'_>,
+        r: &ModularResolved,
+        net: &dyn BoundaryNet,
+        signals: &BTreeMap<String, Tensor>,
+        mut cache: EvalCache,
+    ) -> Result<(EvalCache, usize), VisionError> {
+        let key = self.job.config.key();
         let mut measured = 0;
         for what in std::iter::once("clean".to_string()).chain(r.cells.iter().map(SeamCell::label)) {
-            let l = label(*seam, &what);
+            let l = cell_label(self.seam, &what, &self.test.tag);
             if cache.accuracy.contains_key(&l) {
                 continue;
             }
-            let x = guard.apply(&signals[&what]);
-            let acc = crate::train::accuracy(net.as_ref(), &condition, &x, &test.labels, batch)?;
+            let x = self.guard.apply(&signals[&what]);
+            let acc = crate::train::accuracy(net, &self.job.config.condition, &x, &self.test.labels, self.batch)?;
             cache.accuracy.insert(l, acc);
             measured += 1;
         }
         if measured > 0 {
-            let _lock = reproduce::lock_model(ctx, &key, tag)?;
+            let _lock = reproduce::lock_model(ctx, &key, self.tag)?;
             // Another process may have measured cells meanwhile: keep theirs too.
             let mut on_disk = EvalCache::read(&ctx.out, &key);
-            on_disk.accuracy.extend(cache.accuracy.clone());
+            on_disk.accuracy.extend(cache.accuracy);
             on_disk.write(&ctx.out, &key)?;
             cache = on_disk;
         }
-        out.parameters.push((key.clone(), job.config.arch.parameters()));
-        let clean_acc = cache.accuracy[&label(*seam, "clean")];
-        let e0 = match guard {
-            SeamGuard::Conservation { e0 } => Some(e0),
-            _ => condition.e0(),
-        };
-        for cell in &r.cells {
-            let acc = cache.accuracy[&label(*seam, &cell.label())];
-            out.rows.push(ResultRow {
-                model_key: key.clone(),
-                arch: Some(job.config.arch.kind()),
-                depth: job.depth,
-                norm: None,
-                width: None,
-                condition: RowCondition::Seam(*seam),
-                e0,
-                seed: s.seed,
-                noise: RowNoise::Change(cell.change),
-                sigma: cell.level,
-                boundaries: None,
-                snr_matched: cell.snr_matched,
-                snr_scale: cell.snr_matched.then(|| vec![rms]),
-                accuracy: acc,
-                clean_accuracy: clean_acc,
-                retained: if clean_acc > 0.0 { 100.0 * acc / clean_acc } else { 0.0 },
-                draws: None,
-            });
-        }
-        ctx.say(&format!(
-            "{tag} seam {:<22} clean D∘U {clean_acc:.2}%{}",
-            seam.name(),
-            if measured > 0 { format!(" ({measured} cells measured)") } else { String::new() }
-        ));
+        Ok((cache, measured))
     }
-    Ok(out)
+
+    /// The row of `cell` (U's clean per-dimension RMS `rms` scales an SNR-matched level).
+    fn row(&self, cell: &SeamCell, cache: &EvalCache, seed: u64, rms: f64) -> ResultRow {
+        let clean = cache.accuracy[&cell_label(self.seam, "clean", &self.test.tag)];
+        let acc = cache.accuracy[&cell_label(self.seam, &cell.label(), &self.test.tag)];
+        let e0 = match self.guard {
+            SeamGuard::Conservation { e0 } => Some(e0),
+            _ => self.job.config.condition.e0(),
+        };
+        ResultRow {
+            model_key: self.job.config.key(),
+            arch: Some(self.job.config.arch.kind()),
+            depth: self.job.depth,
+            norm: None,
+            width: None,
+            condition: RowCondition::Seam(self.seam),
+            e0,
+            seed,
+            noise: RowNoise::Change(cell.change),
+            sigma: cell.level,
+            boundaries: None,
+            snr_matched: cell.snr_matched,
+            snr_scale: cell.snr_matched.then(|| vec![rms]),
+            accuracy: acc,
+            clean_accuracy: clean,
+            retained: if clean > 0.0 { 100.0 * acc / clean } else { 0.0 },
+            draws: None,
+        }
+    }
 }
 
 /// A seed's upstream module as the changes need it: U, U′, U's clean test outputs and their

@@ -92,18 +92,9 @@ pub fn work(ctx: &mut Context<'_>, r: &ModularResolved) -> Result<reproduce::Wor
     let test = TestImages::new(ctx, r);
     let mut done = reproduce::WorkDone::default();
     for (i, s) in r.seeds.iter().enumerate() {
-        if seed_is_whole(ctx, r, s, &test.tag) {
-            done.whole += 1;
-            continue;
-        }
         let claim = format!("{}-seed-{}", r.spec.name, s.upstream.config.key());
-        let Some(_lock) = ctx.out.try_lock_model(&claim).map_err(VisionError::io(ctx.out.locks()))? else {
-            done.busy += 1;
-            continue;
-        };
         let tag = format!("[{} seed {}/{}]", r.spec.name, i + 1, r.seeds.len());
-        seed_rows(ctx, r, s, &test, &tag)?;
-        done.made += 1;
+        done.take(ctx, &claim, seed_is_whole(ctx, r, s, &test.tag), |ctx| seed_rows(ctx, r, s, &test, &tag).map(drop))?;
     }
     Ok(done)
 }
@@ -111,7 +102,7 @@ pub fn work(ctx: &mut Context<'_>, r: &ModularResolved) -> Result<reproduce::Wor
 /// Run a resolved modular experiment and write its result files; returns the result.
 pub fn run(ctx: &mut Context<'_>, r: &ModularResolved) -> Result<ExperimentResult, VisionError> {
     let key = spec_key(&r.spec);
-    reproduce::check_result_slot(&ctx.out, &r.spec.name, &key)?;
+    let slot = ctx.out.result_slot(&r.spec.name, &key)?;
     ctx.out.remove_stale_temporaries();
     let test = TestImages::new(ctx, r);
     let (mut rows, mut boundary_rms, mut parameters) = (vec![], BTreeMap::new(), BTreeMap::new());
@@ -145,6 +136,6 @@ pub fn run(ctx: &mut Context<'_>, r: &ModularResolved) -> Result<ExperimentResul
         spec_key: Some(key),
         metric: ecnp_core::results::Metric::Accuracy,
     };
-    reproduce::write_result(&ctx.out, &result)?;
+    slot.write(&result)?;
     Ok(result)
 }

@@ -283,57 +283,8 @@ impl ModularSpec {
         if let Some(n) = p.test_per_class {
             changes.push(format!("test images 10,000 → {} (first {n} per class)", n * 10));
         }
-        let mut seeds = vec![];
-        for &seed in &u.seeds {
-            let upstream = TrainConfig {
-                arch: Arch::Pipeline(PipelineConfig { depth: 1, d: u.d, gate_hidden: None }),
-                init: u.init,
-                condition: Condition::Baseline,
-                seed,
-                epochs,
-                batch_size: u.batch_size,
-                lr: u.lr,
-                schedule: u.schedule,
-                grad_clip: None,
-                augment: u.augment,
-                train_per_class: p.train_per_class,
-                data_fingerprint: data_fingerprint.to_string(),
-                start_from: None,
-            };
-            let finetuned =
-                TrainConfig { epochs: f_epochs, lr: f.lr, schedule: f.schedule, augment: f.augment, start_from: Some(upstream.key()), ..upstream.clone() };
-            let mut downstream = vec![];
-            for &seam in &d.seams {
-                let (condition, seam_batchnorm, _) = seam_setup(seam, d.e0);
-                let config = TrainConfig {
-                    arch: Arch::Downstream(DownstreamConfig { blocks: d.blocks, d: u.d, seam_batchnorm }),
-                    init: u.init,
-                    condition: condition.with_penalty_reduction(PenaltyReduction::default()),
-                    seed,
-                    epochs: d_epochs,
-                    batch_size: d.batch_size,
-                    lr: d.lr,
-                    schedule: d.schedule,
-                    grad_clip: None,
-                    augment: false,
-                    train_per_class: p.train_per_class,
-                    // D's training data is U's outputs: U's key is part of it.
-                    data_fingerprint: format!("{data_fingerprint}/upstream/{}", upstream.key()),
-                    start_from: None,
-                };
-                downstream.push((seam, config));
-            }
-            for c in std::iter::once(&upstream).chain(std::iter::once(&finetuned)).chain(downstream.iter().map(|(_, c)| c)) {
-                c.validate().map_err(|e| VisionError::ExperimentFile { origin: format!("experiment {}", self.name), why: e.to_string() })?;
-            }
-            let job = |config: TrainConfig, depth| ModelJob { config, depth: Some(depth) };
-            seeds.push(SeedModels {
-                seed,
-                upstream: job(upstream, 1),
-                finetuned: job(finetuned, 1),
-                downstream: downstream.into_iter().map(|(s, c)| (s, job(c, d.blocks + 1))).collect(),
-            });
-        }
+        let epochs = Epochs { upstream: epochs, finetune: f_epochs, downstream: d_epochs, train_per_class: p.train_per_class };
+        let seeds = u.seeds.iter().map(|&seed| self.seed_models(seed, &epochs, data_fingerprint)).collect::<Result<Vec<_>, _>>()?;
         let c = &self.changes;
         let mut cells: Vec<SeamCell> = c.gains.iter().map(|g| SeamCell { change: SeamChange::Gain, level: *g, snr_matched: false }).collect();
         cells.push(SeamCell { change: SeamChange::Finetune, level: f_epochs as f64, snr_matched: false });
@@ -349,6 +300,69 @@ impl ModularSpec {
         }
         Ok(ModularResolved { spec: self.clone(), preset, changes, seeds, cells, test_per_class: p.test_per_class })
     }
+
+    /// Seed `seed`'s models: U, U′ (U fine-tuned from U's weights) and a D behind each seam
+    /// condition, trained for `e`'s epochs.
+    fn seed_models(&self, seed: u64, e: &Epochs, data_fingerprint: &str) -> Result<SeedModels, VisionError> {
+        let (u, f, d) = (&self.upstream, &self.finetune, &self.downstream);
+        let upstream = TrainConfig {
+            arch: Arch::Pipeline(PipelineConfig { depth: 1, d: u.d, gate_hidden: None }),
+            init: u.init,
+            condition: Condition::Baseline,
+            seed,
+            epochs: e.upstream,
+            batch_size: u.batch_size,
+            lr: u.lr,
+            schedule: u.schedule,
+            grad_clip: None,
+            augment: u.augment,
+            train_per_class: e.train_per_class,
+            data_fingerprint: data_fingerprint.to_string(),
+            start_from: None,
+        };
+        let finetuned =
+            TrainConfig { epochs: e.finetune, lr: f.lr, schedule: f.schedule, augment: f.augment, start_from: Some(upstream.key()), ..upstream.clone() };
+        let mut downstream = vec![];
+        for &seam in &d.seams {
+            let (condition, seam_batchnorm, _) = seam_setup(seam, d.e0);
+            let config = TrainConfig {
+                arch: Arch::Downstream(DownstreamConfig { blocks: d.blocks, d: u.d, seam_batchnorm }),
+                init: u.init,
+                condition: condition.with_penalty_reduction(PenaltyReduction::default()),
+                seed,
+                epochs: e.downstream,
+                batch_size: d.batch_size,
+                lr: d.lr,
+                schedule: d.schedule,
+                grad_clip: None,
+                augment: false,
+                train_per_class: e.train_per_class,
+                // D's training data is U's outputs: U's key is part of it.
+                data_fingerprint: format!("{data_fingerprint}/upstream/{}", upstream.key()),
+                start_from: None,
+            };
+            downstream.push((seam, config));
+        }
+        for c in std::iter::once(&upstream).chain(std::iter::once(&finetuned)).chain(downstream.iter().map(|(_, c)| c)) {
+            c.validate().map_err(|e| VisionError::ExperimentFile { origin: format!("experiment {}", self.name), why: e.to_string() })?;
+        }
+        let job = |config: TrainConfig, depth| ModelJob { config, depth: Some(depth) };
+        Ok(SeedModels {
+            seed,
+            upstream: job(upstream, 1),
+            finetuned: job(finetuned, 1),
+            downstream: downstream.into_iter().map(|(s, c)| (s, job(c, d.blocks + 1))).collect(),
+        })
+    }
+}
+
+/// The epochs of a modular experiment's three kinds of module under a preset, and its training
+/// images per class.
+struct Epochs {
+    upstream: usize,
+    finetune: usize,
+    downstream: usize,
+    train_per_class: Option<usize>,
 }
 
 pub(crate) fn shift_change(kind: ShiftKind) -> SeamChange {

@@ -20,10 +20,11 @@ mod plan;
 mod store;
 mod theory_runner;
 
+pub use crate::experiment::spec_key;
 pub(crate) use context::subset;
 pub use context::{Context, TrainingSet, fingerprint};
 pub use plan::{Plan, ToTrain, plan};
-pub use store::{EvalCache, check_result_slot, lock_model, spec_key, write_result};
+pub use store::{EvalCache, lock_model};
 pub use theory_runner::run_theory;
 
 use std::collections::BTreeMap;
@@ -74,34 +75,7 @@ pub fn ensure_model_on(
         ctx.say(&format!("{tag} reuse {} · {} · seed {} (model {key})", job.config.arch.describe(), job.config.condition.name(), job.config.seed));
         return Ok((meta, net));
     }
-    let resume = match checkpoint::load_snapshot(&ctx.out, &job.config) {
-        checkpoint::Resumable::Nothing => None,
-        checkpoint::Resumable::From(s, threads) => {
-            let also = if threads != ctx.threads {
-                format!("; it trained with {threads} threads, this run has {}, so it goes on with other rounding", ctx.threads)
-            } else {
-                String::new()
-            };
-            ctx.say(&format!("{tag} resume model {key} after epoch {} of {}{also}", s.epochs.len(), job.config.epochs));
-            Some(s)
-        }
-        checkpoint::Resumable::Unusable(why) => {
-            ctx.say(&format!("{tag} snapshot of model {key} not used ({why}): training from the start"));
-            checkpoint::remove_snapshots(&ctx.out, &key)?;
-            None
-        }
-    };
-    let start = match (resume, &job.config.start_from) {
-        (Some(s), _) => train::Start::Resume(s),
-        (None, None) => train::Start::Init,
-        (None, Some(parent)) => {
-            if !checkpoint::exists(&ctx.out, parent) {
-                return Err(VisionError::ParentMissing { key: key.to_string(), parent: parent.clone(), out: ctx.out.root().to_path_buf() });
-            }
-            let (_meta, vs, _net) = checkpoint::load(&ctx.out, parent, ctx.device)?;
-            train::Start::Weights(vs.variables().into_iter().map(|(k, v)| (k, v.detach().copy())).collect())
-        }
-    };
+    let start = start_of(ctx, job, tag)?;
     let from = job.config.start_from.as_ref().map(|p| format!(", from model {p}")).unwrap_or_default();
     ctx.say(&format!(
         "{tag} train {} · {} · seed {} (model {key}, {} epochs{from})",
@@ -151,6 +125,40 @@ pub fn ensure_model_on(
     checkpoint::remove_snapshots(&ctx.out, &key)?;
     ctx.say(&format!("    clean test accuracy {clean:.2}% on {} images, {train_seconds:.0} s", meta.test_images));
     Ok((meta, trained.net))
+}
+
+/// Where the training of `job` starts: its own snapshot if there is a usable one (an unusable
+/// one is removed), else the weights of the model it starts from, else a fresh initialisation.
+fn start_of(ctx: &mut Context<'_>, job: &ModelJob, tag: &str) -> Result<train::Start, VisionError> {
+    let key = job.config.key();
+    let resume = match checkpoint::load_snapshot(&ctx.out, &job.config) {
+        checkpoint::Resumable::Nothing => None,
+        checkpoint::Resumable::From(s, threads) => {
+            let also = if threads != ctx.threads {
+                format!("; it trained with {threads} threads, this run has {}, so it goes on with other rounding", ctx.threads)
+            } else {
+                String::new()
+            };
+            ctx.say(&format!("{tag} resume model {key} after epoch {} of {}{also}", s.epochs.len(), job.config.epochs));
+            Some(s)
+        }
+        checkpoint::Resumable::Unusable(why) => {
+            ctx.say(&format!("{tag} snapshot of model {key} not used ({why}): training from the start"));
+            checkpoint::remove_snapshots(&ctx.out, &key)?;
+            None
+        }
+    };
+    Ok(match (resume, &job.config.start_from) {
+        (Some(s), _) => train::Start::Resume(s),
+        (None, None) => train::Start::Init,
+        (None, Some(parent)) => {
+            if !checkpoint::exists(&ctx.out, parent) {
+                return Err(VisionError::ParentMissing { key: key.to_string(), parent: parent.clone(), out: ctx.out.root().to_path_buf() });
+            }
+            let (_meta, vs, _net) = checkpoint::load(&ctx.out, parent, ctx.device)?;
+            train::Start::Weights(vs.variables().into_iter().map(|(k, v)| (k, v.detach().copy())).collect())
+        }
+    })
 }
 
 /// Training's reports: steps and epochs to the run's progress, snapshots to the model's folder.
@@ -260,19 +268,35 @@ pub fn work(ctx: &mut Context<'_>, r: &Resolved, only: Option<&str>) -> Result<W
         if only.is_some_and(|k| k != key) {
             continue;
         }
-        if is_whole(ctx, r, job, &test) {
-            done.whole += 1;
-            continue;
-        }
-        let Some(_lock) = ctx.out.try_lock_model(&key).map_err(VisionError::io(ctx.out.locks()))? else {
-            done.busy += 1;
-            continue;
-        };
         let tag = format!("[{} {}/{}]", r.spec.name, i + 1, r.models.len());
-        model_and_cells(ctx, r, job, &test, &tag)?;
-        done.made += 1;
+        done.take(ctx, &key, is_whole(ctx, r, job, &test), |ctx| model_and_cells(ctx, r, job, &test, &tag).map(drop))?;
     }
     Ok(done)
+}
+
+impl WorkDone {
+    /// Count one unit of a worker's pass: whole already, or held by another process (its lock
+    /// `claim` taken elsewhere), or claimed here and made by `make` while this process holds the
+    /// lock.
+    pub(crate) fn take(
+        &mut self,
+        ctx: &mut Context<'_>,
+        claim: &str,
+        whole: bool,
+        make: impl FnOnce(&mut Context<'_>) -> Result<(), VisionError>,
+    ) -> Result<(), VisionError> {
+        if whole {
+            self.whole += 1;
+            return Ok(());
+        }
+        let Some(_lock) = ctx.out.try_lock_model(claim).map_err(VisionError::io(ctx.out.locks()))? else {
+            self.busy += 1;
+            return Ok(());
+        };
+        make(ctx)?;
+        self.made += 1;
+        Ok(())
+    }
 }
 
 /// Whether `job`'s model exists with every cell of `r` and its boundary RMS evaluated.
@@ -289,7 +313,7 @@ fn is_whole(ctx: &Context<'_>, r: &Resolved, job: &ModelJob, test: &TestSet) -> 
 /// Run a resolved experiment and write its result files; returns the result.
 pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, VisionError> {
     let key = r.result_key.clone();
-    check_result_slot(&ctx.out, &r.spec.name, &key)?;
+    let slot = ctx.out.result_slot(&r.spec.name, &key)?;
     ctx.out.remove_stale_temporaries();
     let test = TestSet::new(ctx, r);
     let mut rows = vec![];
@@ -348,7 +372,7 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
         spec_key: Some(key),
         metric: ecnp_core::results::Metric::Accuracy,
     };
-    write_result(&ctx.out, &result)?;
+    slot.write(&result)?;
     Ok(result)
 }
 

@@ -1,11 +1,9 @@
 //! What a run folder keeps between runs, beside the models: each model's evaluations
-//! ([`EvalCache`]), the result slots (one experiment's results never replace another's), the
-//! model locks and the result writer.
+//! ([`EvalCache`]) and the model locks (the result slots are [`ecnp_core::RunDir::result_slot`]'s).
 
 use std::collections::BTreeMap;
 
 use ecnp_core::RunDir;
-use ecnp_core::results::ExperimentResult;
 
 use super::Context;
 use crate::checkpoint::write_atomic;
@@ -65,45 +63,12 @@ impl EvalCache {
     }
 }
 
-/// A stable hash of an experiment spec (everything its file says).
-pub fn spec_key(spec: &crate::experiment::ExperimentSpec) -> String {
-    format!("{:016x}", ecnp_core::rng::stable_hash(serde_json::to_string(spec).expect("spec serialises").as_bytes()))
-}
-
-/// Check that `results/<name>.json` under `out` may take the result of the spec keyed `key`: it is
-/// absent, predates spec keys, or was made by the same spec. Anything else is an error that names
-/// the file, so that one experiment's results never silently replace another's.
-pub fn check_result_slot(out: &RunDir, name: &str, key: &str) -> Result<(), VisionError> {
-    let path = out.result_json(name);
-    let bytes = match std::fs::read(&path) {
-        Ok(b) => b,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
-        Err(e) => return Err(VisionError::io(&path)(e)),
-    };
-    let old: ExperimentResult = serde_json::from_slice(&bytes)
-        .map_err(|e| VisionError::ResultSlot { path: path.clone(), why: format!("not a readable result file ({e}); move it away and run again") })?;
-    match old.spec_key {
-        Some(k) if k != key => {
-            Err(VisionError::ResultSlot { path, why: format!("made by a different {name} spec (key {k}, this one {key}); move it away or use another --out") })
-        }
-        _ => Ok(()),
-    }
-}
-
 /// Model `key`'s lock: the one writer of that model among every process sharing `ctx.out`. Waits
 /// while another holds it, saying so once.
 pub fn lock_model(ctx: &mut Context<'_>, key: &str, tag: &str) -> Result<ecnp_core::io::WorkLock, VisionError> {
     let out = ctx.out.clone();
     out.lock_model(key, &mut || ctx.progress.line(&format!("{tag} waiting for another run on {} to finish model {key}", out.root().display())))
         .map_err(VisionError::io(out.locks()))
-}
-
-/// Write `results/<exp>.json` and `.csv` atomically.
-pub fn write_result(out: &RunDir, result: &ExperimentResult) -> Result<(), VisionError> {
-    // A non-finite or out-of-range score is a misfit input or a bug: refused, never written.
-    result.check_values()?;
-    let json = serde_json::to_vec_pretty(result).expect("result serialises");
-    out.write_result(&result.experiment, &json, result.to_csv().as_bytes()).map_err(|(path, e)| VisionError::io(path)(e))
 }
 
 #[cfg(test)]

@@ -7,9 +7,10 @@ use super::{Context, subset};
 use crate::checkpoint::{self, write_atomic};
 use crate::error::VisionError;
 use crate::eval;
-use crate::experiment::Resolved;
+use crate::experiment::{ModelJob, Resolved};
 use crate::model::{Arch, Condition};
 use crate::theory;
+use tch::Tensor;
 
 /// The noise levels the theory is measured at.
 pub const THEORY_SIGMAS: [f64; 5] = [0.1, 0.2, 0.5, 1.0, 2.0];
@@ -50,36 +51,8 @@ pub fn run_theory(ctx: &mut Context<'_>, sources: &[Resolved]) -> Result<TheoryR
                 missing.push(key);
                 continue;
             }
-            let (_meta, _vs, net) = checkpoint::load(&ctx.out, &key, ctx.device)?;
-            let front = eval::front(net.as_ref(), &cond, &tx, &ty, 1000);
-            // The spectral gains depend on the weights only: once per model, not once per σ.
-            let gains = eq1.then(|| net.block_gains().expect("a plain pipeline has block gains"));
             let kind = if eq1 { "compounding" } else { "attenuation" };
-            for sigma in THEORY_SIGMAS {
-                let seed = theory::seed(job.config.seed, &key, kind, sigma);
-                match &gains {
-                    Some(gains) => {
-                        let row = CompoundingRow {
-                            model_key: key.clone(),
-                            condition: cond.name().into(),
-                            depth: job.depth.unwrap_or(0),
-                            seed: job.config.seed,
-                            ..Default::default()
-                        };
-                        compounding.extend(theory::compounding(net.as_ref(), &cond, &front, sigma, seed, gains, &row)?);
-                    }
-                    None => {
-                        let row = AttenuationRow {
-                            model_key: key.clone(),
-                            condition: cond.name().into(),
-                            e0: cond.e0().unwrap_or(0.0),
-                            seed: job.config.seed,
-                            ..Default::default()
-                        };
-                        attenuation.push(theory::attenuation(net.as_ref(), &cond, &front, sigma, seed, row)?);
-                    }
-                }
-            }
+            measure_model(ctx, job, eq1, (&tx, &ty), &mut attenuation, &mut compounding)?;
             ctx.say(&format!("theory: {kind} measured on model {key} ({}, {})", job.config.arch.describe(), cond.name()));
         }
         if !missing.is_empty() {
@@ -105,4 +78,50 @@ pub fn run_theory(ctx: &mut Context<'_>, sources: &[Resolved]) -> Result<TheoryR
     let json = serde_json::to_vec_pretty(&result).expect("theory serialises");
     write_atomic(&ctx.out.result_json("theory"), &json)?;
     Ok(result)
+}
+
+/// Theorem 2.1 (attenuation) or, with `eq1`, Eq. 1 (compounding, with the blocks' gains) on the
+/// trained model `job`, at every σ of [`THEORY_SIGMAS`] on the `test` images: its rows join
+/// `attenuation` or `compounding`.
+fn measure_model(
+    ctx: &Context<'_>,
+    job: &ModelJob,
+    eq1: bool,
+    test: (&Tensor, &Tensor),
+    attenuation: &mut Vec<AttenuationRow>,
+    compounding: &mut Vec<CompoundingRow>,
+) -> Result<(), VisionError> {
+    let key = job.config.key();
+    let cond = job.config.condition;
+    let (_meta, _vs, net) = checkpoint::load(&ctx.out, &key, ctx.device)?;
+    let front = eval::front(net.as_ref(), &cond, test.0, test.1, 1000);
+    // The spectral gains depend on the weights only: once per model, not once per σ.
+    let gains = eq1.then(|| net.block_gains().expect("a plain pipeline has block gains"));
+    let kind = if eq1 { "compounding" } else { "attenuation" };
+    for sigma in THEORY_SIGMAS {
+        let seed = theory::seed(job.config.seed, &key, kind, sigma);
+        match &gains {
+            Some(gains) => {
+                let row = CompoundingRow {
+                    model_key: key.clone(),
+                    condition: cond.name().into(),
+                    depth: job.depth.unwrap_or(0),
+                    seed: job.config.seed,
+                    ..Default::default()
+                };
+                compounding.extend(theory::compounding(net.as_ref(), &cond, &front, sigma, seed, gains, &row)?);
+            }
+            None => {
+                let row = AttenuationRow {
+                    model_key: key.clone(),
+                    condition: cond.name().into(),
+                    e0: cond.e0().unwrap_or(0.0),
+                    seed: job.config.seed,
+                    ..Default::default()
+                };
+                attenuation.push(theory::attenuation(net.as_ref(), &cond, &front, sigma, seed, row)?);
+            }
+        }
+    }
+    Ok(())
 }

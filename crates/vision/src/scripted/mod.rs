@@ -84,19 +84,7 @@ pub fn sweep(
     }
     let inputs = data.inputs.to_device(device);
     let labels = data.labels.to_device(device);
-    // Two samples through both modules first (two, so that a batch dimension cannot hide): a
-    // misfit is named before anything long runs.
-    let n_probe = data.len().min(2);
-    let seam = tch::no_grad(|| pair.upstream(&inputs.narrow(0, 0, n_probe)))?;
-    if seam.dim() < 2 || seam.size()[0] != n_probe {
-        return Err(VisionError::SeamInput {
-            file: pair.names.0.clone(),
-            why: format!("the upstream module returned shape {:?} for {n_probe} samples; the seam needs [{n_probe}, …] (one signal per sample)", seam.size()),
-        });
-    }
-    let probe = tch::no_grad(|| pair.downstream(&seam))?;
-    check_downstream(spec.metric, &probe, n_probe, &labels, &pair.names.1, &data.origin)?;
-
+    probe(pair, data, spec, &inputs, &labels)?;
     let t0 = Instant::now();
     let signals = pair.seam_signals(&inputs, spec.batch)?;
     let plain = tch::no_grad(|| crate::eval::map_batches(&signals, spec.batch, |x| pair.downstream(x)))?;
@@ -105,79 +93,24 @@ pub fn sweep(
         Some(c) => c,
         None => Calibration::measure(&signals)?,
     };
-    let rms = crate::modular::signal_rms(&signals);
     let n = data.len();
-    let batches: Vec<(Tensor, Tensor)> = crate::eval::batches(&signals, &labels, spec.batch).collect();
-    let value = |sum: f64| match spec.metric {
-        Metric::Accuracy => 100.0 * sum / n as f64,
-        Metric::Mse => sum / (plain.numel() as f64),
+    let mut run = GuardSweep {
+        pair,
+        spec,
+        batches: crate::eval::batches(&signals, &labels, spec.batch).collect(),
+        rms: crate::modular::signal_rms(&signals),
+        calibration: &calibration,
+        n,
+        outputs: plain.numel() as f64,
+        passes: 0,
     };
-
-    let mut sigmas = vec![0.0];
-    sigmas.extend(spec.sigmas.iter().copied().filter(|s| *s != 0.0));
     let t1 = Instant::now();
     let mut rows = vec![];
-    let mut passes = 0i64;
-    for &guard_kind in &spec.guards {
-        let guard = spec::guard(guard_kind, &calibration);
-        let _g = tch::no_grad_guard();
-        let mut measure = |cell: &Cell| -> Result<f64, VisionError> {
-            let scale = [rms];
-            let cell_seed = derive_seed(spec.seed, &cell.label(&spec.name));
-            if cell.noise.is_attack() && cell.sigma > 0.0 {
-                let mut sum = 0.0;
-                for (i, (x, y)) in batches.iter().enumerate() {
-                    let adv = attack(pair, guard, cell, x, y, derive_seed(cell_seed, &format!("batch {i}")))?;
-                    sum += score(spec.metric, &pair.downstream(&guard.apply(&adv))?, y);
-                }
-                passes += n;
-                return Ok(value(sum));
-            }
-            let mut inj = Injector::new(cell, cell.snr_matched.then_some(scale.as_slice()), cell_seed)?;
-            let mut sum = 0.0;
-            for (x, y) in &batches {
-                let x = inj.inject(0, x)?.unwrap_or_else(|| x.shallow_clone());
-                sum += score(spec.metric, &pair.downstream(&guard.apply(&x))?, y);
-            }
-            passes += n;
-            Ok(value(sum))
-        };
-        // σ = 0 draws no noise: one clean pass per guard serves every kind and scale.
-        let c = measure(&Cell { noise: spec.noise[0], sigma: 0.0, boundaries: Boundaries::First, snr_matched: false })?;
-        for &snr in &spec.snr_matched {
-            for &kind in &spec.noise {
-                for &sigma in &sigmas {
-                    let cell = Cell { noise: kind, sigma, boundaries: Boundaries::First, snr_matched: snr };
-                    let v = if sigma == 0.0 { c } else { measure(&cell)? };
-                    let retained = match spec.metric {
-                        Metric::Accuracy if c > 0.0 => 100.0 * v / c,
-                        Metric::Mse if v > 0.0 => 100.0 * c / v,
-                        _ => 0.0,
-                    };
-                    rows.push(ResultRow {
-                        model_key: spec.name.clone(),
-                        arch: None,
-                        depth: None,
-                        norm: None,
-                        width: None,
-                        condition: RowCondition::Guard(guard_kind),
-                        e0: matches!(guard, SeamGuard::Conservation { .. }).then_some(calibration.mean_energy),
-                        seed: spec.seed,
-                        noise: RowNoise::Noise(kind),
-                        sigma,
-                        boundaries: None,
-                        snr_matched: snr,
-                        snr_scale: snr.then(|| vec![rms]),
-                        accuracy: v,
-                        clean_accuracy: c,
-                        retained,
-                        draws: None,
-                    });
-                }
-            }
-        }
+    for &guard in &spec.guards {
+        rows.extend(run.rows(guard)?);
     }
     let sweep_seconds = t1.elapsed().as_secs_f64();
+    let (rms, passes) = (run.rms, run.passes);
     let spec_key = format!("{:016x}", ecnp_core::rng::stable_hash(format!("{spec:?}/{:?}/{}/{}", pair.names, calibration.mean_energy, data.origin).as_bytes()));
     let result = ExperimentResult {
         schema: ecnp_core::results::SCHEMA,
@@ -210,6 +143,110 @@ pub fn sweep(
     })
 }
 
+/// Two samples through both modules first (two, so that a batch dimension cannot hide): a misfit
+/// is named before anything long runs.
+fn probe(pair: &ScriptedPair, data: &SeamData, spec: &SweepSpec, inputs: &Tensor, labels: &Tensor) -> Result<(), VisionError> {
+    let n_probe = data.len().min(2);
+    let seam = tch::no_grad(|| pair.upstream(&inputs.narrow(0, 0, n_probe)))?;
+    if seam.dim() < 2 || seam.size()[0] != n_probe {
+        return Err(VisionError::SeamInput {
+            file: pair.names.0.clone(),
+            why: format!("the upstream module returned shape {:?} for {n_probe} samples; the seam needs [{n_probe}, …] (one signal per sample)", seam.size()),
+        });
+    }
+    let probe = tch::no_grad(|| pair.downstream(&seam))?;
+    check_downstream(spec.metric, &probe, n_probe, labels, &pair.names.1, &data.origin)
+}
+
+/// The sweep of one pair's seam signals, guard by guard.
+struct GuardSweep<'a> {
+    pair: &'a ScriptedPair,
+    spec: &'a SweepSpec,
+    /// The clean seam signals and their labels, in batches.
+    batches: Vec<(Tensor, Tensor)>,
+    /// The signals' per-dimension RMS (what an SNR-matched σ is scaled by).
+    rms: f64,
+    calibration: &'a Calibration,
+    /// Samples.
+    n: i64,
+    /// Output values of the downstream module on all samples (an MSE's denominator).
+    outputs: f64,
+    /// Samples passed through the downstream module so far.
+    passes: i64,
+}
+
+impl GuardSweep<'_> {
+    /// The score of `cell` behind `guard`, over every sample.
+    fn measure(&mut self, guard: SeamGuard, cell: &Cell) -> Result<f64, VisionError> {
+        let (pair, spec) = (self.pair, self.spec);
+        let scale = [self.rms];
+        let cell_seed = derive_seed(spec.seed, &cell.label(&spec.name));
+        let mut sum = 0.0;
+        if cell.noise.is_attack() && cell.sigma > 0.0 {
+            for (i, (x, y)) in self.batches.iter().enumerate() {
+                let adv = attack(pair, guard, cell, x, y, derive_seed(cell_seed, &format!("batch {i}")))?;
+                sum += score(spec.metric, &pair.downstream(&guard.apply(&adv))?, y);
+            }
+        } else {
+            let mut inj = Injector::new(cell, cell.snr_matched.then_some(scale.as_slice()), cell_seed)?;
+            for (x, y) in &self.batches {
+                let x = inj.inject(0, x)?.unwrap_or_else(|| x.shallow_clone());
+                sum += score(spec.metric, &pair.downstream(&guard.apply(&x))?, y);
+            }
+        }
+        self.passes += self.n;
+        Ok(match spec.metric {
+            Metric::Accuracy => 100.0 * sum / self.n as f64,
+            Metric::Mse => sum / self.outputs,
+        })
+    }
+
+    /// Every row of guard `kind`: each scale, noise kind and σ (σ = 0 first, measured once).
+    fn rows(&mut self, kind: GuardKind) -> Result<Vec<ResultRow>, VisionError> {
+        let spec = self.spec;
+        let guard = spec::guard(kind, self.calibration);
+        let _g = tch::no_grad_guard();
+        let mut sigmas = vec![0.0];
+        sigmas.extend(spec.sigmas.iter().copied().filter(|s| *s != 0.0));
+        // σ = 0 draws no noise: one clean pass per guard serves every kind and scale.
+        let c = self.measure(guard, &Cell { noise: spec.noise[0], sigma: 0.0, boundaries: Boundaries::First, snr_matched: false })?;
+        let mut rows = vec![];
+        for &snr in &spec.snr_matched {
+            for &noise in &spec.noise {
+                for &sigma in &sigmas {
+                    let cell = Cell { noise, sigma, boundaries: Boundaries::First, snr_matched: snr };
+                    let v = if sigma == 0.0 { c } else { self.measure(guard, &cell)? };
+                    let retained = match spec.metric {
+                        Metric::Accuracy if c > 0.0 => 100.0 * v / c,
+                        Metric::Mse if v > 0.0 => 100.0 * c / v,
+                        _ => 0.0,
+                    };
+                    rows.push(ResultRow {
+                        model_key: spec.name.clone(),
+                        arch: None,
+                        depth: None,
+                        norm: None,
+                        width: None,
+                        condition: RowCondition::Guard(kind),
+                        e0: matches!(guard, SeamGuard::Conservation { .. }).then_some(self.calibration.mean_energy),
+                        seed: spec.seed,
+                        noise: RowNoise::Noise(noise),
+                        sigma,
+                        boundaries: None,
+                        snr_matched: snr,
+                        snr_scale: snr.then(|| vec![self.rms]),
+                        accuracy: v,
+                        clean_accuracy: c,
+                        retained,
+                        draws: None,
+                    });
+                }
+            }
+        }
+        Ok(rows)
+    }
+}
+
 /// Run `req` on `device`: load the modules and the data, calibrate (or load the calibration), sweep,
 /// and write the result files where `ecnp tables` and `ecnp report` read them. Returns the outcome.
 pub fn evaluate(req: &SeamEval, device: Device, threads: i32) -> Result<SweepOutcome, VisionError> {
@@ -228,11 +265,11 @@ pub fn evaluate(req: &SeamEval, device: Device, threads: i32) -> Result<SweepOut
     let calibration = req.calibration.as_deref().map(Calibration::load).transpose()?;
     let outcome = sweep(&pair, &data, calibration, &req.spec, device, threads)?;
     let run = ecnp_core::RunDir::new(&req.out);
-    crate::reproduce::check_result_slot(&run, &req.spec.name, outcome.result.spec_key.as_deref().unwrap_or_default())?;
+    let slot = run.result_slot(&req.spec.name, outcome.result.spec_key.as_deref().unwrap_or_default())?;
     if req.calibration.is_none() {
         outcome.calibration.save(&run.calibration(&req.spec.name))?;
     }
-    crate::reproduce::write_result(&run, &outcome.result)?;
+    slot.write(&outcome.result)?;
     Ok(outcome)
 }
 

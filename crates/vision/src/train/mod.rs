@@ -195,12 +195,51 @@ pub fn train(
         records = s.epochs;
         seconds_before = s.seconds;
     }
+    let pass = Pass { config, train, net: net.as_ref(), device, n, steps };
     let t_start = Instant::now();
     for epoch in records.len()..config.epochs {
         let t0 = Instant::now();
+        let (loss, train_acc, lr) = pass.epoch(epoch, &mut opt, &mut aug_rng, hooks)?;
+        let seconds = t0.elapsed().as_secs_f64();
+        let test_acc = accuracy(net.as_ref(), &config.condition, monitor.images, monitor.labels, 1000)?;
+        let rec = EpochRecord { epoch: epoch + 1, lr, loss, train_acc, test_acc, seconds };
+        hooks.epoch(&rec);
+        records.push(rec);
+        if epoch + 1 < config.epochs {
+            let mut weights: Vec<(String, Tensor)> = vs.variables().into_iter().collect();
+            weights.sort_by(|a, b| a.0.cmp(&b.0));
+            hooks.checkpoint(&Snapshot {
+                epochs: records.clone(),
+                weights,
+                adam: opt.state(),
+                augment_position: aug_rng.get_word_pos(),
+                seconds: seconds_before + t_start.elapsed().as_secs_f64(),
+            })?;
+        }
+    }
+    Ok(Trained { vs, net, epochs: records })
+}
+
+/// One training run's passes over its data: `steps` batches of `config.batch_size` of the `n`
+/// training images an epoch.
+struct Pass<'a> {
+    config: &'a TrainConfig,
+    train: &'a TrainData<'a>,
+    net: &'a dyn BoundaryNet,
+    device: Device,
+    n: usize,
+    steps: usize,
+}
+
+impl Pass<'_> {
+    /// Epoch `epoch` (from 0): the images in its seeded order, each batch augmented from
+    /// `aug_rng`'s stream when the config says so, one optimizer step per batch. Returns the mean
+    /// training loss, the training accuracy (%) and the learning rate of its last step.
+    fn epoch(&self, epoch: usize, opt: &mut Adam, aug_rng: &mut ecnp_core::rng::SeededRng, hooks: &mut dyn TrainHooks) -> Result<(f64, f64, f64), VisionError> {
+        let (config, n, steps, bs) = (self.config, self.n, self.steps, self.config.batch_size);
         let mut order: Vec<i64> = (0..n as i64).collect();
         order.shuffle(&mut seeded(derive_seed(config.seed, &format!("shuffle/{epoch}"))));
-        let order = Tensor::from_slice(&order).to_device(device);
+        let order = Tensor::from_slice(&order).to_device(self.device);
         let (mut loss_sum, mut correct, mut seen) = (0.0, 0i64, 0i64);
         let mut lr = config.lr;
         for step in 0..steps {
@@ -208,12 +247,12 @@ pub fn train(
             opt.set_lr(lr);
             let len = bs.min(n - step * bs) as i64;
             let idx = order.narrow(0, (step * bs) as i64, len);
-            let mut x = train.images.index_select(0, &idx);
+            let mut x = self.train.images.index_select(0, &idx);
             if config.augment {
-                x = augment(&x, &mut aug_rng);
+                x = augment(&x, aug_rng);
             }
-            let y = train.labels.index_select(0, &idx);
-            let (l, logits) = loss(net.as_ref(), &config.condition, &x, &y)?;
+            let y = self.train.labels.index_select(0, &idx);
+            let (l, logits) = loss(self.net, &config.condition, &x, &y)?;
             let lv = l.double_value(&[]);
             if !lv.is_finite() {
                 return Err(VisionError::Diverged {
@@ -235,24 +274,8 @@ pub fn train(
             seen += len;
             hooks.step(step + 1, steps);
         }
-        let seconds = t0.elapsed().as_secs_f64();
-        let test_acc = accuracy(net.as_ref(), &config.condition, monitor.images, monitor.labels, 1000)?;
-        let rec = EpochRecord { epoch: epoch + 1, lr, loss: loss_sum / seen as f64, train_acc: 100.0 * correct as f64 / seen as f64, test_acc, seconds };
-        hooks.epoch(&rec);
-        records.push(rec);
-        if epoch + 1 < config.epochs {
-            let mut weights: Vec<(String, Tensor)> = vs.variables().into_iter().collect();
-            weights.sort_by(|a, b| a.0.cmp(&b.0));
-            hooks.checkpoint(&Snapshot {
-                epochs: records.clone(),
-                weights,
-                adam: opt.state(),
-                augment_position: aug_rng.get_word_pos(),
-                seconds: seconds_before + t_start.elapsed().as_secs_f64(),
-            })?;
-        }
+        Ok((loss_sum / seen as f64, 100.0 * correct as f64 / seen as f64, lr))
     }
-    Ok(Trained { vs, net, epochs: records })
 }
 
 /// Copy `weights` into `vs`: exactly its variables, each of its shape, or an error naming the first
