@@ -2,33 +2,34 @@
 //! lists, what a result row's `condition` says, and what the report selects rows by. The operators
 //! and settings each condition carries (E0, λ, the penalty's reduction) live with the models.
 
-use std::fmt;
 use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::CoreError;
 
-/// A condition, without its settings.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ConditionKind {
-    /// The unconstrained pipeline.
-    Baseline,
-    /// The energy penalty `λ·Σ_k E(x_k)` added to the loss.
-    Penalty,
-    /// Algorithm 1: `B` after module A, `C` after every block and every noise injection.
-    Conservation,
-    /// §5.2's Conservation V2 (learned gates, then `C`).
-    ConservationV2,
-    /// §5.2's BiggerBaseline (the gated pipeline without operators).
-    BiggerBaseline,
-    /// Control: per-sample RMS normalisation at the same places as conservation.
-    Rmsnorm,
-    /// Control: per-sample layer normalisation without affine parameters.
-    Layernorm,
-    /// Control: a fixed energy `E0` at every boundary.
-    L2fixed,
+crate::closed_set! {
+    /// A condition, without its settings.
+    #[derive(Serialize, Deserialize)]
+    #[serde(rename_all = "snake_case")]
+    pub enum ConditionKind {
+        /// The unconstrained pipeline.
+        Baseline => "baseline",
+        /// The energy penalty `λ·Σ_k E(x_k)` added to the loss.
+        Penalty => "penalty",
+        /// Algorithm 1: `B` after module A, `C` after every block and every noise injection.
+        Conservation => "conservation",
+        /// §5.2's Conservation V2 (learned gates, then `C`).
+        ConservationV2 => "conservation_v2",
+        /// §5.2's BiggerBaseline (the gated pipeline without operators).
+        BiggerBaseline => "bigger_baseline",
+        /// Control: per-sample RMS normalisation at the same places as conservation.
+        Rmsnorm => "rmsnorm",
+        /// Control: per-sample layer normalisation without affine parameters.
+        Layernorm => "layernorm",
+        /// Control: a fixed energy `E0` at every boundary.
+        L2fixed => "l2fixed",
+    }
 }
 
 /// The name result rows give the penalty trained with the batch-sum reduction, kept apart from the
@@ -36,32 +37,6 @@ pub enum ConditionKind {
 pub const PENALTY_SUM: &str = "penalty_sum";
 
 impl ConditionKind {
-    /// Every condition, in the order tables list them.
-    pub const ALL: [ConditionKind; 8] = [
-        ConditionKind::Baseline,
-        ConditionKind::Penalty,
-        ConditionKind::Conservation,
-        ConditionKind::ConservationV2,
-        ConditionKind::BiggerBaseline,
-        ConditionKind::Rmsnorm,
-        ConditionKind::Layernorm,
-        ConditionKind::L2fixed,
-    ];
-
-    /// The name in files, tables and results.
-    pub const fn name(self) -> &'static str {
-        match self {
-            ConditionKind::Baseline => "baseline",
-            ConditionKind::Penalty => "penalty",
-            ConditionKind::Conservation => "conservation",
-            ConditionKind::ConservationV2 => "conservation_v2",
-            ConditionKind::BiggerBaseline => "bigger_baseline",
-            ConditionKind::Rmsnorm => "rmsnorm",
-            ConditionKind::Layernorm => "layernorm",
-            ConditionKind::L2fixed => "l2fixed",
-        }
-    }
-
     /// The paper's label.
     pub fn label(self) -> &'static str {
         match self {
@@ -105,39 +80,25 @@ pub mod names {
     pub const L2FIXED: &str = ConditionKind::L2fixed.name();
 }
 
-impl fmt::Display for ConditionKind {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
 impl FromStr for ConditionKind {
     type Err = CoreError;
 
     fn from_str(s: &str) -> Result<ConditionKind, CoreError> {
-        ConditionKind::ALL.into_iter().find(|c| c.name() == s).ok_or_else(|| CoreError::UnknownCondition(s.into()))
+        ConditionKind::from_name(s).ok_or_else(|| CoreError::UnknownCondition(s.into()))
     }
 }
 
-/// How the penalty's per-sample energies are reduced over a minibatch. The paper writes
-/// `λ·Σ_k E(x_k)` and does not say; the two differ by the batch size (256×).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum PenaltyReduction {
-    /// `λ·Σ_k mean_n E(x_{k,n})`: what PyTorch's reductions default to.
-    #[default]
-    BatchMean,
-    /// `λ·Σ_k Σ_n E(x_{k,n})`: the formula read literally over the batch.
-    BatchSum,
-}
-
-impl PenaltyReduction {
-    /// The config name.
-    pub fn name(self) -> &'static str {
-        match self {
-            PenaltyReduction::BatchMean => "batch_mean",
-            PenaltyReduction::BatchSum => "batch_sum",
-        }
+crate::closed_set! {
+    /// How the penalty's per-sample energies are reduced over a minibatch. The paper writes
+    /// `λ·Σ_k E(x_k)` and does not say; the two differ by the batch size (256×).
+    #[derive(Default, Serialize, Deserialize)]
+    #[serde(rename_all = "snake_case")]
+    pub enum PenaltyReduction {
+        /// `λ·Σ_k mean_n E(x_{k,n})`: what PyTorch's reductions default to.
+        #[default]
+        BatchMean => "batch_mean",
+        /// `λ·Σ_k Σ_n E(x_{k,n})`: the formula read literally over the batch.
+        BatchSum => "batch_sum",
     }
 }
 

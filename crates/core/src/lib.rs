@@ -10,6 +10,7 @@
 #![warn(missing_docs)]
 
 pub mod arch;
+pub mod closed_set;
 pub mod condition;
 pub mod energy;
 pub mod error;

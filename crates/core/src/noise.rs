@@ -25,67 +25,39 @@ use serde::{Deserialize, Serialize};
 use crate::energy::{Scalar, batch_len};
 use crate::error::CoreError;
 
-/// Which noise model.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum NoiseKind {
-    /// `ε ~ N(0, σ²I)` per sample.
-    Gaussian,
-    /// One `b ~ N(0, σ²I)` for all samples.
-    SystematicBias,
-    /// `ε = σ·x`.
-    Adversarial,
-    /// Zero each element with probability σ.
-    Dropout,
-    /// One `N(0, σ²)` offset on z of each 3-D point.
-    DepthDrift,
-    /// `ε = σ·‖x‖·g/‖g‖`, `g ~ N(0, I)`: random noise of exactly the attacks' energy.
-    GaussianEnergy,
-    /// L2 PGD on the cross-entropy, `‖ε‖ ≤ σ‖x‖`, through the model and its guard.
-    Pgd,
-    /// L2 PGD on Carlini–Wagner's margin, the same budget.
-    PgdMargin,
-    /// L2 PGD on the cross-entropy restricted to `‖x + ε‖ = ‖x‖`, the same chord budget.
-    PgdDirection,
-    /// `Pgd` crafted on a surrogate (the same weights without the condition's operators, the
-    /// baseline's computation) and applied to the model with them: a check for masked gradients.
-    PgdTransfer,
+crate::closed_set! {
+    /// Which noise model.
+    #[derive(Serialize, Deserialize)]
+    #[serde(rename_all = "snake_case")]
+    pub enum NoiseKind {
+        /// `ε ~ N(0, σ²I)` per sample.
+        Gaussian => "gaussian",
+        /// One `b ~ N(0, σ²I)` for all samples.
+        SystematicBias => "systematic_bias",
+        /// `ε = σ·x`.
+        Adversarial => "adversarial",
+        /// Zero each element with probability σ.
+        Dropout => "dropout",
+        /// One `N(0, σ²)` offset on z of each 3-D point.
+        DepthDrift => "depth_drift",
+        /// `ε = σ·‖x‖·g/‖g‖`, `g ~ N(0, I)`: random noise of exactly the attacks' energy.
+        GaussianEnergy => "gaussian_energy",
+        /// L2 PGD on the cross-entropy, `‖ε‖ ≤ σ‖x‖`, through the model and its guard.
+        Pgd => "pgd",
+        /// L2 PGD on Carlini–Wagner's margin, the same budget.
+        PgdMargin => "pgd_margin",
+        /// L2 PGD on the cross-entropy restricted to `‖x + ε‖ = ‖x‖`, the same chord budget.
+        PgdDirection => "pgd_direction",
+        /// `Pgd` crafted on a surrogate (the same weights without the condition's operators, the
+        /// baseline's computation) and applied to the model with them: a check for masked gradients.
+        PgdTransfer => "pgd_transfer",
+    }
 }
 
 impl NoiseKind {
-    /// All kinds, in the paper's order.
-    pub const ALL: [NoiseKind; 10] = [
-        NoiseKind::Gaussian,
-        NoiseKind::SystematicBias,
-        NoiseKind::Adversarial,
-        NoiseKind::Dropout,
-        NoiseKind::DepthDrift,
-        NoiseKind::GaussianEnergy,
-        NoiseKind::Pgd,
-        NoiseKind::PgdMargin,
-        NoiseKind::PgdDirection,
-        NoiseKind::PgdTransfer,
-    ];
-
     /// Whether it is an attack, computed through the model rather than drawn.
     pub fn is_attack(self) -> bool {
         matches!(self, NoiseKind::Pgd | NoiseKind::PgdMargin | NoiseKind::PgdDirection | NoiseKind::PgdTransfer)
-    }
-
-    /// The snake-case name used in configs and result files.
-    pub fn name(self) -> &'static str {
-        match self {
-            NoiseKind::Gaussian => "gaussian",
-            NoiseKind::SystematicBias => "systematic_bias",
-            NoiseKind::Adversarial => "adversarial",
-            NoiseKind::Dropout => "dropout",
-            NoiseKind::DepthDrift => "depth_drift",
-            NoiseKind::GaussianEnergy => "gaussian_energy",
-            NoiseKind::Pgd => "pgd",
-            NoiseKind::PgdMargin => "pgd_margin",
-            NoiseKind::PgdDirection => "pgd_direction",
-            NoiseKind::PgdTransfer => "pgd_transfer",
-        }
     }
 
     /// The paper's label for tables.
@@ -105,16 +77,10 @@ impl NoiseKind {
     }
 }
 
-impl std::fmt::Display for NoiseKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
 impl std::str::FromStr for NoiseKind {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        NoiseKind::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| {
+        NoiseKind::from_name(s).ok_or_else(|| {
             let names: Vec<_> = NoiseKind::ALL.iter().map(|k| k.name()).collect();
             format!("unknown noise kind '{s}' (expected one of {})", names.join(", "))
         })
@@ -246,23 +212,15 @@ impl Noise {
     }
 }
 
-/// Where noise is injected.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Boundaries {
-    /// Boundary 0 only (after module A / the first stage boundary): Experiments 1 and 3.
-    First,
-    /// Every boundary (Experiments 2 and 4).
-    Every,
-}
-
-impl Boundaries {
-    /// The config name.
-    pub fn name(self) -> &'static str {
-        match self {
-            Boundaries::First => "first",
-            Boundaries::Every => "every",
-        }
+crate::closed_set! {
+    /// Where noise is injected.
+    #[derive(Serialize, Deserialize)]
+    #[serde(rename_all = "snake_case")]
+    pub enum Boundaries {
+        /// Boundary 0 only (after module A / the first stage boundary): Experiments 1 and 3.
+        First => "first",
+        /// Every boundary (Experiments 2 and 4).
+        Every => "every",
     }
 }
 

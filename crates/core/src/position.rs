@@ -13,31 +13,21 @@ use serde::{Deserialize, Serialize};
 use crate::energy::{budget_in_place, energy};
 use crate::error::CoreError;
 
-/// A perception noise kind for 3-D positions.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum PositionNoiseKind {
-    /// Independent `N(0, σ²)` on each axis.
-    Gaussian,
-    /// One scalar `N(0, σ²)` on all three axes.
-    SystematicBias,
-    /// One `N(0, σ²)` on z.
-    DepthDrift,
+crate::closed_set! {
+    /// A perception noise kind for 3-D positions.
+    #[derive(Serialize, Deserialize)]
+    #[serde(rename_all = "snake_case")]
+    pub enum PositionNoiseKind {
+        /// Independent `N(0, σ²)` on each axis.
+        Gaussian => "gaussian",
+        /// One scalar `N(0, σ²)` on all three axes.
+        SystematicBias => "systematic_bias",
+        /// One `N(0, σ²)` on z.
+        DepthDrift => "depth_drift",
+    }
 }
 
 impl PositionNoiseKind {
-    /// All kinds, in the paper's Table 7 order.
-    pub const ALL: [PositionNoiseKind; 3] = [PositionNoiseKind::Gaussian, PositionNoiseKind::SystematicBias, PositionNoiseKind::DepthDrift];
-
-    /// The snake-case name used in configs and results.
-    pub fn name(self) -> &'static str {
-        match self {
-            PositionNoiseKind::Gaussian => "gaussian",
-            PositionNoiseKind::SystematicBias => "systematic_bias",
-            PositionNoiseKind::DepthDrift => "depth_drift",
-        }
-    }
-
     /// The paper's label.
     pub fn label(self) -> &'static str {
         match self {
@@ -61,26 +51,15 @@ impl PositionNoiseKind {
     }
 }
 
-/// Which seam a trial runs, before calibration: what an experiment file lists.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum SeamMode {
-    /// No operator at the seam (the baseline).
-    Off,
-    /// Conservation with the calibrated `E0`.
-    Conservation,
-}
-
-impl SeamMode {
-    /// Both modes, baseline first.
-    pub const ALL: [SeamMode; 2] = [SeamMode::Off, SeamMode::Conservation];
-
-    /// The name in files, flags and results.
-    pub fn name(self) -> &'static str {
-        match self {
-            SeamMode::Off => "off",
-            SeamMode::Conservation => "conservation",
-        }
+crate::closed_set! {
+    /// Which seam a trial runs, before calibration: what an experiment file lists.
+    #[derive(Serialize, Deserialize)]
+    #[serde(rename_all = "snake_case")]
+    pub enum SeamMode {
+        /// No operator at the seam (the baseline).
+        Off => "off",
+        /// Conservation with the calibrated `E0`.
+        Conservation => "conservation",
     }
 }
 
@@ -88,7 +67,7 @@ impl std::str::FromStr for SeamMode {
     type Err = String;
 
     fn from_str(s: &str) -> Result<SeamMode, String> {
-        SeamMode::ALL.into_iter().find(|m| m.name() == s).ok_or_else(|| format!("seam '{s}' is not one of off, conservation"))
+        SeamMode::from_name(s).ok_or_else(|| format!("seam '{s}' is not one of off, conservation"))
     }
 }
 

@@ -4,38 +4,27 @@
 //! does not define is an error, never a silent fall-back to the full protocol.
 
 use std::collections::BTreeMap;
-use std::fmt;
 use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::CoreError;
 
-/// A preset.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Preset {
-    /// For tests: a tiny subset, one epoch; its numbers are noise.
-    Smoke,
-    /// For a laptop: the protocol's grid with shorter training.
-    Quick,
-    /// The paper's protocol, unchanged.
-    Paper,
+crate::closed_set! {
+    /// A preset.
+    #[derive(Serialize, Deserialize)]
+    #[serde(rename_all = "snake_case")]
+    pub enum Preset {
+        /// For tests: a tiny subset, one epoch; its numbers are noise.
+        Smoke => "smoke",
+        /// For a laptop: the protocol's grid with shorter training.
+        Quick => "quick",
+        /// The paper's protocol, unchanged.
+        Paper => "paper",
+    }
 }
 
 impl Preset {
-    /// Every preset, smallest first.
-    pub const ALL: [Preset; 3] = [Preset::Smoke, Preset::Quick, Preset::Paper];
-
-    /// The name used in flags, files and results.
-    pub fn name(self) -> &'static str {
-        match self {
-            Preset::Smoke => "smoke",
-            Preset::Quick => "quick",
-            Preset::Paper => "paper",
-        }
-    }
-
     /// What `experiment` changes under this preset: nothing (`P::default()`) for `paper`, else the
     /// file's `[presets.<name>]`, which must be there.
     pub fn pick<P: Clone + Default>(self, presets: &BTreeMap<Preset, P>, experiment: &str) -> Result<P, CoreError> {
@@ -54,17 +43,11 @@ impl Preset {
     }
 }
 
-impl fmt::Display for Preset {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
 impl FromStr for Preset {
     type Err = CoreError;
 
     fn from_str(s: &str) -> Result<Preset, CoreError> {
-        Preset::ALL.into_iter().find(|p| p.name() == s).ok_or_else(|| CoreError::UnknownPreset(s.into()))
+        Preset::from_name(s).ok_or_else(|| CoreError::UnknownPreset(s.into()))
     }
 }
 

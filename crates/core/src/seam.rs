@@ -2,61 +2,38 @@
 //! ([`SeamCondition`]), and what changes underneath the downstream module ([`SeamChange`]). Result
 //! rows carry their names (`condition`, `noise`), and the report selects and labels rows by them.
 
-use std::fmt;
 use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::CoreError;
 
-/// What stands at the seam, and how the downstream module D was trained behind it.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum SeamCondition {
-    /// Nothing: D trained on U's raw outputs and sees them as they are.
-    None,
-    /// D trained behind `B(x, E0)` (conservation's entry and `C` after its blocks).
-    Conservation,
-    /// The `None` D with `B(x, E0)` inserted at inference only, `E0` calibrated on U's clean
-    /// outputs: training-free.
-    ConservationInference,
-    /// D trained behind per-sample RMSNorm (no gain).
-    Rmsnorm,
-    /// D trained behind per-sample LayerNorm (no affine).
-    Layernorm,
-    /// D trained behind a fixed energy `E0`.
-    L2fixed,
-    /// D trained with a BatchNorm at its input, whose running statistics come from U's original
-    /// outputs.
-    #[serde(rename = "seam_batchnorm")]
-    Batchnorm,
+crate::closed_set! {
+    /// What stands at the seam, and how the downstream module D was trained behind it.
+    #[derive(Serialize, Deserialize)]
+    #[serde(rename_all = "snake_case")]
+    pub enum SeamCondition {
+        /// Nothing: D trained on U's raw outputs and sees them as they are.
+        None => "none",
+        /// D trained behind `B(x, E0)` (conservation's entry and `C` after its blocks).
+        Conservation => "conservation",
+        /// The `None` D with `B(x, E0)` inserted at inference only, `E0` calibrated on U's clean
+        /// outputs: training-free.
+        ConservationInference => "conservation_inference",
+        /// D trained behind per-sample RMSNorm (no gain).
+        Rmsnorm => "rmsnorm",
+        /// D trained behind per-sample LayerNorm (no affine).
+        Layernorm => "layernorm",
+        /// D trained behind a fixed energy `E0`.
+        L2fixed => "l2fixed",
+        /// D trained with a BatchNorm at its input, whose running statistics come from U's original
+        /// outputs.
+        #[serde(rename = "seam_batchnorm")]
+        Batchnorm => "seam_batchnorm",
+    }
 }
 
 impl SeamCondition {
-    /// Every seam condition, in the order tables list them.
-    pub const ALL: [SeamCondition; 7] = [
-        SeamCondition::None,
-        SeamCondition::Conservation,
-        SeamCondition::ConservationInference,
-        SeamCondition::Rmsnorm,
-        SeamCondition::Layernorm,
-        SeamCondition::L2fixed,
-        SeamCondition::Batchnorm,
-    ];
-
-    /// The name in files and result rows.
-    pub const fn name(self) -> &'static str {
-        match self {
-            SeamCondition::None => "none",
-            SeamCondition::Conservation => "conservation",
-            SeamCondition::ConservationInference => "conservation_inference",
-            SeamCondition::Rmsnorm => "rmsnorm",
-            SeamCondition::Layernorm => "layernorm",
-            SeamCondition::L2fixed => "l2fixed",
-            SeamCondition::Batchnorm => "seam_batchnorm",
-        }
-    }
-
     /// The label in tables.
     pub fn label(self) -> &'static str {
         match self {
@@ -71,59 +48,35 @@ impl SeamCondition {
     }
 }
 
-impl fmt::Display for SeamCondition {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
 impl FromStr for SeamCondition {
     type Err = CoreError;
 
     fn from_str(s: &str) -> Result<SeamCondition, CoreError> {
-        SeamCondition::ALL.into_iter().find(|c| c.name() == s).ok_or_else(|| CoreError::Parse {
-            what: "seam condition",
-            value: s.into(),
-            expected: SeamCondition::ALL.map(SeamCondition::name).join(", "),
-        })
+        SeamCondition::from_name(s).ok_or_else(|| CoreError::Parse { what: "seam condition", value: s.into(), expected: SeamCondition::names(", ") })
     }
 }
 
-/// What changes underneath D (a row's `noise`; its level is the row's `sigma`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum SeamChange {
-    /// U's output multiplied by a gain g (level: g).
-    Gain,
-    /// U replaced by U fine-tuned on augmented data (level: the fine-tuning epochs).
-    Finetune,
-    /// The input images brightened (level: severity 1–5).
-    Brightness,
-    /// The input images' contrast lowered (level: severity 1–5).
-    Contrast,
-    /// The input images blurred (level: severity 1–5).
-    GaussianBlur,
-    /// Gaussian noise added to U's output (level: σ, raw or SNR-matched).
-    Gaussian,
+crate::closed_set! {
+    /// What changes underneath D (a row's `noise`; its level is the row's `sigma`).
+    #[derive(Serialize, Deserialize)]
+    #[serde(rename_all = "snake_case")]
+    pub enum SeamChange {
+        /// U's output multiplied by a gain g (level: g).
+        Gain => "gain",
+        /// U replaced by U fine-tuned on augmented data (level: the fine-tuning epochs).
+        Finetune => "finetune",
+        /// The input images brightened (level: severity 1–5).
+        Brightness => "brightness",
+        /// The input images' contrast lowered (level: severity 1–5).
+        Contrast => "contrast",
+        /// The input images blurred (level: severity 1–5).
+        GaussianBlur => "gaussian_blur",
+        /// Gaussian noise added to U's output (level: σ, raw or SNR-matched).
+        Gaussian => "gaussian",
+    }
 }
 
 impl SeamChange {
-    /// Every change, in the order tables list them.
-    pub const ALL: [SeamChange; 6] =
-        [SeamChange::Gain, SeamChange::Finetune, SeamChange::Brightness, SeamChange::Contrast, SeamChange::GaussianBlur, SeamChange::Gaussian];
-
-    /// The name in result rows (the shifts' are those of the image shifts).
-    pub const fn name(self) -> &'static str {
-        match self {
-            SeamChange::Gain => "gain",
-            SeamChange::Finetune => "finetune",
-            SeamChange::Brightness => "brightness",
-            SeamChange::Contrast => "contrast",
-            SeamChange::GaussianBlur => "gaussian_blur",
-            SeamChange::Gaussian => "gaussian",
-        }
-    }
-
     /// The column label for level `level`.
     pub fn column(self, level: f64) -> String {
         match self {
@@ -141,39 +94,21 @@ impl FromStr for SeamChange {
     type Err = CoreError;
 
     fn from_str(s: &str) -> Result<SeamChange, CoreError> {
-        SeamChange::ALL.into_iter().find(|c| c.name() == s).ok_or_else(|| CoreError::Parse {
-            what: "seam change",
-            value: s.into(),
-            expected: SeamChange::ALL.map(SeamChange::name).join(", "),
-        })
+        SeamChange::from_name(s).ok_or_else(|| CoreError::Parse { what: "seam change", value: s.into(), expected: SeamChange::names(", ") })
     }
 }
 
-/// The guards `ecnp seam eval` sweeps on someone's two modules, by name (a row's `condition` there).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
-pub enum GuardKind {
-    /// Nothing at the seam.
-    Off,
-    /// The training-free conservation seam `B(x, E0)`, E0 calibrated.
-    Conservation,
-    /// Per-sample RMSNorm.
-    Rmsnorm,
-    /// Per-sample LayerNorm.
-    Layernorm,
-}
-
-impl GuardKind {
-    /// Every guard, in table order.
-    pub const ALL: [GuardKind; 4] = [GuardKind::Off, GuardKind::Conservation, GuardKind::Rmsnorm, GuardKind::Layernorm];
-
-    /// Its name on the command line and in result rows.
-    pub fn name(self) -> &'static str {
-        match self {
-            GuardKind::Off => "off",
-            GuardKind::Conservation => "conservation",
-            GuardKind::Rmsnorm => "rmsnorm",
-            GuardKind::Layernorm => "layernorm",
-        }
+crate::closed_set! {
+    /// The guards `ecnp seam eval` sweeps on someone's two modules, by name (a row's `condition` there).
+    pub enum GuardKind {
+        /// Nothing at the seam.
+        Off => "off",
+        /// The training-free conservation seam `B(x, E0)`, E0 calibrated.
+        Conservation => "conservation",
+        /// Per-sample RMSNorm.
+        Rmsnorm => "rmsnorm",
+        /// Per-sample LayerNorm.
+        Layernorm => "layernorm",
     }
 }
 
@@ -181,7 +116,7 @@ impl std::str::FromStr for GuardKind {
     type Err = String;
 
     fn from_str(s: &str) -> Result<GuardKind, String> {
-        GuardKind::ALL.into_iter().find(|g| g.name() == s).ok_or_else(|| format!("unknown seam guard '{s}' (expected off, conservation, rmsnorm or layernorm)"))
+        GuardKind::from_name(s).ok_or_else(|| format!("unknown seam guard '{s}' (expected off, conservation, rmsnorm or layernorm)"))
     }
 }
 

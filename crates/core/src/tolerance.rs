@@ -26,34 +26,23 @@ use serde::{Deserialize, Serialize};
 use crate::position::{PositionNoiseKind, Seam, SeamMode};
 use crate::rng::seeded;
 
-/// A direction a perception offset is applied along.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Axis {
-    /// World x (forward from the robot's base).
-    X,
-    /// World y (sideways).
-    Y,
-    /// World z (up).
-    Z,
-    /// Along the clean position `p/‖p‖`: the direction conservation rescales a point along.
-    Radial,
+crate::closed_set! {
+    /// A direction a perception offset is applied along.
+    #[derive(Serialize, Deserialize)]
+    #[serde(rename_all = "snake_case")]
+    pub enum Axis {
+        /// World x (forward from the robot's base).
+        X => "x",
+        /// World y (sideways).
+        Y => "y",
+        /// World z (up).
+        Z => "z",
+        /// Along the clean position `p/‖p‖`: the direction conservation rescales a point along.
+        Radial => "radial",
+    }
 }
 
 impl Axis {
-    /// Every axis, in table order.
-    pub const ALL: [Axis; 4] = [Axis::X, Axis::Y, Axis::Z, Axis::Radial];
-
-    /// Its name in tables.
-    pub fn name(self) -> &'static str {
-        match self {
-            Axis::X => "x",
-            Axis::Y => "y",
-            Axis::Z => "z",
-            Axis::Radial => "radial",
-        }
-    }
-
     /// Its unit vector, given the clean position.
     pub fn unit(self, p_clean: [f64; 3]) -> [f64; 3] {
         match self {

@@ -91,6 +91,31 @@ fn run_vision(req: &Request, plan: &Plan, progress: &mut dyn Progress) -> Result
         let ctx = setup.context(req, progress);
         reproduce::plan(&ctx, setup.experiments.iter().flat_map(|e| e.models()))?
     };
+    progress.line(&plan_line(req, &setup, &todo));
+    if req.jobs > 1 && !setup.experiments.is_empty() {
+        // A worker that failed (killed, out of memory) leaves its model to this run's pass below,
+        // which resumes it from its snapshot; an error of the work itself recurs there, in full.
+        if let Err(e) = crate::workers::run_workers(req, progress) {
+            progress.line(&format!("{e}"));
+            progress.line("this run makes what the workers left");
+        }
+    }
+    let mut ctx = setup.context(req, progress);
+    let mut results = vec![];
+    for e in &setup.experiments {
+        if !e.changes().is_empty() {
+            ctx.progress.line(&format!("{}: preset {} changes: {}", e.name(), e.preset(), e.changes().join("; ")));
+        }
+        results.push(AnyResult::Vision(e.run(&mut ctx)?));
+    }
+    if plan.theory.is_some() {
+        results.push(AnyResult::Theory(reproduce::run_theory(&mut ctx, &setup.theory_sources)?));
+    }
+    Ok(results)
+}
+
+/// The plan's line: how many models, how many to train, and how long that takes here.
+fn plan_line(req: &Request, setup: &VisionSetup, todo: &reproduce::Plan) -> String {
     // The calibration times one model on the threads asked for; side-by-side jobs on the CPU
     // divide the models among them and share the cores only where they ask for more threads than
     // there are. How jobs share one GPU was never measured here: no estimate for them.
@@ -112,33 +137,13 @@ fn run_vision(req: &Request, plan: &Plan, progress: &mut dyn Progress) -> Result
         (1, epochs) => format!(", 1 of them resuming from a snapshot of {epochs} epochs"),
         (n, epochs) => format!(", {n} of them resuming from snapshots of {epochs} epochs in all"),
     };
-    progress.line(&format!(
+    format!(
         "plan: {} models, {} already trained, {} to train{resumed} (≈ {} of training one at a time{parallel}, from a calibration of each architecture's training step here), then the evaluations",
         todo.models,
         todo.reused,
         todo.models - todo.reused,
         human(todo.train_seconds())
-    ));
-    if req.jobs > 1 && !setup.experiments.is_empty() {
-        // A worker that failed (killed, out of memory) leaves its model to this run's pass below,
-        // which resumes it from its snapshot; an error of the work itself recurs there, in full.
-        if let Err(e) = crate::workers::run_workers(req, progress) {
-            progress.line(&format!("{e}"));
-            progress.line("this run makes what the workers left");
-        }
-    }
-    let mut ctx = setup.context(req, progress);
-    let mut results = vec![];
-    for e in &setup.experiments {
-        if !e.changes().is_empty() {
-            ctx.progress.line(&format!("{}: preset {} changes: {}", e.name(), e.preset(), e.changes().join("; ")));
-        }
-        results.push(AnyResult::Vision(e.run(&mut ctx)?));
-    }
-    if plan.theory.is_some() {
-        results.push(AnyResult::Theory(reproduce::run_theory(&mut ctx, &setup.theory_sources)?));
-    }
-    Ok(results)
+    )
 }
 
 /// Run one robot experiment through the robot binary (once per `max_attempts` of a sensitivity

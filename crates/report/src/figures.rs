@@ -104,90 +104,105 @@ fn condition_lines(r: &ExperimentResult, extra: impl Fn(&ResultRow) -> bool + Co
 /// Figure 1 from Experiments 1, 2 and 3 (any may be missing; its panels are then left out).
 pub fn figure1(dir: &Path, e1: Option<&ExperimentResult>, e2: Option<&ExperimentResult>, e3: Option<&ExperimentResult>) -> R<Option<Figure>> {
     let mut panels = vec![];
-    if let Some(r) = e1 {
-        panels.push(Panel::Lines(LinePanel {
-            title: format!("Exp 1: retained vs σ (n = {} seeds, 95% CI)", r.seeds.len()),
-            x_label: "Gaussian noise σ at the first boundary".into(),
-            y_label: "accuracy retained (%)".into(),
-            y_range: (0.0, 105.0),
-            integer_x: false,
-            lines: condition_lines(r, |_| true),
-        }));
-        let conds = distinct_values(r.rows.iter().map(|x| x.condition));
-        let vals: Vec<(f64, f64, f64)> = conds.iter().filter_map(|c| summary(&values(r, 0.2, &|x| x.condition == *c))).collect();
-        panels.push(Panel::Bars(BarPanel {
-            title: "Exp 1: retained at σ = 0.2 (95% CI)".into(),
-            x_label: String::new(),
-            y_label: "accuracy retained (%)".into(),
-            groups: vec!["σ = 0.2".into()],
-            series: conds.iter().map(|c| (c.name().to_string(), condition_colour(c.name()))).collect(),
-            values: vec![vals],
-        }));
-    }
-    if let Some(r) = e2 {
-        let depths = distinct_values(r.rows.iter().filter_map(|x| x.depth));
-        let mut lines = vec![];
-        for (si, s) in [0.1, 0.2].iter().enumerate() {
-            for c in [BASELINE, CONSERVATION] {
-                let points = depths
-                    .iter()
-                    .filter_map(|d| summary(&values(r, *s, &|x| x.condition == c && x.depth == Some(*d))).map(|(m, lo, hi)| (*d as f64, m, lo, hi)))
-                    .collect();
-                lines.push(Line { label: format!("{c}, σ = {s}"), colour: condition_colour(c.name()), dashed: si == 1, points });
-            }
-        }
-        panels.push(Panel::Lines(LinePanel {
-            title: "Exp 2: noise at every boundary".into(),
-            x_label: "pipeline depth K (K injections)".into(),
-            y_label: "accuracy retained (%)".into(),
-            y_range: (0.0, 105.0),
-            integer_x: true,
-            lines,
-        }));
-        let adv = |d: usize, s: f64| advantage(r, s, &|x| x.depth == Some(d));
-        panels.push(Panel::Bars(BarPanel {
-            title: format!("Exp 2: conservation advantage by depth ({})", seeds_note(r)),
-            x_label: String::new(),
-            y_label: "conservation − baseline (pp)".into(),
-            groups: depths.iter().map(|d| format!("K = {d}")).collect(),
-            series: vec![("σ = 0.1".into(), palette(0)), ("σ = 0.2".into(), palette(1))],
-            values: depths.iter().map(|d| [0.1, 0.2].iter().filter_map(|s| adv(*d, *s)).collect()).collect(),
-        }));
-    }
-    if let Some(r) = e3 {
-        let noises = distinct_values(r.rows.iter().map(|x| x.noise));
-        let mut variants: Vec<Variant> = vec![];
-        for (i, n) in noises.iter().enumerate() {
-            for c in [CONSERVATION, BASELINE] {
-                let n2 = *n;
-                // One legend entry per noise type; the title says which style is which condition.
-                let label = if c == BASELINE { String::new() } else { n.name().to_string() };
-                variants.push((label, palette(i), c == BASELINE, Box::new(move |x| x.noise == n2 && x.condition == c)));
-            }
-        }
-        panels.push(Panel::Lines(LinePanel {
-            title: "Exp 3: solid conservation, dashed baseline".into(),
-            x_label: "noise level σ at the first boundary".into(),
-            y_label: "accuracy retained (%)".into(),
-            y_range: (0.0, 105.0),
-            integer_x: false,
-            lines: sigma_lines(r, variants),
-        }));
-        let adv: Vec<Vec<(f64, f64, f64)>> = noises.iter().map(|n| advantage(r, 0.2, &|x| x.noise == *n).into_iter().collect()).collect();
-        panels.push(Panel::Bars(BarPanel {
-            title: format!("Exp 3: advantage at σ = 0.2 by noise type ({})", seeds_note(r)),
-            x_label: String::new(),
-            y_label: "conservation − baseline (pp)".into(),
-            groups: noises.iter().map(|n| n.name().to_string()).collect(),
-            series: vec![("advantage".into(), condition_colour(CONSERVATION.name()))],
-            values: adv,
-        }));
-    }
+    panels.extend(e1.map(exp1_panels).into_iter().flatten());
+    panels.extend(e2.map(exp2_panels).into_iter().flatten());
+    panels.extend(e3.map(exp3_panels).into_iter().flatten());
     if panels.is_empty() {
         return Ok(None);
     }
     let title = format!("Figure 1 — Experiments 1–3 ({})", presets_note(&[(1, e1), (2, e2), (3, e3)]));
     Ok(Some(write_figure(dir, "figure1", &title, 2, &panels)?))
+}
+
+/// Figure 1's Experiment 1 panels: retained against σ, and at σ = 0.2 by condition.
+fn exp1_panels(r: &ExperimentResult) -> Vec<Panel> {
+    let mut panels = vec![];
+    panels.push(Panel::Lines(LinePanel {
+        title: format!("Exp 1: retained vs σ (n = {} seeds, 95% CI)", r.seeds.len()),
+        x_label: "Gaussian noise σ at the first boundary".into(),
+        y_label: "accuracy retained (%)".into(),
+        y_range: (0.0, 105.0),
+        integer_x: false,
+        lines: condition_lines(r, |_| true),
+    }));
+    let conds = distinct_values(r.rows.iter().map(|x| x.condition));
+    let vals: Vec<(f64, f64, f64)> = conds.iter().filter_map(|c| summary(&values(r, 0.2, &|x| x.condition == *c))).collect();
+    panels.push(Panel::Bars(BarPanel {
+        title: "Exp 1: retained at σ = 0.2 (95% CI)".into(),
+        x_label: String::new(),
+        y_label: "accuracy retained (%)".into(),
+        groups: vec!["σ = 0.2".into()],
+        series: conds.iter().map(|c| (c.name().to_string(), condition_colour(c.name()))).collect(),
+        values: vec![vals],
+    }));
+    panels
+}
+
+/// Figure 1's Experiment 2 panels: retained against depth, and the advantage by depth.
+fn exp2_panels(r: &ExperimentResult) -> Vec<Panel> {
+    let mut panels = vec![];
+    let depths = distinct_values(r.rows.iter().filter_map(|x| x.depth));
+    let mut lines = vec![];
+    for (si, s) in [0.1, 0.2].iter().enumerate() {
+        for c in [BASELINE, CONSERVATION] {
+            let points = depths
+                .iter()
+                .filter_map(|d| summary(&values(r, *s, &|x| x.condition == c && x.depth == Some(*d))).map(|(m, lo, hi)| (*d as f64, m, lo, hi)))
+                .collect();
+            lines.push(Line { label: format!("{c}, σ = {s}"), colour: condition_colour(c.name()), dashed: si == 1, points });
+        }
+    }
+    panels.push(Panel::Lines(LinePanel {
+        title: "Exp 2: noise at every boundary".into(),
+        x_label: "pipeline depth K (K injections)".into(),
+        y_label: "accuracy retained (%)".into(),
+        y_range: (0.0, 105.0),
+        integer_x: true,
+        lines,
+    }));
+    let adv = |d: usize, s: f64| advantage(r, s, &|x| x.depth == Some(d));
+    panels.push(Panel::Bars(BarPanel {
+        title: format!("Exp 2: conservation advantage by depth ({})", seeds_note(r)),
+        x_label: String::new(),
+        y_label: "conservation − baseline (pp)".into(),
+        groups: depths.iter().map(|d| format!("K = {d}")).collect(),
+        series: vec![("σ = 0.1".into(), palette(0)), ("σ = 0.2".into(), palette(1))],
+        values: depths.iter().map(|d| [0.1, 0.2].iter().filter_map(|s| adv(*d, *s)).collect()).collect(),
+    }));
+    panels
+}
+
+/// Figure 1's Experiment 3 panels: retained against σ by noise type, and the advantage at σ = 0.2.
+fn exp3_panels(r: &ExperimentResult) -> Vec<Panel> {
+    let mut panels = vec![];
+    let noises = distinct_values(r.rows.iter().map(|x| x.noise));
+    let mut variants: Vec<Variant> = vec![];
+    for (i, n) in noises.iter().enumerate() {
+        for c in [CONSERVATION, BASELINE] {
+            let n2 = *n;
+            // One legend entry per noise type; the title says which style is which condition.
+            let label = if c == BASELINE { String::new() } else { n.name().to_string() };
+            variants.push((label, palette(i), c == BASELINE, Box::new(move |x| x.noise == n2 && x.condition == c)));
+        }
+    }
+    panels.push(Panel::Lines(LinePanel {
+        title: "Exp 3: solid conservation, dashed baseline".into(),
+        x_label: "noise level σ at the first boundary".into(),
+        y_label: "accuracy retained (%)".into(),
+        y_range: (0.0, 105.0),
+        integer_x: false,
+        lines: sigma_lines(r, variants),
+    }));
+    let adv: Vec<Vec<(f64, f64, f64)>> = noises.iter().map(|n| advantage(r, 0.2, &|x| x.noise == *n).into_iter().collect()).collect();
+    panels.push(Panel::Bars(BarPanel {
+        title: format!("Exp 3: advantage at σ = 0.2 by noise type ({})", seeds_note(r)),
+        x_label: String::new(),
+        y_label: "conservation − baseline (pp)".into(),
+        groups: noises.iter().map(|n| n.name().to_string()).collect(),
+        series: vec![("advantage".into(), condition_colour(CONSERVATION.name()))],
+        values: adv,
+    }));
+    panels
 }
 
 /// Figure 2 from Experiment 4.

@@ -76,6 +76,8 @@ fn experiments_of<'a>(claims: impl Iterator<Item = &'a Claim>) -> Vec<String> {
     ids
 }
 
+// One function on purpose: the summary's lines in the order the page shows them, each a short
+// computation of its own.
 /// The summary of `runs` judged by `file`.
 pub fn lines(file: &ClaimsFile, runs: &Runs) -> Vec<Line> {
     let by = claims_by_preset(file, runs);

@@ -29,49 +29,36 @@ use crate::error::RobotError;
 use crate::planner::{Planner, PlannerConfig, grasp_for};
 use crate::robot::{ARM, Robot};
 
-/// The phases, in order.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Phase {
-    /// 1. start, gripper open, perceive.
-    Home,
-    /// 2. above the target.
-    PreGrasp,
-    /// 3. down to the grasp.
-    Descend,
-    /// 4. close the gripper.
-    Close,
-    /// 5. short lift and first check.
-    TestLift,
-    /// 6. full lift and second check.
-    Lift,
-    /// 7. carry.
-    Transport,
-    /// 8. put down and open.
-    Place,
-    /// 9. move away.
-    Retreat,
+ecnp_core::closed_set! {
+    /// The phases, in order.
+    #[derive(Serialize, Deserialize)]
+    #[serde(rename_all = "snake_case")]
+    pub enum Phase {
+        /// 1. start, gripper open, perceive.
+        Home => "home",
+        /// 2. above the target.
+        PreGrasp => "pre_grasp",
+        /// 3. down to the grasp.
+        Descend => "descend",
+        /// 4. close the gripper.
+        Close => "close",
+        /// 5. short lift and first check.
+        TestLift => "test_lift",
+        /// 6. full lift and second check.
+        Lift => "lift",
+        /// 7. carry.
+        Transport => "transport",
+        /// 8. put down and open.
+        Place => "place",
+        /// 9. move away.
+        Retreat => "retreat",
+    }
 }
 
 impl Phase {
     /// All phases in execution order.
     pub const ORDER: [Phase; 9] =
         [Phase::Home, Phase::PreGrasp, Phase::Descend, Phase::Close, Phase::TestLift, Phase::Lift, Phase::Transport, Phase::Place, Phase::Retreat];
-
-    /// Its name.
-    pub fn name(self) -> &'static str {
-        match self {
-            Phase::Home => "home",
-            Phase::PreGrasp => "pre_grasp",
-            Phase::Descend => "descend",
-            Phase::Close => "close",
-            Phase::TestLift => "test_lift",
-            Phase::Lift => "lift",
-            Phase::Transport => "transport",
-            Phase::Place => "place",
-            Phase::Retreat => "retreat",
-        }
-    }
 }
 
 /// Verification thresholds.
@@ -232,6 +219,9 @@ fn go(sim: &mut Sim<'_>, planner: &mut Planner<'_>, to: [f64; 3], finger_q: f64,
     Ok(format!("TCP {} → {} ({} waypoints, settled to {err:.4} rad)", fmt3(from), fmt3(to), path.len()))
 }
 
+// One function on purpose: the pick-and-place is one chain of phases (home, attempts of
+// pre-grasp → descend → close → test lift → lift, then transport → place → retreat) that reads top
+// to bottom as the paper's §4.5 describes it; its pieces share the run's state and log.
 /// Run one pick-and-place. `upstream` is the perception stack: given the world's true cube centre it
 /// returns the position the controller is to act on.
 pub fn run<'r>(robot: &'r Robot, cfg: &SequencerConfig, upstream: &mut dyn FnMut([f64; 3]) -> [f64; 3], record: bool) -> (Outcome, Sim<'r>) {

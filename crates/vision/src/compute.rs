@@ -1,6 +1,5 @@
 //! Where libtorch computes: the device and the intra-op threads, chosen once per process.
 
-use std::fmt;
 use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
@@ -8,33 +7,18 @@ use tch::Device;
 
 use crate::error::VisionError;
 
-/// Which device to compute on.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum DeviceChoice {
-    /// CUDA when libtorch sees a GPU, else the CPU.
-    #[default]
-    Auto,
-    /// The CPU.
-    Cpu,
-    /// The first CUDA GPU (an error if there is none).
-    Cuda,
-}
-
-impl DeviceChoice {
-    /// Its name on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            DeviceChoice::Auto => "auto",
-            DeviceChoice::Cpu => "cpu",
-            DeviceChoice::Cuda => "cuda",
-        }
-    }
-}
-
-impl fmt::Display for DeviceChoice {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
+ecnp_core::closed_set! {
+    /// Which device to compute on.
+    #[derive(Default, Serialize, Deserialize)]
+    #[serde(rename_all = "snake_case")]
+    pub enum DeviceChoice {
+        /// CUDA when libtorch sees a GPU, else the CPU.
+        #[default]
+        Auto => "auto",
+        /// The CPU.
+        Cpu => "cpu",
+        /// The first CUDA GPU (an error if there is none).
+        Cuda => "cuda",
     }
 }
 

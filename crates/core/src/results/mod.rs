@@ -24,30 +24,21 @@ pub use vision::{Draws, ExperimentResult, PaperPoint, ResultRow, RowCondition, R
 pub(crate) use crate::schema::legacy_schema;
 pub use crate::schema::{SCHEMA, check_schema};
 
-/// What a result's rows score: `accuracy` and `clean_accuracy` hold a top-1 accuracy in % (every
-/// experiment of the paper), or a mean squared error (`ecnp seam eval --metric mse`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Metric {
-    /// Top-1 accuracy (%) against class-index labels.
-    #[default]
-    Accuracy,
-    /// Mean squared error against targets of the outputs' shape.
-    Mse,
+crate::closed_set! {
+    /// What a result's rows score: `accuracy` and `clean_accuracy` hold a top-1 accuracy in % (every
+    /// experiment of the paper), or a mean squared error (`ecnp seam eval --metric mse`).
+    #[derive(Default, Serialize, Deserialize)]
+    #[serde(rename_all = "snake_case")]
+    pub enum Metric {
+        /// Top-1 accuracy (%) against class-index labels.
+        #[default]
+        Accuracy => "accuracy",
+        /// Mean squared error against targets of the outputs' shape.
+        Mse => "mse",
+    }
 }
 
 impl Metric {
-    /// Both, in the order the command line lists them.
-    pub const ALL: [Metric; 2] = [Metric::Accuracy, Metric::Mse];
-
-    /// Its name on the command line and in result files.
-    pub fn name(self) -> &'static str {
-        match self {
-            Metric::Accuracy => "accuracy",
-            Metric::Mse => "mse",
-        }
-    }
-
     /// Whether it is the default, accuracy (result files leave it out then).
     pub fn is_accuracy(&self) -> bool {
         *self == Metric::Accuracy
@@ -58,7 +49,7 @@ impl std::str::FromStr for Metric {
     type Err = String;
 
     fn from_str(s: &str) -> Result<Metric, String> {
-        Metric::ALL.into_iter().find(|m| m.name() == s).ok_or_else(|| format!("unknown metric '{s}' (expected accuracy or mse)"))
+        Metric::from_name(s).ok_or_else(|| format!("unknown metric '{s}' (expected accuracy or mse)"))
     }
 }
 

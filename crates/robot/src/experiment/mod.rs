@@ -58,6 +58,9 @@ pub fn run_trial<'r>(robot: &'r Robot, cfg: &SequencerConfig, job: &TrialJob, co
     sequencer::run(robot, cfg, &mut upstream, record)
 }
 
+// One function on purpose: the trial log's lock, its reading, the threads that run what is missing
+// and the one writer that appends their records share one scope; split, the lock and the log would
+// have to travel between the parts.
 /// Run (or finish) Experiment 5 under `out`, on `threads` threads, printing progress to `log`.
 pub fn run(spec: &Exp5Spec, preset: Preset, model_dir: &Path, out: &Path, threads: usize, log: &mut dyn FnMut(&str)) -> Result<RobotResult, RobotError> {
     let (trials, changes) = spec.resolve(preset)?;

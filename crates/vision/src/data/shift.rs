@@ -22,31 +22,21 @@ const SIDE: usize = 32;
 /// Pixels per channel.
 const PLANE: usize = SIDE * SIDE;
 
-/// One of the input shifts.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ShiftKind {
-    /// Add a constant to every pixel (`x + c`, on the [0, 1] scale).
-    Brightness,
-    /// Scale each channel's deviations from its own mean over the image (`(x − m)·c + m`).
-    Contrast,
-    /// A separable Gaussian blur of standard deviation `c` pixels (edges mirrored).
-    GaussianBlur,
+ecnp_core::closed_set! {
+    /// One of the input shifts.
+    #[derive(Serialize, Deserialize)]
+    #[serde(rename_all = "snake_case")]
+    pub enum ShiftKind {
+        /// Add a constant to every pixel (`x + c`, on the [0, 1] scale).
+        Brightness => "brightness",
+        /// Scale each channel's deviations from its own mean over the image (`(x − m)·c + m`).
+        Contrast => "contrast",
+        /// A separable Gaussian blur of standard deviation `c` pixels (edges mirrored).
+        GaussianBlur => "gaussian_blur",
+    }
 }
 
 impl ShiftKind {
-    /// Every kind.
-    pub const ALL: [ShiftKind; 3] = [ShiftKind::Brightness, ShiftKind::Contrast, ShiftKind::GaussianBlur];
-
-    /// Its name in files and tables.
-    pub fn name(self) -> &'static str {
-        match self {
-            ShiftKind::Brightness => "brightness",
-            ShiftKind::Contrast => "contrast",
-            ShiftKind::GaussianBlur => "gaussian_blur",
-        }
-    }
-
     /// The parameter `c` at `severity` 1 ..= 5.
     pub fn parameter(self, severity: u8) -> Option<f64> {
         let table: [f64; 5] = match self {

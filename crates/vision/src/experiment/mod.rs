@@ -116,58 +116,22 @@ impl ExperimentSpec {
     }
 
     fn check(&self, origin: &str) -> Result<(), VisionError> {
+        ecnp_core::io::check_name("name", &self.name).map_err(|e| VisionError::ExperimentFile { origin: origin.to_string(), why: e.to_string() })?;
+        self.check_model(origin)?;
+        self.check_eval(origin)?;
+        self.check_train(origin)?;
+        self.check_presets(origin)
+    }
+
+    /// The model grid: its widths and its architecture's own list.
+    fn check_model(&self, origin: &str) -> Result<(), VisionError> {
         let bad = |why: String| Err(VisionError::ExperimentFile { origin: origin.to_string(), why });
-        ecnp_core::io::check_name("name", &self.name).or_else(|e| bad(e.to_string()))?;
-        let count = |key: &str, v: Option<usize>| match v {
-            Some(0) => bad(format!("{key} must be at least 1, got 0")),
-            _ => Ok(()),
-        };
         if !self.model.widths.is_empty() {
             if self.model.arch != ArchKind::Resnet18 || self.model.widths.iter().any(|w| !(w.is_finite() && *w > 0.0)) {
                 return bad("model.widths: a ResNet-18 grid's channel multipliers, each finite and > 0".into());
             }
             if self.presets.values().any(|p| p.width.is_some()) {
                 return bad("model.widths sets the widths: a preset may not set width too".into());
-            }
-        }
-        if let Some(k) = self.eval.noise.iter().find(|k| k.is_attack())
-            && (self.eval.boundaries != Boundaries::First || self.eval.snr_matched.contains(&true))
-        {
-            return bad(format!("eval.noise {k} is an attack at boundary 0 at raw σ: set eval.boundaries = \"first\" and leave eval.snr_matched out"));
-        }
-        if let Some(k) = self.eval.bias_draws {
-            if k < 2 {
-                return bad(format!("eval.bias_draws must be at least 2 (draw 0 is the cell's own), got {k}"));
-            }
-            if !self.eval.noise.contains(&NoiseKind::SystematicBias) {
-                return bad("eval.bias_draws is set, but eval.noise has no systematic_bias cell to draw again".into());
-            }
-        }
-        for (name, p) in &self.presets {
-            count(&format!("presets.{name}.epochs"), p.epochs)?;
-            count(&format!("presets.{name}.train_per_class"), p.train_per_class)?;
-            count(&format!("presets.{name}.test_per_class"), p.test_per_class)?;
-            for (norm, e) in &p.epochs_by_norm {
-                count(&format!("presets.{name}.epochs_by_norm.{}", norm.name()), Some(*e))?;
-            }
-            if p.width.is_some_and(|w| !(w.is_finite() && w > 0.0)) {
-                return bad(format!("presets.{name}.width must be finite and > 0, got {:?}", p.width));
-            }
-        }
-        if self.eval.batch < 1 {
-            return bad(format!("eval.batch must be at least 1, got {}", self.eval.batch));
-        }
-        if self.eval.sigmas.iter().any(|s| !(s.is_finite() && *s >= 0.0)) {
-            return bad(format!("eval.sigmas must be finite and ≥ 0, got {:?}", self.eval.sigmas));
-        }
-        if !(self.train.lambda.is_finite() && self.train.lambda >= 0.0) {
-            return bad(format!("train.lambda must be finite and ≥ 0, got {}", self.train.lambda));
-        }
-        for (key, clip) in std::iter::once(("train.grad_clip".to_string(), self.train.grad_clip))
-            .chain(self.train.by_norm.iter().map(|(n, o)| (format!("train.by_norm.{}.grad_clip", n.name()), o.grad_clip)))
-        {
-            if clip.is_some_and(|c| !(c.is_finite() && c > 0.0)) {
-                return bad(format!("{key} must be finite and > 0, got {clip:?}"));
             }
         }
         match self.model.arch {
@@ -185,11 +149,31 @@ impl ExperimentSpec {
                 return bad("model.arch = \"downstream\" is Experiment 6's module, trained behind an upstream module by a modular experiment file (see exp6.toml), not in a grid".into());
             }
         }
-        if self.train.seeds.is_empty() || self.train.conditions.is_empty() || self.train.e0.is_empty() || self.train.penalty_reduction.is_empty() {
-            return bad("train.seeds, train.conditions, train.e0 and train.penalty_reduction must not be empty".into());
+        Ok(())
+    }
+
+    /// The evaluation grid: attacks at boundary 0, the bias draws, the batch, the σ and the noise
+    /// kinds at each σ.
+    fn check_eval(&self, origin: &str) -> Result<(), VisionError> {
+        let bad = |why: String| Err(VisionError::ExperimentFile { origin: origin.to_string(), why });
+        if let Some(k) = self.eval.noise.iter().find(|k| k.is_attack())
+            && (self.eval.boundaries != Boundaries::First || self.eval.snr_matched.contains(&true))
+        {
+            return bad(format!("eval.noise {k} is an attack at boundary 0 at raw σ: set eval.boundaries = \"first\" and leave eval.snr_matched out"));
         }
-        if self.train.e0.iter().any(|e| !(e.is_finite() && *e > 0.0)) {
-            return bad(format!("train.e0 values must be finite and > 0, got {:?}", self.train.e0));
+        if let Some(k) = self.eval.bias_draws {
+            if k < 2 {
+                return bad(format!("eval.bias_draws must be at least 2 (draw 0 is the cell's own), got {k}"));
+            }
+            if !self.eval.noise.contains(&NoiseKind::SystematicBias) {
+                return bad("eval.bias_draws is set, but eval.noise has no systematic_bias cell to draw again".into());
+            }
+        }
+        if self.eval.batch < 1 {
+            return bad(format!("eval.batch must be at least 1, got {}", self.eval.batch));
+        }
+        if self.eval.sigmas.iter().any(|s| !(s.is_finite() && *s >= 0.0)) {
+            return bad(format!("eval.sigmas must be finite and ≥ 0, got {:?}", self.eval.sigmas));
         }
         if self.eval.sigmas.first() != Some(&0.0) {
             return bad("eval.sigmas must start with 0 (the clean reference of R(σ))".into());
@@ -197,6 +181,49 @@ impl ExperimentSpec {
         for k in &self.eval.noise {
             for s in &self.eval.sigmas {
                 ecnp_core::Noise::new(*k, *s).map_err(|e| VisionError::ExperimentFile { origin: origin.to_string(), why: format!("eval: {e}") })?;
+            }
+        }
+        Ok(())
+    }
+
+    /// The training protocol: λ, the gradient clips, the lists, the E0s.
+    fn check_train(&self, origin: &str) -> Result<(), VisionError> {
+        let bad = |why: String| Err(VisionError::ExperimentFile { origin: origin.to_string(), why });
+        if !(self.train.lambda.is_finite() && self.train.lambda >= 0.0) {
+            return bad(format!("train.lambda must be finite and ≥ 0, got {}", self.train.lambda));
+        }
+        for (key, clip) in std::iter::once(("train.grad_clip".to_string(), self.train.grad_clip))
+            .chain(self.train.by_norm.iter().map(|(n, o)| (format!("train.by_norm.{}.grad_clip", n.name()), o.grad_clip)))
+        {
+            if clip.is_some_and(|c| !(c.is_finite() && c > 0.0)) {
+                return bad(format!("{key} must be finite and > 0, got {clip:?}"));
+            }
+        }
+        if self.train.seeds.is_empty() || self.train.conditions.is_empty() || self.train.e0.is_empty() || self.train.penalty_reduction.is_empty() {
+            return bad("train.seeds, train.conditions, train.e0 and train.penalty_reduction must not be empty".into());
+        }
+        if self.train.e0.iter().any(|e| !(e.is_finite() && *e > 0.0)) {
+            return bad(format!("train.e0 values must be finite and > 0, got {:?}", self.train.e0));
+        }
+        Ok(())
+    }
+
+    /// The presets: every count at least 1, widths finite and positive, no `paper` section.
+    fn check_presets(&self, origin: &str) -> Result<(), VisionError> {
+        let bad = |why: String| Err(VisionError::ExperimentFile { origin: origin.to_string(), why });
+        let count = |key: &str, v: Option<usize>| match v {
+            Some(0) => bad(format!("{key} must be at least 1, got 0")),
+            _ => Ok(()),
+        };
+        for (name, p) in &self.presets {
+            count(&format!("presets.{name}.epochs"), p.epochs)?;
+            count(&format!("presets.{name}.train_per_class"), p.train_per_class)?;
+            count(&format!("presets.{name}.test_per_class"), p.test_per_class)?;
+            for (norm, e) in &p.epochs_by_norm {
+                count(&format!("presets.{name}.epochs_by_norm.{}", norm.name()), Some(*e))?;
+            }
+            if p.width.is_some_and(|w| !(w.is_finite() && w > 0.0)) {
+                return bad(format!("presets.{name}.width must be finite and > 0, got {:?}", p.width));
             }
         }
         Preset::check_defined(&self.presets).or_else(|e| bad(e.to_string()))

@@ -45,28 +45,19 @@ pub fn seed_global_generator(seed: i64) -> MutexGuard<'static, ()> {
     guard
 }
 
-/// The initialisation of every layer (see the module table).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum InitScheme {
-    /// PyTorch 2.x `reset_parameters` of Conv2d, Linear and BatchNorm: what the paper's models
-    /// started from.
-    #[default]
-    Pytorch,
-    /// torchvision's ResNet: convolution weights Kaiming-normal (fan_out, ReLU), the rest as PyTorch.
-    Torchvision,
-    /// tch 0.26's layer defaults (what this project used before it matched PyTorch).
-    Tch,
-}
-
-impl InitScheme {
-    /// The config name.
-    pub fn name(self) -> &'static str {
-        match self {
-            InitScheme::Pytorch => "pytorch",
-            InitScheme::Torchvision => "torchvision",
-            InitScheme::Tch => "tch",
-        }
+ecnp_core::closed_set! {
+    /// The initialisation of every layer (see the module table).
+    #[derive(Default, Serialize, Deserialize)]
+    #[serde(rename_all = "snake_case")]
+    pub enum InitScheme {
+        /// PyTorch 2.x `reset_parameters` of Conv2d, Linear and BatchNorm: what the paper's models
+        /// started from.
+        #[default]
+        Pytorch => "pytorch",
+        /// torchvision's ResNet: convolution weights Kaiming-normal (fan_out, ReLU), the rest as PyTorch.
+        Torchvision => "torchvision",
+        /// tch 0.26's layer defaults (what this project used before it matched PyTorch).
+        Tch => "tch",
     }
 }
 

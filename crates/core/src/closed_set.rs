@@ -1,0 +1,69 @@
+//! [`closed_set!`]: an enum of named values (a closed set parsed from files, flags and result rows)
+//! with its list and its names written once.
+//!
+//! Each variant is written with its name beside it; the macro gives the enum `ALL` (every value, in
+//! the order written), `name()` (a `const fn`), `from_name()` and `Display`. What stays by hand is
+//! what differs between sets: extra derives (serde, `Default`), each set's `FromStr` error, and
+//! labels for tables.
+
+/// Define a closed set of named values. See the [module](crate::closed_set) documentation.
+///
+/// ```
+/// ecnp_core::closed_set! {
+///     /// A colour.
+///     pub enum Colour {
+///         /// Red.
+///         Red => "red",
+///         /// Green.
+///         Green => "green",
+///     }
+/// }
+/// assert_eq!(Colour::ALL, [Colour::Red, Colour::Green]);
+/// assert_eq!(Colour::Green.name(), "green");
+/// assert_eq!(Colour::from_name("red"), Some(Colour::Red));
+/// assert_eq!(Colour::from_name("blue"), None);
+/// assert_eq!(Colour::Red.to_string(), "red");
+/// ```
+#[macro_export]
+macro_rules! closed_set {
+    (
+        $(#[$meta:meta])*
+        $vis:vis enum $name:ident {
+            $( $(#[$vmeta:meta])* $variant:ident => $text:literal ),+ $(,)?
+        }
+    ) => {
+        $(#[$meta])*
+        #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+        $vis enum $name {
+            $( $(#[$vmeta])* $variant ),+
+        }
+
+        impl $name {
+            /// Every value, in the order the set is written.
+            pub const ALL: [$name; [$($text),+].len()] = [$($name::$variant),+];
+
+            /// Its name in files, flags and result rows.
+            pub const fn name(self) -> &'static str {
+                match self {
+                    $( $name::$variant => $text ),+
+                }
+            }
+
+            /// The value named `name`, if there is one.
+            pub fn from_name(name: &str) -> Option<$name> {
+                $name::ALL.into_iter().find(|v| v.name() == name)
+            }
+
+            /// Every name, in order, joined by `sep` (for error messages).
+            pub fn names(sep: &str) -> String {
+                $name::ALL.map($name::name).join(sep)
+            }
+        }
+
+        impl ::std::fmt::Display for $name {
+            fn fmt(&self, f: &mut ::std::fmt::Formatter<'_>) -> ::std::fmt::Result {
+                f.write_str(self.name())
+            }
+        }
+    };
+}
