@@ -49,7 +49,7 @@ fn exp6_smoke_grid_calibration_gains_and_resume() {
     // fixed energy undoes it bit for bit: D∘U keeps every prediction.
     for seam in ["conservation", "conservation_inference", "rmsnorm", "l2fixed"] {
         for x in r.rows.iter().filter(|x| x.condition.name() == seam && x.noise.name() == "gain") {
-            assert_eq!(x.accuracy, x.clean_accuracy, "{seam} at gain {} (seed {})", x.sigma, x.seed);
+            assert_eq!(x.accuracy, x.clean_accuracy, "{seam} at gain {} (seed {})", x.level, x.seed);
         }
     }
     let tables = Command::new(env!("CARGO_BIN_EXE_ecnp")).args(["tables", "--only", "exp6", "--results"]).arg(&out).output().unwrap();

@@ -66,9 +66,9 @@ fn smoke_reproduce_of_exp1_to_4_the_theory_and_the_controls() {
         assert_eq!(r.rows.len(), rows, "{exp}");
         assert_eq!(r.preset, "smoke");
         assert!(r.preset_changes.iter().any(|c| c == "epochs 30 → 1"), "{:?}", r.preset_changes);
-        let distinct: std::collections::BTreeSet<String> = r.rows.iter().map(|x| x.sigma.to_string()).collect();
+        let distinct: std::collections::BTreeSet<String> = r.rows.iter().map(|x| x.level.to_string()).collect();
         assert_eq!(distinct.len(), sigmas);
-        for row in r.rows.iter().filter(|x| x.sigma == 0.0) {
+        for row in r.rows.iter().filter(|x| x.level == 0.0) {
             assert_eq!(row.retained, 100.0, "R(0) must be exactly 100: {row:?}");
             assert_eq!(row.accuracy, row.clean_accuracy);
         }
@@ -83,11 +83,11 @@ fn smoke_reproduce_of_exp1_to_4_the_theory_and_the_controls() {
     assert_eq!(drawn.len(), 2 * 4, "2 models × 4 σ > 0");
     for r in &drawn {
         let d = r.draws.unwrap();
-        assert!(r.noise.name() == "systematic_bias" && r.sigma > 0.0 && d.count == 30, "{r:?}");
+        assert!(r.noise.name() == "systematic_bias" && r.level > 0.0 && d.count == 30, "{r:?}");
         let bound = d.sd * (d.count - 1) as f64 / (d.count as f64).sqrt();
         assert!(d.sd >= 0.0 && (r.retained - d.mean).abs() <= bound + 1e-9, "{r:?}");
     }
-    assert!(e3.rows.iter().filter(|r| r.noise.name() != "systematic_bias" || r.sigma == 0.0).all(|r| r.draws.is_none()));
+    assert!(e3.rows.iter().filter(|r| r.noise.name() != "systematic_bias" || r.level == 0.0).all(|r| r.draws.is_none()));
     // Exp 3 reuses Exp 2's depth-3 models: 15 + 6 new = 21 models in all.
     assert_eq!(finished_models(&full).len(), 21);
     assert!(stdout.contains("[exp3 1/2] reuse"), "{stdout}");
@@ -153,7 +153,7 @@ fn smoke_reproduce_of_exp1_to_4_the_theory_and_the_controls() {
     assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
     let r4 = result(&full, "exp4");
     assert_eq!(r4.rows.len(), 36);
-    assert!(r4.rows.iter().filter(|x| x.sigma == 0.0).all(|x| x.retained == 100.0));
+    assert!(r4.rows.iter().filter(|x| x.level == 0.0).all(|x| x.retained == 100.0));
     assert_eq!(r4.rows.iter().filter(|x| x.norm == Some(ecnp_core::arch::Norm::None)).count(), 18);
     assert!(stdout.contains("without BatchNorm — retained %") && stdout.contains("clean acc % (paper)"), "{stdout}");
     assert!(r4.preset_changes.iter().any(|c| c.starts_with("ResNet width ×1 → ×0.125")), "{:?}", r4.preset_changes);

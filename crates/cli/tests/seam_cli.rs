@@ -137,7 +137,7 @@ fn a_model_split_in_two_gives_ecnp_evals_numbers_and_bad_inputs_are_named() {
     let clean_eval = ours.iter().find(|w| w["sigma"].as_f64() == Some(0.0)).unwrap()["accuracy"].as_f64().unwrap();
     // retained = 100·a/c: a and c each within acc_tol, so r within 100·(acc_tol/c + a·acc_tol/c²).
     let retained_tol = |a: f64| 100.0 * (acc_tol / clean_eval + a * acc_tol / (clean_eval * clean_eval)) * 1.01;
-    let off = |r: &ExperimentResult, sigma: f64| r.rows.iter().find(|x| x.condition.name() == "off" && !x.snr_matched && x.sigma == sigma).unwrap().clone();
+    let off = |r: &ExperimentResult, sigma: f64| r.rows.iter().find(|x| x.condition.name() == "off" && !x.snr_matched && x.level == sigma).unwrap().clone();
     for want in &ours {
         let sigma = want["sigma"].as_f64().unwrap();
         let (a, got) = (want["accuracy"].as_f64().unwrap(), off(&r, sigma));
@@ -182,7 +182,7 @@ fn a_model_split_in_two_gives_ecnp_evals_numbers_and_bad_inputs_are_named() {
     ]);
     assert!(attacked.status.success(), "{}", text(&attacked));
     let ra: ExperimentResult = serde_json::from_slice(&std::fs::read(attack_out.join("results").join("attack.json")).unwrap()).unwrap();
-    let at = |guard: &str, noise: &str| ra.rows.iter().find(|x| x.condition.name() == guard && x.noise.name() == noise && x.sigma == 0.2).unwrap().accuracy;
+    let at = |guard: &str, noise: &str| ra.rows.iter().find(|x| x.condition.name() == guard && x.noise.name() == noise && x.level == 0.2).unwrap().accuracy;
     for guard in ["off", "conservation"] {
         assert!(at(guard, "pgd") <= at(guard, "gaussian_energy"), "{guard}: PGD {} vs random {}", at(guard, "pgd"), at(guard, "gaussian_energy"));
     }

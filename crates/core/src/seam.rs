@@ -57,7 +57,7 @@ impl FromStr for SeamCondition {
 }
 
 crate::closed_set! {
-    /// What changes underneath D (a row's `noise`; its level is the row's `sigma`).
+    /// What changes underneath D (a row's `noise`; its level is the row's `level`).
     #[derive(Serialize, Deserialize)]
     #[serde(rename_all = "snake_case")]
     pub enum SeamChange {

@@ -49,7 +49,7 @@ fn a_smoke_run_of_exp1_then_a_run_that_reuses_it() {
     assert_eq!(r.rows.len(), 3 * 2 * 6);
     assert_eq!((r.experiment.as_str(), r.preset.as_str(), r.seeds.as_slice()), ("exp1", "smoke", [42, 123].as_slice()));
     assert!(r.preset_changes.contains(&"seeds set by --seeds to [42, 123]".to_string()), "{:?}", r.preset_changes);
-    assert!(r.rows.iter().filter(|x| x.sigma == 0.0).all(|x| x.retained == 100.0));
+    assert!(r.rows.iter().filter(|x| x.level == 0.0).all(|x| x.retained == 100.0));
     assert!(lines[0].starts_with("ecnp reproduce exp1 · preset smoke · data "), "{lines:?}");
     assert_eq!(lines.iter().filter(|l| l.contains("] train pipeline")).count(), 6, "{lines:?}");
     assert!(lines[1].starts_with("plan: 6 models, 0 already trained, 6 to train (≈ "), "{lines:?}");

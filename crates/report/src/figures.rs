@@ -29,11 +29,11 @@ type Variant = (String, RGBColor, bool, Box<dyn Fn(&ResultRow) -> bool>);
 
 /// Retained values over seeds for the rows matching `pred`, at σ.
 fn values(r: &ExperimentResult, sigma: f64, pred: &dyn Fn(&ResultRow) -> bool) -> Vec<f64> {
-    r.rows.iter().filter(|x| pred(x) && sigma_key(x.sigma) == sigma_key(sigma)).map(|x| x.retained).collect()
+    r.rows.iter().filter(|x| pred(x) && sigma_key(x.level) == sigma_key(sigma)).map(|x| x.retained).collect()
 }
 
 fn sigmas(r: &ExperimentResult) -> Vec<f64> {
-    distinct_sorted(r.rows.iter().map(|x| x.sigma))
+    distinct_sorted(r.rows.iter().map(|x| x.level))
 }
 
 /// (mean, CI low, CI high) of a sample; a single value has a zero-width band.
@@ -308,12 +308,12 @@ pub fn seam_figure(dir: &Path, r: &ExperimentResult) -> R<Figure> {
     use ecnp_core::SeamChange;
     let seams = distinct_values(r.rows.iter().map(|x| x.condition));
     let change = |c: SeamChange| RowNoise::Change(c);
-    let worst = r.rows.iter().filter(|x| x.noise == change(SeamChange::Contrast)).map(|x| x.sigma).fold(f64::NAN, f64::max);
+    let worst = r.rows.iter().filter(|x| x.noise == change(SeamChange::Contrast)).map(|x| x.level).fold(f64::NAN, f64::max);
     let bars: Vec<(SeamChange, String)> = distinct_values(r.rows.iter().filter_map(|x| {
         let c = x.noise.change()?;
         let shift = [SeamChange::Brightness, SeamChange::Contrast, SeamChange::GaussianBlur].contains(&c);
-        let drawn = matches!(c, SeamChange::Gain | SeamChange::Finetune) || (shift && sigma_key(x.sigma) == sigma_key(worst));
-        drawn.then(|| (c, sigma_key(x.sigma)))
+        let drawn = matches!(c, SeamChange::Gain | SeamChange::Finetune) || (shift && sigma_key(x.level) == sigma_key(worst));
+        drawn.then(|| (c, sigma_key(x.level)))
     }));
     let groups = bars.iter().map(|(c, l)| c.column(l.parse().unwrap_or(f64::NAN))).collect();
     let values = bars
@@ -323,7 +323,7 @@ pub fn seam_figure(dir: &Path, r: &ExperimentResult) -> R<Figure> {
                 .iter()
                 .map(|c| {
                     let v: Vec<f64> =
-                        r.rows.iter().filter(|x| x.condition == *c && x.noise == change(*n) && &sigma_key(x.sigma) == l).map(|x| x.retained).collect();
+                        r.rows.iter().filter(|x| x.condition == *c && x.noise == change(*n) && &sigma_key(x.level) == l).map(|x| x.retained).collect();
                     summary(&v).unwrap_or((f64::NAN, f64::NAN, f64::NAN))
                 })
                 .collect()
@@ -392,7 +392,7 @@ pub fn attack_figure(dir: &Path, exp7: &ExperimentResult, controls: Option<&Expe
                 y_label: "accuracy retained (%)".into(),
                 y_range: (0.0, 105.0),
                 integer_x: false,
-                lines: condition_lines(&all, move |x| x.noise == noise && (!attack || x.sigma <= 0.1 + 1e-9)),
+                lines: condition_lines(&all, move |x| x.noise == noise && (!attack || x.level <= 0.1 + 1e-9)),
             })
         })
         .collect();
@@ -469,7 +469,7 @@ mod tests {
         // control exp7 lacks is added. The attack's lines stop at 0.1.
         let all = with_controls(&exp7, Some(&controls));
         assert_eq!(all.rows.len(), exp7.rows.len() + 2);
-        let lines = condition_lines(&all, |x| x.noise.name() == "pgd" && x.sigma <= 0.1 + 1e-9);
+        let lines = condition_lines(&all, |x| x.noise.name() == "pgd" && x.level <= 0.1 + 1e-9);
         assert_eq!(lines.iter().map(|l| l.label.as_str()).collect::<Vec<_>>(), ["baseline", "conservation", "layernorm"]);
         assert!(lines.iter().all(|l| l.points.iter().all(|p| p.0 <= 0.1)));
         assert_eq!(lines[2].points[1], (0.05, 12.0, 12.0, 12.0), "one seed: no band");

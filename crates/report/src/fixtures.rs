@@ -14,7 +14,7 @@ pub fn row(cond: &str, seed: u64, sigma: f64, retained: f64) -> ResultRow {
         e0: None,
         seed,
         noise: RowNoise::Noise(ecnp_core::NoiseKind::Gaussian),
-        sigma,
+        level: sigma,
         boundaries: Some(ecnp_core::noise::Boundaries::First),
         snr_matched: false,
         snr_scale: None,

@@ -98,7 +98,7 @@ pub fn run(c: SeamCommand) -> Result<()> {
     // Retained is relative to each guard's own clean score, which a training-free guard can move:
     // both belong side by side.
     let mut clean = vec![];
-    for r in outcome.result.rows.iter().filter(|r| r.sigma == 0.0 && !r.snr_matched) {
+    for r in outcome.result.rows.iter().filter(|r| r.level == 0.0 && !r.snr_matched) {
         let line = format!("{} {:.4}", r.condition, r.clean_accuracy);
         if !clean.contains(&line) {
             clean.push(line);

@@ -146,7 +146,7 @@ mod tests {
             e0: None,
             seed: 42,
             noise: RowNoise::Noise(crate::NoiseKind::Gaussian),
-            sigma: 0.1,
+            level: 0.1,
             boundaries: Some(crate::noise::Boundaries::First),
             snr_matched: false,
             snr_scale: None,

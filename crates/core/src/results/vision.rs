@@ -33,8 +33,10 @@ pub struct ResultRow {
     pub seed: u64,
     /// What perturbs it: a noise kind, or what changed underneath Experiment 6's downstream module.
     pub noise: RowNoise,
-    /// The perturbation's level: σ, or the change's level (a gain, epochs, a severity).
-    pub sigma: f64,
+    /// The perturbation's level: σ of a noise (`RowNoise::Noise`), or the level of what changed
+    /// underneath Experiment 6's D (`RowNoise::Change`: a gain, fine-tuning epochs, a severity, or
+    /// σ of its Gaussian noise). Files spell it `sigma` either way ([`wire`]).
+    pub level: f64,
     /// Where the noise enters; `None` at the seam between two modules (Experiment 6, `ecnp seam
     /// eval`).
     pub boundaries: Option<Boundaries>,
@@ -136,9 +138,9 @@ impl std::fmt::Display for RowCondition {
 /// What perturbs a row's cell.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum RowNoise {
-    /// Noise (or an attack) at the boundaries; the row's `sigma` is its σ.
+    /// Noise (or an attack) at the boundaries; the row's `level` is its σ.
     Noise(NoiseKind),
-    /// Experiment 6: what changed underneath the downstream module; the row's `sigma` is its level.
+    /// Experiment 6: what changed underneath the downstream module; the row's `level` is its level.
     Change(SeamChange),
 }
 
@@ -298,7 +300,7 @@ impl ExperimentResult {
                 wire::reduction_of(&r.condition).map_or("", PenaltyReduction::name),
                 r.seed,
                 r.noise.name(),
-                r.sigma,
+                r.level,
                 r.boundaries.map_or(wire::SEAM, Boundaries::name),
                 r.snr_matched,
                 // One value per boundary, `;`-separated so the column stays one field.

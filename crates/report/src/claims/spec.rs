@@ -84,7 +84,7 @@ impl Selector {
     }
 
     pub(crate) fn row(&self, r: &ResultRow) -> bool {
-        !r.snr_matched && self.matches(r.condition.name(), r.sigma, r.depth, r.norm.map(Norm::name), r.noise.name())
+        !r.snr_matched && self.matches(r.condition.name(), r.level, r.depth, r.norm.map(Norm::name), r.noise.name())
     }
 
     pub(crate) fn point<'a>(&self, points: &'a [PaperPoint]) -> Option<&'a PaperPoint> {

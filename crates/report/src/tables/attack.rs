@@ -84,14 +84,14 @@ pub fn attack_checks_table(result: &ExperimentResult) -> Option<Table> {
         return None;
     }
     // σ as exact bits, ascending, the clean σ = 0 left out (every kind is the identity there).
-    let mut sigmas: Vec<f64> = raw.iter().map(|r| r.sigma).filter(|s| *s > 0.0).collect();
+    let mut sigmas: Vec<f64> = raw.iter().map(|r| r.level).filter(|s| *s > 0.0).collect();
     sigmas.sort_by(f64::total_cmp);
     sigmas.dedup();
     let sigmas: Vec<u64> = sigmas.into_iter().map(f64::to_bits).collect();
     let mut by_model: BTreeMap<(RowCondition, &str), ByCell> = BTreeMap::new();
     for r in &raw {
         if let Some(noise) = r.noise.kind() {
-            by_model.entry((r.condition, r.model_key.as_str())).or_default().insert((noise, r.sigma.to_bits()), r.retained);
+            by_model.entry((r.condition, r.model_key.as_str())).or_default().insert((noise, r.level.to_bits()), r.retained);
         }
     }
     let mut rows = vec![];

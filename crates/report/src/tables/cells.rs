@@ -34,7 +34,7 @@ pub fn sigma_key(s: f64) -> String {
 }
 
 pub(crate) fn key_of(r: &ResultRow) -> CellKey {
-    CellKey { condition: r.condition, depth: r.depth, norm: r.norm, noise: r.noise, sigma: sigma_key(r.sigma), e0: r.e0.map(sigma_key), snr: r.snr_matched }
+    CellKey { condition: r.condition, depth: r.depth, norm: r.norm, noise: r.noise, sigma: sigma_key(r.level), e0: r.e0.map(sigma_key), snr: r.snr_matched }
 }
 
 /// Retained values over seeds, per cell.
@@ -100,7 +100,7 @@ pub(crate) fn paper_text(p: Option<&PaperPoint>) -> String {
 }
 
 pub(crate) fn sigmas(result: &ExperimentResult) -> Vec<String> {
-    distinct_sorted(result.rows.iter().map(|r| r.sigma)).into_iter().map(sigma_key).collect()
+    distinct_sorted(result.rows.iter().map(|r| r.level)).into_iter().map(sigma_key).collect()
 }
 
 /// The distinct values of `it`, in first-seen order.

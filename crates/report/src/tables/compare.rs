@@ -26,10 +26,10 @@ pub fn compare_table(title: &str, before: (&str, &ExperimentResult), after: (&st
         keys.iter().filter_map(|k| x.boundary_rms.get(k).and_then(|v| v.first().copied())).collect()
     };
     let clean = |rows: &[ResultRow], c: RowCondition, n: Option<Norm>| -> Vec<f64> {
-        rows.iter().filter(|r| r.condition == c && r.norm == n && r.sigma == 0.0).map(|r| r.clean_accuracy).collect()
+        rows.iter().filter(|r| r.condition == c && r.norm == n && r.level == 0.0).map(|r| r.clean_accuracy).collect()
     };
     let at = |rows: &[ResultRow], c: RowCondition, n: Option<Norm>, sigma: f64| -> Vec<f64> {
-        rows.iter().filter(|r| r.condition == c && r.norm == n && r.sigma == sigma).map(|r| r.retained).collect()
+        rows.iter().filter(|r| r.condition == c && r.norm == n && r.level == sigma).map(|r| r.retained).collect()
     };
     let text = |v: &[f64], digits: usize| -> String {
         match (mean(v), v.len()) {

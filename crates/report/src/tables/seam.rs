@@ -30,7 +30,7 @@ pub fn seam_tables(result: &ExperimentResult) -> Vec<Table> {
         if rows.is_empty() {
             continue;
         }
-        let columns = distinct_values(rows.iter().filter_map(|r| Some((r.noise.change()?, r.sigma.to_bits()))));
+        let columns = distinct_values(rows.iter().filter_map(|r| Some((r.noise.change()?, r.level.to_bits()))));
         let mut header = vec!["seam".to_string(), "clean D∘U %".to_string()];
         header.extend(columns.iter().map(|(c, l)| c.column(f64::from_bits(*l))));
         let mut lines = vec![];
@@ -42,7 +42,7 @@ pub fn seam_tables(result: &ExperimentResult) -> Vec<Table> {
                 distinct_values(of_c.iter().map(|r| (r.model_key.clone(), sigma_key(r.clean_accuracy)))).iter().filter_map(|(_, a)| a.parse().ok()).collect();
             let mut line = vec![label, mean_std(&clean)];
             for (n, l) in &columns {
-                let v: Vec<f64> = of_c.iter().filter(|r| r.noise == RowNoise::Change(*n) && r.sigma.to_bits() == *l).map(|r| r.retained).collect();
+                let v: Vec<f64> = of_c.iter().filter(|r| r.noise == RowNoise::Change(*n) && r.level.to_bits() == *l).map(|r| r.retained).collect();
                 line.push(if v.is_empty() { "–".into() } else { mean_std(&v) });
             }
             lines.push(line);
@@ -107,14 +107,14 @@ pub fn seam_eval_tables(result: &ExperimentResult) -> Vec<Table> {
     for snr in distinct(&result.rows, |r| r.snr_matched) {
         for noise in distinct(&result.rows, |r| r.noise) {
             let rows: Vec<&ResultRow> = result.rows.iter().filter(|r| r.snr_matched == snr && r.noise == noise).collect();
-            let cell = |g: RowCondition, s: f64| rows.iter().find(|r| r.condition == g && r.sigma == s).copied();
+            let cell = |g: RowCondition, s: f64| rows.iter().find(|r| r.condition == g && r.level == s).copied();
             let mut header = vec!["σ".to_string()];
             header.extend(guards.iter().map(|g| g.name().to_string()));
             let mut lines = vec![];
             let mut clean = vec![format!("clean {}", metric.name())];
             clean.extend(guards.iter().map(|g| rows.iter().find(|r| r.condition == *g).map_or("–".into(), |r| clean_text(r.clean_accuracy))));
             lines.push(clean);
-            for s in distinct_sorted(rows.iter().map(|r| r.sigma)).into_iter().filter(|s| *s != 0.0) {
+            for s in distinct_sorted(rows.iter().map(|r| r.level)).into_iter().filter(|s| *s != 0.0) {
                 let mut line = vec![sigma_key(s)];
                 line.extend(guards.iter().map(|g| cell(*g, s).map_or("–".into(), |r| format!("{:.1}", r.retained))));
                 lines.push(line);

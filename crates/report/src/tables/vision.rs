@@ -176,7 +176,7 @@ pub fn draws_table(result: &ExperimentResult) -> Option<Table> {
     for r in drawn {
         let d = r.draws?;
         let gauss =
-            result.rows.iter().find(|g| g.model_key == r.model_key && g.noise == RowNoise::Noise(NoiseKind::Gaussian) && g.sigma == r.sigma && !g.snr_matched);
+            result.rows.iter().find(|g| g.model_key == r.model_key && g.noise == RowNoise::Noise(NoiseKind::Gaussian) && g.level == r.level && !g.snr_matched);
         let (gauss_text, diff) = match gauss {
             Some(g) => {
                 let half = ecnp_core::stats::t975((d.count - 1) as f64) * d.sd / (d.count as f64).sqrt();
@@ -189,7 +189,7 @@ pub fn draws_table(result: &ExperimentResult) -> Option<Table> {
         rows.push(vec![
             r.condition.name().to_string(),
             short_key,
-            sigma_key(r.sigma),
+            sigma_key(r.level),
             gauss_text,
             format!("{:.1}", r.retained),
             format!("{:.1} ± {:.1}", d.mean, d.sd),
@@ -214,7 +214,7 @@ pub fn width_tables(result: &ExperimentResult, sigmas: &[f64]) -> Vec<Table> {
         let widths = distinct_sorted(rows.iter().filter_map(|r| r.width));
         let conditions = distinct_values(rows.iter().map(|r| r.condition));
         let at =
-            |w: f64, c: RowCondition, s: f64| -> Option<&ResultRow> { rows.iter().copied().find(|r| r.width == Some(w) && r.condition == c && r.sigma == s) };
+            |w: f64, c: RowCondition, s: f64| -> Option<&ResultRow> { rows.iter().copied().find(|r| r.width == Some(w) && r.condition == c && r.level == s) };
         let mut header = vec!["width".to_string()];
         header.extend(conditions.iter().map(|c| format!("clean acc % {c}")));
         for s in sigmas {

@@ -213,7 +213,7 @@ impl Measured<'_> {
             e0,
             seed,
             noise: RowNoise::Change(cell.change),
-            sigma: cell.level,
+            level: cell.level,
             boundaries: None,
             snr_matched: cell.snr_matched,
             snr_scale: cell.snr_matched.then(|| vec![rms]),

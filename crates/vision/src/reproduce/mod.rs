@@ -391,7 +391,7 @@ fn row(job: &ModelJob, meta: &ModelMeta, c: &Cell, acc: f64, clean: f64, snr_sca
         e0: job.config.condition.e0(),
         seed: job.config.seed,
         noise: RowNoise::Noise(c.noise),
-        sigma: c.sigma,
+        level: c.sigma,
         boundaries: Some(c.boundaries),
         snr_matched: c.snr_matched,
         snr_scale,

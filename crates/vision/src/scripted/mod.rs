@@ -231,7 +231,7 @@ impl GuardSweep<'_> {
                         e0: matches!(guard, SeamGuard::Conservation { .. }).then_some(self.calibration.mean_energy),
                         seed: spec.seed,
                         noise: RowNoise::Noise(noise),
-                        sigma,
+                        level: sigma,
                         boundaries: None,
                         snr_matched: snr,
                         snr_scale: snr.then(|| vec![self.rms]),
@@ -424,13 +424,13 @@ mod tests {
             // turns the iterate towards the optimal direction by a fixed total angle once it is on
             // the sphere (tan(θ/2) shrinks by e^(−2.5) over the run: from 90°, cos θ = 0.987), so
             // 20 steps reach at least 95 % of the optimum on every sample.
-            for row in out.result.rows.iter().filter(|r| r.sigma == sigma) {
+            for row in out.result.rows.iter().filter(|r| r.level == sigma) {
                 let hits = row.accuracy * 10.0;
                 let (floor, ceiling) = (correct_at(sigma, 1.0), correct_at(sigma, 0.95));
                 assert!(hits >= floor && hits <= ceiling, "σ {sigma} {}: {hits} correct; the optimum leaves {floor}, 95 % of it {ceiling}", row.noise);
             }
         }
-        assert!(out.result.rows.iter().any(|r| r.sigma == 0.5 && r.accuracy < 60.0), "a budget of half the norm flips many samples");
+        assert!(out.result.rows.iter().any(|r| r.level == 0.5 && r.accuracy < 60.0), "a budget of half the norm flips many samples");
     }
 
     #[test]
@@ -455,7 +455,7 @@ mod tests {
         let spec = attack_spec(kinds, vec![0.3], vec![GuardKind::Off, GuardKind::Conservation, GuardKind::Layernorm]);
         let out = sweep(&pair, &data, None, &spec, Device::Cpu, 1).unwrap();
         let at = |guard: &str, noise: &str| {
-            out.result.rows.iter().find(|r| r.condition.name() == guard && r.noise.name() == noise && r.sigma == 0.3).unwrap().accuracy
+            out.result.rows.iter().find(|r| r.condition.name() == guard && r.noise.name() == noise && r.level == 0.3).unwrap().accuracy
         };
         for guard in ["off", "conservation", "layernorm"] {
             let random = at(guard, "gaussian_energy");
