@@ -25,6 +25,7 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use crate::control::{ControlConfig, Sim};
+use crate::depth_perception::NotSeen;
 use crate::error::RobotError;
 use crate::planner::{Planner, PlannerConfig, grasp_for};
 use crate::robot::{ARM, Robot};
@@ -170,7 +171,7 @@ pub struct Outcome {
     pub placed: bool,
     /// Grasp attempts made.
     pub attempts: usize,
-    /// The target positions upstream gave, one per attempt.
+    /// The target positions upstream gave, one per attempt whose perception found the cube.
     pub targets: Vec<[f64; 3]>,
     /// The phase log.
     pub log: Vec<PhaseRecord>,
@@ -222,9 +223,21 @@ fn go(sim: &mut Sim<'_>, planner: &mut Planner<'_>, to: [f64; 3], finger_q: f64,
 // One function on purpose: the pick-and-place is one chain of phases (home, attempts of
 // pre-grasp → descend → close → test lift → lift, then transport → place → retreat) that reads top
 // to bottom as the paper's §4.5 describes it; its pieces share the run's state and log.
-/// Run one pick-and-place. `upstream` is the perception stack: given the world's true cube centre it
-/// returns the position the controller is to act on.
+/// Run one pick-and-place with an oracle upstream: given the world's true cube centre it returns the
+/// position the controller is to act on.
 pub fn run<'r>(robot: &'r Robot, cfg: &SequencerConfig, upstream: &mut dyn FnMut([f64; 3]) -> [f64; 3], record: bool) -> (Outcome, Sim<'r>) {
+    run_seeing(robot, cfg, &mut |sim: &mut Sim<'r>| Ok(upstream(sim.cube())), record)
+}
+
+/// Run one pick-and-place with an upstream that looks at the simulation as it is when asked (a
+/// camera sees the arm where it stands) and may see no cube: that attempt fails, counted and logged
+/// as a failed perception, and the next attempt asks again.
+pub fn run_seeing<'r>(
+    robot: &'r Robot,
+    cfg: &SequencerConfig,
+    upstream: &mut dyn FnMut(&mut Sim<'r>) -> Result<[f64; 3], NotSeen>,
+    record: bool,
+) -> (Outcome, Sim<'r>) {
     let mut sim = Sim::new(robot, cfg.control, record);
     let mut planner = Planner::new(robot, cfg.planner);
     let pc = cfg.planner;
@@ -244,7 +257,13 @@ pub fn run<'r>(robot: &'r Robot, cfg: &SequencerConfig, upstream: &mut dyn FnMut
         run.attempt = attempt;
         let target = match (cfg.retry, targets.first()) {
             (RetryTarget::First, Some(&first)) => first,
-            _ => upstream(run.sim.cube()),
+            _ => match upstream(run.sim) {
+                Ok(target) => target,
+                Err(e) => {
+                    run.phase(Phase::Home, |_, _| Err(format!("perception failed: {e}")));
+                    continue;
+                }
+            },
         };
         targets.push(target);
         let g = grasp_for(robot, &pc, target);

@@ -1,0 +1,158 @@
+//! What a real depth camera gets wrong, each modelled where it arises physically:
+//!
+//! - **depth noise** σ(z) = a + b·z², per pixel and frame (structured light and stereo: the depth
+//!   error grows with the square of the range);
+//! - **quantisation**: depth reported in steps (a 16-bit depth map in millimetres has 1 mm steps);
+//! - **pixel dropout**: a pixel returns nothing with a probability, per frame (specular or dark
+//!   surfaces, edges);
+//! - **extrinsic miscalibration**: the camera really stands at its nominal pose moved by a small
+//!   rotation and translation drawn once per trial, while perception back-projects through the
+//!   nominal one. A rotation moves a point by its range times the angle: a systematic error in
+//!   every axis, which is what a per-trial bias or depth drift stands in for in the oracle;
+//! - **occlusion by the arm**: whether the robot's meshes block the camera's rays (the arm over the
+//!   cube at a re-perception after a failed grasp), or the camera sees through them.
+
+use rand::Rng;
+use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
+
+use crate::camera::{DepthImage, Pose};
+use ecnp_core::rng::SeededRng;
+
+/// The error sources' settings (all off by default but the arm's occlusion, which is physical).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DepthErrors {
+    /// σ(z) = `noise_a` + `noise_b`·z²: the constant term, m.
+    pub noise_a: f64,
+    /// … and the range term, 1/m.
+    pub noise_b: f64,
+    /// Depth step, m (0: none).
+    pub quantum: f64,
+    /// Probability that a pixel returns nothing, per frame.
+    pub dropout: f64,
+    /// σ of the extrinsic rotation error, per axis of a rotation vector, degrees (per trial).
+    pub rotation_deg: f64,
+    /// σ of the extrinsic translation error, per axis, m (per trial).
+    pub translation: f64,
+    /// Whether the arm blocks the camera's view.
+    pub arm_occludes: bool,
+}
+
+impl Default for DepthErrors {
+    fn default() -> Self {
+        DepthErrors { noise_a: 0.0, noise_b: 0.0, quantum: 0.0, dropout: 0.0, rotation_deg: 0.0, translation: 0.0, arm_occludes: true }
+    }
+}
+
+fn normal(rng: &mut SeededRng) -> f64 {
+    rng.sample::<f64, _>(StandardNormal)
+}
+
+/// The rotation by the rotation vector `w` (axis × angle, rad), by Rodrigues' formula.
+fn rotation(w: [f64; 3]) -> [[f64; 3]; 3] {
+    let t = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt();
+    if t == 0.0 {
+        return [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    }
+    let k = [w[0] / t, w[1] / t, w[2] / t];
+    let (s, c) = t.sin_cos();
+    let v = 1.0 - c;
+    [
+        [c + k[0] * k[0] * v, k[0] * k[1] * v - k[2] * s, k[0] * k[2] * v + k[1] * s],
+        [k[1] * k[0] * v + k[2] * s, c + k[1] * k[1] * v, k[1] * k[2] * v - k[0] * s],
+        [k[2] * k[0] * v - k[1] * s, k[2] * k[1] * v + k[0] * s, c + k[2] * k[2] * v],
+    ]
+}
+
+impl DepthErrors {
+    /// The per-trial extrinsic error, in the camera's frame (identity when both σ are 0; then no
+    /// number is drawn, so the frame errors' stream does not depend on it).
+    pub fn draw_extrinsic(&self, rng: &mut SeededRng) -> Pose {
+        if self.rotation_deg == 0.0 && self.translation == 0.0 {
+            return Pose { rot: rotation([0.0; 3]), origin: [0.0; 3] };
+        }
+        let r = self.rotation_deg.to_radians();
+        let w = [r * normal(rng), r * normal(rng), r * normal(rng)];
+        let t = [self.translation * normal(rng), self.translation * normal(rng), self.translation * normal(rng)];
+        Pose { rot: rotation(w), origin: t }
+    }
+
+    /// Apply the per-frame errors to `image`: noise, then quantisation, then dropout. The draws
+    /// go pixel by pixel in a fixed order, so a frame is the same on every machine.
+    pub fn apply(&self, image: &mut DepthImage, rng: &mut SeededRng) {
+        let noisy = self.noise_a > 0.0 || self.noise_b > 0.0;
+        for (d, g) in image.depth.iter_mut().zip(image.geom.iter_mut()) {
+            let Some(z) = *d else { continue };
+            let mut z = z;
+            if noisy {
+                z += (self.noise_a + self.noise_b * z * z) * normal(rng);
+            }
+            if self.quantum > 0.0 {
+                z = (z / self.quantum).round() * self.quantum;
+            }
+            if self.dropout > 0.0 && rng.random::<f64>() < self.dropout {
+                (*d, *g) = (None, None);
+            } else {
+                *d = Some(z);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ecnp_core::rng::seeded;
+
+    fn image(z: f64, n: usize) -> DepthImage {
+        DepthImage { width: n, height: 1, depth: vec![Some(z); n], geom: vec![Some(0); n] }
+    }
+
+    #[test]
+    fn noise_grows_with_the_square_of_the_depth() {
+        let e = DepthErrors { noise_a: 0.001, noise_b: 0.004, ..Default::default() };
+        let spread = |z: f64| {
+            let mut im = image(z, 20_000);
+            e.apply(&mut im, &mut seeded(7));
+            let v: Vec<f64> = im.depth.iter().map(|d| d.unwrap() - z).collect();
+            (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt()
+        };
+        // σ(0.5) = 2 mm, σ(1) = 5 mm; 20,000 draws estimate σ to ±0.5 % (1/√(2n)), 2 % allowed.
+        assert!((spread(0.5) / 0.002 - 1.0).abs() < 0.02, "{}", spread(0.5));
+        assert!((spread(1.0) / 0.005 - 1.0).abs() < 0.02, "{}", spread(1.0));
+    }
+
+    #[test]
+    fn quantisation_and_dropout() {
+        let e = DepthErrors { quantum: 0.004, dropout: 0.25, ..Default::default() };
+        let mut im = image(0.6013, 10_000);
+        e.apply(&mut im, &mut seeded(3));
+        assert!(im.depth.iter().flatten().all(|z| (z - 0.600).abs() < 1e-12));
+        // 25 % of 10,000 dropped: ±4.3 % at 1 σ of a binomial share, 5 σ allowed.
+        let lost = im.depth.iter().filter(|d| d.is_none()).count();
+        assert!((2_285..=2_715).contains(&lost), "{lost}");
+        assert_eq!(im.geom.iter().filter(|g| g.is_none()).count(), lost);
+    }
+
+    #[test]
+    fn extrinsic_errors_are_rigid_and_of_the_set_size() {
+        let e = DepthErrors { rotation_deg: 1.0, translation: 0.005, ..Default::default() };
+        let p = e.draw_extrinsic(&mut seeded(11));
+        let r = p.rot;
+        for i in 0..3 {
+            for j in 0..3 {
+                let dot: f64 = (0..3).map(|k| r[k][i] * r[k][j]).sum();
+                assert!((dot - f64::from(u8::from(i == j))).abs() < 1e-12);
+            }
+        }
+        let angle = ((r[0][0] + r[1][1] + r[2][2] - 1.0) / 2.0).acos().to_degrees();
+        assert!(angle > 0.0 && angle < 5.0, "{angle}");
+        assert!(p.origin.iter().all(|t| t.abs() < 0.03));
+        // Nothing set: the identity, and no draw taken from the stream.
+        let mut rng = seeded(11);
+        let id = DepthErrors::default().draw_extrinsic(&mut rng);
+        assert_eq!(id.rot, rotation([0.0; 3]));
+        assert_eq!(rng.random::<u64>(), seeded(11).random::<u64>());
+    }
+}
