@@ -22,6 +22,13 @@ fn robot() -> Option<Robot> {
     Some(Robot::load(&model_dir()?, Default::default()).expect("the scene builds"))
 }
 
+/// The simulation at home with the cube settled on the table, and the default camera.
+fn at_rest(r: &Robot) -> (Sim<'_>, Camera) {
+    let mut sim = Sim::new(r, Default::default(), false);
+    sim.hold(0.5);
+    (sim, Camera::new(CameraConfig::default()))
+}
+
 fn error_mm(a: [f64; 3], b: [f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt() * 1000.0
 }
@@ -29,9 +36,7 @@ fn error_mm(a: [f64; 3], b: [f64; 3]) -> f64 {
 #[test]
 fn the_clean_camera_finds_the_cube_within_two_millimetres() {
     let Some(r) = robot() else { return };
-    let mut sim = Sim::new(&r, Default::default(), false);
-    sim.hold(0.5);
-    let cam = Camera::new(CameraConfig::default());
+    let (mut sim, cam) = at_rest(&r);
     let image = cam.capture(&mut sim.data, &cam.pose, true);
     let found = locate(&image, &cam, &r.robot_geom, &r.scene, &LocateConfig::default()).expect("the cube is in view");
     // Measured 0.46 mm (a top face of ~30 pixels, their centroid off by a fraction of a pixel);
@@ -75,9 +80,7 @@ fn the_arm_is_seen_unless_the_camera_looks_through_it() {
 #[test]
 fn a_rotated_camera_errs_by_its_range_times_the_angle() {
     let Some(r) = robot() else { return };
-    let mut sim = Sim::new(&r, Default::default(), false);
-    sim.hold(0.5);
-    let cam = Camera::new(CameraConfig::default());
+    let (mut sim, cam) = at_rest(&r);
     // The camera really tilted 1° about its own x axis (its image rows), believed where it was.
     let a = 1f64.to_radians();
     let tilt = Pose { rot: [[1.0, 0.0, 0.0], [0.0, a.cos(), -a.sin()], [0.0, a.sin(), a.cos()]], origin: [0.0; 3] };
@@ -94,9 +97,7 @@ fn a_rotated_camera_errs_by_its_range_times_the_angle() {
 #[test]
 fn a_trial_perceives_the_same_on_every_run() {
     let Some(r) = robot() else { return };
-    let mut sim = Sim::new(&r, Default::default(), false);
-    sim.hold(0.5);
-    let cam = Camera::new(CameraConfig::default());
+    let (mut sim, cam) = at_rest(&r);
     let errors = DepthErrors { noise_a: 0.001, noise_b: 0.0025, quantum: 0.001, dropout: 0.1, rotation_deg: 0.5, translation: 0.002, arm_occludes: true };
     let look = |seed: u64, sim: &mut Sim| {
         let mut p = CameraPerception::new(&cam, errors, LocateConfig::default(), seeded(seed));
