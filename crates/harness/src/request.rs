@@ -3,6 +3,7 @@
 
 use ecnp_core::{Preset, RunDir};
 use ecnp_vision::compute::Compute;
+use ecnp_vision::engine::SpecRequest;
 use std::path::PathBuf;
 
 /// What to reproduce, where, and how.
@@ -39,5 +40,10 @@ impl Request {
     /// The run folder `out`, whose layout [`RunDir`] owns.
     pub fn run_dir(&self) -> RunDir {
         RunDir::new(&self.out)
+    }
+
+    /// What the request asks of every vision spec on top of its file.
+    pub(crate) fn spec_request(&self) -> SpecRequest {
+        SpecRequest { preset: self.preset, seeds: self.seeds.clone(), overrides: self.overrides }
     }
 }

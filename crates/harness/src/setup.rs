@@ -6,7 +6,7 @@ use crate::error::HarnessError;
 use crate::request::Request;
 use ecnp_core::Progress;
 use ecnp_core::registry::{self, Engine, Experiment};
-use ecnp_vision::engine::{SpecRequest, VisionExperiment, VisionSpec};
+use ecnp_vision::engine::{VisionExperiment, VisionSpec};
 use ecnp_vision::experiment::Resolved;
 use ecnp_vision::reproduce::{self, Context};
 use std::path::PathBuf;
@@ -30,13 +30,6 @@ impl Plan {
             }
         }
         Ok(plan)
-    }
-}
-
-impl Request {
-    /// What the request asks of every vision spec on top of its file.
-    pub(crate) fn spec_request(&self) -> SpecRequest {
-        SpecRequest { preset: self.preset, seeds: self.seeds.clone(), overrides: self.overrides }
     }
 }
 
@@ -94,7 +87,7 @@ impl VisionSetup {
         let asked = req.spec_request();
         let resolve = |specs: &[VisionSpec]| specs.iter().map(|s| s.resolve(&asked, &fingerprint)).collect::<Result<Vec<_>, _>>();
         let experiments = resolve(&specs)?;
-        let theory_sources = resolve(&source_specs)?.into_iter().filter_map(|e| e.grid().cloned()).collect();
+        let theory_sources = resolve(&source_specs)?.into_iter().filter_map(VisionExperiment::into_grid).collect();
         Ok(VisionSetup { cifar, norm, fingerprint, experiments, theory_sources, device, threads, source: source.path().to_path_buf() })
     }
 

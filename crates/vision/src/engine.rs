@@ -172,4 +172,12 @@ impl VisionExperiment {
             VisionExperiment::Modular(_) => None,
         }
     }
+
+    /// The grid, if it is one, by value.
+    pub fn into_grid(self) -> Option<Resolved> {
+        match self {
+            VisionExperiment::Grid(r) => Some(r),
+            VisionExperiment::Modular(_) => None,
+        }
+    }
 }
