@@ -84,6 +84,7 @@ fn write_results(dir: &Path) {
         max_attempts: 2,
         cells: vec![cell("depth_drift", 0.04, "off", 40), cell("depth_drift", 0.04, "conservation", 60)],
         paper: vec![],
+        perception: vec![],
     };
     let r = dir.join("results");
     std::fs::create_dir_all(&r).unwrap();

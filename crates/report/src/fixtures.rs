@@ -87,5 +87,6 @@ pub fn robot_result(preset: &str, trials_per_run: u64, cells: Vec<RobotCell>, pa
         max_attempts: 2,
         cells,
         paper,
+        perception: vec![],
     }
 }

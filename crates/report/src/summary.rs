@@ -58,6 +58,10 @@ fn how_run(r: &AnyResult, folders: &[std::path::PathBuf]) -> String {
                 v.device
             )
         }
+        // A camera's ray casts are deterministic too, but have not yet been compared across machines.
+        AnyResult::Robot(x) if !x.perception.is_empty() => {
+            format!("{} ({} runs × {} trials per cell, deterministic; not yet compared across machines)", x.experiment, x.seeds.len(), x.trials_per_run)
+        }
         AnyResult::Robot(x) => format!("{} ({} runs × {} trials per cell, bit-identical on every machine)", x.experiment, x.seeds.len(), x.trials_per_run),
         AnyResult::Theory(t) => format!("{} (Theorem 2.1 and Eq. 1 measured on the trained models, {} test images)", r.id(), t.test_images),
         AnyResult::Tolerance(t) => format!("{} ({} fixed-offset trials of Exp 5's controller, one each: deterministic)", r.id(), t.points.len()),

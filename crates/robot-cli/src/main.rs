@@ -127,7 +127,7 @@ fn demo(model_dir: Option<PathBuf>, noise: String, sigma: f64, seam: SeamMode, s
     let dir = scene::resolve_model_dir(model_dir.as_deref())?;
     let robot = Robot::load(&dir, Default::default())?;
     let (p_clean, cons) = experiment::calibrate(&robot)?;
-    let job = TrialJob { noise: kind, sigma: if kind.is_none() { 0.0 } else { sigma }, seam, seed, trial };
+    let job = TrialJob { noise: kind, sigma: if kind.is_none() { 0.0 } else { sigma }, source: None, seam, seed, trial };
     let t0 = std::time::Instant::now();
     let (outcome, sim) = experiment::run_trial(&robot, &Default::default(), &job, cons, record.is_some());
     println!("ecnp robot demo · noise {noise} σ = {} m · seam {} · seed {seed} trial {trial}", job.sigma, seam.name());

@@ -45,6 +45,53 @@ impl Default for DepthErrors {
     }
 }
 
+ecnp_core::closed_set! {
+    /// One error source of the camera, swept by a level in its own unit (`exp5_camera`'s cells).
+    #[derive(Serialize, Deserialize)]
+    #[serde(rename_all = "snake_case")]
+    pub enum ErrorSource {
+        /// Depth noise σ(z) = k·(1 mm + 2.5·10⁻³ m⁻¹·z²) at level k (k = 1: a structured-light
+        /// sensor's ~2 mm at the cube's 0.6 m).
+        DepthNoise => "depth_noise",
+        /// Depth reported in steps of `level` mm.
+        Quantisation => "quantisation",
+        /// Each pixel lost with probability `level`.
+        Dropout => "dropout",
+        /// Extrinsic rotation error, σ = `level` degrees per axis of a rotation vector.
+        ExtrinsicRotation => "extrinsic_rotation",
+        /// Extrinsic translation error, σ = `level` mm per axis.
+        ExtrinsicTranslation => "extrinsic_translation",
+    }
+}
+
+impl ErrorSource {
+    /// The errors of this source alone at `level`, on top of `base` (whose other sources stay).
+    pub fn at(self, level: f64, base: DepthErrors) -> DepthErrors {
+        match self {
+            ErrorSource::DepthNoise => DepthErrors { noise_a: level * 1e-3, noise_b: level * 2.5e-3, ..base },
+            ErrorSource::Quantisation => DepthErrors { quantum: level * 1e-3, ..base },
+            ErrorSource::Dropout => DepthErrors { dropout: level, ..base },
+            ErrorSource::ExtrinsicRotation => DepthErrors { rotation_deg: level, ..base },
+            ErrorSource::ExtrinsicTranslation => DepthErrors { translation: level * 1e-3, ..base },
+        }
+    }
+
+    /// The unit of its level, for tables.
+    pub fn unit(self) -> &'static str {
+        match self {
+            ErrorSource::DepthNoise => "× (1 mm + 2.5e-3·z²)",
+            ErrorSource::Quantisation | ErrorSource::ExtrinsicTranslation => "mm",
+            ErrorSource::Dropout => "probability",
+            ErrorSource::ExtrinsicRotation => "°",
+        }
+    }
+
+    /// Whether `level` is a level this source can take.
+    pub fn valid(self, level: f64) -> bool {
+        level.is_finite() && level > 0.0 && (self != ErrorSource::Dropout || level < 1.0)
+    }
+}
+
 fn normal(rng: &mut SeededRng) -> f64 {
     rng.sample::<f64, _>(StandardNormal)
 }
@@ -133,6 +180,16 @@ mod tests {
         let lost = im.depth.iter().filter(|d| d.is_none()).count();
         assert!((2_285..=2_715).contains(&lost), "{lost}");
         assert_eq!(im.geom.iter().filter(|g| g.is_none()).count(), lost);
+    }
+
+    #[test]
+    fn a_source_sets_its_own_error_alone() {
+        let base = DepthErrors { dropout: 0.1, ..Default::default() };
+        assert_eq!(ErrorSource::DepthNoise.at(2.0, base), DepthErrors { noise_a: 0.002, noise_b: 0.005, ..base });
+        assert_eq!(ErrorSource::ExtrinsicTranslation.at(5.0, base).translation, 0.005);
+        assert_eq!(ErrorSource::Dropout.at(0.6, base).dropout, 0.6);
+        assert!(!ErrorSource::Dropout.valid(1.0) && ErrorSource::Quantisation.valid(10.0) && !ErrorSource::ExtrinsicRotation.valid(0.0));
+        assert_eq!(ErrorSource::from_name("extrinsic_rotation"), Some(ErrorSource::ExtrinsicRotation));
     }
 
     #[test]

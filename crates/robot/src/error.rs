@@ -89,6 +89,12 @@ pub enum RobotError {
         /// The attempt count.
         attempts: usize,
     },
+    /// The clean camera could not see the resting cube, so the conservation seam has no E0.
+    #[error("the camera cannot calibrate E0: at rest, with no error on, {why}; move the camera (camera.camera.position, look_at) so it sees the cube")]
+    CameraBlind {
+        /// What the perception reported.
+        why: crate::depth_perception::NotSeen,
+    },
     /// A core rule refused an input (an unknown preset or experiment, a bad budget).
     #[error(transparent)]
     Core(#[from] ecnp_core::CoreError),

@@ -173,6 +173,8 @@ pub struct Outcome {
     pub attempts: usize,
     /// The target positions upstream gave, one per attempt whose perception found the cube.
     pub targets: Vec<[f64; 3]>,
+    /// The attempts (1-based) whose perception found no cube.
+    pub blind: Vec<usize>,
     /// The phase log.
     pub log: Vec<PhaseRecord>,
 }
@@ -246,6 +248,7 @@ pub fn run_seeing<'r>(
     let half = robot.scene.cube_size / 2.0;
     let mut run = Run { sim: &mut sim, planner: &mut planner, log: vec![], attempt: 1 };
     let mut targets = vec![];
+    let mut blind = vec![];
     let mut success = false;
     let mut grasp_tcp = [0.0; 3];
     let open_q = robot.gripper.travel;
@@ -261,6 +264,7 @@ pub fn run_seeing<'r>(
                 Ok(target) => target,
                 Err(e) => {
                     run.phase(Phase::Home, |_, _| Err(format!("perception failed: {e}")));
+                    blind.push(attempt);
                     continue;
                 }
             },
@@ -329,5 +333,5 @@ pub fn run_seeing<'r>(
     }
     let attempts = run.attempt;
     let log = std::mem::take(&mut run.log);
-    (Outcome { success, placed, attempts, targets, log }, sim)
+    (Outcome { success, placed, attempts, targets, blind, log }, sim)
 }

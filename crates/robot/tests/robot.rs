@@ -146,7 +146,7 @@ fn the_seam_rescales_what_the_controller_receives() {
     let Seam::Conservation { e0 } = seam else { panic!() };
     assert!((e0 - energy(&p_clean)).abs() < 1e-15);
     assert!((e0 - 0.4264).abs() < 0.002, "E0 = {e0}");
-    let job = |seam: SeamMode| TrialJob { noise: Some(PositionNoiseKind::DepthDrift), sigma: 0.04, seam, seed: 7, trial: 3 };
+    let job = |seam: SeamMode| TrialJob { noise: Some(PositionNoiseKind::DepthDrift), sigma: 0.04, source: None, seam, seed: 7, trial: 3 };
     let (off, _) = experiment::run_trial(&r, &SequencerConfig::with_attempts(1), &job(SeamMode::Off), seam, false);
     let (con, _) = experiment::run_trial(&r, &SequencerConfig::with_attempts(1), &job(SeamMode::Conservation), seam, false);
     // Same perception draw for both seams; only conservation puts it on the calibrated sphere.

@@ -44,6 +44,28 @@ pub struct RobotPaperPoint {
     pub trials: u64,
 }
 
+/// Where a camera's perception put the cube, per cell: the first look of every seam-off trial (the
+/// cube at rest, the arm at home), against the simulator's resting position.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PerceptionErrors {
+    /// The cell's error source (`none` for the clean camera).
+    pub noise: String,
+    /// Its level.
+    pub sigma: f64,
+    /// First looks that found the cube.
+    pub looks: u64,
+    /// First looks that found none.
+    pub blind: u64,
+    /// Mean error, m (x, y, z).
+    pub bias: [f64; 3],
+    /// RMS length of the error, m.
+    pub rms: f64,
+    /// Share of the mean squared error along the cube's direction from the origin (the radial
+    /// part, which conservation's rescaling to ‖p‖ = √E0 removes to first order); the rest is
+    /// tangential, which it keeps.
+    pub radial_share: f64,
+}
+
 /// Everything Experiment 5 measured.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RobotResult {
@@ -72,4 +94,7 @@ pub struct RobotResult {
     pub cells: Vec<RobotCell>,
     /// The paper's Table 7.
     pub paper: Vec<RobotPaperPoint>,
+    /// A camera's perception errors per cell (none for the oracle, whose results leave it out).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub perception: Vec<PerceptionErrors>,
 }

@@ -3,10 +3,18 @@
 use super::cells::{distinct_values, sigma_key};
 use crate::table::Table;
 
+/// The heading of a cell's level: the oracle's σ in metres, or a camera error source's level in
+/// the source's own unit (said in the experiment's file).
+fn level_heading(r: &ecnp_core::results::RobotResult) -> String {
+    let oracle = r.cells.iter().all(|c| c.noise == "none" || ecnp_core::position::PositionNoiseKind::from_name(&c.noise).is_some());
+    if oracle { "σ (m)" } else { "level" }.to_string()
+}
+
 /// Table 7's layout: successes per noise kind and σ, off vs conservation, the gap, Wilson 95%
 /// intervals, the paper's counts beside ours.
 pub fn robot_table(r: &ecnp_core::results::RobotResult) -> Table {
-    let header = ["noise", "σ (m)", "off (ours)", "conservation (ours)", "gap pp (ours)", "off (paper)", "conservation (paper)", "gap pp (paper)"]
+    let level = level_heading(r);
+    let header = ["noise", level.as_str(), "off (ours)", "conservation (ours)", "gap pp (ours)", "off (paper)", "conservation (paper)", "gap pp (paper)"]
         .map(String::from)
         .to_vec();
     let find = |noise: &str, sigma: f64, seam: &str| r.cells.iter().find(|c| c.noise == noise && sigma_key(c.sigma) == sigma_key(sigma) && c.seam == seam);
@@ -67,7 +75,7 @@ pub fn robot_table(r: &ecnp_core::results::RobotResult) -> Table {
 /// (seed) and how many runs are positive, the evidence behind the paper's "all three cells
 /// positive in all three runs" for depth drift.
 pub fn robot_runs_table(r: &ecnp_core::results::RobotResult) -> Table {
-    let mut header = vec!["noise".to_string(), "σ (m)".into()];
+    let mut header = vec!["noise".to_string(), level_heading(r)];
     for s in &r.seeds {
         header.push(format!("run {s}: off / cons (gap pp)"));
     }
@@ -89,6 +97,47 @@ pub fn robot_runs_table(r: &ecnp_core::results::RobotResult) -> Table {
     }
     let notes = vec![format!("preset: {} · {} trials per cell per run · successes per run, off / conservation", r.preset, r.trials_per_run)];
     Table { title: "Experiment 5 per run: the conservation gap in each run".into(), notes, header, rows }
+}
+
+/// A camera's perception errors per error source and level, beside the success rates: how often
+/// the first look saw no cube, the bias and RMS of where it put the cube, and how much of the error
+/// was radial (which conservation removes) rather than tangential (which it keeps).
+pub fn perception_table(r: &ecnp_core::results::RobotResult) -> Table {
+    let header = ["source", "level", "first looks blind", "bias x, y, z (mm)", "RMS error (mm)", "radial share", "off", "conservation", "gap pp"]
+        .map(String::from)
+        .to_vec();
+    let rate = |c: &ecnp_core::results::RobotCell| 100.0 * c.successes as f64 / c.trials.max(1) as f64;
+    let seen = |p: &ecnp_core::results::PerceptionErrors, text: String| if p.looks == 0 { "–".to_string() } else { text };
+    let rows = r
+        .perception
+        .iter()
+        .map(|p| {
+            let f = |seam: &str| r.cells.iter().find(|c| c.noise == p.noise && sigma_key(c.sigma) == sigma_key(p.sigma) && c.seam == seam);
+            let (off, con) = (f("off"), f("conservation"));
+            let share = |c: Option<&ecnp_core::results::RobotCell>| c.map(|c| format!("{}/{}", c.successes, c.trials)).unwrap_or("–".into());
+            let gap = match (off, con) {
+                (Some(a), Some(b)) => format!("{:+.1}", rate(b) - rate(a)),
+                _ => "–".into(),
+            };
+            vec![
+                p.noise.clone(),
+                sigma_key(p.sigma),
+                format!("{}/{}", p.blind, p.blind + p.looks),
+                // A cell whose every first look was blind has no error to show.
+                seen(p, format!("{:+.1}, {:+.1}, {:+.1}", 1e3 * p.bias[0], 1e3 * p.bias[1], 1e3 * p.bias[2])),
+                seen(p, format!("{:.1}", 1e3 * p.rms)),
+                seen(p, format!("{:.2}", p.radial_share)),
+                share(off),
+                share(con),
+                gap,
+            ]
+        })
+        .collect();
+    let notes = vec![
+        format!("preset: {} · the first look of every seam-off trial ({} runs × {} per cell), the cube at rest, against the simulator's resting centre", r.preset, r.seeds.len(), r.trials_per_run),
+        "radial share: the part of the mean squared error along the cube's direction from the robot's base frame origin, which conservation's rescaling to ‖p‖ = √E0 removes to first order".into(),
+    ];
+    Table { title: format!("{}: where perception put the cube", r.experiment), notes, header, rows }
 }
 
 /// Experiment 5's sensitivity to the grasp attempts allowed per trial: for each noise and σ,
@@ -132,6 +181,48 @@ mod tests {
     use super::*;
     use crate::tables::comparison_tables;
     use ecnp_core::results::AnyResult;
+
+    #[test]
+    fn a_camera_result_shows_its_levels_and_where_perception_put_the_cube() {
+        use ecnp_core::results::{PerceptionErrors, RobotCell};
+        let cell = |noise: &str, seam: &str, successes: u64| RobotCell {
+            noise: noise.into(),
+            sigma: 10.0,
+            seam: seam.into(),
+            successes,
+            trials: 90,
+            per_run: vec![successes],
+            placed: 0,
+            mean_attempts: 1.0,
+            wilson_lo: 0.0,
+            wilson_hi: 1.0,
+        };
+        let cells = vec![
+            cell("extrinsic_translation", "off", 64),
+            cell("extrinsic_translation", "conservation", 73),
+            cell("quantisation", "off", 0),
+            cell("quantisation", "conservation", 0),
+        ];
+        let mut r = crate::fixtures::robot_result("quick", 30, cells, vec![]);
+        let errors = |noise: &str, looks: u64| PerceptionErrors {
+            noise: noise.into(),
+            sigma: 10.0,
+            looks,
+            blind: 90 - looks,
+            bias: [0.0019, -0.0026, 0.0017],
+            rms: 0.0189,
+            radial_share: 0.32,
+        };
+        r.perception = vec![errors("extrinsic_translation", 90), errors("quantisation", 0)];
+        assert_eq!(robot_table(&r).header[1], "level", "a source's level is not a σ in metres");
+        let t = perception_table(&r);
+        assert_eq!(t.rows[0], ["extrinsic_translation", "10", "0/90", "+1.9, -2.6, +1.7", "18.9", "0.32", "64/90", "73/90", "+10.0"]);
+        // Every first look blind: no error to show.
+        assert_eq!(t.rows[1][2..6], ["90/90", "–", "–", "–"]);
+        // The oracle's cells keep their σ in metres.
+        r.cells.iter_mut().for_each(|c| c.noise = "gaussian".into());
+        assert_eq!(robot_table(&r).header[1], "σ (m)");
+    }
 
     #[test]
     fn robot_runs_table_counts_positive_runs() {

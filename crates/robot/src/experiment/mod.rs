@@ -13,13 +13,18 @@
 //! another grid's or another setting's records, and skips (counts, reports and redoes) any line it
 //! cannot read, a half-written last line from a kill included.
 
+mod perceived;
 mod spec;
 mod trials;
 
-pub use spec::{Exp5Preset, Exp5Spec};
+pub use spec::{CameraSpec, Exp5Preset, Exp5Spec, SourceLevels};
 use trials::open_log;
 pub use trials::{TrialJob, TrialRecord, jobs, read_log, settings_key};
 
+use crate::camera::Camera;
+use crate::control::Sim;
+use crate::depth_errors::DepthErrors;
+use crate::depth_perception::CameraPerception;
 use crate::error::RobotError;
 use crate::perception::{Perception, PerceptionNoise};
 use crate::robot::Robot;
@@ -47,12 +52,48 @@ pub fn calibrate(robot: &Robot) -> Result<([f64; 3], Seam), RobotError> {
     Ok((p, seam))
 }
 
-/// Run one trial: perception (with the job's noise) → seam → sequencer.
-pub fn run_trial<'r>(robot: &'r Robot, cfg: &SequencerConfig, job: &TrialJob, conservation: Seam, record: bool) -> (Outcome, crate::control::Sim<'r>) {
-    let seam = match job.seam {
+/// Calibrate the conservation seam through the camera: the clean scene settles and the camera,
+/// with only `spec.base`'s occlusion setting and no error, perceives the resting cube;
+/// `E0 = ‖p_clean‖²`.
+pub fn calibrate_camera(robot: &Robot, spec: &CameraSpec) -> Result<([f64; 3], Seam), RobotError> {
+    let mut sim = Sim::new(robot, Default::default(), false);
+    sim.hold(0.5);
+    let camera = Camera::new(spec.camera);
+    let clean = DepthErrors { arm_occludes: spec.base.arm_occludes, ..Default::default() };
+    let p = CameraPerception::new(&camera, clean, spec.locate, seeded(0))
+        .perceive(&mut sim.data, &robot.robot_geom, &robot.scene)
+        .map_err(|why| RobotError::CameraBlind { why })?
+        .centre;
+    Ok((p, Seam::calibrate(p)?))
+}
+
+fn seam_of(job: &TrialJob, conservation: Seam) -> Seam {
+    match job.seam {
         SeamMode::Conservation => conservation,
         SeamMode::Off => Seam::Off,
-    };
+    }
+}
+
+/// Run one trial through the camera: look (with the job's error source at its level on top of
+/// `spec.base`) → find the cube → seam → sequencer; a look that finds no cube fails its attempt.
+pub fn run_camera_trial<'r>(
+    robot: &'r Robot,
+    cfg: &SequencerConfig,
+    job: &TrialJob,
+    conservation: Seam,
+    camera: &Camera,
+    spec: &CameraSpec,
+) -> (Outcome, Sim<'r>) {
+    let seam = seam_of(job, conservation);
+    let errors = job.source.map_or(spec.base, |s| s.at(job.sigma, spec.base));
+    let mut eyes = CameraPerception::new(camera, errors, spec.locate, seeded(job.noise_seed()));
+    let mut upstream = |sim: &mut Sim<'r>| eyes.perceive(&mut sim.data, &robot.robot_geom, &robot.scene).map(|l| seam.pass(l.centre));
+    sequencer::run_seeing(robot, cfg, &mut upstream, false)
+}
+
+/// Run one trial: perception (with the job's noise) → seam → sequencer.
+pub fn run_trial<'r>(robot: &'r Robot, cfg: &SequencerConfig, job: &TrialJob, conservation: Seam, record: bool) -> (Outcome, Sim<'r>) {
+    let seam = seam_of(job, conservation);
     let mut perception = Perception::new(PerceptionNoise { kind: job.noise, sigma: job.sigma }, seeded(job.noise_seed()));
     let mut upstream = |truth: [f64; 3]| seam.pass(perception.perceive(truth));
     sequencer::run(robot, cfg, &mut upstream, record)
@@ -65,9 +106,13 @@ pub fn run_trial<'r>(robot: &'r Robot, cfg: &SequencerConfig, job: &TrialJob, co
 pub fn run(spec: &Exp5Spec, preset: Preset, model_dir: &Path, out: &Path, threads: usize, log: &mut dyn FnMut(&str)) -> Result<RobotResult, RobotError> {
     let (trials, changes) = spec.resolve(preset)?;
     let robot = Robot::load(model_dir, spec.scene.clone())?;
-    let (p_clean, seam) = calibrate(&robot)?;
+    let (p_clean, seam) = match &spec.camera {
+        Some(c) => calibrate_camera(&robot, c)?,
+        None => calibrate(&robot)?,
+    };
     let Seam::Conservation { e0 } = seam else { unreachable!("calibrate returns a conservation seam") };
-    log(&format!("exp5: calibrated E0 = ‖p_clean‖² = {e0:.4} m² from p_clean = ({:.4}, {:.4}, {:.4})", p_clean[0], p_clean[1], p_clean[2]));
+    let name = &spec.name;
+    log(&format!("{name}: calibrated E0 = ‖p_clean‖² = {e0:.4} m² from p_clean = ({:.4}, {:.4}, {:.4})", p_clean[0], p_clean[1], p_clean[2]));
     let all = jobs(spec, trials);
     let settings = settings_key(spec, e0, &crate::model_files::digest(model_dir)?);
     let key = |j: &TrialJob| format!("{settings}/{}", j.key());
@@ -75,19 +120,18 @@ pub fn run(spec: &Exp5Spec, preset: Preset, model_dir: &Path, out: &Path, thread
     std::fs::create_dir_all(&dir).map_err(|source| RobotError::Io { path: dir.clone(), source })?;
     let trials_path: PathBuf = dir.join(format!("{}-trials.jsonl", spec.name));
     // One writer per log: a second run on this folder waits, then finds the trials done.
-    let _lock =
-        ecnp_core::io::WorkLock::acquire(&dir, &spec.name, &mut || log(&format!("exp5: waiting for another run on {} to finish {}", out.display(), spec.name)))
-            .map_err(|source| RobotError::Io { path: dir.clone(), source })?;
+    let _lock = ecnp_core::io::WorkLock::acquire(&dir, &spec.name, &mut || log(&format!("{name}: waiting for another run on {} to finish it", out.display())))
+        .map_err(|source| RobotError::Io { path: dir.clone(), source })?;
     let (logged, bad) = read_log(&trials_path)?;
     if bad > 0 {
-        log(&format!("exp5: {bad} unreadable line(s) in {} skipped; their trials are run again", trials_path.display()));
+        log(&format!("{name}: {bad} unreadable line(s) in {} skipped; their trials are run again", trials_path.display()));
     }
     // Only this grid's records under these settings count; the others stay in the log untouched.
     let mut done: HashMap<String, TrialRecord> = all.iter().filter_map(|j| logged.get(&key(j)).map(|r| (j.key(), r.clone()))).collect();
     let kept = logged.len() - done.len();
     let todo: Vec<TrialJob> = all.iter().filter(|j| !done.contains_key(&j.key())).cloned().collect();
     log(&format!(
-        "exp5: {} trials in the grid, {} already done, {} to run on {threads} threads (settings {settings}; {kept} record(s) of other grids or settings kept)",
+        "{name}: {} trials in the grid, {} already done, {} to run on {threads} threads (settings {settings}; {kept} record(s) of other grids or settings kept)",
         all.len(),
         all.len() - todo.len(),
         todo.len()
@@ -109,11 +153,15 @@ pub fn run(spec: &Exp5Spec, preset: Preset, model_dir: &Path, out: &Path, thread
                             return;
                         }
                     };
+                    let camera = spec.camera.as_ref().map(|c| (Camera::new(c.camera), c));
                     loop {
                         let i = next.fetch_add(1, Ordering::Relaxed);
                         let Some(job) = todo.get(i) else { break };
                         let w = Instant::now();
-                        let (o, _) = run_trial(&robot, &cfg, job, seam, false);
+                        let (o, _) = match &camera {
+                            Some((cam, c)) => run_camera_trial(&robot, &cfg, job, seam, cam, c),
+                            None => run_trial(&robot, &cfg, job, seam, false),
+                        };
                         let rec = TrialRecord {
                             key: key(job),
                             job: job.clone(),
@@ -121,6 +169,7 @@ pub fn run(spec: &Exp5Spec, preset: Preset, model_dir: &Path, out: &Path, thread
                             placed: o.placed,
                             attempts: o.attempts,
                             targets: o.targets,
+                            blind: o.blind,
                             seconds: w.elapsed().as_secs_f64(),
                         };
                         if tx.send(Ok(rec)).is_err() {
@@ -138,13 +187,18 @@ pub fn run(spec: &Exp5Spec, preset: Preset, model_dir: &Path, out: &Path, thread
                 done.insert(r.job.key(), r);
                 n += 1;
                 if n % 100 == 0 || n == todo.len() {
-                    log(&format!("exp5: {n}/{} trials, {:.0} s", todo.len(), t0.elapsed().as_secs_f64()));
+                    log(&format!("{name}: {n}/{} trials, {:.0} s", todo.len(), t0.elapsed().as_secs_f64()));
                 }
             }
             Ok(())
         })?;
     }
-    Ok(summarise(spec, (preset, changes, trials), (p_clean, e0), &all, &done))
+    let mut result = summarise(spec, (preset, changes, trials), (p_clean, e0), &all, &done);
+    if spec.camera.is_some() {
+        // The truth the camera's looks are measured against: the oracle's view of the same rest.
+        result.perception = perceived::perception_errors(&all, &done, calibrate(&robot)?.0);
+    }
+    Ok(result)
 }
 
 /// The result of `spec` at `preset` (its changes, its trials per run) with the calibration
@@ -158,8 +212,11 @@ fn summarise(
 ) -> RobotResult {
     let mut cells: Vec<RobotCell> = vec![];
     for j in all.iter().filter(|j| j.seed == spec.seeds[0] && j.trial == 0) {
-        let members: Vec<&TrialRecord> =
-            all.iter().filter(|k| k.noise == j.noise && k.sigma == j.sigma && k.seam == j.seam).filter_map(|k| done.get(&k.key())).collect();
+        let members: Vec<&TrialRecord> = all
+            .iter()
+            .filter(|k| k.noise == j.noise && k.source == j.source && k.sigma == j.sigma && k.seam == j.seam)
+            .filter_map(|k| done.get(&k.key()))
+            .collect();
         let successes = members.iter().filter(|r| r.success).count() as u64;
         let n = members.len() as u64;
         let per_run = spec.seeds.iter().map(|s| members.iter().filter(|r| r.job.seed == *s && r.success).count() as u64).collect();
@@ -190,6 +247,7 @@ fn summarise(
         max_attempts: spec.sequencer.max_attempts,
         cells,
         paper: spec.paper.clone(),
+        perception: vec![],
     }
 }
 
@@ -269,8 +327,8 @@ mod tests {
     }
 
     fn record(spec_key: &str, trial: u64) -> TrialRecord {
-        let job = TrialJob { noise: Some(PositionNoiseKind::DepthDrift), sigma: 0.04, seam: SeamMode::Off, seed: 1, trial };
-        TrialRecord { key: format!("{spec_key}/{}", job.key()), job, success: true, placed: true, attempts: 1, targets: vec![], seconds: 0.1 }
+        let job = TrialJob { noise: Some(PositionNoiseKind::DepthDrift), sigma: 0.04, source: None, seam: SeamMode::Off, seed: 1, trial };
+        TrialRecord { key: format!("{spec_key}/{}", job.key()), job, success: true, placed: true, attempts: 1, targets: vec![], blind: vec![], seconds: 0.1 }
     }
 
     #[test]
@@ -324,11 +382,46 @@ mod tests {
     }
 
     #[test]
+    fn the_camera_file_sweeps_each_source_alone_and_keys_its_camera() {
+        let cam = Exp5Spec::load("exp5_camera", Some(Path::new("/nonexistent"))).unwrap();
+        let c = cam.camera.as_ref().expect("a camera experiment");
+        assert!(cam.noise.is_empty() && cam.sigmas.is_empty() && c.base.arm_occludes);
+        assert_eq!(c.sources.iter().map(|s| s.levels.len()).collect::<Vec<_>>(), [3, 3, 3, 3, 3]);
+        // (clean + 5 sources × 3 levels) × 2 seams × 30 trials × 3 runs; each cell's two seams share
+        // a draw, and no two cells share a key.
+        let all = jobs(&cam, cam.trials);
+        assert_eq!(all.len(), 16 * 2 * 30 * 3);
+        let keys: std::collections::HashSet<String> = all.iter().map(TrialJob::key).collect();
+        assert_eq!(keys.len(), all.len());
+        assert_eq!(all[30].source, None);
+        assert_eq!(all[60].source, Some(crate::depth_errors::ErrorSource::DepthNoise));
+        assert_eq!(all[60].key(), "depth_noise/8/off/1/0");
+        assert_eq!(all[60].noise_seed(), all[90].noise_seed());
+        // The camera is in the settings key; the oracle's key has no trace of it.
+        let oracle = Exp5Spec::load("exp5", Some(Path::new("/nonexistent"))).unwrap();
+        let mut same = cam.clone();
+        same.camera = None;
+        assert_eq!(settings_key(&same, 0.4264, "m"), settings_key(&Exp5Spec { name: cam.name.clone(), ..oracle }, 0.4264, "m"));
+        let mut moved = cam.clone();
+        moved.camera.as_mut().unwrap().camera.position[2] += 0.01;
+        assert_ne!(settings_key(&cam, 0.4264, "m"), settings_key(&same, 0.4264, "m"));
+        assert_ne!(settings_key(&cam, 0.4264, "m"), settings_key(&moved, 0.4264, "m"));
+    }
+
+    #[test]
     fn bad_files_are_named_errors() {
         let bad_seam = builtin().replace("seams = [\"off\", \"conservation\"]", "seams = [\"off\", \"magic\"]");
         assert_ne!(bad_seam, builtin(), "the test must change the file");
         let err = Exp5Spec::from_toml(&bad_seam, "x.toml").unwrap_err().to_string();
         assert!(err.starts_with("x.toml: ") && err.contains("unknown variant `magic`"), "{err}");
+        let camera = ecnp_core::registry::find("exp5_camera").unwrap().builtin.unwrap();
+        let both = camera.replace("seams = ", "sigmas = [0.02]\nseams = ");
+        let err = Exp5Spec::from_toml(&both, "c.toml").unwrap_err().to_string();
+        assert!(err.contains("noise and sigmas are the oracle's"), "{err}");
+        let certain = camera.replace("levels = [0.85, 0.9, 0.95]", "levels = [0.85, 1.0]");
+        assert_ne!(certain, camera, "the test must change the file");
+        let err = Exp5Spec::from_toml(&certain, "d.toml").unwrap_err().to_string();
+        assert!(err.contains("dropout cannot take level 1"), "{err}");
         let paper = format!("{}\n[presets.paper]\ntrials = 1\n", builtin());
         let err = Exp5Spec::from_toml(&paper, "y.toml").unwrap_err().to_string();
         assert!(err.contains("paper is the protocol itself"), "{err}");

@@ -1,6 +1,9 @@
 //! Experiment 5's file as data: the grid (noise kinds, σ, seams, trials, seeds), the scene, the
 //! sequencer's settings, the presets and the paper's counts.
 
+use crate::camera::CameraConfig;
+use crate::depth_errors::{DepthErrors, ErrorSource};
+use crate::depth_perception::LocateConfig;
 use crate::error::RobotError;
 use crate::scene::SceneConfig;
 use crate::sequencer::SequencerConfig;
@@ -19,6 +22,33 @@ pub struct Exp5Preset {
     pub trials: Option<u64>,
 }
 
+/// One error source of the camera and the levels it is swept over.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SourceLevels {
+    /// The source.
+    pub source: ErrorSource,
+    /// Its levels, in its own unit ([`ErrorSource::unit`]).
+    pub levels: Vec<f64>,
+}
+
+/// Perception through a depth camera instead of the oracle (`exp5_camera`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSpec {
+    /// The camera's mount and intrinsics.
+    #[serde(default)]
+    pub camera: CameraConfig,
+    /// The perception module's thresholds.
+    #[serde(default)]
+    pub locate: LocateConfig,
+    /// The errors every cell has (the arm's occlusion, by default), the clean cell included.
+    #[serde(default)]
+    pub base: DepthErrors,
+    /// The grid: each source alone at each of its levels, on top of `base`.
+    pub sources: Vec<SourceLevels>,
+}
+
 /// The experiment file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -27,10 +57,15 @@ pub struct Exp5Spec {
     pub name: String,
     /// Title.
     pub title: String,
-    /// Noise kinds.
+    /// Noise kinds of the oracle (none with a camera).
+    #[serde(default)]
     pub noise: Vec<PositionNoiseKind>,
     /// σ levels, m.
+    #[serde(default)]
     pub sigmas: Vec<f64>,
+    /// A depth camera as the perception module; without it, the oracle.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera: Option<CameraSpec>,
     /// Seams: `off`, `conservation`.
     pub seams: Vec<SeamMode>,
     /// Trials per cell per run.
@@ -69,6 +104,19 @@ impl Exp5Spec {
         }
         if s.trials == 0 || s.seeds.is_empty() || s.sequencer.max_attempts == 0 {
             return bad("trials, seeds and sequencer.max_attempts must be at least 1".into());
+        }
+        if let Some(c) = &s.camera {
+            if !s.noise.is_empty() || !s.sigmas.is_empty() {
+                return bad("a camera experiment's cells are camera.sources; noise and sigmas are the oracle's, leave them out".into());
+            }
+            if c.camera.width == 0 || c.camera.height == 0 || !(c.camera.fov_y_deg > 0.0 && c.camera.fov_y_deg < 180.0) {
+                return bad(format!("camera.camera: width and height must be ≥ 1 and fov_y_deg in (0, 180), got {:?}", c.camera));
+            }
+            for sl in &c.sources {
+                if let Some(l) = sl.levels.iter().find(|l| !sl.source.valid(**l)) {
+                    return bad(format!("camera.sources: {} cannot take level {l} (> 0, and < 1 for a dropout probability)", sl.source));
+                }
+            }
         }
         Preset::check_defined(&s.presets).map_err(|e| spec(e.to_string()))?;
         Ok(s)

@@ -2,6 +2,7 @@
 //! every record carries, and the append-only trial log a resumed run reads back.
 
 use super::Exp5Spec;
+use crate::depth_errors::ErrorSource;
 use crate::error::RobotError;
 use ecnp_core::position::{PositionNoiseKind, SeamMode};
 use ecnp_core::rng::derive_seed;
@@ -13,10 +14,14 @@ use std::path::Path;
 /// One trial to run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrialJob {
-    /// Noise kind (None = clean).
+    /// The oracle's noise kind (None = clean, or a camera).
     pub noise: Option<PositionNoiseKind>,
-    /// σ, m.
+    /// σ, m (the oracle's); a camera source's level, in its unit.
     pub sigma: f64,
+    /// A camera's error source (None = the oracle, or the camera's clean cell). Left out of a
+    /// record without one, so the oracle's records read and key as before.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub source: Option<ErrorSource>,
     /// `off` or `conservation`.
     pub seam: SeamMode,
     /// Run seed.
@@ -27,7 +32,11 @@ pub struct TrialJob {
 
 impl TrialJob {
     pub(crate) fn noise_name(&self) -> &'static str {
-        self.noise.map(|k| k.name()).unwrap_or("none")
+        match (self.noise, self.source) {
+            (Some(k), _) => k.name(),
+            (None, Some(s)) => s.name(),
+            (None, None) => "none",
+        }
     }
 
     /// The trial's key in the JSONL file.
@@ -56,6 +65,10 @@ pub struct TrialRecord {
     pub attempts: usize,
     /// Targets the controller received.
     pub targets: Vec<[f64; 3]>,
+    /// The attempts whose perception found no cube (a camera's; never the oracle's, whose
+    /// records leave it out).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub blind: Vec<usize>,
     /// Wall-clock seconds.
     pub seconds: f64,
 }
@@ -63,20 +76,25 @@ pub struct TrialRecord {
 /// The jobs of the grid for `trials` per cell and run.
 pub fn jobs(spec: &Exp5Spec, trials: u64) -> Vec<TrialJob> {
     let mut v = vec![];
-    let mut cells: Vec<(Option<PositionNoiseKind>, f64)> = vec![];
+    let mut cells: Vec<(Option<PositionNoiseKind>, Option<ErrorSource>, f64)> = vec![];
     if spec.clean_control {
-        cells.push((None, 0.0));
+        cells.push((None, None, 0.0));
     }
     for &k in &spec.noise {
         for &s in &spec.sigmas {
-            cells.push((Some(k), s));
+            cells.push((Some(k), None, s));
+        }
+    }
+    for sl in spec.camera.iter().flat_map(|c| &c.sources) {
+        for &level in &sl.levels {
+            cells.push((None, Some(sl.source), level));
         }
     }
     for &seed in &spec.seeds {
-        for &(noise, sigma) in &cells {
+        for &(noise, source, sigma) in &cells {
             for &seam in &spec.seams {
                 for trial in 0..trials {
-                    v.push(TrialJob { noise, sigma, seam, seed, trial });
+                    v.push(TrialJob { noise, sigma, source, seam, seed, trial });
                 }
             }
         }
@@ -85,17 +103,22 @@ pub fn jobs(spec: &Exp5Spec, trials: u64) -> Vec<TrialJob> {
 }
 
 /// The key of everything besides the job that shapes a trial's outcome: a stable hash of the
-/// scene and sequencer settings (grasp attempts, planner, controller, verification), the calibrated
-/// E0, the model files' digest and this crate's version.
+/// scene and sequencer settings (grasp attempts, planner, controller, verification), the camera's
+/// (when there is one: its mount, the perception's thresholds, the errors every cell has), the
+/// calibrated E0, the model files' digest and this crate's version.
 pub fn settings_key(spec: &Exp5Spec, e0: f64, model_digest: &str) -> String {
-    let text = serde_json::json!({
+    let mut settings = serde_json::json!({
         "scene": spec.scene,
         "sequencer": spec.sequencer,
         "e0": e0.to_bits(),
         "model": model_digest,
         "version": env!("CARGO_PKG_VERSION"),
-    })
-    .to_string();
+    });
+    // Added only with a camera, so that the oracle's keys stay those of every run kept.
+    if let Some(c) = &spec.camera {
+        settings["camera"] = serde_json::json!({ "camera": c.camera, "locate": c.locate, "base": c.base });
+    }
+    let text = settings.to_string();
     format!("{:016x}", ecnp_core::rng::stable_hash(text.as_bytes()))
 }
 
