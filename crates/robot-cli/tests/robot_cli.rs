@@ -122,6 +122,29 @@ fn exp5_smoke_table_and_resume_after_kill() {
     assert!(s.contains("success vs grasp attempts allowed per trial"), "{s}");
 }
 
+#[test]
+fn exp5_camera_smoke_sees_the_cube_and_reports_where_it_put_it() {
+    let Some(dir) = model_dir() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let o = ecnp().args(["reproduce", "exp5_camera", "--preset", "smoke", "--threads", "2", "--model-dir"]).arg(&dir).arg("--out").arg(&out).output().unwrap();
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{s}{}", String::from_utf8_lossy(&o.stderr));
+    let r: ecnp_core::results::RobotResult = serde_json::from_slice(&std::fs::read(out.join("results/exp5_camera.json")).unwrap()).unwrap();
+    // (clean + 5 sources × 3 levels) × 2 seams, 1 trial × 3 runs each; E0 from the clean camera.
+    assert_eq!((r.cells.len(), r.perception.len()), (32, 16));
+    assert_eq!(lines(&out.join("robot/exp5_camera-trials.jsonl")), 96);
+    assert!((r.e0 - 0.4264).abs() < 0.002, "{}", r.e0);
+    let clean = &r.perception[0];
+    assert_eq!((clean.noise.as_str(), clean.looks, clean.blind), ("none", 3, 0));
+    assert!(clean.rms < 2e-3, "the clean camera finds the cube within 2 mm: {clean:?}");
+    assert!(r.cells.iter().filter(|c| c.noise == "none").all(|c| c.successes == 3));
+    // At a 40 mm depth step the cube vanishes into the table: every look blind, no grasp, no panic.
+    let coarse = r.perception.iter().find(|p| p.noise == "quantisation" && p.sigma == 40.0).unwrap();
+    assert_eq!((coarse.looks, coarse.blind), (0, 3));
+    assert!(s.contains("exp5_camera: where perception put the cube"), "{s}");
+}
+
 /// The pids of the live processes whose parent is `parent`.
 fn children(parent: u32) -> Vec<u32> {
     std::fs::read_dir("/proc")

@@ -18,6 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::camera::{Camera, DepthImage, Pose};
 use crate::depth_errors::DepthErrors;
+pub use crate::error::NotSeen;
 use crate::scene::SceneConfig;
 use ecnp_core::rng::SeededRng;
 use mujoco_rs::prelude::*;
@@ -59,25 +60,6 @@ pub struct Located {
     pub top_points: usize,
     /// RMS residual of the table plane fit, m.
     pub plane_rms: f64,
-}
-
-/// Why no cube was found: a failed perception, which the sequencer counts as a failed attempt.
-#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
-pub enum NotSeen {
-    /// Too few table points to fit the plane the cube rests on.
-    #[error("the table is not in view ({points} points near its height)")]
-    NoTable {
-        /// Points found near the table's height.
-        points: usize,
-    },
-    /// No region of cube points large enough.
-    #[error("no cube in view (largest region above the table: {points} points, at least {needed} needed)")]
-    NoCube {
-        /// Points in the largest region found.
-        points: usize,
-        /// The least a cube must show.
-        needed: usize,
-    },
 }
 
 /// z = a·x + b·y + c, fitted by least squares; `None` if the points do not span a plane.

@@ -93,7 +93,7 @@ pub enum RobotError {
     #[error("the camera cannot calibrate E0: at rest, with no error on, {why}; move the camera (camera.camera.position, look_at) so it sees the cube")]
     CameraBlind {
         /// What the perception reported.
-        why: crate::depth_perception::NotSeen,
+        why: NotSeen,
     },
     /// A core rule refused an input (an unknown preset or experiment, a bad budget).
     #[error(transparent)]
@@ -106,5 +106,24 @@ pub enum RobotError {
         /// The error.
         #[source]
         source: std::io::Error,
+    },
+}
+
+/// Why no cube was found: a failed perception, which the sequencer counts as a failed attempt.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+pub enum NotSeen {
+    /// Too few table points to fit the plane the cube rests on.
+    #[error("the table is not in view ({points} points near its height)")]
+    NoTable {
+        /// Points found near the table's height.
+        points: usize,
+    },
+    /// No region of cube points large enough.
+    #[error("no cube in view (largest region above the table: {points} points, at least {needed} needed)")]
+    NoCube {
+        /// Points in the largest region found.
+        points: usize,
+        /// The least a cube must show.
+        needed: usize,
     },
 }
