@@ -92,11 +92,15 @@ pub fn lines(file: &ClaimsFile, runs: &Runs) -> Vec<Line> {
     } else {
         format!("; {variants} of its claims are judged again on a variant of its protocol (a setting it leaves open, read another way)")
     };
+    let mut tested_by: Vec<&str> = file.claim.iter().filter(|c| c.beyond).map(|c| c.experiment.as_str()).collect();
+    tested_by.sort_unstable();
+    tested_by.dedup();
     let mut out: Vec<Line> = vec![(
         "Scope".into(),
         format!(
             "{paper_claims} quantitative claims of the paper (its abstract, tables and text; Experiments 1–5) and {beyond} it states in words and never tests \
-             (Experiments 6 and 7, beyond the paper){variants}, each judged at every preset measured, on the result files kept in the run folders"
+             (beyond the paper: {}){variants}, each judged at every preset measured, on the result files kept in the run folders",
+            tested_by.join(", ")
         ),
     )];
     for (preset, _) in &by {

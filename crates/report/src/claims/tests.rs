@@ -141,7 +141,7 @@ fn experiment_6_claims_are_judged_by_direction_and_can_fail() {
     // The shipped beyond-the-paper claims, on constructed Exp 6 results: a clear advantage of
     // the training-free seam (reproduced), none at all (not reproduced: within the margin).
     let file = ClaimsFile::builtin();
-    assert!(file.claim.iter().filter(|c| c.beyond).all(|c| c.experiment == "exp6" || c.experiment.starts_with("exp7")));
+    assert!(file.claim.iter().filter(|c| c.beyond).all(|c| ["exp6", "exp5_camera"].contains(&c.experiment.as_str()) || c.experiment.starts_with("exp7")));
     let beyond: Vec<ClaimSpec> = file.claim.iter().filter(|c| c.beyond && c.experiment == "exp6").cloned().collect();
     assert!(beyond.len() >= 8);
     let exp6 = |gap: f64| {
@@ -334,6 +334,46 @@ fn a_robot_gap_with_90_trials_per_cell() {
     // Read as the paper's claim of neutrality (±5 pp), the same interval, 18 pp wide, cannot
     // fit within the margin whatever its centre: underpowered.
     assert_eq!(judged(PaperSays::NoEffect).verdict, Verdict::Underpowered);
+}
+
+#[test]
+fn the_camera_claims_hold_only_where_the_gap_clears_zero_and_can_fail() {
+    // The shipped camera claims on constructed results, 300 trials a side per source (pooled over
+    // its levels): translation +10 pp clears zero (reproduced); rotation −10 pp lies below it (not
+    // reproduced: the claim can fail); dropout exactly even, but 300 trials give ±7.6 pp, too wide
+    // for the ±5 margin (underpowered, not "neutral"); depth noise even over 3,000 trials a side
+    // fits the margin (reproduced).
+    let cell = |noise: &str, seam: &str, s: u64| RobotCell {
+        noise: noise.into(),
+        sigma: 1.0,
+        seam: seam.into(),
+        successes: s,
+        trials: 300,
+        per_run: vec![],
+        placed: s,
+        mean_attempts: 1.0,
+        wilson_lo: 0.0,
+        wilson_hi: 1.0,
+    };
+    let mut cells = vec![];
+    for (noise, off, con) in [("extrinsic_translation", 150, 180), ("extrinsic_rotation", 180, 150), ("dropout", 150, 150), ("depth_noise", 2950, 2950)] {
+        cells.push(cell(noise, "off", off));
+        cells.push(cell(noise, "conservation", con));
+    }
+    // Depth noise with ten times the trials: an even gap then fits the margin.
+    cells.iter_mut().filter(|c| c.noise == "depth_noise").for_each(|c| c.trials = 3000);
+    let mut r = crate::fixtures::robot_result("quick", 30, cells, vec![]);
+    r.experiment = "exp5_camera".into();
+    let results: BTreeMap<_, _> = [("exp5_camera".to_string(), AnyResult::Robot(r))].into();
+    let file = ClaimsFile::builtin();
+    let camera = ClaimsFile { rule: RULE, claim: file.claim.iter().filter(|c| c.experiment == "exp5_camera").cloned().collect() };
+    assert_eq!(camera.claim.len(), 4);
+    let verdicts: Vec<(String, Verdict)> = claims(&camera, &results).into_iter().map(|c| (c.text, c.verdict)).collect();
+    let of = |word: &str| verdicts.iter().find(|(t, _)| t.contains(word)).unwrap().1;
+    assert_eq!(of("translation"), Verdict::Reproduced);
+    assert_eq!(of("rotation"), Verdict::NotReproduced);
+    assert_eq!(of("dropout"), Verdict::Underpowered);
+    assert_eq!(of("depth noise"), Verdict::Reproduced);
 }
 
 #[test]
