@@ -226,23 +226,35 @@ pub fn figure2(dir: &Path, e4: &ExperimentResult) -> R<Figure> {
 
 /// Figure 3 from Experiment 5.
 pub fn figure3(dir: &Path, e5: &RobotResult) -> R<Figure> {
-    let groups = distinct_values(e5.cells.iter().map(|c| (c.noise.clone(), sigma_key(c.sigma))));
+    let title = format!("Figure 3 — Experiment 5, perception → control seam (ours, {} preset)", e5.preset);
+    robot_bars(dir, e5, ("figure3", &title), ("Exp 5", "noise at the seam and its σ (m)"))
+}
+
+/// Figure 7: Experiment 5 through a depth camera, verified grasps per error source and level.
+pub fn camera_figure(dir: &Path, r: &RobotResult) -> R<Figure> {
+    let title = format!("Figure 7 — Experiment 5 through a depth camera (beyond the paper; ours, {} preset)", r.preset);
+    robot_bars(dir, r, ("figure7", &title), ("Exp 5 through a camera", "the camera's error source and its level (docs/protocol.md gives the units)"))
+}
+
+/// Off vs conservation success rates per cell of a robot result, with their Wilson intervals, as
+/// the figure `file` titled `title`, its panel named after `experiment`.
+fn robot_bars(dir: &Path, r: &RobotResult, (file, title): (&str, &str), (experiment, x_label): (&str, &str)) -> R<Figure> {
+    let groups = distinct_values(r.cells.iter().map(|c| (c.noise.clone(), sigma_key(c.sigma))));
     let rate = |noise: &str, sigma: &str, seam: &str| {
-        e5.cells.iter().find(|c| c.noise == noise && sigma_key(c.sigma) == sigma && c.seam == seam).map(|c| {
-            let r = 100.0 * c.successes as f64 / c.trials.max(1) as f64;
-            (r, 100.0 * c.wilson_lo, 100.0 * c.wilson_hi)
+        r.cells.iter().find(|c| c.noise == noise && sigma_key(c.sigma) == sigma && c.seam == seam).map(|c| {
+            let rate = 100.0 * c.successes as f64 / c.trials.max(1) as f64;
+            (rate, 100.0 * c.wilson_lo, 100.0 * c.wilson_hi)
         })
     };
     let panel = BarPanel {
-        title: format!("Exp 5: verified grasps (n = {} per cell, Wilson 95%)", e5.trials_per_run * e5.seeds.len() as u64),
-        x_label: "noise at the seam and its σ (m)".into(),
+        title: format!("{experiment}: verified grasps (n = {} per cell, Wilson 95%)", r.trials_per_run * r.seeds.len() as u64),
+        x_label: x_label.into(),
         y_label: "success rate (%)".into(),
         groups: groups.iter().map(|(n, s)| format!("{} {s}", short(n))).collect(),
         series: vec![("off".into(), condition_colour("off")), ("conservation".into(), condition_colour("conservation"))],
         values: groups.iter().map(|(n, s)| ["off", "conservation"].iter().filter_map(|seam| rate(n, s, seam)).collect()).collect(),
     };
-    let title = format!("Figure 3 — Experiment 5, perception → control seam (ours, {} preset)", e5.preset);
-    write_figure_sized(dir, "figure3", &title, 1, 1300, &[Panel::Bars(panel)])
+    write_figure_sized(dir, file, title, 1, 1300, &[Panel::Bars(panel)])
 }
 
 /// Which preset each experiment of a figure comes from, for its title: "ours, paper preset" when
@@ -281,6 +293,11 @@ fn short(noise: &str) -> &str {
         "systematic_bias" => "bias",
         "depth_drift" => "depth",
         "none" => "clean",
+        "depth_noise" => "noise",
+        "quantisation" => "quant",
+        "dropout" => "drop",
+        "extrinsic_rotation" => "rot",
+        "extrinsic_translation" => "trans",
         other => other,
     }
 }

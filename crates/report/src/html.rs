@@ -103,6 +103,7 @@ impl Page<'_> {
             }
             Some(F::Resnet) => vision(res, first).map(|r| figures::figure2(out, r)).transpose()?,
             Some(F::Robot) => robot(res, first).map(|r| figures::figure3(out, r)).transpose()?,
+            Some(F::Camera) => robot(res, first).map(|r| figures::camera_figure(out, r)).transpose()?,
             Some(F::Conditions) => vision(res, first).map(|r| figures::condition_figure(out, first, &s.heading, r)).transpose()?,
             Some(F::Theory) => match res.get(first) {
                 Some(AnyResult::Theory(t)) => Some(crate::theory::figure(out, t)?),

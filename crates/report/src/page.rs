@@ -45,6 +45,8 @@ pub enum FigureKind {
     Seam,
     /// Figure 6, Experiment 7 beside the controls'.
     Attacks,
+    /// Figure 7, Experiment 5 through a depth camera.
+    Camera,
 }
 
 /// One section of the page.

@@ -21,6 +21,14 @@ fn ecnp() -> Command {
     Command::new(bin)
 }
 
+/// Run `c`, insist that it succeeds (printing what it said if not) and return its stdout.
+fn succeeds(c: &mut Command) -> String {
+    let o = c.output().unwrap();
+    let s = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(o.status.success(), "{s}{}", String::from_utf8_lossy(&o.stderr));
+    s
+}
+
 fn lines(p: &Path) -> usize {
     std::fs::read_to_string(p).map(|s| s.lines().count()).unwrap_or(0)
 }
@@ -30,9 +38,7 @@ fn demo_prints_the_phase_log_and_records() {
     let Some(dir) = model_dir() else { return };
     let tmp = tempfile::tempdir().unwrap();
     let csv = tmp.path().join("traj.csv");
-    let out = ecnp().args(["robot", "demo", "--noise", "none", "--seam", "off", "--model-dir"]).arg(&dir).arg("--record").arg(&csv).output().unwrap();
-    let s = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{s}{}", String::from_utf8_lossy(&out.stderr));
+    let s = succeeds(ecnp().args(["robot", "demo", "--noise", "none", "--seam", "off", "--model-dir"]).arg(&dir).arg("--record").arg(&csv));
     let order = ["home", "pre_grasp", "descend", "close", "test_lift", "lift", "transport", "place", "retreat"];
     let logged: Vec<&str> = s.lines().filter_map(|l| l.split_whitespace().nth(1)).filter(|w| order.contains(w)).collect();
     assert_eq!(logged, order);
@@ -127,9 +133,7 @@ fn exp5_camera_smoke_sees_the_cube_and_reports_where_it_put_it() {
     let Some(dir) = model_dir() else { return };
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("run");
-    let o = ecnp().args(["reproduce", "exp5_camera", "--preset", "smoke", "--threads", "2", "--model-dir"]).arg(&dir).arg("--out").arg(&out).output().unwrap();
-    let s = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success(), "{s}{}", String::from_utf8_lossy(&o.stderr));
+    let s = succeeds(ecnp().args(["reproduce", "exp5_camera", "--preset", "smoke", "--threads", "2", "--model-dir"]).arg(&dir).arg("--out").arg(&out));
     let r: ecnp_core::results::RobotResult = serde_json::from_slice(&std::fs::read(out.join("results/exp5_camera.json")).unwrap()).unwrap();
     // (clean + 5 sources × 3 levels) × 2 seams, 1 trial × 3 runs each; E0 from the clean camera.
     assert_eq!((r.cells.len(), r.perception.len()), (32, 16));
