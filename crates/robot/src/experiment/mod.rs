@@ -1,9 +1,10 @@
 //! Experiment 5 as data (`experiments/exp5.toml`) and its runner.
 //!
 //! The grid: noise kinds × σ × seams (`off`, `conservation`) × trials × runs (seeds), plus a clean
-//! σ = 0 control cell per seam. A trial's noise stream is seeded by (run seed, noise, σ, trial) and is
-//! the same for both seams, so every conservation trial has a baseline twin that saw the same
-//! perception error (a paired design).
+//! σ = 0 control cell per seam. With a `[camera]` section (`exp5_camera`) the oracle gives way to
+//! the depth camera, and the cells are its error sources × their levels. A trial's noise stream is
+//! seeded by (run seed, noise, σ, trial) and is the same for both seams, so every conservation
+//! trial has a baseline twin that saw the same perception error (a paired design).
 //!
 //! Trials run in parallel, one simulation per core. Each finished trial is appended as one JSON line
 //! to `robot/<name>-trials.jsonl` (`exp5-trials.jsonl`) under the output folder. The log is
