@@ -298,6 +298,8 @@ fn short(noise: &str) -> &str {
         "dropout" => "drop",
         "extrinsic_rotation" => "rot",
         "extrinsic_translation" => "trans",
+        "occlusion" => "occl",
+        "viewpoint" => "view",
         other => other,
     }
 }

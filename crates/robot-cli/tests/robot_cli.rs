@@ -135,9 +135,9 @@ fn exp5_camera_smoke_sees_the_cube_and_reports_where_it_put_it() {
     let out = tmp.path().join("run");
     let s = succeeds(ecnp().args(["reproduce", "exp5_camera", "--preset", "smoke", "--threads", "2", "--model-dir"]).arg(&dir).arg("--out").arg(&out));
     let r: ecnp_core::results::RobotResult = serde_json::from_slice(&std::fs::read(out.join("results/exp5_camera.json")).unwrap()).unwrap();
-    // (clean + 5 sources × 3 levels) × 2 seams, 1 trial × 3 runs each; E0 from the clean camera.
-    assert_eq!((r.cells.len(), r.perception.len()), (32, 16));
-    assert_eq!(lines(&out.join("robot/exp5_camera-trials.jsonl")), 96);
+    // (clean + 7 sources × 3 levels) × 2 seams, 1 trial × 3 runs each; E0 from the clean camera.
+    assert_eq!((r.cells.len(), r.perception.len()), (44, 22));
+    assert_eq!(lines(&out.join("robot/exp5_camera-trials.jsonl")), 132);
     assert!((r.e0 - 0.4264).abs() < 0.002, "{}", r.e0);
     let clean = &r.perception[0];
     assert_eq!((clean.noise.as_str(), clean.looks, clean.blind), ("none", 3, 0));
@@ -146,6 +146,9 @@ fn exp5_camera_smoke_sees_the_cube_and_reports_where_it_put_it() {
     // At a 40 mm depth step the cube vanishes into the table: every look blind, no grasp, no panic.
     let coarse = r.perception.iter().find(|p| p.noise == "quantisation" && p.sigma == 40.0).unwrap();
     assert_eq!((coarse.looks, coarse.blind), (0, 3));
+    // Turned 82°, the waiting hand hides the cube; through the arm the same mount sees it.
+    let at = |source: &str| r.perception.iter().find(|p| p.noise == source && p.sigma == 82.0).unwrap().blind;
+    assert_eq!((at("occlusion"), at("viewpoint")), (3, 0));
     assert!(s.contains("exp5_camera: where perception put the cube"), "{s}");
 }
 

@@ -37,6 +37,18 @@ impl Default for CameraConfig {
     }
 }
 
+impl CameraConfig {
+    /// The same camera with its mount turned by `azimuth_deg` about the vertical through the point
+    /// it looks at (counter-clockwise seen from above): the same range and elevation, another side
+    /// of the table.
+    pub fn turned(self, azimuth_deg: f64) -> CameraConfig {
+        let (s, c) = azimuth_deg.to_radians().sin_cos();
+        let (dx, dy) = (self.position[0] - self.look_at[0], self.position[1] - self.look_at[1]);
+        let position = [self.look_at[0] + c * dx - s * dy, self.look_at[1] + s * dx + c * dy, self.position[2]];
+        CameraConfig { position, ..self }
+    }
+}
+
 /// A rigid transform from camera to world coordinates.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Pose {
@@ -177,5 +189,27 @@ impl Camera {
             }
         }
         DepthImage { width: self.cfg.width, height: self.cfg.height, depth, geom: hit }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_turned_mount_keeps_its_range_and_height_and_still_looks_at_the_same_point() {
+        let c = CameraConfig::default();
+        let t = c.turned(90.0);
+        // (0.5, −0.35) about (0.5, 0.0) by +90°: to (0.85, 0.0), counter-clockwise from above.
+        assert!((t.position[0] - 0.85).abs() < 1e-12 && t.position[1].abs() < 1e-12 && t.position[2] == c.position[2], "{t:?}");
+        assert_eq!(t.look_at, c.look_at);
+        assert_eq!(c.turned(0.0), c);
+        // A pose's columns are orthonormal and its optical axis runs through the look-at point.
+        let p = Pose::looking_at(t.position, t.look_at);
+        let z = p.rotate([0.0, 0.0, 1.0]);
+        let to = unit(sub(t.look_at, t.position));
+        assert!((0..3).all(|k| (z[k] - to[k]).abs() < 1e-12));
+        let x = p.rotate([1.0, 0.0, 0.0]);
+        assert!(x[2].abs() < 1e-12, "image rows level with the horizon: {x:?}");
     }
 }

@@ -10,7 +10,10 @@
 //!   nominal one. A rotation moves a point by its range times the angle: a systematic error in
 //!   every axis, which is what a per-trial bias or depth drift stands in for in the oracle;
 //! - **occlusion by the arm**: whether the robot's meshes block the camera's rays (the arm over the
-//!   cube at a re-perception after a failed grasp), or the camera sees through them.
+//!   cube at a re-perception after a failed grasp), or the camera sees through them; and where the
+//!   camera is mounted, turned about the vertical through the cube towards the side where the
+//!   hand, waiting above the cube, hides part of it (the `occlusion` source), with the same mounts
+//!   seen through the arm as its control (the `viewpoint` source).
 
 use rand::Rng;
 use rand_distr::StandardNormal;
@@ -37,11 +40,20 @@ pub struct DepthErrors {
     pub translation: f64,
     /// Whether the arm blocks the camera's view.
     pub arm_occludes: bool,
+    /// The mount turned about the vertical through the point the camera looks at, degrees
+    /// ([`crate::camera::CameraConfig::turned`]); left out of a file when 0, so the settings key of
+    /// every run with the default mount stays what it was.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub turn_deg: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 impl Default for DepthErrors {
     fn default() -> Self {
-        DepthErrors { noise_a: 0.0, noise_b: 0.0, quantum: 0.0, dropout: 0.0, rotation_deg: 0.0, translation: 0.0, arm_occludes: true }
+        DepthErrors { noise_a: 0.0, noise_b: 0.0, quantum: 0.0, dropout: 0.0, rotation_deg: 0.0, translation: 0.0, arm_occludes: true, turn_deg: 0.0 }
     }
 }
 
@@ -61,6 +73,12 @@ ecnp_core::closed_set! {
         ExtrinsicRotation => "extrinsic_rotation",
         /// Extrinsic translation error, σ = `level` mm per axis.
         ExtrinsicTranslation => "extrinsic_translation",
+        /// The mount turned by `level` degrees towards the side where the waiting hand hides part
+        /// of the cube, the arm blocking the view.
+        Occlusion => "occlusion",
+        /// The same mounts as `occlusion`, seen through the arm: the control that separates the
+        /// arm's shadow from the change of viewpoint.
+        Viewpoint => "viewpoint",
     }
 }
 
@@ -73,6 +91,8 @@ impl ErrorSource {
             ErrorSource::Dropout => DepthErrors { dropout: level, ..base },
             ErrorSource::ExtrinsicRotation => DepthErrors { rotation_deg: level, ..base },
             ErrorSource::ExtrinsicTranslation => DepthErrors { translation: level * 1e-3, ..base },
+            ErrorSource::Occlusion => DepthErrors { turn_deg: level, arm_occludes: true, ..base },
+            ErrorSource::Viewpoint => DepthErrors { turn_deg: level, arm_occludes: false, ..base },
         }
     }
 
@@ -83,6 +103,7 @@ impl ErrorSource {
             ErrorSource::Quantisation | ErrorSource::ExtrinsicTranslation => "mm",
             ErrorSource::Dropout => "probability",
             ErrorSource::ExtrinsicRotation => "°",
+            ErrorSource::Occlusion | ErrorSource::Viewpoint => "° of mount turn",
         }
     }
 
@@ -190,6 +211,10 @@ mod tests {
         assert_eq!(ErrorSource::Dropout.at(0.6, base).dropout, 0.6);
         assert!(!ErrorSource::Dropout.valid(1.0) && ErrorSource::Quantisation.valid(10.0) && !ErrorSource::ExtrinsicRotation.valid(0.0));
         assert_eq!(ErrorSource::from_name("extrinsic_rotation"), Some(ErrorSource::ExtrinsicRotation));
+        // The occlusion source and its control differ only in whether the arm blocks the rays.
+        let (o, v) = (ErrorSource::Occlusion.at(80.0, base), ErrorSource::Viewpoint.at(80.0, base));
+        assert_eq!((o.turn_deg, o.arm_occludes, v.turn_deg, v.arm_occludes), (80.0, true, 80.0, false));
+        assert_eq!(DepthErrors { arm_occludes: true, ..v }, o);
     }
 
     #[test]

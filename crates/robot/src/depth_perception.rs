@@ -15,6 +15,7 @@
 //!    plane at that place plus half the edge gives z (the cube rests on the table).
 
 use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
 
 use crate::camera::{Camera, DepthImage, Pose};
 use crate::depth_errors::DepthErrors;
@@ -171,7 +172,8 @@ pub fn locate(image: &DepthImage, camera: &Camera, robot_geom: &[bool], scene: &
 /// A camera with its trial's errors: the extrinsic error drawn once, the frame errors drawn afresh
 /// at every look.
 pub struct CameraPerception<'c> {
-    camera: &'c Camera,
+    /// The camera as mounted this trial (the shared one, or its turned copy).
+    camera: Cow<'c, Camera>,
     errors: DepthErrors,
     cfg: LocateConfig,
     /// Where the camera really stands this trial.
@@ -181,7 +183,10 @@ pub struct CameraPerception<'c> {
 
 impl<'c> CameraPerception<'c> {
     /// The perception of one trial, drawing from `rng`.
+    /// A mount turned by `errors.turn_deg` is a camera of its own, calibrated there (perception
+    /// back-projects through the turned pose).
     pub fn new(camera: &'c Camera, errors: DepthErrors, cfg: LocateConfig, mut rng: SeededRng) -> CameraPerception<'c> {
+        let camera = if errors.turn_deg == 0.0 { Cow::Borrowed(camera) } else { Cow::Owned(Camera::new(camera.cfg.turned(errors.turn_deg))) };
         let true_pose = camera.pose.perturbed(&errors.draw_extrinsic(&mut rng));
         CameraPerception { camera, errors, cfg, true_pose, rng }
     }
@@ -190,7 +195,7 @@ impl<'c> CameraPerception<'c> {
     pub fn perceive(&mut self, data: &mut MjData<&MjModel>, robot_geom: &[bool], scene: &SceneConfig) -> Result<Located, NotSeen> {
         let mut image = self.camera.capture(data, &self.true_pose, self.errors.arm_occludes);
         self.errors.apply(&mut image, &mut self.rng);
-        locate(&image, self.camera, robot_geom, scene, &self.cfg)
+        locate(&image, &self.camera, robot_geom, scene, &self.cfg)
     }
 }
 

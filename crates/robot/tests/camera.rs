@@ -78,6 +78,30 @@ fn the_arm_is_seen_unless_the_camera_looks_through_it() {
 }
 
 #[test]
+fn a_mount_turned_behind_the_hand_sees_less_of_the_cube_and_then_none() {
+    let Some(r) = robot() else { return };
+    let (mut sim, _) = at_rest(&r);
+    let truth = sim.cube();
+    let look = |turn: f64, arm: bool, sim: &mut Sim| {
+        let errors = DepthErrors { turn_deg: turn, arm_occludes: arm, ..Default::default() };
+        CameraPerception::new(&Camera::new(CameraConfig::default()), errors, LocateConfig::default(), seeded(0)).perceive(
+            &mut sim.data,
+            &r.robot_geom,
+            &r.scene,
+        )
+    };
+    // Measured: 34, 22 and 4 of the cube's 44 pixels seen at 78°, 80° and 82° (examples/
+    // camera_mounts.rs), the partial top face pulling the estimate 3.0 and 5.9 mm off; seen
+    // through the arm the same mounts stay near a millimetre.
+    let hidden = look(80.0, true, &mut sim).expect("part of the cube in view");
+    let through = look(80.0, false, &mut sim).expect("the whole cube in view");
+    assert!(hidden.cube_points < through.cube_points, "{hidden:?} {through:?}");
+    assert!(error_mm(hidden.centre, truth) > 3.0 && error_mm(through.centre, truth) < 2.0, "{hidden:?} {through:?}");
+    assert!(matches!(look(82.0, true, &mut sim), Err(NotSeen::NoCube { .. })));
+    assert!(look(82.0, false, &mut sim).is_ok());
+}
+
+#[test]
 fn a_rotated_camera_errs_by_its_range_times_the_angle() {
     let Some(r) = robot() else { return };
     let (mut sim, cam) = at_rest(&r);
@@ -98,7 +122,8 @@ fn a_rotated_camera_errs_by_its_range_times_the_angle() {
 fn a_trial_perceives_the_same_on_every_run() {
     let Some(r) = robot() else { return };
     let (mut sim, cam) = at_rest(&r);
-    let errors = DepthErrors { noise_a: 0.001, noise_b: 0.0025, quantum: 0.001, dropout: 0.1, rotation_deg: 0.5, translation: 0.002, arm_occludes: true };
+    let errors =
+        DepthErrors { noise_a: 0.001, noise_b: 0.0025, quantum: 0.001, dropout: 0.1, rotation_deg: 0.5, translation: 0.002, arm_occludes: true, turn_deg: 0.0 };
     let look = |seed: u64, sim: &mut Sim| {
         let mut p = CameraPerception::new(&cam, errors, LocateConfig::default(), seeded(seed));
         let first = p.perceive(&mut sim.data, &r.robot_geom, &r.scene).expect("in view");

@@ -356,7 +356,9 @@ fn the_camera_claims_hold_only_where_the_gap_clears_zero_and_can_fail() {
         wilson_hi: 1.0,
     };
     let mut cells = vec![];
-    for (noise, off, con) in [("extrinsic_translation", 150, 180), ("extrinsic_rotation", 180, 150), ("dropout", 150, 150), ("depth_noise", 2950, 2950)] {
+    for (noise, off, con) in
+        [("extrinsic_translation", 150, 180), ("extrinsic_rotation", 180, 150), ("dropout", 150, 150), ("depth_noise", 2950, 2950), ("occlusion", 300, 300)]
+    {
         cells.push(cell(noise, "off", off));
         cells.push(cell(noise, "conservation", con));
     }
@@ -367,13 +369,15 @@ fn the_camera_claims_hold_only_where_the_gap_clears_zero_and_can_fail() {
     let results: BTreeMap<_, _> = [("exp5_camera".to_string(), AnyResult::Robot(r))].into();
     let file = ClaimsFile::builtin();
     let camera = ClaimsFile { rule: RULE, claim: file.claim.iter().filter(|c| c.experiment == "exp5_camera").cloned().collect() };
-    assert_eq!(camera.claim.len(), 4);
+    assert_eq!(camera.claim.len(), 5);
     let verdicts: Vec<(String, Verdict)> = claims(&camera, &results).into_iter().map(|c| (c.text, c.verdict)).collect();
     let of = |word: &str| verdicts.iter().find(|(t, _)| t.contains(word)).unwrap().1;
     assert_eq!(of("translation"), Verdict::Reproduced);
     assert_eq!(of("rotation"), Verdict::NotReproduced);
     assert_eq!(of("dropout"), Verdict::Underpowered);
     assert_eq!(of("depth noise"), Verdict::Reproduced);
+    // Every trial alike on both sides (as a deterministic occlusion cell): no advantage, judged so.
+    assert_eq!(of("arm hides"), Verdict::NotReproduced);
 }
 
 #[test]

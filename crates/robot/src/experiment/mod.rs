@@ -387,11 +387,11 @@ mod tests {
         let cam = Exp5Spec::load("exp5_camera", Some(Path::new("/nonexistent"))).unwrap();
         let c = cam.camera.as_ref().expect("a camera experiment");
         assert!(cam.noise.is_empty() && cam.sigmas.is_empty() && c.base.arm_occludes);
-        assert_eq!(c.sources.iter().map(|s| s.levels.len()).collect::<Vec<_>>(), [3, 3, 3, 3, 3]);
-        // (clean + 5 sources × 3 levels) × 2 seams × 30 trials × 3 runs; each cell's two seams share
+        assert_eq!(c.sources.iter().map(|s| s.levels.len()).collect::<Vec<_>>(), [3; 7]);
+        // (clean + 7 sources × 3 levels) × 2 seams × 30 trials × 3 runs; each cell's two seams share
         // a draw, and no two cells share a key.
         let all = jobs(&cam, cam.trials);
-        assert_eq!(all.len(), 16 * 2 * 30 * 3);
+        assert_eq!(all.len(), 22 * 2 * 30 * 3);
         let keys: std::collections::HashSet<String> = all.iter().map(TrialJob::key).collect();
         assert_eq!(keys.len(), all.len());
         assert_eq!(all[30].source, None);
@@ -407,6 +407,9 @@ mod tests {
         moved.camera.as_mut().unwrap().camera.position[2] += 0.01;
         assert_ne!(settings_key(&cam, 0.4264, "m"), settings_key(&same, 0.4264, "m"));
         assert_ne!(settings_key(&cam, 0.4264, "m"), settings_key(&moved, 0.4264, "m"));
+        // The default mount's turn is left out of the key, so the runs kept before the occlusion
+        // source existed keep theirs.
+        assert!(!serde_json::to_string(&c.base).unwrap().contains("turn_deg"));
     }
 
     #[test]
