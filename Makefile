@@ -93,11 +93,11 @@ MEASURED := measured
 FROM ?= $(MEASURED)/$(PRESET)
 
 # Regenerate the result documents from the measured run folders' result files (FROM= another run
-# folder). The paper preset's document holds Experiments 1–3 and the controls; docs/claims.md
+# folder). The paper preset's document holds Experiments 1–4 and the controls; docs/claims.md
 # judges the claims at both presets side by side.
 tables: build
 ifeq ($(PRESET),paper)
-	$(BIN) tables --results $(FROM) --only exp1,exp2,exp3,controls --markdown docs/results-paper.md --heading "Experiments 1–3 and the controls, paper preset (30 epochs)"
+	$(BIN) tables --results $(FROM) --only exp1,exp2,exp3,exp4,controls --markdown docs/results-paper.md --heading "Experiments 1–4 and the controls, paper preset (Exp 4 at a quarter of ResNet-18's width)"
 	$(BIN) tables --results $(FROM) --only exp7,exp7_controls --markdown docs/results-exp7.md --heading "Experiment 7 (beyond the paper): an adversary who knows the seam, paper preset (Experiment 1's models and the controls' seed-42 models)"
 	$(BIN) tables --results $(FROM) --results $(MEASURED)/quick --only claims --markdown docs/claims.md --heading "The paper's claims judged at the paper and the quick preset"
 else

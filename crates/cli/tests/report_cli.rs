@@ -46,6 +46,7 @@ fn write_results(dir: &Path) {
         preset_changes: vec!["epochs 30 → 1".into()],
         seeds: vec![1, 2, 3],
         epochs: 1,
+        epochs_by_norm: Default::default(),
         train_images: 200,
         test_images: 200,
         normalization: ([0.5; 3], [0.25; 3]),

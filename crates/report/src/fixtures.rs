@@ -49,6 +49,7 @@ pub fn result(rows: Vec<ResultRow>) -> ExperimentResult {
         preset_changes: vec!["epochs 30 → 1".into()],
         seeds,
         epochs: 1,
+        epochs_by_norm: Default::default(),
         train_images: 200,
         test_images: 200,
         normalization: ([0.5; 3], [0.2; 3]),

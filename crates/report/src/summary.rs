@@ -44,13 +44,13 @@ fn how_run(r: &AnyResult, folders: &[std::path::PathBuf]) -> String {
             };
             let changes = if v.preset_changes.is_empty() { String::new() } else { format!("; changed: {}", v.preset_changes.join(", ")) };
             format!(
-                "{} ({} model{}, n = {} seed{}, {} epochs, {} training / {} test images, {} thread{} on {}{time}{changes})",
+                "{} ({} model{}, n = {} seed{}, {}, {} training / {} test images, {} thread{} on {}{time}{changes})",
                 v.experiment,
                 keys.len(),
                 if keys.len() == 1 { "" } else { "s" },
                 v.seeds.len(),
                 if v.seeds.len() == 1 { "" } else { "s" },
-                v.epochs,
+                crate::tables::cells::epochs_note(v),
                 v.train_images,
                 v.test_images,
                 v.threads,

@@ -229,8 +229,12 @@ pub struct ExperimentResult {
     pub preset_changes: Vec<String>,
     /// Seeds trained.
     pub seeds: Vec<u64>,
-    /// Training epochs actually run.
+    /// Training epochs actually run (the first model's).
     pub epochs: usize,
+    /// Training epochs by normalisation, where models of different norms trained for different
+    /// epochs (Exp 4: 30 with BatchNorm, 40 without); empty otherwise, and then left out of a file.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub epochs_by_norm: std::collections::BTreeMap<String, usize>,
     /// Training images per model.
     pub train_images: usize,
     /// Test images each cell is evaluated on.

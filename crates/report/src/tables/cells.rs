@@ -64,13 +64,13 @@ pub fn paper_for<'a>(result: &'a ExperimentResult, k: &CellKey) -> Option<&'a Pa
 /// The header notes every table carries: preset, what it changed, seeds, sizes.
 pub fn notes(result: &ExperimentResult) -> Vec<String> {
     let mut n = vec![format!(
-        "preset: {} · init: {} · n = {} seed{} ({}) · {} epochs · {} training images · {} test images · {} threads on {}",
+        "preset: {} · init: {} · n = {} seed{} ({}) · {} · {} training images · {} test images · {} threads on {}",
         result.preset,
         result.init,
         result.seeds.len(),
         if result.seeds.len() == 1 { "" } else { "s" },
         result.seeds.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", "),
-        result.epochs,
+        epochs_note(result),
         result.train_images,
         result.test_images,
         result.threads,
@@ -82,6 +82,15 @@ pub fn notes(result: &ExperimentResult) -> Vec<String> {
         n.push(format!("preset changes vs the paper: {}", result.preset_changes.join("; ")));
     }
     n
+}
+
+/// `30 epochs`, or per norm where they differ (`epochs 30 with bn, 40 with none`).
+pub fn epochs_note(result: &ExperimentResult) -> String {
+    if result.epochs_by_norm.is_empty() {
+        return format!("{} epochs", result.epochs);
+    }
+    let parts: Vec<String> = result.epochs_by_norm.iter().map(|(norm, e)| format!("{e} with {norm}")).collect();
+    format!("epochs {}", parts.join(", "))
 }
 
 pub(crate) fn mean_std(v: &[f64]) -> String {
@@ -161,5 +170,15 @@ mod tests {
     #[test]
     fn distinct_sorted_keeps_one_of_each_number_smallest_first() {
         assert_eq!(distinct_sorted([0.5, 0.1, 0.5, 2.0, 0.0, 0.1]), vec![0.0, 0.1, 0.5, 2.0]);
+    }
+
+    #[test]
+    fn a_header_gives_the_epochs_of_each_norm_where_they_differ() {
+        let mut r = crate::fixtures::result(vec![]);
+        r.epochs = 30;
+        assert_eq!(epochs_note(&r), "30 epochs");
+        r.epochs_by_norm = [("bn".to_string(), 30), ("none".to_string(), 40)].into();
+        assert_eq!(epochs_note(&r), "epochs 30 with bn, 40 with none");
+        assert!(notes(&r)[0].contains(" · epochs 30 with bn, 40 with none · "), "{}", notes(&r)[0]);
     }
 }

@@ -59,6 +59,22 @@ pub struct ModelJob {
     pub depth: Option<usize>,
 }
 
+/// The training epochs of each ResNet normalisation among `models`, where they differ (Exp 4 trains
+/// 30 epochs with BatchNorm and 40 without); empty when every model trains as long.
+pub fn epochs_by_norm(models: &[ModelJob]) -> std::collections::BTreeMap<String, usize> {
+    let mut by_norm = std::collections::BTreeMap::new();
+    for m in models {
+        if let Arch::Resnet18(resnet) = m.config.arch {
+            by_norm.insert(resnet.norm.name().to_string(), m.config.epochs);
+        }
+    }
+    let distinct: std::collections::BTreeSet<usize> = by_norm.values().copied().collect();
+    if distinct.len() < 2 {
+        by_norm.clear();
+    }
+    by_norm
+}
+
 /// One point of the model grid: a pipeline depth or a ResNet normalisation.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum GridPoint {

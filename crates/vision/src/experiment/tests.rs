@@ -70,6 +70,17 @@ fn the_width_study_is_a_grid_of_widths_that_nothing_else_changes() {
 }
 
 #[test]
+fn exp4_records_the_epochs_of_each_norm() {
+    let models = |name: &str, preset| load(name, None).unwrap().resolve(preset, "fp").unwrap().models;
+    let by = |pairs: &[(&str, usize)]| pairs.iter().map(|(n, e)| (n.to_string(), *e)).collect::<std::collections::BTreeMap<_, _>>();
+    assert_eq!(epochs_by_norm(&models("exp4", Preset::Paper)), by(&[("bn", 30), ("none", 40)]));
+    assert_eq!(epochs_by_norm(&models("exp4", Preset::Quick)), by(&[("bn", 10), ("none", 12)]));
+    // One epoch count for every model (the smoke preset; the pipelines): nothing to say per norm.
+    assert!(epochs_by_norm(&models("exp4", Preset::Smoke)).is_empty());
+    assert!(epochs_by_norm(&models("exp1", Preset::Paper)).is_empty());
+}
+
+#[test]
 fn fidelity_studies_share_their_reference_models() {
     // Each fidelity study adds only the models that differ from the experiment it varies.
     let keys = |name: &str| -> Vec<String> { load(name, None).unwrap().resolve(Preset::Quick, "fp").unwrap().models.iter().map(|m| m.config.key()).collect() };
@@ -81,6 +92,7 @@ fn fidelity_studies_share_their_reference_models() {
     assert_eq!(new("init_tch", &e1), 15, "every model again under tch's init");
     assert_eq!(new("v2", &e1), 10, "V2 and BiggerBaseline × 5 seeds");
     assert_eq!(new("exp4_width", &e4), 8, "the two pairs at widths 0.125 and 0.5; at 0.25 they are Exp 4's");
+    assert_eq!(new("exp4_seeds", &e4), 2, "the no-BN pair at seed 123; at seed 42 it is Exp 4's");
     // The studies cite the paper's values of the experiment they vary, for their conditions.
     let (penalty, exp1) = (load("penalty", None).unwrap(), load("exp1", None).unwrap());
     assert_eq!(penalty.paper.len(), 2 * 6 + 2, "Table 2's baseline and penalty rows, Table 1's two counts");

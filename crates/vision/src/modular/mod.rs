@@ -124,6 +124,7 @@ pub fn run(ctx: &mut Context<'_>, r: &ModularResolved) -> Result<ExperimentResul
         preset_changes: r.changes.clone(),
         seeds: r.spec.upstream.seeds.clone(),
         epochs: u.epochs,
+        epochs_by_norm: Default::default(),
         train_images: u.train_per_class.map_or(ctx.data.train.len(), |n| n * 10),
         test_images: test.split.len(),
         normalization: (ctx.norm.mean, ctx.norm.std),

@@ -360,6 +360,7 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
         preset_changes: r.changes.clone(),
         seeds: r.spec.train.seeds.clone(),
         epochs: first.map(|c| c.epochs).unwrap_or(0),
+        epochs_by_norm: crate::experiment::epochs_by_norm(&r.models),
         train_images: first.map(|c| c.train_per_class.map(|n| n * 10).unwrap_or(ctx.data.train.len())).unwrap_or(0),
         test_images: test.images.size()[0] as usize,
         normalization: (ctx.norm.mean, ctx.norm.std),

@@ -123,6 +123,7 @@ pub fn sweep(
         preset_changes: vec![],
         seeds: vec![spec.seed],
         epochs: 0,
+        epochs_by_norm: Default::default(),
         train_images: 0,
         test_images: n as usize,
         normalization: ([0.0; 3], [1.0; 3]),
