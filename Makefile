@@ -102,7 +102,7 @@ ifeq ($(PRESET),paper)
 	$(BIN) tables --results $(FROM) --results $(MEASURED)/quick --only claims --markdown docs/claims.md --heading "The paper's claims judged at the paper and the quick preset"
 else
 	$(BIN) tables --results $(FROM) --only exp1,exp2,exp3 --markdown docs/results-$(PRESET).md --heading "Experiments 1–3, $(PRESET) preset"
-	$(BIN) tables --results $(FROM) --only exp4 --markdown docs/results-exp4.md --heading "Experiment 4, $(PRESET) preset"
+	$(BIN) tables --results $(FROM) --only exp4,exp4_width --markdown docs/results-exp4.md --heading "Experiment 4 and its width study, $(PRESET) preset"
 	$(BIN) tables --results $(FROM) --only exp5,exp5_noclamp,exp5_tolerance --markdown docs/results-exp5.md --heading "Experiment 5 and its controller's tolerance, $(PRESET) preset"
 	$(BIN) tables --results $(FROM) --only exp5_camera --markdown docs/results-exp5-camera.md --heading "Experiment 5 through a depth camera (beyond the paper), $(PRESET) preset"
 	$(BIN) tables --results $(FROM) --only controls,e0 --markdown docs/results-controls.md --heading "Controls and the E0 sweep, $(PRESET) preset"
