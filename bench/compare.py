@@ -2,7 +2,9 @@
 
 Reads <dir>/ecnp-<i>.json and <dir>/pytorch-<i>.json (one JSON object each) and prints, per pair and
 as median [min, max] over the pairs: the training step's ratio ecnp / PyTorch (target >= 1.0), and
-ecnp's epoch throughput (the training loop end to end) as a share of its step's (target >= 95%).
+ecnp's epoch throughput (the training loop end to end) as a share of its step's (target >= 95%);
+and each training step's achieved GFLOP/s as a fraction of the machine's dense-GEMM rate measured
+in the same run (the depth-2 pipeline's and ResNet-18 x0.25's).
 """
 import json
 import statistics
@@ -17,7 +19,7 @@ for ours_path in sorted(d.glob("ecnp-*.json")):
 if not pairs:
     sys.exit(f"{d}: no ecnp-<i>.json files; run `make bench`")
 print(f"{'pair':>4} {'ecnp train':>11} {'torch train':>12} {'ratio':>7} {'ecnp epoch':>11} {'epoch/step':>11} {'ecnp eval':>10} {'torch eval':>11}")
-train, epoch, evals = [], [], []
+train, epoch, evals, limit = [], [], [], {"pipeline": [], "resnet": []}
 for i, (o, r) in enumerate(pairs, 1):
     # Throughputs under different allocator settings are not comparable (up to 1.6x on one VM).
     if o.get("huge_pages") != r.get("huge_pages"):
@@ -26,6 +28,10 @@ for i, (o, r) in enumerate(pairs, 1):
     e = o["epoch_img_per_s"] / o["train_img_per_s"]
     v = o["eval_img_per_s"] / r["eval_img_per_s"]
     train.append(t), epoch.append(e), evals.append(v)
+    if o.get("gemm_gflops"):
+        limit["pipeline"].append(o["train_gflops"] / o["gemm_gflops"])
+        if o.get("resnet_train_gflops") is not None:
+            limit["resnet"].append(o["resnet_train_gflops"] / o["gemm_gflops"])
     print(f"{i:>4} {o['train_img_per_s']:>11.1f} {r['train_img_per_s']:>12.1f} {t:>7.3f} {o['epoch_img_per_s']:>11.1f} {100 * e:>10.1f}% {o['eval_img_per_s']:>10.1f} {r['eval_img_per_s']:>11.1f}")
 
 
@@ -38,3 +44,6 @@ print(f"{len(pairs)} pairs, {pairs[0][0]['threads']} threads, {pairs[0][0]['devi
 print(f"train step ecnp / pytorch: median {summary(train)}   (target >= 1.0)")
 print(f"epoch / step (ecnp):       median {summary(epoch, True)}   (target >= 95%)")
 print(f"eval ecnp / pytorch:       median {summary(evals)}")
+for name, xs in limit.items():
+    if xs:
+        print(f"{name} train step / dense GEMM: median {summary(xs, True)}")

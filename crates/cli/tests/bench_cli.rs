@@ -1,12 +1,13 @@
 //! `ecnp bench --json`: the record names the huge-page setting libtorch allocated under, which
-//! `ecnp` turns on unless the environment already decides it (crates/vision/src/compute.rs).
+//! `ecnp` turns on unless the environment already decides it (crates/vision/src/compute.rs), and
+//! carries the machine's GEMM limit beside each training step's achieved rate.
 
 use std::process::Command;
 
 /// The JSON object one short `ecnp bench` prints, with `THP_MEM_ALLOC_ENABLE` as given.
-fn bench(huge_pages: Option<&str>) -> serde_json::Value {
+fn bench(huge_pages: Option<&str>, resnet_steps: &str) -> serde_json::Value {
     let mut c = Command::new(env!("CARGO_BIN_EXE_ecnp"));
-    c.args(["bench", "--json", "--train-steps", "1", "--eval-batches", "1", "--threads", "1", "--device", "cpu"]);
+    c.args(["bench", "--json", "--train-steps", "1", "--eval-batches", "1", "--resnet-steps", resnet_steps, "--threads", "1", "--device", "cpu"]);
     match huge_pages {
         Some(v) => c.env("THP_MEM_ALLOC_ENABLE", v),
         None => c.env_remove("THP_MEM_ALLOC_ENABLE"),
@@ -18,9 +19,19 @@ fn bench(huge_pages: Option<&str>) -> serde_json::Value {
 
 #[test]
 fn huge_pages_are_on_unless_the_environment_says_otherwise() {
-    let on = bench(None);
+    let on = bench(None, "1");
     assert_eq!(on["huge_pages"], "1", "{on}");
     assert!(on["train_img_per_s"].as_f64().unwrap() > 0.0, "{on}");
-    // A user's own setting wins, and the record says so.
-    assert_eq!(bench(Some("0"))["huge_pages"], "0");
+    // The step's rate is its images/s times the counted 47.8 MFLOP an image (model/flops.rs).
+    let f = |k: &str| on[k].as_f64().unwrap_or_else(|| panic!("{k} in {on}"));
+    assert!((f("train_gflops") / (f("train_img_per_s") * 47.80416e-3) - 1.0).abs() < 0.01, "{on}");
+    // A training step does less than dense GEMM's rate; a one-step timing may jitter past it, not
+    // by 2× (the bound is the ceiling with room for that noise, not a speed goal: `make bench`).
+    for k in ["train_gflops", "resnet_train_gflops"] {
+        assert!(f(k) > 0.0 && f(k) < 2.0 * f("gemm_gflops"), "{k}: {on}");
+    }
+    // A user's own setting wins, and the record says so; a ResNet left out is null, not NaN.
+    let off = bench(Some("0"), "0");
+    assert_eq!(off["huge_pages"], "0");
+    assert!(off["resnet_train_gflops"].is_null(), "{off}");
 }

@@ -5,6 +5,11 @@
 //! `bench/reference_pytorch.py` measures the same model and step in PyTorch; `make bench` runs
 //! both, alternating, and prints the ratio.
 //!
+//! Beside them, the limit: the machine's dense-GEMM rate at the same thread count (libtorch's
+//! matmul of two 1024 × 1024 matrices, the best of its timed repeats), and each training step's
+//! achieved rate from the model's counted FLOPs ([`Arch::train_flops_per_image`]) as a fraction of
+//! it, for the depth-2 pipeline and for Exp 4's ResNet-18 at width ×0.25 (batch 256, BatchNorm).
+//!
 //! `ecnp bench --sweep` measures what `--jobs` is for: models per hour of a small sweep (Exp 1's
 //! three conditions × two seeds, 1 epoch on 5,000 images) run by `reproduce` with one job of all
 //! the cores and with one job per core, each in a fresh folder.
@@ -13,7 +18,7 @@ use std::time::Instant;
 
 use anyhow::Result;
 use clap::Args;
-use ecnp_vision::model::{Arch, Condition, InitScheme, PipelineConfig};
+use ecnp_vision::model::{Arch, BoundaryNet, Condition, InitScheme, Norm, PipelineConfig, ResnetConfig};
 use ecnp_vision::optim::Adam;
 use ecnp_vision::train;
 use tch::{Kind, Tensor, nn};
@@ -29,6 +34,9 @@ pub struct BenchArgs {
     /// Timed evaluation batches (after warm-up).
     #[arg(long, default_value_t = 10)]
     pub eval_batches: usize,
+    /// Timed ResNet-18 training steps (after warm-up; 0 leaves it out).
+    #[arg(long, default_value_t = 5)]
+    pub resnet_steps: usize,
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
@@ -49,28 +57,13 @@ pub fn run(a: BenchArgs) -> Result<()> {
     // initialises a model of its own).
     let rng = ecnp_vision::model::init::seed_global_generator(0);
     let vs = nn::VarStore::new(device);
-    let net = Arch::Pipeline(PipelineConfig { depth: 2, d: 64, gate_hidden: None }).init(&vs.root(), InitScheme::Pytorch);
+    let net = PIPELINE.init(&vs.root(), InitScheme::Pytorch);
     let x = Tensor::randn([256, 3, 32, 32], (Kind::Float, device));
     let y = Tensor::randint(10, [256], (Kind::Int64, device));
     let xe = Tensor::randn([1000, 3, 32, 32], (Kind::Float, device));
     drop(rng);
-    let mut opt = Adam::new(&vs, 1e-3);
     let cond = Condition::Baseline;
-    let step = |opt: &mut Adam| -> Result<()> {
-        let (loss, _) = train::loss(net.as_ref(), &cond, &x, &y)?;
-        opt.zero_grad();
-        loss.backward();
-        opt.step();
-        Ok(())
-    };
-    for _ in 0..5 {
-        step(&mut opt)?;
-    }
-    let t0 = Instant::now();
-    for _ in 0..a.train_steps {
-        step(&mut opt)?;
-    }
-    let train_ips = (a.train_steps * 256) as f64 / t0.elapsed().as_secs_f64();
+    let train_ips = step_throughput(net.as_ref(), &vs, &x, &y, 5, a.train_steps)?;
 
     let eval_once = || {
         let _g = tch::no_grad_guard();
@@ -83,18 +76,98 @@ pub fn run(a: BenchArgs) -> Result<()> {
     }
     let eval_ips = (a.eval_batches * 1000) as f64 / t0.elapsed().as_secs_f64();
     let epoch_ips = epoch_throughput(device, a.train_steps)?;
+    let gemm = gemm_gflops(device);
+    let pipeline_gflops = train_ips * PIPELINE.train_flops_per_image() as f64 / 1e9;
+    let resnet_ips = if a.resnet_steps > 0 { resnet_throughput(device, a.resnet_steps)? } else { f64::NAN };
+    let resnet_gflops = resnet_ips * RESNET.train_flops_per_image() as f64 / 1e9;
     let huge = ecnp_vision::compute::huge_pages();
+    // JSON has no NaN: a measurement left out is null.
+    let json_number = |x: f64| if x.is_finite() { format!("{x:.2}") } else { "null".into() };
     if a.json {
         println!(
-            "{{\"impl\": \"ecnp (tch)\", \"threads\": {threads}, \"device\": \"{device:?}\", \"huge_pages\": \"{huge}\", \"train_img_per_s\": {train_ips:.1}, \"epoch_img_per_s\": {epoch_ips:.1}, \"eval_img_per_s\": {eval_ips:.1}}}"
+            "{{\"impl\": \"ecnp (tch)\", \"threads\": {threads}, \"device\": \"{device:?}\", \"huge_pages\": \"{huge}\", \"train_img_per_s\": {train_ips:.1}, \"epoch_img_per_s\": {epoch_ips:.1}, \"eval_img_per_s\": {eval_ips:.1}, \"gemm_gflops\": {gemm:.2}, \"train_gflops\": {pipeline_gflops:.2}, \"resnet_train_img_per_s\": {}, \"resnet_train_gflops\": {}}}",
+            json_number(resnet_ips),
+            json_number(resnet_gflops)
         );
     } else {
         println!("ecnp (tch) depth-2 pipeline on {device:?}, {threads} threads, huge pages {huge}");
         println!("  train  batch 256:  {train_ips:8.1} img/s  ({} steps)", a.train_steps);
         println!("  epoch  batch 256:  {epoch_ips:8.1} img/s  (the training loop, {} steps; {:.1}% of the step)", a.train_steps, 100.0 * epoch_ips / train_ips);
         println!("  eval   batch 1000: {eval_ips:8.1} img/s  ({} batches)", a.eval_batches);
+        println!("the limit: dense GEMM (1024 × 1024 matmul) {gemm:.1} GFLOP/s on {threads} threads");
+        println!(
+            "  pipeline train step: {pipeline_gflops:6.2} GFLOP/s = {:.1}% of it ({:.1} MFLOP per image)",
+            100.0 * pipeline_gflops / gemm,
+            PIPELINE.train_flops_per_image() as f64 / 1e6
+        );
+        if a.resnet_steps > 0 {
+            println!(
+                "  ResNet-18 ×0.25 train step (batch 256, BN): {resnet_ips:.1} img/s, {resnet_gflops:6.2} GFLOP/s = {:.1}% of it ({:.1} MFLOP per image)",
+                100.0 * resnet_gflops / gemm,
+                RESNET.train_flops_per_image() as f64 / 1e6
+            );
+        }
     }
     Ok(())
+}
+
+/// The benched pipeline.
+const PIPELINE: Arch = Arch::Pipeline(PipelineConfig { depth: 2, d: 64, gate_hidden: None });
+/// Exp 4's ResNet-18 as this machine trains it at the paper's protocol.
+const RESNET: Arch = Arch::Resnet18(ResnetConfig { norm: Norm::Bn, width: 0.25 });
+
+/// The machine's dense-GEMM rate at the current thread count, GFLOP/s: the best of 10 timed
+/// 1024 × 1024 × 1024 matmuls (2·1024³ FLOPs each) after 3 untimed ones. The best, not the median:
+/// it is the ceiling a step is compared with.
+fn gemm_gflops(device: tch::Device) -> f64 {
+    let n = 1024;
+    let rng = ecnp_vision::model::init::lock_global_generator();
+    let (a, b) = (Tensor::randn([n, n], (Kind::Float, device)), Tensor::randn([n, n], (Kind::Float, device)));
+    drop(rng);
+    let once = || {
+        let t = Instant::now();
+        // Reading one element forces the product on a lazy (CUDA) device.
+        let _ = a.matmul(&b).double_value(&[0, 0]);
+        t.elapsed().as_secs_f64()
+    };
+    for _ in 0..3 {
+        once();
+    }
+    let best = (0..10).map(|_| once()).fold(f64::INFINITY, f64::min);
+    2.0 * (n as f64).powi(3) / best / 1e9
+}
+
+/// Images per second of Exp 4's ResNet-18 ×0.25 training step (batch 256, baseline, ecnp's Adam),
+/// over `steps` timed steps after 2 untimed ones.
+fn resnet_throughput(device: tch::Device, steps: usize) -> Result<f64> {
+    let rng = ecnp_vision::model::init::seed_global_generator(0);
+    let vs = nn::VarStore::new(device);
+    let net = RESNET.init(&vs.root(), InitScheme::Pytorch);
+    let x = Tensor::randn([256, 3, 32, 32], (Kind::Float, device));
+    let y = Tensor::randint(10, [256], (Kind::Int64, device));
+    drop(rng);
+    step_throughput(net.as_ref(), &vs, &x, &y, 2, steps)
+}
+
+/// Images per second of `net`'s training step on the batch `x`, `y` (the baseline condition,
+/// ecnp's Adam over `vs`, as training uses): `steps` timed steps after `warm` untimed ones.
+fn step_throughput(net: &dyn BoundaryNet, vs: &nn::VarStore, x: &Tensor, y: &Tensor, warm: usize, steps: usize) -> Result<f64> {
+    let mut opt = Adam::new(vs, 1e-3);
+    let mut step = || -> Result<()> {
+        let (loss, _) = train::loss(net, &Condition::Baseline, x, y)?;
+        opt.zero_grad();
+        loss.backward();
+        opt.step();
+        Ok(())
+    };
+    for _ in 0..warm {
+        step()?;
+    }
+    let t0 = Instant::now();
+    for _ in 0..steps {
+        step()?;
+    }
+    Ok((steps as i64 * x.size()[0]) as f64 / t0.elapsed().as_secs_f64())
 }
 
 /// Images per second of one epoch of `train::train` over `steps` batches of 256 random images
@@ -107,7 +180,7 @@ fn epoch_throughput(device: tch::Device, steps: usize) -> Result<f64> {
     drop(rng);
     let monitor = (images.narrow(0, 0, 1000.min(n)), labels.narrow(0, 0, 1000.min(n)));
     let config = train::TrainConfig {
-        arch: Arch::Pipeline(PipelineConfig { depth: 2, d: 64, gate_hidden: None }),
+        arch: PIPELINE,
         init: InitScheme::Pytorch,
         condition: Condition::Baseline,
         seed: 0,

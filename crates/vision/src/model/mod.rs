@@ -6,6 +6,7 @@
 
 pub mod condition;
 pub mod downstream;
+pub mod flops;
 pub mod init;
 pub mod pipeline;
 pub mod resnet;
