@@ -78,16 +78,20 @@ pub fn run(a: BenchArgs) -> Result<()> {
     let epoch_ips = epoch_throughput(device, a.train_steps)?;
     let gemm = gemm_gflops(device);
     let pipeline_gflops = train_ips * PIPELINE.train_flops_per_image() as f64 / 1e9;
-    let resnet_ips = if a.resnet_steps > 0 { resnet_throughput(device, a.resnet_steps)? } else { f64::NAN };
-    let resnet_gflops = resnet_ips * RESNET.train_flops_per_image() as f64 / 1e9;
+    // (images/s, GFLOP/s) of the ResNet step, unless `--resnet-steps 0` leaves it out.
+    let resnet = match a.resnet_steps {
+        0 => None,
+        steps => Some(resnet_throughput(device, steps)?),
+    }
+    .map(|ips: f64| (ips, ips * RESNET.train_flops_per_image() as f64 / 1e9));
     let huge = ecnp_vision::compute::huge_pages();
-    // JSON has no NaN: a measurement left out is null.
-    let json_number = |x: f64| if x.is_finite() { format!("{x:.2}") } else { "null".into() };
+    // A measurement left out is null in the JSON.
+    let json_number = |x: Option<f64>| x.map_or("null".into(), |x| format!("{x:.2}"));
     if a.json {
         println!(
             "{{\"impl\": \"ecnp (tch)\", \"threads\": {threads}, \"device\": \"{device:?}\", \"huge_pages\": \"{huge}\", \"train_img_per_s\": {train_ips:.1}, \"epoch_img_per_s\": {epoch_ips:.1}, \"eval_img_per_s\": {eval_ips:.1}, \"gemm_gflops\": {gemm:.2}, \"train_gflops\": {pipeline_gflops:.2}, \"resnet_train_img_per_s\": {}, \"resnet_train_gflops\": {}}}",
-            json_number(resnet_ips),
-            json_number(resnet_gflops)
+            json_number(resnet.map(|r| r.0)),
+            json_number(resnet.map(|r| r.1))
         );
     } else {
         println!("ecnp (tch) depth-2 pipeline on {device:?}, {threads} threads, huge pages {huge}");
@@ -100,7 +104,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
             100.0 * pipeline_gflops / gemm,
             PIPELINE.train_flops_per_image() as f64 / 1e6
         );
-        if a.resnet_steps > 0 {
+        if let Some((resnet_ips, resnet_gflops)) = resnet {
             println!(
                 "  ResNet-18 ×0.25 train step (batch 256, BN): {resnet_ips:.1} img/s, {resnet_gflops:6.2} GFLOP/s = {:.1}% of it ({:.1} MFLOP per image)",
                 100.0 * resnet_gflops / gemm,
