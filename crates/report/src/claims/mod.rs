@@ -37,7 +37,8 @@ pub const RULE_TEXT: &str = "Each side carries its spread: ours from our seeds (
 the paper's from its Table 2 ± over 5 seeds read as a sample SD (a number it reports from one seed: Table 2's SD at the same σ and condition \
 as a proxy); a cell that rests on one random bias vector is measured over 30 draws and judged on their mean, and the paper's one draw carries \
 our draws' SD. The difference ours − paper gets a 95% interval with Welch–Satterthwaite's degrees of freedom over both sides. \
-A level is reproduced when that interval holds zero, else weaker (ours below) or stronger (above). An effect is reproduced when our own \
+A level is reproduced when that interval holds zero and lies within ± the level's own margin, underpowered when it holds zero but reaches \
+beyond the margin (our design cannot tell the paper's level from one the margin away), else weaker (ours below) or stronger (above). An effect is reproduced when our own \
 interval excludes zero with the paper's sign and the difference's interval holds zero; weaker or stronger when the difference's interval \
 lies wholly short of or beyond zero on the paper's side; not reproduced when ours is significant with the opposite sign, or holds zero \
 while the difference's interval excludes zero; underpowered when our interval holds both zero and the paper's value (our design cannot tell \

@@ -126,8 +126,9 @@ pub struct ClaimSpec {
     /// the paper's claims.
     #[serde(default)]
     pub variant: bool,
-    /// The equivalence margin (pp) of a claim of no effect, or of a positive difference in words:
-    /// a difference within ± it is too small to count (required for those, refused for others).
+    /// The equivalence margin (pp) of a level, a claim of no effect, or of a positive difference
+    /// in words: a difference within ± it is too small to count (required for those, refused for
+    /// others).
     pub margin: Option<f64>,
     /// Why the margin is what it is, one line (required with `margin`).
     pub margin_reason: Option<String>,
@@ -158,11 +159,11 @@ impl ClaimsFile {
                 Measure::Difference => c.a.is_some() && c.b.is_some() && c.paper_says != PaperSays::Level,
                 Measure::Robot => c.noise.is_some() && c.a.is_none() && c.b.is_none() && c.paper_says != PaperSays::Level,
             };
-            let in_words = matches!(c.paper_says, PaperSays::NoEffect | PaperSays::Positive);
-            if in_words != c.margin.is_some() || c.margin.is_some() != c.margin_reason.is_some() || c.margin.is_some_and(|m| !(m.is_finite() && m > 0.0)) {
+            let needs_margin = matches!(c.paper_says, PaperSays::NoEffect | PaperSays::Positive | PaperSays::Level);
+            if needs_margin != c.margin.is_some() || c.margin.is_some() != c.margin_reason.is_some() || c.margin.is_some_and(|m| !(m.is_finite() && m > 0.0)) {
                 return Err(format!(
-                    "{origin}: claim {} ({}): a claim of no effect or of a positive difference needs `margin` (pp, > 0) and a one-line \
-                     `margin_reason`; other claims take neither",
+                    "{origin}: claim {} ({}): a level, a claim of no effect or of a positive difference needs `margin` (pp, > 0) and a \
+                     one-line `margin_reason`; other claims take neither",
                     i + 1,
                     c.text
                 ));

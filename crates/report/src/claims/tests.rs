@@ -34,6 +34,15 @@ fn the_rule_on_constructed_intervals() {
     assert_eq!(judged(Level, 76.5, (76.1, 76.8), Some(77.4), Some((-2.16, 0.28)), None), Verdict::Reproduced);
     assert_eq!(judged(Level, 60.0, (58.0, 62.0), Some(77.4), Some((-19.6, -15.2)), None), Verdict::Weaker);
     assert_eq!(judged(Level, 91.4, (90.2, 92.6), Some(77.4), Some((12.5, 15.5)), None), Verdict::Stronger);
+    // A level with its margin (4 pp): the difference holds zero within ± it; holds zero but is
+    // too wide to tell the paper's level from one 4 pp away (a smoke model's one seed with Exp 1's
+    // smoke proxy: 75.0 % [44.4, 105.6] against 93.3 %) — the answer is no, not "reproduced".
+    assert_eq!(judged(Level, 92.6, (90.9, 94.4), Some(93.3), Some((-2.6, 1.2)), Some(4.0)), Verdict::Reproduced);
+    assert_eq!(judged(Level, 75.0, (44.4, 105.6), Some(93.3), Some((-49.0, 12.4)), Some(4.0)), Verdict::Underpowered);
+    assert_eq!(judged(Level, 93.0, (88.0, 98.0), Some(93.3), Some((-5.3, 4.7)), Some(4.0)), Verdict::Underpowered);
+    // The margin does not soften a difference our interval resolves: it stays weaker or stronger.
+    assert_eq!(judged(Level, 91.0, (90.5, 91.5), Some(93.3), Some((-3.0, -1.6)), Some(4.0)), Verdict::Weaker);
+    assert_eq!(judged(Level, 15.6, (14.6, 16.5), Some(11.0), Some((3.6, 5.5)), Some(4.0)), Verdict::Stronger);
     // An effect of the paper's sign, significant: the difference holds zero, lies short, beyond.
     assert_eq!(judged(Significant, 41.9, (41.2, 42.7), Some(42.3), Some((-2.0, 1.2)), None), Verdict::Reproduced);
     assert_eq!(judged(Effect, 20.0, (15.0, 25.0), Some(42.3), Some((-28.0, -16.6)), None), Verdict::Weaker);
@@ -122,16 +131,25 @@ fn a_one_seed_paper_value_carries_table_2s_spread_and_a_drawn_cell_the_draws() {
 }
 
 #[test]
-fn every_claim_in_words_has_its_own_margin_and_reason() {
+fn every_level_and_claim_in_words_has_its_own_margin_and_reason() {
     let file = ClaimsFile::builtin();
     for c in &file.claim {
-        let in_words = matches!(c.paper_says, PaperSays::NoEffect | PaperSays::Positive);
-        assert_eq!(c.margin.is_some(), in_words, "{}", c.text);
+        let needs = matches!(c.paper_says, PaperSays::NoEffect | PaperSays::Positive | PaperSays::Level);
+        assert_eq!(c.margin.is_some(), needs, "{}", c.text);
         assert!(c.margin_reason.as_ref().is_none_or(|r| r.len() > 20), "{}", c.text);
     }
     // The no-effect margins are below the smallest effect the paper calls real (+4.8 pp).
     assert!(file.claim.iter().filter(|c| c.paper_says == PaperSays::NoEffect && !c.text.starts_with("Exp 5")).all(|c| c.margin.unwrap() < 4.8));
-    // A margin without its reason, or on a level, is refused by the file's check.
+    // A margin without its reason, a level without a margin, or a margin on an effect, is refused
+    // by the file's check.
+    let level_without = BUILTIN.replacen("margin = 4.0\n", "", 1);
+    assert!(ClaimsFile::from_toml(&level_without, "c.toml").unwrap_err().contains("a level, a claim of no effect"));
+    let on_effect = BUILTIN.replacen(
+        "paper_says = \"significant\"\n",
+        "paper_says = \"significant\"\nmargin = 1.0\nmargin_reason = \"a margin an effect does not take, to be refused\"\n",
+        1,
+    );
+    assert!(ClaimsFile::from_toml(&on_effect, "c.toml").unwrap_err().contains("other claims take neither"));
     let no_reason = BUILTIN.replacen("margin_reason = \"half the smallest", "# margin_reason = \"half the smallest", 1);
     assert!(ClaimsFile::from_toml(&no_reason, "c.toml").unwrap_err().contains("needs `margin` (pp, > 0) and a one-line"));
 }

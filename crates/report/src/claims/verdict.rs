@@ -17,8 +17,8 @@ pub enum Verdict {
     /// Our interval rules the paper's claim out.
     NotReproduced,
     /// Our design cannot tell the paper's value from zero (for a claim of no effect: from the
-    /// margin): our interval holds both, and more seeds or trials would be needed. A named kind of
-    /// inconclusive.
+    /// margin; for a level: from a level more than the margin away): our interval holds both, and
+    /// more seeds or trials would be needed. A named kind of inconclusive.
     Underpowered,
     /// Our interval is missing, the models did not learn, or the paper's own spread leaves both
     /// readings open.
@@ -133,8 +133,8 @@ pub struct Judgement {
     pub paper: Option<f64>,
     /// The 95% interval of ours − the paper's, both sides' spreads counted (None in words).
     pub difference: Option<Interval>,
-    /// The claim's equivalence margin, pp (claims of no effect, and of a positive difference in
-    /// words).
+    /// The claim's equivalence margin, pp (levels, claims of no effect, and of a positive
+    /// difference in words).
     pub margin: Option<f64>,
 }
 
@@ -144,7 +144,10 @@ pub fn judge(j: &Judgement) -> Verdict {
     let has_zero = o.contains(0.0);
     match j.says {
         PaperSays::Level => match j.difference {
-            Some(d) if d.contains(0.0) => Verdict::Reproduced,
+            // Consistent with the paper's value, and precise enough to tell it from a level more
+            // than the margin away; consistent but wider than that: the design cannot tell.
+            Some(d) if d.contains(0.0) && j.margin.is_none_or(|m| -m <= d.lo && d.hi <= m) => Verdict::Reproduced,
+            Some(d) if d.contains(0.0) => Verdict::Underpowered,
             Some(d) if d.hi < 0.0 => Verdict::Weaker,
             Some(_) => Verdict::Stronger,
             None => Verdict::Inconclusive,
