@@ -92,6 +92,9 @@ fn run_vision(req: &Request, plan: &Plan, progress: &mut dyn Progress) -> Result
         reproduce::plan(&ctx, setup.experiments.iter().flat_map(|e| e.models()))?
     };
     progress.line(&plan_line(req, &setup, &todo));
+    if let Some(note) = setup.prepared_note() {
+        progress.line(&note);
+    }
     if req.jobs > 1 && !setup.experiments.is_empty() {
         // A worker that failed (killed, out of memory) leaves its model to this run's pass below,
         // which resumes it from its snapshot; an error of the work itself recurs there, in full.

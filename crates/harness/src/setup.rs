@@ -53,6 +53,8 @@ pub(crate) struct VisionSetup {
     pub(crate) cifar: ecnp_vision::data::Cifar10,
     pub(crate) norm: ecnp_vision::data::Normalization,
     pub(crate) fingerprint: String,
+    /// Its normalised images, mapped from the user cache.
+    pub(crate) prepared: ecnp_vision::data::prepared::Prepared,
     /// The grid and modular experiments, in the selection's order.
     pub(crate) experiments: Vec<VisionExperiment>,
     /// The grids the theory cites.
@@ -83,12 +85,20 @@ impl VisionSetup {
         let (source, cifar) = ecnp_vision::data::load(req.data_dir.as_deref())?;
         let norm = cifar.train.channel_stats();
         let fingerprint = reproduce::fingerprint(&cifar);
+        let prepared = ecnp_vision::data::prepared::Prepared::open_in_cache(&cifar, &norm, &fingerprint);
         // The one resolution of each spec: now that the data, part of every model key, is known.
         let asked = req.spec_request();
         let resolve = |specs: &[VisionSpec]| specs.iter().map(|s| s.resolve(&asked, &fingerprint)).collect::<Result<Vec<_>, _>>();
         let experiments = resolve(&specs)?;
         let theory_sources = resolve(&source_specs)?.into_iter().filter_map(VisionExperiment::into_grid).collect();
-        Ok(VisionSetup { cifar, norm, fingerprint, experiments, theory_sources, device, threads, source: source.path().to_path_buf() })
+        Ok(VisionSetup { cifar, norm, fingerprint, prepared, experiments, theory_sources, device, threads, source: source.path().to_path_buf() })
+    }
+
+    /// The log's line on the prepared images when they were not simply mapped (written now, written
+    /// again, or built in memory, and why).
+    pub(crate) fn prepared_note(&self) -> Option<String> {
+        let mapped = matches!(self.prepared.origin, ecnp_vision::data::prepared::PreparedOrigin::Mapped(_));
+        (!mapped).then(|| self.prepared.origin.describe())
     }
 
     /// The engine's context for this setup.
@@ -98,6 +108,7 @@ impl VisionSetup {
             data: &self.cifar,
             norm: self.norm,
             fingerprint: self.fingerprint.clone(),
+            prepared: &self.prepared,
             device: self.device,
             threads: self.threads,
             progress,

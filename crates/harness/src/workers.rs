@@ -121,6 +121,9 @@ fn spawn_and_wait(exe: &Path, request: &Path, jobs: usize, progress: &mut dyn Pr
 pub fn work(path: &Path, index: usize, only: Option<&str>, progress: &mut dyn Progress) -> Result<(), HarnessError> {
     let req = read_request(path)?;
     let setup = crate::setup::VisionSetup::load(&req, &crate::setup::Plan::new(&req.selection)?, progress)?;
+    if let Some(note) = setup.prepared_note() {
+        progress.line(&note);
+    }
     let mut ctx = setup.context(&req, progress);
     let mut total = ecnp_vision::reproduce::WorkDone::default();
     let mut add = |d: ecnp_vision::reproduce::WorkDone| {

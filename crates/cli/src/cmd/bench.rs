@@ -10,9 +10,9 @@
 //! achieved rate from the model's counted FLOPs ([`Arch::train_flops_per_image`]) as a fraction of
 //! it, for the depth-2 pipeline and for Exp 4's ResNet-18 at width ×0.25 (batch 256, BatchNorm).
 //!
-//! `ecnp bench --sweep` measures what `--jobs` is for: models per hour of a small sweep (Exp 1's
-//! three conditions × two seeds, 1 epoch on 5,000 images) run by `reproduce` with one job of all
-//! the cores and with one job per core, each in a fresh folder.
+//! `ecnp bench --sweep` measures what `--jobs` is for: paper-preset models per hour in steady
+//! state (Exp 1's model on all 50,000 images, its epochs after the first) run by `reproduce` with
+//! one job of all the cores and with one job per core, each in a fresh folder.
 
 use std::time::Instant;
 
@@ -40,7 +40,8 @@ pub struct BenchArgs {
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
-    /// Instead: models per hour of a small sweep with one job and with one job per core.
+    /// Instead: paper-preset models per hour in steady state with one job of all the cores and
+    /// with one job per core.
     #[arg(long)]
     pub sweep: bool,
     #[command(flatten)]
@@ -209,23 +210,64 @@ fn epoch_throughput(device: tch::Device, steps: usize) -> Result<f64> {
     Ok(n as f64 / seconds)
 }
 
-/// `--sweep`: models per hour with `--jobs 1 --threads <cores>` and `--jobs <cores> --threads 1`.
+/// The paper preset's epochs for Exp 1's model: a steady-state epoch's seconds × this is one
+/// model's training time.
+const PAPER_EPOCHS: f64 = 30.0;
+
+/// Epochs each sweep model trains: the first carries the worker's start (data, allocator,
+/// kernels), the rest are the steady state.
+const SWEEP_EPOCHS: usize = 2;
+
+/// One configuration of the sweep bench, measured.
+struct SweepRow {
+    jobs: usize,
+    threads: usize,
+    models: usize,
+    /// Wall-clock seconds of the whole `reproduce`, start-up and evaluation included.
+    seconds: f64,
+    /// Median seconds of a steady-state epoch (every epoch after each model's first).
+    steady_epoch: f64,
+}
+
+impl SweepRow {
+    /// Paper-preset models an hour in steady state: `jobs` models at once, each taking 30
+    /// steady epochs.
+    fn steady_models_per_hour(&self) -> f64 {
+        self.jobs as f64 * 3600.0 / (PAPER_EPOCHS * self.steady_epoch)
+    }
+
+    /// Models an hour of this short sweep, start-up included.
+    fn wall_models_per_hour(&self) -> f64 {
+        self.models as f64 * 3600.0 / self.seconds
+    }
+}
+
+/// `--sweep`: Exp 1's paper-preset model (baseline, two seeds, all 50,000 training images) run by
+/// `reproduce` with `--jobs 1 --threads <cores>` and with `--jobs <cores> --threads 1`, each in a
+/// fresh folder for two epochs. The steady state, which a 30-epoch sweep spends almost all its
+/// time in, is read from the models' own epoch records; the wall clock is printed beside it.
 fn sweep(a: &BenchArgs) -> Result<()> {
     let cores = ecnp_core::machine::cores();
     let exe = std::env::current_exe()?;
     let tmp = std::env::temp_dir().join(format!("ecnp-bench-sweep-{}", std::process::id()));
     let experiments = tmp.join("experiments");
     std::fs::create_dir_all(&experiments)?;
-    // Exp 1's file with a smoke preset of 1 epoch on 500 images per class.
+    // Exp 1's file, baseline only, with a smoke preset of the paper's data and two epochs.
     let exp1 = ecnp_core::registry::find("exp1")?.builtin.ok_or_else(|| anyhow::anyhow!("no built-in exp1"))?;
-    let exp1 = exp1.replace("[presets.smoke]\nepochs = 1\ntrain_per_class = 20", "[presets.smoke]\nepochs = 1\ntrain_per_class = 500");
-    anyhow::ensure!(exp1.contains("train_per_class = 500"), "exp1's smoke preset changed: update the sweep bench");
-    std::fs::write(experiments.join("exp1.toml"), exp1)?;
+    let edited = exp1
+        .replace("conditions = [\"baseline\", \"penalty\", \"conservation\"]", "conditions = [\"baseline\"]")
+        .replace("[presets.smoke]\nepochs = 1\ntrain_per_class = 20\n", &format!("[presets.smoke]\nepochs = {SWEEP_EPOCHS}\n"));
+    anyhow::ensure!(
+        edited.contains("conditions = [\"baseline\"]") && edited.contains(&format!("[presets.smoke]\nepochs = {SWEEP_EPOCHS}\ntest_per_class")),
+        "exp1's conditions or smoke preset changed: update the sweep bench"
+    );
+    std::fs::write(experiments.join("exp1.toml"), edited)?;
     let mut rows = vec![];
     for (jobs, threads) in [(1, cores), (cores, 1)] {
         let out = tmp.join(format!("jobs{jobs}"));
         let mut cmd = std::process::Command::new(&exe);
-        cmd.args(["reproduce", "exp1", "--preset", "smoke", "--seeds", "1,2", "--device", "cpu"])
+        cmd.args(["reproduce", "exp1", "--preset", "smoke", "--device", "cpu", "--seeds"])
+            .arg((1..=cores.max(2)).map(|s| s.to_string()).collect::<Vec<_>>().join(","))
             .args(["--jobs", &jobs.to_string(), "--threads", &threads.to_string(), "--out"])
             .arg(&out)
             .arg("--experiments-dir")
@@ -237,24 +279,76 @@ fn sweep(a: &BenchArgs) -> Result<()> {
         let o = cmd.output()?;
         let seconds = t0.elapsed().as_secs_f64();
         anyhow::ensure!(o.status.success(), "the sweep with --jobs {jobs} failed:\n{}", String::from_utf8_lossy(&o.stderr));
-        let models = std::fs::read_dir(ecnp_core::RunDir::new(&out).models())?
-            .filter(|e| e.as_ref().is_ok_and(|e| !e.file_name().to_string_lossy().starts_with('.')))
-            .count();
-        rows.push((jobs, threads, models, seconds, models as f64 * 3600.0 / seconds));
+        let run = ecnp_core::RunDir::new(&out);
+        let (mut models, mut steady) = (0, vec![]);
+        for entry in std::fs::read_dir(run.models())? {
+            let name = entry?.file_name().to_string_lossy().into_owned();
+            if name.starts_with('.') {
+                continue;
+            }
+            let meta = ecnp_vision::checkpoint::load_meta(&run, &name)?;
+            models += 1;
+            steady.extend(meta.epochs.iter().skip(1).map(|e| e.seconds));
+        }
+        anyhow::ensure!(!steady.is_empty(), "the sweep with --jobs {jobs} recorded no steady-state epoch");
+        steady.sort_by(f64::total_cmp);
+        let steady_epoch = steady[steady.len() / 2];
+        rows.push(SweepRow { jobs, threads, models, seconds, steady_epoch });
     }
     let _ = std::fs::remove_dir_all(&tmp);
+    let ratio = rows[1].steady_models_per_hour() / rows[0].steady_models_per_hour();
     if a.json {
         let items: Vec<String> = rows
             .iter()
-            .map(|(j, t, m, s, h)| format!("{{\"jobs\": {j}, \"threads\": {t}, \"models\": {m}, \"seconds\": {s:.1}, \"models_per_hour\": {h:.1}}}"))
+            .map(|r| {
+                format!(
+                    "{{\"jobs\": {}, \"threads\": {}, \"models\": {}, \"seconds\": {:.1}, \"models_per_hour\": {:.1}, \"steady_epoch_seconds\": {:.2}, \"steady_models_per_hour\": {:.2}}}",
+                    r.jobs,
+                    r.threads,
+                    r.models,
+                    r.seconds,
+                    r.wall_models_per_hour(),
+                    r.steady_epoch,
+                    r.steady_models_per_hour()
+                )
+            })
             .collect();
-        println!("{{\"cores\": {cores}, \"sweep\": [{}]}}", items.join(", "));
+        println!("{{\"cores\": {cores}, \"sweep\": [{}], \"steady_speedup\": {ratio:.3}}}", items.join(", "));
     } else {
-        println!("sweep: exp1's 3 conditions × 2 seeds, 1 epoch on 5,000 images, from a fresh folder, {cores} cores");
-        for (j, t, m, s, h) in &rows {
-            println!("  --jobs {j} --threads {t}: {m} models in {s:.1} s = {h:.0} models/h");
+        println!("sweep: Exp 1's paper-preset model (baseline, 50,000 images), {SWEEP_EPOCHS} epochs per model, from a fresh folder, {cores} cores");
+        for r in &rows {
+            println!(
+                "  --jobs {} --threads {}: steady epoch {:.1} s = {:.2} paper-preset models/h; wall {} models in {:.1} s = {:.1} models/h",
+                r.jobs,
+                r.threads,
+                r.steady_epoch,
+                r.steady_models_per_hour(),
+                r.models,
+                r.seconds,
+                r.wall_models_per_hour()
+            );
         }
-        println!("  speed-up of one job per core: {:.2}x", rows[1].4 / rows[0].4);
+        println!(
+            "  steady-state speed-up of one job per core: {ratio:.2}x (wall clock {:.2}x)",
+            rows[1].wall_models_per_hour() / rows[0].wall_models_per_hour()
+        );
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::SweepRow;
+
+    #[test]
+    fn steady_models_per_hour_counts_the_jobs_side_by_side_and_30_epochs_a_model() {
+        // 2026-12-22's measurement: one 2-thread job at 76.6 s an epoch, two 1-thread jobs at 152.7 s.
+        let one = SweepRow { jobs: 1, threads: 2, models: 2, seconds: 312.2, steady_epoch: 76.6 };
+        let two = SweepRow { jobs: 2, threads: 1, models: 2, seconds: 296.6, steady_epoch: 152.7 };
+        assert!((one.steady_models_per_hour() - 3600.0 / (30.0 * 76.6)).abs() < 1e-12);
+        assert!((two.steady_models_per_hour() - 2.0 * 3600.0 / (30.0 * 152.7)).abs() < 1e-12);
+        assert!((two.steady_models_per_hour() / one.steady_models_per_hour() - 1.0033).abs() < 1e-4);
+        // The wall clock counts every model the short sweep made, start-up included.
+        assert!((two.wall_models_per_hour() - 2.0 * 3600.0 / 296.6).abs() < 1e-12);
+    }
 }

@@ -4,7 +4,8 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::Args;
-use ecnp_core::ConditionKind;
+use ecnp_core::{ConditionKind, Progress};
+use ecnp_vision::data::prepared::{Prepared, PreparedOrigin};
 use ecnp_vision::experiment::{self, ModelJob};
 use ecnp_vision::model::{Arch, ArchKind, Condition, InitScheme, PenaltyReduction, PipelineConfig};
 use ecnp_vision::reproduce::{self, Context, ensure_model};
@@ -104,8 +105,13 @@ pub fn run(a: TrainArgs) -> Result<()> {
     };
     config.validate()?;
     let (tx, ty) = cifar.test.to_tensors(&norm, device);
+    let prepared = Prepared::open_in_cache(&cifar, &norm, &fingerprint);
     let mut console = Console::new();
-    let mut ctx = Context { out: ecnp_core::RunDir::new(&a.out), data: &cifar, norm, fingerprint, device, threads, progress: &mut console };
+    if !matches!(prepared.origin, PreparedOrigin::Mapped(_)) {
+        console.line(&prepared.origin.describe());
+    }
+    let mut ctx =
+        Context { out: ecnp_core::RunDir::new(&a.out), data: &cifar, norm, fingerprint, prepared: &prepared, device, threads, progress: &mut console };
     let job = ModelJob { config, depth: Some(depth) };
     // One writer per model, as in `reproduce`.
     let _lock = reproduce::lock_model(&mut ctx, &job.config.key(), "[train]")?;

@@ -65,13 +65,22 @@ impl Split {
 
     /// The first `n` images of each class, in file order (the presets' subset).
     pub fn first_per_class(&self, n: usize) -> Split {
-        let mut taken = [0usize; CLASSES];
         let mut out = Split { labels: vec![], pixels: vec![] };
+        for i in self.first_per_class_indices(n) {
+            out.labels.push(self.labels[i]);
+            out.pixels.extend_from_slice(&self.pixels[i * IMAGE_BYTES..(i + 1) * IMAGE_BYTES]);
+        }
+        out
+    }
+
+    /// Where [`Split::first_per_class`]'s images are in this split, in order.
+    pub fn first_per_class_indices(&self, n: usize) -> Vec<usize> {
+        let mut taken = [0usize; CLASSES];
+        let mut out = vec![];
         for (i, &l) in self.labels.iter().enumerate() {
             if taken[l as usize] < n {
                 taken[l as usize] += 1;
-                out.labels.push(l);
-                out.pixels.extend_from_slice(&self.pixels[i * IMAGE_BYTES..(i + 1) * IMAGE_BYTES]);
+                out.push(i);
             }
         }
         out

@@ -1,4 +1,5 @@
-//! CIFAR-10: where it lives, loading it ([`cifar`]), augmenting it ([`augment`]), shifting it for
+//! CIFAR-10: where it lives, loading it ([`cifar`]), its normalised images prepared once per
+//! machine and mapped by every worker ([`prepared`]), augmenting it ([`augment`]), shifting it for
 //! Experiment 6 ([`shift`]) and fetching the official archive ([`fetch`]).
 //!
 //! The location comes from, in order: the `--data-dir` flag, the `ECNP_DATA_DIR` environment
@@ -8,6 +9,7 @@
 pub mod augment;
 pub mod cifar;
 pub mod fetch;
+pub mod prepared;
 pub mod shift;
 pub mod synthetic;
 

@@ -3,6 +3,7 @@
 
 use super::*;
 use crate::checkpoint;
+use crate::data::prepared::Which;
 use crate::data::shift::Shift;
 use crate::error::VisionError;
 use crate::experiment::ModelJob;
@@ -98,8 +99,8 @@ fn seam_training(ctx: &mut Context<'_>, s: &SeedModels, upstream: &dyn BoundaryN
     let untrained = s.downstream.iter().any(|(_, j)| !checkpoint::exists(&ctx.out, &j.config.key()));
     let calibration_file = Calibration::load(&cal_path).ok();
     let training = if untrained || calibration_file.is_none() {
-        let (xi, yi) = ctx.tensors(&reproduce::subset(&ctx.data.train, s.upstream.config.train_per_class));
-        let (mx, my) = ctx.tensors(&ctx.data.test.first_per_class(100));
+        let (xi, yi) = ctx.images(Which::Train, s.upstream.config.train_per_class);
+        let (mx, my) = ctx.images(Which::Test, Some(100));
         Some(TrainingSet { images: seam_signal(upstream, &xi, batch), labels: yi, monitor_images: seam_signal(upstream, &mx, batch), monitor_labels: my })
     } else {
         None

@@ -34,6 +34,7 @@ pub use spec::*;
 
 use crate::checkpoint;
 use crate::data::Split;
+use crate::data::prepared::Which;
 use crate::error::VisionError;
 use crate::experiment::ModelJob;
 use crate::reproduce::{self, Context, EvalCache};
@@ -54,7 +55,7 @@ struct TestImages {
 impl TestImages {
     fn new(ctx: &Context<'_>, r: &ModularResolved) -> TestImages {
         let split = reproduce::subset(&ctx.data.test, r.test_per_class);
-        let (images, labels) = ctx.tensors(&split);
+        let (images, labels) = ctx.images(Which::Test, r.test_per_class);
         let tag = r.test_per_class.map_or_else(|| "testall".to_string(), |n| format!("test{n}pc"));
         TestImages { split, images, labels, tag }
     }

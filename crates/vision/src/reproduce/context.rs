@@ -1,9 +1,10 @@
 //! What every experiment of a run shares: the run folder, CIFAR-10 loaded once with its
-//! normalisation and fingerprint, the device, the threads and where progress goes.
+//! normalisation, fingerprint and prepared images, the device, the threads and where progress goes.
 
 use ecnp_core::{Progress, RunDir};
 use tch::{Device, Tensor};
 
+use crate::data::prepared::{Prepared, Which};
 use crate::data::{Cifar10, Normalization, Split};
 
 /// What every experiment of a run shares.
@@ -16,6 +17,9 @@ pub struct Context<'a> {
     pub norm: Normalization,
     /// Its fingerprint (part of every model key).
     pub fingerprint: String,
+    /// Its normalised images, prepared once per machine ([`Prepared`]): what models train and
+    /// are evaluated on.
+    pub prepared: &'a Prepared,
     /// Where tensors live.
     pub device: Device,
     /// Intra-op threads.
@@ -46,8 +50,23 @@ impl Context<'_> {
         self.progress.line(line);
     }
 
+    /// A split made on the fly (a shifted test set): converted here.
     pub(crate) fn tensors(&self, split: &Split) -> (Tensor, Tensor) {
         split.to_tensors(&self.norm, self.device)
+    }
+
+    /// The first `per_class` images of each class of `which` (all of them for `None`) with their
+    /// labels, from the prepared images: the same bits as converting [`subset`]'s split.
+    ///
+    /// # Shapes
+    /// → (`[n, 3, 32, 32]`, `[n]`)
+    pub(crate) fn images(&self, which: Which, per_class: Option<usize>) -> (Tensor, Tensor) {
+        let split = match which {
+            Which::Train => &self.data.train,
+            Which::Test => &self.data.test,
+        };
+        let indices = per_class.map(|n| split.first_per_class_indices(n));
+        self.prepared.select(which, split, indices.as_deref(), self.device)
     }
 }
 

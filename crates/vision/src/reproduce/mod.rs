@@ -35,6 +35,7 @@ use ecnp_core::{Progress, RunDir};
 use tch::Tensor;
 
 use crate::checkpoint::{self, ModelMeta};
+use crate::data::prepared::Which;
 use crate::error::VisionError;
 use crate::eval::{self, Cell};
 use crate::experiment::{ModelJob, Resolved};
@@ -50,8 +51,8 @@ pub fn ensure_model(
     tag: &str,
 ) -> Result<(ModelMeta, Box<dyn BoundaryNet>), VisionError> {
     let images = |ctx: &Context<'_>| {
-        let (images, labels) = ctx.tensors(&subset(&ctx.data.train, job.config.train_per_class));
-        let (monitor_images, monitor_labels) = ctx.tensors(&ctx.data.test.first_per_class(100));
+        let (images, labels) = ctx.images(Which::Train, job.config.train_per_class);
+        let (monitor_images, monitor_labels) = ctx.images(Which::Test, Some(100));
         Ok(TrainingSet { images, labels, monitor_images, monitor_labels })
     };
     ensure_model_on(ctx, job, preset, test, tag, &images)
@@ -193,7 +194,7 @@ struct TestSet {
 
 impl TestSet {
     fn new(ctx: &Context<'_>, r: &Resolved) -> TestSet {
-        let (images, labels) = ctx.tensors(&subset(&ctx.data.test, r.test_per_class));
+        let (images, labels) = ctx.images(Which::Test, r.test_per_class);
         let tag = match r.test_per_class {
             Some(n) => format!("test{n}pc"),
             None => "testall".into(),

@@ -3,8 +3,9 @@
 
 use ecnp_core::results::{AttenuationRow, CompoundingRow, TheoryResult};
 
-use super::{Context, subset};
+use super::Context;
 use crate::checkpoint::{self, write_atomic};
+use crate::data::prepared::Which;
 use crate::error::VisionError;
 use crate::eval;
 use crate::experiment::{ModelJob, Resolved};
@@ -23,8 +24,7 @@ pub fn run_theory(ctx: &mut Context<'_>, sources: &[Resolved]) -> Result<TheoryR
     let first = sources
         .first()
         .ok_or_else(|| VisionError::ExperimentFile { origin: "experiment theory".into(), why: "needs at least one source experiment".into() })?;
-    let test_split = subset(&ctx.data.test, first.test_per_class);
-    let (tx, ty) = ctx.tensors(&test_split);
+    let (tx, ty) = ctx.images(Which::Test, first.test_per_class);
     let mut seen = std::collections::BTreeSet::new();
     let (mut attenuation, mut compounding) = (vec![], vec![]);
     let mut changes = vec![];
@@ -71,7 +71,7 @@ pub fn run_theory(ctx: &mut Context<'_>, sources: &[Resolved]) -> Result<TheoryR
         preset: first.preset.name().into(),
         init: first.spec.train.init.name().into(),
         preset_changes: changes,
-        test_images: test_split.len(),
+        test_images: tx.size()[0] as usize,
         attenuation,
         compounding,
     };
