@@ -90,7 +90,9 @@ pub fn lines(file: &ClaimsFile, runs: &Runs) -> Vec<Line> {
     let variants = if variants == 0 {
         String::new()
     } else {
-        format!("; {variants} of its claims are judged again on a variant of its protocol (a setting it leaves open, read another way)")
+        format!(
+            "; {variants} of its claims are judged again on a variant of its protocol (a setting it leaves open, read another way, or a second seed where it has one)"
+        )
     };
     let mut tested_by: Vec<&str> = file.claim.iter().filter(|c| c.beyond).map(|c| c.experiment.as_str()).collect();
     tested_by.sort_unstable();
@@ -211,7 +213,7 @@ mod tests {
             l["Scope"]
         );
         assert!(
-            l["Scope"].contains("; 2 of its claims are judged again on a variant of its protocol (a setting it leaves open, read another way),"),
+            l["Scope"].contains("; 4 of its claims are judged again on a variant of its protocol (a setting it leaves open, read another way, or a second seed where it has one),"),
             "{}",
             l["Scope"]
         );

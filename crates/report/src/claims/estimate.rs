@@ -226,16 +226,21 @@ pub(crate) fn paper_side(c: &ClaimSpec, points: &[PaperPoint], robot: &[RobotPap
     Some(Side { value, components, how: how.join(", "), reported_sd })
 }
 
-/// The paper's points of a registry experiment, read from its shipped file (for claims whose
-/// experiment has no result yet).
+/// The paper's points of a registry experiment, read from its shipped file or from the one its
+/// `paper_from` names (for claims whose experiment has no result yet).
 pub(crate) fn registry_points(id: &str) -> (Vec<PaperPoint>, Vec<RobotPaperPoint>) {
     #[derive(Deserialize)]
     struct Points<P> {
         #[serde(default = "Vec::new")]
         paper: Vec<P>,
+        /// Another experiment whose points these are (a study beside the paper, as exp4_seeds).
+        paper_from: Option<String>,
     }
     let Some(text) = ecnp_core::registry::find(id).ok().and_then(|e| e.builtin) else { return (vec![], vec![]) };
-    let vision = toml::from_str::<Points<PaperPoint>>(text).map(|p| p.paper).unwrap_or_default();
+    let vision = toml::from_str::<Points<PaperPoint>>(text).ok();
+    if let Some(from) = vision.as_ref().and_then(|p| p.paper_from.as_deref()).filter(|f| *f != id) {
+        return registry_points(from);
+    }
     let robot = toml::from_str::<Points<RobotPaperPoint>>(text).map(|p| p.paper).unwrap_or_default();
-    (vision, robot)
+    (vision.map(|p| p.paper).unwrap_or_default(), robot)
 }

@@ -122,7 +122,8 @@ pub struct ClaimSpec {
     #[serde(default)]
     pub beyond: bool,
     /// A claim of the paper judged again on a variant of its protocol (a setting the paper leaves
-    /// open, read another way, such as Exp 5 without the grasp-height clamp): not counted among
+    /// open, read another way, such as Exp 5 without the grasp-height clamp, or a second seed where
+    /// the paper has one, such as Exp 4's no-BN pair at seed 123): not counted among
     /// the paper's claims.
     #[serde(default)]
     pub variant: bool,

@@ -248,6 +248,8 @@ fn the_shipped_claims_have_paper_values_from_the_experiment_files() {
     assert_eq!(find(&none, "Exp 4: ResNet-18 with BN").paper, "+0.3 pp");
     assert_eq!(find(&none, "Exp 4: ResNet-18 without BN, conservation − baseline at σ = 0.2").paper, "+26.2 pp");
     assert_eq!(find(&none, "Exp 4: ResNet-18 without BN, conservation − baseline at σ = 0.5").paper, "+58.0 pp");
+    // exp4_seeds takes Exp 4's points (its `paper_from`).
+    assert_eq!(find(&none, "Exp 4 at seeds 42 and 123: ResNet-18 without BN, conservation − baseline at σ = 0.5").paper, "+58.0 pp");
     assert_eq!(find(&none, "Exp 5: conservation is neutral").paper, "+1.9 pp");
     assert_eq!(find(&none, "Exp 2: conservation is depth-invariant").paper, "+0.0 pp");
     assert_eq!(find(&none, "Exp 5: conservation − off on depth drift").paper, "+18.9 pp");
