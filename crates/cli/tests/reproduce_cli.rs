@@ -189,7 +189,8 @@ fn smoke_reproduce_of_exp1_to_4_the_theory_and_the_controls() {
     let results: std::collections::BTreeMap<String, ecnp_report::AnyResult> =
         ecnp_report::read_results(&full).unwrap().into_iter().map(|r| (r.id().to_string(), r)).collect();
     let judged = ecnp_report::claims::claims(&ecnp_report::claims::ClaimsFile::builtin(), &results);
-    assert!(judged.iter().filter(|c| c.text.starts_with("Exp 4")).all(|c| c.verdict != ecnp_report::claims::Verdict::NotRun));
+    // Exp 4's own claims ("Exp 4: …"; exp4_seeds' "Exp 4 at seeds …" are not run here).
+    assert!(judged.iter().filter(|c| c.text.starts_with("Exp 4:")).all(|c| c.verdict != ecnp_report::claims::Verdict::NotRun));
     for c in &judged {
         assert!(c.verdict != ecnp_report::claims::Verdict::Reproduced, "smoke results reproduce a claim: {c:?}");
     }
