@@ -92,7 +92,7 @@ fn run_vision(req: &Request, plan: &Plan, progress: &mut dyn Progress) -> Result
         reproduce::plan(&ctx, setup.experiments.iter().flat_map(|e| e.models()))?
     };
     progress.line(&plan_line(req, &setup, &todo));
-    if let Some(note) = setup.prepared_note() {
+    if let Some(note) = setup.prepared.note() {
         progress.line(&note);
     }
     if req.jobs > 1 && !setup.experiments.is_empty() {

@@ -94,13 +94,6 @@ impl VisionSetup {
         Ok(VisionSetup { cifar, norm, fingerprint, prepared, experiments, theory_sources, device, threads, source: source.path().to_path_buf() })
     }
 
-    /// The log's line on the prepared images when they were not simply mapped (written now, written
-    /// again, or built in memory, and why).
-    pub(crate) fn prepared_note(&self) -> Option<String> {
-        let mapped = matches!(self.prepared.origin, ecnp_vision::data::prepared::PreparedOrigin::Mapped(_));
-        (!mapped).then(|| self.prepared.origin.describe())
-    }
-
     /// The engine's context for this setup.
     pub(crate) fn context<'a>(&'a self, req: &Request, progress: &'a mut dyn Progress) -> Context<'a> {
         Context {

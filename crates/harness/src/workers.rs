@@ -121,7 +121,7 @@ fn spawn_and_wait(exe: &Path, request: &Path, jobs: usize, progress: &mut dyn Pr
 pub fn work(path: &Path, index: usize, only: Option<&str>, progress: &mut dyn Progress) -> Result<(), HarnessError> {
     let req = read_request(path)?;
     let setup = crate::setup::VisionSetup::load(&req, &crate::setup::Plan::new(&req.selection)?, progress)?;
-    if let Some(note) = setup.prepared_note() {
+    if let Some(note) = setup.prepared.note() {
         progress.line(&note);
     }
     let mut ctx = setup.context(&req, progress);

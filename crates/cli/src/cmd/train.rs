@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::Args;
 use ecnp_core::{ConditionKind, Progress};
-use ecnp_vision::data::prepared::{Prepared, PreparedOrigin};
+use ecnp_vision::data::prepared::{Prepared, Which};
 use ecnp_vision::experiment::{self, ModelJob};
 use ecnp_vision::model::{Arch, ArchKind, Condition, InitScheme, PenaltyReduction, PipelineConfig};
 use ecnp_vision::reproduce::{self, Context, ensure_model};
@@ -104,11 +104,11 @@ pub fn run(a: TrainArgs) -> Result<()> {
         start_from: None,
     };
     config.validate()?;
-    let (tx, ty) = cifar.test.to_tensors(&norm, device);
     let prepared = Prepared::open_in_cache(&cifar, &norm, &fingerprint);
+    let (tx, ty) = prepared.select(Which::Test, &cifar.test, None, device);
     let mut console = Console::new();
-    if !matches!(prepared.origin, PreparedOrigin::Mapped(_)) {
-        console.line(&prepared.origin.describe());
+    if let Some(note) = prepared.note() {
+        console.line(&note);
     }
     let mut ctx =
         Context { out: ecnp_core::RunDir::new(&a.out), data: &cifar, norm, fingerprint, prepared: &prepared, device, threads, progress: &mut console };

@@ -143,6 +143,12 @@ impl Prepared {
         }
     }
 
+    /// The log's line on where the images came from when they were not simply mapped (written now,
+    /// written again, or built in memory, and why).
+    pub fn note(&self) -> Option<String> {
+        (!matches!(self.origin, PreparedOrigin::Mapped(_))).then(|| self.origin.describe())
+    }
+
     /// One split's images (a view of the mapping; read-only: no in-place operation may touch it).
     ///
     /// # Shapes
@@ -342,6 +348,8 @@ mod tests {
         assert!(matches!(first.origin, PreparedOrigin::Written(_)), "{:?}", first.origin);
         let second = Prepared::open_or_write(root.path(), &data, &norm, "abc");
         assert!(matches!(second.origin, PreparedOrigin::Mapped(_)), "{:?}", second.origin);
+        // Only a cache not simply mapped has a line for the log.
+        assert_eq!((first.note().is_some(), second.note()), (true, None));
         for (which, split) in [(Which::Train, &data.train), (Which::Test, &data.test)] {
             let (want, labels) = split.to_tensors(&norm, Device::Cpu);
             assert!(same_bits(second.images(which), &want));
