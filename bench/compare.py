@@ -4,7 +4,8 @@ Reads <dir>/ecnp-<i>.json and <dir>/pytorch-<i>.json (one JSON object each) and 
 as median [min, max] over the pairs: the training step's ratio ecnp / PyTorch (target >= 1.0), and
 ecnp's epoch throughput (the training loop end to end) as a share of its step's (target >= 95%);
 and each training step's achieved GFLOP/s as a fraction of the machine's dense-GEMM rate measured
-in the same run (the depth-2 pipeline's and ResNet-18 x0.25's).
+in the same run (the depth-2 pipeline's and ResNet-18 x0.25's); and, per part of a step (forward and
+loss, backward, Adam), ecnp's time over PyTorch's.
 """
 import json
 import statistics
@@ -44,6 +45,12 @@ print(f"{len(pairs)} pairs, {pairs[0][0]['threads']} threads, {pairs[0][0]['devi
 print(f"train step ecnp / pytorch: median {summary(train)}   (target >= 1.0)")
 print(f"epoch / step (ecnp):       median {summary(epoch, True)}   (target >= 95%)")
 print(f"eval ecnp / pytorch:       median {summary(evals)}")
+# Where the step's time goes on each side (present in records from 2026-12-22 on).
+if all("step_ms" in o and "step_ms" in r for o, r in pairs):
+    for part in ("forward", "backward", "optimiser"):
+        xs = [o["step_ms"][part] / r["step_ms"][part] for o, r in pairs]
+        ms = statistics.median(o["step_ms"][part] for o, _ in pairs), statistics.median(r["step_ms"][part] for _, r in pairs)
+        print(f"{part:>9} time ecnp / pytorch: median {summary(xs)}   ({ms[0]:.2f} vs {ms[1]:.2f} ms)")
 for name, xs in limit.items():
     if xs:
         print(f"{name} train step / dense GEMM: median {summary(xs, True)}")

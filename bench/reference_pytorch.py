@@ -7,6 +7,7 @@ inter-op 1), the same huge-page setting, random CIFAR-shaped data. Prints one JS
 import argparse
 import json
 import os
+import statistics
 import time
 
 # The same allocator setting as `ecnp`, which asks for transparent huge pages unless the
@@ -68,6 +69,22 @@ def main():
         step()
     train_ips = a.train_steps * 256 / (time.perf_counter() - t0)
 
+    # Where a step's time goes, as `ecnp bench --levers` splits it: the median of each part.
+    parts = [[], [], []]
+    for _ in range(a.train_steps):
+        t0 = time.perf_counter()
+        loss = nn.functional.cross_entropy(net(x), y)
+        loss.item()
+        t1 = time.perf_counter()
+        opt.zero_grad()
+        loss.backward()
+        t2 = time.perf_counter()
+        opt.step()
+        t3 = time.perf_counter()
+        for p, t in zip(parts, (t1 - t0, t2 - t1, t3 - t2)):
+            p.append(1e3 * t)
+    step_ms = {k: round(statistics.median(p), 2) for k, p in zip(("forward", "backward", "optimiser"), parts)}
+
     net.eval()
     xe = torch.randn(1000, 3, 32, 32)
     with torch.no_grad():
@@ -78,7 +95,8 @@ def main():
         eval_ips = a.eval_batches * 1000 / (time.perf_counter() - t0)
     print(json.dumps({"impl": f"pytorch {torch.__version__}", "threads": a.threads,
                       "huge_pages": os.environ["THP_MEM_ALLOC_ENABLE"],
-                      "train_img_per_s": round(train_ips, 1), "eval_img_per_s": round(eval_ips, 1)}))
+                      "train_img_per_s": round(train_ips, 1), "eval_img_per_s": round(eval_ips, 1),
+                      "step_ms": step_ms}))
 
 
 if __name__ == "__main__":

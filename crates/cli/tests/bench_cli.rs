@@ -35,3 +35,29 @@ fn huge_pages_are_on_unless_the_environment_says_otherwise() {
     assert_eq!(off["huge_pages"], "0");
     assert!(off["resnet_train_gflops"].is_null(), "{off}");
 }
+
+#[test]
+fn levers_are_measured_beside_a_control_that_pulls_nothing() {
+    let o = Command::new(env!("CARGO_BIN_EXE_ecnp"))
+        .args(["bench", "--levers", "--json", "--pairs", "1", "--train-steps", "1", "--eval-batches", "1", "--threads", "1", "--device", "cpu"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let rows = v["levers"].as_array().unwrap_or_else(|| panic!("{v}"));
+    let names: Vec<&str> = rows.iter().map(|r| r["lever"].as_str().unwrap()).collect();
+    assert_eq!(names, ["none (control)", "inplace-relu", "channels-last", "adam-in-place"]);
+    // Two copies of the same step stay identical; so do the levers that keep every bit
+    // (channels-last may or may not, by the machine's kernels, so it is not asserted).
+    for r in [&rows[0], &rows[1], &rows[3]] {
+        assert_eq!(r["bit_identical"], true, "{r}");
+    }
+    for r in rows {
+        let [median, lo, hi] = [0, 1, 2].map(|i| r["train_ratio"][i].as_f64().unwrap());
+        assert!(lo > 0.0 && lo <= median && median <= hi, "{r}");
+    }
+    // A step's parts are all timed.
+    for part in ["forward", "backward", "optimiser"] {
+        assert!(v["step_ms"][part].as_f64().unwrap() > 0.0, "{v}");
+    }
+}

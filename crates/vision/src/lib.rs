@@ -16,6 +16,7 @@ pub mod engine;
 pub mod error;
 pub mod eval;
 pub mod experiment;
+pub mod levers;
 pub mod modular;
 pub mod noise;
 pub mod ops;

@@ -37,6 +37,8 @@ pub struct Adam {
     exp_avg: BTreeMap<String, Tensor>,
     exp_avg_sq: BTreeMap<String, Tensor>,
     step: i64,
+    /// The bench's lever: the denominator in one buffer, in place (same kernels, same order).
+    in_place: bool,
 }
 
 impl Adam {
@@ -46,7 +48,12 @@ impl Adam {
         let zeros = |p: &Tensor| p.zeros_like().detach();
         let exp_avg = params.iter().map(|(n, p)| (n.clone(), zeros(p))).collect();
         let exp_avg_sq = params.iter().map(|(n, p)| (n.clone(), zeros(p))).collect();
-        Adam { lr, params, exp_avg, exp_avg_sq, step: 0 }
+        Adam { lr, params, exp_avg, exp_avg_sq, step: 0, in_place: false }
+    }
+
+    /// Compute the step with `levers.adam_in_place` (the bench's lever; off unless set).
+    pub fn set_levers(&mut self, levers: crate::levers::Levers) {
+        self.in_place = levers.adam_in_place;
     }
 
     /// Set the learning rate of the next steps.
@@ -104,7 +111,14 @@ impl Adam {
                 let _ = m.lerp_(&g, 1.0 - BETA1);
                 let _ = v.g_mul_scalar_(BETA2);
                 let _ = v.addcmul_(&g, &(&g * (1.0 - BETA2)));
-                let denom = v.sqrt() / bias_correction2_sqrt + EPS;
+                let denom = if self.in_place {
+                    let mut d = v.sqrt();
+                    let _ = d.g_div_scalar_(bias_correction2_sqrt);
+                    let _ = d.g_add_scalar_(EPS);
+                    d
+                } else {
+                    v.sqrt() / bias_correction2_sqrt + EPS
+                };
                 let _ = p.addcdiv_(&(&*m * -step_size), &denom);
             }
         });
@@ -185,6 +199,26 @@ mod tests {
         let want = before.sign() * -0.01;
         assert!((moved - want).abs().max().double_value(&[]) < 1e-7);
         assert_eq!(opt.steps(), 1);
+    }
+
+    #[test]
+    fn the_in_place_lever_is_bit_identical() {
+        // The same kernels in the same order, one buffer instead of three: every bit equal, on
+        // a tensor large enough for libtorch to split the work over its threads.
+        let run = |in_place: bool| {
+            let _rng = crate::model::init::seed_global_generator(5);
+            let vs = nn::VarStore::new(Device::Cpu);
+            let w = vs.root().randn("w", &[300, 257], 0.0, 1.0);
+            let mut opt = Adam::new(&vs, 0.01);
+            opt.set_levers(crate::levers::Levers { adam_in_place: in_place, ..crate::levers::Levers::NONE });
+            for _ in 0..4 {
+                opt.zero_grad();
+                (&w * &w * &w).sum(Kind::Float).backward();
+                opt.step();
+            }
+            w.copy()
+        };
+        assert!(run(true).equal(&run(false)));
     }
 
     #[test]

@@ -21,6 +21,7 @@ use tch::nn::{self, Module};
 use tch::{Kind, Tensor};
 
 use crate::error::VisionError;
+use crate::levers::{self, Levers};
 use crate::model::condition::Condition;
 use crate::model::init::{self, InitScheme};
 use crate::model::{BoundaryNet, Inject, TailOutput, cross};
@@ -54,7 +55,7 @@ impl PipelineConfig {
             bn3: init::batch_norm2d(&a / "bn3", self.d, scheme),
         };
         let tail = Tail::init(vs, self.depth - 1, self.d, self.gate_hidden, scheme);
-        Pipeline { config: *self, module_a, tail }
+        Pipeline { config: *self, module_a, tail, levers: Levers::NONE }
     }
 }
 
@@ -97,6 +98,24 @@ pub struct Pipeline {
     pub config: PipelineConfig,
     module_a: ModuleA,
     tail: Tail,
+    /// How module A computes (the bench's levers; [`Levers::NONE`] unless set).
+    levers: Levers,
+}
+
+impl Pipeline {
+    /// Compute module A with the levers `chosen` from now on (its Adam lever is the optimiser's). With
+    /// channels-last, the convolutions' weights are reordered in place (same values, same
+    /// variables); build the optimiser after this, so that its moments take the same layout.
+    pub fn set_levers(&mut self, chosen: Levers) {
+        if chosen.channels_last != self.levers.channels_last {
+            let _g = tch::no_grad_guard();
+            for conv in [&mut self.module_a.conv1, &mut self.module_a.conv2, &mut self.module_a.conv3] {
+                let reordered = if chosen.channels_last { levers::channels_last(&conv.ws) } else { conv.ws.contiguous() };
+                conv.ws.set_data(&reordered);
+            }
+        }
+        self.levers = chosen;
+    }
 }
 
 /// The pipeline after module A: the processing blocks and the head, with the condition's hooks at
@@ -182,20 +201,11 @@ impl BoundaryNet for Pipeline {
     /// `images`: `[N, 3, 32, 32]` → `[N, d]`
     fn features(&self, images: &Tensor, _condition: &Condition, train: bool) -> Tensor {
         let m = &self.module_a;
-        images
-            .apply(&m.conv1)
-            .apply_t(&m.bn1, train)
-            .relu()
-            .max_pool2d_default(2)
-            .apply(&m.conv2)
-            .apply_t(&m.bn2, train)
-            .relu()
-            .max_pool2d_default(2)
-            .apply(&m.conv3)
-            .apply_t(&m.bn3, train)
-            .relu()
-            .adaptive_avg_pool2d([1, 1])
-            .flatten(1, -1)
+        let relu = |mut t: Tensor| if self.levers.inplace_relu { t.relu_() } else { t.relu() };
+        let images = if self.levers.channels_last { levers::channels_last(images) } else { images.shallow_clone() };
+        let x = relu(images.apply(&m.conv1).apply_t(&m.bn1, train)).max_pool2d_default(2);
+        let x = relu(x.apply(&m.conv2).apply_t(&m.bn2, train)).max_pool2d_default(2);
+        relu(x.apply(&m.conv3).apply_t(&m.bn3, train)).adaptive_avg_pool2d([1, 1]).flatten(1, -1)
     }
 
     /// Everything after module A, under `condition`. `inject(k, x)` is called at boundary k
@@ -263,6 +273,41 @@ mod tests {
         let big = p.forward(&x, &Condition::BiggerBaseline, false).unwrap();
         assert!(!big.logits.allclose(&out.logits, 1e-4, 1e-4, false));
         assert!(crate::ops::to_vec_f32(&crate::ops::energy(&big.boundaries[1])).iter().any(|e| (e - 16.0).abs() > 0.1));
+    }
+
+    /// Module A's output and every gradient after one training step, under `levers`.
+    fn one_step(levers: Levers) -> (Tensor, Vec<Tensor>) {
+        let _rng = crate::model::init::seed_global_generator(6);
+        let vs = nn::VarStore::new(Device::Cpu);
+        let mut p = PipelineConfig { depth: 2, d: 16, gate_hidden: None }.init(&vs.root(), InitScheme::Pytorch);
+        p.set_levers(levers);
+        let x = Tensor::randn([8, 3, 32, 32], (Kind::Float, Device::Cpu));
+        let features = p.features(&x, &Condition::Baseline, true);
+        let out = p.tail(&features, &Condition::Baseline, true, &mut |_, _| Ok(None)).unwrap();
+        out.logits.sum(Kind::Float).backward();
+        let grads = vs.trainable_variables().iter().map(|v| v.grad().copy()).collect();
+        (features.detach().copy(), grads)
+    }
+
+    #[test]
+    fn inplace_relu_is_bit_identical_and_channels_last_is_the_same_function() {
+        let (f0, g0) = one_step(Levers::NONE);
+        let (f1, g1) = one_step(Levers { inplace_relu: true, ..Levers::NONE });
+        assert!(f0.equal(&f1));
+        assert!(g0.iter().zip(&g1).all(|(a, b)| a.equal(b)), "in-place ReLU changes no gradient bit");
+        // Other kernels, the same function. Features: the convolutions' sums (≤ 576 terms each)
+        // rounded in another order, relative ~1e-6 measured; 1e-4 leaves room for BatchNorm.
+        let (f2, g2) = one_step(Levers { channels_last: true, ..Levers::NONE });
+        assert!(f0.allclose(&f2, 1e-4, 1e-5, false));
+        // Gradients: a weight's gradient sums 8 · 32 · 32 = 8,192 terms, whose rounding in another
+        // order is bounded by n·ε ≈ 4.9e-4 of their summed size; the convolutions' biases (before
+        // BatchNorm, so their true gradient is 0) are nothing but that rounding. So each gradient
+        // is compared with the step's largest one: at most 3.7e-5 of it measured at 1, 2 and 4 threads.
+        let scale = g0.iter().map(|g| g.abs().max().double_value(&[])).fold(0.0, f64::max);
+        for (a, b) in g0.iter().zip(&g2) {
+            let diff = (a - b).abs().max().double_value(&[]);
+            assert!(diff <= 1e-3 * scale, "{diff} against the largest gradient {scale}");
+        }
     }
 
     #[test]

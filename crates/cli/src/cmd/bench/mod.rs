@@ -10,6 +10,9 @@
 //! achieved rate from the model's counted FLOPs ([`Arch::train_flops_per_image`]) as a fraction of
 //! it, for the depth-2 pipeline and for Exp 4's ResNet-18 at width ×0.25 (batch 256, BatchNorm).
 //!
+//! `ecnp bench --levers` measures each lever of [`ecnp_vision::levers`] alone against the step
+//! training runs, in alternating pairs, and splits a step into its parts ([`levers`]).
+//!
 //! `ecnp bench --sweep` measures what `--jobs` is for: paper-preset models per hour in steady
 //! state (Exp 1's model on all 50,000 images, its epochs after the first) run by `reproduce` with
 //! one job of all the cores and with one job per core, each in a fresh folder.
@@ -24,6 +27,8 @@ use ecnp_vision::train;
 use tch::{Kind, Tensor, nn};
 
 use super::common::RunArgs;
+
+mod levers;
 
 /// Flags of `bench`.
 #[derive(Args)]
@@ -44,6 +49,13 @@ pub struct BenchArgs {
     /// with one job per core.
     #[arg(long)]
     pub sweep: bool,
+    /// Instead: each lever alone against the step training runs, in alternating pairs of
+    /// `--train-steps` steps and `--eval-batches` evaluation batches.
+    #[arg(long, conflicts_with = "sweep")]
+    pub levers: bool,
+    /// Alternating pairs per lever (with `--levers`).
+    #[arg(long, default_value_t = 6, requires = "levers")]
+    pub pairs: usize,
     #[command(flatten)]
     pub run: RunArgs,
 }
@@ -54,6 +66,9 @@ pub fn run(a: BenchArgs) -> Result<()> {
         return sweep(&a);
     }
     let (device, threads) = a.run.setup()?;
+    if a.levers {
+        return levers::run(device, threads, a.pairs, a.train_steps, a.eval_batches, a.json);
+    }
     // Seeded draws, under the global generator's lock only while drawing (the epoch bench below
     // initialises a model of its own).
     let rng = ecnp_vision::model::init::seed_global_generator(0);
@@ -77,6 +92,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
     }
     let eval_ips = (a.eval_batches * 1000) as f64 / t0.elapsed().as_secs_f64();
     let epoch_ips = epoch_throughput(device, a.train_steps)?;
+    let [forward_ms, backward_ms, optimiser_ms] = levers::step_split(device, &x, &y, a.train_steps)?;
     let gemm = gemm_gflops(device);
     let pipeline_gflops = train_ips * PIPELINE.train_flops_per_image() as f64 / 1e9;
     // (images/s, GFLOP/s) of the ResNet step, unless `--resnet-steps 0` leaves it out.
@@ -90,7 +106,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
     let json_number = |x: Option<f64>| x.map_or("null".into(), |x| format!("{x:.2}"));
     if a.json {
         println!(
-            "{{\"impl\": \"ecnp (tch)\", \"threads\": {threads}, \"device\": \"{device:?}\", \"huge_pages\": \"{huge}\", \"train_img_per_s\": {train_ips:.1}, \"epoch_img_per_s\": {epoch_ips:.1}, \"eval_img_per_s\": {eval_ips:.1}, \"gemm_gflops\": {gemm:.2}, \"train_gflops\": {pipeline_gflops:.2}, \"resnet_train_img_per_s\": {}, \"resnet_train_gflops\": {}}}",
+            "{{\"impl\": \"ecnp (tch)\", \"threads\": {threads}, \"device\": \"{device:?}\", \"huge_pages\": \"{huge}\", \"train_img_per_s\": {train_ips:.1}, \"epoch_img_per_s\": {epoch_ips:.1}, \"eval_img_per_s\": {eval_ips:.1}, \"gemm_gflops\": {gemm:.2}, \"train_gflops\": {pipeline_gflops:.2}, \"resnet_train_img_per_s\": {}, \"resnet_train_gflops\": {}, \"step_ms\": {{\"forward\": {forward_ms:.2}, \"backward\": {backward_ms:.2}, \"optimiser\": {optimiser_ms:.2}}}}}",
             json_number(resnet.map(|r| r.0)),
             json_number(resnet.map(|r| r.1))
         );
@@ -99,6 +115,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
         println!("  train  batch 256:  {train_ips:8.1} img/s  ({} steps)", a.train_steps);
         println!("  epoch  batch 256:  {epoch_ips:8.1} img/s  (the training loop, {} steps; {:.1}% of the step)", a.train_steps, 100.0 * epoch_ips / train_ips);
         println!("  eval   batch 1000: {eval_ips:8.1} img/s  ({} batches)", a.eval_batches);
+        println!("  a step's parts (medians): forward + loss {forward_ms:.1} ms, backward {backward_ms:.1} ms, Adam {optimiser_ms:.2} ms");
         println!("the limit: dense GEMM (1024 × 1024 matmul) {gemm:.1} GFLOP/s on {threads} threads");
         println!(
             "  pipeline train step: {pipeline_gflops:6.2} GFLOP/s = {:.1}% of it ({:.1} MFLOP per image)",
