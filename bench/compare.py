@@ -1,8 +1,8 @@
 """Print ecnp's throughput beside PyTorch's over the alternating pairs `make bench` saved.
 
 Reads <dir>/ecnp-<i>.json and <dir>/pytorch-<i>.json (one JSON object each) and prints, per pair and
-as median [min, max] over the pairs: the training step's ratio ecnp / PyTorch (target >= 1.0), and
-ecnp's epoch throughput (the training loop end to end) as a share of its step's (target >= 95%);
+as median [min, max] over the pairs: the training step's ratio ecnp / PyTorch (target >= 1.05) and
+evaluation's (target >= 1.0), and ecnp's epoch throughput (the training loop end to end) as a share of its step's (target >= 95%);
 and each training step's achieved GFLOP/s as a fraction of the machine's dense-GEMM rate measured
 in the same run (the depth-2 pipeline's and ResNet-18 x0.25's); and, per part of a step (forward and
 loss, backward, Adam), ecnp's time over PyTorch's.
@@ -42,9 +42,9 @@ def summary(xs, pct=False):
 
 
 print(f"{len(pairs)} pairs, {pairs[0][0]['threads']} threads, {pairs[0][0]['device']}, huge pages {pairs[0][0].get('huge_pages')}")
-print(f"train step ecnp / pytorch: median {summary(train)}   (target >= 1.0)")
+print(f"train step ecnp / pytorch: median {summary(train)}   (target >= 1.05)")
 print(f"epoch / step (ecnp):       median {summary(epoch, True)}   (target >= 95%)")
-print(f"eval ecnp / pytorch:       median {summary(evals)}")
+print(f"eval ecnp / pytorch:       median {summary(evals)}   (target >= 1.0)")
 # Where the step's time goes on each side (present in records from 2026-12-22 on).
 if all("step_ms" in o and "step_ms" in r for o, r in pairs):
     for part in ("forward", "backward", "optimiser"):
