@@ -14,7 +14,7 @@ use std::time::Instant;
 
 use anyhow::Result;
 use ecnp_vision::levers::Levers;
-use ecnp_vision::model::{BoundaryNet, Condition, InitScheme, Pipeline, PipelineConfig};
+use ecnp_vision::model::{BoundaryNet, Condition, InitScheme, Pipeline};
 use ecnp_vision::optim::Adam;
 use ecnp_vision::train;
 use tch::{Device, Kind, Tensor, nn};
@@ -31,7 +31,7 @@ impl Replica {
     fn new(device: Device, levers: Levers) -> Replica {
         let rng = ecnp_vision::model::init::seed_global_generator(0);
         let vs = nn::VarStore::new(device);
-        let mut net = PipelineConfig { depth: 2, d: 64, gate_hidden: None }.init(&vs.root(), InitScheme::Pytorch);
+        let mut net = super::PIPELINE_CONFIG.init(&vs.root(), InitScheme::Pytorch);
         drop(rng);
         net.set_levers(levers);
         let mut opt = Adam::new(&vs, 1e-3);

@@ -133,8 +133,10 @@ pub fn run(a: BenchArgs) -> Result<()> {
     Ok(())
 }
 
+/// The benched pipeline's settings (also the levers' copies, [`levers`]).
+const PIPELINE_CONFIG: PipelineConfig = PipelineConfig { depth: 2, d: 64, gate_hidden: None };
 /// The benched pipeline.
-const PIPELINE: Arch = Arch::Pipeline(PipelineConfig { depth: 2, d: 64, gate_hidden: None });
+const PIPELINE: Arch = Arch::Pipeline(PIPELINE_CONFIG);
 /// Exp 4's ResNet-18 as this machine trains it at the paper's protocol.
 const RESNET: Arch = Arch::Resnet18(ResnetConfig { norm: Norm::Bn, width: 0.25 });
 
