@@ -117,13 +117,17 @@ endif
 report: build
 	$(BIN) report $(foreach p,paper quick,$(if $(wildcard $(MEASURED)/$(p)/results/*.json),--results $(MEASURED)/$(p))) --out $(MEASURED)/report
 
-# Throughput of ecnp beside PyTorch on this machine (same model, step, threads).
+# Throughput of ecnp beside PyTorch on this machine (same model, step, threads). BENCH_FORMAT is
+# the memory format ecnp computes in (contiguous or channels_last), BENCH_REFERENCE_FORMAT
+# PyTorch's (the same unless set: channels_last against contiguous compares with the paper's harness).
+BENCH_FORMAT ?= contiguous
+BENCH_REFERENCE_FORMAT ?= $(BENCH_FORMAT)
 bench: build
 	@mkdir -p runs/bench
 	@# Five alternating pairs, so that a machine's drift falls on both sides equally.
 	@for i in 1 2 3 4 5; do \
-		$(BIN) bench --json > runs/bench/ecnp-$$i.json && \
-		.venv/bin/python bench/reference_pytorch.py > runs/bench/pytorch-$$i.json || exit 1; \
+		$(BIN) bench --json --memory-format $(BENCH_FORMAT) > runs/bench/ecnp-$$i.json && \
+		.venv/bin/python bench/reference_pytorch.py --memory-format $(BENCH_REFERENCE_FORMAT) > runs/bench/pytorch-$$i.json || exit 1; \
 	done
 	@.venv/bin/python bench/compare.py runs/bench
 	$(BIN) bench --sweep $(if $(ECNP_DATA_DIR),--data-dir $(ECNP_DATA_DIR),)

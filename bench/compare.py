@@ -5,7 +5,7 @@ as median [min, max] over the pairs: the training step's ratio ecnp / PyTorch (t
 evaluation's (target >= 1.0), and ecnp's epoch throughput (the training loop end to end) as a share of its step's (target >= 95%);
 and each training step's achieved GFLOP/s as a fraction of the machine's dense-GEMM rate measured
 in the same run (the depth-2 pipeline's and ResNet-18 x0.25's); and, per part of a step (forward and
-loss, backward, Adam), ecnp's time over PyTorch's.
+loss, backward, Adam), ecnp's time over PyTorch's. The header names the memory format of each side.
 """
 import json
 import statistics
@@ -41,7 +41,13 @@ def summary(xs, pct=False):
     return f"{f(statistics.median(xs))} [{f(min(xs))}, {f(max(xs))}]"
 
 
-print(f"{len(pairs)} pairs, {pairs[0][0]['threads']} threads, {pairs[0][0]['device']}, huge pages {pairs[0][0].get('huge_pages')}")
+# Records before 2026-12-23 carry no memory format: they computed contiguous.
+formats = {(o.get("memory_format", "contiguous"), r.get("memory_format", "contiguous")) for o, r in pairs}
+if len(formats) != 1:
+    sys.exit(f"{d}: the pairs mix memory formats {sorted(formats)}; rerun `make bench`")
+ours_format, ref_format = formats.pop()
+fmt = ours_format if ours_format == ref_format else f"ecnp {ours_format} against PyTorch {ref_format}"
+print(f"{len(pairs)} pairs, {pairs[0][0]['threads']} threads, {pairs[0][0]['device']}, huge pages {pairs[0][0].get('huge_pages')}, memory format {fmt}")
 print(f"train step ecnp / pytorch: median {summary(train)}   (target >= 1.05)")
 print(f"epoch / step (ecnp):       median {summary(epoch, True)}   (target >= 95%)")
 print(f"eval ecnp / pytorch:       median {summary(evals)}   (target >= 1.0)")

@@ -2,7 +2,8 @@
 
 Same model (module A, one block, head; d = 64), same step (cross-entropy, Adam lr 1e-3, batch 256),
 same evaluation (batch 1000, no grad), same thread settings (intra-op = all cores unless --threads,
-inter-op 1), the same huge-page setting, random CIFAR-shaped data. Prints one JSON object.
+inter-op 1), the same huge-page setting, random CIFAR-shaped data, in the memory format `--memory-format`
+names (`channels_last`: the model and the images as `torch.channels_last`). Prints one JSON object.
 """
 import argparse
 import json
@@ -45,15 +46,20 @@ def main():
     ap.add_argument("--threads", type=int, default=os.cpu_count())
     ap.add_argument("--train-steps", type=int, default=30)
     ap.add_argument("--eval-batches", type=int, default=10)
+    ap.add_argument("--memory-format", choices=("contiguous", "channels_last"), default="contiguous")
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     torch.set_num_interop_threads(1)
     torch.manual_seed(0)
     net = Pipeline()
     assert sum(p.numel() for p in net.parameters()) == 61_578
-    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
     x = torch.randn(256, 3, 32, 32)
     y = torch.randint(0, 10, (256,))
+    xe = torch.randn(1000, 3, 32, 32)
+    if a.memory_format == "channels_last":
+        net = net.to(memory_format=torch.channels_last)
+        x, xe = (t.contiguous(memory_format=torch.channels_last) for t in (x, xe))
+    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
 
     def step():
         loss = nn.functional.cross_entropy(net(x), y)
@@ -86,7 +92,6 @@ def main():
     step_ms = {k: round(statistics.median(p), 2) for k, p in zip(("forward", "backward", "optimiser"), parts)}
 
     net.eval()
-    xe = torch.randn(1000, 3, 32, 32)
     with torch.no_grad():
         net(xe).sum().item()
         t0 = time.perf_counter()
@@ -94,7 +99,7 @@ def main():
             net(xe).sum().item()
         eval_ips = a.eval_batches * 1000 / (time.perf_counter() - t0)
     print(json.dumps({"impl": f"pytorch {torch.__version__}", "threads": a.threads,
-                      "huge_pages": os.environ["THP_MEM_ALLOC_ENABLE"],
+                      "huge_pages": os.environ["THP_MEM_ALLOC_ENABLE"], "memory_format": a.memory_format,
                       "train_img_per_s": round(train_ips, 1), "eval_img_per_s": round(eval_ips, 1),
                       "step_ms": step_ms}))
 

@@ -1,13 +1,15 @@
 //! `ecnp bench --json`: the record names the huge-page setting libtorch allocated under, which
 //! `ecnp` turns on unless the environment already decides it (crates/vision/src/compute.rs), and
-//! carries the machine's GEMM limit beside each training step's achieved rate.
+//! carries the machine's GEMM limit beside each training step's achieved rate and the memory format
+//! it computed in.
 
 use std::process::Command;
 
 /// The JSON object one short `ecnp bench` prints, with `THP_MEM_ALLOC_ENABLE` as given.
-fn bench(huge_pages: Option<&str>, resnet_steps: &str) -> serde_json::Value {
+fn bench(huge_pages: Option<&str>, resnet_steps: &str, format: &str) -> serde_json::Value {
     let mut c = Command::new(env!("CARGO_BIN_EXE_ecnp"));
     c.args(["bench", "--json", "--train-steps", "1", "--eval-batches", "1", "--resnet-steps", resnet_steps, "--threads", "1", "--device", "cpu"]);
+    c.args(["--memory-format", format]);
     match huge_pages {
         Some(v) => c.env("THP_MEM_ALLOC_ENABLE", v),
         None => c.env_remove("THP_MEM_ALLOC_ENABLE"),
@@ -19,8 +21,9 @@ fn bench(huge_pages: Option<&str>, resnet_steps: &str) -> serde_json::Value {
 
 #[test]
 fn huge_pages_are_on_unless_the_environment_says_otherwise() {
-    let on = bench(None, "1");
+    let on = bench(None, "1", "contiguous");
     assert_eq!(on["huge_pages"], "1", "{on}");
+    assert_eq!(on["memory_format"], "contiguous", "{on}");
     assert!(on["train_img_per_s"].as_f64().unwrap() > 0.0, "{on}");
     // The step's rate is its images/s times the counted 47.8 MFLOP an image (model/flops.rs).
     let f = |k: &str| on[k].as_f64().unwrap_or_else(|| panic!("{k} in {on}"));
@@ -31,9 +34,13 @@ fn huge_pages_are_on_unless_the_environment_says_otherwise() {
         assert!(f(k) > 0.0 && f(k) < 2.0 * f("gemm_gflops"), "{k}: {on}");
     }
     // A user's own setting wins, and the record says so; a ResNet left out is null, not NaN.
-    let off = bench(Some("0"), "0");
+    let off = bench(Some("0"), "0", "channels_last");
     assert_eq!(off["huge_pages"], "0");
     assert!(off["resnet_train_gflops"].is_null(), "{off}");
+    // Channels-last is the same model computed by other kernels: the same counted FLOPs.
+    assert_eq!(off["memory_format"], "channels_last", "{off}");
+    let g = |k: &str| off[k].as_f64().unwrap_or_else(|| panic!("{k} in {off}"));
+    assert!((g("train_gflops") / (g("train_img_per_s") * 47.80416e-3) - 1.0).abs() < 0.01, "{off}");
 }
 
 #[test]

@@ -1,6 +1,6 @@
 //! Which network a model is, without its settings: what an experiment file's `model.arch` names
-//! and what a result row's `arch` says, and ResNet-18's normalisation. The layers themselves live
-//! with the vision engine.
+//! and what a result row's `arch` says, ResNet-18's normalisation, and the memory format its
+//! convolutions compute in. The layers themselves live with the vision engine.
 
 use serde::{Deserialize, Serialize};
 
@@ -30,6 +30,39 @@ crate::closed_set! {
     }
 }
 
+crate::closed_set! {
+    /// How a network's convolutions lay out their activations in memory. The same function either
+    /// way, computed by other kernels, so the last bits of every result differ: part of a model's
+    /// key (a model trained one way is never reused for the other), and absent from the key of a
+    /// `contiguous` model, the format every model before it used.
+    #[derive(Default, Serialize, Deserialize)]
+    #[serde(rename_all = "snake_case")]
+    pub enum MemoryFormat {
+        /// PyTorch's default `[N, C, H, W]` layout (`contiguous`).
+        #[default]
+        Contiguous => "contiguous",
+        /// Channels innermost, `[N, H, W, C]` in memory (`channels_last`): PyTorch's
+        /// `torch.channels_last`, which lets oneDNN skip reordering every activation around
+        /// each convolution.
+        ChannelsLast => "channels_last",
+    }
+}
+
+impl MemoryFormat {
+    /// Whether it is the default (a serialised config leaves it out then).
+    pub fn is_contiguous(&self) -> bool {
+        *self == MemoryFormat::Contiguous
+    }
+}
+
+impl std::str::FromStr for MemoryFormat {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<MemoryFormat, String> {
+        MemoryFormat::from_name(s).ok_or_else(|| format!("unknown memory format '{s}' (expected {})", MemoryFormat::names(" or ")))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -43,5 +76,11 @@ mod tests {
         for n in Norm::ALL {
             assert_eq!(serde_json::to_string(&n).unwrap(), format!("\"{}\"", n.name()));
         }
+        for m in MemoryFormat::ALL {
+            assert_eq!(serde_json::to_string(&m).unwrap(), format!("\"{}\"", m.name()));
+            assert_eq!(m.name().parse::<MemoryFormat>(), Ok(m));
+        }
+        assert_eq!("nhwc".parse::<MemoryFormat>(), Err("unknown memory format 'nhwc' (expected contiguous or channels_last)".to_string()));
+        assert!(MemoryFormat::default().is_contiguous());
     }
 }

@@ -265,7 +265,7 @@ mod tests {
     fn setup(seed: i64) -> (nn::VarStore, Box<dyn BoundaryNet>, Tensor, Tensor) {
         let _rng = crate::model::init::seed_global_generator(seed);
         let vs = nn::VarStore::new(Device::Cpu);
-        let net = Arch::Pipeline(PipelineConfig { depth: 3, d: 16, gate_hidden: None }).init(&vs.root(), InitScheme::Pytorch);
+        let net = Arch::Pipeline(PipelineConfig::plain(3, 16)).init(&vs.root(), InitScheme::Pytorch);
         let images = Tensor::randn([64, 3, 32, 32], (Kind::Float, Device::Cpu));
         let features = tch::no_grad(|| net.features(&images, &Condition::Baseline, false));
         let labels = tch::no_grad(|| net.forward(&images, &Condition::Baseline, false).unwrap().logits.argmax(1, false));

@@ -19,6 +19,7 @@ use tch::{Device, Tensor, nn};
 use crate::data::Normalization;
 use crate::error::VisionError;
 use crate::model::BoundaryNet;
+use crate::model::memory_format::contiguous_named;
 use crate::train::{EpochRecord, Snapshot, TrainConfig};
 
 /// File name of the weights.
@@ -116,7 +117,9 @@ pub fn save(run: &RunDir, vs: &nn::VarStore, meta: &ModelMeta) -> Result<PathBuf
     let dest = run.model(&meta.key);
     install_folder(&dest, &[WEIGHTS, CONFIG, META], |tmp| {
         let weights = tmp.join(WEIGHTS);
-        vs.save(&weights)?;
+        // Row-major bytes whatever the layout the model computes in (a channels-last weight is
+        // written as its values, which is what a reader, PyTorch's included, expects).
+        Tensor::write_safetensors(&contiguous_named(vs.variables()), &weights)?;
         let header =
             format!("# Resolved training config of model {} ({}).\n# Its key is the hash of this text below.\n", meta.key, meta.config.arch.describe());
         std::fs::write(tmp.join(CONFIG), header + &meta.config.to_toml()).map_err(VisionError::io(tmp.join(CONFIG)))?;
@@ -180,8 +183,9 @@ pub fn save_snapshot(run: &RunDir, config: &TrainConfig, snapshot: &Snapshot, th
     let dir = run.snapshots(&key);
     let name = format!("epoch-{:04}", snapshot.epochs.len());
     install_folder(&dir.join(&name), &[SNAPSHOT_WEIGHTS, SNAPSHOT_ADAM, SNAPSHOT_STATE], |tmp| {
-        Tensor::write_safetensors(&snapshot.weights, tmp.join(SNAPSHOT_WEIGHTS))?;
-        Tensor::write_safetensors(&snapshot.adam, tmp.join(SNAPSHOT_ADAM))?;
+        let named = |n: &[(String, Tensor)]| contiguous_named(n.iter().map(|(k, t)| (k.clone(), t.shallow_clone())));
+        Tensor::write_safetensors(&named(&snapshot.weights), tmp.join(SNAPSHOT_WEIGHTS))?;
+        Tensor::write_safetensors(&named(&snapshot.adam), tmp.join(SNAPSHOT_ADAM))?;
         let state = SnapshotState {
             schema: SNAPSHOT_SCHEMA,
             key: key.clone(),

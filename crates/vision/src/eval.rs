@@ -245,7 +245,7 @@ mod tests {
     fn an_attack_cell_is_computed_through_the_model_and_only_at_boundary_0() {
         let _rng = crate::model::init::seed_global_generator(2);
         let vs = nn::VarStore::new(Device::Cpu);
-        let net = Arch::Pipeline(PipelineConfig { depth: 2, d: 16, gate_hidden: None }).init(&vs.root(), crate::model::InitScheme::Pytorch);
+        let net = Arch::Pipeline(PipelineConfig::plain(2, 16)).init(&vs.root(), crate::model::InitScheme::Pytorch);
         let images = Tensor::randn([60, 3, 32, 32], (Kind::Float, Device::Cpu));
         // Labels are the clean predictions, so the clean accuracy is 100 %.
         let labels = tch::no_grad(|| net.forward(&images, &Condition::Baseline, false).unwrap().logits.argmax(1, false));
@@ -266,7 +266,7 @@ mod tests {
     fn cached_front_equals_naive_forward_exactly() {
         let _rng = crate::model::init::seed_global_generator(1);
         let vs = nn::VarStore::new(Device::Cpu);
-        let net = Arch::Pipeline(PipelineConfig { depth: 3, d: 16, gate_hidden: None }).init(&vs.root(), crate::model::InitScheme::Pytorch);
+        let net = Arch::Pipeline(PipelineConfig::plain(3, 16)).init(&vs.root(), crate::model::InitScheme::Pytorch);
         let images = Tensor::randn([50, 3, 32, 32], (Kind::Float, Device::Cpu));
         let labels = Tensor::randint(10, [50], (Kind::Int64, Device::Cpu));
         for cond in [Condition::Baseline, Condition::Conservation { e0: 16.0 }] {

@@ -7,9 +7,8 @@
 //! comparing every variable of the two models after the same steps.
 //!
 //! Every field's `false` is what training runs ([`Levers::NONE`]): no lever has yet been measured
-//! both faster and bit-identical (2026-12-22, `docs/timings.md`).
-
-use tch::Tensor;
+//! both faster and bit-identical (2026-12-22, `docs/timings.md`). Channels-last, faster but not
+//! bit-identical, became the keyed setting [`MemoryFormat`](crate::model::MemoryFormat).
 
 /// Which levers are pulled.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -20,7 +19,8 @@ pub struct Levers {
     pub inplace_relu: bool,
     /// Module A's convolutions run in channels-last memory format (its weights and the images
     /// reordered once), which lets oneDNN skip the reorder of every activation it otherwise does
-    /// around each convolution. Other kernels: the last bits may differ.
+    /// around each convolution. Other kernels: the last bits may differ. Off, the pipeline
+    /// computes in its config's [`MemoryFormat`](crate::model::MemoryFormat).
     pub channels_last: bool,
     /// Adam's denominator `√v / √(1 − β₂ᵗ) + ε` computed in one buffer, in place, instead of three
     /// temporaries (the same kernels in the same order).
@@ -39,25 +39,9 @@ impl Levers {
     ];
 }
 
-/// `x` (`[N, C, H, W]`) with the same shape and values, its memory laid out channels-last
-/// (strides `[H·W·C, 1, W·C, C]`), as PyTorch's `x.contiguous(memory_format=torch.channels_last)`.
-pub fn channels_last(x: &Tensor) -> Tensor {
-    x.permute([0, 2, 3, 1]).contiguous().permute([0, 3, 1, 2])
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use tch::{Device, Kind};
-
-    #[test]
-    fn channels_last_keeps_shape_and_values_and_has_nhwc_strides() {
-        let x = Tensor::arange(2 * 3 * 4 * 5, (Kind::Float, Device::Cpu)).view([2, 3, 4, 5]);
-        let y = channels_last(&x);
-        assert_eq!(y.size(), vec![2, 3, 4, 5]);
-        assert_eq!(y.stride(), vec![60, 1, 15, 3]);
-        assert!(y.equal(&x));
-    }
 
     #[test]
     fn each_lever_is_one_field_away_from_none() {

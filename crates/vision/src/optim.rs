@@ -151,11 +151,14 @@ impl Adam {
                 if t.size() != p.size() || t.kind() != p.kind() {
                     return bad(format!("{key} has shape {:?} ({:?}), the parameter {:?} ({:?})", t.size(), t.kind(), p.size(), p.kind()));
                 }
-                let t = t.to_device(p.device());
+                // Into the parameter's layout (a channels-last weight's moments are channels-last,
+                // as a fresh Adam's `zeros_like` makes them): the same values either way.
+                let mut moment = p.zeros_like().detach();
+                moment.copy_(&t);
                 if i == 0 {
-                    self.exp_avg.insert(name.clone(), t);
+                    self.exp_avg.insert(name.clone(), moment);
                 } else {
-                    self.exp_avg_sq.insert(name.clone(), t);
+                    self.exp_avg_sq.insert(name.clone(), moment);
                 }
             }
         }

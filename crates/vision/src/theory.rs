@@ -153,7 +153,7 @@ mod tests {
     fn model(depth: usize) -> (nn::VarStore, Box<dyn BoundaryNet>, Tensor, Tensor) {
         let _rng = crate::model::init::seed_global_generator(5);
         let vs = nn::VarStore::new(Device::Cpu);
-        let net = Arch::Pipeline(PipelineConfig { depth, d: 64, gate_hidden: None }).init(&vs.root(), InitScheme::Pytorch);
+        let net = Arch::Pipeline(PipelineConfig::plain(depth, 64)).init(&vs.root(), InitScheme::Pytorch);
         let x = Tensor::randn([200, 3, 32, 32], (Kind::Float, Device::Cpu));
         let y = Tensor::zeros([200], (Kind::Int64, Device::Cpu));
         (vs, net, x, y)

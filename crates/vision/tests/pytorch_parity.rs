@@ -28,7 +28,7 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use ecnp_vision::model::{Arch, BoundaryNet, Condition, InitScheme, Norm, PenaltyReduction, PipelineConfig, ResnetConfig};
+use ecnp_vision::model::{Arch, BoundaryNet, Condition, InitScheme, MemoryFormat, Norm, PenaltyReduction, PipelineConfig, ResnetConfig};
 use ecnp_vision::optim::Adam;
 use ecnp_vision::train::{self, Schedule};
 use tch::nn;
@@ -289,16 +289,16 @@ fn check_steps(case: &str, arch: Arch, condition: Condition) {
 
 #[test]
 fn training_steps_with_clipping_match_pytorchs_adam() {
-    let arch = Arch::Pipeline(PipelineConfig { depth: 2, d: 64, gate_hidden: None });
+    let arch = Arch::Pipeline(PipelineConfig::plain(2, 64));
     check_steps("pipeline-baseline", arch, Condition::Baseline);
     check_steps("pipeline-conservation", arch, Condition::Conservation { e0: 64.0 });
     check_steps("pipeline-penalty", arch, Condition::Penalty { lambda: 1e-3, reduction: PenaltyReduction::BatchSum });
-    check_steps("resnet18-bn-baseline", Arch::Resnet18(ResnetConfig { norm: Norm::Bn, width: 0.25 }), Condition::Baseline);
+    check_steps("resnet18-bn-baseline", Arch::Resnet18(ResnetConfig::new(Norm::Bn, 0.25)), Condition::Baseline);
 }
 
 #[test]
 fn pipeline_matches_pytorch_in_every_condition() {
-    let arch = Arch::Pipeline(PipelineConfig { depth: 3, d: 64, gate_hidden: None });
+    let arch = Arch::Pipeline(PipelineConfig::plain(3, 64));
     let penalty = |reduction| Condition::Penalty { lambda: 1e-3, reduction };
     for (case, cond) in [
         ("pipeline-baseline", Condition::Baseline),
@@ -313,7 +313,7 @@ fn pipeline_matches_pytorch_in_every_condition() {
 #[test]
 fn resnet18_matches_pytorch_with_and_without_bn() {
     for (norm, tag) in [(Norm::Bn, "bn"), (Norm::None, "none")] {
-        let arch = Arch::Resnet18(ResnetConfig { norm, width: 0.25 });
+        let arch = Arch::Resnet18(ResnetConfig::new(norm, 0.25));
         for (cond, c) in [
             ("baseline", Condition::Baseline),
             ("penalty-batch_mean", Condition::Penalty { lambda: 1e-5, reduction: PenaltyReduction::BatchMean }),
@@ -321,6 +321,28 @@ fn resnet18_matches_pytorch_with_and_without_bn() {
         ] {
             check_case(&format!("resnet18-{tag}-{cond}"), arch, c);
         }
+    }
+}
+
+#[test]
+fn channels_last_models_match_pytorch_computing_channels_last() {
+    // The keyed `memory_format = "channels_last"` against PyTorch's `torch.channels_last`, at the
+    // same tolerances: other kernels sum in another order, which is the rounding they allow for.
+    let cl = MemoryFormat::ChannelsLast;
+    let pipeline = |depth| Arch::Pipeline(PipelineConfig { memory_format: cl, ..PipelineConfig::plain(depth, 64) });
+    // ecnp does compute channels-last (a model that ignored the setting would pass the rest too).
+    for (arch, conv) in
+        [(pipeline(3), "module_a.conv1.weight"), (Arch::Resnet18(ResnetConfig { memory_format: cl, ..ResnetConfig::new(Norm::Bn, 0.25) }), "stem.conv.weight")]
+    {
+        let vs = nn::VarStore::new(Device::Cpu);
+        let _net = arch.init(&vs.root(), InitScheme::Pytorch);
+        assert_eq!(vs.variables()[conv].stride(), [27, 1, 9, 3], "{conv} of {}", arch.describe());
+    }
+    check_case("pipeline-channels_last-conservation", pipeline(3), Condition::Conservation { e0: 64.0 });
+    check_steps("pipeline-channels_last-baseline", pipeline(2), Condition::Baseline);
+    for (norm, tag) in [(Norm::Bn, "bn"), (Norm::None, "none")] {
+        let arch = Arch::Resnet18(ResnetConfig { memory_format: cl, ..ResnetConfig::new(norm, 0.25) });
+        check_case(&format!("resnet18-{tag}-channels_last-conservation"), arch, Condition::Conservation { e0: 1.0 });
     }
 }
 
@@ -377,9 +399,12 @@ fn pytorch_scheme_follows_pytorch_formulas_layer_by_layer() {
     //   conv weight (the stem's 3·64·9 = 1,728 the smallest) and the head's 5,120: 21; without BN
     //   (half width), every conv has a bias: 20 · 2 + 2 bounded, the stem's 864 below 1,000: 20.
     let archs = [
-        (Arch::Pipeline(PipelineConfig { depth: 5, d: 64, gate_hidden: Some(192) }), Classed { zeros: 14, ones: 14, bounded: 32, sd_checked: 14 }),
-        (Arch::Resnet18(ResnetConfig { norm: Norm::Bn, width: 1.0 }), Classed { zeros: 40, ones: 40, bounded: 22, sd_checked: 21 }),
-        (Arch::Resnet18(ResnetConfig { norm: Norm::None, width: 0.5 }), Classed { zeros: 0, ones: 0, bounded: 42, sd_checked: 20 }),
+        (
+            Arch::Pipeline(PipelineConfig { gate_hidden: Some(192), ..PipelineConfig::plain(5, 64) }),
+            Classed { zeros: 14, ones: 14, bounded: 32, sd_checked: 14 },
+        ),
+        (Arch::Resnet18(ResnetConfig::new(Norm::Bn, 1.0)), Classed { zeros: 40, ones: 40, bounded: 22, sd_checked: 21 }),
+        (Arch::Resnet18(ResnetConfig::new(Norm::None, 0.5)), Classed { zeros: 0, ones: 0, bounded: 42, sd_checked: 20 }),
     ];
     for (arch, want) in archs {
         let _rng = ecnp_vision::model::init::seed_global_generator(11);

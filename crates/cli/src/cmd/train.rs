@@ -7,7 +7,7 @@ use clap::Args;
 use ecnp_core::{ConditionKind, Progress};
 use ecnp_vision::data::prepared::{Prepared, Which};
 use ecnp_vision::experiment::{self, ModelJob};
-use ecnp_vision::model::{Arch, ArchKind, Condition, InitScheme, PenaltyReduction, PipelineConfig};
+use ecnp_vision::model::{Arch, ArchKind, Condition, InitScheme, MemoryFormat, PenaltyReduction, PipelineConfig};
 use ecnp_vision::reproduce::{self, Context, ensure_model};
 use ecnp_vision::train::TrainConfig;
 
@@ -57,6 +57,10 @@ pub struct TrainArgs {
     /// Layer initialisation: pytorch (PyTorch's reset_parameters) or tch (tch's defaults).
     #[arg(long)]
     pub init: Option<InitScheme>,
+    /// Memory format of the convolutions: contiguous or channels_last (part of the model's key;
+    /// default: the experiment's).
+    #[arg(long)]
+    pub memory_format: Option<MemoryFormat>,
     /// Train on the first n images per class only.
     #[arg(long)]
     pub train_per_class: Option<usize>,
@@ -89,7 +93,7 @@ pub fn run(a: TrainArgs) -> Result<()> {
     let fingerprint = reproduce::fingerprint(&cifar);
     let gate_hidden = if condition.gated() { m.gate_hidden } else { None };
     let config = TrainConfig {
-        arch: Arch::Pipeline(PipelineConfig { depth, d: a.d.unwrap_or(m.d), gate_hidden }),
+        arch: Arch::Pipeline(PipelineConfig { depth, d: a.d.unwrap_or(m.d), gate_hidden, memory_format: a.memory_format.unwrap_or(m.memory_format) }),
         init: a.init.unwrap_or(t.init),
         condition,
         seed: a.seed.unwrap_or(t.seeds[0]),

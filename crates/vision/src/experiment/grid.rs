@@ -2,7 +2,7 @@
 //! condition may override of it, the evaluation grid, a preset's changes.
 
 use crate::eval::{Boundaries, Cell};
-use crate::model::{ArchKind, InitScheme, Norm, PenaltyReduction};
+use crate::model::{ArchKind, InitScheme, MemoryFormat, Norm, PenaltyReduction};
 use crate::train::Schedule;
 use ecnp_core::{ConditionKind, NoiseKind};
 use serde::{Deserialize, Serialize};
@@ -34,6 +34,10 @@ pub struct ModelGrid {
     /// `bigger_baseline`); the other conditions of the grid keep the plain pipeline.
     #[serde(default)]
     pub gate_hidden: Option<i64>,
+    /// The memory format the convolutions compute in (`contiguous`, the default, or
+    /// `channels_last`): part of every model's key, so models of one never stand in for the other.
+    #[serde(default, skip_serializing_if = "MemoryFormat::is_contiguous")]
+    pub memory_format: MemoryFormat,
 }
 
 pub(crate) fn default_penalty_reduction() -> Vec<PenaltyReduction> {

@@ -272,7 +272,7 @@ impl ExperimentSpec {
         let mut changes = vec![];
         let width = p.width.unwrap_or(self.model.width);
         if width != self.model.width {
-            changes.push(format!("ResNet width ×{} → ×{width} (channels {:?})", self.model.width, ResnetConfig { norm: Norm::Bn, width }.widths()));
+            changes.push(format!("ResNet width ×{} → ×{width} (channels {:?})", self.model.width, ResnetConfig::new(Norm::Bn, width).widths()));
         }
         let widths = if self.model.widths.is_empty() { vec![width] } else { self.model.widths.clone() };
         let points: Vec<GridPoint> = match self.model.arch {
@@ -322,8 +322,10 @@ impl ExperimentSpec {
             }
         }
         let (arch, depth) = match point {
-            GridPoint::Depth(depth) => (Arch::Pipeline(PipelineConfig { depth, d: self.model.d, gate_hidden: None }), Some(depth)),
-            GridPoint::Norm(norm, width) => (Arch::Resnet18(ResnetConfig { norm, width }), None),
+            GridPoint::Depth(depth) => {
+                (Arch::Pipeline(PipelineConfig { memory_format: self.model.memory_format, ..PipelineConfig::plain(depth, self.model.d) }), Some(depth))
+            }
+            GridPoint::Norm(norm, width) => (Arch::Resnet18(ResnetConfig { memory_format: self.model.memory_format, ..ResnetConfig::new(norm, width) }), None),
         };
         for &kind in &t.conditions {
             // Conditions without E0 are trained once, not once per swept E0; likewise only the

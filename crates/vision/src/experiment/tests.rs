@@ -1,7 +1,7 @@
 //! The experiment files' tests: resolution at each preset, shared model keys, and every bad setting named (kept apart so that mod.rs reads top to bottom).
 
 use super::*;
-use crate::model::InitScheme;
+use crate::model::{InitScheme, MemoryFormat};
 
 #[test]
 fn shipped_grids_are_the_papers() {
@@ -173,6 +173,29 @@ fn bad_specs_are_named() {
     let exp3 = ecnp_core::registry::find("exp3").unwrap().builtin.unwrap();
     let err = ExperimentSpec::from_toml(&exp3.replace("bias_draws = 30", "bias_draws = 1"), "x.toml").unwrap_err().to_string();
     assert!(err.contains("eval.bias_draws must be at least 2"), "{err}");
+}
+
+#[test]
+fn the_memory_format_is_an_experiment_setting_that_keys_every_model() {
+    for id in ["exp1", "exp4"] {
+        let builtin = ecnp_core::registry::find(id).unwrap().builtin.unwrap();
+        let plain = ExperimentSpec::from_toml(builtin, id).unwrap().resolve(Preset::Paper, "fp").unwrap();
+        let text = builtin.replace("[model]\n", "[model]\nmemory_format = \"channels_last\"\n");
+        let cl = ExperimentSpec::from_toml(&text, id).unwrap().resolve(Preset::Paper, "fp").unwrap();
+        assert_eq!(plain.models.len(), cl.models.len());
+        for (a, b) in plain.models.iter().zip(&cl.models) {
+            let format = match b.config.arch {
+                Arch::Pipeline(p) => p.memory_format,
+                Arch::Resnet18(r) => r.memory_format,
+                Arch::Downstream(_) => unreachable!(),
+            };
+            assert_eq!(format, MemoryFormat::ChannelsLast, "{id}");
+            assert_ne!(a.config.key(), b.config.key(), "{id}: a channels-last model is another model");
+        }
+        let bad = builtin.replace("[model]\n", "[model]\nmemory_format = \"nhwc\"\n");
+        let err = ExperimentSpec::from_toml(&bad, "x.toml").unwrap_err().to_string();
+        assert!(err.starts_with("x.toml: ") && err.contains("unknown variant `nhwc`, expected `contiguous` or `channels_last`"), "{err}");
+    }
 }
 
 #[test]

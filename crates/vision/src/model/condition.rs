@@ -221,7 +221,7 @@ mod tests {
         use crate::model::{Arch, PipelineConfig};
         let _rng = crate::model::init::seed_global_generator(3);
         let vs = tch::nn::VarStore::new(Device::Cpu);
-        let net = Arch::Pipeline(PipelineConfig { depth: 4, d: 16, gate_hidden: None }).init(&vs.root(), crate::model::InitScheme::Pytorch);
+        let net = Arch::Pipeline(PipelineConfig::plain(4, 16)).init(&vs.root(), crate::model::InitScheme::Pytorch);
         let x = Tensor::randn([6, 3, 32, 32], (Kind::Float, Device::Cpu));
         let (c, l) = (Condition::Conservation { e0: 16.0 }, Condition::L2fixed { e0: 16.0 });
         let noise = Tensor::randn([6, 16], (Kind::Float, Device::Cpu)) * 0.5;

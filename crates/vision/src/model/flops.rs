@@ -65,21 +65,21 @@ mod tests {
     fn the_counts_are_the_layers_arithmetic() {
         // Depth-2 pipeline, d = 64: 884,736 + 4,718,592 + 2,359,296 (module A) + 4,096 (one block)
         // + 640 (head): the ≈ 16 MFLOP a forward pass the performance issue names.
-        let p = Arch::Pipeline(PipelineConfig { depth: 2, d: 64, gate_hidden: None });
+        let p = Arch::Pipeline(PipelineConfig::plain(2, 64));
         assert_eq!(p.forward_macs(), 7_967_360);
         assert_eq!(p.train_flops_per_image(), 47_804_160);
         // A gate of hidden width h adds 2d·h + h·d per block.
-        let g = Arch::Pipeline(PipelineConfig { depth: 2, d: 64, gate_hidden: Some(192) });
+        let g = Arch::Pipeline(PipelineConfig { gate_hidden: Some(192), ..PipelineConfig::plain(2, 64) });
         assert_eq!(g.forward_macs() - p.forward_macs(), 3 * 64 * 192);
         // The CIFAR ResNet-18 at full width: 555,422,720 multiply-accumulates, the 0.56 GMACs
         // usually quoted for it; the stem 1,769,472, stage 1 150,994,944, stages 2–4 134,217,728
         // each (a 1×1 projection of 2,097,152 among them), the head 5,120.
-        let r = |width| Arch::Resnet18(ResnetConfig { norm: Norm::Bn, width }).forward_macs();
+        let r = |width| Arch::Resnet18(ResnetConfig::new(Norm::Bn, width)).forward_macs();
         assert_eq!(r(1.0), 555_422_720);
         // Quarter width: every product of two channel counts ×1/16, the stem's and head's ×1/4.
         assert_eq!(r(0.25), 1_769_472 / 4 + (150_994_944 + 3 * 134_217_728) / 16 + 5_120 / 4);
         // BatchNorm costs no GEMM work: with and without it the count is the same.
-        assert_eq!(Arch::Resnet18(ResnetConfig { norm: Norm::None, width: 1.0 }).forward_macs(), r(1.0));
+        assert_eq!(Arch::Resnet18(ResnetConfig::new(Norm::None, 1.0)).forward_macs(), r(1.0));
         assert_eq!(Arch::Downstream(DownstreamConfig { blocks: 1, d: 64, seam_batchnorm: false }).forward_macs(), 4_096 + 640);
     }
 }

@@ -8,6 +8,7 @@ pub mod condition;
 pub mod downstream;
 pub mod flops;
 pub mod init;
+pub mod memory_format;
 pub mod pipeline;
 pub mod resnet;
 
@@ -17,6 +18,7 @@ use tch::{Tensor, nn};
 pub use condition::{Condition, PenaltyReduction};
 pub use downstream::{Downstream, DownstreamConfig};
 pub use init::InitScheme;
+pub use memory_format::MemoryFormat;
 pub use pipeline::{Pipeline, PipelineConfig};
 pub use resnet::{Norm, ResnetConfig};
 
@@ -114,12 +116,13 @@ impl Arch {
 
     /// A short description for logs and tables.
     pub fn describe(&self) -> String {
+        let format = |f: MemoryFormat| if f.is_contiguous() { String::new() } else { format!(" {f}") };
         match self {
             Arch::Pipeline(c) => match c.gate_hidden {
-                Some(h) => format!("pipeline depth {} d {} gate {h}", c.depth, c.d),
-                None => format!("pipeline depth {} d {}", c.depth, c.d),
+                Some(h) => format!("pipeline depth {} d {} gate {h}{}", c.depth, c.d, format(c.memory_format)),
+                None => format!("pipeline depth {} d {}{}", c.depth, c.d, format(c.memory_format)),
             },
-            Arch::Resnet18(c) => format!("resnet18 norm {} width ×{}", c.norm.name(), c.width),
+            Arch::Resnet18(c) => format!("resnet18 norm {} width ×{}{}", c.norm.name(), c.width, format(c.memory_format)),
             Arch::Downstream(c) => {
                 format!("downstream {} block{} d {}{}", c.blocks, if c.blocks == 1 { "" } else { "s" }, c.d, if c.seam_batchnorm { " seam BN" } else { "" })
             }

@@ -21,9 +21,10 @@ use tch::nn::{self, Module};
 use tch::{Kind, Tensor};
 
 use crate::error::VisionError;
-use crate::levers::{self, Levers};
+use crate::levers::Levers;
 use crate::model::condition::Condition;
 use crate::model::init::{self, InitScheme};
+use crate::model::memory_format::{self, MemoryFormat};
 use crate::model::{BoundaryNet, Inject, TailOutput, cross};
 
 /// Architecture settings.
@@ -37,10 +38,20 @@ pub struct PipelineConfig {
     /// from the serialised config when None, so gate-less model keys do not depend on it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub gate_hidden: Option<i64>,
+    /// The memory format module A's convolutions compute in. Absent from the serialised config
+    /// when contiguous (the default), so the keys of models made before it do not move.
+    #[serde(default, skip_serializing_if = "MemoryFormat::is_contiguous")]
+    pub memory_format: MemoryFormat,
 }
 
 impl PipelineConfig {
-    /// Build the pipeline's parameters under `vs`, initialised by `scheme`.
+    /// The paper's pipeline of depth `depth` and feature dimension `d`: no gate, contiguous.
+    pub const fn plain(depth: usize, d: i64) -> PipelineConfig {
+        PipelineConfig { depth, d, gate_hidden: None, memory_format: MemoryFormat::Contiguous }
+    }
+
+    /// Build the pipeline's parameters under `vs`, initialised by `scheme` (drawn in the same
+    /// order whatever the memory format, then laid out in it).
     pub fn init(&self, vs: &nn::Path, scheme: InitScheme) -> Pipeline {
         // The paper's convolutions keep their biases although BN follows (PyTorch's default layer),
         // which is what makes Table 1's counts.
@@ -55,7 +66,9 @@ impl PipelineConfig {
             bn3: init::batch_norm2d(&a / "bn3", self.d, scheme),
         };
         let tail = Tail::init(vs, self.depth - 1, self.d, self.gate_hidden, scheme);
-        Pipeline { config: *self, module_a, tail, levers: Levers::NONE }
+        let mut p = Pipeline { config: *self, module_a, tail, levers: Levers::NONE, format: MemoryFormat::Contiguous };
+        p.set_format(self.memory_format);
+        p
     }
 }
 
@@ -100,21 +113,26 @@ pub struct Pipeline {
     tail: Tail,
     /// How module A computes (the bench's levers; [`Levers::NONE`] unless set).
     levers: Levers,
+    /// The memory format module A computes in now: the config's, or channels-last by the lever.
+    format: MemoryFormat,
 }
 
 impl Pipeline {
-    /// Compute module A with the levers `chosen` from now on (its Adam lever is the optimiser's). With
-    /// channels-last, the convolutions' weights are reordered in place (same values, same
-    /// variables); build the optimiser after this, so that its moments take the same layout.
+    /// Compute module A with the levers `chosen` from now on (its Adam lever is the optimiser's);
+    /// the channels-last lever off, in the config's memory format. Build the optimiser after this,
+    /// so that its moments take the weights' layout.
     pub fn set_levers(&mut self, chosen: Levers) {
-        if chosen.channels_last != self.levers.channels_last {
-            let _g = tch::no_grad_guard();
-            for conv in [&mut self.module_a.conv1, &mut self.module_a.conv2, &mut self.module_a.conv3] {
-                let reordered = if chosen.channels_last { levers::channels_last(&conv.ws) } else { conv.ws.contiguous() };
-                conv.ws.set_data(&reordered);
-            }
-        }
         self.levers = chosen;
+        self.set_format(if chosen.channels_last { MemoryFormat::ChannelsLast } else { self.config.memory_format });
+    }
+
+    /// Lay module A's convolution weights out in `format` (in place: same values, same variables).
+    fn set_format(&mut self, format: MemoryFormat) {
+        if format != self.format {
+            let m = &mut self.module_a;
+            memory_format::set_conv_format([&mut m.conv1, &mut m.conv2, &mut m.conv3], format);
+            self.format = format;
+        }
     }
 }
 
@@ -202,7 +220,7 @@ impl BoundaryNet for Pipeline {
     fn features(&self, images: &Tensor, _condition: &Condition, train: bool) -> Tensor {
         let m = &self.module_a;
         let relu = |mut t: Tensor| if self.levers.inplace_relu { t.relu_() } else { t.relu() };
-        let images = if self.levers.channels_last { levers::channels_last(images) } else { images.shallow_clone() };
+        let images = memory_format::lay_out(images, self.format);
         let x = relu(images.apply(&m.conv1).apply_t(&m.bn1, train)).max_pool2d_default(2);
         let x = relu(x.apply(&m.conv2).apply_t(&m.bn2, train)).max_pool2d_default(2);
         relu(x.apply(&m.conv3).apply_t(&m.bn3, train)).adaptive_avg_pool2d([1, 1]).flatten(1, -1)
@@ -241,7 +259,7 @@ mod tests {
         // Paper, Table 1: 61,578 at depth 2 and 74,442 at depth 5 for d = 64.
         for (depth, want) in [(2, 61_578), (5, 74_442)] {
             let vs = nn::VarStore::new(Device::Cpu);
-            let _p = PipelineConfig { depth, d: 64, gate_hidden: None }.init(&vs.root(), InitScheme::Pytorch);
+            let _p = PipelineConfig::plain(depth, 64).init(&vs.root(), InitScheme::Pytorch);
             assert_eq!(trainable_parameters(&vs), want, "depth {depth}");
         }
     }
@@ -252,7 +270,7 @@ mod tests {
         // §5.2: Conservation V2 (and BiggerBaseline, parameter-matched) has 98,698 parameters at
         // depth 2; a gate of hidden width 3d = 192 gives exactly that.
         let vs = nn::VarStore::new(Device::Cpu);
-        let _p = PipelineConfig { depth: 2, d: 64, gate_hidden: Some(192) }.init(&vs.root(), InitScheme::Pytorch);
+        let _p = PipelineConfig { gate_hidden: Some(192), ..PipelineConfig::plain(2, 64) }.init(&vs.root(), InitScheme::Pytorch);
         assert_eq!(trainable_parameters(&vs), 98_698);
     }
 
@@ -260,7 +278,7 @@ mod tests {
     fn gated_conservation_still_conserves() {
         let _rng = crate::model::init::lock_global_generator();
         let vs = nn::VarStore::new(Device::Cpu);
-        let p = PipelineConfig { depth: 3, d: 16, gate_hidden: Some(48) }.init(&vs.root(), InitScheme::Pytorch);
+        let p = PipelineConfig { gate_hidden: Some(48), ..PipelineConfig::plain(3, 16) }.init(&vs.root(), InitScheme::Pytorch);
         let x = Tensor::randn([5, 3, 32, 32], (Kind::Float, Device::Cpu));
         let out = p.forward(&x, &Condition::ConservationV2 { e0: 16.0 }, false).unwrap();
         for b in &out.boundaries {
@@ -279,7 +297,7 @@ mod tests {
     fn one_step(levers: Levers) -> (Tensor, Vec<Tensor>) {
         let _rng = crate::model::init::seed_global_generator(6);
         let vs = nn::VarStore::new(Device::Cpu);
-        let mut p = PipelineConfig { depth: 2, d: 16, gate_hidden: None }.init(&vs.root(), InitScheme::Pytorch);
+        let mut p = PipelineConfig::plain(2, 16).init(&vs.root(), InitScheme::Pytorch);
         p.set_levers(levers);
         let x = Tensor::randn([8, 3, 32, 32], (Kind::Float, Device::Cpu));
         let features = p.features(&x, &Condition::Baseline, true);
@@ -311,18 +329,36 @@ mod tests {
     }
 
     #[test]
+    fn the_memory_format_lays_out_the_same_initial_weights() {
+        let init = |memory_format| {
+            let _rng = crate::model::init::seed_global_generator(3);
+            let vs = nn::VarStore::new(Device::Cpu);
+            let _p = PipelineConfig { memory_format, ..PipelineConfig::plain(2, 16) }.init(&vs.root(), InitScheme::Pytorch);
+            vs
+        };
+        let (a, b) = (init(MemoryFormat::Contiguous), init(MemoryFormat::ChannelsLast));
+        let (a, b) = (a.variables(), b.variables());
+        for (name, v) in &a {
+            assert!(v.equal(&b[name]), "{name}: the same values");
+            // Only the convolutions' 4-d weights change layout.
+            let channels_last = name.starts_with("module_a.conv") && name.ends_with(".weight");
+            assert_eq!(!b[name].is_contiguous(), channels_last, "{name}");
+        }
+    }
+
+    #[test]
     fn block_gains_are_the_folded_spectral_norms() {
         let _rng = crate::model::init::lock_global_generator();
         // At init (BN weight 1, var 1) the folded map is W/√(1 + eps): its σ_max² is that of W.
         let vs = nn::VarStore::new(Device::Cpu);
-        let p = PipelineConfig { depth: 3, d: 16, gate_hidden: None }.init(&vs.root(), InitScheme::Pytorch);
+        let p = PipelineConfig::plain(3, 16).init(&vs.root(), InitScheme::Pytorch);
         let g = p.block_gains().unwrap();
         assert_eq!(g.len(), 2);
         let w = vs.variables()["block1.linear.weight"].to_kind(Kind::Double);
         let (_, s, _) = w.svd(true, false);
         let want = s.max().double_value(&[]).powi(2) / (1.0 + init::BN_EPS);
         assert!((g[0] / want - 1.0).abs() < 1e-9, "{} vs {want}", g[0]);
-        let gated = PipelineConfig { depth: 2, d: 16, gate_hidden: Some(8) }.init(&(&vs.root() / "g"), InitScheme::Pytorch);
+        let gated = PipelineConfig { gate_hidden: Some(8), ..PipelineConfig::plain(2, 16) }.init(&(&vs.root() / "g"), InitScheme::Pytorch);
         assert!(gated.block_gains().is_none());
     }
 
@@ -330,7 +366,7 @@ mod tests {
     fn shapes_and_boundaries() {
         let _rng = crate::model::init::lock_global_generator();
         let vs = nn::VarStore::new(Device::Cpu);
-        let p = PipelineConfig { depth: 4, d: 16, gate_hidden: None }.init(&vs.root(), InitScheme::Pytorch);
+        let p = PipelineConfig::plain(4, 16).init(&vs.root(), InitScheme::Pytorch);
         let x = Tensor::randn([5, 3, 32, 32], (Kind::Float, Device::Cpu));
         let out = p.forward(&x, &Condition::Conservation { e0: 16.0 }, false).unwrap();
         assert_eq!(out.logits.size(), vec![5, 10]);

@@ -18,6 +18,7 @@ use tch::nn::{self, Module};
 use crate::error::VisionError;
 use crate::model::condition::Condition;
 use crate::model::init::{self, InitScheme};
+use crate::model::memory_format::{self, MemoryFormat};
 use crate::model::{BoundaryNet, Inject, TailOutput};
 
 /// Normalisation inside the blocks (core's closed set).
@@ -30,6 +31,10 @@ pub struct ResnetConfig {
     pub norm: Norm,
     /// Channel multiplier (1 = the paper's 64…512).
     pub width: f64,
+    /// The memory format every convolution computes in. Absent from the serialised config when
+    /// contiguous (the default), so the keys of models made before it do not move.
+    #[serde(default, skip_serializing_if = "MemoryFormat::is_contiguous")]
+    pub memory_format: MemoryFormat,
 }
 
 /// A convolution followed by BN (or nothing).
@@ -91,12 +96,18 @@ pub struct Resnet18 {
 }
 
 impl ResnetConfig {
+    /// The network with normalisation `norm` at channel multiplier `width`, contiguous.
+    pub const fn new(norm: Norm, width: f64) -> ResnetConfig {
+        ResnetConfig { norm, width, memory_format: MemoryFormat::Contiguous }
+    }
+
     /// Channel counts of the four stages.
     pub fn widths(&self) -> [i64; 4] {
         [64, 128, 256, 512].map(|w| ((w as f64 * self.width).round() as i64).max(1))
     }
 
-    /// Build the parameters under `vs`, initialised by `scheme`.
+    /// Build the parameters under `vs`, initialised by `scheme` (drawn in the same order whatever
+    /// the memory format, then laid out in it).
     pub fn init(&self, vs: &nn::Path, scheme: InitScheme) -> Resnet18 {
         let w = self.widths();
         let stem = ConvNorm::new(vs / "stem", 3, w[0], 3, 1, self.norm, scheme);
@@ -109,7 +120,11 @@ impl ResnetConfig {
             inp = o;
         }
         let head = init::linear(vs / "head", w[3], 10, scheme);
-        Resnet18 { config: *self, stem, stages, head }
+        let mut net = Resnet18 { config: *self, stem, stages, head };
+        let convs =
+            std::iter::once(&mut net.stem).chain(net.stages.iter_mut().flatten().flat_map(|b| [&mut b.a, &mut b.b].into_iter().chain(b.shortcut.as_mut())));
+        memory_format::set_conv_format(convs.map(|c| &mut c.conv), self.memory_format);
+        net
     }
 }
 
@@ -126,7 +141,8 @@ impl BoundaryNet for Resnet18 {
     }
 
     fn features(&self, images: &Tensor, condition: &Condition, train: bool) -> Tensor {
-        let stem = condition.density_entry(&self.stem.forward(images, train).relu());
+        let images = memory_format::lay_out(images, self.config.memory_format);
+        let stem = condition.density_entry(&self.stem.forward(&images, train).relu());
         condition.density_after_block(&stem, &self.stage(0, &stem, train))
     }
 
@@ -159,7 +175,7 @@ mod tests {
         let _rng = crate::model::init::lock_global_generator();
         // The standard CIFAR ResNet-18 with BN: 11,173,962 trainable parameters.
         let vs = nn::VarStore::new(Device::Cpu);
-        let _ = ResnetConfig { norm: Norm::Bn, width: 1.0 }.init(&vs.root(), InitScheme::Pytorch);
+        let _ = ResnetConfig::new(Norm::Bn, 1.0).init(&vs.root(), InitScheme::Pytorch);
         assert_eq!(trainable_parameters(&vs), 11_173_962);
     }
 
@@ -167,7 +183,7 @@ mod tests {
     fn density_is_one_at_every_boundary_under_conservation() {
         let _rng = crate::model::init::lock_global_generator();
         let vs = nn::VarStore::new(Device::Cpu);
-        let net = ResnetConfig { norm: Norm::None, width: 0.125 }.init(&vs.root(), InitScheme::Pytorch);
+        let net = ResnetConfig::new(Norm::None, 0.125).init(&vs.root(), InitScheme::Pytorch);
         let x = Tensor::randn([3, 3, 32, 32], (Kind::Float, Device::Cpu));
         let c = Condition::Conservation { e0: 1.0 };
         let out = net.forward(&x, &c, false).unwrap();

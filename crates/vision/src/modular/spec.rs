@@ -306,7 +306,7 @@ impl ModularSpec {
     fn seed_models(&self, seed: u64, e: &Epochs, data_fingerprint: &str) -> Result<SeedModels, VisionError> {
         let (u, f, d) = (&self.upstream, &self.finetune, &self.downstream);
         let upstream = TrainConfig {
-            arch: Arch::Pipeline(PipelineConfig { depth: 1, d: u.d, gate_hidden: None }),
+            arch: Arch::Pipeline(PipelineConfig::plain(1, u.d)),
             init: u.init,
             condition: Condition::Baseline,
             seed,
@@ -425,7 +425,7 @@ mod tests {
         assert!(quick.changes.iter().any(|c| c.starts_with("epochs of U 30 → 3")), "{:?}", quick.changes);
         for s in &quick.seeds {
             let u = &s.upstream.config;
-            assert_eq!(u.arch, Arch::Pipeline(PipelineConfig { depth: 1, d: 64, gate_hidden: None }));
+            assert_eq!(u.arch, Arch::Pipeline(PipelineConfig::plain(1, 64)));
             assert_eq!(s.finetuned.config.start_from.as_deref(), Some(u.key().as_str()));
             assert!(s.finetuned.config.augment && !u.augment);
             // Every D's key carries its U's (its training data is U's outputs), and the

@@ -316,7 +316,7 @@ mod tests {
 
     fn config(condition: Condition) -> TrainConfig {
         TrainConfig {
-            arch: Arch::Pipeline(PipelineConfig { depth: 3, d: 16, gate_hidden: None }),
+            arch: Arch::Pipeline(PipelineConfig::plain(3, 16)),
             init: InitScheme::Pytorch,
             condition,
             seed: 5,
@@ -412,6 +412,82 @@ mod tests {
         let short = TrainConfig { epochs: 2, ..cfg.clone() };
         let err = train(&short, &data, &data, Device::Cpu, Start::Resume(keep.1.take().unwrap()), &mut Quiet).err().unwrap().to_string();
         assert_eq!(err, "snapshot: after 2 epochs it cannot resume a run of 2");
+    }
+
+    #[test]
+    fn a_channels_last_model_resumes_from_disk_bit_identically_and_loads_as_trained() {
+        use crate::checkpoint::{self, ModelMeta, Resumable};
+        use crate::model::MemoryFormat;
+        let (x, y) = tiny();
+        let data = TrainData { images: &x, labels: &y };
+        let arch = Arch::Pipeline(PipelineConfig { memory_format: MemoryFormat::ChannelsLast, ..PipelineConfig::plain(3, 16) });
+        let cfg = TrainConfig { epochs: 3, arch, ..config(Condition::Conservation { e0: 16.0 }) };
+        let mut keep = KeepAt(1, None);
+        let straight = train(&cfg, &data, &data, Device::Cpu, Start::Init, &mut keep).unwrap();
+        // The weights and Adam's moments are channels-last in memory; the files hold their values.
+        assert_eq!(straight.vs.variables()["module_a.conv1.weight"].stride(), vec![27, 1, 9, 3]);
+        let tmp = tempfile::tempdir().unwrap();
+        let run = ecnp_core::RunDir::new(tmp.path());
+        checkpoint::save_snapshot(&run, &cfg, &keep.1.unwrap(), 1).unwrap();
+        let Resumable::From(snapshot, 1) = checkpoint::load_snapshot(&run, &cfg) else { panic!("the snapshot reads back") };
+        let resumed = train(&cfg, &data, &data, Device::Cpu, Start::Resume(snapshot), &mut Quiet).unwrap();
+        let vars = straight.vs.variables();
+        for (n, v) in resumed.vs.variables() {
+            assert!(v.equal(&vars[&n]), "{n} differs after resuming from disk");
+        }
+        // Saved and loaded, the model computes in its config's format: the same logits, bit for bit.
+        let meta = ModelMeta {
+            key: cfg.key(),
+            config: cfg.clone(),
+            normalization: crate::data::Normalization { mean: [0.0; 3], std: [1.0; 3] },
+            epochs: straight.epochs.clone(),
+            clean_test_acc: 0.0,
+            test_images: 0,
+            threads: 1,
+            device: "Cpu".into(),
+            train_seconds: 0.0,
+            preset: "test".into(),
+            weights_sha256: None,
+            optimizer: None,
+        };
+        checkpoint::save(&run, &straight.vs, &meta).unwrap();
+        let (_, _vs, net) = checkpoint::load(&run, &cfg.key(), Device::Cpu).unwrap();
+        let logits = |n: &dyn BoundaryNet| tch::no_grad(|| n.forward(&x, &cfg.condition, false).unwrap().logits);
+        assert!(logits(net.as_ref()).equal(&logits(straight.net.as_ref())));
+    }
+
+    #[test]
+    fn the_memory_format_is_keyed_and_contiguous_keys_did_not_move() {
+        use crate::model::{MemoryFormat, Norm, ResnetConfig};
+        // exp4_seeds' seed-123 no-BN baseline, trained before the setting existed
+        // (measured/paper/models/af5b75725cd03d4a): its key must stay.
+        let resnet = |memory_format| TrainConfig {
+            arch: Arch::Resnet18(ResnetConfig { memory_format, ..ResnetConfig::new(Norm::None, 0.25) }),
+            init: InitScheme::Pytorch,
+            condition: Condition::Baseline,
+            seed: 123,
+            epochs: 40,
+            batch_size: 256,
+            lr: 3e-4,
+            schedule: Schedule::CosinePerEpoch,
+            grad_clip: Some(1.0),
+            augment: true,
+            train_per_class: None,
+            data_fingerprint: "ec614491a84d8eb4".into(),
+            start_from: None,
+        };
+        let (old, new) = (resnet(MemoryFormat::Contiguous), resnet(MemoryFormat::ChannelsLast));
+        assert_eq!(old.key(), "af5b75725cd03d4a");
+        assert!(!old.to_toml().contains("memory_format"));
+        assert!(new.to_toml().contains("memory_format = \"channels_last\""), "{}", new.to_toml());
+        assert_ne!(new.key(), old.key());
+        let parsed: TrainConfig = toml::from_str(&new.to_toml()).unwrap();
+        assert_eq!(parsed, new);
+        let pipeline = |memory_format| TrainConfig {
+            arch: Arch::Pipeline(PipelineConfig { memory_format, ..PipelineConfig::plain(3, 16) }),
+            ..config(Condition::Baseline)
+        };
+        assert_ne!(pipeline(MemoryFormat::Contiguous).key(), pipeline(MemoryFormat::ChannelsLast).key());
     }
 
     #[test]

@@ -14,7 +14,9 @@ and `<out>/schedule.safetensors`: CosineAnnealingLR's learning rate per epoch an
 each, a changing learning rate, clip_grad_norm_, Adam), with the batches, the losses, the total
 gradient norms before clipping, and per step i the state before it (step<i>.state.<name>), the
 gradients before and after clipping (step<i>.grad.<name>, step<i>.clipped.<name>), and every
-tensor after the last step (after.<name>).
+tensor after the last step (after.<name>). Cases named `*-channels_last-*` are the same models
+computed channels-last (`model.to(memory_format=torch.channels_last)`, channels-last images); their
+files hold values in the usual row-major layout, as every other file does.
 The Rust test starts ecnp's models from PyTorch's tensors and compares each stage from the same
 state: the forward and the gradients at PyTorch's weights (a reduction's rounding apart), and
 ecnp's clipping and Adam fed PyTorch's own gradients (element-wise arithmetic apart), so that no
@@ -186,28 +188,43 @@ def training_loss(model, x, y, lam, reduction):
     return logits, loss
 
 
-def case(name, model, lam, reduction, out, batch):
+def channels_last(model, x):
+    """The model's 4-d weights and the images laid out channels-last, as a PyTorch user does:
+    every activation after them keeps the layout."""
+    return model.to(memory_format=torch.channels_last), x.contiguous(memory_format=torch.channels_last)
+
+
+def grads(model):
+    return {k: p.grad.detach().clone().contiguous() for k, p in model.named_parameters()}
+
+
+def case(name, model, lam, reduction, out, batch, memory_format="contiguous"):
     torch.manual_seed(1234)
     x = torch.randn(batch, 3, 32, 32)
     y = torch.arange(batch) % 10
+    xin = x
+    if memory_format == "channels_last":
+        model, xin = channels_last(model, x)
     tensors = {f"init.{k}": v for k, v in state(model).items()}
     model.eval()
     with torch.no_grad():
-        eval_logits, _ = model(x)
+        eval_logits, _ = model(xin)
     model.train()
     opt = torch.optim.Adam(model.parameters(), lr=1e-3)
-    logits, loss = training_loss(model, x, y, lam, reduction)
+    logits, loss = training_loss(model, xin, y, lam, reduction)
     opt.zero_grad()
     loss.backward()
-    tensors.update({f"grad.{k}": p.grad.detach().clone() for k, p in model.named_parameters()})
+    tensors.update({f"grad.{k}": g for k, g in grads(model).items()})
     opt.step()
     tensors.update({f"after.{k}": v for k, v in state(model).items()})
-    tensors.update({"input.x": x, "input.y": y, "expect.eval": eval_logits, "expect.train": logits.detach(), "expect.loss": loss.detach().reshape(1)})
+    tensors.update({"input.x": x, "input.y": y, "expect.eval": eval_logits.contiguous(), "expect.train": logits.detach().contiguous(), "expect.loss": loss.detach().reshape(1)})
     save_file(tensors, str(out / f"{name}.safetensors"))
 
 
-def steps_case(name, model, lam, reduction, out, batch, lrs=(1e-3, 7.5e-4, 5e-4, 2.5e-4), max_norm=1.0):
+def steps_case(name, model, lam, reduction, out, batch, lrs=(1e-3, 7.5e-4, 5e-4, 2.5e-4), max_norm=1.0, memory_format="contiguous"):
     torch.manual_seed(99)
+    if memory_format == "channels_last":
+        model, _ = channels_last(model, torch.zeros(1, 3, 1, 1))
     tensors = {f"init.{k}": v for k, v in state(model).items()}
     model.train()
     opt = torch.optim.Adam(model.parameters(), lr=lrs[0])
@@ -219,12 +236,13 @@ def steps_case(name, model, lam, reduction, out, batch, lrs=(1e-3, 7.5e-4, 5e-4,
         for g in opt.param_groups:
             g["lr"] = lr
         tensors.update({f"step{i}.state.{k}": v for k, v in state(model).items()})
-        _, loss = training_loss(model, x, y, lam, reduction)
+        xin = x.contiguous(memory_format=torch.channels_last) if memory_format == "channels_last" else x
+        _, loss = training_loss(model, xin, y, lam, reduction)
         opt.zero_grad()
         loss.backward()
-        tensors.update({f"step{i}.grad.{k}": p.grad.detach().clone() for k, p in model.named_parameters()})
+        tensors.update({f"step{i}.grad.{k}": g for k, g in grads(model).items()})
         norms.append(float(torch.nn.utils.clip_grad_norm_(model.parameters(), max_norm)))
-        tensors.update({f"step{i}.clipped.{k}": p.grad.detach().clone() for k, p in model.named_parameters()})
+        tensors.update({f"step{i}.clipped.{k}": g for k, g in grads(model).items()})
         opt.step()
         losses.append(float(loss))
     tensors.update({f"after.{k}": v for k, v in state(model).items()})
@@ -269,6 +287,15 @@ def main():
         steps_case(f"pipeline-{cond}", Pipeline(2, 64, cond, 64.0), lam, red, out, 32)
     torch.manual_seed(10)
     steps_case("resnet18-bn-baseline", Resnet18(True, 0.25, "baseline", 1.0), 0.0, "", out, 8)
+    # The keyed memory format: the same models computed channels-last (PyTorch's
+    # `torch.channels_last`), against which ecnp's `memory_format = "channels_last"` is checked.
+    torch.manual_seed(7)
+    case("pipeline-channels_last-conservation", Pipeline(3, 64, "conservation", 64.0), 0.0, "", out, 16, "channels_last")
+    torch.manual_seed(9)
+    steps_case("pipeline-channels_last-baseline", Pipeline(2, 64, "baseline", 64.0), 0.0, "", out, 32, memory_format="channels_last")
+    for bn in (True, False):
+        torch.manual_seed(8)
+        case(f"resnet18-{'bn' if bn else 'none'}-channels_last-conservation", Resnet18(bn, 0.25, "conservation", 1.0), 0.0, "", out, 8, "channels_last")
     print(f"wrote {len(list(out.glob('*.safetensors')))} cases to {out}")
 
 

@@ -14,7 +14,7 @@ use std::time::Instant;
 
 use anyhow::Result;
 use ecnp_vision::levers::Levers;
-use ecnp_vision::model::{BoundaryNet, Condition, InitScheme, Pipeline};
+use ecnp_vision::model::{BoundaryNet, Condition, InitScheme, MemoryFormat, Pipeline, PipelineConfig};
 use ecnp_vision::optim::Adam;
 use ecnp_vision::train;
 use tch::{Device, Kind, Tensor, nn};
@@ -27,11 +27,11 @@ struct Replica {
 }
 
 impl Replica {
-    /// The depth-2 pipeline from seed 0, computing with `levers`.
-    fn new(device: Device, levers: Levers) -> Replica {
+    /// The pipeline `config` from seed 0, computing with `levers`.
+    fn new(device: Device, config: PipelineConfig, levers: Levers) -> Replica {
         let rng = ecnp_vision::model::init::seed_global_generator(0);
         let vs = nn::VarStore::new(device);
-        let mut net = super::PIPELINE_CONFIG.init(&vs.root(), InitScheme::Pytorch);
+        let mut net = config.init(&vs.root(), InitScheme::Pytorch);
         drop(rng);
         net.set_levers(levers);
         let mut opt = Adam::new(&vs, 1e-3);
@@ -87,8 +87,8 @@ struct Batches {
 /// Where a training step of the depth-2 pipeline (as training runs it) spends its time on the
 /// batch `x`, `y`: the median milliseconds of forward and loss, backward, and Adam over `steps`
 /// steps after [`WARM`] untimed ones.
-pub(super) fn step_split(device: Device, x: &Tensor, y: &Tensor, steps: usize) -> Result<[f64; 3]> {
-    let mut plain = Replica::new(device, Levers::NONE);
+pub(super) fn step_split(device: Device, config: PipelineConfig, x: &Tensor, y: &Tensor, steps: usize) -> Result<[f64; 3]> {
+    let mut plain = Replica::new(device, config, Levers::NONE);
     for _ in 0..WARM.min(steps) {
         plain.step(x, y)?;
     }
@@ -131,13 +131,15 @@ pub(super) fn run(device: Device, threads: i32, pairs: usize, steps: usize, eval
     };
     drop(rng);
 
-    let [forward, backward, optimiser] = step_split(device, &batch.x, &batch.y, steps)?;
+    // The levers are measured against the step every model before the keyed memory format ran.
+    let config = super::pipeline_config(MemoryFormat::Contiguous);
+    let [forward, backward, optimiser] = step_split(device, config, &batch.x, &batch.y, steps)?;
 
     let mut rows = vec![];
     // First a control that pulls nothing: two identical copies, whose spread is the machine's
     // noise floor for every lever below (its median should be 1 and its copies identical).
     for (name, levers) in std::iter::once((CONTROL, Levers::NONE)).chain(Levers::EACH) {
-        let (mut a, mut b) = (Replica::new(device, Levers::NONE), Replica::new(device, levers));
+        let (mut a, mut b) = (Replica::new(device, config, Levers::NONE), Replica::new(device, config, levers));
         // One untimed turn each: the allocator and the kernels warm, and both copies take the
         // same steps, so that their variables can be compared at the end.
         a.turn(&batch, WARM.min(steps), 1)?;

@@ -21,7 +21,7 @@ use std::time::Instant;
 
 use anyhow::Result;
 use clap::Args;
-use ecnp_vision::model::{Arch, BoundaryNet, Condition, InitScheme, Norm, PipelineConfig, ResnetConfig};
+use ecnp_vision::model::{Arch, BoundaryNet, Condition, InitScheme, MemoryFormat, Norm, PipelineConfig, ResnetConfig};
 use ecnp_vision::optim::Adam;
 use ecnp_vision::train;
 use tch::{Kind, Tensor, nn};
@@ -42,6 +42,10 @@ pub struct BenchArgs {
     /// Timed ResNet-18 training steps (after warm-up; 0 leaves it out).
     #[arg(long, default_value_t = 5)]
     pub resnet_steps: usize,
+    /// The memory format both models compute in: contiguous (every model's unless its
+    /// experiment sets it) or channels_last.
+    #[arg(long, default_value = "contiguous")]
+    pub memory_format: MemoryFormat,
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
@@ -71,9 +75,11 @@ pub fn run(a: BenchArgs) -> Result<()> {
     }
     // Seeded draws, under the global generator's lock only while drawing (the epoch bench below
     // initialises a model of its own).
+    let format = a.memory_format;
+    let (pipeline, resnet_arch) = (Arch::Pipeline(pipeline_config(format)), resnet(format));
     let rng = ecnp_vision::model::init::seed_global_generator(0);
     let vs = nn::VarStore::new(device);
-    let net = PIPELINE.init(&vs.root(), InitScheme::Pytorch);
+    let net = pipeline.init(&vs.root(), InitScheme::Pytorch);
     let x = Tensor::randn([256, 3, 32, 32], (Kind::Float, device));
     let y = Tensor::randint(10, [256], (Kind::Int64, device));
     let xe = Tensor::randn([1000, 3, 32, 32], (Kind::Float, device));
@@ -91,27 +97,27 @@ pub fn run(a: BenchArgs) -> Result<()> {
         eval_once()?;
     }
     let eval_ips = (a.eval_batches * 1000) as f64 / t0.elapsed().as_secs_f64();
-    let epoch_ips = epoch_throughput(device, a.train_steps)?;
-    let [forward_ms, backward_ms, optimiser_ms] = levers::step_split(device, &x, &y, a.train_steps)?;
+    let epoch_ips = epoch_throughput(device, pipeline, a.train_steps)?;
+    let [forward_ms, backward_ms, optimiser_ms] = levers::step_split(device, pipeline_config(format), &x, &y, a.train_steps)?;
     let gemm = gemm_gflops(device);
-    let pipeline_gflops = train_ips * PIPELINE.train_flops_per_image() as f64 / 1e9;
+    let pipeline_gflops = train_ips * pipeline.train_flops_per_image() as f64 / 1e9;
     // (images/s, GFLOP/s) of the ResNet step, unless `--resnet-steps 0` leaves it out.
     let resnet = match a.resnet_steps {
         0 => None,
-        steps => Some(resnet_throughput(device, steps)?),
+        steps => Some(resnet_throughput(device, resnet_arch, steps)?),
     }
-    .map(|ips: f64| (ips, ips * RESNET.train_flops_per_image() as f64 / 1e9));
+    .map(|ips: f64| (ips, ips * resnet_arch.train_flops_per_image() as f64 / 1e9));
     let huge = ecnp_vision::compute::huge_pages();
     // A measurement left out is null in the JSON.
     let json_number = |x: Option<f64>| x.map_or("null".into(), |x| format!("{x:.2}"));
     if a.json {
         println!(
-            "{{\"impl\": \"ecnp (tch)\", \"threads\": {threads}, \"device\": \"{device:?}\", \"huge_pages\": \"{huge}\", \"train_img_per_s\": {train_ips:.1}, \"epoch_img_per_s\": {epoch_ips:.1}, \"eval_img_per_s\": {eval_ips:.1}, \"gemm_gflops\": {gemm:.2}, \"train_gflops\": {pipeline_gflops:.2}, \"resnet_train_img_per_s\": {}, \"resnet_train_gflops\": {}, \"step_ms\": {{\"forward\": {forward_ms:.2}, \"backward\": {backward_ms:.2}, \"optimiser\": {optimiser_ms:.2}}}}}",
+            "{{\"impl\": \"ecnp (tch)\", \"threads\": {threads}, \"device\": \"{device:?}\", \"huge_pages\": \"{huge}\", \"memory_format\": \"{format}\", \"train_img_per_s\": {train_ips:.1}, \"epoch_img_per_s\": {epoch_ips:.1}, \"eval_img_per_s\": {eval_ips:.1}, \"gemm_gflops\": {gemm:.2}, \"train_gflops\": {pipeline_gflops:.2}, \"resnet_train_img_per_s\": {}, \"resnet_train_gflops\": {}, \"step_ms\": {{\"forward\": {forward_ms:.2}, \"backward\": {backward_ms:.2}, \"optimiser\": {optimiser_ms:.2}}}}}",
             json_number(resnet.map(|r| r.0)),
             json_number(resnet.map(|r| r.1))
         );
     } else {
-        println!("ecnp (tch) depth-2 pipeline on {device:?}, {threads} threads, huge pages {huge}");
+        println!("ecnp (tch) depth-2 pipeline on {device:?}, {threads} threads, huge pages {huge}, memory format {format}");
         println!("  train  batch 256:  {train_ips:8.1} img/s  ({} steps)", a.train_steps);
         println!("  epoch  batch 256:  {epoch_ips:8.1} img/s  (the training loop, {} steps; {:.1}% of the step)", a.train_steps, 100.0 * epoch_ips / train_ips);
         println!("  eval   batch 1000: {eval_ips:8.1} img/s  ({} batches)", a.eval_batches);
@@ -120,25 +126,28 @@ pub fn run(a: BenchArgs) -> Result<()> {
         println!(
             "  pipeline train step: {pipeline_gflops:6.2} GFLOP/s = {:.1}% of it ({:.1} MFLOP per image)",
             100.0 * pipeline_gflops / gemm,
-            PIPELINE.train_flops_per_image() as f64 / 1e6
+            pipeline.train_flops_per_image() as f64 / 1e6
         );
         if let Some((resnet_ips, resnet_gflops)) = resnet {
             println!(
                 "  ResNet-18 ×0.25 train step (batch 256, BN): {resnet_ips:.1} img/s, {resnet_gflops:6.2} GFLOP/s = {:.1}% of it ({:.1} MFLOP per image)",
                 100.0 * resnet_gflops / gemm,
-                RESNET.train_flops_per_image() as f64 / 1e6
+                resnet_arch.train_flops_per_image() as f64 / 1e6
             );
         }
     }
     Ok(())
 }
 
-/// The benched pipeline's settings (also the levers' copies, [`levers`]).
-const PIPELINE_CONFIG: PipelineConfig = PipelineConfig { depth: 2, d: 64, gate_hidden: None };
-/// The benched pipeline.
-const PIPELINE: Arch = Arch::Pipeline(PIPELINE_CONFIG);
-/// Exp 4's ResNet-18 as this machine trains it at the paper's protocol.
-const RESNET: Arch = Arch::Resnet18(ResnetConfig { norm: Norm::Bn, width: 0.25 });
+/// The benched pipeline's settings, computing in `format` (also the levers' copies, [`levers`]).
+const fn pipeline_config(format: MemoryFormat) -> PipelineConfig {
+    PipelineConfig { memory_format: format, ..PipelineConfig::plain(2, 64) }
+}
+
+/// Exp 4's ResNet-18 as this machine trains it at the paper's protocol, computing in `format`.
+const fn resnet(format: MemoryFormat) -> Arch {
+    Arch::Resnet18(ResnetConfig { memory_format: format, ..ResnetConfig::new(Norm::Bn, 0.25) })
+}
 
 /// The machine's dense-GEMM rate at the current thread count, GFLOP/s: the best of 10 timed
 /// 1024 × 1024 × 1024 matmuls (2·1024³ FLOPs each) after 3 untimed ones. The best, not the median:
@@ -163,10 +172,10 @@ fn gemm_gflops(device: tch::Device) -> f64 {
 
 /// Images per second of Exp 4's ResNet-18 ×0.25 training step (batch 256, baseline, ecnp's Adam),
 /// over `steps` timed steps after 2 untimed ones.
-fn resnet_throughput(device: tch::Device, steps: usize) -> Result<f64> {
+fn resnet_throughput(device: tch::Device, arch: Arch, steps: usize) -> Result<f64> {
     let rng = ecnp_vision::model::init::seed_global_generator(0);
     let vs = nn::VarStore::new(device);
-    let net = RESNET.init(&vs.root(), InitScheme::Pytorch);
+    let net = arch.init(&vs.root(), InitScheme::Pytorch);
     let x = Tensor::randn([256, 3, 32, 32], (Kind::Float, device));
     let y = Tensor::randint(10, [256], (Kind::Int64, device));
     drop(rng);
@@ -196,7 +205,7 @@ fn step_throughput(net: &dyn BoundaryNet, vs: &nn::VarStore, x: &Tensor, y: &Ten
 
 /// Images per second of one epoch of `train::train` over `steps` batches of 256 random images
 /// (shuffling, batching, loss and Adam, the end-of-epoch monitor on 1,000 images), after a warm-up.
-fn epoch_throughput(device: tch::Device, steps: usize) -> Result<f64> {
+fn epoch_throughput(device: tch::Device, arch: Arch, steps: usize) -> Result<f64> {
     let n = (steps * 256) as i64;
     let rng = ecnp_vision::model::init::lock_global_generator();
     let images = Tensor::randn([n, 3, 32, 32], (Kind::Float, device));
@@ -204,7 +213,7 @@ fn epoch_throughput(device: tch::Device, steps: usize) -> Result<f64> {
     drop(rng);
     let monitor = (images.narrow(0, 0, 1000.min(n)), labels.narrow(0, 0, 1000.min(n)));
     let config = train::TrainConfig {
-        arch: PIPELINE,
+        arch,
         init: InitScheme::Pytorch,
         condition: Condition::Baseline,
         seed: 0,
