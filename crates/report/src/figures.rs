@@ -7,6 +7,9 @@
 //! * Controls and the E0 sweep: retained vs σ per condition (raw and SNR-matched σ).
 //! * Experiment 7: retained vs the budget σ per attack and per condition, random noise of the
 //!   same energy beside them.
+//!
+//! Wherever the paper has a value for a drawn cell it stands beside ours: a cross in the line's
+//! colour on line panels, a black tick across a bar (`docs/protocol.md`, "Report and verdicts").
 
 use std::path::Path;
 
@@ -16,7 +19,7 @@ use ecnp_core::stats::{mean, mean_ci95};
 use plotters::style::RGBColor;
 
 use crate::plot::{BarPanel, Figure, Line, LinePanel, Panel, condition_colour, ordered, palette, write_figure, write_figure_sized};
-use crate::tables::cells::{distinct_sorted, distinct_values, several_budgets, sigma_key, variant_label, variants_of};
+use crate::tables::cells::{distinct_sorted, distinct_values, key_of, paper_for, several_budgets, sigma_key, variant_label, variants_of};
 
 use crate::error::Result as R;
 
@@ -36,6 +39,19 @@ fn sigmas(r: &ExperimentResult) -> Vec<f64> {
     distinct_sorted(r.rows.iter().map(|x| x.level))
 }
 
+/// The paper's retained value for the cell of the rows matching `pred` at σ (the cell of the
+/// first such row: a line's or a bar's rows differ only by seed), where the paper has one.
+fn paper_at(r: &ExperimentResult, sigma: f64, pred: &dyn Fn(&ResultRow) -> bool) -> Option<f64> {
+    let row = r.rows.iter().find(|x| pred(x) && sigma_key(x.level) == sigma_key(sigma))?;
+    paper_for(r, &key_of(row)).map(|p| p.retained)
+}
+
+/// The paper's conservation − baseline at σ for the rows matching `pred`, where it has both.
+fn paper_advantage(r: &ExperimentResult, sigma: f64, pred: &dyn Fn(&ResultRow) -> bool) -> Option<f64> {
+    let at = |c: RowCondition| paper_at(r, sigma, &|x| pred(x) && x.condition == c);
+    Some(at(CONSERVATION)? - at(BASELINE)?)
+}
+
 /// (mean, CI low, CI high) of a sample; a single value has a zero-width band.
 fn summary(v: &[f64]) -> Option<(f64, f64, f64)> {
     let m = mean(v).ok()?;
@@ -53,6 +69,7 @@ fn sigma_lines(r: &ExperimentResult, variants: Vec<Variant>) -> Vec<Line> {
             colour,
             dashed,
             points: ss.iter().filter_map(|s| summary(&values(r, *s, &*pred)).map(|(m, lo, hi)| (*s, m, lo, hi))).collect(),
+            paper: ss.iter().filter_map(|s| paper_at(r, *s, &*pred).map(|p| (*s, p))).collect(),
         })
         .filter(|l| !l.points.is_empty())
         .collect()
@@ -134,6 +151,7 @@ fn exp1_panels(r: &ExperimentResult) -> Vec<Panel> {
         groups: vec!["σ = 0.2".into()],
         series: conds.iter().map(|c| (c.name().to_string(), condition_colour(c.name()))).collect(),
         values: vec![vals],
+        paper: vec![conds.iter().map(|c| paper_at(r, 0.2, &|x| x.condition == *c)).collect()],
     }));
     panels
 }
@@ -149,7 +167,8 @@ fn exp2_panels(r: &ExperimentResult) -> Vec<Panel> {
                 .iter()
                 .filter_map(|d| summary(&values(r, *s, &|x| x.condition == c && x.depth == Some(*d))).map(|(m, lo, hi)| (*d as f64, m, lo, hi)))
                 .collect();
-            lines.push(Line { label: format!("{c}, σ = {s}"), colour: condition_colour(c.name()), dashed: si == 1, points });
+            let paper = depths.iter().filter_map(|d| paper_at(r, *s, &|x| x.condition == c && x.depth == Some(*d)).map(|p| (*d as f64, p))).collect();
+            lines.push(Line { label: format!("{c}, σ = {s}"), colour: condition_colour(c.name()), dashed: si == 1, points, paper });
         }
     }
     panels.push(Panel::Lines(LinePanel {
@@ -168,6 +187,7 @@ fn exp2_panels(r: &ExperimentResult) -> Vec<Panel> {
         groups: depths.iter().map(|d| format!("K = {d}")).collect(),
         series: vec![("σ = 0.1".into(), palette(0)), ("σ = 0.2".into(), palette(1))],
         values: depths.iter().map(|d| [0.1, 0.2].iter().filter_map(|s| adv(*d, *s)).collect()).collect(),
+        paper: depths.iter().map(|d| [0.1, 0.2].iter().map(|s| paper_advantage(r, *s, &|x| x.depth == Some(*d))).collect()).collect(),
     }));
     panels
 }
@@ -201,6 +221,7 @@ fn exp3_panels(r: &ExperimentResult) -> Vec<Panel> {
         groups: noises.iter().map(|n| n.name().to_string()).collect(),
         series: vec![("advantage".into(), condition_colour(CONSERVATION.name()))],
         values: adv,
+        paper: noises.iter().map(|n| vec![paper_advantage(r, 0.2, &|x| x.noise == *n)]).collect(),
     }));
     panels
 }
@@ -246,6 +267,9 @@ fn robot_bars(dir: &Path, r: &RobotResult, (file, title): (&str, &str), (experim
             (rate, 100.0 * c.wilson_lo, 100.0 * c.wilson_hi)
         })
     };
+    let paper_rate = |noise: &str, sigma: &str, seam: &str| {
+        r.paper.iter().find(|p| p.noise == noise && sigma_key(p.sigma) == sigma && p.seam == seam).map(|p| 100.0 * p.successes as f64 / p.trials.max(1) as f64)
+    };
     let panel = BarPanel {
         title: format!("{experiment}: verified grasps (n = {} per cell, Wilson 95%)", r.trials_per_run * r.seeds.len() as u64),
         x_label: x_label.into(),
@@ -253,6 +277,7 @@ fn robot_bars(dir: &Path, r: &RobotResult, (file, title): (&str, &str), (experim
         groups: groups.iter().map(|(n, s)| format!("{} {s}", short(n))).collect(),
         series: vec![("off".into(), condition_colour("off")), ("conservation".into(), condition_colour("conservation"))],
         values: groups.iter().map(|(n, s)| ["off", "conservation"].iter().filter_map(|seam| rate(n, s, seam)).collect()).collect(),
+        paper: groups.iter().map(|(n, s)| ["off", "conservation"].iter().map(|seam| paper_rate(n, s, seam)).collect()).collect(),
     };
     write_figure_sized(dir, file, title, 1, 1300, &[Panel::Bars(panel)])
 }
@@ -356,6 +381,8 @@ pub fn seam_figure(dir: &Path, r: &ExperimentResult) -> R<Figure> {
         groups,
         series,
         values,
+        // Beyond the paper: it has no values to draw.
+        paper: vec![],
     })];
     for snr in [false, true] {
         let noisy: Vec<ResultRow> = r.rows.iter().filter(|x| x.noise == change(SeamChange::Gaussian) && x.snr_matched == snr).cloned().collect();
@@ -504,5 +531,35 @@ mod tests {
         // Per-seed gaps 50 and 46: mean 48; t(0.975, 1) · sd/√2 = 12.706 · 2.828/1.414 = 25.4.
         assert_eq!(m, 48.0);
         assert!((hi - m - 25.41).abs() < 0.01 && (m - lo - 25.41).abs() < 0.01, "{lo} {hi}");
+    }
+
+    #[test]
+    fn the_papers_values_stand_beside_ours_only_for_its_own_cells() {
+        use ecnp_core::results::PaperPoint;
+        let mut rows = vec![];
+        for (c, e0, r) in [("baseline", None, 40.0), ("conservation", Some(64.0), 90.0), ("conservation", Some(512.0), 95.0)] {
+            rows.extend([row(c, e0, 1, 0.0, 100.0), row(c, e0, 1, 0.2, r), row(c, e0, 1, 0.5, r / 2.0)]);
+        }
+        let point = |condition: &str, sigma: f64, retained: f64| PaperPoint {
+            condition: condition.into(),
+            depth: Some(2),
+            norm: None,
+            noise: "gaussian".into(),
+            sigma,
+            retained,
+            std: None,
+        };
+        // The paper has σ = 0.2 for both conditions and σ = 0.5 for the baseline only.
+        let r = ExperimentResult { paper: vec![point("baseline", 0.2, 34.2), point("conservation", 0.2, 77.4), point("baseline", 0.5, 20.0)], ..result(rows) };
+        let lines = condition_lines(&r, |_| true);
+        let paper = |l: &str| lines.iter().find(|x| x.label == l).unwrap().paper.clone();
+        assert_eq!(paper("baseline"), [(0.2, 34.2), (0.5, 20.0)]);
+        assert_eq!(paper("conservation E0=64"), [(0.2, 77.4)]);
+        // Another budget than the paper's is a cell the paper does not have.
+        assert!(paper("conservation E0=512").is_empty());
+        // An advantage's paper value is its conservation − baseline; none where a side is missing.
+        let at64 = |x: &ResultRow| x.e0.is_none() || x.e0 == Some(64.0);
+        assert!((paper_advantage(&r, 0.2, &at64).unwrap() - 43.2).abs() < 1e-9);
+        assert_eq!(paper_advantage(&r, 0.5, &at64), None);
     }
 }

@@ -86,6 +86,9 @@ pub struct Line {
     pub dashed: bool,
     /// Points in x order.
     pub points: Vec<(f64, f64, f64, f64)>,
+    /// The paper's values for the same cells, `(x, y)`, drawn as crosses in the line's colour
+    /// beside its filled points (empty where the paper has none).
+    pub paper: Vec<(f64, f64)>,
 }
 
 /// A panel of lines.
@@ -120,7 +123,15 @@ pub struct BarPanel {
     pub series: Vec<(String, RGBColor)>,
     /// Values with error bars.
     pub values: Vec<Vec<(f64, f64, f64)>>,
+    /// The paper's values: `paper[g][s]` for group g and series s, drawn as a black tick across
+    /// the bar (empty, or None, where the paper has none).
+    pub paper: Vec<Vec<Option<f64>>>,
 }
+
+/// The legend entry of the paper's values in a line panel.
+pub const PAPER_LINES_LABEL: &str = "the paper (crosses)";
+/// The legend entry of the paper's values in a bar panel.
+pub const PAPER_BARS_LABEL: &str = "the paper (black tick)";
 
 /// A panel of either kind.
 #[derive(Clone, Debug)]
@@ -175,7 +186,8 @@ where
     let (x0, x1) = if x0.is_finite() && x1 > x0 { (x0, x1) } else { (0.0, 1.0) };
     let pad = 0.03 * (x1 - x0);
     let x_range = (x0 - pad, x1 + pad);
-    let labels: Vec<&str> = p.lines.iter().map(|l| l.label.as_str()).filter(|l| !l.is_empty()).collect();
+    let with_paper = p.lines.iter().any(|l| !l.paper.is_empty());
+    let labels: Vec<&str> = p.lines.iter().map(|l| l.label.as_str()).filter(|l| !l.is_empty()).chain(with_paper.then_some(PAPER_LINES_LABEL)).collect();
     // The legend's size as a share of the plotting area (the panel less its margins, label areas
     // and caption, known before the chart is built, since the legend's room decides the y range):
     // plotters' box is ~8 px a character plus the 18 px sample and its margins wide, and one 14 px
@@ -213,6 +225,14 @@ where
             });
         }
         chart.draw_series(pts.iter().map(|p| Circle::new(*p, 4, c.filled())))?;
+        chart.draw_series(l.paper.iter().map(|p| Cross::new(*p, 6, c.stroke_width(3))))?;
+    }
+    if with_paper {
+        // One legend entry for every line's crosses, in black: the colours are the lines'.
+        chart
+            .draw_series(std::iter::empty::<Cross<(f64, f64), i32>>())?
+            .label(PAPER_LINES_LABEL)
+            .legend(|(x, y)| Cross::new((x + 9, y), 6, BLACK.stroke_width(3)));
     }
     // A panel whose lines another panel's legend names draws no empty box of its own.
     if labels.is_empty() {
@@ -259,6 +279,8 @@ fn emptiest_corner(p: &LinePanel, x_range: (f64, f64), legend: (f64, f64)) -> (S
             }
         }
         samples.extend(l.points.last().map(|q| unit(q.0, q.1)));
+        // The paper's crosses are as hidden under the box as the line.
+        samples.extend(l.paper.iter().map(|q| unit(q.0, q.1)));
     }
     let (bw, bh) = legend;
     // (corner, x span, y span) in the plot's unit square, y up.
@@ -279,13 +301,16 @@ where
 {
     let n = p.groups.len().max(1) as f64;
     let k = p.series.len().max(1) as f64;
-    let all: Vec<f64> = p.values.iter().flatten().flat_map(|v| [v.0, v.1, v.2]).collect();
+    let paper = p.paper.iter().flatten().flatten().copied();
+    let all: Vec<f64> = p.values.iter().flatten().flat_map(|v| [v.0, v.1, v.2]).chain(paper).collect();
+    let with_paper = p.paper.iter().flatten().any(Option::is_some);
     let lo = all.iter().copied().fold(0.0f64, f64::min);
     let hi = all.iter().copied().fold(0.0f64, f64::max);
     let span = (hi - lo).max(1.0);
     // Head-room above the bars for the legend, which grows by one line per series (with Exp 6's
     // seven seams a fixed head-room let the legend cover the tallest bars).
-    let (y0, y1) = (if lo < 0.0 { lo - 0.08 * span } else { 0.0 }, hi + (0.12 + 0.1 * k) * span);
+    let entries = k + if with_paper { 1.0 } else { 0.0 };
+    let (y0, y1) = (if lo < 0.0 { lo - 0.08 * span } else { 0.0 }, hi + (0.12 + 0.1 * entries) * span);
     let mut chart = panel_chart(area, &p.title, 0.0..n, y0..y1)?;
     let groups = p.groups.clone();
     chart
@@ -318,6 +343,18 @@ where
             Some(ErrorBar::new_vertical(x, v.1, v.0, v.2, BLACK.stroke_width(2), 8))
         });
         chart.draw_series(bars)?;
+        let ticks = p.paper.iter().enumerate().filter_map(|(g, vals)| {
+            let v = (*vals.get(s)?)?;
+            let x = g as f64 + 0.1 + s as f64 * width;
+            Some(PathElement::new(vec![(x, v), (x + width * 0.92, v)], BLACK.stroke_width(4)))
+        });
+        chart.draw_series(ticks)?;
+    }
+    if with_paper {
+        chart
+            .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())?
+            .label(PAPER_BARS_LABEL)
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 14, y)], BLACK.stroke_width(4)));
     }
     if y0 < 0.0 {
         chart.draw_series(std::iter::once(PathElement::new(vec![(0.0, 0.0), (n, 0.0)], BLACK.stroke_width(1))))?;
@@ -412,7 +449,7 @@ mod tests {
             y_label: String::new(),
             y_range: (0.0, 1.0),
             integer_x: false,
-            lines: vec![Line { label: "a".into(), colour: palette(0), dashed: false, points }],
+            lines: vec![Line { label: "a".into(), colour: palette(0), dashed: false, points, paper: vec![] }],
         }
     }
 
@@ -435,7 +472,7 @@ mod tests {
         let legend = (0.4, 0.3);
         // Lines through all four corners: a cross and both horizontal edges.
         let mut p = panel(&[(0.0, 0.0), (1.0, 1.0)]);
-        p.lines.push(Line { label: "b".into(), colour: palette(1), dashed: false, points: vec![(0.0, 1.0, 1.0, 1.0), (1.0, 0.0, 0.0, 0.0)] });
+        p.lines.push(Line { label: "b".into(), colour: palette(1), dashed: false, points: vec![(0.0, 1.0, 1.0, 1.0), (1.0, 0.0, 0.0, 0.0)], paper: vec![] });
         assert!(emptiest_corner(&p, (0.0, 1.0), legend).1 > 0);
         let (at, top) = legend_room(&p, (0.0, 1.0), Some(legend));
         assert_eq!(at, SeriesLabelPosition::UpperLeft);
@@ -453,8 +490,13 @@ mod tests {
     #[test]
     fn writes_png_and_svg_with_text_in_the_embedded_font() {
         let dir = tempfile::tempdir().unwrap();
-        let line =
-            |label: &str, dashed| Line { label: label.into(), colour: palette(0), dashed, points: vec![(2.0, 90.0, 88.0, 92.0), (5.0, 80.0, 79.0, 81.0)] };
+        let line = |label: &str, dashed| Line {
+            label: label.into(),
+            colour: palette(0),
+            dashed,
+            points: vec![(2.0, 90.0, 88.0, 92.0), (5.0, 80.0, 79.0, 81.0)],
+            paper: if dashed { vec![] } else { vec![(2.0, 95.0), (5.0, 70.0)] },
+        };
         let panels = [
             Panel::Lines(LinePanel {
                 title: "depth".into(),
@@ -471,6 +513,7 @@ mod tests {
                 groups: vec!["a".into(), "b".into()],
                 series: vec![("s".into(), palette(1))],
                 values: vec![vec![(3.0, 2.0, 4.0)], vec![(-1.0, -1.0, -1.0)]],
+                paper: vec![vec![Some(5.0)], vec![None]],
             }),
         ];
         let f = write_figure(dir.path(), "t", "Title", 2, &panels).unwrap();
@@ -489,8 +532,23 @@ mod tests {
         assert!(texts.contains(&"3") && !texts.contains(&"2.5"), "{texts:?}");
         // The unlabelled dashed line adds no legend entry.
         assert_eq!(texts.iter().filter(|t| **t == "solid").count(), 1);
+        // The paper's values get one legend entry per panel that has them, whatever the lines.
+        assert_eq!(texts.iter().filter(|t| **t == PAPER_LINES_LABEL).count(), 1, "{texts:?}");
+        assert_eq!(texts.iter().filter(|t| **t == PAPER_BARS_LABEL).count(), 1, "{texts:?}");
+        let bare: Vec<Panel> = panels
+            .iter()
+            .map(|p| match p.clone() {
+                Panel::Lines(mut l) => {
+                    l.lines.iter_mut().for_each(|l| l.paper.clear());
+                    Panel::Lines(l)
+                }
+                Panel::Bars(b) => Panel::Bars(BarPanel { paper: vec![], ..b }),
+            })
+            .collect();
+        let bare = std::fs::read_to_string(write_figure(dir.path(), "u", "Title", 2, &bare).unwrap().svg).unwrap();
+        assert!(!bare.contains(PAPER_LINES_LABEL) && !bare.contains(PAPER_BARS_LABEL), "no paper values, no entry");
         // No temporaries remain.
         let names: Vec<String> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
-        assert_eq!(names.len(), 2, "{names:?}");
+        assert_eq!(names.len(), 4, "{names:?}");
     }
 }

@@ -136,8 +136,14 @@ pub fn figure(dir: &Path, t: &TheoryResult) -> R<Figure> {
                 .collect()
         };
         let c = if e0s.len() > 1 { ordered(i, e0s.len()) } else { condition_colour(CONSERVATION) };
-        lines.push(Line { label: format!("E0={e0} measured"), colour: c, dashed: false, points: point(&|r| r.conserved_energy / r.noise_energy) });
-        lines.push(Line { label: String::new(), colour: c, dashed: true, points: point(&|r| r.theorem_energy / r.noise_energy) });
+        lines.push(Line {
+            label: format!("E0={e0} measured"),
+            colour: c,
+            dashed: false,
+            points: point(&|r| r.conserved_energy / r.noise_energy),
+            paper: vec![],
+        });
+        lines.push(Line { label: String::new(), colour: c, dashed: true, points: point(&|r| r.theorem_energy / r.noise_energy), paper: vec![] });
     }
     let a = Panel::Lines(LinePanel {
         title: "Theorem 2.1: E(s·ε)/E(ε) (dashed: theorem)".into(),
@@ -169,8 +175,8 @@ pub fn figure(dir: &Path, t: &TheoryResult) -> R<Figure> {
             hi = hi.max(p.1);
         }
         let c = ordered(i, depths.len());
-        lines.push(Line { label: format!("depth {d} measured"), colour: c, dashed: false, points: meas });
-        lines.push(Line { label: String::new(), colour: c, dashed: true, points: bound });
+        lines.push(Line { label: format!("depth {d} measured"), colour: c, dashed: false, points: meas, paper: vec![] });
+        lines.push(Line { label: String::new(), colour: c, dashed: true, points: bound, paper: vec![] });
     }
     let b = Panel::Lines(LinePanel {
         title: format!("Eq. 1: noise-energy gain, σ = {focus} (dashed: Π σ_max²)"),
