@@ -42,8 +42,8 @@ pub struct BenchArgs {
     /// Timed ResNet-18 training steps (after warm-up; 0 leaves it out).
     #[arg(long, default_value_t = 5)]
     pub resnet_steps: usize,
-    /// The memory format both models compute in: contiguous (every model's unless its
-    /// experiment sets it) or channels_last.
+    /// The memory format both models (and, with `--sweep`, the sweep's models) compute in:
+    /// contiguous (every model's unless its experiment sets it) or channels_last.
     #[arg(long, default_value = "contiguous")]
     pub memory_format: MemoryFormat,
     /// Print one JSON object instead of text.
@@ -270,6 +270,27 @@ impl SweepRow {
     }
 }
 
+/// Exp 1's experiment file as the sweep bench runs it: the baseline only, its smoke preset made
+/// the paper's data for [`SWEEP_EPOCHS`] epochs, and `format` in its [model] table (a keyed
+/// setting, so the two formats' models are other models).
+fn sweep_experiment(exp1: &str, format: MemoryFormat) -> Result<String> {
+    let model_table = match format {
+        MemoryFormat::Contiguous => "[model]\n".to_string(),
+        format => format!("[model]\nmemory_format = \"{format}\"\n"),
+    };
+    let edited = exp1
+        .replace("conditions = [\"baseline\", \"penalty\", \"conservation\"]", "conditions = [\"baseline\"]")
+        .replace("[presets.smoke]\nepochs = 1\ntrain_per_class = 20\n", &format!("[presets.smoke]\nepochs = {SWEEP_EPOCHS}\n"))
+        .replacen("[model]\n", &model_table, 1);
+    anyhow::ensure!(
+        edited.contains("conditions = [\"baseline\"]")
+            && edited.contains(&format!("[presets.smoke]\nepochs = {SWEEP_EPOCHS}\ntest_per_class"))
+            && edited.contains(&model_table),
+        "exp1's conditions, smoke preset or [model] table changed: update the sweep bench"
+    );
+    Ok(edited)
+}
+
 /// `--sweep`: Exp 1's paper-preset model (baseline, two seeds, all 50,000 training images) run by
 /// `reproduce` with `--jobs 1 --threads <cores>` and with `--jobs <cores> --threads 1`, each in a
 /// fresh folder for two epochs. The steady state, which a 30-epoch sweep spends almost all its
@@ -280,15 +301,8 @@ fn sweep(a: &BenchArgs) -> Result<()> {
     let tmp = std::env::temp_dir().join(format!("ecnp-bench-sweep-{}", std::process::id()));
     let experiments = tmp.join("experiments");
     std::fs::create_dir_all(&experiments)?;
-    // Exp 1's file, baseline only, with a smoke preset of the paper's data and two epochs.
     let exp1 = ecnp_core::registry::find("exp1")?.builtin.ok_or_else(|| anyhow::anyhow!("no built-in exp1"))?;
-    let edited = exp1
-        .replace("conditions = [\"baseline\", \"penalty\", \"conservation\"]", "conditions = [\"baseline\"]")
-        .replace("[presets.smoke]\nepochs = 1\ntrain_per_class = 20\n", &format!("[presets.smoke]\nepochs = {SWEEP_EPOCHS}\n"));
-    anyhow::ensure!(
-        edited.contains("conditions = [\"baseline\"]") && edited.contains(&format!("[presets.smoke]\nepochs = {SWEEP_EPOCHS}\ntest_per_class")),
-        "exp1's conditions or smoke preset changed: update the sweep bench"
-    );
+    let edited = sweep_experiment(exp1, a.memory_format)?;
     std::fs::write(experiments.join("exp1.toml"), edited)?;
     let mut rows = vec![];
     for (jobs, threads) in [(1, cores), (cores, 1)] {
@@ -341,9 +355,12 @@ fn sweep(a: &BenchArgs) -> Result<()> {
                 )
             })
             .collect();
-        println!("{{\"cores\": {cores}, \"sweep\": [{}], \"steady_speedup\": {ratio:.3}}}", items.join(", "));
+        println!("{{\"cores\": {cores}, \"memory_format\": \"{}\", \"sweep\": [{}], \"steady_speedup\": {ratio:.3}}}", a.memory_format, items.join(", "));
     } else {
-        println!("sweep: Exp 1's paper-preset model (baseline, 50,000 images), {SWEEP_EPOCHS} epochs per model, from a fresh folder, {cores} cores");
+        println!(
+            "sweep: Exp 1's paper-preset model (baseline, 50,000 images, {}), {SWEEP_EPOCHS} epochs per model, from a fresh folder, {cores} cores",
+            a.memory_format
+        );
         for r in &rows {
             println!(
                 "  --jobs {} --threads {}: steady epoch {:.1} s = {:.2} paper-preset models/h; wall {} models in {:.1} s = {:.1} models/h",
@@ -366,7 +383,30 @@ fn sweep(a: &BenchArgs) -> Result<()> {
 
 #[cfg(test)]
 mod tests {
-    use super::SweepRow;
+    use super::{MemoryFormat, SweepRow, sweep_experiment};
+    use ecnp_core::Preset;
+    use ecnp_vision::experiment::ExperimentSpec;
+    use ecnp_vision::model::{Arch, Condition};
+
+    #[test]
+    fn the_sweep_trains_exp1s_paper_data_baseline_in_the_asked_memory_format() {
+        let exp1 = ecnp_core::registry::find("exp1").unwrap().builtin.unwrap();
+        for format in [MemoryFormat::Contiguous, MemoryFormat::ChannelsLast] {
+            let text = sweep_experiment(exp1, format).unwrap();
+            let models = ExperimentSpec::from_toml(&text, "sweep").unwrap().resolve(Preset::Smoke, "fp").unwrap().models;
+            let paper = ExperimentSpec::from_toml(exp1, "exp1").unwrap().resolve(Preset::Paper, "fp").unwrap().models;
+            let paper_baselines: Vec<_> = paper.iter().filter(|j| j.config.condition == Condition::Baseline).collect();
+            assert_eq!(models.len(), paper_baselines.len(), "{format}: the baseline models only");
+            for (m, p) in models.iter().map(|j| &j.config).zip(paper_baselines.iter().map(|j| &j.config)) {
+                assert_eq!(m.condition, Condition::Baseline);
+                assert_eq!(m.epochs, super::SWEEP_EPOCHS);
+                assert_eq!((m.train_per_class, m.batch_size, m.lr), (p.train_per_class, p.batch_size, p.lr), "{format}: the paper's data and step");
+                assert_eq!(m.train_per_class, None, "all 50,000 images");
+                let Arch::Pipeline(arch) = m.arch else { panic!("exp1 trains pipelines") };
+                assert_eq!(arch.memory_format, format);
+            }
+        }
+    }
 
     #[test]
     fn steady_models_per_hour_counts_the_jobs_side_by_side_and_30_epochs_a_model() {
