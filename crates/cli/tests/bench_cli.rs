@@ -1,6 +1,6 @@
 //! `ecnp bench --json`: the record names the huge-page setting libtorch allocated under, which
 //! `ecnp` turns on unless the environment already decides it (crates/vision/src/compute.rs), and
-//! carries the machine's GEMM limit beside each training step's achieved rate and the memory format
+//! names the CPU, carries the machine's GEMM limit beside each training step's achieved rate and the memory format
 //! it computed in.
 
 use std::process::Command;
@@ -24,6 +24,8 @@ fn huge_pages_are_on_unless_the_environment_says_otherwise() {
     let on = bench(None, "1", "contiguous");
     assert_eq!(on["huge_pages"], "1", "{on}");
     assert_eq!(on["memory_format"], "contiguous", "{on}");
+    // The CPU model the timings are bound to, as the training records name it.
+    assert!(on["cpu"].as_str().is_some_and(|c| !c.is_empty()), "{on}");
     assert!(on["train_img_per_s"].as_f64().unwrap() > 0.0, "{on}");
     // The step's rate is its images/s times the counted 47.8 MFLOP an image (model/flops.rs).
     let f = |k: &str| on[k].as_f64().unwrap_or_else(|| panic!("{k} in {on}"));

@@ -39,6 +39,10 @@ pub struct EpochRecord {
     pub test_acc: f64,
     /// Wall-clock seconds of the epoch's training steps.
     pub seconds: f64,
+    /// The CPU the epoch ran on ([`ecnp_core::machine::cpu`]): a run resumed on another machine
+    /// says which of its seconds came from which (absent in records written before it was kept).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cpu: Option<String>,
 }
 
 /// The header of the per-epoch table (fixed columns).
@@ -197,12 +201,13 @@ pub fn train(
     }
     let pass = Pass { config, train, net: net.as_ref(), device, n, steps };
     let t_start = Instant::now();
+    let cpu = ecnp_core::machine::cpu();
     for epoch in records.len()..config.epochs {
         let t0 = Instant::now();
         let (loss, train_acc, lr) = pass.epoch(epoch, &mut opt, &mut aug_rng, hooks)?;
         let seconds = t0.elapsed().as_secs_f64();
         let test_acc = accuracy(net.as_ref(), &config.condition, monitor.images, monitor.labels, 1000)?;
-        let rec = EpochRecord { epoch: epoch + 1, lr, loss, train_acc, test_acc, seconds };
+        let rec = EpochRecord { epoch: epoch + 1, lr, loss, train_acc, test_acc, seconds, cpu: Some(cpu.clone()) };
         hooks.epoch(&rec);
         records.push(rec);
         if epoch + 1 < config.epochs {
@@ -386,6 +391,16 @@ mod tests {
     }
 
     #[test]
+    fn an_epoch_record_written_before_the_cpu_was_kept_reads_and_writes_without_it() {
+        let old = r#"{"epoch":1,"lr":0.001,"loss":2.25,"train_acc":10.5,"test_acc":11.0,"seconds":5.5}"#;
+        let record: EpochRecord = serde_json::from_str(old).unwrap();
+        assert_eq!(record.cpu, None);
+        assert_eq!(serde_json::to_string(&record).unwrap(), old);
+        let kept = EpochRecord { cpu: Some("AMD EPYC (family 25, model 1)".into()), ..record };
+        assert!(serde_json::to_string(&kept).unwrap().ends_with(r#""seconds":5.5,"cpu":"AMD EPYC (family 25, model 1)"}"#));
+    }
+
+    #[test]
     fn a_resumed_run_is_bit_identical_to_an_uninterrupted_one() {
         let (x, y) = tiny();
         let data = TrainData { images: &x, labels: &y };
@@ -405,6 +420,9 @@ mod tests {
         }
         let numbers = |e: &[EpochRecord]| -> Vec<(f64, f64, f64)> { e.iter().map(|r| (r.loss, r.train_acc, r.test_acc)).collect() };
         assert_eq!(numbers(&straight.epochs), numbers(&resumed.epochs));
+        // Every epoch names the CPU it ran on, the snapshot's own included.
+        let here = ecnp_core::machine::cpu();
+        assert!(resumed.epochs.iter().all(|r| r.cpu.as_deref() == Some(here.as_str())), "{:?}", resumed.epochs);
 
         // A snapshot of another run is refused, naming why.
         let mut keep = KeepAt(2, None);

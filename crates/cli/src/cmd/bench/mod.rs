@@ -108,16 +108,19 @@ pub fn run(a: BenchArgs) -> Result<()> {
     }
     .map(|ips: f64| (ips, ips * resnet_arch.train_flops_per_image() as f64 / 1e9));
     let huge = ecnp_vision::compute::huge_pages();
+    // Timings are bound to the CPU model (docs/timings.md): every record names it.
+    let cpu = ecnp_core::machine::cpu();
     // A measurement left out is null in the JSON.
     let json_number = |x: Option<f64>| x.map_or("null".into(), |x| format!("{x:.2}"));
     if a.json {
         println!(
-            "{{\"impl\": \"ecnp (tch)\", \"threads\": {threads}, \"device\": \"{device:?}\", \"huge_pages\": \"{huge}\", \"memory_format\": \"{format}\", \"train_img_per_s\": {train_ips:.1}, \"epoch_img_per_s\": {epoch_ips:.1}, \"eval_img_per_s\": {eval_ips:.1}, \"gemm_gflops\": {gemm:.2}, \"train_gflops\": {pipeline_gflops:.2}, \"resnet_train_img_per_s\": {}, \"resnet_train_gflops\": {}, \"step_ms\": {{\"forward\": {forward_ms:.2}, \"backward\": {backward_ms:.2}, \"optimiser\": {optimiser_ms:.2}}}}}",
+            "{{\"impl\": \"ecnp (tch)\", \"cpu\": {}, \"threads\": {threads}, \"device\": \"{device:?}\", \"huge_pages\": \"{huge}\", \"memory_format\": \"{format}\", \"train_img_per_s\": {train_ips:.1}, \"epoch_img_per_s\": {epoch_ips:.1}, \"eval_img_per_s\": {eval_ips:.1}, \"gemm_gflops\": {gemm:.2}, \"train_gflops\": {pipeline_gflops:.2}, \"resnet_train_img_per_s\": {}, \"resnet_train_gflops\": {}, \"step_ms\": {{\"forward\": {forward_ms:.2}, \"backward\": {backward_ms:.2}, \"optimiser\": {optimiser_ms:.2}}}}}",
+            serde_json::Value::from(cpu.as_str()),
             json_number(resnet.map(|r| r.0)),
             json_number(resnet.map(|r| r.1))
         );
     } else {
-        println!("ecnp (tch) depth-2 pipeline on {device:?}, {threads} threads, huge pages {huge}, memory format {format}");
+        println!("ecnp (tch) depth-2 pipeline on {device:?} ({cpu}), {threads} threads, huge pages {huge}, memory format {format}");
         println!("  train  batch 256:  {train_ips:8.1} img/s  ({} steps)", a.train_steps);
         println!("  epoch  batch 256:  {epoch_ips:8.1} img/s  (the training loop, {} steps; {:.1}% of the step)", a.train_steps, 100.0 * epoch_ips / train_ips);
         println!("  eval   batch 1000: {eval_ips:8.1} img/s  ({} batches)", a.eval_batches);
@@ -355,11 +358,17 @@ fn sweep(a: &BenchArgs) -> Result<()> {
                 )
             })
             .collect();
-        println!("{{\"cores\": {cores}, \"memory_format\": \"{}\", \"sweep\": [{}], \"steady_speedup\": {ratio:.3}}}", a.memory_format, items.join(", "));
+        println!(
+            "{{\"cores\": {cores}, \"cpu\": {}, \"memory_format\": \"{}\", \"sweep\": [{}], \"steady_speedup\": {ratio:.3}}}",
+            serde_json::Value::from(ecnp_core::machine::cpu()),
+            a.memory_format,
+            items.join(", ")
+        );
     } else {
         println!(
-            "sweep: Exp 1's paper-preset model (baseline, 50,000 images, {}), {SWEEP_EPOCHS} epochs per model, from a fresh folder, {cores} cores",
-            a.memory_format
+            "sweep: Exp 1's paper-preset model (baseline, 50,000 images, {}), {SWEEP_EPOCHS} epochs per model, from a fresh folder, {cores} cores of {}",
+            a.memory_format,
+            ecnp_core::machine::cpu()
         );
         for r in &rows {
             println!(
