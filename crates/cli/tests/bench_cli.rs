@@ -1,7 +1,7 @@
-//! `ecnp bench --json`: the record names the huge-page setting libtorch allocated under, which
-//! `ecnp` turns on unless the environment already decides it (crates/vision/src/compute.rs), and
-//! names the CPU, carries the machine's GEMM limit beside each training step's achieved rate and the memory format
-//! it computed in.
+//! `ecnp bench --json`: the record names the CPU and the huge-page setting libtorch allocated
+//! under, which `ecnp` turns on unless the environment already decides it
+//! (crates/vision/src/compute.rs), and carries the machine's GEMM limit beside each training
+//! step's achieved rate and the memory format it computed in.
 
 use std::process::Command;
 

@@ -342,6 +342,7 @@ fn sweep(a: &BenchArgs) -> Result<()> {
     }
     let _ = std::fs::remove_dir_all(&tmp);
     let ratio = rows[1].steady_models_per_hour() / rows[0].steady_models_per_hour();
+    let cpu = ecnp_core::machine::cpu();
     if a.json {
         let items: Vec<String> = rows
             .iter()
@@ -360,15 +361,14 @@ fn sweep(a: &BenchArgs) -> Result<()> {
             .collect();
         println!(
             "{{\"cores\": {cores}, \"cpu\": {}, \"memory_format\": \"{}\", \"sweep\": [{}], \"steady_speedup\": {ratio:.3}}}",
-            serde_json::Value::from(ecnp_core::machine::cpu()),
+            serde_json::Value::from(cpu.as_str()),
             a.memory_format,
             items.join(", ")
         );
     } else {
         println!(
             "sweep: Exp 1's paper-preset model (baseline, 50,000 images, {}), {SWEEP_EPOCHS} epochs per model, from a fresh folder, {cores} cores of {}",
-            a.memory_format,
-            ecnp_core::machine::cpu()
+            a.memory_format, cpu
         );
         for r in &rows {
             println!(
@@ -400,11 +400,11 @@ mod tests {
     #[test]
     fn the_sweep_trains_exp1s_paper_data_baseline_in_the_asked_memory_format() {
         let exp1 = ecnp_core::registry::find("exp1").unwrap().builtin.unwrap();
+        let paper = ExperimentSpec::from_toml(exp1, "exp1").unwrap().resolve(Preset::Paper, "fp").unwrap().models;
+        let paper_baselines: Vec<_> = paper.iter().filter(|j| j.config.condition == Condition::Baseline).collect();
         for format in [MemoryFormat::Contiguous, MemoryFormat::ChannelsLast] {
             let text = sweep_experiment(exp1, format).unwrap();
             let models = ExperimentSpec::from_toml(&text, "sweep").unwrap().resolve(Preset::Smoke, "fp").unwrap().models;
-            let paper = ExperimentSpec::from_toml(exp1, "exp1").unwrap().resolve(Preset::Paper, "fp").unwrap().models;
-            let paper_baselines: Vec<_> = paper.iter().filter(|j| j.config.condition == Condition::Baseline).collect();
             assert_eq!(models.len(), paper_baselines.len(), "{format}: the baseline models only");
             for (m, p) in models.iter().map(|j| &j.config).zip(paper_baselines.iter().map(|j| &j.config)) {
                 assert_eq!(m.condition, Condition::Baseline);
