@@ -97,7 +97,7 @@ FROM ?= $(MEASURED)/$(PRESET)
 # judges the claims at both presets side by side.
 tables: build
 ifeq ($(PRESET),paper)
-	$(BIN) tables --results $(FROM) --only exp1,exp2,exp3,exp4,exp4_seeds,controls --markdown docs/results-paper.md --heading "Experiments 1–4 (Exp 4 also at a second seed) and the controls, paper preset (Exp 4 at a quarter of ResNet-18's width)"
+	$(BIN) tables --results $(FROM) --only exp1,exp2,exp3,exp4,exp4_seeds,exp4_ladder,controls --markdown docs/results-paper.md --heading "Experiments 1–4 (Exp 4 also at a second seed and by width) and the controls, paper preset (Exp 4 at a quarter of ResNet-18's width)"
 	$(BIN) tables --results $(FROM) --only exp7,exp7_controls --markdown docs/results-exp7.md --heading "Experiment 7 (beyond the paper): an adversary who knows the seam, paper preset (Experiment 1's models and the controls' seed-42 models)"
 	$(BIN) tables --results $(FROM) --results $(MEASURED)/quick --only claims --markdown docs/claims.md --heading "The paper's claims judged at the paper and the quick preset"
 else

@@ -70,3 +70,26 @@ fn levers_are_measured_beside_a_control_that_pulls_nothing() {
         assert!(v["step_ms"][part].as_f64().unwrap() > 0.0, "{v}");
     }
 }
+
+#[test]
+fn the_sweep_refuses_a_thread_count_it_would_not_use() {
+    // Once `--sweep --threads 0` started a sweep (its own threads) without a word.
+    for t in ["0", "2"] {
+        let o = Command::new(env!("CARGO_BIN_EXE_ecnp")).args(["bench", "--sweep", "--threads", t, "--device", "cpu"]).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{err}");
+        assert!(
+            err.contains(&format!(
+                "--threads {t}: --sweep compares one job of all the cores with one job per core, and sets the threads itself; leave --threads out"
+            )),
+            "{err}"
+        );
+    }
+    // Elsewhere a zero thread count is named where it enters.
+    let o = Command::new(env!("CARGO_BIN_EXE_ecnp")).args(["bench", "--json", "--threads", "0", "--device", "cpu"]).output().unwrap();
+    assert!(
+        !o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--threads: must be at least 1, got 0"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}

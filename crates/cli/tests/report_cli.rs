@@ -20,11 +20,13 @@ fn row(cond: &str, seed: u64, sigma: f64, retained: f64) -> ResultRow {
         level: sigma,
         boundaries: Some(ecnp_core::noise::Boundaries::First),
         snr_matched: false,
+        budget: Default::default(),
         snr_scale: None,
         accuracy: 0.6 * retained,
         clean_accuracy: 60.0,
         retained,
         draws: None,
+        non_finite: None,
     }
 }
 
@@ -55,6 +57,7 @@ fn write_results(dir: &Path) {
         rows,
         paper: vec![],
         boundary_rms: Default::default(),
+        boundary_mean_share: Default::default(),
         parameters: Default::default(),
         spec_key: None,
         metric: ecnp_core::results::Metric::Accuracy,
@@ -86,6 +89,7 @@ fn write_results(dir: &Path) {
         cells: vec![cell("depth_drift", 0.04, "off", 40), cell("depth_drift", 0.04, "conservation", 60)],
         paper: vec![],
         perception: vec![],
+        pairs: vec![],
     };
     let r = dir.join("results");
     std::fs::create_dir_all(&r).unwrap();
@@ -111,13 +115,15 @@ fn report_builds_and_renders_in_chromium() {
     assert!(html.contains("data:image/png;base64,"), "figures are inline");
     assert!(!html.contains("src=\"figure"), "no external images");
     // Exp 1's gap here is 83 − 42 = +41 pp, Welch's interval over 3 seeds [38.7, 43.3] excludes
-    // zero, and ours − the paper's +42.3 ± 1.5 (5 seeds each side of its difference) is −1.3 pp
-    // [−3.7, 1.1], which holds zero: reproduced; Exp 4 has no result.
+    // zero with the paper's sign, ours − the paper's +42.3 ± 1.5 (5 seeds each side of its
+    // difference) is −1.3 pp, 90% [−3.2, 0.6] within the margin ±10.6 (a quarter of 42.3), and
+    // Welch's p 9.4e-7 is below the paper's 0.001: reproduced; Exp 4 has no result.
+    let row = "<td>+41.0 pp [38.7, 43.3]</td><td>-1.3 pp, 90% [-3.2, 0.6], 95% [-3.7, 1.1]</td><td>±10.6 pp</td><td>±2.3 pp</td><td>ours: Welch over n = 3 and 3 seeds; \
+               paper: ±1.0 over 5 seeds (sample SD), ±1.1 over 5 seeds (sample SD); Welch p = 9.4e-7 (the paper's p &lt; 0.001)</td><td>smoke</td><td class=\"holds\">reproduced</td><td></td>";
     assert!(
-        html.contains(
-            "<td>+41.0 pp [38.7, 43.3]</td><td>-1.3 pp [-3.7, 1.1]</td><td>±2.3 pp</td><td>ours: Welch over n = 3 and 3 seeds; paper: ±1.0 over 5 seeds (sample SD), ±1.1 over 5 seeds (sample SD)</td><td>smoke</td><td class=\"holds\">reproduced</td>"
-        ),
-        "claims row"
+        html.contains(row),
+        "claims row: {}",
+        &html[html.find("<td>+41.0 pp").unwrap_or(0)..][..900.min(html.len() - html.find("<td>+41.0 pp").unwrap_or(0))]
     );
     // The reproduction summary heads the page, computed from the results.
     assert!(html.contains("<h2 id=\"summary\">Reproduction summary</h2>\n<dl class=\"summary\">\n<dt>Scope</dt>"), "summary");
@@ -128,7 +134,7 @@ fn report_builds_and_renders_in_chromium() {
     for target in nav.split("href=\"#").skip(1).map(|t| &t[..t.find('"').unwrap()]) {
         assert!(html.contains(&format!("id=\"{target}\"")), "no section #{target}");
     }
-    assert_eq!(nav.matches("href=").count(), 10, "Summary, Claims, Exp 1–3, 4, 5, the controls, E0, the theory, fidelity, beyond the paper");
+    assert_eq!(nav.matches("href=").count(), 11, "Summary, Claims, Exp 1–3, 4, 4 by width, 5, the controls, E0, the theory, fidelity, beyond the paper");
 
     let chromium = ["chromium", "chromium-browser"].into_iter().find(|c| Command::new(c).arg("--version").output().is_ok());
     let Some(chromium) = chromium else {

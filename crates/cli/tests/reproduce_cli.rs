@@ -147,14 +147,17 @@ fn smoke_reproduce_of_exp1_to_4_the_theory_and_the_controls() {
     assert!(t.attenuation.iter().filter(|r| r.sigma == 0.1).all(|r| r.share_attenuated < 0.9), "{:?}", t.attenuation);
     assert!(stdout.contains("Theorem 2.1 on trained models"), "{stdout}");
 
-    // Experiment 4 (ResNet-18 with and without BN) at the smoke preset: 6 models × 6 σ.
+    // Experiment 4 (ResNet-18 with and without BN) at the smoke preset: 6 models × 6 σ × raw and
+    // SNR-matched σ, every matched row carrying its model's three boundary RMS.
     let out = reproduce_exp("exp4", &data, &full).output().unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
     let r4 = result(&full, "exp4");
-    assert_eq!(r4.rows.len(), 36);
+    assert_eq!(r4.rows.len(), 72);
     assert!(r4.rows.iter().filter(|x| x.level == 0.0).all(|x| x.retained == 100.0));
-    assert_eq!(r4.rows.iter().filter(|x| x.norm == Some(ecnp_core::arch::Norm::None)).count(), 18);
+    assert_eq!(r4.rows.iter().filter(|x| x.norm == Some(ecnp_core::arch::Norm::None)).count(), 36);
+    assert!(r4.rows.iter().all(|x| x.snr_matched == x.snr_scale.as_ref().is_some_and(|s| s.len() == 3)));
+    assert!(stdout.contains("feature scale: raw-σ retention measured and predicted from the clean RMS"), "{stdout}");
     assert!(stdout.contains("without BatchNorm — retained %") && stdout.contains("clean acc % (paper)"), "{stdout}");
     assert!(r4.preset_changes.iter().any(|c| c.starts_with("ResNet width ×1 → ×0.125")), "{:?}", r4.preset_changes);
 
@@ -216,6 +219,21 @@ fn smoke_reproduce_of_exp1_to_4_the_theory_and_the_controls() {
     assert_eq!(own.lines().count(), 4, "{own}");
     assert_eq!(eval(&["--condition", "l2fixed"]), own);
     assert_eq!(eval(&["--condition", "rmsnorm"]), own);
+    // A budget that is no number, or one without the condition it is for, is refused where it
+    // enters (once it ran the conservation model with NaN features and printed a finite score).
+    for (extra, why) in [(vec!["--condition", "conservation", "--e0", "nan"], "--e0 NaN: a budget must be finite and > 0"), (vec!["--e0", "8"], "--condition")]
+    {
+        let out = Command::new(env!("CARGO_BIN_EXE_ecnp"))
+            .args(["eval", "--threads", "1", "--device", "cpu", "--test-per-class", "2", "--model", &cons, "--out"])
+            .arg(&full)
+            .arg("--data-dir")
+            .arg(&data)
+            .args(&extra)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains(why), "{extra:?}: {err}");
+    }
 
     // No temporary folders are left behind.
     let leftovers: Vec<_> =

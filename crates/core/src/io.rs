@@ -33,6 +33,22 @@ pub fn write_atomic_with(path: &Path, fill: impl FnOnce(&mut std::fs::File) -> s
     written
 }
 
+/// The first number of `settings` (an experiment file's parsed sections, every nested one
+/// included) that is NaN or ±inf, with its dotted path (`sequencer.control.speed`,
+/// `scene.cube_pos[1]`); `None` when every number is finite. TOML can write `nan` and `inf`, so a
+/// file can carry them into any setting; no setting of this project means anything by them.
+pub fn first_non_finite<T: serde::Serialize>(settings: &T) -> Option<(String, f64)> {
+    fn walk(v: &toml::Value, path: &str) -> Option<(String, f64)> {
+        match v {
+            toml::Value::Float(f) if !f.is_finite() => Some((path.to_string(), *f)),
+            toml::Value::Array(a) => a.iter().enumerate().find_map(|(i, x)| walk(x, &format!("{path}[{i}]"))),
+            toml::Value::Table(t) => t.iter().find_map(|(k, x)| walk(x, &if path.is_empty() { k.clone() } else { format!("{path}.{k}") })),
+            _ => None,
+        }
+    }
+    walk(&toml::Value::try_from(settings).ok()?, "")
+}
+
 /// Check a name that becomes part of a file path (an experiment's results, a robot log): 1 to 64
 /// characters of `a-z`, `0-9`, `_` and `-`, so it can name nothing outside its folder.
 pub fn check_name(what: &'static str, name: &str) -> Result<(), crate::CoreError> {
@@ -136,6 +152,28 @@ mod tests {
         left.sort();
         assert_eq!(left, vec![".abc.partial", ".abcd.tmp.1", ".xyz.tmp.1", "abc.json"]);
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_non_finite_setting_is_found_wherever_it_is_nested() {
+        #[derive(serde::Serialize)]
+        struct Inner {
+            speed: f64,
+            at: [f64; 2],
+        }
+        #[derive(serde::Serialize)]
+        struct Outer {
+            name: String,
+            inner: Inner,
+            none: Option<f64>,
+        }
+        let ok = Outer { name: "x".into(), inner: Inner { speed: 1.0, at: [0.0, 2.0] }, none: None };
+        assert_eq!(first_non_finite(&ok), None);
+        let bad = Outer { inner: Inner { speed: 1.0, at: [0.0, f64::NAN] }, ..ok };
+        let (path, v) = first_non_finite(&bad).unwrap();
+        assert!(path == "inner.at[1]" && v.is_nan(), "{path} {v}");
+        let inf = Outer { name: "y".into(), inner: Inner { speed: f64::NEG_INFINITY, at: [0.0, 0.0] }, none: Some(1.0) };
+        assert_eq!(first_non_finite(&inf), Some(("inner.speed".to_string(), f64::NEG_INFINITY)));
     }
 
     #[test]

@@ -60,6 +60,13 @@ impl NoiseKind {
         matches!(self, NoiseKind::Pgd | NoiseKind::PgdMargin | NoiseKind::PgdDirection | NoiseKind::PgdTransfer)
     }
 
+    /// Whether its size is relative to each sample's norm (`σ·‖x‖`): the attacks, the adversarial
+    /// noise and the random noise of the attacks' energy. Only such a perturbation, or an
+    /// SNR-matched one, has a budget reference ([`BudgetRef`]) to choose.
+    pub fn is_norm_relative(self) -> bool {
+        self.is_attack() || matches!(self, NoiseKind::Adversarial | NoiseKind::GaussianEnergy)
+    }
+
     /// The paper's label for tables.
     pub fn label(self) -> &'static str {
         match self {
@@ -221,6 +228,41 @@ crate::closed_set! {
         First => "first",
         /// Every boundary (Experiments 2 and 4).
         Every => "every",
+    }
+}
+
+crate::closed_set! {
+    /// What a perturbation's size is measured against at boundary 0 (its "budget reference"): the
+    /// noise a guard faces is like for like only when every guard's is measured on the same
+    /// tensor and the same part of the signal.
+    #[derive(Serialize, Deserialize, Default)]
+    #[serde(rename_all = "snake_case")]
+    pub enum BudgetRef {
+        /// The seam's signal as it crosses the boundary, after the condition's entry operator (the
+        /// paper's protocol, and the default): `ε = σ·‖x‖`, an SNR-matched σ × RMS(x).
+        #[default]
+        Signal => "signal",
+        /// The upstream module's raw output before any entry operator, the same tensor for every
+        /// guard: `ε = σ·‖f‖`, σ × RMS(f).
+        Upstream => "upstream",
+        /// The signal with its per-sample mean removed, the part a LayerNorm keeps:
+        /// `ε = σ·‖x − mean(x)‖`, σ × std(x).
+        Centred => "centred",
+    }
+}
+
+impl BudgetRef {
+    /// Whether it is the default (the paper's, left out of files and labels).
+    pub fn is_signal(&self) -> bool {
+        *self == BudgetRef::Signal
+    }
+}
+
+impl std::str::FromStr for BudgetRef {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<BudgetRef, String> {
+        BudgetRef::from_name(s).ok_or_else(|| format!("unknown budget reference '{s}' (expected {})", BudgetRef::names(", ")))
     }
 }
 

@@ -55,10 +55,10 @@ use Engine::{Modular, Robot, Theory, Vision};
 
 /// Every experiment, in the order `reproduce all` runs them: the paper's five, the controls and the
 /// E0 sweep, then the fidelity studies (the init before/after, the penalty's reduction, Exp 4 by
-/// width, the schedule, §5.2's V2, Exp 5's grasp attempts and Exp 5 without its grasp-height clamp), Exp 5 through a depth camera,
+/// width, at a second seed and by width at the paper's protocol, the schedule, §5.2's V2, Exp 5's grasp attempts and Exp 5 without its grasp-height clamp), Exp 5 through a depth camera,
 /// Experiments 6 and 7 (beyond the paper), then
 /// the theory on the trained models.
-pub const REGISTRY: [Experiment; 21] = [
+pub const REGISTRY: [Experiment; 22] = [
     experiment!("exp1", Vision, "exp1.toml"),
     experiment!("exp2", Vision, "exp2.toml"),
     experiment!("exp3", Vision, "exp3.toml"),
@@ -71,6 +71,7 @@ pub const REGISTRY: [Experiment; 21] = [
     experiment!("penalty_resnet", Vision, "penalty_resnet.toml"),
     experiment!("exp4_width", Vision, "exp4_width.toml"),
     experiment!("exp4_seeds", Vision, "exp4_seeds.toml"),
+    experiment!("exp4_ladder", Vision, "exp4_ladder.toml"),
     experiment!("schedule", Vision, "schedule.toml"),
     experiment!("v2", Vision, "v2.toml"),
     experiment!("exp5_attempts", Robot { max_attempts: &[1, 3] }, "exp5.toml"),

@@ -118,10 +118,10 @@ impl RunDir {
         crate::io::WorkLock::try_acquire(&self.locks(), key)
     }
 
-    /// Remove what killed processes left half-written in `models/`, `evals/` and `results/` (their
-    /// temporaries whose process is gone; a live process's are left alone).
+    /// Remove what killed processes left half-written in `models/`, `evals/`, `results/` and
+    /// `seam/` (their temporaries whose process is gone; a live process's are left alone).
     pub fn remove_stale_temporaries(&self) {
-        for dir in [self.models(), self.evals_dir(), self.results()] {
+        for dir in [self.models(), self.evals_dir(), self.results(), self.root.join("seam")] {
             crate::io::remove_stale_temporaries(&dir);
         }
     }

@@ -120,9 +120,34 @@ impl std::str::FromStr for GuardKind {
     }
 }
 
+crate::closed_set! {
+    /// What `ecnp seam eval` does with a sample whose module output holds NaN or ±inf: such an
+    /// output has no prediction, so it is never scored as if it had one.
+    pub enum NonFinite {
+        /// Stop with an error naming the module, the cell and how many samples.
+        Error => "error",
+        /// Count those samples as wrong, and record how many beside the score.
+        Wrong => "wrong",
+    }
+}
+
+impl std::str::FromStr for NonFinite {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<NonFinite, String> {
+        NonFinite::from_name(s).ok_or_else(|| format!("unknown non-finite policy '{s}' (expected {})", NonFinite::names(" or ")))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_non_finite_policy_parses_and_a_bad_one_is_named() {
+        assert_eq!("wrong".parse::<NonFinite>(), Ok(NonFinite::Wrong));
+        assert_eq!("skip".parse::<NonFinite>(), Err("unknown non-finite policy 'skip' (expected error or wrong)".to_string()));
+    }
 
     #[test]
     fn names_round_trip_and_bad_names_are_named() {

@@ -74,16 +74,40 @@ pub fn mean_ci95(xs: &[f64]) -> Result<(f64, f64), CoreError> {
 
 /// The Wilson score 95% interval for `successes` out of `n` trials, as proportions in [0, 1].
 pub fn wilson_ci95(successes: u64, n: u64) -> Result<(f64, f64), CoreError> {
+    wilson_ci(successes, n, 0.95)
+}
+
+/// The Wilson score interval at confidence `level` (0.95, 0.90, …) for `successes` out of `n`.
+pub fn wilson_ci(successes: u64, n: u64, level: f64) -> Result<(f64, f64), CoreError> {
     if n == 0 {
         return Err(CoreError::TooFewValues { what: "Wilson interval", needed: 1, got: 0 });
     }
-    let z = Normal::new(0.0, 1.0).expect("standard normal").inverse_cdf(0.975);
+    let z = t_quantile((1.0 + level) / 2.0, f64::INFINITY);
     let n = n as f64;
     let p = successes.min(n as u64) as f64 / n;
     let z2 = z * z;
     let centre = (p + z2 / (2.0 * n)) / (1.0 + z2 / n);
     let half = z * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt() / (1.0 + z2 / n);
     Ok(((centre - half).max(0.0), (centre + half).min(1.0)))
+}
+
+/// The two-sided p of a t statistic `t` with `df` degrees of freedom (the normal's for infinite df).
+pub fn t_two_sided_p(t: f64, df: f64) -> f64 {
+    let upper = if df.is_infinite() {
+        Normal::new(0.0, 1.0).expect("standard normal").cdf(t.abs())
+    } else {
+        StudentsT::new(0.0, 1.0, df).expect("df > 0").cdf(t.abs())
+    };
+    (2.0 * (1.0 - upper)).clamp(0.0, 1.0)
+}
+
+/// The `q` quantile of Student's t with `df` degrees of freedom (the standard normal's for
+/// infinite df).
+pub fn t_quantile(q: f64, df: f64) -> f64 {
+    if df.is_infinite() {
+        return Normal::new(0.0, 1.0).expect("standard normal").inverse_cdf(q);
+    }
+    StudentsT::new(0.0, 1.0, df).expect("df > 0").inverse_cdf(q)
 }
 
 /// The 0.975 quantile of Student's t with `df` degrees of freedom (the normal's for infinite df).
@@ -162,6 +186,12 @@ impl Interval {
 /// two components of `s²/n` and `n − 1` df each this is Welch's interval. A total variance of 0
 /// gives the point itself (df ∞).
 pub fn satterthwaite_ci95(estimate: f64, components: &[Component]) -> Result<Interval, CoreError> {
+    satterthwaite_ci(estimate, components, 0.95)
+}
+
+/// [`satterthwaite_ci95`] at confidence `level` (0.90 for the two one-sided tests of an
+/// equivalence at 5 % each).
+pub fn satterthwaite_ci(estimate: f64, components: &[Component], level: f64) -> Result<Interval, CoreError> {
     if components.is_empty() {
         return Err(CoreError::TooFewValues { what: "an interval's variance components", needed: 1, got: 0 });
     }
@@ -180,15 +210,20 @@ pub fn satterthwaite_ci95(estimate: f64, components: &[Component]) -> Result<Int
     }
     let denominator: f64 = components.iter().filter(|c| c.df.is_finite()).map(|c| c.variance * c.variance / c.df).sum();
     let df = if denominator == 0.0 { f64::INFINITY } else { v * v / denominator };
-    let half = t975(df) * v.sqrt();
+    let half = t_quantile((1.0 + level) / 2.0, df) * v.sqrt();
     Ok(Interval { lo: estimate - half, hi: estimate + half, df })
 }
 
 /// Newcombe's hybrid score 95% interval (his method 10) for the difference of two proportions
 /// `s1/n1 − s2/n2`, from the two Wilson intervals.
 pub fn newcombe_ci95(s1: u64, n1: u64, s2: u64, n2: u64) -> Result<(f64, f64), CoreError> {
-    let (l1, u1) = wilson_ci95(s1, n1)?;
-    let (l2, u2) = wilson_ci95(s2, n2)?;
+    newcombe_ci(s1, n1, s2, n2, 0.95)
+}
+
+/// [`newcombe_ci95`] at confidence `level`.
+pub fn newcombe_ci(s1: u64, n1: u64, s2: u64, n2: u64, level: f64) -> Result<(f64, f64), CoreError> {
+    let (l1, u1) = wilson_ci(s1, n1, level)?;
+    let (l2, u2) = wilson_ci(s2, n2, level)?;
     let (p1, p2) = (s1 as f64 / n1 as f64, s2 as f64 / n2 as f64);
     let d = p1 - p2;
     let lo = d - ((p1 - l1).powi(2) + (u2 - p2).powi(2)).sqrt();
@@ -196,9 +231,96 @@ pub fn newcombe_ci95(s1: u64, n1: u64, s2: u64, n2: u64) -> Result<(f64, f64), C
     Ok((lo, hi))
 }
 
+/// Paired binary outcomes: how many pairs of trials succeeded on both arms, on the first only, on
+/// the second only, on neither (two seams on the same perturbed point, say).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct PairCounts {
+    /// Both succeeded.
+    pub both: u64,
+    /// The first succeeded, the second failed.
+    pub first_only: u64,
+    /// The second succeeded, the first failed.
+    pub second_only: u64,
+    /// Both failed.
+    pub neither: u64,
+}
+
+impl PairCounts {
+    /// Pairs.
+    pub fn n(&self) -> u64 {
+        self.both + self.first_only + self.second_only + self.neither
+    }
+
+    /// The sum of two tables (pairs pooled over cells).
+    pub fn plus(self, o: PairCounts) -> PairCounts {
+        PairCounts {
+            both: self.both + o.both,
+            first_only: self.first_only + o.first_only,
+            second_only: self.second_only + o.second_only,
+            neither: self.neither + o.neither,
+        }
+    }
+}
+
+/// Newcombe's interval for the difference of two paired proportions, second − first (his 1998
+/// method 10: the two margins' Wilson intervals combined with the pairs' correlation φ, corrected
+/// towards 0 by n/2 when positive), at confidence `level`, as proportions.
+pub fn newcombe_paired_ci(p: PairCounts, level: f64) -> Result<(f64, f64), CoreError> {
+    let n = p.n();
+    if n == 0 {
+        return Err(CoreError::TooFewValues { what: "paired Newcombe interval", needed: 1, got: 0 });
+    }
+    let (a, b, c, d) = (p.both as f64, p.first_only as f64, p.second_only as f64, p.neither as f64);
+    let nf = n as f64;
+    // Second arm: a + c successes; first arm: a + b.
+    let (s2, s1) = (p.both + p.second_only, p.both + p.first_only);
+    let (l2, u2) = wilson_ci(s2, n, level)?;
+    let (l1, u1) = wilson_ci(s1, n, level)?;
+    let (p2, p1) = (s2 as f64 / nf, s1 as f64 / nf);
+    let theta = p2 - p1;
+    let denominator = ((a + b) * (c + d) * (a + c) * (b + d)).sqrt();
+    let num = a * d - b * c;
+    let phi = if denominator == 0.0 {
+        0.0
+    } else if num > 0.0 {
+        (num - nf / 2.0).max(0.0) / denominator
+    } else {
+        num / denominator
+    };
+    let lo = theta - ((p2 - l2).powi(2) - 2.0 * phi * (p2 - l2) * (u1 - p1) + (u1 - p1).powi(2)).max(0.0).sqrt();
+    let hi = theta + ((u2 - p2).powi(2) - 2.0 * phi * (u2 - p2) * (p1 - l1) + (p1 - l1).powi(2)).max(0.0).sqrt();
+    Ok((lo.max(-1.0), hi.min(1.0)))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_paired_interval_is_the_unpaired_one_without_correlation_and_narrower_with_it() {
+        // ad = bc: φ = 0, and method 10 is the unpaired hybrid score interval of the margins.
+        let t = PairCounts { both: 10, first_only: 10, second_only: 10, neither: 10 };
+        let (lo, hi) = newcombe_paired_ci(t, 0.95).unwrap();
+        let (ulo, uhi) = newcombe_ci95(20, 40, 20, 40).unwrap();
+        assert!((lo - ulo).abs() < 1e-12 && (hi - uhi).abs() < 1e-12, "{lo} {hi} vs {ulo} {uhi}");
+        // The same margins (27 and 21 of 40 successes) with the pairs strongly agreeing: narrower.
+        let agreeing = PairCounts { both: 20, first_only: 1, second_only: 7, neither: 12 };
+        let (plo, phi) = newcombe_paired_ci(agreeing, 0.95).unwrap();
+        let (qlo, qhi) = newcombe_ci95(27, 40, 21, 40).unwrap();
+        assert!((plo + phi - (qlo + qhi)).abs() < 0.05 && phi - plo < 0.7 * (qhi - qlo), "paired {plo} {phi}, unpaired {qlo} {qhi}");
+        assert!(plo > 0.0 && qlo < 0.0, "the pairing decides what the margins alone cannot");
+        // Golden: the same table through a second implementation of method 10 (Python, by hand).
+        assert!((plo - 0.010307).abs() < 1e-6 && (phi - 0.279303).abs() < 1e-6, "{plo} {phi}");
+        // At 90 % it is narrower than at 95 %, around the same estimate.
+        let (nlo, nhi) = newcombe_paired_ci(agreeing, 0.90).unwrap();
+        assert!(nlo > plo && nhi < phi);
+        // Every pair agreeing: a zero difference, an interval around it.
+        let (zlo, zhi) = newcombe_paired_ci(PairCounts { both: 25, first_only: 0, second_only: 0, neither: 15 }, 0.95).unwrap();
+        assert!(zlo < 0.0 && zhi > 0.0 && zhi - zlo < 0.2, "{zlo} {zhi}");
+        assert!(newcombe_paired_ci(PairCounts::default(), 0.95).is_err());
+        // The level-generic quantiles: 1.645 at 90 % (normal), 2.132 for t with 4 df.
+        assert!((t_quantile(0.95, f64::INFINITY) - 1.644854).abs() < 1e-5 && (t_quantile(0.95, 4.0) - 2.131847).abs() < 1e-5);
+    }
 
     #[test]
     fn interval_goldens() {

@@ -175,6 +175,11 @@ fn run_robot(req: &Request, e: &Experiment, model_dir: Option<&Path>) -> Result<
     Ok(results)
 }
 
+/// The result the robot binary wrote at `path`, refused unless it is the experiment its name says.
 fn read_result(path: &Path) -> Result<AnyResult, HarnessError> {
-    Ok(ecnp_report::read_result(path)?)
+    let r = ecnp_report::read_result(path)?;
+    if path.file_stem().is_none_or(|s| s.to_string_lossy() != r.id()) {
+        return Err(ecnp_report::ReportError::Misnamed { path: path.to_path_buf(), id: r.id().to_string() }.into());
+    }
+    Ok(r)
 }

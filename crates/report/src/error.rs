@@ -16,6 +16,25 @@ pub enum ReportError {
         #[source]
         source: std::io::Error,
     },
+    /// A result file whose content is another experiment's than its name says (renamed or
+    /// copied by hand): read, it would stand in for the wrong experiment.
+    #[error("{}: holds the result of {id}, not of {}; rename it to {id}.json or move it away", path.display(), path.file_stem().map(|s| s.to_string_lossy()).unwrap_or_default())]
+    Misnamed {
+        /// The file.
+        path: PathBuf,
+        /// The experiment its content is.
+        id: String,
+    },
+    /// Two result files of one folder for the same experiment.
+    #[error("{} and {}: two results of {id} in one folder; keep one", first.display(), second.display())]
+    Twice {
+        /// The first file read.
+        first: PathBuf,
+        /// The second.
+        second: PathBuf,
+        /// The experiment.
+        id: String,
+    },
     /// A `results/` folder without a single result file.
     #[error("{0}: no result files")]
     NoResults(PathBuf),

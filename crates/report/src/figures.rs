@@ -230,7 +230,8 @@ fn exp3_panels(r: &ExperimentResult) -> Vec<Panel> {
 pub fn figure2(dir: &Path, e4: &ExperimentResult) -> R<Figure> {
     let mut panels = vec![];
     for (norm, label) in [(Norm::Bn, "with BatchNorm"), (Norm::None, "without BatchNorm")] {
-        let lines = condition_lines(e4, move |x| x.norm == Some(norm));
+        // The paper's σ: SNR-matched cells have their own table (the feature scale).
+        let lines = condition_lines(e4, move |x| x.norm == Some(norm) && !x.snr_matched);
         if !lines.is_empty() {
             panels.push(Panel::Lines(LinePanel {
                 title: format!("ResNet-18 {label}"),

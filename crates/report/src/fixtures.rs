@@ -17,11 +17,13 @@ pub fn row(cond: &str, seed: u64, sigma: f64, retained: f64) -> ResultRow {
         level: sigma,
         boundaries: Some(ecnp_core::noise::Boundaries::First),
         snr_matched: false,
+        budget: Default::default(),
         snr_scale: None,
         accuracy: retained * 0.8,
         clean_accuracy: 80.0,
         retained,
         draws: None,
+        non_finite: None,
     }
 }
 
@@ -66,6 +68,7 @@ pub fn result(rows: Vec<ResultRow>) -> ExperimentResult {
             std: Some(1.1),
         }],
         boundary_rms: Default::default(),
+        boundary_mean_share: Default::default(),
         parameters: Default::default(),
         spec_key: None,
         metric: ecnp_core::results::Metric::Accuracy,
@@ -89,5 +92,6 @@ pub fn robot_result(preset: &str, trials_per_run: u64, cells: Vec<RobotCell>, pa
         cells,
         paper,
         perception: vec![],
+        pairs: vec![],
     }
 }

@@ -104,6 +104,10 @@ impl Page<'_> {
             Some(F::Resnet) => vision(res, first).map(|r| figures::figure2(out, r)).transpose()?,
             Some(F::Robot) => robot(res, first).map(|r| figures::figure3(out, r)).transpose()?,
             Some(F::Camera) => robot(res, first).map(|r| figures::camera_figure(out, r)).transpose()?,
+            Some(F::Ladder) => match vision(res, first) {
+                Some(r) => crate::ladder::ladder_figure(out, r)?,
+                None => None,
+            },
             Some(F::Conditions) => vision(res, first).map(|r| figures::condition_figure(out, first, &s.heading, r)).transpose()?,
             Some(F::Theory) => match res.get(first) {
                 Some(AnyResult::Theory(t)) => Some(crate::theory::figure(out, t)?),
@@ -202,6 +206,8 @@ pub fn build(runs: &crate::runs::Runs, out: &Path) -> R<PathBuf> {
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>ecnp report</title><style>{STYLE}</style></head><body>\n{body}</body></html>\n"
     );
     let path = out.join("index.html");
+    // The page's and the figures' temporaries (all in `out`) that a killed report left behind.
+    ecnp_core::io::remove_stale_temporaries(out);
     ecnp_core::io::write_atomic(&path, page.as_bytes()).map_err(ReportError::io(&path))?;
     Ok(path)
 }
@@ -254,25 +260,26 @@ fn claims_section(by: &[(String, Vec<claims::Claim>)]) -> String {
     s
 }
 
-/// A claims table.
+/// A claims table: the columns of [`claims::claims_table`] (one place for them), the verdict cell
+/// coloured by its class.
 fn claims_html(claims: &[claims::Claim]) -> String {
-    let mut html = String::from(
-        "<table class=\"claims\"><thead><tr><th>source</th><th>claim</th><th>paper</th><th>ours [95% interval]</th><th>ours − paper [95%]</th><th>power (±)</th><th>how each side's spread was had</th><th>preset</th><th>verdict</th></tr></thead><tbody>\n",
-    );
-    for c in claims {
-        html.push_str(&format!(
-            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td class=\"{}\">{}</td></tr>\n",
-            esc(&c.source),
-            esc(&c.text),
-            esc(&c.paper),
-            esc(&c.ours),
-            esc(&c.versus),
-            esc(&c.power),
-            esc(&c.method),
-            esc(&c.preset),
-            c.verdict.class(),
-            c.verdict.label()
-        ));
+    let t = claims::claims_table(claims);
+    let verdict = t.header.iter().position(|h| h == "verdict");
+    let mut html = String::from("<table class=\"claims\"><thead><tr>");
+    for h in &t.header {
+        html.push_str(&format!("<th>{}</th>", esc(h)));
+    }
+    html.push_str("</tr></thead><tbody>\n");
+    for (c, row) in claims.iter().zip(&t.rows) {
+        html.push_str("<tr>");
+        for (k, cell) in row.iter().enumerate() {
+            if Some(k) == verdict {
+                html.push_str(&format!("<td class=\"{}\">{}</td>", c.verdict.class(), esc(cell)));
+            } else {
+                html.push_str(&format!("<td>{}</td>", esc(cell)));
+            }
+        }
+        html.push_str("</tr>\n");
     }
     html.push_str("</tbody></table>\n");
     html

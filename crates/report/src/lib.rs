@@ -16,6 +16,7 @@ pub mod figures;
 #[cfg(test)]
 mod fixtures;
 pub mod html;
+pub mod ladder;
 pub mod page;
 pub mod plot;
 pub mod read;

@@ -47,6 +47,8 @@ pub enum FigureKind {
     Attacks,
     /// Figure 7, Experiment 5 through a depth camera.
     Camera,
+    /// Experiment 4 without BN by width: the gap by width, the paper and our prediction at full width.
+    Ladder,
 }
 
 /// One section of the page.
@@ -116,9 +118,9 @@ mod tests {
             assert_eq!(!x.ids.is_empty(), x.shows.contains(&Piece::Tables), "{}: tables exactly where there are ids", x.anchor);
         }
         // Every experiment of the registry has a place on the page but these, whose tables come at
-        // the end under "More experiments": Exp 4 by width, §5.2's V2, Exp 5 without its clamp (registry order).
+        // the end under "More experiments": §5.2's V2, Exp 5 without its clamp (registry order).
         let missing: Vec<&str> = ecnp_core::registry::ids().filter(|id| !places(&s, id)).collect();
-        assert_eq!(missing, ["exp4_width", "v2", "exp5_noclamp"]);
+        assert_eq!(missing, ["v2", "exp5_noclamp"]);
         assert!(places(&s, "exp5_attempts3") && places(&s, ecnp_core::tolerance::EXPERIMENT) && !places(&s, "exp9"));
         // Every claim beyond the paper is shown by a section that shows such claims of its
         // experiment: none is judged and then left off the page.

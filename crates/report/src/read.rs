@@ -21,9 +21,21 @@ pub fn read_results(run: &Path) -> Result<Vec<AnyResult>> {
     let rd = std::fs::read_dir(&dir).map_err(|source| ReportError::NoResultsFolder { path: dir.clone(), source })?;
     let mut paths: Vec<std::path::PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|x| x == "json")).collect();
     paths.sort();
-    let mut out = vec![];
+    let mut out: Vec<AnyResult> = vec![];
+    let mut seen: Vec<(String, std::path::PathBuf)> = vec![];
     for p in paths {
-        out.push(read_result(&p)?);
+        let r = read_result(&p)?;
+        if let Some((_, first)) = seen.iter().find(|(id, _)| id == r.id()) {
+            return Err(ReportError::Twice { first: first.clone(), second: p, id: r.id().to_string() });
+        }
+        seen.push((r.id().to_string(), p.clone()));
+        out.push(r);
+    }
+    // Checked after every file is read, so that two files claiming one experiment are named together.
+    for (id, p) in &seen {
+        if p.file_stem().is_none_or(|s| s.to_string_lossy() != *id) {
+            return Err(ReportError::Misnamed { path: p.clone(), id: id.clone() });
+        }
     }
     if out.is_empty() {
         return Err(ReportError::NoResults(dir));
@@ -65,6 +77,16 @@ mod tests {
         let err = read_results(run).unwrap_err();
         assert!(err.to_string().ends_with("results/broken.json: not an ecnp result file"), "{err}");
         assert!(std::error::Error::source(&err).is_some(), "the parser's message is kept as the cause");
+        // A file renamed by hand: its content is exp1's, its name says exp2.
+        std::fs::remove_file(run.join("results/broken.json")).unwrap();
+        std::fs::copy(run.join("results/exp1.json"), run.join("results/exp2.json")).unwrap();
+        let err = read_results(run).unwrap_err().to_string();
+        assert!(err.contains("results/exp1.json and ") && err.ends_with("results/exp2.json: two results of exp1 in one folder; keep one"), "{err}");
+        std::fs::remove_file(run.join("results/exp1.json")).unwrap();
+        let err = read_results(run).unwrap_err().to_string();
+        assert!(err.ends_with("results/exp2.json: holds the result of exp1, not of exp2; rename it to exp1.json or move it away"), "{err}");
+        std::fs::rename(run.join("results/exp2.json"), run.join("results/exp1.json")).unwrap();
+        std::fs::write(run.join("results/broken.json"), "{").unwrap();
         // A file of a known kind that its schema does not read: the cause names the kind.
         std::fs::write(run.join("results/broken.json"), br#"{"cells": 3}"#).unwrap();
         let err = read_results(run).unwrap_err();

@@ -5,7 +5,7 @@
 
 use std::collections::BTreeSet;
 
-use crate::claims::{Claim, ClaimSpec, ClaimsFile, Verdict, claims_by_preset, counts};
+use crate::claims::{Claim, ClaimSpec, ClaimsFile, Verdict, claims_by_preset};
 use crate::runs::Runs;
 use crate::table::Table;
 use ecnp_core::results::AnyResult;
@@ -91,7 +91,7 @@ pub fn lines(file: &ClaimsFile, runs: &Runs) -> Vec<Line> {
         String::new()
     } else {
         format!(
-            "; {variants} of its claims are judged again on a variant of its protocol (a setting it leaves open, read another way, or a second seed where it has one)"
+            "; {variants} of its claims are judged again on a variant of its protocol (a setting it leaves open, read another way, a second seed where it has one, or a wider model where it trains one)"
         )
     };
     let mut tested_by: Vec<&str> = file.claim.iter().filter(|c| c.beyond).map(|c| c.experiment.as_str()).collect();
@@ -110,8 +110,7 @@ pub fn lines(file: &ClaimsFile, runs: &Runs) -> Vec<Line> {
         out.push((format!("What was run, {preset} preset"), results.join("; ")));
     }
     for (preset, claims) in &by {
-        let summary: Vec<String> = counts(claims).iter().map(|(v, n)| format!("{n} {}", v.label())).collect();
-        out.push((format!("Verdicts, {preset} preset"), summary.join(", ")));
+        out.push((format!("Verdicts, {preset} preset"), crate::claims::table::counts_text(claims)));
     }
     // A claim's verdicts across the presets that judged it.
     let n = file.claim.len();
@@ -213,7 +212,7 @@ mod tests {
             l["Scope"]
         );
         assert!(
-            l["Scope"].contains("; 4 of its claims are judged again on a variant of its protocol (a setting it leaves open, read another way, or a second seed where it has one),"),
+            l["Scope"].contains("; 6 of its claims are judged again on a variant of its protocol (a setting it leaves open, read another way, a second seed where it has one, or a wider model where it trains one),"),
             "{}",
             l["Scope"]
         );

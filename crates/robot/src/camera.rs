@@ -38,6 +38,37 @@ impl Default for CameraConfig {
 }
 
 impl CameraConfig {
+    /// A mount a camera can have, or what is wrong with it: every coordinate finite, the point
+    /// looked at away from the optical centre, the optical axis not vertical (the image's rows are
+    /// kept level with the horizon, which a camera looking straight up or down does not define),
+    /// at least one pixel, a field of view in (0°, 180°) and a positive range.
+    pub fn check(&self) -> Result<(), String> {
+        if let Some(v) = self.position.iter().chain(&self.look_at).find(|v| !v.is_finite()) {
+            return Err(format!("position {:?} and look_at {:?}: every coordinate must be finite, got {v}", self.position, self.look_at));
+        }
+        let axis = sub(self.look_at, self.position);
+        let length = (axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]).sqrt();
+        if length < 1e-6 {
+            return Err(format!("look_at {:?} is the camera's own position: the optical axis needs a direction", self.look_at));
+        }
+        // Horizontal extent of the axis below 1 µm per metre: no horizon to level the rows with.
+        if (axis[0] * axis[0] + axis[1] * axis[1]).sqrt() < 1e-6 * length {
+            return Err(format!(
+                "from {:?} to {:?} the camera looks straight {}: its image rows are kept level with the horizon, which a vertical axis does not define; move look_at sideways",
+                self.position,
+                self.look_at,
+                if axis[2] < 0.0 { "down" } else { "up" }
+            ));
+        }
+        if self.width == 0 || self.height == 0 || !(self.fov_y_deg > 0.0 && self.fov_y_deg < 180.0) {
+            return Err(format!("width and height must be ≥ 1 and fov_y_deg in (0, 180), got {} × {} and {}", self.width, self.height, self.fov_y_deg));
+        }
+        if !(self.max_range.is_finite() && self.max_range > 0.0) {
+            return Err(format!("max_range = {}: must be finite and > 0", self.max_range));
+        }
+        Ok(())
+    }
+
     /// The same camera with its mount turned by `azimuth_deg` about the vertical through the point
     /// it looks at (counter-clockwise seen from above): the same range and elevation, another side
     /// of the table.

@@ -134,6 +134,28 @@ fn rotation(w: [f64; 3]) -> [[f64; 3]; 3] {
 }
 
 impl DepthErrors {
+    /// Every setting within its range (each σ, step and turn finite; the σ and steps ≥ 0, the
+    /// dropout a probability below 1), or the first that is not, named with its value and range.
+    pub fn check(&self) -> Result<(), String> {
+        let at_least_zero = [
+            ("noise_a", self.noise_a),
+            ("noise_b", self.noise_b),
+            ("quantum", self.quantum),
+            ("rotation_deg", self.rotation_deg),
+            ("translation", self.translation),
+        ];
+        if let Some((name, v)) = at_least_zero.iter().find(|(_, v)| !(v.is_finite() && *v >= 0.0)) {
+            return Err(format!("{name} = {v}: must be finite and ≥ 0 (0 is off)"));
+        }
+        if !(self.dropout.is_finite() && (0.0..1.0).contains(&self.dropout)) {
+            return Err(format!("dropout = {}: a probability in [0, 1) (at 1 no pixel returns)", self.dropout));
+        }
+        if !(self.turn_deg.is_finite() && self.turn_deg.abs() <= 180.0) {
+            return Err(format!("turn_deg = {}: degrees in [−180, 180]", self.turn_deg));
+        }
+        Ok(())
+    }
+
     /// The per-trial extrinsic error, in the camera's frame (identity when both σ are 0; then no
     /// number is drawn, so the frame errors' stream does not depend on it).
     pub fn draw_extrinsic(&self, rng: &mut SeededRng) -> Pose {

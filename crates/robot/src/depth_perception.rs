@@ -44,6 +44,21 @@ pub struct LocateConfig {
     pub reach: usize,
 }
 
+impl LocateConfig {
+    /// Every threshold in its range (the heights and bands > 0, at least one point, a reach of at
+    /// least one pixel), or the first that is not.
+    pub fn check(&self) -> Result<(), String> {
+        let heights = [("table_search", self.table_search), ("table_band", self.table_band), ("min_height", self.min_height), ("top_band", self.top_band)];
+        if let Some((name, v)) = heights.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
+            return Err(format!("{name} = {v}: must be finite and > 0, m"));
+        }
+        if self.min_points == 0 || self.reach == 0 {
+            return Err(format!("min_points and reach must be at least 1, got {} and {}", self.min_points, self.reach));
+        }
+        Ok(())
+    }
+}
+
 impl Default for LocateConfig {
     fn default() -> Self {
         LocateConfig { table_search: 0.08, table_band: 0.015, min_height: 0.004, top_band: 0.004, min_points: 4, reach: 2 }

@@ -57,6 +57,21 @@ pub fn env_dir(var: &str, what: &str) -> Option<PathBuf> {
     }
 }
 
+/// A test that needs optional hardware (a CUDA GPU) the machine lacks: such hardware is no
+/// prerequisite of CI, so the test prints `SKIPPED <test>: <why>` and passes having asserted
+/// nothing, under CI too, unless `require` (an environment variable such as `ECNP_REQUIRE_CUDA`)
+/// is `1` or `true`: a machine that has the hardware sets it, and there the absence fails the test.
+///
+/// # Panics
+/// When `require` is set.
+pub fn optional_hardware(require: &str, why: &str) {
+    let line = skip_line(&test_name(), why);
+    if std::env::var(require).is_ok_and(|v| v == "true" || v == "1") {
+        panic!("{line} — {require} is set, so this machine must have it");
+    }
+    let _ = writeln!(std::io::stderr(), "{line}");
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -87,6 +102,39 @@ mod tests {
             assert_eq!(!o.status.success(), fails, "CI={ci:?}: {err}");
             assert!(err.contains("SKIPPED tests::child_needs_a_missing_folder: ECNP_TESTKIT_ABSENT is not set"), "CI={ci:?}: {err}");
         }
+    }
+
+    #[test]
+    fn missing_optional_hardware_is_a_named_skip_even_under_ci_unless_required() {
+        let exe = std::env::current_exe().unwrap();
+        let run = |ci: bool, require: Option<&str>| {
+            let mut c = std::process::Command::new(&exe);
+            c.args(["--exact", "tests::child_needs_optional_hardware", "--ignored"]);
+            if ci {
+                c.env("CI", "true")
+            } else {
+                c.env_remove("CI")
+            };
+            match require {
+                Some(v) => c.env("ECNP_TESTKIT_REQUIRE", v),
+                None => c.env_remove("ECNP_TESTKIT_REQUIRE"),
+            };
+            c.output().unwrap()
+        };
+        for (ci, require, fails) in [(true, None, false), (false, None, false), (true, Some("1"), true), (false, Some("true"), true), (true, Some("0"), false)]
+        {
+            let o = run(ci, require);
+            let err = String::from_utf8_lossy(&o.stderr).into_owned() + &String::from_utf8_lossy(&o.stdout);
+            assert_eq!(!o.status.success(), fails, "CI={ci} require={require:?}: {err}");
+            assert!(err.contains("SKIPPED tests::child_needs_optional_hardware: no such device here"), "{err}");
+        }
+    }
+
+    /// Run by the test above in a child process.
+    #[test]
+    #[ignore = "run as a child process by missing_optional_hardware_is_a_named_skip_even_under_ci_unless_required"]
+    fn child_needs_optional_hardware() {
+        optional_hardware("ECNP_TESTKIT_REQUIRE", "no such device here");
     }
 
     /// Run by the test above in a child process, with `CI` set or not.

@@ -18,6 +18,7 @@ use tch::{Kind, Tensor};
 
 use crate::error::VisionError;
 use crate::model::{BoundaryNet, Condition};
+use ecnp_core::noise::BudgetRef;
 
 /// The loss the attack ascends.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -174,8 +175,37 @@ fn random_start(x: &Tensor, eps: &Tensor, rng: &mut SeededRng) -> Tensor {
 /// # Shapes
 /// `features`: `[N, …]`, `labels`: `[N]` → `[N, d]`
 pub fn pgd(net: &dyn BoundaryNet, condition: &Condition, features: &Tensor, labels: &Tensor, sigma: f64, cfg: &PgdConfig) -> Result<Tensor, VisionError> {
+    pgd_budget(net, condition, features, labels, sigma, BudgetRef::Signal, cfg)
+}
+
+/// [`pgd`] with its budget `σ·‖r‖` measured on the reference `budget` names ([`reference_norms`]).
+pub fn pgd_budget(
+    net: &dyn BoundaryNet,
+    condition: &Condition,
+    features: &Tensor,
+    labels: &Tensor,
+    sigma: f64,
+    budget: BudgetRef,
+    cfg: &PgdConfig,
+) -> Result<Tensor, VisionError> {
     let x = boundary_signal(net, condition, features)?;
-    pgd_on(&x, labels, sigma, cfg, &mut |y| logits_with(net, condition, features, y))
+    let eps = reference_norms(features, &x, budget) * sigma;
+    pgd_within(&x, labels, &eps, cfg, &mut |y| logits_with(net, condition, features, y))
+}
+
+/// Per sample, the norm of what a budget is measured against (`[N, 1]`): the boundary-0 signal
+/// `x` itself, the upstream module's raw output `features` (flattened), or `x` less its
+/// per-sample mean.
+///
+/// # Shapes
+/// `features`: `[N, …]`, `x`: `[N, d]` → `[N, 1]`
+pub fn reference_norms(features: &Tensor, x: &Tensor, budget: BudgetRef) -> Tensor {
+    let _g = tch::no_grad_guard();
+    match budget {
+        BudgetRef::Signal => norms(x),
+        BudgetRef::Upstream => norms(&features.flatten(1, -1)),
+        BudgetRef::Centred => norms(&(x - x.mean_dim([1i64].as_slice(), true, Kind::Float))),
+    }
 }
 
 /// [`pgd`] crafted on a surrogate: the same weights run as the baseline (no entry operator, no
@@ -193,8 +223,39 @@ pub fn pgd_transfer(
     sigma: f64,
     cfg: &PgdConfig,
 ) -> Result<Tensor, VisionError> {
+    pgd_transfer_budget(net, condition, features, labels, sigma, BudgetRef::Signal, cfg)
+}
+
+/// [`pgd_transfer`] with its budget measured on the reference `budget` names.
+pub fn pgd_transfer_budget(
+    net: &dyn BoundaryNet,
+    condition: &Condition,
+    features: &Tensor,
+    labels: &Tensor,
+    sigma: f64,
+    budget: BudgetRef,
+    cfg: &PgdConfig,
+) -> Result<Tensor, VisionError> {
     let x = boundary_signal(net, condition, features)?;
-    pgd_on(&x, labels, sigma, cfg, &mut |y| logits_with(net, &Condition::Baseline, features, y))
+    let eps = reference_norms(features, &x, budget) * sigma;
+    pgd_within(&x, labels, &eps, cfg, &mut |y| logits_with(net, &Condition::Baseline, features, y))
+}
+
+/// What a gradient attack needs of the scores `logits` returned for a signal that requires a
+/// gradient: `[n, classes]` floating-point scores that still require one (a `.detach()`, an integer
+/// output or a non-differentiable op inside the map cuts the gradient, and libtorch's backward
+/// pass through such a graph is not something to attempt).
+fn check_differentiable(scores: &Tensor, n: i64) -> Result<(), VisionError> {
+    let why = if !scores.is_floating_point() {
+        format!("the scores are {:?}, not floating point: no gradient flows through an integer output", scores.kind())
+    } else if !scores.requires_grad() {
+        "the scores do not depend differentiably on the signal at the seam (a .detach(), a no-grad block or a non-differentiable op inside the downstream module): use a noise kind instead of an attack".into()
+    } else if scores.dim() != 2 || scores.size()[0] != n {
+        format!("the scores have shape {:?}; an attack on a classifier needs [{n}, classes]", scores.size())
+    } else {
+        return Ok(());
+    };
+    Err(VisionError::NoGradient { why })
 }
 
 /// L2 PGD around the clean signal `x` against `logits`, the map from a signal at the seam to the
@@ -214,7 +275,25 @@ pub fn pgd_on(
     if sigma == 0.0 || cfg.steps == 0 {
         return Ok(x.shallow_clone());
     }
-    let eps = norms(x) * sigma;
+    pgd_within(x, labels, &(norms(x) * sigma), cfg, logits)
+}
+
+/// [`pgd_on`] with the per-sample budget `eps` (`[N, 1]`) given instead of `σ·‖x‖`: an attack
+/// whose budget is measured against another tensor than the signal it perturbs (the upstream
+/// module's raw output, the centred signal; [`ecnp_core::noise::BudgetRef`]).
+pub fn pgd_within(
+    x: &Tensor,
+    labels: &Tensor,
+    eps: &Tensor,
+    cfg: &PgdConfig,
+    logits: &mut dyn FnMut(&Tensor) -> Result<Tensor, VisionError>,
+) -> Result<Tensor, VisionError> {
+    if cfg.steps == 0 {
+        return Ok(x.shallow_clone());
+    }
+    // Class indices of any integer type (a user's uint8 labels) index as int64.
+    let labels = &labels.to_kind(Kind::Int64);
+    let eps = eps.shallow_clone();
     let alpha = &eps * (2.5 / cfg.steps as f64);
     let mut rng = seeded(cfg.seed);
     // Per sample: the worst signal so far, whether it fools the model, and its loss.
@@ -225,8 +304,13 @@ pub fn pgd_on(
         let mut y = project(x, &random_start(x, &eps, &mut rng), &eps, cfg.constraint);
         for _ in 0..cfg.steps {
             let leaf = y.detach().set_requires_grad(true);
-            let loss = loss_per_sample(&logits(&leaf)?, labels, cfg.loss).sum(Kind::Float);
+            let scores = logits(&leaf)?;
+            check_differentiable(&scores, x.size()[0])?;
+            let loss = loss_per_sample(&scores, labels, cfg.loss).sum(Kind::Float);
             let grad = Tensor::run_backward(&[loss], &[&leaf], false, false).remove(0);
+            if !grad.defined() {
+                return Err(VisionError::NoGradient { why: "the gradient at the seam came back undefined (the scores do not depend on the signal)".into() });
+            }
             let _g = tch::no_grad_guard();
             let step = &grad / norms(&grad).clamp_min(1e-12) * &alpha;
             y = project(x, &(leaf.detach() + step), &eps, cfg.constraint);

@@ -63,7 +63,7 @@ pub struct ModelMeta {
 }
 
 /// SHA-256 of a file, lower-case hex.
-fn sha256(path: &Path) -> Result<String, VisionError> {
+pub(crate) fn sha256(path: &Path) -> Result<String, VisionError> {
     use sha2::{Digest, Sha256};
     let bytes = std::fs::read(path).map_err(VisionError::io(path))?;
     Ok(format!("{:x}", Sha256::digest(&bytes)))

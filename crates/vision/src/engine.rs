@@ -39,6 +39,8 @@ pub enum VisionSpec {
 }
 
 /// A vision experiment resolved under a request against the data: exactly what will run.
+// One value per run, moved rarely: boxing the larger variant would buy nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug, PartialEq)]
 pub enum VisionExperiment {
     /// A grid.

@@ -177,6 +177,30 @@ pub enum VisionError {
         /// What is wrong.
         why: String,
     },
+    /// A module's outputs hold NaN or ±inf for some samples: they have no prediction, and are not
+    /// scored as if they had one.
+    #[error(
+        "{module}: returned NaN or ±inf for {count} of {samples} samples (the first: sample {first}) {during}; fix the module, \
+         or pass --non-finite wrong to count those samples as wrong (their count is printed beside the score)"
+    )]
+    NonFinite {
+        /// The module (its file).
+        module: String,
+        /// Samples with a non-finite output.
+        count: i64,
+        /// Samples evaluated.
+        samples: i64,
+        /// The index of the first.
+        first: i64,
+        /// Where: "on the clean inputs", "under cell …".
+        during: String,
+    },
+    /// A gradient attack through a map that passes no gradient back to the seam.
+    #[error("a gradient attack cannot run: {why}")]
+    NoGradient {
+        /// What the map returned, and what to do.
+        why: String,
+    },
     /// An evaluation cell that cannot be computed as asked.
     #[error("cell {cell}: {why}")]
     Cell {

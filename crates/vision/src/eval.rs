@@ -15,8 +15,8 @@ use crate::model::{BoundaryNet, Condition};
 use crate::noise;
 use crate::ops;
 
-/// Where noise is injected (core's closed set).
-pub use ecnp_core::noise::Boundaries;
+/// Where noise is injected, and what its size is measured against (core's closed sets).
+pub use ecnp_core::noise::{Boundaries, BudgetRef};
 
 /// One evaluation setting.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -31,13 +31,26 @@ pub struct Cell {
     /// control), given to [`accuracy`] once measured; false = raw σ.
     #[serde(default)]
     pub snr_matched: bool,
+    /// What its size is measured against at boundary 0 (an attack's or norm-relative noise's
+    /// `ε`, an SNR-matched σ's RMS); the seam's signal by default, the paper's.
+    #[serde(default, skip_serializing_if = "BudgetRef::is_signal")]
+    pub budget: BudgetRef,
 }
 
 impl Cell {
-    /// The label that seeds this cell's noise (and keys its cached result).
+    /// The label that seeds this cell's noise (and keys its cached result); the default budget
+    /// leaves it as it always was.
     pub fn label(&self, model_key: &str) -> String {
         let snr = if self.snr_matched { "/snr" } else { "" };
-        format!("{model_key}/{}/{}/{}{snr}", self.noise.name(), self.sigma, self.boundaries.name())
+        let budget = if self.budget.is_signal() { String::new() } else { format!("/budget={}", self.budget.name()) };
+        format!("{model_key}/{}/{}/{}{snr}{budget}", self.noise.name(), self.sigma, self.boundaries.name())
+    }
+
+    /// Whether its budget reference can apply: the default always; another only at boundary 0,
+    /// for a norm-relative perturbation or an SNR-matched one (a raw σ of Gaussian noise, a bias
+    /// or a dropout rate is absolute, with nothing to measure it against).
+    pub fn budget_applies(&self) -> bool {
+        self.budget.is_signal() || (self.boundaries == Boundaries::First && (self.noise.is_norm_relative() || self.snr_matched))
     }
 
     /// The label of the cell's `k`-th draw of its random quantity (a systematic bias vector):
@@ -145,14 +158,37 @@ pub fn correct(logits: &Tensor, labels: &Tensor) -> i64 {
 /// SNR-matched cell takes the model's clean per-dimension RMS at each boundary as `snr_scale`
 /// (σ is multiplied by it there); a raw cell takes None.
 pub fn accuracy(net: &dyn BoundaryNet, condition: &Condition, front: &Front, cell: &Cell, snr_scale: Option<&[f64]>, seed: u64) -> Result<f64, VisionError> {
+    if !cell.budget_applies() {
+        return Err(VisionError::Cell {
+            cell: cell.label(""),
+            why: format!(
+                "a {} budget applies at boundary 0 to an attack, to norm-relative noise or to an SNR-matched σ; a raw σ of {} is absolute",
+                cell.budget, cell.noise
+            ),
+        });
+    }
     if cell.noise.is_attack() && cell.sigma > 0.0 {
         return attacked_accuracy(net, condition, front, cell, snr_scale, seed);
     }
     let _g = tch::no_grad_guard();
     let mut inj = Injector::new(cell, snr_scale, seed)?;
+    // Norm-relative noise (‖δ‖ = σ‖x‖) measured against another reference: the same draw, each
+    // sample's perturbation rescaled to σ‖r‖. (An SNR-matched cell's reference is in its scale.)
+    let rescale = !cell.budget.is_signal() && cell.noise.is_norm_relative();
     let (mut hits, mut n) = (0i64, 0i64);
     for (f, l) in front.features.iter().zip(&front.labels) {
-        let out = net.tail(f, condition, false, &mut |k, x| inj.inject(k, x))?;
+        let out = net.tail(f, condition, false, &mut |k, x| {
+            let y = inj.inject(k, x)?;
+            Ok(match y {
+                Some(y) if rescale && k == 0 => {
+                    let x2 = x.flatten(1, -1);
+                    let ratio =
+                        crate::attack::reference_norms(f, &x2, cell.budget) / crate::attack::reference_norms(f, &x2, BudgetRef::Signal).clamp_min(1e-12);
+                    Some(x + (&y - x) * ratio.view(std::iter::once(-1).chain(std::iter::repeat_n(1, x.dim() - 1)).collect::<Vec<i64>>().as_slice()))
+                }
+                other => other,
+            })
+        })?;
         hits += correct(&out.logits, l);
         n += l.size()[0];
     }
@@ -170,15 +206,15 @@ fn attacked_accuracy(
     snr_scale: Option<&[f64]>,
     seed: u64,
 ) -> Result<f64, VisionError> {
-    use crate::attack::{PgdConfig, pgd, pgd_transfer};
+    use crate::attack::{PgdConfig, pgd_budget, pgd_transfer_budget};
     if cell.boundaries != Boundaries::First || cell.snr_matched || snr_scale.is_some() {
         return Err(VisionError::Cell { cell: cell.label(""), why: "an attack acts at boundary 0 at raw σ only".into() });
     }
-    let craft = if cell.noise == NoiseKind::PgdTransfer { pgd_transfer } else { pgd };
+    let craft = if cell.noise == NoiseKind::PgdTransfer { pgd_transfer_budget } else { pgd_budget };
     let (mut hits, mut n) = (0i64, 0i64);
     for (i, (f, l)) in front.features.iter().zip(&front.labels).enumerate() {
         let cfg = PgdConfig { seed: derive_seed(seed, &format!("batch {i}")), ..PgdConfig::for_kind(cell.noise) };
-        let adv = craft(net, condition, f, l, cell.sigma, &cfg)?;
+        let adv = craft(net, condition, f, l, cell.sigma, cell.budget, &cfg)?;
         let _g = tch::no_grad_guard();
         hits += correct(&crate::attack::logits_with(net, condition, f, &adv)?, l);
         n += l.size()[0];
@@ -225,6 +261,45 @@ pub fn boundary_rms(net: &dyn BoundaryNet, condition: &Condition, front: &Front)
     Ok(sums.into_iter().map(|s| s / n as f64).collect())
 }
 
+/// The clean per-dimension RMS of the reference `budget` names at boundary 0, averaged over the
+/// front: an SNR-matched σ's multiplier when its budget is not the signal's own (the upstream
+/// module's raw output, or the signal less its per-sample mean: its standard deviation).
+pub fn reference_rms(net: &dyn BoundaryNet, condition: &Condition, front: &Front, budget: BudgetRef) -> Result<f64, VisionError> {
+    let _g = tch::no_grad_guard();
+    let (mut sum, mut n) = (0.0, 0i64);
+    for f in &front.features {
+        let out = net.tail(f, condition, false, &mut |_, _| Ok(None))?;
+        let x = out.boundaries[0].flatten(1, -1);
+        let d = x.size()[1] as f64;
+        let norm = crate::attack::reference_norms(f, &x, budget);
+        let slots = if budget == BudgetRef::Upstream { f.flatten(1, -1).size()[1] as f64 } else { d };
+        sum += (norm / slots.sqrt()).sum(Kind::Double).double_value(&[]);
+        n += f.size()[0];
+    }
+    Ok(sum / n as f64)
+}
+
+/// The per-sample mean's share of the energy at each boundary, `d·mean(x)² / ‖x‖²`, averaged
+/// over the front: how much of what a budget `σ·‖x‖` is measured against carries no pattern
+/// (a non-negative signal's mean can hold most of it).
+pub fn boundary_mean_share(net: &dyn BoundaryNet, condition: &Condition, front: &Front) -> Result<Vec<f64>, VisionError> {
+    let _g = tch::no_grad_guard();
+    let mut sums = vec![0.0; net.boundaries()];
+    let mut n = 0i64;
+    for f in &front.features {
+        let out = net.tail(f, condition, false, &mut |_, _| Ok(None))?;
+        for (s, b) in sums.iter_mut().zip(&out.boundaries) {
+            let x = b.flatten(1, -1).to_kind(Kind::Double);
+            let d = x.size()[1] as f64;
+            let share = x.mean_dim([1i64].as_slice(), false, Kind::Double).square() * d
+                / x.square().sum_dim_intlist([1i64].as_slice(), false, Kind::Double).clamp_min(1e-300);
+            *s += share.sum(Kind::Double).double_value(&[]);
+        }
+        n += f.size()[0];
+    }
+    Ok(sums.into_iter().map(|s| s / n as f64).collect())
+}
+
 /// Seed of a cell's noise for a model.
 pub fn cell_seed(model_seed: u64, model_key: &str, cell: &Cell) -> u64 {
     draw_seed(model_seed, model_key, cell, 0)
@@ -251,7 +326,9 @@ mod tests {
         let labels = tch::no_grad(|| net.forward(&images, &Condition::Baseline, false).unwrap().logits.argmax(1, false));
         for cond in [Condition::Baseline, Condition::Conservation { e0: 16.0 }] {
             let f = front(net.as_ref(), &cond, &images, &labels, 25);
-            let at = |noise, sigma, boundaries| accuracy(net.as_ref(), &cond, &f, &Cell { noise, sigma, boundaries, snr_matched: false }, None, 4);
+            let at = |noise, sigma, boundaries| {
+                accuracy(net.as_ref(), &cond, &f, &Cell { noise, sigma, boundaries, snr_matched: false, budget: ecnp_core::noise::BudgetRef::Signal }, None, 4)
+            };
             assert_eq!(at(NoiseKind::Pgd, 0.0, Boundaries::First).unwrap(), at(NoiseKind::Gaussian, 0.0, Boundaries::First).unwrap());
             let random = at(NoiseKind::GaussianEnergy, 0.3, Boundaries::First).unwrap();
             for k in [NoiseKind::Pgd, NoiseKind::PgdMargin, NoiseKind::PgdDirection, NoiseKind::PgdTransfer] {
@@ -260,6 +337,53 @@ mod tests {
             }
             assert!(at(NoiseKind::Pgd, 0.3, Boundaries::Every).unwrap_err().to_string().contains("an attack acts at boundary 0 at raw σ only"));
         }
+    }
+
+    #[test]
+    fn a_budget_is_measured_on_its_reference_and_refused_where_it_means_nothing() {
+        let _rng = crate::model::init::seed_global_generator(3);
+        let vs = nn::VarStore::new(Device::Cpu);
+        let net = Arch::Pipeline(PipelineConfig::plain(2, 16)).init(&vs.root(), crate::model::InitScheme::Pytorch);
+        let images = Tensor::randn([60, 3, 32, 32], (Kind::Float, Device::Cpu));
+        let labels = tch::no_grad(|| net.forward(&images, &Condition::Baseline, false).unwrap().logits.argmax(1, false));
+        let cell = |noise, budget| Cell { noise, sigma: 0.3, boundaries: Boundaries::First, snr_matched: false, budget };
+        // The baseline has no entry operator: its signal at boundary 0 is the upstream output
+        // itself, so the two budgets are one and give the same numbers, draws included.
+        let f = front(net.as_ref(), &Condition::Baseline, &images, &labels, 25);
+        for k in [NoiseKind::Pgd, NoiseKind::GaussianEnergy, NoiseKind::Adversarial] {
+            let at = |b| accuracy(net.as_ref(), &Condition::Baseline, &f, &cell(k, b), None, 5).unwrap();
+            assert_eq!(at(BudgetRef::Signal), at(BudgetRef::Upstream), "{k}");
+        }
+        // Conservation's entry rescales every sample to energy E0: its signal's norm is √E0, the
+        // upstream output's is not; the centred norm is below the signal's (the mean removed).
+        let cons = Condition::Conservation { e0: 16.0 };
+        let fc = front(net.as_ref(), &cons, &images, &labels, 25);
+        let x = crate::attack::boundary_signal(net.as_ref(), &cons, &fc.features[0]).unwrap();
+        let n = |b| crate::attack::reference_norms(&fc.features[0], &x, b);
+        assert!(n(BudgetRef::Signal).allclose(&Tensor::full([x.size()[0], 1], 4.0, (Kind::Float, Device::Cpu)), 1e-5, 1e-5, false));
+        let centred = n(BudgetRef::Centred);
+        let mean_sq = x.mean_dim([1i64].as_slice(), true, Kind::Float).square() * x.size()[1] as f64;
+        // ‖x − x̄‖² = ‖x‖² − d·x̄²: the centred norm, exactly (within float32 rounding of 16 terms).
+        assert!((centred.square() + &mean_sq - 16.0).abs().max().double_value(&[]) < 1e-4);
+        assert!(!n(BudgetRef::Upstream).allclose(&n(BudgetRef::Signal), 1e-3, 1e-3, false));
+        let share = boundary_mean_share(net.as_ref(), &cons, &fc).unwrap();
+        let direct = (mean_sq / 16.0).mean(Kind::Double).double_value(&[]);
+        // The first batch of 25 against all 60: the share is the mean over the images, so compare
+        // the full front's share with its own direct mean instead.
+        assert!(share.len() == 2 && share[0] > 0.0 && share[0] < 1.0 && direct > 0.0, "{share:?}");
+        // An SNR-matched σ of the centred reference scales by the signal's per-sample std.
+        let std_rms = reference_rms(net.as_ref(), &cons, &fc, BudgetRef::Centred).unwrap();
+        let sig_rms = reference_rms(net.as_ref(), &cons, &fc, BudgetRef::Signal).unwrap();
+        assert!((sig_rms - 1.0).abs() < 1e-5 && std_rms < sig_rms, "{std_rms} {sig_rms}");
+        // A raw σ of absolute noise has nothing to measure against: refused by name.
+        let e = accuracy(net.as_ref(), &cons, &fc, &cell(NoiseKind::Gaussian, BudgetRef::Upstream), None, 5).unwrap_err().to_string();
+        assert!(
+            e.contains("a upstream budget applies at boundary 0 to an attack, to norm-relative noise or to an SNR-matched σ; a raw σ of gaussian is absolute"),
+            "{e}"
+        );
+        // Its label tells it apart from the signal's cell; the signal's keeps the old label.
+        assert_eq!(cell(NoiseKind::Pgd, BudgetRef::Signal).label("k"), "k/pgd/0.3/first");
+        assert_eq!(cell(NoiseKind::Pgd, BudgetRef::Centred).label("k"), "k/pgd/0.3/first/budget=centred");
     }
 
     #[test]
@@ -273,7 +397,7 @@ mod tests {
             let f = front(net.as_ref(), &cond, &images, &labels, 20);
             for kind in [NoiseKind::Gaussian, NoiseKind::SystematicBias, NoiseKind::Dropout, NoiseKind::Adversarial] {
                 for b in [Boundaries::First, Boundaries::Every] {
-                    let cell = Cell { noise: kind, sigma: 0.5, boundaries: b, snr_matched: false };
+                    let cell = Cell { noise: kind, sigma: 0.5, boundaries: b, snr_matched: false, budget: ecnp_core::noise::BudgetRef::Signal };
                     let fast = accuracy(net.as_ref(), &cond, &f, &cell, None, 7).unwrap();
                     let slow = accuracy_naive(net.as_ref(), &cond, &images, &labels, 20, &cell, 7).unwrap();
                     assert_eq!(fast, slow, "{cond:?} {kind} {b:?}");
@@ -282,7 +406,8 @@ mod tests {
         }
         // σ = 0 is the clean accuracy.
         let clean = crate::train::accuracy(net.as_ref(), &Condition::Baseline, &images, &labels, 20).unwrap();
-        let cell = Cell { noise: NoiseKind::Gaussian, sigma: 0.0, boundaries: Boundaries::Every, snr_matched: false };
+        let cell =
+            Cell { noise: NoiseKind::Gaussian, sigma: 0.0, boundaries: Boundaries::Every, snr_matched: false, budget: ecnp_core::noise::BudgetRef::Signal };
         let f = front(net.as_ref(), &Condition::Baseline, &images, &labels, 20);
         assert_eq!(accuracy(net.as_ref(), &Condition::Baseline, &f, &cell, None, 3).unwrap(), clean);
         // A matched cell without its scale (or a raw one with one) is refused, not run at raw σ.

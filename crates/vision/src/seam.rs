@@ -34,8 +34,17 @@ use tch::{Kind, Tensor};
 use crate::error::VisionError;
 use crate::ops;
 
+/// The seam a calibration was measured at (`ecnp seam eval`): what it may be used for again.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SeamIdentity {
+    /// One sample's shape at the seam (the upstream output without its batch dimension).
+    pub shape: Vec<i64>,
+    /// SHA-256 of the upstream module's file, whose outputs' energy the calibration is.
+    pub upstream_sha256: String,
+}
+
 /// The energy of clean upstream outputs, per sample.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Calibration {
     /// Mean per-sample energy `E(x)`: the budget `E0` of a training-free conservation seam.
     pub mean_energy: f64,
@@ -46,6 +55,10 @@ pub struct Calibration {
     /// Slots (values) per sample, for the density budget; 0 in files written before it was kept.
     #[serde(default)]
     pub slots: usize,
+    /// The seam it was measured at, where one is named (`ecnp seam eval`'s calibrations; Exp 6
+    /// keeps its calibrations beside the model they belong to instead).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seam: Option<SeamIdentity>,
 }
 
 impl Calibration {
@@ -64,7 +77,28 @@ impl Calibration {
                 why: format!("needs the upstream outputs' mean energy finite and > 0, got {mean_energy} (std {energy_std})"),
             });
         }
-        Ok(Calibration { mean_energy, energy_std, samples: n as usize, slots: ops::slots(outputs) as usize })
+        Ok(Calibration { mean_energy, energy_std, samples: n as usize, slots: ops::slots(outputs) as usize, seam: None })
+    }
+
+    /// This calibration, used at `seam` (from `file`): refused unless it was measured at that seam,
+    /// the same per-sample shape behind the same upstream module.
+    pub fn check_seam(&self, seam: &SeamIdentity, file: &Path) -> Result<(), VisionError> {
+        let bad = |why: String| Err(VisionError::SeamInput { file: file.display().to_string(), why });
+        let Some(own) = &self.seam else {
+            return bad("names no seam it was measured at (an Experiment 6 calibration, or one written before calibrations named their seam); calibrate this seam again: run without --calibration".into());
+        };
+        if own.shape != seam.shape {
+            return bad(format!("was measured at a seam of {:?} per sample; this seam's upstream outputs are {:?}", own.shape, seam.shape));
+        }
+        if own.upstream_sha256 != seam.upstream_sha256 {
+            let short = |h: &str| h.chars().take(12).collect::<String>();
+            return bad(format!(
+                "was measured on the outputs of another upstream module (SHA-256 {}…; this one's is {}…): its energy is that module's; calibrate this seam again",
+                short(&own.upstream_sha256),
+                short(&seam.upstream_sha256)
+            ));
+        }
+        Ok(())
     }
 
     /// Write it as JSON, atomically.
@@ -80,6 +114,12 @@ impl Calibration {
             .map_err(|e| VisionError::SeamInput { file: path.display().to_string(), why: format!("not a seam calibration ({e}); calibrate again") })?;
         if !(c.mean_energy.is_finite() && c.mean_energy > 0.0) {
             return Err(VisionError::SeamInput { file: path.display().to_string(), why: format!("mean_energy {} must be finite and > 0", c.mean_energy) });
+        }
+        if !(c.energy_std.is_finite() && c.energy_std >= 0.0) || c.samples == 0 {
+            return Err(VisionError::SeamInput {
+                file: path.display().to_string(),
+                why: format!("energy_std {} must be finite and ≥ 0 and samples ≥ 1 (got {}): not a measured calibration", c.energy_std, c.samples),
+            });
         }
         Ok(c)
     }

@@ -51,12 +51,17 @@ const FORWARD: f64 = 1e-5;
 /// Gradients, tensor by tensor, in norm: `‖g − g_ref‖ ≤ GRADIENT·‖g_ref‖`. A weight's gradient is
 /// a reduction over the batch and every spatial position (8·32·32 = 8,192 terms in ResNet's first
 /// stage) at the end of the backward chain, through BatchNorm's backward, which subtracts means and
-/// so cancels digits. Measured worst here (1, 2 and 4 threads): 1.2e-5 (ResNet-18 with BN, batch
-/// 8). 2e-4 leaves more than a factor 10; a wrong gradient (a detached operator, the penalty's
-/// other reduction) differs by O(1). A bias that feeds a train-mode BatchNorm has an exact
+/// so cancels digits: 1.2e-5 at worst on a Zen 3 EPYC (1, 2 and 4 threads; ResNet-18 with BN,
+/// batch 8). A second effect dominates elsewhere: a ReLU whose pre-activation lies within rounding of
+/// 0 can fall on the other side when the reduction before it is summed in another order, and with
+/// ~2 million pre-activations in a batch a few do. One such switch moves one position's term of a
+/// weight gradient's sum: in the pipeline's first stage (a switch touches 27 of 1,728 kernel entries,
+/// one term of 32,768 each) about 5e-4 of the gradient's norm, measured so on a Zen 5 EPYC at 2 and 4
+/// threads (pipeline channels-last, step 3: 5.3e-4; 1 thread: below 2e-5). 5e-3 admits about ten
+/// switches; a wrong gradient (a detached operator, the penalty's other reduction) differs by O(1). A bias that feeds a train-mode BatchNorm has an exact
 /// gradient of 0 (BN subtracts the batch mean): both libraries compute rounding noise there, which
 /// is compared on the scale of its layer's weight gradient instead of its own.
-const GRADIENT: f64 = 2e-4;
+const GRADIENT: f64 = 5e-3;
 
 /// ecnp's clipping and Adam against PyTorch's on identical inputs, element by element, after `k`
 /// steps with learning rates up to `lr`: `|a − b| ≤ k·(4u·|b| + 1e-5·lr)`. Both compute the same

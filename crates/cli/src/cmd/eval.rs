@@ -38,7 +38,7 @@ pub struct EvalArgs {
     #[arg(long)]
     pub condition: Option<ConditionKind>,
     /// E0 for `--condition conservation|l2fixed` (default: the model's own E0, else 64).
-    #[arg(long)]
+    #[arg(long, requires = "condition")]
     pub e0: Option<f64>,
     /// Print one JSON object per σ (full precision) instead of the table.
     #[arg(long)]
@@ -60,6 +60,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
         None => meta.config.condition,
         Some(kind) => {
             let e0 = a.e0.or(meta.config.condition.e0()).unwrap_or(64.0);
+            anyhow::ensure!(e0.is_finite() && e0 > 0.0, "--e0 {e0}: a budget must be finite and > 0");
             let lambda = meta.config.condition.penalty().map_or(0.0, |(l, _)| l);
             Condition::new(*kind, e0, lambda)
         }
@@ -96,7 +97,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
     say(format!("{:>8} {:>10} {:>10}", "sigma", "accuracy", "retained"));
     let mut clean = 0.0;
     for s in sigmas {
-        let cell = Cell { noise: a.noise, sigma: s, boundaries, snr_matched: false };
+        let cell = Cell { noise: a.noise, sigma: s, boundaries, snr_matched: false, budget: ecnp_core::noise::BudgetRef::Signal };
         // The noise seed depends on the model and the cell only, so runs under different
         // conditions see the same draws.
         let acc = eval::accuracy(net.as_ref(), &condition, &front, &cell, None, eval::cell_seed(meta.config.seed, &meta.key, &cell))?;

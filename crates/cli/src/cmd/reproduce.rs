@@ -14,7 +14,7 @@ use super::common::{Console, RunArgs};
 #[derive(Args)]
 pub struct SelectionArgs {
     /// Experiment: an id of the registry (exp1 … exp5, controls, e0, init_tch, penalty,
-    /// penalty_resnet, exp4_width, exp4_seeds, schedule, v2, exp5_attempts, exp5_noclamp, exp5_camera, exp6, exp7,
+    /// penalty_resnet, exp4_width, exp4_seeds, exp4_ladder, schedule, v2, exp5_attempts, exp5_noclamp, exp5_camera, exp6, exp7,
     /// exp7_controls, theory), a comma-separated list of them, or all (everything, then the report).
     pub experiment: ecnp_core::registry::Selection,
     /// smoke (tests), quick (a laptop), paper (the exact protocol).

@@ -70,6 +70,10 @@ pub struct SeamEvalArgs {
     /// Intra-op threads (default: all cores).
     #[arg(long)]
     pub threads: Option<i32>,
+    /// A sample whose module output holds NaN or ±inf: error (stop, naming the module and how
+    /// many), or wrong (count it as a wrong prediction; the count is printed beside each score).
+    #[arg(long, default_value = "error")]
+    pub non_finite: scripted::NonFinite,
 }
 
 /// Run `seam …`.
@@ -89,7 +93,17 @@ pub fn run(c: SeamCommand) -> Result<()> {
         Some(p) => DataChoice::Safetensors(p),
         None => DataChoice::Cifar { dir: a.data_dir, test_per_class: a.test_per_class },
     };
-    let spec = SweepSpec { name: a.name, noise: a.noise, sigmas: a.sigmas, guards: a.guards, snr_matched, metric: a.metric, batch: a.batch, seed: a.seed };
+    let spec = SweepSpec {
+        name: a.name,
+        noise: a.noise,
+        sigmas: a.sigmas,
+        guards: a.guards,
+        snr_matched,
+        metric: a.metric,
+        batch: a.batch,
+        seed: a.seed,
+        non_finite: a.non_finite,
+    };
     let req = SeamEval { upstream: a.upstream, downstream: a.downstream, data, calibration: a.calibration, out: a.out, spec };
     let outcome = scripted::evaluate(&req, device, threads)?;
     for t in ecnp_report::tables::tables_for(&outcome.result) {

@@ -16,7 +16,7 @@ mod vision;
 pub mod wire;
 
 pub use any::{AnyResult, NotAResult, ResultKind};
-pub use robot::{PerceptionErrors, RobotCell, RobotPaperPoint, RobotResult};
+pub use robot::{PerceptionErrors, RobotCell, RobotPairs, RobotPaperPoint, RobotResult};
 pub use slot::{ResultSlot, SlotError};
 pub use theory::{AttenuationRow, CompoundingRow, TheoryResult};
 pub use vision::{Draws, ExperimentResult, PaperPoint, ResultRow, RowCondition, RowNoise};
@@ -149,11 +149,13 @@ mod tests {
             level: 0.1,
             boundaries: Some(crate::noise::Boundaries::First),
             snr_matched: false,
+            budget: Default::default(),
             snr_scale: None,
             accuracy: 50.0,
             clean_accuracy: 80.0,
             retained: 62.5,
             draws: None,
+            non_finite: None,
         };
         let r = ExperimentResult {
             experiment: "exp1".into(),
@@ -174,6 +176,7 @@ mod tests {
             rows: vec![row.clone(), row],
             paper: vec![],
             boundary_rms: Default::default(),
+            boundary_mean_share: Default::default(),
             parameters: Default::default(),
             spec_key: None,
             metric: Metric::Accuracy,
@@ -211,6 +214,7 @@ mod tests {
             rows: vec![],
             paper: vec![],
             boundary_rms: Default::default(),
+            boundary_mean_share: Default::default(),
             parameters: Default::default(),
             spec_key: None,
             metric: Metric::Accuracy,

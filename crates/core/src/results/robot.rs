@@ -97,4 +97,24 @@ pub struct RobotResult {
     /// A camera's perception errors per cell (none for the oracle, whose results leave it out).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub perception: Vec<PerceptionErrors>,
+    /// The two seams' trials paired per cell: a trial of `first` and one of `second` at the same
+    /// noise, level, run seed and trial index meet the same perturbed point. Absent in results
+    /// written before pairs were kept (their claims are judged unpaired).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub pairs: Vec<RobotPairs>,
+}
+
+/// One cell's paired trials of two seams.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RobotPairs {
+    /// Noise kind (or camera source) name.
+    pub noise: String,
+    /// Its level.
+    pub sigma: f64,
+    /// The first seam (`off`).
+    pub first: String,
+    /// The second seam (`conservation`).
+    pub second: String,
+    /// Pairs by outcome (both verified, first only, second only, neither).
+    pub counts: crate::stats::PairCounts,
 }

@@ -42,6 +42,8 @@ pub struct ResultRow {
     pub boundaries: Option<Boundaries>,
     /// Whether σ was scaled per condition to a matched SNR.
     pub snr_matched: bool,
+    /// What the perturbation's size was measured against (the seam's signal unless said).
+    pub budget: crate::noise::BudgetRef,
     /// For SNR-matched cells, what σ was multiplied by at each boundary: the model's clean
     /// per-dimension RMS there (mean over the test images).
     pub snr_scale: Option<Vec<f64>>,
@@ -55,6 +57,9 @@ pub struct ResultRow {
     /// bias vector), measured over several independent draws on the same model: the retained %
     /// over them (the row's own `retained` is draw 0, the paper's definition). Absent elsewhere.
     pub draws: Option<Draws>,
+    /// Samples whose module output held NaN or ±inf, counted as wrong (`ecnp seam eval
+    /// --non-finite wrong`); absent where such a sample is an error instead (everywhere else).
+    pub non_finite: Option<u64>,
 }
 
 /// What a row's model was trained with (Experiments 1–4, the controls), what stands at its seam
@@ -253,6 +258,11 @@ pub struct ExperimentResult {
     /// key: the feature scale that a fixed σ is measured against.
     #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
     pub boundary_rms: std::collections::BTreeMap<String, Vec<f64>>,
+    /// Each model's per-sample mean's share of the clean energy at each boundary (mean over the
+    /// test images), by model key, where the experiment measures it (its budgets beyond the
+    /// signal's own): how much of `σ·‖x‖` is the mean's.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub boundary_mean_share: std::collections::BTreeMap<String, Vec<f64>>,
     /// Each model's trainable parameter count (BatchNorm's weight and bias counted, its running
     /// statistics not), by model key: the paper's Table 1.
     #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]

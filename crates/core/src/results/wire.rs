@@ -40,6 +40,8 @@ pub struct RowWire {
     boundaries: String,
     #[serde(default)]
     snr_matched: bool,
+    #[serde(default, skip_serializing_if = "crate::noise::BudgetRef::is_signal")]
+    budget: crate::noise::BudgetRef,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     snr_scale: Option<Vec<f64>>,
     accuracy: f64,
@@ -47,6 +49,8 @@ pub struct RowWire {
     retained: f64,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     draws: Option<Draws>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    non_finite: Option<u64>,
 }
 
 /// The penalty reduction a row's file line carries: the penalty's, nothing for anything else.
@@ -73,11 +77,13 @@ impl From<ResultRow> for RowWire {
             sigma: r.level,
             boundaries: r.boundaries.map_or(SEAM, Boundaries::name).into(),
             snr_matched: r.snr_matched,
+            budget: r.budget,
             snr_scale: r.snr_scale,
             accuracy: r.accuracy,
             clean_accuracy: r.clean_accuracy,
             retained: r.retained,
             draws: r.draws,
+            non_finite: r.non_finite,
         }
     }
 }
@@ -154,11 +160,13 @@ impl TryFrom<RowWire> for ResultRow {
             level: w.sigma,
             boundaries,
             snr_matched: w.snr_matched,
+            budget: w.budget,
             snr_scale: w.snr_scale,
             accuracy: w.accuracy,
             clean_accuracy: w.clean_accuracy,
             retained: w.retained,
             draws: w.draws,
+            non_finite: w.non_finite,
         })
     }
 }

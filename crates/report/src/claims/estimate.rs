@@ -5,7 +5,7 @@
 use std::collections::BTreeMap;
 
 use ecnp_core::results::{ExperimentResult, PaperPoint, ResultRow, RobotPaperPoint, RobotResult};
-use ecnp_core::stats::{Component, Interval, mean, newcombe_ci95, sample_std};
+use ecnp_core::stats::{Component, Interval, PairCounts, mean, newcombe_ci, newcombe_paired_ci, sample_std, welch_t_test};
 use serde::Deserialize;
 
 use super::spec::*;
@@ -28,12 +28,16 @@ pub(crate) struct Selected {
     pub(crate) per_seed: Vec<f64>,
     pub(crate) clean: Option<f64>,
     pub(crate) draws: Option<(f64, usize)>,
+    /// Every selected cell with noise sits at a bound (retained exactly 0 % or 100 %).
+    pub(crate) at_bound: bool,
 }
 
 pub(crate) fn select(r: &ExperimentResult, sel: &Selector, q: Quantity) -> Selected {
     let mut by_seed: BTreeMap<u64, Vec<f64>> = BTreeMap::new();
     let (mut clean, mut draw_sd, mut draw_n) = (vec![], vec![], usize::MAX);
+    let mut at_bound = sel.sigma > 0.0;
     for row in r.rows.iter().filter(|x| sel.row(x)) {
+        at_bound &= row.retained == 0.0 || row.retained == 100.0;
         by_seed.entry(row.seed).or_default().push(quantity(q, row));
         clean.push(row.clean_accuracy);
         if let Some(d) = row.draws {
@@ -42,7 +46,9 @@ pub(crate) fn select(r: &ExperimentResult, sel: &Selector, q: Quantity) -> Selec
         }
     }
     let draws = mean(&draw_sd).ok().map(|sd| (sd, draw_n));
-    Selected { per_seed: by_seed.values().map(|v| v.iter().sum::<f64>() / v.len() as f64).collect(), clean: mean(&clean).ok(), draws }
+    let per_seed: Vec<f64> = by_seed.values().map(|v| v.iter().sum::<f64>() / v.len() as f64).collect();
+    let at_bound = at_bound && !per_seed.is_empty();
+    Selected { per_seed, clean: mean(&clean).ok(), draws, at_bound }
 }
 
 /// A proxy experiment's seed standard deviation at σ (and `noise`, where given), pooled over its
@@ -52,7 +58,7 @@ pub(crate) fn seed_proxy(e1: Option<&ExperimentResult>, sigma: f64, noise: Optio
     let conditions: std::collections::BTreeSet<&str> = e1.rows.iter().map(|r| r.condition.name()).collect();
     let (mut ss, mut df) = (0.0, 0.0);
     for c in conditions {
-        let sel = Selector { condition: c.into(), sigma, depth: None, norm: None, noise: noise.cloned() };
+        let sel = Selector { condition: c.into(), sigma, depth: None, norm: None, noise: noise.cloned(), width: None };
         let v = select(e1, &sel, q).per_seed;
         if v.len() >= 2 {
             ss += sample_std(&v).ok()?.powi(2) * (v.len() - 1) as f64;
@@ -90,7 +96,9 @@ pub(crate) fn vision_estimate(c: &ClaimSpec, r: &ExperimentResult, e1: Option<&E
         None => ma,
         Some(s) => ma - mean(&s.per_seed).ok()?,
     };
-    if n >= 2 {
+    let saturated_cells = sa.at_bound && sb.as_ref().is_none_or(|s| s.at_bound);
+    let df_per = if sb.is_some() { DfRule::Difference } else { DfRule::Level };
+    let (replicates, p, proxy_zero) = if n >= 2 {
         let mut add = |v: &[f64]| components.push(Component { variance: sample_std(v).unwrap_or(0.0).powi(2) / v.len() as f64, df: (v.len() - 1) as f64 });
         add(&sa.per_seed);
         if let Some(s) = &sb {
@@ -100,13 +108,16 @@ pub(crate) fn vision_estimate(c: &ClaimSpec, r: &ExperimentResult, e1: Option<&E
             None => format!("t over n = {n} seeds"),
             Some(s) => format!("Welch over n = {} and {} seeds", sa.per_seed.len(), s.per_seed.len()),
         });
+        let per_one = sample_std(&sa.per_seed).unwrap_or(0.0).powi(2) + sb.as_ref().map_or(0.0, |s| sample_std(&s.per_seed).unwrap_or(0.0).powi(2));
+        let p = sb.as_ref().and_then(|s| welch_t_test(&sa.per_seed, &s.per_seed).ok()).map(|w| w.p);
+        (Some(Replicates { per_one, now: n as u64, df_per, unit: "seeds" }), p, false)
     } else {
         // Exp 1 holds one noise kind, so its proxy ignores the claim's; another proxy is taken
         // at the claim's own noise.
         let noise = c.proxy.as_ref().and(a.noise.as_ref());
         let Some((sd, df)) = seed_proxy(e1, a.sigma, noise, c.quantity) else {
             let ours = Side { value, components: vec![], how: "n = 1 seed, no proxy (Exp 1 not run)".into(), reported_sd: None };
-            return Some(Estimate { ours, interval: None, clean_accuracy });
+            return Some(Estimate { ours, interval: None, interval90: None, clean_accuracy, replicates: None, p: None, saturated: saturated_cells });
         };
         // A difference of two one-seed cells carries the seed variance twice, measured once.
         let sides = if sb.is_some() { 2.0 } else { 1.0 };
@@ -124,9 +135,10 @@ pub(crate) fn vision_estimate(c: &ClaimSpec, r: &ExperimentResult, e1: Option<&E
         if let Some((dsd, k)) = sa.draws {
             how.push(format!("the mean over {k} bias draws (their sd {dsd:.1})"));
         }
-    }
+        (Some(Replicates { per_one: sides * sd * sd, now: 1, df_per, unit: "seeds" }), None, sd == 0.0)
+    };
     let ours = Side { value, components, how: how.join("; "), reported_sd: None };
-    Some(Estimate { interval: ours.interval(), ours, clean_accuracy })
+    Some(Estimate { interval: ours.interval(), interval90: None, ours, clean_accuracy, replicates, p, saturated: saturated_cells || proxy_zero })
 }
 
 /// Conservation and off successes and trials of a noise kind, pooled over its σ levels.
@@ -151,16 +163,62 @@ pub(crate) fn rate_difference_variance((sc, nc): (u64, u64), (so, no): (u64, u64
 
 pub(crate) fn robot_estimate(c: &ClaimSpec, r: &RobotResult) -> Option<Estimate> {
     let noise = c.noise.as_deref()?;
+    // A paired design (the result keeps its pairs): conservation − off over the pairs, Newcombe's
+    // interval for paired proportions, trials pooled over the σ levels.
+    let pairs: Vec<PairCounts> = r.pairs.iter().filter(|p| p.noise == noise && p.first == "off" && p.second == "conservation").map(|p| p.counts).collect();
+    if !pairs.is_empty() {
+        let t = pairs.iter().fold(PairCounts::default(), |a, b| a.plus(*b));
+        let n = t.n();
+        if n == 0 {
+            return None;
+        }
+        let nf = n as f64;
+        let theta = (t.second_only as f64 - t.first_only as f64) / nf;
+        let (lo95, hi95) = newcombe_paired_ci(t, 0.95).ok()?;
+        let (lo90, hi90) = newcombe_paired_ci(t, 0.90).ok()?;
+        // Per pair, the variance of the difference of two outcomes: discordance minus θ².
+        let per_one = 1e4 * ((t.first_only + t.second_only) as f64 / nf - theta * theta).max(0.0);
+        let ours = Side {
+            value: 100.0 * theta,
+            components: vec![Component { variance: per_one / nf, df: f64::INFINITY }],
+            how: format!(
+                "paired Newcombe, {n} pairs over the σ levels ({} both verified, {} off only, {} conservation only, {} neither)",
+                t.both, t.first_only, t.second_only, t.neither
+            ),
+            reported_sd: None,
+        };
+        let i95 = Interval { lo: 100.0 * lo95, hi: 100.0 * hi95, df: f64::INFINITY };
+        let i90 = Interval { lo: 100.0 * lo90, hi: 100.0 * hi90, df: f64::INFINITY };
+        return Some(Estimate {
+            ours,
+            interval: Some(i95),
+            interval90: Some(i90),
+            clean_accuracy: None,
+            replicates: Some(Replicates { per_one, now: n, df_per: DfRule::Infinite, unit: "trial pairs" }),
+            p: None,
+            saturated: false,
+        });
+    }
     let ((sc, nc), (so, no)) = robot_counts(r.cells.iter().map(|x| (x.noise.as_str(), x.seam.as_str(), x.successes, x.trials)), noise)?;
     let value = 100.0 * (sc as f64 / nc as f64 - so as f64 / no as f64);
-    let (lo, hi) = newcombe_ci95(sc, nc, so, no).ok()?;
+    let (lo, hi) = newcombe_ci(sc, nc, so, no, 0.95).ok()?;
+    let (lo90, hi90) = newcombe_ci(sc, nc, so, no, 0.90).ok()?;
+    let variance = rate_difference_variance((sc, nc), (so, no));
     let ours = Side {
         value,
-        components: vec![Component { variance: rate_difference_variance((sc, nc), (so, no)), df: f64::INFINITY }],
+        components: vec![Component { variance, df: f64::INFINITY }],
         how: format!("Newcombe, {sc}/{nc} vs {so}/{no} trials over the σ levels"),
         reported_sd: None,
     };
-    Some(Estimate { ours, interval: Some(Interval { lo: 100.0 * lo, hi: 100.0 * hi, df: f64::INFINITY }), clean_accuracy: None })
+    Some(Estimate {
+        ours,
+        interval: Some(Interval { lo: 100.0 * lo, hi: 100.0 * hi, df: f64::INFINITY }),
+        interval90: Some(Interval { lo: 100.0 * lo90, hi: 100.0 * hi90, df: f64::INFINITY }),
+        clean_accuracy: None,
+        replicates: Some(Replicates { per_one: variance * nc.min(no) as f64, now: nc.min(no), df_per: DfRule::Infinite, unit: "trials a seam" }),
+        p: None,
+        saturated: false,
+    })
 }
 
 /// Table 2's SD (the paper's own seed spread over 5 seeds) at a selector's σ and condition, the
@@ -174,7 +232,7 @@ pub(crate) fn table2_sd(sel: &Selector, exp1_points: &[PaperPoint]) -> Option<f6
 /// one (Exp 1); where it reports one seed, Table 2's SD at the same σ and condition as the seed
 /// spread of that one number; for a cell our draws measured, our draw SD as the spread of the
 /// paper's one draw; otherwise taken as exact.
-pub(crate) fn paper_side(c: &ClaimSpec, points: &[PaperPoint], robot: &[RobotPaperPoint], drawn: Option<(f64, usize)>) -> Option<Side> {
+pub(crate) fn paper_side(c: &ClaimSpec, points: &[PaperPoint], robot: &[RobotPaperPoint], drawn: &[(f64, usize)]) -> Option<Side> {
     let exp1 = registry_points("exp1").0;
     let mut components = vec![];
     let mut how = vec![];
@@ -216,9 +274,10 @@ pub(crate) fn paper_side(c: &ClaimSpec, points: &[PaperPoint], robot: &[RobotPap
             c.paper.unwrap_or(100.0 * (con.0 as f64 / con.1 as f64 - off.0 as f64 / off.1 as f64))
         }
     };
-    if let Some((sd, k)) = drawn {
-        let sides = if c.measure == Measure::Difference { 2.0 } else { 1.0 };
-        components.push(Component { variance: sides * sd * sd, df: (k - 1) as f64 });
+    // Each cell the paper measured with one bias draw carries that cell's own draw SD (ours over
+    // our draws of the same cell).
+    for &(sd, k) in drawn {
+        components.push(Component { variance: sd * sd, df: (k - 1) as f64 });
         how.push(format!("one bias draw: our {k} draws' sd ({sd:.1}) as its spread"));
     }
     // A difference's printed ± is the root of its two sides' squared SDs (independent seeds).

@@ -10,11 +10,32 @@ use super::BUILTIN;
 use crate::tables::sigma_key;
 
 /// What the claims file says of a whole run.
-#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Rule {
     /// Below this mean clean accuracy (%) of its models, a vision claim is inconclusive.
     pub min_clean_accuracy: f64,
+    /// An effect's margin: this share of the paper's |effect| …
+    pub effect_margin_share: f64,
+    /// … but never below this for a vision effect (pp) …
+    pub effect_margin_floor_vision: f64,
+    /// … nor below this for a robot one (pp).
+    pub effect_margin_floor_robot: f64,
+    /// Why, one line each (printed with the rule).
+    pub effect_margin_reason: String,
+}
+
+impl Rule {
+    /// The margin of claim `c` whose paper value is `paper`: its own where it states one, else
+    /// an effect's from the rule; with its reason.
+    pub fn margin_of(&self, c: &ClaimSpec, paper: Option<f64>) -> Option<(f64, String)> {
+        if let (Some(m), Some(why)) = (c.margin, c.margin_reason.as_ref()) {
+            return Some((m, why.clone()));
+        }
+        let p = paper?.abs();
+        let floor = if c.measure == Measure::Robot { self.effect_margin_floor_robot } else { self.effect_margin_floor_vision };
+        Some((floor.max(self.effect_margin_share * p), self.effect_margin_reason.clone()))
+    }
 }
 
 /// What is computed.
@@ -71,6 +92,8 @@ pub struct Selector {
     pub norm: Option<String>,
     /// Noise kind.
     pub noise: Option<String>,
+    /// A width study's ResNet-18 width (rows only: the paper's points are at full width).
+    pub width: Option<f64>,
 }
 
 impl Selector {
@@ -84,7 +107,9 @@ impl Selector {
     }
 
     pub(crate) fn row(&self, r: &ResultRow) -> bool {
-        !r.snr_matched && self.matches(r.condition.name(), r.level, r.depth, r.norm.map(Norm::name), r.noise.name())
+        !r.snr_matched
+            && self.width.is_none_or(|w| r.width == Some(w))
+            && self.matches(r.condition.name(), r.level, r.depth, r.norm.map(Norm::name), r.noise.name())
     }
 
     pub(crate) fn point<'a>(&self, points: &'a [PaperPoint]) -> Option<&'a PaperPoint> {
@@ -127,12 +152,15 @@ pub struct ClaimSpec {
     /// the paper's claims.
     #[serde(default)]
     pub variant: bool,
-    /// The equivalence margin (pp) of a level, a claim of no effect, or of a positive difference
-    /// in words: a difference within ± it is too small to count (required for those, refused for
-    /// others).
+    /// The equivalence margin (pp): a difference within ± it is too small to count (required for
+    /// a level, a claim of no effect or of a positive difference in words; an effect without one
+    /// takes the rule's, [`Rule::margin_of`]).
     pub margin: Option<f64>,
     /// Why the margin is what it is, one line (required with `margin`).
     pub margin_reason: Option<String>,
+    /// The significance the paper names for it (Exp 1's p < 0.001): our Welch p over seeds must
+    /// be below it too (required for `paper_says = "significant"`, refused elsewhere).
+    pub p_below: Option<f64>,
     /// The experiment whose pooled seed SD at the claim's σ (and noise, where `a` names one)
     /// stands in where a side has one seed; Exp 1 unless said (a one-seed attack claim takes the
     /// five-seed attack's spread, not Gaussian noise's).
@@ -160,11 +188,20 @@ impl ClaimsFile {
                 Measure::Difference => c.a.is_some() && c.b.is_some() && c.paper_says != PaperSays::Level,
                 Measure::Robot => c.noise.is_some() && c.a.is_none() && c.b.is_none() && c.paper_says != PaperSays::Level,
             };
+            // An effect may state its own margin; else the rule's applies.
             let needs_margin = matches!(c.paper_says, PaperSays::NoEffect | PaperSays::Positive | PaperSays::Level);
-            if needs_margin != c.margin.is_some() || c.margin.is_some() != c.margin_reason.is_some() || c.margin.is_some_and(|m| !(m.is_finite() && m > 0.0)) {
+            if (needs_margin && c.margin.is_none()) || c.margin.is_some() != c.margin_reason.is_some() || c.margin.is_some_and(|m| !(m.is_finite() && m > 0.0))
+            {
                 return Err(format!(
                     "{origin}: claim {} ({}): a level, a claim of no effect or of a positive difference needs `margin` (pp, > 0) and a \
-                     one-line `margin_reason`; other claims take neither",
+                     one-line `margin_reason`; an effect may state both, else the rule's effect margin applies",
+                    i + 1,
+                    c.text
+                ));
+            }
+            if (c.paper_says == PaperSays::Significant) != c.p_below.is_some() || c.p_below.is_some_and(|p| !(p > 0.0 && p < 1.0)) {
+                return Err(format!(
+                    "{origin}: claim {} ({}): a claim the paper tests as significant states `p_below` (its p, in (0, 1)); others do not",
                     i + 1,
                     c.text
                 ));

@@ -7,15 +7,37 @@ pub fn counts(claims: &[Claim]) -> Vec<(Verdict, usize)> {
     Verdict::ALL.into_iter().map(|v| (v, claims.iter().filter(|c| c.verdict == v).count())).filter(|(_, n)| *n > 0).collect()
 }
 
+/// The counts as one line, the saturated claims (not judged) apart from the judged ones:
+/// "13 reproduced, 2 weaker, 16 not run; 1 saturated (not judged)".
+pub fn counts_text(claims: &[Claim]) -> String {
+    let all = counts(claims);
+    let judged: Vec<String> = all.iter().filter(|(v, _)| *v != Verdict::Saturated).map(|(v, n)| format!("{n} {}", v.label())).collect();
+    match all.iter().find(|(v, _)| *v == Verdict::Saturated) {
+        Some((_, n)) => format!("{}; {n} saturated (not judged)", judged.join(", ")),
+        None => judged.join(", "),
+    }
+}
+
 /// The claims as a table (for `ecnp tables` and the Markdown documents).
 pub fn claims_table(claims: &[Claim]) -> crate::table::Table {
-    let summary: Vec<String> = counts(claims).iter().map(|(v, n)| format!("{n} {}", v.label())).collect();
     crate::table::Table {
-        title: "Claims: the paper's values against ours, with 95% intervals".into(),
-        notes: vec![format!("Verdicts: {}.", summary.join(", ")), format!("Rule: {RULE_TEXT}")],
-        header: ["source", "claim", "paper", "ours [95% interval]", "ours − paper [95%]", "power (±)", "how each side's spread was had", "preset", "verdict"]
-            .map(String::from)
-            .to_vec(),
+        title: "Claims: the paper's values against ours, with 90% and 95% intervals".into(),
+        notes: vec![format!("Verdicts: {}.", counts_text(claims)), format!("Rule: {RULE_TEXT}")],
+        header: [
+            "source",
+            "claim",
+            "paper",
+            "ours [95% interval]",
+            "ours − paper [90%], [95%]",
+            "margin",
+            "power (±)",
+            "how each side's spread was had",
+            "preset",
+            "verdict",
+            "decided by",
+        ]
+        .map(String::from)
+        .to_vec(),
         rows: claims
             .iter()
             .map(|c| {
@@ -25,10 +47,12 @@ pub fn claims_table(claims: &[Claim]) -> crate::table::Table {
                     c.paper.clone(),
                     c.ours.clone(),
                     c.versus.clone(),
+                    c.margin.clone(),
                     c.power.clone(),
                     c.method.clone(),
                     c.preset.clone(),
                     c.verdict.label().into(),
+                    c.decide.clone(),
                 ]
             })
             .collect(),
@@ -68,13 +92,7 @@ pub fn side_by_side_table(by: &[(String, Vec<Claim>)]) -> crate::table::Table {
             line
         })
         .collect();
-    let mut notes: Vec<String> = by
-        .iter()
-        .map(|(p, c)| {
-            let summary: Vec<String> = counts(c).iter().map(|(v, n)| format!("{n} {}", v.label())).collect();
-            format!("Verdicts at the {p} preset: {}.", summary.join(", "))
-        })
-        .collect();
+    let mut notes: Vec<String> = by.iter().map(|(p, c)| format!("Verdicts at the {p} preset: {}.", counts_text(c))).collect();
     notes.push(format!("Rule: {RULE_TEXT}"));
     crate::table::Table {
         title: format!(

@@ -3,9 +3,11 @@
 use super::*;
 use crate::fixtures::{result, row};
 use ecnp_core::results::{ResultRow, RobotCell, RobotPaperPoint, RowCondition};
-use ecnp_core::stats::sample_std;
+use ecnp_core::stats::{Component, Interval, sample_std};
 
-const RULE: Rule = Rule { min_clean_accuracy: 20.0 };
+fn rule() -> Rule {
+    ClaimsFile::builtin().rule
+}
 
 fn find<'a>(claims: &'a [Claim], text: &str) -> &'a Claim {
     claims.iter().find(|c| c.text.starts_with(text)).unwrap_or_else(|| panic!("no claim {text}"))
@@ -18,61 +20,112 @@ fn exp(id: &str, rows: Vec<ResultRow>) -> (String, AnyResult) {
     (id.into(), AnyResult::Vision(r))
 }
 
-/// An interval `[lo, hi]` (its df does not enter the rule).
-fn iv(lo: f64, hi: f64) -> Interval {
-    Interval { lo, hi, df: 8.0 }
+/// A 95% interval `[lo, hi]` and its 90% twin about the same centre (normal quantiles: the rule
+/// takes the intervals as given, their df does not enter it).
+fn iv(lo: f64, hi: f64) -> (Interval, Interval) {
+    let (c, h) = ((lo + hi) / 2.0, (hi - lo) / 2.0 * 1.644854 / 1.959964);
+    (Interval { lo, hi, df: f64::INFINITY }, Interval { lo: c - h, hi: c + h, df: f64::INFINITY })
 }
 
-fn judged(says: PaperSays, ours: f64, o: (f64, f64), paper: Option<f64>, d: Option<(f64, f64)>, margin: Option<f64>) -> Verdict {
-    judge(&Judgement { says, ours, ours_interval: iv(o.0, o.1), paper, difference: d.map(|d| iv(d.0, d.1)), margin })
+fn judged(says: PaperSays, ours: f64, o: (f64, f64), paper: Option<f64>, d: Option<(f64, f64)>, margin: f64) -> Verdict {
+    let ((ours95, ours90), d) = (iv(o.0, o.1), d.map(|d| iv(d.0, d.1)));
+    judge(&Judgement { says, ours, ours95, ours90, paper, d95: d.map(|x| x.0), d90: d.map(|x| x.1), margin, significance: None })
 }
 
 #[test]
 fn the_rule_on_constructed_intervals() {
     use PaperSays::*;
-    // A level: the difference's interval (both sides' spread) holds zero, lies below, above.
-    assert_eq!(judged(Level, 76.5, (76.1, 76.8), Some(77.4), Some((-2.16, 0.28)), None), Verdict::Reproduced);
-    assert_eq!(judged(Level, 60.0, (58.0, 62.0), Some(77.4), Some((-19.6, -15.2)), None), Verdict::Weaker);
-    assert_eq!(judged(Level, 91.4, (90.2, 92.6), Some(77.4), Some((12.5, 15.5)), None), Verdict::Stronger);
-    // A level with its margin (4 pp): the difference holds zero within ± it; holds zero but is
-    // too wide to tell the paper's level from one 4 pp away (a smoke model's one seed with Exp 1's
-    // smoke proxy: 75.0 % [44.4, 105.6] against 93.3 %) — the answer is no, not "reproduced".
-    assert_eq!(judged(Level, 92.6, (90.9, 94.4), Some(93.3), Some((-2.6, 1.2)), Some(4.0)), Verdict::Reproduced);
-    assert_eq!(judged(Level, 75.0, (44.4, 105.6), Some(93.3), Some((-49.0, 12.4)), Some(4.0)), Verdict::Underpowered);
-    assert_eq!(judged(Level, 93.0, (88.0, 98.0), Some(93.3), Some((-5.3, 4.7)), Some(4.0)), Verdict::Underpowered);
-    // The margin does not soften a difference our interval resolves: it stays weaker or stronger.
-    assert_eq!(judged(Level, 91.0, (90.5, 91.5), Some(93.3), Some((-3.0, -1.6)), Some(4.0)), Verdict::Weaker);
-    assert_eq!(judged(Level, 15.6, (14.6, 16.5), Some(11.0), Some((3.6, 5.5)), Some(4.0)), Verdict::Stronger);
-    // An effect of the paper's sign, significant: the difference holds zero, lies short, beyond.
-    assert_eq!(judged(Significant, 41.9, (41.2, 42.7), Some(42.3), Some((-2.0, 1.2)), None), Verdict::Reproduced);
-    assert_eq!(judged(Effect, 20.0, (15.0, 25.0), Some(42.3), Some((-28.0, -16.6)), None), Verdict::Weaker);
-    assert_eq!(judged(Effect, 60.0, (55.0, 65.0), Some(42.3), Some((11.0, 24.4)), None), Verdict::Stronger);
+    // A level, margin 4: shown equivalent (the difference's 90% interval within ±4), shown
+    // different (its 95% interval wholly below or above zero), else underpowered.
+    assert_eq!(judged(Level, 76.5, (76.1, 76.8), Some(77.4), Some((-2.16, 0.28)), 4.0), Verdict::Reproduced);
+    // A true 2 pp offset, resolved: within the margin it exists to absorb (v2: weaker).
+    assert_eq!(judged(Level, 91.0, (90.5, 91.5), Some(93.3), Some((-3.0, -1.6)), 4.0), Verdict::Reproduced);
+    assert_eq!(judged(Level, 60.0, (58.0, 62.0), Some(77.4), Some((-19.6, -15.2)), 4.0), Verdict::Weaker);
+    assert_eq!(judged(Level, 91.4, (90.2, 92.6), Some(77.4), Some((12.5, 15.5)), 4.0), Verdict::Stronger);
+    // Beyond the margin but not shown different: a smoke model's one seed (75.0 % [44.4, 105.6]
+    // against 93.3 %) is underpowered, never "reproduced".
+    assert_eq!(judged(Level, 75.0, (44.4, 105.6), Some(93.3), Some((-49.0, 12.4)), 4.0), Verdict::Underpowered);
+    assert_eq!(judged(Level, 15.6, (14.6, 16.5), Some(11.0), Some((3.6, 5.5)), 4.0), Verdict::Stronger);
+    // An effect: significant with the paper's sign and shown equivalent; short of, beyond.
+    assert_eq!(judged(Effect, 41.9, (41.2, 42.7), Some(42.3), Some((-2.0, 1.2)), 10.6), Verdict::Reproduced);
+    assert_eq!(judged(Effect, 20.0, (15.0, 25.0), Some(42.3), Some((-28.0, -16.6)), 10.6), Verdict::Weaker);
+    assert_eq!(judged(Effect, 60.0, (55.0, 65.0), Some(42.3), Some((11.0, 24.4)), 10.6), Verdict::Stronger);
+    // Exp 5 without the clamp: +8.5 pp [1.6, 15.4] against +18.9, ours − paper at 90 % [−19.3,
+    // −1.5]: significant and not shown different, but not shown equivalent either (v2 said
+    // reproduced): underpowered.
+    assert_eq!(judged(Effect, 8.5, (1.6, 15.4), Some(18.9), Some((-21.0, 0.2)), 5.0), Verdict::Underpowered);
     // A negative effect: "weaker" is nearer zero, i.e. ours − paper above zero.
-    assert_eq!(judged(Effect, -1.5, (-2.5, -0.5), Some(-4.2), Some((1.0, 4.4)), None), Verdict::Weaker);
-    assert_eq!(judged(Effect, -4.1, (-4.9, -3.3), Some(-4.2), Some((-1.7, 1.9)), None), Verdict::Reproduced);
-    // The answer no: significant with the opposite sign; consistent with zero and not with
-    // the paper's value once both spreads count.
-    assert_eq!(judged(Effect, -9.0, (-12.0, -6.0), Some(4.8), Some((-17.0, -10.6)), None), Verdict::NotReproduced);
-    assert_eq!(judged(Effect, -0.4, (-2.4, 1.6), Some(-4.2), Some((1.2, 6.4)), None), Verdict::NotReproduced);
-    // Too few seeds: our interval holds zero and the paper's value.
-    assert_eq!(judged(Effect, 2.0, (-3.0, 7.0), Some(4.8), Some((-8.0, 2.4)), None), Verdict::Underpowered);
-    // Ours rules the paper's value out, but the paper's own spread keeps it possible.
-    assert_eq!(judged(Effect, 0.5, (-1.0, 2.0), Some(4.8), Some((-9.0, -0.4)), None), Verdict::NotReproduced);
-    assert_eq!(judged(Effect, 0.5, (-1.0, 2.0), Some(4.8), Some((-9.0, 1.0)), None), Verdict::Inconclusive);
-    // No effect, margin 2.4: inside, wholly outside, wider than the margin, straddling it.
-    assert_eq!(judged(NoEffect, 0.5, (-1.0, 2.0), None, None, Some(2.4)), Verdict::Reproduced);
-    assert_eq!(judged(NoEffect, 9.0, (6.0, 12.0), None, None, Some(2.4)), Verdict::NotReproduced);
-    assert_eq!(judged(NoEffect, 0.0, (-3.0, 3.0), None, None, Some(2.4)), Verdict::Underpowered);
-    assert_eq!(judged(NoEffect, 1.5, (0.0, 3.0), None, None, Some(2.4)), Verdict::Inconclusive);
+    assert_eq!(judged(Effect, -1.5, (-2.5, -0.5), Some(-4.2), Some((1.0, 4.4)), 4.0), Verdict::Weaker);
+    assert_eq!(judged(Effect, -4.1, (-4.9, -3.3), Some(-4.2), Some((-1.7, 1.9)), 4.0), Verdict::Reproduced);
+    // The answer no: significant with the opposite sign; not significant and shown short.
+    assert_eq!(judged(Effect, -9.0, (-12.0, -6.0), Some(4.8), Some((-17.0, -10.6)), 4.0), Verdict::NotReproduced);
+    assert_eq!(judged(Effect, -0.4, (-2.4, 1.6), Some(-4.2), Some((1.2, 6.4)), 4.0), Verdict::NotReproduced);
+    assert_eq!(judged(Effect, 0.5, (-1.0, 2.0), Some(4.8), Some((-9.0, -0.4)), 4.0), Verdict::NotReproduced);
+    // Too few seeds: holds zero and the paper's value (v2 called the second inconclusive).
+    assert_eq!(judged(Effect, 2.0, (-3.0, 7.0), Some(4.8), Some((-8.0, 2.4)), 4.0), Verdict::Underpowered);
+    assert_eq!(judged(Effect, 0.5, (-1.0, 2.0), Some(4.8), Some((-9.0, 1.0)), 4.0), Verdict::Underpowered);
+    // A named significance must hold as well: equivalent at p = 0.01 against the paper's p < 0.001.
+    let ((o95, o90), (d95, d90)) = (iv(41.2, 42.7), iv(-2.0, 1.2));
+    let j = |p: f64| Judgement {
+        says: Significant,
+        ours: 41.9,
+        ours95: o95,
+        ours90: o90,
+        paper: Some(42.3),
+        d95: Some(d95),
+        d90: Some(d90),
+        margin: 10.6,
+        significance: Some((p, 0.001)),
+    };
+    assert_eq!((judge(&j(1e-6)), judge(&j(0.01))), (Verdict::Reproduced, Verdict::Underpowered));
+    // No effect, margin 2.4: equivalent to zero (its own 90 % interval within ±2.4); shown
+    // different from zero; neither.
+    assert_eq!(judged(NoEffect, 0.5, (-1.0, 2.0), None, None, 2.4), Verdict::Reproduced);
+    assert_eq!(judged(NoEffect, 9.0, (6.0, 12.0), None, None, 2.4), Verdict::NotReproduced);
+    assert_eq!(judged(NoEffect, 1.5, (0.2, 2.8), None, None, 2.4), Verdict::NotReproduced);
+    assert_eq!(judged(NoEffect, 0.0, (-3.0, 3.0), None, None, 2.4), Verdict::Underpowered);
     // The margin is the claim's own: the same interval within a 5 pp margin is reproduced.
-    assert_eq!(judged(NoEffect, 0.0, (-3.0, 3.0), None, None, Some(5.0)), Verdict::Reproduced);
-    // A positive difference in words, margin 2: above zero; below it, or too small to matter;
-    // too wide to tell; straddling.
-    assert_eq!(judged(Positive, 12.0, (4.0, 20.0), None, None, Some(2.0)), Verdict::Reproduced);
-    assert_eq!(judged(Positive, -6.0, (-9.0, -3.0), None, None, Some(2.0)), Verdict::NotReproduced);
-    assert_eq!(judged(Positive, 0.5, (-1.0, 1.5), None, None, Some(2.0)), Verdict::NotReproduced);
-    assert_eq!(judged(Positive, 4.0, (-3.0, 11.0), None, None, Some(2.0)), Verdict::Underpowered);
-    assert_eq!(judged(Positive, 1.0, (-0.5, 2.5), None, None, Some(2.0)), Verdict::Inconclusive);
+    assert_eq!(judged(NoEffect, 0.0, (-3.0, 3.0), None, None, 5.0), Verdict::Reproduced);
+    // A positive difference in words, margin 2: above zero; below it, or shown too small to
+    // matter; neither.
+    assert_eq!(judged(Positive, 12.0, (4.0, 20.0), None, None, 2.0), Verdict::Reproduced);
+    assert_eq!(judged(Positive, -6.0, (-9.0, -3.0), None, None, 2.0), Verdict::NotReproduced);
+    assert_eq!(judged(Positive, 0.5, (-1.0, 1.5), None, None, 2.0), Verdict::NotReproduced);
+    assert_eq!(judged(Positive, 4.0, (-3.0, 11.0), None, None, 2.0), Verdict::Underpowered);
+    assert_eq!(judged(Positive, 1.0, (-0.5, 2.5), None, None, 2.0), Verdict::Underpowered);
+}
+
+#[test]
+fn an_underpowered_claim_says_how_many_seeds_would_decide_it() {
+    // A level over one seed with a per-seed sd of 3 pp, exactly the paper's (taken as exact):
+    // equivalence within ±4 needs t₀.₉₅(n − 1)·3/√n ≤ 4, first at n = 4 (2.353·1.5 = 3.53; at 3,
+    // 2.920·1.732 = 5.06).
+    let exact = Side { value: 77.0, components: vec![], how: String::new(), reported_sd: None };
+    let reps = Replicates { per_one: 9.0, now: 1, df_per: DfRule::Level, unit: "seeds" };
+    assert_eq!(verdict::replicates_to_decide(PaperSays::Level, 77.0, reps, Some(&exact), 4.0, None, 200), Some(4));
+    // The paper's own spread alone (sd 3 over 4 df: t₀.₉₅ · 3 = 6.4 > 4) keeps it open whatever we add.
+    let wide = Side { components: vec![Component { variance: 9.0, df: 4.0 }], ..exact.clone() };
+    assert_eq!(verdict::replicates_to_decide(PaperSays::Level, 77.0, reps, Some(&wide), 4.0, None, 200), None);
+    // An effect 3 pp short of the paper's with a 1 pp margin cannot be shown equivalent; more
+    // seeds decide it the other way, weaker.
+    let paper = Side { value: 20.0, ..exact };
+    let n = verdict::replicates_to_decide(
+        PaperSays::Effect,
+        17.0,
+        Replicates { per_one: 50.0, now: 2, df_per: DfRule::Difference, unit: "seeds" },
+        Some(&paper),
+        1.0,
+        None,
+        200,
+    )
+    .unwrap();
+    let own = Side {
+        value: 17.0,
+        components: vec![Component { variance: 50.0 / n as f64, df: DfRule::Difference.at_for_tests(n) }],
+        how: String::new(),
+        reported_sd: None,
+    };
+    assert_eq!(judge(&verdict::judgement(PaperSays::Effect, &own, Some(&paper), 1.0, None, None).unwrap()), Verdict::Weaker);
 }
 
 /// Exp 1 rows at σ = 0.2 (and clean): `values` per seed for `condition`.
@@ -92,7 +145,8 @@ fn a_level_is_judged_against_the_papers_spread_too() {
     assert!((sample_std(&values).unwrap() - 0.28).abs() < 1e-9);
     let results: BTreeMap<_, _> = [exp("exp1", exp1_rows("conservation", &values))].into();
     let c = find(&claims(&ClaimsFile::builtin(), &results), "Exp 1: conservation retains").clone();
-    assert_eq!((c.verdict, c.versus.as_str()), (Verdict::Reproduced, "-0.9 pp [-2.2, 0.3]"));
+    assert_eq!((c.verdict, c.versus.as_str()), (Verdict::Reproduced, "-0.9 pp, 90% [-1.9, 0.0], 95% [-2.2, 0.3]"));
+    assert_eq!(c.margin, "±4.0 pp");
     assert!(c.method.contains("ours: t over n = 5 seeds; paper: ±1.0 over 5 seeds (sample SD)"), "{}", c.method);
     assert_eq!(c.power, "±0.3 pp");
     // The same mean 3 pp lower is weaker: the rule can still say no.
@@ -124,10 +178,14 @@ fn a_one_seed_paper_value_carries_table_2s_spread_and_a_drawn_cell_the_draws() {
         "{}",
         c.method
     );
-    // ours − paper = 37.0 − 45.1 = −8.1, within the spread of one seed and one draw on the
-    // paper's side: not weaker, as one exact paper number would have made it.
-    assert!(c.versus.starts_with("-8.1 pp ["), "{}", c.versus);
-    assert_eq!(c.verdict, Verdict::Reproduced, "{c:?}");
+    // ours − paper = 37.0 − 45.1 = −8.1, within the spread of one seed and one draw of each cell
+    // on the paper's side (conservation's sd 4, the baseline's 8: each its own): not weaker, as one
+    // exact paper number would have made it; nor shown within the margin (max(4, ¼·45.1) = 11.3):
+    // underpowered, with the seeds that would decide it.
+    assert!(c.versus.starts_with("-8.1 pp, 90% ["), "{}", c.versus);
+    assert!(c.method.contains("our 30 draws' sd (4.0)") && c.method.contains("our 30 draws' sd (8.0)"), "{}", c.method);
+    assert_eq!((c.verdict, c.margin.as_str()), (Verdict::Underpowered, "±11.3 pp"), "{c:?}");
+    assert!(c.decide.ends_with("seeds (now 1)") || c.decide.starts_with("not by more seeds"), "{}", c.decide);
 }
 
 #[test]
@@ -144,12 +202,20 @@ fn every_level_and_claim_in_words_has_its_own_margin_and_reason() {
     // by the file's check.
     let level_without = BUILTIN.replacen("margin = 4.0\n", "", 1);
     assert!(ClaimsFile::from_toml(&level_without, "c.toml").unwrap_err().contains("a level, a claim of no effect"));
+    // An effect takes the rule's margin, max(4, ¼·|paper|), unless it states its own.
     let on_effect = BUILTIN.replacen(
         "paper_says = \"significant\"\n",
-        "paper_says = \"significant\"\nmargin = 1.0\nmargin_reason = \"a margin an effect does not take, to be refused\"\n",
+        "paper_says = \"significant\"\nmargin = 1.0\nmargin_reason = \"an effect's own margin, stated with its reason\"\n",
         1,
     );
-    assert!(ClaimsFile::from_toml(&on_effect, "c.toml").unwrap_err().contains("other claims take neither"));
+    let own = ClaimsFile::from_toml(&on_effect, "c.toml").unwrap();
+    let c = own.claim.iter().find(|c| c.paper_says == PaperSays::Significant).unwrap();
+    assert_eq!(own.rule.margin_of(c, Some(42.3)).unwrap().0, 1.0);
+    let shipped = file.claim.iter().find(|c| c.paper_says == PaperSays::Significant).unwrap();
+    assert_eq!(file.rule.margin_of(shipped, Some(42.3)).unwrap().0, 0.25 * 42.3);
+    assert_eq!(file.rule.margin_of(shipped, Some(4.8)).unwrap().0, 4.0, "never below the floor");
+    let without = on_effect.replacen("margin_reason = \"an effect's own margin, stated with its reason\"\n", "", 1);
+    assert!(ClaimsFile::from_toml(&without, "c.toml").unwrap_err().contains("an effect may state both"));
     let no_reason = BUILTIN.replacen("margin_reason = \"half the smallest", "# margin_reason = \"half the smallest", 1);
     assert!(ClaimsFile::from_toml(&no_reason, "c.toml").unwrap_err().contains("needs `margin` (pp, > 0) and a one-line"));
 }
@@ -182,7 +248,7 @@ fn experiment_6_claims_are_judged_by_direction_and_can_fail() {
         }
         BTreeMap::from([(id, r)])
     };
-    let file = ClaimsFile { rule: RULE, claim: beyond };
+    let file = ClaimsFile { rule: rule(), claim: beyond };
     let text = "Exp 6: U's output drifts ×4: the training-free conservation seam − no seam";
     let clear = claims(&file, &exp6(30.0));
     assert_eq!(find(&clear, text).verdict, Verdict::Reproduced);
@@ -339,18 +405,22 @@ fn a_robot_gap_with_90_trials_per_cell() {
         variant: false,
         margin: (says == PaperSays::NoEffect).then_some(5.0),
         margin_reason: (says == PaperSays::NoEffect).then(|| "test".into()),
+        p_below: None,
         proxy: None,
     };
     let results: BTreeMap<_, _> = [("exp5".to_string(), AnyResult::Robot(r))].into();
-    let judged = |says| claims(&ClaimsFile { rule: RULE, claim: vec![spec(says)] }, &results).remove(0);
+    let judged = |says| claims(&ClaimsFile { rule: rule(), claim: vec![spec(says)] }, &results).remove(0);
     let effect = judged(PaperSays::Effect);
     // Newcombe's interval is [−0.1, +18.2] pp: it holds zero and rules out the paper's −4.4
     // taken as exact; but the paper's −4.4 is itself 73 vs 77 successes of 90, and with that
-    // spread counted ours − paper = +13.3 pp [−0.6, 27.2] (normal, both binomial) holds zero: the paper's effect can
-    // be neither ruled in nor out. (The rule before verdicts v2 said "not reproduced".)
+    // spread counted ours − paper = +13.3 pp [−0.6, 27.2] (normal, both binomial) holds zero: the
+    // paper's effect can be neither ruled in nor out, and more trials would decide it (v2 called
+    // it inconclusive; the rule before v2 "not reproduced"). Without pairs in the result (one
+    // written before they were kept) the interval is the unpaired one.
     assert_eq!(effect.ours, "+8.9 pp [-0.1, 18.2]");
-    assert_eq!(effect.versus, "+13.3 pp [-0.6, 27.2]");
-    assert_eq!((effect.paper.as_str(), effect.verdict), ("-4.4 pp", Verdict::Inconclusive));
+    assert_eq!(effect.versus, "+13.3 pp, 90% [1.7, 25.0], 95% [-0.6, 27.2]");
+    assert_eq!((effect.paper.as_str(), effect.verdict), ("-4.4 pp", Verdict::Underpowered));
+    assert!(effect.decide.ends_with("trials a seam (now 90)"), "{}", effect.decide);
     // Read as the paper's claim of neutrality (±5 pp), the same interval, 18 pp wide, cannot
     // fit within the margin whatever its centre: underpowered.
     assert_eq!(judged(PaperSays::NoEffect).verdict, Verdict::Underpowered);
@@ -388,7 +458,7 @@ fn the_camera_claims_hold_only_where_the_gap_clears_zero_and_can_fail() {
     r.experiment = "exp5_camera".into();
     let results: BTreeMap<_, _> = [("exp5_camera".to_string(), AnyResult::Robot(r))].into();
     let file = ClaimsFile::builtin();
-    let camera = ClaimsFile { rule: RULE, claim: file.claim.iter().filter(|c| c.experiment == "exp5_camera").cloned().collect() };
+    let camera = ClaimsFile { rule: rule(), claim: file.claim.iter().filter(|c| c.experiment == "exp5_camera").cloned().collect() };
     assert_eq!(camera.claim.len(), 5);
     let verdicts: Vec<(String, Verdict)> = claims(&camera, &results).into_iter().map(|c| (c.text, c.verdict)).collect();
     let of = |word: &str| verdicts.iter().find(|(t, _)| t.contains(word)).unwrap().1;
@@ -419,4 +489,57 @@ fn models_that_did_not_learn_give_no_verdict() {
     }
     let t = claims_table(&all);
     assert_eq!(t.notes[0], format!("Verdicts: 5 inconclusive, {} not run.", all.len() - 5));
+}
+
+#[test]
+fn the_robots_paired_trials_are_judged_paired() {
+    // Depth drift at three σ, 90 pairs each: 40 both verified, 5 off only, 20 conservation only,
+    // 25 neither (conservation 60 of 90, off 45). Paired, the gap's interval is narrower than the
+    // same margins judged as independent samples.
+    let counts = ecnp_core::stats::PairCounts { both: 40, first_only: 5, second_only: 20, neither: 25 };
+    let mut cells = vec![];
+    let mut pairs = vec![];
+    for sigma in [0.02, 0.04, 0.06] {
+        for (seam, s) in [("off", 45), ("conservation", 60)] {
+            cells.push(RobotCell {
+                noise: "depth_drift".into(),
+                sigma,
+                seam: seam.into(),
+                successes: s,
+                trials: 90,
+                per_run: vec![],
+                placed: s,
+                mean_attempts: 1.0,
+                wilson_lo: 0.0,
+                wilson_hi: 1.0,
+            });
+        }
+        pairs.push(ecnp_core::results::RobotPairs { noise: "depth_drift".into(), sigma, first: "off".into(), second: "conservation".into(), counts });
+    }
+    let mut r = crate::fixtures::robot_result("paper", 30, cells, vec![]);
+    let unpaired = r.clone();
+    r.pairs = pairs;
+    let file = ClaimsFile::builtin();
+    let judge_on = |r: &ecnp_core::results::RobotResult| {
+        let results: BTreeMap<_, _> = [("exp5".to_string(), AnyResult::Robot(r.clone()))].into();
+        find(&claims(&file, &results), "Exp 5: conservation − off on depth drift").clone()
+    };
+    let (p, u) = (judge_on(&r), judge_on(&unpaired));
+    assert!(
+        p.method.starts_with("ours: paired Newcombe, 270 pairs over the σ levels (120 both verified, 15 off only, 60 conservation only, 75 neither)"),
+        "{}",
+        p.method
+    );
+    assert!(u.method.starts_with("ours: Newcombe, 180/270 vs 135/270"), "{}", u.method);
+    // +16.7 pp either way; the paired interval from method 10 for paired data (its golden in
+    // core), the unpaired one wider.
+    let width = |c: &Claim| {
+        let inner = &c.ours[c.ours.find('[').unwrap() + 1..c.ours.find(']').unwrap()];
+        let (lo, hi) = inner.split_once(", ").unwrap();
+        hi.parse::<f64>().unwrap() - lo.parse::<f64>().unwrap()
+    };
+    assert!(p.ours.starts_with("+16.7 pp [") && u.ours.starts_with("+16.7 pp ["));
+    assert!(width(&p) < 0.8 * width(&u), "paired {} against unpaired {}", p.ours, u.ours);
+    // The paper's side read as one run replicated thrice: its verdict beside.
+    assert!(p.method.contains("; if the paper's three runs are one run replicated (a third of its trials): "), "{}", p.method);
 }

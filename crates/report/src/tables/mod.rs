@@ -6,13 +6,14 @@
 //! * `noise` (Table 4): retained % by noise type at σ = 0.2 with the advantage, plus the whole grid.
 //!
 //! One file per family: [`cells`] (rows grouped into cells, shared helpers), [`vision`] (the grid
-//! experiments), [`attack`] (Experiment 7's sanity checks), [`seam`] (Experiment 6, `ecnp seam
+//! experiments), [`feature_scale`] (a ResNet's raw-σ retention from its clean RMS), [`attack`] (Experiment 7's sanity checks), [`seam`] (Experiment 6, `ecnp seam
 //! eval`), [`robot`] (Experiment 5), [`compare`] (tables across results). This module picks the
 //! tables of one result.
 
 pub mod attack;
 pub mod cells;
 pub mod compare;
+pub mod feature_scale;
 pub mod robot;
 pub mod seam;
 pub mod vision;
@@ -59,5 +60,9 @@ pub fn tables_for(result: &ExperimentResult) -> Vec<Table> {
     v.extend(attack::attack_checks_table(result));
     v.extend(draws_table(result));
     v.extend(snr_scale_table(result));
+    if matches!(result.table, TableKind::Resnet | TableKind::Width) {
+        v.extend(feature_scale::feature_scale_table(result));
+        v.extend(feature_scale::full_width_table(result));
+    }
     v
 }

@@ -99,6 +99,9 @@ pub fn seam_eval_tables(result: &ExperimentResult) -> Vec<Table> {
         ecnp_core::results::Metric::Accuracy => "retained = accuracy under noise / clean accuracy × 100, each guard against its own clean accuracy".into(),
         ecnp_core::results::Metric::Mse => "retained = clean MSE / MSE under noise × 100 (100: undisturbed), each guard against its own clean MSE".into(),
     });
+    if result.rows.iter().any(|r| r.non_finite.is_some_and(|k| k > 0)) {
+        notes.push("[k non-finite]: k samples whose module output held NaN or ±inf, counted as wrong (--non-finite wrong)".into());
+    }
     let clean_text = |v: f64| match metric {
         ecnp_core::results::Metric::Accuracy => format!("{v:.2}"),
         ecnp_core::results::Metric::Mse => significant(v, 4),
@@ -111,12 +114,17 @@ pub fn seam_eval_tables(result: &ExperimentResult) -> Vec<Table> {
             let mut header = vec!["σ".to_string()];
             header.extend(guards.iter().map(|g| g.name().to_string()));
             let mut lines = vec![];
+            // A sample whose output held NaN or ±inf was counted wrong: how many, beside the score.
+            let counted = |r: &ResultRow, text: String| match r.non_finite {
+                Some(k) if k > 0 => format!("{text} [{k} non-finite]"),
+                _ => text,
+            };
             let mut clean = vec![format!("clean {}", metric.name())];
-            clean.extend(guards.iter().map(|g| rows.iter().find(|r| r.condition == *g).map_or("–".into(), |r| clean_text(r.clean_accuracy))));
+            clean.extend(guards.iter().map(|g| cell(*g, 0.0).map_or("–".into(), |r| counted(r, clean_text(r.clean_accuracy)))));
             lines.push(clean);
             for s in distinct_sorted(rows.iter().map(|r| r.level)).into_iter().filter(|s| *s != 0.0) {
                 let mut line = vec![sigma_key(s)];
-                line.extend(guards.iter().map(|g| cell(*g, s).map_or("–".into(), |r| format!("{:.1}", r.retained))));
+                line.extend(guards.iter().map(|g| cell(*g, s).map_or("–".into(), |r| counted(r, format!("{:.1}", r.retained)))));
                 lines.push(line);
             }
             let which = if snr { "σ × the clean upstream outputs' per-dimension RMS" } else { "raw σ" };
@@ -124,4 +132,38 @@ pub fn seam_eval_tables(result: &ExperimentResult) -> Vec<Table> {
         }
     }
     tables
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fixtures::{result, row};
+    use ecnp_core::seam::GuardKind;
+
+    #[test]
+    fn samples_counted_wrong_for_a_non_finite_output_stand_beside_their_score() {
+        let guard = |g: GuardKind, sigma: f64, retained: f64, k: Option<u64>| ResultRow {
+            condition: RowCondition::Guard(g),
+            arch: None,
+            depth: None,
+            boundaries: None,
+            non_finite: k,
+            ..row("baseline", 42, sigma, retained)
+        };
+        let mut r = result(vec![
+            guard(GuardKind::Off, 0.0, 100.0, Some(3)),
+            guard(GuardKind::Off, 0.2, 52.7, Some(41)),
+            guard(GuardKind::Conservation, 0.0, 100.0, Some(0)),
+        ]);
+        r.table = ecnp_core::results::TableKind::SeamEval;
+        let t = &seam_eval_tables(&r)[0];
+        assert_eq!(t.rows[0], ["clean accuracy", "80.00 [3 non-finite]", "80.00"]);
+        assert_eq!(t.rows[1][1], "52.7 [41 non-finite]");
+        assert!(t.notes.iter().any(|n| n.starts_with("[k non-finite]: k samples whose module output held NaN or ±inf, counted as wrong")), "{:?}", t.notes);
+        // Without the policy (every other result) nothing is added.
+        r.rows.iter_mut().for_each(|x| x.non_finite = None);
+        let t = &seam_eval_tables(&r)[0];
+        assert_eq!(t.rows[1][1], "52.7");
+        assert!(!t.notes.iter().any(|n| n.contains("non-finite")));
+    }
 }

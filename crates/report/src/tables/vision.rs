@@ -209,8 +209,8 @@ pub fn draws_table(result: &ExperimentResult) -> Option<Table> {
 /// paper's gap, at its full width, in the title's notes). One seed: no intervals.
 pub fn width_tables(result: &ExperimentResult, sigmas: &[f64]) -> Vec<Table> {
     let mut out = vec![];
-    for norm in distinct(&result.rows, |r| r.norm).into_iter().flatten() {
-        let rows: Vec<&ResultRow> = result.rows.iter().filter(|r| r.norm == Some(norm) && !r.snr_matched).collect();
+    for (norm, snr) in distinct(&result.rows, |r| (r.norm, r.snr_matched)).into_iter().filter_map(|(n, s)| n.map(|n| (n, s))) {
+        let rows: Vec<&ResultRow> = result.rows.iter().filter(|r| r.norm == Some(norm) && r.snr_matched == snr).collect();
         let widths = distinct_sorted(rows.iter().filter_map(|r| r.width));
         let conditions = distinct_values(rows.iter().map(|r| r.condition));
         let at =
@@ -242,11 +242,13 @@ pub fn width_tables(result: &ExperimentResult, sigmas: &[f64]) -> Vec<Table> {
             })
             .collect();
         let mut notes = notes(result);
-        if !paper.is_empty() {
+        // The paper measured raw σ only.
+        if !paper.is_empty() && !snr {
             notes.push(format!("the paper's conservation − baseline at full width: {}", paper.join(", ")));
         }
         let label = norm_label(norm);
-        out.push(Table { title: format!("{} — {label} — retained % by width", result.title), notes, header, rows: lines });
+        let mode = if snr { ", SNR-matched σ" } else { "" };
+        out.push(Table { title: format!("{} — {label}{mode} — retained % by width", result.title), notes, header, rows: lines });
     }
     out
 }
@@ -262,14 +264,15 @@ pub fn for_norm(result: &ExperimentResult, norm: Norm) -> ExperimentResult {
 /// Tables 5 and 6's layout: for each normalisation, σ × condition (ours beside the paper), then the
 /// clean accuracies.
 pub fn resnet_tables(result: &ExperimentResult) -> Vec<Table> {
-    let norms = distinct(&result.rows, |r| r.norm);
     let mut out = vec![];
-    for n in norms.iter().flatten() {
-        let part = for_norm(result, *n);
+    // One table per norm and σ mode (raw, SNR-matched).
+    for (n, snr) in distinct(&result.rows, |r| (r.norm, r.snr_matched)).into_iter().filter_map(|(n, s)| n.map(|n| (n, s))) {
+        let mut part = for_norm(result, n);
+        part.rows.retain(|r| r.snr_matched == snr);
         let mut t = seeds_table(&part);
-        let label = norm_label(*n);
-        t.title = format!("{} — {label} — retained %", result.title);
-        // The per-norm protocol (epochs, lr) may differ: say so from the rows' own models.
+        let label = norm_label(n);
+        let mode = if snr { ", SNR-matched σ" } else { "" };
+        t.title = format!("{} — {label}{mode} — retained %", result.title);
         out.push(t);
     }
     let header = ["norm", "condition", "clean acc % (ours)", "clean acc % (paper)"].map(String::from).to_vec();
@@ -340,15 +343,20 @@ pub fn snr_scale_table(result: &ExperimentResult) -> Option<Table> {
     let header = ["condition", "model"].into_iter().map(String::from).chain((1..=width).map(|b| format!("boundary {b}"))).collect();
     let mut rows = vec![];
     let owned: Vec<ResultRow> = scaled.iter().map(|r| (*r).clone()).collect();
-    for (c, e0, d, n) in distinct(&owned, |r| (r.condition, r.e0.map(sigma_key), r.depth, r.norm)) {
+    for (c, e0, d, n, w) in distinct(&owned, |r| (r.condition, r.e0.map(sigma_key), r.depth, r.norm, r.width.map(sigma_key))) {
         // One scale per model (every SNR-matched cell of a model carries the same one).
-        let group: Vec<ResultRow> = owned.iter().filter(|r| r.condition == c && r.e0.map(sigma_key) == e0 && r.depth == d && r.norm == n).cloned().collect();
+        let group: Vec<ResultRow> = owned
+            .iter()
+            .filter(|r| r.condition == c && r.e0.map(sigma_key) == e0 && r.depth == d && r.norm == n && r.width.map(sigma_key) == w)
+            .cloned()
+            .collect();
         let per_model: Vec<Vec<f64>> =
             distinct(&group, |r| (r.model_key.clone(), r.snr_scale.clone().unwrap_or_default())).into_iter().map(|(_, s)| s).collect();
-        let model = match (d, &n, &e0) {
-            (Some(d), _, Some(e)) => format!("depth {d} E0={e}"),
-            (Some(d), _, None) => format!("depth {d}"),
-            (None, Some(n), _) => format!("norm {}", n.name()),
+        let model = match (d, &n, &e0, &w) {
+            (Some(d), _, Some(e), _) => format!("depth {d} E0={e}"),
+            (Some(d), _, None, _) => format!("depth {d}"),
+            (None, Some(n), _, Some(w)) => format!("norm {} ×{w}", n.name()),
+            (None, Some(n), _, None) => format!("norm {}", n.name()),
             _ => String::new(),
         };
         let mut row = vec![c.name().to_string(), model];

@@ -236,6 +236,7 @@ fn summarise(
         });
     }
     RobotResult {
+        pairs: pairs(all, done),
         experiment: spec.name.clone(),
         schema: ecnp_core::results::SCHEMA,
         title: spec.title.clone(),
@@ -250,6 +251,38 @@ fn summarise(
         paper: spec.paper.clone(),
         perception: vec![],
     }
+}
+
+/// The off and conservation trials of every cell paired: same noise (or source), level, run seed
+/// and trial index, so the same perturbed point (the camera: the same frames' errors).
+fn pairs(all: &[TrialJob], done: &HashMap<String, TrialRecord>) -> Vec<ecnp_core::results::RobotPairs> {
+    let (first, second) = (SeamMode::Off, SeamMode::Conservation);
+    let mut out: Vec<ecnp_core::results::RobotPairs> = vec![];
+    for j in all.iter().filter(|j| j.seam == first) {
+        let twin = TrialJob { seam: second, ..j.clone() };
+        let (Some(a), Some(b)) = (done.get(&j.key()), done.get(&twin.key())) else { continue };
+        let at = match out.iter().position(|p| p.noise == j.noise_name() && p.sigma == j.sigma) {
+            Some(i) => i,
+            None => {
+                out.push(ecnp_core::results::RobotPairs {
+                    noise: j.noise_name().to_string(),
+                    sigma: j.sigma,
+                    first: first.name().to_string(),
+                    second: second.name().to_string(),
+                    counts: Default::default(),
+                });
+                out.len() - 1
+            }
+        };
+        let c = &mut out[at].counts;
+        match (a.success, b.success) {
+            (true, true) => c.both += 1,
+            (true, false) => c.first_only += 1,
+            (false, true) => c.second_only += 1,
+            (false, false) => c.neither += 1,
+        }
+    }
+    out
 }
 
 /// Write `results/<experiment>.json` and `.csv` atomically (`exp5`, or a sensitivity run's name).
@@ -426,6 +459,61 @@ mod tests {
         assert_ne!(certain, camera, "the test must change the file");
         let err = Exp5Spec::from_toml(&certain, "d.toml").unwrap_err().to_string();
         assert!(err.contains("dropout cannot take level 1"), "{err}");
+        // The base errors every cell has, and the mount, are checked where they enter: once a
+        // dropout of 1.5 ran a whole experiment (the clean control 0 of 3) and a negative noise was
+        // dropped without a word; a mount looking straight down was "the table is not in view".
+        for (base, why) in [
+            ("dropout = 1.5", "camera.base: dropout = 1.5: a probability in [0, 1) (at 1 no pixel returns)"),
+            ("noise_a = -0.001", "camera.base: noise_a = -0.001: must be finite and ≥ 0 (0 is off)"),
+            ("translation = nan", "camera.base.translation = NaN: every number of an experiment file must be finite"),
+        ] {
+            let text = camera.replace("[camera]\n", &format!("[camera.base]\n{base}\n\n[camera]\n"));
+            assert_ne!(text, camera, "the test must change the file");
+            let err = Exp5Spec::from_toml(&text, "b.toml").unwrap_err().to_string();
+            assert!(err.ends_with(why), "{err}");
+        }
+        for (mount, why) in [
+            ("position = [0.5, 0.0, 0.9]\nlook_at = [0.5, 0.0, 0.42]", "the camera looks straight down"),
+            ("position = [0.5, 0.0, 0.42]\nlook_at = [0.5, 0.0, 0.42]", "is the camera's own position"),
+            ("position = [0.5, nan, 0.9]\nlook_at = [0.5, 0.0, 0.42]", "camera.camera.position[1] = NaN: every number of an experiment file must be finite"),
+        ] {
+            let text =
+                camera.replace("[camera]\n", &format!("[camera.camera]\n{mount}\nwidth = 96\nheight = 72\nfov_y_deg = 25.0\nmax_range = 2.0\n\n[camera]\n"));
+            let err = Exp5Spec::from_toml(&text, "m.toml").unwrap_err().to_string();
+            assert!(err.starts_with("m.toml: camera.camera") && err.contains(why), "{err}");
+        }
+        // Every number of every nested section is finite, the physical ones in range.
+        for (edit, why) in [
+            (
+                "[sequencer]\nmax_attempts = 2\n",
+                "[sequencer]\nmax_attempts = 2\n\n[sequencer.control]\nspeed = nan\nmin_duration = 0.3\nsettle = 0.6\nsettle_tol = 2e-3\ngrip_time = 0.6\n",
+            ),
+            (
+                "[sequencer]\nmax_attempts = 2\n",
+                "[sequencer]\nmax_attempts = 2\n\n[sequencer.control]\nspeed = -0.1\nmin_duration = 0.3\nsettle = 0.6\nsettle_tol = 2e-3\ngrip_time = 0.6\n",
+            ),
+            ("[camera]\n", "[camera.locate]\nmin_points = 0\n\n[camera]\n"),
+        ] {
+            let text = camera.replace(edit, why);
+            assert_ne!(text, camera, "the test must change the file");
+            let err = Exp5Spec::from_toml(&text, "n.toml").unwrap_err().to_string();
+            let expected = [
+                "sequencer.control.speed = NaN: every number of an experiment file must be finite",
+                "sequencer.control: speed must be > 0",
+                "camera.locate: min_points and reach must be at least 1",
+            ];
+            assert!(expected.iter().any(|e| err.contains(e)), "{err}");
+        }
+        let scene = "[scene]\ncube_pos = [0.5, 0.0, 0.42]\ncube_size = 0.02\ncube_mass = 0.0\nfriction = 1.5\ntable_center = [0.55, 0.0]\ntable_half = [0.25, 0.35]\ntimestep = 0.002\n\n";
+        let massless = builtin().replacen("[sequencer]", &format!("{scene}[sequencer]"), 1);
+        let err = Exp5Spec::from_toml(&massless, "s.toml").unwrap_err().to_string();
+        assert!(err.ends_with("scene.cube_mass = 0: must be > 0"), "{err}");
+        // Every shipped robot file converts for the finiteness check (a type it cannot walk would
+        // pass unchecked).
+        for id in ["exp5", "exp5_noclamp", "exp5_camera"] {
+            let s = Exp5Spec::load(id, Some(Path::new("/nonexistent"))).unwrap();
+            assert!(toml::Value::try_from(&s).is_ok(), "{id}");
+        }
         let paper = format!("{}\n[presets.paper]\ntrials = 1\n", builtin());
         let err = Exp5Spec::from_toml(&paper, "y.toml").unwrap_err().to_string();
         assert!(err.contains("paper is the protocol itself"), "{err}");

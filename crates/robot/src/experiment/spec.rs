@@ -95,7 +95,32 @@ impl Exp5Spec {
         let s: Exp5Spec = toml::from_str(text).map_err(|e| spec(e.to_string()))?;
         let bad = |m: String| Err(spec(m));
         ecnp_core::io::check_name("name", &s.name).map_err(|e| spec(e.to_string()))?;
+        if let Some((path, v)) = ecnp_core::io::first_non_finite(&s) {
+            return bad(format!("{path} = {v}: every number of an experiment file must be finite"));
+        }
         let positive = |x: f64| x.is_finite() && x > 0.0;
+        let sc = &s.scene;
+        if let Some((name, v)) = [
+            ("scene.cube_mass", sc.cube_mass),
+            ("scene.friction", sc.friction),
+            ("scene.table_half[0]", sc.table_half[0]),
+            ("scene.table_half[1]", sc.table_half[1]),
+        ]
+        .into_iter()
+        .find(|(_, v)| !positive(*v))
+        {
+            return bad(format!("{name} = {v}: must be > 0"));
+        }
+        let ctl = &s.sequencer.control;
+        if !positive(ctl.speed) || [ctl.min_duration, ctl.settle, ctl.settle_tol, ctl.grip_time].iter().any(|v| *v < 0.0) {
+            return bad(format!(
+                "sequencer.control: speed must be > 0 and min_duration, settle, settle_tol, grip_time ≥ 0, got {} and {}, {}, {}, {}",
+                ctl.speed, ctl.min_duration, ctl.settle, ctl.settle_tol, ctl.grip_time
+            ));
+        }
+        if let Some(c) = &s.camera {
+            c.locate.check().map_err(|why| spec(format!("camera.locate: {why}")))?;
+        }
         if !(positive(s.scene.timestep) && positive(s.scene.cube_size)) {
             return bad(format!("scene.timestep and scene.cube_size must be finite and > 0, got {} and {}", s.scene.timestep, s.scene.cube_size));
         }
@@ -109,9 +134,8 @@ impl Exp5Spec {
             if !s.noise.is_empty() || !s.sigmas.is_empty() {
                 return bad("a camera experiment's cells are camera.sources; noise and sigmas are the oracle's, leave them out".into());
             }
-            if c.camera.width == 0 || c.camera.height == 0 || !(c.camera.fov_y_deg > 0.0 && c.camera.fov_y_deg < 180.0) {
-                return bad(format!("camera.camera: width and height must be ≥ 1 and fov_y_deg in (0, 180), got {:?}", c.camera));
-            }
+            c.camera.check().map_err(|why| spec(format!("camera.camera: {why}")))?;
+            c.base.check().map_err(|why| spec(format!("camera.base: {why}")))?;
             for sl in &c.sources {
                 if let Some(l) = sl.levels.iter().find(|l| !sl.source.valid(**l)) {
                     return bad(format!("camera.sources: {} cannot take level {l} (> 0, and < 1 for a dropout probability)", sl.source));

@@ -185,10 +185,11 @@ fn partial_path(p: &Path) -> PathBuf {
     PathBuf::from(s)
 }
 
+/// `<dir>/.<name>.tmp.<pid>`: the form `ecnp_core::io::remove_stale_temporaries` knows, so a
+/// killed install's folder is removed by the next one.
 fn tmp_path(p: &Path) -> PathBuf {
-    let mut s = p.as_os_str().to_owned();
-    s.push(format!(".tmp.{}", std::process::id()));
-    PathBuf::from(s)
+    let name = p.file_name().unwrap_or_default().to_string_lossy();
+    p.with_file_name(format!(".{name}.tmp.{}", std::process::id()))
 }
 
 /// Check `archive` against `pins`, load it fully, then unpack its batch files into
@@ -199,6 +200,7 @@ pub fn install_archive(archive: &Path, root: &Path, pins: &Pins) -> Result<PathB
     let data = Source::Archive(archive.to_path_buf()).load()?;
     std::fs::create_dir_all(root).map_err(VisionError::io(root))?;
     let dest = root.join(ARCHIVE_DIR);
+    ecnp_core::io::remove_stale_temporaries(root);
     let tmp = tmp_path(&dest);
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp).map_err(VisionError::io(&tmp))?;
@@ -305,6 +307,10 @@ mod tests {
         assert!(!root.exists(), "nothing installed on a checksum failure");
 
         let md5 = md5_file(&archive).unwrap();
+        // A killed install's half-unpacked folder (process 4,000,000,000 cannot exist) goes.
+        let dead = root.join(format!(".{ARCHIVE_DIR}.tmp.4000000000"));
+        std::fs::create_dir_all(&dead).unwrap();
+        std::fs::write(dead.join("data_batch_1.bin"), b"half").unwrap();
         let dest = install_archive(&archive, &root, &Pins { sha256: None, md5: Some(md5) }).unwrap();
         let from_dir = Source::Dir(dest.clone()).load().unwrap();
         let from_archive = Source::Archive(archive.clone()).load().unwrap();

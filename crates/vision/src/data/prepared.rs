@@ -127,6 +127,9 @@ impl Prepared {
             Err(Missing) => None,
             Err(Failed(why)) => Some(why),
         };
+        // A process killed while writing leaves a temporary as large as the cache (737 MB): the
+        // dead ones' go before another is written.
+        ecnp_core::io::remove_stale_temporaries(dir);
         let written = write(&path, data, norm, expected.clone()).map_err(|e| format!("writing {}: {e}", path.display()));
         let mapped = written.and_then(|()| map(&path, &expected).map_err(|e| e.why()));
         // After the mapping: another process's prune cannot take this file before it is mapped.
@@ -376,6 +379,21 @@ mod tests {
             drop(Prepared::open_or_write(root.path(), &other, &norm, fp));
         }
         assert_eq!(names(), ["cifar10-b.f32", "cifar10-c.f32", "cifar10-d.f32"]);
+    }
+
+    #[test]
+    fn a_dead_writers_temporary_is_removed_and_a_live_ones_kept() {
+        // Once a SIGKILL while writing left a 737 MB temporary that nothing removed.
+        let data = small();
+        let norm = data.train.channel_stats();
+        let root = tempfile::tempdir().unwrap();
+        // No process has id 4,000,000,000 (Linux's pid_max is at most 2²²); process 1 is alive.
+        let (dead, live) = (root.path().join(".cifar10-abc.f32.0.tmp.4000000000"), root.path().join(".cifar10-abc.f32.0.tmp.1"));
+        std::fs::write(&dead, vec![0u8; 4096]).unwrap();
+        std::fs::write(&live, b"being written").unwrap();
+        drop(Prepared::open_or_write(root.path(), &data, &norm, "abc"));
+        assert!(!dead.exists(), "the dead writer's temporary is gone");
+        assert!(live.exists(), "a live writer's is left alone");
     }
 
     /// Replace `path` as the cache itself does, by a rename (a mapping kept by this process keeps

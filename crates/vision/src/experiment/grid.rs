@@ -1,7 +1,7 @@
 //! The sections of an experiment file as data: the model grid, the training protocol and what a
 //! condition may override of it, the evaluation grid, a preset's changes.
 
-use crate::eval::{Boundaries, Cell};
+use crate::eval::{Boundaries, BudgetRef, Cell};
 use crate::model::{ArchKind, InitScheme, MemoryFormat, Norm, PenaltyReduction};
 use crate::train::Schedule;
 use ecnp_core::{ConditionKind, NoiseKind};
@@ -38,6 +38,26 @@ pub struct ModelGrid {
     /// `channels_last`): part of every model's key, so models of one never stand in for the other.
     #[serde(default, skip_serializing_if = "MemoryFormat::is_contiguous")]
     pub memory_format: MemoryFormat,
+    /// Settings that differ at one width of a width study, keyed by the width as written in
+    /// `widths` (`[model.by_width."0.5"]`): a study can compute its new widths channels-last while
+    /// the width whose models already exist keeps their format, and so their keys.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub by_width: BTreeMap<String, WidthOverride>,
+}
+
+/// What one width of a width study sets differently from the grid.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WidthOverride {
+    /// The memory format of this width's models instead of `model.memory_format`.
+    pub memory_format: Option<MemoryFormat>,
+}
+
+impl ModelGrid {
+    /// The memory format of the models at `width`: its `by_width` entry's, else the grid's.
+    pub fn memory_format_at(&self, width: f64) -> MemoryFormat {
+        self.by_width.iter().find(|(k, _)| k.parse::<f64>().ok() == Some(width)).and_then(|(_, o)| o.memory_format).unwrap_or(self.memory_format)
+    }
 }
 
 pub(crate) fn default_penalty_reduction() -> Vec<PenaltyReduction> {
@@ -125,6 +145,20 @@ pub struct EvalGrid {
     /// and its row reports their mean and spread. Absent: the one draw.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bias_draws: Option<usize>,
+    /// What the perturbations' sizes are measured against at boundary 0 (the seam's signal, the
+    /// upstream module's raw output, the centred signal): each budget beyond the signal's own
+    /// adds the cells it applies to (attacks, norm-relative noise, SNR-matched σ), so that
+    /// guards can be compared like for like. Absent: the signal's own only.
+    #[serde(default = "default_budgets", skip_serializing_if = "is_default_budgets")]
+    pub budgets: Vec<BudgetRef>,
+}
+
+pub(crate) fn default_budgets() -> Vec<BudgetRef> {
+    vec![BudgetRef::Signal]
+}
+
+fn is_default_budgets(b: &[BudgetRef]) -> bool {
+    b == [BudgetRef::Signal]
 }
 
 pub(crate) fn default_snr() -> Vec<bool> {

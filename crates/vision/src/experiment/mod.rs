@@ -8,7 +8,7 @@
 
 mod grid;
 
-pub use grid::{EvalGrid, ModelGrid, PresetSpec, TrainGrid, TrainOverride};
+pub use grid::{EvalGrid, ModelGrid, PresetSpec, TrainGrid, TrainOverride, WidthOverride};
 
 use crate::error::VisionError;
 use crate::eval::{Boundaries, Cell};
@@ -133,6 +133,12 @@ impl ExperimentSpec {
 
     fn check(&self, origin: &str) -> Result<(), VisionError> {
         ecnp_core::io::check_name("name", &self.name).map_err(|e| VisionError::ExperimentFile { origin: origin.to_string(), why: e.to_string() })?;
+        if let Some((path, v)) = ecnp_core::io::first_non_finite(self) {
+            return Err(VisionError::ExperimentFile {
+                origin: origin.to_string(),
+                why: format!("{path} = {v}: every number of an experiment file must be finite"),
+            });
+        }
         self.check_model(origin)?;
         self.check_eval(origin)?;
         self.check_train(origin)?;
@@ -149,6 +155,9 @@ impl ExperimentSpec {
             if self.presets.values().any(|p| p.width.is_some()) {
                 return bad("model.widths sets the widths: a preset may not set width too".into());
             }
+        }
+        if let Some(key) = self.model.by_width.keys().find(|k| !k.parse::<f64>().is_ok_and(|w| self.model.widths.contains(&w))) {
+            return bad(format!("model.by_width.\"{key}\": a width of model.widths as written there (widths: {:?})", self.model.widths));
         }
         match self.model.arch {
             ArchKind::Pipeline => {
@@ -184,6 +193,12 @@ impl ExperimentSpec {
             if !self.eval.noise.contains(&NoiseKind::SystematicBias) {
                 return bad("eval.bias_draws is set, but eval.noise has no systematic_bias cell to draw again".into());
             }
+        }
+        if self.eval.budgets.is_empty() || !self.eval.budgets.contains(&crate::eval::BudgetRef::Signal) {
+            return bad("eval.budgets must include signal (the paper's reference, and the clean cells')".into());
+        }
+        if self.eval.budgets.iter().any(|b| !b.is_signal()) && self.eval.boundaries != Boundaries::First {
+            return bad("eval.budgets beyond signal are measured at boundary 0: set eval.boundaries = \"first\"".into());
         }
         if self.eval.batch < 1 {
             return bad(format!("eval.batch must be at least 1, got {}", self.eval.batch));
@@ -325,7 +340,9 @@ impl ExperimentSpec {
             GridPoint::Depth(depth) => {
                 (Arch::Pipeline(PipelineConfig { memory_format: self.model.memory_format, ..PipelineConfig::plain(depth, self.model.d) }), Some(depth))
             }
-            GridPoint::Norm(norm, width) => (Arch::Resnet18(ResnetConfig { memory_format: self.model.memory_format, ..ResnetConfig::new(norm, width) }), None),
+            GridPoint::Norm(norm, width) => {
+                (Arch::Resnet18(ResnetConfig { memory_format: self.model.memory_format_at(width), ..ResnetConfig::new(norm, width) }), None)
+            }
         };
         for &kind in &t.conditions {
             // Conditions without E0 are trained once, not once per swept E0; likewise only the
@@ -366,14 +383,21 @@ impl ExperimentSpec {
         Ok(models)
     }
 
-    /// The cells evaluated on every model: each scale × noise kind × σ.
+    /// The cells evaluated on every model: each budget × scale × noise kind × σ, a budget beyond
+    /// the signal's own only where it applies ([`Cell::budget_applies`]; its clean cell is the
+    /// signal's, the same model on the same images).
     fn cells(&self) -> Vec<Cell> {
         let mut cells = vec![];
-        for &snr in &self.eval.snr_matched {
-            for &noise in &self.eval.noise {
-                for &sigma in &self.eval.sigmas {
-                    // The scale itself is per model, measured before the model's cells are run.
-                    cells.push(Cell { noise, sigma, boundaries: self.eval.boundaries, snr_matched: snr });
+        for &budget in &self.eval.budgets {
+            for &snr in &self.eval.snr_matched {
+                for &noise in &self.eval.noise {
+                    for &sigma in &self.eval.sigmas {
+                        // The scale itself is per model, measured before the model's cells are run.
+                        let cell = Cell { noise, sigma, boundaries: self.eval.boundaries, snr_matched: snr, budget };
+                        if cell.budget_applies() && (budget.is_signal() || sigma > 0.0) {
+                            cells.push(cell);
+                        }
+                    }
                 }
             }
         }

@@ -26,7 +26,7 @@ fn shipped_grids_are_the_papers() {
 fn exp4_grid_and_per_norm_protocols() {
     let e4 = load("exp4", None).unwrap().resolve(Preset::Paper, "fp").unwrap();
     assert_eq!(e4.models.len(), 6); // 2 norms × 3 conditions
-    assert_eq!(e4.cells.len(), 6);
+    assert_eq!(e4.cells.len(), 12, "six σ at raw and at SNR-matched σ");
     for m in &e4.models {
         let Arch::Resnet18(r) = m.config.arch else { panic!() };
         assert_eq!(r.width, 1.0);
@@ -201,7 +201,7 @@ fn the_memory_format_is_an_experiment_setting_that_keys_every_model() {
 #[test]
 fn only_systematic_bias_cells_are_drawn_again() {
     let spec = ExperimentSpec::from_toml(ecnp_core::registry::find("exp3").unwrap().builtin.unwrap(), "exp3").unwrap();
-    let cell = |noise, sigma| Cell { noise, sigma, boundaries: Boundaries::First, snr_matched: false };
+    let cell = |noise, sigma| Cell { noise, sigma, boundaries: Boundaries::First, snr_matched: false, budget: ecnp_core::noise::BudgetRef::Signal };
     assert_eq!(spec.eval.draws_of(&cell(NoiseKind::SystematicBias, 0.2)), 30);
     assert_eq!(spec.eval.draws_of(&cell(NoiseKind::SystematicBias, 0.0)), 1, "σ = 0 draws nothing");
     assert_eq!(spec.eval.draws_of(&cell(NoiseKind::Gaussian, 0.2)), 1);
@@ -212,4 +212,59 @@ fn only_systematic_bias_cells_are_drawn_again() {
     assert_eq!(crate::eval::draw_seed(42, "k", &c, 0), crate::eval::cell_seed(42, "k", &c));
     let seeds: std::collections::BTreeSet<u64> = (0..30).map(|k| crate::eval::draw_seed(42, "k", &c, k)).collect();
     assert_eq!(seeds.len(), 30);
+}
+
+#[test]
+fn the_paper_protocol_ladder_reuses_exp4s_quarter_width_models_and_computes_half_width_channels_last() {
+    let ladder = load("exp4_ladder", None).unwrap().resolve(Preset::Paper, "fp").unwrap();
+    assert!(ladder.changes.is_empty(), "the paper's protocol, nothing changed: {:?}", ladder.changes);
+    assert_eq!(ladder.models.len(), 3 * 2, "three widths × baseline and conservation, no BN");
+    let quarter = load("exp4", None).unwrap().resolve_with(Preset::Paper, "fp", Overrides { width: Some(0.25) }).unwrap();
+    for m in &ladder.models {
+        let Arch::Resnet18(r) = m.config.arch else { panic!() };
+        assert_eq!(r.norm, Norm::None);
+        assert!(m.config.epochs == 40 && m.config.lr == 3e-4 && m.config.grad_clip == Some(1.0) && m.config.train_per_class.is_none());
+        let shared = quarter.models.iter().any(|q| q.config.key() == m.config.key());
+        // The ×0.25 pair exists (Exp 4 at --width 0.25): same keys, contiguous. The others are new.
+        assert_eq!(shared, r.width == 0.25, "width {}", r.width);
+        let expected = if r.width == 0.5 { MemoryFormat::ChannelsLast } else { MemoryFormat::Contiguous };
+        assert_eq!(r.memory_format, expected, "width {}", r.width);
+    }
+    // The widest is claimed first (workers take models in grid order).
+    let Arch::Resnet18(first) = ladder.models[0].config.arch else { panic!() };
+    assert_eq!(first.width, 0.5);
+    assert_eq!(ladder.cells.len(), 12, "six σ at raw and at matched SNR");
+    // At the quick preset its small widths are exp4_width's own models; ×0.5 is new there.
+    let (lq, wq) =
+        (load("exp4_ladder", None).unwrap().resolve(Preset::Quick, "fp").unwrap(), load("exp4_width", None).unwrap().resolve(Preset::Quick, "fp").unwrap());
+    let shared = lq.models.iter().filter(|m| wq.models.iter().any(|w| w.config.key() == m.config.key())).count();
+    assert_eq!(shared, 4, "×0.125 and ×0.25 at the quick protocol");
+    // A by_width key must be one of the widths, written as a number.
+    let text = ecnp_core::registry::find("exp4_ladder").unwrap().builtin.unwrap();
+    for bad in ["\"0.75\"", "\"half\""] {
+        let err = ExperimentSpec::from_toml(&text.replace("\"0.5\"", bad), "l.toml").unwrap_err().to_string();
+        assert!(err.contains(&format!("model.by_width.{bad}: a width of model.widths")), "{err}");
+    }
+    // A spec without by_width keys as before (the field is left out of its serialisation).
+    let e4 = load("exp4_width", None).unwrap();
+    assert!(!serde_json::to_string(&e4).unwrap().contains("by_width"));
+}
+
+#[test]
+fn a_non_finite_number_anywhere_in_an_experiment_file_is_named() {
+    let exp4 = ecnp_core::registry::find("exp4").unwrap().builtin.unwrap();
+    let text = exp4.replace("grad_clip = 1.0", "grad_clip = nan");
+    assert_ne!(text, exp4, "the test must change the file");
+    let err = ExperimentSpec::from_toml(&text, "x.toml").unwrap_err().to_string();
+    assert_eq!(err, "x.toml: train.by_norm.none.grad_clip = NaN: every number of an experiment file must be finite");
+    let text = exp4.replace("lr = 3e-4", "lr = inf");
+    let err = ExperimentSpec::from_toml(&text, "x.toml").unwrap_err().to_string();
+    assert_eq!(err, "x.toml: train.by_norm.none.lr = inf: every number of an experiment file must be finite");
+    // Every shipped file converts for the check (a type it cannot walk would pass unchecked).
+    for e in ecnp_core::registry::REGISTRY.iter().filter(|e| matches!(e.engine, ecnp_core::registry::Engine::Vision)) {
+        let spec = load(e.id, None).unwrap();
+        assert!(toml::Value::try_from(&spec).is_ok(), "{}", e.id);
+    }
+    let exp6 = crate::modular::load("exp6", None).unwrap();
+    assert!(toml::Value::try_from(&exp6).is_ok());
 }

@@ -217,11 +217,13 @@ impl Measured<'_> {
             level: cell.level,
             boundaries: None,
             snr_matched: cell.snr_matched,
+            budget: Default::default(),
             snr_scale: cell.snr_matched.then(|| vec![rms]),
             accuracy: acc,
             clean_accuracy: clean,
             retained: if clean > 0.0 { 100.0 * acc / clean } else { 0.0 },
             draws: None,
+            non_finite: None,
         }
     }
 }

@@ -134,6 +134,7 @@ pub fn run(ctx: &mut Context<'_>, r: &ModularResolved) -> Result<ExperimentResul
         rows,
         paper: vec![],
         boundary_rms,
+        boundary_mean_share: Default::default(),
         parameters,
         spec_key: Some(key),
         metric: ecnp_core::results::Metric::Accuracy,

@@ -213,6 +213,12 @@ impl ModularSpec {
     }
 
     fn check(&self, origin: &str) -> Result<(), VisionError> {
+        if let Some((path, v)) = ecnp_core::io::first_non_finite(self) {
+            return Err(VisionError::ExperimentFile {
+                origin: origin.to_string(),
+                why: format!("{path} = {v}: every number of an experiment file must be finite"),
+            });
+        }
         let bad = |why: String| Err(VisionError::ExperimentFile { origin: origin.to_string(), why });
         ecnp_core::io::check_name("name", &self.name).or_else(|e| bad(e.to_string()))?;
         if self.table != TableKind::Seam {

@@ -219,20 +219,31 @@ fn model_and_cells(ctx: &mut Context<'_>, r: &Resolved, job: &ModelJob, test: &T
         r.cells.iter().flat_map(|c| (0..r.spec.eval.draws_of(c)).map(move |k| (c, k))).filter(|(c, k)| !done.accuracy.contains_key(&label(c, *k))).collect();
     // Every model's clean boundary RMS is measured once and kept beside its accuracies: the
     // result records it, and SNR-matched cells scale σ at each boundary by it.
-    let need_rms = !done.boundary_rms.contains_key(&test.tag);
+    let need_rms = !done.boundary_rms.contains_key(&test.tag)
+        || budgets_of(r).any(|b| !done.reference_rms.contains_key(&format!("{}/{}", b.name(), test.tag)) || !done.mean_share.contains_key(&test.tag));
     if !missing.is_empty() || need_rms {
         let t0 = Instant::now();
         let front = eval::front(net.as_ref(), &job.config.condition, &test.images, &test.labels, r.spec.eval.batch);
-        if need_rms {
+        if !done.boundary_rms.contains_key(&test.tag) {
             let rms = eval::boundary_rms(net.as_ref(), &job.config.condition, &front)?;
             done.boundary_rms.insert(test.tag.clone(), rms);
         }
-        let rms = &done.boundary_rms[&test.tag];
+        // An experiment that measures budgets beyond the signal's own also records each model's
+        // mean share of the energy and the other references' RMS (for its SNR-matched cells).
+        for budget in budgets_of(r) {
+            let k = format!("{}/{}", budget.name(), test.tag);
+            if let std::collections::btree_map::Entry::Vacant(slot) = done.reference_rms.entry(k) {
+                slot.insert(eval::reference_rms(net.as_ref(), &job.config.condition, &front, budget)?);
+            }
+            if !done.mean_share.contains_key(&test.tag) {
+                done.mean_share.insert(test.tag.clone(), eval::boundary_mean_share(net.as_ref(), &job.config.condition, &front)?);
+            }
+        }
         let mut measured = vec![];
         for (c, k) in &missing {
             let seed = eval::draw_seed(job.config.seed, &meta.key, c, *k);
-            let scale = c.snr_matched.then_some(rms.as_slice());
-            measured.push((label(c, *k), eval::accuracy(net.as_ref(), &job.config.condition, &front, c, scale, seed)?));
+            let scale = snr_scale_of(c, &done, &test.tag);
+            measured.push((label(c, *k), eval::accuracy(net.as_ref(), &job.config.condition, &front, c, scale.as_deref(), seed)?));
         }
         done.accuracy.extend(measured);
         done.write(&ctx.out, &meta.key)?;
@@ -240,6 +251,23 @@ fn model_and_cells(ctx: &mut Context<'_>, r: &Resolved, job: &ModelJob, test: &T
         ctx.say(&format!("    evaluated {} cells{extra} in {:.1} s", missing.len(), t0.elapsed().as_secs_f64()));
     }
     Ok((meta, done))
+}
+
+/// The budget references beyond the signal's own that `r`'s cells measure.
+fn budgets_of(r: &Resolved) -> impl Iterator<Item = eval::BudgetRef> + '_ {
+    r.spec.eval.budgets.iter().copied().filter(|b| !b.is_signal())
+}
+
+/// What an SNR-matched cell's σ is multiplied by at each boundary: the model's clean RMS of the
+/// cell's budget reference (the signal's at every boundary; another reference's at boundary 0).
+fn snr_scale_of(c: &Cell, done: &EvalCache, tag: &str) -> Option<Vec<f64>> {
+    if !c.snr_matched {
+        return None;
+    }
+    if c.budget.is_signal() {
+        return done.boundary_rms.get(tag).cloned();
+    }
+    done.reference_rms.get(&format!("{}/{tag}", c.budget.name())).map(|v| vec![*v])
 }
 
 /// What a worker pass did.
@@ -319,6 +347,7 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
     let test = TestSet::new(ctx, r);
     let mut rows = vec![];
     let mut boundary_rms = BTreeMap::new();
+    let mut boundary_mean_share = BTreeMap::new();
     let mut parameters = BTreeMap::new();
     let total = r.models.len();
     for (i, job) in r.models.iter().enumerate() {
@@ -331,11 +360,16 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
         let label = |c: &Cell, k: usize| format!("{}/{}", c.draw_label(&meta.key, k), test.tag);
         let rms = done.boundary_rms[&test.tag].clone();
         boundary_rms.insert(meta.key.clone(), rms.clone());
+        if let Some(share) = done.mean_share.get(&test.tag).filter(|_| budgets_of(r).next().is_some()) {
+            boundary_mean_share.insert(meta.key.clone(), share.clone());
+        }
         for c in &r.cells {
-            let clean_cell = Cell { sigma: 0.0, ..(*c).clone() };
+            // Every budget's clean cell is the signal's (σ = 0 perturbs nothing, whatever it is
+            // measured against).
+            let clean_cell = Cell { sigma: 0.0, budget: eval::BudgetRef::Signal, ..(*c).clone() };
             let clean = done.accuracy[&label(&clean_cell, 0)];
             let acc = done.accuracy[&label(c, 0)];
-            let scale = c.snr_matched.then(|| rms.clone());
+            let scale = snr_scale_of(c, &done, &test.tag);
             let mut row = row(job, &meta, c, acc, clean, scale);
             // A width study's rows say their width (its grid has several).
             if let (false, Arch::Resnet18(resnet)) = (r.spec.model.widths.is_empty(), job.config.arch) {
@@ -370,6 +404,7 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
         rows,
         paper: r.spec.paper.clone(),
         boundary_rms,
+        boundary_mean_share,
         parameters,
         spec_key: Some(key),
         metric: ecnp_core::results::Metric::Accuracy,
@@ -396,10 +431,12 @@ fn row(job: &ModelJob, meta: &ModelMeta, c: &Cell, acc: f64, clean: f64, snr_sca
         level: c.sigma,
         boundaries: Some(c.boundaries),
         snr_matched: c.snr_matched,
+        budget: c.budget,
         snr_scale,
         accuracy: acc,
         clean_accuracy: clean,
         retained: if clean > 0.0 { 100.0 * acc / clean } else { 0.0 },
         draws: None,
+        non_finite: None,
     }
 }

@@ -18,9 +18,18 @@ pub struct EvalCache {
     pub accuracy: BTreeMap<String, f64>,
     /// The clean per-dimension RMS at each boundary, by test set (`testall`, `test100pc`, …).
     pub boundary_rms: BTreeMap<String, Vec<f64>>,
+    /// The per-sample mean's share of the clean energy at each boundary, by test set.
+    pub mean_share: BTreeMap<String, Vec<f64>>,
+    /// The clean RMS of another budget reference at boundary 0, by `<budget>/<test set>`.
+    pub reference_rms: BTreeMap<String, f64>,
 }
 
 const RMS_PREFIX: &str = "boundary_rms/";
+const SHARE_PREFIX: &str = "mean_share/";
+const REFERENCE_PREFIX: &str = "reference_rms/";
+
+/// Values per test-set tag, per boundary, as the cache's flat keys are read back.
+type PerBoundary = BTreeMap<String, BTreeMap<usize, f64>>;
 
 impl EvalCache {
     /// The cache of model `key` under `out`; empty when there is none yet (or it is unreadable:
@@ -28,23 +37,35 @@ impl EvalCache {
     pub fn read(out: &RunDir, key: &str) -> EvalCache {
         let flat: BTreeMap<String, f64> = std::fs::read(out.evals(key)).ok().and_then(|b| serde_json::from_slice(&b).ok()).unwrap_or_default();
         let mut cache = EvalCache::default();
-        let mut rms: BTreeMap<String, BTreeMap<usize, f64>> = BTreeMap::new();
+        let (mut rms, mut share): (PerBoundary, PerBoundary) = Default::default();
+        let per_boundary = |k: &str, prefix: &str| -> Option<(usize, String)> {
+            let (i, tag) = k.strip_prefix(prefix)?.split_once('/')?;
+            Some((i.parse::<usize>().ok()?, tag.to_string()))
+        };
         for (k, v) in flat {
-            let boundary = k.strip_prefix(RMS_PREFIX).and_then(|rest| rest.split_once('/')).and_then(|(i, tag)| Some((i.parse::<usize>().ok()?, tag)));
-            match boundary {
-                Some((i, tag)) => {
-                    rms.entry(tag.to_string()).or_default().insert(i, v);
-                }
-                None => {
-                    cache.accuracy.insert(k, v);
-                }
+            if let Some((i, tag)) = per_boundary(&k, RMS_PREFIX) {
+                rms.entry(tag).or_default().insert(i, v);
+            } else if let Some((i, tag)) = per_boundary(&k, SHARE_PREFIX) {
+                share.entry(tag).or_default().insert(i, v);
+            } else if let Some(rest) = k.strip_prefix(REFERENCE_PREFIX) {
+                cache.reference_rms.insert(rest.to_string(), v);
+            } else {
+                cache.accuracy.insert(k, v);
             }
         }
-        for (tag, by_boundary) in rms {
-            // Boundaries 0, 1, … without a gap; a partial list is measured again.
+        // Boundaries 0, 1, … without a gap; a partial list is measured again.
+        let whole = |by_boundary: BTreeMap<usize, f64>| {
             let v: Vec<f64> = (0..).map_while(|i| by_boundary.get(&i).copied()).collect();
-            if v.len() == by_boundary.len() {
+            (v.len() == by_boundary.len()).then_some(v)
+        };
+        for (tag, b) in rms {
+            if let Some(v) = whole(b) {
                 cache.boundary_rms.insert(tag, v);
+            }
+        }
+        for (tag, b) in share {
+            if let Some(v) = whole(b) {
+                cache.mean_share.insert(tag, v);
             }
         }
         cache
@@ -53,10 +74,15 @@ impl EvalCache {
     /// Write it atomically.
     pub fn write(&self, out: &RunDir, key: &str) -> Result<(), VisionError> {
         let mut flat = self.accuracy.clone();
-        for (tag, v) in &self.boundary_rms {
-            for (i, x) in v.iter().enumerate() {
-                flat.insert(format!("{RMS_PREFIX}{i}/{tag}"), *x);
+        for (prefix, map) in [(RMS_PREFIX, &self.boundary_rms), (SHARE_PREFIX, &self.mean_share)] {
+            for (tag, v) in map {
+                for (i, x) in v.iter().enumerate() {
+                    flat.insert(format!("{prefix}{i}/{tag}"), *x);
+                }
             }
+        }
+        for (k, x) in &self.reference_rms {
+            flat.insert(format!("{REFERENCE_PREFIX}{k}"), *x);
         }
         let json = serde_json::to_vec_pretty(&flat).expect("evals serialise");
         write_atomic(&out.evals(key), &json)

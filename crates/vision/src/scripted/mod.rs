@@ -19,13 +19,13 @@
 mod pair;
 mod spec;
 
-use pair::check_downstream;
 pub use pair::{ScriptedPair, SeamData};
-pub use spec::{DataChoice, GuardKind, SeamEval, SweepSpec};
+use pair::{check_downstream, non_finite_count, non_finite_rows};
+pub use spec::{DataChoice, GuardKind, NonFinite, SeamEval, SweepSpec};
 
 use crate::error::VisionError;
 use crate::eval::{Boundaries, Cell, Injector};
-use crate::seam::{Calibration, SeamGuard};
+use crate::seam::{Calibration, SeamGuard, SeamIdentity};
 /// How the downstream module's outputs are scored (the result records it).
 pub use ecnp_core::results::Metric;
 use ecnp_core::results::{ExperimentResult, ResultRow, RowCondition, RowNoise, TableKind};
@@ -45,13 +45,6 @@ pub struct SweepOutcome {
     pub plain_samples_per_second: f64,
 }
 
-fn score(metric: Metric, outputs: &Tensor, labels: &Tensor) -> f64 {
-    match metric {
-        Metric::Accuracy => crate::eval::correct(outputs, labels) as f64,
-        Metric::Mse => (outputs - labels.to_kind(Kind::Float)).square().sum(Kind::Double).double_value(&[]),
-    }
-}
-
 /// The attack of `cell` on one batch of seam signals `x` with labels `y`: L2 PGD
 /// ([`crate::attack::pgd_on`], the budget `σ·‖x‖` per sample over the flattened signal) through
 /// `guard` and the downstream module, or for `pgd_transfer` through the downstream module alone
@@ -69,36 +62,59 @@ fn attack(pair: &ScriptedPair, guard: SeamGuard, cell: &Cell, x: &Tensor, y: &Te
 }
 
 /// Sweep `spec` over the seam of `pair` on `data`. The conservation guard's budget comes from
-/// `calibration` when given, else is measured on the clean upstream outputs of `data`.
+/// `calibration` (with the file it came from) when given, refused unless it was measured at this
+/// seam; else it is measured on the clean upstream outputs of `data`, and names this seam.
 pub fn sweep(
     pair: &ScriptedPair,
     data: &SeamData,
-    calibration: Option<Calibration>,
+    calibration: Option<(Calibration, &std::path::Path)>,
     spec: &SweepSpec,
     device: Device,
     threads: i32,
 ) -> Result<SweepOutcome, VisionError> {
     spec.check()?;
-    if data.is_empty() {
-        return Err(VisionError::SeamInput { file: data.origin.clone(), why: "no samples".into() });
-    }
-    let inputs = data.inputs.to_device(device);
-    let labels = data.labels.to_device(device);
+    let (inputs, labels) = data.checked(spec.metric)?;
+    let (inputs, labels) = (inputs.to_device(device), labels.to_device(device));
     probe(pair, data, spec, &inputs, &labels)?;
     let t0 = Instant::now();
     let signals = pair.seam_signals(&inputs, spec.batch)?;
+    let n = data.len();
+    // An upstream output with NaN or ±inf has no signal to guard: an error, or (asked for) a
+    // sample counted wrong in every cell, its signal zeroed so that nothing else is touched by it.
+    let upstream_bad = non_finite_rows(&signals);
+    let signals = match non_finite_count(&upstream_bad) {
+        None => signals,
+        Some((count, first)) if spec.non_finite == NonFinite::Error => {
+            return Err(VisionError::NonFinite { module: pair.names.0.clone(), count, samples: n, first, during: "on the clean inputs".into() });
+        }
+        Some(_) => {
+            let column: Vec<i64> = std::iter::once(n).chain(std::iter::repeat_n(1, signals.dim() - 1)).collect();
+            signals.where_self(&upstream_bad.logical_not().view(column.as_slice()), &signals.zeros_like())
+        }
+    };
+    let finite = signals.index_select(0, &upstream_bad.logical_not().nonzero().squeeze_dim(1));
+    if finite.size()[0] == 0 {
+        return Err(VisionError::SeamInput {
+            file: pair.names.0.clone(),
+            why: format!("the upstream module returned NaN or ±inf for all {n} samples: nothing to evaluate"),
+        });
+    }
     let plain = tch::no_grad(|| crate::eval::map_batches(&signals, spec.batch, |x| pair.downstream(x)))?;
     let plain_seconds = t0.elapsed().as_secs_f64();
+    let seam = SeamIdentity { shape: signals.size()[1..].to_vec(), upstream_sha256: pair.upstream_sha256.clone() };
     let calibration = match calibration {
-        Some(c) => c,
-        None => Calibration::measure(&signals)?,
+        Some((c, file)) => {
+            c.check_seam(&seam, file)?;
+            c
+        }
+        None => Calibration { seam: Some(seam), ..Calibration::measure(&finite)? },
     };
-    let n = data.len();
+    let bad_batches: Vec<Tensor> = (0..n).step_by(spec.batch as usize).map(|i| upstream_bad.narrow(0, i, spec.batch.min(n - i))).collect();
     let mut run = GuardSweep {
         pair,
         spec,
-        batches: crate::eval::batches(&signals, &labels, spec.batch).collect(),
-        rms: crate::modular::signal_rms(&signals),
+        batches: crate::eval::batches(&signals, &labels, spec.batch).zip(bad_batches).map(|((x, y), b)| (x, y, b)).collect(),
+        rms: crate::modular::signal_rms(&finite),
         calibration: &calibration,
         n,
         outputs: plain.numel() as f64,
@@ -132,6 +148,7 @@ pub fn sweep(
         rows,
         paper: vec![],
         boundary_rms: [(spec.name.clone(), vec![rms])].into(),
+        boundary_mean_share: Default::default(),
         parameters: Default::default(),
         spec_key: Some(spec_key),
         metric: spec.metric,
@@ -163,8 +180,9 @@ fn probe(pair: &ScriptedPair, data: &SeamData, spec: &SweepSpec, inputs: &Tensor
 struct GuardSweep<'a> {
     pair: &'a ScriptedPair,
     spec: &'a SweepSpec,
-    /// The clean seam signals and their labels, in batches.
-    batches: Vec<(Tensor, Tensor)>,
+    /// The clean seam signals, their labels and which of them the upstream module left
+    /// non-finite (zeroed, counted wrong), in batches.
+    batches: Vec<(Tensor, Tensor, Tensor)>,
     /// The signals' per-dimension RMS (what an SNR-matched σ is scaled by).
     rms: f64,
     calibration: &'a Calibration,
@@ -176,30 +194,72 @@ struct GuardSweep<'a> {
     passes: i64,
 }
 
+/// A cell's score over every sample, and the samples counted wrong for a non-finite output.
+#[derive(Clone, Copy)]
+struct Measured {
+    score: f64,
+    non_finite: u64,
+}
+
 impl GuardSweep<'_> {
-    /// The score of `cell` behind `guard`, over every sample.
-    fn measure(&mut self, guard: SeamGuard, cell: &Cell) -> Result<f64, VisionError> {
+    /// The downstream module behind `guard` on one batch `x`: per sample whether it is right
+    /// (accuracy) or its squared error (MSE), with the samples whose output holds NaN or ±inf
+    /// (beside those the upstream module left so, `upstream_bad`) an error or counted wrong.
+    fn judge(&self, guard: SeamGuard, x: &Tensor, y: &Tensor, upstream_bad: &Tensor, cell: &Cell) -> Result<(Tensor, Tensor), VisionError> {
+        let out = self.pair.downstream(&guard.apply(x))?;
+        let bad = non_finite_rows(&out);
+        if let (NonFinite::Error, Some((count, first))) = (self.spec.non_finite, non_finite_count(&bad.logical_and(&upstream_bad.logical_not()))) {
+            let during = format!("behind the {} guard under {}", guard.name(), cell.label(&self.spec.name));
+            return Err(VisionError::NonFinite { module: self.pair.names.1.clone(), count, samples: x.size()[0], first, during });
+        }
+        let bad = bad.logical_or(upstream_bad);
+        let per_sample = match self.spec.metric {
+            Metric::Accuracy => out.argmax(1, false).eq_tensor(y).logical_and(&bad.logical_not()).to_kind(Kind::Double),
+            Metric::Mse => (&out - y).square().reshape([x.size()[0], -1]).sum_dim_intlist([1i64].as_slice(), false, Kind::Double),
+        };
+        Ok((per_sample, bad))
+    }
+
+    /// The score of `cell` behind `guard`, over every sample. An attack's sample counts as fooled
+    /// when the attack or random noise of its budget (the cell `gaussian_energy` at the same σ,
+    /// the same draws) fools it: the attack is never weaker than random noise of its energy, per
+    /// sample, as AutoAttack keeps the worst of its attacks.
+    fn measure(&mut self, guard: SeamGuard, cell: &Cell) -> Result<Measured, VisionError> {
         let (pair, spec) = (self.pair, self.spec);
         let scale = [self.rms];
         let cell_seed = derive_seed(spec.seed, &cell.label(&spec.name));
-        let mut sum = 0.0;
+        let (mut sum, mut non_finite) = (0.0, 0i64);
         if cell.noise.is_attack() && cell.sigma > 0.0 {
-            for (i, (x, y)) in self.batches.iter().enumerate() {
-                let adv = attack(pair, guard, cell, x, y, derive_seed(cell_seed, &format!("batch {i}")))?;
-                sum += score(spec.metric, &pair.downstream(&guard.apply(&adv))?, y);
+            let random = Cell { noise: ecnp_core::NoiseKind::GaussianEnergy, ..cell.clone() };
+            let mut floor = Injector::new(&random, None, derive_seed(spec.seed, &random.label(&spec.name)))?;
+            for (i, (x, y, up)) in self.batches.iter().enumerate() {
+                let adv = attack(pair, guard, cell, x, y, derive_seed(cell_seed, &format!("batch {i}"))).map_err(|e| match e {
+                    VisionError::NoGradient { why } => {
+                        VisionError::SeamInput { file: pair.names.1.clone(), why: format!("{} cannot attack it: {why}", cell.noise) }
+                    }
+                    other => other,
+                })?;
+                let noisy = floor.inject(0, x)?.unwrap_or_else(|| x.shallow_clone());
+                let (hit, bad) = self.judge(guard, &adv, y, up, cell)?;
+                let (hit_random, bad_random) = self.judge(guard, &noisy, y, up, cell)?;
+                sum += hit.minimum(&hit_random).sum(Kind::Double).double_value(&[]);
+                non_finite += bad.logical_or(&bad_random).sum(Kind::Int64).int64_value(&[]);
             }
         } else {
             let mut inj = Injector::new(cell, cell.snr_matched.then_some(scale.as_slice()), cell_seed)?;
-            for (x, y) in &self.batches {
+            for (x, y, up) in &self.batches {
                 let x = inj.inject(0, x)?.unwrap_or_else(|| x.shallow_clone());
-                sum += score(spec.metric, &pair.downstream(&guard.apply(&x))?, y);
+                let (per_sample, bad) = self.judge(guard, &x, y, up, cell)?;
+                sum += per_sample.sum(Kind::Double).double_value(&[]);
+                non_finite += bad.sum(Kind::Int64).int64_value(&[]);
             }
         }
         self.passes += self.n;
-        Ok(match spec.metric {
+        let score = match spec.metric {
             Metric::Accuracy => 100.0 * sum / self.n as f64,
             Metric::Mse => sum / self.outputs,
-        })
+        };
+        Ok(Measured { score, non_finite: non_finite as u64 })
     }
 
     /// Every row of guard `kind`: each scale, noise kind and σ (σ = 0 first, measured once).
@@ -210,13 +270,18 @@ impl GuardSweep<'_> {
         let mut sigmas = vec![0.0];
         sigmas.extend(spec.sigmas.iter().copied().filter(|s| *s != 0.0));
         // σ = 0 draws no noise: one clean pass per guard serves every kind and scale.
-        let c = self.measure(guard, &Cell { noise: spec.noise[0], sigma: 0.0, boundaries: Boundaries::First, snr_matched: false })?;
+        let clean = self.measure(
+            guard,
+            &Cell { noise: spec.noise[0], sigma: 0.0, boundaries: Boundaries::First, snr_matched: false, budget: ecnp_core::noise::BudgetRef::Signal },
+        )?;
+        let c = clean.score;
         let mut rows = vec![];
         for &snr in &spec.snr_matched {
             for &noise in &spec.noise {
                 for &sigma in &sigmas {
-                    let cell = Cell { noise, sigma, boundaries: Boundaries::First, snr_matched: snr };
-                    let v = if sigma == 0.0 { c } else { self.measure(guard, &cell)? };
+                    let cell = Cell { noise, sigma, boundaries: Boundaries::First, snr_matched: snr, budget: ecnp_core::noise::BudgetRef::Signal };
+                    let m = if sigma == 0.0 { clean } else { self.measure(guard, &cell)? };
+                    let v = m.score;
                     let retained = match spec.metric {
                         Metric::Accuracy if c > 0.0 => 100.0 * v / c,
                         Metric::Mse if v > 0.0 => 100.0 * c / v,
@@ -235,11 +300,13 @@ impl GuardSweep<'_> {
                         level: sigma,
                         boundaries: None,
                         snr_matched: snr,
+                        budget: Default::default(),
                         snr_scale: snr.then(|| vec![self.rms]),
                         accuracy: v,
                         clean_accuracy: c,
                         retained,
                         draws: None,
+                        non_finite: (spec.non_finite == NonFinite::Wrong).then_some(m.non_finite),
                     });
                 }
             }
@@ -263,9 +330,13 @@ pub fn evaluate(req: &SeamEval, device: Device, threads: i32) -> Result<SweepOut
             SeamData { inputs, labels, origin: format!("CIFAR-10 test ({} images, {})", test.len(), source.path().display()) }
         }
     };
-    let calibration = req.calibration.as_deref().map(Calibration::load).transpose()?;
+    let calibration = match req.calibration.as_deref() {
+        Some(p) => Some((Calibration::load(p)?, p)),
+        None => None,
+    };
     let outcome = sweep(&pair, &data, calibration, &req.spec, device, threads)?;
     let run = ecnp_core::RunDir::new(&req.out);
+    run.remove_stale_temporaries();
     let slot = run.result_slot(&req.spec.name, outcome.result.spec_key.as_deref().unwrap_or_default())?;
     if req.calibration.is_none() {
         outcome.calibration.save(&run.calibration(&req.spec.name))?;
@@ -273,6 +344,9 @@ pub fn evaluate(req: &SeamEval, device: Device, threads: i32) -> Result<SweepOut
     slot.write(&outcome.result)?;
     Ok(outcome)
 }
+
+#[cfg(test)]
+mod hostile;
 
 #[cfg(test)]
 mod tests {
@@ -288,7 +362,7 @@ mod tests {
         assert!("batchnorm".parse::<GuardKind>().unwrap_err().contains("expected off, conservation"));
         assert_eq!("mse".parse::<Metric>().unwrap(), Metric::Mse);
         assert!("auc".parse::<Metric>().is_err());
-        let c = Calibration { mean_energy: 5.0, energy_std: 1.0, samples: 3, slots: 16 };
+        let c = Calibration { mean_energy: 5.0, energy_std: 1.0, samples: 3, slots: 16, seam: None };
         let spec = SweepSpec {
             name: "seam".into(),
             noise: vec![NoiseKind::Gaussian, NoiseKind::Dropout],
@@ -298,6 +372,7 @@ mod tests {
             metric: Metric::Accuracy,
             batch: 10,
             seed: 1,
+            non_finite: NonFinite::Error,
         };
         // Checked before anything loads: σ = 2 is no dropout probability; a bad name; no guard.
         assert!(spec.check().unwrap_err().to_string().starts_with("--sigmas: noise level σ = 2 is invalid for dropout"));
@@ -370,6 +445,7 @@ mod tests {
             metric: Metric::Mse,
             batch: 500,
             seed: 3,
+            non_finite: NonFinite::Error,
         };
         let out = sweep(&pair, &data, None, &spec, Device::Cpu, 1).unwrap();
         let (clean, noisy) = (&out.result.rows[0], &out.result.rows[1]);
@@ -397,7 +473,17 @@ mod tests {
     }
 
     fn attack_spec(noise: Vec<NoiseKind>, sigmas: Vec<f64>, guards: Vec<GuardKind>) -> SweepSpec {
-        SweepSpec { name: "attack".into(), noise, sigmas, guards, snr_matched: vec![false], metric: Metric::Accuracy, batch: 250, seed: 5 }
+        SweepSpec {
+            name: "attack".into(),
+            noise,
+            sigmas,
+            guards,
+            snr_matched: vec![false],
+            metric: Metric::Accuracy,
+            batch: 250,
+            seed: 5,
+            non_finite: NonFinite::Error,
+        }
     }
 
     #[test]

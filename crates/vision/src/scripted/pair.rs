@@ -34,18 +34,78 @@ impl SeamData {
             })
         };
         let (inputs, labels) = (take("inputs")?, take("labels")?);
+        for (name, t) in [("inputs", &inputs), ("labels", &labels)] {
+            if t.dim() == 0 {
+                return Err(VisionError::SeamInput {
+                    file: path.display().to_string(),
+                    why: format!("{name} is a 0-dimensional tensor (one number); it must be [N, …], one entry per sample"),
+                });
+            }
+        }
         if inputs.size().first() != labels.size().first() {
             return Err(VisionError::SeamInput {
                 file: path.display().to_string(),
                 why: format!("{} inputs but {} labels; they must be one per sample", inputs.size().first().unwrap_or(&0), labels.size().first().unwrap_or(&0)),
             });
         }
-        Ok(SeamData { inputs: inputs.to_kind(Kind::Float), labels, origin: path.display().to_string() })
+        Ok(SeamData { inputs, labels, origin: path.display().to_string() })
     }
 
-    /// Samples.
+    /// Samples (0 for a tensor without a sample dimension, which [`SeamData::checked`] refuses).
     pub fn len(&self) -> i64 {
-        self.inputs.size()[0]
+        self.inputs.size().first().copied().unwrap_or(0)
+    }
+
+    /// The inputs and labels as a sweep takes them, each checked where it enters: one entry per
+    /// sample on both (rank ≥ 1, the same count, at least one), real-valued inputs without NaN or
+    /// ±inf (taken as float32), and labels that fit `metric`: class indices of an integer type
+    /// (taken as int64, what every loss and gather needs) for accuracy, finite real targets for MSE.
+    pub fn checked(&self, metric: Metric) -> Result<(Tensor, Tensor), VisionError> {
+        let bad = |why: String| Err(VisionError::SeamInput { file: self.origin.clone(), why });
+        let (x, y) = (&self.inputs, &self.labels);
+        if x.dim() == 0 || y.dim() == 0 {
+            return bad(format!("inputs {:?} and labels {:?}: each needs a sample dimension [N, …]", x.size(), y.size()));
+        }
+        if x.size()[0] != y.size()[0] {
+            return bad(format!("{} inputs but {} labels; they must be one per sample", x.size()[0], y.size()[0]));
+        }
+        if x.size()[0] == 0 {
+            return bad("no samples".into());
+        }
+        let real = |t: &Tensor| t.is_floating_point() || is_integer(t.kind());
+        if !real(x) {
+            return bad(format!("inputs are {:?}; the seam takes real numbers (a floating-point or integer tensor)", x.kind()));
+        }
+        let inputs = x.to_kind(Kind::Float);
+        if let Some((count, first)) = non_finite_count(&non_finite_rows(&inputs)) {
+            return bad(format!("{count} of {} inputs hold NaN or ±inf (the first: sample {first}); the seam is evaluated on finite inputs only", x.size()[0]));
+        }
+        let labels = match metric {
+            Metric::Accuracy => {
+                if !is_integer(y.kind()) || y.dim() != 1 {
+                    return Err(VisionError::ExperimentFile {
+                        origin: self.origin.clone(),
+                        why: format!(
+                            "accuracy needs one integer class label per sample, got {:?} of shape {:?} (use --metric mse for targets)",
+                            y.kind(),
+                            y.size()
+                        ),
+                    });
+                }
+                y.to_kind(Kind::Int64)
+            }
+            Metric::Mse => {
+                if !real(y) {
+                    return bad(format!("targets are {:?}; --metric mse needs real-valued targets", y.kind()));
+                }
+                let t = y.to_kind(Kind::Float);
+                if let Some((count, first)) = non_finite_count(&non_finite_rows(&t)) {
+                    return bad(format!("{count} of {} targets hold NaN or ±inf (the first: sample {first})", y.size()[0]));
+                }
+                t
+            }
+        };
+        Ok((inputs, labels))
     }
 
     /// Whether there are none.
@@ -54,12 +114,35 @@ impl SeamData {
     }
 }
 
+/// Whether `kind` holds integers (a class index can be any of them; bool cannot).
+fn is_integer(kind: Kind) -> bool {
+    matches!(kind, Kind::Int64 | Kind::Int | Kind::Int16 | Kind::Int8 | Kind::Uint8)
+}
+
+/// Which samples of `x` (`[N, …]`) hold a NaN or ±inf anywhere: a bool mask `[N]` (all false for
+/// an integer tensor, which cannot).
+pub(crate) fn non_finite_rows(x: &Tensor) -> Tensor {
+    let n = x.size().first().copied().unwrap_or(0);
+    if !x.is_floating_point() || n == 0 {
+        return Tensor::zeros([n], (Kind::Bool, x.device()));
+    }
+    x.isfinite().logical_not().reshape([n, -1]).any_dim(1, false)
+}
+
+/// How many samples a mask of [`non_finite_rows`] marks, and the first; `None` when none.
+pub(crate) fn non_finite_count(mask: &Tensor) -> Option<(i64, i64)> {
+    let count = mask.sum(Kind::Int64).int64_value(&[]);
+    (count > 0).then(|| (count, mask.to_kind(Kind::Int64).argmax(0, false).int64_value(&[])))
+}
+
 /// Two TorchScript modules meeting at a seam.
 pub struct ScriptedPair {
     upstream: CModule,
     downstream: CModule,
     /// The two files, for the result.
     pub names: (String, String),
+    /// SHA-256 of the upstream module's file: what a calibration of its outputs names.
+    pub upstream_sha256: String,
 }
 
 impl ScriptedPair {
@@ -77,7 +160,8 @@ impl ScriptedPair {
             Ok::<_, VisionError>(m)
         };
         let names = (upstream.display().to_string(), downstream.display().to_string());
-        Ok(ScriptedPair { upstream: load(upstream, "upstream")?, downstream: load(downstream, "downstream")?, names })
+        let (up, down) = (load(upstream, "upstream")?, load(downstream, "downstream")?);
+        Ok(ScriptedPair { upstream: up, downstream: down, names, upstream_sha256: crate::checkpoint::sha256(upstream)? })
     }
 
     /// The upstream module on a batch.
@@ -125,7 +209,7 @@ pub(crate) fn check_downstream(metric: Metric, out: &Tensor, n: i64, labels: &Te
     let bad = |why: String| Err(VisionError::ExperimentFile { origin: origin.to_string(), why });
     match metric {
         Metric::Accuracy => {
-            if !matches!(labels.kind(), Kind::Int64 | Kind::Int | Kind::Int16 | Kind::Int8 | Kind::Uint8) || labels.dim() != 1 {
+            if !is_integer(labels.kind()) || labels.dim() != 1 {
                 return bad(format!(
                     "accuracy needs one integer class label per sample, got {:?} of shape {:?} (use --metric mse for targets)",
                     labels.kind(),

@@ -5,6 +5,8 @@ use crate::error::VisionError;
 use crate::seam::{Calibration, SeamGuard};
 /// How the downstream module's outputs are scored (the result records it).
 pub use ecnp_core::results::Metric;
+/// What a sample with a non-finite module output counts as.
+pub use ecnp_core::seam::NonFinite;
 use ecnp_core::{Noise, NoiseKind};
 
 /// The guards `ecnp seam eval` sweeps (core's closed set); [`guard`] builds one.
@@ -39,6 +41,8 @@ pub struct SweepSpec {
     pub batch: i64,
     /// The seed noise draws derive from (with the name and the cell).
     pub seed: u64,
+    /// A sample whose module output holds NaN or ±inf: an error, or counted wrong.
+    pub non_finite: NonFinite,
 }
 
 impl SweepSpec {
@@ -64,6 +68,12 @@ impl SweepSpec {
             if self.metric != Metric::Accuracy {
                 return Err(VisionError::Flag { flag: "--noise", why: format!("{k} is an attack on a classifier's loss: it needs --metric accuracy") });
             }
+        }
+        if self.non_finite == NonFinite::Wrong && self.metric != Metric::Accuracy {
+            return Err(VisionError::Flag {
+                flag: "--non-finite",
+                why: "wrong counts a sample as a wrong prediction, which --metric mse has no notion of: a non-finite regression output is an error".into(),
+            });
         }
         for kind in &self.noise {
             for sigma in &self.sigmas {

@@ -67,6 +67,13 @@ pub struct BenchArgs {
 /// Run `bench`.
 pub fn run(a: BenchArgs) -> Result<()> {
     if a.sweep {
+        // The sweep sets its own threads (one job of every core, then one job per core): a
+        // --threads it would not use is refused rather than ignored.
+        anyhow::ensure!(
+            a.run.threads.is_none(),
+            "--threads {}: --sweep compares one job of all the cores with one job per core, and sets the threads itself; leave --threads out",
+            a.run.threads.unwrap_or_default()
+        );
         return sweep(&a);
     }
     let (device, threads) = a.run.setup()?;
