@@ -56,6 +56,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    ecnp_core::pipe::quiet_on_closed_pipe();
     ecnp_vision::compute::prefer_huge_pages();
     let cli = Cli::parse();
     let result = match cli.command {

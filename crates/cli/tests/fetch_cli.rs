@@ -2,7 +2,7 @@
 //! archive rebuilt in the official layout from the test data): a fresh cache filled through the real
 //! download code, resumed after the server drops the connection half-way; a truncated download, a
 //! wrong checksum and no server at all each give their clear error and install nothing; and a
-//! `reproduce` with nothing in the cache fetches first, then runs.
+//! `reproduce` or a `train` with nothing in the cache fetches first, then runs.
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -134,6 +134,20 @@ fn cifar_from_a_mirror_resumes_checks_and_installs_nothing_on_failure() {
     assert!(o.status.success(), "{out}{}", String::from_utf8_lossy(&o.stderr));
     assert!(out.lines().next().unwrap().starts_with("CIFAR-10 is not in the user cache: fetching http://127.0.0.1:"), "{out}");
     assert!(installed(&cache) && tmp.path().join("run/results/exp1.json").is_file());
+
+    // 6. So does `ecnp train`: one way to find or fetch the data for every command.
+    let cache = tmp.path().join("cache6");
+    let mirror = Mirror::start(&serve, "ok");
+    let o = ecnp(&cache, &mirror.url(), &sha)
+        .args(["train", "--epochs", "1", "--train-per-class", "5", "--threads", "2", "--device", "cpu", "--out"])
+        .arg(tmp.path().join("train"))
+        .output()
+        .unwrap();
+    mirror.stop();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{out}{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.lines().next().unwrap().starts_with("CIFAR-10 is not in the user cache: fetching http://127.0.0.1:"), "{out}");
+    assert!(installed(&cache));
 }
 
 #[test]

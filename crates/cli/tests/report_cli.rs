@@ -55,6 +55,7 @@ fn write_results(dir: &Path) {
         device: "Cpu".into(),
         threads: 2,
         rows,
+        like_for_like: vec![],
         paper: vec![],
         boundary_rms: Default::default(),
         boundary_mean_share: Default::default(),

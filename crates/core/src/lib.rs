@@ -17,6 +17,7 @@ pub mod error;
 pub mod io;
 pub mod machine;
 pub mod noise;
+pub mod pipe;
 pub mod position;
 pub mod preset;
 pub mod progress;

@@ -243,7 +243,8 @@ crate::closed_set! {
         #[default]
         Signal => "signal",
         /// The upstream module's raw output before any entry operator, the same tensor for every
-        /// guard: `ε = σ·‖f‖`, σ × RMS(f).
+        /// guard: the perturbation lands on it, `ε = σ·‖f‖` (σ × RMS(f) when SNR-matched), and the
+        /// condition's entry operator and guard act on what arrives.
         Upstream => "upstream",
         /// The signal with its per-sample mean removed, the part a LayerNorm keeps:
         /// `ε = σ·‖x − mean(x)‖`, σ × std(x).

@@ -76,13 +76,7 @@ impl VisionSetup {
         let source_specs = load_specs(req, &sources)?;
         let (device, threads) = req.compute.setup()?;
         // Nothing given and nothing in the user cache: fetch it there (checked, resumable, atomic).
-        let loc = ecnp_vision::data::resolve(req.data_dir.as_deref());
-        if loc.origin == ecnp_vision::data::DataOrigin::UserCache && ecnp_vision::data::Source::find(&loc.path, loc.origin.name()).is_err() {
-            let origin = ecnp_vision::data::fetch::CifarOrigin::from_env();
-            progress.line(&format!("CIFAR-10 is not in the user cache: fetching {} into {}", origin.location, ecnp_vision::data::cache_root().display()));
-            ecnp_vision::data::fetch::fetch(&ecnp_vision::data::cache_root(), &origin, progress)?;
-        }
-        let (source, cifar) = ecnp_vision::data::load(req.data_dir.as_deref())?;
+        let (source, cifar) = ecnp_vision::data::ensure(req.data_dir.as_deref(), progress)?;
         let norm = cifar.train.channel_stats();
         let fingerprint = reproduce::fingerprint(&cifar);
         let prepared = ecnp_vision::data::prepared::Prepared::open_in_cache(&cifar, &norm, &fingerprint);

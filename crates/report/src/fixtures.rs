@@ -58,6 +58,7 @@ pub fn result(rows: Vec<ResultRow>) -> ExperimentResult {
         device: "Cpu".into(),
         threads: 2,
         rows,
+        like_for_like: vec![],
         paper: vec![PaperPoint {
             condition: "baseline".into(),
             depth: Some(2),

@@ -179,6 +179,9 @@ pub fn pgd(net: &dyn BoundaryNet, condition: &Condition, features: &Tensor, labe
 }
 
 /// [`pgd`] with its budget `σ·‖r‖` measured on the reference `budget` names ([`reference_norms`]).
+/// The signal's and the centred budgets perturb the boundary-0 signal and return it; the upstream
+/// budget perturbs the upstream module's raw output and returns that (flattened): score either
+/// with [`logits_of`].
 pub fn pgd_budget(
     net: &dyn BoundaryNet,
     condition: &Condition,
@@ -188,14 +191,39 @@ pub fn pgd_budget(
     budget: BudgetRef,
     cfg: &PgdConfig,
 ) -> Result<Tensor, VisionError> {
+    if budget == BudgetRef::Upstream {
+        return pgd_upstream(net, condition, features, labels, sigma, cfg);
+    }
     let x = boundary_signal(net, condition, features)?;
     let eps = reference_norms(features, &x, budget) * sigma;
     pgd_within(&x, labels, &eps, cfg, &mut |y| logits_with(net, condition, features, y))
 }
 
+/// The upstream budget's attack: δ lands on the upstream module's raw output `f` itself (flattened,
+/// `‖δ‖ ≤ σ‖f‖`) before the condition's entry operator, so every guard meets the same tensor
+/// perturbed by the same budget; `scored_as` is the condition whose computation the gradient
+/// follows (the model's own, or the baseline for the transfer attack).
+fn pgd_upstream(net: &dyn BoundaryNet, scored_as: &Condition, features: &Tensor, labels: &Tensor, sigma: f64, cfg: &PgdConfig) -> Result<Tensor, VisionError> {
+    let f = features.flatten(1, -1).detach();
+    let eps = norms(&f) * sigma;
+    pgd_within(&f, labels, &eps, cfg, &mut |y| logits_from_upstream(net, scored_as, features, y))
+}
+
+/// The logits with `f_adv` (flattened, `[N, d_f]`) in place of the upstream module's output:
+/// the condition's whole tail, its entry operator included, runs on it.
+fn logits_from_upstream(net: &dyn BoundaryNet, condition: &Condition, features: &Tensor, f_adv: &Tensor) -> Result<Tensor, VisionError> {
+    Ok(net.tail(&f_adv.view(features.size().as_slice()), condition, false, &mut |_, _| Ok(None))?.logits)
+}
+
+/// The logits of an attack's result under `condition`: `adv` is the perturbed boundary-0 signal,
+/// or for the upstream budget the perturbed upstream output ([`pgd_budget`]).
+pub fn logits_of(net: &dyn BoundaryNet, condition: &Condition, features: &Tensor, adv: &Tensor, budget: BudgetRef) -> Result<Tensor, VisionError> {
+    if budget == BudgetRef::Upstream { logits_from_upstream(net, condition, features, adv) } else { logits_with(net, condition, features, adv) }
+}
+
 /// Per sample, the norm of what a budget is measured against (`[N, 1]`): the boundary-0 signal
-/// `x` itself, the upstream module's raw output `features` (flattened), or `x` less its
-/// per-sample mean.
+/// `x` itself, the upstream module's raw output `features` (flattened: there the upstream
+/// budget's perturbation lands), or `x` less its per-sample mean.
 ///
 /// # Shapes
 /// `features`: `[N, …]`, `x`: `[N, d]` → `[N, 1]`
@@ -236,6 +264,9 @@ pub fn pgd_transfer_budget(
     budget: BudgetRef,
     cfg: &PgdConfig,
 ) -> Result<Tensor, VisionError> {
+    if budget == BudgetRef::Upstream {
+        return pgd_upstream(net, &Condition::Baseline, features, labels, sigma, cfg);
+    }
     let x = boundary_signal(net, condition, features)?;
     let eps = reference_norms(features, &x, budget) * sigma;
     pgd_within(&x, labels, &eps, cfg, &mut |y| logits_with(net, &Condition::Baseline, features, y))

@@ -174,9 +174,17 @@ pub fn accuracy(net: &dyn BoundaryNet, condition: &Condition, front: &Front, cel
     let mut inj = Injector::new(cell, snr_scale, seed)?;
     // Norm-relative noise (‖δ‖ = σ‖x‖) measured against another reference: the same draw, each
     // sample's perturbation rescaled to σ‖r‖. (An SNR-matched cell's reference is in its scale.)
-    let rescale = !cell.budget.is_signal() && cell.noise.is_norm_relative();
+    // The upstream budget's noise lands on the upstream module's raw output itself, before the
+    // entry operator (the same tensor for every guard), sized by its own norm or RMS.
+    let rescale = cell.budget == BudgetRef::Centred && cell.noise.is_norm_relative();
     let (mut hits, mut n) = (0i64, 0i64);
     for (f, l) in front.features.iter().zip(&front.labels) {
+        if cell.budget == BudgetRef::Upstream {
+            let noisy = inj.inject(0, f)?.unwrap_or_else(|| f.shallow_clone());
+            hits += correct(&net.tail(&noisy, condition, false, &mut |_, _| Ok(None))?.logits, l);
+            n += l.size()[0];
+            continue;
+        }
         let out = net.tail(f, condition, false, &mut |k, x| {
             let y = inj.inject(k, x)?;
             Ok(match y {
@@ -216,7 +224,7 @@ fn attacked_accuracy(
         let cfg = PgdConfig { seed: derive_seed(seed, &format!("batch {i}")), ..PgdConfig::for_kind(cell.noise) };
         let adv = craft(net, condition, f, l, cell.sigma, cell.budget, &cfg)?;
         let _g = tch::no_grad_guard();
-        hits += correct(&crate::attack::logits_with(net, condition, f, &adv)?, l);
+        hits += correct(&crate::attack::logits_of(net, condition, f, &adv, cell.budget)?, l);
         n += l.size()[0];
     }
     Ok(100.0 * hits as f64 / n as f64)
@@ -381,6 +389,13 @@ mod tests {
             e.contains("a upstream budget applies at boundary 0 to an attack, to norm-relative noise or to an SNR-matched σ; a raw σ of gaussian is absolute"),
             "{e}"
         );
+        // The upstream budget perturbs f before the entry operator: the paper's adversarial noise
+        // there is f·(1 + σ), which conservation's entry rescales away entirely.
+        let clean = accuracy(net.as_ref(), &cons, &fc, &Cell { sigma: 0.0, ..cell(NoiseKind::Gaussian, BudgetRef::Signal) }, None, 5).unwrap();
+        assert_eq!(accuracy(net.as_ref(), &cons, &fc, &cell(NoiseKind::Adversarial, BudgetRef::Upstream), None, 5).unwrap(), clean);
+        // And an attack on f at the same relative budget is no weaker than random noise of its norm.
+        let attacked = accuracy(net.as_ref(), &cons, &fc, &cell(NoiseKind::Pgd, BudgetRef::Upstream), None, 5).unwrap();
+        assert!(attacked <= accuracy(net.as_ref(), &cons, &fc, &cell(NoiseKind::GaussianEnergy, BudgetRef::Upstream), None, 5).unwrap());
         // Its label tells it apart from the signal's cell; the signal's keeps the old label.
         assert_eq!(cell(NoiseKind::Pgd, BudgetRef::Signal).label("k"), "k/pgd/0.3/first");
         assert_eq!(cell(NoiseKind::Pgd, BudgetRef::Centred).label("k"), "k/pgd/0.3/first/budget=centred");

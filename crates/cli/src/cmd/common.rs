@@ -38,7 +38,8 @@ impl RunArgs {
 
     /// Load CIFAR-10 and its normalisation.
     pub fn load_data(&self) -> Result<(Source, Cifar10, Normalization)> {
-        let (source, cifar) = data::load(self.data_dir.as_deref())?;
+        // Found or fetched exactly as `ecnp reproduce` does.
+        let (source, cifar) = data::ensure(self.data_dir.as_deref(), &mut Console::new())?;
         let norm = cifar.train.channel_stats();
         Ok((source, cifar, norm))
     }

@@ -250,8 +250,15 @@ pub struct ExperimentResult {
     pub device: String,
     /// Intra-op threads.
     pub threads: i32,
-    /// The measured cells.
+    /// The measured cells, each at the paper's budget reference (the seam's signal): what every
+    /// table and claim of the paper's protocol reads.
     pub rows: Vec<ResultRow>,
+    /// The same kinds of cells measured like for like (docs/protocol.md, "Like for like"): their
+    /// budget against the upstream module's raw output or the centred signal
+    /// ([`crate::noise::BudgetRef`]); kept apart from `rows` so that no table of the paper's
+    /// protocol reads them by accident.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub like_for_like: Vec<ResultRow>,
     /// The paper's values for the same cells.
     pub paper: Vec<PaperPoint>,
     /// Each model's clean per-dimension RMS at each boundary (mean over the test images), by model
@@ -284,7 +291,7 @@ fn legacy_init() -> String {
 impl ExperimentResult {
     /// Check every row's scores ([`check_score`], [`check_retained`]) before the result is written.
     pub fn check_values(&self) -> Result<(), crate::CoreError> {
-        for r in &self.rows {
+        for r in self.rows.iter().chain(&self.like_for_like) {
             check_score(self.metric, "accuracy", r.accuracy, &self.experiment, &r.model_key)?;
             check_score(self.metric, "clean accuracy", r.clean_accuracy, &self.experiment, &r.model_key)?;
             check_retained(r.retained, &self.experiment, &r.model_key)?;
@@ -292,7 +299,8 @@ impl ExperimentResult {
         Ok(())
     }
 
-    /// The CSV of the rows (header + one line each).
+    /// The CSV of the rows at the paper's budget reference (header + one line each; the
+    /// like-for-like cells are in the JSON file only).
     pub fn to_csv(&self) -> String {
         let mut s = String::from(
             "experiment,preset,init,model_key,arch,depth,norm,condition,e0,penalty_reduction,seed,noise,sigma,boundaries,snr_matched,snr_scale,accuracy,clean_accuracy,retained\n",

@@ -36,7 +36,8 @@ pub(crate) fn select(r: &ExperimentResult, sel: &Selector, q: Quantity) -> Selec
     let mut by_seed: BTreeMap<u64, Vec<f64>> = BTreeMap::new();
     let (mut clean, mut draw_sd, mut draw_n) = (vec![], vec![], usize::MAX);
     let mut at_bound = sel.sigma > 0.0;
-    for row in r.rows.iter().filter(|x| sel.row(x)) {
+    let rows = if sel.budget.is_signal() { &r.rows } else { &r.like_for_like };
+    for row in rows.iter().filter(|x| sel.row(x)) {
         at_bound &= row.retained == 0.0 || row.retained == 100.0;
         by_seed.entry(row.seed).or_default().push(quantity(q, row));
         clean.push(row.clean_accuracy);
@@ -53,12 +54,13 @@ pub(crate) fn select(r: &ExperimentResult, sel: &Selector, q: Quantity) -> Selec
 
 /// A proxy experiment's seed standard deviation at σ (and `noise`, where given), pooled over its
 /// conditions, and its degrees of freedom (Exp 1's unless a claim names another).
-pub(crate) fn seed_proxy(e1: Option<&ExperimentResult>, sigma: f64, noise: Option<&String>, q: Quantity) -> Option<(f64, f64)> {
+pub(crate) fn seed_proxy(e1: Option<&ExperimentResult>, at: &Selector, noise: Option<&String>, q: Quantity) -> Option<(f64, f64)> {
     let e1 = e1?;
     let conditions: std::collections::BTreeSet<&str> = e1.rows.iter().map(|r| r.condition.name()).collect();
     let (mut ss, mut df) = (0.0, 0.0);
     for c in conditions {
-        let sel = Selector { condition: c.into(), sigma, depth: None, norm: None, noise: noise.cloned(), width: None };
+        // The same σ mode and budget as the claim's cell: a like-for-like cell's spread is its own.
+        let sel = Selector { condition: c.into(), depth: None, norm: None, noise: noise.cloned(), width: None, ..at.clone() };
         let v = select(e1, &sel, q).per_seed;
         if v.len() >= 2 {
             ss += sample_std(&v).ok()?.powi(2) * (v.len() - 1) as f64;
@@ -115,8 +117,13 @@ pub(crate) fn vision_estimate(c: &ClaimSpec, r: &ExperimentResult, e1: Option<&E
         // Exp 1 holds one noise kind, so its proxy ignores the claim's; another proxy is taken
         // at the claim's own noise.
         let noise = c.proxy.as_ref().and(a.noise.as_ref());
-        let Some((sd, df)) = seed_proxy(e1, a.sigma, noise, c.quantity) else {
-            let ours = Side { value, components: vec![], how: "n = 1 seed, no proxy (Exp 1 not run)".into(), reported_sd: None };
+        let Some((sd, df)) = seed_proxy(e1, a, noise, c.quantity) else {
+            let why = match (e1, c.proxy.as_deref()) {
+                (None, Some(p)) => format!("{p} not run"),
+                (None, None) => "Exp 1 not run".into(),
+                (Some(_), p) => format!("{} has no cells at this σ mode and budget", p.unwrap_or("Exp 1")),
+            };
+            let ours = Side { value, components: vec![], how: format!("n = 1 seed, no proxy ({why})"), reported_sd: None };
             return Some(Estimate { ours, interval: None, interval90: None, clean_accuracy, replicates: None, p: None, saturated: saturated_cells });
         };
         // A difference of two one-seed cells carries the seed variance twice, measured once.

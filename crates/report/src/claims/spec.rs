@@ -4,6 +4,7 @@
 use serde::Deserialize;
 
 use ecnp_core::arch::Norm;
+use ecnp_core::noise::BudgetRef;
 use ecnp_core::results::{PaperPoint, ResultRow};
 
 use super::BUILTIN;
@@ -78,7 +79,7 @@ pub enum PaperSays {
     Positive,
 }
 
-/// Which raw-σ rows of a result.
+/// Which rows of a result (raw σ at the paper's budget unless it says otherwise).
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Selector {
@@ -94,6 +95,13 @@ pub struct Selector {
     pub noise: Option<String>,
     /// A width study's ResNet-18 width (rows only: the paper's points are at full width).
     pub width: Option<f64>,
+    /// SNR-matched σ instead of raw σ (rows only: the paper has raw σ alone).
+    #[serde(default)]
+    pub snr_matched: bool,
+    /// What the budget is measured against (rows only: the paper's is the signal, the default);
+    /// another reference's cells are the result's like-for-like rows.
+    #[serde(default)]
+    pub budget: BudgetRef,
 }
 
 impl Selector {
@@ -107,7 +115,8 @@ impl Selector {
     }
 
     pub(crate) fn row(&self, r: &ResultRow) -> bool {
-        !r.snr_matched
+        r.snr_matched == self.snr_matched
+            && r.budget == self.budget
             && self.width.is_none_or(|w| r.width == Some(w))
             && self.matches(r.condition.name(), r.level, r.depth, r.norm.map(Norm::name), r.noise.name())
     }

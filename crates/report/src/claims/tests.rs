@@ -225,7 +225,12 @@ fn experiment_6_claims_are_judged_by_direction_and_can_fail() {
     // The shipped beyond-the-paper claims, on constructed Exp 6 results: a clear advantage of
     // the training-free seam (reproduced), none at all (not reproduced: within the margin).
     let file = ClaimsFile::builtin();
-    assert!(file.claim.iter().filter(|c| c.beyond).all(|c| ["exp6", "exp5_camera"].contains(&c.experiment.as_str()) || c.experiment.starts_with("exp7")));
+    assert!(
+        file.claim
+            .iter()
+            .filter(|c| c.beyond)
+            .all(|c| ["exp6", "exp5_camera", "controls"].contains(&c.experiment.as_str()) || c.experiment.starts_with("exp7"))
+    );
     let beyond: Vec<ClaimSpec> = file.claim.iter().filter(|c| c.beyond && c.experiment == "exp6").cloned().collect();
     assert!(beyond.len() >= 8);
     let exp6 = |gap: f64| {
@@ -371,6 +376,34 @@ fn a_one_seed_attack_claim_takes_the_five_seed_attacks_spread_as_its_proxy() {
     assert!(c.method.starts_with("ours: n = 1 seed; exp7's seed sd at σ = 0.05 for pgd (1.00, 8 df) as proxy"), "{}", c.method);
     // −4.0 ± t(0.975, 8)·√2·1.00 = −4.0 ± 3.26: below zero, so the positive claim is not reproduced.
     assert_eq!((c.ours.as_str(), c.verdict), ("-4.0 pp [-7.3, -0.7]", Verdict::NotReproduced), "{c:?}");
+}
+
+#[test]
+fn a_like_for_like_claim_reads_its_budgets_cells_and_its_proxys_spread_at_that_budget() {
+    // exp7_controls at seed 42: at the signal's budget LayerNorm leads by 50 pp; with the budget on
+    // the upstream output the two tie (10.0 vs 10.2). Its proxy is exp7's spread at the same
+    // budget (sd 1.00, as in the test above), not the signal budget's (sd 10).
+    let pgd = |c: &str, seed: u64, v: f64, b: &str| ResultRow { noise: crate::fixtures::noise("pgd"), budget: b.parse().unwrap(), ..row(c, seed, 0.05, v) };
+    let mut controls = result(vec![pgd("conservation", 42, 10.0, "signal"), pgd("layernorm", 42, 60.0, "signal")]);
+    controls.experiment = "exp7_controls".into();
+    controls.like_for_like = vec![pgd("conservation", 42, 10.0, "upstream"), pgd("layernorm", 42, 10.2, "upstream")];
+    let mut e7 = result(vec![]);
+    e7.experiment = "exp7".into();
+    for (seed, d) in [(1, -1.2649), (2, -0.6325), (3, 0.0), (4, 0.6325), (5, 1.2649)] {
+        for c in ["baseline", "conservation"] {
+            e7.rows.push(pgd(c, seed, 10.0 + 10.0 * d, "signal"));
+            e7.like_for_like.push(pgd(c, seed, 10.0 + d, "upstream"));
+        }
+    }
+    let results: BTreeMap<_, _> = [("exp7_controls".to_string(), AnyResult::Vision(controls)), ("exp7".to_string(), AnyResult::Vision(e7))].into();
+    let all = claims(&ClaimsFile::builtin(), &results);
+    let like = find(&all, "Exp 7 on the controls, like for like (the budget on the upstream output)");
+    assert!(like.method.starts_with("ours: n = 1 seed; exp7's seed sd at σ = 0.05 for pgd (1.00, 8 df) as proxy"), "{}", like.method);
+    // −0.2 ± 3.26 at 95 % and ± 2.63 at 90 %: not within ±2 pp, not clear of zero: underpowered.
+    assert_eq!((like.ours.as_str(), like.verdict), ("-0.2 pp [-3.5, 3.1]", Verdict::Underpowered), "{like:?}");
+    // The signal's budget: −50 pp, far below zero (its proxy the signal budget's sd 10).
+    let signal = find(&all, "Exp 7 on the controls: L2 PGD at the seam, ε = 0.05‖x‖");
+    assert_eq!(signal.verdict, Verdict::NotReproduced, "{signal:?}");
 }
 
 #[test]

@@ -6,7 +6,8 @@
 //! * `noise` (Table 4): retained % by noise type at σ = 0.2 with the advantage, plus the whole grid.
 //!
 //! One file per family: [`cells`] (rows grouped into cells, shared helpers), [`vision`] (the grid
-//! experiments), [`feature_scale`] (a ResNet's raw-σ retention from its clean RMS), [`attack`] (Experiment 7's sanity checks), [`seam`] (Experiment 6, `ecnp seam
+//! experiments), [`feature_scale`] (a ResNet's raw-σ retention from its clean RMS), [`like_for_like`] (the budget on
+//! three references), [`attack`] (Experiment 7's sanity checks), [`seam`] (Experiment 6, `ecnp seam
 //! eval`), [`robot`] (Experiment 5), [`compare`] (tables across results). This module picks the
 //! tables of one result.
 
@@ -14,6 +15,7 @@ pub mod attack;
 pub mod cells;
 pub mod compare;
 pub mod feature_scale;
+pub mod like_for_like;
 pub mod robot;
 pub mod seam;
 pub mod vision;
@@ -60,6 +62,8 @@ pub fn tables_for(result: &ExperimentResult) -> Vec<Table> {
     v.extend(attack::attack_checks_table(result));
     v.extend(draws_table(result));
     v.extend(snr_scale_table(result));
+    v.extend(like_for_like::like_for_like_table(result));
+    v.extend(like_for_like::mean_share_table(result));
     if matches!(result.table, TableKind::Resnet | TableKind::Width) {
         v.extend(feature_scale::feature_scale_table(result));
         v.extend(feature_scale::full_width_table(result));

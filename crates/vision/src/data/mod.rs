@@ -86,6 +86,19 @@ pub fn load(flag: Option<&Path>) -> Result<(Source, Cifar10), crate::VisionError
     Ok((source, data))
 }
 
+/// [`load`], first fetching the official archive into the user cache when nothing names a copy and
+/// the cache has none (checked, resumable, atomic: [`fetch::fetch`]). Every command that needs
+/// CIFAR-10 (`reproduce`, `train`, `eval`) finds or fetches it through this one function.
+pub fn ensure(flag: Option<&Path>, progress: &mut dyn ecnp_core::progress::Progress) -> Result<(Source, Cifar10), crate::VisionError> {
+    let loc = resolve(flag);
+    if loc.origin == DataOrigin::UserCache && Source::find(&loc.path, loc.origin.name()).is_err() {
+        let origin = fetch::CifarOrigin::from_env();
+        progress.line(&format!("CIFAR-10 is not in the user cache: fetching {} into {}", origin.location, cache_root().display()));
+        fetch::fetch(&cache_root(), &origin, progress)?;
+    }
+    load(flag)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -132,6 +132,7 @@ pub fn run(ctx: &mut Context<'_>, r: &ModularResolved) -> Result<ExperimentResul
         device: format!("{:?}", ctx.device),
         threads: ctx.threads,
         rows,
+        like_for_like: vec![],
         paper: vec![],
         boundary_rms,
         boundary_mean_share: Default::default(),

@@ -345,7 +345,7 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
     let slot = ctx.out.result_slot(&r.spec.name, &key)?;
     ctx.out.remove_stale_temporaries();
     let test = TestSet::new(ctx, r);
-    let mut rows = vec![];
+    let (mut rows, mut like_for_like) = (vec![], vec![]);
     let mut boundary_rms = BTreeMap::new();
     let mut boundary_mean_share = BTreeMap::new();
     let mut parameters = BTreeMap::new();
@@ -381,7 +381,7 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
                 row.draws =
                     Some(ecnp_core::results::Draws { count: k, mean: ecnp_core::stats::mean(&retained)?, sd: ecnp_core::stats::sample_std(&retained)? });
             }
-            rows.push(row);
+            if c.budget.is_signal() { rows.push(row) } else { like_for_like.push(row) }
         }
     }
     let first = r.models.first().map(|m| &m.config);
@@ -402,6 +402,7 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
         device: format!("{:?}", ctx.device),
         threads: ctx.threads,
         rows,
+        like_for_like,
         paper: r.spec.paper.clone(),
         boundary_rms,
         boundary_mean_share,

@@ -146,6 +146,7 @@ pub fn sweep(
         device: format!("{device:?}"),
         threads,
         rows,
+        like_for_like: vec![],
         paper: vec![],
         boundary_rms: [(spec.name.clone(), vec![rms])].into(),
         boundary_mean_share: Default::default(),
