@@ -41,9 +41,10 @@ THREADS ?=
 CARGO := cargo
 BIN   := target/release/ecnp
 
-.PHONY: help setup build lint test test-threads reproduce bench tables report clean-deps
+.PHONY: help setup build lint test test-threads reproduce bench tables report verify clean-deps
 
 help:
+	@echo "make verify      set up, then re-score every kept model of measured/ here (no training)"
 	@echo "make reproduce   set up, then run the main job (PRESET=$(PRESET), OUT=$(OUT))"
 	@echo "make test        set up, check formatting and clippy, then run the whole test suite"
 	@echo "make test-threads the tests that compute at libtorch's default thread count, at 1, 2 and 4 threads"
@@ -112,6 +113,11 @@ else
 	@# Last: Exp 6 is the longest run, and the documents above need not wait for it.
 	$(BIN) tables --results $(FROM) --only exp6 --markdown docs/results-exp6.md --heading "Experiment 6 (beyond the paper), $(PRESET) preset"
 endif
+
+# Every kept model of measured/paper and measured/quick re-scored on this machine against its kept
+# results (weights' checksums, the data's fingerprint, clean and sigma = 0.2 cells); no training.
+verify: build
+	$(BIN) verify $(foreach p,paper quick,--results $(MEASURED)/$(p)) $(if $(DATA_DIR),--data-dir $(DATA_DIR)) $(if $(THREADS),--threads $(THREADS))
 
 # One page from the measured run folders: each experiment at the most faithful preset measured,
 # the claims at each preset side by side (written to measured/report, not kept in git).

@@ -39,6 +39,8 @@ enum Command {
     Report(cmd::report::ReportArgs),
     /// Print the tables of finished results, optionally as Markdown.
     Tables(cmd::tables::TablesArgs),
+    /// Re-score every kept model here against its kept results (weights, data, clean and σ = 0.2 cells).
+    Verify(cmd::verify::VerifyArgs),
     /// The seam between your own two modules (TorchScript): `eval` sweeps noise at it under each guard.
     #[command(subcommand)]
     Seam(cmd::seam::SeamCommand),
@@ -68,6 +70,7 @@ fn main() -> ExitCode {
         Command::Robot { args } => cmd::robot::delegate(&args),
         Command::Report(a) => cmd::report::run(a),
         Command::Tables(a) => cmd::tables::run(a),
+        Command::Verify(a) => cmd::verify::run(a),
         Command::Slurm(c) => cmd::slurm::run(c),
         Command::Seam(c) => cmd::seam::run(c),
         Command::Worker { request, index } => cmd::reproduce::worker(&request, index),

@@ -19,6 +19,14 @@ pub enum HarnessError {
     /// The robot binary could not run, or failed.
     #[error(transparent)]
     Robot(#[from] RobotLaunchError),
+    /// `ecnp verify` found kept numbers this machine does not give back, or files it cannot read.
+    #[error("verify: {count} of the kept numbers or files do not check out; the first: {first}")]
+    Verify {
+        /// How many cells or files failed.
+        count: usize,
+        /// The first, with its file.
+        first: String,
+    },
     /// `--seeds` given without a seed.
     #[error("--seeds needs at least one seed")]
     NoSeeds,

@@ -18,6 +18,7 @@ pub mod robot;
 pub mod run;
 pub(crate) mod setup;
 pub mod slurm;
+pub mod verify;
 pub mod workers;
 
 pub use error::{HarnessError, RobotLaunchError, SlurmError, WorkerFailed};

@@ -154,10 +154,42 @@ pub fn correct(logits: &Tensor, labels: &Tensor) -> i64 {
     logits.argmax(-1, false).eq_tensor(labels).sum(Kind::Int64).int64_value(&[])
 }
 
+/// Relative gap between a sample's two largest logits under which another summation order (another
+/// CPU's vector width, another thread count) may swap them: each logit ends a chain of float32
+/// reductions whose result moves by ~1e-6 of its scale between orders (8e-7 measured across thread
+/// counts, the PyTorch parity test's `FORWARD`); 1e-5 leaves a factor of 10.
+pub const NEAR_TIE: f64 = 1e-5;
+
+/// How many rows of `logits` have their two largest values within [`NEAR_TIE`] of the larger's
+/// magnitude (at least 1): the decisions that rounding alone may flip.
+pub fn near_ties(logits: &Tensor) -> i64 {
+    let top = logits.to_kind(Kind::Double).topk(2, -1, true, true).0;
+    let (a, b) = (top.select(1, 0), top.select(1, 1));
+    let scale = a.abs().clamp_min(1.0);
+    (a - b).le_tensor(&(scale * NEAR_TIE)).sum(Kind::Int64).int64_value(&[])
+}
+
+/// A cell's accuracy and how much of it rounding could move.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Score {
+    /// Top-1 accuracy (%).
+    pub accuracy: f64,
+    /// Samples whose decision is a near tie ([`near_ties`]); `None` for an attack, whose iterates
+    /// amplify rounding over their steps (no such bound holds for them).
+    pub near_ties: Option<i64>,
+    /// Samples scored.
+    pub n: i64,
+}
+
 /// Accuracy (%) of one cell, sweeping the noise through the tail of the precomputed front. An
 /// SNR-matched cell takes the model's clean per-dimension RMS at each boundary as `snr_scale`
 /// (σ is multiplied by it there); a raw cell takes None.
 pub fn accuracy(net: &dyn BoundaryNet, condition: &Condition, front: &Front, cell: &Cell, snr_scale: Option<&[f64]>, seed: u64) -> Result<f64, VisionError> {
+    Ok(score(net, condition, front, cell, snr_scale, seed)?.accuracy)
+}
+
+/// [`accuracy`] with the number of near ties among its decisions.
+pub fn score(net: &dyn BoundaryNet, condition: &Condition, front: &Front, cell: &Cell, snr_scale: Option<&[f64]>, seed: u64) -> Result<Score, VisionError> {
     if !cell.budget_applies() {
         return Err(VisionError::Cell {
             cell: cell.label(""),
@@ -168,7 +200,8 @@ pub fn accuracy(net: &dyn BoundaryNet, condition: &Condition, front: &Front, cel
         });
     }
     if cell.noise.is_attack() && cell.sigma > 0.0 {
-        return attacked_accuracy(net, condition, front, cell, snr_scale, seed);
+        let accuracy = attacked_accuracy(net, condition, front, cell, snr_scale, seed)?;
+        return Ok(Score { accuracy, near_ties: None, n: front.labels.iter().map(|l| l.size()[0]).sum() });
     }
     let _g = tch::no_grad_guard();
     let mut inj = Injector::new(cell, snr_scale, seed)?;
@@ -177,11 +210,13 @@ pub fn accuracy(net: &dyn BoundaryNet, condition: &Condition, front: &Front, cel
     // The upstream budget's noise lands on the upstream module's raw output itself, before the
     // entry operator (the same tensor for every guard), sized by its own norm or RMS.
     let rescale = cell.budget == BudgetRef::Centred && cell.noise.is_norm_relative();
-    let (mut hits, mut n) = (0i64, 0i64);
+    let (mut hits, mut n, mut ties) = (0i64, 0i64, 0i64);
     for (f, l) in front.features.iter().zip(&front.labels) {
         if cell.budget == BudgetRef::Upstream {
             let noisy = inj.inject(0, f)?.unwrap_or_else(|| f.shallow_clone());
-            hits += correct(&net.tail(&noisy, condition, false, &mut |_, _| Ok(None))?.logits, l);
+            let logits = net.tail(&noisy, condition, false, &mut |_, _| Ok(None))?.logits;
+            hits += correct(&logits, l);
+            ties += near_ties(&logits);
             n += l.size()[0];
             continue;
         }
@@ -198,9 +233,10 @@ pub fn accuracy(net: &dyn BoundaryNet, condition: &Condition, front: &Front, cel
             })
         })?;
         hits += correct(&out.logits, l);
+        ties += near_ties(&out.logits);
         n += l.size()[0];
     }
-    Ok(100.0 * hits as f64 / n as f64)
+    Ok(Score { accuracy: 100.0 * hits as f64 / n as f64, near_ties: Some(ties), n })
 }
 
 /// Top-1 accuracy (%) of `net` under `condition` with the attack of `cell` at boundary 0

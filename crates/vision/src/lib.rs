@@ -26,6 +26,7 @@ pub mod scripted;
 pub mod seam;
 pub mod theory;
 pub mod train;
+pub mod verify;
 
 pub use error::VisionError;
 

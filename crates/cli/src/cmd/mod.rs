@@ -11,3 +11,4 @@ pub mod seam;
 pub mod slurm;
 pub mod tables;
 pub mod train;
+pub mod verify;

@@ -1,0 +1,134 @@
+//! `ecnp verify`: every kept model of one or more run folders (`measured/paper`, `measured/quick`)
+//! re-scored on this machine, and every number its results keep at the headline σ compared with
+//! what this machine gives back ([`ecnp_vision::verify`]: the tolerance of each cell is its near
+//! ties, the decisions rounding alone may flip). A changed weight byte, a result value edited by
+//! hand, a different copy of CIFAR-10 or a changed computation fails it, naming the file.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use ecnp_core::RunDir;
+use ecnp_core::progress::Progress;
+use ecnp_core::results::{AnyResult, ResultRow, TableKind};
+use ecnp_vision::compute::Compute;
+use ecnp_vision::reproduce::{Context, fingerprint};
+use ecnp_vision::verify::{CellCheck, check_model};
+
+use crate::error::HarnessError;
+
+/// One kept model: its rows over every experiment that reports it, and its test set.
+struct Kept {
+    experiments: Vec<String>,
+    rows: Vec<ResultRow>,
+    test_images: usize,
+}
+
+/// The grid experiments' models of run folder `run`, by key (Exp 6's and `ecnp seam eval`'s rows
+/// are other engines' and are not re-scored here).
+fn kept_models(run: &Path) -> Result<BTreeMap<String, Kept>, HarnessError> {
+    let mut kept: BTreeMap<String, Kept> = BTreeMap::new();
+    for r in ecnp_report::read::read_results(run)? {
+        let AnyResult::Vision(r) = r else { continue };
+        if matches!(r.table, TableKind::Seam | TableKind::SeamEval) {
+            continue;
+        }
+        for row in &r.rows {
+            let k = kept.entry(row.model_key.clone()).or_insert_with(|| Kept { experiments: vec![], rows: vec![], test_images: r.test_images });
+            if !k.experiments.contains(&r.experiment) {
+                k.experiments.push(r.experiment.clone());
+            }
+            k.rows.push(row.clone());
+        }
+    }
+    Ok(kept)
+}
+
+/// What verify found over every run folder: per experiment, its models, cells and the cell that
+/// deviates most beside its tolerance.
+#[derive(Debug, Default)]
+pub struct Summary {
+    /// Models re-scored.
+    pub models: usize,
+    /// Cells compared.
+    pub cells: usize,
+    /// Per `<run>: <experiment>`: (models, cells, largest deviation, its tolerance).
+    pub by_experiment: BTreeMap<String, (usize, usize, f64, f64)>,
+    /// Each failure, with its file.
+    pub failures: Vec<String>,
+}
+
+/// Re-score every kept model of `runs` on CIFAR-10 from `data_dir` (found or fetched as every
+/// command does) with `compute`; Ok when every cell holds, else [`HarnessError::Verify`] naming
+/// the first failure (each one is also printed as it is found).
+pub fn verify(runs: &[PathBuf], data_dir: Option<&Path>, compute: &Compute, progress: &mut dyn Progress) -> Result<Summary, HarnessError> {
+    let (device, threads) = compute.setup()?;
+    let (_source, cifar) = ecnp_vision::data::ensure(data_dir, progress)?;
+    let norm = cifar.train.channel_stats();
+    let fp = fingerprint(&cifar);
+    let prepared = ecnp_vision::data::prepared::Prepared::open_in_cache(&cifar, &norm, &fp);
+    let mut summary = Summary::default();
+    for run in runs {
+        let kept = kept_models(run)?;
+        let mut ctx =
+            Context { out: RunDir::new(run), data: &cifar, norm, fingerprint: fp.clone(), prepared: &prepared, device, threads, progress: &mut *progress };
+        ctx.progress.line(&format!("verify {}: {} kept models", run.display(), kept.len()));
+        for (key, k) in &kept {
+            let per_class = (k.test_images != cifar.test.len()).then_some(k.test_images / 10);
+            let check = match check_model(&mut ctx, key, &k.rows, per_class) {
+                Ok(c) => c,
+                Err(e) => {
+                    let why = format!("{}: model {key} ({}): {e}", run.display(), k.experiments.join(", "));
+                    ctx.progress.line(&format!("  FAILED {why}"));
+                    summary.failures.push(why);
+                    continue;
+                }
+            };
+            summary.models += 1;
+            summary.cells += check.cells.len();
+            let worst = check.cells.iter().max_by(|a, b| (a.deviation() - a.tolerance).total_cmp(&(b.deviation() - b.tolerance))).cloned();
+            for e in &k.experiments {
+                let s = summary.by_experiment.entry(format!("{}: {e}", run.display())).or_insert((0, 0, 0.0, 0.0));
+                s.0 += 1;
+                s.1 += check.cells.len();
+                if let Some(w) = &worst
+                    && w.deviation() >= s.2
+                {
+                    (s.2, s.3) = (w.deviation(), w.tolerance);
+                }
+            }
+            for c in check.cells.iter().filter(|c| !c.holds()) {
+                let why = format!(
+                    "{}: model {key} ({}), {}: kept {:.2} %, here {:.2} % (rounding explains ±{:.2} pp); see {}",
+                    run.display(),
+                    k.experiments.join(", "),
+                    c.what,
+                    c.kept,
+                    c.here,
+                    c.tolerance,
+                    RunDir::new(run).results().display()
+                );
+                ctx.progress.line(&format!("  FAILED {why}"));
+                summary.failures.push(why);
+            }
+            ctx.progress.line(&format!("  {key} ({}): {}", k.experiments.join(", "), line(&check.cells)));
+        }
+    }
+    for (e, (models, cells, dev, tol)) in &summary.by_experiment {
+        progress.line(&format!("{e}: {models} models, {cells} cells; largest deviation {dev:.2} pp (rounding explains ±{tol:.2} pp there)"));
+    }
+    match summary.failures.first() {
+        None => {
+            progress
+                .line(&format!("verify: every kept number checked ({} cells of {} models) is given back here within rounding", summary.cells, summary.models));
+            Ok(summary)
+        }
+        Some(first) => Err(HarnessError::Verify { count: summary.failures.len(), first: first.clone() }),
+    }
+}
+
+/// A model's cells in one line: the clean one and the largest deviation.
+fn line(cells: &[CellCheck]) -> String {
+    let clean = &cells[0];
+    let worst = cells.iter().map(CellCheck::deviation).fold(0.0, f64::max);
+    format!("clean {:.2} % kept, {:.2} % here; {} cells, largest deviation {worst:.2} pp", clean.kept, clean.here, cells.len())
+}
