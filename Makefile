@@ -120,9 +120,10 @@ verify: build
 	$(BIN) verify $(foreach p,paper quick,--results $(MEASURED)/$(p)) $(if $(DATA_DIR),--data-dir $(DATA_DIR)) $(if $(THREADS),--threads $(THREADS))
 
 # One page from the measured run folders: each experiment at the most faithful preset measured,
-# the claims at each preset side by side (written to measured/report, not kept in git).
+# the claims at each preset side by side (written to measured/report, not kept in git), and the
+# README's figures (docs/figures/, kept in git: a test checks them against measured/).
 report: build
-	$(BIN) report $(foreach p,paper quick,$(if $(wildcard $(MEASURED)/$(p)/results/*.json),--results $(MEASURED)/$(p))) --out $(MEASURED)/report
+	$(BIN) report $(foreach p,paper quick,$(if $(wildcard $(MEASURED)/$(p)/results/*.json),--results $(MEASURED)/$(p))) --out $(MEASURED)/report --front-figures docs/figures
 
 # Throughput of ecnp beside PyTorch on this machine (same model, step, threads). BENCH_FORMAT is
 # the memory format ecnp computes in (contiguous or channels_last), BENCH_REFERENCE_FORMAT

@@ -21,6 +21,9 @@ struct Kept {
     experiments: Vec<String>,
     rows: Vec<ResultRow>,
     test_images: usize,
+    /// The evaluation batch of the first experiment that reports it (part of a multi-boundary
+    /// cell's draw).
+    batch: i64,
 }
 
 /// The grid experiments' models of run folder `run`, by key (Exp 6's and `ecnp seam eval`'s rows
@@ -32,8 +35,9 @@ fn kept_models(run: &Path) -> Result<BTreeMap<String, Kept>, HarnessError> {
         if matches!(r.table, TableKind::Seam | TableKind::SeamEval) {
             continue;
         }
+        let batch = ecnp_vision::experiment::load(&r.experiment, None)?.eval.batch;
         for row in &r.rows {
-            let k = kept.entry(row.model_key.clone()).or_insert_with(|| Kept { experiments: vec![], rows: vec![], test_images: r.test_images });
+            let k = kept.entry(row.model_key.clone()).or_insert_with(|| Kept { experiments: vec![], rows: vec![], test_images: r.test_images, batch });
             if !k.experiments.contains(&r.experiment) {
                 k.experiments.push(r.experiment.clone());
             }
@@ -74,7 +78,7 @@ pub fn verify(runs: &[PathBuf], data_dir: Option<&Path>, compute: &Compute, prog
         ctx.progress.line(&format!("verify {}: {} kept models", run.display(), kept.len()));
         for (key, k) in &kept {
             let per_class = (k.test_images != cifar.test.len()).then_some(k.test_images / 10);
-            let check = match check_model(&mut ctx, key, &k.rows, per_class) {
+            let check = match check_model(&mut ctx, key, &k.rows, per_class, k.batch) {
                 Ok(c) => c,
                 Err(e) => {
                     let why = format!("{}: model {key} ({}): {e}", run.display(), k.experiments.join(", "));

@@ -15,6 +15,7 @@ pub mod error;
 pub mod figures;
 #[cfg(test)]
 mod fixtures;
+pub mod front;
 pub mod html;
 pub mod ladder;
 pub mod page;

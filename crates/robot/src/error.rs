@@ -11,7 +11,7 @@ pub enum RobotError {
     #[error(
         "no Franka Panda model at {path} ({origin}): expected panda.xml and assets/ from MuJoCo \
          Menagerie's franka_emika_panda folder; pass --model-dir or set ECNP_MENAGERIE_DIR \
-         (see README, 'Robot model')"
+         (see docs/guide.md, 'Robot model')"
     )]
     ModelNotFound {
         /// Where it was looked for.

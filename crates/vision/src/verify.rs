@@ -78,8 +78,10 @@ fn headline_cells(rows: &[ResultRow]) -> Vec<(Cell, &ResultRow)> {
 }
 
 /// Re-score kept model `key` of `ctx.out` on the test set its results used (`test_per_class`
-/// images of each class, or all), against its kept `rows`.
-pub fn check_model(ctx: &mut Context<'_>, key: &str, rows: &[ResultRow], test_per_class: Option<usize>) -> Result<ModelCheck, VisionError> {
+/// images of each class, or all) in evaluation batches of `batch` (its experiment's: the noise
+/// of a cell with several boundaries is drawn batch by batch, so the batch size is part of the
+/// draw), against its kept `rows`.
+pub fn check_model(ctx: &mut Context<'_>, key: &str, rows: &[ResultRow], test_per_class: Option<usize>, batch: i64) -> Result<ModelCheck, VisionError> {
     let (meta, _vs, net) = checkpoint::load(&ctx.out, key, ctx.device)?;
     if meta.config.data_fingerprint != ctx.fingerprint {
         return Err(VisionError::ModelFile {
@@ -92,7 +94,7 @@ pub fn check_model(ctx: &mut Context<'_>, key: &str, rows: &[ResultRow], test_pe
     }
     let condition = &meta.config.condition;
     let (images, labels) = ctx.images(Which::Test, test_per_class);
-    let front = eval::front(net.as_ref(), condition, &images, &labels, 500);
+    let front = eval::front(net.as_ref(), condition, &images, &labels, batch);
     let pp = |ties: Option<i64>, n: i64| ties.map_or(0.0, |t| 100.0 * t as f64 / n as f64);
     let clean_cell = Cell { noise: NoiseKind::Gaussian, sigma: 0.0, boundaries: Boundaries::First, snr_matched: false, budget: BudgetRef::Signal };
     let clean = eval::score(net.as_ref(), condition, &front, &clean_cell, None, 0)?;

@@ -16,12 +16,22 @@ pub struct ReportArgs {
     /// Where the page and figures go (default: <first results folder>/report).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Also write the README's figures (Figure 1, from the same results) into this folder
+    /// (`make report` writes docs/figures/).
+    #[arg(long, value_name = "DIR")]
+    pub front_figures: Option<PathBuf>,
 }
 
 /// Run `report`.
 pub fn run(a: ReportArgs) -> Result<()> {
     let out = a.out.unwrap_or_else(|| ecnp_core::RunDir::new(&a.results[0]).report());
-    let page = ecnp_report::html::build(&ecnp_report::Runs::read(&a.results)?, &out)?;
+    let runs = ecnp_report::Runs::read(&a.results)?;
+    let page = ecnp_report::html::build(&runs, &out)?;
     println!("report written to {}", page.display());
+    if let Some(dir) = &a.front_figures {
+        for f in ecnp_report::front::write_front_figures(&runs, dir)? {
+            println!("README figure written to {}", f.display());
+        }
+    }
     Ok(())
 }
