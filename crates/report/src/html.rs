@@ -225,12 +225,17 @@ fn claims_section(by: &[(String, Vec<claims::Claim>)]) -> String {
     match by {
         [] => s.push_str("<p>Not run.</p>\n"),
         [(_, one)] => {
-            s.push_str(&format!("<p><b>Verdicts:</b> {}</p>\n<p class=\"notes\">{}</p>\n", summary_html(one), esc(claims::RULE_TEXT)));
+            s.push_str(&format!(
+                "<p><b>Verdicts of the {} claims below:</b> {}</p>\n<p class=\"notes\">{}</p>\n",
+                one.len(),
+                summary_html(one),
+                esc(claims::RULE_TEXT)
+            ));
             s.push_str(&claims_html(one));
         }
         _ => {
             for (p, c) in by {
-                s.push_str(&format!("<p><b>Verdicts at the {} preset:</b> {}</p>\n", esc(p), summary_html(c)));
+                s.push_str(&format!("<p><b>Verdicts at the {} preset, of the {} claims below:</b> {}</p>\n", esc(p), c.len(), summary_html(c)));
             }
             s.push_str(&format!("<p class=\"notes\">{}</p>\n", esc(claims::RULE_TEXT)));
             let t = claims::side_by_side_table(by);

@@ -110,7 +110,7 @@ pub fn lines(file: &ClaimsFile, runs: &Runs) -> Vec<Line> {
         out.push((format!("What was run, {preset} preset"), results.join("; ")));
     }
     for (preset, claims) in &by {
-        out.push((format!("Verdicts, {preset} preset"), crate::claims::table::counts_text(claims)));
+        out.push((format!("Verdicts, {preset} preset (every claim: the paper's, beyond it and the variants)"), crate::claims::table::counts_text(claims)));
     }
     // A claim's verdicts across the presets that judged it.
     let n = file.claim.len();
@@ -219,7 +219,11 @@ mod tests {
         let run = &l["What was run, quick preset"];
         assert!(run.starts_with("exp1 (") && run.contains("n = 2 seeds") && run.contains("changed: epochs 30 → 3"), "{run}");
         assert!(run.contains("0.5 h of training for 1 of its"), "{run}");
-        assert!(l["Verdicts, quick preset"].contains("not run"), "{}", l["Verdicts, quick preset"]);
+        assert!(
+            l["Verdicts, quick preset (every claim: the paper's, beyond it and the variants)"].contains("not run"),
+            "{}",
+            l["Verdicts, quick preset (every claim: the paper's, beyond it and the variants)"]
+        );
         // Only the quick preset measured: the paper's is missing for every experiment, and says so.
         assert_eq!(l["What could not be run here, and why"], "no result at the paper preset for: any experiment (only the quick preset was measured)");
         let t = table(&file, &runs);

@@ -7,14 +7,17 @@ pub fn counts(claims: &[Claim]) -> Vec<(Verdict, usize)> {
     Verdict::ALL.into_iter().map(|v| (v, claims.iter().filter(|c| c.verdict == v).count())).filter(|(_, n)| *n > 0).collect()
 }
 
-/// The counts as one line, the saturated claims (not judged) apart from the judged ones:
-/// "13 reproduced, 2 weaker, 16 not run; 1 saturated (not judged)".
+/// The counts as one line that says how many claims it counts, the saturated claims (not judged)
+/// apart from the judged ones: "of 31 claims: 13 reproduced, 2 weaker, 16 not run; 1 saturated
+/// (not judged)". (Two counts of different sets of claims once disagreed on one page without a
+/// word; every count now names its total.)
 pub fn counts_text(claims: &[Claim]) -> String {
     let all = counts(claims);
     let judged: Vec<String> = all.iter().filter(|(v, _)| *v != Verdict::Saturated).map(|(v, n)| format!("{n} {}", v.label())).collect();
+    let total = format!("of {} claim{}: ", claims.len(), if claims.len() == 1 { "" } else { "s" });
     match all.iter().find(|(v, _)| *v == Verdict::Saturated) {
-        Some((_, n)) => format!("{}; {n} saturated (not judged)", judged.join(", ")),
-        None => judged.join(", "),
+        Some((_, n)) => format!("{total}{}; {n} saturated (not judged)", judged.join(", ")),
+        None => format!("{total}{}", judged.join(", ")),
     }
 }
 
@@ -22,7 +25,7 @@ pub fn counts_text(claims: &[Claim]) -> String {
 pub fn claims_table(claims: &[Claim]) -> crate::table::Table {
     crate::table::Table {
         title: "Claims: the paper's values against ours, with 90% and 95% intervals".into(),
-        notes: vec![format!("Verdicts: {}.", counts_text(claims)), format!("Rule: {RULE_TEXT}")],
+        notes: vec![format!("Verdicts {}.", counts_text(claims)), format!("Rule: {RULE_TEXT}")],
         header: [
             "source",
             "claim",
@@ -92,7 +95,7 @@ pub fn side_by_side_table(by: &[(String, Vec<Claim>)]) -> crate::table::Table {
             line
         })
         .collect();
-    let mut notes: Vec<String> = by.iter().map(|(p, c)| format!("Verdicts at the {p} preset: {}.", counts_text(c))).collect();
+    let mut notes: Vec<String> = by.iter().map(|(p, c)| format!("Verdicts at the {p} preset, {}.", counts_text(c))).collect();
     notes.push(format!("Rule: {RULE_TEXT}"));
     crate::table::Table {
         title: format!(

@@ -521,7 +521,7 @@ fn models_that_did_not_learn_give_no_verdict() {
         assert!(c.method.ends_with("models at 12.0% clean accuracy, below 20%"), "{}", c.method);
     }
     let t = claims_table(&all);
-    assert_eq!(t.notes[0], format!("Verdicts: 5 inconclusive, {} not run.", all.len() - 5));
+    assert_eq!(t.notes[0], format!("Verdicts of {} claims: 5 inconclusive, {} not run.", all.len(), all.len() - 5));
 }
 
 #[test]
