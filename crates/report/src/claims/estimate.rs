@@ -52,12 +52,20 @@ pub(crate) fn select(r: &ExperimentResult, sel: &Selector, q: Quantity) -> Selec
     Selected { per_seed, clean: mean(&clean).ok(), draws, at_bound }
 }
 
+/// How close to 0 % or 100 % retained every cell of a proxy must lie for its spread to count as
+/// the bound's, not the seeds' (pp): a floor compresses a spread, so a proxy measured there is no
+/// spread (Exp 7 at quick, PGD at σ = 0.2: 15 models within 0.08 % of 0 gave a one-seed claim an
+/// interval ±0.1 pp wide).
+const PROXY_AT_BOUND: f64 = 1.0;
+
 /// A proxy experiment's seed standard deviation at σ (and `noise`, where given), pooled over its
-/// conditions, and its degrees of freedom (Exp 1's unless a claim names another).
+/// conditions, and its degrees of freedom (Exp 1's unless a claim names another). A proxy whose
+/// every cell lies within [`PROXY_AT_BOUND`] of a bound gives a spread of 0 (then the claim is
+/// saturated, not judged).
 pub(crate) fn seed_proxy(e1: Option<&ExperimentResult>, at: &Selector, noise: Option<&String>, q: Quantity) -> Option<(f64, f64)> {
     let e1 = e1?;
     let conditions: std::collections::BTreeSet<&str> = e1.rows.iter().map(|r| r.condition.name()).collect();
-    let (mut ss, mut df) = (0.0, 0.0);
+    let (mut ss, mut df, mut at_bound) = (0.0, 0.0, true);
     for c in conditions {
         // The same σ mode and budget as the claim's cell: a like-for-like cell's spread is its own.
         let sel = Selector { condition: c.into(), depth: None, norm: None, noise: noise.cloned(), width: None, ..at.clone() };
@@ -65,9 +73,10 @@ pub(crate) fn seed_proxy(e1: Option<&ExperimentResult>, at: &Selector, noise: Op
         if v.len() >= 2 {
             ss += sample_std(&v).ok()?.powi(2) * (v.len() - 1) as f64;
             df += (v.len() - 1) as f64;
+            at_bound &= v.iter().all(|x| *x <= PROXY_AT_BOUND || *x >= 100.0 - PROXY_AT_BOUND);
         }
     }
-    (df > 0.0).then(|| ((ss / df).sqrt(), df))
+    (df > 0.0).then(|| (if at_bound { 0.0 } else { (ss / df).sqrt() }, df))
 }
 
 /// Our side of a vision claim: a level over seeds or a difference of two conditions, its variance

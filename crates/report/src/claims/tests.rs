@@ -407,6 +407,21 @@ fn a_like_for_like_claim_reads_its_budgets_cells_and_its_proxys_spread_at_that_b
 }
 
 #[test]
+fn a_proxy_measured_at_a_floor_is_no_spread_and_its_claim_is_saturated() {
+    // Exp 7's five seeds all within 0.1 % of 0 under PGD at σ = 0.2 (a floor compresses the
+    // spread to 0.03 pp): the one-seed controls claim is not judged on it.
+    let pgd = |c: &str, seed: u64, v: f64| ResultRow { noise: crate::fixtures::noise("pgd"), ..row(c, seed, 0.2, v) };
+    let controls = exp("exp7_controls", vec![pgd("conservation", 42, 0.05), pgd("layernorm", 42, 12.4)]);
+    let rows = [(1, 0.0), (2, 0.015), (3, 0.031), (4, 0.047), (5, 0.0)]
+        .iter()
+        .flat_map(|&(seed, v)| [pgd("baseline", seed, v), pgd("conservation", seed, v)])
+        .collect();
+    let results: BTreeMap<_, _> = [controls, exp("exp7", rows)].into();
+    let c = find(&claims(&ClaimsFile::builtin(), &results), "Exp 7 on the controls: L2 PGD at the seam, ε = 0.2‖x‖").clone();
+    assert_eq!(c.verdict, Verdict::Saturated, "{c:?}");
+}
+
+#[test]
 fn a_robot_gap_with_90_trials_per_cell() {
     // +8.9 pp (85 vs 77 of 90) against the paper's −4.4 (73 vs 77 of 90) on Gaussian noise.
     let cell = |seam: &str, s: u64| RobotCell {
