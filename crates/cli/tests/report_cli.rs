@@ -128,7 +128,7 @@ fn report_builds_and_renders_in_chromium() {
     );
     // The reproduction summary heads the page, computed from the results.
     assert!(html.contains("<h2 id=\"summary\">Reproduction summary</h2>\n<dl class=\"summary\">\n<dt>Scope</dt>"), "summary");
-    assert!(html.contains("<p><b>Verdicts:</b> "), "the counts head the table");
+    assert!(html.contains("<p><b>Verdicts of the "), "the counts head the table, saying how many claims they count");
     assert!(html.contains(">not run</td>"));
     // Every link of the page's contents line lands on a section, run or not.
     let nav = &html[html.find("<nav>").unwrap()..html.find("</nav>").unwrap()];
@@ -188,7 +188,7 @@ fn two_run_folders_give_one_page_and_one_claims_document() {
     let out = ecnp().args(["report", "--results"]).arg(smoke.path()).arg("--results").arg(paper.path()).arg("--out").arg(&page).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let html = std::fs::read_to_string(page.join("index.html")).unwrap();
-    assert!(html.contains("<b>Verdicts at the paper preset:</b>") && html.contains("<b>Verdicts at the smoke preset:</b>"));
+    assert!(html.contains("<b>Verdicts at the paper preset, of the ") && html.contains("<b>Verdicts at the smoke preset, of the "));
     // Exp 1's +41 pp gap is judged at the paper preset (its result is there) and at smoke.
     assert_eq!(html.matches("<td>+41.0 pp [38.7, 43.3]</td><td class=\"holds\">reproduced</td>").count(), 2, "one verdict per preset");
     let md = smoke.path().join("claims.md");
