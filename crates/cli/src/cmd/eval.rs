@@ -21,8 +21,8 @@ pub struct EvalArgs {
     /// The model's key.
     #[arg(long)]
     pub model: String,
-    /// Noise kind: gaussian, systematic_bias, adversarial, dropout.
-    #[arg(long, default_value = "gaussian")]
+    /// Noise kind (its possible values are the closed set itself, listed from it).
+    #[arg(long, default_value = "gaussian", value_parser = noise_kinds())]
     pub noise: NoiseKind,
     /// Noise levels, comma-separated (0 is always added as the clean reference).
     #[arg(long, value_delimiter = ',', default_value = "0.1,0.2,0.5")]
@@ -114,4 +114,11 @@ pub fn run(a: EvalArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// `--noise`'s parser: every noise kind by name, so that the help lists them all.
+fn noise_kinds() -> impl clap::builder::TypedValueParser<Value = NoiseKind> {
+    use clap::builder::TypedValueParser;
+    clap::builder::PossibleValuesParser::new(NoiseKind::ALL.map(NoiseKind::name))
+        .map(|name| NoiseKind::from_name(&name).expect("a possible value is a noise kind's name"))
 }

@@ -13,9 +13,8 @@ use super::common::{Console, RunArgs};
 /// Which experiments, at which preset, from which files: shared by `reproduce` and `slurm submit`.
 #[derive(Args)]
 pub struct SelectionArgs {
-    /// Experiment: an id of the registry (exp1 … exp5, controls, e0, init_tch, penalty,
-    /// penalty_resnet, exp4_width, exp4_seeds, exp4_ladder, schedule, v2, exp5_attempts, exp5_noclamp, exp5_camera, exp6, exp7,
-    /// exp7_controls, theory), a comma-separated list of them, or all (everything, then the report).
+    // The ids come from the registry itself, so the help never misses one.
+    #[arg(help = experiment_help())]
     pub experiment: ecnp_core::registry::Selection,
     /// smoke (tests), quick (a laptop), paper (the exact protocol).
     #[arg(long, default_value = "quick")]
@@ -87,4 +86,12 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
 pub fn worker(request: &Path, index: usize) -> Result<()> {
     ecnp_harness::workers::work(request, index, None, &mut Console::new())?;
     Ok(())
+}
+
+/// The experiment argument's help, listing every id of the registry.
+fn experiment_help() -> String {
+    format!(
+        "Experiment: an id of the registry ({}), a comma-separated list of them, or all (everything, then the report)",
+        ecnp_core::registry::ids().collect::<Vec<_>>().join(", ")
+    )
 }
