@@ -191,22 +191,33 @@ pub fn pgd_budget(
     budget: BudgetRef,
     cfg: &PgdConfig,
 ) -> Result<Tensor, VisionError> {
+    pgd_following(net, condition, condition, features, labels, sigma, budget, cfg)
+}
+
+/// The attack of [`pgd_budget`] whose gradient follows the computation of `followed` (the model's
+/// own condition, or the baseline for the transfer attack), from the signal `condition` puts at
+/// boundary 0. The upstream budget's δ lands on the upstream module's raw output `f` itself
+/// (flattened, `‖δ‖ ≤ σ‖f‖`) before the entry operator, so every guard meets the same tensor
+/// perturbed by the same budget; the others perturb the boundary-0 signal.
+#[allow(clippy::too_many_arguments)]
+fn pgd_following(
+    net: &dyn BoundaryNet,
+    condition: &Condition,
+    followed: &Condition,
+    features: &Tensor,
+    labels: &Tensor,
+    sigma: f64,
+    budget: BudgetRef,
+    cfg: &PgdConfig,
+) -> Result<Tensor, VisionError> {
     if budget == BudgetRef::Upstream {
-        return pgd_upstream(net, condition, features, labels, sigma, cfg);
+        let f = features.flatten(1, -1).detach();
+        let eps = norms(&f) * sigma;
+        return pgd_within(&f, labels, &eps, cfg, &mut |y| logits_from_upstream(net, followed, features, y));
     }
     let x = boundary_signal(net, condition, features)?;
     let eps = reference_norms(features, &x, budget) * sigma;
-    pgd_within(&x, labels, &eps, cfg, &mut |y| logits_with(net, condition, features, y))
-}
-
-/// The upstream budget's attack: δ lands on the upstream module's raw output `f` itself (flattened,
-/// `‖δ‖ ≤ σ‖f‖`) before the condition's entry operator, so every guard meets the same tensor
-/// perturbed by the same budget; `scored_as` is the condition whose computation the gradient
-/// follows (the model's own, or the baseline for the transfer attack).
-fn pgd_upstream(net: &dyn BoundaryNet, scored_as: &Condition, features: &Tensor, labels: &Tensor, sigma: f64, cfg: &PgdConfig) -> Result<Tensor, VisionError> {
-    let f = features.flatten(1, -1).detach();
-    let eps = norms(&f) * sigma;
-    pgd_within(&f, labels, &eps, cfg, &mut |y| logits_from_upstream(net, scored_as, features, y))
+    pgd_within(&x, labels, &eps, cfg, &mut |y| logits_with(net, followed, features, y))
 }
 
 /// The logits with `f_adv` (flattened, `[N, d_f]`) in place of the upstream module's output:
@@ -264,12 +275,7 @@ pub fn pgd_transfer_budget(
     budget: BudgetRef,
     cfg: &PgdConfig,
 ) -> Result<Tensor, VisionError> {
-    if budget == BudgetRef::Upstream {
-        return pgd_upstream(net, &Condition::Baseline, features, labels, sigma, cfg);
-    }
-    let x = boundary_signal(net, condition, features)?;
-    let eps = reference_norms(features, &x, budget) * sigma;
-    pgd_within(&x, labels, &eps, cfg, &mut |y| logits_with(net, &Condition::Baseline, features, y))
+    pgd_following(net, condition, &Condition::Baseline, features, labels, sigma, budget, cfg)
 }
 
 /// What a gradient attack needs of the scores `logits` returned for a signal that requires a

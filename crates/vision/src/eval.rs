@@ -212,28 +212,26 @@ pub fn score(net: &dyn BoundaryNet, condition: &Condition, front: &Front, cell: 
     let rescale = cell.budget == BudgetRef::Centred && cell.noise.is_norm_relative();
     let (mut hits, mut n, mut ties) = (0i64, 0i64, 0i64);
     for (f, l) in front.features.iter().zip(&front.labels) {
-        if cell.budget == BudgetRef::Upstream {
+        let logits = if cell.budget == BudgetRef::Upstream {
             let noisy = inj.inject(0, f)?.unwrap_or_else(|| f.shallow_clone());
-            let logits = net.tail(&noisy, condition, false, &mut |_, _| Ok(None))?.logits;
-            hits += correct(&logits, l);
-            ties += near_ties(&logits);
-            n += l.size()[0];
-            continue;
-        }
-        let out = net.tail(f, condition, false, &mut |k, x| {
-            let y = inj.inject(k, x)?;
-            Ok(match y {
-                Some(y) if rescale && k == 0 => {
-                    let x2 = x.flatten(1, -1);
-                    let ratio =
-                        crate::attack::reference_norms(f, &x2, cell.budget) / crate::attack::reference_norms(f, &x2, BudgetRef::Signal).clamp_min(1e-12);
-                    Some(x + (&y - x) * ratio.view(std::iter::once(-1).chain(std::iter::repeat_n(1, x.dim() - 1)).collect::<Vec<i64>>().as_slice()))
-                }
-                other => other,
-            })
-        })?;
-        hits += correct(&out.logits, l);
-        ties += near_ties(&out.logits);
+            net.tail(&noisy, condition, false, &mut |_, _| Ok(None))?.logits
+        } else {
+            net.tail(f, condition, false, &mut |k, x| {
+                let y = inj.inject(k, x)?;
+                Ok(match y {
+                    Some(y) if rescale && k == 0 => {
+                        let x2 = x.flatten(1, -1);
+                        let ratio =
+                            crate::attack::reference_norms(f, &x2, cell.budget) / crate::attack::reference_norms(f, &x2, BudgetRef::Signal).clamp_min(1e-12);
+                        Some(x + (&y - x) * ratio.view(std::iter::once(-1).chain(std::iter::repeat_n(1, x.dim() - 1)).collect::<Vec<i64>>().as_slice()))
+                    }
+                    other => other,
+                })
+            })?
+            .logits
+        };
+        hits += correct(&logits, l);
+        ties += near_ties(&logits);
         n += l.size()[0];
     }
     Ok(Score { accuracy: 100.0 * hits as f64 / n as f64, near_ties: Some(ties), n })
@@ -288,60 +286,59 @@ pub fn accuracy_naive(
     Ok(100.0 * hits as f64 / images.size()[0] as f64)
 }
 
-/// The clean per-dimension RMS of the activation at each boundary, averaged over the front
-/// (for the SNR-matched control).
-pub fn boundary_rms(net: &dyn BoundaryNet, condition: &Condition, front: &Front) -> Result<Vec<f64>, VisionError> {
+/// The mean over the front's samples of per-sample statistics of its clean pass: `stat(f, b)`
+/// gives, for one batch of upstream outputs `f` and its clean boundary activations `b`, one `[N]`
+/// (or `[N, 1]`) tensor per statistic. The one loop behind [`boundary_rms`], [`reference_rms`] and
+/// [`boundary_mean_share`].
+fn clean_means(net: &dyn BoundaryNet, condition: &Condition, front: &Front, stat: &dyn Fn(&Tensor, &[Tensor]) -> Vec<Tensor>) -> Result<Vec<f64>, VisionError> {
     let _g = tch::no_grad_guard();
-    let mut sums = vec![0.0; net.boundaries()];
+    let mut sums: Vec<f64> = vec![];
     let mut n = 0i64;
     for f in &front.features {
         let out = net.tail(f, condition, false, &mut |_, _| Ok(None))?;
-        for (s, b) in sums.iter_mut().zip(&out.boundaries) {
-            let rms = (ops::energy(b) / ops::slots(b) as f64).sqrt();
-            *s += rms.sum(Kind::Double).double_value(&[]);
+        let values = stat(f, &out.boundaries);
+        sums.resize(values.len(), 0.0);
+        for (s, v) in sums.iter_mut().zip(&values) {
+            *s += v.sum(Kind::Double).double_value(&[]);
         }
         n += f.size()[0];
     }
     Ok(sums.into_iter().map(|s| s / n as f64).collect())
+}
+
+/// The clean per-dimension RMS of the activation at each boundary, averaged over the front
+/// (for the SNR-matched control).
+pub fn boundary_rms(net: &dyn BoundaryNet, condition: &Condition, front: &Front) -> Result<Vec<f64>, VisionError> {
+    clean_means(net, condition, front, &|_, boundaries| boundaries.iter().map(|b| (ops::energy(b) / ops::slots(b) as f64).sqrt()).collect())
 }
 
 /// The clean per-dimension RMS of the reference `budget` names at boundary 0, averaged over the
 /// front: an SNR-matched σ's multiplier when its budget is not the signal's own (the upstream
 /// module's raw output, or the signal less its per-sample mean: its standard deviation).
 pub fn reference_rms(net: &dyn BoundaryNet, condition: &Condition, front: &Front, budget: BudgetRef) -> Result<f64, VisionError> {
-    let _g = tch::no_grad_guard();
-    let (mut sum, mut n) = (0.0, 0i64);
-    for f in &front.features {
-        let out = net.tail(f, condition, false, &mut |_, _| Ok(None))?;
-        let x = out.boundaries[0].flatten(1, -1);
-        let d = x.size()[1] as f64;
-        let norm = crate::attack::reference_norms(f, &x, budget);
-        let slots = if budget == BudgetRef::Upstream { f.flatten(1, -1).size()[1] as f64 } else { d };
-        sum += (norm / slots.sqrt()).sum(Kind::Double).double_value(&[]);
-        n += f.size()[0];
-    }
-    Ok(sum / n as f64)
+    let means = clean_means(net, condition, front, &|f, boundaries| {
+        let x = boundaries[0].flatten(1, -1);
+        let slots = if budget == BudgetRef::Upstream { f.flatten(1, -1).size()[1] } else { x.size()[1] } as f64;
+        vec![crate::attack::reference_norms(f, &x, budget) / slots.sqrt()]
+    })?;
+    Ok(means[0])
 }
 
 /// The per-sample mean's share of the energy at each boundary, `d·mean(x)² / ‖x‖²`, averaged
 /// over the front: how much of what a budget `σ·‖x‖` is measured against carries no pattern
 /// (a non-negative signal's mean can hold most of it).
 pub fn boundary_mean_share(net: &dyn BoundaryNet, condition: &Condition, front: &Front) -> Result<Vec<f64>, VisionError> {
-    let _g = tch::no_grad_guard();
-    let mut sums = vec![0.0; net.boundaries()];
-    let mut n = 0i64;
-    for f in &front.features {
-        let out = net.tail(f, condition, false, &mut |_, _| Ok(None))?;
-        for (s, b) in sums.iter_mut().zip(&out.boundaries) {
-            let x = b.flatten(1, -1).to_kind(Kind::Double);
-            let d = x.size()[1] as f64;
-            let share = x.mean_dim([1i64].as_slice(), false, Kind::Double).square() * d
-                / x.square().sum_dim_intlist([1i64].as_slice(), false, Kind::Double).clamp_min(1e-300);
-            *s += share.sum(Kind::Double).double_value(&[]);
-        }
-        n += f.size()[0];
-    }
-    Ok(sums.into_iter().map(|s| s / n as f64).collect())
+    clean_means(net, condition, front, &|_, boundaries| {
+        boundaries
+            .iter()
+            .map(|b| {
+                let x = b.flatten(1, -1).to_kind(Kind::Double);
+                let d = x.size()[1] as f64;
+                x.mean_dim([1i64].as_slice(), false, Kind::Double).square() * d
+                    / x.square().sum_dim_intlist([1i64].as_slice(), false, Kind::Double).clamp_min(1e-300)
+            })
+            .collect()
+    })
 }
 
 /// Seed of a cell's noise for a model.
