@@ -6,33 +6,24 @@
 
 use ecnp_core::noise::BudgetRef;
 use ecnp_core::results::{ExperimentResult, ResultRow, RowCondition, RowNoise};
-use ecnp_core::stats::{mean, sample_std};
+use ecnp_core::stats::mean;
 
-use super::cells::{distinct, distinct_sorted, notes, sigma_key};
+use super::cells::{distinct, distinct_sorted, mean_std, notes, sigma_key};
 use crate::table::Table;
 
 /// The three references in the order the tables print them.
 const REFERENCES: [BudgetRef; 3] = [BudgetRef::Signal, BudgetRef::Upstream, BudgetRef::Centred];
 
 /// Mean retained % over seeds of the cells of `condition`, `noise`, σ mode and σ at `budget`
-/// (`None` where it was not measured), with their sample SD where there are several seeds.
-fn cell(result: &ExperimentResult, condition: RowCondition, noise: RowNoise, snr: bool, sigma: f64, budget: BudgetRef) -> Option<(f64, Option<f64>)> {
+/// (`None` where it was not measured).
+fn cell(result: &ExperimentResult, condition: RowCondition, noise: RowNoise, snr: bool, sigma: f64, budget: BudgetRef) -> Option<f64> {
     let rows: &[ResultRow] = if budget.is_signal() { &result.rows } else { &result.like_for_like };
     let v: Vec<f64> = rows
         .iter()
         .filter(|r| r.condition == condition && r.noise == noise && r.snr_matched == snr && r.level.to_bits() == sigma.to_bits() && r.budget == budget)
         .map(|r| r.retained)
         .collect();
-    let m = mean(&v).ok()?;
-    Some((m, sample_std(&v).ok().filter(|_| v.len() > 1)))
-}
-
-fn text(c: Option<(f64, Option<f64>)>) -> String {
-    match c {
-        Some((m, Some(sd))) => format!("{m:.1} ± {sd:.1}"),
-        Some((m, None)) => format!("{m:.1}"),
-        None => "–".into(),
-    }
+    mean(&v).ok()
 }
 
 /// Retained % at the three budget references side by side: one row per noise kind, σ mode and
@@ -51,8 +42,7 @@ pub fn like_for_like_table(result: &ExperimentResult) -> Option<Table> {
         for c in &conditions {
             let mut row = vec![format!("{} ({mode})", noise.name()), c.name().to_string()];
             for &sigma in &sigmas {
-                let v: Vec<String> =
-                    REFERENCES.iter().map(|&b| cell(result, *c, noise, snr, sigma, b).map_or("–".into(), |(m, _)| format!("{m:.1}"))).collect();
+                let v: Vec<String> = REFERENCES.iter().map(|&b| cell(result, *c, noise, snr, sigma, b).map_or("–".into(), |m| format!("{m:.1}"))).collect();
                 row.push(v.join(" / "));
             }
             rows.push(row);
@@ -80,7 +70,7 @@ pub fn mean_share_table(result: &ExperimentResult) -> Option<Table> {
         let mut row = vec![c.name().to_string()];
         for b in 0..width {
             let v: Vec<f64> = shares.iter().filter_map(|s| s.get(b).map(|x| 100.0 * x)).collect();
-            row.push(text(mean(&v).ok().map(|m| (m, sample_std(&v).ok().filter(|_| v.len() > 1)))));
+            row.push(if v.is_empty() { "–".into() } else { mean_std(&v) });
         }
         rows.push(row);
     }
