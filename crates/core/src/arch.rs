@@ -37,7 +37,7 @@ crate::closed_set! {
     /// `contiguous` model, the format every model before it used.
     #[derive(Default, Serialize, Deserialize)]
     #[serde(rename_all = "snake_case")]
-    pub enum MemoryFormat {
+    pub enum MemoryFormat: "memory format" {
         /// PyTorch's default `[N, C, H, W]` layout (`contiguous`).
         #[default]
         Contiguous => "contiguous",
@@ -52,14 +52,6 @@ impl MemoryFormat {
     /// Whether it is the default (a serialised config leaves it out then).
     pub fn is_contiguous(&self) -> bool {
         *self == MemoryFormat::Contiguous
-    }
-}
-
-impl std::str::FromStr for MemoryFormat {
-    type Err = String;
-
-    fn from_str(s: &str) -> Result<MemoryFormat, String> {
-        MemoryFormat::from_name(s).ok_or_else(|| format!("unknown memory format '{s}' (expected {})", MemoryFormat::names(" or ")))
     }
 }
 
@@ -80,7 +72,7 @@ mod tests {
             assert_eq!(serde_json::to_string(&m).unwrap(), format!("\"{}\"", m.name()));
             assert_eq!(m.name().parse::<MemoryFormat>(), Ok(m));
         }
-        assert_eq!("nhwc".parse::<MemoryFormat>(), Err("unknown memory format 'nhwc' (expected contiguous or channels_last)".to_string()));
+        assert_eq!("nhwc".parse::<MemoryFormat>(), Err("unknown memory format 'nhwc' (expected one of: contiguous, channels_last)".to_string()));
         assert!(MemoryFormat::default().is_contiguous());
     }
 }

@@ -29,6 +29,10 @@ crate::closed_set! {
         Layernorm => "layernorm",
         /// Control: a fixed energy `E0` at every boundary.
         L2fixed => "l2fixed",
+        /// Control as practitioners use it: RMSNorm with its learnable per-feature gain.
+        RmsnormAffine => "rmsnorm_affine",
+        /// Control as practitioners use it: LayerNorm with its learnable weight and bias.
+        LayernormAffine => "layernorm_affine",
     }
 }
 
@@ -48,6 +52,8 @@ impl ConditionKind {
             ConditionKind::Rmsnorm => "RMSNorm",
             ConditionKind::Layernorm => "LayerNorm",
             ConditionKind::L2fixed => "L2-fixed",
+            ConditionKind::RmsnormAffine => "RMSNorm (gain)",
+            ConditionKind::LayernormAffine => "LayerNorm (affine)",
         }
     }
 
@@ -78,6 +84,10 @@ pub mod names {
     pub const LAYERNORM: &str = ConditionKind::Layernorm.name();
     /// `l2fixed`.
     pub const L2FIXED: &str = ConditionKind::L2fixed.name();
+    /// `rmsnorm_affine`.
+    pub const RMSNORM_AFFINE: &str = ConditionKind::RmsnormAffine.name();
+    /// `layernorm_affine`.
+    pub const LAYERNORM_AFFINE: &str = ConditionKind::LayernormAffine.name();
 }
 
 impl FromStr for ConditionKind {
@@ -93,23 +103,12 @@ crate::closed_set! {
     /// `λ·Σ_k E(x_k)` and does not say; the two differ by the batch size (256×).
     #[derive(Default, Serialize, Deserialize)]
     #[serde(rename_all = "snake_case")]
-    pub enum PenaltyReduction {
+    pub enum PenaltyReduction: "penalty reduction" {
         /// `λ·Σ_k mean_n E(x_{k,n})`: what PyTorch's reductions default to.
         #[default]
         BatchMean => "batch_mean",
         /// `λ·Σ_k Σ_n E(x_{k,n})`: the formula read literally over the batch.
         BatchSum => "batch_sum",
-    }
-}
-
-impl std::str::FromStr for PenaltyReduction {
-    type Err = String;
-
-    fn from_str(s: &str) -> Result<PenaltyReduction, String> {
-        [PenaltyReduction::BatchMean, PenaltyReduction::BatchSum]
-            .into_iter()
-            .find(|r| r.name() == s)
-            .ok_or_else(|| format!("unknown penalty reduction '{s}' (expected batch_mean or batch_sum)"))
     }
 }
 

@@ -29,7 +29,7 @@ crate::closed_set! {
     /// Which noise model.
     #[derive(Serialize, Deserialize)]
     #[serde(rename_all = "snake_case")]
-    pub enum NoiseKind {
+    pub enum NoiseKind: "noise kind" {
         /// `ε ~ N(0, σ²I)` per sample.
         Gaussian => "gaussian",
         /// One `b ~ N(0, σ²I)` for all samples.
@@ -81,16 +81,6 @@ impl NoiseKind {
             NoiseKind::PgdDirection => "PGD, direction only",
             NoiseKind::PgdTransfer => "PGD, transferred from the unguarded computation",
         }
-    }
-}
-
-impl std::str::FromStr for NoiseKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        NoiseKind::from_name(s).ok_or_else(|| {
-            let names: Vec<_> = NoiseKind::ALL.iter().map(|k| k.name()).collect();
-            format!("unknown noise kind '{s}' (expected one of {})", names.join(", "))
-        })
     }
 }
 
@@ -223,7 +213,7 @@ crate::closed_set! {
     /// Where noise is injected.
     #[derive(Serialize, Deserialize)]
     #[serde(rename_all = "snake_case")]
-    pub enum Boundaries {
+    pub enum Boundaries: "boundaries" {
         /// Boundary 0 only (after module A / the first stage boundary): Experiments 1 and 3.
         First => "first",
         /// Every boundary (Experiments 2 and 4).
@@ -237,7 +227,7 @@ crate::closed_set! {
     /// tensor and the same part of the signal.
     #[derive(Serialize, Deserialize, Default)]
     #[serde(rename_all = "snake_case")]
-    pub enum BudgetRef {
+    pub enum BudgetRef: "budget reference" {
         /// The seam's signal as it crosses the boundary, after the condition's entry operator (the
         /// paper's protocol, and the default): `ε = σ·‖x‖`, an SNR-matched σ × RMS(x).
         #[default]
@@ -256,22 +246,6 @@ impl BudgetRef {
     /// Whether it is the default (the paper's, left out of files and labels).
     pub fn is_signal(&self) -> bool {
         *self == BudgetRef::Signal
-    }
-}
-
-impl std::str::FromStr for BudgetRef {
-    type Err = String;
-
-    fn from_str(s: &str) -> Result<BudgetRef, String> {
-        BudgetRef::from_name(s).ok_or_else(|| format!("unknown budget reference '{s}' (expected {})", BudgetRef::names(", ")))
-    }
-}
-
-impl std::str::FromStr for Boundaries {
-    type Err = String;
-
-    fn from_str(s: &str) -> Result<Boundaries, String> {
-        [Boundaries::First, Boundaries::Every].into_iter().find(|b| b.name() == s).ok_or_else(|| format!("boundaries '{s}' is not one of first, every"))
     }
 }
 

@@ -55,19 +55,11 @@ crate::closed_set! {
     /// Which seam a trial runs, before calibration: what an experiment file lists.
     #[derive(Serialize, Deserialize)]
     #[serde(rename_all = "snake_case")]
-    pub enum SeamMode {
+    pub enum SeamMode: "seam" {
         /// No operator at the seam (the baseline).
         Off => "off",
         /// Conservation with the calibrated `E0`.
         Conservation => "conservation",
-    }
-}
-
-impl std::str::FromStr for SeamMode {
-    type Err = String;
-
-    fn from_str(s: &str) -> Result<SeamMode, String> {
-        SeamMode::from_name(s).ok_or_else(|| format!("seam '{s}' is not one of off, conservation"))
     }
 }
 

@@ -100,7 +100,7 @@ impl FromStr for SeamChange {
 
 crate::closed_set! {
     /// The guards `ecnp seam eval` sweeps on someone's two modules, by name (a row's `condition` there).
-    pub enum GuardKind {
+    pub enum GuardKind: "seam guard" {
         /// Nothing at the seam.
         Off => "off",
         /// The training-free conservation seam `B(x, E0)`, E0 calibrated.
@@ -112,30 +112,14 @@ crate::closed_set! {
     }
 }
 
-impl std::str::FromStr for GuardKind {
-    type Err = String;
-
-    fn from_str(s: &str) -> Result<GuardKind, String> {
-        GuardKind::from_name(s).ok_or_else(|| format!("unknown seam guard '{s}' (expected off, conservation, rmsnorm or layernorm)"))
-    }
-}
-
 crate::closed_set! {
     /// What `ecnp seam eval` does with a sample whose module output holds NaN or ±inf: such an
     /// output has no prediction, so it is never scored as if it had one.
-    pub enum NonFinite {
+    pub enum NonFinite: "non-finite policy" {
         /// Stop with an error naming the module, the cell and how many samples.
         Error => "error",
         /// Count those samples as wrong, and record how many beside the score.
         Wrong => "wrong",
-    }
-}
-
-impl std::str::FromStr for NonFinite {
-    type Err = String;
-
-    fn from_str(s: &str) -> Result<NonFinite, String> {
-        NonFinite::from_name(s).ok_or_else(|| format!("unknown non-finite policy '{s}' (expected {})", NonFinite::names(" or ")))
     }
 }
 
@@ -146,7 +130,7 @@ mod tests {
     #[test]
     fn a_non_finite_policy_parses_and_a_bad_one_is_named() {
         assert_eq!("wrong".parse::<NonFinite>(), Ok(NonFinite::Wrong));
-        assert_eq!("skip".parse::<NonFinite>(), Err("unknown non-finite policy 'skip' (expected error or wrong)".to_string()));
+        assert_eq!("skip".parse::<NonFinite>(), Err("unknown non-finite policy 'skip' (expected one of: error, wrong)".to_string()));
     }
 
     #[test]

@@ -62,7 +62,7 @@ fn a_row_whose_names_disagree_is_refused_on_reading() {
         (row("pipeline", "seam_batchnorm", "", "gaussian", "first"), "unknown condition"),
         (row("downstream", "baseline", "", "gain", "seam"), "unknown seam condition"),
         (row("pipeline", "baseline", "", "gain", "first"), "unknown noise kind"),
-        (row("pipeline", "baseline", "", "gaussian", "seam"), "boundaries 'seam' is not one of first, every"),
+        (row("pipeline", "baseline", "", "gaussian", "seam"), "unknown boundaries 'seam' (expected one of: first, every)"),
         (row("downstream", "none", "", "gain", "first"), "for a row at a seam"),
         (row("pipeline", "penalty", r#","penalty_reduction":"batch_sum""#, "gaussian", "first"), "is not one condition"),
         (row("pipeline", "baseline", r#","penalty_reduction":"batch_mean""#, "gaussian", "first"), "is not one condition"),

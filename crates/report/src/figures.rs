@@ -26,6 +26,7 @@ use crate::error::Result as R;
 const BASELINE: RowCondition = RowCondition::BASELINE;
 const CONSERVATION: RowCondition = RowCondition::CONSERVATION;
 const L2FIXED: RowCondition = RowCondition::L2FIXED;
+const RMSNORM: RowCondition = RowCondition::of(ecnp_core::ConditionKind::Rmsnorm);
 
 /// One line to draw: legend label, colour, dashed, and which rows it averages.
 type Variant = (String, RGBColor, bool, Box<dyn Fn(&ResultRow) -> bool>);
@@ -111,8 +112,9 @@ fn condition_lines(r: &ExperimentResult, extra: impl Fn(&ResultRow) -> bool + Co
                 condition_colour(c.name())
             };
             let pred: Box<dyn Fn(&ResultRow) -> bool> = Box::new(move |x| x.condition == c2 && x.e0.map(sigma_key) == e2 && extra(x));
-            // l2fixed computes conservation's function: dashed, so the line it covers shows through.
-            (label, colour, *c == BASELINE || *c == L2FIXED, pred)
+            // l2fixed and rmsnorm compute conservation's function (at E0 = d): dashed, so the line
+            // they cover shows through.
+            (label, colour, *c == BASELINE || *c == L2FIXED || *c == RMSNORM, pred)
         })
         .collect();
     sigma_lines(r, variants)

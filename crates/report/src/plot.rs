@@ -3,7 +3,9 @@
 //! embedded in the binary (no system font look-up) and, as an `@font-face` data URL, in every SVG,
 //! so a viewer draws the same glyphs as the PNG.
 
-use ecnp_core::condition::names::{BASELINE, BIGGER_BASELINE, CONSERVATION, CONSERVATION_V2, L2FIXED, LAYERNORM, PENALTY, RMSNORM};
+use ecnp_core::condition::names::{
+    BASELINE, BIGGER_BASELINE, CONSERVATION, CONSERVATION_V2, L2FIXED, LAYERNORM, LAYERNORM_AFFINE, PENALTY, RMSNORM, RMSNORM_AFFINE,
+};
 use std::path::{Path, PathBuf};
 use std::sync::Once;
 
@@ -40,6 +42,9 @@ pub fn condition_colour(name: &str) -> RGBColor {
         RMSNORM => RGBColor(0x29, 0x80, 0xB9),
         LAYERNORM => RGBColor(0xD4, 0xAC, 0x0D),
         L2FIXED => RGBColor(0x2C, 0x3E, 0x50),
+        // The affine forms a darker shade of their gain-less form.
+        RMSNORM_AFFINE => RGBColor(0x1A, 0x52, 0x76),
+        LAYERNORM_AFFINE => RGBColor(0x9A, 0x7D, 0x0A),
         // Experiment 6's seams: no seam as the baseline, the training-free seam a darker green
         // than the trained one, the seam BatchNorm orange.
         "none" => RGBColor(0xC0, 0x39, 0x2B),

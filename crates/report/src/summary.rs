@@ -10,8 +10,29 @@ use crate::runs::Runs;
 use crate::table::Table;
 use ecnp_core::results::AnyResult;
 
-/// One line of the summary: its heading and its text.
-pub type Line = (String, String);
+/// One line of the summary: its heading, a lead short enough for a first screen, and the items
+/// behind it (each result's run, each claim), which the report folds away and the claims
+/// documents list after the lead.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Line {
+    /// What the line is about ("Scope", "What was easy", …).
+    pub heading: String,
+    /// One sentence: a count, or the whole of a line that has no items.
+    pub lead: String,
+    /// What the lead counts, one per item.
+    pub items: Vec<String>,
+}
+
+impl Line {
+    fn new(heading: impl Into<String>, lead: impl Into<String>, items: Vec<String>) -> Line {
+        Line { heading: heading.into(), lead: lead.into(), items }
+    }
+
+    /// The lead and its items in one paragraph (the claims documents' form).
+    pub fn text(&self) -> String {
+        if self.items.is_empty() { self.lead.clone() } else { format!("{}: {}", self.lead, self.items.join("; ")) }
+    }
+}
 
 /// Seconds each of `keys` trained for, from `models/<key>/meta.json` in the first of `folders`
 /// that holds it (models not found are left out, and counted).
@@ -97,27 +118,33 @@ pub fn lines(file: &ClaimsFile, runs: &Runs) -> Vec<Line> {
     let mut tested_by: Vec<&str> = file.claim.iter().filter(|c| c.beyond).map(|c| c.experiment.as_str()).collect();
     tested_by.sort_unstable();
     tested_by.dedup();
-    let mut out: Vec<Line> = vec![(
-        "Scope".into(),
+    let mut out: Vec<Line> = vec![Line::new(
+        "Scope",
         format!(
             "{paper_claims} quantitative claims of the paper (its abstract, tables and text; Experiments 1–5) and {beyond} it states in words and never tests \
              (beyond the paper: {}){variants}, each judged at every preset measured, on the result files kept in the run folders",
             tested_by.join(", ")
         ),
+        vec![],
     )];
     for (preset, _) in &by {
         let results: Vec<String> = runs.of_preset(preset).values().map(|r| how_run(r, &runs.folders)).collect();
-        out.push((format!("What was run, {preset} preset"), results.join("; ")));
+        let lead = format!("{} result{}", results.len(), if results.len() == 1 { "" } else { "s" });
+        out.push(Line::new(format!("What was run, {preset} preset"), lead, results));
     }
     for (preset, claims) in &by {
-        out.push((format!("Verdicts, {preset} preset (every claim: the paper's, beyond it and the variants)"), crate::claims::table::counts_text(claims)));
+        out.push(Line::new(
+            format!("Verdicts, {preset} preset (every claim: the paper's, beyond it and the variants)"),
+            crate::claims::table::counts_text(claims),
+            vec![],
+        ));
     }
     // A claim's verdicts across the presets that judged it.
     let n = file.claim.len();
     let judged = |i: usize| -> Vec<(String, Verdict)> { by.iter().map(|(p, c)| (p.clone(), c[i].verdict)).filter(|(_, v)| *v != Verdict::NotRun).collect() };
     let text = |i: usize| by.first().map(|(_, c)| c[i].text.clone()).unwrap_or_default();
     let easy: Vec<String> = (0..n).filter(|&i| !judged(i).is_empty() && judged(i).iter().all(|(_, v)| *v == Verdict::Reproduced)).map(text).collect();
-    out.push(("What was easy".into(), format!("{} claims reproduced at every preset that judged them: {}", easy.len(), easy.join("; "))));
+    out.push(Line::new("What was easy", format!("{} claims reproduced at every preset that judged them", easy.len()), easy));
     let moved: Vec<String> = (0..n)
         .filter(|&i| judged(i).iter().map(|(_, v)| *v).collect::<BTreeSet<_>>().len() > 1)
         .map(|i| format!("{} ({})", text(i), judged(i).iter().map(|(p, v)| format!("{p}: {}", v.label())).collect::<Vec<_>>().join(", ")))
@@ -127,15 +154,11 @@ pub fn lines(file: &ClaimsFile, runs: &Runs) -> Vec<Line> {
         .filter(|&i| matches!(most_faithful(i), Some(Verdict::NotReproduced | Verdict::Weaker | Verdict::Stronger)))
         .map(|i| format!("{} ({})", text(i), most_faithful(i).map(Verdict::label).unwrap_or_default()))
         .collect();
-    out.push((
-        "What was difficult".into(),
-        format!(
-            "{} claims whose verdict depends on the preset: {}. {} claims the most faithful preset measured does not reproduce as stated: {}",
-            moved.len(),
-            moved.join("; "),
-            against.len(),
-            against.join("; ")
-        ),
+    out.push(Line::new("What was difficult", format!("{} claims whose verdict depends on the preset", moved.len()), moved));
+    out.push(Line::new(
+        "What was difficult, as stated",
+        format!("{} claims the most faithful preset measured does not reproduce as stated", against.len()),
+        against,
     ));
     let not_at_paper = match by.iter().find(|(p, _)| p == "paper") {
         Some((_, c)) => {
@@ -152,8 +175,8 @@ pub fn lines(file: &ClaimsFile, runs: &Runs) -> Vec<Line> {
         .map(|v| format!("{} at the paper preset with {}", v.experiment, v.preset_changes.join(", ")))
         .collect();
     let underpowered = experiments_of(by.iter().flat_map(|(_, c)| c.iter().filter(|c| c.verdict == Verdict::Underpowered)));
-    out.push((
-        "What could not be run here, and why".into(),
+    out.push(Line::new(
+        "What could not be run here, and why",
         format!(
             "no result at the paper preset for: {not_at_paper}{}{}",
             if changed.is_empty() { String::new() } else { format!("; paper-preset results that change its protocol: {}", changed.join("; ")) },
@@ -163,6 +186,7 @@ pub fn lines(file: &ClaimsFile, runs: &Runs) -> Vec<Line> {
                 format!("; too few seeds or trials to decide ({}): {}", Verdict::Underpowered.label(), underpowered.join(", "))
             }
         ),
+        vec![],
     ));
     out
 }
@@ -171,17 +195,24 @@ pub fn lines(file: &ClaimsFile, runs: &Runs) -> Vec<Line> {
 pub fn table(file: &ClaimsFile, runs: &Runs) -> Table {
     Table {
         title: "Reproduction summary (computed from the results; in the form of the ML Reproducibility Challenge)".into(),
-        notes: lines(file, runs).into_iter().map(|(h, t)| format!("**{h}**: {t}")).collect(),
+        notes: lines(file, runs).into_iter().map(|l| format!("**{}**: {}", l.heading, l.text())).collect(),
         header: vec![],
         rows: vec![],
     }
 }
 
-/// The summary as HTML (a definition list), for the top of the report.
+/// The summary as HTML (a definition list), for the top of the report: each line's lead, its
+/// items folded under it (a first screen of counts, the lists one click away).
 pub fn html(file: &ClaimsFile, runs: &Runs, esc: impl Fn(&str) -> String) -> String {
     let mut s = String::from("<dl class=\"summary\">\n");
-    for (h, t) in lines(file, runs) {
-        s.push_str(&format!("<dt>{}</dt><dd>{}</dd>\n", esc(&h), esc(&t)));
+    for l in lines(file, runs) {
+        let items = if l.items.is_empty() {
+            String::new()
+        } else {
+            let li: String = l.items.iter().map(|i| format!("<li>{}</li>", esc(i))).collect();
+            format!("<details class=\"items\"><summary>the {}</summary><ul>{li}</ul></details>", l.items.len())
+        };
+        s.push_str(&format!("<dt>{}</dt><dd>{}{items}</dd>\n", esc(&l.heading), esc(&l.lead)));
     }
     s.push_str("</dl>\n");
     s
@@ -205,7 +236,7 @@ mod tests {
         std::fs::write(dir.path().join("models").join(&key).join("meta.json"), br#"{"train_seconds": 1800.0}"#).unwrap();
         let runs = Runs::from_results(dir.path(), vec![AnyResult::Vision(r)]);
         let file = ClaimsFile::builtin();
-        let l: std::collections::BTreeMap<String, String> = lines(&file, &runs).into_iter().collect();
+        let l: std::collections::BTreeMap<String, String> = lines(&file, &runs).into_iter().map(|l| (l.heading.clone(), l.text())).collect();
         assert!(
             l["Scope"].starts_with(&format!("{} quantitative claims of the paper", file.claim.iter().filter(|c| !c.beyond && !c.variant).count())),
             "{}",
@@ -217,7 +248,7 @@ mod tests {
             l["Scope"]
         );
         let run = &l["What was run, quick preset"];
-        assert!(run.starts_with("exp1 (") && run.contains("n = 2 seeds") && run.contains("changed: epochs 30 → 3"), "{run}");
+        assert!(run.starts_with("1 result: exp1 (") && run.contains("n = 2 seeds") && run.contains("changed: epochs 30 → 3"), "{run}");
         assert!(run.contains("0.5 h of training for 1 of its"), "{run}");
         assert!(
             l["Verdicts, quick preset (every claim: the paper's, beyond it and the variants)"].contains("not run"),
@@ -229,6 +260,9 @@ mod tests {
         let t = table(&file, &runs);
         assert_eq!(t.notes.len(), l.len());
         assert!(t.notes[0].starts_with("**Scope**: ") && !t.to_markdown().contains('|'), "a list, not a table");
-        assert!(html(&file, &runs, |s| s.to_string()).starts_with("<dl class=\"summary\">\n<dt>Scope</dt>"));
+        let page = html(&file, &runs, |s| s.to_string());
+        assert!(page.starts_with("<dl class=\"summary\">\n<dt>Scope</dt>"));
+        // The first screen has the counts; the run's record is folded under "the 1".
+        assert!(page.contains("<dt>What was run, quick preset</dt><dd>1 result<details class=\"items\"><summary>the 1</summary><ul><li>exp1 ("), "{page}");
     }
 }

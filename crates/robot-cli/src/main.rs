@@ -115,11 +115,7 @@ fn parse_noise(s: &str) -> Result<Option<PositionNoiseKind>> {
     if s == "none" {
         return Ok(None);
     }
-    PositionNoiseKind::ALL
-        .into_iter()
-        .find(|k| k.name() == s)
-        .map(Some)
-        .with_context(|| format!("--noise '{s}' is not one of none, gaussian, systematic_bias, depth_drift"))
+    PositionNoiseKind::from_name(s).map(Some).with_context(|| format!("--noise '{s}' is not one of: none, {}", PositionNoiseKind::names(", ")))
 }
 
 fn demo(model_dir: Option<PathBuf>, noise: String, sigma: f64, seam: SeamMode, seed: u64, trial: u64, record: Option<PathBuf>) -> Result<()> {

@@ -121,9 +121,16 @@ fn under(t: &Tensors, prefix: &str) -> Tensors {
     t.iter().filter_map(|(k, v)| k.strip_prefix(prefix).map(|n| (n.to_string(), v.shallow_clone()))).collect()
 }
 
-/// A bias that feeds a train-mode BatchNorm (its exact gradient is 0, see [`GRADIENT`]).
-fn feeds_bn(name: &str) -> bool {
-    name.ends_with(".bias") && (name.starts_with("module_a.conv") || name.contains(".linear."))
+/// A bias that feeds a train-mode BatchNorm (its exact gradient is 0, see [`GRADIENT`]): the
+/// convolutions' and blocks' biases, and a boundary LayerNorm's bias that a block reads (a
+/// constant added before the block's linear map is a constant BN subtracts); `grads` says which
+/// blocks there are.
+fn feeds_bn(name: &str, grads: &Tensors) -> bool {
+    let next_block = || {
+        let k: usize = name.strip_prefix("norm")?.strip_suffix(".bias")?.parse().ok()?;
+        Some(grads.contains_key(&format!("block{}.linear.weight", k + 1)))
+    };
+    name.ends_with(".bias") && (name.starts_with("module_a.conv") || name.contains(".linear.") || next_block() == Some(true))
 }
 
 /// A fresh `arch` whose every variable holds `state`'s value (PyTorch has nothing ecnp lacks).
@@ -201,7 +208,7 @@ fn check_forward_and_gradients(
     for (name, g) in &ours {
         let w = &want_grads[name];
         // A BN-fed bias: its rounding noise on the scale of its layer's weight gradient.
-        let scale = if feeds_bn(name) { norm(&want_grads[&name.replace(".bias", ".weight")]) } else { norm(w) };
+        let scale = if feeds_bn(name, want_grads) { norm(&want_grads[&name.replace(".bias", ".weight")]) } else { norm(w) };
         let err = norm(&(g.to_kind(Kind::Double) - w.to_kind(Kind::Double)));
         assert!(err <= GRADIENT * scale, "{what}: {name}'s gradient differs from PyTorch's by {:.2e} of its scale {scale:e}", err / scale);
     }
@@ -310,7 +317,21 @@ fn pipeline_matches_pytorch_in_every_condition() {
         ("pipeline-penalty-batch_mean", penalty(PenaltyReduction::BatchMean)),
         ("pipeline-penalty-batch_sum", penalty(PenaltyReduction::BatchSum)),
         ("pipeline-conservation", Condition::Conservation { e0: 64.0 }),
+        ("pipeline-rmsnorm", Condition::Rmsnorm),
+        ("pipeline-layernorm", Condition::Layernorm),
     ] {
+        check_case(case, arch, cond);
+    }
+}
+
+#[test]
+fn the_norm_controls_are_pytorchs_rmsnorm_and_layernorm_with_their_affines() {
+    // PyTorch's nn.RMSNorm adds its eps (f32's 1.2e-7) to the mean square where ecnp clamps the
+    // energy at 1e-8: a relative difference of ~eps / (2·mean square) ≈ 4e-7 at these boundaries'
+    // mean squares (~0.15 and up), inside FORWARD. The affines start off PyTorch's (1, 0) in the
+    // reference, so the forward checks that they are applied where the next layer reads.
+    for (case, cond) in [("pipeline-rmsnorm_affine", Condition::RmsnormAffine), ("pipeline-layernorm_affine", Condition::LayernormAffine)] {
+        let arch = Arch::Pipeline(PipelineConfig::plain(3, 64).under(&cond, None));
         check_case(case, arch, cond);
     }
 }

@@ -91,9 +91,11 @@ pub fn run(a: TrainArgs) -> Result<()> {
     let (device, threads) = a.run.setup()?;
     let (_, cifar, norm) = a.run.load_data()?;
     let fingerprint = reproduce::fingerprint(&cifar);
-    let gate_hidden = if condition.gated() { m.gate_hidden } else { None };
     let config = TrainConfig {
-        arch: Arch::Pipeline(PipelineConfig { depth, d: a.d.unwrap_or(m.d), gate_hidden, memory_format: a.memory_format.unwrap_or(m.memory_format) }),
+        arch: Arch::Pipeline(
+            PipelineConfig { memory_format: a.memory_format.unwrap_or(m.memory_format), ..PipelineConfig::plain(depth, a.d.unwrap_or(m.d)) }
+                .under(&condition, m.gate_hidden),
+        ),
         init: a.init.unwrap_or(t.init),
         condition,
         seed: a.seed.unwrap_or(t.seeds[0]),

@@ -29,7 +29,7 @@ crate::closed_set! {
     /// experiment of the paper), or a mean squared error (`ecnp seam eval --metric mse`).
     #[derive(Default, Serialize, Deserialize)]
     #[serde(rename_all = "snake_case")]
-    pub enum Metric {
+    pub enum Metric: "metric" {
         /// Top-1 accuracy (%) against class-index labels.
         #[default]
         Accuracy => "accuracy",
@@ -42,14 +42,6 @@ impl Metric {
     /// Whether it is the default, accuracy (result files leave it out then).
     pub fn is_accuracy(&self) -> bool {
         *self == Metric::Accuracy
-    }
-}
-
-impl std::str::FromStr for Metric {
-    type Err = String;
-
-    fn from_str(s: &str) -> Result<Metric, String> {
-        Metric::from_name(s).ok_or_else(|| format!("unknown metric '{s}' (expected accuracy or mse)"))
     }
 }
 
@@ -118,7 +110,7 @@ mod tests {
         assert!(check_retained(108.8, "e", "k").is_ok());
         assert!(check_retained(f64::INFINITY, "e", "k").is_err() && check_retained(-0.5, "e", "k").is_err());
         assert_eq!("mse".parse::<Metric>().unwrap(), Metric::Mse);
-        assert!("auc".parse::<Metric>().unwrap_err().contains("expected accuracy or mse"));
+        assert!("auc".parse::<Metric>().unwrap_err().contains("expected one of: accuracy, mse"));
     }
 
     #[test]

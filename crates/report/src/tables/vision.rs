@@ -1,10 +1,10 @@
 //! The tables of the grid experiments (1–4 and the controls): Table 2 by seed, Table 3 by depth,
 //! Table 4 by noise type, the bias draws, the width study, ResNet-18's Tables 5–6, SNR matching.
 
-use ecnp_core::NoiseKind;
 use ecnp_core::arch::Norm;
 use ecnp_core::results::{ExperimentResult, ResultRow, RowCondition, RowNoise};
 use ecnp_core::stats::{mean, sample_std, welch_t_test};
+use ecnp_core::{ConditionKind, NoiseKind};
 
 use super::cells::*;
 use crate::table::Table;
@@ -295,6 +295,9 @@ pub fn resnet_tables(result: &ExperimentResult) -> Vec<Table> {
     out
 }
 
+/// What the controls' tables say of the gain-less RMSNorm: not a second control beside conservation.
+const SAME_FUNCTION: &str = "rmsnorm is conservation's function where E0 = d, as every controls file sets it (B then C rescale each sample to energy E0, RMSNorm to energy d: Proposition 2.1), and l2fixed is that function again (no longer trained): their gap is the rounding of E that training amplifies, not a second control";
+
 /// Every condition at one σ, at raw and at SNR-matched σ, beside the reference conservation
 /// (E0 = 64 where several budgets are in the grid): the controls' result in one small table.
 /// `None` unless the result has both σ modes and a conservation condition.
@@ -331,7 +334,11 @@ pub fn snr_focus_table(result: &ExperimentResult, sigma: f64) -> Option<Table> {
         format!("SNR-matched σ: − {r} (pp)"),
     ];
     let rows = variants.iter().map(|v| vec![label(v), cell(v, false), gap(v, false), cell(v, true), gap(v, true)]).collect();
-    Some(Table { title: format!("{} — at σ = {sigma}, raw and SNR-matched", result.title), notes: notes(result), header, rows })
+    let mut notes = notes(result);
+    if variants.iter().any(|(c, _)| *c == RowCondition::of(ConditionKind::Rmsnorm)) {
+        notes.push(SAME_FUNCTION.into());
+    }
+    Some(Table { title: format!("{} — at σ = {sigma}, raw and SNR-matched", result.title), notes, header, rows })
 }
 
 /// What SNR-matched σ was multiplied by, per condition and boundary: each model's clean

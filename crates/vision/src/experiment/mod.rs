@@ -356,7 +356,7 @@ impl ExperimentSpec {
                     for &seed in &t.seeds {
                         let condition = Condition::new(kind, e0, t.lambda).with_penalty_reduction(reduction);
                         let arch = match arch {
-                            Arch::Pipeline(p) if condition.gated() => Arch::Pipeline(PipelineConfig { gate_hidden: self.model.gate_hidden, ..p }),
+                            Arch::Pipeline(p) => Arch::Pipeline(p.under(&condition, self.model.gate_hidden)),
                             other => other,
                         };
                         let config = TrainConfig {

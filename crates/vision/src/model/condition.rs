@@ -58,6 +58,40 @@ pub enum Condition {
         /// The fixed energy `E0`.
         e0: f64,
     },
+    /// Control as practitioners use it: [`Condition::Rmsnorm`]'s signal at every boundary, read by
+    /// the next layer through a learnable per-feature gain (`nn.RMSNorm(d)`).
+    RmsnormAffine,
+    /// Control as practitioners use it: [`Condition::Layernorm`]'s signal at every boundary, read by
+    /// the next layer through a learnable weight and bias (`nn.LayerNorm(d)`).
+    LayernormAffine,
+}
+
+/// The learnable affine a boundary's normaliser carries (`PipelineConfig::boundary_affine`).
+///
+/// Where it acts: the noise lands on the normalised signal, as it does for the gain-less
+/// controls, and the affine is applied where the next layer reads the signal. Clean, that is
+/// exactly PyTorch's `nn.RMSNorm(d)` / `nn.LayerNorm(d)` at the boundary; under noise it is that
+/// module applied to the noisy normalised signal, so the gain-less and affine forms face the same
+/// noise on the same tensor (like for like). A linear layer follows every boundary, so the affine
+/// adds no function the gain-less form lacks (it folds into that layer's weights): what it changes
+/// is the optimisation.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BoundaryAffine {
+    /// No parameters at the boundary (the paper's conditions and the gain-less controls).
+    #[default]
+    None,
+    /// A per-feature gain `γ ⊙ s` (RMSNorm's), initialised to 1.
+    Gain,
+    /// A per-feature weight and bias `γ ⊙ s + β` (LayerNorm's), initialised to 1 and 0.
+    GainBias,
+}
+
+impl BoundaryAffine {
+    /// Whether it is [`BoundaryAffine::None`] (what serialisation skips, so keys do not move).
+    pub fn is_none(&self) -> bool {
+        *self == BoundaryAffine::None
+    }
 }
 
 impl Condition {
@@ -72,6 +106,8 @@ impl Condition {
             Condition::Rmsnorm => ConditionKind::Rmsnorm,
             Condition::Layernorm => ConditionKind::Layernorm,
             Condition::L2fixed { .. } => ConditionKind::L2fixed,
+            Condition::RmsnormAffine => ConditionKind::RmsnormAffine,
+            Condition::LayernormAffine => ConditionKind::LayernormAffine,
         }
     }
 
@@ -104,6 +140,8 @@ impl Condition {
             ConditionKind::Rmsnorm => Condition::Rmsnorm,
             ConditionKind::Layernorm => Condition::Layernorm,
             ConditionKind::L2fixed => Condition::L2fixed { e0 },
+            ConditionKind::RmsnormAffine => Condition::RmsnormAffine,
+            ConditionKind::LayernormAffine => Condition::LayernormAffine,
         }
     }
 
@@ -136,35 +174,45 @@ impl Condition {
         matches!(self, Condition::ConservationV2 { .. } | Condition::BiggerBaseline)
     }
 
+    /// The learnable affine its pipeline carries at every boundary.
+    pub fn boundary_affine(&self) -> BoundaryAffine {
+        match self {
+            Condition::RmsnormAffine => BoundaryAffine::Gain,
+            Condition::LayernormAffine => BoundaryAffine::GainBias,
+            _ => BoundaryAffine::None,
+        }
+    }
+
     /// Applied once to module A's output.
     pub fn entry(&self, x: &Tensor) -> Tensor {
         match self {
             Condition::Baseline | Condition::Penalty { .. } | Condition::BiggerBaseline => x.shallow_clone(),
             Condition::Conservation { e0 } | Condition::ConservationV2 { e0 } | Condition::L2fixed { e0 } => ops::budget(x, *e0),
-            Condition::Rmsnorm => ops::rms_normalise(x),
-            Condition::Layernorm => ops::layer_normalise(x),
+            Condition::Rmsnorm | Condition::RmsnormAffine => ops::rms_normalise(x),
+            Condition::Layernorm | Condition::LayernormAffine => ops::layer_normalise(x),
         }
     }
 
     /// Applied to a block's raw output `y` given the block's input `x_prev`.
     pub fn after_block(&self, x_prev: &Tensor, y: &Tensor) -> Tensor {
-        match self {
-            Condition::Baseline | Condition::Penalty { .. } | Condition::BiggerBaseline => y.shallow_clone(),
-            Condition::Conservation { .. } | Condition::ConservationV2 { .. } => ops::conserve(x_prev, y),
-            Condition::L2fixed { e0 } => ops::budget(y, *e0),
-            Condition::Rmsnorm => ops::rms_normalise(y),
-            Condition::Layernorm => ops::layer_normalise(y),
-        }
+        self.restore(x_prev, y)
     }
 
-    /// Applied after a noise injection, given the activation before the noise.
+    /// Applied after a noise injection, given the activation before the noise: the same operator
+    /// as after a block (conservation restores the energy the clean activation had).
     pub fn after_noise(&self, clean: &Tensor, noisy: &Tensor) -> Tensor {
+        self.restore(clean, noisy)
+    }
+
+    /// `after_block` and `after_noise`, one function: `y` brought back to what the condition keeps
+    /// of `reference`.
+    fn restore(&self, reference: &Tensor, y: &Tensor) -> Tensor {
         match self {
-            Condition::Baseline | Condition::Penalty { .. } | Condition::BiggerBaseline => noisy.shallow_clone(),
-            Condition::Conservation { .. } | Condition::ConservationV2 { .. } => ops::conserve(clean, noisy),
-            Condition::L2fixed { e0 } => ops::budget(noisy, *e0),
-            Condition::Rmsnorm => ops::rms_normalise(noisy),
-            Condition::Layernorm => ops::layer_normalise(noisy),
+            Condition::Baseline | Condition::Penalty { .. } | Condition::BiggerBaseline => y.shallow_clone(),
+            Condition::Conservation { .. } | Condition::ConservationV2 { .. } => ops::conserve(reference, y),
+            Condition::L2fixed { e0 } => ops::budget(y, *e0),
+            Condition::Rmsnorm | Condition::RmsnormAffine => ops::rms_normalise(y),
+            Condition::Layernorm | Condition::LayernormAffine => ops::layer_normalise(y),
         }
     }
 }

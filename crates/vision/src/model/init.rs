@@ -49,7 +49,7 @@ ecnp_core::closed_set! {
     /// The initialisation of every layer (see the module table).
     #[derive(Default, Serialize, Deserialize)]
     #[serde(rename_all = "snake_case")]
-    pub enum InitScheme {
+    pub enum InitScheme: "init" {
         /// PyTorch 2.x `reset_parameters` of Conv2d, Linear and BatchNorm: what the paper's models
         /// started from.
         #[default]
@@ -58,17 +58,6 @@ ecnp_core::closed_set! {
         Torchvision => "torchvision",
         /// tch 0.26's layer defaults (what this project used before it matched PyTorch).
         Tch => "tch",
-    }
-}
-
-impl std::str::FromStr for InitScheme {
-    type Err = String;
-
-    fn from_str(s: &str) -> Result<InitScheme, String> {
-        [InitScheme::Pytorch, InitScheme::Torchvision, InitScheme::Tch]
-            .into_iter()
-            .find(|i| i.name() == s)
-            .ok_or_else(|| format!("unknown init '{s}' (expected pytorch, torchvision or tch)"))
     }
 }
 
@@ -174,6 +163,6 @@ mod tests {
         let bn = batch_norm1d(&vs.root() / "bn", 64, InitScheme::Tch);
         assert!(!bn.ws.as_ref().unwrap().equal(&Tensor::ones([64], (Kind::Float, Device::Cpu))));
         assert_eq!("tch".parse::<InitScheme>(), Ok(InitScheme::Tch));
-        assert!("kaiming".parse::<InitScheme>().unwrap_err().contains("expected pytorch, torchvision or tch"));
+        assert!("kaiming".parse::<InitScheme>().unwrap_err().contains("expected one of: pytorch, torchvision, tch"));
     }
 }

@@ -15,7 +15,7 @@ pub mod resnet;
 use serde::{Deserialize, Serialize};
 use tch::{Tensor, nn};
 
-pub use condition::{Condition, PenaltyReduction};
+pub use condition::{BoundaryAffine, Condition, PenaltyReduction};
 pub use downstream::{Downstream, DownstreamConfig};
 pub use init::InitScheme;
 pub use memory_format::MemoryFormat;
@@ -118,10 +118,15 @@ impl Arch {
     pub fn describe(&self) -> String {
         let format = |f: MemoryFormat| if f.is_contiguous() { String::new() } else { format!(" {f}") };
         match self {
-            Arch::Pipeline(c) => match c.gate_hidden {
-                Some(h) => format!("pipeline depth {} d {} gate {h}{}", c.depth, c.d, format(c.memory_format)),
-                None => format!("pipeline depth {} d {}{}", c.depth, c.d, format(c.memory_format)),
-            },
+            Arch::Pipeline(c) => {
+                let gate = c.gate_hidden.map_or_else(String::new, |h| format!(" gate {h}"));
+                let affine = match c.boundary_affine {
+                    BoundaryAffine::None => "",
+                    BoundaryAffine::Gain => " boundary gain",
+                    BoundaryAffine::GainBias => " boundary affine",
+                };
+                format!("pipeline depth {} d {}{gate}{affine}{}", c.depth, c.d, format(c.memory_format))
+            }
             Arch::Resnet18(c) => format!("resnet18 norm {} width ×{}{}", c.norm.name(), c.width, format(c.memory_format)),
             Arch::Downstream(c) => {
                 format!("downstream {} block{} d {}{}", c.blocks, if c.blocks == 1 { "" } else { "s" }, c.d, if c.seam_batchnorm { " seam BN" } else { "" })

@@ -22,7 +22,7 @@ use tch::{Kind, Tensor};
 
 use crate::error::VisionError;
 use crate::levers::Levers;
-use crate::model::condition::Condition;
+use crate::model::condition::{BoundaryAffine, Condition};
 use crate::model::init::{self, InitScheme};
 use crate::model::memory_format::{self, MemoryFormat};
 use crate::model::{BoundaryNet, Inject, TailOutput, cross};
@@ -42,12 +42,22 @@ pub struct PipelineConfig {
     /// when contiguous (the default), so the keys of models made before it do not move.
     #[serde(default, skip_serializing_if = "MemoryFormat::is_contiguous")]
     pub memory_format: MemoryFormat,
+    /// The learnable affine read at every boundary (the affine RMSNorm / LayerNorm controls).
+    /// Absent from the serialised config when none, so the keys of other models do not move.
+    #[serde(default, skip_serializing_if = "BoundaryAffine::is_none")]
+    pub boundary_affine: BoundaryAffine,
 }
 
 impl PipelineConfig {
     /// The paper's pipeline of depth `depth` and feature dimension `d`: no gate, contiguous.
     pub const fn plain(depth: usize, d: i64) -> PipelineConfig {
-        PipelineConfig { depth, d, gate_hidden: None, memory_format: MemoryFormat::Contiguous }
+        PipelineConfig { depth, d, gate_hidden: None, memory_format: MemoryFormat::Contiguous, boundary_affine: BoundaryAffine::None }
+    }
+
+    /// This architecture as `condition` trains it: the gated pipeline (gate width `gate_hidden`)
+    /// for the conditions that run on one, the boundary affine for the conditions that carry one.
+    pub fn under(self, condition: &Condition, gate_hidden: Option<i64>) -> PipelineConfig {
+        PipelineConfig { gate_hidden: if condition.gated() { gate_hidden } else { None }, boundary_affine: condition.boundary_affine(), ..self }
     }
 
     /// Build the pipeline's parameters under `vs`, initialised by `scheme` (drawn in the same
@@ -65,7 +75,7 @@ impl PipelineConfig {
             conv3: conv(&a / "conv3", 64, self.d),
             bn3: init::batch_norm2d(&a / "bn3", self.d, scheme),
         };
-        let tail = Tail::init(vs, self.depth - 1, self.d, self.gate_hidden, scheme);
+        let tail = Tail::init(vs, self.depth - 1, self.d, self.gate_hidden, scheme).with_affine(vs, self.boundary_affine);
         let mut p = Pipeline { config: *self, module_a, tail, levers: Levers::NONE, format: MemoryFormat::Contiguous };
         p.set_format(self.memory_format);
         p
@@ -136,12 +146,34 @@ impl Pipeline {
     }
 }
 
+/// The learnable affine of one boundary's normaliser, named as PyTorch's `nn.RMSNorm` /
+/// `nn.LayerNorm` name theirs (`norm<k>.weight`, `norm<k>.bias`).
+#[derive(Debug)]
+struct Affine {
+    weight: Tensor,
+    bias: Option<Tensor>,
+}
+
+impl Affine {
+    /// # Shapes
+    /// `s`: `[N, d]` → `[N, d]`
+    fn forward(&self, s: &Tensor) -> Tensor {
+        match &self.bias {
+            Some(b) => s * &self.weight + b,
+            None => s * &self.weight,
+        }
+    }
+}
+
 /// The pipeline after module A: the processing blocks and the head, with the condition's hooks at
 /// every boundary. A pipeline's tail, and on its own Experiment 6's downstream module.
 #[derive(Debug)]
 pub(crate) struct Tail {
     blocks: Vec<Block>,
     head: nn::Linear,
+    /// One per boundary where the config carries an affine (else empty): what the next layer
+    /// reads the boundary's signal through.
+    affines: Vec<Affine>,
 }
 
 impl Tail {
@@ -156,7 +188,31 @@ impl Tail {
                 Block { linear: init::linear(&p / "linear", d, d, scheme), bn: init::batch_norm1d(&p / "bn", d, scheme), gate }
             })
             .collect();
-        Tail { blocks, head: init::linear(vs / "head", d, 10, scheme) }
+        Tail { blocks, head: init::linear(vs / "head", d, 10, scheme), affines: Vec::new() }
+    }
+
+    /// This tail with `affine` at every boundary, under `vs` as `norm<k>` (k = the boundary),
+    /// initialised as PyTorch initialises its norms' affines (weight 1, bias 0: no random draw, so
+    /// the other layers' initial weights do not move).
+    fn with_affine(mut self, vs: &nn::Path, affine: BoundaryAffine) -> Tail {
+        let d = self.head.ws.size()[1];
+        if affine != BoundaryAffine::None {
+            self.affines = (0..self.boundaries())
+                .map(|k| {
+                    let p = vs / format!("norm{k}");
+                    Affine { weight: p.ones("weight", &[d]), bias: (affine == BoundaryAffine::GainBias).then(|| p.zeros("bias", &[d])) }
+                })
+                .collect();
+        }
+        self
+    }
+
+    /// Boundary `k`'s signal as the next layer reads it: through the boundary's affine, if any.
+    fn read(&self, k: usize, x: &Tensor) -> Tensor {
+        match self.affines.get(k) {
+            Some(a) => a.forward(x),
+            None => x.shallow_clone(),
+        }
     }
 
     /// The boundaries it has: its input's and one after each block.
@@ -175,7 +231,7 @@ impl Tail {
         let mut x = cross(0, condition.entry(features), condition, inject)?;
         let mut boundaries = vec![x.shallow_clone()];
         for (k, block) in self.blocks.iter().enumerate() {
-            let y = x.apply(&block.linear).apply_t(&block.bn, train).relu();
+            let y = self.read(k, &x).apply(&block.linear).apply_t(&block.bn, train).relu();
             let y = match &block.gate {
                 Some(g) => g.forward(&x, &y) * y,
                 None => y,
@@ -184,7 +240,7 @@ impl Tail {
             x = cross(k + 1, y, condition, inject)?;
             boundaries.push(x.shallow_clone());
         }
-        Ok(TailOutput { logits: self.head.forward(&x), boundaries })
+        Ok(TailOutput { logits: self.head.forward(&self.read(self.blocks.len(), &x)), boundaries })
     }
 
     /// The squared spectral norm of each block's BN-folded linear map; None for gated blocks (the

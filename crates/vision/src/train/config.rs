@@ -2,7 +2,7 @@
 //! into its key).
 
 use crate::error::VisionError;
-use crate::model::{Arch, Condition, InitScheme, PipelineConfig};
+use crate::model::{Arch, BoundaryAffine, Condition, InitScheme, PipelineConfig};
 use serde::{Deserialize, Serialize};
 
 /// How the learning rate moves over the run.
@@ -117,6 +117,19 @@ impl TrainConfig {
                 "condition {} {} a gated pipeline (model.gate_hidden); got {}",
                 self.condition.name(),
                 if self.condition.gated() { "needs" } else { "does not run on" },
+                self.arch.describe()
+            ));
+        }
+        let affine = match self.arch {
+            Arch::Pipeline(p) => p.boundary_affine,
+            _ => BoundaryAffine::None,
+        };
+        if self.condition.boundary_affine() != affine {
+            return bad(format!(
+                "condition {} reads its boundaries through {:?} affine parameters, the architecture has {:?} ({}): only the pipeline carries them, and only under the affine controls",
+                self.condition.name(),
+                self.condition.boundary_affine(),
+                affine,
                 self.arch.describe()
             ));
         }

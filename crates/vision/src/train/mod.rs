@@ -528,6 +528,25 @@ mod tests {
     }
 
     #[test]
+    fn the_affine_controls_need_their_affine_and_nothing_else_has_one() {
+        let affine = |cond: Condition| TrainConfig { arch: Arch::Pipeline(PipelineConfig::plain(3, 16).under(&cond, None)), ..config(cond) };
+        for cond in [Condition::RmsnormAffine, Condition::LayernormAffine, Condition::Rmsnorm, Condition::Baseline] {
+            affine(cond).validate().unwrap();
+        }
+        // The gain-less form's key does not move (its config serialises without the field), and
+        // the affine form is another model.
+        assert_eq!(affine(Condition::Rmsnorm).key(), config(Condition::Rmsnorm).key());
+        assert_ne!(affine(Condition::RmsnormAffine).key(), TrainConfig { condition: Condition::RmsnormAffine, ..config(Condition::Rmsnorm) }.key());
+        let missing = TrainConfig { condition: Condition::LayernormAffine, ..config(Condition::Layernorm) };
+        let err = missing.validate().unwrap_err().to_string();
+        assert!(err.contains("condition layernorm_affine reads its boundaries through GainBias affine parameters, the architecture has None"), "{err}");
+        let stray = TrainConfig { condition: Condition::Layernorm, ..affine(Condition::LayernormAffine) };
+        assert!(stray.validate().unwrap_err().to_string().contains("boundary affine"));
+        let resnet = TrainConfig { arch: Arch::Resnet18(crate::model::ResnetConfig::new(crate::model::Norm::None, 0.125)), ..config(Condition::RmsnormAffine) };
+        assert!(resnet.validate().unwrap_err().to_string().contains("only the pipeline carries them"));
+    }
+
+    #[test]
     fn cosine_schedules() {
         let s = Schedule::CosinePerEpoch;
         assert_eq!(s.lr(1e-3, 0, 30, 5, 10), 1e-3);

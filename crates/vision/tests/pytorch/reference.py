@@ -90,8 +90,20 @@ class Block(nn.Module):
         return F.relu(self.bn(self.linear(x)))
 
 
+# The controls as a PyTorch user writes them: a norm module at every boundary (after module A and
+# after each block), PyTorch's own RMSNorm / LayerNorm over the d features, with or without
+# their affine (RMSNorm's gain; LayerNorm's weight and bias), at PyTorch's default eps.
+NORMS = {
+    "rmsnorm": lambda d: nn.RMSNorm(d, elementwise_affine=False),
+    "layernorm": lambda d: nn.LayerNorm(d, elementwise_affine=False),
+    "rmsnorm_affine": lambda d: nn.RMSNorm(d),
+    "layernorm_affine": lambda d: nn.LayerNorm(d),
+}
+
+
 class Pipeline(nn.Module):
-    """Paper section 3.1 with Algorithm 1 (no noise): returns logits and the boundary activations."""
+    """Paper section 3.1 with Algorithm 1 (no noise), or a norm control at every boundary: returns
+    logits and the boundary activations."""
 
     def __init__(self, depth, d, condition, e0):
         super().__init__()
@@ -100,15 +112,28 @@ class Pipeline(nn.Module):
             self.add_module(f"block{k}", Block(d))
         self.depth, self.head = depth, nn.Linear(d, 10)
         self.condition, self.e0 = condition, e0
+        if condition in NORMS:
+            for k in range(depth):
+                self.add_module(f"norm{k}", NORMS[condition](d))
+            # PyTorch starts an affine at weight 1 and bias 0, where the forward cannot tell
+            # whether it is applied: move them off it (after every other draw), so it must be.
+            with torch.no_grad():
+                for name, p in self.named_parameters():
+                    if name.startswith("norm"):
+                        p.normal_(1.0 if name.endswith("weight") else 0.0, 0.3)
+
+    def boundary(self, k, x_prev, y):
+        if self.condition == "conservation":
+            return budget(y, self.e0) if k == 0 else conserve(x_prev, y)
+        if self.condition in NORMS:
+            return getattr(self, f"norm{k}")(y)
+        return y
 
     def forward(self, images):
-        x = self.module_a(images)
-        if self.condition == "conservation":
-            x = budget(x, self.e0)
+        x = self.boundary(0, None, self.module_a(images))
         boundaries = [x]
         for k in range(1, self.depth):
-            y = getattr(self, f"block{k}")(x)
-            x = conserve(x, y) if self.condition == "conservation" else y
+            x = self.boundary(k, x, getattr(self, f"block{k}")(x))
             boundaries.append(x)
         return self.head(x), boundaries
 
@@ -273,7 +298,7 @@ def main():
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)
     schedules(out)
-    for cond, lam, red in [("baseline", 0.0, ""), ("penalty", 1e-3, "batch_mean"), ("penalty", 1e-3, "batch_sum"), ("conservation", 0.0, "")]:
+    for cond, lam, red in [("baseline", 0.0, ""), ("penalty", 1e-3, "batch_mean"), ("penalty", 1e-3, "batch_sum"), ("conservation", 0.0, "")] + [(n, 0.0, "") for n in NORMS]:
         torch.manual_seed(7)
         name = f"pipeline-{cond}{'-' + red if red else ''}"
         case(name, Pipeline(3, 64, cond, 64.0), lam, red, out, 16)
