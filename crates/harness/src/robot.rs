@@ -127,8 +127,21 @@ pub struct RobotRun<'a> {
 impl RobotRun<'_> {
     /// The robot binary's arguments for this run.
     pub fn args(&self) -> Vec<String> {
+        self.args_of("reproduce")
+    }
+
+    /// The robot binary's arguments to run again `per_cell` kept trials of every cell of this
+    /// run (`ecnp verify`).
+    pub fn verify_args(&self, per_cell: u64) -> Vec<String> {
+        let mut args = self.args_of("verify");
+        args.extend(["--per-cell".into(), per_cell.to_string()]);
+        args
+    }
+
+    /// This run's flags after the robot binary's `command`.
+    fn args_of(&self, command: &str) -> Vec<String> {
         let mut args: Vec<String> = vec![
-            "reproduce".into(),
+            command.into(),
             "--experiment".into(),
             self.experiment.into(),
             "--preset".into(),
@@ -171,5 +184,6 @@ mod tests {
         assert_eq!(run.args().join(" "), "reproduce --experiment exp5 --preset quick --out runs/q --model-dir /m --threads 2 --max-attempts 3");
         let plain = RobotRun { model_dir: None, threads: None, max_attempts: None, experiment: "exp5_noclamp", ..run };
         assert_eq!(plain.args().join(" "), "reproduce --experiment exp5_noclamp --preset quick --out runs/q");
+        assert_eq!(plain.verify_args(2).join(" "), "verify --experiment exp5_noclamp --preset quick --out runs/q --per-cell 2");
     }
 }

@@ -15,6 +15,8 @@ use ecnp_vision::reproduce::{Context, fingerprint};
 use ecnp_vision::verify::{CellCheck, check_model};
 
 use crate::error::HarnessError;
+use crate::robot::RobotRun;
+use ecnp_core::registry::Engine;
 
 /// One kept model: its rows over every experiment that reports it, and its test set.
 struct Kept {
@@ -55,6 +57,8 @@ pub struct Summary {
     pub models: usize,
     /// Cells compared.
     pub cells: usize,
+    /// Robot trials run again and found as kept.
+    pub trials: usize,
     /// Per `<run>: <experiment>`: (models, cells, largest deviation, its tolerance).
     pub by_experiment: BTreeMap<String, (usize, usize, f64, f64)>,
     /// Each failure, with its file.
@@ -117,17 +121,58 @@ pub fn verify(runs: &[PathBuf], data_dir: Option<&Path>, compute: &Compute, prog
             ctx.progress.line(&format!("  {key} ({}): {}", k.experiments.join(", "), line(&check.cells)));
         }
     }
+    for run in runs {
+        verify_robot(run, &mut summary, progress)?;
+    }
     for (e, (models, cells, dev, tol)) in &summary.by_experiment {
         progress.line(&format!("{e}: {models} models, {cells} cells; largest deviation {dev:.2} pp (rounding explains ±{tol:.2} pp there)"));
     }
     match summary.failures.first() {
         None => {
-            progress
-                .line(&format!("verify: every kept number checked ({} cells of {} models) is given back here within rounding", summary.cells, summary.models));
+            progress.line(&format!(
+                "verify: every kept number checked ({} cells of {} models, and {} robot trials bit for bit) is given back here within rounding",
+                summary.cells, summary.models, summary.trials
+            ));
             Ok(summary)
         }
         Some(first) => Err(HarnessError::Verify { count: summary.failures.len(), first: first.clone() }),
     }
+}
+
+/// Trials of each robot result run again per cell: Exp 5 is deterministic, so two a cell (the
+/// first two of its first run) check every cell's settings, noise stream and seam in seconds.
+pub const ROBOT_TRIALS_PER_CELL: u64 = 2;
+
+/// The registry's robot run that wrote the result named `result`: its file's experiment and the
+/// grasp attempts of a sensitivity run (`exp5_attempts3` is exp5.toml at 3 attempts).
+pub fn robot_run_of(result: &str) -> Option<(&'static str, Option<usize>)> {
+    ecnp_core::registry::ids().filter_map(|id| ecnp_core::registry::find(id).ok()).find_map(|e| {
+        let Engine::Robot { max_attempts } = e.engine else { return None };
+        let base = e.file.and_then(|f| f.strip_suffix(".toml")).unwrap_or(e.id);
+        if max_attempts.is_empty() {
+            (base == result).then_some((base, None))
+        } else {
+            max_attempts.iter().find(|n| ecnp_core::registry::attempts_run_name(base, **n) == result).map(|n| (base, Some(*n)))
+        }
+    })
+}
+
+/// Every robot result of `run` checked by the robot binary ([`ROBOT_TRIALS_PER_CELL`] kept trials
+/// of each cell run again, compared bit for bit); a failure is counted in `summary` and named.
+fn verify_robot(run: &Path, summary: &mut Summary, progress: &mut dyn Progress) -> Result<(), HarnessError> {
+    for r in ecnp_report::read::read_results(run)? {
+        let AnyResult::Robot(r) = r else { continue };
+        let Some((experiment, max_attempts)) = robot_run_of(&r.experiment) else { continue };
+        let preset: ecnp_core::Preset = r.preset.parse()?;
+        let args =
+            RobotRun { preset, out: run, model_dir: None, experiments_dir: None, threads: None, max_attempts, experiment }.verify_args(ROBOT_TRIALS_PER_CELL);
+        progress.line(&format!("verify {}: {} ({} kept trials a cell run again)", run.display(), r.experiment, ROBOT_TRIALS_PER_CELL));
+        match crate::robot::delegate(&args) {
+            Ok(()) => summary.trials += r.cells.len() * ROBOT_TRIALS_PER_CELL as usize,
+            Err(e) => summary.failures.push(format!("{}: {}: {e}", run.display(), r.experiment)),
+        }
+    }
+    Ok(())
 }
 
 /// A model's cells in one line: the clean one and the largest deviation.
@@ -135,4 +180,19 @@ fn line(cells: &[CellCheck]) -> String {
     let clean = &cells[0];
     let worst = cells.iter().map(CellCheck::deviation).fold(0.0, f64::max);
     format!("clean {:.2} % kept, {:.2} % here; {} cells, largest deviation {worst:.2} pp", clean.kept, clean.here, cells.len())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_robot_result_is_found_in_the_registry_with_its_attempts() {
+        assert_eq!(robot_run_of("exp5"), Some(("exp5", None)));
+        assert_eq!(robot_run_of("exp5_attempts3"), Some(("exp5", Some(3))));
+        assert_eq!(robot_run_of("exp5_camera"), Some(("exp5_camera", None)));
+        // Not a robot run of the registry (the tolerance map has a kind of its own; a vision id).
+        assert_eq!(robot_run_of("exp5_attempts7"), None);
+        assert_eq!(robot_run_of("exp1"), None);
+    }
 }

@@ -73,6 +73,34 @@ enum Command {
         #[arg(long, default_value = "exp5")]
         experiment: String,
     },
+    /// Run again the first trials of every cell of a kept run and compare them with their
+    /// records (what `ecnp verify` asks of each robot result); fails naming each that differs.
+    Verify {
+        /// smoke, quick or paper: the preset the kept run was made at.
+        #[arg(long, default_value = "quick")]
+        preset: Preset,
+        /// The run folder holding robot/<name>-trials.jsonl.
+        #[arg(long, default_value = "runs/quick")]
+        out: PathBuf,
+        /// Menagerie franka_emika_panda folder (default: $ECNP_MENAGERIE_DIR).
+        #[arg(long)]
+        model_dir: Option<PathBuf>,
+        /// Folder of experiment TOML files (default: ./experiments, else the built-in copy).
+        #[arg(long)]
+        experiments_dir: Option<PathBuf>,
+        /// The grasp attempts of a sensitivity run (`exp5_attempts<N>`).
+        #[arg(long)]
+        max_attempts: Option<usize>,
+        /// Which robot experiment file.
+        #[arg(long, default_value = "exp5")]
+        experiment: String,
+        /// Trials run again per cell (the first of the first run seed).
+        #[arg(long, default_value_t = 2)]
+        per_cell: u64,
+        /// Worker threads (ignored: a replay is short and runs on one).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
     /// The controller's tolerance map (fixed perception offsets along x, y, z and radially, both
     /// seams), the Exp 5 cells it predicts, and those beside the measured ones of `--out`.
     Tolerance {
@@ -186,6 +214,22 @@ fn run(cli: Cli) -> Result<()> {
             experiment::write_result(&out, &result)?;
             println!("{} finished in {:.0} s\n", result.experiment, t0.elapsed().as_secs_f64());
             println!("{}", robot_table(&result).to_text());
+            Ok(())
+        }
+        Command::Verify { preset, out, model_dir, experiments_dir, max_attempts, experiment: id, per_cell, threads: _ } => {
+            let mut spec = Exp5Spec::load(&id, experiments_dir.as_deref())?;
+            if let Some(n) = max_attempts {
+                spec = spec.with_max_attempts(n)?;
+            }
+            let dir = scene::resolve_model_dir(model_dir.as_deref())?;
+            let t0 = std::time::Instant::now();
+            let r = experiment::replay(&spec, preset, &dir, &out, per_cell)?;
+            for m in &r.mismatches {
+                println!("  FAILED {m}");
+            }
+            println!("{}: {} kept trials run again in {:.1} s, {} differ", spec.name, r.compared, t0.elapsed().as_secs_f64(), r.mismatches.len());
+            anyhow::ensure!(r.mismatches.is_empty(), "{}: {} kept trial(s) not given back here; the first: {}", spec.name, r.mismatches.len(), r.mismatches[0]);
+            anyhow::ensure!(r.compared > 0, "{}: no kept trial under {} to run again", spec.name, out.display());
             Ok(())
         }
         Command::Tolerance { out, preset, model_dir, experiments_dir, max_mm, step_mm, draws, threads } => {

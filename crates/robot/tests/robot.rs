@@ -197,3 +197,28 @@ fn a_fixed_offset_is_deterministic_and_the_tolerance_has_its_measured_shape() {
     // One trial per point suffices: the same offset twice gives the same trial, target included.
     assert_eq!(run(Seam::Off, Axis::X, 0.045), run(Seam::Off, Axis::X, 0.045));
 }
+
+#[test]
+fn a_kept_run_replays_bit_for_bit_and_an_edited_record_is_named() {
+    let Some(dir) = model_dir() else { return };
+    let out = tempfile::tempdir().unwrap();
+    let spec = experiment::Exp5Spec::load("exp5", None).unwrap();
+    let preset = ecnp_core::Preset::Smoke;
+    experiment::run(&spec, preset, &dir, out.path(), 2, &mut |_| {}).unwrap();
+    let replay = experiment::replay(&spec, preset, &dir, out.path(), 1).unwrap();
+    // Smoke: one trial per cell and run; the first run's is run again in each of the 20 cells.
+    assert_eq!(replay, experiment::Replay { compared: 20, mismatches: vec![] });
+    // One record edited (a failed grasp written as a success, or the reverse): that trial is named.
+    let log = out.path().join("robot/exp5-trials.jsonl");
+    let text = std::fs::read_to_string(&log).unwrap();
+    let first = text.lines().find(|l| l.contains("\"seed\":1,\"trial\":0")).unwrap().to_string();
+    let edited = if first.contains("\"success\":true") {
+        first.replace("\"success\":true", "\"success\":false")
+    } else {
+        first.replace("\"success\":false", "\"success\":true")
+    };
+    std::fs::write(&log, text.replace(&first, &edited)).unwrap();
+    let replay = experiment::replay(&spec, preset, &dir, out.path(), 1).unwrap();
+    assert_eq!((replay.compared, replay.mismatches.len()), (20, 1), "{:?}", replay.mismatches);
+    assert!(replay.mismatches[0].contains("exp5-trials.jsonl: trial ") && replay.mismatches[0].contains("kept success"), "{}", replay.mismatches[0]);
+}

@@ -15,9 +15,11 @@
 //! cannot read, a half-written last line from a kill included.
 
 mod perceived;
+mod replay;
 mod spec;
 mod trials;
 
+pub use replay::{Replay, replay};
 pub use spec::{CameraSpec, Exp5Preset, Exp5Spec, SourceLevels};
 use trials::open_log;
 pub use trials::{TrialJob, TrialRecord, jobs, read_log, settings_key};
@@ -68,6 +70,26 @@ pub fn calibrate_camera(robot: &Robot, spec: &CameraSpec) -> Result<([f64; 3], S
     Ok((p, Seam::calibrate(p)?))
 }
 
+/// Calibrate `spec`'s seam as its trials see the cube: through its camera where it has one, else
+/// through the oracle. Returns `p_clean` and E0.
+fn calibrate_for(spec: &Exp5Spec, robot: &Robot) -> Result<([f64; 3], Seam, f64), RobotError> {
+    let (p_clean, seam) = match &spec.camera {
+        Some(c) => calibrate_camera(robot, c)?,
+        None => calibrate(robot)?,
+    };
+    let Seam::Conservation { e0 } = seam else { unreachable!("calibrate returns a conservation seam") };
+    Ok((p_clean, seam, e0))
+}
+
+/// Run one job of `spec`'s grid: through the camera (built once per worker, `camera`) where the
+/// spec has one, else through the oracle.
+fn run_job(robot: &Robot, spec: &Exp5Spec, camera: Option<&Camera>, job: &TrialJob, conservation: Seam) -> Outcome {
+    match (camera, &spec.camera) {
+        (Some(cam), Some(c)) => run_camera_trial(robot, &spec.sequencer, job, conservation, cam, c).0,
+        _ => run_trial(robot, &spec.sequencer, job, conservation, false).0,
+    }
+}
+
 fn seam_of(job: &TrialJob, conservation: Seam) -> Seam {
     match job.seam {
         SeamMode::Conservation => conservation,
@@ -107,11 +129,7 @@ pub fn run_trial<'r>(robot: &'r Robot, cfg: &SequencerConfig, job: &TrialJob, co
 pub fn run(spec: &Exp5Spec, preset: Preset, model_dir: &Path, out: &Path, threads: usize, log: &mut dyn FnMut(&str)) -> Result<RobotResult, RobotError> {
     let (trials, changes) = spec.resolve(preset)?;
     let robot = Robot::load(model_dir, spec.scene.clone())?;
-    let (p_clean, seam) = match &spec.camera {
-        Some(c) => calibrate_camera(&robot, c)?,
-        None => calibrate(&robot)?,
-    };
-    let Seam::Conservation { e0 } = seam else { unreachable!("calibrate returns a conservation seam") };
+    let (p_clean, seam, e0) = calibrate_for(spec, &robot)?;
     let name = &spec.name;
     log(&format!("{name}: calibrated E0 = ‖p_clean‖² = {e0:.4} m² from p_clean = ({:.4}, {:.4}, {:.4})", p_clean[0], p_clean[1], p_clean[2]));
     let all = jobs(spec, trials);
@@ -142,7 +160,6 @@ pub fn run(spec: &Exp5Spec, preset: Preset, model_dir: &Path, out: &Path, thread
         let next = AtomicUsize::new(0);
         let (tx, rx) = mpsc::channel::<Result<TrialRecord, RobotError>>();
         let t0 = Instant::now();
-        let cfg = spec.sequencer;
         std::thread::scope(|scope| -> Result<(), RobotError> {
             for _ in 0..threads.max(1) {
                 let (tx, next, todo) = (tx.clone(), &next, &todo);
@@ -154,15 +171,12 @@ pub fn run(spec: &Exp5Spec, preset: Preset, model_dir: &Path, out: &Path, thread
                             return;
                         }
                     };
-                    let camera = spec.camera.as_ref().map(|c| (Camera::new(c.camera), c));
+                    let camera = spec.camera.as_ref().map(|c| Camera::new(c.camera));
                     loop {
                         let i = next.fetch_add(1, Ordering::Relaxed);
                         let Some(job) = todo.get(i) else { break };
                         let w = Instant::now();
-                        let (o, _) = match &camera {
-                            Some((cam, c)) => run_camera_trial(&robot, &cfg, job, seam, cam, c),
-                            None => run_trial(&robot, &cfg, job, seam, false),
-                        };
+                        let o = run_job(&robot, spec, camera.as_ref(), job, seam);
                         let rec = TrialRecord {
                             key: key(job),
                             job: job.clone(),
