@@ -101,6 +101,43 @@ enum Command {
         #[arg(long)]
         threads: Option<usize>,
     },
+    /// The camera's coverage of the table: the clean perception error with the cube at each
+    /// position of a grid (the arm at home), as a table of mm by x and y.
+    Coverage {
+        /// Menagerie franka_emika_panda folder (default: $ECNP_MENAGERIE_DIR).
+        #[arg(long)]
+        model_dir: Option<PathBuf>,
+        /// Folder of experiment TOML files (default: ./experiments, else the built-in copy).
+        #[arg(long)]
+        experiments_dir: Option<PathBuf>,
+        /// The camera experiment whose camera, perception and base errors are used.
+        #[arg(long, default_value = "exp5_camera")]
+        experiment: String,
+        /// x range, m: FROM,TO.
+        #[arg(long, value_delimiter = ',', num_args = 1, default_values_t = ecnp_robot::coverage::Region::WORKSPACE.x)]
+        x: Vec<f64>,
+        /// y range, m: FROM,TO.
+        #[arg(long, value_delimiter = ',', num_args = 1, default_values_t = ecnp_robot::coverage::Region::WORKSPACE.y, allow_hyphen_values = true)]
+        y: Vec<f64>,
+        /// Grid step, m.
+        #[arg(long, default_value_t = ecnp_robot::coverage::Region::WORKSPACE.step)]
+        step: f64,
+        /// Another camera position than the experiment's, m: X,Y,Z (to try a mount).
+        #[arg(long, value_delimiter = ',', num_args = 1, allow_hyphen_values = true)]
+        position: Option<Vec<f64>>,
+        /// Another point the camera looks at, m: X,Y,Z.
+        #[arg(long, value_delimiter = ',', num_args = 1, allow_hyphen_values = true)]
+        look_at: Option<Vec<f64>>,
+        /// Another vertical field of view, degrees.
+        #[arg(long)]
+        fov_y_deg: Option<f64>,
+        /// Another image size, pixels: WIDTH,HEIGHT.
+        #[arg(long, value_delimiter = ',', num_args = 1)]
+        pixels: Option<Vec<usize>>,
+        /// Leave the arm out of the image (what a look with the arm moved out of the way sees).
+        #[arg(long)]
+        arm_hidden: bool,
+    },
     /// The controller's tolerance map (fixed perception offsets along x, y, z and radially, both
     /// seams), the Exp 5 cells it predicts, and those beside the measured ones of `--out`.
     Tolerance {
@@ -194,6 +231,31 @@ fn demo(model_dir: Option<PathBuf>, noise: String, sigma: f64, seam: SeamMode, s
     Ok(())
 }
 
+/// The coverage map as text: a row per y, a column per x, the clean error in mm ("–": no cube
+/// found) with the top-face points seen.
+fn coverage_table(points: &[ecnp_robot::coverage::CoveragePoint]) -> String {
+    let xs: Vec<f64> = points.iter().map(|p| p.at[0]).fold(vec![], |mut v, x| {
+        if !v.contains(&x) {
+            v.push(x);
+        }
+        v
+    });
+    let mut s = format!("{:>8}", "y \\ x");
+    for x in &xs {
+        s.push_str(&format!(" {:>10.2}", x));
+    }
+    for row in points.chunks(xs.len()) {
+        s.push_str(&format!("\n{:>8.2}", row[0].at[1]));
+        for p in row {
+            match p.seen {
+                Ok((e, top)) => s.push_str(&format!(" {:>6.2} ({top:>2})", e * 1000.0)),
+                Err(_) => s.push_str(&format!(" {:>10}", "–")),
+            }
+        }
+    }
+    s + "\nclean error, mm (top-face points seen); –: no cube found"
+}
+
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Demo { model_dir, noise, sigma, seam, seed, trial, record } => demo(model_dir, noise, sigma, seam, seed, trial, record),
@@ -230,6 +292,53 @@ fn run(cli: Cli) -> Result<()> {
             println!("{}: {} kept trials run again in {:.1} s, {} differ", spec.name, r.compared, t0.elapsed().as_secs_f64(), r.mismatches.len());
             anyhow::ensure!(r.mismatches.is_empty(), "{}: {} kept trial(s) not given back here; the first: {}", spec.name, r.mismatches.len(), r.mismatches[0]);
             anyhow::ensure!(r.compared > 0, "{}: no kept trial under {} to run again", spec.name, out.display());
+            Ok(())
+        }
+        Command::Coverage { model_dir, experiments_dir, experiment: id, x, y, step, position, look_at, fov_y_deg, pixels, arm_hidden } => {
+            for (flag, v, n) in [("--x", Some(&x), 2), ("--y", Some(&y), 2), ("--position", position.as_ref(), 3), ("--look-at", look_at.as_ref(), 3)] {
+                if let Some(v) = v {
+                    anyhow::ensure!(v.len() == n, "{flag} takes {n} comma-separated values, got {}", v.len());
+                }
+            }
+            if let Some(p) = &pixels {
+                anyhow::ensure!(p.len() == 2, "--pixels takes WIDTH,HEIGHT, got {} values", p.len());
+            }
+            let spec = Exp5Spec::load(&id, experiments_dir.as_deref())?;
+            let mut camera = spec.camera.clone().with_context(|| format!("{id} has no [camera] section: the coverage map is a camera's"))?;
+            let c = &mut camera.camera;
+            if let Some(p) = position {
+                c.position = [p[0], p[1], p[2]];
+            }
+            if let Some(p) = look_at {
+                c.look_at = [p[0], p[1], p[2]];
+            }
+            c.fov_y_deg = fov_y_deg.unwrap_or(c.fov_y_deg);
+            if let Some(p) = pixels {
+                (c.width, c.height) = (p[0], p[1]);
+            }
+            c.check().map_err(|why| anyhow::anyhow!("the camera: {why}"))?;
+            camera.base.arm_occludes &= !arm_hidden;
+            let c = &camera.camera;
+            println!("camera at {:?} looking at {:?}, {}° vertical field, {} × {} pixels", c.position, c.look_at, c.fov_y_deg, c.width, c.height);
+            let camera = &camera;
+            let dir = scene::resolve_model_dir(model_dir.as_deref())?;
+            let region = ecnp_robot::coverage::Region { x: [x[0], x[1]], y: [y[0], y[1]], step };
+            let t0 = std::time::Instant::now();
+            let points = ecnp_robot::coverage::coverage(&dir, &spec.scene, camera, &region)?;
+            println!("{}", coverage_table(&points));
+            let (worst, blind) = ecnp_robot::coverage::worst(&points);
+            for p in points.iter().filter(|p| p.seen.is_err()) {
+                if let Err(why) = p.seen {
+                    println!("  ({:.2}, {:.2}): {why}", p.at[0], p.at[1]);
+                }
+            }
+            println!(
+                "{}: {} positions in {:.0} s; worst clean error {:.2} mm where a cube was found, {blind} position(s) with no cube found",
+                spec.name,
+                points.len(),
+                t0.elapsed().as_secs_f64(),
+                worst * 1000.0
+            );
             Ok(())
         }
         Command::Tolerance { out, preset, model_dir, experiments_dir, max_mm, step_mm, draws, threads } => {

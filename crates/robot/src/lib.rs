@@ -10,6 +10,7 @@
 
 pub mod camera;
 pub mod control;
+pub mod coverage;
 pub mod depth_errors;
 pub mod depth_perception;
 pub mod error;

@@ -155,3 +155,17 @@ fn the_sequencer_picks_the_cube_it_sees_and_counts_a_blind_attempt_as_failed() {
     assert!(failed[0].note.starts_with("perception failed: no cube in view"), "{}", failed[0].note);
     assert!(error_mm(sim.cube(), r.scene.cube_pos) < 1.0, "the cube was not touched");
 }
+
+#[test]
+fn the_coverage_map_finds_the_cube_where_the_experiment_calibrates() {
+    let Some(dir) = model_dir() else { return };
+    let spec = ecnp_robot::experiment::Exp5Spec::load("exp5_camera", None).unwrap();
+    let camera = spec.camera.as_ref().unwrap();
+    // The default rest position and its neighbour 5 cm towards the base, one row.
+    let region = ecnp_robot::coverage::Region { x: [0.45, 0.5], y: [0.0, 0.0], step: 0.05 };
+    let points = ecnp_robot::coverage::coverage(&dir, &spec.scene, camera, &region).unwrap();
+    assert_eq!(points.iter().map(|p| p.at).collect::<Vec<_>>(), [[0.45, 0.0], [0.5, 0.0]]);
+    // At the calibration position the map agrees with the camera's own test (under 2 mm).
+    let (e, top) = points[1].seen.expect("the cube is seen where Exp 5 calibrates");
+    assert!(e < 2e-3 && top >= 10, "{:?}", points[1]);
+}
