@@ -161,18 +161,18 @@ fn smoke_reproduce_of_exp1_to_4_the_theory_and_the_controls() {
     assert!(stdout.contains("without BatchNorm — retained %") && stdout.contains("clean acc % (paper)"), "{stdout}");
     assert!(r4.preset_changes.iter().any(|c| c.starts_with("ResNet width ×1 → ×0.125")), "{:?}", r4.preset_changes);
 
-    // The controls on Exp 1's grid: 25 models (10 shared with Exp 1) × 6 σ × raw/SNR-matched.
+    // The controls on Exp 1's grid: 30 models (10 shared with Exp 1) × 6 σ × raw/SNR-matched.
     let out = reproduce_exp("controls", &data, &full).output().unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
     assert_eq!(stdout.matches("] reuse pipeline").count(), 10, "{stdout}");
     let rc = result(&full, "controls");
-    assert_eq!(rc.rows.len(), 25 * 6 * 2);
+    assert_eq!(rc.rows.len(), 30 * 6 * 2);
     for row in &rc.rows {
         assert_eq!(row.snr_matched, row.snr_scale.is_some(), "{row:?}");
         if let Some(scale) = &row.snr_scale {
-            // Depth 2 has two boundaries. Conservation and l2fixed (E0 = 64 = d) and rmsnorm put
-            // every sample at per-dimension RMS 1 there, so their SNR-matched σ is the raw σ.
+            // Depth 2 has two boundaries. Conservation (E0 = 64 = d) and rmsnorm put every sample
+            // at per-dimension RMS 1 there, so their SNR-matched σ is the raw σ.
             assert_eq!(scale.len(), 2, "{row:?}");
             for s in scale {
                 if ["conservation", "l2fixed", "rmsnorm"].contains(&row.condition.name()) {
@@ -184,7 +184,7 @@ fn smoke_reproduce_of_exp1_to_4_the_theory_and_the_controls() {
         }
     }
     // The controls have no paper values: their seed tables carry no "(paper)" columns.
-    assert!(stdout.lines().any(|l| l.contains("│ σ ") && l.contains("│ l2fixed ") && !l.contains("(paper)")), "{stdout}");
+    assert!(stdout.lines().any(|l| l.contains("│ σ ") && l.contains("│ layernorm_affine ") && !l.contains("(paper)")), "{stdout}");
     assert!(stdout.contains("gaussian (SNR-matched)"), "{stdout}");
 
     // The smoke preset's models are near chance: the claims may not call anything reproduced
