@@ -87,6 +87,12 @@ pub enum HarnessError {
         /// The Menagerie commit pinned.
         commit: &'static str,
     },
+    /// The sweep bench could not run or read what it ran.
+    #[error("the sweep bench: {why}")]
+    Bench {
+        /// What went wrong.
+        why: String,
+    },
     /// Reading a file the run wrote.
     #[error("{path}: {source}")]
     Io {

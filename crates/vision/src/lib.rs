@@ -9,6 +9,7 @@
 #![warn(missing_docs)]
 
 pub mod attack;
+pub mod bench;
 pub mod checkpoint;
 pub mod compute;
 pub mod data;
