@@ -135,8 +135,13 @@ fn feeds_bn(name: &str, grads: &Tensors) -> bool {
 
 /// A fresh `arch` whose every variable holds `state`'s value (PyTorch has nothing ecnp lacks).
 fn model(case: &str, state: &Tensors, arch: Arch) -> (nn::VarStore, Box<dyn BoundaryNet>) {
+    built(case, state, |vs| arch.init(vs, InitScheme::Pytorch))
+}
+
+/// A fresh network from `build` whose every variable holds `state`'s value.
+fn built(case: &str, state: &Tensors, build: impl Fn(&nn::Path) -> Box<dyn BoundaryNet>) -> (nn::VarStore, Box<dyn BoundaryNet>) {
     let vs = nn::VarStore::new(Device::Cpu);
-    let net = arch.init(&vs.root(), InitScheme::Pytorch);
+    let net = build(&vs.root());
     assert_eq!(state.len(), vs.variables().len(), "{case}: PyTorch has {} tensors, ecnp {}", state.len(), vs.variables().len());
     load(case, &vs, state);
     (vs, net)
@@ -222,8 +227,13 @@ fn check_forward_and_gradients(
 /// forward and every gradient, then ecnp's Adam fed PyTorch's gradients against PyTorch's weights
 /// after its step.
 fn check_case(case: &str, arch: Arch, condition: Condition) {
+    check_net(case, |vs| arch.init(vs, InitScheme::Pytorch), condition);
+}
+
+/// [`check_case`] for a network `build` makes under a path (one [`Arch`] does not name yet).
+fn check_net(case: &str, build: impl Fn(&nn::Path) -> Box<dyn BoundaryNet>, condition: Condition) {
     let t = read(case);
-    let (vs, net) = model(case, &under(&t, "init."), arch);
+    let (vs, net) = built(case, &under(&t, "init."), build);
     let (x, y) = (&t["input.x"], &t["input.y"].to_kind(Kind::Int64));
     let eval = tch::no_grad(|| net.forward(x, &condition, false).unwrap().logits);
     assert_close(&format!("{case}: eval logits"), &eval, &t["expect.eval"], FORWARD);
@@ -333,6 +343,17 @@ fn the_norm_controls_are_pytorchs_rmsnorm_and_layernorm_with_their_affines() {
     for (case, cond) in [("pipeline-rmsnorm_affine", Condition::RmsnormAffine), ("pipeline-layernorm_affine", Condition::LayernormAffine)] {
         let arch = Arch::Pipeline(PipelineConfig::plain(3, 64).under(&cond, None));
         check_case(case, arch, cond);
+    }
+}
+
+#[test]
+fn the_vision_transformer_matches_pytorch_with_and_without_layernorm() {
+    use ecnp_vision::model::vit::{VitConfig, VitNorm};
+    // Attention: PyTorch's fused scaled_dot_product_attention against ecnp's softmax(QKᵀ/√d)V,
+    // the same function summed in another order (within FORWARD and GRADIENT); the LayerNorms
+    // start off (1, 0) in the reference, so the forward sees each of them.
+    for (case, norm) in [("vit-preln-baseline", VitNorm::PreLn), ("vit-noln-baseline", VitNorm::None)] {
+        check_net(case, |vs| Box::new(VitConfig::small(norm).init(vs, InitScheme::Pytorch).unwrap()), Condition::Baseline);
     }
 }
 

@@ -72,6 +72,18 @@ fn uniform(bound: f64) -> nn::Init {
 
 /// A 2-D convolution `in → out`, `k×k`, with `stride` and padding `k/2`.
 pub fn conv2d(p: nn::Path, i: i64, o: i64, k: i64, stride: i64, bias: bool, scheme: InitScheme) -> nn::Conv2D {
+    conv2d_padded(p, i, o, k, stride, k / 2, bias, scheme)
+}
+
+/// A transformer's patch embedding: a `patch × patch` convolution `in → out` of stride `patch`,
+/// unpadded, with bias (each patch one token).
+pub fn patch_embedding(p: nn::Path, i: i64, o: i64, patch: i64, scheme: InitScheme) -> nn::Conv2D {
+    conv2d_padded(p, i, o, patch, patch, 0, true, scheme)
+}
+
+// Eight settings of one layer, each named where it is called.
+#[allow(clippy::too_many_arguments)]
+fn conv2d_padded(p: nn::Path, i: i64, o: i64, k: i64, stride: i64, padding: i64, bias: bool, scheme: InitScheme) -> nn::Conv2D {
     let fan_in = i * k * k;
     let (ws_init, bs_init) = match scheme {
         InitScheme::Pytorch => (uniform(pytorch_bound(fan_in)), uniform(pytorch_bound(fan_in))),
@@ -81,7 +93,7 @@ pub fn conv2d(p: nn::Path, i: i64, o: i64, k: i64, stride: i64, bias: bool, sche
         }
         InitScheme::Tch => (nn::init::DEFAULT_KAIMING_UNIFORM, nn::Init::Const(0.0)),
     };
-    let cfg = nn::ConvConfig { stride, padding: k / 2, bias, ws_init, bs_init, ..Default::default() };
+    let cfg = nn::ConvConfig { stride, padding, bias, ws_init, bs_init, ..Default::default() };
     nn::conv2d(p, i, o, k, cfg)
 }
 

@@ -11,6 +11,7 @@ pub mod init;
 pub mod memory_format;
 pub mod pipeline;
 pub mod resnet;
+pub mod vit;
 
 use serde::{Deserialize, Serialize};
 use tch::{Tensor, nn};

@@ -198,6 +198,58 @@ class Resnet18(nn.Module):
         return self.head(F.adaptive_avg_pool2d(x, 1).flatten(1)), boundaries
 
 
+class VitBlock(nn.Module):
+    """Pre-LN transformer block (or the same without its LayerNorms)."""
+
+    def __init__(self, w, heads, ratio, ln):
+        super().__init__()
+        self.ln1 = nn.LayerNorm(w) if ln else None
+        self.qkv, self.proj = nn.Linear(w, 3 * w), nn.Linear(w, w)
+        self.ln2 = nn.LayerNorm(w) if ln else None
+        self.fc1, self.fc2 = nn.Linear(w, ratio * w), nn.Linear(ratio * w, w)
+        self.heads = heads
+
+    def forward(self, x):
+        n, t, w = x.shape
+        h = self.ln1(x) if self.ln1 is not None else x
+        q, k, v = self.qkv(h).view(n, t, 3, self.heads, w // self.heads).permute(2, 0, 3, 1, 4)
+        x = x + self.proj(F.scaled_dot_product_attention(q, k, v).transpose(1, 2).reshape(n, t, w))
+        h = self.ln2(x) if self.ln2 is not None else x
+        return x + self.fc2(F.gelu(self.fc1(h)))
+
+
+class Vit(nn.Module):
+    """The issue's small vision transformer: 4x4 patches, a class token, learned positions, pre-LN
+    blocks (or none), the head on the class token; returns logits and the residual stream after the
+    embedding and after each block."""
+
+    def __init__(self, ln, w=128, depth=6, heads=4, ratio=2, patch=4):
+        super().__init__()
+        self.embed = nn.Conv2d(3, w, patch, stride=patch)
+        self.cls = nn.Parameter(torch.zeros(1, 1, w))
+        self.pos = nn.Parameter(torch.zeros(1, (32 // patch) ** 2 + 1, w))
+        nn.init.normal_(self.cls, std=0.02)
+        nn.init.normal_(self.pos, std=0.02)
+        for k in range(depth):
+            self.add_module(f"block{k}", VitBlock(w, heads, ratio, ln))
+        self.depth, self.ln, self.head = depth, (nn.LayerNorm(w) if ln else None), nn.Linear(w, 10)
+        # LayerNorms start at (1, 0), where the forward cannot tell whether they are applied.
+        with torch.no_grad():
+            for name, p in self.named_parameters():
+                if ".ln" in name or name.startswith("ln."):
+                    p.normal_(1.0 if name.endswith("weight") else 0.0, 0.3)
+
+    def forward(self, images):
+        x = self.embed(images).flatten(2).transpose(1, 2)
+        x = torch.cat([self.cls.expand(len(x), -1, -1), x], 1) + self.pos
+        boundaries = [x]
+        for k in range(self.depth):
+            x = getattr(self, f"block{k}")(x)
+            boundaries.append(x)
+        h = self.ln(x) if self.ln is not None else x
+        return self.head(h[:, 0]), boundaries
+
+
 def state(model):
     return {k: v.detach().clone().contiguous() for k, v in model.state_dict().items() if not k.endswith("num_batches_tracked")}
 
@@ -321,6 +373,9 @@ def main():
     for bn in (True, False):
         torch.manual_seed(8)
         case(f"resnet18-{'bn' if bn else 'none'}-channels_last-conservation", Resnet18(bn, 0.25, "conservation", 1.0), 0.0, "", out, 8, "channels_last")
+    for ln in (True, False):
+        torch.manual_seed(11)
+        case(f"vit-{'preln' if ln else 'noln'}-baseline", Vit(ln), 0.0, "", out, 8)
     print(f"wrote {len(list(out.glob('*.safetensors')))} cases to {out}")
 
 

@@ -1,0 +1,198 @@
+//! A small vision transformer for CIFAR-10 (Experiment 8, beyond the paper: transformer seams).
+//!
+//! * **Front** (noise-independent): 4×4 patches embedded by a stride-4 convolution (64 tokens of
+//!   `width`), a learned class token in front, learned position embeddings added: `[N, 65, width]`.
+//! * **Blocks** (`depth`, pre-LN): `x + attn(LN₁(x))`, then `x + mlp(LN₂(x))`; multi-head
+//!   self-attention (`heads`, scaled dot product, one fused qkv projection and an output
+//!   projection) and an MLP of `mlp_ratio·width` with GELU (tanh-free, PyTorch's default).
+//!   Without LN ([`VitNorm::None`]) the same block with the LayerNorms left out.
+//! * **Head**: the final LN (pre-LN only) on the class token, then Linear(width → 10).
+//!
+//! The boundaries are the residual stream: after the front (boundary 0) and after each block,
+//! where the condition's hooks act and noise can enter, as Experiment 2 does at every module
+//! boundary. Not yet part of [`super::Arch`]: Experiment 8's grid wires it in.
+
+use serde::{Deserialize, Serialize};
+use tch::nn::{self, Module};
+use tch::{Kind, Tensor};
+
+use crate::error::VisionError;
+use crate::model::condition::Condition;
+use crate::model::init::{self, InitScheme};
+use crate::model::{BoundaryNet, Inject, TailOutput, cross};
+
+/// Whether the blocks normalise their inputs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum VitNorm {
+    /// Pre-LN: a LayerNorm before attention, before the MLP and before the head.
+    PreLn,
+    /// No LayerNorm anywhere.
+    None,
+}
+
+/// Architecture settings.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct VitConfig {
+    /// Patch side, pixels (4: 64 tokens of a 32×32 image).
+    pub patch: i64,
+    /// Token width.
+    pub width: i64,
+    /// Blocks.
+    pub depth: usize,
+    /// Attention heads (dividing `width`).
+    pub heads: i64,
+    /// MLP hidden width over `width`.
+    pub mlp_ratio: i64,
+    /// LayerNorms or none.
+    pub norm: VitNorm,
+}
+
+impl VitConfig {
+    /// The transformer: 4×4 patches, width 128, 6 blocks, 4 heads, MLP ×2, pre-LN.
+    pub const fn small(norm: VitNorm) -> VitConfig {
+        VitConfig { patch: 4, width: 128, depth: 6, heads: 4, mlp_ratio: 2, norm }
+    }
+
+    /// Tokens per image: the patches and the class token.
+    pub fn tokens(&self) -> i64 {
+        (32 / self.patch).pow(2) + 1
+    }
+
+    /// Build the transformer's parameters under `vs`: convolution and linear layers as PyTorch
+    /// initialises them, LayerNorms at (1, 0), the class token and position embeddings N(0, 0.02²)
+    /// (the ViT papers' choice), drawn in this order: embedding, tokens, blocks, head.
+    pub fn init(&self, vs: &nn::Path, scheme: InitScheme) -> Result<Vit, VisionError> {
+        if self.width % self.heads != 0 || 32 % self.patch != 0 {
+            return Err(VisionError::TrainSetting {
+                why: format!("vit: width {} must divide into {} heads and the patch {} into 32", self.width, self.heads, self.patch),
+            });
+        }
+        let w = self.width;
+        let embed = init::patch_embedding(vs / "embed", 3, w, self.patch, scheme);
+        let normal = nn::Init::Randn { mean: 0.0, stdev: 0.02 };
+        let cls = vs.var("cls", &[1, 1, w], normal);
+        let pos = vs.var("pos", &[1, self.tokens(), w], normal);
+        let ln = |p: nn::Path| (self.norm == VitNorm::PreLn).then(|| nn::layer_norm(p, vec![w], Default::default()));
+        let blocks = (0..self.depth)
+            .map(|k| {
+                let p = vs / format!("block{k}");
+                Block {
+                    ln1: ln(&p / "ln1"),
+                    qkv: init::linear(&p / "qkv", w, 3 * w, scheme),
+                    proj: init::linear(&p / "proj", w, w, scheme),
+                    ln2: ln(&p / "ln2"),
+                    fc1: init::linear(&p / "fc1", w, self.mlp_ratio * w, scheme),
+                    fc2: init::linear(&p / "fc2", self.mlp_ratio * w, w, scheme),
+                }
+            })
+            .collect();
+        let ln_out = ln(vs / "ln");
+        let head = init::linear(vs / "head", w, 10, scheme);
+        Ok(Vit { config: *self, embed, cls, pos, blocks, ln_out, head })
+    }
+}
+
+/// One pre-LN block.
+#[derive(Debug)]
+struct Block {
+    ln1: Option<nn::LayerNorm>,
+    qkv: nn::Linear,
+    proj: nn::Linear,
+    ln2: Option<nn::LayerNorm>,
+    fc1: nn::Linear,
+    fc2: nn::Linear,
+}
+
+/// `x` through `ln` where the block has one.
+fn norm(ln: &Option<nn::LayerNorm>, x: &Tensor) -> Tensor {
+    ln.as_ref().map_or_else(|| x.shallow_clone(), |l| l.forward(x))
+}
+
+impl Block {
+    /// # Shapes
+    /// `x`: `[N, T, W]` → `[N, T, W]`
+    fn forward(&self, x: &Tensor, heads: i64) -> Tensor {
+        let (n, t, w) = x.size3().expect("tokens are [N, T, W]");
+        let qkv = norm(&self.ln1, x).apply(&self.qkv).view([n, t, 3, heads, w / heads]).permute([2, 0, 3, 1, 4]);
+        let (q, k, v) = (qkv.get(0), qkv.get(1), qkv.get(2));
+        let scores = q.matmul(&k.transpose(-2, -1)) / ((w / heads) as f64).sqrt();
+        let attn = scores.softmax(-1, Kind::Float).matmul(&v).transpose(1, 2).reshape([n, t, w]);
+        let x = x + attn.apply(&self.proj);
+        let h = norm(&self.ln2, &x).apply(&self.fc1).gelu("none").apply(&self.fc2);
+        x + h
+    }
+}
+
+/// The transformer's layers.
+#[derive(Debug)]
+pub struct Vit {
+    /// The architecture it was built from.
+    pub config: VitConfig,
+    embed: nn::Conv2D,
+    cls: Tensor,
+    pos: Tensor,
+    blocks: Vec<Block>,
+    ln_out: Option<nn::LayerNorm>,
+    head: nn::Linear,
+}
+
+impl BoundaryNet for Vit {
+    /// The residual stream after the front and after each block.
+    fn boundaries(&self) -> usize {
+        self.blocks.len() + 1
+    }
+
+    /// Patches embedded, the class token in front, positions added.
+    ///
+    /// # Shapes
+    /// `images`: `[N, 3, 32, 32]` → `[N, T, W]`
+    fn features(&self, images: &Tensor, _condition: &Condition, _train: bool) -> Tensor {
+        let n = images.size()[0];
+        let patches = images.apply(&self.embed).flatten(2, -1).transpose(1, 2);
+        Tensor::cat(&[self.cls.expand([n, 1, self.config.width], true), patches], 1) + &self.pos
+    }
+
+    /// The condition's entry hook on the embedded tokens, every block with the condition's hook on
+    /// its output (the residual stream), noise at each boundary, then the head on the class token.
+    ///
+    /// # Shapes
+    /// `features`: `[N, T, W]` → logits `[N, 10]`
+    fn tail(&self, features: &Tensor, condition: &Condition, _train: bool, inject: Inject<'_>) -> Result<TailOutput, VisionError> {
+        let mut x = cross(0, condition.entry(features), condition, inject)?;
+        let mut boundaries = vec![x.shallow_clone()];
+        for (k, block) in self.blocks.iter().enumerate() {
+            let y = condition.after_block(&x, &block.forward(&x, self.config.heads));
+            x = cross(k + 1, y, condition, inject)?;
+            boundaries.push(x.shallow_clone());
+        }
+        let cls = norm(&self.ln_out, &x).select(1, 0);
+        Ok(TailOutput { logits: cls.apply(&self.head), boundaries })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tch::Device;
+
+    #[test]
+    fn the_small_vit_has_its_counted_parameters_and_shapes() {
+        let _rng = crate::model::init::lock_global_generator();
+        let vs = nn::VarStore::new(Device::Cpu);
+        let vit = VitConfig::small(VitNorm::PreLn).init(&vs.root(), InitScheme::Pytorch).unwrap();
+        // embed 3·16·128 + 128; cls 128; pos 65·128; per block 2 LNs (2·256), qkv 128·384 + 384,
+        // proj 128² + 128, fc1 128·256 + 256, fc2 256·128 + 128; final LN 256; head 1290.
+        let block = 2 * 256 + (128 * 384 + 384) + (128 * 128 + 128) + (128 * 256 + 256) + (256 * 128 + 128);
+        let want = (3 * 16 * 128 + 128) + 128 + 65 * 128 + 6 * block + 256 + 1290;
+        assert_eq!(crate::model::pipeline::trainable_parameters(&vs), want as i64);
+        let x = Tensor::randn([2, 3, 32, 32], (Kind::Float, Device::Cpu));
+        let out = vit.forward(&x, &Condition::Baseline, false).unwrap();
+        assert_eq!((out.logits.size(), out.boundaries.len(), out.boundaries[3].size()), (vec![2, 10], 7, vec![2, 65, 128]));
+        // Without LN the same blocks lose their four LayerNorm vectors each, and the head its one.
+        let vs2 = nn::VarStore::new(Device::Cpu);
+        let _ = VitConfig::small(VitNorm::None).init(&vs2.root(), InitScheme::Pytorch).unwrap();
+        assert_eq!(crate::model::pipeline::trainable_parameters(&vs2), want as i64 - 6 * 512 - 256);
+        assert!(VitConfig { heads: 3, ..VitConfig::small(VitNorm::PreLn) }.init(&vs2.root(), InitScheme::Pytorch).is_err());
+    }
+}
