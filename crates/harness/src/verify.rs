@@ -129,9 +129,10 @@ pub fn verify(runs: &[PathBuf], data_dir: Option<&Path>, compute: &Compute, prog
     }
     match summary.failures.first() {
         None => {
+            let trials = if summary.trials == 0 { String::new() } else { format!(", and {} robot trials bit for bit", summary.trials) };
             progress.line(&format!(
-                "verify: every kept number checked ({} cells of {} models, and {} robot trials bit for bit) is given back here within rounding",
-                summary.cells, summary.models, summary.trials
+                "verify: every kept number checked ({} cells of {} models{trials}) is given back here within rounding",
+                summary.cells, summary.models
             ));
             Ok(summary)
         }
