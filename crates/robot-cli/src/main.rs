@@ -50,50 +50,17 @@ enum Command {
     },
     /// Run Experiment 5 (resumable) and print Table 7.
     Reproduce {
-        /// smoke, quick or paper.
-        #[arg(long, default_value = "quick")]
-        preset: Preset,
-        /// Output folder.
-        #[arg(long, default_value = "runs/quick")]
-        out: PathBuf,
-        /// Menagerie franka_emika_panda folder (default: $ECNP_MENAGERIE_DIR).
-        #[arg(long)]
-        model_dir: Option<PathBuf>,
+        #[command(flatten)]
+        run: RunFlags,
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
-        /// Folder of experiment TOML files (default: ./experiments, else the built-in copy).
-        #[arg(long)]
-        experiments_dir: Option<PathBuf>,
-        /// Grasp attempts per trial instead of exp5.toml's: a sensitivity run, written as
-        /// `exp5_attempts<N>` beside the main one.
-        #[arg(long)]
-        max_attempts: Option<usize>,
-        /// Which robot experiment file: `exp5`, or a variant of it such as `exp5_noclamp`.
-        #[arg(long, default_value = "exp5")]
-        experiment: String,
     },
     /// Run again the first trials of every cell of a kept run and compare them with their
     /// records (what `ecnp verify` asks of each robot result); fails naming each that differs.
     Verify {
-        /// smoke, quick or paper: the preset the kept run was made at.
-        #[arg(long, default_value = "quick")]
-        preset: Preset,
-        /// The run folder holding robot/<name>-trials.jsonl.
-        #[arg(long, default_value = "runs/quick")]
-        out: PathBuf,
-        /// Menagerie franka_emika_panda folder (default: $ECNP_MENAGERIE_DIR).
-        #[arg(long)]
-        model_dir: Option<PathBuf>,
-        /// Folder of experiment TOML files (default: ./experiments, else the built-in copy).
-        #[arg(long)]
-        experiments_dir: Option<PathBuf>,
-        /// The grasp attempts of a sensitivity run (`exp5_attempts<N>`).
-        #[arg(long)]
-        max_attempts: Option<usize>,
-        /// Which robot experiment file.
-        #[arg(long, default_value = "exp5")]
-        experiment: String,
+        #[command(flatten)]
+        run: RunFlags,
         /// Trials run again per cell (the first of the first run seed).
         #[arg(long, default_value_t = 2)]
         per_cell: u64,
@@ -174,6 +141,41 @@ enum Command {
         #[arg(long)]
         model_dir: Option<PathBuf>,
     },
+}
+
+/// Which run of a robot experiment: what `reproduce` makes and `verify` checks.
+#[derive(clap::Args)]
+struct RunFlags {
+    /// smoke, quick or paper (for `verify`: the preset the kept run was made at).
+    #[arg(long, default_value = "quick")]
+    preset: Preset,
+    /// Output folder (for `verify`: the run folder holding robot/<name>-trials.jsonl).
+    #[arg(long, default_value = "runs/quick")]
+    out: PathBuf,
+    /// Menagerie franka_emika_panda folder (default: $ECNP_MENAGERIE_DIR).
+    #[arg(long)]
+    model_dir: Option<PathBuf>,
+    /// Folder of experiment TOML files (default: ./experiments, else the built-in copy).
+    #[arg(long)]
+    experiments_dir: Option<PathBuf>,
+    /// Grasp attempts per trial instead of exp5.toml's: a sensitivity run, written as
+    /// `exp5_attempts<N>` beside the main one.
+    #[arg(long)]
+    max_attempts: Option<usize>,
+    /// Which robot experiment file: `exp5`, or a variant of it such as `exp5_noclamp`.
+    #[arg(long, default_value = "exp5")]
+    experiment: String,
+}
+
+impl RunFlags {
+    /// The experiment file's spec at the asked grasp attempts.
+    fn spec(&self) -> Result<Exp5Spec> {
+        let spec = Exp5Spec::load(&self.experiment, self.experiments_dir.as_deref())?;
+        Ok(match self.max_attempts {
+            Some(n) => spec.with_max_attempts(n)?,
+            None => spec,
+        })
+    }
 }
 
 fn parse_noise(s: &str) -> Result<Option<PositionNoiseKind>> {
@@ -259,13 +261,10 @@ fn coverage_table(points: &[ecnp_robot::coverage::CoveragePoint]) -> String {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Demo { model_dir, noise, sigma, seam, seed, trial, record } => demo(model_dir, noise, sigma, seam, seed, trial, record),
-        Command::Reproduce { preset, out, model_dir, threads, experiments_dir, max_attempts, experiment: id } => {
-            let mut spec = Exp5Spec::load(&id, experiments_dir.as_deref())?;
-            if let Some(n) = max_attempts {
-                spec = spec.with_max_attempts(n)?;
-            }
+        Command::Reproduce { run, threads } => {
+            let (spec, preset) = (run.spec()?, run.preset);
             spec.resolve(preset)?;
-            let dir = scene::resolve_model_dir(model_dir.as_deref())?;
+            let (dir, out) = (scene::resolve_model_dir(run.model_dir.as_deref())?, run.out);
             let threads = threads.unwrap_or_else(ecnp_core::machine::cores);
             let mut log = |l: &str| {
                 println!("{l}");
@@ -278,12 +277,9 @@ fn run(cli: Cli) -> Result<()> {
             println!("{}", robot_table(&result).to_text());
             Ok(())
         }
-        Command::Verify { preset, out, model_dir, experiments_dir, max_attempts, experiment: id, per_cell, threads: _ } => {
-            let mut spec = Exp5Spec::load(&id, experiments_dir.as_deref())?;
-            if let Some(n) = max_attempts {
-                spec = spec.with_max_attempts(n)?;
-            }
-            let dir = scene::resolve_model_dir(model_dir.as_deref())?;
+        Command::Verify { run, per_cell, threads: _ } => {
+            let (spec, preset) = (run.spec()?, run.preset);
+            let (dir, out) = (scene::resolve_model_dir(run.model_dir.as_deref())?, run.out);
             let t0 = std::time::Instant::now();
             let r = experiment::replay(&spec, preset, &dir, &out, per_cell)?;
             for m in &r.mismatches {
