@@ -91,6 +91,7 @@ fn write_results(dir: &Path) {
         paper: vec![],
         perception: vec![],
         pairs: vec![],
+        workspace: None,
     };
     let r = dir.join("results");
     std::fs::create_dir_all(&r).unwrap();

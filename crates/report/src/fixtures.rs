@@ -94,5 +94,6 @@ pub fn robot_result(preset: &str, trials_per_run: u64, cells: Vec<RobotCell>, pa
         paper,
         perception: vec![],
         pairs: vec![],
+        workspace: None,
     }
 }

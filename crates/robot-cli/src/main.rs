@@ -8,8 +8,7 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use ecnp_core::Preset;
-use ecnp_core::position::{PositionNoiseKind, SeamMode};
-use ecnp_report::tables::robot_table;
+use ecnp_core::position::{PositionNoiseKind, Seam, SeamMode};
 use ecnp_robot::experiment::{self, Exp5Spec, TrialJob};
 use ecnp_robot::robot::Robot;
 use ecnp_robot::scene;
@@ -190,9 +189,10 @@ fn demo(model_dir: Option<PathBuf>, noise: String, sigma: f64, seam: SeamMode, s
     let dir = scene::resolve_model_dir(model_dir.as_deref())?;
     let robot = Robot::load(&dir, Default::default())?;
     let (p_clean, cons) = experiment::calibrate(&robot)?;
-    let job = TrialJob { noise: kind, sigma: if kind.is_none() { 0.0 } else { sigma }, source: None, seam, seed, trial };
+    let job = TrialJob { noise: kind, sigma: if kind.is_none() { 0.0 } else { sigma }, source: None, seam, calibration: Default::default(), seed, trial };
     let t0 = std::time::Instant::now();
-    let (outcome, sim) = experiment::run_trial(&robot, &Default::default(), &job, cons, record.is_some());
+    let Seam::Conservation { e0 } = cons else { unreachable!("calibrate returns a conservation seam") };
+    let (outcome, sim) = experiment::run_trial(&robot, &Default::default(), &job, &experiment::Calibrated::new(&robot, e0, None), None, record.is_some());
     println!("ecnp robot demo · noise {noise} σ = {} m · seam {} · seed {seed} trial {trial}", job.sigma, seam.name());
     println!("p_clean = ({:.4}, {:.4}, {:.4}), {cons:?}", p_clean[0], p_clean[1], p_clean[2]);
     for (i, t) in outcome.targets.iter().enumerate() {
@@ -274,7 +274,10 @@ fn run(cli: Cli) -> Result<()> {
             let result = experiment::run(&spec, preset, &dir, &out, threads, &mut log)?;
             experiment::write_result(&out, &result)?;
             println!("{} finished in {:.0} s\n", result.experiment, t0.elapsed().as_secs_f64());
-            println!("{}", robot_table(&result).to_text());
+            // The tables every command shows for this result (a workspace grid's, a camera's too).
+            for t in ecnp_report::catalogue::tables_of(&ecnp_core::results::AnyResult::Robot(result)) {
+                println!("{}", t.to_text());
+            }
             Ok(())
         }
         Command::Verify { run, per_cell, threads: _ } => {

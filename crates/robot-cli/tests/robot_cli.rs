@@ -152,6 +152,31 @@ fn exp5_camera_smoke_sees_the_cube_and_reports_where_it_put_it() {
     assert!(s.contains("exp5_camera: where perception put the cube"), "{s}");
 }
 
+#[test]
+fn exp5_workspace_smoke_places_each_trial_and_pairs_every_strategy_with_off() {
+    let Some(dir) = model_dir() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let s = succeeds(ecnp().args(["reproduce", "exp5_workspace", "--preset", "smoke", "--threads", "2", "--model-dir"]).arg(&dir).arg("--out").arg(&out));
+    let r: ecnp_core::results::RobotResult = serde_json::from_slice(&std::fs::read(out.join("results/exp5_workspace.json")).unwrap()).unwrap();
+    // (clean + 3 kinds × 3 σ) × (off + 4 strategies), 1 trial × 3 runs each.
+    assert_eq!(r.cells.len(), 50);
+    assert_eq!(lines(&out.join("robot/exp5_workspace-trials.jsonl")), 150);
+    let seams: std::collections::BTreeSet<&str> = r.cells.iter().map(|c| c.seam.as_str()).collect();
+    assert_eq!(seams.into_iter().collect::<Vec<_>>(), ["conservation", "conservation_oracle", "conservation_table_plane", "conservation_workspace", "off"]);
+    // Every strategy paired with off in every cell: 3 pairs each (one trial a run).
+    assert_eq!(r.pairs.len(), 40);
+    assert!(r.pairs.iter().all(|p| p.first == "off" && p.counts.n() == 3), "{:?}", r.pairs);
+    let w = r.workspace.as_ref().expect("the workspace is recorded");
+    assert!(w.e0.is_some_and(|e| (0.3364..0.5589).contains(&e)) && w.strategies.len() == 4, "{w:?}");
+    // The clean cell: off, the oracle and the plane pick every cube up; every record has its pose.
+    let clean = |seam: &str| r.cells.iter().find(|c| c.noise == "none" && c.seam == seam).unwrap().successes;
+    assert_eq!((clean("off"), clean("conservation_oracle"), clean("conservation_table_plane")), (3, 3, 3));
+    let log = std::fs::read_to_string(out.join("robot/exp5_workspace-trials.jsonl")).unwrap();
+    assert!(log.lines().all(|l| l.contains("\"pose\":{\"x\":")), "every trial records where its cube lay");
+    assert!(s.contains("conservation_workspace (gap pp)") && s.contains("conservation_oracle: the simulator's true position"), "{s}");
+}
+
 /// The pids of the live processes whose parent is `parent`.
 fn children(parent: u32) -> Vec<u32> {
     std::fs::read_dir("/proc")

@@ -65,6 +65,18 @@ impl<'r> Sim<'r> {
         Sim { robot, data, cfg, record: record.then(Vec::new), grip_ctrl }
     }
 
+    /// A simulation at the home keyframe with the cube resting at `pose` instead of the scene's
+    /// position (the table top carries it; the arm has not moved).
+    pub fn new_at(robot: &'r Robot, cfg: ControlConfig, record: bool, pose: &crate::workspace::CubePose) -> Sim<'r> {
+        let mut sim = Sim::new(robot, cfg, record);
+        let a = robot.cube_qpos;
+        let z = robot.scene.table_top() + robot.scene.cube_size / 2.0;
+        let half = pose.yaw_deg.to_radians() / 2.0;
+        sim.data.qpos_mut()[a..a + 7].copy_from_slice(&[pose.x, pose.y, z, half.cos(), 0.0, 0.0, half.sin()]);
+        sim.data.forward();
+        sim
+    }
+
     /// Simulation time, s.
     pub fn time(&self) -> f64 {
         self.data.time()

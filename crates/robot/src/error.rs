@@ -95,6 +95,14 @@ pub enum RobotError {
         /// What the perception reported.
         why: NotSeen,
     },
+    /// The clean camera found the cube at none of the workspace's calibration poses.
+    #[error(
+        "the camera cannot calibrate the workspace's E0: with no error on, it finds the cube at none of the {poses} calibration poses; move the camera (camera.camera.position, look_at) so it sees the region, or narrow [workspace]"
+    )]
+    WorkspaceBlind {
+        /// The calibration poses tried.
+        poses: usize,
+    },
     /// A core rule refused an input (an unknown preset or experiment, a bad budget).
     #[error(transparent)]
     Core(#[from] ecnp_core::CoreError),

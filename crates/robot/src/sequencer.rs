@@ -29,6 +29,7 @@ use crate::depth_perception::NotSeen;
 use crate::error::RobotError;
 use crate::planner::{Planner, PlannerConfig, grasp_for};
 use crate::robot::{ARM, Robot};
+use crate::workspace::CubePose;
 
 ecnp_core::closed_set! {
     /// The phases, in order.
@@ -222,13 +223,26 @@ fn go(sim: &mut Sim<'_>, planner: &mut Planner<'_>, to: [f64; 3], finger_q: f64,
     Ok(format!("TCP {} → {} ({} waypoints, settled to {err:.4} rad)", fmt3(from), fmt3(to), path.len()))
 }
 
-// One function on purpose: the pick-and-place is one chain of phases (home, attempts of
-// pre-grasp → descend → close → test lift → lift, then transport → place → retreat) that reads top
-// to bottom as the paper's §4.5 describes it; its pieces share the run's state and log.
 /// Run one pick-and-place with an oracle upstream: given the world's true cube centre it returns the
 /// position the controller is to act on.
 pub fn run<'r>(robot: &'r Robot, cfg: &SequencerConfig, upstream: &mut dyn FnMut([f64; 3]) -> [f64; 3], record: bool) -> (Outcome, Sim<'r>) {
     run_seeing(robot, cfg, &mut |sim: &mut Sim<'r>| Ok(upstream(sim.cube())), record)
+}
+
+/// [`run_seeing`] with the cube resting at `pose` (None: the scene's position) when the trial
+/// starts.
+pub fn run_seeing_at<'r>(
+    robot: &'r Robot,
+    cfg: &SequencerConfig,
+    pose: Option<&CubePose>,
+    upstream: &mut dyn FnMut(&mut Sim<'r>) -> Result<[f64; 3], NotSeen>,
+    record: bool,
+) -> (Outcome, Sim<'r>) {
+    let sim = match pose {
+        Some(p) => Sim::new_at(robot, cfg.control, record, p),
+        None => Sim::new(robot, cfg.control, record),
+    };
+    pick_and_place(sim, robot, cfg, upstream)
 }
 
 /// Run one pick-and-place with an upstream that looks at the simulation as it is when asked (a
@@ -240,7 +254,18 @@ pub fn run_seeing<'r>(
     upstream: &mut dyn FnMut(&mut Sim<'r>) -> Result<[f64; 3], NotSeen>,
     record: bool,
 ) -> (Outcome, Sim<'r>) {
-    let mut sim = Sim::new(robot, cfg.control, record);
+    run_seeing_at(robot, cfg, None, upstream, record)
+}
+
+// One function on purpose: the pick-and-place is one chain of phases (home, attempts of
+// pre-grasp → descend → close → test lift → lift, then transport → place → retreat) that reads top
+// to bottom as the paper's §4.5 describes it; its pieces share the run's state and log.
+fn pick_and_place<'r>(
+    mut sim: Sim<'r>,
+    robot: &'r Robot,
+    cfg: &SequencerConfig,
+    upstream: &mut dyn FnMut(&mut Sim<'r>) -> Result<[f64; 3], NotSeen>,
+) -> (Outcome, Sim<'r>) {
     let mut planner = Planner::new(robot, cfg.planner);
     let pc = cfg.planner;
     let v = cfg.verify;

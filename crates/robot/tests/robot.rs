@@ -146,9 +146,18 @@ fn the_seam_rescales_what_the_controller_receives() {
     let Seam::Conservation { e0 } = seam else { panic!() };
     assert!((e0 - energy(&p_clean)).abs() < 1e-15);
     assert!((e0 - 0.4264).abs() < 0.002, "E0 = {e0}");
-    let job = |seam: SeamMode| TrialJob { noise: Some(PositionNoiseKind::DepthDrift), sigma: 0.04, source: None, seam, seed: 7, trial: 3 };
-    let (off, _) = experiment::run_trial(&r, &SequencerConfig::with_attempts(1), &job(SeamMode::Off), seam, false);
-    let (con, _) = experiment::run_trial(&r, &SequencerConfig::with_attempts(1), &job(SeamMode::Conservation), seam, false);
+    let job = |seam: SeamMode| TrialJob {
+        noise: Some(PositionNoiseKind::DepthDrift),
+        sigma: 0.04,
+        source: None,
+        seam,
+        calibration: Default::default(),
+        seed: 7,
+        trial: 3,
+    };
+    let cal = experiment::Calibrated::new(&r, e0, None);
+    let (off, _) = experiment::run_trial(&r, &SequencerConfig::with_attempts(1), &job(SeamMode::Off), &cal, None, false);
+    let (con, _) = experiment::run_trial(&r, &SequencerConfig::with_attempts(1), &job(SeamMode::Conservation), &cal, None, false);
     // Same perception draw for both seams; only conservation puts it on the calibrated sphere.
     let (a, b) = (off.targets[0], con.targets[0]);
     // Depth drift moves z only (the cube rests where calibration saw it, to a micrometre).
@@ -221,4 +230,53 @@ fn a_kept_run_replays_bit_for_bit_and_an_edited_record_is_named() {
     let replay = experiment::replay(&spec, preset, &dir, out.path(), 1).unwrap();
     assert_eq!((replay.compared, replay.mismatches.len()), (20, 1), "{:?}", replay.mismatches);
     assert!(replay.mismatches[0].contains("exp5-trials.jsonl: trial ") && replay.mismatches[0].contains("kept success"), "{}", replay.mismatches[0]);
+}
+
+#[test]
+fn a_clean_grasp_succeeds_over_the_whole_workspace_and_each_calibration_uses_what_it_says() {
+    let Some(r) = robot() else { return };
+    let spec = experiment::Exp5Spec::load("exp5_workspace", None).unwrap();
+    let w = spec.workspace.clone().expect("a workspace grid");
+    // The region's four corners and its centre, at both ends of the yaw range: the clean oracle
+    // with the seam off picks the cube up at first try at each (the region is where the
+    // controller works; a failure there would be the controller's, not the seam's).
+    let mut poses = vec![];
+    for x in w.x {
+        for y in w.y {
+            for yaw_deg in [-w.yaw_deg, w.yaw_deg] {
+                poses.push(ecnp_robot::workspace::CubePose { x, y, yaw_deg });
+            }
+        }
+    }
+    poses.push(ecnp_robot::workspace::CubePose { x: 0.5, y: 0.0, yaw_deg: w.yaw_deg });
+    let cfg = SequencerConfig::with_attempts(1);
+    for pose in &poses {
+        let (o, sim) = sequencer::run_seeing_at(&r, &cfg, Some(pose), &mut |sim| Ok(sim.cube()), false);
+        assert!(o.success && o.placed, "clean grasp at {pose:?}: {:?}", o.log.last());
+        // The target was the cube where it rested: the pose's x, y on the table.
+        let t = o.targets[0];
+        assert!((t[0] - pose.x).abs() < 1e-3 && (t[1] - pose.y).abs() < 1e-3 && (t[2] - 0.42).abs() < 1e-3, "{t:?} vs {pose:?}");
+        drop(sim);
+    }
+    // The region's E0 is the mean over its clean perceptions, between the region's extremes
+    // (‖p‖² over x 0.40–0.60, y ±0.15 at z 0.42: 0.3364 to 0.5589).
+    let (e0, used) = experiment::calibrate_workspace(&spec, &r, &w).unwrap();
+    assert_eq!(used, w.calibration_poses);
+    assert!((0.3364..0.5589).contains(&e0), "{e0}");
+    // At a pose off the default, the scene's E0 moves a clean target (the paper's rule told the
+    // wrong norm); the oracle's and the plane's leave a clean one where it is.
+    let (_, seam) = experiment::calibrate(&r).unwrap();
+    let Seam::Conservation { e0: scene_e0 } = seam else { panic!() };
+    let cal = experiment::Calibrated::new(&r, scene_e0, Some(e0));
+    let pose = ecnp_robot::workspace::CubePose { x: 0.6, y: 0.15, yaw_deg: 0.0 };
+    let job = |calibration| TrialJob { noise: None, sigma: 0.0, source: None, seam: SeamMode::Conservation, calibration, seed: 1, trial: 0 };
+    let target = |c| experiment::run_trial(&r, &cfg, &job(c), &cal, Some(&pose), false).0.targets[0];
+    let moved = |t: [f64; 3]| ((t[0] - 0.6).powi(2) + (t[1] - 0.15).powi(2) + (t[2] - 0.42).powi(2)).sqrt();
+    use ecnp_robot::workspace::Calibration;
+    assert!(moved(target(Calibration::Scene)) > 0.05, "{:?}", target(Calibration::Scene));
+    let (oracle, plane) = (target(Calibration::Oracle), target(Calibration::TablePlane));
+    // Within a millimetre: the cube settles 0.34 mm into its contact with the table by the time
+    // the gripper has opened, which the plane's nominal height (table + half the edge) does not
+    // know.
+    assert!(moved(oracle) < 1e-3 && moved(plane) < 1e-3, "{oracle:?} {plane:?}");
 }

@@ -102,6 +102,24 @@ pub struct RobotResult {
     /// written before pairs were kept (their claims are judged unpaired).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub pairs: Vec<RobotPairs>,
+    /// Where a workspace grid's cube was placed and what its one-off calibration found (absent
+    /// for the paper's one position).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub workspace: Option<RobotWorkspace>,
+}
+
+/// A workspace grid's region and its `workspace` strategy's E0.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RobotWorkspace {
+    /// The region, in words (x, y ranges and the yaw).
+    pub region: String,
+    /// The `workspace` strategy's E0 (m²), where the grid has it.
+    pub e0: Option<f64>,
+    /// The clean perceptions it was calibrated on.
+    pub calibration_poses: usize,
+    /// Each conservation cell's seam name (`conservation`, `conservation_<strategy>`) and what its
+    /// calibration uses, in words.
+    pub strategies: Vec<(String, String)>,
 }
 
 /// One cell's paired trials of two seams.

@@ -157,11 +157,16 @@ pub(crate) fn vision_estimate(c: &ClaimSpec, r: &ExperimentResult, e1: Option<&E
     Some(Estimate { interval: ours.interval(), interval90: None, ours, clean_accuracy, replicates, p, saturated: saturated_cells || proxy_zero })
 }
 
-/// Conservation and off successes and trials of a noise kind, pooled over its σ levels.
-pub(crate) fn robot_counts<'a>(cells: impl Iterator<Item = (&'a str, &'a str, u64, u64)>, noise: &str) -> Option<((u64, u64), (u64, u64))> {
+/// The `seam` cells' (a conservation seam under one calibration, `conservation` by default) and
+/// off's successes and trials of a noise kind, pooled over its σ levels.
+pub(crate) fn robot_counts<'a>(cells: impl Iterator<Item = (&'a str, &'a str, u64, u64)>, noise: &str, seam: &str) -> Option<((u64, u64), (u64, u64))> {
     let (mut con, mut off) = ((0, 0), (0, 0));
-    for (_, seam, s, t) in cells.filter(|c| c.0 == noise) {
-        let side = if seam == "off" { &mut off } else { &mut con };
+    for (_, this, s, t) in cells.filter(|c| c.0 == noise) {
+        let side = match this {
+            "off" => &mut off,
+            x if x == seam => &mut con,
+            _ => continue,
+        };
         side.0 += s;
         side.1 += t;
     }
@@ -179,9 +184,10 @@ pub(crate) fn rate_difference_variance((sc, nc): (u64, u64), (so, no): (u64, u64
 
 pub(crate) fn robot_estimate(c: &ClaimSpec, r: &RobotResult) -> Option<Estimate> {
     let noise = c.noise.as_deref()?;
-    // A paired design (the result keeps its pairs): conservation − off over the pairs, Newcombe's
+    // A paired design (the result keeps its pairs): the claim's seam − off over the pairs, Newcombe's
     // interval for paired proportions, trials pooled over the σ levels.
-    let pairs: Vec<PairCounts> = r.pairs.iter().filter(|p| p.noise == noise && p.first == "off" && p.second == "conservation").map(|p| p.counts).collect();
+    let seam = c.seam.as_deref().unwrap_or("conservation");
+    let pairs: Vec<PairCounts> = r.pairs.iter().filter(|p| p.noise == noise && p.first == "off" && p.second == seam).map(|p| p.counts).collect();
     if !pairs.is_empty() {
         let t = pairs.iter().fold(PairCounts::default(), |a, b| a.plus(*b));
         let n = t.n();
@@ -215,7 +221,7 @@ pub(crate) fn robot_estimate(c: &ClaimSpec, r: &RobotResult) -> Option<Estimate>
             saturated: false,
         });
     }
-    let ((sc, nc), (so, no)) = robot_counts(r.cells.iter().map(|x| (x.noise.as_str(), x.seam.as_str(), x.successes, x.trials)), noise)?;
+    let ((sc, nc), (so, no)) = robot_counts(r.cells.iter().map(|x| (x.noise.as_str(), x.seam.as_str(), x.successes, x.trials)), noise, seam)?;
     let value = 100.0 * (sc as f64 / nc as f64 - so as f64 / no as f64);
     let (lo, hi) = newcombe_ci(sc, nc, so, no, 0.95).ok()?;
     let (lo90, hi90) = newcombe_ci(sc, nc, so, no, 0.90).ok()?;
@@ -284,7 +290,9 @@ pub(crate) fn paper_side(c: &ClaimSpec, points: &[PaperPoint], robot: &[RobotPap
             value
         }
         Measure::Robot => {
-            let (con, off) = robot_counts(robot.iter().map(|x| (x.noise.as_str(), x.seam.as_str(), x.successes, x.trials)), c.noise.as_deref()?)?;
+            // The paper has one conservation seam (its E0 at its one cube).
+            let (con, off) =
+                robot_counts(robot.iter().map(|x| (x.noise.as_str(), x.seam.as_str(), x.successes, x.trials)), c.noise.as_deref()?, "conservation")?;
             components.push(Component { variance: rate_difference_variance(con, off), df: f64::INFINITY });
             how.push(format!("binomial, {}/{} vs {}/{} trials", con.0, con.1, off.0, off.1));
             c.paper.unwrap_or(100.0 * (con.0 as f64 / con.1 as f64 - off.0 as f64 / off.1 as f64))

@@ -151,6 +151,9 @@ pub struct ClaimSpec {
     pub b: Option<Selector>,
     /// The robot's noise kind.
     pub noise: Option<String>,
+    /// The robot's conservation cell compared with off: `conservation` (E0 at the scene's cube,
+    /// the default) or `conservation_<calibration>` of a grid with several strategies.
+    pub seam: Option<String>,
     /// A claim the paper makes but never tests, tested by an experiment beyond the paper: shown in
     /// the report's section of its own.
     #[serde(default)]
@@ -196,7 +199,7 @@ impl ClaimsFile {
                 _ if c.paper_says == PaperSays::Positive && c.paper.is_some() => false,
                 Measure::Difference => c.a.is_some() && c.b.is_some() && c.paper_says != PaperSays::Level,
                 Measure::Robot => c.noise.is_some() && c.a.is_none() && c.b.is_none() && c.paper_says != PaperSays::Level,
-            };
+            } && (c.seam.is_none() || c.measure == Measure::Robot);
             // An effect may state its own margin; else the rule's applies.
             let needs_margin = matches!(c.paper_says, PaperSays::NoEffect | PaperSays::Positive | PaperSays::Level);
             if (needs_margin && c.margin.is_none()) || c.margin.is_some() != c.margin_reason.is_some() || c.margin.is_some_and(|m| !(m.is_finite() && m > 0.0))
@@ -218,7 +221,7 @@ impl ClaimsFile {
             if !ok || (c.quantity == Quantity::Accuracy && c.paper.is_none()) {
                 return Err(format!(
                     "{origin}: claim {} ({}): a level needs `a` and paper_says = \"level\", a difference `a`, `b` and an effect, \
-                     a robot claim `noise`; an accuracy claim states its `paper` value",
+                     a robot claim `noise` (and only a robot claim a `seam`); an accuracy claim states its `paper` value",
                     i + 1,
                     c.text
                 ));

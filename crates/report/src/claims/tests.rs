@@ -229,7 +229,7 @@ fn experiment_6_claims_are_judged_by_direction_and_can_fail() {
         file.claim
             .iter()
             .filter(|c| c.beyond)
-            .all(|c| ["exp6", "exp5_camera", "controls"].contains(&c.experiment.as_str()) || c.experiment.starts_with("exp7"))
+            .all(|c| ["exp6", "exp5_camera", "exp5_workspace", "controls"].contains(&c.experiment.as_str()) || c.experiment.starts_with("exp7"))
     );
     let beyond: Vec<ClaimSpec> = file.claim.iter().filter(|c| c.beyond && c.experiment == "exp6").cloned().collect();
     assert!(beyond.len() >= 8);
@@ -449,6 +449,7 @@ fn a_robot_gap_with_90_trials_per_cell() {
         a: None,
         b: None,
         noise: Some("gaussian".into()),
+        seam: None,
         beyond: false,
         variant: false,
         margin: (says == PaperSays::NoEffect).then_some(5.0),
@@ -590,4 +591,58 @@ fn the_robots_paired_trials_are_judged_paired() {
     assert!(width(&p) < 0.8 * width(&u), "paired {} against unpaired {}", p.ours, u.ours);
     // The paper's side read as one run replicated thrice: its verdict beside.
     assert!(p.method.contains("; if the paper's three runs are one run replicated (a third of its trials): "), "{}", p.method);
+}
+
+#[test]
+fn a_workspace_claim_judges_its_own_calibration_against_off() {
+    // One grid, off (60 of 90 a σ) and three strategies on the same trials: the oracle's E0 helps
+    // on depth drift (off only 5, oracle only 30), the workspace's hurts (off only 30, workspace
+    // only 5), the plane's does nothing (no discordant pair). Each claim reads its own strategy's
+    // pairs and cells, none another's.
+    let cell = |sigma: f64, seam: &str, s: u64| RobotCell {
+        noise: "depth_drift".into(),
+        sigma,
+        seam: seam.into(),
+        successes: s,
+        trials: 90,
+        per_run: vec![],
+        placed: s,
+        mean_attempts: 1.0,
+        wilson_lo: 0.0,
+        wilson_hi: 1.0,
+    };
+    let strategies = [
+        ("conservation_oracle", ecnp_core::stats::PairCounts { both: 55, first_only: 5, second_only: 30, neither: 0 }),
+        ("conservation_workspace", ecnp_core::stats::PairCounts { both: 30, first_only: 30, second_only: 5, neither: 25 }),
+        ("conservation_table_plane", ecnp_core::stats::PairCounts { both: 60, first_only: 0, second_only: 0, neither: 30 }),
+    ];
+    let (mut cells, mut pairs) = (vec![], vec![]);
+    for sigma in [0.02, 0.04, 0.06] {
+        cells.push(cell(sigma, "off", 60));
+        for (seam, c) in strategies {
+            cells.push(cell(sigma, seam, c.both + c.second_only));
+            pairs.push(ecnp_core::results::RobotPairs { noise: "depth_drift".into(), sigma, first: "off".into(), second: seam.into(), counts: c });
+        }
+    }
+    let mut r = crate::fixtures::robot_result("quick", 30, cells, vec![]);
+    (r.experiment, r.pairs) = ("exp5_workspace".into(), pairs);
+    let unpaired = ecnp_core::results::RobotResult { pairs: vec![], ..r.clone() };
+    let file = ClaimsFile::builtin();
+    let mine = ClaimsFile { rule: rule(), claim: file.claim.iter().filter(|c| c.experiment == "exp5_workspace").cloned().collect() };
+    assert_eq!(mine.claim.len(), 6);
+    for (r, paired) in [(r, true), (unpaired, false)] {
+        let results: BTreeMap<_, _> = [("exp5_workspace".to_string(), AnyResult::Robot(r))].into();
+        let judged = claims(&mine, &results);
+        let of = |words: &str| judged.iter().find(|c| c.text.contains(words) && c.text.contains("depth drift")).unwrap();
+        let (oracle, workspace, plane) = (of("oracle"), of("one E0 for the workspace"), of("table plane"));
+        // Paired, the plane's 270 concordant pairs rule out a 5 pp advantage; unpaired, 180 of
+        // 270 a side leave ±8 pp, which cannot tell 0 from 5.
+        let plane_verdict = if paired { Verdict::NotReproduced } else { Verdict::Underpowered };
+        assert_eq!((oracle.verdict, workspace.verdict, plane.verdict), (Verdict::Reproduced, Verdict::NotReproduced, plane_verdict), "paired: {paired}");
+        assert!(oracle.ours.starts_with("+27.8 pp [") && workspace.ours.starts_with("-27.8 pp [") && plane.ours.starts_with("+0.0 pp ["), "{}", oracle.ours);
+        assert_eq!(oracle.method.contains("paired Newcombe"), paired, "{}", oracle.method);
+        // No Gaussian cell in this grid: its claims have nothing to judge.
+        let gaussian: Vec<_> = judged.iter().filter(|c| c.text.contains("Gaussian")).map(|c| c.verdict).collect();
+        assert_eq!(gaussian, [Verdict::Inconclusive; 3]);
+    }
 }

@@ -99,6 +99,46 @@ pub fn robot_runs_table(r: &ecnp_core::results::RobotResult) -> Table {
     Table { title: "Experiment 5 per run: the conservation gap in each run".into(), notes, header, rows }
 }
 
+/// A workspace grid's table: per noise kind and σ, seam off's verified grasps and each
+/// calibration strategy's beside it with its gap (pp), the cube anywhere in the region; the notes
+/// say what each strategy uses.
+pub fn robot_workspace_table(r: &ecnp_core::results::RobotResult) -> Table {
+    let strategies: Vec<(String, String)> = r.workspace.as_ref().map(|w| w.strategies.clone()).unwrap_or_default();
+    let mut header = vec!["noise".to_string(), level_heading(r), "off".into()];
+    header.extend(strategies.iter().map(|(s, _)| format!("{s} (gap pp)")));
+    let rate = |c: &ecnp_core::results::RobotCell| 100.0 * c.successes as f64 / c.trials.max(1) as f64;
+    let groups = distinct_values(r.cells.iter().map(|c| (c.noise.clone(), c.sigma.to_bits())));
+    let rows = groups
+        .iter()
+        .map(|(noise, bits)| {
+            let sigma = f64::from_bits(*bits);
+            let f = |seam: &str| r.cells.iter().find(|c| c.noise == *noise && sigma_key(c.sigma) == sigma_key(sigma) && c.seam == seam);
+            let off = f("off");
+            let mut line = vec![noise.clone(), sigma_key(sigma), off.map(|c| format!("{}/{}", c.successes, c.trials)).unwrap_or("–".into())];
+            line.extend(strategies.iter().map(|(s, _)| match (off, f(s)) {
+                (Some(a), Some(b)) => format!("{}/{} ({:+.1})", b.successes, b.trials, rate(b) - rate(a)),
+                (None, Some(b)) => format!("{}/{}", b.successes, b.trials),
+                _ => "–".into(),
+            }));
+            line
+        })
+        .collect();
+    let mut notes = vec![];
+    if let Some(w) = &r.workspace {
+        let e0 = w.e0.map(|e| format!(" · the workspace strategy's E0 = {e:.4} m² over {} clean perceptions", w.calibration_poses)).unwrap_or_default();
+        notes.push(format!(
+            "preset: {} · n = {} runs × {} trials per cell, each trial's cube at its own pose in {} (the same poses for every cell and seam: paired) · E0 at the scene's cube {:.4} m²{e0}",
+            r.preset,
+            r.seeds.len(),
+            r.trials_per_run,
+            w.region,
+            r.e0
+        ));
+    }
+    notes.extend(strategies.iter().map(|(s, uses)| format!("{s}: {uses}")));
+    Table { title: r.title.clone(), notes, header, rows }
+}
+
 /// A camera's perception errors per error source and level, beside the success rates: how often
 /// the first look saw no cube, the bias and RMS of where it put the cube, and how much of the error
 /// was radial (which conservation removes) rather than tangential (which it keeps).
@@ -257,5 +297,36 @@ mod tests {
         assert_eq!(attempts(&comparison_tables(&runs(vec![r.clone(), one.clone()]))), 1);
         assert_eq!(attempts(&comparison_tables(&runs(vec![a1, a3]))), 1);
         assert_eq!(attempts(&comparison_tables(&runs(vec![r.clone()]))), 0);
+    }
+
+    #[test]
+    fn a_workspace_result_shows_every_strategy_beside_off_and_says_what_each_uses() {
+        use ecnp_core::results::{RobotCell, RobotWorkspace};
+        let cell = |seam: &str, successes: u64| RobotCell {
+            noise: "depth_drift".into(),
+            sigma: 0.04,
+            seam: seam.into(),
+            successes,
+            trials: 90,
+            per_run: vec![],
+            placed: 0,
+            mean_attempts: 1.0,
+            wilson_lo: 0.0,
+            wilson_hi: 1.0,
+        };
+        let mut r =
+            crate::fixtures::robot_result("quick", 30, vec![cell("off", 45), cell("conservation_oracle", 63), cell("conservation_workspace", 9)], vec![]);
+        r.workspace = Some(RobotWorkspace {
+            region: "x 0.4 to 0.6 m, y -0.15 to 0.15 m, yaw ±15°".into(),
+            e0: Some(0.4452),
+            calibration_poses: 40,
+            strategies: vec![("conservation_oracle".into(), "the truth".into()), ("conservation_workspace".into(), "clean looks".into())],
+        });
+        let t = crate::catalogue::tables_of(&ecnp_core::results::AnyResult::Robot(r));
+        assert_eq!(t.len(), 1);
+        assert_eq!(t[0].header, ["noise", "σ (m)", "off", "conservation_oracle (gap pp)", "conservation_workspace (gap pp)"]);
+        assert_eq!(t[0].rows, [["depth_drift", "0.04", "45/90", "63/90 (+20.0)", "9/90 (-40.0)"]]);
+        assert!(t[0].notes[0].contains("the workspace strategy's E0 = 0.4452 m² over 40 clean perceptions"), "{}", t[0].notes[0]);
+        assert_eq!(t[0].notes[1..], ["conservation_oracle: the truth", "conservation_workspace: clean looks"]);
     }
 }

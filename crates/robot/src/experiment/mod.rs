@@ -32,6 +32,8 @@ use crate::error::RobotError;
 use crate::perception::{Perception, PerceptionNoise};
 use crate::robot::Robot;
 use crate::sequencer::{self, Outcome, SequencerConfig};
+pub use crate::workspace::Calibrated;
+use crate::workspace::{Calibration, CubePose, WorkspaceSpec};
 use ecnp_core::io::csv_text;
 use ecnp_core::position::{Seam, SeamMode};
 use ecnp_core::results::{RobotCell, RobotResult};
@@ -72,54 +74,102 @@ pub fn calibrate_camera(robot: &Robot, spec: &CameraSpec) -> Result<([f64; 3], S
 
 /// Calibrate `spec`'s seam as its trials see the cube: through its camera where it has one, else
 /// through the oracle. Returns `p_clean` and E0.
-fn calibrate_for(spec: &Exp5Spec, robot: &Robot) -> Result<([f64; 3], Seam, f64), RobotError> {
+fn calibrate_for(spec: &Exp5Spec, robot: &Robot) -> Result<([f64; 3], f64), RobotError> {
     let (p_clean, seam) = match &spec.camera {
         Some(c) => calibrate_camera(robot, c)?,
         None => calibrate(robot)?,
     };
     let Seam::Conservation { e0 } = seam else { unreachable!("calibrate returns a conservation seam") };
-    Ok((p_clean, seam, e0))
+    Ok((p_clean, e0))
+}
+
+/// The `workspace` strategy's E0: the mean of ‖p‖² over clean perceptions (the spec's camera, or
+/// the oracle) of the cube resting at each of the region's calibration poses; a pose where the
+/// camera finds no cube is left out, and if every one is, the error names the region. Returns E0
+/// and the poses used.
+pub fn calibrate_workspace(spec: &Exp5Spec, robot: &Robot, w: &WorkspaceSpec) -> Result<(f64, usize), RobotError> {
+    let camera = spec.camera.as_ref().map(|c| (Camera::new(c.camera), c));
+    let mut energies = vec![];
+    for pose in w.calibration() {
+        let mut sim = Sim::new_at(robot, Default::default(), false, &pose);
+        sim.hold(0.5);
+        let seen = match &camera {
+            Some((cam, c)) => {
+                let clean = DepthErrors { arm_occludes: c.base.arm_occludes, ..Default::default() };
+                CameraPerception::new(cam, clean, c.locate, seeded(0)).perceive(&mut sim.data, &robot.robot_geom, &robot.scene).ok().map(|l| l.centre)
+            }
+            None => Some(sim.cube()),
+        };
+        energies.extend(seen.map(|p| ecnp_core::energy::energy(&p)));
+    }
+    if energies.is_empty() {
+        return Err(RobotError::WorkspaceBlind { poses: w.calibration_poses });
+    }
+    Ok((energies.iter().sum::<f64>() / energies.len() as f64, energies.len()))
+}
+
+/// Every strategy's calibration for `spec`: the scene's E0 (and its `p_clean`), the region's where
+/// the grid has the `workspace` strategy, and a resting cube's height.
+fn calibrations_for(spec: &Exp5Spec, robot: &Robot) -> Result<([f64; 3], f64, Calibrated), RobotError> {
+    let (p_clean, e0) = calibrate_for(spec, robot)?;
+    let workspace = match (&spec.workspace, spec.calibrations.contains(&Calibration::Workspace)) {
+        (Some(w), true) => Some(calibrate_workspace(spec, robot, w)?.0),
+        _ => None,
+    };
+    Ok((p_clean, e0, Calibrated::new(robot, e0, workspace)))
 }
 
 /// Run one job of `spec`'s grid: through the camera (built once per worker, `camera`) where the
-/// spec has one, else through the oracle.
-fn run_job(robot: &Robot, spec: &Exp5Spec, camera: Option<&Camera>, job: &TrialJob, conservation: Seam) -> Outcome {
-    match (camera, &spec.camera) {
-        (Some(cam), Some(c)) => run_camera_trial(robot, &spec.sequencer, job, conservation, cam, c).0,
-        _ => run_trial(robot, &spec.sequencer, job, conservation, false).0,
-    }
+/// spec has one, else through the oracle; the cube at the trial's pose where the spec has a
+/// workspace.
+fn run_job(robot: &Robot, spec: &Exp5Spec, camera: Option<&Camera>, job: &TrialJob, cal: &Calibrated) -> (Outcome, Option<CubePose>) {
+    let pose = spec.workspace.as_ref().map(|w| w.pose(job.seed, job.trial));
+    let outcome = match (camera, &spec.camera) {
+        (Some(cam), Some(c)) => run_camera_trial(robot, &spec.sequencer, job, cal, pose.as_ref(), cam, c).0,
+        _ => run_trial(robot, &spec.sequencer, job, cal, pose.as_ref(), false).0,
+    };
+    (outcome, pose)
 }
 
-fn seam_of(job: &TrialJob, conservation: Seam) -> Seam {
+/// The seam a job's perception `perceived` of a cube truly at `truth` crosses.
+fn seam_of(job: &TrialJob, cal: &Calibrated, truth: [f64; 3], perceived: [f64; 3]) -> Seam {
     match job.seam {
-        SeamMode::Conservation => conservation,
+        SeamMode::Conservation => cal.seam(job.calibration, truth, perceived),
         SeamMode::Off => Seam::Off,
     }
 }
 
 /// Run one trial through the camera: look (with the job's error source at its level on top of
 /// `spec.base`) → find the cube → seam → sequencer; a look that finds no cube fails its attempt.
+/// The cube starts at `pose` (None: the scene's position).
 pub fn run_camera_trial<'r>(
     robot: &'r Robot,
     cfg: &SequencerConfig,
     job: &TrialJob,
-    conservation: Seam,
+    cal: &Calibrated,
+    pose: Option<&CubePose>,
     camera: &Camera,
     spec: &CameraSpec,
 ) -> (Outcome, Sim<'r>) {
-    let seam = seam_of(job, conservation);
     let errors = job.source.map_or(spec.base, |s| s.at(job.sigma, spec.base));
     let mut eyes = CameraPerception::new(camera, errors, spec.locate, seeded(job.noise_seed()));
-    let mut upstream = |sim: &mut Sim<'r>| eyes.perceive(&mut sim.data, &robot.robot_geom, &robot.scene).map(|l| seam.pass(l.centre));
-    sequencer::run_seeing(robot, cfg, &mut upstream, false)
+    let mut upstream = |sim: &mut Sim<'r>| {
+        let truth = sim.cube();
+        eyes.perceive(&mut sim.data, &robot.robot_geom, &robot.scene).map(|l| seam_of(job, cal, truth, l.centre).pass(l.centre))
+    };
+    sequencer::run_seeing_at(robot, cfg, pose, &mut upstream, false)
 }
 
-/// Run one trial: perception (with the job's noise) → seam → sequencer.
-pub fn run_trial<'r>(robot: &'r Robot, cfg: &SequencerConfig, job: &TrialJob, conservation: Seam, record: bool) -> (Outcome, Sim<'r>) {
-    let seam = seam_of(job, conservation);
+/// Run one trial: perception (with the job's noise) → seam → sequencer, the cube starting at
+/// `pose` (None: the scene's position).
+pub fn run_trial<'r>(robot: &'r Robot, cfg: &SequencerConfig, job: &TrialJob, cal: &Calibrated, pose: Option<&CubePose>, record: bool) -> (Outcome, Sim<'r>) {
     let mut perception = Perception::new(PerceptionNoise { kind: job.noise, sigma: job.sigma }, seeded(job.noise_seed()));
-    let mut upstream = |truth: [f64; 3]| seam.pass(perception.perceive(truth));
-    sequencer::run(robot, cfg, &mut upstream, record)
+    let mut upstream = |sim: &mut Sim<'r>| {
+        let truth = sim.cube();
+        let seen = perception.perceive(truth);
+        Ok(seam_of(job, cal, truth, seen).pass(seen))
+    };
+    sequencer::run_seeing_at(robot, cfg, pose, &mut upstream, record)
 }
 
 // One function on purpose: the trial log's lock, its reading, the threads that run what is missing
@@ -129,9 +179,12 @@ pub fn run_trial<'r>(robot: &'r Robot, cfg: &SequencerConfig, job: &TrialJob, co
 pub fn run(spec: &Exp5Spec, preset: Preset, model_dir: &Path, out: &Path, threads: usize, log: &mut dyn FnMut(&str)) -> Result<RobotResult, RobotError> {
     let (trials, changes) = spec.resolve(preset)?;
     let robot = Robot::load(model_dir, spec.scene.clone())?;
-    let (p_clean, seam, e0) = calibrate_for(spec, &robot)?;
+    let (p_clean, e0, cal) = calibrations_for(spec, &robot)?;
     let name = &spec.name;
     log(&format!("{name}: calibrated E0 = ‖p_clean‖² = {e0:.4} m² from p_clean = ({:.4}, {:.4}, {:.4})", p_clean[0], p_clean[1], p_clean[2]));
+    if let Some(w) = cal.workspace {
+        log(&format!("{name}: the workspace strategy's E0 = {w:.4} m², over its region's calibration poses"));
+    }
     let all = jobs(spec, trials);
     let settings = settings_key(spec, e0, &crate::model_files::digest(model_dir)?);
     let key = |j: &TrialJob| format!("{settings}/{}", j.key());
@@ -176,7 +229,7 @@ pub fn run(spec: &Exp5Spec, preset: Preset, model_dir: &Path, out: &Path, thread
                         let i = next.fetch_add(1, Ordering::Relaxed);
                         let Some(job) = todo.get(i) else { break };
                         let w = Instant::now();
-                        let o = run_job(&robot, spec, camera.as_ref(), job, seam);
+                        let (o, pose) = run_job(&robot, spec, camera.as_ref(), job, &cal);
                         let rec = TrialRecord {
                             key: key(job),
                             job: job.clone(),
@@ -185,6 +238,7 @@ pub fn run(spec: &Exp5Spec, preset: Preset, model_dir: &Path, out: &Path, thread
                             attempts: o.attempts,
                             targets: o.targets,
                             blind: o.blind,
+                            pose,
                             seconds: w.elapsed().as_secs_f64(),
                         };
                         if tx.send(Ok(rec)).is_err() {
@@ -208,7 +262,7 @@ pub fn run(spec: &Exp5Spec, preset: Preset, model_dir: &Path, out: &Path, thread
             Ok(())
         })?;
     }
-    let mut result = summarise(spec, (preset, changes, trials), (p_clean, e0), &all, &done);
+    let mut result = summarise(spec, (preset, changes, trials), (p_clean, e0, cal.workspace), &all, &done);
     if spec.camera.is_some() {
         // The truth the camera's looks are measured against: the oracle's view of the same rest.
         result.perception = perceived::perception_errors(&all, &done, calibrate(&robot)?.0);
@@ -217,11 +271,11 @@ pub fn run(spec: &Exp5Spec, preset: Preset, model_dir: &Path, out: &Path, thread
 }
 
 /// The result of `spec` at `preset` (its changes, its trials per run) with the calibration
-/// (`p_clean`, E0), from the records `done` of the trials `all`.
+/// (`p_clean`, E0, the workspace strategy's E0), from the records `done` of the trials `all`.
 fn summarise(
     spec: &Exp5Spec,
     (preset, changes, trials): (Preset, Vec<String>, u64),
-    (p_clean, e0): ([f64; 3], f64),
+    (p_clean, e0, workspace_e0): ([f64; 3], f64, Option<f64>),
     all: &[TrialJob],
     done: &HashMap<String, TrialRecord>,
 ) -> RobotResult {
@@ -229,7 +283,7 @@ fn summarise(
     for j in all.iter().filter(|j| j.seed == spec.seeds[0] && j.trial == 0) {
         let members: Vec<&TrialRecord> = all
             .iter()
-            .filter(|k| k.noise == j.noise && k.source == j.source && k.sigma == j.sigma && k.seam == j.seam)
+            .filter(|k| k.noise == j.noise && k.source == j.source && k.sigma == j.sigma && k.seam == j.seam && k.calibration == j.calibration)
             .filter_map(|k| done.get(&k.key()))
             .collect();
         let successes = members.iter().filter(|r| r.success).count() as u64;
@@ -239,7 +293,7 @@ fn summarise(
         cells.push(RobotCell {
             noise: j.noise_name().to_string(),
             sigma: j.sigma,
-            seam: j.seam.name().to_string(),
+            seam: j.seam_name(),
             successes,
             trials: n,
             per_run,
@@ -264,25 +318,36 @@ fn summarise(
         cells,
         paper: spec.paper.clone(),
         perception: vec![],
+        workspace: spec.workspace.as_ref().map(|w| ecnp_core::results::RobotWorkspace {
+            region: format!("x {} to {} m, y {} to {} m, yaw ±{}°", w.x[0], w.x[1], w.y[0], w.y[1], w.yaw_deg),
+            e0: workspace_e0,
+            calibration_poses: w.calibration_poses,
+            strategies: spec
+                .calibrations
+                .iter()
+                .map(|&c| (TrialJob { seam: SeamMode::Conservation, calibration: c, ..all[0].clone() }.seam_name(), c.uses().to_string()))
+                .collect(),
+        }),
     }
 }
 
-/// The off and conservation trials of every cell paired: same noise (or source), level, run seed
-/// and trial index, so the same perturbed point (the camera: the same frames' errors).
+/// The off and conservation trials of every cell paired, once per calibration strategy: same noise
+/// (or source), level, run seed and trial index (and pose), so the same perturbed point (the
+/// camera: the same frames' errors).
 fn pairs(all: &[TrialJob], done: &HashMap<String, TrialRecord>) -> Vec<ecnp_core::results::RobotPairs> {
-    let (first, second) = (SeamMode::Off, SeamMode::Conservation);
     let mut out: Vec<ecnp_core::results::RobotPairs> = vec![];
-    for j in all.iter().filter(|j| j.seam == first) {
-        let twin = TrialJob { seam: second, ..j.clone() };
+    for twin in all.iter().filter(|j| j.seam == SeamMode::Conservation) {
+        let j = TrialJob { seam: SeamMode::Off, calibration: Calibration::Scene, ..twin.clone() };
         let (Some(a), Some(b)) = (done.get(&j.key()), done.get(&twin.key())) else { continue };
-        let at = match out.iter().position(|p| p.noise == j.noise_name() && p.sigma == j.sigma) {
+        let second = twin.seam_name();
+        let at = match out.iter().position(|p| p.noise == j.noise_name() && p.sigma == j.sigma && p.second == second) {
             Some(i) => i,
             None => {
                 out.push(ecnp_core::results::RobotPairs {
                     noise: j.noise_name().to_string(),
                     sigma: j.sigma,
-                    first: first.name().to_string(),
-                    second: second.name().to_string(),
+                    first: j.seam_name(),
+                    second,
                     counts: Default::default(),
                 });
                 out.len() - 1
@@ -375,8 +440,26 @@ mod tests {
     }
 
     fn record(spec_key: &str, trial: u64) -> TrialRecord {
-        let job = TrialJob { noise: Some(PositionNoiseKind::DepthDrift), sigma: 0.04, source: None, seam: SeamMode::Off, seed: 1, trial };
-        TrialRecord { key: format!("{spec_key}/{}", job.key()), job, success: true, placed: true, attempts: 1, targets: vec![], blind: vec![], seconds: 0.1 }
+        let job = TrialJob {
+            noise: Some(PositionNoiseKind::DepthDrift),
+            sigma: 0.04,
+            source: None,
+            seam: SeamMode::Off,
+            calibration: Default::default(),
+            seed: 1,
+            trial,
+        };
+        TrialRecord {
+            key: format!("{spec_key}/{}", job.key()),
+            job,
+            success: true,
+            placed: true,
+            attempts: 1,
+            targets: vec![],
+            blind: vec![],
+            pose: None,
+            seconds: 0.1,
+        }
     }
 
     #[test]
@@ -460,6 +543,58 @@ mod tests {
     }
 
     #[test]
+    fn the_workspace_file_runs_every_strategy_on_the_same_trials_and_keys_its_region() {
+        let ws = Exp5Spec::load("exp5_workspace", Some(Path::new("/nonexistent"))).unwrap();
+        let w = ws.workspace.as_ref().expect("a region");
+        assert_eq!(ws.calibrations, Calibration::ALL);
+        // (clean + 3 kinds × 3 σ) × (off + 4 strategies) × 30 trials × 3 runs, every key its own.
+        let all = jobs(&ws, ws.trials);
+        assert_eq!(all.len(), 10 * 5 * 30 * 3);
+        let keys: std::collections::HashSet<String> = all.iter().map(TrialJob::key).collect();
+        assert_eq!(keys.len(), all.len());
+        // A trial's off and strategies share its noise draw and its pose.
+        let same: Vec<&TrialJob> =
+            all.iter().filter(|j| j.noise == Some(PositionNoiseKind::DepthDrift) && j.sigma == 0.04 && j.seed == 2 && j.trial == 7).collect();
+        assert_eq!(
+            same.iter().map(|j| j.seam_name()).collect::<Vec<_>>(),
+            ["off", "conservation", "conservation_oracle", "conservation_workspace", "conservation_table_plane"]
+        );
+        assert!(same.iter().all(|j| j.noise_seed() == same[0].noise_seed()));
+        assert_eq!(same[4].key(), "depth_drift/0.04/conservation_table_plane/2/7");
+        assert_eq!(w.pose(2, 7), w.pose(same[4].seed, same[4].trial));
+        // The paper's grids keep their keys: the scene strategy is left out of a record.
+        assert!(!serde_json::to_string(&all[0]).unwrap().contains("calibration"));
+        assert!(serde_json::to_string(same[2]).unwrap().contains("\"calibration\":\"oracle\""));
+        // The region is in the settings key; exp5's key has no trace of it.
+        let exp5 = Exp5Spec::load("exp5", Some(Path::new("/nonexistent"))).unwrap();
+        let mut moved = ws.clone();
+        moved.workspace.as_mut().unwrap().y[1] = 0.1;
+        assert_ne!(settings_key(&ws, 0.4264, "m"), settings_key(&moved, 0.4264, "m"));
+        let mut plain = ws.clone();
+        (plain.workspace, plain.calibrations) = (None, vec![Calibration::Scene]);
+        assert_eq!(settings_key(&plain, 0.4264, "m"), settings_key(&Exp5Spec { name: ws.name.clone(), ..exp5 }, 0.4264, "m"));
+        // Bad files: a strategy twice, the workspace's strategy with no region, a region off the
+        // table, a yaw past the cube's symmetry.
+        let text = ecnp_core::registry::find("exp5_workspace").unwrap().builtin.unwrap();
+        for (from, to, why) in [
+            ("calibrations = [\"scene\", \"oracle\"", "calibrations = [\"oracle\", \"oracle\"", "calibrations must list at least one strategy, each once"),
+            (
+                "[workspace]\nx = [0.40, 0.60]\ny = [-0.15, 0.15]\nyaw_deg = 15.0\ncalibration_poses = 40\n",
+                "",
+                "the workspace calibration needs a [workspace] region",
+            ),
+            ("y = [-0.15, 0.15]", "y = [-0.15, 0.25]", "workspace: y = [-0.15, 0.25] (placed at [0, 0.4]) leaves the table's"),
+            ("yaw_deg = 15.0", "yaw_deg = 50.0", "workspace: yaw_deg = 50: in [0, 45]"),
+            ("calibrations = [", "calibrations = [\"nearest\", ", "unknown variant `nearest`"),
+        ] {
+            let bad = text.replace(from, to);
+            assert_ne!(bad, text, "the test must change the file: {from}");
+            let err = Exp5Spec::from_toml(&bad, "w.toml").unwrap_err().to_string();
+            assert!(err.starts_with("w.toml: ") && err.contains(why), "{err}");
+        }
+    }
+
+    #[test]
     fn bad_files_are_named_errors() {
         let bad_seam = builtin().replace("seams = [\"off\", \"conservation\"]", "seams = [\"off\", \"magic\"]");
         assert_ne!(bad_seam, builtin(), "the test must change the file");
@@ -524,7 +659,7 @@ mod tests {
         assert!(err.ends_with("scene.cube_mass = 0: must be > 0"), "{err}");
         // Every shipped robot file converts for the finiteness check (a type it cannot walk would
         // pass unchecked).
-        for id in ["exp5", "exp5_noclamp", "exp5_camera"] {
+        for id in ["exp5", "exp5_noclamp", "exp5_camera", "exp5_workspace"] {
             let s = Exp5Spec::load(id, Some(Path::new("/nonexistent"))).unwrap();
             assert!(toml::Value::try_from(&s).is_ok(), "{id}");
         }

@@ -56,7 +56,15 @@ mod tests {
     #[test]
     fn first_looks_split_into_radial_and_tangential_error_and_blind_ones_are_counted() {
         let truth = [0.0, 0.0, 0.5];
-        let job = |trial: u64, seam: SeamMode| TrialJob { noise: None, sigma: 1.0, source: Some(ErrorSource::Dropout), seam, seed: 1, trial };
+        let job = |trial: u64, seam: SeamMode| TrialJob {
+            noise: None,
+            sigma: 1.0,
+            source: Some(ErrorSource::Dropout),
+            seam,
+            calibration: Default::default(),
+            seed: 1,
+            trial,
+        };
         let rec = |j: TrialJob, targets: Vec<[f64; 3]>, blind: Vec<usize>| TrialRecord {
             key: j.key(),
             job: j,
@@ -65,6 +73,7 @@ mod tests {
             attempts: 2,
             targets,
             blind,
+            pose: None,
             seconds: 0.0,
         };
         let all = vec![job(0, SeamMode::Off), job(1, SeamMode::Off), job(2, SeamMode::Off), job(0, SeamMode::Conservation)];

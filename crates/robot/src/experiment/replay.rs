@@ -7,7 +7,7 @@ use std::path::Path;
 
 use ecnp_core::{Preset, RunDir};
 
-use super::{Exp5Spec, TrialRecord, calibrate_for, jobs, read_log, run_job, settings_key};
+use super::{Exp5Spec, TrialRecord, calibrations_for, jobs, read_log, run_job, settings_key};
 use crate::camera::Camera;
 use crate::error::RobotError;
 use crate::robot::Robot;
@@ -28,7 +28,7 @@ pub struct Replay {
 pub fn replay(spec: &Exp5Spec, preset: Preset, model_dir: &Path, out: &Path, per_cell: u64) -> Result<Replay, RobotError> {
     let (trials, _) = spec.resolve(preset)?;
     let robot = Robot::load(model_dir, spec.scene.clone())?;
-    let (_, seam, e0) = calibrate_for(spec, &robot)?;
+    let (_, e0, cal) = calibrations_for(spec, &robot)?;
     let settings = settings_key(spec, e0, &crate::model_files::digest(model_dir)?);
     let log = RunDir::new(out).robot().join(format!("{}-trials.jsonl", spec.name));
     let (kept, _) = read_log(&log)?;
@@ -43,7 +43,7 @@ pub fn replay(spec: &Exp5Spec, preset: Preset, model_dir: &Path, out: &Path, per
             ));
             continue;
         };
-        let here = run_job(&robot, spec, camera.as_ref(), job, seam);
+        let (here, _) = run_job(&robot, spec, camera.as_ref(), job, &cal);
         replay.compared += 1;
         if let Some(why) = differs(record, &here) {
             replay.mismatches.push(format!("{}: trial {}: {why}", log.display(), job.key()));
@@ -77,8 +77,8 @@ mod tests {
     use ecnp_core::position::SeamMode;
 
     fn record(success: bool, targets: Vec<[f64; 3]>) -> TrialRecord {
-        let job = TrialJob { noise: None, sigma: 0.0, source: None, seam: SeamMode::Off, seed: 1, trial: 0 };
-        TrialRecord { key: "k".into(), job, success, placed: success, attempts: 1, targets, blind: vec![], seconds: 0.1 }
+        let job = TrialJob { noise: None, sigma: 0.0, source: None, seam: SeamMode::Off, calibration: Default::default(), seed: 1, trial: 0 };
+        TrialRecord { key: "k".into(), job, success, placed: success, attempts: 1, targets, blind: vec![], pose: None, seconds: 0.1 }
     }
 
     fn outcome(success: bool, targets: Vec<[f64; 3]>) -> Outcome {

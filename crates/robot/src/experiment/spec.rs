@@ -1,5 +1,6 @@
-//! Experiment 5's file as data: the grid (noise kinds, σ, seams, trials, seeds), the scene, the
-//! sequencer's settings, the presets and the paper's counts.
+//! Experiment 5's file as data: the grid (noise kinds, σ, seams and their calibrations, trials,
+//! seeds), the scene and the region its cube is placed in, the sequencer's settings, the presets
+//! and the paper's counts.
 
 use crate::camera::CameraConfig;
 use crate::depth_errors::{DepthErrors, ErrorSource};
@@ -7,6 +8,7 @@ use crate::depth_perception::LocateConfig;
 use crate::error::RobotError;
 use crate::scene::SceneConfig;
 use crate::sequencer::SequencerConfig;
+use crate::workspace::{Calibration, WorkspaceSpec};
 use ecnp_core::Preset;
 use ecnp_core::position::{PositionNoiseKind, SeamMode};
 use ecnp_core::results::RobotPaperPoint;
@@ -68,6 +70,13 @@ pub struct Exp5Spec {
     pub camera: Option<CameraSpec>,
     /// Seams: `off`, `conservation`.
     pub seams: Vec<SeamMode>,
+    /// How the conservation seam's E0 is calibrated: one cell per strategy (default: `scene`, the
+    /// paper's, alone).
+    #[serde(default = "scene_only", skip_serializing_if = "is_scene_only")]
+    pub calibrations: Vec<Calibration>,
+    /// The region the cube is placed in, per trial (without it, the scene's one position).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub workspace: Option<WorkspaceSpec>,
     /// Trials per cell per run.
     pub trials: u64,
     /// One seed per run.
@@ -86,6 +95,14 @@ pub struct Exp5Spec {
     /// The paper's Table 7.
     #[serde(default)]
     pub paper: Vec<RobotPaperPoint>,
+}
+
+fn scene_only() -> Vec<Calibration> {
+    vec![Calibration::Scene]
+}
+
+fn is_scene_only(c: &[Calibration]) -> bool {
+    c == [Calibration::Scene]
 }
 
 impl Exp5Spec {
@@ -141,6 +158,22 @@ impl Exp5Spec {
                     return bad(format!("camera.sources: {} cannot take level {l} (> 0, and < 1 for a dropout probability)", sl.source));
                 }
             }
+        }
+        let mut strategies = s.calibrations.clone();
+        strategies.sort();
+        strategies.dedup();
+        if strategies.len() != s.calibrations.len() || strategies.is_empty() {
+            return bad("calibrations must list at least one strategy, each once".into());
+        }
+        match &s.workspace {
+            Some(w) => {
+                let pc = &s.sequencer.planner;
+                w.check(sc.table_center, sc.table_half, sc.cube_size, pc.place_offset).map_err(|why| spec(format!("workspace: {why}")))?;
+            }
+            None if s.calibrations.contains(&Calibration::Workspace) => {
+                return bad("the workspace calibration needs a [workspace] region to calibrate on".into());
+            }
+            None => {}
         }
         Preset::check_defined(&s.presets).map_err(|e| spec(e.to_string()))?;
         Ok(s)

@@ -4,6 +4,7 @@
 use super::Exp5Spec;
 use crate::depth_errors::ErrorSource;
 use crate::error::RobotError;
+use crate::workspace::{Calibration, CubePose};
 use ecnp_core::position::{PositionNoiseKind, SeamMode};
 use ecnp_core::rng::derive_seed;
 use serde::{Deserialize, Serialize};
@@ -24,6 +25,10 @@ pub struct TrialJob {
     pub source: Option<ErrorSource>,
     /// `off` or `conservation`.
     pub seam: SeamMode,
+    /// How a conservation seam's E0 is calibrated (`scene`, the paper's, for `off` and for every
+    /// grid before strategies existed: left out of the record then, so its key stays).
+    #[serde(default, skip_serializing_if = "Calibration::is_scene")]
+    pub calibration: Calibration,
     /// Run seed.
     pub seed: u64,
     /// Trial index within the cell and run.
@@ -39,9 +44,19 @@ impl TrialJob {
         }
     }
 
+    /// The seam as a cell names it: `off`, `conservation` (E0 at the scene's cube, the paper's), or
+    /// `conservation_<strategy>`.
+    pub fn seam_name(&self) -> String {
+        match (self.seam, self.calibration) {
+            (SeamMode::Off, _) => "off".into(),
+            (SeamMode::Conservation, Calibration::Scene) => "conservation".into(),
+            (SeamMode::Conservation, c) => format!("conservation_{}", c.name()),
+        }
+    }
+
     /// The trial's key in the JSONL file.
     pub fn key(&self) -> String {
-        format!("{}/{}/{}/{}/{}", self.noise_name(), self.sigma, self.seam.name(), self.seed, self.trial)
+        format!("{}/{}/{}/{}/{}", self.noise_name(), self.sigma, self.seam_name(), self.seed, self.trial)
     }
 
     /// The seed of the trial's perception noise: the same for both seams.
@@ -69,6 +84,9 @@ pub struct TrialRecord {
     /// records leave it out).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub blind: Vec<usize>,
+    /// Where the cube rested when the trial began (a workspace grid's; left out otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pose: Option<CubePose>,
     /// Wall-clock seconds.
     pub seconds: f64,
 }
@@ -93,8 +111,12 @@ pub fn jobs(spec: &Exp5Spec, trials: u64) -> Vec<TrialJob> {
     for &seed in &spec.seeds {
         for &(noise, source, sigma) in &cells {
             for &seam in &spec.seams {
-                for trial in 0..trials {
-                    v.push(TrialJob { noise, sigma, source, seam, seed, trial });
+                // Seam off once; conservation once per calibration strategy of the grid.
+                let strategies: &[Calibration] = if seam == SeamMode::Off { &[Calibration::Scene] } else { &spec.calibrations };
+                for &calibration in strategies {
+                    for trial in 0..trials {
+                        v.push(TrialJob { noise, sigma, source, seam, calibration, seed, trial });
+                    }
                 }
             }
         }
@@ -105,7 +127,8 @@ pub fn jobs(spec: &Exp5Spec, trials: u64) -> Vec<TrialJob> {
 /// The key of everything besides the job that shapes a trial's outcome: a stable hash of the
 /// scene and sequencer settings (grasp attempts, planner, controller, verification), the camera's
 /// (when there is one: its mount, the perception's thresholds, the errors every cell has), the
-/// calibrated E0, the model files' digest and this crate's version.
+/// workspace's region (when there is one), the calibrated E0, the model files' digest and this
+/// crate's version.
 pub fn settings_key(spec: &Exp5Spec, e0: f64, model_digest: &str) -> String {
     let mut settings = serde_json::json!({
         "scene": spec.scene,
@@ -114,6 +137,10 @@ pub fn settings_key(spec: &Exp5Spec, e0: f64, model_digest: &str) -> String {
         "model": model_digest,
         "version": env!("CARGO_PKG_VERSION"),
     });
+    // Added only where there is one, so that the keys of every run kept stay.
+    if let Some(w) = &spec.workspace {
+        settings["workspace"] = serde_json::json!(w);
+    }
     // Added only with a camera, so that the oracle's keys stay those of every run kept.
     if let Some(c) = &spec.camera {
         settings["camera"] = serde_json::json!({ "camera": c.camera, "locate": c.locate, "base": c.base });
