@@ -101,6 +101,7 @@ impl Page<'_> {
                 let id = |i: usize| s.ids.get(i).and_then(|id| vision(res, id));
                 figures::figure1(out, id(0), id(1), id(2))?
             }
+            Some(F::Front) => figures::figure1(out, vision(res, "exp1"), vision(res, "exp2"), vision(res, "exp3"))?,
             Some(F::Resnet) => vision(res, first).map(|r| figures::figure2(out, r)).transpose()?,
             Some(F::Robot) => robot(res, first).map(|r| figures::figure3(out, r)).transpose()?,
             Some(F::Camera) => robot(res, first).map(|r| figures::camera_figure(out, r)).transpose()?,
@@ -129,6 +130,7 @@ impl Page<'_> {
         let mut shown = false;
         for piece in &s.shows {
             match piece {
+                Piece::Headline => body.push_str(&headline_html(&self.claims)),
                 Piece::Summary => body.push_str(&crate::summary::html(self.file, self.runs, esc)),
                 Piece::ClaimsPaper => body.push_str(&claims_section(&part(&self.claims, |c| !c.beyond))),
                 Piece::ClaimsBeyond => body.push_str(&claims_section(&part(&self.claims, |c| c.beyond && s.has(&c.experiment)))),
@@ -210,6 +212,32 @@ pub fn build(runs: &crate::runs::Runs, out: &Path) -> R<PathBuf> {
     ecnp_core::io::remove_stale_temporaries(out);
     ecnp_core::io::write_atomic(&path, page.as_bytes()).map_err(ReportError::io(&path))?;
     Ok(path)
+}
+
+/// The headline claims, each at the first preset of `by` (the most faithful first) that judged
+/// it: claim, the paper's value, ours with its interval and preset, the verdict.
+fn headline_html(by: &[(String, Vec<claims::Claim>)]) -> String {
+    let mut rows = String::new();
+    let texts: Vec<&str> = by.first().map(|(_, c)| c.iter().filter(|c| c.headline).map(|c| c.text.as_str()).collect()).unwrap_or_default();
+    for text in texts {
+        let judged = by.iter().filter_map(|(p, c)| c.iter().find(|c| c.text == text).map(|c| (p, c)));
+        let Some((p, c)) = judged.clone().find(|(_, c)| c.verdict != claims::Verdict::NotRun).or_else(|| judged.clone().next()) else { continue };
+        rows.push_str(&format!(
+            "<tr><td>{}</td><td>{}</td><td>{} ({})</td><td class=\"{}\">{}</td></tr>\n",
+            esc(&c.text),
+            esc(&c.paper),
+            esc(&c.ours),
+            esc(p),
+            c.verdict.class(),
+            c.verdict.label()
+        ));
+    }
+    if rows.is_empty() {
+        return "<p>Not run.</p>\n".into();
+    }
+    format!(
+        "<table class=\"claims\"><thead><tr><th>claim</th><th>paper</th><th>ours [95%] (preset)</th><th>verdict</th></tr></thead><tbody>\n{rows}</tbody></table>\n"
+    )
 }
 
 /// A verdict summary as coloured spans.
@@ -343,5 +371,14 @@ mod tests {
         // One folder: one claims table, no preset columns.
         let one = std::fs::read_to_string(build(&crate::runs::Runs::one(quick.path()).unwrap(), &quick.path().join("r1")).unwrap()).unwrap();
         assert!(one.contains("Exp 1 at three epochs") && !one.contains("verdict, quick") && !one.contains("<details>"));
+        // The page opens with the headline claims and Figure 1, before the summary: each headline
+        // claim once, at the most faithful preset that judged it (Exp 1's at paper; the others
+        // have no result in either folder and show as not run).
+        let first = &html[html.find("<h2").unwrap()..html.find("<h2 id=\"summary\">").unwrap()];
+        assert!(first.starts_with("<h2 id=\"headline\">"), "{first}");
+        assert_eq!(first.matches("<tr><td>").count(), 5, "{first}");
+        let exp1 = first.lines().find(|l| l.contains("Exp 1: conservation − baseline at σ = 0.2, significant")).expect("Exp 1's headline row");
+        assert!(exp1.contains("(paper)</td>") && !exp1.contains("(quick)"), "{exp1}");
+        assert!(first.contains("Figure 1: retained vs σ for Experiments 1–3") && first.contains("<img"), "{first}");
     }
 }

@@ -11,6 +11,9 @@ const PAGE: &str = include_str!("page.toml");
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Piece {
+    /// The paper's headline claims (one per experiment of its abstract), each at the most
+    /// faithful preset that judges it.
+    Headline,
     /// The reproduction summary.
     Summary,
     /// The paper's claims.
@@ -49,6 +52,8 @@ pub enum FigureKind {
     Camera,
     /// Experiment 4 without BN by width: the gap by width, the paper and our prediction at full width.
     Ladder,
+    /// The README's figure: Figure 1 from Experiments 1, 2 and 3, whichever section it heads.
+    Front,
 }
 
 /// One section of the page.

@@ -112,6 +112,7 @@ fn claim(file: &ClaimsFile, c: &ClaimSpec, results: &BTreeMap<String, AnyResult>
         preset,
         verdict: j.verdict,
         beyond: c.beyond,
+        headline: c.headline,
         experiment: c.experiment.clone(),
     }
 }

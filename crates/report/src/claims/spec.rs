@@ -158,6 +158,10 @@ pub struct ClaimSpec {
     /// the report's section of its own.
     #[serde(default)]
     pub beyond: bool,
+    /// One of the paper's headline claims, one per experiment of its abstract: the report's first
+    /// table.
+    #[serde(default)]
+    pub headline: bool,
     /// A claim of the paper judged again on a variant of its protocol (a setting the paper leaves
     /// open, read another way, such as Exp 5 without the grasp-height clamp, or a second seed where
     /// the paper has one, such as Exp 4's no-BN pair at seed 123): not counted among

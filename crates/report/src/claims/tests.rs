@@ -451,6 +451,7 @@ fn a_robot_gap_with_90_trials_per_cell() {
         noise: Some("gaussian".into()),
         seam: None,
         beyond: false,
+        headline: false,
         variant: false,
         margin: (says == PaperSays::NoEffect).then_some(5.0),
         margin_reason: (says == PaperSays::NoEffect).then(|| "test".into()),

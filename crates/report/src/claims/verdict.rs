@@ -188,6 +188,8 @@ pub struct Claim {
     pub verdict: Verdict,
     /// Tested beyond the paper ([`ClaimSpec::beyond`]).
     pub beyond: bool,
+    /// One of the paper's headline claims ([`ClaimSpec::headline`]).
+    pub headline: bool,
     /// The experiment that measures it (its section of the report).
     pub experiment: String,
 }
