@@ -106,7 +106,7 @@ else
 	$(BIN) tables --results $(FROM) --only exp4,exp4_width --markdown docs/results-exp4.md --heading "Experiment 4 and its width study, $(PRESET) preset"
 	$(BIN) tables --results $(FROM) --only exp5,exp5_noclamp,exp5_tolerance --markdown docs/results-exp5.md --heading "Experiment 5 and its controller's tolerance, $(PRESET) preset"
 	$(BIN) tables --results $(FROM) --only exp5_camera --markdown docs/results-exp5-camera.md --heading "Experiment 5 through a depth camera (beyond the paper), $(PRESET) preset"
-	$(BIN) tables --results $(FROM) --only exp5_workspace --markdown docs/results-exp5-workspace.md --heading "Experiment 5 in a world that moves (beyond the paper), $(PRESET) preset"
+	$(BIN) tables --results $(FROM) --only exp5_workspace,exp5_workspace_camera --markdown docs/results-exp5-workspace.md --heading "Experiment 5 in a world that moves (beyond the paper), with the oracle and through a camera, $(PRESET) preset"
 	$(BIN) tables --results $(FROM) --only controls,e0 --markdown docs/results-controls.md --heading "Controls and the E0 sweep, $(PRESET) preset"
 	$(BIN) tables --results $(FROM) --only exp7,exp7_controls --markdown docs/results-exp7-$(PRESET).md --heading "Experiment 7 (beyond the paper) and its like-for-like budgets, $(PRESET) preset"
 	$(BIN) tables --results $(FROM) --only claims --markdown docs/claims-$(PRESET).md --heading "The paper's claims judged, $(PRESET) preset"

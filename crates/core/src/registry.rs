@@ -56,10 +56,10 @@ use Engine::{Modular, Robot, Theory, Vision};
 /// Every experiment, in the order `reproduce all` runs them: the paper's five, the controls and the
 /// E0 sweep, then the fidelity studies (the init before/after, the penalty's reduction, Exp 4 by
 /// width, at a second seed and by width at the paper's protocol, the schedule, §5.2's V2, Exp 5's grasp attempts and Exp 5 without its grasp-height clamp), Exp 5 through a depth camera
-/// and with the cube anywhere in a region of the table,
+/// and with the cube anywhere in a region of the table (with the oracle, and through the camera),
 /// Experiments 6 and 7 (beyond the paper), then
 /// the theory on the trained models.
-pub const REGISTRY: [Experiment; 23] = [
+pub const REGISTRY: [Experiment; 24] = [
     experiment!("exp1", Vision, "exp1.toml"),
     experiment!("exp2", Vision, "exp2.toml"),
     experiment!("exp3", Vision, "exp3.toml"),
@@ -79,6 +79,7 @@ pub const REGISTRY: [Experiment; 23] = [
     experiment!("exp5_noclamp", Robot { max_attempts: &[] }, "exp5_noclamp.toml"),
     experiment!("exp5_camera", Robot { max_attempts: &[] }, "exp5_camera.toml"),
     experiment!("exp5_workspace", Robot { max_attempts: &[] }, "exp5_workspace.toml"),
+    experiment!("exp5_workspace_camera", Robot { max_attempts: &[] }, "exp5_workspace_camera.toml"),
     experiment!("exp6", Modular, "exp6.toml"),
     experiment!("exp7", Vision, "exp7.toml"),
     experiment!("exp7_controls", Vision, "exp7_controls.toml"),

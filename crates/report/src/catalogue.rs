@@ -36,7 +36,9 @@ pub fn tables_of(r: &AnyResult) -> Vec<Table> {
     match r {
         AnyResult::Vision(v) => tables_for(v),
         // A workspace grid has several conservation cells a noise: one table with them all.
-        AnyResult::Robot(r) if r.workspace.is_some() => vec![robot_workspace_table(r)],
+        AnyResult::Robot(r) if r.workspace.is_some() => {
+            std::iter::once(robot_workspace_table(r)).chain((!r.perception.is_empty()).then(|| perception_table(r))).collect()
+        }
         AnyResult::Robot(r) if !r.perception.is_empty() => vec![robot_table(r), robot_runs_table(r), perception_table(r)],
         AnyResult::Robot(r) => vec![robot_table(r), robot_runs_table(r)],
         AnyResult::Theory(t) => crate::theory::tables(t),

@@ -103,6 +103,10 @@ enum Command {
         /// Leave the arm out of the image (what a look with the arm moved out of the way sees).
         #[arg(long)]
         arm_hidden: bool,
+        /// Move the hand here before each look, m: X,Y,Z (the sequencer's `look_from`; default:
+        /// the experiment's, else the arm waits at home).
+        #[arg(long, value_delimiter = ',', num_args = 1)]
+        look_from: Option<Vec<f64>>,
     },
     /// The controller's tolerance map (fixed perception offsets along x, y, z and radially, both
     /// seams), the Exp 5 cells it predicts, and those beside the measured ones of `--out`.
@@ -293,8 +297,14 @@ fn run(cli: Cli) -> Result<()> {
             anyhow::ensure!(r.compared > 0, "{}: no kept trial under {} to run again", spec.name, out.display());
             Ok(())
         }
-        Command::Coverage { model_dir, experiments_dir, experiment: id, x, y, step, position, look_at, fov_y_deg, pixels, arm_hidden } => {
-            for (flag, v, n) in [("--x", Some(&x), 2), ("--y", Some(&y), 2), ("--position", position.as_ref(), 3), ("--look-at", look_at.as_ref(), 3)] {
+        Command::Coverage { model_dir, experiments_dir, experiment: id, x, y, step, position, look_at, fov_y_deg, pixels, arm_hidden, look_from } => {
+            for (flag, v, n) in [
+                ("--x", Some(&x), 2),
+                ("--y", Some(&y), 2),
+                ("--position", position.as_ref(), 3),
+                ("--look-at", look_at.as_ref(), 3),
+                ("--look-from", look_from.as_ref(), 3),
+            ] {
                 if let Some(v) = v {
                     anyhow::ensure!(v.len() == n, "{flag} takes {n} comma-separated values, got {}", v.len());
                 }
@@ -323,7 +333,8 @@ fn run(cli: Cli) -> Result<()> {
             let dir = scene::resolve_model_dir(model_dir.as_deref())?;
             let region = ecnp_robot::coverage::Region { x: [x[0], x[1]], y: [y[0], y[1]], step };
             let t0 = std::time::Instant::now();
-            let points = ecnp_robot::coverage::coverage(&dir, &spec.scene, camera, &region)?;
+            let look_from = look_from.map(|p| [p[0], p[1], p[2]]).or(spec.sequencer.look_from);
+            let points = ecnp_robot::coverage::coverage(&dir, &spec.scene, camera, &region, look_from)?;
             println!("{}", coverage_table(&points));
             let (worst, blind) = ecnp_robot::coverage::worst(&points);
             for p in points.iter().filter(|p| p.seen.is_err()) {

@@ -177,6 +177,29 @@ fn exp5_workspace_smoke_places_each_trial_and_pairs_every_strategy_with_off() {
     assert!(s.contains("conservation_workspace (gap pp)") && s.contains("conservation_oracle: the simulator's true position"), "{s}");
 }
 
+#[test]
+fn exp5_workspace_camera_smoke_looks_from_out_of_the_view_and_adds_the_oracles_noise() {
+    let Some(dir) = model_dir() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let s =
+        succeeds(ecnp().args(["reproduce", "exp5_workspace_camera", "--preset", "smoke", "--threads", "2", "--model-dir"]).arg(&dir).arg("--out").arg(&out));
+    let r: ecnp_core::results::RobotResult = serde_json::from_slice(&std::fs::read(out.join("results/exp5_workspace_camera.json")).unwrap()).unwrap();
+    // (clean + 2 kinds × 3 σ) × (off + 3 strategies), 1 trial × 3 runs; every strategy paired.
+    assert_eq!((r.cells.len(), r.pairs.len(), r.perception.len()), (28, 21, 7));
+    // The clean camera finds every cube at its pose within 2 mm, and off, the oracle's and the
+    // plane's strategies pick each one up.
+    let clean = &r.perception[0];
+    assert_eq!((clean.noise.as_str(), clean.looks, clean.blind), ("none", 3, 0));
+    assert!(clean.rms < 2e-3, "{clean:?}");
+    let grasped = |seam: &str| r.cells.iter().find(|c| c.noise == "none" && c.seam == seam).unwrap().successes;
+    assert_eq!((grasped("off"), grasped("conservation_oracle"), grasped("conservation_table_plane")), (3, 3, 3));
+    // Depth drift on top of the camera moves z alone: its first looks share the clean x, y.
+    let drift = r.perception.iter().find(|p| p.noise == "depth_drift" && p.sigma == 0.02).unwrap();
+    assert_eq!((drift.bias[0], drift.bias[1]), (clean.bias[0], clean.bias[1]));
+    assert!(s.contains("where perception put the cube") && s.contains("conservation_table_plane (gap pp)"), "{s}");
+}
+
 /// The pids of the live processes whose parent is `parent`.
 fn children(parent: u32) -> Vec<u32> {
     std::fs::read_dir("/proc")

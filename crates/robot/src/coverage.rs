@@ -65,8 +65,15 @@ pub struct CoveragePoint {
 }
 
 /// The clean perception error of `spec`'s camera (no error source on, `spec.base`'s occlusion
-/// setting) with the cube resting at every position of `region`, in `scene` otherwise.
-pub fn coverage(model_dir: &Path, scene: &SceneConfig, spec: &CameraSpec, region: &Region) -> Result<Vec<CoveragePoint>, RobotError> {
+/// setting) with the cube resting at every position of `region`, in `scene` otherwise, the arm at
+/// home or, with `look_from`, its hand moved there first as the sequencer moves it before a look.
+pub fn coverage(
+    model_dir: &Path,
+    scene: &SceneConfig,
+    spec: &CameraSpec,
+    region: &Region,
+    look_from: Option<[f64; 3]>,
+) -> Result<Vec<CoveragePoint>, RobotError> {
     let points = region.points(scene).map_err(|why| RobotError::Spec { origin: "coverage region".into(), why })?;
     let camera = Camera::new(spec.camera);
     let clean = DepthErrors { arm_occludes: spec.base.arm_occludes, ..Default::default() };
@@ -75,6 +82,13 @@ pub fn coverage(model_dir: &Path, scene: &SceneConfig, spec: &CameraSpec, region
         let robot = Robot::load(model_dir, SceneConfig { cube_pos: [at[0], at[1], scene.cube_pos[2]], ..scene.clone() })?;
         let mut sim = Sim::new(&robot, Default::default(), false);
         sim.hold(0.5);
+        if let Some(at) = look_from {
+            let mut planner = crate::planner::Planner::new(&robot, Default::default());
+            crate::sequencer::go(&mut sim, &mut planner, at, robot.gripper.travel, "look_from").map_err(|why| RobotError::Spec {
+                origin: "--look-from".into(),
+                why: format!("the hand cannot reach ({}, {}, {}): {why}", at[0], at[1], at[2]),
+            })?;
+        }
         let truth = sim.cube();
         let seen = CameraPerception::new(&camera, clean, spec.locate, seeded(0))
             .perceive(&mut sim.data, &robot.robot_geom, &robot.scene)

@@ -101,6 +101,12 @@ pub struct SequencerConfig {
     /// Left out of the settings' serialisation at its default (the settings key stays).
     #[serde(default, skip_serializing_if = "RetryTarget::is_default")]
     pub retry: RetryTarget,
+    /// Where the TCP waits while upstream looks, m (a camera's view kept clear of the arm): before
+    /// every perception the hand moves there in a straight line, pointing down. None (the default,
+    /// left out of the settings' serialisation): the arm looks from where it stands, home at the
+    /// start and above the cube after a failed grasp.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub look_from: Option<[f64; 3]>,
 }
 
 /// What a retry after a failed grasp acts on.
@@ -133,6 +139,7 @@ impl Default for SequencerConfig {
             control: ControlConfig::default(),
             verify: VerifyConfig::default(),
             retry: RetryTarget::default(),
+            look_from: None,
         }
     }
 }
@@ -215,7 +222,7 @@ fn fmt3(p: [f64; 3]) -> String {
 }
 
 /// Plan a line from the current pose to `to` and follow it.
-fn go(sim: &mut Sim<'_>, planner: &mut Planner<'_>, to: [f64; 3], finger_q: f64, name: &str) -> Result<String, String> {
+pub(crate) fn go(sim: &mut Sim<'_>, planner: &mut Planner<'_>, to: [f64; 3], finger_q: f64, name: &str) -> Result<String, String> {
     let q0: [f64; ARM] = sim.arm_q();
     let from = planner.fk(&q0).pos;
     let path = planner.line(&q0, to, finger_q, name).map_err(|e: RobotError| e.to_string())?;
@@ -257,6 +264,20 @@ pub fn run_seeing<'r>(
     run_seeing_at(robot, cfg, None, upstream, record)
 }
 
+/// Ask upstream for the target, first moving the hand to `look_from` where there is one (logged
+/// as a home phase: the arm waits out of the camera's view).
+fn look<'r>(
+    run: &mut Run<'_, 'r>,
+    look_from: Option<[f64; 3]>,
+    open_q: f64,
+    upstream: &mut dyn FnMut(&mut Sim<'r>) -> Result<[f64; 3], NotSeen>,
+) -> Result<[f64; 3], NotSeen> {
+    if let Some(at) = look_from {
+        run.phase(Phase::Home, |sim, pl| go(sim, pl, at, open_q, "look_from").map(|s| format!("out of the camera's view to look · {s}")));
+    }
+    upstream(run.sim)
+}
+
 // One function on purpose: the pick-and-place is one chain of phases (home, attempts of
 // pre-grasp → descend → close → test lift → lift, then transport → place → retreat) that reads top
 // to bottom as the paper's §4.5 describes it; its pieces share the run's state and log.
@@ -283,9 +304,13 @@ fn pick_and_place<'r>(
     });
     for attempt in 1..=cfg.max_attempts.max(1) {
         run.attempt = attempt;
-        let target = match (cfg.retry, targets.first()) {
-            (RetryTarget::First, Some(&first)) => first,
-            _ => match upstream(run.sim) {
+        let reuse = match (cfg.retry, targets.first()) {
+            (RetryTarget::First, Some(&first)) => Some(first),
+            _ => None,
+        };
+        let target = match reuse {
+            Some(first) => first,
+            None => match look(&mut run, cfg.look_from, open_q, upstream) {
                 Ok(target) => target,
                 Err(e) => {
                     run.phase(Phase::Home, |_, _| Err(format!("perception failed: {e}")));

@@ -163,9 +163,29 @@ fn the_coverage_map_finds_the_cube_where_the_experiment_calibrates() {
     let camera = spec.camera.as_ref().unwrap();
     // The default rest position and its neighbour 5 cm towards the base, one row.
     let region = ecnp_robot::coverage::Region { x: [0.45, 0.5], y: [0.0, 0.0], step: 0.05 };
-    let points = ecnp_robot::coverage::coverage(&dir, &spec.scene, camera, &region).unwrap();
+    let points = ecnp_robot::coverage::coverage(&dir, &spec.scene, camera, &region, None).unwrap();
     assert_eq!(points.iter().map(|p| p.at).collect::<Vec<_>>(), [[0.45, 0.0], [0.5, 0.0]]);
     // At the calibration position the map agrees with the camera's own test (under 2 mm).
     let (e, top) = points[1].seen.expect("the cube is seen where Exp 5 calibrates");
     assert!(e < 2e-3 && top >= 10, "{:?}", points[1]);
+}
+
+#[test]
+fn the_workspace_camera_sees_the_cube_within_2_mm_over_the_whole_region() {
+    let Some(dir) = model_dir() else { return };
+    let spec = ecnp_robot::experiment::Exp5Spec::load("exp5_workspace_camera", None).unwrap();
+    let (camera, w) = (spec.camera.as_ref().unwrap(), spec.workspace.as_ref().unwrap());
+    // The region's grid at 5 cm (35 positions), the hand moved to the experiment's look_from
+    // first as the sequencer moves it: every cube found, the worst clean error under 2 mm
+    // (measured 1.73 mm, at the y = -0.15 corners).
+    let region = ecnp_robot::coverage::Region { x: w.x, y: w.y, step: 0.05 };
+    let points = ecnp_robot::coverage::coverage(&dir, &spec.scene, camera, &region, spec.sequencer.look_from).unwrap();
+    assert_eq!(points.len(), 35);
+    let (worst, blind) = ecnp_robot::coverage::worst(&points);
+    assert_eq!(blind, 0, "{points:?}");
+    assert!(worst < 2e-3, "worst clean error {worst} m");
+    // With the arm waiting at home, as exp5_camera looks, the same mount loses the cube behind
+    // the hand: the look position is what makes the region visible.
+    let home = ecnp_robot::coverage::coverage(&dir, &spec.scene, camera, &region, None).unwrap();
+    assert!(ecnp_robot::coverage::worst(&home).1 > 0);
 }

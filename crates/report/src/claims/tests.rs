@@ -229,7 +229,8 @@ fn experiment_6_claims_are_judged_by_direction_and_can_fail() {
         file.claim
             .iter()
             .filter(|c| c.beyond)
-            .all(|c| ["exp6", "exp5_camera", "exp5_workspace", "controls"].contains(&c.experiment.as_str()) || c.experiment.starts_with("exp7"))
+            .all(|c| ["exp6", "exp5_camera", "exp5_workspace", "exp5_workspace_camera", "controls"].contains(&c.experiment.as_str())
+                || c.experiment.starts_with("exp7"))
     );
     let beyond: Vec<ClaimSpec> = file.claim.iter().filter(|c| c.beyond && c.experiment == "exp6").cloned().collect();
     assert!(beyond.len() >= 8);

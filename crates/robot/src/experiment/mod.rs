@@ -57,12 +57,26 @@ pub fn calibrate(robot: &Robot) -> Result<([f64; 3], Seam), RobotError> {
     Ok((p, seam))
 }
 
-/// Calibrate the conservation seam through the camera: the clean scene settles and the camera,
-/// with only `spec.base`'s occlusion setting and no error, perceives the resting cube;
-/// `E0 = ‖p_clean‖²`.
-pub fn calibrate_camera(robot: &Robot, spec: &CameraSpec) -> Result<([f64; 3], Seam), RobotError> {
+/// Move the hand to `look_from` (the sequencer's setting) before a calibration's look, as a
+/// trial's look is taken; nothing without one.
+fn to_look_from(sim: &mut Sim<'_>, robot: &Robot, look_from: Option<[f64; 3]>) -> Result<(), RobotError> {
+    if let Some(at) = look_from {
+        let mut planner = crate::planner::Planner::new(robot, Default::default());
+        sequencer::go(sim, &mut planner, at, robot.gripper.travel, "look_from").map_err(|why| RobotError::Spec {
+            origin: "sequencer.look_from".into(),
+            why: format!("the hand cannot reach ({}, {}, {}): {why}", at[0], at[1], at[2]),
+        })?;
+    }
+    Ok(())
+}
+
+/// Calibrate the conservation seam through the camera: the clean scene settles, the hand moves to
+/// `look_from` where there is one, and the camera, with only `spec.base`'s occlusion setting and
+/// no error, perceives the resting cube; `E0 = ‖p_clean‖²`.
+pub fn calibrate_camera(robot: &Robot, spec: &CameraSpec, look_from: Option<[f64; 3]>) -> Result<([f64; 3], Seam), RobotError> {
     let mut sim = Sim::new(robot, Default::default(), false);
     sim.hold(0.5);
+    to_look_from(&mut sim, robot, look_from)?;
     let camera = Camera::new(spec.camera);
     let clean = DepthErrors { arm_occludes: spec.base.arm_occludes, ..Default::default() };
     let p = CameraPerception::new(&camera, clean, spec.locate, seeded(0))
@@ -76,7 +90,7 @@ pub fn calibrate_camera(robot: &Robot, spec: &CameraSpec) -> Result<([f64; 3], S
 /// through the oracle. Returns `p_clean` and E0.
 fn calibrate_for(spec: &Exp5Spec, robot: &Robot) -> Result<([f64; 3], f64), RobotError> {
     let (p_clean, seam) = match &spec.camera {
-        Some(c) => calibrate_camera(robot, c)?,
+        Some(c) => calibrate_camera(robot, c, spec.sequencer.look_from)?,
         None => calibrate(robot)?,
     };
     let Seam::Conservation { e0 } = seam else { unreachable!("calibrate returns a conservation seam") };
@@ -93,6 +107,7 @@ pub fn calibrate_workspace(spec: &Exp5Spec, robot: &Robot, w: &WorkspaceSpec) ->
     for pose in w.calibration() {
         let mut sim = Sim::new_at(robot, Default::default(), false, &pose);
         sim.hold(0.5);
+        to_look_from(&mut sim, robot, spec.sequencer.look_from)?;
         let seen = match &camera {
             Some((cam, c)) => {
                 let clean = DepthErrors { arm_occludes: c.base.arm_occludes, ..Default::default() };
@@ -153,9 +168,15 @@ pub fn run_camera_trial<'r>(
 ) -> (Outcome, Sim<'r>) {
     let errors = job.source.map_or(spec.base, |s| s.at(job.sigma, spec.base));
     let mut eyes = CameraPerception::new(camera, errors, spec.locate, seeded(job.noise_seed()));
+    // A workspace grid's oracle kinds, added to what the camera sees (a stream of their own).
+    let position = PerceptionNoise { kind: job.noise, sigma: if job.noise.is_some() { job.sigma } else { 0.0 } };
+    let mut added = Perception::new(position, seeded(ecnp_core::rng::derive_seed(job.noise_seed(), "camera/position")));
     let mut upstream = |sim: &mut Sim<'r>| {
         let truth = sim.cube();
-        eyes.perceive(&mut sim.data, &robot.robot_geom, &robot.scene).map(|l| seam_of(job, cal, truth, l.centre).pass(l.centre))
+        eyes.perceive(&mut sim.data, &robot.robot_geom, &robot.scene).map(|l| {
+            let seen = added.perceive(l.centre);
+            seam_of(job, cal, truth, seen).pass(seen)
+        })
     };
     sequencer::run_seeing_at(robot, cfg, pose, &mut upstream, false)
 }

@@ -1,17 +1,16 @@
 //! Where a camera's perception put the cube, per cell, from the trial records: the first look of
-//! every seam-off trial (taken with the cube at rest and the arm at home, so every trial of a cell
-//! looked at the same scene), against the simulator's resting position.
+//! every seam-off trial (taken with the cube at rest and the arm where it looks from, so every
+//! trial of a cell at one position looked at the same scene), against the simulator's resting
+//! position (a workspace trial's: its pose's x, y at the resting height).
 
 use super::trials::{TrialJob, TrialRecord};
 use ecnp_core::position::SeamMode;
 use ecnp_core::results::PerceptionErrors;
 use std::collections::HashMap;
 
-/// The errors of each cell's first looks, in the cells' order of `all`; `truth` is the resting
-/// cube's centre.
-pub fn perception_errors(all: &[TrialJob], done: &HashMap<String, TrialRecord>, truth: [f64; 3]) -> Vec<PerceptionErrors> {
-    let norm = truth.iter().map(|x| x * x).sum::<f64>().sqrt();
-    let radial = truth.map(|x| x / norm);
+/// The errors of each cell's first looks, in the cells' order of `all`; `rest` is the resting
+/// cube's centre at the scene's position (a record with a pose rests at its x, y, `rest`'s height).
+pub fn perception_errors(all: &[TrialJob], done: &HashMap<String, TrialRecord>, rest: [f64; 3]) -> Vec<PerceptionErrors> {
     let mut out: Vec<PerceptionErrors> = vec![];
     let mut cells: Vec<&TrialJob> = vec![];
     for j in all.iter().filter(|j| j.seam == SeamMode::Off) {
@@ -24,17 +23,23 @@ pub fn perception_errors(all: &[TrialJob], done: &HashMap<String, TrialRecord>, 
             .iter()
             .filter(|j| j.seam == SeamMode::Off && j.source == c.source && j.noise == c.noise && j.sigma == c.sigma)
             .filter_map(|j| done.get(&j.key()));
-        let (mut errors, mut blind) = (vec![], 0);
+        // Each error with the cube's radial direction where it lay.
+        let (mut errors, mut radials, mut blind) = (vec![], vec![], 0);
         for r in records {
+            let truth = r.pose.map_or(rest, |p| [p.x, p.y, rest[2]]);
             match (r.blind.first(), r.targets.first()) {
                 (Some(1), _) | (_, None) => blind += 1,
-                (_, Some(t)) => errors.push([t[0] - truth[0], t[1] - truth[1], t[2] - truth[2]]),
+                (_, Some(t)) => {
+                    let norm = truth.iter().map(|x| x * x).sum::<f64>().sqrt();
+                    errors.push([t[0] - truth[0], t[1] - truth[1], t[2] - truth[2]]);
+                    radials.push(truth.map(|x| x / norm));
+                }
             }
         }
         let n = errors.len().max(1) as f64;
         let bias = std::array::from_fn(|k| errors.iter().map(|e| e[k]).sum::<f64>() / n);
         let squared: f64 = errors.iter().map(|e| e.iter().map(|x| x * x).sum::<f64>()).sum();
-        let along: f64 = errors.iter().map(|e| (0..3).map(|k| e[k] * radial[k]).sum::<f64>().powi(2)).sum();
+        let along: f64 = errors.iter().zip(&radials).map(|(e, radial)| (0..3).map(|k| e[k] * radial[k]).sum::<f64>().powi(2)).sum();
         out.push(PerceptionErrors {
             noise: c.noise_name().to_string(),
             sigma: c.sigma,

@@ -148,8 +148,14 @@ impl Exp5Spec {
             return bad("trials, seeds and sequencer.max_attempts must be at least 1".into());
         }
         if let Some(c) = &s.camera {
-            if !s.noise.is_empty() || !s.sigmas.is_empty() {
-                return bad("a camera experiment's cells are camera.sources; noise and sigmas are the oracle's, leave them out".into());
+            // In a workspace grid the oracle's kinds are added to what the camera sees (the paper's
+            // errors, through a real perception); at one position the camera's own sources are the
+            // grid, and noise and sigmas stay the oracle's.
+            if s.workspace.is_none() && (!s.noise.is_empty() || !s.sigmas.is_empty()) {
+                return bad(
+                    "a camera experiment's cells are camera.sources; noise and sigmas are the oracle's, leave them out (or give a [workspace], where they are added to the camera's estimate)"
+                        .into(),
+                );
             }
             c.camera.check().map_err(|why| spec(format!("camera.camera: {why}")))?;
             c.base.check().map_err(|why| spec(format!("camera.base: {why}")))?;
