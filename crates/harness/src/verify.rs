@@ -140,9 +140,10 @@ pub fn verify(runs: &[PathBuf], data_dir: Option<&Path>, compute: &Compute, prog
     }
 }
 
-/// Trials of each robot result run again per cell: Exp 5 is deterministic, so two a cell (the
-/// first two of its first run) check every cell's settings, noise stream and seam in seconds.
-pub const ROBOT_TRIALS_PER_CELL: u64 = 2;
+/// Trials of each robot result run again per cell: Exp 5 is deterministic, so one a cell (the
+/// first of its first run) checks every cell's settings, noise stream, seam and calibration in
+/// seconds (two a cell, with the workspace grids' 78 cells, took verify past its 10 minutes).
+pub const ROBOT_TRIALS_PER_CELL: u64 = 1;
 
 /// The registry's robot run that wrote the result named `result`: its file's experiment and the
 /// grasp attempts of a sensitivity run (`exp5_attempts3` is exp5.toml at 3 attempts).
