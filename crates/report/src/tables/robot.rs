@@ -136,7 +136,35 @@ pub fn robot_workspace_table(r: &ecnp_core::results::RobotResult) -> Table {
         ));
     }
     notes.extend(strategies.iter().map(|(s, uses)| format!("{s}: {uses}")));
+    notes.extend(workspace_reading(r, &strategies));
     Table { title: r.title.clone(), notes, header, rows }
+}
+
+/// What a user reads off a workspace grid, computed from its cells: per strategy, the clean grasps
+/// kept and the depth-drift gap over off pooled over σ (the paper's headline robot claim).
+fn workspace_reading(r: &ecnp_core::results::RobotResult, strategies: &[(String, String)]) -> Option<String> {
+    let pooled = |noise: &str, seam: &str| {
+        let cells = r.cells.iter().filter(|c| c.noise == noise && c.seam == seam);
+        cells.fold((0, 0), |(s, n), c| (s + c.successes, n + c.trials))
+    };
+    let rate = |(s, n): (u64, u64)| 100.0 * s as f64 / n.max(1) as f64;
+    let (clean_off, drift_off) = (pooled("none", "off"), pooled("depth_drift", "off"));
+    if clean_off.1 == 0 || drift_off.1 == 0 {
+        return None;
+    }
+    let each: Vec<String> = strategies
+        .iter()
+        .map(|(s, _)| {
+            let (clean, drift) = (pooled("none", s), pooled("depth_drift", s));
+            format!("{s} {}/{} clean, {:+.1} pp on depth drift", clean.0, clean.1, rate(drift) - rate(drift_off))
+        })
+        .collect();
+    Some(format!(
+        "reading: off grasps {}/{} clean cubes; a strategy that calibrates once puts a clean target on one sphere for every pose, one per object keeps it where it is: {}",
+        clean_off.0,
+        clean_off.1,
+        each.join("; ")
+    ))
 }
 
 /// A camera's perception errors per error source and level, beside the success rates: how often
@@ -327,6 +355,39 @@ mod tests {
         assert_eq!(t[0].header, ["noise", "σ (m)", "off", "conservation_oracle (gap pp)", "conservation_workspace (gap pp)"]);
         assert_eq!(t[0].rows, [["depth_drift", "0.04", "45/90", "63/90 (+20.0)", "9/90 (-40.0)"]]);
         assert!(t[0].notes[0].contains("the workspace strategy's E0 = 0.4452 m² over 40 clean perceptions"), "{}", t[0].notes[0]);
-        assert_eq!(t[0].notes[1..], ["conservation_oracle: the truth", "conservation_workspace: clean looks"]);
+        assert_eq!(t[0].notes[1..3], ["conservation_oracle: the truth", "conservation_workspace: clean looks"]);
+        // No clean cell in this fixture: nothing to read off.
+        assert_eq!(t[0].notes.len(), 3);
+    }
+
+    #[test]
+    fn a_workspace_table_reads_off_what_each_strategy_keeps() {
+        use ecnp_core::results::{RobotCell, RobotWorkspace};
+        let cell = |noise: &str, sigma: f64, seam: &str, successes: u64| RobotCell {
+            noise: noise.into(),
+            sigma,
+            seam: seam.into(),
+            successes,
+            trials: 90,
+            per_run: vec![],
+            placed: 0,
+            mean_attempts: 1.0,
+            wilson_lo: 0.0,
+            wilson_hi: 1.0,
+        };
+        let cells = vec![
+            cell("none", 0.0, "off", 90),
+            cell("none", 0.0, "conservation_workspace", 42),
+            cell("depth_drift", 0.02, "off", 70),
+            cell("depth_drift", 0.02, "conservation_workspace", 40),
+            cell("depth_drift", 0.04, "off", 50),
+            cell("depth_drift", 0.04, "conservation_workspace", 35),
+        ];
+        let mut r = crate::fixtures::robot_result("quick", 30, cells, vec![]);
+        r.workspace =
+            Some(RobotWorkspace { region: "r".into(), e0: None, calibration_poses: 40, strategies: vec![("conservation_workspace".into(), "u".into())] });
+        let t = robot_workspace_table(&r);
+        // Pooled over the two σ: 75 of 180 against 120 of 180, −25.0 pp.
+        assert!(t.notes.last().unwrap().ends_with("off grasps 90/90 clean cubes; a strategy that calibrates once puts a clean target on one sphere for every pose, one per object keeps it where it is: conservation_workspace 42/90 clean, -25.0 pp on depth drift"), "{:?}", t.notes);
     }
 }
