@@ -76,6 +76,23 @@ pub fn result(rows: Vec<ResultRow>) -> ExperimentResult {
     }
 }
 
+/// A robot cell of 90 trials: `successes` verified grasps of `seam` under `noise` at `sigma` (the
+/// rest of its fields placeholders).
+pub fn robot_cell(noise: &str, sigma: f64, seam: &str, successes: u64) -> RobotCell {
+    RobotCell {
+        noise: noise.into(),
+        sigma,
+        seam: seam.into(),
+        successes,
+        trials: 90,
+        per_run: vec![],
+        placed: successes,
+        mean_attempts: 1.0,
+        wilson_lo: 0.0,
+        wilson_hi: 1.0,
+    }
+}
+
 /// An Experiment 5 result at `preset`: seeds 1, 2, 3 of `trials_per_run` trials, two grasp attempts,
 /// the paper's E0, these cells and the paper's counts.
 pub fn robot_result(preset: &str, trials_per_run: u64, cells: Vec<RobotCell>, paper: Vec<RobotPaperPoint>) -> RobotResult {

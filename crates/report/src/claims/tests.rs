@@ -552,18 +552,7 @@ fn the_robots_paired_trials_are_judged_paired() {
     let mut pairs = vec![];
     for sigma in [0.02, 0.04, 0.06] {
         for (seam, s) in [("off", 45), ("conservation", 60)] {
-            cells.push(RobotCell {
-                noise: "depth_drift".into(),
-                sigma,
-                seam: seam.into(),
-                successes: s,
-                trials: 90,
-                per_run: vec![],
-                placed: s,
-                mean_attempts: 1.0,
-                wilson_lo: 0.0,
-                wilson_hi: 1.0,
-            });
+            cells.push(crate::fixtures::robot_cell("depth_drift", sigma, seam, s));
         }
         pairs.push(ecnp_core::results::RobotPairs { noise: "depth_drift".into(), sigma, first: "off".into(), second: "conservation".into(), counts });
     }
@@ -601,18 +590,7 @@ fn a_workspace_claim_judges_its_own_calibration_against_off() {
     // on depth drift (off only 5, oracle only 30), the workspace's hurts (off only 30, workspace
     // only 5), the plane's does nothing (no discordant pair). Each claim reads its own strategy's
     // pairs and cells, none another's.
-    let cell = |sigma: f64, seam: &str, s: u64| RobotCell {
-        noise: "depth_drift".into(),
-        sigma,
-        seam: seam.into(),
-        successes: s,
-        trials: 90,
-        per_run: vec![],
-        placed: s,
-        mean_attempts: 1.0,
-        wilson_lo: 0.0,
-        wilson_hi: 1.0,
-    };
+    let cell = |sigma: f64, seam: &str, s: u64| crate::fixtures::robot_cell("depth_drift", sigma, seam, s);
     let strategies = [
         ("conservation_oracle", ecnp_core::stats::PairCounts { both: 55, first_only: 5, second_only: 30, neither: 0 }),
         ("conservation_workspace", ecnp_core::stats::PairCounts { both: 30, first_only: 30, second_only: 5, neither: 25 }),

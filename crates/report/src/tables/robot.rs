@@ -329,19 +329,8 @@ mod tests {
 
     #[test]
     fn a_workspace_result_shows_every_strategy_beside_off_and_says_what_each_uses() {
-        use ecnp_core::results::{RobotCell, RobotWorkspace};
-        let cell = |seam: &str, successes: u64| RobotCell {
-            noise: "depth_drift".into(),
-            sigma: 0.04,
-            seam: seam.into(),
-            successes,
-            trials: 90,
-            per_run: vec![],
-            placed: 0,
-            mean_attempts: 1.0,
-            wilson_lo: 0.0,
-            wilson_hi: 1.0,
-        };
+        use ecnp_core::results::RobotWorkspace;
+        let cell = |seam: &str, successes: u64| crate::fixtures::robot_cell("depth_drift", 0.04, seam, successes);
         let mut r =
             crate::fixtures::robot_result("quick", 30, vec![cell("off", 45), cell("conservation_oracle", 63), cell("conservation_workspace", 9)], vec![]);
         r.workspace = Some(RobotWorkspace {
@@ -362,19 +351,8 @@ mod tests {
 
     #[test]
     fn a_workspace_table_reads_off_what_each_strategy_keeps() {
-        use ecnp_core::results::{RobotCell, RobotWorkspace};
-        let cell = |noise: &str, sigma: f64, seam: &str, successes: u64| RobotCell {
-            noise: noise.into(),
-            sigma,
-            seam: seam.into(),
-            successes,
-            trials: 90,
-            per_run: vec![],
-            placed: 0,
-            mean_attempts: 1.0,
-            wilson_lo: 0.0,
-            wilson_hi: 1.0,
-        };
+        use crate::fixtures::robot_cell as cell;
+        use ecnp_core::results::RobotWorkspace;
         let cells = vec![
             cell("none", 0.0, "off", 90),
             cell("none", 0.0, "conservation_workspace", 42),
