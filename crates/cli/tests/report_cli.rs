@@ -136,7 +136,13 @@ fn report_builds_and_renders_in_chromium() {
     for target in nav.split("href=\"#").skip(1).map(|t| &t[..t.find('"').unwrap()]) {
         assert!(html.contains(&format!("id=\"{target}\"")), "no section #{target}");
     }
-    assert_eq!(nav.matches("href=").count(), 11, "Summary, Claims, Exp 1–3, 4, 4 by width, 5, the controls, E0, the theory, fidelity, beyond the paper");
+    assert_eq!(
+        nav.matches("href=").count(),
+        12,
+        "Headline, Summary, Claims, Exp 1–3, 4, 4 by width, 5, the controls, E0, the theory, fidelity, beyond the paper"
+    );
+    // The headline claims open the page, before the summary.
+    assert!(html.find("<h2 id=\"headline\">").unwrap() < html.find("<h2 id=\"summary\">").unwrap());
 
     let chromium = ["chromium", "chromium-browser"].into_iter().find(|c| Command::new(c).arg("--version").output().is_ok());
     let Some(chromium) = chromium else {
