@@ -70,7 +70,7 @@ impl<'r> Sim<'r> {
     pub fn new_at(robot: &'r Robot, cfg: ControlConfig, record: bool, pose: &crate::workspace::CubePose) -> Sim<'r> {
         let mut sim = Sim::new(robot, cfg, record);
         let a = robot.cube_qpos;
-        let z = robot.scene.table_top() + robot.scene.cube_size / 2.0;
+        let z = robot.scene.rest_height();
         let half = pose.yaw_deg.to_radians() / 2.0;
         sim.data.qpos_mut()[a..a + 7].copy_from_slice(&[pose.x, pose.y, z, half.cos(), 0.0, 0.0, half.sin()]);
         sim.data.forward();

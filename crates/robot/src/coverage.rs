@@ -6,12 +6,9 @@
 
 use std::path::Path;
 
-use ecnp_core::rng::seeded;
-
 use crate::camera::Camera;
 use crate::control::Sim;
-use crate::depth_errors::DepthErrors;
-use crate::depth_perception::{CameraPerception, NotSeen};
+use crate::depth_perception::NotSeen;
 use crate::error::RobotError;
 use crate::experiment::CameraSpec;
 use crate::robot::Robot;
@@ -76,23 +73,17 @@ pub fn coverage(
 ) -> Result<Vec<CoveragePoint>, RobotError> {
     let points = region.points(scene).map_err(|why| RobotError::Spec { origin: "coverage region".into(), why })?;
     let camera = Camera::new(spec.camera);
-    let clean = DepthErrors { arm_occludes: spec.base.arm_occludes, ..Default::default() };
     let mut out = Vec::with_capacity(points.len());
     for at in points {
         let robot = Robot::load(model_dir, SceneConfig { cube_pos: [at[0], at[1], scene.cube_pos[2]], ..scene.clone() })?;
         let mut sim = Sim::new(&robot, Default::default(), false);
         sim.hold(0.5);
         if let Some(at) = look_from {
-            let mut planner = crate::planner::Planner::new(&robot, Default::default());
-            crate::sequencer::go(&mut sim, &mut planner, at, robot.gripper.travel, "look_from").map_err(|why| RobotError::Spec {
-                origin: "--look-from".into(),
-                why: format!("the hand cannot reach ({}, {}, {}): {why}", at[0], at[1], at[2]),
-            })?;
+            crate::sequencer::move_to_look(&mut sim, &robot, at, "--look-from")?;
         }
         let truth = sim.cube();
-        let seen = CameraPerception::new(&camera, clean, spec.locate, seeded(0))
-            .perceive(&mut sim.data, &robot.robot_geom, &robot.scene)
-            .map(|l| (l.centre.iter().zip(truth).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt(), l.top_points));
+        let seen =
+            spec.clean_look(&camera, &mut sim, &robot).map(|l| (l.centre.iter().zip(truth).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt(), l.top_points));
         out.push(CoveragePoint { at, seen });
     }
     Ok(out)

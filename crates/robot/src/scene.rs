@@ -56,6 +56,11 @@ impl SceneConfig {
     pub fn table_top(&self) -> f64 {
         self.cube_pos[2] - self.cube_size / 2.0
     }
+
+    /// Height of a cube's centre resting on the table, m (before its contact settles).
+    pub fn rest_height(&self) -> f64 {
+        self.table_top() + self.cube_size / 2.0
+    }
 }
 
 /// Bodies of the Menagerie Panda (all get gravity compensation).

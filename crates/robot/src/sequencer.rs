@@ -222,7 +222,7 @@ fn fmt3(p: [f64; 3]) -> String {
 }
 
 /// Plan a line from the current pose to `to` and follow it.
-pub(crate) fn go(sim: &mut Sim<'_>, planner: &mut Planner<'_>, to: [f64; 3], finger_q: f64, name: &str) -> Result<String, String> {
+fn go(sim: &mut Sim<'_>, planner: &mut Planner<'_>, to: [f64; 3], finger_q: f64, name: &str) -> Result<String, String> {
     let q0: [f64; ARM] = sim.arm_q();
     let from = planner.fk(&q0).pos;
     let path = planner.line(&q0, to, finger_q, name).map_err(|e: RobotError| e.to_string())?;
@@ -262,6 +262,15 @@ pub fn run_seeing<'r>(
     record: bool,
 ) -> (Outcome, Sim<'r>) {
     run_seeing_at(robot, cfg, None, upstream, record)
+}
+
+/// Move the hand to `at`, the place a look waits in (the sequencer's `look_from`), outside a trial:
+/// before a calibration's or a coverage map's look; `origin` names the setting in the error.
+pub(crate) fn move_to_look(sim: &mut Sim<'_>, robot: &Robot, at: [f64; 3], origin: &str) -> Result<(), RobotError> {
+    let mut planner = Planner::new(robot, Default::default());
+    go(sim, &mut planner, at, robot.gripper.travel, "look_from")
+        .map(drop)
+        .map_err(|why| RobotError::Spec { origin: origin.into(), why: format!("the hand cannot reach ({}, {}, {}): {why}", at[0], at[1], at[2]) })
 }
 
 /// Ask upstream for the target, first moving the hand to `look_from` where there is one (logged

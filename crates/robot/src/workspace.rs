@@ -48,6 +48,15 @@ impl Calibration {
         }
     }
 
+    /// The name of the conservation cell calibrated so: `conservation` (the scene's, the paper's)
+    /// or `conservation_<strategy>`.
+    pub fn cell_name(self) -> String {
+        match self {
+            Calibration::Scene => "conservation".into(),
+            c => format!("conservation_{}", c.name()),
+        }
+    }
+
     /// Whether it is the default (left out of a trial's record, so that the keys of every run kept
     /// before strategies existed stay).
     pub fn is_scene(&self) -> bool {
@@ -148,7 +157,7 @@ impl Calibrated {
     /// The calibrations of a grid on `robot`'s scene: E0 at its default cube (`scene`), the
     /// region's (`workspace`, where the grid has that strategy).
     pub fn new(robot: &crate::robot::Robot, scene: f64, workspace: Option<f64>) -> Calibrated {
-        Calibrated { scene, workspace, rest_height: robot.scene.table_top() + robot.scene.cube_size / 2.0 }
+        Calibrated { scene, workspace, rest_height: robot.scene.rest_height() }
     }
 
     /// The seam under `calibration` for a perception `perceived` of a cube whose true centre is

@@ -60,14 +60,16 @@ pub fn calibrate(robot: &Robot) -> Result<([f64; 3], Seam), RobotError> {
 /// Move the hand to `look_from` (the sequencer's setting) before a calibration's look, as a
 /// trial's look is taken; nothing without one.
 fn to_look_from(sim: &mut Sim<'_>, robot: &Robot, look_from: Option<[f64; 3]>) -> Result<(), RobotError> {
-    if let Some(at) = look_from {
-        let mut planner = crate::planner::Planner::new(robot, Default::default());
-        sequencer::go(sim, &mut planner, at, robot.gripper.travel, "look_from").map_err(|why| RobotError::Spec {
-            origin: "sequencer.look_from".into(),
-            why: format!("the hand cannot reach ({}, {}, {}): {why}", at[0], at[1], at[2]),
-        })?;
+    look_from.map_or(Ok(()), |at| sequencer::move_to_look(sim, robot, at, "sequencer.look_from"))
+}
+
+impl CameraSpec {
+    /// The clean camera's look at the scene as `sim` holds it: no error source on, only `base`'s
+    /// occlusion setting (what every calibration and the coverage map see).
+    pub fn clean_look(&self, camera: &Camera, sim: &mut Sim<'_>, robot: &Robot) -> Result<crate::depth_perception::Located, crate::depth_perception::NotSeen> {
+        let clean = DepthErrors { arm_occludes: self.base.arm_occludes, ..Default::default() };
+        CameraPerception::new(camera, clean, self.locate, seeded(0)).perceive(&mut sim.data, &robot.robot_geom, &robot.scene)
     }
-    Ok(())
 }
 
 /// Calibrate the conservation seam through the camera: the clean scene settles, the hand moves to
@@ -77,12 +79,7 @@ pub fn calibrate_camera(robot: &Robot, spec: &CameraSpec, look_from: Option<[f64
     let mut sim = Sim::new(robot, Default::default(), false);
     sim.hold(0.5);
     to_look_from(&mut sim, robot, look_from)?;
-    let camera = Camera::new(spec.camera);
-    let clean = DepthErrors { arm_occludes: spec.base.arm_occludes, ..Default::default() };
-    let p = CameraPerception::new(&camera, clean, spec.locate, seeded(0))
-        .perceive(&mut sim.data, &robot.robot_geom, &robot.scene)
-        .map_err(|why| RobotError::CameraBlind { why })?
-        .centre;
+    let p = spec.clean_look(&Camera::new(spec.camera), &mut sim, robot).map_err(|why| RobotError::CameraBlind { why })?.centre;
     Ok((p, Seam::calibrate(p)?))
 }
 
@@ -109,10 +106,7 @@ pub fn calibrate_workspace(spec: &Exp5Spec, robot: &Robot, w: &WorkspaceSpec) ->
         sim.hold(0.5);
         to_look_from(&mut sim, robot, spec.sequencer.look_from)?;
         let seen = match &camera {
-            Some((cam, c)) => {
-                let clean = DepthErrors { arm_occludes: c.base.arm_occludes, ..Default::default() };
-                CameraPerception::new(cam, clean, c.locate, seeded(0)).perceive(&mut sim.data, &robot.robot_geom, &robot.scene).ok().map(|l| l.centre)
-            }
+            Some((cam, c)) => c.clean_look(cam, &mut sim, robot).ok().map(|l| l.centre),
             None => Some(sim.cube()),
         };
         energies.extend(seen.map(|p| ecnp_core::energy::energy(&p)));
@@ -343,11 +337,7 @@ fn summarise(
             region: format!("x {} to {} m, y {} to {} m, yaw ±{}°", w.x[0], w.x[1], w.y[0], w.y[1], w.yaw_deg),
             e0: workspace_e0,
             calibration_poses: w.calibration_poses,
-            strategies: spec
-                .calibrations
-                .iter()
-                .map(|&c| (TrialJob { seam: SeamMode::Conservation, calibration: c, ..all[0].clone() }.seam_name(), c.uses().to_string()))
-                .collect(),
+            strategies: spec.calibrations.iter().map(|&c| (c.cell_name(), c.uses().to_string())).collect(),
         }),
     }
 }

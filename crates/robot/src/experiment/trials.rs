@@ -47,10 +47,9 @@ impl TrialJob {
     /// The seam as a cell names it: `off`, `conservation` (E0 at the scene's cube, the paper's), or
     /// `conservation_<strategy>`.
     pub fn seam_name(&self) -> String {
-        match (self.seam, self.calibration) {
-            (SeamMode::Off, _) => "off".into(),
-            (SeamMode::Conservation, Calibration::Scene) => "conservation".into(),
-            (SeamMode::Conservation, c) => format!("conservation_{}", c.name()),
+        match self.seam {
+            SeamMode::Off => "off".into(),
+            SeamMode::Conservation => self.calibration.cell_name(),
         }
     }
 
