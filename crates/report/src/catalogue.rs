@@ -3,7 +3,7 @@
 //! claims.
 
 use crate::table::Table;
-use crate::tables::{comparison_tables, perception_table, robot_runs_table, robot_table, robot_workspace_table, tables_for};
+use crate::tables::{comparison_tables, coverage_table, perception_table, robot_runs_table, robot_table, robot_workspace_table, tables_for};
 use ecnp_core::results::AnyResult;
 
 /// The name `ecnp tables --only` takes for the tables built across results.
@@ -37,7 +37,8 @@ pub fn tables_of(r: &AnyResult) -> Vec<Table> {
         AnyResult::Vision(v) => tables_for(v),
         // A workspace grid has several conservation cells a noise: one table with them all.
         AnyResult::Robot(r) if r.workspace.is_some() => {
-            std::iter::once(robot_workspace_table(r)).chain((!r.perception.is_empty()).then(|| perception_table(r))).collect()
+            let coverage = r.workspace.as_ref().and_then(|w| w.coverage.as_ref()).map(coverage_table);
+            std::iter::once(robot_workspace_table(r)).chain((!r.perception.is_empty()).then(|| perception_table(r))).chain(coverage).collect()
         }
         AnyResult::Robot(r) if !r.perception.is_empty() => vec![robot_table(r), robot_runs_table(r), perception_table(r)],
         AnyResult::Robot(r) => vec![robot_table(r), robot_runs_table(r)],

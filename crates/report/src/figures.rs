@@ -4,6 +4,7 @@
 //!   invariance; advantage by depth; retained vs σ per noise type; advantage by noise type.
 //! * Figure 2 (Experiment 4): ResNet-18 with and without BN, retained vs σ, three conditions.
 //! * Figure 3 (Experiment 5): verified grasps per noise type and σ, off vs conservation, Wilson 95%.
+//! * Exp 5 in a workspace: the camera's clean error over the region, a map per cube yaw.
 //! * Controls and the E0 sweep: retained vs σ per condition (raw and SNR-matched σ).
 //! * Experiment 7: retained vs the budget σ per attack and per condition, random noise of the
 //!   same energy beside them.
@@ -18,7 +19,7 @@ use ecnp_core::results::{ExperimentResult, ResultRow, RobotResult, RowCondition,
 use ecnp_core::stats::{mean, mean_ci95};
 use plotters::style::RGBColor;
 
-use crate::plot::{BarPanel, Figure, Line, LinePanel, Panel, condition_colour, ordered, palette, write_figure, write_figure_sized};
+use crate::plot::{BarPanel, Figure, Line, LinePanel, MapPanel, Panel, condition_colour, ordered, palette, write_figure, write_figure_sized};
 use crate::tables::cells::{distinct_sorted, distinct_values, key_of, paper_for, several_budgets, sigma_key, variant_label, variants_of};
 
 use crate::error::Result as R;
@@ -258,6 +259,53 @@ pub fn figure3(dir: &Path, e5: &RobotResult) -> R<Figure> {
 pub fn camera_figure(dir: &Path, r: &RobotResult) -> R<Figure> {
     let title = format!("Figure 7 — Experiment 5 through a depth camera (beyond the paper; ours, {} preset)", r.preset);
     robot_bars(dir, r, ("figure7", &title), ("Exp 5 through a camera", "the camera's error source and its level (docs/protocol.md gives the units)"))
+}
+
+/// The clean error (mm) a colour's end stands for in the coverage figure: the bound the camera is
+/// held to over the region (`docs/protocol.md`).
+const COVERAGE_LIMIT_MM: f64 = 2.0;
+
+/// A workspace camera's coverage map, one panel per yaw: the clean error over the region, in mm,
+/// the scale's last colour at the 2 mm bound; none where the result keeps no map.
+pub fn coverage_figure(dir: &Path, r: &RobotResult) -> R<Option<Figure>> {
+    let Some(map) = r.workspace.as_ref().and_then(|w| w.coverage.as_ref()) else { return Ok(None) };
+    let sorted = |v: Vec<f64>| {
+        let mut v = v;
+        v.sort_by(f64::total_cmp);
+        v.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
+        v
+    };
+    let (xs, ys) = (sorted(map.looks.iter().map(|l| l.at[0]).collect()), sorted(map.looks.iter().map(|l| l.at[1]).collect()));
+    let near = |v: &[f64], x: f64| v.iter().position(|a| (a - x).abs() < 1e-9);
+    let panels = map
+        .yaws()
+        .into_iter()
+        .map(|yaw| {
+            let mut values = vec![vec![None; xs.len()]; ys.len()];
+            for l in map.looks.iter().filter(|l| l.yaw_deg == yaw) {
+                if let (Some(i), Some(j)) = (near(&xs, l.at[0]), near(&ys, l.at[1])) {
+                    values[j][i] = l.error.map(|e| e * 1e3);
+                }
+            }
+            Panel::Map(MapPanel {
+                title: format!("cube yaw {yaw:+.0}°: clean error (mm)"),
+                x_label: "cube x (m)".into(),
+                y_label: "cube y (m)".into(),
+                xs: xs.clone(),
+                ys: ys.clone(),
+                values,
+                limit: COVERAGE_LIMIT_MM,
+            })
+        })
+        .collect::<Vec<_>>();
+    let (worst, blind) = map.worst();
+    let title = format!(
+        "The camera's coverage of the region ({}, {} preset): worst {:.2} mm, {blind} blind; yellow at {COVERAGE_LIMIT_MM} mm",
+        r.experiment,
+        r.preset,
+        worst * 1e3
+    );
+    Ok(Some(write_figure(dir, "coverage", &title, panels.len().min(3), &panels)?))
 }
 
 /// Off vs conservation success rates per cell of a robot result, with their Wilson intervals, as

@@ -105,6 +105,10 @@ impl Page<'_> {
             Some(F::Resnet) => vision(res, first).map(|r| figures::figure2(out, r)).transpose()?,
             Some(F::Robot) => robot(res, first).map(|r| figures::figure3(out, r)).transpose()?,
             Some(F::Camera) => robot(res, first).map(|r| figures::camera_figure(out, r)).transpose()?,
+            Some(F::Coverage) => match s.ids.iter().filter_map(|id| robot(res, id)).find(|r| r.workspace.as_ref().is_some_and(|w| w.coverage.is_some())) {
+                Some(r) => figures::coverage_figure(out, r)?,
+                None => None,
+            },
             Some(F::Ladder) => match vision(res, first) {
                 Some(r) => crate::ladder::ladder_figure(out, r)?,
                 None => None,
@@ -155,6 +159,13 @@ impl Page<'_> {
                     }
                     if !shown {
                         body.push_str("<p>Not run.</p>\n");
+                    }
+                }
+                Piece::Advice => {
+                    for r in s.ids.iter().filter_map(|id| robot(self.res, id)) {
+                        if let Some(a) = crate::tables::workspace_advice(r) {
+                            body.push_str(&format!("<p>{}</p>\n", esc(&a)));
+                        }
                     }
                 }
                 Piece::Tolerance => {

@@ -28,6 +28,8 @@ pub enum Piece {
     Comparisons,
     /// Experiment 5's tolerance map: its finding and tables.
     Tolerance,
+    /// What a user should do at a 3-D seam, read off each of the section's workspace grids.
+    Advice,
 }
 
 /// The figure a section draws.
@@ -54,6 +56,9 @@ pub enum FigureKind {
     Ladder,
     /// The README's figure: Figure 1 from Experiments 1, 2 and 3, whichever section it heads.
     Front,
+    /// A workspace camera's coverage map, a panel per cube yaw (the first of the section's
+    /// results that keeps one).
+    Coverage,
 }
 
 /// One section of the page.

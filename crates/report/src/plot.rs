@@ -1,5 +1,6 @@
-//! Two chart kinds, drawn with plotters on any backend and written as PNG and SVG: lines with
-//! shaded bands (retained vs σ or depth) and grouped bars with error bars. Text uses DejaVu Sans,
+//! Three chart kinds, drawn with plotters on any backend and written as PNG and SVG: lines with
+//! shaded bands (retained vs σ or depth), grouped bars with error bars, and coloured grids (a
+//! value over the table). Text uses DejaVu Sans,
 //! embedded in the binary (no system font look-up) and, as an `@font-face` data URL, in every SVG,
 //! so a viewer draws the same glyphs as the PNG.
 
@@ -12,6 +13,7 @@ use std::sync::Once;
 use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use crate::error::ReportError;
 
@@ -70,8 +72,14 @@ pub fn palette(i: usize) -> RGBColor {
 /// Colour `i` of `n` ordered values (e.g. increasing E0): evenly spaced along viridis from dark
 /// purple to green, stopping short of its yellow end, which is unreadable on white.
 pub fn ordered(i: usize, n: usize) -> RGBColor {
+    viridis(if n < 2 { 0.0 } else { i.min(n - 1) as f64 / (n - 1) as f64 } * 0.85)
+}
+
+/// Viridis at `t` in [0, 1] (clamped), from dark purple to yellow-green, by linear steps between
+/// five of its stops.
+pub fn viridis(t: f64) -> RGBColor {
     const STOPS: [(f64, f64, f64); 5] = [(68.0, 1.0, 84.0), (59.0, 82.0, 139.0), (33.0, 145.0, 140.0), (94.0, 201.0, 98.0), (170.0, 200.0, 40.0)];
-    let t = if n < 2 { 0.0 } else { i.min(n - 1) as f64 / (n - 1) as f64 } * (STOPS.len() - 1) as f64 * 0.85;
+    let t = t.clamp(0.0, 1.0) * (STOPS.len() - 1) as f64;
     let k = (t.floor() as usize).min(STOPS.len() - 2);
     let f = t - k as f64;
     let mix = |a: f64, b: f64| (a + (b - a) * f).round() as u8;
@@ -133,6 +141,26 @@ pub struct BarPanel {
     pub paper: Vec<Vec<Option<f64>>>,
 }
 
+/// A map of values over a square grid (e.g. the camera's clean error over the table): a coloured
+/// cell per grid point, its value written in it; `None` (nothing measured there) grey with "–".
+#[derive(Clone, Debug)]
+pub struct MapPanel {
+    /// Title.
+    pub title: String,
+    /// x-axis label.
+    pub x_label: String,
+    /// y-axis label.
+    pub y_label: String,
+    /// The grid's x values, ascending.
+    pub xs: Vec<f64>,
+    /// Its y values, ascending.
+    pub ys: Vec<f64>,
+    /// `values[j][i]` at `(xs[i], ys[j])`.
+    pub values: Vec<Vec<Option<f64>>>,
+    /// The value drawn in the scale's last colour (and above it): a bound the map is read against.
+    pub limit: f64,
+}
+
 /// The legend entry of the paper's values in a line panel.
 pub const PAPER_LINES_LABEL: &str = "the paper (crosses)";
 /// The legend entry of the paper's values in a bar panel.
@@ -145,6 +173,8 @@ pub enum Panel {
     Lines(LinePanel),
     /// Grouped bars.
     Bars(BarPanel),
+    /// A coloured grid.
+    Map(MapPanel),
 }
 
 /// What the drawing functions return: plotters' own errors, turned into [`ReportError::Draw`] at
@@ -367,6 +397,48 @@ where
     draw_legend(&mut chart, SeriesLabelPosition::UpperRight)
 }
 
+/// A map's tick label: two decimals, and a tick at zero as "0.00" even when plotters puts it a
+/// rounding below zero.
+fn tick(v: f64) -> String {
+    format!("{:.2}", if v.abs() < 1e-9 { 0.0 } else { v })
+}
+
+fn draw_map<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &MapPanel) -> R<()>
+where
+    DB::ErrorType: 'static,
+{
+    // Half a grid step around each point (the smallest spacing; 1 for a single point).
+    let half = |v: &[f64]| v.windows(2).map(|w| w[1] - w[0]).fold(f64::INFINITY, f64::min).min(2.0) / 2.0;
+    let (hx, hy) = (half(&p.xs), half(&p.ys));
+    let (hx, hy) = (if hx.is_finite() { hx } else { 0.5 }, if hy.is_finite() { hy } else { 0.5 });
+    let span = |v: &[f64], h: f64| v.first().copied().unwrap_or(0.0) - h..v.last().copied().unwrap_or(0.0) + h;
+    let mut chart = panel_chart(area, &p.title, span(&p.xs, hx), span(&p.ys, hy))?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc(&p.x_label)
+        .y_desc(&p.y_label)
+        .label_style((FAMILY, 14))
+        .axis_desc_style((FAMILY, 15))
+        .x_label_formatter(&|x| tick(*x))
+        .y_label_formatter(&|y| tick(*y))
+        .draw()?;
+    let cells = p.ys.iter().enumerate().flat_map(|(j, &y)| p.xs.iter().enumerate().map(move |(i, &x)| (i, j, x, y)));
+    for (i, j, x, y) in cells {
+        let v = p.values.get(j).and_then(|r| r.get(i)).copied().flatten();
+        let t = v.map(|v| v / p.limit);
+        let fill = t.map_or(RGBColor(200, 200, 200), viridis);
+        chart.draw_series(std::iter::once(Rectangle::new([(x - hx, y - hy), (x + hx, y + hy)], fill.filled())))?;
+        chart.draw_series(std::iter::once(Rectangle::new([(x - hx, y - hy), (x + hx, y + hy)], WHITE.stroke_width(1))))?;
+        // Light text on the scale's dark half.
+        let ink = if t.is_some_and(|t| t < 0.5) { WHITE } else { BLACK };
+        let text = v.map_or("–".to_string(), |v| format!("{v:.2}"));
+        let style = TextStyle::from((FAMILY, 13).into_font()).color(&ink).pos(Pos::new(HPos::Center, VPos::Center));
+        chart.draw_series(std::iter::once(Text::new(text, (x, y), style)))?;
+    }
+    Ok(())
+}
+
 fn draw_all<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, title: &str, cols: usize, panels: &[Panel]) -> R<()>
 where
     DB::ErrorType: 'static,
@@ -379,6 +451,7 @@ where
         match p {
             Panel::Lines(l) => draw_lines(a, l)?,
             Panel::Bars(b) => draw_bars(a, b)?,
+            Panel::Map(m) => draw_map(a, m)?,
         }
     }
     root.present()?;
@@ -548,6 +621,7 @@ mod tests {
                     Panel::Lines(l)
                 }
                 Panel::Bars(b) => Panel::Bars(BarPanel { paper: vec![], ..b }),
+                map => map,
             })
             .collect();
         let bare = std::fs::read_to_string(write_figure(dir.path(), "u", "Title", 2, &bare).unwrap().svg).unwrap();
@@ -555,5 +629,27 @@ mod tests {
         // No temporaries remain.
         let names: Vec<String> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
         assert_eq!(names.len(), 4, "{names:?}");
+    }
+
+    #[test]
+    fn a_map_writes_each_cell_s_value_and_a_dash_where_there_is_none() {
+        let dir = tempfile::tempdir().unwrap();
+        let map = MapPanel {
+            title: "yaw +0°".into(),
+            x_label: "x (m)".into(),
+            y_label: "y (m)".into(),
+            xs: vec![0.4, 0.45],
+            ys: vec![-0.05, 0.0],
+            values: vec![vec![Some(1.234), None], vec![Some(0.5), Some(2.5)]],
+            limit: 2.0,
+        };
+        let svg = std::fs::read_to_string(write_figure(dir.path(), "m", "Map", 1, &[Panel::Map(map)]).unwrap().svg).unwrap();
+        let texts: Vec<&str> = svg.split('>').filter_map(|t| t.split('<').next()).map(str::trim).filter(|t| !t.is_empty()).collect();
+        for want in ["1.23", "–", "0.50", "2.50", "yaw +0°"] {
+            assert!(texts.contains(&want), "{want} missing from {texts:?}");
+        }
+        // Beyond the limit a cell takes the scale's last colour; the scale is clamped.
+        assert_eq!(viridis(1.25), viridis(1.0));
+        assert_eq!(viridis(0.0), RGBColor(68, 1, 84));
     }
 }

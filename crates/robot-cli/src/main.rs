@@ -67,8 +67,8 @@ enum Command {
         #[arg(long)]
         threads: Option<usize>,
     },
-    /// The camera's coverage of the table: the clean perception error with the cube at each
-    /// position of a grid (the arm at home), as a table of mm by x and y.
+    /// The camera's coverage of the table: the clean perception error with the cube resting at
+    /// each position of a grid and each yaw, as a table of mm by yaw, y and x.
     Coverage {
         /// Menagerie franka_emika_panda folder (default: $ECNP_MENAGERIE_DIR).
         #[arg(long)]
@@ -88,6 +88,9 @@ enum Command {
         /// Grid step, m.
         #[arg(long, default_value_t = ecnp_robot::coverage::Region::WORKSPACE.step)]
         step: f64,
+        /// The cube's yaws, degrees: a comma-separated list, each within ±45°.
+        #[arg(long, value_delimiter = ',', num_args = 1, default_values_t = [0.0], allow_hyphen_values = true)]
+        yaw: Vec<f64>,
         /// Another camera position than the experiment's, m: X,Y,Z (to try a mount).
         #[arg(long, value_delimiter = ',', num_args = 1, allow_hyphen_values = true)]
         position: Option<Vec<f64>>,
@@ -237,31 +240,6 @@ fn demo(model_dir: Option<PathBuf>, noise: String, sigma: f64, seam: SeamMode, s
     Ok(())
 }
 
-/// The coverage map as text: a row per y, a column per x, the clean error in mm ("–": no cube
-/// found) with the top-face points seen.
-fn coverage_table(points: &[ecnp_robot::coverage::CoveragePoint]) -> String {
-    let xs: Vec<f64> = points.iter().map(|p| p.at[0]).fold(vec![], |mut v, x| {
-        if !v.contains(&x) {
-            v.push(x);
-        }
-        v
-    });
-    let mut s = format!("{:>8}", "y \\ x");
-    for x in &xs {
-        s.push_str(&format!(" {:>10.2}", x));
-    }
-    for row in points.chunks(xs.len()) {
-        s.push_str(&format!("\n{:>8.2}", row[0].at[1]));
-        for p in row {
-            match p.seen {
-                Ok((e, top)) => s.push_str(&format!(" {:>6.2} ({top:>2})", e * 1000.0)),
-                Err(_) => s.push_str(&format!(" {:>10}", "–")),
-            }
-        }
-    }
-    s + "\nclean error, mm (top-face points seen); –: no cube found"
-}
-
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Demo { model_dir, noise, sigma, seam, seed, trial, record } => demo(model_dir, noise, sigma, seam, seed, trial, record),
@@ -297,7 +275,7 @@ fn run(cli: Cli) -> Result<()> {
             anyhow::ensure!(r.compared > 0, "{}: no kept trial under {} to run again", spec.name, out.display());
             Ok(())
         }
-        Command::Coverage { model_dir, experiments_dir, experiment: id, x, y, step, position, look_at, fov_y_deg, pixels, arm_hidden, look_from } => {
+        Command::Coverage { model_dir, experiments_dir, experiment: id, x, y, step, yaw, position, look_at, fov_y_deg, pixels, arm_hidden, look_from } => {
             for (flag, v, n) in [
                 ("--x", Some(&x), 2),
                 ("--y", Some(&y), 2),
@@ -327,28 +305,16 @@ fn run(cli: Cli) -> Result<()> {
             }
             c.check().map_err(|why| anyhow::anyhow!("the camera: {why}"))?;
             camera.base.arm_occludes &= !arm_hidden;
-            let c = &camera.camera;
-            println!("camera at {:?} looking at {:?}, {}° vertical field, {} × {} pixels", c.position, c.look_at, c.fov_y_deg, c.width, c.height);
             let camera = &camera;
             let dir = scene::resolve_model_dir(model_dir.as_deref())?;
+            ecnp_robot::coverage::CoverageSpec { step, yaw_deg: yaw.clone() }.check().map_err(|why| anyhow::anyhow!("--step, --yaw: {why}"))?;
             let region = ecnp_robot::coverage::Region { x: [x[0], x[1]], y: [y[0], y[1]], step };
             let t0 = std::time::Instant::now();
             let look_from = look_from.map(|p| [p[0], p[1], p[2]]).or(spec.sequencer.look_from);
-            let points = ecnp_robot::coverage::coverage(&dir, &spec.scene, camera, &region, look_from)?;
-            println!("{}", coverage_table(&points));
-            let (worst, blind) = ecnp_robot::coverage::worst(&points);
-            for p in points.iter().filter(|p| p.seen.is_err()) {
-                if let Err(why) = p.seen {
-                    println!("  ({:.2}, {:.2}): {why}", p.at[0], p.at[1]);
-                }
-            }
-            println!(
-                "{}: {} positions in {:.0} s; worst clean error {:.2} mm where a cube was found, {blind} position(s) with no cube found",
-                spec.name,
-                points.len(),
-                t0.elapsed().as_secs_f64(),
-                worst * 1000.0
-            );
+            let robot = Robot::load(&dir, spec.scene.clone())?;
+            let map = ecnp_robot::coverage::coverage(&robot, camera, &region, &yaw, look_from)?;
+            println!("{}", ecnp_report::tables::coverage_table(&map).to_text());
+            println!("{}: {} looks in {:.0} s", spec.name, map.looks.len(), t0.elapsed().as_secs_f64());
             Ok(())
         }
         Command::Tolerance { out, preset, model_dir, experiments_dir, max_mm, step_mm, draws, threads } => {

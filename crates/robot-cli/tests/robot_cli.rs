@@ -198,6 +198,20 @@ fn exp5_workspace_camera_smoke_looks_from_out_of_the_view_and_adds_the_oracles_n
     let drift = r.perception.iter().find(|p| p.noise == "depth_drift" && p.sigma == 0.02).unwrap();
     assert_eq!((drift.bias[0], drift.bias[1]), (clean.bias[0], clean.bias[1]));
     assert!(s.contains("where perception put the cube") && s.contains("conservation_table_plane (gap pp)"), "{s}");
+    // The smoke preset's coverage map: the region's corners (a 20 cm step) at +15°, every cube
+    // found within 2 mm, and the preset says what it changed.
+    let map = r.workspace.as_ref().and_then(|w| w.coverage.as_ref()).expect("a camera's workspace grid keeps its coverage map");
+    assert_eq!(
+        map.looks.iter().map(|l| (l.at, l.yaw_deg)).collect::<Vec<_>>(),
+        [([0.4, -0.15], 15.0), ([0.6, -0.15], 15.0), ([0.4, 0.05], 15.0), ([0.6, 0.05], 15.0)]
+    );
+    assert!(map.worst().0 < 2e-3 && map.worst().1 == 0, "{map:?}");
+    assert!(
+        r.preset_changes.contains(&"coverage map a 5 cm grid at yaw [-15.0, 0.0, 15.0]° → a 20 cm grid at yaw [15.0]°".to_string()),
+        "{:?}",
+        r.preset_changes
+    );
+    assert!(s.contains("The camera's coverage of the region"), "{s}");
 }
 
 /// The pids of the live processes whose parent is `parent`.

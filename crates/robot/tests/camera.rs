@@ -160,32 +160,34 @@ fn the_sequencer_picks_the_cube_it_sees_and_counts_a_blind_attempt_as_failed() {
 fn the_coverage_map_finds_the_cube_where_the_experiment_calibrates() {
     let Some(dir) = model_dir() else { return };
     let spec = ecnp_robot::experiment::Exp5Spec::load("exp5_camera", None).unwrap();
-    let camera = spec.camera.as_ref().unwrap();
+    let robot = Robot::load(&dir, spec.scene.clone()).unwrap();
     // The default rest position and its neighbour 5 cm towards the base, one row.
     let region = ecnp_robot::coverage::Region { x: [0.45, 0.5], y: [0.0, 0.0], step: 0.05 };
-    let points = ecnp_robot::coverage::coverage(&dir, &spec.scene, camera, &region, None).unwrap();
-    assert_eq!(points.iter().map(|p| p.at).collect::<Vec<_>>(), [[0.45, 0.0], [0.5, 0.0]]);
+    let map = ecnp_robot::coverage::coverage(&robot, spec.camera.as_ref().unwrap(), &region, &[0.0], None).unwrap();
+    assert_eq!(map.looks.iter().map(|l| (l.at, l.yaw_deg)).collect::<Vec<_>>(), [([0.45, 0.0], 0.0), ([0.5, 0.0], 0.0)]);
     // At the calibration position the map agrees with the camera's own test (under 2 mm).
-    let (e, top) = points[1].seen.expect("the cube is seen where Exp 5 calibrates");
-    assert!(e < 2e-3 && top >= 10, "{:?}", points[1]);
+    let l = &map.looks[1];
+    assert!(l.error.expect("the cube is seen where Exp 5 calibrates") < 2e-3 && l.top_points >= 10, "{l:?}");
 }
 
 #[test]
-fn the_workspace_camera_sees_the_cube_within_2_mm_over_the_whole_region() {
+fn the_workspace_camera_sees_the_cube_within_2_mm_over_the_whole_region_at_every_yaw() {
     let Some(dir) = model_dir() else { return };
     let spec = ecnp_robot::experiment::Exp5Spec::load("exp5_workspace_camera", None).unwrap();
-    let (camera, w) = (spec.camera.as_ref().unwrap(), spec.workspace.as_ref().unwrap());
-    // The region's grid at 5 cm (35 positions), the hand moved to the experiment's look_from
-    // first as the sequencer moves it: every cube found, the worst clean error under 2 mm
-    // (measured 1.73 mm, at the y = -0.15 corners).
-    let region = ecnp_robot::coverage::Region { x: w.x, y: w.y, step: 0.05 };
-    let points = ecnp_robot::coverage::coverage(&dir, &spec.scene, camera, &region, spec.sequencer.look_from).unwrap();
-    assert_eq!(points.len(), 35);
-    let (worst, blind) = ecnp_robot::coverage::worst(&points);
-    assert_eq!(blind, 0, "{points:?}");
+    let (camera, w, c) = (spec.camera.as_ref().unwrap(), spec.workspace.as_ref().unwrap(), spec.coverage.as_ref().unwrap());
+    let robot = Robot::load(&dir, spec.scene.clone()).unwrap();
+    // The experiment's own map: the region's 5 cm grid (35 positions) at the yaws its trials
+    // draw from (the ends and the middle of ±15°), the hand moved to the experiment's look_from
+    // first as the sequencer moves it: every cube found, the worst clean error under 2 mm.
+    assert_eq!((c.step, c.yaw_deg.as_slice()), (0.05, [-w.yaw_deg, 0.0, w.yaw_deg].as_slice()));
+    let region = ecnp_robot::coverage::Region { x: w.x, y: w.y, step: c.step };
+    let map = ecnp_robot::coverage::coverage(&robot, camera, &region, &c.yaw_deg, spec.sequencer.look_from).unwrap();
+    assert_eq!(map.looks.len(), 3 * 35);
+    let (worst, blind) = map.worst();
+    assert_eq!(blind, 0, "{map:?}");
     assert!(worst < 2e-3, "worst clean error {worst} m");
     // With the arm waiting at home, as exp5_camera looks, the same mount loses the cube behind
     // the hand: the look position is what makes the region visible.
-    let home = ecnp_robot::coverage::coverage(&dir, &spec.scene, camera, &region, None).unwrap();
-    assert!(ecnp_robot::coverage::worst(&home).1 > 0);
+    let home = ecnp_robot::coverage::coverage(&robot, camera, &region, &[0.0], None).unwrap();
+    assert!(home.worst().1 > 0);
 }

@@ -16,7 +16,7 @@ mod vision;
 pub mod wire;
 
 pub use any::{AnyResult, NotAResult, ResultKind};
-pub use robot::{PerceptionErrors, RobotCell, RobotPairs, RobotPaperPoint, RobotResult, RobotWorkspace};
+pub use robot::{CoverageLook, CoverageMap, PerceptionErrors, RobotCell, RobotPairs, RobotPaperPoint, RobotResult, RobotWorkspace};
 pub use slot::{ResultSlot, SlotError};
 pub use theory::{AttenuationRow, CompoundingRow, TheoryResult};
 pub use vision::{Draws, ExperimentResult, PaperPoint, ResultRow, RowCondition, RowNoise};

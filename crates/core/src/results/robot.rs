@@ -120,6 +120,58 @@ pub struct RobotWorkspace {
     /// Each conservation cell's seam name (`conservation`, `conservation_<strategy>`) and what its
     /// calibration uses, in words.
     pub strategies: Vec<(String, String)>,
+    /// A camera grid's coverage of the region: the clean camera's error at every position and yaw
+    /// of a grid over it (absent for the oracle, and in results written before it was kept).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub coverage: Option<CoverageMap>,
+}
+
+/// The clean camera's coverage of a region: the cube resting at each position of a square grid
+/// at each of a few yaws, no error source on, the hand where the sequencer puts it before a look.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CoverageMap {
+    /// The camera and the look, in words.
+    pub camera: String,
+    /// The grid step, m.
+    pub step: f64,
+    /// The looks, x fastest, then y, then yaw.
+    pub looks: Vec<CoverageLook>,
+}
+
+/// What the clean camera found with the cube resting at one pose.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CoverageLook {
+    /// The cube's centre on the table, x and y (m).
+    pub at: [f64; 2],
+    /// Its yaw, degrees.
+    pub yaw_deg: f64,
+    /// The distance from the located centre to the resting cube's true centre (m); none where no
+    /// cube was found.
+    pub error: Option<f64>,
+    /// Top-face points seen (0 where none was found).
+    pub top_points: usize,
+    /// Why no cube was found, in words.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub not_seen: Option<String>,
+}
+
+impl CoverageMap {
+    /// The worst clean error where a cube was found (m; 0 for none found), and how many looks
+    /// found none.
+    pub fn worst(&self) -> (f64, usize) {
+        let error = self.looks.iter().filter_map(|l| l.error).fold(0.0, f64::max);
+        (error, self.looks.iter().filter(|l| l.error.is_none()).count())
+    }
+
+    /// The yaws mapped, in the order first met.
+    pub fn yaws(&self) -> Vec<f64> {
+        self.looks.iter().map(|l| l.yaw_deg).fold(vec![], |mut v, y| {
+            if !v.contains(&y) {
+                v.push(y);
+            }
+            v
+        })
+    }
 }
 
 /// One cell's paired trials of two seams.
@@ -135,4 +187,40 @@ pub struct RobotPairs {
     pub second: String,
     /// Pairs by outcome (both verified, first only, second only, neither).
     pub counts: crate::stats::PairCounts,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn look(at: [f64; 2], yaw_deg: f64, error: Option<f64>) -> CoverageLook {
+        CoverageLook { at, yaw_deg, error, top_points: if error.is_some() { 40 } else { 0 }, not_seen: error.is_none().then(|| "no cube in view".into()) }
+    }
+
+    #[test]
+    fn a_coverage_map_gives_its_worst_error_its_blind_looks_and_its_yaws() {
+        let map = CoverageMap {
+            camera: "c".into(),
+            step: 0.05,
+            looks: vec![
+                look([0.4, 0.0], -15.0, Some(1.2e-3)),
+                look([0.45, 0.0], -15.0, None),
+                look([0.4, 0.0], 0.0, Some(0.7e-3)),
+                look([0.45, 0.0], 15.0, Some(1.9e-3)),
+            ],
+        };
+        assert_eq!(map.worst(), (1.9e-3, 1));
+        assert_eq!(map.yaws(), [-15.0, 0.0, 15.0]);
+        let none_seen = CoverageMap { looks: vec![look([0.4, 0.0], 0.0, None)], ..map.clone() };
+        assert_eq!(none_seen.worst(), (0.0, 1));
+    }
+
+    #[test]
+    fn a_workspace_written_before_the_coverage_map_was_kept_reads_without_one() {
+        let old = r#"{"region": "x 0.4 to 0.6 m", "e0": 0.44, "calibration_poses": 40, "strategies": [["conservation_workspace", "clean perceptions"]]}"#;
+        let w: RobotWorkspace = serde_json::from_str(old).unwrap();
+        assert_eq!((w.e0, &w.coverage), (Some(0.44), &None));
+        let back = serde_json::to_string(&w).unwrap();
+        assert!(!back.contains("coverage"), "{back}");
+    }
 }

@@ -167,6 +167,51 @@ fn workspace_reading(r: &ecnp_core::results::RobotResult, strategies: &[(String,
     ))
 }
 
+/// What a user should do at a 3-D seam, read off a workspace grid: per conservation strategy,
+/// what its calibration uses, the clean grasps it keeps against off's, and its paired gap over
+/// off (pooled over σ, paired Newcombe 95 %) on depth drift and on Gaussian noise; then which
+/// strategies keep every clean grasp off keeps and help on depth drift (the interval above
+/// zero), and which lose clean grasps (their clean interval below zero). None for a result with no
+/// workspace or no pairs.
+pub fn workspace_advice(r: &ecnp_core::results::RobotResult) -> Option<String> {
+    use ecnp_core::stats::{PairCounts, newcombe_paired_ci};
+    let w = r.workspace.as_ref()?;
+    let pooled = |noise: &str, seam: &str| {
+        let cells = r.pairs.iter().filter(|p| p.noise == noise && p.second == seam);
+        cells.fold(None, |a: Option<PairCounts>, p| Some(a.map_or(p.counts, |a| a.plus(p.counts))))
+    };
+    let gap = |p: PairCounts| {
+        let n = p.n().max(1) as f64;
+        let theta = 100.0 * (p.second_only as f64 - p.first_only as f64) / n;
+        newcombe_paired_ci(p, 0.95).ok().map(|(lo, hi)| (theta, 100.0 * lo, 100.0 * hi))
+    };
+    let words = |g: Option<(f64, f64, f64)>| g.map_or("–".into(), |(t, lo, hi)| format!("{t:+.1} pp [{lo:+.1}, {hi:+.1}]"));
+    let (mut each, mut helps, mut loses) = (vec![], vec![], vec![]);
+    for (seam, uses) in &w.strategies {
+        let (clean, drift, gauss) = (pooled("none", seam), pooled("depth_drift", seam), pooled("gaussian", seam).and_then(gap));
+        let Some(clean) = clean else { continue };
+        let kept = |p: PairCounts| format!("{}/{} clean grasps (off {})", p.both + p.second_only, p.n(), p.both + p.first_only);
+        let (clean_gap, drift_gap) = (gap(clean), drift.and_then(gap));
+        each.push(format!("{seam} ({uses}): {}, depth drift {}, Gaussian {}", kept(clean), words(drift_gap), words(gauss)));
+        if clean_gap.is_some_and(|g| g.2 < 0.0) {
+            loses.push(seam.as_str());
+        } else if clean.first_only == 0 && drift_gap.is_some_and(|g| g.1 > 0.0) {
+            helps.push(seam.as_str());
+        }
+    }
+    if each.is_empty() {
+        return None;
+    }
+    let list = |v: &[&str]| if v.is_empty() { "none".to_string() } else { v.join(", ") };
+    Some(format!(
+        "At a 3-D seam, read off {} (each strategy paired with off, pooled over σ, 95 %): {}. Keep every clean grasp and help on depth drift: {}. Lose clean grasps, so do not use: {}.",
+        r.experiment,
+        each.join("; "),
+        list(&helps),
+        list(&loses)
+    ))
+}
+
 /// A camera's perception errors per error source and level, beside the success rates: how often
 /// the first look saw no cube, the bias and RMS of where it put the cube, and how much of the error
 /// was radial (which conservation removes) rather than tangential (which it keeps).
@@ -206,6 +251,35 @@ pub fn perception_table(r: &ecnp_core::results::RobotResult) -> Table {
         "radial share: the part of the mean squared error along the cube's direction from the robot's base frame origin, which conservation's rescaling to ‖p‖ = √E0 removes to first order".into(),
     ];
     Table { title: format!("{}: where perception put the cube", r.experiment), notes, header, rows }
+}
+
+/// A camera's coverage map: a row per yaw and y, a column per x, the clean error in mm with the
+/// top-face points seen ("–": no cube found, why in the notes).
+pub fn coverage_table(map: &ecnp_core::results::CoverageMap) -> Table {
+    // Positions to the centimetre: a grid's steps are added, not read from a list.
+    let m = |v: f64| format!("{v:.2}");
+    let xs = distinct_values(map.looks.iter().map(|l| m(l.at[0])));
+    let mut header = vec!["yaw (°)".to_string(), "y \\ x (m)".into()];
+    header.extend(xs.iter().cloned());
+    let mut rows: Vec<Vec<String>> = vec![];
+    for l in &map.looks {
+        let (yaw, y) = (format!("{:+.0}", l.yaw_deg), m(l.at[1]));
+        if rows.last().is_none_or(|r| r[0] != yaw || r[1] != y) {
+            rows.push([vec![yaw, y], vec!["?".to_string(); xs.len()]].concat());
+        }
+        let column = 2 + xs.iter().position(|x| *x == m(l.at[0])).expect("every x is a column");
+        rows.last_mut().expect("a row was pushed")[column] = match l.error {
+            Some(e) => format!("{:.2} ({})", e * 1e3, l.top_points),
+            None => "–".into(),
+        };
+    }
+    let (worst, blind) = map.worst();
+    let mut notes = vec![
+        format!("{} · a {:.0} cm grid, {} looks, the cube resting clean at each pose", map.camera, map.step * 100.0, map.looks.len()),
+        format!("worst clean error {:.2} mm where a cube was found; {blind} look(s) found none", worst * 1e3),
+    ];
+    notes.extend(map.looks.iter().filter_map(|l| l.not_seen.as_ref().map(|why| format!("({}, {}) at {:+.0}°: {why}", m(l.at[0]), m(l.at[1]), l.yaw_deg))));
+    Table { title: "The camera's coverage of the region: clean perception error, mm (top-face points seen)".into(), notes, header, rows }
 }
 
 /// Experiment 5's sensitivity to the grasp attempts allowed per trial: for each noise and σ,
@@ -338,6 +412,7 @@ mod tests {
             e0: Some(0.4452),
             calibration_poses: 40,
             strategies: vec![("conservation_oracle".into(), "the truth".into()), ("conservation_workspace".into(), "clean looks".into())],
+            coverage: None,
         });
         let t = crate::catalogue::tables_of(&ecnp_core::results::AnyResult::Robot(r));
         assert_eq!(t.len(), 1);
@@ -362,10 +437,84 @@ mod tests {
             cell("depth_drift", 0.04, "conservation_workspace", 35),
         ];
         let mut r = crate::fixtures::robot_result("quick", 30, cells, vec![]);
-        r.workspace =
-            Some(RobotWorkspace { region: "r".into(), e0: None, calibration_poses: 40, strategies: vec![("conservation_workspace".into(), "u".into())] });
+        r.workspace = Some(RobotWorkspace {
+            region: "r".into(),
+            e0: None,
+            calibration_poses: 40,
+            strategies: vec![("conservation_workspace".into(), "u".into())],
+            coverage: None,
+        });
         let t = robot_workspace_table(&r);
         // Pooled over the two σ: 75 of 180 against 120 of 180, −25.0 pp.
         assert!(t.notes.last().unwrap().ends_with("off grasps 90/90 clean cubes; a strategy that calibrates once puts a clean target on one sphere for every pose, one per object keeps it where it is: conservation_workspace 42/90 clean, -25.0 pp on depth drift"), "{:?}", t.notes);
+    }
+
+    #[test]
+    fn a_coverage_map_is_a_row_per_yaw_and_y_and_names_where_no_cube_was_found() {
+        use ecnp_core::results::{CoverageLook, CoverageMap};
+        let look = |x: f64, y: f64, yaw_deg: f64, error: Option<f64>| CoverageLook {
+            at: [x, y],
+            yaw_deg,
+            error,
+            top_points: if error.is_some() { 40 } else { 0 },
+            not_seen: error.is_none().then(|| "no cube in view".into()),
+        };
+        let map = CoverageMap {
+            camera: "camera at (0.5, 0.4, 1.3) m".into(),
+            step: 0.05,
+            looks: vec![
+                look(0.4, -0.05, -15.0, Some(1.234e-3)),
+                look(0.45, -0.05, -15.0, None),
+                look(0.4, 0.0, -15.0, Some(0.5e-3)),
+                look(0.45, 0.0, -15.0, Some(0.6e-3)),
+                look(0.4, -0.05, 15.0, Some(1.9e-3)),
+                look(0.45, -0.05, 15.0, Some(1.0e-3)),
+            ],
+        };
+        let t = coverage_table(&map);
+        assert_eq!(t.header, ["yaw (°)", "y \\ x (m)", "0.40", "0.45"]);
+        assert_eq!(t.rows, [["-15", "-0.05", "1.23 (40)", "–"], ["-15", "0.00", "0.50 (40)", "0.60 (40)"], ["+15", "-0.05", "1.90 (40)", "1.00 (40)"]]);
+        assert_eq!(t.notes[1], "worst clean error 1.90 mm where a cube was found; 1 look(s) found none");
+        assert_eq!(t.notes[0], "camera at (0.5, 0.4, 1.3) m · a 5 cm grid, 6 looks, the cube resting clean at each pose");
+        assert_eq!(t.notes[2], "(0.45, -0.05) at -15°: no cube in view");
+    }
+
+    #[test]
+    fn the_advice_names_the_strategies_that_help_and_those_that_lose_clean_grasps() {
+        use ecnp_core::results::{RobotPairs, RobotWorkspace};
+        use ecnp_core::stats::PairCounts;
+        let pair = |noise: &str, second: &str, both, first_only, second_only, neither| RobotPairs {
+            noise: noise.into(),
+            sigma: 0.02,
+            first: "off".into(),
+            second: second.into(),
+            counts: PairCounts { both, first_only, second_only, neither },
+        };
+        let mut r = crate::fixtures::robot_result("quick", 30, vec![], vec![]);
+        r.workspace = Some(RobotWorkspace {
+            region: "r".into(),
+            e0: Some(0.44),
+            calibration_poses: 40,
+            strategies: vec![("conservation_plane".into(), "the plane".into()), ("conservation_once".into(), "one E0".into())],
+            coverage: None,
+        });
+        r.pairs = vec![
+            pair("none", "conservation_plane", 90, 0, 0, 0),
+            pair("depth_drift", "conservation_plane", 60, 2, 14, 14),
+            pair("gaussian", "conservation_plane", 40, 5, 5, 40),
+            pair("none", "conservation_once", 42, 48, 0, 0),
+            pair("depth_drift", "conservation_once", 30, 30, 5, 25),
+        ];
+        let a = workspace_advice(&r).unwrap();
+        // +12 pairs of 90 on depth drift: +13.3 pp, its interval above zero; half the clean grasps lost.
+        assert!(a.contains("conservation_plane (the plane): 90/90 clean grasps (off 90), depth drift +13.3 pp ["), "{a}");
+        assert!(a.contains("conservation_once (one E0): 42/90 clean grasps (off 90), depth drift -27.8 pp ["), "{a}");
+        assert!(a.contains(", Gaussian +0.0 pp ["), "{a}");
+        assert!(a.ends_with("Keep every clean grasp and help on depth drift: conservation_plane. Lose clean grasps, so do not use: conservation_once."), "{a}");
+        // A strategy that helps nowhere and loses nothing is named in neither list.
+        r.pairs.retain(|p| p.second == "conservation_plane" && p.noise != "depth_drift");
+        assert!(workspace_advice(&r).unwrap().ends_with("help on depth drift: none. Lose clean grasps, so do not use: none."));
+        r.workspace = None;
+        assert_eq!(workspace_advice(&r), None);
     }
 }

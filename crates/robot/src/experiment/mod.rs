@@ -57,10 +57,20 @@ pub fn calibrate(robot: &Robot) -> Result<([f64; 3], Seam), RobotError> {
     Ok((p, seam))
 }
 
-/// Move the hand to `look_from` (the sequencer's setting) before a calibration's look, as a
-/// trial's look is taken; nothing without one.
-fn to_look_from(sim: &mut Sim<'_>, robot: &Robot, look_from: Option<[f64; 3]>) -> Result<(), RobotError> {
-    look_from.map_or(Ok(()), |at| sequencer::move_to_look(sim, robot, at, "sequencer.look_from"))
+/// The clean scene with the cube placed at `pose` and settled (0.5 s), the hand then moved to
+/// `look_from` where there is one (`origin` names that setting in the error): what a
+/// calibration's or a coverage map's look sees, as a trial's first look does.
+pub fn rest_at<'r>(robot: &'r Robot, pose: &CubePose, look_from: Option<[f64; 3]>, origin: &str) -> Result<Sim<'r>, RobotError> {
+    settled(Sim::new_at(robot, Default::default(), false, pose), robot, look_from, origin)
+}
+
+/// `sim` after 0.5 s of settling, the hand then moved to `look_from` where there is one.
+fn settled<'r>(mut sim: Sim<'r>, robot: &'r Robot, look_from: Option<[f64; 3]>, origin: &str) -> Result<Sim<'r>, RobotError> {
+    sim.hold(0.5);
+    if let Some(at) = look_from {
+        sequencer::move_to_look(&mut sim, robot, at, origin)?;
+    }
+    Ok(sim)
 }
 
 impl CameraSpec {
@@ -76,9 +86,7 @@ impl CameraSpec {
 /// `look_from` where there is one, and the camera, with only `spec.base`'s occlusion setting and
 /// no error, perceives the resting cube; `E0 = ‖p_clean‖²`.
 pub fn calibrate_camera(robot: &Robot, spec: &CameraSpec, look_from: Option<[f64; 3]>) -> Result<([f64; 3], Seam), RobotError> {
-    let mut sim = Sim::new(robot, Default::default(), false);
-    sim.hold(0.5);
-    to_look_from(&mut sim, robot, look_from)?;
+    let mut sim = settled(Sim::new(robot, Default::default(), false), robot, look_from, "sequencer.look_from")?;
     let p = spec.clean_look(&Camera::new(spec.camera), &mut sim, robot).map_err(|why| RobotError::CameraBlind { why })?.centre;
     Ok((p, Seam::calibrate(p)?))
 }
@@ -102,9 +110,7 @@ pub fn calibrate_workspace(spec: &Exp5Spec, robot: &Robot, w: &WorkspaceSpec) ->
     let camera = spec.camera.as_ref().map(|c| (Camera::new(c.camera), c));
     let mut energies = vec![];
     for pose in w.calibration() {
-        let mut sim = Sim::new_at(robot, Default::default(), false, &pose);
-        sim.hold(0.5);
-        to_look_from(&mut sim, robot, spec.sequencer.look_from)?;
+        let mut sim = rest_at(robot, &pose, spec.sequencer.look_from, "sequencer.look_from")?;
         let seen = match &camera {
             Some((cam, c)) => c.clean_look(cam, &mut sim, robot).ok().map(|l| l.centre),
             None => Some(sim.cube()),
@@ -282,6 +288,23 @@ pub fn run(spec: &Exp5Spec, preset: Preset, model_dir: &Path, out: &Path, thread
         // The truth the camera's looks are measured against: the oracle's view of the same rest.
         result.perception = perceived::perception_errors(&all, &done, calibrate(&robot)?.0);
     }
+    // The camera's clean error over the region the trials' cubes lie in (deterministic: made
+    // again with every result, never reused).
+    if let (Some(camera), Some(w), Some(c)) = (&spec.camera, &spec.workspace, spec.coverage_at(preset)?) {
+        let t0 = Instant::now();
+        let region = crate::coverage::Region { x: w.x, y: w.y, step: c.step };
+        let map = crate::coverage::coverage(&robot, camera, &region, &c.yaw_deg, spec.sequencer.look_from)?;
+        let (worst, blind) = map.worst();
+        log(&format!(
+            "{name}: coverage map, {} looks in {:.0} s: worst clean error {:.2} mm, {blind} with no cube found",
+            map.looks.len(),
+            t0.elapsed().as_secs_f64(),
+            worst * 1e3
+        ));
+        if let Some(kept) = result.workspace.as_mut() {
+            kept.coverage = Some(map);
+        }
+    }
     Ok(result)
 }
 
@@ -338,6 +361,7 @@ fn summarise(
             e0: workspace_e0,
             calibration_poses: w.calibration_poses,
             strategies: spec.calibrations.iter().map(|&c| (c.cell_name(), c.uses().to_string())).collect(),
+            coverage: None,
         }),
     }
 }
@@ -551,6 +575,24 @@ mod tests {
         // The default mount's turn is left out of the key, so the runs kept before the occlusion
         // source existed keep theirs.
         assert!(!serde_json::to_string(&c.base).unwrap().contains("turn_deg"));
+    }
+
+    #[test]
+    fn a_coverage_map_changes_no_trial_key_and_needs_a_camera_over_a_workspace() {
+        let cam = Exp5Spec::load("exp5_workspace_camera", Some(Path::new("/nonexistent"))).unwrap();
+        let c = cam.coverage.clone().expect("the camera's grid keeps a map");
+        assert_eq!(cam.coverage_at(Preset::Quick).unwrap(), Some(c.clone()));
+        assert_eq!(cam.coverage_at(Preset::Smoke).unwrap().unwrap().yaw_deg, [15.0]);
+        // Not part of the trials' settings: the kept trials stay theirs.
+        let other = Exp5Spec { coverage: Some(crate::coverage::CoverageSpec { step: 0.1, yaw_deg: vec![0.0] }), ..cam.clone() };
+        assert_eq!(settings_key(&cam, 0.4264, "m"), settings_key(&other, 0.4264, "m"));
+        let text = ecnp_core::registry::find("exp5_workspace_camera").unwrap().builtin.unwrap();
+        let bad = |from: &str, to: &str| Exp5Spec::from_toml(&text.replace(from, to), "f").unwrap_err().to_string();
+        assert!(bad("yaw_deg = [-15.0, 0.0, 15.0]", "yaw_deg = [90.0]").contains("coverage: yaw_deg 90"));
+        assert!(bad("{ step = 0.2,", "{ step = -0.2,").contains("presets.smoke.coverage: step = -0.2"));
+        let oracle = ecnp_core::registry::find("exp5_workspace").unwrap().builtin.unwrap();
+        let e = Exp5Spec::from_toml(&format!("{oracle}\n[coverage]\nstep = 0.05\nyaw_deg = [0.0]\n"), "f").unwrap_err().to_string();
+        assert!(e.contains("a coverage map is a camera's over a [workspace] region"), "{e}");
     }
 
     #[test]

@@ -3,6 +3,7 @@
 //! and the paper's counts.
 
 use crate::camera::CameraConfig;
+use crate::coverage::CoverageSpec;
 use crate::depth_errors::{DepthErrors, ErrorSource};
 use crate::depth_perception::LocateConfig;
 use crate::error::RobotError;
@@ -22,6 +23,8 @@ use std::path::Path;
 pub struct Exp5Preset {
     /// Trials per cell per run.
     pub trials: Option<u64>,
+    /// The coverage map's grid and yaws.
+    pub coverage: Option<CoverageSpec>,
 }
 
 /// One error source of the camera and the levels it is swept over.
@@ -77,6 +80,10 @@ pub struct Exp5Spec {
     /// The region the cube is placed in, per trial (without it, the scene's one position).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub workspace: Option<WorkspaceSpec>,
+    /// A camera's coverage map over the workspace's region, kept in the result (a workspace grid
+    /// through a camera only). Not part of the trials' settings: it changes no trial.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub coverage: Option<CoverageSpec>,
     /// Trials per cell per run.
     pub trials: u64,
     /// One seed per run.
@@ -181,6 +188,17 @@ impl Exp5Spec {
             }
             None => {}
         }
+        for (at, c) in s
+            .coverage
+            .iter()
+            .map(|c| ("coverage".to_string(), c))
+            .chain(s.presets.iter().filter_map(|(p, v)| v.coverage.as_ref().map(|c| (format!("presets.{p}.coverage"), c))))
+        {
+            if s.camera.is_none() || s.workspace.is_none() {
+                return bad(format!("{at}: a coverage map is a camera's over a [workspace] region; this experiment lacks the [camera] or the [workspace]"));
+            }
+            c.check().map_err(|why| spec(format!("{at}: {why}")))?;
+        }
         Preset::check_defined(&s.presets).map_err(|e| spec(e.to_string()))?;
         Ok(s)
     }
@@ -211,17 +229,30 @@ impl Exp5Spec {
     pub fn resolve(&self, preset: Preset) -> Result<(u64, Vec<String>), RobotError> {
         let p = preset.pick(&self.presets, &self.name)?;
         let trials = p.trials.unwrap_or(self.trials);
-        let changes = if trials != self.trials {
-            vec![format!(
+        let mut changes = vec![];
+        if trials != self.trials {
+            changes.push(format!(
                 "trials per cell per run {} → {trials} ({} → {} per cell)",
                 self.trials,
                 self.trials * self.seeds.len() as u64,
                 trials * self.seeds.len() as u64
-            )]
-        } else {
-            vec![]
-        };
+            ));
+        }
+        if let (Some(file), Some(mine)) = (&self.coverage, &p.coverage)
+            && file != mine
+        {
+            // The step to the millimetre, in cm.
+            let words = |c: &CoverageSpec| format!("a {} cm grid at yaw {:?}°", (c.step * 1000.0).round() / 10.0, c.yaw_deg);
+            changes.push(format!("coverage map {} → {}", words(file), words(mine)));
+        }
         Ok((trials, changes))
+    }
+
+    /// The coverage map's grid and yaws under `preset` (the preset's own, else the file's), where
+    /// the experiment keeps one.
+    pub fn coverage_at(&self, preset: Preset) -> Result<Option<CoverageSpec>, RobotError> {
+        let p = preset.pick(&self.presets, &self.name)?;
+        Ok(self.coverage.as_ref().map(|c| p.coverage.clone().unwrap_or_else(|| c.clone())))
     }
 }
 
