@@ -93,27 +93,11 @@ reproduce: build
 MEASURED := measured
 FROM ?= $(MEASURED)/$(PRESET)
 
-# Regenerate the result documents from the measured run folders' result files (FROM= another run
-# folder). The paper preset's document holds Experiments 1–4 and the controls; docs/claims.md
-# judges the claims at both presets side by side.
+# Regenerate the result documents of PRESET (their list, ids and headings:
+# crates/report/src/documents.toml) from the measured run folders' result files (FROM= another
+# run folder for the preset's own results). docs/claims.md judges the claims at both presets.
 tables: build
-ifeq ($(PRESET),paper)
-	$(BIN) tables --results $(FROM) --only exp1,exp2,exp3,exp4,exp4_seeds,exp4_ladder,controls --markdown docs/results-paper.md --heading "Experiments 1–4 (Exp 4 also at a second seed and by width) and the controls, paper preset (Exp 4 at a quarter of ResNet-18's width)"
-	$(BIN) tables --results $(FROM) --only exp7,exp7_controls --markdown docs/results-exp7.md --heading "Experiment 7 (beyond the paper): an adversary who knows the seam, paper preset (Experiment 1's models and the controls' seed-42 models)"
-	$(BIN) tables --results $(FROM) --results $(MEASURED)/quick --only claims --markdown docs/claims.md --heading "The paper's claims judged at the paper and the quick preset"
-else
-	$(BIN) tables --results $(FROM) --only exp1,exp2,exp3 --markdown docs/results-$(PRESET).md --heading "Experiments 1–3, $(PRESET) preset"
-	$(BIN) tables --results $(FROM) --only exp4,exp4_width --markdown docs/results-exp4.md --heading "Experiment 4 and its width study, $(PRESET) preset"
-	$(BIN) tables --results $(FROM) --only exp5,exp5_noclamp,exp5_tolerance --markdown docs/results-exp5.md --heading "Experiment 5 and its controller's tolerance, $(PRESET) preset"
-	$(BIN) tables --results $(FROM) --only exp5_camera --markdown docs/results-exp5-camera.md --heading "Experiment 5 through a depth camera (beyond the paper), $(PRESET) preset"
-	$(BIN) tables --results $(FROM) --only exp5_workspace,exp5_workspace_camera --markdown docs/results-exp5-workspace.md --heading "Experiment 5 in a world that moves (beyond the paper), with the oracle and through a camera, $(PRESET) preset"
-	$(BIN) tables --results $(FROM) --only controls,e0 --markdown docs/results-controls.md --heading "Controls and the E0 sweep, $(PRESET) preset"
-	$(BIN) tables --results $(FROM) --only exp7,exp7_controls --markdown docs/results-exp7-$(PRESET).md --heading "Experiment 7 (beyond the paper) and its like-for-like budgets, $(PRESET) preset"
-	$(BIN) tables --results $(FROM) --only claims --markdown docs/claims-$(PRESET).md --heading "The paper's claims judged, $(PRESET) preset"
-	$(BIN) tables --results $(FROM) --only comparisons,init_tch,penalty,penalty_resnet,schedule,v2,theory --markdown docs/results-fidelity.md --heading "Fidelity studies, §5.2's V2 and the theory, $(PRESET) preset"
-	@# Last: Exp 6 is the longest run, and the documents above need not wait for it.
-	$(BIN) tables --results $(FROM) --only exp6 --markdown docs/results-exp6.md --heading "Experiment 6 (beyond the paper), $(PRESET) preset"
-endif
+	$(BIN) tables --documents $(PRESET) --measured $(MEASURED) $(if $(filter-out $(MEASURED)/$(PRESET),$(FROM)),--from $(FROM))
 
 # Every kept model of measured/paper and measured/quick re-scored on this machine against its kept
 # results (weights' checksums, the data's fingerprint, clean and sigma = 0.2 cells); no training.

@@ -1,5 +1,6 @@
 //! `ecnp` behaves like a Unix tool: at the end of a pipe `ecnp tables | head -2` ends quietly with
-//! status 0, and the help's lists are the closed sets themselves.
+//! status 0, the help's lists are the closed sets themselves, and a bad flag value exits 2 with
+//! the set's names.
 
 use std::io::Read;
 use std::path::Path;
@@ -33,4 +34,47 @@ fn the_help_lists_every_experiment_and_every_noise_kind() {
     for kind in ecnp_core::NoiseKind::ALL {
         assert!(eval.contains(kind.name()), "eval --help misses {kind}: {eval}");
     }
+}
+
+/// The help's line of possible values for `flag` (clap writes `[possible values: a, b, c]`).
+fn possible_values(help: &str, flag: &str) -> Vec<String> {
+    let at = help.find(&format!("{flag} <")).unwrap_or_else(|| panic!("no {flag} in {help}"));
+    let rest = &help[at..];
+    let list = rest.split("[possible values: ").nth(1).unwrap_or_else(|| panic!("{flag} lists no possible values"));
+    list[..list.find(']').unwrap()].split(", ").map(String::from).collect()
+}
+
+#[test]
+fn every_closed_set_flag_offers_the_whole_set_and_refuses_the_rest_with_it() {
+    use ecnp_core::closed_set::ClosedSet;
+    let help = |args: &[&str]| String::from_utf8(Command::new(env!("CARGO_BIN_EXE_ecnp")).args(args).arg("--help").output().unwrap().stdout).unwrap();
+    let names = |n: &[&str]| n.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+    let (train, eval, seam) = (help(&["train"]), help(&["eval"]), help(&["seam", "eval"]));
+    // Each flag's values are the set itself, so none can go stale as the set grows.
+    assert_eq!(possible_values(&train, "--condition"), names(ecnp_core::ConditionKind::NAMES));
+    assert_eq!(possible_values(&train, "--init"), names(ecnp_vision::model::init::InitScheme::NAMES));
+    assert_eq!(possible_values(&train, "--device"), names(ecnp_vision::compute::DeviceChoice::NAMES));
+    assert_eq!(possible_values(&eval, "--noise"), names(ecnp_core::NoiseKind::NAMES));
+    assert_eq!(possible_values(&eval, "--boundaries"), names(ecnp_core::noise::Boundaries::NAMES));
+    assert_eq!(possible_values(&seam, "--guards"), names(ecnp_core::seam::GuardKind::NAMES));
+    assert_eq!(possible_values(&help(&["reproduce"]), "--preset"), names(ecnp_core::Preset::NAMES));
+    let o = Command::new(env!("CARGO_BIN_EXE_ecnp")).args(["train", "--condition", "magic"]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("invalid value 'magic' for '--condition <CONDITION>'") && err.contains("layernorm_affine"), "{err}");
+}
+
+#[test]
+fn tables_refuses_a_preset_without_documents_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_ecnp"))
+        .args(["tables", "--documents", "smoke", "--measured"])
+        .arg(dir.path())
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("--documents smoke: no document is written at that preset"), "{err}");
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
 }

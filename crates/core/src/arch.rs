@@ -8,7 +8,7 @@ crate::closed_set! {
     /// Which architecture, without its settings.
     #[derive(Serialize, Deserialize)]
     #[serde(rename_all = "snake_case")]
-    pub enum ArchKind {
+    pub enum ArchKind: "architecture" {
         /// The CNN+FC pipeline of Experiments 1–3 (`pipeline`).
         Pipeline => "pipeline",
         /// CIFAR-ResNet-18 of Experiment 4 (`resnet18`).
@@ -22,7 +22,7 @@ crate::closed_set! {
     /// Normalisation inside ResNet-18's blocks.
     #[derive(Serialize, Deserialize)]
     #[serde(rename_all = "snake_case")]
-    pub enum Norm {
+    pub enum Norm: "normalisation" {
         /// BatchNorm after every convolution.
         Bn => "bn",
         /// No normalisation; convolutions have biases.
@@ -70,9 +70,9 @@ mod tests {
         }
         for m in MemoryFormat::ALL {
             assert_eq!(serde_json::to_string(&m).unwrap(), format!("\"{}\"", m.name()));
-            assert_eq!(m.name().parse::<MemoryFormat>(), Ok(m));
+            assert_eq!(m.name().parse::<MemoryFormat>().unwrap(), m);
         }
-        assert_eq!("nhwc".parse::<MemoryFormat>(), Err("unknown memory format 'nhwc' (expected one of: contiguous, channels_last)".to_string()));
+        assert_eq!("nhwc".parse::<MemoryFormat>().unwrap_err().to_string(), "unknown memory format 'nhwc' (expected one of: contiguous, channels_last)");
         assert!(MemoryFormat::default().is_contiguous());
     }
 }

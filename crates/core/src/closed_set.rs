@@ -3,9 +3,30 @@
 //!
 //! Each variant is written with its name beside it; the macro gives the enum `ALL` (every value, in
 //! the order written), `name()` (a `const fn`), `from_name()` and `Display`. Written
-//! `enum Name: "what it is"`, it also gives `FromStr`, whose error names the set and lists every
-//! name (`unknown what it is 'x' (expected one of: a, b, c)`), as `CoreError::Parse` does. What stays by hand is what differs between
-//! sets: extra derives (serde, `Default`), a typed `FromStr` error, and labels for tables.
+//! `enum Name: "what it is"`, it also gives `FromStr`, whose error is the one shape every closed set
+//! has, [`CoreError::Parse`](crate::error::CoreError::Parse): it names the set and lists every name
+//! (`unknown what it is 'x' (expected one of: a, b, c)`), so no list of names is ever written twice.
+//! What stays by hand is what differs between sets: extra derives (serde, `Default`) and labels
+//! for tables.
+
+/// What every [`closed_set!`] enum is, for code that serves any of them (a command-line parser
+/// whose possible values are the set's names, so that its help lists them all and never goes
+/// stale).
+pub trait ClosedSet: Sized + Copy + Send + Sync + 'static {
+    /// Every name, in the order the set is written.
+    const NAMES: &'static [&'static str];
+
+    /// The value named `name`, if there is one.
+    fn from_name(name: &str) -> Option<Self>;
+}
+
+/// A command-line parser for the closed set `T`: its possible values are the set's names, so a
+/// flag's help lists every one and an unknown name is refused with the list.
+#[cfg(feature = "cli")]
+pub fn parser<T: ClosedSet + Clone>() -> impl clap::builder::TypedValueParser<Value = T> {
+    use clap::builder::TypedValueParser;
+    clap::builder::PossibleValuesParser::new(T::NAMES).map(|name| T::from_name(&name).expect("a possible value is one of the set's names"))
+}
 
 /// Define a closed set of named values. See the [module](crate::closed_set) documentation.
 ///
@@ -24,6 +45,7 @@
 /// assert_eq!(Colour::from_name("red"), Some(Colour::Red));
 /// assert_eq!(Colour::from_name("blue"), None);
 /// assert_eq!(Colour::Red.to_string(), "red");
+/// assert_eq!(<Colour as ecnp_core::closed_set::ClosedSet>::NAMES, ["red", "green"]);
 ///
 /// ecnp_core::closed_set! {
 ///     /// A shape, parsed from a flag.
@@ -34,8 +56,8 @@
 ///         Square => "square",
 ///     }
 /// }
-/// assert_eq!("square".parse::<Shape>(), Ok(Shape::Square));
-/// assert_eq!("cube".parse::<Shape>(), Err("unknown shape 'cube' (expected one of: circle, square)".to_string()));
+/// assert_eq!("square".parse::<Shape>().unwrap(), Shape::Square);
+/// assert_eq!("cube".parse::<Shape>().unwrap_err().to_string(), "unknown shape 'cube' (expected one of: circle, square)");
 /// ```
 #[macro_export]
 macro_rules! closed_set {
@@ -53,10 +75,10 @@ macro_rules! closed_set {
         }
 
         impl ::std::str::FromStr for $name {
-            type Err = String;
+            type Err = $crate::error::CoreError;
 
-            fn from_str(s: &str) -> Result<$name, String> {
-                $name::from_name(s).ok_or_else(|| format!("unknown {} '{s}' (expected one of: {})", $what, $name::names(", ")))
+            fn from_str(s: &str) -> Result<$name, $crate::error::CoreError> {
+                $name::from_name(s).ok_or_else(|| $crate::error::CoreError::Parse { what: $what, value: s.into(), expected: $name::names(", ") })
             }
         }
     };
@@ -91,6 +113,14 @@ macro_rules! closed_set {
             /// Every name, in order, joined by `sep` (for error messages).
             pub fn names(sep: &str) -> String {
                 $name::ALL.map($name::name).join(sep)
+            }
+        }
+
+        impl $crate::closed_set::ClosedSet for $name {
+            const NAMES: &'static [&'static str] = &[$($text),+];
+
+            fn from_name(name: &str) -> Option<$name> {
+                $name::from_name(name)
             }
         }
 

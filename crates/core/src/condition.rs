@@ -2,17 +2,13 @@
 //! lists, what a result row's `condition` says, and what the report selects rows by. The operators
 //! and settings each condition carries (E0, λ, the penalty's reduction) live with the models.
 
-use std::str::FromStr;
-
 use serde::{Deserialize, Serialize};
-
-use crate::error::CoreError;
 
 crate::closed_set! {
     /// A condition, without its settings.
     #[derive(Serialize, Deserialize)]
     #[serde(rename_all = "snake_case")]
-    pub enum ConditionKind {
+    pub enum ConditionKind: "condition" {
         /// The unconstrained pipeline.
         Baseline => "baseline",
         /// The energy penalty `λ·Σ_k E(x_k)` added to the loss.
@@ -90,14 +86,6 @@ pub mod names {
     pub const LAYERNORM_AFFINE: &str = ConditionKind::LayernormAffine.name();
 }
 
-impl FromStr for ConditionKind {
-    type Err = CoreError;
-
-    fn from_str(s: &str) -> Result<ConditionKind, CoreError> {
-        ConditionKind::from_name(s).ok_or_else(|| CoreError::UnknownCondition(s.into()))
-    }
-}
-
 crate::closed_set! {
     /// How the penalty's per-sample energies are reduced over a minibatch. The paper writes
     /// `λ·Σ_k E(x_k)` and does not say; the two differ by the batch size (256×).
@@ -123,7 +111,9 @@ mod tests {
             assert_eq!(serde_json::to_string(&c).unwrap(), format!("\"{}\"", c.name()));
         }
         let err = "magic".parse::<ConditionKind>().unwrap_err().to_string();
-        assert!(err.starts_with("unknown condition 'magic' (expected baseline, penalty, conservation,"), "{err}");
+        // Every name, the affine forms included (the hand-kept list this replaced had lost them).
+        assert!(err.starts_with("unknown condition 'magic' (expected one of: baseline, penalty, conservation,"), "{err}");
+        assert!(err.ends_with("rmsnorm_affine, layernorm_affine)"), "{err}");
         assert!(ConditionKind::L2fixed.has_e0() && !ConditionKind::Penalty.has_e0());
     }
 }

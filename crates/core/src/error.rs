@@ -57,9 +57,6 @@ pub enum CoreError {
         /// How many it got.
         got: usize,
     },
-    /// A preset name that is not smoke, quick or paper.
-    #[error("unknown preset '{0}' (expected smoke, quick or paper)")]
-    UnknownPreset(String),
     /// An experiment file without the section of the preset asked for.
     #[error("experiment {experiment} defines no '{preset}' preset (add [presets.{preset}] to its file, or use another preset)")]
     MissingPreset {
@@ -121,9 +118,6 @@ pub enum CoreError {
         /// The name.
         name: String,
     },
-    /// A condition name that is not one of the closed set.
-    #[error("unknown condition '{0}' (expected baseline, penalty, conservation, conservation_v2, bigger_baseline, rmsnorm, layernorm or l2fixed)")]
-    UnknownCondition(String),
     /// A measured value that cannot be what it claims to be (a non-finite number, an accuracy
     /// outside [0, 100]): a bug or a misfit input upstream, never written.
     #[error("{experiment}: {what} = {value} of model {model_key} {why}; nothing written")]

@@ -381,6 +381,6 @@ mod tests {
         assert!(Noise::new(NoiseKind::Gaussian, -0.1).is_err());
         assert!(Noise::new(NoiseKind::Gaussian, f64::NAN).is_err());
         assert_eq!("dropout".parse::<NoiseKind>(), Ok(NoiseKind::Dropout));
-        assert!("salt".parse::<NoiseKind>().unwrap_err().contains("gaussian"));
+        assert!("salt".parse::<NoiseKind>().unwrap_err().to_string().contains("gaussian"));
     }
 }

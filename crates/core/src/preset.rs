@@ -4,7 +4,6 @@
 //! does not define is an error, never a silent fall-back to the full protocol.
 
 use std::collections::BTreeMap;
-use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
@@ -14,7 +13,7 @@ crate::closed_set! {
     /// A preset.
     #[derive(Serialize, Deserialize)]
     #[serde(rename_all = "snake_case")]
-    pub enum Preset {
+    pub enum Preset: "preset" {
         /// For tests: a tiny subset, one epoch; its numbers are noise.
         Smoke => "smoke",
         /// For a laptop: the protocol's grid with shorter training.
@@ -43,14 +42,6 @@ impl Preset {
     }
 }
 
-impl FromStr for Preset {
-    type Err = CoreError;
-
-    fn from_str(s: &str) -> Result<Preset, CoreError> {
-        Preset::from_name(s).ok_or_else(|| CoreError::UnknownPreset(s.into()))
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -74,6 +65,6 @@ mod tests {
             assert_eq!(p.name().parse::<Preset>().unwrap(), p);
             assert_eq!(serde_json::to_string(&p).unwrap(), format!("\"{}\"", p.name()));
         }
-        assert_eq!("huge".parse::<Preset>().unwrap_err().to_string(), "unknown preset 'huge' (expected smoke, quick or paper)");
+        assert_eq!("huge".parse::<Preset>().unwrap_err().to_string(), "unknown preset 'huge' (expected one of: smoke, quick, paper)");
     }
 }

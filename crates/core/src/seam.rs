@@ -2,17 +2,13 @@
 //! ([`SeamCondition`]), and what changes underneath the downstream module ([`SeamChange`]). Result
 //! rows carry their names (`condition`, `noise`), and the report selects and labels rows by them.
 
-use std::str::FromStr;
-
 use serde::{Deserialize, Serialize};
-
-use crate::error::CoreError;
 
 crate::closed_set! {
     /// What stands at the seam, and how the downstream module D was trained behind it.
     #[derive(Serialize, Deserialize)]
     #[serde(rename_all = "snake_case")]
-    pub enum SeamCondition {
+    pub enum SeamCondition: "seam condition" {
         /// Nothing: D trained on U's raw outputs and sees them as they are.
         None => "none",
         /// D trained behind `B(x, E0)` (conservation's entry and `C` after its blocks).
@@ -48,19 +44,11 @@ impl SeamCondition {
     }
 }
 
-impl FromStr for SeamCondition {
-    type Err = CoreError;
-
-    fn from_str(s: &str) -> Result<SeamCondition, CoreError> {
-        SeamCondition::from_name(s).ok_or_else(|| CoreError::Parse { what: "seam condition", value: s.into(), expected: SeamCondition::names(", ") })
-    }
-}
-
 crate::closed_set! {
     /// What changes underneath D (a row's `noise`; its level is the row's `level`).
     #[derive(Serialize, Deserialize)]
     #[serde(rename_all = "snake_case")]
-    pub enum SeamChange {
+    pub enum SeamChange: "seam change" {
         /// U's output multiplied by a gain g (level: g).
         Gain => "gain",
         /// U replaced by U fine-tuned on augmented data (level: the fine-tuning epochs).
@@ -87,14 +75,6 @@ impl SeamChange {
             SeamChange::GaussianBlur => format!("blur {level}"),
             SeamChange::Gaussian => format!("σ = {level}"),
         }
-    }
-}
-
-impl FromStr for SeamChange {
-    type Err = CoreError;
-
-    fn from_str(s: &str) -> Result<SeamChange, CoreError> {
-        SeamChange::from_name(s).ok_or_else(|| CoreError::Parse { what: "seam change", value: s.into(), expected: SeamChange::names(", ") })
     }
 }
 
@@ -129,8 +109,8 @@ mod tests {
 
     #[test]
     fn a_non_finite_policy_parses_and_a_bad_one_is_named() {
-        assert_eq!("wrong".parse::<NonFinite>(), Ok(NonFinite::Wrong));
-        assert_eq!("skip".parse::<NonFinite>(), Err("unknown non-finite policy 'skip' (expected one of: error, wrong)".to_string()));
+        assert_eq!("wrong".parse::<NonFinite>().unwrap(), NonFinite::Wrong);
+        assert_eq!("skip".parse::<NonFinite>().unwrap_err().to_string(), "unknown non-finite policy 'skip' (expected one of: error, wrong)");
     }
 
     #[test]

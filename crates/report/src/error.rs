@@ -35,6 +35,14 @@ pub enum ReportError {
         /// The experiment.
         id: String,
     },
+    /// `--only` ids (or a document's) of which no result is in the folders read.
+    #[error("--only {only}: no such results under {folders}")]
+    NothingSelected {
+        /// The ids asked for, comma-separated.
+        only: String,
+        /// The folders read, in words.
+        folders: String,
+    },
     /// A `results/` folder without a single result file.
     #[error("{0}: no result files")]
     NoResults(PathBuf),

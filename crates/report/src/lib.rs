@@ -11,6 +11,7 @@
 
 pub mod catalogue;
 pub mod claims;
+pub mod documents;
 pub mod error;
 pub mod figures;
 #[cfg(test)]

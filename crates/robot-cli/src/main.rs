@@ -28,14 +28,14 @@ enum Command {
         /// Menagerie franka_emika_panda folder (default: $ECNP_MENAGERIE_DIR).
         #[arg(long)]
         model_dir: Option<PathBuf>,
-        /// Perception noise: none, gaussian, systematic_bias, depth_drift.
-        #[arg(long, default_value = "depth_drift")]
+        /// Perception noise (none: the clean control).
+        #[arg(long, default_value = "depth_drift", value_parser = clap::builder::PossibleValuesParser::new(std::iter::once("none").chain(<PositionNoiseKind as ecnp_core::closed_set::ClosedSet>::NAMES.iter().copied())))]
         noise: String,
         /// σ, m.
         #[arg(long, default_value_t = 0.04)]
         sigma: f64,
-        /// Seam: off or conservation.
-        #[arg(long, default_value = "conservation")]
+        /// The seam.
+        #[arg(long, default_value = "conservation", value_parser = ecnp_core::closed_set::parser::<SeamMode>())]
         seam: SeamMode,
         /// Run seed.
         #[arg(long, default_value_t = 1)]
@@ -120,7 +120,7 @@ enum Command {
         out: PathBuf,
         /// The preset of the output folder's runs, recorded in the result (the map has no
         /// reduced form).
-        #[arg(long, default_value = "quick")]
+        #[arg(long, default_value = "quick", value_parser = ecnp_core::closed_set::parser::<Preset>())]
         preset: Preset,
         /// Menagerie franka_emika_panda folder (default: $ECNP_MENAGERIE_DIR).
         #[arg(long)]
@@ -152,8 +152,8 @@ enum Command {
 /// Which run of a robot experiment: what `reproduce` makes and `verify` checks.
 #[derive(clap::Args)]
 struct RunFlags {
-    /// smoke, quick or paper (for `verify`: the preset the kept run was made at).
-    #[arg(long, default_value = "quick")]
+    /// The preset (for `verify`: the one the kept run was made at).
+    #[arg(long, default_value = "quick", value_parser = ecnp_core::closed_set::parser::<Preset>())]
     preset: Preset,
     /// Output folder (for `verify`: the run folder holding robot/<name>-trials.jsonl).
     #[arg(long, default_value = "runs/quick")]

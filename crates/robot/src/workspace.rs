@@ -217,7 +217,7 @@ mod tests {
         let depth_only = cal.seam(Calibration::TablePlane, truth, [0.55, 0.1, 0.47]);
         assert_eq!(depth_only, cal.seam(Calibration::Oracle, truth, [0.0; 3]));
         assert_eq!("table_plane".parse::<Calibration>(), Ok(Calibration::TablePlane));
-        assert!("magic".parse::<Calibration>().unwrap_err().contains("expected one of: scene, oracle, workspace, table_plane"));
+        assert!("magic".parse::<Calibration>().unwrap_err().to_string().contains("expected one of: scene, oracle, workspace, table_plane"));
     }
 
     #[test]

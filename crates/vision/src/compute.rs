@@ -1,7 +1,5 @@
 //! Where libtorch computes: the device and the intra-op threads, chosen once per process.
 
-use std::str::FromStr;
-
 use serde::{Deserialize, Serialize};
 use tch::Device;
 
@@ -11,7 +9,7 @@ ecnp_core::closed_set! {
     /// Which device to compute on.
     #[derive(Default, Serialize, Deserialize)]
     #[serde(rename_all = "snake_case")]
-    pub enum DeviceChoice {
+    pub enum DeviceChoice: "device" {
         /// CUDA when libtorch sees a GPU, else the CPU.
         #[default]
         Auto => "auto",
@@ -19,17 +17,6 @@ ecnp_core::closed_set! {
         Cpu => "cpu",
         /// The first CUDA GPU (an error if there is none).
         Cuda => "cuda",
-    }
-}
-
-impl FromStr for DeviceChoice {
-    type Err = String;
-
-    fn from_str(s: &str) -> Result<DeviceChoice, String> {
-        [DeviceChoice::Auto, DeviceChoice::Cpu, DeviceChoice::Cuda]
-            .into_iter()
-            .find(|d| d.name() == s)
-            .ok_or_else(|| format!("unknown device '{s}' (expected auto, cpu or cuda)"))
     }
 }
 
@@ -103,7 +90,7 @@ mod tests {
         for d in [DeviceChoice::Auto, DeviceChoice::Cpu, DeviceChoice::Cuda] {
             assert_eq!(d.name().parse::<DeviceChoice>().unwrap(), d);
         }
-        assert_eq!("tpu".parse::<DeviceChoice>().unwrap_err(), "unknown device 'tpu' (expected auto, cpu or cuda)");
+        assert_eq!("tpu".parse::<DeviceChoice>().unwrap_err().to_string(), "unknown device 'tpu' (expected one of: auto, cpu, cuda)");
         let err = Compute { device: DeviceChoice::Cpu, threads: Some(0) }.setup().unwrap_err().to_string();
         assert_eq!(err, "--threads: must be at least 1, got 0");
     }

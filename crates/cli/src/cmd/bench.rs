@@ -20,8 +20,8 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = 5)]
     pub resnet_steps: usize,
     /// The memory format both models (and, with `--sweep`, the sweep's models) compute in:
-    /// contiguous (every model's unless its experiment sets it) or channels_last.
-    #[arg(long, default_value = "contiguous")]
+    /// contiguous: every model's unless its experiment sets it.
+    #[arg(long, default_value = "contiguous", value_parser = ecnp_core::closed_set::parser::<MemoryFormat>())]
     pub memory_format: MemoryFormat,
     /// Print one JSON object instead of text.
     #[arg(long)]

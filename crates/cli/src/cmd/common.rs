@@ -17,8 +17,8 @@ pub struct RunArgs {
     /// CIFAR-10 location (default: $ECNP_DATA_DIR, then the user cache).
     #[arg(long)]
     pub data_dir: Option<PathBuf>,
-    /// Device: auto (CUDA when libtorch sees a GPU, else the CPU), cpu, or cuda (an error without a GPU).
-    #[arg(long, default_value = "auto")]
+    /// Device (auto: CUDA when libtorch sees a GPU, else the CPU; cuda: an error without a GPU).
+    #[arg(long, default_value = "auto", value_parser = ecnp_core::closed_set::parser::<DeviceChoice>())]
     pub device: DeviceChoice,
     /// Intra-op threads per model (default: all cores; with `reproduce --jobs N`, the cores divided by N).
     #[arg(long)]

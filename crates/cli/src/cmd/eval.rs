@@ -21,21 +21,21 @@ pub struct EvalArgs {
     /// The model's key.
     #[arg(long)]
     pub model: String,
-    /// Noise kind (its possible values are the closed set itself, listed from it).
-    #[arg(long, default_value = "gaussian", value_parser = noise_kinds())]
+    /// Noise kind.
+    #[arg(long, default_value = "gaussian", value_parser = ecnp_core::closed_set::parser::<NoiseKind>())]
     pub noise: NoiseKind,
     /// Noise levels, comma-separated (0 is always added as the clean reference).
     #[arg(long, value_delimiter = ',', default_value = "0.1,0.2,0.5")]
     pub sigmas: Vec<f64>,
-    /// Where noise enters: first or every.
-    #[arg(long, default_value = "first")]
+    /// Where noise enters.
+    #[arg(long, default_value = "first", value_parser = ecnp_core::closed_set::parser::<Boundaries>())]
     pub boundaries: Boundaries,
     /// Evaluate on the first n test images per class only.
     #[arg(long)]
     pub test_per_class: Option<usize>,
     /// Run the trained weights under another boundary condition (e.g. a conservation model as
     /// `l2fixed`, to check that the two compute the same function). Default: the model's own.
-    #[arg(long)]
+    #[arg(long, value_parser = ecnp_core::closed_set::parser::<ConditionKind>())]
     pub condition: Option<ConditionKind>,
     /// E0 for `--condition conservation|l2fixed` (default: the model's own E0, else 64).
     #[arg(long, requires = "condition")]
@@ -114,11 +114,4 @@ pub fn run(a: EvalArgs) -> Result<()> {
         }
     }
     Ok(())
-}
-
-/// `--noise`'s parser: every noise kind by name, so that the help lists them all.
-fn noise_kinds() -> impl clap::builder::TypedValueParser<Value = NoiseKind> {
-    use clap::builder::TypedValueParser;
-    clap::builder::PossibleValuesParser::new(NoiseKind::ALL.map(NoiseKind::name))
-        .map(|name| NoiseKind::from_name(&name).expect("a possible value is a noise kind's name"))
 }

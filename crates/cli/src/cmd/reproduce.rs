@@ -17,7 +17,7 @@ pub struct SelectionArgs {
     #[arg(help = experiment_help())]
     pub experiment: ecnp_core::registry::Selection,
     /// smoke (tests), quick (a laptop), paper (the exact protocol).
-    #[arg(long, default_value = "quick")]
+    #[arg(long, default_value = "quick", value_parser = ecnp_core::closed_set::parser::<Preset>())]
     pub preset: Preset,
     /// Folder of experiment TOML files (default: ./experiments, else the built-in copies).
     #[arg(long)]

@@ -43,20 +43,20 @@ pub struct SeamEvalArgs {
     #[arg(long, default_value = "seam")]
     pub name: String,
     /// Noise kinds, comma-separated.
-    #[arg(long, value_delimiter = ',', default_value = "gaussian,systematic_bias,dropout,adversarial")]
+    #[arg(long, value_delimiter = ',', default_value = "gaussian,systematic_bias,dropout,adversarial", value_parser = ecnp_core::closed_set::parser::<NoiseKind>())]
     pub noise: Vec<NoiseKind>,
     /// Noise levels, comma-separated (0, the clean reference, is always measured; default Exp 3's,
     /// valid for every kind: dropout's σ is a probability).
     #[arg(long, value_delimiter = ',', default_value = "0.05,0.1,0.2,0.5")]
     pub sigmas: Vec<f64>,
-    /// Seam guards, comma-separated: off, conservation (training-free, calibrated E0), rmsnorm, layernorm.
-    #[arg(long, value_delimiter = ',', default_value = "off,conservation,rmsnorm,layernorm")]
+    /// Seam guards, comma-separated (conservation is the training-free seam, its E0 calibrated).
+    #[arg(long, value_delimiter = ',', default_value = "off,conservation,rmsnorm,layernorm", value_parser = ecnp_core::closed_set::parser::<GuardKind>())]
     pub guards: Vec<GuardKind>,
     /// σ scales, comma-separated: raw, and/or snr (σ × the clean upstream outputs' per-dimension RMS).
     #[arg(long, value_delimiter = ',', default_value = "raw,snr")]
     pub scales: Vec<String>,
-    /// accuracy (labels are class indices) or mse (labels are targets).
-    #[arg(long, default_value = "accuracy")]
+    /// The score: accuracy (labels are class indices) or mse (labels are targets).
+    #[arg(long, default_value = "accuracy", value_parser = ecnp_core::closed_set::parser::<Metric>())]
     pub metric: Metric,
     /// The seed the noise draws derive from.
     #[arg(long, default_value_t = 42)]
@@ -64,8 +64,8 @@ pub struct SeamEvalArgs {
     /// Evaluation batch.
     #[arg(long, default_value_t = 1000)]
     pub batch: i64,
-    /// Device: auto, cpu or cuda.
-    #[arg(long, default_value = "auto")]
+    /// Device (auto: CUDA when libtorch sees a GPU, else the CPU).
+    #[arg(long, default_value = "auto", value_parser = ecnp_core::closed_set::parser::<DeviceChoice>())]
     pub device: DeviceChoice,
     /// Intra-op threads (default: all cores).
     #[arg(long)]

@@ -23,9 +23,8 @@ pub struct TrainArgs {
     /// Folder of experiment TOML files (default: ./experiments, else the built-in copies).
     #[arg(long)]
     pub experiments_dir: Option<PathBuf>,
-    /// Condition: baseline, penalty, conservation, conservation_v2, bigger_baseline, rmsnorm,
-    /// layernorm, l2fixed.
-    #[arg(long, default_value = "conservation")]
+    /// The condition at every boundary.
+    #[arg(long, default_value = "conservation", value_parser = ecnp_core::closed_set::parser::<ConditionKind>())]
     pub condition: ConditionKind,
     /// Pipeline depth K.
     #[arg(long)]
@@ -51,15 +50,14 @@ pub struct TrainArgs {
     /// Penalty weight λ.
     #[arg(long)]
     pub lambda: Option<f64>,
-    /// The penalty's reduction over the batch: batch_mean or batch_sum.
-    #[arg(long)]
+    /// The penalty's reduction over the batch.
+    #[arg(long, value_parser = ecnp_core::closed_set::parser::<PenaltyReduction>())]
     pub penalty_reduction: Option<PenaltyReduction>,
-    /// Layer initialisation: pytorch (PyTorch's reset_parameters) or tch (tch's defaults).
-    #[arg(long)]
+    /// Layer initialisation (pytorch: PyTorch's reset_parameters; tch: tch's defaults).
+    #[arg(long, value_parser = ecnp_core::closed_set::parser::<InitScheme>())]
     pub init: Option<InitScheme>,
-    /// Memory format of the convolutions: contiguous or channels_last (part of the model's key;
-    /// default: the experiment's).
-    #[arg(long)]
+    /// Memory format of the convolutions (part of the model's key; default: the experiment's).
+    #[arg(long, value_parser = ecnp_core::closed_set::parser::<MemoryFormat>())]
     pub memory_format: Option<MemoryFormat>,
     /// Train on the first n images per class only.
     #[arg(long)]

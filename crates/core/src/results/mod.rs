@@ -110,7 +110,7 @@ mod tests {
         assert!(check_retained(108.8, "e", "k").is_ok());
         assert!(check_retained(f64::INFINITY, "e", "k").is_err() && check_retained(-0.5, "e", "k").is_err());
         assert_eq!("mse".parse::<Metric>().unwrap(), Metric::Mse);
-        assert!("auc".parse::<Metric>().unwrap_err().contains("expected one of: accuracy, mse"));
+        assert!("auc".parse::<Metric>().unwrap_err().to_string().contains("expected one of: accuracy, mse"));
     }
 
     #[test]

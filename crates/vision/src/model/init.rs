@@ -175,6 +175,6 @@ mod tests {
         let bn = batch_norm1d(&vs.root() / "bn", 64, InitScheme::Tch);
         assert!(!bn.ws.as_ref().unwrap().equal(&Tensor::ones([64], (Kind::Float, Device::Cpu))));
         assert_eq!("tch".parse::<InitScheme>(), Ok(InitScheme::Tch));
-        assert!("kaiming".parse::<InitScheme>().unwrap_err().contains("expected one of: pytorch, torchvision, tch"));
+        assert!("kaiming".parse::<InitScheme>().unwrap_err().to_string().contains("expected one of: pytorch, torchvision, tch"));
     }
 }

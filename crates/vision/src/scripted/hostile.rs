@@ -219,7 +219,7 @@ fn an_attack_is_never_weaker_than_random_noise_of_its_energy_per_sample() {
 fn wrong_is_refused_for_a_regression_and_a_bad_policy_name_is_named() {
     let s = SweepSpec { metric: Metric::Mse, ..spec(vec![NoiseKind::Gaussian], vec![0.1], NonFinite::Wrong) };
     assert!(s.check().unwrap_err().to_string().starts_with("--non-finite: wrong counts a sample as a wrong prediction, which --metric mse has no notion of"));
-    assert!("maybe".parse::<NonFinite>().unwrap_err().contains("expected one of: error, wrong"));
+    assert!("maybe".parse::<NonFinite>().unwrap_err().to_string().contains("expected one of: error, wrong"));
 }
 
 mod property {

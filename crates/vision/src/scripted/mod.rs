@@ -360,7 +360,7 @@ mod tests {
         for g in GuardKind::ALL {
             assert_eq!(g.name().parse::<GuardKind>().unwrap(), g);
         }
-        assert!("batchnorm".parse::<GuardKind>().unwrap_err().contains("expected one of: off, conservation"));
+        assert!("batchnorm".parse::<GuardKind>().unwrap_err().to_string().contains("expected one of: off, conservation"));
         assert_eq!("mse".parse::<Metric>().unwrap(), Metric::Mse);
         assert!("auc".parse::<Metric>().is_err());
         let c = Calibration { mean_energy: 5.0, energy_std: 1.0, samples: 3, slots: 16, seam: None };
