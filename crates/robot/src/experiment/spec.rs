@@ -102,6 +102,10 @@ pub struct Exp5Spec {
     /// The paper's Table 7.
     #[serde(default)]
     pub paper: Vec<RobotPaperPoint>,
+    /// Also the paper's points of this registry experiment's file: a variant of Exp 5 cites its
+    /// numbers instead of copying them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub paper_from: Option<String>,
 }
 
 fn scene_only() -> Vec<Calibration> {
@@ -206,7 +210,14 @@ impl Exp5Spec {
     /// Load the registry's robot experiment `id`'s file from `dir` (default `./experiments`) if
     /// present there, else the built-in copy.
     pub fn load(id: &str, dir: Option<&Path>) -> Result<Exp5Spec, RobotError> {
-        Ok(ecnp_core::registry::load_spec::<Exp5Spec>(id, dir)?.0)
+        let (mut spec, origin) = ecnp_core::registry::load_spec::<Exp5Spec>(id, dir)?;
+        if let Some(from) = spec.paper_from.clone() {
+            if from == id {
+                return Err(RobotError::Spec { origin, why: "paper_from names the experiment itself".into() });
+            }
+            spec.paper.extend(Exp5Spec::load(&from, dir)?.paper);
+        }
+        Ok(spec)
     }
 
     /// The same experiment with up to `max_attempts` grasp attempts per trial: for a value other
