@@ -222,7 +222,7 @@ mod tests {
 
     #[test]
     fn steady_models_per_hour_counts_the_jobs_side_by_side_and_30_epochs_a_model() {
-        // 2026-12-22's measurement: one 2-thread job at 76.6 s an epoch, two 1-thread jobs at 152.7 s.
+        // The sweep's measurement in docs/timings.md ("The sweep in steady state") as the input.
         let one = SweepRow { jobs: 1, threads: 2, models: 2, seconds: 312.2, steady_epoch: 76.6 };
         let two = SweepRow { jobs: 2, threads: 1, models: 2, seconds: 296.6, steady_epoch: 152.7 };
         assert!((one.steady_models_per_hour() - 3600.0 / (30.0 * 76.6)).abs() < 1e-12);

@@ -7,7 +7,7 @@
 //! comparing every variable of the two models after the same steps.
 //!
 //! Every field's `false` is what training runs ([`Levers::NONE`]): no lever has yet been measured
-//! both faster and bit-identical (2026-12-22, `docs/timings.md`). Channels-last, faster but not
+//! both faster and bit-identical (`docs/timings.md`, "Levers of the training step"). Channels-last, faster but not
 //! bit-identical, became the keyed setting [`MemoryFormat`](crate::model::MemoryFormat).
 
 /// Which levers are pulled.

@@ -35,8 +35,7 @@ impl Plan {
     /// `cores` cores: the models dealt in the run's order to whichever worker is free first, as
     /// the workers take them, each model's time stretched by how far the workers oversubscribe
     /// the cores (jobs × threads / cores, at least 1). Jobs that fit the cores do not slow each
-    /// other on the CPU: on the 2-core machine two 1-thread paper-preset models side by side took
-    /// 55 s an epoch each, one alone 58 s (`ecnp bench`, 2026-12-17).
+    /// other on the CPU (measured: `docs/timings.md`, "The run's plan").
     pub fn wall_seconds(&self, jobs: usize, threads: usize, cores: usize) -> f64 {
         let jobs = jobs.max(1);
         let stretch = ((jobs * threads.max(1)) as f64 / cores.max(1) as f64).max(1.0);
@@ -71,9 +70,8 @@ pub struct ToTrain {
 
 /// Seconds per training step of `config`'s model on `device`: the median of five timed steps,
 /// after three warm-up steps, on random data of its batch size. A short calibration, not a
-/// benchmark. The first steps of a process are slow while libtorch's allocator maps its memory:
-/// one warm-up and three timed steps gave 0.40 s a step for the depth-2 pipeline at 1 thread,
-/// 1.35× the 0.296 s of `ecnp bench` and of the paper preset's epochs (2026-12-17).
+/// benchmark. Three warm-up steps, since the first steps of a process are slow while libtorch's
+/// allocator maps its memory (measured: `docs/timings.md`, "The run's plan").
 pub fn step_seconds(config: &crate::train::TrainConfig, device: Device) -> Result<f64, VisionError> {
     const WARM_UP: usize = 3;
     const TIMED: usize = 5;
