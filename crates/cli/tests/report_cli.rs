@@ -4,7 +4,9 @@
 use std::path::Path;
 use std::process::Command;
 
-use ecnp_core::results::{ExperimentResult, ResultRow, RobotCell, RobotResult, RowCondition, RowNoise};
+use ecnp_core::results::{
+    ExperimentResult, ResultRow, RobotCell, RobotResult, RowCondition, RowNoise,
+};
 
 fn row(cond: &str, seed: u64, sigma: f64, retained: f64) -> ResultRow {
     ResultRow {
@@ -33,7 +35,10 @@ fn row(cond: &str, seed: u64, sigma: f64, retained: f64) -> ResultRow {
 fn write_results(dir: &Path) {
     let mut rows = vec![];
     for seed in [1, 2, 3] {
-        for (s, b, c) in [(0.0, 100.0, 100.0), (0.2, 40.0 + seed as f64, 85.0 - seed as f64)] {
+        for (s, b, c) in [
+            (0.0, 100.0, 100.0),
+            (0.2, 40.0 + seed as f64, 85.0 - seed as f64),
+        ] {
             rows.push(row("baseline", seed, s, b));
             rows.push(row("conservation", seed, s, c));
         }
@@ -87,7 +92,10 @@ fn write_results(dir: &Path) {
         e0: 0.4261,
         p_clean: [0.5, 0.0, 0.4197],
         max_attempts: 2,
-        cells: vec![cell("depth_drift", 0.04, "off", 40), cell("depth_drift", 0.04, "conservation", 60)],
+        cells: vec![
+            cell("depth_drift", 0.04, "off", 40),
+            cell("depth_drift", 0.04, "conservation", 60),
+        ],
         paper: vec![],
         perception: vec![],
         pairs: vec![],
@@ -103,18 +111,39 @@ fn write_results(dir: &Path) {
 fn report_builds_and_renders_in_chromium() {
     let tmp = tempfile::tempdir().unwrap();
     write_results(tmp.path());
-    let out = Command::new(env!("CARGO_BIN_EXE_ecnp")).args(["report", "--results"]).arg(tmp.path()).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = Command::new(env!("CARGO_BIN_EXE_ecnp"))
+        .args(["report", "--results"])
+        .arg(tmp.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let rep = tmp.path().join("report");
-    for f in ["figure1.png", "figure1.svg", "figure3.png", "figure3.svg", "index.html"] {
+    for f in [
+        "figure1.png",
+        "figure1.svg",
+        "figure3.png",
+        "figure3.svg",
+        "index.html",
+    ] {
         assert!(rep.join(f).is_file(), "{f}");
     }
     let svg = std::fs::read_to_string(rep.join("figure1.svg")).unwrap();
-    assert!(svg.starts_with("<svg") && svg.contains("Exp 1: retained vs σ"), "{}", &svg[..200.min(svg.len())]);
+    assert!(
+        svg.starts_with("<svg") && svg.contains("Exp 1: retained vs σ"),
+        "{}",
+        &svg[..200.min(svg.len())]
+    );
     let png = std::fs::read(rep.join("figure1.png")).unwrap();
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
     let html = std::fs::read_to_string(rep.join("index.html")).unwrap();
-    assert!(html.contains("data:image/png;base64,"), "figures are inline");
+    assert!(
+        html.contains("data:image/png;base64,"),
+        "figures are inline"
+    );
     assert!(!html.contains("src=\"figure"), "no external images");
     // Exp 1's gap here is 83 − 42 = +41 pp, Welch's interval over 3 seeds [38.7, 43.3] excludes
     // zero with the paper's sign, ours − the paper's +42.3 ± 1.5 (5 seeds each side of its
@@ -125,16 +154,32 @@ fn report_builds_and_renders_in_chromium() {
     assert!(
         html.contains(row),
         "claims row: {}",
-        &html[html.find("<td>+41.0 pp").unwrap_or(0)..][..900.min(html.len() - html.find("<td>+41.0 pp").unwrap_or(0))]
+        &html[html.find("<td>+41.0 pp").unwrap_or(0)..]
+            [..900.min(html.len() - html.find("<td>+41.0 pp").unwrap_or(0))]
     );
     // The reproduction summary heads the page, computed from the results.
-    assert!(html.contains("<h2 id=\"summary\">Reproduction summary</h2>\n<dl class=\"summary\">\n<dt>Scope</dt>"), "summary");
-    assert!(html.contains("<p><b>Verdicts of the "), "the counts head the table, saying how many claims they count");
+    assert!(
+        html.contains(
+            "<h2 id=\"summary\">Reproduction summary</h2>\n<dl class=\"summary\">\n<dt>Scope</dt>"
+        ),
+        "summary"
+    );
+    assert!(
+        html.contains("<p><b>Verdicts of the "),
+        "the counts head the table, saying how many claims they count"
+    );
     assert!(html.contains(">not run</td>"));
     // Every link of the page's contents line lands on a section, run or not.
     let nav = &html[html.find("<nav>").unwrap()..html.find("</nav>").unwrap()];
-    for target in nav.split("href=\"#").skip(1).map(|t| &t[..t.find('"').unwrap()]) {
-        assert!(html.contains(&format!("id=\"{target}\"")), "no section #{target}");
+    for target in nav
+        .split("href=\"#")
+        .skip(1)
+        .map(|t| &t[..t.find('"').unwrap()])
+    {
+        assert!(
+            html.contains(&format!("id=\"{target}\"")),
+            "no section #{target}"
+        );
     }
     assert_eq!(
         nav.matches("href=").count(),
@@ -144,9 +189,13 @@ fn report_builds_and_renders_in_chromium() {
     // The headline claims open the page, before the summary.
     assert!(html.find("<h2 id=\"headline\">").unwrap() < html.find("<h2 id=\"summary\">").unwrap());
 
-    let chromium = ["chromium", "chromium-browser"].into_iter().find(|c| Command::new(c).arg("--version").output().is_ok());
+    let chromium = ["chromium", "chromium-browser"]
+        .into_iter()
+        .find(|c| Command::new(c).arg("--version").output().is_ok());
     let Some(chromium) = chromium else {
-        panic!("Debian's chromium is needed for this test: apt-get install chromium (CI installs it)");
+        panic!(
+            "Debian's chromium is needed for this test: apt-get install chromium (CI installs it)"
+        );
     };
     let profile = tmp.path().join("profile");
     let shot = tmp.path().join("shot.png");
@@ -161,10 +210,23 @@ fn report_builds_and_renders_in_chromium() {
         "--disable-component-update",
         "--disable-sync",
     ];
-    let dom = Command::new(chromium).args(flags).arg(format!("--user-data-dir={}", profile.display())).arg("--dump-dom").arg(&url).output().unwrap();
-    assert!(dom.status.success(), "{}", String::from_utf8_lossy(&dom.stderr));
+    let dom = Command::new(chromium)
+        .args(flags)
+        .arg(format!("--user-data-dir={}", profile.display()))
+        .arg("--dump-dom")
+        .arg(&url)
+        .output()
+        .unwrap();
+    assert!(
+        dom.status.success(),
+        "{}",
+        String::from_utf8_lossy(&dom.stderr)
+    );
     let dom = String::from_utf8_lossy(&dom.stdout);
-    assert!(dom.contains("<h2 id=\"claims\">Claims</h2>") && dom.matches("<img").count() >= 2, "rendered DOM lacks the page");
+    assert!(
+        dom.contains("<h2 id=\"claims\">Claims</h2>") && dom.matches("<img").count() >= 2,
+        "rendered DOM lacks the page"
+    );
     let s = Command::new(chromium)
         .args(flags)
         .arg(format!("--user-data-dir={}", profile.display()))
@@ -192,15 +254,42 @@ fn two_run_folders_give_one_page_and_one_claims_document() {
     std::fs::remove_file(paper.path().join("results/exp5.json")).unwrap();
     let ecnp = || Command::new(env!("CARGO_BIN_EXE_ecnp"));
     let page = smoke.path().join("page");
-    let out = ecnp().args(["report", "--results"]).arg(smoke.path()).arg("--results").arg(paper.path()).arg("--out").arg(&page).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = ecnp()
+        .args(["report", "--results"])
+        .arg(smoke.path())
+        .arg("--results")
+        .arg(paper.path())
+        .arg("--out")
+        .arg(&page)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let html = std::fs::read_to_string(page.join("index.html")).unwrap();
-    assert!(html.contains("<b>Verdicts at the paper preset, of the ") && html.contains("<b>Verdicts at the smoke preset, of the "));
+    assert!(
+        html.contains("<b>Verdicts at the paper preset, of the ")
+            && html.contains("<b>Verdicts at the smoke preset, of the ")
+    );
     // Exp 1's +41 pp gap is judged at the paper preset (its result is there) and at smoke.
-    assert_eq!(html.matches("<td>+41.0 pp [38.7, 43.3]</td><td class=\"holds\">reproduced</td>").count(), 2, "one verdict per preset");
+    assert_eq!(
+        html.matches("<td>+41.0 pp [38.7, 43.3]</td><td class=\"holds\">reproduced</td>")
+            .count(),
+        2,
+        "one verdict per preset"
+    );
     let md = smoke.path().join("claims.md");
     let out = ecnp()
-        .args(["tables", "--only", "claims", "--heading", "Claims", "--results"])
+        .args([
+            "tables",
+            "--only",
+            "claims",
+            "--heading",
+            "Claims",
+            "--results",
+        ])
         .arg(smoke.path())
         .arg("--results")
         .arg(paper.path())
@@ -208,14 +297,37 @@ fn two_run_folders_give_one_page_and_one_claims_document() {
         .arg(&md)
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = std::fs::read_to_string(&md).unwrap();
-    assert!(text.contains(&format!("`ecnp tables --results {} --results {} --only claims`", smoke.path().display(), paper.path().display())), "{text}");
-    assert!(text.contains("Claims side by side") && text.contains("verdict, paper") && text.contains("— smoke preset"));
+    assert!(
+        text.contains(&format!(
+            "`ecnp tables --results {} --results {} --only claims`",
+            smoke.path().display(),
+            paper.path().display()
+        )),
+        "{text}"
+    );
+    assert!(
+        text.contains("Claims side by side")
+            && text.contains("verdict, paper")
+            && text.contains("— smoke preset")
+    );
     // A folder without results is named, and nothing is written.
     let missing = smoke.path().join("no-such-run");
     let md2 = smoke.path().join("claims2.md");
-    let out = ecnp().args(["tables", "--results"]).arg(smoke.path()).arg("--results").arg(&missing).arg("--markdown").arg(&md2).output().unwrap();
+    let out = ecnp()
+        .args(["tables", "--results"])
+        .arg(smoke.path())
+        .arg("--results")
+        .arg(&missing)
+        .arg("--markdown")
+        .arg(&md2)
+        .output()
+        .unwrap();
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("no-such-run"));
     assert!(!md2.exists());
 }

@@ -19,9 +19,15 @@ fn text(o: &Output) -> String {
 
 /// The project's venv python (`make test` sets `VIRTUAL_ENV`; else `./.venv`), as the parity test.
 fn python() -> PathBuf {
-    let venv = std::env::var_os("VIRTUAL_ENV").map(PathBuf::from).unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.venv"));
+    let venv = std::env::var_os("VIRTUAL_ENV")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.venv"));
     let py = venv.join("bin").join("python");
-    assert!(py.is_file(), "{} not found: run `make setup` (it creates the torch venv) or set VIRTUAL_ENV", py.display());
+    assert!(
+        py.is_file(),
+        "{} not found: run `make setup` (it creates the torch venv) or set VIRTUAL_ENV",
+        py.display()
+    );
     py
 }
 
@@ -60,7 +66,12 @@ fn a_model_split_in_two_gives_ecnp_evals_numbers_and_bad_inputs_are_named() {
     .unwrap();
     assert!(trained.status.success(), "{}", text(&trained));
     let log = text(&trained);
-    let key = log.lines().find_map(|l| l.strip_prefix("model ")).and_then(|l| l.split_whitespace().next()).expect("the model's key").to_string();
+    let key = log
+        .lines()
+        .find_map(|l| l.strip_prefix("model "))
+        .and_then(|l| l.split_whitespace().next())
+        .expect("the model's key")
+        .to_string();
 
     let modules = tmp.path().join("modules");
     let export = Command::new(python())
@@ -94,7 +105,10 @@ fn a_model_split_in_two_gives_ecnp_evals_numbers_and_bad_inputs_are_named() {
     .output()
     .unwrap();
     assert!(eval.status.success(), "{}", text(&eval));
-    let ours: Vec<serde_json::Value> = String::from_utf8_lossy(&eval.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let ours: Vec<serde_json::Value> = String::from_utf8_lossy(&eval.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
     assert_eq!(ours.len(), 5);
 
     let seam_out = tmp.path().join("seam");
@@ -121,11 +135,30 @@ fn a_model_split_in_two_gives_ecnp_evals_numbers_and_bad_inputs_are_named() {
     };
     let seam_s = s(&seam_out);
     // The noise draws are seeded by a name and a seed: the model's key and seed give eval's.
-    let swept =
-        seam(&["--out", &seam_s, "--name", &key, "--seed", "42", "--noise", "gaussian", "--sigmas", sigmas, "--guards", "off,conservation,rmsnorm,layernorm"]);
+    let swept = seam(&[
+        "--out",
+        &seam_s,
+        "--name",
+        &key,
+        "--seed",
+        "42",
+        "--noise",
+        "gaussian",
+        "--sigmas",
+        sigmas,
+        "--guards",
+        "off,conservation,rmsnorm,layernorm",
+    ]);
     assert!(swept.status.success(), "{}", text(&swept));
-    assert!(text(&swept).contains("throughput: sweep"), "{}", text(&swept));
-    let r: ExperimentResult = serde_json::from_slice(&std::fs::read(seam_out.join("results").join(format!("{key}.json"))).unwrap()).unwrap();
+    assert!(
+        text(&swept).contains("throughput: sweep"),
+        "{}",
+        text(&swept)
+    );
+    let r: ExperimentResult = serde_json::from_slice(
+        &std::fs::read(seam_out.join("results").join(format!("{key}.json"))).unwrap(),
+    )
+    .unwrap();
     // The two paths compute the same logits in different kernels (tch modules vs TorchScript), a
     // rounding (~1e-6 relative) apart, so an image whose top two logits lie that close may be
     // predicted differently; on this near-chance smoke model a few of the images might. Up to
@@ -134,33 +167,92 @@ fn a_model_split_in_two_gives_ecnp_evals_numbers_and_bad_inputs_are_named() {
     const FLIPS: f64 = 2.0;
     let n = r.test_images as f64;
     let acc_tol = 100.0 * FLIPS / n;
-    let clean_eval = ours.iter().find(|w| w["sigma"].as_f64() == Some(0.0)).unwrap()["accuracy"].as_f64().unwrap();
+    let clean_eval = ours
+        .iter()
+        .find(|w| w["sigma"].as_f64() == Some(0.0))
+        .unwrap()["accuracy"]
+        .as_f64()
+        .unwrap();
     // retained = 100·a/c: a and c each within acc_tol, so r within 100·(acc_tol/c + a·acc_tol/c²).
-    let retained_tol = |a: f64| 100.0 * (acc_tol / clean_eval + a * acc_tol / (clean_eval * clean_eval)) * 1.01;
-    let off = |r: &ExperimentResult, sigma: f64| r.rows.iter().find(|x| x.condition.name() == "off" && !x.snr_matched && x.level == sigma).unwrap().clone();
+    let retained_tol =
+        |a: f64| 100.0 * (acc_tol / clean_eval + a * acc_tol / (clean_eval * clean_eval)) * 1.01;
+    let off = |r: &ExperimentResult, sigma: f64| {
+        r.rows
+            .iter()
+            .find(|x| x.condition.name() == "off" && !x.snr_matched && x.level == sigma)
+            .unwrap()
+            .clone()
+    };
     for want in &ours {
         let sigma = want["sigma"].as_f64().unwrap();
         let (a, got) = (want["accuracy"].as_f64().unwrap(), off(&r, sigma));
-        assert!((got.accuracy - a).abs() <= acc_tol, "σ = {sigma}: accuracy {} vs ecnp eval's {a} (tolerance {acc_tol})", got.accuracy);
+        assert!(
+            (got.accuracy - a).abs() <= acc_tol,
+            "σ = {sigma}: accuracy {} vs ecnp eval's {a} (tolerance {acc_tol})",
+            got.accuracy
+        );
         let (rt, tol) = (want["retained"].as_f64().unwrap(), retained_tol(a));
-        assert!((got.retained - rt).abs() <= tol, "σ = {sigma}: retained {} vs {rt} (tolerance {tol})", got.retained);
+        assert!(
+            (got.retained - rt).abs() <= tol,
+            "σ = {sigma}: retained {} vs {rt} (tolerance {tol})",
+            got.retained
+        );
     }
     // Another seed draws other noise: some noisy cell then differs by more than the tolerance.
     let other_out = tmp.path().join("seam-other-seed");
-    let other = seam(&["--out", &s(&other_out), "--name", &key, "--seed", "43", "--noise", "gaussian", "--sigmas", sigmas, "--guards", "off"]);
+    let other = seam(&[
+        "--out",
+        &s(&other_out),
+        "--name",
+        &key,
+        "--seed",
+        "43",
+        "--noise",
+        "gaussian",
+        "--sigmas",
+        sigmas,
+        "--guards",
+        "off",
+    ]);
     assert!(other.status.success(), "{}", text(&other));
-    let r43: ExperimentResult = serde_json::from_slice(&std::fs::read(other_out.join("results").join(format!("{key}.json"))).unwrap()).unwrap();
+    let r43: ExperimentResult = serde_json::from_slice(
+        &std::fs::read(other_out.join("results").join(format!("{key}.json"))).unwrap(),
+    )
+    .unwrap();
     let apart = ours
         .iter()
         .filter(|w| w["sigma"].as_f64() != Some(0.0))
-        .any(|w| (off(&r43, w["sigma"].as_f64().unwrap()).accuracy - w["accuracy"].as_f64().unwrap()).abs() > acc_tol);
-    assert!(apart, "another seed's noise should move some cell by more than {acc_tol} pp");
+        .any(|w| {
+            (off(&r43, w["sigma"].as_f64().unwrap()).accuracy - w["accuracy"].as_f64().unwrap())
+                .abs()
+                > acc_tol
+        });
+    assert!(
+        apart,
+        "another seed's noise should move some cell by more than {acc_tol} pp"
+    );
     // Every guard, raw and SNR-matched, σ = 0 and four levels; the calibration beside the result.
     assert_eq!(r.rows.len(), 4 * 2 * 5);
-    let calibration = ecnp_vision::seam::Calibration::load(&seam_out.join("seam").join(format!("{key}.calibration.json"))).unwrap();
-    assert!(r.rows.iter().filter(|x| x.condition.name() == "conservation").all(|x| x.e0 == Some(calibration.mean_energy)));
-    let tables = ecnp(&["tables", "--results", &seam_s, "--only", &key]).output().unwrap();
-    assert!(tables.status.success() && text(&tables).contains("conservation"), "{}", text(&tables));
+    let calibration = ecnp_vision::seam::Calibration::load(
+        &seam_out
+            .join("seam")
+            .join(format!("{key}.calibration.json")),
+    )
+    .unwrap();
+    assert!(
+        r.rows
+            .iter()
+            .filter(|x| x.condition.name() == "conservation")
+            .all(|x| x.e0 == Some(calibration.mean_energy))
+    );
+    let tables = ecnp(&["tables", "--results", &seam_s, "--only", &key])
+        .output()
+        .unwrap();
+    assert!(
+        tables.status.success() && text(&tables).contains("conservation"),
+        "{}",
+        text(&tables)
+    );
 
     // The attack through TorchScript: within its budget it does at least what random noise of the
     // same energy does, under either guard, and the transfer (crafted without the guard) is no
@@ -181,10 +273,24 @@ fn a_model_split_in_two_gives_ecnp_evals_numbers_and_bad_inputs_are_named() {
         "off,conservation",
     ]);
     assert!(attacked.status.success(), "{}", text(&attacked));
-    let ra: ExperimentResult = serde_json::from_slice(&std::fs::read(attack_out.join("results").join("attack.json")).unwrap()).unwrap();
-    let at = |guard: &str, noise: &str| ra.rows.iter().find(|x| x.condition.name() == guard && x.noise.name() == noise && x.level == 0.2).unwrap().accuracy;
+    let ra: ExperimentResult = serde_json::from_slice(
+        &std::fs::read(attack_out.join("results").join("attack.json")).unwrap(),
+    )
+    .unwrap();
+    let at = |guard: &str, noise: &str| {
+        ra.rows
+            .iter()
+            .find(|x| x.condition.name() == guard && x.noise.name() == noise && x.level == 0.2)
+            .unwrap()
+            .accuracy
+    };
     for guard in ["off", "conservation"] {
-        assert!(at(guard, "pgd") <= at(guard, "gaussian_energy"), "{guard}: PGD {} vs random {}", at(guard, "pgd"), at(guard, "gaussian_energy"));
+        assert!(
+            at(guard, "pgd") <= at(guard, "gaussian_energy"),
+            "{guard}: PGD {} vs random {}",
+            at(guard, "pgd"),
+            at(guard, "gaussian_energy")
+        );
     }
     assert!(
         at("conservation", "pgd") <= at("conservation", "pgd_transfer") + acc_tol,
@@ -200,16 +306,49 @@ fn a_model_split_in_two_gives_ecnp_evals_numbers_and_bad_inputs_are_named() {
         assert!(!o.status.success(), "{}", text(&o));
         let err = String::from_utf8_lossy(&o.stderr).to_string();
         assert!(err.contains(want), "expected {want:?} in: {err}");
-        assert!(!bad_out.join("results").exists(), "nothing is written on an error");
+        assert!(
+            !bad_out.join("results").exists(),
+            "nothing is written on an error"
+        );
     };
     let misfit = s(&modules.join("misfit.pt"));
     fails(
-        ecnp(&["seam", "eval", "--upstream", &front, "--downstream", &misfit, "--data-dir", &data_s, "--out", &bad_s, "--device", "cpu"]).output().unwrap(),
+        ecnp(&[
+            "seam",
+            "eval",
+            "--upstream",
+            &front,
+            "--downstream",
+            &misfit,
+            "--data-dir",
+            &data_s,
+            "--out",
+            &bad_s,
+            "--device",
+            "cpu",
+        ])
+        .output()
+        .unwrap(),
         "the downstream module does not take the upstream module's outputs of shape [2, 64]",
     );
     let wide = modules.join("wide.pt");
     fails(
-        ecnp(&["seam", "eval", "--upstream", &front, "--downstream", &s(&wide), "--data-dir", &data_s, "--out", &bad_s, "--device", "cpu"]).output().unwrap(),
+        ecnp(&[
+            "seam",
+            "eval",
+            "--upstream",
+            &front,
+            "--downstream",
+            &s(&wide),
+            "--data-dir",
+            &data_s,
+            "--out",
+            &bad_s,
+            "--device",
+            "cpu",
+        ])
+        .output()
+        .unwrap(),
         &format!(
             "error: {}: the downstream module returned shape [2, 1, 10] for 2 samples; --metric accuracy needs [2, classes] (one score per class, at least 2 classes)",
             wide.display()
@@ -221,23 +360,52 @@ fn a_model_split_in_two_gives_ecnp_evals_numbers_and_bad_inputs_are_named() {
         "--scales: pgd is an attack of budget σ·‖x‖ per sample, already relative to the signal: use --scales raw",
     );
     // A σ whose noise would overflow f32 is refused before anything loads, naming the limit.
-    fails(seam(&["--sigmas", "1e300", "--out", &bad_s]), "--sigmas: noise level σ = 1e300 is invalid for gaussian: exceeds 1e15, the largest usable level");
+    fails(
+        seam(&["--sigmas", "1e300", "--out", &bad_s]),
+        "--sigmas: noise level σ = 1e300 is invalid for gaussian: exceeds 1e15, the largest usable level",
+    );
     let junk = tmp.path().join("junk.pt");
     std::fs::write(&junk, b"not torchscript").unwrap();
     fails(
-        ecnp(&["seam", "eval", "--upstream", &s(&junk), "--downstream", &tail, "--data-dir", &data_s, "--out", &bad_s, "--device", "cpu"]).output().unwrap(),
+        ecnp(&[
+            "seam",
+            "eval",
+            "--upstream",
+            &s(&junk),
+            "--downstream",
+            &tail,
+            "--data-dir",
+            &data_s,
+            "--out",
+            &bad_s,
+            "--device",
+            "cpu",
+        ])
+        .output()
+        .unwrap(),
         "the upstream module is not a TorchScript file",
     );
     let tensors = |path: &Path, with_labels: Option<tch::Tensor>| {
         let x = tch::Tensor::zeros([4, 3, 32, 32], (tch::Kind::Float, tch::Device::Cpu));
         match with_labels {
-            Some(y) => tch::Tensor::write_safetensors(&[("inputs", &x), ("labels", &y)], path).unwrap(),
+            Some(y) => {
+                tch::Tensor::write_safetensors(&[("inputs", &x), ("labels", &y)], path).unwrap()
+            }
             None => tch::Tensor::write_safetensors(&[("inputs", &x)], path).unwrap(),
         }
         s(path)
     };
     let no_labels = tensors(&tmp.path().join("a.safetensors"), None);
-    fails(seam(&["--inputs", &no_labels, "--out", &bad_s]), "no tensor named \"labels\"");
-    let out_of_range = tensors(&tmp.path().join("b.safetensors"), Some(tch::Tensor::from_slice(&[0i64, 3, 10, 2])));
-    fails(seam(&["--inputs", &out_of_range, "--out", &bad_s]), "labels range over 0..=10, but the downstream module has 10 outputs");
+    fails(
+        seam(&["--inputs", &no_labels, "--out", &bad_s]),
+        "no tensor named \"labels\"",
+    );
+    let out_of_range = tensors(
+        &tmp.path().join("b.safetensors"),
+        Some(tch::Tensor::from_slice(&[0i64, 3, 10, 2])),
+    );
+    fails(
+        seam(&["--inputs", &out_of_range, "--out", &bad_s]),
+        "labels range over 0..=10, but the downstream module has 10 outputs",
+    );
 }

@@ -63,16 +63,28 @@ mod tests {
     fn names_are_the_serde_names() {
         // Result files and experiment files spell them by serde; tables by `name()`: one spelling.
         for a in ArchKind::ALL {
-            assert_eq!(serde_json::to_string(&a).unwrap(), format!("\"{}\"", a.name()));
+            assert_eq!(
+                serde_json::to_string(&a).unwrap(),
+                format!("\"{}\"", a.name())
+            );
         }
         for n in Norm::ALL {
-            assert_eq!(serde_json::to_string(&n).unwrap(), format!("\"{}\"", n.name()));
+            assert_eq!(
+                serde_json::to_string(&n).unwrap(),
+                format!("\"{}\"", n.name())
+            );
         }
         for m in MemoryFormat::ALL {
-            assert_eq!(serde_json::to_string(&m).unwrap(), format!("\"{}\"", m.name()));
+            assert_eq!(
+                serde_json::to_string(&m).unwrap(),
+                format!("\"{}\"", m.name())
+            );
             assert_eq!(m.name().parse::<MemoryFormat>().unwrap(), m);
         }
-        assert_eq!("nhwc".parse::<MemoryFormat>().unwrap_err().to_string(), "unknown memory format 'nhwc' (expected one of: contiguous, channels_last)");
+        assert_eq!(
+            "nhwc".parse::<MemoryFormat>().unwrap_err().to_string(),
+            "unknown memory format 'nhwc' (expected one of: contiguous, channels_last)"
+        );
         assert!(MemoryFormat::default().is_contiguous());
     }
 }

@@ -25,7 +25,8 @@ pub trait ClosedSet: Sized + Copy + Send + Sync + 'static {
 #[cfg(feature = "cli")]
 pub fn parser<T: ClosedSet + Clone>() -> impl clap::builder::TypedValueParser<Value = T> {
     use clap::builder::TypedValueParser;
-    clap::builder::PossibleValuesParser::new(T::NAMES).map(|name| T::from_name(&name).expect("a possible value is one of the set's names"))
+    clap::builder::PossibleValuesParser::new(T::NAMES)
+        .map(|name| T::from_name(&name).expect("a possible value is one of the set's names"))
 }
 
 /// Define a closed set of named values. See the [module](crate::closed_set) documentation.

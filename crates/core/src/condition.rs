@@ -55,7 +55,10 @@ impl ConditionKind {
 
     /// Whether this condition's models are trained once per swept E0.
     pub fn has_e0(self) -> bool {
-        matches!(self, ConditionKind::Conservation | ConditionKind::ConservationV2 | ConditionKind::L2fixed)
+        matches!(
+            self,
+            ConditionKind::Conservation | ConditionKind::ConservationV2 | ConditionKind::L2fixed
+        )
     }
 }
 
@@ -108,11 +111,19 @@ mod tests {
     fn names_parse_serialise_and_fail_clearly() {
         for c in ConditionKind::ALL {
             assert_eq!(c.name().parse::<ConditionKind>().unwrap(), c);
-            assert_eq!(serde_json::to_string(&c).unwrap(), format!("\"{}\"", c.name()));
+            assert_eq!(
+                serde_json::to_string(&c).unwrap(),
+                format!("\"{}\"", c.name())
+            );
         }
         let err = "magic".parse::<ConditionKind>().unwrap_err().to_string();
         // Every name, the affine forms included (the hand-kept list this replaced had lost them).
-        assert!(err.starts_with("unknown condition 'magic' (expected one of: baseline, penalty, conservation,"), "{err}");
+        assert!(
+            err.starts_with(
+                "unknown condition 'magic' (expected one of: baseline, penalty, conservation,"
+            ),
+            "{err}"
+        );
         assert!(err.ends_with("rmsnorm_affine, layernorm_affine)"), "{err}");
         assert!(ConditionKind::L2fixed.has_e0() && !ConditionKind::Penalty.has_e0());
     }

@@ -58,7 +58,11 @@ pub fn energy<T: Scalar>(x: &[T]) -> f64 {
 
 /// Per-slot energy density `E(x)/d`. An empty slice has density 0.
 pub fn density<T: Scalar>(x: &[T]) -> f64 {
-    if x.is_empty() { 0.0 } else { energy(x) / x.len() as f64 }
+    if x.is_empty() {
+        0.0
+    } else {
+        energy(x) / x.len() as f64
+    }
 }
 
 /// The scale factor `sqrt(target / max(current, 1e-8))` that every operator applies.
@@ -73,7 +77,11 @@ pub fn attenuated_noise_energy(e0: f64, noise_energy: f64) -> f64 {
 }
 
 fn check_budget(e0: f64) -> Result<(), CoreError> {
-    if e0.is_finite() && e0 > 0.0 { Ok(()) } else { Err(CoreError::BadBudget(e0)) }
+    if e0.is_finite() && e0 > 0.0 {
+        Ok(())
+    } else {
+        Err(CoreError::BadBudget(e0))
+    }
 }
 
 fn scale_in_place<T: Scalar>(x: &mut [T], s: f64) {
@@ -165,7 +173,11 @@ pub fn budget_batch_in_place<T: Scalar>(x: &mut [T], d: usize, e0: f64) -> Resul
 }
 
 /// [`budget_density_in_place`] for every sample of a row-major `[n, d]` batch.
-pub fn budget_density_batch_in_place<T: Scalar>(x: &mut [T], d: usize, rho0: f64) -> Result<(), CoreError> {
+pub fn budget_density_batch_in_place<T: Scalar>(
+    x: &mut [T],
+    d: usize,
+    rho0: f64,
+) -> Result<(), CoreError> {
     batch_len(x.len(), d)?;
     check_budget(rho0)?;
     for row in x.chunks_exact_mut(d) {
@@ -175,7 +187,12 @@ pub fn budget_density_batch_in_place<T: Scalar>(x: &mut [T], d: usize, rho0: f64
 }
 
 /// [`conserve_in_place`] sample by sample: `x_in` is `[n, d1]`, `y` is `[n, d2]`.
-pub fn conserve_batch_in_place<T: Scalar>(x_in: &[T], d1: usize, y: &mut [T], d2: usize) -> Result<(), CoreError> {
+pub fn conserve_batch_in_place<T: Scalar>(
+    x_in: &[T],
+    d1: usize,
+    y: &mut [T],
+    d2: usize,
+) -> Result<(), CoreError> {
     paired_rows(x_in, d1, y, d2)?;
     for (xr, yr) in x_in.chunks_exact(d1).zip(y.chunks_exact_mut(d2)) {
         conserve_in_place(xr, yr);
@@ -184,7 +201,12 @@ pub fn conserve_batch_in_place<T: Scalar>(x_in: &[T], d1: usize, y: &mut [T], d2
 }
 
 /// [`conserve_density_in_place`] sample by sample: `x_in` is `[n, d1]`, `y` is `[n, d2]`.
-pub fn conserve_density_batch_in_place<T: Scalar>(x_in: &[T], d1: usize, y: &mut [T], d2: usize) -> Result<(), CoreError> {
+pub fn conserve_density_batch_in_place<T: Scalar>(
+    x_in: &[T],
+    d1: usize,
+    y: &mut [T],
+    d2: usize,
+) -> Result<(), CoreError> {
     paired_rows(x_in, d1, y, d2)?;
     for (xr, yr) in x_in.chunks_exact(d1).zip(y.chunks_exact_mut(d2)) {
         conserve_density_in_place(xr, yr);
@@ -196,7 +218,10 @@ fn paired_rows<T>(x: &[T], d1: usize, y: &[T], d2: usize) -> Result<(), CoreErro
     let n1 = batch_len(x.len(), d1)?;
     let n2 = batch_len(y.len(), d2)?;
     if n1 != n2 {
-        return Err(CoreError::LengthMismatch { left: n1, right: n2 });
+        return Err(CoreError::LengthMismatch {
+            left: n1,
+            right: n2,
+        });
     }
     Ok(())
 }
@@ -223,7 +248,10 @@ mod tests {
         let b = budget(&[3.0f64, 4.0], 1.0).unwrap();
         assert!((b[0] - 0.6).abs() < 1e-15 && (b[1] - 0.8).abs() < 1e-15);
         assert_eq!(budget(&[1.0f64], 0.0), Err(CoreError::BadBudget(0.0)));
-        assert!(matches!(budget(&[1.0f64], f64::NAN), Err(CoreError::BadBudget(_))));
+        assert!(matches!(
+            budget(&[1.0f64], f64::NAN),
+            Err(CoreError::BadBudget(_))
+        ));
     }
 
     #[test]
@@ -264,7 +292,9 @@ mod tests {
         let e0 = 64.0;
         for noise_scale in [0.01, 0.3, 1.0, 5.0, 100.0] {
             let x: Vec<f64> = (0..8).map(|i| if i < 4 { 4.0 } else { 0.0 }).collect(); // E = 64
-            let eps: Vec<f64> = (0..8).map(|i| if i < 4 { 0.0 } else { noise_scale }).collect();
+            let eps: Vec<f64> = (0..8)
+                .map(|i| if i < 4 { 0.0 } else { noise_scale })
+                .collect();
             let noisy: Vec<f64> = x.iter().zip(&eps).map(|(a, b)| a + b).collect();
             let s = scale_factor(e0, energy(&noisy));
             let left: Vec<f64> = eps.iter().map(|e| e * s).collect();
@@ -284,14 +314,23 @@ mod tests {
         for e in energy_batch(&x, 3).unwrap() {
             assert!(rel(e, 4.0) < 1e-6, "{e}"); // f32 rounding of the scaled values
         }
-        assert_eq!(budget_batch_in_place(&mut x, 4, 4.0), Err(CoreError::RaggedBatch { len: 6, sample_len: 4 }));
+        assert_eq!(
+            budget_batch_in_place(&mut x, 4, 4.0),
+            Err(CoreError::RaggedBatch {
+                len: 6,
+                sample_len: 4
+            })
+        );
         let xin = vec![1.0f64, 1.0, 2.0, 2.0]; // rows: E = 2, 8
         let mut y = vec![3.0f64, 0.0, 0.0, 0.0, 0.0, 1.0]; // [2, 3]
         conserve_batch_in_place(&xin, 2, &mut y, 3).unwrap();
         let e = energy_batch(&y, 3).unwrap();
         assert!(rel(e[0], 2.0) < 1e-12 && rel(e[1], 8.0) < 1e-12);
         let mut y3 = vec![1.0f64; 9];
-        assert_eq!(conserve_batch_in_place(&xin, 2, &mut y3, 3), Err(CoreError::LengthMismatch { left: 2, right: 3 }));
+        assert_eq!(
+            conserve_batch_in_place(&xin, 2, &mut y3, 3),
+            Err(CoreError::LengthMismatch { left: 2, right: 3 })
+        );
     }
 
     #[test]
@@ -314,7 +353,10 @@ mod tests {
             let mut ym = y;
             ym[j] -= h;
             let numeric = (f(&yp) - f(&ym)) / (2.0 * h);
-            assert!((analytic - numeric).abs() < 1e-7, "j={j}: {analytic} vs {numeric}");
+            assert!(
+                (analytic - numeric).abs() < 1e-7,
+                "j={j}: {analytic} vs {numeric}"
+            );
         }
     }
 

@@ -58,7 +58,9 @@ pub enum CoreError {
         got: usize,
     },
     /// An experiment file without the section of the preset asked for.
-    #[error("experiment {experiment} defines no '{preset}' preset (add [presets.{preset}] to its file, or use another preset)")]
+    #[error(
+        "experiment {experiment} defines no '{preset}' preset (add [presets.{preset}] to its file, or use another preset)"
+    )]
     MissingPreset {
         /// The experiment's id.
         experiment: String,
@@ -66,7 +68,9 @@ pub enum CoreError {
         preset: &'static str,
     },
     /// An experiment file with a `[presets.paper]` section.
-    #[error("presets.paper: paper is the protocol itself; write it as the file's own settings, not as a preset")]
+    #[error(
+        "presets.paper: paper is the protocol itself; write it as the file's own settings, not as a preset"
+    )]
     PaperPresetDefined,
     /// An experiment id that is not in the registry.
     #[error("unknown experiment '{id}' (expected one of: {known})")]
@@ -77,7 +81,9 @@ pub enum CoreError {
         known: String,
     },
     /// An attack asked to be drawn like noise.
-    #[error("{kind} is an attack computed through the model (ecnp-vision's attack), not a noise draw")]
+    #[error(
+        "{kind} is an attack computed through the model (ecnp-vision's attack), not a noise draw"
+    )]
     NeedsModel {
         /// The attack's name.
         kind: &'static str,
@@ -101,7 +107,9 @@ pub enum CoreError {
         why: String,
     },
     /// An experiment file whose `name` is another experiment's.
-    #[error("{path}: name = {name:?}, but the file is experiment {id}'s; its results would be written as {name}'s (set name = {id:?})")]
+    #[error(
+        "{path}: name = {name:?}, but the file is experiment {id}'s; its results would be written as {name}'s (set name = {id:?})"
+    )]
     SpecMisnamed {
         /// The file.
         path: String,
@@ -148,7 +156,11 @@ pub enum CoreError {
 /// A number as a person writes it: plain where that is short (`0.2`, `2`), else in scientific
 /// notation (`1e300`, not Rust's 301-digit plain form).
 pub fn short_number(x: f64) -> String {
-    if x == 0.0 || !x.is_finite() || (1e-4..1e6).contains(&x.abs()) { format!("{x}") } else { format!("{x:e}") }
+    if x == 0.0 || !x.is_finite() || (1e-4..1e6).contains(&x.abs()) {
+        format!("{x}")
+    } else {
+        format!("{x:e}")
+    }
 }
 
 /// The lines a binary prints for a failed run: the error, then each cause the message does not
@@ -190,7 +202,14 @@ mod tests {
 
     #[test]
     fn numbers_are_shown_short() {
-        for (x, want) in [(0.2, "0.2"), (2.0, "2"), (1e300, "1e300"), (1.5e-7, "1.5e-7"), (123456.0, "123456"), (f64::NAN, "NaN")] {
+        for (x, want) in [
+            (0.2, "0.2"),
+            (2.0, "2"),
+            (1e300, "1e300"),
+            (1.5e-7, "1.5e-7"),
+            (123456.0, "123456"),
+            (f64::NAN, "NaN"),
+        ] {
             assert_eq!(short_number(x), want);
         }
     }
@@ -198,7 +217,13 @@ mod tests {
     #[test]
     fn a_cause_the_message_already_says_is_not_repeated() {
         let io = || Some(std::io::Error::other("disk full"));
-        assert_eq!(report_lines(&Wrap("x.json: disk full", io())), ["error: x.json: disk full"]);
-        assert_eq!(report_lines(&Wrap("cannot save", io())), ["error: cannot save", "  caused by: disk full"]);
+        assert_eq!(
+            report_lines(&Wrap("x.json: disk full", io())),
+            ["error: x.json: disk full"]
+        );
+        assert_eq!(
+            report_lines(&Wrap("cannot save", io())),
+            ["error: cannot save", "  caused by: disk full"]
+        );
     }
 }

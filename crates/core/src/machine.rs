@@ -5,14 +5,19 @@
 /// among threads and jobs (libtorch's intra-op threads, `--jobs`, the plan's wall time, the
 /// benches, the robot's episode workers) starts from this one count, so they agree.
 pub fn cores() -> usize {
-    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+    std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
 }
 
 /// The CPU this process runs on, as its records name it: the model name with the family and model
 /// numbers (two generations of AMD EPYC share the name "AMD EPYC", and vision timings and last
 /// bits differ between them), or the architecture alone where `/proc/cpuinfo` cannot be read.
 pub fn cpu() -> String {
-    std::fs::read_to_string("/proc/cpuinfo").ok().and_then(|text| cpu_from_cpuinfo(&text)).unwrap_or_else(|| std::env::consts::ARCH.to_string())
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|text| cpu_from_cpuinfo(&text))
+        .unwrap_or_else(|| std::env::consts::ARCH.to_string())
 }
 
 /// [`cpu`] from the text of a Linux `/proc/cpuinfo` (its first processor's block); `None` when it
@@ -40,10 +45,19 @@ mod tests {
     fn the_cpu_is_named_with_its_family_and_model() {
         // The first block of this project's Zen 3 machine's /proc/cpuinfo, shortened.
         let zen3 = "processor\t: 0\nvendor_id\t: AuthenticAMD\ncpu family\t: 25\nmodel\t\t: 1\nmodel name\t: AMD EPYC\nflags\t\t: fpu avx2\n\nprocessor\t: 1\ncpu family\t: 23\nmodel\t\t: 49\nmodel name\t: other\n";
-        assert_eq!(cpu_from_cpuinfo(zen3).as_deref(), Some("AMD EPYC (family 25, model 1)"));
+        assert_eq!(
+            cpu_from_cpuinfo(zen3).as_deref(),
+            Some("AMD EPYC (family 25, model 1)")
+        );
         // An ARM kernel names no family: the model name alone; no name at all: nothing.
-        assert_eq!(cpu_from_cpuinfo("processor\t: 0\nmodel name\t: Neoverse-V2\n").as_deref(), Some("Neoverse-V2"));
-        assert_eq!(cpu_from_cpuinfo("processor\t: 0\nBogoMIPS\t: 50.00\n"), None);
+        assert_eq!(
+            cpu_from_cpuinfo("processor\t: 0\nmodel name\t: Neoverse-V2\n").as_deref(),
+            Some("Neoverse-V2")
+        );
+        assert_eq!(
+            cpu_from_cpuinfo("processor\t: 0\nBogoMIPS\t: 50.00\n"),
+            None
+        );
         assert!(!cpu().is_empty());
     }
 

@@ -57,7 +57,13 @@ crate::closed_set! {
 impl NoiseKind {
     /// Whether it is an attack, computed through the model rather than drawn.
     pub fn is_attack(self) -> bool {
-        matches!(self, NoiseKind::Pgd | NoiseKind::PgdMargin | NoiseKind::PgdDirection | NoiseKind::PgdTransfer)
+        matches!(
+            self,
+            NoiseKind::Pgd
+                | NoiseKind::PgdMargin
+                | NoiseKind::PgdDirection
+                | NoiseKind::PgdTransfer
+        )
     }
 
     /// Whether its size is relative to each sample's norm (`σ·‖x‖`): the attacks, the adversarial
@@ -105,7 +111,11 @@ impl Noise {
     /// A checked noise model: σ finite, in [0, [`SIGMA_MAX`]], and ≤ 1 for dropout.
     pub fn new(kind: NoiseKind, sigma: f64) -> Result<Self, CoreError> {
         if !sigma.is_finite() || sigma < 0.0 {
-            return Err(CoreError::BadSigma { kind: kind.name(), sigma, why: "must be finite and >= 0" });
+            return Err(CoreError::BadSigma {
+                kind: kind.name(),
+                sigma,
+                why: "must be finite and >= 0",
+            });
         }
         if sigma > SIGMA_MAX {
             return Err(CoreError::BadSigma {
@@ -115,7 +125,11 @@ impl Noise {
             });
         }
         if kind == NoiseKind::Dropout && sigma > 1.0 {
-            return Err(CoreError::BadSigma { kind: kind.name(), sigma, why: "is a probability in [0, 1]" });
+            return Err(CoreError::BadSigma {
+                kind: kind.name(),
+                sigma,
+                why: "is a probability in [0, 1]",
+            });
         }
         Ok(Noise { kind, sigma })
     }
@@ -123,12 +137,19 @@ impl Noise {
     /// Draw the systematic bias vector `b ~ N(0, σ²I)` of length `d` (used by
     /// [`Noise::apply_with_bias`]).
     pub fn draw_bias<R: Rng>(&self, d: usize, rng: &mut R) -> Vec<f64> {
-        (0..d).map(|_| self.sigma * rng.sample::<f64, _>(StandardNormal)).collect()
+        (0..d)
+            .map(|_| self.sigma * rng.sample::<f64, _>(StandardNormal))
+            .collect()
     }
 
     /// Apply the noise in place to the batch `x` of samples of length `d`. A systematic bias is drawn
     /// afresh on each call (one per call, shared by the call's samples).
-    pub fn apply<T: Scalar, R: Rng>(&self, x: &mut [T], d: usize, rng: &mut R) -> Result<(), CoreError> {
+    pub fn apply<T: Scalar, R: Rng>(
+        &self,
+        x: &mut [T],
+        d: usize,
+        rng: &mut R,
+    ) -> Result<(), CoreError> {
         let bias = match self.kind {
             NoiseKind::SystematicBias => Some(self.draw_bias(d, rng)),
             _ => None,
@@ -138,7 +159,13 @@ impl Noise {
 
     /// As [`Noise::apply`], but a systematic bias uses the given vector (drawn once per evaluation by
     /// [`Noise::draw_bias`]), so that every batch of an evaluation sees the same offset.
-    pub fn apply_with_bias<T: Scalar, R: Rng>(&self, x: &mut [T], d: usize, bias: Option<&[f64]>, rng: &mut R) -> Result<(), CoreError> {
+    pub fn apply_with_bias<T: Scalar, R: Rng>(
+        &self,
+        x: &mut [T],
+        d: usize,
+        bias: Option<&[f64]>,
+        rng: &mut R,
+    ) -> Result<(), CoreError> {
         batch_len(x.len(), d)?;
         let s = self.sigma;
         match self.kind {
@@ -153,7 +180,10 @@ impl Noise {
                 let b = match bias {
                     Some(b) => {
                         if b.len() != d {
-                            return Err(CoreError::LengthMismatch { left: b.len(), right: d });
+                            return Err(CoreError::LengthMismatch {
+                                left: b.len(),
+                                right: d,
+                            });
                         }
                         b
                     }
@@ -182,7 +212,11 @@ impl Noise {
             }
             NoiseKind::DepthDrift => {
                 if d != 3 {
-                    return Err(CoreError::WrongSampleLen { kind: self.kind.name(), needed: 3, got: d });
+                    return Err(CoreError::WrongSampleLen {
+                        kind: self.kind.name(),
+                        needed: 3,
+                        got: d,
+                    });
                 }
                 for row in x.chunks_exact_mut(3) {
                     let e: f64 = rng.sample(StandardNormal);
@@ -192,7 +226,10 @@ impl Noise {
             NoiseKind::GaussianEnergy => {
                 for row in x.chunks_exact_mut(d) {
                     let g: Vec<f64> = (0..d).map(|_| rng.sample(StandardNormal)).collect();
-                    let (gn, xn) = (g.iter().map(|v| v * v).sum::<f64>().sqrt(), row.iter().map(|v| v.to_f64().powi(2)).sum::<f64>().sqrt());
+                    let (gn, xn) = (
+                        g.iter().map(|v| v * v).sum::<f64>().sqrt(),
+                        row.iter().map(|v| v.to_f64().powi(2)).sum::<f64>().sqrt(),
+                    );
                     let scale = if gn > 0.0 { s * xn / gn } else { 0.0 };
                     for (v, gi) in row.iter_mut().zip(&g) {
                         *v = T::from_f64(v.to_f64() + scale * gi);
@@ -200,10 +237,20 @@ impl Noise {
                 }
             }
             // At σ = 0 an attack has no budget: the identity, like every other kind.
-            NoiseKind::Pgd | NoiseKind::PgdMargin | NoiseKind::PgdDirection | NoiseKind::PgdTransfer if s != 0.0 => {
-                return Err(CoreError::NeedsModel { kind: self.kind.name() });
+            NoiseKind::Pgd
+            | NoiseKind::PgdMargin
+            | NoiseKind::PgdDirection
+            | NoiseKind::PgdTransfer
+                if s != 0.0 =>
+            {
+                return Err(CoreError::NeedsModel {
+                    kind: self.kind.name(),
+                });
             }
-            NoiseKind::Pgd | NoiseKind::PgdMargin | NoiseKind::PgdDirection | NoiseKind::PgdTransfer => {}
+            NoiseKind::Pgd
+            | NoiseKind::PgdMargin
+            | NoiseKind::PgdDirection
+            | NoiseKind::PgdTransfer => {}
         }
         Ok(())
     }
@@ -265,9 +312,17 @@ mod tests {
     #[test]
     fn sigma_beyond_what_f32_holds_is_refused_naming_the_limit() {
         assert!(Noise::new(NoiseKind::Gaussian, SIGMA_MAX).is_ok());
-        let err = Noise::new(NoiseKind::Gaussian, 1e300).unwrap_err().to_string();
-        assert_eq!(err, "noise level σ = 1e300 is invalid for gaussian: exceeds 1e15, the largest usable level (beyond it the noise's energy overflows f32)");
-        assert!(err.contains(&format!("{SIGMA_MAX:e}")), "the message names SIGMA_MAX itself");
+        let err = Noise::new(NoiseKind::Gaussian, 1e300)
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            err,
+            "noise level σ = 1e300 is invalid for gaussian: exceeds 1e15, the largest usable level (beyond it the noise's energy overflows f32)"
+        );
+        assert!(
+            err.contains(&format!("{SIGMA_MAX:e}")),
+            "the message names SIGMA_MAX itself"
+        );
         // The bound's arithmetic: at SIGMA_MAX, 2^20 slots of 8σ each still have a finite energy.
         assert!(((1u64 << 20) as f64 * 64.0 * SIGMA_MAX * SIGMA_MAX) < f32::MAX as f64);
         assert!(Noise::new(NoiseKind::Adversarial, f64::INFINITY).is_err());
@@ -277,7 +332,9 @@ mod tests {
     fn gaussian_has_the_right_variance() {
         let x = ramp(200 * 64);
         let mut y = x.clone();
-        noise(NoiseKind::Gaussian, 0.5).apply(&mut y, 64, &mut seeded(1)).unwrap();
+        noise(NoiseKind::Gaussian, 0.5)
+            .apply(&mut y, 64, &mut seeded(1))
+            .unwrap();
         let diffs: Vec<f64> = y.iter().zip(&x).map(|(a, b)| a - b).collect();
         let mean = diffs.iter().sum::<f64>() / diffs.len() as f64;
         let var = diffs.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / (diffs.len() - 1) as f64;
@@ -290,8 +347,14 @@ mod tests {
     fn systematic_bias_is_identical_across_samples() {
         let x = ramp(50 * 16);
         let mut y = x.clone();
-        noise(NoiseKind::SystematicBias, 0.3).apply(&mut y, 16, &mut seeded(2)).unwrap();
-        let offsets: Vec<Vec<f64>> = y.chunks(16).zip(x.chunks(16)).map(|(a, b)| a.iter().zip(b).map(|(u, v)| u - v).collect()).collect();
+        noise(NoiseKind::SystematicBias, 0.3)
+            .apply(&mut y, 16, &mut seeded(2))
+            .unwrap();
+        let offsets: Vec<Vec<f64>> = y
+            .chunks(16)
+            .zip(x.chunks(16))
+            .map(|(a, b)| a.iter().zip(b).map(|(u, v)| u - v).collect())
+            .collect();
         for o in &offsets[1..] {
             for (a, b) in o.iter().zip(&offsets[0]) {
                 assert!((a - b).abs() < 1e-12);
@@ -300,14 +363,18 @@ mod tests {
         assert!(offsets[0].iter().any(|v| v.abs() > 1e-3));
         // A fixed bias passed in is used exactly.
         let mut z = vec![0.0f32; 6];
-        noise(NoiseKind::SystematicBias, 1.0).apply_with_bias(&mut z, 3, Some(&[1.0, 2.0, 3.0]), &mut seeded(0)).unwrap();
+        noise(NoiseKind::SystematicBias, 1.0)
+            .apply_with_bias(&mut z, 3, Some(&[1.0, 2.0, 3.0]), &mut seeded(0))
+            .unwrap();
         assert_eq!(z, vec![1.0, 2.0, 3.0, 1.0, 2.0, 3.0]);
     }
 
     #[test]
     fn adversarial_scales_exactly() {
         let mut y = vec![1.0f32, -2.0, 0.5];
-        noise(NoiseKind::Adversarial, 0.2).apply(&mut y, 3, &mut seeded(0)).unwrap();
+        noise(NoiseKind::Adversarial, 0.2)
+            .apply(&mut y, 3, &mut seeded(0))
+            .unwrap();
         assert_eq!(y, vec![1.2, -2.4, 0.6]);
     }
 
@@ -315,7 +382,9 @@ mod tests {
     fn dropout_zero_fraction_and_no_rescaling() {
         let x = vec![1.0f64; 20_000];
         let mut y = x.clone();
-        noise(NoiseKind::Dropout, 0.3).apply(&mut y, 100, &mut seeded(3)).unwrap();
+        noise(NoiseKind::Dropout, 0.3)
+            .apply(&mut y, 100, &mut seeded(3))
+            .unwrap();
         let zeros = y.iter().filter(|v| **v == 0.0).count() as f64 / y.len() as f64;
         assert!((zeros - 0.3).abs() < 0.015, "zero fraction {zeros}");
         assert!(y.iter().all(|v| *v == 0.0 || *v == 1.0));
@@ -325,7 +394,9 @@ mod tests {
     fn depth_drift_moves_only_z() {
         let x = ramp(3 * 2000);
         let mut y = x.clone();
-        noise(NoiseKind::DepthDrift, 0.04).apply(&mut y, 3, &mut seeded(4)).unwrap();
+        noise(NoiseKind::DepthDrift, 0.04)
+            .apply(&mut y, 3, &mut seeded(4))
+            .unwrap();
         let mut dz = vec![];
         for (a, b) in y.chunks(3).zip(x.chunks(3)) {
             assert_eq!(a[0], b[0]);
@@ -335,25 +406,50 @@ mod tests {
         let var = dz.iter().map(|d| d * d).sum::<f64>() / dz.len() as f64;
         assert!((var.sqrt() - 0.04).abs() < 0.003, "std {}", var.sqrt());
         let err = noise(NoiseKind::DepthDrift, 0.1).apply(&mut [0.0f32; 8], 4, &mut seeded(0));
-        assert_eq!(err, Err(CoreError::WrongSampleLen { kind: "depth_drift", needed: 3, got: 4 }));
+        assert_eq!(
+            err,
+            Err(CoreError::WrongSampleLen {
+                kind: "depth_drift",
+                needed: 3,
+                got: 4
+            })
+        );
     }
 
     #[test]
     fn the_equal_energy_gaussian_has_norm_sigma_x_and_the_attacks_are_refused_as_draws() {
         let x = ramp(40);
         let mut y = x.clone();
-        noise(NoiseKind::GaussianEnergy, 0.2).apply(&mut y, 8, &mut seeded(3)).unwrap();
+        noise(NoiseKind::GaussianEnergy, 0.2)
+            .apply(&mut y, 8, &mut seeded(3))
+            .unwrap();
         for (a, b) in x.chunks(8).zip(y.chunks(8)) {
             let n = |v: &[f64]| v.iter().map(|t| t * t).sum::<f64>().sqrt();
             let e: Vec<f64> = a.iter().zip(b).map(|(p, q)| q - p).collect();
             // f64 arithmetic throughout: a few ulps.
-            assert!((n(&e) - 0.2 * n(a)).abs() < 1e-12, "{} vs {}", n(&e), 0.2 * n(a));
+            assert!(
+                (n(&e) - 0.2 * n(a)).abs() < 1e-12,
+                "{} vs {}",
+                n(&e),
+                0.2 * n(a)
+            );
         }
-        for kind in [NoiseKind::Pgd, NoiseKind::PgdMargin, NoiseKind::PgdDirection, NoiseKind::PgdTransfer] {
+        for kind in [
+            NoiseKind::Pgd,
+            NoiseKind::PgdMargin,
+            NoiseKind::PgdDirection,
+            NoiseKind::PgdTransfer,
+        ] {
             assert!(kind.is_attack());
-            assert_eq!(noise(kind, 0.2).apply(&mut ramp(8), 8, &mut seeded(0)), Err(CoreError::NeedsModel { kind: kind.name() }));
+            assert_eq!(
+                noise(kind, 0.2).apply(&mut ramp(8), 8, &mut seeded(0)),
+                Err(CoreError::NeedsModel { kind: kind.name() })
+            );
         }
-        assert_eq!("pgd_direction".parse::<NoiseKind>(), Ok(NoiseKind::PgdDirection));
+        assert_eq!(
+            "pgd_direction".parse::<NoiseKind>(),
+            Ok(NoiseKind::PgdDirection)
+        );
     }
 
     #[test]
@@ -370,8 +466,12 @@ mod tests {
     fn same_seed_same_noise() {
         let mut a = ramp(64);
         let mut b = ramp(64);
-        noise(NoiseKind::Gaussian, 0.1).apply(&mut a, 8, &mut seeded(9)).unwrap();
-        noise(NoiseKind::Gaussian, 0.1).apply(&mut b, 8, &mut seeded(9)).unwrap();
+        noise(NoiseKind::Gaussian, 0.1)
+            .apply(&mut a, 8, &mut seeded(9))
+            .unwrap();
+        noise(NoiseKind::Gaussian, 0.1)
+            .apply(&mut b, 8, &mut seeded(9))
+            .unwrap();
         assert_eq!(a, b);
     }
 
@@ -381,6 +481,12 @@ mod tests {
         assert!(Noise::new(NoiseKind::Gaussian, -0.1).is_err());
         assert!(Noise::new(NoiseKind::Gaussian, f64::NAN).is_err());
         assert_eq!("dropout".parse::<NoiseKind>(), Ok(NoiseKind::Dropout));
-        assert!("salt".parse::<NoiseKind>().unwrap_err().to_string().contains("gaussian"));
+        assert!(
+            "salt"
+                .parse::<NoiseKind>()
+                .unwrap_err()
+                .to_string()
+                .contains("gaussian")
+        );
     }
 }

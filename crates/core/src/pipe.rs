@@ -21,7 +21,10 @@ pub fn quiet_on_closed_pipe() {
     // SAFETY: installing a handler that only calls an async-signal-safe function; no handler of
     // ours is replaced (the runtime's disposition is SIG_IGN).
     unsafe {
-        libc::signal(libc::SIGPIPE, exit_quietly as *const () as libc::sighandler_t);
+        libc::signal(
+            libc::SIGPIPE,
+            exit_quietly as *const () as libc::sighandler_t,
+        );
     }
 }
 
@@ -45,7 +48,12 @@ mod tests {
     fn a_write_to_a_closed_pipe_ends_the_process_with_status_0_without_a_word() {
         let exe = std::env::current_exe().unwrap();
         let mut child = Command::new(exe)
-            .args(["--exact", "pipe::tests::child_writes_forever", "--ignored", "--nocapture"])
+            .args([
+                "--exact",
+                "pipe::tests::child_writes_forever",
+                "--ignored",
+                "--nocapture",
+            ])
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
@@ -57,6 +65,9 @@ mod tests {
         let o = child.wait_with_output().unwrap();
         assert_eq!(o.status.code(), Some(0), "{:?}", o.status);
         let err = String::from_utf8_lossy(&o.stderr);
-        assert!(!err.contains("panicked") && !err.contains("Broken pipe"), "{err}");
+        assert!(
+            !err.contains("panicked") && !err.contains("Broken pipe"),
+            "{err}"
+        );
     }
 }

@@ -108,7 +108,9 @@ mod tests {
     fn seam_golden_values() {
         // The paper's cube: p_clean = (0.5, 0, 0.42) → E0 = 0.25 + 0.1764 = 0.4264.
         let seam = Seam::calibrate([0.5, 0.0, 0.42]).unwrap();
-        let Seam::Conservation { e0 } = seam else { panic!() };
+        let Seam::Conservation { e0 } = seam else {
+            panic!()
+        };
         assert!((e0 - 0.4264).abs() < 1e-12);
         // A depth error of +0.04 m is pulled back onto the calibrated sphere.
         let q = seam.pass([0.5, 0.0, 0.46]);
@@ -129,7 +131,10 @@ mod tests {
         let g = PositionNoiseKind::Gaussian.draw(0.02, &mut rng);
         assert!(g[0] != g[1] && g[1] != g[2]);
         let n = 4000;
-        let var = (0..n).map(|_| PositionNoiseKind::DepthDrift.draw(0.04, &mut rng)[2].powi(2)).sum::<f64>() / n as f64;
+        let var = (0..n)
+            .map(|_| PositionNoiseKind::DepthDrift.draw(0.04, &mut rng)[2].powi(2))
+            .sum::<f64>()
+            / n as f64;
         assert!((var.sqrt() - 0.04).abs() < 0.002);
         assert_eq!(PositionNoiseKind::Gaussian.draw(0.0, &mut rng), [0.0; 3]);
     }

@@ -26,10 +26,20 @@ crate::closed_set! {
 impl Preset {
     /// What `experiment` changes under this preset: nothing (`P::default()`) for `paper`, else the
     /// file's `[presets.<name>]`, which must be there.
-    pub fn pick<P: Clone + Default>(self, presets: &BTreeMap<Preset, P>, experiment: &str) -> Result<P, CoreError> {
+    pub fn pick<P: Clone + Default>(
+        self,
+        presets: &BTreeMap<Preset, P>,
+        experiment: &str,
+    ) -> Result<P, CoreError> {
         match self {
             Preset::Paper => Ok(P::default()),
-            p => presets.get(&p).cloned().ok_or_else(|| CoreError::MissingPreset { experiment: experiment.into(), preset: p.name() }),
+            p => presets
+                .get(&p)
+                .cloned()
+                .ok_or_else(|| CoreError::MissingPreset {
+                    experiment: experiment.into(),
+                    preset: p.name(),
+                }),
         }
     }
 
@@ -52,19 +62,36 @@ mod tests {
         presets.insert(Preset::Quick, 3u64);
         assert_eq!(Preset::Paper.pick(&presets, "e").unwrap(), 0);
         assert_eq!(Preset::Quick.pick(&presets, "e").unwrap(), 3);
-        let err = Preset::Smoke.pick(&presets, "exp9").unwrap_err().to_string();
-        assert_eq!(err, "experiment exp9 defines no 'smoke' preset (add [presets.smoke] to its file, or use another preset)");
+        let err = Preset::Smoke
+            .pick(&presets, "exp9")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            err,
+            "experiment exp9 defines no 'smoke' preset (add [presets.smoke] to its file, or use another preset)"
+        );
         assert!(Preset::check_defined(&presets).is_ok());
         presets.insert(Preset::Paper, 1);
-        assert!(Preset::check_defined(&presets).unwrap_err().to_string().contains("paper is the protocol itself"));
+        assert!(
+            Preset::check_defined(&presets)
+                .unwrap_err()
+                .to_string()
+                .contains("paper is the protocol itself")
+        );
     }
 
     #[test]
     fn names_parse_and_round_trip() {
         for p in Preset::ALL {
             assert_eq!(p.name().parse::<Preset>().unwrap(), p);
-            assert_eq!(serde_json::to_string(&p).unwrap(), format!("\"{}\"", p.name()));
+            assert_eq!(
+                serde_json::to_string(&p).unwrap(),
+                format!("\"{}\"", p.name())
+            );
         }
-        assert_eq!("huge".parse::<Preset>().unwrap_err().to_string(), "unknown preset 'huge' (expected one of: smoke, quick, paper)");
+        assert_eq!(
+            "huge".parse::<Preset>().unwrap_err().to_string(),
+            "unknown preset 'huge' (expected one of: smoke, quick, paper)"
+        );
     }
 }

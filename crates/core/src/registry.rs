@@ -44,10 +44,20 @@ pub struct Experiment {
 
 macro_rules! experiment {
     ($id:literal, $engine:expr, $file:literal) => {
-        Experiment { id: $id, engine: $engine, file: Some($file), builtin: Some(include_str!(concat!("../../../experiments/", $file))) }
+        Experiment {
+            id: $id,
+            engine: $engine,
+            file: Some($file),
+            builtin: Some(include_str!(concat!("../../../experiments/", $file))),
+        }
     };
     ($id:literal, $engine:expr) => {
-        Experiment { id: $id, engine: $engine, file: None, builtin: None }
+        Experiment {
+            id: $id,
+            engine: $engine,
+            file: None,
+            builtin: None,
+        }
     };
 }
 
@@ -75,20 +85,53 @@ pub const REGISTRY: [Experiment; 24] = [
     experiment!("exp4_ladder", Vision, "exp4_ladder.toml"),
     experiment!("schedule", Vision, "schedule.toml"),
     experiment!("v2", Vision, "v2.toml"),
-    experiment!("exp5_attempts", Robot { max_attempts: &[1, 3] }, "exp5.toml"),
-    experiment!("exp5_noclamp", Robot { max_attempts: &[] }, "exp5_noclamp.toml"),
-    experiment!("exp5_camera", Robot { max_attempts: &[] }, "exp5_camera.toml"),
-    experiment!("exp5_workspace", Robot { max_attempts: &[] }, "exp5_workspace.toml"),
-    experiment!("exp5_workspace_camera", Robot { max_attempts: &[] }, "exp5_workspace_camera.toml"),
+    experiment!(
+        "exp5_attempts",
+        Robot {
+            max_attempts: &[1, 3]
+        },
+        "exp5.toml"
+    ),
+    experiment!(
+        "exp5_noclamp",
+        Robot { max_attempts: &[] },
+        "exp5_noclamp.toml"
+    ),
+    experiment!(
+        "exp5_camera",
+        Robot { max_attempts: &[] },
+        "exp5_camera.toml"
+    ),
+    experiment!(
+        "exp5_workspace",
+        Robot { max_attempts: &[] },
+        "exp5_workspace.toml"
+    ),
+    experiment!(
+        "exp5_workspace_camera",
+        Robot { max_attempts: &[] },
+        "exp5_workspace_camera.toml"
+    ),
     experiment!("exp6", Modular, "exp6.toml"),
     experiment!("exp7", Vision, "exp7.toml"),
     experiment!("exp7_controls", Vision, "exp7_controls.toml"),
-    experiment!("theory", Theory { sources: &["exp1", "e0", "exp2"] }),
+    experiment!(
+        "theory",
+        Theory {
+            sources: &["exp1", "e0", "exp2"]
+        }
+    ),
 ];
 
 /// The experiment `id`, or an error listing the known ids.
 pub fn find(id: &str) -> Result<&'static Experiment, CoreError> {
-    REGISTRY.iter().find(|e| e.id == id).ok_or_else(|| CoreError::UnknownExperiment { id: id.into(), known: ids().collect::<Vec<_>>().join(", ") })
+    REGISTRY
+        .iter()
+        .find(|e| e.id == id)
+        .ok_or_else(|| CoreError::UnknownExperiment {
+            id: id.into(),
+            known: ids().collect::<Vec<_>>().join(", "),
+        })
 }
 
 /// An experiment's file as text: `<dir>/<file>` (default `./experiments`) when it exists there,
@@ -104,17 +147,39 @@ pub struct SpecText {
 /// The file of experiment `id` for the engine `engine` (named in the error as `what`), read by
 /// the one rule every engine follows ([`SpecText`]). `hint` follows the error of an experiment of
 /// another engine.
-pub fn spec_text(id: &str, dir: Option<&std::path::Path>, engine: fn(&Engine) -> bool, what: &'static str, hint: &'static str) -> Result<SpecText, CoreError> {
+pub fn spec_text(
+    id: &str,
+    dir: Option<&std::path::Path>,
+    engine: fn(&Engine) -> bool,
+    what: &'static str,
+    hint: &'static str,
+) -> Result<SpecText, CoreError> {
     let entry = find(id)?;
-    let (Some(file), Some(builtin), true) = (entry.file, entry.builtin, engine(&entry.engine)) else {
-        return Err(CoreError::WrongEngine { id: id.into(), engine: what, hint });
+    let (Some(file), Some(builtin), true) = (entry.file, entry.builtin, engine(&entry.engine))
+    else {
+        return Err(CoreError::WrongEngine {
+            id: id.into(),
+            engine: what,
+            hint,
+        });
     };
-    let path = dir.unwrap_or(std::path::Path::new("experiments")).join(file);
+    let path = dir
+        .unwrap_or(std::path::Path::new("experiments"))
+        .join(file);
     if path.is_file() {
-        let text = std::fs::read_to_string(&path).map_err(|e| CoreError::SpecUnreadable { path: path.display().to_string(), why: e.to_string() })?;
-        Ok(SpecText { text: text.into(), origin: path.display().to_string() })
+        let text = std::fs::read_to_string(&path).map_err(|e| CoreError::SpecUnreadable {
+            path: path.display().to_string(),
+            why: e.to_string(),
+        })?;
+        Ok(SpecText {
+            text: text.into(),
+            origin: path.display().to_string(),
+        })
     } else {
-        Ok(SpecText { text: builtin.into(), origin: format!("built-in {file}") })
+        Ok(SpecText {
+            text: builtin.into(),
+            origin: format!("built-in {file}"),
+        })
     }
 }
 
@@ -138,7 +203,10 @@ pub trait SpecFile: Sized {
 /// Load experiment `id`'s file of kind `S`: from `dir` (default `./experiments`) if it is there,
 /// else the shipped copy ([`spec_text`]), parsed, checked and refused when it names another
 /// experiment ([`check_spec_name`]). Also returns the origin its errors name.
-pub fn load_spec<S: SpecFile>(id: &str, dir: Option<&std::path::Path>) -> Result<(S, String), S::Error> {
+pub fn load_spec<S: SpecFile>(
+    id: &str,
+    dir: Option<&std::path::Path>,
+) -> Result<(S, String), S::Error> {
     let file = spec_text(id, dir, S::is_mine, S::ENGINE, S::HINT)?;
     let spec = S::from_toml(&file.text, &file.origin)?;
     check_spec_name(id, spec.name(), &file.origin)?;
@@ -148,7 +216,15 @@ pub fn load_spec<S: SpecFile>(id: &str, dir: Option<&std::path::Path>) -> Result
 /// Refuse a file of experiment `id` whose `name` is `name` (its results would be written under
 /// another experiment's name).
 pub fn check_spec_name(id: &str, name: &str, origin: &str) -> Result<(), CoreError> {
-    if name == id { Ok(()) } else { Err(CoreError::SpecMisnamed { path: origin.into(), name: name.into(), id: id.into() }) }
+    if name == id {
+        Ok(())
+    } else {
+        Err(CoreError::SpecMisnamed {
+            path: origin.into(),
+            name: name.into(),
+            id: id.into(),
+        })
+    }
 }
 
 /// The name of a robot experiment's sensitivity run with `max_attempts` grasp attempts per trial:
@@ -212,7 +288,13 @@ impl std::fmt::Display for Selection {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Selection::All => f.write_str("all"),
-            Selection::Ids(experiments) => f.write_str(&experiments.iter().map(|e| e.id).collect::<Vec<_>>().join(",")),
+            Selection::Ids(experiments) => f.write_str(
+                &experiments
+                    .iter()
+                    .map(|e| e.id)
+                    .collect::<Vec<_>>()
+                    .join(","),
+            ),
         }
     }
 }
@@ -239,19 +321,43 @@ mod tests {
     fn every_engine_reads_its_file_by_one_rule() {
         let vision = |e: &Engine| matches!(e, Engine::Vision);
         // No folder: the shipped copy, named as such.
-        let t = spec_text("exp1", Some(std::path::Path::new("/nonexistent")), vision, "vision", "").unwrap();
-        assert_eq!((t.origin.as_str(), t.text.as_ref()), ("built-in exp1.toml", find("exp1").unwrap().builtin.unwrap()));
+        let t = spec_text(
+            "exp1",
+            Some(std::path::Path::new("/nonexistent")),
+            vision,
+            "vision",
+            "",
+        )
+        .unwrap();
+        assert_eq!(
+            (t.origin.as_str(), t.text.as_ref()),
+            ("built-in exp1.toml", find("exp1").unwrap().builtin.unwrap())
+        );
         // A file in the folder wins, and errors name its path.
         let dir = tempfile::tempdir().unwrap();
         std::fs::write(dir.path().join("exp1.toml"), "name = \"exp1\"").unwrap();
         let t = spec_text("exp1", Some(dir.path()), vision, "vision", "").unwrap();
-        assert_eq!((t.origin, t.text.as_ref()), (dir.path().join("exp1.toml").display().to_string(), "name = \"exp1\""));
+        assert_eq!(
+            (t.origin, t.text.as_ref()),
+            (
+                dir.path().join("exp1.toml").display().to_string(),
+                "name = \"exp1\""
+            )
+        );
         // Another engine's experiment, and a file named for another experiment.
         let err = spec_text("exp5", None, vision, "vision", " (try ecnp robot)").unwrap_err();
-        assert_eq!(err.to_string(), "experiment exp5 is not a vision experiment (try ecnp robot)");
+        assert_eq!(
+            err.to_string(),
+            "experiment exp5 is not a vision experiment (try ecnp robot)"
+        );
         assert!(check_spec_name("exp1", "exp1", "f").is_ok());
-        let err = check_spec_name("exp1", "exp2", "f.toml").unwrap_err().to_string();
-        assert_eq!(err, "f.toml: name = \"exp2\", but the file is experiment exp1's; its results would be written as exp2's (set name = \"exp1\")");
+        let err = check_spec_name("exp1", "exp2", "f.toml")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            err,
+            "f.toml: name = \"exp2\", but the file is experiment exp1's; its results would be written as exp2's (set name = \"exp1\")"
+        );
     }
 
     /// A file kind that is its own name, for the loader's rules alone.
@@ -279,10 +385,22 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         std::fs::write(dir.path().join("exp1.toml"), "exp1\n").unwrap();
         let (spec, origin) = load_spec::<NameOnly>("exp1", Some(dir.path())).unwrap();
-        assert_eq!((spec.0.as_str(), origin), ("exp1", dir.path().join("exp1.toml").display().to_string()));
+        assert_eq!(
+            (spec.0.as_str(), origin),
+            ("exp1", dir.path().join("exp1.toml").display().to_string())
+        );
         std::fs::write(dir.path().join("exp1.toml"), "exp2").unwrap();
-        assert!(matches!(load_spec::<NameOnly>("exp1", Some(dir.path())), Err(CoreError::SpecMisnamed { .. })));
-        assert!(matches!(load_spec::<NameOnly>("exp5", None), Err(CoreError::WrongEngine { engine: "vision", .. })));
+        assert!(matches!(
+            load_spec::<NameOnly>("exp1", Some(dir.path())),
+            Err(CoreError::SpecMisnamed { .. })
+        ));
+        assert!(matches!(
+            load_spec::<NameOnly>("exp5", None),
+            Err(CoreError::WrongEngine {
+                engine: "vision",
+                ..
+            })
+        ));
     }
 
     #[test]
@@ -298,7 +416,12 @@ mod tests {
             }
             if let Engine::Theory { sources } = e.engine {
                 for s in sources {
-                    assert_eq!(find(s).unwrap().engine, Engine::Vision, "{} measures {s}", e.id);
+                    assert_eq!(
+                        find(s).unwrap().engine,
+                        Engine::Vision,
+                        "{} measures {s}",
+                        e.id
+                    );
                 }
             }
         }
@@ -307,14 +430,27 @@ mod tests {
     #[test]
     fn selections_are_checked() {
         assert_eq!(select("all").unwrap().len(), REGISTRY.len());
-        let v: Vec<_> = select("exp2, exp1,exp2").unwrap().iter().map(|e| e.id).collect();
+        let v: Vec<_> = select("exp2, exp1,exp2")
+            .unwrap()
+            .iter()
+            .map(|e| e.id)
+            .collect();
         assert_eq!(v, ["exp2", "exp1"]);
         // Parsed once, written and read back as its text.
         let s: Selection = "exp2, exp1,exp2".parse().unwrap();
-        assert_eq!((s.to_string(), serde_json::to_string(&s).unwrap()), ("exp2,exp1".to_string(), "\"exp2,exp1\"".to_string()));
-        assert_eq!(serde_json::from_str::<Selection>("\" all \"").unwrap(), Selection::All);
+        assert_eq!(
+            (s.to_string(), serde_json::to_string(&s).unwrap()),
+            ("exp2,exp1".to_string(), "\"exp2,exp1\"".to_string())
+        );
+        assert_eq!(
+            serde_json::from_str::<Selection>("\" all \"").unwrap(),
+            Selection::All
+        );
         assert!(serde_json::from_str::<Selection>("\"exp9\"").is_err());
         let err = select("exp1,exp9").unwrap_err().to_string();
-        assert!(err.starts_with("unknown experiment 'exp9' (expected one of: exp1, exp2,"), "{err}");
+        assert!(
+            err.starts_with("unknown experiment 'exp9' (expected one of: exp1, exp2,"),
+            "{err}"
+        );
     }
 }

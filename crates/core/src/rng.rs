@@ -47,7 +47,10 @@ mod tests {
         let a: Vec<u32> = seeded(7).random_iter().take(4).collect();
         let b: Vec<u32> = seeded(7).random_iter().take(4).collect();
         assert_eq!(a, b);
-        assert_ne!(derive_seed(42, "gaussian/0.1"), derive_seed(42, "gaussian/0.2"));
+        assert_ne!(
+            derive_seed(42, "gaussian/0.1"),
+            derive_seed(42, "gaussian/0.2")
+        );
         assert_eq!(derive_seed(42, "x"), derive_seed(42, "x"));
     }
 

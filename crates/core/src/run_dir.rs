@@ -74,7 +74,8 @@ impl RunDir {
     /// `evals/<key>.seam-calibration.json`: the seam's E0 calibrated on upstream model `key`
     /// (Experiment 6), kept beside its evaluations.
     pub fn seam_calibration(&self, key: &str) -> PathBuf {
-        self.evals_dir().join(format!("{key}.seam-calibration.json"))
+        self.evals_dir()
+            .join(format!("{key}.seam-calibration.json"))
     }
 
     /// `evals/`: what is measured of each model.
@@ -94,7 +95,9 @@ impl RunDir {
 
     /// `seam/<name>.calibration.json`: the E0 that `ecnp seam eval` calibrated for `name`.
     pub fn calibration(&self, name: &str) -> PathBuf {
-        self.root.join("seam").join(format!("{name}.calibration.json"))
+        self.root
+            .join("seam")
+            .join(format!("{name}.calibration.json"))
     }
 
     /// `slurm/`: one folder per Slurm submission (its script, request, task logs and statuses).
@@ -109,7 +112,11 @@ impl RunDir {
 
     /// Model `key`'s lock: the one writer of that model among every process sharing this folder.
     /// Calls `waiting` once if another process holds it, then waits.
-    pub fn lock_model(&self, key: &str, waiting: &mut dyn FnMut()) -> std::io::Result<crate::io::WorkLock> {
+    pub fn lock_model(
+        &self,
+        key: &str,
+        waiting: &mut dyn FnMut(),
+    ) -> std::io::Result<crate::io::WorkLock> {
         crate::io::WorkLock::acquire(&self.locks(), key, waiting)
     }
 
@@ -121,7 +128,12 @@ impl RunDir {
     /// Remove what killed processes left half-written in `models/`, `evals/`, `results/` and
     /// `seam/` (their temporaries whose process is gone; a live process's are left alone).
     pub fn remove_stale_temporaries(&self) {
-        for dir in [self.models(), self.evals_dir(), self.results(), self.root.join("seam")] {
+        for dir in [
+            self.models(),
+            self.evals_dir(),
+            self.results(),
+            self.root.join("seam"),
+        ] {
             crate::io::remove_stale_temporaries(&dir);
         }
     }
@@ -137,7 +149,12 @@ impl RunDir {
     /// Write experiment `name`'s result, JSON then CSV, each atomically (a reader never sees half
     /// a file; a crash between the two leaves the JSON, from which the CSV can be written again).
     /// Returns the path that failed with its error.
-    pub fn write_result(&self, name: &str, json: &[u8], csv: &[u8]) -> Result<(), (PathBuf, std::io::Error)> {
+    pub fn write_result(
+        &self,
+        name: &str,
+        json: &[u8],
+        csv: &[u8],
+    ) -> Result<(), (PathBuf, std::io::Error)> {
         for (path, bytes) in [(self.result_json(name), json), (self.result_csv(name), csv)] {
             crate::io::write_atomic(&path, bytes).map_err(|e| (path, e))?;
         }
@@ -158,14 +175,26 @@ mod tests {
     #[test]
     fn the_layout_is_the_documented_one() {
         let d = RunDir::new("/runs/q");
-        assert_eq!(d.result_json("exp1"), Path::new("/runs/q/results/exp1.json"));
+        assert_eq!(
+            d.result_json("exp1"),
+            Path::new("/runs/q/results/exp1.json")
+        );
         assert_eq!(d.result_csv("exp1"), Path::new("/runs/q/results/exp1.csv"));
         assert_eq!(d.model("ab12"), Path::new("/runs/q/models/ab12"));
-        assert_eq!(d.snapshots("ab12"), Path::new("/runs/q/models/.ab12.partial"));
+        assert_eq!(
+            d.snapshots("ab12"),
+            Path::new("/runs/q/models/.ab12.partial")
+        );
         assert_eq!(d.evals("ab12"), Path::new("/runs/q/evals/ab12.json"));
-        assert_eq!(d.seam_calibration("ab12"), Path::new("/runs/q/evals/ab12.seam-calibration.json"));
+        assert_eq!(
+            d.seam_calibration("ab12"),
+            Path::new("/runs/q/evals/ab12.seam-calibration.json")
+        );
         assert_eq!(d.locks(), Path::new("/runs/q/locks"));
-        assert_eq!(d.calibration("mine"), Path::new("/runs/q/seam/mine.calibration.json"));
+        assert_eq!(
+            d.calibration("mine"),
+            Path::new("/runs/q/seam/mine.calibration.json")
+        );
         assert_eq!(d.slurm(), Path::new("/runs/q/slurm"));
         assert_eq!(d.report(), Path::new("/runs/q/report"));
         assert_eq!(d.robot(), Path::new("/runs/q/robot"));

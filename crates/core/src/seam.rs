@@ -110,7 +110,10 @@ mod tests {
     #[test]
     fn a_non_finite_policy_parses_and_a_bad_one_is_named() {
         assert_eq!("wrong".parse::<NonFinite>().unwrap(), NonFinite::Wrong);
-        assert_eq!("skip".parse::<NonFinite>().unwrap_err().to_string(), "unknown non-finite policy 'skip' (expected one of: error, wrong)");
+        assert_eq!(
+            "skip".parse::<NonFinite>().unwrap_err().to_string(),
+            "unknown non-finite policy 'skip' (expected one of: error, wrong)"
+        );
     }
 
     #[test]
@@ -118,13 +121,22 @@ mod tests {
         for c in SeamCondition::ALL {
             assert_eq!(c.name().parse::<SeamCondition>().unwrap(), c);
             // Files and rows spell it the same.
-            assert_eq!(serde_json::to_string(&c).unwrap(), format!("\"{}\"", c.name()));
+            assert_eq!(
+                serde_json::to_string(&c).unwrap(),
+                format!("\"{}\"", c.name())
+            );
         }
         for c in SeamChange::ALL {
             assert_eq!(c.name().parse::<SeamChange>().unwrap(), c);
         }
-        let err = "batchnorm".parse::<SeamCondition>().unwrap_err().to_string();
-        assert!(err.contains("batchnorm") && err.contains("seam_batchnorm"), "{err}");
+        let err = "batchnorm"
+            .parse::<SeamCondition>()
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("batchnorm") && err.contains("seam_batchnorm"),
+            "{err}"
+        );
         assert!("tilt".parse::<SeamChange>().is_err());
     }
 }

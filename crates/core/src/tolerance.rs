@@ -96,8 +96,13 @@ impl Tolerance {
     /// missing.
     pub fn from_map(map: &[MapPoint], max_attempts: usize) -> Option<Tolerance> {
         let pick = |axis: Axis| -> Vec<(f64, bool)> {
-            let mut v: Vec<(f64, bool)> =
-                map.iter().filter(|p| p.axis == axis && p.seam == SeamMode::Off && p.max_attempts == max_attempts).map(|p| (p.offset, p.success)).collect();
+            let mut v: Vec<(f64, bool)> = map
+                .iter()
+                .filter(|p| {
+                    p.axis == axis && p.seam == SeamMode::Off && p.max_attempts == max_attempts
+                })
+                .map(|p| (p.offset, p.success))
+                .collect();
             v.sort_by(|a, b| a.0.total_cmp(&b.0));
             v
         };
@@ -107,14 +112,23 @@ impl Tolerance {
         }
         let offsets = x.iter().map(|p| p.0).collect();
         let f = |v: Vec<(f64, bool)>| v.into_iter().map(|p| p.1).collect();
-        Some(Tolerance { offsets, axes: [f(x), f(y), f(z)] })
+        Some(Tolerance {
+            offsets,
+            axes: [f(x), f(y), f(z)],
+        })
     }
 
     /// Success along one axis at offset `d`, m: the nearest measured offset, the edge's beyond
     /// the measured range.
     fn along(&self, axis: usize, d: f64) -> bool {
-        let step = if self.offsets.len() > 1 { self.offsets[1] - self.offsets[0] } else { 1.0 };
-        let i = ((d - self.offsets[0]) / step).round().clamp(0.0, (self.offsets.len() - 1) as f64) as usize;
+        let step = if self.offsets.len() > 1 {
+            self.offsets[1] - self.offsets[0]
+        } else {
+            1.0
+        };
+        let i = ((d - self.offsets[0]) / step)
+            .round()
+            .clamp(0.0, (self.offsets.len() - 1) as f64) as usize;
         self.axes[axis][i]
     }
 
@@ -140,9 +154,20 @@ pub struct NoiseCell {
 /// The predicted success rate of `cell` over `draws` Monte Carlo draws seeded by `seed`.
 /// `models.0` is the model at one attempt (for Gaussian noise's per-attempt draws), `models.1` at
 /// the trial's attempts (for the systematic kinds, whose retry sees the same target).
-pub fn predict(models: (&Tolerance, &Tolerance), p_clean: [f64; 3], cell: NoiseCell, draws: usize, seed: u64) -> f64 {
+pub fn predict(
+    models: (&Tolerance, &Tolerance),
+    p_clean: [f64; 3],
+    cell: NoiseCell,
+    draws: usize,
+    seed: u64,
+) -> f64 {
     let (one_attempt, with_retries) = models;
-    let NoiseCell { kind, sigma, seam, max_attempts } = cell;
+    let NoiseCell {
+        kind,
+        sigma,
+        seam,
+        max_attempts,
+    } = cell;
     let mut rng = seeded(seed);
     let target = |e: [f64; 3]| {
         let t = seam.pass([p_clean[0] + e[0], p_clean[1] + e[1], p_clean[2] + e[2]]);
@@ -151,8 +176,11 @@ pub fn predict(models: (&Tolerance, &Tolerance), p_clean: [f64; 3], cell: NoiseC
     let mut hits = 0usize;
     for _ in 0..draws {
         let ok = match kind {
-            PositionNoiseKind::Gaussian => (0..max_attempts.max(1)).any(|_| one_attempt.success(target(kind.draw(sigma, &mut rng)))),
-            PositionNoiseKind::SystematicBias | PositionNoiseKind::DepthDrift => with_retries.success(target(kind.draw(sigma, &mut rng))),
+            PositionNoiseKind::Gaussian => (0..max_attempts.max(1))
+                .any(|_| one_attempt.success(target(kind.draw(sigma, &mut rng)))),
+            PositionNoiseKind::SystematicBias | PositionNoiseKind::DepthDrift => {
+                with_retries.success(target(kind.draw(sigma, &mut rng)))
+            }
         };
         hits += ok as usize;
     }
@@ -231,8 +259,14 @@ mod tests {
 
     fn model(tolerant: f64) -> Tolerance {
         let offsets = offsets(0.06, 0.005);
-        let ok: Vec<bool> = offsets.iter().map(|o| o.abs() <= tolerant + 1e-12).collect();
-        Tolerance { axes: [ok.clone(), ok.clone(), ok], offsets }
+        let ok: Vec<bool> = offsets
+            .iter()
+            .map(|o| o.abs() <= tolerant + 1e-12)
+            .collect();
+        Tolerance {
+            axes: [ok.clone(), ok.clone(), ok],
+            offsets,
+        }
     }
 
     #[test]
@@ -259,17 +293,41 @@ mod tests {
     fn predictions_follow_the_noise_model() {
         // A controller tolerant to ±2 cm on every axis, the clean point of Exp 5.
         let (t, p) = (model(0.02), [0.5, 0.0, 0.42]);
-        let off = |kind, sigma, max_attempts| predict((&t, &t), p, NoiseCell { kind, sigma, seam: Seam::Off, max_attempts }, 20_000, 1);
+        let off = |kind, sigma, max_attempts| {
+            predict(
+                (&t, &t),
+                p,
+                NoiseCell {
+                    kind,
+                    sigma,
+                    seam: Seam::Off,
+                    max_attempts,
+                },
+                20_000,
+                1,
+            )
+        };
         // Depth drift of σ = 2 cm: P(|z| ≤ 2.25 cm) for N(0, 0.02²) ≈ 0.74 (nearest-offset reading).
         let dd = off(PositionNoiseKind::DepthDrift, 0.02, 2);
         assert!((dd - 0.739).abs() < 0.02, "{dd}");
         // Gaussian on three axes is harder than on one; a retry with a fresh draw helps it.
-        let (g1, g2) = (off(PositionNoiseKind::Gaussian, 0.02, 1), off(PositionNoiseKind::Gaussian, 0.02, 2));
-        assert!((g1 - 0.739f64.powi(3)).abs() < 0.02 && g2 > g1 + 0.1, "{g1} {g2}");
+        let (g1, g2) = (
+            off(PositionNoiseKind::Gaussian, 0.02, 1),
+            off(PositionNoiseKind::Gaussian, 0.02, 2),
+        );
+        assert!(
+            (g1 - 0.739f64.powi(3)).abs() < 0.02 && g2 > g1 + 0.1,
+            "{g1} {g2}"
+        );
         // Conservation puts a depth error back on the clean sphere, splitting it between x and z:
         // at +4 cm, (0.5, 0, 0.46) becomes ≈ (0.481, 0, 0.442), within ±2.25 cm on each axis.
         let seam = Seam::calibrate(p).unwrap();
-        let cell = NoiseCell { kind: PositionNoiseKind::DepthDrift, sigma: 0.02, seam, max_attempts: 2 };
+        let cell = NoiseCell {
+            kind: PositionNoiseKind::DepthDrift,
+            sigma: 0.02,
+            seam,
+            max_attempts: 2,
+        };
         let cons = predict((&t, &t), p, cell, 20_000, 1);
         assert!(cons > dd, "{cons} vs {dd}");
     }

@@ -54,14 +54,25 @@ pub fn sweep_experiment(exp1: &str, format: MemoryFormat) -> Result<String, Harn
         format => format!("[model]\nmemory_format = \"{format}\"\n"),
     };
     let edited = exp1
-        .replace("conditions = [\"baseline\", \"penalty\", \"conservation\"]", "conditions = [\"baseline\"]")
-        .replace("[presets.smoke]\nepochs = 1\ntrain_per_class = 20\n", &format!("[presets.smoke]\nepochs = {SWEEP_EPOCHS}\n"))
+        .replace(
+            "conditions = [\"baseline\", \"penalty\", \"conservation\"]",
+            "conditions = [\"baseline\"]",
+        )
+        .replace(
+            "[presets.smoke]\nepochs = 1\ntrain_per_class = 20\n",
+            &format!("[presets.smoke]\nepochs = {SWEEP_EPOCHS}\n"),
+        )
         .replacen("[model]\n", &model_table, 1);
     let intact = edited.contains("conditions = [\"baseline\"]")
-        && edited.contains(&format!("[presets.smoke]\nepochs = {SWEEP_EPOCHS}\ntest_per_class"))
+        && edited.contains(&format!(
+            "[presets.smoke]\nepochs = {SWEEP_EPOCHS}\ntest_per_class"
+        ))
         && edited.contains(&model_table);
     if !intact {
-        return Err(HarnessError::Bench { why: "exp1's conditions, smoke preset or [model] table changed: update the sweep bench".into() });
+        return Err(HarnessError::Bench {
+            why: "exp1's conditions, smoke preset or [model] table changed: update the sweep bench"
+                .into(),
+        });
     }
     Ok(edited)
 }
@@ -83,12 +94,20 @@ pub struct Sweep {
 /// (the binary `exe`) with `--jobs 1 --threads <cores>` and with `--jobs <cores> --threads 1`,
 /// each in a fresh folder for two epochs. The steady state, which a 30-epoch sweep spends almost
 /// all its time in, is read from the models' own epoch records; the wall clock is kept beside it.
-pub fn sweep(exe: &Path, format: MemoryFormat, data_dir: Option<&Path>) -> Result<Sweep, HarnessError> {
+pub fn sweep(
+    exe: &Path,
+    format: MemoryFormat,
+    data_dir: Option<&Path>,
+) -> Result<Sweep, HarnessError> {
     let cores = ecnp_core::machine::cores();
     let tmp = std::env::temp_dir().join(format!("ecnp-bench-sweep-{}", std::process::id()));
     let experiments = tmp.join("experiments");
     std::fs::create_dir_all(&experiments).map_err(HarnessError::io(&experiments))?;
-    let exp1 = ecnp_core::registry::find("exp1")?.builtin.ok_or_else(|| HarnessError::Bench { why: "no built-in exp1".into() })?;
+    let exp1 = ecnp_core::registry::find("exp1")?
+        .builtin
+        .ok_or_else(|| HarnessError::Bench {
+            why: "no built-in exp1".into(),
+        })?;
     let edited = sweep_experiment(exp1, format)?;
     let file = experiments.join("exp1.toml");
     std::fs::write(&file, edited).map_err(HarnessError::io(&file))?;
@@ -96,12 +115,31 @@ pub fn sweep(exe: &Path, format: MemoryFormat, data_dir: Option<&Path>) -> Resul
     for (jobs, threads) in [(1, cores), (cores, 1)] {
         let out = tmp.join(format!("jobs{jobs}"));
         let mut cmd = std::process::Command::new(exe);
-        cmd.args(["reproduce", "exp1", "--preset", "smoke", "--device", "cpu", "--seeds"])
-            .arg((1..=cores.max(2)).map(|s| s.to_string()).collect::<Vec<_>>().join(","))
-            .args(["--jobs", &jobs.to_string(), "--threads", &threads.to_string(), "--out"])
-            .arg(&out)
-            .arg("--experiments-dir")
-            .arg(&experiments);
+        cmd.args([
+            "reproduce",
+            "exp1",
+            "--preset",
+            "smoke",
+            "--device",
+            "cpu",
+            "--seeds",
+        ])
+        .arg(
+            (1..=cores.max(2))
+                .map(|s| s.to_string())
+                .collect::<Vec<_>>()
+                .join(","),
+        )
+        .args([
+            "--jobs",
+            &jobs.to_string(),
+            "--threads",
+            &threads.to_string(),
+            "--out",
+        ])
+        .arg(&out)
+        .arg("--experiments-dir")
+        .arg(&experiments);
         if let Some(d) = data_dir {
             cmd.arg("--data-dir").arg(d);
         }
@@ -109,12 +147,21 @@ pub fn sweep(exe: &Path, format: MemoryFormat, data_dir: Option<&Path>) -> Resul
         let o = cmd.output().map_err(HarnessError::io(exe))?;
         let seconds = t0.elapsed().as_secs_f64();
         if !o.status.success() {
-            return Err(HarnessError::Bench { why: format!("the sweep with --jobs {jobs} failed:\n{}", String::from_utf8_lossy(&o.stderr)) });
+            return Err(HarnessError::Bench {
+                why: format!(
+                    "the sweep with --jobs {jobs} failed:\n{}",
+                    String::from_utf8_lossy(&o.stderr)
+                ),
+            });
         }
         let run = ecnp_core::RunDir::new(&out);
         let (mut models, mut steady) = (0, vec![]);
         for entry in std::fs::read_dir(run.models()).map_err(HarnessError::io(run.models()))? {
-            let name = entry.map_err(HarnessError::io(run.models()))?.file_name().to_string_lossy().into_owned();
+            let name = entry
+                .map_err(HarnessError::io(run.models()))?
+                .file_name()
+                .to_string_lossy()
+                .into_owned();
             if name.starts_with('.') {
                 continue;
             }
@@ -123,14 +170,27 @@ pub fn sweep(exe: &Path, format: MemoryFormat, data_dir: Option<&Path>) -> Resul
             steady.extend(meta.epochs.iter().skip(1).map(|e| e.seconds));
         }
         if steady.is_empty() {
-            return Err(HarnessError::Bench { why: format!("the sweep with --jobs {jobs} recorded no steady-state epoch") });
+            return Err(HarnessError::Bench {
+                why: format!("the sweep with --jobs {jobs} recorded no steady-state epoch"),
+            });
         }
         steady.sort_by(f64::total_cmp);
         let steady_epoch = steady[steady.len() / 2];
-        rows.push(SweepRow { jobs, threads, models, seconds, steady_epoch });
+        rows.push(SweepRow {
+            jobs,
+            threads,
+            models,
+            seconds,
+            steady_epoch,
+        });
     }
     let _ = std::fs::remove_dir_all(&tmp);
-    Ok(Sweep { cores, cpu: ecnp_core::machine::cpu(), format, rows })
+    Ok(Sweep {
+        cores,
+        cpu: ecnp_core::machine::cpu(),
+        format,
+        rows,
+    })
 }
 
 impl Sweep {
@@ -203,18 +263,43 @@ mod tests {
     #[test]
     fn the_sweep_trains_exp1s_paper_data_baseline_in_the_asked_memory_format() {
         let exp1 = ecnp_core::registry::find("exp1").unwrap().builtin.unwrap();
-        let paper = ExperimentSpec::from_toml(exp1, "exp1").unwrap().resolve(Preset::Paper, "fp").unwrap().models;
-        let paper_baselines: Vec<_> = paper.iter().filter(|j| j.config.condition == Condition::Baseline).collect();
+        let paper = ExperimentSpec::from_toml(exp1, "exp1")
+            .unwrap()
+            .resolve(Preset::Paper, "fp")
+            .unwrap()
+            .models;
+        let paper_baselines: Vec<_> = paper
+            .iter()
+            .filter(|j| j.config.condition == Condition::Baseline)
+            .collect();
         for format in [MemoryFormat::Contiguous, MemoryFormat::ChannelsLast] {
             let text = sweep_experiment(exp1, format).unwrap();
-            let models = ExperimentSpec::from_toml(&text, "sweep").unwrap().resolve(Preset::Smoke, "fp").unwrap().models;
-            assert_eq!(models.len(), paper_baselines.len(), "{format}: the baseline models only");
-            for (m, p) in models.iter().map(|j| &j.config).zip(paper_baselines.iter().map(|j| &j.config)) {
+            let models = ExperimentSpec::from_toml(&text, "sweep")
+                .unwrap()
+                .resolve(Preset::Smoke, "fp")
+                .unwrap()
+                .models;
+            assert_eq!(
+                models.len(),
+                paper_baselines.len(),
+                "{format}: the baseline models only"
+            );
+            for (m, p) in models
+                .iter()
+                .map(|j| &j.config)
+                .zip(paper_baselines.iter().map(|j| &j.config))
+            {
                 assert_eq!(m.condition, Condition::Baseline);
                 assert_eq!(m.epochs, super::SWEEP_EPOCHS);
-                assert_eq!((m.train_per_class, m.batch_size, m.lr), (p.train_per_class, p.batch_size, p.lr), "{format}: the paper's data and step");
+                assert_eq!(
+                    (m.train_per_class, m.batch_size, m.lr),
+                    (p.train_per_class, p.batch_size, p.lr),
+                    "{format}: the paper's data and step"
+                );
                 assert_eq!(m.train_per_class, None, "all 50,000 images");
-                let Arch::Pipeline(arch) = m.arch else { panic!("exp1 trains pipelines") };
+                let Arch::Pipeline(arch) = m.arch else {
+                    panic!("exp1 trains pipelines")
+                };
                 assert_eq!(arch.memory_format, format);
             }
         }
@@ -223,11 +308,25 @@ mod tests {
     #[test]
     fn steady_models_per_hour_counts_the_jobs_side_by_side_and_30_epochs_a_model() {
         // The sweep's measurement in docs/timings.md ("The sweep in steady state") as the input.
-        let one = SweepRow { jobs: 1, threads: 2, models: 2, seconds: 312.2, steady_epoch: 76.6 };
-        let two = SweepRow { jobs: 2, threads: 1, models: 2, seconds: 296.6, steady_epoch: 152.7 };
+        let one = SweepRow {
+            jobs: 1,
+            threads: 2,
+            models: 2,
+            seconds: 312.2,
+            steady_epoch: 76.6,
+        };
+        let two = SweepRow {
+            jobs: 2,
+            threads: 1,
+            models: 2,
+            seconds: 296.6,
+            steady_epoch: 152.7,
+        };
         assert!((one.steady_models_per_hour() - 3600.0 / (30.0 * 76.6)).abs() < 1e-12);
         assert!((two.steady_models_per_hour() - 2.0 * 3600.0 / (30.0 * 152.7)).abs() < 1e-12);
-        assert!((two.steady_models_per_hour() / one.steady_models_per_hour() - 1.0033).abs() < 1e-4);
+        assert!(
+            (two.steady_models_per_hour() / one.steady_models_per_hour() - 1.0033).abs() < 1e-4
+        );
         // The wall clock counts every model the short sweep made, start-up included.
         assert!((two.wall_models_per_hour() - 2.0 * 3600.0 / 296.6).abs() < 1e-12);
     }

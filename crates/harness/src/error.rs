@@ -125,7 +125,11 @@ pub struct WorkerFailed {
 
 impl std::fmt::Display for WorkerFailed {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "worker {} ({}): {}", self.index, self.status, self.last_line)
+        write!(
+            f,
+            "worker {} ({}): {}",
+            self.index, self.status, self.last_line
+        )
     }
 }
 

@@ -28,12 +28,16 @@ pub const DIR_ENV: &str = "ECNP_MENAGERIE_DIR";
 
 /// The upstream address of the folder at [`COMMIT`].
 pub fn upstream() -> String {
-    format!("https://raw.githubusercontent.com/google-deepmind/mujoco_menagerie/{COMMIT}/franka_emika_panda")
+    format!(
+        "https://raw.githubusercontent.com/google-deepmind/mujoco_menagerie/{COMMIT}/franka_emika_panda"
+    )
 }
 
 /// Where the user cache keeps the fetched model.
 pub fn cache_dir() -> PathBuf {
-    ecnp_vision::data::cache_root().join(format!("menagerie-{}", &COMMIT[..12])).join("franka_emika_panda")
+    ecnp_vision::data::cache_root()
+        .join(format!("menagerie-{}", &COMMIT[..12]))
+        .join("franka_emika_panda")
 }
 
 /// The model folder for a run: `flag`, else `$ECNP_MENAGERIE_DIR`, else the user cache, fetched
@@ -47,27 +51,41 @@ pub fn ensure(flag: Option<&Path>, progress: &mut dyn Progress) -> Result<PathBu
     }
     let dir = cache_dir();
     if !dir.join("panda.xml").is_file() {
-        let base = std::env::var(URL_ENV).ok().filter(|v| !v.trim().is_empty()).unwrap_or_else(upstream);
-        progress.line(&format!("the Menagerie Panda is not in the user cache: fetching its {} files from {base}", files().count()));
+        let base = std::env::var(URL_ENV)
+            .ok()
+            .filter(|v| !v.trim().is_empty())
+            .unwrap_or_else(upstream);
+        progress.line(&format!(
+            "the Menagerie Panda is not in the user cache: fetching its {} files from {base}",
+            files().count()
+        ));
         fetch(&base, &dir, progress)?;
     }
     Ok(dir)
 }
 
 fn files() -> impl Iterator<Item = (&'static str, &'static str)> {
-    MANIFEST.lines().filter_map(|l| l.split_once("  ")).map(|(sha, name)| (sha, name.trim_start_matches("./")))
+    MANIFEST
+        .lines()
+        .filter_map(|l| l.split_once("  "))
+        .map(|(sha, name)| (sha, name.trim_start_matches("./")))
 }
 
 /// Fetch every listed file from `base` into `dest`, checked, atomically.
 pub fn fetch(base: &str, dest: &Path, progress: &mut dyn Progress) -> Result<(), HarnessError> {
     let parent = dest.parent().expect("the cache folder has a parent");
-    let tmp = parent.join(format!(".{}.tmp.{}", dest.file_name().unwrap_or_default().to_string_lossy(), std::process::id()));
+    let tmp = parent.join(format!(
+        ".{}.tmp.{}",
+        dest.file_name().unwrap_or_default().to_string_lossy(),
+        std::process::id()
+    ));
     let _ = std::fs::remove_dir_all(&tmp);
     let fetched = (|| -> Result<(), HarnessError> {
         let total = files().count();
         for (i, (sha, name)) in files().enumerate() {
             let file = tmp.join(name);
-            std::fs::create_dir_all(file.parent().expect("a file has a folder")).map_err(HarnessError::io(&file))?;
+            std::fs::create_dir_all(file.parent().expect("a file has a folder"))
+                .map_err(HarnessError::io(&file))?;
             let url = format!("{}/{name}", base.trim_end_matches('/'));
             let local = Path::new(base).join(name);
             if base.starts_with("http://") || base.starts_with("https://") {
@@ -81,7 +99,13 @@ pub fn fetch(base: &str, dest: &Path, progress: &mut dyn Progress) -> Result<(),
             }
             let (found, _) = ecnp_vision::data::fetch::digests(&file)?;
             if found != sha {
-                return Err(HarnessError::ModelChecksum { url: url.to_string(), found, expected: sha.to_string(), env: URL_ENV, commit: COMMIT });
+                return Err(HarnessError::ModelChecksum {
+                    url: url.to_string(),
+                    found,
+                    expected: sha.to_string(),
+                    env: URL_ENV,
+                    commit: COMMIT,
+                });
             }
             progress.step(i + 1, total);
         }

@@ -44,6 +44,10 @@ impl Request {
 
     /// What the request asks of every vision spec on top of its file.
     pub(crate) fn spec_request(&self) -> SpecRequest {
-        SpecRequest { preset: self.preset, seeds: self.seeds.clone(), overrides: self.overrides }
+        SpecRequest {
+            preset: self.preset,
+            seeds: self.seeds.clone(),
+            overrides: self.overrides,
+        }
     }
 }

@@ -53,8 +53,16 @@ pub fn check_libmujoco() -> Result<(), HarnessError> {
         }
         looked.push(d.display().to_string());
     }
-    let looked = if looked.is_empty() { "nowhere: the build recorded no MUJOCO_DYNAMIC_LINK_DIR".to_string() } else { looked.join(", ") };
-    Err(RobotLaunchError::LibraryMissing { library: LIBMUJOCO, looked }.into())
+    let looked = if looked.is_empty() {
+        "nowhere: the build recorded no MUJOCO_DYNAMIC_LINK_DIR".to_string()
+    } else {
+        looked.join(", ")
+    };
+    Err(RobotLaunchError::LibraryMissing {
+        library: LIBMUJOCO,
+        looked,
+    }
+    .into())
 }
 
 /// Make the child die with this process: a kill of `ecnp` (even SIGKILL, which it cannot catch)
@@ -92,15 +100,26 @@ pub fn delegate(args: &[String]) -> Result<(), HarnessError> {
         if let Some(p) = std::env::var_os("LD_LIBRARY_PATH") {
             paths.extend(std::env::split_paths(&p));
         }
-        let joined = std::env::join_paths(paths).map_err(|source| RobotLaunchError::LibraryPath { var: MUJOCO_DIR_ENV, source })?;
+        let joined =
+            std::env::join_paths(paths).map_err(|source| RobotLaunchError::LibraryPath {
+                var: MUJOCO_DIR_ENV,
+                source,
+            })?;
         cmd.env("LD_LIBRARY_PATH", joined);
     }
-    let status = cmd.status().map_err(|source| RobotLaunchError::Start { bin: bin.clone(), source })?;
+    let status = cmd.status().map_err(|source| RobotLaunchError::Start {
+        bin: bin.clone(),
+        source,
+    })?;
     match status.code() {
         Some(0) => Ok(()),
         // The loader exits with 127 when a shared library is missing.
         Some(127) => Err(RobotLaunchError::SharedLibrary(bin).into()),
-        Some(code) => Err(RobotLaunchError::Failed { command: args.first().cloned().unwrap_or_default(), code }.into()),
+        Some(code) => Err(RobotLaunchError::Failed {
+            command: args.first().cloned().unwrap_or_default(),
+            code,
+        }
+        .into()),
         None => Err(RobotLaunchError::Killed.into()),
     }
 }
@@ -181,9 +200,24 @@ mod tests {
             max_attempts: Some(3),
             experiment: "exp5",
         };
-        assert_eq!(run.args().join(" "), "reproduce --experiment exp5 --preset quick --out runs/q --model-dir /m --threads 2 --max-attempts 3");
-        let plain = RobotRun { model_dir: None, threads: None, max_attempts: None, experiment: "exp5_noclamp", ..run };
-        assert_eq!(plain.args().join(" "), "reproduce --experiment exp5_noclamp --preset quick --out runs/q");
-        assert_eq!(plain.verify_args(2).join(" "), "verify --experiment exp5_noclamp --preset quick --out runs/q --per-cell 2");
+        assert_eq!(
+            run.args().join(" "),
+            "reproduce --experiment exp5 --preset quick --out runs/q --model-dir /m --threads 2 --max-attempts 3"
+        );
+        let plain = RobotRun {
+            model_dir: None,
+            threads: None,
+            max_attempts: None,
+            experiment: "exp5_noclamp",
+            ..run
+        };
+        assert_eq!(
+            plain.args().join(" "),
+            "reproduce --experiment exp5_noclamp --preset quick --out runs/q"
+        );
+        assert_eq!(
+            plain.verify_args(2).join(" "),
+            "verify --experiment exp5_noclamp --preset quick --out runs/q --per-cell 2"
+        );
     }
 }

@@ -35,7 +35,11 @@ pub fn reproduce(req: &Request, progress: &mut dyn Progress) -> Result<Outcome, 
         // Fail early on a missing libmujoco or robot model, before hours of training.
         robot::check_libmujoco()?;
         let dir = crate::menagerie::ensure(req.model_dir.as_deref(), progress)?;
-        robot::delegate(&["verify-model".to_string(), "--model-dir".into(), dir.display().to_string()])?;
+        robot::delegate(&[
+            "verify-model".to_string(),
+            "--model-dir".into(),
+            dir.display().to_string(),
+        ])?;
         model_dir = Some(dir);
     }
     let mut results = vec![];
@@ -46,12 +50,19 @@ pub fn reproduce(req: &Request, progress: &mut dyn Progress) -> Result<Outcome, 
         results.extend(run_robot(req, e, model_dir.as_deref())?);
     }
     progress.line("");
-    for t in ecnp_report::catalogue::selected_tables(&ecnp_report::Runs::from_results(&req.out, results.clone()), None) {
+    for t in ecnp_report::catalogue::selected_tables(
+        &ecnp_report::Runs::from_results(&req.out, results.clone()),
+        None,
+    ) {
         progress.line(&t.to_text());
     }
-    progress.line(&format!("results written to {}", req.run_dir().results().display()));
+    progress.line(&format!(
+        "results written to {}",
+        req.run_dir().results().display()
+    ));
     let report = if req.selection == ecnp_core::registry::Selection::All {
-        let page = ecnp_report::html::build(&ecnp_report::Runs::one(&req.out)?, &req.run_dir().report())?;
+        let page =
+            ecnp_report::html::build(&ecnp_report::Runs::one(&req.out)?, &req.run_dir().report())?;
         progress.line(&format!("report written to {}", page.display()));
         Some(page)
     } else {
@@ -69,12 +80,18 @@ fn human(seconds: f64) -> String {
     }
 }
 
-fn run_vision(req: &Request, plan: &Plan, progress: &mut dyn Progress) -> Result<Vec<AnyResult>, HarnessError> {
+fn run_vision(
+    req: &Request,
+    plan: &Plan,
+    progress: &mut dyn Progress,
+) -> Result<Vec<AnyResult>, HarnessError> {
     let setup = VisionSetup::load(req, plan, progress)?;
     // Every result slot is free or holds this very spec's result before anything trains: a folder
     // holding another spec's result is refused now, not after hours of training.
     for e in &setup.experiments {
-        req.run_dir().result_slot(e.name(), &e.result_key()).map_err(ecnp_vision::VisionError::from)?;
+        req.run_dir()
+            .result_slot(e.name(), &e.result_key())
+            .map_err(ecnp_vision::VisionError::from)?;
     }
     progress.line(&format!(
         "ecnp reproduce {} · preset {} · data {} · {:?} · {} threads per model · {} job{} · out {}",
@@ -107,12 +124,20 @@ fn run_vision(req: &Request, plan: &Plan, progress: &mut dyn Progress) -> Result
     let mut results = vec![];
     for e in &setup.experiments {
         if !e.changes().is_empty() {
-            ctx.progress.line(&format!("{}: preset {} changes: {}", e.name(), e.preset(), e.changes().join("; ")));
+            ctx.progress.line(&format!(
+                "{}: preset {} changes: {}",
+                e.name(),
+                e.preset(),
+                e.changes().join("; ")
+            ));
         }
         results.push(AnyResult::Vision(e.run(&mut ctx)?));
     }
     if plan.theory.is_some() {
-        results.push(AnyResult::Theory(reproduce::run_theory(&mut ctx, &setup.theory_sources)?));
+        results.push(AnyResult::Theory(reproduce::run_theory(
+            &mut ctx,
+            &setup.theory_sources,
+        )?));
     }
     Ok(results)
 }
@@ -151,12 +176,22 @@ fn plan_line(req: &Request, setup: &VisionSetup, todo: &reproduce::Plan) -> Stri
 
 /// Run one robot experiment through the robot binary (once per `max_attempts` of a sensitivity
 /// experiment) and read its results back.
-fn run_robot(req: &Request, e: &Experiment, model_dir: Option<&Path>) -> Result<Vec<AnyResult>, HarnessError> {
-    let Engine::Robot { max_attempts } = e.engine else { unreachable!("the plan holds robot experiments only") };
+fn run_robot(
+    req: &Request,
+    e: &Experiment,
+    model_dir: Option<&Path>,
+) -> Result<Vec<AnyResult>, HarnessError> {
+    let Engine::Robot { max_attempts } = e.engine else {
+        unreachable!("the plan holds robot experiments only")
+    };
     // A run's results are named after its file's experiment (`exp5`), a sensitivity run's after
     // that and its attempts.
     let base = e.file.and_then(|f| f.strip_suffix(".toml")).unwrap_or(e.id);
-    let runs: Vec<Option<usize>> = if max_attempts.is_empty() { vec![None] } else { max_attempts.iter().map(|n| Some(*n)).collect() };
+    let runs: Vec<Option<usize>> = if max_attempts.is_empty() {
+        vec![None]
+    } else {
+        max_attempts.iter().map(|n| Some(*n)).collect()
+    };
     let mut results = vec![];
     for attempts in runs {
         let run = RobotRun {
@@ -169,7 +204,10 @@ fn run_robot(req: &Request, e: &Experiment, model_dir: Option<&Path>) -> Result<
             experiment: base,
         };
         robot::delegate(&run.args())?;
-        let name = attempts.map_or_else(|| base.to_string(), |n| registry::attempts_run_name(base, n));
+        let name = attempts.map_or_else(
+            || base.to_string(),
+            |n| registry::attempts_run_name(base, n),
+        );
         results.push(read_result(&req.run_dir().result_json(&name))?);
     }
     Ok(results)
@@ -178,8 +216,15 @@ fn run_robot(req: &Request, e: &Experiment, model_dir: Option<&Path>) -> Result<
 /// The result the robot binary wrote at `path`, refused unless it is the experiment its name says.
 fn read_result(path: &Path) -> Result<AnyResult, HarnessError> {
     let r = ecnp_report::read_result(path)?;
-    if path.file_stem().is_none_or(|s| s.to_string_lossy() != r.id()) {
-        return Err(ecnp_report::ReportError::Misnamed { path: path.to_path_buf(), id: r.id().to_string() }.into());
+    if path
+        .file_stem()
+        .is_none_or(|s| s.to_string_lossy() != r.id())
+    {
+        return Err(ecnp_report::ReportError::Misnamed {
+            path: path.to_path_buf(),
+            id: r.id().to_string(),
+        }
+        .into());
     }
     Ok(r)
 }

@@ -21,7 +21,11 @@ pub(crate) struct Plan {
 
 impl Plan {
     pub(crate) fn new(selection: &registry::Selection) -> Result<Plan, HarnessError> {
-        let mut plan = Plan { vision: vec![], robot: vec![], theory: None };
+        let mut plan = Plan {
+            vision: vec![],
+            robot: vec![],
+            theory: None,
+        };
         for e in selection.experiments() {
             match e.engine {
                 Engine::Vision | Engine::Modular => plan.vision.push(e),
@@ -35,7 +39,10 @@ impl Plan {
 
 /// Load and check the vision specs of `experiments` (files, presets, `--seeds`, `--width`), before
 /// the data is read.
-fn load_specs(req: &Request, experiments: &[&'static Experiment]) -> Result<Vec<VisionSpec>, HarnessError> {
+fn load_specs(
+    req: &Request,
+    experiments: &[&'static Experiment],
+) -> Result<Vec<VisionSpec>, HarnessError> {
     if req.seeds.as_ref().is_some_and(Vec::is_empty) {
         return Err(HarnessError::NoSeeds);
     }
@@ -67,10 +74,17 @@ pub(crate) struct VisionSetup {
 impl VisionSetup {
     /// Check every file of the request's vision experiments (before the data is even loaded), set
     /// the device up, find or fetch CIFAR-10, and resolve the experiments against it.
-    pub(crate) fn load(req: &Request, plan: &Plan, progress: &mut dyn Progress) -> Result<VisionSetup, HarnessError> {
+    pub(crate) fn load(
+        req: &Request,
+        plan: &Plan,
+        progress: &mut dyn Progress,
+    ) -> Result<VisionSetup, HarnessError> {
         let specs = load_specs(req, &plan.vision)?;
         let sources: Vec<&'static Experiment> = match plan.theory.map(|e| e.engine) {
-            Some(Engine::Theory { sources }) => sources.iter().map(|id| registry::find(id)).collect::<Result<_, _>>()?,
+            Some(Engine::Theory { sources }) => sources
+                .iter()
+                .map(|id| registry::find(id))
+                .collect::<Result<_, _>>()?,
             _ => vec![],
         };
         let source_specs = load_specs(req, &sources)?;
@@ -79,17 +93,40 @@ impl VisionSetup {
         let (source, cifar) = ecnp_vision::data::ensure(req.data_dir.as_deref(), progress)?;
         let norm = cifar.train.channel_stats();
         let fingerprint = reproduce::fingerprint(&cifar);
-        let prepared = ecnp_vision::data::prepared::Prepared::open_in_cache(&cifar, &norm, &fingerprint);
+        let prepared =
+            ecnp_vision::data::prepared::Prepared::open_in_cache(&cifar, &norm, &fingerprint);
         // The one resolution of each spec: now that the data, part of every model key, is known.
         let asked = req.spec_request();
-        let resolve = |specs: &[VisionSpec]| specs.iter().map(|s| s.resolve(&asked, &fingerprint)).collect::<Result<Vec<_>, _>>();
+        let resolve = |specs: &[VisionSpec]| {
+            specs
+                .iter()
+                .map(|s| s.resolve(&asked, &fingerprint))
+                .collect::<Result<Vec<_>, _>>()
+        };
         let experiments = resolve(&specs)?;
-        let theory_sources = resolve(&source_specs)?.into_iter().filter_map(VisionExperiment::into_grid).collect();
-        Ok(VisionSetup { cifar, norm, fingerprint, prepared, experiments, theory_sources, device, threads, source: source.path().to_path_buf() })
+        let theory_sources = resolve(&source_specs)?
+            .into_iter()
+            .filter_map(VisionExperiment::into_grid)
+            .collect();
+        Ok(VisionSetup {
+            cifar,
+            norm,
+            fingerprint,
+            prepared,
+            experiments,
+            theory_sources,
+            device,
+            threads,
+            source: source.path().to_path_buf(),
+        })
     }
 
     /// The engine's context for this setup.
-    pub(crate) fn context<'a>(&'a self, req: &Request, progress: &'a mut dyn Progress) -> Context<'a> {
+    pub(crate) fn context<'a>(
+        &'a self,
+        req: &Request,
+        progress: &'a mut dyn Progress,
+    ) -> Context<'a> {
         Context {
             out: req.run_dir(),
             data: &self.cifar,

@@ -68,22 +68,47 @@ fn quote(s: &str) -> String {
 }
 
 /// Write and (unless a dry run) submit the job array and the finishing job for `req`.
-pub fn submit(req: &Request, opts: &SubmitOptions, progress: &mut dyn Progress) -> Result<Submission, HarnessError> {
+pub fn submit(
+    req: &Request,
+    opts: &SubmitOptions,
+    progress: &mut dyn Progress,
+) -> Result<Submission, HarnessError> {
     let req = pinned(req)?;
     let setup = VisionSetup::load(&req, &crate::setup::Plan::new(&req.selection)?, progress)?;
     let plan = {
         let ctx = setup.context(&req, progress);
-        ecnp_vision::reproduce::plan(&ctx, setup.experiments.iter().filter_map(|e| e.grid()).flat_map(|r| &r.models))?
+        ecnp_vision::reproduce::plan(
+            &ctx,
+            setup
+                .experiments
+                .iter()
+                .filter_map(|e| e.grid())
+                .flat_map(|r| &r.models),
+        )?
     };
-    let id = format!("{}-{}", std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0), std::process::id());
+    let id = format!(
+        "{}-{}",
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_secs())
+            .unwrap_or(0),
+        std::process::id()
+    );
     let dir = ecnp_core::RunDir::new(&req.out).slurm().join(&id);
     std::fs::create_dir_all(dir.join("logs")).map_err(HarnessError::io(&dir))?;
     std::fs::create_dir_all(dir.join("status")).map_err(HarnessError::io(&dir))?;
     let keys: Vec<&str> = plan.to_train.iter().map(|t| t.key.as_str()).collect();
     // A task's limit allows for training its model from the start, snapshot or not.
     let slowest = plan.to_train.iter().map(|t| t.seconds).fold(0.0, f64::max);
-    let task_minutes = opts.task_minutes.unwrap_or(((2.0 * slowest) / 60.0).ceil() as u64 + 10);
-    let scripts = Scripts { req: &req, opts, dir: &dir, threads: setup.threads };
+    let task_minutes = opts
+        .task_minutes
+        .unwrap_or(((2.0 * slowest) / 60.0).ceil() as u64 + 10);
+    let scripts = Scripts {
+        req: &req,
+        opts,
+        dir: &dir,
+        threads: setup.threads,
+    };
     scripts.write(&keys, task_minutes)?;
     progress.line(&format!(
         "slurm: {} models to train as array tasks ({} threads, {} memory, {task_minutes} min each, from a calibrated {:.0} s for the slowest), then one finishing job; folder {}",
@@ -93,13 +118,20 @@ pub fn submit(req: &Request, opts: &SubmitOptions, progress: &mut dyn Progress) 
         slowest,
         dir.display()
     ));
-    let mut sub = Submission { dir: dir.clone(), tasks: keys.len(), train_job: None, finish_job: None };
+    let mut sub = Submission {
+        dir: dir.clone(),
+        tasks: keys.len(),
+        train_job: None,
+        finish_job: None,
+    };
     let train_script = dir.join("train.sbatch").display().to_string();
     let finish_script = dir.join("finish.sbatch").display().to_string();
     if opts.dry_run {
         if !keys.is_empty() {
             progress.line(&format!("dry run: sbatch --parsable {train_script}"));
-            progress.line(&format!("dry run: sbatch --parsable --dependency=afterok:<that id> {finish_script}"));
+            progress.line(&format!(
+                "dry run: sbatch --parsable --dependency=afterok:<that id> {finish_script}"
+            ));
         } else {
             progress.line(&format!("dry run: sbatch --parsable {finish_script}"));
         }
@@ -113,7 +145,14 @@ pub fn submit(req: &Request, opts: &SubmitOptions, progress: &mut dyn Progress) 
     }
     finish_args.push(finish_script);
     sub.finish_job = Some(sbatch(opts, &finish_args)?);
-    scripts.file("submitted.txt", &format!("train {}\nfinish {}\n", sub.train_job.as_deref().unwrap_or("-"), sub.finish_job.as_deref().unwrap_or("-")))?;
+    scripts.file(
+        "submitted.txt",
+        &format!(
+            "train {}\nfinish {}\n",
+            sub.train_job.as_deref().unwrap_or("-"),
+            sub.finish_job.as_deref().unwrap_or("-")
+        ),
+    )?;
     progress.line(&format!(
         "submitted: array {} ({} tasks), finishing job {}",
         sub.train_job.as_deref().unwrap_or("(none)"),
@@ -144,12 +183,28 @@ fn pinned(req: &Request) -> Result<Request, HarnessError> {
 
 /// `sbatch --parsable <args>`: the job id it prints.
 fn sbatch(opts: &SubmitOptions, args: &[String]) -> Result<String, HarnessError> {
-    let o = Command::new(&opts.sbatch).arg("--parsable").args(args).output().map_err(|source| SlurmError::NoSbatch { sbatch: opts.sbatch.clone(), source })?;
+    let o = Command::new(&opts.sbatch)
+        .arg("--parsable")
+        .args(args)
+        .output()
+        .map_err(|source| SlurmError::NoSbatch {
+            sbatch: opts.sbatch.clone(),
+            source,
+        })?;
     if !o.status.success() {
-        return Err(SlurmError::Refused { args: args.join(" "), stderr: String::from_utf8_lossy(&o.stderr).trim().to_string() }.into());
+        return Err(SlurmError::Refused {
+            args: args.join(" "),
+            stderr: String::from_utf8_lossy(&o.stderr).trim().to_string(),
+        }
+        .into());
     }
     // `--parsable` prints `<id>` or `<id>;<cluster>`.
-    Ok(String::from_utf8_lossy(&o.stdout).trim().split(';').next().unwrap_or_default().to_string())
+    Ok(String::from_utf8_lossy(&o.stdout)
+        .trim()
+        .split(';')
+        .next()
+        .unwrap_or_default()
+        .to_string())
 }
 
 /// The files of one submission's folder: its request, its models and its two job scripts.
@@ -175,7 +230,10 @@ impl Scripts<'_> {
             format!("#SBATCH --cpus-per-task={}", self.threads),
             format!("#SBATCH --mem={}", self.opts.mem),
             format!("#SBATCH --time={minutes}"),
-            format!("#SBATCH --output={}", self.dir.join("logs").join(log).display()),
+            format!(
+                "#SBATCH --output={}",
+                self.dir.join("logs").join(log).display()
+            ),
             format!("#SBATCH --chdir={}", self.req.out.display()),
         ];
         if self.req.compute.device == DeviceChoice::Cuda {
@@ -188,8 +246,14 @@ impl Scripts<'_> {
     /// `request.json`, `models.txt` (the models `keys` to train, one per array task), the array's
     /// `train.sbatch` (when there is a model to train) and `finish.sbatch`.
     fn write(&self, keys: &[&str], task_minutes: u64) -> Result<(), HarnessError> {
-        self.file("request.json", &serde_json::to_string_pretty(self.req).expect("a request serialises"))?;
-        self.file("models.txt", &keys.iter().map(|k| format!("{k}\n")).collect::<String>())?;
+        self.file(
+            "request.json",
+            &serde_json::to_string_pretty(self.req).expect("a request serialises"),
+        )?;
+        self.file(
+            "models.txt",
+            &keys.iter().map(|k| format!("{k}\n")).collect::<String>(),
+        )?;
         let exe = quote(&self.opts.exe.display().to_string());
         let request = quote(&self.dir.join("request.json").display().to_string());
         if !keys.is_empty() {
@@ -218,9 +282,17 @@ impl Scripts<'_> {
 }
 
 /// An array task: make model `index` of `models` (a `models.txt`) for the request at `request`.
-pub fn task(request: &Path, index: usize, models: &Path, progress: &mut dyn Progress) -> Result<(), HarnessError> {
+pub fn task(
+    request: &Path,
+    index: usize,
+    models: &Path,
+    progress: &mut dyn Progress,
+) -> Result<(), HarnessError> {
     let text = std::fs::read_to_string(models).map_err(HarnessError::io(models))?;
-    let key = text.lines().nth(index).ok_or_else(|| SlurmError::NoTask { models: models.to_path_buf(), index })?;
+    let key = text.lines().nth(index).ok_or_else(|| SlurmError::NoTask {
+        models: models.to_path_buf(),
+        index,
+    })?;
     crate::workers::work(request, index, Some(key.trim()), progress)
 }
 
@@ -258,22 +330,39 @@ pub struct SubmissionStatus {
 pub fn status(out: &Path) -> Result<Vec<SubmissionStatus>, HarnessError> {
     let root = ecnp_core::RunDir::new(out).slurm();
     let mut subs: Vec<PathBuf> = std::fs::read_dir(&root)
-        .map_err(|source| SlurmError::NoSubmission { root: root.clone(), out: out.to_path_buf(), source })?
+        .map_err(|source| SlurmError::NoSubmission {
+            root: root.clone(),
+            out: out.to_path_buf(),
+            source,
+        })?
         .flatten()
         .map(|e| e.path())
         .filter(|p| p.join("request.json").is_file())
         .collect();
     subs.sort();
     let run = ecnp_core::RunDir::new(out);
-    let exit = |p: PathBuf| std::fs::read_to_string(p).ok().and_then(|s| s.trim().parse::<i32>().ok());
+    let exit = |p: PathBuf| {
+        std::fs::read_to_string(p)
+            .ok()
+            .and_then(|s| s.trim().parse::<i32>().ok())
+    };
     let mut all = vec![];
     for dir in subs {
         let models = std::fs::read_to_string(dir.join("models.txt")).unwrap_or_default();
         let mut tasks = vec![];
-        for (i, key) in models.lines().map(str::trim).filter(|k| !k.is_empty()).enumerate() {
+        for (i, key) in models
+            .lines()
+            .map(str::trim)
+            .filter(|k| !k.is_empty())
+            .enumerate()
+        {
             let state = if ecnp_vision::checkpoint::exists(&run, key) {
                 TaskState::Done
-            } else if run.try_lock_model(key).map_err(HarnessError::io(run.locks()))?.is_none() {
+            } else if run
+                .try_lock_model(key)
+                .map_err(HarnessError::io(run.locks()))?
+                .is_none()
+            {
                 TaskState::Running
             } else {
                 match exit(dir.join("status").join(i.to_string())) {

@@ -37,9 +37,16 @@ fn kept_models(run: &Path) -> Result<BTreeMap<String, Kept>, HarnessError> {
         if matches!(r.table, TableKind::Seam | TableKind::SeamEval) {
             continue;
         }
-        let batch = ecnp_vision::experiment::load(&r.experiment, None)?.eval.batch;
+        let batch = ecnp_vision::experiment::load(&r.experiment, None)?
+            .eval
+            .batch;
         for row in &r.rows {
-            let k = kept.entry(row.model_key.clone()).or_insert_with(|| Kept { experiments: vec![], rows: vec![], test_images: r.test_images, batch });
+            let k = kept.entry(row.model_key.clone()).or_insert_with(|| Kept {
+                experiments: vec![],
+                rows: vec![],
+                test_images: r.test_images,
+                batch,
+            });
             if !k.experiments.contains(&r.experiment) {
                 k.experiments.push(r.experiment.clone());
             }
@@ -68,7 +75,12 @@ pub struct Summary {
 /// Re-score every kept model of `runs` on CIFAR-10 from `data_dir` (found or fetched as every
 /// command does) with `compute`; Ok when every cell holds, else [`HarnessError::Verify`] naming
 /// the first failure (each one is also printed as it is found).
-pub fn verify(runs: &[PathBuf], data_dir: Option<&Path>, compute: &Compute, progress: &mut dyn Progress) -> Result<Summary, HarnessError> {
+pub fn verify(
+    runs: &[PathBuf],
+    data_dir: Option<&Path>,
+    compute: &Compute,
+    progress: &mut dyn Progress,
+) -> Result<Summary, HarnessError> {
     let (device, threads) = compute.setup()?;
     let (_source, cifar) = ecnp_vision::data::ensure(data_dir, progress)?;
     let norm = cifar.train.channel_stats();
@@ -77,15 +89,31 @@ pub fn verify(runs: &[PathBuf], data_dir: Option<&Path>, compute: &Compute, prog
     let mut summary = Summary::default();
     for run in runs {
         let kept = kept_models(run)?;
-        let mut ctx =
-            Context { out: RunDir::new(run), data: &cifar, norm, fingerprint: fp.clone(), prepared: &prepared, device, threads, progress: &mut *progress };
-        ctx.progress.line(&format!("verify {}: {} kept models", run.display(), kept.len()));
+        let mut ctx = Context {
+            out: RunDir::new(run),
+            data: &cifar,
+            norm,
+            fingerprint: fp.clone(),
+            prepared: &prepared,
+            device,
+            threads,
+            progress: &mut *progress,
+        };
+        ctx.progress.line(&format!(
+            "verify {}: {} kept models",
+            run.display(),
+            kept.len()
+        ));
         for (key, k) in &kept {
             let per_class = (k.test_images != cifar.test.len()).then_some(k.test_images / 10);
             let check = match check_model(&mut ctx, key, &k.rows, per_class, k.batch) {
                 Ok(c) => c,
                 Err(e) => {
-                    let why = format!("{}: model {key} ({}): {e}", run.display(), k.experiments.join(", "));
+                    let why = format!(
+                        "{}: model {key} ({}): {e}",
+                        run.display(),
+                        k.experiments.join(", ")
+                    );
                     ctx.progress.line(&format!("  FAILED {why}"));
                     summary.failures.push(why);
                     continue;
@@ -93,9 +121,18 @@ pub fn verify(runs: &[PathBuf], data_dir: Option<&Path>, compute: &Compute, prog
             };
             summary.models += 1;
             summary.cells += check.cells.len();
-            let worst = check.cells.iter().max_by(|a, b| (a.deviation() - a.tolerance).total_cmp(&(b.deviation() - b.tolerance))).cloned();
+            let worst = check
+                .cells
+                .iter()
+                .max_by(|a, b| {
+                    (a.deviation() - a.tolerance).total_cmp(&(b.deviation() - b.tolerance))
+                })
+                .cloned();
             for e in &k.experiments {
-                let s = summary.by_experiment.entry(format!("{}: {e}", run.display())).or_insert((0, 0, 0.0, 0.0));
+                let s = summary
+                    .by_experiment
+                    .entry(format!("{}: {e}", run.display()))
+                    .or_insert((0, 0, 0.0, 0.0));
                 s.0 += 1;
                 s.1 += check.cells.len();
                 if let Some(w) = &worst
@@ -118,7 +155,11 @@ pub fn verify(runs: &[PathBuf], data_dir: Option<&Path>, compute: &Compute, prog
                 ctx.progress.line(&format!("  FAILED {why}"));
                 summary.failures.push(why);
             }
-            ctx.progress.line(&format!("  {key} ({}): {}", k.experiments.join(", "), line(&check.cells)));
+            ctx.progress.line(&format!(
+                "  {key} ({}): {}",
+                k.experiments.join(", "),
+                line(&check.cells)
+            ));
         }
     }
     for run in runs {
@@ -129,14 +170,21 @@ pub fn verify(runs: &[PathBuf], data_dir: Option<&Path>, compute: &Compute, prog
     }
     match summary.failures.first() {
         None => {
-            let trials = if summary.trials == 0 { String::new() } else { format!(", and {} robot trials bit for bit", summary.trials) };
+            let trials = if summary.trials == 0 {
+                String::new()
+            } else {
+                format!(", and {} robot trials bit for bit", summary.trials)
+            };
             progress.line(&format!(
                 "verify: every kept number checked ({} cells of {} models{trials}) is given back here within rounding",
                 summary.cells, summary.models
             ));
             Ok(summary)
         }
-        Some(first) => Err(HarnessError::Verify { count: summary.failures.len(), first: first.clone() }),
+        Some(first) => Err(HarnessError::Verify {
+            count: summary.failures.len(),
+            first: first.clone(),
+        }),
     }
 }
 
@@ -148,30 +196,58 @@ pub const ROBOT_TRIALS_PER_CELL: u64 = 1;
 /// The registry's robot run that wrote the result named `result`: its file's experiment and the
 /// grasp attempts of a sensitivity run (`exp5_attempts3` is exp5.toml at 3 attempts).
 pub fn robot_run_of(result: &str) -> Option<(&'static str, Option<usize>)> {
-    ecnp_core::registry::ids().filter_map(|id| ecnp_core::registry::find(id).ok()).find_map(|e| {
-        let Engine::Robot { max_attempts } = e.engine else { return None };
-        let base = e.file.and_then(|f| f.strip_suffix(".toml")).unwrap_or(e.id);
-        if max_attempts.is_empty() {
-            (base == result).then_some((base, None))
-        } else {
-            max_attempts.iter().find(|n| ecnp_core::registry::attempts_run_name(base, **n) == result).map(|n| (base, Some(*n)))
-        }
-    })
+    ecnp_core::registry::ids()
+        .filter_map(|id| ecnp_core::registry::find(id).ok())
+        .find_map(|e| {
+            let Engine::Robot { max_attempts } = e.engine else {
+                return None;
+            };
+            let base = e.file.and_then(|f| f.strip_suffix(".toml")).unwrap_or(e.id);
+            if max_attempts.is_empty() {
+                (base == result).then_some((base, None))
+            } else {
+                max_attempts
+                    .iter()
+                    .find(|n| ecnp_core::registry::attempts_run_name(base, **n) == result)
+                    .map(|n| (base, Some(*n)))
+            }
+        })
 }
 
 /// Every robot result of `run` checked by the robot binary ([`ROBOT_TRIALS_PER_CELL`] kept trials
 /// of each cell run again, compared bit for bit); a failure is counted in `summary` and named.
-fn verify_robot(run: &Path, summary: &mut Summary, progress: &mut dyn Progress) -> Result<(), HarnessError> {
+fn verify_robot(
+    run: &Path,
+    summary: &mut Summary,
+    progress: &mut dyn Progress,
+) -> Result<(), HarnessError> {
     for r in ecnp_report::read::read_results(run)? {
         let AnyResult::Robot(r) = r else { continue };
-        let Some((experiment, max_attempts)) = robot_run_of(&r.experiment) else { continue };
+        let Some((experiment, max_attempts)) = robot_run_of(&r.experiment) else {
+            continue;
+        };
         let preset: ecnp_core::Preset = r.preset.parse()?;
-        let args =
-            RobotRun { preset, out: run, model_dir: None, experiments_dir: None, threads: None, max_attempts, experiment }.verify_args(ROBOT_TRIALS_PER_CELL);
-        progress.line(&format!("verify {}: {} ({} kept trials a cell run again)", run.display(), r.experiment, ROBOT_TRIALS_PER_CELL));
+        let args = RobotRun {
+            preset,
+            out: run,
+            model_dir: None,
+            experiments_dir: None,
+            threads: None,
+            max_attempts,
+            experiment,
+        }
+        .verify_args(ROBOT_TRIALS_PER_CELL);
+        progress.line(&format!(
+            "verify {}: {} ({} kept trials a cell run again)",
+            run.display(),
+            r.experiment,
+            ROBOT_TRIALS_PER_CELL
+        ));
         match crate::robot::delegate(&args) {
             Ok(()) => summary.trials += r.cells.len() * ROBOT_TRIALS_PER_CELL as usize,
-            Err(e) => summary.failures.push(format!("{}: {}: {e}", run.display(), r.experiment)),
+            Err(e) => summary
+                .failures
+                .push(format!("{}: {}: {e}", run.display(), r.experiment)),
         }
     }
     Ok(())
@@ -181,7 +257,12 @@ fn verify_robot(run: &Path, summary: &mut Summary, progress: &mut dyn Progress) 
 fn line(cells: &[CellCheck]) -> String {
     let clean = &cells[0];
     let worst = cells.iter().map(CellCheck::deviation).fold(0.0, f64::max);
-    format!("clean {:.2} % kept, {:.2} % here; {} cells, largest deviation {worst:.2} pp", clean.kept, clean.here, cells.len())
+    format!(
+        "clean {:.2} % kept, {:.2} % here; {} cells, largest deviation {worst:.2} pp",
+        clean.kept,
+        clean.here,
+        cells.len()
+    )
 }
 
 #[cfg(test)]

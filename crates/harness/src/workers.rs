@@ -52,7 +52,10 @@ fn threads_for(compute: Compute, jobs: usize, cores: usize) -> Compute {
     match (compute.device, compute.threads) {
         (DeviceChoice::Cuda, _) | (_, Some(_)) => compute,
         _ if jobs <= 1 => compute,
-        _ => Compute { threads: Some(i32::try_from((cores / jobs).max(1)).unwrap_or(i32::MAX)), ..compute },
+        _ => Compute {
+            threads: Some(i32::try_from((cores / jobs).max(1)).unwrap_or(i32::MAX)),
+            ..compute
+        },
     }
 }
 
@@ -63,7 +66,11 @@ pub fn run_workers(req: &Request, progress: &mut dyn Progress) -> Result<(), Har
     let dir = req.run_dir().locks();
     std::fs::create_dir_all(&dir).map_err(HarnessError::io(&dir))?;
     let path = dir.join(format!("request-{}.json", std::process::id()));
-    let worker_req = Request { jobs: 1, worker_exe: None, ..req.clone() };
+    let worker_req = Request {
+        jobs: 1,
+        worker_exe: None,
+        ..req.clone()
+    };
     let json = serde_json::to_vec_pretty(&worker_req).expect("a request serialises");
     ecnp_core::io::write_atomic(&path, &json).map_err(HarnessError::io(&path))?;
     let result = spawn_and_wait(exe, &path, req.jobs, progress);
@@ -71,21 +78,44 @@ pub fn run_workers(req: &Request, progress: &mut dyn Progress) -> Result<(), Har
     result
 }
 
-fn spawn_and_wait(exe: &Path, request: &Path, jobs: usize, progress: &mut dyn Progress) -> Result<(), HarnessError> {
+fn spawn_and_wait(
+    exe: &Path,
+    request: &Path,
+    jobs: usize,
+    progress: &mut dyn Progress,
+) -> Result<(), HarnessError> {
     let (tx, rx) = std::sync::mpsc::channel::<(usize, String)>();
     let mut children = vec![];
     let mut readers = vec![];
     for i in 0..jobs {
         let mut cmd = Command::new(exe);
-        cmd.arg(SUBCOMMAND).arg(request).arg(i.to_string()).stdout(Stdio::piped()).stderr(Stdio::piped());
+        cmd.arg(SUBCOMMAND)
+            .arg(request)
+            .arg(i.to_string())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped());
         crate::robot::die_with_parent(&mut cmd);
-        let mut child = cmd.spawn().map_err(|source| HarnessError::WorkerStart { exe: exe.to_path_buf(), index: i, source })?;
-        for stream in
-            [child.stdout.take().map(|s| Box::new(s) as Box<dyn std::io::Read + Send>), child.stderr.take().map(|s| Box::new(s) as _)].into_iter().flatten()
+        let mut child = cmd.spawn().map_err(|source| HarnessError::WorkerStart {
+            exe: exe.to_path_buf(),
+            index: i,
+            source,
+        })?;
+        for stream in [
+            child
+                .stdout
+                .take()
+                .map(|s| Box::new(s) as Box<dyn std::io::Read + Send>),
+            child.stderr.take().map(|s| Box::new(s) as _),
+        ]
+        .into_iter()
+        .flatten()
         {
             let tx = tx.clone();
             readers.push(std::thread::spawn(move || {
-                for line in std::io::BufReader::new(stream).lines().map_while(Result::ok) {
+                for line in std::io::BufReader::new(stream)
+                    .lines()
+                    .map_while(Result::ok)
+                {
                     let _ = tx.send((i, line));
                 }
             }));
@@ -105,12 +135,22 @@ fn spawn_and_wait(exe: &Path, request: &Path, jobs: usize, progress: &mut dyn Pr
     }
     let mut failed = vec![];
     for (i, mut c) in children.into_iter().enumerate() {
-        let status = c.wait().map_err(|source| HarnessError::WorkerWait { index: i, source })?;
+        let status = c
+            .wait()
+            .map_err(|source| HarnessError::WorkerWait { index: i, source })?;
         if !status.success() {
-            failed.push(WorkerFailed { index: i, status: status.to_string(), last_line: std::mem::take(&mut last_error[i]) });
+            failed.push(WorkerFailed {
+                index: i,
+                status: status.to_string(),
+                last_line: std::mem::take(&mut last_error[i]),
+            });
         }
     }
-    if failed.is_empty() { Ok(()) } else { Err(HarnessError::WorkersFailed { failed }) }
+    if failed.is_empty() {
+        Ok(())
+    } else {
+        Err(HarnessError::WorkersFailed { failed })
+    }
 }
 
 /// A worker: read the request at `path` and make every model of its grid experiments and every
@@ -118,9 +158,15 @@ fn spawn_and_wait(exe: &Path, request: &Path, jobs: usize, progress: &mut dyn Pr
 /// ([`ecnp_vision::engine::VisionExperiment::work`]).
 ///
 /// With `only`, it makes that one model (by key) for every experiment that contains it.
-pub fn work(path: &Path, index: usize, only: Option<&str>, progress: &mut dyn Progress) -> Result<(), HarnessError> {
+pub fn work(
+    path: &Path,
+    index: usize,
+    only: Option<&str>,
+    progress: &mut dyn Progress,
+) -> Result<(), HarnessError> {
     let req = read_request(path)?;
-    let setup = crate::setup::VisionSetup::load(&req, &crate::setup::Plan::new(&req.selection)?, progress)?;
+    let setup =
+        crate::setup::VisionSetup::load(&req, &crate::setup::Plan::new(&req.selection)?, progress)?;
     if let Some(note) = setup.prepared.note() {
         progress.line(&note);
     }
@@ -137,14 +183,20 @@ pub fn work(path: &Path, index: usize, only: Option<&str>, progress: &mut dyn Pr
     for e in &setup.experiments {
         add(e.work(&mut ctx, only)?);
     }
-    ctx.progress.line(&format!("worker {index} done: made {}, found {} whole, left {} to other workers", total.made, total.whole, total.busy));
+    ctx.progress.line(&format!(
+        "worker {index} done: made {}, found {} whole, left {} to other workers",
+        total.made, total.whole, total.busy
+    ));
     Ok(())
 }
 
 /// Read a request written by [`run_workers`] or `slurm submit`.
 pub fn read_request(path: &Path) -> Result<Request, HarnessError> {
     let bytes = std::fs::read(path).map_err(HarnessError::io(path))?;
-    serde_json::from_slice(&bytes).map_err(|source| HarnessError::NotARequest { path: path.to_path_buf(), source })
+    serde_json::from_slice(&bytes).map_err(|source| HarnessError::NotARequest {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 #[cfg(test)]
@@ -153,7 +205,10 @@ mod tests {
 
     #[test]
     fn jobs_share_the_cores_unless_threads_are_given() {
-        let cpu = |threads| Compute { device: DeviceChoice::Cpu, threads };
+        let cpu = |threads| Compute {
+            device: DeviceChoice::Cpu,
+            threads,
+        };
         // 2 cores, 2 jobs: one thread each (the header once read "2 threads per model · 2 jobs").
         assert_eq!(threads_for(cpu(None), 2, 2).threads, Some(1));
         assert_eq!(threads_for(cpu(None), 3, 16).threads, Some(5));
@@ -162,7 +217,10 @@ mod tests {
         // One job keeps every core (None: libtorch's setup takes them all); given threads win.
         assert_eq!(threads_for(cpu(None), 1, 2).threads, None);
         assert_eq!(threads_for(cpu(Some(2)), 2, 2).threads, Some(2));
-        let cuda = Compute { device: DeviceChoice::Cuda, threads: None };
+        let cuda = Compute {
+            device: DeviceChoice::Cuda,
+            threads: None,
+        };
         assert_eq!(threads_for(cuda, 2, 2), cuda);
     }
 }

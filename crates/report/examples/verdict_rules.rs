@@ -6,5 +6,8 @@ fn main() {
     let draws = args.next().and_then(|a| a.parse().ok()).unwrap_or(10_000);
     let seed = args.next().and_then(|a| a.parse().ok()).unwrap_or(2026);
     let rows = ecnp_report::claims::simulate::simulate(draws, seed);
-    println!("{}", ecnp_report::claims::simulate::table(&rows, draws).to_text());
+    println!(
+        "{}",
+        ecnp_report::claims::simulate::table(&rows, draws).to_text()
+    );
 }

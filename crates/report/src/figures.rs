@@ -19,8 +19,14 @@ use ecnp_core::results::{ExperimentResult, ResultRow, RobotResult, RowCondition,
 use ecnp_core::stats::{mean, mean_ci95};
 use plotters::style::RGBColor;
 
-use crate::plot::{BarPanel, Figure, Line, LinePanel, MapPanel, Panel, condition_colour, ordered, palette, write_figure, write_figure_sized};
-use crate::tables::cells::{distinct_sorted, distinct_values, key_of, paper_for, several_budgets, sigma_key, variant_label, variants_of};
+use crate::plot::{
+    BarPanel, Figure, Line, LinePanel, MapPanel, Panel, condition_colour, ordered, palette,
+    write_figure, write_figure_sized,
+};
+use crate::tables::cells::{
+    distinct_sorted, distinct_values, key_of, paper_for, several_budgets, sigma_key, variant_label,
+    variants_of,
+};
 
 use crate::error::Result as R;
 
@@ -34,7 +40,11 @@ type Variant = (String, RGBColor, bool, Box<dyn Fn(&ResultRow) -> bool>);
 
 /// Retained values over seeds for the rows matching `pred`, at σ.
 fn values(r: &ExperimentResult, sigma: f64, pred: &dyn Fn(&ResultRow) -> bool) -> Vec<f64> {
-    r.rows.iter().filter(|x| pred(x) && sigma_key(x.level) == sigma_key(sigma)).map(|x| x.retained).collect()
+    r.rows
+        .iter()
+        .filter(|x| pred(x) && sigma_key(x.level) == sigma_key(sigma))
+        .map(|x| x.retained)
+        .collect()
 }
 
 fn sigmas(r: &ExperimentResult) -> Vec<f64> {
@@ -44,12 +54,19 @@ fn sigmas(r: &ExperimentResult) -> Vec<f64> {
 /// The paper's retained value for the cell of the rows matching `pred` at σ (the cell of the
 /// first such row: a line's or a bar's rows differ only by seed), where the paper has one.
 fn paper_at(r: &ExperimentResult, sigma: f64, pred: &dyn Fn(&ResultRow) -> bool) -> Option<f64> {
-    let row = r.rows.iter().find(|x| pred(x) && sigma_key(x.level) == sigma_key(sigma))?;
+    let row = r
+        .rows
+        .iter()
+        .find(|x| pred(x) && sigma_key(x.level) == sigma_key(sigma))?;
     paper_for(r, &key_of(row)).map(|p| p.retained)
 }
 
 /// The paper's conservation − baseline at σ for the rows matching `pred`, where it has both.
-fn paper_advantage(r: &ExperimentResult, sigma: f64, pred: &dyn Fn(&ResultRow) -> bool) -> Option<f64> {
+fn paper_advantage(
+    r: &ExperimentResult,
+    sigma: f64,
+    pred: &dyn Fn(&ResultRow) -> bool,
+) -> Option<f64> {
     let at = |c: RowCondition| paper_at(r, sigma, &|x| pred(x) && x.condition == c);
     Some(at(CONSERVATION)? - at(BASELINE)?)
 }
@@ -70,8 +87,14 @@ fn sigma_lines(r: &ExperimentResult, variants: Vec<Variant>) -> Vec<Line> {
             label,
             colour,
             dashed,
-            points: ss.iter().filter_map(|s| summary(&values(r, *s, &*pred)).map(|(m, lo, hi)| (*s, m, lo, hi))).collect(),
-            paper: ss.iter().filter_map(|s| paper_at(r, *s, &*pred).map(|p| (*s, p))).collect(),
+            points: ss
+                .iter()
+                .filter_map(|s| summary(&values(r, *s, &*pred)).map(|(m, lo, hi)| (*s, m, lo, hi)))
+                .collect(),
+            paper: ss
+                .iter()
+                .filter_map(|s| paper_at(r, *s, &*pred).map(|p| (*s, p)))
+                .collect(),
         })
         .filter(|l| !l.points.is_empty())
         .collect()
@@ -79,27 +102,46 @@ fn sigma_lines(r: &ExperimentResult, variants: Vec<Variant>) -> Vec<Line> {
 
 /// Conservation − baseline over seeds, paired by seed, for the rows matching `pred` at σ: (mean,
 /// 95% CI). With one seed the interval has zero width and the bar is drawn without one.
-fn advantage(r: &ExperimentResult, sigma: f64, pred: &dyn Fn(&ResultRow) -> bool) -> Option<(f64, f64, f64)> {
+fn advantage(
+    r: &ExperimentResult,
+    sigma: f64,
+    pred: &dyn Fn(&ResultRow) -> bool,
+) -> Option<(f64, f64, f64)> {
     let diffs: Vec<f64> = r
         .seeds
         .iter()
         .filter_map(|seed| {
-            let at = |c: RowCondition| mean(&values(r, sigma, &|x| pred(x) && x.seed == *seed && x.condition == c)).ok();
+            let at = |c: RowCondition| {
+                mean(&values(r, sigma, &|x| {
+                    pred(x) && x.seed == *seed && x.condition == c
+                }))
+                .ok()
+            };
             Some(at(CONSERVATION)? - at(BASELINE)?)
         })
         .collect();
     summary(&diffs)
 }
 
-fn condition_lines(r: &ExperimentResult, extra: impl Fn(&ResultRow) -> bool + Copy + 'static) -> Vec<Line> {
+fn condition_lines(
+    r: &ExperimentResult,
+    extra: impl Fn(&ResultRow) -> bool + Copy + 'static,
+) -> Vec<Line> {
     let conds = variants_of(r);
     let several = |c: RowCondition| several_budgets(&conds, c);
     // A condition with several budgets gets ordered colours (by E0), the others their own.
     let rank = |c: RowCondition, e: &Option<String>| {
-        let mut es: Vec<f64> = conds.iter().filter(|(d, _)| *d == c).filter_map(|(_, e)| e.as_ref()?.parse().ok()).collect();
+        let mut es: Vec<f64> = conds
+            .iter()
+            .filter(|(d, _)| *d == c)
+            .filter_map(|(_, e)| e.as_ref()?.parse().ok())
+            .collect();
         es.sort_by(f64::total_cmp);
         let mine: Option<f64> = e.as_ref().and_then(|e| e.parse().ok());
-        (es.iter().position(|x| Some(*x) == mine).unwrap_or(0), es.len())
+        (
+            es.iter().position(|x| Some(*x) == mine).unwrap_or(0),
+            es.len(),
+        )
     };
     let variants = conds
         .iter()
@@ -112,17 +154,28 @@ fn condition_lines(r: &ExperimentResult, extra: impl Fn(&ResultRow) -> bool + Co
             } else {
                 condition_colour(c.name())
             };
-            let pred: Box<dyn Fn(&ResultRow) -> bool> = Box::new(move |x| x.condition == c2 && x.e0.map(sigma_key) == e2 && extra(x));
+            let pred: Box<dyn Fn(&ResultRow) -> bool> =
+                Box::new(move |x| x.condition == c2 && x.e0.map(sigma_key) == e2 && extra(x));
             // l2fixed and rmsnorm compute conservation's function (at E0 = d): dashed, so the line
             // they cover shows through.
-            (label, colour, *c == BASELINE || *c == L2FIXED || *c == RMSNORM, pred)
+            (
+                label,
+                colour,
+                *c == BASELINE || *c == L2FIXED || *c == RMSNORM,
+                pred,
+            )
         })
         .collect();
     sigma_lines(r, variants)
 }
 
 /// Figure 1 from Experiments 1, 2 and 3 (any may be missing; its panels are then left out).
-pub fn figure1(dir: &Path, e1: Option<&ExperimentResult>, e2: Option<&ExperimentResult>, e3: Option<&ExperimentResult>) -> R<Option<Figure>> {
+pub fn figure1(
+    dir: &Path,
+    e1: Option<&ExperimentResult>,
+    e2: Option<&ExperimentResult>,
+    e3: Option<&ExperimentResult>,
+) -> R<Option<Figure>> {
     let mut panels = vec![];
     panels.extend(e1.map(exp1_panels).into_iter().flatten());
     panels.extend(e2.map(exp2_panels).into_iter().flatten());
@@ -130,7 +183,10 @@ pub fn figure1(dir: &Path, e1: Option<&ExperimentResult>, e2: Option<&Experiment
     if panels.is_empty() {
         return Ok(None);
     }
-    let title = format!("Figure 1 — Experiments 1–3 ({})", presets_note(&[(1, e1), (2, e2), (3, e3)]));
+    let title = format!(
+        "Figure 1 — Experiments 1–3 ({})",
+        presets_note(&[(1, e1), (2, e2), (3, e3)])
+    );
     Ok(Some(write_figure(dir, "figure1", &title, 2, &panels)?))
 }
 
@@ -146,15 +202,26 @@ fn exp1_panels(r: &ExperimentResult) -> Vec<Panel> {
         lines: condition_lines(r, |_| true),
     }));
     let conds = distinct_values(r.rows.iter().map(|x| x.condition));
-    let vals: Vec<(f64, f64, f64)> = conds.iter().filter_map(|c| summary(&values(r, 0.2, &|x| x.condition == *c))).collect();
+    let vals: Vec<(f64, f64, f64)> = conds
+        .iter()
+        .filter_map(|c| summary(&values(r, 0.2, &|x| x.condition == *c)))
+        .collect();
     panels.push(Panel::Bars(BarPanel {
         title: "Exp 1: retained at σ = 0.2 (95% CI)".into(),
         x_label: String::new(),
         y_label: "accuracy retained (%)".into(),
         groups: vec!["σ = 0.2".into()],
-        series: conds.iter().map(|c| (c.name().to_string(), condition_colour(c.name()))).collect(),
+        series: conds
+            .iter()
+            .map(|c| (c.name().to_string(), condition_colour(c.name())))
+            .collect(),
         values: vec![vals],
-        paper: vec![conds.iter().map(|c| paper_at(r, 0.2, &|x| x.condition == *c)).collect()],
+        paper: vec![
+            conds
+                .iter()
+                .map(|c| paper_at(r, 0.2, &|x| x.condition == *c))
+                .collect(),
+        ],
     }));
     panels
 }
@@ -168,10 +235,25 @@ fn exp2_panels(r: &ExperimentResult) -> Vec<Panel> {
         for c in [BASELINE, CONSERVATION] {
             let points = depths
                 .iter()
-                .filter_map(|d| summary(&values(r, *s, &|x| x.condition == c && x.depth == Some(*d))).map(|(m, lo, hi)| (*d as f64, m, lo, hi)))
+                .filter_map(|d| {
+                    summary(&values(r, *s, &|x| x.condition == c && x.depth == Some(*d)))
+                        .map(|(m, lo, hi)| (*d as f64, m, lo, hi))
+                })
                 .collect();
-            let paper = depths.iter().filter_map(|d| paper_at(r, *s, &|x| x.condition == c && x.depth == Some(*d)).map(|p| (*d as f64, p))).collect();
-            lines.push(Line { label: format!("{c}, σ = {s}"), colour: condition_colour(c.name()), dashed: si == 1, points, paper });
+            let paper = depths
+                .iter()
+                .filter_map(|d| {
+                    paper_at(r, *s, &|x| x.condition == c && x.depth == Some(*d))
+                        .map(|p| (*d as f64, p))
+                })
+                .collect();
+            lines.push(Line {
+                label: format!("{c}, σ = {s}"),
+                colour: condition_colour(c.name()),
+                dashed: si == 1,
+                points,
+                paper,
+            });
         }
     }
     panels.push(Panel::Lines(LinePanel {
@@ -188,9 +270,23 @@ fn exp2_panels(r: &ExperimentResult) -> Vec<Panel> {
         x_label: String::new(),
         y_label: "conservation − baseline (pp)".into(),
         groups: depths.iter().map(|d| format!("K = {d}")).collect(),
-        series: vec![("σ = 0.1".into(), palette(0)), ("σ = 0.2".into(), palette(1))],
-        values: depths.iter().map(|d| [0.1, 0.2].iter().filter_map(|s| adv(*d, *s)).collect()).collect(),
-        paper: depths.iter().map(|d| [0.1, 0.2].iter().map(|s| paper_advantage(r, *s, &|x| x.depth == Some(*d))).collect()).collect(),
+        series: vec![
+            ("σ = 0.1".into(), palette(0)),
+            ("σ = 0.2".into(), palette(1)),
+        ],
+        values: depths
+            .iter()
+            .map(|d| [0.1, 0.2].iter().filter_map(|s| adv(*d, *s)).collect())
+            .collect(),
+        paper: depths
+            .iter()
+            .map(|d| {
+                [0.1, 0.2]
+                    .iter()
+                    .map(|s| paper_advantage(r, *s, &|x| x.depth == Some(*d)))
+                    .collect()
+            })
+            .collect(),
     }));
     panels
 }
@@ -204,8 +300,17 @@ fn exp3_panels(r: &ExperimentResult) -> Vec<Panel> {
         for c in [CONSERVATION, BASELINE] {
             let n2 = *n;
             // One legend entry per noise type; the title says which style is which condition.
-            let label = if c == BASELINE { String::new() } else { n.name().to_string() };
-            variants.push((label, palette(i), c == BASELINE, Box::new(move |x| x.noise == n2 && x.condition == c)));
+            let label = if c == BASELINE {
+                String::new()
+            } else {
+                n.name().to_string()
+            };
+            variants.push((
+                label,
+                palette(i),
+                c == BASELINE,
+                Box::new(move |x| x.noise == n2 && x.condition == c),
+            ));
         }
     }
     panels.push(Panel::Lines(LinePanel {
@@ -216,15 +321,24 @@ fn exp3_panels(r: &ExperimentResult) -> Vec<Panel> {
         integer_x: false,
         lines: sigma_lines(r, variants),
     }));
-    let adv: Vec<Vec<(f64, f64, f64)>> = noises.iter().map(|n| advantage(r, 0.2, &|x| x.noise == *n).into_iter().collect()).collect();
+    let adv: Vec<Vec<(f64, f64, f64)>> = noises
+        .iter()
+        .map(|n| advantage(r, 0.2, &|x| x.noise == *n).into_iter().collect())
+        .collect();
     panels.push(Panel::Bars(BarPanel {
-        title: format!("Exp 3: advantage at σ = 0.2 by noise type ({})", seeds_note(r)),
+        title: format!(
+            "Exp 3: advantage at σ = 0.2 by noise type ({})",
+            seeds_note(r)
+        ),
         x_label: String::new(),
         y_label: "conservation − baseline (pp)".into(),
         groups: noises.iter().map(|n| n.name().to_string()).collect(),
         series: vec![("advantage".into(), condition_colour(CONSERVATION.name()))],
         values: adv,
-        paper: noises.iter().map(|n| vec![paper_advantage(r, 0.2, &|x| x.noise == *n)]).collect(),
+        paper: noises
+            .iter()
+            .map(|n| vec![paper_advantage(r, 0.2, &|x| x.noise == *n)])
+            .collect(),
     }));
     panels
 }
@@ -232,7 +346,10 @@ fn exp3_panels(r: &ExperimentResult) -> Vec<Panel> {
 /// Figure 2 from Experiment 4.
 pub fn figure2(dir: &Path, e4: &ExperimentResult) -> R<Figure> {
     let mut panels = vec![];
-    for (norm, label) in [(Norm::Bn, "with BatchNorm"), (Norm::None, "without BatchNorm")] {
+    for (norm, label) in [
+        (Norm::Bn, "with BatchNorm"),
+        (Norm::None, "without BatchNorm"),
+    ] {
         // The paper's σ: SNR-matched cells have their own table (the feature scale).
         let lines = condition_lines(e4, move |x| x.norm == Some(norm) && !x.snr_matched);
         if !lines.is_empty() {
@@ -246,19 +363,47 @@ pub fn figure2(dir: &Path, e4: &ExperimentResult) -> R<Figure> {
             }));
         }
     }
-    write_figure(dir, "figure2", &format!("Figure 2 — Experiment 4, ResNet-18 (ours, {} preset)", e4.preset), 2, &panels)
+    write_figure(
+        dir,
+        "figure2",
+        &format!(
+            "Figure 2 — Experiment 4, ResNet-18 (ours, {} preset)",
+            e4.preset
+        ),
+        2,
+        &panels,
+    )
 }
 
 /// Figure 3 from Experiment 5.
 pub fn figure3(dir: &Path, e5: &RobotResult) -> R<Figure> {
-    let title = format!("Figure 3 — Experiment 5, perception → control seam (ours, {} preset)", e5.preset);
-    robot_bars(dir, e5, ("figure3", &title), ("Exp 5", "noise at the seam and its σ (m)"))
+    let title = format!(
+        "Figure 3 — Experiment 5, perception → control seam (ours, {} preset)",
+        e5.preset
+    );
+    robot_bars(
+        dir,
+        e5,
+        ("figure3", &title),
+        ("Exp 5", "noise at the seam and its σ (m)"),
+    )
 }
 
 /// Figure 7: Experiment 5 through a depth camera, verified grasps per error source and level.
 pub fn camera_figure(dir: &Path, r: &RobotResult) -> R<Figure> {
-    let title = format!("Figure 7 — Experiment 5 through a depth camera (beyond the paper; ours, {} preset)", r.preset);
-    robot_bars(dir, r, ("figure7", &title), ("Exp 5 through a camera", "the camera's error source and its level (docs/protocol.md gives the units)"))
+    let title = format!(
+        "Figure 7 — Experiment 5 through a depth camera (beyond the paper; ours, {} preset)",
+        r.preset
+    );
+    robot_bars(
+        dir,
+        r,
+        ("figure7", &title),
+        (
+            "Exp 5 through a camera",
+            "the camera's error source and its level (docs/protocol.md gives the units)",
+        ),
+    )
 }
 
 /// The clean error (mm) a colour's end stands for in the coverage figure: the bound the camera is
@@ -268,14 +413,19 @@ const COVERAGE_LIMIT_MM: f64 = 2.0;
 /// A workspace camera's coverage map, one panel per yaw: the clean error over the region, in mm,
 /// the scale's last colour at the 2 mm bound; none where the result keeps no map.
 pub fn coverage_figure(dir: &Path, r: &RobotResult) -> R<Option<Figure>> {
-    let Some(map) = r.workspace.as_ref().and_then(|w| w.coverage.as_ref()) else { return Ok(None) };
+    let Some(map) = r.workspace.as_ref().and_then(|w| w.coverage.as_ref()) else {
+        return Ok(None);
+    };
     let sorted = |v: Vec<f64>| {
         let mut v = v;
         v.sort_by(f64::total_cmp);
         v.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
         v
     };
-    let (xs, ys) = (sorted(map.looks.iter().map(|l| l.at[0]).collect()), sorted(map.looks.iter().map(|l| l.at[1]).collect()));
+    let (xs, ys) = (
+        sorted(map.looks.iter().map(|l| l.at[0]).collect()),
+        sorted(map.looks.iter().map(|l| l.at[1]).collect()),
+    );
     let near = |v: &[f64], x: f64| v.iter().position(|a| (a - x).abs() < 1e-9);
     let panels = map
         .yaws()
@@ -305,30 +455,76 @@ pub fn coverage_figure(dir: &Path, r: &RobotResult) -> R<Option<Figure>> {
         r.preset,
         worst * 1e3
     );
-    Ok(Some(write_figure(dir, "coverage", &title, panels.len().min(3), &panels)?))
+    Ok(Some(write_figure(
+        dir,
+        "coverage",
+        &title,
+        panels.len().min(3),
+        &panels,
+    )?))
 }
 
 /// Off vs conservation success rates per cell of a robot result, with their Wilson intervals, as
 /// the figure `file` titled `title`, its panel named after `experiment`.
-fn robot_bars(dir: &Path, r: &RobotResult, (file, title): (&str, &str), (experiment, x_label): (&str, &str)) -> R<Figure> {
-    let groups = distinct_values(r.cells.iter().map(|c| (c.noise.clone(), sigma_key(c.sigma))));
+fn robot_bars(
+    dir: &Path,
+    r: &RobotResult,
+    (file, title): (&str, &str),
+    (experiment, x_label): (&str, &str),
+) -> R<Figure> {
+    let groups = distinct_values(
+        r.cells
+            .iter()
+            .map(|c| (c.noise.clone(), sigma_key(c.sigma))),
+    );
     let rate = |noise: &str, sigma: &str, seam: &str| {
-        r.cells.iter().find(|c| c.noise == noise && sigma_key(c.sigma) == sigma && c.seam == seam).map(|c| {
-            let rate = 100.0 * c.successes as f64 / c.trials.max(1) as f64;
-            (rate, 100.0 * c.wilson_lo, 100.0 * c.wilson_hi)
-        })
+        r.cells
+            .iter()
+            .find(|c| c.noise == noise && sigma_key(c.sigma) == sigma && c.seam == seam)
+            .map(|c| {
+                let rate = 100.0 * c.successes as f64 / c.trials.max(1) as f64;
+                (rate, 100.0 * c.wilson_lo, 100.0 * c.wilson_hi)
+            })
     };
     let paper_rate = |noise: &str, sigma: &str, seam: &str| {
-        r.paper.iter().find(|p| p.noise == noise && sigma_key(p.sigma) == sigma && p.seam == seam).map(|p| 100.0 * p.successes as f64 / p.trials.max(1) as f64)
+        r.paper
+            .iter()
+            .find(|p| p.noise == noise && sigma_key(p.sigma) == sigma && p.seam == seam)
+            .map(|p| 100.0 * p.successes as f64 / p.trials.max(1) as f64)
     };
     let panel = BarPanel {
-        title: format!("{experiment}: verified grasps (n = {} per cell, Wilson 95%)", r.trials_per_run * r.seeds.len() as u64),
+        title: format!(
+            "{experiment}: verified grasps (n = {} per cell, Wilson 95%)",
+            r.trials_per_run * r.seeds.len() as u64
+        ),
         x_label: x_label.into(),
         y_label: "success rate (%)".into(),
-        groups: groups.iter().map(|(n, s)| format!("{} {s}", short(n))).collect(),
-        series: vec![("off".into(), condition_colour("off")), ("conservation".into(), condition_colour("conservation"))],
-        values: groups.iter().map(|(n, s)| ["off", "conservation"].iter().filter_map(|seam| rate(n, s, seam)).collect()).collect(),
-        paper: groups.iter().map(|(n, s)| ["off", "conservation"].iter().map(|seam| paper_rate(n, s, seam)).collect()).collect(),
+        groups: groups
+            .iter()
+            .map(|(n, s)| format!("{} {s}", short(n)))
+            .collect(),
+        series: vec![
+            ("off".into(), condition_colour("off")),
+            ("conservation".into(), condition_colour("conservation")),
+        ],
+        values: groups
+            .iter()
+            .map(|(n, s)| {
+                ["off", "conservation"]
+                    .iter()
+                    .filter_map(|seam| rate(n, s, seam))
+                    .collect()
+            })
+            .collect(),
+        paper: groups
+            .iter()
+            .map(|(n, s)| {
+                ["off", "conservation"]
+                    .iter()
+                    .map(|seam| paper_rate(n, s, seam))
+                    .collect()
+            })
+            .collect(),
     };
     write_figure_sized(dir, file, title, 1, 1300, &[Panel::Bars(panel)])
 }
@@ -349,7 +545,10 @@ fn presets_note(experiments: &[(u8, Option<&ExperimentResult>)]) -> String {
     match by_preset.as_slice() {
         [(p, _)] => format!("ours, {p} preset"),
         groups => {
-            let parts: Vec<String> = groups.iter().map(|(p, ns)| format!("Exp {}: {p} preset", ns.join(", "))).collect();
+            let parts: Vec<String> = groups
+                .iter()
+                .map(|(p, ns)| format!("Exp {}: {p} preset", ns.join(", ")))
+                .collect();
             format!("ours; {}", parts.join("; "))
         }
     }
@@ -385,7 +584,11 @@ pub fn condition_figure(dir: &Path, name: &str, title: &str, r: &ExperimentResul
     let mut panels = vec![];
     for snr in distinct_values(r.rows.iter().map(|x| x.snr_matched)) {
         panels.push(Panel::Lines(LinePanel {
-            title: if snr { "SNR-matched σ".into() } else { "raw σ".into() },
+            title: if snr {
+                "SNR-matched σ".into()
+            } else {
+                "raw σ".into()
+            },
             x_label: "Gaussian σ at the first boundary".into(),
             y_label: "accuracy retained (%)".into(),
             y_range: (0.0, 105.0),
@@ -393,7 +596,13 @@ pub fn condition_figure(dir: &Path, name: &str, title: &str, r: &ExperimentResul
             lines: condition_lines(r, move |x| x.snr_matched == snr),
         }));
     }
-    write_figure(dir, name, &format!("{title} ({} preset)", r.preset), panels.len().max(1), &panels)
+    write_figure(
+        dir,
+        name,
+        &format!("{title} ({} preset)", r.preset),
+        panels.len().max(1),
+        &panels,
+    )
 }
 
 /// Experiment 6's figure: retained after each change to U, per seam condition (bars: the gains,
@@ -403,28 +612,56 @@ pub fn seam_figure(dir: &Path, r: &ExperimentResult) -> R<Figure> {
     use ecnp_core::SeamChange;
     let seams = distinct_values(r.rows.iter().map(|x| x.condition));
     let change = |c: SeamChange| RowNoise::Change(c);
-    let worst = r.rows.iter().filter(|x| x.noise == change(SeamChange::Contrast)).map(|x| x.level).fold(f64::NAN, f64::max);
+    let worst = r
+        .rows
+        .iter()
+        .filter(|x| x.noise == change(SeamChange::Contrast))
+        .map(|x| x.level)
+        .fold(f64::NAN, f64::max);
     let bars: Vec<(SeamChange, String)> = distinct_values(r.rows.iter().filter_map(|x| {
         let c = x.noise.change()?;
-        let shift = [SeamChange::Brightness, SeamChange::Contrast, SeamChange::GaussianBlur].contains(&c);
-        let drawn = matches!(c, SeamChange::Gain | SeamChange::Finetune) || (shift && sigma_key(x.level) == sigma_key(worst));
+        let shift = [
+            SeamChange::Brightness,
+            SeamChange::Contrast,
+            SeamChange::GaussianBlur,
+        ]
+        .contains(&c);
+        let drawn = matches!(c, SeamChange::Gain | SeamChange::Finetune)
+            || (shift && sigma_key(x.level) == sigma_key(worst));
         drawn.then(|| (c, sigma_key(x.level)))
     }));
-    let groups = bars.iter().map(|(c, l)| c.column(l.parse().unwrap_or(f64::NAN))).collect();
+    let groups = bars
+        .iter()
+        .map(|(c, l)| c.column(l.parse().unwrap_or(f64::NAN)))
+        .collect();
     let values = bars
         .iter()
         .map(|(n, l)| {
             seams
                 .iter()
                 .map(|c| {
-                    let v: Vec<f64> =
-                        r.rows.iter().filter(|x| x.condition == *c && x.noise == change(*n) && &sigma_key(x.level) == l).map(|x| x.retained).collect();
+                    let v: Vec<f64> = r
+                        .rows
+                        .iter()
+                        .filter(|x| {
+                            x.condition == *c && x.noise == change(*n) && &sigma_key(x.level) == l
+                        })
+                        .map(|x| x.retained)
+                        .collect();
                     summary(&v).unwrap_or((f64::NAN, f64::NAN, f64::NAN))
                 })
                 .collect()
         })
         .collect();
-    let series = seams.iter().map(|c| (crate::tables::seam::seam_label(c), condition_colour(c.name()))).collect();
+    let series = seams
+        .iter()
+        .map(|c| {
+            (
+                crate::tables::seam::seam_label(c),
+                condition_colour(c.name()),
+            )
+        })
+        .collect();
     let mut panels = vec![Panel::Bars(BarPanel {
         title: "after U changes (shifts at their worst severity)".into(),
         x_label: String::new(),
@@ -436,11 +673,19 @@ pub fn seam_figure(dir: &Path, r: &ExperimentResult) -> R<Figure> {
         paper: vec![],
     })];
     for snr in [false, true] {
-        let noisy: Vec<ResultRow> = r.rows.iter().filter(|x| x.noise == change(SeamChange::Gaussian) && x.snr_matched == snr).cloned().collect();
+        let noisy: Vec<ResultRow> = r
+            .rows
+            .iter()
+            .filter(|x| x.noise == change(SeamChange::Gaussian) && x.snr_matched == snr)
+            .cloned()
+            .collect();
         if noisy.is_empty() {
             continue;
         }
-        let part = ExperimentResult { rows: noisy, ..r.clone() };
+        let part = ExperimentResult {
+            rows: noisy,
+            ..r.clone()
+        };
         let variants: Vec<Variant> = seams
             .iter()
             .enumerate()
@@ -451,7 +696,11 @@ pub fn seam_figure(dir: &Path, r: &ExperimentResult) -> R<Figure> {
             })
             .collect();
         panels.push(Panel::Lines(LinePanel {
-            title: if snr { "noise on U's output, SNR-matched σ".into() } else { "noise on U's output, raw σ".into() },
+            title: if snr {
+                "noise on U's output, SNR-matched σ".into()
+            } else {
+                "noise on U's output, raw σ".into()
+            },
             x_label: "Gaussian σ at the seam".into(),
             y_label: "accuracy retained (%)".into(),
             y_range: (0.0, 105.0),
@@ -459,42 +708,88 @@ pub fn seam_figure(dir: &Path, r: &ExperimentResult) -> R<Figure> {
             lines: sigma_lines(&part, variants),
         }));
     }
-    write_figure_sized(dir, "exp6", &format!("{} ({} preset)", r.title, r.preset), panels.len(), 640, &panels)
+    write_figure_sized(
+        dir,
+        "exp6",
+        &format!("{} ({} preset)", r.title, r.preset),
+        panels.len(),
+        640,
+        &panels,
+    )
 }
 
 /// `exp7`'s rows and those of the conditions `controls` adds (its baseline and conservation are
 /// exp7's own models at one seed: drawn once, from exp7).
 fn with_controls(exp7: &ExperimentResult, controls: Option<&ExperimentResult>) -> ExperimentResult {
-    let mine: std::collections::BTreeSet<RowCondition> = exp7.rows.iter().map(|x| x.condition).collect();
-    let extra = controls.into_iter().flat_map(|c| c.rows.iter().filter(|x| !mine.contains(&x.condition)).cloned());
-    ExperimentResult { rows: exp7.rows.iter().cloned().chain(extra).collect(), ..exp7.clone() }
+    let mine: std::collections::BTreeSet<RowCondition> =
+        exp7.rows.iter().map(|x| x.condition).collect();
+    let extra = controls.into_iter().flat_map(|c| {
+        c.rows
+            .iter()
+            .filter(|x| !mine.contains(&x.condition))
+            .cloned()
+    });
+    ExperimentResult {
+        rows: exp7.rows.iter().cloned().chain(extra).collect(),
+        ..exp7.clone()
+    }
 }
 
 /// Experiment 7's figure: retained vs the budget σ (‖ε‖ ≤ σ‖x‖) per condition, one panel per
 /// attack and one for random noise of the same energy, from `exp7` (five seeds, 95% bands) and,
 /// where given, the controls' conditions of `controls` (one seed: no band). The attacks' panels
 /// stop at σ = 0.1, past which every model of ours is at 0 %; the random panel spans the grid.
-pub fn attack_figure(dir: &Path, exp7: &ExperimentResult, controls: Option<&ExperimentResult>) -> R<Figure> {
+pub fn attack_figure(
+    dir: &Path,
+    exp7: &ExperimentResult,
+    controls: Option<&ExperimentResult>,
+) -> R<Figure> {
     use ecnp_core::NoiseKind;
     let all = with_controls(exp7, controls);
-    let kinds = [NoiseKind::GaussianEnergy, NoiseKind::Pgd, NoiseKind::PgdMargin, NoiseKind::PgdDirection, NoiseKind::PgdTransfer];
+    let kinds = [
+        NoiseKind::GaussianEnergy,
+        NoiseKind::Pgd,
+        NoiseKind::PgdMargin,
+        NoiseKind::PgdDirection,
+        NoiseKind::PgdTransfer,
+    ];
     let panels: Vec<Panel> = kinds
         .iter()
         .filter(|k| all.rows.iter().any(|x| x.noise == RowNoise::Noise(**k)))
         .map(|k| {
             let (noise, attack) = (RowNoise::Noise(*k), k.is_attack());
             Panel::Lines(LinePanel {
-                title: if attack { format!("{} (σ ≤ 0.1)", k.label()) } else { k.label().into() },
+                title: if attack {
+                    format!("{} (σ ≤ 0.1)", k.label())
+                } else {
+                    k.label().into()
+                },
                 x_label: "budget σ: ‖ε‖ ≤ σ‖x‖ at boundary 0".into(),
                 y_label: "accuracy retained (%)".into(),
                 y_range: (0.0, 105.0),
                 integer_x: false,
-                lines: condition_lines(&all, move |x| x.noise == noise && (!attack || x.level <= 0.1 + 1e-9)),
+                lines: condition_lines(&all, move |x| {
+                    x.noise == noise && (!attack || x.level <= 0.1 + 1e-9)
+                }),
             })
         })
         .collect();
-    let note = if controls.is_some() { "; the controls at seed 42, no band" } else { "" };
-    write_figure(dir, "exp7", &format!("Experiment 7 ({} preset): accuracy retained by budget, {}{note}", exp7.preset, seeds_note(exp7)), 3, &panels)
+    let note = if controls.is_some() {
+        "; the controls at seed 42, no band"
+    } else {
+        ""
+    };
+    write_figure(
+        dir,
+        "exp7",
+        &format!(
+            "Experiment 7 ({} preset): accuracy retained by budget, {}{note}",
+            exp7.preset,
+            seeds_note(exp7)
+        ),
+        3,
+        &panels,
+    )
 }
 
 #[cfg(test)]
@@ -503,15 +798,25 @@ mod tests {
     use crate::fixtures::result;
 
     fn row(condition: &str, e0: Option<f64>, seed: u64, sigma: f64, retained: f64) -> ResultRow {
-        ResultRow { e0, ..crate::fixtures::row(condition, seed, sigma, retained) }
+        ResultRow {
+            e0,
+            ..crate::fixtures::row(condition, seed, sigma, retained)
+        }
     }
 
     #[test]
     fn budgets_get_ordered_colours_and_the_baseline_its_own() {
         let mut rows = vec![];
         for seed in [1, 2] {
-            for (c, e, r) in [("baseline", None, 50.0), ("conservation", Some(512.0), 90.0), ("conservation", Some(1.0), 40.0)] {
-                rows.extend([row(c, e, seed, 0.0, 100.0), row(c, e, seed, 0.2, r + seed as f64)]);
+            for (c, e, r) in [
+                ("baseline", None, 50.0),
+                ("conservation", Some(512.0), 90.0),
+                ("conservation", Some(1.0), 40.0),
+            ] {
+                rows.extend([
+                    row(c, e, seed, 0.0, 100.0),
+                    row(c, e, seed, 0.2, r + seed as f64),
+                ]);
             }
         }
         let lines = condition_lines(&result(rows), |_| true);
@@ -529,67 +834,118 @@ mod tests {
 
     #[test]
     fn a_figure_title_names_the_preset_of_each_experiment_it_draws() {
-        let at = |preset: &str| ExperimentResult { preset: preset.into(), ..result(vec![]) };
+        let at = |preset: &str| ExperimentResult {
+            preset: preset.into(),
+            ..result(vec![])
+        };
         let (paper, quick) = (at("paper"), at("quick"));
-        assert_eq!(presets_note(&[(1, Some(&paper)), (2, Some(&paper)), (3, Some(&paper))]), "ours, paper preset");
+        assert_eq!(
+            presets_note(&[(1, Some(&paper)), (2, Some(&paper)), (3, Some(&paper))]),
+            "ours, paper preset"
+        );
         // The report's usual mix: Exp 1 measured at the paper preset, the rest only at quick.
-        assert_eq!(presets_note(&[(1, Some(&paper)), (2, Some(&quick)), (3, Some(&quick))]), "ours; Exp 1: paper preset; Exp 2, 3: quick preset");
-        assert_eq!(presets_note(&[(1, Some(&quick)), (2, None), (3, Some(&paper))]), "ours; Exp 1: quick preset; Exp 3: paper preset");
-        assert_eq!(presets_note(&[(1, None), (2, Some(&quick)), (3, None)]), "ours, quick preset");
+        assert_eq!(
+            presets_note(&[(1, Some(&paper)), (2, Some(&quick)), (3, Some(&quick))]),
+            "ours; Exp 1: paper preset; Exp 2, 3: quick preset"
+        );
+        assert_eq!(
+            presets_note(&[(1, Some(&quick)), (2, None), (3, Some(&paper))]),
+            "ours; Exp 1: quick preset; Exp 3: paper preset"
+        );
+        assert_eq!(
+            presets_note(&[(1, None), (2, Some(&quick)), (3, None)]),
+            "ours, quick preset"
+        );
     }
 
     #[test]
     fn the_attack_figure_draws_a_panel_per_kind_stops_the_attacks_at_0_1_and_adds_the_controls() {
-        let noisy = |condition: &str, seed: u64, noise: &str, sigma: f64, retained: f64| ResultRow {
-            noise: crate::fixtures::noise(noise),
-            ..row(condition, None, seed, sigma, retained)
-        };
+        let noisy =
+            |condition: &str, seed: u64, noise: &str, sigma: f64, retained: f64| ResultRow {
+                noise: crate::fixtures::noise(noise),
+                ..row(condition, None, seed, sigma, retained)
+            };
         let mut rows = vec![];
         for seed in [1, 2] {
             for c in ["baseline", "conservation"] {
-                for (noise, sigma, v) in
-                    [("pgd", 0.0, 100.0), ("pgd", 0.05, 10.0), ("pgd", 0.2, 0.0), ("gaussian_energy", 0.0, 100.0), ("gaussian_energy", 0.2, 76.0)]
-                {
+                for (noise, sigma, v) in [
+                    ("pgd", 0.0, 100.0),
+                    ("pgd", 0.05, 10.0),
+                    ("pgd", 0.2, 0.0),
+                    ("gaussian_energy", 0.0, 100.0),
+                    ("gaussian_energy", 0.2, 76.0),
+                ] {
                     rows.push(noisy(c, seed, noise, sigma, v));
                 }
             }
         }
         let exp7 = result(rows);
-        let controls =
-            result(vec![noisy("layernorm", 42, "pgd", 0.0, 100.0), noisy("layernorm", 42, "pgd", 0.05, 12.0), noisy("baseline", 42, "pgd", 0.05, 99.0)]);
+        let controls = result(vec![
+            noisy("layernorm", 42, "pgd", 0.0, 100.0),
+            noisy("layernorm", 42, "pgd", 0.05, 12.0),
+            noisy("baseline", 42, "pgd", 0.05, 99.0),
+        ]);
         let dir = tempfile::tempdir().unwrap();
         let fig = attack_figure(dir.path(), &exp7, Some(&controls)).unwrap();
         let svg = std::fs::read_to_string(&fig.svg).unwrap();
-        assert!(fig.png.is_file() && svg.contains("n = 2 seeds, 95% CI; the controls at seed 42, no band"));
-        assert!(svg.contains("PGD (cross-entropy) (σ ≤ 0.1)") && svg.contains("Gaussian, the attacks"), "{}", &svg[..svg.len().min(3000)]);
+        assert!(
+            fig.png.is_file()
+                && svg.contains("n = 2 seeds, 95% CI; the controls at seed 42, no band")
+        );
+        assert!(
+            svg.contains("PGD (cross-entropy) (σ ≤ 0.1)") && svg.contains("Gaussian, the attacks"),
+            "{}",
+            &svg[..svg.len().min(3000)]
+        );
         // The controls' baseline is exp7's own model at one seed: drawn once, from exp7; the
         // control exp7 lacks is added. The attack's lines stop at 0.1.
         let all = with_controls(&exp7, Some(&controls));
         assert_eq!(all.rows.len(), exp7.rows.len() + 2);
         let lines = condition_lines(&all, |x| x.noise.name() == "pgd" && x.level <= 0.1 + 1e-9);
-        assert_eq!(lines.iter().map(|l| l.label.as_str()).collect::<Vec<_>>(), ["baseline", "conservation", "layernorm"]);
+        assert_eq!(
+            lines.iter().map(|l| l.label.as_str()).collect::<Vec<_>>(),
+            ["baseline", "conservation", "layernorm"]
+        );
         assert!(lines.iter().all(|l| l.points.iter().all(|p| p.0 <= 0.1)));
-        assert_eq!(lines[2].points[1], (0.05, 12.0, 12.0, 12.0), "one seed: no band");
+        assert_eq!(
+            lines[2].points[1],
+            (0.05, 12.0, 12.0, 12.0),
+            "one seed: no band"
+        );
     }
 
     #[test]
     fn advantage_pairs_by_seed() {
         let mut rows = vec![];
         for (seed, b, c) in [(1, 40.0, 90.0), (2, 50.0, 96.0)] {
-            rows.extend([row("baseline", None, seed, 0.2, b), row("conservation", Some(64.0), seed, 0.2, c)]);
+            rows.extend([
+                row("baseline", None, seed, 0.2, b),
+                row("conservation", Some(64.0), seed, 0.2, c),
+            ]);
         }
         let (m, lo, hi) = advantage(&result(rows), 0.2, &|_| true).unwrap();
         // Per-seed gaps 50 and 46: mean 48; t(0.975, 1) · sd/√2 = 12.706 · 2.828/1.414 = 25.4.
         assert_eq!(m, 48.0);
-        assert!((hi - m - 25.41).abs() < 0.01 && (m - lo - 25.41).abs() < 0.01, "{lo} {hi}");
+        assert!(
+            (hi - m - 25.41).abs() < 0.01 && (m - lo - 25.41).abs() < 0.01,
+            "{lo} {hi}"
+        );
     }
 
     #[test]
     fn the_papers_values_stand_beside_ours_only_for_its_own_cells() {
         use ecnp_core::results::PaperPoint;
         let mut rows = vec![];
-        for (c, e0, r) in [("baseline", None, 40.0), ("conservation", Some(64.0), 90.0), ("conservation", Some(512.0), 95.0)] {
-            rows.extend([row(c, e0, 1, 0.0, 100.0), row(c, e0, 1, 0.2, r), row(c, e0, 1, 0.5, r / 2.0)]);
+        for (c, e0, r) in [
+            ("baseline", None, 40.0),
+            ("conservation", Some(64.0), 90.0),
+            ("conservation", Some(512.0), 95.0),
+        ] {
+            rows.extend([
+                row(c, e0, 1, 0.0, 100.0),
+                row(c, e0, 1, 0.2, r),
+                row(c, e0, 1, 0.5, r / 2.0),
+            ]);
         }
         let point = |condition: &str, sigma: f64, retained: f64| PaperPoint {
             condition: condition.into(),
@@ -601,7 +957,14 @@ mod tests {
             std: None,
         };
         // The paper has σ = 0.2 for both conditions and σ = 0.5 for the baseline only.
-        let r = ExperimentResult { paper: vec![point("baseline", 0.2, 34.2), point("conservation", 0.2, 77.4), point("baseline", 0.5, 20.0)], ..result(rows) };
+        let r = ExperimentResult {
+            paper: vec![
+                point("baseline", 0.2, 34.2),
+                point("conservation", 0.2, 77.4),
+                point("baseline", 0.5, 20.0),
+            ],
+            ..result(rows)
+        };
         let lines = condition_lines(&r, |_| true);
         let paper = |l: &str| lines.iter().find(|x| x.label == l).unwrap().paper.clone();
         assert_eq!(paper("baseline"), [(0.2, 34.2), (0.5, 20.0)]);

@@ -1,6 +1,9 @@
 //! Result rows and results for the unit tests of this crate (one depth-2 pipeline grid).
 
-use ecnp_core::results::{ExperimentResult, PaperPoint, ResultRow, RobotCell, RobotPaperPoint, RobotResult, RowCondition, RowNoise};
+use ecnp_core::results::{
+    ExperimentResult, PaperPoint, ResultRow, RobotCell, RobotPaperPoint, RobotResult, RowCondition,
+    RowNoise,
+};
 
 /// A raw-σ Gaussian row at the first boundary of a depth-2 pipeline (clean accuracy 80%).
 pub fn row(cond: &str, seed: u64, sigma: f64, retained: f64) -> ResultRow {
@@ -31,7 +34,10 @@ pub fn row(cond: &str, seed: u64, sigma: f64, retained: f64) -> ResultRow {
 pub fn noise(name: &str) -> RowNoise {
     match name.parse::<ecnp_core::NoiseKind>() {
         Ok(k) => RowNoise::Noise(k),
-        Err(_) => RowNoise::Change(name.parse().expect("a noise kind's or a seam change's name")),
+        Err(_) => RowNoise::Change(
+            name.parse()
+                .expect("a noise kind's or a seam change's name"),
+        ),
     }
 }
 
@@ -95,7 +101,12 @@ pub fn robot_cell(noise: &str, sigma: f64, seam: &str, successes: u64) -> RobotC
 
 /// An Experiment 5 result at `preset`: seeds 1, 2, 3 of `trials_per_run` trials, two grasp attempts,
 /// the paper's E0, these cells and the paper's counts.
-pub fn robot_result(preset: &str, trials_per_run: u64, cells: Vec<RobotCell>, paper: Vec<RobotPaperPoint>) -> RobotResult {
+pub fn robot_result(
+    preset: &str,
+    trials_per_run: u64,
+    cells: Vec<RobotCell>,
+    paper: Vec<RobotPaperPoint>,
+) -> RobotResult {
     RobotResult {
         experiment: "exp5".into(),
         schema: ecnp_core::results::SCHEMA,

@@ -39,8 +39,15 @@ mod tests {
         for svg in written {
             let name = svg.file_name().unwrap();
             let committed = root.join("docs/figures").join(name);
-            let (ours, kept) = (std::fs::read(&svg).unwrap(), std::fs::read(&committed).unwrap_or_default());
-            assert!(ours == kept, "{} differs from what measured/ draws: run `make report` and commit it", committed.display());
+            let (ours, kept) = (
+                std::fs::read(&svg).unwrap(),
+                std::fs::read(&committed).unwrap_or_default(),
+            );
+            assert!(
+                ours == kept,
+                "{} differs from what measured/ draws: run `make report` and commit it",
+                committed.display()
+            );
         }
     }
 }

@@ -18,7 +18,10 @@ use crate::error::{ReportError, Result as R};
 
 /// Escape text for HTML.
 pub fn esc(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
 }
 
 /// A table as HTML.
@@ -77,7 +80,9 @@ type ByPreset = Vec<(String, Vec<claims::Claim>)>;
 
 /// The claims of each preset that `keep` keeps.
 fn part(by: &ByPreset, keep: impl Fn(&claims::Claim) -> bool) -> ByPreset {
-    by.iter().map(|(p, c)| (p.clone(), c.iter().filter(|x| keep(x)).cloned().collect())).collect()
+    by.iter()
+        .map(|(p, c)| (p.clone(), c.iter().filter(|x| keep(x)).cloned().collect()))
+        .collect()
 }
 
 /// What a section draws from: the results, the claims, where the figures go.
@@ -101,11 +106,27 @@ impl Page<'_> {
                 let id = |i: usize| s.ids.get(i).and_then(|id| vision(res, id));
                 figures::figure1(out, id(0), id(1), id(2))?
             }
-            Some(F::Front) => figures::figure1(out, vision(res, "exp1"), vision(res, "exp2"), vision(res, "exp3"))?,
-            Some(F::Resnet) => vision(res, first).map(|r| figures::figure2(out, r)).transpose()?,
-            Some(F::Robot) => robot(res, first).map(|r| figures::figure3(out, r)).transpose()?,
-            Some(F::Camera) => robot(res, first).map(|r| figures::camera_figure(out, r)).transpose()?,
-            Some(F::Coverage) => match s.ids.iter().filter_map(|id| robot(res, id)).find(|r| r.workspace.as_ref().is_some_and(|w| w.coverage.is_some())) {
+            Some(F::Front) => figures::figure1(
+                out,
+                vision(res, "exp1"),
+                vision(res, "exp2"),
+                vision(res, "exp3"),
+            )?,
+            Some(F::Resnet) => vision(res, first)
+                .map(|r| figures::figure2(out, r))
+                .transpose()?,
+            Some(F::Robot) => robot(res, first)
+                .map(|r| figures::figure3(out, r))
+                .transpose()?,
+            Some(F::Camera) => robot(res, first)
+                .map(|r| figures::camera_figure(out, r))
+                .transpose()?,
+            Some(F::Coverage) => match s
+                .ids
+                .iter()
+                .filter_map(|id| robot(res, id))
+                .find(|r| r.workspace.as_ref().is_some_and(|w| w.coverage.is_some()))
+            {
                 Some(r) => figures::coverage_figure(out, r)?,
                 None => None,
             },
@@ -113,13 +134,21 @@ impl Page<'_> {
                 Some(r) => crate::ladder::ladder_figure(out, r)?,
                 None => None,
             },
-            Some(F::Conditions) => vision(res, first).map(|r| figures::condition_figure(out, first, &s.heading, r)).transpose()?,
+            Some(F::Conditions) => vision(res, first)
+                .map(|r| figures::condition_figure(out, first, &s.heading, r))
+                .transpose()?,
             Some(F::Theory) => match res.get(first) {
                 Some(AnyResult::Theory(t)) => Some(crate::theory::figure(out, t)?),
                 _ => None,
             },
-            Some(F::Seam) => vision(res, first).map(|r| figures::seam_figure(out, r)).transpose()?,
-            Some(F::Attacks) => vision(res, first).map(|r| figures::attack_figure(out, r, s.ids.get(1).and_then(|id| vision(res, id)))).transpose()?,
+            Some(F::Seam) => vision(res, first)
+                .map(|r| figures::seam_figure(out, r))
+                .transpose()?,
+            Some(F::Attacks) => vision(res, first)
+                .map(|r| {
+                    figures::attack_figure(out, r, s.ids.get(1).and_then(|id| vision(res, id)))
+                })
+                .transpose()?,
         })
     }
 
@@ -136,11 +165,18 @@ impl Page<'_> {
             match piece {
                 Piece::Headline => body.push_str(&headline_html(&self.claims)),
                 Piece::Summary => body.push_str(&crate::summary::html(self.file, self.runs, esc)),
-                Piece::ClaimsPaper => body.push_str(&claims_section(&part(&self.claims, |c| !c.beyond))),
-                Piece::ClaimsBeyond => body.push_str(&claims_section(&part(&self.claims, |c| c.beyond && s.has(&c.experiment)))),
+                Piece::ClaimsPaper => {
+                    body.push_str(&claims_section(&part(&self.claims, |c| !c.beyond)))
+                }
+                Piece::ClaimsBeyond => body.push_str(&claims_section(&part(&self.claims, |c| {
+                    c.beyond && s.has(&c.experiment)
+                }))),
                 Piece::Figure => {
                     if let Some(f) = self.figure(s)? {
-                        body.push_str(&figure_html(&f, s.caption.as_deref().unwrap_or(&s.heading))?);
+                        body.push_str(&figure_html(
+                            &f,
+                            s.caption.as_deref().unwrap_or(&s.heading),
+                        )?);
                         shown = true;
                     }
                 }
@@ -169,7 +205,9 @@ impl Page<'_> {
                     }
                 }
                 Piece::Tolerance => {
-                    if let Some(AnyResult::Tolerance(t)) = self.res.get(ecnp_core::tolerance::EXPERIMENT) {
+                    if let Some(AnyResult::Tolerance(t)) =
+                        self.res.get(ecnp_core::tolerance::EXPERIMENT)
+                    {
                         body.push_str(&format!("<p>{}</p>\n", esc(&crate::tolerance::finding(t))));
                         for table in crate::tolerance::tables(t) {
                             body.push_str(&table_html(&table));
@@ -196,17 +234,35 @@ pub fn build(runs: &crate::runs::Runs, out: &Path) -> R<PathBuf> {
         esc(&runs.describe()),
         if runs.presets().len() > 1 { "; each experiment is shown at the most faithful preset measured (paper before quick before smoke), and the claims are judged at each preset side by side" } else { "" }
     ));
-    let nav: String = sections.iter().filter_map(|s| Some(format!("<a href=\"#{}\">{}</a>", s.anchor, esc(s.nav.as_ref()?)))).collect();
+    let nav: String = sections
+        .iter()
+        .filter_map(|s| {
+            Some(format!(
+                "<a href=\"#{}\">{}</a>",
+                s.anchor,
+                esc(s.nav.as_ref()?)
+            ))
+        })
+        .collect();
     body.push_str(&format!("<nav>{nav}</nav>\n"));
     // Claims first: the page's summary, judged at each preset on that preset's results alone.
     let file = claims::ClaimsFile::builtin();
-    let page = Page { runs, res: &res, file: &file, claims: claims::claims_by_preset(&file, runs), out };
+    let page = Page {
+        runs,
+        res: &res,
+        file: &file,
+        claims: claims::claims_by_preset(&file, runs),
+        out,
+    };
     for s in &sections {
         body.push_str(&page.section(s)?);
     }
     // Every other result (an experiment added to the registry, §5.2's V2) gets its own tables here,
     // so that a new experiment is on the page without a section written for it.
-    let others: Vec<&AnyResult> = res.values().filter(|r| !crate::page::places(&sections, r.id())).collect();
+    let others: Vec<&AnyResult> = res
+        .values()
+        .filter(|r| !crate::page::places(&sections, r.id()))
+        .collect();
     if !others.is_empty() {
         body.push_str("<h2 id=\"more\">More experiments</h2>\n");
         for r in others {
@@ -229,10 +285,26 @@ pub fn build(runs: &crate::runs::Runs, out: &Path) -> R<PathBuf> {
 /// it: claim, the paper's value, ours with its interval and preset, the verdict.
 fn headline_html(by: &[(String, Vec<claims::Claim>)]) -> String {
     let mut rows = String::new();
-    let texts: Vec<&str> = by.first().map(|(_, c)| c.iter().filter(|c| c.headline).map(|c| c.text.as_str()).collect()).unwrap_or_default();
+    let texts: Vec<&str> = by
+        .first()
+        .map(|(_, c)| {
+            c.iter()
+                .filter(|c| c.headline)
+                .map(|c| c.text.as_str())
+                .collect()
+        })
+        .unwrap_or_default();
     for text in texts {
-        let judged = by.iter().filter_map(|(p, c)| c.iter().find(|c| c.text == text).map(|c| (p, c)));
-        let Some((p, c)) = judged.clone().find(|(_, c)| c.verdict != claims::Verdict::NotRun).or_else(|| judged.clone().next()) else { continue };
+        let judged = by
+            .iter()
+            .filter_map(|(p, c)| c.iter().find(|c| c.text == text).map(|c| (p, c)));
+        let Some((p, c)) = judged
+            .clone()
+            .find(|(_, c)| c.verdict != claims::Verdict::NotRun)
+            .or_else(|| judged.clone().next())
+        else {
+            continue;
+        };
         rows.push_str(&format!(
             "<tr><td>{}</td><td>{}</td><td>{} ({})</td><td class=\"{}\">{}</td></tr>\n",
             esc(&c.text),
@@ -253,7 +325,11 @@ fn headline_html(by: &[(String, Vec<claims::Claim>)]) -> String {
 
 /// A verdict summary as coloured spans.
 fn summary_html(claims: &[claims::Claim]) -> String {
-    claims::counts(claims).iter().map(|(v, n)| format!("<span class=\"{}\">{n} {}</span>", v.class(), v.label())).collect::<Vec<_>>().join(" · ")
+    claims::counts(claims)
+        .iter()
+        .map(|(v, n)| format!("<span class=\"{}\">{n} {}</span>", v.class(), v.label()))
+        .collect::<Vec<_>>()
+        .join(" · ")
 }
 
 /// The claims judged at each preset: with one preset, its verdicts and table; with several, the
@@ -274,9 +350,17 @@ fn claims_section(by: &[(String, Vec<claims::Claim>)]) -> String {
         }
         _ => {
             for (p, c) in by {
-                s.push_str(&format!("<p><b>Verdicts at the {} preset, of the {} claims below:</b> {}</p>\n", esc(p), c.len(), summary_html(c)));
+                s.push_str(&format!(
+                    "<p><b>Verdicts at the {} preset, of the {} claims below:</b> {}</p>\n",
+                    esc(p),
+                    c.len(),
+                    summary_html(c)
+                ));
             }
-            s.push_str(&format!("<p class=\"notes\">{}</p>\n", esc(claims::RULE_TEXT)));
+            s.push_str(&format!(
+                "<p class=\"notes\">{}</p>\n",
+                esc(claims::RULE_TEXT)
+            ));
             let t = claims::side_by_side_table(by);
             s.push_str("<table class=\"claims\"><thead><tr>");
             for h in &t.header {
@@ -285,9 +369,19 @@ fn claims_section(by: &[(String, Vec<claims::Claim>)]) -> String {
             s.push_str("</tr></thead><tbody>\n");
             for i in 0..by[0].1.len() {
                 let first = &by[0].1[i];
-                s.push_str(&format!("<tr><td>{}</td><td>{}</td><td>{}</td>", esc(&first.source), esc(&first.text), esc(&first.paper)));
+                s.push_str(&format!(
+                    "<tr><td>{}</td><td>{}</td><td>{}</td>",
+                    esc(&first.source),
+                    esc(&first.text),
+                    esc(&first.paper)
+                ));
                 for (_, c) in by {
-                    s.push_str(&format!("<td>{}</td><td class=\"{}\">{}</td>", esc(&c[i].ours), c[i].verdict.class(), c[i].verdict.label()));
+                    s.push_str(&format!(
+                        "<td>{}</td><td class=\"{}\">{}</td>",
+                        esc(&c[i].ours),
+                        c[i].verdict.class(),
+                        c[i].verdict.label()
+                    ));
                 }
                 s.push_str("</tr>\n");
             }
@@ -318,7 +412,11 @@ fn claims_html(claims: &[claims::Claim]) -> String {
         html.push_str("<tr>");
         for (k, cell) in row.iter().enumerate() {
             if Some(k) == verdict {
-                html.push_str(&format!("<td class=\"{}\">{}</td>", c.verdict.class(), esc(cell)));
+                html.push_str(&format!(
+                    "<td class=\"{}\">{}</td>",
+                    c.verdict.class(),
+                    esc(cell)
+                ));
             } else {
                 html.push_str(&format!("<td>{}</td>", esc(cell)));
             }
@@ -338,31 +436,56 @@ mod tests {
     fn an_experiment_without_a_section_still_gets_its_tables() {
         let tmp = tempfile::tempdir().unwrap();
         let write = |r: &ExperimentResult| {
-            let p = tmp.path().join("results").join(format!("{}.json", r.experiment));
+            let p = tmp
+                .path()
+                .join("results")
+                .join(format!("{}.json", r.experiment));
             std::fs::create_dir_all(p.parent().unwrap()).unwrap();
             std::fs::write(p, serde_json::to_vec(r).unwrap()).unwrap();
         };
-        let rows = vec![row("baseline", 1, 0.0, 100.0), row("baseline", 1, 0.2, 50.0), row("conservation", 1, 0.0, 100.0), row("conservation", 1, 0.2, 90.0)];
+        let rows = vec![
+            row("baseline", 1, 0.0, 100.0),
+            row("baseline", 1, 0.2, 50.0),
+            row("conservation", 1, 0.0, 100.0),
+            row("conservation", 1, 0.2, 90.0),
+        ];
         write(&result(rows.clone()));
-        let page = |dir: &Path| std::fs::read_to_string(build(&crate::runs::Runs::one(dir).unwrap(), &dir.join("report")).unwrap()).unwrap();
-        assert!(!page(tmp.path()).contains("More experiments"), "every result so far has a section");
+        let page = |dir: &Path| {
+            std::fs::read_to_string(
+                build(&crate::runs::Runs::one(dir).unwrap(), &dir.join("report")).unwrap(),
+            )
+            .unwrap()
+        };
+        assert!(
+            !page(tmp.path()).contains("More experiments"),
+            "every result so far has a section"
+        );
         let mut new = result(rows);
         new.experiment = "exp9".into();
         new.title = "A new experiment".into();
         write(&new);
         let html = page(tmp.path());
-        let more = &html[html.find("<h2 id=\"more\">More experiments</h2>").expect("the section")..];
+        let more = &html[html
+            .find("<h2 id=\"more\">More experiments</h2>")
+            .expect("the section")..];
         assert!(more.contains("A new experiment"), "its tables follow");
         let sections = crate::page::sections();
-        assert!(crate::page::places(&sections, "exp5_attempts3") && !crate::page::places(&sections, "v2"));
+        assert!(
+            crate::page::places(&sections, "exp5_attempts3")
+                && !crate::page::places(&sections, "v2")
+        );
     }
 
     #[test]
     fn two_folders_give_one_page_each_experiment_at_its_most_faithful_preset() {
         let (quick, paper) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
         let write = |dir: &Path, preset: &str, title: &str| {
-            let rows =
-                vec![row("baseline", 1, 0.0, 100.0), row("baseline", 1, 0.2, 50.0), row("conservation", 1, 0.0, 100.0), row("conservation", 1, 0.2, 90.0)];
+            let rows = vec![
+                row("baseline", 1, 0.0, 100.0),
+                row("baseline", 1, 0.2, 50.0),
+                row("conservation", 1, 0.0, 100.0),
+                row("conservation", 1, 0.2, 90.0),
+            ];
             let mut r = result(rows);
             r.preset = preset.into();
             r.title = title.into();
@@ -372,24 +495,61 @@ mod tests {
         };
         write(quick.path(), "quick", "Exp 1 at three epochs");
         write(paper.path(), "paper", "Exp 1 at thirty epochs");
-        let runs = crate::runs::Runs::read(&[quick.path().to_path_buf(), paper.path().to_path_buf()]).unwrap();
-        let html = std::fs::read_to_string(build(&runs, &quick.path().join("report")).unwrap()).unwrap();
-        assert!(html.contains("Exp 1 at thirty epochs") && !html.contains("Exp 1 at three epochs"), "the section shows the paper preset's tables");
-        let claims = &html[html.find("<h2 id=\"claims\">").unwrap()..html.find("<h2 id=\"exp1-3\">").unwrap()];
-        assert!(claims.find("Verdicts at the paper preset").unwrap() < claims.find("Verdicts at the quick preset").unwrap());
-        assert!(claims.contains("<th>verdict, paper</th><th>ours, quick [95% interval]</th>"), "one column pair per preset");
-        assert_eq!(claims.matches("<details>").count(), 2, "each preset's full table beneath");
+        let runs =
+            crate::runs::Runs::read(&[quick.path().to_path_buf(), paper.path().to_path_buf()])
+                .unwrap();
+        let html =
+            std::fs::read_to_string(build(&runs, &quick.path().join("report")).unwrap()).unwrap();
+        assert!(
+            html.contains("Exp 1 at thirty epochs") && !html.contains("Exp 1 at three epochs"),
+            "the section shows the paper preset's tables"
+        );
+        let claims = &html
+            [html.find("<h2 id=\"claims\">").unwrap()..html.find("<h2 id=\"exp1-3\">").unwrap()];
+        assert!(
+            claims.find("Verdicts at the paper preset").unwrap()
+                < claims.find("Verdicts at the quick preset").unwrap()
+        );
+        assert!(
+            claims.contains("<th>verdict, paper</th><th>ours, quick [95% interval]</th>"),
+            "one column pair per preset"
+        );
+        assert_eq!(
+            claims.matches("<details>").count(),
+            2,
+            "each preset's full table beneath"
+        );
         // One folder: one claims table, no preset columns.
-        let one = std::fs::read_to_string(build(&crate::runs::Runs::one(quick.path()).unwrap(), &quick.path().join("r1")).unwrap()).unwrap();
-        assert!(one.contains("Exp 1 at three epochs") && !one.contains("verdict, quick") && !one.contains("<details>"));
+        let one = std::fs::read_to_string(
+            build(
+                &crate::runs::Runs::one(quick.path()).unwrap(),
+                &quick.path().join("r1"),
+            )
+            .unwrap(),
+        )
+        .unwrap();
+        assert!(
+            one.contains("Exp 1 at three epochs")
+                && !one.contains("verdict, quick")
+                && !one.contains("<details>")
+        );
         // The page opens with the headline claims and Figure 1, before the summary: each headline
         // claim once, at the most faithful preset that judged it (Exp 1's at paper; the others
         // have no result in either folder and show as not run).
         let first = &html[html.find("<h2").unwrap()..html.find("<h2 id=\"summary\">").unwrap()];
         assert!(first.starts_with("<h2 id=\"headline\">"), "{first}");
         assert_eq!(first.matches("<tr><td>").count(), 5, "{first}");
-        let exp1 = first.lines().find(|l| l.contains("Exp 1: conservation − baseline at σ = 0.2, significant")).expect("Exp 1's headline row");
-        assert!(exp1.contains("(paper)</td>") && !exp1.contains("(quick)"), "{exp1}");
-        assert!(first.contains("Figure 1: retained vs σ for Experiments 1–3") && first.contains("<img"), "{first}");
+        let exp1 = first
+            .lines()
+            .find(|l| l.contains("Exp 1: conservation − baseline at σ = 0.2, significant"))
+            .expect("Exp 1's headline row");
+        assert!(
+            exp1.contains("(paper)</td>") && !exp1.contains("(quick)"),
+            "{exp1}"
+        );
+        assert!(
+            first.contains("Figure 1: retained vs σ for Experiments 1–3") && first.contains("<img"),
+            "{first}"
+        );
     }
 }

@@ -91,7 +91,11 @@ pub struct Section {
 impl Section {
     /// Whether it shows the result of experiment `id`.
     pub fn has(&self, id: &str) -> bool {
-        self.ids.iter().any(|x| x == id) || self.covers.iter().any(|c| c.strip_suffix('*').map_or(c == id, |p| id.starts_with(p)))
+        self.ids.iter().any(|x| x == id)
+            || self
+                .covers
+                .iter()
+                .any(|c| c.strip_suffix('*').map_or(c == id, |p| id.starts_with(p)))
     }
 }
 
@@ -124,19 +128,47 @@ mod tests {
         anchors.dedup();
         assert_eq!(anchors.len(), s.len(), "unique anchors");
         for x in &s {
-            assert_eq!(x.figure.is_some(), x.shows.contains(&Piece::Figure), "{}: a figure exactly where one is shown", x.anchor);
-            assert_eq!(!x.ids.is_empty(), x.shows.contains(&Piece::Tables), "{}: tables exactly where there are ids", x.anchor);
+            assert_eq!(
+                x.figure.is_some(),
+                x.shows.contains(&Piece::Figure),
+                "{}: a figure exactly where one is shown",
+                x.anchor
+            );
+            assert_eq!(
+                !x.ids.is_empty(),
+                x.shows.contains(&Piece::Tables),
+                "{}: tables exactly where there are ids",
+                x.anchor
+            );
         }
         // Every experiment of the registry has a place on the page but these, whose tables come at
         // the end under "More experiments": §5.2's V2, Exp 5 without its clamp (registry order).
-        let missing: Vec<&str> = ecnp_core::registry::ids().filter(|id| !places(&s, id)).collect();
+        let missing: Vec<&str> = ecnp_core::registry::ids()
+            .filter(|id| !places(&s, id))
+            .collect();
         assert_eq!(missing, ["v2", "exp5_noclamp"]);
-        assert!(places(&s, "exp5_attempts3") && places(&s, ecnp_core::tolerance::EXPERIMENT) && !places(&s, "exp9"));
+        assert!(
+            places(&s, "exp5_attempts3")
+                && places(&s, ecnp_core::tolerance::EXPERIMENT)
+                && !places(&s, "exp9")
+        );
         // Every claim beyond the paper is shown by a section that shows such claims of its
         // experiment: none is judged and then left off the page.
-        let beyond = s.iter().filter(|x| x.shows.contains(&Piece::ClaimsBeyond)).collect::<Vec<_>>();
-        for c in crate::claims::ClaimsFile::builtin().claim.iter().filter(|c| c.beyond) {
-            assert_eq!(beyond.iter().filter(|x| x.has(&c.experiment)).count(), 1, "{}: shown once", c.text);
+        let beyond = s
+            .iter()
+            .filter(|x| x.shows.contains(&Piece::ClaimsBeyond))
+            .collect::<Vec<_>>();
+        for c in crate::claims::ClaimsFile::builtin()
+            .claim
+            .iter()
+            .filter(|c| c.beyond)
+        {
+            assert_eq!(
+                beyond.iter().filter(|x| x.has(&c.experiment)).count(),
+                1,
+                "{}: shown once",
+                c.text
+            );
         }
     }
 }

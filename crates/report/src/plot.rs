@@ -5,7 +5,8 @@
 //! so a viewer draws the same glyphs as the PNG.
 
 use ecnp_core::condition::names::{
-    BASELINE, BIGGER_BASELINE, CONSERVATION, CONSERVATION_V2, L2FIXED, LAYERNORM, LAYERNORM_AFFINE, PENALTY, RMSNORM, RMSNORM_AFFINE,
+    BASELINE, BIGGER_BASELINE, CONSERVATION, CONSERVATION_V2, L2FIXED, LAYERNORM, LAYERNORM_AFFINE,
+    PENALTY, RMSNORM, RMSNORM_AFFINE,
 };
 use std::path::{Path, PathBuf};
 use std::sync::Once;
@@ -27,7 +28,9 @@ static REGISTER: Once = Once::new();
 /// Register the embedded font once per process.
 pub fn register_font() {
     REGISTER.call_once(|| {
-        plotters::style::register_font(FAMILY, FontStyle::Normal, FONT).map_err(|_| "invalid font").expect("the embedded DejaVu Sans is a valid TTF");
+        plotters::style::register_font(FAMILY, FontStyle::Normal, FONT)
+            .map_err(|_| "invalid font")
+            .expect("the embedded DejaVu Sans is a valid TTF");
     });
 }
 
@@ -72,13 +75,25 @@ pub fn palette(i: usize) -> RGBColor {
 /// Colour `i` of `n` ordered values (e.g. increasing E0): evenly spaced along viridis from dark
 /// purple to green, stopping short of its yellow end, which is unreadable on white.
 pub fn ordered(i: usize, n: usize) -> RGBColor {
-    viridis(if n < 2 { 0.0 } else { i.min(n - 1) as f64 / (n - 1) as f64 } * 0.85)
+    viridis(
+        if n < 2 {
+            0.0
+        } else {
+            i.min(n - 1) as f64 / (n - 1) as f64
+        } * 0.85,
+    )
 }
 
 /// Viridis at `t` in [0, 1] (clamped), from dark purple to yellow-green, by linear steps between
 /// five of its stops.
 pub fn viridis(t: f64) -> RGBColor {
-    const STOPS: [(f64, f64, f64); 5] = [(68.0, 1.0, 84.0), (59.0, 82.0, 139.0), (33.0, 145.0, 140.0), (94.0, 201.0, 98.0), (170.0, 200.0, 40.0)];
+    const STOPS: [(f64, f64, f64); 5] = [
+        (68.0, 1.0, 84.0),
+        (59.0, 82.0, 139.0),
+        (33.0, 145.0, 140.0),
+        (94.0, 201.0, 98.0),
+        (170.0, 200.0, 40.0),
+    ];
     let t = t.clamp(0.0, 1.0) * (STOPS.len() - 1) as f64;
     let k = (t.floor() as usize).min(STOPS.len() - 2);
     let f = t - k as f64;
@@ -184,7 +199,12 @@ type R<T> = std::result::Result<T, Box<dyn std::error::Error>>;
 type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
 /// A panel's titled chart area; both panel kinds share its margins and label room.
-fn panel_chart<'a, DB: DrawingBackend>(area: &'a DrawingArea<DB, Shift>, title: &str, x: std::ops::Range<f64>, y: std::ops::Range<f64>) -> R<Chart<'a, DB>>
+fn panel_chart<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    title: &str,
+    x: std::ops::Range<f64>,
+    y: std::ops::Range<f64>,
+) -> R<Chart<'a, DB>>
 where
     DB::ErrorType: 'static,
 {
@@ -204,11 +224,20 @@ const Y_LABEL_AREA: u32 = 56;
 const CAPTION_BAND: u32 = 30;
 
 /// The series' legend box at `at`, in the panels' one style.
-fn draw_legend<'a, DB: DrawingBackend + 'a>(chart: &mut Chart<'a, DB>, at: SeriesLabelPosition) -> R<()>
+fn draw_legend<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart<'a, DB>,
+    at: SeriesLabelPosition,
+) -> R<()>
 where
     DB::ErrorType: 'static,
 {
-    chart.configure_series_labels().label_font((FAMILY, 14)).background_style(WHITE.mix(0.85)).border_style(RGBColor(200, 200, 200)).position(at).draw()?;
+    chart
+        .configure_series_labels()
+        .label_font((FAMILY, 14))
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(200, 200, 200))
+        .position(at)
+        .draw()?;
     Ok(())
 }
 
@@ -216,32 +245,76 @@ fn draw_lines<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &LinePanel) 
 where
     DB::ErrorType: 'static,
 {
-    let xs: Vec<f64> = p.lines.iter().flat_map(|l| l.points.iter().map(|q| q.0)).collect();
-    let (x0, x1) = xs.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(*x), b.max(*x)));
-    let (x0, x1) = if x0.is_finite() && x1 > x0 { (x0, x1) } else { (0.0, 1.0) };
+    let xs: Vec<f64> = p
+        .lines
+        .iter()
+        .flat_map(|l| l.points.iter().map(|q| q.0))
+        .collect();
+    let (x0, x1) = xs
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+            (a.min(*x), b.max(*x))
+        });
+    let (x0, x1) = if x0.is_finite() && x1 > x0 {
+        (x0, x1)
+    } else {
+        (0.0, 1.0)
+    };
     let pad = 0.03 * (x1 - x0);
     let x_range = (x0 - pad, x1 + pad);
     let with_paper = p.lines.iter().any(|l| !l.paper.is_empty());
-    let labels: Vec<&str> = p.lines.iter().map(|l| l.label.as_str()).filter(|l| !l.is_empty()).chain(with_paper.then_some(PAPER_LINES_LABEL)).collect();
+    let labels: Vec<&str> = p
+        .lines
+        .iter()
+        .map(|l| l.label.as_str())
+        .filter(|l| !l.is_empty())
+        .chain(with_paper.then_some(PAPER_LINES_LABEL))
+        .collect();
     // The legend's size as a share of the plotting area (the panel less its margins, label areas
     // and caption, known before the chart is built, since the legend's room decides the y range):
     // plotters' box is ~8 px a character plus the 18 px sample and its margins wide, and one 14 px
     // line plus spacing per entry high.
     let (w, h) = area.dim_in_pixel();
-    let (w, h) = (w.saturating_sub(2 * MARGIN + Y_LABEL_AREA).max(1), h.saturating_sub(2 * MARGIN + X_LABEL_AREA + CAPTION_BAND).max(1));
+    let (w, h) = (
+        w.saturating_sub(2 * MARGIN + Y_LABEL_AREA).max(1),
+        h.saturating_sub(2 * MARGIN + X_LABEL_AREA + CAPTION_BAND)
+            .max(1),
+    );
     let longest = labels.iter().map(|l| l.chars().count()).max().unwrap_or(0);
-    let legend = (!labels.is_empty()).then(|| ((longest as f64 * 8.0 + 40.0) / w as f64, (labels.len() as f64 * 20.0 + 12.0) / h as f64));
+    let legend = (!labels.is_empty()).then(|| {
+        (
+            (longest as f64 * 8.0 + 40.0) / w as f64,
+            (labels.len() as f64 * 20.0 + 12.0) / h as f64,
+        )
+    });
     let (at, y_top) = legend_room(p, x_range, legend);
     let mut chart = panel_chart(area, &p.title, x_range.0..x_range.1, p.y_range.0..y_top)?;
     let mut mesh = chart.configure_mesh();
-    let whole = |x: &f64| if (x - x.round()).abs() < 1e-9 { format!("{}", x.round()) } else { String::new() };
+    let whole = |x: &f64| {
+        if (x - x.round()).abs() < 1e-9 {
+            format!("{}", x.round())
+        } else {
+            String::new()
+        }
+    };
     if p.integer_x {
-        mesh.x_labels((x1 - x0).round() as usize + 1).x_label_formatter(&whole);
+        mesh.x_labels((x1 - x0).round() as usize + 1)
+            .x_label_formatter(&whole);
     }
-    mesh.x_desc(&p.x_label).y_desc(&p.y_label).label_style((FAMILY, 14)).axis_desc_style((FAMILY, 15)).light_line_style(RGBColor(235, 235, 235)).draw()?;
+    mesh.x_desc(&p.x_label)
+        .y_desc(&p.y_label)
+        .label_style((FAMILY, 14))
+        .axis_desc_style((FAMILY, 15))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()?;
     for l in &p.lines {
         let c = l.colour;
-        let band: Vec<(f64, f64)> = l.points.iter().map(|q| (q.0, q.3)).chain(l.points.iter().rev().map(|q| (q.0, q.2))).collect();
+        let band: Vec<(f64, f64)> = l
+            .points
+            .iter()
+            .map(|q| (q.0, q.3))
+            .chain(l.points.iter().rev().map(|q| (q.0, q.2)))
+            .collect();
         chart.draw_series(std::iter::once(Polygon::new(band, c.mix(0.18).filled())))?;
         let pts: Vec<(f64, f64)> = l.points.iter().map(|q| (q.0, q.1)).collect();
         let style = c.stroke_width(3);
@@ -255,7 +328,9 @@ where
             // Both samples span 18 px, the room plotters leaves before the text.
             let (dash, step) = if l.dashed { (4, 7) } else { (6, 6) };
             series.label(&l.label).legend(move |(x, y)| {
-                let seg = |i: i32| PathElement::new(vec![(i * step, 0), (i * step + dash, 0)], c.stroke_width(3));
+                let seg = |i: i32| {
+                    PathElement::new(vec![(i * step, 0), (i * step + dash, 0)], c.stroke_width(3))
+                };
                 EmptyElement::at((x, y)) + seg(0) + seg(1) + seg(2)
             });
         }
@@ -282,7 +357,11 @@ where
 /// four budgets cross all four corners of their panel, and any corner covered one of them.)
 /// `legend` is the box's (width, height) as fractions of the plotting area, `None` for a panel
 /// without a legend, which keeps its range.
-fn legend_room(p: &LinePanel, x_range: (f64, f64), legend: Option<(f64, f64)>) -> (SeriesLabelPosition, f64) {
+fn legend_room(
+    p: &LinePanel,
+    x_range: (f64, f64),
+    legend: Option<(f64, f64)>,
+) -> (SeriesLabelPosition, f64) {
     let (lo, hi) = p.y_range;
     let Some(legend) = legend else {
         return (SeriesLabelPosition::LowerLeft, hi);
@@ -293,7 +372,10 @@ fn legend_room(p: &LinePanel, x_range: (f64, f64), legend: Option<(f64, f64)>) -
     }
     // The box's share of the raised axis is its height plus a tenth for air, at most half of it.
     let share = (legend.1 * 1.1).min(0.5);
-    (SeriesLabelPosition::UpperLeft, hi + (hi - lo) * share / (1.0 - share))
+    (
+        SeriesLabelPosition::UpperLeft,
+        hi + (hi - lo) * share / (1.0 - share),
+    )
 }
 
 /// The corner of a line panel whose legend box would cover the fewest drawn points, and how many
@@ -302,7 +384,11 @@ fn legend_room(p: &LinePanel, x_range: (f64, f64), legend: Option<(f64, f64)>) -
 ///
 /// `legend` is the box's (width, height) as fractions of the plotting area; each line is sampled
 /// at its points and along its segments, since a segment under the box is as hidden as a point.
-fn emptiest_corner(p: &LinePanel, x_range: (f64, f64), legend: (f64, f64)) -> (SeriesLabelPosition, usize) {
+fn emptiest_corner(
+    p: &LinePanel,
+    x_range: (f64, f64),
+    legend: (f64, f64),
+) -> (SeriesLabelPosition, usize) {
     let (xs, ys) = (x_range.1 - x_range.0, p.y_range.1 - p.y_range.0);
     let unit = |x: f64, y: f64| ((x - x_range.0) / xs, (y - p.y_range.0) / ys);
     let mut samples = vec![];
@@ -310,7 +396,10 @@ fn emptiest_corner(p: &LinePanel, x_range: (f64, f64), legend: (f64, f64)) -> (S
         for pair in l.points.windows(2) {
             for i in 0..10 {
                 let t = i as f64 / 10.0;
-                samples.push(unit(pair[0].0 + t * (pair[1].0 - pair[0].0), pair[0].1 + t * (pair[1].1 - pair[0].1)));
+                samples.push(unit(
+                    pair[0].0 + t * (pair[1].0 - pair[0].0),
+                    pair[0].1 + t * (pair[1].1 - pair[0].1),
+                ));
             }
         }
         samples.extend(l.points.last().map(|q| unit(q.0, q.1)));
@@ -323,11 +412,24 @@ fn emptiest_corner(p: &LinePanel, x_range: (f64, f64), legend: (f64, f64)) -> (S
         (SeriesLabelPosition::LowerLeft, (0.0, bw), (0.0, bh)),
         (SeriesLabelPosition::UpperLeft, (0.0, bw), (1.0 - bh, 1.0)),
         (SeriesLabelPosition::LowerRight, (1.0 - bw, 1.0), (0.0, bh)),
-        (SeriesLabelPosition::UpperRight, (1.0 - bw, 1.0), (1.0 - bh, 1.0)),
+        (
+            SeriesLabelPosition::UpperRight,
+            (1.0 - bw, 1.0),
+            (1.0 - bh, 1.0),
+        ),
     ];
-    let under = |(xa, xb): (f64, f64), (ya, yb): (f64, f64)| samples.iter().filter(|(x, y)| (xa..=xb).contains(x) && (ya..=yb).contains(y)).count();
+    let under = |(xa, xb): (f64, f64), (ya, yb): (f64, f64)| {
+        samples
+            .iter()
+            .filter(|(x, y)| (xa..=xb).contains(x) && (ya..=yb).contains(y))
+            .count()
+    };
     // min_by_key keeps the first of equal counts: the order above is the preference.
-    corners.into_iter().map(|(c, x, y)| (c, under(x, y))).min_by_key(|(_, n)| *n).unwrap_or((SeriesLabelPosition::LowerLeft, 0))
+    corners
+        .into_iter()
+        .map(|(c, x, y)| (c, under(x, y)))
+        .min_by_key(|(_, n)| *n)
+        .unwrap_or((SeriesLabelPosition::LowerLeft, 0))
 }
 
 fn draw_bars<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &BarPanel) -> R<()>
@@ -337,7 +439,13 @@ where
     let n = p.groups.len().max(1) as f64;
     let k = p.series.len().max(1) as f64;
     let paper = p.paper.iter().flatten().flatten().copied();
-    let all: Vec<f64> = p.values.iter().flatten().flat_map(|v| [v.0, v.1, v.2]).chain(paper).collect();
+    let all: Vec<f64> = p
+        .values
+        .iter()
+        .flatten()
+        .flat_map(|v| [v.0, v.1, v.2])
+        .chain(paper)
+        .collect();
     let with_paper = p.paper.iter().flatten().any(Option::is_some);
     let lo = all.iter().copied().fold(0.0f64, f64::min);
     let hi = all.iter().copied().fold(0.0f64, f64::max);
@@ -345,7 +453,10 @@ where
     // Head-room above the bars for the legend, which grows by one line per series (with Exp 6's
     // seven seams a fixed head-room let the legend cover the tallest bars).
     let entries = k + if with_paper { 1.0 } else { 0.0 };
-    let (y0, y1) = (if lo < 0.0 { lo - 0.08 * span } else { 0.0 }, hi + (0.12 + 0.1 * entries) * span);
+    let (y0, y1) = (
+        if lo < 0.0 { lo - 0.08 * span } else { 0.0 },
+        hi + (0.12 + 0.1 * entries) * span,
+    );
     let mut chart = panel_chart(area, &p.title, 0.0..n, y0..y1)?;
     let groups = p.groups.clone();
     chart
@@ -354,7 +465,11 @@ where
         .x_labels(p.groups.len() * 2 + 1)
         .x_label_formatter(&|x| {
             let i = x.floor() as usize;
-            if (x - i as f64 - 0.5).abs() < 0.26 { groups.get(i).cloned().unwrap_or_default() } else { String::new() }
+            if (x - i as f64 - 0.5).abs() < 0.26 {
+                groups.get(i).cloned().unwrap_or_default()
+            } else {
+                String::new()
+            }
         })
         .x_desc(&p.x_label)
         .y_desc(&p.y_label)
@@ -368,20 +483,39 @@ where
         let rects = p.values.iter().enumerate().filter_map(|(g, vals)| {
             let v = vals.get(s)?;
             let x = g as f64 + 0.1 + s as f64 * width;
-            Some(Rectangle::new([(x, 0.0f64.max(y0).min(v.0)), (x + width * 0.92, v.0.max(0.0f64.max(y0)))], c.filled()))
+            Some(Rectangle::new(
+                [
+                    (x, 0.0f64.max(y0).min(v.0)),
+                    (x + width * 0.92, v.0.max(0.0f64.max(y0))),
+                ],
+                c.filled(),
+            ))
         });
-        chart.draw_series(rects)?.label(label).legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 14, y + 6)], c.filled()));
+        chart
+            .draw_series(rects)?
+            .label(label)
+            .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 14, y + 6)], c.filled()));
         let bars = p.values.iter().enumerate().filter_map(|(g, vals)| {
             // A zero-width interval (one seed) would draw a misleading whisker: leave it out.
             let v = vals.get(s).filter(|v| v.2 - v.1 > 1e-9)?;
             let x = g as f64 + 0.1 + s as f64 * width + width * 0.46;
-            Some(ErrorBar::new_vertical(x, v.1, v.0, v.2, BLACK.stroke_width(2), 8))
+            Some(ErrorBar::new_vertical(
+                x,
+                v.1,
+                v.0,
+                v.2,
+                BLACK.stroke_width(2),
+                8,
+            ))
         });
         chart.draw_series(bars)?;
         let ticks = p.paper.iter().enumerate().filter_map(|(g, vals)| {
             let v = (*vals.get(s)?)?;
             let x = g as f64 + 0.1 + s as f64 * width;
-            Some(PathElement::new(vec![(x, v), (x + width * 0.92, v)], BLACK.stroke_width(4)))
+            Some(PathElement::new(
+                vec![(x, v), (x + width * 0.92, v)],
+                BLACK.stroke_width(4),
+            ))
         });
         chart.draw_series(ticks)?;
     }
@@ -392,7 +526,10 @@ where
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 14, y)], BLACK.stroke_width(4)));
     }
     if y0 < 0.0 {
-        chart.draw_series(std::iter::once(PathElement::new(vec![(0.0, 0.0), (n, 0.0)], BLACK.stroke_width(1))))?;
+        chart.draw_series(std::iter::once(PathElement::new(
+            vec![(0.0, 0.0), (n, 0.0)],
+            BLACK.stroke_width(1),
+        )))?;
     }
     draw_legend(&mut chart, SeriesLabelPosition::UpperRight)
 }
@@ -408,10 +545,21 @@ where
     DB::ErrorType: 'static,
 {
     // Half a grid step around each point (the smallest spacing; 1 for a single point).
-    let half = |v: &[f64]| v.windows(2).map(|w| w[1] - w[0]).fold(f64::INFINITY, f64::min).min(2.0) / 2.0;
+    let half = |v: &[f64]| {
+        v.windows(2)
+            .map(|w| w[1] - w[0])
+            .fold(f64::INFINITY, f64::min)
+            .min(2.0)
+            / 2.0
+    };
     let (hx, hy) = (half(&p.xs), half(&p.ys));
-    let (hx, hy) = (if hx.is_finite() { hx } else { 0.5 }, if hy.is_finite() { hy } else { 0.5 });
-    let span = |v: &[f64], h: f64| v.first().copied().unwrap_or(0.0) - h..v.last().copied().unwrap_or(0.0) + h;
+    let (hx, hy) = (
+        if hx.is_finite() { hx } else { 0.5 },
+        if hy.is_finite() { hy } else { 0.5 },
+    );
+    let span = |v: &[f64], h: f64| {
+        v.first().copied().unwrap_or(0.0) - h..v.last().copied().unwrap_or(0.0) + h
+    };
     let mut chart = panel_chart(area, &p.title, span(&p.xs, hx), span(&p.ys, hy))?;
     chart
         .configure_mesh()
@@ -423,23 +571,43 @@ where
         .x_label_formatter(&|x| tick(*x))
         .y_label_formatter(&|y| tick(*y))
         .draw()?;
-    let cells = p.ys.iter().enumerate().flat_map(|(j, &y)| p.xs.iter().enumerate().map(move |(i, &x)| (i, j, x, y)));
+    let cells =
+        p.ys.iter()
+            .enumerate()
+            .flat_map(|(j, &y)| p.xs.iter().enumerate().map(move |(i, &x)| (i, j, x, y)));
     for (i, j, x, y) in cells {
         let v = p.values.get(j).and_then(|r| r.get(i)).copied().flatten();
         let t = v.map(|v| v / p.limit);
         let fill = t.map_or(RGBColor(200, 200, 200), viridis);
-        chart.draw_series(std::iter::once(Rectangle::new([(x - hx, y - hy), (x + hx, y + hy)], fill.filled())))?;
-        chart.draw_series(std::iter::once(Rectangle::new([(x - hx, y - hy), (x + hx, y + hy)], WHITE.stroke_width(1))))?;
+        chart.draw_series(std::iter::once(Rectangle::new(
+            [(x - hx, y - hy), (x + hx, y + hy)],
+            fill.filled(),
+        )))?;
+        chart.draw_series(std::iter::once(Rectangle::new(
+            [(x - hx, y - hy), (x + hx, y + hy)],
+            WHITE.stroke_width(1),
+        )))?;
         // Light text on the scale's dark half.
-        let ink = if t.is_some_and(|t| t < 0.5) { WHITE } else { BLACK };
+        let ink = if t.is_some_and(|t| t < 0.5) {
+            WHITE
+        } else {
+            BLACK
+        };
         let text = v.map_or("–".to_string(), |v| format!("{v:.2}"));
-        let style = TextStyle::from((FAMILY, 13).into_font()).color(&ink).pos(Pos::new(HPos::Center, VPos::Center));
+        let style = TextStyle::from((FAMILY, 13).into_font())
+            .color(&ink)
+            .pos(Pos::new(HPos::Center, VPos::Center));
         chart.draw_series(std::iter::once(Text::new(text, (x, y), style)))?;
     }
     Ok(())
 }
 
-fn draw_all<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, title: &str, cols: usize, panels: &[Panel]) -> R<()>
+fn draw_all<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    title: &str,
+    cols: usize,
+    panels: &[Panel],
+) -> R<()>
 where
     DB::ErrorType: 'static,
 {
@@ -463,7 +631,9 @@ fn embed_font(svg: String) -> String {
     use base64::Engine;
     let Some(end) = svg.find('>') else { return svg };
     let b64 = base64::engine::general_purpose::STANDARD.encode(FONT);
-    let style = format!("<defs><style>@font-face{{font-family:'{FAMILY}';src:url(data:font/ttf;base64,{b64}) format('truetype');}}</style></defs>");
+    let style = format!(
+        "<defs><style>@font-face{{font-family:'{FAMILY}';src:url(data:font/ttf;base64,{b64}) format('truetype');}}</style></defs>"
+    );
     format!("{}{style}{}", &svg[..=end], &svg[end + 1..])
 }
 
@@ -478,25 +648,54 @@ pub struct Figure {
 
 /// Draw `panels` in a grid of `cols` columns and write `<dir>/<name>.png` and `.svg` (through
 /// temporary files renamed into place).
-pub fn write_figure(dir: &Path, name: &str, title: &str, cols: usize, panels: &[Panel]) -> crate::error::Result<Figure> {
+pub fn write_figure(
+    dir: &Path,
+    name: &str,
+    title: &str,
+    cols: usize,
+    panels: &[Panel],
+) -> crate::error::Result<Figure> {
     write_figure_sized(dir, name, title, cols, 560, panels)
 }
 
 /// [`write_figure`] with panels `panel_width` pixels wide.
-pub fn write_figure_sized(dir: &Path, name: &str, title: &str, cols: usize, panel_width: u32, panels: &[Panel]) -> crate::error::Result<Figure> {
+pub fn write_figure_sized(
+    dir: &Path,
+    name: &str,
+    title: &str,
+    cols: usize,
+    panel_width: u32,
+    panels: &[Panel],
+) -> crate::error::Result<Figure> {
     register_font();
     std::fs::create_dir_all(dir).map_err(ReportError::io(dir))?;
-    let draw = |e: Box<dyn std::error::Error>| ReportError::Draw { figure: name.to_string(), why: e.to_string() };
+    let draw = |e: Box<dyn std::error::Error>| ReportError::Draw {
+        figure: name.to_string(),
+        why: e.to_string(),
+    };
     let rows = panels.len().div_ceil(cols) as u32;
     let size = (panel_width * cols as u32, 420 * rows + 50);
     let png = dir.join(format!("{name}.png"));
     let svg = dir.join(format!("{name}.svg"));
     let tmp_png = dir.join(format!(".{name}.tmp.{}.png", std::process::id()));
-    draw_all(BitMapBackend::new(&tmp_png, size).into_drawing_area(), title, cols, panels).map_err(draw)?;
+    draw_all(
+        BitMapBackend::new(&tmp_png, size).into_drawing_area(),
+        title,
+        cols,
+        panels,
+    )
+    .map_err(draw)?;
     std::fs::rename(&tmp_png, &png).map_err(ReportError::io(&png))?;
     let mut text = String::new();
-    draw_all(SVGBackend::with_string(&mut text, size).into_drawing_area(), title, cols, panels).map_err(draw)?;
-    ecnp_core::io::write_atomic(&svg, embed_font(text).as_bytes()).map_err(ReportError::io(&svg))?;
+    draw_all(
+        SVGBackend::with_string(&mut text, size).into_drawing_area(),
+        title,
+        cols,
+        panels,
+    )
+    .map_err(draw)?;
+    ecnp_core::io::write_atomic(&svg, embed_font(text).as_bytes())
+        .map_err(ReportError::io(&svg))?;
     Ok(Figure { png, svg })
 }
 
@@ -527,7 +726,13 @@ mod tests {
             y_label: String::new(),
             y_range: (0.0, 1.0),
             integer_x: false,
-            lines: vec![Line { label: "a".into(), colour: palette(0), dashed: false, points, paper: vec![] }],
+            lines: vec![Line {
+                label: "a".into(),
+                colour: palette(0),
+                dashed: false,
+                points,
+                paper: vec![],
+            }],
         }
     }
 
@@ -550,7 +755,13 @@ mod tests {
         let legend = (0.4, 0.3);
         // Lines through all four corners: a cross and both horizontal edges.
         let mut p = panel(&[(0.0, 0.0), (1.0, 1.0)]);
-        p.lines.push(Line { label: "b".into(), colour: palette(1), dashed: false, points: vec![(0.0, 1.0, 1.0, 1.0), (1.0, 0.0, 0.0, 0.0)], paper: vec![] });
+        p.lines.push(Line {
+            label: "b".into(),
+            colour: palette(1),
+            dashed: false,
+            points: vec![(0.0, 1.0, 1.0, 1.0), (1.0, 0.0, 0.0, 0.0)],
+            paper: vec![],
+        });
         assert!(emptiest_corner(&p, (0.0, 1.0), legend).1 > 0);
         let (at, top) = legend_room(&p, (0.0, 1.0), Some(legend));
         assert_eq!(at, SeriesLabelPosition::UpperLeft);
@@ -558,9 +769,15 @@ mod tests {
         assert!((top - 1.0 / (1.0 - 0.33)).abs() < 1e-12, "{top}");
         // Under the raised axis the upper left is free of every line.
         p.y_range.1 = top;
-        assert_eq!(emptiest_corner(&p, (0.0, 1.0), legend), (SeriesLabelPosition::UpperLeft, 0));
+        assert_eq!(
+            emptiest_corner(&p, (0.0, 1.0), legend),
+            (SeriesLabelPosition::UpperLeft, 0)
+        );
         // A panel with a free corner keeps its range; so does one whose lines name no legend.
-        assert_eq!(legend_room(&panel(&[(0.0, 0.95), (1.0, 0.4)]), (0.0, 1.0), Some(legend)), (SeriesLabelPosition::LowerLeft, 1.0));
+        assert_eq!(
+            legend_room(&panel(&[(0.0, 0.95), (1.0, 0.4)]), (0.0, 1.0), Some(legend)),
+            (SeriesLabelPosition::LowerLeft, 1.0)
+        );
         p.y_range.1 = 1.0;
         assert_eq!(legend_room(&p, (0.0, 1.0), None).1, 1.0);
     }
@@ -573,7 +790,11 @@ mod tests {
             colour: palette(0),
             dashed,
             points: vec![(2.0, 90.0, 88.0, 92.0), (5.0, 80.0, 79.0, 81.0)],
-            paper: if dashed { vec![] } else { vec![(2.0, 95.0), (5.0, 70.0)] },
+            paper: if dashed {
+                vec![]
+            } else {
+                vec![(2.0, 95.0), (5.0, 70.0)]
+            },
         };
         let panels = [
             Panel::Lines(LinePanel {
@@ -602,17 +823,38 @@ mod tests {
         assert_eq!(u32::from_be_bytes(png[20..24].try_into().unwrap()), 470);
         let svg = std::fs::read_to_string(&f.svg).unwrap();
         assert!(svg.starts_with("<svg"));
-        assert!(svg.contains("@font-face{font-family:'DejaVu Sans';src:url(data:font/ttf;base64,AAEAAA"), "font embedded");
+        assert!(
+            svg.contains(
+                "@font-face{font-family:'DejaVu Sans';src:url(data:font/ttf;base64,AAEAAA"
+            ),
+            "font embedded"
+        );
         assert!(svg.contains("font-family=\"DejaVu Sans\""));
-        let texts: Vec<&str> = svg.split('>').filter_map(|t| t.split('<').next()).map(str::trim).filter(|t| !t.is_empty()).collect();
-        assert!(texts.contains(&"Title") && texts.contains(&"retained (%)"), "{texts:?}");
+        let texts: Vec<&str> = svg
+            .split('>')
+            .filter_map(|t| t.split('<').next())
+            .map(str::trim)
+            .filter(|t| !t.is_empty())
+            .collect();
+        assert!(
+            texts.contains(&"Title") && texts.contains(&"retained (%)"),
+            "{texts:?}"
+        );
         // Whole-number ticks only on the integer axis: "2" … "5" but never "2.5".
         assert!(texts.contains(&"3") && !texts.contains(&"2.5"), "{texts:?}");
         // The unlabelled dashed line adds no legend entry.
         assert_eq!(texts.iter().filter(|t| **t == "solid").count(), 1);
         // The paper's values get one legend entry per panel that has them, whatever the lines.
-        assert_eq!(texts.iter().filter(|t| **t == PAPER_LINES_LABEL).count(), 1, "{texts:?}");
-        assert_eq!(texts.iter().filter(|t| **t == PAPER_BARS_LABEL).count(), 1, "{texts:?}");
+        assert_eq!(
+            texts.iter().filter(|t| **t == PAPER_LINES_LABEL).count(),
+            1,
+            "{texts:?}"
+        );
+        assert_eq!(
+            texts.iter().filter(|t| **t == PAPER_BARS_LABEL).count(),
+            1,
+            "{texts:?}"
+        );
         let bare: Vec<Panel> = panels
             .iter()
             .map(|p| match p.clone() {
@@ -624,10 +866,21 @@ mod tests {
                 map => map,
             })
             .collect();
-        let bare = std::fs::read_to_string(write_figure(dir.path(), "u", "Title", 2, &bare).unwrap().svg).unwrap();
-        assert!(!bare.contains(PAPER_LINES_LABEL) && !bare.contains(PAPER_BARS_LABEL), "no paper values, no entry");
+        let bare = std::fs::read_to_string(
+            write_figure(dir.path(), "u", "Title", 2, &bare)
+                .unwrap()
+                .svg,
+        )
+        .unwrap();
+        assert!(
+            !bare.contains(PAPER_LINES_LABEL) && !bare.contains(PAPER_BARS_LABEL),
+            "no paper values, no entry"
+        );
         // No temporaries remain.
-        let names: Vec<String> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        let names: Vec<String> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
         assert_eq!(names.len(), 4, "{names:?}");
     }
 
@@ -643,8 +896,18 @@ mod tests {
             values: vec![vec![Some(1.234), None], vec![Some(0.5), Some(2.5)]],
             limit: 2.0,
         };
-        let svg = std::fs::read_to_string(write_figure(dir.path(), "m", "Map", 1, &[Panel::Map(map)]).unwrap().svg).unwrap();
-        let texts: Vec<&str> = svg.split('>').filter_map(|t| t.split('<').next()).map(str::trim).filter(|t| !t.is_empty()).collect();
+        let svg = std::fs::read_to_string(
+            write_figure(dir.path(), "m", "Map", 1, &[Panel::Map(map)])
+                .unwrap()
+                .svg,
+        )
+        .unwrap();
+        let texts: Vec<&str> = svg
+            .split('>')
+            .filter_map(|t| t.split('<').next())
+            .map(str::trim)
+            .filter(|t| !t.is_empty())
+            .collect();
         for want in ["1.23", "–", "0.50", "2.50", "yaw +0°"] {
             assert!(texts.contains(&want), "{want} missing from {texts:?}");
         }

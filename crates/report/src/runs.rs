@@ -34,12 +34,18 @@ impl Runs {
         let mut all: Vec<AnyResult> = vec![];
         for f in folders {
             for r in read_results(f)? {
-                if !all.iter().any(|x| x.id() == r.id() && x.preset() == r.preset()) {
+                if !all
+                    .iter()
+                    .any(|x| x.id() == r.id() && x.preset() == r.preset())
+                {
                     all.push(r);
                 }
             }
         }
-        Ok(Runs { folders: folders.to_vec(), all })
+        Ok(Runs {
+            folders: folders.to_vec(),
+            all,
+        })
     }
 
     /// One folder's results.
@@ -49,7 +55,10 @@ impl Runs {
 
     /// Results already in memory, as if read from folder `folder`.
     pub fn from_results(folder: &Path, results: Vec<AnyResult>) -> Runs {
-        Runs { folders: vec![folder.to_path_buf()], all: results }
+        Runs {
+            folders: vec![folder.to_path_buf()],
+            all: results,
+        }
     }
 
     /// Per experiment id, the result of the most faithful preset among the folders.
@@ -80,12 +89,20 @@ impl Runs {
 
     /// The results of one preset, by experiment id.
     pub fn of_preset(&self, preset: &str) -> BTreeMap<String, AnyResult> {
-        self.all.iter().filter(|r| r.preset() == preset).map(|r| (r.id().to_string(), r.clone())).collect()
+        self.all
+            .iter()
+            .filter(|r| r.preset() == preset)
+            .map(|r| (r.id().to_string(), r.clone()))
+            .collect()
     }
 
     /// The folders as one line of text (for a page's or a document's header).
     pub fn describe(&self) -> String {
-        self.folders.iter().map(|f| f.display().to_string()).collect::<Vec<_>>().join(", ")
+        self.folders
+            .iter()
+            .map(|f| f.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
     }
 }
 
@@ -95,7 +112,10 @@ mod tests {
     use crate::fixtures::{result, row};
 
     fn write(dir: &Path, id: &str, preset: &str, retained: f64) {
-        let mut r = result(vec![row("baseline", 1, 0.0, 100.0), row("baseline", 1, 0.2, retained)]);
+        let mut r = result(vec![
+            row("baseline", 1, 0.0, 100.0),
+            row("baseline", 1, 0.2, retained),
+        ]);
         r.experiment = id.into();
         r.preset = preset.into();
         let p = dir.join("results").join(format!("{id}.json"));
@@ -114,11 +134,20 @@ mod tests {
         write(quick.path(), "exp4", "quick", 40.0);
         write(paper.path(), "exp1", "paper", 35.0);
         // The order of the folders does not matter: the preset does.
-        for folders in [vec![quick.path().to_path_buf(), paper.path().to_path_buf()], vec![paper.path().to_path_buf(), quick.path().to_path_buf()]] {
+        for folders in [
+            vec![quick.path().to_path_buf(), paper.path().to_path_buf()],
+            vec![paper.path().to_path_buf(), quick.path().to_path_buf()],
+        ] {
             let runs = Runs::read(&folders).unwrap();
             let best = runs.best();
-            assert_eq!((best["exp1"].preset(), retained(&best["exp1"])), ("paper", 35.0));
-            assert_eq!((best["exp4"].preset(), retained(&best["exp4"])), ("quick", 40.0));
+            assert_eq!(
+                (best["exp1"].preset(), retained(&best["exp1"])),
+                ("paper", 35.0)
+            );
+            assert_eq!(
+                (best["exp4"].preset(), retained(&best["exp4"])),
+                ("quick", 40.0)
+            );
             assert_eq!(runs.presets(), ["paper", "quick"]);
             assert_eq!(runs.of_preset("quick").len(), 2);
             assert_eq!(runs.of_preset("paper").keys().collect::<Vec<_>>(), ["exp1"]);
@@ -127,13 +156,22 @@ mod tests {
 
     #[test]
     fn within_one_preset_the_first_folder_given_wins_and_a_folder_without_results_is_named() {
-        let (a, b, empty) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+        let (a, b, empty) = (
+            tempfile::tempdir().unwrap(),
+            tempfile::tempdir().unwrap(),
+            tempfile::tempdir().unwrap(),
+        );
         write(a.path(), "exp1", "quick", 60.0);
         write(b.path(), "exp1", "quick", 70.0);
         let runs = Runs::read(&[b.path().to_path_buf(), a.path().to_path_buf()]).unwrap();
         assert_eq!(runs.all.len(), 1);
         assert_eq!(retained(&runs.best()["exp1"]), 70.0);
-        let err = Runs::read(&[a.path().to_path_buf(), empty.path().to_path_buf()]).unwrap_err().to_string();
-        assert!(err.contains(&empty.path().display().to_string()) && err.contains("results"), "{err}");
+        let err = Runs::read(&[a.path().to_path_buf(), empty.path().to_path_buf()])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains(&empty.path().display().to_string()) && err.contains("results"),
+            "{err}"
+        );
     }
 }

@@ -25,12 +25,20 @@ pub struct Line {
 
 impl Line {
     fn new(heading: impl Into<String>, lead: impl Into<String>, items: Vec<String>) -> Line {
-        Line { heading: heading.into(), lead: lead.into(), items }
+        Line {
+            heading: heading.into(),
+            lead: lead.into(),
+            items,
+        }
     }
 
     /// The lead and its items in one paragraph (the claims documents' form).
     pub fn text(&self) -> String {
-        if self.items.is_empty() { self.lead.clone() } else { format!("{}: {}", self.lead, self.items.join("; ")) }
+        if self.items.is_empty() {
+            self.lead.clone()
+        } else {
+            format!("{}: {}", self.lead, self.items.join("; "))
+        }
     }
 }
 
@@ -39,7 +47,10 @@ impl Line {
 fn training_seconds(folders: &[std::path::PathBuf], keys: &BTreeSet<String>) -> (f64, usize) {
     let (mut seconds, mut found) = (0.0, 0);
     for key in keys {
-        let meta = folders.iter().map(|f| ecnp_core::RunDir::new(f).model(key).join("meta.json")).find(|p| p.is_file());
+        let meta = folders
+            .iter()
+            .map(|f| ecnp_core::RunDir::new(f).model(key).join("meta.json"))
+            .find(|p| p.is_file());
         let s = meta
             .and_then(|p| std::fs::read(p).ok())
             .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
@@ -61,9 +72,17 @@ fn how_run(r: &AnyResult, folders: &[std::path::PathBuf]) -> String {
             let time = match found {
                 0 => String::new(),
                 n if n == keys.len() => format!(", {:.1} h of training", seconds / 3600.0),
-                n => format!(", {:.1} h of training for {n} of its {} models", seconds / 3600.0, keys.len()),
+                n => format!(
+                    ", {:.1} h of training for {n} of its {} models",
+                    seconds / 3600.0,
+                    keys.len()
+                ),
             };
-            let changes = if v.preset_changes.is_empty() { String::new() } else { format!("; changed: {}", v.preset_changes.join(", ")) };
+            let changes = if v.preset_changes.is_empty() {
+                String::new()
+            } else {
+                format!("; changed: {}", v.preset_changes.join(", "))
+            };
             format!(
                 "{} ({} model{}, n = {} seed{}, {}, {} training / {} test images, {} thread{} on {}{time}{changes})",
                 v.experiment,
@@ -81,11 +100,29 @@ fn how_run(r: &AnyResult, folders: &[std::path::PathBuf]) -> String {
         }
         // A camera's ray casts are deterministic too, but have not yet been compared across machines.
         AnyResult::Robot(x) if !x.perception.is_empty() => {
-            format!("{} ({} runs × {} trials per cell, deterministic; not yet compared across machines)", x.experiment, x.seeds.len(), x.trials_per_run)
+            format!(
+                "{} ({} runs × {} trials per cell, deterministic; not yet compared across machines)",
+                x.experiment,
+                x.seeds.len(),
+                x.trials_per_run
+            )
         }
-        AnyResult::Robot(x) => format!("{} ({} runs × {} trials per cell, bit-identical on every machine)", x.experiment, x.seeds.len(), x.trials_per_run),
-        AnyResult::Theory(t) => format!("{} (Theorem 2.1 and Eq. 1 measured on the trained models, {} test images)", r.id(), t.test_images),
-        AnyResult::Tolerance(t) => format!("{} ({} fixed-offset trials of Exp 5's controller, one each: deterministic)", r.id(), t.points.len()),
+        AnyResult::Robot(x) => format!(
+            "{} ({} runs × {} trials per cell, bit-identical on every machine)",
+            x.experiment,
+            x.seeds.len(),
+            x.trials_per_run
+        ),
+        AnyResult::Theory(t) => format!(
+            "{} (Theorem 2.1 and Eq. 1 measured on the trained models, {} test images)",
+            r.id(),
+            t.test_images
+        ),
+        AnyResult::Tolerance(t) => format!(
+            "{} ({} fixed-offset trials of Exp 5's controller, one each: deterministic)",
+            r.id(),
+            t.points.len()
+        ),
     }
 }
 
@@ -107,7 +144,11 @@ fn experiments_of<'a>(claims: impl Iterator<Item = &'a Claim>) -> Vec<String> {
 pub fn lines(file: &ClaimsFile, runs: &Runs) -> Vec<Line> {
     let by = claims_by_preset(file, runs);
     let count = |f: fn(&ClaimSpec) -> bool| file.claim.iter().filter(|c| f(c)).count();
-    let (paper_claims, beyond, variants) = (count(|c| !c.beyond && !c.variant), count(|c| c.beyond), count(|c| c.variant));
+    let (paper_claims, beyond, variants) = (
+        count(|c| !c.beyond && !c.variant),
+        count(|c| c.beyond),
+        count(|c| c.variant),
+    );
     let variants = if variants == 0 {
         String::new()
     } else {
@@ -115,7 +156,12 @@ pub fn lines(file: &ClaimsFile, runs: &Runs) -> Vec<Line> {
             "; {variants} of its claims are judged again on a variant of its protocol (a setting it leaves open, read another way, a second seed where it has one, or a wider model where it trains one)"
         )
     };
-    let mut tested_by: Vec<&str> = file.claim.iter().filter(|c| c.beyond).map(|c| c.experiment.as_str()).collect();
+    let mut tested_by: Vec<&str> = file
+        .claim
+        .iter()
+        .filter(|c| c.beyond)
+        .map(|c| c.experiment.as_str())
+        .collect();
     tested_by.sort_unstable();
     tested_by.dedup();
     let mut out: Vec<Line> = vec![Line::new(
@@ -128,62 +174,162 @@ pub fn lines(file: &ClaimsFile, runs: &Runs) -> Vec<Line> {
         vec![],
     )];
     for (preset, _) in &by {
-        let results: Vec<String> = runs.of_preset(preset).values().map(|r| how_run(r, &runs.folders)).collect();
-        let lead = format!("{} result{}", results.len(), if results.len() == 1 { "" } else { "s" });
-        out.push(Line::new(format!("What was run, {preset} preset"), lead, results));
+        let results: Vec<String> = runs
+            .of_preset(preset)
+            .values()
+            .map(|r| how_run(r, &runs.folders))
+            .collect();
+        let lead = format!(
+            "{} result{}",
+            results.len(),
+            if results.len() == 1 { "" } else { "s" }
+        );
+        out.push(Line::new(
+            format!("What was run, {preset} preset"),
+            lead,
+            results,
+        ));
     }
     for (preset, claims) in &by {
         out.push(Line::new(
-            format!("Verdicts, {preset} preset (every claim: the paper's, beyond it and the variants)"),
+            format!(
+                "Verdicts, {preset} preset (every claim: the paper's, beyond it and the variants)"
+            ),
             crate::claims::table::counts_text(claims),
             vec![],
         ));
     }
     // A claim's verdicts across the presets that judged it.
     let n = file.claim.len();
-    let judged = |i: usize| -> Vec<(String, Verdict)> { by.iter().map(|(p, c)| (p.clone(), c[i].verdict)).filter(|(_, v)| *v != Verdict::NotRun).collect() };
-    let text = |i: usize| by.first().map(|(_, c)| c[i].text.clone()).unwrap_or_default();
-    let easy: Vec<String> = (0..n).filter(|&i| !judged(i).is_empty() && judged(i).iter().all(|(_, v)| *v == Verdict::Reproduced)).map(text).collect();
-    out.push(Line::new("What was easy", format!("{} claims reproduced at every preset that judged them", easy.len()), easy));
+    let judged = |i: usize| -> Vec<(String, Verdict)> {
+        by.iter()
+            .map(|(p, c)| (p.clone(), c[i].verdict))
+            .filter(|(_, v)| *v != Verdict::NotRun)
+            .collect()
+    };
+    let text = |i: usize| {
+        by.first()
+            .map(|(_, c)| c[i].text.clone())
+            .unwrap_or_default()
+    };
+    let easy: Vec<String> = (0..n)
+        .filter(|&i| {
+            !judged(i).is_empty() && judged(i).iter().all(|(_, v)| *v == Verdict::Reproduced)
+        })
+        .map(text)
+        .collect();
+    out.push(Line::new(
+        "What was easy",
+        format!(
+            "{} claims reproduced at every preset that judged them",
+            easy.len()
+        ),
+        easy,
+    ));
     let moved: Vec<String> = (0..n)
-        .filter(|&i| judged(i).iter().map(|(_, v)| *v).collect::<BTreeSet<_>>().len() > 1)
-        .map(|i| format!("{} ({})", text(i), judged(i).iter().map(|(p, v)| format!("{p}: {}", v.label())).collect::<Vec<_>>().join(", ")))
+        .filter(|&i| {
+            judged(i)
+                .iter()
+                .map(|(_, v)| *v)
+                .collect::<BTreeSet<_>>()
+                .len()
+                > 1
+        })
+        .map(|i| {
+            format!(
+                "{} ({})",
+                text(i),
+                judged(i)
+                    .iter()
+                    .map(|(p, v)| format!("{p}: {}", v.label()))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        })
         .collect();
     let most_faithful = |i: usize| judged(i).first().map(|(_, v)| *v);
     let against: Vec<String> = (0..n)
-        .filter(|&i| matches!(most_faithful(i), Some(Verdict::NotReproduced | Verdict::Weaker | Verdict::Stronger)))
-        .map(|i| format!("{} ({})", text(i), most_faithful(i).map(Verdict::label).unwrap_or_default()))
+        .filter(|&i| {
+            matches!(
+                most_faithful(i),
+                Some(Verdict::NotReproduced | Verdict::Weaker | Verdict::Stronger)
+            )
+        })
+        .map(|i| {
+            format!(
+                "{} ({})",
+                text(i),
+                most_faithful(i).map(Verdict::label).unwrap_or_default()
+            )
+        })
         .collect();
-    out.push(Line::new("What was difficult", format!("{} claims whose verdict depends on the preset", moved.len()), moved));
+    out.push(Line::new(
+        "What was difficult",
+        format!("{} claims whose verdict depends on the preset", moved.len()),
+        moved,
+    ));
     out.push(Line::new(
         "What was difficult, as stated",
-        format!("{} claims the most faithful preset measured does not reproduce as stated", against.len()),
+        format!(
+            "{} claims the most faithful preset measured does not reproduce as stated",
+            against.len()
+        ),
         against,
     ));
     let not_at_paper = match by.iter().find(|(p, _)| p == "paper") {
         Some((_, c)) => {
             let ids = experiments_of(c.iter().filter(|c| c.verdict == Verdict::NotRun));
-            if ids.is_empty() { "nothing".to_string() } else { ids.join(", ") }
+            if ids.is_empty() {
+                "nothing".to_string()
+            } else {
+                ids.join(", ")
+            }
         }
-        None => format!("any experiment (only the {} preset was measured)", by.iter().map(|(p, _)| p.as_str()).collect::<Vec<_>>().join(" and ")),
+        None => format!(
+            "any experiment (only the {} preset was measured)",
+            by.iter()
+                .map(|(p, _)| p.as_str())
+                .collect::<Vec<_>>()
+                .join(" and ")
+        ),
     };
     let changed: Vec<String> = runs
         .of_preset("paper")
         .values()
         .filter_map(|r| r.as_vision())
         .filter(|v| !v.preset_changes.is_empty())
-        .map(|v| format!("{} at the paper preset with {}", v.experiment, v.preset_changes.join(", ")))
+        .map(|v| {
+            format!(
+                "{} at the paper preset with {}",
+                v.experiment,
+                v.preset_changes.join(", ")
+            )
+        })
         .collect();
-    let underpowered = experiments_of(by.iter().flat_map(|(_, c)| c.iter().filter(|c| c.verdict == Verdict::Underpowered)));
+    let underpowered = experiments_of(
+        by.iter()
+            .flat_map(|(_, c)| c.iter().filter(|c| c.verdict == Verdict::Underpowered)),
+    );
     out.push(Line::new(
         "What could not be run here, and why",
         format!(
             "no result at the paper preset for: {not_at_paper}{}{}",
-            if changed.is_empty() { String::new() } else { format!("; paper-preset results that change its protocol: {}", changed.join("; ")) },
+            if changed.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    "; paper-preset results that change its protocol: {}",
+                    changed.join("; ")
+                )
+            },
             if underpowered.is_empty() {
                 String::new()
             } else {
-                format!("; too few seeds or trials to decide ({}): {}", Verdict::Underpowered.label(), underpowered.join(", "))
+                format!(
+                    "; too few seeds or trials to decide ({}): {}",
+                    Verdict::Underpowered.label(),
+                    underpowered.join(", ")
+                )
             }
         ),
         vec![],
@@ -209,10 +355,21 @@ pub fn html(file: &ClaimsFile, runs: &Runs, esc: impl Fn(&str) -> String) -> Str
         let items = if l.items.is_empty() {
             String::new()
         } else {
-            let li: String = l.items.iter().map(|i| format!("<li>{}</li>", esc(i))).collect();
-            format!("<details class=\"items\"><summary>the {}</summary><ul>{li}</ul></details>", l.items.len())
+            let li: String = l
+                .items
+                .iter()
+                .map(|i| format!("<li>{}</li>", esc(i)))
+                .collect();
+            format!(
+                "<details class=\"items\"><summary>the {}</summary><ul>{li}</ul></details>",
+                l.items.len()
+            )
         };
-        s.push_str(&format!("<dt>{}</dt><dd>{}{items}</dd>\n", esc(&l.heading), esc(&l.lead)));
+        s.push_str(&format!(
+            "<dt>{}</dt><dd>{}{items}</dd>\n",
+            esc(&l.heading),
+            esc(&l.lead)
+        ));
     }
     s.push_str("</dl>\n");
     s
@@ -227,18 +384,40 @@ mod tests {
     fn the_summary_is_computed_from_the_results() {
         let dir = tempfile::tempdir().unwrap();
         // Two models of Exp 1 at the quick preset, one of them with a meta.json of 1,800 s.
-        let mut r = result((1..=2u64).flat_map(|s| [row("baseline", s, 0.0, 100.0), row("baseline", s, 0.2, 67.0 + s as f64)]).collect());
+        let mut r = result(
+            (1..=2u64)
+                .flat_map(|s| {
+                    [
+                        row("baseline", s, 0.0, 100.0),
+                        row("baseline", s, 0.2, 67.0 + s as f64),
+                    ]
+                })
+                .collect(),
+        );
         r.experiment = "exp1".into();
         r.preset = "quick".into();
         r.preset_changes = vec!["epochs 30 → 3".into()];
         let key = r.rows[0].model_key.clone();
         std::fs::create_dir_all(dir.path().join("models").join(&key)).unwrap();
-        std::fs::write(dir.path().join("models").join(&key).join("meta.json"), br#"{"train_seconds": 1800.0}"#).unwrap();
+        std::fs::write(
+            dir.path().join("models").join(&key).join("meta.json"),
+            br#"{"train_seconds": 1800.0}"#,
+        )
+        .unwrap();
         let runs = Runs::from_results(dir.path(), vec![AnyResult::Vision(r)]);
         let file = ClaimsFile::builtin();
-        let l: std::collections::BTreeMap<String, String> = lines(&file, &runs).into_iter().map(|l| (l.heading.clone(), l.text())).collect();
+        let l: std::collections::BTreeMap<String, String> = lines(&file, &runs)
+            .into_iter()
+            .map(|l| (l.heading.clone(), l.text()))
+            .collect();
         assert!(
-            l["Scope"].starts_with(&format!("{} quantitative claims of the paper", file.claim.iter().filter(|c| !c.beyond && !c.variant).count())),
+            l["Scope"].starts_with(&format!(
+                "{} quantitative claims of the paper",
+                file.claim
+                    .iter()
+                    .filter(|c| !c.beyond && !c.variant)
+                    .count()
+            )),
             "{}",
             l["Scope"]
         );
@@ -248,18 +427,30 @@ mod tests {
             l["Scope"]
         );
         let run = &l["What was run, quick preset"];
-        assert!(run.starts_with("1 result: exp1 (") && run.contains("n = 2 seeds") && run.contains("changed: epochs 30 → 3"), "{run}");
+        assert!(
+            run.starts_with("1 result: exp1 (")
+                && run.contains("n = 2 seeds")
+                && run.contains("changed: epochs 30 → 3"),
+            "{run}"
+        );
         assert!(run.contains("0.5 h of training for 1 of its"), "{run}");
         assert!(
-            l["Verdicts, quick preset (every claim: the paper's, beyond it and the variants)"].contains("not run"),
+            l["Verdicts, quick preset (every claim: the paper's, beyond it and the variants)"]
+                .contains("not run"),
             "{}",
             l["Verdicts, quick preset (every claim: the paper's, beyond it and the variants)"]
         );
         // Only the quick preset measured: the paper's is missing for every experiment, and says so.
-        assert_eq!(l["What could not be run here, and why"], "no result at the paper preset for: any experiment (only the quick preset was measured)");
+        assert_eq!(
+            l["What could not be run here, and why"],
+            "no result at the paper preset for: any experiment (only the quick preset was measured)"
+        );
         let t = table(&file, &runs);
         assert_eq!(t.notes.len(), l.len());
-        assert!(t.notes[0].starts_with("**Scope**: ") && !t.to_markdown().contains('|'), "a list, not a table");
+        assert!(
+            t.notes[0].starts_with("**Scope**: ") && !t.to_markdown().contains('|'),
+            "a list, not a table"
+        );
         let page = html(&file, &runs, |s| s.to_string());
         assert!(page.starts_with("<dl class=\"summary\">\n<dt>Scope</dt>"));
         // The first screen has the counts; the run's record is folded under "the 1".

@@ -87,9 +87,14 @@ mod tests {
 
     #[test]
     fn significant_figures() {
-        for (x, want) in
-            [(0.4264, "0.426400"), (64.0, "64.0000"), (1234567.0, "1234570"), (-0.000123456789, "-0.000123457"), (1.5e20, "1.50000e20"), (0.0, "0")]
-        {
+        for (x, want) in [
+            (0.4264, "0.426400"),
+            (64.0, "64.0000"),
+            (1234567.0, "1234570"),
+            (-0.000123456789, "-0.000123457"),
+            (1.5e20, "1.50000e20"),
+            (0.0, "0"),
+        ] {
             assert_eq!(significant(x, 6), want, "{x}");
         }
         assert_eq!(significant(2.0f64.sqrt(), 3), "1.41");
@@ -97,7 +102,12 @@ mod tests {
 
     #[test]
     fn renders_both_ways() {
-        let t = Table { title: "T".into(), notes: vec!["n".into()], header: vec!["a".into(), "b".into()], rows: vec![vec!["1".into(), "2".into()]] };
+        let t = Table {
+            title: "T".into(),
+            notes: vec!["n".into()],
+            header: vec!["a".into(), "b".into()],
+            rows: vec![vec!["1".into(), "2".into()]],
+        };
         let md = t.to_markdown();
         assert!(md.starts_with("### T\n\n- n\n\n| a | b |"), "{md}");
         assert!(t.to_text().contains("│ 1 │ 2 │"), "{}", t.to_text());

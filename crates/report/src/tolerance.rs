@@ -10,7 +10,12 @@ use crate::table::Table;
 /// The measured offsets, ascending (every axis has the same).
 fn offsets(r: &ToleranceResult) -> Vec<f64> {
     let first = r.points.first().map(|p| (p.axis, p.seam, p.max_attempts));
-    let mut v: Vec<f64> = r.points.iter().filter(|p| Some((p.axis, p.seam, p.max_attempts)) == first).map(|p| p.offset).collect();
+    let mut v: Vec<f64> = r
+        .points
+        .iter()
+        .filter(|p| Some((p.axis, p.seam, p.max_attempts)) == first)
+        .map(|p| p.offset)
+        .collect();
     v.sort_by(f64::total_cmp);
     v
 }
@@ -28,10 +33,17 @@ pub fn map_table(r: &ToleranceResult) -> Table {
     for &a in &settings {
         for seam in SeamMode::ALL {
             for axis in Axis::ALL {
-                let mut line = vec![axis.name().to_string(), seam.name().to_string(), a.to_string()];
+                let mut line = vec![
+                    axis.name().to_string(),
+                    seam.name().to_string(),
+                    a.to_string(),
+                ];
                 line.extend(offs.iter().map(|o| {
-                    let p = r.points.iter().find(|p| p.axis == axis && p.seam == seam && p.max_attempts == a && p.offset == *o);
-                    p.map_or("?", |p| if p.success { "#" } else { "." }).to_string()
+                    let p = r.points.iter().find(|p| {
+                        p.axis == axis && p.seam == seam && p.max_attempts == a && p.offset == *o
+                    });
+                    p.map_or("?", |p| if p.success { "#" } else { "." })
+                        .to_string()
                 }));
                 rows.push(line);
             }
@@ -57,7 +69,18 @@ pub fn map_table(r: &ToleranceResult) -> Table {
 /// Each Exp 5 cell as the separable model of the map predicts it, beside the measured successes,
 /// the paper's, and the first attempts alone (predicted and from the trial log).
 pub fn prediction_table(r: &ToleranceResult) -> Table {
-    let header = ["noise", "σ (m)", "seam", "predicted", "measured", "paper", "first attempt, predicted", "first attempt, measured"].map(String::from).to_vec();
+    let header = [
+        "noise",
+        "σ (m)",
+        "seam",
+        "predicted",
+        "measured",
+        "paper",
+        "first attempt, predicted",
+        "first attempt, measured",
+    ]
+    .map(String::from)
+    .to_vec();
     let count = |c: Option<(u64, u64)>| c.map_or("–".to_string(), |(a, b)| format!("{a}/{b}"));
     let rows = r
         .predictions
@@ -89,9 +112,17 @@ pub fn prediction_table(r: &ToleranceResult) -> Table {
 
 /// The contiguous range of offsets around zero that `seam` turns into a verified grasp along
 /// `axis` with one attempt, m, and whether each end reaches the map's edge.
-pub fn tolerated(r: &ToleranceResult, axis: Axis, seam: SeamMode) -> Option<((f64, bool), (f64, bool))> {
+pub fn tolerated(
+    r: &ToleranceResult,
+    axis: Axis,
+    seam: SeamMode,
+) -> Option<((f64, bool), (f64, bool))> {
     let offs = offsets(r);
-    let ok = |o: f64| r.points.iter().any(|p| p.axis == axis && p.seam == seam && p.max_attempts == 1 && p.offset == o && p.success);
+    let ok = |o: f64| {
+        r.points.iter().any(|p| {
+            p.axis == axis && p.seam == seam && p.max_attempts == 1 && p.offset == o && p.success
+        })
+    };
     let zero = offs.iter().position(|o| *o == 0.0)?;
     if !ok(0.0) {
         return None;
@@ -106,15 +137,25 @@ pub fn tolerated(r: &ToleranceResult, axis: Axis, seam: SeamMode) -> Option<((f6
 pub fn finding(r: &ToleranceResult) -> String {
     let range = |axis, seam| match tolerated(r, axis, seam) {
         Some(((lo, lo_edge), (hi, hi_edge))) => {
-            format!("{}{:+.1} to {}{:+.1} cm", if lo_edge { "beyond " } else { "" }, lo * 100.0, if hi_edge { "beyond " } else { "" }, hi * 100.0)
+            format!(
+                "{}{:+.1} to {}{:+.1} cm",
+                if lo_edge { "beyond " } else { "" },
+                lo * 100.0,
+                if hi_edge { "beyond " } else { "" },
+                hi * 100.0
+            )
         }
         None => "not even at zero".into(),
     };
     // How much of a pure z error is radial at the clean position (cosine of the angle between them).
     let radial_z = r.p_clean[2] / r.p_clean.iter().map(|v| v * v).sum::<f64>().sqrt();
     let off_total = |noise: PositionNoiseKind, paper: bool| -> Option<(u64, u64)> {
-        let cells: Vec<(u64, u64)> =
-            r.predictions.iter().filter(|p| p.noise == noise && p.seam == SeamMode::Off).filter_map(|p| if paper { p.paper } else { p.measured }).collect();
+        let cells: Vec<(u64, u64)> = r
+            .predictions
+            .iter()
+            .filter(|p| p.noise == noise && p.seam == SeamMode::Off)
+            .filter_map(|p| if paper { p.paper } else { p.measured })
+            .collect();
         (!cells.is_empty()).then(|| cells.iter().fold((0, 0), |a, c| (a.0 + c.0, a.1 + c.1)))
     };
     let compare = match (
@@ -159,11 +200,23 @@ mod tests {
 
     #[test]
     fn the_map_and_the_predictions_as_tables() {
-        let point = |axis, offset: f64, seam, success| MapPoint { axis, offset, seam, max_attempts: 1, success, attempts: 1, target_offset: [0.0; 3] };
+        let point = |axis, offset: f64, seam, success| MapPoint {
+            axis,
+            offset,
+            seam,
+            max_attempts: 1,
+            success,
+            attempts: 1,
+            target_offset: [0.0; 3],
+        };
         let mut points = vec![];
         for axis in Axis::ALL {
             for seam in SeamMode::ALL {
-                points.extend([point(axis, -0.01, seam, true), point(axis, 0.0, seam, true), point(axis, 0.01, seam, axis != Axis::Y)]);
+                points.extend([
+                    point(axis, -0.01, seam, true),
+                    point(axis, 0.0, seam, true),
+                    point(axis, 0.01, seam, axis != Axis::Y),
+                ]);
             }
         }
         let r = ToleranceResult {
@@ -181,13 +234,35 @@ mod tests {
             }],
             ..ToleranceResult::new("quick", [0.5, 0.0, 0.42], 0.4264, 1)
         };
-        assert_eq!(tolerated(&r, Axis::Y, SeamMode::Off), Some(((-0.01, true), (0.0, false))));
-        assert!(finding(&r).contains("along y only from beyond -1.0 to +0.0 cm"), "{}", finding(&r));
+        assert_eq!(
+            tolerated(&r, Axis::Y, SeamMode::Off),
+            Some(((-0.01, true), (0.0, false)))
+        );
+        assert!(
+            finding(&r).contains("along y only from beyond -1.0 to +0.0 cm"),
+            "{}",
+            finding(&r)
+        );
         let m = map_table(&r);
-        assert_eq!(m.header, ["axis", "seam", "attempts", "-1.0", "+0.0", "+1.0"]);
+        assert_eq!(
+            m.header,
+            ["axis", "seam", "attempts", "-1.0", "+0.0", "+1.0"]
+        );
         assert_eq!(m.rows[1], ["y", "off", "1", "#", "#", "."]);
         assert_eq!(m.rows.len(), 8);
         let p = prediction_table(&r);
-        assert_eq!(p.rows[0], ["depth_drift", "0.02", "off", "45.0/90", "44/90", "66/90", "36.0/90", "40/90"]);
+        assert_eq!(
+            p.rows[0],
+            [
+                "depth_drift",
+                "0.02",
+                "off",
+                "45.0/90",
+                "44/90",
+                "66/90",
+                "36.0/90",
+                "40/90"
+            ]
+        );
     }
 }

@@ -188,24 +188,70 @@ fn parse_noise(s: &str) -> Result<Option<PositionNoiseKind>> {
     if s == "none" {
         return Ok(None);
     }
-    PositionNoiseKind::from_name(s).map(Some).with_context(|| format!("--noise '{s}' is not one of: none, {}", PositionNoiseKind::names(", ")))
+    PositionNoiseKind::from_name(s).map(Some).with_context(|| {
+        format!(
+            "--noise '{s}' is not one of: none, {}",
+            PositionNoiseKind::names(", ")
+        )
+    })
 }
 
-fn demo(model_dir: Option<PathBuf>, noise: String, sigma: f64, seam: SeamMode, seed: u64, trial: u64, record: Option<PathBuf>) -> Result<()> {
+fn demo(
+    model_dir: Option<PathBuf>,
+    noise: String,
+    sigma: f64,
+    seam: SeamMode,
+    seed: u64,
+    trial: u64,
+    record: Option<PathBuf>,
+) -> Result<()> {
     let kind = parse_noise(&noise)?;
     let dir = scene::resolve_model_dir(model_dir.as_deref())?;
     let robot = Robot::load(&dir, Default::default())?;
     let (p_clean, cons) = experiment::calibrate(&robot)?;
-    let job = TrialJob { noise: kind, sigma: if kind.is_none() { 0.0 } else { sigma }, source: None, seam, calibration: Default::default(), seed, trial };
+    let job = TrialJob {
+        noise: kind,
+        sigma: if kind.is_none() { 0.0 } else { sigma },
+        source: None,
+        seam,
+        calibration: Default::default(),
+        seed,
+        trial,
+    };
     let t0 = std::time::Instant::now();
-    let Seam::Conservation { e0 } = cons else { unreachable!("calibrate returns a conservation seam") };
-    let (outcome, sim) = experiment::run_trial(&robot, &Default::default(), &job, &experiment::Calibrated::new(&robot, e0, None), None, record.is_some());
-    println!("ecnp robot demo · noise {noise} σ = {} m · seam {} · seed {seed} trial {trial}", job.sigma, seam.name());
-    println!("p_clean = ({:.4}, {:.4}, {:.4}), {cons:?}", p_clean[0], p_clean[1], p_clean[2]);
+    let Seam::Conservation { e0 } = cons else {
+        unreachable!("calibrate returns a conservation seam")
+    };
+    let (outcome, sim) = experiment::run_trial(
+        &robot,
+        &Default::default(),
+        &job,
+        &experiment::Calibrated::new(&robot, e0, None),
+        None,
+        record.is_some(),
+    );
+    println!(
+        "ecnp robot demo · noise {noise} σ = {} m · seam {} · seed {seed} trial {trial}",
+        job.sigma,
+        seam.name()
+    );
+    println!(
+        "p_clean = ({:.4}, {:.4}, {:.4}), {cons:?}",
+        p_clean[0], p_clean[1], p_clean[2]
+    );
     for (i, t) in outcome.targets.iter().enumerate() {
-        println!("attempt {}: the controller received ({:.4}, {:.4}, {:.4})", i + 1, t[0], t[1], t[2]);
+        println!(
+            "attempt {}: the controller received ({:.4}, {:.4}, {:.4})",
+            i + 1,
+            t[0],
+            t[1],
+            t[2]
+        );
     }
-    println!("{:>3} {:<10} {:>7} {:>7} {:>8}  {:<4} note", "try", "phase", "t0 (s)", "t1 (s)", "wall ms", "ok");
+    println!(
+        "{:>3} {:<10} {:>7} {:>7} {:>8}  {:<4} note",
+        "try", "phase", "t0 (s)", "t1 (s)", "wall ms", "ok"
+    );
     for r in &outcome.log {
         println!(
             "{:>3} {:<10} {:>7.3} {:>7.3} {:>8.1}  {:<4} {}",
@@ -231,10 +277,19 @@ fn demo(model_dir: Option<PathBuf>, noise: String, sigma: f64, seam: SeamMode, s
         for x in samples {
             s.push_str(&format!(
                 "{:.3},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5}\n",
-                x.t, x.tcp[0], x.tcp[1], x.tcp[2], x.cube[0], x.cube[1], x.cube[2], x.fingers[0], x.fingers[1]
+                x.t,
+                x.tcp[0],
+                x.tcp[1],
+                x.tcp[2],
+                x.cube[0],
+                x.cube[1],
+                x.cube[2],
+                x.fingers[0],
+                x.fingers[1]
             ));
         }
-        ecnp_core::io::write_atomic(&path, s.as_bytes()).with_context(|| format!("{}: cannot write", path.display()))?;
+        ecnp_core::io::write_atomic(&path, s.as_bytes())
+            .with_context(|| format!("{}: cannot write", path.display()))?;
         println!("recorded {} samples to {}", samples.len(), path.display());
     }
     Ok(())
@@ -242,7 +297,15 @@ fn demo(model_dir: Option<PathBuf>, noise: String, sigma: f64, seam: SeamMode, s
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Demo { model_dir, noise, sigma, seam, seed, trial, record } => demo(model_dir, noise, sigma, seam, seed, trial, record),
+        Command::Demo {
+            model_dir,
+            noise,
+            sigma,
+            seam,
+            seed,
+            trial,
+            record,
+        } => demo(model_dir, noise, sigma, seam, seed, trial, record),
         Command::Reproduce { run, threads } => {
             let (spec, preset) = (run.spec()?, run.preset);
             spec.resolve(preset)?;
@@ -255,14 +318,24 @@ fn run(cli: Cli) -> Result<()> {
             let t0 = std::time::Instant::now();
             let result = experiment::run(&spec, preset, &dir, &out, threads, &mut log)?;
             experiment::write_result(&out, &result)?;
-            println!("{} finished in {:.0} s\n", result.experiment, t0.elapsed().as_secs_f64());
+            println!(
+                "{} finished in {:.0} s\n",
+                result.experiment,
+                t0.elapsed().as_secs_f64()
+            );
             // The tables every command shows for this result (a workspace grid's, a camera's too).
-            for t in ecnp_report::catalogue::tables_of(&ecnp_core::results::AnyResult::Robot(result)) {
+            for t in
+                ecnp_report::catalogue::tables_of(&ecnp_core::results::AnyResult::Robot(result))
+            {
                 println!("{}", t.to_text());
             }
             Ok(())
         }
-        Command::Verify { run, per_cell, threads: _ } => {
+        Command::Verify {
+            run,
+            per_cell,
+            threads: _,
+        } => {
             let (spec, preset) = (run.spec()?, run.preset);
             let (dir, out) = (scene::resolve_model_dir(run.model_dir.as_deref())?, run.out);
             let t0 = std::time::Instant::now();
@@ -270,12 +343,43 @@ fn run(cli: Cli) -> Result<()> {
             for m in &r.mismatches {
                 println!("  FAILED {m}");
             }
-            println!("{}: {} kept trials run again in {:.1} s, {} differ", spec.name, r.compared, t0.elapsed().as_secs_f64(), r.mismatches.len());
-            anyhow::ensure!(r.mismatches.is_empty(), "{}: {} kept trial(s) not given back here; the first: {}", spec.name, r.mismatches.len(), r.mismatches[0]);
-            anyhow::ensure!(r.compared > 0, "{}: no kept trial under {} to run again", spec.name, out.display());
+            println!(
+                "{}: {} kept trials run again in {:.1} s, {} differ",
+                spec.name,
+                r.compared,
+                t0.elapsed().as_secs_f64(),
+                r.mismatches.len()
+            );
+            anyhow::ensure!(
+                r.mismatches.is_empty(),
+                "{}: {} kept trial(s) not given back here; the first: {}",
+                spec.name,
+                r.mismatches.len(),
+                r.mismatches[0]
+            );
+            anyhow::ensure!(
+                r.compared > 0,
+                "{}: no kept trial under {} to run again",
+                spec.name,
+                out.display()
+            );
             Ok(())
         }
-        Command::Coverage { model_dir, experiments_dir, experiment: id, x, y, step, yaw, position, look_at, fov_y_deg, pixels, arm_hidden, look_from } => {
+        Command::Coverage {
+            model_dir,
+            experiments_dir,
+            experiment: id,
+            x,
+            y,
+            step,
+            yaw,
+            position,
+            look_at,
+            fov_y_deg,
+            pixels,
+            arm_hidden,
+            look_from,
+        } => {
             for (flag, v, n) in [
                 ("--x", Some(&x), 2),
                 ("--y", Some(&y), 2),
@@ -284,14 +388,24 @@ fn run(cli: Cli) -> Result<()> {
                 ("--look-from", look_from.as_ref(), 3),
             ] {
                 if let Some(v) = v {
-                    anyhow::ensure!(v.len() == n, "{flag} takes {n} comma-separated values, got {}", v.len());
+                    anyhow::ensure!(
+                        v.len() == n,
+                        "{flag} takes {n} comma-separated values, got {}",
+                        v.len()
+                    );
                 }
             }
             if let Some(p) = &pixels {
-                anyhow::ensure!(p.len() == 2, "--pixels takes WIDTH,HEIGHT, got {} values", p.len());
+                anyhow::ensure!(
+                    p.len() == 2,
+                    "--pixels takes WIDTH,HEIGHT, got {} values",
+                    p.len()
+                );
             }
             let spec = Exp5Spec::load(&id, experiments_dir.as_deref())?;
-            let mut camera = spec.camera.clone().with_context(|| format!("{id} has no [camera] section: the coverage map is a camera's"))?;
+            let mut camera = spec.camera.clone().with_context(|| {
+                format!("{id} has no [camera] section: the coverage map is a camera's")
+            })?;
             let c = &mut camera.camera;
             if let Some(p) = position {
                 c.position = [p[0], p[1], p[2]];
@@ -303,35 +417,75 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(p) = pixels {
                 (c.width, c.height) = (p[0], p[1]);
             }
-            c.check().map_err(|why| anyhow::anyhow!("the camera: {why}"))?;
+            c.check()
+                .map_err(|why| anyhow::anyhow!("the camera: {why}"))?;
             camera.base.arm_occludes &= !arm_hidden;
             let camera = &camera;
             let dir = scene::resolve_model_dir(model_dir.as_deref())?;
-            ecnp_robot::coverage::CoverageSpec { step, yaw_deg: yaw.clone() }.check().map_err(|why| anyhow::anyhow!("--step, --yaw: {why}"))?;
-            let region = ecnp_robot::coverage::Region { x: [x[0], x[1]], y: [y[0], y[1]], step };
+            ecnp_robot::coverage::CoverageSpec {
+                step,
+                yaw_deg: yaw.clone(),
+            }
+            .check()
+            .map_err(|why| anyhow::anyhow!("--step, --yaw: {why}"))?;
+            let region = ecnp_robot::coverage::Region {
+                x: [x[0], x[1]],
+                y: [y[0], y[1]],
+                step,
+            };
             let t0 = std::time::Instant::now();
-            let look_from = look_from.map(|p| [p[0], p[1], p[2]]).or(spec.sequencer.look_from);
+            let look_from = look_from
+                .map(|p| [p[0], p[1], p[2]])
+                .or(spec.sequencer.look_from);
             let robot = Robot::load(&dir, spec.scene.clone())?;
             let map = ecnp_robot::coverage::coverage(&robot, camera, &region, &yaw, look_from)?;
             println!("{}", ecnp_report::tables::coverage_table(&map).to_text());
-            println!("{}: {} looks in {:.0} s", spec.name, map.looks.len(), t0.elapsed().as_secs_f64());
+            println!(
+                "{}: {} looks in {:.0} s",
+                spec.name,
+                map.looks.len(),
+                t0.elapsed().as_secs_f64()
+            );
             Ok(())
         }
-        Command::Tolerance { out, preset, model_dir, experiments_dir, max_mm, step_mm, draws, threads } => {
-            anyhow::ensure!(max_mm > 0.0 && step_mm > 0.0 && step_mm <= max_mm, "--max-mm and --step-mm must be > 0, the step at most the maximum");
+        Command::Tolerance {
+            out,
+            preset,
+            model_dir,
+            experiments_dir,
+            max_mm,
+            step_mm,
+            draws,
+            threads,
+        } => {
+            anyhow::ensure!(
+                max_mm > 0.0 && step_mm > 0.0 && step_mm <= max_mm,
+                "--max-mm and --step-mm must be > 0, the step at most the maximum"
+            );
             let spec = Exp5Spec::load("exp5", experiments_dir.as_deref())?;
             let dir = scene::resolve_model_dir(model_dir.as_deref())?;
             let robot = Robot::load(&dir, spec.scene.clone())?;
             let threads = threads.unwrap_or_else(ecnp_core::machine::cores);
             let (measured, trials) = ecnp_robot::tolerance::measured_exp5(&out);
             let t0 = std::time::Instant::now();
-            let result =
-                ecnp_robot::tolerance::run(&robot, (&spec, preset), (max_mm / 1000.0, step_mm / 1000.0), draws, threads, (measured.as_ref(), &trials))?;
+            let result = ecnp_robot::tolerance::run(
+                &robot,
+                (&spec, preset),
+                (max_mm / 1000.0, step_mm / 1000.0),
+                draws,
+                threads,
+                (measured.as_ref(), &trials),
+            )?;
             let path = ecnp_robot::tolerance::write_result(&out, &result)?;
             for t in ecnp_report::tolerance::tables(&result) {
                 println!("{}", t.to_text());
             }
-            println!("{} trials in {:.0} s; written to {}", result.points.len(), t0.elapsed().as_secs_f64(), path.display());
+            println!(
+                "{} trials in {:.0} s; written to {}",
+                result.points.len(),
+                t0.elapsed().as_secs_f64(),
+                path.display()
+            );
             Ok(())
         }
         Command::VerifyModel { model_dir } => {

@@ -33,7 +33,14 @@ impl Default for CameraConfig {
     /// of the rays to the cube, and the cube's top face covers about 30 pixels of a 25° field over
     /// 96 × 72 (a pixel is ~3.5 mm on the table). Measured, not argued, by tests/camera.rs.
     fn default() -> Self {
-        CameraConfig { position: [0.5, -0.35, 0.9], look_at: [0.5, 0.0, 0.42], width: 96, height: 72, fov_y_deg: 25.0, max_range: 2.0 }
+        CameraConfig {
+            position: [0.5, -0.35, 0.9],
+            look_at: [0.5, 0.0, 0.42],
+            width: 96,
+            height: 72,
+            fov_y_deg: 25.0,
+            max_range: 2.0,
+        }
     }
 }
 
@@ -43,13 +50,24 @@ impl CameraConfig {
     /// kept level with the horizon, which a camera looking straight up or down does not define),
     /// at least one pixel, a field of view in (0°, 180°) and a positive range.
     pub fn check(&self) -> Result<(), String> {
-        if let Some(v) = self.position.iter().chain(&self.look_at).find(|v| !v.is_finite()) {
-            return Err(format!("position {:?} and look_at {:?}: every coordinate must be finite, got {v}", self.position, self.look_at));
+        if let Some(v) = self
+            .position
+            .iter()
+            .chain(&self.look_at)
+            .find(|v| !v.is_finite())
+        {
+            return Err(format!(
+                "position {:?} and look_at {:?}: every coordinate must be finite, got {v}",
+                self.position, self.look_at
+            ));
         }
         let axis = sub(self.look_at, self.position);
         let length = (axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]).sqrt();
         if length < 1e-6 {
-            return Err(format!("look_at {:?} is the camera's own position: the optical axis needs a direction", self.look_at));
+            return Err(format!(
+                "look_at {:?} is the camera's own position: the optical axis needs a direction",
+                self.look_at
+            ));
         }
         // Horizontal extent of the axis below 1 µm per metre: no horizon to level the rows with.
         if (axis[0] * axis[0] + axis[1] * axis[1]).sqrt() < 1e-6 * length {
@@ -60,11 +78,18 @@ impl CameraConfig {
                 if axis[2] < 0.0 { "down" } else { "up" }
             ));
         }
-        if self.width == 0 || self.height == 0 || !(self.fov_y_deg > 0.0 && self.fov_y_deg < 180.0) {
-            return Err(format!("width and height must be ≥ 1 and fov_y_deg in (0, 180), got {} × {} and {}", self.width, self.height, self.fov_y_deg));
+        if self.width == 0 || self.height == 0 || !(self.fov_y_deg > 0.0 && self.fov_y_deg < 180.0)
+        {
+            return Err(format!(
+                "width and height must be ≥ 1 and fov_y_deg in (0, 180), got {} × {} and {}",
+                self.width, self.height, self.fov_y_deg
+            ));
         }
         if !(self.max_range.is_finite() && self.max_range > 0.0) {
-            return Err(format!("max_range = {}: must be finite and > 0", self.max_range));
+            return Err(format!(
+                "max_range = {}: must be finite and > 0",
+                self.max_range
+            ));
         }
         Ok(())
     }
@@ -74,8 +99,15 @@ impl CameraConfig {
     /// of the table.
     pub fn turned(self, azimuth_deg: f64) -> CameraConfig {
         let (s, c) = azimuth_deg.to_radians().sin_cos();
-        let (dx, dy) = (self.position[0] - self.look_at[0], self.position[1] - self.look_at[1]);
-        let position = [self.look_at[0] + c * dx - s * dy, self.look_at[1] + s * dx + c * dy, self.position[2]];
+        let (dx, dy) = (
+            self.position[0] - self.look_at[0],
+            self.position[1] - self.look_at[1],
+        );
+        let position = [
+            self.look_at[0] + c * dx - s * dy,
+            self.look_at[1] + s * dx + c * dy,
+            self.position[2],
+        ];
         CameraConfig { position, ..self }
     }
 }
@@ -94,7 +126,11 @@ fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
 }
 
 fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 
 fn unit(a: [f64; 3]) -> [f64; 3] {
@@ -109,7 +145,10 @@ impl Pose {
         let z = unit(sub(look_at, position));
         let x = unit(cross(z, [0.0, 0.0, 1.0]));
         let y = cross(z, x);
-        Pose { rot: [[x[0], y[0], z[0]], [x[1], y[1], z[1]], [x[2], y[2], z[2]]], origin: position }
+        Pose {
+            rot: [[x[0], y[0], z[0]], [x[1], y[1], z[1]], [x[2], y[2], z[2]]],
+            origin: position,
+        }
     }
 
     /// A direction in camera coordinates, in the world.
@@ -121,7 +160,11 @@ impl Pose {
     /// A point in camera coordinates, in the world.
     pub fn to_world(&self, p: [f64; 3]) -> [f64; 3] {
         let v = self.rotate(p);
-        [v[0] + self.origin[0], v[1] + self.origin[1], v[2] + self.origin[2]]
+        [
+            v[0] + self.origin[0],
+            v[1] + self.origin[1],
+            v[2] + self.origin[2],
+        ]
     }
 
     /// This pose moved by `delta`, a small rigid error expressed in the camera's own frame
@@ -130,9 +173,18 @@ impl Pose {
     pub fn perturbed(&self, delta: &Pose) -> Pose {
         let r = &self.rot;
         let d = &delta.rot;
-        let rot = std::array::from_fn(|i| std::array::from_fn(|j| (0..3).map(|k| r[i][k] * d[k][j]).sum()));
+        let rot = std::array::from_fn(|i| {
+            std::array::from_fn(|j| (0..3).map(|k| r[i][k] * d[k][j]).sum())
+        });
         let t = self.rotate(delta.origin);
-        Pose { rot, origin: [self.origin[0] + t[0], self.origin[1] + t[1], self.origin[2] + t[2]] }
+        Pose {
+            rot,
+            origin: [
+                self.origin[0] + t[0],
+                self.origin[1] + t[1],
+                self.origin[2] + t[2],
+            ],
+        }
     }
 }
 
@@ -181,8 +233,23 @@ impl Camera {
     pub fn new(cfg: CameraConfig) -> Camera {
         let focal = cfg.height as f64 / 2.0 / (cfg.fov_y_deg.to_radians() / 2.0).tan();
         let (cx, cy) = (cfg.width as f64 / 2.0, cfg.height as f64 / 2.0);
-        let rays = (0..cfg.height).flat_map(|v| (0..cfg.width).map(move |u| [(u as f64 + 0.5 - cx) / focal, (v as f64 + 0.5 - cy) / focal, 1.0])).collect();
-        Camera { cfg, pose: Pose::looking_at(cfg.position, cfg.look_at), focal, rays }
+        let rays = (0..cfg.height)
+            .flat_map(|v| {
+                (0..cfg.width).map(move |u| {
+                    [
+                        (u as f64 + 0.5 - cx) / focal,
+                        (v as f64 + 0.5 - cy) / focal,
+                        1.0,
+                    ]
+                })
+            })
+            .collect();
+        Camera {
+            cfg,
+            pose: Pose::looking_at(cfg.position, cfg.look_at),
+            focal,
+            rays,
+        }
     }
 
     /// The ray through pixel `i` (row-major) in camera coordinates, scaled to unit depth.
@@ -198,10 +265,27 @@ impl Camera {
 
     /// Take a depth image of the simulation's current state from `pose` (the camera's true pose).
     /// `arm_visible = false` casts through the robot, as if it were not there.
-    pub fn capture(&self, data: &mut MjData<&MjModel>, pose: &Pose, arm_visible: bool) -> DepthImage {
+    pub fn capture(
+        &self,
+        data: &mut MjData<&MjModel>,
+        pose: &Pose,
+        arm_visible: bool,
+    ) -> DepthImage {
         let dirs: Vec<[f64; 3]> = self.rays.iter().map(|r| unit(pose.rotate(*r))).collect();
-        let groups = if arm_visible { &VISIBLE_GROUPS } else { &SCENE_GROUPS };
-        let (geom, dist) = data.multi_ray(&pose.origin, &dirs, Some(groups), true, None, self.cfg.max_range, None);
+        let groups = if arm_visible {
+            &VISIBLE_GROUPS
+        } else {
+            &SCENE_GROUPS
+        };
+        let (geom, dist) = data.multi_ray(
+            &pose.origin,
+            &dirs,
+            Some(groups),
+            true,
+            None,
+            self.cfg.max_range,
+            None,
+        );
         let mut depth = Vec::with_capacity(dirs.len());
         let mut hit = Vec::with_capacity(dirs.len());
         for (i, (g, d)) in geom.into_iter().zip(dist).enumerate() {
@@ -219,7 +303,12 @@ impl Camera {
                 }
             }
         }
-        DepthImage { width: self.cfg.width, height: self.cfg.height, depth, geom: hit }
+        DepthImage {
+            width: self.cfg.width,
+            height: self.cfg.height,
+            depth,
+            geom: hit,
+        }
     }
 }
 
@@ -232,7 +321,12 @@ mod tests {
         let c = CameraConfig::default();
         let t = c.turned(90.0);
         // (0.5, −0.35) about (0.5, 0.0) by +90°: to (0.85, 0.0), counter-clockwise from above.
-        assert!((t.position[0] - 0.85).abs() < 1e-12 && t.position[1].abs() < 1e-12 && t.position[2] == c.position[2], "{t:?}");
+        assert!(
+            (t.position[0] - 0.85).abs() < 1e-12
+                && t.position[1].abs() < 1e-12
+                && t.position[2] == c.position[2],
+            "{t:?}"
+        );
         assert_eq!(t.look_at, c.look_at);
         assert_eq!(c.turned(0.0), c);
         // A pose's columns are orthonormal and its optical axis runs through the look-at point.
@@ -241,6 +335,9 @@ mod tests {
         let to = unit(sub(t.look_at, t.position));
         assert!((0..3).all(|k| (z[k] - to[k]).abs() < 1e-12));
         let x = p.rotate([1.0, 0.0, 0.0]);
-        assert!(x[2].abs() < 1e-12, "image rows level with the horizon: {x:?}");
+        assert!(
+            x[2].abs() < 1e-12,
+            "image rows level with the horizon: {x:?}"
+        );
     }
 }

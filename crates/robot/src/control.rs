@@ -25,7 +25,13 @@ pub struct ControlConfig {
 
 impl Default for ControlConfig {
     fn default() -> Self {
-        ControlConfig { speed: 0.15, min_duration: 0.3, settle: 0.6, settle_tol: 2e-3, grip_time: 0.6 }
+        ControlConfig {
+            speed: 0.15,
+            min_duration: 0.3,
+            settle: 0.6,
+            settle_tol: 2e-3,
+            grip_time: 0.6,
+        }
     }
 }
 
@@ -59,20 +65,40 @@ impl<'r> Sim<'r> {
     /// A simulation at the home keyframe with the gripper open.
     pub fn new(robot: &'r Robot, cfg: ControlConfig, record: bool) -> Sim<'r> {
         let mut data = robot.model.make_data();
-        data.reset_keyframe(0).expect("the scene has the home keyframe");
+        data.reset_keyframe(0)
+            .expect("the scene has the home keyframe");
         data.forward();
         let grip_ctrl = robot.grip_range[1];
-        Sim { robot, data, cfg, record: record.then(Vec::new), grip_ctrl }
+        Sim {
+            robot,
+            data,
+            cfg,
+            record: record.then(Vec::new),
+            grip_ctrl,
+        }
     }
 
     /// A simulation at the home keyframe with the cube resting at `pose` instead of the scene's
     /// position (the table top carries it; the arm has not moved).
-    pub fn new_at(robot: &'r Robot, cfg: ControlConfig, record: bool, pose: &crate::workspace::CubePose) -> Sim<'r> {
+    pub fn new_at(
+        robot: &'r Robot,
+        cfg: ControlConfig,
+        record: bool,
+        pose: &crate::workspace::CubePose,
+    ) -> Sim<'r> {
         let mut sim = Sim::new(robot, cfg, record);
         let a = robot.cube_qpos;
         let z = robot.scene.rest_height();
         let half = pose.yaw_deg.to_radians() / 2.0;
-        sim.data.qpos_mut()[a..a + 7].copy_from_slice(&[pose.x, pose.y, z, half.cos(), 0.0, 0.0, half.sin()]);
+        sim.data.qpos_mut()[a..a + 7].copy_from_slice(&[
+            pose.x,
+            pose.y,
+            z,
+            half.cos(),
+            0.0,
+            0.0,
+            half.sin(),
+        ]);
         sim.data.forward();
         sim
     }
@@ -110,7 +136,12 @@ impl<'r> Sim<'r> {
         if self.record.is_some() {
             let n = (self.data.time() / self.robot.model.opt().timestep).round() as u64;
             if n.is_multiple_of(10) {
-                let s = Sample { t: self.data.time(), tcp: self.tcp(), cube: self.cube(), fingers: self.fingers() };
+                let s = Sample {
+                    t: self.data.time(),
+                    tcp: self.tcp(),
+                    cube: self.cube(),
+                    fingers: self.fingers(),
+                };
                 // The sample reads `self` first; only then borrow the record mutably.
                 if let Some(record) = self.record.as_mut() {
                     record.push(s);
@@ -136,7 +167,9 @@ impl<'r> Sim<'r> {
     /// Follow `path` (joint waypoints, the current pose implied as the start) over `duration`
     /// seconds, then settle. Returns the final joint error (rad, max over joints).
     pub fn follow(&mut self, path: &[[f64; ARM]], duration: f64) -> f64 {
-        let Some(goal) = path.last().copied() else { return 0.0 };
+        let Some(goal) = path.last().copied() else {
+            return 0.0;
+        };
         let dt = self.robot.model.opt().timestep;
         let start = self.arm_q();
         let steps = ((duration / dt).round() as usize).max(1);
@@ -153,7 +186,13 @@ impl<'r> Sim<'r> {
         }
         self.set_arm_ctrl(&goal);
         let settle_steps = (self.cfg.settle / dt).round() as usize;
-        let err = |sim: &Sim| sim.arm_q().iter().zip(&goal).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        let err = |sim: &Sim| {
+            sim.arm_q()
+                .iter()
+                .zip(&goal)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max)
+        };
         for _ in 0..settle_steps {
             if err(self) < self.cfg.settle_tol {
                 break;
@@ -170,7 +209,11 @@ impl<'r> Sim<'r> {
 
     /// Open (`true`) or close the gripper and wait for it.
     pub fn grip(&mut self, open: bool) {
-        self.grip_ctrl = if open { self.robot.grip_range[1] } else { self.robot.grip_range[0] };
+        self.grip_ctrl = if open {
+            self.robot.grip_range[1]
+        } else {
+            self.robot.grip_range[0]
+        };
         let q = self.data.ctrl()[..ARM].to_vec();
         let q: [f64; ARM] = std::array::from_fn(|i| q[i]);
         self.set_arm_ctrl(&q);
@@ -180,7 +223,10 @@ impl<'r> Sim<'r> {
     /// Whether both fingers touch the cube now.
     pub fn fingers_touch_cube(&self) -> bool {
         let (mut left, mut right) = (false, false);
-        let left_body = self.robot.model.name_to_id(MjtObjBase::mjOBJ_BODY, "left_finger");
+        let left_body = self
+            .robot
+            .model
+            .name_to_id(MjtObjBase::mjOBJ_BODY, "left_finger");
         for c in self.data.contact() {
             let (g1, g2) = (c.geom[0] as usize, c.geom[1] as usize);
             let other = if g1 == self.robot.cube_geom {

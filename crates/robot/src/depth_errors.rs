@@ -53,7 +53,16 @@ fn is_zero(x: &f64) -> bool {
 
 impl Default for DepthErrors {
     fn default() -> Self {
-        DepthErrors { noise_a: 0.0, noise_b: 0.0, quantum: 0.0, dropout: 0.0, rotation_deg: 0.0, translation: 0.0, arm_occludes: true, turn_deg: 0.0 }
+        DepthErrors {
+            noise_a: 0.0,
+            noise_b: 0.0,
+            quantum: 0.0,
+            dropout: 0.0,
+            rotation_deg: 0.0,
+            translation: 0.0,
+            arm_occludes: true,
+            turn_deg: 0.0,
+        }
     }
 }
 
@@ -86,13 +95,37 @@ impl ErrorSource {
     /// The errors of this source alone at `level`, on top of `base` (whose other sources stay).
     pub fn at(self, level: f64, base: DepthErrors) -> DepthErrors {
         match self {
-            ErrorSource::DepthNoise => DepthErrors { noise_a: level * 1e-3, noise_b: level * 2.5e-3, ..base },
-            ErrorSource::Quantisation => DepthErrors { quantum: level * 1e-3, ..base },
-            ErrorSource::Dropout => DepthErrors { dropout: level, ..base },
-            ErrorSource::ExtrinsicRotation => DepthErrors { rotation_deg: level, ..base },
-            ErrorSource::ExtrinsicTranslation => DepthErrors { translation: level * 1e-3, ..base },
-            ErrorSource::Occlusion => DepthErrors { turn_deg: level, arm_occludes: true, ..base },
-            ErrorSource::Viewpoint => DepthErrors { turn_deg: level, arm_occludes: false, ..base },
+            ErrorSource::DepthNoise => DepthErrors {
+                noise_a: level * 1e-3,
+                noise_b: level * 2.5e-3,
+                ..base
+            },
+            ErrorSource::Quantisation => DepthErrors {
+                quantum: level * 1e-3,
+                ..base
+            },
+            ErrorSource::Dropout => DepthErrors {
+                dropout: level,
+                ..base
+            },
+            ErrorSource::ExtrinsicRotation => DepthErrors {
+                rotation_deg: level,
+                ..base
+            },
+            ErrorSource::ExtrinsicTranslation => DepthErrors {
+                translation: level * 1e-3,
+                ..base
+            },
+            ErrorSource::Occlusion => DepthErrors {
+                turn_deg: level,
+                arm_occludes: true,
+                ..base
+            },
+            ErrorSource::Viewpoint => DepthErrors {
+                turn_deg: level,
+                arm_occludes: false,
+                ..base
+            },
         }
     }
 
@@ -127,9 +160,21 @@ fn rotation(w: [f64; 3]) -> [[f64; 3]; 3] {
     let (s, c) = t.sin_cos();
     let v = 1.0 - c;
     [
-        [c + k[0] * k[0] * v, k[0] * k[1] * v - k[2] * s, k[0] * k[2] * v + k[1] * s],
-        [k[1] * k[0] * v + k[2] * s, c + k[1] * k[1] * v, k[1] * k[2] * v - k[0] * s],
-        [k[2] * k[0] * v - k[1] * s, k[2] * k[1] * v + k[0] * s, c + k[2] * k[2] * v],
+        [
+            c + k[0] * k[0] * v,
+            k[0] * k[1] * v - k[2] * s,
+            k[0] * k[2] * v + k[1] * s,
+        ],
+        [
+            k[1] * k[0] * v + k[2] * s,
+            c + k[1] * k[1] * v,
+            k[1] * k[2] * v - k[0] * s,
+        ],
+        [
+            k[2] * k[0] * v - k[1] * s,
+            k[2] * k[1] * v + k[0] * s,
+            c + k[2] * k[2] * v,
+        ],
     ]
 }
 
@@ -144,14 +189,23 @@ impl DepthErrors {
             ("rotation_deg", self.rotation_deg),
             ("translation", self.translation),
         ];
-        if let Some((name, v)) = at_least_zero.iter().find(|(_, v)| !(v.is_finite() && *v >= 0.0)) {
+        if let Some((name, v)) = at_least_zero
+            .iter()
+            .find(|(_, v)| !(v.is_finite() && *v >= 0.0))
+        {
             return Err(format!("{name} = {v}: must be finite and ≥ 0 (0 is off)"));
         }
         if !(self.dropout.is_finite() && (0.0..1.0).contains(&self.dropout)) {
-            return Err(format!("dropout = {}: a probability in [0, 1) (at 1 no pixel returns)", self.dropout));
+            return Err(format!(
+                "dropout = {}: a probability in [0, 1) (at 1 no pixel returns)",
+                self.dropout
+            ));
         }
         if !(self.turn_deg.is_finite() && self.turn_deg.abs() <= 180.0) {
-            return Err(format!("turn_deg = {}: degrees in [−180, 180]", self.turn_deg));
+            return Err(format!(
+                "turn_deg = {}: degrees in [−180, 180]",
+                self.turn_deg
+            ));
         }
         Ok(())
     }
@@ -160,12 +214,22 @@ impl DepthErrors {
     /// number is drawn, so the frame errors' stream does not depend on it).
     pub fn draw_extrinsic(&self, rng: &mut SeededRng) -> Pose {
         if self.rotation_deg == 0.0 && self.translation == 0.0 {
-            return Pose { rot: rotation([0.0; 3]), origin: [0.0; 3] };
+            return Pose {
+                rot: rotation([0.0; 3]),
+                origin: [0.0; 3],
+            };
         }
         let r = self.rotation_deg.to_radians();
         let w = [r * normal(rng), r * normal(rng), r * normal(rng)];
-        let t = [self.translation * normal(rng), self.translation * normal(rng), self.translation * normal(rng)];
-        Pose { rot: rotation(w), origin: t }
+        let t = [
+            self.translation * normal(rng),
+            self.translation * normal(rng),
+            self.translation * normal(rng),
+        ];
+        Pose {
+            rot: rotation(w),
+            origin: t,
+        }
     }
 
     /// Apply the per-frame errors to `image`: noise, then quantisation, then dropout. The draws
@@ -196,12 +260,21 @@ mod tests {
     use ecnp_core::rng::seeded;
 
     fn image(z: f64, n: usize) -> DepthImage {
-        DepthImage { width: n, height: 1, depth: vec![Some(z); n], geom: vec![Some(0); n] }
+        DepthImage {
+            width: n,
+            height: 1,
+            depth: vec![Some(z); n],
+            geom: vec![Some(0); n],
+        }
     }
 
     #[test]
     fn noise_grows_with_the_square_of_the_depth() {
-        let e = DepthErrors { noise_a: 0.001, noise_b: 0.004, ..Default::default() };
+        let e = DepthErrors {
+            noise_a: 0.001,
+            noise_b: 0.004,
+            ..Default::default()
+        };
         let spread = |z: f64| {
             let mut im = image(z, 20_000);
             e.apply(&mut im, &mut seeded(7));
@@ -215,7 +288,11 @@ mod tests {
 
     #[test]
     fn quantisation_and_dropout() {
-        let e = DepthErrors { quantum: 0.004, dropout: 0.25, ..Default::default() };
+        let e = DepthErrors {
+            quantum: 0.004,
+            dropout: 0.25,
+            ..Default::default()
+        };
         let mut im = image(0.6013, 10_000);
         e.apply(&mut im, &mut seeded(3));
         assert!(im.depth.iter().flatten().all(|z| (z - 0.600).abs() < 1e-12));
@@ -227,21 +304,57 @@ mod tests {
 
     #[test]
     fn a_source_sets_its_own_error_alone() {
-        let base = DepthErrors { dropout: 0.1, ..Default::default() };
-        assert_eq!(ErrorSource::DepthNoise.at(2.0, base), DepthErrors { noise_a: 0.002, noise_b: 0.005, ..base });
-        assert_eq!(ErrorSource::ExtrinsicTranslation.at(5.0, base).translation, 0.005);
+        let base = DepthErrors {
+            dropout: 0.1,
+            ..Default::default()
+        };
+        assert_eq!(
+            ErrorSource::DepthNoise.at(2.0, base),
+            DepthErrors {
+                noise_a: 0.002,
+                noise_b: 0.005,
+                ..base
+            }
+        );
+        assert_eq!(
+            ErrorSource::ExtrinsicTranslation.at(5.0, base).translation,
+            0.005
+        );
         assert_eq!(ErrorSource::Dropout.at(0.6, base).dropout, 0.6);
-        assert!(!ErrorSource::Dropout.valid(1.0) && ErrorSource::Quantisation.valid(10.0) && !ErrorSource::ExtrinsicRotation.valid(0.0));
-        assert_eq!(ErrorSource::from_name("extrinsic_rotation"), Some(ErrorSource::ExtrinsicRotation));
+        assert!(
+            !ErrorSource::Dropout.valid(1.0)
+                && ErrorSource::Quantisation.valid(10.0)
+                && !ErrorSource::ExtrinsicRotation.valid(0.0)
+        );
+        assert_eq!(
+            ErrorSource::from_name("extrinsic_rotation"),
+            Some(ErrorSource::ExtrinsicRotation)
+        );
         // The occlusion source and its control differ only in whether the arm blocks the rays.
-        let (o, v) = (ErrorSource::Occlusion.at(80.0, base), ErrorSource::Viewpoint.at(80.0, base));
-        assert_eq!((o.turn_deg, o.arm_occludes, v.turn_deg, v.arm_occludes), (80.0, true, 80.0, false));
-        assert_eq!(DepthErrors { arm_occludes: true, ..v }, o);
+        let (o, v) = (
+            ErrorSource::Occlusion.at(80.0, base),
+            ErrorSource::Viewpoint.at(80.0, base),
+        );
+        assert_eq!(
+            (o.turn_deg, o.arm_occludes, v.turn_deg, v.arm_occludes),
+            (80.0, true, 80.0, false)
+        );
+        assert_eq!(
+            DepthErrors {
+                arm_occludes: true,
+                ..v
+            },
+            o
+        );
     }
 
     #[test]
     fn extrinsic_errors_are_rigid_and_of_the_set_size() {
-        let e = DepthErrors { rotation_deg: 1.0, translation: 0.005, ..Default::default() };
+        let e = DepthErrors {
+            rotation_deg: 1.0,
+            translation: 0.005,
+            ..Default::default()
+        };
         let p = e.draw_extrinsic(&mut seeded(11));
         let r = p.rot;
         for i in 0..3 {
@@ -250,7 +363,9 @@ mod tests {
                 assert!((dot - f64::from(u8::from(i == j))).abs() < 1e-12);
             }
         }
-        let angle = ((r[0][0] + r[1][1] + r[2][2] - 1.0) / 2.0).acos().to_degrees();
+        let angle = ((r[0][0] + r[1][1] + r[2][2] - 1.0) / 2.0)
+            .acos()
+            .to_degrees();
         assert!(angle > 0.0 && angle < 5.0, "{angle}");
         assert!(p.origin.iter().all(|t| t.abs() < 0.03));
         // Nothing set: the identity, and no draw taken from the stream.

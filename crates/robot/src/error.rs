@@ -46,7 +46,9 @@ pub enum RobotError {
         found: String,
     },
     /// Inverse kinematics found no solution within tolerance.
-    #[error("target {target:?} is unreachable: IK stopped {residual:.4} m / {angle:.3} rad from it after {iterations} iterations")]
+    #[error(
+        "target {target:?} is unreachable: IK stopped {residual:.4} m / {angle:.3} rad from it after {iterations} iterations"
+    )]
     Unreachable {
         /// The TCP target.
         target: [f64; 3],
@@ -84,13 +86,17 @@ pub enum RobotError {
         given: usize,
     },
     /// The tolerance map has no model for one of the attempt counts it was asked to predict.
-    #[error("the tolerance map has no model for {attempts} grasp attempt(s): measure it at that setting")]
+    #[error(
+        "the tolerance map has no model for {attempts} grasp attempt(s): measure it at that setting"
+    )]
     NoToleranceModel {
         /// The attempt count.
         attempts: usize,
     },
     /// The clean camera could not see the resting cube, so the conservation seam has no E0.
-    #[error("the camera cannot calibrate E0: at rest, with no error on, {why}; move the camera (camera.camera.position, look_at) so it sees the cube")]
+    #[error(
+        "the camera cannot calibrate E0: at rest, with no error on, {why}; move the camera (camera.camera.position, look_at) so it sees the cube"
+    )]
     CameraBlind {
         /// What the perception reported.
         why: NotSeen,
@@ -127,7 +133,9 @@ pub enum NotSeen {
         points: usize,
     },
     /// No region of cube points large enough.
-    #[error("no cube in view (largest region above the table: {points} points, at least {needed} needed)")]
+    #[error(
+        "no cube in view (largest region above the table: {points} points, at least {needed} needed)"
+    )]
     NoCube {
         /// Points in the largest region found.
         points: usize,

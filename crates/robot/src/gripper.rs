@@ -35,7 +35,14 @@ impl Gripper {
 
     /// Measure the geometry of Menagerie's Panda hand in `model`.
     pub fn measure(model: &MjModel) -> Result<Gripper, RobotError> {
-        let id = |kind, obj, name: &str| model.name_to_id(obj, name).ok_or(RobotError::MissingElement { kind, name: name.into() });
+        let id = |kind, obj, name: &str| {
+            model
+                .name_to_id(obj, name)
+                .ok_or(RobotError::MissingElement {
+                    kind,
+                    name: name.into(),
+                })
+        };
         let joint = id("joint", MjtObjBase::mjOBJ_JOINT, "finger_joint1")?;
         let finger = id("body", MjtObjBase::mjOBJ_BODY, "left_finger")?;
         let travel = model.jnt_range()[joint][1];
@@ -43,7 +50,9 @@ impl Gripper {
         let mut pad: Option<([f64; 3], [f64; 3])> = None;
         let mut reach = 0.0f64;
         for g in 0..model.ffi().ngeom as usize {
-            if model.geom_bodyid()[g] as usize != finger || (model.geom_contype()[g] == 0 && model.geom_conaffinity()[g] == 0) {
+            if model.geom_bodyid()[g] as usize != finger
+                || (model.geom_contype()[g] == 0 && model.geom_conaffinity()[g] == 0)
+            {
                 continue;
             }
             let (size, pos) = (model.geom_size()[g], model.geom_pos()[g]);
@@ -55,8 +64,17 @@ impl Gripper {
                 }
             }
         }
-        let (pad_half, pad_pos) = pad.ok_or(RobotError::MissingElement { kind: "finger pad (box geom)", name: "left_finger".into() })?;
+        let (pad_half, pad_pos) = pad.ok_or(RobotError::MissingElement {
+            kind: "finger pad (box geom)",
+            name: "left_finger".into(),
+        })?;
         let tcp_offset = finger_z + pad_pos[2];
-        Ok(Gripper { travel, pad_half, tcp_offset, tip_below_tcp: finger_z + reach - tcp_offset, pad_inner_at_closed: pad_pos[1] - pad_half[1] })
+        Ok(Gripper {
+            travel,
+            pad_half,
+            tcp_offset,
+            tip_below_tcp: finger_z + reach - tcp_offset,
+            pad_inner_at_closed: pad_pos[1] - pad_half[1],
+        })
     }
 }

@@ -31,7 +31,14 @@ pub struct IkConfig {
 
 impl Default for IkConfig {
     fn default() -> Self {
-        IkConfig { damping: 0.05, max_step: 0.2, max_iterations: 300, pos_tol: 5e-4, rot_tol: 5e-3, limit_margin: 0.01 }
+        IkConfig {
+            damping: 0.05,
+            max_step: 0.2,
+            max_iterations: 300,
+            pos_tol: 5e-4,
+            rot_tol: 5e-3,
+            limit_margin: 0.01,
+        }
     }
 }
 
@@ -49,7 +56,11 @@ pub fn rotation_error(target: &[f64; 9], current: &[f64; 9]) -> [f64; 3] {
     let t = SMatrix::<f64, 3, 3>::from_row_slice(target);
     let c = SMatrix::<f64, 3, 3>::from_row_slice(current);
     let r = t * c.transpose();
-    let w = [r[(2, 1)] - r[(1, 2)], r[(0, 2)] - r[(2, 0)], r[(1, 0)] - r[(0, 1)]];
+    let w = [
+        r[(2, 1)] - r[(1, 2)],
+        r[(0, 2)] - r[(2, 0)],
+        r[(1, 0)] - r[(0, 1)],
+    ];
     let s = 0.5 * (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt();
     let cos = ((r.trace() - 1.0) / 2.0).clamp(-1.0, 1.0);
     let angle = s.atan2(cos);
@@ -64,17 +75,30 @@ pub fn tcp_pose(robot: &Robot, kin: &mut MjData<&MjModel>, q: &[f64; ARM]) -> Po
     }
     kin.kinematics();
     kin.com_pos();
-    Pose { pos: kin.site_xpos()[robot.tcp], rot: kin.site_xmat()[robot.tcp] }
+    Pose {
+        pos: kin.site_xpos()[robot.tcp],
+        rot: kin.site_xmat()[robot.tcp],
+    }
 }
 
 /// Solve for arm joints that put the TCP at `target`, starting from `q0`.
-pub fn solve(robot: &Robot, kin: &mut MjData<&MjModel>, q0: &[f64; ARM], target: &Pose, cfg: &IkConfig) -> Result<[f64; ARM], RobotError> {
+pub fn solve(
+    robot: &Robot,
+    kin: &mut MjData<&MjModel>,
+    q0: &[f64; ARM],
+    target: &Pose,
+    cfg: &IkConfig,
+) -> Result<[f64; ARM], RobotError> {
     let mut q = *q0;
     let nv = robot.model.ffi().nv as usize;
     let (mut ep, mut er) = (f64::INFINITY, f64::INFINITY);
     for it in 0..cfg.max_iterations {
         let pose = tcp_pose(robot, kin, &q);
-        let dp = [target.pos[0] - pose.pos[0], target.pos[1] - pose.pos[1], target.pos[2] - pose.pos[2]];
+        let dp = [
+            target.pos[0] - pose.pos[0],
+            target.pos[1] - pose.pos[1],
+            target.pos[2] - pose.pos[2],
+        ];
         let dr = rotation_error(&target.rot, &pose.rot);
         ep = (dp[0] * dp[0] + dp[1] * dp[1] + dp[2] * dp[2]).sqrt();
         er = (dr[0] * dr[0] + dr[1] * dr[1] + dr[2] * dr[2]).sqrt();
@@ -106,5 +130,10 @@ pub fn solve(robot: &Robot, kin: &mut MjData<&MjModel>, q0: &[f64; ARM], target:
             break;
         }
     }
-    Err(RobotError::Unreachable { target: target.pos, residual: ep, angle: er, iterations: cfg.max_iterations })
+    Err(RobotError::Unreachable {
+        target: target.pos,
+        residual: ep,
+        angle: er,
+        iterations: cfg.max_iterations,
+    })
 }

@@ -16,7 +16,10 @@ pub const EXPECTED: &str = include_str!("../menagerie.sha256");
 
 /// SHA-256 of a file as lower-case hex.
 pub fn sha256(path: &Path) -> Result<String, RobotError> {
-    let io = |source| RobotError::Io { path: path.to_path_buf(), source };
+    let io = |source| RobotError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
     let mut f = std::fs::File::open(path).map_err(io)?;
     let mut h = Sha256::new();
     let mut buf = vec![0u8; 1 << 16];
@@ -35,9 +38,15 @@ pub fn sha256(path: &Path) -> Result<String, RobotError> {
 pub fn digest(dir: &Path) -> Result<String, RobotError> {
     let mut h = Sha256::new();
     for line in EXPECTED.lines().filter(|l| !l.trim().is_empty()) {
-        let Some((_, name)) = line.split_once("  ") else { continue };
+        let Some((_, name)) = line.split_once("  ") else {
+            continue;
+        };
         let file = dir.join(name.trim_start_matches("./"));
-        let found = if file.is_file() { sha256(&file)? } else { "absent".into() };
+        let found = if file.is_file() {
+            sha256(&file)?
+        } else {
+            "absent".into()
+        };
         h.update(format!("{name} {found}\n").as_bytes());
     }
     Ok(format!("{:x}", h.finalize()))
@@ -47,14 +56,23 @@ pub fn digest(dir: &Path) -> Result<String, RobotError> {
 pub fn verify(dir: &Path) -> Result<usize, RobotError> {
     let mut n = 0;
     for line in EXPECTED.lines().filter(|l| !l.trim().is_empty()) {
-        let Some((digest, name)) = line.split_once("  ") else { continue };
+        let Some((digest, name)) = line.split_once("  ") else {
+            continue;
+        };
         let file = dir.join(name.trim_start_matches("./"));
         if !file.is_file() {
-            return Err(RobotError::ModelNotFound { path: file, origin: "listed in menagerie.sha256".into() });
+            return Err(RobotError::ModelNotFound {
+                path: file,
+                origin: "listed in menagerie.sha256".into(),
+            });
         }
         let found = sha256(&file)?;
         if found != digest {
-            return Err(RobotError::Checksum { file, expected: digest.into(), found });
+            return Err(RobotError::Checksum {
+                file,
+                expected: digest.into(),
+                found,
+            });
         }
         n += 1;
     }

@@ -27,7 +27,9 @@ impl Perception {
     /// A perception module for one trial, drawing from `rng`.
     pub fn new(noise: PerceptionNoise, mut rng: SeededRng) -> Perception {
         let fixed = match noise.kind {
-            Some(k @ (PositionNoiseKind::SystematicBias | PositionNoiseKind::DepthDrift)) => Some(k.draw(noise.sigma, &mut rng)),
+            Some(k @ (PositionNoiseKind::SystematicBias | PositionNoiseKind::DepthDrift)) => {
+                Some(k.draw(noise.sigma, &mut rng))
+            }
             _ => None,
         };
         Perception { noise, rng, fixed }
@@ -52,13 +54,31 @@ mod tests {
     #[test]
     fn systematic_noise_is_fixed_per_trial_gaussian_is_not() {
         let t = [0.5, 0.0, 0.42];
-        let mut p = Perception::new(PerceptionNoise { kind: Some(PositionNoiseKind::DepthDrift), sigma: 0.04 }, seeded(1));
+        let mut p = Perception::new(
+            PerceptionNoise {
+                kind: Some(PositionNoiseKind::DepthDrift),
+                sigma: 0.04,
+            },
+            seeded(1),
+        );
         let (a, b) = (p.perceive(t), p.perceive(t));
         assert_eq!(a, b);
         assert_eq!((a[0], a[1]), (0.5, 0.0));
-        let mut g = Perception::new(PerceptionNoise { kind: Some(PositionNoiseKind::Gaussian), sigma: 0.04 }, seeded(1));
+        let mut g = Perception::new(
+            PerceptionNoise {
+                kind: Some(PositionNoiseKind::Gaussian),
+                sigma: 0.04,
+            },
+            seeded(1),
+        );
         assert_ne!(g.perceive(t), g.perceive(t));
-        let mut c = Perception::new(PerceptionNoise { kind: None, sigma: 0.0 }, seeded(1));
+        let mut c = Perception::new(
+            PerceptionNoise {
+                kind: None,
+                sigma: 0.0,
+            },
+            seeded(1),
+        );
         assert_eq!(c.perceive(t), t);
     }
 }

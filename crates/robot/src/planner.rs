@@ -79,9 +79,17 @@ fn is_true(b: &bool) -> bool {
 /// table top.
 pub fn grasp_for(robot: &Robot, cfg: &PlannerConfig, p: [f64; 3]) -> Grasp {
     let lowest = robot.scene.table_top() + robot.gripper.tip_below_tcp + cfg.table_clearance;
-    let z = if cfg.clamp_grasp_height { p[2].max(lowest) } else { p[2] };
+    let z = if cfg.clamp_grasp_height {
+        p[2].max(lowest)
+    } else {
+        p[2]
+    };
     let tcp = [p[0], p[1], z];
-    Grasp { tcp, pre: [tcp[0], tcp[1], tcp[2] + cfg.approach], open_q: robot.gripper.travel }
+    Grasp {
+        tcp,
+        pre: [tcp[0], tcp[1], tcp[2] + cfg.approach],
+        open_q: robot.gripper.travel,
+    }
 }
 
 /// The kinematic model the planner works on (its own `MjData`).
@@ -99,10 +107,16 @@ impl<'r> Planner<'r> {
     /// A planner; the grasp orientation is the TCP's at the home pose.
     pub fn new(robot: &'r Robot, cfg: PlannerConfig) -> Planner<'r> {
         let mut kin = robot.model.make_data();
-        kin.reset_keyframe(0).expect("the scene has the home keyframe");
+        kin.reset_keyframe(0)
+            .expect("the scene has the home keyframe");
         let q = robot.arm_q(kin.qpos());
         let down = ik::tcp_pose(robot, &mut kin, &q).rot;
-        Planner { robot, cfg, kin, down }
+        Planner {
+            robot,
+            cfg,
+            kin,
+            down,
+        }
     }
 
     /// TCP pose for arm joints `q`.
@@ -112,11 +126,25 @@ impl<'r> Planner<'r> {
 
     /// IK for a TCP position with the grasp orientation.
     pub fn ik(&mut self, q0: &[f64; ARM], pos: [f64; 3]) -> Result<[f64; ARM], RobotError> {
-        ik::solve(self.robot, &mut self.kin, q0, &Pose { pos, rot: self.down }, &self.cfg.ik)
+        ik::solve(
+            self.robot,
+            &mut self.kin,
+            q0,
+            &Pose {
+                pos,
+                rot: self.down,
+            },
+            &self.cfg.ik,
+        )
     }
 
     /// Check arm joints `q` (fingers at `finger_q`) against the static scene.
-    pub fn check(&mut self, q: &[f64; ARM], finger_q: f64, segment: &str) -> Result<(), RobotError> {
+    pub fn check(
+        &mut self,
+        q: &[f64; ARM],
+        finger_q: f64,
+        segment: &str,
+    ) -> Result<(), RobotError> {
         for (&adr, &qi) in self.robot.arm_qpos.iter().zip(q) {
             self.kin.qpos_mut()[adr] = qi;
         }
@@ -127,10 +155,16 @@ impl<'r> Planner<'r> {
         self.kin.collision();
         for c in self.kin.contact() {
             let (g1, g2) = (c.geom[0] as usize, c.geom[1] as usize);
-            let hit = (self.robot.robot_geom[g1] && self.robot.obstacle_geom[g2]) || (self.robot.robot_geom[g2] && self.robot.obstacle_geom[g1]);
+            let hit = (self.robot.robot_geom[g1] && self.robot.obstacle_geom[g2])
+                || (self.robot.robot_geom[g2] && self.robot.obstacle_geom[g1]);
             if hit && c.dist < 0.0 {
                 let at = self.kin.site_xpos()[self.robot.tcp];
-                return Err(RobotError::Collision { segment: segment.into(), at, a: self.robot.geom_name(g1), b: self.robot.geom_name(g2) });
+                return Err(RobotError::Collision {
+                    segment: segment.into(),
+                    at,
+                    a: self.robot.geom_name(g1),
+                    b: self.robot.geom_name(g2),
+                });
             }
         }
         Ok(())
@@ -138,15 +172,26 @@ impl<'r> Planner<'r> {
 
     /// Joint waypoints along the straight TCP line from `q0`'s pose to `to`, each solved by IK from
     /// the previous one and checked for collisions with the fingers at `finger_q`.
-    pub fn line(&mut self, q0: &[f64; ARM], to: [f64; 3], finger_q: f64, segment: &str) -> Result<Vec<[f64; ARM]>, RobotError> {
+    pub fn line(
+        &mut self,
+        q0: &[f64; ARM],
+        to: [f64; 3],
+        finger_q: f64,
+        segment: &str,
+    ) -> Result<Vec<[f64; ARM]>, RobotError> {
         let from = self.fk(q0).pos;
-        let d = ((to[0] - from[0]).powi(2) + (to[1] - from[1]).powi(2) + (to[2] - from[2]).powi(2)).sqrt();
+        let d = ((to[0] - from[0]).powi(2) + (to[1] - from[1]).powi(2) + (to[2] - from[2]).powi(2))
+            .sqrt();
         let n = ((d / self.cfg.waypoint_spacing).ceil() as usize).max(1);
         let mut q = *q0;
         let mut path = Vec::with_capacity(n);
         for k in 1..=n {
             let t = k as f64 / n as f64;
-            let p = [from[0] + t * (to[0] - from[0]), from[1] + t * (to[1] - from[1]), from[2] + t * (to[2] - from[2])];
+            let p = [
+                from[0] + t * (to[0] - from[0]),
+                from[1] + t * (to[1] - from[1]),
+                from[2] + t * (to[2] - from[2]),
+            ];
             q = self.ik(&q, p)?;
             self.check(&q, finger_q, segment)?;
             path.push(q);

@@ -6,7 +6,9 @@ use mujoco_rs::prelude::*;
 
 use crate::error::RobotError;
 use crate::gripper::Gripper;
-use crate::scene::{self, CUBE_BODY, CUBE_GEOM, FLOOR_GEOM, Home, ROBOT_BODIES, SceneConfig, TABLE_GEOM, TCP_SITE};
+use crate::scene::{
+    self, CUBE_BODY, CUBE_GEOM, FLOOR_GEOM, Home, ROBOT_BODIES, SceneConfig, TABLE_GEOM, TCP_SITE,
+};
 
 /// Number of arm joints.
 pub const ARM: usize = 7;
@@ -47,8 +49,18 @@ pub struct Robot {
     pub obstacle_geom: Vec<bool>,
 }
 
-fn id(model: &MjModel, kind: &'static str, obj: MjtObjBase, name: &str) -> Result<usize, RobotError> {
-    model.name_to_id(obj, name).ok_or(RobotError::MissingElement { kind, name: name.into() })
+fn id(
+    model: &MjModel,
+    kind: &'static str,
+    obj: MjtObjBase,
+    name: &str,
+) -> Result<usize, RobotError> {
+    model
+        .name_to_id(obj, name)
+        .ok_or(RobotError::MissingElement {
+            kind,
+            name: name.into(),
+        })
 }
 
 impl Robot {
@@ -64,7 +76,12 @@ impl Robot {
         let mut arm_dof = [0; ARM];
         let mut arm_range = [[0.0; 2]; ARM];
         for i in 0..ARM {
-            let j = id(&model, "joint", MjtObjBase::mjOBJ_JOINT, &format!("joint{}", i + 1))?;
+            let j = id(
+                &model,
+                "joint",
+                MjtObjBase::mjOBJ_JOINT,
+                &format!("joint{}", i + 1),
+            )?;
             arm_qpos[i] = model.jnt_qposadr()[j] as usize;
             arm_dof[i] = model.jnt_dofadr()[j] as usize;
             arm_range[i] = model.jnt_range()[j];
@@ -76,11 +93,16 @@ impl Robot {
         }
         let grip = id(&model, "actuator", MjtObjBase::mjOBJ_ACTUATOR, "actuator8")?;
         let grip_range = model.actuator_ctrlrange()[grip];
-        let robot_bodies: Vec<usize> = ROBOT_BODIES.iter().map(|n| id(&model, "body", MjtObjBase::mjOBJ_BODY, n)).collect::<Result<_, _>>()?;
+        let robot_bodies: Vec<usize> = ROBOT_BODIES
+            .iter()
+            .map(|n| id(&model, "body", MjtObjBase::mjOBJ_BODY, n))
+            .collect::<Result<_, _>>()?;
         let fingers = [robot_bodies[9], robot_bodies[10]];
         let ngeom = model.ffi().ngeom as usize;
         let body_of = |g: usize| model.geom_bodyid()[g] as usize;
-        let robot_geom = (0..ngeom).map(|g| robot_bodies.contains(&body_of(g))).collect();
+        let robot_geom = (0..ngeom)
+            .map(|g| robot_bodies.contains(&body_of(g)))
+            .collect();
         let finger_geom = (0..ngeom).map(|g| fingers.contains(&body_of(g))).collect();
         let table = id(&model, "geom", MjtObjBase::mjOBJ_GEOM, TABLE_GEOM)?;
         let floor = id(&model, "geom", MjtObjBase::mjOBJ_GEOM, FLOOR_GEOM)?;
@@ -112,9 +134,17 @@ impl Robot {
 
     /// Geom name for messages (or its index).
     pub fn geom_name(&self, g: usize) -> String {
-        self.model.id_to_name(MjtObjBase::mjOBJ_GEOM, g).map(str::to_string).unwrap_or_else(|| {
-            let b = self.model.geom_bodyid()[g] as usize;
-            format!("geom {g} of {}", self.model.id_to_name(MjtObjBase::mjOBJ_BODY, b).unwrap_or("?"))
-        })
+        self.model
+            .id_to_name(MjtObjBase::mjOBJ_GEOM, g)
+            .map(str::to_string)
+            .unwrap_or_else(|| {
+                let b = self.model.geom_bodyid()[g] as usize;
+                format!(
+                    "geom {g} of {}",
+                    self.model
+                        .id_to_name(MjtObjBase::mjOBJ_BODY, b)
+                        .unwrap_or("?")
+                )
+            })
     }
 }

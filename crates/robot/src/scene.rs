@@ -64,7 +64,19 @@ impl SceneConfig {
 }
 
 /// Bodies of the Menagerie Panda (all get gravity compensation).
-pub const ROBOT_BODIES: [&str; 11] = ["link0", "link1", "link2", "link3", "link4", "link5", "link6", "link7", "hand", "left_finger", "right_finger"];
+pub const ROBOT_BODIES: [&str; 11] = [
+    "link0",
+    "link1",
+    "link2",
+    "link3",
+    "link4",
+    "link5",
+    "link6",
+    "link7",
+    "hand",
+    "left_finger",
+    "right_finger",
+];
 
 /// Name of the TCP site the program adds to `hand`.
 pub const TCP_SITE: &str = "tcp";
@@ -83,11 +95,17 @@ pub fn resolve_model_dir(flag: Option<&Path>) -> Result<PathBuf, RobotError> {
         Some(p) => (p.to_path_buf(), "--model-dir"),
         None => match std::env::var_os(MODEL_DIR_ENV).filter(|v| !v.is_empty()) {
             Some(v) => (PathBuf::from(v), MODEL_DIR_ENV),
-            None => (PathBuf::from("franka_emika_panda"), "default: ./franka_emika_panda"),
+            None => (
+                PathBuf::from("franka_emika_panda"),
+                "default: ./franka_emika_panda",
+            ),
         },
     };
     if !path.join("panda.xml").is_file() || !path.join("assets").is_dir() {
-        return Err(RobotError::ModelNotFound { path, origin: origin.into() });
+        return Err(RobotError::ModelNotFound {
+            path,
+            origin: origin.into(),
+        });
     }
     Ok(path)
 }
@@ -102,7 +120,10 @@ pub struct Home {
 }
 
 fn bad(path: &Path, e: impl std::fmt::Display) -> RobotError {
-    RobotError::BadModel { path: path.to_path_buf(), why: e.to_string() }
+    RobotError::BadModel {
+        path: path.to_path_buf(),
+        why: e.to_string(),
+    }
 }
 
 /// Build and compile the scene; returns the model, the home pose and the gripper geometry.
@@ -112,20 +133,37 @@ pub fn build(model_dir: &Path, cfg: &SceneConfig) -> Result<(MjModel, Home, Grip
     // The gripper's geometry is measured on the vendor model as it is.
     let gripper = Gripper::measure(&spec.compile().map_err(|e| bad(&xml, e))?)?;
     let home = {
-        let key = spec.key("home").ok_or(RobotError::MissingElement { kind: "keyframe", name: "home".into() })?;
-        Home { qpos: key.qpos().to_vec(), ctrl: key.ctrl().to_vec() }
+        let key = spec.key("home").ok_or(RobotError::MissingElement {
+            kind: "keyframe",
+            name: "home".into(),
+        })?;
+        Home {
+            qpos: key.qpos().to_vec(),
+            ctrl: key.ctrl().to_vec(),
+        }
     };
     spec.option_mut().timestep = cfg.timestep;
     for name in ROBOT_BODIES {
-        spec.body_mut(name).ok_or(RobotError::MissingElement { kind: "body", name: name.into() })?.set_gravcomp(1.0);
+        spec.body_mut(name)
+            .ok_or(RobotError::MissingElement {
+                kind: "body",
+                name: name.into(),
+            })?
+            .set_gravcomp(1.0);
     }
-    spec.body_mut("hand").ok_or(RobotError::MissingElement { kind: "body", name: "hand".into() })?.add_site().with_name(TCP_SITE).with_pos([
-        0.0,
-        0.0,
-        gripper.tcp_offset,
-    ]);
+    spec.body_mut("hand")
+        .ok_or(RobotError::MissingElement {
+            kind: "body",
+            name: "hand".into(),
+        })?
+        .add_site()
+        .with_name(TCP_SITE)
+        .with_pos([0.0, 0.0, gripper.tcp_offset]);
     for name in ["left_finger", "right_finger"] {
-        let body = spec.body_mut(name).ok_or(RobotError::MissingElement { kind: "body", name: name.into() })?;
+        let body = spec.body_mut(name).ok_or(RobotError::MissingElement {
+            kind: "body",
+            name: name.into(),
+        })?;
         // The pads grip the cube: give their boxes the scene's friction.
         for g in body.geom_iter_mut(false) {
             if g.type_() == MjtGeomBase::mjGEOM_BOX {
@@ -135,7 +173,11 @@ pub fn build(model_dir: &Path, cfg: &SceneConfig) -> Result<(MjModel, Home, Grip
     }
     let top = cfg.table_top();
     let world = spec.world_body_mut();
-    world.add_geom().with_name(FLOOR_GEOM).with_type(MjtGeomBase::mjGEOM_PLANE).with_size([2.0, 2.0, 0.05]);
+    world
+        .add_geom()
+        .with_name(FLOOR_GEOM)
+        .with_type(MjtGeomBase::mjGEOM_PLANE)
+        .with_size([2.0, 2.0, 0.05]);
     world
         .add_geom()
         .with_name(TABLE_GEOM)

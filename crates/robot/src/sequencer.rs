@@ -59,8 +59,17 @@ ecnp_core::closed_set! {
 
 impl Phase {
     /// All phases in execution order.
-    pub const ORDER: [Phase; 9] =
-        [Phase::Home, Phase::PreGrasp, Phase::Descend, Phase::Close, Phase::TestLift, Phase::Lift, Phase::Transport, Phase::Place, Phase::Retreat];
+    pub const ORDER: [Phase; 9] = [
+        Phase::Home,
+        Phase::PreGrasp,
+        Phase::Descend,
+        Phase::Close,
+        Phase::TestLift,
+        Phase::Lift,
+        Phase::Transport,
+        Phase::Place,
+        Phase::Retreat,
+    ];
 }
 
 /// Verification thresholds.
@@ -77,7 +86,11 @@ pub struct VerifyConfig {
 
 impl Default for VerifyConfig {
     fn default() -> Self {
-        VerifyConfig { follow_ratio: 0.6, min_height: 0.08, max_offset: 0.02 }
+        VerifyConfig {
+            follow_ratio: 0.6,
+            min_height: 0.08,
+            max_offset: 0.02,
+        }
     }
 }
 
@@ -147,7 +160,10 @@ impl Default for SequencerConfig {
 impl SequencerConfig {
     /// The default settings with `max_attempts` attempts.
     pub fn with_attempts(max_attempts: usize) -> SequencerConfig {
-        SequencerConfig { max_attempts, ..Default::default() }
+        SequencerConfig {
+            max_attempts,
+            ..Default::default()
+        }
     }
 }
 
@@ -196,7 +212,11 @@ struct Run<'a, 'r> {
 }
 
 impl<'r> Run<'_, 'r> {
-    fn phase(&mut self, phase: Phase, f: impl FnOnce(&mut Sim<'r>, &mut Planner<'r>) -> Result<String, String>) -> bool {
+    fn phase(
+        &mut self,
+        phase: Phase,
+        f: impl FnOnce(&mut Sim<'r>, &mut Planner<'r>) -> Result<String, String>,
+    ) -> bool {
         let (t0, w0) = (self.sim.time(), Instant::now());
         let r = f(self.sim, self.planner);
         let ok = r.is_ok();
@@ -222,18 +242,41 @@ fn fmt3(p: [f64; 3]) -> String {
 }
 
 /// Plan a line from the current pose to `to` and follow it.
-fn go(sim: &mut Sim<'_>, planner: &mut Planner<'_>, to: [f64; 3], finger_q: f64, name: &str) -> Result<String, String> {
+fn go(
+    sim: &mut Sim<'_>,
+    planner: &mut Planner<'_>,
+    to: [f64; 3],
+    finger_q: f64,
+    name: &str,
+) -> Result<String, String> {
     let q0: [f64; ARM] = sim.arm_q();
     let from = planner.fk(&q0).pos;
-    let path = planner.line(&q0, to, finger_q, name).map_err(|e: RobotError| e.to_string())?;
+    let path = planner
+        .line(&q0, to, finger_q, name)
+        .map_err(|e: RobotError| e.to_string())?;
     let err = sim.follow(&path, sim.duration_for(dist(from, to)));
-    Ok(format!("TCP {} → {} ({} waypoints, settled to {err:.4} rad)", fmt3(from), fmt3(to), path.len()))
+    Ok(format!(
+        "TCP {} → {} ({} waypoints, settled to {err:.4} rad)",
+        fmt3(from),
+        fmt3(to),
+        path.len()
+    ))
 }
 
 /// Run one pick-and-place with an oracle upstream: given the world's true cube centre it returns the
 /// position the controller is to act on.
-pub fn run<'r>(robot: &'r Robot, cfg: &SequencerConfig, upstream: &mut dyn FnMut([f64; 3]) -> [f64; 3], record: bool) -> (Outcome, Sim<'r>) {
-    run_seeing(robot, cfg, &mut |sim: &mut Sim<'r>| Ok(upstream(sim.cube())), record)
+pub fn run<'r>(
+    robot: &'r Robot,
+    cfg: &SequencerConfig,
+    upstream: &mut dyn FnMut([f64; 3]) -> [f64; 3],
+    record: bool,
+) -> (Outcome, Sim<'r>) {
+    run_seeing(
+        robot,
+        cfg,
+        &mut |sim: &mut Sim<'r>| Ok(upstream(sim.cube())),
+        record,
+    )
 }
 
 /// [`run_seeing`] with the cube resting at `pose` (None: the scene's position) when the trial
@@ -266,11 +309,22 @@ pub fn run_seeing<'r>(
 
 /// Move the hand to `at`, the place a look waits in (the sequencer's `look_from`), outside a trial:
 /// before a calibration's or a coverage map's look; `origin` names the setting in the error.
-pub(crate) fn move_to_look(sim: &mut Sim<'_>, robot: &Robot, at: [f64; 3], origin: &str) -> Result<(), RobotError> {
+pub(crate) fn move_to_look(
+    sim: &mut Sim<'_>,
+    robot: &Robot,
+    at: [f64; 3],
+    origin: &str,
+) -> Result<(), RobotError> {
     let mut planner = Planner::new(robot, Default::default());
     go(sim, &mut planner, at, robot.gripper.travel, "look_from")
         .map(drop)
-        .map_err(|why| RobotError::Spec { origin: origin.into(), why: format!("the hand cannot reach ({}, {}, {}): {why}", at[0], at[1], at[2]) })
+        .map_err(|why| RobotError::Spec {
+            origin: origin.into(),
+            why: format!(
+                "the hand cannot reach ({}, {}, {}): {why}",
+                at[0], at[1], at[2]
+            ),
+        })
 }
 
 /// Ask upstream for the target, first moving the hand to `look_from` where there is one (logged
@@ -282,7 +336,10 @@ fn look<'r>(
     upstream: &mut dyn FnMut(&mut Sim<'r>) -> Result<[f64; 3], NotSeen>,
 ) -> Result<[f64; 3], NotSeen> {
     if let Some(at) = look_from {
-        run.phase(Phase::Home, |sim, pl| go(sim, pl, at, open_q, "look_from").map(|s| format!("out of the camera's view to look · {s}")));
+        run.phase(Phase::Home, |sim, pl| {
+            go(sim, pl, at, open_q, "look_from")
+                .map(|s| format!("out of the camera's view to look · {s}"))
+        });
     }
     upstream(run.sim)
 }
@@ -301,7 +358,12 @@ fn pick_and_place<'r>(
     let v = cfg.verify;
     let table = robot.scene.table_top();
     let half = robot.scene.cube_size / 2.0;
-    let mut run = Run { sim: &mut sim, planner: &mut planner, log: vec![], attempt: 1 };
+    let mut run = Run {
+        sim: &mut sim,
+        planner: &mut planner,
+        log: vec![],
+        attempt: 1,
+    };
     let mut targets = vec![];
     let mut blind = vec![];
     let mut success = false;
@@ -371,26 +433,48 @@ fn pick_and_place<'r>(
         // Back off for another attempt: open, rise to the approach height.
         run.sim.grip(true);
         let t = run.sim.tcp();
-        let _ = go(run.sim, run.planner, [t[0], t[1], (g.tcp[2] + pc.approach).max(t[2])], open_q, "back_off");
+        let _ = go(
+            run.sim,
+            run.planner,
+            [t[0], t[1], (g.tcp[2] + pc.approach).max(t[2])],
+            open_q,
+            "back_off",
+        );
     }
     let mut placed = false;
     if success {
-        let place = [grasp_tcp[0] + pc.place_offset[0], grasp_tcp[1] + pc.place_offset[1], grasp_tcp[2] + pc.lift];
+        let place = [
+            grasp_tcp[0] + pc.place_offset[0],
+            grasp_tcp[1] + pc.place_offset[1],
+            grasp_tcp[2] + pc.lift,
+        ];
         let down = [place[0], place[1], table + half + 0.003];
-        let ok = run.phase(Phase::Transport, |sim, pl| go(sim, pl, place, sim.fingers()[0], "transport"))
-            && run.phase(Phase::Place, |sim, pl| {
-                let note = go(sim, pl, down, sim.fingers()[0], "place")?;
-                sim.grip(true);
-                Ok(note)
-            })
-            && run.phase(Phase::Retreat, |sim, pl| {
-                let t = sim.tcp();
-                go(sim, pl, [t[0], t[1], t[2] + pc.retreat], open_q, "retreat")
-            });
+        let ok = run.phase(Phase::Transport, |sim, pl| {
+            go(sim, pl, place, sim.fingers()[0], "transport")
+        }) && run.phase(Phase::Place, |sim, pl| {
+            let note = go(sim, pl, down, sim.fingers()[0], "place")?;
+            sim.grip(true);
+            Ok(note)
+        }) && run.phase(Phase::Retreat, |sim, pl| {
+            let t = sim.tcp();
+            go(sim, pl, [t[0], t[1], t[2] + pc.retreat], open_q, "retreat")
+        });
         let c = run.sim.cube();
-        placed = ok && ((c[0] - down[0]).powi(2) + (c[1] - down[1]).powi(2)).sqrt() < 0.02 && (c[2] - (table + half)).abs() < 0.01;
+        placed = ok
+            && ((c[0] - down[0]).powi(2) + (c[1] - down[1]).powi(2)).sqrt() < 0.02
+            && (c[2] - (table + half)).abs() < 0.01;
     }
     let attempts = run.attempt;
     let log = std::mem::take(&mut run.log);
-    (Outcome { success, placed, attempts, targets, blind, log }, sim)
+    (
+        Outcome {
+            success,
+            placed,
+            attempts,
+            targets,
+            blind,
+            log,
+        },
+        sim,
+    )
 }

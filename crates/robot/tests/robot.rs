@@ -16,7 +16,10 @@ use ecnp_robot::sequencer::{self, Phase, SequencerConfig};
 /// The Menagerie Panda folder; under CI its absence fails the test, elsewhere the test is skipped
 /// by name (`ecnp_testkit`).
 fn model_dir() -> Option<PathBuf> {
-    ecnp_testkit::env_dir(scene::MODEL_DIR_ENV, "the Menagerie franka_emika_panda folder")
+    ecnp_testkit::env_dir(
+        scene::MODEL_DIR_ENV,
+        "the Menagerie franka_emika_panda folder",
+    )
 }
 
 fn robot() -> Option<Robot> {
@@ -40,18 +43,33 @@ fn ik_converges_on_reachable_targets_and_fails_clearly_on_unreachable_ones() {
     let Some(r) = robot() else { return };
     let mut p = Planner::new(&r, Default::default());
     let home: [f64; 7] = std::array::from_fn(|i| r.home.qpos[i]);
-    for target in [[0.5, 0.0, 0.45], [0.4, 0.2, 0.55], [0.6, -0.15, 0.5], [0.35, 0.0, 0.7]] {
+    for target in [
+        [0.5, 0.0, 0.45],
+        [0.4, 0.2, 0.55],
+        [0.6, -0.15, 0.5],
+        [0.35, 0.0, 0.7],
+    ] {
         let q = p.ik(&home, target).expect("reachable");
         let pose = p.fk(&q);
-        let err = ((0..3).map(|i| (pose.pos[i] - target[i]).powi(2)).sum::<f64>()).sqrt();
+        let err = ((0..3)
+            .map(|i| (pose.pos[i] - target[i]).powi(2))
+            .sum::<f64>())
+        .sqrt();
         assert!(err < 1e-3, "{target:?}: {err}");
         for (i, qi) in q.iter().enumerate() {
-            assert!(*qi >= r.arm_range[i][0] && *qi <= r.arm_range[i][1], "joint {i} out of range");
+            assert!(
+                *qi >= r.arm_range[i][0] && *qi <= r.arm_range[i][1],
+                "joint {i} out of range"
+            );
         }
     }
     let err = p.ik(&home, [1.5, 0.0, 0.5]).unwrap_err();
     assert!(matches!(err, RobotError::Unreachable { .. }));
-    assert!(err.to_string().starts_with("target [1.5, 0.0, 0.5] is unreachable: IK stopped"), "{err}");
+    assert!(
+        err.to_string()
+            .starts_with("target [1.5, 0.0, 0.5] is unreachable: IK stopped"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -79,8 +97,18 @@ fn verification_fails_when_the_cube_is_not_held_and_retries_are_bounded() {
         assert!(!o.success);
         assert_eq!(o.attempts, attempts);
         assert_eq!(o.targets.len(), attempts);
-        let tests: Vec<bool> = o.log.iter().filter(|x| x.phase == Phase::TestLift).map(|x| x.ok).collect();
-        assert_eq!(tests, vec![false; attempts], "every test lift must fail: {:?}", o.log);
+        let tests: Vec<bool> = o
+            .log
+            .iter()
+            .filter(|x| x.phase == Phase::TestLift)
+            .map(|x| x.ok)
+            .collect();
+        assert_eq!(
+            tests,
+            vec![false; attempts],
+            "every test lift must fail: {:?}",
+            o.log
+        );
         assert!(!o.log.iter().any(|x| x.phase == Phase::Lift));
         // The cube stayed on the table.
         assert!((sim.cube()[2] - 0.42).abs() < 0.005);
@@ -92,27 +120,44 @@ fn the_clamp_raises_a_grasp_perceived_below_the_table_and_without_it_the_plan_co
     use ecnp_robot::planner::{PlannerConfig, grasp_for};
     use ecnp_robot::sequencer::RetryTarget;
     let Some(r) = robot() else { return };
-    let lowest = r.scene.table_top() + r.gripper.tip_below_tcp + PlannerConfig::default().table_clearance;
+    let lowest =
+        r.scene.table_top() + r.gripper.tip_below_tcp + PlannerConfig::default().table_clearance;
     let below = |p: [f64; 3]| [p[0], p[1], p[2] - 0.04];
     let p = below(r.scene.cube_pos);
-    assert!(p[2] < lowest, "4 cm below the cube's centre is below the lowest grasp");
+    assert!(
+        p[2] < lowest,
+        "4 cm below the cube's centre is below the lowest grasp"
+    );
     let clamped = PlannerConfig::default();
-    let literal = PlannerConfig { clamp_grasp_height: false, ..clamped };
+    let literal = PlannerConfig {
+        clamp_grasp_height: false,
+        ..clamped
+    };
     assert_eq!(grasp_for(&r, &clamped, p).tcp[2], lowest);
     assert_eq!(grasp_for(&r, &literal, p).tcp[2], p[2]);
     // With the clamp the same error is a grasp at the lowest height, which holds the cube; without
     // it the descent is a plan into the table, refused every attempt.
     let (o, _) = sequencer::run(&r, &SequencerConfig::default(), &mut |x| below(x), false);
     assert!(o.success, "{:?}", o.log);
-    let cfg = SequencerConfig { planner: literal, ..SequencerConfig::with_attempts(2) };
+    let cfg = SequencerConfig {
+        planner: literal,
+        ..SequencerConfig::with_attempts(2)
+    };
     let (o, _) = sequencer::run(&r, &cfg, &mut |x| below(x), false);
     assert!(!o.success && o.attempts == 2);
-    let descents: Vec<&sequencer::PhaseRecord> = o.log.iter().filter(|x| x.phase == Phase::Descend).collect();
+    let descents: Vec<&sequencer::PhaseRecord> =
+        o.log.iter().filter(|x| x.phase == Phase::Descend).collect();
     assert_eq!(descents.len(), 2);
-    assert!(descents.iter().all(|d| !d.ok && d.note.contains("collid")), "{descents:?}");
+    assert!(
+        descents.iter().all(|d| !d.ok && d.note.contains("collid")),
+        "{descents:?}"
+    );
     // A retry that does not re-perceive acts on the first target again: upstream is asked once.
     let mut asked = 0;
-    let cfg = SequencerConfig { retry: RetryTarget::First, ..SequencerConfig::with_attempts(3) };
+    let cfg = SequencerConfig {
+        retry: RetryTarget::First,
+        ..SequencerConfig::with_attempts(3)
+    };
     let (o, _) = sequencer::run(
         &r,
         &cfg,
@@ -134,16 +179,23 @@ fn the_settings_key_of_the_kept_exp5_run_is_unchanged() {
     let r = Robot::load(&dir, Default::default()).unwrap();
     let spec = experiment::Exp5Spec::load("exp5", None).unwrap();
     let (_, seam) = experiment::calibrate(&r).unwrap();
-    let Seam::Conservation { e0 } = seam else { panic!("{seam:?}") };
+    let Seam::Conservation { e0 } = seam else {
+        panic!("{seam:?}")
+    };
     let digest = ecnp_robot::model_files::digest(&dir).unwrap();
-    assert_eq!(experiment::settings_key(&spec, e0, &digest), "d231db1eee7ba371");
+    assert_eq!(
+        experiment::settings_key(&spec, e0, &digest),
+        "d231db1eee7ba371"
+    );
 }
 
 #[test]
 fn the_seam_rescales_what_the_controller_receives() {
     let Some(r) = robot() else { return };
     let (p_clean, seam) = experiment::calibrate(&r).unwrap();
-    let Seam::Conservation { e0 } = seam else { panic!() };
+    let Seam::Conservation { e0 } = seam else {
+        panic!()
+    };
     assert!((e0 - energy(&p_clean)).abs() < 1e-15);
     assert!((e0 - 0.4264).abs() < 0.002, "E0 = {e0}");
     let job = |seam: SeamMode| TrialJob {
@@ -156,12 +208,29 @@ fn the_seam_rescales_what_the_controller_receives() {
         trial: 3,
     };
     let cal = experiment::Calibrated::new(&r, e0, None);
-    let (off, _) = experiment::run_trial(&r, &SequencerConfig::with_attempts(1), &job(SeamMode::Off), &cal, None, false);
-    let (con, _) = experiment::run_trial(&r, &SequencerConfig::with_attempts(1), &job(SeamMode::Conservation), &cal, None, false);
+    let (off, _) = experiment::run_trial(
+        &r,
+        &SequencerConfig::with_attempts(1),
+        &job(SeamMode::Off),
+        &cal,
+        None,
+        false,
+    );
+    let (con, _) = experiment::run_trial(
+        &r,
+        &SequencerConfig::with_attempts(1),
+        &job(SeamMode::Conservation),
+        &cal,
+        None,
+        false,
+    );
     // Same perception draw for both seams; only conservation puts it on the calibrated sphere.
     let (a, b) = (off.targets[0], con.targets[0]);
     // Depth drift moves z only (the cube rests where calibration saw it, to a micrometre).
-    assert!((a[0] - p_clean[0]).abs() < 1e-6 && (a[1] - p_clean[1]).abs() < 1e-6, "{a:?} vs {p_clean:?}");
+    assert!(
+        (a[0] - p_clean[0]).abs() < 1e-6 && (a[1] - p_clean[1]).abs() < 1e-6,
+        "{a:?} vs {p_clean:?}"
+    );
     assert_ne!(a[2], p_clean[2]);
     assert!((energy(&b) - e0).abs() < 1e-12);
     let k = (e0 / energy(&a)).sqrt();
@@ -172,15 +241,33 @@ fn the_seam_rescales_what_the_controller_receives() {
 
 #[test]
 fn missing_and_broken_models_are_named() {
-    let err = scene::resolve_model_dir(Some(std::path::Path::new("/no/panda"))).unwrap_err().to_string();
-    assert!(err.starts_with("no Franka Panda model at /no/panda (--model-dir)"), "{err}");
+    let err = scene::resolve_model_dir(Some(std::path::Path::new("/no/panda")))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.starts_with("no Franka Panda model at /no/panda (--model-dir)"),
+        "{err}"
+    );
     assert!(err.contains("ECNP_MENAGERIE_DIR"));
     let tmp = tempfile::tempdir().unwrap();
     std::fs::create_dir(tmp.path().join("assets")).unwrap();
-    std::fs::write(tmp.path().join("panda.xml"), "<mujoco><worldbody><body name='x'></worldbody></mujoco>").unwrap();
+    std::fs::write(
+        tmp.path().join("panda.xml"),
+        "<mujoco><worldbody><body name='x'></worldbody></mujoco>",
+    )
+    .unwrap();
     let dir = scene::resolve_model_dir(Some(tmp.path())).unwrap();
-    let err = Robot::load(&dir, Default::default()).err().unwrap().to_string();
-    assert!(err.starts_with(&format!("{}: MuJoCo could not load the model", tmp.path().join("panda.xml").display())), "{err}");
+    let err = Robot::load(&dir, Default::default())
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        err.starts_with(&format!(
+            "{}: MuJoCo could not load the model",
+            tmp.path().join("panda.xml").display()
+        )),
+        "{err}"
+    );
 }
 
 #[test]
@@ -204,7 +291,10 @@ fn a_fixed_offset_is_deterministic_and_the_tolerance_has_its_measured_shape() {
     // Conservation puts a radial error back on the clean sphere: +3 cm fails without it, not with it.
     assert!(!run(Seam::Off, Axis::Radial, 0.03).success && run(cons, Axis::Radial, 0.03).success);
     // One trial per point suffices: the same offset twice gives the same trial, target included.
-    assert_eq!(run(Seam::Off, Axis::X, 0.045), run(Seam::Off, Axis::X, 0.045));
+    assert_eq!(
+        run(Seam::Off, Axis::X, 0.045),
+        run(Seam::Off, Axis::X, 0.045)
+    );
 }
 
 #[test]
@@ -216,11 +306,21 @@ fn a_kept_run_replays_bit_for_bit_and_an_edited_record_is_named() {
     experiment::run(&spec, preset, &dir, out.path(), 2, &mut |_| {}).unwrap();
     let replay = experiment::replay(&spec, preset, &dir, out.path(), 1).unwrap();
     // Smoke: one trial per cell and run; the first run's is run again in each of the 20 cells.
-    assert_eq!(replay, experiment::Replay { compared: 20, mismatches: vec![] });
+    assert_eq!(
+        replay,
+        experiment::Replay {
+            compared: 20,
+            mismatches: vec![]
+        }
+    );
     // One record edited (a failed grasp written as a success, or the reverse): that trial is named.
     let log = out.path().join("robot/exp5-trials.jsonl");
     let text = std::fs::read_to_string(&log).unwrap();
-    let first = text.lines().find(|l| l.contains("\"seed\":1,\"trial\":0")).unwrap().to_string();
+    let first = text
+        .lines()
+        .find(|l| l.contains("\"seed\":1,\"trial\":0"))
+        .unwrap()
+        .to_string();
     let edited = if first.contains("\"success\":true") {
         first.replace("\"success\":true", "\"success\":false")
     } else {
@@ -228,8 +328,18 @@ fn a_kept_run_replays_bit_for_bit_and_an_edited_record_is_named() {
     };
     std::fs::write(&log, text.replace(&first, &edited)).unwrap();
     let replay = experiment::replay(&spec, preset, &dir, out.path(), 1).unwrap();
-    assert_eq!((replay.compared, replay.mismatches.len()), (20, 1), "{:?}", replay.mismatches);
-    assert!(replay.mismatches[0].contains("exp5-trials.jsonl: trial ") && replay.mismatches[0].contains("kept success"), "{}", replay.mismatches[0]);
+    assert_eq!(
+        (replay.compared, replay.mismatches.len()),
+        (20, 1),
+        "{:?}",
+        replay.mismatches
+    );
+    assert!(
+        replay.mismatches[0].contains("exp5-trials.jsonl: trial ")
+            && replay.mismatches[0].contains("kept success"),
+        "{}",
+        replay.mismatches[0]
+    );
 }
 
 #[test]
@@ -248,14 +358,28 @@ fn a_clean_grasp_succeeds_over_the_whole_workspace_and_each_calibration_uses_wha
             }
         }
     }
-    poses.push(ecnp_robot::workspace::CubePose { x: 0.5, y: 0.0, yaw_deg: w.yaw_deg });
+    poses.push(ecnp_robot::workspace::CubePose {
+        x: 0.5,
+        y: 0.0,
+        yaw_deg: w.yaw_deg,
+    });
     let cfg = SequencerConfig::with_attempts(1);
     for pose in &poses {
-        let (o, sim) = sequencer::run_seeing_at(&r, &cfg, Some(pose), &mut |sim| Ok(sim.cube()), false);
-        assert!(o.success && o.placed, "clean grasp at {pose:?}: {:?}", o.log.last());
+        let (o, sim) =
+            sequencer::run_seeing_at(&r, &cfg, Some(pose), &mut |sim| Ok(sim.cube()), false);
+        assert!(
+            o.success && o.placed,
+            "clean grasp at {pose:?}: {:?}",
+            o.log.last()
+        );
         // The target was the cube where it rested: the pose's x, y on the table.
         let t = o.targets[0];
-        assert!((t[0] - pose.x).abs() < 1e-3 && (t[1] - pose.y).abs() < 1e-3 && (t[2] - 0.42).abs() < 1e-3, "{t:?} vs {pose:?}");
+        assert!(
+            (t[0] - pose.x).abs() < 1e-3
+                && (t[1] - pose.y).abs() < 1e-3
+                && (t[2] - 0.42).abs() < 1e-3,
+            "{t:?} vs {pose:?}"
+        );
         drop(sim);
     }
     // The region's E0 is the mean over its clean perceptions, between the region's extremes
@@ -266,17 +390,43 @@ fn a_clean_grasp_succeeds_over_the_whole_workspace_and_each_calibration_uses_wha
     // At a pose off the default, the scene's E0 moves a clean target (the paper's rule told the
     // wrong norm); the oracle's and the plane's leave a clean one where it is.
     let (_, seam) = experiment::calibrate(&r).unwrap();
-    let Seam::Conservation { e0: scene_e0 } = seam else { panic!() };
+    let Seam::Conservation { e0: scene_e0 } = seam else {
+        panic!()
+    };
     let cal = experiment::Calibrated::new(&r, scene_e0, Some(e0));
-    let pose = ecnp_robot::workspace::CubePose { x: 0.6, y: 0.15, yaw_deg: 0.0 };
-    let job = |calibration| TrialJob { noise: None, sigma: 0.0, source: None, seam: SeamMode::Conservation, calibration, seed: 1, trial: 0 };
-    let target = |c| experiment::run_trial(&r, &cfg, &job(c), &cal, Some(&pose), false).0.targets[0];
-    let moved = |t: [f64; 3]| ((t[0] - 0.6).powi(2) + (t[1] - 0.15).powi(2) + (t[2] - 0.42).powi(2)).sqrt();
+    let pose = ecnp_robot::workspace::CubePose {
+        x: 0.6,
+        y: 0.15,
+        yaw_deg: 0.0,
+    };
+    let job = |calibration| TrialJob {
+        noise: None,
+        sigma: 0.0,
+        source: None,
+        seam: SeamMode::Conservation,
+        calibration,
+        seed: 1,
+        trial: 0,
+    };
+    let target = |c| {
+        experiment::run_trial(&r, &cfg, &job(c), &cal, Some(&pose), false)
+            .0
+            .targets[0]
+    };
+    let moved =
+        |t: [f64; 3]| ((t[0] - 0.6).powi(2) + (t[1] - 0.15).powi(2) + (t[2] - 0.42).powi(2)).sqrt();
     use ecnp_robot::workspace::Calibration;
-    assert!(moved(target(Calibration::Scene)) > 0.05, "{:?}", target(Calibration::Scene));
+    assert!(
+        moved(target(Calibration::Scene)) > 0.05,
+        "{:?}",
+        target(Calibration::Scene)
+    );
     let (oracle, plane) = (target(Calibration::Oracle), target(Calibration::TablePlane));
     // Within a millimetre: the cube settles 0.34 mm into its contact with the table by the time
     // the gripper has opened, which the plane's nominal height (table + half the edge) does not
     // know.
-    assert!(moved(oracle) < 1e-3 && moved(plane) < 1e-3, "{oracle:?} {plane:?}");
+    assert!(
+        moved(oracle) < 1e-3 && moved(plane) < 1e-3,
+        "{oracle:?} {plane:?}"
+    );
 }

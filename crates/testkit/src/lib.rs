@@ -22,7 +22,11 @@ pub fn under_ci() -> bool {
 
 /// The running test's name (libtest names each test's thread after it).
 fn test_name() -> String {
-    std::thread::current().name().filter(|n| *n != "main").unwrap_or("this test").to_string()
+    std::thread::current()
+        .name()
+        .filter(|n| *n != "main")
+        .unwrap_or("this test")
+        .to_string()
 }
 
 /// The line a skipped test prints.
@@ -51,7 +55,9 @@ pub fn env_dir(var: &str, what: &str) -> Option<PathBuf> {
     match std::env::var_os(var).filter(|v| !v.is_empty()) {
         Some(v) => Some(PathBuf::from(v)),
         None => {
-            skip(&format!("{var} is not set; it must name {what} (`make test` and `.ci/run` set it)"));
+            skip(&format!(
+                "{var} is not set; it must name {what} (`make test` and `.ci/run` set it)"
+            ));
             None
         }
     }
@@ -78,7 +84,10 @@ mod tests {
 
     #[test]
     fn a_skip_names_the_test_and_the_reason() {
-        assert_eq!(skip_line("robot::grasps", "ECNP_MENAGERIE_DIR is not set"), "SKIPPED robot::grasps: ECNP_MENAGERIE_DIR is not set");
+        assert_eq!(
+            skip_line("robot::grasps", "ECNP_MENAGERIE_DIR is not set"),
+            "SKIPPED robot::grasps: ECNP_MENAGERIE_DIR is not set"
+        );
         // libtest runs each test on a thread named after it.
         assert_eq!(test_name(), "tests::a_skip_names_the_test_and_the_reason");
     }
@@ -89,18 +98,33 @@ mod tests {
         let exe = std::env::current_exe().unwrap();
         let run = |ci: Option<&str>| {
             let mut c = std::process::Command::new(&exe);
-            c.args(["--exact", "tests::child_needs_a_missing_folder", "--ignored"]);
+            c.args([
+                "--exact",
+                "tests::child_needs_a_missing_folder",
+                "--ignored",
+            ]);
             match ci {
                 Some(v) => c.env("CI", v),
                 None => c.env_remove("CI"),
             };
             c.env_remove("ECNP_TESTKIT_ABSENT").output().unwrap()
         };
-        for (ci, fails) in [(Some("true"), true), (Some("1"), true), (None, false), (Some("false"), false)] {
+        for (ci, fails) in [
+            (Some("true"), true),
+            (Some("1"), true),
+            (None, false),
+            (Some("false"), false),
+        ] {
             let o = run(ci);
-            let err = String::from_utf8_lossy(&o.stderr).into_owned() + &String::from_utf8_lossy(&o.stdout);
+            let err = String::from_utf8_lossy(&o.stderr).into_owned()
+                + &String::from_utf8_lossy(&o.stdout);
             assert_eq!(!o.status.success(), fails, "CI={ci:?}: {err}");
-            assert!(err.contains("SKIPPED tests::child_needs_a_missing_folder: ECNP_TESTKIT_ABSENT is not set"), "CI={ci:?}: {err}");
+            assert!(
+                err.contains(
+                    "SKIPPED tests::child_needs_a_missing_folder: ECNP_TESTKIT_ABSENT is not set"
+                ),
+                "CI={ci:?}: {err}"
+            );
         }
     }
 
@@ -109,7 +133,11 @@ mod tests {
         let exe = std::env::current_exe().unwrap();
         let run = |ci: bool, require: Option<&str>| {
             let mut c = std::process::Command::new(&exe);
-            c.args(["--exact", "tests::child_needs_optional_hardware", "--ignored"]);
+            c.args([
+                "--exact",
+                "tests::child_needs_optional_hardware",
+                "--ignored",
+            ]);
             if ci {
                 c.env("CI", "true")
             } else {
@@ -121,12 +149,25 @@ mod tests {
             };
             c.output().unwrap()
         };
-        for (ci, require, fails) in [(true, None, false), (false, None, false), (true, Some("1"), true), (false, Some("true"), true), (true, Some("0"), false)]
-        {
+        for (ci, require, fails) in [
+            (true, None, false),
+            (false, None, false),
+            (true, Some("1"), true),
+            (false, Some("true"), true),
+            (true, Some("0"), false),
+        ] {
             let o = run(ci, require);
-            let err = String::from_utf8_lossy(&o.stderr).into_owned() + &String::from_utf8_lossy(&o.stdout);
-            assert_eq!(!o.status.success(), fails, "CI={ci} require={require:?}: {err}");
-            assert!(err.contains("SKIPPED tests::child_needs_optional_hardware: no such device here"), "{err}");
+            let err = String::from_utf8_lossy(&o.stderr).into_owned()
+                + &String::from_utf8_lossy(&o.stdout);
+            assert_eq!(
+                !o.status.success(),
+                fails,
+                "CI={ci} require={require:?}: {err}"
+            );
+            assert!(
+                err.contains("SKIPPED tests::child_needs_optional_hardware: no such device here"),
+                "{err}"
+            );
         }
     }
 
@@ -141,7 +182,9 @@ mod tests {
     #[test]
     #[ignore = "run as a child process by under_ci_a_missing_prerequisite_fails_and_elsewhere_it_is_skipped"]
     fn child_needs_a_missing_folder() {
-        let Some(_) = env_dir("ECNP_TESTKIT_ABSENT", "a folder no test provides") else { return };
+        let Some(_) = env_dir("ECNP_TESTKIT_ABSENT", "a folder no test provides") else {
+            return;
+        };
         unreachable!("the variable is never set");
     }
 }

@@ -22,12 +22,10 @@ fn run() -> anyhow::Result<Measured> {
     let _rng = ecnp_vision::model::init::seed_global_generator(0);
     let vs = nn::VarStore::new(Device::Cpu);
     // Anyone's two modules: an encoder and a head (untrained here; the seam needs no training).
-    let upstream = nn::seq().add(nn::linear(vs.root() / "enc1", 32, 64, Default::default())).add_fn(|x| x.relu()).add(nn::linear(
-        vs.root() / "enc2",
-        64,
-        16,
-        Default::default(),
-    ));
+    let upstream = nn::seq()
+        .add(nn::linear(vs.root() / "enc1", 32, 64, Default::default()))
+        .add_fn(|x| x.relu())
+        .add(nn::linear(vs.root() / "enc2", 64, 16, Default::default()));
     let downstream = nn::linear(vs.root() / "head", 16, 10, Default::default());
     let clean = Tensor::randn([256, 32], (Kind::Float, Device::Cpu));
 
@@ -39,16 +37,33 @@ fn run() -> anyhow::Result<Measured> {
 
     // 2. At inference, load it and put the seam between the modules.
     let seam = SeamGuard::calibrated(&Calibration::load(&path)?);
-    let pipeline = |x: &Tensor, gain: f64, guard: SeamGuard| tch::no_grad(|| downstream.forward(&guard.apply(&drift(&upstream.forward(x), gain))));
+    let pipeline = |x: &Tensor, gain: f64, guard: SeamGuard| {
+        tch::no_grad(|| downstream.forward(&guard.apply(&drift(&upstream.forward(x), gain))))
+    };
     let x = Tensor::randn([8, 32], (Kind::Float, Device::Cpu));
-    let change = |guard: SeamGuard| (pipeline(&x, 4.0, guard) - pipeline(&x, 1.0, guard)).abs().max().double_value(&[]);
-    Ok(Measured { e0: calibration.mean_energy, with_seam: change(seam), without_seam: change(SeamGuard::Off) })
+    let change = |guard: SeamGuard| {
+        (pipeline(&x, 4.0, guard) - pipeline(&x, 1.0, guard))
+            .abs()
+            .max()
+            .double_value(&[])
+    };
+    Ok(Measured {
+        e0: calibration.mean_energy,
+        with_seam: change(seam),
+        without_seam: change(SeamGuard::Off),
+    })
 }
 
 fn main() -> anyhow::Result<()> {
     let m = run()?;
-    println!("calibrated E0 = {:.3} (mean energy of 256 clean upstream outputs)", m.e0);
-    println!("downstream output change under a x4 upstream gain drift: {:.2e} with the seam, {:.3} without", m.with_seam, m.without_seam);
+    println!(
+        "calibrated E0 = {:.3} (mean energy of 256 clean upstream outputs)",
+        m.e0
+    );
+    println!(
+        "downstream output change under a x4 upstream gain drift: {:.2e} with the seam, {:.3} without",
+        m.with_seam, m.without_seam
+    );
     Ok(())
 }
 

@@ -65,14 +65,24 @@ impl PgdConfig {
             NoiseKind::PgdDirection => (AttackLoss::CrossEntropy, Constraint::Direction),
             _ => (AttackLoss::CrossEntropy, Constraint::Ball),
         };
-        PgdConfig { loss, constraint, ..Default::default() }
+        PgdConfig {
+            loss,
+            constraint,
+            ..Default::default()
+        }
     }
 }
 
 impl Default for PgdConfig {
     /// 20 steps, 1 restart, cross-entropy, the ball.
     fn default() -> Self {
-        PgdConfig { steps: 20, restarts: 1, loss: AttackLoss::CrossEntropy, constraint: Constraint::Ball, seed: 0 }
+        PgdConfig {
+            steps: 20,
+            restarts: 1,
+            loss: AttackLoss::CrossEntropy,
+            constraint: Constraint::Ball,
+            seed: 0,
+        }
     }
 }
 
@@ -81,7 +91,9 @@ impl Default for PgdConfig {
 /// # Shapes
 /// `x`: `[N, d]` → `[N, 1]`
 fn norms(x: &Tensor) -> Tensor {
-    x.square().sum_dim_intlist([1i64].as_slice(), true, Kind::Float).sqrt()
+    x.square()
+        .sum_dim_intlist([1i64].as_slice(), true, Kind::Float)
+        .sqrt()
 }
 
 /// The attack's loss per sample (larger is worse for the model).
@@ -90,7 +102,10 @@ fn norms(x: &Tensor) -> Tensor {
 /// `logits`: `[N, C]`, `labels`: `[N]` → `[N]`
 fn loss_per_sample(logits: &Tensor, labels: &Tensor, loss: AttackLoss) -> Tensor {
     match loss {
-        AttackLoss::CrossEntropy => -logits.log_softmax(1, Kind::Float).gather(1, &labels.unsqueeze(1), false).squeeze_dim(1),
+        AttackLoss::CrossEntropy => -logits
+            .log_softmax(1, Kind::Float)
+            .gather(1, &labels.unsqueeze(1), false)
+            .squeeze_dim(1),
         AttackLoss::Margin => {
             let true_logit = logits.gather(1, &labels.unsqueeze(1), false);
             // The true class pushed below every other, so the max is over the others.
@@ -119,7 +134,9 @@ fn project(x: &Tensor, y: &Tensor, eps: &Tensor, constraint: Constraint) -> Tens
             let r = norms(x);
             let s = y * (&r / norms(y).clamp_min(1e-12));
             let chord = norms(&(&s - x));
-            let u = &s - x * ((&s * x).sum_dim_intlist([1i64].as_slice(), true, Kind::Float) / r.square().clamp_min(1e-24));
+            let u = &s
+                - x * ((&s * x).sum_dim_intlist([1i64].as_slice(), true, Kind::Float)
+                    / r.square().clamp_min(1e-24));
             let u = &u / norms(&u).clamp_min(1e-12);
             let theta = (eps / (&r * 2.0).clamp_min(1e-12)).clamp_max(1.0).asin() * 2.0;
             let cap = x * theta.cos() + &u * &r * theta.sin();
@@ -133,7 +150,11 @@ fn project(x: &Tensor, y: &Tensor, eps: &Tensor, constraint: Constraint) -> Tens
 ///
 /// # Shapes
 /// `features`: `[N, …]` → `[N, d]`
-pub fn boundary_signal(net: &dyn BoundaryNet, condition: &Condition, features: &Tensor) -> Result<Tensor, VisionError> {
+pub fn boundary_signal(
+    net: &dyn BoundaryNet,
+    condition: &Condition,
+    features: &Tensor,
+) -> Result<Tensor, VisionError> {
     let _g = tch::no_grad_guard();
     let mut x0 = None;
     net.tail(features, condition, false, &mut |k, x| {
@@ -147,8 +168,15 @@ pub fn boundary_signal(net: &dyn BoundaryNet, condition: &Condition, features: &
 
 /// The logits with `x_adv` crossing boundary 0 in place of the clean signal (the condition's
 /// `after_noise` guard applied to it, as to any noise).
-pub(crate) fn logits_with(net: &dyn BoundaryNet, condition: &Condition, features: &Tensor, x_adv: &Tensor) -> Result<Tensor, VisionError> {
-    let out = net.tail(features, condition, false, &mut |k, _| Ok((k == 0).then(|| x_adv.shallow_clone())))?;
+pub(crate) fn logits_with(
+    net: &dyn BoundaryNet,
+    condition: &Condition,
+    features: &Tensor,
+    x_adv: &Tensor,
+) -> Result<Tensor, VisionError> {
+    let out = net.tail(features, condition, false, &mut |k, _| {
+        Ok((k == 0).then(|| x_adv.shallow_clone()))
+    })?;
     Ok(out.logits)
 }
 
@@ -163,9 +191,15 @@ fn random_start(x: &Tensor, eps: &Tensor, rng: &mut SeededRng) -> Tensor {
             ((-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()) as f32
         })
         .collect();
-    let radius: Vec<f32> = (0..n).map(|_| rng.random::<f64>().powf(1.0 / d as f64) as f32).collect();
-    let g = Tensor::from_slice(&gauss).view([n, d]).to_device(x.device());
-    let r = Tensor::from_slice(&radius).view([n, 1]).to_device(x.device());
+    let radius: Vec<f32> = (0..n)
+        .map(|_| rng.random::<f64>().powf(1.0 / d as f64) as f32)
+        .collect();
+    let g = Tensor::from_slice(&gauss)
+        .view([n, d])
+        .to_device(x.device());
+    let r = Tensor::from_slice(&radius)
+        .view([n, 1])
+        .to_device(x.device());
     x + &g / norms(&g).clamp_min(1e-12) * eps * r
 }
 
@@ -174,8 +208,23 @@ fn random_start(x: &Tensor, eps: &Tensor, rng: &mut SeededRng) -> Tensor {
 ///
 /// # Shapes
 /// `features`: `[N, …]`, `labels`: `[N]` → `[N, d]`
-pub fn pgd(net: &dyn BoundaryNet, condition: &Condition, features: &Tensor, labels: &Tensor, sigma: f64, cfg: &PgdConfig) -> Result<Tensor, VisionError> {
-    pgd_budget(net, condition, features, labels, sigma, BudgetRef::Signal, cfg)
+pub fn pgd(
+    net: &dyn BoundaryNet,
+    condition: &Condition,
+    features: &Tensor,
+    labels: &Tensor,
+    sigma: f64,
+    cfg: &PgdConfig,
+) -> Result<Tensor, VisionError> {
+    pgd_budget(
+        net,
+        condition,
+        features,
+        labels,
+        sigma,
+        BudgetRef::Signal,
+        cfg,
+    )
 }
 
 /// [`pgd`] with its budget `σ·‖r‖` measured on the reference `budget` names ([`reference_norms`]).
@@ -191,7 +240,9 @@ pub fn pgd_budget(
     budget: BudgetRef,
     cfg: &PgdConfig,
 ) -> Result<Tensor, VisionError> {
-    pgd_following(net, condition, condition, features, labels, sigma, budget, cfg)
+    pgd_following(
+        net, condition, condition, features, labels, sigma, budget, cfg,
+    )
 }
 
 /// The attack of [`pgd_budget`] whose gradient follows the computation of `followed` (the model's
@@ -213,23 +264,49 @@ fn pgd_following(
     if budget == BudgetRef::Upstream {
         let f = features.flatten(1, -1).detach();
         let eps = norms(&f) * sigma;
-        return pgd_within(&f, labels, &eps, cfg, &mut |y| logits_from_upstream(net, followed, features, y));
+        return pgd_within(&f, labels, &eps, cfg, &mut |y| {
+            logits_from_upstream(net, followed, features, y)
+        });
     }
     let x = boundary_signal(net, condition, features)?;
     let eps = reference_norms(features, &x, budget) * sigma;
-    pgd_within(&x, labels, &eps, cfg, &mut |y| logits_with(net, followed, features, y))
+    pgd_within(&x, labels, &eps, cfg, &mut |y| {
+        logits_with(net, followed, features, y)
+    })
 }
 
 /// The logits with `f_adv` (flattened, `[N, d_f]`) in place of the upstream module's output:
 /// the condition's whole tail, its entry operator included, runs on it.
-fn logits_from_upstream(net: &dyn BoundaryNet, condition: &Condition, features: &Tensor, f_adv: &Tensor) -> Result<Tensor, VisionError> {
-    Ok(net.tail(&f_adv.view(features.size().as_slice()), condition, false, &mut |_, _| Ok(None))?.logits)
+fn logits_from_upstream(
+    net: &dyn BoundaryNet,
+    condition: &Condition,
+    features: &Tensor,
+    f_adv: &Tensor,
+) -> Result<Tensor, VisionError> {
+    Ok(net
+        .tail(
+            &f_adv.view(features.size().as_slice()),
+            condition,
+            false,
+            &mut |_, _| Ok(None),
+        )?
+        .logits)
 }
 
 /// The logits of an attack's result under `condition`: `adv` is the perturbed boundary-0 signal,
 /// or for the upstream budget the perturbed upstream output ([`pgd_budget`]).
-pub fn logits_of(net: &dyn BoundaryNet, condition: &Condition, features: &Tensor, adv: &Tensor, budget: BudgetRef) -> Result<Tensor, VisionError> {
-    if budget == BudgetRef::Upstream { logits_from_upstream(net, condition, features, adv) } else { logits_with(net, condition, features, adv) }
+pub fn logits_of(
+    net: &dyn BoundaryNet,
+    condition: &Condition,
+    features: &Tensor,
+    adv: &Tensor,
+    budget: BudgetRef,
+) -> Result<Tensor, VisionError> {
+    if budget == BudgetRef::Upstream {
+        logits_from_upstream(net, condition, features, adv)
+    } else {
+        logits_with(net, condition, features, adv)
+    }
 }
 
 /// Per sample, the norm of what a budget is measured against (`[N, 1]`): the boundary-0 signal
@@ -262,7 +339,15 @@ pub fn pgd_transfer(
     sigma: f64,
     cfg: &PgdConfig,
 ) -> Result<Tensor, VisionError> {
-    pgd_transfer_budget(net, condition, features, labels, sigma, BudgetRef::Signal, cfg)
+    pgd_transfer_budget(
+        net,
+        condition,
+        features,
+        labels,
+        sigma,
+        BudgetRef::Signal,
+        cfg,
+    )
 }
 
 /// [`pgd_transfer`] with its budget measured on the reference `budget` names.
@@ -275,7 +360,16 @@ pub fn pgd_transfer_budget(
     budget: BudgetRef,
     cfg: &PgdConfig,
 ) -> Result<Tensor, VisionError> {
-    pgd_following(net, condition, &Condition::Baseline, features, labels, sigma, budget, cfg)
+    pgd_following(
+        net,
+        condition,
+        &Condition::Baseline,
+        features,
+        labels,
+        sigma,
+        budget,
+        cfg,
+    )
 }
 
 /// What a gradient attack needs of the scores `logits` returned for a signal that requires a
@@ -284,11 +378,17 @@ pub fn pgd_transfer_budget(
 /// pass through such a graph is not something to attempt).
 fn check_differentiable(scores: &Tensor, n: i64) -> Result<(), VisionError> {
     let why = if !scores.is_floating_point() {
-        format!("the scores are {:?}, not floating point: no gradient flows through an integer output", scores.kind())
+        format!(
+            "the scores are {:?}, not floating point: no gradient flows through an integer output",
+            scores.kind()
+        )
     } else if !scores.requires_grad() {
         "the scores do not depend differentiably on the signal at the seam (a .detach(), a no-grad block or a non-differentiable op inside the downstream module): use a noise kind instead of an attack".into()
     } else if scores.dim() != 2 || scores.size()[0] != n {
-        format!("the scores have shape {:?}; an attack on a classifier needs [{n}, classes]", scores.size())
+        format!(
+            "the scores have shape {:?}; an attack on a classifier needs [{n}, classes]",
+            scores.size()
+        )
     } else {
         return Ok(());
     };
@@ -357,7 +457,11 @@ pub fn pgd_within(
         let loss = loss_per_sample(&scores, labels, cfg.loss);
         let fooled = scores.argmax(1, false).ne_tensor(labels);
         // A fooled sample beats an unfooled one; between equals, the higher loss.
-        let better = fooled.logical_and(&best_fooled.logical_not()).logical_or(&fooled.eq_tensor(&best_fooled).logical_and(&loss.gt_tensor(&best_loss)));
+        let better = fooled.logical_and(&best_fooled.logical_not()).logical_or(
+            &fooled
+                .eq_tensor(&best_fooled)
+                .logical_and(&loss.gt_tensor(&best_loss)),
+        );
         best = y.where_self(&better.unsqueeze(1), &best);
         best_loss = loss.where_self(&better, &best_loss);
         best_fooled = best_fooled.logical_or(&fooled);
@@ -369,10 +473,22 @@ pub fn pgd_within(
 ///
 /// # Shapes
 /// `features`: `[N, …]`, `labels`: `[N]`, `x_adv`: `[N, d]`
-pub fn accuracy_with(net: &dyn BoundaryNet, condition: &Condition, features: &Tensor, labels: &Tensor, x_adv: &Tensor) -> Result<f64, VisionError> {
+pub fn accuracy_with(
+    net: &dyn BoundaryNet,
+    condition: &Condition,
+    features: &Tensor,
+    labels: &Tensor,
+    x_adv: &Tensor,
+) -> Result<f64, VisionError> {
     let _g = tch::no_grad_guard();
     let logits = logits_with(net, condition, features, x_adv)?;
-    Ok(logits.argmax(1, false).eq_tensor(labels).to_kind(Kind::Double).mean(Kind::Double).double_value(&[]) * 100.0)
+    Ok(logits
+        .argmax(1, false)
+        .eq_tensor(labels)
+        .to_kind(Kind::Double)
+        .mean(Kind::Double)
+        .double_value(&[])
+        * 100.0)
 }
 
 #[cfg(test)]
@@ -386,10 +502,16 @@ mod tests {
     fn setup(seed: i64) -> (nn::VarStore, Box<dyn BoundaryNet>, Tensor, Tensor) {
         let _rng = crate::model::init::seed_global_generator(seed);
         let vs = nn::VarStore::new(Device::Cpu);
-        let net = Arch::Pipeline(PipelineConfig::plain(3, 16)).init(&vs.root(), InitScheme::Pytorch);
+        let net =
+            Arch::Pipeline(PipelineConfig::plain(3, 16)).init(&vs.root(), InitScheme::Pytorch);
         let images = Tensor::randn([64, 3, 32, 32], (Kind::Float, Device::Cpu));
         let features = tch::no_grad(|| net.features(&images, &Condition::Baseline, false));
-        let labels = tch::no_grad(|| net.forward(&images, &Condition::Baseline, false).unwrap().logits.argmax(1, false));
+        let labels = tch::no_grad(|| {
+            net.forward(&images, &Condition::Baseline, false)
+                .unwrap()
+                .logits
+                .argmax(1, false)
+        });
         (vs, net, features, labels)
     }
 
@@ -399,13 +521,23 @@ mod tests {
         for cond in [Condition::Baseline, Condition::Conservation { e0: 16.0 }] {
             let x = boundary_signal(net.as_ref(), &cond, &f).unwrap();
             for constraint in [Constraint::Ball, Constraint::Direction] {
-                let cfg = PgdConfig { constraint, steps: 10, ..Default::default() };
+                let cfg = PgdConfig {
+                    constraint,
+                    steps: 10,
+                    ..Default::default()
+                };
                 let adv = pgd(net.as_ref(), &cond, &f, &y, 0.5, &cfg).unwrap();
                 let dist = norms(&(&adv - &x)) / norms(&x);
                 // Rounding of an f32 norm: a few ulps of 1 on the ratio.
-                assert!(dist.max().double_value(&[]) <= 0.5 + 1e-5, "{cond:?} {constraint:?}");
+                assert!(
+                    dist.max().double_value(&[]) <= 0.5 + 1e-5,
+                    "{cond:?} {constraint:?}"
+                );
                 if constraint == Constraint::Direction {
-                    let r = (norms(&adv) / norms(&x) - 1.0).abs().max().double_value(&[]);
+                    let r = (norms(&adv) / norms(&x) - 1.0)
+                        .abs()
+                        .max()
+                        .double_value(&[]);
                     assert!(r < 1e-5, "the direction-only attack keeps ‖x‖: {r}");
                 }
             }
@@ -417,26 +549,68 @@ mod tests {
         let (_vs, net, f, y) = setup(12);
         let cond = Condition::Baseline;
         let x = boundary_signal(net.as_ref(), &cond, &f).unwrap();
-        assert_eq!(accuracy_with(net.as_ref(), &cond, &f, &y, &x).unwrap(), 100.0, "labels are the clean predictions");
+        assert_eq!(
+            accuracy_with(net.as_ref(), &cond, &f, &y, &x).unwrap(),
+            100.0,
+            "labels are the clean predictions"
+        );
         let acc = |sigma: f64, steps: usize| {
-            let adv = pgd(net.as_ref(), &cond, &f, &y, sigma, &PgdConfig { steps, ..Default::default() }).unwrap();
+            let adv = pgd(
+                net.as_ref(),
+                &cond,
+                &f,
+                &y,
+                sigma,
+                &PgdConfig {
+                    steps,
+                    ..Default::default()
+                },
+            )
+            .unwrap();
             accuracy_with(net.as_ref(), &cond, &f, &y, &adv).unwrap()
         };
-        let by_budget: Vec<f64> = [0.0, 0.05, 0.2, 1.0, 4.0].iter().map(|s| acc(*s, 20)).collect();
-        assert!(by_budget.windows(2).all(|w| w[1] <= w[0]), "monotone in ε: {by_budget:?}");
-        assert!(by_budget[4] < 2.0, "a budget of 4‖x‖ fools all but at most one of 64 samples: {by_budget:?}");
+        let by_budget: Vec<f64> = [0.0, 0.05, 0.2, 1.0, 4.0]
+            .iter()
+            .map(|s| acc(*s, 20))
+            .collect();
+        assert!(
+            by_budget.windows(2).all(|w| w[1] <= w[0]),
+            "monotone in ε: {by_budget:?}"
+        );
+        assert!(
+            by_budget[4] < 2.0,
+            "a budget of 4‖x‖ fools all but at most one of 64 samples: {by_budget:?}"
+        );
         let by_steps: Vec<f64> = [1, 5, 20].iter().map(|n| acc(0.2, *n)).collect();
         // One step from a random start may land anywhere; from five on, more steps never help the model.
-        assert!(by_steps[2] <= by_steps[1], "monotone in steps: {by_steps:?}");
+        assert!(
+            by_steps[2] <= by_steps[1],
+            "monotone in steps: {by_steps:?}"
+        );
         // Random noise of the same energy (a uniform draw on the sphere of radius σ‖x‖) hurts less.
         let mut rng = seeded(9);
         let eps = norms(&x) * 0.2;
         let g = random_start(&x, &eps, &mut rng) - &x;
         let on_sphere = &x + &g / norms(&g) * &eps;
         let random = accuracy_with(net.as_ref(), &cond, &f, &y, &on_sphere).unwrap();
-        assert!(by_budget[2] <= random, "PGD {} vs random {random}", by_budget[2]);
+        assert!(
+            by_budget[2] <= random,
+            "PGD {} vs random {random}",
+            by_budget[2]
+        );
         // And the margin loss is an attack too.
-        let adv = pgd(net.as_ref(), &cond, &f, &y, 0.2, &PgdConfig { loss: AttackLoss::Margin, ..Default::default() }).unwrap();
+        let adv = pgd(
+            net.as_ref(),
+            &cond,
+            &f,
+            &y,
+            0.2,
+            &PgdConfig {
+                loss: AttackLoss::Margin,
+                ..Default::default()
+            },
+        )
+        .unwrap();
         assert!(accuracy_with(net.as_ref(), &cond, &f, &y, &adv).unwrap() <= random);
     }
 
@@ -444,20 +618,37 @@ mod tests {
     fn a_run_repeats_bit_for_bit_and_restarts_never_weaken_it() {
         let (_vs, net, f, y) = setup(13);
         let cond = Condition::Conservation { e0: 16.0 };
-        let cfg = PgdConfig { steps: 5, restarts: 1, seed: 3, ..Default::default() };
+        let cfg = PgdConfig {
+            steps: 5,
+            restarts: 1,
+            seed: 3,
+            ..Default::default()
+        };
         let a = pgd(net.as_ref(), &cond, &f, &y, 0.3, &cfg).unwrap();
         let b = pgd(net.as_ref(), &cond, &f, &y, 0.3, &cfg).unwrap();
         assert!(a.equal(&b));
         let one = accuracy_with(net.as_ref(), &cond, &f, &y, &a).unwrap();
-        let three = pgd(net.as_ref(), &cond, &f, &y, 0.3, &PgdConfig { restarts: 3, ..cfg }).unwrap();
-        assert!(accuracy_with(net.as_ref(), &cond, &f, &y, &three).unwrap() <= one, "the first restart is the same run, the others only add");
+        let three = pgd(
+            net.as_ref(),
+            &cond,
+            &f,
+            &y,
+            0.3,
+            &PgdConfig { restarts: 3, ..cfg },
+        )
+        .unwrap();
+        assert!(
+            accuracy_with(net.as_ref(), &cond, &f, &y, &three).unwrap() <= one,
+            "the first restart is the same run, the others only add"
+        );
     }
 
     #[test]
     fn the_margin_loss_is_the_best_other_logit_minus_the_true_one() {
         let logits = Tensor::from_slice(&[1.0f32, 3.0, 2.0, 0.5, 0.0, 4.0]).view([2, 3]);
         let labels = Tensor::from_slice(&[1i64, 0]);
-        let m: Vec<f32> = Vec::try_from(loss_per_sample(&logits, &labels, AttackLoss::Margin)).unwrap();
+        let m: Vec<f32> =
+            Vec::try_from(loss_per_sample(&logits, &labels, AttackLoss::Margin)).unwrap();
         assert_eq!(m, [2.0 - 3.0, 4.0 - 0.5]);
     }
 }

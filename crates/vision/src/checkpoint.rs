@@ -71,7 +71,9 @@ pub(crate) fn sha256(path: &Path) -> Result<String, VisionError> {
 
 /// Flush a file (or folder) to disk.
 fn sync(path: &Path) -> Result<(), VisionError> {
-    std::fs::File::open(path).and_then(|f| f.sync_all()).map_err(VisionError::io(path))
+    std::fs::File::open(path)
+        .and_then(|f| f.sync_all())
+        .map_err(VisionError::io(path))
 }
 
 /// Whether a finished model `key` exists under `run`.
@@ -88,10 +90,17 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), VisionError> {
 /// `dest`, `.tmp.<pid>`), every file in `files` is flushed, then the folder is renamed into place
 /// and the rename flushed, so a folder that exists is complete. On any failure (a full disk)
 /// nothing is left behind.
-fn install_folder(dest: &Path, files: &[&str], write: impl FnOnce(&Path) -> Result<(), VisionError>) -> Result<(), VisionError> {
+fn install_folder(
+    dest: &Path,
+    files: &[&str],
+    write: impl FnOnce(&Path) -> Result<(), VisionError>,
+) -> Result<(), VisionError> {
     let parent = dest.parent().expect("an installed folder has a parent");
     std::fs::create_dir_all(parent).map_err(VisionError::io(parent))?;
-    let name = dest.file_name().expect("an installed folder has a name").to_string_lossy();
+    let name = dest
+        .file_name()
+        .expect("an installed folder has a name")
+        .to_string_lossy();
     let tmp = parent.join(format!(".{name}.tmp.{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&tmp);
     let installed = (|| {
@@ -120,10 +129,17 @@ pub fn save(run: &RunDir, vs: &nn::VarStore, meta: &ModelMeta) -> Result<PathBuf
         // Row-major bytes whatever the layout the model computes in (a channels-last weight is
         // written as its values, which is what a reader, PyTorch's included, expects).
         Tensor::write_safetensors(&contiguous_named(vs.variables()), &weights)?;
-        let header =
-            format!("# Resolved training config of model {} ({}).\n# Its key is the hash of this text below.\n", meta.key, meta.config.arch.describe());
-        std::fs::write(tmp.join(CONFIG), header + &meta.config.to_toml()).map_err(VisionError::io(tmp.join(CONFIG)))?;
-        let meta = ModelMeta { weights_sha256: Some(sha256(&weights)?), ..meta.clone() };
+        let header = format!(
+            "# Resolved training config of model {} ({}).\n# Its key is the hash of this text below.\n",
+            meta.key,
+            meta.config.arch.describe()
+        );
+        std::fs::write(tmp.join(CONFIG), header + &meta.config.to_toml())
+            .map_err(VisionError::io(tmp.join(CONFIG)))?;
+        let meta = ModelMeta {
+            weights_sha256: Some(sha256(&weights)?),
+            ..meta.clone()
+        };
         let json = serde_json::to_vec_pretty(&meta).expect("meta serialises");
         std::fs::write(tmp.join(META), json).map_err(VisionError::io(tmp.join(META)))
     })?;
@@ -134,18 +150,26 @@ pub fn save(run: &RunDir, vs: &nn::VarStore, meta: &ModelMeta) -> Result<PathBuf
 pub fn load_meta(run: &RunDir, key: &str) -> Result<ModelMeta, VisionError> {
     let path = run.model(key).join(META);
     let bytes = std::fs::read(&path).map_err(VisionError::io(&path))?;
-    serde_json::from_slice(&bytes).map_err(|e| VisionError::ModelFile { why: format!("unreadable model metadata ({e}); delete the folder to retrain"), path })
+    serde_json::from_slice(&bytes).map_err(|e| VisionError::ModelFile {
+        why: format!("unreadable model metadata ({e}); delete the folder to retrain"),
+        path,
+    })
 }
 
 /// Load a model's weights into a freshly built network.
-pub fn load(run: &RunDir, key: &str, device: Device) -> Result<(ModelMeta, nn::VarStore, Box<dyn BoundaryNet>), VisionError> {
+pub fn load(
+    run: &RunDir,
+    key: &str,
+    device: Device,
+) -> Result<(ModelMeta, nn::VarStore, Box<dyn BoundaryNet>), VisionError> {
     let meta = load_meta(run, key)?;
     let weights = run.model(key).join(WEIGHTS);
     if let Some(expected) = &meta.weights_sha256 {
         let found = sha256(&weights)?;
         if &found != expected {
-            let why =
-                format!("SHA-256 {found} does not match the {expected} recorded when it was saved; the weights changed on disk, delete the folder to retrain");
+            let why = format!(
+                "SHA-256 {found} does not match the {expected} recorded when it was saved; the weights changed on disk, delete the folder to retrain"
+            );
             return Err(VisionError::ModelFile { path: weights, why });
         }
     }
@@ -178,28 +202,42 @@ struct SnapshotState {
 }
 
 /// Keep `snapshot` of the model `config` trains as its latest, atomically; older ones go.
-pub fn save_snapshot(run: &RunDir, config: &TrainConfig, snapshot: &Snapshot, threads: i32) -> Result<(), VisionError> {
+pub fn save_snapshot(
+    run: &RunDir,
+    config: &TrainConfig,
+    snapshot: &Snapshot,
+    threads: i32,
+) -> Result<(), VisionError> {
     let key = config.key();
     let dir = run.snapshots(&key);
     let name = format!("epoch-{:04}", snapshot.epochs.len());
-    install_folder(&dir.join(&name), &[SNAPSHOT_WEIGHTS, SNAPSHOT_ADAM, SNAPSHOT_STATE], |tmp| {
-        let named = |n: &[(String, Tensor)]| contiguous_named(n.iter().map(|(k, t)| (k.clone(), t.shallow_clone())));
-        Tensor::write_safetensors(&named(&snapshot.weights), tmp.join(SNAPSHOT_WEIGHTS))?;
-        Tensor::write_safetensors(&named(&snapshot.adam), tmp.join(SNAPSHOT_ADAM))?;
-        let state = SnapshotState {
-            schema: SNAPSHOT_SCHEMA,
-            key: key.clone(),
-            config: config.to_toml(),
-            epochs: snapshot.epochs.clone(),
-            augment_position: snapshot.augment_position.to_string(),
-            seconds: snapshot.seconds,
-            threads,
-            weights_sha256: sha256(&tmp.join(SNAPSHOT_WEIGHTS))?,
-            adam_sha256: sha256(&tmp.join(SNAPSHOT_ADAM))?,
-        };
-        std::fs::write(tmp.join(SNAPSHOT_STATE), serde_json::to_vec_pretty(&state).expect("state serialises"))
+    install_folder(
+        &dir.join(&name),
+        &[SNAPSHOT_WEIGHTS, SNAPSHOT_ADAM, SNAPSHOT_STATE],
+        |tmp| {
+            let named = |n: &[(String, Tensor)]| {
+                contiguous_named(n.iter().map(|(k, t)| (k.clone(), t.shallow_clone())))
+            };
+            Tensor::write_safetensors(&named(&snapshot.weights), tmp.join(SNAPSHOT_WEIGHTS))?;
+            Tensor::write_safetensors(&named(&snapshot.adam), tmp.join(SNAPSHOT_ADAM))?;
+            let state = SnapshotState {
+                schema: SNAPSHOT_SCHEMA,
+                key: key.clone(),
+                config: config.to_toml(),
+                epochs: snapshot.epochs.clone(),
+                augment_position: snapshot.augment_position.to_string(),
+                seconds: snapshot.seconds,
+                threads,
+                weights_sha256: sha256(&tmp.join(SNAPSHOT_WEIGHTS))?,
+                adam_sha256: sha256(&tmp.join(SNAPSHOT_ADAM))?,
+            };
+            std::fs::write(
+                tmp.join(SNAPSHOT_STATE),
+                serde_json::to_vec_pretty(&state).expect("state serialises"),
+            )
             .map_err(VisionError::io(tmp.join(SNAPSHOT_STATE)))
-    })?;
+        },
+    )?;
     // Only now may the older snapshots go.
     for old in snapshot_names(&dir).into_iter().filter(|n| *n != name) {
         let _ = std::fs::remove_dir_all(dir.join(old));
@@ -211,7 +249,10 @@ pub fn save_snapshot(run: &RunDir, config: &TrainConfig, snapshot: &Snapshot, th
 /// when there is none): for a run's plan. Not checked here: a snapshot that the run then finds
 /// unusable ([`Resumable::Unusable`]) trains from the start.
 pub fn snapshot_epochs(run: &RunDir, key: &str) -> usize {
-    snapshot_names(&run.snapshots(key)).first().and_then(|n| n.strip_prefix("epoch-")?.parse().ok()).unwrap_or(0)
+    snapshot_names(&run.snapshots(key))
+        .first()
+        .and_then(|n| n.strip_prefix("epoch-")?.parse().ok())
+        .unwrap_or(0)
 }
 
 /// The `epoch-<n>` folders in `dir`, latest first.
@@ -221,7 +262,10 @@ fn snapshot_names(dir: &Path) -> Vec<String> {
         .flatten()
         .flatten()
         .filter_map(|e| e.file_name().to_str().map(str::to_string))
-        .filter(|n| n.strip_prefix("epoch-").is_some_and(|d| !d.is_empty() && d.bytes().all(|b| b.is_ascii_digit())))
+        .filter(|n| {
+            n.strip_prefix("epoch-")
+                .is_some_and(|d| !d.is_empty() && d.bytes().all(|b| b.is_ascii_digit()))
+        })
         .collect();
     names.sort_by(|a, b| b.cmp(a));
     names
@@ -243,30 +287,46 @@ pub fn load_snapshot(run: &RunDir, config: &TrainConfig) -> Resumable {
     let key = config.key();
     let dir = run.snapshots(&key);
     ecnp_core::io::remove_stale_temporaries(&dir);
-    let Some(name) = snapshot_names(&dir).into_iter().next() else { return Resumable::Nothing };
+    let Some(name) = snapshot_names(&dir).into_iter().next() else {
+        return Resumable::Nothing;
+    };
     let at = dir.join(&name);
     let read = || -> Result<(Snapshot, i32), String> {
         let path = at.join(SNAPSHOT_STATE);
         let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-        let state: SnapshotState = serde_json::from_slice(&bytes).map_err(|e| format!("{}: unreadable ({e})", path.display()))?;
+        let state: SnapshotState = serde_json::from_slice(&bytes)
+            .map_err(|e| format!("{}: unreadable ({e})", path.display()))?;
         if state.schema != SNAPSHOT_SCHEMA {
-            return Err(format!("{}: schema {}, this ecnp writes {SNAPSHOT_SCHEMA}", path.display(), state.schema));
+            return Err(format!(
+                "{}: schema {}, this ecnp writes {SNAPSHOT_SCHEMA}",
+                path.display(),
+                state.schema
+            ));
         }
         if state.key != key || state.config != config.to_toml() {
-            return Err(format!("{}: made for another configuration", path.display()));
+            return Err(format!(
+                "{}: made for another configuration",
+                path.display()
+            ));
         }
         let tensors = |file: &str, want: &str| -> Result<Vec<(String, Tensor)>, String> {
             let p = at.join(file);
             let found = sha256(&p).map_err(|e| e.to_string())?;
             if found != want {
-                return Err(format!("{}: SHA-256 {found}, {want} when it was written", p.display()));
+                return Err(format!(
+                    "{}: SHA-256 {found}, {want} when it was written",
+                    p.display()
+                ));
             }
             Tensor::read_safetensors(&p).map_err(|e| format!("{}: {e}", p.display()))
         };
         let snapshot = Snapshot {
             weights: tensors(SNAPSHOT_WEIGHTS, &state.weights_sha256)?,
             adam: tensors(SNAPSHOT_ADAM, &state.adam_sha256)?,
-            augment_position: state.augment_position.parse().map_err(|e| format!("{}: augment_position: {e}", path.display()))?,
+            augment_position: state
+                .augment_position
+                .parse()
+                .map_err(|e| format!("{}: augment_position: {e}", path.display()))?,
             seconds: state.seconds,
             epochs: state.epochs,
         };
@@ -298,7 +358,13 @@ mod tests {
         assert_eq!(snapshot_epochs(&root, "k"), 0, "no snapshot folder");
         let dir = root.snapshots("k");
         // A torn temporary and a stray name are not snapshots; of two snapshots the latest counts.
-        for name in ["epoch-0003", "epoch-0013", ".epoch-0014.tmp.1", "epoch-", "notes"] {
+        for name in [
+            "epoch-0003",
+            "epoch-0013",
+            ".epoch-0014.tmp.1",
+            "epoch-",
+            "notes",
+        ] {
             std::fs::create_dir_all(dir.join(name)).unwrap();
         }
         assert_eq!(snapshot_epochs(&root, "k"), 13);

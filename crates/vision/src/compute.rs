@@ -33,9 +33,14 @@ impl Compute {
     /// Set libtorch's intra-op threads (and, once per process, one inter-op thread) and pick the
     /// device; returns (device, threads).
     pub fn setup(&self) -> Result<(Device, i32), VisionError> {
-        let threads = self.threads.unwrap_or_else(|| i32::try_from(ecnp_core::machine::cores()).unwrap_or(i32::MAX));
+        let threads = self
+            .threads
+            .unwrap_or_else(|| i32::try_from(ecnp_core::machine::cores()).unwrap_or(i32::MAX));
         if threads < 1 {
-            return Err(VisionError::Flag { flag: "--threads", why: format!("must be at least 1, got {threads}") });
+            return Err(VisionError::Flag {
+                flag: "--threads",
+                why: format!("must be at least 1, got {threads}"),
+            });
         }
         tch::set_num_threads(threads);
         // libtorch accepts the inter-op pool's size once per process, before any parallel work; a
@@ -47,7 +52,10 @@ impl Compute {
             DeviceChoice::Auto => Device::cuda_if_available(),
             DeviceChoice::Cuda => {
                 if !tch::Cuda::is_available() {
-                    return Err(VisionError::Flag { flag: "--device cuda", why: "libtorch sees no CUDA GPU on this machine (use --device cpu)".into() });
+                    return Err(VisionError::Flag {
+                        flag: "--device cuda",
+                        why: "libtorch sees no CUDA GPU on this machine (use --device cpu)".into(),
+                    });
                 }
                 Device::Cuda(0)
             }
@@ -90,8 +98,17 @@ mod tests {
         for d in [DeviceChoice::Auto, DeviceChoice::Cpu, DeviceChoice::Cuda] {
             assert_eq!(d.name().parse::<DeviceChoice>().unwrap(), d);
         }
-        assert_eq!("tpu".parse::<DeviceChoice>().unwrap_err().to_string(), "unknown device 'tpu' (expected one of: auto, cpu, cuda)");
-        let err = Compute { device: DeviceChoice::Cpu, threads: Some(0) }.setup().unwrap_err().to_string();
+        assert_eq!(
+            "tpu".parse::<DeviceChoice>().unwrap_err().to_string(),
+            "unknown device 'tpu' (expected one of: auto, cpu, cuda)"
+        );
+        let err = Compute {
+            device: DeviceChoice::Cpu,
+            threads: Some(0),
+        }
+        .setup()
+        .unwrap_err()
+        .to_string();
         assert_eq!(err, "--threads: must be at least 1, got 0");
     }
 }

@@ -53,7 +53,11 @@ impl VisionSpec {
     /// Load registry experiment `e` (its file under `dir`, else the built-in copy) and check it
     /// under `req`: its preset is defined and the overrides fit it. No data is needed, so a bad
     /// file or flag fails before CIFAR-10 is read or fetched. `None` for the other engines.
-    pub fn load(e: &Experiment, dir: Option<&Path>, req: &SpecRequest) -> Result<Option<VisionSpec>, VisionError> {
+    pub fn load(
+        e: &Experiment,
+        dir: Option<&Path>,
+        req: &SpecRequest,
+    ) -> Result<Option<VisionSpec>, VisionError> {
         let spec = match e.engine {
             Engine::Vision => {
                 let mut spec = experiment::load(e.id, dir)?;
@@ -86,13 +90,24 @@ impl VisionSpec {
 
     /// Resolve it under `req` for the data with `data_fingerprint` (part of every model key): the
     /// one resolution of a run. Seeds set by the request are among the stated changes.
-    pub fn resolve(&self, req: &SpecRequest, data_fingerprint: &str) -> Result<VisionExperiment, VisionError> {
+    pub fn resolve(
+        &self,
+        req: &SpecRequest,
+        data_fingerprint: &str,
+    ) -> Result<VisionExperiment, VisionError> {
         let mut r = match self {
-            VisionSpec::Grid(s) => VisionExperiment::Grid(s.resolve_with(req.preset, data_fingerprint, req.overrides)?),
-            VisionSpec::Modular(s) => VisionExperiment::Modular(s.resolve(req.preset, data_fingerprint)?),
+            VisionSpec::Grid(s) => VisionExperiment::Grid(s.resolve_with(
+                req.preset,
+                data_fingerprint,
+                req.overrides,
+            )?),
+            VisionSpec::Modular(s) => {
+                VisionExperiment::Modular(s.resolve(req.preset, data_fingerprint)?)
+            }
         };
         if let Some(seeds) = &req.seeds {
-            r.changes_mut().push(format!("seeds set by --seeds to {seeds:?}"));
+            r.changes_mut()
+                .push(format!("seeds set by --seeds to {seeds:?}"));
         }
         Ok(r)
     }

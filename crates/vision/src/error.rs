@@ -20,13 +20,17 @@ pub enum VisionError {
         source_of_path: String,
     },
     /// A batch file is missing from an otherwise valid location.
-    #[error("{file}: missing; expected it beside the other CIFAR-10 batch files (re-fetch with `ecnp data fetch`)")]
+    #[error(
+        "{file}: missing; expected it beside the other CIFAR-10 batch files (re-fetch with `ecnp data fetch`)"
+    )]
     MissingFile {
         /// The file that should be there.
         file: PathBuf,
     },
     /// A batch file whose size is not 10,000 records of 3,073 bytes.
-    #[error("{file}: expected {expected} bytes (10,000 records of 3,073 bytes), found {found}; the file is truncated or not CIFAR-10 binary")]
+    #[error(
+        "{file}: expected {expected} bytes (10,000 records of 3,073 bytes), found {found}; the file is truncated or not CIFAR-10 binary"
+    )]
     BadSize {
         /// The offending file.
         file: PathBuf,
@@ -46,7 +50,9 @@ pub enum VisionError {
         label: u8,
     },
     /// A `.tar.gz` that cannot be read to the end.
-    #[error("{file}: cannot read the archive ({why}); it is truncated or corrupt, delete it and fetch again")]
+    #[error(
+        "{file}: cannot read the archive ({why}); it is truncated or corrupt, delete it and fetch again"
+    )]
     Archive {
         /// The archive.
         file: PathBuf,
@@ -54,7 +60,9 @@ pub enum VisionError {
         why: String,
     },
     /// A download whose checksum does not match.
-    #[error("{file}: {kind} {found} does not match the pinned {expected}; the download is corrupt, nothing was installed")]
+    #[error(
+        "{file}: {kind} {found} does not match the pinned {expected}; the download is corrupt, nothing was installed"
+    )]
     Checksum {
         /// The downloaded file.
         file: PathBuf,
@@ -114,7 +122,9 @@ pub enum VisionError {
         why: String,
     },
     /// The training loss stopped being finite.
-    #[error("training loss became {loss} at epoch {epoch} step {step} ({arch}, {condition}); lower the learning rate or enable gradient clipping")]
+    #[error(
+        "training loss became {loss} at epoch {epoch} step {step} ({arch}, {condition}); lower the learning rate or enable gradient clipping"
+    )]
     Diverged {
         /// The loss.
         loss: f64,

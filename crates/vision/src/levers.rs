@@ -29,13 +29,35 @@ pub struct Levers {
 
 impl Levers {
     /// The step training runs.
-    pub const NONE: Levers = Levers { inplace_relu: false, channels_last: false, adam_in_place: false };
+    pub const NONE: Levers = Levers {
+        inplace_relu: false,
+        channels_last: false,
+        adam_in_place: false,
+    };
 
     /// Each lever alone, by the name the bench prints.
     pub const EACH: [(&'static str, Levers); 3] = [
-        ("inplace-relu", Levers { inplace_relu: true, ..Levers::NONE }),
-        ("channels-last", Levers { channels_last: true, ..Levers::NONE }),
-        ("adam-in-place", Levers { adam_in_place: true, ..Levers::NONE }),
+        (
+            "inplace-relu",
+            Levers {
+                inplace_relu: true,
+                ..Levers::NONE
+            },
+        ),
+        (
+            "channels-last",
+            Levers {
+                channels_last: true,
+                ..Levers::NONE
+            },
+        ),
+        (
+            "adam-in-place",
+            Levers {
+                adam_in_place: true,
+                ..Levers::NONE
+            },
+        ),
     ];
 }
 
@@ -46,7 +68,10 @@ mod tests {
     #[test]
     fn each_lever_is_one_field_away_from_none() {
         for (name, l) in Levers::EACH {
-            let pulled = [l.inplace_relu, l.channels_last, l.adam_in_place].iter().filter(|b| **b).count();
+            let pulled = [l.inplace_relu, l.channels_last, l.adam_in_place]
+                .iter()
+                .filter(|b| **b)
+                .count();
             assert_eq!(pulled, 1, "{name}");
         }
         assert_eq!(Levers::default(), Levers::NONE);

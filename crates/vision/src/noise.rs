@@ -14,14 +14,22 @@ use crate::ops::{slots, to_vec_f32};
 ///
 /// # Shapes
 /// `x`: `[N, …]` → same shape, same device, `f32`.
-pub fn apply(x: &Tensor, noise: &Noise, bias: Option<&[f64]>, rng: &mut SeededRng) -> Result<Tensor, VisionError> {
+pub fn apply(
+    x: &Tensor,
+    noise: &Noise,
+    bias: Option<&[f64]>,
+    rng: &mut SeededRng,
+) -> Result<Tensor, VisionError> {
     if noise.sigma == 0.0 {
         return Ok(x.shallow_clone());
     }
     let d = slots(x) as usize;
     let mut v = to_vec_f32(x);
     noise.apply_with_bias(&mut v, d, bias, rng)?;
-    Ok(Tensor::from_slice(&v).view(x.size().as_slice()).to_kind(Kind::Float).to_device(x.device()))
+    Ok(Tensor::from_slice(&v)
+        .view(x.size().as_slice())
+        .to_kind(Kind::Float)
+        .to_device(x.device()))
 }
 
 #[cfg(test)]

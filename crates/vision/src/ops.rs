@@ -15,7 +15,9 @@ use tch::{Kind, Tensor};
 /// # Shapes
 /// `x`: `[N, …]` → `[N]`.
 pub fn energy(x: &Tensor) -> Tensor {
-    x.flatten(1, -1).square().sum_dim_intlist([1i64].as_slice(), false, x.kind())
+    x.flatten(1, -1)
+        .square()
+        .sum_dim_intlist([1i64].as_slice(), false, x.kind())
 }
 
 /// Number of slots per sample (`D`, or `C·H·W`).
@@ -79,7 +81,11 @@ pub fn conserve_density(x_in: &Tensor, y: &Tensor) -> Tensor {
 
 /// A tensor's values as `f32`, on the CPU, flattened.
 pub fn to_vec_f32(x: &Tensor) -> Vec<f32> {
-    let flat = x.detach().to_device(tch::Device::Cpu).to_kind(Kind::Float).flatten(0, -1);
+    let flat = x
+        .detach()
+        .to_device(tch::Device::Cpu)
+        .to_kind(Kind::Float)
+        .flatten(0, -1);
     Vec::<f32>::try_from(&flat).expect("a float tensor converts to Vec<f32>")
 }
 
@@ -155,7 +161,10 @@ mod tests {
     fn density_conservation_equals_conservation_for_equal_dims() {
         let x = sample_tensor(&[5, 16], 7, Kind::Float);
         let y = sample_tensor(&[5, 4, 2, 2], 8, Kind::Float);
-        assert_close(&to_vec_f32(&conserve(&x, &y)), &to_vec_f32(&conserve_density(&x, &y)));
+        assert_close(
+            &to_vec_f32(&conserve(&x, &y)),
+            &to_vec_f32(&conserve_density(&x, &y)),
+        );
     }
 
     #[test]
@@ -175,8 +184,11 @@ mod tests {
                 let _ = e.get(i).fill_(h);
                 let e = e.view([2, 5]);
                 let (tp, tm) = (&base + &e, &base - &e);
-                let (lp, lm) =
-                    if std::ptr::eq(t, &x) { (loss(&tp, &y.detach()), loss(&tm, &y.detach())) } else { (loss(&x.detach(), &tp), loss(&x.detach(), &tm)) };
+                let (lp, lm) = if std::ptr::eq(t, &x) {
+                    (loss(&tp, &y.detach()), loss(&tm, &y.detach()))
+                } else {
+                    (loss(&x.detach(), &tp), loss(&x.detach(), &tm))
+                };
                 let numeric = (lp.double_value(&[]) - lm.double_value(&[])) / (2.0 * h);
                 let analytic = g.flatten(0, -1).double_value(&[i]);
                 assert!((numeric - analytic).abs() < 1e-6, "{numeric} vs {analytic}");

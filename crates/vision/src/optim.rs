@@ -44,11 +44,22 @@ pub struct Adam {
 impl Adam {
     /// Adam at learning rate `lr` over every trainable variable of `vs`.
     pub fn new(vs: &nn::VarStore, lr: f64) -> Adam {
-        let params: BTreeMap<String, Tensor> = vs.variables().into_iter().filter(|(_, t)| t.requires_grad()).collect();
+        let params: BTreeMap<String, Tensor> = vs
+            .variables()
+            .into_iter()
+            .filter(|(_, t)| t.requires_grad())
+            .collect();
         let zeros = |p: &Tensor| p.zeros_like().detach();
         let exp_avg = params.iter().map(|(n, p)| (n.clone(), zeros(p))).collect();
         let exp_avg_sq = params.iter().map(|(n, p)| (n.clone(), zeros(p))).collect();
-        Adam { lr, params, exp_avg, exp_avg_sq, step: 0, in_place: false }
+        Adam {
+            lr,
+            params,
+            exp_avg,
+            exp_avg_sq,
+            step: 0,
+            in_place: false,
+        }
     }
 
     /// Compute the step with `levers.adam_in_place` (the bench's lever; off unless set).
@@ -77,7 +88,12 @@ impl Adam {
     /// `min(1, max_norm / (‖g‖₂ + 1e-6))`, the norm taken over all gradients together. Returns ‖g‖₂.
     pub fn clip_grad_norm(&mut self, max_norm: f64) -> f64 {
         tch::no_grad(|| {
-            let grads: Vec<Tensor> = self.params.values().map(|p| p.grad()).filter(|g| g.defined()).collect();
+            let grads: Vec<Tensor> = self
+                .params
+                .values()
+                .map(|p| p.grad())
+                .filter(|g| g.defined())
+                .collect();
             if grads.is_empty() {
                 return 0.0;
             }
@@ -105,7 +121,10 @@ impl Adam {
                     continue;
                 }
                 let m = self.exp_avg.get_mut(name).expect("a moment per parameter");
-                let v = self.exp_avg_sq.get_mut(name).expect("a moment per parameter");
+                let v = self
+                    .exp_avg_sq
+                    .get_mut(name)
+                    .expect("a moment per parameter");
                 // PyTorch: m.lerp_(g, 1 − β₁); v.mul_(β₂).addcmul_(g, g, value = 1 − β₂);
                 // p.addcdiv_(m, v.sqrt() / √(1 − β₂ᵗ) + ε, value = −lr / (1 − β₁ᵗ)).
                 let _ = m.lerp_(&g, 1.0 - BETA1);
@@ -129,7 +148,10 @@ impl Adam {
         let mut out = vec![(STEP.to_string(), Tensor::from_slice(&[self.step]))];
         for (name, m) in &self.exp_avg {
             out.push((format!("{name}.{}", MOMENTS[0]), m.shallow_clone()));
-            out.push((format!("{name}.{}", MOMENTS[1]), self.exp_avg_sq[name].shallow_clone()));
+            out.push((
+                format!("{name}.{}", MOMENTS[1]),
+                self.exp_avg_sq[name].shallow_clone(),
+            ));
         }
         out
     }
@@ -138,8 +160,15 @@ impl Adam {
     /// extra or of another shape is an error naming it.
     pub fn load_state(&mut self, state: Vec<(String, Tensor)>) -> Result<(), VisionError> {
         let mut state: BTreeMap<String, Tensor> = state.into_iter().collect();
-        let bad = |why: String| Err(VisionError::Snapshot { part: "optimizer state", why });
-        let Some(step) = state.remove(STEP) else { return bad(format!("no {STEP}")) };
+        let bad = |why: String| {
+            Err(VisionError::Snapshot {
+                part: "optimizer state",
+                why,
+            })
+        };
+        let Some(step) = state.remove(STEP) else {
+            return bad(format!("no {STEP}"));
+        };
         if step.size() != [1] || step.kind() != Kind::Int64 {
             return bad(format!("{STEP} is not one integer"));
         }
@@ -147,9 +176,17 @@ impl Adam {
         for (name, p) in &self.params {
             for (i, which) in MOMENTS.iter().enumerate() {
                 let key = format!("{name}.{which}");
-                let Some(t) = state.remove(&key) else { return bad(format!("no {key}")) };
+                let Some(t) = state.remove(&key) else {
+                    return bad(format!("no {key}"));
+                };
                 if t.size() != p.size() || t.kind() != p.kind() {
-                    return bad(format!("{key} has shape {:?} ({:?}), the parameter {:?} ({:?})", t.size(), t.kind(), p.size(), p.kind()));
+                    return bad(format!(
+                        "{key} has shape {:?} ({:?}), the parameter {:?} ({:?})",
+                        t.size(),
+                        t.kind(),
+                        p.size(),
+                        p.kind()
+                    ));
                 }
                 // Into the parameter's layout (a channels-last weight's moments are channels-last,
                 // as a fresh Adam's `zeros_like` makes them): the same values either way.
@@ -194,7 +231,11 @@ mod tests {
         let vs = store();
         let before = vs.variables()["w"].copy();
         let mut opt = Adam::new(&vs, 0.01);
-        assert_eq!(opt.params.len(), 1, "BatchNorm-like buffers are not optimised");
+        assert_eq!(
+            opt.params.len(),
+            1,
+            "BatchNorm-like buffers are not optimised"
+        );
         opt.zero_grad();
         loss(&vs).backward();
         opt.step();
@@ -213,7 +254,10 @@ mod tests {
             let vs = nn::VarStore::new(Device::Cpu);
             let w = vs.root().randn("w", &[300, 257], 0.0, 1.0);
             let mut opt = Adam::new(&vs, 0.01);
-            opt.set_levers(crate::levers::Levers { adam_in_place: in_place, ..crate::levers::Levers::NONE });
+            opt.set_levers(crate::levers::Levers {
+                adam_in_place: in_place,
+                ..crate::levers::Levers::NONE
+            });
             for _ in 0..4 {
                 opt.zero_grad();
                 (&w * &w * &w).sum(Kind::Float).backward();
@@ -259,7 +303,12 @@ mod tests {
         };
         let (straight, _) = run(5, None);
         let (half, opt) = run(2, None);
-        let saved = || -> Vec<(String, Tensor)> { opt.state().into_iter().map(|(n, t)| (n, t.copy())).collect() };
+        let saved = || -> Vec<(String, Tensor)> {
+            opt.state()
+                .into_iter()
+                .map(|(n, t)| (n, t.copy()))
+                .collect()
+        };
         let vs = half;
         let mut resumed = Adam::new(&vs, 0.01);
         resumed.load_state(saved()).unwrap();
@@ -268,16 +317,28 @@ mod tests {
             loss(&vs).backward();
             resumed.step();
         }
-        assert!(vs.variables()["w"].equal(&straight.variables()["w"]), "a resumed Adam is bit-identical");
+        assert!(
+            vs.variables()["w"].equal(&straight.variables()["w"]),
+            "a resumed Adam is bit-identical"
+        );
         assert_eq!(resumed.steps(), 5);
 
         let mut missing = saved();
         missing.retain(|(n, _)| n != "w.exp_avg_sq");
-        let err = Adam::new(&store(), 0.01).load_state(missing).unwrap_err().to_string();
+        let err = Adam::new(&store(), 0.01)
+            .load_state(missing)
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("no w.exp_avg_sq"), "{err}");
         let mut extra = saved();
-        extra.push(("v.exp_avg".into(), Tensor::zeros([1], (Kind::Float, Device::Cpu))));
-        let err = Adam::new(&store(), 0.01).load_state(extra).unwrap_err().to_string();
+        extra.push((
+            "v.exp_avg".into(),
+            Tensor::zeros([1], (Kind::Float, Device::Cpu)),
+        ));
+        let err = Adam::new(&store(), 0.01)
+            .load_state(extra)
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("v.exp_avg belongs to no parameter"), "{err}");
     }
 }

@@ -67,28 +67,46 @@ impl Calibration {
     pub fn measure(outputs: &Tensor) -> Result<Calibration, VisionError> {
         let n = outputs.size().first().copied().unwrap_or(0);
         if n < 1 {
-            return Err(VisionError::Calibration { why: "needs at least one upstream output".into() });
+            return Err(VisionError::Calibration {
+                why: "needs at least one upstream output".into(),
+            });
         }
         let e = tch::no_grad(|| ops::energy(outputs).to_kind(Kind::Double));
         let mean_energy = e.mean(Kind::Double).double_value(&[]);
         let energy_std = e.std(false).double_value(&[]);
         if !(mean_energy.is_finite() && energy_std.is_finite()) || mean_energy <= 0.0 {
             return Err(VisionError::Calibration {
-                why: format!("needs the upstream outputs' mean energy finite and > 0, got {mean_energy} (std {energy_std})"),
+                why: format!(
+                    "needs the upstream outputs' mean energy finite and > 0, got {mean_energy} (std {energy_std})"
+                ),
             });
         }
-        Ok(Calibration { mean_energy, energy_std, samples: n as usize, slots: ops::slots(outputs) as usize, seam: None })
+        Ok(Calibration {
+            mean_energy,
+            energy_std,
+            samples: n as usize,
+            slots: ops::slots(outputs) as usize,
+            seam: None,
+        })
     }
 
     /// This calibration, used at `seam` (from `file`): refused unless it was measured at that seam,
     /// the same per-sample shape behind the same upstream module.
     pub fn check_seam(&self, seam: &SeamIdentity, file: &Path) -> Result<(), VisionError> {
-        let bad = |why: String| Err(VisionError::SeamInput { file: file.display().to_string(), why });
+        let bad = |why: String| {
+            Err(VisionError::SeamInput {
+                file: file.display().to_string(),
+                why,
+            })
+        };
         let Some(own) = &self.seam else {
             return bad("names no seam it was measured at (an Experiment 6 calibration, or one written before calibrations named their seam); calibrate this seam again: run without --calibration".into());
         };
         if own.shape != seam.shape {
-            return bad(format!("was measured at a seam of {:?} per sample; this seam's upstream outputs are {:?}", own.shape, seam.shape));
+            return bad(format!(
+                "was measured at a seam of {:?} per sample; this seam's upstream outputs are {:?}",
+                own.shape, seam.shape
+            ));
         }
         if own.upstream_sha256 != seam.upstream_sha256 {
             let short = |h: &str| h.chars().take(12).collect::<String>();
@@ -110,15 +128,24 @@ impl Calibration {
     /// Read one written by [`Calibration::save`].
     pub fn load(path: &Path) -> Result<Calibration, VisionError> {
         let bytes = std::fs::read(path).map_err(VisionError::io(path))?;
-        let c: Calibration = serde_json::from_slice(&bytes)
-            .map_err(|e| VisionError::SeamInput { file: path.display().to_string(), why: format!("not a seam calibration ({e}); calibrate again") })?;
+        let c: Calibration =
+            serde_json::from_slice(&bytes).map_err(|e| VisionError::SeamInput {
+                file: path.display().to_string(),
+                why: format!("not a seam calibration ({e}); calibrate again"),
+            })?;
         if !(c.mean_energy.is_finite() && c.mean_energy > 0.0) {
-            return Err(VisionError::SeamInput { file: path.display().to_string(), why: format!("mean_energy {} must be finite and > 0", c.mean_energy) });
+            return Err(VisionError::SeamInput {
+                file: path.display().to_string(),
+                why: format!("mean_energy {} must be finite and > 0", c.mean_energy),
+            });
         }
         if !(c.energy_std.is_finite() && c.energy_std >= 0.0) || c.samples == 0 {
             return Err(VisionError::SeamInput {
                 file: path.display().to_string(),
-                why: format!("energy_std {} must be finite and ≥ 0 and samples ≥ 1 (got {}): not a measured calibration", c.energy_std, c.samples),
+                why: format!(
+                    "energy_std {} must be finite and ≥ 0 and samples ≥ 1 (got {}): not a measured calibration",
+                    c.energy_std, c.samples
+                ),
             });
         }
         Ok(c)
@@ -156,16 +183,22 @@ pub enum SeamGuard {
 impl SeamGuard {
     /// A training-free conservation seam with the budget `calibration` measured.
     pub fn calibrated(calibration: &Calibration) -> SeamGuard {
-        SeamGuard::Conservation { e0: calibration.mean_energy }
+        SeamGuard::Conservation {
+            e0: calibration.mean_energy,
+        }
     }
 
     /// A training-free density seam `B_ρ(x, ρ0)` with ρ0 the calibrated mean energy per slot; an
     /// error for a calibration that did not keep its slots.
     pub fn calibrated_density(calibration: &Calibration) -> Result<SeamGuard, VisionError> {
         if calibration.slots == 0 {
-            return Err(VisionError::Calibration { why: "predates per-slot densities: calibrate again".into() });
+            return Err(VisionError::Calibration {
+                why: "predates per-slot densities: calibrate again".into(),
+            });
         }
-        Ok(SeamGuard::Density { rho0: calibration.mean_energy / calibration.slots as f64 })
+        Ok(SeamGuard::Density {
+            rho0: calibration.mean_energy / calibration.slots as f64,
+        })
     }
 
     /// Its name in results.
@@ -229,7 +262,9 @@ mod tests {
         let e = Vec::<f64>::try_from(ops::energy(&x).to_kind(Kind::Double)).unwrap();
         let mean = e.iter().sum::<f64>() / e.len() as f64;
         let std = (e.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / e.len() as f64).sqrt();
-        assert!((c.mean_energy - mean).abs() < 1e-9 * mean && (c.energy_std - std).abs() < 1e-9 * std);
+        assert!(
+            (c.mean_energy - mean).abs() < 1e-9 * mean && (c.energy_std - std).abs() < 1e-9 * std
+        );
         assert_eq!(c.samples, 64);
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("seam.json");
@@ -238,8 +273,18 @@ mod tests {
         assert_eq!(c.slots, 16);
         // The density seam: ρ0 = E0 / slots, and every sample leaves at that density.
         let density = SeamGuard::calibrated_density(&c).unwrap();
-        assert_eq!(density, SeamGuard::Density { rho0: c.mean_energy / 16.0 });
-        assert!(density.apply(&x).allclose(&SeamGuard::calibrated(&c).apply(&x), 1e-5, 1e-5, false));
+        assert_eq!(
+            density,
+            SeamGuard::Density {
+                rho0: c.mean_energy / 16.0
+            }
+        );
+        assert!(density.apply(&x).allclose(
+            &SeamGuard::calibrated(&c).apply(&x),
+            1e-5,
+            1e-5,
+            false
+        ));
         let wide = Tensor::cat(&[&x, &x], 1);
         let e = ops::energy(&density.apply(&wide)).to_kind(Kind::Double);
         assert!((e - 2.0 * c.mean_energy).abs().max().double_value(&[]) < 1e-3 * c.mean_energy);
@@ -247,16 +292,40 @@ mod tests {
         let y = &x * 3.0 + 1.0;
         let ratio = (ops::energy(&conserve(&x, &y)) / ops::energy(&x)).to_kind(Kind::Double);
         assert!((ratio - 1.0).abs().max().double_value(&[]) < 1e-5);
-        let ratio = (ops::energy(&conserve_density(&x, &wide)) / (ops::energy(&x) * 2.0)).to_kind(Kind::Double);
+        let ratio = (ops::energy(&conserve_density(&x, &wide)) / (ops::energy(&x) * 2.0))
+            .to_kind(Kind::Double);
         assert!((ratio - 1.0).abs().max().double_value(&[]) < 1e-5);
         // A file from before the slots were kept still loads; its density seam is refused.
-        std::fs::write(&path, b"{\"mean_energy\": 2, \"energy_std\": 0, \"samples\": 1}").unwrap();
+        std::fs::write(
+            &path,
+            b"{\"mean_energy\": 2, \"energy_std\": 0, \"samples\": 1}",
+        )
+        .unwrap();
         let old = Calibration::load(&path).unwrap();
-        assert!(SeamGuard::calibrated_density(&old).unwrap_err().to_string().contains("calibrate again"));
-        std::fs::write(&path, b"{\"mean_energy\": -1, \"energy_std\": 0, \"samples\": 1}").unwrap();
-        assert!(Calibration::load(&path).unwrap_err().to_string().contains("must be finite and > 0"));
+        assert!(
+            SeamGuard::calibrated_density(&old)
+                .unwrap_err()
+                .to_string()
+                .contains("calibrate again")
+        );
+        std::fs::write(
+            &path,
+            b"{\"mean_energy\": -1, \"energy_std\": 0, \"samples\": 1}",
+        )
+        .unwrap();
+        assert!(
+            Calibration::load(&path)
+                .unwrap_err()
+                .to_string()
+                .contains("must be finite and > 0")
+        );
         std::fs::write(&path, b"nonsense").unwrap();
-        assert!(Calibration::load(&path).unwrap_err().to_string().contains("not a seam calibration"));
+        assert!(
+            Calibration::load(&path)
+                .unwrap_err()
+                .to_string()
+                .contains("not a seam calibration")
+        );
         let empty = Tensor::zeros([0, 16], (Kind::Float, Device::Cpu));
         assert!(Calibration::measure(&empty).is_err());
         assert!(Calibration::measure(&Tensor::zeros([4, 16], (Kind::Float, Device::Cpu))).is_err());
@@ -281,23 +350,47 @@ mod tests {
             assert!(d.equal(&(&x * g)));
             let ratio = (ops::energy(&d) / ops::energy(&x)).to_kind(Kind::Double);
             assert!((ratio - g * g).abs().max().double_value(&[]) < 1e-5 * g * g);
-            for guard in [SeamGuard::Conservation { e0: 10.0 }, SeamGuard::Rmsnorm, SeamGuard::L2fixed { norm: 2.0 }] {
-                let diff = (guard.apply(&d) - guard.apply(&x)).abs().max().double_value(&[]);
-                assert!(diff < 1e-4, "{} does not undo a gain of {g}: {diff}", guard.name());
+            for guard in [
+                SeamGuard::Conservation { e0: 10.0 },
+                SeamGuard::Rmsnorm,
+                SeamGuard::L2fixed { norm: 2.0 },
+            ] {
+                let diff = (guard.apply(&d) - guard.apply(&x))
+                    .abs()
+                    .max()
+                    .double_value(&[]);
+                assert!(
+                    diff < 1e-4,
+                    "{} does not undo a gain of {g}: {diff}",
+                    guard.name()
+                );
             }
             // Without a guard the drift reaches the downstream module whole.
             assert!(SeamGuard::Off.apply(&d).equal(&d));
         }
         let ln = SeamGuard::Layernorm.apply(&x).flatten(1, -1);
-        assert!(ln.mean_dim([1i64].as_slice(), false, Kind::Float).abs().max().double_value(&[]) < 1e-5);
+        assert!(
+            ln.mean_dim([1i64].as_slice(), false, Kind::Float)
+                .abs()
+                .max()
+                .double_value(&[])
+                < 1e-5
+        );
         // A guard computes exactly what the trained control of the same name does.
         use crate::model::Condition;
         for (guard, trained) in [
             (SeamGuard::Rmsnorm, Condition::Rmsnorm),
             (SeamGuard::Layernorm, Condition::Layernorm),
-            (SeamGuard::L2fixed { norm: 8.0 }, Condition::L2fixed { e0: 64.0 }),
+            (
+                SeamGuard::L2fixed { norm: 8.0 },
+                Condition::L2fixed { e0: 64.0 },
+            ),
         ] {
-            assert!(guard.apply(&x).equal(&trained.entry(&x)), "{}", guard.name());
+            assert!(
+                guard.apply(&x).equal(&trained.entry(&x)),
+                "{}",
+                guard.name()
+            );
         }
         // RMSNorm: every sample at RMS 1, i.e. energy d.
         let e = ops::energy(&SeamGuard::Rmsnorm.apply(&x)).to_kind(Kind::Double);

@@ -27,7 +27,14 @@ use crate::ops;
 type Visit<'a> = &'a mut dyn FnMut(&Tensor, &Tensor, &[Tensor], &[Tensor]);
 
 /// Gaussian noise of level `sigma` at boundary 0 of every front batch, each batch handed to `each`.
-fn with_noise_at_first(net: &dyn BoundaryNet, condition: &Condition, front: &Front, sigma: f64, seed: u64, each: Visit<'_>) -> Result<(), VisionError> {
+fn with_noise_at_first(
+    net: &dyn BoundaryNet,
+    condition: &Condition,
+    front: &Front,
+    sigma: f64,
+    seed: u64,
+    each: Visit<'_>,
+) -> Result<(), VisionError> {
     let _g = tch::no_grad_guard();
     let noise = Noise::new(NoiseKind::Gaussian, sigma)?;
     let mut rng = seeded(seed);
@@ -67,23 +74,36 @@ pub fn attenuation(
     seed: u64,
     row: AttenuationRow,
 ) -> Result<AttenuationRow, VisionError> {
-    let (mut n_in, mut n_cons, mut bound, mut ratio, mut dev) = (vec![], vec![], vec![], vec![], vec![]);
-    with_noise_at_first(net, condition, front, sigma, seed, &mut |x, eps, _clean, noisy| {
-        let e0 = ops::energy(x);
-        let e_eps = ops::energy(eps);
-        let b0 = &noisy[0];
-        // s² = E(B(x + ε)) / E(x + ε): the budget's own scale factor, read off its output.
-        let s2 = ops::energy(b0) / ops::energy(&(x + eps)).clamp_min(ecnp_core::ENERGY_FLOOR);
-        let cons = &s2 * &e_eps;
-        let theorem = &e0 * &e_eps / (&e0 + &e_eps);
-        n_in.extend(values(&e_eps));
-        n_cons.extend(values(&cons));
-        bound.extend(values(&theorem));
-        ratio.extend(values(&(&cons / theorem.clamp_min(1e-30))));
-        dev.extend(values(&ops::energy(&(b0 - x))));
-    })?;
+    let (mut n_in, mut n_cons, mut bound, mut ratio, mut dev) =
+        (vec![], vec![], vec![], vec![], vec![]);
+    with_noise_at_first(
+        net,
+        condition,
+        front,
+        sigma,
+        seed,
+        &mut |x, eps, _clean, noisy| {
+            let e0 = ops::energy(x);
+            let e_eps = ops::energy(eps);
+            let b0 = &noisy[0];
+            // s² = E(B(x + ε)) / E(x + ε): the budget's own scale factor, read off its output.
+            let s2 = ops::energy(b0) / ops::energy(&(x + eps)).clamp_min(ecnp_core::ENERGY_FLOOR);
+            let cons = &s2 * &e_eps;
+            let theorem = &e0 * &e_eps / (&e0 + &e_eps);
+            n_in.extend(values(&e_eps));
+            n_cons.extend(values(&cons));
+            bound.extend(values(&theorem));
+            ratio.extend(values(&(&cons / theorem.clamp_min(1e-30))));
+            dev.extend(values(&ops::energy(&(b0 - x))));
+        },
+    )?;
     let n = n_in.len() as f64;
-    let within = n_cons.iter().zip(&bound).filter(|(c, b)| **c <= **b * (1.0 + 1e-6)).count() as f64 / n;
+    let within = n_cons
+        .iter()
+        .zip(&bound)
+        .filter(|(c, b)| **c <= **b * (1.0 + 1e-6))
+        .count() as f64
+        / n;
     let attenuated = n_cons.iter().zip(&n_in).filter(|(c, e)| c < e).count() as f64 / n;
     Ok(AttenuationRow {
         sigma,
@@ -115,15 +135,26 @@ pub fn compounding(
     let mut within = vec![0usize; k_max];
     let mut n0 = vec![];
     let bounds: Vec<f64> = (0..k_max).map(|k| gains[..k].iter().product()).collect();
-    with_noise_at_first(net, condition, front, sigma, seed, &mut |_x, eps, clean, noisy| {
-        let e0 = values(&ops::energy(eps));
-        for k in 0..k_max {
-            let ek = values(&ops::energy(&(&noisy[k] - &clean[k])));
-            within[k] += ek.iter().zip(&e0).filter(|(a, b)| **a <= bounds[k] * **b * (1.0 + 1e-4) + 1e-9).count();
-            energy[k].extend(ek);
-        }
-        n0.extend(e0);
-    })?;
+    with_noise_at_first(
+        net,
+        condition,
+        front,
+        sigma,
+        seed,
+        &mut |_x, eps, clean, noisy| {
+            let e0 = values(&ops::energy(eps));
+            for k in 0..k_max {
+                let ek = values(&ops::energy(&(&noisy[k] - &clean[k])));
+                within[k] += ek
+                    .iter()
+                    .zip(&e0)
+                    .filter(|(a, b)| **a <= bounds[k] * **b * (1.0 + 1e-4) + 1e-9)
+                    .count();
+                energy[k].extend(ek);
+            }
+            n0.extend(e0);
+        },
+    )?;
     let base = mean(&n0);
     Ok((0..k_max)
         .map(|k| CompoundingRow {
@@ -153,7 +184,8 @@ mod tests {
     fn model(depth: usize) -> (nn::VarStore, Box<dyn BoundaryNet>, Tensor, Tensor) {
         let _rng = crate::model::init::seed_global_generator(5);
         let vs = nn::VarStore::new(Device::Cpu);
-        let net = Arch::Pipeline(PipelineConfig::plain(depth, 64)).init(&vs.root(), InitScheme::Pytorch);
+        let net =
+            Arch::Pipeline(PipelineConfig::plain(depth, 64)).init(&vs.root(), InitScheme::Pytorch);
         let x = Tensor::randn([200, 3, 32, 32], (Kind::Float, Device::Cpu));
         let y = Tensor::zeros([200], (Kind::Int64, Device::Cpu));
         (vs, net, x, y)
@@ -168,11 +200,19 @@ mod tests {
         let front = eval::front(net.as_ref(), &c, &x, &y, 100);
         let r = attenuation(net.as_ref(), &c, &front, 1.0, 9, AttenuationRow::default()).unwrap();
         assert_eq!(r.samples, 200);
-        assert!((r.noise_energy / 64.0 - 1.0).abs() < 0.05, "E(ε) {}", r.noise_energy);
+        assert!(
+            (r.noise_energy / 64.0 - 1.0).abs() < 0.05,
+            "E(ε) {}",
+            r.noise_energy
+        );
         assert!((r.mean_ratio - 1.0).abs() < 0.1, "ratio {}", r.mean_ratio);
         assert!((r.conserved_energy / r.theorem_energy - 1.0).abs() < 0.1);
         assert_eq!(r.share_attenuated, 1.0);
-        assert!(r.share_within > 0.2 && r.share_within < 0.8, "about half align with x: {}", r.share_within);
+        assert!(
+            r.share_within > 0.2 && r.share_within < 0.8,
+            "about half align with x: {}",
+            r.share_within
+        );
         // The budget's output has energy E0, so the error is at most (2·√E0)² = 4·E0.
         assert!(r.error_energy > 0.0 && r.error_energy < 4.0 * 64.0);
     }
@@ -182,15 +222,30 @@ mod tests {
         let (_vs, net, x, y) = model(4);
         let front = eval::front(net.as_ref(), &Condition::Baseline, &x, &y, 100);
         let gains = net.block_gains().unwrap();
-        let rows = compounding(net.as_ref(), &Condition::Baseline, &front, 0.5, 3, &gains, &CompoundingRow::default()).unwrap();
+        let rows = compounding(
+            net.as_ref(),
+            &Condition::Baseline,
+            &front,
+            0.5,
+            3,
+            &gains,
+            &CompoundingRow::default(),
+        )
+        .unwrap();
         assert_eq!(rows.len(), 4);
         assert_eq!(rows[0].measured_gain, 1.0);
         assert_eq!(rows[0].bound_gain, 1.0);
         for r in &rows {
-            assert_eq!(r.share_within, 1.0, "boundary {}: {} vs bound {}", r.boundary, r.measured_gain, r.bound_gain);
+            assert_eq!(
+                r.share_within, 1.0,
+                "boundary {}: {} vs bound {}",
+                r.boundary, r.measured_gain, r.bound_gain
+            );
             assert!(r.measured_gain <= r.bound_gain * (1.0 + 1e-4));
         }
         // The bound is the product of the gains: boundary 3 has passed all three blocks.
-        assert!((rows[3].bound_gain - gains.iter().product::<f64>()).abs() < 1e-12 * rows[3].bound_gain);
+        assert!(
+            (rows[3].bound_gain - gains.iter().product::<f64>()).abs() < 1e-12 * rows[3].bound_gain
+        );
     }
 }

@@ -64,12 +64,23 @@ pub struct ModelCheck {
 fn headline_cells(rows: &[ResultRow]) -> Vec<(Cell, &ResultRow)> {
     let mut out: Vec<(Cell, &ResultRow)> = vec![];
     for r in rows {
-        let RowNoise::Noise(kind) = r.noise else { continue };
-        if kind.is_attack() || r.level != HEADLINE_SIGMA || !r.budget.is_signal() || r.draws.is_some() {
+        let RowNoise::Noise(kind) = r.noise else {
+            continue;
+        };
+        if kind.is_attack()
+            || r.level != HEADLINE_SIGMA
+            || !r.budget.is_signal()
+            || r.draws.is_some()
+        {
             continue;
         }
-        let cell =
-            Cell { noise: kind, sigma: r.level, boundaries: r.boundaries.unwrap_or(Boundaries::First), snr_matched: r.snr_matched, budget: BudgetRef::Signal };
+        let cell = Cell {
+            noise: kind,
+            sigma: r.level,
+            boundaries: r.boundaries.unwrap_or(Boundaries::First),
+            snr_matched: r.snr_matched,
+            budget: BudgetRef::Signal,
+        };
         if !out.iter().any(|(c, _)| c.label("") == cell.label("")) {
             out.push((cell, r));
         }
@@ -81,7 +92,13 @@ fn headline_cells(rows: &[ResultRow]) -> Vec<(Cell, &ResultRow)> {
 /// images of each class, or all) in evaluation batches of `batch` (its experiment's: the noise
 /// of a cell with several boundaries is drawn batch by batch, so the batch size is part of the
 /// draw), against its kept `rows`.
-pub fn check_model(ctx: &mut Context<'_>, key: &str, rows: &[ResultRow], test_per_class: Option<usize>, batch: i64) -> Result<ModelCheck, VisionError> {
+pub fn check_model(
+    ctx: &mut Context<'_>,
+    key: &str,
+    rows: &[ResultRow],
+    test_per_class: Option<usize>,
+    batch: i64,
+) -> Result<ModelCheck, VisionError> {
     let (meta, _vs, net) = checkpoint::load(&ctx.out, key, ctx.device)?;
     if meta.config.data_fingerprint != ctx.fingerprint {
         return Err(VisionError::ModelFile {
@@ -96,17 +113,55 @@ pub fn check_model(ctx: &mut Context<'_>, key: &str, rows: &[ResultRow], test_pe
     let (images, labels) = ctx.images(Which::Test, test_per_class);
     let front = eval::front(net.as_ref(), condition, &images, &labels, batch);
     let pp = |ties: Option<i64>, n: i64| ties.map_or(0.0, |t| 100.0 * t as f64 / n as f64);
-    let clean_cell = Cell { noise: NoiseKind::Gaussian, sigma: 0.0, boundaries: Boundaries::First, snr_matched: false, budget: BudgetRef::Signal };
+    let clean_cell = Cell {
+        noise: NoiseKind::Gaussian,
+        sigma: 0.0,
+        boundaries: Boundaries::First,
+        snr_matched: false,
+        budget: BudgetRef::Signal,
+    };
     let clean = eval::score(net.as_ref(), condition, &front, &clean_cell, None, 0)?;
-    let kept_clean = rows.first().map_or(meta.clean_test_acc, |r| r.clean_accuracy);
-    let mut cells = vec![CellCheck { what: "clean".into(), kept: kept_clean, here: clean.accuracy, tolerance: pp(clean.near_ties, clean.n) }];
+    let kept_clean = rows
+        .first()
+        .map_or(meta.clean_test_acc, |r| r.clean_accuracy);
+    let mut cells = vec![CellCheck {
+        what: "clean".into(),
+        kept: kept_clean,
+        here: clean.accuracy,
+        tolerance: pp(clean.near_ties, clean.n),
+    }];
     for (cell, row) in headline_cells(rows) {
         let seed = eval::draw_seed(meta.config.seed, key, &cell, 0);
-        let s = eval::score(net.as_ref(), condition, &front, &cell, row.snr_scale.as_deref().filter(|_| cell.snr_matched), seed)?;
-        let what = format!("{} σ = {}{} at {} boundary", cell.noise, cell.sigma, if cell.snr_matched { " (SNR-matched)" } else { "" }, cell.boundaries.name());
-        cells.push(CellCheck { what, kept: row.accuracy, here: s.accuracy, tolerance: pp(s.near_ties, s.n) });
+        let s = eval::score(
+            net.as_ref(),
+            condition,
+            &front,
+            &cell,
+            row.snr_scale.as_deref().filter(|_| cell.snr_matched),
+            seed,
+        )?;
+        let what = format!(
+            "{} σ = {}{} at {} boundary",
+            cell.noise,
+            cell.sigma,
+            if cell.snr_matched {
+                " (SNR-matched)"
+            } else {
+                ""
+            },
+            cell.boundaries.name()
+        );
+        cells.push(CellCheck {
+            what,
+            kept: row.accuracy,
+            here: s.accuracy,
+            tolerance: pp(s.near_ties, s.n),
+        });
     }
-    Ok(ModelCheck { key: key.to_string(), cells })
+    Ok(ModelCheck {
+        key: key.to_string(),
+        cells,
+    })
 }
 
 #[cfg(test)]
@@ -115,10 +170,30 @@ mod tests {
 
     #[test]
     fn a_cell_holds_within_its_near_ties_and_fails_beyond() {
-        let c = CellCheck { what: "clean".into(), kept: 76.06, here: 76.08, tolerance: 0.03 };
+        let c = CellCheck {
+            what: "clean".into(),
+            kept: 76.06,
+            here: 76.08,
+            tolerance: 0.03,
+        };
         assert!(c.holds() && (c.deviation() - 0.02).abs() < 1e-12);
-        assert!(!CellCheck { here: 77.06, ..c.clone() }.holds(), "a result moved by 1 pp is no rounding");
-        assert!(CellCheck { here: 76.06, tolerance: 0.0, ..c }.holds(), "equal is equal");
+        assert!(
+            !CellCheck {
+                here: 77.06,
+                ..c.clone()
+            }
+            .holds(),
+            "a result moved by 1 pp is no rounding"
+        );
+        assert!(
+            CellCheck {
+                here: 76.06,
+                tolerance: 0.0,
+                ..c
+            }
+            .holds(),
+            "equal is equal"
+        );
     }
 
     #[test]
@@ -150,9 +225,15 @@ mod tests {
             row(NoiseKind::Gaussian, 0.5),
             row(NoiseKind::Pgd, 0.2),
             row(NoiseKind::Dropout, 0.2),
-            ResultRow { budget: BudgetRef::Centred, ..row(NoiseKind::GaussianEnergy, 0.2) },
+            ResultRow {
+                budget: BudgetRef::Centred,
+                ..row(NoiseKind::GaussianEnergy, 0.2)
+            },
         ];
-        let picked: Vec<String> = headline_cells(&rows).iter().map(|(c, _)| c.label("k")).collect();
+        let picked: Vec<String> = headline_cells(&rows)
+            .iter()
+            .map(|(c, _)| c.label("k"))
+            .collect();
         assert_eq!(picked, ["k/gaussian/0.2/first", "k/dropout/0.2/first"]);
     }
 }

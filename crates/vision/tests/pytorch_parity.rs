@@ -28,7 +28,10 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use ecnp_vision::model::{Arch, BoundaryNet, Condition, InitScheme, MemoryFormat, Norm, PenaltyReduction, PipelineConfig, ResnetConfig};
+use ecnp_vision::model::{
+    Arch, BoundaryNet, Condition, InitScheme, MemoryFormat, Norm, PenaltyReduction, PipelineConfig,
+    ResnetConfig,
+};
 use ecnp_vision::optim::Adam;
 use ecnp_vision::train::{self, Schedule};
 use tch::nn;
@@ -79,22 +82,38 @@ fn assert_close(what: &str, a: &Tensor, b: &Tensor, tol: f64) {
     assert_eq!(a.size(), b.size(), "{what}: shapes");
     let (a, b) = (a.to_kind(Kind::Double), b.to_kind(Kind::Double));
     let ratio = ((&a - &b).abs() / (b.abs() + 1.0)).max().double_value(&[]);
-    assert!(ratio <= tol, "{what}: differs from PyTorch by {ratio:e}·(1 + |x|) (tolerance {tol:e})");
+    assert!(
+        ratio <= tol,
+        "{what}: differs from PyTorch by {ratio:e}·(1 + |x|) (tolerance {tol:e})"
+    );
 }
 
 /// `|a − b| ≤ tol` element by element, `tol` a tensor of `b`'s shape.
 fn assert_within(what: &str, a: &Tensor, b: &Tensor, tol: &Tensor) {
     assert_eq!(a.size(), b.size(), "{what}: shapes");
-    let (a, b, tol) = (a.to_kind(Kind::Double), b.to_kind(Kind::Double), tol.to_kind(Kind::Double));
+    let (a, b, tol) = (
+        a.to_kind(Kind::Double),
+        b.to_kind(Kind::Double),
+        tol.to_kind(Kind::Double),
+    );
     let excess = ((&a - &b).abs() - &tol).max().double_value(&[]);
     let worst = (&a - &b).abs().max().double_value(&[]);
-    assert!(excess <= 0.0, "{what}: differs by up to {worst:e}, beyond its tolerance by {excess:e}");
+    assert!(
+        excess <= 0.0,
+        "{what}: differs by up to {worst:e}, beyond its tolerance by {excess:e}"
+    );
 }
 
 fn python() -> PathBuf {
-    let venv = std::env::var_os("VIRTUAL_ENV").map(PathBuf::from).unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.venv"));
+    let venv = std::env::var_os("VIRTUAL_ENV")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.venv"));
     let py = venv.join("bin/python");
-    assert!(py.is_file(), "{} not found: run `make setup` (it creates the torch venv) or set VIRTUAL_ENV", py.display());
+    assert!(
+        py.is_file(),
+        "{} not found: run `make setup` (it creates the torch venv) or set VIRTUAL_ENV",
+        py.display()
+    );
     py
 }
 
@@ -104,8 +123,17 @@ fn reference() -> &'static Path {
     DIR.get_or_init(|| {
         let dir = tempfile::tempdir().unwrap();
         let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/pytorch/reference.py");
-        let out = Command::new(python()).arg(&script).arg(dir.path()).output().expect("python runs");
-        assert!(out.status.success(), "{} failed:\n{}", script.display(), String::from_utf8_lossy(&out.stderr));
+        let out = Command::new(python())
+            .arg(&script)
+            .arg(dir.path())
+            .output()
+            .expect("python runs");
+        assert!(
+            out.status.success(),
+            "{} failed:\n{}",
+            script.display(),
+            String::from_utf8_lossy(&out.stderr)
+        );
         dir
     })
     .path()
@@ -113,12 +141,20 @@ fn reference() -> &'static Path {
 
 fn read(case: &str) -> Tensors {
     let path = reference().join(format!("{case}.safetensors"));
-    Tensor::read_safetensors(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display())).into_iter().collect()
+    Tensor::read_safetensors(&path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        .into_iter()
+        .collect()
 }
 
 /// The tensors of `t` under `prefix`, by the rest of their names.
 fn under(t: &Tensors, prefix: &str) -> Tensors {
-    t.iter().filter_map(|(k, v)| k.strip_prefix(prefix).map(|n| (n.to_string(), v.shallow_clone()))).collect()
+    t.iter()
+        .filter_map(|(k, v)| {
+            k.strip_prefix(prefix)
+                .map(|n| (n.to_string(), v.shallow_clone()))
+        })
+        .collect()
 }
 
 /// A bias that feeds a train-mode BatchNorm (its exact gradient is 0, see [`GRADIENT`]): the
@@ -127,10 +163,17 @@ fn under(t: &Tensors, prefix: &str) -> Tensors {
 /// blocks there are.
 fn feeds_bn(name: &str, grads: &Tensors) -> bool {
     let next_block = || {
-        let k: usize = name.strip_prefix("norm")?.strip_suffix(".bias")?.parse().ok()?;
+        let k: usize = name
+            .strip_prefix("norm")?
+            .strip_suffix(".bias")?
+            .parse()
+            .ok()?;
         Some(grads.contains_key(&format!("block{}.linear.weight", k + 1)))
     };
-    name.ends_with(".bias") && (name.starts_with("module_a.conv") || name.contains(".linear.") || next_block() == Some(true))
+    name.ends_with(".bias")
+        && (name.starts_with("module_a.conv")
+            || name.contains(".linear.")
+            || next_block() == Some(true))
 }
 
 /// A fresh `arch` whose every variable holds `state`'s value (PyTorch has nothing ecnp lacks).
@@ -139,10 +182,20 @@ fn model(case: &str, state: &Tensors, arch: Arch) -> (nn::VarStore, Box<dyn Boun
 }
 
 /// A fresh network from `build` whose every variable holds `state`'s value.
-fn built(case: &str, state: &Tensors, build: impl Fn(&nn::Path) -> Box<dyn BoundaryNet>) -> (nn::VarStore, Box<dyn BoundaryNet>) {
+fn built(
+    case: &str,
+    state: &Tensors,
+    build: impl Fn(&nn::Path) -> Box<dyn BoundaryNet>,
+) -> (nn::VarStore, Box<dyn BoundaryNet>) {
     let vs = nn::VarStore::new(Device::Cpu);
     let net = build(&vs.root());
-    assert_eq!(state.len(), vs.variables().len(), "{case}: PyTorch has {} tensors, ecnp {}", state.len(), vs.variables().len());
+    assert_eq!(
+        state.len(),
+        vs.variables().len(),
+        "{case}: PyTorch has {} tensors, ecnp {}",
+        state.len(),
+        vs.variables().len()
+    );
     load(case, &vs, state);
     (vs, net)
 }
@@ -151,7 +204,9 @@ fn built(case: &str, state: &Tensors, build: impl Fn(&nn::Path) -> Box<dyn Bound
 fn load(case: &str, vs: &nn::VarStore, state: &Tensors) {
     tch::no_grad(|| {
         for (name, v) in vs.variables() {
-            let src = state.get(&name).unwrap_or_else(|| panic!("{case}: PyTorch has no {name}"));
+            let src = state
+                .get(&name)
+                .unwrap_or_else(|| panic!("{case}: PyTorch has no {name}"));
             v.shallow_clone().copy_(src);
         }
     });
@@ -159,15 +214,27 @@ fn load(case: &str, vs: &nn::VarStore, state: &Tensors) {
 
 /// The trainable variables' gradients (after a backward pass), by name.
 fn grads(vs: &nn::VarStore) -> Tensors {
-    vs.variables().into_iter().filter(|(_, v)| v.requires_grad()).map(|(n, v)| (n, v.grad().copy())).collect()
+    vs.variables()
+        .into_iter()
+        .filter(|(_, v)| v.requires_grad())
+        .map(|(n, v)| (n, v.grad().copy()))
+        .collect()
 }
 
 /// Set every trainable variable's gradient to `g`'s (defining the gradients first, by a backward
 /// pass of zero, where no backward pass has run yet).
 fn set_grads(vs: &nn::VarStore, g: &Tensors) {
-    let vars: Vec<(String, Tensor)> = vs.variables().into_iter().filter(|(_, v)| v.requires_grad()).collect();
+    let vars: Vec<(String, Tensor)> = vs
+        .variables()
+        .into_iter()
+        .filter(|(_, v)| v.requires_grad())
+        .collect();
     if !vars[0].1.grad().defined() {
-        let zero = vars.iter().map(|(_, v)| (v * 0.0).sum(Kind::Float)).reduce(|a, b| a + b).unwrap();
+        let zero = vars
+            .iter()
+            .map(|(_, v)| (v * 0.0).sum(Kind::Float))
+            .reduce(|a, b| a + b)
+            .unwrap();
         zero.backward();
     }
     tch::no_grad(|| {
@@ -204,7 +271,11 @@ fn check_forward_and_gradients(
         assert_close(&format!("{what}: train logits"), &logits, l, FORWARD);
     }
     let l = loss.double_value(&[]);
-    assert!((l - want.loss).abs() <= FORWARD * (1.0 + want.loss.abs()), "{what}: loss {l} vs PyTorch's {}", want.loss);
+    assert!(
+        (l - want.loss).abs() <= FORWARD * (1.0 + want.loss.abs()),
+        "{what}: loss {l} vs PyTorch's {}",
+        want.loss
+    );
     loss.backward();
     let ours = grads(vs);
     let (want_grads, after) = (want.grads, want.after);
@@ -213,12 +284,29 @@ fn check_forward_and_gradients(
     for (name, g) in &ours {
         let w = &want_grads[name];
         // A BN-fed bias: its rounding noise on the scale of its layer's weight gradient.
-        let scale = if feeds_bn(name, want_grads) { norm(&want_grads[&name.replace(".bias", ".weight")]) } else { norm(w) };
+        let scale = if feeds_bn(name, want_grads) {
+            norm(&want_grads[&name.replace(".bias", ".weight")])
+        } else {
+            norm(w)
+        };
         let err = norm(&(g.to_kind(Kind::Double) - w.to_kind(Kind::Double)));
-        assert!(err <= GRADIENT * scale, "{what}: {name}'s gradient differs from PyTorch's by {:.2e} of its scale {scale:e}", err / scale);
+        assert!(
+            err <= GRADIENT * scale,
+            "{what}: {name}'s gradient differs from PyTorch's by {:.2e} of its scale {scale:e}",
+            err / scale
+        );
     }
-    for (name, v) in vs.variables().iter().filter(|(n, _)| n.contains("running_")) {
-        assert_close(&format!("{what}: {name} after the forward"), v, &after[name], FORWARD);
+    for (name, v) in vs
+        .variables()
+        .iter()
+        .filter(|(n, _)| n.contains("running_"))
+    {
+        assert_close(
+            &format!("{what}: {name} after the forward"),
+            v,
+            &after[name],
+            FORWARD,
+        );
     }
     ours
 }
@@ -236,11 +324,21 @@ fn check_net(case: &str, build: impl Fn(&nn::Path) -> Box<dyn BoundaryNet>, cond
     let (vs, net) = built(case, &under(&t, "init."), build);
     let (x, y) = (&t["input.x"], &t["input.y"].to_kind(Kind::Int64));
     let eval = tch::no_grad(|| net.forward(x, &condition, false).unwrap().logits);
-    assert_close(&format!("{case}: eval logits"), &eval, &t["expect.eval"], FORWARD);
+    assert_close(
+        &format!("{case}: eval logits"),
+        &eval,
+        &t["expect.eval"],
+        FORWARD,
+    );
     let after = under(&t, "after.");
     let loss = t["expect.loss"].double_value(&[0]);
     let grads = under(&t, "grad.");
-    let want = Expected { logits: Some(&t["expect.train"]), loss, grads: &grads, after: &after };
+    let want = Expected {
+        logits: Some(&t["expect.train"]),
+        loss,
+        grads: &grads,
+        after: &after,
+    };
     check_forward_and_gradients(case, (&vs, net.as_ref()), &condition, (x, y), want);
 
     let lr = 1e-3;
@@ -248,7 +346,12 @@ fn check_net(case: &str, build: impl Fn(&nn::Path) -> Box<dyn BoundaryNet>, cond
     set_grads(&vs, &under(&t, "grad."));
     opt.step();
     for (name, v) in vs.variables().iter().filter(|(_, v)| v.requires_grad()) {
-        assert_within(&format!("{case}: {name} after one Adam step on PyTorch's gradient"), v, &after[name], &optimizer_tolerance(1, lr, &after[name]));
+        assert_within(
+            &format!("{case}: {name} after one Adam step on PyTorch's gradient"),
+            v,
+            &after[name],
+            &optimizer_tolerance(1, lr, &after[name]),
+        );
     }
 }
 
@@ -262,20 +365,56 @@ fn check_steps(case: &str, arch: Arch, condition: Condition) {
     let losses = Vec::<f64>::try_from(&t["expect.losses"]).unwrap();
     let norms = Vec::<f64>::try_from(&t["expect.norms"]).unwrap();
     let max_norm = t["max_norm"].double_value(&[0]);
-    assert!(norms.iter().any(|n| *n > max_norm), "{case}: the reference should clip at least once");
-    let state = |i: usize| if i < lrs.len() { under(&t, &format!("step{i}.state.")) } else { under(&t, "after.") };
-    assert!(state(0).iter().all(|(k, v)| v.equal(&t[&format!("init.{k}")])), "{case}: step 0 starts from the initial weights");
+    assert!(
+        norms.iter().any(|n| *n > max_norm),
+        "{case}: the reference should clip at least once"
+    );
+    let state = |i: usize| {
+        if i < lrs.len() {
+            under(&t, &format!("step{i}.state."))
+        } else {
+            under(&t, "after.")
+        }
+    };
+    assert!(
+        state(0)
+            .iter()
+            .all(|(k, v)| v.equal(&t[&format!("init.{k}")])),
+        "{case}: step 0 starts from the initial weights"
+    );
 
     // 1. The model at PyTorch's weights before each step: loss, gradients, the norm before clipping.
     for (i, &loss) in losses.iter().enumerate() {
         let (vs, net) = model(case, &state(i), arch);
-        let (x, y) = (&t[&format!("input.x{i}")], &t[&format!("input.y{i}")].to_kind(Kind::Int64));
+        let (x, y) = (
+            &t[&format!("input.x{i}")],
+            &t[&format!("input.y{i}")].to_kind(Kind::Int64),
+        );
         let what = format!("{case} step {i}");
         let (grads, after) = (under(&t, &format!("step{i}.grad.")), state(i + 1));
-        let want = Expected { logits: None, loss, grads: &grads, after: &after };
-        let ours = check_forward_and_gradients(&what, (&vs, net.as_ref()), &condition, (x, y), want);
-        let total = ours.values().map(|g| g.to_kind(Kind::Double).square().sum(Kind::Double).double_value(&[])).sum::<f64>().sqrt();
-        assert!((total - norms[i]).abs() <= GRADIENT * norms[i], "{what}: gradient norm {total} vs PyTorch's {}", norms[i]);
+        let want = Expected {
+            logits: None,
+            loss,
+            grads: &grads,
+            after: &after,
+        };
+        let ours =
+            check_forward_and_gradients(&what, (&vs, net.as_ref()), &condition, (x, y), want);
+        let total = ours
+            .values()
+            .map(|g| {
+                g.to_kind(Kind::Double)
+                    .square()
+                    .sum(Kind::Double)
+                    .double_value(&[])
+            })
+            .sum::<f64>()
+            .sqrt();
+        assert!(
+            (total - norms[i]).abs() <= GRADIENT * norms[i],
+            "{what}: gradient norm {total} vs PyTorch's {}",
+            norms[i]
+        );
     }
 
     // 2. Clipping and Adam on PyTorch's gradients, ecnp's and libtorch's side by side.
@@ -289,11 +428,20 @@ fn check_steps(case: &str, arch: Arch, condition: Condition) {
         set_grads(&ecnp_vs, &under(&t, &format!("step{i}.grad.")));
         let norm = ecnp.clip_grad_norm(max_norm);
         // The norm of identical gradients: a sum of squares over every element, in another order.
-        assert!((norm - norms[i]).abs() <= 1e-5 * norms[i], "{case} step {i}: clip_grad_norm's norm {norm} vs PyTorch's {}", norms[i]);
+        assert!(
+            (norm - norms[i]).abs() <= 1e-5 * norms[i],
+            "{case} step {i}: clip_grad_norm's norm {norm} vs PyTorch's {}",
+            norms[i]
+        );
         // The clipped gradients: one scale factor from that norm, so the same relative error.
         let clipped = under(&t, &format!("step{i}.clipped."));
         for (name, g) in grads(&ecnp_vs) {
-            assert_within(&format!("{case} step {i}: {name} clipped"), &g, &clipped[&name], &(clipped[&name].abs() * 1e-5));
+            assert_within(
+                &format!("{case} step {i}: {name} clipped"),
+                &g,
+                &clipped[&name],
+                &(clipped[&name].abs() * 1e-5),
+            );
         }
         set_grads(&lt_vs, &grads(&ecnp_vs));
         ecnp.set_lr(*lr);
@@ -303,8 +451,18 @@ fn check_steps(case: &str, arch: Arch, condition: Condition) {
         let (want, ours, theirs) = (state(k), ecnp_vs.variables(), lt_vs.variables());
         for (name, v) in ours.iter().filter(|(_, v)| v.requires_grad()) {
             let tol = optimizer_tolerance(k, lr_max, &want[name]);
-            assert_within(&format!("{case} after step {i}: {name}, ecnp's Adam vs PyTorch's"), v, &want[name], &tol);
-            assert_within(&format!("{case} after step {i}: {name}, ecnp's Adam vs libtorch's"), v, &theirs[name], &tol);
+            assert_within(
+                &format!("{case} after step {i}: {name}, ecnp's Adam vs PyTorch's"),
+                v,
+                &want[name],
+                &tol,
+            );
+            assert_within(
+                &format!("{case} after step {i}: {name}, ecnp's Adam vs libtorch's"),
+                v,
+                &theirs[name],
+                &tol,
+            );
         }
     }
 }
@@ -313,20 +471,47 @@ fn check_steps(case: &str, arch: Arch, condition: Condition) {
 fn training_steps_with_clipping_match_pytorchs_adam() {
     let arch = Arch::Pipeline(PipelineConfig::plain(2, 64));
     check_steps("pipeline-baseline", arch, Condition::Baseline);
-    check_steps("pipeline-conservation", arch, Condition::Conservation { e0: 64.0 });
-    check_steps("pipeline-penalty", arch, Condition::Penalty { lambda: 1e-3, reduction: PenaltyReduction::BatchSum });
-    check_steps("resnet18-bn-baseline", Arch::Resnet18(ResnetConfig::new(Norm::Bn, 0.25)), Condition::Baseline);
+    check_steps(
+        "pipeline-conservation",
+        arch,
+        Condition::Conservation { e0: 64.0 },
+    );
+    check_steps(
+        "pipeline-penalty",
+        arch,
+        Condition::Penalty {
+            lambda: 1e-3,
+            reduction: PenaltyReduction::BatchSum,
+        },
+    );
+    check_steps(
+        "resnet18-bn-baseline",
+        Arch::Resnet18(ResnetConfig::new(Norm::Bn, 0.25)),
+        Condition::Baseline,
+    );
 }
 
 #[test]
 fn pipeline_matches_pytorch_in_every_condition() {
     let arch = Arch::Pipeline(PipelineConfig::plain(3, 64));
-    let penalty = |reduction| Condition::Penalty { lambda: 1e-3, reduction };
+    let penalty = |reduction| Condition::Penalty {
+        lambda: 1e-3,
+        reduction,
+    };
     for (case, cond) in [
         ("pipeline-baseline", Condition::Baseline),
-        ("pipeline-penalty-batch_mean", penalty(PenaltyReduction::BatchMean)),
-        ("pipeline-penalty-batch_sum", penalty(PenaltyReduction::BatchSum)),
-        ("pipeline-conservation", Condition::Conservation { e0: 64.0 }),
+        (
+            "pipeline-penalty-batch_mean",
+            penalty(PenaltyReduction::BatchMean),
+        ),
+        (
+            "pipeline-penalty-batch_sum",
+            penalty(PenaltyReduction::BatchSum),
+        ),
+        (
+            "pipeline-conservation",
+            Condition::Conservation { e0: 64.0 },
+        ),
         ("pipeline-rmsnorm", Condition::Rmsnorm),
         ("pipeline-layernorm", Condition::Layernorm),
     ] {
@@ -340,7 +525,10 @@ fn the_norm_controls_are_pytorchs_rmsnorm_and_layernorm_with_their_affines() {
     // energy at 1e-8: a relative difference of ~eps / (2·mean square) ≈ 4e-7 at these boundaries'
     // mean squares (~0.15 and up), inside FORWARD. The affines start off PyTorch's (1, 0) in the
     // reference, so the forward checks that they are applied where the next layer reads.
-    for (case, cond) in [("pipeline-rmsnorm_affine", Condition::RmsnormAffine), ("pipeline-layernorm_affine", Condition::LayernormAffine)] {
+    for (case, cond) in [
+        ("pipeline-rmsnorm_affine", Condition::RmsnormAffine),
+        ("pipeline-layernorm_affine", Condition::LayernormAffine),
+    ] {
         let arch = Arch::Pipeline(PipelineConfig::plain(3, 64).under(&cond, None));
         check_case(case, arch, cond);
     }
@@ -352,8 +540,21 @@ fn the_vision_transformer_matches_pytorch_with_and_without_layernorm() {
     // Attention: PyTorch's fused scaled_dot_product_attention against ecnp's softmax(QKᵀ/√d)V,
     // the same function summed in another order (within FORWARD and GRADIENT); the LayerNorms
     // start off (1, 0) in the reference, so the forward sees each of them.
-    for (case, norm) in [("vit-preln-baseline", VitNorm::PreLn), ("vit-noln-baseline", VitNorm::None)] {
-        check_net(case, |vs| Box::new(VitConfig::small(norm).init(vs, InitScheme::Pytorch).unwrap()), Condition::Baseline);
+    for (case, norm) in [
+        ("vit-preln-baseline", VitNorm::PreLn),
+        ("vit-noln-baseline", VitNorm::None),
+    ] {
+        check_net(
+            case,
+            |vs| {
+                Box::new(
+                    VitConfig::small(norm)
+                        .init(vs, InitScheme::Pytorch)
+                        .unwrap(),
+                )
+            },
+            Condition::Baseline,
+        );
     }
 }
 
@@ -363,7 +564,13 @@ fn resnet18_matches_pytorch_with_and_without_bn() {
         let arch = Arch::Resnet18(ResnetConfig::new(norm, 0.25));
         for (cond, c) in [
             ("baseline", Condition::Baseline),
-            ("penalty-batch_mean", Condition::Penalty { lambda: 1e-5, reduction: PenaltyReduction::BatchMean }),
+            (
+                "penalty-batch_mean",
+                Condition::Penalty {
+                    lambda: 1e-5,
+                    reduction: PenaltyReduction::BatchMean,
+                },
+            ),
             ("conservation", Condition::Conservation { e0: 1.0 }),
         ] {
             check_case(&format!("resnet18-{tag}-{cond}"), arch, c);
@@ -376,20 +583,52 @@ fn channels_last_models_match_pytorch_computing_channels_last() {
     // The keyed `memory_format = "channels_last"` against PyTorch's `torch.channels_last`, at the
     // same tolerances: other kernels sum in another order, which is the rounding they allow for.
     let cl = MemoryFormat::ChannelsLast;
-    let pipeline = |depth| Arch::Pipeline(PipelineConfig { memory_format: cl, ..PipelineConfig::plain(depth, 64) });
+    let pipeline = |depth| {
+        Arch::Pipeline(PipelineConfig {
+            memory_format: cl,
+            ..PipelineConfig::plain(depth, 64)
+        })
+    };
     // ecnp does compute channels-last (a model that ignored the setting would pass the rest too).
-    for (arch, conv) in
-        [(pipeline(3), "module_a.conv1.weight"), (Arch::Resnet18(ResnetConfig { memory_format: cl, ..ResnetConfig::new(Norm::Bn, 0.25) }), "stem.conv.weight")]
-    {
+    for (arch, conv) in [
+        (pipeline(3), "module_a.conv1.weight"),
+        (
+            Arch::Resnet18(ResnetConfig {
+                memory_format: cl,
+                ..ResnetConfig::new(Norm::Bn, 0.25)
+            }),
+            "stem.conv.weight",
+        ),
+    ] {
         let vs = nn::VarStore::new(Device::Cpu);
         let _net = arch.init(&vs.root(), InitScheme::Pytorch);
-        assert_eq!(vs.variables()[conv].stride(), [27, 1, 9, 3], "{conv} of {}", arch.describe());
+        assert_eq!(
+            vs.variables()[conv].stride(),
+            [27, 1, 9, 3],
+            "{conv} of {}",
+            arch.describe()
+        );
     }
-    check_case("pipeline-channels_last-conservation", pipeline(3), Condition::Conservation { e0: 64.0 });
-    check_steps("pipeline-channels_last-baseline", pipeline(2), Condition::Baseline);
+    check_case(
+        "pipeline-channels_last-conservation",
+        pipeline(3),
+        Condition::Conservation { e0: 64.0 },
+    );
+    check_steps(
+        "pipeline-channels_last-baseline",
+        pipeline(2),
+        Condition::Baseline,
+    );
     for (norm, tag) in [(Norm::Bn, "bn"), (Norm::None, "none")] {
-        let arch = Arch::Resnet18(ResnetConfig { memory_format: cl, ..ResnetConfig::new(norm, 0.25) });
-        check_case(&format!("resnet18-{tag}-channels_last-conservation"), arch, Condition::Conservation { e0: 1.0 });
+        let arch = Arch::Resnet18(ResnetConfig {
+            memory_format: cl,
+            ..ResnetConfig::new(norm, 0.25)
+        });
+        check_case(
+            &format!("resnet18-{tag}-channels_last-conservation"),
+            arch,
+            Condition::Conservation { e0: 1.0 },
+        );
     }
 }
 
@@ -406,7 +645,10 @@ fn cosine_schedules_match_pytorchs_cosine_annealing_lr() {
     for (e, want) in per_epoch.iter().enumerate() {
         for s in [0, steps - 1] {
             let got = Schedule::CosinePerEpoch.lr(base, e, epochs, s, steps);
-            assert!(close(got, *want), "epoch {e} step {s}: {got} vs PyTorch's {want}");
+            assert!(
+                close(got, *want),
+                "epoch {e} step {s}: {got} vs PyTorch's {want}"
+            );
         }
     }
     for (i, want) in per_step.iter().enumerate() {
@@ -447,11 +689,35 @@ fn pytorch_scheme_follows_pytorch_formulas_layer_by_layer() {
     //   (half width), every conv has a bias: 20 · 2 + 2 bounded, the stem's 864 below 1,000: 20.
     let archs = [
         (
-            Arch::Pipeline(PipelineConfig { gate_hidden: Some(192), ..PipelineConfig::plain(5, 64) }),
-            Classed { zeros: 14, ones: 14, bounded: 32, sd_checked: 14 },
+            Arch::Pipeline(PipelineConfig {
+                gate_hidden: Some(192),
+                ..PipelineConfig::plain(5, 64)
+            }),
+            Classed {
+                zeros: 14,
+                ones: 14,
+                bounded: 32,
+                sd_checked: 14,
+            },
         ),
-        (Arch::Resnet18(ResnetConfig::new(Norm::Bn, 1.0)), Classed { zeros: 40, ones: 40, bounded: 22, sd_checked: 21 }),
-        (Arch::Resnet18(ResnetConfig::new(Norm::None, 0.5)), Classed { zeros: 0, ones: 0, bounded: 42, sd_checked: 20 }),
+        (
+            Arch::Resnet18(ResnetConfig::new(Norm::Bn, 1.0)),
+            Classed {
+                zeros: 40,
+                ones: 40,
+                bounded: 22,
+                sd_checked: 21,
+            },
+        ),
+        (
+            Arch::Resnet18(ResnetConfig::new(Norm::None, 0.5)),
+            Classed {
+                zeros: 0,
+                ones: 0,
+                bounded: 42,
+                sd_checked: 20,
+            },
+        ),
     ];
     for (arch, want) in archs {
         let _rng = ecnp_vision::model::init::seed_global_generator(11);
@@ -471,17 +737,27 @@ fn pytorch_scheme_follows_pytorch_formulas_layer_by_layer() {
                 got.ones += 1;
             } else {
                 // A conv/linear weight, or its bias (bound from the weight's fan_in).
-                let w = if name.ends_with("bias") { &vars[&name.replace("bias", "weight")] } else { &vars[name] };
+                let w = if name.ends_with("bias") {
+                    &vars[&name.replace("bias", "weight")]
+                } else {
+                    &vars[name]
+                };
                 let bound = 1.0 / (fan_in(&w.size()) as f64).sqrt();
                 let max = v.abs().max().double_value(&[]);
-                assert!(max <= bound, "{what}: max |w| {max} exceeds the bound {bound}");
+                assert!(
+                    max <= bound,
+                    "{what}: max |w| {max} exceeds the bound {bound}"
+                );
                 got.bounded += 1;
                 if v.numel() >= 1000 {
                     // U(−b, b) has SD b/√3; over n ≥ 1,000 values the sample SD's own SD is
                     // ≈ 0.9/√n of it ≤ 2.8 %: 5 % is ≈ 1.8 of those at the smallest tensor.
                     let std = v.std(true).double_value(&[]);
                     let want = bound / 3f64.sqrt();
-                    assert!((std / want - 1.0).abs() < 0.05, "{what}: std {std}, PyTorch's {want}");
+                    assert!(
+                        (std / want - 1.0).abs() < 0.05,
+                        "{what}: std {std}, PyTorch's {want}"
+                    );
                     got.sd_checked += 1;
                 }
             }

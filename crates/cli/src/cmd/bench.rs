@@ -52,17 +52,34 @@ pub fn run(a: BenchArgs) -> Result<()> {
             "--threads {}: --sweep compares one job of all the cores with one job per core, and sets the threads itself; leave --threads out",
             a.run.threads.unwrap_or_default()
         );
-        let s = ecnp_harness::bench::sweep(&std::env::current_exe()?, a.memory_format, a.run.data_dir.as_deref())?;
+        let s = ecnp_harness::bench::sweep(
+            &std::env::current_exe()?,
+            a.memory_format,
+            a.run.data_dir.as_deref(),
+        )?;
         print(s.text(), s.json());
         return Ok(());
     }
     let (device, threads) = a.run.setup()?;
     if a.levers {
-        let r = ecnp_vision::bench::levers::levers(device, threads, a.pairs, a.train_steps, a.eval_batches)?;
+        let r = ecnp_vision::bench::levers::levers(
+            device,
+            threads,
+            a.pairs,
+            a.train_steps,
+            a.eval_batches,
+        )?;
         print(r.text(), r.json());
         return Ok(());
     }
-    let t = ecnp_vision::bench::measure(device, threads, a.memory_format, a.train_steps, a.eval_batches, a.resnet_steps)?;
+    let t = ecnp_vision::bench::measure(
+        device,
+        threads,
+        a.memory_format,
+        a.train_steps,
+        a.eval_batches,
+        a.resnet_steps,
+    )?;
     print(t.text(), t.json());
     Ok(())
 }

@@ -28,7 +28,10 @@ pub struct RunArgs {
 impl RunArgs {
     /// The compute settings.
     pub fn compute(&self) -> Compute {
-        Compute { device: self.device, threads: self.threads }
+        Compute {
+            device: self.device,
+            threads: self.threads,
+        }
     }
 
     /// Set libtorch's threads and return (device, threads).
@@ -74,7 +77,10 @@ impl Progress for Console {
     fn step(&mut self, done: usize, total: usize) {
         let bar = self.bar.get_or_insert_with(|| {
             let bar = ProgressBar::new(total as u64);
-            bar.set_style(ProgressStyle::with_template("    {bar:30} {pos}/{len} steps {elapsed}").expect("template"));
+            bar.set_style(
+                ProgressStyle::with_template("    {bar:30} {pos}/{len} steps {elapsed}")
+                    .expect("template"),
+            );
             bar
         });
         bar.set_length(total as u64);

@@ -35,9 +35,19 @@ pub fn run(cmd: DataCommand) -> Result<()> {
             let origin = fetch::CifarOrigin::from_env();
             println!("fetching {} into {}", origin.location, root.display());
             let dest = fetch::fetch(&root, &origin, &mut super::common::Console::new())?;
-            let pinned: Vec<String> =
-                [("SHA-256", &origin.pins.sha256), ("MD5", &origin.pins.md5)].iter().filter_map(|(k, v)| v.as_ref().map(|v| format!("{k} {v}"))).collect();
-            println!("installed CIFAR-10 at {} ({} verified)", dest.display(), if pinned.is_empty() { "no checksum".into() } else { pinned.join(", ") });
+            let pinned: Vec<String> = [("SHA-256", &origin.pins.sha256), ("MD5", &origin.pins.md5)]
+                .iter()
+                .filter_map(|(k, v)| v.as_ref().map(|v| format!("{k} {v}")))
+                .collect();
+            println!(
+                "installed CIFAR-10 at {} ({} verified)",
+                dest.display(),
+                if pinned.is_empty() {
+                    "no checksum".into()
+                } else {
+                    pinned.join(", ")
+                }
+            );
             Ok(())
         }
     }
@@ -46,13 +56,22 @@ pub fn run(cmd: DataCommand) -> Result<()> {
 fn fetch_robot() -> Result<()> {
     use ecnp_harness::menagerie;
     let dest = menagerie::cache_dir();
-    let base = std::env::var(menagerie::URL_ENV).ok().filter(|v| !v.trim().is_empty()).unwrap_or_else(menagerie::upstream);
-    println!("fetching the Menagerie Panda from {base} into {}", dest.display());
+    let base = std::env::var(menagerie::URL_ENV)
+        .ok()
+        .filter(|v| !v.trim().is_empty())
+        .unwrap_or_else(menagerie::upstream);
+    println!(
+        "fetching the Menagerie Panda from {base} into {}",
+        dest.display()
+    );
     if dest.exists() {
         std::fs::remove_dir_all(&dest)?;
     }
     menagerie::fetch(&base, &dest, &mut super::common::Console::new())?;
-    println!("installed the Menagerie Panda at {} (every file's SHA-256 verified)", dest.display());
+    println!(
+        "installed the Menagerie Panda at {} (every file's SHA-256 verified)",
+        dest.display()
+    );
     Ok(())
 }
 
@@ -64,7 +83,12 @@ fn check(data_dir: Option<PathBuf>) -> Result<()> {
         Source::Dir(_) => "folder",
         Source::Archive(_) => "archive",
     };
-    println!("CIFAR-10 at {} ({}, from {})", source.path().display(), kind, loc.origin);
+    println!(
+        "CIFAR-10 at {} ({}, from {})",
+        source.path().display(),
+        kind,
+        loc.origin
+    );
     println!("{:<6} {:>8}  per class (0..9)", "split", "records");
     for (name, split) in [("train", &cifar.train), ("test", &cifar.test)] {
         print_counts(name, split);

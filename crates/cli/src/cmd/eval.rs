@@ -60,7 +60,10 @@ pub fn run(a: EvalArgs) -> Result<()> {
         None => meta.config.condition,
         Some(kind) => {
             let e0 = a.e0.or(meta.config.condition.e0()).unwrap_or(64.0);
-            anyhow::ensure!(e0.is_finite() && e0 > 0.0, "--e0 {e0}: a budget must be finite and > 0");
+            anyhow::ensure!(
+                e0.is_finite() && e0 > 0.0,
+                "--e0 {e0}: a budget must be finite and > 0"
+            );
             let lambda = meta.config.condition.penalty().map_or(0.0, |(l, _)| l);
             Condition::new(*kind, e0, lambda)
         }
@@ -94,13 +97,29 @@ pub fn run(a: EvalArgs) -> Result<()> {
         boundaries.name(),
         test.len()
     ));
-    say(format!("{:>8} {:>10} {:>10}", "sigma", "accuracy", "retained"));
+    say(format!(
+        "{:>8} {:>10} {:>10}",
+        "sigma", "accuracy", "retained"
+    ));
     let mut clean = 0.0;
     for s in sigmas {
-        let cell = Cell { noise: a.noise, sigma: s, boundaries, snr_matched: false, budget: ecnp_core::noise::BudgetRef::Signal };
+        let cell = Cell {
+            noise: a.noise,
+            sigma: s,
+            boundaries,
+            snr_matched: false,
+            budget: ecnp_core::noise::BudgetRef::Signal,
+        };
         // The noise seed depends on the model and the cell only, so runs under different
         // conditions see the same draws.
-        let acc = eval::accuracy(net.as_ref(), &condition, &front, &cell, None, eval::cell_seed(meta.config.seed, &meta.key, &cell))?;
+        let acc = eval::accuracy(
+            net.as_ref(),
+            &condition,
+            &front,
+            &cell,
+            None,
+            eval::cell_seed(meta.config.seed, &meta.key, &cell),
+        )?;
         if s == 0.0 {
             clean = acc;
         }
@@ -108,7 +127,10 @@ pub fn run(a: EvalArgs) -> Result<()> {
         ecnp_core::results::check_score(Metric::Accuracy, "accuracy", acc, "eval", &meta.key)?;
         ecnp_core::results::check_retained(retained, "eval", &meta.key)?;
         if a.json {
-            println!("{}", serde_json::json!({ "sigma": s, "accuracy": acc, "retained": retained }));
+            println!(
+                "{}",
+                serde_json::json!({ "sigma": s, "accuracy": acc, "retained": retained })
+            );
         } else {
             println!("{s:>8} {acc:>9.2}% {retained:>9.1}%");
         }

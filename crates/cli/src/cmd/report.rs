@@ -24,7 +24,9 @@ pub struct ReportArgs {
 
 /// Run `report`.
 pub fn run(a: ReportArgs) -> Result<()> {
-    let out = a.out.unwrap_or_else(|| ecnp_core::RunDir::new(&a.results[0]).report());
+    let out = a
+        .out
+        .unwrap_or_else(|| ecnp_core::RunDir::new(&a.results[0]).report());
     let runs = ecnp_report::Runs::read(&a.results)?;
     let page = ecnp_report::html::build(&runs, &out)?;
     println!("report written to {}", page.display());

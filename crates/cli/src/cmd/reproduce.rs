@@ -38,7 +38,14 @@ pub struct SelectionArgs {
 
 impl SelectionArgs {
     /// The request for this selection, run into `out` with `run`'s data and `compute`.
-    pub fn request(self, out: PathBuf, run: &RunArgs, compute: Compute, jobs: usize, worker_exe: Option<PathBuf>) -> Request {
+    pub fn request(
+        self,
+        out: PathBuf,
+        run: &RunArgs,
+        compute: Compute,
+        jobs: usize,
+        worker_exe: Option<PathBuf>,
+    ) -> Request {
         Request {
             selection: self.experiment,
             preset: self.preset,
@@ -74,10 +81,14 @@ pub struct ReproduceArgs {
 /// Run `reproduce`.
 pub fn run(a: ReproduceArgs) -> Result<()> {
     let compute = a.run.compute();
-    let jobs = a.jobs.unwrap_or_else(|| ecnp_harness::workers::default_jobs(&compute));
+    let jobs = a
+        .jobs
+        .unwrap_or_else(|| ecnp_harness::workers::default_jobs(&compute));
     anyhow::ensure!(jobs >= 1, "--jobs must be at least 1, got 0");
     let compute = ecnp_harness::workers::threads_per_job(compute, jobs);
-    let request = a.selection.request(a.out, &a.run, compute, jobs, Some(std::env::current_exe()?));
+    let request = a
+        .selection
+        .request(a.out, &a.run, compute, jobs, Some(std::env::current_exe()?));
     ecnp_harness::reproduce(&request, &mut Console::new())?;
     Ok(())
 }

@@ -85,13 +85,22 @@ pub fn run(c: SeamCommand) -> Result<()> {
         .map(|s| match s.as_str() {
             "raw" => Ok(false),
             "snr" => Ok(true),
-            other => Err(anyhow::anyhow!("--scales: unknown scale '{other}' (expected raw or snr)")),
+            other => Err(anyhow::anyhow!(
+                "--scales: unknown scale '{other}' (expected raw or snr)"
+            )),
         })
         .collect::<Result<Vec<bool>>>()?;
-    let (device, threads) = Compute { device: a.device, threads: a.threads }.setup()?;
+    let (device, threads) = Compute {
+        device: a.device,
+        threads: a.threads,
+    }
+    .setup()?;
     let data = match a.inputs {
         Some(p) => DataChoice::Safetensors(p),
-        None => DataChoice::Cifar { dir: a.data_dir, test_per_class: a.test_per_class },
+        None => DataChoice::Cifar {
+            dir: a.data_dir,
+            test_per_class: a.test_per_class,
+        },
     };
     let spec = SweepSpec {
         name: a.name,
@@ -104,7 +113,14 @@ pub fn run(c: SeamCommand) -> Result<()> {
         seed: a.seed,
         non_finite: a.non_finite,
     };
-    let req = SeamEval { upstream: a.upstream, downstream: a.downstream, data, calibration: a.calibration, out: a.out, spec };
+    let req = SeamEval {
+        upstream: a.upstream,
+        downstream: a.downstream,
+        data,
+        calibration: a.calibration,
+        out: a.out,
+        spec,
+    };
     let outcome = scripted::evaluate(&req, device, threads)?;
     for t in ecnp_report::tables::tables_for(&outcome.result) {
         println!("{}", t.to_text());
@@ -112,20 +128,37 @@ pub fn run(c: SeamCommand) -> Result<()> {
     // Retained is relative to each guard's own clean score, which a training-free guard can move:
     // both belong side by side.
     let mut clean = vec![];
-    for r in outcome.result.rows.iter().filter(|r| r.level == 0.0 && !r.snr_matched) {
+    for r in outcome
+        .result
+        .rows
+        .iter()
+        .filter(|r| r.level == 0.0 && !r.snr_matched)
+    {
         let line = format!("{} {:.4}", r.condition, r.clean_accuracy);
         if !clean.contains(&line) {
             clean.push(line);
         }
     }
-    println!("clean {} per guard: {}", req.spec.metric.name(), clean.join(", "));
+    println!(
+        "clean {} per guard: {}",
+        req.spec.metric.name(),
+        clean.join(", ")
+    );
     let c = &outcome.calibration;
     let sig = |x: f64| ecnp_report::table::significant(x, 6);
-    println!("calibration: E0 = {} (per-sample energy sd {}, {} samples)", sig(c.mean_energy), sig(c.energy_std), c.samples);
+    println!(
+        "calibration: E0 = {} (per-sample energy sd {}, {} samples)",
+        sig(c.mean_energy),
+        sig(c.energy_std),
+        c.samples
+    );
     println!(
         "throughput: sweep {:.0} samples/s (noise, guard, downstream per cell, the upstream outputs reused); plain forward of both modules {:.0} samples/s",
         outcome.sweep_samples_per_second, outcome.plain_samples_per_second
     );
-    println!("results written to {}", ecnp_core::RunDir::new(&req.out).results().display());
+    println!(
+        "results written to {}",
+        ecnp_core::RunDir::new(&req.out).results().display()
+    );
     Ok(())
 }

@@ -74,7 +74,10 @@ pub fn run(c: SlurmCommand) -> Result<()> {
         SlurmCommand::Submit(a) => {
             let a = *a;
             // One thread per model unless told: cores are best spent on models (see `--jobs`).
-            let compute = ecnp_vision::compute::Compute { threads: Some(a.run.threads.unwrap_or(1)), ..a.run.compute() };
+            let compute = ecnp_vision::compute::Compute {
+                threads: Some(a.run.threads.unwrap_or(1)),
+                ..a.run.compute()
+            };
             let req = a.selection.request(a.out, &a.run, compute, 1, None);
             let opts = SubmitOptions {
                 mem: a.mem,
@@ -89,7 +92,8 @@ pub fn run(c: SlurmCommand) -> Result<()> {
         }
         SlurmCommand::Status { out } => {
             for slurm::SubmissionStatus { dir, tasks, finish } in slurm::status(&out)? {
-                let count = |f: &dyn Fn(&TaskState) -> bool| tasks.iter().filter(|(_, s)| f(s)).count();
+                let count =
+                    |f: &dyn Fn(&TaskState) -> bool| tasks.iter().filter(|(_, s)| f(s)).count();
                 println!(
                     "{}: {} tasks · {} done · {} running · {} failed · {} pending · finishing job {}",
                     dir.display(),
@@ -108,14 +112,20 @@ pub fn run(c: SlurmCommand) -> Result<()> {
                     let s = match state {
                         TaskState::Done => "done".to_string(),
                         TaskState::Running => "running".to_string(),
-                        TaskState::Failed(code) => format!("failed (exit {code}; see logs/train-{i}.out)"),
+                        TaskState::Failed(code) => {
+                            format!("failed (exit {code}; see logs/train-{i}.out)")
+                        }
                         TaskState::Pending => "pending".to_string(),
                     };
                     println!("  task {i:>3}  model {key}  {s}");
                 }
             }
         }
-        SlurmCommand::Task { request, index, models } => slurm::task(&request, index, &models, &mut Console::new())?,
+        SlurmCommand::Task {
+            request,
+            index,
+            models,
+        } => slurm::task(&request, index, &models, &mut Console::new())?,
         SlurmCommand::Finish { request } => slurm::finish(&request, &mut Console::new())?,
     }
     Ok(())

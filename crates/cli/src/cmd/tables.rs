@@ -42,7 +42,10 @@ pub struct TablesArgs {
 pub fn run(a: TablesArgs) -> Result<()> {
     if let Some(preset) = a.documents {
         let docs = Documents::builtin();
-        anyhow::ensure!(docs.of(preset).next().is_some(), "--documents {preset}: no document is written at that preset (crates/report/src/documents.toml)");
+        anyhow::ensure!(
+            docs.of(preset).next().is_some(),
+            "--documents {preset}: no document is written at that preset (crates/report/src/documents.toml)"
+        );
         for d in docs.of(preset) {
             let folders = d.folders(&a.measured, a.from.as_deref());
             let runs = ecnp_report::Runs::read(&folders)?;
@@ -55,7 +58,12 @@ pub fn run(a: TablesArgs) -> Result<()> {
     let runs = ecnp_report::Runs::read(&a.results)?;
     let tables = selected_tables(&runs, a.only.as_deref());
     if let Some(only) = &a.only {
-        anyhow::ensure!(!tables.is_empty(), "--only {}: no such results under {}", only.join(","), runs.describe());
+        anyhow::ensure!(
+            !tables.is_empty(),
+            "--only {}: no such results under {}",
+            only.join(","),
+            runs.describe()
+        );
     }
     for t in &tables {
         println!("{}", t.to_text());

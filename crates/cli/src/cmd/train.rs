@@ -7,7 +7,9 @@ use clap::Args;
 use ecnp_core::{ConditionKind, Progress};
 use ecnp_vision::data::prepared::{Prepared, Which};
 use ecnp_vision::experiment::{self, ModelJob};
-use ecnp_vision::model::{Arch, ArchKind, Condition, InitScheme, MemoryFormat, PenaltyReduction, PipelineConfig};
+use ecnp_vision::model::{
+    Arch, ArchKind, Condition, InitScheme, MemoryFormat, PenaltyReduction, PipelineConfig,
+};
 use ecnp_vision::reproduce::{self, Context, ensure_model};
 use ecnp_vision::train::TrainConfig;
 
@@ -84,15 +86,22 @@ pub fn run(a: TrainArgs) -> Result<()> {
     );
     let (m, t) = (&spec.model, &spec.train);
     let depth = a.depth.unwrap_or(m.depths[0]);
-    let condition = Condition::new(a.condition, a.e0.unwrap_or(t.e0[0]), a.lambda.unwrap_or(t.lambda))
-        .with_penalty_reduction(a.penalty_reduction.unwrap_or(t.penalty_reduction[0]));
+    let condition = Condition::new(
+        a.condition,
+        a.e0.unwrap_or(t.e0[0]),
+        a.lambda.unwrap_or(t.lambda),
+    )
+    .with_penalty_reduction(a.penalty_reduction.unwrap_or(t.penalty_reduction[0]));
     let (device, threads) = a.run.setup()?;
     let (_, cifar, norm) = a.run.load_data()?;
     let fingerprint = reproduce::fingerprint(&cifar);
     let config = TrainConfig {
         arch: Arch::Pipeline(
-            PipelineConfig { memory_format: a.memory_format.unwrap_or(m.memory_format), ..PipelineConfig::plain(depth, a.d.unwrap_or(m.d)) }
-                .under(&condition, m.gate_hidden),
+            PipelineConfig {
+                memory_format: a.memory_format.unwrap_or(m.memory_format),
+                ..PipelineConfig::plain(depth, a.d.unwrap_or(m.d))
+            }
+            .under(&condition, m.gate_hidden),
         ),
         init: a.init.unwrap_or(t.init),
         condition,
@@ -114,12 +123,27 @@ pub fn run(a: TrainArgs) -> Result<()> {
     if let Some(note) = prepared.note() {
         console.line(&note);
     }
-    let mut ctx =
-        Context { out: ecnp_core::RunDir::new(&a.out), data: &cifar, norm, fingerprint, prepared: &prepared, device, threads, progress: &mut console };
-    let job = ModelJob { config, depth: Some(depth) };
+    let mut ctx = Context {
+        out: ecnp_core::RunDir::new(&a.out),
+        data: &cifar,
+        norm,
+        fingerprint,
+        prepared: &prepared,
+        device,
+        threads,
+        progress: &mut console,
+    };
+    let job = ModelJob {
+        config,
+        depth: Some(depth),
+    };
     // One writer per model, as in `reproduce`.
     let _lock = reproduce::lock_model(&mut ctx, &job.config.key(), "[train]")?;
     let (meta, _) = ensure_model(&mut ctx, &job, "manual", (&tx, &ty), "[train]")?;
-    println!("model {} at {}", meta.key, ctx.out.model(&meta.key).display());
+    println!(
+        "model {} at {}",
+        meta.key,
+        ctx.out.model(&meta.key).display()
+    );
     Ok(())
 }

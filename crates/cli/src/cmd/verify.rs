@@ -19,7 +19,19 @@ pub struct VerifyArgs {
 
 /// Re-score every kept model; a non-zero exit names the first number or file that does not check out.
 pub fn run(a: VerifyArgs) -> Result<()> {
-    let runs = if a.runs.is_empty() { vec![PathBuf::from("measured/paper"), PathBuf::from("measured/quick")] } else { a.runs };
-    ecnp_harness::verify::verify(&runs, a.run.data_dir.as_deref(), &a.run.compute(), &mut Console::new())?;
+    let runs = if a.runs.is_empty() {
+        vec![
+            PathBuf::from("measured/paper"),
+            PathBuf::from("measured/quick"),
+        ]
+    } else {
+        a.runs
+    };
+    ecnp_harness::verify::verify(
+        &runs,
+        a.run.data_dir.as_deref(),
+        &a.run.compute(),
+        &mut Console::new(),
+    )?;
     Ok(())
 }

@@ -13,7 +13,10 @@ pub fn outcome(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
             let rel = e.strip_prefix(dir).unwrap().to_path_buf();
             if e.is_dir() {
                 stack.push(e);
-            } else if rel.starts_with("results") || rel.starts_with("evals") || rel.ends_with("model.safetensors") {
+            } else if rel.starts_with("results")
+                || rel.starts_with("evals")
+                || rel.ends_with("model.safetensors")
+            {
                 out.push((rel, std::fs::read(&e).unwrap()));
             }
         }

@@ -29,7 +29,12 @@ impl ResultKind {
     }
 
     /// Every kind, in the order a file is tried against their markers.
-    pub const ALL: [ResultKind; 4] = [ResultKind::Vision, ResultKind::Robot, ResultKind::Theory, ResultKind::Tolerance];
+    pub const ALL: [ResultKind; 4] = [
+        ResultKind::Vision,
+        ResultKind::Robot,
+        ResultKind::Theory,
+        ResultKind::Tolerance,
+    ];
 }
 
 /// A result file of any kind.
@@ -69,15 +74,27 @@ impl AnyResult {
     /// Parse a result file's JSON: its kind from its marker field ([`ResultKind::marker`]), then
     /// that kind's schema, so that an error is the one of the schema the file was meant to have.
     pub fn from_json(bytes: &[u8]) -> Result<AnyResult, NotAResult> {
-        let value: serde_json::Map<String, serde_json::Value> = serde_json::from_slice(bytes).map_err(NotAResult::NotJson)?;
-        let kind = ResultKind::ALL.into_iter().find(|k| value.contains_key(k.marker())).ok_or(NotAResult::UnknownKind)?;
+        let value: serde_json::Map<String, serde_json::Value> =
+            serde_json::from_slice(bytes).map_err(NotAResult::NotJson)?;
+        let kind = ResultKind::ALL
+            .into_iter()
+            .find(|k| value.contains_key(k.marker()))
+            .ok_or(NotAResult::UnknownKind)?;
         let value = serde_json::Value::Object(value);
         let malformed = |source| NotAResult::Malformed { kind, source };
         Ok(match kind {
-            ResultKind::Vision => AnyResult::Vision(serde_json::from_value(value).map_err(malformed)?),
-            ResultKind::Robot => AnyResult::Robot(serde_json::from_value(value).map_err(malformed)?),
-            ResultKind::Theory => AnyResult::Theory(serde_json::from_value(value).map_err(malformed)?),
-            ResultKind::Tolerance => AnyResult::Tolerance(serde_json::from_value(value).map_err(malformed)?),
+            ResultKind::Vision => {
+                AnyResult::Vision(serde_json::from_value(value).map_err(malformed)?)
+            }
+            ResultKind::Robot => {
+                AnyResult::Robot(serde_json::from_value(value).map_err(malformed)?)
+            }
+            ResultKind::Theory => {
+                AnyResult::Theory(serde_json::from_value(value).map_err(malformed)?)
+            }
+            ResultKind::Tolerance => {
+                AnyResult::Tolerance(serde_json::from_value(value).map_err(malformed)?)
+            }
         })
     }
 
@@ -147,13 +164,34 @@ mod tests {
         let t = ToleranceResult::new("quick", [0.5, 0.0, 0.42], 0.43, 2);
         let bytes = serde_json::to_vec(&t).unwrap();
         let back = AnyResult::from_json(&bytes).unwrap();
-        assert_eq!((back.kind(), back.id(), back.preset()), (ResultKind::Tolerance, t.experiment.as_str(), "quick"));
+        assert_eq!(
+            (back.kind(), back.id(), back.preset()),
+            (ResultKind::Tolerance, t.experiment.as_str(), "quick")
+        );
         assert_eq!(back, AnyResult::Tolerance(t));
         // A vision file with one bad field: the vision schema's own error, not another kind's.
         let err = AnyResult::from_json(br#"{"rows": 3}"#).unwrap_err();
-        assert!(matches!(err, NotAResult::Malformed { kind: ResultKind::Vision, .. }), "{err}");
-        assert!(matches!(AnyResult::from_json(br#"{"other": 1}"#), Err(NotAResult::UnknownKind)));
-        assert!(matches!(AnyResult::from_json(b"{"), Err(NotAResult::NotJson(_))));
-        assert!(matches!(AnyResult::from_json(b"[1]"), Err(NotAResult::NotJson(_))));
+        assert!(
+            matches!(
+                err,
+                NotAResult::Malformed {
+                    kind: ResultKind::Vision,
+                    ..
+                }
+            ),
+            "{err}"
+        );
+        assert!(matches!(
+            AnyResult::from_json(br#"{"other": 1}"#),
+            Err(NotAResult::UnknownKind)
+        ));
+        assert!(matches!(
+            AnyResult::from_json(b"{"),
+            Err(NotAResult::NotJson(_))
+        ));
+        assert!(matches!(
+            AnyResult::from_json(b"[1]"),
+            Err(NotAResult::NotJson(_))
+        ));
     }
 }

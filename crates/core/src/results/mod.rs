@@ -16,7 +16,10 @@ mod vision;
 pub mod wire;
 
 pub use any::{AnyResult, NotAResult, ResultKind};
-pub use robot::{CoverageLook, CoverageMap, PerceptionErrors, RobotCell, RobotPairs, RobotPaperPoint, RobotResult, RobotWorkspace};
+pub use robot::{
+    CoverageLook, CoverageMap, PerceptionErrors, RobotCell, RobotPairs, RobotPaperPoint,
+    RobotResult, RobotWorkspace,
+};
 pub use slot::{ResultSlot, SlotError};
 pub use theory::{AttenuationRow, CompoundingRow, TheoryResult};
 pub use vision::{Draws, ExperimentResult, PaperPoint, ResultRow, RowCondition, RowNoise};
@@ -47,21 +50,49 @@ impl Metric {
 
 /// Check one measured score before anything writes it: finite, and an accuracy within [0, 100]
 /// (an MSE ≥ 0). `what` names the value in the error.
-pub fn check_score(metric: Metric, what: &'static str, value: f64, experiment: &str, model_key: &str) -> Result<(), crate::CoreError> {
-    let bad = |why| Err(crate::CoreError::BadValue { experiment: experiment.into(), model_key: model_key.into(), what, value, why });
+pub fn check_score(
+    metric: Metric,
+    what: &'static str,
+    value: f64,
+    experiment: &str,
+    model_key: &str,
+) -> Result<(), crate::CoreError> {
+    let bad = |why| {
+        Err(crate::CoreError::BadValue {
+            experiment: experiment.into(),
+            model_key: model_key.into(),
+            what,
+            value,
+            why,
+        })
+    };
     if !value.is_finite() {
         return bad("is not finite");
     }
     match metric {
-        Metric::Accuracy if !(0.0..=100.0).contains(&value) => bad("is no accuracy (outside [0, 100] %)"),
+        Metric::Accuracy if !(0.0..=100.0).contains(&value) => {
+            bad("is no accuracy (outside [0, 100] %)")
+        }
         Metric::Mse if value < 0.0 => bad("is no squared error (negative)"),
         _ => Ok(()),
     }
 }
 
 /// Check a retained value `100·score(σ)/score(0)` (or its inverse for MSE): finite and ≥ 0.
-pub fn check_retained(value: f64, experiment: &str, model_key: &str) -> Result<(), crate::CoreError> {
-    let bad = |why| Err(crate::CoreError::BadValue { experiment: experiment.into(), model_key: model_key.into(), what: "retained", value, why });
+pub fn check_retained(
+    value: f64,
+    experiment: &str,
+    model_key: &str,
+) -> Result<(), crate::CoreError> {
+    let bad = |why| {
+        Err(crate::CoreError::BadValue {
+            experiment: experiment.into(),
+            model_key: model_key.into(),
+            what: "retained",
+            value,
+            why,
+        })
+    };
     if !value.is_finite() {
         return bad("is not finite");
     }
@@ -101,27 +132,61 @@ mod tests {
     fn scores_are_checked_before_anything_is_written() {
         assert!(check_score(Metric::Accuracy, "accuracy", 100.0, "e", "k").is_ok());
         assert!(check_score(Metric::Accuracy, "accuracy", 0.0, "e", "k").is_ok());
-        let err = check_score(Metric::Accuracy, "accuracy", 853.125, "seam", "k").unwrap_err().to_string();
-        assert_eq!(err, "seam: accuracy = 853.125 of model k is no accuracy (outside [0, 100] %); nothing written");
-        assert!(check_score(Metric::Accuracy, "clean accuracy", f64::NAN, "e", "k").unwrap_err().to_string().contains("is not finite"));
+        let err = check_score(Metric::Accuracy, "accuracy", 853.125, "seam", "k")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            err,
+            "seam: accuracy = 853.125 of model k is no accuracy (outside [0, 100] %); nothing written"
+        );
+        assert!(
+            check_score(Metric::Accuracy, "clean accuracy", f64::NAN, "e", "k")
+                .unwrap_err()
+                .to_string()
+                .contains("is not finite")
+        );
         // An MSE may exceed 100, never be negative.
         assert!(check_score(Metric::Mse, "accuracy", 853.125, "e", "k").is_ok());
         assert!(check_score(Metric::Mse, "accuracy", -1.0, "e", "k").is_err());
         assert!(check_retained(108.8, "e", "k").is_ok());
-        assert!(check_retained(f64::INFINITY, "e", "k").is_err() && check_retained(-0.5, "e", "k").is_err());
+        assert!(
+            check_retained(f64::INFINITY, "e", "k").is_err()
+                && check_retained(-0.5, "e", "k").is_err()
+        );
         assert_eq!("mse".parse::<Metric>().unwrap(), Metric::Mse);
-        assert!("auc".parse::<Metric>().unwrap_err().to_string().contains("expected one of: accuracy, mse"));
+        assert!(
+            "auc"
+                .parse::<Metric>()
+                .unwrap_err()
+                .to_string()
+                .contains("expected one of: accuracy, mse")
+        );
     }
 
     #[test]
     fn a_row_condition_has_one_name_and_a_reduction_only_on_the_penalty() {
         use crate::condition::{ConditionKind, PenaltyReduction};
-        assert_eq!(RowCondition::trained(ConditionKind::Penalty, PenaltyReduction::BatchSum).name(), PENALTY_SUM);
-        assert_eq!(RowCondition::trained(ConditionKind::Baseline, PenaltyReduction::BatchSum), RowCondition::BASELINE);
-        assert_eq!(RowCondition::parse_trained("penalty").unwrap(), RowCondition::PENALTY);
-        assert_eq!(RowCondition::parse_trained(PENALTY_SUM).unwrap().kind(), Some(ConditionKind::Penalty));
+        assert_eq!(
+            RowCondition::trained(ConditionKind::Penalty, PenaltyReduction::BatchSum).name(),
+            PENALTY_SUM
+        );
+        assert_eq!(
+            RowCondition::trained(ConditionKind::Baseline, PenaltyReduction::BatchSum),
+            RowCondition::BASELINE
+        );
+        assert_eq!(
+            RowCondition::parse_trained("penalty").unwrap(),
+            RowCondition::PENALTY
+        );
+        assert_eq!(
+            RowCondition::parse_trained(PENALTY_SUM).unwrap().kind(),
+            Some(ConditionKind::Penalty)
+        );
         assert!(RowCondition::parse_trained("seam_batchnorm").is_err());
-        assert_eq!(RowCondition::Seam(crate::SeamCondition::Batchnorm).name(), "seam_batchnorm");
+        assert_eq!(
+            RowCondition::Seam(crate::SeamCondition::Batchnorm).name(),
+            "seam_batchnorm"
+        );
         assert_eq!(RowNoise::Change(crate::SeamChange::Gain).kind(), None);
         assert!(RowNoise::Noise(crate::NoiseKind::PgdTransfer).is_attack());
     }
@@ -176,13 +241,24 @@ mod tests {
         };
         let csv = r.to_csv();
         assert_eq!(csv.lines().count(), 3);
-        assert!(csv.lines().nth(1).unwrap().ends_with("first,false,,50.0000,80.0000,62.5000"));
+        assert!(
+            csv.lines()
+                .nth(1)
+                .unwrap()
+                .ends_with("first,false,,50.0000,80.0000,62.5000")
+        );
         let mut snr = r.clone();
         snr.rows[0].snr_matched = true;
         snr.rows[0].snr_scale = Some(vec![0.5, 1.25]);
         let line = snr.to_csv().lines().nth(1).unwrap().to_string();
-        assert!(line.ends_with("first,true,0.500000;1.250000,50.0000,80.0000,62.5000"), "{line}");
-        assert_eq!(line.split(',').count(), snr.to_csv().lines().next().unwrap().split(',').count());
+        assert!(
+            line.ends_with("first,true,0.500000;1.250000,50.0000,80.0000,62.5000"),
+            "{line}"
+        );
+        assert_eq!(
+            line.split(',').count(),
+            snr.to_csv().lines().next().unwrap().split(',').count()
+        );
         assert!(line.starts_with("exp1,smoke,pytorch,k,"), "{line}");
     }
 
@@ -217,8 +293,16 @@ mod tests {
         v.as_object_mut().unwrap().remove("init");
         v.as_object_mut().unwrap().remove("schema");
         let old: ExperimentResult = serde_json::from_value(v).unwrap();
-        assert_eq!((old.init.as_str(), old.schema), ("tch", 1), "files without them are tch-init, layout 1");
+        assert_eq!(
+            (old.init.as_str(), old.schema),
+            ("tch", 1),
+            "files without them are tch-init, layout 1"
+        );
         assert!(check_schema(SCHEMA, "f").is_ok() && check_schema(1, "f").is_ok());
-        assert!(check_schema(SCHEMA + 1, "f").unwrap_err().contains("upgrade ecnp"));
+        assert!(
+            check_schema(SCHEMA + 1, "f")
+                .unwrap_err()
+                .contains("upgrade ecnp")
+        );
     }
 }

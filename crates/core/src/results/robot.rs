@@ -159,18 +159,28 @@ impl CoverageMap {
     /// The worst clean error where a cube was found (m; 0 for none found), and how many looks
     /// found none.
     pub fn worst(&self) -> (f64, usize) {
-        let error = self.looks.iter().filter_map(|l| l.error).fold(0.0, f64::max);
-        (error, self.looks.iter().filter(|l| l.error.is_none()).count())
+        let error = self
+            .looks
+            .iter()
+            .filter_map(|l| l.error)
+            .fold(0.0, f64::max);
+        (
+            error,
+            self.looks.iter().filter(|l| l.error.is_none()).count(),
+        )
     }
 
     /// The yaws mapped, in the order first met.
     pub fn yaws(&self) -> Vec<f64> {
-        self.looks.iter().map(|l| l.yaw_deg).fold(vec![], |mut v, y| {
-            if !v.contains(&y) {
-                v.push(y);
-            }
-            v
-        })
+        self.looks
+            .iter()
+            .map(|l| l.yaw_deg)
+            .fold(vec![], |mut v, y| {
+                if !v.contains(&y) {
+                    v.push(y);
+                }
+                v
+            })
     }
 }
 
@@ -194,7 +204,13 @@ mod tests {
     use super::*;
 
     fn look(at: [f64; 2], yaw_deg: f64, error: Option<f64>) -> CoverageLook {
-        CoverageLook { at, yaw_deg, error, top_points: if error.is_some() { 40 } else { 0 }, not_seen: error.is_none().then(|| "no cube in view".into()) }
+        CoverageLook {
+            at,
+            yaw_deg,
+            error,
+            top_points: if error.is_some() { 40 } else { 0 },
+            not_seen: error.is_none().then(|| "no cube in view".into()),
+        }
     }
 
     #[test]
@@ -211,7 +227,10 @@ mod tests {
         };
         assert_eq!(map.worst(), (1.9e-3, 1));
         assert_eq!(map.yaws(), [-15.0, 0.0, 15.0]);
-        let none_seen = CoverageMap { looks: vec![look([0.4, 0.0], 0.0, None)], ..map.clone() };
+        let none_seen = CoverageMap {
+            looks: vec![look([0.4, 0.0], 0.0, None)],
+            ..map.clone()
+        };
         assert_eq!(none_seen.worst(), (0.0, 1));
     }
 

@@ -36,7 +36,9 @@ pub enum SlotError {
         key: String,
     },
     /// A result handed to a slot that is not its own (an engine's bug, never a user's input).
-    #[error("result {experiment} (spec key {found:?}) was handed to the slot of {name} (key {key})")]
+    #[error(
+        "result {experiment} (spec key {found:?}) was handed to the slot of {name} (key {key})"
+    )]
     NotThisSlot {
         /// The result's experiment.
         experiment: String,
@@ -80,12 +82,25 @@ impl RunDir {
             Err(source) => return Err(SlotError::Io { path, source }),
         };
         if let Some(bytes) = bytes {
-            let old: ExperimentResult = serde_json::from_slice(&bytes).map_err(|e| SlotError::Unreadable { path: path.clone(), why: e.to_string() })?;
+            let old: ExperimentResult =
+                serde_json::from_slice(&bytes).map_err(|e| SlotError::Unreadable {
+                    path: path.clone(),
+                    why: e.to_string(),
+                })?;
             if let Some(found) = old.spec_key.filter(|k| k != key) {
-                return Err(SlotError::OtherSpec { path, name: name.to_string(), found, key: key.to_string() });
+                return Err(SlotError::OtherSpec {
+                    path,
+                    name: name.to_string(),
+                    found,
+                    key: key.to_string(),
+                });
             }
         }
-        Ok(ResultSlot { run: self.clone(), name: name.to_string(), key: key.to_string() })
+        Ok(ResultSlot {
+            run: self.clone(),
+            name: name.to_string(),
+            key: key.to_string(),
+        })
     }
 }
 
@@ -114,7 +129,9 @@ impl ResultSlot {
         }
         result.check_values()?;
         let json = serde_json::to_vec_pretty(result).expect("a result serialises");
-        self.run.write_result(&self.name, &json, result.to_csv().as_bytes()).map_err(|(path, source)| SlotError::Io { path, source })
+        self.run
+            .write_result(&self.name, &json, result.to_csv().as_bytes())
+            .map_err(|(path, source)| SlotError::Io { path, source })
     }
 }
 
@@ -144,16 +161,31 @@ mod tests {
         run.result_slot("exp1", "aaaa").unwrap();
         // Another spec of the same experiment is refused, naming the file and both keys.
         let e = run.result_slot("exp1", "bbbb").unwrap_err().to_string();
-        assert!(e.contains("results/exp1.json: made by a different exp1 spec (key aaaa, this one bbbb)"), "{e}");
+        assert!(
+            e.contains(
+                "results/exp1.json: made by a different exp1 spec (key aaaa, this one bbbb)"
+            ),
+            "{e}"
+        );
         // A result that is not the slot's is never written.
-        assert!(matches!(slot.write(&result("exp2", "aaaa")), Err(SlotError::NotThisSlot { .. })));
-        assert!(matches!(slot.write(&result("exp1", "cccc")), Err(SlotError::NotThisSlot { .. })));
+        assert!(matches!(
+            slot.write(&result("exp2", "aaaa")),
+            Err(SlotError::NotThisSlot { .. })
+        ));
+        assert!(matches!(
+            slot.write(&result("exp1", "cccc")),
+            Err(SlotError::NotThisSlot { .. })
+        ));
         // A file from before spec keys is taken; an unreadable one is refused.
         let mut old = result("exp3", "x");
         old.spec_key = None;
-        run.write_result("exp3", &serde_json::to_vec(&old).unwrap(), b"").unwrap();
+        run.write_result("exp3", &serde_json::to_vec(&old).unwrap(), b"")
+            .unwrap();
         run.result_slot("exp3", "dddd").unwrap();
         std::fs::write(run.result_json("exp4"), b"{").unwrap();
-        assert!(matches!(run.result_slot("exp4", "eeee"), Err(SlotError::Unreadable { .. })));
+        assert!(matches!(
+            run.result_slot("exp4", "eeee"),
+            Err(SlotError::Unreadable { .. })
+        ));
     }
 }

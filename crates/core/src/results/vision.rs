@@ -104,21 +104,30 @@ impl RowCondition {
     /// batch-sum penalty (a plain `penalty` is the batch mean).
     pub fn parse_trained(name: &str) -> Result<RowCondition, crate::CoreError> {
         match name {
-            PENALTY_SUM => Ok(RowCondition::trained(ConditionKind::Penalty, PenaltyReduction::BatchSum)),
+            PENALTY_SUM => Ok(RowCondition::trained(
+                ConditionKind::Penalty,
+                PenaltyReduction::BatchSum,
+            )),
             c => c.parse::<ConditionKind>().map(RowCondition::of),
         }
     }
 
     /// A trained condition; `reduction` is kept for the penalty only.
     pub fn trained(kind: ConditionKind, reduction: PenaltyReduction) -> RowCondition {
-        RowCondition::Trained { kind, reduction: (kind == ConditionKind::Penalty).then_some(reduction) }
+        RowCondition::Trained {
+            kind,
+            reduction: (kind == ConditionKind::Penalty).then_some(reduction),
+        }
     }
 
     /// Its name in result files and tables: the batch-sum penalty is [`PENALTY_SUM`], apart from
     /// the batch-mean `penalty` of the paper's rows.
     pub fn name(&self) -> &'static str {
         match *self {
-            RowCondition::Trained { kind: ConditionKind::Penalty, reduction: Some(PenaltyReduction::BatchSum) } => PENALTY_SUM,
+            RowCondition::Trained {
+                kind: ConditionKind::Penalty,
+                reduction: Some(PenaltyReduction::BatchSum),
+            } => PENALTY_SUM,
             RowCondition::Trained { kind, .. } => kind.name(),
             RowCondition::Seam(s) => s.name(),
             RowCondition::Guard(g) => g.name(),
@@ -292,8 +301,20 @@ impl ExperimentResult {
     /// Check every row's scores ([`check_score`], [`check_retained`]) before the result is written.
     pub fn check_values(&self) -> Result<(), crate::CoreError> {
         for r in self.rows.iter().chain(&self.like_for_like) {
-            check_score(self.metric, "accuracy", r.accuracy, &self.experiment, &r.model_key)?;
-            check_score(self.metric, "clean accuracy", r.clean_accuracy, &self.experiment, &r.model_key)?;
+            check_score(
+                self.metric,
+                "accuracy",
+                r.accuracy,
+                &self.experiment,
+                &r.model_key,
+            )?;
+            check_score(
+                self.metric,
+                "clean accuracy",
+                r.clean_accuracy,
+                &self.experiment,
+                &r.model_key,
+            )?;
             check_retained(r.retained, &self.experiment, &r.model_key)?;
         }
         Ok(())
@@ -326,7 +347,11 @@ impl ExperimentResult {
                 r.boundaries.map_or(wire::SEAM, Boundaries::name),
                 r.snr_matched,
                 // One value per boundary, `;`-separated so the column stays one field.
-                opt(r.snr_scale.as_ref().map(|v| v.iter().map(|x| format!("{x:.6}")).collect::<Vec<_>>().join(";"))),
+                opt(r.snr_scale.as_ref().map(|v| v
+                    .iter()
+                    .map(|x| format!("{x:.6}"))
+                    .collect::<Vec<_>>()
+                    .join(";"))),
                 r.accuracy,
                 r.clean_accuracy,
                 r.retained

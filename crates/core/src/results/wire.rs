@@ -99,7 +99,9 @@ impl TryFrom<RowWire> for ResultRow {
     type Error = String;
 
     fn try_from(w: RowWire) -> Result<ResultRow, String> {
-        let at = |what: &str, e: &dyn std::fmt::Display| format!("row of model {}: {what}: {e}", w.model_key);
+        let at = |what: &str, e: &dyn std::fmt::Display| {
+            format!("row of model {}: {what}: {e}", w.model_key)
+        };
         let family = match w.arch.as_str() {
             TORCHSCRIPT => Family::Guard,
             a => match a.parse::<ArchKind>().map_err(|e| at("arch", &e))? {
@@ -112,9 +114,14 @@ impl TryFrom<RowWire> for ResultRow {
                 let (kind, reduction) = match w.condition.as_str() {
                     PENALTY_SUM => (ConditionKind::Penalty, PenaltyReduction::BatchSum),
                     c => {
-                        let kind = c.parse::<ConditionKind>().map_err(|e| at("condition", &e))?;
-                        let reduction =
-                            w.penalty_reduction.as_deref().map_or(Ok(PenaltyReduction::BatchMean), str::parse).map_err(|e| at("penalty_reduction", &e))?;
+                        let kind = c
+                            .parse::<ConditionKind>()
+                            .map_err(|e| at("condition", &e))?;
+                        let reduction = w
+                            .penalty_reduction
+                            .as_deref()
+                            .map_or(Ok(PenaltyReduction::BatchMean), str::parse)
+                            .map_err(|e| at("penalty_reduction", &e))?;
                         (kind, reduction)
                     }
                 };
@@ -122,24 +129,61 @@ impl TryFrom<RowWire> for ResultRow {
                 // One spelling per condition: a reduction on a row that is no penalty, or a
                 // `penalty` row that says batch_sum, is a file this build did not write.
                 let written = reduction_of(&condition).map(PenaltyReduction::name);
-                if condition.name() != w.condition || (w.penalty_reduction.is_some() && w.penalty_reduction.as_deref() != written) {
-                    return Err(at("condition", &format!("'{}' with penalty_reduction {:?} is not one condition", w.condition, w.penalty_reduction)));
+                if condition.name() != w.condition
+                    || (w.penalty_reduction.is_some() && w.penalty_reduction.as_deref() != written)
+                {
+                    return Err(at(
+                        "condition",
+                        &format!(
+                            "'{}' with penalty_reduction {:?} is not one condition",
+                            w.condition, w.penalty_reduction
+                        ),
+                    ));
                 }
-                let noise = RowNoise::Noise(w.noise.parse::<NoiseKind>().map_err(|e| at("noise", &e))?);
-                (Some(arch), condition, noise, Some(w.boundaries.parse::<Boundaries>().map_err(|e| at("boundaries", &e))?))
+                let noise =
+                    RowNoise::Noise(w.noise.parse::<NoiseKind>().map_err(|e| at("noise", &e))?);
+                (
+                    Some(arch),
+                    condition,
+                    noise,
+                    Some(
+                        w.boundaries
+                            .parse::<Boundaries>()
+                            .map_err(|e| at("boundaries", &e))?,
+                    ),
+                )
             }
             Family::Seam => {
-                let seam = w.condition.parse::<SeamCondition>().map_err(|e| at("condition", &e))?;
+                let seam = w
+                    .condition
+                    .parse::<SeamCondition>()
+                    .map_err(|e| at("condition", &e))?;
                 let change = w.noise.parse::<SeamChange>().map_err(|e| at("noise", &e))?;
-                (Some(ArchKind::Downstream), RowCondition::Seam(seam), RowNoise::Change(change), None)
+                (
+                    Some(ArchKind::Downstream),
+                    RowCondition::Seam(seam),
+                    RowNoise::Change(change),
+                    None,
+                )
             }
             Family::Guard => {
-                let guard = w.condition.parse::<GuardKind>().map_err(|e| at("condition", &e))?;
-                (None, RowCondition::Guard(guard), RowNoise::Noise(w.noise.parse::<NoiseKind>().map_err(|e| at("noise", &e))?), None)
+                let guard = w
+                    .condition
+                    .parse::<GuardKind>()
+                    .map_err(|e| at("condition", &e))?;
+                (
+                    None,
+                    RowCondition::Guard(guard),
+                    RowNoise::Noise(w.noise.parse::<NoiseKind>().map_err(|e| at("noise", &e))?),
+                    None,
+                )
             }
         };
         if boundaries.is_none() && w.boundaries != SEAM {
-            return Err(at("boundaries", &format!("'{}' for a row at a seam (expected {SEAM})", w.boundaries)));
+            return Err(at(
+                "boundaries",
+                &format!("'{}' for a row at a seam (expected {SEAM})", w.boundaries),
+            ));
         }
         let norm = match w.norm.as_deref() {
             None => None,

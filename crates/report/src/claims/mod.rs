@@ -54,17 +54,29 @@ Inconclusive without an interval or when the models did not learn (mean clean ac
 /// Every claim of `file`, judged on `results` (by experiment id).
 pub fn claims(file: &ClaimsFile, results: &BTreeMap<String, AnyResult>) -> Vec<Claim> {
     let e1 = results.get("exp1").and_then(AnyResult::as_vision);
-    file.claim.iter().map(|c| claim(file, c, results, e1)).collect()
+    file.claim
+        .iter()
+        .map(|c| claim(file, c, results, e1))
+        .collect()
 }
 
 /// A claim's value as its table shows it: a level in %, a difference in pp.
 fn shown(c: &ClaimSpec, v: f64) -> String {
-    if c.measure == Measure::Level { format!("{v:.1}%") } else { format!("{v:+.1} pp") }
+    if c.measure == Measure::Level {
+        format!("{v:.1}%")
+    } else {
+        format!("{v:+.1} pp")
+    }
 }
 
 /// Claim `c` against `results` (Experiment 1's result `e1` is the default proxy of a
 /// one-seed experiment's spread).
-fn claim(file: &ClaimsFile, c: &ClaimSpec, results: &BTreeMap<String, AnyResult>, e1: Option<&ecnp_core::results::ExperimentResult>) -> Claim {
+fn claim(
+    file: &ClaimsFile,
+    c: &ClaimSpec,
+    results: &BTreeMap<String, AnyResult>,
+    e1: Option<&ecnp_core::results::ExperimentResult>,
+) -> Claim {
     let result = results.get(&c.experiment);
     // The points the result carries (copied from its experiment file when it ran), else the
     // shipped file's.
@@ -75,10 +87,19 @@ fn claim(file: &ClaimsFile, c: &ClaimSpec, results: &BTreeMap<String, AnyResult>
     };
     // A cell our draws measured is one draw on the paper's side too, each with its own draws' SD.
     let drawn: Vec<(f64, usize)> = match result {
-        Some(AnyResult::Vision(r)) => c.a.iter().chain(c.b.iter()).filter_map(|s| select(r, s, c.quantity).draws).collect(),
+        Some(AnyResult::Vision(r)) => {
+            c.a.iter()
+                .chain(c.b.iter())
+                .filter_map(|s| select(r, s, c.quantity).draws)
+                .collect()
+        }
         _ => vec![],
     };
-    let paper = if c.paper_says == PaperSays::Positive { None } else { paper_side(c, &points, &robot_points, &drawn) };
+    let paper = if c.paper_says == PaperSays::Positive {
+        None
+    } else {
+        paper_side(c, &points, &robot_points, &drawn)
+    };
     let paper_text = match &paper {
         _ if c.paper_says == PaperSays::Positive => "> 0 (in words)".into(),
         None if c.paper_says == PaperSays::NoEffect => "≈ 0 (in words)".into(),
@@ -89,7 +110,13 @@ fn claim(file: &ClaimsFile, c: &ClaimSpec, results: &BTreeMap<String, AnyResult>
         None => "–".into(),
     };
     let estimate = match result {
-        Some(AnyResult::Vision(r)) => vision_estimate(c, r, c.proxy.as_ref().map_or(e1, |p| results.get(p).and_then(AnyResult::as_vision))),
+        Some(AnyResult::Vision(r)) => vision_estimate(
+            c,
+            r,
+            c.proxy
+                .as_ref()
+                .map_or(e1, |p| results.get(p).and_then(AnyResult::as_vision)),
+        ),
         Some(AnyResult::Robot(r)) => robot_estimate(c, r),
         _ => None,
     };
@@ -137,70 +164,193 @@ fn replicate_cap(unit: &str) -> u64 {
 
 /// Judge claim `c` from our `estimate` and the `paper` side (`ran`: whether its experiment has a
 /// result at all).
-fn judged(file: &ClaimsFile, c: &ClaimSpec, estimate: Option<&Estimate>, paper: Option<&Side>, ran: bool) -> Judged {
+fn judged(
+    file: &ClaimsFile,
+    c: &ClaimSpec,
+    estimate: Option<&Estimate>,
+    paper: Option<&Side>,
+    ran: bool,
+) -> Judged {
     let dash = || "–".to_string();
-    let row =
-        |ours: String, versus: String, power: String, method: String, verdict| Judged { ours, versus, power, method, margin: dash(), decide: dash(), verdict };
+    let row = |ours: String, versus: String, power: String, method: String, verdict| Judged {
+        ours,
+        versus,
+        power,
+        method,
+        margin: dash(),
+        decide: dash(),
+        verdict,
+    };
     let Some(e) = estimate else {
-        let why = if ran { "no interval: one seed and no proxy (Exp 1 not run), or no such cells" } else { "–" };
-        return row(dash(), dash(), dash(), why.to_string(), if ran { Verdict::Inconclusive } else { Verdict::NotRun });
+        let why = if ran {
+            "no interval: one seed and no proxy (Exp 1 not run), or no such cells"
+        } else {
+            "–"
+        };
+        return row(
+            dash(),
+            dash(),
+            dash(),
+            why.to_string(),
+            if ran {
+                Verdict::Inconclusive
+            } else {
+                Verdict::NotRun
+            },
+        );
     };
     let Some(interval) = e.interval else {
-        return row(shown(c, e.ours.value), dash(), dash(), format!("ours: {}", e.ours.how), Verdict::Inconclusive);
+        return row(
+            shown(c, e.ours.value),
+            dash(),
+            dash(),
+            format!("ours: {}", e.ours.how),
+            Verdict::Inconclusive,
+        );
     };
-    let ours = format!("{} [{:.1}, {:.1}]", shown(c, e.ours.value), interval.lo, interval.hi);
+    let ours = format!(
+        "{} [{:.1}, {:.1}]",
+        shown(c, e.ours.value),
+        interval.lo,
+        interval.hi
+    );
     let power = format!("±{:.1} pp", interval.half_width());
     let method = match paper {
         Some(p) => format!("ours: {}; paper: {}", e.ours.how, p.how),
         None => format!("ours: {}", e.ours.how),
     };
     if e.saturated {
-        return row(ours, dash(), power, format!("{method}; every cell at a bound (0 % or 100 %) or a proxy spread of 0: not judged"), Verdict::Saturated);
+        return row(
+            ours,
+            dash(),
+            power,
+            format!(
+                "{method}; every cell at a bound (0 % or 100 %) or a proxy spread of 0: not judged"
+            ),
+            Verdict::Saturated,
+        );
     }
     let Some((margin, _)) = file.rule.margin_of(c, paper.map(|p| p.value)) else {
-        return row(ours, dash(), power, format!("{method}; no paper value"), Verdict::Inconclusive);
+        return row(
+            ours,
+            dash(),
+            power,
+            format!("{method}; no paper value"),
+            Verdict::Inconclusive,
+        );
     };
     let named = c.p_below;
     let own = e.interval90.map(|i90| (interval, i90));
-    let Some(j) = verdict::judgement(c.paper_says, &e.ours, paper, margin, named.map(|b| (e.p.unwrap_or(1.0), b)), own) else {
+    let Some(j) = verdict::judgement(
+        c.paper_says,
+        &e.ours,
+        paper,
+        margin,
+        named.map(|b| (e.p.unwrap_or(1.0), b)),
+        own,
+    ) else {
         return row(ours, dash(), power, method, Verdict::Inconclusive);
     };
     let versus = match (j.d90, j.d95) {
-        (Some(d90), Some(d95)) => format!("{:+.1} pp, 90% [{:.1}, {:.1}], 95% [{:.1}, {:.1}]", j.ours - j.paper.unwrap_or(0.0), d90.lo, d90.hi, d95.lo, d95.hi),
+        (Some(d90), Some(d95)) => format!(
+            "{:+.1} pp, 90% [{:.1}, {:.1}], 95% [{:.1}, {:.1}]",
+            j.ours - j.paper.unwrap_or(0.0),
+            d90.lo,
+            d90.hi,
+            d95.lo,
+            d95.hi
+        ),
         _ => dash(),
     };
-    if e.clean_accuracy.is_some_and(|a| a < file.rule.min_clean_accuracy) {
-        let why = format!("{method}; models at {:.1}% clean accuracy, below {:.0}%", e.clean_accuracy.unwrap_or(0.0), file.rule.min_clean_accuracy);
-        return row(shown(c, e.ours.value), versus, power, why, Verdict::Inconclusive);
+    if e.clean_accuracy
+        .is_some_and(|a| a < file.rule.min_clean_accuracy)
+    {
+        let why = format!(
+            "{method}; models at {:.1}% clean accuracy, below {:.0}%",
+            e.clean_accuracy.unwrap_or(0.0),
+            file.rule.min_clean_accuracy
+        );
+        return row(
+            shown(c, e.ours.value),
+            versus,
+            power,
+            why,
+            Verdict::Inconclusive,
+        );
     }
     if paper.is_none() && !matches!(c.paper_says, PaperSays::Positive | PaperSays::NoEffect) {
-        return row(ours, versus, power, format!("{method}; no paper value"), Verdict::Inconclusive);
+        return row(
+            ours,
+            versus,
+            power,
+            format!("{method}; no paper value"),
+            Verdict::Inconclusive,
+        );
     }
     let verdict = judge(&j);
     // The paper's three runs used one harness and one seed: if they are one run replicated, its
     // counts carry a third of the trials they seem to (the sensitivity the protocol asks for).
     let method = match (c.measure, paper) {
         (Measure::Robot, Some(p)) => {
-            let thrice = Side { components: p.components.iter().map(|k| Component { variance: 3.0 * k.variance, ..*k }).collect(), ..p.clone() };
-            let alt = verdict::judgement(c.paper_says, &e.ours, Some(&thrice), margin, None, own).map_or(Verdict::Inconclusive, |j| judge(&j));
-            format!("{method}; if the paper's three runs are one run replicated (a third of its trials): {}", alt.label())
+            let thrice = Side {
+                components: p
+                    .components
+                    .iter()
+                    .map(|k| Component {
+                        variance: 3.0 * k.variance,
+                        ..*k
+                    })
+                    .collect(),
+                ..p.clone()
+            };
+            let alt = verdict::judgement(c.paper_says, &e.ours, Some(&thrice), margin, None, own)
+                .map_or(Verdict::Inconclusive, |j| judge(&j));
+            format!(
+                "{method}; if the paper's three runs are one run replicated (a third of its trials): {}",
+                alt.label()
+            )
         }
         _ => method,
     };
     let method = match (named, e.p) {
-        (Some(b), Some(p)) => format!("{method}; Welch p = {} (the paper's p < {b})", crate::table::significant(p, 2)),
-        (Some(b), None) => format!("{method}; no p over seeds (the paper's p < {b} cannot be checked)"),
+        (Some(b), Some(p)) => format!(
+            "{method}; Welch p = {} (the paper's p < {b})",
+            crate::table::significant(p, 2)
+        ),
+        (Some(b), None) => {
+            format!("{method}; no p over seeds (the paper's p < {b} cannot be checked)")
+        }
         _ => method,
     };
     let decide = match (verdict, e.replicates) {
-        (Verdict::Underpowered, Some(r)) => match verdict::replicates_to_decide(c.paper_says, e.ours.value, r, paper, margin, named, replicate_cap(r.unit)) {
+        (Verdict::Underpowered, Some(r)) => match verdict::replicates_to_decide(
+            c.paper_says,
+            e.ours.value,
+            r,
+            paper,
+            margin,
+            named,
+            replicate_cap(r.unit),
+        ) {
             Some(n) => format!("{n} {} (now {})", r.unit, r.now),
-            None => format!("not by more {} (up to {}): the paper's own spread", r.unit, replicate_cap(r.unit)),
+            None => format!(
+                "not by more {} (up to {}): the paper's own spread",
+                r.unit,
+                replicate_cap(r.unit)
+            ),
         },
         (Verdict::Underpowered, None) => "–".into(),
         _ => String::new(),
     };
-    Judged { ours, versus, power, method, margin: format!("±{margin:.1} pp"), decide, verdict }
+    Judged {
+        ours,
+        versus,
+        power,
+        method,
+        margin: format!("±{margin:.1} pp"),
+        decide,
+        verdict,
+    }
 }
 
 #[cfg(test)]

@@ -6,7 +6,10 @@
 //! it rarely when the truth is a margin away. `examples/verdict_rules.rs` prints it.
 
 use ecnp_core::rng::{SeededRng, seeded};
-use ecnp_core::stats::{Component, Interval, PairCounts, mean, newcombe_ci, newcombe_paired_ci, sample_std, satterthwaite_ci95, welch_t_test};
+use ecnp_core::stats::{
+    Component, Interval, PairCounts, mean, newcombe_ci, newcombe_paired_ci, sample_std,
+    satterthwaite_ci95, welch_t_test,
+};
 use rand::Rng;
 use rand_distr::{Binomial, ChiSquared, Distribution, Normal};
 
@@ -52,52 +55,142 @@ fn sample_sd(rng: &mut SeededRng, sd: f64, df: f64) -> f64 {
 }
 
 fn side(value: f64, components: Vec<Component>) -> Side {
-    Side { value, components, how: String::new(), reported_sd: None }
+    Side {
+        value,
+        components,
+        how: String::new(),
+        reported_sd: None,
+    }
 }
 
 /// The paper's Table 2 level: 77.4 ± 1.0 over 5 seeds.
 fn paper_level(rng: &mut SeededRng) -> Side {
     let sd = sample_sd(rng, 1.0, 4.0);
-    side(normal(rng, 77.4, 1.0 / 5f64.sqrt()), vec![Component { variance: sd * sd / 5.0, df: 4.0 }])
+    side(
+        normal(rng, 77.4, 1.0 / 5f64.sqrt()),
+        vec![Component {
+            variance: sd * sd / 5.0,
+            df: 4.0,
+        }],
+    )
 }
 
 fn level_one_seed(rng: &mut SeededRng, offset: f64) -> Drawn {
     // One seed, Exp 1's pooled seed SD (1.0, 12 df) as the proxy.
     let proxy = sample_sd(rng, 1.0, 12.0);
-    let ours = side(normal(rng, 77.4 + offset, 1.0), vec![Component { variance: proxy * proxy, df: 12.0 }]);
-    Drawn { ours, paper: Some(paper_level(rng)), own: None, v2_own: None, v2_components: None, p: None }
+    let ours = side(
+        normal(rng, 77.4 + offset, 1.0),
+        vec![Component {
+            variance: proxy * proxy,
+            df: 12.0,
+        }],
+    );
+    Drawn {
+        ours,
+        paper: Some(paper_level(rng)),
+        own: None,
+        v2_own: None,
+        v2_components: None,
+        p: None,
+    }
 }
 
 fn level_five_seeds(rng: &mut SeededRng, offset: f64) -> Drawn {
     let v: Vec<f64> = (0..5).map(|_| normal(rng, 77.4 + offset, 1.0)).collect();
     let sd = sample_std(&v).unwrap_or(0.0);
-    let ours = side(mean(&v).unwrap_or(0.0), vec![Component { variance: sd * sd / 5.0, df: 4.0 }]);
-    Drawn { ours, paper: Some(paper_level(rng)), own: None, v2_own: None, v2_components: None, p: None }
+    let ours = side(
+        mean(&v).unwrap_or(0.0),
+        vec![Component {
+            variance: sd * sd / 5.0,
+            df: 4.0,
+        }],
+    );
+    Drawn {
+        ours,
+        paper: Some(paper_level(rng)),
+        own: None,
+        v2_own: None,
+        v2_components: None,
+        p: None,
+    }
 }
 
 fn effect_one_seed(rng: &mut SeededRng, offset: f64) -> Drawn {
     // Exp 4's no-BN gap (+26.2, one seed each side): ours two one-seed cells with the proxy, the
     // paper's one-seed gap with Table 2's SDs (1.0, 1.1) as its spread.
     let proxy = sample_sd(rng, 1.0, 12.0);
-    let ours = side(normal(rng, 26.2 + offset, 2f64.sqrt()), vec![Component { variance: 2.0 * proxy * proxy, df: 12.0 }]);
-    let paper = side(normal(rng, 26.2, (1.0f64 + 1.21).sqrt()), vec![Component { variance: 1.0, df: 4.0 }, Component { variance: 1.21, df: 4.0 }]);
-    Drawn { ours, paper: Some(paper), own: None, v2_own: None, v2_components: None, p: None }
+    let ours = side(
+        normal(rng, 26.2 + offset, 2f64.sqrt()),
+        vec![Component {
+            variance: 2.0 * proxy * proxy,
+            df: 12.0,
+        }],
+    );
+    let paper = side(
+        normal(rng, 26.2, (1.0f64 + 1.21).sqrt()),
+        vec![
+            Component {
+                variance: 1.0,
+                df: 4.0,
+            },
+            Component {
+                variance: 1.21,
+                df: 4.0,
+            },
+        ],
+    );
+    Drawn {
+        ours,
+        paper: Some(paper),
+        own: None,
+        v2_own: None,
+        v2_components: None,
+        p: None,
+    }
 }
 
 fn effect_five_seeds(rng: &mut SeededRng, offset: f64) -> Drawn {
     // Exp 1's gap (+42.3, 5 seeds a side, SDs 1.0 and 1.1), ours likewise, with Welch's p.
-    let (a, b): (Vec<f64>, Vec<f64>) = ((0..5).map(|_| normal(rng, 77.4 + offset, 1.0)).collect(), (0..5).map(|_| normal(rng, 35.1, 1.1)).collect());
+    let (a, b): (Vec<f64>, Vec<f64>) = (
+        (0..5).map(|_| normal(rng, 77.4 + offset, 1.0)).collect(),
+        (0..5).map(|_| normal(rng, 35.1, 1.1)).collect(),
+    );
     let (sa, sb) = (sample_std(&a).unwrap_or(0.0), sample_std(&b).unwrap_or(0.0));
     let ours = side(
         mean(&a).unwrap_or(0.0) - mean(&b).unwrap_or(0.0),
-        vec![Component { variance: sa * sa / 5.0, df: 4.0 }, Component { variance: sb * sb / 5.0, df: 4.0 }],
+        vec![
+            Component {
+                variance: sa * sa / 5.0,
+                df: 4.0,
+            },
+            Component {
+                variance: sb * sb / 5.0,
+                df: 4.0,
+            },
+        ],
     );
     let (pa, pb) = (sample_sd(rng, 1.0, 4.0), sample_sd(rng, 1.1, 4.0));
     let paper = side(
         normal(rng, 42.3, (1.0f64 / 5.0 + 1.21 / 5.0).sqrt()),
-        vec![Component { variance: pa * pa / 5.0, df: 4.0 }, Component { variance: pb * pb / 5.0, df: 4.0 }],
+        vec![
+            Component {
+                variance: pa * pa / 5.0,
+                df: 4.0,
+            },
+            Component {
+                variance: pb * pb / 5.0,
+                df: 4.0,
+            },
+        ],
     );
-    Drawn { ours, paper: Some(paper), own: None, v2_own: None, v2_components: None, p: welch_t_test(&a, &b).ok().map(|w| w.p) }
+    Drawn {
+        ours,
+        paper: Some(paper),
+        own: None,
+        v2_own: None,
+        v2_components: None,
+        p: welch_t_test(&a, &b).ok().map(|w| w.p),
+    }
 }
 
 /// 270 pairs of trials a seam, the off seam at 0.55, the pairs correlated (φ = 0.7, within the
@@ -127,10 +220,20 @@ fn robot(rng: &mut SeededRng, gap: f64, paper_gap: f64) -> Drawn {
     let nf = n as f64;
     let theta = (t.second_only as f64 - t.first_only as f64) / nf;
     let per_pair = 1e4 * ((t.first_only + t.second_only) as f64 / nf - theta * theta).max(0.0);
-    let pct = |(lo, hi): (f64, f64)| Interval { lo: 100.0 * lo, hi: 100.0 * hi, df: f64::INFINITY };
+    let pct = |(lo, hi): (f64, f64)| Interval {
+        lo: 100.0 * lo,
+        hi: 100.0 * hi,
+        df: f64::INFINITY,
+    };
     let own95 = pct(newcombe_paired_ci(t, 0.95).expect("pairs"));
     let own90 = pct(newcombe_paired_ci(t, 0.90).expect("pairs"));
-    let ours = side(100.0 * theta, vec![Component { variance: per_pair / nf, df: f64::INFINITY }]);
+    let ours = side(
+        100.0 * theta,
+        vec![Component {
+            variance: per_pair / nf,
+            df: f64::INFINITY,
+        }],
+    );
     // v2 judged the same trials unpaired: the margins' counts, Newcombe's independent interval.
     let (s2, s1) = (t.both + t.second_only, t.both + t.first_only);
     let v2_own = pct(newcombe_ci(s2, n, s1, n, 0.95).expect("trials"));
@@ -138,11 +241,35 @@ fn robot(rng: &mut SeededRng, gap: f64, paper_gap: f64) -> Drawn {
         let p = s as f64 / nf;
         1e4 * p * (1.0 - p) / nf
     };
-    let v2_ours = side(100.0 * theta, vec![Component { variance: binomial(s1) + binomial(s2), df: f64::INFINITY }]);
-    let (po, pc) = (Binomial::new(n, 0.55).expect("p").sample(rng), Binomial::new(n, (0.55 + paper_gap).clamp(0.0, 1.0)).expect("p").sample(rng));
-    let paper = side(100.0 * (pc as f64 - po as f64) / nf, vec![Component { variance: binomial(po) + binomial(pc), df: f64::INFINITY }]);
+    let v2_ours = side(
+        100.0 * theta,
+        vec![Component {
+            variance: binomial(s1) + binomial(s2),
+            df: f64::INFINITY,
+        }],
+    );
+    let (po, pc) = (
+        Binomial::new(n, 0.55).expect("p").sample(rng),
+        Binomial::new(n, (0.55 + paper_gap).clamp(0.0, 1.0))
+            .expect("p")
+            .sample(rng),
+    );
+    let paper = side(
+        100.0 * (pc as f64 - po as f64) / nf,
+        vec![Component {
+            variance: binomial(po) + binomial(pc),
+            df: f64::INFINITY,
+        }],
+    );
     // v2's components are the unpaired ones; v3's the pairs'.
-    Drawn { ours, paper: Some(paper), own: Some((own95, own90)), v2_own: Some(v2_own), v2_components: Some(v2_ours.components), p: None }
+    Drawn {
+        ours,
+        paper: Some(paper),
+        own: Some((own95, own90)),
+        v2_own: Some(v2_own),
+        v2_components: Some(v2_ours.components),
+        p: None,
+    }
 }
 
 fn robot_effect(rng: &mut SeededRng, offset: f64) -> Drawn {
@@ -159,7 +286,13 @@ fn no_effect_one_seed(rng: &mut SeededRng, offset: f64) -> Drawn {
     // Exp 2's depth invariance: depth 5 − depth 2 of one seed each, Exp 1's proxy.
     let proxy = sample_sd(rng, 1.0, 12.0);
     Drawn {
-        ours: side(normal(rng, offset, 2f64.sqrt()), vec![Component { variance: 2.0 * proxy * proxy, df: 12.0 }]),
+        ours: side(
+            normal(rng, offset, 2f64.sqrt()),
+            vec![Component {
+                variance: 2.0 * proxy * proxy,
+                df: 12.0,
+            }],
+        ),
         paper: None,
         own: None,
         v2_own: None,
@@ -170,27 +303,94 @@ fn no_effect_one_seed(rng: &mut SeededRng, offset: f64) -> Drawn {
 
 fn positive_five_seeds(rng: &mut SeededRng, offset: f64) -> Drawn {
     // Exp 6: a difference over 5 seeds a side (SD 1.0), no paper value.
-    let (a, b): (Vec<f64>, Vec<f64>) = ((0..5).map(|_| normal(rng, 60.0 + offset, 1.0)).collect(), (0..5).map(|_| normal(rng, 60.0, 1.0)).collect());
+    let (a, b): (Vec<f64>, Vec<f64>) = (
+        (0..5).map(|_| normal(rng, 60.0 + offset, 1.0)).collect(),
+        (0..5).map(|_| normal(rng, 60.0, 1.0)).collect(),
+    );
     let (sa, sb) = (sample_std(&a).unwrap_or(0.0), sample_std(&b).unwrap_or(0.0));
     let ours = side(
         mean(&a).unwrap_or(0.0) - mean(&b).unwrap_or(0.0),
-        vec![Component { variance: sa * sa / 5.0, df: 4.0 }, Component { variance: sb * sb / 5.0, df: 4.0 }],
+        vec![
+            Component {
+                variance: sa * sa / 5.0,
+                df: 4.0,
+            },
+            Component {
+                variance: sb * sb / 5.0,
+                df: 4.0,
+            },
+        ],
     );
-    Drawn { ours, paper: None, own: None, v2_own: None, v2_components: None, p: None }
+    Drawn {
+        ours,
+        paper: None,
+        own: None,
+        v2_own: None,
+        v2_components: None,
+        p: None,
+    }
 }
 
 /// The kinds of claim simulated, with their margins.
 pub fn cases() -> Vec<Case> {
     use PaperSays::*;
     vec![
-        Case { name: "level, one seed (Exp 2–4)", says: Level, margin: 4.0, v2_margin: Some(4.0), draw: level_one_seed },
-        Case { name: "level, five seeds (Exp 1)", says: Level, margin: 4.0, v2_margin: Some(4.0), draw: level_five_seeds },
-        Case { name: "effect, one seed (Exp 4's +26.2)", says: Effect, margin: 26.2 / 4.0, v2_margin: None, draw: effect_one_seed },
-        Case { name: "effect, five seeds, p < 0.001 (Exp 1's +42.3)", says: Significant, margin: 42.3 / 4.0, v2_margin: None, draw: effect_five_seeds },
-        Case { name: "robot effect, 270 pairs (Exp 5's +18.9)", says: Effect, margin: 5.0, v2_margin: None, draw: robot_effect },
-        Case { name: "no effect, one seed (Exp 2's depth invariance)", says: NoEffect, margin: 2.0, v2_margin: Some(2.0), draw: no_effect_one_seed },
-        Case { name: "no effect, 270 pairs (Exp 5's Gaussian)", says: NoEffect, margin: 5.0, v2_margin: Some(5.0), draw: robot_no_effect },
-        Case { name: "positive in words, five seeds (Exp 6)", says: Positive, margin: 2.0, v2_margin: Some(2.0), draw: positive_five_seeds },
+        Case {
+            name: "level, one seed (Exp 2–4)",
+            says: Level,
+            margin: 4.0,
+            v2_margin: Some(4.0),
+            draw: level_one_seed,
+        },
+        Case {
+            name: "level, five seeds (Exp 1)",
+            says: Level,
+            margin: 4.0,
+            v2_margin: Some(4.0),
+            draw: level_five_seeds,
+        },
+        Case {
+            name: "effect, one seed (Exp 4's +26.2)",
+            says: Effect,
+            margin: 26.2 / 4.0,
+            v2_margin: None,
+            draw: effect_one_seed,
+        },
+        Case {
+            name: "effect, five seeds, p < 0.001 (Exp 1's +42.3)",
+            says: Significant,
+            margin: 42.3 / 4.0,
+            v2_margin: None,
+            draw: effect_five_seeds,
+        },
+        Case {
+            name: "robot effect, 270 pairs (Exp 5's +18.9)",
+            says: Effect,
+            margin: 5.0,
+            v2_margin: None,
+            draw: robot_effect,
+        },
+        Case {
+            name: "no effect, one seed (Exp 2's depth invariance)",
+            says: NoEffect,
+            margin: 2.0,
+            v2_margin: Some(2.0),
+            draw: no_effect_one_seed,
+        },
+        Case {
+            name: "no effect, 270 pairs (Exp 5's Gaussian)",
+            says: NoEffect,
+            margin: 5.0,
+            v2_margin: Some(5.0),
+            draw: robot_no_effect,
+        },
+        Case {
+            name: "positive in words, five seeds (Exp 6)",
+            says: Positive,
+            margin: 2.0,
+            v2_margin: Some(2.0),
+            draw: positive_five_seeds,
+        },
     ]
 }
 
@@ -204,17 +404,30 @@ pub struct Rates {
 impl Rates {
     /// The share of `v`.
     pub fn of(&self, v: Verdict) -> f64 {
-        self.shares.iter().find(|(x, _)| *x == v).map_or(0.0, |(_, s)| *s)
+        self.shares
+            .iter()
+            .find(|(x, _)| *x == v)
+            .map_or(0.0, |(_, s)| *s)
     }
 
     fn from(verdicts: &[Verdict]) -> Rates {
         let n = verdicts.len().max(1) as f64;
-        Rates { shares: Verdict::ALL.iter().map(|v| (*v, verdicts.iter().filter(|x| *x == v).count() as f64 / n)).filter(|(_, s)| *s > 0.0).collect() }
+        Rates {
+            shares: Verdict::ALL
+                .iter()
+                .map(|v| (*v, verdicts.iter().filter(|x| *x == v).count() as f64 / n))
+                .filter(|(_, s)| *s > 0.0)
+                .collect(),
+        }
     }
 
     /// "reproduced 94.1 %, underpowered 5.9 %".
     pub fn text(&self) -> String {
-        self.shares.iter().map(|(v, s)| format!("{} {:.1} %", v.label(), 100.0 * s)).collect::<Vec<_>>().join(", ")
+        self.shares
+            .iter()
+            .map(|(v, s)| format!("{} {:.1} %", v.label(), 100.0 * s))
+            .collect::<Vec<_>>()
+            .join(", ")
     }
 }
 
@@ -241,18 +454,39 @@ pub fn simulate(draws: usize, seed: u64) -> Vec<SimRow> {
             // Levels and effects: the truth short of the paper's by k margins; a claim of no
             // effect: k margins from zero; a positive claim in words: k margins above zero.
             let offset = match case.says {
-                PaperSays::Level | PaperSays::Effect | PaperSays::Significant => -(k as f64) * case.margin,
+                PaperSays::Level | PaperSays::Effect | PaperSays::Significant => {
+                    -(k as f64) * case.margin
+                }
                 PaperSays::NoEffect | PaperSays::Positive => k as f64 * case.margin,
             };
             let (mut a, mut b) = (vec![], vec![]);
             for _ in 0..draws {
                 let d = (case.draw)(&mut rng, offset);
-                let v2_components = d.v2_components.clone().unwrap_or_else(|| d.ours.components.clone());
+                let v2_components = d
+                    .v2_components
+                    .clone()
+                    .unwrap_or_else(|| d.ours.components.clone());
                 a.push(judge_v2(case, &d, &v2_components));
-                let significance = (case.says == PaperSays::Significant).then(|| (d.p.unwrap_or(1.0), 0.001));
-                b.push(judgement(case.says, &d.ours, d.paper.as_ref(), case.margin, significance, d.own).map_or(Verdict::Inconclusive, |j| judge(&j)));
+                let significance =
+                    (case.says == PaperSays::Significant).then(|| (d.p.unwrap_or(1.0), 0.001));
+                b.push(
+                    judgement(
+                        case.says,
+                        &d.ours,
+                        d.paper.as_ref(),
+                        case.margin,
+                        significance,
+                        d.own,
+                    )
+                    .map_or(Verdict::Inconclusive, |j| judge(&j)),
+                );
             }
-            out.push(SimRow { case: case.name, margins_away: k, v2: Rates::from(&a), v3: Rates::from(&b) });
+            out.push(SimRow {
+                case: case.name,
+                margins_away: k,
+                v2: Rates::from(&a),
+                v3: Rates::from(&b),
+            });
         }
     }
     out
@@ -263,7 +497,9 @@ fn judge_v2(case: Case, d: &Drawn, components: &[Component]) -> Verdict {
         Some(i) => Some(i),
         None => satterthwaite_ci95(d.ours.value, components).ok(),
     };
-    let Some(ours_interval) = own else { return Verdict::Inconclusive };
+    let Some(ours_interval) = own else {
+        return Verdict::Inconclusive;
+    };
     let difference = d.paper.as_ref().and_then(|p| {
         let comps: Vec<Component> = components.iter().chain(&p.components).copied().collect();
         satterthwaite_ci95(d.ours.value - p.value, &comps).ok()
@@ -307,14 +543,31 @@ mod tests {
                 _ => r.margins_away == 1,
             };
             if false_case {
-                assert!(r.v3.of(Verdict::Reproduced) <= 0.065, "{}: {}", r.case, r.v3.text());
+                assert!(
+                    r.v3.of(Verdict::Reproduced) <= 0.065,
+                    "{}: {}",
+                    r.case,
+                    r.v3.text()
+                );
             }
         }
         // And it is not a rule that never says yes: at the paper's own value a five-seed level
         // and Exp 1's effect are reproduced most of the time.
-        let at = |case: &str, k: u32| rows.iter().find(|r| r.case.starts_with(case) && r.margins_away == k).unwrap();
-        assert!(at("level, five seeds", 0).v3.of(Verdict::Reproduced) > 0.8, "{}", at("level, five seeds", 0).v3.text());
-        assert!(at("effect, five seeds", 0).v3.of(Verdict::Reproduced) > 0.8, "{}", at("effect, five seeds", 0).v3.text());
+        let at = |case: &str, k: u32| {
+            rows.iter()
+                .find(|r| r.case.starts_with(case) && r.margins_away == k)
+                .unwrap()
+        };
+        assert!(
+            at("level, five seeds", 0).v3.of(Verdict::Reproduced) > 0.8,
+            "{}",
+            at("level, five seeds", 0).v3.text()
+        );
+        assert!(
+            at("effect, five seeds", 0).v3.of(Verdict::Reproduced) > 0.8,
+            "{}",
+            at("effect, five seeds", 0).v3.text()
+        );
         // Two margins away, the five-seed level is told weaker, not waved through.
         assert!(at("level, five seeds", 2).v3.of(Verdict::Weaker) > 0.8);
     }

@@ -34,8 +34,15 @@ impl Rule {
             return Some((m, why.clone()));
         }
         let p = paper?.abs();
-        let floor = if c.measure == Measure::Robot { self.effect_margin_floor_robot } else { self.effect_margin_floor_vision };
-        Some((floor.max(self.effect_margin_share * p), self.effect_margin_reason.clone()))
+        let floor = if c.measure == Measure::Robot {
+            self.effect_margin_floor_robot
+        } else {
+            self.effect_margin_floor_vision
+        };
+        Some((
+            floor.max(self.effect_margin_share * p),
+            self.effect_margin_reason.clone(),
+        ))
     }
 }
 
@@ -106,7 +113,14 @@ pub struct Selector {
 
 impl Selector {
     /// Whether a cell with these coordinates is selected (rows and paper points share them).
-    fn matches(&self, condition: &str, sigma: f64, depth: Option<usize>, norm: Option<&str>, noise: &str) -> bool {
+    fn matches(
+        &self,
+        condition: &str,
+        sigma: f64,
+        depth: Option<usize>,
+        norm: Option<&str>,
+        noise: &str,
+    ) -> bool {
         condition == self.condition
             && sigma_key(sigma) == sigma_key(self.sigma)
             && self.depth.is_none_or(|d| depth == Some(d))
@@ -118,11 +132,19 @@ impl Selector {
         r.snr_matched == self.snr_matched
             && r.budget == self.budget
             && self.width.is_none_or(|w| r.width == Some(w))
-            && self.matches(r.condition.name(), r.level, r.depth, r.norm.map(Norm::name), r.noise.name())
+            && self.matches(
+                r.condition.name(),
+                r.level,
+                r.depth,
+                r.norm.map(Norm::name),
+                r.noise.name(),
+            )
     }
 
     pub(crate) fn point<'a>(&self, points: &'a [PaperPoint]) -> Option<&'a PaperPoint> {
-        points.iter().find(|p| self.matches(&p.condition, p.sigma, p.depth, p.norm.as_deref(), &p.noise))
+        points
+            .iter()
+            .find(|p| self.matches(&p.condition, p.sigma, p.depth, p.norm.as_deref(), &p.noise))
     }
 }
 
@@ -199,14 +221,28 @@ impl ClaimsFile {
         let f: ClaimsFile = toml::from_str(text).map_err(|e| format!("{origin}: {e}"))?;
         for (i, c) in f.claim.iter().enumerate() {
             let ok = match c.measure {
-                Measure::Level => c.a.is_some() && c.b.is_none() && c.paper_says == PaperSays::Level,
+                Measure::Level => {
+                    c.a.is_some() && c.b.is_none() && c.paper_says == PaperSays::Level
+                }
                 _ if c.paper_says == PaperSays::Positive && c.paper.is_some() => false,
-                Measure::Difference => c.a.is_some() && c.b.is_some() && c.paper_says != PaperSays::Level,
-                Measure::Robot => c.noise.is_some() && c.a.is_none() && c.b.is_none() && c.paper_says != PaperSays::Level,
+                Measure::Difference => {
+                    c.a.is_some() && c.b.is_some() && c.paper_says != PaperSays::Level
+                }
+                Measure::Robot => {
+                    c.noise.is_some()
+                        && c.a.is_none()
+                        && c.b.is_none()
+                        && c.paper_says != PaperSays::Level
+                }
             } && (c.seam.is_none() || c.measure == Measure::Robot);
             // An effect may state its own margin; else the rule's applies.
-            let needs_margin = matches!(c.paper_says, PaperSays::NoEffect | PaperSays::Positive | PaperSays::Level);
-            if (needs_margin && c.margin.is_none()) || c.margin.is_some() != c.margin_reason.is_some() || c.margin.is_some_and(|m| !(m.is_finite() && m > 0.0))
+            let needs_margin = matches!(
+                c.paper_says,
+                PaperSays::NoEffect | PaperSays::Positive | PaperSays::Level
+            );
+            if (needs_margin && c.margin.is_none())
+                || c.margin.is_some() != c.margin_reason.is_some()
+                || c.margin.is_some_and(|m| !(m.is_finite() && m > 0.0))
             {
                 return Err(format!(
                     "{origin}: claim {} ({}): a level, a claim of no effect or of a positive difference needs `margin` (pp, > 0) and a \
@@ -215,7 +251,9 @@ impl ClaimsFile {
                     c.text
                 ));
             }
-            if (c.paper_says == PaperSays::Significant) != c.p_below.is_some() || c.p_below.is_some_and(|p| !(p > 0.0 && p < 1.0)) {
+            if (c.paper_says == PaperSays::Significant) != c.p_below.is_some()
+                || c.p_below.is_some_and(|p| !(p > 0.0 && p < 1.0))
+            {
                 return Err(format!(
                     "{origin}: claim {} ({}): a claim the paper tests as significant states `p_below` (its p, in (0, 1)); others do not",
                     i + 1,
@@ -236,6 +274,7 @@ impl ClaimsFile {
 
     /// The shipped file.
     pub fn builtin() -> ClaimsFile {
-        ClaimsFile::from_toml(BUILTIN, "built-in claims.toml").expect("the shipped claims file parses")
+        ClaimsFile::from_toml(BUILTIN, "built-in claims.toml")
+            .expect("the shipped claims file parses")
     }
 }

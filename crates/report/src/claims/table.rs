@@ -4,7 +4,11 @@ use super::*;
 
 /// How many claims got each verdict, in [`Verdict::ALL`]'s order (zero counts left out).
 pub fn counts(claims: &[Claim]) -> Vec<(Verdict, usize)> {
-    Verdict::ALL.into_iter().map(|v| (v, claims.iter().filter(|c| c.verdict == v).count())).filter(|(_, n)| *n > 0).collect()
+    Verdict::ALL
+        .into_iter()
+        .map(|v| (v, claims.iter().filter(|c| c.verdict == v).count()))
+        .filter(|(_, n)| *n > 0)
+        .collect()
 }
 
 /// The counts as one line that says how many claims it counts, the saturated claims (not judged)
@@ -13,8 +17,16 @@ pub fn counts(claims: &[Claim]) -> Vec<(Verdict, usize)> {
 /// word; every count now names its total.)
 pub fn counts_text(claims: &[Claim]) -> String {
     let all = counts(claims);
-    let judged: Vec<String> = all.iter().filter(|(v, _)| *v != Verdict::Saturated).map(|(v, n)| format!("{n} {}", v.label())).collect();
-    let total = format!("of {} claim{}: ", claims.len(), if claims.len() == 1 { "" } else { "s" });
+    let judged: Vec<String> = all
+        .iter()
+        .filter(|(v, _)| *v != Verdict::Saturated)
+        .map(|(v, n)| format!("{n} {}", v.label()))
+        .collect();
+    let total = format!(
+        "of {} claim{}: ",
+        claims.len(),
+        if claims.len() == 1 { "" } else { "s" }
+    );
     match all.iter().find(|(v, _)| *v == Verdict::Saturated) {
         Some((_, n)) => format!("{total}{}; {n} saturated (not judged)", judged.join(", ")),
         None => format!("{total}{}", judged.join(", ")),
@@ -25,7 +37,10 @@ pub fn counts_text(claims: &[Claim]) -> String {
 pub fn claims_table(claims: &[Claim]) -> crate::table::Table {
     crate::table::Table {
         title: "Claims: the paper's values against ours, with 90% and 95% intervals".into(),
-        notes: vec![format!("Verdicts {}.", counts_text(claims)), format!("Rule: {RULE_TEXT}")],
+        notes: vec![
+            format!("Verdicts {}.", counts_text(claims)),
+            format!("Rule: {RULE_TEXT}"),
+        ],
         header: [
             "source",
             "claim",
@@ -87,7 +102,11 @@ pub fn side_by_side_table(by: &[(String, Vec<Claim>)]) -> crate::table::Table {
     let rows = (0..n)
         .map(|i| {
             let first = &by[0].1[i];
-            let mut line = vec![first.source.clone(), first.text.clone(), first.paper.clone()];
+            let mut line = vec![
+                first.source.clone(),
+                first.text.clone(),
+                first.paper.clone(),
+            ];
             for (_, c) in by {
                 line.push(c[i].ours.clone());
                 line.push(c[i].verdict.label().into());
@@ -95,12 +114,18 @@ pub fn side_by_side_table(by: &[(String, Vec<Claim>)]) -> crate::table::Table {
             line
         })
         .collect();
-    let mut notes: Vec<String> = by.iter().map(|(p, c)| format!("Verdicts at the {p} preset, {}.", counts_text(c))).collect();
+    let mut notes: Vec<String> = by
+        .iter()
+        .map(|(p, c)| format!("Verdicts at the {p} preset, {}.", counts_text(c)))
+        .collect();
     notes.push(format!("Rule: {RULE_TEXT}"));
     crate::table::Table {
         title: format!(
             "Claims side by side: the paper's values against ours at each preset ({})",
-            by.iter().map(|(p, _)| p.as_str()).collect::<Vec<_>>().join(", ")
+            by.iter()
+                .map(|(p, _)| p.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
         ),
         notes,
         header,

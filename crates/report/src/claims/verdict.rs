@@ -64,7 +64,10 @@ impl Verdict {
             Verdict::Reproduced => "holds",
             Verdict::Weaker | Verdict::Stronger => "partly",
             Verdict::NotReproduced => "does-not-hold",
-            Verdict::Underpowered | Verdict::Inconclusive | Verdict::Saturated | Verdict::NotRun => "not-run",
+            Verdict::Underpowered
+            | Verdict::Inconclusive
+            | Verdict::Saturated
+            | Verdict::NotRun => "not-run",
         }
     }
 }
@@ -92,7 +95,11 @@ impl Side {
     /// Its own interval at confidence `level`.
     pub fn interval_at(&self, level: f64) -> Option<Interval> {
         if self.components.is_empty() {
-            return Some(Interval { lo: self.value, hi: self.value, df: f64::INFINITY });
+            return Some(Interval {
+                lo: self.value,
+                hi: self.value,
+                df: f64::INFINITY,
+            });
         }
         satterthwaite_ci(self.value, &self.components, level).ok()
     }
@@ -229,7 +236,9 @@ pub fn judge(j: &Judgement) -> Verdict {
     let m = j.margin;
     match j.says {
         PaperSays::Level => {
-            let (Some(d95), Some(d90)) = (j.d95, j.d90) else { return Verdict::Inconclusive };
+            let (Some(d95), Some(d90)) = (j.d95, j.d90) else {
+                return Verdict::Inconclusive;
+            };
             if within(d90, m) {
                 Verdict::Reproduced
             } else if d95.hi < 0.0 {
@@ -241,20 +250,38 @@ pub fn judge(j: &Judgement) -> Verdict {
             }
         }
         PaperSays::Effect | PaperSays::Significant => {
-            let (Some(p), Some(d95), Some(d90)) = (j.paper, j.d95, j.d90) else { return Verdict::Inconclusive };
+            let (Some(p), Some(d95), Some(d90)) = (j.paper, j.d95, j.d90) else {
+                return Verdict::Inconclusive;
+            };
             let sign = if p < 0.0 { -1.0 } else { 1.0 };
             // On the paper's side of zero: our interval, and ours − the paper's, turned so that
             // "short of the paper" is negative whatever its sign.
-            let (lo, hi) = if sign > 0.0 { (j.ours95.lo, j.ours95.hi) } else { (-j.ours95.hi, -j.ours95.lo) };
-            let (dlo, dhi) = if sign > 0.0 { (d95.lo, d95.hi) } else { (-d95.hi, -d95.lo) };
+            let (lo, hi) = if sign > 0.0 {
+                (j.ours95.lo, j.ours95.hi)
+            } else {
+                (-j.ours95.hi, -j.ours95.lo)
+            };
+            let (dlo, dhi) = if sign > 0.0 {
+                (d95.lo, d95.hi)
+            } else {
+                (-d95.hi, -d95.lo)
+            };
             let significant = lo > 0.0;
             let named_met = j.significance.is_none_or(|(p, below)| p < below);
             if significant && within(d90, m) {
-                if named_met { Verdict::Reproduced } else { Verdict::Underpowered }
+                if named_met {
+                    Verdict::Reproduced
+                } else {
+                    Verdict::Underpowered
+                }
             } else if hi < 0.0 {
                 Verdict::NotReproduced
             } else if dhi < 0.0 {
-                if significant { Verdict::Weaker } else { Verdict::NotReproduced }
+                if significant {
+                    Verdict::Weaker
+                } else {
+                    Verdict::NotReproduced
+                }
             } else if dlo > 0.0 {
                 Verdict::Stronger
             } else {
@@ -301,13 +328,36 @@ pub fn judgement(
     // variance of its mean pair difference, so the pairing enters here too).
     let d = |level: f64| {
         paper.and_then(|p| {
-            let comps: Vec<Component> = ours.components.iter().chain(&p.components).copied().collect();
+            let comps: Vec<Component> = ours
+                .components
+                .iter()
+                .chain(&p.components)
+                .copied()
+                .collect();
             let v = ours.value - p.value;
-            if comps.is_empty() { Some(Interval { lo: v, hi: v, df: f64::INFINITY }) } else { satterthwaite_ci(v, &comps, level).ok() }
+            if comps.is_empty() {
+                Some(Interval {
+                    lo: v,
+                    hi: v,
+                    df: f64::INFINITY,
+                })
+            } else {
+                satterthwaite_ci(v, &comps, level).ok()
+            }
         })
     };
     let (d95, d90) = (d(0.95), d(0.90));
-    Some(Judgement { says, ours: ours.value, ours95, ours90, paper: paper.map(|p| p.value), d95, d90, margin, significance })
+    Some(Judgement {
+        says,
+        ours: ours.value,
+        ours95,
+        ours90,
+        paper: paper.map(|p| p.value),
+        d95,
+        d90,
+        margin,
+        significance,
+    })
 }
 
 /// The fewest replicates (more than now, at most `cap`) at which [`judge`] would decide a claim
@@ -325,16 +375,24 @@ pub fn replicates_to_decide(
     (reps.now + 1..=cap).find(|&n| {
         let own = Side {
             value: ours,
-            components: vec![Component { variance: reps.per_one / n as f64, df: reps.df_per.at(n) }],
+            components: vec![Component {
+                variance: reps.per_one / n as f64,
+                df: reps.df_per.at(n),
+            }],
             how: String::new(),
             reported_sd: None,
         };
         let significance = significance_below.map(|below| {
             let se = (reps.per_one / n as f64).sqrt();
-            let t = if se > 0.0 { ours.abs() / se } else { f64::INFINITY };
+            let t = if se > 0.0 {
+                ours.abs() / se
+            } else {
+                f64::INFINITY
+            };
             (ecnp_core::stats::t_two_sided_p(t, reps.df_per.at(n)), below)
         });
-        judgement(says, &own, paper, margin, significance, None).is_some_and(|j| judge(&j) != Verdict::Underpowered)
+        judgement(says, &own, paper, margin, significance, None)
+            .is_some_and(|j| judge(&j) != Verdict::Underpowered)
     })
 }
 
@@ -372,14 +430,18 @@ pub mod v2 {
             PaperSays::Level => match j.difference {
                 // Consistent with the paper's value, and precise enough to tell it from a level more
                 // than the margin away; consistent but wider than that: the design cannot tell.
-                Some(d) if d.contains(0.0) && j.margin.is_none_or(|m| -m <= d.lo && d.hi <= m) => Verdict::Reproduced,
+                Some(d) if d.contains(0.0) && j.margin.is_none_or(|m| -m <= d.lo && d.hi <= m) => {
+                    Verdict::Reproduced
+                }
                 Some(d) if d.contains(0.0) => Verdict::Underpowered,
                 Some(d) if d.hi < 0.0 => Verdict::Weaker,
                 Some(_) => Verdict::Stronger,
                 None => Verdict::Inconclusive,
             },
             PaperSays::Effect | PaperSays::Significant => {
-                let (Some(p), Some(d)) = (j.paper, j.difference) else { return Verdict::Inconclusive };
+                let (Some(p), Some(d)) = (j.paper, j.difference) else {
+                    return Verdict::Inconclusive;
+                };
                 let sign = if p < 0.0 { -1.0 } else { 1.0 };
                 if !has_zero {
                     if j.ours.signum() != sign {

@@ -32,7 +32,11 @@ impl Count {
     }
 
     fn text(&self) -> String {
-        if self.of == 0 { "–".into() } else { format!("{} of {}", self.held, self.of) }
+        if self.of == 0 {
+            "–".into()
+        } else {
+            format!("{} of {}", self.held, self.of)
+        }
     }
 }
 
@@ -70,8 +74,13 @@ impl Checks {
             }
         }
         for &s in sigmas {
-            if let (Some(white), Some(transfer)) = (at(NoiseKind::Pgd, s), at(NoiseKind::PgdTransfer, s)) {
-                self.transfer_gap = Some(self.transfer_gap.map_or(white - transfer, |g: f64| g.max(white - transfer)));
+            if let (Some(white), Some(transfer)) =
+                (at(NoiseKind::Pgd, s), at(NoiseKind::PgdTransfer, s))
+            {
+                self.transfer_gap = Some(
+                    self.transfer_gap
+                        .map_or(white - transfer, |g: f64| g.max(white - transfer)),
+                );
             }
         }
     }
@@ -91,13 +100,20 @@ pub fn attack_checks_table(result: &ExperimentResult) -> Option<Table> {
     let mut by_model: BTreeMap<(RowCondition, &str), ByCell> = BTreeMap::new();
     for r in &raw {
         if let Some(noise) = r.noise.kind() {
-            by_model.entry((r.condition, r.model_key.as_str())).or_default().insert((noise, r.level.to_bits()), r.retained);
+            by_model
+                .entry((r.condition, r.model_key.as_str()))
+                .or_default()
+                .insert((noise, r.level.to_bits()), r.retained);
         }
     }
     let mut rows = vec![];
     for condition in distinct(&result.rows, |r| r.condition) {
         let mut checks = Checks::default();
-        for cells in by_model.iter().filter(|((c, _), _)| *c == condition).map(|(_, v)| v) {
+        for cells in by_model
+            .iter()
+            .filter(|((c, _), _)| *c == condition)
+            .map(|(_, v)| v)
+        {
             checks.model(cells, &sigmas);
         }
         rows.push(vec![
@@ -106,13 +122,21 @@ pub fn attack_checks_table(result: &ExperimentResult) -> Option<Table> {
             checks.below_random.text(),
             checks.below_scaling.text(),
             checks.monotone.text(),
-            checks.transfer_gap.map_or("–".into(), |g| format!("{g:+.1}")),
+            checks
+                .transfer_gap
+                .map_or("–".into(), |g| format!("{g:+.1}")),
         ]);
     }
-    let header =
-        ["condition", "models", "attack ≤ random of its energy", "attack ≤ the paper's adversarial", "falls with σ", "white-box − transfer, largest (pp)"]
-            .map(String::from)
-            .to_vec();
+    let header = [
+        "condition",
+        "models",
+        "attack ≤ random of its energy",
+        "attack ≤ the paper's adversarial",
+        "falls with σ",
+        "white-box − transfer, largest (pp)",
+    ]
+    .map(String::from)
+    .to_vec();
     Some(Table {
         title: format!(
             "{} — the attacks' sanity checks per model and σ > 0: each attack retains no more than random noise of its energy and the paper's adversarial noise, and no more at a larger budget; a transfer attack (crafted without the guard) that did more than the white-box one would show a masked gradient",
@@ -130,21 +154,35 @@ mod tests {
     use crate::fixtures::{result, row};
 
     fn cell(condition: &str, seed: u64, noise: &str, sigma: f64, retained: f64) -> ResultRow {
-        ResultRow { noise: crate::fixtures::noise(noise), model_key: format!("{condition}-{seed}"), ..row(condition, seed, sigma, retained) }
+        ResultRow {
+            noise: crate::fixtures::noise(noise),
+            model_key: format!("{condition}-{seed}"),
+            ..row(condition, seed, sigma, retained)
+        }
     }
 
     #[test]
     fn the_checks_count_what_holds_and_catch_a_masked_gradient() {
         let mut rows = vec![];
         for seed in [1, 2] {
-            for (noise, at) in [("gaussian_energy", [98.0, 76.0]), ("adversarial", [99.0, 93.0]), ("pgd", [10.0, 0.0]), ("pgd_transfer", [11.0, 0.0])] {
+            for (noise, at) in [
+                ("gaussian_energy", [98.0, 76.0]),
+                ("adversarial", [99.0, 93.0]),
+                ("pgd", [10.0, 0.0]),
+                ("pgd_transfer", [11.0, 0.0]),
+            ] {
                 for (sigma, v) in [0.05, 0.2].into_iter().zip(at) {
                     rows.push(cell("baseline", seed, noise, sigma, v));
                 }
             }
             // A guard that hid its gradient: white-box PGD does less than random noise at 0.2,
             // rises with σ, and the transfer attack beats it.
-            for (noise, at) in [("gaussian_energy", [98.0, 76.0]), ("adversarial", [100.0, 100.0]), ("pgd", [60.0, 80.0]), ("pgd_transfer", [10.0, 0.0])] {
+            for (noise, at) in [
+                ("gaussian_energy", [98.0, 76.0]),
+                ("adversarial", [100.0, 100.0]),
+                ("pgd", [60.0, 80.0]),
+                ("pgd_transfer", [10.0, 0.0]),
+            ] {
                 for (sigma, v) in [0.05, 0.2].into_iter().zip(at) {
                     rows.push(cell("conservation", seed, noise, sigma, v));
                 }
@@ -153,8 +191,18 @@ mod tests {
         let t = attack_checks_table(&result(rows)).unwrap();
         let get = |c: &str| t.rows.iter().find(|r| r[0] == c).unwrap().clone();
         // Per model: 2 attacks × 2 σ against each reference; 2 attacks' σ sequences.
-        assert_eq!(get("baseline"), ["baseline", "2", "8 of 8", "8 of 8", "4 of 4", "+0.0"]);
-        assert_eq!(get("conservation"), ["conservation", "2", "6 of 8", "8 of 8", "2 of 4", "+80.0"]);
-        assert!(attack_checks_table(&result(vec![cell("baseline", 1, "gaussian", 0.2, 50.0)])).is_none(), "no attack, no table");
+        assert_eq!(
+            get("baseline"),
+            ["baseline", "2", "8 of 8", "8 of 8", "4 of 4", "+0.0"]
+        );
+        assert_eq!(
+            get("conservation"),
+            ["conservation", "2", "6 of 8", "8 of 8", "2 of 4", "+80.0"]
+        );
+        assert!(
+            attack_checks_table(&result(vec![cell("baseline", 1, "gaussian", 0.2, 50.0)]))
+                .is_none(),
+            "no attack, no table"
+        );
     }
 }

@@ -34,7 +34,15 @@ pub fn sigma_key(s: f64) -> String {
 }
 
 pub(crate) fn key_of(r: &ResultRow) -> CellKey {
-    CellKey { condition: r.condition, depth: r.depth, norm: r.norm, noise: r.noise, sigma: sigma_key(r.level), e0: r.e0.map(sigma_key), snr: r.snr_matched }
+    CellKey {
+        condition: r.condition,
+        depth: r.depth,
+        norm: r.norm,
+        noise: r.noise,
+        sigma: sigma_key(r.level),
+        e0: r.e0.map(sigma_key),
+        snr: r.snr_matched,
+    }
 }
 
 /// Retained values over seeds, per cell.
@@ -53,12 +61,18 @@ pub fn paper_for<'a>(result: &'a ExperimentResult, k: &CellKey) -> Option<&'a Pa
         return None;
     }
     // The paper has one penalty; its values stand beside both batch reductions.
-    let condition = k.condition.kind().map_or(k.condition.name(), ConditionKind::name);
+    let condition = k
+        .condition
+        .kind()
+        .map_or(k.condition.name(), ConditionKind::name);
     let norm = k.norm.map(Norm::name);
-    result
-        .paper
-        .iter()
-        .find(|p| p.condition == condition && p.depth == k.depth && p.norm.as_deref() == norm && p.noise == k.noise.name() && sigma_key(p.sigma) == k.sigma)
+    result.paper.iter().find(|p| {
+        p.condition == condition
+            && p.depth == k.depth
+            && p.norm.as_deref() == norm
+            && p.noise == k.noise.name()
+            && sigma_key(p.sigma) == k.sigma
+    })
 }
 
 /// The header notes every table carries: preset, what it changed, seeds, sizes.
@@ -69,7 +83,12 @@ pub fn notes(result: &ExperimentResult) -> Vec<String> {
         result.init,
         result.seeds.len(),
         if result.seeds.len() == 1 { "" } else { "s" },
-        result.seeds.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", "),
+        result
+            .seeds
+            .iter()
+            .map(|s| s.to_string())
+            .collect::<Vec<_>>()
+            .join(", "),
         epochs_note(result),
         result.train_images,
         result.test_images,
@@ -79,7 +98,10 @@ pub fn notes(result: &ExperimentResult) -> Vec<String> {
     if result.preset_changes.is_empty() {
         n.push("the paper's protocol, unchanged".into());
     } else {
-        n.push(format!("preset changes vs the paper: {}", result.preset_changes.join("; ")));
+        n.push(format!(
+            "preset changes vs the paper: {}",
+            result.preset_changes.join("; ")
+        ));
     }
     n
 }
@@ -89,13 +111,21 @@ pub fn epochs_note(result: &ExperimentResult) -> String {
     if result.epochs_by_norm.is_empty() {
         return format!("{} epochs", result.epochs);
     }
-    let parts: Vec<String> = result.epochs_by_norm.iter().map(|(norm, e)| format!("{e} with {norm}")).collect();
+    let parts: Vec<String> = result
+        .epochs_by_norm
+        .iter()
+        .map(|(norm, e)| format!("{e} with {norm}"))
+        .collect();
     format!("epochs {}", parts.join(", "))
 }
 
 pub(crate) fn mean_std(v: &[f64]) -> String {
     let m = mean(v).unwrap_or(f64::NAN);
-    if v.len() > 1 { format!("{m:.1} ± {:.1}", sample_std(v).unwrap_or(f64::NAN)) } else { format!("{m:.1}") }
+    if v.len() > 1 {
+        format!("{m:.1} ± {:.1}", sample_std(v).unwrap_or(f64::NAN))
+    } else {
+        format!("{m:.1}")
+    }
 }
 
 pub(crate) fn paper_text(p: Option<&PaperPoint>) -> String {
@@ -109,7 +139,10 @@ pub(crate) fn paper_text(p: Option<&PaperPoint>) -> String {
 }
 
 pub(crate) fn sigmas(result: &ExperimentResult) -> Vec<String> {
-    distinct_sorted(result.rows.iter().map(|r| r.level)).into_iter().map(sigma_key).collect()
+    distinct_sorted(result.rows.iter().map(|r| r.level))
+        .into_iter()
+        .map(sigma_key)
+        .collect()
 }
 
 /// The distinct values of `it`, in first-seen order.
@@ -125,7 +158,10 @@ pub(crate) fn distinct_values<T: PartialEq>(it: impl IntoIterator<Item = T>) -> 
 
 /// The distinct numbers of `it` (equal bits are one value), smallest first.
 pub(crate) fn distinct_sorted(it: impl IntoIterator<Item = f64>) -> Vec<f64> {
-    let mut v: Vec<f64> = distinct_values(it.into_iter().map(f64::to_bits)).into_iter().map(f64::from_bits).collect();
+    let mut v: Vec<f64> = distinct_values(it.into_iter().map(f64::to_bits))
+        .into_iter()
+        .map(f64::from_bits)
+        .collect();
     v.sort_by(f64::total_cmp);
     v
 }
@@ -160,7 +196,11 @@ pub(crate) fn variant_label(variants: &[Variant], (c, e): &Variant) -> String {
 /// The conservation variant that gaps are measured from: the paper's own E0 = 64 where several
 /// budgets are in the grid, else the only one.
 pub(crate) fn reference_conservation(variants: &[Variant]) -> Option<Variant> {
-    variants.iter().filter(|(c, _)| *c == RowCondition::CONSERVATION).min_by_key(|(_, e)| e.as_deref() != Some("64")).cloned()
+    variants
+        .iter()
+        .filter(|(c, _)| *c == RowCondition::CONSERVATION)
+        .min_by_key(|(_, e)| e.as_deref() != Some("64"))
+        .cloned()
 }
 
 #[cfg(test)]
@@ -169,7 +209,10 @@ mod tests {
 
     #[test]
     fn distinct_sorted_keeps_one_of_each_number_smallest_first() {
-        assert_eq!(distinct_sorted([0.5, 0.1, 0.5, 2.0, 0.0, 0.1]), vec![0.0, 0.1, 0.5, 2.0]);
+        assert_eq!(
+            distinct_sorted([0.5, 0.1, 0.5, 2.0, 0.0, 0.1]),
+            vec![0.0, 0.1, 0.5, 2.0]
+        );
     }
 
     #[test]
@@ -179,6 +222,10 @@ mod tests {
         assert_eq!(epochs_note(&r), "30 epochs");
         r.epochs_by_norm = [("bn".to_string(), 30), ("none".to_string(), 40)].into();
         assert_eq!(epochs_note(&r), "epochs 30 with bn, 40 with none");
-        assert!(notes(&r)[0].contains(" · epochs 30 with bn, 40 with none · "), "{}", notes(&r)[0]);
+        assert!(
+            notes(&r)[0].contains(" · epochs 30 with bn, 40 with none · "),
+            "{}",
+            notes(&r)[0]
+        );
     }
 }

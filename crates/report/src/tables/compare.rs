@@ -15,26 +15,53 @@ use crate::table::Table;
 /// side: for each condition and σ, R(σ) under `before` and `after` (mean ± std over the seeds both
 /// have), their difference, and the clean accuracy and boundary-0 RMS of the models. Only raw-σ rows
 /// at the paper's own budget are compared; `seeds` restricts both sides (e.g. to seed 42).
-pub fn compare_table(title: &str, before: (&str, &ExperimentResult), after: (&str, &ExperimentResult), sigmas: &[f64], seeds: Option<&[u64]>) -> Table {
+pub fn compare_table(
+    title: &str,
+    before: (&str, &ExperimentResult),
+    after: (&str, &ExperimentResult),
+    sigmas: &[f64],
+    seeds: Option<&[u64]>,
+) -> Table {
     let (bl, b) = before;
     let (al, a) = after;
-    let keep = |r: &&ResultRow| !r.snr_matched && r.e0.is_none_or(|e| e == 64.0 || e == 1.0) && seeds.is_none_or(|s| s.contains(&r.seed));
-    let rows_of = |x: &ExperimentResult| -> Vec<ResultRow> { x.rows.iter().filter(keep).cloned().collect() };
-    let (rb, ra) = (rows_of(b), rows_of(a));
-    let rms0 = |x: &ExperimentResult, rows: &[ResultRow], c: RowCondition, n: Option<Norm>| -> Vec<f64> {
-        let keys = distinct_values(rows.iter().filter(|r| r.condition == c && r.norm == n).map(|r| r.model_key.clone()));
-        keys.iter().filter_map(|k| x.boundary_rms.get(k).and_then(|v| v.first().copied())).collect()
+    let keep = |r: &&ResultRow| {
+        !r.snr_matched
+            && r.e0.is_none_or(|e| e == 64.0 || e == 1.0)
+            && seeds.is_none_or(|s| s.contains(&r.seed))
     };
+    let rows_of =
+        |x: &ExperimentResult| -> Vec<ResultRow> { x.rows.iter().filter(keep).cloned().collect() };
+    let (rb, ra) = (rows_of(b), rows_of(a));
+    let rms0 =
+        |x: &ExperimentResult, rows: &[ResultRow], c: RowCondition, n: Option<Norm>| -> Vec<f64> {
+            let keys = distinct_values(
+                rows.iter()
+                    .filter(|r| r.condition == c && r.norm == n)
+                    .map(|r| r.model_key.clone()),
+            );
+            keys.iter()
+                .filter_map(|k| x.boundary_rms.get(k).and_then(|v| v.first().copied()))
+                .collect()
+        };
     let clean = |rows: &[ResultRow], c: RowCondition, n: Option<Norm>| -> Vec<f64> {
-        rows.iter().filter(|r| r.condition == c && r.norm == n && r.level == 0.0).map(|r| r.clean_accuracy).collect()
+        rows.iter()
+            .filter(|r| r.condition == c && r.norm == n && r.level == 0.0)
+            .map(|r| r.clean_accuracy)
+            .collect()
     };
     let at = |rows: &[ResultRow], c: RowCondition, n: Option<Norm>, sigma: f64| -> Vec<f64> {
-        rows.iter().filter(|r| r.condition == c && r.norm == n && r.level == sigma).map(|r| r.retained).collect()
+        rows.iter()
+            .filter(|r| r.condition == c && r.norm == n && r.level == sigma)
+            .map(|r| r.retained)
+            .collect()
     };
     let text = |v: &[f64], digits: usize| -> String {
         match (mean(v), v.len()) {
             (Ok(m), 1) => format!("{m:.digits$}"),
-            (Ok(m), _) => format!("{m:.digits$} ± {:.digits$}", sample_std(v).unwrap_or(f64::NAN)),
+            (Ok(m), _) => format!(
+                "{m:.digits$} ± {:.digits$}",
+                sample_std(v).unwrap_or(f64::NAN)
+            ),
             _ => "—".into(),
         }
     };
@@ -44,9 +71,18 @@ pub fn compare_table(title: &str, before: (&str, &ExperimentResult), after: (&st
     }
     let with_norm = header.len() == 2;
     for s in sigmas {
-        header.extend([format!("R({s}) {bl}"), format!("R({s}) {al}"), "Δ pp".into()]);
+        header.extend([
+            format!("R({s}) {bl}"),
+            format!("R({s}) {al}"),
+            "Δ pp".into(),
+        ]);
     }
-    header.extend([format!("clean % {bl}"), format!("clean % {al}"), format!("boundary RMS {bl}"), format!("boundary RMS {al}")]);
+    header.extend([
+        format!("clean % {bl}"),
+        format!("clean % {al}"),
+        format!("boundary RMS {bl}"),
+        format!("boundary RMS {al}"),
+    ]);
     let mut rows = vec![];
     for (c, n) in distinct_values(rb.iter().chain(&ra).map(|r| (r.condition, r.norm))) {
         let mut line = vec![c.name().to_string()];
@@ -75,7 +111,12 @@ pub fn compare_table(title: &str, before: (&str, &ExperimentResult), after: (&st
     )];
     notes.extend(crate::tables::notes(a).into_iter().skip(1));
     notes.push("boundary RMS: the clean per-dimension RMS at the first boundary (the scale a fixed σ meets), mean over test images, then over seeds".into());
-    Table { title: title.into(), notes, header, rows }
+    Table {
+        title: title.into(),
+        notes,
+        header,
+        rows,
+    }
 }
 
 /// The paper's Table 1 from our models: trainable parameters by condition and pipeline depth over
@@ -86,8 +127,12 @@ pub fn parameters_table(results: &[&ExperimentResult]) -> Option<Table> {
     let mut order: Vec<String> = vec![];
     for r in results {
         for row in r.rows.iter().filter(|x| x.arch == Some(ArchKind::Pipeline)) {
-            let (Some(d), Some(n)) = (row.depth, r.parameters.get(&row.model_key)) else { continue };
-            let v = ours.entry((row.condition.name().to_string(), d)).or_default();
+            let (Some(d), Some(n)) = (row.depth, r.parameters.get(&row.model_key)) else {
+                continue;
+            };
+            let v = ours
+                .entry((row.condition.name().to_string(), d))
+                .or_default();
             if !v.contains(n) {
                 v.push(*n);
             }
@@ -133,10 +178,18 @@ pub fn parameters_table(results: &[&ExperimentResult]) -> Option<Table> {
             for d in &depths {
                 line.push(match ours.get(&(c.clone(), *d)).map(Vec::as_slice) {
                     Some([n]) => count(*n),
-                    Some(v) if !v.is_empty() => format!("varies: {}", v.iter().map(|n| count(*n)).collect::<Vec<_>>().join(", ")),
+                    Some(v) if !v.is_empty() => format!(
+                        "varies: {}",
+                        v.iter().map(|n| count(*n)).collect::<Vec<_>>().join(", ")
+                    ),
                     _ => "–".into(),
                 });
-                line.push(paper.get(&(c.clone(), *d)).map(|p| count(*p as i64)).unwrap_or("–".into()));
+                line.push(
+                    paper
+                        .get(&(c.clone(), *d))
+                        .map(|p| count(*p as i64))
+                        .unwrap_or("–".into()),
+                );
             }
             line
         })
@@ -144,7 +197,12 @@ pub fn parameters_table(results: &[&ExperimentResult]) -> Option<Table> {
     let notes = vec![
         "trainable parameters of the models trained here (BatchNorm's weight and bias counted, running statistics not); – : not trained / not reported".into(),
     ];
-    Some(Table { title: "Table 1: parameters by condition and depth".into(), notes, header, rows })
+    Some(Table {
+        title: "Table 1: parameters by condition and depth".into(),
+        notes,
+        header,
+        rows,
+    })
 }
 
 /// One side of a [`Comparison`].
@@ -180,7 +238,8 @@ pub fn comparisons() -> Vec<Comparison> {
     struct File {
         comparison: Vec<Comparison>,
     }
-    let file: File = toml::from_str(include_str!("comparisons.toml")).expect("comparisons.toml parses (a test checks it)");
+    let file: File = toml::from_str(include_str!("comparisons.toml"))
+        .expect("comparisons.toml parses (a test checks it)");
     file.comparison
 }
 
@@ -195,22 +254,36 @@ pub fn comparison_tables(runs: &crate::runs::Runs) -> Vec<Table> {
     let presets = runs.presets();
     // Experiment 5's runs under each max_attempts (the main run among them or not: the sensitivity
     // runs alone are several), at the most faithful preset that has more than one.
-    let is_robot = |x: &ecnp_core::results::RobotResult| x.experiment == "exp5" || x.experiment.starts_with("exp5_attempts");
+    let is_robot = |x: &ecnp_core::results::RobotResult| {
+        x.experiment == "exp5" || x.experiment.starts_with("exp5_attempts")
+    };
     let robots_at = |p: &String| -> Vec<&ecnp_core::results::RobotResult> {
-        runs.all.iter().filter_map(|r| r.as_robot()).filter(|x| is_robot(x) && &x.preset == p).collect()
+        runs.all
+            .iter()
+            .filter_map(|r| r.as_robot())
+            .filter(|x| is_robot(x) && &x.preset == p)
+            .collect()
     };
     if let Some(robots) = presets.iter().map(robots_at).find(|r| r.len() > 1) {
         v.push(robot_attempts_table(&robots));
     }
     let pair = |a: &str, b: &str| {
         presets.iter().find_map(|p| {
-            let find = |id: &str| runs.all.iter().filter_map(|r| r.as_vision()).find(|v| v.experiment == id && &v.preset == p);
+            let find = |id: &str| {
+                runs.all
+                    .iter()
+                    .filter_map(|r| r.as_vision())
+                    .find(|v| v.experiment == id && &v.preset == p)
+            };
             Some((find(a)?, find(b)?))
         })
     };
     for c in comparisons() {
         if let Some((before, after)) = pair(&c.before.experiment, &c.after.experiment) {
-            let (b, a) = ((c.before.label.as_str(), before), (c.after.label.as_str(), after));
+            let (b, a) = (
+                (c.before.label.as_str(), before),
+                (c.after.label.as_str(), after),
+            );
             v.push(compare_table(&c.title, b, a, &c.sigmas, c.seeds.as_deref()));
         }
     }
@@ -225,7 +298,11 @@ mod tests {
 
     #[test]
     fn parameters_table_puts_our_counts_beside_the_papers() {
-        let mut r = result(vec![row("baseline", 1, 0.0, 100.0), row("baseline", 2, 0.0, 100.0), row("conservation", 1, 0.0, 100.0)]);
+        let mut r = result(vec![
+            row("baseline", 1, 0.0, 100.0),
+            row("baseline", 2, 0.0, 100.0),
+            row("conservation", 1, 0.0, 100.0),
+        ]);
         r.parameters.insert("baseline1".into(), 61_578);
         r.parameters.insert("baseline2".into(), 61_578);
         r.parameters.insert("conservation1".into(), 61_000);
@@ -240,7 +317,13 @@ mod tests {
         });
         let t = parameters_table(&[&r]).unwrap();
         assert_eq!(t.header, ["condition", "depth 2 (ours)", "depth 2 (paper)"]);
-        assert_eq!(t.rows, vec![vec!["baseline", "61,578", "61,578"], vec!["conservation", "61,000", "–"]]);
+        assert_eq!(
+            t.rows,
+            vec![
+                vec!["baseline", "61,578", "61,578"],
+                vec!["conservation", "61,000", "–"]
+            ]
+        );
         assert!(parameters_table(&[&result(vec![])]).is_none());
     }
 
@@ -250,22 +333,61 @@ mod tests {
         assert_eq!(c.len(), 2);
         for x in &c {
             for side in [&x.before, &x.after] {
-                assert!(ecnp_core::registry::find(&side.experiment).is_ok(), "{}", side.experiment);
+                assert!(
+                    ecnp_core::registry::find(&side.experiment).is_ok(),
+                    "{}",
+                    side.experiment
+                );
             }
         }
-        assert_eq!((c[1].after.experiment.as_str(), c[1].seeds.as_deref()), ("schedule", Some(&[42][..])));
+        assert_eq!(
+            (c[1].after.experiment.as_str(), c[1].seeds.as_deref()),
+            ("schedule", Some(&[42][..]))
+        );
     }
 
     #[test]
     fn compare_table_puts_two_settings_side_by_side() {
-        let before = result(vec![row("baseline", 1, 0.0, 100.0), row("baseline", 1, 0.2, 40.0), row("baseline", 2, 0.2, 50.0)]);
-        let mut after = result(vec![row("baseline", 1, 0.0, 100.0), row("baseline", 1, 0.2, 60.0), row("baseline", 2, 0.2, 70.0)]);
-        after.boundary_rms.insert("baseline1".into(), vec![0.5, 0.25]);
+        let before = result(vec![
+            row("baseline", 1, 0.0, 100.0),
+            row("baseline", 1, 0.2, 40.0),
+            row("baseline", 2, 0.2, 50.0),
+        ]);
+        let mut after = result(vec![
+            row("baseline", 1, 0.0, 100.0),
+            row("baseline", 1, 0.2, 60.0),
+            row("baseline", 2, 0.2, 70.0),
+        ]);
+        after
+            .boundary_rms
+            .insert("baseline1".into(), vec![0.5, 0.25]);
         after.init = "pytorch".into();
         let t = compare_table("cmp", ("tch", &before), ("pytorch", &after), &[0.2], None);
-        assert_eq!(t.header[1..4], ["R(0.2) tch".to_string(), "R(0.2) pytorch".into(), "Δ pp".into()]);
-        assert_eq!(t.rows, vec![vec!["baseline", "45.0 ± 7.1", "65.0 ± 7.1", "+20.0", "80.0", "80.0", "—", "0.5000"]]);
+        assert_eq!(
+            t.header[1..4],
+            [
+                "R(0.2) tch".to_string(),
+                "R(0.2) pytorch".into(),
+                "Δ pp".into()
+            ]
+        );
+        assert_eq!(
+            t.rows,
+            vec![vec![
+                "baseline",
+                "45.0 ± 7.1",
+                "65.0 ± 7.1",
+                "+20.0",
+                "80.0",
+                "80.0",
+                "—",
+                "0.5000"
+            ]]
+        );
         let one = compare_table("cmp", ("a", &before), ("b", &after), &[0.2], Some(&[2]));
-        assert_eq!(one.rows[0][1..4], ["50.0".to_string(), "70.0".into(), "+20.0".into()]);
+        assert_eq!(
+            one.rows[0][1..4],
+            ["50.0".to_string(), "70.0".into(), "+20.0".into()]
+        );
     }
 }

@@ -55,16 +55,26 @@ impl ModelScale {
 /// The models of `result` that were evaluated at raw and at matched SNR under Gaussian noise, in
 /// row order.
 pub fn model_scales(result: &ExperimentResult) -> Vec<ModelScale> {
-    let gaussian: Vec<&ResultRow> = result.rows.iter().filter(|r| r.noise == RowNoise::Noise(NoiseKind::Gaussian)).collect();
+    let gaussian: Vec<&ResultRow> = result
+        .rows
+        .iter()
+        .filter(|r| r.noise == RowNoise::Noise(NoiseKind::Gaussian))
+        .collect();
     let mut out = vec![];
     for key in distinct_values(gaussian.iter().map(|r| r.model_key.clone())) {
         let rows: Vec<&&ResultRow> = gaussian.iter().filter(|r| r.model_key == key).collect();
-        let Some(rms) = rows.iter().find_map(|r| r.snr_scale.clone()) else { continue };
+        let Some(rms) = rows.iter().find_map(|r| r.snr_scale.clone()) else {
+            continue;
+        };
         if rms.is_empty() || rms.iter().any(|r| !(r.is_finite() && *r > 0.0)) {
             continue;
         }
         let curve = |snr: bool| {
-            let mut c: Vec<(f64, f64)> = rows.iter().filter(|r| r.snr_matched == snr).map(|r| (r.level, r.retained)).collect();
+            let mut c: Vec<(f64, f64)> = rows
+                .iter()
+                .filter(|r| r.snr_matched == snr)
+                .map(|r| (r.level, r.retained))
+                .collect();
             c.sort_by(|a, b| a.0.total_cmp(&b.0));
             c
         };
@@ -91,16 +101,29 @@ pub fn curve_at(curve: &[(f64, f64)], s: f64) -> Option<Reading> {
     let (&(s0, r0), &(s1, r1)) = (curve.first()?, curve.get(1)?);
     let (last_s, last_r) = *curve.last()?;
     if s >= last_s {
-        return Some(Reading { retained: last_r, held: s > last_s });
+        return Some(Reading {
+            retained: last_r,
+            held: s > last_s,
+        });
     }
     if s <= s1 {
-        let t = if s1 > s0 { ((s - s0) / (s1 - s0)).max(0.0) } else { 1.0 };
-        return Some(Reading { retained: r0 + t * (r1 - r0), held: false });
+        let t = if s1 > s0 {
+            ((s - s0) / (s1 - s0)).max(0.0)
+        } else {
+            1.0
+        };
+        return Some(Reading {
+            retained: r0 + t * (r1 - r0),
+            held: false,
+        });
     }
     let i = curve.windows(2).position(|w| s >= w[0].0 && s <= w[1].0)?;
     let ((a, ra), (b, rb)) = (curve[i], curve[i + 1]);
     let t = (s.ln() - a.ln()) / (b.ln() - a.ln());
-    Some(Reading { retained: ra + t * (rb - ra), held: false })
+    Some(Reading {
+        retained: ra + t * (rb - ra),
+        held: false,
+    })
 }
 
 /// A value read off a curve.
@@ -129,14 +152,27 @@ pub fn feature_scale_table(result: &ExperimentResult) -> Option<Table> {
     let models = model_scales(result);
     let boundaries = models.iter().map(|m| m.rms.len()).max()?;
     let twin = |m: &ModelScale| -> Option<&ModelScale> {
-        let cons = |x: &&ModelScale| x.condition == RowCondition::CONSERVATION && x.norm == m.norm && x.width == m.width;
-        models.iter().filter(cons).find(|x| x.seed == m.seed).or_else(|| models.iter().find(cons))
+        let cons = |x: &&ModelScale| {
+            x.condition == RowCondition::CONSERVATION && x.norm == m.norm && x.width == m.width
+        };
+        models
+            .iter()
+            .filter(cons)
+            .find(|x| x.seed == m.seed)
+            .or_else(|| models.iter().find(cons))
     };
-    let mut header: Vec<String> = ["norm", "width", "condition", "seed"].into_iter().map(String::from).collect();
+    let mut header: Vec<String> = ["norm", "width", "condition", "seed"]
+        .into_iter()
+        .map(String::from)
+        .collect();
     header.extend((1..=boundaries).map(|b| format!("RMS b{b}")));
     header.push("r (geo. mean)".into());
     for s in SIGMAS {
-        header.extend([format!("σ={s} measured"), format!("σ={s} own curve at σ/r"), format!("σ={s} conservation's curve at σ/r")]);
+        header.extend([
+            format!("σ={s} measured"),
+            format!("σ={s} own curve at σ/r"),
+            format!("σ={s} conservation's curve at σ/r"),
+        ]);
     }
     let mut rows = vec![];
     for m in &models {
@@ -152,7 +188,11 @@ pub fn feature_scale_table(result: &ExperimentResult) -> Option<Table> {
         for s in SIGMAS {
             row.push(m.raw_at(s).map_or("–".into(), |v| format!("{v:.1}")));
             row.push(curve_at(&m.matched, s / r).map_or("–".into(), |x| x.text()));
-            row.push(twin(m).and_then(|t| curve_at(&t.matched, s / r)).map_or("–".into(), |x| x.text()));
+            row.push(
+                twin(m)
+                    .and_then(|t| curve_at(&t.matched, s / r))
+                    .map_or("–".into(), |x| x.text()),
+            );
         }
         rows.push(row);
     }
@@ -162,7 +202,15 @@ pub fn feature_scale_table(result: &ExperimentResult) -> Option<Table> {
          (linear in ln σ between measured levels); * = beyond the curve's largest level, its last value held"
             .into(),
     );
-    Some(Table { title: format!("{} — feature scale: raw-σ retention measured and predicted from the clean RMS", result.title), notes, header, rows })
+    Some(Table {
+        title: format!(
+            "{} — feature scale: raw-σ retention measured and predicted from the clean RMS",
+            result.title
+        ),
+        notes,
+        header,
+        rows,
+    })
 }
 
 /// The full-width cell predicted from a width ladder: the no-BN baseline's effective RMS fitted
@@ -200,24 +248,41 @@ pub struct PredictedCell {
 /// widths (a line through two points has no residual to size its interval by).
 pub fn full_width_prediction(result: &ExperimentResult, width: f64) -> Option<WidthPrediction> {
     let models = model_scales(result);
-    let no_bn = |c: RowCondition| models.iter().filter(move |m| m.norm == Some(Norm::None) && m.condition == c && m.width.is_some() && m.seed == 42);
-    let points: Vec<(f64, f64)> = no_bn(RowCondition::BASELINE).map(|m| (m.width.unwrap_or(1.0).ln(), m.effective_rms().ln())).collect();
+    let no_bn = |c: RowCondition| {
+        models.iter().filter(move |m| {
+            m.norm == Some(Norm::None) && m.condition == c && m.width.is_some() && m.seed == 42
+        })
+    };
+    let points: Vec<(f64, f64)> = no_bn(RowCondition::BASELINE)
+        .map(|m| (m.width.unwrap_or(1.0).ln(), m.effective_rms().ln()))
+        .collect();
     let widths = distinct_sorted(no_bn(RowCondition::BASELINE).filter_map(|m| m.width));
     if widths.len() < 3 || widths.len() != points.len() {
         return None;
     }
     let n = points.len() as f64;
-    let (mx, my) = (points.iter().map(|p| p.0).sum::<f64>() / n, points.iter().map(|p| p.1).sum::<f64>() / n);
+    let (mx, my) = (
+        points.iter().map(|p| p.0).sum::<f64>() / n,
+        points.iter().map(|p| p.1).sum::<f64>() / n,
+    );
     let sxx: f64 = points.iter().map(|p| (p.0 - mx).powi(2)).sum();
     let b = points.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>() / sxx;
     let a = my - b * mx;
-    let residual: f64 = points.iter().map(|p| (p.1 - a - b * p.0).powi(2)).sum::<f64>() / (n - 2.0);
+    let residual: f64 = points
+        .iter()
+        .map(|p| (p.1 - a - b * p.0).powi(2))
+        .sum::<f64>()
+        / (n - 2.0);
     let x0 = width.ln();
     let half = t975(n - 2.0) * (residual * (1.0 + 1.0 / n + (x0 - mx).powi(2) / sxx)).sqrt();
     let fit = a + b * x0;
     let rms = (fit.exp(), (fit - half).exp(), (fit + half).exp());
-    let widest = |c| no_bn(c).max_by(|x, y| x.width.unwrap_or(0.0).total_cmp(&y.width.unwrap_or(0.0)));
-    let (curve, conservation) = (widest(RowCondition::BASELINE)?, widest(RowCondition::CONSERVATION)?);
+    let widest =
+        |c| no_bn(c).max_by(|x, y| x.width.unwrap_or(0.0).total_cmp(&y.width.unwrap_or(0.0)));
+    let (curve, conservation) = (
+        widest(RowCondition::BASELINE)?,
+        widest(RowCondition::CONSERVATION)?,
+    );
     let mut cells = vec![];
     for sigma in SIGMAS {
         let at = |r: f64| curve_at(&curve.matched, sigma / r).map(|x| x.retained);
@@ -225,27 +290,54 @@ pub fn full_width_prediction(result: &ExperimentResult, width: f64) -> Option<Wi
         // end gives the baseline's lower end, and the gap's upper one.
         let baseline = (at(rms.0)?, at(rms.1)?, at(rms.2)?);
         let cons = conservation.raw_at(sigma)?;
-        cells.push(PredictedCell { sigma, baseline, gap: (cons - baseline.0, cons - baseline.2, cons - baseline.1) });
+        cells.push(PredictedCell {
+            sigma,
+            baseline,
+            gap: (cons - baseline.0, cons - baseline.2, cons - baseline.1),
+        });
     }
-    Some(WidthPrediction { widths, width, exponent: b, rms, cells })
+    Some(WidthPrediction {
+        widths,
+        width,
+        exponent: b,
+        rms,
+        cells,
+    })
 }
 
 /// [`full_width_prediction`] at the paper's width as a table, with the paper's gap beside it.
 pub fn full_width_table(result: &ExperimentResult) -> Option<Table> {
     let p = full_width_prediction(result, 1.0)?;
-    let paper = |c: &str, s: f64| result.paper.iter().find(|x| x.condition == c && x.norm.as_deref() == Some("none") && x.sigma == s).map(|x| x.retained);
-    let header = ["σ", "baseline retained % predicted [95 %]", "baseline (paper)", "cons − base (pp) predicted [95 %]", "cons − base (pp, paper)"]
-        .map(String::from)
-        .to_vec();
+    let paper = |c: &str, s: f64| {
+        result
+            .paper
+            .iter()
+            .find(|x| x.condition == c && x.norm.as_deref() == Some("none") && x.sigma == s)
+            .map(|x| x.retained)
+    };
+    let header = [
+        "σ",
+        "baseline retained % predicted [95 %]",
+        "baseline (paper)",
+        "cons − base (pp) predicted [95 %]",
+        "cons − base (pp, paper)",
+    ]
+    .map(String::from)
+    .to_vec();
     let rows = p
         .cells
         .iter()
         .map(|c| {
             let paper_base = paper("baseline", c.sigma);
-            let paper_gap = paper("conservation", c.sigma).zip(paper_base).map(|(x, y)| x - y);
+            let paper_gap = paper("conservation", c.sigma)
+                .zip(paper_base)
+                .map(|(x, y)| x - y);
             vec![
                 format!("{}", c.sigma),
-                format!("{:.1} [{:.1}, {:.1}]", c.baseline.0, c.baseline.1, c.baseline.2),
+                format!(
+                    "{:.1} [{:.1}, {:.1}]",
+                    c.baseline.0, c.baseline.1, c.baseline.2
+                ),
                 paper_base.map_or("–".into(), |v| format!("{v:.1}")),
                 format!("{:+.1} [{:+.1}, {:+.1}]", c.gap.0, c.gap.1, c.gap.2),
                 paper_gap.map_or("–".into(), |v| format!("{v:+.1}")),
@@ -264,7 +356,15 @@ pub fn full_width_table(result: &ExperimentResult) -> Option<Table> {
         p.rms.2,
         p.widths.len() - 2
     ));
-    Some(Table { title: format!("{} — predicted at full width from the RMS trend (no BN)", result.title), notes, header, rows })
+    Some(Table {
+        title: format!(
+            "{} — predicted at full width from the RMS trend (no BN)",
+            result.title
+        ),
+        notes,
+        header,
+        rows,
+    })
 }
 
 #[cfg(test)]
@@ -301,7 +401,13 @@ mod tests {
         assert_eq!(curve_at(&c, 0.2).unwrap().retained, 80.0);
         // Half-way in ln σ between 0.2 and 0.4 is 0.2·√2.
         assert!((curve_at(&c, 0.2 * 2f64.sqrt()).unwrap().retained - 70.0).abs() < 1e-9);
-        assert_eq!(curve_at(&c, 3.0).unwrap(), Reading { retained: 60.0, held: true });
+        assert_eq!(
+            curve_at(&c, 3.0).unwrap(),
+            Reading {
+                retained: 60.0,
+                held: true
+            }
+        );
         assert_eq!(curve_at(&c[..1], 0.1), None);
     }
 
@@ -310,7 +416,10 @@ mod tests {
         let mut rows = model("baseline", 0.5, 0.5);
         rows.extend(model("conservation", 0.5, 1.0));
         let t = feature_scale_table(&result(rows)).unwrap();
-        assert_eq!(t.header[4..8], ["RMS b1", "RMS b2", "RMS b3", "r (geo. mean)"]);
+        assert_eq!(
+            t.header[4..8],
+            ["RMS b1", "RMS b2", "RMS b3", "r (geo. mean)"]
+        );
         let base = &t.rows[0];
         // Baseline at r = 0.5: raw σ 0.2 is matched level 0.4, where the curve is 50.0. The
         // matched grid has 0.2 (80.0) and 0.5 (39.0); read log-linearly between them, 0.4 gives
@@ -336,9 +445,15 @@ mod tests {
         let p = full_width_prediction(&result(rows.clone()), 1.0).unwrap();
         assert_eq!(p.widths, [0.125, 0.25, 0.5]);
         assert!((p.exponent - 0.5).abs() < 0.05, "{p:?}");
-        assert!(p.rms.1 < p.rms.0 && p.rms.0 < p.rms.2 && (p.rms.0 - 0.8).abs() < 0.05, "{p:?}");
+        assert!(
+            p.rms.1 < p.rms.0 && p.rms.0 < p.rms.2 && (p.rms.0 - 0.8).abs() < 0.05,
+            "{p:?}"
+        );
         for c in &p.cells {
-            assert!(c.baseline.1 <= c.baseline.0 && c.baseline.0 <= c.baseline.2, "{c:?}");
+            assert!(
+                c.baseline.1 <= c.baseline.0 && c.baseline.0 <= c.baseline.2,
+                "{c:?}"
+            );
             assert!(c.gap.1 <= c.gap.0 && c.gap.0 <= c.gap.2, "{c:?}");
         }
         // Two widths: no residual, no prediction.

@@ -16,11 +16,28 @@ const REFERENCES: [BudgetRef; 3] = [BudgetRef::Signal, BudgetRef::Upstream, Budg
 
 /// Mean retained % over seeds of the cells of `condition`, `noise`, σ mode and σ at `budget`
 /// (`None` where it was not measured).
-fn cell(result: &ExperimentResult, condition: RowCondition, noise: RowNoise, snr: bool, sigma: f64, budget: BudgetRef) -> Option<f64> {
-    let rows: &[ResultRow] = if budget.is_signal() { &result.rows } else { &result.like_for_like };
+fn cell(
+    result: &ExperimentResult,
+    condition: RowCondition,
+    noise: RowNoise,
+    snr: bool,
+    sigma: f64,
+    budget: BudgetRef,
+) -> Option<f64> {
+    let rows: &[ResultRow] = if budget.is_signal() {
+        &result.rows
+    } else {
+        &result.like_for_like
+    };
     let v: Vec<f64> = rows
         .iter()
-        .filter(|r| r.condition == condition && r.noise == noise && r.snr_matched == snr && r.level.to_bits() == sigma.to_bits() && r.budget == budget)
+        .filter(|r| {
+            r.condition == condition
+                && r.noise == noise
+                && r.snr_matched == snr
+                && r.level.to_bits() == sigma.to_bits()
+                && r.budget == budget
+        })
         .map(|r| r.retained)
         .collect();
     mean(&v).ok()
@@ -35,14 +52,24 @@ pub fn like_for_like_table(result: &ExperimentResult) -> Option<Table> {
     }
     let conditions = distinct(&result.rows, |r| r.condition);
     let sigmas = distinct_sorted(result.like_for_like.iter().map(|r| r.level));
-    let header = ["noise", "condition"].into_iter().map(String::from).chain(sigmas.iter().map(|s| format!("σ = {}", sigma_key(*s)))).collect();
+    let header = ["noise", "condition"]
+        .into_iter()
+        .map(String::from)
+        .chain(sigmas.iter().map(|s| format!("σ = {}", sigma_key(*s))))
+        .collect();
     let mut rows = vec![];
     for (noise, snr) in distinct(&result.like_for_like, |r| (r.noise, r.snr_matched)) {
         let mode = if snr { "matched" } else { "raw" };
         for c in &conditions {
             let mut row = vec![format!("{} ({mode})", noise.name()), c.name().to_string()];
             for &sigma in &sigmas {
-                let v: Vec<String> = REFERENCES.iter().map(|&b| cell(result, *c, noise, snr, sigma, b).map_or("–".into(), |m| format!("{m:.1}"))).collect();
+                let v: Vec<String> = REFERENCES
+                    .iter()
+                    .map(|&b| {
+                        cell(result, *c, noise, snr, sigma, b)
+                            .map_or("–".into(), |m| format!("{m:.1}"))
+                    })
+                    .collect();
                 row.push(v.join(" / "));
             }
             rows.push(row);
@@ -54,7 +81,13 @@ pub fn like_for_like_table(result: &ExperimentResult) -> Option<Table> {
             .into(),
     );
     Some(Table {
-        title: format!("{} — like for like: the budget on the signal / the upstream output / the centred signal", result.title), notes, header, rows
+        title: format!(
+            "{} — like for like: the budget on the signal / the upstream output / the centred signal",
+            result.title
+        ),
+        notes,
+        header,
+        rows,
     })
 }
 
@@ -62,21 +95,44 @@ pub fn like_for_like_table(result: &ExperimentResult) -> Option<Table> {
 /// `d·mean(x)²/‖x‖²` (mean over test images; mean ± sd over seeds); None where not measured.
 pub fn mean_share_table(result: &ExperimentResult) -> Option<Table> {
     let width = result.boundary_mean_share.values().map(Vec::len).max()?;
-    let header = std::iter::once("condition".to_string()).chain((0..width).map(|b| format!("boundary {b}"))).collect();
+    let header = std::iter::once("condition".to_string())
+        .chain((0..width).map(|b| format!("boundary {b}")))
+        .collect();
     let mut rows = vec![];
     for c in distinct(&result.rows, |r| r.condition) {
-        let keys = distinct(&result.rows, |r| (r.condition == c).then(|| r.model_key.clone()));
-        let shares: Vec<&Vec<f64>> = keys.iter().flatten().filter_map(|k| result.boundary_mean_share.get(k)).collect();
+        let keys = distinct(&result.rows, |r| {
+            (r.condition == c).then(|| r.model_key.clone())
+        });
+        let shares: Vec<&Vec<f64>> = keys
+            .iter()
+            .flatten()
+            .filter_map(|k| result.boundary_mean_share.get(k))
+            .collect();
         let mut row = vec![c.name().to_string()];
         for b in 0..width {
-            let v: Vec<f64> = shares.iter().filter_map(|s| s.get(b).map(|x| 100.0 * x)).collect();
-            row.push(if v.is_empty() { "–".into() } else { mean_std(&v) });
+            let v: Vec<f64> = shares
+                .iter()
+                .filter_map(|s| s.get(b).map(|x| 100.0 * x))
+                .collect();
+            row.push(if v.is_empty() {
+                "–".into()
+            } else {
+                mean_std(&v)
+            });
         }
         rows.push(row);
     }
     let mut notes = notes(result);
     notes.push("% of each sample's clean energy at the boundary that is its mean, d·mean(x)²/‖x‖² (mean over the test images): the part of a budget σ‖x‖ that buys no pattern, and what a LayerNorm's centring removes".into());
-    Some(Table { title: format!("{} — the per-sample mean's share of the energy at each boundary", result.title), notes, header, rows })
+    Some(Table {
+        title: format!(
+            "{} — the per-sample mean's share of the energy at each boundary",
+            result.title
+        ),
+        notes,
+        header,
+        rows,
+    })
 }
 
 #[cfg(test)]
@@ -100,17 +156,28 @@ mod tests {
         let mut r = crate::fixtures::result(vec![]);
         for seed in [1, 2] {
             for (cond, a, b, cc) in [(c, 10.0, 11.0, 64.0), (l, 60.0, 9.0, 62.0)] {
-                r.rows.push(row(cond, seed, 0.05, BudgetRef::Signal, a + seed as f64));
-                r.like_for_like.push(row(cond, seed, 0.05, BudgetRef::Upstream, b));
-                r.like_for_like.push(row(cond, seed, 0.05, BudgetRef::Centred, cc));
+                r.rows
+                    .push(row(cond, seed, 0.05, BudgetRef::Signal, a + seed as f64));
+                r.like_for_like
+                    .push(row(cond, seed, 0.05, BudgetRef::Upstream, b));
+                r.like_for_like
+                    .push(row(cond, seed, 0.05, BudgetRef::Centred, cc));
             }
         }
         let t = like_for_like_table(&r).unwrap();
         assert_eq!(t.header, ["noise", "condition", "σ = 0.05"]);
-        assert_eq!(t.rows, vec![vec!["pgd (raw)", "conservation", "11.5 / 11.0 / 64.0"], vec!["pgd (raw)", "layernorm", "61.5 / 9.0 / 62.0"]]);
+        assert_eq!(
+            t.rows,
+            vec![
+                vec!["pgd (raw)", "conservation", "11.5 / 11.0 / 64.0"],
+                vec!["pgd (raw)", "layernorm", "61.5 / 9.0 / 62.0"]
+            ]
+        );
         assert!(like_for_like_table(&crate::fixtures::result(vec![])).is_none());
-        r.boundary_mean_share.insert("conservation-1".into(), vec![0.875, 0.25]);
-        r.boundary_mean_share.insert("conservation-2".into(), vec![0.885, 0.35]);
+        r.boundary_mean_share
+            .insert("conservation-1".into(), vec![0.875, 0.25]);
+        r.boundary_mean_share
+            .insert("conservation-2".into(), vec![0.885, 0.35]);
         let m = mean_share_table(&r).unwrap();
         assert_eq!(m.rows[0], ["conservation", "88.0 ± 0.7", "30.0 ± 7.1"]);
         assert_eq!(m.rows[1], ["layernorm", "–", "–"]);

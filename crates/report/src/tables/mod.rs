@@ -25,7 +25,10 @@ use ecnp_core::results::{ExperimentResult, TableKind};
 pub use cells::{CellKey, by_cell, notes, paper_for, sigma_key};
 pub(crate) use cells::{distinct, distinct_sorted, distinct_values};
 pub use compare::{compare_table, comparison_tables, parameters_table};
-pub use robot::{coverage_table, perception_table, robot_attempts_table, robot_runs_table, robot_table, robot_workspace_table, workspace_advice};
+pub use robot::{
+    coverage_table, perception_table, robot_attempts_table, robot_runs_table, robot_table,
+    robot_workspace_table, workspace_advice,
+};
 pub use seam::{seam_eval_tables, seam_tables};
 pub use vision::*;
 

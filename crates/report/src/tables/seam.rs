@@ -19,18 +19,47 @@ pub(crate) fn seam_label(c: &RowCondition) -> String {
 pub fn seam_tables(result: &ExperimentResult) -> Vec<Table> {
     use ecnp_core::{SeamChange, SeamCondition};
     let groups: [(&str, &[SeamChange], bool); 4] = [
-        ("U's output drifts in gain, or U is replaced by its fine-tuned update", &[SeamChange::Gain, SeamChange::Finetune], false),
-        ("U's input images shift (severity 1–5)", &[SeamChange::Brightness, SeamChange::Contrast, SeamChange::GaussianBlur], false),
-        ("Gaussian noise on U's output, raw σ", &[SeamChange::Gaussian], false),
-        ("Gaussian noise on U's output, σ × U's clean per-dimension RMS", &[SeamChange::Gaussian], true),
+        (
+            "U's output drifts in gain, or U is replaced by its fine-tuned update",
+            &[SeamChange::Gain, SeamChange::Finetune],
+            false,
+        ),
+        (
+            "U's input images shift (severity 1–5)",
+            &[
+                SeamChange::Brightness,
+                SeamChange::Contrast,
+                SeamChange::GaussianBlur,
+            ],
+            false,
+        ),
+        (
+            "Gaussian noise on U's output, raw σ",
+            &[SeamChange::Gaussian],
+            false,
+        ),
+        (
+            "Gaussian noise on U's output, σ × U's clean per-dimension RMS",
+            &[SeamChange::Gaussian],
+            true,
+        ),
     ];
     let mut tables = vec![];
     for (what, changes, snr) in groups {
-        let rows: Vec<&ResultRow> = result.rows.iter().filter(|r| r.noise.change().is_some_and(|c| changes.contains(&c)) && r.snr_matched == snr).collect();
+        let rows: Vec<&ResultRow> = result
+            .rows
+            .iter()
+            .filter(|r| {
+                r.noise.change().is_some_and(|c| changes.contains(&c)) && r.snr_matched == snr
+            })
+            .collect();
         if rows.is_empty() {
             continue;
         }
-        let columns = distinct_values(rows.iter().filter_map(|r| Some((r.noise.change()?, r.level.to_bits()))));
+        let columns = distinct_values(
+            rows.iter()
+                .filter_map(|r| Some((r.noise.change()?, r.level.to_bits()))),
+        );
         let mut header = vec!["seam".to_string(), "clean D∘U %".to_string()];
         header.extend(columns.iter().map(|(c, l)| c.column(f64::from_bits(*l))));
         let mut lines = vec![];
@@ -38,18 +67,36 @@ pub fn seam_tables(result: &ExperimentResult) -> Vec<Table> {
             let label = seam_label(&c);
             let of_c: Vec<&&ResultRow> = rows.iter().filter(|r| r.condition == c).collect();
             // One clean accuracy per model (every cell of a model carries the same).
-            let clean: Vec<f64> =
-                distinct_values(of_c.iter().map(|r| (r.model_key.clone(), sigma_key(r.clean_accuracy)))).iter().filter_map(|(_, a)| a.parse().ok()).collect();
+            let clean: Vec<f64> = distinct_values(
+                of_c.iter()
+                    .map(|r| (r.model_key.clone(), sigma_key(r.clean_accuracy))),
+            )
+            .iter()
+            .filter_map(|(_, a)| a.parse().ok())
+            .collect();
             let mut line = vec![label, mean_std(&clean)];
             for (n, l) in &columns {
-                let v: Vec<f64> = of_c.iter().filter(|r| r.noise == RowNoise::Change(*n) && r.level.to_bits() == *l).map(|r| r.retained).collect();
-                line.push(if v.is_empty() { "–".into() } else { mean_std(&v) });
+                let v: Vec<f64> = of_c
+                    .iter()
+                    .filter(|r| r.noise == RowNoise::Change(*n) && r.level.to_bits() == *l)
+                    .map(|r| r.retained)
+                    .collect();
+                line.push(if v.is_empty() {
+                    "–".into()
+                } else {
+                    mean_std(&v)
+                });
             }
             lines.push(line);
         }
         let mut notes = notes(result);
         notes.push("retained % = accuracy of D∘U after the change / before it × 100, the same seam guard in both; mean ± std over seeds".into());
-        tables.push(Table { title: format!("{} — {what}", result.title), notes, header, rows: lines });
+        tables.push(Table {
+            title: format!("{} — {what}", result.title),
+            notes,
+            header,
+            rows: lines,
+        });
     }
     // Per seed, the scale of U's outputs: the training-free seam's calibrated budget and the RMS an
     // SNR-matched σ is multiplied by.
@@ -58,10 +105,25 @@ pub fn seam_tables(result: &ExperimentResult) -> Vec<Table> {
     let lines: Vec<Vec<String>> = seeds
         .iter()
         .map(|seed| {
-            let of = |c: RowCondition| result.rows.iter().find(|r| r.seed == *seed && r.condition == c);
-            let e0 = of(calibrated).and_then(|r| r.e0).map_or("–".into(), |e| format!("{e:.4}"));
-            let rms = result.rows.iter().find(|r| r.seed == *seed && r.snr_scale.is_some()).and_then(|r| r.snr_scale.as_ref()?.first().copied());
-            vec![seed.to_string(), e0, rms.map_or("–".into(), |v| format!("{v:.4}"))]
+            let of = |c: RowCondition| {
+                result
+                    .rows
+                    .iter()
+                    .find(|r| r.seed == *seed && r.condition == c)
+            };
+            let e0 = of(calibrated)
+                .and_then(|r| r.e0)
+                .map_or("–".into(), |e| format!("{e:.4}"));
+            let rms = result
+                .rows
+                .iter()
+                .find(|r| r.seed == *seed && r.snr_scale.is_some())
+                .and_then(|r| r.snr_scale.as_ref()?.first().copied());
+            vec![
+                seed.to_string(),
+                e0,
+                rms.map_or("–".into(), |v| format!("{v:.4}")),
+            ]
         })
         .collect();
     if !lines.is_empty() {
@@ -70,7 +132,9 @@ pub fn seam_tables(result: &ExperimentResult) -> Vec<Table> {
         tables.push(Table {
             title: format!("{} — the scale of U's outputs per seed", result.title),
             notes,
-            header: ["seed", "calibrated E0", "U's per-dimension RMS"].map(String::from).to_vec(),
+            header: ["seed", "calibrated E0", "U's per-dimension RMS"]
+                .map(String::from)
+                .to_vec(),
             rows: lines,
         });
     }
@@ -88,18 +152,30 @@ pub fn seam_eval_tables(result: &ExperimentResult) -> Vec<Table> {
         "ecnp seam eval · {} samples · metric {} · noise seed {} · {} threads on {}",
         result.test_images,
         metric.name(),
-        result.seeds.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", "),
+        result
+            .seeds
+            .iter()
+            .map(|s| s.to_string())
+            .collect::<Vec<_>>()
+            .join(", "),
         result.threads,
         result.device
     )];
     if let Some(e0) = result.rows.iter().find_map(|r| r.e0) {
-        notes.push(format!("conservation's budget E0 = {} (the mean energy of the clean upstream outputs)", significant(e0, 6)));
+        notes.push(format!(
+            "conservation's budget E0 = {} (the mean energy of the clean upstream outputs)",
+            significant(e0, 6)
+        ));
     }
     notes.push(match metric {
         ecnp_core::results::Metric::Accuracy => "retained = accuracy under noise / clean accuracy × 100, each guard against its own clean accuracy".into(),
         ecnp_core::results::Metric::Mse => "retained = clean MSE / MSE under noise × 100 (100: undisturbed), each guard against its own clean MSE".into(),
     });
-    if result.rows.iter().any(|r| r.non_finite.is_some_and(|k| k > 0)) {
+    if result
+        .rows
+        .iter()
+        .any(|r| r.non_finite.is_some_and(|k| k > 0))
+    {
         notes.push("[k non-finite]: k samples whose module output held NaN or ±inf, counted as wrong (--non-finite wrong)".into());
     }
     let clean_text = |v: f64| match metric {
@@ -109,8 +185,16 @@ pub fn seam_eval_tables(result: &ExperimentResult) -> Vec<Table> {
     let mut tables = vec![];
     for snr in distinct(&result.rows, |r| r.snr_matched) {
         for noise in distinct(&result.rows, |r| r.noise) {
-            let rows: Vec<&ResultRow> = result.rows.iter().filter(|r| r.snr_matched == snr && r.noise == noise).collect();
-            let cell = |g: RowCondition, s: f64| rows.iter().find(|r| r.condition == g && r.level == s).copied();
+            let rows: Vec<&ResultRow> = result
+                .rows
+                .iter()
+                .filter(|r| r.snr_matched == snr && r.noise == noise)
+                .collect();
+            let cell = |g: RowCondition, s: f64| {
+                rows.iter()
+                    .find(|r| r.condition == g && r.level == s)
+                    .copied()
+            };
             let mut header = vec!["σ".to_string()];
             header.extend(guards.iter().map(|g| g.name().to_string()));
             let mut lines = vec![];
@@ -120,15 +204,31 @@ pub fn seam_eval_tables(result: &ExperimentResult) -> Vec<Table> {
                 _ => text,
             };
             let mut clean = vec![format!("clean {}", metric.name())];
-            clean.extend(guards.iter().map(|g| cell(*g, 0.0).map_or("–".into(), |r| counted(r, clean_text(r.clean_accuracy)))));
+            clean.extend(guards.iter().map(|g| {
+                cell(*g, 0.0).map_or("–".into(), |r| counted(r, clean_text(r.clean_accuracy)))
+            }));
             lines.push(clean);
-            for s in distinct_sorted(rows.iter().map(|r| r.level)).into_iter().filter(|s| *s != 0.0) {
+            for s in distinct_sorted(rows.iter().map(|r| r.level))
+                .into_iter()
+                .filter(|s| *s != 0.0)
+            {
                 let mut line = vec![sigma_key(s)];
-                line.extend(guards.iter().map(|g| cell(*g, s).map_or("–".into(), |r| counted(r, format!("{:.1}", r.retained)))));
+                line.extend(guards.iter().map(|g| {
+                    cell(*g, s).map_or("–".into(), |r| counted(r, format!("{:.1}", r.retained)))
+                }));
                 lines.push(line);
             }
-            let which = if snr { "σ × the clean upstream outputs' per-dimension RMS" } else { "raw σ" };
-            tables.push(Table { title: format!("{} — retained %, {noise} noise, {which}", result.title), notes: notes.clone(), header, rows: lines });
+            let which = if snr {
+                "σ × the clean upstream outputs' per-dimension RMS"
+            } else {
+                "raw σ"
+            };
+            tables.push(Table {
+                title: format!("{} — retained %, {noise} noise, {which}", result.title),
+                notes: notes.clone(),
+                header,
+                rows: lines,
+            });
         }
     }
     tables
@@ -157,9 +257,18 @@ mod tests {
         ]);
         r.table = ecnp_core::results::TableKind::SeamEval;
         let t = &seam_eval_tables(&r)[0];
-        assert_eq!(t.rows[0], ["clean accuracy", "80.00 [3 non-finite]", "80.00"]);
+        assert_eq!(
+            t.rows[0],
+            ["clean accuracy", "80.00 [3 non-finite]", "80.00"]
+        );
         assert_eq!(t.rows[1][1], "52.7 [41 non-finite]");
-        assert!(t.notes.iter().any(|n| n.starts_with("[k non-finite]: k samples whose module output held NaN or ±inf, counted as wrong")), "{:?}", t.notes);
+        assert!(
+            t.notes.iter().any(|n| n.starts_with(
+                "[k non-finite]: k samples whose module output held NaN or ±inf, counted as wrong"
+            )),
+            "{:?}",
+            t.notes
+        );
         // Without the policy (every other result) nothing is added.
         r.rows.iter_mut().for_each(|x| x.non_finite = None);
         let t = &seam_eval_tables(&r)[0];

@@ -10,18 +10,30 @@ use std::collections::HashMap;
 
 /// The errors of each cell's first looks, in the cells' order of `all`; `rest` is the resting
 /// cube's centre at the scene's position (a record with a pose rests at its x, y, `rest`'s height).
-pub fn perception_errors(all: &[TrialJob], done: &HashMap<String, TrialRecord>, rest: [f64; 3]) -> Vec<PerceptionErrors> {
+pub fn perception_errors(
+    all: &[TrialJob],
+    done: &HashMap<String, TrialRecord>,
+    rest: [f64; 3],
+) -> Vec<PerceptionErrors> {
     let mut out: Vec<PerceptionErrors> = vec![];
     let mut cells: Vec<&TrialJob> = vec![];
     for j in all.iter().filter(|j| j.seam == SeamMode::Off) {
-        if !cells.iter().any(|c| c.source == j.source && c.noise == j.noise && c.sigma == j.sigma) {
+        if !cells
+            .iter()
+            .any(|c| c.source == j.source && c.noise == j.noise && c.sigma == j.sigma)
+        {
             cells.push(j);
         }
     }
     for c in cells {
         let records = all
             .iter()
-            .filter(|j| j.seam == SeamMode::Off && j.source == c.source && j.noise == c.noise && j.sigma == c.sigma)
+            .filter(|j| {
+                j.seam == SeamMode::Off
+                    && j.source == c.source
+                    && j.noise == c.noise
+                    && j.sigma == c.sigma
+            })
             .filter_map(|j| done.get(&j.key()));
         // Each error with the cube's radial direction where it lay.
         let (mut errors, mut radials, mut blind) = (vec![], vec![], 0);
@@ -38,8 +50,15 @@ pub fn perception_errors(all: &[TrialJob], done: &HashMap<String, TrialRecord>, 
         }
         let n = errors.len().max(1) as f64;
         let bias = std::array::from_fn(|k| errors.iter().map(|e| e[k]).sum::<f64>() / n);
-        let squared: f64 = errors.iter().map(|e| e.iter().map(|x| x * x).sum::<f64>()).sum();
-        let along: f64 = errors.iter().zip(&radials).map(|(e, radial)| (0..3).map(|k| e[k] * radial[k]).sum::<f64>().powi(2)).sum();
+        let squared: f64 = errors
+            .iter()
+            .map(|e| e.iter().map(|x| x * x).sum::<f64>())
+            .sum();
+        let along: f64 = errors
+            .iter()
+            .zip(&radials)
+            .map(|(e, radial)| (0..3).map(|k| e[k] * radial[k]).sum::<f64>().powi(2))
+            .sum();
         out.push(PerceptionErrors {
             noise: c.noise_name().to_string(),
             sigma: c.sigma,
@@ -81,7 +100,12 @@ mod tests {
             pose: None,
             seconds: 0.0,
         };
-        let all = vec![job(0, SeamMode::Off), job(1, SeamMode::Off), job(2, SeamMode::Off), job(0, SeamMode::Conservation)];
+        let all = vec![
+            job(0, SeamMode::Off),
+            job(1, SeamMode::Off),
+            job(2, SeamMode::Off),
+            job(0, SeamMode::Conservation),
+        ];
         let done: HashMap<String, TrialRecord> = [
             // 3 cm along the radial axis (z), then 4 cm across it (x): 9 of 25 parts radial.
             rec(all[0].clone(), vec![[0.0, 0.0, 0.53]], vec![]),
@@ -96,8 +120,16 @@ mod tests {
         .collect();
         let e = perception_errors(&all, &done, truth);
         assert_eq!(e.len(), 1);
-        assert_eq!((e[0].noise.as_str(), e[0].looks, e[0].blind), ("dropout", 2, 1));
-        assert!((e[0].radial_share - 9.0 / 25.0).abs() < 1e-12 && (e[0].rms - (0.0025f64 / 2.0).sqrt()).abs() < 1e-12, "{:?}", e[0]);
+        assert_eq!(
+            (e[0].noise.as_str(), e[0].looks, e[0].blind),
+            ("dropout", 2, 1)
+        );
+        assert!(
+            (e[0].radial_share - 9.0 / 25.0).abs() < 1e-12
+                && (e[0].rms - (0.0025f64 / 2.0).sqrt()).abs() < 1e-12,
+            "{:?}",
+            e[0]
+        );
         assert!((e[0].bias[0] - 0.02).abs() < 1e-12 && (e[0].bias[2] - 0.015).abs() < 1e-12);
     }
 }

@@ -119,12 +119,17 @@ fn is_scene_only(c: &[Calibration]) -> bool {
 impl Exp5Spec {
     /// Parse and check a spec; `origin` names it in errors.
     pub fn from_toml(text: &str, origin: &str) -> Result<Exp5Spec, RobotError> {
-        let spec = |why: String| RobotError::Spec { origin: origin.into(), why };
+        let spec = |why: String| RobotError::Spec {
+            origin: origin.into(),
+            why,
+        };
         let s: Exp5Spec = toml::from_str(text).map_err(|e| spec(e.to_string()))?;
         let bad = |m: String| Err(spec(m));
         ecnp_core::io::check_name("name", &s.name).map_err(|e| spec(e.to_string()))?;
         if let Some((path, v)) = ecnp_core::io::first_non_finite(&s) {
-            return bad(format!("{path} = {v}: every number of an experiment file must be finite"));
+            return bad(format!(
+                "{path} = {v}: every number of an experiment file must be finite"
+            ));
         }
         let positive = |x: f64| x.is_finite() && x > 0.0;
         let sc = &s.scene;
@@ -140,17 +145,26 @@ impl Exp5Spec {
             return bad(format!("{name} = {v}: must be > 0"));
         }
         let ctl = &s.sequencer.control;
-        if !positive(ctl.speed) || [ctl.min_duration, ctl.settle, ctl.settle_tol, ctl.grip_time].iter().any(|v| *v < 0.0) {
+        if !positive(ctl.speed)
+            || [ctl.min_duration, ctl.settle, ctl.settle_tol, ctl.grip_time]
+                .iter()
+                .any(|v| *v < 0.0)
+        {
             return bad(format!(
                 "sequencer.control: speed must be > 0 and min_duration, settle, settle_tol, grip_time ≥ 0, got {} and {}, {}, {}, {}",
                 ctl.speed, ctl.min_duration, ctl.settle, ctl.settle_tol, ctl.grip_time
             ));
         }
         if let Some(c) = &s.camera {
-            c.locate.check().map_err(|why| spec(format!("camera.locate: {why}")))?;
+            c.locate
+                .check()
+                .map_err(|why| spec(format!("camera.locate: {why}")))?;
         }
         if !(positive(s.scene.timestep) && positive(s.scene.cube_size)) {
-            return bad(format!("scene.timestep and scene.cube_size must be finite and > 0, got {} and {}", s.scene.timestep, s.scene.cube_size));
+            return bad(format!(
+                "scene.timestep and scene.cube_size must be finite and > 0, got {} and {}",
+                s.scene.timestep, s.scene.cube_size
+            ));
         }
         if s.sigmas.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
             return bad("sigmas must be finite and > 0 (the clean cell is clean_control)".into());
@@ -168,11 +182,18 @@ impl Exp5Spec {
                         .into(),
                 );
             }
-            c.camera.check().map_err(|why| spec(format!("camera.camera: {why}")))?;
-            c.base.check().map_err(|why| spec(format!("camera.base: {why}")))?;
+            c.camera
+                .check()
+                .map_err(|why| spec(format!("camera.camera: {why}")))?;
+            c.base
+                .check()
+                .map_err(|why| spec(format!("camera.base: {why}")))?;
             for sl in &c.sources {
                 if let Some(l) = sl.levels.iter().find(|l| !sl.source.valid(**l)) {
-                    return bad(format!("camera.sources: {} cannot take level {l} (> 0, and < 1 for a dropout probability)", sl.source));
+                    return bad(format!(
+                        "camera.sources: {} cannot take level {l} (> 0, and < 1 for a dropout probability)",
+                        sl.source
+                    ));
                 }
             }
         }
@@ -185,10 +206,18 @@ impl Exp5Spec {
         match &s.workspace {
             Some(w) => {
                 let pc = &s.sequencer.planner;
-                w.check(sc.table_center, sc.table_half, sc.cube_size, pc.place_offset).map_err(|why| spec(format!("workspace: {why}")))?;
+                w.check(
+                    sc.table_center,
+                    sc.table_half,
+                    sc.cube_size,
+                    pc.place_offset,
+                )
+                .map_err(|why| spec(format!("workspace: {why}")))?;
             }
             None if s.calibrations.contains(&Calibration::Workspace) => {
-                return bad("the workspace calibration needs a [workspace] region to calibrate on".into());
+                return bad(
+                    "the workspace calibration needs a [workspace] region to calibrate on".into(),
+                );
             }
             None => {}
         }
@@ -196,10 +225,16 @@ impl Exp5Spec {
             .coverage
             .iter()
             .map(|c| ("coverage".to_string(), c))
-            .chain(s.presets.iter().filter_map(|(p, v)| v.coverage.as_ref().map(|c| (format!("presets.{p}.coverage"), c))))
+            .chain(s.presets.iter().filter_map(|(p, v)| {
+                v.coverage
+                    .as_ref()
+                    .map(|c| (format!("presets.{p}.coverage"), c))
+            }))
         {
             if s.camera.is_none() || s.workspace.is_none() {
-                return bad(format!("{at}: a coverage map is a camera's over a [workspace] region; this experiment lacks the [camera] or the [workspace]"));
+                return bad(format!(
+                    "{at}: a coverage map is a camera's over a [workspace] region; this experiment lacks the [camera] or the [workspace]"
+                ));
             }
             c.check().map_err(|why| spec(format!("{at}: {why}")))?;
         }
@@ -213,7 +248,10 @@ impl Exp5Spec {
         let (mut spec, origin) = ecnp_core::registry::load_spec::<Exp5Spec>(id, dir)?;
         if let Some(from) = spec.paper_from.clone() {
             if from == id {
-                return Err(RobotError::Spec { origin, why: "paper_from names the experiment itself".into() });
+                return Err(RobotError::Spec {
+                    origin,
+                    why: "paper_from names the experiment itself".into(),
+                });
             }
             spec.paper.extend(Exp5Spec::load(&from, dir)?.paper);
         }
@@ -225,13 +263,19 @@ impl Exp5Spec {
     /// result files carry that name, so they never mix with the main run's).
     pub fn with_max_attempts(&self, max_attempts: usize) -> Result<Exp5Spec, RobotError> {
         if max_attempts == 0 {
-            return Err(RobotError::MaxAttempts { given: max_attempts });
+            return Err(RobotError::MaxAttempts {
+                given: max_attempts,
+            });
         }
         let mut s = self.clone();
         if max_attempts != self.sequencer.max_attempts {
             s.sequencer.max_attempts = max_attempts;
             s.name = ecnp_core::registry::attempts_run_name(&self.name, max_attempts);
-            s.title = format!("{} — up to {max_attempts} grasp attempt{} (sensitivity)", self.title, if max_attempts == 1 { "" } else { "s" });
+            s.title = format!(
+                "{} — up to {max_attempts} grasp attempt{} (sensitivity)",
+                self.title,
+                if max_attempts == 1 { "" } else { "s" }
+            );
         }
         Ok(s)
     }
@@ -253,7 +297,13 @@ impl Exp5Spec {
             && file != mine
         {
             // The step to the millimetre, in cm.
-            let words = |c: &CoverageSpec| format!("a {} cm grid at yaw {:?}°", (c.step * 1000.0).round() / 10.0, c.yaw_deg);
+            let words = |c: &CoverageSpec| {
+                format!(
+                    "a {} cm grid at yaw {:?}°",
+                    (c.step * 1000.0).round() / 10.0,
+                    c.yaw_deg
+                )
+            };
             changes.push(format!("coverage map {} → {}", words(file), words(mine)));
         }
         Ok((trials, changes))
@@ -263,7 +313,10 @@ impl Exp5Spec {
     /// the experiment keeps one.
     pub fn coverage_at(&self, preset: Preset) -> Result<Option<CoverageSpec>, RobotError> {
         let p = preset.pick(&self.presets, &self.name)?;
-        Ok(self.coverage.as_ref().map(|c| p.coverage.clone().unwrap_or_else(|| c.clone())))
+        Ok(self
+            .coverage
+            .as_ref()
+            .map(|c| p.coverage.clone().unwrap_or_else(|| c.clone())))
     }
 }
 

@@ -55,12 +55,22 @@ impl TrialJob {
 
     /// The trial's key in the JSONL file.
     pub fn key(&self) -> String {
-        format!("{}/{}/{}/{}/{}", self.noise_name(), self.sigma, self.seam_name(), self.seed, self.trial)
+        format!(
+            "{}/{}/{}/{}/{}",
+            self.noise_name(),
+            self.sigma,
+            self.seam_name(),
+            self.seed,
+            self.trial
+        )
     }
 
     /// The seed of the trial's perception noise: the same for both seams.
     pub fn noise_seed(&self) -> u64 {
-        derive_seed(self.seed, &format!("exp5/{}/{}/{}", self.noise_name(), self.sigma, self.trial))
+        derive_seed(
+            self.seed,
+            &format!("exp5/{}/{}/{}", self.noise_name(), self.sigma, self.trial),
+        )
     }
 }
 
@@ -111,10 +121,22 @@ pub fn jobs(spec: &Exp5Spec, trials: u64) -> Vec<TrialJob> {
         for &(noise, source, sigma) in &cells {
             for &seam in &spec.seams {
                 // Seam off once; conservation once per calibration strategy of the grid.
-                let strategies: &[Calibration] = if seam == SeamMode::Off { &[Calibration::Scene] } else { &spec.calibrations };
+                let strategies: &[Calibration] = if seam == SeamMode::Off {
+                    &[Calibration::Scene]
+                } else {
+                    &spec.calibrations
+                };
                 for &calibration in strategies {
                     for trial in 0..trials {
-                        v.push(TrialJob { noise, sigma, source, seam, calibration, seed, trial });
+                        v.push(TrialJob {
+                            noise,
+                            sigma,
+                            source,
+                            seam,
+                            calibration,
+                            seed,
+                            trial,
+                        });
                     }
                 }
             }
@@ -142,7 +164,8 @@ pub fn settings_key(spec: &Exp5Spec, e0: f64, model_digest: &str) -> String {
     }
     // Added only with a camera, so that the oracle's keys stay those of every run kept.
     if let Some(c) = &spec.camera {
-        settings["camera"] = serde_json::json!({ "camera": c.camera, "locate": c.locate, "base": c.base });
+        settings["camera"] =
+            serde_json::json!({ "camera": c.camera, "locate": c.locate, "base": c.base });
     }
     let text = settings.to_string();
     format!("{:016x}", ecnp_core::rng::stable_hash(text.as_bytes()))
@@ -154,11 +177,19 @@ pub fn read_log(path: &Path) -> Result<(HashMap<String, TrialRecord>, usize), Ro
     let bytes = match std::fs::read(path) {
         Ok(b) => b,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok((HashMap::new(), 0)),
-        Err(source) => return Err(RobotError::Io { path: path.to_path_buf(), source }),
+        Err(source) => {
+            return Err(RobotError::Io {
+                path: path.to_path_buf(),
+                source,
+            });
+        }
     };
     let (mut done, mut bad) = (HashMap::new(), 0);
     for line in bytes.split(|b| *b == b'\n').filter(|l| !l.is_empty()) {
-        match std::str::from_utf8(line).ok().and_then(|l| serde_json::from_str::<TrialRecord>(l).ok()) {
+        match std::str::from_utf8(line)
+            .ok()
+            .and_then(|l| serde_json::from_str::<TrialRecord>(l).ok())
+        {
             Some(r) => {
                 done.entry(r.key.clone()).or_insert(r);
             }
@@ -172,8 +203,16 @@ pub fn read_log(path: &Path) -> Result<(HashMap<String, TrialRecord>, usize), Ro
 /// line instead of spoiling the next record).
 pub fn open_log(path: &Path) -> Result<std::fs::File, RobotError> {
     use std::io::{Read, Seek, SeekFrom};
-    let io = |source| RobotError::Io { path: path.to_path_buf(), source };
-    let mut f = std::fs::OpenOptions::new().create(true).append(true).read(true).open(path).map_err(io)?;
+    let io = |source| RobotError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .read(true)
+        .open(path)
+        .map_err(io)?;
     let len = f.metadata().map_err(io)?.len();
     if len > 0 {
         let mut last = [0u8; 1];

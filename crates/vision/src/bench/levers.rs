@@ -67,9 +67,17 @@ impl Replica {
         let _g = tch::no_grad_guard();
         let t0 = Instant::now();
         for _ in 0..eval_batches {
-            let _ = self.net.forward(&batch.eval, &Condition::Baseline, false)?.logits.sum(Kind::Float).double_value(&[]);
+            let _ = self
+                .net
+                .forward(&batch.eval, &Condition::Baseline, false)?
+                .logits
+                .sum(Kind::Float)
+                .double_value(&[]);
         }
-        Ok((train_ips, (eval_batches * 1000) as f64 / t0.elapsed().as_secs_f64()))
+        Ok((
+            train_ips,
+            (eval_batches * 1000) as f64 / t0.elapsed().as_secs_f64(),
+        ))
     }
 
     /// Whether every variable (weights and BatchNorm's running statistics) equals `other`'s bit
@@ -90,12 +98,20 @@ struct Batches {
 /// Where a training step of the depth-2 pipeline (as training runs it) spends its time on the
 /// batch `x`, `y`: the median milliseconds of forward and loss, backward, and Adam over `steps`
 /// steps after [`WARM`] untimed ones.
-pub fn step_split(device: Device, config: PipelineConfig, x: &Tensor, y: &Tensor, steps: usize) -> Result<[f64; 3]> {
+pub fn step_split(
+    device: Device,
+    config: PipelineConfig,
+    x: &Tensor,
+    y: &Tensor,
+    steps: usize,
+) -> Result<[f64; 3]> {
     let mut plain = Replica::new(device, config, Levers::NONE);
     for _ in 0..WARM.min(steps) {
         plain.step(x, y)?;
     }
-    let split: Vec<[f64; 3]> = (0..steps).map(|_| plain.step(x, y)).collect::<Result<_>>()?;
+    let split: Vec<[f64; 3]> = (0..steps)
+        .map(|_| plain.step(x, y))
+        .collect::<Result<_>>()?;
     Ok([0, 1, 2].map(|i| median_min_max(&split.iter().map(|s| s[i] * 1e3).collect::<Vec<_>>()).0))
 }
 
@@ -104,7 +120,11 @@ pub fn median_min_max(xs: &[f64]) -> (f64, f64, f64) {
     let mut s = xs.to_vec();
     s.sort_by(f64::total_cmp);
     let n = s.len();
-    let median = if n % 2 == 1 { s[n / 2] } else { (s[n / 2 - 1] + s[n / 2]) / 2.0 };
+    let median = if n % 2 == 1 {
+        s[n / 2]
+    } else {
+        (s[n / 2 - 1] + s[n / 2]) / 2.0
+    };
     (median, s[0], s[n - 1])
 }
 
@@ -149,9 +169,18 @@ pub struct LeverReport {
 
 /// The split of the step training runs, then every lever against it in `pairs` alternating
 /// pairs of `steps` steps and `eval_batches` evaluation batches.
-pub fn levers(device: Device, threads: i32, pairs: usize, steps: usize, eval_batches: usize) -> Result<LeverReport> {
+pub fn levers(
+    device: Device,
+    threads: i32,
+    pairs: usize,
+    steps: usize,
+    eval_batches: usize,
+) -> Result<LeverReport> {
     if !(pairs >= 1 && steps >= 1 && eval_batches >= 1) {
-        return Err(VisionError::Flag { flag: "--levers", why: "--pairs, --train-steps and --eval-batches must each be at least 1".into() });
+        return Err(VisionError::Flag {
+            flag: "--levers",
+            why: "--pairs, --train-steps and --eval-batches must each be at least 1".into(),
+        });
     }
     let rng = crate::model::init::seed_global_generator(1);
     let batch = Batches {
@@ -169,7 +198,10 @@ pub fn levers(device: Device, threads: i32, pairs: usize, steps: usize, eval_bat
     // First a control that pulls nothing: two identical copies, whose spread is the machine's
     // noise floor for every lever below (its median should be 1 and its copies identical).
     for (name, levers) in std::iter::once((CONTROL, Levers::NONE)).chain(Levers::EACH) {
-        let (mut a, mut b) = (Replica::new(device, config, Levers::NONE), Replica::new(device, config, levers));
+        let (mut a, mut b) = (
+            Replica::new(device, config, Levers::NONE),
+            Replica::new(device, config, levers),
+        );
         // One untimed turn each: the allocator and the kernels warm, and both copies take the
         // same steps, so that their variables can be compared at the end.
         a.turn(&batch, WARM.min(steps), 1)?;
@@ -186,9 +218,22 @@ pub fn levers(device: Device, threads: i32, pairs: usize, steps: usize, eval_bat
             train.push(rb.0 / ra.0);
             eval.push(rb.1 / ra.1);
         }
-        rows.push(LeverRow { name, train: median_min_max(&train), eval: median_min_max(&eval), identical: a.identical(&b) });
+        rows.push(LeverRow {
+            name,
+            train: median_min_max(&train),
+            eval: median_min_max(&eval),
+            identical: a.identical(&b),
+        });
     }
-    Ok(LeverReport { device, threads, pairs, steps, eval_batches, step_ms, rows })
+    Ok(LeverReport {
+        device,
+        threads,
+        pairs,
+        steps,
+        eval_batches,
+        step_ms,
+        rows,
+    })
 }
 
 impl LeverReport {
@@ -229,10 +274,19 @@ impl LeverReport {
             100.0 * backward / total,
             100.0 * optimiser / total
         );
-        s += &format!("  {:<15} {:>26} {:>26} {:>14}", "lever", "train lever/none", "eval lever/none", "bit-identical");
+        s += &format!(
+            "  {:<15} {:>26} {:>26} {:>14}",
+            "lever", "train lever/none", "eval lever/none", "bit-identical"
+        );
         for r in &self.rows {
             let f = |(m, lo, hi): (f64, f64, f64)| format!("{m:.3} [{lo:.3}, {hi:.3}]");
-            s += &format!("\n  {:<15} {:>26} {:>26} {:>14}", r.name, f(r.train), f(r.eval), if r.identical { "yes" } else { "no" });
+            s += &format!(
+                "\n  {:<15} {:>26} {:>26} {:>14}",
+                r.name,
+                f(r.train),
+                f(r.eval),
+                if r.identical { "yes" } else { "no" }
+            );
         }
         s
     }

@@ -17,7 +17,9 @@ use std::time::Instant;
 use tch::{Device, Kind, Tensor, nn};
 
 use crate::error::VisionError;
-use crate::model::{Arch, BoundaryNet, Condition, InitScheme, MemoryFormat, Norm, PipelineConfig, ResnetConfig};
+use crate::model::{
+    Arch, BoundaryNet, Condition, InitScheme, MemoryFormat, Norm, PipelineConfig, ResnetConfig,
+};
 use crate::optim::Adam;
 use crate::train;
 
@@ -80,7 +82,8 @@ pub fn measure(
     let train_ips = step_throughput(net.as_ref(), &vs, &x, &y, 5, train_steps)?;
     let eval_once = || {
         let _g = tch::no_grad_guard();
-        net.forward(&xe, &Condition::Baseline, false).map(|o| o.logits.sum(Kind::Float).double_value(&[]))
+        net.forward(&xe, &Condition::Baseline, false)
+            .map(|o| o.logits.sum(Kind::Float).double_value(&[]))
     };
     eval_once()?;
     let t0 = Instant::now();
@@ -147,17 +150,31 @@ impl Throughput {
             "ecnp (tch) depth-2 pipeline on {:?} ({}), {} threads, huge pages {}, memory format {}\n",
             self.device, self.cpu, self.threads, self.huge_pages, self.format
         );
-        s += &format!("  train  batch 256:  {:8.1} img/s  ({} steps)\n", self.train_ips, self.train_steps);
+        s += &format!(
+            "  train  batch 256:  {:8.1} img/s  ({} steps)\n",
+            self.train_ips, self.train_steps
+        );
         s += &format!(
             "  epoch  batch 256:  {:8.1} img/s  (the training loop, {} steps; {:.1}% of the step)\n",
             self.epoch_ips,
             self.train_steps,
             100.0 * self.epoch_ips / self.train_ips
         );
-        s += &format!("  eval   batch 1000: {:8.1} img/s  ({} batches)\n", self.eval_ips, self.eval_batches);
-        s += &format!("  a step's parts (medians): forward + loss {forward:.1} ms, backward {backward:.1} ms, Adam {optimiser:.2} ms\n");
-        s += &format!("the limit: dense GEMM (1024 × 1024 matmul) {gemm:.1} GFLOP/s on {} threads\n", self.threads);
-        s += &format!("  pipeline train step: {gflops:6.2} GFLOP/s = {:.1}% of it ({mflop:.1} MFLOP per image)", 100.0 * gflops / gemm);
+        s += &format!(
+            "  eval   batch 1000: {:8.1} img/s  ({} batches)\n",
+            self.eval_ips, self.eval_batches
+        );
+        s += &format!(
+            "  a step's parts (medians): forward + loss {forward:.1} ms, backward {backward:.1} ms, Adam {optimiser:.2} ms\n"
+        );
+        s += &format!(
+            "the limit: dense GEMM (1024 × 1024 matmul) {gemm:.1} GFLOP/s on {} threads\n",
+            self.threads
+        );
+        s += &format!(
+            "  pipeline train step: {gflops:6.2} GFLOP/s = {:.1}% of it ({mflop:.1} MFLOP per image)",
+            100.0 * gflops / gemm
+        );
         if let Some((ips, gflops, mflop)) = self.resnet {
             s += &format!(
                 "\n  ResNet-18 ×0.25 train step (batch 256, BN): {ips:.1} img/s, {gflops:6.2} GFLOP/s = {:.1}% of it ({mflop:.1} MFLOP per image)",
@@ -170,12 +187,18 @@ impl Throughput {
 
 /// The benched pipeline's settings, computing in `format` (also the levers' copies, [`levers`]).
 pub const fn pipeline_config(format: MemoryFormat) -> PipelineConfig {
-    PipelineConfig { memory_format: format, ..PipelineConfig::plain(2, 64) }
+    PipelineConfig {
+        memory_format: format,
+        ..PipelineConfig::plain(2, 64)
+    }
 }
 
 /// Exp 4's ResNet-18 as this machine trains it at the paper's protocol, computing in `format`.
 pub const fn resnet(format: MemoryFormat) -> Arch {
-    Arch::Resnet18(ResnetConfig { memory_format: format, ..ResnetConfig::new(Norm::Bn, 0.25) })
+    Arch::Resnet18(ResnetConfig {
+        memory_format: format,
+        ..ResnetConfig::new(Norm::Bn, 0.25)
+    })
 }
 
 /// The machine's dense-GEMM rate at the current thread count, GFLOP/s: the best of 10 timed
@@ -184,7 +207,10 @@ pub const fn resnet(format: MemoryFormat) -> Arch {
 pub fn gemm_gflops(device: tch::Device) -> f64 {
     let n = 1024;
     let rng = crate::model::init::lock_global_generator();
-    let (a, b) = (Tensor::randn([n, n], (Kind::Float, device)), Tensor::randn([n, n], (Kind::Float, device)));
+    let (a, b) = (
+        Tensor::randn([n, n], (Kind::Float, device)),
+        Tensor::randn([n, n], (Kind::Float, device)),
+    );
     drop(rng);
     let once = || {
         let t = Instant::now();
@@ -201,7 +227,11 @@ pub fn gemm_gflops(device: tch::Device) -> f64 {
 
 /// Images per second of Exp 4's ResNet-18 ×0.25 training step (batch 256, baseline, ecnp's Adam),
 /// over `steps` timed steps after 2 untimed ones.
-pub fn resnet_throughput(device: tch::Device, arch: Arch, steps: usize) -> Result<f64, VisionError> {
+pub fn resnet_throughput(
+    device: tch::Device,
+    arch: Arch,
+    steps: usize,
+) -> Result<f64, VisionError> {
     let rng = crate::model::init::seed_global_generator(0);
     let vs = nn::VarStore::new(device);
     let net = arch.init(&vs.root(), InitScheme::Pytorch);
@@ -213,7 +243,14 @@ pub fn resnet_throughput(device: tch::Device, arch: Arch, steps: usize) -> Resul
 
 /// Images per second of `net`'s training step on the batch `x`, `y` (the baseline condition,
 /// ecnp's Adam over `vs`, as training uses): `steps` timed steps after `warm` untimed ones.
-pub fn step_throughput(net: &dyn BoundaryNet, vs: &nn::VarStore, x: &Tensor, y: &Tensor, warm: usize, steps: usize) -> Result<f64, VisionError> {
+pub fn step_throughput(
+    net: &dyn BoundaryNet,
+    vs: &nn::VarStore,
+    x: &Tensor,
+    y: &Tensor,
+    warm: usize,
+    steps: usize,
+) -> Result<f64, VisionError> {
     let mut opt = Adam::new(vs, 1e-3);
     let mut step = || -> Result<(), VisionError> {
         let (loss, _) = train::loss(net, &Condition::Baseline, x, y)?;
@@ -240,7 +277,10 @@ pub fn epoch_throughput(device: tch::Device, arch: Arch, steps: usize) -> Result
     let images = Tensor::randn([n, 3, 32, 32], (Kind::Float, device));
     let labels = Tensor::randint(10, [n], (Kind::Int64, device));
     drop(rng);
-    let monitor = (images.narrow(0, 0, 1000.min(n)), labels.narrow(0, 0, 1000.min(n)));
+    let monitor = (
+        images.narrow(0, 0, 1000.min(n)),
+        labels.narrow(0, 0, 1000.min(n)),
+    );
     let config = train::TrainConfig {
         arch,
         init: InitScheme::Pytorch,
@@ -256,12 +296,25 @@ pub fn epoch_throughput(device: tch::Device, arch: Arch, steps: usize) -> Result
         data_fingerprint: "bench".into(),
         start_from: None,
     };
-    let data = train::TrainData { images: &images, labels: &labels };
-    let mon = train::TrainData { images: &monitor.0, labels: &monitor.1 };
+    let data = train::TrainData {
+        images: &images,
+        labels: &labels,
+    };
+    let mon = train::TrainData {
+        images: &monitor.0,
+        labels: &monitor.1,
+    };
     let mut seconds = 0.0;
     for _ in 0..2 {
         // The second run is timed: the first warms the allocator and the kernels.
-        let t = train::train(&config, &data, &mon, device, train::Start::Init, &mut train::Quiet)?;
+        let t = train::train(
+            &config,
+            &data,
+            &mon,
+            device,
+            train::Start::Init,
+            &mut train::Quiet,
+        )?;
         seconds = t.epochs[0].seconds;
     }
     Ok(n as f64 / seconds)

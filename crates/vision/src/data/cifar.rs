@@ -26,7 +26,13 @@ pub const RECORDS_PER_FILE: usize = 10_000;
 /// Number of classes.
 pub const CLASSES: usize = 10;
 /// The training batch files, in order.
-pub const TRAIN_FILES: [&str; 5] = ["data_batch_1.bin", "data_batch_2.bin", "data_batch_3.bin", "data_batch_4.bin", "data_batch_5.bin"];
+pub const TRAIN_FILES: [&str; 5] = [
+    "data_batch_1.bin",
+    "data_batch_2.bin",
+    "data_batch_3.bin",
+    "data_batch_4.bin",
+    "data_batch_5.bin",
+];
 /// The test batch file.
 pub const TEST_FILE: &str = "test_batch.bin";
 /// The folder name inside the official archive.
@@ -65,10 +71,14 @@ impl Split {
 
     /// The first `n` images of each class, in file order (the presets' subset).
     pub fn first_per_class(&self, n: usize) -> Split {
-        let mut out = Split { labels: vec![], pixels: vec![] };
+        let mut out = Split {
+            labels: vec![],
+            pixels: vec![],
+        };
         for i in self.first_per_class_indices(n) {
             out.labels.push(self.labels[i]);
-            out.pixels.extend_from_slice(&self.pixels[i * IMAGE_BYTES..(i + 1) * IMAGE_BYTES]);
+            out.pixels
+                .extend_from_slice(&self.pixels[i * IMAGE_BYTES..(i + 1) * IMAGE_BYTES]);
         }
         out
     }
@@ -120,11 +130,16 @@ impl Split {
     /// → (`[N, 3, 32, 32]`, `[N]`)
     pub fn to_tensors(&self, norm: &Normalization, device: Device) -> (Tensor, Tensor) {
         let n = self.len() as i64;
-        let raw = Tensor::from_slice(&self.pixels).view([n, 3, 32, 32]).to_kind(Kind::Float) / 255.0;
+        let raw = Tensor::from_slice(&self.pixels)
+            .view([n, 3, 32, 32])
+            .to_kind(Kind::Float)
+            / 255.0;
         let mean = Tensor::from_slice(&norm.mean).view([1, 3, 1, 1]);
         let std = Tensor::from_slice(&norm.std).view([1, 3, 1, 1]);
         let images = ((raw - mean) / std).to_device(device);
-        let labels = Tensor::from_slice(&self.labels).to_kind(Kind::Int64).to_device(device);
+        let labels = Tensor::from_slice(&self.labels)
+            .to_kind(Kind::Int64)
+            .to_device(device);
         (images, labels)
     }
 }
@@ -179,7 +194,10 @@ impl Source {
                 return Ok(Source::Archive(archive));
             }
         }
-        Err(VisionError::NotFound { path: path.to_path_buf(), source_of_path: origin.to_string() })
+        Err(VisionError::NotFound {
+            path: path.to_path_buf(),
+            source_of_path: origin.to_string(),
+        })
     }
 
     /// The path itself.
@@ -202,11 +220,19 @@ impl Source {
 pub fn parse_batch(file: &Path, bytes: &[u8], split: &mut Split) -> Result<(), VisionError> {
     let expected = (RECORDS_PER_FILE * RECORD_BYTES) as u64;
     if bytes.len() as u64 != expected {
-        return Err(VisionError::BadSize { file: file.to_path_buf(), expected, found: bytes.len() as u64 });
+        return Err(VisionError::BadSize {
+            file: file.to_path_buf(),
+            expected,
+            found: bytes.len() as u64,
+        });
     }
     for (record, rec) in bytes.chunks_exact(RECORD_BYTES).enumerate() {
         if rec[0] as usize >= CLASSES {
-            return Err(VisionError::BadLabel { file: file.to_path_buf(), record, label: rec[0] });
+            return Err(VisionError::BadLabel {
+                file: file.to_path_buf(),
+                record,
+                label: rec[0],
+            });
         }
     }
     split.labels.reserve(RECORDS_PER_FILE);
@@ -220,48 +246,74 @@ pub fn parse_batch(file: &Path, bytes: &[u8], split: &mut Split) -> Result<(), V
 
 fn read_file(path: &Path) -> Result<Vec<u8>, VisionError> {
     if !path.exists() {
-        return Err(VisionError::MissingFile { file: path.to_path_buf() });
+        return Err(VisionError::MissingFile {
+            file: path.to_path_buf(),
+        });
     }
     std::fs::read(path).map_err(VisionError::io(path))
 }
 
 fn load_dir(dir: &Path) -> Result<Cifar10, VisionError> {
-    let mut train = Split { labels: vec![], pixels: vec![] };
+    let mut train = Split {
+        labels: vec![],
+        pixels: vec![],
+    };
     for name in TRAIN_FILES {
         let path = dir.join(name);
         parse_batch(&path, &read_file(&path)?, &mut train)?;
     }
-    let mut test = Split { labels: vec![], pixels: vec![] };
+    let mut test = Split {
+        labels: vec![],
+        pixels: vec![],
+    };
     let path = dir.join(TEST_FILE);
     parse_batch(&path, &read_file(&path)?, &mut test)?;
     Ok(Cifar10 { train, test })
 }
 
 fn load_archive(file: &Path) -> Result<Cifar10, VisionError> {
-    let archive_err = |why: String| VisionError::Archive { file: file.to_path_buf(), why };
+    let archive_err = |why: String| VisionError::Archive {
+        file: file.to_path_buf(),
+        why,
+    };
     let f = File::open(file).map_err(VisionError::io(file))?;
     let mut tar = tar::Archive::new(flate2::read::GzDecoder::new(f));
     let mut found: Vec<(String, Vec<u8>)> = vec![];
     for entry in tar.entries().map_err(|e| archive_err(e.to_string()))? {
         let mut entry = entry.map_err(|e| archive_err(e.to_string()))?;
-        let name = entry.path().map_err(|e| archive_err(e.to_string()))?.to_string_lossy().into_owned();
+        let name = entry
+            .path()
+            .map_err(|e| archive_err(e.to_string()))?
+            .to_string_lossy()
+            .into_owned();
         let base = name.rsplit('/').next().unwrap_or("").to_string();
         if base == TEST_FILE || TRAIN_FILES.contains(&base.as_str()) {
             let mut bytes = Vec::with_capacity(RECORDS_PER_FILE * RECORD_BYTES);
-            entry.read_to_end(&mut bytes).map_err(|e| archive_err(e.to_string()))?;
+            entry
+                .read_to_end(&mut bytes)
+                .map_err(|e| archive_err(e.to_string()))?;
             found.push((base, bytes));
         }
     }
     let mut take = |name: &str| -> Result<Vec<u8>, VisionError> {
-        let i = found.iter().position(|(n, _)| n == name).ok_or_else(|| archive_err(format!("it has no {ARCHIVE_DIR}/{name}")))?;
+        let i = found
+            .iter()
+            .position(|(n, _)| n == name)
+            .ok_or_else(|| archive_err(format!("it has no {ARCHIVE_DIR}/{name}")))?;
         Ok(found.swap_remove(i).1)
     };
     let inside = |name: &str| file.join(ARCHIVE_DIR).join(name);
-    let mut train = Split { labels: vec![], pixels: vec![] };
+    let mut train = Split {
+        labels: vec![],
+        pixels: vec![],
+    };
     for name in TRAIN_FILES {
         parse_batch(&inside(name), &take(name)?, &mut train)?;
     }
-    let mut test = Split { labels: vec![], pixels: vec![] };
+    let mut test = Split {
+        labels: vec![],
+        pixels: vec![],
+    };
     parse_batch(&inside(TEST_FILE), &take(TEST_FILE)?, &mut test)?;
     Ok(Cifar10 { train, test })
 }
@@ -275,14 +327,20 @@ mod tests {
         let mut v = Vec::with_capacity(RECORDS_PER_FILE * RECORD_BYTES);
         for r in 0..RECORDS_PER_FILE {
             v.push((r % CLASSES) as u8);
-            v.extend(std::iter::repeat_n(((r % 7) as u8).wrapping_add(offset), IMAGE_BYTES));
+            v.extend(std::iter::repeat_n(
+                ((r % 7) as u8).wrapping_add(offset),
+                IMAGE_BYTES,
+            ));
         }
         v
     }
 
     #[test]
     fn parse_checks_size_and_labels() {
-        let mut s = Split { labels: vec![], pixels: vec![] };
+        let mut s = Split {
+            labels: vec![],
+            pixels: vec![],
+        };
         let good = fake_batch(0);
         parse_batch(Path::new("b.bin"), &good, &mut s).unwrap();
         assert_eq!(s.len(), 10_000);
@@ -297,13 +355,19 @@ mod tests {
         let mut bad = good.clone();
         bad[3 * RECORD_BYTES] = 11;
         let err = parse_batch(Path::new("bad.bin"), &bad, &mut s).unwrap_err();
-        assert_eq!(err.to_string(), "bad.bin: record 3 has label 11, expected 0..=9; the file is corrupt");
+        assert_eq!(
+            err.to_string(),
+            "bad.bin: record 3 has label 11, expected 0..=9; the file is corrupt"
+        );
         assert_eq!(s.len(), 10_000, "a bad file adds nothing");
     }
 
     #[test]
     fn subset_and_stats() {
-        let mut s = Split { labels: vec![], pixels: vec![] };
+        let mut s = Split {
+            labels: vec![],
+            pixels: vec![],
+        };
         parse_batch(Path::new("b.bin"), &fake_batch(10), &mut s).unwrap();
         let sub = s.first_per_class(3);
         assert_eq!(sub.len(), 30);

@@ -23,7 +23,8 @@ pub const OFFICIAL_URL: &str = "https://www.cs.toronto.edu/~kriz/cifar-10-binary
 /// Its published MD5.
 pub const OFFICIAL_MD5: &str = "c32a1d4ab5d03f1284b67883e8d87530";
 /// Its SHA-256 (170,052,171 bytes).
-pub const OFFICIAL_SHA256: &str = "c4a38c50a1bc5f3a1c5537f2155ab9d68f9f25eb1ed8d9ddda3db29a59bca1dd";
+pub const OFFICIAL_SHA256: &str =
+    "c4a38c50a1bc5f3a1c5537f2155ab9d68f9f25eb1ed8d9ddda3db29a59bca1dd";
 
 /// The setting naming where the archive comes from (an `http(s)://` address or a local path).
 pub const URL_ENV: &str = "ECNP_CIFAR_URL";
@@ -44,7 +45,10 @@ pub struct Pins {
 impl Pins {
     /// The official archive's.
     pub fn official() -> Pins {
-        Pins { sha256: Some(OFFICIAL_SHA256.into()), md5: Some(OFFICIAL_MD5.into()) }
+        Pins {
+            sha256: Some(OFFICIAL_SHA256.into()),
+            md5: Some(OFFICIAL_MD5.into()),
+        }
     }
 }
 
@@ -68,8 +72,13 @@ impl CifarOrigin {
             None => Some(official.to_string()),
         };
         CifarOrigin {
-            location: var(URL_ENV).filter(|v| !v.trim().is_empty()).unwrap_or_else(|| OFFICIAL_URL.into()),
-            pins: Pins { sha256: pin(SHA256_ENV, OFFICIAL_SHA256), md5: pin(MD5_ENV, OFFICIAL_MD5) },
+            location: var(URL_ENV)
+                .filter(|v| !v.trim().is_empty())
+                .unwrap_or_else(|| OFFICIAL_URL.into()),
+            pins: Pins {
+                sha256: pin(SHA256_ENV, OFFICIAL_SHA256),
+                md5: pin(MD5_ENV, OFFICIAL_MD5),
+            },
         }
     }
 
@@ -91,7 +100,10 @@ pub fn digests(path: &Path) -> Result<(String, String), VisionError> {
         sha.update(&buf[..n]);
         md.update(&buf[..n]);
     }
-    Ok((format!("{:x}", sha.finalize()), format!("{:x}", md.finalize())))
+    Ok((
+        format!("{:x}", sha.finalize()),
+        format!("{:x}", md.finalize()),
+    ))
 }
 
 /// MD5 of a file, as lower-case hex.
@@ -106,7 +118,12 @@ pub fn verify(path: &Path, pins: &Pins) -> Result<(), VisionError> {
         if let Some(expected) = expected
             && *expected != found
         {
-            return Err(VisionError::Checksum { file: path.to_path_buf(), kind, expected: expected.clone(), found });
+            return Err(VisionError::Checksum {
+                file: path.to_path_buf(),
+                kind,
+                expected: expected.clone(),
+                found,
+            });
         }
     }
     Ok(())
@@ -119,9 +136,17 @@ const RESUMES: usize = 5;
 /// connection (up to [`RESUMES`] times in one call) and across calls, so an interrupted run goes
 /// on where it stopped. `dest` appears only once the whole body has arrived. `offline` says what
 /// to do instead when the server cannot be reached at all (it ends the error).
-pub fn download(url: &str, dest: &Path, offline: &str, progress: &mut dyn Progress) -> Result<(), VisionError> {
+pub fn download(
+    url: &str,
+    dest: &Path,
+    offline: &str,
+    progress: &mut dyn Progress,
+) -> Result<(), VisionError> {
     let partial = partial_path(dest);
-    let err = |why: String| VisionError::Download { url: url.to_string(), why };
+    let err = |why: String| VisionError::Download {
+        url: url.to_string(),
+        why,
+    };
     let mut last_error = String::new();
     for _ in 0..=RESUMES {
         let have = std::fs::metadata(&partial).map(|m| m.len()).unwrap_or(0);
@@ -133,7 +158,9 @@ pub fn download(url: &str, dest: &Path, offline: &str, progress: &mut dyn Progre
             Ok(r) => r,
             // A range past the end: the partial file is already whole.
             Err(ureq::Error::StatusCode(416)) if have > 0 => break,
-            Err(ureq::Error::StatusCode(code)) => return Err(err(format!("the server answered HTTP {code}"))),
+            Err(ureq::Error::StatusCode(code)) => {
+                return Err(err(format!("the server answered HTTP {code}")));
+            }
             Err(e) if have == 0 => {
                 return Err(err(format!("{e}; offline? {offline}")));
             }
@@ -143,10 +170,18 @@ pub fn download(url: &str, dest: &Path, offline: &str, progress: &mut dyn Progre
             }
         };
         let resumed = resp.status().as_u16() == 206;
-        let length: Option<u64> = resp.headers().get("content-length").and_then(|v| v.to_str().ok()?.parse().ok());
+        let length: Option<u64> = resp
+            .headers()
+            .get("content-length")
+            .and_then(|v| v.to_str().ok()?.parse().ok());
         let total = length.map(|l| if resumed { l + have } else { l });
-        let mut out =
-            std::fs::OpenOptions::new().create(true).append(resumed).write(true).truncate(!resumed).open(&partial).map_err(VisionError::io(&partial))?;
+        let mut out = std::fs::OpenOptions::new()
+            .create(true)
+            .append(resumed)
+            .write(true)
+            .truncate(!resumed)
+            .open(&partial)
+            .map_err(VisionError::io(&partial))?;
         let mut got = if resumed { have } else { 0 };
         let mut body = resp.body_mut().with_config().limit(1 << 32).reader();
         let mut buf = vec![0u8; 1 << 20];
@@ -154,7 +189,8 @@ pub fn download(url: &str, dest: &Path, offline: &str, progress: &mut dyn Progre
             match body.read(&mut buf) {
                 Ok(0) => break Ok(()),
                 Ok(n) => {
-                    out.write_all(&buf[..n]).map_err(VisionError::io(&partial))?;
+                    out.write_all(&buf[..n])
+                        .map_err(VisionError::io(&partial))?;
                     got += n as u64;
                     if let Some(t) = total {
                         progress.step(got as usize, t as usize);
@@ -165,7 +201,9 @@ pub fn download(url: &str, dest: &Path, offline: &str, progress: &mut dyn Progre
         };
         out.sync_all().map_err(VisionError::io(&partial))?;
         match (outcome, total) {
-            (Ok(()), Some(t)) if got < t => last_error = format!("the connection closed after {got} of {t} bytes"),
+            (Ok(()), Some(t)) if got < t => {
+                last_error = format!("the connection closed after {got} of {t} bytes")
+            }
             (Ok(()), _) => {
                 last_error.clear();
                 break;
@@ -174,7 +212,10 @@ pub fn download(url: &str, dest: &Path, offline: &str, progress: &mut dyn Progre
         }
     }
     if !last_error.is_empty() {
-        return Err(err(format!("{last_error}; {} is kept: run again to resume", partial.display())));
+        return Err(err(format!(
+            "{last_error}; {} is kept: run again to resume",
+            partial.display()
+        )));
     }
     std::fs::rename(&partial, dest).map_err(VisionError::io(dest))
 }
@@ -208,8 +249,22 @@ pub fn install_archive(archive: &Path, root: &Path, pins: &Pins) -> Result<PathB
         let f = std::fs::File::open(archive).map_err(VisionError::io(archive))?;
         let mut tar = tar::Archive::new(flate2::read::GzDecoder::new(f));
         // A corrupt archive's error can quote its bytes: keep the message one readable line.
-        let readable = |why: String| why.chars().map(|c| if c.is_control() || c == '\u{FFFD}' { '?' } else { c }).take(200).collect::<String>();
-        let bad = |e: std::io::Error| VisionError::Archive { file: archive.to_path_buf(), why: readable(e.to_string()) };
+        let readable = |why: String| {
+            why.chars()
+                .map(|c| {
+                    if c.is_control() || c == '\u{FFFD}' {
+                        '?'
+                    } else {
+                        c
+                    }
+                })
+                .take(200)
+                .collect::<String>()
+        };
+        let bad = |e: std::io::Error| VisionError::Archive {
+            file: archive.to_path_buf(),
+            why: readable(e.to_string()),
+        };
         for entry in tar.entries().map_err(bad)? {
             let mut entry = entry.map_err(bad)?;
             let name = entry.path().map_err(bad)?.to_string_lossy().into_owned();
@@ -223,7 +278,10 @@ pub fn install_archive(archive: &Path, root: &Path, pins: &Pins) -> Result<PathB
         // What was unpacked must load exactly as the archive did.
         let again = Source::Dir(tmp.clone()).load()?;
         if again != data {
-            return Err(VisionError::Archive { file: archive.to_path_buf(), why: "unpacked files differ from the archive".into() });
+            return Err(VisionError::Archive {
+                file: archive.to_path_buf(),
+                why: "unpacked files differ from the archive".into(),
+            });
         }
         Ok(())
     };
@@ -239,7 +297,11 @@ pub fn install_archive(archive: &Path, root: &Path, pins: &Pins) -> Result<PathB
 /// Fetch the archive from `origin` into `root`, verify and install it; the archive is removed after
 /// a successful install (a downloaded one that fails its checksums too, so the next try starts
 /// clean). Returns the installed folder.
-pub fn fetch(root: &Path, origin: &CifarOrigin, progress: &mut dyn Progress) -> Result<PathBuf, VisionError> {
+pub fn fetch(
+    root: &Path,
+    origin: &CifarOrigin,
+    progress: &mut dyn Progress,
+) -> Result<PathBuf, VisionError> {
     std::fs::create_dir_all(root).map_err(VisionError::io(root))?;
     if !origin.is_url() {
         let local = Path::new(&origin.location);
@@ -253,7 +315,10 @@ pub fn fetch(root: &Path, origin: &CifarOrigin, progress: &mut dyn Progress) -> 
     }
     let archive = root.join(ARCHIVE_NAME);
     if !archive.exists() {
-        let offline = format!("put {ARCHIVE_NAME} at {}, or point {URL_ENV} at a mirror or a local copy", archive.display());
+        let offline = format!(
+            "put {ARCHIVE_NAME} at {}, or point {URL_ENV} at a mirror or a local copy",
+            archive.display()
+        );
         download(&origin.location, &archive, &offline, progress)?;
     }
     match install_archive(&archive, root, &origin.pins) {
@@ -285,7 +350,8 @@ mod tests {
                 h.set_size(bytes.len() as u64);
                 h.set_mode(0o644);
                 h.set_cksum();
-                tar.append_data(&mut h, format!("{ARCHIVE_DIR}/{name}"), bytes.as_slice()).unwrap();
+                tar.append_data(&mut h, format!("{ARCHIVE_DIR}/{name}"), bytes.as_slice())
+                    .unwrap();
             }
             tar.into_inner().unwrap().finish().unwrap();
         }
@@ -302,8 +368,14 @@ mod tests {
         make_archive(&archive, None);
         let root = tmp.path().join("cache");
 
-        let err = install_archive(&archive, &root, &Pins::official()).unwrap_err().to_string();
-        assert!(err.contains("SHA-256") && err.contains(&format!("does not match the pinned {OFFICIAL_SHA256}")), "{err}");
+        let err = install_archive(&archive, &root, &Pins::official())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("SHA-256")
+                && err.contains(&format!("does not match the pinned {OFFICIAL_SHA256}")),
+            "{err}"
+        );
         assert!(!root.exists(), "nothing installed on a checksum failure");
 
         let md5 = md5_file(&archive).unwrap();
@@ -311,12 +383,23 @@ mod tests {
         let dead = root.join(format!(".{ARCHIVE_DIR}.tmp.4000000000"));
         std::fs::create_dir_all(&dead).unwrap();
         std::fs::write(dead.join("data_batch_1.bin"), b"half").unwrap();
-        let dest = install_archive(&archive, &root, &Pins { sha256: None, md5: Some(md5) }).unwrap();
+        let dest = install_archive(
+            &archive,
+            &root,
+            &Pins {
+                sha256: None,
+                md5: Some(md5),
+            },
+        )
+        .unwrap();
         let from_dir = Source::Dir(dest.clone()).load().unwrap();
         let from_archive = Source::Archive(archive.clone()).load().unwrap();
         assert_eq!(from_dir, from_archive);
         assert_eq!(from_dir.train.len(), 50_000);
-        let leftovers: Vec<_> = std::fs::read_dir(&root).unwrap().map(|e| e.unwrap().file_name()).collect();
+        let leftovers: Vec<_> = std::fs::read_dir(&root)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
         assert_eq!(leftovers, vec![std::ffi::OsString::from(ARCHIVE_DIR)]);
     }
 
@@ -325,12 +408,31 @@ mod tests {
         let tmp = tempfile::tempdir().unwrap();
         let archive = tmp.path().join(ARCHIVE_NAME);
         make_archive(&archive, Some(200_000));
-        let err = Source::Archive(archive.clone()).load().unwrap_err().to_string();
-        assert!(err.starts_with(&format!("{}: ", archive.display())), "{err}");
-        assert!(err.contains("truncated or corrupt") || err.contains("expected 30730000 bytes"), "{err}");
+        let err = Source::Archive(archive.clone())
+            .load()
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with(&format!("{}: ", archive.display())),
+            "{err}"
+        );
+        assert!(
+            err.contains("truncated or corrupt") || err.contains("expected 30730000 bytes"),
+            "{err}"
+        );
         let md5 = md5_file(&archive).unwrap();
         let root = tmp.path().join("cache");
-        assert!(install_archive(&archive, &root, &Pins { sha256: None, md5: Some(md5) }).is_err());
+        assert!(
+            install_archive(
+                &archive,
+                &root,
+                &Pins {
+                    sha256: None,
+                    md5: Some(md5)
+                }
+            )
+            .is_err()
+        );
         assert!(!root.exists(), "nothing installed from a truncated archive");
     }
 }

@@ -63,18 +63,29 @@ pub struct DataLocation {
 pub fn cache_root() -> PathBuf {
     match std::env::var_os(CACHE_ENV) {
         Some(v) if !v.is_empty() => PathBuf::from(v),
-        _ => dirs::cache_dir().unwrap_or_else(|| PathBuf::from(".cache")).join("ecnp"),
+        _ => dirs::cache_dir()
+            .unwrap_or_else(|| PathBuf::from(".cache"))
+            .join("ecnp"),
     }
 }
 
 /// Resolve the data location: flag, then environment, then user cache.
 pub fn resolve(flag: Option<&Path>) -> DataLocation {
     if let Some(p) = flag {
-        return DataLocation { path: p.to_path_buf(), origin: DataOrigin::Flag };
+        return DataLocation {
+            path: p.to_path_buf(),
+            origin: DataOrigin::Flag,
+        };
     }
     match std::env::var_os(DATA_DIR_ENV) {
-        Some(v) if !v.is_empty() => DataLocation { path: PathBuf::from(v), origin: DataOrigin::Env },
-        _ => DataLocation { path: cache_root().join(cifar::ARCHIVE_DIR), origin: DataOrigin::UserCache },
+        Some(v) if !v.is_empty() => DataLocation {
+            path: PathBuf::from(v),
+            origin: DataOrigin::Env,
+        },
+        _ => DataLocation {
+            path: cache_root().join(cifar::ARCHIVE_DIR),
+            origin: DataOrigin::UserCache,
+        },
     }
 }
 
@@ -89,11 +100,18 @@ pub fn load(flag: Option<&Path>) -> Result<(Source, Cifar10), crate::VisionError
 /// [`load`], first fetching the official archive into the user cache when nothing names a copy and
 /// the cache has none (checked, resumable, atomic: [`fetch::fetch`]). Every command that needs
 /// CIFAR-10 (`reproduce`, `train`, `eval`) finds or fetches it through this one function.
-pub fn ensure(flag: Option<&Path>, progress: &mut dyn ecnp_core::progress::Progress) -> Result<(Source, Cifar10), crate::VisionError> {
+pub fn ensure(
+    flag: Option<&Path>,
+    progress: &mut dyn ecnp_core::progress::Progress,
+) -> Result<(Source, Cifar10), crate::VisionError> {
     let loc = resolve(flag);
     if loc.origin == DataOrigin::UserCache && Source::find(&loc.path, loc.origin.name()).is_err() {
         let origin = fetch::CifarOrigin::from_env();
-        progress.line(&format!("CIFAR-10 is not in the user cache: fetching {} into {}", origin.location, cache_root().display()));
+        progress.line(&format!(
+            "CIFAR-10 is not in the user cache: fetching {} into {}",
+            origin.location,
+            cache_root().display()
+        ));
         fetch::fetch(&cache_root(), &origin, progress)?;
     }
     load(flag)
@@ -107,8 +125,13 @@ mod tests {
     fn flag_wins_and_missing_location_is_named() {
         let loc = resolve(Some(Path::new("/nowhere/cifar")));
         assert_eq!(loc.origin, DataOrigin::Flag);
-        let err = Source::find(&loc.path, loc.origin.name()).unwrap_err().to_string();
-        assert!(err.starts_with("no CIFAR-10 found at /nowhere/cifar (--data-dir)"), "{err}");
+        let err = Source::find(&loc.path, loc.origin.name())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with("no CIFAR-10 found at /nowhere/cifar (--data-dir)"),
+            "{err}"
+        );
         assert!(err.contains("ecnp data fetch"));
     }
 }

@@ -73,9 +73,17 @@ impl PreparedOrigin {
     pub fn describe(&self) -> String {
         match self {
             PreparedOrigin::Mapped(p) => format!("prepared images mapped from {}", p.display()),
-            PreparedOrigin::Written(p) => format!("prepared images written to {} (once per machine and data set)", p.display()),
-            PreparedOrigin::Rewritten { path, why } => format!("prepared images written again to {} ({why})", path.display()),
-            PreparedOrigin::InMemory { why } => format!("prepared images built in memory: the cache could not be used ({why})"),
+            PreparedOrigin::Written(p) => format!(
+                "prepared images written to {} (once per machine and data set)",
+                p.display()
+            ),
+            PreparedOrigin::Rewritten { path, why } => format!(
+                "prepared images written again to {} ({why})",
+                path.display()
+            ),
+            PreparedOrigin::InMemory { why } => {
+                format!("prepared images built in memory: the cache could not be used ({why})")
+            }
         }
     }
 }
@@ -102,17 +110,31 @@ impl Prepared {
     pub fn in_memory(data: &Cifar10, norm: &Normalization, why: String) -> Prepared {
         let (train, _) = data.train.to_tensors(norm, Device::Cpu);
         let (test, _) = data.test.to_tensors(norm, Device::Cpu);
-        Prepared { train, test, origin: PreparedOrigin::InMemory { why } }
+        Prepared {
+            train,
+            test,
+            origin: PreparedOrigin::InMemory { why },
+        }
     }
 
     /// [`Prepared::open_or_write`] in the user cache's [`PREPARED_DIR`] (`$ECNP_CACHE/prepared`).
     pub fn open_in_cache(data: &Cifar10, norm: &Normalization, fingerprint: &str) -> Prepared {
-        Prepared::open_or_write(&super::cache_root().join(PREPARED_DIR), data, norm, fingerprint)
+        Prepared::open_or_write(
+            &super::cache_root().join(PREPARED_DIR),
+            data,
+            norm,
+            fingerprint,
+        )
     }
 
     /// The cache file for `fingerprint` under `dir` mapped (written first if missing or failing a
     /// check), or, if the cache cannot be written, the same images built in memory.
-    pub fn open_or_write(dir: &Path, data: &Cifar10, norm: &Normalization, fingerprint: &str) -> Prepared {
+    pub fn open_or_write(
+        dir: &Path,
+        data: &Cifar10,
+        norm: &Normalization,
+        fingerprint: &str,
+    ) -> Prepared {
         let path = dir.join(format!("cifar10-{fingerprint}.f32"));
         let expected = Header {
             fingerprint: fingerprint.to_string(),
@@ -130,7 +152,8 @@ impl Prepared {
         // A process killed while writing leaves a temporary as large as the cache (737 MB): the
         // dead ones' go before another is written.
         ecnp_core::io::remove_stale_temporaries(dir);
-        let written = write(&path, data, norm, expected.clone()).map_err(|e| format!("writing {}: {e}", path.display()));
+        let written = write(&path, data, norm, expected.clone())
+            .map_err(|e| format!("writing {}: {e}", path.display()));
         let mapped = written.and_then(|()| map(&path, &expected).map_err(|e| e.why()));
         // After the mapping: another process's prune cannot take this file before it is mapped.
         prune(dir, &path);
@@ -168,17 +191,29 @@ impl Prepared {
     ///
     /// # Shapes
     /// → (`[n, 3, 32, 32]`, `[n]`)
-    pub fn select(&self, which: Which, split: &Split, indices: Option<&[usize]>, device: Device) -> (Tensor, Tensor) {
+    pub fn select(
+        &self,
+        which: Which,
+        split: &Split,
+        indices: Option<&[usize]>,
+        device: Device,
+    ) -> (Tensor, Tensor) {
         let all = self.images(which);
         let (images, labels) = match indices {
             None => (all.shallow_clone(), Tensor::from_slice(&split.labels)),
             Some(ix) => {
                 let idx: Vec<i64> = ix.iter().map(|&i| i as i64).collect();
                 let labels: Vec<u8> = ix.iter().map(|&i| split.labels[i]).collect();
-                (all.index_select(0, &Tensor::from_slice(&idx)), Tensor::from_slice(&labels))
+                (
+                    all.index_select(0, &Tensor::from_slice(&idx)),
+                    Tensor::from_slice(&labels),
+                )
             }
         };
-        (images.to_device(device), labels.to_kind(Kind::Int64).to_device(device))
+        (
+            images.to_device(device),
+            labels.to_kind(Kind::Int64).to_device(device),
+        )
     }
 }
 
@@ -189,11 +224,19 @@ const KEEP: usize = 3;
 /// Remove all but the [`KEEP`] newest cache files in `dir` besides `keep` (a process that maps one
 /// keeps its pages: the file goes only when it unmaps).
 fn prune(dir: &Path, keep: &Path) {
-    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
     let mut files: Vec<(std::time::SystemTime, PathBuf)> = entries
         .filter_map(|e| e.ok())
         .map(|e| e.path())
-        .filter(|p| p != keep && p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("cifar10-") && n.to_string_lossy().ends_with(".f32")))
+        .filter(|p| {
+            p != keep
+                && p.file_name().is_some_and(|n| {
+                    n.to_string_lossy().starts_with("cifar10-")
+                        && n.to_string_lossy().ends_with(".f32")
+                })
+        })
         .filter_map(|p| Some((std::fs::metadata(&p).ok()?.modified().ok()?, p)))
         .collect();
     files.sort_by_key(|f| std::cmp::Reverse(f.0));
@@ -243,18 +286,35 @@ fn map(path: &Path, expected: &Header) -> Result<Prepared, MapError> {
     };
     // SAFETY: the cache is written whole to a temporary and renamed into place, never modified in
     // place; a file replaced by a later write keeps this mapping's inode alive.
-    let mmap = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| Failed(format!("cannot be mapped: {e}")))?;
+    let mmap = unsafe { memmap2::Mmap::map(&file) }
+        .map_err(|e| Failed(format!("cannot be mapped: {e}")))?;
     let bytes: &[u8] = &mmap;
-    let rest = bytes.strip_prefix(MAGIC).ok_or_else(|| Failed("not a prepared-cache file of this version".into()))?;
-    let line_end = rest.iter().position(|&b| b == b'\n').ok_or_else(|| Failed("no header line".into()))?;
-    let header: Header = serde_json::from_slice(&rest[..line_end]).map_err(|e| Failed(format!("unreadable header: {e}")))?;
-    if (Header { body_xxh3: String::new(), ..header.clone() }) != *expected {
-        return Err(Failed("made from other data or another normalisation".into()));
+    let rest = bytes
+        .strip_prefix(MAGIC)
+        .ok_or_else(|| Failed("not a prepared-cache file of this version".into()))?;
+    let line_end = rest
+        .iter()
+        .position(|&b| b == b'\n')
+        .ok_or_else(|| Failed("no header line".into()))?;
+    let header: Header = serde_json::from_slice(&rest[..line_end])
+        .map_err(|e| Failed(format!("unreadable header: {e}")))?;
+    if (Header {
+        body_xxh3: String::new(),
+        ..header.clone()
+    }) != *expected
+    {
+        return Err(Failed(
+            "made from other data or another normalisation".into(),
+        ));
     }
     let offset = body_offset(&rest[..=line_end]);
     let floats = IMAGE_BYTES * (header.train + header.test);
     if bytes.len() != offset + 4 * floats {
-        return Err(Failed(format!("{} bytes, expected {}", bytes.len(), offset + 4 * floats)));
+        return Err(Failed(format!(
+            "{} bytes, expected {}",
+            bytes.len(),
+            offset + 4 * floats
+        )));
     }
     let body = &bytes[offset..];
     if format!("{:016x}", xxhash_rust::xxh3::xxh3_64(body)) != header.body_xxh3 {
@@ -271,7 +331,11 @@ fn map(path: &Path, expected: &Header) -> Result<Prepared, MapError> {
     };
     let train = view(0, header.train);
     let test = view(4 * IMAGE_BYTES * header.train, header.test);
-    Ok(Prepared { train, test, origin: PreparedOrigin::Mapped(path.to_path_buf()) })
+    Ok(Prepared {
+        train,
+        test,
+        origin: PreparedOrigin::Mapped(path.to_path_buf()),
+    })
 }
 
 /// Keep `mmap` for the rest of the process and return its bytes from `offset`: a process maps each
@@ -280,8 +344,12 @@ fn map(path: &Path, expected: &Header) -> Result<Prepared, MapError> {
 fn leak(path: &Path, mmap: memmap2::Mmap, offset: usize) -> &'static [u8] {
     use std::collections::HashMap;
     use std::sync::{Mutex, OnceLock};
-    static MAPS: OnceLock<Mutex<HashMap<(PathBuf, usize), &'static memmap2::Mmap>>> = OnceLock::new();
-    let mut maps = MAPS.get_or_init(Default::default).lock().unwrap_or_else(|e| e.into_inner());
+    static MAPS: OnceLock<Mutex<HashMap<(PathBuf, usize), &'static memmap2::Mmap>>> =
+        OnceLock::new();
+    let mut maps = MAPS
+        .get_or_init(Default::default)
+        .lock()
+        .unwrap_or_else(|e| e.into_inner());
     let key = (path.to_path_buf(), mmap.len());
     let kept: &'static memmap2::Mmap = match maps.get(&key) {
         // The header holds both checksums: the same header is the same file.
@@ -296,9 +364,16 @@ fn leak(path: &Path, mmap: memmap2::Mmap, offset: usize) -> &'static [u8] {
 }
 
 /// Write the cache file for `data` (atomically: a temporary renamed into place).
-fn write(path: &Path, data: &Cifar10, norm: &Normalization, mut header: Header) -> std::io::Result<()> {
+fn write(
+    path: &Path,
+    data: &Cifar10,
+    norm: &Normalization,
+    mut header: Header,
+) -> std::io::Result<()> {
     if cfg!(target_endian = "big") {
-        return Err(std::io::Error::other("the prepared cache is little-endian only"));
+        return Err(std::io::Error::other(
+            "the prepared cache is little-endian only",
+        ));
     }
     let to_vec = |s: &Split| -> std::io::Result<Vec<f32>> {
         let (images, _) = s.to_tensors(norm, Device::Cpu);
@@ -307,7 +382,9 @@ fn write(path: &Path, data: &Cifar10, norm: &Normalization, mut header: Header) 
     let (train, test) = (to_vec(&data.train)?, to_vec(&data.test)?);
     // SAFETY: any f32 is 4 plain bytes, and on this (little-endian) target they are already the
     // file's byte order: a view, not a second 737 MB copy.
-    let as_bytes = |v: &[f32]| -> &[u8] { unsafe { std::slice::from_raw_parts(v.as_ptr().cast::<u8>(), std::mem::size_of_val(v)) } };
+    let as_bytes = |v: &[f32]| -> &[u8] {
+        unsafe { std::slice::from_raw_parts(v.as_ptr().cast::<u8>(), std::mem::size_of_val(v)) }
+    };
     let (train, test) = (as_bytes(&train), as_bytes(&test));
     let mut h = xxhash_rust::xxh3::Xxh3::new();
     h.update(train);
@@ -333,13 +410,23 @@ mod tests {
     fn small() -> Cifar10 {
         let dir = tempfile::tempdir().unwrap();
         synthetic::write_dir(dir.path(), 5).unwrap();
-        let full = crate::data::Source::find(dir.path(), "test").unwrap().load().unwrap();
-        Cifar10 { train: full.train.first_per_class(30), test: full.test.first_per_class(7) }
+        let full = crate::data::Source::find(dir.path(), "test")
+            .unwrap()
+            .load()
+            .unwrap();
+        Cifar10 {
+            train: full.train.first_per_class(30),
+            test: full.test.first_per_class(7),
+        }
     }
 
     fn same_bits(a: &Tensor, b: &Tensor) -> bool {
         a.size() == b.size()
-            && Vec::<f32>::try_from(a.view(-1)).unwrap().iter().zip(Vec::<f32>::try_from(b.view(-1)).unwrap()).all(|(x, y)| x.to_bits() == y.to_bits())
+            && Vec::<f32>::try_from(a.view(-1))
+                .unwrap()
+                .iter()
+                .zip(Vec::<f32>::try_from(b.view(-1)).unwrap())
+                .all(|(x, y)| x.to_bits() == y.to_bits())
     }
 
     #[test]
@@ -348,9 +435,17 @@ mod tests {
         let norm = data.train.channel_stats();
         let root = tempfile::tempdir().unwrap();
         let first = Prepared::open_or_write(root.path(), &data, &norm, "abc");
-        assert!(matches!(first.origin, PreparedOrigin::Written(_)), "{:?}", first.origin);
+        assert!(
+            matches!(first.origin, PreparedOrigin::Written(_)),
+            "{:?}",
+            first.origin
+        );
         let second = Prepared::open_or_write(root.path(), &data, &norm, "abc");
-        assert!(matches!(second.origin, PreparedOrigin::Mapped(_)), "{:?}", second.origin);
+        assert!(
+            matches!(second.origin, PreparedOrigin::Mapped(_)),
+            "{:?}",
+            second.origin
+        );
         // Only a cache not simply mapped has a line for the log.
         assert_eq!((first.note().is_some(), second.note()), (true, None));
         for (which, split) in [(Which::Train, &data.train), (Which::Test, &data.test)] {
@@ -366,7 +461,10 @@ mod tests {
         }
         // Files are written whole: no temporary is left.
         let names = || {
-            let mut v: Vec<String> = std::fs::read_dir(root.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+            let mut v: Vec<String> = std::fs::read_dir(root.path())
+                .unwrap()
+                .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+                .collect();
             v.sort();
             v
         };
@@ -388,7 +486,10 @@ mod tests {
         let norm = data.train.channel_stats();
         let root = tempfile::tempdir().unwrap();
         // No process has id 4,000,000,000 (Linux's pid_max is at most 2²²); process 1 is alive.
-        let (dead, live) = (root.path().join(".cifar10-abc.f32.0.tmp.4000000000"), root.path().join(".cifar10-abc.f32.0.tmp.1"));
+        let (dead, live) = (
+            root.path().join(".cifar10-abc.f32.0.tmp.4000000000"),
+            root.path().join(".cifar10-abc.f32.0.tmp.1"),
+        );
         std::fs::write(&dead, vec![0u8; 4096]).unwrap();
         std::fs::write(&live, b"being written").unwrap();
         drop(Prepared::open_or_write(root.path(), &data, &norm, "abc"));
@@ -415,23 +516,42 @@ mod tests {
         bytes[last] ^= 0x40;
         replace(&path, &bytes);
         let p = Prepared::open_or_write(root.path(), &data, &norm, "abc");
-        assert!(matches!(&p.origin, PreparedOrigin::Rewritten { why, .. } if why.contains("checksum")), "{:?}", p.origin);
+        assert!(
+            matches!(&p.origin, PreparedOrigin::Rewritten { why, .. } if why.contains("checksum")),
+            "{:?}",
+            p.origin
+        );
         // Truncated: written again.
         replace(&path, &bytes[..bytes.len() / 2]);
         let p = Prepared::open_or_write(root.path(), &data, &norm, "abc");
-        assert!(matches!(&p.origin, PreparedOrigin::Rewritten { why, .. } if why.contains("bytes, expected")), "{:?}", p.origin);
+        assert!(
+            matches!(&p.origin, PreparedOrigin::Rewritten { why, .. } if why.contains("bytes, expected")),
+            "{:?}",
+            p.origin
+        );
         // The same fingerprint from other pixels: not read as this data's.
         let mut other = data.clone();
         other.train.pixels[5] ^= 1;
         let p = Prepared::open_or_write(root.path(), &other, &norm, "abc");
-        assert!(matches!(&p.origin, PreparedOrigin::Rewritten { why, .. } if why.contains("other data")), "{:?}", p.origin);
+        assert!(
+            matches!(&p.origin, PreparedOrigin::Rewritten { why, .. } if why.contains("other data")),
+            "{:?}",
+            p.origin
+        );
         let (want, _) = other.train.to_tensors(&norm, Device::Cpu);
         assert!(same_bits(p.images(Which::Train), &want));
         // A cache that cannot be written: the same images, built in memory, and why.
         let blocked = root.path().join("a-file");
         std::fs::write(&blocked, b"").unwrap();
         let p = Prepared::open_or_write(&blocked.join("below"), &data, &norm, "abc");
-        assert!(matches!(&p.origin, PreparedOrigin::InMemory { why } if why.contains("writing")), "{:?}", p.origin);
-        assert!(same_bits(p.images(Which::Test), &data.test.to_tensors(&norm, Device::Cpu).0));
+        assert!(
+            matches!(&p.origin, PreparedOrigin::InMemory { why } if why.contains("writing")),
+            "{:?}",
+            p.origin
+        );
+        assert!(same_bits(
+            p.images(Which::Test),
+            &data.test.to_tensors(&norm, Device::Cpu).0
+        ));
     }
 }

@@ -73,11 +73,15 @@ impl Shift {
         let mut pixels = split.pixels.clone();
         for image in pixels.chunks_exact_mut(3 * PLANE) {
             match self.kind {
-                ShiftKind::Brightness => image.iter_mut().for_each(|p| *p = to_byte(*p as f64 + 255.0 * c)),
+                ShiftKind::Brightness => image
+                    .iter_mut()
+                    .for_each(|p| *p = to_byte(*p as f64 + 255.0 * c)),
                 ShiftKind::Contrast => {
                     for plane in image.chunks_exact_mut(PLANE) {
                         let mean = plane.iter().map(|p| *p as f64).sum::<f64>() / PLANE as f64;
-                        plane.iter_mut().for_each(|p| *p = to_byte((*p as f64 - mean) * c + mean));
+                        plane
+                            .iter_mut()
+                            .for_each(|p| *p = to_byte((*p as f64 - mean) * c + mean));
                     }
                 }
                 ShiftKind::GaussianBlur => {
@@ -88,14 +92,19 @@ impl Shift {
                 }
             }
         }
-        Some(Split { labels: split.labels.clone(), pixels })
+        Some(Split {
+            labels: split.labels.clone(),
+            pixels,
+        })
     }
 }
 
 /// A normalised 1-D Gaussian of standard deviation `sigma`, radius ⌈3σ⌉.
 fn gaussian_kernel(sigma: f64) -> Vec<f64> {
     let r = (3.0 * sigma).ceil() as i64;
-    let w: Vec<f64> = (-r..=r).map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp()).collect();
+    let w: Vec<f64> = (-r..=r)
+        .map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp())
+        .collect();
     let total: f64 = w.iter().sum();
     w.into_iter().map(|x| x / total).collect()
 }
@@ -115,12 +124,20 @@ fn blur_plane(plane: &mut [u8], kernel: &[f64]) {
     let mut rows = vec![0.0; PLANE];
     for y in 0..SIDE {
         for x in 0..SIDE {
-            rows[y * SIDE + x] = kernel.iter().enumerate().map(|(k, w)| w * src[y * SIDE + mirror(x as i64 + k as i64 - r, n)]).sum();
+            rows[y * SIDE + x] = kernel
+                .iter()
+                .enumerate()
+                .map(|(k, w)| w * src[y * SIDE + mirror(x as i64 + k as i64 - r, n)])
+                .sum();
         }
     }
     for y in 0..SIDE {
         for x in 0..SIDE {
-            let v: f64 = kernel.iter().enumerate().map(|(k, w)| w * rows[mirror(y as i64 + k as i64 - r, n) * SIDE + x]).sum();
+            let v: f64 = kernel
+                .iter()
+                .enumerate()
+                .map(|(k, w)| w * rows[mirror(y as i64 + k as i64 - r, n) * SIDE + x])
+                .sum();
             plane[y * SIDE + x] = to_byte(v);
         }
     }
@@ -142,7 +159,10 @@ mod tests {
             }
         }
         pixels.extend(std::iter::repeat_n(128u8, 3 * PLANE));
-        Split { labels: vec![3, 7], pixels }
+        Split {
+            labels: vec![3, 7],
+            pixels,
+        }
     }
 
     fn mean(p: &[u8]) -> f64 {
@@ -174,17 +194,39 @@ mod tests {
     fn each_shift_does_what_it_says_and_grows_with_severity() {
         let s = split();
         let first = &s.pixels[..3 * PLANE];
-        let shifted = |kind, severity| Shift { kind, severity }.apply(&s).unwrap().pixels[..3 * PLANE].to_vec();
+        let shifted = |kind, severity| {
+            Shift { kind, severity }.apply(&s).unwrap().pixels[..3 * PLANE].to_vec()
+        };
         // Brightness: the mean rises by 255·c where nothing clips; what would pass 255 stays 255.
         let b1 = shifted(ShiftKind::Brightness, 1);
-        assert!((mean(&b1) - mean(first) - 12.75).abs() < 0.6, "{}", mean(&b1) - mean(first));
+        assert!(
+            (mean(&b1) - mean(first) - 12.75).abs() < 0.6,
+            "{}",
+            mean(&b1) - mean(first)
+        );
         assert!(mean(&shifted(ShiftKind::Brightness, 5)) > mean(&b1));
-        let bright = Split { labels: vec![0], pixels: vec![250; 3 * PLANE] };
-        assert!(Shift { kind: ShiftKind::Brightness, severity: 5 }.apply(&bright).unwrap().pixels.iter().all(|p| *p == 255));
+        let bright = Split {
+            labels: vec![0],
+            pixels: vec![250; 3 * PLANE],
+        };
+        assert!(
+            Shift {
+                kind: ShiftKind::Brightness,
+                severity: 5
+            }
+            .apply(&bright)
+            .unwrap()
+            .pixels
+            .iter()
+            .all(|p| *p == 255)
+        );
         // Contrast: each channel's mean stays, its spread shrinks by c.
         let c2 = shifted(ShiftKind::Contrast, 2);
         for ch in 0..3 {
-            let (a, b) = (&c2[ch * PLANE..(ch + 1) * PLANE], &first[ch * PLANE..(ch + 1) * PLANE]);
+            let (a, b) = (
+                &c2[ch * PLANE..(ch + 1) * PLANE],
+                &first[ch * PLANE..(ch + 1) * PLANE],
+            );
             assert!((mean(a) - mean(b)).abs() < 0.6);
             assert!((std(a) / std(b) - 0.5).abs() < 0.02, "{}", std(a) / std(b));
         }
@@ -193,17 +235,28 @@ mod tests {
         let g1 = shifted(ShiftKind::GaussianBlur, 1);
         let g5 = shifted(ShiftKind::GaussianBlur, 5);
         assert!((mean(&g5) - mean(first)).abs() < 1.0);
-        let wiggle = |p: &[u8]| (1..SIDE).map(|x| (p[x] as f64 - p[x - 1] as f64).abs()).sum::<f64>();
+        let wiggle = |p: &[u8]| {
+            (1..SIDE)
+                .map(|x| (p[x] as f64 - p[x - 1] as f64).abs())
+                .sum::<f64>()
+        };
         assert!(wiggle(&g5) < wiggle(&g1) && wiggle(&g1) < wiggle(first));
         // A flat image is a fixed point of contrast and blur.
         for kind in [ShiftKind::Contrast, ShiftKind::GaussianBlur] {
-            assert!(Shift { kind, severity: 5 }.apply(&s).unwrap().pixels[3 * PLANE..].iter().all(|p| *p == 128));
+            assert!(
+                Shift { kind, severity: 5 }.apply(&s).unwrap().pixels[3 * PLANE..]
+                    .iter()
+                    .all(|p| *p == 128)
+            );
         }
     }
 
     #[test]
     fn mirroring_and_the_kernel() {
-        assert_eq!((-3..5).map(|i| mirror(i, 3)).collect::<Vec<_>>(), vec![2, 1, 0, 0, 1, 2, 2, 1]);
+        assert_eq!(
+            (-3..5).map(|i| mirror(i, 3)).collect::<Vec<_>>(),
+            vec![2, 1, 0, 0, 1, 2, 2, 1]
+        );
         let k = gaussian_kernel(1.0);
         assert_eq!(k.len(), 7);
         assert!((k.iter().sum::<f64>() - 1.0).abs() < 1e-12);

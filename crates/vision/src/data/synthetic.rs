@@ -49,7 +49,8 @@ pub fn write_dir(dir: &Path, seed: u64) -> Result<(), VisionError> {
     std::fs::create_dir_all(dir).map_err(VisionError::io(dir))?;
     for (i, name) in TRAIN_FILES.iter().chain([TEST_FILE].iter()).enumerate() {
         let path = dir.join(name);
-        std::fs::write(&path, batch_bytes(seed.wrapping_add(i as u64))).map_err(VisionError::io(&path))?;
+        std::fs::write(&path, batch_bytes(seed.wrapping_add(i as u64)))
+            .map_err(VisionError::io(&path))?;
     }
     Ok(())
 }

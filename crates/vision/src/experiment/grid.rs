@@ -56,7 +56,11 @@ pub struct WidthOverride {
 impl ModelGrid {
     /// The memory format of the models at `width`: its `by_width` entry's, else the grid's.
     pub fn memory_format_at(&self, width: f64) -> MemoryFormat {
-        self.by_width.iter().find(|(k, _)| k.parse::<f64>().ok() == Some(width)).and_then(|(_, o)| o.memory_format).unwrap_or(self.memory_format)
+        self.by_width
+            .iter()
+            .find(|(k, _)| k.parse::<f64>().ok() == Some(width))
+            .and_then(|(_, o)| o.memory_format)
+            .unwrap_or(self.memory_format)
     }
 }
 
@@ -149,7 +153,10 @@ pub struct EvalGrid {
     /// upstream module's raw output, the centred signal): each budget beyond the signal's own
     /// adds the cells it applies to (attacks, norm-relative noise, SNR-matched σ), so that
     /// guards can be compared like for like. Absent: the signal's own only.
-    #[serde(default = "default_budgets", skip_serializing_if = "is_default_budgets")]
+    #[serde(
+        default = "default_budgets",
+        skip_serializing_if = "is_default_budgets"
+    )]
     pub budgets: Vec<BudgetRef>,
 }
 

@@ -12,7 +12,9 @@ pub use grid::{EvalGrid, ModelGrid, PresetSpec, TrainGrid, TrainOverride, WidthO
 
 use crate::error::VisionError;
 use crate::eval::{Boundaries, Cell};
-use crate::model::{Arch, ArchKind, Condition, Norm, PenaltyReduction, PipelineConfig, ResnetConfig};
+use crate::model::{
+    Arch, ArchKind, Condition, Norm, PenaltyReduction, PipelineConfig, ResnetConfig,
+};
 use crate::train::TrainConfig;
 use ecnp_core::results::{PaperPoint, TableKind};
 use ecnp_core::{NoiseKind, Preset};
@@ -116,7 +118,11 @@ pub struct Overrides {
 impl ExperimentSpec {
     /// Parse a spec from TOML text; `origin` names it in errors.
     pub fn from_toml(text: &str, origin: &str) -> Result<ExperimentSpec, VisionError> {
-        let mut spec: ExperimentSpec = toml::from_str(text).map_err(|e| VisionError::ExperimentFile { origin: origin.to_string(), why: e.to_string() })?;
+        let mut spec: ExperimentSpec =
+            toml::from_str(text).map_err(|e| VisionError::ExperimentFile {
+                origin: origin.to_string(),
+                why: e.to_string(),
+            })?;
         // −0.0 is the clean level too (and must key, label and seed exactly as 0).
         for s in &mut spec.eval.sigmas {
             *s += 0.0;
@@ -132,7 +138,10 @@ impl ExperimentSpec {
     }
 
     fn check(&self, origin: &str) -> Result<(), VisionError> {
-        ecnp_core::io::check_name("name", &self.name).map_err(|e| VisionError::ExperimentFile { origin: origin.to_string(), why: e.to_string() })?;
+        ecnp_core::io::check_name("name", &self.name).map_err(|e| VisionError::ExperimentFile {
+            origin: origin.to_string(),
+            why: e.to_string(),
+        })?;
         if let Some((path, v)) = ecnp_core::io::first_non_finite(self) {
             return Err(VisionError::ExperimentFile {
                 origin: origin.to_string(),
@@ -147,17 +156,37 @@ impl ExperimentSpec {
 
     /// The model grid: its widths and its architecture's own list.
     fn check_model(&self, origin: &str) -> Result<(), VisionError> {
-        let bad = |why: String| Err(VisionError::ExperimentFile { origin: origin.to_string(), why });
+        let bad = |why: String| {
+            Err(VisionError::ExperimentFile {
+                origin: origin.to_string(),
+                why,
+            })
+        };
         if !self.model.widths.is_empty() {
-            if self.model.arch != ArchKind::Resnet18 || self.model.widths.iter().any(|w| !(w.is_finite() && *w > 0.0)) {
-                return bad("model.widths: a ResNet-18 grid's channel multipliers, each finite and > 0".into());
+            if self.model.arch != ArchKind::Resnet18
+                || self
+                    .model
+                    .widths
+                    .iter()
+                    .any(|w| !(w.is_finite() && *w > 0.0))
+            {
+                return bad(
+                    "model.widths: a ResNet-18 grid's channel multipliers, each finite and > 0"
+                        .into(),
+                );
             }
             if self.presets.values().any(|p| p.width.is_some()) {
                 return bad("model.widths sets the widths: a preset may not set width too".into());
             }
         }
-        if let Some(key) = self.model.by_width.keys().find(|k| !k.parse::<f64>().is_ok_and(|w| self.model.widths.contains(&w))) {
-            return bad(format!("model.by_width.\"{key}\": a width of model.widths as written there (widths: {:?})", self.model.widths));
+        if let Some(key) = self.model.by_width.keys().find(|k| {
+            !k.parse::<f64>()
+                .is_ok_and(|w| self.model.widths.contains(&w))
+        }) {
+            return bad(format!(
+                "model.by_width.\"{key}\": a width of model.widths as written there (widths: {:?})",
+                self.model.widths
+            ));
         }
         match self.model.arch {
             ArchKind::Pipeline => {
@@ -180,38 +209,68 @@ impl ExperimentSpec {
     /// The evaluation grid: attacks at boundary 0, the bias draws, the batch, the σ and the noise
     /// kinds at each σ.
     fn check_eval(&self, origin: &str) -> Result<(), VisionError> {
-        let bad = |why: String| Err(VisionError::ExperimentFile { origin: origin.to_string(), why });
+        let bad = |why: String| {
+            Err(VisionError::ExperimentFile {
+                origin: origin.to_string(),
+                why,
+            })
+        };
         if let Some(k) = self.eval.noise.iter().find(|k| k.is_attack())
             && (self.eval.boundaries != Boundaries::First || self.eval.snr_matched.contains(&true))
         {
-            return bad(format!("eval.noise {k} is an attack at boundary 0 at raw σ: set eval.boundaries = \"first\" and leave eval.snr_matched out"));
+            return bad(format!(
+                "eval.noise {k} is an attack at boundary 0 at raw σ: set eval.boundaries = \"first\" and leave eval.snr_matched out"
+            ));
         }
         if let Some(k) = self.eval.bias_draws {
             if k < 2 {
-                return bad(format!("eval.bias_draws must be at least 2 (draw 0 is the cell's own), got {k}"));
+                return bad(format!(
+                    "eval.bias_draws must be at least 2 (draw 0 is the cell's own), got {k}"
+                ));
             }
             if !self.eval.noise.contains(&NoiseKind::SystematicBias) {
                 return bad("eval.bias_draws is set, but eval.noise has no systematic_bias cell to draw again".into());
             }
         }
-        if self.eval.budgets.is_empty() || !self.eval.budgets.contains(&crate::eval::BudgetRef::Signal) {
-            return bad("eval.budgets must include signal (the paper's reference, and the clean cells')".into());
+        if self.eval.budgets.is_empty()
+            || !self.eval.budgets.contains(&crate::eval::BudgetRef::Signal)
+        {
+            return bad(
+                "eval.budgets must include signal (the paper's reference, and the clean cells')"
+                    .into(),
+            );
         }
-        if self.eval.budgets.iter().any(|b| !b.is_signal()) && self.eval.boundaries != Boundaries::First {
+        if self.eval.budgets.iter().any(|b| !b.is_signal())
+            && self.eval.boundaries != Boundaries::First
+        {
             return bad("eval.budgets beyond signal are measured at boundary 0: set eval.boundaries = \"first\"".into());
         }
         if self.eval.batch < 1 {
-            return bad(format!("eval.batch must be at least 1, got {}", self.eval.batch));
+            return bad(format!(
+                "eval.batch must be at least 1, got {}",
+                self.eval.batch
+            ));
         }
-        if self.eval.sigmas.iter().any(|s| !(s.is_finite() && *s >= 0.0)) {
-            return bad(format!("eval.sigmas must be finite and ≥ 0, got {:?}", self.eval.sigmas));
+        if self
+            .eval
+            .sigmas
+            .iter()
+            .any(|s| !(s.is_finite() && *s >= 0.0))
+        {
+            return bad(format!(
+                "eval.sigmas must be finite and ≥ 0, got {:?}",
+                self.eval.sigmas
+            ));
         }
         if self.eval.sigmas.first() != Some(&0.0) {
             return bad("eval.sigmas must start with 0 (the clean reference of R(σ))".into());
         }
         for k in &self.eval.noise {
             for s in &self.eval.sigmas {
-                ecnp_core::Noise::new(*k, *s).map_err(|e| VisionError::ExperimentFile { origin: origin.to_string(), why: format!("eval: {e}") })?;
+                ecnp_core::Noise::new(*k, *s).map_err(|e| VisionError::ExperimentFile {
+                    origin: origin.to_string(),
+                    why: format!("eval: {e}"),
+                })?;
             }
         }
         Ok(())
@@ -219,42 +278,76 @@ impl ExperimentSpec {
 
     /// The training protocol: λ, the gradient clips, the lists, the E0s.
     fn check_train(&self, origin: &str) -> Result<(), VisionError> {
-        let bad = |why: String| Err(VisionError::ExperimentFile { origin: origin.to_string(), why });
+        let bad = |why: String| {
+            Err(VisionError::ExperimentFile {
+                origin: origin.to_string(),
+                why,
+            })
+        };
         if !(self.train.lambda.is_finite() && self.train.lambda >= 0.0) {
-            return bad(format!("train.lambda must be finite and ≥ 0, got {}", self.train.lambda));
+            return bad(format!(
+                "train.lambda must be finite and ≥ 0, got {}",
+                self.train.lambda
+            ));
         }
         for (key, clip) in std::iter::once(("train.grad_clip".to_string(), self.train.grad_clip))
-            .chain(self.train.by_norm.iter().map(|(n, o)| (format!("train.by_norm.{}.grad_clip", n.name()), o.grad_clip)))
+            .chain(
+                self.train
+                    .by_norm
+                    .iter()
+                    .map(|(n, o)| (format!("train.by_norm.{}.grad_clip", n.name()), o.grad_clip)),
+            )
         {
             if clip.is_some_and(|c| !(c.is_finite() && c > 0.0)) {
                 return bad(format!("{key} must be finite and > 0, got {clip:?}"));
             }
         }
-        if self.train.seeds.is_empty() || self.train.conditions.is_empty() || self.train.e0.is_empty() || self.train.penalty_reduction.is_empty() {
+        if self.train.seeds.is_empty()
+            || self.train.conditions.is_empty()
+            || self.train.e0.is_empty()
+            || self.train.penalty_reduction.is_empty()
+        {
             return bad("train.seeds, train.conditions, train.e0 and train.penalty_reduction must not be empty".into());
         }
         if self.train.e0.iter().any(|e| !(e.is_finite() && *e > 0.0)) {
-            return bad(format!("train.e0 values must be finite and > 0, got {:?}", self.train.e0));
+            return bad(format!(
+                "train.e0 values must be finite and > 0, got {:?}",
+                self.train.e0
+            ));
         }
         Ok(())
     }
 
     /// The presets: every count at least 1, widths finite and positive, no `paper` section.
     fn check_presets(&self, origin: &str) -> Result<(), VisionError> {
-        let bad = |why: String| Err(VisionError::ExperimentFile { origin: origin.to_string(), why });
+        let bad = |why: String| {
+            Err(VisionError::ExperimentFile {
+                origin: origin.to_string(),
+                why,
+            })
+        };
         let count = |key: &str, v: Option<usize>| match v {
             Some(0) => bad(format!("{key} must be at least 1, got 0")),
             _ => Ok(()),
         };
         for (name, p) in &self.presets {
             count(&format!("presets.{name}.epochs"), p.epochs)?;
-            count(&format!("presets.{name}.train_per_class"), p.train_per_class)?;
+            count(
+                &format!("presets.{name}.train_per_class"),
+                p.train_per_class,
+            )?;
             count(&format!("presets.{name}.test_per_class"), p.test_per_class)?;
             for (norm, e) in &p.epochs_by_norm {
-                count(&format!("presets.{name}.epochs_by_norm.{}", norm.name()), Some(*e))?;
+                count(
+                    &format!("presets.{name}.epochs_by_norm.{}", norm.name()),
+                    Some(*e),
+                )?;
             }
             if p.width.is_some_and(|w| !(w.is_finite() && w > 0.0)) {
-                return bad(format!("presets.{name}.width must be finite and > 0, got {:?}", p.width));
+                return bad(format!(
+                    "presets.{name}.width must be finite and > 0, got {:?}",
+                    p.width
+                ));
             }
         }
         Preset::check_defined(&self.presets).or_else(|e| bad(e.to_string()))
@@ -263,15 +356,31 @@ impl ExperimentSpec {
     /// Check a request against the file without resolving it (no data needed): `preset` is
     /// defined and `overrides` fit the spec. Returns the preset's settings with the overrides on
     /// top.
-    pub fn check_request(&self, preset: Preset, overrides: Overrides) -> Result<PresetSpec, VisionError> {
+    pub fn check_request(
+        &self,
+        preset: Preset,
+        overrides: Overrides,
+    ) -> Result<PresetSpec, VisionError> {
         if overrides.width.is_some_and(|w| !(w.is_finite() && w > 0.0)) {
-            return Err(VisionError::Flag { flag: "--width", why: format!("must be finite and > 0, got {:?}", overrides.width) });
+            return Err(VisionError::Flag {
+                flag: "--width",
+                why: format!("must be finite and > 0, got {:?}", overrides.width),
+            });
         }
         let picked = preset.pick(&self.presets, &self.name)?;
         if overrides.width.is_some() && !self.model.widths.is_empty() {
-            return Err(VisionError::Flag { flag: "--width", why: format!("experiment {} is a width study (model.widths sets its widths)", self.name) });
+            return Err(VisionError::Flag {
+                flag: "--width",
+                why: format!(
+                    "experiment {} is a width study (model.widths sets its widths)",
+                    self.name
+                ),
+            });
         }
-        Ok(PresetSpec { width: overrides.width.or(picked.width), ..picked })
+        Ok(PresetSpec {
+            width: overrides.width.or(picked.width),
+            ..picked
+        })
     }
 
     /// The spec under `preset`, for data with `data_fingerprint`.
@@ -281,54 +390,106 @@ impl ExperimentSpec {
 
     /// The spec under `preset` with a request's `overrides` on top, for data with
     /// `data_fingerprint`.
-    pub fn resolve_with(&self, preset: Preset, data_fingerprint: &str, overrides: Overrides) -> Result<Resolved, VisionError> {
+    pub fn resolve_with(
+        &self,
+        preset: Preset,
+        data_fingerprint: &str,
+        overrides: Overrides,
+    ) -> Result<Resolved, VisionError> {
         let p = &self.check_request(preset, overrides)?;
         let width_overridden = overrides.width.is_some() && self.model.arch == ArchKind::Resnet18;
         let mut changes = vec![];
         let width = p.width.unwrap_or(self.model.width);
         if width != self.model.width {
-            changes.push(format!("ResNet width ×{} → ×{width} (channels {:?})", self.model.width, ResnetConfig::new(Norm::Bn, width).widths()));
+            changes.push(format!(
+                "ResNet width ×{} → ×{width} (channels {:?})",
+                self.model.width,
+                ResnetConfig::new(Norm::Bn, width).widths()
+            ));
         }
-        let widths = if self.model.widths.is_empty() { vec![width] } else { self.model.widths.clone() };
+        let widths = if self.model.widths.is_empty() {
+            vec![width]
+        } else {
+            self.model.widths.clone()
+        };
         let points: Vec<GridPoint> = match self.model.arch {
-            ArchKind::Resnet18 => self.model.norms.iter().flat_map(|n| widths.iter().map(move |w| GridPoint::Norm(*n, *w))).collect(),
+            ArchKind::Resnet18 => self
+                .model
+                .norms
+                .iter()
+                .flat_map(|n| widths.iter().map(move |w| GridPoint::Norm(*n, *w)))
+                .collect(),
             // Refused by `check`: no spec of this kind exists.
             ArchKind::Downstream => vec![],
-            ArchKind::Pipeline => self.model.depths.iter().map(|d| GridPoint::Depth(*d)).collect(),
+            ArchKind::Pipeline => self
+                .model
+                .depths
+                .iter()
+                .map(|d| GridPoint::Depth(*d))
+                .collect(),
         };
         let mut models = vec![];
         for &point in &points {
             models.extend(self.point_models(point, p, data_fingerprint, &mut changes)?);
         }
         if let Some(n) = p.train_per_class {
-            changes.push(format!("training images 50,000 → {} (first {n} per class)", n * 10));
+            changes.push(format!(
+                "training images 50,000 → {} (first {n} per class)",
+                n * 10
+            ));
         }
         if let Some(n) = p.test_per_class {
-            changes.push(format!("test images 10,000 → {} (first {n} per class)", n * 10));
+            changes.push(format!(
+                "test images 10,000 → {} (first {n} per class)",
+                n * 10
+            ));
         }
         let cells = self.cells();
         let key = spec_key(self);
         let result_key = match overrides.width {
             // The same spec at another width is another result: its key says so.
-            Some(w) if width_overridden => format!("{:016x}", ecnp_core::rng::stable_hash(format!("{key}/width={w}").as_bytes())),
+            Some(w) if width_overridden => format!(
+                "{:016x}",
+                ecnp_core::rng::stable_hash(format!("{key}/width={w}").as_bytes())
+            ),
             _ => key,
         };
-        Ok(Resolved { spec: self.clone(), preset, changes, models, cells, test_per_class: p.test_per_class, result_key })
+        Ok(Resolved {
+            spec: self.clone(),
+            preset,
+            changes,
+            models,
+            cells,
+            test_per_class: p.test_per_class,
+            result_key,
+        })
     }
 
     /// The models of one grid point under preset settings `p`: every condition (once per swept E0
     /// where it has one, once per batch reduction where it is the penalty) × every seed. A changed
     /// epoch count joins `changes`.
-    fn point_models(&self, point: GridPoint, p: &PresetSpec, data_fingerprint: &str, changes: &mut Vec<String>) -> Result<Vec<ModelJob>, VisionError> {
+    fn point_models(
+        &self,
+        point: GridPoint,
+        p: &PresetSpec,
+        data_fingerprint: &str,
+        changes: &mut Vec<String>,
+    ) -> Result<Vec<ModelJob>, VisionError> {
         let t = &self.train;
         let mut models = vec![];
         let norm = match point {
             GridPoint::Norm(n, _) => Some(n),
             GridPoint::Depth(_) => None,
         };
-        let over = norm.and_then(|k| t.by_norm.get(&k)).cloned().unwrap_or_default();
+        let over = norm
+            .and_then(|k| t.by_norm.get(&k))
+            .cloned()
+            .unwrap_or_default();
         let proto_epochs = over.epochs.unwrap_or(t.epochs);
-        let epochs = norm.and_then(|k| p.epochs_by_norm.get(&k).copied()).or(p.epochs).unwrap_or(proto_epochs);
+        let epochs = norm
+            .and_then(|k| p.epochs_by_norm.get(&k).copied())
+            .or(p.epochs)
+            .unwrap_or(proto_epochs);
         if epochs != proto_epochs {
             let what = norm.map(|k| format!(" ({})", k.name())).unwrap_or_default();
             let line = format!("epochs{what} {proto_epochs} → {epochs}");
@@ -337,26 +498,45 @@ impl ExperimentSpec {
             }
         }
         let (arch, depth) = match point {
-            GridPoint::Depth(depth) => {
-                (Arch::Pipeline(PipelineConfig { memory_format: self.model.memory_format, ..PipelineConfig::plain(depth, self.model.d) }), Some(depth))
-            }
-            GridPoint::Norm(norm, width) => {
-                (Arch::Resnet18(ResnetConfig { memory_format: self.model.memory_format_at(width), ..ResnetConfig::new(norm, width) }), None)
-            }
+            GridPoint::Depth(depth) => (
+                Arch::Pipeline(PipelineConfig {
+                    memory_format: self.model.memory_format,
+                    ..PipelineConfig::plain(depth, self.model.d)
+                }),
+                Some(depth),
+            ),
+            GridPoint::Norm(norm, width) => (
+                Arch::Resnet18(ResnetConfig {
+                    memory_format: self.model.memory_format_at(width),
+                    ..ResnetConfig::new(norm, width)
+                }),
+                None,
+            ),
         };
         for &kind in &t.conditions {
             // Conditions without E0 are trained once, not once per swept E0; likewise only the
             // penalty is trained once per batch reduction.
             // The condition itself says which settings it has (no list of names to keep in step).
             let example = Condition::new(kind, t.e0[0], t.lambda);
-            let e0s: Vec<f64> = if example.e0().is_some() { t.e0.clone() } else { vec![t.e0[0]] };
-            let reductions = if example.penalty().is_some() { t.penalty_reduction.clone() } else { vec![PenaltyReduction::default()] };
+            let e0s: Vec<f64> = if example.e0().is_some() {
+                t.e0.clone()
+            } else {
+                vec![t.e0[0]]
+            };
+            let reductions = if example.penalty().is_some() {
+                t.penalty_reduction.clone()
+            } else {
+                vec![PenaltyReduction::default()]
+            };
             for e0 in e0s {
                 for &reduction in &reductions {
                     for &seed in &t.seeds {
-                        let condition = Condition::new(kind, e0, t.lambda).with_penalty_reduction(reduction);
+                        let condition =
+                            Condition::new(kind, e0, t.lambda).with_penalty_reduction(reduction);
                         let arch = match arch {
-                            Arch::Pipeline(p) => Arch::Pipeline(p.under(&condition, self.model.gate_hidden)),
+                            Arch::Pipeline(p) => {
+                                Arch::Pipeline(p.under(&condition, self.model.gate_hidden))
+                            }
                             other => other,
                         };
                         let config = TrainConfig {
@@ -374,7 +554,10 @@ impl ExperimentSpec {
                             data_fingerprint: data_fingerprint.to_string(),
                             start_from: None,
                         };
-                        config.validate().map_err(|e| VisionError::ExperimentFile { origin: format!("experiment {}", self.name), why: e.to_string() })?;
+                        config.validate().map_err(|e| VisionError::ExperimentFile {
+                            origin: format!("experiment {}", self.name),
+                            why: e.to_string(),
+                        })?;
                         models.push(ModelJob { config, depth });
                     }
                 }
@@ -393,7 +576,13 @@ impl ExperimentSpec {
                 for &noise in &self.eval.noise {
                     for &sigma in &self.eval.sigmas {
                         // The scale itself is per model, measured before the model's cells are run.
-                        let cell = Cell { noise, sigma, boundaries: self.eval.boundaries, snr_matched: snr, budget };
+                        let cell = Cell {
+                            noise,
+                            sigma,
+                            boundaries: self.eval.boundaries,
+                            snr_matched: snr,
+                            budget,
+                        };
                         if cell.budget_applies() && (budget.is_signal() || sigma > 0.0) {
                             cells.push(cell);
                         }
@@ -408,7 +597,14 @@ impl ExperimentSpec {
 /// A stable hash of an experiment spec (everything its file says): what its result slot is keyed
 /// by.
 pub fn spec_key(spec: &ExperimentSpec) -> String {
-    format!("{:016x}", ecnp_core::rng::stable_hash(serde_json::to_string(spec).expect("spec serialises").as_bytes()))
+    format!(
+        "{:016x}",
+        ecnp_core::rng::stable_hash(
+            serde_json::to_string(spec)
+                .expect("spec serialises")
+                .as_bytes()
+        )
+    )
 }
 
 /// Load the registry's vision experiment `id`: its file under `dir` (default `./experiments`) if
@@ -417,11 +613,19 @@ pub fn load(id: &str, dir: Option<&Path>) -> Result<ExperimentSpec, VisionError>
     let (mut spec, origin) = ecnp_core::registry::load_spec::<ExperimentSpec>(id, dir)?;
     if let Some(from) = spec.paper_from.clone() {
         if from == id {
-            return Err(VisionError::ExperimentFile { origin, why: "paper_from names the experiment itself".into() });
+            return Err(VisionError::ExperimentFile {
+                origin,
+                why: "paper_from names the experiment itself".into(),
+            });
         }
         let cited = load(&from, dir)?;
         let names: Vec<&str> = spec.train.conditions.iter().map(|c| c.name()).collect();
-        spec.paper.extend(cited.paper.into_iter().filter(|p| names.contains(&p.condition.as_str())));
+        spec.paper.extend(
+            cited
+                .paper
+                .into_iter()
+                .filter(|p| names.contains(&p.condition.as_str())),
+        );
     }
     Ok(spec)
 }

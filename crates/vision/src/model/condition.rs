@@ -119,7 +119,9 @@ impl Condition {
     /// What a result row says of it: its kind, and the penalty's reduction (a row keeps the
     /// batch-sum penalty apart from the batch-mean one that the paper's rows and every default use).
     pub fn row_condition(&self) -> ecnp_core::results::RowCondition {
-        let reduction = self.penalty().map_or_else(PenaltyReduction::default, |(_, r)| r);
+        let reduction = self
+            .penalty()
+            .map_or_else(PenaltyReduction::default, |(_, r)| r);
         ecnp_core::results::RowCondition::trained(self.kind(), reduction)
     }
 
@@ -133,7 +135,10 @@ impl Condition {
     pub fn new(kind: ConditionKind, e0: f64, lambda: f64) -> Condition {
         match kind {
             ConditionKind::Baseline => Condition::Baseline,
-            ConditionKind::Penalty => Condition::Penalty { lambda, reduction: PenaltyReduction::default() },
+            ConditionKind::Penalty => Condition::Penalty {
+                lambda,
+                reduction: PenaltyReduction::default(),
+            },
             ConditionKind::Conservation => Condition::Conservation { e0 },
             ConditionKind::ConservationV2 => Condition::ConservationV2 { e0 },
             ConditionKind::BiggerBaseline => Condition::BiggerBaseline,
@@ -164,14 +169,19 @@ impl Condition {
     /// The energy budget E0, if this condition has one.
     pub fn e0(&self) -> Option<f64> {
         match self {
-            Condition::Conservation { e0 } | Condition::ConservationV2 { e0 } | Condition::L2fixed { e0 } => Some(*e0),
+            Condition::Conservation { e0 }
+            | Condition::ConservationV2 { e0 }
+            | Condition::L2fixed { e0 } => Some(*e0),
             _ => None,
         }
     }
 
     /// Whether this condition runs on the gated pipeline (§5.2's V2 and BiggerBaseline).
     pub fn gated(&self) -> bool {
-        matches!(self, Condition::ConservationV2 { .. } | Condition::BiggerBaseline)
+        matches!(
+            self,
+            Condition::ConservationV2 { .. } | Condition::BiggerBaseline
+        )
     }
 
     /// The learnable affine its pipeline carries at every boundary.
@@ -186,8 +196,12 @@ impl Condition {
     /// Applied once to module A's output.
     pub fn entry(&self, x: &Tensor) -> Tensor {
         match self {
-            Condition::Baseline | Condition::Penalty { .. } | Condition::BiggerBaseline => x.shallow_clone(),
-            Condition::Conservation { e0 } | Condition::ConservationV2 { e0 } | Condition::L2fixed { e0 } => ops::budget(x, *e0),
+            Condition::Baseline | Condition::Penalty { .. } | Condition::BiggerBaseline => {
+                x.shallow_clone()
+            }
+            Condition::Conservation { e0 }
+            | Condition::ConservationV2 { e0 }
+            | Condition::L2fixed { e0 } => ops::budget(x, *e0),
             Condition::Rmsnorm | Condition::RmsnormAffine => ops::rms_normalise(x),
             Condition::Layernorm | Condition::LayernormAffine => ops::layer_normalise(x),
         }
@@ -208,8 +222,12 @@ impl Condition {
     /// of `reference`.
     fn restore(&self, reference: &Tensor, y: &Tensor) -> Tensor {
         match self {
-            Condition::Baseline | Condition::Penalty { .. } | Condition::BiggerBaseline => y.shallow_clone(),
-            Condition::Conservation { .. } | Condition::ConservationV2 { .. } => ops::conserve(reference, y),
+            Condition::Baseline | Condition::Penalty { .. } | Condition::BiggerBaseline => {
+                y.shallow_clone()
+            }
+            Condition::Conservation { .. } | Condition::ConservationV2 { .. } => {
+                ops::conserve(reference, y)
+            }
             Condition::L2fixed { e0 } => ops::budget(y, *e0),
             Condition::Rmsnorm | Condition::RmsnormAffine => ops::rms_normalise(y),
             Condition::Layernorm | Condition::LayernormAffine => ops::layer_normalise(y),
@@ -223,7 +241,9 @@ impl Condition {
     /// Once, on the front's first activation: `B_ρ(x, ρ0)` under conservation.
     pub fn density_entry(&self, x: &Tensor) -> Tensor {
         match self {
-            Condition::Conservation { e0 } | Condition::L2fixed { e0 } => ops::budget_density(x, *e0),
+            Condition::Conservation { e0 } | Condition::L2fixed { e0 } => {
+                ops::budget_density(x, *e0)
+            }
             _ => self.entry(x),
         }
     }
@@ -257,7 +277,15 @@ mod tests {
     fn only_budgeted_conditions_have_an_e0() {
         assert_eq!(Condition::Conservation { e0: 8.0 }.e0(), Some(8.0));
         assert_eq!(Condition::L2fixed { e0: 512.0 }.e0(), Some(512.0));
-        for c in [Condition::Baseline, Condition::Penalty { lambda: 1e-3, reduction: PenaltyReduction::BatchSum }, Condition::Rmsnorm, Condition::Layernorm] {
+        for c in [
+            Condition::Baseline,
+            Condition::Penalty {
+                lambda: 1e-3,
+                reduction: PenaltyReduction::BatchSum,
+            },
+            Condition::Rmsnorm,
+            Condition::Layernorm,
+        ] {
             assert_eq!(c.e0(), None, "{c:?}");
         }
     }
@@ -269,13 +297,19 @@ mod tests {
         use crate::model::{Arch, PipelineConfig};
         let _rng = crate::model::init::seed_global_generator(3);
         let vs = tch::nn::VarStore::new(Device::Cpu);
-        let net = Arch::Pipeline(PipelineConfig::plain(4, 16)).init(&vs.root(), crate::model::InitScheme::Pytorch);
+        let net = Arch::Pipeline(PipelineConfig::plain(4, 16))
+            .init(&vs.root(), crate::model::InitScheme::Pytorch);
         let x = Tensor::randn([6, 3, 32, 32], (Kind::Float, Device::Cpu));
-        let (c, l) = (Condition::Conservation { e0: 16.0 }, Condition::L2fixed { e0: 16.0 });
+        let (c, l) = (
+            Condition::Conservation { e0: 16.0 },
+            Condition::L2fixed { e0: 16.0 },
+        );
         let noise = Tensor::randn([6, 16], (Kind::Float, Device::Cpu)) * 0.5;
         let run = |cond: &Condition| {
             let f = net.features(&x, cond, false);
-            let out = net.tail(&f, cond, false, &mut |_, a| Ok(Some(a + &noise))).unwrap();
+            let out = net
+                .tail(&f, cond, false, &mut |_, a| Ok(Some(a + &noise)))
+                .unwrap();
             to_vec_f32(&out.logits)
         };
         for (a, b) in run(&c).iter().zip(run(&l)) {
@@ -292,7 +326,10 @@ mod tests {
         for e in to_vec_f32(&energy(&c.entry(&x))) {
             assert!((e - 64.0).abs() < 1e-3);
         }
-        let (ex, ec) = (to_vec_f32(&energy(&x)), to_vec_f32(&energy(&c.after_block(&x, &y))));
+        let (ex, ec) = (
+            to_vec_f32(&energy(&x)),
+            to_vec_f32(&energy(&c.after_block(&x, &y))),
+        );
         for (a, b) in ex.iter().zip(&ec) {
             assert!((a - b).abs() / a < 1e-5);
         }
@@ -306,9 +343,22 @@ mod tests {
             assert!(m.abs() < 1e-5);
         }
         let p = Condition::new(ConditionKind::Penalty, 64.0, 1e-3);
-        assert_eq!(p, Condition::Penalty { lambda: 1e-3, reduction: PenaltyReduction::BatchMean });
-        assert_eq!(p.with_penalty_reduction(PenaltyReduction::BatchSum).penalty(), Some((1e-3, PenaltyReduction::BatchSum)));
-        assert_eq!(Condition::Baseline.with_penalty_reduction(PenaltyReduction::BatchSum), Condition::Baseline);
+        assert_eq!(
+            p,
+            Condition::Penalty {
+                lambda: 1e-3,
+                reduction: PenaltyReduction::BatchMean
+            }
+        );
+        assert_eq!(
+            p.with_penalty_reduction(PenaltyReduction::BatchSum)
+                .penalty(),
+            Some((1e-3, PenaltyReduction::BatchSum))
+        );
+        assert_eq!(
+            Condition::Baseline.with_penalty_reduction(PenaltyReduction::BatchSum),
+            Condition::Baseline
+        );
         for kind in ConditionKind::ALL {
             let c = Condition::new(kind, 8.0, 1e-3);
             assert_eq!((c.kind(), c.e0().is_some()), (kind, kind.has_e0()), "{c:?}");

@@ -33,8 +33,14 @@ pub struct DownstreamConfig {
 impl DownstreamConfig {
     /// Build its parameters under `vs`, initialised by `scheme`.
     pub fn init(&self, vs: &nn::Path, scheme: InitScheme) -> Downstream {
-        let seam_bn = self.seam_batchnorm.then(|| init::batch_norm1d(vs / "seam_bn", self.d, scheme));
-        Downstream { config: *self, seam_bn, tail: Tail::init(vs, self.blocks, self.d, None, scheme) }
+        let seam_bn = self
+            .seam_batchnorm
+            .then(|| init::batch_norm1d(vs / "seam_bn", self.d, scheme));
+        Downstream {
+            config: *self,
+            seam_bn,
+            tail: Tail::init(vs, self.blocks, self.d, None, scheme),
+        }
     }
 }
 
@@ -68,7 +74,13 @@ impl BoundaryNet for Downstream {
     ///
     /// # Shapes
     /// `features`: `[N, d]` → logits `[N, 10]`
-    fn tail(&self, features: &Tensor, condition: &Condition, train: bool, inject: Inject<'_>) -> Result<TailOutput, VisionError> {
+    fn tail(
+        &self,
+        features: &Tensor,
+        condition: &Condition,
+        train: bool,
+        inject: Inject<'_>,
+    ) -> Result<TailOutput, VisionError> {
         self.tail.forward(features, condition, train, inject)
     }
 
@@ -86,7 +98,12 @@ mod tests {
     fn a_downstream_module_is_a_pipeline_tail_on_the_seam_signal() {
         let _rng = crate::model::init::seed_global_generator(3);
         let vs = nn::VarStore::new(Device::Cpu);
-        let d = DownstreamConfig { blocks: 1, d: 16, seam_batchnorm: false }.init(&vs.root(), InitScheme::Pytorch);
+        let d = DownstreamConfig {
+            blocks: 1,
+            d: 16,
+            seam_batchnorm: false,
+        }
+        .init(&vs.root(), InitScheme::Pytorch);
         // The variables a depth-2 pipeline's tail has, under the same names.
         let mut names: Vec<String> = vs.variables().into_keys().collect();
         names.sort();
@@ -104,32 +121,56 @@ mod tests {
             ]
         );
         let x = Tensor::randn([8, 16], (Kind::Float, Device::Cpu)).abs() * 3.0;
-        let out = d.forward(&x, &Condition::Conservation { e0: 16.0 }, false).unwrap();
+        let out = d
+            .forward(&x, &Condition::Conservation { e0: 16.0 }, false)
+            .unwrap();
         assert_eq!(out.logits.size(), [8, 10]);
         assert_eq!(out.boundaries.len(), 2);
         // Behind conservation the seam crosses at energy E0 whatever the upstream scale.
-        let scaled = d.forward(&(&x * 4.0), &Condition::Conservation { e0: 16.0 }, false).unwrap();
+        let scaled = d
+            .forward(&(&x * 4.0), &Condition::Conservation { e0: 16.0 }, false)
+            .unwrap();
         assert!(scaled.logits.allclose(&out.logits, 1e-5, 1e-5, false));
         let base = d.forward(&(&x * 4.0), &Condition::Baseline, false).unwrap();
-        assert!(!base.logits.allclose(&d.forward(&x, &Condition::Baseline, false).unwrap().logits, 1e-3, 1e-3, false));
+        assert!(!base.logits.allclose(
+            &d.forward(&x, &Condition::Baseline, false).unwrap().logits,
+            1e-3,
+            1e-3,
+            false
+        ));
     }
 
     #[test]
     fn the_seam_batchnorm_normalises_with_its_running_statistics() {
         let vs = nn::VarStore::new(Device::Cpu);
-        let d = DownstreamConfig { blocks: 1, d: 4, seam_batchnorm: true }.init(&vs.root(), InitScheme::Pytorch);
+        let d = DownstreamConfig {
+            blocks: 1,
+            d: 4,
+            seam_batchnorm: true,
+        }
+        .init(&vs.root(), InitScheme::Pytorch);
         assert_eq!(vs.variables().len(), 8 + 4);
         let x = Tensor::from_slice(&[1.0f32, 2.0, 3.0, 4.0, 3.0, 6.0, 9.0, 12.0]).view([2, 4]);
         // Training mode: the batch's statistics, and the running ones move by momentum 0.1.
         let y = d.features(&x, &Condition::Baseline, true);
-        assert!(y.mean_dim([0i64].as_slice(), false, Kind::Float).abs().max().double_value(&[]) < 1e-6);
+        assert!(
+            y.mean_dim([0i64].as_slice(), false, Kind::Float)
+                .abs()
+                .max()
+                .double_value(&[])
+                < 1e-6
+        );
         let running_mean = &vs.variables()["seam_bn.running_mean"];
         let want = Tensor::from_slice(&[0.2f32, 0.4, 0.6, 0.8]);
-        assert!(running_mean.allclose(&want, 1e-6, 1e-6, false), "{running_mean}");
+        assert!(
+            running_mean.allclose(&want, 1e-6, 1e-6, false),
+            "{running_mean}"
+        );
         // Evaluation mode: the running statistics, whatever the batch.
         let e = d.features(&x, &Condition::Baseline, false);
         let var = vs.variables()["seam_bn.running_var"].shallow_clone();
-        let want = (&x - vs.variables()["seam_bn.running_mean"].shallow_clone()) / (var + init::BN_EPS).sqrt();
+        let want = (&x - vs.variables()["seam_bn.running_mean"].shallow_clone())
+            / (var + init::BN_EPS).sqrt();
         assert!(e.allclose(&want, 1e-5, 1e-5, false));
     }
 }

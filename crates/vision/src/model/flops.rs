@@ -20,7 +20,10 @@ fn tail(blocks: usize, d: i64, gate_hidden: Option<i64>) -> u64 {
 
 fn pipeline(c: &PipelineConfig) -> u64 {
     // Module A at 32×32 input: conv 3→32 at 32², pool; 32→64 at 16², pool; 64→d at 8².
-    conv(3, 32, 3, 32, 32) + conv(32, 64, 3, 16, 16) + conv(64, c.d, 3, 8, 8) + tail(c.depth - 1, c.d, c.gate_hidden)
+    conv(3, 32, 3, 32, 32)
+        + conv(32, 64, 3, 16, 16)
+        + conv(64, c.d, 3, 8, 8)
+        + tail(c.depth - 1, c.d, c.gate_hidden)
 }
 
 fn resnet(c: &ResnetConfig) -> u64 {
@@ -69,7 +72,10 @@ mod tests {
         assert_eq!(p.forward_macs(), 7_967_360);
         assert_eq!(p.train_flops_per_image(), 47_804_160);
         // A gate of hidden width h adds 2d·h + h·d per block.
-        let g = Arch::Pipeline(PipelineConfig { gate_hidden: Some(192), ..PipelineConfig::plain(2, 64) });
+        let g = Arch::Pipeline(PipelineConfig {
+            gate_hidden: Some(192),
+            ..PipelineConfig::plain(2, 64)
+        });
         assert_eq!(g.forward_macs() - p.forward_macs(), 3 * 64 * 192);
         // The CIFAR ResNet-18 at full width: 555,422,720 multiply-accumulates, the 0.56 GMACs
         // usually quoted for it; the stem 1,769,472, stage 1 150,994,944, stages 2–4 134,217,728
@@ -77,9 +83,23 @@ mod tests {
         let r = |width| Arch::Resnet18(ResnetConfig::new(Norm::Bn, width)).forward_macs();
         assert_eq!(r(1.0), 555_422_720);
         // Quarter width: every product of two channel counts ×1/16, the stem's and head's ×1/4.
-        assert_eq!(r(0.25), 1_769_472 / 4 + (150_994_944 + 3 * 134_217_728) / 16 + 5_120 / 4);
+        assert_eq!(
+            r(0.25),
+            1_769_472 / 4 + (150_994_944 + 3 * 134_217_728) / 16 + 5_120 / 4
+        );
         // BatchNorm costs no GEMM work: with and without it the count is the same.
-        assert_eq!(Arch::Resnet18(ResnetConfig::new(Norm::None, 1.0)).forward_macs(), r(1.0));
-        assert_eq!(Arch::Downstream(DownstreamConfig { blocks: 1, d: 64, seam_batchnorm: false }).forward_macs(), 4_096 + 640);
+        assert_eq!(
+            Arch::Resnet18(ResnetConfig::new(Norm::None, 1.0)).forward_macs(),
+            r(1.0)
+        );
+        assert_eq!(
+            Arch::Downstream(DownstreamConfig {
+                blocks: 1,
+                d: 64,
+                seam_batchnorm: false
+            })
+            .forward_macs(),
+            4_096 + 640
+        );
     }
 }

@@ -34,7 +34,9 @@ static GLOBAL_GENERATOR: Mutex<()> = Mutex::new(());
 /// Hold libtorch's global generator (see [`GLOBAL_GENERATOR`]) until the guard drops.
 pub fn lock_global_generator() -> MutexGuard<'static, ()> {
     // A panic while held (a failed test) leaves the generator as usable as before.
-    GLOBAL_GENERATOR.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+    GLOBAL_GENERATOR
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
 }
 
 /// Hold libtorch's global generator and seed it: draws made while the guard lives are
@@ -67,11 +69,22 @@ pub fn pytorch_bound(fan_in: i64) -> f64 {
 }
 
 fn uniform(bound: f64) -> nn::Init {
-    nn::Init::Uniform { lo: -bound, up: bound }
+    nn::Init::Uniform {
+        lo: -bound,
+        up: bound,
+    }
 }
 
 /// A 2-D convolution `in → out`, `k×k`, with `stride` and padding `k/2`.
-pub fn conv2d(p: nn::Path, i: i64, o: i64, k: i64, stride: i64, bias: bool, scheme: InitScheme) -> nn::Conv2D {
+pub fn conv2d(
+    p: nn::Path,
+    i: i64,
+    o: i64,
+    k: i64,
+    stride: i64,
+    bias: bool,
+    scheme: InitScheme,
+) -> nn::Conv2D {
     conv2d_padded(p, i, o, k, stride, k / 2, bias, scheme)
 }
 
@@ -83,17 +96,42 @@ pub fn patch_embedding(p: nn::Path, i: i64, o: i64, patch: i64, scheme: InitSche
 
 // Eight settings of one layer, each named where it is called.
 #[allow(clippy::too_many_arguments)]
-fn conv2d_padded(p: nn::Path, i: i64, o: i64, k: i64, stride: i64, padding: i64, bias: bool, scheme: InitScheme) -> nn::Conv2D {
+fn conv2d_padded(
+    p: nn::Path,
+    i: i64,
+    o: i64,
+    k: i64,
+    stride: i64,
+    padding: i64,
+    bias: bool,
+    scheme: InitScheme,
+) -> nn::Conv2D {
     let fan_in = i * k * k;
     let (ws_init, bs_init) = match scheme {
-        InitScheme::Pytorch => (uniform(pytorch_bound(fan_in)), uniform(pytorch_bound(fan_in))),
+        InitScheme::Pytorch => (
+            uniform(pytorch_bound(fan_in)),
+            uniform(pytorch_bound(fan_in)),
+        ),
         InitScheme::Torchvision => {
             let std = (2.0 / (o * k * k) as f64).sqrt();
-            (nn::Init::Randn { mean: 0.0, stdev: std }, uniform(pytorch_bound(fan_in)))
+            (
+                nn::Init::Randn {
+                    mean: 0.0,
+                    stdev: std,
+                },
+                uniform(pytorch_bound(fan_in)),
+            )
         }
         InitScheme::Tch => (nn::init::DEFAULT_KAIMING_UNIFORM, nn::Init::Const(0.0)),
     };
-    let cfg = nn::ConvConfig { stride, padding, bias, ws_init, bs_init, ..Default::default() };
+    let cfg = nn::ConvConfig {
+        stride,
+        padding,
+        bias,
+        ws_init,
+        bs_init,
+        ..Default::default()
+    };
     nn::conv2d(p, i, o, k, cfg)
 }
 
@@ -104,7 +142,11 @@ pub fn linear(p: nn::Path, i: i64, o: i64, scheme: InitScheme) -> nn::Linear {
         InitScheme::Tch => nn::init::DEFAULT_KAIMING_UNIFORM,
     };
     // Every scheme's bias is U(±1/√fan_in) (tch's default agrees with PyTorch here).
-    let cfg = nn::LinearConfig { ws_init, bs_init: Some(uniform(pytorch_bound(i))), bias: true };
+    let cfg = nn::LinearConfig {
+        ws_init,
+        bs_init: Some(uniform(pytorch_bound(i))),
+        bias: true,
+    };
     nn::linear(p, i, o, cfg)
 }
 
@@ -116,7 +158,14 @@ fn batch_norm_config(scheme: InitScheme) -> nn::BatchNormConfig {
         InitScheme::Pytorch | InitScheme::Torchvision => nn::Init::Const(1.0),
         InitScheme::Tch => nn::Init::Uniform { lo: 0.0, up: 1.0 },
     };
-    nn::BatchNormConfig { eps: BN_EPS, momentum: 0.1, affine: true, ws_init, bs_init: nn::Init::Const(0.0), ..Default::default() }
+    nn::BatchNormConfig {
+        eps: BN_EPS,
+        momentum: 0.1,
+        affine: true,
+        ws_init,
+        bs_init: nn::Init::Const(0.0),
+        ..Default::default()
+    }
 }
 
 /// BatchNorm over `[N, C]` features.
@@ -136,7 +185,11 @@ mod tests {
 
     fn stats(t: &Tensor) -> (f64, f64, f64) {
         let t = t.detach().to_kind(Kind::Double);
-        (t.abs().max().double_value(&[]), t.std(true).double_value(&[]), t.mean(Kind::Double).double_value(&[]))
+        (
+            t.abs().max().double_value(&[]),
+            t.std(true).double_value(&[]),
+            t.mean(Kind::Double).double_value(&[]),
+        )
     }
 
     #[test]
@@ -146,35 +199,82 @@ mod tests {
         let conv = conv2d(&vs.root() / "c", 64, 128, 3, 1, true, InitScheme::Pytorch);
         let lin = linear(&vs.root() / "l", 512, 256, InitScheme::Pytorch);
         let bn = batch_norm2d(&vs.root() / "b", 32, InitScheme::Pytorch);
-        for (w, fan_in) in [(&conv.ws, 576), (conv.bs.as_ref().unwrap(), 576), (&lin.ws, 512), (lin.bs.as_ref().unwrap(), 512)] {
+        for (w, fan_in) in [
+            (&conv.ws, 576),
+            (conv.bs.as_ref().unwrap(), 576),
+            (&lin.ws, 512),
+            (lin.bs.as_ref().unwrap(), 512),
+        ] {
             let bound = pytorch_bound(fan_in);
             let (max, std, _) = stats(w);
             assert!(max <= bound, "max {max} > bound {bound}");
             let want = bound / 3f64.sqrt();
             // The 128- and 256-element biases are small samples: 10% there, 2% on the weights.
             let tol = if w.numel() < 1000 { 0.10 } else { 0.02 };
-            assert!((std / want - 1.0).abs() < tol, "std {std} vs {want} ({} values)", w.numel());
+            assert!(
+                (std / want - 1.0).abs() < tol,
+                "std {std} vs {want} ({} values)",
+                w.numel()
+            );
         }
-        assert!(bn.ws.as_ref().unwrap().equal(&Tensor::ones([32], (Kind::Float, Device::Cpu))));
-        assert!(bn.bs.as_ref().unwrap().equal(&Tensor::zeros([32], (Kind::Float, Device::Cpu))));
-        assert!(bn.running_var.equal(&Tensor::ones([32], (Kind::Float, Device::Cpu))));
+        assert!(
+            bn.ws
+                .as_ref()
+                .unwrap()
+                .equal(&Tensor::ones([32], (Kind::Float, Device::Cpu)))
+        );
+        assert!(
+            bn.bs
+                .as_ref()
+                .unwrap()
+                .equal(&Tensor::zeros([32], (Kind::Float, Device::Cpu)))
+        );
+        assert!(
+            bn.running_var
+                .equal(&Tensor::ones([32], (Kind::Float, Device::Cpu)))
+        );
     }
 
     #[test]
     fn torchvision_and_tch_schemes_differ_where_documented() {
         let _rng = seed_global_generator(2);
         let vs = nn::VarStore::new(Device::Cpu);
-        let tv = conv2d(&vs.root() / "tv", 64, 128, 3, 1, false, InitScheme::Torchvision);
+        let tv = conv2d(
+            &vs.root() / "tv",
+            64,
+            128,
+            3,
+            1,
+            false,
+            InitScheme::Torchvision,
+        );
         let (_, std, mean) = stats(&tv.ws);
         let want = (2.0f64 / (128.0 * 9.0)).sqrt();
-        assert!((std / want - 1.0).abs() < 0.02 && mean.abs() < 0.05 * want, "std {std} vs {want}, mean {mean}");
+        assert!(
+            (std / want - 1.0).abs() < 0.02 && mean.abs() < 0.05 * want,
+            "std {std} vs {want}, mean {mean}"
+        );
         let t = conv2d(&vs.root() / "t", 64, 128, 3, 1, true, InitScheme::Tch);
         let (max, _, _) = stats(&t.ws);
-        assert!(max > pytorch_bound(576) * 2.0, "tch's bound is √6 times PyTorch's, got max {max}");
+        assert!(
+            max > pytorch_bound(576) * 2.0,
+            "tch's bound is √6 times PyTorch's, got max {max}"
+        );
         assert_eq!(stats(t.bs.as_ref().unwrap()).0, 0.0);
         let bn = batch_norm1d(&vs.root() / "bn", 64, InitScheme::Tch);
-        assert!(!bn.ws.as_ref().unwrap().equal(&Tensor::ones([64], (Kind::Float, Device::Cpu))));
+        assert!(
+            !bn.ws
+                .as_ref()
+                .unwrap()
+                .equal(&Tensor::ones([64], (Kind::Float, Device::Cpu)))
+        );
         assert_eq!("tch".parse::<InitScheme>(), Ok(InitScheme::Tch));
-        assert!("kaiming".parse::<InitScheme>().unwrap_err().to_string().contains("expected one of: pytorch, torchvision, tch"));
+        assert!(
+            "kaiming"
+                .parse::<InitScheme>()
+                .unwrap_err()
+                .to_string()
+                .contains("expected one of: pytorch, torchvision, tch")
+        );
     }
 }

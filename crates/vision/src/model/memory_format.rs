@@ -32,7 +32,10 @@ pub fn lay_out(images: &Tensor, format: MemoryFormat) -> Tensor {
 /// Reorder each convolution's weight into `format`, in place (same values, same variables, so the
 /// var store and a checkpoint see no change). Build the optimiser after this, so that its moments
 /// take the same layout.
-pub fn set_conv_format<'a>(convs: impl IntoIterator<Item = &'a mut nn::Conv2D>, format: MemoryFormat) {
+pub fn set_conv_format<'a>(
+    convs: impl IntoIterator<Item = &'a mut nn::Conv2D>,
+    format: MemoryFormat,
+) {
     let _g = tch::no_grad_guard();
     for conv in convs {
         let reordered = lay_out(&conv.ws, format);
@@ -42,8 +45,13 @@ pub fn set_conv_format<'a>(convs: impl IntoIterator<Item = &'a mut nn::Conv2D>, 
 
 /// `named` with every tensor contiguous, for writing (safetensors holds row-major bytes and refuses
 /// any other layout; a contiguous tensor is not copied).
-pub fn contiguous_named(named: impl IntoIterator<Item = (String, Tensor)>) -> Vec<(String, Tensor)> {
-    named.into_iter().map(|(n, t)| (n, t.contiguous())).collect()
+pub fn contiguous_named(
+    named: impl IntoIterator<Item = (String, Tensor)>,
+) -> Vec<(String, Tensor)> {
+    named
+        .into_iter()
+        .map(|(n, t)| (n, t.contiguous()))
+        .collect()
 }
 
 #[cfg(test)]
@@ -78,7 +86,10 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("w.safetensors");
         Tensor::write_safetensors(&named, &path).unwrap();
-        let read: std::collections::HashMap<String, Tensor> = Tensor::read_safetensors(&path).unwrap().into_iter().collect();
+        let read: std::collections::HashMap<String, Tensor> = Tensor::read_safetensors(&path)
+            .unwrap()
+            .into_iter()
+            .collect();
         assert!(read["c.weight"].equal(&before));
     }
 }

@@ -51,7 +51,13 @@ pub trait BoundaryNet {
     fn features(&self, images: &Tensor, condition: &Condition, train: bool) -> Tensor;
 
     /// Everything after [`BoundaryNet::features`], under `condition`, with `inject` at each boundary.
-    fn tail(&self, features: &Tensor, condition: &Condition, train: bool, inject: Inject<'_>) -> Result<TailOutput, VisionError>;
+    fn tail(
+        &self,
+        features: &Tensor,
+        condition: &Condition,
+        train: bool,
+        inject: Inject<'_>,
+    ) -> Result<TailOutput, VisionError>;
 
     /// Eq. 1's factor of each processing block: `σ_max(W)²` of its linear map with BatchNorm
     /// folded in evaluation mode (`diag(γ/√(var + eps))·W`), where the net has such blocks.
@@ -60,14 +66,24 @@ pub trait BoundaryNet {
     }
 
     /// The clean forward pass.
-    fn forward(&self, images: &Tensor, condition: &Condition, train: bool) -> Result<TailOutput, VisionError> {
+    fn forward(
+        &self,
+        images: &Tensor,
+        condition: &Condition,
+        train: bool,
+    ) -> Result<TailOutput, VisionError> {
         let a = self.features(images, condition, train);
         self.tail(&a, condition, train, &mut |_, _| Ok(None))
     }
 }
 
 /// Cross boundary `k`: inject noise and, if anything changed, apply the condition's `after_noise`.
-pub(crate) fn cross(k: usize, x: Tensor, condition: &Condition, inject: Inject<'_>) -> Result<Tensor, VisionError> {
+pub(crate) fn cross(
+    k: usize,
+    x: Tensor,
+    condition: &Condition,
+    inject: Inject<'_>,
+) -> Result<Tensor, VisionError> {
     Ok(match inject(k, &x)? {
         Some(noisy) => condition.after_noise(&x, &noisy),
         None => x,
@@ -117,20 +133,44 @@ impl Arch {
 
     /// A short description for logs and tables.
     pub fn describe(&self) -> String {
-        let format = |f: MemoryFormat| if f.is_contiguous() { String::new() } else { format!(" {f}") };
+        let format = |f: MemoryFormat| {
+            if f.is_contiguous() {
+                String::new()
+            } else {
+                format!(" {f}")
+            }
+        };
         match self {
             Arch::Pipeline(c) => {
-                let gate = c.gate_hidden.map_or_else(String::new, |h| format!(" gate {h}"));
+                let gate = c
+                    .gate_hidden
+                    .map_or_else(String::new, |h| format!(" gate {h}"));
                 let affine = match c.boundary_affine {
                     BoundaryAffine::None => "",
                     BoundaryAffine::Gain => " boundary gain",
                     BoundaryAffine::GainBias => " boundary affine",
                 };
-                format!("pipeline depth {} d {}{gate}{affine}{}", c.depth, c.d, format(c.memory_format))
+                format!(
+                    "pipeline depth {} d {}{gate}{affine}{}",
+                    c.depth,
+                    c.d,
+                    format(c.memory_format)
+                )
             }
-            Arch::Resnet18(c) => format!("resnet18 norm {} width ×{}{}", c.norm.name(), c.width, format(c.memory_format)),
+            Arch::Resnet18(c) => format!(
+                "resnet18 norm {} width ×{}{}",
+                c.norm.name(),
+                c.width,
+                format(c.memory_format)
+            ),
             Arch::Downstream(c) => {
-                format!("downstream {} block{} d {}{}", c.blocks, if c.blocks == 1 { "" } else { "s" }, c.d, if c.seam_batchnorm { " seam BN" } else { "" })
+                format!(
+                    "downstream {} block{} d {}{}",
+                    c.blocks,
+                    if c.blocks == 1 { "" } else { "s" },
+                    c.d,
+                    if c.seam_batchnorm { " seam BN" } else { "" }
+                )
             }
         }
     }

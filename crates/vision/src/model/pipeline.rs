@@ -51,13 +51,23 @@ pub struct PipelineConfig {
 impl PipelineConfig {
     /// The paper's pipeline of depth `depth` and feature dimension `d`: no gate, contiguous.
     pub const fn plain(depth: usize, d: i64) -> PipelineConfig {
-        PipelineConfig { depth, d, gate_hidden: None, memory_format: MemoryFormat::Contiguous, boundary_affine: BoundaryAffine::None }
+        PipelineConfig {
+            depth,
+            d,
+            gate_hidden: None,
+            memory_format: MemoryFormat::Contiguous,
+            boundary_affine: BoundaryAffine::None,
+        }
     }
 
     /// This architecture as `condition` trains it: the gated pipeline (gate width `gate_hidden`)
     /// for the conditions that run on one, the boundary affine for the conditions that carry one.
     pub fn under(self, condition: &Condition, gate_hidden: Option<i64>) -> PipelineConfig {
-        PipelineConfig { gate_hidden: if condition.gated() { gate_hidden } else { None }, boundary_affine: condition.boundary_affine(), ..self }
+        PipelineConfig {
+            gate_hidden: if condition.gated() { gate_hidden } else { None },
+            boundary_affine: condition.boundary_affine(),
+            ..self
+        }
     }
 
     /// Build the pipeline's parameters under `vs`, initialised by `scheme` (drawn in the same
@@ -75,8 +85,15 @@ impl PipelineConfig {
             conv3: conv(&a / "conv3", 64, self.d),
             bn3: init::batch_norm2d(&a / "bn3", self.d, scheme),
         };
-        let tail = Tail::init(vs, self.depth - 1, self.d, self.gate_hidden, scheme).with_affine(vs, self.boundary_affine);
-        let mut p = Pipeline { config: *self, module_a, tail, levers: Levers::NONE, format: MemoryFormat::Contiguous };
+        let tail = Tail::init(vs, self.depth - 1, self.d, self.gate_hidden, scheme)
+            .with_affine(vs, self.boundary_affine);
+        let mut p = Pipeline {
+            config: *self,
+            module_a,
+            tail,
+            levers: Levers::NONE,
+            format: MemoryFormat::Contiguous,
+        };
         p.set_format(self.memory_format);
         p
     }
@@ -110,7 +127,11 @@ impl Gate {
     /// # Shapes
     /// `x_prev`, `y`: `[N, d]` → `[N, d]` in (0, 1)
     fn forward(&self, x_prev: &Tensor, y: &Tensor) -> Tensor {
-        Tensor::cat(&[x_prev, y], 1).apply(&self.hidden).relu().apply(&self.out).sigmoid()
+        Tensor::cat(&[x_prev, y], 1)
+            .apply(&self.hidden)
+            .relu()
+            .apply(&self.out)
+            .sigmoid()
     }
 }
 
@@ -133,7 +154,11 @@ impl Pipeline {
     /// so that its moments take the weights' layout.
     pub fn set_levers(&mut self, chosen: Levers) {
         self.levers = chosen;
-        self.set_format(if chosen.channels_last { MemoryFormat::ChannelsLast } else { self.config.memory_format });
+        self.set_format(if chosen.channels_last {
+            MemoryFormat::ChannelsLast
+        } else {
+            self.config.memory_format
+        });
     }
 
     /// Lay module A's convolution weights out in `format` (in place: same values, same variables).
@@ -179,16 +204,32 @@ pub(crate) struct Tail {
 impl Tail {
     /// `blocks` processing blocks of width `d` (each gated when `gate_hidden` is set) and the head,
     /// under `vs` as `block<k>` and `head`: the names a whole pipeline's checkpoint uses.
-    pub(crate) fn init(vs: &nn::Path, blocks: usize, d: i64, gate_hidden: Option<i64>, scheme: InitScheme) -> Tail {
+    pub(crate) fn init(
+        vs: &nn::Path,
+        blocks: usize,
+        d: i64,
+        gate_hidden: Option<i64>,
+        scheme: InitScheme,
+    ) -> Tail {
         let blocks = (1..=blocks)
             .map(|k| {
                 let p = vs / format!("block{k}");
-                let gate = gate_hidden
-                    .map(|h| Gate { hidden: init::linear(&p / "gate" / "hidden", 2 * d, h, scheme), out: init::linear(&p / "gate" / "out", h, d, scheme) });
-                Block { linear: init::linear(&p / "linear", d, d, scheme), bn: init::batch_norm1d(&p / "bn", d, scheme), gate }
+                let gate = gate_hidden.map(|h| Gate {
+                    hidden: init::linear(&p / "gate" / "hidden", 2 * d, h, scheme),
+                    out: init::linear(&p / "gate" / "out", h, d, scheme),
+                });
+                Block {
+                    linear: init::linear(&p / "linear", d, d, scheme),
+                    bn: init::batch_norm1d(&p / "bn", d, scheme),
+                    gate,
+                }
             })
             .collect();
-        Tail { blocks, head: init::linear(vs / "head", d, 10, scheme), affines: Vec::new() }
+        Tail {
+            blocks,
+            head: init::linear(vs / "head", d, 10, scheme),
+            affines: Vec::new(),
+        }
     }
 
     /// This tail with `affine` at every boundary, under `vs` as `norm<k>` (k = the boundary),
@@ -200,7 +241,10 @@ impl Tail {
             self.affines = (0..self.boundaries())
                 .map(|k| {
                     let p = vs / format!("norm{k}");
-                    Affine { weight: p.ones("weight", &[d]), bias: (affine == BoundaryAffine::GainBias).then(|| p.zeros("bias", &[d])) }
+                    Affine {
+                        weight: p.ones("weight", &[d]),
+                        bias: (affine == BoundaryAffine::GainBias).then(|| p.zeros("bias", &[d])),
+                    }
                 })
                 .collect();
         }
@@ -227,11 +271,21 @@ impl Tail {
     ///
     /// # Shapes
     /// `features`: `[N, d]` → logits `[N, 10]`
-    pub(crate) fn forward(&self, features: &Tensor, condition: &Condition, train: bool, inject: Inject<'_>) -> Result<TailOutput, VisionError> {
+    pub(crate) fn forward(
+        &self,
+        features: &Tensor,
+        condition: &Condition,
+        train: bool,
+        inject: Inject<'_>,
+    ) -> Result<TailOutput, VisionError> {
         let mut x = cross(0, condition.entry(features), condition, inject)?;
         let mut boundaries = vec![x.shallow_clone()];
         for (k, block) in self.blocks.iter().enumerate() {
-            let y = self.read(k, &x).apply(&block.linear).apply_t(&block.bn, train).relu();
+            let y = self
+                .read(k, &x)
+                .apply(&block.linear)
+                .apply_t(&block.bn, train)
+                .relu();
             let y = match &block.gate {
                 Some(g) => g.forward(&x, &y) * y,
                 None => y,
@@ -240,7 +294,10 @@ impl Tail {
             x = cross(k + 1, y, condition, inject)?;
             boundaries.push(x.shallow_clone());
         }
-        Ok(TailOutput { logits: self.head.forward(&self.read(self.blocks.len(), &x)), boundaries })
+        Ok(TailOutput {
+            logits: self.head.forward(&self.read(self.blocks.len(), &x)),
+            boundaries,
+        })
     }
 
     /// The squared spectral norm of each block's BN-folded linear map; None for gated blocks (the
@@ -253,11 +310,21 @@ impl Tail {
                 if b.gate.is_some() {
                     return None;
                 }
-                let gamma = b.bn.ws.as_ref().map(|w| w.to_kind(Kind::Double)).unwrap_or_else(|| b.bn.running_var.ones_like().to_kind(Kind::Double));
+                let gamma =
+                    b.bn.ws
+                        .as_ref()
+                        .map(|w| w.to_kind(Kind::Double))
+                        .unwrap_or_else(|| b.bn.running_var.ones_like().to_kind(Kind::Double));
                 let scale = gamma / (b.bn.running_var.to_kind(Kind::Double) + init::BN_EPS).sqrt();
                 let w = b.linear.ws.to_kind(Kind::Double) * scale.unsqueeze(1);
                 // σ_max(W)² is the largest eigenvalue of Wᵀ·W.
-                Some(w.tr().matmul(&w).linalg_eigvalsh("L").max().double_value(&[]))
+                Some(
+                    w.tr()
+                        .matmul(&w)
+                        .linalg_eigvalsh("L")
+                        .max()
+                        .double_value(&[]),
+                )
             })
             .collect()
     }
@@ -275,11 +342,19 @@ impl BoundaryNet for Pipeline {
     /// `images`: `[N, 3, 32, 32]` → `[N, d]`
     fn features(&self, images: &Tensor, _condition: &Condition, train: bool) -> Tensor {
         let m = &self.module_a;
-        let relu = |mut t: Tensor| if self.levers.inplace_relu { t.relu_() } else { t.relu() };
+        let relu = |mut t: Tensor| {
+            if self.levers.inplace_relu {
+                t.relu_()
+            } else {
+                t.relu()
+            }
+        };
         let images = memory_format::lay_out(images, self.format);
         let x = relu(images.apply(&m.conv1).apply_t(&m.bn1, train)).max_pool2d_default(2);
         let x = relu(x.apply(&m.conv2).apply_t(&m.bn2, train)).max_pool2d_default(2);
-        relu(x.apply(&m.conv3).apply_t(&m.bn3, train)).adaptive_avg_pool2d([1, 1]).flatten(1, -1)
+        relu(x.apply(&m.conv3).apply_t(&m.bn3, train))
+            .adaptive_avg_pool2d([1, 1])
+            .flatten(1, -1)
     }
 
     /// Everything after module A, under `condition`. `inject(k, x)` is called at boundary k
@@ -288,7 +363,13 @@ impl BoundaryNet for Pipeline {
     ///
     /// # Shapes
     /// `features`: `[N, d]` → logits `[N, 10]`
-    fn tail(&self, features: &Tensor, condition: &Condition, train: bool, inject: Inject<'_>) -> Result<TailOutput, VisionError> {
+    fn tail(
+        &self,
+        features: &Tensor,
+        condition: &Condition,
+        train: bool,
+        inject: Inject<'_>,
+    ) -> Result<TailOutput, VisionError> {
         self.tail.forward(features, condition, train, inject)
     }
 
@@ -301,7 +382,10 @@ impl BoundaryNet for Pipeline {
 
 /// Number of trainable parameters in `vs` (BN weight and bias counted, running statistics not).
 pub fn trainable_parameters(vs: &nn::VarStore) -> i64 {
-    vs.trainable_variables().iter().map(|t| t.numel() as i64).sum()
+    vs.trainable_variables()
+        .iter()
+        .map(|t| t.numel() as i64)
+        .sum()
 }
 
 #[cfg(test)]
@@ -326,7 +410,11 @@ mod tests {
         // §5.2: Conservation V2 (and BiggerBaseline, parameter-matched) has 98,698 parameters at
         // depth 2; a gate of hidden width 3d = 192 gives exactly that.
         let vs = nn::VarStore::new(Device::Cpu);
-        let _p = PipelineConfig { gate_hidden: Some(192), ..PipelineConfig::plain(2, 64) }.init(&vs.root(), InitScheme::Pytorch);
+        let _p = PipelineConfig {
+            gate_hidden: Some(192),
+            ..PipelineConfig::plain(2, 64)
+        }
+        .init(&vs.root(), InitScheme::Pytorch);
         assert_eq!(trainable_parameters(&vs), 98_698);
     }
 
@@ -334,9 +422,15 @@ mod tests {
     fn gated_conservation_still_conserves() {
         let _rng = crate::model::init::lock_global_generator();
         let vs = nn::VarStore::new(Device::Cpu);
-        let p = PipelineConfig { gate_hidden: Some(48), ..PipelineConfig::plain(3, 16) }.init(&vs.root(), InitScheme::Pytorch);
+        let p = PipelineConfig {
+            gate_hidden: Some(48),
+            ..PipelineConfig::plain(3, 16)
+        }
+        .init(&vs.root(), InitScheme::Pytorch);
         let x = Tensor::randn([5, 3, 32, 32], (Kind::Float, Device::Cpu));
-        let out = p.forward(&x, &Condition::ConservationV2 { e0: 16.0 }, false).unwrap();
+        let out = p
+            .forward(&x, &Condition::ConservationV2 { e0: 16.0 }, false)
+            .unwrap();
         for b in &out.boundaries {
             for e in crate::ops::to_vec_f32(&crate::ops::energy(b)) {
                 assert!((e - 16.0).abs() < 1e-3, "{e}");
@@ -346,7 +440,11 @@ mod tests {
         // and its boundary energies are whatever the layers make.
         let big = p.forward(&x, &Condition::BiggerBaseline, false).unwrap();
         assert!(!big.logits.allclose(&out.logits, 1e-4, 1e-4, false));
-        assert!(crate::ops::to_vec_f32(&crate::ops::energy(&big.boundaries[1])).iter().any(|e| (e - 16.0).abs() > 0.1));
+        assert!(
+            crate::ops::to_vec_f32(&crate::ops::energy(&big.boundaries[1]))
+                .iter()
+                .any(|e| (e - 16.0).abs() > 0.1)
+        );
     }
 
     /// Module A's output and every gradient after one training step, under `levers`.
@@ -357,30 +455,51 @@ mod tests {
         p.set_levers(levers);
         let x = Tensor::randn([8, 3, 32, 32], (Kind::Float, Device::Cpu));
         let features = p.features(&x, &Condition::Baseline, true);
-        let out = p.tail(&features, &Condition::Baseline, true, &mut |_, _| Ok(None)).unwrap();
+        let out = p
+            .tail(&features, &Condition::Baseline, true, &mut |_, _| Ok(None))
+            .unwrap();
         out.logits.sum(Kind::Float).backward();
-        let grads = vs.trainable_variables().iter().map(|v| v.grad().copy()).collect();
+        let grads = vs
+            .trainable_variables()
+            .iter()
+            .map(|v| v.grad().copy())
+            .collect();
         (features.detach().copy(), grads)
     }
 
     #[test]
     fn inplace_relu_is_bit_identical_and_channels_last_is_the_same_function() {
         let (f0, g0) = one_step(Levers::NONE);
-        let (f1, g1) = one_step(Levers { inplace_relu: true, ..Levers::NONE });
+        let (f1, g1) = one_step(Levers {
+            inplace_relu: true,
+            ..Levers::NONE
+        });
         assert!(f0.equal(&f1));
-        assert!(g0.iter().zip(&g1).all(|(a, b)| a.equal(b)), "in-place ReLU changes no gradient bit");
+        assert!(
+            g0.iter().zip(&g1).all(|(a, b)| a.equal(b)),
+            "in-place ReLU changes no gradient bit"
+        );
         // Other kernels, the same function. Features: the convolutions' sums (≤ 576 terms each)
         // rounded in another order, relative ~1e-6 measured; 1e-4 leaves room for BatchNorm.
-        let (f2, g2) = one_step(Levers { channels_last: true, ..Levers::NONE });
+        let (f2, g2) = one_step(Levers {
+            channels_last: true,
+            ..Levers::NONE
+        });
         assert!(f0.allclose(&f2, 1e-4, 1e-5, false));
         // Gradients: a weight's gradient sums 8 · 32 · 32 = 8,192 terms, whose rounding in another
         // order is bounded by n·ε ≈ 4.9e-4 of their summed size; the convolutions' biases (before
         // BatchNorm, so their true gradient is 0) are nothing but that rounding. So each gradient
         // is compared with the step's largest one: at most 3.7e-5 of it measured at 1, 2 and 4 threads.
-        let scale = g0.iter().map(|g| g.abs().max().double_value(&[])).fold(0.0, f64::max);
+        let scale = g0
+            .iter()
+            .map(|g| g.abs().max().double_value(&[]))
+            .fold(0.0, f64::max);
         for (a, b) in g0.iter().zip(&g2) {
             let diff = (a - b).abs().max().double_value(&[]);
-            assert!(diff <= 1e-3 * scale, "{diff} against the largest gradient {scale}");
+            assert!(
+                diff <= 1e-3 * scale,
+                "{diff} against the largest gradient {scale}"
+            );
         }
     }
 
@@ -389,10 +508,17 @@ mod tests {
         let init = |memory_format| {
             let _rng = crate::model::init::seed_global_generator(3);
             let vs = nn::VarStore::new(Device::Cpu);
-            let _p = PipelineConfig { memory_format, ..PipelineConfig::plain(2, 16) }.init(&vs.root(), InitScheme::Pytorch);
+            let _p = PipelineConfig {
+                memory_format,
+                ..PipelineConfig::plain(2, 16)
+            }
+            .init(&vs.root(), InitScheme::Pytorch);
             vs
         };
-        let (a, b) = (init(MemoryFormat::Contiguous), init(MemoryFormat::ChannelsLast));
+        let (a, b) = (
+            init(MemoryFormat::Contiguous),
+            init(MemoryFormat::ChannelsLast),
+        );
         let (a, b) = (a.variables(), b.variables());
         for (name, v) in &a {
             assert!(v.equal(&b[name]), "{name}: the same values");
@@ -414,7 +540,11 @@ mod tests {
         let (_, s, _) = w.svd(true, false);
         let want = s.max().double_value(&[]).powi(2) / (1.0 + init::BN_EPS);
         assert!((g[0] / want - 1.0).abs() < 1e-9, "{} vs {want}", g[0]);
-        let gated = PipelineConfig { gate_hidden: Some(8), ..PipelineConfig::plain(2, 16) }.init(&(&vs.root() / "g"), InitScheme::Pytorch);
+        let gated = PipelineConfig {
+            gate_hidden: Some(8),
+            ..PipelineConfig::plain(2, 16)
+        }
+        .init(&(&vs.root() / "g"), InitScheme::Pytorch);
         assert!(gated.block_gains().is_none());
     }
 
@@ -424,7 +554,9 @@ mod tests {
         let vs = nn::VarStore::new(Device::Cpu);
         let p = PipelineConfig::plain(4, 16).init(&vs.root(), InitScheme::Pytorch);
         let x = Tensor::randn([5, 3, 32, 32], (Kind::Float, Device::Cpu));
-        let out = p.forward(&x, &Condition::Conservation { e0: 16.0 }, false).unwrap();
+        let out = p
+            .forward(&x, &Condition::Conservation { e0: 16.0 }, false)
+            .unwrap();
         assert_eq!(out.logits.size(), vec![5, 10]);
         assert_eq!(out.boundaries.len(), 4);
         // Under conservation every boundary activation has energy E0.

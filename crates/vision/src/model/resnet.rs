@@ -45,7 +45,15 @@ struct ConvNorm {
 }
 
 impl ConvNorm {
-    fn new(p: nn::Path, i: i64, o: i64, k: i64, stride: i64, norm: Norm, scheme: InitScheme) -> ConvNorm {
+    fn new(
+        p: nn::Path,
+        i: i64,
+        o: i64,
+        k: i64,
+        stride: i64,
+        norm: Norm,
+        scheme: InitScheme,
+    ) -> ConvNorm {
         // With BN a bias before it is redundant (torchvision's ResNet has none); without BN the
         // paper adds biases to compensate.
         let conv = init::conv2d(&p / "conv", i, o, k, stride, norm == Norm::None, scheme);
@@ -71,8 +79,13 @@ struct BasicBlock {
 
 impl BasicBlock {
     fn new(p: nn::Path, i: i64, o: i64, stride: i64, norm: Norm, scheme: InitScheme) -> BasicBlock {
-        let shortcut = (stride != 1 || i != o).then(|| ConvNorm::new(&p / "shortcut", i, o, 1, stride, norm, scheme));
-        BasicBlock { a: ConvNorm::new(&p / "a", i, o, 3, stride, norm, scheme), b: ConvNorm::new(&p / "b", o, o, 3, 1, norm, scheme), shortcut }
+        let shortcut = (stride != 1 || i != o)
+            .then(|| ConvNorm::new(&p / "shortcut", i, o, 1, stride, norm, scheme));
+        BasicBlock {
+            a: ConvNorm::new(&p / "a", i, o, 3, stride, norm, scheme),
+            b: ConvNorm::new(&p / "b", o, o, 3, 1, norm, scheme),
+            shortcut,
+        }
     }
 
     fn forward(&self, x: &Tensor, train: bool) -> Tensor {
@@ -98,7 +111,11 @@ pub struct Resnet18 {
 impl ResnetConfig {
     /// The network with normalisation `norm` at channel multiplier `width`, contiguous.
     pub const fn new(norm: Norm, width: f64) -> ResnetConfig {
-        ResnetConfig { norm, width, memory_format: MemoryFormat::Contiguous }
+        ResnetConfig {
+            norm,
+            width,
+            memory_format: MemoryFormat::Contiguous,
+        }
     }
 
     /// Channel counts of the four stages.
@@ -116,13 +133,25 @@ impl ResnetConfig {
         for (s, &o) in w.iter().enumerate() {
             let stride = if s == 0 { 1 } else { 2 };
             let p = vs / format!("stage{}", s + 1);
-            stages.push([BasicBlock::new(&p / "block1", inp, o, stride, self.norm, scheme), BasicBlock::new(&p / "block2", o, o, 1, self.norm, scheme)]);
+            stages.push([
+                BasicBlock::new(&p / "block1", inp, o, stride, self.norm, scheme),
+                BasicBlock::new(&p / "block2", o, o, 1, self.norm, scheme),
+            ]);
             inp = o;
         }
         let head = init::linear(vs / "head", w[3], 10, scheme);
-        let mut net = Resnet18 { config: *self, stem, stages, head };
-        let convs =
-            std::iter::once(&mut net.stem).chain(net.stages.iter_mut().flatten().flat_map(|b| [&mut b.a, &mut b.b].into_iter().chain(b.shortcut.as_mut())));
+        let mut net = Resnet18 {
+            config: *self,
+            stem,
+            stages,
+            head,
+        };
+        let convs = std::iter::once(&mut net.stem).chain(
+            net.stages
+                .iter_mut()
+                .flatten()
+                .flat_map(|b| [&mut b.a, &mut b.b].into_iter().chain(b.shortcut.as_mut())),
+        );
         memory_format::set_conv_format(convs.map(|c| &mut c.conv), self.memory_format);
         net
     }
@@ -146,7 +175,13 @@ impl BoundaryNet for Resnet18 {
         condition.density_after_block(&stem, &self.stage(0, &stem, train))
     }
 
-    fn tail(&self, features: &Tensor, condition: &Condition, train: bool, inject: Inject<'_>) -> Result<TailOutput, VisionError> {
+    fn tail(
+        &self,
+        features: &Tensor,
+        condition: &Condition,
+        train: bool,
+        inject: Inject<'_>,
+    ) -> Result<TailOutput, VisionError> {
         let mut x = features.shallow_clone();
         let mut boundaries = vec![];
         for s in 1..4 {
@@ -156,10 +191,17 @@ impl BoundaryNet for Resnet18 {
             }
             boundaries.push(x.shallow_clone());
             let y = self.stage(s, &x, train);
-            x = if s < 3 { condition.density_after_block(&x, &y) } else { y };
+            x = if s < 3 {
+                condition.density_after_block(&x, &y)
+            } else {
+                y
+            };
         }
         let pooled = x.adaptive_avg_pool2d([1, 1]).flatten(1, -1);
-        Ok(TailOutput { logits: self.head.forward(&pooled), boundaries })
+        Ok(TailOutput {
+            logits: self.head.forward(&pooled),
+            boundaries,
+        })
     }
 }
 

@@ -51,7 +51,14 @@ pub struct VitConfig {
 impl VitConfig {
     /// The transformer: 4×4 patches, width 128, 6 blocks, 4 heads, MLP ×2, pre-LN.
     pub const fn small(norm: VitNorm) -> VitConfig {
-        VitConfig { patch: 4, width: 128, depth: 6, heads: 4, mlp_ratio: 2, norm }
+        VitConfig {
+            patch: 4,
+            width: 128,
+            depth: 6,
+            heads: 4,
+            mlp_ratio: 2,
+            norm,
+        }
     }
 
     /// Tokens per image: the patches and the class token.
@@ -65,15 +72,23 @@ impl VitConfig {
     pub fn init(&self, vs: &nn::Path, scheme: InitScheme) -> Result<Vit, VisionError> {
         if self.width % self.heads != 0 || 32 % self.patch != 0 {
             return Err(VisionError::TrainSetting {
-                why: format!("vit: width {} must divide into {} heads and the patch {} into 32", self.width, self.heads, self.patch),
+                why: format!(
+                    "vit: width {} must divide into {} heads and the patch {} into 32",
+                    self.width, self.heads, self.patch
+                ),
             });
         }
         let w = self.width;
         let embed = init::patch_embedding(vs / "embed", 3, w, self.patch, scheme);
-        let normal = nn::Init::Randn { mean: 0.0, stdev: 0.02 };
+        let normal = nn::Init::Randn {
+            mean: 0.0,
+            stdev: 0.02,
+        };
         let cls = vs.var("cls", &[1, 1, w], normal);
         let pos = vs.var("pos", &[1, self.tokens(), w], normal);
-        let ln = |p: nn::Path| (self.norm == VitNorm::PreLn).then(|| nn::layer_norm(p, vec![w], Default::default()));
+        let ln = |p: nn::Path| {
+            (self.norm == VitNorm::PreLn).then(|| nn::layer_norm(p, vec![w], Default::default()))
+        };
         let blocks = (0..self.depth)
             .map(|k| {
                 let p = vs / format!("block{k}");
@@ -89,7 +104,15 @@ impl VitConfig {
             .collect();
         let ln_out = ln(vs / "ln");
         let head = init::linear(vs / "head", w, 10, scheme);
-        Ok(Vit { config: *self, embed, cls, pos, blocks, ln_out, head })
+        Ok(Vit {
+            config: *self,
+            embed,
+            cls,
+            pos,
+            blocks,
+            ln_out,
+            head,
+        })
     }
 }
 
@@ -106,7 +129,8 @@ struct Block {
 
 /// `x` through `ln` where the block has one.
 fn norm(ln: &Option<nn::LayerNorm>, x: &Tensor) -> Tensor {
-    ln.as_ref().map_or_else(|| x.shallow_clone(), |l| l.forward(x))
+    ln.as_ref()
+        .map_or_else(|| x.shallow_clone(), |l| l.forward(x))
 }
 
 impl Block {
@@ -114,12 +138,22 @@ impl Block {
     /// `x`: `[N, T, W]` → `[N, T, W]`
     fn forward(&self, x: &Tensor, heads: i64) -> Tensor {
         let (n, t, w) = x.size3().expect("tokens are [N, T, W]");
-        let qkv = norm(&self.ln1, x).apply(&self.qkv).view([n, t, 3, heads, w / heads]).permute([2, 0, 3, 1, 4]);
+        let qkv = norm(&self.ln1, x)
+            .apply(&self.qkv)
+            .view([n, t, 3, heads, w / heads])
+            .permute([2, 0, 3, 1, 4]);
         let (q, k, v) = (qkv.get(0), qkv.get(1), qkv.get(2));
         let scores = q.matmul(&k.transpose(-2, -1)) / ((w / heads) as f64).sqrt();
-        let attn = scores.softmax(-1, Kind::Float).matmul(&v).transpose(1, 2).reshape([n, t, w]);
+        let attn = scores
+            .softmax(-1, Kind::Float)
+            .matmul(&v)
+            .transpose(1, 2)
+            .reshape([n, t, w]);
         let x = x + attn.apply(&self.proj);
-        let h = norm(&self.ln2, &x).apply(&self.fc1).gelu("none").apply(&self.fc2);
+        let h = norm(&self.ln2, &x)
+            .apply(&self.fc1)
+            .gelu("none")
+            .apply(&self.fc2);
         x + h
     }
 }
@@ -150,7 +184,10 @@ impl BoundaryNet for Vit {
     fn features(&self, images: &Tensor, _condition: &Condition, _train: bool) -> Tensor {
         let n = images.size()[0];
         let patches = images.apply(&self.embed).flatten(2, -1).transpose(1, 2);
-        Tensor::cat(&[self.cls.expand([n, 1, self.config.width], true), patches], 1) + &self.pos
+        Tensor::cat(
+            &[self.cls.expand([n, 1, self.config.width], true), patches],
+            1,
+        ) + &self.pos
     }
 
     /// The condition's entry hook on the embedded tokens, every block with the condition's hook on
@@ -158,7 +195,13 @@ impl BoundaryNet for Vit {
     ///
     /// # Shapes
     /// `features`: `[N, T, W]` → logits `[N, 10]`
-    fn tail(&self, features: &Tensor, condition: &Condition, _train: bool, inject: Inject<'_>) -> Result<TailOutput, VisionError> {
+    fn tail(
+        &self,
+        features: &Tensor,
+        condition: &Condition,
+        _train: bool,
+        inject: Inject<'_>,
+    ) -> Result<TailOutput, VisionError> {
         let mut x = cross(0, condition.entry(features), condition, inject)?;
         let mut boundaries = vec![x.shallow_clone()];
         for (k, block) in self.blocks.iter().enumerate() {
@@ -167,7 +210,10 @@ impl BoundaryNet for Vit {
             boundaries.push(x.shallow_clone());
         }
         let cls = norm(&self.ln_out, &x).select(1, 0);
-        Ok(TailOutput { logits: cls.apply(&self.head), boundaries })
+        Ok(TailOutput {
+            logits: cls.apply(&self.head),
+            boundaries,
+        })
     }
 }
 
@@ -180,19 +226,44 @@ mod tests {
     fn the_small_vit_has_its_counted_parameters_and_shapes() {
         let _rng = crate::model::init::lock_global_generator();
         let vs = nn::VarStore::new(Device::Cpu);
-        let vit = VitConfig::small(VitNorm::PreLn).init(&vs.root(), InitScheme::Pytorch).unwrap();
+        let vit = VitConfig::small(VitNorm::PreLn)
+            .init(&vs.root(), InitScheme::Pytorch)
+            .unwrap();
         // embed 3·16·128 + 128; cls 128; pos 65·128; per block 2 LNs (2·256), qkv 128·384 + 384,
         // proj 128² + 128, fc1 128·256 + 256, fc2 256·128 + 128; final LN 256; head 1290.
-        let block = 2 * 256 + (128 * 384 + 384) + (128 * 128 + 128) + (128 * 256 + 256) + (256 * 128 + 128);
+        let block =
+            2 * 256 + (128 * 384 + 384) + (128 * 128 + 128) + (128 * 256 + 256) + (256 * 128 + 128);
         let want = (3 * 16 * 128 + 128) + 128 + 65 * 128 + 6 * block + 256 + 1290;
-        assert_eq!(crate::model::pipeline::trainable_parameters(&vs), want as i64);
+        assert_eq!(
+            crate::model::pipeline::trainable_parameters(&vs),
+            want as i64
+        );
         let x = Tensor::randn([2, 3, 32, 32], (Kind::Float, Device::Cpu));
         let out = vit.forward(&x, &Condition::Baseline, false).unwrap();
-        assert_eq!((out.logits.size(), out.boundaries.len(), out.boundaries[3].size()), (vec![2, 10], 7, vec![2, 65, 128]));
+        assert_eq!(
+            (
+                out.logits.size(),
+                out.boundaries.len(),
+                out.boundaries[3].size()
+            ),
+            (vec![2, 10], 7, vec![2, 65, 128])
+        );
         // Without LN the same blocks lose their four LayerNorm vectors each, and the head its one.
         let vs2 = nn::VarStore::new(Device::Cpu);
-        let _ = VitConfig::small(VitNorm::None).init(&vs2.root(), InitScheme::Pytorch).unwrap();
-        assert_eq!(crate::model::pipeline::trainable_parameters(&vs2), want as i64 - 6 * 512 - 256);
-        assert!(VitConfig { heads: 3, ..VitConfig::small(VitNorm::PreLn) }.init(&vs2.root(), InitScheme::Pytorch).is_err());
+        let _ = VitConfig::small(VitNorm::None)
+            .init(&vs2.root(), InitScheme::Pytorch)
+            .unwrap();
+        assert_eq!(
+            crate::model::pipeline::trainable_parameters(&vs2),
+            want as i64 - 6 * 512 - 256
+        );
+        assert!(
+            VitConfig {
+                heads: 3,
+                ..VitConfig::small(VitNorm::PreLn)
+            }
+            .init(&vs2.root(), InitScheme::Pytorch)
+            .is_err()
+        );
     }
 }

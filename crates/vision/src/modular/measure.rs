@@ -23,13 +23,19 @@ use tch::{Kind, Tensor};
 /// `images`: `[N, 3, 32, 32]` → `[N, d]`
 pub fn seam_signal(upstream: &dyn BoundaryNet, images: &Tensor, batch: i64) -> Tensor {
     let _g = tch::no_grad_guard();
-    crate::eval::map_batches(images, batch, |x| Ok(upstream.features(x, &Condition::Baseline, false))).expect("module A's forward pass returns no error")
+    crate::eval::map_batches(images, batch, |x| {
+        Ok(upstream.features(x, &Condition::Baseline, false))
+    })
+    .expect("module A's forward pass returns no error")
 }
 
 /// The per-dimension RMS of seam signals, averaged over the samples (what an SNR-matched σ is
 /// scaled by).
 pub fn signal_rms(x: &Tensor) -> f64 {
-    (crate::ops::energy(x) / crate::ops::slots(x) as f64).sqrt().mean(Kind::Double).double_value(&[])
+    (crate::ops::energy(x) / crate::ops::slots(x) as f64)
+        .sqrt()
+        .mean(Kind::Double)
+        .double_value(&[])
 }
 
 /// What one seed adds to the result.
@@ -43,10 +49,19 @@ pub(crate) struct SeedResult {
 }
 
 /// One seed: U and U′ trained (or reused), every D trained on U's outputs, every change measured.
-pub(crate) fn seed_rows(ctx: &mut Context<'_>, r: &ModularResolved, s: &SeedModels, test: &TestImages, tag: &str) -> Result<SeedResult, VisionError> {
+pub(crate) fn seed_rows(
+    ctx: &mut Context<'_>,
+    r: &ModularResolved,
+    s: &SeedModels,
+    test: &TestImages,
+    tag: &str,
+) -> Result<SeedResult, VisionError> {
     let preset = r.preset.name();
     let batch = r.spec.changes.batch;
-    let made = |ctx: &mut Context<'_>, job: &ModelJob, what: &str| -> Result<Box<dyn BoundaryNet>, VisionError> {
+    let made = |ctx: &mut Context<'_>,
+                job: &ModelJob,
+                what: &str|
+     -> Result<Box<dyn BoundaryNet>, VisionError> {
         let key = job.config.key();
         let _lock = reproduce::lock_model(ctx, &key, tag)?;
         ctx.out.remove_temporaries_of(&key);
@@ -58,34 +73,84 @@ pub(crate) fn seed_rows(ctx: &mut Context<'_>, r: &ModularResolved, s: &SeedMode
     let ukey = s.upstream.config.key();
     let clean = seam_signal(upstream.as_ref(), &test.images, batch);
     let rms = signal_rms(&clean);
-    let mut out = SeedResult { rows: vec![], upstream_rms: (ukey, rms), parameters: vec![] };
+    let mut out = SeedResult {
+        rows: vec![],
+        upstream_rms: (ukey, rms),
+        parameters: vec![],
+    };
     let (training, calibration) = seam_training(ctx, s, upstream.as_ref(), batch)?;
     ctx.say(&format!(
         "{tag} seam: U's clean outputs have mean energy {:.3} (sd {:.3}, {} training images), per-dimension RMS {rms:.4} on the test images",
         calibration.mean_energy, calibration.energy_std, calibration.samples
     ));
-    let nets = downstream_nets(ctx, s, training.as_ref(), (&clean, &test.labels), preset, tag)?;
+    let nets = downstream_nets(
+        ctx,
+        s,
+        training.as_ref(),
+        (&clean, &test.labels),
+        preset,
+        tag,
+    )?;
 
     // The changed seam signals, made once per seed for every D, only if a cell is missing.
-    let caches: Vec<EvalCache> = s.downstream.iter().map(|(_, j)| EvalCache::read(&ctx.out, &j.config.key())).collect();
-    let missing = s.downstream.iter().zip(&caches).any(|((seam, _), c)| cell_labels(r, *seam, &test.tag).iter().any(|l| !c.accuracy.contains_key(l)));
+    let caches: Vec<EvalCache> = s
+        .downstream
+        .iter()
+        .map(|(_, j)| EvalCache::read(&ctx.out, &j.config.key()))
+        .collect();
+    let missing = s.downstream.iter().zip(&caches).any(|((seam, _), c)| {
+        cell_labels(r, *seam, &test.tag)
+            .iter()
+            .any(|l| !c.accuracy.contains_key(l))
+    });
     let signals = if missing {
-        changed_signals(ctx, r, s, &Upstream { net: upstream.as_ref(), finetuned: finetuned.as_ref(), clean: &clean, rms }, test, tag)?
+        changed_signals(
+            ctx,
+            r,
+            s,
+            &Upstream {
+                net: upstream.as_ref(),
+                finetuned: finetuned.as_ref(),
+                clean: &clean,
+                rms,
+            },
+            test,
+            tag,
+        )?
     } else {
         BTreeMap::new()
     };
     for ((seam, job), cache) in s.downstream.iter().zip(caches) {
         let key = job.config.key();
-        let guard = if seam_setup(*seam, 0.0).2 { SeamGuard::calibrated(&calibration) } else { SeamGuard::Off };
-        let measured = Measured { seam: *seam, job, guard, test, batch, tag };
+        let guard = if seam_setup(*seam, 0.0).2 {
+            SeamGuard::calibrated(&calibration)
+        } else {
+            SeamGuard::Off
+        };
+        let measured = Measured {
+            seam: *seam,
+            job,
+            guard,
+            test,
+            batch,
+            tag,
+        };
         let (cache, count) = measured.cells(ctx, r, nets[&key].as_ref(), &signals, cache)?;
         out.parameters.push((key, job.config.arch.parameters()));
         let clean_acc = cache.accuracy[&cell_label(*seam, "clean", &test.tag)];
-        out.rows.extend(r.cells.iter().map(|cell| measured.row(cell, &cache, s.seed, rms)));
+        out.rows.extend(
+            r.cells
+                .iter()
+                .map(|cell| measured.row(cell, &cache, s.seed, rms)),
+        );
         ctx.say(&format!(
             "{tag} seam {:<22} clean D∘U {clean_acc:.2}%{}",
             seam.name(),
-            if count > 0 { format!(" ({count} cells measured)") } else { String::new() }
+            if count > 0 {
+                format!(" ({count} cells measured)")
+            } else {
+                String::new()
+            }
         ));
     }
     Ok(out)
@@ -94,14 +159,27 @@ pub(crate) fn seed_rows(ctx: &mut Context<'_>, r: &ModularResolved, s: &SeedMode
 /// U's outputs on the training images (D's training data and the calibration's source), made only
 /// when something still needs them, and the seam's calibration (read, or measured on them and
 /// kept).
-fn seam_training(ctx: &mut Context<'_>, s: &SeedModels, upstream: &dyn BoundaryNet, batch: i64) -> Result<(Option<TrainingSet>, Calibration), VisionError> {
+fn seam_training(
+    ctx: &mut Context<'_>,
+    s: &SeedModels,
+    upstream: &dyn BoundaryNet,
+    batch: i64,
+) -> Result<(Option<TrainingSet>, Calibration), VisionError> {
     let cal_path = ctx.out.seam_calibration(&s.upstream.config.key());
-    let untrained = s.downstream.iter().any(|(_, j)| !checkpoint::exists(&ctx.out, &j.config.key()));
+    let untrained = s
+        .downstream
+        .iter()
+        .any(|(_, j)| !checkpoint::exists(&ctx.out, &j.config.key()));
     let calibration_file = Calibration::load(&cal_path).ok();
     let training = if untrained || calibration_file.is_none() {
         let (xi, yi) = ctx.images(Which::Train, s.upstream.config.train_per_class);
         let (mx, my) = ctx.images(Which::Test, Some(100));
-        Some(TrainingSet { images: seam_signal(upstream, &xi, batch), labels: yi, monitor_images: seam_signal(upstream, &mx, batch), monitor_labels: my })
+        Some(TrainingSet {
+            images: seam_signal(upstream, &xi, batch),
+            labels: yi,
+            monitor_images: seam_signal(upstream, &mx, batch),
+            monitor_labels: my,
+        })
     } else {
         None
     };
@@ -112,7 +190,9 @@ fn seam_training(ctx: &mut Context<'_>, s: &SeedModels, upstream: &dyn BoundaryN
             c.save(&cal_path)?;
             c
         }
-        (None, None) => unreachable!("the training signals are made when the calibration is missing"),
+        (None, None) => {
+            unreachable!("the training signals are made when the calibration is missing")
+        }
     };
     Ok((training, calibration))
 }
@@ -175,13 +255,20 @@ impl Measured<'_> {
     ) -> Result<(EvalCache, usize), VisionError> {
         let key = self.job.config.key();
         let mut measured = 0;
-        for what in std::iter::once("clean".to_string()).chain(r.cells.iter().map(SeamCell::label)) {
+        for what in std::iter::once("clean".to_string()).chain(r.cells.iter().map(SeamCell::label))
+        {
             let l = cell_label(self.seam, &what, &self.test.tag);
             if cache.accuracy.contains_key(&l) {
                 continue;
             }
             let x = self.guard.apply(&signals[&what]);
-            let acc = crate::train::accuracy(net, &self.job.config.condition, &x, &self.test.labels, self.batch)?;
+            let acc = crate::train::accuracy(
+                net,
+                &self.job.config.condition,
+                &x,
+                &self.test.labels,
+                self.batch,
+            )?;
             cache.accuracy.insert(l, acc);
             measured += 1;
         }
@@ -221,7 +308,11 @@ impl Measured<'_> {
             snr_scale: cell.snr_matched.then(|| vec![rms]),
             accuracy: acc,
             clean_accuracy: clean,
-            retained: if clean > 0.0 { 100.0 * acc / clean } else { 0.0 },
+            retained: if clean > 0.0 {
+                100.0 * acc / clean
+            } else {
+                0.0
+            },
             draws: None,
             non_finite: None,
         }
@@ -253,7 +344,12 @@ pub(crate) fn changed_signals(
     test: &TestImages,
     tag: &str,
 ) -> Result<BTreeMap<String, Tensor>, VisionError> {
-    let Upstream { net: upstream, finetuned, clean, rms } = *up;
+    let Upstream {
+        net: upstream,
+        finetuned,
+        clean,
+        rms,
+    } = *up;
     let batch = r.spec.changes.batch;
     let ukey = s.upstream.config.key();
     let t0 = Instant::now();
@@ -265,16 +361,28 @@ pub(crate) fn changed_signals(
             SeamChange::Gain => crate::seam::drift(clean, cell.level),
             SeamChange::Finetune => tuned.shallow_clone(),
             SeamChange::Gaussian => {
-                let sigma = if cell.snr_matched { cell.level * rms } else { cell.level };
+                let sigma = if cell.snr_matched {
+                    cell.level * rms
+                } else {
+                    cell.level
+                };
                 let noise = Noise::new(NoiseKind::Gaussian, sigma)?;
-                let mut rng = ecnp_core::rng::seeded(derive_seed(s.seed, &format!("{}/{ukey}/{}", r.spec.name, cell.label())));
+                let mut rng = ecnp_core::rng::seeded(derive_seed(
+                    s.seed,
+                    &format!("{}/{ukey}/{}", r.spec.name, cell.label()),
+                ));
                 crate::noise::apply(clean, &noise, None, &mut rng)?
             }
             kind => {
-                let shift = Shift { kind: change_shift(kind).expect("the other changes are shifts"), severity: cell.level as u8 };
+                let shift = Shift {
+                    kind: change_shift(kind).expect("the other changes are shifts"),
+                    severity: cell.level as u8,
+                };
                 let key = shift.label();
                 if !shifted.contains_key(&key) {
-                    let split = shift.apply(&test.split).expect("severities are checked 1–5");
+                    let split = shift
+                        .apply(&test.split)
+                        .expect("severities are checked 1–5");
                     let (images, _) = ctx.tensors(&split);
                     shifted.insert(key.clone(), seam_signal(upstream, &images, batch));
                 }
@@ -284,6 +392,10 @@ pub(crate) fn changed_signals(
         signals.insert(cell.label(), x);
     }
     signals.insert("clean".into(), clean.shallow_clone());
-    ctx.say(&format!("{tag} made {} changed seam signals in {:.1} s", signals.len(), t0.elapsed().as_secs_f64()));
+    ctx.say(&format!(
+        "{tag} made {} changed seam signals in {:.1} s",
+        signals.len(),
+        t0.elapsed().as_secs_f64()
+    ));
     Ok(signals)
 }

@@ -56,21 +56,35 @@ impl TestImages {
     fn new(ctx: &Context<'_>, r: &ModularResolved) -> TestImages {
         let split = reproduce::subset(&ctx.data.test, r.test_per_class);
         let (images, labels) = ctx.images(Which::Test, r.test_per_class);
-        let tag = r.test_per_class.map_or_else(|| "testall".to_string(), |n| format!("test{n}pc"));
-        TestImages { split, images, labels, tag }
+        let tag = r
+            .test_per_class
+            .map_or_else(|| "testall".to_string(), |n| format!("test{n}pc"));
+        TestImages {
+            split,
+            images,
+            labels,
+            tag,
+        }
     }
 }
 
 /// The label of a seam condition's cell `what` (a [`SeamCell::label`], or `clean`) in its D's
 /// `evals/<D>.json`.
 fn cell_label(seam: SeamCondition, what: &str, tag: &str) -> String {
-    let guard = if seam_setup(seam, 0.0).2 { "calibrated" } else { "off" };
+    let guard = if seam_setup(seam, 0.0).2 {
+        "calibrated"
+    } else {
+        "off"
+    };
     format!("{guard}/{what}/{tag}")
 }
 
 /// Every cell label a seed's D behind `seam` must hold: the clean one, then every change's.
 fn cell_labels(r: &ModularResolved, seam: SeamCondition, tag: &str) -> Vec<String> {
-    std::iter::once("clean".to_string()).chain(r.cells.iter().map(SeamCell::label)).map(|what| cell_label(seam, &what, tag)).collect()
+    std::iter::once("clean".to_string())
+        .chain(r.cells.iter().map(SeamCell::label))
+        .map(|what| cell_label(seam, &what, tag))
+        .collect()
 }
 
 /// Whether seed `s` is whole: U, U′ and every D trained, every cell of every D measured.
@@ -80,7 +94,10 @@ fn seed_is_whole(ctx: &Context<'_>, r: &ModularResolved, s: &SeedModels, tag: &s
         && trained(&s.finetuned)
         && s.downstream.iter().all(|(seam, j)| {
             let cache = EvalCache::read(&ctx.out, &j.config.key());
-            trained(j) && cell_labels(r, *seam, tag).iter().all(|l| cache.accuracy.contains_key(l))
+            trained(j)
+                && cell_labels(r, *seam, tag)
+                    .iter()
+                    .all(|l| cache.accuracy.contains_key(l))
         })
 }
 
@@ -89,13 +106,18 @@ fn seed_is_whole(ctx: &Context<'_>, r: &ModularResolved, s: &SeedModels, tag: &s
 /// U, U′, every D and every cell — one seed at a time. A lock dies with its process, so a dead
 /// worker's seed is claimed by the next pass. No result is written: the run that started the
 /// workers assembles it from what they left (every model and cell is on disk).
-pub fn work(ctx: &mut Context<'_>, r: &ModularResolved) -> Result<reproduce::WorkDone, VisionError> {
+pub fn work(
+    ctx: &mut Context<'_>,
+    r: &ModularResolved,
+) -> Result<reproduce::WorkDone, VisionError> {
     let test = TestImages::new(ctx, r);
     let mut done = reproduce::WorkDone::default();
     for (i, s) in r.seeds.iter().enumerate() {
         let claim = format!("{}-seed-{}", r.spec.name, s.upstream.config.key());
         let tag = format!("[{} seed {}/{}]", r.spec.name, i + 1, r.seeds.len());
-        done.take(ctx, &claim, seed_is_whole(ctx, r, s, &test.tag), |ctx| seed_rows(ctx, r, s, &test, &tag).map(drop))?;
+        done.take(ctx, &claim, seed_is_whole(ctx, r, s, &test.tag), |ctx| {
+            seed_rows(ctx, r, s, &test, &tag).map(drop)
+        })?;
     }
     Ok(done)
 }

@@ -4,7 +4,9 @@
 use crate::data::shift::ShiftKind;
 use crate::error::VisionError;
 use crate::experiment::ModelJob;
-use crate::model::{Arch, Condition, DownstreamConfig, InitScheme, PenaltyReduction, PipelineConfig};
+use crate::model::{
+    Arch, Condition, DownstreamConfig, InitScheme, PenaltyReduction, PipelineConfig,
+};
 use crate::train::{Schedule, TrainConfig};
 use ecnp_core::results::TableKind;
 use ecnp_core::{Noise, NoiseKind, Preset, SeamChange, SeamCondition};
@@ -204,7 +206,11 @@ impl ModularResolved {
 impl ModularSpec {
     /// Parse a spec from TOML text; `origin` names it in errors.
     pub fn from_toml(text: &str, origin: &str) -> Result<ModularSpec, VisionError> {
-        let mut spec: ModularSpec = toml::from_str(text).map_err(|e| VisionError::ExperimentFile { origin: origin.to_string(), why: e.to_string() })?;
+        let mut spec: ModularSpec =
+            toml::from_str(text).map_err(|e| VisionError::ExperimentFile {
+                origin: origin.to_string(),
+                why: e.to_string(),
+            })?;
         for s in &mut spec.changes.sigmas {
             *s += 0.0; // −0.0 keys and seeds as 0
         }
@@ -219,7 +225,12 @@ impl ModularSpec {
                 why: format!("{path} = {v}: every number of an experiment file must be finite"),
             });
         }
-        let bad = |why: String| Err(VisionError::ExperimentFile { origin: origin.to_string(), why });
+        let bad = |why: String| {
+            Err(VisionError::ExperimentFile {
+                origin: origin.to_string(),
+                why,
+            })
+        };
         ecnp_core::io::check_name("name", &self.name).or_else(|e| bad(e.to_string()))?;
         if self.table != TableKind::Seam {
             return bad("table must be \"seam\" for a modular experiment".into());
@@ -228,7 +239,11 @@ impl ModularSpec {
         if u.seeds.is_empty() || d.seams.is_empty() {
             return bad("upstream.seeds and downstream.seams must not be empty".into());
         }
-        for (key, n) in [("upstream.epochs", u.epochs), ("finetune.epochs", self.finetune.epochs), ("downstream.epochs", d.epochs)] {
+        for (key, n) in [
+            ("upstream.epochs", u.epochs),
+            ("finetune.epochs", self.finetune.epochs),
+            ("downstream.epochs", d.epochs),
+        ] {
             if n == 0 {
                 return bad(format!("{key} must be at least 1, got 0"));
             }
@@ -240,24 +255,36 @@ impl ModularSpec {
         seen.sort();
         seen.dedup();
         if seen.len() != d.seams.len() {
-            return bad(format!("downstream.seams lists a condition twice: {:?}", d.seams.iter().map(|s| s.name()).collect::<Vec<_>>()));
+            return bad(format!(
+                "downstream.seams lists a condition twice: {:?}",
+                d.seams.iter().map(|s| s.name()).collect::<Vec<_>>()
+            ));
         }
         if c.gains.iter().any(|g| !(g.is_finite() && *g > 0.0)) {
-            return bad(format!("changes.gains must be finite and > 0, got {:?}", c.gains));
+            return bad(format!(
+                "changes.gains must be finite and > 0, got {:?}",
+                c.gains
+            ));
         }
         if let Some(s) = c.severities.iter().find(|s| !(1..=5).contains(*s)) {
             return bad(format!("changes.severities must be 1 to 5, got {s}"));
         }
         for s in &c.sigmas {
-            Noise::new(NoiseKind::Gaussian, *s).map_err(|e| VisionError::ExperimentFile { origin: origin.to_string(), why: format!("changes.sigmas: {e}") })?;
+            Noise::new(NoiseKind::Gaussian, *s).map_err(|e| VisionError::ExperimentFile {
+                origin: origin.to_string(),
+                why: format!("changes.sigmas: {e}"),
+            })?;
         }
         if c.batch < 1 {
             return bad(format!("changes.batch must be at least 1, got {}", c.batch));
         }
         for (name, p) in &self.presets {
-            for (key, v) in
-                [("epochs", p.epochs), ("finetune_epochs", p.finetune_epochs), ("train_per_class", p.train_per_class), ("test_per_class", p.test_per_class)]
-            {
+            for (key, v) in [
+                ("epochs", p.epochs),
+                ("finetune_epochs", p.finetune_epochs),
+                ("train_per_class", p.train_per_class),
+                ("test_per_class", p.test_per_class),
+            ] {
                 if v == Some(0) {
                     return bad(format!("presets.{name}.{key} must be at least 1, got 0"));
                 }
@@ -267,7 +294,11 @@ impl ModularSpec {
     }
 
     /// The spec under `preset`, for data with `data_fingerprint`.
-    pub fn resolve(&self, preset: Preset, data_fingerprint: &str) -> Result<ModularResolved, VisionError> {
+    pub fn resolve(
+        &self,
+        preset: Preset,
+        data_fingerprint: &str,
+    ) -> Result<ModularResolved, VisionError> {
         let p = preset.pick(&self.presets, &self.name)?;
         let (u, f, d) = (&self.upstream, &self.finetune, &self.downstream);
         let mut changes = vec![];
@@ -284,32 +315,79 @@ impl ModularSpec {
             changes.push(format!("fine-tuning epochs {} → {f_epochs}", f.epochs));
         }
         if let Some(n) = p.train_per_class {
-            changes.push(format!("training images 50,000 → {} (first {n} per class)", n * 10));
+            changes.push(format!(
+                "training images 50,000 → {} (first {n} per class)",
+                n * 10
+            ));
         }
         if let Some(n) = p.test_per_class {
-            changes.push(format!("test images 10,000 → {} (first {n} per class)", n * 10));
+            changes.push(format!(
+                "test images 10,000 → {} (first {n} per class)",
+                n * 10
+            ));
         }
-        let epochs = Epochs { upstream: epochs, finetune: f_epochs, downstream: d_epochs, train_per_class: p.train_per_class };
-        let seeds = u.seeds.iter().map(|&seed| self.seed_models(seed, &epochs, data_fingerprint)).collect::<Result<Vec<_>, _>>()?;
+        let epochs = Epochs {
+            upstream: epochs,
+            finetune: f_epochs,
+            downstream: d_epochs,
+            train_per_class: p.train_per_class,
+        };
+        let seeds = u
+            .seeds
+            .iter()
+            .map(|&seed| self.seed_models(seed, &epochs, data_fingerprint))
+            .collect::<Result<Vec<_>, _>>()?;
         let c = &self.changes;
-        let mut cells: Vec<SeamCell> = c.gains.iter().map(|g| SeamCell { change: SeamChange::Gain, level: *g, snr_matched: false }).collect();
-        cells.push(SeamCell { change: SeamChange::Finetune, level: f_epochs as f64, snr_matched: false });
+        let mut cells: Vec<SeamCell> = c
+            .gains
+            .iter()
+            .map(|g| SeamCell {
+                change: SeamChange::Gain,
+                level: *g,
+                snr_matched: false,
+            })
+            .collect();
+        cells.push(SeamCell {
+            change: SeamChange::Finetune,
+            level: f_epochs as f64,
+            snr_matched: false,
+        });
         for kind in &c.shifts {
             for s in &c.severities {
-                cells.push(SeamCell { change: shift_change(*kind), level: f64::from(*s), snr_matched: false });
+                cells.push(SeamCell {
+                    change: shift_change(*kind),
+                    level: f64::from(*s),
+                    snr_matched: false,
+                });
             }
         }
         for &snr in &c.snr_matched {
             for &sigma in &c.sigmas {
-                cells.push(SeamCell { change: SeamChange::Gaussian, level: sigma, snr_matched: snr });
+                cells.push(SeamCell {
+                    change: SeamChange::Gaussian,
+                    level: sigma,
+                    snr_matched: snr,
+                });
             }
         }
-        Ok(ModularResolved { spec: self.clone(), preset, changes, seeds, cells, test_per_class: p.test_per_class })
+        Ok(ModularResolved {
+            spec: self.clone(),
+            preset,
+            changes,
+            seeds,
+            cells,
+            test_per_class: p.test_per_class,
+        })
     }
 
     /// Seed `seed`'s models: U, U′ (U fine-tuned from U's weights) and a D behind each seam
     /// condition, trained for `e`'s epochs.
-    fn seed_models(&self, seed: u64, e: &Epochs, data_fingerprint: &str) -> Result<SeedModels, VisionError> {
+    fn seed_models(
+        &self,
+        seed: u64,
+        e: &Epochs,
+        data_fingerprint: &str,
+    ) -> Result<SeedModels, VisionError> {
         let (u, f, d) = (&self.upstream, &self.finetune, &self.downstream);
         let upstream = TrainConfig {
             arch: Arch::Pipeline(PipelineConfig::plain(1, u.d)),
@@ -326,13 +404,23 @@ impl ModularSpec {
             data_fingerprint: data_fingerprint.to_string(),
             start_from: None,
         };
-        let finetuned =
-            TrainConfig { epochs: e.finetune, lr: f.lr, schedule: f.schedule, augment: f.augment, start_from: Some(upstream.key()), ..upstream.clone() };
+        let finetuned = TrainConfig {
+            epochs: e.finetune,
+            lr: f.lr,
+            schedule: f.schedule,
+            augment: f.augment,
+            start_from: Some(upstream.key()),
+            ..upstream.clone()
+        };
         let mut downstream = vec![];
         for &seam in &d.seams {
             let (condition, seam_batchnorm, _) = seam_setup(seam, d.e0);
             let config = TrainConfig {
-                arch: Arch::Downstream(DownstreamConfig { blocks: d.blocks, d: u.d, seam_batchnorm }),
+                arch: Arch::Downstream(DownstreamConfig {
+                    blocks: d.blocks,
+                    d: u.d,
+                    seam_batchnorm,
+                }),
                 init: u.init,
                 condition: condition.with_penalty_reduction(PenaltyReduction::default()),
                 seed,
@@ -349,15 +437,27 @@ impl ModularSpec {
             };
             downstream.push((seam, config));
         }
-        for c in std::iter::once(&upstream).chain(std::iter::once(&finetuned)).chain(downstream.iter().map(|(_, c)| c)) {
-            c.validate().map_err(|e| VisionError::ExperimentFile { origin: format!("experiment {}", self.name), why: e.to_string() })?;
+        for c in std::iter::once(&upstream)
+            .chain(std::iter::once(&finetuned))
+            .chain(downstream.iter().map(|(_, c)| c))
+        {
+            c.validate().map_err(|e| VisionError::ExperimentFile {
+                origin: format!("experiment {}", self.name),
+                why: e.to_string(),
+            })?;
         }
-        let job = |config: TrainConfig, depth| ModelJob { config, depth: Some(depth) };
+        let job = |config: TrainConfig, depth| ModelJob {
+            config,
+            depth: Some(depth),
+        };
         Ok(SeedModels {
             seed,
             upstream: job(upstream, 1),
             finetuned: job(finetuned, 1),
-            downstream: downstream.into_iter().map(|(s, c)| (s, job(c, d.blocks + 1))).collect(),
+            downstream: downstream
+                .into_iter()
+                .map(|(s, c)| (s, job(c, d.blocks + 1)))
+                .collect(),
         })
     }
 }
@@ -413,7 +513,14 @@ impl ecnp_core::registry::SpecFile for ModularSpec {
 
 /// A stable hash of a modular spec.
 pub fn spec_key(spec: &ModularSpec) -> String {
-    format!("{:016x}", ecnp_core::rng::stable_hash(serde_json::to_string(spec).expect("spec serialises").as_bytes()))
+    format!(
+        "{:016x}",
+        ecnp_core::rng::stable_hash(
+            serde_json::to_string(spec)
+                .expect("spec serialises")
+                .as_bytes()
+        )
+    )
 }
 
 #[cfg(test)]
@@ -428,47 +535,109 @@ mod tests {
         assert_eq!(paper.seeds.len(), 5);
         let quick = spec.resolve(Preset::Quick, "fp").unwrap();
         assert_eq!(quick.cells.len(), paper.cells.len());
-        assert!(quick.changes.iter().any(|c| c.starts_with("epochs of U 30 → 3")), "{:?}", quick.changes);
+        assert!(
+            quick
+                .changes
+                .iter()
+                .any(|c| c.starts_with("epochs of U 30 → 3")),
+            "{:?}",
+            quick.changes
+        );
         for s in &quick.seeds {
             let u = &s.upstream.config;
             assert_eq!(u.arch, Arch::Pipeline(PipelineConfig::plain(1, 64)));
-            assert_eq!(s.finetuned.config.start_from.as_deref(), Some(u.key().as_str()));
+            assert_eq!(
+                s.finetuned.config.start_from.as_deref(),
+                Some(u.key().as_str())
+            );
             assert!(s.finetuned.config.augment && !u.augment);
             // Every D's key carries its U's (its training data is U's outputs), and the
             // training-free seam reuses the `none` D.
             for (_, d) in &s.downstream {
                 assert!(d.config.data_fingerprint.ends_with(&u.key()));
             }
-            let key = |c: SeamCondition| s.downstream.iter().find(|(x, _)| *x == c).unwrap().1.config.key();
-            assert_eq!(key(SeamCondition::None), key(SeamCondition::ConservationInference));
+            let key = |c: SeamCondition| {
+                s.downstream
+                    .iter()
+                    .find(|(x, _)| *x == c)
+                    .unwrap()
+                    .1
+                    .config
+                    .key()
+            };
+            assert_eq!(
+                key(SeamCondition::None),
+                key(SeamCondition::ConservationInference)
+            );
             assert_ne!(key(SeamCondition::None), key(SeamCondition::Batchnorm));
         }
         // Another seed, another U, other D.
-        assert_ne!(quick.seeds[0].upstream.config.key(), quick.seeds[1].upstream.config.key());
+        assert_ne!(
+            quick.seeds[0].upstream.config.key(),
+            quick.seeds[1].upstream.config.key()
+        );
     }
 
     #[test]
     fn bad_files_are_named() {
         let text = ecnp_core::registry::find("exp6").unwrap().builtin.unwrap();
         for (from, to, want) in [
-            ("severities = [1, 2, 3, 4, 5]", "severities = [0, 2]", "changes.severities must be 1 to 5, got 0"),
-            ("gains = [0.25, 0.5, 2.0, 4.0]", "gains = [0.0]", "changes.gains must be finite and > 0"),
-            ("\"none\", \"conservation\",", "\"none\", \"none\",", "lists a condition twice"),
-            ("table = \"seam\"", "table = \"seeds\"", "table must be \"seam\""),
+            (
+                "severities = [1, 2, 3, 4, 5]",
+                "severities = [0, 2]",
+                "changes.severities must be 1 to 5, got 0",
+            ),
+            (
+                "gains = [0.25, 0.5, 2.0, 4.0]",
+                "gains = [0.0]",
+                "changes.gains must be finite and > 0",
+            ),
+            (
+                "\"none\", \"conservation\",",
+                "\"none\", \"none\",",
+                "lists a condition twice",
+            ),
+            (
+                "table = \"seam\"",
+                "table = \"seeds\"",
+                "table must be \"seam\"",
+            ),
         ] {
             assert!(text.contains(from), "{from}");
-            let err = ModularSpec::from_toml(&text.replace(from, to), "x.toml").unwrap_err().to_string();
+            let err = ModularSpec::from_toml(&text.replace(from, to), "x.toml")
+                .unwrap_err()
+                .to_string();
             assert!(err.starts_with("x.toml: ") && err.contains(want), "{err}");
         }
-        assert!(load("exp1", None).unwrap_err().to_string().contains("not a modular experiment"));
+        assert!(
+            load("exp1", None)
+                .unwrap_err()
+                .to_string()
+                .contains("not a modular experiment")
+        );
     }
 
     #[test]
     fn noise_cells_are_seeded_by_upstream_and_level_alone() {
-        let a = SeamCell { change: SeamChange::Gaussian, level: 0.2, snr_matched: false };
-        let b = SeamCell { snr_matched: true, ..a };
+        let a = SeamCell {
+            change: SeamChange::Gaussian,
+            level: 0.2,
+            snr_matched: false,
+        };
+        let b = SeamCell {
+            snr_matched: true,
+            ..a
+        };
         assert_eq!(a.label(), "gaussian/0.2");
         assert_eq!(b.label(), "gaussian/0.2/snr");
-        assert_eq!(SeamCell { change: SeamChange::Gain, level: 4.0, snr_matched: false }.label(), "gain/4");
+        assert_eq!(
+            SeamCell {
+                change: SeamChange::Gain,
+                level: 4.0,
+                snr_matched: false
+            }
+            .label(),
+            "gain/4"
+        );
     }
 }

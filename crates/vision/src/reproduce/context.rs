@@ -66,7 +66,8 @@ impl Context<'_> {
             Which::Test => &self.data.test,
         };
         let indices = per_class.map(|n| split.first_per_class_indices(n));
-        self.prepared.select(which, split, indices.as_deref(), self.device)
+        self.prepared
+            .select(which, split, indices.as_deref(), self.device)
     }
 }
 

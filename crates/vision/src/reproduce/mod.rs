@@ -53,7 +53,12 @@ pub fn ensure_model(
     let images = |ctx: &Context<'_>| {
         let (images, labels) = ctx.images(Which::Train, job.config.train_per_class);
         let (monitor_images, monitor_labels) = ctx.images(Which::Test, Some(100));
-        Ok(TrainingSet { images, labels, monitor_images, monitor_labels })
+        Ok(TrainingSet {
+            images,
+            labels,
+            monitor_images,
+            monitor_labels,
+        })
     };
     ensure_model_on(ctx, job, preset, test, tag, &images)
 }
@@ -73,11 +78,21 @@ pub fn ensure_model_on(
     if checkpoint::exists(&ctx.out, &key) {
         // The net's layers hold their own references to the loaded variables.
         let (meta, _vs, net) = checkpoint::load(&ctx.out, &key, ctx.device)?;
-        ctx.say(&format!("{tag} reuse {} · {} · seed {} (model {key})", job.config.arch.describe(), job.config.condition.name(), job.config.seed));
+        ctx.say(&format!(
+            "{tag} reuse {} · {} · seed {} (model {key})",
+            job.config.arch.describe(),
+            job.config.condition.name(),
+            job.config.seed
+        ));
         return Ok((meta, net));
     }
     let start = start_of(ctx, job, tag)?;
-    let from = job.config.start_from.as_ref().map(|p| format!(", from model {p}")).unwrap_or_default();
+    let from = job
+        .config
+        .start_from
+        .as_ref()
+        .map(|p| format!(", from model {p}"))
+        .unwrap_or_default();
     ctx.say(&format!(
         "{tag} train {} · {} · seed {} (model {key}, {} epochs{from})",
         job.config.arch.describe(),
@@ -97,17 +112,34 @@ pub fn ensure_model_on(
         }
         _ => 0.0,
     };
-    let mut hooks = Hooks { progress: &mut *ctx.progress, out: &ctx.out, config: &job.config, threads: ctx.threads };
+    let mut hooks = Hooks {
+        progress: &mut *ctx.progress,
+        out: &ctx.out,
+        config: &job.config,
+        threads: ctx.threads,
+    };
     let trained = train::train(
         &job.config,
-        &TrainData { images: &set.images, labels: &set.labels },
-        &TrainData { images: &set.monitor_images, labels: &set.monitor_labels },
+        &TrainData {
+            images: &set.images,
+            labels: &set.labels,
+        },
+        &TrainData {
+            images: &set.monitor_images,
+            labels: &set.monitor_labels,
+        },
         ctx.device,
         start,
         &mut hooks,
     )?;
     let train_seconds = seconds_before + t0.elapsed().as_secs_f64();
-    let clean = train::accuracy(trained.net.as_ref(), &job.config.condition, test.0, test.1, 1000)?;
+    let clean = train::accuracy(
+        trained.net.as_ref(),
+        &job.config.condition,
+        test.0,
+        test.1,
+        1000,
+    )?;
     let meta = ModelMeta {
         key: key.clone(),
         config: job.config.clone(),
@@ -124,7 +156,10 @@ pub fn ensure_model_on(
     };
     checkpoint::save(&ctx.out, &trained.vs, &meta)?;
     checkpoint::remove_snapshots(&ctx.out, &key)?;
-    ctx.say(&format!("    clean test accuracy {clean:.2}% on {} images, {train_seconds:.0} s", meta.test_images));
+    ctx.say(&format!(
+        "    clean test accuracy {clean:.2}% on {} images, {train_seconds:.0} s",
+        meta.test_images
+    ));
     Ok((meta, trained.net))
 }
 
@@ -136,15 +171,24 @@ fn start_of(ctx: &mut Context<'_>, job: &ModelJob, tag: &str) -> Result<train::S
         checkpoint::Resumable::Nothing => None,
         checkpoint::Resumable::From(s, threads) => {
             let also = if threads != ctx.threads {
-                format!("; it trained with {threads} threads, this run has {}, so it goes on with other rounding", ctx.threads)
+                format!(
+                    "; it trained with {threads} threads, this run has {}, so it goes on with other rounding",
+                    ctx.threads
+                )
             } else {
                 String::new()
             };
-            ctx.say(&format!("{tag} resume model {key} after epoch {} of {}{also}", s.epochs.len(), job.config.epochs));
+            ctx.say(&format!(
+                "{tag} resume model {key} after epoch {} of {}{also}",
+                s.epochs.len(),
+                job.config.epochs
+            ));
             Some(s)
         }
         checkpoint::Resumable::Unusable(why) => {
-            ctx.say(&format!("{tag} snapshot of model {key} not used ({why}): training from the start"));
+            ctx.say(&format!(
+                "{tag} snapshot of model {key} not used ({why}): training from the start"
+            ));
             checkpoint::remove_snapshots(&ctx.out, &key)?;
             None
         }
@@ -154,10 +198,19 @@ fn start_of(ctx: &mut Context<'_>, job: &ModelJob, tag: &str) -> Result<train::S
         (None, None) => train::Start::Init,
         (None, Some(parent)) => {
             if !checkpoint::exists(&ctx.out, parent) {
-                return Err(VisionError::ParentMissing { key: key.to_string(), parent: parent.clone(), out: ctx.out.root().to_path_buf() });
+                return Err(VisionError::ParentMissing {
+                    key: key.to_string(),
+                    parent: parent.clone(),
+                    out: ctx.out.root().to_path_buf(),
+                });
             }
             let (_meta, vs, _net) = checkpoint::load(&ctx.out, parent, ctx.device)?;
-            train::Start::Weights(vs.variables().into_iter().map(|(k, v)| (k, v.detach().copy())).collect())
+            train::Start::Weights(
+                vs.variables()
+                    .into_iter()
+                    .map(|(k, v)| (k, v.detach().copy()))
+                    .collect(),
+            )
         }
     })
 }
@@ -199,14 +252,24 @@ impl TestSet {
             Some(n) => format!("test{n}pc"),
             None => "testall".into(),
         };
-        TestSet { images, labels, tag }
+        TestSet {
+            images,
+            labels,
+            tag,
+        }
     }
 }
 
 /// One model of an experiment, made whole: trained (or reused) and every cell of the experiment
 /// evaluated on it, with its clean boundary RMS, in `evals/<key>.json`. The caller holds the
 /// model's lock.
-fn model_and_cells(ctx: &mut Context<'_>, r: &Resolved, job: &ModelJob, test: &TestSet, tag: &str) -> Result<(ModelMeta, EvalCache), VisionError> {
+fn model_and_cells(
+    ctx: &mut Context<'_>,
+    r: &Resolved,
+    job: &ModelJob,
+    test: &TestSet,
+    tag: &str,
+) -> Result<(ModelMeta, EvalCache), VisionError> {
     // Under the model's lock, what a killed writer of this model left is ours to remove, wherever
     // it ran (a process id means nothing across the machines of a cluster).
     let key = job.config.key();
@@ -215,15 +278,30 @@ fn model_and_cells(ctx: &mut Context<'_>, r: &Resolved, job: &ModelJob, test: &T
     let mut done = EvalCache::read(&ctx.out, &meta.key);
     // Every draw of every cell (one per cell, several for a systematic bias with bias_draws).
     let label = |c: &Cell, k: usize| format!("{}/{}", c.draw_label(&meta.key, k), test.tag);
-    let missing: Vec<(&Cell, usize)> =
-        r.cells.iter().flat_map(|c| (0..r.spec.eval.draws_of(c)).map(move |k| (c, k))).filter(|(c, k)| !done.accuracy.contains_key(&label(c, *k))).collect();
+    let missing: Vec<(&Cell, usize)> = r
+        .cells
+        .iter()
+        .flat_map(|c| (0..r.spec.eval.draws_of(c)).map(move |k| (c, k)))
+        .filter(|(c, k)| !done.accuracy.contains_key(&label(c, *k)))
+        .collect();
     // Every model's clean boundary RMS is measured once and kept beside its accuracies: the
     // result records it, and SNR-matched cells scale σ at each boundary by it.
     let need_rms = !done.boundary_rms.contains_key(&test.tag)
-        || budgets_of(r).any(|b| !done.reference_rms.contains_key(&format!("{}/{}", b.name(), test.tag)) || !done.mean_share.contains_key(&test.tag));
+        || budgets_of(r).any(|b| {
+            !done
+                .reference_rms
+                .contains_key(&format!("{}/{}", b.name(), test.tag))
+                || !done.mean_share.contains_key(&test.tag)
+        });
     if !missing.is_empty() || need_rms {
         let t0 = Instant::now();
-        let front = eval::front(net.as_ref(), &job.config.condition, &test.images, &test.labels, r.spec.eval.batch);
+        let front = eval::front(
+            net.as_ref(),
+            &job.config.condition,
+            &test.images,
+            &test.labels,
+            r.spec.eval.batch,
+        );
         if !done.boundary_rms.contains_key(&test.tag) {
             let rms = eval::boundary_rms(net.as_ref(), &job.config.condition, &front)?;
             done.boundary_rms.insert(test.tag.clone(), rms);
@@ -233,29 +311,60 @@ fn model_and_cells(ctx: &mut Context<'_>, r: &Resolved, job: &ModelJob, test: &T
         for budget in budgets_of(r) {
             let k = format!("{}/{}", budget.name(), test.tag);
             if let std::collections::btree_map::Entry::Vacant(slot) = done.reference_rms.entry(k) {
-                slot.insert(eval::reference_rms(net.as_ref(), &job.config.condition, &front, budget)?);
+                slot.insert(eval::reference_rms(
+                    net.as_ref(),
+                    &job.config.condition,
+                    &front,
+                    budget,
+                )?);
             }
             if !done.mean_share.contains_key(&test.tag) {
-                done.mean_share.insert(test.tag.clone(), eval::boundary_mean_share(net.as_ref(), &job.config.condition, &front)?);
+                done.mean_share.insert(
+                    test.tag.clone(),
+                    eval::boundary_mean_share(net.as_ref(), &job.config.condition, &front)?,
+                );
             }
         }
         let mut measured = vec![];
         for (c, k) in &missing {
             let seed = eval::draw_seed(job.config.seed, &meta.key, c, *k);
             let scale = snr_scale_of(c, &done, &test.tag);
-            measured.push((label(c, *k), eval::accuracy(net.as_ref(), &job.config.condition, &front, c, scale.as_deref(), seed)?));
+            measured.push((
+                label(c, *k),
+                eval::accuracy(
+                    net.as_ref(),
+                    &job.config.condition,
+                    &front,
+                    c,
+                    scale.as_deref(),
+                    seed,
+                )?,
+            ));
         }
         done.accuracy.extend(measured);
         done.write(&ctx.out, &meta.key)?;
-        let extra = if need_rms { " (and the clean boundary RMS)" } else { "" };
-        ctx.say(&format!("    evaluated {} cells{extra} in {:.1} s", missing.len(), t0.elapsed().as_secs_f64()));
+        let extra = if need_rms {
+            " (and the clean boundary RMS)"
+        } else {
+            ""
+        };
+        ctx.say(&format!(
+            "    evaluated {} cells{extra} in {:.1} s",
+            missing.len(),
+            t0.elapsed().as_secs_f64()
+        ));
     }
     Ok((meta, done))
 }
 
 /// The budget references beyond the signal's own that `r`'s cells measure.
 fn budgets_of(r: &Resolved) -> impl Iterator<Item = eval::BudgetRef> + '_ {
-    r.spec.eval.budgets.iter().copied().filter(|b| !b.is_signal())
+    r.spec
+        .eval
+        .budgets
+        .iter()
+        .copied()
+        .filter(|b| !b.is_signal())
 }
 
 /// What an SNR-matched cell's σ is multiplied by at each boundary: the model's clean RMS of the
@@ -267,7 +376,9 @@ fn snr_scale_of(c: &Cell, done: &EvalCache, tag: &str) -> Option<Vec<f64>> {
     if c.budget.is_signal() {
         return done.boundary_rms.get(tag).cloned();
     }
-    done.reference_rms.get(&format!("{}/{tag}", c.budget.name())).map(|v| vec![*v])
+    done.reference_rms
+        .get(&format!("{}/{tag}", c.budget.name()))
+        .map(|v| vec![*v])
 }
 
 /// What a worker pass did.
@@ -287,7 +398,11 @@ pub struct WorkDone {
 /// next pass. No result file is written: the run that started the workers assembles them.
 ///
 /// With `only`, the pass is limited to that model (a Slurm array task's one model).
-pub fn work(ctx: &mut Context<'_>, r: &Resolved, only: Option<&str>) -> Result<WorkDone, VisionError> {
+pub fn work(
+    ctx: &mut Context<'_>,
+    r: &Resolved,
+    only: Option<&str>,
+) -> Result<WorkDone, VisionError> {
     // No folder-wide clean-up here: workers may run on several machines at once, where another's
     // process ids mean nothing; each model's temporaries go under its lock (`model_and_cells`).
     let test = TestSet::new(ctx, r);
@@ -298,7 +413,9 @@ pub fn work(ctx: &mut Context<'_>, r: &Resolved, only: Option<&str>) -> Result<W
             continue;
         }
         let tag = format!("[{} {}/{}]", r.spec.name, i + 1, r.models.len());
-        done.take(ctx, &key, is_whole(ctx, r, job, &test), |ctx| model_and_cells(ctx, r, job, &test, &tag).map(drop))?;
+        done.take(ctx, &key, is_whole(ctx, r, job, &test), |ctx| {
+            model_and_cells(ctx, r, job, &test, &tag).map(drop)
+        })?;
     }
     Ok(done)
 }
@@ -318,7 +435,11 @@ impl WorkDone {
             self.whole += 1;
             return Ok(());
         }
-        let Some(_lock) = ctx.out.try_lock_model(claim).map_err(VisionError::io(ctx.out.locks()))? else {
+        let Some(_lock) = ctx
+            .out
+            .try_lock_model(claim)
+            .map_err(VisionError::io(ctx.out.locks()))?
+        else {
             self.busy += 1;
             return Ok(());
         };
@@ -336,7 +457,12 @@ fn is_whole(ctx: &Context<'_>, r: &Resolved, job: &ModelJob, test: &TestSet) -> 
     }
     let done = EvalCache::read(&ctx.out, &key);
     done.boundary_rms.contains_key(&test.tag)
-        && r.cells.iter().all(|c| (0..r.spec.eval.draws_of(c)).all(|k| done.accuracy.contains_key(&format!("{}/{}", c.draw_label(&key, k), test.tag))))
+        && r.cells.iter().all(|c| {
+            (0..r.spec.eval.draws_of(c)).all(|k| {
+                done.accuracy
+                    .contains_key(&format!("{}/{}", c.draw_label(&key, k), test.tag))
+            })
+        })
 }
 
 /// Run a resolved experiment and write its result files; returns the result.
@@ -360,28 +486,53 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
         let label = |c: &Cell, k: usize| format!("{}/{}", c.draw_label(&meta.key, k), test.tag);
         let rms = done.boundary_rms[&test.tag].clone();
         boundary_rms.insert(meta.key.clone(), rms.clone());
-        if let Some(share) = done.mean_share.get(&test.tag).filter(|_| budgets_of(r).next().is_some()) {
+        if let Some(share) = done
+            .mean_share
+            .get(&test.tag)
+            .filter(|_| budgets_of(r).next().is_some())
+        {
             boundary_mean_share.insert(meta.key.clone(), share.clone());
         }
         for c in &r.cells {
             // Every budget's clean cell is the signal's (σ = 0 perturbs nothing, whatever it is
             // measured against).
-            let clean_cell = Cell { sigma: 0.0, budget: eval::BudgetRef::Signal, ..(*c).clone() };
+            let clean_cell = Cell {
+                sigma: 0.0,
+                budget: eval::BudgetRef::Signal,
+                ..(*c).clone()
+            };
             let clean = done.accuracy[&label(&clean_cell, 0)];
             let acc = done.accuracy[&label(c, 0)];
             let scale = snr_scale_of(c, &done, &test.tag);
             let mut row = row(job, &meta, c, acc, clean, scale);
             // A width study's rows say their width (its grid has several).
-            if let (false, Arch::Resnet18(resnet)) = (r.spec.model.widths.is_empty(), job.config.arch) {
+            if let (false, Arch::Resnet18(resnet)) =
+                (r.spec.model.widths.is_empty(), job.config.arch)
+            {
                 row.width = Some(resnet.width);
             }
             let k = r.spec.eval.draws_of(c);
             if k > 1 {
-                let retained: Vec<f64> = (0..k).map(|i| if clean > 0.0 { 100.0 * done.accuracy[&label(c, i)] / clean } else { 0.0 }).collect();
-                row.draws =
-                    Some(ecnp_core::results::Draws { count: k, mean: ecnp_core::stats::mean(&retained)?, sd: ecnp_core::stats::sample_std(&retained)? });
+                let retained: Vec<f64> = (0..k)
+                    .map(|i| {
+                        if clean > 0.0 {
+                            100.0 * done.accuracy[&label(c, i)] / clean
+                        } else {
+                            0.0
+                        }
+                    })
+                    .collect();
+                row.draws = Some(ecnp_core::results::Draws {
+                    count: k,
+                    mean: ecnp_core::stats::mean(&retained)?,
+                    sd: ecnp_core::stats::sample_std(&retained)?,
+                });
             }
-            if c.budget.is_signal() { rows.push(row) } else { like_for_like.push(row) }
+            if c.budget.is_signal() {
+                rows.push(row)
+            } else {
+                like_for_like.push(row)
+            }
         }
     }
     let first = r.models.first().map(|m| &m.config);
@@ -396,7 +547,13 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
         seeds: r.spec.train.seeds.clone(),
         epochs: first.map(|c| c.epochs).unwrap_or(0),
         epochs_by_norm: crate::experiment::epochs_by_norm(&r.models),
-        train_images: first.map(|c| c.train_per_class.map(|n| n * 10).unwrap_or(ctx.data.train.len())).unwrap_or(0),
+        train_images: first
+            .map(|c| {
+                c.train_per_class
+                    .map(|n| n * 10)
+                    .unwrap_or(ctx.data.train.len())
+            })
+            .unwrap_or(0),
         test_images: test.images.size()[0] as usize,
         normalization: (ctx.norm.mean, ctx.norm.std),
         device: format!("{:?}", ctx.device),
@@ -414,7 +571,14 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
     Ok(result)
 }
 
-fn row(job: &ModelJob, meta: &ModelMeta, c: &Cell, acc: f64, clean: f64, snr_scale: Option<Vec<f64>>) -> ResultRow {
+fn row(
+    job: &ModelJob,
+    meta: &ModelMeta,
+    c: &Cell,
+    acc: f64,
+    clean: f64,
+    snr_scale: Option<Vec<f64>>,
+) -> ResultRow {
     let norm = match job.config.arch {
         Arch::Resnet18(r) => Some(r.norm),
         Arch::Pipeline(_) | Arch::Downstream(_) => None,
@@ -436,7 +600,11 @@ fn row(job: &ModelJob, meta: &ModelMeta, c: &Cell, acc: f64, clean: f64, snr_sca
         snr_scale,
         accuracy: acc,
         clean_accuracy: clean,
-        retained: if clean > 0.0 { 100.0 * acc / clean } else { 0.0 },
+        retained: if clean > 0.0 {
+            100.0 * acc / clean
+        } else {
+            0.0
+        },
         draws: None,
         non_finite: None,
     }

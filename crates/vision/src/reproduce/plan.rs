@@ -28,7 +28,9 @@ impl Plan {
     /// [`step_seconds`] measured here), less the epochs their snapshots already hold.
     pub fn train_seconds(&self) -> f64 {
         // A fold from +0, not `sum`: the sum of no f64 is −0, which a plan prints as "≈ -0 s".
-        self.to_train.iter().fold(0.0, |total, t| total + t.remaining_seconds)
+        self.to_train
+            .iter()
+            .fold(0.0, |total, t| total + t.remaining_seconds)
     }
 
     /// Estimated wall time of the training with `jobs` workers of `threads` threads each on
@@ -41,7 +43,10 @@ impl Plan {
         let stretch = ((jobs * threads.max(1)) as f64 / cores.max(1) as f64).max(1.0);
         let mut free_at = vec![0.0f64; jobs];
         for t in &self.to_train {
-            let first = free_at.iter_mut().min_by(|a, b| a.total_cmp(b)).expect("at least one job");
+            let first = free_at
+                .iter_mut()
+                .min_by(|a, b| a.total_cmp(b))
+                .expect("at least one job");
             *first += t.remaining_seconds * stretch;
         }
         free_at.into_iter().fold(0.0, f64::max)
@@ -49,7 +54,12 @@ impl Plan {
 
     /// The models to train that resume from a snapshot, and the epochs those snapshots hold.
     pub fn resumed(&self) -> (usize, usize) {
-        let from: Vec<usize> = self.to_train.iter().map(|t| t.epochs_done).filter(|e| *e > 0).collect();
+        let from: Vec<usize> = self
+            .to_train
+            .iter()
+            .map(|t| t.epochs_done)
+            .filter(|e| *e > 0)
+            .collect();
         (from.len(), from.iter().sum())
     }
 }
@@ -72,7 +82,10 @@ pub struct ToTrain {
 /// after three warm-up steps, on random data of its batch size. A short calibration, not a
 /// benchmark. Three warm-up steps, since the first steps of a process are slow while libtorch's
 /// allocator maps its memory (measured: `docs/timings.md`, "The run's plan").
-pub fn step_seconds(config: &crate::train::TrainConfig, device: Device) -> Result<f64, VisionError> {
+pub fn step_seconds(
+    config: &crate::train::TrainConfig,
+    device: Device,
+) -> Result<f64, VisionError> {
     const WARM_UP: usize = 3;
     const TIMED: usize = 5;
     use tch::nn::OptimizerConfig;
@@ -106,7 +119,10 @@ pub fn step_seconds(config: &crate::train::TrainConfig, device: Device) -> Resul
 /// trained, which resume from a snapshot, and how long the rest should take, from one calibration per architecture and batch
 /// size. Experiment 6's downstream modules, which train on cached features in seconds, are left to
 /// the caller to leave out.
-pub fn plan<'a>(ctx: &Context<'_>, jobs: impl IntoIterator<Item = &'a ModelJob>) -> Result<Plan, VisionError> {
+pub fn plan<'a>(
+    ctx: &Context<'_>,
+    jobs: impl IntoIterator<Item = &'a ModelJob>,
+) -> Result<Plan, VisionError> {
     let mut seen = std::collections::BTreeSet::new();
     let (mut models, mut reused, mut to_train) = (0, 0, vec![]);
     let mut calibrated: BTreeMap<String, f64> = BTreeMap::new();
@@ -129,13 +145,25 @@ pub fn plan<'a>(ctx: &Context<'_>, jobs: impl IntoIterator<Item = &'a ModelJob>)
                 s
             }
         };
-        let images = job.config.train_per_class.map_or(ctx.data.train.len(), |n| n * 10);
+        let images = job
+            .config
+            .train_per_class
+            .map_or(ctx.data.train.len(), |n| n * 10);
         let per_epoch = per_step * images.div_ceil(job.config.batch_size) as f64;
         let epochs_done = checkpoint::snapshot_epochs(&ctx.out, &key).min(job.config.epochs);
         let remaining_seconds = per_epoch * (job.config.epochs - epochs_done) as f64;
-        to_train.push(ToTrain { key, seconds: per_epoch * job.config.epochs as f64, epochs_done, remaining_seconds });
+        to_train.push(ToTrain {
+            key,
+            seconds: per_epoch * job.config.epochs as f64,
+            epochs_done,
+            remaining_seconds,
+        });
     }
-    Ok(Plan { models, reused, to_train })
+    Ok(Plan {
+        models,
+        reused,
+        to_train,
+    })
 }
 
 #[cfg(test)]
@@ -144,21 +172,50 @@ mod tests {
 
     #[test]
     fn a_plan_counts_the_models_resuming_and_the_epochs_their_snapshots_hold() {
-        let t = |epochs_done| ToTrain { key: "k".into(), seconds: 30.0, epochs_done, remaining_seconds: (30 - epochs_done) as f64 };
-        let plan = Plan { models: 5, reused: 1, to_train: vec![t(13), t(0), t(13), t(0)] };
+        let t = |epochs_done| ToTrain {
+            key: "k".into(),
+            seconds: 30.0,
+            epochs_done,
+            remaining_seconds: (30 - epochs_done) as f64,
+        };
+        let plan = Plan {
+            models: 5,
+            reused: 1,
+            to_train: vec![t(13), t(0), t(13), t(0)],
+        };
         assert_eq!(plan.resumed(), (2, 26));
         // The one-at-a-time estimate is what the snapshots leave: 17 + 30 + 17 + 30.
         assert_eq!(plan.train_seconds(), 94.0);
-        assert_eq!(Plan { to_train: vec![t(0)], ..plan.clone() }.resumed(), (0, 0));
+        assert_eq!(
+            Plan {
+                to_train: vec![t(0)],
+                ..plan.clone()
+            }
+            .resumed(),
+            (0, 0)
+        );
         // Nothing to train is +0 seconds, not −0.
-        let none = Plan { to_train: vec![], ..plan }.train_seconds();
+        let none = Plan {
+            to_train: vec![],
+            ..plan
+        }
+        .train_seconds();
         assert!(none == 0.0 && none.is_sign_positive(), "{none}");
     }
 
     #[test]
     fn the_wall_time_deals_the_models_to_the_jobs_and_stretches_an_oversubscribed_machine() {
-        let t = |remaining_seconds| ToTrain { key: "k".into(), seconds: 30.0, epochs_done: 0, remaining_seconds };
-        let plan = Plan { models: 4, reused: 0, to_train: vec![t(30.0), t(10.0), t(10.0), t(30.0)] };
+        let t = |remaining_seconds| ToTrain {
+            key: "k".into(),
+            seconds: 30.0,
+            epochs_done: 0,
+            remaining_seconds,
+        };
+        let plan = Plan {
+            models: 4,
+            reused: 0,
+            to_train: vec![t(30.0), t(10.0), t(10.0), t(30.0)],
+        };
         // One job: the sum, whatever the cores.
         assert_eq!(plan.wall_seconds(1, 1, 2), 80.0);
         assert_eq!(plan.train_seconds(), 80.0);
@@ -168,6 +225,13 @@ mod tests {
         assert_eq!(plan.wall_seconds(2, 2, 2), 100.0);
         // More jobs than models: the longest model.
         assert_eq!(plan.wall_seconds(8, 1, 8), 30.0);
-        assert_eq!(Plan { to_train: vec![], ..plan }.wall_seconds(2, 1, 2), 0.0);
+        assert_eq!(
+            Plan {
+                to_train: vec![],
+                ..plan
+            }
+            .wall_seconds(2, 1, 2),
+            0.0
+        );
     }
 }

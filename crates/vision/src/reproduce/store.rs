@@ -35,7 +35,10 @@ impl EvalCache {
     /// The cache of model `key` under `out`; empty when there is none yet (or it is unreadable:
     /// then everything is measured again).
     pub fn read(out: &RunDir, key: &str) -> EvalCache {
-        let flat: BTreeMap<String, f64> = std::fs::read(out.evals(key)).ok().and_then(|b| serde_json::from_slice(&b).ok()).unwrap_or_default();
+        let flat: BTreeMap<String, f64> = std::fs::read(out.evals(key))
+            .ok()
+            .and_then(|b| serde_json::from_slice(&b).ok())
+            .unwrap_or_default();
         let mut cache = EvalCache::default();
         let (mut rms, mut share): (PerBoundary, PerBoundary) = Default::default();
         let per_boundary = |k: &str, prefix: &str| -> Option<(usize, String)> {
@@ -74,7 +77,10 @@ impl EvalCache {
     /// Write it atomically.
     pub fn write(&self, out: &RunDir, key: &str) -> Result<(), VisionError> {
         let mut flat = self.accuracy.clone();
-        for (prefix, map) in [(RMS_PREFIX, &self.boundary_rms), (SHARE_PREFIX, &self.mean_share)] {
+        for (prefix, map) in [
+            (RMS_PREFIX, &self.boundary_rms),
+            (SHARE_PREFIX, &self.mean_share),
+        ] {
             for (tag, v) in map {
                 for (i, x) in v.iter().enumerate() {
                     flat.insert(format!("{prefix}{i}/{tag}"), *x);
@@ -91,10 +97,19 @@ impl EvalCache {
 
 /// Model `key`'s lock: the one writer of that model among every process sharing `ctx.out`. Waits
 /// while another holds it, saying so once.
-pub fn lock_model(ctx: &mut Context<'_>, key: &str, tag: &str) -> Result<ecnp_core::io::WorkLock, VisionError> {
+pub fn lock_model(
+    ctx: &mut Context<'_>,
+    key: &str,
+    tag: &str,
+) -> Result<ecnp_core::io::WorkLock, VisionError> {
     let out = ctx.out.clone();
-    out.lock_model(key, &mut || ctx.progress.line(&format!("{tag} waiting for another run on {} to finish model {key}", out.root().display())))
-        .map_err(VisionError::io(out.locks()))
+    out.lock_model(key, &mut || {
+        ctx.progress.line(&format!(
+            "{tag} waiting for another run on {} to finish model {key}",
+            out.root().display()
+        ))
+    })
+    .map_err(VisionError::io(out.locks()))
 }
 
 #[cfg(test)]
@@ -109,20 +124,34 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let run = RunDir::new(dir.path());
         let mut c = EvalCache::default();
-        c.boundary_rms.insert("testall".into(), vec![0.12499999895691871_f64, 1.0 / 3.0]);
-        c.accuracy.insert("k/gaussian/0.1/first/testall".into(), 52.28);
+        c.boundary_rms
+            .insert("testall".into(), vec![0.12499999895691871_f64, 1.0 / 3.0]);
+        c.accuracy
+            .insert("k/gaussian/0.1/first/testall".into(), 52.28);
         c.write(&run, "k").unwrap();
         let back = EvalCache::read(&run, "k");
         assert_eq!(back, c);
-        for (a, b) in back.boundary_rms["testall"].iter().zip(&c.boundary_rms["testall"]) {
+        for (a, b) in back.boundary_rms["testall"]
+            .iter()
+            .zip(&c.boundary_rms["testall"])
+        {
             assert_eq!(a.to_bits(), b.to_bits());
         }
         // The file is the flat map every earlier run wrote, so their caches are reused as they are.
-        let flat: BTreeMap<String, f64> = serde_json::from_slice(&std::fs::read(run.evals("k")).unwrap()).unwrap();
+        let flat: BTreeMap<String, f64> =
+            serde_json::from_slice(&std::fs::read(run.evals("k")).unwrap()).unwrap();
         let keys: Vec<&str> = flat.keys().map(String::as_str).collect();
-        assert_eq!(keys, ["boundary_rms/0/testall", "boundary_rms/1/testall", "k/gaussian/0.1/first/testall"]);
+        assert_eq!(
+            keys,
+            [
+                "boundary_rms/0/testall",
+                "boundary_rms/1/testall",
+                "k/gaussian/0.1/first/testall"
+            ]
+        );
         // A list with a gap (a boundary lost) is not trusted: it is measured again.
-        let gap: BTreeMap<&str, f64> = [("boundary_rms/0/t", 1.0), ("boundary_rms/2/t", 2.0)].into();
+        let gap: BTreeMap<&str, f64> =
+            [("boundary_rms/0/t", 1.0), ("boundary_rms/2/t", 2.0)].into();
         write_atomic(&run.evals("g"), &serde_json::to_vec(&gap).unwrap()).unwrap();
         assert!(EvalCache::read(&run, "g").boundary_rms.is_empty());
         assert_eq!(EvalCache::read(&run, "missing"), EvalCache::default());

@@ -20,10 +20,14 @@ pub const THEORY_SIGMAS: [f64; 5] = [0.1, 0.2, 0.5, 1.0, 2.0];
 /// every conservation model, Eq. 1 on every baseline. Trains nothing: models of a source not yet
 /// trained under `ctx.out` are left out, and the log says which experiment to run to include them.
 /// Writes `results/theory.json`.
-pub fn run_theory(ctx: &mut Context<'_>, sources: &[Resolved]) -> Result<TheoryResult, VisionError> {
-    let first = sources
-        .first()
-        .ok_or_else(|| VisionError::ExperimentFile { origin: "experiment theory".into(), why: "needs at least one source experiment".into() })?;
+pub fn run_theory(
+    ctx: &mut Context<'_>,
+    sources: &[Resolved],
+) -> Result<TheoryResult, VisionError> {
+    let first = sources.first().ok_or_else(|| VisionError::ExperimentFile {
+        origin: "experiment theory".into(),
+        why: "needs at least one source experiment".into(),
+    })?;
     let (tx, ty) = ctx.images(Which::Test, first.test_per_class);
     let mut seen = std::collections::BTreeSet::new();
     let (mut attenuation, mut compounding) = (vec![], vec![]);
@@ -52,8 +56,19 @@ pub fn run_theory(ctx: &mut Context<'_>, sources: &[Resolved]) -> Result<TheoryR
                 continue;
             }
             let kind = if eq1 { "compounding" } else { "attenuation" };
-            measure_model(ctx, job, eq1, (&tx, &ty), &mut attenuation, &mut compounding)?;
-            ctx.say(&format!("theory: {kind} measured on model {key} ({}, {})", job.config.arch.describe(), cond.name()));
+            measure_model(
+                ctx,
+                job,
+                eq1,
+                (&tx, &ty),
+                &mut attenuation,
+                &mut compounding,
+            )?;
+            ctx.say(&format!(
+                "theory: {kind} measured on model {key} ({}, {})",
+                job.config.arch.describe(),
+                cond.name()
+            ));
         }
         if !missing.is_empty() {
             ctx.say(&format!(
@@ -109,7 +124,15 @@ fn measure_model(
                     seed: job.config.seed,
                     ..Default::default()
                 };
-                compounding.extend(theory::compounding(net.as_ref(), &cond, &front, sigma, seed, gains, &row)?);
+                compounding.extend(theory::compounding(
+                    net.as_ref(),
+                    &cond,
+                    &front,
+                    sigma,
+                    seed,
+                    gains,
+                    &row,
+                )?);
             }
             None => {
                 let row = AttenuationRow {
@@ -119,7 +142,14 @@ fn measure_model(
                     seed: job.config.seed,
                     ..Default::default()
                 };
-                attenuation.push(theory::attenuation(net.as_ref(), &cond, &front, sigma, seed, row)?);
+                attenuation.push(theory::attenuation(
+                    net.as_ref(),
+                    &cond,
+                    &front,
+                    sigma,
+                    seed,
+                    row,
+                )?);
             }
         }
     }

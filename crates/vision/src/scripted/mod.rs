@@ -52,12 +52,30 @@ pub struct SweepOutcome {
 ///
 /// # Shapes
 /// `x`: `[N, …]`, `y`: `[N]` → `[N, …]`
-fn attack(pair: &ScriptedPair, guard: SeamGuard, cell: &Cell, x: &Tensor, y: &Tensor, seed: u64) -> Result<Tensor, VisionError> {
+fn attack(
+    pair: &ScriptedPair,
+    guard: SeamGuard,
+    cell: &Cell,
+    x: &Tensor,
+    y: &Tensor,
+    seed: u64,
+) -> Result<Tensor, VisionError> {
     let shape = x.size();
-    let surrogate = if cell.noise == ecnp_core::NoiseKind::PgdTransfer { SeamGuard::Off } else { guard };
-    let cfg = crate::attack::PgdConfig { seed, ..crate::attack::PgdConfig::for_kind(cell.noise) };
+    let surrogate = if cell.noise == ecnp_core::NoiseKind::PgdTransfer {
+        SeamGuard::Off
+    } else {
+        guard
+    };
+    let cfg = crate::attack::PgdConfig {
+        seed,
+        ..crate::attack::PgdConfig::for_kind(cell.noise)
+    };
     let flat = x.flatten(1, -1);
-    let adv = tch::with_grad(|| crate::attack::pgd_on(&flat, y, cell.sigma, &cfg, &mut |s| pair.downstream(&surrogate.apply(&s.view(shape.as_slice())))))?;
+    let adv = tch::with_grad(|| {
+        crate::attack::pgd_on(&flat, y, cell.sigma, &cfg, &mut |s| {
+            pair.downstream(&surrogate.apply(&s.view(shape.as_slice())))
+        })
+    })?;
     Ok(adv.view(shape.as_slice()))
 }
 
@@ -85,35 +103,61 @@ pub fn sweep(
     let signals = match non_finite_count(&upstream_bad) {
         None => signals,
         Some((count, first)) if spec.non_finite == NonFinite::Error => {
-            return Err(VisionError::NonFinite { module: pair.names.0.clone(), count, samples: n, first, during: "on the clean inputs".into() });
+            return Err(VisionError::NonFinite {
+                module: pair.names.0.clone(),
+                count,
+                samples: n,
+                first,
+                during: "on the clean inputs".into(),
+            });
         }
         Some(_) => {
-            let column: Vec<i64> = std::iter::once(n).chain(std::iter::repeat_n(1, signals.dim() - 1)).collect();
-            signals.where_self(&upstream_bad.logical_not().view(column.as_slice()), &signals.zeros_like())
+            let column: Vec<i64> = std::iter::once(n)
+                .chain(std::iter::repeat_n(1, signals.dim() - 1))
+                .collect();
+            signals.where_self(
+                &upstream_bad.logical_not().view(column.as_slice()),
+                &signals.zeros_like(),
+            )
         }
     };
     let finite = signals.index_select(0, &upstream_bad.logical_not().nonzero().squeeze_dim(1));
     if finite.size()[0] == 0 {
         return Err(VisionError::SeamInput {
             file: pair.names.0.clone(),
-            why: format!("the upstream module returned NaN or ±inf for all {n} samples: nothing to evaluate"),
+            why: format!(
+                "the upstream module returned NaN or ±inf for all {n} samples: nothing to evaluate"
+            ),
         });
     }
-    let plain = tch::no_grad(|| crate::eval::map_batches(&signals, spec.batch, |x| pair.downstream(x)))?;
+    let plain =
+        tch::no_grad(|| crate::eval::map_batches(&signals, spec.batch, |x| pair.downstream(x)))?;
     let plain_seconds = t0.elapsed().as_secs_f64();
-    let seam = SeamIdentity { shape: signals.size()[1..].to_vec(), upstream_sha256: pair.upstream_sha256.clone() };
+    let seam = SeamIdentity {
+        shape: signals.size()[1..].to_vec(),
+        upstream_sha256: pair.upstream_sha256.clone(),
+    };
     let calibration = match calibration {
         Some((c, file)) => {
             c.check_seam(&seam, file)?;
             c
         }
-        None => Calibration { seam: Some(seam), ..Calibration::measure(&finite)? },
+        None => Calibration {
+            seam: Some(seam),
+            ..Calibration::measure(&finite)?
+        },
     };
-    let bad_batches: Vec<Tensor> = (0..n).step_by(spec.batch as usize).map(|i| upstream_bad.narrow(0, i, spec.batch.min(n - i))).collect();
+    let bad_batches: Vec<Tensor> = (0..n)
+        .step_by(spec.batch as usize)
+        .map(|i| upstream_bad.narrow(0, i, spec.batch.min(n - i)))
+        .collect();
     let mut run = GuardSweep {
         pair,
         spec,
-        batches: crate::eval::batches(&signals, &labels, spec.batch).zip(bad_batches).map(|((x, y), b)| (x, y, b)).collect(),
+        batches: crate::eval::batches(&signals, &labels, spec.batch)
+            .zip(bad_batches)
+            .map(|((x, y), b)| (x, y, b))
+            .collect(),
         rms: crate::modular::signal_rms(&finite),
         calibration: &calibration,
         n,
@@ -127,11 +171,26 @@ pub fn sweep(
     }
     let sweep_seconds = t1.elapsed().as_secs_f64();
     let (rms, passes) = (run.rms, run.passes);
-    let spec_key = format!("{:016x}", ecnp_core::rng::stable_hash(format!("{spec:?}/{:?}/{}/{}", pair.names, calibration.mean_energy, data.origin).as_bytes()));
+    let spec_key = format!(
+        "{:016x}",
+        ecnp_core::rng::stable_hash(
+            format!(
+                "{spec:?}/{:?}/{}/{}",
+                pair.names, calibration.mean_energy, data.origin
+            )
+            .as_bytes()
+        )
+    );
     let result = ExperimentResult {
         schema: ecnp_core::results::SCHEMA,
         experiment: spec.name.clone(),
-        title: format!("Seam between {} and {} on {} ({})", pair.names.0, pair.names.1, data.origin, spec.metric.name()),
+        title: format!(
+            "Seam between {} and {} on {} ({})",
+            pair.names.0,
+            pair.names.1,
+            data.origin,
+            spec.metric.name()
+        ),
         table: TableKind::SeamEval,
         init: "torchscript".into(),
         preset: "seam".into(),
@@ -164,17 +223,33 @@ pub fn sweep(
 
 /// Two samples through both modules first (two, so that a batch dimension cannot hide): a misfit
 /// is named before anything long runs.
-fn probe(pair: &ScriptedPair, data: &SeamData, spec: &SweepSpec, inputs: &Tensor, labels: &Tensor) -> Result<(), VisionError> {
+fn probe(
+    pair: &ScriptedPair,
+    data: &SeamData,
+    spec: &SweepSpec,
+    inputs: &Tensor,
+    labels: &Tensor,
+) -> Result<(), VisionError> {
     let n_probe = data.len().min(2);
     let seam = tch::no_grad(|| pair.upstream(&inputs.narrow(0, 0, n_probe)))?;
     if seam.dim() < 2 || seam.size()[0] != n_probe {
         return Err(VisionError::SeamInput {
             file: pair.names.0.clone(),
-            why: format!("the upstream module returned shape {:?} for {n_probe} samples; the seam needs [{n_probe}, …] (one signal per sample)", seam.size()),
+            why: format!(
+                "the upstream module returned shape {:?} for {n_probe} samples; the seam needs [{n_probe}, …] (one signal per sample)",
+                seam.size()
+            ),
         });
     }
     let probe = tch::no_grad(|| pair.downstream(&seam))?;
-    check_downstream(spec.metric, &probe, n_probe, labels, &pair.names.1, &data.origin)
+    check_downstream(
+        spec.metric,
+        &probe,
+        n_probe,
+        labels,
+        &pair.names.1,
+        &data.origin,
+    )
 }
 
 /// The sweep of one pair's seam signals, guard by guard.
@@ -206,17 +281,44 @@ impl GuardSweep<'_> {
     /// The downstream module behind `guard` on one batch `x`: per sample whether it is right
     /// (accuracy) or its squared error (MSE), with the samples whose output holds NaN or ±inf
     /// (beside those the upstream module left so, `upstream_bad`) an error or counted wrong.
-    fn judge(&self, guard: SeamGuard, x: &Tensor, y: &Tensor, upstream_bad: &Tensor, cell: &Cell) -> Result<(Tensor, Tensor), VisionError> {
+    fn judge(
+        &self,
+        guard: SeamGuard,
+        x: &Tensor,
+        y: &Tensor,
+        upstream_bad: &Tensor,
+        cell: &Cell,
+    ) -> Result<(Tensor, Tensor), VisionError> {
         let out = self.pair.downstream(&guard.apply(x))?;
         let bad = non_finite_rows(&out);
-        if let (NonFinite::Error, Some((count, first))) = (self.spec.non_finite, non_finite_count(&bad.logical_and(&upstream_bad.logical_not()))) {
-            let during = format!("behind the {} guard under {}", guard.name(), cell.label(&self.spec.name));
-            return Err(VisionError::NonFinite { module: self.pair.names.1.clone(), count, samples: x.size()[0], first, during });
+        if let (NonFinite::Error, Some((count, first))) = (
+            self.spec.non_finite,
+            non_finite_count(&bad.logical_and(&upstream_bad.logical_not())),
+        ) {
+            let during = format!(
+                "behind the {} guard under {}",
+                guard.name(),
+                cell.label(&self.spec.name)
+            );
+            return Err(VisionError::NonFinite {
+                module: self.pair.names.1.clone(),
+                count,
+                samples: x.size()[0],
+                first,
+                during,
+            });
         }
         let bad = bad.logical_or(upstream_bad);
         let per_sample = match self.spec.metric {
-            Metric::Accuracy => out.argmax(1, false).eq_tensor(y).logical_and(&bad.logical_not()).to_kind(Kind::Double),
-            Metric::Mse => (&out - y).square().reshape([x.size()[0], -1]).sum_dim_intlist([1i64].as_slice(), false, Kind::Double),
+            Metric::Accuracy => out
+                .argmax(1, false)
+                .eq_tensor(y)
+                .logical_and(&bad.logical_not())
+                .to_kind(Kind::Double),
+            Metric::Mse => (&out - y)
+                .square()
+                .reshape([x.size()[0], -1])
+                .sum_dim_intlist([1i64].as_slice(), false, Kind::Double),
         };
         Ok((per_sample, bad))
     }
@@ -231,23 +333,46 @@ impl GuardSweep<'_> {
         let cell_seed = derive_seed(spec.seed, &cell.label(&spec.name));
         let (mut sum, mut non_finite) = (0.0, 0i64);
         if cell.noise.is_attack() && cell.sigma > 0.0 {
-            let random = Cell { noise: ecnp_core::NoiseKind::GaussianEnergy, ..cell.clone() };
-            let mut floor = Injector::new(&random, None, derive_seed(spec.seed, &random.label(&spec.name)))?;
+            let random = Cell {
+                noise: ecnp_core::NoiseKind::GaussianEnergy,
+                ..cell.clone()
+            };
+            let mut floor = Injector::new(
+                &random,
+                None,
+                derive_seed(spec.seed, &random.label(&spec.name)),
+            )?;
             for (i, (x, y, up)) in self.batches.iter().enumerate() {
-                let adv = attack(pair, guard, cell, x, y, derive_seed(cell_seed, &format!("batch {i}"))).map_err(|e| match e {
-                    VisionError::NoGradient { why } => {
-                        VisionError::SeamInput { file: pair.names.1.clone(), why: format!("{} cannot attack it: {why}", cell.noise) }
-                    }
+                let adv = attack(
+                    pair,
+                    guard,
+                    cell,
+                    x,
+                    y,
+                    derive_seed(cell_seed, &format!("batch {i}")),
+                )
+                .map_err(|e| match e {
+                    VisionError::NoGradient { why } => VisionError::SeamInput {
+                        file: pair.names.1.clone(),
+                        why: format!("{} cannot attack it: {why}", cell.noise),
+                    },
                     other => other,
                 })?;
                 let noisy = floor.inject(0, x)?.unwrap_or_else(|| x.shallow_clone());
                 let (hit, bad) = self.judge(guard, &adv, y, up, cell)?;
                 let (hit_random, bad_random) = self.judge(guard, &noisy, y, up, cell)?;
                 sum += hit.minimum(&hit_random).sum(Kind::Double).double_value(&[]);
-                non_finite += bad.logical_or(&bad_random).sum(Kind::Int64).int64_value(&[]);
+                non_finite += bad
+                    .logical_or(&bad_random)
+                    .sum(Kind::Int64)
+                    .int64_value(&[]);
             }
         } else {
-            let mut inj = Injector::new(cell, cell.snr_matched.then_some(scale.as_slice()), cell_seed)?;
+            let mut inj = Injector::new(
+                cell,
+                cell.snr_matched.then_some(scale.as_slice()),
+                cell_seed,
+            )?;
             for (x, y, up) in &self.batches {
                 let x = inj.inject(0, x)?.unwrap_or_else(|| x.shallow_clone());
                 let (per_sample, bad) = self.judge(guard, &x, y, up, cell)?;
@@ -260,7 +385,10 @@ impl GuardSweep<'_> {
             Metric::Accuracy => 100.0 * sum / self.n as f64,
             Metric::Mse => sum / self.outputs,
         };
-        Ok(Measured { score, non_finite: non_finite as u64 })
+        Ok(Measured {
+            score,
+            non_finite: non_finite as u64,
+        })
     }
 
     /// Every row of guard `kind`: each scale, noise kind and σ (σ = 0 first, measured once).
@@ -273,15 +401,31 @@ impl GuardSweep<'_> {
         // σ = 0 draws no noise: one clean pass per guard serves every kind and scale.
         let clean = self.measure(
             guard,
-            &Cell { noise: spec.noise[0], sigma: 0.0, boundaries: Boundaries::First, snr_matched: false, budget: ecnp_core::noise::BudgetRef::Signal },
+            &Cell {
+                noise: spec.noise[0],
+                sigma: 0.0,
+                boundaries: Boundaries::First,
+                snr_matched: false,
+                budget: ecnp_core::noise::BudgetRef::Signal,
+            },
         )?;
         let c = clean.score;
         let mut rows = vec![];
         for &snr in &spec.snr_matched {
             for &noise in &spec.noise {
                 for &sigma in &sigmas {
-                    let cell = Cell { noise, sigma, boundaries: Boundaries::First, snr_matched: snr, budget: ecnp_core::noise::BudgetRef::Signal };
-                    let m = if sigma == 0.0 { clean } else { self.measure(guard, &cell)? };
+                    let cell = Cell {
+                        noise,
+                        sigma,
+                        boundaries: Boundaries::First,
+                        snr_matched: snr,
+                        budget: ecnp_core::noise::BudgetRef::Signal,
+                    };
+                    let m = if sigma == 0.0 {
+                        clean
+                    } else {
+                        self.measure(guard, &cell)?
+                    };
                     let v = m.score;
                     let retained = match spec.metric {
                         Metric::Accuracy if c > 0.0 => 100.0 * v / c,
@@ -295,7 +439,8 @@ impl GuardSweep<'_> {
                         norm: None,
                         width: None,
                         condition: RowCondition::Guard(kind),
-                        e0: matches!(guard, SeamGuard::Conservation { .. }).then_some(self.calibration.mean_energy),
+                        e0: matches!(guard, SeamGuard::Conservation { .. })
+                            .then_some(self.calibration.mean_energy),
                         seed: spec.seed,
                         noise: RowNoise::Noise(noise),
                         level: sigma,
@@ -323,12 +468,23 @@ pub fn evaluate(req: &SeamEval, device: Device, threads: i32) -> Result<SweepOut
     let pair = ScriptedPair::load(&req.upstream, &req.downstream, device)?;
     let data = match &req.data {
         DataChoice::Safetensors(p) => SeamData::from_safetensors(p)?,
-        DataChoice::Cifar { dir, test_per_class } => {
+        DataChoice::Cifar {
+            dir,
+            test_per_class,
+        } => {
             let (source, cifar) = crate::data::load(dir.as_deref())?;
             let norm = cifar.train.channel_stats();
             let test = crate::reproduce::subset(&cifar.test, *test_per_class);
             let (inputs, labels) = test.to_tensors(&norm, Device::Cpu);
-            SeamData { inputs, labels, origin: format!("CIFAR-10 test ({} images, {})", test.len(), source.path().display()) }
+            SeamData {
+                inputs,
+                labels,
+                origin: format!(
+                    "CIFAR-10 test ({} images, {})",
+                    test.len(),
+                    source.path().display()
+                ),
+            }
         }
     };
     let calibration = match req.calibration.as_deref() {
@@ -338,7 +494,10 @@ pub fn evaluate(req: &SeamEval, device: Device, threads: i32) -> Result<SweepOut
     let outcome = sweep(&pair, &data, calibration, &req.spec, device, threads)?;
     let run = ecnp_core::RunDir::new(&req.out);
     run.remove_stale_temporaries();
-    let slot = run.result_slot(&req.spec.name, outcome.result.spec_key.as_deref().unwrap_or_default())?;
+    let slot = run.result_slot(
+        &req.spec.name,
+        outcome.result.spec_key.as_deref().unwrap_or_default(),
+    )?;
     if req.calibration.is_none() {
         outcome.calibration.save(&run.calibration(&req.spec.name))?;
     }
@@ -360,10 +519,22 @@ mod tests {
         for g in GuardKind::ALL {
             assert_eq!(g.name().parse::<GuardKind>().unwrap(), g);
         }
-        assert!("batchnorm".parse::<GuardKind>().unwrap_err().to_string().contains("expected one of: off, conservation"));
+        assert!(
+            "batchnorm"
+                .parse::<GuardKind>()
+                .unwrap_err()
+                .to_string()
+                .contains("expected one of: off, conservation")
+        );
         assert_eq!("mse".parse::<Metric>().unwrap(), Metric::Mse);
         assert!("auc".parse::<Metric>().is_err());
-        let c = Calibration { mean_energy: 5.0, energy_std: 1.0, samples: 3, slots: 16, seam: None };
+        let c = Calibration {
+            mean_energy: 5.0,
+            energy_std: 1.0,
+            samples: 3,
+            slots: 16,
+            seam: None,
+        };
         let spec = SweepSpec {
             name: "seam".into(),
             noise: vec![NoiseKind::Gaussian, NoiseKind::Dropout],
@@ -376,31 +547,97 @@ mod tests {
             non_finite: NonFinite::Error,
         };
         // Checked before anything loads: σ = 2 is no dropout probability; a bad name; no guard.
-        assert!(spec.check().unwrap_err().to_string().starts_with("--sigmas: noise level σ = 2 is invalid for dropout"));
-        assert!(SweepSpec { sigmas: vec![0.1, 0.5], ..spec.clone() }.check().is_ok());
-        assert!(SweepSpec { sigmas: vec![0.1], name: "Bad Name".into(), ..spec.clone() }.check().is_err());
-        assert!(SweepSpec { sigmas: vec![0.1], guards: vec![], ..spec.clone() }.check().is_err());
+        assert!(
+            spec.check()
+                .unwrap_err()
+                .to_string()
+                .starts_with("--sigmas: noise level σ = 2 is invalid for dropout")
+        );
+        assert!(
+            SweepSpec {
+                sigmas: vec![0.1, 0.5],
+                ..spec.clone()
+            }
+            .check()
+            .is_ok()
+        );
+        assert!(
+            SweepSpec {
+                sigmas: vec![0.1],
+                name: "Bad Name".into(),
+                ..spec.clone()
+            }
+            .check()
+            .is_err()
+        );
+        assert!(
+            SweepSpec {
+                sigmas: vec![0.1],
+                guards: vec![],
+                ..spec.clone()
+            }
+            .check()
+            .is_err()
+        );
         // Attacks run at raw σ on a classifier; the other two asks are refused by flag.
-        let attack = SweepSpec { sigmas: vec![0.1], noise: vec![NoiseKind::Gaussian, NoiseKind::Pgd], ..spec.clone() };
+        let attack = SweepSpec {
+            sigmas: vec![0.1],
+            noise: vec![NoiseKind::Gaussian, NoiseKind::Pgd],
+            ..spec.clone()
+        };
         assert!(attack.check().is_ok());
-        let snr = SweepSpec { snr_matched: vec![false, true], ..attack.clone() }.check().unwrap_err().to_string();
-        assert!(snr.starts_with("--scales: pgd is an attack of budget σ·‖x‖ per sample"), "{snr}");
-        let mse = SweepSpec { metric: Metric::Mse, ..attack }.check().unwrap_err().to_string();
-        assert!(mse.starts_with("--noise: pgd is an attack on a classifier's loss: it needs --metric accuracy"), "{mse}");
-        assert_eq!(spec::guard(GuardKind::Conservation, &c), SeamGuard::Conservation { e0: 5.0 });
+        let snr = SweepSpec {
+            snr_matched: vec![false, true],
+            ..attack.clone()
+        }
+        .check()
+        .unwrap_err()
+        .to_string();
+        assert!(
+            snr.starts_with("--scales: pgd is an attack of budget σ·‖x‖ per sample"),
+            "{snr}"
+        );
+        let mse = SweepSpec {
+            metric: Metric::Mse,
+            ..attack
+        }
+        .check()
+        .unwrap_err()
+        .to_string();
+        assert!(
+            mse.starts_with(
+                "--noise: pgd is an attack on a classifier's loss: it needs --metric accuracy"
+            ),
+            "{mse}"
+        );
+        assert_eq!(
+            spec::guard(GuardKind::Conservation, &c),
+            SeamGuard::Conservation { e0: 5.0 }
+        );
     }
 
     #[test]
     fn labels_are_checked_against_the_outputs() {
         let zeros = |shape: &[i64]| Tensor::zeros(shape, (Kind::Float, Device::Cpu));
-        let check = |metric, out: &Tensor, labels: &Tensor| check_downstream(metric, out, 2, labels, "down.pt", "d.safetensors").map_err(|e| e.to_string());
+        let check = |metric, out: &Tensor, labels: &Tensor| {
+            check_downstream(metric, out, 2, labels, "down.pt", "d.safetensors")
+                .map_err(|e| e.to_string())
+        };
         let out = zeros(&[2, 10]);
         let ok = Tensor::from_slice(&[0i64, 9, 3]);
         assert!(check(Metric::Accuracy, &out, &ok).is_ok());
         let err = check(Metric::Accuracy, &out, &Tensor::from_slice(&[0i64, 10])).unwrap_err();
-        assert!(err.starts_with("d.safetensors: labels range over 0..=10") && err.contains("10 outputs"), "{err}");
+        assert!(
+            err.starts_with("d.safetensors: labels range over 0..=10")
+                && err.contains("10 outputs"),
+            "{err}"
+        );
         let float = zeros(&[2, 10]);
-        assert!(check(Metric::Accuracy, &out, &float).unwrap_err().contains("--metric mse"));
+        assert!(
+            check(Metric::Accuracy, &out, &float)
+                .unwrap_err()
+                .contains("--metric mse")
+        );
         assert!(check(Metric::Mse, &out, &float).is_ok());
         assert!(check(Metric::Mse, &out, &zeros(&[2, 3])).is_err());
         // Outputs of another shape than [n, classes] are refused by the module's name, whatever
@@ -429,14 +666,24 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let x = Tensor::randn([4, 8], (Kind::Float, Device::Cpu));
         let save = |name: &str| {
-            let m = CModule::create_by_tracing(name, "forward", &[x.shallow_clone()], &mut |t: &[Tensor]| vec![&t[0] * 1.0]).unwrap();
+            let m = CModule::create_by_tracing(
+                name,
+                "forward",
+                &[x.shallow_clone()],
+                &mut |t: &[Tensor]| vec![&t[0] * 1.0],
+            )
+            .unwrap();
             let path = dir.path().join(format!("{name}.pt"));
             m.save(&path).unwrap();
             path
         };
         let pair = ScriptedPair::load(&save("up"), &save("down"), Device::Cpu).unwrap();
         let inputs = Tensor::randn([2000, 8], (Kind::Float, Device::Cpu));
-        let data = SeamData { labels: &inputs + 0.5, inputs, origin: "regression".into() };
+        let data = SeamData {
+            labels: &inputs + 0.5,
+            inputs,
+            origin: "regression".into(),
+        };
         let spec = SweepSpec {
             name: "reg".into(),
             noise: vec![NoiseKind::Gaussian],
@@ -450,22 +697,45 @@ mod tests {
         };
         let out = sweep(&pair, &data, None, &spec, Device::Cpu, 1).unwrap();
         let (clean, noisy) = (&out.result.rows[0], &out.result.rows[1]);
-        assert!((clean.accuracy - 0.25).abs() < 1e-6 && clean.retained == 100.0, "{clean:?}");
+        assert!(
+            (clean.accuracy - 0.25).abs() < 1e-6 && clean.retained == 100.0,
+            "{clean:?}"
+        );
         // 16,000 squared errors: the mean's sd is ≈ 0.005, so 0.03 is six of them.
         assert!((noisy.accuracy - 0.5).abs() < 0.03, "{noisy:?}");
         assert!((noisy.retained - 50.0).abs() < 3.0, "{noisy:?}");
         // Targets of another shape than the outputs are refused before anything runs.
-        let wrong = SeamData { labels: Tensor::zeros([2000, 3], (Kind::Float, Device::Cpu)), inputs: data.inputs.shallow_clone(), origin: "wrong".into() };
-        assert!(sweep(&pair, &wrong, None, &spec, Device::Cpu, 1).err().unwrap().to_string().contains("--metric mse needs the targets' shape [2, 3]"));
+        let wrong = SeamData {
+            labels: Tensor::zeros([2000, 3], (Kind::Float, Device::Cpu)),
+            inputs: data.inputs.shallow_clone(),
+            origin: "wrong".into(),
+        };
+        assert!(
+            sweep(&pair, &wrong, None, &spec, Device::Cpu, 1)
+                .err()
+                .unwrap()
+                .to_string()
+                .contains("--metric mse needs the targets' shape [2, 3]")
+        );
     }
 
     /// A traced identity upstream and a traced linear downstream `x·Wᵀ + b`, in a folder.
     fn linear_pair(w: &Tensor, b: &Tensor) -> (tempfile::TempDir, ScriptedPair) {
         let dir = tempfile::tempdir().unwrap();
         let probe = Tensor::zeros([2, w.size()[1]], (Kind::Float, Device::Cpu));
-        let up = CModule::create_by_tracing("up", "forward", &[probe.shallow_clone()], &mut |t: &[Tensor]| vec![&t[0] * 1.0]).unwrap();
+        let up = CModule::create_by_tracing(
+            "up",
+            "forward",
+            &[probe.shallow_clone()],
+            &mut |t: &[Tensor]| vec![&t[0] * 1.0],
+        )
+        .unwrap();
         let (w, b) = (w.shallow_clone(), b.shallow_clone());
-        let down = CModule::create_by_tracing("down", "forward", &[probe], &mut |t: &[Tensor]| vec![t[0].matmul(&w.tr()) + &b]).unwrap();
+        let down =
+            CModule::create_by_tracing("down", "forward", &[probe], &mut |t: &[Tensor]| {
+                vec![t[0].matmul(&w.tr()) + &b]
+            })
+            .unwrap();
         let (pu, pd) = (dir.path().join("up.pt"), dir.path().join("down.pt"));
         up.save(&pu).unwrap();
         down.save(&pd).unwrap();
@@ -493,19 +763,44 @@ mod tests {
         // |z_y − z_o| / ‖w_y − w_o‖ along w_o − w_y, so a budget σ‖x_i‖ fools exactly the samples
         // closer than that. The labels are the clean predictions (clean accuracy 100 %).
         let _rng = crate::model::init::seed_global_generator(21);
-        let (w, b) = (Tensor::randn([2, 8], (Kind::Float, Device::Cpu)), Tensor::randn([2], (Kind::Float, Device::Cpu)));
+        let (w, b) = (
+            Tensor::randn([2, 8], (Kind::Float, Device::Cpu)),
+            Tensor::randn([2], (Kind::Float, Device::Cpu)),
+        );
         let (_dir, pair) = linear_pair(&w, &b);
         let inputs = Tensor::randn([1000, 8], (Kind::Float, Device::Cpu));
         let z = inputs.matmul(&w.tr()) + &b;
         let labels = z.argmax(1, false);
-        let distance: Vec<f64> = Vec::try_from((z.select(1, 0) - z.select(1, 1)).abs() / (w.get(0) - w.get(1)).norm()).unwrap();
-        let norm: Vec<f64> = Vec::try_from(inputs.square().sum_dim_intlist([1i64].as_slice(), false, Kind::Float).sqrt()).unwrap();
-        let data = SeamData { inputs, labels, origin: "linear".into() };
+        let distance: Vec<f64> =
+            Vec::try_from((z.select(1, 0) - z.select(1, 1)).abs() / (w.get(0) - w.get(1)).norm())
+                .unwrap();
+        let norm: Vec<f64> = Vec::try_from(
+            inputs
+                .square()
+                .sum_dim_intlist([1i64].as_slice(), false, Kind::Float)
+                .sqrt(),
+        )
+        .unwrap();
+        let data = SeamData {
+            inputs,
+            labels,
+            origin: "linear".into(),
+        };
         let sigmas = vec![0.05, 0.2, 0.5];
-        let spec = attack_spec(vec![NoiseKind::Pgd, NoiseKind::PgdMargin, NoiseKind::PgdTransfer], sigmas.clone(), vec![GuardKind::Off]);
+        let spec = attack_spec(
+            vec![NoiseKind::Pgd, NoiseKind::PgdMargin, NoiseKind::PgdTransfer],
+            sigmas.clone(),
+            vec![GuardKind::Off],
+        );
         let out = sweep(&pair, &data, None, &spec, Device::Cpu, 1).unwrap();
         // Correct samples if the attack reached a fraction `reach` of every optimal perturbation.
-        let correct_at = |sigma: f64, reach: f64| distance.iter().zip(&norm).filter(|(d, n)| **d > reach * sigma * **n).count() as f64;
+        let correct_at = |sigma: f64, reach: f64| {
+            distance
+                .iter()
+                .zip(&norm)
+                .filter(|(d, n)| **d > reach * sigma * **n)
+                .count() as f64
+        };
         for &sigma in &sigmas {
             // No perturbation within the budget can flip a sample farther away than it, so the
             // optimum is a hard floor. Madry's step (2.5·ε/steps along the normalised gradient)
@@ -515,10 +810,20 @@ mod tests {
             for row in out.result.rows.iter().filter(|r| r.level == sigma) {
                 let hits = row.accuracy * 10.0;
                 let (floor, ceiling) = (correct_at(sigma, 1.0), correct_at(sigma, 0.95));
-                assert!(hits >= floor && hits <= ceiling, "σ {sigma} {}: {hits} correct; the optimum leaves {floor}, 95 % of it {ceiling}", row.noise);
+                assert!(
+                    hits >= floor && hits <= ceiling,
+                    "σ {sigma} {}: {hits} correct; the optimum leaves {floor}, 95 % of it {ceiling}",
+                    row.noise
+                );
             }
         }
-        assert!(out.result.rows.iter().any(|r| r.level == 0.5 && r.accuracy < 60.0), "a budget of half the norm flips many samples");
+        assert!(
+            out.result
+                .rows
+                .iter()
+                .any(|r| r.level == 0.5 && r.accuracy < 60.0),
+            "a budget of half the norm flips many samples"
+        );
     }
 
     #[test]
@@ -527,37 +832,89 @@ mod tests {
         // can fool a sample farther than its budget from every other class (a lower bound on the
         // accuracy), and the attack must do at least as well as a random draw of the same norm.
         let _rng = crate::model::init::seed_global_generator(22);
-        let (w, b) = (Tensor::randn([3, 8], (Kind::Float, Device::Cpu)), Tensor::randn([3], (Kind::Float, Device::Cpu)) * 0.1);
+        let (w, b) = (
+            Tensor::randn([3, 8], (Kind::Float, Device::Cpu)),
+            Tensor::randn([3], (Kind::Float, Device::Cpu)) * 0.1,
+        );
         let (_dir, pair) = linear_pair(&w, &b);
         let inputs = Tensor::randn([1000, 8], (Kind::Float, Device::Cpu));
         let z = inputs.matmul(&w.tr()) + &b;
         let labels = z.argmax(1, false);
         // Per sample, the distance to the nearest other class's half-space, against its budget.
         let zy = z.gather(1, &labels.unsqueeze(1), false);
-        let gaps = (&zy - &z) / (w.unsqueeze(0) - w.index_select(0, &labels).unsqueeze(1)).norm_scalaropt_dim(2, [2i64].as_slice(), false).clamp_min(1e-12);
-        let nearest = gaps.scatter_value(1, &labels.unsqueeze(1), f64::INFINITY).amin([1i64].as_slice(), false);
-        let budget = inputs.square().sum_dim_intlist([1i64].as_slice(), false, Kind::Float).sqrt() * 0.3;
-        let out_of_reach = |reach: f64| 100.0 * nearest.gt_tensor(&(&budget * reach)).to_kind(Kind::Double).mean(Kind::Double).double_value(&[]);
-        let data = SeamData { inputs, labels, origin: "linear".into() };
-        let kinds = vec![NoiseKind::GaussianEnergy, NoiseKind::Pgd, NoiseKind::PgdDirection, NoiseKind::PgdTransfer];
-        let spec = attack_spec(kinds, vec![0.3], vec![GuardKind::Off, GuardKind::Conservation, GuardKind::Layernorm]);
+        let gaps = (&zy - &z)
+            / (w.unsqueeze(0) - w.index_select(0, &labels).unsqueeze(1))
+                .norm_scalaropt_dim(2, [2i64].as_slice(), false)
+                .clamp_min(1e-12);
+        let nearest = gaps
+            .scatter_value(1, &labels.unsqueeze(1), f64::INFINITY)
+            .amin([1i64].as_slice(), false);
+        let budget = inputs
+            .square()
+            .sum_dim_intlist([1i64].as_slice(), false, Kind::Float)
+            .sqrt()
+            * 0.3;
+        let out_of_reach = |reach: f64| {
+            100.0
+                * nearest
+                    .gt_tensor(&(&budget * reach))
+                    .to_kind(Kind::Double)
+                    .mean(Kind::Double)
+                    .double_value(&[])
+        };
+        let data = SeamData {
+            inputs,
+            labels,
+            origin: "linear".into(),
+        };
+        let kinds = vec![
+            NoiseKind::GaussianEnergy,
+            NoiseKind::Pgd,
+            NoiseKind::PgdDirection,
+            NoiseKind::PgdTransfer,
+        ];
+        let spec = attack_spec(
+            kinds,
+            vec![0.3],
+            vec![
+                GuardKind::Off,
+                GuardKind::Conservation,
+                GuardKind::Layernorm,
+            ],
+        );
         let out = sweep(&pair, &data, None, &spec, Device::Cpu, 1).unwrap();
         let at = |guard: &str, noise: &str| {
-            out.result.rows.iter().find(|r| r.condition.name() == guard && r.noise.name() == noise && r.level == 0.3).unwrap().accuracy
+            out.result
+                .rows
+                .iter()
+                .find(|r| r.condition.name() == guard && r.noise.name() == noise && r.level == 0.3)
+                .unwrap()
+                .accuracy
         };
         for guard in ["off", "conservation", "layernorm"] {
             let random = at(guard, "gaussian_energy");
             for noise in ["pgd", "pgd_direction"] {
-                assert!(at(guard, noise) <= random, "{guard} {noise}: {} vs random {random}", at(guard, noise));
+                assert!(
+                    at(guard, noise) <= random,
+                    "{guard} {noise}: {} vs random {random}",
+                    at(guard, noise)
+                );
             }
         }
         // The optimum is a floor; with several classes PGD may also settle towards a farther one,
         // so the ceiling is looser than with two (90 % of the optimal reach).
         let (pgd, floor, ceiling) = (at("off", "pgd"), out_of_reach(1.0), out_of_reach(0.9));
-        assert!(pgd >= floor && pgd <= ceiling, "off: {pgd} correct; the optimum leaves {floor}, 90 % of it {ceiling}");
+        assert!(
+            pgd >= floor && pgd <= ceiling,
+            "off: {pgd} correct; the optimum leaves {floor}, 90 % of it {ceiling}"
+        );
         // Without a guard the transfer attack is the white-box one but for its random starts (each
         // cell seeds its own): they differ only on samples near the edge of their reach.
-        assert!((at("off", "pgd_transfer") - pgd).abs() <= 1.0, "off: transfer {} vs white-box {pgd}", at("off", "pgd_transfer"));
+        assert!(
+            (at("off", "pgd_transfer") - pgd).abs() <= 1.0,
+            "off: transfer {} vs white-box {pgd}",
+            at("off", "pgd_transfer")
+        );
     }
 
     #[test]
@@ -567,11 +924,26 @@ mod tests {
         let x = Tensor::zeros([4, 3], (Kind::Float, Device::Cpu));
         Tensor::write_safetensors(&[("inputs", &x)], &path).unwrap();
         let err = SeamData::from_safetensors(&path).err().unwrap().to_string();
-        assert!(err.contains("no tensor named \"labels\"") && err.contains("[\"inputs\"]"), "{err}");
+        assert!(
+            err.contains("no tensor named \"labels\"") && err.contains("[\"inputs\"]"),
+            "{err}"
+        );
         let y = Tensor::from_slice(&[0i64, 1, 2]);
         Tensor::write_safetensors(&[("inputs", &x), ("labels", &y)], &path).unwrap();
-        assert!(SeamData::from_safetensors(&path).err().unwrap().to_string().contains("4 inputs but 3 labels"));
+        assert!(
+            SeamData::from_safetensors(&path)
+                .err()
+                .unwrap()
+                .to_string()
+                .contains("4 inputs but 3 labels")
+        );
         std::fs::write(&path, b"not a tensor file").unwrap();
-        assert!(SeamData::from_safetensors(&path).err().unwrap().to_string().contains("not a readable safetensors file"));
+        assert!(
+            SeamData::from_safetensors(&path)
+                .err()
+                .unwrap()
+                .to_string()
+                .contains("not a readable safetensors file")
+        );
     }
 }

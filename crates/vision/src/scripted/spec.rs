@@ -51,10 +51,16 @@ impl SweepSpec {
     pub fn check(&self) -> Result<(), VisionError> {
         ecnp_core::io::check_name("--name", &self.name)?;
         if self.batch < 1 {
-            return Err(VisionError::Flag { flag: "--batch", why: format!("must be at least 1, got {}", self.batch) });
+            return Err(VisionError::Flag {
+                flag: "--batch",
+                why: format!("must be at least 1, got {}", self.batch),
+            });
         }
         if self.noise.is_empty() || self.guards.is_empty() || self.snr_matched.is_empty() {
-            return Err(VisionError::Flag { flag: "--noise, --guards, --scales", why: "each needs at least one value".into() });
+            return Err(VisionError::Flag {
+                flag: "--noise, --guards, --scales",
+                why: "each needs at least one value".into(),
+            });
         }
         if let Some(k) = self.noise.iter().find(|k| k.is_attack()) {
             // An attack's budget is already relative to each sample's norm, and it ascends a
@@ -62,11 +68,18 @@ impl SweepSpec {
             if self.snr_matched.contains(&true) {
                 return Err(VisionError::Flag {
                     flag: "--scales",
-                    why: format!("{k} is an attack of budget σ·‖x‖ per sample, already relative to the signal: use --scales raw"),
+                    why: format!(
+                        "{k} is an attack of budget σ·‖x‖ per sample, already relative to the signal: use --scales raw"
+                    ),
                 });
             }
             if self.metric != Metric::Accuracy {
-                return Err(VisionError::Flag { flag: "--noise", why: format!("{k} is an attack on a classifier's loss: it needs --metric accuracy") });
+                return Err(VisionError::Flag {
+                    flag: "--noise",
+                    why: format!(
+                        "{k} is an attack on a classifier's loss: it needs --metric accuracy"
+                    ),
+                });
             }
         }
         if self.non_finite == NonFinite::Wrong && self.metric != Metric::Accuracy {
@@ -77,7 +90,10 @@ impl SweepSpec {
         }
         for kind in &self.noise {
             for sigma in &self.sigmas {
-                Noise::new(*kind, *sigma).map_err(|e| VisionError::Flag { flag: "--sigmas", why: e.to_string() })?;
+                Noise::new(*kind, *sigma).map_err(|e| VisionError::Flag {
+                    flag: "--sigmas",
+                    why: e.to_string(),
+                })?;
             }
         }
         Ok(())

@@ -19,7 +19,14 @@ pub enum Schedule {
 
 impl Schedule {
     /// The learning rate at `epoch` (of `epochs`) and step `step` of `steps_per_epoch`.
-    pub fn lr(&self, base: f64, epoch: usize, epochs: usize, step: usize, steps_per_epoch: usize) -> f64 {
+    pub fn lr(
+        &self,
+        base: f64,
+        epoch: usize,
+        epochs: usize,
+        step: usize,
+        steps_per_epoch: usize,
+    ) -> f64 {
         let cosine = |t: f64| base * 0.5 * (1.0 + (std::f64::consts::PI * t).cos());
         match self {
             Schedule::CosinePerEpoch => cosine(epoch as f64 / epochs as f64),
@@ -76,7 +83,10 @@ impl TrainConfig {
 
     /// The key of the model this configuration trains: 16 hex digits of a stable hash of its TOML.
     pub fn key(&self) -> String {
-        format!("{:016x}", ecnp_core::rng::stable_hash(self.to_toml().as_bytes()))
+        format!(
+            "{:016x}",
+            ecnp_core::rng::stable_hash(self.to_toml().as_bytes())
+        )
     }
 
     /// Check the settings a run cannot proceed without.
@@ -86,7 +96,10 @@ impl TrainConfig {
             return bad("epochs must be at least 1".into());
         }
         if self.batch_size < 2 {
-            return bad(format!("batch_size must be at least 2 (BatchNorm), got {}", self.batch_size));
+            return bad(format!(
+                "batch_size must be at least 2 (BatchNorm), got {}",
+                self.batch_size
+            ));
         }
         if !(self.lr.is_finite() && self.lr > 0.0) {
             return bad(format!("lr must be finite and > 0, got {}", self.lr));
@@ -94,7 +107,10 @@ impl TrainConfig {
         match self.arch {
             Arch::Pipeline(p) => {
                 if p.depth < 1 || p.d < 1 {
-                    return bad(format!("pipeline depth and d must be ≥ 1, got depth {} d {}", p.depth, p.d));
+                    return bad(format!(
+                        "pipeline depth and d must be ≥ 1, got depth {} d {}",
+                        p.depth, p.d
+                    ));
                 }
             }
             Arch::Resnet18(r) => {
@@ -116,7 +132,11 @@ impl TrainConfig {
             return bad(format!(
                 "condition {} {} a gated pipeline (model.gate_hidden); got {}",
                 self.condition.name(),
-                if self.condition.gated() { "needs" } else { "does not run on" },
+                if self.condition.gated() {
+                    "needs"
+                } else {
+                    "does not run on"
+                },
                 self.arch.describe()
             ));
         }
@@ -136,7 +156,10 @@ impl TrainConfig {
         if let Some(e0) = self.condition.e0()
             && !(e0.is_finite() && e0 > 0.0)
         {
-            return bad(format!("E0 must be finite and > 0, got {e0} (the energy budget of {})", self.condition.name()));
+            return bad(format!(
+                "E0 must be finite and > 0, got {e0} (the energy budget of {})",
+                self.condition.name()
+            ));
         }
         if let Some((lambda, _)) = self.condition.penalty()
             && !(lambda.is_finite() && lambda >= 0.0)
@@ -152,7 +175,10 @@ impl TrainConfig {
             return bad("train_per_class must be at least 1, got 0".into());
         }
         if self.init == InitScheme::Torchvision && !matches!(self.arch, Arch::Resnet18(_)) {
-            return bad(format!("init = \"torchvision\" is torchvision's ResNet initialisation; {} takes pytorch or tch", self.arch.describe()));
+            return bad(format!(
+                "init = \"torchvision\" is torchvision's ResNet initialisation; {} takes pytorch or tch",
+                self.arch.describe()
+            ));
         }
         Ok(())
     }

@@ -51,7 +51,10 @@ pub const EPOCH_HEADER: &str = "epoch      lr      loss  train_acc  test_acc   s
 impl EpochRecord {
     /// The row in [`EPOCH_HEADER`]'s columns.
     pub fn line(&self) -> String {
-        format!("{:>5}  {:.1e}  {:>8.4}  {:>8.2}%  {:>7.2}%  {:>8.1}", self.epoch, self.lr, self.loss, self.train_acc, self.test_acc, self.seconds)
+        format!(
+            "{:>5}  {:.1e}  {:>8.4}  {:>8.2}%  {:>7.2}%  {:>8.1}",
+            self.epoch, self.lr, self.loss, self.train_acc, self.test_acc, self.seconds
+        )
     }
 }
 
@@ -75,7 +78,9 @@ pub struct Trained {
 
 /// Build an untrained network for `config` on `device`, initialised from the run's seed.
 pub fn init(config: &TrainConfig, device: Device) -> (nn::VarStore, Box<dyn BoundaryNet>) {
-    let _rng = crate::model::init::seed_global_generator(derive_seed(config.seed, "init") as i64 & i64::MAX);
+    let _rng = crate::model::init::seed_global_generator(
+        derive_seed(config.seed, "init") as i64 & i64::MAX,
+    );
     let vs = nn::VarStore::new(device);
     let net = config.arch.init(&vs.root(), config.init);
     (vs, net)
@@ -84,7 +89,12 @@ pub fn init(config: &TrainConfig, device: Device) -> (nn::VarStore, Box<dyn Boun
 /// The training loss of a batch: cross-entropy (batch mean) plus, for the penalty condition,
 /// `λ·Σ_k E(x_k)`: per-sample energies reduced over the batch by the condition's
 /// [`PenaltyReduction`], summed over boundaries.
-pub fn loss(net: &dyn BoundaryNet, condition: &Condition, images: &Tensor, labels: &Tensor) -> Result<(Tensor, Tensor), VisionError> {
+pub fn loss(
+    net: &dyn BoundaryNet,
+    condition: &Condition,
+    images: &Tensor,
+    labels: &Tensor,
+) -> Result<(Tensor, Tensor), VisionError> {
     let out = net.forward(images, condition, true)?;
     let mut loss = out.logits.cross_entropy_for_logits(labels);
     if let Some((lambda, reduction)) = condition.penalty() {
@@ -101,7 +111,13 @@ pub fn loss(net: &dyn BoundaryNet, condition: &Condition, images: &Tensor, label
 }
 
 /// Clean accuracy (%) of `net` on `images`, in evaluation mode, in batches of `batch`.
-pub fn accuracy(net: &dyn BoundaryNet, condition: &Condition, images: &Tensor, labels: &Tensor, batch: i64) -> Result<f64, VisionError> {
+pub fn accuracy(
+    net: &dyn BoundaryNet,
+    condition: &Condition,
+    images: &Tensor,
+    labels: &Tensor,
+    batch: i64,
+) -> Result<f64, VisionError> {
     let _guard = tch::no_grad_guard();
     let mut correct = 0i64;
     for (x, y) in crate::eval::batches(images, labels, batch) {
@@ -169,8 +185,10 @@ pub fn train(
     let resume = match start {
         Start::Init => None,
         Start::Weights(w) => {
-            load_weights(&vs, w)
-                .map_err(|e| VisionError::StartFrom { parent: config.start_from.clone().unwrap_or_else(|| "?".into()), source: Box::new(e) })?;
+            load_weights(&vs, w).map_err(|e| VisionError::StartFrom {
+                parent: config.start_from.clone().unwrap_or_else(|| "?".into()),
+                source: Box::new(e),
+            })?;
             None
         }
         Start::Resume(s) => Some(s),
@@ -185,29 +203,64 @@ pub fn train(
     let mut seconds_before = 0.0;
     if let Some(s) = resume {
         if s.epochs.len() >= config.epochs {
-            let why = format!("after {} epochs it cannot resume a run of {}", s.epochs.len(), config.epochs);
-            return Err(VisionError::Snapshot { part: "snapshot", why });
+            let why = format!(
+                "after {} epochs it cannot resume a run of {}",
+                s.epochs.len(),
+                config.epochs
+            );
+            return Err(VisionError::Snapshot {
+                part: "snapshot",
+                why,
+            });
         }
         load_weights(&vs, s.weights)?;
         opt.load_state(s.adam)?;
         if opt.steps() != (s.epochs.len() * steps) as i64 {
-            let why =
-                format!("its optimizer took {} steps, {} epochs of {steps} take {}: it is of another run", opt.steps(), s.epochs.len(), s.epochs.len() * steps);
-            return Err(VisionError::Snapshot { part: "snapshot", why });
+            let why = format!(
+                "its optimizer took {} steps, {} epochs of {steps} take {}: it is of another run",
+                opt.steps(),
+                s.epochs.len(),
+                s.epochs.len() * steps
+            );
+            return Err(VisionError::Snapshot {
+                part: "snapshot",
+                why,
+            });
         }
         aug_rng.set_word_pos(s.augment_position);
         records = s.epochs;
         seconds_before = s.seconds;
     }
-    let pass = Pass { config, train, net: net.as_ref(), device, n, steps };
+    let pass = Pass {
+        config,
+        train,
+        net: net.as_ref(),
+        device,
+        n,
+        steps,
+    };
     let t_start = Instant::now();
     let cpu = ecnp_core::machine::cpu();
     for epoch in records.len()..config.epochs {
         let t0 = Instant::now();
         let (loss, train_acc, lr) = pass.epoch(epoch, &mut opt, &mut aug_rng, hooks)?;
         let seconds = t0.elapsed().as_secs_f64();
-        let test_acc = accuracy(net.as_ref(), &config.condition, monitor.images, monitor.labels, 1000)?;
-        let rec = EpochRecord { epoch: epoch + 1, lr, loss, train_acc, test_acc, seconds, cpu: Some(cpu.clone()) };
+        let test_acc = accuracy(
+            net.as_ref(),
+            &config.condition,
+            monitor.images,
+            monitor.labels,
+            1000,
+        )?;
+        let rec = EpochRecord {
+            epoch: epoch + 1,
+            lr,
+            loss,
+            train_acc,
+            test_acc,
+            seconds,
+            cpu: Some(cpu.clone()),
+        };
         hooks.epoch(&rec);
         records.push(rec);
         if epoch + 1 < config.epochs {
@@ -222,7 +275,11 @@ pub fn train(
             })?;
         }
     }
-    Ok(Trained { vs, net, epochs: records })
+    Ok(Trained {
+        vs,
+        net,
+        epochs: records,
+    })
 }
 
 /// One training run's passes over its data: `steps` batches of `config.batch_size` of the `n`
@@ -240,15 +297,26 @@ impl Pass<'_> {
     /// Epoch `epoch` (from 0): the images in its seeded order, each batch augmented from
     /// `aug_rng`'s stream when the config says so, one optimizer step per batch. Returns the mean
     /// training loss, the training accuracy (%) and the learning rate of its last step.
-    fn epoch(&self, epoch: usize, opt: &mut Adam, aug_rng: &mut ecnp_core::rng::SeededRng, hooks: &mut dyn TrainHooks) -> Result<(f64, f64, f64), VisionError> {
+    fn epoch(
+        &self,
+        epoch: usize,
+        opt: &mut Adam,
+        aug_rng: &mut ecnp_core::rng::SeededRng,
+        hooks: &mut dyn TrainHooks,
+    ) -> Result<(f64, f64, f64), VisionError> {
         let (config, n, steps, bs) = (self.config, self.n, self.steps, self.config.batch_size);
         let mut order: Vec<i64> = (0..n as i64).collect();
-        order.shuffle(&mut seeded(derive_seed(config.seed, &format!("shuffle/{epoch}"))));
+        order.shuffle(&mut seeded(derive_seed(
+            config.seed,
+            &format!("shuffle/{epoch}"),
+        )));
         let order = Tensor::from_slice(&order).to_device(self.device);
         let (mut loss_sum, mut correct, mut seen) = (0.0, 0i64, 0i64);
         let mut lr = config.lr;
         for step in 0..steps {
-            lr = config.schedule.lr(config.lr, epoch, config.epochs, step, steps);
+            lr = config
+                .schedule
+                .lr(config.lr, epoch, config.epochs, step, steps);
             opt.set_lr(lr);
             let len = bs.min(n - step * bs) as i64;
             let idx = order.narrow(0, (step * bs) as i64, len);
@@ -279,7 +347,11 @@ impl Pass<'_> {
             seen += len;
             hooks.step(step + 1, steps);
         }
-        Ok((loss_sum / seen as f64, 100.0 * correct as f64 / seen as f64, lr))
+        Ok((
+            loss_sum / seen as f64,
+            100.0 * correct as f64 / seen as f64,
+            lr,
+        ))
     }
 }
 
@@ -287,15 +359,30 @@ impl Pass<'_> {
 /// that is not.
 fn load_weights(vs: &nn::VarStore, weights: Vec<(String, Tensor)>) -> Result<(), VisionError> {
     let vars = vs.variables();
-    let bad = |why: String| Err(VisionError::Snapshot { part: "weights", why });
+    let bad = |why: String| {
+        Err(VisionError::Snapshot {
+            part: "weights",
+            why,
+        })
+    };
     if weights.len() != vars.len() {
-        return bad(format!("{} tensors for a model of {}", weights.len(), vars.len()));
+        return bad(format!(
+            "{} tensors for a model of {}",
+            weights.len(),
+            vars.len()
+        ));
     }
     tch::no_grad(|| {
         for (name, w) in weights {
-            let Some(v) = vars.get(&name) else { return bad(format!("{name} is not a variable of this model")) };
+            let Some(v) = vars.get(&name) else {
+                return bad(format!("{name} is not a variable of this model"));
+            };
             if v.size() != w.size() {
-                return bad(format!("{name} has shape {:?}, the model's {:?}", w.size(), v.size()));
+                return bad(format!(
+                    "{name} has shape {:?}, the model's {:?}",
+                    w.size(),
+                    v.size()
+                ));
             }
             v.shallow_clone().copy_(&w);
         }
@@ -312,7 +399,10 @@ mod tests {
     use crate::model::{Arch, InitScheme};
 
     fn tiny() -> (Tensor, Tensor) {
-        let mut s = Split { labels: vec![], pixels: vec![] };
+        let mut s = Split {
+            labels: vec![],
+            pixels: vec![],
+        };
         parse_batch(std::path::Path::new("synthetic"), &batch_bytes(1), &mut s).unwrap();
         let s = s.first_per_class(12);
         let norm = s.channel_stats();
@@ -340,10 +430,27 @@ mod tests {
     #[test]
     fn same_seed_same_threads_same_model() {
         let (x, y) = tiny();
-        let data = TrainData { images: &x, labels: &y };
-        for cond in [Condition::Penalty { lambda: 1e-3, reduction: PenaltyReduction::BatchSum }, Condition::Conservation { e0: 16.0 }] {
+        let data = TrainData {
+            images: &x,
+            labels: &y,
+        };
+        for cond in [
+            Condition::Penalty {
+                lambda: 1e-3,
+                reduction: PenaltyReduction::BatchSum,
+            },
+            Condition::Conservation { e0: 16.0 },
+        ] {
             let run = || {
-                let t = train(&config(cond), &data, &data, Device::Cpu, Start::Init, &mut Quiet).unwrap();
+                let t = train(
+                    &config(cond),
+                    &data,
+                    &data,
+                    Device::Cpu,
+                    Start::Init,
+                    &mut Quiet,
+                )
+                .unwrap();
                 let acc = accuracy(t.net.as_ref(), &cond, &x, &y, 50).unwrap();
                 let w = t.vs.variables()["head.weight"].copy();
                 (acc, w, t.epochs)
@@ -352,7 +459,11 @@ mod tests {
             let (a2, w2, e2) = run();
             assert_eq!(a1, a2);
             assert!(w1.equal(&w2), "weights differ between identical runs");
-            let numbers = |e: &[EpochRecord]| -> Vec<(f64, f64, f64)> { e.iter().map(|r| (r.loss, r.train_acc, r.test_acc)).collect() };
+            let numbers = |e: &[EpochRecord]| -> Vec<(f64, f64, f64)> {
+                e.iter()
+                    .map(|r| (r.loss, r.train_acc, r.test_acc))
+                    .collect()
+            };
             assert_eq!(numbers(&e1), numbers(&e2));
             assert_eq!(e1.len(), 2);
         }
@@ -361,19 +472,65 @@ mod tests {
     #[test]
     fn a_fine_tuning_starts_from_the_given_weights() {
         let (x, y) = tiny();
-        let data = TrainData { images: &x, labels: &y };
-        let parent = train(&config(Condition::Baseline), &data, &data, Device::Cpu, Start::Init, &mut Quiet).unwrap();
-        let weights: Vec<(String, Tensor)> = parent.vs.variables().into_iter().map(|(k, v)| (k, v.copy())).collect();
+        let data = TrainData {
+            images: &x,
+            labels: &y,
+        };
+        let parent = train(
+            &config(Condition::Baseline),
+            &data,
+            &data,
+            Device::Cpu,
+            Start::Init,
+            &mut Quiet,
+        )
+        .unwrap();
+        let weights: Vec<(String, Tensor)> = parent
+            .vs
+            .variables()
+            .into_iter()
+            .map(|(k, v)| (k, v.copy()))
+            .collect();
         // A learning rate too small to move anything: the run ends where it started, at the parent's
         // weights, not at its own initialisation.
-        let child = TrainConfig { epochs: 1, lr: 1e-30, augment: false, start_from: Some("parent".into()), ..config(Condition::Baseline) };
-        let t = train(&child, &data, &data, Device::Cpu, Start::Weights(weights), &mut Quiet).unwrap();
-        let (w, own) = (t.vs.variables()["head.weight"].copy(), init(&child, Device::Cpu).0.variables()["head.weight"].copy());
+        let child = TrainConfig {
+            epochs: 1,
+            lr: 1e-30,
+            augment: false,
+            start_from: Some("parent".into()),
+            ..config(Condition::Baseline)
+        };
+        let t = train(
+            &child,
+            &data,
+            &data,
+            Device::Cpu,
+            Start::Weights(weights),
+            &mut Quiet,
+        )
+        .unwrap();
+        let (w, own) = (
+            t.vs.variables()["head.weight"].copy(),
+            init(&child, Device::Cpu).0.variables()["head.weight"].copy(),
+        );
         let theirs = parent.vs.variables()["head.weight"].copy();
         assert!(w.allclose(&theirs, 1e-6, 1e-6, false) && !w.allclose(&own, 1e-3, 1e-3, false));
         // Weights of another architecture are refused by name.
-        let other: Vec<(String, Tensor)> = vec![("head.weight".into(), Tensor::zeros([3, 3], (Kind::Float, Device::Cpu)))];
-        let err = train(&child, &data, &data, Device::Cpu, Start::Weights(other), &mut Quiet).err().unwrap().to_string();
+        let other: Vec<(String, Tensor)> = vec![(
+            "head.weight".into(),
+            Tensor::zeros([3, 3], (Kind::Float, Device::Cpu)),
+        )];
+        let err = train(
+            &child,
+            &data,
+            &data,
+            Device::Cpu,
+            Start::Weights(other),
+            &mut Quiet,
+        )
+        .err()
+        .unwrap()
+        .to_string();
         assert!(err.contains("starting from model \"parent\""), "{err}");
     }
 
@@ -382,9 +539,15 @@ mod tests {
 
     impl TrainHooks for KeepAt {
         fn checkpoint(&mut self, s: &Snapshot) -> Result<(), VisionError> {
-            let copy = |v: &[(String, Tensor)]| v.iter().map(|(n, t)| (n.clone(), t.copy())).collect();
+            let copy =
+                |v: &[(String, Tensor)]| v.iter().map(|(n, t)| (n.clone(), t.copy())).collect();
             if s.epochs.len() == self.0 {
-                self.1 = Some(Snapshot { epochs: s.epochs.clone(), weights: copy(&s.weights), adam: copy(&s.adam), ..*s });
+                self.1 = Some(Snapshot {
+                    epochs: s.epochs.clone(),
+                    weights: copy(&s.weights),
+                    adam: copy(&s.adam),
+                    ..*s
+                });
             }
             Ok(())
         }
@@ -392,19 +555,33 @@ mod tests {
 
     #[test]
     fn an_epoch_record_written_before_the_cpu_was_kept_reads_and_writes_without_it() {
-        let old = r#"{"epoch":1,"lr":0.001,"loss":2.25,"train_acc":10.5,"test_acc":11.0,"seconds":5.5}"#;
+        let old =
+            r#"{"epoch":1,"lr":0.001,"loss":2.25,"train_acc":10.5,"test_acc":11.0,"seconds":5.5}"#;
         let record: EpochRecord = serde_json::from_str(old).unwrap();
         assert_eq!(record.cpu, None);
         assert_eq!(serde_json::to_string(&record).unwrap(), old);
-        let kept = EpochRecord { cpu: Some("AMD EPYC (family 25, model 1)".into()), ..record };
-        assert!(serde_json::to_string(&kept).unwrap().ends_with(r#""seconds":5.5,"cpu":"AMD EPYC (family 25, model 1)"}"#));
+        let kept = EpochRecord {
+            cpu: Some("AMD EPYC (family 25, model 1)".into()),
+            ..record
+        };
+        assert!(
+            serde_json::to_string(&kept)
+                .unwrap()
+                .ends_with(r#""seconds":5.5,"cpu":"AMD EPYC (family 25, model 1)"}"#)
+        );
     }
 
     #[test]
     fn a_resumed_run_is_bit_identical_to_an_uninterrupted_one() {
         let (x, y) = tiny();
-        let data = TrainData { images: &x, labels: &y };
-        let cfg = TrainConfig { epochs: 3, ..config(Condition::Conservation { e0: 16.0 }) };
+        let data = TrainData {
+            images: &x,
+            labels: &y,
+        };
+        let cfg = TrainConfig {
+            epochs: 3,
+            ..config(Condition::Conservation { e0: 16.0 })
+        };
         let weights = |t: &Trained| {
             let mut v: Vec<(String, Tensor)> = t.vs.variables().into_iter().collect();
             v.sort_by(|a, b| a.0.cmp(&b.0));
@@ -414,21 +591,53 @@ mod tests {
         let straight = train(&cfg, &data, &data, Device::Cpu, Start::Init, &mut keep).unwrap();
         let snapshot = keep.1.expect("a snapshot after epoch 1");
         assert_eq!(snapshot.epochs.len(), 1);
-        let resumed = train(&cfg, &data, &data, Device::Cpu, Start::Resume(snapshot), &mut Quiet).unwrap();
+        let resumed = train(
+            &cfg,
+            &data,
+            &data,
+            Device::Cpu,
+            Start::Resume(snapshot),
+            &mut Quiet,
+        )
+        .unwrap();
         for ((n, a), (_, b)) in weights(&straight).iter().zip(weights(&resumed).iter()) {
             assert!(a.equal(b), "{n} differs after resuming");
         }
-        let numbers = |e: &[EpochRecord]| -> Vec<(f64, f64, f64)> { e.iter().map(|r| (r.loss, r.train_acc, r.test_acc)).collect() };
+        let numbers = |e: &[EpochRecord]| -> Vec<(f64, f64, f64)> {
+            e.iter()
+                .map(|r| (r.loss, r.train_acc, r.test_acc))
+                .collect()
+        };
         assert_eq!(numbers(&straight.epochs), numbers(&resumed.epochs));
         // Every epoch names the CPU it ran on, the snapshot's own included.
         let here = ecnp_core::machine::cpu();
-        assert!(resumed.epochs.iter().all(|r| r.cpu.as_deref() == Some(here.as_str())), "{:?}", resumed.epochs);
+        assert!(
+            resumed
+                .epochs
+                .iter()
+                .all(|r| r.cpu.as_deref() == Some(here.as_str())),
+            "{:?}",
+            resumed.epochs
+        );
 
         // A snapshot of another run is refused, naming why.
         let mut keep = KeepAt(2, None);
         train(&cfg, &data, &data, Device::Cpu, Start::Init, &mut keep).unwrap();
-        let short = TrainConfig { epochs: 2, ..cfg.clone() };
-        let err = train(&short, &data, &data, Device::Cpu, Start::Resume(keep.1.take().unwrap()), &mut Quiet).err().unwrap().to_string();
+        let short = TrainConfig {
+            epochs: 2,
+            ..cfg.clone()
+        };
+        let err = train(
+            &short,
+            &data,
+            &data,
+            Device::Cpu,
+            Start::Resume(keep.1.take().unwrap()),
+            &mut Quiet,
+        )
+        .err()
+        .unwrap()
+        .to_string();
         assert_eq!(err, "snapshot: after 2 epochs it cannot resume a run of 2");
     }
 
@@ -437,18 +646,41 @@ mod tests {
         use crate::checkpoint::{self, ModelMeta, Resumable};
         use crate::model::MemoryFormat;
         let (x, y) = tiny();
-        let data = TrainData { images: &x, labels: &y };
-        let arch = Arch::Pipeline(PipelineConfig { memory_format: MemoryFormat::ChannelsLast, ..PipelineConfig::plain(3, 16) });
-        let cfg = TrainConfig { epochs: 3, arch, ..config(Condition::Conservation { e0: 16.0 }) };
+        let data = TrainData {
+            images: &x,
+            labels: &y,
+        };
+        let arch = Arch::Pipeline(PipelineConfig {
+            memory_format: MemoryFormat::ChannelsLast,
+            ..PipelineConfig::plain(3, 16)
+        });
+        let cfg = TrainConfig {
+            epochs: 3,
+            arch,
+            ..config(Condition::Conservation { e0: 16.0 })
+        };
         let mut keep = KeepAt(1, None);
         let straight = train(&cfg, &data, &data, Device::Cpu, Start::Init, &mut keep).unwrap();
         // The weights and Adam's moments are channels-last in memory; the files hold their values.
-        assert_eq!(straight.vs.variables()["module_a.conv1.weight"].stride(), vec![27, 1, 9, 3]);
+        assert_eq!(
+            straight.vs.variables()["module_a.conv1.weight"].stride(),
+            vec![27, 1, 9, 3]
+        );
         let tmp = tempfile::tempdir().unwrap();
         let run = ecnp_core::RunDir::new(tmp.path());
         checkpoint::save_snapshot(&run, &cfg, &keep.1.unwrap(), 1).unwrap();
-        let Resumable::From(snapshot, 1) = checkpoint::load_snapshot(&run, &cfg) else { panic!("the snapshot reads back") };
-        let resumed = train(&cfg, &data, &data, Device::Cpu, Start::Resume(snapshot), &mut Quiet).unwrap();
+        let Resumable::From(snapshot, 1) = checkpoint::load_snapshot(&run, &cfg) else {
+            panic!("the snapshot reads back")
+        };
+        let resumed = train(
+            &cfg,
+            &data,
+            &data,
+            Device::Cpu,
+            Start::Resume(snapshot),
+            &mut Quiet,
+        )
+        .unwrap();
         let vars = straight.vs.variables();
         for (n, v) in resumed.vs.variables() {
             assert!(v.equal(&vars[&n]), "{n} differs after resuming from disk");
@@ -457,7 +689,10 @@ mod tests {
         let meta = ModelMeta {
             key: cfg.key(),
             config: cfg.clone(),
-            normalization: crate::data::Normalization { mean: [0.0; 3], std: [1.0; 3] },
+            normalization: crate::data::Normalization {
+                mean: [0.0; 3],
+                std: [1.0; 3],
+            },
             epochs: straight.epochs.clone(),
             clean_test_acc: 0.0,
             test_images: 0,
@@ -470,7 +705,9 @@ mod tests {
         };
         checkpoint::save(&run, &straight.vs, &meta).unwrap();
         let (_, _vs, net) = checkpoint::load(&run, &cfg.key(), Device::Cpu).unwrap();
-        let logits = |n: &dyn BoundaryNet| tch::no_grad(|| n.forward(&x, &cfg.condition, false).unwrap().logits);
+        let logits = |n: &dyn BoundaryNet| {
+            tch::no_grad(|| n.forward(&x, &cfg.condition, false).unwrap().logits)
+        };
         assert!(logits(net.as_ref()).equal(&logits(straight.net.as_ref())));
     }
 
@@ -480,7 +717,10 @@ mod tests {
         // exp4_seeds' seed-123 no-BN baseline, trained before the setting existed
         // (measured/paper/models/af5b75725cd03d4a): its key must stay.
         let resnet = |memory_format| TrainConfig {
-            arch: Arch::Resnet18(ResnetConfig { memory_format, ..ResnetConfig::new(Norm::None, 0.25) }),
+            arch: Arch::Resnet18(ResnetConfig {
+                memory_format,
+                ..ResnetConfig::new(Norm::None, 0.25)
+            }),
             init: InitScheme::Pytorch,
             condition: Condition::Baseline,
             seed: 123,
@@ -494,18 +734,31 @@ mod tests {
             data_fingerprint: "ec614491a84d8eb4".into(),
             start_from: None,
         };
-        let (old, new) = (resnet(MemoryFormat::Contiguous), resnet(MemoryFormat::ChannelsLast));
+        let (old, new) = (
+            resnet(MemoryFormat::Contiguous),
+            resnet(MemoryFormat::ChannelsLast),
+        );
         assert_eq!(old.key(), "af5b75725cd03d4a");
         assert!(!old.to_toml().contains("memory_format"));
-        assert!(new.to_toml().contains("memory_format = \"channels_last\""), "{}", new.to_toml());
+        assert!(
+            new.to_toml().contains("memory_format = \"channels_last\""),
+            "{}",
+            new.to_toml()
+        );
         assert_ne!(new.key(), old.key());
         let parsed: TrainConfig = toml::from_str(&new.to_toml()).unwrap();
         assert_eq!(parsed, new);
         let pipeline = |memory_format| TrainConfig {
-            arch: Arch::Pipeline(PipelineConfig { memory_format, ..PipelineConfig::plain(3, 16) }),
+            arch: Arch::Pipeline(PipelineConfig {
+                memory_format,
+                ..PipelineConfig::plain(3, 16)
+            }),
             ..config(Condition::Baseline)
         };
-        assert_ne!(pipeline(MemoryFormat::Contiguous).key(), pipeline(MemoryFormat::ChannelsLast).key());
+        assert_ne!(
+            pipeline(MemoryFormat::Contiguous).key(),
+            pipeline(MemoryFormat::ChannelsLast).key()
+        );
     }
 
     #[test]
@@ -521,29 +774,81 @@ mod tests {
         assert_ne!(a.key(), tch_init.key(), "the init is part of the model key");
         let mut bad = a.clone();
         bad.batch_size = 1;
-        assert!(bad.validate().unwrap_err().to_string().contains("batch_size must be at least 2"));
+        assert!(
+            bad.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("batch_size must be at least 2")
+        );
         bad = a.clone();
         bad.init = InitScheme::Torchvision;
-        assert!(bad.validate().unwrap_err().to_string().contains("takes pytorch or tch"));
+        assert!(
+            bad.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("takes pytorch or tch")
+        );
     }
 
     #[test]
     fn the_affine_controls_need_their_affine_and_nothing_else_has_one() {
-        let affine = |cond: Condition| TrainConfig { arch: Arch::Pipeline(PipelineConfig::plain(3, 16).under(&cond, None)), ..config(cond) };
-        for cond in [Condition::RmsnormAffine, Condition::LayernormAffine, Condition::Rmsnorm, Condition::Baseline] {
+        let affine = |cond: Condition| TrainConfig {
+            arch: Arch::Pipeline(PipelineConfig::plain(3, 16).under(&cond, None)),
+            ..config(cond)
+        };
+        for cond in [
+            Condition::RmsnormAffine,
+            Condition::LayernormAffine,
+            Condition::Rmsnorm,
+            Condition::Baseline,
+        ] {
             affine(cond).validate().unwrap();
         }
         // The gain-less form's key does not move (its config serialises without the field), and
         // the affine form is another model.
-        assert_eq!(affine(Condition::Rmsnorm).key(), config(Condition::Rmsnorm).key());
-        assert_ne!(affine(Condition::RmsnormAffine).key(), TrainConfig { condition: Condition::RmsnormAffine, ..config(Condition::Rmsnorm) }.key());
-        let missing = TrainConfig { condition: Condition::LayernormAffine, ..config(Condition::Layernorm) };
+        assert_eq!(
+            affine(Condition::Rmsnorm).key(),
+            config(Condition::Rmsnorm).key()
+        );
+        assert_ne!(
+            affine(Condition::RmsnormAffine).key(),
+            TrainConfig {
+                condition: Condition::RmsnormAffine,
+                ..config(Condition::Rmsnorm)
+            }
+            .key()
+        );
+        let missing = TrainConfig {
+            condition: Condition::LayernormAffine,
+            ..config(Condition::Layernorm)
+        };
         let err = missing.validate().unwrap_err().to_string();
         assert!(err.contains("condition layernorm_affine reads its boundaries through GainBias affine parameters, the architecture has None"), "{err}");
-        let stray = TrainConfig { condition: Condition::Layernorm, ..affine(Condition::LayernormAffine) };
-        assert!(stray.validate().unwrap_err().to_string().contains("boundary affine"));
-        let resnet = TrainConfig { arch: Arch::Resnet18(crate::model::ResnetConfig::new(crate::model::Norm::None, 0.125)), ..config(Condition::RmsnormAffine) };
-        assert!(resnet.validate().unwrap_err().to_string().contains("only the pipeline carries them"));
+        let stray = TrainConfig {
+            condition: Condition::Layernorm,
+            ..affine(Condition::LayernormAffine)
+        };
+        assert!(
+            stray
+                .validate()
+                .unwrap_err()
+                .to_string()
+                .contains("boundary affine")
+        );
+        let resnet = TrainConfig {
+            arch: Arch::Resnet18(crate::model::ResnetConfig::new(
+                crate::model::Norm::None,
+                0.125,
+            )),
+            ..config(Condition::RmsnormAffine)
+        };
+        assert!(
+            resnet
+                .validate()
+                .unwrap_err()
+                .to_string()
+                .contains("only the pipeline carries them")
+        );
     }
 
     #[test]
