@@ -89,6 +89,15 @@ pub fn to_vec_f32(x: &Tensor) -> Vec<f32> {
     Vec::<f32>::try_from(&flat).expect("a float tensor converts to Vec<f32>")
 }
 
+/// The per-dimension RMS of seam signals, averaged over the samples (what an SNR-matched σ is
+/// scaled by).
+pub fn signal_rms(x: &Tensor) -> f64 {
+    (energy(x) / slots(x) as f64)
+        .sqrt()
+        .mean(Kind::Double)
+        .double_value(&[])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -69,6 +69,14 @@ impl Split {
         c
     }
 
+    /// The first `per_class` images of each class (a preset's subset), or all of them for `None`.
+    pub fn subset(&self, per_class: Option<usize>) -> Split {
+        match per_class {
+            Some(n) => self.first_per_class(n),
+            None => self.clone(),
+        }
+    }
+
     /// The first `n` images of each class, in file order (the presets' subset).
     pub fn first_per_class(&self, n: usize) -> Split {
         let mut out = Split {

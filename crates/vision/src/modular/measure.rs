@@ -15,7 +15,7 @@ use ecnp_core::rng::derive_seed;
 use ecnp_core::{Noise, NoiseKind, SeamChange, SeamCondition};
 use std::collections::BTreeMap;
 use std::time::Instant;
-use tch::{Kind, Tensor};
+use tch::Tensor;
 
 /// U's output (module A's features, evaluation mode) for `images`, in batches.
 ///
@@ -27,15 +27,6 @@ pub fn seam_signal(upstream: &dyn BoundaryNet, images: &Tensor, batch: i64) -> T
         Ok(upstream.features(x, &Condition::Baseline, false))
     })
     .expect("module A's forward pass returns no error")
-}
-
-/// The per-dimension RMS of seam signals, averaged over the samples (what an SNR-matched σ is
-/// scaled by).
-pub fn signal_rms(x: &Tensor) -> f64 {
-    (crate::ops::energy(x) / crate::ops::slots(x) as f64)
-        .sqrt()
-        .mean(Kind::Double)
-        .double_value(&[])
 }
 
 /// What one seed adds to the result.
@@ -72,7 +63,7 @@ pub(crate) fn seed_rows(
     let finetuned = made(ctx, &s.finetuned, "U′: U fine-tuned on augmented data")?;
     let ukey = s.upstream.config.key();
     let clean = seam_signal(upstream.as_ref(), &test.images, batch);
-    let rms = signal_rms(&clean);
+    let rms = crate::ops::signal_rms(&clean);
     let mut out = SeedResult {
         rows: vec![],
         upstream_rms: (ukey, rms),

@@ -29,7 +29,7 @@
 mod measure;
 mod spec;
 
-pub use measure::{seam_signal, signal_rms};
+pub use measure::seam_signal;
 pub use spec::*;
 
 use crate::checkpoint;
@@ -54,7 +54,7 @@ struct TestImages {
 
 impl TestImages {
     fn new(ctx: &Context<'_>, r: &ModularResolved) -> TestImages {
-        let split = reproduce::subset(&ctx.data.test, r.test_per_class);
+        let split = ctx.data.test.subset(r.test_per_class);
         let (images, labels) = ctx.images(Which::Test, r.test_per_class);
         let tag = r
             .test_per_class

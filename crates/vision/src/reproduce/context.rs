@@ -38,13 +38,6 @@ pub fn fingerprint(data: &Cifar10) -> String {
     format!("{:016x}", ecnp_core::rng::stable_hash(&bytes))
 }
 
-pub(crate) fn subset(split: &Split, per_class: Option<usize>) -> Split {
-    match per_class {
-        Some(n) => split.first_per_class(n),
-        None => split.clone(),
-    }
-}
-
 impl Context<'_> {
     pub(crate) fn say(&mut self, line: &str) {
         self.progress.line(line);
@@ -56,7 +49,7 @@ impl Context<'_> {
     }
 
     /// The first `per_class` images of each class of `which` (all of them for `None`) with their
-    /// labels, from the prepared images: the same bits as converting [`subset`]'s split.
+    /// labels, from the prepared images: the same bits as converting [`Split::subset`]'s split.
     ///
     /// # Shapes
     /// → (`[n, 3, 32, 32]`, `[n]`)

@@ -21,7 +21,6 @@ mod store;
 mod theory_runner;
 
 pub use crate::experiment::spec_key;
-pub(crate) use context::subset;
 pub use context::{Context, TrainingSet, fingerprint};
 pub use plan::{Plan, ToTrain, plan};
 pub use store::{EvalCache, lock_model};

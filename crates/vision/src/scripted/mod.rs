@@ -158,7 +158,7 @@ pub fn sweep(
             .zip(bad_batches)
             .map(|((x, y), b)| (x, y, b))
             .collect(),
-        rms: crate::modular::signal_rms(&finite),
+        rms: crate::ops::signal_rms(&finite),
         calibration: &calibration,
         n,
         outputs: plain.numel() as f64,
@@ -474,7 +474,7 @@ pub fn evaluate(req: &SeamEval, device: Device, threads: i32) -> Result<SweepOut
         } => {
             let (source, cifar) = crate::data::load(dir.as_deref())?;
             let norm = cifar.train.channel_stats();
-            let test = crate::reproduce::subset(&cifar.test, *test_per_class);
+            let test = cifar.test.subset(*test_per_class);
             let (inputs, labels) = test.to_tensors(&norm, Device::Cpu);
             SeamData {
                 inputs,
