@@ -98,6 +98,44 @@ pub fn signal_rms(x: &Tensor) -> f64 {
         .double_value(&[])
 }
 
+/// What stands at a boundary, as one tensor operator: every trained condition's hooks
+/// (`model::Condition`), Exp 6's seam conditions (through them) and `ecnp seam eval`'s guards
+/// (`seam::SeamGuard`) say which one they are and call [`Guard::apply`], so each normaliser is
+/// dispatched in this one place.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Guard {
+    /// Nothing: the activation passes as it is.
+    Identity,
+    /// `B(y, E0)`: each sample rescaled to energy `E0`.
+    Budget(f64),
+    /// `B_ρ(y, ρ0)`: each sample rescaled to energy `ρ0` per slot.
+    BudgetDensity(f64),
+    /// `C(reference, y)`: each sample of `y` rescaled to the energy of its `reference`.
+    Conserve,
+    /// `C_ρ(reference, y)`: to the reference's energy per slot.
+    ConserveDensity,
+    /// `y / rms(y)` per sample.
+    Rmsnorm,
+    /// `(y − mean(y)) / std(y)` per sample.
+    Layernorm,
+}
+
+impl Guard {
+    /// `y` through the guard; `reference` is what the conserving forms take the energy from (the
+    /// boundary's clean or incoming activation), unused by the others.
+    pub fn apply(self, reference: &Tensor, y: &Tensor) -> Tensor {
+        match self {
+            Guard::Identity => y.shallow_clone(),
+            Guard::Budget(e0) => budget(y, e0),
+            Guard::BudgetDensity(rho0) => budget_density(y, rho0),
+            Guard::Conserve => conserve(reference, y),
+            Guard::ConserveDensity => conserve_density(reference, y),
+            Guard::Rmsnorm => rms_normalise(y),
+            Guard::Layernorm => layer_normalise(y),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -210,5 +248,42 @@ mod tests {
         for (u, v) in a.iter().zip(b) {
             assert!((u - v).abs() <= 1e-5 * (1.0 + v.abs()), "{u} vs {v}");
         }
+    }
+
+    #[test]
+    fn each_guard_is_the_operator_it_names() {
+        let y = Tensor::from_slice(&[3.0f32, 4.0, 0.0, 1.0, -2.0, 2.0]).reshape([2, 3]);
+        let reference = Tensor::from_slice(&[1.0f32, 0.0, 0.0, 0.0, 2.0, 0.0]).reshape([2, 3]);
+        let same = |a: &Tensor, b: &Tensor| a.equal(b);
+        assert!(same(&Guard::Identity.apply(&reference, &y), &y));
+        assert!(same(
+            &Guard::Budget(9.0).apply(&reference, &y),
+            &budget(&y, 9.0)
+        ));
+        assert!(same(
+            &Guard::BudgetDensity(2.0).apply(&reference, &y),
+            &budget_density(&y, 2.0)
+        ));
+        assert!(same(
+            &Guard::Conserve.apply(&reference, &y),
+            &conserve(&reference, &y)
+        ));
+        assert!(same(
+            &Guard::ConserveDensity.apply(&reference, &y),
+            &conserve_density(&reference, &y)
+        ));
+        assert!(same(
+            &Guard::Rmsnorm.apply(&reference, &y),
+            &rms_normalise(&y)
+        ));
+        assert!(same(
+            &Guard::Layernorm.apply(&reference, &y),
+            &layer_normalise(&y)
+        ));
+        // Conservation takes the reference's energy: 1 and 4 here.
+        let e = energy(&Guard::Conserve.apply(&reference, &y));
+        assert!(
+            (e.double_value(&[0]) - 1.0).abs() < 1e-6 && (e.double_value(&[1]) - 4.0).abs() < 1e-5
+        );
     }
 }

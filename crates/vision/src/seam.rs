@@ -215,15 +215,19 @@ impl SeamGuard {
 
     /// Apply it to a batch of seam tensors.
     pub fn apply(&self, x: &Tensor) -> Tensor {
-        // The normalisers are the trained controls' own (`Condition::Rmsnorm` / `Layernorm`), so
-        // that a guard and a trained model of the same name compute the same function.
+        self.guard().apply(x, x)
+    }
+
+    /// The boundary operator it is: the trained controls' own (`ops::Guard`), so that a guard and
+    /// a trained model of the same name compute the same function.
+    pub fn guard(&self) -> ops::Guard {
         match *self {
-            SeamGuard::Off => x.shallow_clone(),
-            SeamGuard::Conservation { e0 } => ops::budget(x, e0),
-            SeamGuard::L2fixed { norm } => ops::budget(x, norm * norm),
-            SeamGuard::Density { rho0 } => ops::budget_density(x, rho0),
-            SeamGuard::Rmsnorm => ops::rms_normalise(x),
-            SeamGuard::Layernorm => ops::layer_normalise(x),
+            SeamGuard::Off => ops::Guard::Identity,
+            SeamGuard::Conservation { e0 } => ops::Guard::Budget(e0),
+            SeamGuard::L2fixed { norm } => ops::Guard::Budget(norm * norm),
+            SeamGuard::Density { rho0 } => ops::Guard::BudgetDensity(rho0),
+            SeamGuard::Rmsnorm => ops::Guard::Rmsnorm,
+            SeamGuard::Layernorm => ops::Guard::Layernorm,
         }
     }
 }

@@ -14,7 +14,7 @@ use ecnp_core::ConditionKind;
 use serde::{Deserialize, Serialize};
 use tch::Tensor;
 
-use crate::ops;
+use crate::ops::Guard;
 
 /// How the penalty's per-sample energies are reduced over a minibatch (core's closed set).
 pub use ecnp_core::condition::PenaltyReduction;
@@ -195,42 +195,40 @@ impl Condition {
 
     /// Applied once to module A's output.
     pub fn entry(&self, x: &Tensor) -> Tensor {
-        match self {
-            Condition::Baseline | Condition::Penalty { .. } | Condition::BiggerBaseline => {
-                x.shallow_clone()
-            }
-            Condition::Conservation { e0 }
-            | Condition::ConservationV2 { e0 }
-            | Condition::L2fixed { e0 } => ops::budget(x, *e0),
-            Condition::Rmsnorm | Condition::RmsnormAffine => ops::rms_normalise(x),
-            Condition::Layernorm | Condition::LayernormAffine => ops::layer_normalise(x),
-        }
+        self.entry_guard().apply(x, x)
     }
 
     /// Applied to a block's raw output `y` given the block's input `x_prev`.
     pub fn after_block(&self, x_prev: &Tensor, y: &Tensor) -> Tensor {
-        self.restore(x_prev, y)
+        self.restore_guard().apply(x_prev, y)
     }
 
     /// Applied after a noise injection, given the activation before the noise: the same operator
     /// as after a block (conservation restores the energy the clean activation had).
     pub fn after_noise(&self, clean: &Tensor, noisy: &Tensor) -> Tensor {
-        self.restore(clean, noisy)
+        self.restore_guard().apply(clean, noisy)
     }
 
-    /// `after_block` and `after_noise`, one function: `y` brought back to what the condition keeps
-    /// of `reference`.
-    fn restore(&self, reference: &Tensor, y: &Tensor) -> Tensor {
+    /// What stands at module A's output: the budget under the budgeted conditions.
+    fn entry_guard(&self) -> Guard {
         match self {
             Condition::Baseline | Condition::Penalty { .. } | Condition::BiggerBaseline => {
-                y.shallow_clone()
+                Guard::Identity
             }
-            Condition::Conservation { .. } | Condition::ConservationV2 { .. } => {
-                ops::conserve(reference, y)
-            }
-            Condition::L2fixed { e0 } => ops::budget(y, *e0),
-            Condition::Rmsnorm | Condition::RmsnormAffine => ops::rms_normalise(y),
-            Condition::Layernorm | Condition::LayernormAffine => ops::layer_normalise(y),
+            Condition::Conservation { e0 }
+            | Condition::ConservationV2 { e0 }
+            | Condition::L2fixed { e0 } => Guard::Budget(*e0),
+            Condition::Rmsnorm | Condition::RmsnormAffine => Guard::Rmsnorm,
+            Condition::Layernorm | Condition::LayernormAffine => Guard::Layernorm,
+        }
+    }
+
+    /// What stands after a block and after a noise injection: the activation brought back to
+    /// what the condition keeps of the reference.
+    fn restore_guard(&self) -> Guard {
+        match self {
+            Condition::Conservation { .. } | Condition::ConservationV2 { .. } => Guard::Conserve,
+            other => other.entry_guard(),
         }
     }
 }
@@ -240,29 +238,31 @@ impl Condition {
 impl Condition {
     /// Once, on the front's first activation: `B_ρ(x, ρ0)` under conservation.
     pub fn density_entry(&self, x: &Tensor) -> Tensor {
-        match self {
-            Condition::Conservation { e0 } | Condition::L2fixed { e0 } => {
-                ops::budget_density(x, *e0)
-            }
-            _ => self.entry(x),
-        }
+        self.density_entry_guard().apply(x, x)
     }
 
     /// After a stage: `C_ρ(x_in, y)` under conservation.
     pub fn density_after_block(&self, x_in: &Tensor, y: &Tensor) -> Tensor {
-        match self {
-            Condition::Conservation { .. } => ops::conserve_density(x_in, y),
-            Condition::L2fixed { e0 } => ops::budget_density(y, *e0),
-            _ => self.after_block(x_in, y),
-        }
+        self.density_restore_guard().apply(x_in, y)
     }
 
     /// After a noise injection: `B_ρ` back to the pre-noise density under conservation.
     pub fn density_after_noise(&self, clean: &Tensor, noisy: &Tensor) -> Tensor {
+        self.density_restore_guard().apply(clean, noisy)
+    }
+
+    fn density_entry_guard(&self) -> Guard {
         match self {
-            Condition::Conservation { .. } => ops::conserve_density(clean, noisy),
-            Condition::L2fixed { e0 } => ops::budget_density(noisy, *e0),
-            _ => self.after_noise(clean, noisy),
+            Condition::Conservation { e0 } | Condition::L2fixed { e0 } => Guard::BudgetDensity(*e0),
+            _ => self.entry_guard(),
+        }
+    }
+
+    fn density_restore_guard(&self) -> Guard {
+        match self {
+            Condition::Conservation { .. } => Guard::ConserveDensity,
+            Condition::L2fixed { e0 } => Guard::BudgetDensity(*e0),
+            _ => self.restore_guard(),
         }
     }
 }
