@@ -43,6 +43,25 @@ fn resnet(c: &ResnetConfig) -> u64 {
     macs + (inp * 10) as u64
 }
 
+impl super::vit::VitConfig {
+    /// Multiply-accumulates of one forward pass of one 32×32 image: the patch embedding, per block
+    /// the qkv, output and two MLP projections of every token (`T·W²·(4 + 2r)`) and attention's
+    /// two token-by-token products (`2·T²·W`, over all heads together), and the head. Softmax,
+    /// GELU and the LayerNorms are elementwise and left out, as everywhere here.
+    pub fn forward_macs(&self) -> u64 {
+        let (t, w, r) = (self.tokens(), self.width, self.mlp_ratio);
+        let side = 32 / self.patch;
+        let embed = conv(3, w, self.patch, side, side);
+        let block = t * w * w * (4 + 2 * r) + 2 * t * t * w;
+        embed + self.depth as u64 * block as u64 + (w * 10) as u64
+    }
+
+    /// FLOPs of one training step per image: 3 forward passes' multiply-accumulates, 2 FLOPs each.
+    pub fn train_flops_per_image(&self) -> u64 {
+        6 * self.forward_macs()
+    }
+}
+
 impl Arch {
     /// Multiply-accumulates of one forward pass of one 32×32 image.
     pub fn forward_macs(&self) -> u64 {
@@ -63,6 +82,30 @@ impl Arch {
 mod tests {
     use super::*;
     use crate::model::{DownstreamConfig, Norm};
+
+    #[test]
+    fn the_small_vit_does_seven_times_the_small_pipeline_s_arithmetic() {
+        use crate::model::vit::{VitConfig, VitNorm};
+        // Embedding 3·128·16·64 = 393,216; a block 65·128²·8 + 2·65²·128 = 8,519,680 + 1,081,600;
+        // six of them; the head 1,280: 58.0 M multiply-accumulates, 348 MFLOP a training image,
+        // 7.3× the depth-2 pipeline's 47.8.
+        let v = VitConfig::small(VitNorm::PreLn);
+        assert_eq!(
+            v.forward_macs(),
+            393_216 + 6 * (8_519_680 + 1_081_600) + 1_280
+        );
+        assert_eq!(v.train_flops_per_image(), 348_013_056);
+        // LayerNorm costs no GEMM work.
+        assert_eq!(
+            VitConfig::small(VitNorm::None).forward_macs(),
+            v.forward_macs()
+        );
+        let p = Arch::Pipeline(PipelineConfig::plain(2, 64)).train_flops_per_image();
+        assert_eq!(
+            (v.train_flops_per_image() as f64 / p as f64 * 10.0).round(),
+            73.0
+        );
+    }
 
     #[test]
     fn the_counts_are_the_layers_arithmetic() {
