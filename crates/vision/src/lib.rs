@@ -4,7 +4,7 @@
 //! batched tensors ([`ops`]), boundary noise on tensors ([`noise`]) and CIFAR-10 ([`data`]); the
 //! experiments' grids ([`experiment`]), their runs ([`reproduce`]) and Experiment 6's modules
 //! composed at a seam ([`modular`], [`seam`]), both behind one shape ([`engine`]); and the seam
-//! between anyone's two TorchScript modules ([`scripted`]).
+//! between anyone's two TorchScript modules ([`seam_eval`]).
 
 #![warn(missing_docs)]
 
@@ -23,8 +23,8 @@ pub mod noise;
 pub mod ops;
 pub mod optim;
 pub mod reproduce;
-pub mod scripted;
 pub mod seam;
+pub mod seam_eval;
 pub mod theory;
 pub mod train;
 pub mod verify;

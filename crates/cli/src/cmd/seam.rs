@@ -6,7 +6,7 @@ use anyhow::Result;
 use clap::{Args, Subcommand};
 use ecnp_core::NoiseKind;
 use ecnp_vision::compute::{Compute, DeviceChoice};
-use ecnp_vision::scripted::{self, DataChoice, GuardKind, Metric, SeamEval, SweepSpec};
+use ecnp_vision::seam_eval::{self, DataChoice, GuardKind, Metric, SeamEval, SweepSpec};
 
 /// `ecnp seam …`.
 #[derive(Subcommand)]
@@ -73,7 +73,7 @@ pub struct SeamEvalArgs {
     /// A sample whose module output holds NaN or ±inf: error (stop, naming the module and how
     /// many), or wrong (count it as a wrong prediction; the count is printed beside each score).
     #[arg(long, default_value = "error")]
-    pub non_finite: scripted::NonFinite,
+    pub non_finite: seam_eval::NonFinite,
 }
 
 /// Run `seam …`.
@@ -121,7 +121,7 @@ pub fn run(c: SeamCommand) -> Result<()> {
         out: a.out,
         spec,
     };
-    let outcome = scripted::evaluate(&req, device, threads)?;
+    let outcome = seam_eval::evaluate(&req, device, threads)?;
     for t in ecnp_report::tables::tables_for(&outcome.result) {
         println!("{}", t.to_text());
     }
