@@ -78,6 +78,16 @@ pub fn check_score(
     }
 }
 
+/// Retained accuracy, the paper's measure: `score / clean × 100`, and 0 for a model with no clean
+/// accuracy (nothing to retain).
+pub fn retained(score: f64, clean: f64) -> f64 {
+    if clean > 0.0 {
+        100.0 * score / clean
+    } else {
+        0.0
+    }
+}
+
 /// Check a retained value `100·score(σ)/score(0)` (or its inverse for MSE): finite and ≥ 0.
 pub fn check_retained(
     value: f64,
@@ -127,6 +137,12 @@ pub enum TableKind {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn retained_is_the_share_of_the_clean_score_and_nothing_without_one() {
+        assert_eq!(retained(30.0, 60.0), 50.0);
+        assert_eq!(retained(0.0, 0.0), 0.0);
+    }
 
     #[test]
     fn scores_are_checked_before_anything_is_written() {

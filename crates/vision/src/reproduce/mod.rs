@@ -599,11 +599,7 @@ fn row(
         snr_scale,
         accuracy: acc,
         clean_accuracy: clean,
-        retained: if clean > 0.0 {
-            100.0 * acc / clean
-        } else {
-            0.0
-        },
+        retained: ecnp_core::results::retained(acc, clean),
         draws: None,
         non_finite: None,
     }
