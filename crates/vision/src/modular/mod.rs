@@ -37,7 +37,7 @@ use crate::data::Split;
 use crate::data::prepared::Which;
 use crate::error::VisionError;
 use crate::experiment::ModelJob;
-use crate::reproduce::{self, Context, EvalCache};
+use crate::reproduce::{self, Context, EvalCache, ResultHead};
 use ecnp_core::SeamCondition;
 use ecnp_core::results::ExperimentResult;
 use measure::seed_rows;
@@ -137,30 +137,24 @@ pub fn run(ctx: &mut Context<'_>, r: &ModularResolved) -> Result<ExperimentResul
         parameters.extend(seed.parameters);
     }
     let u = &r.seeds[0].upstream.config;
-    let result = ExperimentResult {
-        schema: ecnp_core::results::SCHEMA,
-        experiment: r.spec.name.clone(),
-        title: r.spec.title.clone(),
+    let head = ResultHead {
+        experiment: &r.spec.name,
+        title: &r.spec.title,
         table: r.spec.table,
-        init: r.spec.upstream.init.name().into(),
-        preset: r.preset.name().into(),
-        preset_changes: r.changes.clone(),
-        seeds: r.spec.upstream.seeds.clone(),
+        init: r.spec.upstream.init,
+        preset: r.preset,
+        changes: &r.changes,
+        seeds: &r.spec.upstream.seeds,
         epochs: u.epochs,
-        epochs_by_norm: Default::default(),
         train_images: u.train_per_class.map_or(ctx.data.train.len(), |n| n * 10),
         test_images: test.split.len(),
-        normalization: (ctx.norm.mean, ctx.norm.std),
-        device: format!("{:?}", ctx.device),
-        threads: ctx.threads,
+        spec_key: key,
+    };
+    let result = ExperimentResult {
         rows,
-        like_for_like: vec![],
-        paper: vec![],
         boundary_rms,
-        boundary_mean_share: Default::default(),
         parameters,
-        spec_key: Some(key),
-        metric: ecnp_core::results::Metric::Accuracy,
+        ..ctx.result(head)
     };
     slot.write(&result)?;
     Ok(result)

@@ -75,3 +75,59 @@ pub struct TrainingSet {
     /// Their labels.
     pub monitor_labels: Tensor,
 }
+
+/// What a vision experiment's result says of itself, beside what the run's context says: the
+/// header both engines (the grid and Exp 6) fill in the same way.
+pub(crate) struct ResultHead<'s> {
+    /// The experiment's id and title.
+    pub(crate) experiment: &'s str,
+    pub(crate) title: &'s str,
+    /// Its table layout.
+    pub(crate) table: ecnp_core::results::TableKind,
+    /// The initialisation its models were built with.
+    pub(crate) init: crate::model::init::InitScheme,
+    /// The preset and what it changed.
+    pub(crate) preset: ecnp_core::Preset,
+    pub(crate) changes: &'s [String],
+    /// Its seeds.
+    pub(crate) seeds: &'s [u64],
+    /// Epochs and training images of its (first) model.
+    pub(crate) epochs: usize,
+    pub(crate) train_images: usize,
+    /// Test images every cell is scored on.
+    pub(crate) test_images: usize,
+    /// The key of the spec its result slot holds.
+    pub(crate) spec_key: String,
+}
+
+impl Context<'_> {
+    /// A result with `head`'s header and this run's data, device and threads, and nothing
+    /// measured yet: the engine adds its rows and measurements.
+    pub(crate) fn result(&self, head: ResultHead<'_>) -> ecnp_core::results::ExperimentResult {
+        ecnp_core::results::ExperimentResult {
+            schema: ecnp_core::results::SCHEMA,
+            experiment: head.experiment.into(),
+            title: head.title.into(),
+            table: head.table,
+            init: head.init.name().into(),
+            preset: head.preset.name().into(),
+            preset_changes: head.changes.to_vec(),
+            seeds: head.seeds.to_vec(),
+            epochs: head.epochs,
+            epochs_by_norm: Default::default(),
+            train_images: head.train_images,
+            test_images: head.test_images,
+            normalization: (self.norm.mean, self.norm.std),
+            device: format!("{:?}", self.device),
+            threads: self.threads,
+            rows: vec![],
+            like_for_like: vec![],
+            paper: vec![],
+            boundary_rms: Default::default(),
+            boundary_mean_share: Default::default(),
+            parameters: Default::default(),
+            spec_key: Some(head.spec_key),
+            metric: ecnp_core::results::Metric::Accuracy,
+        }
+    }
+}

@@ -21,6 +21,7 @@ mod store;
 mod theory_runner;
 
 pub use crate::experiment::spec_key;
+pub(crate) use context::ResultHead;
 pub use context::{Context, TrainingSet, fingerprint};
 pub use plan::{Plan, ToTrain, plan};
 pub use store::{EvalCache, lock_model};
@@ -535,17 +536,15 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
         }
     }
     let first = r.models.first().map(|m| &m.config);
-    let result = ExperimentResult {
-        experiment: r.spec.name.clone(),
-        schema: ecnp_core::results::SCHEMA,
-        title: r.spec.title.clone(),
+    let head = ResultHead {
+        experiment: &r.spec.name,
+        title: &r.spec.title,
         table: r.spec.table,
-        init: r.spec.train.init.name().into(),
-        preset: r.preset.name().into(),
-        preset_changes: r.changes.clone(),
-        seeds: r.spec.train.seeds.clone(),
+        init: r.spec.train.init,
+        preset: r.preset,
+        changes: &r.changes,
+        seeds: &r.spec.train.seeds,
         epochs: first.map(|c| c.epochs).unwrap_or(0),
-        epochs_by_norm: crate::experiment::epochs_by_norm(&r.models),
         train_images: first
             .map(|c| {
                 c.train_per_class
@@ -554,17 +553,17 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
             })
             .unwrap_or(0),
         test_images: test.images.size()[0] as usize,
-        normalization: (ctx.norm.mean, ctx.norm.std),
-        device: format!("{:?}", ctx.device),
-        threads: ctx.threads,
+        spec_key: key,
+    };
+    let result = ExperimentResult {
+        epochs_by_norm: crate::experiment::epochs_by_norm(&r.models),
         rows,
         like_for_like,
         paper: r.spec.paper.clone(),
         boundary_rms,
         boundary_mean_share,
         parameters,
-        spec_key: Some(key),
-        metric: ecnp_core::results::Metric::Accuracy,
+        ..ctx.result(head)
     };
     slot.write(&result)?;
     Ok(result)
