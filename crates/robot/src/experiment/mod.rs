@@ -677,6 +677,11 @@ mod tests {
         let mut same = literal.clone();
         same.sequencer.planner.clamp_grasp_height = true;
         (same.name, same.title) = (exp5.name.clone(), exp5.title.clone());
+        // It cites exp5's paper points (the same 18 once loaded) rather than copying them.
+        assert_eq!(
+            (same.paper_from.take(), &same.paper),
+            (Some("exp5".into()), &exp5.paper)
+        );
         assert_eq!(
             serde_json::to_value(&same).unwrap(),
             serde_json::to_value(&exp5).unwrap(),
