@@ -416,24 +416,19 @@ pub fn coverage_figure(dir: &Path, r: &RobotResult) -> R<Option<Figure>> {
     let Some(map) = r.workspace.as_ref().and_then(|w| w.coverage.as_ref()) else {
         return Ok(None);
     };
-    let sorted = |v: Vec<f64>| {
-        let mut v = v;
-        v.sort_by(f64::total_cmp);
-        v.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
-        v
-    };
+    // A grid's positions are rounded to the micrometre, so one position is one bit pattern.
     let (xs, ys) = (
-        sorted(map.looks.iter().map(|l| l.at[0]).collect()),
-        sorted(map.looks.iter().map(|l| l.at[1]).collect()),
+        distinct_sorted(map.looks.iter().map(|l| l.at[0])),
+        distinct_sorted(map.looks.iter().map(|l| l.at[1])),
     );
-    let near = |v: &[f64], x: f64| v.iter().position(|a| (a - x).abs() < 1e-9);
+    let index = |v: &[f64], x: f64| v.iter().position(|a| *a == x);
     let panels = map
         .yaws()
         .into_iter()
         .map(|yaw| {
             let mut values = vec![vec![None; xs.len()]; ys.len()];
             for l in map.looks.iter().filter(|l| l.yaw_deg == yaw) {
-                if let (Some(i), Some(j)) = (near(&xs, l.at[0]), near(&ys, l.at[1])) {
+                if let (Some(i), Some(j)) = (index(&xs, l.at[0]), index(&ys, l.at[1])) {
                     values[j][i] = l.error.map(|e| e * 1e3);
                 }
             }

@@ -6,8 +6,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::Args;
 use ecnp_core::Preset;
-use ecnp_report::catalogue::selected_tables;
-use ecnp_report::documents::{Documents, markdown};
+use ecnp_report::documents::{Documents, markdown, selected};
 
 /// Flags of `tables`.
 #[derive(Args)]
@@ -49,27 +48,20 @@ pub fn run(a: TablesArgs) -> Result<()> {
         for d in docs.of(preset) {
             let folders = d.folders(&a.measured, a.from.as_deref());
             let runs = ecnp_report::Runs::read(&folders)?;
-            let text = markdown(&runs, &folders, Some(&d.only), &d.heading)?;
+            let tables = selected(&runs, Some(&d.only))?;
+            let text = markdown(&tables, &folders, Some(&d.only), &d.heading);
             ecnp_vision::checkpoint::write_atomic(&d.file, text.as_bytes())?;
             println!("wrote {}", d.file.display());
         }
         return Ok(());
     }
     let runs = ecnp_report::Runs::read(&a.results)?;
-    let tables = selected_tables(&runs, a.only.as_deref());
-    if let Some(only) = &a.only {
-        anyhow::ensure!(
-            !tables.is_empty(),
-            "--only {}: no such results under {}",
-            only.join(","),
-            runs.describe()
-        );
-    }
+    let tables = selected(&runs, a.only.as_deref())?;
     for t in &tables {
         println!("{}", t.to_text());
     }
     if let Some(md) = a.markdown {
-        let text = markdown(&runs, &a.results, a.only.as_deref(), &a.heading)?;
+        let text = markdown(&tables, &a.results, a.only.as_deref(), &a.heading);
         ecnp_vision::checkpoint::write_atomic(&md, text.as_bytes())?;
         println!("wrote {}", md.display());
     }
