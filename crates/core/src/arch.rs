@@ -2,12 +2,8 @@
 //! and what a result row's `arch` says, ResNet-18's normalisation, and the memory format its
 //! convolutions compute in. The layers themselves live with the vision engine.
 
-use serde::{Deserialize, Serialize};
-
 crate::closed_set! {
     /// Which architecture, without its settings.
-    #[derive(Serialize, Deserialize)]
-    #[serde(rename_all = "snake_case")]
     pub enum ArchKind: "architecture" {
         /// The CNN+FC pipeline of Experiments 1–3 (`pipeline`).
         Pipeline => "pipeline",
@@ -20,8 +16,6 @@ crate::closed_set! {
 
 crate::closed_set! {
     /// Normalisation inside ResNet-18's blocks.
-    #[derive(Serialize, Deserialize)]
-    #[serde(rename_all = "snake_case")]
     pub enum Norm: "normalisation" {
         /// BatchNorm after every convolution.
         Bn => "bn",
@@ -35,8 +29,7 @@ crate::closed_set! {
     /// way, computed by other kernels, so the last bits of every result differ: part of a model's
     /// key (a model trained one way is never reused for the other), and absent from the key of a
     /// `contiguous` model, the format every model before it used.
-    #[derive(Default, Serialize, Deserialize)]
-    #[serde(rename_all = "snake_case")]
+    #[derive(Default)]
     pub enum MemoryFormat: "memory format" {
         /// PyTorch's default `[N, C, H, W]` layout (`contiguous`).
         #[default]

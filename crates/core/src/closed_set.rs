@@ -1,13 +1,19 @@
 //! [`closed_set!`]: an enum of named values (a closed set parsed from files, flags and result rows)
 //! with its list and its names written once.
 //!
-//! Each variant is written with its name beside it; the macro gives the enum `ALL` (every value, in
-//! the order written), `name()` (a `const fn`), `from_name()` and `Display`. Written
+//! Each variant is written with its name beside it (a literal, or a constant another set defines, so
+//! that a name two sets share is written once); the macro gives the enum `ALL` (every value, in the
+//! order written), `name()` (a `const fn`), `from_name()`, `Display`, and `Serialize` and
+//! `Deserialize` as that name, so files, flags and result rows spell a value one way by
+//! construction (serde's own derive would spell it a second time, from the variant's identifier). Written
 //! `enum Name: "what it is"`, it also gives `FromStr`, whose error is the one shape every closed set
 //! has, [`CoreError::Parse`](crate::error::CoreError::Parse): it names the set and lists every name
 //! (`unknown what it is 'x' (expected one of: a, b, c)`), so no list of names is ever written twice.
-//! What stays by hand is what differs between sets: extra derives (serde, `Default`) and labels
-//! for tables.
+//! What stays by hand is what differs between sets: extra derives (`Default`) and labels for
+//! tables.
+
+#[doc(hidden)]
+pub use serde as __serde;
 
 /// What every [`closed_set!`] enum is, for code that serves any of them (a command-line parser
 /// whose possible values are the set's names, so that its help lists them all and never goes
@@ -47,6 +53,11 @@ pub fn parser<T: ClosedSet + Clone>() -> impl clap::builder::TypedValueParser<Va
 /// assert_eq!(Colour::from_name("blue"), None);
 /// assert_eq!(Colour::Red.to_string(), "red");
 /// assert_eq!(<Colour as ecnp_core::closed_set::ClosedSet>::NAMES, ["red", "green"]);
+/// // Files spell a value by its name, and an unknown name is refused with the list.
+/// assert_eq!(serde_json::to_string(&Colour::Green).unwrap(), "\"green\"");
+/// assert_eq!(serde_json::from_str::<Colour>("\"red\"").unwrap(), Colour::Red);
+/// let err = serde_json::from_str::<Colour>("\"blue\"").unwrap_err().to_string();
+/// assert!(err.starts_with("unknown variant `blue`, expected `red` or `green`"), "{err}");
 ///
 /// ecnp_core::closed_set! {
 ///     /// A shape, parsed from a flag.
@@ -65,7 +76,7 @@ macro_rules! closed_set {
     (
         $(#[$meta:meta])*
         $vis:vis enum $name:ident : $what:literal {
-            $( $(#[$vmeta:meta])* $variant:ident => $text:literal ),+ $(,)?
+            $( $(#[$vmeta:meta])* $variant:ident => $text:expr ),+ $(,)?
         }
     ) => {
         $crate::closed_set! {
@@ -86,7 +97,7 @@ macro_rules! closed_set {
     (
         $(#[$meta:meta])*
         $vis:vis enum $name:ident {
-            $( $(#[$vmeta:meta])* $variant:ident => $text:literal ),+ $(,)?
+            $( $(#[$vmeta:meta])* $variant:ident => $text:expr ),+ $(,)?
         }
     ) => {
         $(#[$meta])*
@@ -122,6 +133,30 @@ macro_rules! closed_set {
 
             fn from_name(name: &str) -> Option<$name> {
                 $name::from_name(name)
+            }
+        }
+
+        impl $crate::closed_set::__serde::Serialize for $name {
+            fn serialize<S: $crate::closed_set::__serde::Serializer>(
+                &self,
+                serializer: S,
+            ) -> ::std::result::Result<S::Ok, S::Error> {
+                serializer.serialize_str(self.name())
+            }
+        }
+
+        impl<'de> $crate::closed_set::__serde::Deserialize<'de> for $name {
+            fn deserialize<D: $crate::closed_set::__serde::Deserializer<'de>>(
+                deserializer: D,
+            ) -> ::std::result::Result<$name, D::Error> {
+                let name: ::std::string::String =
+                    $crate::closed_set::__serde::Deserialize::deserialize(deserializer)?;
+                $name::from_name(&name).ok_or_else(|| {
+                    <D::Error as $crate::closed_set::__serde::de::Error>::unknown_variant(
+                        &name,
+                        <$name as $crate::closed_set::ClosedSet>::NAMES,
+                    )
+                })
             }
         }
 

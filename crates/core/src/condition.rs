@@ -2,29 +2,25 @@
 //! lists, what a result row's `condition` says, and what the report selects rows by. The operators
 //! and settings each condition carries (E0, λ, the penalty's reduction) live with the models.
 
-use serde::{Deserialize, Serialize};
-
 crate::closed_set! {
     /// A condition, without its settings.
-    #[derive(Serialize, Deserialize)]
-    #[serde(rename_all = "snake_case")]
     pub enum ConditionKind: "condition" {
         /// The unconstrained pipeline.
         Baseline => "baseline",
         /// The energy penalty `λ·Σ_k E(x_k)` added to the loss.
         Penalty => "penalty",
         /// Algorithm 1: `B` after module A, `C` after every block and every noise injection.
-        Conservation => "conservation",
+        Conservation => crate::guard::CONSERVATION,
         /// §5.2's Conservation V2 (learned gates, then `C`).
         ConservationV2 => "conservation_v2",
         /// §5.2's BiggerBaseline (the gated pipeline without operators).
         BiggerBaseline => "bigger_baseline",
         /// Control: per-sample RMS normalisation at the same places as conservation.
-        Rmsnorm => "rmsnorm",
+        Rmsnorm => crate::guard::RMSNORM,
         /// Control: per-sample layer normalisation without affine parameters.
-        Layernorm => "layernorm",
+        Layernorm => crate::guard::LAYERNORM,
         /// Control: a fixed energy `E0` at every boundary.
-        L2fixed => "l2fixed",
+        L2fixed => crate::guard::L2FIXED,
         /// Control as practitioners use it: RMSNorm with its learnable per-feature gain.
         RmsnormAffine => "rmsnorm_affine",
         /// Control as practitioners use it: LayerNorm with its learnable weight and bias.
@@ -92,8 +88,7 @@ pub mod names {
 crate::closed_set! {
     /// How the penalty's per-sample energies are reduced over a minibatch. The paper writes
     /// `λ·Σ_k E(x_k)` and does not say; the two differ by the batch size (256×).
-    #[derive(Default, Serialize, Deserialize)]
-    #[serde(rename_all = "snake_case")]
+    #[derive(Default)]
     pub enum PenaltyReduction: "penalty reduction" {
         /// `λ·Σ_k mean_n E(x_{k,n})`: what PyTorch's reductions default to.
         #[default]

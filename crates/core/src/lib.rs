@@ -14,6 +14,7 @@ pub mod closed_set;
 pub mod condition;
 pub mod energy;
 pub mod error;
+pub mod guard;
 pub mod io;
 pub mod machine;
 pub mod noise;

@@ -27,8 +27,6 @@ use crate::error::CoreError;
 
 crate::closed_set! {
     /// Which noise model.
-    #[derive(Serialize, Deserialize)]
-    #[serde(rename_all = "snake_case")]
     pub enum NoiseKind: "noise kind" {
         /// `ε ~ N(0, σ²I)` per sample.
         Gaussian => "gaussian",
@@ -258,8 +256,6 @@ impl Noise {
 
 crate::closed_set! {
     /// Where noise is injected.
-    #[derive(Serialize, Deserialize)]
-    #[serde(rename_all = "snake_case")]
     pub enum Boundaries: "boundaries" {
         /// Boundary 0 only (after module A / the first stage boundary): Experiments 1 and 3.
         First => "first",
@@ -272,8 +268,7 @@ crate::closed_set! {
     /// What a perturbation's size is measured against at boundary 0 (its "budget reference"): the
     /// noise a guard faces is like for like only when every guard's is measured on the same
     /// tensor and the same part of the signal.
-    #[derive(Serialize, Deserialize, Default)]
-    #[serde(rename_all = "snake_case")]
+    #[derive(Default)]
     pub enum BudgetRef: "budget reference" {
         /// The seam's signal as it crosses the boundary, after the condition's entry operator (the
         /// paper's protocol, and the default): `ε = σ·‖x‖`, an SNR-matched σ × RMS(x).

@@ -15,8 +15,6 @@ use crate::error::CoreError;
 
 crate::closed_set! {
     /// A perception noise kind for 3-D positions.
-    #[derive(Serialize, Deserialize)]
-    #[serde(rename_all = "snake_case")]
     pub enum PositionNoiseKind {
         /// Independent `N(0, σ²)` on each axis.
         Gaussian => "gaussian",
@@ -53,8 +51,6 @@ impl PositionNoiseKind {
 
 crate::closed_set! {
     /// Which seam a trial runs, before calibration: what an experiment file lists.
-    #[derive(Serialize, Deserialize)]
-    #[serde(rename_all = "snake_case")]
     pub enum SeamMode: "seam" {
         /// No operator at the seam (the baseline).
         Off => "off",

@@ -5,14 +5,10 @@
 
 use std::collections::BTreeMap;
 
-use serde::{Deserialize, Serialize};
-
 use crate::error::CoreError;
 
 crate::closed_set! {
     /// A preset.
-    #[derive(Serialize, Deserialize)]
-    #[serde(rename_all = "snake_case")]
     pub enum Preset: "preset" {
         /// For tests: a tiny subset, one epoch; its numbers are noise.
         Smoke => "smoke",

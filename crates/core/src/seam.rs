@@ -2,29 +2,24 @@
 //! ([`SeamCondition`]), and what changes underneath the downstream module ([`SeamChange`]). Result
 //! rows carry their names (`condition`, `noise`), and the report selects and labels rows by them.
 
-use serde::{Deserialize, Serialize};
-
 crate::closed_set! {
     /// What stands at the seam, and how the downstream module D was trained behind it.
-    #[derive(Serialize, Deserialize)]
-    #[serde(rename_all = "snake_case")]
     pub enum SeamCondition: "seam condition" {
         /// Nothing: D trained on U's raw outputs and sees them as they are.
         None => "none",
         /// D trained behind `B(x, E0)` (conservation's entry and `C` after its blocks).
-        Conservation => "conservation",
+        Conservation => crate::guard::CONSERVATION,
         /// The `None` D with `B(x, E0)` inserted at inference only, `E0` calibrated on U's clean
         /// outputs: training-free.
         ConservationInference => "conservation_inference",
         /// D trained behind per-sample RMSNorm (no gain).
-        Rmsnorm => "rmsnorm",
+        Rmsnorm => crate::guard::RMSNORM,
         /// D trained behind per-sample LayerNorm (no affine).
-        Layernorm => "layernorm",
+        Layernorm => crate::guard::LAYERNORM,
         /// D trained behind a fixed energy `E0`.
-        L2fixed => "l2fixed",
+        L2fixed => crate::guard::L2FIXED,
         /// D trained with a BatchNorm at its input, whose running statistics come from U's original
         /// outputs.
-        #[serde(rename = "seam_batchnorm")]
         Batchnorm => "seam_batchnorm",
     }
 }
@@ -46,8 +41,6 @@ impl SeamCondition {
 
 crate::closed_set! {
     /// What changes underneath D (a row's `noise`; its level is the row's `level`).
-    #[derive(Serialize, Deserialize)]
-    #[serde(rename_all = "snake_case")]
     pub enum SeamChange: "seam change" {
         /// U's output multiplied by a gain g (level: g).
         Gain => "gain",
@@ -84,11 +77,11 @@ crate::closed_set! {
         /// Nothing at the seam.
         Off => "off",
         /// The training-free conservation seam `B(x, E0)`, E0 calibrated.
-        Conservation => "conservation",
+        Conservation => crate::guard::CONSERVATION,
         /// Per-sample RMSNorm.
-        Rmsnorm => "rmsnorm",
+        Rmsnorm => crate::guard::RMSNORM,
         /// Per-sample LayerNorm.
-        Layernorm => "layernorm",
+        Layernorm => crate::guard::LAYERNORM,
     }
 }
 

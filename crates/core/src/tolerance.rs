@@ -28,8 +28,6 @@ use crate::rng::seeded;
 
 crate::closed_set! {
     /// A direction a perception offset is applied along.
-    #[derive(Serialize, Deserialize)]
-    #[serde(rename_all = "snake_case")]
     pub enum Axis {
         /// World x (forward from the robot's base).
         X => "x",

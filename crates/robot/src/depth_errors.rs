@@ -68,8 +68,6 @@ impl Default for DepthErrors {
 
 ecnp_core::closed_set! {
     /// One error source of the camera, swept by a level in its own unit (`exp5_camera`'s cells).
-    #[derive(Serialize, Deserialize)]
-    #[serde(rename_all = "snake_case")]
     pub enum ErrorSource {
         /// Depth noise σ(z) = k·(1 mm + 2.5·10⁻³ m⁻¹·z²) at level k (k = 1: a structured-light
         /// sensor's ~2 mm at the cube's 0.6 m).

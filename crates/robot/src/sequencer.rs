@@ -33,8 +33,6 @@ use crate::workspace::CubePose;
 
 ecnp_core::closed_set! {
     /// The phases, in order.
-    #[derive(Serialize, Deserialize)]
-    #[serde(rename_all = "snake_case")]
     pub enum Phase {
         /// 1. start, gripper open, perceive.
         Home => "home",

@@ -22,8 +22,7 @@ use ecnp_core::rng::{derive_seed, seeded};
 
 ecnp_core::closed_set! {
     /// How a conservation seam's E0 is calibrated.
-    #[derive(Default, Serialize, Deserialize)]
-    #[serde(rename_all = "snake_case")]
+    #[derive(Default)]
     pub enum Calibration: "calibration" {
         /// Once, at the scene's default resting cube (the paper's).
         #[default]

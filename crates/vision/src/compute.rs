@@ -7,8 +7,7 @@ use crate::error::VisionError;
 
 ecnp_core::closed_set! {
     /// Which device to compute on.
-    #[derive(Default, Serialize, Deserialize)]
-    #[serde(rename_all = "snake_case")]
+    #[derive(Default)]
     pub enum DeviceChoice: "device" {
         /// CUDA when libtorch sees a GPU, else the CPU.
         #[default]

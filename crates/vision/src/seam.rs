@@ -28,6 +28,8 @@
 
 use std::path::Path;
 
+use ecnp_core::guard::GuardName;
+use ecnp_core::seam::GuardKind;
 use serde::{Deserialize, Serialize};
 use tch::{Kind, Tensor};
 
@@ -201,15 +203,16 @@ impl SeamGuard {
         })
     }
 
-    /// Its name in results.
+    /// Its name in results and messages: `ecnp seam eval`'s guard of that name, or the shared
+    /// guard vocabulary's (`ecnp_core::guard`); the density form is this layer's own.
     pub fn name(&self) -> &'static str {
         match self {
-            SeamGuard::Off => "off",
-            SeamGuard::Conservation { .. } => "conservation",
+            SeamGuard::Off => GuardKind::Off.name(),
+            SeamGuard::Conservation { .. } => GuardName::Conservation.name(),
             SeamGuard::Density { .. } => "density",
-            SeamGuard::Rmsnorm => "rmsnorm",
-            SeamGuard::Layernorm => "layernorm",
-            SeamGuard::L2fixed { .. } => "l2fixed",
+            SeamGuard::Rmsnorm => GuardName::Rmsnorm.name(),
+            SeamGuard::Layernorm => GuardName::Layernorm.name(),
+            SeamGuard::L2fixed { .. } => GuardName::L2fixed.name(),
         }
     }
 
@@ -252,6 +255,23 @@ pub fn drift(x: &Tensor, gain: f64) -> Tensor {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A guard's kind in a seam file is the name results give it (serde spells the kind from
+    /// the variant, `name` from the shared vocabulary: this keeps the two one).
+    #[test]
+    fn a_guard_is_written_under_its_name() {
+        for guard in [
+            SeamGuard::Off,
+            SeamGuard::Conservation { e0: 1.0 },
+            SeamGuard::Density { rho0: 1.0 },
+            SeamGuard::Rmsnorm,
+            SeamGuard::Layernorm,
+            SeamGuard::L2fixed { norm: 1.0 },
+        ] {
+            let file = serde_json::to_value(guard).unwrap();
+            assert_eq!(file["kind"], guard.name(), "{guard:?}");
+        }
+    }
     use tch::Device;
 
     fn batch() -> Tensor {

@@ -30,8 +30,7 @@ pub use crate::schema::{SCHEMA, check_schema};
 crate::closed_set! {
     /// What a result's rows score: `accuracy` and `clean_accuracy` hold a top-1 accuracy in % (every
     /// experiment of the paper), or a mean squared error (`ecnp seam eval --metric mse`).
-    #[derive(Default, Serialize, Deserialize)]
-    #[serde(rename_all = "snake_case")]
+    #[derive(Default)]
     pub enum Metric: "metric" {
         /// Top-1 accuracy (%) against class-index labels.
         #[default]

@@ -24,8 +24,6 @@ const PLANE: usize = SIDE * SIDE;
 
 ecnp_core::closed_set! {
     /// One of the input shifts.
-    #[derive(Serialize, Deserialize)]
-    #[serde(rename_all = "snake_case")]
     pub enum ShiftKind {
         /// Add a constant to every pixel (`x + c`, on the [0, 1] scale).
         Brightness => "brightness",

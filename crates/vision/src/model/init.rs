@@ -21,7 +21,6 @@
 
 use std::sync::{Mutex, MutexGuard};
 
-use serde::{Deserialize, Serialize};
 use tch::nn;
 
 /// libtorch's global generator, which every layer initialisation (and `Tensor::randn` and its
@@ -49,8 +48,7 @@ pub fn seed_global_generator(seed: i64) -> MutexGuard<'static, ()> {
 
 ecnp_core::closed_set! {
     /// The initialisation of every layer (see the module table).
-    #[derive(Default, Serialize, Deserialize)]
-    #[serde(rename_all = "snake_case")]
+    #[derive(Default)]
     pub enum InitScheme: "init" {
         /// PyTorch 2.x `reset_parameters` of Conv2d, Linear and BatchNorm: what the paper's models
         /// started from.
