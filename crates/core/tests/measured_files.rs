@@ -34,7 +34,7 @@ fn every_vision_result_in_measured_round_trips_byte_for_byte() {
             AnyResult::from_json(&bytes).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         let AnyResult::Vision(r) = any else { continue };
         vision += 1;
-        // The writer is `serde_json::to_vec_pretty` (`ecnp_vision::reproduce::store::write_result`).
+        // The writer is `serde_json::to_vec_pretty` (`ecnp_core::results::slot::ResultSlot::write`).
         let again = serde_json::to_vec_pretty(&r).unwrap();
         assert!(
             again == bytes,

@@ -7,7 +7,7 @@ use crate::setup::{Plan, VisionSetup};
 use ecnp_core::Progress;
 use ecnp_core::registry::{self, Engine, Experiment};
 use ecnp_report::AnyResult;
-use ecnp_vision::reproduce;
+use ecnp_vision::{grid, run};
 use std::path::{Path, PathBuf};
 
 /// What a run produced.
@@ -106,7 +106,7 @@ fn run_vision(
     ));
     let todo = {
         let ctx = setup.context(req, progress);
-        reproduce::plan(&ctx, setup.experiments.iter().flat_map(|e| e.models()))?
+        run::plan(&ctx, setup.experiments.iter().flat_map(|e| e.models()))?
     };
     progress.line(&plan_line(req, &setup, &todo));
     if let Some(note) = setup.prepared.note() {
@@ -134,7 +134,7 @@ fn run_vision(
         results.push(AnyResult::Vision(e.run(&mut ctx)?));
     }
     if plan.theory.is_some() {
-        results.push(AnyResult::Theory(reproduce::run_theory(
+        results.push(AnyResult::Theory(grid::run_theory(
             &mut ctx,
             &setup.theory_sources,
         )?));
@@ -143,7 +143,7 @@ fn run_vision(
 }
 
 /// The plan's line: how many models, how many to train, and how long that takes here.
-fn plan_line(req: &Request, setup: &VisionSetup, todo: &reproduce::Plan) -> String {
+fn plan_line(req: &Request, setup: &VisionSetup, todo: &run::Plan) -> String {
     // The calibration times one model on the threads asked for; side-by-side jobs on the CPU
     // divide the models among them and share the cores only where they ask for more threads than
     // there are. How jobs share one GPU was never measured here: no estimate for them.

@@ -8,7 +8,7 @@ use ecnp_core::Progress;
 use ecnp_core::registry::{self, Engine, Experiment};
 use ecnp_vision::engine::{VisionExperiment, VisionSpec};
 use ecnp_vision::experiment::Resolved;
-use ecnp_vision::reproduce::{self, Context};
+use ecnp_vision::run::{self, Context};
 use std::path::PathBuf;
 
 /// The experiments of a selection, split by engine.
@@ -92,7 +92,7 @@ impl VisionSetup {
         // Nothing given and nothing in the user cache: fetch it there (checked, resumable, atomic).
         let (source, cifar) = ecnp_vision::data::ensure(req.data_dir.as_deref(), progress)?;
         let norm = cifar.train.channel_stats();
-        let fingerprint = reproduce::fingerprint(&cifar);
+        let fingerprint = run::fingerprint(&cifar);
         let prepared =
             ecnp_vision::data::prepared::Prepared::open_in_cache(&cifar, &norm, &fingerprint);
         // The one resolution of each spec: now that the data, part of every model key, is known.

@@ -77,7 +77,7 @@ pub fn submit(
     let setup = VisionSetup::load(&req, &crate::setup::Plan::new(&req.selection)?, progress)?;
     let plan = {
         let ctx = setup.context(&req, progress);
-        ecnp_vision::reproduce::plan(
+        ecnp_vision::run::plan(
             &ctx,
             setup
                 .experiments

@@ -11,7 +11,7 @@ use ecnp_core::RunDir;
 use ecnp_core::progress::Progress;
 use ecnp_core::results::{AnyResult, ResultRow, TableKind};
 use ecnp_vision::compute::Compute;
-use ecnp_vision::reproduce::{Context, fingerprint};
+use ecnp_vision::run::{Context, fingerprint};
 use ecnp_vision::verify::{CellCheck, check_model};
 
 use crate::error::HarnessError;

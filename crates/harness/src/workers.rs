@@ -171,8 +171,8 @@ pub fn work(
         progress.line(&note);
     }
     let mut ctx = setup.context(&req, progress);
-    let mut total = ecnp_vision::reproduce::WorkDone::default();
-    let mut add = |d: ecnp_vision::reproduce::WorkDone| {
+    let mut total = ecnp_vision::run::WorkDone::default();
+    let mut add = |d: ecnp_vision::run::WorkDone| {
         total.made += d.made;
         total.whole += d.whole;
         total.busy += d.busy;

@@ -2,10 +2,10 @@
 //! ([`VisionSpec::load`], before any data is read), resolved once against the data
 //! ([`VisionSpec::resolve`]), then planned ([`VisionExperiment::models`]), worked on by parallel
 //! workers ([`VisionExperiment::work`]) and run ([`VisionExperiment::run`]), whichever engine it
-//! is: the grid ([`crate::reproduce`]) or the modular one ([`crate::modular`]).
+//! is: the grid ([`crate::grid`]) or the modular one ([`crate::modular`]).
 //!
 //! The theory is not one of them: it trains nothing of its own and reads the grids it cites
-//! ([`crate::reproduce::run_theory`]).
+//! ([`crate::grid::run_theory`]).
 
 use ecnp_core::Preset;
 use ecnp_core::registry::{Engine, Experiment};
@@ -14,8 +14,9 @@ use std::path::Path;
 
 use crate::error::VisionError;
 use crate::experiment::{self, ExperimentSpec, ModelJob, Overrides, Resolved};
+use crate::grid;
 use crate::modular::{self, ModularResolved, ModularSpec};
-use crate::reproduce::{self, Context, WorkDone};
+use crate::run::{Context, WorkDone};
 
 /// What a request asks of every vision spec on top of its file: the preset, the seeds (`--seeds`)
 /// and the overrides (`--width`).
@@ -153,7 +154,7 @@ impl VisionExperiment {
         }
     }
 
-    /// The models it trains on CIFAR-10 images, for the plan ([`reproduce::plan`]); a modular
+    /// The models it trains on CIFAR-10 images, for the plan ([`crate::run::plan`]); a modular
     /// experiment's downstream modules train on its upstream module's outputs and are timed with
     /// it.
     pub fn models(&self) -> Box<dyn Iterator<Item = &ModelJob> + '_> {
@@ -163,12 +164,12 @@ impl VisionExperiment {
         }
     }
 
-    /// A worker's pass ([`reproduce::work`], [`modular::work`]): make what no other process
+    /// A worker's pass ([`grid::work`], [`modular::work`]): make what no other process
     /// holds. With `only` (a Slurm array task's one grid model), a modular experiment is left to
     /// the finishing job: its seeds are split whole, not by model.
     pub fn work(&self, ctx: &mut Context<'_>, only: Option<&str>) -> Result<WorkDone, VisionError> {
         match self {
-            VisionExperiment::Grid(r) => reproduce::work(ctx, r, only),
+            VisionExperiment::Grid(r) => grid::work(ctx, r, only),
             VisionExperiment::Modular(_) if only.is_some() => Ok(WorkDone::default()),
             VisionExperiment::Modular(r) => modular::work(ctx, r),
         }
@@ -177,7 +178,7 @@ impl VisionExperiment {
     /// Make whatever is missing, then write its result into its slot; returns the result.
     pub fn run(&self, ctx: &mut Context<'_>) -> Result<ExperimentResult, VisionError> {
         match self {
-            VisionExperiment::Grid(r) => reproduce::run(ctx, r),
+            VisionExperiment::Grid(r) => grid::run(ctx, r),
             VisionExperiment::Modular(r) => modular::run(ctx, r),
         }
     }

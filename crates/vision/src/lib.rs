@@ -2,8 +2,9 @@
 //!
 //! The vision side of *Energy-Conserved Neural Pipelines* on libtorch (tch): the energy operators on
 //! batched tensors ([`ops`]), boundary noise on tensors ([`noise`]) and CIFAR-10 ([`data`]); the
-//! experiments' grids ([`experiment`]), their runs ([`reproduce`]) and Experiment 6's modules
-//! composed at a seam ([`modular`], [`seam`]), both behind one shape ([`engine`]); and the seam
+//! experiments' grids ([`experiment`]) and their engine ([`grid`]), Experiment 6's modules
+//! composed at a seam ([`modular`], [`seam`]), both behind one shape ([`engine`]) over what a run
+//! shares ([`run`]); and the seam
 //! between anyone's two TorchScript modules ([`seam_eval`]).
 
 #![warn(missing_docs)]
@@ -17,12 +18,13 @@ pub mod engine;
 pub mod error;
 pub mod eval;
 pub mod experiment;
+pub mod grid;
 pub mod levers;
 pub mod modular;
 pub mod noise;
 pub mod ops;
 pub mod optim;
-pub mod reproduce;
+pub mod run;
 pub mod seam;
 pub mod seam_eval;
 pub mod theory;

@@ -19,7 +19,7 @@ use crate::checkpoint;
 use crate::data::prepared::Which;
 use crate::error::VisionError;
 use crate::eval::{self, Cell};
-use crate::reproduce::Context;
+use crate::run::Context;
 
 /// The σ of the headline cells checked: every paper claim of Experiments 1–4 and the controls is
 /// read at 0.2 (Exp 2's at 0.1 too, on the same models, which 0.2 already covers).

@@ -10,7 +10,7 @@ use ecnp_vision::experiment::{self, ModelJob};
 use ecnp_vision::model::{
     Arch, ArchKind, Condition, InitScheme, MemoryFormat, PenaltyReduction, PipelineConfig,
 };
-use ecnp_vision::reproduce::{self, Context, ensure_model};
+use ecnp_vision::run::{self, Context, ensure_model};
 use ecnp_vision::train::TrainConfig;
 
 use super::common::{Console, RunArgs};
@@ -94,7 +94,7 @@ pub fn run(a: TrainArgs) -> Result<()> {
     .with_penalty_reduction(a.penalty_reduction.unwrap_or(t.penalty_reduction[0]));
     let (device, threads) = a.run.setup()?;
     let (_, cifar, norm) = a.run.load_data()?;
-    let fingerprint = reproduce::fingerprint(&cifar);
+    let fingerprint = run::fingerprint(&cifar);
     let config = TrainConfig {
         arch: Arch::Pipeline(
             PipelineConfig {
@@ -138,7 +138,7 @@ pub fn run(a: TrainArgs) -> Result<()> {
         depth: Some(depth),
     };
     // One writer per model, as in `reproduce`.
-    let _lock = reproduce::lock_model(&mut ctx, &job.config.key(), "[train]")?;
+    let _lock = run::lock_model(&mut ctx, &job.config.key(), "[train]")?;
     let (meta, _) = ensure_model(&mut ctx, &job, "manual", (&tx, &ty), "[train]")?;
     println!(
         "model {} at {}",

@@ -8,7 +8,7 @@ use crate::data::shift::Shift;
 use crate::error::VisionError;
 use crate::experiment::ModelJob;
 use crate::model::{BoundaryNet, Condition};
-use crate::reproduce::{self, Context, EvalCache, TrainingSet};
+use crate::run::{self, Context, EvalCache, TrainingSet};
 use crate::seam::{Calibration, SeamGuard};
 use ecnp_core::results::{ResultRow, RowCondition, RowNoise};
 use ecnp_core::rng::derive_seed;
@@ -54,10 +54,10 @@ pub(crate) fn seed_rows(
                 what: &str|
      -> Result<Box<dyn BoundaryNet>, VisionError> {
         let key = job.config.key();
-        let _lock = reproduce::lock_model(ctx, &key, tag)?;
+        let _lock = run::lock_model(ctx, &key, tag)?;
         ctx.out.remove_temporaries_of(&key);
         ctx.say(&format!("{tag} {what}"));
-        Ok(reproduce::ensure_model(ctx, job, preset, (&test.images, &test.labels), tag)?.1)
+        Ok(run::ensure_model(ctx, job, preset, (&test.images, &test.labels), tag)?.1)
     };
     let upstream = made(ctx, &s.upstream, "U: module A with its own head")?;
     let finetuned = made(ctx, &s.finetuned, "U′: U fine-tuned on augmented data")?;
@@ -205,7 +205,7 @@ fn downstream_nets(
         if nets.contains_key(&key) {
             continue;
         }
-        let _lock = reproduce::lock_model(ctx, &key, tag)?;
+        let _lock = run::lock_model(ctx, &key, tag)?;
         ecnp_core::io::remove_temporaries_of(&ctx.out.models(), &key);
         let set = |_: &Context<'_>| {
             let t = training.expect("made when a D is untrained");
@@ -217,7 +217,7 @@ fn downstream_nets(
             })
         };
         ctx.say(&format!("{tag} D behind seam {}", seam.name()));
-        let (_, net) = reproduce::ensure_model_on(ctx, job, preset, test, tag, &set)?;
+        let (_, net) = run::ensure_model_on(ctx, job, preset, test, tag, &set)?;
         nets.insert(key, net);
     }
     Ok(nets)
@@ -264,7 +264,7 @@ impl Measured<'_> {
             measured += 1;
         }
         if measured > 0 {
-            let _lock = reproduce::lock_model(ctx, &key, self.tag)?;
+            let _lock = run::lock_model(ctx, &key, self.tag)?;
             // Another process may have measured cells meanwhile: keep theirs too.
             let mut on_disk = EvalCache::read(&ctx.out, &key);
             on_disk.accuracy.extend(cache.accuracy);

@@ -37,7 +37,7 @@ use crate::data::Split;
 use crate::data::prepared::Which;
 use crate::error::VisionError;
 use crate::experiment::ModelJob;
-use crate::reproduce::{self, Context, EvalCache, ResultHead};
+use crate::run::{self, Context, EvalCache, ResultHead};
 use ecnp_core::SeamCondition;
 use ecnp_core::results::ExperimentResult;
 use measure::seed_rows;
@@ -106,12 +106,9 @@ fn seed_is_whole(ctx: &Context<'_>, r: &ModularResolved, s: &SeedModels, tag: &s
 /// U, U′, every D and every cell — one seed at a time. A lock dies with its process, so a dead
 /// worker's seed is claimed by the next pass. No result is written: the run that started the
 /// workers assembles it from what they left (every model and cell is on disk).
-pub fn work(
-    ctx: &mut Context<'_>,
-    r: &ModularResolved,
-) -> Result<reproduce::WorkDone, VisionError> {
+pub fn work(ctx: &mut Context<'_>, r: &ModularResolved) -> Result<run::WorkDone, VisionError> {
     let test = TestImages::new(ctx, r);
-    let mut done = reproduce::WorkDone::default();
+    let mut done = run::WorkDone::default();
     for (i, s) in r.seeds.iter().enumerate() {
         let claim = format!("{}-seed-{}", r.spec.name, s.upstream.config.key());
         let tag = format!("[{} seed {}/{}]", r.spec.name, i + 1, r.seeds.len());

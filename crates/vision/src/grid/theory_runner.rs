@@ -3,13 +3,13 @@
 
 use ecnp_core::results::{AttenuationRow, CompoundingRow, TheoryResult};
 
-use super::Context;
 use crate::checkpoint::{self, write_atomic};
 use crate::data::prepared::Which;
 use crate::error::VisionError;
 use crate::eval;
 use crate::experiment::{ModelJob, Resolved};
 use crate::model::{Arch, Condition};
+use crate::run::Context;
 use crate::theory;
 use tch::Tensor;
 
