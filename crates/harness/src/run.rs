@@ -90,7 +90,7 @@ fn run_vision(
     // holding another spec's result is refused now, not after hours of training.
     for e in &setup.experiments {
         req.run_dir()
-            .result_slot(e.name(), &e.result_key())
+            .result_slot(e.name(), &e.head().result_key)
             .map_err(ecnp_vision::VisionError::from)?;
     }
     progress.line(&format!(
@@ -123,12 +123,12 @@ fn run_vision(
     let mut ctx = setup.context(req, progress);
     let mut results = vec![];
     for e in &setup.experiments {
-        if !e.changes().is_empty() {
+        if !e.head().changes.is_empty() {
             ctx.progress.line(&format!(
                 "{}: preset {} changes: {}",
                 e.name(),
-                e.preset(),
-                e.changes().join("; ")
+                e.head().preset,
+                e.head().changes.join("; ")
             ));
         }
         results.push(AnyResult::Vision(e.run(&mut ctx)?));

@@ -13,7 +13,7 @@ use ecnp_core::results::ExperimentResult;
 use std::path::Path;
 
 use crate::error::VisionError;
-use crate::experiment::{self, ExperimentSpec, ModelJob, Overrides, Resolved};
+use crate::experiment::{self, ExperimentSpec, ModelJob, Overrides, Resolved, ResolvedHead};
 use crate::grid;
 use crate::modular::{self, ModularResolved, ModularSpec};
 use crate::run::{Context, WorkDone};
@@ -107,7 +107,8 @@ impl VisionSpec {
             }
         };
         if let Some(seeds) = &req.seeds {
-            r.changes_mut()
+            r.head_mut()
+                .changes
                 .push(format!("seeds set by --seeds to {seeds:?}"));
         }
         Ok(r)
@@ -123,34 +124,19 @@ impl VisionExperiment {
         }
     }
 
-    /// The preset it runs under.
-    pub fn preset(&self) -> Preset {
+    /// Its preset, what that and the request changed, its test images and the key of its result
+    /// slot (`results/<name>.json` takes only this spec's result).
+    pub fn head(&self) -> &ResolvedHead {
         match self {
-            VisionExperiment::Grid(r) => r.preset,
-            VisionExperiment::Modular(r) => r.preset,
+            VisionExperiment::Grid(r) => &r.head,
+            VisionExperiment::Modular(r) => &r.head,
         }
     }
 
-    /// What the preset and the request changed, one human line each.
-    pub fn changes(&self) -> &[String] {
+    fn head_mut(&mut self) -> &mut ResolvedHead {
         match self {
-            VisionExperiment::Grid(r) => &r.changes,
-            VisionExperiment::Modular(r) => &r.changes,
-        }
-    }
-
-    fn changes_mut(&mut self) -> &mut Vec<String> {
-        match self {
-            VisionExperiment::Grid(r) => &mut r.changes,
-            VisionExperiment::Modular(r) => &mut r.changes,
-        }
-    }
-
-    /// The key of its result slot (`results/<name>.json` takes only this spec's result).
-    pub fn result_key(&self) -> String {
-        match self {
-            VisionExperiment::Grid(r) => r.result_key.clone(),
-            VisionExperiment::Modular(r) => modular::spec_key(&r.spec),
+            VisionExperiment::Grid(r) => &mut r.head,
+            VisionExperiment::Modular(r) => &mut r.head,
         }
     }
 

@@ -85,25 +85,34 @@ enum GridPoint {
     Norm(Norm, f64),
 }
 
+/// What every resolved vision experiment says of itself, whichever engine runs it (the grid's
+/// [`Resolved`], Exp 6's `modular::ModularResolved`): its preset and what that changed, the
+/// test images it scores on, and the key its result slot is held under.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ResolvedHead {
+    /// The preset.
+    pub preset: Preset,
+    /// What the preset and the request changed, one human line each.
+    pub changes: Vec<String>,
+    /// Test images per class (None = all 1,000).
+    pub test_per_class: Option<usize>,
+    /// What its result file is keyed by (the spec's key, with the request's overrides where they
+    /// changed anything): a result slot never takes the result of another spec, nor of the same
+    /// spec run at another width.
+    pub result_key: String,
+}
+
 /// An experiment under a preset: exactly what will run.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Resolved {
     /// The spec.
     pub spec: ExperimentSpec,
-    /// The preset.
-    pub preset: Preset,
-    /// What the preset changed, one human line each.
-    pub changes: Vec<String>,
+    /// Its preset, changes, test images and result key.
+    pub head: ResolvedHead,
     /// Models to train (or reuse).
     pub models: Vec<ModelJob>,
     /// Cells to evaluate on every model.
     pub cells: Vec<Cell>,
-    /// Test images per class (None = all 1,000).
-    pub test_per_class: Option<usize>,
-    /// What its result file is keyed by ([`spec_key`], with the request's
-    /// overrides where they changed anything): a result slot never takes the result of another
-    /// spec, nor of the same spec run at another width.
-    pub result_key: String,
 }
 
 /// Settings a request changes on top of its preset (`ecnp reproduce --width`), each recorded
@@ -456,12 +465,14 @@ impl ExperimentSpec {
         };
         Ok(Resolved {
             spec: self.clone(),
-            preset,
-            changes,
+            head: ResolvedHead {
+                preset,
+                changes,
+                test_per_class: p.test_per_class,
+                result_key,
+            },
             models,
             cells,
-            test_per_class: p.test_per_class,
-            result_key,
         })
     }
 

@@ -11,7 +11,7 @@ fn shipped_grids_are_the_papers() {
         .unwrap();
     assert_eq!(e1.models.len(), 15); // 3 conditions × 5 seeds at depth 2
     assert_eq!(e1.cells.len(), 6);
-    assert!(e1.changes.is_empty());
+    assert!(e1.head.changes.is_empty());
     assert!(
         e1.models
             .iter()
@@ -64,11 +64,12 @@ fn exp4_grid_and_per_norm_protocols() {
         .unwrap();
     assert_eq!(q.models.len(), 6);
     assert!(
-        q.changes
+        q.head
+            .changes
             .iter()
             .any(|c| c.starts_with("ResNet width ×1 → ×")),
         "{:?}",
-        q.changes
+        q.head.changes
     );
 }
 
@@ -91,9 +92,9 @@ fn the_width_study_is_a_grid_of_widths_that_nothing_else_changes() {
     );
     assert_eq!(widths.iter().filter(|w| **w == 0.5).count(), 4);
     assert!(
-        !q.changes.iter().any(|c| c.starts_with("ResNet width")),
+        !q.head.changes.iter().any(|c| c.starts_with("ResNet width")),
         "its widths are its own, not a preset's change: {:?}",
-        q.changes
+        q.head.changes
     );
     let err = spec
         .resolve_with(Preset::Quick, "fp", Overrides { width: Some(0.25) })
@@ -123,15 +124,16 @@ fn the_width_study_is_a_grid_of_widths_that_nothing_else_changes() {
             .unwrap(),
     );
     assert!(
-        wide.changes
+        wide.head
+            .changes
             .iter()
             .any(|c| c.starts_with("ResNet width ×1 → ×0.25")),
         "{:?}",
-        wide.changes
+        wide.head.changes
     );
-    assert_ne!(plain.result_key, wide.result_key);
+    assert_ne!(plain.head.result_key, wide.head.result_key);
     assert_eq!(
-        plain.result_key,
+        plain.head.result_key,
         super::spec_key(&e4),
         "without an override the key is the spec's, as before"
     );
@@ -265,11 +267,11 @@ fn presets_keep_the_shape_and_say_what_changed() {
         let r = spec.resolve(preset, "fp").unwrap();
         assert_eq!(r.models.len(), paper.models.len());
         assert_eq!(r.cells, paper.cells);
-        assert!(!r.changes.is_empty());
+        assert!(!r.head.changes.is_empty());
         assert!(
-            r.changes.iter().any(|c| c.starts_with("epochs 30 → ")),
+            r.head.changes.iter().any(|c| c.starts_with("epochs 30 → ")),
             "{:?}",
-            r.changes
+            r.head.changes
         );
     }
     let mut lacking = spec.clone();
@@ -491,9 +493,9 @@ fn the_paper_protocol_ladder_reuses_exp4s_quarter_width_models_and_computes_half
         .resolve(Preset::Paper, "fp")
         .unwrap();
     assert!(
-        ladder.changes.is_empty(),
+        ladder.head.changes.is_empty(),
         "the paper's protocol, nothing changed: {:?}",
-        ladder.changes
+        ladder.head.changes
     );
     assert_eq!(
         ladder.models.len(),

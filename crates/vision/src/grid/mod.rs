@@ -32,8 +32,8 @@ struct TestSet {
 
 impl TestSet {
     fn new(ctx: &Context<'_>, r: &Resolved) -> TestSet {
-        let (images, labels) = ctx.images(Which::Test, r.test_per_class);
-        let tag = match r.test_per_class {
+        let (images, labels) = ctx.images(Which::Test, r.head.test_per_class);
+        let tag = match r.head.test_per_class {
             Some(n) => format!("test{n}pc"),
             None => "testall".into(),
         };
@@ -59,7 +59,13 @@ fn model_and_cells(
     // it ran (a process id means nothing across the machines of a cluster).
     let key = job.config.key();
     ctx.out.remove_temporaries_of(&key);
-    let (meta, net) = ensure_model(ctx, job, r.preset.name(), (&test.images, &test.labels), tag)?;
+    let (meta, net) = ensure_model(
+        ctx,
+        job,
+        r.head.preset.name(),
+        (&test.images, &test.labels),
+        tag,
+    )?;
     let mut done = EvalCache::read(&ctx.out, &meta.key);
     // Every draw of every cell (one per cell, several for a systematic bias with bias_draws).
     let label = |c: &Cell, k: usize| format!("{}/{}", c.draw_label(&meta.key, k), test.tag);
@@ -241,8 +247,7 @@ fn is_whole(ctx: &Context<'_>, r: &Resolved, job: &ModelJob, test: &TestSet) -> 
 
 /// Run a resolved experiment and write its result files; returns the result.
 pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, VisionError> {
-    let key = r.result_key.clone();
-    let slot = ctx.out.result_slot(&r.spec.name, &key)?;
+    let slot = ctx.out.result_slot(&r.spec.name, &r.head.result_key)?;
     ctx.out.remove_stale_temporaries();
     let test = TestSet::new(ctx, r);
     let (mut rows, mut like_for_like) = (vec![], vec![]);
@@ -315,8 +320,7 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
         title: &r.spec.title,
         table: r.spec.table,
         init: r.spec.train.init,
-        preset: r.preset,
-        changes: &r.changes,
+        resolved: &r.head,
         seeds: &r.spec.train.seeds,
         epochs: first.map(|c| c.epochs).unwrap_or(0),
         train_images: first
@@ -327,7 +331,6 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
             })
             .unwrap_or(0),
         test_images: test.images.size()[0] as usize,
-        spec_key: key,
     };
     let result = ExperimentResult {
         epochs_by_norm: crate::experiment::epochs_by_norm(&r.models),

@@ -28,13 +28,13 @@ pub fn run_theory(
         origin: "experiment theory".into(),
         why: "needs at least one source experiment".into(),
     })?;
-    let (tx, ty) = ctx.images(Which::Test, first.test_per_class);
+    let (tx, ty) = ctx.images(Which::Test, first.head.test_per_class);
     let mut seen = std::collections::BTreeSet::new();
     let (mut attenuation, mut compounding) = (vec![], vec![]);
     let mut changes = vec![];
     for r in sources {
         let mut missing = vec![];
-        for c in &r.changes {
+        for c in &r.head.changes {
             if !changes.contains(c) {
                 changes.push(c.clone());
             }
@@ -83,7 +83,7 @@ pub fn run_theory(
     let result = TheoryResult {
         experiment: "theory".into(),
         schema: ecnp_core::results::SCHEMA,
-        preset: first.preset.name().into(),
+        preset: first.head.preset.name().into(),
         init: first.spec.train.init.name().into(),
         preset_changes: changes,
         test_images: tx.size()[0] as usize,

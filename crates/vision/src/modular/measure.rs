@@ -47,7 +47,7 @@ pub(crate) fn seed_rows(
     test: &TestImages,
     tag: &str,
 ) -> Result<SeedResult, VisionError> {
-    let preset = r.preset.name();
+    let preset = r.head.preset.name();
     let batch = r.spec.changes.batch;
     let made = |ctx: &mut Context<'_>,
                 job: &ModelJob,

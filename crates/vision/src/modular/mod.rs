@@ -54,9 +54,10 @@ struct TestImages {
 
 impl TestImages {
     fn new(ctx: &Context<'_>, r: &ModularResolved) -> TestImages {
-        let split = ctx.data.test.subset(r.test_per_class);
-        let (images, labels) = ctx.images(Which::Test, r.test_per_class);
+        let split = ctx.data.test.subset(r.head.test_per_class);
+        let (images, labels) = ctx.images(Which::Test, r.head.test_per_class);
         let tag = r
+            .head
             .test_per_class
             .map_or_else(|| "testall".to_string(), |n| format!("test{n}pc"));
         TestImages {
@@ -121,8 +122,7 @@ pub fn work(ctx: &mut Context<'_>, r: &ModularResolved) -> Result<run::WorkDone,
 
 /// Run a resolved modular experiment and write its result files; returns the result.
 pub fn run(ctx: &mut Context<'_>, r: &ModularResolved) -> Result<ExperimentResult, VisionError> {
-    let key = spec_key(&r.spec);
-    let slot = ctx.out.result_slot(&r.spec.name, &key)?;
+    let slot = ctx.out.result_slot(&r.spec.name, &r.head.result_key)?;
     ctx.out.remove_stale_temporaries();
     let test = TestImages::new(ctx, r);
     let (mut rows, mut boundary_rms, mut parameters) = (vec![], BTreeMap::new(), BTreeMap::new());
@@ -139,13 +139,11 @@ pub fn run(ctx: &mut Context<'_>, r: &ModularResolved) -> Result<ExperimentResul
         title: &r.spec.title,
         table: r.spec.table,
         init: r.spec.upstream.init,
-        preset: r.preset,
-        changes: &r.changes,
+        resolved: &r.head,
         seeds: &r.spec.upstream.seeds,
         epochs: u.epochs,
         train_images: u.train_per_class.map_or(ctx.data.train.len(), |n| n * 10),
         test_images: test.split.len(),
-        spec_key: key,
     };
     let result = ExperimentResult {
         rows,

@@ -3,7 +3,7 @@
 
 use crate::data::shift::ShiftKind;
 use crate::error::VisionError;
-use crate::experiment::ModelJob;
+use crate::experiment::{ModelJob, ResolvedHead};
 use crate::model::{
     Arch, Condition, DownstreamConfig, InitScheme, PenaltyReduction, PipelineConfig,
 };
@@ -169,16 +169,12 @@ pub struct SeedModels {
 pub struct ModularResolved {
     /// The spec.
     pub spec: ModularSpec,
-    /// The preset.
-    pub preset: Preset,
-    /// What the preset changed, one line each.
-    pub changes: Vec<String>,
+    /// Its preset, changes, test images and result key ([`spec_key`]).
+    pub head: ResolvedHead,
     /// Per seed, its models.
     pub seeds: Vec<SeedModels>,
     /// The changes measured on every D.
     pub cells: Vec<SeamCell>,
-    /// Test images per class (None: all).
-    pub test_per_class: Option<usize>,
 }
 
 /// How D is trained behind a seam condition, and what stands in front of it at inference.
@@ -372,11 +368,14 @@ impl ModularSpec {
         }
         Ok(ModularResolved {
             spec: self.clone(),
-            preset,
-            changes,
+            head: ResolvedHead {
+                preset,
+                changes,
+                test_per_class: p.test_per_class,
+                result_key: spec_key(self),
+            },
             seeds,
             cells,
-            test_per_class: p.test_per_class,
         })
     }
 
@@ -531,17 +530,18 @@ mod tests {
     fn the_shipped_grid_and_its_presets() {
         let spec = load("exp6", None).unwrap();
         let paper = spec.resolve(Preset::Paper, "fp").unwrap();
-        assert!(paper.changes.is_empty());
+        assert!(paper.head.changes.is_empty());
         assert_eq!(paper.seeds.len(), 5);
         let quick = spec.resolve(Preset::Quick, "fp").unwrap();
         assert_eq!(quick.cells.len(), paper.cells.len());
         assert!(
             quick
+                .head
                 .changes
                 .iter()
                 .any(|c| c.starts_with("epochs of U 30 → 3")),
             "{:?}",
-            quick.changes
+            quick.head.changes
         );
         for s in &quick.seeds {
             let u = &s.upstream.config;

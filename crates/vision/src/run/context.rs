@@ -86,9 +86,8 @@ pub(crate) struct ResultHead<'s> {
     pub(crate) table: ecnp_core::results::TableKind,
     /// The initialisation its models were built with.
     pub(crate) init: crate::model::init::InitScheme,
-    /// The preset and what it changed.
-    pub(crate) preset: ecnp_core::Preset,
-    pub(crate) changes: &'s [String],
+    /// Its preset, what that changed and its result slot's key.
+    pub(crate) resolved: &'s crate::experiment::ResolvedHead,
     /// Its seeds.
     pub(crate) seeds: &'s [u64],
     /// Epochs and training images of its (first) model.
@@ -96,8 +95,6 @@ pub(crate) struct ResultHead<'s> {
     pub(crate) train_images: usize,
     /// Test images every cell is scored on.
     pub(crate) test_images: usize,
-    /// The key of the spec its result slot holds.
-    pub(crate) spec_key: String,
 }
 
 impl Context<'_> {
@@ -110,8 +107,8 @@ impl Context<'_> {
             title: head.title.into(),
             table: head.table,
             init: head.init.name().into(),
-            preset: head.preset.name().into(),
-            preset_changes: head.changes.to_vec(),
+            preset: head.resolved.preset.name().into(),
+            preset_changes: head.resolved.changes.clone(),
             seeds: head.seeds.to_vec(),
             epochs: head.epochs,
             epochs_by_norm: Default::default(),
@@ -126,7 +123,7 @@ impl Context<'_> {
             boundary_rms: Default::default(),
             boundary_mean_share: Default::default(),
             parameters: Default::default(),
-            spec_key: Some(head.spec_key),
+            spec_key: Some(head.resolved.result_key.clone()),
             metric: ecnp_core::results::Metric::Accuracy,
         }
     }
