@@ -140,12 +140,6 @@ impl ExperimentSpec {
         Ok(spec)
     }
 
-    /// Read and parse a spec file.
-    pub fn from_file(path: &Path) -> Result<ExperimentSpec, VisionError> {
-        let text = std::fs::read_to_string(path).map_err(VisionError::io(path))?;
-        ExperimentSpec::from_toml(&text, &path.display().to_string())
-    }
-
     fn check(&self, origin: &str) -> Result<(), VisionError> {
         ecnp_core::io::check_name("name", &self.name).map_err(|e| VisionError::ExperimentFile {
             origin: origin.to_string(),
@@ -620,8 +614,22 @@ pub fn spec_key(spec: &ExperimentSpec) -> String {
 
 /// Load the registry's vision experiment `id`: its file under `dir` (default `./experiments`) if
 /// present there, else the built-in copy.
+///
+/// A file whose `models_from` names another vision experiment takes that experiment's `[model]`
+/// and `[train]` sections and its presets, each overlaid key by key by what this file writes
+/// there (`[train] seeds = [42]`): a grid that evaluates another's models has their keys by
+/// construction instead of by a copy kept in step by hand.
 pub fn load(id: &str, dir: Option<&Path>) -> Result<ExperimentSpec, VisionError> {
-    let (mut spec, origin) = ecnp_core::registry::load_spec::<ExperimentSpec>(id, dir)?;
+    let file = spec_file(id, dir)?;
+    let origin = file.origin.clone();
+    let mut spec = if toml_table(&file)?.contains_key(MODELS_FROM) {
+        let merged =
+            toml::to_string(&borrowed(id, dir, &mut vec![])?).expect("a TOML table serialises");
+        ExperimentSpec::from_toml(&merged, &origin)?
+    } else {
+        ExperimentSpec::from_toml(&file.text, &origin)?
+    };
+    ecnp_core::registry::check_spec_name(id, &spec.name, &origin)?;
     if let Some(from) = spec.paper_from.clone() {
         if from == id {
             return Err(VisionError::ExperimentFile {
@@ -639,6 +647,103 @@ pub fn load(id: &str, dir: Option<&Path>) -> Result<ExperimentSpec, VisionError>
         );
     }
     Ok(spec)
+}
+
+/// The key of a file that borrows another experiment's models ([`load`]).
+const MODELS_FROM: &str = "models_from";
+
+/// The sections a file borrows with [`MODELS_FROM`].
+const BORROWED: [&str; 3] = ["model", "train", "presets"];
+
+fn spec_file(id: &str, dir: Option<&Path>) -> Result<ecnp_core::registry::SpecText, VisionError> {
+    use ecnp_core::registry::SpecFile;
+    Ok(ecnp_core::registry::spec_text(
+        id,
+        dir,
+        ExperimentSpec::is_mine,
+        ExperimentSpec::ENGINE,
+        ExperimentSpec::HINT,
+    )?)
+}
+
+fn toml_table(file: &ecnp_core::registry::SpecText) -> Result<toml::Table, VisionError> {
+    toml::from_str(&file.text).map_err(|e| VisionError::ExperimentFile {
+        origin: file.origin.clone(),
+        why: e.to_string(),
+    })
+}
+
+/// Experiment `id`'s file as a table with what it borrows in place and `models_from` gone;
+/// `chain` is the experiments that borrow from it, so that a cycle is refused.
+fn borrowed(
+    id: &str,
+    dir: Option<&Path>,
+    chain: &mut Vec<String>,
+) -> Result<toml::Table, VisionError> {
+    let file = spec_file(id, dir)?;
+    let mut table = toml_table(&file)?;
+    let Some(from) = table.remove(MODELS_FROM) else {
+        return Ok(table);
+    };
+    let refuse = |why: String| VisionError::ExperimentFile {
+        origin: file.origin.clone(),
+        why,
+    };
+    let from = from
+        .as_str()
+        .ok_or_else(|| {
+            refuse(format!(
+                "{MODELS_FROM} must be an experiment's id (a string)"
+            ))
+        })?
+        .to_string();
+    chain.push(id.to_string());
+    if chain.contains(&from) {
+        return Err(refuse(format!(
+            "{MODELS_FROM} borrows in a circle: {} → {from}",
+            chain.join(" → ")
+        )));
+    }
+    let mut cited = borrowed(&from, dir, chain)?;
+    for section in BORROWED {
+        let Some(toml::Value::Table(theirs)) = cited.remove(section) else {
+            continue;
+        };
+        let mine = match table.remove(section) {
+            None => toml::Table::new(),
+            Some(toml::Value::Table(t)) => t,
+            Some(_) => return Err(refuse(format!("[{section}] must be a table"))),
+        };
+        // Presets are overlaid one preset at a time, so a file can change one setting of one.
+        let merged = if section == "presets" {
+            overlay(theirs, mine, |theirs, mine| match (theirs, mine) {
+                (toml::Value::Table(t), toml::Value::Table(m)) => {
+                    toml::Value::Table(overlay(t, m, |_, m| m))
+                }
+                (_, m) => m,
+            })
+        } else {
+            overlay(theirs, mine, |_, m| m)
+        };
+        table.insert(section.into(), toml::Value::Table(merged));
+    }
+    Ok(table)
+}
+
+/// `theirs` with each key of `mine` put over it (`both` decides a key the two share).
+fn overlay(
+    mut theirs: toml::Table,
+    mine: toml::Table,
+    both: impl Fn(toml::Value, toml::Value) -> toml::Value,
+) -> toml::Table {
+    for (k, m) in mine {
+        let v = match theirs.remove(&k) {
+            Some(t) => both(t, m),
+            None => m,
+        };
+        theirs.insert(k, v);
+    }
+    theirs
 }
 
 impl ecnp_core::registry::SpecFile for ExperimentSpec {

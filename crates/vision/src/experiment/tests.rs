@@ -300,10 +300,7 @@ fn presets_keep_the_shape_and_say_what_changed() {
 
 #[test]
 fn experiment_7_attacks_experiment_1s_own_models_at_boundary_0_only() {
-    let spec = |id: &str| {
-        ExperimentSpec::from_toml(ecnp_core::registry::find(id).unwrap().builtin.unwrap(), id)
-            .unwrap()
-    };
+    let spec = |id: &str| load(id, None).unwrap();
     for preset in [Preset::Smoke, Preset::Quick, Preset::Paper] {
         let keys = |id: &str| {
             spec(id)
@@ -348,13 +345,15 @@ fn experiment_7_attacks_experiment_1s_own_models_at_boundary_0_only() {
             ),
         ),
     ] {
-        let err = ExperimentSpec::from_toml(&text, "x.toml")
-            .unwrap_err()
-            .to_string();
-        assert!(
-            err.starts_with("x.toml: eval.noise pgd is an attack at boundary 0 at raw σ"),
-            "{what}: {err}"
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("exp7.toml");
+        std::fs::write(&path, text).unwrap();
+        let err = load("exp7", Some(dir.path())).unwrap_err().to_string();
+        let expected = format!(
+            "{}: eval.noise pgd is an attack at boundary 0 at raw σ",
+            path.display()
         );
+        assert!(err.starts_with(&expected), "{what}: {err}");
     }
 }
 
@@ -602,4 +601,78 @@ fn a_non_finite_number_anywhere_in_an_experiment_file_is_named() {
     }
     let exp6 = crate::modular::load("exp6", None).unwrap();
     assert!(toml::Value::try_from(&exp6).is_ok());
+}
+
+#[test]
+fn exp7_on_the_controls_borrows_their_models_and_keeps_its_result_key() {
+    let controls = load("controls", None).unwrap();
+    let borrower = load("exp7_controls", None).unwrap();
+    assert_eq!(borrower.model, controls.model);
+    assert_eq!(borrower.presets, controls.presets);
+    // The controls' training, at the one seed this file sets.
+    assert_eq!(borrower.train.seeds, [42]);
+    let at_their_seeds = TrainGrid {
+        seeds: controls.train.seeds.clone(),
+        ..borrower.train.clone()
+    };
+    assert_eq!(at_their_seeds, controls.train);
+    // The key of the result measured/ keeps at both presets (it hashes the spec as resolved, so a
+    // borrowed section that differed in anything would change it).
+    assert_eq!(spec_key(&borrower), "caf28ae61c7b67c0");
+    // And Exp 7 itself, which borrows Exp 1's.
+    let exp1 = load("exp1", None).unwrap();
+    let exp7 = load("exp7", None).unwrap();
+    assert_eq!(
+        (&exp7.model, &exp7.train, &exp7.presets),
+        (&exp1.model, &exp1.train, &exp1.presets)
+    );
+    assert_eq!(spec_key(&exp7), "17f995a744a57024");
+    // Its models are the controls' seed-42 ones at every preset:
+    // experiment_7_attacks_experiment_1s_own_models_at_boundary_0_only.
+}
+
+#[test]
+fn a_borrowing_file_that_borrows_in_a_circle_or_by_a_non_id_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let write = |file: &str, text: &str| std::fs::write(dir.path().join(file), text).unwrap();
+    let builtin = |id: &str| ecnp_core::registry::find(id).unwrap().builtin.unwrap();
+    let borrowing = |from: &str| {
+        builtin("exp7_controls").replace(
+            "models_from = \"controls\"",
+            &format!("models_from = {from}"),
+        )
+    };
+    write("exp7_controls.toml", &borrowing("\"exp7_controls\""));
+    let err = load("exp7_controls", Some(dir.path()))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("borrows in a circle: exp7_controls → exp7_controls"),
+        "{err}"
+    );
+
+    write("exp7_controls.toml", &borrowing("\"controls\""));
+    write(
+        "controls.toml",
+        &format!("models_from = \"exp7_controls\"\n{}", builtin("controls")),
+    );
+    let err = load("exp7_controls", Some(dir.path()))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("borrows in a circle: exp7_controls → controls → exp7_controls"),
+        "{err}"
+    );
+
+    write("exp7_controls.toml", &borrowing("7"));
+    let err = load("exp7_controls", Some(dir.path()))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("models_from must be an experiment's id"),
+        "{err}"
+    );
+    // The robot's experiment is not a vision grid to borrow models from.
+    write("exp7_controls.toml", &borrowing("\"exp5\""));
+    assert!(load("exp7_controls", Some(dir.path())).is_err());
 }
