@@ -65,6 +65,29 @@ fn the_help_lists_every_experiment_and_every_noise_kind() {
     }
 }
 
+#[test]
+fn reproduce_list_prints_the_registry_and_refuses_an_experiment_beside_it() {
+    let run = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_ecnp"))
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let o = run(&["reproduce", "--list"]);
+    assert_eq!(o.status.code(), Some(0));
+    assert_eq!(
+        String::from_utf8(o.stdout).unwrap(),
+        ecnp_core::registry::markdown_list()
+    );
+    // --list is the whole request; without it an experiment is required. Both are usage errors.
+    let o = run(&["reproduce", "--list", "exp1"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("'--list' cannot be used"));
+    let o = run(&["reproduce"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("<EXPERIMENT>"));
+}
+
 /// The help's line of possible values for `flag` (clap writes `[possible values: a, b, c]`).
 fn possible_values(help: &str, flag: &str) -> Vec<String> {
     let at = help

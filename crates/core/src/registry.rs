@@ -40,6 +40,54 @@ pub struct Experiment {
     pub file: Option<&'static str>,
     /// The shipped copy of that file.
     pub builtin: Option<&'static str>,
+    /// Its title where it has no file of its own (a file's is its `title`).
+    pub title: Option<&'static str>,
+}
+
+impl Experiment {
+    /// Its title: its file's `title` (the shipped copy's), with the grasp attempts of a
+    /// sensitivity run, else the registry's own.
+    pub fn title(&self) -> String {
+        let from_file = self.builtin.and_then(|text| {
+            let table: toml::Table = toml::from_str(text).ok()?;
+            Some(table.get("title")?.as_str()?.to_string())
+        });
+        let title = from_file
+            .or(self.title.map(str::to_string))
+            .unwrap_or_default();
+        match self.engine {
+            Engine::Robot { max_attempts } if !max_attempts.is_empty() => {
+                let n: Vec<String> = max_attempts.iter().map(usize::to_string).collect();
+                format!("{title}, at {} grasp attempts per trial", n.join(" and "))
+            }
+            _ => title,
+        }
+    }
+
+    /// What runs it, in a word: `vision`, `robot`, `modular`, `theory`.
+    pub fn engine_name(&self) -> &'static str {
+        match self.engine {
+            Engine::Vision => "vision",
+            Engine::Robot { .. } => "robot",
+            Engine::Modular => "modular",
+            Engine::Theory { .. } => "theory",
+        }
+    }
+}
+
+/// Every experiment as a Markdown table (id, what runs it, title), in registry order: what
+/// `ecnp reproduce --list` prints and the guide's list of experiments is.
+pub fn markdown_list() -> String {
+    let mut out = String::from("| id | engine | title |\n|---|---|---|\n");
+    for e in &REGISTRY {
+        out.push_str(&format!(
+            "| `{}` | {} | {} |\n",
+            e.id,
+            e.engine_name(),
+            e.title()
+        ));
+    }
+    out
 }
 
 macro_rules! experiment {
@@ -49,14 +97,16 @@ macro_rules! experiment {
             engine: $engine,
             file: Some($file),
             builtin: Some(include_str!(concat!("../../../experiments/", $file))),
+            title: None,
         }
     };
-    ($id:literal, $engine:expr) => {
+    ($id:literal, $engine:expr, title = $title:literal) => {
         Experiment {
             id: $id,
             engine: $engine,
             file: None,
             builtin: None,
+            title: Some($title),
         }
     };
 }
@@ -119,7 +169,8 @@ pub const REGISTRY: [Experiment; 24] = [
         "theory",
         Theory {
             sources: &["exp1", "e0", "exp2"]
-        }
+        },
+        title = "Theory on the trained pipelines: Theorem 2.1's attenuation under conservation, Eq. 1's bound on the baselines"
     ),
 ];
 
@@ -316,6 +367,30 @@ impl From<Selection> for String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Every experiment has a title to list, and the list is one row per experiment in order.
+    #[test]
+    fn every_experiment_has_a_title_and_a_row() {
+        for e in &REGISTRY {
+            assert!(!e.title().is_empty(), "{} has no title", e.id);
+        }
+        assert_eq!(
+            find("exp5_attempts").unwrap().title(),
+            format!(
+                "{}, at 1 and 3 grasp attempts per trial",
+                find("exp5").unwrap().title()
+            )
+        );
+        let list = markdown_list();
+        let rows: Vec<&str> = list.lines().skip(2).collect();
+        assert_eq!(rows.len(), REGISTRY.len());
+        assert!(rows[0].starts_with("| `exp1` | vision | Experiment 1: accuracy retained"));
+        assert!(
+            rows.last()
+                .unwrap()
+                .starts_with("| `theory` | theory | Theory on the trained")
+        );
+    }
 
     #[test]
     fn every_engine_reads_its_file_by_one_rule() {

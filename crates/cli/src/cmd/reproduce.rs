@@ -14,8 +14,11 @@ use super::common::{Console, RunArgs};
 #[derive(Args)]
 pub struct SelectionArgs {
     // The ids come from the registry itself, so the help never misses one.
-    #[arg(help = experiment_help())]
-    pub experiment: ecnp_core::registry::Selection,
+    #[arg(help = experiment_help(), required_unless_present = "list")]
+    pub experiment: Option<ecnp_core::registry::Selection>,
+    /// Print every experiment (id, what runs it, title) as a Markdown table, and exit.
+    #[arg(long, exclusive = true)]
+    pub list: bool,
     /// smoke (tests), quick (a laptop), paper (the exact protocol).
     #[arg(long, default_value = "quick", value_parser = ecnp_core::closed_set::parser::<Preset>())]
     pub preset: Preset,
@@ -47,7 +50,9 @@ impl SelectionArgs {
         worker_exe: Option<PathBuf>,
     ) -> Request {
         Request {
-            selection: self.experiment,
+            selection: self
+                .experiment
+                .expect("clap requires an experiment unless --list"),
             preset: self.preset,
             out,
             experiments_dir: self.experiments_dir,
@@ -80,6 +85,10 @@ pub struct ReproduceArgs {
 
 /// Run `reproduce`.
 pub fn run(a: ReproduceArgs) -> Result<()> {
+    if a.selection.list {
+        print!("{}", ecnp_core::registry::markdown_list());
+        return Ok(());
+    }
     let compute = a.run.compute();
     let jobs = a
         .jobs

@@ -73,6 +73,10 @@ pub fn run(c: SlurmCommand) -> Result<()> {
     match c {
         SlurmCommand::Submit(a) => {
             let a = *a;
+            if a.selection.list {
+                print!("{}", ecnp_core::registry::markdown_list());
+                return Ok(());
+            }
             // One thread per model unless told: cores are best spent on models (see `--jobs`).
             let compute = ecnp_vision::compute::Compute {
                 threads: Some(a.run.threads.unwrap_or(1)),
