@@ -102,6 +102,7 @@ impl Section {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct PageFile {
+    more: Vec<String>,
     section: Vec<Section>,
 }
 
@@ -109,6 +110,12 @@ struct PageFile {
 pub fn sections() -> Vec<Section> {
     let file: PageFile = toml::from_str(PAGE).expect("page.toml parses (a test checks it)");
     file.section
+}
+
+/// The experiments the page shows under "More experiments" by choice (`page.toml`'s `more`).
+pub fn more() -> Vec<String> {
+    let file: PageFile = toml::from_str(PAGE).expect("page.toml parses (a test checks it)");
+    file.more
 }
 
 /// Whether one of `sections` shows the result of experiment `id`.
@@ -141,12 +148,12 @@ mod tests {
                 x.anchor
             );
         }
-        // Every experiment of the registry has a place on the page but these, whose tables come at
-        // the end under "More experiments": §5.2's V2, Exp 5 without its clamp (registry order).
+        // Every experiment of the registry has a place on the page but those page.toml leaves to
+        // "More experiments" (registry order), and those are in the registry.
         let missing: Vec<&str> = ecnp_core::registry::ids()
             .filter(|id| !places(&s, id))
             .collect();
-        assert_eq!(missing, ["v2", "exp5_noclamp"]);
+        assert_eq!(missing, more(), "page.toml's `more` is every experiment without a section");
         assert!(
             places(&s, "exp5_attempts3")
                 && places(&s, ecnp_core::tolerance::EXPERIMENT)
