@@ -44,29 +44,18 @@ fn write_results(dir: &Path) {
         }
     }
     let e1 = ExperimentResult {
-        experiment: "exp1".into(),
-        schema: ecnp_core::results::SCHEMA,
-        title: "Experiment 1".into(),
-        table: ecnp_core::results::TableKind::Seeds,
         init: "pytorch".into(),
         preset: "smoke".into(),
         preset_changes: vec!["epochs 30 → 1".into()],
         seeds: vec![1, 2, 3],
         epochs: 1,
-        epochs_by_norm: Default::default(),
         train_images: 200,
         test_images: 200,
         normalization: ([0.5; 3], [0.25; 3]),
         device: "Cpu".into(),
         threads: 2,
         rows,
-        like_for_like: vec![],
-        paper: vec![],
-        boundary_rms: Default::default(),
-        boundary_mean_share: Default::default(),
-        parameters: Default::default(),
-        spec_key: None,
-        metric: ecnp_core::results::Metric::Accuracy,
+        ..ExperimentResult::new("exp1", "Experiment 1", ecnp_core::results::TableKind::Seeds)
     };
     let cell = |noise: &str, sigma: f64, seam: &str, s: u64| RobotCell {
         noise: noise.into(),

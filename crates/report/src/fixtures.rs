@@ -48,23 +48,17 @@ pub fn result(rows: Vec<ResultRow>) -> ExperimentResult {
     seeds.sort();
     seeds.dedup();
     ExperimentResult {
-        experiment: "exp1".into(),
-        schema: ecnp_core::results::SCHEMA,
-        title: "E1".into(),
-        table: ecnp_core::results::TableKind::Seeds,
         init: "pytorch".into(),
         preset: "smoke".into(),
         preset_changes: vec!["epochs 30 → 1".into()],
         seeds,
         epochs: 1,
-        epochs_by_norm: Default::default(),
         train_images: 200,
         test_images: 200,
         normalization: ([0.5; 3], [0.2; 3]),
         device: "Cpu".into(),
         threads: 2,
         rows,
-        like_for_like: vec![],
         paper: vec![PaperPoint {
             condition: "baseline".into(),
             depth: Some(2),
@@ -74,11 +68,7 @@ pub fn result(rows: Vec<ResultRow>) -> ExperimentResult {
             retained: 58.3,
             std: Some(1.1),
         }],
-        boundary_rms: Default::default(),
-        boundary_mean_share: Default::default(),
-        parameters: Default::default(),
-        spec_key: None,
-        metric: ecnp_core::results::Metric::Accuracy,
+        ..ExperimentResult::new("exp1", "E1", ecnp_core::results::TableKind::Seeds)
     }
 }
 

@@ -153,7 +153,11 @@ mod tests {
         let missing: Vec<&str> = ecnp_core::registry::ids()
             .filter(|id| !places(&s, id))
             .collect();
-        assert_eq!(missing, more(), "page.toml's `more` is every experiment without a section");
+        assert_eq!(
+            missing,
+            more(),
+            "page.toml's `more` is every experiment without a section"
+        );
         assert!(
             places(&s, "exp5_attempts3")
                 && places(&s, ecnp_core::tolerance::EXPERIMENT)

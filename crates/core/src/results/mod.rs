@@ -280,29 +280,12 @@ mod tests {
     #[test]
     fn files_from_before_the_init_setting_read_as_tch() {
         let mut v = serde_json::to_value(ExperimentResult {
-            experiment: "exp1".into(),
-            schema: crate::results::SCHEMA,
-            title: "t".into(),
-            table: TableKind::Seeds,
             init: "pytorch".into(),
             preset: "quick".into(),
-            preset_changes: vec![],
-            seeds: vec![],
             epochs: 3,
-            epochs_by_norm: Default::default(),
-            train_images: 0,
-            test_images: 0,
-            normalization: ([0.0; 3], [1.0; 3]),
             device: "Cpu".into(),
             threads: 2,
-            rows: vec![],
-            like_for_like: vec![],
-            paper: vec![],
-            boundary_rms: Default::default(),
-            boundary_mean_share: Default::default(),
-            parameters: Default::default(),
-            spec_key: None,
-            metric: Metric::Accuracy,
+            ..ExperimentResult::new("exp1", "t", TableKind::Seeds)
         })
         .unwrap();
         v.as_object_mut().unwrap().remove("init");

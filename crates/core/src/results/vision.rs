@@ -298,6 +298,37 @@ fn legacy_init() -> String {
 }
 
 impl ExperimentResult {
+    /// The result of experiment `experiment` in this layout version ([`SCHEMA`]), scoring
+    /// accuracy, with nothing else said yet: what every builder (each engine, each test) starts
+    /// from and fills in (`ExperimentResult { rows, ..ExperimentResult::new(…) }`).
+    pub fn new(experiment: &str, title: &str, table: TableKind) -> ExperimentResult {
+        ExperimentResult {
+            schema: crate::results::SCHEMA,
+            experiment: experiment.into(),
+            title: title.into(),
+            table,
+            init: String::new(),
+            preset: String::new(),
+            preset_changes: vec![],
+            seeds: vec![],
+            epochs: 0,
+            epochs_by_norm: Default::default(),
+            train_images: 0,
+            test_images: 0,
+            normalization: ([0.0; 3], [1.0; 3]),
+            device: String::new(),
+            threads: 0,
+            rows: vec![],
+            like_for_like: vec![],
+            paper: vec![],
+            boundary_rms: Default::default(),
+            boundary_mean_share: Default::default(),
+            parameters: Default::default(),
+            spec_key: None,
+            metric: Metric::Accuracy,
+        }
+    }
+
     /// Check every row's scores ([`check_score`], [`check_retained`]) before the result is written.
     pub fn check_values(&self) -> Result<(), crate::CoreError> {
         for r in self.rows.iter().chain(&self.like_for_like) {

@@ -86,10 +86,21 @@ enum GridPoint {
 }
 
 /// What every resolved vision experiment says of itself, whichever engine runs it (the grid's
-/// [`Resolved`], Exp 6's `modular::ModularResolved`): its preset and what that changed, the
-/// test images it scores on, and the key its result slot is held under.
+/// [`Resolved`], Exp 6's `modular::ModularResolved`): its id, title and table layout, the
+/// initialisation and seeds of its models, its preset and what that changed, the test images it
+/// scores on, and the key its result slot is held under. Its result's header is made from it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ResolvedHead {
+    /// The experiment's id.
+    pub experiment: String,
+    /// Its title.
+    pub title: String,
+    /// Its table layout.
+    pub table: TableKind,
+    /// The initialisation its models are built with.
+    pub init: crate::model::InitScheme,
+    /// Its seeds (the request's, where it set them).
+    pub seeds: Vec<u64>,
     /// The preset.
     pub preset: Preset,
     /// What the preset and the request changed, one human line each.
@@ -127,15 +138,8 @@ pub struct Overrides {
 impl ExperimentSpec {
     /// Parse a spec from TOML text; `origin` names it in errors.
     pub fn from_toml(text: &str, origin: &str) -> Result<ExperimentSpec, VisionError> {
-        let mut spec: ExperimentSpec =
-            toml::from_str(text).map_err(|e| VisionError::ExperimentFile {
-                origin: origin.to_string(),
-                why: e.to_string(),
-            })?;
-        // −0.0 is the clean level too (and must key, label and seed exactly as 0).
-        for s in &mut spec.eval.sigmas {
-            *s += 0.0;
-        }
+        let mut spec: ExperimentSpec = parse_toml(text, origin)?;
+        clean_zeros(&mut spec.eval.sigmas);
         spec.check(origin)?;
         Ok(spec)
     }
@@ -460,6 +464,11 @@ impl ExperimentSpec {
         Ok(Resolved {
             spec: self.clone(),
             head: ResolvedHead {
+                experiment: self.name.clone(),
+                title: self.title.clone(),
+                table: self.table,
+                init: self.train.init,
+                seeds: self.train.seeds.clone(),
                 preset,
                 changes,
                 test_per_class: p.test_per_class,
@@ -649,6 +658,25 @@ pub fn load(id: &str, dir: Option<&Path>) -> Result<ExperimentSpec, VisionError>
     Ok(spec)
 }
 
+/// A vision experiment file's `text` parsed (of either engine); errors name `origin`.
+pub(crate) fn parse_toml<T: serde::de::DeserializeOwned>(
+    text: &str,
+    origin: &str,
+) -> Result<T, VisionError> {
+    toml::from_str(text).map_err(|e| VisionError::ExperimentFile {
+        origin: origin.to_string(),
+        why: e.to_string(),
+    })
+}
+
+/// Every −0.0 among noise levels made 0: it is the clean level too, and must key, label and seed
+/// exactly as 0.
+pub(crate) fn clean_zeros(levels: &mut [f64]) {
+    for s in levels {
+        *s += 0.0;
+    }
+}
+
 /// The key of a file that borrows another experiment's models ([`load`]).
 const MODELS_FROM: &str = "models_from";
 
@@ -667,10 +695,7 @@ fn spec_file(id: &str, dir: Option<&Path>) -> Result<ecnp_core::registry::SpecTe
 }
 
 fn toml_table(file: &ecnp_core::registry::SpecText) -> Result<toml::Table, VisionError> {
-    toml::from_str(&file.text).map_err(|e| VisionError::ExperimentFile {
-        origin: file.origin.clone(),
-        why: e.to_string(),
-    })
+    parse_toml(&file.text, &file.origin)
 }
 
 /// Experiment `id`'s file as a table with what it borrows in place and `models_from` gone;

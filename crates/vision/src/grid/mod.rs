@@ -316,12 +316,7 @@ pub fn run(ctx: &mut Context<'_>, r: &Resolved) -> Result<ExperimentResult, Visi
     }
     let first = r.models.first().map(|m| &m.config);
     let head = ResultHead {
-        experiment: &r.spec.name,
-        title: &r.spec.title,
-        table: r.spec.table,
-        init: r.spec.train.init,
         resolved: &r.head,
-        seeds: &r.spec.train.seeds,
         epochs: first.map(|c| c.epochs).unwrap_or(0),
         train_images: first
             .map(|c| {

@@ -135,12 +135,7 @@ pub fn run(ctx: &mut Context<'_>, r: &ModularResolved) -> Result<ExperimentResul
     }
     let u = &r.seeds[0].upstream.config;
     let head = ResultHead {
-        experiment: &r.spec.name,
-        title: &r.spec.title,
-        table: r.spec.table,
-        init: r.spec.upstream.init,
         resolved: &r.head,
-        seeds: &r.spec.upstream.seeds,
         epochs: u.epochs,
         train_images: u.train_per_class.map_or(ctx.data.train.len(), |n| n * 10),
         test_images: test.split.len(),

@@ -202,14 +202,8 @@ impl ModularResolved {
 impl ModularSpec {
     /// Parse a spec from TOML text; `origin` names it in errors.
     pub fn from_toml(text: &str, origin: &str) -> Result<ModularSpec, VisionError> {
-        let mut spec: ModularSpec =
-            toml::from_str(text).map_err(|e| VisionError::ExperimentFile {
-                origin: origin.to_string(),
-                why: e.to_string(),
-            })?;
-        for s in &mut spec.changes.sigmas {
-            *s += 0.0; // −0.0 keys and seeds as 0
-        }
+        let mut spec: ModularSpec = crate::experiment::parse_toml(text, origin)?;
+        crate::experiment::clean_zeros(&mut spec.changes.sigmas);
         spec.check(origin)?;
         Ok(spec)
     }
@@ -369,6 +363,11 @@ impl ModularSpec {
         Ok(ModularResolved {
             spec: self.clone(),
             head: ResolvedHead {
+                experiment: self.name.clone(),
+                title: self.title.clone(),
+                table: self.table,
+                init: self.upstream.init,
+                seeds: self.upstream.seeds.clone(),
                 preset,
                 changes,
                 test_per_class: p.test_per_class,

@@ -79,17 +79,8 @@ pub struct TrainingSet {
 /// What a vision experiment's result says of itself, beside what the run's context says: the
 /// header both engines (the grid and Exp 6) fill in the same way.
 pub(crate) struct ResultHead<'s> {
-    /// The experiment's id and title.
-    pub(crate) experiment: &'s str,
-    pub(crate) title: &'s str,
-    /// Its table layout.
-    pub(crate) table: ecnp_core::results::TableKind,
-    /// The initialisation its models were built with.
-    pub(crate) init: crate::model::init::InitScheme,
-    /// Its preset, what that changed and its result slot's key.
+    /// What the experiment says of itself once resolved.
     pub(crate) resolved: &'s crate::experiment::ResolvedHead,
-    /// Its seeds.
-    pub(crate) seeds: &'s [u64],
     /// Epochs and training images of its (first) model.
     pub(crate) epochs: usize,
     pub(crate) train_images: usize,
@@ -102,29 +93,22 @@ impl Context<'_> {
     /// measured yet: the engine adds its rows and measurements.
     pub(crate) fn result(&self, head: ResultHead<'_>) -> ecnp_core::results::ExperimentResult {
         ecnp_core::results::ExperimentResult {
-            schema: ecnp_core::results::SCHEMA,
-            experiment: head.experiment.into(),
-            title: head.title.into(),
-            table: head.table,
-            init: head.init.name().into(),
+            init: head.resolved.init.name().into(),
             preset: head.resolved.preset.name().into(),
             preset_changes: head.resolved.changes.clone(),
-            seeds: head.seeds.to_vec(),
+            seeds: head.resolved.seeds.clone(),
             epochs: head.epochs,
-            epochs_by_norm: Default::default(),
             train_images: head.train_images,
             test_images: head.test_images,
             normalization: (self.norm.mean, self.norm.std),
             device: format!("{:?}", self.device),
             threads: self.threads,
-            rows: vec![],
-            like_for_like: vec![],
-            paper: vec![],
-            boundary_rms: Default::default(),
-            boundary_mean_share: Default::default(),
-            parameters: Default::default(),
             spec_key: Some(head.resolved.result_key.clone()),
-            metric: ecnp_core::results::Metric::Accuracy,
+            ..ecnp_core::results::ExperimentResult::new(
+                &head.resolved.experiment,
+                &head.resolved.title,
+                head.resolved.table,
+            )
         }
     }
 }

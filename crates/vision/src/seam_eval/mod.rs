@@ -181,37 +181,27 @@ pub fn sweep(
             .as_bytes()
         )
     );
+    let title = format!(
+        "Seam between {} and {} on {} ({})",
+        pair.names.0,
+        pair.names.1,
+        data.origin,
+        spec.metric.name()
+    );
+    // Someone's own modules: no paper protocol to differ from (the table notes say what ran), no
+    // training and no normalisation of ours.
     let result = ExperimentResult {
-        schema: ecnp_core::results::SCHEMA,
-        experiment: spec.name.clone(),
-        title: format!(
-            "Seam between {} and {} on {} ({})",
-            pair.names.0,
-            pair.names.1,
-            data.origin,
-            spec.metric.name()
-        ),
-        table: TableKind::SeamEval,
         init: "torchscript".into(),
         preset: "seam".into(),
-        // Someone's own modules: no paper protocol to differ from (the table notes say what ran).
-        preset_changes: vec![],
         seeds: vec![spec.seed],
-        epochs: 0,
-        epochs_by_norm: Default::default(),
-        train_images: 0,
         test_images: n as usize,
-        normalization: ([0.0; 3], [1.0; 3]),
         device: format!("{device:?}"),
         threads,
         rows,
-        like_for_like: vec![],
-        paper: vec![],
         boundary_rms: [(spec.name.clone(), vec![rms])].into(),
-        boundary_mean_share: Default::default(),
-        parameters: Default::default(),
         spec_key: Some(spec_key),
         metric: spec.metric,
+        ..ExperimentResult::new(&spec.name, &title, TableKind::SeamEval)
     };
     Ok(SweepOutcome {
         result,
