@@ -32,6 +32,22 @@ pub fn stable_hash(bytes: &[u8]) -> u64 {
     mix64(h)
 }
 
+/// A key of 16 hex digits: [`stable_hash`] of `bytes`. Every key of the project (a model's, a
+/// spec's, a grid's settings) is one.
+pub fn key_of(bytes: &[u8]) -> String {
+    format!("{:016x}", stable_hash(bytes))
+}
+
+/// The key of a value as its JSON says it ([`key_of`]): a spec's key hashes everything its file
+/// says, so a result slot never takes a result of another spec.
+pub fn json_key<T: serde::Serialize>(value: &T) -> String {
+    key_of(
+        serde_json::to_string(value)
+            .expect("a spec serialises")
+            .as_bytes(),
+    )
+}
+
 /// A seed for the step `label` under the base seed `base`.
 pub fn derive_seed(base: u64, label: &str) -> u64 {
     mix64(base ^ stable_hash(label.as_bytes()))

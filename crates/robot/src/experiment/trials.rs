@@ -168,7 +168,7 @@ pub fn settings_key(spec: &Exp5Spec, e0: f64, model_digest: &str) -> String {
             serde_json::json!({ "camera": c.camera, "locate": c.locate, "base": c.base });
     }
     let text = settings.to_string();
-    format!("{:016x}", ecnp_core::rng::stable_hash(text.as_bytes()))
+    ecnp_core::rng::key_of(text.as_bytes())
 }
 
 /// The records of a trial log, by key, and how many lines could not be read (not UTF-8, not a

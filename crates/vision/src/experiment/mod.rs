@@ -455,10 +455,9 @@ impl ExperimentSpec {
         let key = spec_key(self);
         let result_key = match overrides.width {
             // The same spec at another width is another result: its key says so.
-            Some(w) if width_overridden => format!(
-                "{:016x}",
-                ecnp_core::rng::stable_hash(format!("{key}/width={w}").as_bytes())
-            ),
+            Some(w) if width_overridden => {
+                ecnp_core::rng::key_of(format!("{key}/width={w}").as_bytes())
+            }
             _ => key,
         };
         Ok(Resolved {
@@ -611,14 +610,7 @@ impl ExperimentSpec {
 /// A stable hash of an experiment spec (everything its file says): what its result slot is keyed
 /// by.
 pub fn spec_key(spec: &ExperimentSpec) -> String {
-    format!(
-        "{:016x}",
-        ecnp_core::rng::stable_hash(
-            serde_json::to_string(spec)
-                .expect("spec serialises")
-                .as_bytes()
-        )
-    )
+    ecnp_core::rng::json_key(spec)
 }
 
 /// Load the registry's vision experiment `id`: its file under `dir` (default `./experiments`) if

@@ -511,14 +511,7 @@ impl ecnp_core::registry::SpecFile for ModularSpec {
 
 /// A stable hash of a modular spec.
 pub fn spec_key(spec: &ModularSpec) -> String {
-    format!(
-        "{:016x}",
-        ecnp_core::rng::stable_hash(
-            serde_json::to_string(spec)
-                .expect("spec serialises")
-                .as_bytes()
-        )
-    )
+    ecnp_core::rng::json_key(spec)
 }
 
 #[cfg(test)]

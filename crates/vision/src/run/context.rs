@@ -35,7 +35,7 @@ pub fn fingerprint(data: &Cifar10) -> String {
         bytes.extend_from_slice(&s.labels);
         bytes.extend(s.pixels.iter().step_by(997));
     }
-    format!("{:016x}", ecnp_core::rng::stable_hash(&bytes))
+    ecnp_core::rng::key_of(&bytes)
 }
 
 impl Context<'_> {

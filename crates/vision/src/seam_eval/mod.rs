@@ -171,15 +171,12 @@ pub fn sweep(
     }
     let sweep_seconds = t1.elapsed().as_secs_f64();
     let (rms, passes) = (run.rms, run.passes);
-    let spec_key = format!(
-        "{:016x}",
-        ecnp_core::rng::stable_hash(
-            format!(
-                "{spec:?}/{:?}/{}/{}",
-                pair.names, calibration.mean_energy, data.origin
-            )
-            .as_bytes()
+    let spec_key = ecnp_core::rng::key_of(
+        format!(
+            "{spec:?}/{:?}/{}/{}",
+            pair.names, calibration.mean_energy, data.origin
         )
+        .as_bytes(),
     );
     let title = format!(
         "Seam between {} and {} on {} ({})",

@@ -83,10 +83,7 @@ impl TrainConfig {
 
     /// The key of the model this configuration trains: 16 hex digits of a stable hash of its TOML.
     pub fn key(&self) -> String {
-        format!(
-            "{:016x}",
-            ecnp_core::rng::stable_hash(self.to_toml().as_bytes())
-        )
+        ecnp_core::rng::key_of(self.to_toml().as_bytes())
     }
 
     /// Check the settings a run cannot proceed without.
