@@ -11,16 +11,21 @@ crate::closed_set! {
         Resnet18 => "resnet18",
         /// Experiment 6's downstream module, trained on an upstream module's outputs (`downstream`).
         Downstream => "downstream",
+        /// Experiment 8's small vision transformer (`vit`).
+        Vit => "vit",
     }
 }
 
 crate::closed_set! {
-    /// Normalisation inside ResNet-18's blocks.
+    /// Normalisation inside a network's blocks: ResNet-18's BatchNorm, a transformer's pre-LN,
+    /// or none.
     pub enum Norm: "normalisation" {
-        /// BatchNorm after every convolution.
+        /// BatchNorm after every convolution (ResNet-18).
         Bn => "bn",
         /// No normalisation; convolutions have biases.
         None => "none",
+        /// A LayerNorm before attention, before the MLP and before the head (the transformer).
+        PreLn => "pre_ln",
     }
 }
 

@@ -25,6 +25,10 @@ crate::closed_set! {
         RmsnormAffine => "rmsnorm_affine",
         /// Control as practitioners use it: LayerNorm with its learnable weight and bias.
         LayernormAffine => "layernorm_affine",
+        /// Experiment 8: conservation per token (each token of a transformer's residual stream
+        /// at density `E0`, then restored per token after every block and noise): an RMSNorm
+        /// without a gain, per token, with the incoming energy passed on.
+        ConservationToken => "conservation_token",
     }
 }
 
@@ -46,6 +50,7 @@ impl ConditionKind {
             ConditionKind::L2fixed => "L2-fixed",
             ConditionKind::RmsnormAffine => "RMSNorm (gain)",
             ConditionKind::LayernormAffine => "LayerNorm (affine)",
+            ConditionKind::ConservationToken => "Conservation (per token)",
         }
     }
 
@@ -53,7 +58,10 @@ impl ConditionKind {
     pub fn has_e0(self) -> bool {
         matches!(
             self,
-            ConditionKind::Conservation | ConditionKind::ConservationV2 | ConditionKind::L2fixed
+            ConditionKind::Conservation
+                | ConditionKind::ConservationV2
+                | ConditionKind::L2fixed
+                | ConditionKind::ConservationToken
         )
     }
 }
@@ -83,6 +91,8 @@ pub mod names {
     pub const RMSNORM_AFFINE: &str = ConditionKind::RmsnormAffine.name();
     /// `layernorm_affine`.
     pub const LAYERNORM_AFFINE: &str = ConditionKind::LayernormAffine.name();
+    /// `conservation_token`.
+    pub const CONSERVATION_TOKEN: &str = ConditionKind::ConservationToken.name();
 }
 
 crate::closed_set! {
@@ -119,7 +129,10 @@ mod tests {
             ),
             "{err}"
         );
-        assert!(err.ends_with("rmsnorm_affine, layernorm_affine)"), "{err}");
+        assert!(
+            err.ends_with("layernorm_affine, conservation_token)"),
+            "{err}"
+        );
         assert!(ConditionKind::L2fixed.has_e0() && !ConditionKind::Penalty.has_e0());
     }
 }

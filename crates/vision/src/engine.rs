@@ -31,6 +31,8 @@ pub struct SpecRequest {
 }
 
 /// A vision experiment's file, loaded and checked, with the request's seeds in place.
+// One value per experiment of a run, moved rarely: boxing the larger variant would buy nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug, PartialEq)]
 pub enum VisionSpec {
     /// A grid of models and cells (Experiments 1–4, the controls, the studies).

@@ -98,6 +98,34 @@ pub fn signal_rms(x: &Tensor) -> f64 {
         .double_value(&[])
 }
 
+/// Each token's energy: the sum of squares over the last dimension (a transformer's token is a
+/// vector of its width; a flat `[N, d]` batch is one token per sample).
+///
+/// # Shapes
+/// `x`: `[N, …, W]` → `[N, …, 1]`
+pub fn token_energy(x: &Tensor) -> Tensor {
+    x.square()
+        .sum_dim_intlist([-1i64].as_slice(), true, x.kind())
+}
+
+/// `B` per token: every token rescaled to energy `rho0·W` (RMS `√ρ0`, an RMSNorm without a gain
+/// at ρ0 = 1), the per-token form of the density budget.
+///
+/// # Shapes
+/// `x`: `[N, …, W]` → same
+pub fn budget_token(x: &Tensor, rho0: f64) -> Tensor {
+    let width = *x.size().last().expect("a token has a width") as f64;
+    x * (token_energy(x).clamp_min(ENERGY_FLOOR).reciprocal() * (rho0 * width)).sqrt()
+}
+
+/// `C` per token: every token of `y` rescaled to the energy of the same token of `x_in`.
+///
+/// # Shapes
+/// `x_in`, `y`: `[N, …, W]` → same as `y`
+pub fn conserve_token(x_in: &Tensor, y: &Tensor) -> Tensor {
+    y * (token_energy(x_in) / token_energy(y).clamp_min(ENERGY_FLOOR)).sqrt()
+}
+
 /// What stands at a boundary, as one tensor operator: every trained condition's hooks
 /// (`model::Condition`), Exp 6's seam conditions (through them) and `ecnp seam eval`'s guards
 /// (`seam::SeamGuard`) say which one they are and call [`Guard::apply`], so each normaliser is
@@ -118,6 +146,10 @@ pub enum Guard {
     Rmsnorm,
     /// `(y − mean(y)) / std(y)` per sample.
     Layernorm,
+    /// `B` per token ([`budget_token`]) at density `ρ0`.
+    BudgetToken(f64),
+    /// `C` per token ([`conserve_token`]).
+    ConserveToken,
 }
 
 impl Guard {
@@ -132,6 +164,8 @@ impl Guard {
             Guard::ConserveDensity => conserve_density(reference, y),
             Guard::Rmsnorm => rms_normalise(y),
             Guard::Layernorm => layer_normalise(y),
+            Guard::BudgetToken(rho0) => budget_token(y, rho0),
+            Guard::ConserveToken => conserve_token(reference, y),
         }
     }
 }
@@ -248,6 +282,35 @@ mod tests {
         for (u, v) in a.iter().zip(b) {
             assert!((u - v).abs() <= 1e-5 * (1.0 + v.abs()), "{u} vs {v}");
         }
+    }
+
+    #[test]
+    fn per_token_conservation_sets_and_restores_each_tokens_energy() {
+        // Two samples of three tokens of width 2.
+        let x = Tensor::from_slice(&[
+            3.0f32, 4.0, 0.0, 1.0, 1.0, 1.0, 0.0, 0.0, 2.0, 0.0, 6.0, 8.0,
+        ])
+        .reshape([2, 3, 2]);
+        let e = |t: &Tensor| Vec::<f32>::try_from(&token_energy(t).flatten(0, -1)).unwrap();
+        assert_eq!(e(&x), [25.0, 1.0, 2.0, 0.0, 4.0, 100.0]);
+        // B per token at ρ0 = 0.5: every token at energy 0.5·2 = 1, but the zero token, which
+        // stays zero (the energy floor keeps it finite).
+        assert_close(&e(&budget_token(&x, 0.5)), &[1.0, 1.0, 1.0, 0.0, 1.0, 1.0]);
+        assert_eq!(Guard::BudgetToken(0.5).apply(&x, &x).size(), vec![2, 3, 2]);
+        // C per token gives each token of y the energy of the same token of the reference.
+        let y = &x * 3.0 + 1.0;
+        assert_close(&e(&conserve_token(&x, &y)), &e(&x));
+        assert!(
+            Guard::ConserveToken
+                .apply(&x, &y)
+                .equal(&conserve_token(&x, &y))
+        );
+        // On a flat batch a token is the sample: per-token conservation is conservation.
+        let flat = x.reshape([2, 6]);
+        assert_close(
+            &to_vec_f32(&conserve_token(&flat, &(&flat * 2.0))),
+            &to_vec_f32(&conserve(&flat, &(&flat * 2.0))),
+        );
     }
 
     #[test]

@@ -536,13 +536,13 @@ fn the_norm_controls_are_pytorchs_rmsnorm_and_layernorm_with_their_affines() {
 
 #[test]
 fn the_vision_transformer_matches_pytorch_with_and_without_layernorm() {
-    use ecnp_vision::model::vit::{VitConfig, VitNorm};
+    use ecnp_vision::model::vit::VitConfig;
     // Attention: PyTorch's fused scaled_dot_product_attention against ecnp's softmax(QKᵀ/√d)V,
     // the same function summed in another order (within FORWARD and GRADIENT); the LayerNorms
     // start off (1, 0) in the reference, so the forward sees each of them.
     for (case, norm) in [
-        ("vit-preln-baseline", VitNorm::PreLn),
-        ("vit-noln-baseline", VitNorm::None),
+        ("vit-preln-baseline", Norm::PreLn),
+        ("vit-noln-baseline", Norm::None),
     ] {
         check_net(
             case,

@@ -24,6 +24,7 @@ fn norm_label(norm: Norm) -> &'static str {
     match norm {
         Norm::Bn => "with BatchNorm",
         Norm::None => "without BatchNorm",
+        Norm::PreLn => "with pre-LN",
     }
 }
 

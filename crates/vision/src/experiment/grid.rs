@@ -38,6 +38,10 @@ pub struct ModelGrid {
     /// `channels_last`): part of every model's key, so models of one never stand in for the other.
     #[serde(default, skip_serializing_if = "MemoryFormat::is_contiguous")]
     pub memory_format: MemoryFormat,
+    /// The transformer's shape (`arch = "vit"`, Experiment 8); each of `norms` (`pre_ln`, `none`)
+    /// is a grid point. Absent, and left out of the spec's key, for every other architecture.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vit: Option<crate::model::vit::VitShape>,
     /// Settings that differ at one width of a width study, keyed by the width as written in
     /// `widths` (`[model.by_width."0.5"]`): a study can compute its new widths channels-last while
     /// the width whose models already exist keeps their format, and so their keys.

@@ -83,6 +83,8 @@ enum GridPoint {
     Depth(usize),
     /// A ResNet normalisation at a width.
     Norm(Norm, f64),
+    /// A transformer's normalisation.
+    Vit(Norm),
 }
 
 /// What every resolved vision experiment says of itself, whichever engine runs it (the grid's
@@ -202,8 +204,25 @@ impl ExperimentSpec {
                 }
             }
             ArchKind::Resnet18 => {
-                if self.model.norms.is_empty() {
+                if self.model.norms.is_empty() || self.model.norms.contains(&Norm::PreLn) {
                     return bad("model.norms must list bn and/or none".into());
+                }
+            }
+            ArchKind::Vit => {
+                let Some(shape) = self.model.vit else {
+                    return bad("model.arch = \"vit\" needs its shape in [model.vit] (patch, width, depth, heads, mlp_ratio)".into());
+                };
+                if self.model.norms.is_empty() {
+                    return bad("model.norms must list pre_ln and/or none".into());
+                }
+                for &n in &self.model.norms {
+                    shape
+                        .with_norm(n)
+                        .check()
+                        .map_err(|e| VisionError::ExperimentFile {
+                            origin: origin.to_string(),
+                            why: format!("model: {e}"),
+                        })?;
                 }
             }
             ArchKind::Downstream => {
@@ -426,6 +445,12 @@ impl ExperimentSpec {
                 .iter()
                 .flat_map(|n| widths.iter().map(move |w| GridPoint::Norm(*n, *w)))
                 .collect(),
+            ArchKind::Vit => self
+                .model
+                .norms
+                .iter()
+                .map(|n| GridPoint::Vit(*n))
+                .collect(),
             // Refused by `check`: no spec of this kind exists.
             ArchKind::Downstream => vec![],
             ArchKind::Pipeline => self
@@ -491,7 +516,7 @@ impl ExperimentSpec {
         let t = &self.train;
         let mut models = vec![];
         let norm = match point {
-            GridPoint::Norm(n, _) => Some(n),
+            GridPoint::Norm(n, _) | GridPoint::Vit(n) => Some(n),
             GridPoint::Depth(_) => None,
         };
         let over = norm
@@ -523,6 +548,15 @@ impl ExperimentSpec {
                     memory_format: self.model.memory_format_at(width),
                     ..ResnetConfig::new(norm, width)
                 }),
+                None,
+            ),
+            GridPoint::Vit(norm) => (
+                Arch::Vit(
+                    self.model
+                        .vit
+                        .expect("checked: a vit grid has its shape")
+                        .with_norm(norm),
+                ),
                 None,
             ),
         };

@@ -56,6 +56,7 @@ fn exp4_grid_and_per_norm_protocols() {
             Norm::None => assert!(
                 m.config.epochs == 40 && m.config.lr == 3e-4 && m.config.grad_clip == Some(1.0)
             ),
+            Norm::PreLn => unreachable!("a ResNet grid has no pre-LN"),
         }
     }
     let q = load("exp4", None)
@@ -425,7 +426,7 @@ fn the_memory_format_is_an_experiment_setting_that_keys_every_model() {
             let format = match b.config.arch {
                 Arch::Pipeline(p) => p.memory_format,
                 Arch::Resnet18(r) => r.memory_format,
-                Arch::Downstream(_) => unreachable!(),
+                Arch::Downstream(_) | Arch::Vit(_) => unreachable!(),
             };
             assert_eq!(format, MemoryFormat::ChannelsLast, "{id}");
             assert_ne!(
@@ -675,4 +676,58 @@ fn a_borrowing_file_that_borrows_in_a_circle_or_by_a_non_id_is_refused() {
     // The robot's experiment is not a vision grid to borrow models from.
     write("exp7_controls.toml", &borrowing("\"exp5\""));
     assert!(load("exp7_controls", Some(dir.path())).is_err());
+}
+
+#[test]
+fn a_transformer_grid_names_its_shape_and_norms_and_is_refused_without_them() {
+    let exp1 = ecnp_core::registry::find("exp1").unwrap().builtin.unwrap();
+    let vit = exp1.replace(
+        "[model]\narch = \"pipeline\"\ndepths = [2]\nd = 64",
+        "[model]\narch = \"vit\"\nnorms = [\"pre_ln\", \"none\"]\n\n[model.vit]\npatch = 4\nwidth = 32\ndepth = 2\nheads = 2\nmlp_ratio = 2",
+    );
+    let r = ExperimentSpec::from_toml(&vit, "v.toml")
+        .unwrap()
+        .resolve(Preset::Smoke, "fp")
+        .unwrap();
+    // Two norms × three conditions × five seeds, each the transformer of that norm.
+    assert_eq!(r.models.len(), 30);
+    let norms: Vec<Norm> = r
+        .models
+        .iter()
+        .map(|m| match m.config.arch {
+            Arch::Vit(v) => {
+                assert_eq!((v.width, v.depth, v.heads), (32, 2, 2));
+                v.norm
+            }
+            other => panic!("{other:?}"),
+        })
+        .collect();
+    assert_eq!(norms.iter().filter(|n| **n == Norm::PreLn).count(), 15);
+    let err = |text: &str| {
+        ExperimentSpec::from_toml(text, "v.toml")
+            .unwrap_err()
+            .to_string()
+    };
+    let no_shape = vit.replace(
+        "[model.vit]\npatch = 4\nwidth = 32\ndepth = 2\nheads = 2\nmlp_ratio = 2",
+        "",
+    );
+    assert!(
+        err(&no_shape).contains("needs its shape in [model.vit]"),
+        "{}",
+        err(&no_shape)
+    );
+    let bn = vit.replace("norms = [\"pre_ln\", \"none\"]", "norms = [\"bn\"]");
+    assert!(err(&bn).contains("norm is pre_ln or none"), "{}", err(&bn));
+    let heads = vit.replace("heads = 2", "heads = 3");
+    assert!(
+        err(&heads).contains("width 32 must divide into 3 heads"),
+        "{}",
+        err(&heads)
+    );
+    // And a ResNet grid has no pre-LN.
+    let exp4 = ecnp_core::registry::find("exp4").unwrap().builtin.unwrap();
+    let resnet = exp4.replacen("norms = [\"bn\", \"none\"]", "norms = [\"pre_ln\"]", 1);
+    assert_ne!(resnet, exp4);
+    assert!(err(&resnet).contains("model.norms must list bn and/or none"));
 }

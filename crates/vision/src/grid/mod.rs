@@ -351,6 +351,7 @@ fn row(
 ) -> ResultRow {
     let norm = match job.config.arch {
         Arch::Resnet18(r) => Some(r.norm),
+        Arch::Vit(v) => Some(v.norm),
         Arch::Pipeline(_) | Arch::Downstream(_) => None,
     };
     ResultRow {

@@ -40,6 +40,13 @@ pub enum Condition {
         /// The energy budget `E0`.
         e0: f64,
     },
+    /// Experiment 8: Algorithm 1 per token — `B` per token at density `E0` at the entry, `C` per
+    /// token after every block and every injection ([`crate::ops::budget_token`],
+    /// [`crate::ops::conserve_token`]).
+    ConservationToken {
+        /// The density budget per slot of a token.
+        e0: f64,
+    },
     /// §5.2's Conservation V2: conservation as Algorithm 1, on a pipeline whose blocks carry a
     /// learned gate (`gate_hidden`), which redistributes each block's energy non-uniformly before
     /// `C` restores the total.
@@ -108,6 +115,7 @@ impl Condition {
             Condition::L2fixed { .. } => ConditionKind::L2fixed,
             Condition::RmsnormAffine => ConditionKind::RmsnormAffine,
             Condition::LayernormAffine => ConditionKind::LayernormAffine,
+            Condition::ConservationToken { .. } => ConditionKind::ConservationToken,
         }
     }
 
@@ -147,6 +155,7 @@ impl Condition {
             ConditionKind::L2fixed => Condition::L2fixed { e0 },
             ConditionKind::RmsnormAffine => Condition::RmsnormAffine,
             ConditionKind::LayernormAffine => Condition::LayernormAffine,
+            ConditionKind::ConservationToken => Condition::ConservationToken { e0 },
         }
     }
 
@@ -171,7 +180,8 @@ impl Condition {
         match self {
             Condition::Conservation { e0 }
             | Condition::ConservationV2 { e0 }
-            | Condition::L2fixed { e0 } => Some(*e0),
+            | Condition::L2fixed { e0 }
+            | Condition::ConservationToken { e0 } => Some(*e0),
             _ => None,
         }
     }
@@ -220,6 +230,7 @@ impl Condition {
             | Condition::L2fixed { e0 } => Guard::Budget(*e0),
             Condition::Rmsnorm | Condition::RmsnormAffine => Guard::Rmsnorm,
             Condition::Layernorm | Condition::LayernormAffine => Guard::Layernorm,
+            Condition::ConservationToken { e0 } => Guard::BudgetToken(*e0),
         }
     }
 
@@ -228,6 +239,7 @@ impl Condition {
     fn restore_guard(&self) -> Guard {
         match self {
             Condition::Conservation { .. } | Condition::ConservationV2 { .. } => Guard::Conserve,
+            Condition::ConservationToken { .. } => Guard::ConserveToken,
             other => other.entry_guard(),
         }
     }

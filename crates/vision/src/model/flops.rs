@@ -69,6 +69,7 @@ impl Arch {
             Arch::Pipeline(c) => pipeline(c),
             Arch::Resnet18(c) => resnet(c),
             Arch::Downstream(c) => tail(c.blocks, c.d, None),
+            Arch::Vit(c) => c.forward_macs(),
         }
     }
 
@@ -85,11 +86,12 @@ mod tests {
 
     #[test]
     fn the_small_vit_does_seven_times_the_small_pipeline_s_arithmetic() {
-        use crate::model::vit::{VitConfig, VitNorm};
+        use crate::model::Norm;
+        use crate::model::vit::VitConfig;
         // Embedding 3·128·16·64 = 393,216; a block 65·128²·8 + 2·65²·128 = 8,519,680 + 1,081,600;
         // six of them; the head 1,280: 58.0 M multiply-accumulates, 348 MFLOP a training image,
         // 7.3× the depth-2 pipeline's 47.8.
-        let v = VitConfig::small(VitNorm::PreLn);
+        let v = VitConfig::small(Norm::PreLn);
         assert_eq!(
             v.forward_macs(),
             393_216 + 6 * (8_519_680 + 1_081_600) + 1_280
@@ -97,7 +99,7 @@ mod tests {
         assert_eq!(v.train_flops_per_image(), 348_013_056);
         // LayerNorm costs no GEMM work.
         assert_eq!(
-            VitConfig::small(VitNorm::None).forward_macs(),
+            VitConfig::small(Norm::None).forward_macs(),
             v.forward_macs()
         );
         let p = Arch::Pipeline(PipelineConfig::plain(2, 64)).train_flops_per_image();

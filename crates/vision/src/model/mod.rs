@@ -103,6 +103,8 @@ pub enum Arch {
     Resnet18(ResnetConfig),
     /// Experiment 6's downstream module (its input is the seam signal, not images).
     Downstream(DownstreamConfig),
+    /// Experiment 8's small vision transformer.
+    Vit(vit::VitConfig),
 }
 
 impl Arch {
@@ -112,6 +114,10 @@ impl Arch {
             Arch::Pipeline(c) => Box::new(c.init(vs, scheme)),
             Arch::Resnet18(c) => Box::new(c.init(vs, scheme)),
             Arch::Downstream(c) => Box::new(c.init(vs, scheme)),
+            Arch::Vit(c) => Box::new(
+                c.init(vs, scheme)
+                    .expect("a transformer's settings are checked with its training config"),
+            ),
         }
     }
 
@@ -121,6 +127,7 @@ impl Arch {
             Arch::Pipeline(_) => ArchKind::Pipeline,
             Arch::Resnet18(_) => ArchKind::Resnet18,
             Arch::Downstream(_) => ArchKind::Downstream,
+            Arch::Vit(_) => ArchKind::Vit,
         }
     }
 
@@ -172,6 +179,15 @@ impl Arch {
                     if c.seam_batchnorm { " seam BN" } else { "" }
                 )
             }
+            Arch::Vit(c) => format!(
+                "vit {} width {} depth {} heads {} mlp ×{} patch {}",
+                c.norm.name(),
+                c.width,
+                c.depth,
+                c.heads,
+                c.mlp_ratio,
+                c.patch
+            ),
         }
     }
 }

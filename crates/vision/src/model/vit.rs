@@ -5,7 +5,7 @@
 //! * **Blocks** (`depth`, pre-LN): `x + attn(LN₁(x))`, then `x + mlp(LN₂(x))`; multi-head
 //!   self-attention (`heads`, scaled dot product, one fused qkv projection and an output
 //!   projection) and an MLP of `mlp_ratio·width` with GELU (tanh-free, PyTorch's default).
-//!   Without LN ([`VitNorm::None`]) the same block with the LayerNorms left out.
+//!   Without LN ([`Norm::None`]) the same block with the LayerNorms left out.
 //! * **Head**: the final LN (pre-LN only) on the class token, then Linear(width → 10).
 //!
 //! The boundaries are the residual stream: after the front (boundary 0) and after each block,
@@ -19,16 +19,37 @@ use tch::{Kind, Tensor};
 use crate::error::VisionError;
 use crate::model::condition::Condition;
 use crate::model::init::{self, InitScheme};
-use crate::model::{BoundaryNet, Inject, TailOutput, cross};
+use crate::model::{BoundaryNet, Inject, Norm, TailOutput};
 
-/// Whether the blocks normalise their inputs.
+/// A transformer's shape, without its normalisation: what an experiment file's `[model.vit]`
+/// says; each of the grid's `model.norms` (`pre_ln`, `none`) makes one [`VitConfig`] of it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum VitNorm {
-    /// Pre-LN: a LayerNorm before attention, before the MLP and before the head.
-    PreLn,
-    /// No LayerNorm anywhere.
-    None,
+#[serde(deny_unknown_fields)]
+pub struct VitShape {
+    /// Patch side, pixels.
+    pub patch: i64,
+    /// Token width.
+    pub width: i64,
+    /// Blocks.
+    pub depth: usize,
+    /// Attention heads.
+    pub heads: i64,
+    /// MLP hidden width over `width`.
+    pub mlp_ratio: i64,
+}
+
+impl VitShape {
+    /// The transformer of this shape with normalisation `norm`.
+    pub fn with_norm(self, norm: Norm) -> VitConfig {
+        VitConfig {
+            patch: self.patch,
+            width: self.width,
+            depth: self.depth,
+            heads: self.heads,
+            mlp_ratio: self.mlp_ratio,
+            norm,
+        }
+    }
 }
 
 /// Architecture settings.
@@ -45,12 +66,12 @@ pub struct VitConfig {
     /// MLP hidden width over `width`.
     pub mlp_ratio: i64,
     /// LayerNorms or none.
-    pub norm: VitNorm,
+    pub norm: Norm,
 }
 
 impl VitConfig {
     /// The transformer: 4×4 patches, width 128, 6 blocks, 4 heads, MLP ×2, pre-LN.
-    pub const fn small(norm: VitNorm) -> VitConfig {
+    pub const fn small(norm: Norm) -> VitConfig {
         VitConfig {
             patch: 4,
             width: 128,
@@ -59,6 +80,35 @@ impl VitConfig {
             mlp_ratio: 2,
             norm,
         }
+    }
+
+    /// Refuse a transformer that cannot be built: heads that do not divide the width, a patch
+    /// that does not tile 32 pixels, BatchNorm (a ResNet's), an empty stack.
+    pub fn check(&self) -> Result<(), VisionError> {
+        let bad = |why: String| {
+            Err(VisionError::TrainSetting {
+                why: format!("vit: {why}"),
+            })
+        };
+        if self.heads < 1 || self.width < 1 || self.width % self.heads != 0 {
+            return bad(format!(
+                "width {} must divide into {} heads",
+                self.width, self.heads
+            ));
+        }
+        if self.patch < 1 || 32 % self.patch != 0 {
+            return bad(format!("the patch {} must tile 32 pixels", self.patch));
+        }
+        if self.depth < 1 || self.mlp_ratio < 1 {
+            return bad(format!(
+                "depth {} and mlp_ratio {} must be at least 1",
+                self.depth, self.mlp_ratio
+            ));
+        }
+        if self.norm == Norm::Bn {
+            return bad("norm is pre_ln or none (BatchNorm is ResNet-18's)".into());
+        }
+        Ok(())
     }
 
     /// Tokens per image: the patches and the class token.
@@ -70,14 +120,7 @@ impl VitConfig {
     /// initialises them, LayerNorms at (1, 0), the class token and position embeddings N(0, 0.02²)
     /// (the ViT papers' choice), drawn in this order: embedding, tokens, blocks, head.
     pub fn init(&self, vs: &nn::Path, scheme: InitScheme) -> Result<Vit, VisionError> {
-        if self.width % self.heads != 0 || 32 % self.patch != 0 {
-            return Err(VisionError::TrainSetting {
-                why: format!(
-                    "vit: width {} must divide into {} heads and the patch {} into 32",
-                    self.width, self.heads, self.patch
-                ),
-            });
-        }
+        self.check()?;
         let w = self.width;
         let embed = init::patch_embedding(vs / "embed", 3, w, self.patch, scheme);
         let normal = nn::Init::Randn {
@@ -87,7 +130,7 @@ impl VitConfig {
         let cls = vs.var("cls", &[1, 1, w], normal);
         let pos = vs.var("pos", &[1, self.tokens(), w], normal);
         let ln = |p: nn::Path| {
-            (self.norm == VitNorm::PreLn).then(|| nn::layer_norm(p, vec![w], Default::default()))
+            (self.norm == Norm::PreLn).then(|| nn::layer_norm(p, vec![w], Default::default()))
         };
         let blocks = (0..self.depth)
             .map(|k| {
@@ -192,6 +235,9 @@ impl BoundaryNet for Vit {
 
     /// The condition's entry hook on the embedded tokens, every block with the condition's hook on
     /// its output (the residual stream), noise at each boundary, then the head on the class token.
+    /// The hooks are the density forms, as ResNet-18's: conservation's `E0` is a density per slot
+    /// (ρ0 = 1: every slot at RMS 1), so one setting fits any width; per-token conservation is
+    /// its own operator at every boundary either way.
     ///
     /// # Shapes
     /// `features`: `[N, T, W]` → logits `[N, 10]`
@@ -202,11 +248,17 @@ impl BoundaryNet for Vit {
         _train: bool,
         inject: Inject<'_>,
     ) -> Result<TailOutput, VisionError> {
-        let mut x = cross(0, condition.entry(features), condition, inject)?;
+        let mut cross = |k: usize, x: Tensor| -> Result<Tensor, VisionError> {
+            Ok(match inject(k, &x)? {
+                Some(noisy) => condition.density_after_noise(&x, &noisy),
+                None => x,
+            })
+        };
+        let mut x = cross(0, condition.density_entry(features))?;
         let mut boundaries = vec![x.shallow_clone()];
         for (k, block) in self.blocks.iter().enumerate() {
-            let y = condition.after_block(&x, &block.forward(&x, self.config.heads));
-            x = cross(k + 1, y, condition, inject)?;
+            let y = condition.density_after_block(&x, &block.forward(&x, self.config.heads));
+            x = cross(k + 1, y)?;
             boundaries.push(x.shallow_clone());
         }
         let cls = norm(&self.ln_out, &x).select(1, 0);
@@ -226,7 +278,7 @@ mod tests {
     fn the_small_vit_has_its_counted_parameters_and_shapes() {
         let _rng = crate::model::init::lock_global_generator();
         let vs = nn::VarStore::new(Device::Cpu);
-        let vit = VitConfig::small(VitNorm::PreLn)
+        let vit = VitConfig::small(Norm::PreLn)
             .init(&vs.root(), InitScheme::Pytorch)
             .unwrap();
         // embed 3·16·128 + 128; cls 128; pos 65·128; per block 2 LNs (2·256), qkv 128·384 + 384,
@@ -250,7 +302,7 @@ mod tests {
         );
         // Without LN the same blocks lose their four LayerNorm vectors each, and the head its one.
         let vs2 = nn::VarStore::new(Device::Cpu);
-        let _ = VitConfig::small(VitNorm::None)
+        let _ = VitConfig::small(Norm::None)
             .init(&vs2.root(), InitScheme::Pytorch)
             .unwrap();
         assert_eq!(
@@ -260,7 +312,7 @@ mod tests {
         assert!(
             VitConfig {
                 heads: 3,
-                ..VitConfig::small(VitNorm::PreLn)
+                ..VitConfig::small(Norm::PreLn)
             }
             .init(&vs2.root(), InitScheme::Pytorch)
             .is_err()

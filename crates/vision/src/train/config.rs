@@ -123,6 +123,7 @@ impl TrainConfig {
                     return bad("a downstream module trains on seam signals, which have no image to augment (set augment = false)".into());
                 }
             }
+            Arch::Vit(c) => c.check()?,
         }
         let gated = matches!(self.arch, Arch::Pipeline(PipelineConfig { gate_hidden: Some(h), .. }) if h > 0);
         if self.condition.gated() != gated {
