@@ -3,7 +3,8 @@
 //! tch's `nn::Adam` wraps libtorch's C++ optimizer and exposes none of its state, so a model
 //! trained with it cannot be resumed mid-run. This is PyTorch's `torch.optim.Adam` (the paper's
 //! harness; the single-tensor algorithm it runs on CPU) with its defaults (β = (0.9, 0.999),
-//! ε = 1e-8, no weight decay, no AMSGrad), and `torch.nn.utils.clip_grad_norm_`. Both are checked
+//! ε = 1e-8, no weight decay, no AMSGrad) — and, with a weight decay, `torch.optim.AdamW`'s
+//! decoupled form (Experiment 8's transformer) — and `torch.nn.utils.clip_grad_norm_`. All are checked
 //! against PyTorch itself in `tests/pytorch_parity.rs`, over several steps.
 //!
 //! The state is one step counter (every parameter steps together) and two moment tensors per
@@ -39,6 +40,8 @@ pub struct Adam {
     step: i64,
     /// The bench's lever: the denominator in one buffer, in place (same kernels, same order).
     in_place: bool,
+    /// AdamW's decoupled weight decay (0: Adam).
+    weight_decay: f64,
 }
 
 impl Adam {
@@ -59,7 +62,17 @@ impl Adam {
             exp_avg_sq,
             step: 0,
             in_place: false,
+            weight_decay: 0.0,
         }
+    }
+
+    /// This optimizer as `torch.optim.AdamW` with `weight_decay` (0 leaves it Adam): every
+    /// parameter with a gradient is multiplied by `1 − lr·weight_decay` before its Adam update,
+    /// as PyTorch's single-tensor AdamW does (biases and LayerNorms included: PyTorch's default
+    /// of one parameter group). The decay needs no state of its own.
+    pub fn with_weight_decay(mut self, weight_decay: f64) -> Adam {
+        self.weight_decay = weight_decay;
+        self
     }
 
     /// Compute the step with `levers.adam_in_place` (the bench's lever; off unless set).
@@ -119,6 +132,10 @@ impl Adam {
                 let g = p.grad();
                 if !g.defined() {
                     continue;
+                }
+                if self.weight_decay != 0.0 {
+                    // PyTorch's AdamW: param.mul_(1 - lr * weight_decay), then Adam's update.
+                    let _ = p.g_mul_scalar_(1.0 - self.lr * self.weight_decay);
                 }
                 let m = self.exp_avg.get_mut(name).expect("a moment per parameter");
                 let v = self

@@ -365,6 +365,8 @@ fn check_steps(case: &str, arch: Arch, condition: Condition) {
     let losses = Vec::<f64>::try_from(&t["expect.losses"]).unwrap();
     let norms = Vec::<f64>::try_from(&t["expect.norms"]).unwrap();
     let max_norm = t["max_norm"].double_value(&[0]);
+    // AdamW's decoupled weight decay where the reference used it (files without it: Adam).
+    let weight_decay = t.get("weight_decay").map_or(0.0, |w| w.double_value(&[0]));
     assert!(
         norms.iter().any(|n| *n > max_norm),
         "{case}: the reference should clip at least once"
@@ -420,8 +422,16 @@ fn check_steps(case: &str, arch: Arch, condition: Condition) {
     // 2. Clipping and Adam on PyTorch's gradients, ecnp's and libtorch's side by side.
     let (ecnp_vs, _ecnp_net) = model(case, &state(0), arch);
     let (lt_vs, _lt_net) = model(case, &state(0), arch);
-    let mut ecnp = Adam::new(&ecnp_vs, lrs[0]);
-    let mut libtorch = nn::OptimizerConfig::build(nn::Adam::default(), &lt_vs, lrs[0]).unwrap();
+    let mut ecnp = Adam::new(&ecnp_vs, lrs[0]).with_weight_decay(weight_decay);
+    let mut libtorch = if weight_decay > 0.0 {
+        let adamw = nn::AdamW {
+            wd: weight_decay,
+            ..Default::default()
+        };
+        nn::OptimizerConfig::build(adamw, &lt_vs, lrs[0]).unwrap()
+    } else {
+        nn::OptimizerConfig::build(nn::Adam::default(), &lt_vs, lrs[0]).unwrap()
+    };
     let lr_max = lrs.iter().copied().fold(0.0, f64::max);
     for (i, lr) in lrs.iter().enumerate() {
         let k = i + 1;
@@ -487,6 +497,19 @@ fn training_steps_with_clipping_match_pytorchs_adam() {
     check_steps(
         "resnet18-bn-baseline",
         Arch::Resnet18(ResnetConfig::new(Norm::Bn, 0.25)),
+        Condition::Baseline,
+    );
+    // Experiment 8's step: AdamW (weight decay 0.05) on a narrow pre-LN transformer.
+    let vit = ecnp_vision::model::vit::VitShape {
+        patch: 4,
+        width: 32,
+        depth: 2,
+        heads: 2,
+        mlp_ratio: 2,
+    };
+    check_steps(
+        "vit-preln-adamw",
+        Arch::Vit(vit.with_norm(Norm::PreLn)),
         Condition::Baseline,
     );
 }

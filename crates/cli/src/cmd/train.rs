@@ -111,6 +111,8 @@ pub fn run(a: TrainArgs) -> Result<()> {
         lr: a.lr.unwrap_or(t.lr),
         schedule: t.schedule,
         grad_clip: t.grad_clip,
+        weight_decay: t.weight_decay,
+        warmup_epochs: t.warmup_epochs,
         augment: a.augment.unwrap_or(t.augment),
         train_per_class: a.train_per_class,
         data_fingerprint: fingerprint.clone(),

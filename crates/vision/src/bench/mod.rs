@@ -291,6 +291,8 @@ pub fn epoch_throughput(device: tch::Device, arch: Arch, steps: usize) -> Result
         lr: 1e-3,
         schedule: train::Schedule::CosinePerEpoch,
         grad_clip: None,
+        weight_decay: 0.0,
+        warmup_epochs: 0,
         augment: false,
         train_per_class: None,
         data_fingerprint: "bench".into(),

@@ -596,6 +596,8 @@ impl ExperimentSpec {
                             lr: over.lr.unwrap_or(t.lr),
                             schedule: t.schedule,
                             grad_clip: over.grad_clip.or(t.grad_clip),
+                            weight_decay: t.weight_decay,
+                            warmup_epochs: t.warmup_epochs,
                             augment: t.augment,
                             train_per_class: p.train_per_class,
                             data_fingerprint: data_fingerprint.to_string(),

@@ -397,6 +397,8 @@ impl ModularSpec {
             lr: u.lr,
             schedule: u.schedule,
             grad_clip: None,
+            weight_decay: 0.0,
+            warmup_epochs: 0,
             augment: u.augment,
             train_per_class: e.train_per_class,
             data_fingerprint: data_fingerprint.to_string(),
@@ -427,6 +429,8 @@ impl ModularSpec {
                 lr: d.lr,
                 schedule: d.schedule,
                 grad_clip: None,
+                weight_decay: 0.0,
+                warmup_epochs: 0,
                 augment: false,
                 train_per_class: e.train_per_class,
                 // D's training data is U's outputs: U's key is part of it.

@@ -61,6 +61,15 @@ pub struct TrainConfig {
     pub schedule: Schedule,
     /// Gradient-norm clipping (None = off).
     pub grad_clip: Option<f64>,
+    /// AdamW's decoupled weight decay (`torch.optim.AdamW`'s `weight_decay`): every parameter
+    /// shrunk by `lr·weight_decay` before each step. 0 is the paper's Adam, and is left out of the
+    /// key's TOML, so no model trained before it existed changes its key.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub weight_decay: f64,
+    /// Epochs of linear learning-rate warm-up before the schedule ([`TrainConfig::lr_at`]); 0 (the
+    /// paper's) is left out of the key's TOML.
+    #[serde(default, skip_serializing_if = "is_zero_epochs")]
+    pub warmup_epochs: usize,
     /// Random crop + flip augmentation.
     pub augment: bool,
     /// Train on the first n images of each class only (None = all 50,000).
@@ -75,7 +84,29 @@ pub struct TrainConfig {
     pub start_from: Option<String>,
 }
 
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
+}
+
+fn is_zero_epochs(n: &usize) -> bool {
+    *n == 0
+}
+
 impl TrainConfig {
+    /// The learning rate of step `step` (of `steps`) of epoch `epoch`: over the first
+    /// `warmup_epochs` it rises linearly per step to `lr` (`lr·(t+1)/(W·steps)` at step t), then
+    /// the schedule runs over the epochs that remain as if they were the whole run (timm's and
+    /// most vision transformers' warm-up, then cosine); without warm-up, the schedule alone.
+    pub fn lr_at(&self, epoch: usize, step: usize, steps: usize) -> f64 {
+        let w = self.warmup_epochs.min(self.epochs.saturating_sub(1));
+        let t = epoch * steps + step;
+        if t < w * steps {
+            return self.lr * (t + 1) as f64 / (w * steps) as f64;
+        }
+        self.schedule
+            .lr(self.lr, epoch - w, self.epochs - w, step, steps)
+    }
+
     /// The canonical TOML of this configuration.
     pub fn to_toml(&self) -> String {
         toml::to_string(self).expect("a TrainConfig serialises")

@@ -193,7 +193,7 @@ pub fn train(
         }
         Start::Resume(s) => Some(s),
     };
-    let mut opt = Adam::new(&vs, config.lr);
+    let mut opt = Adam::new(&vs, config.lr).with_weight_decay(config.weight_decay);
     let n = train.images.size()[0] as usize;
     let bs = config.batch_size;
     // A last batch of one sample would break BatchNorm's training statistics: it is dropped.
@@ -314,9 +314,7 @@ impl Pass<'_> {
         let (mut loss_sum, mut correct, mut seen) = (0.0, 0i64, 0i64);
         let mut lr = config.lr;
         for step in 0..steps {
-            lr = config
-                .schedule
-                .lr(config.lr, epoch, config.epochs, step, steps);
+            lr = config.lr_at(epoch, step, steps);
             opt.set_lr(lr);
             let len = bs.min(n - step * bs) as i64;
             let idx = order.narrow(0, (step * bs) as i64, len);
@@ -420,6 +418,8 @@ mod tests {
             lr: 1e-3,
             schedule: Schedule::CosinePerEpoch,
             grad_clip: Some(1.0),
+            weight_decay: 0.0,
+            warmup_epochs: 0,
             augment: true,
             train_per_class: Some(12),
             data_fingerprint: "test".into(),
@@ -729,6 +729,8 @@ mod tests {
             lr: 3e-4,
             schedule: Schedule::CosinePerEpoch,
             grad_clip: Some(1.0),
+            weight_decay: 0.0,
+            warmup_epochs: 0,
             augment: true,
             train_per_class: None,
             data_fingerprint: "ec614491a84d8eb4".into(),
@@ -859,5 +861,34 @@ mod tests {
         let p = Schedule::CosinePerStep;
         assert!((p.lr(1.0, 1, 2, 0, 10) - 0.5).abs() < 1e-12);
         assert_eq!(Schedule::Constant.lr(0.1, 3, 4, 1, 2), 0.1);
+    }
+
+    #[test]
+    fn warm_up_rises_per_step_then_the_schedule_runs_over_the_rest() {
+        let mut c = TrainConfig {
+            epochs: 4,
+            ..config(Condition::Baseline)
+        };
+        c.schedule = Schedule::CosinePerStep;
+        c.lr = 1e-3;
+        // Without warm-up the schedule alone.
+        assert_eq!(c.lr_at(2, 3, 10), c.schedule.lr(1e-3, 2, 4, 3, 10));
+        // Two epochs of warm-up over 10 steps each: step t at lr·(t+1)/20, the full rate at its
+        // last step; then the cosine over the two epochs left, from the full rate.
+        c.warmup_epochs = 2;
+        assert!((c.lr_at(0, 0, 10) - 1e-3 / 20.0).abs() < 1e-18);
+        assert!((c.lr_at(1, 9, 10) - 1e-3).abs() < 1e-18);
+        assert_eq!(c.lr_at(2, 0, 10), 1e-3);
+        assert!((c.lr_at(3, 0, 10) - 5e-4).abs() < 1e-15);
+        // A warm-up as long as the run leaves its last epoch to the schedule.
+        c.warmup_epochs = 9;
+        assert_eq!(c.lr_at(3, 0, 10), 1e-3);
+        // Weight decay and warm-up are absent from the key of a model without them, so no model
+        // key of before changes.
+        let plain = config(Condition::Baseline);
+        assert!(!plain.to_toml().contains("weight_decay") && !plain.to_toml().contains("warmup"));
+        let mut decayed = config(Condition::Baseline);
+        decayed.weight_decay = 0.05;
+        assert_ne!(decayed.key(), plain.key());
     }
 }

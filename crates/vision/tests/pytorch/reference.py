@@ -298,13 +298,17 @@ def case(name, model, lam, reduction, out, batch, memory_format="contiguous"):
     save_file(tensors, str(out / f"{name}.safetensors"))
 
 
-def steps_case(name, model, lam, reduction, out, batch, lrs=(1e-3, 7.5e-4, 5e-4, 2.5e-4), max_norm=1.0, memory_format="contiguous"):
+def steps_case(name, model, lam, reduction, out, batch, lrs=(1e-3, 7.5e-4, 5e-4, 2.5e-4), max_norm=1.0, memory_format="contiguous", weight_decay=0.0):
     torch.manual_seed(99)
     if memory_format == "channels_last":
         model, _ = channels_last(model, torch.zeros(1, 3, 1, 1))
     tensors = {f"init.{k}": v for k, v in state(model).items()}
     model.train()
-    opt = torch.optim.Adam(model.parameters(), lr=lrs[0])
+    # AdamW (decoupled weight decay) where a weight decay is given: Experiment 8's optimizer.
+    if weight_decay:
+        opt = torch.optim.AdamW(model.parameters(), lr=lrs[0], weight_decay=weight_decay)
+    else:
+        opt = torch.optim.Adam(model.parameters(), lr=lrs[0])
     losses, norms = [], []
     for i, lr in enumerate(lrs):
         x = torch.randn(batch, 3, 32, 32)
@@ -324,7 +328,8 @@ def steps_case(name, model, lam, reduction, out, batch, lrs=(1e-3, 7.5e-4, 5e-4,
         losses.append(float(loss))
     tensors.update({f"after.{k}": v for k, v in state(model).items()})
     tensors.update({"expect.losses": torch.tensor(losses, dtype=torch.float64), "expect.norms": torch.tensor(norms, dtype=torch.float64),
-                    "lrs": torch.tensor(lrs, dtype=torch.float64), "max_norm": torch.tensor([max_norm], dtype=torch.float64)})
+                    "lrs": torch.tensor(lrs, dtype=torch.float64), "max_norm": torch.tensor([max_norm], dtype=torch.float64),
+                    "weight_decay": torch.tensor([weight_decay], dtype=torch.float64)})
     save_file(tensors, str(out / f"steps-{name}.safetensors"))
 
 
@@ -376,6 +381,9 @@ def main():
     for ln in (True, False):
         torch.manual_seed(11)
         case(f"vit-{'preln' if ln else 'noln'}-baseline", Vit(ln), 0.0, "", out, 8)
+    # Experiment 8's training step: AdamW on a narrow transformer, clipped as the others.
+    torch.manual_seed(12)
+    steps_case("vit-preln-adamw", Vit(True, w=32, depth=2, heads=2), 0.0, "", out, 8, weight_decay=0.05)
     print(f"wrote {len(list(out.glob('*.safetensors')))} cases to {out}")
 
 
