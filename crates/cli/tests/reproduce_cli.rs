@@ -440,3 +440,53 @@ fn smoke_reproduce_of_exp1_to_4_the_theory_and_the_controls() {
         .collect();
     assert!(leftovers.is_empty(), "stray temporaries: {leftovers:?}");
 }
+
+/// Experiment 8 at the smoke preset (a narrow transformer, one epoch): every model of the grid
+/// (two norms × baseline, conservation and per-token conservation × three seeds) trained and
+/// evaluated at every block boundary, raw and SNR-matched.
+#[test]
+fn smoke_reproduce_of_experiment_8_the_transformer() {
+    use ecnp_core::arch::{ArchKind, Norm};
+    let tmp = tempfile::tempdir().unwrap();
+    let data = data_dir(tmp.path());
+    let out_dir = tmp.path().join("exp8");
+    let out = reproduce_exp("exp8", &data, &out_dir).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r = result(&out_dir, "exp8");
+    // 18 models × 6 σ × raw and SNR-matched.
+    assert_eq!(r.rows.len(), 18 * 6 * 2);
+    assert!(
+        r.preset_changes
+            .iter()
+            .any(|c| c == "transformer width 128 → 32, depth 6 → 2, heads 4 → 2"),
+        "{:?}",
+        r.preset_changes
+    );
+    let cells: std::collections::BTreeSet<(String, Option<Norm>)> = r
+        .rows
+        .iter()
+        .map(|x| (x.condition.name().to_string(), x.norm))
+        .collect();
+    assert_eq!(cells.len(), 6, "{cells:?}");
+    for row in &r.rows {
+        assert_eq!(row.arch, Some(ArchKind::Vit));
+        assert!(
+            row.retained.is_finite() && row.clean_accuracy > 0.0,
+            "{row:?}"
+        );
+        if row.level == 0.0 {
+            assert_eq!(row.retained, 100.0, "R(0) must be exactly 100: {row:?}");
+        }
+        // An SNR-matched cell scales σ at each of the 3 boundaries (the embedding and 2 blocks).
+        assert_eq!(
+            row.snr_scale.as_ref().map(Vec::len),
+            row.snr_matched.then_some(3),
+            "{row:?}"
+        );
+    }
+}

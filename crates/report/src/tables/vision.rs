@@ -1,7 +1,7 @@
 //! The tables of the grid experiments (1–4 and the controls): Table 2 by seed, Table 3 by depth,
 //! Table 4 by noise type, the bias draws, the width study, ResNet-18's Tables 5–6, SNR matching.
 
-use ecnp_core::arch::Norm;
+use ecnp_core::arch::{ArchKind, Norm};
 use ecnp_core::results::{ExperimentResult, ResultRow, RowCondition, RowNoise};
 use ecnp_core::stats::{mean, sample_std, welch_t_test};
 use ecnp_core::{ConditionKind, NoiseKind};
@@ -19,10 +19,13 @@ fn empty_table(result: &ExperimentResult) -> Table {
     }
 }
 
-/// How a table names a normalisation.
-fn norm_label(norm: Norm) -> &'static str {
+/// How a table names a normalisation of the rows' architecture: a transformer's `none` is
+/// without LayerNorm, a ResNet's without BatchNorm.
+fn norm_label(norm: Norm, rows: &[ResultRow]) -> &'static str {
+    let transformer = rows.iter().any(|r| r.arch == Some(ArchKind::Vit));
     match norm {
         Norm::Bn => "with BatchNorm",
+        Norm::None if transformer => "without LayerNorm",
         Norm::None => "without BatchNorm",
         Norm::PreLn => "with pre-LN",
     }
@@ -416,7 +419,7 @@ pub fn width_tables(result: &ExperimentResult, sigmas: &[f64]) -> Vec<Table> {
                 paper.join(", ")
             ));
         }
-        let label = norm_label(norm);
+        let label = norm_label(norm, &result.rows);
         let mode = if snr { ", SNR-matched σ" } else { "" };
         out.push(Table {
             title: format!("{} — {label}{mode} — retained % by width", result.title),
@@ -448,7 +451,7 @@ pub fn resnet_tables(result: &ExperimentResult) -> Vec<Table> {
         let mut part = for_norm(result, n);
         part.rows.retain(|r| r.snr_matched == snr);
         let mut t = seeds_table(&part);
-        let label = norm_label(n);
+        let label = norm_label(n, &result.rows);
         let mode = if snr { ", SNR-matched σ" } else { "" };
         t.title = format!("{} — {label}{mode} — retained %", result.title);
         out.push(t);

@@ -210,6 +210,10 @@ pub struct PresetSpec {
     /// Epochs per normalisation (ResNet), instead of the protocol's.
     #[serde(default)]
     pub epochs_by_norm: BTreeMap<Norm, usize>,
+    /// A smaller transformer than the protocol's (`arch = "vit"`: the smoke preset's, so that the
+    /// test suite runs Experiment 8 in seconds); recorded among the preset's changes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vit: Option<crate::model::vit::VitShape>,
 }
 
 impl EvalGrid {

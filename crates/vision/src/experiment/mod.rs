@@ -215,14 +215,20 @@ impl ExperimentSpec {
                 if self.model.norms.is_empty() {
                     return bad("model.norms must list pre_ln and/or none".into());
                 }
-                for &n in &self.model.norms {
-                    shape
-                        .with_norm(n)
-                        .check()
-                        .map_err(|e| VisionError::ExperimentFile {
-                            origin: origin.to_string(),
-                            why: format!("model: {e}"),
-                        })?;
+                let smaller = self
+                    .presets
+                    .iter()
+                    .filter_map(|(k, p)| Some((k.name(), p.vit?)));
+                for (whose, shape) in std::iter::once(("model", shape)).chain(smaller) {
+                    for &n in &self.model.norms {
+                        shape
+                            .with_norm(n)
+                            .check()
+                            .map_err(|e| VisionError::ExperimentFile {
+                                origin: origin.to_string(),
+                                why: format!("{whose}: {e}"),
+                            })?;
+                    }
                 }
             }
             ArchKind::Downstream => {
@@ -425,6 +431,14 @@ impl ExperimentSpec {
         let p = &self.check_request(preset, overrides)?;
         let width_overridden = overrides.width.is_some() && self.model.arch == ArchKind::Resnet18;
         let mut changes = vec![];
+        if let (Some(small), Some(shape)) = (p.vit, self.model.vit)
+            && small != shape
+        {
+            changes.push(format!(
+                "transformer width {} → {}, depth {} → {}, heads {} → {}",
+                shape.width, small.width, shape.depth, small.depth, shape.heads, small.heads
+            ));
+        }
         let width = p.width.unwrap_or(self.model.width);
         if width != self.model.width {
             changes.push(format!(
@@ -552,8 +566,8 @@ impl ExperimentSpec {
             ),
             GridPoint::Vit(norm) => (
                 Arch::Vit(
-                    self.model
-                        .vit
+                    p.vit
+                        .or(self.model.vit)
                         .expect("checked: a vit grid has its shape")
                         .with_norm(norm),
                 ),
