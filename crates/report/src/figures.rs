@@ -600,6 +600,39 @@ pub fn condition_figure(dir: &Path, name: &str, title: &str, r: &ExperimentResul
     )
 }
 
+/// Experiment 8's figure: retained vs σ per condition (means with 95% intervals over seeds), a
+/// panel per normalisation of the transformer (pre-LN, none) and σ mode (raw, SNR-matched).
+pub fn transformer_figure(dir: &Path, r: &ExperimentResult) -> R<Figure> {
+    let mut panels = vec![];
+    for norm in distinct_values(r.rows.iter().filter_map(|x| x.norm)) {
+        for snr in distinct_values(r.rows.iter().map(|x| x.snr_matched)) {
+            let with = match norm {
+                ecnp_core::arch::Norm::PreLn => "pre-LN",
+                _ => "no LayerNorm",
+            };
+            let mode = if snr { "SNR-matched σ" } else { "raw σ" };
+            panels.push(Panel::Lines(LinePanel {
+                title: format!("{with}, {mode}"),
+                x_label: "Gaussian σ at every block boundary".into(),
+                y_label: "accuracy retained (%)".into(),
+                y_range: (0.0, 105.0),
+                integer_x: false,
+                lines: condition_lines(r, move |x| x.snr_matched == snr && x.norm == Some(norm)),
+            }));
+        }
+    }
+    write_figure(
+        dir,
+        "exp8",
+        &format!(
+            "Experiment 8: a small transformer, noise at every block boundary ({} preset)",
+            r.preset
+        ),
+        2,
+        &panels,
+    )
+}
+
 /// Experiment 6's figure: retained after each change to U, per seam condition (bars: the gains,
 /// the fine-tuned U and the shifts at their worst severity; lines: retained vs raw and SNR-matched
 /// σ of noise on U's output), means with 95% intervals over seeds.
@@ -851,6 +884,39 @@ mod tests {
             presets_note(&[(1, None), (2, Some(&quick)), (3, None)]),
             "ours, quick preset"
         );
+    }
+
+    #[test]
+    fn the_transformer_figure_draws_a_panel_per_norm_and_sigma_mode() {
+        use ecnp_core::arch::{ArchKind, Norm};
+        let mut rows = vec![];
+        for norm in [Norm::PreLn, Norm::None] {
+            for snr in [false, true] {
+                for c in ["baseline", "conservation", "conservation_token"] {
+                    for (sigma, v) in [(0.0, 100.0), (0.2, 70.0)] {
+                        rows.push(ResultRow {
+                            arch: Some(ArchKind::Vit),
+                            norm: Some(norm),
+                            snr_matched: snr,
+                            ..row(c, None, 1, sigma, v)
+                        });
+                    }
+                }
+            }
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let fig = transformer_figure(dir.path(), &result(rows)).unwrap();
+        let svg = std::fs::read_to_string(&fig.svg).unwrap();
+        assert!(fig.png.is_file());
+        for title in [
+            "pre-LN, raw σ",
+            "pre-LN, SNR-matched σ",
+            "no LayerNorm, raw σ",
+            "no LayerNorm, SNR-matched σ",
+        ] {
+            assert!(svg.contains(title), "{title}");
+        }
+        assert!(svg.contains("conservation_token"));
     }
 
     #[test]

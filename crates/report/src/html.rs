@@ -141,6 +141,9 @@ impl Page<'_> {
                 Some(AnyResult::Theory(t)) => Some(crate::theory::figure(out, t)?),
                 _ => None,
             },
+            Some(F::Transformer) => vision(res, first)
+                .map(|r| figures::transformer_figure(out, r))
+                .transpose()?,
             Some(F::Seam) => vision(res, first)
                 .map(|r| figures::seam_figure(out, r))
                 .transpose()?,

@@ -59,6 +59,8 @@ pub enum FigureKind {
     /// A workspace camera's coverage map, a panel per cube yaw (the first of the section's
     /// results that keeps one).
     Coverage,
+    /// Experiment 8: retained vs σ per condition, a panel per normalisation and σ mode.
+    Transformer,
 }
 
 /// One section of the page.

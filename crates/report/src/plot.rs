@@ -5,8 +5,8 @@
 //! so a viewer draws the same glyphs as the PNG.
 
 use ecnp_core::condition::names::{
-    BASELINE, BIGGER_BASELINE, CONSERVATION, CONSERVATION_V2, L2FIXED, LAYERNORM, LAYERNORM_AFFINE,
-    PENALTY, RMSNORM, RMSNORM_AFFINE,
+    BASELINE, BIGGER_BASELINE, CONSERVATION, CONSERVATION_TOKEN, CONSERVATION_V2, L2FIXED,
+    LAYERNORM, LAYERNORM_AFFINE, PENALTY, RMSNORM, RMSNORM_AFFINE,
 };
 use std::path::{Path, PathBuf};
 use std::sync::Once;
@@ -50,6 +50,8 @@ pub fn condition_colour(name: &str) -> RGBColor {
         // The affine forms a darker shade of their gain-less form.
         RMSNORM_AFFINE => RGBColor(0x1A, 0x52, 0x76),
         LAYERNORM_AFFINE => RGBColor(0x9A, 0x7D, 0x0A),
+        // Per-token conservation a dark teal beside conservation over the whole sample's green.
+        CONSERVATION_TOKEN => RGBColor(0x0B, 0x53, 0x45),
         // Experiment 6's seams: no seam as the baseline, the training-free seam a darker green
         // than the trained one, the seam BatchNorm orange.
         "none" => RGBColor(0xC0, 0x39, 0x2B),
