@@ -230,29 +230,17 @@ mod tests {
             non_finite: None,
         };
         let r = ExperimentResult {
-            experiment: "exp1".into(),
-            schema: crate::results::SCHEMA,
-            title: "t".into(),
-            table: TableKind::Seeds,
             init: "pytorch".into(),
             preset: "smoke".into(),
-            preset_changes: vec![],
             seeds: vec![42],
             epochs: 1,
-            epochs_by_norm: Default::default(),
             train_images: 10,
             test_images: 10,
             normalization: ([0.5; 3], [0.25; 3]),
             device: "cpu".into(),
             threads: 2,
             rows: vec![row.clone(), row],
-            like_for_like: vec![],
-            paper: vec![],
-            boundary_rms: Default::default(),
-            boundary_mean_share: Default::default(),
-            parameters: Default::default(),
-            spec_key: None,
-            metric: Metric::Accuracy,
+            ..ExperimentResult::new("exp1", "t", TableKind::Seeds)
         };
         let csv = r.to_csv();
         assert_eq!(csv.lines().count(), 3);
