@@ -68,14 +68,6 @@ impl ModelGrid {
     }
 }
 
-fn is_zero(x: &f64) -> bool {
-    *x == 0.0
-}
-
-fn is_zero_epochs(n: &usize) -> bool {
-    *n == 0
-}
-
 pub(crate) fn default_penalty_reduction() -> Vec<PenaltyReduction> {
     vec![PenaltyReduction::BatchMean]
 }
@@ -134,11 +126,11 @@ pub struct TrainGrid {
     #[serde(default)]
     pub grad_clip: Option<f64>,
     /// AdamW's decoupled weight decay (0: the paper's Adam; left out of the spec's key then).
-    #[serde(default, skip_serializing_if = "is_zero")]
+    #[serde(default, skip_serializing_if = "crate::train::is_zero")]
     pub weight_decay: f64,
     /// Epochs of linear learning-rate warm-up before the schedule (0: none; left out of the
     /// spec's key then).
-    #[serde(default, skip_serializing_if = "is_zero_epochs")]
+    #[serde(default, skip_serializing_if = "crate::train::is_zero_epochs")]
     pub warmup_epochs: usize,
     /// Per-normalisation overrides (ResNet), keyed `bn` / `none`.
     #[serde(default)]

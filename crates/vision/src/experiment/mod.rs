@@ -434,10 +434,19 @@ impl ExperimentSpec {
         if let (Some(small), Some(shape)) = (p.vit, self.model.vit)
             && small != shape
         {
-            changes.push(format!(
-                "transformer width {} → {}, depth {} → {}, heads {} → {}",
-                shape.width, small.width, shape.depth, small.depth, shape.heads, small.heads
-            ));
+            let fields = [
+                ("width", shape.width, small.width),
+                ("depth", shape.depth as i64, small.depth as i64),
+                ("heads", shape.heads, small.heads),
+                ("mlp ratio", shape.mlp_ratio, small.mlp_ratio),
+                ("patch", shape.patch, small.patch),
+            ];
+            let changed: Vec<String> = fields
+                .iter()
+                .filter(|(_, from, to)| from != to)
+                .map(|(what, from, to)| format!("{what} {from} → {to}"))
+                .collect();
+            changes.push(format!("transformer {}", changed.join(", ")));
         }
         let width = p.width.unwrap_or(self.model.width);
         if width != self.model.width {
@@ -673,11 +682,15 @@ pub fn spec_key(spec: &ExperimentSpec) -> String {
 pub fn load(id: &str, dir: Option<&Path>) -> Result<ExperimentSpec, VisionError> {
     let file = spec_file(id, dir)?;
     let origin = file.origin.clone();
-    let mut spec = if toml_table(&file)?.contains_key(MODELS_FROM) {
-        let merged =
-            toml::to_string(&borrowed(id, dir, &mut vec![])?).expect("a TOML table serialises");
-        ExperimentSpec::from_toml(&merged, &origin)?
+    let table = toml_table(&file)?;
+    let mut spec = if table.contains_key(MODELS_FROM) {
+        let merged = with_borrowed(id, table, &origin, dir, &mut vec![])?;
+        ExperimentSpec::from_toml(
+            &toml::to_string(&merged).expect("a TOML table serialises"),
+            &origin,
+        )?
     } else {
+        // Parsed from its text, so that an error points at the file's own line and column.
         ExperimentSpec::from_toml(&file.text, &origin)?
     };
     ecnp_core::registry::check_spec_name(id, &spec.name, &origin)?;
@@ -740,20 +753,21 @@ fn toml_table(file: &ecnp_core::registry::SpecText) -> Result<toml::Table, Visio
     parse_toml(&file.text, &file.origin)
 }
 
-/// Experiment `id`'s file as a table with what it borrows in place and `models_from` gone;
-/// `chain` is the experiments that borrow from it, so that a cycle is refused.
-fn borrowed(
+/// Experiment `id`'s file, read as `table` from `origin`, with what it borrows in place and
+/// `models_from` gone; `chain` is the experiments that borrow from it, so that a cycle is refused.
+/// Each file of the chain is read once.
+fn with_borrowed(
     id: &str,
+    mut table: toml::Table,
+    origin: &str,
     dir: Option<&Path>,
     chain: &mut Vec<String>,
 ) -> Result<toml::Table, VisionError> {
-    let file = spec_file(id, dir)?;
-    let mut table = toml_table(&file)?;
     let Some(from) = table.remove(MODELS_FROM) else {
         return Ok(table);
     };
     let refuse = |why: String| VisionError::ExperimentFile {
-        origin: file.origin.clone(),
+        origin: origin.to_string(),
         why,
     };
     let from = from
@@ -771,7 +785,14 @@ fn borrowed(
             chain.join(" → ")
         )));
     }
-    let mut cited = borrowed(&from, dir, chain)?;
+    let cited_file = spec_file(&from, dir)?;
+    let mut cited = with_borrowed(
+        &from,
+        toml_table(&cited_file)?,
+        &cited_file.origin,
+        dir,
+        chain,
+    )?;
     for section in BORROWED {
         let Some(toml::Value::Table(theirs)) = cited.remove(section) else {
             continue;

@@ -77,6 +77,20 @@ pub trait BoundaryNet {
     }
 }
 
+/// As [`cross`], with the condition's density form after the noise (`density_after_noise`): for
+/// networks whose boundaries are read per slot (ResNet-18, the transformer).
+pub(crate) fn cross_density(
+    k: usize,
+    x: Tensor,
+    condition: &Condition,
+    inject: Inject<'_>,
+) -> Result<Tensor, VisionError> {
+    Ok(match inject(k, &x)? {
+        Some(noisy) => condition.density_after_noise(&x, &noisy),
+        None => x,
+    })
+}
+
 /// Cross boundary `k`: inject noise and, if anything changed, apply the condition's `after_noise`.
 pub(crate) fn cross(
     k: usize,

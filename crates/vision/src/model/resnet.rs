@@ -19,7 +19,7 @@ use crate::error::VisionError;
 use crate::model::condition::Condition;
 use crate::model::init::{self, InitScheme};
 use crate::model::memory_format::{self, MemoryFormat};
-use crate::model::{BoundaryNet, Inject, TailOutput};
+use crate::model::{BoundaryNet, Inject, TailOutput, cross_density};
 
 /// Normalisation inside the blocks (core's closed set).
 pub use ecnp_core::arch::Norm;
@@ -186,9 +186,7 @@ impl BoundaryNet for Resnet18 {
         let mut boundaries = vec![];
         for s in 1..4 {
             // Boundary s − 1: stage s's output crosses into stage s + 1.
-            if let Some(noisy) = inject(s - 1, &x)? {
-                x = condition.density_after_noise(&x, &noisy);
-            }
+            x = cross_density(s - 1, x, condition, inject)?;
             boundaries.push(x.shallow_clone());
             let y = self.stage(s, &x, train);
             x = if s < 3 {

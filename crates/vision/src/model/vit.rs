@@ -19,7 +19,7 @@ use tch::{Kind, Tensor};
 use crate::error::VisionError;
 use crate::model::condition::Condition;
 use crate::model::init::{self, InitScheme};
-use crate::model::{BoundaryNet, Inject, Norm, TailOutput};
+use crate::model::{BoundaryNet, Inject, Norm, TailOutput, cross_density};
 
 /// A transformer's shape, without its normalisation: what an experiment file's `[model.vit]`
 /// says; each of the grid's `model.norms` (`pre_ln`, `none`) makes one [`VitConfig`] of it.
@@ -248,17 +248,11 @@ impl BoundaryNet for Vit {
         _train: bool,
         inject: Inject<'_>,
     ) -> Result<TailOutput, VisionError> {
-        let mut cross = |k: usize, x: Tensor| -> Result<Tensor, VisionError> {
-            Ok(match inject(k, &x)? {
-                Some(noisy) => condition.density_after_noise(&x, &noisy),
-                None => x,
-            })
-        };
-        let mut x = cross(0, condition.density_entry(features))?;
+        let mut x = cross_density(0, condition.density_entry(features), condition, inject)?;
         let mut boundaries = vec![x.shallow_clone()];
         for (k, block) in self.blocks.iter().enumerate() {
             let y = condition.density_after_block(&x, &block.forward(&x, self.config.heads));
-            x = cross(k + 1, y)?;
+            x = cross_density(k + 1, y, condition, inject)?;
             boundaries.push(x.shallow_clone());
         }
         let cls = norm(&self.ln_out, &x).select(1, 0);

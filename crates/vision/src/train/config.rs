@@ -84,11 +84,14 @@ pub struct TrainConfig {
     pub start_from: Option<String>,
 }
 
-fn is_zero(x: &f64) -> bool {
+/// Whether a setting is zero: a zero weight decay (or warm-up) is left out of a serialised config,
+/// so no key made before the setting existed changes.
+pub(crate) fn is_zero(x: &f64) -> bool {
     *x == 0.0
 }
 
-fn is_zero_epochs(n: &usize) -> bool {
+/// As [`is_zero`], for a count of epochs.
+pub(crate) fn is_zero_epochs(n: &usize) -> bool {
     *n == 0
 }
 

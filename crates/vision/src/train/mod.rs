@@ -12,6 +12,7 @@
 mod config;
 
 pub use config::{Schedule, TrainConfig};
+pub(crate) use config::{is_zero, is_zero_epochs};
 
 use crate::data::augment::augment;
 use crate::error::VisionError;
