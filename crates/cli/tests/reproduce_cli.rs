@@ -490,3 +490,59 @@ fn smoke_reproduce_of_experiment_8_the_transformer() {
         );
     }
 }
+
+/// Experiment 8's modular case at the smoke preset (one seed): the transformer split at its seam,
+/// U and U′ whole transformers of the first blocks, every D the remaining blocks behind the seam;
+/// every seam condition × every change measured, and a power-of-two gain undone bit for bit by
+/// every seam that rescales each sample (or each token) to a fixed energy.
+#[test]
+fn smoke_reproduce_of_experiment_8_modular() {
+    use ecnp_core::arch::ArchKind;
+    let tmp = tempfile::tempdir().unwrap();
+    let data = data_dir(tmp.path());
+    let out_dir = tmp.path().join("exp8_modular");
+    let out = reproduce_exp("exp8_modular", &data, &out_dir)
+        .args(["--seeds", "42", "--jobs", "1"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r = result(&out_dir, "exp8_modular");
+    // 5 seams × (4 gains + U′ + 3 shifts × 5 severities + 5 σ × raw and SNR-matched).
+    assert_eq!(r.rows.len(), 5 * 30);
+    assert!(
+        r.preset_changes
+            .iter()
+            .any(|c| c == "transformer width 128 → 32, depth 3 → 2, heads 4 → 2"),
+        "{:?}",
+        r.preset_changes
+    );
+    // U's calibration is measured on its residual stream: 65 tokens of width 32 per sample.
+    let (ukey, _) = r.boundary_rms.iter().next().unwrap();
+    let cal = ecnp_vision::seam::Calibration::load(
+        &out_dir
+            .join("evals")
+            .join(format!("{ukey}.seam-calibration.json")),
+    )
+    .unwrap();
+    assert_eq!(cal.slots, 65 * 32);
+    for row in &r.rows {
+        assert_eq!(
+            (row.arch, row.depth),
+            (Some(ArchKind::VitDownstream), Some(3)),
+            "{row:?}"
+        );
+        assert!(row.retained.is_finite(), "{row:?}");
+        if matches!(
+            row.condition.name(),
+            "conservation" | "conservation_token" | "conservation_inference"
+        ) && row.noise.name() == "gain"
+        {
+            assert_eq!(row.accuracy, row.clean_accuracy, "{row:?}");
+        }
+    }
+}

@@ -13,6 +13,9 @@ crate::closed_set! {
         Downstream => "downstream",
         /// Experiment 8's small vision transformer (`vit`).
         Vit => "vit",
+        /// Experiment 8's modular downstream module: a transformer's later blocks and head,
+        /// trained on an upstream transformer's residual stream (`vit_downstream`).
+        VitDownstream => "vit_downstream",
     }
 }
 

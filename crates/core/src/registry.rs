@@ -119,7 +119,7 @@ use Engine::{Modular, Robot, Theory, Vision};
 /// and with the cube anywhere in a region of the table (with the oracle, and through the camera),
 /// Experiments 6, 7 and 8 (beyond the paper), then
 /// the theory on the trained models.
-pub const REGISTRY: [Experiment; 25] = [
+pub const REGISTRY: [Experiment; 26] = [
     experiment!("exp1", Vision, "exp1.toml"),
     experiment!("exp2", Vision, "exp2.toml"),
     experiment!("exp3", Vision, "exp3.toml"),
@@ -166,6 +166,7 @@ pub const REGISTRY: [Experiment; 25] = [
     experiment!("exp7", Vision, "exp7.toml"),
     experiment!("exp7_controls", Vision, "exp7_controls.toml"),
     experiment!("exp8", Vision, "exp8.toml"),
+    experiment!("exp8_modular", Modular, "exp8_modular.toml"),
     experiment!(
         "theory",
         Theory {

@@ -12,6 +12,9 @@ crate::closed_set! {
         /// The `None` D with `B(x, E0)` inserted at inference only, `E0` calibrated on U's clean
         /// outputs: training-free.
         ConservationInference => "conservation_inference",
+        /// D trained behind the per-token budget and per-token conservation (a transformer's
+        /// seam: every token at energy `E0` per slot).
+        ConservationToken => crate::condition::names::CONSERVATION_TOKEN,
         /// D trained behind per-sample RMSNorm (no gain).
         Rmsnorm => crate::guard::RMSNORM,
         /// D trained behind per-sample LayerNorm (no affine).
@@ -31,6 +34,7 @@ impl SeamCondition {
             SeamCondition::None => "None",
             SeamCondition::Conservation => "Conservation (trained behind B)",
             SeamCondition::ConservationInference => "Conservation at inference only",
+            SeamCondition::ConservationToken => "Conservation per token (trained behind it)",
             SeamCondition::Rmsnorm => "RMSNorm",
             SeamCondition::Layernorm => "LayerNorm",
             SeamCondition::L2fixed => "L2-fixed",

@@ -91,7 +91,7 @@ impl From<ResultRow> for RowWire {
 /// Which of the three closed sets a row's `condition` and `noise` are in, from its `arch`.
 enum Family {
     Trained(ArchKind),
-    Seam,
+    Seam(ArchKind),
     Guard,
 }
 
@@ -105,7 +105,7 @@ impl TryFrom<RowWire> for ResultRow {
         let family = match w.arch.as_str() {
             TORCHSCRIPT => Family::Guard,
             a => match a.parse::<ArchKind>().map_err(|e| at("arch", &e))? {
-                ArchKind::Downstream => Family::Seam,
+                arch @ (ArchKind::Downstream | ArchKind::VitDownstream) => Family::Seam(arch),
                 arch => Family::Trained(arch),
             },
         };
@@ -153,14 +153,14 @@ impl TryFrom<RowWire> for ResultRow {
                     ),
                 )
             }
-            Family::Seam => {
+            Family::Seam(arch) => {
                 let seam = w
                     .condition
                     .parse::<SeamCondition>()
                     .map_err(|e| at("condition", &e))?;
                 let change = w.noise.parse::<SeamChange>().map_err(|e| at("noise", &e))?;
                 (
-                    Some(ArchKind::Downstream),
+                    Some(arch),
                     RowCondition::Seam(seam),
                     RowNoise::Change(change),
                     None,

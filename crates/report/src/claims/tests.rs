@@ -587,10 +587,10 @@ fn experiment_6_claims_are_judged_by_direction_and_can_fail() {
             "exp5_workspace",
             "exp5_workspace_camera",
             "controls",
-            "exp8",
         ]
         .contains(&c.experiment.as_str())
             || c.experiment.starts_with("exp7")
+            || c.experiment.starts_with("exp8")
     }));
     let beyond: Vec<ClaimSpec> = file
         .claim

@@ -231,8 +231,11 @@ impl ExperimentSpec {
                     }
                 }
             }
-            ArchKind::Downstream => {
-                return bad("model.arch = \"downstream\" is Experiment 6's module, trained behind an upstream module by a modular experiment file (see exp6.toml), not in a grid".into());
+            ArchKind::Downstream | ArchKind::VitDownstream => {
+                return bad(format!(
+                    "model.arch = \"{}\" is a modular experiment's downstream module, trained behind an upstream module by a modular experiment file (see exp6.toml and exp8_modular.toml), not in a grid",
+                    self.model.arch.name()
+                ));
             }
         }
         Ok(())
@@ -431,22 +434,8 @@ impl ExperimentSpec {
         let p = &self.check_request(preset, overrides)?;
         let width_overridden = overrides.width.is_some() && self.model.arch == ArchKind::Resnet18;
         let mut changes = vec![];
-        if let (Some(small), Some(shape)) = (p.vit, self.model.vit)
-            && small != shape
-        {
-            let fields = [
-                ("width", shape.width, small.width),
-                ("depth", shape.depth as i64, small.depth as i64),
-                ("heads", shape.heads, small.heads),
-                ("mlp ratio", shape.mlp_ratio, small.mlp_ratio),
-                ("patch", shape.patch, small.patch),
-            ];
-            let changed: Vec<String> = fields
-                .iter()
-                .filter(|(_, from, to)| from != to)
-                .map(|(what, from, to)| format!("{what} {from} → {to}"))
-                .collect();
-            changes.push(format!("transformer {}", changed.join(", ")));
+        if let (Some(small), Some(shape)) = (p.vit, self.model.vit) {
+            changes.extend(shape.change_to(&small));
         }
         let width = p.width.unwrap_or(self.model.width);
         if width != self.model.width {
@@ -475,7 +464,7 @@ impl ExperimentSpec {
                 .map(|n| GridPoint::Vit(*n))
                 .collect(),
             // Refused by `check`: no spec of this kind exists.
-            ArchKind::Downstream => vec![],
+            ArchKind::Downstream | ArchKind::VitDownstream => vec![],
             ArchKind::Pipeline => self
                 .model
                 .depths

@@ -51,7 +51,10 @@ impl super::vit::VitConfig {
     pub fn forward_macs(&self) -> u64 {
         let (t, w, r) = (self.tokens(), self.width, self.mlp_ratio);
         let side = 32 / self.patch;
-        let embed = conv(3, w, self.patch, side, side);
+        let embed = match self.front {
+            super::vit::VitFront::Images => conv(3, w, self.patch, side, side),
+            super::vit::VitFront::Seam => 0,
+        };
         let block = t * w * w * (4 + 2 * r) + 2 * t * t * w;
         embed + self.depth as u64 * block as u64 + (w * 10) as u64
     }

@@ -141,7 +141,10 @@ impl Arch {
             Arch::Pipeline(_) => ArchKind::Pipeline,
             Arch::Resnet18(_) => ArchKind::Resnet18,
             Arch::Downstream(_) => ArchKind::Downstream,
-            Arch::Vit(_) => ArchKind::Vit,
+            Arch::Vit(c) => match c.front {
+                vit::VitFront::Images => ArchKind::Vit,
+                vit::VitFront::Seam => ArchKind::VitDownstream,
+            },
         }
     }
 
@@ -194,13 +197,17 @@ impl Arch {
                 )
             }
             Arch::Vit(c) => format!(
-                "vit {} width {} depth {} heads {} mlp ×{} patch {}",
+                "vit {} width {} depth {} heads {} mlp ×{} patch {}{}",
                 c.norm.name(),
                 c.width,
                 c.depth,
                 c.heads,
                 c.mlp_ratio,
-                c.patch
+                c.patch,
+                match c.front {
+                    vit::VitFront::Images => "",
+                    vit::VitFront::Seam => " behind a seam",
+                }
             ),
         }
     }

@@ -7,6 +7,10 @@
 //!   projection) and an MLP of `mlp_ratio·width` with GELU (tanh-free, PyTorch's default).
 //!   Without LN ([`Norm::None`]) the same block with the LayerNorms left out.
 //! * **Head**: the final LN (pre-LN only) on the class token, then Linear(width → 10).
+//! * **Behind a seam** ([`VitFront::Seam`], Experiment 8's modular case): no front; the input is
+//!   another transformer's residual stream `[N, T, width]` (its class token first), so a
+//!   transformer split at a block boundary is an upstream transformer of the first blocks (with
+//!   a head of its own) and this one of the rest.
 //!
 //! The boundaries are the residual stream: after the front (boundary 0) and after each block,
 //! where the condition's hooks act and noise can enter, as Experiment 2 does at every module
@@ -48,7 +52,44 @@ impl VitShape {
             heads: self.heads,
             mlp_ratio: self.mlp_ratio,
             norm,
+            front: VitFront::Images,
         }
+    }
+
+    /// What a preset changed from this shape to `small`, as a result lists it (every field that
+    /// differs), or None where nothing did.
+    pub fn change_to(&self, small: &VitShape) -> Option<String> {
+        let fields = [
+            ("width", self.width, small.width),
+            ("depth", self.depth as i64, small.depth as i64),
+            ("heads", self.heads, small.heads),
+            ("mlp ratio", self.mlp_ratio, small.mlp_ratio),
+            ("patch", self.patch, small.patch),
+        ];
+        let changed: Vec<String> = fields
+            .iter()
+            .filter(|(_, from, to)| from != to)
+            .map(|(what, from, to)| format!("{what} {from} → {to}"))
+            .collect();
+        (!changed.is_empty()).then(|| format!("transformer {}", changed.join(", ")))
+    }
+}
+
+/// What a transformer reads: images through its own front, or the residual stream another
+/// transformer's blocks left (the downstream half of a split transformer).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum VitFront {
+    /// Patch embedding, class token and positions: `[N, 3, 32, 32]` → `[N, T, W]`.
+    #[default]
+    Images,
+    /// None: the input is already `[N, T, W]` tokens, the class token first.
+    Seam,
+}
+
+impl VitFront {
+    fn is_images(&self) -> bool {
+        *self == VitFront::Images
     }
 }
 
@@ -67,6 +108,10 @@ pub struct VitConfig {
     pub mlp_ratio: i64,
     /// LayerNorms or none.
     pub norm: Norm,
+    /// Its input: images (every model but a split transformer's second half; left out of the
+    /// file and of the model's key then, so keys made before the split existed stay valid).
+    #[serde(default, skip_serializing_if = "VitFront::is_images")]
+    pub front: VitFront,
 }
 
 impl VitConfig {
@@ -79,6 +124,15 @@ impl VitConfig {
             heads: 4,
             mlp_ratio: 2,
             norm,
+            front: VitFront::Images,
+        }
+    }
+
+    /// The same blocks behind a seam: no front of its own.
+    pub const fn behind_seam(self) -> VitConfig {
+        VitConfig {
+            front: VitFront::Seam,
+            ..self
         }
     }
 
@@ -122,13 +176,17 @@ impl VitConfig {
     pub fn init(&self, vs: &nn::Path, scheme: InitScheme) -> Result<Vit, VisionError> {
         self.check()?;
         let w = self.width;
-        let embed = init::patch_embedding(vs / "embed", 3, w, self.patch, scheme);
-        let normal = nn::Init::Randn {
-            mean: 0.0,
-            stdev: 0.02,
-        };
-        let cls = vs.var("cls", &[1, 1, w], normal);
-        let pos = vs.var("pos", &[1, self.tokens(), w], normal);
+        let front = (self.front == VitFront::Images).then(|| {
+            let normal = nn::Init::Randn {
+                mean: 0.0,
+                stdev: 0.02,
+            };
+            Front {
+                embed: init::patch_embedding(vs / "embed", 3, w, self.patch, scheme),
+                cls: vs.var("cls", &[1, 1, w], normal),
+                pos: vs.var("pos", &[1, self.tokens(), w], normal),
+            }
+        });
         let ln = |p: nn::Path| {
             (self.norm == Norm::PreLn).then(|| nn::layer_norm(p, vec![w], Default::default()))
         };
@@ -149,9 +207,7 @@ impl VitConfig {
         let head = init::linear(vs / "head", w, 10, scheme);
         Ok(Vit {
             config: *self,
-            embed,
-            cls,
-            pos,
+            front,
             blocks,
             ln_out,
             head,
@@ -201,14 +257,21 @@ impl Block {
     }
 }
 
+/// Patch embedding, class token, positions.
+#[derive(Debug)]
+struct Front {
+    embed: nn::Conv2D,
+    cls: Tensor,
+    pos: Tensor,
+}
+
 /// The transformer's layers.
 #[derive(Debug)]
 pub struct Vit {
     /// The architecture it was built from.
     pub config: VitConfig,
-    embed: nn::Conv2D,
-    cls: Tensor,
-    pos: Tensor,
+    /// None behind a seam.
+    front: Option<Front>,
     blocks: Vec<Block>,
     ln_out: Option<nn::LayerNorm>,
     head: nn::Linear,
@@ -220,17 +283,18 @@ impl BoundaryNet for Vit {
         self.blocks.len() + 1
     }
 
-    /// Patches embedded, the class token in front, positions added.
+    /// Patches embedded, the class token in front, positions added; behind a seam, the seam's
+    /// tokens as they are.
     ///
     /// # Shapes
-    /// `images`: `[N, 3, 32, 32]` → `[N, T, W]`
+    /// `images`: `[N, 3, 32, 32]` (behind a seam `[N, T, W]`) → `[N, T, W]`
     fn features(&self, images: &Tensor, _condition: &Condition, _train: bool) -> Tensor {
+        let Some(f) = &self.front else {
+            return images.shallow_clone();
+        };
         let n = images.size()[0];
-        let patches = images.apply(&self.embed).flatten(2, -1).transpose(1, 2);
-        Tensor::cat(
-            &[self.cls.expand([n, 1, self.config.width], true), patches],
-            1,
-        ) + &self.pos
+        let patches = images.apply(&f.embed).flatten(2, -1).transpose(1, 2);
+        Tensor::cat(&[f.cls.expand([n, 1, self.config.width], true), patches], 1) + &f.pos
     }
 
     /// The condition's entry hook on the embedded tokens, every block with the condition's hook on
@@ -311,5 +375,64 @@ mod tests {
             .init(&vs2.root(), InitScheme::Pytorch)
             .is_err()
         );
+    }
+
+    /// A transformer split at block 3 is the whole transformer: U (the front and the first three
+    /// blocks) and D (the last three behind the seam, with the head) holding the whole one's
+    /// weights compute its logits from U's last boundary, bit for bit (the same operations on
+    /// the same tensors in the same order).
+    #[test]
+    fn a_split_transformer_composes_to_the_whole_one() {
+        let _rng = crate::model::init::lock_global_generator();
+        for norm in [Norm::PreLn, Norm::None] {
+            let whole = VitConfig {
+                width: 32,
+                heads: 2,
+                ..VitConfig::small(norm)
+            };
+            let half = VitConfig { depth: 3, ..whole };
+            let (vw, vu, vd) = (
+                nn::VarStore::new(Device::Cpu),
+                nn::VarStore::new(Device::Cpu),
+                nn::VarStore::new(Device::Cpu),
+            );
+            let w = whole.init(&vw.root(), InitScheme::Pytorch).unwrap();
+            let u = half.init(&vu.root(), InitScheme::Pytorch).unwrap();
+            let d = half
+                .behind_seam()
+                .init(&vd.root(), InitScheme::Pytorch)
+                .unwrap();
+            // D has no front: the whole one's parameters less the embedding, tokens, positions
+            // and three blocks.
+            assert!(!vd.variables().contains_key("pos") && !vd.variables().contains_key("cls"));
+            let all = vw.variables();
+            let _g = tch::no_grad_guard();
+            for (name, mut v) in vu.variables() {
+                if name.starts_with("block")
+                    || name.starts_with("embed")
+                    || name == "cls"
+                    || name == "pos"
+                {
+                    v.copy_(&all[&name]);
+                }
+            }
+            for (name, mut v) in vd.variables() {
+                let from = match name.strip_prefix("block") {
+                    Some(rest) => {
+                        let (k, field) = rest.split_once('.').unwrap();
+                        format!("block{}.{field}", k.parse::<usize>().unwrap() + 3)
+                    }
+                    None => name.clone(),
+                };
+                v.copy_(&all[&from]);
+            }
+            let x = Tensor::randn([3, 3, 32, 32], (Kind::Float, Device::Cpu));
+            let want = w.forward(&x, &Condition::Baseline, false).unwrap().logits;
+            let seam = u.forward(&x, &Condition::Baseline, false).unwrap();
+            let seam = seam.boundaries.last().unwrap();
+            assert_eq!(seam.size(), [3, 65, 32]);
+            let got = d.forward(seam, &Condition::Baseline, false).unwrap().logits;
+            assert!(got.equal(&want), "{norm:?}: {got} vs {want}");
+        }
     }
 }

@@ -17,16 +17,23 @@ use std::collections::BTreeMap;
 use std::time::Instant;
 use tch::Tensor;
 
-/// U's output (module A's features, evaluation mode) for `images`, in batches.
+/// U's output for `images` (evaluation mode, in batches): the activation at U's last boundary,
+/// what U's own head reads. For the depth-1 pipeline that is module A's features `[N, d]`; for an
+/// upstream transformer, the residual stream after its last block `[N, T, W]`.
 ///
 /// # Shapes
-/// `images`: `[N, 3, 32, 32]` → `[N, d]`
+/// `images`: `[N, 3, 32, 32]` → `[N, …]`
 pub fn seam_signal(upstream: &dyn BoundaryNet, images: &Tensor, batch: i64) -> Tensor {
     let _g = tch::no_grad_guard();
     crate::eval::map_batches(images, batch, |x| {
-        Ok(upstream.features(x, &Condition::Baseline, false))
+        let out = upstream.forward(x, &Condition::Baseline, false)?;
+        Ok(out
+            .boundaries
+            .last()
+            .expect("every network has boundary 0")
+            .shallow_clone())
     })
-    .expect("module A's forward pass returns no error")
+    .expect("a clean forward pass returns no error")
 }
 
 /// What one seed adds to the result.
@@ -59,7 +66,11 @@ pub(crate) fn seed_rows(
         ctx.say(&format!("{tag} {what}"));
         Ok(run::ensure_model(ctx, job, preset, (&test.images, &test.labels), tag)?.1)
     };
-    let upstream = made(ctx, &s.upstream, "U: module A with its own head")?;
+    let upstream = made(
+        ctx,
+        &s.upstream,
+        "U: the upstream module, with its own head",
+    )?;
     let finetuned = made(ctx, &s.finetuned, "U′: U fine-tuned on augmented data")?;
     let ukey = s.upstream.config.key();
     let clean = seam_signal(upstream.as_ref(), &test.images, batch);
@@ -385,4 +396,41 @@ pub(crate) fn changed_signals(
         t0.elapsed().as_secs_f64()
     ));
     Ok(signals)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::vit::VitConfig;
+    use crate::model::{Arch, InitScheme, Norm, PipelineConfig};
+    use tch::{Device, Kind, nn};
+
+    /// The seam is what U's own head reads: module A's features for the CNN's U (as they were
+    /// taken before transformers were split, bit for bit), the residual stream after the last
+    /// block for a transformer's.
+    #[test]
+    fn the_seam_is_the_last_boundary_of_u() {
+        let _rng = crate::model::init::lock_global_generator();
+        let x = Tensor::randn([5, 3, 32, 32], (Kind::Float, Device::Cpu));
+        let vs = nn::VarStore::new(Device::Cpu);
+        let cnn =
+            Arch::Pipeline(PipelineConfig::plain(1, 16)).init(&vs.root(), InitScheme::Pytorch);
+        let features = tch::no_grad(|| cnn.features(&x, &Condition::Baseline, false));
+        // One batch of all five, as `features` took them (a convolution's kernel may depend on
+        // the batch size, so other batches may differ in the last bits).
+        assert!(seam_signal(cnn.as_ref(), &x, 5).equal(&features));
+        let vs = nn::VarStore::new(Device::Cpu);
+        let vit = VitConfig {
+            width: 32,
+            heads: 2,
+            depth: 2,
+            ..VitConfig::small(Norm::PreLn)
+        };
+        let u = Arch::Vit(vit).init(&vs.root(), InitScheme::Pytorch);
+        let stream = tch::no_grad(|| u.forward(&x, &Condition::Baseline, false).unwrap());
+        let signal = seam_signal(u.as_ref(), &x, 5);
+        assert_eq!(signal.size(), [5, 65, 32]);
+        assert!(signal.equal(&stream.boundaries[2]));
+        assert!(!signal.equal(&stream.boundaries[0]));
+    }
 }

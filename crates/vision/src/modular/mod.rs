@@ -13,6 +13,10 @@
 //!    place, shifted input images (so U's BatchNorm statistics no longer fit), or Gaussian noise on
 //!    U's output at raw σ or σ scaled by U's clean per-dimension RMS.
 //!
+//! The same engine runs Experiment 8's modular case: U a transformer of the first blocks with a
+//! head of its own (`[upstream.vit]`), the seam its residual stream `[N, T, W]`, each D the next
+//! blocks behind it ([`crate::model::vit::VitFront::Seam`]).
+//!
 //! Measured: the accuracy of D∘U after the change relative to D∘U before it (retained, %), with the
 //! same seam guard in both. Every change acts on the seam signal before D, so all seam conditions
 //! of a seed face the same perturbed signal (the noise draws too). The training-free seam is the

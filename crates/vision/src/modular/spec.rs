@@ -4,22 +4,32 @@
 use crate::data::shift::ShiftKind;
 use crate::error::VisionError;
 use crate::experiment::{ModelJob, ResolvedHead};
+use crate::model::vit::{VitConfig, VitShape};
 use crate::model::{
-    Arch, Condition, DownstreamConfig, InitScheme, PenaltyReduction, PipelineConfig,
+    Arch, Condition, DownstreamConfig, InitScheme, Norm, PenaltyReduction, PipelineConfig,
 };
-use crate::train::{Schedule, TrainConfig};
+use crate::train::{Schedule, TrainConfig, is_zero, is_zero_epochs};
 use ecnp_core::results::TableKind;
 use ecnp_core::{Noise, NoiseKind, Preset, SeamChange, SeamCondition};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
 
-/// The upstream module's training.
+/// The upstream module: what it is and how it is trained.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct UpstreamSpec {
-    /// Width of module A's output, the seam: d.
-    pub d: i64,
+    /// The CNN's U: width of module A's output, the seam, d. Exactly one of `d` and `vit`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub d: Option<i64>,
+    /// A transformer's U instead: the first `depth` blocks of a transformer of this shape with a
+    /// head of its own; the seam is the residual stream after them, and each D is the same
+    /// shape's next `downstream.blocks` blocks behind it ([`crate::model::vit::VitFront::Seam`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vit: Option<VitShape>,
+    /// The transformer's normalisation, U's and D's alike (`pre_ln` or `none`; with `vit` only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub norm: Option<Norm>,
     /// Seeds (one U, U′ and set of D per seed).
     pub seeds: Vec<u64>,
     /// Epochs.
@@ -36,6 +46,41 @@ pub struct UpstreamSpec {
     /// Layer initialisation (U's and D's).
     #[serde(default)]
     pub init: InitScheme,
+    /// AdamW's decoupled weight decay (0: Adam), U's and U′'s.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub weight_decay: f64,
+    /// Epochs of linear learning-rate warm-up (U's).
+    #[serde(default, skip_serializing_if = "is_zero_epochs")]
+    pub warmup_epochs: usize,
+}
+
+impl UpstreamSpec {
+    /// U's architecture, and D's with `blocks` blocks (a seam BatchNorm at its input if asked).
+    fn architectures(
+        &self,
+        shape: Option<VitShape>,
+        blocks: usize,
+        seam_batchnorm: bool,
+    ) -> (Arch, Arch) {
+        match (self.d, shape.or(self.vit)) {
+            (Some(d), _) => (
+                Arch::Pipeline(PipelineConfig::plain(1, d)),
+                Arch::Downstream(DownstreamConfig {
+                    blocks,
+                    d,
+                    seam_batchnorm,
+                }),
+            ),
+            (None, Some(shape)) => {
+                let u: VitConfig = shape.with_norm(self.norm.unwrap_or(Norm::PreLn));
+                (
+                    Arch::Vit(u),
+                    Arch::Vit(VitConfig { depth: blocks, ..u }.behind_seam()),
+                )
+            }
+            (None, None) => unreachable!("checked: upstream.d or upstream.vit"),
+        }
+    }
 }
 
 /// U's update: more epochs from U's weights.
@@ -66,10 +111,17 @@ pub struct DownstreamSpec {
     pub lr: f64,
     /// Learning-rate schedule.
     pub schedule: Schedule,
-    /// The budget E0 of the D trained behind conservation (and of l2fixed).
+    /// The budget E0 of the D trained behind conservation (and of l2fixed); behind a
+    /// transformer's seam, the density per slot ρ0 (the transformer's hooks are density forms).
     pub e0: f64,
     /// The seam conditions, in table order.
     pub seams: Vec<SeamCondition>,
+    /// AdamW's decoupled weight decay (0: Adam).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub weight_decay: f64,
+    /// Epochs of linear learning-rate warm-up.
+    #[serde(default, skip_serializing_if = "is_zero_epochs")]
+    pub warmup_epochs: usize,
 }
 
 /// What changes underneath D.
@@ -107,6 +159,11 @@ pub struct ModularPreset {
     pub train_per_class: Option<usize>,
     /// Evaluate on the first n test images of each class.
     pub test_per_class: Option<usize>,
+    /// A transformer's U of another shape (a smaller one, for the test suite); D takes its width,
+    /// heads and MLP ratio with `downstream.blocks` blocks. Left out of the spec's key when
+    /// absent, so that Experiment 6's key stays the one measured/ keeps.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vit: Option<VitShape>,
 }
 
 /// A modular experiment file (`experiments/exp6.toml`).
@@ -183,6 +240,7 @@ pub(crate) fn seam_setup(seam: SeamCondition, e0: f64) -> (Condition, bool, bool
     match seam {
         SeamCondition::None => (Condition::Baseline, false, false),
         SeamCondition::Conservation => (Condition::Conservation { e0 }, false, false),
+        SeamCondition::ConservationToken => (Condition::ConservationToken { e0 }, false, false),
         SeamCondition::ConservationInference => (Condition::Baseline, false, true),
         SeamCondition::Rmsnorm => (Condition::Rmsnorm, false, false),
         SeamCondition::Layernorm => (Condition::Layernorm, false, false),
@@ -241,6 +299,26 @@ impl ModularSpec {
         if d.blocks < 1 {
             return bad("downstream.blocks must be at least 1".into());
         }
+        match (u.d, u.vit, u.norm) {
+            (Some(_), None, None) => {}
+            (None, Some(_), Some(Norm::PreLn | Norm::None)) => {
+                if d.seams.contains(&SeamCondition::Batchnorm) {
+                    return bad("downstream.seams: seam_batchnorm is the CNN's seam (a BatchNorm over d features); a transformer's seam is a token tensor: leave it out".into());
+                }
+            }
+            (None, Some(_), Some(Norm::Bn)) => {
+                return bad("upstream.norm is pre_ln or none for a transformer".into());
+            }
+            (None, Some(_), None) => {
+                return bad("upstream.vit needs upstream.norm (pre_ln or none)".into());
+            }
+            (Some(_), _, _) | (None, None, _) => {
+                return bad("upstream needs exactly one of d (the CNN's module A) and [upstream.vit] (a transformer's first blocks, with norm)".into());
+            }
+        }
+        if d.seams.contains(&SeamCondition::ConservationToken) && u.vit.is_none() {
+            return bad("downstream.seams: conservation_token is a transformer's seam (per token); the CNN's seam is one vector per sample: leave it out".into());
+        }
         let mut seen = d.seams.clone();
         seen.sort();
         seen.dedup();
@@ -268,7 +346,22 @@ impl ModularSpec {
         if c.batch < 1 {
             return bad(format!("changes.batch must be at least 1, got {}", c.batch));
         }
+        // A transformer's shape, U's and any preset's, must build (D's differs only in depth).
+        let buildable = |whose: String, shape: Option<VitShape>| match shape {
+            Some(v) => v
+                .with_norm(u.norm.unwrap_or(Norm::PreLn))
+                .check()
+                .or_else(|e| bad(format!("{whose}: {e}"))),
+            None => Ok(()),
+        };
+        buildable("upstream.vit".into(), u.vit)?;
         for (name, p) in &self.presets {
+            if p.vit.is_some() && u.vit.is_none() {
+                return bad(format!(
+                    "presets.{name}.vit narrows a transformer's U; this U is the CNN's (upstream.d)"
+                ));
+            }
+            buildable(format!("presets.{name}.vit"), p.vit)?;
             for (key, v) in [
                 ("epochs", p.epochs),
                 ("finetune_epochs", p.finetune_epochs),
@@ -316,11 +409,15 @@ impl ModularSpec {
                 n * 10
             ));
         }
+        if let (Some(shape), Some(small)) = (u.vit, p.vit) {
+            changes.extend(shape.change_to(&small));
+        }
         let epochs = Epochs {
             upstream: epochs,
             finetune: f_epochs,
             downstream: d_epochs,
             train_per_class: p.train_per_class,
+            vit: p.vit,
         };
         let seeds = u
             .seeds
@@ -387,8 +484,9 @@ impl ModularSpec {
         data_fingerprint: &str,
     ) -> Result<SeedModels, VisionError> {
         let (u, f, d) = (&self.upstream, &self.finetune, &self.downstream);
+        let (u_arch, _) = u.architectures(e.vit, d.blocks, false);
         let upstream = TrainConfig {
-            arch: Arch::Pipeline(PipelineConfig::plain(1, u.d)),
+            arch: u_arch,
             init: u.init,
             condition: Condition::Baseline,
             seed,
@@ -397,8 +495,8 @@ impl ModularSpec {
             lr: u.lr,
             schedule: u.schedule,
             grad_clip: None,
-            weight_decay: 0.0,
-            warmup_epochs: 0,
+            weight_decay: u.weight_decay,
+            warmup_epochs: u.warmup_epochs,
             augment: u.augment,
             train_per_class: e.train_per_class,
             data_fingerprint: data_fingerprint.to_string(),
@@ -409,6 +507,7 @@ impl ModularSpec {
             lr: f.lr,
             schedule: f.schedule,
             augment: f.augment,
+            warmup_epochs: 0,
             start_from: Some(upstream.key()),
             ..upstream.clone()
         };
@@ -416,11 +515,7 @@ impl ModularSpec {
         for &seam in &d.seams {
             let (condition, seam_batchnorm, _) = seam_setup(seam, d.e0);
             let config = TrainConfig {
-                arch: Arch::Downstream(DownstreamConfig {
-                    blocks: d.blocks,
-                    d: u.d,
-                    seam_batchnorm,
-                }),
+                arch: u.architectures(e.vit, d.blocks, seam_batchnorm).1,
                 init: u.init,
                 condition: condition.with_penalty_reduction(PenaltyReduction::default()),
                 seed,
@@ -429,8 +524,8 @@ impl ModularSpec {
                 lr: d.lr,
                 schedule: d.schedule,
                 grad_clip: None,
-                weight_decay: 0.0,
-                warmup_epochs: 0,
+                weight_decay: d.weight_decay,
+                warmup_epochs: d.warmup_epochs,
                 augment: false,
                 train_per_class: e.train_per_class,
                 // D's training data is U's outputs: U's key is part of it.
@@ -452,13 +547,18 @@ impl ModularSpec {
             config,
             depth: Some(depth),
         };
+        // The pipeline's depth counts module A; a transformer's, its blocks.
+        let (u_depth, d_depth) = match e.vit.or(u.vit) {
+            Some(v) => (v.depth, d.blocks),
+            None => (1, d.blocks + 1),
+        };
         Ok(SeedModels {
             seed,
-            upstream: job(upstream, 1),
-            finetuned: job(finetuned, 1),
+            upstream: job(upstream, u_depth),
+            finetuned: job(finetuned, u_depth),
             downstream: downstream
                 .into_iter()
-                .map(|(s, c)| (s, job(c, d.blocks + 1)))
+                .map(|(s, c)| (s, job(c, d_depth)))
                 .collect(),
         })
     }
@@ -471,6 +571,8 @@ struct Epochs {
     finetune: usize,
     downstream: usize,
     train_per_class: Option<usize>,
+    /// A transformer's U of the preset's shape.
+    vit: Option<VitShape>,
 }
 
 pub(crate) fn shift_change(kind: ShiftKind) -> SeamChange {
@@ -611,6 +713,123 @@ mod tests {
                 .to_string()
                 .contains("not a modular experiment")
         );
+    }
+
+    /// The transformer's modular file: U a whole transformer of the first three blocks, U′ from
+    /// its weights, every D the next three behind the seam with the same norm and optimiser; the
+    /// smoke preset narrows both halves and says so; Experiment 6's key stays the one measured/
+    /// keeps (the new settings are left out of a CNN spec's key).
+    #[test]
+    fn the_transformer_split_and_exp6_key() {
+        let spec = load("exp8_modular", None).unwrap();
+        let quick = spec.resolve(Preset::Quick, "fp").unwrap();
+        assert_eq!(quick.cells.len(), 30);
+        let s = &quick.seeds[0];
+        let Arch::Vit(u) = s.upstream.config.arch else {
+            panic!("{:?}", s.upstream.config.arch)
+        };
+        assert_eq!((u.depth, u.width, u.norm), (3, 128, Norm::PreLn));
+        assert_eq!(u.front, crate::model::vit::VitFront::Images);
+        assert_eq!(
+            (
+                s.upstream.config.weight_decay,
+                s.upstream.config.warmup_epochs
+            ),
+            (0.05, 5)
+        );
+        // U′: a fresh optimiser at a lower rate, no second warm-up, five epochs at both presets.
+        assert_eq!(
+            (s.finetuned.config.epochs, s.finetuned.config.warmup_epochs),
+            (5, 0)
+        );
+        assert_eq!(s.downstream.len(), 5);
+        for (_, d) in &s.downstream {
+            assert_eq!(
+                d.config.arch,
+                Arch::Vit(VitConfig { depth: 3, ..u }.behind_seam())
+            );
+            assert_eq!(
+                d.config.arch.kind(),
+                ecnp_core::arch::ArchKind::VitDownstream
+            );
+            assert!(!d.config.augment && d.depth == Some(3));
+        }
+        let smoke = spec.resolve(Preset::Smoke, "fp").unwrap();
+        assert!(
+            smoke
+                .head
+                .changes
+                .contains(&"transformer width 128 → 32, depth 3 → 2, heads 4 → 2".to_string()),
+            "{:?}",
+            smoke.head.changes
+        );
+        let Arch::Vit(d) = smoke.seeds[0].downstream[0].1.config.arch else {
+            panic!()
+        };
+        assert_eq!((d.width, d.depth, d.heads), (32, 3, 2));
+        assert_eq!(spec_key(&load("exp6", None).unwrap()), "a6182cbb830459d2");
+    }
+
+    #[test]
+    fn a_transformer_spec_refuses_what_its_seam_cannot_hold() {
+        let vit = ecnp_core::registry::find("exp8_modular")
+            .unwrap()
+            .builtin
+            .unwrap();
+        let cnn = ecnp_core::registry::find("exp6").unwrap().builtin.unwrap();
+        for (text, from, to, want) in [
+            (
+                vit,
+                "\"layernorm\"]",
+                "\"layernorm\", \"seam_batchnorm\"]",
+                "seam_batchnorm is the CNN's seam",
+            ),
+            (
+                vit,
+                "norm = \"pre_ln\"\n",
+                "",
+                "upstream.vit needs upstream.norm",
+            ),
+            (
+                vit,
+                "norm = \"pre_ln\"\n",
+                "norm = \"bn\"\n",
+                "pre_ln or none",
+            ),
+            (
+                vit,
+                "augment = true\nnorm",
+                "d = 64\nnorm",
+                "exactly one of d",
+            ),
+            (
+                vit,
+                "heads = 4",
+                "heads = 3",
+                "upstream.vit: vit: width 128 must divide into 3 heads",
+            ),
+            (
+                cnn,
+                "\"none\", \"conservation\",",
+                "\"none\", \"conservation_token\",",
+                "conservation_token is a transformer's seam",
+            ),
+            (
+                cnn,
+                "[presets.smoke]\n",
+                "[presets.smoke]\nvit = { patch = 4, width = 32, depth = 2, heads = 2, mlp_ratio = 2 }\n",
+                "presets.smoke.vit narrows a transformer's U",
+            ),
+        ] {
+            assert!(text.contains(from), "{from}");
+            let err = ModularSpec::from_toml(&text.replacen(from, to, 1), "x.toml")
+                .unwrap_err()
+                .to_string();
+            assert!(
+                err.starts_with("x.toml: ") && err.contains(want),
+                "{want}: {err}"
+            );
+        }
     }
 
     #[test]

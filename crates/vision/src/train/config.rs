@@ -157,7 +157,12 @@ impl TrainConfig {
                     return bad("a downstream module trains on seam signals, which have no image to augment (set augment = false)".into());
                 }
             }
-            Arch::Vit(c) => c.check()?,
+            Arch::Vit(c) => {
+                c.check()?;
+                if c.front == crate::model::vit::VitFront::Seam && self.augment {
+                    return bad("a transformer behind a seam trains on seam signals, which have no image to augment (set augment = false)".into());
+                }
+            }
         }
         let gated = matches!(self.arch, Arch::Pipeline(PipelineConfig { gate_hidden: Some(h), .. }) if h > 0);
         if self.condition.gated() != gated {
