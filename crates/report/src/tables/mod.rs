@@ -59,7 +59,7 @@ pub fn tables_for(result: &ExperimentResult) -> Vec<Table> {
         TableKind::Width => width_tables(result, &[0.2, 0.5]),
         TableKind::Seam | TableKind::SeamEval => unreachable!("returned above"),
     };
-    let mut v: Vec<Table> = snr_focus_table(result, 0.2).into_iter().collect();
+    let mut v: Vec<Table> = snr_focus_tables(result, 0.2);
     v.extend(main);
     v.push(grid_table(result));
     v.extend(attack::attack_checks_table(result));

@@ -508,20 +508,41 @@ pub fn resnet_tables(result: &ExperimentResult) -> Vec<Table> {
 const SAME_FUNCTION: &str = "rmsnorm is conservation's function where E0 = d, as every controls file sets it (B then C rescale each sample to energy E0, RMSNorm to energy d: Proposition 2.1), and l2fixed is that function again (no longer trained): their gap is the rounding of E that training amplifies, not a second control";
 
 /// Every condition at one σ, at raw and at SNR-matched σ, beside the reference conservation
-/// (E0 = 64 where several budgets are in the grid): the controls' result in one small table.
-/// `None` unless the result has both σ modes and a conservation condition.
-pub fn snr_focus_table(result: &ExperimentResult, sigma: f64) -> Option<Table> {
+/// (E0 = 64 where several budgets are in the grid): the controls' result in one small table, one
+/// per normalisation where the grid has several (each titled by it). Empty unless the result has
+/// both σ modes and a conservation condition.
+pub fn snr_focus_tables(result: &ExperimentResult, sigma: f64) -> Vec<Table> {
+    let norms = distinct_values(result.rows.iter().map(|r| r.norm));
+    norms
+        .iter()
+        .filter_map(|&norm| {
+            let named = (norms.len() > 1)
+                .then_some(norm)
+                .flatten()
+                .map(|n| norm_label(n, &result.rows));
+            snr_focus_table(result, sigma, norm, named)
+        })
+        .collect()
+}
+
+/// [`snr_focus_tables`]'s table of the rows of normalisation `norm`, its title naming `named`.
+fn snr_focus_table(
+    result: &ExperimentResult,
+    sigma: f64,
+    norm: Option<Norm>,
+    named: Option<&str>,
+) -> Option<Table> {
     if !(result.rows.iter().any(|r| r.snr_matched) && result.rows.iter().any(|r| !r.snr_matched)) {
         return None;
     }
     let cells = by_cell(result);
     let variants = variants_of(result);
     let reference = reference_conservation(&variants)?;
-    let first = result.rows.first()?;
+    let first = result.rows.iter().find(|r| r.norm == norm)?;
     let key = |(c, e): &Variant, snr: bool| CellKey {
         condition: *c,
         depth: first.depth,
-        norm: first.norm,
+        norm,
         noise: first.noise,
         sigma: sigma_key(sigma),
         e0: e.clone(),
@@ -573,7 +594,13 @@ pub fn snr_focus_table(result: &ExperimentResult, sigma: f64) -> Option<Table> {
         notes.push(SAME_FUNCTION.into());
     }
     Some(Table {
-        title: format!("{} — at σ = {sigma}, raw and SNR-matched", result.title),
+        title: match named {
+            Some(n) => format!(
+                "{} — {n}, at σ = {sigma}, raw and SNR-matched",
+                result.title
+            ),
+            None => format!("{} — at σ = {sigma}, raw and SNR-matched", result.title),
+        },
         notes,
         header,
         rows,
@@ -776,7 +803,7 @@ mod tests {
         raw.rows.retain(|x| !x.snr_matched);
         assert!(snr_scale_table(&raw).is_none());
         // Without a conservation condition there is no focus table.
-        assert!(snr_focus_table(&r, 0.1).is_none());
+        assert!(snr_focus_tables(&r, 0.1).is_empty());
     }
 
     #[test]
@@ -798,7 +825,7 @@ mod tests {
                 rows.extend([a, b]);
             }
         }
-        let t = snr_focus_table(&result(rows), 0.2).unwrap();
+        let t = snr_focus_tables(&result(rows), 0.2).remove(0);
         assert_eq!(t.header[2], "raw σ: − conservation (pp)");
         assert_eq!(
             t.rows[0],
@@ -806,5 +833,40 @@ mod tests {
         );
         assert_eq!(t.rows[1][2], "·");
         assert_eq!(t.rows[2][2..], ["-1.0", "89.0 ± 0.7", "-0.5"]);
+        assert!(!t.title.contains("LayerNorm"));
+        // A grid of two normalisations gets a table for each, named by it, each from its own
+        // rows only (the transformer without LayerNorm here 20 pp above the pre-LN one).
+        let mut two = vec![];
+        for (norm, up) in [(Norm::PreLn, 0.0), (Norm::None, 20.0)] {
+            for seed in [1, 2] {
+                for (c, raw, snr) in [("baseline", 45.0, 60.0), ("conservation", 70.0, 50.0)] {
+                    let mut a = row(c, seed, 0.2, raw + up + seed as f64);
+                    let mut b = row(c, seed, 0.2, snr + up + seed as f64);
+                    b.snr_matched = true;
+                    for x in [&mut a, &mut b] {
+                        x.norm = Some(norm);
+                        x.arch = Some(ArchKind::Vit);
+                    }
+                    two.extend([a, b]);
+                }
+            }
+        }
+        let t = snr_focus_tables(&result(two), 0.2);
+        assert_eq!(t.len(), 2);
+        assert!(
+            t[0].title.contains("— with pre-LN, at σ = 0.2"),
+            "{}",
+            t[0].title
+        );
+        assert!(
+            t[1].title.contains("— without LayerNorm, at σ = 0.2"),
+            "{}",
+            t[1].title
+        );
+        assert_eq!(
+            t[0].rows[0],
+            ["baseline", "46.5 ± 0.7", "-25.0", "61.5 ± 0.7", "+10.0"]
+        );
+        assert_eq!(t[1].rows[0][1], "66.5 ± 0.7");
     }
 }
