@@ -55,14 +55,15 @@ pub struct UpstreamSpec {
 }
 
 impl UpstreamSpec {
-    /// U's architecture, and D's with `blocks` blocks (a seam BatchNorm at its input if asked).
+    /// U's architecture, and D's with `blocks` blocks (a seam BatchNorm at its input if asked);
+    /// `shape` is a transformer's U as resolved (the preset's, else the file's).
     fn architectures(
         &self,
         shape: Option<VitShape>,
         blocks: usize,
         seam_batchnorm: bool,
     ) -> (Arch, Arch) {
-        match (self.d, shape.or(self.vit)) {
+        match (self.d, shape) {
             (Some(d), _) => (
                 Arch::Pipeline(PipelineConfig::plain(1, d)),
                 Arch::Downstream(DownstreamConfig {
@@ -417,7 +418,7 @@ impl ModularSpec {
             finetune: f_epochs,
             downstream: d_epochs,
             train_per_class: p.train_per_class,
-            vit: p.vit,
+            vit: p.vit.or(u.vit),
         };
         let seeds = u
             .seeds
@@ -548,7 +549,7 @@ impl ModularSpec {
             depth: Some(depth),
         };
         // The pipeline's depth counts module A; a transformer's, its blocks.
-        let (u_depth, d_depth) = match e.vit.or(u.vit) {
+        let (u_depth, d_depth) = match e.vit {
             Some(v) => (v.depth, d.blocks),
             None => (1, d.blocks + 1),
         };
@@ -571,7 +572,7 @@ struct Epochs {
     finetune: usize,
     downstream: usize,
     train_per_class: Option<usize>,
-    /// A transformer's U of the preset's shape.
+    /// A transformer's U: the preset's shape, else the file's (resolved once, here).
     vit: Option<VitShape>,
 }
 
