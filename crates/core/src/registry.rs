@@ -117,9 +117,9 @@ use Engine::{Modular, Robot, Theory, Vision};
 /// E0 sweep, then the fidelity studies (the init before/after, the penalty's reduction, Exp 4 by
 /// width, at a second seed and by width at the paper's protocol, the schedule, §5.2's V2, Exp 5's grasp attempts and Exp 5 without its grasp-height clamp), Exp 5 through a depth camera
 /// and with the cube anywhere in a region of the table (with the oracle, and through the camera),
-/// Experiments 6, 7 and 8 (beyond the paper), then
+/// Experiments 6, 7 and 8 (beyond the paper; Exp 8 without LayerNorm also at five seeds), then
 /// the theory on the trained models.
-pub const REGISTRY: [Experiment; 26] = [
+pub const REGISTRY: [Experiment; 27] = [
     experiment!("exp1", Vision, "exp1.toml"),
     experiment!("exp2", Vision, "exp2.toml"),
     experiment!("exp3", Vision, "exp3.toml"),
@@ -166,6 +166,7 @@ pub const REGISTRY: [Experiment; 26] = [
     experiment!("exp7", Vision, "exp7.toml"),
     experiment!("exp7_controls", Vision, "exp7_controls.toml"),
     experiment!("exp8", Vision, "exp8.toml"),
+    experiment!("exp8_seeds", Vision, "exp8_seeds.toml"),
     experiment!("exp8_modular", Modular, "exp8_modular.toml"),
     experiment!(
         "theory",

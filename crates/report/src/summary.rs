@@ -144,16 +144,23 @@ fn experiments_of<'a>(claims: impl Iterator<Item = &'a Claim>) -> Vec<String> {
 pub fn lines(file: &ClaimsFile, runs: &Runs) -> Vec<Line> {
     let by = claims_by_preset(file, runs);
     let count = |f: fn(&ClaimSpec) -> bool| file.claim.iter().filter(|c| f(c)).count();
-    let (paper_claims, beyond, variants) = (
+    // A claim beyond the paper judged again (at more seeds) is one claim in words, counted once.
+    let (paper_claims, beyond, variants, beyond_variants) = (
         count(|c| !c.beyond && !c.variant),
-        count(|c| c.beyond),
-        count(|c| c.variant),
+        count(|c| c.beyond && !c.variant),
+        count(|c| c.variant && !c.beyond),
+        count(|c| c.variant && c.beyond),
     );
+    let beyond_variants = if beyond_variants == 0 {
+        String::new()
+    } else {
+        format!(", and {beyond_variants} of the claims beyond it at more seeds")
+    };
     let variants = if variants == 0 {
         String::new()
     } else {
         format!(
-            "; {variants} of its claims are judged again on a variant of its protocol (a setting it leaves open, read another way, a second seed where it has one, or a wider model where it trains one)"
+            "; {variants} of its claims are judged again on a variant of its protocol (a setting it leaves open, read another way, a second seed where it has one, or a wider model where it trains one){beyond_variants}"
         )
     };
     let mut tested_by: Vec<&str> = file
@@ -422,7 +429,7 @@ mod tests {
             l["Scope"]
         );
         assert!(
-            l["Scope"].contains("; 6 of its claims are judged again on a variant of its protocol (a setting it leaves open, read another way, a second seed where it has one, or a wider model where it trains one),"),
+            l["Scope"].contains("; 6 of its claims are judged again on a variant of its protocol (a setting it leaves open, read another way, a second seed where it has one, or a wider model where it trains one), and 3 of the claims beyond it at more seeds,"),
             "{}",
             l["Scope"]
         );

@@ -211,6 +211,12 @@ fn fidelity_studies_share_their_reference_models() {
         2,
         "the no-BN pair at seed 123; at seed 42 it is Exp 4's"
     );
+    let e8 = keys("exp8");
+    assert_eq!(
+        new("exp8_seeds", &e8),
+        6,
+        "the three no-LN transformers at seeds 789 and 1024; at 42, 123 and 456 they are Exp 8's"
+    );
     // The studies cite the paper's values of the experiment they vary, for their conditions.
     let (penalty, exp1) = (load("penalty", None).unwrap(), load("exp1", None).unwrap());
     assert_eq!(
