@@ -117,7 +117,7 @@ use Engine::{Modular, Robot, Theory, Vision};
 /// E0 sweep, then the fidelity studies (the init before/after, the penalty's reduction, Exp 4 by
 /// width, at a second seed and by width at the paper's protocol, the schedule, §5.2's V2, Exp 5's grasp attempts and Exp 5 without its grasp-height clamp), Exp 5 through a depth camera
 /// and with the cube anywhere in a region of the table (with the oracle, and through the camera),
-/// Experiments 6, 7 and 8 (beyond the paper; Exp 8 without LayerNorm also at five seeds), then
+/// Experiments 6, 7 and 8 (beyond the paper; Exp 8 without LayerNorm also at more seeds), then
 /// the theory on the trained models.
 pub const REGISTRY: [Experiment; 27] = [
     experiment!("exp1", Vision, "exp1.toml"),

@@ -214,8 +214,8 @@ fn fidelity_studies_share_their_reference_models() {
     let e8 = keys("exp8");
     assert_eq!(
         new("exp8_seeds", &e8),
-        6,
-        "the three no-LN transformers at seeds 789 and 1024; at 42, 123 and 456 they are Exp 8's"
+        12,
+        "the three no-LN transformers at seeds 789, 1024, 2048 and 4096; at 42, 123 and 456 they are Exp 8's"
     );
     // The studies cite the paper's values of the experiment they vary, for their conditions.
     let (penalty, exp1) = (load("penalty", None).unwrap(), load("exp1", None).unwrap());
