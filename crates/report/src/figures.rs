@@ -1,9 +1,11 @@
 //! The report's figures, built from result files.
 //!
-//! * Figure 1 (Experiments 1–3): retained vs σ with 95% bands over seeds; bars at σ = 0.2; depth
+//! (The page numbers them in its order: `page::figure_numbers`.)
+//!
+//! * Experiments 1–3: retained vs σ with 95% bands over seeds; bars at σ = 0.2; depth
 //!   invariance; advantage by depth; retained vs σ per noise type; advantage by noise type.
-//! * Figure 2 (Experiment 4): ResNet-18 with and without BN, retained vs σ, three conditions.
-//! * Figure 3 (Experiment 5): verified grasps per noise type and σ, off vs conservation, Wilson 95%.
+//! * Experiment 4: ResNet-18 with and without BN, retained vs σ, three conditions.
+//! * Experiment 5: verified grasps per noise type and σ, off vs conservation, Wilson 95%.
 //! * Exp 5 in a workspace: the camera's clean error over the region, a map per cube yaw.
 //! * Controls and the E0 sweep: retained vs σ per condition (raw and SNR-matched σ).
 //! * Experiment 7: retained vs the budget σ per attack and per condition, random noise of the

@@ -157,7 +157,7 @@ impl Page<'_> {
 
     /// One section: heading, prose, then its pieces in order; "Not run." after the results
     /// pieces when none of them had anything to show.
-    fn section(&self, s: &crate::page::Section) -> R<String> {
+    fn section(&self, s: &crate::page::Section, figure_number: Option<usize>) -> R<String> {
         use crate::page::Piece;
         let mut body = format!("<h2 id=\"{}\">{}</h2>\n", s.anchor, esc(&s.heading));
         if let Some(intro) = &s.intro {
@@ -176,10 +176,12 @@ impl Page<'_> {
                 }))),
                 Piece::Figure => {
                     if let Some(f) = self.figure(s)? {
-                        body.push_str(&figure_html(
-                            &f,
-                            s.caption.as_deref().unwrap_or(&s.heading),
-                        )?);
+                        let caption = s.caption.as_deref().unwrap_or(&s.heading);
+                        let caption = match figure_number {
+                            Some(n) => format!("Figure {n}: {caption}"),
+                            None => caption.to_string(),
+                        };
+                        body.push_str(&figure_html(&f, &caption)?);
                         shown = true;
                     }
                 }
@@ -257,8 +259,8 @@ pub fn build(runs: &crate::runs::Runs, out: &Path) -> R<PathBuf> {
         claims: claims::claims_by_preset(&file, runs),
         out,
     };
-    for s in &sections {
-        body.push_str(&page.section(s)?);
+    for (s, number) in sections.iter().zip(crate::page::figure_numbers(&sections)) {
+        body.push_str(&page.section(s, number)?);
     }
     // Every other result (an experiment added to the registry, §5.2's V2) gets its own tables here,
     // so that a new experiment is on the page without a section written for it.

@@ -36,25 +36,26 @@ pub enum Piece {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum FigureKind {
-    /// Figure 1, from the section's three experiments in order (Experiments 1, 2 and 3).
+    /// Experiments 1–3, from the section's three experiments in order.
     Pipelines,
-    /// Figure 2, Experiment 4.
+    /// Experiment 4.
     Resnet,
-    /// Figure 3, Experiment 5.
+    /// Experiment 5.
     Robot,
     /// Retained vs σ per condition, raw and SNR-matched (the controls, the E0 sweep).
     Conditions,
-    /// Figure 4, the theory.
+    /// The theory.
     Theory,
-    /// Figure 5, Experiment 6.
+    /// Experiment 6 (and its modular transformer).
     Seam,
-    /// Figure 6, Experiment 7 beside the controls'.
+    /// Experiment 7 beside the controls'.
     Attacks,
-    /// Figure 7, Experiment 5 through a depth camera.
+    /// Experiment 5 through a depth camera.
     Camera,
     /// Experiment 4 without BN by width: the gap by width, the paper and our prediction at full width.
     Ladder,
-    /// The README's figure: Figure 1 from Experiments 1, 2 and 3, whichever section it heads.
+    /// The README's figure (Figure 1): Experiments 1, 2 and 3 with the paper's values, whichever
+    /// section it heads.
     Front,
     /// A workspace camera's coverage map, a panel per cube yaw (the first of the section's
     /// results that keeps one).
@@ -84,7 +85,8 @@ pub struct Section {
     pub covers: Vec<String>,
     /// Its figure.
     pub figure: Option<FigureKind>,
-    /// The figure's caption (the heading when not given).
+    /// The figure's caption (the heading when not given), without its number: the page numbers
+    /// its figures ([`figure_numbers`]).
     pub caption: Option<String>,
     /// What it shows, in order.
     pub shows: Vec<Piece>,
@@ -120,6 +122,22 @@ pub fn more() -> Vec<String> {
     file.more
 }
 
+/// Each section's figure number: the page's figures counted from 1 in page order, drawn or not,
+/// so that a number cited in prose ("Figure 12 of the report") does not move with the results a
+/// folder holds, and no two figures share one (captions are written without numbers).
+pub fn figure_numbers(sections: &[Section]) -> Vec<Option<usize>> {
+    let mut n = 0;
+    sections
+        .iter()
+        .map(|s| {
+            s.figure.map(|_| {
+                n += 1;
+                n
+            })
+        })
+        .collect()
+}
+
 /// Whether one of `sections` shows the result of experiment `id`.
 pub fn places(sections: &[Section], id: &str) -> bool {
     sections.iter().any(|s| s.has(id))
@@ -136,6 +154,23 @@ mod tests {
         anchors.sort();
         anchors.dedup();
         assert_eq!(anchors.len(), s.len(), "unique anchors");
+        // The page numbers its figures; a caption that numbers itself could repeat a number.
+        assert!(
+            s.iter()
+                .filter_map(|x| x.caption.as_deref())
+                .all(|c| !c.starts_with("Figure ")),
+            "captions are written without their number"
+        );
+        let numbers = figure_numbers(&s);
+        assert_eq!(
+            numbers[0],
+            Some(1),
+            "the headline's figure is Figure 1, as in the README"
+        );
+        assert_eq!(
+            numbers.iter().flatten().copied().collect::<Vec<_>>(),
+            (1..=s.iter().filter(|x| x.figure.is_some()).count()).collect::<Vec<_>>()
+        );
         for x in &s {
             assert_eq!(
                 x.figure.is_some(),
