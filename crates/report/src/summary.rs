@@ -151,17 +151,19 @@ pub fn lines(file: &ClaimsFile, runs: &Runs) -> Vec<Line> {
         count(|c| c.variant && !c.beyond),
         count(|c| c.variant && c.beyond),
     );
-    let beyond_variants = if beyond_variants == 0 {
-        String::new()
-    } else {
-        format!(", and {beyond_variants} of the claims beyond it at more seeds")
-    };
-    let variants = if variants == 0 {
-        String::new()
-    } else {
-        format!(
-            "; {variants} of its claims are judged again on a variant of its protocol (a setting it leaves open, read another way, a second seed where it has one, or a wider model where it trains one){beyond_variants}"
-        )
+    // Each count has its clause; the beyond-the-paper one stands alone when no paper claim is
+    // judged again, instead of being dropped with the clause it would extend.
+    let variants = match (variants, beyond_variants) {
+        (0, 0) => String::new(),
+        (0, b) => format!("; {b} of the claims beyond it are judged again at more seeds"),
+        (v, b) => format!(
+            "; {v} of its claims are judged again on a variant of its protocol (a setting it leaves open, read another way, a second seed where it has one, or a wider model where it trains one){}",
+            if b == 0 {
+                String::new()
+            } else {
+                format!(", and {b} of the claims beyond it at more seeds")
+            }
+        ),
     };
     let mut tested_by: Vec<&str> = file
         .claim
@@ -432,6 +434,25 @@ mod tests {
             l["Scope"].contains("; 6 of its claims are judged again on a variant of its protocol (a setting it leaves open, read another way, a second seed where it has one, or a wider model where it trains one), and 3 of the claims beyond it at more seeds,"),
             "{}",
             l["Scope"]
+        );
+        // Without a paper claim judged again, the beyond-the-paper ones keep a clause of their own.
+        let beyond_only = ClaimsFile {
+            rule: file.rule.clone(),
+            claim: file
+                .claim
+                .iter()
+                .filter(|c| c.beyond || !c.variant)
+                .cloned()
+                .collect(),
+        };
+        let scope = lines(&beyond_only, &runs).remove(0).text();
+        assert!(
+            scope.contains("(beyond the paper: ")
+                && scope.contains(
+                    "); 3 of the claims beyond it are judged again at more seeds, each judged"
+                )
+                && !scope.contains("variant of its protocol"),
+            "{scope}"
         );
         let run = &l["What was run, quick preset"];
         assert!(

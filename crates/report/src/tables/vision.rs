@@ -516,9 +516,8 @@ pub fn snr_focus_tables(result: &ExperimentResult, sigma: f64) -> Vec<Table> {
     norms
         .iter()
         .filter_map(|&norm| {
-            let named = (norms.len() > 1)
-                .then_some(norm)
-                .flatten()
+            let named = norm
+                .filter(|_| norms.len() > 1)
                 .map(|n| norm_label(n, &result.rows));
             snr_focus_table(result, sigma, norm, named)
         })
